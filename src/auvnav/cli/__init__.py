@@ -1,0 +1,50 @@
+"""The ``auvnav`` command line (layer L7): thin commands that parse, build config and call one library function.
+
+Known errors (:class:`~auvnav.errors.AuvnavError`) print one line on stderr and exit with code 2; anything else
+is a bug and shows its traceback. Heavy imports happen inside the commands so ``auvnav --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from ..errors import AuvnavError
+
+app = typer.Typer(
+    name="auvnav",
+    help="Terrain-aided navigation for AUVs: INS, DVL, imaging sonar and camera fusion.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Each command module registers itself on ``app`` (or adds a sub-app) when imported.
+from . import _commands  # noqa: E402,F401
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, turning known errors into one line and exit code 2."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except AuvnavError as exc:
+        print(f"auvnav: error: {exc}", file=sys.stderr)
+        return 2
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except (typer.Abort, KeyboardInterrupt):
+        print("auvnav: aborted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # click usage errors carry their own exit code
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            return 2
+        raise
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

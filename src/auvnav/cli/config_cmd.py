@@ -1,0 +1,27 @@
+"""``auvnav config dump``: write the default configuration with comments."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from . import app
+
+config_app = typer.Typer(help="Inspect the configuration.", no_args_is_help=True)
+app.add_typer(config_app, name="config")
+
+
+@config_app.command("dump")
+def dump(
+    out: Path | None = typer.Option(None, "--out", "-o", help="write to FILE instead of stdout"),
+) -> None:
+    """Print every configuration key with its default and a comment."""
+    from ..config import dump_defaults
+    from ..io.atomic import atomic_write_text
+
+    text = dump_defaults()
+    if out is None:
+        typer.echo(text, nl=False)
+    else:
+        atomic_write_text(out, text)

@@ -1,0 +1,1 @@
+"""Trajectory evaluation: alignment, ATE, RPE, drift, NEES/NIS (layer L5)."""

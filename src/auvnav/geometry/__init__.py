@@ -1,0 +1,18 @@
+"""Geometry: rotations and frames, planar poses, interpolation (layer L1)."""
+
+from .interp import interp_rotations, interp_vectors
+from .rotations import Rotation, rotation_from_rpy, rpy_from_rotation, skew, wrap_angle
+from .se2 import se2_between, se2_compose, se2_inverse
+
+__all__ = [
+    "Rotation",
+    "interp_rotations",
+    "interp_vectors",
+    "rotation_from_rpy",
+    "rpy_from_rotation",
+    "se2_between",
+    "se2_compose",
+    "se2_inverse",
+    "skew",
+    "wrap_angle",
+]

@@ -1,0 +1,1 @@
+"""Strapdown inertial navigation in a local NED frame (layer L4)."""

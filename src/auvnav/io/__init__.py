@@ -1,0 +1,1 @@
+"""Reading and writing mission bundles and run outputs (layer L4)."""

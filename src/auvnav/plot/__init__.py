@@ -1,0 +1,1 @@
+"""Figures (the only code besides report that imports matplotlib; layer L6)."""

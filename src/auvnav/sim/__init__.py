@@ -1,0 +1,1 @@
+"""Simulator: truth trajectories, sensor corruption, pool and survey scenarios (layer L4)."""

@@ -1,0 +1,1 @@
+"""Imaging-sonar pipeline of paper Section III: ping filter, scans, correlation registration, map (layer L4)."""

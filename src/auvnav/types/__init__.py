@@ -1,0 +1,51 @@
+"""Typed data (layer L2): frozen, self-checking stream dataclasses and the mission description."""
+
+from .mission import (
+    AltimeterSpec,
+    AttitudeSpec,
+    CameraSpec,
+    DepthSpec,
+    DvlSpec,
+    HeadingSpec,
+    ImuSpec,
+    MissionBundle,
+    MissionInfo,
+    MissionMeta,
+    Mount,
+    SonarSpec,
+)
+from .streams import (
+    AltimeterSamples,
+    AttitudeSamples,
+    CameraFrames,
+    DepthSamples,
+    DvlSamples,
+    HeadingSamples,
+    ImuSamples,
+    SonarPings,
+    Trajectory,
+)
+
+__all__ = [
+    "AltimeterSamples",
+    "AltimeterSpec",
+    "AttitudeSamples",
+    "AttitudeSpec",
+    "CameraFrames",
+    "CameraSpec",
+    "DepthSamples",
+    "DepthSpec",
+    "DvlSamples",
+    "DvlSpec",
+    "HeadingSamples",
+    "HeadingSpec",
+    "ImuSamples",
+    "ImuSpec",
+    "MissionBundle",
+    "MissionInfo",
+    "MissionMeta",
+    "Mount",
+    "SonarPings",
+    "SonarSpec",
+    "Trajectory",
+]
