@@ -22,6 +22,7 @@ from .streams import (
     DvlSamples,
     HeadingSamples,
     ImuSamples,
+    RelativeMotions,
     SonarPings,
     Trajectory,
 )
@@ -45,6 +46,7 @@ __all__ = [
     "MissionInfo",
     "MissionMeta",
     "Mount",
+    "RelativeMotions",
     "SonarPings",
     "SonarSpec",
     "Trajectory",

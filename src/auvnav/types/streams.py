@@ -27,6 +27,7 @@ __all__ = [
     "DvlSamples",
     "HeadingSamples",
     "ImuSamples",
+    "RelativeMotions",
     "SonarPings",
     "Trajectory",
 ]
@@ -412,3 +413,48 @@ class Trajectory(_Stream):
     def distance(self) -> float:
         """Horizontal path length, m."""
         return float(np.linalg.norm(np.diff(self.pos_n[:, :2], axis=0), axis=1).sum()) if len(self) > 1 else 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class RelativeMotions:
+    """Relative-motion measurements between two past times (from sonar or camera registration).
+
+    Each row is the planar motion of the body from ``t0`` to ``t1``, expressed in the *level heading frame* at
+    ``t0`` (``n`` rotated by the yaw at ``t0`` only: x forward along the heading, y to starboard), plus the yaw
+    change: ``delta = (dx, dy, dyaw)`` with ``(dx, dy) = Rz(yaw0)^T (p1 - p0)[:2]`` and ``dyaw = yaw1 - yaw0``
+    (wrapped). The fusion filter uses them as delayed-state (stochastic cloning) updates.
+
+    Attributes
+    ----------
+    t0, t1 : ndarray, shape (M,)
+        Start and end times, s; ``t1 > t0``; rows sorted by ``t1``.
+    delta : ndarray, shape (M, 3)
+        ``(dx, dy)`` in m and ``dyaw`` in rad.
+    cov : ndarray, shape (M, 3, 3)
+        Covariance of ``delta`` (m^2, rad^2), symmetric positive definite.
+    source : str
+        ``"sonar"``, ``"camera"``, ...
+    """
+
+    t0: F64
+    t1: F64
+    delta: F64
+    cov: F64
+    source: str = "relative"
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.t1).shape[0] if np.ndim(self.t1) == 1 else -1
+        for k, shape in (("t0", (n,)), ("t1", (n,)), ("delta", (n, 3)), ("cov", (n, 3, 3))):
+            a = as_f64(f"{self.source}.{k}", getattr(self, k), shape)
+            check_finite(f"{self.source}.{k}", a)
+            _set(self, k, a)
+        if np.any(self.t1 <= self.t0):
+            i = int(np.flatnonzero(self.t1 <= self.t0)[0])
+            raise DataError(f"{self.source}: t1 <= t0 at row {i}", index=i)
+        if n > 1 and np.any(np.diff(self.t1) < 0):
+            raise DataError(f"{self.source}: rows must be sorted by t1")
+        if n and np.any(np.linalg.eigvalsh(0.5 * (self.cov + np.swapaxes(self.cov, 1, 2))) <= 0):
+            raise DataError(f"{self.source}.cov: not positive definite")
+
+    def __len__(self) -> int:
+        return int(self.t1.shape[0])
