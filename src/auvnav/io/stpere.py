@@ -1,0 +1,591 @@
+"""Importer for the St Pere Pescador marina data set (Ictineu AUV, University of Girona, 2004-08-25).
+
+The data set is described by Ribas, Ridao, Tardos and Neira, "Underwater SLAM in man-made structured
+environments", J. Field Robotics 25(11-12), 2008, and published with the GPL-2.0 repository emilihb/stpere
+(``experiment3/``). One mission is a folder of whitespace-separated text logs sharing a prefix
+(``_040825_1735_``): ``MTI``, ``DVL``, ``DGPS``, ``PID``, ``SETUP`` and ``IS_timestamps``. ``%`` lines are headers,
+blank lines occur, line ends are CRLF. Column 1 of every log is the logging PC's Unix time: the one vehicle clock.
+
+What goes where (see ``docs/importers.md`` for the column tables)
+
+* ``imu`` <- MTi angular rate and acceleration, **in the raw MTi sensor frame** (the sensor is mounted rotated
+  about z with respect to the vehicle; this importer does not guess the mounting, ``mission.toml`` keeps an
+  identity IMU mount so that ``b`` is the MTi frame). The MTi frame as logged is z-down: a level sensor at rest reads
+  about (0, 0, -9.77) m/s^2, i.e. the specific force of our convention, and the rates follow the logged Euler angles
+  with the same signs (checked in the tests).
+* ``attitude`` <- MTi roll, pitch, yaw (deg -> rad) of the MTi frame, ZYX convention, yaw in [-pi, pi].
+* ``dvl`` <- SonTek Argonaut bottom-track velocity (cm/s -> m/s) in the instrument's XYZ frame as logged
+  (x forward, y to port, z up; velocity of the instrument over the bottom). ``mission.toml`` records the DVL
+  mount as roll 180 deg (``R_bd`` flips y and z into FRD) and nothing more: the yaw between the DVL and the MTi
+  frames is left to the user (its estimate is in the report). An axis is invalid where the value is the 32767
+  marker or the bottom status (c14) is not 1.
+* ``depth`` <- DVL pressure counts, ``depth_m = 0.00377225 * (counts - 1440)`` (the conversion used with this
+  data set by its authors' code; it is small here, the vehicle works near the surface).
+* ``heading`` <- DVL compass heading (deg -> rad): the heading of the DVL frame (vehicle x axis), not of the MTi.
+* ``altimeter`` <- mean of the valid DVL beam ranges c15-c17 (0 = no return), taken as reported.
+* ``reference`` <- DGPS fixes (antenna on a surface buoy), ``ddmm.mmmm`` parsed, converted with
+  ``pymap3d.geodetic2ned`` about the first valid fix at height 0 (planar: the buoy floats); hemisphere N/E.
+* the sonar geometry of ``SETUP`` (range, bin size, angular step) -> :attr:`ImportReport.sonar_spec` (there are no
+  intensities, so the bundle has no sonar stream); the sonar beam times and the PID log go to
+  :attr:`ImportReport.extras`.
+
+Times are made relative to ``start_unix_s`` (the whole second at or before the first navigation sample), which
+is recorded in ``mission.toml`` (``mission.start_unix_s``), so the original log time is ``t + start_unix_s``
+exactly to the printed precision.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import DataError
+from ..types import (
+    AltimeterSamples,
+    AltimeterSpec,
+    AttitudeSamples,
+    AttitudeSpec,
+    DepthSamples,
+    DepthSpec,
+    DvlSamples,
+    DvlSpec,
+    HeadingSamples,
+    HeadingSpec,
+    ImuSamples,
+    ImuSpec,
+    MissionBundle,
+    MissionInfo,
+    MissionMeta,
+    Mount,
+    SonarSpec,
+    Trajectory,
+)
+from ..units import DEG
+
+__all__ = [
+    "DVL_INVALID",
+    "ImportReport",
+    "LogTable",
+    "parse_ddmm",
+    "pressure_counts_to_depth",
+    "read_log_table",
+    "read_stpere",
+]
+
+F64 = NDArray[np.float64]
+T = TypeVar("T")
+
+DVL_INVALID = 32767.0
+"""The SonTek Argonaut marker of an invalid velocity component (cm/s field)."""
+
+PRESSURE_SCALE_M = 0.00377225
+"""Metres of depth per pressure count of the Argonaut's pressure field (c26)."""
+PRESSURE_ZERO_COUNTS = 1440.0
+"""Pressure count read at the surface."""
+
+_STREAM_FILES = {
+    "mti": "MTI",
+    "dvl": "DVL",
+    "dgps": "DGPS",
+    "pid": "PID",
+    "setup": "SETUP",
+    "is": "IS_timestamps",
+}
+_NCOLS = {"mti": 10, "dvl": 32, "dgps": 10, "pid": 13, "is": 2}
+
+
+@dataclass(frozen=True, eq=False)
+class ImportReport:
+    """What an importer read, kept, dropped (and why), and the side data that has no stream in a bundle.
+
+    Attributes
+    ----------
+    source : str
+        Format name (``"stpere"``, ``"roscsv"``, ...).
+    files : dict of str to str
+        Role -> path of every file read.
+    kept : dict of str to int
+        Stream name -> samples kept.
+    dropped : dict of str to dict of str to int
+        Stream or file name -> reason -> count (e.g. ``{"dvl": {"bottom status != 1": 45}}``).
+    notes : tuple of str
+        Conventions applied and findings (one sentence each).
+    extras : dict of str to ndarray
+        Side tables, each 2-D with its column names in ``extra_columns``.
+    extra_columns : dict of str to tuple of str
+        Column names (with units) of each side table.
+    sonar_spec : SonarSpec or None
+        Sonar geometry found in the log when there are no pings to carry it.
+    """
+
+    source: str
+    files: dict[str, str] = field(default_factory=dict)
+    kept: dict[str, int] = field(default_factory=dict)
+    dropped: dict[str, dict[str, int]] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    extras: dict[str, F64] = field(default_factory=dict)
+    extra_columns: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    sonar_spec: SonarSpec | None = None
+
+    @property
+    def n_dropped(self) -> int:
+        """Total number of dropped items over all reasons."""
+        return sum(sum(v.values()) for v in self.dropped.values())
+
+    def summary(self) -> str:
+        """A few human-readable lines: kept counts, dropped counts with reasons, notes."""
+        lines = [f"{self.source}: kept " + ", ".join(f"{k} {v}" for k, v in self.kept.items())]
+        for k, reasons in self.dropped.items():
+            for why, n in reasons.items():
+                if n:
+                    lines.append(f"  dropped {n} from {k}: {why}")
+        lines.extend(f"  note: {n}" for n in self.notes)
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (extras by shape and columns only)."""
+        return {
+            "source": self.source,
+            "files": dict(self.files),
+            "kept": dict(self.kept),
+            "dropped": {k: dict(v) for k, v in self.dropped.items()},
+            "notes": list(self.notes),
+            "extras": {
+                k: {"shape": list(v.shape), "columns": list(self.extra_columns.get(k, ()))}
+                for k, v in self.extras.items()
+            },
+            "sonar_spec": None if self.sonar_spec is None else self.sonar_spec.model_dump(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class LogTable:
+    """Numeric rows of one whitespace-separated log, with the 1-based file line of each row.
+
+    Attributes
+    ----------
+    path : Path
+        The file.
+    data : ndarray, shape (N, C)
+        Values as float64.
+    lines : ndarray of int, shape (N,)
+        File line number (1-based) of each row.
+    dropped : dict of str to int
+        Reason -> number of lines dropped (only when read with ``strict=False``).
+    """
+
+    path: Path
+    data: F64
+    lines: NDArray[np.int64]
+    dropped: dict[str, int]
+
+    def line_of(self, index: int | None) -> int | None:
+        """File line of row ``index`` (None when unknown)."""
+        if index is None or not 0 <= index < len(self.lines):
+            return None
+        return int(self.lines[index])
+
+
+def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_rows: int = 1) -> LogTable:
+    """Read a St Pere style text log: ``%`` headers, blank lines, CRLF, any whitespace between values.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log file.
+    ncols : int
+        Number of values each data line must hold.
+    strict : bool
+        Raise on the first malformed line (wrong count, non-numeric, non-finite, time not increasing);
+        with False such lines are dropped and counted in :attr:`LogTable.dropped`.
+    min_rows : int
+        Fewest data rows accepted.
+
+    Returns
+    -------
+    LogTable
+
+    Raises
+    ------
+    DataError
+        ``"<file>:<line>: ..."`` naming the first bad line (strict), or the file when it is missing, not text or
+        has fewer than ``min_rows`` data rows.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if b"\x00" in raw[:4096]:
+        raise DataError(f"{path}: binary data, expected a whitespace-separated text log")
+    text = raw.decode("latin-1")
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    dropped = {"wrong number of values": 0, "not numeric or not finite": 0, "time not increasing": 0}
+    last_t = -math.inf
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s or s.startswith("%"):
+            continue
+        tokens = s.split()
+        if len(tokens) != ncols:
+            if strict:
+                raise DataError(f"{path}:{lineno}: {len(tokens)} values, expected {ncols}")
+            dropped["wrong number of values"] += 1
+            continue
+        try:
+            values = [float(x) for x in tokens]
+        except ValueError:
+            bad = next(x for x in tokens if not _is_float(x))
+            if strict:
+                raise DataError(f"{path}:{lineno}: value {bad[:20]!r} is not a number") from None
+            dropped["not numeric or not finite"] += 1
+            continue
+        if not all(math.isfinite(v) for v in values):
+            if strict:
+                raise DataError(f"{path}:{lineno}: NaN or infinite value")
+            dropped["not numeric or not finite"] += 1
+            continue
+        if values[0] <= last_t:
+            if strict:
+                kind = "duplicate" if values[0] == last_t else "decreasing"
+                raise DataError(
+                    f"{path}:{lineno}: {kind} log time {tokens[0]} (previous {last_t!r}); "
+                    "times must be strictly increasing"
+                )
+            dropped["time not increasing"] += 1
+            continue
+        last_t = values[0]
+        rows.append(values)
+        lines.append(lineno)
+    if len(rows) < min_rows:
+        raise DataError(f"{path}: {len(rows)} data lines, expected at least {min_rows} lines of {ncols} values")
+    data = np.array(rows, dtype=np.float64).reshape(len(rows), ncols)
+    return LogTable(path, data, np.array(lines, dtype=np.int64), {k: v for k, v in dropped.items() if v})
+
+
+def _is_float(x: str) -> bool:
+    try:
+        float(x)
+    except ValueError:
+        return False
+    return True
+
+
+def parse_ddmm(value: F64 | float) -> F64:
+    """Convert NMEA-style ``[d]ddmm.mmmm`` (degrees * 100 + minutes) into decimal degrees.
+
+    Parameters
+    ----------
+    value : float or ndarray, shape (N,)
+        Unsigned ``ddmm.mmmm`` (latitude) or ``dddmm.mmmm`` (longitude); the sign is kept.
+
+    Returns
+    -------
+    ndarray, shape (N,) (or a 0-d array)
+        Decimal degrees.
+
+    Raises
+    ------
+    DataError
+        When the minutes part is not in [0, 60).
+    """
+    v = np.asarray(value, dtype=np.float64)
+    a = np.abs(v)
+    deg = np.floor(a / 100.0)
+    minutes = a - 100.0 * deg
+    if np.any((minutes < 0) | (minutes >= 60.0)):
+        raise DataError("ddmm.mmmm value with minutes outside [0, 60)")
+    return np.sign(v) * (deg + minutes / 60.0)
+
+
+def pressure_counts_to_depth(counts: F64 | float) -> F64:
+    """Depth (m, positive down) from the Argonaut pressure field: ``0.00377225 * (counts - 1440)``."""
+    return PRESSURE_SCALE_M * (np.asarray(counts, dtype=np.float64) - PRESSURE_ZERO_COUNTS)
+
+
+def _find(folder: Path, key: str, *, required: bool) -> Path | None:
+    suffix = f"_{_STREAM_FILES[key]}.log"
+    hits = sorted(p for p in folder.iterdir() if p.is_file() and p.name.endswith(suffix))
+    if key == "mti" or key == "dvl":
+        hits = [p for p in hits if not p.name.endswith("_IS_timestamps.log")]
+    if len(hits) > 1:
+        raise DataError(f"{folder}: {len(hits)} files end in {suffix!r}, expected one mission per folder")
+    if not hits:
+        if required:
+            raise DataError(f"{folder}: no *{suffix} file (is this a St Pere log folder?)")
+        return None
+    return hits[0]
+
+
+def _build(table: LogTable, make: Callable[[], T]) -> T:
+    """Build a stream; a DataError with a sample index is re-raised naming the file line."""
+    try:
+        return make()
+    except DataError as exc:
+        line = table.line_of(exc.index)
+        loc = f"{table.path}:{line}" if line is not None else f"{table.path}"
+        raise DataError(f"{loc}: {exc}", index=exc.index, field=exc.field) from None
+
+
+def read_stpere(
+    folder: str | Path,
+    *,
+    strict: bool = True,
+    name: str | None = None,
+) -> tuple[MissionBundle, ImportReport]:
+    """Read one St Pere Pescador mission folder into a :class:`~auvnav.types.MissionBundle`.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Folder holding ``*_MTI.log``, ``*_DVL.log`` (required) and ``*_DGPS.log``, ``*_PID.log``, ``*_SETUP.log``,
+        ``*_IS_timestamps.log`` (optional).
+    strict : bool
+        With True (default) the first malformed line raises; with False malformed lines are dropped and counted.
+    name : str, optional
+        Mission name (default: the file prefix, e.g. ``"stpere_040825_1735"``).
+
+    Returns
+    -------
+    bundle : MissionBundle
+        Streams ``imu``, ``attitude``, ``dvl``, ``depth``, ``heading``, ``altimeter`` and ``reference`` (the
+        ones whose files exist), times in s since ``bundle.meta.mission.start_unix_s``. See the module docstring
+        for the frames.
+    report : ImportReport
+        Counts kept and dropped with reasons, notes, ``extras["is_timestamps"]`` (log time s, sensor time s since
+        midnight; relative to ``start_unix_s`` for the first column), ``extras["pid"]`` and ``extras["dgps"]``
+        (the raw course and speed), and ``sonar_spec`` from ``SETUP``.
+
+    Raises
+    ------
+    DataError
+        One line naming the file and line of the first problem.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: not a folder (expected a St Pere log folder)")
+    paths = {k: _find(folder, k, required=k in ("mti", "dvl")) for k in _STREAM_FILES}
+    files = {k: str(p) for k, p in paths.items() if p is not None}
+    dropped: dict[str, dict[str, int]] = {}
+    notes: list[str] = []
+    extras: dict[str, F64] = {}
+    extra_columns: dict[str, tuple[str, ...]] = {}
+    kept: dict[str, int] = {}
+
+    tables: dict[str, LogTable] = {}
+    for k in ("mti", "dvl", "dgps", "pid", "is"):
+        p = paths[k]
+        if p is not None:
+            tables[k] = read_log_table(p, _NCOLS[k], strict=strict, min_rows=2 if k in ("mti", "dvl") else 1)
+            if tables[k].dropped:
+                dropped[f"{p.name}"] = dict(tables[k].dropped)
+
+    nav_starts = [tables[k].data[0, 0] for k in ("mti", "dvl", "dgps", "pid") if k in tables]
+    t0 = float(math.floor(min(nav_starts)))
+
+    # --- MTi: attitude + rates + specific force, raw sensor frame -------------------------------------------------
+    mti = tables["mti"]
+    tm = _rel(mti.data[:, 0], t0)
+    rpy = mti.data[:, 1:4] * DEG
+    imu = _build(mti, lambda: ImuSamples(tm, mti.data[:, 4:7], mti.data[:, 7:10]))
+    attitude = _build(mti, lambda: AttitudeSamples(tm, rpy))
+    kept["imu"] = kept["attitude"] = len(imu)
+
+    # --- DVL -------------------------------------------------------------------------------------------------------
+    dvl_t = tables["dvl"]
+    d = dvl_t.data
+    td = _rel(d[:, 0], t0)
+    vel_cm = d[:, 11:14]
+    status_ok = d[:, 14] == 1.0
+    marker = np.abs(vel_cm) == DVL_INVALID
+    valid = status_ok[:, None] & ~marker
+    vel_d = np.where(valid, vel_cm / 100.0, np.nan)
+    dvl = _build(dvl_t, lambda: DvlSamples(td, vel_d, valid))
+    kept["dvl"] = len(dvl)
+    kept["dvl valid (all axes)"] = int(valid.all(axis=1).sum())
+    dropped["dvl"] = {
+        "bottom status (c14) != 1: all axes invalid": int((~status_ok).sum()),
+        "32767 marker with bottom status 1: axis invalid": int((marker & status_ok[:, None]).any(axis=1).sum()),
+    }
+    water_bad = (d[:, 10] != 1.0) | (np.abs(d[:, 7:10]) == DVL_INVALID).any(axis=1)
+    notes.append(
+        f"DVL water-track velocity (c7-c9, {int(water_bad.sum())} invalid rows) and the DVL clock (c1-c6) are not "
+        "imported"
+    )
+    depth = _build(dvl_t, lambda: DepthSamples(td, pressure_counts_to_depth(d[:, 26])))
+    kept["depth"] = len(depth)
+    heading = _build(dvl_t, lambda: HeadingSamples(td, np.mod(d[:, 22], 360.0) * DEG))
+    kept["heading"] = len(heading)
+    beams = d[:, 15:18]
+    beam_ok = beams > 0.0
+    n_ok = beam_ok.sum(axis=1)
+    alt = np.where(n_ok > 0, np.where(beam_ok, beams, 0.0).sum(axis=1) / np.maximum(n_ok, 1), np.nan)
+    altimeter = _build(dvl_t, lambda: AltimeterSamples(td, alt, n_ok > 0))
+    kept["altimeter"] = int((n_ok > 0).sum())
+    dropped["altimeter"] = {"no beam range (all three 0)": int((n_ok == 0).sum())}
+
+    # yaw between the DVL compass (vehicle x) and the MTi x axis, a finding for the user, not applied
+    yaw_m = np.unwrap(rpy[:, 2])
+    yaw_at_dvl = np.interp(td, tm, yaw_m)
+    inside = (td >= tm[0]) & (td <= tm[-1])
+    if inside.any():
+        diff = np.angle(np.exp(1j * (heading.yaw[inside] - yaw_at_dvl[inside])))
+        off = math.degrees(float(np.angle(np.mean(np.exp(1j * diff)))))
+        notes.append(
+            f"DVL compass heading minus MTi yaw: circular mean {off:.1f} deg (the MTi is rotated about z relative "
+            "to the DVL/vehicle axes; not applied: b is the raw MTi frame)"
+        )
+
+    # --- DGPS -> reference -----------------------------------------------------------------------------------------
+    reference = None
+    origin: tuple[float, float] | None = None
+    if "dgps" in tables:
+        g = tables["dgps"]
+        ok = g.data[:, 3] > 0
+        nbad = int((~ok).sum())
+        dropped["reference"] = {"DGPS status (column 4) is 0: no fix": nbad}
+        gd = g.data[ok]
+        if len(gd):
+            try:
+                lat = parse_ddmm(gd[:, 1])
+                lon = parse_ddmm(gd[:, 2])
+            except DataError as exc:
+                raise DataError(f"{g.path}: latitude/longitude: {exc}") from None
+            if np.any(np.abs(lat) > 90) or np.any(np.abs(lon) > 180):
+                i = int(np.flatnonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0])
+                raise DataError(f"{g.path}:{g.lines[ok][i]}: latitude/longitude outside the globe")
+            import pymap3d
+
+            n_, e_, dn_ = pymap3d.geodetic2ned(lat, lon, np.zeros_like(lat), lat[0], lon[0], 0.0)
+            pos = np.column_stack([n_, e_, dn_])
+            gt = _rel(gd[:, 0], t0)
+            reference = _build(g, lambda: Trajectory(gt, pos, name="dgps"))
+            origin = (float(lat[0]), float(lon[0]))
+            kept["reference"] = len(reference)
+            extras["dgps"] = np.column_stack([gt, gd[:, 4:10]])
+            extra_columns["dgps"] = (
+                "t_s",
+                "altitude_m",
+                "geoid_altitude_m",
+                "true_course_deg",
+                "magnetic_course_deg",
+                "speed_kn",
+                "speed_km_h",
+            )
+            notes.append(
+                "DGPS: ddmm.mmmm parsed as north latitude / east longitude; NED about the first fix at height 0 "
+                "(pymap3d.geodetic2ned), antenna on a surface buoy, a few metres accurate"
+            )
+
+    # --- side data -------------------------------------------------------------------------------------------------
+    if "pid" in tables:
+        p = tables["pid"].data
+        extras["pid"] = np.column_stack([_rel(p[:, 0], t0), p[:, 1:]])
+        extra_columns["pid"] = (
+            "t_s",
+            "setpoint_u",
+            "setpoint_v",
+            "setpoint_w",
+            "setpoint_r",
+            "u_m_s",
+            "u_quality",
+            "v_m_s",
+            "v_quality",
+            "w_m_s",
+            "w_quality",
+            "r_rad_s",
+            "r_quality",
+        )
+        kept["pid (extras)"] = len(p)
+    if "is" in tables:
+        s = tables["is"].data
+        extras["is_timestamps"] = np.column_stack([_rel(s[:, 0], t0), s[:, 1] / 1000.0])
+        extra_columns["is_timestamps"] = ("t_s", "sensor_time_s_since_midnight")
+        kept["sonar beam times (extras)"] = len(s)
+        notes.append("sonar: only the per-beam times exist (_IS.log intensities are not in the data set)")
+    sonar_spec = None
+    if paths["setup"] is not None:
+        sonar_spec = _read_setup(paths["setup"])
+
+    meta = MissionMeta(
+        mission=MissionInfo(
+            name=name or f"stpere{paths['mti'].name[: -len('_MTI.log')]}",  # type: ignore[union-attr]
+            description=(
+                "Ictineu AUV, abandoned marina of St Pere Pescador (Ribas et al., J. Field Robotics 2008). "
+                "b = raw MTi sensor frame (rotated about z relative to the vehicle); dvl in the SonTek XYZ frame "
+                "(x fwd, y port, z up); heading = DVL compass"
+            ),
+            origin_lat_deg=None if origin is None else origin[0],
+            origin_lon_deg=None if origin is None else origin[1],
+            origin_alt_m=0.0,
+            start_unix_s=t0,
+            source=f"stpere:{folder}",
+        ),
+        imu=ImuSpec(
+            rate_hz=_rate(tm),
+            gyro_arw_deg_sqrt_h=3.0,
+            accel_vrw_m_s_sqrt_h=0.06,
+            gyro_bias_instability_deg_h=360.0,
+            accel_bias_instability_mg=2.0,
+        ),
+        attitude=AttitudeSpec(rate_hz=_rate(tm), sigma_deg=1.0, yaw_sigma_deg=3.0),
+        dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.03, mount=Mount(rotation_rpy_deg=(180.0, 0.0, 0.0))),
+        depth=DepthSpec(rate_hz=_rate(td), sigma_m=0.05),
+        heading=HeadingSpec(rate_hz=_rate(td), sigma_deg=3.0),
+        altimeter=AltimeterSpec(rate_hz=_rate(td), sigma_m=0.1),
+        reference={} if reference is not None else None,  # type: ignore[arg-type]
+    )
+    bundle = MissionBundle(
+        meta=meta,
+        imu=imu,
+        attitude=attitude,
+        dvl=dvl,
+        depth=depth,
+        heading=heading,
+        altimeter=altimeter,
+        reference=reference,
+    )
+    report = ImportReport(
+        source="stpere",
+        files=files,
+        kept=kept,
+        dropped={k: v for k, v in dropped.items() if any(v.values())},
+        notes=tuple(notes),
+        extras=extras,
+        extra_columns=extra_columns,
+        sonar_spec=sonar_spec,
+    )
+    return bundle, report
+
+
+def _rel(t_log: F64, t0: float) -> F64:
+    """Log time -> s since ``t0``, rounded to the microsecond (the logs print milliseconds)."""
+    return np.round(t_log - t0, 6)
+
+
+def _rate(t: F64) -> float:
+    return float(1.0 / np.median(np.diff(t))) if t.size > 1 else 1.0
+
+
+def _read_setup(path: Path) -> SonarSpec:
+    """``SETUP``: ``range_m bin_m step_rad`` on one line (e.g. ``50 0.1 0.0314159``)."""
+    table = read_log_table(path, 3)
+    rng, bin_m, step = (float(x) for x in table.data[0])
+    if not (0 < rng <= 500 and 0 < bin_m < rng and 0 < step < math.pi):
+        raise DataError(
+            f"{path}:{table.lines[0]}: expected 'range_m bin_m step_rad' with 0 < bin < range <= 500 m and "
+            f"0 < step < pi, got {rng:g} {bin_m:g} {step:g}"
+        )
+    return SonarSpec(
+        max_range_m=rng,
+        n_bins=round(rng / bin_m),
+        step_deg=round(math.degrees(step), 9),
+        sector_deg=360.0,
+    )
