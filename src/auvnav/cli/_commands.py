@@ -1,3 +1,6 @@
 """Imports every command module so that each registers itself on the app (one line per module)."""
 
+# ruff: noqa: I001  (keep one import line per command module, so parallel additions never collide)
+
 from . import config_cmd  # noqa: F401
+from . import validate  # noqa: F401

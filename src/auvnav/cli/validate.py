@@ -1,0 +1,41 @@
+"""``auvnav validate BUNDLE``: load a mission bundle with every check, print a summary table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from . import app
+
+
+@app.command("validate")
+def validate(
+    bundle: Path = typer.Argument(..., help="mission bundle folder (holding mission.toml)"),
+) -> None:
+    """Check a mission bundle (files, headers, every line, times, units, shapes) and summarise its streams.
+
+    Exit code 0 when the bundle is valid; on the first problem, one line naming the file and line and exit code 2.
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    from ..io import read_bundle
+    from ..io.summary import summarize_bundle
+
+    b = read_bundle(bundle)
+    rows = summarize_bundle(b)
+    table = Table(title=f"{bundle} ({b.meta.mission.name}): valid")
+    for col in ("stream", "samples", "rate Hz", "start s", "duration s", "largest gap s", "invalid"):
+        table.add_column(col, justify="left" if col == "stream" else "right")
+    for r in rows:
+        table.add_row(
+            r.name,
+            f"{r.samples:d}",
+            f"{r.rate_hz:.3g}",
+            f"{r.start_s:.3f}",
+            f"{r.duration_s:.3f}",
+            f"{r.largest_gap_s:.3f}",
+            f"{100 * r.invalid_fraction:.1f}%",
+        )
+    Console().print(table)

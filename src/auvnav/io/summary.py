@@ -1,0 +1,72 @@
+"""Per-stream summary of a mission bundle (what ``auvnav validate`` prints)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..types import AltimeterSamples, AttitudeSamples, DvlSamples, MissionBundle
+
+__all__ = ["StreamSummary", "summarize_bundle"]
+
+
+@dataclass(frozen=True)
+class StreamSummary:
+    """Timing and validity figures of one stream.
+
+    Attributes
+    ----------
+    name : str
+        Stream name (``"imu"``, ``"dvl"``, ...).
+    samples : int
+        Number of samples (rows, pings or frames).
+    rate_hz : float
+        Median sample rate, Hz (1 / median interval; NaN for a single sample).
+    start_s : float
+        First time, s (vehicle clock).
+    duration_s : float
+        Last minus first time, s.
+    largest_gap_s : float
+        Largest interval between consecutive samples, s (0 for a single sample).
+    invalid_fraction : float
+        Fraction of samples flagged invalid (DVL any axis, altimeter no bottom, attitude without yaw); 0 otherwise.
+    """
+
+    name: str
+    samples: int
+    rate_hz: float
+    start_s: float
+    duration_s: float
+    largest_gap_s: float
+    invalid_fraction: float
+
+
+def _invalid(stream: object) -> float:
+    if isinstance(stream, DvlSamples):
+        return stream.invalid_fraction
+    if isinstance(stream, AltimeterSamples):
+        return float((~stream.valid).mean()) if len(stream) else 0.0
+    if isinstance(stream, AttitudeSamples):
+        return float(np.isnan(stream.rpy[:, 2]).mean()) if len(stream) else 0.0
+    return 0.0
+
+
+def summarize_bundle(bundle: MissionBundle) -> list[StreamSummary]:
+    """Summarise every stream present in ``bundle``, in :attr:`MissionBundle.STREAMS` order."""
+    out = []
+    for name, s in bundle.streams().items():
+        t = np.asarray(s.t)  # type: ignore[attr-defined]
+        dt = np.diff(t)
+        out.append(
+            StreamSummary(
+                name=name,
+                samples=int(t.size),
+                rate_hz=float(1.0 / np.median(dt)) if dt.size else float("nan"),
+                start_s=float(t[0]) if t.size else float("nan"),
+                duration_s=float(t[-1] - t[0]) if t.size else 0.0,
+                largest_gap_s=float(dt.max()) if dt.size else 0.0,
+                invalid_fraction=_invalid(s),
+            )
+        )
+    return out
