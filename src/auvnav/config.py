@@ -15,6 +15,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import ConfigError
+from .eval.config import EvalConfig, RunConfig
 
 __all__ = ["AuvnavConfig", "GeneralConfig", "dump_defaults", "load_config"]
 
@@ -33,6 +34,8 @@ class AuvnavConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     general: GeneralConfig = GeneralConfig()
+    eval: EvalConfig = EvalConfig()
+    run: RunConfig = RunConfig()
 
 
 def _format_validation(exc: ValidationError, source: str) -> str:

@@ -1,1 +1,48 @@
-"""Trajectory evaluation: alignment, ATE, RPE, drift, NEES/NIS (layer L5)."""
+"""Trajectory evaluation: association, alignment, ATE, RPE, drift, CEP, NEES/NIS, TUM files (layer L5).
+
+Public API
+----------
+``evaluate(estimate, truth, *, align="se2", rpe_lengths_m=(5, 10, 20, 50), max_gap_s=None, at="auto") -> Metrics``
+    Every number for one estimate (``Metrics.to_dict()`` for JSON).
+``position_errors(estimate, truth, *, align="none") -> ErrorSeries``
+    Error against time with one-sigma bounds (for the error/3-sigma figure).
+``consistency(values, dof) -> Consistency | None``
+    Chi-square summary of NEES or NIS samples (e.g. the fusion filter's per-sensor NIS arrays).
+``associate(estimate, reference, *, at="auto", max_gap_s=None) -> Associated``
+    Common-time sampling by interpolation.
+``align_points(est_n, ref_n, *, mode) -> AlignmentResult``, ``umeyama(src, dst, *, with_scale)``
+    Closed-form none/se2/posyaw/se3/sim3 alignment.
+``read_tum(path) -> Trajectory``, ``write_tum(traj, path)``, ``format_tum(traj)``
+    TUM ``t x y z qx qy qz qw`` files of n-frame positions and ``R_nb``.
+``EvalConfig``, ``RunConfig``
+    The ``[eval]`` and ``[run]`` configuration sections.
+"""
+
+from .align import AlignmentResult, align_points, umeyama
+from .associate import Associated, associate
+from .config import ALIGNMENTS, SENSORS, EvalConfig, RunConfig
+from .metrics import Consistency, ErrorSeries, Metrics, RpeSegment, consistency, evaluate, position_errors, rpe
+from .tum import format_tum, read_tum, write_tum
+
+__all__ = [
+    "ALIGNMENTS",
+    "SENSORS",
+    "AlignmentResult",
+    "Associated",
+    "Consistency",
+    "ErrorSeries",
+    "EvalConfig",
+    "Metrics",
+    "RpeSegment",
+    "RunConfig",
+    "align_points",
+    "associate",
+    "consistency",
+    "evaluate",
+    "format_tum",
+    "position_errors",
+    "read_tum",
+    "rpe",
+    "umeyama",
+    "write_tum",
+]

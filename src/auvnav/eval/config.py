@@ -1,0 +1,49 @@
+"""Configuration sections of evaluation (``[eval]``) and of the end-to-end run (``[run]``).
+
+The ``[run]`` section lives here rather than in :mod:`auvnav.pipeline` because :mod:`auvnav.config` (which
+gathers every section) sits below the pipeline in the layer order and may not import it.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["ALIGNMENTS", "SENSORS", "Alignment", "EvalConfig", "RunConfig"]
+
+Alignment = Literal["none", "se2", "posyaw", "se3", "sim3"]
+ALIGNMENTS: tuple[str, ...] = ("none", "se2", "posyaw", "se3", "sim3")
+SENSORS: tuple[str, ...] = ("imu", "dvl", "depth", "heading", "sonar", "camera")
+
+
+class EvalConfig(BaseModel):
+    """Trajectory evaluation: alignment, segment lengths and association."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    align: Alignment = Field(
+        "se2",
+        description="alignment of the estimate onto the truth before ATE/RPE: none, se2, posyaw, se3 or sim3",
+    )
+    rpe_lengths_m: tuple[float, ...] = Field(
+        (5.0, 10.0, 20.0, 50.0),
+        description="path lengths of the relative-pose-error segments, m (those longer than the path are skipped)",
+    )
+    max_gap_s: float | None = Field(
+        None,
+        gt=0,
+        description="never interpolate across a gap longer than this, s (unset: 5 x the median sample interval)",
+    )
+
+
+class RunConfig(BaseModel):
+    """End-to-end run: which sensors feed the estimate and which outputs are made."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sensors: tuple[str, ...] = Field(SENSORS, description="sensors used by the fused estimate")
+    smooth: bool = Field(False, description="also run the smoother and evaluate it")
+    baselines: bool = Field(True, description="also run INS-only, constant-velocity and dead-reckoning baselines")
+    figures: bool = Field(True, description="write the figures and report.html")
+    map_resolution_m: float = Field(0.1, gt=0, description="cell size of the sonar map image, m")

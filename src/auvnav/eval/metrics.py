@@ -1,0 +1,428 @@
+"""Trajectory error metrics: ATE, RPE over distance segments, final drift, CEP, NEES/NIS.
+
+Definitions (Sturm et al. 2012, *A benchmark for the evaluation of RGB-D SLAM systems*, IROS, eqs. 1-3 for
+ATE/RPE; Zhang & Scaramuzza 2018 for distance-based RPE; Bar-Shalom, Li & Kirubarajan 2001, *Estimation with
+Applications to Tracking and Navigation*, Sec. 5.4.2 for NEES/NIS and their chi-square acceptance intervals):
+
+* ATE: RMSE (and mean, median, max) of ``|q_i - (s R p_i + t)|`` after the chosen alignment.
+* RPE over a path length ``d``: for every start ``i`` take the first ``j`` whose reference path length from ``i``
+  reaches ``d``; the error of the relative pose ``E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)`` (translation norm, m, and
+  rotation angle, deg), or, without attitudes, ``|(p_j - p_i) - (q_j - q_i)|`` of the aligned positions.
+* Final drift: the horizontal error at the last common time as a percentage of the reference's 3-D path length.
+* CEP50/CEP95: the 50th/95th percentile of the horizontal radial error (empirical, no Gaussian assumption).
+* NEES of position: ``e_i^T P_i^-1 e_i`` with the *unaligned* error (covariances describe the error in the
+  common ``n`` frame; aligning first would hide the error they describe).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
+
+from ..errors import DataError
+from ..geometry import wrap_angle
+from ..types import Trajectory
+from .align import AlignmentResult, align_points
+from .associate import Associated, associate
+
+__all__ = [
+    "Consistency",
+    "ErrorSeries",
+    "Metrics",
+    "RpeSegment",
+    "consistency",
+    "evaluate",
+    "position_errors",
+    "rpe",
+]
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RpeSegment:
+    """Relative pose error for one segment length.
+
+    Attributes
+    ----------
+    length_m : float
+        Nominal segment path length, m.
+    n : int
+        Number of segments.
+    trans_rmse_m : float
+        RMSE of the translation error, m.
+    trans_rmse_pct : float
+        ``trans_rmse_m / length_m * 100``.
+    rot_rmse_deg : float or None
+        RMSE of the rotation error, deg (None without attitudes).
+    """
+
+    length_m: float
+    n: int
+    trans_rmse_m: float
+    trans_rmse_pct: float
+    rot_rmse_deg: float | None
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """Chi-square consistency of normalised squared errors (NEES or NIS) of ``dof`` degrees of freedom.
+
+    Attributes
+    ----------
+    n : int
+        Number of samples.
+    dof : int
+        Degrees of freedom of each sample.
+    mean : float
+        Mean normalised squared error (``dof`` for a consistent estimator).
+    mean_bounds : tuple of float
+        Two-sided 95 % interval of the mean of ``n`` independent samples (Bar-Shalom et al. 2001, eq. 5.4.2-7).
+    frac_inside_95 : float
+        Fraction of samples inside the 95 % interval of one chi-square sample (0.95 when consistent).
+    """
+
+    n: int
+    dof: int
+    mean: float
+    mean_bounds: tuple[float, float]
+    frac_inside_95: float
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "n": self.n,
+            "dof": self.dof,
+            "mean": self.mean,
+            "mean_bounds": list(self.mean_bounds),
+            "frac_inside_95": self.frac_inside_95,
+        }
+
+
+def consistency(values: ArrayLike, dof: int) -> Consistency | None:
+    """Summarise NEES or NIS samples against the chi-square distribution; None when there are none.
+
+    Parameters
+    ----------
+    values : array_like, shape (N,)
+        Normalised squared errors (non-finite entries are ignored).
+    dof : int
+        Degrees of freedom of each sample (state or measurement dimension).
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return None
+    if dof < 1:
+        raise DataError(f"consistency: dof must be >= 1, got {dof}")
+    n = int(v.size)
+    lo1, hi1 = chi2.ppf([0.025, 0.975], dof)
+    lo, hi = chi2.ppf([0.025, 0.975], n * dof) / n
+    inside = float(((v >= lo1) & (v <= hi1)).mean())
+    return Consistency(n, int(dof), float(v.mean()), (float(lo), float(hi)), inside)
+
+
+@dataclass(frozen=True, eq=False)
+class ErrorSeries:
+    """Position error of an estimate against time, with its one-sigma bounds when the estimate has them.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Times, s.
+    err_n : ndarray, shape (N, 3)
+        Estimate minus reference (after ``alignment``), north/east/down, m.
+    sigma_n : ndarray, shape (N, 3) or None
+        One-sigma position uncertainty per axis, m.
+    yaw_err : ndarray, shape (N,) or None
+        Yaw error (estimate minus reference, wrapped), rad.
+    alignment : AlignmentResult
+    """
+
+    t: F64
+    err_n: F64
+    sigma_n: F64 | None
+    yaw_err: F64 | None
+    alignment: AlignmentResult
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Every number for one estimate against one reference (see the module docstring for definitions).
+
+    Attributes
+    ----------
+    name : str
+        The estimate's name.
+    alignment : str
+        Alignment used for ATE/RPE/drift.
+    n : int
+        Number of associated samples.
+    duration_s : float
+        Time span evaluated, s.
+    distance_m : float
+        Reference 3-D path length over that span, m.
+    ate_m, ate_mean_m, ate_median_m, ate_max_m : float
+        Absolute trajectory error (3-D position): RMSE, mean, median, maximum, m.
+    ate_horizontal_m : float
+        RMSE of the horizontal position error, m.
+    final_error_m : float
+        Horizontal error at the last common time, m.
+    final_drift_pct : float
+        ``final_error_m`` as a percentage of ``distance_m``.
+    cep50_m, cep95_m : float
+        Circular error probable (50 %, 95 %) of the horizontal error, m.
+    yaw_rmse_deg : float or None
+        RMSE of the yaw error after alignment, deg (None without attitudes).
+    rpe : tuple of RpeSegment
+    nees : Consistency or None
+        Position NEES (3 DoF, unaligned errors) when the estimate has covariances.
+    transform : AlignmentResult
+    """
+
+    name: str
+    alignment: str
+    n: int
+    duration_s: float
+    distance_m: float
+    ate_m: float
+    ate_mean_m: float
+    ate_median_m: float
+    ate_max_m: float
+    ate_horizontal_m: float
+    final_error_m: float
+    final_drift_pct: float
+    cep50_m: float
+    cep95_m: float
+    yaw_rmse_deg: float | None
+    rpe: tuple[RpeSegment, ...] = ()
+    nees: Consistency | None = None
+    transform: AlignmentResult | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-friendly dictionary (NaN becomes None)."""
+
+        def num(x: float | None) -> float | None:
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return {
+            "name": self.name,
+            "alignment": self.alignment,
+            "n": self.n,
+            "duration_s": num(self.duration_s),
+            "distance_m": num(self.distance_m),
+            "ate_m": num(self.ate_m),
+            "ate_mean_m": num(self.ate_mean_m),
+            "ate_median_m": num(self.ate_median_m),
+            "ate_max_m": num(self.ate_max_m),
+            "ate_horizontal_m": num(self.ate_horizontal_m),
+            "final_error_m": num(self.final_error_m),
+            "final_drift_pct": num(self.final_drift_pct),
+            "cep50_m": num(self.cep50_m),
+            "cep95_m": num(self.cep95_m),
+            "yaw_rmse_deg": num(self.yaw_rmse_deg),
+            "rpe": [
+                {
+                    "length_m": s.length_m,
+                    "n": s.n,
+                    "trans_rmse_m": num(s.trans_rmse_m),
+                    "trans_rmse_pct": num(s.trans_rmse_pct),
+                    "rot_rmse_deg": num(s.rot_rmse_deg),
+                }
+                for s in self.rpe
+            ],
+            "nees": self.nees.to_dict() if self.nees is not None else None,
+            "transform": self.transform.to_dict() if self.transform is not None else None,
+        }
+
+
+def _path_length(pos: F64) -> F64:
+    """Cumulative 3-D path length (N,), m, starting at 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
+
+
+def rpe(
+    est_pos_n: ArrayLike,
+    ref_pos_n: ArrayLike,
+    lengths_m: Sequence[float],
+    *,
+    est_att=None,
+    ref_att=None,
+) -> tuple[RpeSegment, ...]:
+    """Relative pose error over reference path-length segments (definition in the module docstring).
+
+    Parameters
+    ----------
+    est_pos_n, ref_pos_n : array_like, shape (N, 3)
+        Associated (and aligned) positions, m.
+    lengths_m : sequence of float
+        Segment lengths, m; lengths with no complete segment are left out.
+    est_att, ref_att : Rotation, optional
+        Associated attitudes ``R_nb`` (already rotated by the alignment); both or neither.
+
+    Returns
+    -------
+    tuple of RpeSegment
+    """
+    p = np.asarray(est_pos_n, dtype=np.float64)
+    q = np.asarray(ref_pos_n, dtype=np.float64)
+    s = _path_length(q)
+    out = []
+    for d in lengths_m:
+        if d <= 0:
+            raise DataError(f"rpe: segment length must be > 0 m, got {d}")
+        j = np.searchsorted(s, s + d, side="left")
+        i = np.flatnonzero(j < len(s))
+        if i.size == 0:
+            continue
+        j = j[i]
+        if est_att is not None and ref_att is not None:
+            ri_e, ri_r = est_att[i], ref_att[i]
+            te = ri_e.inv().apply(p[j] - p[i])
+            tr = ri_r.inv().apply(q[j] - q[i])
+            terr = np.linalg.norm(te - tr, axis=1)
+            rel_e = ri_e.inv() * est_att[j]
+            rel_r = ri_r.inv() * ref_att[j]
+            rerr = np.degrees((rel_r.inv() * rel_e).magnitude())
+            rot = float(np.sqrt(np.mean(rerr**2)))
+        else:
+            terr = np.linalg.norm((p[j] - p[i]) - (q[j] - q[i]), axis=1)
+            rot = None
+        tr_rmse = float(np.sqrt(np.mean(terr**2)))
+        out.append(RpeSegment(float(d), int(i.size), tr_rmse, 100.0 * tr_rmse / d, rot))
+    return tuple(out)
+
+
+def _nees(assoc: Associated) -> Consistency | None:
+    if assoc.est_pos_cov_n is None:
+        return None
+    e = assoc.est_pos_n - assoc.ref_pos_n
+    P = 0.5 * (assoc.est_pos_cov_n + np.swapaxes(assoc.est_pos_cov_n, 1, 2))
+    w = np.linalg.eigvalsh(P)
+    ok = w[:, 0] > 1e-12 * np.maximum(w[:, -1], 1e-300)
+    if not ok.any():
+        return None
+    val = np.einsum("ni,ni->n", e[ok], np.linalg.solve(P[ok], e[ok][..., None])[..., 0])
+    return consistency(val, 3)
+
+
+def _aligned(assoc: Associated, mode: str) -> tuple[AlignmentResult, F64, object]:
+    tr = align_points(assoc.est_pos_n, assoc.ref_pos_n, mode=mode)
+    pos = tr.apply(assoc.est_pos_n)
+    att = None
+    if assoc.est_att is not None:
+        from scipy.spatial.transform import Rotation
+
+        att = Rotation.from_matrix(tr.R) * assoc.est_att
+    return tr, pos, att
+
+
+def position_errors(
+    estimate: Trajectory,
+    truth: Trajectory,
+    *,
+    align: str = "none",
+    max_gap_s: float | None = None,
+) -> ErrorSeries:
+    """Position (and yaw) error of an estimate against time, at the estimate's times inside the overlap.
+
+    Parameters
+    ----------
+    estimate, truth : Trajectory
+    align : str
+        Alignment applied first (``none`` keeps the error the covariance describes).
+    max_gap_s : float, optional
+        See :func:`~auvnav.eval.associate`.
+
+    Returns
+    -------
+    ErrorSeries
+    """
+    assoc = associate(estimate, truth, at="estimate", max_gap_s=max_gap_s)
+    tr, pos, att = _aligned(assoc, align)
+    err = pos - assoc.ref_pos_n
+    sigma = None
+    if assoc.est_pos_cov_n is not None:
+        cov = np.einsum("ij,njk,lk->nil", tr.R, assoc.est_pos_cov_n, tr.R) * tr.scale**2
+        sigma = np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None))
+    yaw_err = None
+    if att is not None and assoc.ref_att is not None:
+        yaw_err = _yaw_errors(att, assoc.ref_att)
+    return ErrorSeries(assoc.t, err, sigma, yaw_err, tr)
+
+
+def _yaw_errors(est_att, ref_att) -> F64:
+    ye = est_att.as_euler("ZYX")[:, 0]
+    yr = ref_att.as_euler("ZYX")[:, 0]
+    return wrap_angle(ye - yr)
+
+
+def evaluate(
+    estimate: Trajectory,
+    truth: Trajectory,
+    *,
+    align: str = "se2",
+    rpe_lengths_m: Sequence[float] = (5.0, 10.0, 20.0, 50.0),
+    max_gap_s: float | None = None,
+    at: str = "auto",
+) -> Metrics:
+    """Evaluate an estimate against the truth (or a reference such as GPS fixes).
+
+    Parameters
+    ----------
+    estimate : Trajectory
+        The estimate (its ``pos_cov_n``, when present, gives the NEES).
+    truth : Trajectory
+        Ground truth or reference; a reference without attitudes gives position-only metrics.
+    align : {"none", "se2", "posyaw", "se3", "sim3"}
+        Alignment before ATE, RPE, final drift and CEP (see :mod:`auvnav.eval.align`).
+    rpe_lengths_m : sequence of float
+        RPE segment lengths, m.
+    max_gap_s : float, optional
+        Largest interpolation gap, s (see :func:`~auvnav.eval.associate`).
+    at : {"auto", "estimate", "reference"}
+        Whose times the metrics are computed at.
+
+    Returns
+    -------
+    Metrics
+
+    Raises
+    ------
+    DataError
+        Unknown alignment, no time overlap, too few common samples.
+    """
+    assoc = associate(estimate, truth, at=at, max_gap_s=max_gap_s)
+    tr, pos, att = _aligned(assoc, align)
+    err = pos - assoc.ref_pos_n
+    e3 = np.linalg.norm(err, axis=1)
+    eh = np.linalg.norm(err[:, :2], axis=1)
+    dist = float(_path_length(assoc.ref_pos_n)[-1])
+    final = float(eh[-1])
+    yaw_rmse = None
+    if att is not None and assoc.ref_att is not None:
+        yaw_rmse = float(np.degrees(np.sqrt(np.mean(_yaw_errors(att, assoc.ref_att) ** 2))))
+    return Metrics(
+        name=estimate.name,
+        alignment=align,
+        n=len(assoc),
+        duration_s=float(assoc.t[-1] - assoc.t[0]),
+        distance_m=dist,
+        ate_m=float(np.sqrt(np.mean(e3**2))),
+        ate_mean_m=float(e3.mean()),
+        ate_median_m=float(np.median(e3)),
+        ate_max_m=float(e3.max()),
+        ate_horizontal_m=float(np.sqrt(np.mean(eh**2))),
+        final_error_m=final,
+        final_drift_pct=100.0 * final / dist if dist > 0 else math.nan,
+        cep50_m=float(np.percentile(eh, 50)),
+        cep95_m=float(np.percentile(eh, 95)),
+        yaw_rmse_deg=yaw_rmse,
+        rpe=rpe(pos, assoc.ref_pos_n, rpe_lengths_m, est_att=att, ref_att=assoc.ref_att),
+        nees=_nees(assoc),
+        transform=tr,
+    )

@@ -1,0 +1,106 @@
+"""Eval against the evo command-line tools on the same TUM files.
+
+evo (GPL) is a test-only dependency: it runs here as a subprocess and is never imported.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from auvnav.eval import evaluate, read_tum, rpe, write_tum
+from auvnav.types import Trajectory
+
+BIN = Path(os.environ.get("VIRTUAL_ENV", "")) / "bin"
+
+
+def _evo(tool: str) -> str:
+    exe = shutil.which(tool) or (str(BIN / tool) if (BIN / tool).exists() else None)
+    if exe is None:
+        pytest.skip(f"{tool} (evo 1.38.1, test-only dependency) is not installed")
+    return exe
+
+
+def _run(tool: str, args: list[str], tmp: Path) -> dict:
+    out = tmp / f"{tool}-{len(list(tmp.glob('*.zip')))}.zip"
+    env = dict(os.environ, HOME=str(tmp), MPLBACKEND="Agg")
+    subprocess.run(
+        [_evo(tool), "tum", *args, "--save_results", str(out), "--no_warnings"],
+        check=True,
+        capture_output=True,
+        env=env,
+        timeout=120,
+    )
+    with zipfile.ZipFile(out) as z:
+        return json.loads(z.read("stats.json"))
+
+
+def _pair(tmp: Path, seed: int = 1) -> tuple[Trajectory, Trajectory, Path, Path]:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 300.0, 601)
+    truth_pos = np.column_stack([15 * np.cos(t / 40) + 0.1 * t, 10 * np.sin(t / 25), 3 + np.sin(t / 50)])
+    yaw = np.unwrap(np.arctan2(np.gradient(truth_pos[:, 1]), np.gradient(truth_pos[:, 0])))
+    truth = Trajectory(t, truth_pos, Rotation.from_euler("z", yaw[:, None]), name="truth")
+    R = Rotation.from_euler("ZYX", [0.4, 0.05, -0.03])
+    drift = np.cumsum(rng.normal(scale=0.05, size=(len(t), 3)), axis=0)
+    est_pos = 1.05 * R.apply(truth_pos + drift) + [2.0, -1.0, 0.5]
+    est = Trajectory(t, est_pos, R * Rotation.from_euler("z", (yaw + 0.01 * np.sin(t / 9))[:, None]), name="est")
+    return truth, est, write_tum(truth, tmp / "ref.tum"), write_tum(est, tmp / "est.tum")
+
+
+@pytest.mark.parametrize(("mode", "flags"), [("none", []), ("se3", ["-a"]), ("sim3", ["-as"])])
+def test_ate_matches_evo_ape(tmp_path, mode, flags):
+    _, _, ref, est = _pair(tmp_path)
+    stats = _run("evo_ape", [str(ref), str(est), *flags], tmp_path)
+    # evaluate the very files evo read
+    m = evaluate(read_tum(est), read_tum(ref), align=mode)
+    assert m.ate_m == pytest.approx(stats["rmse"], rel=1e-6)
+    assert m.ate_mean_m == pytest.approx(stats["mean"], rel=1e-6)
+    assert m.ate_median_m == pytest.approx(stats["median"], rel=1e-6)
+    assert m.ate_max_m == pytest.approx(stats["max"], rel=1e-6)
+
+
+def test_rpe_matches_evo_rpe_on_equal_path_steps(tmp_path):
+    # equal chords on a helix-free circle: every reference path step is the same, so "first index reaching d"
+    # (ours) and "index nearest to d" (evo --all_pairs) pick the same pairs
+    n = 400
+    ang = np.linspace(0.0, 4 * np.pi, n)
+    t = np.arange(n, dtype=float)
+    ref_pos = np.column_stack([20 * np.cos(ang), 20 * np.sin(ang), np.full(n, 2.0)])
+    yaw = ang + np.pi / 2
+    ref = Trajectory(t, ref_pos, Rotation.from_euler("z", yaw[:, None]), name="ref")
+    rng = np.random.default_rng(4)
+    est_pos = ref_pos + np.cumsum(rng.normal(scale=0.03, size=(n, 3)), axis=0)
+    est = Trajectory(t, est_pos, Rotation.from_euler("z", (yaw + rng.normal(scale=0.01, size=n))[:, None]), name="e")
+    chord = float(np.linalg.norm(ref_pos[1] - ref_pos[0]))
+    d = 10 * chord * (1 - 1e-5)  # below 10 chords by more than the TUM rounding of the positions
+    stats = _run(
+        "evo_rpe",
+        [
+            str(write_tum(ref, tmp_path / "r.tum")),
+            str(write_tum(est, tmp_path / "e.tum")),
+            "--delta",
+            repr(d),
+            "--delta_unit",
+            "m",
+            "--delta_tol",
+            "0.01",
+            "--all_pairs",
+            "--pairs_from_reference",
+            "-r",
+            "trans_part",
+        ],
+        tmp_path,
+    )
+    e, r = read_tum(tmp_path / "e.tum"), read_tum(tmp_path / "r.tum")
+    (seg,) = rpe(e.pos_n, r.pos_n, [d], est_att=e.att, ref_att=r.att)
+    assert seg.n == n - 10
+    assert seg.trans_rmse_m == pytest.approx(stats["rmse"], rel=1e-5)
