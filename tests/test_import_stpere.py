@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +13,7 @@ import pymap3d
 import pytest
 
 from auvnav.errors import DataError
+from auvnav.io import read_bundle
 from auvnav.io.stpere import parse_ddmm, pressure_counts_to_depth, read_log_table, read_stpere
 from conftest import shared_data
 
@@ -231,3 +235,44 @@ def test_real_dvl_frame_matches_gps(real) -> None:
     err = (p[k:] - p[:-k]) - (g[k:] - g[:-k])
     gps_motion = np.sqrt(np.mean(np.sum((g[k:] - g[:-k]) ** 2, axis=1)))
     assert np.sqrt(np.mean(np.sum(err**2, axis=1))) < 0.25 * gps_motion
+
+
+# ---------------------------------------------------------------------------------------------------------- CLI
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_cli_round_trip(tmp_path: Path) -> None:
+    (tmp_path / "src").mkdir()
+    src = _mini(tmp_path / "src")
+    out = tmp_path / "bundle"
+    r = _cli("import", "stpere", str(src), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    bundle, _ = read_stpere(src)
+    back = read_bundle(out)
+    np.testing.assert_array_equal(back.imu.t, bundle.imu.t)
+    np.testing.assert_array_equal(back.imu.gyro_b, bundle.imu.gyro_b)
+    np.testing.assert_array_equal(back.dvl.valid, bundle.dvl.valid)
+    np.testing.assert_array_equal(back.reference.pos_n, bundle.reference.pos_n)
+    assert back.meta.mission.start_unix_s == 1093455407.0
+    side = (out / "extras" / "is_timestamps.csv").read_text().splitlines()
+    assert side[0] == "t_s,sensor_time_s_since_midnight" and len(side) == 3
+    assert json.loads((out / "extras" / "import_report.json").read_text())["kept"]["dvl"] == 3
+
+
+def test_cli_bad_input_one_line_exit_2(tmp_path: Path) -> None:
+    folder = _mini(tmp_path)
+    path = _write(folder, "MTI", [*MTI_ROWS, "1093455407.341 0.574292"])
+    out = tmp_path / "bundle"
+    r = _cli("import", "stpere", str(folder), "--out", str(out))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"auvnav: error: {path}:11: 2 values, expected 10"
+    assert not out.exists()

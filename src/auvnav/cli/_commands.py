@@ -4,3 +4,4 @@
 
 from . import config_cmd  # noqa: F401
 from . import validate  # noqa: F401
+from . import import_real  # noqa: F401

@@ -406,7 +406,7 @@ def read_stpere(
     status_ok = d[:, 14] == 1.0
     marker = np.abs(vel_cm) == DVL_INVALID
     valid = status_ok[:, None] & ~marker
-    vel_d = np.where(valid, vel_cm / 100.0, np.nan)
+    vel_d = np.where(valid, np.round(vel_cm / 100.0, 6), np.nan)
     dvl = _build(dvl_t, lambda: DvlSamples(td, vel_d, valid))
     kept["dvl"] = len(dvl)
     kept["dvl valid (all axes)"] = int(valid.all(axis=1).sum())
@@ -571,7 +571,7 @@ def _rel(t_log: F64, t0: float) -> F64:
 
 
 def _rate(t: F64) -> float:
-    return float(1.0 / np.median(np.diff(t))) if t.size > 1 else 1.0
+    return round(float(1.0 / np.median(np.diff(t))), 3) if t.size > 1 else 1.0
 
 
 def _read_setup(path: Path) -> SonarSpec:

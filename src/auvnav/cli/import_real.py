@@ -1,0 +1,52 @@
+"""``auvnav import stpere|images|roscsv|rosbag SRC --out BUNDLE``: real-data importers (docs/importers.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from .import_cmd import import_app
+
+
+def _write(bundle: Any, report: Any, out: Path, *, overwrite: bool, extras_dir: str = "extras") -> None:
+    """Write the bundle and the report's side tables (``extras/<name>.csv``, ``extras/import_report.json``)."""
+    import json
+
+    from ..io import BundleWriter, format_table
+
+    with BundleWriter(out, overwrite=overwrite) as w:
+        w.write_meta(bundle.meta)
+        for name, stream in bundle.streams().items():
+            w.write(name, stream)
+        root = w.camera_dir.parent / extras_dir
+        root.mkdir()
+        for name, table in report.extras.items():
+            cols = report.extra_columns.get(name) or tuple(f"c{i}" for i in range(table.shape[1]))
+            (root / f"{name}.csv").write_text(
+                format_table({c: table[:, i] for i, c in enumerate(cols)}), encoding="utf-8"
+            )
+        (root / "import_report.json").write_text(json.dumps(report.to_dict(), indent=2) + "\n", encoding="utf-8")
+
+
+def _finish(report: Any, out: Path, quiet: bool) -> None:
+    if not quiet:
+        typer.echo(report.summary())
+        typer.echo(f"wrote {out}")
+
+
+@import_app.command("stpere")
+def stpere(
+    src: Path = typer.Argument(..., help="folder of St Pere logs (*_MTI.log, *_DVL.log, *_DGPS.log, ...)"),
+    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
+    lenient: bool = typer.Option(False, "--lenient", help="drop and count malformed lines instead of failing"),
+    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+) -> None:
+    """Import the Ictineu AUV St Pere Pescador marina logs (MTi, DVL, DGPS, PID, sonar beam times)."""
+    from ..io.stpere import read_stpere
+
+    bundle, report = read_stpere(src, strict=not lenient)
+    _write(bundle, report, out, overwrite=overwrite)
+    _finish(report, out, quiet)
