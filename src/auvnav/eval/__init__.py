@@ -14,6 +14,11 @@ Public API
     Closed-form none/se2/posyaw/se3/sim3 alignment.
 ``read_tum(path) -> Trajectory``, ``write_tum(traj, path)``, ``format_tum(traj)``
     TUM ``t x y z qx qy qz qw`` files of n-frame positions and ``R_nb``.
+``evaluate_run(run_dir, *, truth=None, config=EvalConfig(), align=None) -> RunEvaluation``
+    Every estimator of a run folder (``estimators/*.csv`` or ``trajectory.csv``) against ``truth.csv`` or a
+    given TUM/CSV/bundle; ``write_metrics_json(evaluation, path)``.
+``read_trajectory_csv``, ``write_trajectory_csv``, ``format_trajectory_csv``, ``load_trajectory``
+    The run-folder trajectory CSV (columns in :mod:`auvnav.eval.runfiles`).
 ``EvalConfig``, ``RunConfig``
     The ``[eval]`` and ``[run]`` configuration sections.
 """
@@ -22,10 +27,34 @@ from .align import AlignmentResult, align_points, umeyama
 from .associate import Associated, associate
 from .config import ALIGNMENTS, SENSORS, EvalConfig, RunConfig
 from .metrics import Consistency, ErrorSeries, Metrics, RpeSegment, consistency, evaluate, position_errors, rpe
+from .runfiles import (
+    ESTIMATORS_DIR,
+    METRICS_FILE,
+    TRAJECTORY_FILE,
+    TRUTH_FILE,
+    RunEvaluation,
+    evaluate_run,
+    format_trajectory_csv,
+    load_trajectory,
+    read_trajectory_csv,
+    write_metrics_json,
+    write_trajectory_csv,
+)
 from .tum import format_tum, read_tum, write_tum
 
 __all__ = [
     "ALIGNMENTS",
+    "ESTIMATORS_DIR",
+    "METRICS_FILE",
+    "TRAJECTORY_FILE",
+    "TRUTH_FILE",
+    "RunEvaluation",
+    "evaluate_run",
+    "format_trajectory_csv",
+    "load_trajectory",
+    "read_trajectory_csv",
+    "write_metrics_json",
+    "write_trajectory_csv",
     "SENSORS",
     "AlignmentResult",
     "Associated",

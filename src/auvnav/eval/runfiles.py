@@ -1,0 +1,272 @@
+"""Trajectory files of a run folder and the evaluation of a whole run folder.
+
+A run folder (written by ``auvnav run``) holds:
+
+* ``trajectory.csv``: the main estimate. Columns (units in the names): ``t_s, north_m, east_m, down_m,
+  roll_rad, pitch_rad, yaw_rad, vel_north_m_s, vel_east_m_s, vel_down_m_s``, the six position covariance entries
+  ``cov_nn_m2 ... cov_dd_m2`` (same names as a bundle's ``truth.csv``, so either reads the other), and one-sigma
+  columns ``sigma_north_m, sigma_east_m, sigma_down_m, sigma_vel_north_m_s, ..., sigma_att_n_rad,
+  sigma_att_e_rad, sigma_att_d_rad`` (attitude error about the ``n`` axes). Groups are present only when known.
+* ``estimators/<name>.csv``: every estimator run, same columns (``fused``, ``smoothed``, ``ins_only``, ...).
+* ``truth.csv``: the bundle's truth or reference, same columns.
+* ``metrics.json``: ``{"reference": ..., "alignment": ..., "estimators": {name: Metrics.to_dict()}}``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import DataError
+from ..io import Column, atomic_write_text, format_table, read_table
+from ..types import Trajectory
+from .config import EvalConfig
+from .metrics import Metrics, evaluate
+from .tum import read_tum
+
+__all__ = [
+    "ESTIMATORS_DIR",
+    "METRICS_FILE",
+    "TRAJECTORY_FILE",
+    "TRUTH_FILE",
+    "RunEvaluation",
+    "evaluate_run",
+    "format_trajectory_csv",
+    "load_trajectory",
+    "read_trajectory_csv",
+    "write_metrics_json",
+    "write_trajectory_csv",
+]
+
+TRAJECTORY_FILE = "trajectory.csv"
+TRUTH_FILE = "truth.csv"
+METRICS_FILE = "metrics.json"
+ESTIMATORS_DIR = "estimators"
+
+_POS = ("north_m", "east_m", "down_m")
+_RPY = ("roll_rad", "pitch_rad", "yaw_rad")
+_VEL = ("vel_north_m_s", "vel_east_m_s", "vel_down_m_s")
+_COV = ("cov_nn_m2", "cov_ne_m2", "cov_nd_m2", "cov_ee_m2", "cov_ed_m2", "cov_dd_m2")
+_COV_IDX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+_SIG_POS = ("sigma_north_m", "sigma_east_m", "sigma_down_m")
+_SIG_VEL = ("sigma_vel_north_m_s", "sigma_vel_east_m_s", "sigma_vel_down_m_s")
+_SIG_ATT = ("sigma_att_n_rad", "sigma_att_e_rad", "sigma_att_d_rad")
+
+SCHEMA = (
+    Column("t_s"),
+    *(Column(c) for c in _POS),
+    *(Column(c, required=False) for c in _RPY + _VEL + _COV + _SIG_POS + _SIG_VEL + _SIG_ATT),
+)
+
+
+def _diag(sigma: np.ndarray) -> np.ndarray:
+    """(N, 3) one-sigma values -> (N, 3, 3) diagonal covariances."""
+    return np.einsum("ni,ij->nij", sigma**2, np.eye(3))
+
+
+def _sigma(cov: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None))
+
+
+def format_trajectory_csv(traj: Trajectory) -> str:
+    """The CSV text of a trajectory in the run-folder format (module docstring)."""
+    cols: dict[str, np.ndarray] = {"t_s": traj.t}
+    cols.update(zip(_POS, traj.pos_n.T, strict=True))
+    if traj.att is not None:
+        cols.update(zip(_RPY, traj.rpy.T, strict=True))
+    if traj.vel_n is not None:
+        cols.update(zip(_VEL, traj.vel_n.T, strict=True))
+    if traj.pos_cov_n is not None:
+        cols.update({k: traj.pos_cov_n[:, i, j] for k, (i, j) in zip(_COV, _COV_IDX, strict=True)})
+        cols.update(zip(_SIG_POS, _sigma(traj.pos_cov_n).T, strict=True))
+    if traj.vel_cov_n is not None:
+        cols.update(zip(_SIG_VEL, _sigma(traj.vel_cov_n).T, strict=True))
+    if traj.att_cov is not None:
+        cols.update(zip(_SIG_ATT, _sigma(traj.att_cov).T, strict=True))
+    return format_table(cols)
+
+
+def write_trajectory_csv(traj: Trajectory, path: str | Path) -> Path:
+    """Write a trajectory CSV (run-folder format) atomically; returns the path."""
+    path = Path(path)
+    atomic_write_text(path, format_trajectory_csv(traj))
+    return path
+
+
+def _group(c: dict[str, np.ndarray], names: tuple[str, ...], label: str) -> np.ndarray | None:
+    have = [n in c for n in names]
+    if not any(have):
+        return None
+    if not all(have):
+        missing = [n for n, h in zip(names, have, strict=True) if not h]
+        raise DataError(f"{label}: columns {', '.join(missing)} missing (give all of {', '.join(names)} or none)")
+    return np.column_stack([c[n] for n in names])
+
+
+def read_trajectory_csv(path: str | Path, *, name: str | None = None) -> Trajectory:
+    """Read a run-folder trajectory CSV (or a bundle's ``truth.csv``/``reference.csv``).
+
+    Parameters
+    ----------
+    path : str or Path
+    name : str, optional
+        Trajectory name (default: the file stem).
+
+    Returns
+    -------
+    Trajectory
+        With attitudes, velocities and position covariances when the file has them; one-sigma velocity and
+        attitude columns become diagonal covariances.
+    """
+    path = Path(path)
+    label = str(path)
+    c = read_table(path, SCHEMA, label=label)
+    pos = np.column_stack([c[k] for k in _POS])
+    rpy = _group(c, _RPY, label)
+    vel = _group(c, _VEL, label)
+    cov6 = _group(c, _COV, label)
+    cov = None
+    if cov6 is not None:
+        cov = np.empty((len(pos), 3, 3))
+        for k, (i, j) in enumerate(_COV_IDX):
+            cov[:, i, j] = cov6[:, k]
+            cov[:, j, i] = cov6[:, k]
+    sv, sa = _group(c, _SIG_VEL, label), _group(c, _SIG_ATT, label)
+    try:
+        return Trajectory(
+            c["t_s"],
+            pos,
+            Rotation.from_euler("ZYX", rpy[:, ::-1]) if rpy is not None else None,
+            vel_n=vel,
+            pos_cov_n=cov,
+            vel_cov_n=_diag(sv) if sv is not None else None,
+            att_cov=_diag(sa) if sa is not None else None,
+            name=name or path.stem,
+        )
+    except DataError as exc:
+        line = f":{exc.index + 2}" if exc.index is not None else ""
+        raise DataError(f"{label}{line}: {exc}", index=exc.index) from None
+
+
+def load_trajectory(path: str | Path, *, name: str | None = None) -> Trajectory:
+    """Read a trajectory from a TUM file (``.tum``/``.txt``), a trajectory CSV, or a bundle folder's truth.
+
+    A folder is read as a mission bundle and its ``truth`` (else ``reference``) stream is returned.
+    """
+    path = Path(path)
+    if path.is_dir():
+        from ..io import read_bundle
+
+        if not (path / "mission.toml").exists():
+            raise DataError(f"{path}: a folder given as a trajectory must be a mission bundle (no mission.toml)")
+        b = read_bundle(path, streams=("truth", "reference"))
+        tr = b.truth if b.truth is not None else b.reference
+        if tr is None:
+            raise DataError(f"{path}: the bundle has neither a truth nor a reference trajectory")
+        return tr
+    if not path.exists():
+        raise DataError(f"{path}: trajectory file not found")
+    if path.suffix.lower() in (".tum", ".txt"):
+        return read_tum(path, name=name)
+    return read_trajectory_csv(path, name=name)
+
+
+@dataclass(frozen=True)
+class RunEvaluation:
+    """Metrics of every estimator of a run folder against one reference.
+
+    Attributes
+    ----------
+    reference : str
+        Where the reference came from (file path or name).
+    alignment : str
+    metrics : tuple of Metrics
+        One per estimator, in file order (the main ``trajectory.csv`` as ``trajectory`` when no
+        ``estimators/`` folder exists).
+    """
+
+    reference: str
+    alignment: str
+    metrics: tuple[Metrics, ...]
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "reference": self.reference,
+            "alignment": self.alignment,
+            "estimators": {m.name: m.to_dict() for m in self.metrics},
+        }
+
+
+def write_metrics_json(evaluation: RunEvaluation, path: str | Path) -> Path:
+    """Write ``metrics.json`` atomically; returns the path."""
+    path = Path(path)
+    atomic_write_text(path, json.dumps(evaluation.to_dict(), indent=2, allow_nan=False) + "\n")
+    return path
+
+
+def _estimator_files(run_dir: Path) -> list[Path]:
+    est_dir = run_dir / ESTIMATORS_DIR
+    files = sorted(est_dir.glob("*.csv")) if est_dir.is_dir() else []
+    if not files and (run_dir / TRAJECTORY_FILE).exists():
+        files = [run_dir / TRAJECTORY_FILE]
+    return files
+
+
+def evaluate_run(
+    run_dir: str | Path,
+    *,
+    truth: str | Path | Trajectory | None = None,
+    config: EvalConfig = EvalConfig(),
+    align: str | None = None,
+) -> RunEvaluation:
+    """Evaluate every estimator trajectory of a run folder.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A folder written by ``auvnav run`` (or any folder with a ``trajectory.csv``).
+    truth : path or Trajectory, optional
+        The reference (TUM file, trajectory CSV or bundle folder); default ``run_dir/truth.csv``.
+    config : EvalConfig
+        Segment lengths, gap limit, default alignment.
+    align : str, optional
+        Overrides ``config.align``.
+
+    Returns
+    -------
+    RunEvaluation
+
+    Raises
+    ------
+    DataError
+        Not a run folder, no reference, unreadable files, no overlap with the reference.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise DataError(f"{run_dir}: run folder not found")
+    files = _estimator_files(run_dir)
+    if not files:
+        raise DataError(f"{run_dir}: no {TRAJECTORY_FILE} or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
+    if isinstance(truth, Trajectory):
+        ref, ref_name = truth, truth.name
+    else:
+        tpath = Path(truth) if truth is not None else run_dir / TRUTH_FILE
+        if truth is None and not tpath.exists():
+            raise DataError(f"{run_dir}: no {TRUTH_FILE} in the run folder; give the reference with --truth FILE")
+        ref, ref_name = load_trajectory(tpath, name="truth"), str(tpath)
+    mode = align if align is not None else config.align
+    out = [
+        evaluate(
+            load_trajectory(f, name=f.stem),
+            ref,
+            align=mode,
+            rpe_lengths_m=config.rpe_lengths_m,
+            max_gap_s=config.max_gap_s,
+        )
+        for f in files
+    ]
+    return RunEvaluation(ref_name, mode, tuple(out))

@@ -1,0 +1,98 @@
+"""``auvnav eval`` as a user runs it: in a subprocess, on a run folder with planted errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from auvnav.eval import read_trajectory_csv, write_trajectory_csv, write_tum
+from auvnav.types import Trajectory
+
+
+def auvnav(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    code = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
+    env = dict(os.environ, COLUMNS="160", MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300, cwd=cwd, env=env
+    )
+
+
+def _truth() -> Trajectory:
+    t = np.linspace(0.0, 100.0, 1001)
+    pos = np.column_stack([0.5 * t, 5 * np.sin(t / 10), np.full_like(t, 2.0)])
+    yaw = np.arctan2(np.gradient(pos[:, 1]), np.gradient(pos[:, 0]))
+    return Trajectory(t, pos, Rotation.from_euler("z", yaw[:, None]), name="truth")
+
+
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Path:
+    truth = _truth()
+    d = tmp_path / "run"
+    (d / "estimators").mkdir(parents=True)
+    write_trajectory_csv(truth, d / "truth.csv")
+    cov = np.tile(np.diag([0.25, 0.25, 0.01]), (len(truth), 1, 1))
+    good = Trajectory(truth.t, truth.pos_n + [0.3, 0.4, 0.0], truth.att, pos_cov_n=cov, name="fused")
+    bad = Trajectory(truth.t, truth.pos_n + [3.0, 4.0, 0.0], truth.att, name="ins_only")
+    write_trajectory_csv(good, d / "estimators" / "fused.csv")
+    write_trajectory_csv(bad, d / "estimators" / "ins_only.csv")
+    write_trajectory_csv(good, d / "trajectory.csv")
+    return d
+
+
+def test_trajectory_csv_round_trip_keeps_covariance(run_dir):
+    tr = read_trajectory_csv(run_dir / "estimators" / "fused.csv")
+    assert tr.pos_cov_n is not None and tr.att is not None
+    np.testing.assert_allclose(tr.pos_cov_n[5], np.diag([0.25, 0.25, 0.01]))
+    header = (run_dir / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[:7] == ["t_s", "north_m", "east_m", "down_m", "roll_rad", "pitch_rad", "yaw_rad"]
+    assert {"sigma_north_m", "sigma_east_m", "sigma_down_m"} <= set(header)
+
+
+def test_eval_prints_a_table_and_writes_metrics_json(run_dir):
+    r = auvnav("eval", str(run_dir), "--align", "none")
+    assert r.returncode == 0, r.stderr
+    assert "fused" in r.stdout and "ins_only" in r.stdout
+    m = json.loads((run_dir / "metrics.json").read_text())
+    assert m["alignment"] == "none"
+    assert m["estimators"]["fused"]["ate_m"] == pytest.approx(0.5)
+    assert m["estimators"]["ins_only"]["ate_m"] == pytest.approx(5.0)
+    assert m["estimators"]["ins_only"]["final_error_m"] == pytest.approx(5.0)
+    assert m["estimators"]["fused"]["nees"]["dof"] == 3
+    for k in ("distance_m", "ate_m", "final_error_m", "final_drift_pct", "alignment"):
+        assert k in m["estimators"]["fused"]
+
+
+def test_eval_with_a_tum_truth_and_se2_alignment(run_dir, tmp_path):
+    truth = write_tum(_truth(), tmp_path / "ref.tum")
+    r = auvnav("eval", str(run_dir), "--truth", str(truth), "--align", "se2")
+    assert r.returncode == 0, r.stderr
+    m = json.loads((run_dir / "metrics.json").read_text())
+    assert m["estimators"]["ins_only"]["ate_m"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir):
+    r = auvnav("eval", str(tmp_path / "nope"))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"auvnav: error: {tmp_path / 'nope'}: run folder not found"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r = auvnav("eval", str(empty))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "no trajectory.csv" in r.stderr
+    assert list(empty.iterdir()) == []
+    r = auvnav("eval", str(run_dir), "--align", "foo")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "auvnav: error: --align: 'foo' is not one of none, se2, posyaw, se3, sim3"
+    assert not (run_dir / "metrics.json").exists()
+    (run_dir / "truth.csv").write_text("t_s,north_m,east_m,down_m\n0,0,0,0\n1,nan,0,0\n")
+    r = auvnav("eval", str(run_dir))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "truth.csv:3" in r.stderr
+    assert not (run_dir / "metrics.json").exists()
