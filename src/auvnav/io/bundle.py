@@ -195,7 +195,7 @@ def _binary(label: str, a: np.ndarray, col: str) -> np.ndarray:
     bad = ~np.isin(a, (0.0, 1.0))
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise DataError(f"{label}:{i + 2}: column {col!r}: expected 0 or 1, got {a[i]!r}", index=i, field=col)
+        raise DataError(f"{label}:{i + 2}: column {col!r}: expected 0 or 1, got {float(a[i])!r}", index=i, field=col)
     return a.astype(bool)
 
 

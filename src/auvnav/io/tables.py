@@ -212,7 +212,7 @@ def read_table(path: Path, schema: Sequence[Column], *, label: str | None = None
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             allowed = "a finite number or nan" if c.allow_nan else "a finite number"
-            raise _fail(name, i + 2, f"column {c.name!r}: expected {allowed}, got {a[i]!r}")
+            raise _fail(name, i + 2, f"column {c.name!r}: expected {allowed}, got {float(a[i])!r}")
     return out
 
 

@@ -50,7 +50,7 @@ def check_time(name: str, t: NDArray[np.float64]) -> None:
         i = int(bad[0]) + 1
         kind = "duplicate" if d[bad[0]] == 0 else "decreasing"
         raise DataError(
-            f"{name}: {kind} timestamp at sample {i} ({t[i]!r} s after {t[i - 1]!r} s); "
+            f"{name}: {kind} timestamp at sample {i} ({float(t[i])!r} s after {float(t[i - 1])!r} s); "
             "times must be strictly increasing",
             index=i,
             field=name,
