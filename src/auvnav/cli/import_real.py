@@ -50,3 +50,56 @@ def stpere(
     bundle, report = read_stpere(src, strict=not lenient)
     _write(bundle, report, out, overwrite=overwrite)
     _finish(report, out, quiet)
+
+
+def _parse_mask(text: str | None) -> tuple[int, int, int, int] | None:
+    from ..errors import DataError
+
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        vals = tuple(int(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 4:
+        raise DataError(f"--mask {text!r}: expected four integers x,y,w,h (pixels)")
+    return vals  # type: ignore[return-value]
+
+
+@import_app.command("images")
+def images(
+    src: Path = typer.Argument(..., help="folder of images (or with an images/ subfolder), e.g. SUBVO"),
+    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
+    times: Path | None = typer.Option(None, "--times", help="file of frame times (one per line, or name,time)"),
+    mask: str | None = typer.Option(None, "--mask", help="overlay rectangle x,y,w,h in pixels to inpaint"),
+    truth: Path | None = typer.Option(None, "--truth", help="ground-truth CSV (default: SRC/ground_truth.csv)"),
+    calibration: Path | None = typer.Option(
+        None, "--calibration", help="OpenCV FileStorage calibration (default: SRC/camera_calibration.yaml)"
+    ),
+    trust_calibration: bool = typer.Option(
+        False, "--trust-calibration", help="use the calibration even if implausible"
+    ),
+    hfov: float = typer.Option(70.0, "--hfov-deg", help="field of view of the nominal camera when no calibration fits"),
+    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+) -> None:
+    """Import a folder of camera images (times from frame_HH_MM_SS.mmm names) with optional ground truth."""
+    from rich.progress import Progress
+
+    from ..io.images import read_image_folder, write_image_bundle
+
+    m = _parse_mask(mask)
+    bundle, report = read_image_folder(
+        src,
+        times=times,
+        mask=m,
+        ground_truth=truth if truth is not None else True,
+        calibration=calibration if calibration is not None else True,
+        trust_calibration=trust_calibration,
+        nominal_hfov_deg=hfov,
+    )
+    with Progress(disable=quiet, transient=True) as bar:
+        task = bar.add_task("writing images", total=len(bundle.camera))
+        write_image_bundle(bundle, out, mask=m, overwrite=overwrite, progress=lambda: bar.advance(task))
+    _finish(report, out, quiet)

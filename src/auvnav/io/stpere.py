@@ -122,6 +122,8 @@ class ImportReport:
         Column names (with units) of each side table.
     sonar_spec : SonarSpec or None
         Sonar geometry found in the log when there are no pings to carry it.
+    settings : dict
+        Importer choices and findings as plain values (e.g. ``{"mask": (x, y, w, h)}``), for JSON.
     """
 
     source: str
@@ -132,6 +134,7 @@ class ImportReport:
     extras: dict[str, F64] = field(default_factory=dict)
     extra_columns: dict[str, tuple[str, ...]] = field(default_factory=dict)
     sonar_spec: SonarSpec | None = None
+    settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_dropped(self) -> int:
@@ -161,6 +164,7 @@ class ImportReport:
                 for k, v in self.extras.items()
             },
             "sonar_spec": None if self.sonar_spec is None else self.sonar_spec.model_dump(),
+            "settings": dict(self.settings),
         }
 
 
