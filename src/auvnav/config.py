@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import ConfigError
 from .eval.config import EvalConfig, RunConfig
+from .vision.config import VisionConfig
 
 __all__ = ["AuvnavConfig", "GeneralConfig", "dump_defaults", "load_config"]
 
@@ -36,6 +37,7 @@ class AuvnavConfig(BaseModel):
     general: GeneralConfig = GeneralConfig()
     eval: EvalConfig = EvalConfig()
     run: RunConfig = RunConfig()
+    vision: VisionConfig = VisionConfig()
 
 
 def _format_validation(exc: ValidationError, source: str) -> str:

@@ -5,3 +5,5 @@
 from . import config_cmd  # noqa: F401
 from . import validate  # noqa: F401
 from . import import_real  # noqa: F401
+from . import homography  # noqa: F401
+from . import eval_cmd  # noqa: F401

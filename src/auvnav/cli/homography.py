@@ -1,0 +1,66 @@
+"""``auvnav homography IMG1 IMG2``: the paper's Section II chain on one image pair."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from . import app
+
+
+@app.command("homography")
+def homography(
+    image1: Path = typer.Argument(..., help="first image (any format OpenCV reads)"),
+    image2: Path = typer.Argument(..., help="second image"),
+    as_json: bool = typer.Option(False, "--json", help="print the result as one JSON object"),
+    plot: Path | None = typer.Option(None, "--plot", help="write a PNG of corners, putative and inlier matches"),
+    config: Path | None = typer.Option(None, "--config", help="TOML configuration file ([vision] section)"),
+    set_: list[str] = typer.Option([], "--set", help="override, e.g. --set vision.log_sigma_px=2.0"),
+    seed: int | None = typer.Option(None, "--seed", help="RANSAC seed (default: vision.seed)"),
+) -> None:
+    """Estimate the homography H mapping IMG1 pixels to IMG2 pixels (LoG, Harris, NCC, RANSAC).
+
+    Prints H, the number of putative matches and of RANSAC inliers, and the pipeline time in ms.
+    Exit code 2 with one line when a file is missing or not an image; exit code 1 when no homography is found.
+    """
+    from ..config import load_config
+    from ..vision import read_image, register_images
+
+    cfg = load_config(config, set_).vision
+    im1 = read_image(image1)
+    im2 = read_image(image2)
+    reg = register_images(im1, im2, cfg, rng=seed)
+    out = reg.summary()
+    if as_json:
+        typer.echo(json.dumps(out))
+    else:
+        if reg:
+            H = out["H"]
+            assert isinstance(H, list)
+            typer.echo("H (image 1 -> image 2 pixels):")
+            for row in H:
+                typer.echo("  " + "  ".join(f"{v: .6g}" for v in row))
+        else:
+            typer.echo(f"no homography: {out['reason']}")
+        typer.echo(
+            f"corners {out['corners'][0]} / {out['corners'][1]}, putative {out['putative']}, "  # type: ignore[index]
+            f"inliers {out['inliers']}, {out['ms']:.1f} ms"
+        )
+    if plot is not None:
+        from ..plot.vision import plot_registration
+
+        plot_registration(
+            plot,
+            im1,
+            im2,
+            reg.features1.xy,
+            reg.features2.xy,
+            reg.matches.xy1,
+            reg.matches.xy2,
+            reg.fit.inliers,
+            title=f"{image1.name} -> {image2.name}",
+        )
+    if not reg:
+        raise typer.Exit(1)

@@ -1,0 +1,42 @@
+"""Configuration section ``[vision]``: every knob of the camera pipeline of paper Section II."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["VisionConfig"]
+
+
+class VisionConfig(BaseModel):
+    """Camera pipeline (paper Section II): LoG pre-filter, Harris corners, NCC matching, RANSAC homography."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    prefilter: bool = Field(True, description="apply the Laplacian-of-Gaussian band-pass of eq. (1) first")
+    log_sigma_px: float = Field(1.5, gt=0.3, le=20.0, description="sigma of the LoG band-pass, eq. (1), pixels")
+    harris_k: float = Field(0.04, ge=0.0, le=0.25, description="Harris k in det(G) - k trace(G)^2")
+    harris_window_sigma_px: float = Field(
+        1.5, gt=0.3, le=10.0, description="sigma of the Gaussian window w summing the gradient matrix eq. (2), px"
+    )
+    nms_radius_px: int = Field(3, ge=1, le=30, description="radius of the grey dilation used for non-max suppression")
+    threshold_rel: float = Field(
+        0.001, ge=0.0, lt=1.0, description="corner strength threshold as a fraction of the image's strongest corner"
+    )
+    max_corners: int = Field(500, ge=4, le=20000, description="N strongest corners kept per image")
+    grid: tuple[int, int] = Field((8, 6), description="cells (columns, rows) spreading the corners over the image")
+    border_px: int = Field(8, ge=0, le=200, description="corners closer than this to the image border are dropped")
+    subpixel: bool = Field(True, description="refine corners by a quadratic fit of the Harris strength")
+    ncc_half_window_px: int = Field(5, ge=1, le=30, description="half width w of the correlation window, eq. (4)")
+    max_disparity_px: float = Field(
+        120.0, gt=0.0, description="largest corner displacement between the two frames searched by NCC, px"
+    )
+    min_ncc: float = Field(0.5, ge=-1.0, le=1.0, description="smallest correlation accepted for a putative match")
+    sigma_px: float = Field(1.0, gt=0.0, description="pixel noise sigma; inlier threshold t = sqrt(5.99) sigma")
+    max_trials: int = Field(1000, ge=1, le=100000, description="cap on the adaptive number of RANSAC samples")
+    confidence: float = Field(0.99, gt=0.0, lt=1.0, description="probability that one sample is outlier-free")
+    refine: bool = Field(True, description="minimise the symmetric transfer error over the inliers after the DLT")
+    min_inliers: int = Field(8, ge=4, description="fewer inliers than this is a failed registration")
+    altitude_sigma_m: float = Field(
+        0.05, gt=0.0, description="altimeter one-sigma used to inflate the ego-motion covariance (scale error), m"
+    )
+    seed: int = Field(0, ge=0, description="seed of the RANSAC sampler")

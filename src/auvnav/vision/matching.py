@@ -1,0 +1,149 @@
+"""Putative correspondences by normalised cross-correlation (paper Section II-C, eq. 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import DataError
+from .features import as_gray_float
+
+__all__ = ["Matches", "extract_patches", "match_ncc", "ncc_matrix"]
+
+
+@dataclass(frozen=True, eq=False)
+class Matches:
+    """Putative matches between two corner sets.
+
+    Attributes
+    ----------
+    idx1, idx2 : ndarray of int, shape (M,)
+        Indices into the first and the second corner arrays.
+    xy1, xy2 : ndarray, shape (M, 2)
+        Matched pixel positions (x, y) in image 1 and image 2.
+    score : ndarray, shape (M,)
+        Normalised cross-correlation of each match, in [-1, 1].
+    """
+
+    idx1: NDArray[np.int64]
+    idx2: NDArray[np.int64]
+    xy1: NDArray[np.float64]
+    xy2: NDArray[np.float64]
+    score: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return int(self.idx1.shape[0])
+
+
+def extract_patches(image: NDArray, xy: NDArray, *, half_window: int) -> NDArray[np.float32]:
+    """Zero-mean, unit-norm ``(2w+1)^2`` patches around each (rounded) position.
+
+    Subtracting the window mean and dividing by the window's standard deviation is the normalisation of eq. (4);
+    the paper's extra step of dividing each pixel by the window mean first cancels out in eq. (4) (NCC is
+    invariant to a gain and an offset of either window), so it is implied. Flat windows give an all-zero vector
+    (correlation 0 with everything).
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W)
+        Image to sample (reflected at the borders).
+    xy : ndarray, shape (N, 2)
+        Window centres (x, y), pixels.
+    half_window : int
+        w: the window is (2w+1) x (2w+1).
+
+    Returns
+    -------
+    ndarray of float32, shape (N, (2w+1)^2)
+    """
+    im = as_gray_float(image)
+    w = int(half_window)
+    if w < 1:
+        raise DataError(f"extract_patches: half_window must be >= 1, got {half_window}", field="half_window")
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        return np.zeros((0, (2 * w + 1) ** 2), np.float32)
+    h, wd = im.shape
+    xs = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, wd - 1)
+    ys = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, h - 1)
+    pad = np.pad(im, w, mode="reflect")
+    off = np.arange(-w, w + 1)
+    rows = (ys[:, None] + w + off[None, :])[:, :, None]
+    cols = (xs[:, None] + w + off[None, :])[:, None, :]
+    p = pad[rows, cols].reshape(pts.shape[0], -1)
+    p -= p.mean(axis=1, keepdims=True)
+    norm = np.sqrt((p * p).sum(axis=1, keepdims=True))
+    tiny = np.float32(1e-6 * max(1.0, float(np.abs(im).max())) * (2 * w + 1))
+    flat = norm[:, 0] <= tiny
+    p /= np.maximum(norm, tiny)
+    p[flat] = 0.0
+    return p
+
+
+def ncc_matrix(p1: NDArray[np.float32], p2: NDArray[np.float32]) -> NDArray[np.float32]:
+    """All-pairs normalised cross-correlation (N1, N2) of patches from :func:`extract_patches`."""
+    return p1 @ p2.T
+
+
+def match_ncc(
+    image1: NDArray,
+    xy1: NDArray,
+    image2: NDArray,
+    xy2: NDArray,
+    *,
+    half_window: int = 5,
+    max_disparity: float = 120.0,
+    min_score: float = 0.5,
+    predicted_H: NDArray | None = None,
+) -> Matches:
+    """Mutual-best NCC matches of two corner sets within a disparity bound (paper Section II-C).
+
+    Each corner of image 1 is compared with every corner of image 2 whose distance from it is at most
+    ``max_disparity`` (the small-disparity assumption of the paper), using eq. (4) over ``(2w+1)^2`` windows.
+    A pair is kept only when each corner is the other's best (correlation maximal "in both directions") and the
+    correlation is at least ``min_score``.
+
+    Parameters
+    ----------
+    image1, image2 : ndarray, shape (H, W)
+        The images the windows are taken from (typically the LoG-filtered ones).
+    xy1, xy2 : ndarray, shape (N1, 2), (N2, 2)
+        Corner positions (x, y), pixels.
+    half_window : int
+        w of eq. (4).
+    max_disparity : float
+        Largest allowed displacement, pixels.
+    min_score : float
+        Smallest accepted correlation.
+    predicted_H : ndarray, shape (3, 3), optional
+        A prior ``H_21``; the disparity bound is then applied around ``H_21 x1`` instead of ``x1``.
+
+    Returns
+    -------
+    Matches
+    """
+    a = np.asarray(xy1, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(xy2, dtype=np.float64).reshape(-1, 2)
+    none = Matches(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 2)), np.empty((0, 2)), np.empty(0))
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return none
+    p1 = extract_patches(image1, a, half_window=half_window)
+    p2 = extract_patches(image2, b, half_window=half_window)
+    c = ncc_matrix(p1, p2)
+    centre = a
+    if predicted_H is not None:
+        Hp = np.asarray(predicted_H, dtype=np.float64)
+        q = a @ Hp[:, :2].T + Hp[:, 2]
+        centre = q[:, :2] / q[:, 2:3]
+    d2 = (centre[:, 0:1] - b[None, :, 0]) ** 2 + (centre[:, 1:2] - b[None, :, 1]) ** 2
+    c[d2 > max_disparity * max_disparity] = -np.inf
+    best12 = np.argmax(c, axis=1)
+    best21 = np.argmax(c, axis=0)
+    i1 = np.arange(a.shape[0])
+    sc = c[i1, best12]
+    ok = (best21[best12] == i1) & (sc >= min_score) & np.isfinite(sc)
+    i1 = i1[ok]
+    i2 = best12[ok]
+    return Matches(i1.astype(np.int64), i2.astype(np.int64), a[i1], b[i2], sc[ok].astype(np.float64))

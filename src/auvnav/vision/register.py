@@ -1,0 +1,275 @@
+"""One image pair through the whole Section II chain: LoG -> Harris -> NCC -> RANSAC homography.
+
+:func:`detect_features` runs the per-image part once (so a sequence reuses each frame's features for two pairs);
+:func:`register_features` the per-pair part; :func:`register_images` both. :func:`read_image` loads a file with a
+one-line error for missing or non-image files.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import DataError
+from .config import VisionConfig
+from .features import as_gray_float, harris_corners, harris_response, log_filter
+from .homography import HomographyFailure, HomographyFit, estimate_homography
+from .matching import Matches, match_ncc
+
+__all__ = ["Features", "PairRegistration", "detect_features", "read_image", "register_features", "register_images"]
+
+
+def read_image(path: str | Path, *, grey: bool = True) -> NDArray[np.uint8]:
+    """Read an image file with OpenCV.
+
+    Parameters
+    ----------
+    path : str or Path
+        Image file (any format OpenCV reads: PNG, JPEG, TIFF, ...).
+    grey : bool
+        Return a single-channel (H, W) image (else BGR (H, W, 3)).
+
+    Returns
+    -------
+    ndarray of uint8, shape (H, W) or (H, W, 3)
+
+    Raises
+    ------
+    DataError
+        The file is missing, is a folder, or is not an image OpenCV can decode.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise DataError(f"{p}: image file not found")
+    if not p.is_file():
+        raise DataError(f"{p}: not a file (expected an image)")
+    data = np.fromfile(p, dtype=np.uint8)
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # libtiff tag-order warnings are noise
+    try:
+        im = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR) if data.size else None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    if im is None:
+        raise DataError(f"{p}: not an image OpenCV can decode ({data.size} bytes)")
+    if im.dtype != np.uint8:
+        im = cv2.normalize(im, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return im
+
+
+@dataclass(frozen=True, eq=False)
+class Features:
+    """Per-image output of the detector.
+
+    Attributes
+    ----------
+    xy : ndarray, shape (M, 2)
+        Corner positions (x, y), pixels, strongest first.
+    strength : ndarray, shape (M,)
+        Harris strength of each corner.
+    image : ndarray of float32, shape (H, W)
+        The image the NCC windows are taken from (LoG band-passed when the pre-filter is on).
+    ms : float
+        Time spent, milliseconds.
+    """
+
+    xy: NDArray[np.float64]
+    strength: NDArray[np.float64]
+    image: NDArray[np.float32]
+    ms: float
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the image."""
+        return (int(self.image.shape[0]), int(self.image.shape[1]))
+
+
+@dataclass(frozen=True, eq=False)
+class PairRegistration:
+    """The result of registering image 1 to image 2.
+
+    Attributes
+    ----------
+    features1, features2 : Features
+    matches : Matches
+        Putative NCC correspondences.
+    fit : HomographyFit or HomographyFailure
+        Truthy with ``fit.H_21`` (image-1 pixels to image-2 pixels), or falsy with ``fit.reason``.
+    ms : float
+        Wall time of the whole pair (both detections included when run by :func:`register_images`), ms.
+    """
+
+    features1: Features
+    features2: Features
+    matches: Matches
+    fit: HomographyFit | HomographyFailure
+    ms: float
+
+    def __bool__(self) -> bool:
+        return bool(self.fit)
+
+    @property
+    def H_21(self) -> NDArray[np.float64] | None:
+        """The homography, or None when the fit failed."""
+        return self.fit.H_21
+
+    @property
+    def n_inliers(self) -> int:
+        """Inlier count (0 on failure)."""
+        return int(self.fit.inliers.sum()) if self.fit else 0
+
+    def summary(self) -> dict[str, object]:
+        """JSON-ready summary: H (3x3 list or None), putative, inliers, ms, and the failure reason if any."""
+        out: dict[str, object] = {
+            "H": None if self.fit.H_21 is None else np.asarray(self.fit.H_21).tolist(),
+            "putative": len(self.matches),
+            "inliers": self.n_inliers,
+            "ms": round(self.ms, 3),
+            "corners": [len(self.features1), len(self.features2)],
+        }
+        if isinstance(self.fit, HomographyFit):
+            out["rms_px"] = round(self.fit.report.rms_px, 4)
+            out["trials"] = self.fit.report.trials
+        else:
+            out["reason"] = self.fit.reason
+        return out
+
+
+def _border(cfg: VisionConfig) -> int:
+    """Corners nearer the border than the filters' reach see reflected pixels: drop them."""
+    reach = math.ceil(3.0 * cfg.harris_window_sigma_px) + 1
+    if cfg.prefilter:
+        reach += math.ceil(4.0 * cfg.log_sigma_px)
+    return max(cfg.border_px, cfg.ncc_half_window_px + 1, reach)
+
+
+def detect_features(image: NDArray, config: VisionConfig | None = None, *, mask: NDArray | None = None) -> Features:
+    """LoG pre-filter (optional) and Harris corners of one image (paper Sections II-A, II-B).
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3)
+        The image.
+    config : VisionConfig, optional
+        Pipeline settings (defaults when omitted).
+    mask : ndarray of bool, shape (H, W), optional
+        True where corners may be detected.
+
+    Returns
+    -------
+    Features
+    """
+    cfg = config or VisionConfig()
+    t0 = time.perf_counter()
+    im = as_gray_float(image)
+    filt = log_filter(im, sigma=cfg.log_sigma_px) if cfg.prefilter else im
+    R = harris_response(filt, k=cfg.harris_k, window_sigma=cfg.harris_window_sigma_px)
+    xy, s = harris_corners(
+        filt,
+        max_corners=cfg.max_corners,
+        nms_radius=cfg.nms_radius_px,
+        threshold_rel=cfg.threshold_rel,
+        grid=cfg.grid,
+        border=_border(cfg),
+        subpixel=cfg.subpixel,
+        mask=mask,
+        response=R,
+    )
+    return Features(xy=xy, strength=s, image=filt, ms=1e3 * (time.perf_counter() - t0))
+
+
+def register_features(
+    f1: Features,
+    f2: Features,
+    config: VisionConfig | None = None,
+    *,
+    rng: int | np.random.Generator | None = None,
+    predicted_H: NDArray | None = None,
+) -> PairRegistration:
+    """NCC matching and the robust homography between two detected frames (paper Sections II-C, II-D).
+
+    Parameters
+    ----------
+    f1, f2 : Features
+        From :func:`detect_features`.
+    config : VisionConfig, optional
+    rng : int or Generator, optional
+        RANSAC sampler seed or generator (``config.seed`` when omitted).
+    predicted_H : ndarray, shape (3, 3), optional
+        Prior ``H_21`` centring the disparity search.
+
+    Returns
+    -------
+    PairRegistration
+        ``ms`` counts the matching and estimation only.
+    """
+    cfg = config or VisionConfig()
+    t0 = time.perf_counter()
+    m = match_ncc(
+        f1.image,
+        f1.xy,
+        f2.image,
+        f2.xy,
+        half_window=cfg.ncc_half_window_px,
+        max_disparity=cfg.max_disparity_px,
+        min_score=cfg.min_ncc,
+        predicted_H=predicted_H,
+    )
+    if len(m) == 0:
+        fit: HomographyFit | HomographyFailure = HomographyFailure(
+            "no putative matches (no corners, or none correlated within the disparity bound)", 0
+        )
+    else:
+        fit = estimate_homography(
+            m.xy1,
+            m.xy2,
+            sigma=cfg.sigma_px,
+            max_trials=cfg.max_trials,
+            confidence=cfg.confidence,
+            refine=cfg.refine,
+            min_inliers=cfg.min_inliers,
+            rng=cfg.seed if rng is None else rng,
+        )
+    return PairRegistration(f1, f2, m, fit, 1e3 * (time.perf_counter() - t0))
+
+
+def register_images(
+    image1: NDArray,
+    image2: NDArray,
+    config: VisionConfig | None = None,
+    *,
+    mask1: NDArray | None = None,
+    mask2: NDArray | None = None,
+    rng: int | np.random.Generator | None = None,
+) -> PairRegistration:
+    """Register image 1 to image 2: the homography ``H_21`` of paper Section II from two images.
+
+    Parameters
+    ----------
+    image1, image2 : ndarray, shape (H, W) or (H, W, 3)
+        The two frames.
+    config : VisionConfig, optional
+    mask1, mask2 : ndarray of bool, shape (H, W), optional
+        Where corners may be detected in each image.
+    rng : int or Generator, optional
+        RANSAC seed (``config.seed`` when omitted).
+
+    Returns
+    -------
+    PairRegistration
+        Falsy (``fit.reason`` set) when no homography could be found; ``ms`` is the whole pipeline.
+    """
+    t0 = time.perf_counter()
+    f1 = detect_features(image1, config, mask=mask1)
+    f2 = detect_features(image2, config, mask=mask2)
+    r = register_features(f1, f2, config, rng=rng)
+    return PairRegistration(f1, f2, r.matches, r.fit, 1e3 * (time.perf_counter() - t0))

@@ -1,0 +1,178 @@
+"""LoG, Harris, NCC and the whole pair pipeline on planted warps and on the real Skerki pair; the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from auvnav.errors import DataError
+from auvnav.vision import (
+    VisionConfig,
+    apply_homography,
+    harris_corners,
+    harris_response,
+    log_filter,
+    log_kernel,
+    match_ncc,
+    read_image,
+    register_images,
+)
+from conftest import shared_data
+
+CORNERS = np.array([[0.0, 0.0], [639.0, 0.0], [639.0, 479.0], [0.0, 479.0]])
+
+
+def texture(seed: int = 1, shape=(600, 800), blur: float = 2.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), blur)
+    return (255 * (t - t.min()) / (t.max() - t.min())).astype(np.uint8)
+
+
+def test_log_kernel_is_paper_equation_1_and_zero_mean():
+    s = 2.0
+    k = log_kernel(s)
+    r = (k.shape[0] - 1) // 2
+    y, x = np.mgrid[-r : r + 1, -r : r + 1].astype(float)
+    rr = (x**2 + y**2) / (2 * s**2)
+    eq1 = (1.0 / (np.pi * s**4)) * (1 - rr) * np.exp(-rr)
+    assert abs(k.sum()) < 1e-6
+    assert np.abs(k - eq1).max() < 0.02 * np.abs(eq1).max()
+    # the separable filter applies exactly that kernel
+    rng = np.random.default_rng(0)
+    im = rng.random((64, 64)).astype(np.float32)
+    ref = cv2.filter2D(im, cv2.CV_32F, k.astype(np.float32), borderType=cv2.BORDER_REFLECT_101)
+    np.testing.assert_allclose(log_filter(im, sigma=s), ref, atol=1e-5)
+
+
+def test_log_of_constant_image_is_zero_and_bad_sigma_rejected():
+    assert np.abs(log_filter(np.full((40, 50), 123, np.uint8), sigma=1.5)).max() < 1e-3
+    with pytest.raises(DataError, match="sigma must be a positive number of pixels, got -1"):
+        log_filter(np.zeros((40, 40)), sigma=-1)
+
+
+def test_harris_finds_the_four_corners_of_a_square_and_is_negative_on_edges():
+    im = np.zeros((100, 100), np.float32)
+    im[30:70, 30:70] = 100.0
+    R = harris_response(im, k=0.04, window_sigma=1.5)
+    assert R[50, 30] < 0 and R[30, 50] < 0  # edge midpoints
+    xy, s = harris_corners(im, max_corners=4, subpixel=True, threshold_rel=0.1)
+    got = sorted(map(tuple, np.round(xy).astype(int)))
+    # the step lies between pixels 29 and 30 (and 69 and 70): the corners sit at the step, within a pixel
+    want = [(29.5, 29.5), (29.5, 69.5), (69.5, 29.5), (69.5, 69.5)]
+    for g, w in zip(got, want, strict=True):
+        assert abs(g[0] - w[0]) <= 1.0 and abs(g[1] - w[1]) <= 1.0
+    assert (s > 0).all()
+
+
+def test_harris_corners_spread_over_the_grid_and_respect_the_mask():
+    im = log_filter(texture(), sigma=1.5)
+    xy, _ = harris_corners(im, max_corners=240, grid=(4, 3))
+    assert len(xy) == 240
+    cx = np.minimum((xy[:, 0] * 4 / im.shape[1]).astype(int), 3)
+    cy = np.minimum((xy[:, 1] * 3 / im.shape[0]).astype(int), 2)
+    counts = np.bincount(cy * 4 + cx, minlength=12)
+    assert counts.min() >= 20  # quota 240 / 12 per cell
+    mask = np.ones(im.shape, bool)
+    mask[:200, :300] = False
+    xy, _ = harris_corners(im, max_corners=300, mask=mask)
+    assert not np.any((xy[:, 0] < 299.5) & (xy[:, 1] < 199.5))
+
+
+def test_ncc_is_invariant_to_gain_and_offset():
+    t = texture(2)[:240, :320]
+    im1 = log_filter(t)
+    xy, _ = harris_corners(im1, max_corners=100)
+    m = match_ncc(t, xy, (0.5 * t.astype(np.float32) + 40.0), xy, max_disparity=30, min_score=0.9)
+    assert len(m) == len(xy)
+    np.testing.assert_array_equal(m.idx1, m.idx2)
+    np.testing.assert_allclose(m.score, 1.0, atol=1e-4)
+
+
+def test_integer_shift_is_recovered_exactly():
+    t = texture(3)
+    im1 = t[50:530, 60:700]
+    im2 = t[50 + 4 : 530 + 4, 60 - 7 : 700 - 7]  # scene moves by (+7, -4) px
+    reg = register_images(im1, im2, VisionConfig())
+    assert reg
+    H = reg.H_21 / reg.H_21[2, 2]
+    np.testing.assert_allclose(H, [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-6)
+
+
+def test_planted_warp_corner_error_below_a_tenth_of_a_pixel():
+    t = texture(4)
+    im1 = t[60:540, 80:720].copy()
+    c, s = np.cos(0.05), np.sin(0.05)
+    H = np.array([[1.02 * c, -s, 12.3], [s, 0.98 * c, -7.6], [1e-5, -2e-5, 1.0]])
+    im2 = cv2.warpPerspective(im1, H, (640, 480), flags=cv2.INTER_CUBIC)
+    reg = register_images(im1, im2, VisionConfig())
+    assert reg and reg.n_inliers > 100
+    err = np.abs(apply_homography(reg.H_21, CORNERS) - apply_homography(H, CORNERS)).max()
+    assert err < 0.1
+
+
+def test_blank_image_gives_the_failure_object():
+    blank = np.full((480, 640), 90, np.uint8)
+    reg = register_images(blank, texture()[:480, :640], VisionConfig())
+    assert not reg
+    assert reg.H_21 is None
+    assert reg.fit.reason.startswith("no putative matches")
+    assert reg.summary()["inliers"] == 0
+
+
+def test_read_image_errors(tmp_path):
+    with pytest.raises(DataError, match=r"nope\.png: image file not found"):
+        read_image(tmp_path / "nope.png")
+    bad = tmp_path / "bad.png"
+    bad.write_text("not an image")
+    with pytest.raises(DataError, match=r"bad\.png: not an image OpenCV can decode \(12 bytes\)"):
+        read_image(bad)
+    with pytest.raises(DataError, match="not a file"):
+        read_image(tmp_path)
+
+
+def test_real_skerki_pair_gives_a_consistent_homography():
+    root = shared_data("skerki_pair")
+    a = read_image(root / "skerki_test_image_0.tif")
+    b = read_image(root / "skerki_test_image_1.tif")
+    cfg = VisionConfig(max_disparity_px=300.0)
+    fwd = register_images(a, b, cfg)
+    bwd = register_images(b, a, cfg)
+    assert fwd and bwd
+    assert fwd.n_inliers >= 20 and fwd.fit.report.rms_px < 1.5
+    # forward and backward registrations agree: H_12 ~ inv(H_21), checked on the overlap's centre
+    h, w = a.shape
+    pts = np.array([[w * 0.5, h * 0.25], [w * 0.25, h * 0.1], [w * 0.75, h * 0.1]])
+    round_trip = apply_homography(bwd.H_21, apply_homography(fwd.H_21, pts))
+    assert np.abs(round_trip - pts).max() < 3.0
+    # mostly a translation of about 130 px down the image (the rock seen in both)
+    assert abs(fwd.H_21[1, 2] - 131) < 10 and abs(fwd.H_21[0, 2] + 10) < 10
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    code = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, check=False)
+
+
+def test_cli_homography_json_plot_and_bad_files(tmp_path):
+    t = texture(5)
+    p1, p2 = tmp_path / "a.png", tmp_path / "b.png"
+    cv2.imwrite(str(p1), t[50:530, 60:700])
+    cv2.imwrite(str(p2), t[50 + 4 : 530 + 4, 60 - 7 : 700 - 7])
+    r = _cli("homography", str(p1), str(p2), "--json", "--plot", str(tmp_path / "fig.png"))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out) >= {"H", "putative", "inliers", "ms"}
+    np.testing.assert_allclose(np.array(out["H"]), [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-6)
+    assert out["inliers"] > 50 and out["putative"] >= out["inliers"]
+    assert (tmp_path / "fig.png").stat().st_size > 10_000
+    r = _cli("homography", str(tmp_path / "missing.png"), str(p2))
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"auvnav: error: {tmp_path / 'missing.png'}: image file not found"]
+    (tmp_path / "x.txt").write_text("hello")
+    r = _cli("homography", str(p1), str(tmp_path / "x.txt"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
