@@ -7,3 +7,4 @@ from . import validate  # noqa: F401
 from . import import_real  # noqa: F401
 from . import homography  # noqa: F401
 from . import eval_cmd  # noqa: F401
+from . import report_cmd  # noqa: F401

@@ -1,0 +1,21 @@
+"""``auvnav report DIR``: rebuild the self-contained HTML report of a run folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from . import app
+
+
+@app.command("report")
+def report_cmd(
+    run_dir: Path = typer.Argument(..., help="run folder written by `auvnav run` or `auvnav demo`"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="write the HTML here instead of DIR/report.html"),
+) -> None:
+    """One HTML file with every figure embedded, the metrics of every estimator and the run's settings."""
+    from ..report import write_report
+
+    path = write_report(run_dir, path=out)
+    typer.echo(str(path))

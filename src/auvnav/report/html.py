@@ -1,0 +1,209 @@
+"""One self-contained HTML report of a run folder: figures embedded as base64 data URIs, no external links.
+
+The report is rebuilt from the folder alone: ``figures/figures.json`` (what each figure shows, what was omitted and
+why), ``metrics.json`` (every estimator) and ``run.json`` (configuration, versions, seed, timings). A small inline
+script marks, once the page has loaded, whether every ``<img>`` decoded (``data-loaded`` on each image and
+``data-images-ok`` on ``<body>``), so a headless browser can check the rendering.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from ..errors import DataError
+from ..io.atomic import atomic_write_text
+from ..plot.index import FigureIndex
+
+__all__ = ["REPORT_FILE", "build_report_html", "write_report"]
+
+REPORT_FILE = "report.html"
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;
+color:#1b1f23;line-height:1.45}
+h1{font-size:1.6em;margin-bottom:.2em} h2{font-size:1.25em;border-bottom:1px solid #ddd;padding-bottom:.2em;
+margin-top:1.8em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.9em} th,td{border:1px solid #ccc;padding:.25em .6em}
+th{background:#f3f5f7;text-align:left} td.num{text-align:right;font-variant-numeric:tabular-nums}
+figure{margin:1.2em 0;padding:.6em;border:1px solid #e3e3e3;border-radius:4px;background:#fafafa}
+figure img{max-width:100%;height:auto;display:block;margin:0 auto}
+figcaption{font-size:.9em;color:#444;margin-top:.4em} .paper{color:#7a4b00;font-weight:600}
+.omitted{color:#666;font-size:.9em} code{background:#f3f3f3;padding:0 .2em}
+"""
+
+_SCRIPT = """
+window.addEventListener('load', function () {
+  var imgs = document.querySelectorAll('img'); var ok = true;
+  imgs.forEach(function (im) {
+    var good = im.complete && im.naturalWidth > 0 && im.naturalHeight > 0;
+    im.setAttribute('data-loaded', good ? 'yes' : 'no'); ok = ok && good;
+  });
+  document.body.setAttribute('data-images-ok', ok ? 'yes' : 'no');
+  document.body.setAttribute('data-image-count', String(imgs.length));
+});
+"""
+
+_COLUMNS = (
+    ("estimator", "name", None),
+    ("distance (m)", "distance_m", 1),
+    ("ATE RMSE (m)", "ate_m", 3),
+    ("ATE max (m)", "ate_max_m", 3),
+    ("final error (m)", "final_error_m", 3),
+    ("drift (% distance)", "final_drift_pct", 2),
+    ("CEP50 (m)", "cep50_m", 3),
+    ("CEP95 (m)", "cep95_m", 3),
+    ("yaw RMSE (deg)", "yaw_rmse_deg", 2),
+)
+
+
+def _e(x: object) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(v: Any, digits: int) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{float(v):.{digits}f}"
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _metrics_section(metrics: dict[str, Any] | None) -> str:
+    if not metrics or not metrics.get("estimators"):
+        return (
+            "<h2>Metrics</h2><p class='omitted'>No metrics: the bundle has neither a truth nor a reference "
+            "trajectory to compare with.</p>"
+        )
+    rows = []
+    for m in metrics["estimators"].values():
+        cells = []
+        for _, key, digits in _COLUMNS:
+            if digits is None:
+                cells.append(f"<td>{_e(m.get(key, ''))}</td>")
+            else:
+                cells.append(f"<td class='num'>{_num(m.get(key), digits)}</td>")
+        nees = m.get("nees")
+        cells.append(
+            f"<td class='num'>{_num(nees['mean'], 2)} (95 % of mean: {_num(nees['mean_bounds'][0], 2)}-"
+            f"{_num(nees['mean_bounds'][1], 2)})</td>"
+            if nees
+            else "<td class='num'>-</td>"
+        )
+        rpe = m.get("rpe") or []
+        cells.append(
+            "<td>" + "; ".join(f"{_num(s['length_m'], 0)} m: {_num(s['trans_rmse_pct'], 2)} %" for s in rpe) + "</td>"
+        )
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    head = "".join(f"<th>{_e(c[0])}</th>" for c in _COLUMNS) + "<th>position NEES (3 DoF)</th><th>RPE</th>"
+    return (
+        "<h2>Metrics</h2>"
+        f"<p>Against <code>{_e(metrics.get('reference', 'truth'))}</code>, alignment "
+        f"<code>{_e(metrics.get('alignment', '?'))}</code>. ATE: RMSE of the 3-D position error; drift: final "
+        "horizontal error in % of the distance travelled; CEP: percentiles of the horizontal error; NEES uses "
+        "the unaligned error (3 = consistent).</p>"
+        f"<table><tr>{head}</tr>{''.join(rows)}</table>"
+    )
+
+
+def _figure_html(run_dir: Path, fig: Any) -> str:
+    path = run_dir / fig.file
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: figure listed in figures.json cannot be read ({exc.strerror or exc})") from None
+    if not data.startswith(b"\x89PNG\r\n\x1a\n"):
+        raise DataError(f"{path}: figure listed in figures.json is not a PNG file")
+    uri = "data:image/png;base64," + base64.b64encode(data).decode("ascii")
+    paper = f"<span class='paper'>Paper Fig. {_e(fig.paper_fig)}.</span> " if fig.paper_fig else ""
+    return (
+        f"<figure><img src='{uri}' alt='{_e(fig.title)}'>"
+        f"<figcaption><b>{_e(fig.title)}.</b> {paper}{_e(fig.caption)}</figcaption></figure>"
+    )
+
+
+def _run_section(run: dict[str, Any] | None) -> str:
+    if not run:
+        return "<h2>Run</h2><p class='omitted'>No run.json in the folder.</p>"
+    parts = ["<h2>Run</h2><table>"]
+    for k in ("bundle", "sensors", "smooth", "seed", "started_utc", "wall_s"):
+        if k in run:
+            v = run[k]
+            v = ", ".join(v) if isinstance(v, list) else v
+            parts.append(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>")
+    parts.append("</table>")
+    timings = run.get("timings_s") or {}
+    if timings:
+        parts.append("<table><tr><th>stage</th><th>seconds</th></tr>")
+        parts += [f"<tr><td>{_e(k)}</td><td class='num'>{_num(v, 2)}</td></tr>" for k, v in timings.items()]
+        parts.append("</table>")
+    versions = run.get("versions") or {}
+    if versions:
+        parts.append(
+            "<p class='omitted'>Versions: " + ", ".join(f"{_e(k)} {_e(v)}" for k, v in versions.items()) + "</p>"
+        )
+    notes = run.get("notes") or []
+    if notes:
+        parts.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
+    return "".join(parts)
+
+
+def build_report_html(run_dir: str | Path) -> str:
+    """The report of a run folder as one HTML string (see the module docstring).
+
+    Raises
+    ------
+    DataError
+        The folder does not exist, a JSON file is invalid, or a listed figure is missing or not a PNG.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise DataError(f"{run_dir}: run folder not found")
+    index = FigureIndex.read(run_dir)
+    metrics = _read_json(run_dir / "metrics.json")
+    run = _read_json(run_dir / "run.json")
+    if not index.figures and metrics is None and run is None:
+        raise DataError(f"{run_dir}: no figures/figures.json, metrics.json or run.json (is it an auvnav run folder?)")
+    name = (run or {}).get("mission") or run_dir.name
+    desc = (run or {}).get("description", "")
+    body = [
+        f"<h1>auvnav report: {_e(name)}</h1>",
+        f"<p>{_e(desc)}</p>" if desc else "",
+        _metrics_section(metrics),
+        "<h2>Figures</h2>",
+    ]
+    body += [_figure_html(run_dir, f) for f in index.figures]
+    if not index.figures:
+        body.append("<p class='omitted'>No figures were drawn.</p>")
+    if index.omitted:
+        body.append("<h2>Figures left out</h2><ul class='omitted'>")
+        for o in index.omitted:
+            paper = f" (paper Fig. {_e(o.paper_fig)})" if o.paper_fig else ""
+            body.append(f"<li><b>{_e(o.title)}</b>{paper}: {_e(o.reason)}</li>")
+        body.append("</ul>")
+    body.append(_run_section(run))
+    return (
+        "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        f"<title>auvnav report: {_e(name)}</title><style>{_CSS}</style>"
+        f"<script>{_SCRIPT}</script></head>\n<body>\n" + "\n".join(b for b in body if b) + "\n</body></html>\n"
+    )
+
+
+def write_report(run_dir: str | Path, *, path: str | Path | None = None) -> Path:
+    """Write ``run_dir/report.html`` (or ``path``) atomically; returns the path."""
+    run_dir = Path(run_dir)
+    text = build_report_html(run_dir)
+    out = Path(path) if path is not None else run_dir / REPORT_FILE
+    atomic_write_text(out, text)
+    return out
