@@ -188,7 +188,8 @@ def test_fast_and_slow_paths_agree(tmp_path: Path) -> None:
     p = tmp_path / "imu.csv"
     p.write_text(text)
     cols = tables._parse_header("x", text.splitlines()[0], schema)
-    fast = tables._fast(p.read_bytes(), cols)
+    raw = p.read_bytes()
+    fast = tables._fast(raw, len(raw.rstrip()), cols)
     assert fast is not None
     slow = tables._slow_scan("x", text.split("\n"), cols)
     for c in cols:

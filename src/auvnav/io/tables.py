@@ -119,15 +119,23 @@ def _slow_scan(path: Path | str, lines: list[str], cols: list[Column]) -> dict[s
     return out
 
 
-def _fast(raw: bytes, cols: list[Column]) -> dict[str, np.ndarray] | None:
+def _content_end(raw: bytes) -> int:
+    """Length of ``raw`` without its trailing whitespace (no copy)."""
+    i = len(raw)
+    while i > 0 and raw[i - 1] in b" \t\r\n":
+        i -= 1
+    return i
+
+
+def _fast(raw: bytes, end: int, cols: list[Column]) -> dict[str, np.ndarray] | None:
     """The pandas C parser plus field-count proofs; None when anything looks off."""
     if any(c.text for c in cols):
         return None
-    body = raw.rstrip()
-    if b"\r" in body.replace(b"\r\n", b""):
+    n_cr = raw.count(b"\r", 0, end)
+    if n_cr and n_cr != raw.count(b"\r\n", 0, end):
         return None  # a bare CR: let the scan decide
-    n_lines = body.count(b"\n") + 1  # header included
-    if body.count(b",") != (len(cols) - 1) * n_lines:
+    n_lines = raw.count(b"\n", 0, end) + 1  # header included
+    if raw.count(b",", 0, end) != (len(cols) - 1) * n_lines:
         return None
     import pandas as pd
 
@@ -135,7 +143,7 @@ def _fast(raw: bytes, cols: list[Column]) -> dict[str, np.ndarray] | None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             df = pd.read_csv(
-                io.BytesIO(body),
+                io.BytesIO(raw),
                 dtype=np.float64,
                 keep_default_na=False,
                 na_values=["nan", "NaN"],
@@ -150,6 +158,14 @@ def _fast(raw: bytes, cols: list[Column]) -> dict[str, np.ndarray] | None:
         return None  # blank or whitespace-only lines were skipped
     arr = df.to_numpy(dtype=np.float64)
     return {c.name: np.ascontiguousarray(arr[:, j]) for j, c in enumerate(cols)}
+
+
+def _decode(name: str, raw: bytes) -> str:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise _fail(name, line, f"not UTF-8 text (byte {raw[exc.start]:#04x})") from None
 
 
 def read_table(path: Path, schema: Sequence[Column], *, label: str | None = None) -> dict[str, np.ndarray]:
@@ -183,24 +199,20 @@ def read_table(path: Path, schema: Sequence[Column], *, label: str | None = None
         raise DataError(f"{name}: file not found") from None
     except OSError as exc:
         raise DataError(f"{name}: cannot read ({exc.strerror or exc})") from None
-    if not raw.strip():
-        raise DataError(f"{name}: empty file; expected a header line {','.join(c.name for c in schema)!r}")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise _fail(name, line, f"not UTF-8 text (byte {raw[exc.start]:#04x})") from None
-    if "\x00" in text:
-        line = text[: text.index("\x00")].count("\n") + 1
-        raise _fail(name, line, "NUL byte; expected comma-separated text")
-    if text.startswith("\ufeff"):
-        text = text[1:]
+    if raw.startswith(b"\xef\xbb\xbf"):
         raw = raw[3:]
-    first, _, _ = text.partition("\n")
+    end = _content_end(raw)
+    if end == 0:
+        raise DataError(f"{name}: empty file; expected a header line {','.join(c.name for c in schema)!r}")
+    nul = raw.find(b"\x00", 0, end)
+    if nul >= 0:
+        raise _fail(name, raw.count(b"\n", 0, nul) + 1, "NUL byte; expected comma-separated text")
+    nl = raw.find(b"\n", 0, end)
+    first = _decode(name, raw[: nl if nl >= 0 else end])
     cols = _parse_header(name, first, schema)
-    out = _fast(raw, cols)
+    out = _fast(raw, end, cols)
     if out is None:
-        out = _slow_scan(name, text.split("\n"), cols)
+        out = _slow_scan(name, _decode(name, raw).split("\n"), cols)
     n = len(next(iter(out.values())))
     if n == 0:
         raise _fail(name, None, "header only, no data rows; expected at least one sample")
@@ -239,7 +251,12 @@ def format_table(columns: dict[str, NDArray], *, text: Sequence[str] = ()) -> st
         Header line plus N data lines, each LF-terminated.
     """
     names = list(columns)
-    cols = [_fmt_col(columns[k], k in text) for k in names]
     lines = [",".join(names)]
-    lines.extend(",".join(row) for row in zip(*cols, strict=True))
+    if not text:
+        # one float64 block, Python's shortest round-trip repr per value (``nan`` for NaN)
+        block = np.column_stack([np.asarray(columns[k], dtype=np.float64) for k in names])
+        lines.extend(",".join(map(repr, row)) for row in block.tolist())
+    else:
+        cols = [_fmt_col(columns[k], k in text) for k in names]
+        lines.extend(",".join(row) for row in zip(*cols, strict=True))
     return "\n".join(lines) + "\n"
