@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import ConfigError
 from .eval.config import EvalConfig, RunConfig
+from .fusion.config import FusionConfig
 from .vision.config import VisionConfig
 
 __all__ = ["AuvnavConfig", "GeneralConfig", "dump_defaults", "load_config"]
@@ -35,6 +36,7 @@ class AuvnavConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     general: GeneralConfig = GeneralConfig()
+    fusion: FusionConfig = FusionConfig()
     eval: EvalConfig = EvalConfig()
     run: RunConfig = RunConfig()
     vision: VisionConfig = VisionConfig()

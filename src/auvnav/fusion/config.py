@@ -1,0 +1,54 @@
+"""The ``[fusion]`` configuration section (frozen pydantic model, every field described)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["FusionConfig"]
+
+
+class FusionConfig(BaseModel):
+    """Error-state Kalman filter, gating and smoother settings (paper Section IV and beyond)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    earth_rotation: bool = Field(False, description="include the Earth rate and Coriolis terms (needs origin_lat_deg)")
+    latitude_gravity: bool = Field(
+        False, description="WGS-84 normal gravity at the mission origin latitude instead of the standard 9.80665 m/s^2"
+    )
+    max_segment_s: float = Field(0.5, gt=0, le=10, description="longest IMU propagation between filter epochs, s")
+    gate_probability: float = Field(
+        0.9999, gt=0.5, lt=1.0, description="chi-square NIS gate probability (per sensor, per update)"
+    )
+    gate: bool = Field(True, description="reject measurements whose NIS exceeds the gate")
+    imu_gap_s: float = Field(
+        0.1, gt=0, description="an IMU sample interval longer than this is a time gap (extra process noise), s"
+    )
+    gap_accel_sigma: float = Field(
+        0.05, ge=0, description="root-PSD of the unknown acceleration during an IMU gap, m/s^2/sqrt(Hz)"
+    )
+    gap_rate_sigma: float = Field(
+        0.01, ge=0, description="root-PSD of the unknown angular rate during an IMU gap, rad/s/sqrt(Hz)"
+    )
+    noise_scale: float = Field(1.0, gt=0, description="multiplies the IMU noise densities of mission.toml")
+    dvl_sigma_scale: float = Field(1.0, gt=0, description="multiplies the DVL noise of mission.toml")
+    depth_sigma_scale: float = Field(1.0, gt=0, description="multiplies the depth noise of mission.toml")
+    heading_sigma_scale: float = Field(1.0, gt=0, description="multiplies the heading noise of mission.toml")
+    init_pos_sigma_m: float = Field(0.1, gt=0, description="initial one-sigma position uncertainty per axis, m")
+    init_vel_sigma_m_s: float = Field(0.05, gt=0, description="initial one-sigma velocity uncertainty per axis, m/s")
+    init_tilt_sigma_deg: float = Field(0.5, gt=0, description="initial one-sigma roll/pitch uncertainty, deg")
+    init_yaw_sigma_deg: float = Field(2.0, gt=0, description="initial one-sigma yaw uncertainty, deg")
+    init_from_truth: bool = Field(True, description="start from the truth's first sample when the bundle has one")
+    estimate_dvl_scale: bool = Field(False, description="add a DVL scale-factor state")
+    dvl_scale_sigma: float = Field(0.01, gt=0, description="prior one-sigma DVL scale-factor error (fraction)")
+    estimate_dvl_misalignment: bool = Field(False, description="add three DVL mounting misalignment states")
+    dvl_misalignment_sigma_deg: float = Field(1.0, gt=0, description="prior one-sigma DVL misalignment, deg")
+    estimate_heading_offset: bool = Field(False, description="add a compass heading-offset state")
+    heading_offset_sigma_deg: float = Field(2.0, gt=0, description="prior one-sigma compass offset, deg")
+    use_attitude: bool = Field(True, description="use AHRS roll/pitch (and its yaw when there is no heading stream)")
+    zupt: bool = Field(False, description="apply zero-velocity updates when the IMU shows the vehicle stationary")
+    zupt_sigma_m_s: float = Field(0.005, gt=0, description="zero-velocity update one-sigma, m/s")
+    zupt_gyro_threshold: float = Field(0.002, gt=0, description="stationary if |gyro| stays below this, rad/s")
+    zupt_accel_threshold: float = Field(0.05, gt=0, description="stationary if ||f| - g| stays below this, m/s^2")
+    zupt_window_s: float = Field(1.0, gt=0, description="stationarity test window and ZUPT interval, s")
+    check_every: int = Field(200, ge=1, description="check the covariance is positive definite every N epochs")

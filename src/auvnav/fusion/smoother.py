@@ -1,0 +1,106 @@
+"""Rauch-Tung-Striebel smoother over the error-state (feedback) Kalman filter.
+
+The forward filter stores, for every epoch ``k``, its posterior nominal state ``x+_k`` and covariance ``P+_k``,
+the predicted nominal ``x-_{k+1}`` and covariance ``P-_{k+1}`` and the segment transition ``Phi_k``. Backwards
+(Rauch, Tung, Striebel, AIAA J. 3(8), 1965; the error-state form of Sola 2017, Section 7, and of Groves 2013,
+Section 3.4.3)::
+
+    C_k    = P+_k Phi_k^T (P-_{k+1})^-1
+    dx_k   = C_k (x^s_{k+1} [-] x-_{k+1})          # [-]: difference on the state manifold (left error in n)
+    x^s_k  = x+_k [+] dx_k
+    P^s_k  = P+_k + C_k (P^s_{k+1} - P-_{k+1}) C_k^T
+
+Clone states of the relative-motion updates are marginalised out (only the base states are smoothed), which is
+the usual approximation for a delayed-state filter; the forward filter is not touched, so it stays causal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from ..ins.strapdown import exp_so3
+from ..types import Trajectory
+
+__all__ = ["log_so3", "rts_smooth"]
+
+F64 = NDArray[np.float64]
+
+
+def log_so3(M: F64) -> F64:
+    """Rotation vector (3,) of a rotation matrix (3, 3), rad."""
+    return Rotation.from_matrix(M).as_rotvec()
+
+
+def rts_smooth(
+    t: F64,
+    pos_n: F64,
+    vel_n: F64,
+    R_nb: F64,
+    accel_bias: F64,
+    gyro_bias: F64,
+    extra: F64,
+    P_post: F64,
+    P_prior: F64,
+    Phi: F64,
+    x_prior: F64,
+    R_prior: F64,
+    *,
+    name: str = "smoothed",
+) -> Trajectory:
+    """Smooth a stored forward pass (see the module docstring); returns the smoothed Trajectory.
+
+    Parameters
+    ----------
+    t : ndarray, shape (S + 1,)
+        Epoch times, s.
+    pos_n, vel_n, accel_bias, gyro_bias : ndarray, shape (S + 1, 3)
+        Posterior nominal states.
+    R_nb : ndarray, shape (S + 1, 3, 3)
+        Posterior attitudes.
+    extra : ndarray, shape (S + 1, E)
+        Posterior optional states (additive).
+    P_post, P_prior : ndarray, shape (S + 1, n, n)
+        Posterior and predicted covariances (``P_prior[0]`` unused).
+    Phi : ndarray, shape (S, n, n)
+        Segment transitions.
+    x_prior : ndarray, shape (S + 1, 12)
+        Predicted nominal (position, velocity, accelerometer bias, gyro bias).
+    R_prior : ndarray, shape (S + 1, 3, 3)
+        Predicted attitudes.
+    """
+    S = Phi.shape[0]
+    n = P_post.shape[1]
+    xs = np.concatenate([pos_n, vel_n, accel_bias, gyro_bias], axis=1)
+    Rs = R_nb.copy()
+    es = extra.copy()
+    Ps = P_post.copy()
+    diff = np.zeros(n)
+    for k in range(S - 1, -1, -1):
+        Pm = P_prior[k + 1]
+        C = np.linalg.solve(Pm, Phi[k] @ P_post[k]).T
+        d12 = xs[k + 1] - x_prior[k + 1]
+        diff[0:6] = d12[0:6]
+        diff[6:9] = log_so3(Rs[k + 1] @ R_prior[k + 1].T)
+        diff[9:15] = d12[6:12]
+        if n > 15:
+            diff[15:] = es[k + 1] - extra[k]
+        dx = C @ diff
+        xs[k, 0:6] += dx[0:6]
+        Rs[k] = exp_so3(dx[6:9]) @ Rs[k]
+        xs[k, 6:12] += dx[9:15]
+        if n > 15:
+            es[k] += dx[15:]
+        Pk = P_post[k] + C @ (Ps[k + 1] - Pm) @ C.T
+        Ps[k] = 0.5 * (Pk + Pk.T)
+    return Trajectory(
+        np.asarray(t).copy(),
+        xs[:, 0:3],
+        Rotation.from_matrix(Rs),
+        vel_n=xs[:, 3:6],
+        pos_cov_n=Ps[:, 0:3, 0:3],
+        vel_cov_n=Ps[:, 3:6, 3:6],
+        att_cov=Ps[:, 6:9, 6:9],
+        name=name,
+    )

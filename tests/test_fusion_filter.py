@@ -1,0 +1,83 @@
+"""The error-state filter end to end on the analytic truth generator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auvnav.errors import EstimationError
+from auvnav.fusion import FusionConfig, constant_velocity, dead_reckoning, ins_only, run_filter
+from auvnav.geometry import interp_vectors
+from auvnav.types import MissionBundle, MissionMeta
+from test_fusion_truth import make_bundle
+
+
+def _herr(est, truth):
+    pt = interp_vectors(truth.t, truth.pos_n, est.t)
+    return np.linalg.norm(est.pos_n[:, :2] - pt[:, :2], axis=1)
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    b = make_bundle(180.0, seed=2)
+    return b, run_filter(b, FusionConfig(), smooth=True)
+
+
+def test_noiseless_simulation_gives_near_zero_error():
+    b = make_bundle(60.0, noise=False)
+    r = run_filter(b, FusionConfig())
+    e = _herr(r.trajectory, b.truth)
+    assert e.max() < 2e-3
+    dang = (r.trajectory.att * interp_rot(b.truth, r.trajectory.t).inv()).magnitude().max()
+    assert dang < 1e-4
+
+
+def interp_rot(truth, t):
+    from auvnav.geometry import interp_rotations
+
+    return interp_rotations(truth.t, truth.att, t)
+
+
+def test_dvl_depth_heading_beats_one_percent_and_baselines(noisy):
+    b, r = noisy
+    dist = b.truth.distance
+    e = _herr(r.trajectory, b.truth)
+    assert e[-1] < 0.01 * dist
+    assert _herr(ins_only(b), b.truth)[-1] > 10 * e[-1]
+    assert _herr(dead_reckoning(b), b.truth)[-1] < 0.02 * dist
+    assert _herr(constant_velocity(b), b.truth)[-1] < 0.02 * dist
+    assert r.accepted["dvl"] == len(b.dvl)
+    assert r.accepted["depth"] + r.rejected.get("depth", 0) == len(b.depth)
+
+
+def test_covariance_is_symmetric_positive_definite(noisy):
+    _, r = noisy
+    for c in (r.trajectory.pos_cov_n, r.trajectory.vel_cov_n, r.trajectory.att_cov):
+        assert np.allclose(c, np.swapaxes(c, 1, 2))
+        assert np.all(np.linalg.eigvalsh(c) > 0)
+
+
+def test_smoother_never_worse_than_filter(noisy):
+    b, r = noisy
+    ef = _herr(r.trajectory, b.truth)
+    es = _herr(r.smoothed, b.truth)
+    assert np.sqrt(np.mean(es**2)) <= np.sqrt(np.mean(ef**2))
+    assert np.all(
+        r.smoothed.pos_cov_n.diagonal(axis1=1, axis2=2) <= r.trajectory.pos_cov_n.diagonal(axis1=1, axis2=2) + 1e-12
+    )
+
+
+def test_output_at_extra_times_does_not_change_estimate(noisy):
+    b, r = noisy
+    tq = np.linspace(b.imu.t[0] + 0.01, b.imu.t[-1] - 0.01, 777)
+    out = r.at(tq)
+    assert out.t.shape == (777,)
+    # the interpolated track lies between its neighbours and the filter itself is untouched
+    r2 = run_filter(b, FusionConfig())
+    assert np.array_equal(r2.trajectory.pos_n, r.trajectory.pos_n)
+    assert np.allclose(out.pos_n, interp_vectors(r.trajectory.t, r.trajectory.pos_n, tq))
+
+
+def test_no_imu_is_an_estimation_error():
+    with pytest.raises(EstimationError, match="run_filter: the bundle has no IMU stream"):
+        run_filter(MissionBundle(meta=MissionMeta()), FusionConfig())
