@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from .errors import ConfigError
 from .eval.config import EvalConfig, RunConfig
 from .fusion.config import FusionConfig
+from .sim.config import SimConfig
 from .vision.config import VisionConfig
 
 __all__ = ["AuvnavConfig", "GeneralConfig", "dump_defaults", "load_config"]
@@ -40,6 +41,7 @@ class AuvnavConfig(BaseModel):
     eval: EvalConfig = EvalConfig()
     run: RunConfig = RunConfig()
     vision: VisionConfig = VisionConfig()
+    sim: SimConfig = SimConfig()
 
 
 def _format_validation(exc: ValidationError, source: str) -> str:

@@ -1,1 +1,80 @@
-"""Simulator: truth trajectories, sensor corruption, pool and survey scenarios (layer L4)."""
+"""Simulator (layer L4): truth trajectories, sensor corruption, pool and survey scenarios.
+
+Truth motion is kept apart from the sensors that corrupt it (as GTSAM's ``Scenario`` / ``ScenarioRunner``), and the
+ideal measurements come from :mod:`auvnav.sensors`, the same models the filter linearises.
+
+Public API
+----------
+``simulate(config: SimConfig, *, seed: int, progress=None, camera_dir=None) -> SimResult``
+    ``SimResult.bundle`` (:class:`~auvnav.types.MissionBundle`, truth in ``bundle.truth``, true mountings and
+    noise figures in ``bundle.meta``), ``.world`` (:class:`World`, with ``save(path)`` writing ``world.npz`` +
+    ``world.png``), ``.truth`` (:class:`TruthTrajectory`: exact state at any time), ``.imu_errors``,
+    ``.timings`` (seconds per component).
+``SimConfig`` / ``make_sim_config(dict, **overrides)``
+    Frozen pydantic sections ``trajectory, pool, survey, imu, dvl, depth, heading, mru, altimeter, sonar,
+    camera``; bad values raise :class:`~auvnav.errors.ConfigError` (``make_sim_config`` and ``simulate``).
+``TruthTrajectory.state(t) -> TruthState``
+    ``pos_n, vel_n, acc_n, att (R_nb), rpy, rpy_rate, omega_b, accel_b`` at any times.
+``CircleCurve``, ``SplineCurve``, ``plan_path``
+    Closed-form and planned translations.
+``IMU_GRADES``
+    The ``mems`` / ``tactical`` / ``navigation`` figures (deg/sqrt(h), deg/h, m/s/sqrt(h), mg, ppm).
+
+Frames follow the package conventions (``n`` NED, ``b`` FRD, ``d`` DVL, ``c`` camera (OpenCV), ``s`` sonar head).
+"""
+
+from .config import (
+    IMU_GRADES,
+    AltimeterSimConfig,
+    CameraSimConfig,
+    DepthSimConfig,
+    DvlSimConfig,
+    HeadingSimConfig,
+    ImuSimConfig,
+    MruSimConfig,
+    PoolConfig,
+    SimConfig,
+    SonarSimConfig,
+    SurveyConfig,
+    TrajectoryConfig,
+    check_config,
+    make_sim_config,
+)
+from .core import SimResult, build_world, plan_truth, simulate
+from .nav import ImuErrors, compass_deviation, gauss_markov
+from .trajectory import CircleCurve, SplineCurve, TruthState, TruthTrajectory, plan_path, sample_times
+from .world import World, make_pool, make_survey
+
+__all__ = [
+    "IMU_GRADES",
+    "AltimeterSimConfig",
+    "CameraSimConfig",
+    "CircleCurve",
+    "DepthSimConfig",
+    "DvlSimConfig",
+    "HeadingSimConfig",
+    "ImuErrors",
+    "ImuSimConfig",
+    "MruSimConfig",
+    "PoolConfig",
+    "SimConfig",
+    "SimResult",
+    "SonarSimConfig",
+    "SplineCurve",
+    "SurveyConfig",
+    "TrajectoryConfig",
+    "TruthState",
+    "TruthTrajectory",
+    "World",
+    "build_world",
+    "check_config",
+    "compass_deviation",
+    "gauss_markov",
+    "make_pool",
+    "make_sim_config",
+    "make_survey",
+    "plan_path",
+    "plan_truth",
+    "sample_times",
+    "simulate",
+]
