@@ -56,9 +56,17 @@ class Mount(_Model):
     sensor's time stamps to put them on the vehicle clock.
     """
 
-    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rotation_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    time_offset_s: float = 0.0
+    lever_arm_m: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0),
+        description="lever arm r_bs_b: sensor origin relative to the body origin, in b (x fwd, y stbd, z down), m",
+    )
+    rotation_rpy_deg: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0),
+        description="R_bs (sensor axes into body axes) as roll, pitch, yaw, deg; R = Rz(yaw) Ry(pitch) Rx(roll)",
+    )
+    time_offset_s: float = Field(
+        0.0, description="added to the sensor's file time stamps to put them on the vehicle clock, s"
+    )
 
     @property
     def r_b(self) -> NDArray[np.float64]:
@@ -73,14 +81,14 @@ class Mount(_Model):
 
 
 class _Sensor(_Model):
-    file: str | None = None
-    mount: Mount = Mount()
+    file: str | None = Field(None, description="stream file relative to the bundle folder (default: the standard name)")
+    mount: Mount = Field(Mount(), description="mounting and clock offset of the sensor")
 
 
 class ImuSpec(_Sensor):
     """IMU noise figures (datasheet units) and mounting. The IMU frame defines ``b`` unless rotated."""
 
-    rate_hz: float = Field(100.0, gt=0)
+    rate_hz: float = Field(100.0, gt=0, description="nominal sample rate, Hz")
     gyro_arw_deg_sqrt_h: float = Field(0.1, ge=0, description="angle random walk, deg/sqrt(h)")
     accel_vrw_m_s_sqrt_h: float = Field(0.05, ge=0, description="velocity random walk, m/s/sqrt(h)")
     gyro_bias_instability_deg_h: float = Field(1.0, ge=0, description="gyro bias instability, deg/h")
@@ -93,58 +101,68 @@ class ImuSpec(_Sensor):
 class DvlSpec(_Sensor):
     """DVL noise and limits."""
 
-    rate_hz: float = Field(5.0, gt=0)
+    rate_hz: float = Field(5.0, gt=0, description="nominal sample rate, Hz")
     sigma_m_s: float = Field(0.01, gt=0, description="one-sigma velocity noise per axis at low speed, m/s")
     sigma_per_speed: float = Field(0.002, ge=0, description="noise growth per m/s of speed (fraction)")
     max_altitude_m: float = Field(30.0, gt=0, description="bottom lock is lost above this altitude, m")
 
 
 class DepthSpec(_Sensor):
-    rate_hz: float = Field(10.0, gt=0)
-    sigma_m: float = Field(0.02, gt=0)
+    """Pressure depth sensor."""
+
+    rate_hz: float = Field(10.0, gt=0, description="nominal sample rate, Hz")
+    sigma_m: float = Field(0.02, gt=0, description="one-sigma depth noise, m")
 
 
 class HeadingSpec(_Sensor):
-    rate_hz: float = Field(10.0, gt=0)
-    sigma_deg: float = Field(1.0, gt=0)
+    """Compass heading."""
+
+    rate_hz: float = Field(10.0, gt=0, description="nominal sample rate, Hz")
+    sigma_deg: float = Field(1.0, gt=0, description="one-sigma heading noise, deg")
 
 
 class AttitudeSpec(_Sensor):
-    rate_hz: float = Field(10.0, gt=0)
+    """AHRS / MRU attitude (roll, pitch, optionally yaw)."""
+
+    rate_hz: float = Field(10.0, gt=0, description="nominal sample rate, Hz")
     sigma_deg: float = Field(0.2, gt=0, description="roll/pitch one-sigma, deg")
     yaw_sigma_deg: float = Field(1.0, gt=0, description="yaw one-sigma when the AHRS gives yaw, deg")
 
 
 class AltimeterSpec(_Sensor):
-    rate_hz: float = Field(5.0, gt=0)
-    sigma_m: float = Field(0.05, gt=0)
+    """Altimeter (range to the sea floor)."""
+
+    rate_hz: float = Field(5.0, gt=0, description="nominal sample rate, Hz")
+    sigma_m: float = Field(0.05, gt=0, description="one-sigma range noise, m")
 
 
 class SonarSpec(_Sensor):
     """Mechanically scanned imaging sonar geometry (paper Section V-B)."""
 
-    frequency_hz: float = Field(675e3, gt=0)
-    beam_width_h_deg: float = Field(3.0, gt=0, le=90)
-    beam_width_v_deg: float = Field(40.0, gt=0, le=180)
+    frequency_hz: float = Field(675e3, gt=0, description="acoustic frequency, Hz")
+    beam_width_h_deg: float = Field(3.0, gt=0, le=90, description="horizontal (along-scan) beam width, deg")
+    beam_width_v_deg: float = Field(40.0, gt=0, le=180, description="vertical beam width, deg")
     tilt_deg: float = Field(10.0, ge=-90, le=90, description="down-tilt of the beam axis, deg")
-    max_range_m: float = Field(20.0, gt=0)
-    n_bins: int = Field(200, ge=1)
-    sector_deg: float = Field(135.0, gt=0, le=360)
-    step_deg: float = Field(1.8, gt=0)
-    sound_speed_m_s: float = Field(1500.0, gt=1300, lt=1700)
+    max_range_m: float = Field(20.0, gt=0, description="nominal maximum range, m (per-ping geometry is in sonar.npz)")
+    n_bins: int = Field(200, ge=1, description="nominal number of range bins per ping")
+    sector_deg: float = Field(135.0, gt=0, le=360, description="scanned sector width, deg (360 = continuous rotation)")
+    step_deg: float = Field(1.8, gt=0, description="head step between pings, deg")
+    sound_speed_m_s: float = Field(1500.0, gt=1300, lt=1700, description="speed of sound used for ranges, m/s")
 
 
 class CameraSpec(_Sensor):
     """Pinhole camera with OpenCV radial-tangential distortion (k1, k2, p1, p2, k3)."""
 
-    width: int = Field(640, ge=8)
-    height: int = Field(480, ge=8)
-    fx: float = Field(500.0, gt=0)
-    fy: float = Field(500.0, gt=0)
-    cx: float = 320.0
-    cy: float = 240.0
-    dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
-    fps: float = Field(20.0, gt=0)
+    width: int = Field(640, ge=8, description="image width, pixels")
+    height: int = Field(480, ge=8, description="image height, pixels")
+    fx: float = Field(500.0, gt=0, description="focal length along x (columns), pixels")
+    fy: float = Field(500.0, gt=0, description="focal length along y (rows), pixels")
+    cx: float = Field(320.0, description="principal point x (column), pixels")
+    cy: float = Field(240.0, description="principal point y (row), pixels")
+    dist: tuple[float, float, float, float, float] = Field(
+        (0.0, 0.0, 0.0, 0.0, 0.0), description="OpenCV distortion coefficients (k1, k2, p1, p2, k3)"
+    )
+    fps: float = Field(20.0, gt=0, description="nominal frame rate, frames/s")
 
     @property
     def K(self) -> NDArray[np.float64]:
@@ -155,13 +173,15 @@ class CameraSpec(_Sensor):
 class MissionInfo(_Model):
     """Free description plus the geodetic origin of ``n`` when known."""
 
-    name: str = "mission"
-    description: str = ""
-    origin_lat_deg: float | None = Field(None, ge=-90, le=90)
-    origin_lon_deg: float | None = Field(None, ge=-180, le=180)
-    origin_alt_m: float = 0.0
+    name: str = Field("mission", description="short name of the mission (non-empty)")
+    description: str = Field("", description="free text")
+    origin_lat_deg: float | None = Field(None, ge=-90, le=90, description="geodetic latitude of the origin of n, deg")
+    origin_lon_deg: float | None = Field(
+        None, ge=-180, le=180, description="geodetic longitude of the origin of n, deg"
+    )
+    origin_alt_m: float = Field(0.0, description="altitude of the origin of n above the ellipsoid, m")
     start_unix_s: float | None = Field(None, description="wall-clock time of t = 0, when known")
-    source: str = ""
+    source: str = Field("", description="where the data came from (simulator, importer and source log)")
 
     @field_validator("name")
     @classmethod
@@ -174,18 +194,18 @@ class MissionInfo(_Model):
 class MissionMeta(_Model):
     """Contents of ``mission.toml``: one optional section per sensor; a section present means the stream exists."""
 
-    format_version: int = Field(1, ge=1, le=1)
-    mission: MissionInfo = MissionInfo()
-    imu: ImuSpec | None = None
-    dvl: DvlSpec | None = None
-    depth: DepthSpec | None = None
-    heading: HeadingSpec | None = None
-    attitude: AttitudeSpec | None = None
-    altimeter: AltimeterSpec | None = None
-    sonar: SonarSpec | None = None
-    camera: CameraSpec | None = None
-    truth: _Sensor | None = None
-    reference: _Sensor | None = None
+    format_version: int = Field(1, ge=1, le=1, description="bundle format version (1)")
+    mission: MissionInfo = Field(MissionInfo(), description="description and geodetic origin")
+    imu: ImuSpec | None = Field(None, description="IMU stream imu.csv")
+    dvl: DvlSpec | None = Field(None, description="DVL stream dvl.csv")
+    depth: DepthSpec | None = Field(None, description="depth stream depth.csv")
+    heading: HeadingSpec | None = Field(None, description="compass stream heading.csv")
+    attitude: AttitudeSpec | None = Field(None, description="AHRS stream attitude.csv")
+    altimeter: AltimeterSpec | None = Field(None, description="altimeter stream altimeter.csv")
+    sonar: SonarSpec | None = Field(None, description="imaging sonar stream sonar.npz")
+    camera: CameraSpec | None = Field(None, description="camera stream camera.csv + camera/")
+    truth: _Sensor | None = Field(None, description="ground-truth trajectory truth.csv")
+    reference: _Sensor | None = Field(None, description="reference trajectory reference.csv (e.g. GPS)")
 
 
 @dataclass(frozen=True, eq=False)
