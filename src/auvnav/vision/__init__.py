@@ -17,9 +17,32 @@ Per image and per pair (pixels are (x = column, y = row); ``H_21`` maps image-1 
   ``register_features(f1, f2, config) -> PairRegistration``, ``register_images(image1, image2, config)
   -> PairRegistration`` (truthy on success; ``.H_21``, ``.matches``, ``.fit``, ``.summary()``).
 * ``VisionConfig``: the ``[vision]`` configuration section.
+
+Ego-motion (for the fusion filter):
+
+* ``camera_relative_motions(frames: CameraFrames, spec: CameraSpec, *, altimeter: AltimeterSamples,
+  attitude: AttitudeSamples | None = None, altimeter_mount: Mount | None = None, config: VisionConfig | None = None,
+  every=5, mask=None, progress=None) -> (RelativeMotions(source="camera"), CameraMotionReport)``: rows are
+  ``(dx, dy, dyaw)`` of the body between frames ``k`` and ``k + every`` in the level heading frame at ``t0``; the yaw
+  change comes from the images (AHRS roll/pitch and the altimeter give the floor geometry), the covariance from
+  the inlier residuals plus the altitude scale error.
+* ``metric_motion(xy1, xy2, spec, *, rp1, rp2, height1_m, height2_m) -> MetricMotion`` for one pair;
+  ``image_motion(H_21, shape) -> ImageMotion`` (pixels: tx, ty, angle, scale); ``undistort_points``.
+
+Planted truth (tests, benchmarks): ``vision.synthetic`` renders a textured flat floor from known camera poses
+(``make_texture``, ``camera_pose``, ``render_view``) and gives the exact floor-induced ``floor_homography``.
 """
 
 from .config import VisionConfig
+from .egomotion import (
+    CameraMotionReport,
+    ImageMotion,
+    MetricMotion,
+    camera_relative_motions,
+    image_motion,
+    metric_motion,
+    undistort_points,
+)
 from .features import harris_corners, harris_response, log_filter, log_kernel
 from .homography import (
     FitReport,
@@ -37,6 +60,13 @@ from .matching import Matches, match_ncc
 from .register import Features, PairRegistration, detect_features, read_image, register_features, register_images
 
 __all__ = [
+    "CameraMotionReport",
+    "ImageMotion",
+    "MetricMotion",
+    "camera_relative_motions",
+    "image_motion",
+    "metric_motion",
+    "undistort_points",
     "Features",
     "FitReport",
     "HomographyFailure",

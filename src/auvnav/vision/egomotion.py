@@ -1,0 +1,493 @@
+"""Ego-motion from the floor homography (paper Section II-D, last paragraph), for the fusion filter.
+
+Two products:
+
+* :func:`image_motion` -- the 2-D motion between frames in pixels (translation, rotation, scale), the paper's
+  "affine measure of translation, rotation and scaling", as the least-squares similarity closest to ``H_21``.
+* :func:`metric_motion` / :func:`camera_relative_motions` -- the metric displacement of the vehicle.
+
+Metric motion, method. With the intrinsics ``K``, the camera mounting ``R_bc, r_bc_b``, the AHRS roll and pitch
+and the altimeter range, every inlier pixel is back-projected onto the flat floor, in the *level heading frame*
+``l_i`` of its frame (``n`` rotated by that frame's yaw: x forward, y starboard, z down): ``g = h_c r_xy / r_z``
+with ``r = R_lc K^-1 [x, y, 1]`` and ``h_c`` the camera height above the floor. A floor point seen in both frames
+satisfies ``g_2 = Rz(dyaw)^T (g_1 - d_c)`` with ``d_c`` the horizontal displacement of the camera centre in
+``l_1``: a 2-D rigid motion, fitted in closed form (Umeyama 1991 / Kabsch, no scale), which gives ``dyaw`` *from
+the images* (the AHRS yaw is not used) and ``d_c``. The lever arm turns ``d_c`` into the body displacement.
+
+Covariance: the rigid fit's parameter covariance ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance of the
+inliers (metres^2, ``2n - 3`` degrees of freedom), propagated to ``(dx, dy, dyaw)``, plus the scale error of the
+altitude (``(sigma_h / h)^2 d d^T``). This is the standard Gauss-Newton covariance (Hartley & Zisserman
+Sec. 5.2.3; Bar-Shalom et al., *Estimation with Applications to Tracking and Navigation*, Sec. 3.4).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from ..errors import DataError
+from ..types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount, RelativeMotions
+from .config import VisionConfig
+from .homography import HomographyFit, apply_homography
+from .register import Features, detect_features, read_image, register_features
+
+__all__ = [
+    "CameraMotionReport",
+    "ImageMotion",
+    "MetricMotion",
+    "camera_relative_motions",
+    "floor_points",
+    "image_motion",
+    "metric_motion",
+    "undistort_points",
+]
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ImageMotion:
+    """2-D similarity between two frames in pixels: ``x2 = scale R(angle) x1 + (tx, ty)``.
+
+    Attributes
+    ----------
+    tx, ty : float
+        Translation, pixels.
+    angle : float
+        Rotation, rad (positive from image x towards image y).
+    scale : float
+        Scale factor (> 1: image 2 is closer to the floor).
+    """
+
+    tx: float
+    ty: float
+    angle: float
+    scale: float
+
+
+def _similarity_fit(a: F64, b: F64, *, with_scale: bool) -> tuple[float, float, F64, F64]:
+    """Least-squares ``b ~ s R(angle) a + c`` (Umeyama 1991); returns (s, angle, c, residuals (N, 2))."""
+    ma, mb = a.mean(axis=0), b.mean(axis=0)
+    A, B = a - ma, b - mb
+    sxx = float((A * B).sum())  # sum a.b
+    sxy = float((A[:, 0] * B[:, 1] - A[:, 1] * B[:, 0]).sum())  # sum a x b
+    angle = math.atan2(sxy, sxx)
+    c, s_ = math.cos(angle), math.sin(angle)
+    R = np.array([[c, -s_], [s_, c]])
+    scale = 1.0
+    if with_scale:
+        var = float((A * A).sum())
+        scale = math.hypot(sxx, sxy) / var if var > 0 else 1.0
+    t = mb - scale * (R @ ma)
+    res = b - (scale * (a @ R.T) + t)
+    return scale, angle, t, res
+
+
+def image_motion(H_21: NDArray, shape: tuple[int, int], *, grid: int = 9) -> ImageMotion:
+    """The similarity closest to ``H_21`` over the image, the paper's translation/rotation/scale in pixels.
+
+    Parameters
+    ----------
+    H_21 : ndarray, shape (3, 3)
+        Homography from image 1 to image 2.
+    shape : (int, int)
+        (H, W) of image 1.
+    grid : int
+        Points per side of the sampling grid.
+
+    Returns
+    -------
+    ImageMotion
+    """
+    h, w = shape
+    gx, gy = np.meshgrid(np.linspace(0, w - 1, grid), np.linspace(0, h - 1, grid))
+    a = np.column_stack([gx.ravel(), gy.ravel()])
+    b = apply_homography(H_21, a)
+    s, ang, t, _ = _similarity_fit(a, b, with_scale=True)
+    return ImageMotion(float(t[0]), float(t[1]), float(ang), float(s))
+
+
+def undistort_points(xy: NDArray, spec: CameraSpec) -> F64:
+    """Remove the lens distortion of pixels (N, 2) (OpenCV model of ``spec.dist``), giving ideal pixels (N, 2)."""
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if not np.any(spec.dist) or p.shape[0] == 0:
+        return p.copy()
+    K = spec.K
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
+    dist = np.asarray(spec.dist, dtype=np.float64)
+    out = cv2.undistortPointsIter(p.reshape(-1, 1, 2), K, dist, None, K, crit)
+    return out.reshape(-1, 2).astype(np.float64)
+
+
+def _R_lb(roll: float, pitch: float) -> Rotation:
+    return Rotation.from_euler("ZYX", [0.0, pitch, roll])
+
+
+def floor_points(xy: NDArray, K: NDArray, R_lc: Rotation, height_m: float) -> F64:
+    """Back-project ideal pixels (N, 2) onto the floor ``height_m`` below the camera: (N, 2) (x fwd, y stbd), m.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (N, 2)
+        Undistorted pixels.
+    K : ndarray, shape (3, 3)
+        Intrinsics.
+    R_lc : Rotation
+        Camera axes into the level heading frame of that frame.
+    height_m : float
+        Vertical distance from the camera centre down to the floor, m.
+
+    Returns
+    -------
+    ndarray, shape (N, 2)
+        NaN for rays that do not point down.
+    """
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    rays = np.column_stack([p, np.ones(p.shape[0])]) @ np.linalg.inv(K).T
+    r = R_lc.apply(rays) if p.shape[0] else np.zeros((0, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = height_m * r[:, :2] / r[:, 2:3]
+    g[r[:, 2] <= 1e-6] = np.nan
+    return g
+
+
+@dataclass(frozen=True)
+class MetricMotion:
+    """Metric motion of the body between two frames, in the level heading frame at the first.
+
+    Attributes
+    ----------
+    delta : ndarray, shape (3,)
+        ``(dx, dy, dyaw)``: m, m, rad (see :class:`~auvnav.types.RelativeMotions`).
+    cov : ndarray, shape (3, 3)
+        Covariance of ``delta``.
+    rms_m : float
+        RMS residual of the rigid floor fit, m.
+    scale : float
+        Scale of the similarity fit of the same points (1 when the altitudes are consistent).
+    n : int
+        Floor points used.
+    """
+
+    delta: F64
+    cov: F64
+    rms_m: float
+    scale: float
+    n: int
+
+
+def metric_motion(
+    xy1: NDArray,
+    xy2: NDArray,
+    spec: CameraSpec,
+    *,
+    rp1: tuple[float, float],
+    rp2: tuple[float, float],
+    height1_m: float,
+    height2_m: float,
+    altitude_sigma_m: float = 0.05,
+    undistort: bool = True,
+) -> MetricMotion:
+    """Body displacement between two frames from matched floor pixels (see the module docstring).
+
+    Parameters
+    ----------
+    xy1, xy2 : ndarray, shape (N, 2)
+        Inlier correspondences, raw pixels of image 1 and image 2.
+    spec : CameraSpec
+        Intrinsics, distortion and mounting (``mount.R_bs`` is ``R_bc``, ``mount.r_b`` is ``r_bc_b``).
+    rp1, rp2 : (float, float)
+        Roll and pitch of the body at each frame, rad.
+    height1_m, height2_m : float
+        Camera centre height above the floor at each frame, m.
+    altitude_sigma_m : float
+        One-sigma altitude error, m, for the scale term of the covariance.
+    undistort : bool
+        Remove lens distortion first.
+
+    Returns
+    -------
+    MetricMotion
+
+    Raises
+    ------
+    DataError
+        Fewer than 3 usable floor points or a non-positive height.
+    """
+    if not (height1_m > 0 and height2_m > 0):
+        raise DataError(f"metric_motion: camera heights must be > 0 m, got {height1_m}, {height2_m}")
+    a = np.asarray(xy1, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(xy2, dtype=np.float64).reshape(-1, 2)
+    if undistort:
+        a, b = undistort_points(a, spec), undistort_points(b, spec)
+    R_bc = spec.mount.R_bs
+    r_bc = spec.mount.r_b
+    Rl1b1, Rl2b2 = _R_lb(*rp1), _R_lb(*rp2)
+    g1 = floor_points(a, spec.K, Rl1b1 * R_bc, height1_m)
+    g2 = floor_points(b, spec.K, Rl2b2 * R_bc, height2_m)
+    ok = np.isfinite(g1).all(axis=1) & np.isfinite(g2).all(axis=1)
+    g1, g2 = g1[ok], g2[ok]
+    n = g1.shape[0]
+    if n < 3:
+        raise DataError(f"metric_motion: only {n} matched pixels see the floor (need 3)")
+    scale, _, _, _ = _similarity_fit(g1, g2, with_scale=True)
+    _, alpha, c, res = _similarity_fit(g1, g2, with_scale=False)
+    dof = max(2 * n - 3, 1)
+    s2 = float((res * res).sum()) / dof
+    # Jacobian of the model R(alpha) g1 + c wrt (alpha, cx, cy)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    J = np.zeros((2 * n, 3))
+    J[0::2, 0] = -sa * g1[:, 0] - ca * g1[:, 1]
+    J[1::2, 0] = ca * g1[:, 0] - sa * g1[:, 1]
+    J[0::2, 1] = 1.0
+    J[1::2, 2] = 1.0
+    JTJ = J.T @ J
+    cov_theta = max(s2, 1e-12) * np.linalg.inv(JTJ + 1e-12 * np.eye(3))
+    lever1 = Rl1b1.apply(r_bc)[:2]
+    lever2_l2 = Rl2b2.apply(r_bc)
+
+    def delta_of(theta: F64) -> F64:
+        al, cx, cy = theta
+        dyaw = -al
+        cd, sd = math.cos(dyaw), math.sin(dyaw)
+        R = np.array([[cd, -sd], [sd, cd]])
+        d_cam = -(R @ np.array([cx, cy]))
+        d_body = d_cam - R @ lever2_l2[:2] + lever1
+        return np.array([d_body[0], d_body[1], dyaw])
+
+    theta = np.array([alpha, c[0], c[1]])
+    delta = delta_of(theta)
+    F = np.empty((3, 3))
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1e-6
+        F[:, k] = (delta_of(theta + e) - delta_of(theta - e)) / 2e-6
+    cov = F @ cov_theta @ F.T
+    h = 0.5 * (height1_m + height2_m)
+    cd, sd = math.cos(delta[2]), math.sin(delta[2])
+    d_cam = -(np.array([[cd, -sd], [sd, cd]]) @ c)
+    cov[:2, :2] += (altitude_sigma_m / h) ** 2 * np.outer(d_cam, d_cam)
+    cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
+    return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
+
+
+@dataclass(frozen=True, eq=False)
+class CameraMotionReport:
+    """What :func:`camera_relative_motions` did, pair by pair.
+
+    Attributes
+    ----------
+    t0, t1 : ndarray, shape (P,)
+        Frame times of every attempted pair, s.
+    ok : ndarray of bool, shape (P,)
+        Whether the pair gave a measurement.
+    putative, inliers : ndarray of int, shape (P,)
+        Match counts.
+    rms_px : ndarray, shape (P,)
+        RMS symmetric transfer error of the inliers (NaN on failure), pixels.
+    H_21 : ndarray, shape (P, 3, 3)
+        Homography of each pair (NaN on failure).
+    reasons : tuple of str
+        Failure reason per pair ("" when ok).
+    ms : float
+        Total wall time, ms.
+    """
+
+    t0: F64
+    t1: F64
+    ok: NDArray[np.bool_]
+    putative: NDArray[np.int64]
+    inliers: NDArray[np.int64]
+    rms_px: F64
+    H_21: F64
+    reasons: tuple[str, ...]
+    ms: float
+    scale: F64 = field(default_factory=lambda: np.empty(0))
+
+    @property
+    def n_pairs(self) -> int:
+        """Pairs attempted."""
+        return int(self.t0.shape[0])
+
+    @property
+    def n_ok(self) -> int:
+        """Pairs that gave a measurement."""
+        return int(self.ok.sum())
+
+
+def _interp_valid(t: F64, v: F64, valid: NDArray[np.bool_], tq: float) -> float:
+    m = valid & np.isfinite(v)
+    if not m.any():
+        return math.nan
+    tt, vv = t[m], v[m]
+    if tq < tt[0] - 1.0 or tq > tt[-1] + 1.0:
+        return math.nan
+    return float(np.interp(tq, tt, vv))
+
+
+def camera_relative_motions(
+    frames: CameraFrames,
+    spec: CameraSpec,
+    *,
+    altimeter: AltimeterSamples,
+    attitude: AttitudeSamples | None = None,
+    altimeter_mount: Mount | None = None,
+    config: VisionConfig | None = None,
+    every: int = 5,
+    mask: NDArray | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[RelativeMotions, CameraMotionReport]:
+    """Relative-motion measurements of the vehicle from a camera sequence (paper Section II) for fusion.
+
+    Frames ``0, every, 2 every, ...`` are used; each consecutive pair of them is registered (LoG, Harris, NCC,
+    RANSAC homography; the previous pair's homography centres the disparity search), and the inliers give the
+    metric motion of :func:`metric_motion`. Pairs that fail are skipped (and listed in the report).
+
+    Parameters
+    ----------
+    frames : CameraFrames
+        The images (files or in memory) with their times.
+    spec : CameraSpec
+        Intrinsics, distortion and mounting of the camera.
+    altimeter : AltimeterSamples
+        Range to the floor, interpolated at the frame times (invalid samples ignored).
+    attitude : AttitudeSamples, optional
+        AHRS roll and pitch (interpolated); the vehicle is taken as level without it.
+    altimeter_mount : Mount, optional
+        Altimeter mounting (beam along its z axis); body origin and straight down when omitted.
+    config : VisionConfig, optional
+    every : int
+        Frame step between the two images of a pair.
+    mask : ndarray of bool, shape (H, W), optional
+        Where corners may be detected (False over overlays).
+    progress : callable, optional
+        ``progress(done, total)`` after each pair (the CLI draws a bar with it).
+
+    Returns
+    -------
+    RelativeMotions
+        ``source="camera"``, rows sorted by ``t1``.
+    CameraMotionReport
+    """
+    import time
+
+    if every < 1:
+        raise DataError(f"camera_relative_motions: every must be >= 1, got {every}", field="every")
+    cfg = config or VisionConfig()
+    t_start = time.perf_counter()
+    idx = np.arange(0, len(frames), every)
+    amount = altimeter_mount or Mount()
+    R_ba = amount.R_bs
+    r_ba = amount.r_b
+    r_bc = spec.mount.r_b
+
+    def image(i: int) -> NDArray:
+        if frames.images is not None:
+            return frames.images[i]
+        return read_image(frames.path(i))
+
+    def rp_at(tq: float) -> tuple[float, float]:
+        if attitude is None or len(attitude) == 0:
+            return (0.0, 0.0)
+        r = float(np.interp(tq, attitude.t, attitude.rpy[:, 0]))
+        p = float(np.interp(tq, attitude.t, attitude.rpy[:, 1]))
+        return (r, p)
+
+    def height_at(tq: float, rp: tuple[float, float]) -> float:
+        rng_m = _interp_valid(altimeter.t, altimeter.altitude, altimeter.valid, tq)
+        if not math.isfinite(rng_m):
+            return math.nan
+        R_lb = _R_lb(*rp)
+        beam_down = (R_lb * R_ba).apply([0.0, 0.0, 1.0])[2]
+        h_alt = rng_m * beam_down
+        return float(h_alt + R_lb.apply(r_ba)[2] - R_lb.apply(r_bc)[2])
+
+    rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
+    rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
+    prev_feat: Features | None = None
+    prev_H: NDArray | None = None
+    total = max(len(idx) - 1, 0)
+    for k in range(len(idx)):
+        i = int(idx[k])
+        feat = detect_features(image(i), cfg, mask=mask)
+        if prev_feat is None:
+            prev_feat = feat
+            continue
+        j = int(idx[k - 1])
+        t0, t1 = float(frames.t[j]), float(frames.t[i])
+        reg = register_features(prev_feat, feat, cfg, predicted_H=prev_H)
+        if not reg and prev_H is not None:
+            reg = register_features(prev_feat, feat, cfg)
+        reason = "" if reg else str(getattr(reg.fit, "reason", "failed"))
+        H = np.full((3, 3), np.nan)
+        rms = math.nan
+        scale = math.nan
+        good = False
+        if reg and isinstance(reg.fit, HomographyFit):
+            H = reg.fit.H_21
+            rms = reg.fit.report.rms_px
+            rp1, rp2 = rp_at(t0), rp_at(t1)
+            h1, h2 = height_at(t0, rp1), height_at(t1, rp2)
+            if not (math.isfinite(h1) and math.isfinite(h2) and h1 > 0 and h2 > 0):
+                reason = "no valid altimeter range at the frame times"
+            else:
+                inl = reg.fit.inliers
+                try:
+                    mm = metric_motion(
+                        reg.matches.xy1[inl],
+                        reg.matches.xy2[inl],
+                        spec,
+                        rp1=rp1,
+                        rp2=rp2,
+                        height1_m=h1,
+                        height2_m=h2,
+                        altitude_sigma_m=cfg.altitude_sigma_m,
+                    )
+                except DataError as exc:
+                    reason = str(exc)
+                else:
+                    good = True
+                    scale = mm.scale
+                    rows_t0.append(t0)
+                    rows_t1.append(t1)
+                    rows_d.append(mm.delta)
+                    rows_c.append(mm.cov)
+        prev_H = H if good else None
+        rep_t0.append(t0)
+        rep_t1.append(t1)
+        rep_ok.append(good)
+        rep_put.append(len(reg.matches))
+        rep_inl.append(reg.n_inliers)
+        rep_rms.append(rms)
+        rep_H.append(H)
+        rep_reason.append(reason)
+        rep_scale.append(scale)
+        prev_feat = feat
+        if progress is not None:
+            progress(k, total)
+    rel = RelativeMotions(
+        t0=np.array(rows_t0, dtype=np.float64),
+        t1=np.array(rows_t1, dtype=np.float64),
+        delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
+        cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
+        source="camera",
+    )
+    report = CameraMotionReport(
+        t0=np.array(rep_t0, dtype=np.float64),
+        t1=np.array(rep_t1, dtype=np.float64),
+        ok=np.array(rep_ok, dtype=bool),
+        putative=np.array(rep_put, dtype=np.int64),
+        inliers=np.array(rep_inl, dtype=np.int64),
+        rms_px=np.array(rep_rms, dtype=np.float64),
+        H_21=np.array(rep_H, dtype=np.float64).reshape(-1, 3, 3),
+        reasons=tuple(rep_reason),
+        ms=1e3 * (time.perf_counter() - t_start),
+        scale=np.array(rep_scale, dtype=np.float64),
+    )
+    return rel, report

@@ -1,0 +1,106 @@
+"""Ego-motion from the floor homography: planted camera poses over a textured floor (exact truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from auvnav.errors import DataError
+from auvnav.geometry import rotation_from_rpy
+from auvnav.types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount
+from auvnav.vision import VisionConfig, apply_homography, register_images
+from auvnav.vision.egomotion import camera_relative_motions, image_motion, metric_motion
+from auvnav.vision.synthetic import camera_pose, floor_homography, make_texture, render_view
+
+FLOOR = 10.0
+CORNERS = np.array([[0.0, 0.0], [639.0, 0.0], [639.0, 479.0], [0.0, 479.0]])
+
+
+@pytest.fixture(scope="module")
+def tex():
+    return make_texture((1600, 1600), res_m=0.004, floor_down_m=FLOOR, rng=1)
+
+
+def true_delta(p0, rpy0, p1, rpy1):
+    R0 = Rotation.from_euler("z", rpy0[2]).as_matrix()
+    return np.r_[(R0.T @ (p1 - p0))[:2], rpy1[2] - rpy0[2]]
+
+
+@pytest.mark.parametrize("mount_rpy_deg", [(0.0, 0.0, 90.0), (0.0, -25.0, 90.0)])
+def test_metric_motion_of_a_planted_pose_pair(tex, mount_rpy_deg):
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.5, 0.1, 0.3), rotation_rpy_deg=mount_rpy_deg))
+    p0, rpy0 = np.array([0.0, 0.0, 7.0]), np.array([0.05, -0.03, 0.3])
+    p1, rpy1 = np.array([0.3, 0.12, 7.05]), np.array([0.02, 0.01, 0.36])
+    c0 = camera_pose(p0, rotation_from_rpy(rpy0), spec.mount.R_bs, spec.mount.r_b)
+    c1 = camera_pose(p1, rotation_from_rpy(rpy1), spec.mount.R_bs, spec.mount.r_b)
+    im0, im1 = render_view(tex, spec.K, *c0), render_view(tex, spec.K, *c1)
+    reg = register_images(im0, im1, VisionConfig())
+    assert reg
+    H_true = floor_homography(tex, spec.K, c0, c1)
+    assert np.abs(apply_homography(reg.H_21, CORNERS) - apply_homography(H_true, CORNERS)).max() < 0.3
+    inl = reg.fit.inliers
+    mm = metric_motion(
+        reg.matches.xy1[inl],
+        reg.matches.xy2[inl],
+        spec,
+        rp1=(rpy0[0], rpy0[1]),
+        rp2=(rpy1[0], rpy1[1]),
+        height1_m=FLOOR - c0[0][2],
+        height2_m=FLOOR - c1[0][2],
+    )
+    want = true_delta(p0, rpy0, p1, rpy1)
+    np.testing.assert_allclose(mm.delta[:2], want[:2], atol=2e-3)  # 2 mm over 0.32 m at 3 m altitude
+    assert abs(mm.delta[2] - want[2]) < 2e-4
+    assert mm.scale == pytest.approx(1.0, abs=2e-3)
+    sd = np.sqrt(np.diag(mm.cov))
+    assert np.all(np.abs(mm.delta - want) < 4 * sd + 1e-4)  # consistent covariance
+
+
+def test_image_motion_of_a_pure_similarity():
+    a, s = 0.1, 1.05
+    H = np.array([[s * np.cos(a), -s * np.sin(a), 12.0], [s * np.sin(a), s * np.cos(a), -5.0], [0, 0, 1]])
+    m = image_motion(H, (480, 640))
+    assert (m.tx, m.ty, m.angle, m.scale) == pytest.approx((12.0, -5.0, a, s), abs=1e-9)
+
+
+def test_metric_motion_rejects_bad_heights():
+    spec = CameraSpec()
+    with pytest.raises(DataError, match="camera heights must be > 0 m"):
+        metric_motion(np.zeros((5, 2)), np.zeros((5, 2)), spec, rp1=(0, 0), rp2=(0, 0), height1_m=0, height2_m=2)
+
+
+def test_camera_relative_motions_on_a_planted_sequence(tex):
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.6, 0.0, 0.2), rotation_rpy_deg=(0.0, 0.0, 90.0)))
+    t = np.arange(8) * 0.5
+    pos = np.column_stack([0.2 * t, 0.05 * t, 7.0 + 0.02 * np.sin(t)])
+    rpy = np.column_stack([0.03 * np.sin(t), 0.02 * np.cos(t), 0.1 + 0.04 * t])
+    att = rotation_from_rpy(rpy)
+    images, rng_alt = [], []
+    for k in range(len(t)):
+        pc, Rnc = camera_pose(pos[k], att[k], spec.mount.R_bs, spec.mount.r_b)
+        images.append(render_view(tex, spec.K, pc, Rnc, noise_sigma=1.0, rng=k))
+        rng_alt.append((FLOOR - pos[k, 2]) / att[k].apply([0, 0, 1.0])[2])  # altimeter at the body origin
+    frames = CameraFrames(t=t, images=np.stack(images))
+    alt = AltimeterSamples(t=t, altitude=np.array(rng_alt))
+    ahrs = AttitudeSamples(t=t, rpy=rpy)
+    rel, rep = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=2)
+    assert rel.source == "camera" and len(rel) == 3 and rep.n_ok == 3
+    np.testing.assert_allclose(rel.t0, t[[0, 2, 4]])
+    np.testing.assert_allclose(rel.t1, t[[2, 4, 6]])
+    for r in range(3):
+        i, j = 2 * r, 2 * r + 2
+        want = true_delta(pos[i], rpy[i], pos[j], rpy[j])
+        np.testing.assert_allclose(rel.delta[r, :2], want[:2], atol=5e-3)
+        assert abs(rel.delta[r, 2] - want[2]) < 1e-3
+    assert np.all(rep.inliers > 50)
+
+
+def test_camera_relative_motions_skips_pairs_without_texture():
+    spec = CameraSpec()
+    t = np.arange(3.0)
+    frames = CameraFrames(t=t, images=np.full((3, 480, 640), 100, np.uint8))
+    alt = AltimeterSamples(t=t, altitude=np.full(3, 3.0))
+    rel, rep = camera_relative_motions(frames, spec, altimeter=alt, every=1)
+    assert len(rel) == 0 and rep.n_pairs == 2 and rep.n_ok == 0
+    assert rep.reasons[0].startswith("no putative matches")
