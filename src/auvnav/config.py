@@ -18,6 +18,7 @@ from .errors import ConfigError
 from .eval.config import EvalConfig, RunConfig
 from .fusion.config import FusionConfig
 from .sim.config import SimConfig
+from .sonar.config import SonarConfig
 from .vision.config import VisionConfig
 
 __all__ = ["AuvnavConfig", "GeneralConfig", "dump_defaults", "load_config"]
@@ -42,6 +43,7 @@ class AuvnavConfig(BaseModel):
     run: RunConfig = RunConfig()
     vision: VisionConfig = VisionConfig()
     sim: SimConfig = SimConfig()
+    sonar: SonarConfig = SonarConfig()
 
 
 def _format_validation(exc: ValidationError, source: str) -> str:

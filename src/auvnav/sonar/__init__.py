@@ -1,1 +1,70 @@
-"""Imaging-sonar pipeline of paper Section III: ping filter, scans, correlation registration, map (layer L4)."""
+"""Imaging-sonar pipeline of paper Section III: ping filter, scans, correlation registration, map (layer L4).
+
+Public API
+----------
+Configuration
+    :class:`SonarConfig` (the ``[sonar]`` section of :class:`auvnav.config.AuvnavConfig`).
+Filtering (Section III-A)
+    ``filter_pings(pings, config=None, *, ringing_m=None) -> (SonarPings, FilterReport)``;
+    ``estimate_ringing(bins, *, max_fraction=0.3) -> int``.
+Scans
+    ``build_scans(pings, config=None, *, settings_id=None, bearing_step=None) -> list[Scan]``;
+    ``scan_cartesian(scan, *, n, cell, spec=None, trajectory=None, ...) -> (n, n) image`` (motion-compensated
+    when a trajectory is given).
+Registration (Section III-B, eq. 6)
+    ``register_scans(a, b, config=None, *, spec=None, trajectory=None) -> ScanMatch`` (Cartesian: rotation and
+    translation; or polar with ``method="polar"``: :func:`register_polar`);
+    ``register_translation(a, b, *, max_shift=None, ...) -> ShiftEstimate`` on plain arrays;
+    ``correlate`` / ``find_peak`` underneath. Index convention: ``y[s] = sum_x a[x] b[x + s]``; the peak is the
+    displacement of the content from ``a`` to ``b``.
+Odometry
+    ``sonar_relative_motions(pings, spec=None, config=None, *, trajectory=None, settings_id=None)
+    -> (RelativeMotions(source="sonar"), SonarOdometryReport)``;
+    ``sonar_trajectory(motions, *, start_pose=None) -> Trajectory``.
+Map
+    ``build_sonar_map(pings, spec, trajectory, config=None) -> SonarMap``.
+Planted truth
+    :mod:`auvnav.sonar.synthetic`: ``pool_scene``, ``sweep_angles``, ``render_pings`` (for tests/benchmarks).
+
+Frames: the head frame ``s`` has x along the head's zero angle and z down; head angles are radians about +z.
+Bin ``k`` of a ping lies at ``range0 + k * bin_size``. Motions are those of the body, in the level heading frame
+at ``t0`` (see :class:`auvnav.types.RelativeMotions`).
+"""
+
+from .config import SonarConfig
+from .filtering import FilterReport, estimate_ringing, filter_pings
+from .mapping import SonarMap, build_sonar_map
+from .odometry import SonarOdometryReport, compose_relative_motions, sonar_relative_motions, sonar_trajectory
+from .register import (
+    ScanMatch,
+    ShiftEstimate,
+    correlate,
+    find_peak,
+    register_polar,
+    register_scans,
+    register_translation,
+)
+from .scans import Scan, build_scans, scan_cartesian
+
+__all__ = [
+    "FilterReport",
+    "Scan",
+    "ScanMatch",
+    "ShiftEstimate",
+    "SonarConfig",
+    "SonarMap",
+    "SonarOdometryReport",
+    "build_scans",
+    "build_sonar_map",
+    "compose_relative_motions",
+    "correlate",
+    "estimate_ringing",
+    "filter_pings",
+    "find_peak",
+    "register_polar",
+    "register_scans",
+    "register_translation",
+    "scan_cartesian",
+    "sonar_relative_motions",
+    "sonar_trajectory",
+]

@@ -1,0 +1,75 @@
+"""The ``[sonar]`` configuration section (paper Section III: ping filter, scans, registration, map)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["SonarConfig"]
+
+
+class SonarConfig(BaseModel):
+    """Imaging-sonar processing: ping filter, scan grouping, scan registration and the sonar map."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    # --- ping filter (paper Section III-A, in the paper's order) ---
+    threshold_fraction: float = Field(
+        0.3, ge=0.0, lt=1.0, description="per-ping adaptive threshold as a fraction of the raw ping maximum"
+    )
+    min_intensity: float = Field(0.0, ge=0.0, description="absolute floor below which returns are discarded")
+    blanking: Literal["auto", "fixed", "off"] = Field(
+        "auto", description="near-range crosstalk blanking: estimated from the data, fixed, or none"
+    )
+    blank_range_m: float = Field(0.0, ge=0.0, description="blanked near range when blanking = 'fixed', m")
+    max_ringing_fraction: float = Field(
+        0.3, gt=0.0, le=1.0, description="an estimated ringing zone never exceeds this fraction of the range"
+    )
+    smooth_sigma_m: float = Field(0.1, ge=0.0, description="Gaussian smoothing along range (one sigma), m")
+    smooth_sigma_beams: float = Field(0.0, ge=0.0, description="Gaussian smoothing across beams, in beams")
+    principal_return: bool = Field(False, description="keep only the strongest return of each beam")
+    principal_halfwidth_m: float = Field(0.3, gt=0.0, description="half width kept around the principal return, m")
+
+    # --- scans ---
+    bearing_step_deg: float | None = Field(
+        None, gt=0.0, le=45.0, description="bearing grid step, deg (unset: the median head step of the data)"
+    )
+    max_gap_s: float = Field(5.0, gt=0.0, description="a time gap longer than this between pings starts a new scan")
+    min_beams: int = Field(8, ge=2, description="scans with fewer pings are dropped")
+
+    # --- registration (paper eq. 6, by FFT) ---
+    method: Literal["cartesian", "polar"] = Field(
+        "cartesian", description="register Cartesian images (translation + rotation) or polar (range, bearing)"
+    )
+    correlation: Literal["plain", "phase"] = Field(
+        "plain", description="plain zero-mean cross-correlation (paper eq. 6) or phase correlation"
+    )
+    cell_size_m: float | None = Field(None, gt=0.0, description="Cartesian grid cell, m (unset: automatic)")
+    max_grid: int = Field(512, ge=32, le=4096, description="largest Cartesian grid side, cells")
+    register_range_m: float | None = Field(
+        None, gt=0.0, description="use returns up to this range for registration, m (unset: all)"
+    )
+    max_shift_m: float = Field(3.0, gt=0.0, description="largest translation searched between consecutive scans, m")
+    max_rotation_deg: float = Field(10.0, ge=0.0, le=90.0, description="largest rotation searched, deg")
+    rotation_step_deg: float | None = Field(
+        None, gt=0.0, description="rotation search step, deg (unset: half the bearing step)"
+    )
+    blur_cells: float = Field(1.0, ge=0.0, description="Gaussian blur of Cartesian images before correlation, cells")
+    min_psr: float = Field(3.0, ge=0.0, description="reject a match whose peak-to-sidelobe ratio is below this")
+    max_second_peak: float = Field(
+        0.9, gt=0.0, le=1.0, description="reject a match whose second peak reaches this fraction of the first"
+    )
+    min_overlap: float = Field(0.05, ge=0.0, le=1.0, description="reject a pair whose peak correlation is below this")
+    motion_compensation: bool = Field(
+        True, description="place each ping with the pose at its own time when a trajectory is given"
+    )
+    use_prior: bool = Field(True, description="centre the search on the trajectory's motion when one is given")
+    sigma_floor_m: float = Field(0.01, gt=0.0, description="smallest one-sigma translation error reported, m")
+    sigma_floor_deg: float = Field(0.1, gt=0.0, description="smallest one-sigma rotation error reported, deg")
+    cov_scale: float = Field(1.0, gt=0.0, description="multiplies every reported covariance")
+
+    # --- map ---
+    map_cell_m: float = Field(0.2, gt=0.0, description="sonar map cell, m (coarsened if the map would be too big)")
+    map_max_cells: int = Field(4_000_000, ge=1024, description="largest number of map cells (memory bound)")
+    map_chunk_pings: int = Field(2000, ge=1, description="pings rasterised at a time into the map")

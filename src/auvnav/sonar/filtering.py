@@ -1,0 +1,173 @@
+"""Ping filtering in the paper's order (Section III-A, Fig. 7).
+
+1. Estimate the near-range crosstalk ("ringing") length from the data: the median over pings of each range bin
+   is high from bin 0 onwards where the transducer rings, whatever the bearing; the zone ends where that median
+   profile falls back to within 10 % of the way from the far-range floor to its near-range peak.
+2. Per-ping adaptive threshold: ``threshold_fraction`` times the ping's maximum, taken on the *raw* ping (before
+   any smoothing, as the paper insists) and outside the ringing zone, so the crosstalk does not set the level.
+3. Discard the returns below the threshold (set to 0) and blank the ringing zone.
+4. Gaussian smoothing along range (``smooth_sigma_m``); smoothing across beams is done on the scan image.
+5. Optionally keep only the principal (strongest) return of each beam.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter1d
+
+from ..errors import DataError
+from ..types import SonarPings
+from .config import SonarConfig
+
+__all__ = ["FilterReport", "estimate_ringing", "filter_pings", "geometry_groups"]
+
+
+@dataclass(frozen=True, eq=False)
+class FilterReport:
+    """What :func:`filter_pings` did.
+
+    Attributes
+    ----------
+    ringing_m : ndarray, shape (G,)
+        Blanked near range of each geometry group (pings with the same range0, bin size and bin count), m.
+    group_of_ping : ndarray of int, shape (N,)
+        Geometry group of each ping.
+    thresholds : ndarray, shape (N,)
+        Adaptive threshold applied to each ping (instrument units).
+    kept_fraction : float
+        Fraction of valid bins that survived the threshold and blanking.
+    """
+
+    ringing_m: NDArray[np.float64]
+    group_of_ping: NDArray[np.int64]
+    thresholds: NDArray[np.float64]
+    kept_fraction: float
+
+
+def geometry_groups(pings: SonarPings) -> NDArray[np.int64]:
+    """Label each ping with its geometry group (same ``range0``, ``bin_size`` and ``n_bins``), shape (N,)."""
+    key = np.stack([np.round(pings.range0, 6), np.round(pings.bin_size, 9), pings.n_bins.astype(np.float64)], 1)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    return inv.reshape(-1).astype(np.int64)
+
+
+def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -> int:
+    """Number of near-range bins dominated by transducer ringing, estimated from the pings themselves.
+
+    Parameters
+    ----------
+    bins : ndarray, shape (N, B)
+        Raw intensities of pings that share one geometry.
+    max_fraction : float
+        Upper bound on the result as a fraction of ``B``.
+
+    Returns
+    -------
+    int
+        Bins ``0 .. k-1`` are ringing; 0 when the near range is not raised above the far-range floor.
+
+    Notes
+    -----
+    Ringing is the same on every bearing, so the per-bin median over pings (robust to real targets, which occupy
+    few bearings) is raised from bin 0. The floor is the median of that profile over the far half of the range;
+    the zone ends at the first bin where the profile falls below ``floor + 0.1 (peak - floor)``, with ``peak`` the
+    profile's maximum over the first ``max_fraction`` of the range. A profile whose first three bins are not above
+    that level, or whose rise is within the noise (3 MAD of the far half), has no ringing.
+    """
+    b = np.asarray(bins, dtype=np.float64)
+    if b.ndim != 2 or b.shape[0] == 0 or b.shape[1] < 8:
+        return 0
+    prof = np.median(b, axis=0)
+    nb = prof.size
+    far = prof[nb // 2 :]
+    floor = float(np.median(far))
+    mad = float(np.median(np.abs(far - floor))) + 1e-12
+    lim = max(1, int(max_fraction * nb))
+    peak = float(prof[:lim].max())
+    if peak - floor <= 3.0 * mad or peak - floor <= 1e-9:
+        return 0
+    level = floor + 0.1 * (peak - floor)
+    if prof[:3].max() <= level:
+        return 0
+    below = np.flatnonzero(prof[:lim] <= level)
+    below = below[below > int(np.argmax(prof[:lim] > level))]
+    k = int(below[0]) if below.size else lim
+    return min(k + 1, lim)
+
+
+def filter_pings(
+    pings: SonarPings, config: SonarConfig | None = None, *, ringing_m: float | None = None
+) -> tuple[SonarPings, FilterReport]:
+    """Filter every ping: adaptive threshold, crosstalk blanking, Gaussian smoothing (paper Section III-A).
+
+    Parameters
+    ----------
+    pings : SonarPings
+        Raw pings.
+    config : SonarConfig, optional
+        ``threshold_fraction``, ``min_intensity``, ``blanking``, ``blank_range_m``, ``max_ringing_fraction``,
+        ``smooth_sigma_m``, ``principal_return``, ``principal_halfwidth_m``.
+    ringing_m : float, optional
+        Force the blanked near range, m (overrides the configuration).
+
+    Returns
+    -------
+    filtered : SonarPings
+        Same times, angles and geometry; intensities filtered (0 where discarded).
+    report : FilterReport
+    """
+    cfg = config or SonarConfig()
+    groups = geometry_groups(pings)
+    raw = np.asarray(pings.bins, dtype=np.float32)
+    out = np.zeros_like(raw)
+    thresholds = np.zeros(len(pings))
+    ring_m = np.zeros(int(groups.max()) + 1 if groups.size else 0)
+    valid_total = 0
+    kept_total = 0
+    for g in range(ring_m.size):
+        idx = np.flatnonzero(groups == g)
+        nb = int(pings.n_bins[idx[0]])
+        bs = float(pings.bin_size[idx[0]])
+        r0 = float(pings.range0[idx[0]])
+        blk = raw[idx, :nb].astype(np.float64)
+        if ringing_m is not None:
+            k_ring = int(np.clip(np.ceil((ringing_m - r0) / bs), 0, nb))
+        elif cfg.blanking == "auto":
+            k_ring = estimate_ringing(blk, max_fraction=cfg.max_ringing_fraction)
+        elif cfg.blanking == "fixed":
+            k_ring = int(np.clip(np.ceil((cfg.blank_range_m - r0) / bs), 0, nb))
+        else:
+            k_ring = 0
+        ring_m[g] = r0 + k_ring * bs if k_ring else 0.0
+        body = blk[:, k_ring:] if k_ring < nb else np.zeros((blk.shape[0], 1))
+        thr = np.maximum(cfg.threshold_fraction * body.max(axis=1), cfg.min_intensity)
+        thresholds[idx] = thr
+        keep = blk >= thr[:, None]
+        keep &= blk > 0
+        keep[:, :k_ring] = False
+        f = np.where(keep, blk, 0.0)
+        valid_total += f.size
+        kept_total += int(keep.sum())
+        sig = cfg.smooth_sigma_m / bs
+        if sig > 0.05:
+            f = gaussian_filter1d(f, sig, axis=1, mode="constant")
+            f[:, :k_ring] = 0.0  # keep the blanked zone empty after smoothing
+        if cfg.principal_return:
+            hw = max(1, int(round(cfg.principal_halfwidth_m / bs)))
+            peak = np.argmax(f, axis=1)
+            cols = np.arange(nb)[None, :]
+            f = np.where(np.abs(cols - peak[:, None]) <= hw, f, 0.0)
+        out[idx, :nb] = f.astype(np.float32)
+    if not np.all(np.isfinite(out)):
+        raise DataError("sonar.bins: filtering produced non-finite intensities (check the input)")
+    filtered = SonarPings(pings.t, pings.angle, out, pings.n_bins, pings.range0, pings.bin_size)
+    rep = FilterReport(
+        ringing_m=ring_m,
+        group_of_ping=groups,
+        thresholds=thresholds,
+        kept_fraction=kept_total / valid_total if valid_total else 0.0,
+    )
+    return filtered, rep

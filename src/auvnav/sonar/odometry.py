@@ -1,0 +1,201 @@
+"""Sonar odometry: filter, scan, register consecutive scans, and output relative motions and a trajectory."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from ..errors import EstimationError
+from ..geometry import se2_compose
+from ..types import RelativeMotions, SonarPings, SonarSpec, Trajectory
+from .config import SonarConfig
+from .filtering import FilterReport, filter_pings
+from .register import ScanMatch, head_to_body, register_scans
+from .scans import Scan, build_scans
+
+__all__ = ["SonarOdometryReport", "compose_relative_motions", "sonar_relative_motions", "sonar_trajectory"]
+
+
+@dataclass(frozen=True, eq=False)
+class SonarOdometryReport:
+    """What :func:`sonar_relative_motions` did.
+
+    Attributes
+    ----------
+    n_pings, n_scans, n_pairs, n_accepted : int
+        Pings in, scans formed, consecutive pairs tried, pairs accepted.
+    rejections : list of (int, int, str)
+        ``(i, j, reason)`` for every rejected pair.
+    matches : list of ScanMatch
+        Every pair's registration, accepted or not.
+    scans : list of Scan
+        The scans (filtered intensities).
+    filter : FilterReport
+        The ping filter's report (estimated ringing length per geometry).
+    motion_compensated : bool
+        Whether pings were placed with the trajectory's poses.
+    """
+
+    n_pings: int
+    n_scans: int
+    n_pairs: int
+    n_accepted: int
+    rejections: list[tuple[int, int, str]]
+    matches: list[ScanMatch] = field(repr=False)
+    scans: list[Scan] = field(repr=False)
+    filter: FilterReport = field(repr=False)
+    motion_compensated: bool = False
+
+    def summary(self) -> str:
+        """One line for logs and the CLI."""
+        return (
+            f"sonar: {self.n_pings} pings, {self.n_scans} scans, {self.n_accepted}/{self.n_pairs} pairs registered"
+            + (f"; {len(self.rejections)} rejected (first: {self.rejections[0][2]})" if self.rejections else "")
+        )
+
+
+def sonar_relative_motions(
+    pings: SonarPings,
+    spec: SonarSpec | None = None,
+    config: SonarConfig | None = None,
+    *,
+    trajectory: Trajectory | None = None,
+    settings_id: NDArray[np.int64] | None = None,
+) -> tuple[RelativeMotions, SonarOdometryReport]:
+    """Relative motions of the vehicle between consecutive sonar scans (paper Section III, Fig. 7).
+
+    Pipeline: :func:`~auvnav.sonar.filtering.filter_pings` -> :func:`~auvnav.sonar.scans.build_scans` ->
+    :func:`~auvnav.sonar.register.register_scans` on each consecutive pair -> body-frame motion.
+
+    Parameters
+    ----------
+    pings : SonarPings
+        Raw pings.
+    spec : SonarSpec, optional
+        Head geometry and mounting (identity mount when omitted).
+    config : SonarConfig, optional
+    trajectory : Trajectory, optional
+        Any trajectory covering the pings (INS, dead reckoning, fused): used for motion compensation inside
+        each scan and as the centre of the search; the measurement itself comes from the sonar.
+    settings_id : ndarray of int, shape (N,), optional
+        Per-ping settings label (a change starts a new scan).
+
+    Returns
+    -------
+    motions : RelativeMotions
+        ``source="sonar"``: one row per accepted pair, ``t0``/``t1`` the scans' mid-times, ``delta`` the body
+        motion ``(dx, dy, dyaw)`` in the level heading frame at ``t0``, ``cov`` its covariance.
+    report : SonarOdometryReport
+    """
+    cfg = config or SonarConfig()
+    filtered, frep = filter_pings(pings, cfg)
+    scans = build_scans(filtered, cfg, settings_id=settings_id)
+    matches: list[ScanMatch] = []
+    rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
+    rejections: list[tuple[int, int, str]] = []
+    for a, b in zip(scans[:-1], scans[1:], strict=True):
+        mt = register_scans(a, b, cfg, spec=spec, trajectory=trajectory)
+        matches.append(mt)
+        if not mt:
+            rejections.append((a.index, b.index, mt.reason))
+            continue
+        d_b, c_b = head_to_body(mt.delta_s, mt.cov_s, spec)
+        rows_t0.append(mt.t0)
+        rows_t1.append(mt.t1)
+        rows_d.append(d_b)
+        rows_c.append(0.5 * (c_b + c_b.T))
+    motions = RelativeMotions(
+        t0=np.array(rows_t0, dtype=np.float64),
+        t1=np.array(rows_t1, dtype=np.float64),
+        delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
+        cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
+        source="sonar",
+    )
+    report = SonarOdometryReport(
+        n_pings=len(pings),
+        n_scans=len(scans),
+        n_pairs=len(matches),
+        n_accepted=len(motions),
+        rejections=rejections,
+        matches=matches,
+        scans=scans,
+        filter=frep,
+        motion_compensated=trajectory is not None and cfg.motion_compensation,
+    )
+    return motions, report
+
+
+def compose_relative_motions(
+    motions: RelativeMotions,
+    *,
+    start_pose: NDArray[np.float64] | None = None,
+    start_cov: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Chain relative motions into planar poses with first-order covariance propagation.
+
+    Rows must form a chain (``t0`` of each row equal, within 1 ms, to ``t1`` of the previous); a gap (a
+    rejected pair) is bridged by repeating the previous motion scaled to the gap's duration (constant velocity),
+    with four times its covariance.
+
+    Returns
+    -------
+    t : ndarray, shape (K,)
+        Pose times, s.
+    poses : ndarray, shape (K, 3)
+        ``(north, east, yaw)``, m and rad.
+    covs : ndarray, shape (K, 3, 3)
+        Pose covariances.
+    """
+    if len(motions) == 0:
+        raise EstimationError("sonar: no accepted scan registration to build a trajectory from")
+    pose = np.zeros(3) if start_pose is None else np.asarray(start_pose, dtype=np.float64)
+    P = np.zeros((3, 3)) if start_cov is None else np.asarray(start_cov, dtype=np.float64)
+    ts, poses, covs = [float(motions.t0[0])], [pose.copy()], [P.copy()]
+    last_d, last_c, last_dt = None, None, None
+
+    def step(pose, P, d, C):
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
+        J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        return se2_compose(pose, d), J1 @ P @ J1.T + J2 @ C @ J2.T
+
+    for k in range(len(motions)):
+        t0, t1 = float(motions.t0[k]), float(motions.t1[k])
+        if t0 > ts[-1] + 1e-3 and last_d is not None:
+            sc = (t0 - ts[-1]) / last_dt
+            pose, P = step(pose, P, last_d * sc, last_c * 4.0 * sc)
+            ts.append(t0)
+            poses.append(pose.copy())
+            covs.append(P.copy())
+        pose, P = step(pose, P, motions.delta[k], motions.cov[k])
+        last_d, last_c, last_dt = motions.delta[k], motions.cov[k], t1 - t0
+        ts.append(t1)
+        poses.append(pose.copy())
+        covs.append(P.copy())
+    return np.array(ts), np.array(poses), np.array(covs)
+
+
+def sonar_trajectory(
+    motions: RelativeMotions,
+    *,
+    start_pose: NDArray[np.float64] | None = None,
+    depth: float = 0.0,
+    name: str = "sonar",
+) -> Trajectory:
+    """The sonar-only trajectory: relative motions chained from ``start_pose`` (north, east, yaw).
+
+    Positions are planar (``down = depth``); the attitude is level with the chained yaw; ``pos_cov_n`` holds the
+    propagated planar covariance (the vertical variance is set to 0) and ``att_cov`` the yaw variance.
+    """
+    t, poses, covs = compose_relative_motions(motions, start_pose=start_pose)
+    pos = np.column_stack([poses[:, :2], np.full(t.size, depth)])
+    pc = np.zeros((t.size, 3, 3))
+    pc[:, :2, :2] = covs[:, :2, :2]
+    pc[:, 2, 2] = 0.0
+    ac = np.zeros((t.size, 3, 3))
+    ac[:, 2, 2] = covs[:, 2, 2]
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(t.size), np.zeros(t.size)]))
+    return Trajectory(t=t, pos_n=pos, att=att, pos_cov_n=pc, att_cov=ac, name=name)

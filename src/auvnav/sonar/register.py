@@ -1,0 +1,592 @@
+"""Registration of consecutive scans by FFT cross-correlation (paper Section III-B, equation 6).
+
+Index convention
+----------------
+Equation 6 in its second form is ``y[s] = sum_x I_k[x] I_{k+1}[x + s]``; we use exactly that, with ``a = I_k``
+and ``b = I_{k+1}``, computed as ``y = IFFT(conj(FFT(a)) * FFT(b))`` (the correlation theorem: Gonzalez & Woods,
+*Digital Image Processing*, 4th ed., eq. 4-95). The peak ``s`` is therefore the displacement of the image
+content from scan ``k`` to scan ``k+1``: what lies at index ``x`` in ``a`` lies at ``x + s`` in ``b``. Axes
+that are not periodic are zero-padded to at least ``n + max_shift`` (a linear, not circular, correlation);
+the bearing axis of a polar scan on the full-circle grid is periodic. The paper's sum is not normalised; we
+divide by ``sqrt(sum a^2 sum b^2)`` so that the peak ``rho`` lies in [0, 1] (1: identical content), which is
+what the quality tests and the covariance below use. ``correlation="phase"`` whitens the cross-power spectrum
+instead (phase correlation, Kuglin & Hines 1975) for comparison.
+
+Sub-bin peak and covariance
+---------------------------
+The peak is refined by one Newton step on ``log y`` over its 3x3 neighbourhood (a Gaussian peak fit, exact for
+a Gaussian-shaped peak), falling back to a per-axis parabola. The covariance is the Laplace approximation
+(Bishop, *Pattern Recognition and Machine Learning*, 2006, sec. 4.4) of the sum-of-squared-differences
+likelihood: with both images normalised, ``SSD(s) = 2 (1 - rho(s))`` in units of the image energy, the noise
+variance follows from the residual at the peak, and
+``cov = (1 - rho0) / rho0 * (A_c / N) * inv(-hess log rho)``, where ``N`` counts the cells with returns and
+``A_c = 2 pi / sqrt(det(-hess log rho))`` is the correlation area of the peak, so ``N / A_c`` is the number of
+independent samples. A floor (``sigma_floor_m``, ``sigma_floor_deg``) and ``cov_scale`` apply on top.
+
+Ambiguity
+---------
+A peak is rejected, with a reason, when its peak-to-sidelobe ratio ``(peak - mean) / std`` of the search window
+outside a guard zone around the peak (Bolme et al., CVPR 2010) is below ``min_psr``, when a second local
+maximum outside the guard zone reaches ``max_second_peak`` of the peak, when the peak correlation is below
+``min_overlap``, or when the peak lies on the border of the search window.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import fft as sfft
+from scipy.ndimage import maximum_filter
+
+from ..errors import DataError
+from ..geometry import se2_compose, se2_inverse, wrap_angle
+from ..types import SonarSpec, Trajectory
+from .config import SonarConfig
+from .scans import Scan, planar_poses, scan_cartesian, sensor_pose_b
+
+__all__ = [
+    "ScanMatch",
+    "ShiftEstimate",
+    "correlate",
+    "find_peak",
+    "head_to_body",
+    "register_polar",
+    "register_scans",
+    "register_translation",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class ShiftEstimate:
+    """A correlation peak: the content displacement from ``a`` to ``b`` (falsy when rejected).
+
+    Attributes
+    ----------
+    ok : bool
+        False when the peak was rejected; ``reason`` says why.
+    reason : str
+        Empty when accepted.
+    shift : ndarray, shape (2,)
+        Sub-bin displacement ``s`` (axis 0, axis 1) in cells: ``a[x] ~ b[x + s]``.
+    cov : ndarray, shape (2, 2)
+        Covariance of ``shift``, cells^2 (before floors and scaling).
+    peak : float
+        Normalised correlation at the peak (``rho0``).
+    psr : float
+        Peak-to-sidelobe ratio.
+    second_peak : float
+        Highest local maximum outside the guard zone, as a fraction of the peak.
+    info_scale : float
+        ``(1 - rho0) / rho0 * A_c / N``: multiplies the inverse log-curvature into a covariance.
+    """
+
+    ok: bool
+    reason: str
+    shift: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    peak: float
+    psr: float
+    second_peak: float
+    info_scale: float = 1.0
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def _fft_len(n: int, pad: int, circular: bool) -> int:
+    return n if circular else sfft.next_fast_len(n + pad, real=True)
+
+
+def correlate(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    max_shift: tuple[int, int],
+    center: tuple[int, int] = (0, 0),
+    circular: tuple[bool, bool] = (False, False),
+    method: str = "plain",
+    fa: NDArray[np.complex128] | None = None,
+) -> NDArray[np.float64]:
+    """Normalised cross-correlation ``y[s] = sum_x a[x] b[x + s]`` over a window of shifts (paper eq. 6).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (H, W)
+        Images of the same shape (scan ``k`` and scan ``k+1``).
+    max_shift : (int, int)
+        Half-size of the shift window per axis, cells.
+    center : (int, int)
+        Centre of the shift window, cells (a predicted displacement).
+    circular : (bool, bool)
+        Periodic axes (no padding).
+    method : {"plain", "phase"}
+        Plain correlation (normalised by the image energies) or phase correlation.
+    fa : ndarray, optional
+        Precomputed ``rfft2`` of ``a`` with the same padding (speeds up a rotation search).
+
+    Returns
+    -------
+    ndarray, shape (2 * max_shift[0] + 1, 2 * max_shift[1] + 1)
+        ``y`` at shifts ``center + (i - max_shift[0], j - max_shift[1])``.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 2:
+        raise DataError(f"correlate: image shapes {a.shape} and {b.shape} differ (expected two equal (H, W))")
+    m0, m1 = (int(v) for v in max_shift)
+    c0, c1 = (int(v) for v in center)
+    shape = (
+        _fft_len(a.shape[0], m0 + abs(c0), circular[0]),
+        _fft_len(a.shape[1], m1 + abs(c1), circular[1]),
+    )
+    if fa is None:
+        fa = sfft.rfft2(a, s=shape, workers=1)
+    fb = sfft.rfft2(b, s=shape, workers=1)
+    cross = np.conj(fa) * fb
+    if method == "phase":
+        cross /= np.maximum(np.abs(cross), 1e-12 * (np.abs(cross).max() + 1e-300))
+        y = sfft.irfft2(cross, s=shape, workers=1)
+    else:
+        y = sfft.irfft2(cross, s=shape, workers=1)
+        norm = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
+        y /= norm if norm > 0 else 1.0
+    i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
+    j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
+    return y[np.ix_(i, j)]
+
+
+def find_peak(
+    y: NDArray[np.float64],
+    *,
+    max_shift: tuple[int, int],
+    center: tuple[int, int] = (0, 0),
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+    min_peak: float = 0.0,
+    n_support: int | None = None,
+) -> ShiftEstimate:
+    """Locate, refine and judge the peak of a correlation window from :func:`correlate`.
+
+    Parameters
+    ----------
+    y : ndarray, shape (2 m0 + 1, 2 m1 + 1)
+        Correlation window.
+    max_shift, center : (int, int)
+        As given to :func:`correlate`.
+    min_psr, max_second_peak, min_peak : float
+        Rejection thresholds (module docstring).
+    n_support : int, optional
+        Cells carrying returns (``N`` of the covariance); the window size when omitted.
+
+    Returns
+    -------
+    ShiftEstimate
+        Falsy with a reason when rejected; ``shift`` and ``cov`` are filled either way when a peak exists.
+    """
+    m0, m1 = max_shift
+    nan2 = np.full(2, np.nan)
+    if not np.all(np.isfinite(y)) or y.size == 0:
+        return ShiftEstimate(False, "correlation is not finite", nan2, np.full((2, 2), np.nan), 0.0, 0.0, 1.0)
+    k = int(np.argmax(y))
+    pi, pj = divmod(k, y.shape[1])
+    p0 = float(y[pi, pj])
+    if p0 <= 0:
+        return ShiftEstimate(False, "no positive correlation (empty scans?)", nan2, np.full((2, 2), np.nan), p0, 0, 1)
+    # Newton step on log y over the 3x3 neighbourhood (periodic padding would be wrong: clamp at the border).
+    on_border = pi in (0, y.shape[0] - 1) or pj in (0, y.shape[1] - 1)
+    ii = np.clip([pi - 1, pi, pi + 1], 0, y.shape[0] - 1)
+    jj = np.clip([pj - 1, pj, pj + 1], 0, y.shape[1] - 1)
+    nb = y[np.ix_(ii, jj)]
+    use_log = bool(np.all(nb > 0))
+    f = np.log(nb) if use_log else nb / p0
+    g = np.array([(f[2, 1] - f[0, 1]) / 2.0, (f[1, 2] - f[1, 0]) / 2.0])
+    h = np.array(
+        [
+            [f[2, 1] + f[0, 1] - 2 * f[1, 1], (f[2, 2] - f[2, 0] - f[0, 2] + f[0, 0]) / 4.0],
+            [(f[2, 2] - f[2, 0] - f[0, 2] + f[0, 0]) / 4.0, f[1, 2] + f[1, 0] - 2 * f[1, 1]],
+        ]
+    )
+    neg = -h
+    ok_h = bool(np.all(np.linalg.eigvalsh(neg) > 1e-12))
+    if ok_h:
+        delta = np.linalg.solve(h, -g)
+        if np.any(np.abs(delta) > 1.0):
+            ok_h = False
+    if not ok_h:
+        delta = np.zeros(2)
+        for ax in range(2):
+            curv = h[ax, ax]
+            if curv < -1e-12:
+                delta[ax] = np.clip(-g[ax] / curv, -0.5, 0.5)
+        neg = np.diag(np.maximum(-np.diag(h), 1e-3))
+    shift = np.array([center[0] + pi - m0 + delta[0], center[1] + pj - m1 + delta[1]], dtype=np.float64)
+    # guard zone from the peak width: 2 sigma of the fitted Gaussian, at least 2 cells
+    sig = 1.0 / np.sqrt(np.maximum(np.linalg.eigvalsh(neg), 1e-6))
+    guard = int(np.clip(np.ceil(2.0 * sig.max()), 2, max(2, min(m0, m1))))
+    side = np.ones_like(y, dtype=bool)
+    side[max(0, pi - guard) : pi + guard + 1, max(0, pj - guard) : pj + guard + 1] = False
+    if side.sum() >= 4:
+        sl = y[side]
+        psr = float((p0 - sl.mean()) / (sl.std() + 1e-12 * abs(p0) + 1e-300))
+        locmax = (y == maximum_filter(y, size=3, mode="nearest")) & side
+        second = float(y[locmax].max() / p0) if locmax.any() else 0.0
+    else:
+        psr, second = float("inf"), 0.0
+    n_sup = float(n_support if n_support else y.size)
+    area = 2.0 * math.pi / math.sqrt(max(float(np.linalg.det(neg)), 1e-12))
+    rho = min(max(p0, 1e-6), 1.0)
+    scale = max(1.0 - rho, 0.02) / rho * max(area, 1.0) / max(n_sup, 1.0)
+    cov = scale * np.linalg.inv(neg if use_log else neg * rho)
+    reason = ""
+    if on_border:
+        reason = f"peak at the border of the search window (shift {shift.round(2).tolist()} cells)"
+    elif p0 < min_peak:
+        reason = f"peak correlation {p0:.3f} below {min_peak:g} (too little overlap)"
+    elif psr < min_psr:
+        reason = f"ambiguous peak: peak-to-sidelobe ratio {psr:.2f} below {min_psr:g}"
+    elif second >= max_second_peak:
+        reason = f"ambiguous peak: second peak at {second:.2f} of the first (limit {max_second_peak:g})"
+    return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale)
+
+
+def register_translation(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    max_shift: int | tuple[int, int] | None = None,
+    center: tuple[int, int] = (0, 0),
+    method: str = "plain",
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+) -> ShiftEstimate:
+    """Translation between two images by FFT cross-correlation with sub-cell refinement.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (H, W)
+        Reference and moved image.
+    max_shift : int or (int, int), optional
+        Half-size of the search window, cells (default: a quarter of each side).
+    center : (int, int)
+        Centre of the search window, cells.
+    method : {"plain", "phase"}
+    min_psr, max_second_peak : float
+        Rejection thresholds.
+
+    Returns
+    -------
+    ShiftEstimate
+        ``shift`` = displacement of the content from ``a`` to ``b`` (``a[x] ~ b[x + shift]``), cells.
+        Note: ``skimage.registration.phase_cross_correlation(a, b)`` returns ``-shift`` (the shift that
+        registers ``b`` onto ``a``) and ``cv2.phaseCorrelate(a, b)`` returns ``+shift`` as (x = axis 1, y = axis 0).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    if max_shift is None:
+        max_shift = (max(1, a.shape[0] // 4), max(1, a.shape[1] // 4))
+    elif isinstance(max_shift, int | np.integer):
+        max_shift = (int(max_shift), int(max_shift))
+    y = correlate(a, b, max_shift=max_shift, center=center, method=method)
+    n_sup = int(np.count_nonzero(a) + np.count_nonzero(b)) // 2 or None
+    return find_peak(
+        y, max_shift=max_shift, center=center, min_psr=min_psr, max_second_peak=max_second_peak, n_support=n_sup
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class ScanMatch:
+    """Registration of scan ``j`` against scan ``i`` (falsy when rejected; ``reason`` says why).
+
+    Attributes
+    ----------
+    ok : bool
+    reason : str
+    i, j : int
+        Scan indices (``j`` registered onto ``i``).
+    t0, t1 : float
+        Reference (mid-) times of the two scans, s.
+    delta_s : ndarray, shape (3,)
+        Motion of the head from ``t0`` to ``t1`` in the head frame at ``t0``: ``(dx, dy, dyaw)``, m and rad.
+    cov_s : ndarray, shape (3, 3)
+        Covariance of ``delta_s``, m^2 and rad^2.
+    peak, psr, second_peak : float
+        Quality of the final correlation peak.
+    method : str
+        ``"cartesian"`` or ``"polar"``.
+    polar_shift : ndarray, shape (2,), optional
+        For the polar method: the (bearing rad, range m) displacement of the content.
+    """
+
+    ok: bool
+    reason: str
+    i: int
+    j: int
+    t0: float
+    t1: float
+    delta_s: NDArray[np.float64]
+    cov_s: NDArray[np.float64]
+    peak: float
+    psr: float
+    second_peak: float
+    method: str
+    polar_shift: NDArray[np.float64] | None = field(default=None, repr=False)
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def _fail(a: Scan, b: Scan, reason: str, method: str) -> ScanMatch:
+    return ScanMatch(
+        False, reason, a.index, b.index, a.t_mid, b.t_mid, np.full(3, np.nan), np.full((3, 3), np.nan), 0, 0, 1, method
+    )
+
+
+def _floor_cov(cov: NDArray[np.float64], cfg: SonarConfig) -> NDArray[np.float64]:
+    c = 0.5 * (cov + cov.T) * cfg.cov_scale
+    c[0, 0] += cfg.sigma_floor_m**2
+    c[1, 1] += cfg.sigma_floor_m**2
+    c[2, 2] += math.radians(cfg.sigma_floor_deg) ** 2
+    return c
+
+
+def head_to_body(delta_s: NDArray[np.float64], cov_s: NDArray[np.float64], spec: SonarSpec | None):
+    """Convert a head-frame motion ``T_s0s1`` and its covariance into the body motion ``T_b0b1``.
+
+    ``T_b0b1 = T_bs T_s0s1 T_bs^-1`` with the planar mount ``T_bs`` of :func:`~auvnav.sonar.scans.sensor_pose_b`;
+    the covariance is propagated with the (numerical, central-difference) Jacobian of that map.
+    """
+    T_bs = sensor_pose_b(spec)
+
+    def f(d: NDArray[np.float64]) -> NDArray[np.float64]:
+        return se2_compose(se2_compose(T_bs, d), se2_inverse(T_bs))
+
+    d0 = np.asarray(delta_s, dtype=np.float64)
+    out = f(d0)
+    J = np.zeros((3, 3))
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1e-6
+        diff = f(d0 + e) - f(d0 - e)
+        diff[2] = wrap_angle(diff[2])
+        J[:, k] = diff / 2e-6
+    return out, J @ cov_s @ J.T
+
+
+def _grid(a: Scan, cfg: SonarConfig) -> tuple[int, float, float]:
+    rmax = min(a.max_range, cfg.register_range_m) if cfg.register_range_m else a.max_range
+    cell = cfg.cell_size_m or max(a.bin_size, 2.0 * rmax / cfg.max_grid)
+    n = int(np.ceil(2.0 * rmax / cell)) + 1
+    n += n % 2
+    return n, cell, rmax
+
+
+def _prior_s(a: Scan, b: Scan, spec: SonarSpec | None, trajectory: Trajectory) -> NDArray[np.float64]:
+    poses = planar_poses(trajectory, np.array([a.t_mid, b.t_mid]))
+    d_b = se2_compose(se2_inverse(poses[0]), poses[1])
+    T_bs = sensor_pose_b(spec)
+    return se2_compose(se2_compose(se2_inverse(T_bs), d_b), T_bs)
+
+
+def register_scans(
+    a: Scan,
+    b: Scan,
+    config: SonarConfig | None = None,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+) -> ScanMatch:
+    """Register scan ``b`` onto scan ``a``: the head motion between their mid-times (paper eq. 6 and beyond).
+
+    ``method="cartesian"`` (default): both scans are rasterised into Cartesian grids in their head frames at
+    their mid-times (each ping with its own pose when a trajectory is given and ``motion_compensation`` is on);
+    the rotation is found by a coarse-to-fine search over rotations of ``b`` about the head (each scored by the
+    peak of a translation correlation), refined by a parabola through the three best scores, then the
+    translation by correlation at that rotation. ``method="polar"`` is the paper's range/bearing form: see
+    :func:`register_polar`.
+
+    Parameters
+    ----------
+    a, b : Scan
+        Consecutive scans with the same geometry.
+    config : SonarConfig, optional
+    spec : SonarSpec, optional
+        Head mounting, needed with a trajectory.
+    trajectory : Trajectory, optional
+        Vehicle poses: motion compensation and, with ``use_prior``, the centre of the search.
+
+    Returns
+    -------
+    ScanMatch
+        Falsy with a reason when the scans cannot be registered reliably.
+    """
+    cfg = config or SonarConfig()
+    if cfg.method == "polar":
+        return register_polar(a, b, cfg, spec=spec, trajectory=trajectory)
+    if not a.same_geometry(b):
+        return _fail(a, b, "scans have different geometry (settings changed)", "cartesian")
+    traj = trajectory if (trajectory is not None and cfg.motion_compensation) else None
+    prior = _prior_s(a, b, spec, trajectory) if (trajectory is not None and cfg.use_prior) else np.zeros(3)
+    n, cell, rmax = _grid(a, cfg)
+    m = max(2, int(np.ceil(cfg.max_shift_m / cell)))
+    rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
+    max_rot = math.radians(cfg.max_rotation_deg)
+    kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "blur_cells": cfg.blur_cells}
+
+    img_a = scan_cartesian(a, n=n, cell=cell, **kw)
+    if not np.any(img_a):
+        return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
+
+    def score_at(img_ref, fa, theta, nn, cc, mm, center):
+        img_b = scan_cartesian(b, n=nn, cell=cc, rotation=theta, **{**kw, "blur_cells": kw["blur_cells"]})
+        y = correlate(img_ref, img_b, max_shift=(mm, mm), center=center, method=cfg.correlation, fa=fa)
+        return float(y.max()), img_b, y
+
+    def center_for(theta, cc):
+        # content shift expected for the prior translation: J(x) = I_a(x + t), so s = -t
+        return (int(round(-prior[0] / cc)), int(round(-prior[1] / cc)))
+
+    # coarse stage: half resolution, bearing-step spacing over the whole rotation range
+    n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
+    m2 = max(2, int(np.ceil(cfg.max_shift_m / cell2)))
+    img_a2 = scan_cartesian(a, n=n2, cell=cell2, **{**kw, "blur_cells": max(cfg.blur_cells * 0.5, 0.0)})
+    c2 = center_for(0.0, cell2)
+    shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
+    fa2 = sfft.rfft2(img_a2.astype(np.float64), s=shape2, workers=1)
+    coarse_step = max(a.bearing_step, rot_step)
+    thetas = prior[2] + np.arange(-max_rot, max_rot + 1e-12, coarse_step) if max_rot > 0 else np.array([prior[2]])
+    scores = []
+    for th in thetas:
+        img_b2 = scan_cartesian(b, n=n2, cell=cell2, rotation=th, **{**kw, "blur_cells": max(cfg.blur_cells * 0.5, 0)})
+        y = correlate(img_a2, img_b2, max_shift=(m2, m2), center=c2, method=cfg.correlation, fa=fa2)
+        scores.append(float(y.max()))
+    th0 = float(thetas[int(np.argmax(scores))])
+    # fine stage: full resolution around the coarse best
+    c1 = center_for(th0, cell)
+    shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
+    fa1 = sfft.rfft2(img_a.astype(np.float64), s=shape1, workers=1)
+    half = int(np.ceil(coarse_step / rot_step)) if max_rot > 0 else 0
+    fine = th0 + rot_step * np.arange(-half, half + 1)
+    fine_scores = np.array([score_at(img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
+    kbest = int(np.argmax(fine_scores))
+    theta = float(fine[kbest])
+    curv_theta = None
+    if 0 < kbest < fine.size - 1 and np.all(fine_scores[kbest - 1 : kbest + 2] > 0):
+        lf = np.log(fine_scores[kbest - 1 : kbest + 2])
+        den = lf[0] - 2 * lf[1] + lf[2]
+        if den < -1e-12:
+            theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
+            curv_theta = -den / rot_step**2
+    elif max_rot > 0 and (kbest == 0 or kbest == fine.size - 1) and abs(theta - prior[2]) >= max_rot - 1e-9:
+        return _fail(a, b, f"rotation at the search limit ({math.degrees(theta - prior[2]):.2f} deg)", "cartesian")
+    _, img_b, y = score_at(img_a, fa1, theta, n, cell, m, c1)
+    n_sup = int(np.count_nonzero(img_a > 1e-6 * img_a.max()))
+    est = find_peak(
+        y,
+        max_shift=(m, m),
+        center=c1,
+        min_psr=cfg.min_psr,
+        max_second_peak=cfg.max_second_peak,
+        min_peak=cfg.min_overlap if cfg.correlation == "plain" else 0.0,
+        n_support=n_sup,
+    )
+    if not np.all(np.isfinite(est.shift)):
+        return _fail(a, b, est.reason or "no correlation peak", "cartesian")
+    t = -est.shift * cell
+    var_theta = est.info_scale / curv_theta if curv_theta else (rot_step**2)
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = est.cov * cell**2
+    cov[2, 2] = var_theta
+    cov = _floor_cov(cov, cfg)
+    return ScanMatch(
+        est.ok,
+        est.reason,
+        a.index,
+        b.index,
+        a.t_mid,
+        b.t_mid,
+        np.array([t[0], t[1], wrap_angle(theta)]),
+        cov,
+        est.peak,
+        est.psr,
+        est.second_peak,
+        "cartesian",
+    )
+
+
+def register_polar(
+    a: Scan,
+    b: Scan,
+    config: SonarConfig | None = None,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+) -> ScanMatch:
+    """The paper's polar form: range and bearing displacement of the content between two scans.
+
+    The polar images (bearing x range, on the common bearing grid, periodic in bearing) are correlated; the
+    peak ``(s_bearing, s_range)`` says that content moved by ``s_bearing`` rad and ``s_range`` m. A head rotation
+    by ``dyaw`` moves content by ``-dyaw`` in bearing, and a translation ``t`` moves content at bearing ``phi``
+    by about ``-(t . u(phi))`` in range, so the motion is read as ``dyaw = -s_bearing`` and ``(dx, dy) = -s_range
+    u(phi_c)`` along the scan's mean bearing ``phi_c``; the cross-bearing component is unobserved and gets the
+    variance of the full search window. This is exact for a pure rotation or a pure motion along ``phi_c``
+    (narrow sector), and an approximation otherwise; the Cartesian method is the general one.
+    """
+    cfg = config or SonarConfig()
+    if not a.same_geometry(b):
+        return _fail(a, b, "scans have different geometry (settings changed)", "polar")
+    pa = np.asarray(a.polar, dtype=np.float64)
+    pb = np.asarray(b.polar, dtype=np.float64)
+    if cfg.register_range_m:
+        k = int(np.clip(np.ceil((cfg.register_range_m - a.range0) / a.bin_size) + 1, 1, pa.shape[1]))
+        pa, pb = pa[:, :k], pb[:, :k]
+    if not np.any(pa) or not np.any(pb):
+        return _fail(a, b, "a scan has no returns after filtering", "polar")
+    mb = max(1, int(np.ceil(math.radians(cfg.max_rotation_deg) / a.bearing_step)))
+    mr = max(2, int(np.ceil(cfg.max_shift_m / a.bin_size)))
+    center = (0, 0)
+    if trajectory is not None and cfg.use_prior:
+        pr = _prior_s(a, b, spec, trajectory)
+        center = (int(round(-pr[2] / a.bearing_step)), 0)
+    y = correlate(pa, pb, max_shift=(mb, mr), center=center, circular=(True, False), method=cfg.correlation)
+    n_sup = int(np.count_nonzero(pa))
+    est = find_peak(
+        y,
+        max_shift=(mb, mr),
+        center=center,
+        min_psr=cfg.min_psr,
+        max_second_peak=cfg.max_second_peak,
+        min_peak=cfg.min_overlap if cfg.correlation == "plain" else 0.0,
+        n_support=n_sup,
+    )
+    if not np.all(np.isfinite(est.shift)):
+        return _fail(a, b, est.reason or "no correlation peak", "polar")
+    s_bear = est.shift[0] * a.bearing_step
+    s_rng = est.shift[1] * a.bin_size
+    rows = np.flatnonzero(a.beam_mask)
+    phi = np.angle(np.sum(np.exp(1j * rows * a.bearing_step)))
+    u = np.array([math.cos(phi), math.sin(phi)])
+    v = np.array([-u[1], u[0]])
+    var_r = est.cov[1, 1] * a.bin_size**2
+    var_cross = (mr * a.bin_size) ** 2 / 3.0
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = var_r * np.outer(u, u) + var_cross * np.outer(v, v)
+    cov[2, 2] = est.cov[0, 0] * a.bearing_step**2
+    cov = _floor_cov(cov, cfg)
+    d = np.array([-s_rng * u[0], -s_rng * u[1], wrap_angle(-s_bear)])
+    return ScanMatch(
+        est.ok,
+        est.reason,
+        a.index,
+        b.index,
+        a.t_mid,
+        b.t_mid,
+        d,
+        cov,
+        est.peak,
+        est.psr,
+        est.second_peak,
+        "polar",
+        polar_shift=np.array([s_bear, s_rng]),
+    )

@@ -1,0 +1,384 @@
+"""Group pings into scans (sweeps) and form their polar and Cartesian images.
+
+A scan is one pass of the head: a full circle for a continuously rotating head, one pass of a one-way sector
+(the head flies back to the start), or one pass of a back-and-forth sector (each direction is a scan). A scan
+ends when the head reverses, jumps by more than three bearing steps, completes 360 deg, when the time gap
+exceeds ``max_gap_s``, or when the geometry (range, bin size, bin count) or another setting changes.
+
+Images
+------
+* Polar: ``(n_beams, n_bins)`` on a bearing grid common to all scans, row ``j`` at bearing ``j * step`` in the
+  head frame ``s`` (radians about +z, so x forward at 0 and y to starboard at +pi/2) and column ``k`` at range
+  ``range0 + k * bin_size``; rows the scan did not cover are 0 and ``False`` in ``beam_mask``.
+* Cartesian: ``(n, n)`` grid in the head frame at the scan's reference time (its mid-time),
+  ``image[i, j]`` at ``x = (i - c) * cell``, ``y = (j - c) * cell`` with ``c = (n - 1) / 2``, i.e. axis 0 is x
+  (forward of the head's zero angle) and axis 1 is y (to starboard). With a trajectory each ping is placed with
+  the vehicle pose at its own time (motion compensation); without one the head is taken as still.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter, gaussian_filter1d
+
+from ..errors import DataError
+from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
+from ..types import SonarPings, SonarSpec, Trajectory
+from .config import SonarConfig
+
+__all__ = [
+    "Scan",
+    "build_scans",
+    "estimate_bearing_step",
+    "planar_poses",
+    "scan_cartesian",
+    "scan_points",
+    "sensor_pose_b",
+]
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """One sweep of the head.
+
+    Attributes
+    ----------
+    index : int
+        Position in the list of scans.
+    start, stop : int
+        Ping index range ``[start, stop)`` in the pings the scans were built from.
+    kind : str
+        ``"full"`` (360 deg) or ``"sector"``.
+    direction : int
+        +1 when the head angle increases during the scan, -1 otherwise.
+    pings : SonarPings
+        The scan's pings (filtered intensities when built from filtered pings).
+    bearing_step : float
+        Step of the common bearing grid, rad.
+    polar : ndarray, shape (n_beams, n_bins), float32
+        Intensity on the bearing grid (module docstring).
+    beam_mask : ndarray of bool, shape (n_beams,)
+        Bearing rows the scan covers.
+    range0, bin_size : float
+        Range of column 0 and the column step, m.
+    """
+
+    index: int
+    start: int
+    stop: int
+    kind: str
+    direction: int
+    pings: SonarPings = field(repr=False)
+    bearing_step: float
+    polar: NDArray[np.float32] = field(repr=False)
+    beam_mask: NDArray[np.bool_] = field(repr=False)
+    range0: float
+    bin_size: float
+
+    @property
+    def t_start(self) -> float:
+        """Time of the first ping, s."""
+        return float(self.pings.t[0])
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last ping, s."""
+        return float(self.pings.t[-1])
+
+    @property
+    def t_mid(self) -> float:
+        """Reference time of the scan (mid-time of its pings), s."""
+        return 0.5 * (self.t_start + self.t_end)
+
+    @property
+    def n_bins(self) -> int:
+        """Range bins per beam."""
+        return int(self.polar.shape[1])
+
+    @property
+    def max_range(self) -> float:
+        """Range of the last bin, m."""
+        return self.range0 + (self.n_bins - 1) * self.bin_size
+
+    @property
+    def span(self) -> float:
+        """Bearing span covered, rad."""
+        return float(self.beam_mask.sum() * self.bearing_step)
+
+    def same_geometry(self, other: Scan) -> bool:
+        """True when both scans share bearing grid, range0, bin size and bin count."""
+        return (
+            self.polar.shape == other.polar.shape
+            and abs(self.bin_size - other.bin_size) < 1e-9
+            and abs(self.range0 - other.range0) < 1e-9
+            and abs(self.bearing_step - other.bearing_step) < 1e-12
+        )
+
+
+def estimate_bearing_step(angle: NDArray[np.float64]) -> float:
+    """Median nonzero head step of a ping sequence, rad, snapped so that a whole number of steps makes 2 pi."""
+    d = np.abs(np.diff(np.unwrap(np.asarray(angle, dtype=np.float64))))
+    d = d[(d > 1e-6) & (d < 0.5)]
+    if d.size == 0:
+        raise DataError("sonar.angle: the head never moves; cannot form scans (expected a scanning head)")
+    step = float(np.median(d))
+    n = max(1, int(round(TWO_PI / step)))
+    return TWO_PI / n
+
+
+def _split_points(pings: SonarPings, step: float, cfg: SonarConfig, settings_id: NDArray[np.int64] | None) -> list:
+    a = np.unwrap(pings.angle)
+    n = len(pings)
+    geo = np.stack([pings.range0, pings.bin_size, pings.n_bins.astype(np.float64)], 1)
+    segments: list[tuple[int, int, int]] = []
+    start = 0
+    direction = 0
+    for i in range(1, n):
+        d = a[i] - a[i - 1]
+        new = False
+        if np.any(geo[i] != geo[i - 1]) or (settings_id is not None and settings_id[i] != settings_id[i - 1]):
+            new = True
+        elif pings.t[i] - pings.t[i - 1] > cfg.max_gap_s:
+            new = True
+        elif abs(d) > 3.0 * step + 1e-9:
+            new = True  # fly-back of a one-way sector, or lost pings
+        elif abs(d) > 1e-9:
+            s = 1 if d > 0 else -1
+            if direction == 0:
+                direction = s
+            elif s != direction:
+                new = True  # turning point of a back-and-forth sector
+        if not new and abs(a[i] - a[start]) >= TWO_PI - 0.5 * step:
+            new = True  # a full circle is complete: ping i starts the next one
+        if new:
+            segments.append((start, i, direction))
+            start = i
+            direction = 0
+    segments.append((start, n, direction))
+    return segments
+
+
+def build_scans(
+    pings: SonarPings,
+    config: SonarConfig | None = None,
+    *,
+    settings_id: NDArray[np.int64] | None = None,
+    bearing_step: float | None = None,
+) -> list[Scan]:
+    """Group pings into scans and form each scan's polar image (module docstring).
+
+    Parameters
+    ----------
+    pings : SonarPings
+        Pings, usually filtered by :func:`~auvnav.sonar.filtering.filter_pings`.
+    config : SonarConfig, optional
+        ``bearing_step_deg``, ``max_gap_s``, ``min_beams``, ``smooth_sigma_beams``.
+    settings_id : ndarray of int, shape (N,), optional
+        A label per ping that changes where instrument settings change (e.g.
+        :meth:`auvnav.io.ping360.Ping360Settings.settings_id`); a change starts a new scan.
+    bearing_step : float, optional
+        Bearing grid step, rad (overrides the configuration and the estimate from the data).
+
+    Returns
+    -------
+    list of Scan
+        In time order; scans with fewer than ``min_beams`` pings are left out.
+    """
+    cfg = config or SonarConfig()
+    if len(pings) < 2:
+        raise DataError(f"sonar: {len(pings)} ping(s); at least 2 are needed to form scans")
+    if settings_id is not None:
+        settings_id = np.asarray(settings_id)
+        if settings_id.shape != (len(pings),):
+            raise DataError(f"settings_id: shape {settings_id.shape}, expected ({len(pings)},)")
+    if bearing_step is not None:
+        step = float(bearing_step)
+    elif cfg.bearing_step_deg is not None:
+        step = TWO_PI / max(1, int(round(360.0 / cfg.bearing_step_deg)))
+    else:
+        step = estimate_bearing_step(pings.angle)
+    n_beams = int(round(TWO_PI / step))
+    scans: list[Scan] = []
+    for s0, s1, direction in _split_points(pings, step, cfg, settings_id):
+        if s1 - s0 < cfg.min_beams:
+            continue
+        sub = pings.select(slice(s0, s1))
+        nb = int(sub.n_bins[0])
+        rows = np.mod(np.round(np.mod(sub.angle, TWO_PI) / step).astype(np.int64), n_beams)
+        polar = np.zeros((n_beams, nb), dtype=np.float64)
+        count = np.zeros(n_beams)
+        np.add.at(polar, rows, sub.bins[:, :nb])
+        np.add.at(count, rows, 1.0)
+        mask = count > 0
+        polar[mask] /= count[mask, None]
+        if cfg.smooth_sigma_beams > 0:
+            num = gaussian_filter1d(polar, cfg.smooth_sigma_beams, axis=0, mode="wrap")
+            den = gaussian_filter1d(mask.astype(np.float64), cfg.smooth_sigma_beams, mode="wrap")
+            polar = np.where(mask[:, None], num / np.maximum(den, 1e-12)[:, None], 0.0)
+        span = abs(float(np.unwrap(sub.angle)[-1] - np.unwrap(sub.angle)[0])) + step
+        kind = "full" if span >= TWO_PI - 0.5 * step else "sector"
+        polar32 = polar.astype(np.float32)
+        polar32.setflags(write=False)
+        mask.setflags(write=False)
+        scans.append(
+            Scan(
+                index=len(scans),
+                start=s0,
+                stop=s1,
+                kind=kind,
+                direction=direction if direction else 1,
+                pings=sub,
+                bearing_step=step,
+                polar=polar32,
+                beam_mask=mask,
+                range0=float(sub.range0[0]),
+                bin_size=float(sub.bin_size[0]),
+            )
+        )
+    return scans
+
+
+def sensor_pose_b(spec: SonarSpec | None) -> NDArray[np.float64]:
+    """Planar pose ``T_bs = (x, y, yaw)`` of the head frame in the body frame from the mount (3,), m and rad.
+
+    Roll and pitch of the mount are ignored (the scan is treated as horizontal, the paper's assumption).
+    """
+    if spec is None:
+        return np.zeros(3)
+    r = spec.mount.r_b
+    return np.array([r[0], r[1], np.radians(spec.mount.rotation_rpy_deg[2])])
+
+
+def planar_poses(trajectory: Trajectory, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Planar body poses ``(north, east, yaw)`` of a trajectory interpolated at times ``t`` (M,) -> (M, 3).
+
+    Times outside the trajectory hold its end poses. Yaw is unwrapped before interpolation.
+    """
+    if trajectory.att is None:
+        raise DataError(f"{trajectory.name}: the trajectory has no attitude; sonar placement needs the yaw")
+    if len(trajectory) < 2:
+        raise DataError(f"{trajectory.name}: {len(trajectory)} pose(s); at least 2 are needed to interpolate")
+    yaw = np.unwrap(trajectory.rpy[:, 2])
+    vals = np.column_stack([trajectory.pos_n[:, :2], yaw])
+    return interp_vectors(trajectory.t, vals, np.asarray(t, dtype=np.float64), extrapolate=True)
+
+
+def scan_points(
+    scan: Scan,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    cell: float = 0.1,
+    max_range: float | None = None,
+    extra_rotation: float = 0.0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Nonzero returns of a scan as weighted points in the head frame at the scan's mid-time.
+
+    Each nonzero (ping, bin) is spread over sub-bearings across its bearing step so that consecutive beams leave
+    no gaps at long range (one point per ``cell`` of arc). With a trajectory, ping ``i`` is placed with the
+    pose at its own time: ``p_ref = T_bs^-1 T_b(ref) b(i) T_bs p_i``.
+
+    Parameters
+    ----------
+    scan : Scan
+    spec : SonarSpec, optional
+        Head mounting (lever arm and yaw in the body frame); identity when omitted.
+    trajectory : Trajectory, optional
+        Vehicle poses for motion compensation.
+    cell : float
+        Arc spacing of the sub-bearing points, m.
+    max_range : float, optional
+        Drop returns beyond this range, m.
+    extra_rotation : float
+        Rotate all points by this angle about +z (rad) after placement.
+
+    Returns
+    -------
+    x, y : ndarray, shape (P,)
+        Point coordinates in the head frame at ``t_mid``, m.
+    w : ndarray, shape (P,)
+        Intensities.
+    """
+    p = scan.pings
+    bins = np.asarray(p.bins, dtype=np.float64)
+    ii, kk = np.nonzero(bins)
+    if max_range is not None:
+        keep = p.range0[ii] + kk * p.bin_size[ii] <= max_range
+        ii, kk = ii[keep], kk[keep]
+    w = bins[ii, kk]
+    r = p.range0[ii] + kk * p.bin_size[ii]
+    step = scan.bearing_step
+    nsub = np.clip(np.ceil(r * step / cell).astype(np.int64), 1, 64)
+    rep = np.repeat(np.arange(ii.size), nsub)
+    first = np.cumsum(nsub) - nsub
+    j = np.arange(rep.size) - first[rep]
+    frac = (j + 0.5) / nsub[rep] - 0.5
+    phi = p.angle[ii][rep] + frac * step
+    rr = r[rep]
+    ww = w[rep] / nsub[rep]
+    xs = rr * np.cos(phi)
+    ys = rr * np.sin(phi)
+    if trajectory is not None:
+        T_bs = sensor_pose_b(spec)
+        poses = planar_poses(trajectory, np.concatenate([[scan.t_mid], p.t]))
+        T_ref_i = se2_between(poses[0], poses[1:])  # body at ping time i in body at t_mid
+        T = se2_compose(se2_compose(se2_inverse(T_bs), T_ref_i), T_bs)  # head(i) in head(ref), (n_ping, 3)
+        Ti = T[ii][rep]
+        c, s = np.cos(Ti[:, 2]), np.sin(Ti[:, 2])
+        xs, ys = Ti[:, 0] + c * xs - s * ys, Ti[:, 1] + s * xs + c * ys
+    if extra_rotation:
+        c, s = np.cos(extra_rotation), np.sin(extra_rotation)
+        xs, ys = c * xs - s * ys, s * xs + c * ys
+    return xs, ys, ww
+
+
+def scan_cartesian(
+    scan: Scan,
+    *,
+    n: int,
+    cell: float,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    max_range: float | None = None,
+    rotation: float = 0.0,
+    blur_cells: float = 0.0,
+) -> NDArray[np.float32]:
+    """Cartesian image ``(n, n)`` of a scan in its head frame at ``t_mid`` (layout in the module docstring).
+
+    Parameters
+    ----------
+    scan : Scan
+    n : int
+        Grid side, cells (the head is at the grid centre).
+    cell : float
+        Cell size, m.
+    spec, trajectory, max_range
+        As for :func:`scan_points`.
+    rotation : float
+        Rotate the scan content by this angle about +z before rasterising, rad.
+    blur_cells : float
+        Gaussian blur, cells (0: none).
+
+    Returns
+    -------
+    ndarray, shape (n, n), float32
+        Summed intensity per cell (each return's intensity is shared among its sub-bearing points); 0 where
+        there is no return.
+    """
+    xs, ys, w = scan_points(
+        scan, spec=spec, trajectory=trajectory, cell=cell, max_range=max_range, extra_rotation=rotation
+    )
+    c = (n - 1) / 2.0
+    i = np.round(xs / cell + c).astype(np.int64)
+    j = np.round(ys / cell + c).astype(np.int64)
+    ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    flat = i[ok] * n + j[ok]
+    img = np.bincount(flat, weights=w[ok], minlength=n * n).reshape(n, n)
+    if blur_cells > 0:
+        img = gaussian_filter(img, blur_cells, mode="constant")
+    return img.astype(np.float32)

@@ -1,0 +1,147 @@
+"""Correlation registration (paper eq. 6): planted polar and Cartesian shifts, peers, ambiguity, covariance."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import fourier_shift, gaussian_filter
+
+from auvnav.sonar import SonarConfig, build_scans, correlate, register_polar, register_scans, register_translation
+from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+from auvnav.types import SonarPings
+
+
+def scene_image(rng, n=128, margin=24, blur=1.5):
+    img = np.zeros((n, n))
+    inner = rng.random((n - 2 * margin, n - 2 * margin)) ** 4
+    img[margin:-margin, margin:-margin] = gaussian_filter(inner, blur)
+    return img
+
+
+@pytest.mark.parametrize("shift", [(5, -3), (0, 0), (-11, 7), (12, 12)])
+def test_integer_cartesian_shift_recovered_exactly(shift):
+    rng = np.random.default_rng(0)
+    a = scene_image(rng)
+    b = np.roll(a, shift, axis=(0, 1))  # content moves by +shift: a[x] == b[x + shift]
+    est = register_translation(a, b, max_shift=16)
+    assert est.ok, est.reason
+    np.testing.assert_allclose(est.shift, shift, atol=1e-6)
+    assert est.peak == pytest.approx(1.0)
+
+
+def test_subpixel_shift_and_peers_agree():
+    cv2 = pytest.importorskip("cv2")
+    skreg = pytest.importorskip("skimage.registration")
+    rng = np.random.default_rng(1)
+    a = scene_image(rng, n=256, margin=40, blur=2.5)
+    true = np.array([3.3, -6.6])
+    b = np.real(np.fft.ifft2(fourier_shift(np.fft.fft2(a), true)))
+    est = register_translation(a, b, max_shift=20)
+    assert est.ok
+    # a 3x3 Gaussian peak fit: within 0.08 cell of a Fourier (band-limited) sub-cell shift
+    np.testing.assert_allclose(est.shift, true, atol=0.08)
+    # skimage returns the shift that registers b onto a (= -content shift); upsampled DFT, near exact here
+    sk, _, _ = skreg.phase_cross_correlation(a, b, upsample_factor=20)
+    np.testing.assert_allclose(-sk, true, atol=0.05)
+    # OpenCV returns (x = axis 1, y = axis 0) of the content shift; its 5x5 centroid is the coarsest of the three
+    (cx, cy), _ = cv2.phaseCorrelate(a.astype(np.float64), b.astype(np.float64))
+    np.testing.assert_allclose([cy, cx], true, atol=0.4)
+
+
+def test_correlation_matches_direct_sum_of_eq6():
+    rng = np.random.default_rng(2)
+    a = rng.random((9, 11))
+    b = rng.random((9, 11))
+    y = correlate(a, b, max_shift=(3, 4))
+    norm = math.sqrt((a * a).sum() * (b * b).sum())
+    for s0 in range(-3, 4):
+        for s1 in range(-4, 5):
+            direct = 0.0
+            for i in range(9):
+                for j in range(11):
+                    if 0 <= i + s0 < 9 and 0 <= j + s1 < 11:
+                        direct += a[i, j] * b[i + s0, j + s1]
+            assert y[s0 + 3, s1 + 4] == pytest.approx(direct / norm, abs=1e-12)
+
+
+def test_periodic_scene_is_rejected_as_ambiguous():
+    a = np.zeros((96, 96))
+    a[18:78:4, 18:78:4] = 1.0  # a 15 x 15 lattice of dots 4 cells apart: a lattice shift matches 14/15 as well
+    a = gaussian_filter(a, 1.0)
+    b = np.roll(a, (2, 1), axis=(0, 1))
+    est = register_translation(a, b, max_shift=12, max_second_peak=0.9, min_psr=5.0)
+    assert not est
+    assert est.reason.startswith("ambiguous peak")
+    empty = register_translation(np.zeros((32, 32)), np.zeros((32, 32)), max_shift=4)
+    assert not empty and "no positive correlation" in empty.reason
+
+
+def test_covariance_shrinks_with_less_noise():
+    rng = np.random.default_rng(3)
+    a = scene_image(rng)
+    sig = []
+    for noise in (0.3, 0.03):
+        b = np.roll(a, (2, 3), axis=(0, 1)) + noise * a.std() * rng.standard_normal(a.shape)
+        est = register_translation(a, np.clip(b, 0, None), max_shift=8)
+        assert np.all(np.linalg.eigvalsh(est.cov) > 0)
+        sig.append(math.sqrt(est.cov[0, 0]))
+    assert sig[1] < sig[0]
+
+
+def _sector_pings(bins_fn, rows, step, *, t0=0.0, nb=120, bin_size=0.1):
+    ang = rows * step
+    bins = np.array([bins_fn(r) for r in rows], dtype=np.float32)
+    return SonarPings(t0 + 0.1 * np.arange(rows.size), ang, bins, np.full(rows.size, nb), 0.0, bin_size)
+
+
+def test_planted_polar_shift_recovered_exactly():
+    rng = np.random.default_rng(4)
+    step = 2 * math.pi / 200
+    nb = 120
+    world = np.zeros((200, nb))  # intensity by (bearing row, range bin); content stays inside both scans
+    world[30:85, 20:100] = gaussian_filter(rng.random((55, 80)) ** 6, 1.0) * 100
+    rows = np.arange(20, 95)
+    k_bear, k_rng = 3, -5  # content moves +3 bearing rows and -5 range bins from scan a to scan b
+    pa = _sector_pings(lambda r: world[r], rows, step)
+    pb = _sector_pings(lambda r: np.roll(world[(r - k_bear) % 200], k_rng), rows, step, t0=10.0)
+    both = SonarPings(
+        np.r_[pa.t, pb.t], np.r_[pa.angle, pb.angle], np.r_[pa.bins, pb.bins], np.r_[pa.n_bins, pb.n_bins], 0.0, 0.1
+    )
+    cfg = SonarConfig(method="polar", max_gap_s=1.0)
+    scans = build_scans(both, cfg)
+    assert len(scans) == 2
+    m = register_polar(scans[0], scans[1], cfg)
+    assert m.ok, m.reason
+    np.testing.assert_allclose(m.polar_shift, [k_bear * step, k_rng * 0.1], atol=1e-6)
+    assert m.delta_s[2] == pytest.approx(-k_bear * step)
+
+
+def _two_static_scans(d_s, *, step=np.radians(1.8), seed=0):
+    """Two 135 deg sector scans from head poses 0 and d_s (head frame at scan 1 = d_s in scan 0)."""
+    scene = pool_scene(rng=seed)
+    n = 76
+    ang = sweep_angles(n, step=step, sector=np.radians(135), center=0.0)
+    p0 = np.array([-4.0, 1.0, 0.2])
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
+    kw = {"n_bins": 200, "bin_size": 0.1, "rng": seed, "speckle": False, "noise": 0.0}
+    a = render_pings(np.arange(n) * 0.1, ang, (np.array([0.0]), p0[None]), scene, **kw)
+    b = render_pings(20 + np.arange(n) * 0.1, ang[::-1], (np.array([0.0]), p1[None]), scene, **kw)
+    both = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, 0.1)
+    return both
+
+
+@pytest.mark.parametrize("d_s", [(0.8, -0.3, math.radians(4.0)), (-0.5, 0.6, math.radians(-2.5)), (0.0, 0.0, 0.0)])
+def test_planted_cartesian_motion_recovered(d_s):
+    pings = _two_static_scans(d_s)
+    cfg = SonarConfig(threshold_fraction=0.0, smooth_sigma_m=0.0, max_gap_s=5.0)
+    scans = build_scans(pings, cfg)
+    assert len(scans) == 2
+    m = register_scans(scans[0], scans[1], cfg)
+    assert m.ok, m.reason
+    np.testing.assert_allclose(m.delta_s[:2], d_s[:2], atol=0.03)
+    assert math.degrees(abs(m.delta_s[2] - d_s[2])) < 0.2
+    sd = np.sqrt(np.diag(m.cov_s))
+    assert np.all(sd > 0) and sd[0] < 0.2 and math.degrees(sd[2]) < 1.0

@@ -1,0 +1,118 @@
+"""Ping filter (paper III-A order) and scan grouping (full circle, one-way and back-and-forth sectors)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auvnav.errors import DataError
+from auvnav.sonar import SonarConfig, build_scans, estimate_ringing, filter_pings, scan_cartesian
+from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+from auvnav.types import SonarPings
+
+STEP = 2 * math.pi / 200
+
+
+def pings_at(angles, *, nb=50, bin_size=0.1, dt=0.1, bins=None):
+    n = len(angles)
+    b = np.ones((n, nb), dtype=np.float32) if bins is None else bins
+    return SonarPings(np.arange(n) * dt, np.mod(angles, 2 * math.pi), b, None, 0.0, bin_size)
+
+
+def test_full_circle_scans():
+    p = pings_at(np.arange(600) * STEP)  # three turns
+    scans = build_scans(p)
+    assert [s.kind for s in scans] == ["full"] * 3
+    assert [(s.start, s.stop) for s in scans] == [(0, 200), (200, 400), (400, 600)]
+    assert all(s.beam_mask.all() and s.direction == 1 for s in scans)
+
+
+def test_back_and_forth_sector_scans_alternate():
+    ang = sweep_angles(300, step=STEP, sector=math.radians(90), center=math.pi)
+    scans = build_scans(pings_at(ang))
+    assert len(scans) >= 5
+    assert all(s.kind == "sector" for s in scans)
+    dirs = [s.direction for s in scans]
+    assert all(d0 == -d1 for d0, d1 in zip(dirs[:-1], dirs[1:], strict=True))
+    assert scans[1].span == pytest.approx(math.radians(90) + STEP, abs=1.5 * STEP)
+
+
+def test_one_way_sector_with_flyback():
+    one = np.arange(50) * STEP
+    ang = np.concatenate([one, one, one])
+    scans = build_scans(pings_at(ang))
+    assert [(s.start, s.stop, s.direction) for s in scans] == [(0, 50, 1), (50, 100, 1), (100, 150, 1)]
+
+
+def test_settings_change_and_gap_start_new_scans():
+    ang = np.arange(120) * STEP
+    p = pings_at(ang)
+    bs = np.where(np.arange(120) < 70, 0.1, 0.2)
+    p2 = SonarPings(p.t, p.angle, p.bins, None, 0.0, bs)
+    scans = build_scans(p2)
+    assert [(s.start, s.stop) for s in scans] == [(0, 70), (70, 120)]
+    assert scans[1].bin_size == 0.2 and not scans[0].same_geometry(scans[1])
+    sid = (np.arange(120) >= 40).astype(int)
+    assert [(s.start, s.stop) for s in build_scans(p, settings_id=sid)] == [(0, 40), (40, 120)]
+    t = np.arange(120) * 0.1
+    t[60:] += 100.0
+    p3 = SonarPings(t, p.angle, p.bins, None, 0.0, 0.1)
+    assert [(s.start, s.stop) for s in build_scans(p3)] == [(0, 60), (60, 120)]
+
+
+def test_static_head_cannot_form_scans():
+    with pytest.raises(DataError, match="the head never moves"):
+        build_scans(pings_at(np.zeros(30)))
+
+
+def test_threshold_is_taken_before_smoothing_and_discards():
+    b = np.zeros((3, 60), dtype=np.float32)
+    b[:, 30] = 100.0  # principal return
+    b[:, 10] = 25.0  # weaker return: below 30 % of the raw maximum
+    p = pings_at(np.arange(3) * STEP, nb=60, bins=b)
+    cfg = SonarConfig(threshold_fraction=0.3, smooth_sigma_m=0.2, blanking="off")
+    f, rep = filter_pings(p, cfg)
+    np.testing.assert_allclose(rep.thresholds, 30.0)  # from the raw peak, not the smoothed one (which is lower)
+    assert np.all(f.bins[:, 5:16] == 0)
+    assert np.all(f.bins[:, 30] > 0) and f.bins[0, 30] < 100  # smoothed after thresholding
+    # a threshold computed after smoothing (peak ~40) would have kept nothing different, but a 25 % threshold
+    # on the raw ping keeps the weak return
+    f2, _ = filter_pings(p, cfg.model_copy(update={"threshold_fraction": 0.2}))
+    assert np.all(f2.bins[:, 10] > 0)
+
+
+def test_ringing_length_estimated_from_data():
+    rng = np.random.default_rng(0)
+    scene = pool_scene(rng=0)
+    ang = np.mod(np.arange(400) * STEP, 2 * math.pi)
+    poses = (np.array([0.0]), np.array([[0.0, 0.0, 0.0]]))
+    for ring in (0.0, 1.0, 2.0):
+        p = render_pings(np.arange(400) * 0.05, ang, poses, scene, n_bins=150, bin_size=0.1, ringing_m=ring, rng=1)
+        k = estimate_ringing(p.bins)
+        assert abs(k * 0.1 - ring) <= 0.35, (ring, k)
+        f, rep = filter_pings(p)
+        assert rep.ringing_m[0] == pytest.approx(k * 0.1)
+        assert np.all(f.bins[:, :k] == 0)
+    assert rng is not None
+
+
+def test_principal_return_keeps_one_echo_per_beam():
+    b = np.zeros((2, 80), dtype=np.float32)
+    b[:, 20] = 50
+    b[:, 60] = 100
+    p = pings_at(np.arange(2) * STEP, nb=80, bins=b)
+    f, _ = filter_pings(p, SonarConfig(principal_return=True, threshold_fraction=0.1, blanking="off"))
+    assert np.all(f.bins[:, :50] == 0) and np.all(f.bins[:, 60] > 0)
+
+
+def test_cartesian_image_places_a_point_target():
+    b = np.zeros((200, 100), dtype=np.float32)
+    b[50, 40] = 1.0  # bearing 50 * 1.8 deg = 90 deg (starboard), range 4 m
+    p = pings_at(np.arange(200) * STEP, nb=100, bins=b)
+    (scan,) = build_scans(p)
+    img = scan_cartesian(scan, n=201, cell=0.1)
+    i, j = np.unravel_index(np.argmax(img), img.shape)
+    assert (i - 100, j - 100) == (0, 40)  # x = 0, y = +4 m
+    assert img.sum() == pytest.approx(1.0)
