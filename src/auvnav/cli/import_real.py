@@ -103,3 +103,19 @@ def images(
         task = bar.add_task("writing images", total=len(bundle.camera))
         write_image_bundle(bundle, out, mask=m, overwrite=overwrite, progress=lambda: bar.advance(task))
     _finish(report, out, quiet)
+
+
+@import_app.command("roscsv")
+def roscsv(
+    src: Path = typer.Argument(..., help="folder of 'rostopic echo -p' CSV files"),
+    map_: str = typer.Option(..., "--map", help="map TOML file, or a shipped map name (eva_auv)"),
+    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
+    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+) -> None:
+    """Import ROS topics exported as CSV (rostopic echo -p), as a map file says."""
+    from ..io.roscsv import read_roscsv
+
+    bundle, report = read_roscsv(src, map_)
+    _write(bundle, report, out, overwrite=overwrite)
+    _finish(report, out, quiet)
