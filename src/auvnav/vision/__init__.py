@@ -29,6 +29,10 @@ Ego-motion (for the fusion filter):
 * ``metric_motion(xy1, xy2, spec, *, rp1, rp2, height1_m, height2_m) -> MetricMotion`` for one pair;
   ``image_motion(H_21, shape) -> ImageMotion`` (pixels: tx, ty, angle, scale); ``undistort_points``.
 
+Mosaic: ``build_mosaic(images | CameraFrames, homographies=None, *, config=None, every=1, max_size_px=2048,
+blend=True, mask=None) -> Mosaic`` (``.image``, ``.coverage``, ``.canvas_from_frame`` (N, 3, 3), ``.centres(shape)``);
+``chain_homographies(H_pairs) -> (N+1, 3, 3)`` reference-from-frame.
+
 Planted truth (tests, benchmarks): ``vision.synthetic`` renders a textured flat floor from known camera poses
 (``make_texture``, ``camera_pose``, ``render_view``) and gives the exact floor-induced ``floor_homography``.
 """
@@ -57,9 +61,13 @@ from .homography import (
     symmetric_transfer_error,
 )
 from .matching import Matches, match_ncc
+from .mosaic import Mosaic, build_mosaic, chain_homographies
 from .register import Features, PairRegistration, detect_features, read_image, register_features, register_images
 
 __all__ = [
+    "Mosaic",
+    "build_mosaic",
+    "chain_homographies",
     "CameraMotionReport",
     "ImageMotion",
     "MetricMotion",

@@ -1,0 +1,233 @@
+"""Image mosaic from chained frame-to-frame homographies (paper Section II-D: "the two image frames can be warped
+together to form a mosaic").
+
+Frame ``k`` is mapped into the reference frame 0 by ``T_k = T_(k-1) H_(k-1,k)^-1`` (``H_(k-1,k)`` maps frame
+``k-1`` pixels into frame ``k``), then onto a canvas by one similarity ``S`` that fits the whole sequence into
+``max_size_px`` (bounded memory for long sequences). Frames are blended by feathering: each pixel weighs its
+distance to its frame's border, so seams fade (Szeliski, *Image Alignment and Stitching: A Tutorial*, 2006,
+Sec. 6.2 "feathering").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import DataError
+from ..types import CameraFrames
+from .config import VisionConfig
+from .homography import apply_homography
+from .register import detect_features, read_image, register_features
+
+__all__ = ["Mosaic", "build_mosaic", "chain_homographies"]
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Mosaic:
+    """A blended mosaic.
+
+    Attributes
+    ----------
+    image : ndarray of uint8, shape (Hc, Wc) or (Hc, Wc, 3)
+        The canvas (0 where no frame falls).
+    coverage : ndarray of bool, shape (Hc, Wc)
+        True where at least one frame contributed.
+    canvas_from_frame : ndarray, shape (N, 3, 3)
+        Homography from each used frame's pixels to canvas pixels.
+    frames : ndarray of int, shape (N,)
+        Indices of the frames drawn.
+    scale : float
+        Canvas pixels per reference-frame pixel (<= 1; < 1 when the canvas was bounded).
+    failed_pairs : int
+        Pairs whose registration failed (bridged by the previous pair's motion).
+    """
+
+    image: NDArray[np.uint8]
+    coverage: NDArray[np.bool_]
+    canvas_from_frame: F64
+    frames: NDArray[np.int64]
+    scale: float
+    failed_pairs: int
+
+    def centres(self, shape: tuple[int, int]) -> F64:
+        """Canvas positions (N, 2) of the centres of frames of shape (H, W): the camera track in pixels."""
+        h, w = shape
+        c = np.array([[(w - 1) / 2.0, (h - 1) / 2.0]])
+        return np.vstack([apply_homography(T, c) for T in self.canvas_from_frame]).reshape(-1, 2)
+
+
+def chain_homographies(H_pairs: NDArray) -> F64:
+    """Reference-from-frame homographies (N+1, 3, 3) from N consecutive pair homographies ``H_(k-1,k)``.
+
+    Parameters
+    ----------
+    H_pairs : ndarray, shape (N, 3, 3)
+        ``H_pairs[k-1]`` maps frame ``k-1`` pixels into frame ``k``.
+
+    Returns
+    -------
+    ndarray, shape (N+1, 3, 3)
+        ``T_k`` maps frame ``k`` pixels into frame 0 (``T_0 = I``), normalised to ``T[2, 2] = 1``.
+    """
+    Hs = np.asarray(H_pairs, dtype=np.float64).reshape(-1, 3, 3)
+    out = [np.eye(3)]
+    for H in Hs:
+        T = out[-1] @ np.linalg.inv(H)
+        out.append(T / T[2, 2])
+    return np.stack(out)
+
+
+def _feather(h: int, w: int) -> NDArray[np.float32]:
+    x = np.minimum(np.arange(1, w + 1), np.arange(w, 0, -1)).astype(np.float32)
+    y = np.minimum(np.arange(1, h + 1), np.arange(h, 0, -1)).astype(np.float32)
+    return np.minimum(y[:, None], x[None, :])
+
+
+def build_mosaic(
+    images: CameraFrames | Sequence[NDArray],
+    homographies: NDArray | None = None,
+    *,
+    config: VisionConfig | None = None,
+    every: int = 1,
+    max_size_px: int = 2048,
+    blend: bool = True,
+    mask: NDArray | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Mosaic:
+    """Warp a sequence of frames into one mosaic (paper Section II-D).
+
+    Parameters
+    ----------
+    images : CameraFrames or sequence of ndarray (H, W[, 3])
+        The frames, in order.
+    homographies : ndarray, shape (M - 1, 3, 3), optional
+        Pair homographies ``H_(k-1,k)`` between consecutive *used* frames (``every``-th); estimated with the
+        pipeline of :func:`~auvnav.vision.register.register_features` when omitted (a failed pair reuses the
+        previous pair's homography, or the identity).
+    config : VisionConfig, optional
+        Pipeline settings when homographies are estimated.
+    every : int
+        Use every ``every``-th frame.
+    max_size_px : int
+        Longest canvas side, pixels; the canvas is scaled down to fit.
+    blend : bool
+        Feather-blend overlaps (else later frames overwrite earlier ones).
+    mask : ndarray of bool, shape (H, W), optional
+        Corner mask for the estimation.
+    progress : callable, optional
+        ``progress(done, total)``.
+
+    Returns
+    -------
+    Mosaic
+
+    Raises
+    ------
+    DataError
+        No frames, a homography array of the wrong shape, or a chain that maps a frame to infinity.
+    """
+    if every < 1:
+        raise DataError(f"build_mosaic: every must be >= 1, got {every}", field="every")
+    if max_size_px < 16:
+        raise DataError(f"build_mosaic: max_size_px must be >= 16, got {max_size_px}", field="max_size_px")
+    n_all = len(images)
+    if n_all == 0:
+        raise DataError("build_mosaic: no frames")
+    used = np.arange(0, n_all, every, dtype=np.int64)
+
+    def get(i: int) -> NDArray:
+        if isinstance(images, CameraFrames):
+            if images.images is not None:
+                return np.asarray(images.images[i])
+            return read_image(images.path(i), grey=False)
+        return np.asarray(images[i])
+
+    first = get(int(used[0]))
+    h, w = first.shape[:2]
+    failed = 0
+    if homographies is None:
+        cfg = config or VisionConfig()
+        pairs = []
+        prev_f = detect_features(first, cfg, mask=mask)
+        last = np.eye(3)
+        for k in range(1, len(used)):
+            f = detect_features(get(int(used[k])), cfg, mask=mask)
+            reg = register_features(prev_f, f, cfg, predicted_H=last)
+            if not reg:
+                reg = register_features(prev_f, f, cfg)
+            if reg and reg.H_21 is not None:
+                last = reg.H_21
+            else:
+                failed += 1
+            pairs.append(last)
+            prev_f = f
+            if progress is not None:
+                progress(k, 2 * (len(used) - 1))
+        H_pairs = np.array(pairs).reshape(-1, 3, 3)
+    else:
+        H_pairs = np.asarray(homographies, dtype=np.float64)
+        if H_pairs.shape != (len(used) - 1, 3, 3):
+            raise DataError(
+                f"build_mosaic: homographies shape {H_pairs.shape}, expected ({len(used) - 1}, 3, 3)",
+                field="homographies",
+            )
+    T = chain_homographies(H_pairs)
+    box = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], dtype=np.float64)
+    pts = []
+    for k in range(T.shape[0]):
+        q = box @ T[k][:, :2].T + T[k][:, 2]
+        if np.any(q[:, 2] <= 1e-9):
+            raise DataError(f"build_mosaic: the homography chain maps frame {int(used[k])} to infinity")
+        pts.append(q[:, :2] / q[:, 2:3])
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    span = float(max(hi[0] - lo[0], hi[1] - lo[1])) + 1.0
+    s = min(1.0, (max_size_px - 1) / span)
+    S = np.array([[s, 0.0, -s * lo[0]], [0.0, s, -s * lo[1]], [0.0, 0.0, 1.0]])
+    wc = int(np.ceil(s * (hi[0] - lo[0]))) + 1
+    hc = int(np.ceil(s * (hi[1] - lo[1]))) + 1
+    colour = first.ndim == 3
+    ch = 3 if colour else 1
+    acc = np.zeros((hc, wc, ch), np.float32)
+    wsum = np.zeros((hc, wc), np.float32)
+    feather = _feather(h, w) if blend else np.ones((h, w), np.float32)
+    C = S[None] @ T
+    for k in range(C.shape[0]):
+        im = first if k == 0 else get(int(used[k]))
+        if im.shape[:2] != (h, w):
+            raise DataError(f"build_mosaic: frame {int(used[k])} has shape {im.shape[:2]}, expected {(h, w)}")
+        q = pts[k] * s + S[:2, 2]
+        x0, y0 = np.floor(q.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(q.max(axis=0)).astype(int)
+        x0, y0 = max(x0, 0), max(y0, 0)
+        x1, y1 = min(x1, wc - 1), min(y1, hc - 1)
+        if x1 < x0 or y1 < y0:
+            continue
+        off = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ C[k]
+        size = (x1 - x0 + 1, y1 - y0 + 1)
+        f = im.astype(np.float32).reshape(h, w, ch)
+        wk = cv2.warpPerspective(feather, off, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        fk = cv2.warpPerspective(f, off, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        fk = fk.reshape(size[1], size[0], ch)
+        roi = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+        if blend:
+            acc[roi] += fk * wk[:, :, None]
+            wsum[roi] += wk
+        else:
+            m = wk > 0.5
+            acc[roi][m] = fk[m]
+            wsum[roi][m] = 1.0
+        if progress is not None:
+            progress(len(used) - 1 + k, 2 * (len(used) - 1))
+    cov = wsum > 1e-6
+    out = np.zeros_like(acc)
+    out[cov] = acc[cov] / wsum[cov][:, None]
+    img = np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    img = img if colour else img[:, :, 0]
+    return Mosaic(img, cov, C, used, float(s), failed)

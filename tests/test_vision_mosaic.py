@@ -1,0 +1,71 @@
+"""Mosaic from chained homographies (paper Section II-D) on a planted floor sequence."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from auvnav.errors import DataError
+from auvnav.geometry import rotation_from_rpy
+from auvnav.types import CameraSpec, Mount
+from auvnav.vision import apply_homography
+from auvnav.vision.mosaic import build_mosaic, chain_homographies
+from auvnav.vision.synthetic import camera_pose, floor_homography, floor_to_image, make_texture, render_view
+
+
+@pytest.fixture(scope="module")
+def sequence():
+    tex = make_texture((1400, 1400), res_m=0.004, floor_down_m=10.0, rng=2)
+    spec = CameraSpec(mount=Mount(rotation_rpy_deg=(0.0, 0.0, 90.0)))
+    poses = []
+    for k in range(8):
+        p = np.array([-0.8 + 0.2 * k, 0.25 * np.sin(k / 3), 7.0])
+        poses.append(camera_pose(p, rotation_from_rpy([0.0, 0.0, 0.04 * k]), spec.mount.R_bs, spec.mount.r_b))
+    ims = [render_view(tex, spec.K, *c) for c in poses]
+    H_true = np.array([floor_homography(tex, spec.K, poses[k], poses[k + 1]) for k in range(7)])
+    return tex, spec, poses, ims, H_true
+
+
+def test_chain_of_true_pair_homographies_is_the_direct_one(sequence):
+    tex, spec, poses, _, H_true = sequence
+    T = chain_homographies(H_true)
+    direct = floor_homography(tex, spec.K, poses[7], poses[0])  # frame 7 -> frame 0
+    np.testing.assert_allclose(T[7], direct, rtol=1e-8, atol=1e-8)
+    np.testing.assert_array_equal(T[0], np.eye(3))
+
+
+def test_estimated_mosaic_matches_the_planted_floor(sequence):
+    tex, spec, poses, ims, H_true = sequence
+    m = build_mosaic(ims)
+    assert m.failed_pairs == 0 and m.scale == 1.0 and len(m.frames) == 8
+    truth = build_mosaic(ims, H_true)
+    # chained estimate vs truth: the last frame lands within a pixel after 7 pairs
+    box = np.array([[0.0, 0.0], [639.0, 0.0], [639.0, 479.0], [0.0, 479.0]])
+    est = apply_homography(m.canvas_from_frame[7], box) - m.canvas_from_frame[0][:2, 2]
+    ref = apply_homography(truth.canvas_from_frame[7], box) - truth.canvas_from_frame[0][:2, 2]
+    assert np.abs(est - ref).max() < 1.0
+    # the blended truth mosaic is the floor texture seen from frame 0, pixel for pixel (up to resampling)
+    G0 = floor_to_image(tex, spec.K, *poses[0])
+    canvas_from_tex = truth.canvas_from_frame[0] @ G0
+    h, w = truth.image.shape
+    direct = cv2.warpPerspective(tex.image, canvas_from_tex, (w, h), flags=cv2.INTER_LINEAR)
+    inner = cv2.erode(truth.coverage.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    assert np.abs(truth.image.astype(float) - direct)[inner].mean() < 6.0
+    assert truth.coverage.mean() > 0.5
+
+
+def test_canvas_is_bounded_for_long_sequences(sequence):
+    *_, ims, H_true = sequence
+    m = build_mosaic(ims, H_true, max_size_px=300)
+    assert max(m.image.shape) <= 300 and m.scale < 1.0
+    c = m.centres((480, 640))
+    assert c.shape == (8, 2) and np.all(c >= 0) and np.all(c <= 300)
+
+
+def test_bad_homography_array_is_rejected(sequence):
+    *_, ims, H_true = sequence
+    with pytest.raises(DataError, match=r"homographies shape \(6, 3, 3\), expected \(7, 3, 3\)"):
+        build_mosaic(ims, H_true[:6])
+    with pytest.raises(DataError, match="no frames"):
+        build_mosaic([])
