@@ -24,6 +24,11 @@ app = typer.Typer(
 from . import _commands  # noqa: E402,F401
 
 
+def _is_click_exception(exc: BaseException) -> bool:
+    """A usage error from click, whether typer uses the click package or its own vendored copy."""
+    return any(c.__name__ == "ClickException" and "click" in c.__module__ for c in type(exc).__mro__)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning known errors into one line and exit code 2."""
     try:
@@ -36,11 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     except (typer.Abort, KeyboardInterrupt):
         print("auvnav: aborted", file=sys.stderr)
         return 130
-    except Exception as exc:  # click usage errors carry their own exit code
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
+    except Exception as exc:  # click usage errors (typer may vendor click) carry their own message
+        if _is_click_exception(exc):
+            exc.show()  # type: ignore[attr-defined]
             return 2
         raise
     return 0
