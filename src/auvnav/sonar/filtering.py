@@ -74,8 +74,9 @@ def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -
     Ringing is the same on every bearing, so the per-bin median over pings (robust to real targets, which occupy
     few bearings) is raised from bin 0. The floor is the median of that profile over the far half of the range;
     the zone ends at the first bin where the profile falls below ``floor + 0.1 (peak - floor)``, with ``peak`` the
-    profile's maximum over the first ``max_fraction`` of the range. A profile whose first three bins are not above
-    that level, or whose rise is within the noise (3 MAD of the far half), has no ringing.
+    profile's maximum over the first ``max_fraction`` of the range. A profile that does not rise above that level
+    within its first ``max(3, B / 20)`` bins (some instruments zero the very first bins), or whose rise is within
+    the noise (3 MAD of the far half), has no ringing.
     """
     b = np.asarray(bins, dtype=np.float64)
     if b.ndim != 2 or b.shape[0] == 0 or b.shape[1] < 8:
@@ -90,7 +91,8 @@ def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -
     if peak - floor <= 3.0 * mad or peak - floor <= 1e-9:
         return 0
     level = floor + 0.1 * (peak - floor)
-    if prof[:3].max() <= level:
+    start = max(3, nb // 20)
+    if prof[:start].max() <= level:
         return 0
     below = np.flatnonzero(prof[:lim] <= level)
     below = below[below > int(np.argmax(prof[:lim] > level))]
