@@ -1,0 +1,276 @@
+"""Vision benchmark (paper Section II): homography accuracy, SUBVO visual-odometry path error, and speed.
+
+Ours (auvnav.vision.register_images: LoG, Harris, NCC, RANSAC + refinement) against two peers, all on one core:
+
+  (a) OpenCV ORB (500 features) + BFMatcher(Hamming, crossCheck) + findHomography(RANSAC, 3 px)
+  (b) OpenCV goodFeaturesToTrack(Harris, 500) + NCC by matchTemplate(TM_CCOEFF_NORMED) in a disparity window
+      + findHomography(USAC_MAGSAC)
+
+1. Accuracy: planted sequences (a textured floor rendered from known poses, ``auvnav.vision.synthetic``):
+   "pool" (tiled floor, camera tilted 25 deg from nadir, 2 m altitude) and "survey" (seabed texture, nadir camera,
+   4 m, turning). Error per pair = mean distance of the 4 image corners under the estimated vs the exact
+   floor-induced homography; the table gives the median, 90th percentile and failures.
+2. SUBVO pool (real, ../shared/data/subvo_pool): frame-to-frame similarity (image_motion of each H) integrated
+   into a 2-D pixel path, aligned to the ground truth by a similarity (Umeyama), RMS error in % of path length.
+3. Speed: one 640x480 pair, whole pipeline from grey images to H, median of repeated runs.
+
+    python benchmarks/bench_vision.py [--frames 40] [--repeat 30] [--quick]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from auvnav.geometry import rotation_from_rpy  # noqa: E402
+from auvnav.types import CameraSpec, Mount  # noqa: E402
+from auvnav.vision import VisionConfig, apply_homography, image_motion, read_image, register_images  # noqa: E402
+from auvnav.vision.synthetic import (  # noqa: E402
+    FloorTexture,
+    camera_pose,
+    floor_homography,
+    make_texture,
+    render_view,
+)
+
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+
+
+# ----------------------------------------------------------------------------------------------- peers
+
+
+class PeerORB:
+    name = "(a) ORB+BF+RANSAC"
+
+    def __init__(self) -> None:
+        self.orb = cv2.ORB_create(nfeatures=500)
+        self.bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+
+    def __call__(self, im1: np.ndarray, im2: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
+        m8 = None if mask is None else mask.astype(np.uint8) * 255
+        k1, d1 = self.orb.detectAndCompute(im1, m8)
+        k2, d2 = self.orb.detectAndCompute(im2, m8)
+        if d1 is None or d2 is None or len(k1) < 4 or len(k2) < 4:
+            return None
+        mm = self.bf.match(d1, d2)
+        if len(mm) < 4:
+            return None
+        p1 = np.float32([k1[m.queryIdx].pt for m in mm])
+        p2 = np.float32([k2[m.trainIdx].pt for m in mm])
+        H, _ = cv2.findHomography(p1, p2, cv2.RANSAC, 3.0)
+        return H
+
+
+class PeerHarrisNCC:
+    name = "(b) GFTT+NCC+MAGSAC"
+
+    def __init__(self, radius: int = 64, half: int = 5) -> None:
+        self.radius, self.half = radius, half
+
+    def __call__(self, im1: np.ndarray, im2: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
+        m8 = None if mask is None else mask.astype(np.uint8) * 255
+        c = cv2.goodFeaturesToTrack(
+            im1, maxCorners=500, qualityLevel=0.01, minDistance=5, mask=m8, useHarrisDetector=True, k=0.04
+        )
+        if c is None or len(c) < 4:
+            return None
+        h, w = im1.shape
+        r, s = self.radius, self.half
+        p1, p2 = [], []
+        for x, y in c.reshape(-1, 2):
+            xi, yi = int(round(x)), int(round(y))
+            if xi - s < 0 or yi - s < 0 or xi + s >= w or yi + s >= h:
+                continue
+            tpl = im1[yi - s : yi + s + 1, xi - s : xi + s + 1]
+            x0, y0 = max(xi - r - s, 0), max(yi - r - s, 0)
+            x1, y1 = min(xi + r + s + 1, w), min(yi + r + s + 1, h)
+            win = im2[y0:y1, x0:x1]
+            if win.shape[0] <= 2 * s or win.shape[1] <= 2 * s:
+                continue
+            res = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+            _, best, _, loc = cv2.minMaxLoc(res)
+            if best < 0.5:
+                continue
+            p1.append((x, y))
+            p2.append((x0 + loc[0] + s + (x - xi), y0 + loc[1] + s + (y - yi)))
+        if len(p1) < 4:
+            return None
+        H, _ = cv2.findHomography(np.float32(p1), np.float32(p2), cv2.USAC_MAGSAC, 3.0)
+        return H
+
+
+class Ours:
+    name = "ours (auvnav)"
+
+    def __init__(self, cfg: VisionConfig) -> None:
+        self.cfg = cfg
+
+    def __call__(self, im1: np.ndarray, im2: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
+        reg = register_images(im1, im2, self.cfg, mask1=mask, mask2=mask)
+        return reg.H_21 if reg else None
+
+
+# ----------------------------------------------------------------------------------------------- sequences
+
+
+def tiled_texture(rng: np.random.Generator, shape=(2400, 2400), res_m=0.004) -> FloorTexture:
+    """A pool floor: 2.5 cm tiles with grout lines, grime and lighting variation (repetitive: a hard case)."""
+    base = make_texture(shape, res_m=res_m, floor_down_m=5.0, rng=rng)
+    img = base.image.astype(np.float32) * 0.35 + 110
+    tile = int(round(0.025 / res_m))
+    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    grout = ((yy % tile) < 1) | ((xx % tile) < 1)
+    img[grout] = 235
+    img = cv2.GaussianBlur(img, (0, 0), 0.7)
+    return FloorTexture(np.clip(img, 0, 255).astype(np.uint8), res_m, base.north0_m, base.east0_m, 5.0)
+
+
+def make_sequence(kind: str, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    if kind == "pool":
+        tex = tiled_texture(rng)
+        spec = CameraSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.2), rotation_rpy_deg=(0.0, -25.0, 90.0)))
+        depth, speed, turn = 3.0, 0.25, 0.02
+    else:
+        tex = make_texture((2400, 2400), res_m=0.006, floor_down_m=10.0, rng=rng)
+        spec = CameraSpec(mount=Mount(lever_arm_m=(0.6, 0.0, 0.3), rotation_rpy_deg=(0.0, 0.0, 90.0)))
+        depth, speed, turn = 6.0, 0.5, 0.05
+    fps = 10.0
+    poses, ims = [], []
+    yaw, p = 0.0, np.array([-0.45 * tex.image.shape[0] * tex.res_m * 0.5, 0.0, depth])
+    for k in range(n):
+        rpy = np.array([0.02 * math.sin(0.7 * k), 0.015 * math.cos(0.5 * k), yaw])
+        pose = camera_pose(p, rotation_from_rpy(rpy), spec.mount.R_bs, spec.mount.r_b)
+        poses.append(pose)
+        gain = 1.0 + 0.05 * math.sin(0.3 * k)
+        ims.append(render_view(tex, spec.K, *pose, noise_sigma=3.0, gain=gain, rng=rng))
+        yaw += turn * math.sin(0.2 * k)
+        p = p + np.array([math.cos(yaw), math.sin(yaw), 0.0]) * speed / fps
+    H = [floor_homography(tex, spec.K, poses[k], poses[k + 1]) for k in range(n - 1)]
+    return ims, H
+
+
+BOX = np.array([[0.0, 0.0], [639.0, 0.0], [639.0, 479.0], [0.0, 479.0]])
+
+
+def corner_error(H: np.ndarray | None, Ht: np.ndarray) -> float:
+    if H is None or not np.all(np.isfinite(H)):
+        return math.inf
+    return float(np.linalg.norm(apply_homography(H, BOX) - apply_homography(Ht, BOX), axis=1).mean())
+
+
+# ----------------------------------------------------------------------------------------------- SUBVO
+
+
+def umeyama_sim2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Similarity-aligned copy of a (N, 2) onto b (N, 2) (Umeyama 1991)."""
+    ma, mb = a.mean(0), b.mean(0)
+    A, B = a - ma, b - mb
+    U, S, Vt = np.linalg.svd(B.T @ A / len(a))
+    D = np.diag([1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    s = np.trace(np.diag(S) @ D) / (A**2).sum(1).mean()
+    return (s * (R @ A.T)).T + mb
+
+
+def subvo(methods, quick: bool) -> list[tuple[str, float, int]]:
+    root = DATA / "subvo_pool"
+    if not root.exists():
+        return []
+    files = sorted((root / "images").glob("*.jpg"))
+    gt = np.loadtxt(root / "ground_truth.csv", delimiter=",", skiprows=1)
+    if quick:
+        files, gt = files[:12], gt[:12]
+    ims = [cv2.resize(read_image(f), (640, 360), interpolation=cv2.INTER_AREA) for f in files]
+    mask = np.ones(ims[0].shape, bool)
+    mask[:24, :180] = False  # burnt-in date/time overlay (top-left)
+    out = []
+    length = float(np.linalg.norm(np.diff(gt, axis=0), axis=1).sum())
+    for m in methods:
+        T = np.eye(3)
+        track = [np.zeros(2)]
+        fails = 0
+        for k in range(len(ims) - 1):
+            H = m(ims[k], ims[k + 1], mask)
+            if H is None:
+                fails += 1
+                H = np.eye(3)
+            im = image_motion(H, ims[k].shape)
+            c, s = math.cos(im.angle), math.sin(im.angle)
+            S = np.array([[c, -s, im.tx], [s, c, im.ty], [0.0, 0.0, 1.0]])  # frame k -> k+1 (scale dropped)
+            T = T @ np.linalg.inv(S)  # pose of frame k+1 in frame 0's pixels
+            track.append(T[:2, 2].copy())
+        tr = np.array(track)
+        al = umeyama_sim2(tr, gt)
+        err = float(np.sqrt(((al - gt) ** 2).sum(1).mean()))
+        out.append((m.name, 100.0 * err / length, fails))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- main
+
+
+def timeit(fn, im1, im2, repeat: int) -> float:
+    fn(im1, im2, None)
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn(im1, im2, None)
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(ts))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=40, help="frames per planted sequence")
+    ap.add_argument("--repeat", type=int, default=30, help="timing repetitions")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="short run (CI smoke)")
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    n = 8 if args.quick else args.frames
+    cfg = VisionConfig(max_disparity_px=64.0)
+    methods = [Ours(cfg), PeerORB(), PeerHarrisNCC(radius=64)]
+
+    print(f"## accuracy on planted sequences ({n} frames each): corner error vs the exact floor homography, px")
+    print(f"{'sequence':8s} {'method':22s} {'median':>8s} {'p90':>8s} {'fail':>5s}")
+    seq_cache = {}
+    for kind in ("pool", "survey"):
+        ims, Hs = make_sequence(kind, n, args.seed)
+        seq_cache[kind] = ims
+        for m in methods:
+            e = np.array([corner_error(m(ims[k], ims[k + 1], None), Hs[k]) for k in range(n - 1)])
+            fin = e[np.isfinite(e)]
+            med = float(np.median(e)) if fin.size else math.inf
+            p90 = float(np.percentile(e, 90)) if fin.size else math.inf
+            print(f"{kind:8s} {m.name:22s} {med:8.3f} {p90:8.3f} {int((~np.isfinite(e)).sum()):5d}")
+
+    rows = subvo(methods, args.quick)
+    if rows:
+        print("\n## SUBVO pool (real, 640x360, overlay masked): 2-D pixel VO after a Sim(2) alignment")
+        print(f"{'method':22s} {'path error %':>13s} {'failed pairs':>13s}")
+        for name, pct, fails in rows:
+            print(f"{name:22s} {pct:13.2f} {fails:13d}")
+
+    ims = seq_cache["survey"]
+    im1, im2 = ims[0], ims[1]
+    print(f"\n## speed, one core, 640x480 pair, whole pipeline (median of {args.repeat})")
+    times = {m.name: timeit(m, im1, im2, args.repeat) for m in methods}
+    ref = times[methods[1].name]
+    print(f"{'method':22s} {'ms':>8s} {'x peer (a)':>11s}")
+    for name, t in times.items():
+        print(f"{name:22s} {t:8.2f} {t / ref:11.2f}")
+
+
+if __name__ == "__main__":
+    main()
