@@ -45,12 +45,11 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from ..errors import EstimationError
-from ..geometry import interp_rotations, interp_vectors, skew, wrap_angle
+from ..geometry import interp_rotations, interp_vectors
 from ..ins import earth_rate_n, gravity_n, imu_in_body, preintegrate
-from ..ins.strapdown import exp_so3
-from ..sensors.jacobians import depth_model, dvl_model, heading_model, relative_motion_model, roll_pitch_model
 from ..types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajectory
 from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
+from . import _kernel as K
 from .config import FusionConfig
 
 __all__ = ["FusionResult", "InitialState", "initial_state", "interpolate_trajectory", "run_filter"]
@@ -178,12 +177,14 @@ def initial_state(bundle: MissionBundle, *, use_truth: bool = True) -> InitialSt
     t0 = float(imu.t[0])
     tr = bundle.truth
     if use_truth and tr is not None and tr.att is not None and len(tr) >= 2:
-        p = interp_vectors(tr.t, tr.pos_n, [t0], extrapolate=True)[0]
+        j = int(np.clip(np.searchsorted(tr.t, t0), 1, len(tr) - 1))
+        sl = slice(j - 1, j + 1)
+        p = interp_vectors(tr.t[sl], tr.pos_n[sl], [t0], extrapolate=True)[0]
         if tr.vel_n is not None:
-            v = interp_vectors(tr.t, tr.vel_n, [t0], extrapolate=True)[0]
+            v = interp_vectors(tr.t[sl], tr.vel_n[sl], [t0], extrapolate=True)[0]
         else:
-            v = (tr.pos_n[1] - tr.pos_n[0]) / (tr.t[1] - tr.t[0])
-        att = interp_rotations(tr.t, tr.att, [t0], extrapolate=True)[0]
+            v = (tr.pos_n[j] - tr.pos_n[j - 1]) / (tr.t[j] - tr.t[j - 1])
+        att = interp_rotations(tr.t[sl], tr.att[sl], [t0], extrapolate=True)[0]
         return InitialState(t0, p, v, att, "truth")
     src = []
     meta = bundle.meta
@@ -401,45 +402,97 @@ def run_filter(
     pre = preintegrate(imu, T, gyro_b=gyro_b, accel_b=accel_b)
     S = len(pre)
 
-    # per-epoch event lists, as sorted epoch indices
+    # ---------------- one time-ordered event table ----------------
     def ep(t: F64) -> NDArray[np.int64]:
-        return _epoch_index(T, t)
+        return _epoch_index(T, np.asarray(t, dtype=np.float64))
 
-    ev_dvl = ep(dvl.t[dvl_i]) if dvl is not None else np.zeros(0, np.int64)
-    ev_dep = ep(dep.t[dep_i]) if dep is not None else np.zeros(0, np.int64)
-    ev_hdg = ep(hdg.t[hdg_i]) if hdg is not None else np.zeros(0, np.int64)
-    ev_att = ep(att.t[att_i]) if att is not None else np.zeros(0, np.int64)
-    ev_zupt = ep(zupt_t)
-    has_dvl = np.zeros(S + 1, bool)
-    has_dvl[ev_dvl] = True
-    any_ev = np.zeros(S + 1, bool)
-    for e in (ev_dvl, ev_dep, ev_hdg, ev_att, ev_zupt):
-        any_ev[e] = True
-    rel_by_t1: dict[int, list[int]] = {}
-    clone_at: dict[int, int] = {}  # epoch -> number of rows needing a clone there
-    rel_ep0 = []
-    for r, row in enumerate(rel_rows):
-        e0, e1 = int(ep(np.array([row[0]]))[0]), int(ep(np.array([row[1]]))[0])
-        rel_ep0.append(e0)
-        if e1 <= e0:
-            cnt.reason(row[4], "too_short")
-            continue
-        rel_by_t1.setdefault(e1, []).append(r)
-        clone_at[e0] = clone_at.get(e0, 0) + 1
-        any_ev[e0] = any_ev[e1] = True
+    ev_e: list[NDArray[np.int64]] = []
+    ev_ty: list[NDArray[np.int64]] = []
+    ev_ix: list[NDArray[np.int64]] = []
 
-    thr = {m: float(chi2.ppf(cfg.gate_probability, m)) for m in range(1, 16)}
+    def add(epochs: NDArray[np.int64], typ: int, idx: NDArray[np.int64]) -> None:
+        ev_e.append(np.asarray(epochs, np.int64))
+        ev_ty.append(np.full(len(epochs), typ, np.int64))
+        ev_ix.append(np.asarray(idx, np.int64))
+
+    z3 = np.zeros((1, 3))
+    dvl_z, dvl_valid = z3, np.ones((1, 3), bool)
+    dvl_sig = (0.01, 0.0)
+    r_bd_a, R_bd_a = np.zeros(3), _I3.copy()
+    if dvl is not None:
+        add(ep(dvl.t[dvl_i]), K.EV_DVL, dvl_i)
+        dvl_z, dvl_valid = np.ascontiguousarray(dvl.vel_d), np.ascontiguousarray(dvl.valid)
+        dvl_z = np.where(dvl_valid, dvl_z, 0.0)
+        dvl_sig = (dspec.sigma_m_s * cfg.dvl_sigma_scale, dspec.sigma_per_speed * cfg.dvl_sigma_scale)
+        r_bd_a, R_bd_a = np.asarray(r_bd, np.float64), np.ascontiguousarray(R_bd0)
+        npart = int((~dvl_valid[dvl_i].all(axis=1)).sum())
+        if npart:
+            cnt.reason("dvl", "partial_lock", npart)
+    dep_z, sd_, r_dep_a = np.zeros(1), 0.02, np.zeros(3)
+    if dep is not None:
+        add(ep(dep.t[dep_i]), K.EV_DEPTH, dep_i)
+        dep_z, sd_, r_dep_a = np.ascontiguousarray(dep.depth), sd, np.asarray(r_dep, np.float64)
+    hdg_z, sh_ = np.zeros(1), 1.0
+    if hdg is not None:
+        add(ep(hdg.t[hdg_i]), K.EV_HEADING, hdg_i)
+        hdg_z, sh_ = np.ascontiguousarray(hdg.yaw), sh
+    att_rp, att_yaw, srp_, say_ = np.zeros((1, 2)), np.zeros(1), 1.0, 1.0
+    if att is not None:
+        add(ep(att.t[att_i]), K.EV_ATT, att_i)
+        att_rp, att_yaw = np.ascontiguousarray(att.rpy[:, :2]), np.ascontiguousarray(att.rpy[:, 2])
+        srp_, say_ = s_rp, s_ay
+        if att_yaw_on := (hdg is None):
+            yi = att_i[np.isfinite(att.rpy[att_i, 2])]
+            add(ep(att.t[yi]), K.EV_ATT_YAW, yi)
+        del att_yaw_on
+    if zupt_t.size:
+        add(ep(zupt_t), K.EV_ZUPT, np.arange(zupt_t.size))
+    # relative motions: one clone per distinct start epoch
+    nr = len(rel_rows)
+    rel_delta = np.zeros((max(nr, 1), 3))
+    rel_cov = np.tile(np.eye(3), (max(nr, 1), 1, 1))
+    rel_clone = np.zeros(max(nr, 1), np.int64)
+    rel_src = [row[4] for row in rel_rows]
+    clone_of_epoch: dict[int, int] = {}
+    uses: list[int] = []
+    rel_keep = []
+    if nr:
+        e0s = ep(np.array([row[0] for row in rel_rows]))
+        e1s = ep(np.array([row[1] for row in rel_rows]))
+        for r_i, row in enumerate(rel_rows):
+            rel_delta[r_i] = row[2]
+            rel_cov[r_i] = row[3]
+            e0, e1 = int(e0s[r_i]), int(e1s[r_i])
+            if e1 <= e0:
+                cnt.reason(row[4], "too_short")
+                continue
+            if e0 not in clone_of_epoch:
+                clone_of_epoch[e0] = len(uses)
+                uses.append(0)
+            cid = clone_of_epoch[e0]
+            uses[cid] += 1
+            rel_clone[r_i] = cid
+            rel_keep.append(r_i)
+        keep = np.array(rel_keep, np.int64)
+        if keep.size:
+            add(e1s[keep], K.EV_REL, keep)
+            ce = np.array(sorted(clone_of_epoch), np.int64)
+            add(ce, K.EV_CLONE, np.array([clone_of_epoch[int(e)] for e in ce], np.int64))
+    clone_uses = np.array(uses if uses else [0], np.int64)
+    if ev_e:
+        ev_epoch = np.concatenate(ev_e)
+        ev_type = np.concatenate(ev_ty)
+        ev_idx = np.concatenate(ev_ix)
+        o = np.lexsort((ev_idx, ev_type, ev_epoch))
+        ev_epoch, ev_type, ev_idx = ev_epoch[o], ev_type[o], ev_idx[o]
+    else:
+        ev_epoch = ev_type = ev_idx = np.zeros(0, np.int64)
+    nE = ev_epoch.size
+
+    thr = np.array([np.inf] + [float(chi2.ppf(cfg.gate_probability, m)) for m in range(1, 16)])
 
     # ---------------- initial state ----------------
     init = initial_state(bundle, use_truth=cfg.init_from_truth)
-    p = np.array(init.pos_n, dtype=np.float64)
-    v = np.array(init.vel_n, dtype=np.float64)
-    R = init.att.as_matrix()
-    ba = np.zeros(3)
-    bg = np.zeros(3)
-    dvl_s = 0.0
-    R_bd = R_bd0.copy() if dvl is not None else _I3.copy()
-    hoff = 0.0
     P = np.zeros((NB, NB))
     P[0:3, 0:3] = np.eye(3) * cfg.init_pos_sigma_m**2
     P[3:6, 3:6] = np.eye(3) * cfg.init_vel_sigma_m_s**2
@@ -454,95 +507,6 @@ def run_filter(
     if i_c >= 0:
         P[i_c, i_c] = (cfg.heading_offset_sigma_deg * DEG) ** 2
 
-    # clones: list of [epoch, p0, R0, remaining uses]; their errors sit at NB + 6 * position
-    clones: list[list] = []
-
-    # ---------------- outputs ----------------
-    out_p = np.empty((S + 1, 3))
-    out_v = np.empty((S + 1, 3))
-    out_R = np.empty((S + 1, 3, 3))
-    out_ba = np.empty((S + 1, 3))
-    out_bg = np.empty((S + 1, 3))
-    out_P = np.empty((S + 1, 9, 9))
-    out_opt = np.zeros((S + 1, 5))
-    hist = None
-    if smooth:
-        hist = {
-            "Pp": np.empty((S + 1, NB, NB)),
-            "Pm": np.empty((S + 1, NB, NB)),
-            "Phi": np.empty((S, NB, NB)),
-            "xm": np.empty((S + 1, 12)),
-            "Rm": np.empty((S + 1, 3, 3)),
-            "xo": np.zeros((S + 1, NB - 15)),
-        }
-
-    def store(k: int) -> None:
-        out_p[k], out_v[k], out_R[k], out_ba[k], out_bg[k] = p, v, R, ba, bg
-        out_P[k] = st["P"][0:9, 0:9]
-        if i_s >= 0:
-            out_opt[k, 0] = dvl_s
-        if i_mu >= 0:
-            out_opt[k, 1:4] = Rotation.from_matrix(R_bd0.T @ R_bd).as_rotvec()
-        if i_c >= 0:
-            out_opt[k, 4] = hoff
-        if hist is not None:
-            hist["Pp"][k] = st["P"][:NB, :NB]
-            xo = []
-            if i_s >= 0:
-                xo.append([dvl_s])
-            if i_mu >= 0:
-                xo.append(out_opt[k, 1:4])
-            if i_c >= 0:
-                xo.append([hoff])
-            if xo:
-                hist["xo"][k] = np.concatenate(xo)
-
-    # Closures over the mutable state use a small namespace for speed and clarity.
-    st = {"P": P}
-
-    def correct(dx: F64) -> None:
-        nonlocal p, v, R, ba, bg, dvl_s, R_bd, hoff
-        p = p + dx[0:3]
-        v = v + dx[3:6]
-        R = exp_so3(dx[6:9]) @ R
-        ba = ba + dx[9:12]
-        bg = bg + dx[12:15]
-        if i_s >= 0:
-            dvl_s += dx[i_s]
-        if i_mu >= 0:
-            R_bd = R_bd @ exp_so3(dx[i_mu : i_mu + 3])
-        if i_c >= 0:
-            hoff += dx[i_c]
-        for c, cl in enumerate(clones):
-            o = NB + 6 * c
-            cl[1] = cl[1] + dx[o : o + 3]
-            cl[2] = exp_so3(dx[o + 3 : o + 6]) @ cl[2]
-
-    def update(sensor: str, t: float, r: F64, H: F64, Rm: F64) -> bool:
-        P = st["P"]
-        PHt = P @ H.T
-        Sm = H @ PHt + Rm
-        try:
-            L = np.linalg.cholesky(Sm)
-        except np.linalg.LinAlgError:
-            cnt.reason(sensor, "singular")
-            return False
-        y = np.linalg.solve(L, r)
-        nis = float(y @ y)
-        m = r.shape[0]
-        cnt.record(sensor, t, nis, m)
-        if cfg.gate and nis > thr[m]:
-            cnt.reason(sensor, "gate")
-            return False
-        K = np.linalg.solve(Sm, PHt.T).T
-        A = -K @ H
-        A[np.diag_indices_from(A)] += 1.0
-        P = A @ P @ A.T + K @ Rm @ K.T
-        st["P"] = 0.5 * (P + P.T)
-        correct(K @ r)
-        cnt.ok(sensor)
-        return True
-
     Q1 = np.zeros((NB, NB))
     Q1[3:6, 3:6] = np.eye(3) * sa**2
     Q1[6:9, 6:9] = np.eye(3) * sg**2
@@ -553,176 +517,155 @@ def run_filter(
     Qb = np.zeros((NB, NB))
     Qb[9:12, 9:12] = np.eye(3) * sba**2
     Qb[12:15, 12:15] = np.eye(3) * sbg**2
+    qa, qw = cfg.gap_accel_sigma**2, cfg.gap_rate_sigma**2
     Qg1 = np.zeros((NB, NB))
-    Qg1[3:6, 3:6] = np.eye(3) * cfg.gap_accel_sigma**2
-    Qg1[6:9, 6:9] = np.eye(3) * cfg.gap_rate_sigma**2
-    Qg3 = np.zeros((NB, NB))
-    Qg3[0:3, 0:3] = np.eye(3) * cfg.gap_accel_sigma**2 / 3.0
+    Qg1[3:6, 3:6] = np.eye(3) * qa
+    Qg1[6:9, 6:9] = np.eye(3) * qw
     Qg2 = np.zeros((NB, NB))
-    Qg2[0:3, 3:6] = Qg2[3:6, 0:3] = np.eye(3) * cfg.gap_accel_sigma**2 / 2.0
-    Phi = np.eye(NB)
-    om_x = skew(om) if om is not None else None
-    iD = iH = iA = iZ = 0
-    nD, nH, nA, nZ = ev_dep.size, ev_hdg.size, ev_att.size, ev_zupt.size
-    iV, nV = 0, ev_dvl.size
-    dvl_pos = {int(e): int(j) for e, j in zip(ev_dvl, dvl_i, strict=True)} if dvl is not None else {}
-    store(0)
-    if hist is not None:
-        hist["Pm"][0] = st["P"][:NB, :NB]
-        hist["Rm"][0] = R
-        hist["xm"][0] = np.concatenate([p, v, ba, bg])
-    # clones requested at epoch 0
-    if 0 in clone_at:
-        _add_clone(st, clones, 0, p, R, clone_at[0], NB)
-    gap_thr = cfg.imu_gap_s
-    for k in range(S):
-        # ---- propagate over segment k ----
-        dt = pre.dt[k]
-        R0 = R
-        dRb = pre.dR[k] @ exp_so3(pre.J_Rg[k] @ bg)
-        dvn = R0 @ (pre.dv[k] + pre.J_va[k] @ ba + pre.J_vg[k] @ bg)
-        dpn = R0 @ (pre.dp[k] + pre.J_pa[k] @ ba + pre.J_pg[k] @ bg)
-        R = R0 @ dRb
-        v1 = v + g_n * dt + dvn
-        p = p + v * dt + (0.5 * dt * dt) * g_n + dpn
-        if om is not None:
-            R = exp_so3(-om * dt) @ R
-            v1 = v1 - 2.0 * np.cross(om, v + 0.5 * (g_n * dt + dvn)) * dt - 0.5 * np.cross(om, dvn) * dt
-            p = p - np.cross(om, v) * dt * dt
-        v = v1
-        e = math.exp(-dt / tau)
-        ba = ba * e
-        bg = bg * e
-        Phi[0:3, 3:6] = _I3 * dt
-        Phi[0:3, 6:9] = -skew(dpn)
-        Phi[0:3, 9:12] = R0 @ pre.J_pa[k]
-        Phi[0:3, 12:15] = R0 @ pre.J_pg[k]
-        Phi[3:6, 6:9] = -skew(dvn)
-        Phi[3:6, 9:12] = R0 @ pre.J_va[k]
-        Phi[3:6, 12:15] = R0 @ pre.J_vg[k]
-        Phi[6:9, 12:15] = R @ pre.J_Rg[k]
-        Phi[9:12, 9:12] = _I3 * e
-        Phi[12:15, 12:15] = _I3 * e
-        if om_x is not None:
-            Phi[3:6, 3:6] = _I3 - 2.0 * om_x * dt
-            Phi[6:9, 6:9] = _I3 - om_x * dt
-        Q = Q1 * dt + Q2 * (dt * dt) + Q3 * (dt * dt * dt) + Qb * (1.0 - e * e)
-        if pre.max_interval[k] > gap_thr:
-            Q = Q + Qg1 * dt + Qg2 * (dt * dt) + Qg3 * (dt * dt * dt)
-        P = st["P"]
-        if P.shape[0] == NB:
-            P = Phi @ P @ Phi.T + Q
-        else:
-            Pxx = Phi @ P[:NB, :NB] @ Phi.T + Q
-            Pxc = Phi @ P[:NB, NB:]
-            P = P.copy()
-            P[:NB, :NB] = Pxx
-            P[:NB, NB:] = Pxc
-            P[NB:, :NB] = Pxc.T
-        st["P"] = P
-        k1 = k + 1
-        tk = float(T[k1])
-        if hist is not None:
-            hist["Phi"][k] = Phi
-            hist["Pm"][k1] = P[:NB, :NB]
-            hist["Rm"][k1] = R
-            hist["xm"][k1] = np.concatenate([p, v, ba, bg])
-        # ---- updates at epoch k + 1 ----
-        if any_ev[k1]:
-            nT = st["P"].shape[0]
-            if has_dvl[k1]:
-                j = dvl_pos[k1]
-                valid = dvl.valid[j]
-                w_b = pre.gyro[k1] - bg
-                h, Hv, Ha, Hbg, Hs, Hmu = dvl_model(v, R, w_b, r_bd, R_bd, dvl_s)
-                z = dvl.vel_d[j]
-                sig = dspec.sigma_m_s + dspec.sigma_per_speed * float(np.linalg.norm(h))
-                sig *= cfg.dvl_sigma_scale
-                H = np.zeros((3, nT))
-                H[:, 3:6] = Hv
-                H[:, 6:9] = Ha
-                H[:, 12:15] = Hbg
-                if i_s >= 0:
-                    H[:, i_s] = Hs
-                if i_mu >= 0:
-                    H[:, i_mu : i_mu + 3] = Hmu
-                rr = z - h
-                if not valid.all():
-                    H = H[valid]
-                    rr = rr[valid]
-                    cnt.reason("dvl", "partial_lock")
-                update("dvl", tk, rr, H, np.eye(rr.shape[0]) * sig * sig)
-                iV += 1
-            while iD < nD and ev_dep[iD] == k1:
-                h, Hp, Ha = depth_model(p, R, r_dep)
-                H = np.zeros((1, st["P"].shape[0]))
-                H[0, 0:3] = Hp
-                H[0, 6:9] = Ha
-                update("depth", tk, np.array([dep.depth[dep_i[iD]] - h]), H, np.array([[sd * sd]]))
-                iD += 1
-            while iH < nH and ev_hdg[iH] == k1:
-                h, Ha = heading_model(R, hoff)
-                H = np.zeros((1, st["P"].shape[0]))
-                H[0, 6:9] = Ha
-                if i_c >= 0:
-                    H[0, i_c] = 1.0
-                r1 = float(wrap_angle(hdg.yaw[hdg_i[iH]] - h))
-                update("heading", tk, np.array([r1]), H, np.array([[sh * sh]]))
-                iH += 1
-            while iA < nA and ev_att[iA] == k1:
-                jj = att_i[iA]
-                rp, Ha = roll_pitch_model(R)
-                H = np.zeros((2, st["P"].shape[0]))
-                H[:, 6:9] = Ha
-                rr = wrap_angle(att.rpy[jj, :2] - rp)
-                update("attitude", tk, rr, H, np.eye(2) * s_rp * s_rp)
-                if att_yaw and np.isfinite(att.rpy[jj, 2]):
-                    h, Ha = heading_model(R, hoff)
-                    H = np.zeros((1, st["P"].shape[0]))
-                    H[0, 6:9] = Ha
-                    if i_c >= 0:
-                        H[0, i_c] = 1.0
-                    r1 = float(wrap_angle(att.rpy[jj, 2] - h))
-                    update("heading", tk, np.array([r1]), H, np.array([[s_ay * s_ay]]))
-                iA += 1
-            while iZ < nZ and ev_zupt[iZ] == k1:
-                H = np.zeros((3, st["P"].shape[0]))
-                H[:, 3:6] = _I3
-                update("zupt", tk, -v, H, np.eye(3) * cfg.zupt_sigma_m_s**2)
-                iZ += 1
-            if k1 in rel_by_t1:
-                for r_i in rel_by_t1[k1]:
-                    t0r, t1r, delta, cov, src = rel_rows[r_i]
-                    e0 = rel_ep0[r_i]
-                    ci = next((c for c, cl in enumerate(clones) if cl[0] == e0), -1)
-                    if ci < 0:
-                        cnt.reason(src, "no_clone")
-                        continue
-                    cl = clones[ci]
-                    h, H0p, H0a, H1p, H1a = relative_motion_model(cl[1], cl[2], p, R)
-                    H = np.zeros((3, st["P"].shape[0]))
-                    o = NB + 6 * ci
-                    H[:, o : o + 3] = H0p
-                    H[:, o + 3 : o + 6] = H0a
-                    H[:, 0:3] = H1p
-                    H[:, 6:9] = H1a
-                    rr = np.asarray(delta) - h
-                    rr[2] = float(wrap_angle(rr[2]))
-                    update(src, tk, rr, H, np.asarray(cov))
-                    cl[3] -= 1
-                # drop clones no longer needed
-                for ci in range(len(clones) - 1, -1, -1):
-                    if clones[ci][3] <= 0:
-                        _drop_clone(st, clones, ci, NB)
-            if k1 in clone_at:
-                _add_clone(st, clones, k1, p, R, clone_at[k1], NB)
-            del nT
-        if k1 % cfg.check_every == 0 or k1 == S:
-            _check_pd(st["P"], tk)
-        P = st["P"]
-        store(k1)
-    _ = iV, nV
+    Qg2[0:3, 3:6] = Qg2[3:6, 0:3] = np.eye(3) * qa / 2.0
+    Qg3 = np.zeros((NB, NB))
+    Qg3[0:3, 0:3] = np.eye(3) * qa / 3.0
 
+    # ---------------- outputs ----------------
+    out_p = np.empty((S + 1, 3))
+    out_v = np.empty((S + 1, 3))
+    out_R = np.empty((S + 1, 3, 3))
+    out_ba = np.empty((S + 1, 3))
+    out_bg = np.empty((S + 1, 3))
+    out_P = np.empty((S + 1, 9, 9))
+    out_opt = np.zeros((S + 1, 5))
+    ev_nis = np.full(max(nE, 1), np.nan)
+    ev_status = np.full(max(nE, 1), K.ST_SKIPPED, np.int64)
+    hs = S + 1 if smooth else 1
+    h_Pp = np.zeros((hs, NB, NB))
+    h_Pm = np.zeros((hs, NB, NB))
+    h_Phi = np.zeros((max(hs - 1, 1), NB, NB))
+    h_xm = np.zeros((hs, 12))
+    h_Rm = np.zeros((hs, 3, 3))
+    h_xo = np.zeros((hs, max(NB - 15, 1)))
+    rc = K.filter_loop(
+        pre.dt,
+        pre.dR,
+        pre.dv,
+        pre.dp,
+        pre.J_Rg,
+        pre.J_va,
+        pre.J_vg,
+        pre.J_pa,
+        pre.J_pg,
+        pre.gyro,
+        pre.max_interval > cfg.imu_gap_s,
+        np.asarray(g_n, np.float64),
+        np.zeros(3) if om is None else np.asarray(om, np.float64),
+        om is not None,
+        float(tau),
+        Q1,
+        Q2,
+        Q3,
+        Qb,
+        Qg1,
+        Qg2,
+        Qg3,
+        np.asarray(init.pos_n, np.float64),
+        np.asarray(init.vel_n, np.float64),
+        np.ascontiguousarray(init.att.as_matrix()),
+        P,
+        i_s,
+        i_mu,
+        i_c,
+        ev_epoch,
+        ev_type,
+        ev_idx,
+        dvl_z,
+        dvl_valid,
+        float(dvl_sig[0]),
+        float(dvl_sig[1]),
+        r_bd_a,
+        R_bd_a,
+        dep_z,
+        float(sd_),
+        r_dep_a,
+        hdg_z,
+        float(sh_),
+        att_rp,
+        att_yaw,
+        float(srp_),
+        float(say_),
+        float(cfg.zupt_sigma_m_s),
+        rel_delta,
+        rel_cov,
+        rel_clone,
+        clone_uses,
+        thr,
+        bool(cfg.gate),
+        int(cfg.check_every),
+        bool(smooth),
+        out_p,
+        out_v,
+        out_R,
+        out_ba,
+        out_bg,
+        out_P,
+        out_opt,
+        ev_nis,
+        ev_status,
+        h_Pp,
+        h_Pm,
+        h_Phi,
+        h_xm,
+        h_Rm,
+        h_xo,
+    )
+    if rc < 0:
+        raise EstimationError(f"run_filter: covariance lost positive definiteness at t = {T[-rc - 1]:.3f} s")
+    # ---------------- counts ----------------
+    names = {
+        K.EV_DVL: "dvl",
+        K.EV_DEPTH: "depth",
+        K.EV_HEADING: "heading",
+        K.EV_ATT: "attitude",
+        K.EV_ATT_YAW: "heading",
+        K.EV_ZUPT: "zupt",
+    }
+    why = {K.ST_GATE: "gate", K.ST_SINGULAR: "singular", K.ST_NO_CLONE: "no_clone"}
+    if nE:
+        dof = np.where(ev_type == K.EV_ATT, 2, np.where((ev_type == K.EV_REL) | (ev_type == K.EV_ZUPT), 3, 1))
+        isd = ev_type == K.EV_DVL
+        dof[isd] = dvl_valid[ev_idx[isd]].sum(axis=1)
+        rel_src_a = np.array(rel_src if rel_src else [""], dtype=object)
+        for ty in np.unique(ev_type):
+            if ty == K.EV_CLONE:
+                continue
+            sel = ev_type == ty
+            if ty == K.EV_REL:
+                srcs = rel_src_a[ev_idx[sel]]
+                groups = [(str(sname), srcs == sname) for sname in np.unique(srcs)]
+            else:
+                groups = [(names[int(ty)], np.ones(int(sel.sum()), bool))]
+            idx_ty = np.flatnonzero(sel)
+            for sensor, gmask in groups:
+                ii = idx_ty[gmask]
+                fin = ii[np.isfinite(ev_nis[ii])]
+                cnt.nis.setdefault(sensor, []).extend(ev_nis[fin].tolist())
+                cnt.nis_t.setdefault(sensor, []).extend(T[ev_epoch[fin]].tolist())
+                cnt.dof.setdefault(sensor, []).extend(dof[fin].tolist())
+                stt = ev_status[ii]
+                nok = int((stt == K.ST_OK).sum())
+                if nok:
+                    cnt.accepted[sensor] = cnt.accepted.get(sensor, 0) + nok
+                for code, label in why.items():
+                    c = int((stt == code).sum())
+                    if c:
+                        cnt.reason(sensor, label, c)
+        # keep the NIS records of each sensor in time order (heading may come from two streams)
+        for sensor in cnt.nis_t:
+            o = np.argsort(np.asarray(cnt.nis_t[sensor]), kind="stable")
+            cnt.nis_t[sensor] = list(np.asarray(cnt.nis_t[sensor])[o])
+            cnt.nis[sensor] = list(np.asarray(cnt.nis[sensor])[o])
+            cnt.dof[sensor] = list(np.asarray(cnt.dof[sensor])[o])
+    hist = None
+    if smooth:
+        hist = {"Pp": h_Pp, "Pm": h_Pm, "Phi": h_Phi, "xm": h_xm, "Rm": h_Rm, "xo": h_xo[:, : NB - 15]}
     rpy_att = Rotation.from_matrix(out_R)
     traj = Trajectory(
         T.copy(),
@@ -780,35 +723,6 @@ def run_filter(
         initial=init,
         epochs=S + 1,
     )
-
-
-def _add_clone(st: dict, clones: list, epoch: int, p: F64, R: F64, uses: int, NB: int) -> None:
-    P = st["P"]
-    n = P.shape[0]
-    idx = np.r_[0:3, 6:9]
-    Pn = np.empty((n + 6, n + 6))
-    Pn[:n, :n] = P
-    Pn[n:, :n] = P[idx, :]
-    Pn[:n, n:] = P[:, idx]
-    Pn[n:, n:] = P[np.ix_(idx, idx)]
-    st["P"] = Pn
-    clones.append([epoch, p.copy(), R.copy(), uses])
-
-
-def _drop_clone(st: dict, clones: list, ci: int, NB: int) -> None:
-    o = NB + 6 * ci
-    keep = np.r_[0:o, o + 6 : st["P"].shape[0]]
-    st["P"] = st["P"][np.ix_(keep, keep)]
-    del clones[ci]
-
-
-def _check_pd(P: F64, t: float) -> None:
-    try:
-        np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        raise EstimationError(f"run_filter: covariance lost positive definiteness at t = {t:.3f} s") from None
-    if not np.all(np.isfinite(P)):
-        raise EstimationError(f"run_filter: covariance is not finite at t = {t:.3f} s")
 
 
 def _stationary_times(t: F64, gyro: F64, accel: F64, g: float, cfg: FusionConfig) -> F64:

@@ -1,0 +1,507 @@
+"""The filter's epoch loop, compiled with numba (propagation, updates, gating, cloning).
+
+:func:`auvnav.fusion.run_filter` prepares every input as flat arrays (preintegrated IMU segments and one
+time-ordered event table) and calls :func:`filter_loop` once; the maths is the one documented in
+:mod:`auvnav.fusion.filter` and :mod:`auvnav.sensors.jacobians` (the same models, written with scalars here; the
+tests check both against each other and against finite differences). Compiled once and cached on disk
+(``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# event types, in the order they are applied within one epoch
+EV_DVL, EV_DEPTH, EV_HEADING, EV_ATT, EV_ATT_YAW, EV_ZUPT, EV_REL, EV_CLONE = range(8)
+# event status
+ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED = range(5)
+
+
+@njit(cache=True)
+def _skew(v):
+    K = np.zeros((3, 3))
+    K[0, 1] = -v[2]
+    K[0, 2] = v[1]
+    K[1, 0] = v[2]
+    K[1, 2] = -v[0]
+    K[2, 0] = -v[1]
+    K[2, 1] = v[0]
+    return K
+
+
+@njit(cache=True)
+def _exp(phi):
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    if th2 < 1e-12:
+        a = 1.0 - th2 / 6.0
+        b = 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / th2
+    K = _skew(phi)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+@njit(cache=True)
+def _yaw_jac(R):
+    psi = math.atan2(R[1, 0], R[0, 0])
+    s = -R[2, 0]
+    if s > 1.0:
+        s = 1.0
+    if s < -1.0:
+        s = -1.0
+    t = math.tan(math.asin(s))
+    out = np.empty(3)
+    out[0] = t * math.cos(psi)
+    out[1] = t * math.sin(psi)
+    out[2] = 1.0
+    return out
+
+
+@njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _chol_small(S):
+    m = S.shape[0]
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = S[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s <= 0.0 or not np.isfinite(s):
+                    return L, False
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    return L, True
+
+
+@njit(cache=True)
+def _update(P, H, r, Rm, thr, gate):
+    """Joseph-form update; returns (status, nis, dx, P_new)."""
+    n = P.shape[0]
+    m = r.shape[0]
+    PHt = P @ H.T
+    S = H @ PHt + Rm
+    L, ok = _chol_small(S)
+    if not ok:
+        return ST_SINGULAR, np.nan, np.zeros(n), P
+    # nis = |L^-1 r|^2
+    y = np.empty(m)
+    for i in range(m):
+        s = r[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    nis = 0.0
+    for i in range(m):
+        nis += y[i] * y[i]
+    if gate and nis > thr:
+        return ST_GATE, nis, np.zeros(n), P
+    K = np.linalg.solve(S, PHt.T).T.copy()
+    A = -(K @ H)
+    for i in range(n):
+        A[i, i] += 1.0
+    Pn = A @ P @ A.T + K @ Rm @ K.T
+    Pn = 0.5 * (Pn + Pn.T)
+    return ST_OK, nis, K @ r, Pn
+
+
+@njit(cache=True)
+def filter_loop(
+    dt,
+    dR,
+    dv,
+    dp,
+    JRg,
+    Jva,
+    Jvg,
+    Jpa,
+    Jpg,
+    gyro,
+    gapseg,
+    g_n,
+    om,
+    use_om,
+    tau,
+    Q1,
+    Q2,
+    Q3,
+    Qb,
+    Qg1,
+    Qg2,
+    Qg3,
+    p,
+    v,
+    R,
+    P0,
+    i_s,
+    i_mu,
+    i_c,
+    ev_epoch,
+    ev_type,
+    ev_idx,
+    dvl_z,
+    dvl_valid,
+    dvl_sig0,
+    dvl_sigk,
+    r_bd,
+    R_bd0,
+    dep_z,
+    dep_sig,
+    r_dep,
+    hdg_z,
+    hdg_sig,
+    att_rp,
+    att_yaw,
+    att_sig,
+    att_ysig,
+    zupt_sig,
+    rel_delta,
+    rel_cov,
+    rel_clone,
+    clone_uses,
+    thr,
+    gate,
+    check_every,
+    smooth,
+    out_p,
+    out_v,
+    out_R,
+    out_ba,
+    out_bg,
+    out_P9,
+    out_opt,
+    ev_nis,
+    ev_status,
+    h_Pp,
+    h_Pm,
+    h_Phi,
+    h_xm,
+    h_Rm,
+    h_xo,
+):
+    """Run the filter over all segments; returns 0, or -(k + 1) when the covariance stopped being PD at epoch k."""
+    S = dt.shape[0]
+    NB = P0.shape[0]
+    P = P0.copy()
+    p = p.copy()
+    v = v.copy()
+    R = R.copy()
+    ba = np.zeros(3)
+    bg = np.zeros(3)
+    dvl_s = 0.0
+    R_bd = R_bd0.copy()
+    hoff = 0.0
+    mis = np.zeros(3)
+    nclone_max = clone_uses.shape[0]
+    cl_id = np.full(nclone_max, -1)  # clone id held by each slot
+    cl_p = np.zeros((nclone_max, 3))
+    cl_R = np.zeros((nclone_max, 3, 3))
+    cl_left = clone_uses.copy()
+    nc = 0
+    Phi = np.eye(NB)
+    I3 = np.eye(3)
+    E = ev_epoch.shape[0]
+    ie = 0
+
+    # ---- epoch 0 output ----
+    out_p[0] = p
+    out_v[0] = v
+    out_R[0] = R
+    out_ba[0] = ba
+    out_bg[0] = bg
+    out_P9[0] = P[0:9, 0:9]
+    if smooth:
+        h_Pp[0] = P[:NB, :NB]
+        h_Pm[0] = P[:NB, :NB]
+        h_Rm[0] = R
+        h_xm[0, 0:3] = p
+        h_xm[0, 3:6] = v
+
+    for k in range(-1, S):
+        if k >= 0:
+            # ---------------- propagate over segment k ----------------
+            d = dt[k]
+            R0 = R.copy()
+            dRb = dR[k] @ _exp(JRg[k] @ bg)
+            dvn = R0 @ (dv[k] + Jva[k] @ ba + Jvg[k] @ bg)
+            dpn = R0 @ (dp[k] + Jpa[k] @ ba + Jpg[k] @ bg)
+            R = R0 @ dRb
+            v1 = v + g_n * d + dvn
+            p = p + v * d + (0.5 * d * d) * g_n + dpn
+            if use_om:
+                R = _exp(-om * d) @ R
+                vm = v + 0.5 * (g_n * d + dvn)
+                v1 = v1 - 2.0 * np.cross(om, vm) * d - 0.5 * np.cross(om, dvn) * d
+                p = p - np.cross(om, v) * d * d
+            v = v1
+            e = math.exp(-d / tau)
+            ba = ba * e
+            bg = bg * e
+            for i in range(3):
+                Phi[i, 3 + i] = d
+                Phi[9 + i, 9 + i] = e
+                Phi[12 + i, 12 + i] = e
+            Phi[0:3, 6:9] = -_skew(dpn)
+            Phi[0:3, 9:12] = R0 @ Jpa[k]
+            Phi[0:3, 12:15] = R0 @ Jpg[k]
+            Phi[3:6, 6:9] = -_skew(dvn)
+            Phi[3:6, 9:12] = R0 @ Jva[k]
+            Phi[3:6, 12:15] = R0 @ Jvg[k]
+            Phi[6:9, 12:15] = R @ JRg[k]
+            if use_om:
+                Ox = _skew(om)
+                Phi[3:6, 3:6] = I3 - 2.0 * Ox * d
+                Phi[6:9, 6:9] = I3 - Ox * d
+            Q = Q1 * d + Q2 * (d * d) + Q3 * (d * d * d) + Qb * (1.0 - e * e)
+            if gapseg[k]:
+                Q = Q + Qg1 * d + Qg2 * (d * d) + Qg3 * (d * d * d)
+            n = P.shape[0]
+            if n == NB:
+                P = Phi @ P @ Phi.T + Q
+            else:
+                Pxx = Phi @ np.ascontiguousarray(P[:NB, :NB]) @ Phi.T + Q
+                Pxc = Phi @ np.ascontiguousarray(P[:NB, NB:])
+                P[:NB, :NB] = Pxx
+                P[:NB, NB:] = Pxc
+                P[NB:, :NB] = Pxc.T
+            if smooth:
+                h_Phi[k] = Phi
+                h_Pm[k + 1] = P[:NB, :NB]
+                h_Rm[k + 1] = R
+                h_xm[k + 1, 0:3] = p
+                h_xm[k + 1, 3:6] = v
+                h_xm[k + 1, 6:9] = ba
+                h_xm[k + 1, 9:12] = bg
+        k1 = k + 1
+        # ---------------- events at epoch k1 ----------------
+        while ie < E and ev_epoch[ie] == k1:
+            typ = ev_type[ie]
+            j = ev_idx[ie]
+            n = P.shape[0]
+            status = ST_SKIPPED
+            nis = np.nan
+            dx = np.zeros(n)
+            if typ == EV_DVL:
+                w_b = gyro[k1] - bg
+                kk = 1.0 + dvl_s
+                R_db = R_bd.T.copy()
+                Rt = R.T.copy()
+                v_b = Rt @ v + np.cross(w_b, r_bd)
+                u = R_db @ v_b
+                h = kk * u
+                A = kk * (R_db @ Rt)
+                Hv = A
+                Ha = A @ _skew(v)
+                Hbg = kk * (R_db @ _skew(r_bd))
+                Hmu = _skew(h)
+                speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
+                sig = dvl_sig0 + dvl_sigk * speed
+                m = 0
+                for a in range(3):
+                    if dvl_valid[j, a]:
+                        m += 1
+                H = np.zeros((m, n))
+                rr = np.empty(m)
+                row = 0
+                for a in range(3):
+                    if dvl_valid[j, a]:
+                        H[row, 3:6] = Hv[a]
+                        H[row, 6:9] = Ha[a]
+                        H[row, 12:15] = Hbg[a]
+                        if i_s >= 0:
+                            H[row, i_s] = u[a]
+                        if i_mu >= 0:
+                            H[row, i_mu : i_mu + 3] = Hmu[a]
+                        rr[row] = dvl_z[j, a] - h[a]
+                        row += 1
+                status, nis, dx, P = _update(P, H, rr, np.eye(m) * (sig * sig), thr[m], gate)
+            elif typ == EV_DEPTH:
+                a = R @ r_dep
+                H = np.zeros((1, n))
+                H[0, 2] = 1.0
+                H[0, 6] = a[1]
+                H[0, 7] = -a[0]
+                rr = np.empty(1)
+                rr[0] = dep_z[j] - (p[2] + a[2])
+                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (dep_sig * dep_sig), thr[1], gate)
+            elif typ == EV_HEADING or typ == EV_ATT_YAW:
+                H = np.zeros((1, n))
+                H[0, 6:9] = _yaw_jac(R)
+                if i_c >= 0:
+                    H[0, i_c] = 1.0
+                rr = np.empty(1)
+                if typ == EV_HEADING:
+                    z = hdg_z[j]
+                    sg = hdg_sig
+                else:
+                    z = att_yaw[j]
+                    sg = att_ysig
+                rr[0] = _wrap(z - (math.atan2(R[1, 0], R[0, 0]) + hoff))
+                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (sg * sg), thr[1], gate)
+            elif typ == EV_ATT:
+                psi = math.atan2(R[1, 0], R[0, 0])
+                s = min(1.0, max(-1.0, -R[2, 0]))
+                th = math.asin(s)
+                roll = math.atan2(R[2, 1], R[2, 2])
+                c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
+                H = np.zeros((2, n))
+                H[0, 6] = c / ct
+                H[0, 7] = sn / ct
+                H[1, 6] = -sn
+                H[1, 7] = c
+                rr = np.empty(2)
+                rr[0] = _wrap(att_rp[j, 0] - roll)
+                rr[1] = _wrap(att_rp[j, 1] - th)
+                status, nis, dx, P = _update(P, H, rr, np.eye(2) * (att_sig * att_sig), thr[2], gate)
+            elif typ == EV_ZUPT:
+                H = np.zeros((3, n))
+                for a in range(3):
+                    H[a, 3 + a] = 1.0
+                status, nis, dx, P = _update(P, H, -v, np.eye(3) * (zupt_sig * zupt_sig), thr[3], gate)
+            elif typ == EV_REL:
+                cid = rel_clone[j]
+                slot = -1
+                for q in range(nc):
+                    if cl_id[q] == cid:
+                        slot = q
+                if slot < 0:
+                    status = ST_NO_CLONE
+                else:
+                    p0 = cl_p[slot]
+                    Rc = cl_R[slot]
+                    psi0 = math.atan2(Rc[1, 0], Rc[0, 0])
+                    psi1 = math.atan2(R[1, 0], R[0, 0])
+                    c, sn = math.cos(psi0), math.sin(psi0)
+                    dn = p - p0
+                    dxl = c * dn[0] + sn * dn[1]
+                    dyl = -sn * dn[0] + c * dn[1]
+                    j0 = _yaw_jac(Rc)
+                    j1 = _yaw_jac(R)
+                    o = NB + 6 * slot
+                    H = np.zeros((3, n))
+                    H[0, 0] = c
+                    H[0, 1] = sn
+                    H[1, 0] = -sn
+                    H[1, 1] = c
+                    H[0, o] = -c
+                    H[0, o + 1] = -sn
+                    H[1, o] = sn
+                    H[1, o + 1] = -c
+                    H[0, o + 3 : o + 6] = dyl * j0
+                    H[1, o + 3 : o + 6] = -dxl * j0
+                    H[2, o + 3 : o + 6] = -j0
+                    H[2, 6:9] = j1
+                    rr = np.empty(3)
+                    rr[0] = rel_delta[j, 0] - dxl
+                    rr[1] = rel_delta[j, 1] - dyl
+                    rr[2] = _wrap(rel_delta[j, 2] - (psi1 - psi0))
+                    status, nis, dx, P = _update(P, H, rr, rel_cov[j].copy(), thr[3], gate)
+                    cl_left[cid] -= 1
+            elif typ == EV_CLONE:
+                # j is the clone id; copy (position, attitude) errors with their cross-covariance
+                n0 = P.shape[0]
+                Pn = np.empty((n0 + 6, n0 + 6))
+                Pn[:n0, :n0] = P
+                for a in range(6):
+                    src = a if a < 3 else a + 3
+                    Pn[n0 + a, :n0] = P[src, :]
+                    Pn[:n0, n0 + a] = P[:, src]
+                for a in range(6):
+                    sa = a if a < 3 else a + 3
+                    for b in range(6):
+                        sb = b if b < 3 else b + 3
+                        Pn[n0 + a, n0 + b] = P[sa, sb]
+                P = Pn
+                cl_id[nc] = j
+                cl_p[nc] = p
+                cl_R[nc] = R
+                nc += 1
+                status = ST_OK
+            if status == ST_OK and typ != EV_CLONE:
+                # feed the error back into the nominal state and reset it
+                p = p + dx[0:3]
+                v = v + dx[3:6]
+                R = _exp(dx[6:9].copy()) @ R
+                ba = ba + dx[9:12]
+                bg = bg + dx[12:15]
+                if i_s >= 0:
+                    dvl_s += dx[i_s]
+                if i_mu >= 0:
+                    R_bd = R_bd @ _exp(dx[i_mu : i_mu + 3].copy())
+                    mis = mis + dx[i_mu : i_mu + 3]
+                if i_c >= 0:
+                    hoff += dx[i_c]
+                for q in range(nc):
+                    o = NB + 6 * q
+                    cl_p[q] = cl_p[q] + dx[o : o + 3]
+                    cl_R[q] = _exp(dx[o + 3 : o + 6].copy()) @ cl_R[q]
+            ev_nis[ie] = nis
+            ev_status[ie] = status
+            if typ == EV_REL:
+                # drop clones that no pending measurement needs
+                q = nc - 1
+                while q >= 0:
+                    if cl_left[cl_id[q]] <= 0:
+                        o = NB + 6 * q
+                        n0 = P.shape[0]
+                        keep = np.empty(n0 - 6, np.int64)
+                        c2 = 0
+                        for a in range(n0):
+                            if a < o or a >= o + 6:
+                                keep[c2] = a
+                                c2 += 1
+                        Pn = np.empty((n0 - 6, n0 - 6))
+                        for a in range(n0 - 6):
+                            for b in range(n0 - 6):
+                                Pn[a, b] = P[keep[a], keep[b]]
+                        P = Pn
+                        for r2 in range(q, nc - 1):
+                            cl_id[r2] = cl_id[r2 + 1]
+                            cl_p[r2] = cl_p[r2 + 1]
+                            cl_R[r2] = cl_R[r2 + 1]
+                        nc -= 1
+                    q -= 1
+            ie += 1
+        # ---------------- store epoch k1 ----------------
+        if k1 % check_every == 0 or k1 == S:
+            for a in range(P.shape[0]):
+                if not (P[a, a] > 0.0) or not np.isfinite(P[a, a]):
+                    return -(k1 + 1)
+            w = np.linalg.eigvalsh(P)
+            if w[0] <= 0.0:
+                return -(k1 + 1)
+        out_p[k1] = p
+        out_v[k1] = v
+        out_R[k1] = R
+        out_ba[k1] = ba
+        out_bg[k1] = bg
+        out_P9[k1] = P[0:9, 0:9]
+        if i_s >= 0:
+            out_opt[k1, 0] = dvl_s
+        if i_mu >= 0:
+            out_opt[k1, 1:4] = mis
+        if i_c >= 0:
+            out_opt[k1, 4] = hoff
+        if smooth:
+            h_Pp[k1] = P[:NB, :NB]
+            c3 = 0
+            if i_s >= 0:
+                h_xo[k1, c3] = dvl_s
+                c3 += 1
+            if i_mu >= 0:
+                h_xo[k1, c3 : c3 + 3] = mis
+                c3 += 3
+            if i_c >= 0:
+                h_xo[k1, c3] = hoff
+    return 0
