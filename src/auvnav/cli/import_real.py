@@ -10,24 +10,28 @@ import typer
 from .import_cmd import import_app
 
 
-def _write(bundle: Any, report: Any, out: Path, *, overwrite: bool, extras_dir: str = "extras") -> None:
+def _write(bundle: Any, report: Any, out: Path, *, overwrite: bool) -> None:
     """Write the bundle and the report's side tables (``extras/<name>.csv``, ``extras/import_report.json``)."""
-    import json
-
-    from ..io import BundleWriter, format_table
+    from ..io import BundleWriter
 
     with BundleWriter(out, overwrite=overwrite) as w:
-        w.write_meta(bundle.meta)
-        for name, stream in bundle.streams().items():
-            w.write(name, stream)
-        root = w.camera_dir.parent / extras_dir
-        root.mkdir()
-        for name, table in report.extras.items():
-            cols = report.extra_columns.get(name) or tuple(f"c{i}" for i in range(table.shape[1]))
-            (root / f"{name}.csv").write_text(
-                format_table({c: table[:, i] for i, c in enumerate(cols)}), encoding="utf-8"
-            )
-        (root / "import_report.json").write_text(json.dumps(report.to_dict(), indent=2) + "\n", encoding="utf-8")
+        _write_into(w, bundle, report)
+
+
+def _write_into(w: Any, bundle: Any, report: Any) -> None:
+    import json
+
+    from ..io import format_table
+
+    w.write_meta(bundle.meta)
+    for name, stream in bundle.streams().items():
+        w.write(name, stream)
+    root = w.camera_dir.parent / "extras"
+    root.mkdir()
+    for name, table in report.extras.items():
+        cols = report.extra_columns.get(name) or tuple(f"c{i}" for i in range(table.shape[1]))
+        (root / f"{name}.csv").write_text(format_table({c: table[:, i] for i, c in enumerate(cols)}), encoding="utf-8")
+    (root / "import_report.json").write_text(json.dumps(report.to_dict(), indent=2) + "\n", encoding="utf-8")
 
 
 def _finish(report: Any, out: Path, quiet: bool) -> None:
@@ -118,4 +122,30 @@ def roscsv(
 
     bundle, report = read_roscsv(src, map_)
     _write(bundle, report, out, overwrite=overwrite)
+    _finish(report, out, quiet)
+
+
+@import_app.command("rosbag")
+def rosbag(
+    bag: Path = typer.Argument(..., help="ROS1 .bag file or ROS2 bag folder (sqlite3 or MCAP)"),
+    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
+    map_: Path | None = typer.Option(None, "--map", help="map TOML naming the topic of each stream (when ambiguous)"),
+    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+) -> None:
+    """Import a ROS bag: Imu, FluidPressure, TwistWithCovarianceStamped, Odometry, images, Micron ScanLine."""
+    from rich.progress import Progress
+
+    from ..io import BundleWriter
+    from ..io.rosbag import read_rosbag
+
+    with Progress(disable=quiet, transient=True) as bar, BundleWriter(out, overwrite=overwrite) as w:
+        task = bar.add_task("reading bag", total=None)
+        bundle, report = read_rosbag(
+            bag,
+            ros_map=map_,
+            image_dir=w.camera_dir,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )
+        _write_into(w, bundle, report)
     _finish(report, out, quiet)
