@@ -1,1 +1,623 @@
-"""Wire a mission bundle through vision, sonar, INS and fusion into a navigation solution (layer L6)."""
+"""Wire a mission bundle through sonar, camera, INS and fusion into a navigation solution (layer L6).
+
+Public API
+----------
+``run_mission(bundle, config=None, *, sensors=None, smooth=None, progress=None) -> RunResult``
+    The whole chain in memory: a first aided-INS pass (the prior that motion-compensates the sonar scans), sonar
+    and camera relative motions, the fused filter (and RTS smoother), the baselines (INS-only, the paper's
+    constant-velocity model, dead reckoning), the sonar map, and the metrics of every estimator against the
+    bundle's truth (else its reference).
+``write_outputs(result, folder, *, background=None, progress=None) -> FigureIndex``
+    Everything of a run folder except ``report.html`` (written by :mod:`auvnav.report`): ``trajectory.csv``,
+    ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv``, ``metrics.json``, ``sonar_map.png``,
+    ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json``.
+``RunResult``
+    Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
+
+``progress(stage, fraction)`` is called as the work proceeds (the command line draws a bar per stage).
+Stages, in order: ``prior``, ``sonar``, ``camera``, ``fusion``, ``baselines``, ``sonar_map``, ``evaluate``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import AuvnavConfig
+from .errors import ConfigError, DataError, EstimationError
+from .eval import (
+    ESTIMATORS_DIR,
+    METRICS_FILE,
+    SENSORS,
+    TRAJECTORY_FILE,
+    TRUTH_FILE,
+    RunEvaluation,
+    evaluate,
+    format_trajectory_csv,
+    format_tum,
+    position_errors,
+)
+from .io.atomic import atomic_write_text
+from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
+from .types import MissionBundle, RelativeMotions, Trajectory
+
+__all__ = ["STAGES", "Progress", "RunResult", "run_mission", "write_outputs"]
+
+Progress = Callable[[str, float], None]
+STAGES = ("prior", "sonar", "camera", "fusion", "baselines", "sonar_map", "evaluate")
+ESTIMATOR_ORDER = ("fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning")
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """Everything :func:`run_mission` computed.
+
+    Attributes
+    ----------
+    bundle : MissionBundle
+    config : AuvnavConfig
+    sensors : tuple of str
+        Sensors that actually fed the fused estimate (requested and present).
+    smooth : bool
+    estimates : dict of str to Trajectory
+        ``fused`` (always), ``smoothed``, ``ins_only``, ``constant_velocity``, ``dead_reckoning`` (those run).
+    reference : Trajectory or None
+        The bundle's truth, else its reference (GPS), else None.
+    reference_kind : str or None
+        ``"truth"`` or ``"reference"``.
+    fusion : FusionResult or None
+        The fused filter's full result (NIS, accept/reject counts).
+    relative : dict of str to RelativeMotions
+        Relative motions by source (``sonar``, ``camera``).
+    reports : dict of str to object
+        Reports of the relative-motion front ends by source.
+    sonar_map : SonarMap or None
+        The sonar map stitched with the fused trajectory.
+    sonar_track : Trajectory or None
+        The trajectory of sonar odometry alone (paper Fig. 9).
+    evaluation : RunEvaluation or None
+        Metrics of every estimate against ``reference``.
+    timings : dict of str to float
+        Wall-clock seconds per stage.
+    notes : tuple of str
+        What was skipped and why.
+    """
+
+    bundle: MissionBundle
+    config: AuvnavConfig
+    sensors: tuple[str, ...]
+    smooth: bool
+    estimates: dict[str, Trajectory]
+    reference: Trajectory | None = None
+    reference_kind: str | None = None
+    fusion: Any = None
+    relative: dict[str, RelativeMotions] = field(default_factory=dict)
+    reports: dict[str, Any] = field(default_factory=dict)
+    sonar_map: Any = None
+    sonar_track: Trajectory | None = None
+    evaluation: RunEvaluation | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    @property
+    def main(self) -> Trajectory:
+        """The main estimate (the fused filter; written as ``trajectory.csv``)."""
+        return self.estimates["fused"]
+
+
+class _Clock:
+    def __init__(self, progress: Progress | None) -> None:
+        self.progress = progress
+        self.timings: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        self.tick(name, 0.0)
+        try:
+            yield
+        finally:
+            self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t0
+        self.tick(name, 1.0)
+
+    def tick(self, name: str, fraction: float) -> None:
+        if self.progress is not None:
+            self.progress(name, fraction)
+
+
+def _renamed(tr: Trajectory, name: str) -> Trajectory:
+    return tr if tr.name == name else dataclasses.replace(tr, name=name)
+
+
+def _select_sensors(bundle: MissionBundle, sensors: tuple[str, ...]) -> tuple[tuple[str, ...], list[str]]:
+    """Requested sensors that have data, and notes for those that do not."""
+    present = {
+        "imu": bundle.imu is not None,
+        "dvl": bundle.dvl is not None,
+        "depth": bundle.depth is not None,
+        "heading": bundle.heading is not None or bundle.attitude is not None,
+        "sonar": bundle.sonar is not None and len(bundle.sonar) > 0,
+        "camera": bundle.camera is not None and len(bundle.camera) > 1,
+    }
+    used, notes = [], []
+    for s in sensors:
+        if present[s]:
+            used.append(s)
+        else:
+            notes.append(f"{s}: requested but the bundle has no {s} stream")
+    return tuple(used), notes
+
+
+def _fusion_sensors(used: tuple[str, ...], *, relative: bool) -> set[str]:
+    out = {s for s in used if s in ("dvl", "depth")}
+    if "heading" in used:
+        out |= {"heading", "attitude"}
+    if relative:
+        out |= {s for s in used if s in ("sonar", "camera")}
+    return out
+
+
+def run_mission(
+    bundle: MissionBundle,
+    config: AuvnavConfig | None = None,
+    *,
+    sensors: tuple[str, ...] | list[str] | None = None,
+    smooth: bool | None = None,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run the whole navigation chain over a mission bundle (module docstring).
+
+    Parameters
+    ----------
+    bundle : MissionBundle
+        The mission (needs an ``imu`` stream).
+    config : AuvnavConfig, optional
+        Every section (defaults when None).
+    sensors : sequence of str, optional
+        Sensors for the fused estimate among ``imu, dvl, depth, heading, sonar, camera`` (default
+        ``config.run.sensors``); requested sensors without data are skipped with a note.
+    smooth : bool, optional
+        Also run the RTS smoother (default ``config.run.smooth``).
+    progress : callable, optional
+        ``progress(stage, fraction)``.
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    ConfigError
+        Unknown sensor names, or ``imu`` not among them.
+    DataError
+        The bundle has no IMU stream.
+    EstimationError
+        The filter cannot run.
+    """
+    from .fusion import constant_velocity, dead_reckoning, ins_only, run_filter
+
+    cfg = config or AuvnavConfig()
+    req = tuple(dict.fromkeys(sensors if sensors is not None else cfg.run.sensors))
+    bad = [s for s in req if s not in SENSORS]
+    if bad:
+        raise ConfigError(f"--sensors: unknown sensor {bad[0]!r}; expected some of {', '.join(SENSORS)}")
+    if "imu" not in req:
+        raise ConfigError("--sensors: imu is required (the fused estimate is an aided INS)")
+    if bundle.imu is None:
+        where = f"{bundle.root}: " if bundle.root is not None else ""
+        raise DataError(f"{where}the bundle has no imu stream; the fused estimate needs one")
+    do_smooth = cfg.run.smooth if smooth is None else bool(smooth)
+    used, notes = _select_sensors(bundle, req)
+    clock = _Clock(progress)
+    fcfg = cfg.fusion
+    relative: dict[str, RelativeMotions] = {}
+    reports: dict[str, Any] = {}
+
+    prior = None
+    if "sonar" in used or "camera" in used:
+        with clock.stage("prior"):
+            prior = run_filter(bundle, fcfg, sensors=_fusion_sensors(used, relative=False), name="prior").trajectory
+
+    if "sonar" in used:
+        with clock.stage("sonar"):
+            from .sonar import sonar_relative_motions
+
+            rel, rep = sonar_relative_motions(
+                bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), trajectory=prior
+            )
+            reports["sonar"] = rep
+            if len(rel):
+                relative["sonar"] = rel
+            else:
+                notes.append(f"sonar: no scan pair registered ({rep.summary()})")
+
+    if "camera" in used:
+        notes.append("camera: relative motions from the camera are not wired into this version of the pipeline")
+
+    with clock.stage("fusion"):
+        fres = run_filter(
+            bundle,
+            fcfg,
+            relative=list(relative.values()),
+            sensors=_fusion_sensors(used, relative=True),
+            smooth=do_smooth,
+            name="fused",
+        )
+    estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
+    if do_smooth and fres.smoothed is not None:
+        estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
+
+    if cfg.run.baselines:
+        with clock.stage("baselines"):
+            for name, fn in (
+                ("ins_only", ins_only),
+                ("constant_velocity", constant_velocity),
+                ("dead_reckoning", dead_reckoning),
+            ):
+                try:
+                    estimates[name] = _renamed(fn(bundle, fcfg), name)
+                except (DataError, EstimationError) as exc:
+                    notes.append(f"{name}: not run ({exc})")
+
+    sonar_map = sonar_track = None
+    if bundle.sonar is not None and len(bundle.sonar) > 0:
+        with clock.stage("sonar_map"):
+            from .sonar import build_sonar_map, sonar_trajectory
+
+            try:
+                sonar_map = build_sonar_map(
+                    bundle.sonar, bundle.meta.sonar, estimates["fused"], getattr(cfg, "sonar", None)
+                )
+            except DataError as exc:
+                notes.append(f"sonar map: not built ({exc})")
+            if "sonar" in relative:
+                sonar_track = _sonar_track(relative["sonar"], estimates["fused"], sonar_trajectory)
+
+    ref, kind = (bundle.truth, "truth") if bundle.truth is not None else (bundle.reference, "reference")
+    evaluation = None
+    if ref is not None:
+        with clock.stage("evaluate"):
+            ms = []
+            for name in ESTIMATOR_ORDER:
+                if name not in estimates:
+                    continue
+                try:
+                    ms.append(
+                        evaluate(
+                            estimates[name],
+                            ref,
+                            align=cfg.eval.align,
+                            rpe_lengths_m=cfg.eval.rpe_lengths_m,
+                            max_gap_s=cfg.eval.max_gap_s,
+                        )
+                    )
+                except DataError as exc:
+                    notes.append(f"{name}: not evaluated ({exc})")
+            evaluation = RunEvaluation(kind, cfg.eval.align, tuple(ms)) if ms else None
+    else:
+        notes.append("metrics: the bundle has neither a truth nor a reference trajectory")
+        kind = None
+
+    return RunResult(
+        bundle=bundle,
+        config=cfg,
+        sensors=used,
+        smooth=do_smooth,
+        estimates=estimates,
+        reference=ref,
+        reference_kind=kind,
+        fusion=fres,
+        relative=relative,
+        reports=reports,
+        sonar_map=sonar_map,
+        sonar_track=sonar_track,
+        evaluation=evaluation,
+        timings=clock.timings,
+        notes=tuple(notes),
+    )
+
+
+def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
+    """Sonar odometry alone, started at the fused pose of its first scan time (paper Fig. 9)."""
+    from .fusion import interpolate_trajectory
+
+    start = interpolate_trajectory(fused, [rel.t0[0]])
+    yaw0 = float(start.rpy[0, 2]) if start.att is not None else 0.0
+    pose = np.array([start.pos_n[0, 0], start.pos_n[0, 1], yaw0])
+    return sonar_trajectory(rel, start_pose=pose, depth=float(start.pos_n[0, 2]), name="sonar_odometry")
+
+
+# ------------------------------------------------------------------------------------------------------ outputs
+def _versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for pkg in ("auvnav", "numpy", "scipy", "opencv-python-headless", "matplotlib", "pydantic"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _map_layer(sonar_map: Any) -> MapLayer:
+    h, w = sonar_map.intensity.shape
+    n0, e0 = (float(v) for v in sonar_map.origin_n)
+    img = np.asarray(sonar_map.intensity, dtype=np.float64)
+    pos = img[img > 0]
+    vmax = float(np.percentile(pos, 99)) if pos.size else 1.0
+    img = np.clip(img / max(vmax, 1e-12), 0.0, 1.0)
+    return MapLayer(img, (n0, n0 + h * sonar_map.cell_m, e0, e0 + w * sonar_map.cell_m), label="sonar intensity")
+
+
+def _nis_series(fres: Any) -> dict[str, NisSeries]:
+    out = {}
+    for k, v in getattr(fres, "nis", {}).items():
+        if len(v) == 0:
+            continue
+        dof = fres.nis_dof[k]
+        d = int(np.max(dof)) if np.size(dof) else 1
+        out[k] = NisSeries(fres.nis_t[k], v, d)
+    return out
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock: _Clock) -> FigureIndex:
+    from .plot import plot_error_norms, plot_errors, plot_metrics, plot_nis, plot_trajectories
+
+    figs: list[FigureEntry] = []
+    omitted: list[OmittedFigure] = []
+    fdir = folder / FIGURES_DIR
+
+    def add(fname: str, title: str, caption: str, paper: str, draw: Callable[[Path], Any]) -> None:
+        path = fdir / fname
+        draw(path)
+        figs.append(FigureEntry(f"{FIGURES_DIR}/{fname}", title, caption, paper))
+
+    est = result.estimates
+    truth = result.reference
+    cam = result.bundle.camera
+    if cam is None or "camera" not in result.sensors:
+        for title, paper in (("Detected corners", "2-3"), ("Putative and inlier matches", "4-5")):
+            omitted.append(OmittedFigure(title, "the run used no camera stream", paper))
+    else:
+        omitted.append(
+            OmittedFigure("Corners, putative and inlier matches", "the camera front end is not wired yet", "2-5")
+        )
+    sonar_ok = result.bundle.sonar is not None and len(result.bundle.sonar) > 0
+    reason_sonar = "the bundle has no sonar pings"
+    if not sonar_ok:
+        omitted += [
+            OmittedFigure("Range-bin map", reason_sonar, "6"),
+            OmittedFigure("Consecutive sonar scans", reason_sonar, "8"),
+        ]
+    else:
+        omitted += [
+            OmittedFigure("Range-bin map", "the sonar figure functions (plot.sonar) are not available yet", "6"),
+            OmittedFigure(
+                "Consecutive sonar scans", "the sonar figure functions (plot.sonar) are not available yet", "8"
+            ),
+        ]
+    layer = _map_layer(result.sonar_map) if result.sonar_map is not None else None
+    if layer is not None and result.sonar_track is not None:
+        add(
+            "fig09_sonar_map_sonar_track.png",
+            "Sonar map with the sonar-odometry trajectory",
+            "Pings stitched into a map of the environment, with the trajectory obtained by chaining the "
+            "scan-to-scan registrations alone (dashed: truth).",
+            "9",
+            lambda p: plot_trajectories(p, [result.sonar_track], truth=truth, background=layer),
+        )
+    else:
+        omitted.append(
+            OmittedFigure(
+                "Sonar map with the sonar-odometry trajectory",
+                reason_sonar if not sonar_ok else "no sonar scan pair was registered",
+                "9",
+            )
+        )
+    base = [est[k] for k in ("ins_only", "constant_velocity") if k in est]
+    if base:
+        bg = layer if layer is not None else background
+        add(
+            "fig10_ins_vs_constant_velocity.png",
+            "INS-only against the constant-velocity model",
+            "Free inertial navigation and the paper's constant-velocity vehicle model (DVL and compass, no IMU) "
+            + ("over the sonar map" if layer is not None else "over the scenario map" if bg is not None else "")
+            + " (dashed: truth).",
+            "10",
+            lambda p: plot_trajectories(p, base, truth=truth, background=bg),
+        )
+    else:
+        omitted.append(OmittedFigure("INS-only against the constant-velocity model", "baselines were not run", "10"))
+    main = [est[k] for k in ("fused", "smoothed") if k in est]
+    if layer is not None:
+        add(
+            "fig11_sonar_map_fused.png",
+            "Sonar map with the fused trajectory",
+            "Map of the environment stitched with the fused INS + DVL + sonar estimate, and that estimate "
+            "(dashed: truth).",
+            "11",
+            lambda p: plot_trajectories(p, main, truth=truth, background=layer),
+        )
+    else:
+        omitted.append(OmittedFigure("Sonar map with the fused trajectory", reason_sonar, "11"))
+        add(
+            "trajectories.png",
+            "Fused trajectory",
+            "The fused estimate" + (" over the scenario map" if background is not None else "") + " (dashed: truth).",
+            "",
+            lambda p: plot_trajectories(p, main, truth=truth, background=background),
+        )
+    clock.tick("figures", 0.5)
+    if truth is not None:
+        errs = {}
+        for k in ESTIMATOR_ORDER:
+            if k in est:
+                try:
+                    errs[k] = position_errors(est[k], truth, align="none", max_gap_s=result.config.eval.max_gap_s)
+                except DataError:
+                    continue
+        with_cov = {k: v for k, v in errs.items() if v.sigma_n is not None}
+        if with_cov:
+            add(
+                "error_vs_time.png",
+                "Error against time with 3-sigma bounds",
+                "North, east, down and yaw error of the filtered estimates against the "
+                + (result.reference_kind or "reference")
+                + ", unaligned; shaded: the filter's own +-3 sigma bounds.",
+                "",
+                lambda p: plot_errors(p, with_cov),
+            )
+        if errs:
+            add(
+                "error_norms.png",
+                "Error of every estimator",
+                "Horizontal position error magnitude of every estimator (log scale), unaligned.",
+                "",
+                lambda p: plot_error_norms(p, errs),
+            )
+    else:
+        omitted.append(OmittedFigure("Error against time", "no truth or reference trajectory"))
+    nis = _nis_series(result.fusion) if result.fusion is not None else {}
+    if nis:
+        counts = {k: (int(result.fusion.accepted.get(k, 0)), int(result.fusion.rejected.get(k, 0))) for k in nis}
+        add(
+            "nis.png",
+            "Innovation consistency",
+            "Normalised innovation squared of each aiding sensor's updates with the 95 % chi-square interval, and "
+            "the counts of accepted and gated updates.",
+            "",
+            lambda p: plot_nis(p, nis, rejections=counts),
+        )
+    else:
+        omitted.append(OmittedFigure("Innovation consistency", "the filter reported no NIS values"))
+    if result.evaluation is not None and result.evaluation.metrics:
+        add(
+            "metrics.png",
+            "Errors per estimator",
+            f"ATE RMSE, final error and CEP95 after {result.evaluation.alignment} alignment.",
+            "",
+            lambda p: plot_metrics(p, result.evaluation.metrics),
+        )
+    if layer is not None:
+        plot_trajectories(folder / "sonar_map.png", main, truth=truth, background=layer, title="sonar map")
+    return FigureIndex(tuple(figs), tuple(omitted))
+
+
+def write_outputs(
+    result: RunResult,
+    folder: str | Path,
+    *,
+    background: MapLayer | None = None,
+    progress: Progress | None = None,
+    extra: dict[str, Any] | None = None,
+) -> FigureIndex:
+    """Write a run folder's files (all but ``report.html``) into ``folder`` (module docstring).
+
+    Use inside :func:`auvnav.io.atomic.atomic_dir` so a failure leaves nothing half-written.
+
+    Parameters
+    ----------
+    result : RunResult
+    folder : str or Path
+        An existing (temporary) folder.
+    background : MapLayer, optional
+        A map drawn under trajectory figures that have no sonar map (e.g. the simulator's scenario map).
+    progress : callable, optional
+        ``progress("outputs", fraction)``.
+    extra : dict, optional
+        More entries for ``run.json`` (e.g. the demo's simulator settings).
+
+    Returns
+    -------
+    FigureIndex
+        The figures written and those left out.
+    """
+    folder = Path(folder)
+    clock = _Clock(progress)
+    t0 = time.perf_counter()
+    with clock.stage("outputs"):
+        atomic_write_text(folder / TRAJECTORY_FILE, format_trajectory_csv(result.main))
+        atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
+        for name, tr in result.estimates.items():
+            atomic_write_text(folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr))
+        if result.reference is not None:
+            atomic_write_text(folder / TRUTH_FILE, format_trajectory_csv(result.reference))
+            atomic_write_text(folder / "truth.tum", format_tum(result.reference))
+        if result.evaluation is not None:
+            atomic_write_text(
+                folder / METRICS_FILE, json.dumps(result.evaluation.to_dict(), indent=2, allow_nan=False) + "\n"
+            )
+        for src, rel in result.relative.items():
+            atomic_write_text(folder / f"relative_{src}.csv", _relative_csv(rel))
+    index = FigureIndex()
+    if result.config.run.figures:
+        with clock.stage("figures"):
+            index = _figures(result, folder, background, clock)
+            index.write(folder)
+    meta = result.bundle.meta
+    fres = result.fusion
+    run = {
+        "mission": meta.mission.name,
+        "description": meta.mission.description,
+        "bundle": str(result.bundle.root) if result.bundle.root is not None else None,
+        "sensors": list(result.sensors),
+        "smooth": result.smooth,
+        "seed": result.config.general.seed,
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "timings_s": {**result.timings, **clock.timings},
+        "wall_s": float(sum(result.timings.values()) + time.perf_counter() - t0),
+        "versions": _versions(),
+        "estimators": list(result.estimates),
+        "reference": result.reference_kind,
+        "fusion": None
+        if fres is None
+        else {
+            "accepted": dict(fres.accepted),
+            "rejected": dict(fres.rejected),
+            "reasons": {k: dict(v) for k, v in fres.reasons.items()},
+            "epochs": int(fres.epochs),
+        },
+        "relative": {k: len(v) for k, v in result.relative.items()},
+        "notes": list(result.notes),
+        "config": result.config.model_dump(mode="json"),
+    }
+    if extra:
+        run.update(extra)
+    atomic_write_text(folder / "run.json", json.dumps(run, indent=2, default=_json_default) + "\n")
+    return index
+
+
+def _relative_csv(rel: RelativeMotions) -> str:
+    from .io import format_table
+
+    cols = {
+        "t0_s": rel.t0,
+        "t1_s": rel.t1,
+        "dx_m": rel.delta[:, 0],
+        "dy_m": rel.delta[:, 1],
+        "dyaw_rad": rel.delta[:, 2],
+        "sigma_dx_m": np.sqrt(rel.cov[:, 0, 0]),
+        "sigma_dy_m": np.sqrt(rel.cov[:, 1, 1]),
+        "sigma_dyaw_rad": np.sqrt(rel.cov[:, 2, 2]),
+    }
+    return format_table(cols)

@@ -8,3 +8,5 @@ from . import import_real  # noqa: F401
 from . import homography  # noqa: F401
 from . import eval_cmd  # noqa: F401
 from . import report_cmd  # noqa: F401
+from . import run  # noqa: F401
+from . import demo  # noqa: F401

@@ -18,7 +18,7 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
     table = Table(title=title or f"auvnav metrics (alignment {evaluation.alignment}, reference {evaluation.reference})")
     cols = ("estimator", "distance m", "ATE m", "final err m", "drift %DT", "CEP50 m", "CEP95 m", "yaw deg", "NEES")
     for col in cols:
-        table.add_column(col, justify="left" if col == "estimator" else "right")
+        table.add_column(col, justify="left" if col == "estimator" else "right", no_wrap=True)
     for m in evaluation.metrics:
         nees = f"{m.nees.mean:.2f}" if m.nees is not None else "-"
         yaw = f"{m.yaw_rmse_deg:.2f}" if m.yaw_rmse_deg is not None else "-"
@@ -33,7 +33,7 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
             yaw,
             nees,
         )
-    Console(width=max(100, Console().width)).print(table)
+    Console(width=max(132, Console().width)).print(table)
 
 
 @app.command("eval")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 __all__ = ["ALIGNMENTS", "SENSORS", "Alignment", "EvalConfig", "RunConfig"]
 
@@ -46,4 +46,13 @@ class RunConfig(BaseModel):
     smooth: bool = Field(False, description="also run the smoother and evaluate it")
     baselines: bool = Field(True, description="also run INS-only, constant-velocity and dead-reckoning baselines")
     figures: bool = Field(True, description="write the figures and report.html")
-    map_resolution_m: float = Field(0.1, gt=0, description="cell size of the sonar map image, m")
+
+    @field_validator("sensors")
+    @classmethod
+    def _known(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        bad = [s for s in v if s not in SENSORS]
+        if bad:
+            raise ValueError(f"unknown sensor {bad[0]!r}; expected some of {', '.join(SENSORS)}")
+        if "imu" not in v:
+            raise ValueError("imu is required (the fused estimate is an aided INS)")
+        return tuple(dict.fromkeys(v))

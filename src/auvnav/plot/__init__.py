@@ -6,6 +6,8 @@ Public API
     Top view east/north over an optional :class:`MapLayer` (paper Figs. 9, 10, 11).
 ``plot_errors(path, errors: {name: ErrorSeries}, *, title="")``
     Error against time with +-3 sigma bands.
+``plot_error_norms(path, errors: {name: ErrorSeries}, *, title="")``
+    Horizontal error magnitude of every estimator, log scale.
 ``plot_nis(path, nis: {sensor: NisSeries}, *, rejections=None, title="")``
     Per-sensor NIS with chi-square bounds plus accepted/rejected counts.
 ``plot_metrics(path, metrics, *, title="")``
@@ -21,7 +23,7 @@ Camera figures (Figs. 2-5, mosaic) are in :mod:`auvnav.plot.vision` and sonar fi
 
 from ._common import COLORS, MapLayer, new_figure, save_png
 from .index import FIGURES_DIR, INDEX_FILE, FigureEntry, FigureIndex, OmittedFigure
-from .navigation import NisSeries, plot_errors, plot_metrics, plot_nis, plot_trajectories
+from .navigation import NisSeries, plot_error_norms, plot_errors, plot_metrics, plot_nis, plot_trajectories
 
 __all__ = [
     "COLORS",
@@ -33,6 +35,7 @@ __all__ = [
     "MapLayer",
     "NisSeries",
     "new_figure",
+    "plot_error_norms",
     "plot_errors",
     "plot_metrics",
     "plot_nis",

@@ -18,7 +18,7 @@ from ..errors import DataError
 from ..types import Trajectory
 from ._common import COLORS, MapLayer, draw_map, new_figure, save_png
 
-__all__ = ["NisSeries", "plot_errors", "plot_metrics", "plot_nis", "plot_trajectories"]
+__all__ = ["NisSeries", "plot_error_norms", "plot_errors", "plot_metrics", "plot_nis", "plot_trajectories"]
 
 
 def _color(name: str, k: int) -> str:
@@ -117,6 +117,34 @@ def plot_errors(path: str | Path, errors: Mapping[str, object], *, title: str = 
     axes[0].legend(loc="upper left", fontsize=8, ncol=min(len(errors), 5))
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title(title or "error against time (dotted: +-3 sigma)")
+    return save_png(fig, path)
+
+
+def plot_error_norms(path: str | Path, errors: Mapping[str, object], *, title: str = "") -> Path:
+    """Horizontal position error magnitude of every estimator against time, on a log scale.
+
+    Parameters
+    ----------
+    path : str or Path
+    errors : mapping of str to ErrorSeries
+        Estimator name to :class:`auvnav.eval.ErrorSeries`.
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    if not errors:
+        raise DataError("plot_error_norms: no error series")
+    fig, ax = new_figure(figsize=(9.0, 3.8))
+    for k, (name, e) in enumerate(errors.items()):
+        eh = np.linalg.norm(e.err_n[:, :2], axis=1)
+        ax.semilogy(e.t, np.maximum(eh, 1e-4), color=_color(name, k), lw=1.1, label=name)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("horizontal error (m)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=min(len(errors), 5))
+    ax.set_title(title or "horizontal position error of every estimator")
     return save_png(fig, path)
 
 

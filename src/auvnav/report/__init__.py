@@ -7,8 +7,21 @@ Public API
     base64 data URIs).
 ``build_report_html(run_dir) -> str``
     The same as a string.
+``run_to_folder(bundle, out, *, config=None, sensors=None, smooth=None, progress=None) -> RunResult``
+    ``auvnav run``: pipeline + outputs + report into ``out``, atomically.
+``demo_to_folder(out, *, duration_s=300, seed=0, config=None, progress=None) -> RunResult``
+    ``auvnav demo``: simulate a pool mission into ``out/bundle`` and run it into ``out``, atomically.
 """
 
 from .html import REPORT_FILE, build_report_html, write_report
+from .run import DEMO_BUNDLE_DIR, demo_config, demo_to_folder, run_to_folder
 
-__all__ = ["REPORT_FILE", "build_report_html", "write_report"]
+__all__ = [
+    "DEMO_BUNDLE_DIR",
+    "REPORT_FILE",
+    "build_report_html",
+    "demo_config",
+    "demo_to_folder",
+    "run_to_folder",
+    "write_report",
+]

@@ -1,0 +1,37 @@
+"""``auvnav demo``: simulate a pool mission, run every estimator on it, write the report, print a summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from . import app
+
+
+@app.command("demo")
+def demo_cmd(
+    out: Path = typer.Option(Path("auvnav-demo"), "--out", "-o", help="demo folder to write (replaced atomically)"),
+    duration: float = typer.Option(300.0, "--duration", help="mission length, s"),
+    seed: int = typer.Option(0, "--seed", help="random seed of the simulation"),
+    config: Path | None = typer.Option(None, "--config", help="configuration TOML (see `auvnav config dump`)"),
+) -> None:
+    """Simulate a 5-minute pool mission with every sensor, navigate it, and write DIR/report.html."""
+    from ..config import load_config
+    from ..report import demo_to_folder
+    from ..report.run import check_output_folder
+    from .eval_cmd import print_metrics_table
+    from .run import stage_bars
+
+    check_output_folder(out)
+    cfg = load_config(config)
+    with stage_bars() as progress:
+        result = demo_to_folder(out, duration_s=duration, seed=seed, config=cfg, progress=progress)
+    if result.evaluation is not None:
+        print_metrics_table(result.evaluation, title=f"demo ({duration:g} s pool mission, seed {seed})")
+    total = sum(result.timings.values())
+    stages = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings.items())
+    typer.echo(f"stages: {stages} (total {total:.1f} s)")
+    for note in result.notes:
+        typer.echo(f"note: {note}", err=True)
+    typer.echo(f"report: {out / 'report.html'}")

@@ -1,0 +1,75 @@
+"""``auvnav run BUNDLE --out DIR``: the whole chain on a mission bundle, into a run folder with its report."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+
+from . import app
+
+
+@contextmanager
+def stage_bars() -> Iterator[Callable[[str, float], None]]:
+    """A rich progress display with one bar per stage; yields ``progress(stage, fraction)`` (on stderr)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    tasks: dict[str, int] = {}
+    with Progress(
+        TextColumn("{task.description:<12}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f} %"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not console.is_terminal,
+    ) as bars:
+
+        def progress(stage: str, fraction: float) -> None:
+            if stage not in tasks:
+                tasks[stage] = bars.add_task(stage, total=1.0)
+            bars.update(tasks[stage], completed=max(0.0, min(1.0, float(fraction))))
+
+        yield progress
+
+
+def parse_sensors(text: str | None) -> tuple[str, ...] | None:
+    """``"imu,dvl"`` -> ``("imu", "dvl")``; names are checked by the pipeline."""
+    if text is None:
+        return None
+    return tuple(s.strip() for s in text.split(",") if s.strip())
+
+
+@app.command("run")
+def run_cmd(
+    bundle: Path = typer.Argument(..., help="mission bundle folder"),
+    out: Path = typer.Option(..., "--out", "-o", help="run folder to write (replaced atomically)"),
+    config: Path | None = typer.Option(None, "--config", help="configuration TOML (see `auvnav config dump`)"),
+    sensors: str | None = typer.Option(
+        None, "--sensors", help="comma-separated subset of imu,dvl,depth,heading,sonar,camera (default: all)"
+    ),
+    smooth: bool | None = typer.Option(None, "--smooth/--no-smooth", help="also run the RTS smoother"),
+    overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),
+) -> None:
+    """Navigate a mission: sonar/camera odometry, INS fusion, baselines, maps, metrics, figures and report.html."""
+    from ..config import load_config
+    from ..io import read_bundle
+    from ..report import run_to_folder
+    from ..report.run import check_output_folder
+    from .eval_cmd import print_metrics_table
+
+    check_output_folder(out)
+    cfg = load_config(config, overrides)
+    b = read_bundle(bundle)
+    with stage_bars() as progress:
+        result = run_to_folder(b, out, config=cfg, sensors=parse_sensors(sensors), smooth=smooth, progress=progress)
+    if result.evaluation is not None:
+        print_metrics_table(
+            result.evaluation, title=f"{b.meta.mission.name}: metrics against the {result.reference_kind}"
+        )
+    for note in result.notes:
+        typer.echo(f"note: {note}", err=True)
+    typer.echo(f"wrote {out}")

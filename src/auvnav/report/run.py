@@ -1,0 +1,170 @@
+"""A whole run into one folder, atomically: the pipeline, its outputs and the report (what the CLI calls).
+
+``run_to_folder`` is ``auvnav run``; ``demo_to_folder`` is ``auvnav demo`` (simulate a pool mission into
+``DIR/bundle``, then run it into ``DIR``). Both build the folder under a temporary name and move it into place
+only when everything succeeded, so a failure leaves no partial output.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from ..config import AuvnavConfig
+from ..errors import ConfigError, OutputError
+from ..io.atomic import atomic_dir
+from ..pipeline import Progress, RunResult, run_mission, write_outputs
+from ..plot import MapLayer
+from ..types import MissionBundle
+from .html import write_report
+
+__all__ = ["DEMO_BUNDLE_DIR", "check_output_folder", "demo_config", "demo_to_folder", "run_to_folder"]
+
+DEMO_BUNDLE_DIR = "bundle"
+
+
+def check_output_folder(out: str | Path) -> None:
+    """Fail early (OutputError, one line) when ``out`` cannot become an output folder."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    parent = out.parent if str(out.parent) else Path(".")
+    probe = parent
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"{out}: cannot create the output folder ({probe} is not writable)")
+
+
+def run_to_folder(
+    bundle: MissionBundle,
+    out: str | Path,
+    *,
+    config: AuvnavConfig | None = None,
+    sensors: tuple[str, ...] | list[str] | None = None,
+    smooth: bool | None = None,
+    progress: Progress | None = None,
+    background: MapLayer | None = None,
+    extra: dict[str, Any] | None = None,
+) -> RunResult:
+    """Run :func:`auvnav.pipeline.run_mission` and write the run folder with its report, atomically.
+
+    Parameters
+    ----------
+    bundle : MissionBundle
+    out : str or Path
+        The run folder (replaced only when the new one is complete).
+    config, sensors, smooth, progress
+        As :func:`auvnav.pipeline.run_mission`.
+    background : MapLayer, optional
+        Map drawn under trajectory figures that have no sonar map.
+    extra : dict, optional
+        More ``run.json`` entries.
+
+    Returns
+    -------
+    RunResult
+    """
+    out = Path(out)
+    check_output_folder(out)
+    with atomic_dir(out) as tmp:
+        result = run_mission(bundle, config, sensors=sensors, smooth=smooth, progress=progress)
+        write_outputs(result, tmp, background=background, progress=progress, extra=extra)
+        if result.config.run.figures:
+            write_report(tmp)
+    return result
+
+
+def demo_config(config: AuvnavConfig | None = None, *, duration_s: float = 300.0) -> AuvnavConfig:
+    """The demo's configuration: a pool mission of ``duration_s`` with every sensor, the camera at 4 frames/s.
+
+    The paper processes one frame in five of its 20 frames/s camera (Section V); 4 frames/s is the same.
+    """
+    cfg = config or AuvnavConfig()
+    if not duration_s > 0:
+        raise ConfigError(f"--duration: expected a positive number of seconds, got {duration_s}")
+    data = cfg.model_dump()
+    data["sim"]["duration_s"] = float(duration_s)
+    data["sim"]["scenario"] = "pool"
+    data["sim"]["camera"]["fps"] = min(float(data["sim"]["camera"]["fps"]), 4.0)
+    data["run"]["smooth"] = True
+    try:
+        return AuvnavConfig.model_validate(data)
+    except Exception as exc:  # pydantic ValidationError: report the first problem on one line
+        raise ConfigError(f"demo configuration: {str(exc).splitlines()[0]}") from None
+
+
+def _world_layer(world: Any) -> MapLayer | None:
+    img = world.map_image(px_per_m=10.0)
+    if img.ndim == 3:
+        img = img[..., ::-1]  # BGR (OpenCV) to RGB
+    return MapLayer(img, tuple(world.extent), label="scenario map")
+
+
+def demo_to_folder(
+    out: str | Path,
+    *,
+    duration_s: float = 300.0,
+    seed: int = 0,
+    config: AuvnavConfig | None = None,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Simulate a pool mission into ``out/bundle`` and run every estimator on it into ``out``, atomically.
+
+    Parameters
+    ----------
+    out : str or Path
+        The demo folder.
+    duration_s : float
+        Mission length, s.
+    seed : int
+        Seed of the simulation (and of the run's random generators).
+    config : AuvnavConfig, optional
+        Base configuration (see :func:`demo_config` for what the demo changes).
+    progress : callable, optional
+        ``progress(stage, fraction)``; the simulation reports as ``simulate``.
+
+    Returns
+    -------
+    RunResult
+    """
+    from ..io import BundleWriter, read_bundle
+    from ..sim import simulate
+
+    if not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"--seed: expected an integer >= 0, got {seed!r}")
+    cfg = demo_config(config, duration_s=duration_s)
+    data = cfg.model_dump()
+    data["general"]["seed"] = int(seed)
+    cfg = AuvnavConfig.model_validate(data)
+    out = Path(out)
+    check_output_folder(out)
+    with atomic_dir(out) as tmp:
+        t0 = time.perf_counter()
+        bdir = tmp / DEMO_BUNDLE_DIR
+        with BundleWriter(bdir) as w:
+
+            def sim_progress(stage: str, fraction: float) -> None:
+                if progress is not None:
+                    progress("simulate", fraction)
+
+            sim = simulate(cfg.sim, seed=int(seed), progress=sim_progress, camera_dir=w.camera_dir)
+            w.write_meta(sim.bundle.meta)
+            for name, stream in sim.bundle.streams().items():
+                w.write(name, stream)
+        t_sim = time.perf_counter() - t0
+        sim.world.save(tmp / "world.npz")
+        t1 = time.perf_counter()
+        bundle = read_bundle(bdir)
+        t_read = time.perf_counter() - t1
+        if progress is not None:
+            progress("simulate", 1.0)
+        result = run_mission(bundle, cfg, progress=progress)
+        result.timings["simulate"] = t_sim
+        result.timings["read_bundle"] = t_read
+        extra = {"demo": {"duration_s": duration_s, "seed": seed, "scenario": "pool", "sim_timings_s": sim.timings}}
+        write_outputs(result, tmp, background=_world_layer(sim.world), progress=progress, extra=extra)
+        write_report(tmp)
+    return result
