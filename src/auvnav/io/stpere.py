@@ -540,9 +540,11 @@ def read_stpere(
             accel_bias_instability_mg=2.0,
         ),
         attitude=AttitudeSpec(rate_hz=_rate(tm), sigma_deg=1.0, yaw_sigma_deg=3.0),
-        dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.03, mount=Mount(rotation_rpy_deg=(180.0, 0.0, 0.0))),
-        depth=DepthSpec(rate_hz=_rate(td), sigma_m=0.05),
-        heading=HeadingSpec(rate_hz=_rate(td), sigma_deg=3.0),
+        # noise levels measured from first differences of this log (std(diff)/sqrt(2)): DVL about 0.15 m/s
+        # horizontally, heading about 1.1 deg, depth below the 3.8 mm count step
+        dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.15, mount=Mount(rotation_rpy_deg=(180.0, 0.0, 0.0))),
+        depth=DepthSpec(rate_hz=_rate(td), sigma_m=0.02),
+        heading=HeadingSpec(rate_hz=_rate(td), sigma_deg=2.0),
         altimeter=AltimeterSpec(rate_hz=_rate(td), sigma_m=0.1),
         reference={} if reference is not None else None,  # type: ignore[arg-type]
     )
