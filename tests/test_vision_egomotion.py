@@ -104,3 +104,16 @@ def test_camera_relative_motions_skips_pairs_without_texture():
     rel, rep = camera_relative_motions(frames, spec, altimeter=alt, every=1)
     assert len(rel) == 0 and rep.n_pairs == 2 and rep.n_ok == 0
     assert rep.reasons[0].startswith("no putative matches")
+
+
+def test_undistort_points_inverts_opencv_projection():
+    from auvnav.vision import undistort_points
+
+    spec = CameraSpec(dist=(-0.08, 0.01, 0.001, -0.0005, 0.0))
+    rng = np.random.default_rng(3)
+    ideal = rng.uniform([5, 5], [635, 475], (50, 2))
+    rays = np.column_stack([(ideal - [spec.cx, spec.cy]) / [spec.fx, spec.fy], np.ones(50)])
+    import cv2
+
+    raw, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), spec.K, np.array(spec.dist))
+    np.testing.assert_allclose(undistort_points(raw.reshape(-1, 2), spec), ideal, atol=1e-4)

@@ -26,7 +26,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
@@ -35,7 +34,7 @@ from ..errors import DataError
 from ..types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount, RelativeMotions
 from .config import VisionConfig
 from .homography import HomographyFit, apply_homography
-from .register import Features, detect_features, read_image, register_features
+from .register import Features, detect_features, read_image, register_features, undistort_points
 
 __all__ = [
     "CameraMotionReport",
@@ -111,18 +110,6 @@ def image_motion(H_21: NDArray, shape: tuple[int, int], *, grid: int = 9) -> Ima
     b = apply_homography(H_21, a)
     s, ang, t, _ = _similarity_fit(a, b, with_scale=True)
     return ImageMotion(float(t[0]), float(t[1]), float(ang), float(s))
-
-
-def undistort_points(xy: NDArray, spec: CameraSpec) -> F64:
-    """Remove the lens distortion of pixels (N, 2) (OpenCV model of ``spec.dist``), giving ideal pixels (N, 2)."""
-    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    if not np.any(spec.dist) or p.shape[0] == 0:
-        return p.copy()
-    K = spec.K
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
-    dist = np.asarray(spec.dist, dtype=np.float64)
-    out = cv2.undistortPointsIter(p.reshape(-1, 1, 2), K, dist, None, K, crit)
-    return out.reshape(-1, 2).astype(np.float64)
 
 
 def _R_lb(roll: float, pitch: float) -> Rotation:
@@ -421,9 +408,9 @@ def camera_relative_motions(
             continue
         j = int(idx[k - 1])
         t0, t1 = float(frames.t[j]), float(frames.t[i])
-        reg = register_features(prev_feat, feat, cfg, predicted_H=prev_H)
+        reg = register_features(prev_feat, feat, cfg, predicted_H=prev_H, camera=spec)
         if not reg and prev_H is not None:
-            reg = register_features(prev_feat, feat, cfg)
+            reg = register_features(prev_feat, feat, cfg, camera=spec)
         reason = "" if reg else str(getattr(reg.fit, "reason", "failed"))
         H = np.full((3, 3), np.nan)
         rms = math.nan
@@ -448,6 +435,7 @@ def camera_relative_motions(
                         height1_m=h1,
                         height2_m=h2,
                         altitude_sigma_m=cfg.altitude_sigma_m,
+                        undistort=False,
                     )
                 except DataError as exc:
                     reason = str(exc)

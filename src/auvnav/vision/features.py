@@ -140,7 +140,7 @@ def harris_response(image: NDArray, *, k: float = 0.04, window_sigma: float = 1.
     im = as_gray_float(image)
     ix = cv2.Sobel(im, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT_101)
     iy = cv2.Sobel(im, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT_101)
-    r = max(1, math.ceil(3.0 * window_sigma))
+    r = max(1, math.ceil(2.5 * window_sigma))
     ksize = (2 * r + 1, 2 * r + 1)
     sxx = cv2.GaussianBlur(ix * ix, ksize, window_sigma, borderType=cv2.BORDER_REFLECT_101)
     syy = cv2.GaussianBlur(iy * iy, ksize, window_sigma, borderType=cv2.BORDER_REFLECT_101)
@@ -240,20 +240,24 @@ def harris_corners(
         return empty
     kernel = np.ones((2 * nms_radius + 1, 2 * nms_radius + 1), np.uint8)
     dil = cv2.dilate(R, kernel)
-    peak = (R >= dil) & (rmax * threshold_rel < R)
     b = max(int(border), 1)
-    peak[:b] = False
-    peak[-b:] = False
-    peak[:, :b] = False
-    peak[:, -b:] = False
+    if 2 * b >= h or 2 * b >= w:
+        return empty
+    # local maxima above the threshold, inside the border (uint8 masks: cv2.findNonZero is the fast gather)
+    inner = (slice(b, h - b), slice(b, w - b))
+    peak = cv2.compare(R[inner], dil[inner], cv2.CMP_GE)
+    peak &= cv2.compare(R[inner], float(rmax * threshold_rel), cv2.CMP_GT)
     if mask is not None:
         m = np.asarray(mask, dtype=bool)
         if m.shape != R.shape:
             raise DataError(f"harris_corners: mask shape {m.shape}, expected {R.shape}", field="mask")
-        peak &= m
-    ys, xs = np.nonzero(peak)
-    if xs.size == 0:
+        peak &= m[inner].view(np.uint8) * np.uint8(255)
+    nz = cv2.findNonZero(peak)
+    if nz is None:
         return empty
+    nz = nz.reshape(-1, 2)
+    xs = nz[:, 0].astype(np.intp) + b
+    ys = nz[:, 1].astype(np.intp) + b
     s = R[ys, xs].astype(np.float64)
     xy = np.column_stack([xs, ys]).astype(np.float64)
     keep = _spread(s, xy, (h, w), int(max_corners), grid)

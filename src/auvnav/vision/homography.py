@@ -425,7 +425,7 @@ def refine_homography(
             lam *= 10.0
         if not improved:
             break
-        done = cost - cn <= 1e-12 * max(cost, 1e-300)
+        done = cost - cn <= 1e-8 * max(cost, 1e-300)
         h, cost = hn, cn
         lam = max(lam / 10.0, 1e-12)
         if done:

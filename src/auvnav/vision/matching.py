@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -66,13 +67,11 @@ def extract_patches(image: NDArray, xy: NDArray, *, half_window: int) -> NDArray
     if pts.shape[0] == 0:
         return np.zeros((0, (2 * w + 1) ** 2), np.float32)
     h, wd = im.shape
-    xs = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, wd - 1)
-    ys = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, h - 1)
-    pad = np.pad(im, w, mode="reflect")
-    off = np.arange(-w, w + 1)
-    rows = (ys[:, None] + w + off[None, :])[:, :, None]
-    cols = (xs[:, None] + w + off[None, :])[:, None, :]
-    p = pad[rows, cols].reshape(pts.shape[0], -1)
+    xs = np.clip(np.rint(pts[:, 0]).astype(np.intp), 0, wd - 1)
+    ys = np.clip(np.rint(pts[:, 1]).astype(np.intp), 0, h - 1)
+    pad = cv2.copyMakeBorder(im, w, w, w, w, cv2.BORDER_REFLECT_101)
+    win = np.lib.stride_tricks.sliding_window_view(pad, (2 * w + 1, 2 * w + 1))
+    p = win[ys, xs].reshape(pts.shape[0], -1)
     p -= p.mean(axis=1, keepdims=True)
     norm = np.sqrt((p * p).sum(axis=1, keepdims=True))
     tiny = np.float32(1e-6 * max(1.0, float(np.abs(im).max())) * (2 * w + 1))
@@ -137,8 +136,12 @@ def match_ncc(
         Hp = np.asarray(predicted_H, dtype=np.float64)
         q = a @ Hp[:, :2].T + Hp[:, 2]
         centre = q[:, :2] / q[:, 2:3]
-    d2 = (centre[:, 0:1] - b[None, :, 0]) ** 2 + (centre[:, 1:2] - b[None, :, 1]) ** 2
-    c[d2 > max_disparity * max_disparity] = -np.inf
+    c32 = centre.astype(np.float32)
+    b32 = b.astype(np.float32)
+    dx = c32[:, 0:1] - b32[None, :, 0]
+    dy = c32[:, 1:2] - b32[None, :, 1]
+    far = dx * dx + dy * dy > np.float32(max_disparity * max_disparity)
+    c[far] = -np.inf
     best12 = np.argmax(c, axis=1)
     best21 = np.argmax(c, axis=0)
     i1 = np.arange(a.shape[0])

@@ -17,12 +17,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
+from ..types import CameraSpec
 from .config import VisionConfig
 from .features import as_gray_float, harris_corners, harris_response, log_filter
 from .homography import HomographyFailure, HomographyFit, estimate_homography
 from .matching import Matches, match_ncc
 
-__all__ = ["Features", "PairRegistration", "detect_features", "read_image", "register_features", "register_images"]
+__all__ = [
+    "Features",
+    "PairRegistration",
+    "detect_features",
+    "read_image",
+    "register_features",
+    "register_images",
+    "undistort_points",
+]
 
 
 def read_image(path: str | Path, *, grey: bool = True) -> NDArray[np.uint8]:
@@ -61,6 +70,22 @@ def read_image(path: str | Path, *, grey: bool = True) -> NDArray[np.uint8]:
     if im.dtype != np.uint8:
         im = cv2.normalize(im, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
     return im
+
+
+def undistort_points(xy: NDArray, spec: CameraSpec) -> NDArray[np.float64]:
+    """Remove the lens distortion of pixels (N, 2) (OpenCV model, ``spec.dist``): ideal pixels (N, 2) of ``spec.K``.
+
+    Iterative inversion (``cv2.undistortPointsIter``, 20 iterations, 1e-9) so that it stays exact to well under a
+    hundredth of a pixel at the image corners of moderately distorted lenses.
+    """
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if not np.any(spec.dist) or p.shape[0] == 0:
+        return p.copy()
+    K = spec.K
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
+    dist = np.asarray(spec.dist, dtype=np.float64)
+    out = cv2.undistortPointsIter(p.reshape(-1, 1, 2), K, dist, None, K, crit)
+    return out.reshape(-1, 2).astype(np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,6 +219,7 @@ def register_features(
     *,
     rng: int | np.random.Generator | None = None,
     predicted_H: NDArray | None = None,
+    camera: CameraSpec | None = None,
 ) -> PairRegistration:
     """NCC matching and the robust homography between two detected frames (paper Sections II-C, II-D).
 
@@ -206,6 +232,10 @@ def register_features(
         RANSAC sampler seed or generator (``config.seed`` when omitted).
     predicted_H : ndarray, shape (3, 3), optional
         Prior ``H_21`` centring the disparity search.
+    camera : CameraSpec, optional
+        When given (with a non-zero ``dist``), the matched pixels are undistorted before the homography is fitted:
+        ``matches.xy1/xy2`` and ``H_21`` are then in *undistorted* pixels of ``camera.K`` (a homography holds
+        only there).
 
     Returns
     -------
@@ -224,6 +254,8 @@ def register_features(
         min_score=cfg.min_ncc,
         predicted_H=predicted_H,
     )
+    if camera is not None and np.any(camera.dist) and len(m):
+        m = Matches(m.idx1, m.idx2, undistort_points(m.xy1, camera), undistort_points(m.xy2, camera), m.score)
     if len(m) == 0:
         fit: HomographyFit | HomographyFailure = HomographyFailure(
             "no putative matches (no corners, or none correlated within the disparity bound)", 0
@@ -250,6 +282,7 @@ def register_images(
     mask1: NDArray | None = None,
     mask2: NDArray | None = None,
     rng: int | np.random.Generator | None = None,
+    camera: CameraSpec | None = None,
 ) -> PairRegistration:
     """Register image 1 to image 2: the homography ``H_21`` of paper Section II from two images.
 
@@ -262,6 +295,8 @@ def register_images(
         Where corners may be detected in each image.
     rng : int or Generator, optional
         RANSAC seed (``config.seed`` when omitted).
+    camera : CameraSpec, optional
+        Undistort the matches first (see :func:`register_features`).
 
     Returns
     -------
@@ -271,5 +306,5 @@ def register_images(
     t0 = time.perf_counter()
     f1 = detect_features(image1, config, mask=mask1)
     f2 = detect_features(image2, config, mask=mask2)
-    r = register_features(f1, f2, config, rng=rng)
+    r = register_features(f1, f2, config, rng=rng, camera=camera)
     return PairRegistration(f1, f2, r.matches, r.fit, 1e3 * (time.perf_counter() - t0))
