@@ -75,7 +75,7 @@ def read_image(path: str | Path, *, grey: bool = True) -> NDArray[np.uint8]:
 def undistort_points(xy: NDArray, spec: CameraSpec) -> NDArray[np.float64]:
     """Remove the lens distortion of pixels (N, 2) (OpenCV model, ``spec.dist``): ideal pixels (N, 2) of ``spec.K``.
 
-    Iterative inversion (``cv2.undistortPointsIter``, 20 iterations, 1e-9) so that it stays exact to well under a
+    Iterative inversion (``cv2.undistortPoints`` with 20 iterations down to 1e-9) so that it stays exact to well under a
     hundredth of a pixel at the image corners of moderately distorted lenses.
     """
     p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -84,7 +84,7 @@ def undistort_points(xy: NDArray, spec: CameraSpec) -> NDArray[np.float64]:
     K = spec.K
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-9)
     dist = np.asarray(spec.dist, dtype=np.float64)
-    out = cv2.undistortPointsIter(p.reshape(-1, 1, 2), K, dist, None, K, crit)
+    out = cv2.undistortPoints(p.reshape(-1, 1, 2), K, dist, R=None, P=K, criteria=crit)
     return out.reshape(-1, 2).astype(np.float64)
 
 
