@@ -15,7 +15,7 @@ Public API
     Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
 
 ``progress(stage, fraction)`` is called as the work proceeds (the command line draws a bar per stage).
-Stages, in order: ``prior``, ``sonar``, ``camera``, ``fusion``, ``baselines``, ``sonar_map``, ``evaluate``.
+Stages, in order: ``prior``, ``sonar``, ``camera``, ``mosaic``, ``fusion``, ``baselines``, ``sonar_map``, ``evaluate``.
 """
 
 from __future__ import annotations
@@ -48,12 +48,12 @@ from .eval import (
 )
 from .io.atomic import atomic_write_text
 from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
-from .types import MissionBundle, RelativeMotions, Trajectory
+from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
 
 __all__ = ["STAGES", "Progress", "RunResult", "run_mission", "write_outputs"]
 
 Progress = Callable[[str, float], None]
-STAGES = ("prior", "sonar", "camera", "fusion", "baselines", "sonar_map", "evaluate")
+STAGES = ("prior", "sonar", "camera", "mosaic", "fusion", "baselines", "sonar_map", "evaluate")
 ESTIMATOR_ORDER = ("fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning")
 
 
@@ -84,6 +84,8 @@ class RunResult:
         The sonar map stitched with the fused trajectory.
     sonar_track : Trajectory or None
         The trajectory of sonar odometry alone (paper Fig. 9).
+    mosaic : Mosaic or None
+        The camera mosaic (from the odometry's pair homographies).
     evaluation : RunEvaluation or None
         Metrics of every estimate against ``reference``.
     timings : dict of str to float
@@ -104,6 +106,7 @@ class RunResult:
     reports: dict[str, Any] = field(default_factory=dict)
     sonar_map: Any = None
     sonar_track: Trajectory | None = None
+    mosaic: Any = None
     evaluation: RunEvaluation | None = None
     timings: dict[str, float] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
@@ -231,17 +234,54 @@ def run_mission(
         with clock.stage("sonar"):
             from .sonar import sonar_relative_motions
 
-            rel, rep = sonar_relative_motions(
-                bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), trajectory=prior
-            )
-            reports["sonar"] = rep
-            if len(rel):
-                relative["sonar"] = rel
+            try:
+                rel, rep = sonar_relative_motions(
+                    bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), trajectory=prior
+                )
+            except (DataError, EstimationError) as exc:
+                notes.append(f"sonar: not used ({exc})")
             else:
-                notes.append(f"sonar: no scan pair registered ({rep.summary()})")
+                reports["sonar"] = rep
+                if len(rel):
+                    relative["sonar"] = rel
+                else:
+                    notes.append(f"sonar: no scan pair registered ({rep.summary()})")
 
     if "camera" in used:
-        notes.append("camera: relative motions from the camera are not wired into this version of the pipeline")
+        if bundle.altimeter is None:
+            notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
+        else:
+            with clock.stage("camera"):
+                from .vision import camera_relative_motions
+
+                every = _camera_every(bundle, cfg.run.camera_rate_hz)
+                try:
+                    rel, rep = camera_relative_motions(
+                        bundle.camera,
+                        bundle.meta.camera or CameraSpec(),
+                        altimeter=bundle.altimeter,
+                        attitude=bundle.attitude,
+                        altimeter_mount=bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None,
+                        config=cfg.vision,
+                        every=every,
+                        progress=lambda done, total: clock.tick("camera", done / max(total, 1)),
+                    )
+                except (DataError, EstimationError) as exc:
+                    notes.append(f"camera: not used ({exc})")
+                else:
+                    reports["camera"] = rep
+                    if len(rel):
+                        relative["camera"] = rel
+                    else:
+                        notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
+
+    mosaic = None
+    if "camera" in reports:
+        with clock.stage("mosaic"):
+            try:
+                mosaic = _mosaic(bundle, reports["camera"], cfg, _camera_every(bundle, cfg.run.camera_rate_hz))
+            except DataError as exc:
+                notes.append(f"camera mosaic: not built ({exc})")
 
     with clock.stage("fusion"):
         fres = run_filter(
@@ -320,10 +360,48 @@ def run_mission(
         reports=reports,
         sonar_map=sonar_map,
         sonar_track=sonar_track,
+        mosaic=mosaic,
         evaluation=evaluation,
         timings=clock.timings,
         notes=tuple(notes),
     )
+
+
+def _camera_every(bundle: MissionBundle, rate_hz: float) -> int:
+    """Frame step that brings the camera to about ``rate_hz`` frames/s."""
+    cam = bundle.camera
+    fps = (len(cam) - 1) / cam.duration if cam is not None and cam.duration > 0 else rate_hz
+    return max(1, int(round(fps / rate_hz)))
+
+
+def _mosaic(bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int) -> Any:
+    """Mosaic of the used camera frames from the odometry's pair homographies (no second registration).
+
+    Failed pairs take the previous pair's homography (the identity at the start). When more than
+    ``cfg.run.mosaic_max_frames`` frames were used, every ``m``-th is drawn with the ``m`` pair homographies
+    between them composed (``H_ac = H_bc H_ab``).
+    """
+    from .vision import build_mosaic
+
+    H = np.array(rep.H_21, dtype=np.float64).reshape(-1, 3, 3)
+    n_used = len(range(0, len(bundle.camera), every))
+    if H.shape[0] != n_used - 1 or H.shape[0] == 0:
+        raise DataError(f"{H.shape[0]} pair homographies for {n_used} used frames")
+    prev = np.eye(3)
+    for k in range(H.shape[0]):
+        if not np.all(np.isfinite(H[k])):
+            H[k] = prev
+        prev = H[k]
+    m = max(1, int(np.ceil(n_used / cfg.run.mosaic_max_frames)))
+    if m > 1:
+        comp = []
+        for a in range(0, H.shape[0] - m + 1, m):
+            T = np.eye(3)
+            for k in range(a, a + m):
+                T = H[k] @ T
+            comp.append(T / T[2, 2])
+        H = np.array(comp)
+    return build_mosaic(bundle.camera, H, config=cfg.vision, every=every * m)
 
 
 def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
@@ -380,6 +458,133 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def _pick_pair(ok: np.ndarray, score: np.ndarray) -> int | None:
+    """Index of the successful pair with the median score (a typical pair, not the best one)."""
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return None
+    order = idx[np.argsort(score[idx], kind="stable")]
+    return int(order[order.size // 2])
+
+
+def _camera_figures(
+    result: RunResult, fdir: Path, figs: list[FigureEntry], omitted: list[OmittedFigure], folder: Path
+) -> None:
+    """Paper Figs. 2-5 on a typical registered pair, and the camera mosaic."""
+    rep = result.reports.get("camera")
+    titles = (("Corners, putative and inlier matches", "2-5"), ("Camera mosaic", ""))
+    if rep is None:
+        why = (
+            "the run used no camera stream"
+            if "camera" not in result.sensors
+            else "the camera front end did not run (see the notes)"
+        )
+        omitted.extend(OmittedFigure(t, why, p) for t, p in titles)
+        return
+    from .plot.vision import plot_mosaic, plot_registration
+    from .vision import read_image, register_images
+
+    k = _pick_pair(np.asarray(rep.ok), np.asarray(rep.inliers, dtype=float))
+    if k is None:
+        omitted.append(OmittedFigure(titles[0][0], "no camera pair was registered", "2-5"))
+    else:
+        cam = result.bundle.camera
+        i1 = int(np.argmin(np.abs(cam.t - rep.t0[k])))
+        i2 = int(np.argmin(np.abs(cam.t - rep.t1[k])))
+
+        def img(i: int) -> np.ndarray:
+            return cam.images[i] if cam.images is not None else read_image(cam.path(i))
+
+        im1, im2 = img(i1), img(i2)
+        reg = register_images(im1, im2, result.config.vision)
+        inl = reg.fit.inliers if reg.fit else np.zeros(len(reg.matches), bool)
+        name = "fig02_05_camera_registration.png"
+        plot_registration(
+            fdir / name,
+            im1,
+            im2,
+            reg.features1.xy,
+            reg.features2.xy,
+            reg.matches.xy1,
+            reg.matches.xy2,
+            inl,
+            title=f"frames at {cam.t[i1]:.1f} s and {cam.t[i2]:.1f} s",
+        )
+        figs.append(
+            FigureEntry(
+                f"{FIGURES_DIR}/{name}",
+                "Corners, putative and inlier matches",
+                f"Harris corners on two frames {cam.t[i2] - cam.t[i1]:.2f} s apart (Figs. 2-3), their "
+                f"{len(reg.matches)} putative NCC matches (Fig. 4) and the {int(np.sum(inl))} RANSAC inliers of the "
+                f"homography (Fig. 5); a typical pair (median inlier count of the {rep.n_ok} registered pairs).",
+                "2-5",
+            )
+        )
+    if result.mosaic is None:
+        omitted.append(OmittedFigure("Camera mosaic", "the mosaic was not built (see the notes)"))
+    else:
+        spec = result.bundle.meta.camera
+        cam = result.bundle.camera
+        if spec is not None:
+            h, w = spec.height, spec.width
+        else:
+            h, w = (cam.images[0] if cam.images is not None else read_image(cam.path(0))).shape[:2]
+        plot_mosaic(folder / "camera_mosaic.png", result.mosaic.image, centres=result.mosaic.centres((h, w)))
+        figs.append(
+            FigureEntry(
+                "camera_mosaic.png",
+                "Camera mosaic",
+                f"{len(result.mosaic.frames)} frames warped by the chained pair homographies into one image "
+                f"(scale {result.mosaic.scale:.2f}); the line is the image-centre track.",
+                "",
+            )
+        )
+
+
+def _sonar_figures(result: RunResult, fdir: Path, figs: list[FigureEntry], omitted: list[OmittedFigure]) -> None:
+    """Paper Fig. 6 (range-bin map) and Fig. 8 (consecutive scans) from the sonar odometry's scans."""
+    rep = result.reports.get("sonar")
+    if rep is None or not rep.scans:
+        why = (
+            "the bundle has no sonar pings"
+            if result.bundle.sonar is None or len(result.bundle.sonar) == 0
+            else "the sonar front end did not run or formed no scan"
+        )
+        omitted.append(OmittedFigure("Range-bin map", why, "6"))
+        omitted.append(OmittedFigure("Consecutive sonar scans", why, "8"))
+        return
+    from .plot.sonar import fig_consecutive_scans, fig_range_bin_map, save_figure
+
+    matches = list(rep.matches)
+    k = _pick_pair(np.array([bool(m.ok) for m in matches]), np.array([float(m.psr) for m in matches]))
+    i = matches[k].i if k is not None else len(rep.scans) // 2
+    scan = rep.scans[i]
+    save_figure(fig_range_bin_map(scan), fdir / "fig06_range_bin_map.png")
+    figs.append(
+        FigureEntry(
+            f"{FIGURES_DIR}/fig06_range_bin_map.png",
+            "Range-bin map",
+            f"Scan {i} ({scan.kind}, {len(scan.pings)} pings at {scan.t_start:.1f} s): echo intensity of every "
+            "bin against bearing and range, after the ping filter.",
+            "6",
+        )
+    )
+    if k is None:
+        omitted.append(OmittedFigure("Consecutive sonar scans", "no scan pair was registered", "8"))
+        return
+    m = matches[k]
+    save_figure(fig_consecutive_scans(rep.scans[m.i], rep.scans[m.j], match=m), fdir / "fig08_consecutive_scans.png")
+    figs.append(
+        FigureEntry(
+            f"{FIGURES_DIR}/fig08_consecutive_scans.png",
+            "Consecutive sonar scans",
+            f"Scans {m.i} and {m.j} in Cartesian form and their overlay after the estimated motion "
+            f"(PSR {m.psr:.1f}); a typical accepted pair of {rep.n_accepted}/{rep.n_pairs}.",
+            "8",
+        )
+    )
+
+
 def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock: _Clock) -> FigureIndex:
     from .plot import plot_error_norms, plot_errors, plot_metrics, plot_nis, plot_trajectories
 
@@ -394,28 +599,10 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
 
     est = result.estimates
     truth = result.reference
-    cam = result.bundle.camera
-    if cam is None or "camera" not in result.sensors:
-        for title, paper in (("Detected corners", "2-3"), ("Putative and inlier matches", "4-5")):
-            omitted.append(OmittedFigure(title, "the run used no camera stream", paper))
-    else:
-        omitted.append(
-            OmittedFigure("Corners, putative and inlier matches", "the camera front end is not wired yet", "2-5")
-        )
+    _camera_figures(result, fdir, figs, omitted, folder)
+    _sonar_figures(result, fdir, figs, omitted)
     sonar_ok = result.bundle.sonar is not None and len(result.bundle.sonar) > 0
     reason_sonar = "the bundle has no sonar pings"
-    if not sonar_ok:
-        omitted += [
-            OmittedFigure("Range-bin map", reason_sonar, "6"),
-            OmittedFigure("Consecutive sonar scans", reason_sonar, "8"),
-        ]
-    else:
-        omitted += [
-            OmittedFigure("Range-bin map", "the sonar figure functions (plot.sonar) are not available yet", "6"),
-            OmittedFigure(
-                "Consecutive sonar scans", "the sonar figure functions (plot.sonar) are not available yet", "8"
-            ),
-        ]
     layer = _map_layer(result.sonar_map) if result.sonar_map is not None else None
     if layer is not None and result.sonar_track is not None:
         add(
@@ -574,6 +761,7 @@ def write_outputs(
         with clock.stage("figures"):
             index = _figures(result, folder, background, clock)
             index.write(folder)
+    result.timings.update(clock.timings)
     meta = result.bundle.meta
     fres = result.fusion
     run = {
@@ -584,7 +772,7 @@ def write_outputs(
         "smooth": result.smooth,
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "timings_s": {**result.timings, **clock.timings},
+        "timings_s": dict(result.timings),
         "wall_s": float(sum(result.timings.values()) + time.perf_counter() - t0),
         "versions": _versions(),
         "estimators": list(result.estimates),

@@ -46,6 +46,10 @@ class RunConfig(BaseModel):
     smooth: bool = Field(False, description="also run the smoother and evaluate it")
     baselines: bool = Field(True, description="also run INS-only, constant-velocity and dead-reckoning baselines")
     figures: bool = Field(True, description="write the figures and report.html")
+    camera_rate_hz: float = Field(
+        4.0, gt=0, description="rate of the camera frames used for odometry and the mosaic, frames/s (paper: 20/5)"
+    )
+    mosaic_max_frames: int = Field(400, ge=2, description="at most this many frames are warped into the mosaic")
 
     @field_validator("sensors")
     @classmethod

@@ -73,7 +73,9 @@ def run_to_folder(
         result = run_mission(bundle, config, sensors=sensors, smooth=smooth, progress=progress)
         write_outputs(result, tmp, background=background, progress=progress, extra=extra)
         if result.config.run.figures:
+            t0 = time.perf_counter()
             write_report(tmp)
+            result.timings["report"] = time.perf_counter() - t0
     return result
 
 
@@ -166,5 +168,7 @@ def demo_to_folder(
         result.timings["read_bundle"] = t_read
         extra = {"demo": {"duration_s": duration_s, "seed": seed, "scenario": "pool", "sim_timings_s": sim.timings}}
         write_outputs(result, tmp, background=_world_layer(sim.world), progress=progress, extra=extra)
+        t2 = time.perf_counter()
         write_report(tmp)
+        result.timings["report"] = time.perf_counter() - t2
     return result
