@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import io
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -18,7 +19,12 @@ from auvnav.io import SCHEMAS, read_bundle, read_table, write_bundle
 from auvnav.types import CameraFrames, CameraSpec, MissionBundle, MissionMeta, SonarSpec
 from test_foundation_bundle import make_bundle
 
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# AUVNAV_FUZZ_EXAMPLES=2000 pytest tests/test_foundation_fuzz.py fuzzes harder than the default run
+FUZZ = settings(
+    max_examples=int(os.environ.get("AUVNAV_FUZZ_EXAMPLES", "40")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 
 
 @functools.cache
