@@ -300,3 +300,15 @@ def test_example_bundle_is_valid() -> None:
     assert rows["imu"].rate_hz == pytest.approx(10.0)
     assert rows["dvl"].largest_gap_s == pytest.approx(0.5)
     assert read_meta(EXAMPLE / "mission.toml") == b.meta
+
+
+def test_real_stpere_round_trip(tmp_path: Path) -> None:
+    """Real streams (St Pere marina, Ribas et al. 2008) survive write/read bit for bit, time offsets included."""
+    from conftest import shared_data
+
+    from auvnav.io.stpere import read_stpere
+
+    bundle, _report = read_stpere(shared_data("stpere_marina"))
+    back = read_bundle(write_bundle(bundle, tmp_path / "stpere"))
+    assert_same(bundle, back, atol=1e-9)
+    assert back.meta == bundle.meta

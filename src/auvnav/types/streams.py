@@ -314,7 +314,8 @@ class CameraFrames(_Stream):
     root : Path or None
         Folder the file names are relative to.
     images : ndarray, shape (N, H, W) or (N, H, W, 3), optional
-        uint8 images held in memory.
+        uint8 images held in memory; colour ones in RGB order (image files on disk are ordinary PNG/JPEG, which
+        ``cv2.imread`` returns in BGR order).
     """
 
     t: F64
