@@ -304,9 +304,8 @@ def test_example_bundle_is_valid() -> None:
 
 def test_real_stpere_round_trip(tmp_path: Path) -> None:
     """Real streams (St Pere marina, Ribas et al. 2008) survive write/read bit for bit, time offsets included."""
-    from conftest import shared_data
-
     from auvnav.io.stpere import read_stpere
+    from conftest import shared_data
 
     bundle, _report = read_stpere(shared_data("stpere_marina"))
     back = read_bundle(write_bundle(bundle, tmp_path / "stpere"))
