@@ -11,7 +11,8 @@ Ours (auvnav.vision.register_images: LoG, Harris, NCC, RANSAC + refinement) agai
    4 m, turning). Error per pair = mean distance of the 4 image corners under the estimated vs the exact
    floor-induced homography; the table gives the median, 90th percentile and failures.
 2. SUBVO pool (real, ../shared/data/subvo_pool): frame-to-frame similarity (image_motion of each H) integrated
-   into a 2-D pixel path, aligned to the ground truth by a similarity (Umeyama), RMS error in % of path length.
+   into a 2-D pixel path, aligned to the ground truth by a similarity (Umeyama), RMS error in % of path length;
+   a failed pair (no homography) is bridged by the previous pair's motion, for every method alike.
 3. Speed: one 640x480 pair, whole pipeline from grey images to H, median of repeated runs.
 
     python benchmarks/bench_vision.py [--frames 40] [--repeat 30] [--quick]
@@ -200,14 +201,15 @@ def subvo(methods, quick: bool) -> list[tuple[str, float, int]]:
         T = np.eye(3)
         track = [np.zeros(2)]
         fails = 0
+        S = np.eye(3)
         for k in range(len(ims) - 1):
             H = m(ims[k], ims[k + 1], mask)
             if H is None:
-                fails += 1
-                H = np.eye(3)
-            im = image_motion(H, ims[k].shape)
-            c, s = math.cos(im.angle), math.sin(im.angle)
-            S = np.array([[c, -s, im.tx], [s, c, im.ty], [0.0, 0.0, 1.0]])  # frame k -> k+1 (scale dropped)
+                fails += 1  # bridged by the previous pair's motion (constant velocity), for every method alike
+            else:
+                im = image_motion(H, ims[k].shape)
+                c, s = math.cos(im.angle), math.sin(im.angle)
+                S = np.array([[c, -s, im.tx], [s, c, im.ty], [0.0, 0.0, 1.0]])  # frame k -> k+1 (scale dropped)
             T = T @ np.linalg.inv(S)  # pose of frame k+1 in frame 0's pixels
             track.append(T[:2, 2].copy())
         tr = np.array(track)

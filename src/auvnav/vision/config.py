@@ -36,6 +36,12 @@ class VisionConfig(BaseModel):
     confidence: float = Field(0.99, gt=0.0, lt=1.0, description="probability that one sample is outlier-free")
     refine: bool = Field(True, description="minimise the symmetric transfer error over the inliers after the DLT")
     min_inliers: int = Field(8, ge=4, description="fewer inliers than this is a failed registration")
+    min_inlier_ratio: float = Field(
+        0.15, ge=0.0, le=1.0, description="a fit with a smaller inlier fraction of the putative matches has failed"
+    )
+    retry_disparity_factor: float = Field(
+        3.0, ge=1.0, le=20.0, description="a failed pair is retried once with the disparity bound times this (1: off)"
+    )
     altitude_sigma_m: float = Field(
         0.05, gt=0.0, description="altimeter one-sigma used to inflate the ego-motion covariance (scale error), m"
     )

@@ -212,6 +212,51 @@ def detect_features(image: NDArray, config: VisionConfig | None = None, *, mask:
     return Features(xy=xy, strength=s, image=filt, ms=1e3 * (time.perf_counter() - t0))
 
 
+def _match_and_fit(
+    f1: Features,
+    f2: Features,
+    cfg: VisionConfig,
+    bound: float,
+    predicted_H: NDArray | None,
+    camera: CameraSpec | None,
+    rng: int | np.random.Generator | None,
+) -> tuple[Matches, HomographyFit | HomographyFailure]:
+    m = match_ncc(
+        f1.image,
+        f1.xy,
+        f2.image,
+        f2.xy,
+        half_window=cfg.ncc_half_window_px,
+        max_disparity=bound,
+        min_score=cfg.min_ncc,
+        predicted_H=predicted_H,
+    )
+    if camera is not None and np.any(camera.dist) and len(m):
+        m = Matches(m.idx1, m.idx2, undistort_points(m.xy1, camera), undistort_points(m.xy2, camera), m.score)
+    if len(m) == 0:
+        return m, HomographyFailure(
+            f"no putative matches (no corners, or none correlated within the {bound:g} px disparity bound)", 0
+        )
+    fit = estimate_homography(
+        m.xy1,
+        m.xy2,
+        sigma=cfg.sigma_px,
+        max_trials=cfg.max_trials,
+        confidence=cfg.confidence,
+        refine=cfg.refine,
+        min_inliers=cfg.min_inliers,
+        rng=rng,
+    )
+    if fit and fit.report.inlier_ratio < cfg.min_inlier_ratio:
+        fit = HomographyFailure(
+            f"only {fit.report.n_inliers} of {fit.report.n_points} putative matches are inliers "
+            f"(ratio {fit.report.inlier_ratio:.2f} < vision.min_inlier_ratio {cfg.min_inlier_ratio:g})",
+            fit.report.n_points,
+            fit.report.trials,
+        )
+    return m, fit
+
+
 def register_features(
     f1: Features,
     f2: Features,
@@ -240,37 +285,20 @@ def register_features(
     Returns
     -------
     PairRegistration
-        ``ms`` counts the matching and estimation only.
+        ``ms`` counts the matching and estimation only. A fit whose inlier ratio is below
+        ``config.min_inlier_ratio`` counts as failed; a failed pair is retried once with the disparity bound
+        multiplied by ``config.retry_disparity_factor`` (large motions between frames).
     """
     cfg = config or VisionConfig()
     t0 = time.perf_counter()
-    m = match_ncc(
-        f1.image,
-        f1.xy,
-        f2.image,
-        f2.xy,
-        half_window=cfg.ncc_half_window_px,
-        max_disparity=cfg.max_disparity_px,
-        min_score=cfg.min_ncc,
-        predicted_H=predicted_H,
-    )
-    if camera is not None and np.any(camera.dist) and len(m):
-        m = Matches(m.idx1, m.idx2, undistort_points(m.xy1, camera), undistort_points(m.xy2, camera), m.score)
-    if len(m) == 0:
-        fit: HomographyFit | HomographyFailure = HomographyFailure(
-            "no putative matches (no corners, or none correlated within the disparity bound)", 0
+    seed = cfg.seed if rng is None else rng
+    m, fit = _match_and_fit(f1, f2, cfg, cfg.max_disparity_px, predicted_H, camera, seed)
+    if not fit and cfg.retry_disparity_factor > 1.0:
+        m2, fit2 = _match_and_fit(
+            f1, f2, cfg, cfg.max_disparity_px * cfg.retry_disparity_factor, predicted_H, camera, seed
         )
-    else:
-        fit = estimate_homography(
-            m.xy1,
-            m.xy2,
-            sigma=cfg.sigma_px,
-            max_trials=cfg.max_trials,
-            confidence=cfg.confidence,
-            refine=cfg.refine,
-            min_inliers=cfg.min_inliers,
-            rng=cfg.seed if rng is None else rng,
-        )
+        if fit2:
+            m, fit = m2, fit2
     return PairRegistration(f1, f2, m, fit, 1e3 * (time.perf_counter() - t0))
 
 
