@@ -219,11 +219,14 @@ def preintegrate(
         Rdv = np.einsum("nij,nj->ni", R, dvi)
         Rdp = np.einsum("nij,nj->ni", R, dp_i[ii])
         abar = dvi / T1
-        RaJ = R @ skew(abar) @ JR[:c]
+        Ra = R @ skew(abar)
+        RaJ = Ra @ JR[:c]
+        # the first terms are Forster et al. (2017) appendix B; the last ones are the bias dependence of the
+        # rotation inside the interval (sculling), d(dv_j)/d(b_g) = [f]x T^2 / 2 and d(dp_j)/d(b_g) = [f]x T^3 / 6
         Jpa[:c] += Jva[:c] * T3 - 0.5 * R * (T3 * T3)
-        Jpg[:c] += Jvg[:c] * T3 - 0.5 * RaJ * T3
+        Jpg[:c] += Jvg[:c] * T3 - 0.5 * RaJ * (T3 * T3) + Ra * (T3 * T3 * T3 / 6.0)
         Jva[:c] -= R * T3
-        Jvg[:c] -= RaJ * T3
+        Jvg[:c] += -RaJ * T3 + Ra * (0.5 * T3 * T3)
         ph = phi[ii]
         E = exp_so3(ph)
         Kp = skew(ph)
