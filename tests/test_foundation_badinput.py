@@ -263,6 +263,11 @@ def test_cli_subprocess_exit_codes(good: Path, tmp_path: Path) -> None:
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0
     assert bad.stderr.startswith(f"auvnav: error: {b / 'imu.csv'}:1: missing column 'gyro_y_rad_s'")
-    missing = _cli("validate", str(tmp_path / "nope"))
-    assert missing.returncode == 2
-    assert missing.stderr == f"auvnav: error: {tmp_path / 'nope'}: bundle folder not found\n"
+
+
+def test_cli_missing_bundle(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["validate", str(tmp_path / "nope")]) == 2
+    assert capsys.readouterr().err == f"auvnav: error: {tmp_path / 'nope'}: bundle folder not found\n"
+    (tmp_path / "file").write_text("x")
+    assert main(["validate", str(tmp_path / "file")]) == 2
+    assert "not a folder" in capsys.readouterr().err
