@@ -14,7 +14,7 @@ import pytest
 from auvnav.cli import main
 from auvnav.errors import DataError
 from auvnav.io import read_bundle, write_bundle
-from test_foundation_bundle import make_bundle
+from test_foundation_bundle import EXAMPLE, make_bundle
 
 
 @pytest.fixture(scope="module")
@@ -271,3 +271,19 @@ def test_cli_missing_bundle(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     (tmp_path / "file").write_text("x")
     assert main(["validate", str(tmp_path / "file")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_validate_catches_streams_on_different_clocks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from auvnav.types import DepthSamples, DepthSpec, HeadingSamples, HeadingSpec, MissionBundle, MissionMeta
+
+    meta = MissionMeta(depth=DepthSpec(), heading=HeadingSpec())
+    b = MissionBundle(
+        meta, depth=DepthSamples([0.0, 1.0], [1.0, 1.0]), heading=HeadingSamples([1.7e9, 1.7e9 + 1], [0.0, 0.0])
+    )
+    out = write_bundle(b, tmp_path / "b")
+    read_bundle(out)  # each stream is fine on its own
+    assert main(["validate", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"auvnav: error: {out}: stream 'depth' spans 0 .. 1 s but the other streams span 1.7e+09")
+    assert "set [depth.mount] time_offset_s" in err
+    assert main(["validate", str(EXAMPLE)]) == 0

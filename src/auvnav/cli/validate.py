@@ -15,15 +15,17 @@ def validate(
 ) -> None:
     """Check a mission bundle (files, headers, every line, times, units, shapes) and summarise its streams.
 
-    Exit code 0 when the bundle is valid; on the first problem, one line naming the file and line and exit code 2.
+    Also checks that the streams share one clock (their time spans overlap). Exit code 0 when the bundle is
+    valid; on the first problem, one line naming the file and line and exit code 2.
     """
     from rich.console import Console
     from rich.table import Table
 
     from ..io import read_bundle
-    from ..io.summary import summarize_bundle
+    from ..io.summary import check_clocks, summarize_bundle
 
     b = read_bundle(bundle)
+    check_clocks(b)
     rows = summarize_bundle(b)
     table = Table(title=f"{bundle} ({b.meta.mission.name}): valid")
     for col in ("stream", "samples", "rate Hz", "start s", "duration s", "largest gap s", "invalid"):

@@ -6,9 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import DataError
 from ..types import AltimeterSamples, AttitudeSamples, DvlSamples, MissionBundle
 
-__all__ = ["StreamSummary", "summarize_bundle"]
+__all__ = ["StreamSummary", "check_clocks", "summarize_bundle"]
 
 
 @dataclass(frozen=True)
@@ -70,3 +71,27 @@ def summarize_bundle(bundle: MissionBundle) -> list[StreamSummary]:
             )
         )
     return out
+
+
+def check_clocks(bundle: MissionBundle) -> None:
+    """Every stream's time span must overlap the others' (streams on different clocks share no time at all).
+
+    Raises
+    ------
+    DataError
+        Naming the first stream whose span is disjoint from the span of all the others together, with both spans
+        and the ``mission.toml`` key that usually fixes it.
+    """
+    spans = {k: (float(v.t[0]), float(v.t[-1])) for k, v in bundle.streams().items() if len(v)}  # type: ignore[attr-defined]
+    if len(spans) < 2:
+        return
+    for name, (a, b) in spans.items():
+        others = [v for k, v in spans.items() if k != name]
+        lo, hi = min(v[0] for v in others), max(v[1] for v in others)
+        if b < lo or a > hi:
+            where = f"{bundle.root}: " if bundle.root is not None else ""
+            raise DataError(
+                f"{where}stream {name!r} spans {a:.6g} .. {b:.6g} s but the other streams span {lo:.6g} .. {hi:.6g} s: "
+                f"no overlap; are they on different clocks? (set [{name}.mount] time_offset_s in mission.toml)",
+                field=name,
+            )
