@@ -173,6 +173,9 @@ def test_cli_homography_json_plot_and_bad_files(tmp_path):
     r = _cli("homography", str(tmp_path / "missing.png"), str(p2))
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [f"auvnav: error: {tmp_path / 'missing.png'}: image file not found"]
+    r = _cli("homography", str(p1), str(p2), "--set", "vision.bogus=1")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "auvnav: error: config: vision.bogus: unknown key"
     (tmp_path / "x.txt").write_text("hello")
     r = _cli("homography", str(p1), str(tmp_path / "x.txt"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1

@@ -25,10 +25,14 @@ def homography(
     Prints H, the number of putative matches and of RANSAC inliers, and the pipeline time in ms.
     Exit code 2 with one line when a file is missing or not an image; exit code 1 when no homography is found.
     """
-    from ..config import load_config
-    from ..vision import read_image, register_images
+    from ..vision import VisionConfig, read_image, register_images
 
-    cfg = load_config(config, set_).vision
+    if config is not None or set_:
+        from ..config import load_config  # gathers every section: only when asked for
+
+        cfg = load_config(config, set_).vision
+    else:
+        cfg = VisionConfig()
     im1 = read_image(image1)
     im2 = read_image(image2)
     reg = register_images(im1, im2, cfg, rng=seed)
