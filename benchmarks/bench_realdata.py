@@ -1,0 +1,224 @@
+"""Real-data results: St Pere (fused MTi + DVL vs GPS), EVA (hover drift), SUBVO (camera-only path).
+
+Measures, never asserts. Every section prints a table; timings are against a named peer measured in the same run
+(pandas.read_csv parsing the same files for the importers, OpenCV ORB + findHomography on the same image pairs for
+the camera registration). The machine is shared with other engineers while this runs: prefer the ratios.
+
+    python benchmarks/bench_realdata.py                 # all three data sets from ../shared/data
+    python benchmarks/bench_realdata.py --only stpere
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+
+
+def _best(f, repeat: int) -> tuple[float, object]:
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = f()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def _row(*cells: object, w: int = 16) -> str:
+    return " | ".join(str(c).ljust(w) for c in cells)
+
+
+def stpere(folder: Path, repeat: int, mti_yaw_deg: float) -> None:
+    import pandas as pd
+
+    from auvnav.eval import evaluate
+    from auvnav.fusion import FusionConfig, dead_reckoning, run_filter
+    from auvnav.io.stpere import read_stpere
+    from auvnav.types import Mount
+
+    t_ours, (bundle, report) = _best(lambda: read_stpere(folder), repeat)
+
+    def peer() -> list:
+        return [
+            pd.read_csv(p, sep=r"\s+", comment="%", header=None, encoding="latin-1")
+            for p in sorted(folder.glob("*.log"))
+            if "SETUP" not in p.name
+        ]
+
+    t_peer, _ = _best(peer, repeat)
+    print(f"\n## St Pere ({folder})")
+    print(
+        f"import: read_stpere {t_ours * 1e3:.0f} ms, pandas.read_csv of the same 5 logs {t_peer * 1e3:.0f} ms, "
+        f"ratio ours/pandas {t_ours / t_peer:.2f} (ours also validates, converts and builds the streams)"
+    )
+    ref = bundle.reference
+    runs = []
+    t0 = time.perf_counter()
+    res = run_filter(bundle, FusionConfig())
+    runs.append(("fusion, as imported (b = MTi frame)", res.trajectory, time.perf_counter() - t0, res))
+    meta = bundle.meta.model_copy(
+        update={"imu": bundle.meta.imu.model_copy(update={"mount": Mount(rotation_rpy_deg=(0.0, 0.0, mti_yaw_deg))})}
+    )
+    b2 = dataclasses.replace(bundle, meta=meta)
+    t0 = time.perf_counter()
+    res2 = run_filter(b2, FusionConfig(), sensors={"dvl", "depth", "heading"})
+    runs.append(
+        (f"fusion, MTi yaw mount {mti_yaw_deg:+.1f} deg, no AHRS", res2.trajectory, time.perf_counter() - t0, res2)
+    )
+    t0 = time.perf_counter()
+    dr = dead_reckoning(bundle)
+    runs.append(("dead reckoning (DVL + compass)", dr, time.perf_counter() - t0, None))
+    print(_row("estimator", "ATE none m", "ATE se2 m", "final err m", "drift % dist", "run s", w=14))
+    for name, traj, secs, r in runs:
+        m0 = evaluate(traj, ref, align="none").to_dict()
+        m2 = evaluate(traj, ref, align="se2").to_dict()
+        print(
+            _row(
+                name.ljust(44),
+                f"{m0['ate_m']:.2f}",
+                f"{m2['ate_m']:.2f}",
+                f"{m0['final_error_m']:.2f}",
+                f"{m0['final_drift_pct']:.2f}",
+                f"{secs:.1f}",
+                w=14,
+            )
+        )
+        if r is not None:
+            print(f"    accepted {r.accepted}, rejected {r.rejected}")
+    print(f"GPS path length {ref.distance:.0f} m over {ref.duration:.0f} s")
+
+
+def eva(folder: Path, repeat: int) -> None:
+    import pandas as pd
+
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.io.roscsv import read_roscsv
+
+    t_ours, (bundle, _) = _best(lambda: read_roscsv(folder, "eva_auv"), repeat)
+    files = ["EVA_VMES_IMU.txt", "EVA_VMES_DVL.txt", "EVA_VMES_PRESSURE.txt"]
+    t_peer, _ = _best(lambda: [pd.read_csv(folder / f) for f in files], repeat)
+    print(f"\n## EVA ({folder})")
+    print(
+        f"import: read_roscsv {t_ours * 1e3:.0f} ms, pandas.read_csv of the same 3 files {t_peer * 1e3:.0f} ms, "
+        f"ratio ours/pandas {t_ours / t_peer:.2f}"
+    )
+    print(_row("estimator", "max |p-p0| m", "final |p-p0| m", "depth span m", w=16))
+    for label, sensors in (("fusion IMU+DVL+depth", None), ("fusion IMU+depth (no DVL)", {"depth"})):
+        res = run_filter(bundle, FusionConfig(), sensors=sensors)
+        p = res.trajectory.pos_n
+        d = np.linalg.norm(p[:, :2] - p[0, :2], axis=1)
+        print(_row(label.ljust(28), f"{d.max():.2f}", f"{d[-1]:.2f}", f"{np.ptp(p[:, 2]):.3f}", w=16))
+    v = bundle.dvl.vel_d
+    print(
+        f"DVL mean velocity in its frame {np.round(np.nanmean(v, axis=0), 3).tolist()} m/s over "
+        f"{bundle.dvl.duration:.1f} s: {np.linalg.norm(np.nanmean(v[:, :2], axis=0)) * bundle.dvl.duration:.1f} m "
+        "of horizontal motion according to the DVL"
+    )
+
+
+def subvo(folder: Path, height_m: float) -> None:
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.eval import evaluate
+    from auvnav.io.images import read_image_folder
+    from auvnav.types import AltimeterSamples, Mount, Trajectory
+    from auvnav.vision import camera_relative_motions
+
+    mask_rect = (0, 0, 180, 16)
+    bundle, _ = read_image_folder(folder, mask=mask_rect)
+    spec = bundle.meta.camera
+    t = bundle.camera.t
+    mask = np.ones((spec.height, spec.width), dtype=bool)
+    mask[: mask_rect[3], : mask_rect[2]] = False
+    alt = AltimeterSamples(t, np.full(len(t), height_m))
+    R_level = Rotation.from_matrix(np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]))  # forward camera, c -> FRD
+
+    def mounted(tilt_deg: float):
+        ypr = (Rotation.from_euler("y", -tilt_deg, degrees=True) * R_level).as_euler("ZYX", degrees=True)
+        return spec.model_copy(update={"mount": Mount(rotation_rpy_deg=(ypr[2], ypr[1], ypr[0]))})
+
+    # pass 1 (any tilt: the homographies do not depend on it) -> the floor normal from each homography
+    t0 = time.perf_counter()
+    rel, rep = camera_relative_motions(bundle.camera, mounted(25.0), altimeter=alt, every=1, mask=mask)
+    t_ours = time.perf_counter() - t0
+    tilts = []
+    for k in np.flatnonzero(rep.ok):
+        _, Rs, _, Ns = cv2.decomposeHomographyMat(rep.H_21[k], spec.K)
+        best = min(zip(Rs, Ns, strict=True), key=lambda rn: math.acos(max(-1.0, min(1.0, (np.trace(rn[0]) - 1) / 2))))
+        n = best[1].ravel() * (1 if best[1].ravel()[1] >= 0 else -1)
+        tilts.append(math.degrees(math.atan2(n[2], n[1])))
+    tilt = float(np.median(tilts))
+    rel, rep = camera_relative_motions(bundle.camera, mounted(tilt), altimeter=alt, every=1, mask=mask)
+
+    # peer: OpenCV ORB + RANSAC findHomography on the same consecutive pairs
+    orb = cv2.ORB_create(2000)
+    t0 = time.perf_counter()
+    n_ok = 0
+    for i in range(len(t) - 1):
+        a = cv2.imread(str(bundle.camera.path(i)), cv2.IMREAD_GRAYSCALE)
+        b = cv2.imread(str(bundle.camera.path(i + 1)), cv2.IMREAD_GRAYSCALE)
+        m8 = mask.astype(np.uint8) * 255
+        ka, da = orb.detectAndCompute(a, m8)
+        kb, db = orb.detectAndCompute(b, m8)
+        if da is None or db is None:
+            continue
+        matches = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(da, db)
+        if len(matches) >= 8:
+            pa = np.float32([ka[mm.queryIdx].pt for mm in matches])
+            pb = np.float32([kb[mm.trainIdx].pt for mm in matches])
+            H, inl = cv2.findHomography(pa, pb, cv2.RANSAC, 3.0)
+            n_ok += int(H is not None and inl.sum() >= 8)
+    t_peer = time.perf_counter() - t0
+
+    x = y = yaw = 0.0
+    path = [(t[0], 0.0, 0.0)]
+    for k in range(len(rel)):
+        dx, dy, dyaw = rel.delta[k]
+        x += math.cos(yaw) * dx - math.sin(yaw) * dy
+        y += math.sin(yaw) * dx + math.cos(yaw) * dy
+        yaw += dyaw
+        path.append((rel.t1[k], x, y))
+    p = np.array(path)
+    est = Trajectory(p[:, 0], np.column_stack([p[:, 1], p[:, 2], np.zeros(len(p))]), name="camera")
+    print(f"\n## SUBVO ({folder})")
+    print(
+        f"camera tilt from the floor homographies (cv2.decomposeHomographyMat, median of {len(tilts)} pairs): "
+        f"{tilt:.1f} deg below horizontal (nominal 70 deg field of view); height {height_m:g} m assumed"
+    )
+    print(
+        f"pairs: {int(rep.ok.sum())} of {len(rep.ok)} registered; auvnav camera_relative_motions {t_ours:.1f} s, "
+        f"OpenCV ORB+findHomography {t_peer:.1f} s ({n_ok} pairs with >= 8 inliers), ratio ours/OpenCV "
+        f"{t_ours / t_peer:.1f}"
+    )
+    m = evaluate(est, bundle.reference, align="sim3").to_dict()
+    m0 = evaluate(est, bundle.reference, align="none").to_dict()
+    print(_row("alignment", "ATE m", "final err m", "GT path m", w=14))
+    print(_row("sim3", f"{m['ate_m']:.3f}", f"{m['final_error_m']:.3f}", f"{bundle.reference.distance:.3f}", w=14))
+    print(_row("none", f"{m0['ate_m']:.3f}", f"{m0['final_error_m']:.3f}", f"{bundle.reference.distance:.3f}", w=14))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DATA, help="shared data folder")
+    ap.add_argument("--only", choices=("stpere", "eva", "subvo"), help="run one data set")
+    ap.add_argument("--repeat", type=int, default=3, help="timing repetitions (best of)")
+    ap.add_argument("--mti-yaw-deg", type=float, default=25.4, help="MTi mounting yaw for the second St Pere run")
+    ap.add_argument("--subvo-height-m", type=float, default=1.0, help="assumed camera height (scale is aligned)")
+    a = ap.parse_args()
+    if a.only in (None, "stpere"):
+        stpere(a.data / "stpere_marina", a.repeat, a.mti_yaw_deg)
+    if a.only in (None, "eva"):
+        eva(a.data / "eva_auv", a.repeat)
+    if a.only in (None, "subvo"):
+        subvo(a.data / "subvo_pool", a.subvo_height_m)
+
+
+if __name__ == "__main__":
+    main()
