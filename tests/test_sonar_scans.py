@@ -72,7 +72,7 @@ def test_threshold_is_taken_before_smoothing_and_discards():
     b[:, 30] = 100.0  # principal return
     b[:, 10] = 25.0  # weaker return: below 30 % of the raw maximum
     p = pings_at(np.arange(3) * STEP, nb=60, bins=b)
-    cfg = SonarConfig(threshold_fraction=0.3, smooth_sigma_m=0.2, blanking="off")
+    cfg = SonarConfig(threshold_fraction=0.3, smooth_sigma_m=0.2, blanking="off", background_pings=0)
     f, rep = filter_pings(p, cfg)
     np.testing.assert_allclose(rep.thresholds, 30.0)  # from the raw peak, not the smoothed one (which is lower)
     assert np.all(f.bins[:, 5:16] == 0)
@@ -98,12 +98,22 @@ def test_ringing_length_estimated_from_data():
     assert rng is not None
 
 
+def test_background_removal_takes_out_what_every_bearing_shares():
+    rng = np.random.default_rng(5)
+    b = np.tile(np.linspace(50, 10, 60, dtype=np.float32), (40, 1))  # a floor band, the same on every bearing
+    b[7, 30] += 80.0  # one real target
+    b += rng.uniform(0, 1, b.shape).astype(np.float32)
+    p = pings_at(np.arange(40) * STEP, nb=60, bins=b)
+    f, _ = filter_pings(p, SonarConfig(blanking="off", smooth_sigma_m=0.0, background_pings=40, min_intensity=5.0))
+    assert np.count_nonzero(f.bins) <= 3 and f.bins[7, 30] > 70
+
+
 def test_principal_return_keeps_one_echo_per_beam():
     b = np.zeros((2, 80), dtype=np.float32)
     b[:, 20] = 50
     b[:, 60] = 100
     p = pings_at(np.arange(2) * STEP, nb=80, bins=b)
-    f, _ = filter_pings(p, SonarConfig(principal_return=True, threshold_fraction=0.1, blanking="off"))
+    f, _ = filter_pings(p, SonarConfig(principal_return=True, threshold_fraction=0.1, blanking="off", background_pings=0))
     assert np.all(f.bins[:, :50] == 0) and np.all(f.bins[:, 60] > 0)
 
 

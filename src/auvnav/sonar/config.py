@@ -16,15 +16,18 @@ class SonarConfig(BaseModel):
 
     # --- ping filter (paper Section III-A, in the paper's order) ---
     threshold_fraction: float = Field(
-        0.3, ge=0.0, lt=1.0, description="per-ping adaptive threshold as a fraction of the raw ping maximum"
+        0.5, ge=0.0, lt=1.0, description="per-ping adaptive threshold as a fraction of the raw ping maximum"
     )
     min_intensity: float = Field(0.0, ge=0.0, description="absolute floor below which returns are discarded")
     blanking: Literal["auto", "fixed", "off"] = Field(
         "auto", description="near-range crosstalk blanking: estimated from the data, fixed, or none"
     )
     blank_range_m: float = Field(0.0, ge=0.0, description="blanked near range when blanking = 'fixed', m")
+    background_pings: int = Field(
+        100, ge=0, description="subtract the per-range median over blocks of this many pings (0: off)"
+    )
     max_ringing_fraction: float = Field(
-        0.3, gt=0.0, le=1.0, description="an estimated ringing zone never exceeds this fraction of the range"
+        0.15, gt=0.0, le=1.0, description="an estimated ringing zone never exceeds this fraction of the range"
     )
     smooth_sigma_m: float = Field(0.1, ge=0.0, description="Gaussian smoothing along range (one sigma), m")
     smooth_sigma_beams: float = Field(0.0, ge=0.0, description="Gaussian smoothing across beams, in beams")
@@ -55,18 +58,31 @@ class SonarConfig(BaseModel):
     rotation_step_deg: float | None = Field(
         None, gt=0.0, description="rotation search step, deg (unset: half the bearing step)"
     )
+    taper: float = Field(
+        0.0, ge=0.0, le=0.5, description="raised-cosine taper at the range and sector edges (fraction of the window)"
+    )
     blur_cells: float = Field(1.0, ge=0.0, description="Gaussian blur of Cartesian images before correlation, cells")
     min_psr: float = Field(3.0, ge=0.0, description="reject a match whose peak-to-sidelobe ratio is below this")
     max_second_peak: float = Field(
         0.9, gt=0.0, le=1.0, description="reject a match whose second peak reaches this fraction of the first"
     )
     min_overlap: float = Field(0.05, ge=0.0, le=1.0, description="reject a pair whose peak correlation is below this")
+    slant_height_m: float | None = Field(
+        None, gt=0.0, description="head height above a flat floor for slant-range projection, m (unset: none)"
+    )
     motion_compensation: bool = Field(
         True, description="place each ping with the pose at its own time when a trajectory is given"
     )
+    self_compensation_iterations: int = Field(
+        2, ge=0, le=10, description="without a trajectory: compensate with the sonar's own constant-twist estimate"
+    )
     use_prior: bool = Field(True, description="centre the search on the trajectory's motion when one is given")
-    sigma_floor_m: float = Field(0.01, gt=0.0, description="smallest one-sigma translation error reported, m")
-    sigma_floor_deg: float = Field(0.1, gt=0.0, description="smallest one-sigma rotation error reported, deg")
+    sigma_floor_m: float = Field(
+        0.05, gt=0.0, description="one-sigma model-error floor added to the translation, m (pool simulation)"
+    )
+    sigma_floor_deg: float = Field(
+        0.3, gt=0.0, description="one-sigma model-error floor added to the rotation, deg (pool simulation)"
+    )
     cov_scale: float = Field(1.0, gt=0.0, description="multiplies every reported covariance")
 
     # --- map ---

@@ -1,5 +1,11 @@
-"""Ping filtering in the paper's order (Section III-A, Fig. 7).
+"""Ping filtering in the paper's order (Section III-A, Fig. 7), with one addition.
 
+0. (Addition, ``background_pings > 0``.) Background removal: subtract from each range bin its median over
+   blocks of consecutive pings of the same geometry, and clip at 0. What is the same on every bearing (the
+   crosstalk, the band where a down-tilted beam meets a flat floor) moves with the vehicle and would pull the
+   correlation towards zero motion; the median over bearings estimates it, as a cell-averaging CFAR detector
+   estimates its clutter level (Richards, *Fundamentals of Radar Signal Processing*, 2005, sec. 6.2). The
+   ringing estimate (step 1) still looks at the raw pings.
 1. Estimate the near-range crosstalk ("ringing") length from the data: the median over pings of each range bin
    is high from bin 0 onwards where the transducer rings, whatever the bearing; the zone ends where that median
    profile falls back to within 10 % of the way from the far-range floor to its near-range peak.
@@ -52,6 +58,17 @@ def geometry_groups(pings: SonarPings) -> NDArray[np.int64]:
     key = np.stack([np.round(pings.range0, 6), np.round(pings.bin_size, 9), pings.n_bins.astype(np.float64)], 1)
     _, inv = np.unique(key, axis=0, return_inverse=True)
     return inv.reshape(-1).astype(np.int64)
+
+
+def _subtract_background(blk: NDArray[np.float64], block: int) -> NDArray[np.float64]:
+    """Subtract, per range bin, the median over blocks of ``block`` consecutive pings; clip at 0."""
+    out = np.empty_like(blk)
+    n = blk.shape[0]
+    nblk = max(1, int(round(n / block)))
+    edges = np.linspace(0, n, nblk + 1).astype(int)
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        out[a:b] = np.maximum(blk[a:b] - np.median(blk[a:b], axis=0)[None, :], 0.0)
+    return out
 
 
 def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -> int:
@@ -135,10 +152,13 @@ def filter_pings(
         bs = float(pings.bin_size[idx[0]])
         r0 = float(pings.range0[idx[0]])
         blk = raw[idx, :nb].astype(np.float64)
+        ring_src = blk
+        if cfg.background_pings > 0:
+            blk = _subtract_background(blk, cfg.background_pings)
         if ringing_m is not None:
             k_ring = int(np.clip(np.ceil((ringing_m - r0) / bs), 0, nb))
         elif cfg.blanking == "auto":
-            k_ring = estimate_ringing(blk, max_fraction=cfg.max_ringing_fraction)
+            k_ring = estimate_ringing(ring_src, max_fraction=cfg.max_ringing_fraction)
         elif cfg.blanking == "fixed":
             k_ring = int(np.clip(np.ceil((cfg.blank_range_m - r0) / bs), 0, nb))
         else:

@@ -10,13 +10,19 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import EstimationError
 from ..geometry import se2_compose
-from ..types import RelativeMotions, SonarPings, SonarSpec, Trajectory
+from ..types import AltimeterSamples, RelativeMotions, SonarPings, SonarSpec, Trajectory
 from .config import SonarConfig
 from .filtering import FilterReport, filter_pings
 from .register import ScanMatch, head_to_body, register_scans
 from .scans import Scan, build_scans
 
-__all__ = ["SonarOdometryReport", "compose_relative_motions", "sonar_relative_motions", "sonar_trajectory"]
+__all__ = [
+    "SonarOdometryReport",
+    "compose_relative_motions",
+    "constant_rate_trajectory",
+    "sonar_relative_motions",
+    "sonar_trajectory",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +63,93 @@ class SonarOdometryReport:
         )
 
 
+def constant_rate_trajectory(
+    rate_b: NDArray[np.float64], t0: float, t_start: float, t_end: float, *, n: int = 64
+) -> Trajectory:
+    """Poses of a body moving with a constant body-frame twist, in the body frame at ``t0`` (identity there).
+
+    Parameters
+    ----------
+    rate_b : ndarray, shape (3,)
+        ``(vx, vy, wz)``: forward and starboard velocity (m/s) and yaw rate (rad/s) in the body frame.
+    t0 : float
+        Time of the identity pose, s.
+    t_start, t_end : float
+        Time span to cover, s (``t_start <= t0 <= t_end`` not required).
+    n : int
+        Samples.
+
+    Returns
+    -------
+    Trajectory
+        Level attitude with the integrated yaw; the SE(2) exponential of the twist (exact for a constant twist).
+    """
+    t = np.linspace(min(t_start, t0) - 1e-3, max(t_end, t0) + 1e-3, n)
+    tau = t - t0
+    vx, vy, w = (float(v) for v in rate_b)
+    th = w * tau
+    if abs(w) > 1e-9:
+        sx = np.sin(th) / w
+        cx = (1.0 - np.cos(th)) / w
+    else:
+        sx = tau
+        cx = 0.5 * w * tau**2
+    x = sx * vx - cx * vy
+    y = cx * vx + sx * vy
+    att = Rotation.from_euler("ZYX", np.column_stack([th, np.zeros(n), np.zeros(n)]))
+    return Trajectory(t=t, pos_n=np.column_stack([x, y, np.zeros(n)]), att=att, name="constant-rate")
+
+
+def _register_self_compensated(
+    a: Scan, b: Scan, cfg: SonarConfig, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None
+) -> ScanMatch:
+    """Register with motion compensation from the sonar's own estimate (constant twist), iterated."""
+    if rate is None:
+        first = register_scans(a, b, cfg, spec=spec, height=h)
+        if not first:
+            return first
+        d_b, _ = head_to_body(first.delta_s, first.cov_s, spec)
+        rate = d_b / (first.t1 - first.t0)
+    mt = None
+    for _ in range(cfg.self_compensation_iterations):
+        traj = constant_rate_trajectory(rate, a.t_mid, a.t_start, b.t_end)
+        mt = register_scans(a, b, cfg, spec=spec, trajectory=traj, height=h)
+        if not mt:
+            return mt
+        d_b, _ = head_to_body(mt.delta_s, mt.cov_s, spec)
+        rate = d_b / (mt.t1 - mt.t0)
+    return mt
+
+
+def _seed_rate(
+    scans: list[Scan], k: int, cfg: SonarConfig, spec: SonarSpec | None, h: float | None
+) -> NDArray[np.float64] | None:
+    """A first body twist for self-compensation: scans ``k`` and ``k + 2`` of a back-and-forth sector sweep in
+    the same direction, so their motion distortion is alike and an uncompensated registration is nearly unbiased;
+    None when that pair is not available or not accepted (the caller then starts from an uncompensated pair)."""
+    if k + 2 >= len(scans) or scans[k].direction == scans[k + 1].direction:
+        return None
+    a, c = scans[k], scans[k + 2]
+    if c.direction != a.direction:
+        return None
+    m = register_scans(a, c, cfg, spec=spec, height=h)
+    if not m:
+        return None
+    d_b, _ = head_to_body(m.delta_s, m.cov_s, spec)
+    return d_b / (m.t1 - m.t0)
+
+
+def _pair_height(altitude: AltimeterSamples | None, a: Scan, b: Scan, spec: SonarSpec | None) -> float | None:
+    if altitude is None or len(altitude) == 0:
+        return None
+    sel = (altitude.t >= a.t_start) & (altitude.t <= b.t_end) & altitude.valid
+    if not sel.any():
+        return None
+    dz = -float(spec.mount.lever_arm_m[2]) if spec is not None else 0.0
+    h = float(np.median(altitude.altitude[sel])) + dz
+    return h if h > 0 else None
+
+
 def sonar_relative_motions(
     pings: SonarPings,
     spec: SonarSpec | None = None,
@@ -64,6 +157,7 @@ def sonar_relative_motions(
     *,
     trajectory: Trajectory | None = None,
     settings_id: NDArray[np.int64] | None = None,
+    altitude: AltimeterSamples | None = None,
 ) -> tuple[RelativeMotions, SonarOdometryReport]:
     """Relative motions of the vehicle between consecutive sonar scans (paper Section III, Fig. 7).
 
@@ -79,9 +173,16 @@ def sonar_relative_motions(
     config : SonarConfig, optional
     trajectory : Trajectory, optional
         Any trajectory covering the pings (INS, dead reckoning, fused): used for motion compensation inside
-        each scan and as the centre of the search; the measurement itself comes from the sonar.
+        each scan and as the centre of the search; the measurement itself comes from the sonar. Without one
+        (and with ``motion_compensation`` on) the sonar compensates itself: each pair is registered assuming
+        the vehicle keeps the body-frame twist of the previous accepted pair (or of an uncompensated first
+        registration), and the estimate is iterated ``self_compensation_iterations`` times.
     settings_id : ndarray of int, shape (N,), optional
         Per-ping settings label (a change starts a new scan).
+    altitude : AltimeterSamples, optional
+        Height above the floor: each pair's slant ranges are projected onto the floor with the median valid
+        altitude over the two scans plus the head's height above the altimeter (``-lever_arm_z`` of the sonar
+        mount, the altimeter taken at the body origin). Without it ``slant_height_m`` applies (if set).
 
     Returns
     -------
@@ -96,13 +197,26 @@ def sonar_relative_motions(
     matches: list[ScanMatch] = []
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rejections: list[tuple[int, int, str]] = []
-    for a, b in zip(scans[:-1], scans[1:], strict=True):
-        mt = register_scans(a, b, cfg, spec=spec, trajectory=trajectory)
+    self_comp = trajectory is None and cfg.motion_compensation and cfg.self_compensation_iterations > 0
+    rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
+    t_prev = -np.inf
+    for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
+        h = _pair_height(altitude, a, b, spec)
+        if self_comp:
+            if rate_prev is None or a.t_mid - t_prev >= 3 * (b.t_mid - a.t_mid):
+                rate_prev = _seed_rate(scans, k, cfg, spec, h)
+            mt = _register_self_compensated(
+                a, b, cfg, spec, h, rate_prev if a.t_mid - t_prev < 3 * (b.t_mid - a.t_mid) else None
+            )
+        else:
+            mt = register_scans(a, b, cfg, spec=spec, trajectory=trajectory, height=h)
         matches.append(mt)
         if not mt:
             rejections.append((a.index, b.index, mt.reason))
             continue
         d_b, c_b = head_to_body(mt.delta_s, mt.cov_s, spec)
+        rate_prev = d_b / (mt.t1 - mt.t0)
+        t_prev = mt.t1
         rows_t0.append(mt.t0)
         rows_t1.append(mt.t1)
         rows_d.append(d_b)

@@ -396,6 +396,7 @@ def register_scans(
     *,
     spec: SonarSpec | None = None,
     trajectory: Trajectory | None = None,
+    height: float | None = None,
 ) -> ScanMatch:
     """Register scan ``b`` onto scan ``a``: the head motion between their mid-times (paper eq. 6 and beyond).
 
@@ -415,6 +416,9 @@ def register_scans(
         Head mounting, needed with a trajectory.
     trajectory : Trajectory, optional
         Vehicle poses: motion compensation and, with ``use_prior``, the centre of the search.
+    height : float, optional
+        Height of the head above the floor for the slant-range projection, m (default: ``slant_height_m``
+        of the configuration; none when unset).
 
     Returns
     -------
@@ -432,7 +436,15 @@ def register_scans(
     m = max(2, int(np.ceil(cfg.max_shift_m / cell)))
     rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
     max_rot = math.radians(cfg.max_rotation_deg)
-    kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "blur_cells": cfg.blur_cells}
+    h = height if height is not None else cfg.slant_height_m
+    kw = {
+        "spec": spec,
+        "trajectory": traj,
+        "max_range": rmax,
+        "blur_cells": cfg.blur_cells,
+        "height": h,
+        "taper": cfg.taper,
+    }
 
     img_a = scan_cartesian(a, n=n, cell=cell, **kw)
     if not np.any(img_a):

@@ -268,6 +268,31 @@ def planar_poses(trajectory: Trajectory, t: NDArray[np.float64]) -> NDArray[np.f
     return interp_vectors(trajectory.t, vals, np.asarray(t, dtype=np.float64), extrapolate=True)
 
 
+def _ramp(u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Raised-cosine ramp: 0 at u <= 0, 1 at u >= 1."""
+    u = np.clip(u, 0.0, 1.0)
+    return 0.5 - 0.5 * np.cos(np.pi * u)
+
+
+def _taper_weights(
+    scan: Scan, ii: NDArray[np.int64], r: NDArray[np.float64], taper: float, max_range: float | None
+) -> NDArray[np.float64]:
+    nonzero = np.asarray(scan.pings.bins) > 0
+    first = np.where(nonzero.any(axis=0))[0]
+    r_lo = scan.range0 + (first[0] if first.size else 0) * scan.bin_size
+    r_hi = min(scan.max_range, max_range) if max_range is not None else scan.max_range
+    span = max(r_hi - r_lo, 1e-9)
+    w = _ramp((r - r_lo) / (taper * span)) * _ramp((r_hi - r) / (taper * span))
+    if scan.kind == "sector":
+        ang = np.unwrap(scan.pings.angle)
+        lo, hi = float(ang.min()), float(ang.max())
+        width = max(hi - lo, 1e-9)
+        a = ang[ii]
+        w = w * _ramp((a - lo) / (taper * width) + 0.5 / max(1.0, taper * width / scan.bearing_step))
+        w = w * _ramp((hi - a) / (taper * width) + 0.5 / max(1.0, taper * width / scan.bearing_step))
+    return w
+
+
 def scan_points(
     scan: Scan,
     *,
@@ -276,6 +301,8 @@ def scan_points(
     cell: float = 0.1,
     max_range: float | None = None,
     extra_rotation: float = 0.0,
+    height: float | None = None,
+    taper: float = 0.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Nonzero returns of a scan as weighted points in the head frame at the scan's mid-time.
 
@@ -296,6 +323,11 @@ def scan_points(
         Drop returns beyond this range, m.
     extra_rotation : float
         Rotate all points by this angle about +z (rad) after placement.
+    height : float, optional
+        Height of the head above a flat floor, m: slant ranges are projected onto the floor,
+        ``r_h = sqrt(r^2 - h^2)`` (the slant-range correction of side-scan sonar: Blondel, *The Handbook of
+        Sidescan Sonar*, 2009, sec. 4.2), and returns nearer than ``h`` are dropped. Without it ranges are
+        taken as horizontal (the paper's assumption).
 
     Returns
     -------
@@ -312,6 +344,12 @@ def scan_points(
         ii, kk = ii[keep], kk[keep]
     w = bins[ii, kk]
     r = p.range0[ii] + kk * p.bin_size[ii]
+    if taper > 0 and ii.size:
+        w = w * _taper_weights(scan, ii, r, taper, max_range)
+    if height is not None and height > 0:
+        keep = r > height
+        ii, kk, w = ii[keep], kk[keep], w[keep]
+        r = np.sqrt(r[keep] ** 2 - height**2)
     step = scan.bearing_step
     nsub = np.clip(np.ceil(r * step / cell).astype(np.int64), 1, 64)
     rep = np.repeat(np.arange(ii.size), nsub)
@@ -347,6 +385,8 @@ def scan_cartesian(
     max_range: float | None = None,
     rotation: float = 0.0,
     blur_cells: float = 0.0,
+    height: float | None = None,
+    taper: float = 0.0,
 ) -> NDArray[np.float32]:
     """Cartesian image ``(n, n)`` of a scan in its head frame at ``t_mid`` (layout in the module docstring).
 
@@ -357,7 +397,7 @@ def scan_cartesian(
         Grid side, cells (the head is at the grid centre).
     cell : float
         Cell size, m.
-    spec, trajectory, max_range
+    spec, trajectory, max_range, height, taper
         As for :func:`scan_points`.
     rotation : float
         Rotate the scan content by this angle about +z before rasterising, rad.
@@ -371,7 +411,14 @@ def scan_cartesian(
         there is no return.
     """
     xs, ys, w = scan_points(
-        scan, spec=spec, trajectory=trajectory, cell=cell, max_range=max_range, extra_rotation=rotation
+        scan,
+        spec=spec,
+        trajectory=trajectory,
+        cell=cell,
+        max_range=max_range,
+        extra_rotation=rotation,
+        height=height,
+        taper=taper,
     )
     c = (n - 1) / 2.0
     i = np.round(xs / cell + c).astype(np.int64)
