@@ -158,24 +158,40 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, check=False)
 
 
-def test_cli_homography_json_plot_and_bad_files(tmp_path):
+def _pair(tmp_path):
     t = texture(5)
     p1, p2 = tmp_path / "a.png", tmp_path / "b.png"
     cv2.imwrite(str(p1), t[50:530, 60:700])
     cv2.imwrite(str(p2), t[50 + 4 : 530 + 4, 60 - 7 : 700 - 7])
-    r = _cli("homography", str(p1), str(p2), "--json", "--plot", str(tmp_path / "fig.png"))
+    return p1, p2
+
+
+def test_cli_homography_plot(tmp_path):
+    p1, p2 = _pair(tmp_path)
+    r = _cli("homography", str(p1), str(p2), "--plot", str(tmp_path / "fig.png"))
+    assert r.returncode == 0, r.stderr
+    assert "inliers" in r.stdout
+    assert (tmp_path / "fig.png").stat().st_size > 10_000
+
+
+def test_cli_homography_config_error(tmp_path):
+    p1, p2 = _pair(tmp_path)
+    r = _cli("homography", str(p1), str(p2), "--set", "vision.bogus=1")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "auvnav: error: config: vision.bogus: unknown key"
+
+
+def test_cli_homography_json_and_bad_files(tmp_path):
+    p1, p2 = _pair(tmp_path)
+    r = _cli("homography", str(p1), str(p2), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert set(out) >= {"H", "putative", "inliers", "ms"}
     np.testing.assert_allclose(np.array(out["H"]), [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-6)
     assert out["inliers"] > 50 and out["putative"] >= out["inliers"]
-    assert (tmp_path / "fig.png").stat().st_size > 10_000
     r = _cli("homography", str(tmp_path / "missing.png"), str(p2))
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [f"auvnav: error: {tmp_path / 'missing.png'}: image file not found"]
-    r = _cli("homography", str(p1), str(p2), "--set", "vision.bogus=1")
-    assert r.returncode == 2
-    assert r.stderr.strip() == "auvnav: error: config: vision.bogus: unknown key"
     (tmp_path / "x.txt").write_text("hello")
     r = _cli("homography", str(p1), str(tmp_path / "x.txt"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
