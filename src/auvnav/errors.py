@@ -43,7 +43,10 @@ class DataError(AuvnavError, ValueError):
 
 
 class ConfigError(AuvnavError, ValueError):
-    """A configuration value or mission description is invalid."""
+    """A configuration value (config file, override, command-line option) is invalid.
+
+    A bad ``mission.toml`` is part of a bundle's data and raises :class:`DataError`, like every other bundle file.
+    """
 
 
 class EstimationError(AuvnavError, RuntimeError):
