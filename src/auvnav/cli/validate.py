@@ -24,8 +24,9 @@ def validate(
     from ..io import read_bundle
     from ..io.summary import check_clocks, summarize_bundle
 
-    b = read_bundle(bundle)
-    check_clocks(b)
+    with Console(stderr=True).status(f"reading {bundle} ...", spinner="dots"):  # shown on a terminal only
+        b = read_bundle(bundle)
+        check_clocks(b)
     rows = summarize_bundle(b)
     table = Table(title=f"{bundle} ({b.meta.mission.name}): valid")
     for col in ("stream", "samples", "rate Hz", "start s", "duration s", "largest gap s", "invalid"):
