@@ -10,3 +10,5 @@ from . import eval_cmd  # noqa: F401
 from . import report_cmd  # noqa: F401
 from . import run  # noqa: F401
 from . import demo  # noqa: F401
+from . import simulate  # noqa: F401
+from . import import_sonar  # noqa: F401

@@ -19,10 +19,28 @@ Public API
     Closed-form and planned translations.
 ``IMU_GRADES``
     The ``mems`` / ``tactical`` / ``navigation`` figures (deg/sqrt(h), deg/h, m/s/sqrt(h), mg, ppm).
+``floor_homography(R_nc1, C1_n, R_nc2, C2_n, K, floor_down) -> H_21``
+    Exact floor-plane homography between two camera poses (undistorted pixels); from a bundle alone:
+    ``floor_homography_from_truth(bundle.truth, t1, t2, bundle.meta.camera, floor_down)`` with
+    ``floor_down = world.flat_floor_down`` (= ``SimConfig.pool.depth_m``).
+``camera_mount(cfg) -> (r_bc_b, R_bc)``, ``camera_poses(pos_n, att, r_bc_b, R_bc) -> (C_n, R_nc)``,
+``render_frames(world, C_n, R_nc, cfg, rng)``
+    Camera geometry and rendering from explicit poses (BGR uint8 frames).
+``render_pings(world, pos_s_n, R_ns, angles, cfg, rng)``, ``ping_times``, ``head_angles``
+    The MSIS model from explicit head poses (intensities 0-255, bin ``k`` covers ``[k, k+1) * bin_size``;
+    ``SonarPings.range0`` is the centre of bin 0).
 
 Frames follow the package conventions (``n`` NED, ``b`` FRD, ``d`` DVL, ``c`` camera (OpenCV), ``s`` sonar head).
 """
 
+from .camera import (
+    camera_intrinsics,
+    camera_mount,
+    camera_poses,
+    floor_homography,
+    floor_homography_from_truth,
+    render_frames,
+)
 from .config import (
     IMU_GRADES,
     AltimeterSimConfig,
@@ -42,6 +60,7 @@ from .config import (
 )
 from .core import SimResult, build_world, plan_truth, simulate
 from .nav import ImuErrors, compass_deviation, gauss_markov
+from .sonar import head_angles, ping_times, render_pings
 from .trajectory import CircleCurve, SplineCurve, TruthState, TruthTrajectory, plan_path, sample_times
 from .world import World, make_pool, make_survey
 
@@ -67,6 +86,15 @@ __all__ = [
     "TruthTrajectory",
     "World",
     "build_world",
+    "camera_intrinsics",
+    "camera_mount",
+    "camera_poses",
+    "floor_homography",
+    "floor_homography_from_truth",
+    "head_angles",
+    "ping_times",
+    "render_frames",
+    "render_pings",
     "check_config",
     "compass_deviation",
     "gauss_markov",

@@ -234,7 +234,7 @@ class SonarSimConfig(_Section):
     wall_strength_db: float = Field(-10.0, description="wall/object echo strength at normal incidence, dB")
     object_threshold_m: float = Field(0.08, ge=0, description="height above the bare floor treated as object, m")
     speckle_looks: float = Field(2.0, gt=0, description="looks of the Gamma speckle (1 = Rayleigh), dimensionless")
-    noise_floor_db: float = Field(-95.0, description="receiver noise level after TVG, dB")
+    noise_floor_db: float = Field(-88.0, description="receiver noise level after TVG, dB")
     crosstalk_db: float = Field(-45.0, description="near-range crosstalk level at 0 m, dB (paper Fig. 6)")
     crosstalk_range_m: float = Field(0.8, gt=0, description="e-folding range of the crosstalk, m")
     multipath_db: float = Field(-8.0, description="surface-bounce ghost level relative to the direct echo, dB")

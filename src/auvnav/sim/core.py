@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..types import MissionBundle, MissionInfo, MissionMeta
+from .camera import simulate_camera
 from .config import SimConfig, check_config
 from .nav import (
     ImuErrors,
@@ -21,6 +22,7 @@ from .nav import (
     simulate_imu,
     simulate_mru,
 )
+from .sonar import simulate_sonar
 from .trajectory import TruthTrajectory, plan_path
 from .world import World, make_pool, make_survey
 
@@ -159,6 +161,18 @@ def simulate(
     if config.altimeter.enabled:
         streams["altimeter"], specs["altimeter"] = simulate_altimeter(truth, world, config.altimeter, rngs["altimeter"])
     finish("nav", t0)
+    if config.sonar.enabled:
+        t0 = time.perf_counter()
+        streams["sonar"], specs["sonar"] = simulate_sonar(
+            truth, world, config.sonar, rngs["sonar"], progress=lambda f: step("sonar", f)
+        )
+        finish("sonar", t0)
+    if config.camera.enabled:
+        t0 = time.perf_counter()
+        streams["camera"], specs["camera"] = simulate_camera(
+            truth, world, config.camera, rngs["camera"], camera_dir=camera_dir, progress=lambda f: step("camera", f)
+        )
+        finish("camera", t0)
     meta = MissionMeta(
         mission=MissionInfo(
             name=f"sim-{config.scenario}",

@@ -47,8 +47,9 @@ class World:
     texture : ndarray, shape (Ht, Wt, 3), uint8
         Floor colour (BGR, OpenCV order) at ``texture_res`` m per texel, same origin.
     texture_res : float
-    detail : ndarray, shape (Hd, Wd), uint8
-        Periodic fine-detail tile multiplied onto the texture (128 = 1), at ``detail_res`` m per texel.
+    detail : ndarray, shape (Hd, Wd), uint8, or None
+        Periodic fine-detail tile multiplied onto the texture (128 = 1), at ``detail_res`` m per texel (the survey's
+        coarse sand texture gets grain from it; the pool's 1 cm texture needs none).
     detail_res : float
     walls : bool
         Vertical walls on the four sides of ``extent`` (the pool).
@@ -65,7 +66,7 @@ class World:
     height_res: float
     texture: NDArray[np.uint8]
     texture_res: float
-    detail: NDArray[np.uint8]
+    detail: NDArray[np.uint8] | None
     detail_res: float
     walls: bool
     objects: tuple[dict, ...] = field(default=())
@@ -173,7 +174,7 @@ def fractal_noise(shape: tuple[int, int], rng: np.random.Generator, *, scale_px:
     return out / max(float(out.std()), 1e-9)
 
 
-def _detail_tile(rng: np.random.Generator, size: int = 1024, contrast: float = 0.35) -> NDArray[np.uint8]:
+def _detail_tile(rng: np.random.Generator, size: int = 2048, contrast: float = 0.35) -> NDArray[np.uint8]:
     """Periodic fine grain (128 = neutral): random field blurred with wrap-around so the tile repeats seamlessly."""
 
     def wrap_blur(a: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
@@ -325,8 +326,8 @@ def make_pool(cfg: PoolConfig, rng: np.random.Generator) -> World:
         height_res=hr,
         texture=tex,
         texture_res=tr,
-        detail=_detail_tile(rng, contrast=0.15),
-        detail_res=0.002,
+        detail=None,
+        detail_res=0.0,
         walls=True,
         objects=tuple(objects),
         flat_floor_down=D,
