@@ -206,7 +206,7 @@ class AltimeterSamples(_Stream):
         self._time("altimeter")
         a = as_f64("altimeter.altitude", self.altitude, (None,))
         check_len("altimeter.altitude", a, len(self))
-        valid = np.isfinite(a) if self.valid is None else as_bool("altimeter.valid", self.valid, (None,))
+        valid = as_bool("altimeter.valid", np.isfinite(a) if self.valid is None else self.valid, (None,))
         check_len("altimeter.valid", valid, len(self))
         check_finite("altimeter.altitude", a, mask=valid)
         check_abs_max("altimeter.altitude", np.where(valid, a, 0.0), 11000.0, "altitude must be in metres")
