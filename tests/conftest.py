@@ -22,3 +22,13 @@ def shared_data(name: str) -> Path:
 def data_dir():
     """Fixture form of :func:`shared_data`: ``data_dir("ping360")``."""
     return shared_data
+
+
+EXAMPLE_BUNDLE = REPO / "examples" / "tiny_bundle"
+"""The hand-written example bundle shipped with the repository (imu, dvl, depth, heading, truth; 2 s)."""
+
+
+@pytest.fixture
+def example_bundle() -> Path:
+    """Path of ``examples/tiny_bundle`` (always present: it is part of the repository)."""
+    return EXAMPLE_BUNDLE
