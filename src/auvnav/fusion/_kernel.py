@@ -17,7 +17,7 @@ from numba import njit
 # event types, in the order they are applied within one epoch
 EV_DVL, EV_DEPTH, EV_HEADING, EV_ATT, EV_ATT_YAW, EV_ZUPT, EV_REL, EV_CLONE = range(8)
 # event status
-ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED = range(5)
+ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED, ST_FORCED = range(6)
 
 
 @njit(cache=True)
@@ -60,6 +60,47 @@ def _yaw_jac(R):
     out[1] = t * math.sin(psi)
     out[2] = 1.0
     return out
+
+
+@njit(cache=True)
+def dvl_jac(v, R, w_b, r_bd, R_bd, kk):
+    """DVL model of :func:`auvnav.sensors.jacobians.dvl_model` with scale ``kk = 1 + s``: (u, h, Hv, Ha, Hbg, Hmu)."""
+    R_db = R_bd.T.copy()
+    Rt = R.T.copy()
+    v_b = Rt @ v + np.cross(w_b, r_bd)
+    u = R_db @ v_b
+    h = kk * u
+    A = kk * (R_db @ Rt)
+    return u, h, A, A @ _skew(v), kk * (R_db @ _skew(r_bd)), _skew(h)
+
+
+@njit(cache=True)
+def rel_jac(p0, R0, p, R):
+    """Relative-motion model of :func:`auvnav.sensors.jacobians.relative_motion_model`: (h, H0p, H0a, H1p, H1a)."""
+    psi0 = math.atan2(R0[1, 0], R0[0, 0])
+    psi1 = math.atan2(R[1, 0], R[0, 0])
+    c, sn = math.cos(psi0), math.sin(psi0)
+    dn = p - p0
+    dxl = c * dn[0] + sn * dn[1]
+    dyl = -sn * dn[0] + c * dn[1]
+    j0 = _yaw_jac(R0)
+    j1 = _yaw_jac(R)
+    h = np.empty(3)
+    h[0] = dxl
+    h[1] = dyl
+    h[2] = psi1 - psi0
+    H1p = np.zeros((3, 3))
+    H1p[0, 0] = c
+    H1p[0, 1] = sn
+    H1p[1, 0] = -sn
+    H1p[1, 1] = c
+    H0a = np.zeros((3, 3))
+    H0a[0] = dyl * j0
+    H0a[1] = -dxl * j0
+    H0a[2] = -j0
+    H1a = np.zeros((3, 3))
+    H1a[2] = j1
+    return h, -H1p, H0a, H1p, H1a
 
 
 @njit(cache=True)
@@ -172,6 +213,7 @@ def filter_loop(
     clone_uses,
     thr,
     gate,
+    max_consec,
     check_every,
     smooth,
     out_p,
@@ -213,6 +255,7 @@ def filter_loop(
     I3 = np.eye(3)
     E = ev_epoch.shape[0]
     ie = 0
+    consec = np.zeros(8, np.int64)
 
     # ---- epoch 0 output ----
     out_p[0] = p
@@ -292,19 +335,10 @@ def filter_loop(
             status = ST_SKIPPED
             nis = np.nan
             dx = np.zeros(n)
+            g_on = gate and consec[typ] < max_consec
             if typ == EV_DVL:
                 w_b = gyro[k1] - bg
-                kk = 1.0 + dvl_s
-                R_db = R_bd.T.copy()
-                Rt = R.T.copy()
-                v_b = Rt @ v + np.cross(w_b, r_bd)
-                u = R_db @ v_b
-                h = kk * u
-                A = kk * (R_db @ Rt)
-                Hv = A
-                Ha = A @ _skew(v)
-                Hbg = kk * (R_db @ _skew(r_bd))
-                Hmu = _skew(h)
+                u, h, Hv, Ha, Hbg, Hmu = dvl_jac(v, R, w_b, r_bd, R_bd, 1.0 + dvl_s)
                 speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
                 sig = dvl_sig0 + dvl_sigk * speed
                 m = 0
@@ -325,7 +359,7 @@ def filter_loop(
                             H[row, i_mu : i_mu + 3] = Hmu[a]
                         rr[row] = dvl_z[j, a] - h[a]
                         row += 1
-                status, nis, dx, P = _update(P, H, rr, np.eye(m) * (sig * sig), thr[m], gate)
+                status, nis, dx, P = _update(P, H, rr, np.eye(m) * (sig * sig), thr[m], g_on)
             elif typ == EV_DEPTH:
                 a = R @ r_dep
                 H = np.zeros((1, n))
@@ -334,7 +368,7 @@ def filter_loop(
                 H[0, 7] = -a[0]
                 rr = np.empty(1)
                 rr[0] = dep_z[j] - (p[2] + a[2])
-                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (dep_sig * dep_sig), thr[1], gate)
+                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (dep_sig * dep_sig), thr[1], g_on)
             elif typ == EV_HEADING or typ == EV_ATT_YAW:
                 H = np.zeros((1, n))
                 H[0, 6:9] = _yaw_jac(R)
@@ -348,7 +382,7 @@ def filter_loop(
                     z = att_yaw[j]
                     sg = att_ysig
                 rr[0] = _wrap(z - (math.atan2(R[1, 0], R[0, 0]) + hoff))
-                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (sg * sg), thr[1], gate)
+                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (sg * sg), thr[1], g_on)
             elif typ == EV_ATT:
                 psi = math.atan2(R[1, 0], R[0, 0])
                 s = min(1.0, max(-1.0, -R[2, 0]))
@@ -363,12 +397,12 @@ def filter_loop(
                 rr = np.empty(2)
                 rr[0] = _wrap(att_rp[j, 0] - roll)
                 rr[1] = _wrap(att_rp[j, 1] - th)
-                status, nis, dx, P = _update(P, H, rr, np.eye(2) * (att_sig * att_sig), thr[2], gate)
+                status, nis, dx, P = _update(P, H, rr, np.eye(2) * (att_sig * att_sig), thr[2], g_on)
             elif typ == EV_ZUPT:
                 H = np.zeros((3, n))
                 for a in range(3):
                     H[a, 3 + a] = 1.0
-                status, nis, dx, P = _update(P, H, -v, np.eye(3) * (zupt_sig * zupt_sig), thr[3], gate)
+                status, nis, dx, P = _update(P, H, -v, np.eye(3) * (zupt_sig * zupt_sig), thr[3], g_on)
             elif typ == EV_REL:
                 cid = rel_clone[j]
                 slot = -1
@@ -378,35 +412,16 @@ def filter_loop(
                 if slot < 0:
                     status = ST_NO_CLONE
                 else:
-                    p0 = cl_p[slot]
-                    Rc = cl_R[slot]
-                    psi0 = math.atan2(Rc[1, 0], Rc[0, 0])
-                    psi1 = math.atan2(R[1, 0], R[0, 0])
-                    c, sn = math.cos(psi0), math.sin(psi0)
-                    dn = p - p0
-                    dxl = c * dn[0] + sn * dn[1]
-                    dyl = -sn * dn[0] + c * dn[1]
-                    j0 = _yaw_jac(Rc)
-                    j1 = _yaw_jac(R)
+                    hr, H0p, H0a, H1p, H1a = rel_jac(cl_p[slot], cl_R[slot], p, R)
                     o = NB + 6 * slot
                     H = np.zeros((3, n))
-                    H[0, 0] = c
-                    H[0, 1] = sn
-                    H[1, 0] = -sn
-                    H[1, 1] = c
-                    H[0, o] = -c
-                    H[0, o + 1] = -sn
-                    H[1, o] = sn
-                    H[1, o + 1] = -c
-                    H[0, o + 3 : o + 6] = dyl * j0
-                    H[1, o + 3 : o + 6] = -dxl * j0
-                    H[2, o + 3 : o + 6] = -j0
-                    H[2, 6:9] = j1
-                    rr = np.empty(3)
-                    rr[0] = rel_delta[j, 0] - dxl
-                    rr[1] = rel_delta[j, 1] - dyl
-                    rr[2] = _wrap(rel_delta[j, 2] - (psi1 - psi0))
-                    status, nis, dx, P = _update(P, H, rr, rel_cov[j].copy(), thr[3], gate)
+                    H[:, 0:3] = H1p
+                    H[:, 6:9] = H1a
+                    H[:, o : o + 3] = H0p
+                    H[:, o + 3 : o + 6] = H0a
+                    rr = rel_delta[j] - hr
+                    rr[2] = _wrap(rr[2])
+                    status, nis, dx, P = _update(P, H, rr, rel_cov[j].copy(), thr[3], g_on)
                     cl_left[cid] -= 1
             elif typ == EV_CLONE:
                 # j is the clone id; copy (position, attitude) errors with their cross-covariance
@@ -428,7 +443,13 @@ def filter_loop(
                 cl_R[nc] = R
                 nc += 1
                 status = ST_OK
-            if status == ST_OK and typ != EV_CLONE:
+            if status == ST_GATE:
+                consec[typ] += 1
+            elif status == ST_OK and typ != EV_CLONE:
+                if gate and not g_on:
+                    status = ST_FORCED
+                consec[typ] = 0
+            if (status == ST_OK or status == ST_FORCED) and typ != EV_CLONE:
                 # feed the error back into the nominal state and reset it
                 p = p + dx[0:3]
                 v = v + dx[3:6]

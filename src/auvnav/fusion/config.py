@@ -21,6 +21,9 @@ class FusionConfig(BaseModel):
         0.9999, gt=0.5, lt=1.0, description="chi-square NIS gate probability (per sensor, per update)"
     )
     gate: bool = Field(True, description="reject measurements whose NIS exceeds the gate")
+    gate_max_consecutive: int = Field(
+        50, ge=1, description="after this many gate refusals in a row of one sensor, accept the next one ungated"
+    )
     imu_gap_s: float = Field(
         0.1, gt=0, description="an IMU sample interval longer than this is a time gap (extra process noise), s"
     )

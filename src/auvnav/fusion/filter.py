@@ -104,12 +104,16 @@ class FusionResult:
         Measurements refused, per sensor (chi-square gate, outside the IMU span, no clone).
     reasons : dict of str to dict of str to int
         Why, per sensor: ``"gate"``, ``"outside_imu"``, ``"no_clone"``; ``"no_lock"`` counts DVL samples without
-        bottom lock (no measurement at all, not a rejection).
+        bottom lock (no measurement at all, not a rejection); ``"forced"`` counts measurements accepted without
+        gating after ``gate_max_consecutive`` refusals in a row (recovery from a lost filter; they are in
+        ``accepted``, not in ``rejected``).
     accel_bias_b, gyro_bias_b : ndarray, shape (N, 3)
         Filter bias estimates at the trajectory times (m/s^2, rad/s).
     options : dict of str to ndarray
         Optional states at the trajectory times: ``"dvl_scale"`` (N,), ``"dvl_misalignment"`` (N, 3) rad,
         ``"heading_offset"`` (N,) rad, for those configured.
+    rejected_t : dict of str to ndarray
+        Times of the measurements the chi-square gate refused, per sensor, s.
     initial : InitialState
         The start state and where it came from.
     epochs : int
@@ -127,6 +131,7 @@ class FusionResult:
     accel_bias_b: F64
     gyro_bias_b: F64
     options: dict[str, F64] = field(default_factory=dict)
+    rejected_t: dict[str, F64] = field(default_factory=dict)
     initial: InitialState | None = None
     epochs: int = 0
 
@@ -598,6 +603,7 @@ def run_filter(
         clone_uses,
         thr,
         bool(cfg.gate),
+        int(cfg.gate_max_consecutive),
         int(cfg.check_every),
         bool(smooth),
         out_p,
@@ -627,7 +633,8 @@ def run_filter(
         K.EV_ATT_YAW: "heading",
         K.EV_ZUPT: "zupt",
     }
-    why = {K.ST_GATE: "gate", K.ST_SINGULAR: "singular", K.ST_NO_CLONE: "no_clone"}
+    why = {K.ST_GATE: "gate", K.ST_SINGULAR: "singular", K.ST_NO_CLONE: "no_clone", K.ST_FORCED: "forced"}
+    rej_t: dict[str, list[float]] = {}
     if nE:
         dof = np.where(ev_type == K.EV_ATT, 2, np.where((ev_type == K.EV_REL) | (ev_type == K.EV_ZUPT), 3, 1))
         isd = ev_type == K.EV_DVL
@@ -650,7 +657,10 @@ def run_filter(
                 cnt.nis_t.setdefault(sensor, []).extend(T[ev_epoch[fin]].tolist())
                 cnt.dof.setdefault(sensor, []).extend(dof[fin].tolist())
                 stt = ev_status[ii]
-                nok = int((stt == K.ST_OK).sum())
+                gated = ii[stt == K.ST_GATE]
+                if gated.size:
+                    rej_t.setdefault(sensor, []).extend(T[ev_epoch[gated]].tolist())
+                nok = int(((stt == K.ST_OK) | (stt == K.ST_FORCED)).sum())
                 if nok:
                     cnt.accepted[sensor] = cnt.accepted.get(sensor, 0) + nok
                 for code, label in why.items():
@@ -705,7 +715,7 @@ def run_filter(
         options["heading_offset"] = out_opt[:, 4].copy()
     sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)
     rejected = {
-        s: sum(c for why, c in cnt.reasons.get(s, {}).items() if why not in ("no_lock", "partial_lock"))
+        s: sum(c for why, c in cnt.reasons.get(s, {}).items() if why not in ("no_lock", "partial_lock", "forced"))
         for s in sensors_seen
     }
     return FusionResult(
@@ -720,6 +730,7 @@ def run_filter(
         accel_bias_b=out_ba,
         gyro_bias_b=out_bg,
         options=options,
+        rejected_t={k: np.sort(np.asarray(x)) for k, x in rej_t.items()},
         initial=init,
         epochs=S + 1,
     )

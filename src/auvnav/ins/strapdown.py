@@ -93,7 +93,8 @@ class Preintegrated:
     gyro : ndarray, shape (S + 1, 3)
         Gyro output interpolated at the epoch times, rad/s (for lever-arm terms).
     max_interval : ndarray, shape (S,)
-        Longest IMU sample interval inside each segment, s (a long one is a time gap).
+        Longest IMU sample interval overlapping each segment, s (a long one is a time gap, even when epochs
+        split it).
     """
 
     t: F64
@@ -188,6 +189,10 @@ def preintegrate(
         raise DataError("preintegrate: two epoch times fall on the same IMU sample; merge epochs closer than snap_s")
     a0, a1 = int(ep[0]), int(ep[-1])
     phi, dv_i, dp_i, T_i = _interval_increments(tall[a0 : a1 + 1], wall[a0 : a1 + 1], fall[a0 : a1 + 1])
+    # length of the real IMU interval each (possibly split) interval lies in: a time gap stays a gap when
+    # epochs fall inside it
+    jo = np.clip(np.searchsorted(ti, tall[a0:a1], side="right") - 1, 0, ti.size - 2)
+    L_i = ti[jo + 1] - ti[jo]
     starts = ep[:-1] - a0
     counts = np.diff(ep)
     S = counts.size
@@ -236,7 +241,7 @@ def preintegrate(
         dv[:c] += Rdv
         dR[:c] = R @ E
         tseg[:c] += T
-        tmax[:c] = np.maximum(tmax[:c], T)
+        tmax[:c] = np.maximum(tmax[:c], L_i[ii])
     inv = np.empty(S, dtype=np.int64)
     inv[order] = np.arange(S)
     gyro_e = wall[ep]
