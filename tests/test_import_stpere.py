@@ -276,3 +276,20 @@ def test_cli_bad_input_one_line_exit_2(tmp_path: Path) -> None:
     assert r.returncode == 2
     assert r.stderr.strip() == f"auvnav: error: {path}:11: 2 values, expected 10"
     assert not out.exists()
+
+
+def test_fast_and_line_by_line_paths_agree(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import auvnav.io.stpere as sp
+
+    folder = _mini(tmp_path)
+    files = [folder / f"{PREFIX}_{k}.log" for k in ("MTI", "DVL", "DGPS")]
+    try:
+        files.append(shared_data("stpere_marina") / f"{PREFIX}_MTI.log")
+    except pytest.skip.Exception:
+        pass
+    fast = [read_log_table(f, 10 if "DVL" not in f.name else 32) for f in files]
+    monkeypatch.setattr(sp, "_fast_table", lambda text, ncols: None)
+    slow = [read_log_table(f, 10 if "DVL" not in f.name else 32) for f in files]
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(a.data, b.data)
+        np.testing.assert_array_equal(a.lines, b.lines)

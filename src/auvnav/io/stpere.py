@@ -229,15 +229,26 @@ def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_row
     if b"\x00" in raw[:4096]:
         raise DataError(f"{path}: binary data, expected a whitespace-separated text log")
     text = raw.decode("latin-1")
+    split = text.splitlines()
+    data_lines = [i for i, ln in enumerate(split, start=1) if ln.strip()[:1] not in ("", "%")]
+    # fast path: pandas' C parser (correctly rounded, checked against float() on the St Pere logs) when every
+    # line is well formed; any doubt (a short or long row, a non-number, NaN, a time not increasing) falls
+    # through to the line-by-line pass, which names the offending line
+    arr = _fast_table(text, ncols)
+    if (
+        arr is not None
+        and arr.shape == (len(data_lines), ncols)
+        and len(data_lines) >= min_rows
+        and np.isfinite(arr).all()
+        and np.all(np.diff(arr[:, 0]) > 0)
+    ):
+        return LogTable(path, arr, np.array(data_lines, dtype=np.int64), {})
+    numbered = [(i, split[i - 1].split()) for i in data_lines]
     rows: list[list[float]] = []
     lines: list[int] = []
     dropped = {"wrong number of values": 0, "not numeric or not finite": 0, "time not increasing": 0}
     last_t = -math.inf
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s or s.startswith("%"):
-            continue
-        tokens = s.split()
+    for lineno, tokens in numbered:
         if len(tokens) != ncols:
             if strict:
                 raise DataError(f"{path}:{lineno}: {len(tokens)} values, expected {ncols}")
@@ -272,6 +283,19 @@ def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_row
         raise DataError(f"{path}: {len(rows)} data lines, expected at least {min_rows} lines of {ncols} values")
     data = np.array(rows, dtype=np.float64).reshape(len(rows), ncols)
     return LogTable(path, data, np.array(lines, dtype=np.int64), {k: v for k, v in dropped.items() if v})
+
+
+def _fast_table(text: str, ncols: int) -> F64 | None:
+    """Whitespace-separated numbers with ``%`` comments via pandas' C parser, or None when it cannot."""
+    import io
+
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(io.StringIO(text), sep=r"\s+", header=None, comment="%", dtype=np.float64, engine="c")
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return None
+    return df.to_numpy(dtype=np.float64) if df.shape[1] == ncols else None
 
 
 def _is_float(x: str) -> bool:
