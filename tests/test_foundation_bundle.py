@@ -74,7 +74,7 @@ def make_bundle(seed: int = 0, n: int = 60, *, offsets: bool = False) -> Mission
         attitude=AttitudeSamples(t, np.c_[rng.normal(0, 0.1, (n, 2)), np.where(rng.random(n) > 0.5, np.nan, 1.0)]),
         altimeter=AltimeterSamples(t, np.where(valid[:, 0], rng.uniform(0.5, 20, n), np.nan)),
         sonar=SonarPings(t, np.linspace(-3, 6, n), bins, nb, rng.uniform(0, 1, n), np.full(n, 0.1)),
-        camera=CameraFrames(t[:3], images=rng.integers(0, 255, (3, 12, 16)).astype(np.uint8)),
+        camera=CameraFrames(t[:3], images=rng.integers(0, 255, (min(n, 3), 12, 16)).astype(np.uint8)),
         truth=Trajectory(
             t,
             rng.normal(size=(n, 3)),

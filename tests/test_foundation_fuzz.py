@@ -213,3 +213,14 @@ def test_camera_images_in_memory_and_sonar_only(tmp_path: Path) -> None:
     (out / "camera.csv").write_text("t_s,file\n")
     with pytest.raises(DataError, match=r"camera\.csv: header only"):
         read_bundle(out)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), offsets=st.booleans())
+def test_random_bundles_round_trip(tmp_path: Path, seed: int, n: int, offsets: bool) -> None:
+    """Property: any valid bundle (random values, NaN where allowed, offsets or not) reads back as written."""
+    from test_foundation_bundle import assert_same
+
+    b = make_bundle(seed, n=n, offsets=offsets)
+    out = write_bundle(b, tmp_path / "rt")
+    assert_same(b, read_bundle(out), atol=1e-6 if offsets else 0.0)
