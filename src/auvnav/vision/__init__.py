@@ -4,7 +4,7 @@ Public API
 ----------
 Per image and per pair (pixels are (x = column, y = row); ``H_21`` maps image-1 pixels into image 2):
 
-* ``log_filter(image, *, sigma=1.5) -> (H, W) float32`` -- LoG band-pass, paper eq. (1).
+* ``log_filter(image, *, sigma=2.0) -> (H, W) float32`` -- LoG band-pass, paper eq. (1).
 * ``harris_response(image, *, k=0.04, window_sigma=1.5)`` -- ``det(G) - k trace(G)^2`` from eq. (2).
 * ``harris_corners(image, *, max_corners=500, ..., mask=None) -> (xy (M, 2), strength (M,))``.
 * ``match_ncc(image1, xy1, image2, xy2, *, half_window=5, max_disparity=120, min_score=0.5) -> Matches``.

@@ -13,14 +13,14 @@ class VisionConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     prefilter: bool = Field(True, description="apply the Laplacian-of-Gaussian band-pass of eq. (1) first")
-    log_sigma_px: float = Field(1.5, gt=0.3, le=20.0, description="sigma of the LoG band-pass, eq. (1), pixels")
+    log_sigma_px: float = Field(2.0, gt=0.3, le=20.0, description="sigma of the LoG band-pass, eq. (1), pixels")
     harris_k: float = Field(0.04, ge=0.0, le=0.25, description="Harris k in det(G) - k trace(G)^2")
     harris_window_sigma_px: float = Field(
         1.5, gt=0.3, le=10.0, description="sigma of the Gaussian window w summing the gradient matrix eq. (2), px"
     )
     nms_radius_px: int = Field(3, ge=1, le=30, description="radius of the grey dilation used for non-max suppression")
     threshold_rel: float = Field(
-        0.001, ge=0.0, lt=1.0, description="corner strength threshold as a fraction of the image's strongest corner"
+        1e-5, ge=0.0, lt=1.0, description="corner strength threshold as a fraction of the image's strongest corner"
     )
     max_corners: int = Field(500, ge=4, le=20000, description="N strongest corners kept per image")
     grid: tuple[int, int] = Field((8, 6), description="cells (columns, rows) spreading the corners over the image")

@@ -84,7 +84,7 @@ def log_kernel(sigma: float) -> NDArray[np.float64]:
     return -(np.outer(g, d2) + np.outer(d2, g)).astype(np.float64)
 
 
-def log_filter(image: NDArray, *, sigma: float = 1.5) -> F32:
+def log_filter(image: NDArray, *, sigma: float = 2.0) -> F32:
     """Band-pass an image with the Laplacian-of-Gaussian of paper eq. (1).
 
     The Gaussian removes high spatial frequencies (marine snow, noise), the Laplacian the low ones (uneven
@@ -183,7 +183,7 @@ def harris_corners(
     k: float = 0.04,
     window_sigma: float = 1.5,
     nms_radius: int = 3,
-    threshold_rel: float = 0.001,
+    threshold_rel: float = 1e-5,
     grid: tuple[int, int] = (8, 6),
     border: int = 8,
     subpixel: bool = True,
