@@ -190,6 +190,10 @@ class CsvTopic:
         """Column ``spec`` (``name`` or ``-name``) as float64 (N,); DataError naming file and line of a bad cell."""
         sign = -1.0 if spec.startswith("-") else 1.0
         j = self.index(spec.lstrip("-"))
+        try:
+            return sign * np.array([row[j] for row in self.rows], dtype=np.float64)
+        except ValueError:
+            pass  # find and name the bad cell
         out = np.empty(len(self.rows))
         for i, row in enumerate(self.rows):
             cell = row[j]
@@ -204,6 +208,10 @@ class CsvTopic:
     def stamps_ns(self, name: str) -> NDArray[np.int64]:
         """Integer nanosecond stamps of column ``name``; DataError on a non-integer cell."""
         j = self.index(name)
+        try:
+            return np.array([row[j] for row in self.rows], dtype=object).astype(np.int64)
+        except (ValueError, OverflowError):
+            pass  # find and name the bad cell
         out = np.empty(len(self.rows), dtype=np.int64)
         for i, row in enumerate(self.rows):
             cell = row[j].strip()
@@ -248,20 +256,18 @@ def read_topic_csv(path: str | Path) -> CsvTopic:
     header = [header[0].lstrip("%").strip(), *header[1:]]
     rows: list[list[str]] = []
     lines: list[int] = []
+    n = len(header)
     start = reader.line_num + 1
-    while True:
-        try:
-            row = next(reader)
-        except StopIteration:
-            break
-        except csv.Error as exc:
-            raise DataError(f"{path}:{start}: {exc}") from None
-        if row and len(row) != len(header):
-            raise DataError(f"{path}:{start}: {len(row)} fields, expected {len(header)} (as in the header)")
-        if row:
-            rows.append(row)
-            lines.append(start)
-        start = reader.line_num + 1
+    try:
+        for row in reader:
+            if row:
+                if len(row) != n:
+                    raise DataError(f"{path}:{start}: {len(row)} fields, expected {n} (as in the header)")
+                rows.append(row)
+                lines.append(start)
+            start = reader.line_num + 1
+    except csv.Error as exc:
+        raise DataError(f"{path}:{start}: {exc}") from None
     if not rows:
         raise DataError(f"{path}: header only, no records")
     return CsvTopic(path, tuple(header), rows, lines)
