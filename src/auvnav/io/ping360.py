@@ -548,9 +548,9 @@ def ping360_spec(pings: SonarPings, report: Ping360Report, *, mount: Mount | Non
         beam_width_h_deg=2.0,
         beam_width_v_deg=25.0,
         tilt_deg=0.0,
-        max_range_m=float(np.median(pings.max_range)),
+        max_range_m=round(float(np.median(pings.max_range)), 4),
         n_bins=nb,
-        sector_deg=sector,
-        step_deg=float(np.degrees(step)),
+        sector_deg=round(sector, 4),
+        step_deg=round(float(np.degrees(step)), 6),
         sound_speed_m_s=report.sound_speed_m_s,
     )

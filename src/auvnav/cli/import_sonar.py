@@ -1,0 +1,88 @@
+"""``auvnav import ping360 FILE.bin --out BUNDLE``: a Ping Viewer Ping360 log into a mission bundle."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from .import_cmd import import_app
+
+
+@import_app.command("ping360")
+def ping360(
+    src: Path = typer.Argument(..., help="Ping Viewer log (*.bin) of a Blue Robotics Ping360"),
+    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
+    sound_speed: float = typer.Option(1500.0, "--sound-speed", help="sound speed for the sample ranges, m/s"),
+    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+) -> None:
+    """Import a Ping360 sonar log: pings (with settings changes) plus a report of what was dropped."""
+    import json
+
+    import numpy as np
+    from rich.progress import Progress
+
+    from ..io import BundleWriter, format_table
+    from ..io.ping360 import ping360_spec, read_ping360
+    from ..types import MissionInfo, MissionMeta
+
+    with Progress(disable=quiet, transient=True) as bar:
+        task = bar.add_task("parsing log", total=None)
+        pings, report = read_ping360(src, sound_speed_m_s=sound_speed)
+        bar.update(task, total=1, completed=1)
+    spec = ping360_spec(pings, report)
+    meta = MissionMeta(
+        mission=MissionInfo(
+            name=src.stem,
+            description="Ping360 sonar log imported by auvnav import ping360",
+            start_unix_s=report.start_unix_s,
+            source=str(src),
+        ),
+        sonar=spec,
+    )
+    st = report.settings
+    with BundleWriter(out, overwrite=overwrite) as w:
+        w.write_meta(meta)
+        w.write("sonar", pings)
+        extras = w.camera_dir.parent / "extras"
+        extras.mkdir()
+        cols = {
+            "t": pings.t,
+            "mode": st.mode,
+            "gain": st.gain,
+            "transmit_duration_us": st.transmit_duration_us,
+            "sample_period_ticks": st.sample_period_ticks,
+            "transmit_frequency_khz": st.transmit_frequency_khz,
+            "n_samples": st.n_samples,
+        }
+        (extras / "ping360_settings.csv").write_text(
+            format_table({k: np.asarray(v) for k, v in cols.items()}), encoding="utf-8"
+        )
+        summary = {
+            k: getattr(report, k)
+            for k in (
+                "source",
+                "start_unix_s",
+                "n_records",
+                "n_stream_bytes",
+                "n_messages",
+                "n_pings",
+                "n_bytes_dropped",
+                "n_messages_dropped",
+                "n_bad_checksum",
+                "n_bad_pings",
+                "n_bad_timestamps",
+                "truncated_tail_bytes",
+                "n_resync_bytes",
+                "n_time_adjusted",
+                "sound_speed_m_s",
+            )
+        }
+        summary["message_counts"] = {str(k): v for k, v in report.message_counts.items()}
+        summary["header"] = report.header
+        summary["settings_changes"] = int(st.change_points().size)
+        (extras / "import_report.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if not quiet:
+        typer.echo(report.summary())
+        typer.echo(f"wrote {out}")
