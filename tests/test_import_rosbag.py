@@ -41,11 +41,15 @@ class _Msgs:
             return self.Header(seq=i, stamp=stamp, frame_id=frame)
         return self.Header(stamp=stamp, frame_id=frame)
 
-    def imu(self, i: int, acc_z: float = 9.8) -> object:
+    def imu(self, i: int, acc_z: float = 9.8, yaw_enu_deg: float | None = None) -> object:
+        q = (0.0, 0.0, 0.0, 1.0)
+        if yaw_enu_deg is not None:
+            h = math.radians(yaw_enu_deg) / 2
+            q = (0.0, 0.0, math.sin(h), math.cos(h))
         return self.Imu(
             header=self.header(i, 0.01),
-            orientation=self.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-            orientation_covariance=np.full(9, -1.0),
+            orientation=self.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
+            orientation_covariance=np.full(9, -1.0) if yaw_enu_deg is None else np.zeros(9),
             angular_velocity=self.Vector3(x=0.01, y=0.02, z=0.03),
             angular_velocity_covariance=np.zeros(9),
             linear_acceleration=self.Vector3(x=0.1, y=0.2, z=acc_z),
@@ -181,13 +185,26 @@ def test_ros2_mcap(tmp_path: Path) -> None:
 
     M = _Msgs(Stores.ROS2_HUMBLE)
     path = tmp_path / "r2"
+    import cv2
+
+    img = (np.arange(120, dtype=np.uint8) * 3).reshape(10, 12)
+    png = np.frombuffer(cv2.imencode(".png", img)[1].tobytes(), dtype=np.uint8)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=M.ts)
+        ci = w.add_connection("/cam/compressed", "sensor_msgs/msg/CompressedImage", typestore=M.ts)
         for i in range(15):
-            w.write(c, T0 * 10**9 + i * 10_000_000, M.serialize(M.imu(i, acc_z=9.81), "sensor_msgs/msg/Imu"))
-    bundle, _ = read_rosbag(path)
+            msg = M.imu(i, acc_z=9.81, yaw_enu_deg=30.0)
+            w.write(c, T0 * 10**9 + i * 10_000_000, M.serialize(msg, "sensor_msgs/msg/Imu"))
+        cm = M.CompressedImage(header=M.header(3, 0.01, "cam"), format="png", data=png)
+        w.write(ci, T0 * 10**9 + 30_000_000, M.serialize(cm, "sensor_msgs/msg/CompressedImage"))
+    bundle, report = read_rosbag(path)
     assert len(bundle.imu) == 15
     np.testing.assert_allclose(bundle.imu.accel_b[:, 2], -9.81)
+    # 30 deg counter-clockwise from east (ENU yaw) is a heading of 60 deg from north, level
+    np.testing.assert_allclose(bundle.attitude.rpy, np.tile(np.radians([0.0, 0.0, 60.0]), (15, 1)), atol=1e-12)
+    assert report.kept["attitude (Imu orientation)"] == 15
+    np.testing.assert_array_equal(bundle.camera.images[0], img)
+    assert bundle.camera.t[0] == 0.03
 
 
 def test_bad_bags(tmp_path: Path) -> None:

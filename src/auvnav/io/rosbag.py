@@ -6,10 +6,13 @@ message types come from the ``rosbags`` type store. Supported topic types and wh
 ==========================================================  ============  ===========================================
 type                                                        stream        conversion
 ==========================================================  ============  ===========================================
-``sensor_msgs/Imu``                                         ``imu``       REP-103 body axes (x fwd, y left, z up, +g up
-                                                                          at rest) -> FRD specific force:
+``sensor_msgs/Imu``                                         ``imu``,      REP-103 body axes (x fwd, y left, z up, +g up
+                                                            ``attitude``  at rest) -> FRD specific force:
                                                                           ``(x, -y, -z)`` for rate and acceleration
-                                                                          (``imu_axes = "frd"`` in the map: as is)
+                                                                          (``imu_axes = "frd"`` in the map: as is);
+                                                                          orientation (ENU world, REP-145) -> roll,
+                                                                          pitch, yaw of ``R_nb`` unless its
+                                                                          covariance[0] is -1
 ``sensor_msgs/FluidPressure``                               ``depth``     Pa (absolute, per the message definition):
                                                                           ``(p - offset) / (density * g0)``
 ``geometry_msgs/TwistWithCovarianceStamped``                ``dvl``       ``twist.linear`` in the sensor frame; an axis
@@ -45,6 +48,8 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ConfigError, DataError
 from ..types import (
+    AttitudeSamples,
+    AttitudeSpec,
     CameraFrames,
     CameraSpec,
     DepthSamples,
@@ -264,8 +269,10 @@ def _read(
         a = acc[stream]
         sec, nsec = _stamp(msg)
         if stream == "imu":
-            w, f = msg.angular_velocity, msg.linear_acceleration
-            row: Any = (w.x, w.y, w.z, f.x, f.y, f.z)
+            w, f, q = msg.angular_velocity, msg.linear_acceleration, msg.orientation
+            has_q = float(np.asarray(msg.orientation_covariance, dtype=np.float64).ravel()[0]) != -1.0
+            qv = (q.x, q.y, q.z, q.w) if has_q else (math.nan,) * 4
+            row: Any = (w.x, w.y, w.z, f.x, f.y, f.z, *qv)
         elif stream == "depth":
             row = (msg.fluid_pressure,)
         elif stream == "dvl":
@@ -279,7 +286,7 @@ def _read(
             if isinstance(row, str) and row.startswith("!"):
                 drop("camera", row[1:])
                 continue
-        if stream in ("imu", "depth", "reference") and not all(math.isfinite(x) for x in row):
+        if stream in ("imu", "depth", "reference") and not all(math.isfinite(x) for x in row[:6]):
             drop(stream, "non-finite values")
             continue
         a.sec.append(sec)
@@ -337,12 +344,25 @@ def _read(
 
     if acc.get("imu") and acc["imu"].rows:
         t, rows = ordered("imu")
-        r = np.array(rows, dtype=np.float64).reshape(-1, 6)
+        r = np.array(rows, dtype=np.float64).reshape(-1, 10)
         sign = _FLU_TO_FRD if m.imu_axes == "flu" else np.ones(3)
-        streams["imu"] = build("imu", lambda: ImuSamples(t, r[:, :3] * sign, r[:, 3:] * sign))
+        streams["imu"] = build("imu", lambda: ImuSamples(t, r[:, :3] * sign, r[:, 3:6] * sign))
         specs["imu"] = ImuSpec(rate_hz=_rate(t), mount=mounts.get("imu", Mount()))
         kept["imu"] = len(t)
         notes.append(f"imu: {m.imu_axes.upper()} axes" + (" -> FRD as (x, -y, -z)" if m.imu_axes == "flu" else ""))
+        q = r[:, 6:]
+        qn = np.linalg.norm(q, axis=1)
+        has_q = np.isfinite(qn) & (np.abs(qn - 1.0) < 1e-3)
+        if has_q.any():
+            # REP-145: orientation of the FLU body in an ENU world -> R_nb = R_ned_enu R_enu_flu R_flu_frd
+            rot = Rotation.from_quat(q[has_q])
+            att = _R_NED_ENU * rot * _R_FLU_FRD if m.imu_axes == "flu" else rot
+            rpy = att.as_euler("ZYX")[:, ::-1]
+            streams["attitude"] = build("imu", lambda: AttitudeSamples(t[has_q], rpy))
+            specs["attitude"] = AttitudeSpec(rate_hz=_rate(t[has_q]), mount=mounts.get("attitude", Mount()))
+            kept["attitude (Imu orientation)"] = int(has_q.sum())
+            if (~has_q).any():
+                dropped["attitude"] = {"Imu orientation absent (covariance[0] = -1) or not unit": int((~has_q).sum())}
     if acc.get("depth") and acc["depth"].rows:
         t, rows = ordered("depth")
         p = np.array(rows, dtype=np.float64).reshape(-1)
