@@ -274,6 +274,7 @@ def run_filter(
     relative: list[RelativeMotions] | tuple[RelativeMotions, ...] = (),
     sensors: set[str] | frozenset[str] | None = None,
     smooth: bool = False,
+    initial: InitialState | None = None,
     name: str = "fusion",
 ) -> FusionResult:
     """Run the error-state filter over a mission bundle (paper Section IV, Fig. 1, and beyond).
@@ -294,6 +295,9 @@ def run_filter(
         "relative"}``; None uses every stream present (ZUPT only when ``config.zupt``).
     smooth : bool
         Also run the RTS smoother (stores the filter history: about 5 kB per epoch).
+    initial : InitialState, optional
+        Start state at the first IMU time (default :func:`initial_state`: the truth's first sample, else the
+        first heading/attitude/depth/DVL samples); its uncertainty is ``config.init_*``.
     name : str
         Name of the output trajectory.
 
@@ -497,7 +501,7 @@ def run_filter(
     thr = np.array([np.inf] + [float(chi2.ppf(cfg.gate_probability, m)) for m in range(1, 16)])
 
     # ---------------- initial state ----------------
-    init = initial_state(bundle, use_truth=cfg.init_from_truth)
+    init = initial if initial is not None else initial_state(bundle, use_truth=cfg.init_from_truth)
     P = np.zeros((NB, NB))
     P[0:3, 0:3] = np.eye(3) * cfg.init_pos_sigma_m**2
     P[3:6, 3:6] = np.eye(3) * cfg.init_vel_sigma_m_s**2

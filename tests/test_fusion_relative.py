@@ -1,0 +1,118 @@
+"""Relative-motion (sonar/camera) updates by stochastic cloning, and Monte-Carlo filter consistency (NEES)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+
+from auvnav.fusion import FusionConfig, InitialState, ins_only, run_filter
+from auvnav.geometry import interp_rotations, interp_vectors
+from auvnav.types import RelativeMotions
+from test_fusion_truth import make_bundle
+
+
+def _relative_from_truth(truth, t0, t1, sig, rng, source):
+    p0 = interp_vectors(truth.t, truth.pos_n, t0)
+    p1 = interp_vectors(truth.t, truth.pos_n, t1)
+    y0 = interp_rotations(truth.t, truth.att, t0).as_euler("ZYX")[:, 0]
+    y1 = interp_rotations(truth.t, truth.att, t1).as_euler("ZYX")[:, 0]
+    d = p1[:, :2] - p0[:, :2]
+    c, s = np.cos(y0), np.sin(y0)
+    delta = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1)
+    delta = delta + rng.normal(0, 1, delta.shape) * sig
+    cov = np.tile(np.diag(np.asarray(sig) ** 2), (t0.size, 1, 1))
+    return RelativeMotions(t0, t1, delta, cov, source)
+
+
+def _herr(est, truth):
+    pt = interp_vectors(truth.t, truth.pos_n, est.t)
+    return np.linalg.norm(est.pos_n[:, :2] - pt[:, :2], axis=1)
+
+
+@pytest.fixture(scope="module")
+def mission():
+    b = make_bundle(180.0, seed=4)
+    rng = np.random.default_rng(4)
+    t = np.arange(0.5, 179.0, 2.0)
+    sonar = _relative_from_truth(b.truth, t[:-1], t[1:], [0.02, 0.02, np.deg2rad(0.3)], rng, "sonar")
+    tc = np.arange(0.3, 179.0, 1.0)
+    camera = _relative_from_truth(b.truth, tc[:-3], tc[3:], [0.01, 0.01, np.deg2rad(0.2)], rng, "camera")
+    return b, sonar, camera
+
+
+def test_relative_motions_replace_the_dvl(mission):
+    """Without DVL, chained sonar displacements (delayed-state updates) hold the position far better than INS."""
+    b, sonar, _ = mission
+    r = run_filter(b, FusionConfig(), relative=[sonar], sensors={"depth", "heading", "sonar"})
+    assert r.accepted["sonar"] >= len(sonar) - 2
+    e = _herr(r.trajectory, b.truth)
+    assert e[-1] < 0.01 * b.truth.distance
+    assert _herr(ins_only(b), b.truth)[-1] > 20 * e[-1]
+    # chained sonar rows share their clones: never more than two alive, all dropped at the end
+    assert "no_clone" not in r.reasons.get("sonar", {})
+
+
+def test_overlapping_camera_and_sonar_rows_are_never_worse(mission):
+    b, sonar, camera = mission
+    base = run_filter(b, FusionConfig())
+    both = run_filter(b, FusionConfig(), relative=[sonar, camera])
+    assert both.accepted["camera"] >= len(camera) - 2
+    assert _herr(both.trajectory, b.truth).mean() <= _herr(base.trajectory, b.truth).mean()
+    # relative rows are consistent: NIS mean near its dof
+    assert 2.0 < both.nis["sonar"].mean() < 4.5
+    assert np.all(both.nis_dof["camera"] == 3)
+
+
+def test_rows_outside_the_imu_span_are_counted(mission):
+    b, sonar, _ = mission
+    late = RelativeMotions(
+        np.array([170.0, 179.5]), np.array([175.0, 181.0]), np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)), "camera"
+    )
+    r = run_filter(b, FusionConfig(), relative=[late], sensors={"dvl", "camera"})
+    assert r.reasons["camera"]["outside_imu"] == 1
+    assert r.rejected["camera"] >= 1
+
+
+def test_selected_sensors_only(mission):
+    b, sonar, _ = mission
+    r = run_filter(b, FusionConfig(), relative=[sonar], sensors={"dvl"})
+    assert set(r.accepted) == {"dvl"}
+
+
+@pytest.mark.slow
+def test_monte_carlo_nees_inside_the_95_percent_bounds():
+    """40 seeded runs, each started from the truth perturbed by a draw of the initial covariance: the average
+    position+velocity+attitude NEES (9 dof) lies inside the two-sided 95 % chi-square interval for at least
+    90 % of the epochs (Bar-Shalom, Li, Kirubarajan 2001, Section 5.4.2)."""
+    M, dof = 40, 9
+    tq = np.arange(5.0, 90.0, 1.0)
+    cfg = FusionConfig(init_pos_sigma_m=0.05, init_vel_sigma_m_s=0.02, init_tilt_sigma_deg=0.1, init_yaw_sigma_deg=0.5)
+    rng = np.random.default_rng(42)
+    nees = np.zeros((M, tq.size))
+    for m in range(M):
+        b = make_bundle(95.0, seed=200 + m)
+        tr = b.truth
+        sig_att = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
+        init = InitialState(
+            float(b.imu.t[0]),
+            tr.pos_n[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
+            tr.vel_n[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
+            Rotation.from_rotvec(rng.normal(0, 1, 3) * sig_att) * tr.att[0],
+            "perturbed truth",
+        )
+        out = run_filter(b, cfg, initial=init).at(tq)
+        ep = out.pos_n - interp_vectors(tr.t, tr.pos_n, tq)
+        ev = out.vel_n - interp_vectors(tr.t, tr.vel_n, tq)
+        ea = (interp_rotations(tr.t, tr.att, tq) * out.att.inv()).as_rotvec()
+        e = np.concatenate([ep, ev, ea], axis=1)
+        C = np.zeros((tq.size, 9, 9))
+        C[:, :3, :3] = out.pos_cov_n
+        C[:, 3:6, 3:6] = out.vel_cov_n
+        C[:, 6:, 6:] = out.att_cov
+        nees[m] = np.einsum("ni,nij,nj->n", e, np.linalg.inv(C), e)
+    avg = nees.mean(axis=0)
+    lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
+    inside = (avg > lo) & (avg < hi)
+    assert inside.mean() >= 0.9, (inside.mean(), avg.min(), avg.max(), lo, hi)
