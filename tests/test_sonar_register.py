@@ -27,8 +27,8 @@ def test_integer_cartesian_shift_recovered_exactly(shift):
     b = np.roll(a, shift, axis=(0, 1))  # content moves by +shift: a[x] == b[x + shift]
     est = register_translation(a, b, max_shift=16)
     assert est.ok, est.reason
-    np.testing.assert_allclose(est.shift, shift, atol=1e-6)
-    assert est.peak == pytest.approx(1.0)
+    np.testing.assert_allclose(est.shift, shift, atol=1e-3)  # exact up to single-precision FFT rounding
+    assert est.peak == pytest.approx(1.0, abs=1e-5)
 
 
 def test_subpixel_shift_and_peers_agree():
@@ -63,7 +63,7 @@ def test_correlation_matches_direct_sum_of_eq6():
                 for j in range(11):
                     if 0 <= i + s0 < 9 and 0 <= j + s1 < 11:
                         direct += a[i, j] * b[i + s0, j + s1]
-            assert y[s0 + 3, s1 + 4] == pytest.approx(direct / norm, abs=1e-12)
+            assert y[s0 + 3, s1 + 4] == pytest.approx(direct / norm, abs=1e-6)
 
 
 def test_periodic_scene_is_rejected_as_ambiguous():

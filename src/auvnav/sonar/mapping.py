@@ -109,8 +109,11 @@ def build_sonar_map(
     cell = cfg.map_cell_m
     size = np.ceil((hi - lo) / cell)
     if size[0] * size[1] > cfg.map_max_cells:
-        cell *= math.sqrt(size[0] * size[1] / cfg.map_max_cells) * 1.001
+        cell *= math.sqrt(size[0] * size[1] / cfg.map_max_cells)
         size = np.ceil((hi - lo) / cell)
+        while size[0] * size[1] > cfg.map_max_cells:  # the ceilings can add a row and a column
+            cell *= 1.01
+            size = np.ceil((hi - lo) / cell)
     h, w = int(size[0]), int(size[1])
     s_int = np.zeros(h * w)
     hits = np.zeros(h * w, dtype=np.int64)

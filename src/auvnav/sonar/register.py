@@ -97,7 +97,24 @@ class ShiftEstimate:
 
 
 def _fft_len(n: int, pad: int, circular: bool) -> int:
-    return n if circular else sfft.next_fast_len(n + pad, real=True)
+    if circular:
+        return n
+    # a length that both pocketfft and OpenCV transform fast (products of 2, 3 and 5)
+    return sfft.next_fast_len(n + pad, real=False)
+
+
+def _correlate_cv2(a: NDArray[np.float32], b: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
+    """``IFFT(conj(FFT a) FFT b)`` with OpenCV's real DFT (packed CCS spectra), zero-padded to ``shape``."""
+    import cv2
+
+    pa = np.zeros(shape, dtype=np.float32)
+    pb = np.zeros(shape, dtype=np.float32)
+    pa[: a.shape[0], : a.shape[1]] = a
+    pb[: b.shape[0], : b.shape[1]] = b
+    fa = cv2.dft(pa)
+    fb = cv2.dft(pb)
+    cross = cv2.mulSpectrums(fb, fa, 0, conjB=True)
+    return cv2.idft(cross, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
 
 
 def correlate(
@@ -125,15 +142,17 @@ def correlate(
     method : {"plain", "phase"}
         Plain correlation (normalised by the image energies) or phase correlation.
     fa : ndarray, optional
-        Precomputed ``rfft2`` of ``a`` with the same padding (speeds up a rotation search).
+        Precomputed ``rfft2`` of ``a`` (float32 input, complex64) with the same padding (speeds up a rotation
+        search).
 
     Returns
     -------
     ndarray, shape (2 * max_shift[0] + 1, 2 * max_shift[1] + 1)
         ``y`` at shifts ``center + (i - max_shift[0], j - max_shift[1])``.
     """
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    # single precision FFTs: twice as fast, and the peak fit needs far less than float32's 7 digits
+    a = np.asarray(a, dtype=np.float32)
+    b = np.asarray(b, dtype=np.float32)
     if a.shape != b.shape or a.ndim != 2:
         raise DataError(f"correlate: image shapes {a.shape} and {b.shape} differ (expected two equal (H, W))")
     m0, m1 = (int(v) for v in max_shift)
@@ -142,20 +161,24 @@ def correlate(
         _fft_len(a.shape[0], m0 + abs(c0), circular[0]),
         _fft_len(a.shape[1], m1 + abs(c1), circular[1]),
     )
-    if fa is None:
-        fa = sfft.rfft2(a, s=shape, workers=1)
-    fb = sfft.rfft2(b, s=shape, workers=1)
-    cross = np.conj(fa) * fb
-    if method == "phase":
-        cross /= np.maximum(np.abs(cross), 1e-12 * (np.abs(cross).max() + 1e-300))
-        y = sfft.irfft2(cross, s=shape, workers=1)
+    if method == "plain" and fa is None:
+        y = _correlate_cv2(a, b, shape)
     else:
+        if fa is None:
+            fa = sfft.rfft2(a, s=shape, workers=1)
+        fb = sfft.rfft2(b, s=shape, workers=1)
+        cross = np.conj(fa) * fb
+        if method == "phase":
+            mag = np.abs(cross)
+            cross /= np.maximum(mag, np.float32(1e-12) * (mag.max() + np.float32(1e-30)))
         y = sfft.irfft2(cross, s=shape, workers=1)
-        norm = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
-        y /= norm if norm > 0 else 1.0
+    if method != "phase":
+        fa_, fb_ = a.ravel(), b.ravel()
+        norm = math.sqrt(float(np.dot(fa_, fa_)) * float(np.dot(fb_, fb_)))
+        y /= np.float32(norm if norm > 0 else 1.0)
     i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
     j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
-    return y[np.ix_(i, j)]
+    return y[np.ix_(i, j)].astype(np.float64)
 
 
 def find_peak(
@@ -283,7 +306,7 @@ def register_translation(
         Note: ``skimage.registration.phase_cross_correlation(a, b)`` returns ``-shift`` (the shift that
         registers ``b`` onto ``a``) and ``cv2.phaseCorrelate(a, b)`` returns ``+shift`` as (x = axis 1, y = axis 0).
     """
-    a = np.asarray(a, dtype=np.float64)
+    a = np.asarray(a, dtype=np.float32)
     if max_shift is None:
         max_shift = (max(1, a.shape[0] // 4), max(1, a.shape[1] // 4))
     elif isinstance(max_shift, int | np.integer):
@@ -465,7 +488,7 @@ def register_scans(
     img_a2 = scan_cartesian(a, n=n2, cell=cell2, **{**kw, "blur_cells": max(cfg.blur_cells * 0.5, 0.0)})
     c2 = center_for(0.0, cell2)
     shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
-    fa2 = sfft.rfft2(img_a2.astype(np.float64), s=shape2, workers=1)
+    fa2 = sfft.rfft2(img_a2.astype(np.float32), s=shape2, workers=1)
     coarse_step = max(a.bearing_step, rot_step)
     thetas = prior[2] + np.arange(-max_rot, max_rot + 1e-12, coarse_step) if max_rot > 0 else np.array([prior[2]])
     scores = []
@@ -477,7 +500,7 @@ def register_scans(
     # fine stage: full resolution around the coarse best
     c1 = center_for(th0, cell)
     shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
-    fa1 = sfft.rfft2(img_a.astype(np.float64), s=shape1, workers=1)
+    fa1 = sfft.rfft2(img_a.astype(np.float32), s=shape1, workers=1)
     half = int(np.ceil(coarse_step / rot_step)) if max_rot > 0 else 0
     fine = th0 + rot_step * np.arange(-half, half + 1)
     fine_scores = np.array([score_at(img_a, fa1, th, n, cell, m, c1)[0] for th in fine])

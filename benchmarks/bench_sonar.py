@@ -1,0 +1,306 @@
+"""Sonar benchmarks (paper Section III): registration speed and accuracy against OpenCV and scikit-image, simulated
+pool odometry with and without motion compensation, real-data cycle closure, and Ping360 import speed.
+
+Run: ``python benchmarks/bench_sonar.py`` (``--quick`` for a shorter simulation). Single-threaded on purpose: the
+registration target is "<= 5 ms on one core".
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy.ndimage import fourier_shift, gaussian_filter  # noqa: E402
+
+from auvnav.geometry import se2_between, se2_compose, wrap_angle  # noqa: E402
+from auvnav.sonar import (  # noqa: E402
+    SonarConfig,
+    build_scans,
+    filter_pings,
+    register_polar,
+    register_scans,
+    register_translation,
+    sonar_relative_motions,
+)
+from auvnav.sonar.scans import planar_poses  # noqa: E402
+from auvnav.types import SonarPings  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+
+
+def best_of(fn, repeat: int) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def planted_image(n: int, rng: np.random.Generator) -> np.ndarray:
+    img = np.zeros((n, n))
+    m = n // 6
+    img[m:-m, m:-m] = gaussian_filter(rng.random((n - 2 * m, n - 2 * m)) ** 6, 1.5)
+    return img
+
+
+def bench_translation(repeat: int, rng: np.random.Generator) -> None:
+    import cv2
+    from skimage.registration import phase_cross_correlation
+
+    cv2.setNumThreads(1)
+    n = 512
+    a = planted_image(n, rng)
+    true = np.array([7.3, -12.6])
+    b = np.real(np.fft.ifft2(fourier_shift(np.fft.fft2(a), true)))
+    b = np.clip(b + 0.02 * a.max() * rng.standard_normal(b.shape), 0, None)
+    a32, b32 = a.astype(np.float32), b.astype(np.float32)
+    rows = []
+    est = register_translation(a, b, max_shift=32)
+    rows.append(
+        (
+            "auvnav register_translation (plain, +-32)",
+            best_of(lambda: register_translation(a, b, max_shift=32), repeat),
+            est.shift,
+        )
+    )
+    est = register_translation(a, b, max_shift=32, method="phase")
+    rows.append(
+        (
+            "auvnav register_translation (phase, +-32)",
+            best_of(lambda: register_translation(a, b, max_shift=32, method="phase"), repeat),
+            est.shift,
+        )
+    )
+    (cx, cy), _ = cv2.phaseCorrelate(a32, b32)
+    rows.append(("cv2.phaseCorrelate", best_of(lambda: cv2.phaseCorrelate(a32, b32), repeat), np.array([cy, cx])))
+    sk, _, _ = phase_cross_correlation(a, b, upsample_factor=10)
+    rows.append(
+        (
+            "skimage phase_cross_correlation (x10)",
+            best_of(lambda: phase_cross_correlation(a, b, upsample_factor=10), repeat),
+            -sk,
+        )
+    )
+    sk1, _, _ = phase_cross_correlation(a, b, upsample_factor=1)
+    rows.append(
+        (
+            "skimage phase_cross_correlation (x1)",
+            best_of(lambda: phase_cross_correlation(a, b, upsample_factor=1), repeat),
+            -sk1,
+        )
+    )
+    t_ref = rows[0][1]
+    print(f"\n512x512 Cartesian grid, planted shift {true.tolist()} cells + 2 % noise, one core, best of {repeat}")
+    print(f"{'method':44s} {'time ms':>8s} {'error cells':>12s} {'x auvnav':>9s}")
+    for name, t, s in rows:
+        print(f"{name:44s} {1e3 * t:8.2f} {np.hypot(*(s - true)):12.3f} {t / t_ref:9.2f}")
+
+
+def sector_pair(nb: int, rng: np.random.Generator, *, k_bear: int = 3, k_rng: int = -7):
+    step = 2 * math.pi / 200
+    world = np.zeros((200, nb))
+    world[10:90, nb // 10 : nb - nb // 10] = gaussian_filter(rng.random((80, nb - 2 * (nb // 10))) ** 6, 1.0) * 200
+    rows = np.arange(0, 76)  # 135 deg at 1.8 deg
+    pa = np.array([world[r] for r in rows])
+    pb = np.array([np.roll(world[(r - k_bear) % 200], k_rng) for r in rows])
+    t = np.r_[np.arange(76) * 0.1, 20 + np.arange(76) * 0.1]
+    p = SonarPings(t, np.r_[rows, rows] * step, np.r_[pa, pb].astype(np.float32), None, 0.0, 20.0 / nb)
+    cfg = SonarConfig(max_gap_s=2.0)
+    return build_scans(p, cfg), cfg, step
+
+
+def bench_polar(repeat: int, rng: np.random.Generator) -> None:
+    print(f"\nOne registration of a 135 deg sector at 1.8 deg steps (76 beams), one core, best of {repeat}")
+    print(f"{'case':52s} {'time ms':>8s} {'bearing err deg':>16s} {'range err m':>12s}")
+    for nb in (200, 500):
+        scans, cfg, step = sector_pair(nb, rng)
+        cp = cfg.model_copy(update={"method": "polar"})
+        m = register_polar(scans[0], scans[1], cp)
+        t = best_of(lambda s=scans, c=cp: register_polar(s[0], s[1], c), repeat)
+        eb = math.degrees(abs(m.polar_shift[0] - 3 * step))
+        er = abs(m.polar_shift[1] + 7 * 20.0 / nb)
+        print(f"{'polar (range x bearing), ' + str(nb) + ' bins':52s} {1e3 * t:8.2f} {eb:16.4f} {er:12.4f}")
+        mc = register_scans(scans[0], scans[1], cfg)
+        t = best_of(lambda s=scans, c=cfg: register_scans(s[0], s[1], c), max(1, repeat // 3))
+        print(
+            f"{'Cartesian + rotation search (+-10 deg), ' + str(nb) + ' bins':52s} {1e3 * t:8.2f} "
+            f"{math.degrees(abs(mc.delta_s[2] + 3 * step)):16.4f} {'':>12s}"
+        )
+
+
+def sim_pool(duration: float, seed: int, speed: float):
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"camera": {"enabled": False}, "trajectory": {"speed_m_s": speed}}, duration_s=duration)
+    res = simulate(cfg, seed=seed)
+    b = res.bundle
+    if b.sonar is None:  # older simulator: call its sonar directly
+        from auvnav.sim.sonar import simulate_sonar
+
+        pings, spec = simulate_sonar(res.truth, res.world, cfg.sonar, np.random.default_rng(seed))
+        return pings, spec, b.truth
+    return b.sonar, b.meta.sonar, b.truth
+
+
+def errors(rm, truth, spec):
+    out = []
+    for k in range(len(rm)):
+        pp = planar_poses(truth, np.array([rm.t0[k], rm.t1[k]]))
+        d = se2_between(pp[0], pp[1])
+        e = rm.delta[k] - d
+        e[2] = wrap_angle(e[2])
+        out.append(
+            (
+                math.hypot(e[0], e[1]),
+                math.hypot(d[0], d[1]),
+                math.degrees(abs(e[2])),
+                float(e @ np.linalg.solve(rm.cov[k], e)),
+            )
+        )
+    return np.array(out).reshape(-1, 4)
+
+
+def bench_sim(duration: float, seed: int, speed: float) -> None:
+    t0 = time.perf_counter()
+    pings, spec, truth = sim_pool(duration, seed, speed)
+    print(
+        f"\nSimulated pool (auvnav.sim, seed {seed}, {duration:g} s at {speed} m/s, {len(pings)} pings, "
+        f"135 deg sector at {spec.step_deg} deg, {spec.max_range_m:g} m): simulated in {time.perf_counter() - t0:.1f} s"
+    )
+    print(
+        f"{'motion compensation':34s} {'pairs':>7s} {'med trans err m':>15s} {'target m':>9s} "
+        f"{'med rot err deg':>15s} {'p90 trans m':>11s} {'NEES mean':>9s} {'time s':>7s}"
+    )
+    cases = [
+        ("none (paper)", SonarConfig(motion_compensation=False), None),
+        ("sonar's own constant twist", SonarConfig(), None),
+        ("truth trajectory (perfect INS)", SonarConfig(), truth),
+    ]
+    for name, cfg, traj in cases:
+        t0 = time.perf_counter()
+        rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=traj)
+        dt = time.perf_counter() - t0
+        e = errors(rm, truth, spec)
+        if not len(e):
+            print(f"{name:34s} {rep.n_accepted:3d}/{rep.n_pairs:<3d} (no accepted pair)")
+            continue
+        target = 0.05 + 0.02 * float(np.median(e[:, 1]))
+        print(
+            f"{name:34s} {rep.n_accepted:3d}/{rep.n_pairs:<3d} {np.median(e[:, 0]):15.3f} {target:9.3f} "
+            f"{np.median(e[:, 2]):15.3f} {np.percentile(e[:, 0], 90):11.3f} {np.mean(e[:, 3]):9.2f} {dt:7.1f}"
+        )
+
+
+def closure(m01, m12, m02):
+    e = se2_compose(m01.delta_s, m12.delta_s) - m02.delta_s
+    e[2] = wrap_angle(e[2])
+    th, d = m01.delta_s[2], m12.delta_s
+    c, s = math.cos(th), math.sin(th)
+    J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
+    J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    S = J1 @ m01.cov_s @ J1.T + J2 @ m12.cov_s @ J2.T + m02.cov_s
+    return e, float(e @ np.linalg.solve(S, e))
+
+
+def bench_real(max_scans: int) -> None:
+    from auvnav.io.micron import read_micron_bag
+    from auvnav.io.ping360 import read_ping360
+
+    print(
+        f"\nReal scans (first {max_scans} scans of each log): consecutive-pair motion and cycle closure "
+        "k->k+1->k+2 vs k->k+2 (chi-square, 3 dof: 95 % bound 7.81)"
+    )
+    print(
+        f"{'log':34s} {'scans':>5s} {'pairs ok':>8s} {'med |t| m':>9s} {'med |dyaw| deg':>14s} "
+        f"{'cycles':>6s} {'med chi2':>8s} {'in 95 %':>7s}"
+    )
+    logs = []
+    mb = DATA / "micron_bags"
+    if mb.exists():
+        for f in sorted(mb.glob("*.bag")):
+            logs.append((f.name, lambda f=f: (read_micron_bag(f)[0], None)))
+    pd = DATA / "ping360"
+    if pd.exists():
+        for name in ("20210829-002738420-11.bin", "20200926-110158491.bin"):
+            if (pd / name).exists():
+
+                def load(f=pd / name):
+                    p, r = read_ping360(f)
+                    return p, r.settings.settings_id()
+
+                logs.append((name, load))
+    cfg = SonarConfig()
+    for name, load in logs:
+        pings, sid = load()
+        f, _ = filter_pings(pings, cfg)
+        scans = build_scans(f, cfg, settings_id=sid)[:max_scans]
+        m = [register_scans(a, b, cfg) for a, b in zip(scans[:-1], scans[1:], strict=True)]
+        ok = [x for x in m if x]
+        chi = []
+        for k in range(len(scans) - 2):
+            if m[k] and m[k + 1]:
+                m02 = register_scans(scans[k], scans[k + 2], cfg)
+                if m02:
+                    chi.append(closure(m[k], m[k + 1], m02)[1])
+        tr = np.hypot(*np.array([x.delta_s[:2] for x in ok]).T) if ok else np.array([np.nan])
+        rot = np.degrees(np.abs([x.delta_s[2] for x in ok])) if ok else np.array([np.nan])
+        chi = np.array(chi)
+        print(
+            f"{name:34s} {len(scans):5d} {len(ok):4d}/{len(m):<3d} {np.median(tr):9.3f} {np.median(rot):14.2f} "
+            f"{chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
+            f"{np.mean(chi < 7.81) if chi.size else float('nan'):7.2f}"
+        )
+
+
+def bench_import(repeat: int) -> None:
+    from auvnav.io.ping360 import read_ping360
+
+    f = DATA / "ping360" / "dakhel_inside-base.bin"
+    if not f.exists():
+        print("\n(Ping360 data absent: import benchmark skipped)")
+        return
+    t = best_of(lambda: read_ping360(f), repeat)
+    _, rep = read_ping360(f)
+    print(
+        f"\nPing360 import: {f.name} ({f.stat().st_size / 1e6:.1f} MB, {rep.n_records} records, {rep.n_pings} pings): "
+        f"{t:.3f} s (best of {repeat}; target < 1 s)"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeat", type=int, default=7, help="timing repeats (best of)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--duration", type=float, default=120.0, help="simulated mission length, s")
+    ap.add_argument("--speed", type=float, default=0.4, help="simulated cruise speed, m/s")
+    ap.add_argument("--scans", type=int, default=12, help="real scans per log for the cycle check")
+    ap.add_argument("--quick", action="store_true", help="short simulation, fewer scans")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: timing,sim,real,import")
+    args = ap.parse_args()
+    if args.quick:
+        args.duration, args.scans, args.repeat = 60.0, 6, 3
+    skip = set(filter(None, args.skip.split(",")))
+    rng = np.random.default_rng(args.seed)
+    print(f"load average at start: {os.getloadavg()[0]:.1f} (the machine is shared; compare the ratios)")
+    if "timing" not in skip:
+        bench_translation(args.repeat, rng)
+        bench_polar(args.repeat, rng)
+    if "import" not in skip:
+        bench_import(args.repeat)
+    if "sim" not in skip:
+        bench_sim(args.duration, args.seed, args.speed)
+    if "real" not in skip:
+        bench_real(args.scans)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,143 @@
+"""Sonar odometry on planted-truth scans, the sonar-only trajectory, the sonar map and the figures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from auvnav.errors import EstimationError
+from auvnav.geometry import se2_between, se2_compose
+from auvnav.sonar import (
+    SonarConfig,
+    build_sonar_map,
+    compose_relative_motions,
+    sonar_relative_motions,
+    sonar_trajectory,
+)
+from auvnav.sonar.odometry import constant_rate_trajectory
+from auvnav.sonar.scans import planar_poses, sensor_pose_b
+from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+from auvnav.types import Mount, RelativeMotions, SonarSpec, Trajectory
+
+STEP = math.radians(1.8)
+
+
+def moving_mission(*, v=0.15, yaw_rate_deg=0.5, n_scans=5, seed=0):
+    """A head sweeping a 135 deg sector back and forth on a vehicle moving through a scatterer pool."""
+    spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=40)
+    n = 76 * n_scans
+    t = np.arange(n) * 0.1
+    ang = sweep_angles(n, step=STEP, sector=math.radians(135), center=0.0)
+    tt = np.linspace(-1.0, t[-1] + 1.0, 400)
+    yaw = math.radians(yaw_rate_deg) * tt
+    dt = np.gradient(tt)
+    pos = np.column_stack([-4.0 + np.cumsum(dt * v * np.cos(yaw)), -1.0 + np.cumsum(dt * v * np.sin(yaw))])
+    body = np.column_stack([pos, yaw])
+    head = se2_compose(body, sensor_pose_b(spec))
+    pings = render_pings(t, ang, (tt, head), scene, n_bins=200, bin_size=0.1, rng=seed + 1)
+    att = Rotation.from_euler("ZYX", np.column_stack([yaw, 0 * yaw, 0 * yaw]))
+    truth = Trajectory(tt, np.column_stack([pos, np.zeros(tt.size)]), att=att, name="truth")
+    return pings, spec, truth
+
+
+def motion_errors(rm, truth):
+    err = []
+    for k in range(len(rm)):
+        pp = planar_poses(truth, np.array([rm.t0[k], rm.t1[k]]))
+        d = se2_between(pp[0], pp[1])
+        err.append((np.hypot(*(rm.delta[k, :2] - d[:2])), math.degrees(abs(rm.delta[k, 2] - d[2])), np.hypot(*d[:2])))
+    return np.array(err)
+
+
+@pytest.fixture(scope="module")
+def mission():
+    return moving_mission()
+
+
+def test_motion_compensated_pairs_recover_planted_motion(mission):
+    pings, spec, truth = mission
+    rm, rep = sonar_relative_motions(pings, spec, SonarConfig(), trajectory=truth)
+    assert rep.n_scans == 5 and rep.motion_compensated
+    assert len(rm) >= 3 and rm.source == "sonar"
+    e = motion_errors(rm, truth)
+    # the issue's target: <= 0.05 m + 2 % of the motion and <= 0.3 deg, median
+    assert np.median(e[:, 0]) <= 0.05 + 0.02 * np.median(e[:, 2])
+    assert np.median(e[:, 1]) <= 0.3
+    mids = {s.t_mid for s in rep.scans}
+    assert all(t in mids for t in rm.t0) and all(t in mids for t in rm.t1)  # between scan mid-times
+
+
+def test_self_compensation_beats_none(mission):
+    pings, spec, truth = mission
+    none, _ = sonar_relative_motions(pings, spec, SonarConfig(motion_compensation=False))
+    own, _ = sonar_relative_motions(pings, spec, SonarConfig())
+    e_none = np.median(motion_errors(none, truth)[:, 0])
+    e_own = np.median(motion_errors(own, truth)[:, 0])
+    assert e_own < e_none
+    assert e_own <= 0.1
+
+
+def test_compose_and_sonar_trajectory_follow_the_chain():
+    d = np.array([[1.0, 0.0, math.pi / 2], [1.0, 0.0, math.pi / 2], [1.0, 0.0, 0.0]])
+    cov = np.repeat((np.eye(3) * 1e-4)[None], 3, axis=0)
+    rm = RelativeMotions(np.array([0.0, 1.0, 2.0]), np.array([1.0, 2.0, 3.0]), d, cov, source="sonar")
+    t, poses, covs = compose_relative_motions(rm)
+    np.testing.assert_allclose(t, [0, 1, 2, 3])
+    np.testing.assert_allclose(poses[-1], [0.0, 1.0, -math.pi], atol=1e-12)  # forward, left turn, forward, ...
+    assert np.all(np.diff([np.trace(c) for c in covs]) > 0)  # uncertainty grows along the chain
+    tr = sonar_trajectory(rm, start_pose=np.array([5.0, -2.0, 0.0]))
+    np.testing.assert_allclose(tr.pos_n[-1, :2], [5.0, -1.0], atol=1e-12)
+    assert tr.pos_cov_n.shape == (4, 3, 3)
+    with pytest.raises(EstimationError, match="no accepted scan registration"):
+        compose_relative_motions(RelativeMotions(np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3))))
+
+
+def test_gap_is_bridged_with_constant_velocity():
+    cov = np.eye(3) * 1e-4
+    rm = RelativeMotions(
+        np.array([0.0, 2.0]), np.array([1.0, 3.0]), np.array([[1.0, 0, 0], [1.0, 0, 0]]), np.stack([cov, cov])
+    )
+    t, poses, _ = compose_relative_motions(rm)
+    np.testing.assert_allclose(t, [0, 1, 2, 3])
+    np.testing.assert_allclose(poses[:, 0], [0, 1, 2, 3])
+
+
+def test_constant_rate_trajectory_is_the_se2_exponential():
+    tr = constant_rate_trajectory(np.array([1.0, 0.0, math.pi / 2]), 0.0, 0.0, 1.0, n=101)
+    p = planar_poses(tr, np.array([1.0]))[0]
+    np.testing.assert_allclose(p, [2 / math.pi, 2 / math.pi, math.pi / 2], atol=1e-4)  # quarter circle
+
+
+def test_sonar_map_puts_walls_where_the_pool_is(mission):
+    pings, spec, truth = mission
+    m = build_sonar_map(pings, spec, truth, SonarConfig(map_cell_m=0.25))
+    assert m.intensity.shape == m.hits.shape == m.observed.shape
+    occ = m.occupancy
+    i = int(round((15.0 - m.origin_n[0]) / m.cell_m))  # the north wall at x = +15 m
+    row = np.nan_to_num(occ[max(i - 1, 0) : i + 2]).max(axis=0)
+    inside = np.nan_to_num(occ[int(round((0.0 - m.origin_n[0]) / m.cell_m))])
+    assert row.max() > 0.2 and row.mean() > inside.mean()
+    small = build_sonar_map(pings, spec, truth, SonarConfig(map_cell_m=0.01, map_max_cells=10_000))
+    assert small.intensity.size <= 10_000 and small.cell_m > 0.01  # memory bound: the cell grows
+
+
+def test_figures_render(mission, tmp_path):
+    pytest.importorskip("matplotlib")
+    from auvnav.plot.sonar import fig_consecutive_scans, fig_range_bin_map, fig_sonar_map, save_figure
+
+    pings, spec, truth = mission
+    rm, rep = sonar_relative_motions(pings, spec, SonarConfig(), trajectory=truth)
+    s = rep.scans
+    p1 = save_figure(fig_range_bin_map(s[1]), tmp_path / "fig6.png")
+    p2 = save_figure(fig_consecutive_scans(s[1], s[2], match=rep.matches[1]), tmp_path / "fig8.png")
+    m = build_sonar_map(pings, spec, truth)
+    p3 = save_figure(
+        fig_sonar_map(m, [truth, sonar_trajectory(rm, start_pose=planar_poses(truth, rm.t0[:1])[0])]),
+        tmp_path / "fig9.png",
+    )
+    for p in (p1, p2, p3):
+        assert p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG"
