@@ -11,7 +11,6 @@ the camera registration). The machine is shared with other engineers while this 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import time
 from pathlib import Path
@@ -34,13 +33,12 @@ def _row(*cells: object, w: int = 16) -> str:
     return " | ".join(str(c).ljust(w) for c in cells)
 
 
-def stpere(folder: Path, repeat: int, mti_yaw_deg: float) -> None:
+def stpere(folder: Path, repeat: int) -> None:
     import pandas as pd
 
     from auvnav.eval import evaluate
     from auvnav.fusion import FusionConfig, dead_reckoning, run_filter
     from auvnav.io.stpere import read_stpere
-    from auvnav.types import Mount
 
     t_ours, (bundle, report) = _best(lambda: read_stpere(folder), repeat)
 
@@ -59,21 +57,20 @@ def stpere(folder: Path, repeat: int, mti_yaw_deg: float) -> None:
     )
     ref = bundle.reference
     runs = []
-    t0 = time.perf_counter()
-    res = run_filter(bundle, FusionConfig())
-    runs.append(("fusion, as imported (b = MTi frame)", res.trajectory, time.perf_counter() - t0, res))
-    meta = bundle.meta.model_copy(
-        update={"imu": bundle.meta.imu.model_copy(update={"mount": Mount(rotation_rpy_deg=(0.0, 0.0, mti_yaw_deg))})}
+    b_est, _ = read_stpere(folder, estimate_dvl_mount=True)
+    yaw = b_est.meta.dvl.mount.rotation_rpy_deg[2]
+    variants = (
+        (f"MTi AHRS + DVL + depth, DVL mount yaw {yaw:+.1f}", b_est, {"dvl", "attitude", "depth"}),
+        ("MTi + DVL + depth + DVL compass, as imported", bundle, None),
+        ("MTi AHRS + DVL + depth, as imported (no DVL yaw)", bundle, {"dvl", "attitude", "depth"}),
     )
-    b2 = dataclasses.replace(bundle, meta=meta)
-    t0 = time.perf_counter()
-    res2 = run_filter(b2, FusionConfig(), sensors={"dvl", "depth", "heading"})
-    runs.append(
-        (f"fusion, MTi yaw mount {mti_yaw_deg:+.1f} deg, no AHRS", res2.trajectory, time.perf_counter() - t0, res2)
-    )
+    for label, b, sensors in variants:
+        t0 = time.perf_counter()
+        res = run_filter(b, FusionConfig(), sensors=sensors)
+        runs.append((f"fusion: {label}", res.trajectory, time.perf_counter() - t0, res))
     t0 = time.perf_counter()
     dr = dead_reckoning(bundle)
-    runs.append(("dead reckoning (DVL + compass)", dr, time.perf_counter() - t0, None))
+    runs.append(("dead reckoning (DVL + DVL compass)", dr, time.perf_counter() - t0, None))
     print(_row("estimator", "ATE none m", "ATE se2 m", "final err m", "drift % dist", "run s", w=14))
     for name, traj, secs, r in runs:
         m0 = evaluate(traj, ref, align="none").to_dict()
@@ -209,11 +206,10 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=DATA, help="shared data folder")
     ap.add_argument("--only", choices=("stpere", "eva", "subvo"), help="run one data set")
     ap.add_argument("--repeat", type=int, default=3, help="timing repetitions (best of)")
-    ap.add_argument("--mti-yaw-deg", type=float, default=25.4, help="MTi mounting yaw for the second St Pere run")
     ap.add_argument("--subvo-height-m", type=float, default=1.0, help="assumed camera height (scale is aligned)")
     a = ap.parse_args()
     if a.only in (None, "stpere"):
-        stpere(a.data / "stpere_marina", a.repeat, a.mti_yaw_deg)
+        stpere(a.data / "stpere_marina", a.repeat)
     if a.only in (None, "eva"):
         eva(a.data / "eva_auv", a.repeat)
     if a.only in (None, "subvo"):

@@ -293,3 +293,16 @@ def test_fast_and_line_by_line_paths_agree(tmp_path: Path, monkeypatch: pytest.M
     for a, b in zip(fast, slow, strict=True):
         np.testing.assert_array_equal(a.data, b.data)
         np.testing.assert_array_equal(a.lines, b.lines)
+
+
+def test_estimated_dvl_mount(tmp_path: Path) -> None:
+    bundle, report = read_stpere(_mini(tmp_path), estimate_dvl_mount=True)
+    # DVL heading 207.7 deg at t = 0.147 s; MTi yaw there, interpolated, -126.3245 deg: offset -25.98 deg
+    assert bundle.meta.dvl.mount.rotation_rpy_deg == pytest.approx((180.0, 0.0, -25.98), abs=0.01)
+    assert any("applied: [dvl.mount] yaw -26.0 deg" in n for n in report.notes)
+
+
+def test_real_estimated_dvl_mount(real) -> None:
+    bundle, _ = read_stpere(shared_data("stpere_marina"), estimate_dvl_mount=True)
+    assert bundle.meta.dvl.mount.rotation_rpy_deg[2] == pytest.approx(-25.4, abs=0.1)
+    assert real[0].meta.dvl.mount.rotation_rpy_deg == (180.0, 0.0, 0.0)

@@ -45,13 +45,16 @@ def stpere(
     src: Path = typer.Argument(..., help="folder of St Pere logs (*_MTI.log, *_DVL.log, *_DGPS.log, ...)"),
     out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
     lenient: bool = typer.Option(False, "--lenient", help="drop and count malformed lines instead of failing"),
+    estimate_dvl_mount: bool = typer.Option(
+        False, "--estimate-dvl-mount", help="set the DVL mounting yaw from DVL compass minus MTi yaw"
+    ),
     overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Import the Ictineu AUV St Pere Pescador marina logs (MTi, DVL, DGPS, PID, sonar beam times)."""
     from ..io.stpere import read_stpere
 
-    bundle, report = read_stpere(src, strict=not lenient)
+    bundle, report = read_stpere(src, strict=not lenient, estimate_dvl_mount=estimate_dvl_mount)
     _write(bundle, report, out, overwrite=overwrite)
     _finish(report, out, quiet)
 

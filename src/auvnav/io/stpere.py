@@ -367,6 +367,7 @@ def read_stpere(
     *,
     strict: bool = True,
     name: str | None = None,
+    estimate_dvl_mount: bool = False,
 ) -> tuple[MissionBundle, ImportReport]:
     """Read one St Pere Pescador mission folder into a :class:`~auvnav.types.MissionBundle`.
 
@@ -379,6 +380,12 @@ def read_stpere(
         With True (default) the first malformed line raises; with False malformed lines are dropped and counted.
     name : str, optional
         Mission name (default: the file prefix, e.g. ``"stpere_040825_1735"``).
+    estimate_dvl_mount : bool
+        Write ``[dvl.mount] rotation_rpy_deg = [180, 0, offset]`` with ``offset`` the circular mean of DVL
+        compass heading minus MTi yaw (about -25.4 deg here), i.e. ``R_bd = Rz(offset) Rx(180 deg)`` from the DVL
+        frame into the MTi frame ``b`` (the vehicle's x axis, at heading ``yaw_mti + offset``, lies at angle
+        ``offset`` in ``b``): an estimate from the data, so off by default (then ``[180, 0, 0]``, the
+        instrument's axis convention only).
 
     Returns
     -------
@@ -468,8 +475,10 @@ def read_stpere(
         off = math.degrees(float(np.angle(np.mean(np.exp(1j * diff)))))
         notes.append(
             f"DVL compass heading minus MTi yaw: circular mean {off:.1f} deg (the MTi is rotated about z relative "
-            "to the DVL/vehicle axes; not applied: b is the raw MTi frame)"
+            "to the DVL/vehicle axes; b is the raw MTi frame)"
+            + (f"; applied: [dvl.mount] yaw {off:.1f} deg" if estimate_dvl_mount else "; not applied")
         )
+    dvl_rpy = (180.0, 0.0, round(off, 2) if (estimate_dvl_mount and inside.any()) else 0.0)
 
     # --- DGPS -> reference -----------------------------------------------------------------------------------------
     reference = None
@@ -566,7 +575,7 @@ def read_stpere(
         attitude=AttitudeSpec(rate_hz=_rate(tm), sigma_deg=1.0, yaw_sigma_deg=3.0),
         # noise levels measured from first differences of this log (std(diff)/sqrt(2)): DVL about 0.15 m/s
         # horizontally, heading about 1.1 deg, depth below the 3.8 mm count step
-        dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.15, mount=Mount(rotation_rpy_deg=(180.0, 0.0, 0.0))),
+        dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.15, mount=Mount(rotation_rpy_deg=dvl_rpy)),
         depth=DepthSpec(rate_hz=_rate(td), sigma_m=0.02),
         heading=HeadingSpec(rate_hz=_rate(td), sigma_deg=2.0),
         altimeter=AltimeterSpec(rate_hz=_rate(td), sigma_m=0.1),
