@@ -1,0 +1,196 @@
+"""Benchmark: IMU samples per second through the fusion filter (DVL + depth + heading updates), against pyins'
+``run_feedback_filter`` timed in the same run on the same data, plus the accuracy of both over the common window.
+
+    python benchmarks/bench_fusion.py [--duration 3600] [--rate 200] [--pyins-seconds 60] [--seed 0]
+
+The data come from the auvnav simulator (pool scenario, tactical IMU, sonar and camera off). pyins works on a
+WGS-84 Earth, so its run gets the data placed at 42 N and measurement times snapped to IMU samples (it only
+uses a measurement at an IMU time); its depth and heading updates are the small ``Measurement`` classes below
+(pyins 1.0 has body/NED velocity and position only). pyins is a test-only dependency: imported here only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def _simulate(duration: float, rate: float, seed: int):
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config(
+        {"sonar": {"enabled": False}, "camera": {"enabled": False}, "imu": {"rate_hz": rate}},
+        duration_s=duration,
+    )
+    return simulate(cfg, seed=seed).bundle
+
+
+def _crop(bundle, t1: float):
+    import dataclasses
+
+    from auvnav.types import DepthSamples, DvlSamples, HeadingSamples, ImuSamples
+
+    def sel(t):
+        return t <= t1
+
+    b = bundle
+    m = sel(b.imu.t)
+    d = sel(b.dvl.t)
+    z = sel(b.depth.t)
+    h = sel(b.heading.t)
+    return dataclasses.replace(
+        b,
+        imu=ImuSamples(b.imu.t[m], b.imu.gyro_b[m], b.imu.accel_b[m]),
+        dvl=DvlSamples(b.dvl.t[d], b.dvl.vel_d[d], b.dvl.valid[d]),
+        depth=DepthSamples(b.depth.t[z], b.depth.depth[z]),
+        heading=HeadingSamples(b.heading.t[h], b.heading.yaw[h]),
+        attitude=None,
+        altimeter=None,
+    )
+
+
+def _run_pyins(b, lat0: float = 42.0, lon0: float = 3.0):
+    import pandas as pd
+    import pymap3d
+    from pyins import filters, strapdown
+    from pyins.measurements import BodyVelocity, Measurement
+
+    class Depth(Measurement):
+        def __init__(self, data, sd):
+            super().__init__(data)
+            self.R = np.array([[sd**2]])
+
+        def compute_matrices(self, time, pva, error_model):
+            if time not in self.data.index:
+                return None
+            z = np.array([-pva.alt - self.data.loc[time, "depth"]])
+            return z, error_model.position_error_jacobian(pva)[2:3], self.R
+
+    class Heading(Measurement):
+        def __init__(self, data, sd_deg):
+            super().__init__(data)
+            self.R = np.array([[sd_deg**2]])
+
+        def compute_matrices(self, time, pva, error_model):
+            if time not in self.data.index:
+                return None
+            z = np.array([(pva.heading - self.data.loc[time, "heading"] + 180.0) % 360.0 - 180.0])
+            return z, error_model.transform_to_output(pva)[8:9], self.R
+
+    imu = b.imu
+    t = imu.t
+    imu_df = pd.DataFrame(
+        np.hstack([imu.gyro_b, imu.accel_b]),
+        index=t,
+        columns=["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"],
+    )
+
+    def snap(ts):
+        return t[np.clip(np.searchsorted(t, ts), 0, t.size - 1)]
+
+    spec = b.meta.dvl
+    ok = b.dvl.valid.all(axis=1)
+    v_b = b.dvl.vel_d[ok] @ spec.mount.R_bs.as_matrix().T
+    dvl = pd.DataFrame(v_b, index=snap(b.dvl.t[ok]), columns=["VX", "VY", "VZ"])
+    dvl = dvl[~dvl.index.duplicated()]
+    dep = pd.DataFrame({"depth": b.depth.depth}, index=snap(b.depth.t))
+    dep = dep[~dep.index.duplicated()]
+    hdg = pd.DataFrame({"heading": np.rad2deg(b.heading.yaw)}, index=snap(b.heading.t))
+    hdg = hdg[~hdg.index.duplicated()]
+    tr = b.truth
+    lat, lon, alt = pymap3d.ned2geodetic(*tr.pos_n[0], lat0, lon0, 0.0)
+    rpy = np.rad2deg(tr.rpy[0])
+    pva = pd.Series(
+        dict(
+            lat=lat,
+            lon=lon,
+            alt=alt,
+            VN=tr.vel_n[0, 0],
+            VE=tr.vel_n[0, 1],
+            VD=tr.vel_n[0, 2],
+            roll=rpy[0],
+            pitch=rpy[1],
+            heading=rpy[2],
+        ),
+        name=t[0],
+    )
+    inc = strapdown.compute_increments_from_imu(imu_df, "rate")
+    meas = [
+        BodyVelocity(dvl, spec.sigma_m_s + 0.01),
+        Depth(dep, b.meta.depth.sigma_m),
+        Heading(hdg, b.meta.heading.sigma_deg),
+    ]
+    t0 = time.perf_counter()
+    res = filters.run_feedback_filter(pva, 0.1, 0.05, 0.5, 2.0, inc, measurements=meas, time_step=0.1)
+    el = time.perf_counter() - t0
+    traj = res.trajectory
+    n, e, d = pymap3d.geodetic2ned(traj.lat.to_numpy(), traj.lon.to_numpy(), traj.alt.to_numpy(), lat0, lon0, 0.0)
+    return el, traj.index.to_numpy(), np.stack([n, e, d], axis=1)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=3600.0, help="simulated mission length, s")
+    ap.add_argument("--rate", type=float, default=200.0, help="IMU rate, Hz")
+    ap.add_argument("--pyins-seconds", type=float, default=60.0, help="length of the common window run by pyins, s")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-pyins", action="store_true", help="skip the peer")
+    args = ap.parse_args()
+
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.geometry import interp_vectors
+
+    t0 = time.perf_counter()
+    b = _simulate(args.duration, args.rate, args.seed)
+    t_sim = time.perf_counter() - t0
+    sensors = {"dvl", "depth", "heading"}
+    cfg = FusionConfig()
+    small = _crop(b, min(args.pyins_seconds, args.duration))
+    t0 = time.perf_counter()
+    run_filter(small, cfg, sensors=sensors)  # compiles the kernel on a first, cold run (cached on disk)
+    t_warm = time.perf_counter() - t0
+    n = len(b.imu)
+    t0 = time.perf_counter()
+    r = run_filter(b, cfg, sensors=sensors)
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rs = run_filter(small, cfg, sensors=sensors)
+    t_small = time.perf_counter() - t0
+
+    def herr(tt, pos):
+        pt = interp_vectors(b.truth.t, b.truth.pos_n, tt, extrapolate=True)
+        return np.linalg.norm(pos[:, :2] - pt[:, :2], axis=1)
+
+    rows = [
+        ("auvnav run_filter", args.duration, n, t_ours, herr(r.trajectory.t, r.trajectory.pos_n)[-1]),
+        (
+            "auvnav run_filter",
+            small.imu.t[-1] - small.imu.t[0],
+            len(small.imu),
+            t_small,
+            herr(rs.trajectory.t, rs.trajectory.pos_n)[-1],
+        ),
+    ]
+    if not args.no_pyins:
+        el, tt, pos = _run_pyins(small)
+        rows.append(
+            ("pyins run_feedback_filter", small.imu.t[-1] - small.imu.t[0], len(small.imu), el, herr(tt, pos)[-1])
+        )
+    print(
+        f"simulated {args.duration:.0f} s at {args.rate:.0f} Hz in {t_sim:.1f} s; first (cold) filter call "
+        f"{t_warm:.1f} s; epochs {r.epochs}"
+    )
+    print(
+        f"{'estimator':28s} {'span s':>8s} {'IMU samples':>12s} {'time s':>8s} {'samples/s':>11s} {'final err m':>12s}"
+    )
+    for name, span, ns, el, fe in rows:
+        print(f"{name:28s} {span:8.0f} {ns:12d} {el:8.2f} {ns / el:11.0f} {fe:12.3f}")
+    if not args.no_pyins:
+        ratio = (rows[1][2] / rows[1][3]) / (rows[2][2] / rows[2][3])
+        print(f"speed ratio auvnav / pyins on the same window: {ratio:.0f}x")
+
+
+if __name__ == "__main__":
+    main()
