@@ -77,6 +77,12 @@ class SonarConfig(BaseModel):
         2, ge=0, le=10, description="without a trajectory: compensate with the sonar's own constant-twist estimate"
     )
     use_prior: bool = Field(True, description="centre the search on the trajectory's motion when one is given")
+    prior_gate_m: float | None = Field(
+        0.5, gt=0.0, description="with a trajectory: reject a match whose translation differs from it by more, m"
+    )
+    prior_gate_deg: float | None = Field(
+        3.0, gt=0.0, description="with a trajectory: reject a match whose rotation differs from it by more, deg"
+    )
     sigma_floor_m: float = Field(
         0.05, gt=0.0, description="one-sigma model-error floor added to the translation, m (pool simulation)"
     )

@@ -534,9 +534,20 @@ def register_scans(
     cov[:2, :2] = est.cov * cell**2
     cov[2, 2] = var_theta
     cov = _floor_cov(cov, cfg)
+    ok, reason = est.ok, est.reason
+    if ok and trajectory is not None and cfg.use_prior:
+        dev_t = float(np.hypot(t[0] - prior[0], t[1] - prior[1]))
+        dev_r = abs(float(wrap_angle(theta - prior[2])))
+        if cfg.prior_gate_m is not None and dev_t > cfg.prior_gate_m:
+            ok, reason = False, f"disagrees with the trajectory by {dev_t:.2f} m (gate {cfg.prior_gate_m:g} m)"
+        elif cfg.prior_gate_deg is not None and math.degrees(dev_r) > cfg.prior_gate_deg:
+            ok, reason = (
+                False,
+                f"disagrees with the trajectory by {math.degrees(dev_r):.2f} deg (gate {cfg.prior_gate_deg:g} deg)",
+            )
     return ScanMatch(
-        est.ok,
-        est.reason,
+        ok,
+        reason,
         a.index,
         b.index,
         a.t_mid,
