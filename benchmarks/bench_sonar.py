@@ -143,12 +143,19 @@ def sim_pool(duration: float, seed: int, speed: float):
     cfg = make_sim_config({"camera": {"enabled": False}, "trajectory": {"speed_m_s": speed}}, duration_s=duration)
     res = simulate(cfg, seed=seed)
     b = res.bundle
+    dr = None
+    try:  # a realistic prior: DVL + compass dead reckoning of the same simulated mission
+        from auvnav.fusion import dead_reckoning
+
+        dr = dead_reckoning(b)
+    except Exception as exc:  # the benchmark reports and goes on
+        print(f"(dead reckoning unavailable: {exc})")
     if b.sonar is None:  # older simulator: call its sonar directly
         from auvnav.sim.sonar import simulate_sonar
 
         pings, spec = simulate_sonar(res.truth, res.world, cfg.sonar, np.random.default_rng(seed))
-        return pings, spec, b.truth
-    return b.sonar, b.meta.sonar, b.truth
+        return pings, spec, b.truth, dr
+    return b.sonar, b.meta.sonar, b.truth, dr
 
 
 def errors(rm, truth, spec):
@@ -171,7 +178,7 @@ def errors(rm, truth, spec):
 
 def bench_sim(duration: float, seed: int, speed: float) -> None:
     t0 = time.perf_counter()
-    pings, spec, truth = sim_pool(duration, seed, speed)
+    pings, spec, truth, dr = sim_pool(duration, seed, speed)
     print(
         f"\nSimulated pool (auvnav.sim, seed {seed}, {duration:g} s at {speed} m/s, {len(pings)} pings, "
         f"135 deg sector at {spec.step_deg} deg, {spec.max_range_m:g} m): simulated in {time.perf_counter() - t0:.1f} s"
@@ -185,6 +192,8 @@ def bench_sim(duration: float, seed: int, speed: float) -> None:
         ("sonar's own constant twist", SonarConfig(), None),
         ("truth trajectory (perfect INS)", SonarConfig(), truth),
     ]
+    if dr is not None:
+        cases.append(("DVL+compass dead reckoning", SonarConfig(), dr))
     for name, cfg, traj in cases:
         t0 = time.perf_counter()
         rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=traj)
