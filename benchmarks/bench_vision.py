@@ -8,8 +8,10 @@ Ours (auvnav.vision.register_images: LoG, Harris, NCC, RANSAC + refinement) agai
 
 1. Accuracy: planted sequences (a textured floor rendered from known poses, ``auvnav.vision.synthetic``):
    "pool" (tiled floor, camera tilted 25 deg from nadir, 2 m altitude) and "survey" (seabed texture, nadir camera,
-   4 m, turning). Error per pair = mean distance of the 4 image corners under the estimated vs the exact
-   floor-induced homography; the table gives the median, 90th percentile and failures.
+   4 m, turning), plus the project simulator's pool ("sim-pool", auvnav.sim, consecutive frames at 20 fps, with
+   marine snow and a grid floor) when it is available. Error per pair = mean distance of the 4 image corners
+   under the estimated vs the exact floor-induced homography; the table gives the median, 90th percentile and
+   failures.
 2. SUBVO pool (real, ../shared/data/subvo_pool): frame-to-frame similarity (image_motion of each H) integrated
    into a 2-D pixel path, aligned to the ground truth by a similarity (Umeyama), RMS error in % of path length;
    a failed pair (no homography) is bridged by the previous pair's motion, for every method alike.
@@ -170,6 +172,29 @@ def corner_error(H: np.ndarray | None, Ht: np.ndarray) -> float:
     return float(np.linalg.norm(apply_homography(H, BOX) - apply_homography(Ht, BOX), axis=1).mean())
 
 
+def sim_sequence(scenario: str, duration_s: float, seed: int):
+    """Frames of the project's simulator (auvnav.sim) with its exact floor homography; None when unavailable.
+
+    Images are undistorted first (cv2.undistort with the true intrinsics) for every method alike, since the
+    simulator's homography holds in ideal pixels.
+    """
+    try:
+        from auvnav.sim import make_sim_config, simulate
+        from auvnav.sim.camera import floor_homography_from_truth
+    except ImportError:
+        return None
+    res = simulate(make_sim_config(scenario=scenario, duration_s=duration_s), seed=seed)
+    b = res.bundle
+    floor = getattr(res.world, "flat_floor_down", None)
+    if b.camera is None or b.camera.images is None or floor is None or b.truth is None:
+        return None
+    spec = b.meta.camera
+    ims = [cv2.cvtColor(cv2.undistort(im, spec.K, np.asarray(spec.dist)), cv2.COLOR_RGB2GRAY) for im in b.camera.images]
+    t = b.camera.t
+    H = [floor_homography_from_truth(b.truth, t[k], t[k + 1], spec, floor) for k in range(len(ims) - 1)]
+    return ims, H
+
+
 # ----------------------------------------------------------------------------------------------- SUBVO
 
 
@@ -184,7 +209,32 @@ def umeyama_sim2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (s * (R @ A.T)).T + mb
 
 
-def subvo(methods, quick: bool) -> list[tuple[str, float, int]]:
+def vo_error(method, ims: list[np.ndarray], gt: np.ndarray, mask: np.ndarray) -> tuple[float, int]:
+    """Path error (% of the ground-truth path length) of the integrated pixel similarity, and failed pairs."""
+    T = np.eye(3)
+    track = [np.zeros(2)]
+    fails = 0
+    S = np.eye(3)
+    for k in range(len(ims) - 1):
+        H = method(ims[k], ims[k + 1], mask)
+        if H is None:
+            fails += 1  # bridged by the previous pair's motion (constant velocity), for every method alike
+        else:
+            im = image_motion(H, ims[k].shape)
+            c, s = math.cos(im.angle), math.sin(im.angle)
+            S = np.array([[c, -s, im.tx], [s, c, im.ty], [0.0, 0.0, 1.0]])  # frame k -> k+1 (scale dropped)
+        T = T @ np.linalg.inv(S)  # pose of frame k+1 in frame 0's pixels
+        track.append(T[:2, 2].copy())
+    tr = np.array(track)
+    al = umeyama_sim2(tr, gt)
+    err = float(np.sqrt(((al - gt) ** 2).sum(1).mean()))
+    length = float(np.linalg.norm(np.diff(gt, axis=0), axis=1).sum())
+    return 100.0 * err / length, fails
+
+
+def subvo(methods, quick: bool) -> list[tuple[str, float, int, float, int]]:
+    """SUBVO VO error over all frames and over frames 0-28 (1 s apart; the file times jump by 3-4 s before
+    frames 29, 31, 32 and 35 while the ground truth advances a constant 3.03 cm per row)."""
     root = DATA / "subvo_pool"
     if not root.exists():
         return []
@@ -196,26 +246,11 @@ def subvo(methods, quick: bool) -> list[tuple[str, float, int]]:
     mask = np.ones(ims[0].shape, bool)
     mask[:24, :180] = False  # burnt-in date/time overlay (top-left)
     out = []
-    length = float(np.linalg.norm(np.diff(gt, axis=0), axis=1).sum())
+    n_run = min(29, len(ims))
     for m in methods:
-        T = np.eye(3)
-        track = [np.zeros(2)]
-        fails = 0
-        S = np.eye(3)
-        for k in range(len(ims) - 1):
-            H = m(ims[k], ims[k + 1], mask)
-            if H is None:
-                fails += 1  # bridged by the previous pair's motion (constant velocity), for every method alike
-            else:
-                im = image_motion(H, ims[k].shape)
-                c, s = math.cos(im.angle), math.sin(im.angle)
-                S = np.array([[c, -s, im.tx], [s, c, im.ty], [0.0, 0.0, 1.0]])  # frame k -> k+1 (scale dropped)
-            T = T @ np.linalg.inv(S)  # pose of frame k+1 in frame 0's pixels
-            track.append(T[:2, 2].copy())
-        tr = np.array(track)
-        al = umeyama_sim2(tr, gt)
-        err = float(np.sqrt(((al - gt) ** 2).sum(1).mean()))
-        out.append((m.name, 100.0 * err / length, fails))
+        pct_all, f_all = vo_error(m, ims, gt, mask)
+        pct_run, f_run = vo_error(m, ims[:n_run], gt[:n_run], mask)
+        out.append((m.name, pct_all, f_all, pct_run, f_run))
     return out
 
 
@@ -246,9 +281,13 @@ def main() -> None:
 
     print(f"## accuracy on planted sequences ({n} frames each): corner error vs the exact floor homography, px")
     print(f"{'sequence':8s} {'method':22s} {'median':>8s} {'p90':>8s} {'fail':>5s}")
+    print("(pool/survey: planted floors of auvnav.vision.synthetic; sim-pool: auvnav.sim pool at 20 fps, undistorted)")
     seq_cache = {}
-    for kind in ("pool", "survey"):
-        ims, Hs = make_sequence(kind, n, args.seed)
+    seqs = [(kind, *make_sequence(kind, n, args.seed)) for kind in ("pool", "survey")]
+    sim = sim_sequence("pool", n / 20.0 + 0.05, args.seed)
+    if sim is not None:
+        seqs.append(("sim-pool", *sim))
+    for kind, ims, Hs in seqs:
         seq_cache[kind] = ims
         for m in methods:
             e = np.array([corner_error(m(ims[k], ims[k + 1], None), Hs[k]) for k in range(n - 1)])
@@ -259,10 +298,10 @@ def main() -> None:
 
     rows = subvo(methods, args.quick)
     if rows:
-        print("\n## SUBVO pool (real, 640x360, overlay masked): 2-D pixel VO after a Sim(2) alignment")
-        print(f"{'method':22s} {'path error %':>13s} {'failed pairs':>13s}")
-        for name, pct, fails in rows:
-            print(f"{name:22s} {pct:13.2f} {fails:13d}")
+        print("\n## SUBVO pool (real, 640x360, overlay masked): 2-D pixel VO after a Sim(2) alignment, % of path")
+        print(f"{'method':22s} {'all 40 frames':>14s} {'failed':>7s} {'frames 0-28':>12s} {'failed':>7s}")
+        for name, pa, fa, pr, fr in rows:
+            print(f"{name:22s} {pa:14.2f} {fa:7d} {pr:12.2f} {fr:7d}")
 
     ims = seq_cache["survey"]
     im1, im2 = ims[0], ims[1]
