@@ -300,6 +300,8 @@ def test_estimated_dvl_mount(tmp_path: Path) -> None:
     # DVL heading 207.7 deg at t = 0.147 s; MTi yaw there, interpolated, -126.3245 deg: offset -25.98 deg
     assert bundle.meta.dvl.mount.rotation_rpy_deg == pytest.approx((180.0, 0.0, -25.98), abs=0.01)
     assert any("applied: [dvl.mount] yaw -26.0 deg" in n for n in report.notes)
+    # the compass is re-expressed as the yaw of b (the MTi frame): at t = 0.147 s it equals the MTi yaw
+    assert math.degrees(bundle.heading.yaw[0]) == pytest.approx(-126.3245 + 360.0, abs=0.01)
 
 
 def test_real_estimated_dvl_mount(real) -> None:

@@ -385,7 +385,8 @@ def read_stpere(
         compass heading minus MTi yaw (about -25.4 deg here), i.e. ``R_bd = Rz(offset) Rx(180 deg)`` from the DVL
         frame into the MTi frame ``b`` (the vehicle's x axis, at heading ``yaw_mti + offset``, lies at angle
         ``offset`` in ``b``): an estimate from the data, so off by default (then ``[180, 0, 0]``, the
-        instrument's axis convention only).
+        instrument's axis convention only). The ``heading`` stream (the yaw of ``R_nb``) then becomes the DVL
+        compass minus ``offset``, the heading of the MTi frame.
 
     Returns
     -------
@@ -479,6 +480,11 @@ def read_stpere(
             + (f"; applied: [dvl.mount] yaw {off:.1f} deg" if estimate_dvl_mount else "; not applied")
         )
     dvl_rpy = (180.0, 0.0, round(off, 2) if (estimate_dvl_mount and inside.any()) else 0.0)
+    if dvl_rpy[2] != 0.0:
+        # the heading stream is the yaw of R_nb with b the MTi frame: re-express the DVL compass in it
+        yaw_b = np.mod(heading.yaw - math.radians(dvl_rpy[2]), 2.0 * math.pi)
+        heading = _build(dvl_t, lambda: HeadingSamples(td, yaw_b))
+        notes.append(f"heading: DVL compass minus {dvl_rpy[2]:.2f} deg, the yaw of the MTi frame b")
 
     # --- DGPS -> reference -----------------------------------------------------------------------------------------
     reference = None
