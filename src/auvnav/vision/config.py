@@ -45,4 +45,7 @@ class VisionConfig(BaseModel):
     altitude_sigma_m: float = Field(
         0.05, gt=0.0, description="altimeter one-sigma used to inflate the ego-motion covariance (scale error), m"
     )
+    attitude_sigma_deg: float = Field(
+        0.2, ge=0.0, description="AHRS roll/pitch one-sigma used in the ego-motion covariance, deg"
+    )
     seed: int = Field(0, ge=0, description="seed of the RANSAC sampler")

@@ -16,8 +16,10 @@ the images* (the AHRS yaw is not used) and ``d_c``. The lever arm turns ``d_c`` 
 
 Covariance: the rigid fit's parameter covariance ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance of the
 inliers (metres^2, ``2n - 3`` degrees of freedom), propagated to ``(dx, dy, dyaw)``, plus the scale error of the
-altitude (``(sigma_h / h)^2 d d^T``). This is the standard Gauss-Newton covariance (Hartley & Zisserman
-Sec. 5.2.3; Bar-Shalom et al., *Estimation with Applications to Tracking and Navigation*, Sec. 3.4).
+altitude (``(sigma_h / h)^2 d d^T``) and of the AHRS tilt (``(h_1^2 + h_2^2) sigma_att^2`` per horizontal axis: a
+roll or pitch error moves every back-projected floor point by about ``h`` times it). This is the standard
+Gauss-Newton covariance (Hartley & Zisserman Sec. 5.2.3; Bar-Shalom et al., *Estimation with Applications to
+Tracking and Navigation*, Sec. 3.4).
 """
 
 from __future__ import annotations
@@ -179,6 +181,7 @@ def metric_motion(
     height1_m: float,
     height2_m: float,
     altitude_sigma_m: float = 0.05,
+    attitude_sigma_rad: float = 0.0,
     undistort: bool = True,
 ) -> MetricMotion:
     """Body displacement between two frames from matched floor pixels (see the module docstring).
@@ -195,6 +198,9 @@ def metric_motion(
         Camera centre height above the floor at each frame, m.
     altitude_sigma_m : float
         One-sigma altitude error, m, for the scale term of the covariance.
+    attitude_sigma_rad : float
+        One-sigma roll/pitch error of the AHRS, rad: a tilt error ``e`` shifts the floor points by about ``h e``
+        (first order, near-nadir view), so ``(h1^2 + h2^2) sigma^2`` is added to each horizontal variance.
     undistort : bool
         Remove lens distortion first.
 
@@ -260,6 +266,7 @@ def metric_motion(
     cd, sd = math.cos(delta[2]), math.sin(delta[2])
     d_cam = -(np.array([[cd, -sd], [sd, cd]]) @ c)
     cov[:2, :2] += (altitude_sigma_m / h) ** 2 * np.outer(d_cam, d_cam)
+    cov[:2, :2] += (height1_m**2 + height2_m**2) * attitude_sigma_rad**2 * np.eye(2)
     cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
     return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
 
@@ -328,6 +335,7 @@ def camera_relative_motions(
     config: VisionConfig | None = None,
     every: int = 5,
     mask: NDArray | None = None,
+    attitude_sigma_rad: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[RelativeMotions, CameraMotionReport]:
     """Relative-motion measurements of the vehicle from a camera sequence (paper Section II) for fusion.
@@ -353,6 +361,9 @@ def camera_relative_motions(
         Frame step between the two images of a pair.
     mask : ndarray of bool, shape (H, W), optional
         Where corners may be detected (False over overlays).
+    attitude_sigma_rad : float, optional
+        Roll/pitch one-sigma of the AHRS, rad (e.g. ``bundle.meta.attitude.sigma_deg`` in radians); default
+        ``config.attitude_sigma_deg``; 0 when no attitude is given (level assumed, no term added).
     progress : callable, optional
         ``progress(done, total)`` after each pair (the CLI draws a bar with it).
 
@@ -369,6 +380,10 @@ def camera_relative_motions(
     cfg = config or VisionConfig()
     t_start = time.perf_counter()
     idx = np.arange(0, len(frames), every)
+    if attitude_sigma_rad is not None:
+        att_sigma = float(attitude_sigma_rad)
+    else:
+        att_sigma = math.radians(cfg.attitude_sigma_deg) if attitude is not None else 0.0
     amount = altimeter_mount or Mount()
     R_ba = amount.R_bs
     r_ba = amount.r_b
@@ -435,6 +450,7 @@ def camera_relative_motions(
                         height1_m=h1,
                         height2_m=h2,
                         altitude_sigma_m=cfg.altitude_sigma_m,
+                        attitude_sigma_rad=att_sigma,
                         undistort=False,
                     )
                 except DataError as exc:
