@@ -61,6 +61,7 @@ def stpere(folder: Path, repeat: int) -> None:
     yaw = b_est.meta.dvl.mount.rotation_rpy_deg[2]
     variants = (
         (f"MTi AHRS + DVL + depth, DVL mount yaw {yaw:+.1f}", b_est, {"dvl", "attitude", "depth"}),
+        (f"MTi + DVL + depth + compass, DVL mount yaw {yaw:+.1f}", b_est, None),
         ("MTi + DVL + depth + DVL compass, as imported", bundle, None),
         ("MTi AHRS + DVL + depth, as imported (no DVL yaw)", bundle, {"dvl", "attitude", "depth"}),
     )
