@@ -16,12 +16,13 @@ What goes where (see ``docs/importers.md`` for the column tables)
 * ``attitude`` <- MTi roll, pitch, yaw (deg -> rad) of the MTi frame, ZYX convention, yaw in [-pi, pi].
 * ``dvl`` <- SonTek Argonaut bottom-track velocity (cm/s -> m/s) in the instrument's XYZ frame as logged
   (x forward, y to port, z up; velocity of the instrument over the bottom). ``mission.toml`` records the DVL
-  mount as roll 180 deg (``R_bd`` flips y and z into FRD) and nothing more: the yaw between the DVL and the MTi
-  frames is left to the user (its estimate is in the report). An axis is invalid where the value is the 32767
-  marker or the bottom status (c14) is not 1.
-* ``depth`` <- DVL pressure counts, ``depth_m = 0.00377225 * (counts - 1440)`` (the conversion used with this
-  data set by its authors' code; it is small here, the vehicle works near the surface).
-* ``heading`` <- DVL compass heading (deg -> rad): the heading of the DVL frame (vehicle x axis), not of the MTi.
+  mount as roll 180 deg (``R_bd`` flips y and z into FRD) and, by default, nothing more: the yaw between the DVL
+  and the MTi frames is left to the user (its estimate is in the report; ``estimate_dvl_mount=True`` writes it).
+  An axis is invalid where the value is the 32767 marker or the bottom status (c14) is not 1.
+* ``depth`` <- DVL pressure counts, ``depth_m = 0.00377225 * (counts - 1440)`` (the conversion documented with the
+  shared data, used by others with this data set; it is small here, the vehicle works near the surface).
+* ``heading`` <- DVL compass heading (deg -> rad): the heading of the DVL frame (vehicle x axis), not of the MTi
+  (with ``estimate_dvl_mount=True``: re-expressed as the heading of the MTi frame).
 * ``altimeter`` <- mean of the valid DVL beam ranges c15-c17 (0 = no return), taken as reported.
 * ``reference`` <- DGPS fixes (antenna on a surface buoy), ``ddmm.mmmm`` parsed, converted with
   ``pymap3d.geodetic2ned`` about the first valid fix at height 0 (planar: the buoy floats); hemisphere N/E.
