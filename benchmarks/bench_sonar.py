@@ -45,6 +45,20 @@ def best_of(fn, repeat: int) -> float:
     return best
 
 
+def interleaved(fns, repeat: int) -> list[float]:
+    """Best time of each function over ``repeat`` rounds, every round running each function once in turn, so
+    that the load of the shared machine falls on all of them alike."""
+    best = [math.inf] * len(fns)
+    for f in fns:
+        f()
+    for _ in range(repeat):
+        for k, f in enumerate(fns):
+            t0 = time.perf_counter()
+            f()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return best
+
+
 def planted_image(n: int, rng: np.random.Generator) -> np.ndarray:
     img = np.zeros((n, n))
     m = n // 6
@@ -63,43 +77,31 @@ def bench_translation(repeat: int, rng: np.random.Generator) -> None:
     b = np.real(np.fft.ifft2(fourier_shift(np.fft.fft2(a), true)))
     b = np.clip(b + 0.02 * a.max() * rng.standard_normal(b.shape), 0, None)
     a32, b32 = a.astype(np.float32), b.astype(np.float32)
-    rows = []
-    est = register_translation(a, b, max_shift=32)
-    rows.append(
+    (cx, cy), _ = cv2.phaseCorrelate(a32, b32)
+    sk, _, _ = phase_cross_correlation(a, b, upsample_factor=10)
+    sk1, _, _ = phase_cross_correlation(a, b, upsample_factor=1)
+    cases = [
         (
             "auvnav register_translation (plain, +-32)",
-            best_of(lambda: register_translation(a, b, max_shift=32), repeat),
-            est.shift,
-        )
-    )
-    est = register_translation(a, b, max_shift=32, method="phase")
-    rows.append(
+            lambda: register_translation(a, b, max_shift=32),
+            register_translation(a, b, max_shift=32).shift,
+        ),
         (
             "auvnav register_translation (phase, +-32)",
-            best_of(lambda: register_translation(a, b, max_shift=32, method="phase"), repeat),
-            est.shift,
-        )
-    )
-    (cx, cy), _ = cv2.phaseCorrelate(a32, b32)
-    rows.append(("cv2.phaseCorrelate", best_of(lambda: cv2.phaseCorrelate(a32, b32), repeat), np.array([cy, cx])))
-    sk, _, _ = phase_cross_correlation(a, b, upsample_factor=10)
-    rows.append(
-        (
-            "skimage phase_cross_correlation (x10)",
-            best_of(lambda: phase_cross_correlation(a, b, upsample_factor=10), repeat),
-            -sk,
-        )
-    )
-    sk1, _, _ = phase_cross_correlation(a, b, upsample_factor=1)
-    rows.append(
-        (
-            "skimage phase_cross_correlation (x1)",
-            best_of(lambda: phase_cross_correlation(a, b, upsample_factor=1), repeat),
-            -sk1,
-        )
-    )
+            lambda: register_translation(a, b, max_shift=32, method="phase"),
+            register_translation(a, b, max_shift=32, method="phase").shift,
+        ),
+        ("cv2.phaseCorrelate", lambda: cv2.phaseCorrelate(a32, b32), np.array([cy, cx])),
+        ("skimage phase_cross_correlation (x10)", lambda: phase_cross_correlation(a, b, upsample_factor=10), -sk),
+        ("skimage phase_cross_correlation (x1)", lambda: phase_cross_correlation(a, b, upsample_factor=1), -sk1),
+    ]
+    times = interleaved([c[1] for c in cases], repeat)
+    rows = [(name, t, sh) for (name, _, sh), t in zip(cases, times, strict=True)]
     t_ref = rows[0][1]
-    print(f"\n512x512 Cartesian grid, planted shift {true.tolist()} cells + 2 % noise, one core, best of {repeat}")
+    print(
+        f"\n512x512 Cartesian grid, planted shift {true.tolist()} cells + 2 % noise, one core, "
+        f"best of {repeat} interleaved rounds"
+    )
     print(f"{'method':44s} {'time ms':>8s} {'error cells':>12s} {'x auvnav':>9s}")
     for name, t, s in rows:
         print(f"{name:44s} {1e3 * t:8.2f} {np.hypot(*(s - true)):12.3f} {t / t_ref:9.2f}")

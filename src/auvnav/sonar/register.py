@@ -99,8 +99,25 @@ class ShiftEstimate:
 def _fft_len(n: int, pad: int, circular: bool) -> int:
     if circular:
         return n
-    # a length that both pocketfft and OpenCV transform fast (products of 2, 3 and 5)
-    return sfft.next_fast_len(n + pad, real=False)
+    # a length that both pocketfft and OpenCV transform fast (2^a 3^b 5^c; scipy's next_fast_len also allows 7
+    # and 11, which OpenCV's DFT handles slowly)
+    import cv2
+
+    return int(cv2.getOptimalDFTSize(n + pad))
+
+
+def _zero_margin(a: NDArray[np.float32], b: NDArray[np.float32], axis: int, m: int) -> bool:
+    """True when both images are zero within ``m`` cells of both ends of ``axis``: a circular correlation then
+    equals the linear one for shifts up to ``m`` and no padding is needed."""
+    n = a.shape[axis]
+    if 2 * m >= n:
+        return False
+    for img in (a, b):
+        lo = img[:m] if axis == 0 else img[:, :m]
+        hi = img[n - m :] if axis == 0 else img[:, n - m :]
+        if np.any(lo) or np.any(hi):
+            return False
+    return True
 
 
 def _correlate_cv2(a: NDArray[np.float32], b: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
@@ -157,10 +174,9 @@ def correlate(
         raise DataError(f"correlate: image shapes {a.shape} and {b.shape} differ (expected two equal (H, W))")
     m0, m1 = (int(v) for v in max_shift)
     c0, c1 = (int(v) for v in center)
-    shape = (
-        _fft_len(a.shape[0], m0 + abs(c0), circular[0]),
-        _fft_len(a.shape[1], m1 + abs(c1), circular[1]),
-    )
+    pads = (m0 + abs(c0), m1 + abs(c1))
+    circ = [bool(circular[k]) or (fa is None and _zero_margin(a, b, k, pads[k])) for k in range(2)]
+    shape = (_fft_len(a.shape[0], pads[0], circ[0]), _fft_len(a.shape[1], pads[1], circ[1]))
     if method == "plain" and fa is None:
         y = _correlate_cv2(a, b, shape)
     else:
@@ -172,13 +188,14 @@ def correlate(
             mag = np.abs(cross)
             cross /= np.maximum(mag, np.float32(1e-12) * (mag.max() + np.float32(1e-30)))
         y = sfft.irfft2(cross, s=shape, workers=1)
+    i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
+    j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
+    win = y[np.ix_(i, j)].astype(np.float64)
     if method != "phase":
         fa_, fb_ = a.ravel(), b.ravel()
         norm = math.sqrt(float(np.dot(fa_, fa_)) * float(np.dot(fb_, fb_)))
-        y /= np.float32(norm if norm > 0 else 1.0)
-    i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
-    j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
-    return y[np.ix_(i, j)].astype(np.float64)
+        win /= norm if norm > 0 else 1.0
+    return win
 
 
 def find_peak(
@@ -312,7 +329,7 @@ def register_translation(
     elif isinstance(max_shift, int | np.integer):
         max_shift = (int(max_shift), int(max_shift))
     y = correlate(a, b, max_shift=max_shift, center=center, method=method)
-    n_sup = int(np.count_nonzero(a) + np.count_nonzero(b)) // 2 or None
+    n_sup = int(np.count_nonzero(a)) or None
     return find_peak(
         y, max_shift=max_shift, center=center, min_psr=min_psr, max_second_peak=max_second_peak, n_support=n_sup
     )
@@ -374,11 +391,29 @@ def _floor_cov(cov: NDArray[np.float64], cfg: SonarConfig) -> NDArray[np.float64
     return c
 
 
-def head_to_body(delta_s: NDArray[np.float64], cov_s: NDArray[np.float64], spec: SonarSpec | None):
+def head_to_body(
+    delta_s: NDArray[np.float64], cov_s: NDArray[np.float64], spec: SonarSpec | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Convert a head-frame motion ``T_s0s1`` and its covariance into the body motion ``T_b0b1``.
 
     ``T_b0b1 = T_bs T_s0s1 T_bs^-1`` with the planar mount ``T_bs`` of :func:`~auvnav.sonar.scans.sensor_pose_b`;
     the covariance is propagated with the (numerical, central-difference) Jacobian of that map.
+
+    Parameters
+    ----------
+    delta_s : ndarray, shape (3,)
+        Head motion ``(dx, dy, dyaw)`` in the head frame at the first time, m and rad.
+    cov_s : ndarray, shape (3, 3)
+        Its covariance, m^2 and rad^2.
+    spec : SonarSpec or None
+        Head mounting (identity when None).
+
+    Returns
+    -------
+    delta_b : ndarray, shape (3,)
+        Body motion in the body (level heading) frame at the first time.
+    cov_b : ndarray, shape (3, 3)
+        Its covariance.
     """
     T_bs = sensor_pose_b(spec)
 
@@ -474,7 +509,7 @@ def register_scans(
         return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
 
     def score_at(img_ref, fa, theta, nn, cc, mm, center):
-        img_b = scan_cartesian(b, n=nn, cell=cc, rotation=theta, **{**kw, "blur_cells": kw["blur_cells"]})
+        img_b = scan_cartesian(b, n=nn, cell=cc, rotation=theta, **kw)
         y = correlate(img_ref, img_b, max_shift=(mm, mm), center=center, method=cfg.correlation, fa=fa)
         return float(y.max()), img_b, y
 

@@ -131,7 +131,9 @@ def estimate_bearing_step(angle: NDArray[np.float64]) -> float:
     return TWO_PI / n
 
 
-def _split_points(pings: SonarPings, step: float, cfg: SonarConfig, settings_id: NDArray[np.int64] | None) -> list:
+def _split_points(
+    pings: SonarPings, step: float, cfg: SonarConfig, settings_id: NDArray[np.int64] | None
+) -> list[tuple[int, int, int]]:
     a = np.unwrap(pings.angle)
     n = len(pings)
     geo = np.stack([pings.range0, pings.bin_size, pings.n_bins.astype(np.float64)], 1)
