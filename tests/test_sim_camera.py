@@ -125,3 +125,21 @@ def test_frames_written_to_a_folder(tmp_path):
     assert cam.files == tuple(f"{k:06d}.jpg" for k in range(11))
     img = cv2.imread(str(cam.path(3)))
     assert img.shape == (480, 640, 3)
+
+
+@pytest.mark.slow
+def test_parallel_workers_write_the_same_images(tmp_path):
+    # 400 small frames = 4 blocks: rendered by 2 spawned processes, or by this one; the files are identical
+    cam = {"fps": 20.0, "width": 160, "height": 120, "fx": 125.0, "fy": 125.0}
+    base = {"sonar": {"enabled": False}}
+    one = simulate(
+        make_sim_config(base | {"camera": cam | {"workers": 1}}, duration_s=19.96), seed=4, camera_dir=tmp_path / "one"
+    )
+    two = simulate(
+        make_sim_config(base | {"camera": cam | {"workers": 2}}, duration_s=19.96), seed=4, camera_dir=tmp_path / "two"
+    )
+    assert len(one.bundle.camera) == 400
+    for k in (0, 150, 399):
+        assert (tmp_path / "one" / one.bundle.camera.files[k]).read_bytes() == (
+            tmp_path / "two" / two.bundle.camera.files[k]
+        ).read_bytes()

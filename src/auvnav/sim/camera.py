@@ -18,6 +18,7 @@ speed). The smooth radiometric terms are computed on a 1/8-resolution grid and i
 from __future__ import annotations
 
 import math
+import multiprocessing
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -250,6 +251,45 @@ def render_frames(
     return np.stack([r.render(C_n[i], R_nc[i], rng) for i in range(len(C_n))])
 
 
+_BLOCK = 100
+"""Frames per work block; each block draws from its own generator, so results do not depend on the workers."""
+
+_JOB: dict = {}
+"""The job of a camera worker process (received once, pickled, by the pool initializer)."""
+
+
+def _encode_write(path: Path, img: NDArray[np.uint8], ext: str, params: list[int]) -> None:
+    ok, buf = cv2.imencode(ext, img, params)
+    if not ok:
+        raise OutputError(f"{path}: cannot encode image")
+    try:
+        path.write_bytes(buf.tobytes())
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write image ({exc.strerror or exc})") from None
+
+
+def _render_block(b0: int, b1: int, job: dict, sink: Callable[[int, NDArray[np.uint8]], None]) -> None:
+    rng = np.random.default_rng([job["base"], b0])
+    s = job["truth"].state(job["t"][b0:b1])
+    C, R_nc = camera_poses(s.pos_n, s.att, job["r_bc"], job["R_bc"])
+    for i in range(b1 - b0):
+        sink(b0 + i, job["renderer"].render(C[i], R_nc[i], rng))
+
+
+def _worker_init(job: dict) -> None:
+    cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
+    _JOB.clear()
+    _JOB.update(job)
+
+
+def _worker_block(bounds: tuple[int, int]) -> int:
+    job = _JOB
+    b0, b1 = bounds
+    root, names, ext, params = job["root"], job["names"], job["ext"], job["params"]
+    _render_block(b0, b1, job, lambda k, img: _encode_write(root / names[k], img, ext, params))
+    return b1 - b0
+
+
 def simulate_camera(
     truth: TruthTrajectory,
     world: World,
@@ -261,7 +301,9 @@ def simulate_camera(
 ) -> tuple[CameraFrames, CameraSpec]:
     """Camera frames of a mission: written into ``camera_dir`` (``000000.jpg`` ...) or held in memory (RGB).
 
-    Encoding and writing run in a small thread pool (OpenCV releases the GIL) while the next frames render.
+    Written frames are rendered and encoded by ``cfg.workers`` forked processes (blocks of frames, each block
+    with its own seeded generator, so the images do not depend on the number of workers); in memory one process
+    renders.
     """
     t = sample_times(truth.t0, truth.t1, cfg.fps)
     n = t.size
@@ -277,41 +319,60 @@ def simulate_camera(
         [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality] if cfg.image_format == "jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
     )
     names = tuple(f"{i:06d}{ext}" for i in range(n))
-    images = None if camera_dir is not None else np.empty((n, cfg.height, cfg.width, 3), np.uint8)
     root = None if camera_dir is None else Path(camera_dir)
-    if root is not None:
+    job = dict(
+        base=int(rng.integers(2**62)),
+        truth=truth,
+        t=t,
+        r_bc=r_bc,
+        R_bc=R_bc,
+        renderer=ren,
+        root=root,
+        names=names,
+        ext=ext,
+        params=params,
+    )
+    blocks = [(b0, min(n, b0 + _BLOCK)) for b0 in range(0, n, _BLOCK)]
+    images = None
+    if root is None:
+        images = np.empty((n, cfg.height, cfg.width, 3), np.uint8)
+
+        def keep(k: int, img: NDArray[np.uint8]) -> None:
+            images[k] = img[:, :, ::-1]
+
+        for b0, b1 in blocks:
+            _render_block(b0, b1, job, keep)
+            if progress is not None:
+                progress(b1 / n)
+    else:
         try:
             root.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"{root}: cannot create the camera folder ({exc.strerror or exc})") from None
+        # worker processes pay about a second to start: worth it only for longer missions
+        workers = min(cfg.workers, len(blocks) // 2) if len(blocks) >= 4 else 1
+        if workers <= 1:
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                for b0, b1 in blocks:
+                    futures: list = []
 
-    def write(path: Path, img: NDArray[np.uint8]) -> None:
-        ok, buf = cv2.imencode(ext, img, params)
-        if not ok:
-            raise OutputError(f"{path}: cannot encode image")
-        try:
-            path.write_bytes(buf.tobytes())
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot write image ({exc.strerror or exc})") from None
+                    def put(k: int, img: NDArray[np.uint8], futures: list = futures) -> None:
+                        futures.append(pool.submit(_encode_write, root / names[k], img, ext, params))
 
-    block = 200
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        pending = []
-        for b0 in range(0, n, block):
-            b1 = min(n, b0 + block)
-            s = truth.state(t[b0:b1])
-            C, R_nc = camera_poses(s.pos_n, s.att, r_bc, R_bc)
-            for i in range(b1 - b0):
-                img = ren.render(C[i], R_nc[i], rng)
-                if images is not None:
-                    images[b0 + i] = img[:, :, ::-1]
-                else:
-                    pending.append(pool.submit(write, root / names[b0 + i], img))
-            for f in pending:
-                f.result()
-            pending = []
-            if progress is not None:
-                progress(b1 / n)
+                    _render_block(b0, b1, job, put)
+                    for f in futures:
+                        f.result()
+                    if progress is not None:
+                        progress(b1 / n)
+        else:
+            # spawned (not forked) workers: forking a process that runs OpenCV or BLAS threads can deadlock
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(workers, initializer=_worker_init, initargs=(job,)) as pool:
+                done = 0
+                for k in pool.imap_unordered(_worker_block, blocks):
+                    done += k
+                    if progress is not None:
+                        progress(done / n)
     R = R_bc
     spec = CameraSpec(
         file="camera.csv",

@@ -272,6 +272,7 @@ class CameraSimConfig(_Section):
     noise_sigma: float = Field(3.0, ge=0, description="sensor noise one-sigma, grey levels")
     image_format: Literal["png", "jpg"] = Field("jpg", description="file format of the written images")
     jpeg_quality: int = Field(92, ge=10, le=100, description="JPEG quality")
+    workers: int = Field(2, ge=1, le=64, description="processes rendering frames into a folder (same images for any)")
     noiseless: bool = Field(False, description="no snow, no noise, no veil or light falloff (texture only)")
 
 
