@@ -141,3 +141,21 @@ def test_figures_render(mission, tmp_path):
     )
     for p in (p1, p2, p3):
         assert p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.slow
+def test_simulated_pool_with_and_without_motion_compensation():
+    """auvnav.sim's pool (2.5-D echo model, speckle, crosstalk, ghosts): compensation is what makes it work."""
+    sim = pytest.importorskip("auvnav.sim")
+    cfg = sim.make_sim_config({"camera": {"enabled": False}, "trajectory": {"speed_m_s": 0.4}}, duration_s=120)
+    b = sim.simulate(cfg, seed=1).bundle
+    if b.sonar is None:
+        pytest.skip("this simulator build writes no sonar stream")
+    none, _ = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(motion_compensation=False))
+    comp, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=b.truth)
+    e_none = motion_errors(none, b.truth)
+    e_comp = motion_errors(comp, b.truth)
+    assert rep.n_accepted >= 0.6 * rep.n_pairs
+    assert np.median(e_comp[:, 0]) <= 0.05 + 0.02 * np.median(e_comp[:, 2]) + 0.01
+    assert np.median(e_comp[:, 1]) <= 0.3
+    assert np.median(e_none[:, 0]) > 3 * np.median(e_comp[:, 0])
