@@ -1,7 +1,9 @@
 """Benchmark: IMU samples per second through the fusion filter (DVL + depth + heading updates), against pyins'
-``run_feedback_filter`` timed in the same run on the same data, plus the accuracy of both over the common window.
+``run_feedback_filter`` timed in the same run on the same data, plus the accuracy of both over the common window;
+and (``--accuracy``) the final-drift table of the simulated pool missions (paper Section IV) over several seeds.
 
     python benchmarks/bench_fusion.py [--duration 3600] [--rate 200] [--pyins-seconds 60] [--seed 0]
+    python benchmarks/bench_fusion.py --accuracy [--duration 600] [--seeds 0-9] [--camera-fps 2]
 
 The data come from the auvnav simulator (pool scenario, tactical IMU, sonar and camera off). pyins works on a
 WGS-84 Earth, so its run gets the data placed at 42 N and measurement times snapped to IMU samples (it only
@@ -130,6 +132,59 @@ def _run_pyins(b, lat0: float = 42.0, lon0: float = 3.0):
     return el, traj.index.to_numpy(), np.stack([n, e, d], axis=1)
 
 
+def _accuracy(duration: float, seeds: list[int], fps: float) -> None:
+    """Final horizontal error (% of distance) of every estimator, per seed, and the medians."""
+    from auvnav.geometry import interp_vectors
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    base = ("imu", "dvl", "depth", "heading")
+    cols = [
+        ("INS+DVL+depth+compass", base, "fused"),
+        ("  smoothed", base, "smoothed"),
+        ("+ sonar + camera", base + ("sonar", "camera"), "fused"),
+        ("  smoothed", base + ("sonar", "camera"), "smoothed"),
+        ("INS only", base, "ins_only"),
+        ("constant velocity (Fig. 10)", base, "constant_velocity"),
+        ("DVL + compass dead reckoning", base, "dead_reckoning"),
+    ]
+    table = np.full((len(seeds), len(cols)), np.nan)
+    extra = []
+    for i, seed in enumerate(seeds):
+        b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
+        tr = b.truth
+        runs = {s: run_mission(b, sensors=s, smooth=True) for s in {c[1] for c in cols}}
+        for j, (_, sens, est) in enumerate(cols):
+            traj = runs[sens].estimates.get(est)
+            if traj is None:
+                continue
+            pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
+            table[i, j] = 100.0 * np.linalg.norm(traj.pos_n[-1, :2] - pt[-1, :2]) / tr.distance
+        fr = runs[base + ("sonar", "camera")].fusion
+        extra.append(
+            f"seed {seed}: distance {tr.distance:.0f} m; relative rows used/refused: "
+            + ", ".join(f"{k} {fr.accepted.get(k, 0)}/{fr.rejected.get(k, 0)}" for k in ("sonar", "camera"))
+        )
+        print(f"seed {seed}: " + " ".join(f"{v:.3f}" for v in table[i]), flush=True)
+    print()
+    print("| estimator | median final drift (% of distance) | max | seeds |")
+    print("|---|---|---|---|")
+    for j, (name, _, _) in enumerate(cols):
+        v = table[:, j]
+        print(f"| {name.strip()} | {np.nanmedian(v):.3f} | {np.nanmax(v):.3f} | {int(np.isfinite(v).sum())} |")
+    print()
+    for line in extra:
+        print(line)
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out.extend(range(int(a), int(b) + 1) if b else [int(a)])
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=3600.0, help="simulated mission length, s")
@@ -137,7 +192,13 @@ def main() -> None:
     ap.add_argument("--pyins-seconds", type=float, default=60.0, help="length of the common window run by pyins, s")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-pyins", action="store_true", help="skip the peer")
+    ap.add_argument("--accuracy", action="store_true", help="run the accuracy table instead of the speed one")
+    ap.add_argument("--seeds", default="0-9", help="seeds of the accuracy table, e.g. 0-9 or 0,3,5")
+    ap.add_argument("--camera-fps", type=float, default=2.0, help="camera frame rate of the accuracy missions")
     args = ap.parse_args()
+    if args.accuracy:
+        _accuracy(args.duration if args.duration != 3600.0 else 600.0, _seeds(args.seeds), args.camera_fps)
+        return
 
     from auvnav.fusion import FusionConfig, run_filter
     from auvnav.geometry import interp_vectors

@@ -499,9 +499,15 @@ def filter_loop(
             for a in range(P.shape[0]):
                 if not (P[a, a] > 0.0) or not np.isfinite(P[a, a]):
                     return -(k1 + 1)
-            w = np.linalg.eigvalsh(P)
+            # the base block must be positive definite; with clones the whole matrix is only semi-definite
+            # right after a clone is taken (an exact copy), so it is checked for negative eigenvalues only
+            w = np.linalg.eigvalsh(np.ascontiguousarray(P[:NB, :NB]))
             if w[0] <= 0.0:
                 return -(k1 + 1)
+            if P.shape[0] > NB:
+                w = np.linalg.eigvalsh(P)
+                if w[0] < -1e-9 * w[-1]:
+                    return -(k1 + 1)
         out_p[k1] = p
         out_v[k1] = v
         out_R[k1] = R
