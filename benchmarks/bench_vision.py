@@ -257,14 +257,15 @@ def subvo(methods, quick: bool) -> list[tuple[str, float, int, float, int]]:
 # ----------------------------------------------------------------------------------------------- main
 
 
-def timeit(fn, im1, im2, repeat: int) -> float:
+def timeit(fn, im1, im2, repeat: int) -> tuple[float, float]:
+    """(median, best) wall time of ``fn(im1, im2)``, ms."""
     fn(im1, im2, None)
     ts = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn(im1, im2, None)
         ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
+    return 1e3 * float(np.median(ts)), 1e3 * float(np.min(ts))
 
 
 def main() -> None:
@@ -273,22 +274,35 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=30, help="timing repetitions")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="short run (CI smoke)")
+    ap.add_argument("--only", choices=("accuracy", "subvo", "speed"), help="run one part only")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     n = 8 if args.quick else args.frames
     cfg = VisionConfig(max_disparity_px=64.0)
     methods = [Ours(cfg), PeerORB(), PeerHarrisNCC(radius=64)]
 
+    if args.only in (None, "accuracy"):
+        accuracy(methods, n, args.seed)
+    if args.only in (None, "subvo"):
+        rows = subvo(methods, args.quick)
+        if rows:
+            print("\n## SUBVO pool (real, 640x360, overlay masked): 2-D pixel VO after a Sim(2) alignment, % of path")
+            print(f"{'method':22s} {'all 40 frames':>14s} {'failed':>7s} {'frames 0-28':>12s} {'failed':>7s}")
+            for name, pa, fa, pr, fr in rows:
+                print(f"{name:22s} {pa:14.2f} {fa:7d} {pr:12.2f} {fr:7d}")
+    if args.only in (None, "speed"):
+        speed(methods, args.seed, args.repeat)
+
+
+def accuracy(methods, n: int, seed: int) -> None:
     print(f"## accuracy on planted sequences ({n} frames each): corner error vs the exact floor homography, px")
     print(f"{'sequence':8s} {'method':22s} {'median':>8s} {'p90':>8s} {'fail':>5s}")
     print("(pool/survey: planted floors of auvnav.vision.synthetic; sim-pool: auvnav.sim pool at 20 fps, undistorted)")
-    seq_cache = {}
-    seqs = [(kind, *make_sequence(kind, n, args.seed)) for kind in ("pool", "survey")]
-    sim = sim_sequence("pool", n / 20.0 + 0.05, args.seed)
+    seqs = [(kind, *make_sequence(kind, n, seed)) for kind in ("pool", "survey")]
+    sim = sim_sequence("pool", n / 20.0 + 0.05, seed)
     if sim is not None:
         seqs.append(("sim-pool", *sim))
     for kind, ims, Hs in seqs:
-        seq_cache[kind] = ims
         for m in methods:
             e = np.array([corner_error(m(ims[k], ims[k + 1], None), Hs[k]) for k in range(n - 1)])
             fin = e[np.isfinite(e)]
@@ -296,21 +310,16 @@ def main() -> None:
             p90 = float(np.percentile(e, 90)) if fin.size else math.inf
             print(f"{kind:8s} {m.name:22s} {med:8.3f} {p90:8.3f} {int((~np.isfinite(e)).sum()):5d}")
 
-    rows = subvo(methods, args.quick)
-    if rows:
-        print("\n## SUBVO pool (real, 640x360, overlay masked): 2-D pixel VO after a Sim(2) alignment, % of path")
-        print(f"{'method':22s} {'all 40 frames':>14s} {'failed':>7s} {'frames 0-28':>12s} {'failed':>7s}")
-        for name, pa, fa, pr, fr in rows:
-            print(f"{name:22s} {pa:14.2f} {fa:7d} {pr:12.2f} {fr:7d}")
 
-    ims = seq_cache["survey"]
+def speed(methods, seed: int, repeat: int) -> None:
+    ims, _ = make_sequence("survey", 2, seed)
     im1, im2 = ims[0], ims[1]
-    print(f"\n## speed, one core, 640x480 pair, whole pipeline (median of {args.repeat})")
-    times = {m.name: timeit(m, im1, im2, args.repeat) for m in methods}
-    ref = times[methods[1].name]
-    print(f"{'method':22s} {'ms':>8s} {'x peer (a)':>11s}")
-    for name, t in times.items():
-        print(f"{name:22s} {t:8.2f} {t / ref:11.2f}")
+    print(f"\n## speed, one core, 640x480 pair, whole pipeline ({repeat} runs)")
+    times = {m.name: timeit(m, im1, im2, repeat) for m in methods}
+    ref_med, ref_best = times[methods[1].name]
+    print(f"{'method':22s} {'median ms':>10s} {'best ms':>9s} {'x peer (a) median':>18s} {'x peer (a) best':>16s}")
+    for name, (med, best) in times.items():
+        print(f"{name:22s} {med:10.2f} {best:9.2f} {med / ref_med:18.2f} {best / ref_best:16.2f}")
 
 
 if __name__ == "__main__":
