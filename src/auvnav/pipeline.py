@@ -284,14 +284,29 @@ def run_mission(
                 notes.append(f"camera mosaic: not built ({exc})")
 
     with clock.stage("fusion"):
-        fres = run_filter(
-            bundle,
-            fcfg,
-            relative=list(relative.values()),
-            sensors=_fusion_sensors(used, relative=True),
-            smooth=do_smooth,
-            name="fused",
-        )
+        fres = None
+        drop: list[str] = []
+        # a filter that fails with a relative-motion source is rerun without it (camera first), and the note says so
+        for attempt in [[], *[list(relative)[::-1][: k + 1] for k in range(len(relative))]]:
+            drop = attempt
+            try:
+                fres = run_filter(
+                    bundle,
+                    fcfg,
+                    relative=[r for k, r in relative.items() if k not in drop],
+                    sensors=_fusion_sensors(tuple(u for u in used if u not in drop), relative=True),
+                    smooth=do_smooth,
+                    name="fused",
+                )
+                break
+            except EstimationError as exc:
+                if not relative or len(drop) == len(relative):
+                    raise
+                failure = str(exc)
+        for k in drop:
+            notes.append(f"{k}: relative motions dropped, the filter failed with them ({failure})")
+            relative.pop(k)
+        used = tuple(u for u in used if u not in drop)
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if do_smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
@@ -375,33 +390,30 @@ def _camera_every(bundle: MissionBundle, rate_hz: float) -> int:
 
 
 def _mosaic(bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int) -> Any:
-    """Mosaic of the used camera frames from the odometry's pair homographies (no second registration).
+    """Mosaic of consecutive used camera frames from the odometry's pair homographies (no second registration).
 
-    Failed pairs take the previous pair's homography (the identity at the start). When more than
-    ``cfg.run.mosaic_max_frames`` frames were used, every ``m``-th is drawn with the ``m`` pair homographies
-    between them composed (``H_ac = H_bc H_ab``).
+    Chained homographies drift without bound (a perspective error compounds), so the mosaic shows a window of
+    ``cfg.run.mosaic_max_frames`` consecutive used frames from the middle of the mission. A failed pair takes the
+    previous pair's homography (the identity at the start).
     """
-    from .vision import build_mosaic
+    from .vision import build_mosaic, read_image
 
+    cam = bundle.camera
     H = np.array(rep.H_21, dtype=np.float64).reshape(-1, 3, 3)
-    n_used = len(range(0, len(bundle.camera), every))
-    if H.shape[0] != n_used - 1 or H.shape[0] == 0:
-        raise DataError(f"{H.shape[0]} pair homographies for {n_used} used frames")
+    idx = np.arange(0, len(cam), every)
+    if H.shape[0] != idx.size - 1 or H.shape[0] == 0:
+        raise DataError(f"{H.shape[0]} pair homographies for {idx.size} used frames")
     prev = np.eye(3)
     for k in range(H.shape[0]):
         if not np.all(np.isfinite(H[k])):
             H[k] = prev
         prev = H[k]
-    m = max(1, int(np.ceil(n_used / cfg.run.mosaic_max_frames)))
-    if m > 1:
-        comp = []
-        for a in range(0, H.shape[0] - m + 1, m):
-            T = np.eye(3)
-            for k in range(a, a + m):
-                T = H[k] @ T
-            comp.append(T / T[2, 2])
-        H = np.array(comp)
-    return build_mosaic(bundle.camera, H, config=cfg.vision, every=every * m)
+    n = min(cfg.run.mosaic_max_frames, idx.size)
+    s0 = (idx.size - n) // 2
+    images = [
+        cam.images[i] if cam.images is not None else read_image(cam.path(int(i)), grey=False) for i in idx[s0 : s0 + n]
+    ]
+    return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision)
 
 
 def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:

@@ -49,7 +49,9 @@ class RunConfig(BaseModel):
     camera_rate_hz: float = Field(
         4.0, gt=0, description="rate of the camera frames used for odometry and the mosaic, frames/s (paper: 20/5)"
     )
-    mosaic_max_frames: int = Field(400, ge=2, description="at most this many frames are warped into the mosaic")
+    mosaic_max_frames: int = Field(
+        120, ge=2, description="the mosaic shows this many consecutive odometry frames from the middle of the mission"
+    )
 
     @field_validator("sensors")
     @classmethod

@@ -43,7 +43,7 @@ def plot_trajectories(
     trajectories : sequence of Trajectory
         Estimates; each drawn with its name's colour, start (circle) and end (square) marked.
     truth : Trajectory, optional
-        Drawn dashed black.
+        Drawn dashed (black, or gold over a map).
     background : MapLayer, optional
         Raster drawn underneath (sonar map or scenario map).
     title : str
@@ -62,7 +62,9 @@ def plot_trajectories(
         if np.asarray(background.image).ndim == 2:
             fig.colorbar(art, ax=ax, shrink=0.7, label=background.label)
     if truth is not None:
-        ax.plot(truth.pos_n[:, 1], truth.pos_n[:, 0], "--", color="k", lw=1.4, label=truth.name)
+        # black on white, gold over a map (the sonar map is dark), drawn first so estimates stay on top
+        tc = "gold" if background is not None else "k"
+        ax.plot(truth.pos_n[:, 1], truth.pos_n[:, 0], "--", color=tc, lw=1.6, label=truth.name)
     for k, tr in enumerate(trajectories):
         c = _color(tr.name, k)
         ax.plot(tr.pos_n[:, 1], tr.pos_n[:, 0], "-", color=c, lw=1.3, label=tr.name)

@@ -1,0 +1,171 @@
+"""``auvnav run`` and ``auvnav demo`` as a user runs them (subprocess), plus their failure modes.
+
+A short simulated pool mission is written once per module; every command is run in a subprocess.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvnav.io import read_bundle, write_bundle
+
+CODE = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+def auvnav(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    env = dict(os.environ, COLUMNS="160", MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-c", CODE, *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+@pytest.fixture(scope="module")
+def bundle_dir(tmp_path_factory) -> Path:
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=30.0)
+    sim = simulate(cfg, seed=1)
+    return write_bundle(sim.bundle, tmp_path_factory.mktemp("bundle") / "pool")
+
+
+def _leftovers(parent: Path) -> list[str]:
+    return sorted(p.name for p in parent.iterdir() if p.name.startswith("."))
+
+
+def test_run_writes_every_output(bundle_dir, tmp_path):
+    out = tmp_path / "run"
+    r = auvnav("run", str(bundle_dir), "--out", str(out), "--smooth")
+    assert r.returncode == 0, r.stderr
+    for f in ("trajectory.csv", "trajectory.tum", "metrics.json", "run.json", "report.html", "truth.csv"):
+        assert (out / f).is_file(), f
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    for col in ("t_s", "north_m", "east_m", "down_m", "roll_rad", "pitch_rad", "yaw_rad", "vel_north_m_s"):
+        assert col in header
+    assert {"sigma_north_m", "sigma_vel_north_m_s", "sigma_att_d_rad"} <= set(header)
+    assert len((out / "trajectory.tum").read_text().splitlines()[1].split()) == 8
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["estimators"]) == {"fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning"}
+    for e in m["estimators"].values():
+        for k in ("distance_m", "ate_m", "final_error_m", "final_drift_pct", "alignment"):
+            assert e[k] is not None
+    # the aided solution beats free inertial navigation by far
+    assert m["estimators"]["fused"]["ate_m"] < 0.2 * m["estimators"]["ins_only"]["ate_m"]
+    run = json.loads((out / "run.json").read_text())
+    assert {"fusion", "baselines", "evaluate", "outputs", "figures"} <= set(run["timings_s"])
+    assert run["versions"]["numpy"] == np.__version__
+    assert run["config"]["eval"]["align"] == "se2"
+    assert "camera: requested but the bundle has no camera stream" in run["notes"]
+    html = (out / "report.html").read_text()
+    index = json.loads((out / "figures" / "figures.json").read_text())
+    assert html.count("<img src='data:image/png;base64,") == len(index["figures"]) >= 5
+    assert any(o["paper_fig"] == "6" for o in index["omitted"])
+    assert _leftovers(tmp_path) == []
+    # eval on the run folder reproduces the run's own metrics
+    r = auvnav("eval", str(out))
+    assert r.returncode == 0, r.stderr
+    m2 = json.loads((out / "metrics.json").read_text())
+    assert m2["estimators"]["fused"]["ate_m"] == pytest.approx(m["estimators"]["fused"]["ate_m"], rel=1e-6)
+
+
+def test_run_sensor_subset_and_missing_bundle(bundle_dir, tmp_path):
+    out = tmp_path / "dr"
+    r = auvnav(
+        "run", str(bundle_dir), "--out", str(out), "--sensors", "imu,depth,heading", "--set", "run.figures=false"
+    )
+    assert r.returncode == 0, r.stderr
+    run = json.loads((out / "run.json").read_text())
+    assert run["sensors"] == ["imu", "depth", "heading"]
+    assert "dvl" not in run["fusion"]["accepted"]
+    assert not (out / "report.html").exists()
+    r = auvnav("run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "nope" in r.stderr and r.stderr.startswith("auvnav: error:")
+    assert not (tmp_path / "o").exists()
+
+
+def test_run_bad_input_fails_with_one_line_and_no_partial_output(bundle_dir, tmp_path):
+    bad = tmp_path / "bad"
+    b = read_bundle(bundle_dir)
+    write_bundle(b, bad)
+    lines = (bad / "imu.csv").read_text().splitlines()
+    lines[5] = lines[5].split(",")[0] + ",x" + ",0" * 5
+    (bad / "imu.csv").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    r = auvnav("run", str(bad), "--out", str(out))
+    assert r.returncode == 2
+    msg = r.stderr.strip()
+    assert msg.count("\n") == 0 and "imu.csv:6" in msg, msg
+    assert not out.exists() and _leftovers(tmp_path) == []
+    # an output path that cannot become a folder
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    r = auvnav("run", str(bundle_dir), "--out", str(blocker))
+    assert r.returncode == 2 and r.stderr.strip() == f"auvnav: error: {blocker}: exists and is not a folder"
+    r = auvnav("run", str(bundle_dir), "--out", str(blocker / "sub"))
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "file.txt" in r.stderr
+    r = auvnav("run", str(bundle_dir), "--out", str(out), "--sensors", "dvl,depth")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "auvnav: error: --sensors: imu is required (the fused estimate is an aided INS)"
+    assert blocker.read_text() == "x" and not out.exists()
+
+
+def test_a_failure_while_writing_leaves_the_previous_run_untouched(bundle_dir, tmp_path, monkeypatch):
+    from auvnav import pipeline
+    from auvnav.errors import OutputError
+    from auvnav.report import run_to_folder
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("previous run")
+
+    def boom(*a, **k):
+        raise OutputError("disk full (planted)")
+
+    monkeypatch.setattr(pipeline, "_figures", boom)
+    with pytest.raises(OutputError, match="planted"):
+        run_to_folder(read_bundle(bundle_dir), out)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.slow
+def test_demo_short_mission(tmp_path):
+    """A 30 s demo with every sensor (sonar and camera included): about 25 s, so behind the slow marker."""
+    out = tmp_path / "demo"
+    t0 = time.perf_counter()
+    r = auvnav("demo", "--out", str(out), "--duration", "30", "--seed", "2")
+    wall = time.perf_counter() - t0
+    assert r.returncode == 0, r.stderr
+    assert "fused" in r.stdout and "ins_only" in r.stdout and "report:" in r.stdout
+    assert (out / "bundle" / "mission.toml").is_file() and (out / "report.html").is_file()
+    run = json.loads((out / "run.json").read_text())
+    assert run["demo"] == {
+        "duration_s": 30.0,
+        "seed": 2,
+        "scenario": "pool",
+        "sim_timings_s": run["demo"]["sim_timings_s"],
+    }
+    assert wall < 120
+    r = auvnav("demo", "--out", str(tmp_path / "d2"), "--duration", "-5")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "duration" in r.stderr
+    assert not (tmp_path / "d2").exists()
+
+
+@pytest.mark.slow
+def test_demo_defaults_meet_the_targets(tmp_path):
+    """The README's first command: <= 120 s end to end, fused error beats INS-only and dead reckoning."""
+    out = tmp_path / "demo"
+    t0 = time.perf_counter()
+    r = auvnav("demo", "--out", str(out))
+    wall = time.perf_counter() - t0
+    assert r.returncode == 0, r.stderr
+    assert wall <= 120, f"demo took {wall:.1f} s"
+    m = json.loads((out / "metrics.json").read_text())["estimators"]
+    assert m["fused"]["ate_m"] < m["ins_only"]["ate_m"]
+    assert m["fused"]["ate_m"] < m["dead_reckoning"]["ate_m"]
