@@ -64,6 +64,12 @@ def _log_1d(sigma: float) -> tuple[F32, F32]:
     return g.astype(np.float32), d2.astype(np.float32)
 
 
+@lru_cache(maxsize=32)
+def _log_1d_neg(sigma: float) -> tuple[F32, F32]:
+    g, d2 = _log_1d(sigma)
+    return g, -d2
+
+
 def log_kernel(sigma: float) -> NDArray[np.float64]:
     """The 2-D kernel of eq. (1), sampled on a (2r+1, 2r+1) grid with r = ceil(4 sigma).
 
@@ -104,12 +110,12 @@ def log_filter(image: NDArray, *, sigma: float = 2.0) -> F32:
     """
     if not (sigma > 0.0 and math.isfinite(sigma)):
         raise DataError(f"log_filter: sigma must be a positive number of pixels, got {sigma!r}", field="sigma")
-    im = as_gray_float(image)
-    g, d2 = _log_1d(float(sigma))
-    a = cv2.sepFilter2D(im, cv2.CV_32F, d2, g, borderType=cv2.BORDER_REFLECT_101)
-    b = cv2.sepFilter2D(im, cv2.CV_32F, g, d2, borderType=cv2.BORDER_REFLECT_101)
-    out = a + b
-    np.negative(out, out=out)
+    im = np.asarray(image)
+    if im.ndim != 2 or im.dtype not in (np.uint8, np.float32) or min(im.shape) < 8:
+        im = as_gray_float(im)  # uint8 and float32 grey go to the filters as they are (no full-size copy)
+    g, nd2 = _log_1d_neg(float(sigma))
+    out = cv2.sepFilter2D(im, cv2.CV_32F, nd2, g, borderType=cv2.BORDER_REFLECT_101)
+    out += cv2.sepFilter2D(im, cv2.CV_32F, g, nd2, borderType=cv2.BORDER_REFLECT_101)
     return out
 
 
@@ -137,18 +143,28 @@ def harris_response(image: NDArray, *, k: float = 0.04, window_sigma: float = 1.
     -------
     ndarray of float32, shape (H, W)
     """
-    im = as_gray_float(image)
-    ix = cv2.Sobel(im, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT_101)
-    iy = cv2.Sobel(im, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REFLECT_101)
+    im = np.asarray(image)
+    if im.ndim != 2 or im.dtype not in (np.uint8, np.float32) or min(im.shape) < 8:
+        im = as_gray_float(im)
+    b = cv2.BORDER_REFLECT_101
+    ix = cv2.Sobel(im, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=b)
+    iy = cv2.Sobel(im, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=b)
     r = max(1, math.ceil(2.5 * window_sigma))
     ksize = (2 * r + 1, 2 * r + 1)
-    sxx = cv2.GaussianBlur(ix * ix, ksize, window_sigma, borderType=cv2.BORDER_REFLECT_101)
-    syy = cv2.GaussianBlur(iy * iy, ksize, window_sigma, borderType=cv2.BORDER_REFLECT_101)
-    sxy = cv2.GaussianBlur(ix * iy, ksize, window_sigma, borderType=cv2.BORDER_REFLECT_101)
-    tr = sxx + syy
-    resp = sxx * syy
-    resp -= sxy * sxy
-    resp -= np.float32(k) * tr * tr
+    # few full-size temporaries, updated in place: the filter is memory-bound
+    sxy = np.multiply(ix, iy)
+    np.multiply(ix, ix, out=ix)
+    np.multiply(iy, iy, out=iy)
+    sxx = cv2.GaussianBlur(ix, ksize, window_sigma, dst=ix, borderType=b)
+    syy = cv2.GaussianBlur(iy, ksize, window_sigma, dst=iy, borderType=b)
+    sxy = cv2.GaussianBlur(sxy, ksize, window_sigma, dst=sxy, borderType=b)
+    resp = np.multiply(sxx, syy)
+    np.multiply(sxy, sxy, out=sxy)
+    resp -= sxy
+    np.add(sxx, syy, out=sxx)  # trace
+    np.multiply(sxx, sxx, out=sxx)
+    sxx *= np.float32(k)
+    resp -= sxx
     return resp
 
 
