@@ -290,8 +290,8 @@ def _taper_weights(
         lo, hi = float(ang.min()), float(ang.max())
         width = max(hi - lo, 1e-9)
         a = ang[ii]
-        w = w * _ramp((a - lo) / (taper * width) + 0.5 / max(1.0, taper * width / scan.bearing_step))
-        w = w * _ramp((hi - a) / (taper * width) + 0.5 / max(1.0, taper * width / scan.bearing_step))
+        w = w * _ramp((a - lo + 0.5 * scan.bearing_step) / (taper * width))
+        w = w * _ramp((hi - a + 0.5 * scan.bearing_step) / (taper * width))
     return w
 
 
