@@ -18,11 +18,20 @@ Registration (Section III-B, eq. 6)
     ``correlate`` / ``find_peak`` underneath. Index convention: ``y[s] = sum_x a[x] b[x + s]``; the peak is the
     displacement of the content from ``a`` to ``b``.
 Odometry
-    ``sonar_relative_motions(pings, spec=None, config=None, *, trajectory=None, settings_id=None)
-    -> (RelativeMotions(source="sonar"), SonarOdometryReport)``;
-    ``sonar_trajectory(motions, *, start_pose=None) -> Trajectory``.
+    ``sonar_relative_motions(pings, spec=None, config=None, *, trajectory=None, settings_id=None,
+    altitude=None) -> (RelativeMotions(source="sonar"), SonarOdometryReport)``;
+    ``sonar_trajectory(motions, *, start_pose=None) -> Trajectory``;
+    ``compose_relative_motions(motions, *, start_pose=None) -> (t, poses (K, 3), covs (K, 3, 3))``;
+    ``constant_rate_trajectory(rate_b, t0, t_start, t_end) -> Trajectory`` (the self-compensation model).
+    Without a trajectory the sonar compensates its own scans (``self_compensation_iterations``); with one, a
+    match farther than ``prior_gate_m`` / ``prior_gate_deg`` from the trajectory's motion is rejected.
 Map
-    ``build_sonar_map(pings, spec, trajectory, config=None) -> SonarMap``.
+    ``build_sonar_map(pings, spec, trajectory, config=None, *, filtered=False) -> SonarMap`` (bounded grid).
+Readers (in :mod:`auvnav.io`, a sibling layer)
+    ``auvnav.io.ping360.read_ping360(path) -> (SonarPings, Ping360Report)``;
+    ``auvnav.io.micron.read_micron_bag(path, *, topic=None, time_origin=None) -> (SonarPings, MicronReport)``.
+Figures (in :mod:`auvnav.plot.sonar`)
+    ``fig_range_bin_map``, ``fig_consecutive_scans``, ``fig_sonar_map``, ``save_figure``.
 Planted truth
     :mod:`auvnav.sonar.synthetic`: ``pool_scene``, ``sweep_angles``, ``render_pings`` (for tests/benchmarks).
 
@@ -34,7 +43,13 @@ at ``t0`` (see :class:`auvnav.types.RelativeMotions`).
 from .config import SonarConfig
 from .filtering import FilterReport, estimate_ringing, filter_pings
 from .mapping import SonarMap, build_sonar_map
-from .odometry import SonarOdometryReport, compose_relative_motions, sonar_relative_motions, sonar_trajectory
+from .odometry import (
+    SonarOdometryReport,
+    compose_relative_motions,
+    constant_rate_trajectory,
+    sonar_relative_motions,
+    sonar_trajectory,
+)
 from .register import (
     ScanMatch,
     ShiftEstimate,
@@ -57,6 +72,7 @@ __all__ = [
     "build_scans",
     "build_sonar_map",
     "compose_relative_motions",
+    "constant_rate_trajectory",
     "correlate",
     "estimate_ringing",
     "filter_pings",
