@@ -69,9 +69,13 @@ def extract_patches(image: NDArray, xy: NDArray, *, half_window: int) -> NDArray
     h, wd = im.shape
     xs = np.clip(np.rint(pts[:, 0]).astype(np.intp), 0, wd - 1)
     ys = np.clip(np.rint(pts[:, 1]).astype(np.intp), 0, h - 1)
-    pad = cv2.copyMakeBorder(im, w, w, w, w, cv2.BORDER_REFLECT_101)
-    win = np.lib.stride_tricks.sliding_window_view(pad, (2 * w + 1, 2 * w + 1))
-    p = win[ys, xs].reshape(pts.shape[0], -1)
+    if xs.min() >= w and ys.min() >= w and xs.max() < wd - w and ys.max() < h - w:
+        win = np.lib.stride_tricks.sliding_window_view(im, (2 * w + 1, 2 * w + 1))  # no border reached
+        p = win[ys - w, xs - w].reshape(pts.shape[0], -1)
+    else:
+        pad = cv2.copyMakeBorder(im, w, w, w, w, cv2.BORDER_REFLECT_101)
+        win = np.lib.stride_tricks.sliding_window_view(pad, (2 * w + 1, 2 * w + 1))
+        p = win[ys, xs].reshape(pts.shape[0], -1)
     p -= p.mean(axis=1, keepdims=True)
     norm = np.sqrt((p * p).sum(axis=1, keepdims=True))
     tiny = np.float32(1e-6 * max(1.0, float(np.abs(im).max())) * (2 * w + 1))
@@ -140,8 +144,10 @@ def match_ncc(
     b32 = b.astype(np.float32)
     dx = c32[:, 0:1] - b32[None, :, 0]
     dy = c32[:, 1:2] - b32[None, :, 1]
-    far = dx * dx + dy * dy > np.float32(max_disparity * max_disparity)
-    c[far] = -np.inf
+    dx *= dx
+    dy *= dy
+    dx += dy
+    np.putmask(c, dx > np.float32(max_disparity * max_disparity), np.float32(-np.inf))
     best12 = np.argmax(c, axis=1)
     best21 = np.argmax(c, axis=0)
     i1 = np.arange(a.shape[0])
