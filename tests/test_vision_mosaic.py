@@ -69,3 +69,19 @@ def test_bad_homography_array_is_rejected(sequence):
         build_mosaic(ims, H_true[:6])
     with pytest.raises(DataError, match="no frames"):
         build_mosaic([])
+
+
+def test_mosaic_reads_frames_from_files(sequence, tmp_path):
+    from auvnav.types import CameraFrames
+
+    *_, ims, H_true = sequence
+    names = []
+    for k, im in enumerate(ims[:4]):
+        names.append(f"{k:06d}.png")
+        cv2.imwrite(str(tmp_path / names[-1]), im)
+    frames = CameraFrames(t=np.arange(4.0), files=tuple(names), root=tmp_path)
+    m = build_mosaic(frames, H_true[:3])
+    ref = build_mosaic(ims[:4], H_true[:3])
+    assert m.image.ndim == 3  # files are read in colour
+    np.testing.assert_allclose(m.canvas_from_frame, ref.canvas_from_frame)
+    assert np.abs(m.image[..., 0].astype(float) - ref.image)[ref.coverage].mean() < 1.0
