@@ -161,14 +161,25 @@ class _Renderer:
         half = 0.5 * cfg.light_beam_deg * DEG
         self.k_spot = math.log(0.5) / math.log(max(math.cos(half), 1e-6))
         self.spot = (1.0 / np.linalg.norm(self.ray_c_grid, axis=1)) ** self.k_spot  # lamp cone, axis = optics
-        n_bank = 16
-        self.noise_pos, self.noise_neg = [], []
-        for _ in range(n_bank if not cfg.noiseless else 0):
-            nz = np.round(rng.standard_normal((h, w, 3)) * cfg.noise_sigma)
-            self.noise_pos.append(np.clip(nz, 0, 255).astype(np.uint8))
-            self.noise_neg.append(np.clip(-nz, 0, 255).astype(np.uint8))
+        self.noise_seed = int(rng.integers(2**62))
+        self.noise_pos: list[NDArray[np.uint8]] = []
+        self.noise_neg: list[NDArray[np.uint8]] = []
         self.tex = world.texture
         self.detail = world.detail
+
+    def __getstate__(self) -> dict:
+        # workers rebuild the noise bank from its seed instead of receiving 30 MB of noise
+        state = dict(self.__dict__)
+        state["noise_pos"], state["noise_neg"] = [], []
+        return state
+
+    def _noise_bank(self) -> None:
+        cfg = self.cfg
+        rng = np.random.default_rng(self.noise_seed)
+        for _ in range(16):
+            nz = np.round(rng.standard_normal((cfg.height, cfg.width, 3)) * cfg.noise_sigma)
+            self.noise_pos.append(np.clip(nz, 0, 255).astype(np.uint8))
+            self.noise_neg.append(np.clip(-nz, 0, 255).astype(np.uint8))
 
     def _grid_rays_n(self, R_nc: Rotation) -> F64:
         return R_nc.apply(self.ray_c_grid)
@@ -228,6 +239,8 @@ class _Renderer:
         vv = cv2.resize(veil.reshape(*self.grid_shape, 3).astype(np.uint8), size, interpolation=cv2.INTER_LINEAR)
         img8 = cv2.multiply(img, gg, dtype=cv2.CV_8U)
         cv2.add(img8, vv, dst=img8)
+        if not self.noise_pos:
+            self._noise_bank()
         k = int(rng.integers(len(self.noise_pos)))
         cv2.add(img8, self.noise_pos[k], dst=img8)
         cv2.subtract(img8, self.noise_neg[k], dst=img8)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import resource
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,6 +52,8 @@ class SimResult:
         The realised IMU biases and scale factors.
     timings : dict of str to float
         Wall-clock seconds spent per component.
+    cpu_timings : dict of str to float
+        CPU seconds per component (this process and its camera workers): comparable on a loaded machine.
     config : SimConfig
     seed : int
     """
@@ -60,6 +63,7 @@ class SimResult:
     truth: TruthTrajectory
     imu_errors: ImuErrors | None
     timings: dict[str, float] = field(default_factory=dict)
+    cpu_timings: dict[str, float] = field(default_factory=dict)
     config: SimConfig | None = None
     seed: int = 0
 
@@ -123,6 +127,8 @@ def simulate(
     children = np.random.SeedSequence(int(seed)).spawn(len(_STREAMS))
     rngs = {k: np.random.default_rng(c) for k, c in zip(_STREAMS, children, strict=True)}
     timings: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    cpu_start = [_cpu_now()]
     weights = {"world": 0.03, "truth": 0.02, "imu": 0.03, "nav": 0.02, "sonar": 0.2, "camera": 0.7}
     done = [0.0]
 
@@ -132,10 +138,14 @@ def simulate(
 
     def finish(stage: str, t0: float) -> None:
         timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+        now = _cpu_now()
+        cpu[stage] = cpu.get(stage, 0.0) + now - cpu_start[0]
+        cpu_start[0] = now
         done[0] += weights.get(stage, 0.0)
         step(stage, 0.0)
 
     t0 = time.perf_counter()
+    cpu_start[0] = _cpu_now()
     world = build_world(config, rngs["world"])
     finish("world", t0)
     t0 = time.perf_counter()
@@ -187,4 +197,11 @@ def simulate(
     bundle = MissionBundle(meta=meta, **streams)
     if progress is not None:
         progress("done", 1.0)
-    return SimResult(bundle, world, truth, imu_errors, timings, config, int(seed))
+    return SimResult(bundle, world, truth, imu_errors, timings, cpu, config, int(seed))
+
+
+def _cpu_now() -> float:
+    """CPU seconds used so far by this process and its finished children."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
