@@ -124,6 +124,16 @@ def test_blank_image_gives_the_failure_object():
     assert reg.summary()["inliers"] == 0
 
 
+def test_bad_image_arrays_raise_one_line_errors():
+    with pytest.raises(DataError, match=r"image: shape \(5, 5\) is smaller than 8 x 8 pixels"):
+        register_images(np.zeros((5, 5), np.uint8), np.zeros((5, 5), np.uint8))
+    nan = np.full((64, 64), np.nan, np.float32)
+    with pytest.raises(DataError, match="image: NaN or infinite pixel values"):
+        register_images(nan, nan)
+    with pytest.raises(DataError, match=r"image: shape \(4, 64, 64\), expected \(H, W\) or \(H, W, 3\)"):
+        register_images(np.zeros((4, 64, 64)), np.zeros((64, 64)))
+
+
 def test_read_image_errors(tmp_path):
     with pytest.raises(DataError, match=r"nope\.png: image file not found"):
         read_image(tmp_path / "nope.png")

@@ -49,7 +49,10 @@ def as_gray_float(image: NDArray, *, name: str = "image") -> F32:
         raise DataError(f"{name}: shape {im.shape} is smaller than 8 x 8 pixels", field=name)
     if not np.issubdtype(im.dtype, np.number):
         raise DataError(f"{name}: dtype {im.dtype} is not numeric", field=name)
-    return np.ascontiguousarray(im, dtype=np.float32)
+    out = np.ascontiguousarray(im, dtype=np.float32)
+    if not np.issubdtype(im.dtype, np.integer) and not np.isfinite(out).all():
+        raise DataError(f"{name}: NaN or infinite pixel values", field=name)
+    return out
 
 
 @lru_cache(maxsize=32)

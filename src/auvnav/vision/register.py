@@ -198,6 +198,8 @@ def detect_features(image: NDArray, config: VisionConfig | None = None, *, mask:
     im = np.asarray(image)
     if im.ndim != 2 or im.dtype not in (np.uint8, np.float32) or min(im.shape) < 8:
         im = as_gray_float(im)  # converts colour/other dtypes, or raises the one-line error
+    elif im.dtype == np.float32 and not np.isfinite(im).all():
+        raise DataError("image: NaN or infinite pixel values", field="image")
     filt = log_filter(im, sigma=cfg.log_sigma_px) if cfg.prefilter else as_gray_float(im)
     R = harris_response(filt, k=cfg.harris_k, window_sigma=cfg.harris_window_sigma_px)
     xy, s = harris_corners(
