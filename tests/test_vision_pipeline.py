@@ -184,11 +184,17 @@ def test_cli_homography_plot(tmp_path):
     assert (tmp_path / "fig.png").stat().st_size > 10_000
 
 
-def test_cli_homography_config_error(tmp_path):
+def test_cli_homography_config_and_mask_errors(tmp_path):
     p1, p2 = _pair(tmp_path)
     r = _cli("homography", str(p1), str(p2), "--set", "vision.bogus=1")
     assert r.returncode == 2
     assert r.stderr.strip() == "auvnav: error: config: vision.bogus: unknown key"
+    r = _cli("homography", str(p1), str(p2), "--mask", "1,2,3")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "auvnav: error: --mask '1,2,3': expected x,y,w,h in integer pixels"
+    r = _cli("homography", str(p1), str(p2), "--mask", "0,0,320,480", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["inliers"] > 20  # the right half alone still registers
 
 
 def test_cli_homography_json_and_bad_files(tmp_path):

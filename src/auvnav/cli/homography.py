@@ -10,6 +10,26 @@ import typer
 from . import app
 
 
+def _masks(rects: list[str], shape: tuple[int, ...]):
+    """Boolean (H, W) mask, False inside each ``x,y,w,h`` rectangle; None when there is none."""
+    if not rects:
+        return None
+    import numpy as np
+
+    from ..errors import ConfigError
+
+    m = np.ones(shape[:2], dtype=bool)
+    for r in rects:
+        try:
+            x, y, w, h = (int(v) for v in r.split(","))
+        except ValueError:
+            raise ConfigError(f"--mask {r!r}: expected x,y,w,h in integer pixels") from None
+        if w <= 0 or h <= 0 or x < 0 or y < 0 or x >= shape[1] or y >= shape[0]:
+            raise ConfigError(f"--mask {r!r}: expected w, h > 0 and x, y inside the {shape[1]}x{shape[0]} image")
+        m[y : y + h, x : x + w] = False
+    return m
+
+
 @app.command("homography")
 def homography(
     image1: Path = typer.Argument(..., help="first image (any format OpenCV reads)"),
@@ -19,6 +39,9 @@ def homography(
     config: Path | None = typer.Option(None, "--config", help="TOML configuration file ([vision] section)"),
     set_: list[str] = typer.Option([], "--set", help="override, e.g. --set vision.log_sigma_px=2.0"),
     seed: int | None = typer.Option(None, "--seed", help="RANSAC seed (default: vision.seed)"),
+    mask: list[str] = typer.Option(
+        [], "--mask", help="x,y,w,h pixel rectangle where no corner is taken (e.g. a burnt-in overlay); repeatable"
+    ),
 ) -> None:
     """Estimate the homography H mapping IMG1 pixels to IMG2 pixels (LoG, Harris, NCC, RANSAC).
 
@@ -35,7 +58,8 @@ def homography(
         cfg = VisionConfig()
     im1 = read_image(image1)
     im2 = read_image(image2)
-    reg = register_images(im1, im2, cfg, rng=seed)
+    m1, m2 = _masks(mask, im1.shape), _masks(mask, im2.shape)
+    reg = register_images(im1, im2, cfg, rng=seed, mask1=m1, mask2=m2)
     out = reg.summary()
     if as_json:
         typer.echo(json.dumps(out))
