@@ -255,7 +255,8 @@ def format_table(columns: dict[str, NDArray], *, text: Sequence[str] = ()) -> st
     if not text:
         # one float64 block, Python's shortest round-trip repr per value (``nan`` for NaN)
         block = np.column_stack([np.asarray(columns[k], dtype=np.float64) for k in names])
-        lines.extend(",".join(map(repr, row)) for row in block.tolist())
+        fmt = ",".join(["%r"] * len(names))
+        lines.extend(fmt % tuple(row) for row in block.tolist())
     else:
         cols = [_fmt_col(columns[k], k in text) for k in names]
         lines.extend(",".join(row) for row in zip(*cols, strict=True))
