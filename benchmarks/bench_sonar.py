@@ -46,15 +46,17 @@ def best_of(fn, repeat: int) -> float:
 
 
 def interleaved(fns, repeat: int) -> list[float]:
-    """Best time of each function over ``repeat`` rounds, every round running each function once in turn, so
-    that the load of the shared machine falls on all of them alike."""
+    """Best time of each function over ``repeat`` rounds, every round running each function once (in a
+    shuffled order), so that the load of the shared machine falls on all of them alike."""
     best = [math.inf] * len(fns)
     for f in fns:
         f()
+    order = np.random.default_rng(0)
     for _ in range(repeat):
-        for k, f in enumerate(fns):
+        # a shuffled order each round: whoever runs right after a memory-hungry peer pays its page faults
+        for k in order.permutation(len(fns)):
             t0 = time.perf_counter()
-            f()
+            fns[k]()
             best[k] = min(best[k], time.perf_counter() - t0)
     return best
 
@@ -83,13 +85,13 @@ def bench_translation(repeat: int, rng: np.random.Generator) -> None:
     cases = [
         (
             "auvnav register_translation (plain, +-32)",
-            lambda: register_translation(a, b, max_shift=32),
-            register_translation(a, b, max_shift=32).shift,
+            lambda: register_translation(a32, b32, max_shift=32),
+            register_translation(a32, b32, max_shift=32).shift,
         ),
         (
             "auvnav register_translation (phase, +-32)",
-            lambda: register_translation(a, b, max_shift=32, method="phase"),
-            register_translation(a, b, max_shift=32, method="phase").shift,
+            lambda: register_translation(a32, b32, max_shift=32, method="phase"),
+            register_translation(a32, b32, max_shift=32, method="phase").shift,
         ),
         ("cv2.phaseCorrelate", lambda: cv2.phaseCorrelate(a32, b32), np.array([cy, cx])),
         ("skimage phase_cross_correlation (x10)", lambda: phase_cross_correlation(a, b, upsample_factor=10), -sk),
@@ -102,6 +104,7 @@ def bench_translation(repeat: int, rng: np.random.Generator) -> None:
         f"\n512x512 Cartesian grid, planted shift {true.tolist()} cells + 2 % noise, one core, "
         f"best of {repeat} interleaved rounds"
     )
+    print("(auvnav and OpenCV get the same float32 arrays; scikit-image its native float64)")
     print(f"{'method':44s} {'time ms':>8s} {'error cells':>12s} {'x auvnav':>9s}")
     for name, t, s in rows:
         print(f"{name:44s} {1e3 * t:8.2f} {np.hypot(*(s - true)):12.3f} {t / t_ref:9.2f}")

@@ -143,6 +143,7 @@ def correlate(
     circular: tuple[bool, bool] = (False, False),
     method: str = "plain",
     fa: NDArray[np.complex128] | None = None,
+    engine: str = "opencv",
 ) -> NDArray[np.float64]:
     """Normalised cross-correlation ``y[s] = sum_x a[x] b[x + s]`` over a window of shifts (paper eq. 6).
 
@@ -161,6 +162,9 @@ def correlate(
     fa : ndarray, optional
         Precomputed ``rfft2`` of ``a`` (float32 input, complex64) with the same padding (speeds up a rotation
         search).
+    engine : {"opencv", "scipy"}
+        FFT implementation for the plain form without ``fa`` (OpenCV's real DFT, slightly faster, or pocketfft;
+        the same result to float32 rounding). The phase form and a given ``fa`` always use pocketfft.
 
     Returns
     -------
@@ -177,7 +181,7 @@ def correlate(
     pads = (m0 + abs(c0), m1 + abs(c1))
     circ = [bool(circular[k]) or (fa is None and _zero_margin(a, b, k, pads[k])) for k in range(2)]
     shape = (_fft_len(a.shape[0], pads[0], circ[0]), _fft_len(a.shape[1], pads[1], circ[1]))
-    if method == "plain" and fa is None:
+    if method == "plain" and fa is None and engine == "opencv":
         y = _correlate_cv2(a, b, shape)
     else:
         if fa is None:
