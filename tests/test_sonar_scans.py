@@ -113,7 +113,9 @@ def test_principal_return_keeps_one_echo_per_beam():
     b[:, 20] = 50
     b[:, 60] = 100
     p = pings_at(np.arange(2) * STEP, nb=80, bins=b)
-    f, _ = filter_pings(p, SonarConfig(principal_return=True, threshold_fraction=0.1, blanking="off", background_pings=0))
+    f, _ = filter_pings(
+        p, SonarConfig(principal_return=True, threshold_fraction=0.1, blanking="off", background_pings=0)
+    )
     assert np.all(f.bins[:, :50] == 0) and np.all(f.bins[:, 60] > 0)
 
 
