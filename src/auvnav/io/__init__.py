@@ -13,6 +13,9 @@ Public API
     ``write("camera", CameraFrames(t, files=names relative to camera_dir))``.
 ``read_meta(path) -> MissionMeta``
     Only the ``mission.toml`` of a bundle.
+``summarize_bundle(bundle) -> list[StreamSummary]``, ``check_clocks(bundle)``
+    What ``auvnav validate`` prints (samples, rate, start, duration, largest gap, invalid fraction per stream) and
+    its cross-stream clock check.
 ``read_table(path, schema)`` / ``format_table(columns)``
     The strict CSV reader and exact writer underneath, for other table files.
 ``atomic_write_bytes``, ``atomic_write_text``, ``atomic_dir``
@@ -33,6 +36,7 @@ from .bundle import (
     stream_file,
     write_bundle,
 )
+from .summary import StreamSummary, check_clocks, summarize_bundle
 from .tables import Column, format_table, read_table
 from .tomlw import dumps_toml
 
@@ -42,15 +46,18 @@ __all__ = [
     "MISSION_FILE",
     "SCHEMAS",
     "BundleWriter",
+    "StreamSummary",
     "Column",
     "atomic_dir",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_clocks",
     "dumps_toml",
     "format_table",
     "read_bundle",
     "read_meta",
     "read_table",
     "stream_file",
+    "summarize_bundle",
     "write_bundle",
 ]
