@@ -532,3 +532,46 @@ def filter_loop(
             if i_c >= 0:
                 h_xo[k1, c3] = hoff
     return 0
+
+
+@njit(cache=True)
+def _log(M):
+    """Rotation vector of a rotation matrix (small and moderate angles; the smoother's corrections are small)."""
+    c = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
+    c = min(1.0, max(-1.0, c))
+    th = math.acos(c)
+    out = np.empty(3)
+    out[0] = M[2, 1] - M[1, 2]
+    out[1] = M[0, 2] - M[2, 0]
+    out[2] = M[1, 0] - M[0, 1]
+    if th < 1e-6:
+        return 0.5 * out
+    return out * (th / (2.0 * math.sin(th)))
+
+
+@njit(cache=True)
+def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
+    """Backward RTS pass in place over ``xs`` (S+1, 12), ``Rs``, ``es`` and ``Ps`` (see auvnav.fusion.smoother)."""
+    S = Phi.shape[0]
+    n = P_post.shape[1]
+    diff = np.zeros(n)
+    for k in range(S - 1, -1, -1):
+        Pm = np.ascontiguousarray(P_prior[k + 1])
+        C = np.linalg.solve(Pm, Phi[k] @ P_post[k]).T.copy()
+        for i in range(6):
+            diff[i] = xs[k + 1, i] - x_prior[k + 1, i]
+        diff[6:9] = _log(Rs[k + 1] @ R_prior[k + 1].T)
+        for i in range(6):
+            diff[9 + i] = xs[k + 1, 6 + i] - x_prior[k + 1, 6 + i]
+        for i in range(n - 15):
+            diff[15 + i] = es[k + 1, i] - extra[k, i]
+        dx = C @ diff
+        for i in range(6):
+            xs[k, i] += dx[i]
+        Rs[k] = _exp(dx[6:9].copy()) @ Rs[k]
+        for i in range(6):
+            xs[k, 6 + i] += dx[9 + i]
+        for i in range(n - 15):
+            es[k, i] += dx[15 + i]
+        Pk = P_post[k] + C @ (Ps[k + 1] - Pm) @ C.T
+        Ps[k] = 0.5 * (Pk + Pk.T)

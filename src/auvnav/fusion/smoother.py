@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from ..ins.strapdown import exp_so3
 from ..types import Trajectory
 
 __all__ = ["log_so3", "rts_smooth"]
@@ -70,30 +69,13 @@ def rts_smooth(
     R_prior : ndarray, shape (S + 1, 3, 3)
         Predicted attitudes.
     """
-    S = Phi.shape[0]
-    n = P_post.shape[1]
-    xs = np.concatenate([pos_n, vel_n, accel_bias, gyro_bias], axis=1)
-    Rs = R_nb.copy()
-    es = extra.copy()
-    Ps = P_post.copy()
-    diff = np.zeros(n)
-    for k in range(S - 1, -1, -1):
-        Pm = P_prior[k + 1]
-        C = np.linalg.solve(Pm, Phi[k] @ P_post[k]).T
-        d12 = xs[k + 1] - x_prior[k + 1]
-        diff[0:6] = d12[0:6]
-        diff[6:9] = log_so3(Rs[k + 1] @ R_prior[k + 1].T)
-        diff[9:15] = d12[6:12]
-        if n > 15:
-            diff[15:] = es[k + 1] - extra[k]
-        dx = C @ diff
-        xs[k, 0:6] += dx[0:6]
-        Rs[k] = exp_so3(dx[6:9]) @ Rs[k]
-        xs[k, 6:12] += dx[9:15]
-        if n > 15:
-            es[k] += dx[15:]
-        Pk = P_post[k] + C @ (Ps[k + 1] - Pm) @ C.T
-        Ps[k] = 0.5 * (Pk + Pk.T)
+    from ._kernel import rts_loop
+
+    xs = np.ascontiguousarray(np.concatenate([pos_n, vel_n, accel_bias, gyro_bias], axis=1))
+    Rs = np.ascontiguousarray(R_nb).copy()
+    es = np.ascontiguousarray(extra).copy()
+    Ps = np.ascontiguousarray(P_post).copy()
+    rts_loop(xs, Rs, es, np.ascontiguousarray(extra), P_post, P_prior, Phi, x_prior, R_prior, Ps)
     return Trajectory(
         np.asarray(t).copy(),
         xs[:, 0:3],
