@@ -287,3 +287,12 @@ def test_validate_catches_streams_on_different_clocks(tmp_path: Path, capsys: py
     assert err.startswith(f"auvnav: error: {out}: stream 'depth' spans 0 .. 1 s but the other streams span 1.7e+09")
     assert "set [depth.mount] time_offset_s" in err
     assert main(["validate", str(EXAMPLE)]) == 0
+
+
+def test_unsafe_file_name_in_mission_toml(good: Path, tmp_path: Path) -> None:
+    b = write_bundle(read_bundle(good), tmp_path / "b")
+    text = (b / "mission.toml").read_text().replace("[depth]\n", '[depth]\nfile = "../outside.csv"\n', 1)
+    (b / "mission.toml").write_text(text)
+    with pytest.raises(DataError, match=r"mission\.toml: depth\.file: file name '\.\./outside\.csv' must be a plain"):
+        read_bundle(b)
+    assert str(pytest.raises(DataError, read_bundle, b).value).startswith(str(b / "mission.toml"))

@@ -158,12 +158,15 @@ def _safe_relative(name: str, what: str) -> str:
     return str(p)
 
 
-def stream_file(meta: MissionMeta, name: str) -> str | None:
-    """The file (relative to the bundle root) that holds stream ``name``, or None when mission.toml has no section."""
+def stream_file(meta: MissionMeta, name: str, *, label: str = MISSION_FILE) -> str | None:
+    """The file (relative to the bundle root) that holds stream ``name``, or None when mission.toml has no section.
+
+    ``label`` names the mission.toml in the error raised for an unsafe file name (absolute, ``..``, commas).
+    """
     spec = getattr(meta, name)
     if spec is None:
         return None
-    return _safe_relative(spec.file or DEFAULT_FILES[name], f"{MISSION_FILE}: {name}.file")
+    return _safe_relative(spec.file or DEFAULT_FILES[name], f"{label}: {name}.file")
 
 
 def _offset(meta: MissionMeta, name: str) -> float:
@@ -242,7 +245,7 @@ def read_meta(path: str | Path) -> MissionMeta:
     except ValidationError as exc:
         raise DataError(_format_validation(exc, label)) from None
     for name in MissionBundle.STREAMS:
-        stream_file(meta, name)  # checks the file names
+        stream_file(meta, name, label=label)  # checks the file names
     return meta
 
 
