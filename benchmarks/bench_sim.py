@@ -76,13 +76,10 @@ def main() -> None:
         tr = res.truth
         t = b.imu.t
         s = tr.state(t)
+        import pyins.transform
+
         lat0 = 43.0
-        m_per_deg = 111_320.0
-        lla = np.c_[
-            lat0 + s.pos_n[:, 0] / m_per_deg,
-            5.0 + s.pos_n[:, 1] / (m_per_deg * np.cos(np.radians(lat0))),
-            -s.pos_n[:, 2],
-        ]
+        lla = pyins.transform.perturb_lla(np.tile([lat0, 5.0, 0.0], (t.size, 1)), s.pos_n)
         rph = np.degrees(s.rpy)
         rph[:, 2] = np.degrees(np.unwrap(s.rpy[:, 2])) % 360.0
         t1 = time.perf_counter()
@@ -94,11 +91,12 @@ def main() -> None:
         simulate_imu(tr, cfg.imu, np.random.default_rng(0))
         t_ours = time.perf_counter() - t1
         gyro_peer = imu_peer[["gyro_x", "gyro_y", "gyro_z"]].to_numpy()
-        dev = np.abs(np.degrees(gyro_peer - s.omega_b)).max() * 3600
+        w_ie = 7.292115e-5 * np.array([np.cos(np.radians(lat0)), 0.0, -np.sin(np.radians(lat0))])
+        dev = np.linalg.norm(gyro_peer - s.att.inv().apply(w_ie) - s.omega_b, axis=1)[100:-100]
         print(
             f"IMU ({len(t)} samples): auvnav {t_ours:.2f} s (exact truth + errors), pyins.generate_imu "
-            f"{t_peer:.2f} s (noise-free): ratio pyins/auvnav {t_peer / t_ours:.2f}; "
-            f"max gyro difference {dev:.1f} deg/h (Earth rate in pyins, flat earth here)"
+            f"{t_peer:.2f} s (noise-free): ratio pyins/auvnav {t_peer / t_ours:.2f}; max gyro difference "
+            f"{np.degrees(dev.max()) * 3600:.3f} deg/h after removing the Earth rate"
         )
     except ImportError:
         print("IMU peer: pyins not installed")
@@ -113,7 +111,7 @@ def main() -> None:
         C, R_nc = camera_poses(s.pos_n, s.att, r_bc, R_bc)
         world = res.world
         zf = world.flat_floor_down
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         for i in range(n):
             P = R_nc[i].as_matrix()
             top = (zf - C[i, 2]) * P[:2] + np.outer(C[i, :2], P[2])
@@ -124,11 +122,13 @@ def main() -> None:
             )
             cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, cam.jpeg_quality])
         t_peer = (time.perf_counter() - t1) / n
+        c_peer = (time.process_time() - c1) / n
         t_ours = res.timings["camera"] / len(b.camera)
+        c_ours = res.cpu_timings["camera"] / len(b.camera)
         print(
-            f"camera per frame: auvnav {1e3 * t_ours:.1f} ms (render + JPEG, {args.workers} workers), bare "
-            f"cv2.warpPerspective + JPEG {1e3 * t_peer:.1f} ms (1 process): ratio auvnav/peer "
-            f"{t_ours / t_peer:.2f}"
+            f"camera per frame: auvnav {1e3 * c_ours:.1f} CPU-ms ({1e3 * t_ours:.1f} ms wall with {args.workers} "
+            f"workers; render + JPEG), bare cv2.warpPerspective + JPEG {1e3 * c_peer:.1f} CPU-ms "
+            f"({1e3 * t_peer:.1f} ms wall): CPU ratio auvnav/peer {c_ours / c_peer:.2f}"
         )
 
 
