@@ -15,10 +15,11 @@ satisfies ``g_2 = Rz(dyaw)^T (g_1 - d_c)`` with ``d_c`` the horizontal displacem
 the images* (the AHRS yaw is not used) and ``d_c``. The lever arm turns ``d_c`` into the body displacement.
 
 Covariance: the rigid fit's parameter covariance ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance of the
-inliers (metres^2, ``2n - 3`` degrees of freedom), propagated to ``(dx, dy, dyaw)``, plus the scale error of the
-altitude (``(sigma_h / h)^2 d d^T``) and of the AHRS tilt (``(h_1^2 + h_2^2) sigma_att^2`` per horizontal axis: a
-roll or pitch error moves every back-projected floor point by about ``h`` times it). This is the standard
-Gauss-Newton covariance (Hartley & Zisserman Sec. 5.2.3; Bar-Shalom et al., *Estimation with Applications to
+inliers (metres^2, ``2n - 3`` degrees of freedom), propagated to ``(dx, dy, dyaw)``, plus the input errors: the
+roll and pitch of both frames (``attitude_sigma``) and both camera heights (``altitude_sigma``), propagated to first
+order through the whole back-projection and fit by central differences (so an oblique camera, where a pitch error
+moves distant floor points more, is handled without a special case). This is the standard Gauss-Newton covariance
+with linearised input noise (Hartley & Zisserman Sec. 5.2.3; Bar-Shalom et al., *Estimation with Applications to
 Tracking and Navigation*, Sec. 3.4).
 """
 
@@ -197,10 +198,9 @@ def metric_motion(
     height1_m, height2_m : float
         Camera centre height above the floor at each frame, m.
     altitude_sigma_m : float
-        One-sigma altitude error, m, for the scale term of the covariance.
+        One-sigma error of each camera height, m.
     attitude_sigma_rad : float
-        One-sigma roll/pitch error of the AHRS, rad: a tilt error ``e`` shifts the floor points by about ``h e``
-        (first order, near-nadir view), so ``(h1^2 + h2^2) sigma^2`` is added to each horizontal variance.
+        One-sigma roll/pitch error of the AHRS, rad, independent per frame and axis.
     undistort : bool
         Remove lens distortion first.
 
@@ -221,52 +221,65 @@ def metric_motion(
         a, b = undistort_points(a, spec), undistort_points(b, spec)
     R_bc = spec.mount.R_bs
     r_bc = spec.mount.r_b
-    Rl1b1, Rl2b2 = _R_lb(*rp1), _R_lb(*rp2)
-    g1 = floor_points(a, spec.K, Rl1b1 * R_bc, height1_m)
-    g2 = floor_points(b, spec.K, Rl2b2 * R_bc, height2_m)
-    ok = np.isfinite(g1).all(axis=1) & np.isfinite(g2).all(axis=1)
-    g1, g2 = g1[ok], g2[ok]
+
+    def solve(rp1_: tuple[float, float], rp2_: tuple[float, float], h1: float, h2: float, final: bool):
+        Rl1b1, Rl2b2 = _R_lb(*rp1_), _R_lb(*rp2_)
+        g1 = floor_points(a, spec.K, Rl1b1 * R_bc, h1)
+        g2 = floor_points(b, spec.K, Rl2b2 * R_bc, h2)
+        ok = np.isfinite(g1).all(axis=1) & np.isfinite(g2).all(axis=1)
+        if final and not ok.all():
+            g1, g2 = g1[ok], g2[ok]
+        elif not final:
+            g1, g2 = g1[keep], g2[keep]
+        _, alpha, c, res = _similarity_fit(g1, g2, with_scale=False)
+        dyaw = -alpha
+        cd, sd = math.cos(dyaw), math.sin(dyaw)
+        R = np.array([[cd, -sd], [sd, cd]])
+        d_body = -(R @ c) - R @ Rl2b2.apply(r_bc)[:2] + Rl1b1.apply(r_bc)[:2]
+        return np.array([d_body[0], d_body[1], dyaw]), g1, g2, alpha, c, res, ok
+
+    keep = np.ones(a.shape[0], dtype=bool)
+    delta, g1, g2, alpha, c, res, keep = solve(rp1, rp2, height1_m, height2_m, True)
     n = g1.shape[0]
     if n < 3:
         raise DataError(f"metric_motion: only {n} matched pixels see the floor (need 3)")
     scale, _, _, _ = _similarity_fit(g1, g2, with_scale=True)
-    _, alpha, c, res = _similarity_fit(g1, g2, with_scale=False)
     dof = max(2 * n - 3, 1)
     s2 = float((res * res).sum()) / dof
-    # Jacobian of the model R(alpha) g1 + c wrt (alpha, cx, cy)
+    # (1) the fit itself: s^2 (J^T J)^-1 of the model R(alpha) g1 + c wrt theta = (alpha, cx, cy)
     ca, sa = math.cos(alpha), math.sin(alpha)
     J = np.zeros((2 * n, 3))
     J[0::2, 0] = -sa * g1[:, 0] - ca * g1[:, 1]
     J[1::2, 0] = ca * g1[:, 0] - sa * g1[:, 1]
     J[0::2, 1] = 1.0
     J[1::2, 2] = 1.0
-    JTJ = J.T @ J
-    cov_theta = max(s2, 1e-12) * np.linalg.inv(JTJ + 1e-12 * np.eye(3))
-    lever1 = Rl1b1.apply(r_bc)[:2]
-    lever2_l2 = Rl2b2.apply(r_bc)
-
-    def delta_of(theta: F64) -> F64:
-        al, cx, cy = theta
-        dyaw = -al
-        cd, sd = math.cos(dyaw), math.sin(dyaw)
-        R = np.array([[cd, -sd], [sd, cd]])
-        d_cam = -(R @ np.array([cx, cy]))
-        d_body = d_cam - R @ lever2_l2[:2] + lever1
-        return np.array([d_body[0], d_body[1], dyaw])
-
-    theta = np.array([alpha, c[0], c[1]])
-    delta = delta_of(theta)
-    F = np.empty((3, 3))
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = 1e-6
-        F[:, k] = (delta_of(theta + e) - delta_of(theta - e)) / 2e-6
+    cov_theta = max(s2, 1e-12) * np.linalg.inv(J.T @ J + 1e-12 * np.eye(3))
+    # delta(theta) = (-R(-alpha) c - R(-alpha) lever2 + lever1, -alpha): its Jacobian, analytic
+    dyaw = -alpha
+    cd, sd = math.cos(dyaw), math.sin(dyaw)
+    Rl2b2 = _R_lb(*rp2)
+    v = c + Rl2b2.apply(r_bc)[:2]  # delta_xy = -R(dyaw) v
+    dR = np.array([[-sd, -cd], [cd, -sd]])  # d R(dyaw) / d dyaw
+    F = np.zeros((3, 3))
+    F[:2, 0] = dR @ v  # d/d alpha = -d/d dyaw of -R v
+    F[:2, 1:] = -np.array([[cd, -sd], [sd, cd]])
+    F[2, 0] = -1.0
     cov = F @ cov_theta @ F.T
-    h = 0.5 * (height1_m + height2_m)
-    cd, sd = math.cos(delta[2]), math.sin(delta[2])
-    d_cam = -(np.array([[cd, -sd], [sd, cd]]) @ c)
-    cov[:2, :2] += (altitude_sigma_m / h) ** 2 * np.outer(d_cam, d_cam)
-    cov[:2, :2] += (height1_m**2 + height2_m**2) * attitude_sigma_rad**2 * np.eye(2)
+    # (2) the inputs: roll/pitch of both frames (AHRS) and both heights (altimeter), by central differences of the
+    # whole solution -- first order for any camera tilt, lever arm and motion
+    sig = np.array([attitude_sigma_rad] * 4 + [altitude_sigma_m] * 2)
+    if np.any(sig > 0):
+        x0 = np.array([rp1[0], rp1[1], rp2[0], rp2[1], height1_m, height2_m])
+        G = np.zeros((3, 6))
+        for k in range(6):
+            if sig[k] <= 0:
+                continue
+            e = np.zeros(6)
+            e[k] = 1e-5 if k < 4 else 1e-4
+            dp = solve((x0[0] + e[0], x0[1] + e[1]), (x0[2] + e[2], x0[3] + e[3]), x0[4] + e[4], x0[5] + e[5], False)[0]
+            dm = solve((x0[0] - e[0], x0[1] - e[1]), (x0[2] - e[2], x0[3] - e[3]), x0[4] - e[4], x0[5] - e[5], False)[0]
+            G[:, k] = (dp - dm) / (2 * e[k])
+        cov += (G * sig**2) @ G.T
     cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
     return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
 
@@ -336,6 +349,7 @@ def camera_relative_motions(
     every: int = 5,
     mask: NDArray | None = None,
     attitude_sigma_rad: float | None = None,
+    altitude_sigma_m: float | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[RelativeMotions, CameraMotionReport]:
     """Relative-motion measurements of the vehicle from a camera sequence (paper Section II) for fusion.
@@ -364,6 +378,8 @@ def camera_relative_motions(
     attitude_sigma_rad : float, optional
         Roll/pitch one-sigma of the AHRS, rad (e.g. ``bundle.meta.attitude.sigma_deg`` in radians); default
         ``config.attitude_sigma_deg``; 0 when no attitude is given (level assumed, no term added).
+    altitude_sigma_m : float, optional
+        Altimeter one-sigma, m (e.g. ``bundle.meta.altimeter.sigma_m``); default ``config.altitude_sigma_m``.
     progress : callable, optional
         ``progress(done, total)`` after each pair (the CLI draws a bar with it).
 
@@ -449,7 +465,7 @@ def camera_relative_motions(
                         rp2=rp2,
                         height1_m=h1,
                         height2_m=h2,
-                        altitude_sigma_m=cfg.altitude_sigma_m,
+                        altitude_sigma_m=cfg.altitude_sigma_m if altitude_sigma_m is None else altitude_sigma_m,
                         attitude_sigma_rad=att_sigma,
                         undistort=False,
                     )
