@@ -22,10 +22,11 @@ Ego-motion (for the fusion filter):
 
 * ``camera_relative_motions(frames: CameraFrames, spec: CameraSpec, *, altimeter: AltimeterSamples,
   attitude: AttitudeSamples | None = None, altimeter_mount: Mount | None = None, config: VisionConfig | None = None,
-  every=5, mask=None, progress=None) -> (RelativeMotions(source="camera"), CameraMotionReport)``: rows are
+  every=5, mask=None, attitude_sigma_rad=None, altitude_sigma_m=None, progress=None)
+  -> (RelativeMotions(source="camera"), CameraMotionReport)``: rows are
   ``(dx, dy, dyaw)`` of the body between frames ``k`` and ``k + every`` in the level heading frame at ``t0``; the yaw
   change comes from the images (AHRS roll/pitch and the altimeter give the floor geometry), the covariance from
-  the inlier residuals plus the altitude scale error.
+  the inlier residuals plus the AHRS roll/pitch and altimeter errors propagated to first order.
 * ``metric_motion(xy1, xy2, spec, *, rp1, rp2, height1_m, height2_m) -> MetricMotion`` for one pair;
   ``image_motion(H_21, shape) -> ImageMotion`` (pixels: tx, ty, angle, scale); ``undistort_points``.
 
