@@ -115,6 +115,17 @@ def test_planted_warp_corner_error_below_a_tenth_of_a_pixel():
     assert err < 0.1
 
 
+@pytest.mark.parametrize(("angle_deg", "scale"), [(20.0, 1.0), (0.0, 1.3), (10.0, 1.15)])
+def test_rotation_and_scale_within_the_documented_range_register(angle_deg, scale):
+    t = texture(6)
+    im1 = t[60:540, 80:720].copy()
+    H = np.vstack([cv2.getRotationMatrix2D((320.0, 240.0), angle_deg, scale), [0.0, 0.0, 1.0]])
+    im2 = cv2.warpPerspective(im1, H, (640, 480), flags=cv2.INTER_CUBIC)
+    reg = register_images(im1, im2, VisionConfig())
+    assert reg and reg.n_inliers >= 40
+    assert np.abs(apply_homography(reg.H_21, CORNERS) - apply_homography(H, CORNERS)).max() < 0.5
+
+
 def test_blank_image_gives_the_failure_object():
     blank = np.full((480, 640), 90, np.uint8)
     reg = register_images(blank, texture()[:480, :640], VisionConfig())
