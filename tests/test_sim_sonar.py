@@ -111,3 +111,18 @@ def test_same_seed_same_pings():
     np.testing.assert_array_equal(a.bins, b.bins)
     np.testing.assert_array_equal(a.angle, b.angle)
     assert a.bins.dtype == np.float32 and a.bins.shape[1] == 200 and 0 <= a.bins.min() and a.bins.max() <= 255
+
+
+def test_vertical_beam_meets_the_floor(empty_pool):
+    # head 1.75 m above a flat floor, looking along the pool: nothing (noiseless) before the floor's nearest
+    # slant range, floor backscatter from there on, up to the far wall at 30 m - beyond the 20 m range here
+    cfg = SonarSimConfig(noiseless=True)
+    R_ns = rotation_from_rpy([[0.0, 0.0, 0.0]])
+    bins = render_pings(empty_pool, np.array([[20.0, 10.0, 1.75]]), R_ns, np.zeros(1), cfg)[0]
+    assert bins[:17].max() == 0.0
+    assert np.all(bins[20:195] > 0.0)
+    # tilting the beam 20 deg up takes the floor out of the main lobe: weaker floor echoes
+    level = render_pings(
+        empty_pool, np.array([[20.0, 10.0, 1.75]]), R_ns, np.zeros(1), cfg.model_copy(update={"tilt_deg": -20.0})
+    )[0]
+    assert level[20:100].mean() < bins[20:100].mean()

@@ -236,7 +236,7 @@ class SonarSimConfig(_Section):
     speckle_looks: float = Field(2.0, gt=0, description="looks of the Gamma speckle (1 = Rayleigh), dimensionless")
     noise_floor_db: float = Field(-88.0, description="receiver noise level after TVG, dB")
     crosstalk_db: float = Field(-45.0, description="near-range crosstalk level at 0 m, dB (paper Fig. 6)")
-    crosstalk_range_m: float = Field(0.8, gt=0, description="e-folding range of the crosstalk, m")
+    crosstalk_range_m: float = Field(0.5, gt=0, description="e-folding range of the crosstalk, m")
     multipath_db: float = Field(-8.0, description="surface-bounce ghost level relative to the direct echo, dB")
     sidelobe_db: float = Field(-25.0, description="side-lobe level relative to the main lobe, dB")
     sidelobe_offset_deg: float = Field(12.0, gt=0, le=90, description="angular offset of the side lobes, deg")
