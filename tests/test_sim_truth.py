@@ -77,3 +77,28 @@ def test_sample_gives_types_trajectory():
     traj = tr.sample(10.0)
     assert len(traj) == 101 and traj.t[-1] == pytest.approx(10.0)
     np.testing.assert_allclose(traj.vel_n, tr.state(traj.t).vel_n)
+
+
+def test_noiseless_imu_integrates_back_to_the_truth():
+    # strapdown integration (attitude by the rotation vector of the mean rate, velocity and position by the
+    # trapezoid rule) of exact 200 Hz rate samples stays on the truth: the IMU is dynamically consistent
+    from scipy.spatial.transform import Rotation
+
+    tr = plan_path((4.0, 46.0, 4.0, 16.0), TrajectoryConfig(pattern="loops"), duration_s=60.0, floor_down=3.5)
+    dt = 0.005
+    t = np.arange(0.0, 60.0 + dt / 2, dt)
+    s = tr.state(t)
+    att = s.att[0]
+    vel = s.vel_n[0].copy()
+    pos = s.pos_n[0].copy()
+    g = np.array([0.0, 0.0, G0])
+    f_prev = att.apply(s.accel_b[0]) + g
+    for k in range(1, t.size):
+        att = att * Rotation.from_rotvec(0.5 * (s.omega_b[k - 1] + s.omega_b[k]) * dt)
+        f = att.apply(s.accel_b[k]) + g
+        vel_new = vel + 0.5 * (f_prev + f) * dt
+        pos = pos + 0.5 * (vel + vel_new) * dt
+        vel, f_prev = vel_new, f
+    assert np.linalg.norm(pos - s.pos_n[-1]) < 0.02
+    assert np.linalg.norm(vel - s.vel_n[-1]) < 1e-3
+    assert (att.inv() * s.att[-1]).magnitude() < 1e-5
