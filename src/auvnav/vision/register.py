@@ -200,6 +200,10 @@ def detect_features(image: NDArray, config: VisionConfig | None = None, *, mask:
         im = as_gray_float(im)  # converts colour/other dtypes, or raises the one-line error
     elif im.dtype == np.float32 and not np.isfinite(im).all():
         raise DataError("image: NaN or infinite pixel values", field="image")
+    if im.dtype != np.uint8:
+        peak = float(np.abs(im).max())
+        if peak > 1e4:  # the Harris products would overflow float32: rescale (every step is gain-invariant)
+            im = im * np.float32(255.0 / peak)
     filt = log_filter(im, sigma=cfg.log_sigma_px) if cfg.prefilter else as_gray_float(im)
     R = harris_response(filt, k=cfg.harris_k, window_sigma=cfg.harris_window_sigma_px)
     xy, s = harris_corners(
