@@ -4,6 +4,7 @@ and (``--accuracy``) the final-drift table of the simulated pool missions (paper
 
     python benchmarks/bench_fusion.py [--duration 3600] [--rate 200] [--pyins-seconds 60] [--seed 0]
     python benchmarks/bench_fusion.py --accuracy [--duration 600] [--seeds 0-9] [--camera-fps 2]
+    python benchmarks/bench_fusion.py --marina [--data ../shared/data/stpere_marina]
 
 The data come from the auvnav simulator (pool scenario, tactical IMU, sonar and camera off). pyins works on a
 WGS-84 Earth, so its run gets the data placed at 42 N and measurement times snapped to IMU samples (it only
@@ -177,6 +178,45 @@ def _accuracy(duration: float, seeds: list[int], fps: float) -> None:
         print(line)
 
 
+def _marina(path: str) -> None:
+    """MTi + DVL (+ depth) on the St Pere marina logs against the DGPS reference (ATE after SE(2) and unaligned)."""
+    import dataclasses
+
+    from auvnav.eval import evaluate
+    from auvnav.fusion import FusionConfig, dead_reckoning, run_filter
+    from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
+    from auvnav.io.stpere import read_stpere
+
+    raw, _ = read_stpere(path)
+    m = ahrs_yaw_mounting(raw)
+    print(
+        f"MTi mounting yaw (compass - MTi yaw, circular mean): {np.rad2deg(m.yaw_rad):.2f} deg, spread "
+        f"{np.rad2deg(m.spread_rad):.2f} deg, yaw-rate gain {m.rate_gain:.2f}, {m.n} compass samples"
+    )
+    veh = remount_ahrs(raw, m, heading_sigma_deg=1.0)
+    ref = raw.reference
+    rows = []
+
+    def add(name, traj):
+        rows.append((name, evaluate(traj, ref, align="se2").ate_m, evaluate(traj, ref, align="none").ate_m))
+
+    add("DR: DVL + DVL compass", dead_reckoning(dataclasses.replace(raw, attitude=None)))
+    add("DR: DVL + MTi yaw (remounted)", dead_reckoning(dataclasses.replace(veh, attitude=None)))
+    cfg = FusionConfig(init_from_truth=False)
+    r = run_filter(veh, cfg, smooth=True)
+    add("fusion MTi+DVL+depth", r.trajectory)
+    add("  smoothed", r.smoothed)
+    cfg = FusionConfig(init_from_truth=False, estimate_dvl_scale=True)
+    r = run_filter(veh, cfg, smooth=True)
+    add("fusion + DVL scale state", r.trajectory)
+    add("  smoothed", r.smoothed)
+    print(f"DVL scale estimate at the end: {r.options['dvl_scale'][-1]:+.4f}")
+    print("| estimator | ATE after SE(2) (m) | ATE unaligned (m) |")
+    print("|---|---|---|")
+    for name, a, u in rows:
+        print(f"| {name.strip()} | {a:.2f} | {u:.2f} |")
+
+
 def _seeds(text: str) -> list[int]:
     out: list[int] = []
     for part in text.split(","):
@@ -195,7 +235,12 @@ def main() -> None:
     ap.add_argument("--accuracy", action="store_true", help="run the accuracy table instead of the speed one")
     ap.add_argument("--seeds", default="0-9", help="seeds of the accuracy table, e.g. 0-9 or 0,3,5")
     ap.add_argument("--camera-fps", type=float, default=2.0, help="camera frame rate of the accuracy missions")
+    ap.add_argument("--marina", action="store_true", help="run the St Pere marina comparison")
+    ap.add_argument("--data", default="../shared/data/stpere_marina", help="St Pere marina folder")
     args = ap.parse_args()
+    if args.marina:
+        _marina(args.data)
+        return
     if args.accuracy:
         _accuracy(args.duration if args.duration != 3600.0 else 600.0, _seeds(args.seeds), args.camera_fps)
         return
