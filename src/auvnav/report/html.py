@@ -153,10 +153,16 @@ def _run_section(run: dict[str, Any] | None) -> str:
         parts.append(
             "<p class='omitted'>Versions: " + ", ".join(f"{_e(k)} {_e(v)}" for k, v in versions.items()) + "</p>"
         )
-    notes = run.get("notes") or []
-    if notes:
-        parts.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
     return "".join(parts)
+
+
+def _notes_section(run: dict[str, Any] | None) -> str:
+    notes = (run or {}).get("notes") or []
+    if not notes:
+        return ""
+    used = ", ".join((run or {}).get("sensors") or [])
+    head = f"<p>Sensors used by the fused estimate: <code>{_e(used)}</code>.</p>" if used else ""
+    return "<h2>Notes</h2>" + head + "<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>"
 
 
 def build_report_html(run_dir: str | Path) -> str:
@@ -181,6 +187,7 @@ def build_report_html(run_dir: str | Path) -> str:
         f"<h1>auvnav report: {_e(name)}</h1>",
         f"<p>{_e(desc)}</p>" if desc else "",
         _metrics_section(metrics),
+        _notes_section(run),
         "<h2>Figures</h2>",
     ]
     body += [_figure_html(run_dir, f) for f in index.figures]

@@ -1,0 +1,81 @@
+"""pipeline.run_mission / write_outputs in process, on a short simulated mission (no camera, no sonar)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from auvnav.config import AuvnavConfig, load_config
+from auvnav.errors import ConfigError, DataError
+from auvnav.eval import read_trajectory_csv, read_tum
+from auvnav.pipeline import STAGES, run_mission, write_outputs
+from auvnav.plot import FigureIndex
+
+
+@pytest.fixture(scope="module")
+def bundle():
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=30.0)
+    return simulate(cfg, seed=4).bundle
+
+
+@pytest.fixture(scope="module")
+def result(bundle):
+    stages = []
+    res = run_mission(bundle, load_config(overrides=["run.smooth=true"]), progress=lambda s, f: stages.append((s, f)))
+    return res, stages
+
+
+def test_every_estimator_runs_and_is_evaluated(result):
+    res, stages = result
+    assert list(res.estimates) == ["fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning"]
+    assert [m.name for m in res.evaluation.metrics] == list(res.estimates)
+    assert res.reference_kind == "truth" and res.evaluation.alignment == "se2"
+    m = {x.name: x for x in res.evaluation.metrics}
+    assert m["fused"].ate_m < m["ins_only"].ate_m
+    assert m["fused"].nees is not None and m["ins_only"].nees is None
+    # progress: each stage that ran reports 0 then 1, in the documented order
+    ran = [s for s, f in stages if f == 1.0]
+    assert ran == [s for s in STAGES if s in ran]
+    assert set(res.timings) >= {"fusion", "baselines", "evaluate"}
+    assert "sonar: requested but the bundle has no sonar stream" in res.notes
+
+
+def test_sensor_subset_is_what_the_filter_used(bundle):
+    res = run_mission(bundle, sensors=("imu", "depth", "heading"), smooth=False)
+    assert res.sensors == ("imu", "depth", "heading")
+    assert "dvl" not in res.fusion.accepted and res.fusion.accepted.get("depth", 0) > 0
+    assert "smoothed" not in res.estimates
+
+
+def test_bad_sensor_lists_and_missing_imu(bundle):
+    with pytest.raises(ConfigError, match=r"^--sensors: unknown sensor 'gps'; expected some of imu, dvl, depth"):
+        run_mission(bundle, sensors=("imu", "gps"))
+    with pytest.raises(ConfigError, match=r"^--sensors: imu is required"):
+        run_mission(bundle, sensors=("dvl",))
+    with pytest.raises(DataError, match="the bundle has no imu stream"):
+        run_mission(dataclasses.replace(bundle, imu=None))
+
+
+def test_outputs_read_back(result, tmp_path):
+    res, _ = result
+    index = write_outputs(res, tmp_path)
+    assert isinstance(index, FigureIndex) and FigureIndex.read(tmp_path) == index
+    fused = read_trajectory_csv(tmp_path / "trajectory.csv")
+    np.testing.assert_allclose(fused.pos_n, res.main.pos_n, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fused.pos_cov_n, res.main.pos_cov_n, rtol=1e-12, atol=1e-18)
+    tum = read_tum(tmp_path / "trajectory.tum")
+    np.testing.assert_allclose(tum.pos_n, res.main.pos_n, rtol=1e-8, atol=1e-8)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["estimators"]["fused"]["ate_m"] == pytest.approx(res.evaluation.metrics[0].ate_m)
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert AuvnavConfig.model_validate(run["config"]) == res.config  # the run can be reproduced from run.json
+    for f in index.figures:
+        assert (tmp_path / f.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    reasons = {o.paper_fig: o.reason for o in index.omitted}
+    assert reasons["6"] == "the bundle has no sonar pings"
+    assert reasons["2-5"] == "the run used no camera stream"
