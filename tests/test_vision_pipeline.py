@@ -103,13 +103,14 @@ def test_integer_shift_is_recovered_exactly():
     np.testing.assert_allclose(H, [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-6)
 
 
-def test_planted_warp_corner_error_below_a_tenth_of_a_pixel():
+@pytest.mark.parametrize("ncc_subpixel", [False, True])
+def test_planted_warp_corner_error_below_a_tenth_of_a_pixel(ncc_subpixel):
     t = texture(4)
     im1 = t[60:540, 80:720].copy()
     c, s = np.cos(0.05), np.sin(0.05)
     H = np.array([[1.02 * c, -s, 12.3], [s, 0.98 * c, -7.6], [1e-5, -2e-5, 1.0]])
     im2 = cv2.warpPerspective(im1, H, (640, 480), flags=cv2.INTER_CUBIC)
-    reg = register_images(im1, im2, VisionConfig())
+    reg = register_images(im1, im2, VisionConfig(ncc_subpixel=ncc_subpixel))
     assert reg and reg.n_inliers > 100
     err = np.abs(apply_homography(reg.H_21, CORNERS) - apply_homography(H, CORNERS)).max()
     assert err < 0.1
@@ -124,6 +125,18 @@ def test_rotation_and_scale_within_the_documented_range_register(angle_deg, scal
     reg = register_images(im1, im2, VisionConfig())
     assert reg and reg.n_inliers >= 40
     assert np.abs(apply_homography(reg.H_21, CORNERS) - apply_homography(H, CORNERS)).max() < 0.5
+
+
+def test_subpixel_shift_is_recovered_by_ncc_refinement():
+    t = texture(7)[:480, :640]
+    shift = (2.3, -1.6)
+    M = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]])
+    im2 = cv2.warpAffine(t, M, (640, 480), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+    for sub in (False, True):
+        reg = register_images(t, im2, VisionConfig(ncc_subpixel=sub))
+        assert reg
+        np.testing.assert_allclose(reg.H_21[:2, 2], shift, atol=0.05)
+        np.testing.assert_allclose(reg.H_21[:2, :2], np.eye(2), atol=2e-4)
 
 
 def test_blank_image_gives_the_failure_object():

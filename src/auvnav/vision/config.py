@@ -30,6 +30,9 @@ class VisionConfig(BaseModel):
     max_disparity_px: float = Field(
         120.0, gt=0.0, description="largest corner displacement between the two frames searched by NCC, px"
     )
+    ncc_subpixel: bool = Field(
+        False, description="refine each match to sub-pixel by a parabola through the NCC around it (else corners)"
+    )
     min_ncc: float = Field(0.5, ge=-1.0, le=1.0, description="smallest correlation accepted for a putative match")
     sigma_px: float = Field(1.0, gt=0.0, description="pixel noise sigma; inlier threshold t = sqrt(5.99) sigma")
     max_trials: int = Field(1000, ge=1, le=100000, description="cap on the adaptive number of RANSAC samples")

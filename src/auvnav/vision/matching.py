@@ -100,6 +100,7 @@ def match_ncc(
     max_disparity: float = 120.0,
     min_score: float = 0.5,
     predicted_H: NDArray | None = None,
+    subpixel: bool = False,
 ) -> Matches:
     """Mutual-best NCC matches of two corner sets within a disparity bound (paper Section II-C).
 
@@ -122,6 +123,11 @@ def match_ncc(
         Smallest accepted correlation.
     predicted_H : ndarray, shape (3, 3), optional
         A prior ``H_21``; the disparity bound is then applied around ``H_21 x1`` instead of ``x1``.
+    subpixel : bool
+        Refine each match by correlation: the window of image 1 at the (rounded) corner is correlated with the
+        windows of image 2 at the 3 x 3 integer offsets around the matched corner, and a parabola through the
+        correlation along x and along y gives the sub-pixel position in image 2 (the image-1 point is then the
+        rounded corner, the window's exact centre).
 
     Returns
     -------
@@ -155,4 +161,32 @@ def match_ncc(
     ok = (best21[best12] == i1) & (sc >= min_score) & np.isfinite(sc)
     i1 = i1[ok]
     i2 = best12[ok]
-    return Matches(i1.astype(np.int64), i2.astype(np.int64), a[i1], b[i2], sc[ok].astype(np.float64))
+    x1, x2 = a[i1], b[i2]
+    if subpixel and i1.size:
+        x1, x2 = _refine_subpixel(image2, p1[i1], x1, x2, half_window)
+    return Matches(i1.astype(np.int64), i2.astype(np.int64), x1, x2, sc[ok].astype(np.float64))
+
+
+def _refine_subpixel(image2: NDArray, t1: NDArray, x1: NDArray, x2: NDArray, w: int) -> tuple[NDArray, NDArray]:
+    """Parabolic sub-pixel peak of the correlation of templates ``t1`` (M, K) around integer ``x2``."""
+    im2 = as_gray_float(image2)
+    h, wd = im2.shape
+    base = np.rint(x2)
+    base[:, 0] = np.clip(base[:, 0], w + 1, wd - w - 2)
+    base[:, 1] = np.clip(base[:, 1], w + 1, h - w - 2)
+    m = x1.shape[0]
+    s = np.empty((m, 3, 3), np.float32)
+    for j, dy in enumerate((-1, 0, 1)):
+        for i, dx in enumerate((-1, 0, 1)):
+            q = extract_patches(im2, base + [dx, dy], half_window=w)
+            s[:, j, i] = np.einsum("mk,mk->m", t1, q)
+
+    def peak(lo: NDArray, c: NDArray, hi: NDArray) -> NDArray:
+        den = lo - 2.0 * c + hi
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.where(den < 0, 0.5 * (lo - hi) / den, 0.0)
+        return np.clip(np.nan_to_num(d), -0.5, 0.5)
+
+    ddx = peak(s[:, 1, 0], s[:, 1, 1], s[:, 1, 2])
+    ddy = peak(s[:, 0, 1], s[:, 1, 1], s[:, 2, 1])
+    return np.rint(x1), base + np.column_stack([ddx, ddy])

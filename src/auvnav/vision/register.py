@@ -238,6 +238,7 @@ def _match_and_fit(
         max_disparity=bound,
         min_score=cfg.min_ncc,
         predicted_H=predicted_H,
+        subpixel=cfg.ncc_subpixel,
     )
     if camera is not None and np.any(camera.dist) and len(m):
         m = Matches(m.idx1, m.idx2, undistort_points(m.xy1, camera), undistort_points(m.xy2, camera), m.score)
