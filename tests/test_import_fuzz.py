@@ -5,7 +5,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from auvnav.errors import DataError
@@ -35,6 +35,7 @@ def _check_one_line(exc: DataError) -> None:
     pos=st.integers(0, 10_000),
     junk=st.binary(min_size=0, max_size=6),
 )
+@example(which="MTI", cut=1938, pos=81, junk=b"\t")  # once made a sample rate round to 0 Hz (pydantic error)
 def test_stpere_fuzz(tmp_path_factory, which: str, cut: int, pos: int, junk: bytes) -> None:
     from test_import_stpere import PREFIX, _mini
 

@@ -416,7 +416,7 @@ def read_image_folder(
                 cx=float(K[0, 2]),
                 cy=float(K[1, 2]),
                 dist=tuple(float(v) for v in d5),  # type: ignore[arg-type]
-                fps=round(fps, 6),
+                fps=float(f"{fps:.6g}"),
             )
             notes.append(
                 f"calibration {cal_path.name} used"
@@ -427,7 +427,7 @@ def read_image_folder(
     if spec is None:
         f = (width / 2.0) / math.tan(math.radians(nominal_hfov_deg) / 2.0)
         spec = CameraSpec(
-            width=width, height=height, fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, fps=round(fps, 6)
+            width=width, height=height, fx=f, fy=f, cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, fps=float(f"{fps:.6g}")
         )
         notes.append(
             f"camera: nominal pinhole, horizontal field of view {nominal_hfov_deg:g} deg (assumed, not measured), "

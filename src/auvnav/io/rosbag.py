@@ -526,7 +526,7 @@ def _image(msg: Any, msgtype: str, root: Path | None, i: int, sec: int, nsec: in
 
 def _camera_spec(info: Any, first: NDArray[Any], t: F64, mount: Mount, notes: list[str]) -> CameraSpec:
     h, w = first.shape[:2]
-    fps = round(float(1.0 / np.median(np.diff(t))), 6) if len(t) > 1 else 1.0
+    fps = float(f"{1.0 / np.median(np.diff(t)):.6g}") if len(t) > 1 else 1.0
     if info is not None:
         K = np.asarray(info.k if hasattr(info, "k") else info.K, dtype=np.float64).reshape(3, 3)
         D = np.asarray(info.d if hasattr(info, "d") else info.D, dtype=np.float64).ravel()
@@ -551,4 +551,5 @@ def _camera_spec(info: Any, first: NDArray[Any], t: F64, mount: Mount, notes: li
 
 
 def _rate(t: F64) -> float:
-    return round(float(1.0 / np.median(np.diff(t))), 3) if t.size > 1 else 1.0
+    # six significant digits (never rounded to zero: a rate must stay positive)
+    return float(f"{1.0 / np.median(np.diff(t)):.6g}") if t.size > 1 else 1.0

@@ -438,4 +438,5 @@ def read_roscsv(
 
 
 def _rate(t: F64) -> float:
-    return round(float(1.0 / np.median(np.diff(t))), 3) if t.size > 1 else 1.0
+    # six significant digits (never rounded to zero: a rate must stay positive)
+    return float(f"{1.0 / np.median(np.diff(t)):.6g}") if t.size > 1 else 1.0
