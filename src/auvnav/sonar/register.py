@@ -45,7 +45,7 @@ from ..errors import DataError
 from ..geometry import se2_compose, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
 from .config import SonarConfig
-from .scans import Scan, planar_poses, scan_cartesian, sensor_pose_b
+from .scans import Scan, planar_poses, rasterize, scan_points, sensor_pose_b
 
 __all__ = [
     "ScanMatch",
@@ -499,45 +499,41 @@ def register_scans(
     rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
     max_rot = math.radians(cfg.max_rotation_deg)
     h = height if height is not None else cfg.slant_height_m
-    kw = {
-        "spec": spec,
-        "trajectory": traj,
-        "max_range": rmax,
-        "blur_cells": cfg.blur_cells,
-        "height": h,
-        "taper": cfg.taper,
-    }
-
-    img_a = scan_cartesian(a, n=n, cell=cell, **kw)
+    kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "height": h, "taper": cfg.taper}
+    # place the returns once (motion compensation included); each rotation only rotates and rasterises them
+    pts_a = scan_points(a, cell=cell, **kw)
+    pts_b = scan_points(b, cell=cell, **kw)
+    blur, blur2 = cfg.blur_cells, max(cfg.blur_cells * 0.5, 0.0)
+    img_a = rasterize(*pts_a, n=n, cell=cell, blur_cells=blur)
     if not np.any(img_a):
         return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
 
     def score_at(img_ref, fa, theta, nn, cc, mm, center):
-        img_b = scan_cartesian(b, n=nn, cell=cc, rotation=theta, **kw)
+        img_b = rasterize(*pts_b, n=nn, cell=cc, rotation=theta, blur_cells=blur)
         y = correlate(img_ref, img_b, max_shift=(mm, mm), center=center, method=cfg.correlation, fa=fa)
         return float(y.max()), img_b, y
 
-    def center_for(theta, cc):
+    def center_for(cc):
         # content shift expected for the prior translation: J(x) = I_a(x + t), so s = -t
         return (int(round(-prior[0] / cc)), int(round(-prior[1] / cc)))
 
     # coarse stage: half resolution, bearing-step spacing over the whole rotation range
     n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
     m2 = max(2, int(np.ceil(cfg.max_shift_m / cell2)))
-    img_a2 = scan_cartesian(a, n=n2, cell=cell2, **{**kw, "blur_cells": max(cfg.blur_cells * 0.5, 0.0)})
-    c2 = center_for(0.0, cell2)
+    img_a2 = rasterize(*pts_a, n=n2, cell=cell2, blur_cells=blur2)
+    c2 = center_for(cell2)
     shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
     fa2 = sfft.rfft2(img_a2.astype(np.float32), s=shape2, workers=1)
     coarse_step = max(a.bearing_step, rot_step)
     thetas = prior[2] + np.arange(-max_rot, max_rot + 1e-12, coarse_step) if max_rot > 0 else np.array([prior[2]])
     scores = []
     for th in thetas:
-        img_b2 = scan_cartesian(b, n=n2, cell=cell2, rotation=th, **{**kw, "blur_cells": max(cfg.blur_cells * 0.5, 0)})
+        img_b2 = rasterize(*pts_b, n=n2, cell=cell2, rotation=th, blur_cells=blur2)
         y = correlate(img_a2, img_b2, max_shift=(m2, m2), center=c2, method=cfg.correlation, fa=fa2)
         scores.append(float(y.max()))
     th0 = float(thetas[int(np.argmax(scores))])
     # fine stage: full resolution around the coarse best
-    c1 = center_for(th0, cell)
+    c1 = center_for(cell)
     shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
     fa1 = sfft.rfft2(img_a.astype(np.float32), s=shape1, workers=1)
     half = int(np.ceil(coarse_step / rot_step)) if max_rot > 0 else 0

@@ -34,6 +34,7 @@ __all__ = [
     "build_scans",
     "estimate_bearing_step",
     "planar_poses",
+    "rasterize",
     "scan_cartesian",
     "scan_points",
     "sensor_pose_b",
@@ -422,6 +423,43 @@ def scan_cartesian(
         height=height,
         taper=taper,
     )
+    return rasterize(xs, ys, w, n=n, cell=cell, blur_cells=blur_cells)
+
+
+def rasterize(
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    w: NDArray[np.float64],
+    *,
+    n: int,
+    cell: float,
+    rotation: float = 0.0,
+    blur_cells: float = 0.0,
+) -> NDArray[np.float32]:
+    """Accumulate weighted points (from :func:`scan_points`) into the ``(n, n)`` head-centred grid.
+
+    Parameters
+    ----------
+    xs, ys : ndarray, shape (P,)
+        Point coordinates in the head frame, m.
+    w : ndarray, shape (P,)
+        Weights (intensities).
+    n : int
+        Grid side, cells; the head sits at the centre, layout as in the module docstring.
+    cell : float
+        Cell size, m.
+    rotation : float
+        Rotate the points by this angle about +z first, rad.
+    blur_cells : float
+        Gaussian blur, cells (0: none).
+
+    Returns
+    -------
+    ndarray, shape (n, n), float32
+    """
+    if rotation:
+        c_, s_ = np.cos(rotation), np.sin(rotation)
+        xs, ys = c_ * xs - s_ * ys, s_ * xs + c_ * ys
     c = (n - 1) / 2.0
     i = np.round(xs / cell + c).astype(np.int64)
     j = np.round(ys / cell + c).astype(np.int64)
