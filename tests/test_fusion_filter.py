@@ -81,3 +81,27 @@ def test_output_at_extra_times_does_not_change_estimate(noisy):
 def test_no_imu_is_an_estimation_error():
     with pytest.raises(EstimationError, match="run_filter: the bundle has no IMU stream"):
         run_filter(MissionBundle(meta=MissionMeta()), FusionConfig())
+
+
+def test_heading_crossing_plus_minus_pi_is_wrapped():
+    """The same mission turned by 180 deg about down (heading crossing +-pi all the time) gives the same error."""
+    import dataclasses
+
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import HeadingSamples, Trajectory
+
+    b = make_bundle(120.0, seed=9)
+    Rz = Rotation.from_euler("z", np.pi)
+    tr = b.truth
+    M = Rz.as_matrix()
+    truth = Trajectory(tr.t, tr.pos_n @ M.T, Rz * tr.att, vel_n=tr.vel_n @ M.T, name="truth")
+    yaw = np.angle(np.exp(1j * (b.heading.yaw + np.pi)))
+    assert np.any(np.abs(np.diff(yaw)) > np.pi)  # the compass wraps during the mission
+    turned = dataclasses.replace(b, truth=truth, heading=HeadingSamples(b.heading.t, yaw))
+    e0 = _herr(run_filter(b, FusionConfig()).trajectory, b.truth)
+    r = run_filter(turned, FusionConfig())
+    e1 = _herr(r.trajectory, truth)
+    assert r.rejected.get("heading", 0) <= 3
+    assert abs(e1[-1] - e0[-1]) < 0.02
+    assert e1.max() < 2 * e0.max() + 0.05
