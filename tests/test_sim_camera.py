@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -19,6 +20,7 @@ from auvnav.sim import (
 )
 
 
+@functools.lru_cache(maxsize=4)
 def _mission(**camera):
     cfg = make_sim_config(
         {"camera": {"noiseless": True, "fps": 10.0, **camera}, "sonar": {"enabled": False}}, duration_s=6.0
@@ -90,7 +92,7 @@ def test_homography_closed_form_pure_translation():
 def test_mounting_in_mission_file_matches_the_config():
     cfg = CameraSimConfig(tilt_deg=70.0)
     _, R_bc = camera_mount(cfg)
-    res = _mission(tilt_deg=70.0)
+    res = _mission(dist=(-0.08, 0.01, 0.0, 0.0, 0.0))  # the default tilt of 70 deg
     meta = res.bundle.meta.camera
     np.testing.assert_allclose(meta.mount.R_bs.as_matrix(), R_bc.as_matrix(), atol=1e-12)
     # optical axis 70 deg below the bow, image right = starboard
@@ -102,12 +104,17 @@ def test_mounting_in_mission_file_matches_the_config():
 
 
 def test_murky_water_attenuates_red_and_adds_noise():
-    cfg = make_sim_config({"sonar": {"enabled": False}, "camera": {"fps": 2.0}}, duration_s=4.0)
+    cfg = make_sim_config(
+        {"sonar": {"enabled": False}, "camera": {"fps": 2.0}, "pool": {"texture_res_m": 0.02}}, duration_s=4.0
+    )
     a = simulate(cfg, seed=1).bundle.camera.images
     b = simulate(cfg, seed=1).bundle.camera.images
     np.testing.assert_array_equal(a, b)
     quiet = simulate(
-        make_sim_config({"sonar": {"enabled": False}, "camera": {"fps": 2.0, "noiseless": True}}, duration_s=4.0),
+        make_sim_config(
+            {"sonar": {"enabled": False}, "camera": {"fps": 2.0, "noiseless": True}, "pool": {"texture_res_m": 0.02}},
+            duration_s=4.0,
+        ),
         seed=1,
     ).bundle.camera.images
     red_ratio = a[..., 0].mean() / max(quiet[..., 0].mean(), 1e-9)
@@ -119,7 +126,9 @@ def test_murky_water_attenuates_red_and_adds_noise():
 
 
 def test_frames_written_to_a_folder(tmp_path):
-    cfg = make_sim_config({"sonar": {"enabled": False}, "camera": {"fps": 5.0}}, duration_s=2.0)
+    cfg = make_sim_config(
+        {"sonar": {"enabled": False}, "camera": {"fps": 5.0}, "pool": {"texture_res_m": 0.05}}, duration_s=2.0
+    )
     res = simulate(cfg, seed=0, camera_dir=tmp_path / "camera")
     cam = res.bundle.camera
     assert cam.files == tuple(f"{k:06d}.jpg" for k in range(11))

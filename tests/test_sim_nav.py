@@ -20,10 +20,15 @@ from auvnav.sim.config import DvlSimConfig, HeadingSimConfig
 from auvnav.sim.nav import compass_deviation, gauss_markov, simulate_dvl, simulate_heading, simulate_imu
 from auvnav.units import DEG, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H
 
-QUIET = {k: {"noiseless": True} for k in ("imu", "dvl", "depth", "heading", "mru", "altimeter")} | {
-    "sonar": {"enabled": False},
-    "camera": {"enabled": False},
-}
+LIGHT = {"pool": {"texture_res_m": 0.05}}  # a coarse floor texture: these tests use no camera
+QUIET = (
+    {k: {"noiseless": True} for k in ("imu", "dvl", "depth", "heading", "mru", "altimeter")}
+    | {
+        "sonar": {"enabled": False},
+        "camera": {"enabled": False},
+    }
+    | LIGHT
+)
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +176,7 @@ def test_compass_deviation_and_noise():
 
 
 def test_same_seed_same_bundle_and_different_seed_differs():
-    cfg = make_sim_config({"sonar": {"enabled": False}, "camera": {"enabled": False}}, duration_s=20.0)
+    cfg = make_sim_config({"sonar": {"enabled": False}, "camera": {"enabled": False}} | LIGHT, duration_s=20.0)
     a, b, c = simulate(cfg, seed=7), simulate(cfg, seed=7), simulate(cfg, seed=8)
     for name in ("imu", "dvl", "depth", "heading", "attitude", "altimeter", "truth"):
         sa, sb = a.bundle.streams()[name], b.bundle.streams()[name]
@@ -183,7 +188,7 @@ def test_same_seed_same_bundle_and_different_seed_differs():
 
 
 def test_switching_a_sensor_off_keeps_the_others():
-    base = {"sonar": {"enabled": False}, "camera": {"enabled": False}}
+    base = {"sonar": {"enabled": False}, "camera": {"enabled": False}} | LIGHT
     a = simulate(make_sim_config(base, duration_s=10.0), seed=1)
     b = simulate(make_sim_config(base | {"dvl": {"enabled": False}}, duration_s=10.0), seed=1)
     assert b.bundle.dvl is None and b.bundle.meta.dvl is None

@@ -106,7 +106,7 @@ def test_noise_terms_crosstalk_speckle(empty_pool):
 
 
 def test_same_seed_same_pings():
-    cfg = make_sim_config({"camera": {"enabled": False}}, duration_s=8.0)
+    cfg = make_sim_config({"camera": {"enabled": False}, "pool": {"texture_res_m": 0.05}}, duration_s=8.0)
     a, b = simulate(cfg, seed=11).bundle.sonar, simulate(cfg, seed=11).bundle.sonar
     np.testing.assert_array_equal(a.bins, b.bins)
     np.testing.assert_array_equal(a.angle, b.angle)
