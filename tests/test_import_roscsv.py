@@ -162,3 +162,17 @@ def test_real_eva() -> None:
     assert bundle.dvl.valid.all()
     np.testing.assert_allclose(bundle.dvl.vel_d[0], [0.00830668956041336, 0.3631511926651001, 0.01673978567123413])
     assert any("EVA_VMES_MOTORS.txt" in n for n in report.notes)
+
+
+def test_bad_spec_value_is_one_data_error(tmp_path: Path) -> None:
+    folder = _folder(tmp_path)
+    (folder / "tiny.toml").write_text(
+        MAP.replace(
+            'accel = ["field.acc0", "-field.acc1", "-field.acc2"]',
+            'accel = ["field.acc0", "-field.acc1", "-field.acc2"]\nspec = { gyro_arw_deg_sqrt_h = -1.0 }',
+        )
+    )
+    with pytest.raises(
+        DataError, match=rf"^{folder}: mission description ImuSpec.gyro_arw_deg_sqrt_h: Input should be"
+    ):
+        read_roscsv(folder, folder / "tiny.toml")

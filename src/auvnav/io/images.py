@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError
 from ..types import CameraFrames, CameraSpec, MissionBundle, MissionInfo, MissionMeta, Trajectory
-from .stpere import ImportReport
+from .stpere import ImportReport, mission_errors
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -291,6 +291,7 @@ def _list_images(folder: Path) -> tuple[Path, list[str]]:
     return root, names
 
 
+@mission_errors
 def read_image_folder(
     folder: str | Path,
     *,

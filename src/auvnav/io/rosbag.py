@@ -67,7 +67,7 @@ from ..types import (
     Trajectory,
 )
 from ..units import G0
-from .stpere import ImportReport
+from .stpere import ImportReport, mission_errors
 
 __all__ = ["STREAM_TYPES", "RosbagMap", "load_rosbag_map", "read_rosbag"]
 
@@ -146,6 +146,7 @@ def _stamp(msg: Any) -> tuple[int, int]:
     return int(s.sec), int(s.nanosec)
 
 
+@mission_errors
 def read_rosbag(
     path: str | Path,
     *,

@@ -48,7 +48,7 @@ from ..types import (
     MissionMeta,
     Mount,
 )
-from .stpere import ImportReport
+from .stpere import ImportReport, mission_errors
 
 __all__ = [
     "AltimeterMap",
@@ -280,6 +280,7 @@ def _rebuild(topic: CsvTopic, exc: DataError) -> DataError:
     return DataError(f"{loc}: {exc}", index=i, field=exc.field)
 
 
+@mission_errors
 def read_roscsv(
     folder: str | Path,
     ros_map: RosCsvMap | str | Path,

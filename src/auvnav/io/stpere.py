@@ -37,6 +37,7 @@ exactly to the printed precision.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,6 +46,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import ValidationError
 
 from ..errors import DataError
 from ..types import (
@@ -73,6 +75,7 @@ __all__ = [
     "DVL_INVALID",
     "ImportReport",
     "LogTable",
+    "mission_errors",
     "parse_ddmm",
     "pressure_counts_to_depth",
     "read_log_table",
@@ -363,6 +366,28 @@ def _build(table: LogTable, make: Callable[[], T]) -> T:
         raise DataError(f"{loc}: {exc}", index=exc.index, field=exc.field) from None
 
 
+def mission_errors(func: Callable[..., T]) -> Callable[..., T]:
+    """Decorator for importers: a mission-description value that fails validation becomes one DataError line.
+
+    The importers build ``mission.toml`` sections from the data (rates, sizes, intrinsics); a value out of range
+    there is a property of the input, so it is reported as :class:`~auvnav.errors.DataError` naming the source
+    (the importer's first argument), the section and the field, never as a pydantic traceback.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> T:
+        try:
+            return func(*args, **kwargs)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            loc = ".".join(str(x) for x in err["loc"])
+            src = args[0] if args else "import"
+            raise DataError(f"{src}: mission description {exc.title}.{loc}: {err['msg']}") from None
+
+    return wrapper
+
+
+@mission_errors
 def read_stpere(
     folder: str | Path,
     *,
