@@ -208,11 +208,15 @@ def test_cli_homography_plot(tmp_path):
     assert (tmp_path / "fig.png").stat().st_size > 10_000
 
 
-def test_cli_homography_config_and_mask_errors(tmp_path):
+def test_cli_homography_config_error(tmp_path):
     p1, p2 = _pair(tmp_path)
     r = _cli("homography", str(p1), str(p2), "--set", "vision.bogus=1")
     assert r.returncode == 2
     assert r.stderr.strip() == "auvnav: error: config: vision.bogus: unknown key"
+
+
+def test_cli_homography_mask(tmp_path):
+    p1, p2 = _pair(tmp_path)
     r = _cli("homography", str(p1), str(p2), "--mask", "1,2,3")
     assert r.returncode == 2
     assert r.stderr.strip() == "auvnav: error: --mask '1,2,3': expected x,y,w,h in integer pixels"
