@@ -114,7 +114,9 @@ def plot_registration(
     return p
 
 
-def plot_mosaic(path: str | Path, mosaic: NDArray, *, centres: NDArray | None = None, title: str = "") -> Path:
+def plot_mosaic(
+    path: str | Path, mosaic: NDArray, *, centres: NDArray | None = None, title: str = "", bgr: bool = False
+) -> Path:
     """Draw a camera mosaic, optionally with the frame-centre track, to a PNG file (atomically).
 
     Parameters
@@ -127,6 +129,8 @@ def plot_mosaic(path: str | Path, mosaic: NDArray, *, centres: NDArray | None = 
         Frame centres on the canvas (x, y), pixels.
     title : str
         Figure title.
+    bgr : bool
+        The colour mosaic is in OpenCV's BGR order (frames read from files); it is shown as RGB.
 
     Returns
     -------
@@ -138,9 +142,11 @@ def plot_mosaic(path: str | Path, mosaic: NDArray, *, centres: NDArray | None = 
     import matplotlib.pyplot as plt
 
     m = np.asarray(mosaic)
+    if bgr and m.ndim == 3:
+        m = m[..., ::-1]
     h, w = m.shape[:2]
     fig, ax = plt.subplots(figsize=(8, 8 * h / max(w, 1) + 0.5))
-    ax.imshow(m if m.ndim == 3 else m, cmap=None if m.ndim == 3 else "gray", interpolation="nearest")
+    ax.imshow(m, cmap=None if m.ndim == 3 else "gray", interpolation="nearest")
     if centres is not None and len(centres):
         c = np.asarray(centres, dtype=float)
         ax.plot(c[:, 0], c[:, 1], "-", color="orange", lw=1)
