@@ -20,7 +20,9 @@ def simulate_cmd(
     camera_fps: float | None = typer.Option(None, "--camera-fps", help="camera frame rate, frames/s"),
     no_camera: bool = typer.Option(False, "--no-camera", help="simulate no camera"),
     no_sonar: bool = typer.Option(False, "--no-sonar", help="simulate no imaging sonar"),
-    config: Path | None = typer.Option(None, "--config", help="configuration TOML; its [sim] section is used"),
+    config: Path | None = typer.Option(
+        None, "--config", help="configuration TOML (its sim section is used; see auvnav config dump)"
+    ),
     set_: list[str] = typer.Option([], "--set", help="override, e.g. --set sim.dvl.sigma_m_s=0.01 (repeatable)"),
     overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar or summary"),
