@@ -85,3 +85,13 @@ def test_mosaic_reads_frames_from_files(sequence, tmp_path):
     assert m.image.ndim == 3  # files are read in colour
     np.testing.assert_allclose(m.canvas_from_frame, ref.canvas_from_frame)
     assert np.abs(m.image[..., 0].astype(float) - ref.image)[ref.coverage].mean() < 1.0
+
+
+def test_plot_mosaic_writes_a_png(sequence, tmp_path):
+    from auvnav.plot.vision import plot_mosaic
+
+    *_, ims, H_true = sequence
+    m = build_mosaic(ims[:3], H_true[:2], max_size_px=400)
+    out = plot_mosaic(tmp_path / "mosaic.png", m.image, centres=m.centres((480, 640)), title="planted")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert cv2.imread(str(out)) is not None
