@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = ["VisionConfig"]
@@ -23,7 +25,9 @@ class VisionConfig(BaseModel):
         1e-5, ge=0.0, lt=1.0, description="corner strength threshold as a fraction of the image's strongest corner"
     )
     max_corners: int = Field(500, ge=4, le=20000, description="N strongest corners kept per image")
-    grid: tuple[int, int] = Field((8, 6), description="cells (columns, rows) spreading the corners over the image")
+    grid: tuple[Annotated[int, Field(ge=1, le=64)], Annotated[int, Field(ge=1, le=64)]] = Field(
+        (8, 6), description="cells (columns, rows) spreading the corners over the image"
+    )
     border_px: int = Field(8, ge=0, le=200, description="corners closer than this to the image border are dropped")
     subpixel: bool = Field(True, description="refine corners by a quadratic fit of the Harris strength")
     ncc_half_window_px: int = Field(5, ge=1, le=30, description="half width w of the correlation window, eq. (4)")
