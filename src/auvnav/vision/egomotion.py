@@ -230,7 +230,8 @@ def metric_motion(
         if final and not ok.all():
             g1, g2 = g1[ok], g2[ok]
         elif not final:
-            g1, g2 = g1[keep], g2[keep]
+            both = keep & ok  # the same points as the solution (a perturbed ray may leave the floor)
+            g1, g2 = g1[both], g2[both]
         _, alpha, c, res = _similarity_fit(g1, g2, with_scale=False)
         dyaw = -alpha
         cd, sd = math.cos(dyaw), math.sin(dyaw)
