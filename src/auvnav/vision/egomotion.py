@@ -279,7 +279,8 @@ def metric_motion(
             e[k] = 1e-5 if k < 4 else 1e-4
             dp = solve((x0[0] + e[0], x0[1] + e[1]), (x0[2] + e[2], x0[3] + e[3]), x0[4] + e[4], x0[5] + e[5], False)[0]
             dm = solve((x0[0] - e[0], x0[1] - e[1]), (x0[2] - e[2], x0[3] - e[3]), x0[4] - e[4], x0[5] - e[5], False)[0]
-            G[:, k] = (dp - dm) / (2 * e[k])
+            if np.all(np.isfinite(dp)) and np.all(np.isfinite(dm)):
+                G[:, k] = (dp - dm) / (2 * e[k])
         cov += (G * sig**2) @ G.T
     cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
     return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
