@@ -69,6 +69,18 @@ def stpere(folder: Path, repeat: int) -> None:
         t0 = time.perf_counter()
         res = run_filter(b, FusionConfig(), sensors=sensors)
         runs.append((f"fusion: {label}", res.trajectory, time.perf_counter() - t0, res))
+    try:  # the fusion engineer's remounting of the same bundle (docs/fusion.md), for comparison
+        from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
+    except ImportError:
+        pass
+    else:
+        mnt = ahrs_yaw_mounting(bundle)
+        b_rm = remount_ahrs(bundle, mnt)
+        for scale in (False, True):
+            t0 = time.perf_counter()
+            res = run_filter(b_rm, FusionConfig(estimate_dvl_scale=scale))
+            label = f"fusion: remount_ahrs ({math.degrees(mnt.yaw_rad):+.2f}){', DVL scale' if scale else ''}"
+            runs.append((label, res.trajectory, time.perf_counter() - t0, res))
     t0 = time.perf_counter()
     dr = dead_reckoning(bundle)
     runs.append(("dead reckoning (DVL + DVL compass)", dr, time.perf_counter() - t0, None))
