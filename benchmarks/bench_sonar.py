@@ -145,7 +145,10 @@ def bench_polar(repeat: int, rng: np.random.Generator) -> None:
 def sim_pool(duration: float, seed: int, speed: float):
     from auvnav.sim import make_sim_config, simulate
 
-    cfg = make_sim_config({"camera": {"enabled": False}, "trajectory": {"speed_m_s": speed}}, duration_s=duration)
+    cfg = make_sim_config(
+        {"camera": {"enabled": False}, "trajectory": {"speed_m_s": speed, "turn_speed_m_s": min(speed, 0.4)}},
+        duration_s=duration,
+    )
     res = simulate(cfg, seed=seed)
     b = res.bundle
     dr = None
@@ -159,8 +162,8 @@ def sim_pool(duration: float, seed: int, speed: float):
         from auvnav.sim.sonar import simulate_sonar
 
         pings, spec = simulate_sonar(res.truth, res.world, cfg.sonar, np.random.default_rng(seed))
-        return pings, spec, b.truth, dr
-    return b.sonar, b.meta.sonar, b.truth, dr
+        return pings, spec, b.truth, dr, b.altimeter
+    return b.sonar, b.meta.sonar, b.truth, dr, b.altimeter
 
 
 def errors(rm, truth, spec):
@@ -183,7 +186,7 @@ def errors(rm, truth, spec):
 
 def bench_sim(duration: float, seed: int, speed: float) -> None:
     t0 = time.perf_counter()
-    pings, spec, truth, dr = sim_pool(duration, seed, speed)
+    pings, spec, truth, dr, alt = sim_pool(duration, seed, speed)
     print(
         f"\nSimulated pool (auvnav.sim, seed {seed}, {duration:g} s at {speed} m/s, {len(pings)} pings, "
         f"135 deg sector at {spec.step_deg} deg, {spec.max_range_m:g} m): simulated in {time.perf_counter() - t0:.1f} s"
@@ -193,15 +196,19 @@ def bench_sim(duration: float, seed: int, speed: float) -> None:
         f"{'med rot err deg':>15s} {'p90 trans m':>11s} {'NEES mean':>9s} {'time s':>7s}"
     )
     cases = [
-        ("none (paper)", SonarConfig(motion_compensation=False), None),
-        ("sonar's own constant twist", SonarConfig(), None),
-        ("truth trajectory (perfect INS)", SonarConfig(), truth),
+        ("none (paper)", SonarConfig(motion_compensation=False), None, None),
+        ("sonar's own constant twist", SonarConfig(), None, None),
+        ("truth trajectory (perfect INS)", SonarConfig(), truth, None),
     ]
+    if alt is not None:
+        cases.append(("truth + altimeter slant-range fix", SonarConfig(), truth, alt))
     if dr is not None:
-        cases.append(("DVL+compass dead reckoning", SonarConfig(), dr))
-    for name, cfg, traj in cases:
+        cases.append(("DVL+compass dead reckoning", SonarConfig(), dr, None))
+        if alt is not None:
+            cases.append(("dead reckoning + altimeter", SonarConfig(), dr, alt))
+    for name, cfg, traj, altitude in cases:
         t0 = time.perf_counter()
-        rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=traj)
+        rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=traj, altitude=altitude)
         dt = time.perf_counter() - t0
         e = errors(rm, truth, spec)
         if not len(e):
