@@ -46,7 +46,7 @@ class SonarConfig(BaseModel):
         "cartesian", description="register Cartesian images (translation + rotation) or polar (range, bearing)"
     )
     correlation: Literal["plain", "phase"] = Field(
-        "plain", description="plain zero-mean cross-correlation (paper eq. 6) or phase correlation"
+        "plain", description="plain cross-correlation normalised by the image energies (paper eq. 6) or phase"
     )
     cell_size_m: float | None = Field(None, gt=0.0, description="Cartesian grid cell, m (unset: automatic)")
     max_grid: int = Field(512, ge=32, le=4096, description="largest Cartesian grid side, cells")
