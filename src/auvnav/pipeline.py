@@ -35,6 +35,7 @@ import numpy as np
 from .config import AuvnavConfig
 from .errors import ConfigError, DataError, EstimationError
 from .eval import (
+    ESTIMATOR_ORDER,
     ESTIMATORS_DIR,
     METRICS_FILE,
     SENSORS,
@@ -54,7 +55,6 @@ __all__ = ["STAGES", "Progress", "RunResult", "run_mission", "write_outputs"]
 
 Progress = Callable[[str, float], None]
 STAGES = ("prior", "sonar", "camera", "mosaic", "fusion", "baselines", "sonar_map", "evaluate")
-ESTIMATOR_ORDER = ("fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning")
 
 
 @dataclass(frozen=True, eq=False)

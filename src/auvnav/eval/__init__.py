@@ -28,6 +28,7 @@ from .associate import Associated, associate
 from .config import ALIGNMENTS, SENSORS, EvalConfig, RunConfig
 from .metrics import Consistency, ErrorSeries, Metrics, RpeSegment, consistency, evaluate, position_errors, rpe
 from .runfiles import (
+    ESTIMATOR_ORDER,
     ESTIMATORS_DIR,
     METRICS_FILE,
     TRAJECTORY_FILE,
@@ -45,6 +46,7 @@ from .tum import format_tum, read_tum, write_tum
 __all__ = [
     "ALIGNMENTS",
     "ESTIMATORS_DIR",
+    "ESTIMATOR_ORDER",
     "METRICS_FILE",
     "TRAJECTORY_FILE",
     "TRUTH_FILE",

@@ -30,6 +30,7 @@ from .tum import read_tum
 
 __all__ = [
     "ESTIMATORS_DIR",
+    "ESTIMATOR_ORDER",
     "METRICS_FILE",
     "TRAJECTORY_FILE",
     "TRUTH_FILE",
@@ -208,9 +209,16 @@ def write_metrics_json(evaluation: RunEvaluation, path: str | Path) -> Path:
     return path
 
 
+ESTIMATOR_ORDER = ("fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning")
+"""Reading order of the estimators of a run (others follow alphabetically)."""
+
+
 def _estimator_files(run_dir: Path) -> list[Path]:
     est_dir = run_dir / ESTIMATORS_DIR
-    files = sorted(est_dir.glob("*.csv")) if est_dir.is_dir() else []
+    rank = {k: i for i, k in enumerate(ESTIMATOR_ORDER)}
+    files = (
+        sorted(est_dir.glob("*.csv"), key=lambda f: (rank.get(f.stem, len(rank)), f.stem)) if est_dir.is_dir() else []
+    )
     if not files and (run_dir / TRAJECTORY_FILE).exists():
         files = [run_dir / TRAJECTORY_FILE]
     return files
