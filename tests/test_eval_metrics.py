@@ -187,3 +187,16 @@ def test_tum_round_trip_and_errors(tmp_path):
 def test_umeyama_rejects_mismatched_shapes():
     with pytest.raises(DataError, match=r"umeyama: src \(3, 3\) and dst \(2, 3\)"):
         umeyama(np.zeros((3, 3)), np.zeros((2, 3)))
+
+
+def test_nis_summary_splits_mixed_dimensions():
+    from auvnav.eval import nis_summary
+
+    rng = np.random.default_rng(5)
+    v = np.r_[rng.chisquare(1, 4000), rng.chisquare(3, 4000)]
+    d = np.r_[np.ones(4000, int), np.full(4000, 3)]
+    s = nis_summary({"dvl": rng.chisquare(3, 4000), "relative": v}, {"dvl": np.full(4000, 3), "relative": d})
+    assert set(s) == {"dvl", "relative/dof1", "relative/dof3"}
+    for k, dof in (("dvl", 3), ("relative/dof1", 1), ("relative/dof3", 3)):
+        assert s[k].dof == dof and s[k].n == 4000
+        assert s[k].mean_bounds[0] < s[k].mean < s[k].mean_bounds[1]

@@ -72,6 +72,7 @@ def test_outputs_read_back(result, tmp_path):
     np.testing.assert_allclose(tum.pos_n, res.main.pos_n, rtol=1e-8, atol=1e-8)
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["estimators"]["fused"]["ate_m"] == pytest.approx(res.evaluation.metrics[0].ate_m)
+    assert m["nis"]["dvl"]["dof"] == 3 and m["nis"]["dvl"]["n"] == len(res.fusion.nis["dvl"])
     run = json.loads((tmp_path / "run.json").read_text())
     assert AuvnavConfig.model_validate(run["config"]) == res.config  # the run can be reproduced from run.json
     for f in index.figures:

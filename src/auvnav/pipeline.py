@@ -45,6 +45,7 @@ from .eval import (
     evaluate,
     format_trajectory_csv,
     format_tum,
+    nis_summary,
     position_errors,
 )
 from .io.atomic import atomic_write_text
@@ -357,7 +358,8 @@ def run_mission(
                     )
                 except DataError as exc:
                     notes.append(f"{name}: not evaluated ({exc})")
-            evaluation = RunEvaluation(kind, cfg.eval.align, tuple(ms)) if ms else None
+            nis = nis_summary(fres.nis, fres.nis_dof) if getattr(fres, "nis", None) else {}
+            evaluation = RunEvaluation(kind, cfg.eval.align, tuple(ms), nis) if ms else None
     else:
         notes.append("metrics: the bundle has neither a truth nor a reference trajectory")
         kind = None

@@ -15,7 +15,7 @@ A run folder (written by ``auvnav run``) holds:
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ from ..errors import DataError
 from ..io import Column, atomic_write_text, format_table, read_table
 from ..types import Trajectory
 from .config import EvalConfig
-from .metrics import Metrics, evaluate
+from .metrics import Consistency, Metrics, consistency, evaluate
 from .tum import read_tum
 
 __all__ = [
@@ -38,6 +38,7 @@ __all__ = [
     "evaluate_run",
     "format_trajectory_csv",
     "load_trajectory",
+    "nis_summary",
     "read_trajectory_csv",
     "write_metrics_json",
     "write_trajectory_csv",
@@ -188,18 +189,38 @@ class RunEvaluation:
     metrics : tuple of Metrics
         One per estimator, in file order (the main ``trajectory.csv`` as ``trajectory`` when no
         ``estimators/`` folder exists).
+    nis : dict of str to Consistency
+        Chi-square summary of the fused filter's normalised innovations per sensor (empty when unknown).
     """
 
     reference: str
     alignment: str
     metrics: tuple[Metrics, ...]
+    nis: dict[str, Consistency] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, object]:
-        return {
+        out: dict[str, object] = {
             "reference": self.reference,
             "alignment": self.alignment,
             "estimators": {m.name: m.to_dict() for m in self.metrics},
         }
+        if self.nis:
+            out["nis"] = {k: v.to_dict() for k, v in self.nis.items()}
+        return out
+
+
+def nis_summary(nis: dict[str, np.ndarray], dof: dict[str, np.ndarray]) -> dict[str, Consistency]:
+    """Per-sensor chi-square summary of NIS samples; a sensor with mixed dimensions is split as ``name/dofN``."""
+    out: dict[str, Consistency] = {}
+    for k, v in nis.items():
+        v = np.asarray(v, dtype=np.float64)
+        d = np.broadcast_to(np.asarray(dof.get(k, 1)), v.shape)
+        kinds = np.unique(d)
+        for n in kinds:
+            c = consistency(v[d == n], int(n))
+            if c is not None:
+                out[k if kinds.size == 1 else f"{k}/dof{int(n)}"] = c
+    return out
 
 
 def write_metrics_json(evaluation: RunEvaluation, path: str | Path) -> Path:

@@ -107,13 +107,27 @@ def _metrics_section(metrics: dict[str, Any] | None) -> str:
         )
         rows.append("<tr>" + "".join(cells) + "</tr>")
     head = "".join(f"<th>{_e(c[0])}</th>" for c in _COLUMNS) + "<th>position NEES (3 DoF)</th><th>RPE</th>"
+    nis = metrics.get("nis") or {}
+    nis_html = ""
+    if nis:
+        nrows = "".join(
+            f"<tr><td>{_e(k)}</td><td class='num'>{v['n']}</td><td class='num'>{v['dof']}</td>"
+            f"<td class='num'>{_num(v['mean'], 2)}</td><td class='num'>{_num(v['mean_bounds'][0], 2)}-"
+            f"{_num(v['mean_bounds'][1], 2)}</td><td class='num'>{_num(100 * v['frac_inside_95'], 1)}</td></tr>"
+            for k, v in nis.items()
+        )
+        nis_html = (
+            "<p>Fused filter innovations (NIS; a consistent filter has mean = dof and 95 % of samples inside the "
+            "95 % chi-square interval):</p><table><tr><th>sensor</th><th>updates</th><th>dof</th><th>mean NIS</th>"
+            f"<th>95 % interval of the mean</th><th>% inside 95 %</th></tr>{nrows}</table>"
+        )
     return (
         "<h2>Metrics</h2>"
         f"<p>Against <code>{_e(metrics.get('reference', 'truth'))}</code>, alignment "
         f"<code>{_e(metrics.get('alignment', '?'))}</code>. ATE: RMSE of the 3-D position error; drift: final "
         "horizontal error in % of the distance travelled; CEP: percentiles of the horizontal error; NEES uses "
         "the unaligned error (3 = consistent).</p>"
-        f"<table><tr>{head}</tr>{''.join(rows)}</table>"
+        f"<table><tr>{head}</tr>{''.join(rows)}</table>" + nis_html
     )
 
 
