@@ -95,3 +95,47 @@ def test_plot_mosaic_writes_a_png(sequence, tmp_path):
     out = plot_mosaic(tmp_path / "mosaic.png", m.image, centres=m.centres((480, 640)), title="planted")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cv2.imread(str(out)) is not None
+
+
+def test_top_down_mosaic_puts_frame_centres_at_the_true_camera_track(sequence):
+    from auvnav.vision import floor_rectification
+    from auvnav.vision.egomotion import floor_points
+
+    tex, spec, poses, ims, H_true = sequence
+    h0 = tex.floor_down_m - poses[0][0][2]
+    ref = floor_rectification(spec, height_m=h0)
+    # the rectification is the back-projection of floor_points as one homography (forward up, starboard right)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform([0, 0], [640, 480], (20, 2))
+    g = floor_points(xy, spec.K, spec.mount.R_bs, h0)
+    s = spec.fx / h0
+    np.testing.assert_allclose(apply_homography(ref, xy), np.column_stack([s * g[:, 1], -s * g[:, 0]]), atol=1e-6)
+    m = build_mosaic(ims, H_true, reference=ref, max_size_px=4000)
+    assert m.scale == 1.0
+    c = m.centres((480, 640))
+    # nadir camera, level: the image centre is the floor point below the camera, frame 0 had yaw 0 (l0 = n)
+    d_n = np.array([p[0] - poses[0][0] for p in poses])
+    want = c[0] + s * np.column_stack([d_n[:, 1], -d_n[:, 0]])
+    np.testing.assert_allclose(c, want, atol=0.5)
+
+
+def test_floor_roi_keeps_the_near_floor_of_an_oblique_camera():
+    from auvnav.vision import floor_roi
+
+    nadir = CameraSpec(mount=Mount(rotation_rpy_deg=(0.0, 0.0, 90.0)))
+    assert floor_roi(nadir) == (0, 0, 640, 480)
+    # optical axis 30 deg below the horizon (OpenCV camera: z forward, y down, x starboard)
+    from scipy.spatial.transform import Rotation
+
+    z_c = np.array([np.cos(np.radians(30)), 0.0, np.sin(np.radians(30))])
+    x_c = np.array([0.0, 1.0, 0.0])
+    R_bc = Rotation.from_matrix(np.stack([x_c, np.cross(z_c, x_c), z_c], axis=1))
+    rpy = R_bc.as_euler("ZYX", degrees=True)[::-1]
+    oblique = CameraSpec(mount=Mount(rotation_rpy_deg=tuple(float(v) for v in rpy)))
+    x0, y0, x1, y1 = floor_roi(oblique, max_range_factor=4.0)
+    assert (x0, x1, y1) == (0, 640, 480) and 0 < y0 < 240
+    # the first kept row looks down at atan(1/4) = 14 deg, i.e. 16 deg above the optical axis
+    assert abs(np.degrees(np.arctan((240 - y0) / 500.0)) - (30.0 - np.degrees(np.arctan(0.25)))) < 0.3
+    up = CameraSpec(mount=Mount(rotation_rpy_deg=(180.0, 0.0, 0.0)))  # optical axis straight up (-z_b)
+    with pytest.raises(DataError, match="no image row sees the floor"):
+        floor_roi(up)

@@ -31,7 +31,9 @@ Ego-motion (for the fusion filter):
   ``image_motion(H_21, shape) -> ImageMotion`` (pixels: tx, ty, angle, scale); ``undistort_points``.
 
 Mosaic: ``build_mosaic(images | CameraFrames, homographies=None, *, config=None, every=1, max_size_px=2048,
-blend=True, mask=None) -> Mosaic`` (``.image``, ``.coverage``, ``.canvas_from_frame`` (N, 3, 3), ``.centres(shape)``);
+blend=True, mask=None, reference=None, roi=None) -> Mosaic`` (``.image``, ``.coverage``, ``.canvas_from_frame``
+(N, 3, 3), ``.centres(shape)``); with ``reference=floor_rectification(spec, height_m=h, roll=r, pitch=p)`` and
+``roi=floor_roi(spec)`` it is a top-down floor mosaic (forward up) instead of the first frame's view.
 ``chain_homographies(H_pairs) -> (N+1, 3, 3)`` reference-from-frame.
 
 Planted truth (tests, benchmarks): ``vision.synthetic`` renders a textured flat floor from known camera poses
@@ -44,6 +46,8 @@ from .egomotion import (
     ImageMotion,
     MetricMotion,
     camera_relative_motions,
+    floor_rectification,
+    floor_roi,
     image_motion,
     metric_motion,
     undistort_points,
@@ -73,6 +77,8 @@ __all__ = [
     "ImageMotion",
     "MetricMotion",
     "camera_relative_motions",
+    "floor_rectification",
+    "floor_roi",
     "image_motion",
     "metric_motion",
     "undistort_points",

@@ -45,6 +45,8 @@ __all__ = [
     "MetricMotion",
     "camera_relative_motions",
     "floor_points",
+    "floor_rectification",
+    "floor_roi",
     "image_motion",
     "metric_motion",
     "undistort_points",
@@ -145,6 +147,64 @@ def floor_points(xy: NDArray, K: NDArray, R_lc: Rotation, height_m: float) -> F6
         g = height_m * r[:, :2] / r[:, 2:3]
     g[r[:, 2] <= 1e-6] = np.nan
     return g
+
+
+def floor_rectification(
+    spec: CameraSpec,
+    *,
+    height_m: float,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    px_per_m: float | None = None,
+) -> F64:
+    """Homography (3, 3) from (ideal) image pixels to a top-down view of the floor, forward up, starboard right.
+
+    ``M = diag(h, h, 1) R_lc K^-1`` maps a pixel to the floor point ``(x fwd, y stbd)`` in metres of the level
+    heading frame (the back-projection of :func:`floor_points` as one projective map), then
+    ``(x, y) -> (px_per_m y, -px_per_m x)`` puts it on a canvas. Used as ``build_mosaic(..., reference=...)``.
+
+    Parameters
+    ----------
+    spec : CameraSpec
+        Intrinsics and mounting.
+    height_m : float
+        Camera height above the floor for the reference frame, m.
+    roll, pitch : float
+        Body roll and pitch of the reference frame, rad.
+    px_per_m : float, optional
+        Canvas resolution; default ``fx / height_m`` (the nadir resolution of the camera).
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    if not height_m > 0:
+        raise DataError(f"floor_rectification: height_m must be > 0, got {height_m}", field="height_m")
+    R_lc = (_R_lb(roll, pitch) * spec.mount.R_bs).as_matrix()
+    M = np.diag([height_m, height_m, 1.0]) @ R_lc @ np.linalg.inv(spec.K)
+    s = spec.fx / height_m if px_per_m is None else float(px_per_m)
+    D = np.array([[0.0, s, 0.0], [-s, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    H = D @ M
+    return H / np.linalg.norm(H)
+
+
+def floor_roi(
+    spec: CameraSpec, *, roll: float = 0.0, pitch: float = 0.0, max_range_factor: float = 4.0
+) -> tuple[int, int, int, int]:
+    """Image rows whose central ray meets the floor within ``max_range_factor`` camera heights: ``(0, y0, W, H)``.
+
+    An oblique camera sees the floor out to the horizon; a top-down mosaic keeps only the near part.
+    """
+    ys = np.arange(spec.height, dtype=np.float64)
+    pix = np.column_stack([np.full_like(ys, spec.cx), ys, np.ones_like(ys)])
+    r = (_R_lb(roll, pitch) * spec.mount.R_bs).apply(pix @ np.linalg.inv(spec.K).T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rng = np.hypot(r[:, 0], r[:, 1]) / r[:, 2]
+    ok = (r[:, 2] > 1e-6) & (rng <= max_range_factor)
+    if not ok.any():
+        raise DataError("floor_roi: no image row sees the floor within the range (is the camera looking up?)")
+    rows = np.flatnonzero(ok)
+    return (0, int(rows[0]), spec.width, int(rows[-1]) + 1)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
-from ..types import CameraFrames
+from ..types import CameraFrames, CameraSpec
 from .config import VisionConfig
 from .homography import apply_homography
 from .register import detect_features, read_image, register_features
@@ -98,6 +98,9 @@ def build_mosaic(
     max_size_px: int = 2048,
     blend: bool = True,
     mask: NDArray | None = None,
+    reference: NDArray | None = None,
+    roi: tuple[int, int, int, int] | None = None,
+    camera: CameraSpec | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Mosaic:
     """Warp a sequence of frames into one mosaic (paper Section II-D).
@@ -120,6 +123,16 @@ def build_mosaic(
         Feather-blend overlaps (else later frames overwrite earlier ones).
     mask : ndarray of bool, shape (H, W), optional
         Corner mask for the estimation.
+    reference : ndarray, shape (3, 3), optional
+        Homography from the first frame's pixels to the mosaic plane, e.g. a top-down floor view from
+        :func:`~auvnav.vision.egomotion.floor_rectification` (else the mosaic is drawn in the first frame's view).
+    roi : (x0, y0, x1, y1), optional
+        Part of every frame that is drawn, pixels (x1, y1 exclusive); e.g. the rows of an oblique camera that see
+        the floor nearby (:func:`~auvnav.vision.egomotion.floor_roi`).
+    camera : CameraSpec, optional
+        With lens distortion: frames are undistorted (``cv2.remap``) before they are warped and the estimated
+        homographies are fitted to undistorted matches, so that everything is in ideal pixels of ``camera.K``
+        (given ``homographies`` must then be in ideal pixels too, as ``CameraMotionReport.H_21`` are).
     progress : callable, optional
         ``progress(done, total)``.
 
@@ -148,19 +161,28 @@ def build_mosaic(
             return read_image(images.path(i), grey=False)
         return np.asarray(images[i])
 
-    first = get(int(used[0]))
-    h, w = first.shape[:2]
+    raw_first = get(int(used[0]))
+    h, w = raw_first.shape[:2]
+    maps = None
+    if camera is not None and np.any(camera.dist):
+        dist = np.asarray(camera.dist, dtype=np.float64)
+        maps = cv2.initUndistortRectifyMap(camera.K, dist, None, camera.K, (w, h), cv2.CV_32FC1)
+
+    def ideal(im: NDArray) -> NDArray:
+        return im if maps is None else cv2.remap(im, maps[0], maps[1], cv2.INTER_LINEAR)
+
+    first = ideal(raw_first)
     failed = 0
     if homographies is None:
         cfg = config or VisionConfig()
         pairs = []
-        prev_f = detect_features(first, cfg, mask=mask)
+        prev_f = detect_features(raw_first, cfg, mask=mask)
         last = np.eye(3)
         for k in range(1, len(used)):
             f = detect_features(get(int(used[k])), cfg, mask=mask)
-            reg = register_features(prev_f, f, cfg, predicted_H=last)
+            reg = register_features(prev_f, f, cfg, predicted_H=last, camera=camera)
             if not reg:
-                reg = register_features(prev_f, f, cfg)
+                reg = register_features(prev_f, f, cfg, camera=camera)
             if reg and reg.H_21 is not None:
                 last = reg.H_21
             else:
@@ -178,12 +200,23 @@ def build_mosaic(
                 field="homographies",
             )
     T = chain_homographies(H_pairs)
-    box = np.array([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]], dtype=np.float64)
+    if reference is not None:
+        Rf = np.asarray(reference, dtype=np.float64)
+        if Rf.shape != (3, 3) or not np.all(np.isfinite(Rf)):
+            raise DataError(f"build_mosaic: reference must be a finite (3, 3) homography, got shape {Rf.shape}")
+        T = Rf[None] @ T
+    rx0, ry0, rx1, ry1 = (0, 0, w, h) if roi is None else (int(v) for v in roi)
+    if not (0 <= rx0 < rx1 <= w and 0 <= ry0 < ry1 <= h):
+        raise DataError(f"build_mosaic: roi {roi} must satisfy 0 <= x0 < x1 <= {w} and 0 <= y0 < y1 <= {h}")
+    box = np.array([[rx0, ry0], [rx1 - 1, ry0], [rx1 - 1, ry1 - 1], [rx0, ry1 - 1]], dtype=np.float64)
     pts = []
     for k in range(T.shape[0]):
         q = box @ T[k][:, :2].T + T[k][:, 2]
         if np.any(q[:, 2] <= 1e-9):
-            raise DataError(f"build_mosaic: the homography chain maps frame {int(used[k])} to infinity")
+            raise DataError(
+                f"build_mosaic: the homography chain maps frame {int(used[k])} to infinity "
+                "(part of the frame above the horizon: restrict roi)"
+            )
         pts.append(q[:, :2] / q[:, 2:3])
     allp = np.concatenate(pts)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
@@ -196,10 +229,11 @@ def build_mosaic(
     ch = 3 if colour else 1
     acc = np.zeros((hc, wc, ch), np.float32)
     wsum = np.zeros((hc, wc), np.float32)
-    feather = _feather(h, w) if blend else np.ones((h, w), np.float32)
+    feather = _feather(ry1 - ry0, rx1 - rx0) if blend else np.ones((ry1 - ry0, rx1 - rx0), np.float32)
+    shift = np.array([[1.0, 0.0, rx0], [0.0, 1.0, ry0], [0.0, 0.0, 1.0]])
     C = S[None] @ T
     for k in range(C.shape[0]):
-        im = first if k == 0 else get(int(used[k]))
+        im = first if k == 0 else ideal(get(int(used[k])))
         if im.shape[:2] != (h, w):
             raise DataError(f"build_mosaic: frame {int(used[k])} has shape {im.shape[:2]}, expected {(h, w)}")
         q = pts[k] * s + S[:2, 2]
@@ -209,9 +243,9 @@ def build_mosaic(
         x1, y1 = min(x1, wc - 1), min(y1, hc - 1)
         if x1 < x0 or y1 < y0:
             continue
-        off = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ C[k]
+        off = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ C[k] @ shift
         size = (x1 - x0 + 1, y1 - y0 + 1)
-        f = im.astype(np.float32).reshape(h, w, ch)
+        f = np.ascontiguousarray(im.astype(np.float32).reshape(h, w, ch)[ry0:ry1, rx0:rx1])
         wk = cv2.warpPerspective(feather, off, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         fk = cv2.warpPerspective(f, off, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         fk = fk.reshape(size[1], size[0], ch)
