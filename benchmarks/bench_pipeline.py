@@ -26,6 +26,9 @@ def main() -> None:
     ap.add_argument("--scenario", choices=("pool", "survey"), default="survey")
     ap.add_argument("--duration", type=float, default=3600.0, help="mission length, s")
     ap.add_argument("--camera-fps", type=float, default=4.0, help="simulated camera rate, frames/s")
+    ap.add_argument(
+        "--camera-rate", type=float, default=None, help="frames/s the run uses for odometry ([run] camera_rate_hz)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--keep", type=Path, default=None, help="keep the bundle and run folder here")
     args = ap.parse_args()
@@ -42,6 +45,8 @@ def main() -> None:
     data["sim"].update(scenario=args.scenario, duration_s=args.duration)
     data["sim"]["camera"]["fps"] = args.camera_fps
     data["general"]["seed"] = args.seed
+    if args.camera_rate is not None:
+        data["run"]["camera_rate_hz"] = args.camera_rate
     cfg = AuvnavConfig.model_validate(data)
 
     t0 = time.perf_counter()
@@ -60,7 +65,10 @@ def main() -> None:
     t_run = time.perf_counter() - t0
     n = {k: len(v) for k, v in bundle.streams().items()}
 
-    print(f"mission: {args.scenario}, {args.duration:.0f} s, camera {args.camera_fps:g} fps, streams {n}")
+    print(
+        f"mission: {args.scenario}, {args.duration:.0f} s, camera {args.camera_fps:g} fps "
+        f"(odometry at {cfg.run.camera_rate_hz:g} frames/s), streams {n}"
+    )
     print(f"simulate + write bundle: {t_sim:8.2f} s (not part of the run)")
     print(f"{'stage':<14}{'seconds':>10}{'x real time':>14}")
     rows = [("read_bundle", t_read), *res.timings.items()]

@@ -9,8 +9,10 @@ Public API
     bundle's truth (else its reference).
 ``write_outputs(result, folder, *, background=None, progress=None) -> FigureIndex``
     Everything of a run folder except ``report.html`` (written by :mod:`auvnav.report`): ``trajectory.csv``,
-    ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv``, ``metrics.json``, ``sonar_map.png``,
-    ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json``.
+    ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv`` + ``truth.tum``, ``metrics.json``,
+    ``relative_<source>.csv`` (the sonar/camera relative motions fed to the filter), ``sonar_map.png``,
+    ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json`` (``wall_s`` is the sum of
+    the stage timings up to the figures; the report is written after it).
 ``RunResult``
     Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
 
@@ -755,7 +757,6 @@ def write_outputs(
     """
     folder = Path(folder)
     clock = _Clock(progress)
-    t0 = time.perf_counter()
     with clock.stage("outputs"):
         atomic_write_text(folder / TRAJECTORY_FILE, format_trajectory_csv(result.main))
         atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
@@ -787,7 +788,7 @@ def write_outputs(
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "timings_s": dict(result.timings),
-        "wall_s": float(sum(result.timings.values()) + time.perf_counter() - t0),
+        "wall_s": float(sum(result.timings.values())),
         "versions": _versions(),
         "estimators": list(result.estimates),
         "reference": result.reference_kind,
