@@ -211,6 +211,9 @@ def filter_loop(
     rel_cov,
     rel_clone,
     clone_uses,
+    rel_sidx,
+    rs0,
+    rs1,
     thr,
     gate,
     max_consec,
@@ -223,6 +226,7 @@ def filter_loop(
     out_bg,
     out_P9,
     out_opt,
+    out_rs,
     ev_nis,
     ev_status,
     h_Pp,
@@ -245,6 +249,7 @@ def filter_loop(
     R_bd = R_bd0.copy()
     hoff = 0.0
     mis = np.zeros(3)
+    xr = np.zeros(NB)  # nominal relative-motion scale factors at their state indices rs0..rs1-1
     nclone_max = clone_uses.shape[0]
     cl_id = np.full(nclone_max, -1)  # clone id held by each slot
     cl_p = np.zeros((nclone_max, 3))
@@ -419,6 +424,16 @@ def filter_loop(
                     H[:, 6:9] = H1a
                     H[:, o : o + 3] = H0p
                     H[:, o + 3 : o + 6] = H0a
+                    si = rel_sidx[j]
+                    if si >= 0:
+                        # the source reads (1 + s) times the planar displacement
+                        ks = 1.0 + xr[si]
+                        H[0:2, si] = hr[0:2]
+                        for a in range(2):
+                            for b in range(n):
+                                if b != si:
+                                    H[a, b] *= ks
+                            hr[a] *= ks
                     rr = rel_delta[j] - hr
                     rr[2] = _wrap(rr[2])
                     status, nis, dx, P = _update(P, H, rr, rel_cov[j].copy(), thr[3], g_on)
@@ -463,6 +478,8 @@ def filter_loop(
                     mis = mis + dx[i_mu : i_mu + 3]
                 if i_c >= 0:
                     hoff += dx[i_c]
+                for q in range(rs0, rs1):
+                    xr[q] += dx[q]
                 for q in range(nc):
                     o = NB + 6 * q
                     cl_p[q] = cl_p[q] + dx[o : o + 3]
@@ -520,6 +537,8 @@ def filter_loop(
             out_opt[k1, 1:4] = mis
         if i_c >= 0:
             out_opt[k1, 4] = hoff
+        for q in range(rs0, rs1):
+            out_rs[k1, q - rs0] = xr[q]
         if smooth:
             h_Pp[k1] = P[:NB, :NB]
             c3 = 0
@@ -531,6 +550,10 @@ def filter_loop(
                 c3 += 3
             if i_c >= 0:
                 h_xo[k1, c3] = hoff
+                c3 += 1
+            for q in range(rs0, rs1):
+                h_xo[k1, c3] = xr[q]
+                c3 += 1
     return 0
 
 

@@ -48,6 +48,10 @@ class FusionConfig(BaseModel):
     dvl_misalignment_sigma_deg: float = Field(1.0, gt=0, description="prior one-sigma DVL misalignment, deg")
     estimate_heading_offset: bool = Field(False, description="add a compass heading-offset state")
     heading_offset_sigma_deg: float = Field(2.0, gt=0, description="prior one-sigma compass offset, deg")
+    estimate_relative_scale: bool = Field(
+        True, description="add a scale-factor state per relative-motion source (sonar, camera displacements)"
+    )
+    relative_scale_sigma: float = Field(0.05, gt=0, description="prior one-sigma relative-motion scale error")
     use_attitude: bool = Field(True, description="use AHRS roll/pitch (and its yaw when there is no heading stream)")
     zupt: bool = Field(False, description="apply zero-velocity updates when the IMU shows the vehicle stationary")
     zupt_sigma_m_s: float = Field(0.005, gt=0, description="zero-velocity update one-sigma, m/s")

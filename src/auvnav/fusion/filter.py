@@ -12,7 +12,7 @@ index      name     error
 6:9        ``att``  attitude error, small rotation in ``n`` (``R_true = Exp(phi) R``), rad
 9:12       ``ba``   accelerometer bias error (subtracted from the output), m/s^2
 12:15      ``bg``   gyro bias error (subtracted from the output), rad/s
-15...      options  DVL scale factor (1), DVL misalignment (3), compass offset (1), as configured
+15...      options  DVL scale factor (1), DVL misalignment (3), compass offset (1), one scale per relative source
 then       clones   (position, attitude) error copies at the start times of pending relative motions
 =========  =======  ======================================================================
 
@@ -111,7 +111,8 @@ class FusionResult:
         Filter bias estimates at the trajectory times (m/s^2, rad/s).
     options : dict of str to ndarray
         Optional states at the trajectory times: ``"dvl_scale"`` (N,), ``"dvl_misalignment"`` (N, 3) rad,
-        ``"heading_offset"`` (N,) rad, for those configured.
+        ``"heading_offset"`` (N,) rad, ``"<source>_scale"`` (N,) of each relative-motion source, for those
+        configured.
     rejected_t : dict of str to ndarray
         Times of the measurements the chi-square gate refused, per sensor, s.
     initial : InitialState
@@ -398,6 +399,12 @@ def run_filter(
             rel_rows.append((float(rm.t0[j]), float(rm.t1[j]), rm.delta[j], rm.cov[j], rm.source))
         times.append(rm.t0[m])
         times.append(rm.t1[m])
+    # one scale-factor state per relative-motion source (sonar, camera), after the other options
+    rs_sources = sorted({row[4] for row in rel_rows}) if cfg.estimate_relative_scale else []
+    rs0 = NB
+    NB += len(rs_sources)
+    rs1 = NB
+    rs_index = {src: rs0 + i for i, src in enumerate(rs_sources)}
     zupt_t = np.zeros(0)
     if "zupt" in use:
         zupt_t = _stationary_times(imu.t, gyro_b, accel_b, float(g_n[2]), cfg)
@@ -488,6 +495,7 @@ def run_filter(
             ce = np.array(sorted(clone_of_epoch), np.int64)
             add(ce, K.EV_CLONE, np.array([clone_of_epoch[int(e)] for e in ce], np.int64))
     clone_uses = np.array(uses if uses else [0], np.int64)
+    rel_sidx = np.array([rs_index.get(row[4], -1) for row in rel_rows] or [-1], np.int64)
     if ev_e:
         ev_epoch = np.concatenate(ev_e)
         ev_type = np.concatenate(ev_ty)
@@ -515,6 +523,8 @@ def run_filter(
         P[i_mu : i_mu + 3, i_mu : i_mu + 3] = np.eye(3) * (cfg.dvl_misalignment_sigma_deg * DEG) ** 2
     if i_c >= 0:
         P[i_c, i_c] = (cfg.heading_offset_sigma_deg * DEG) ** 2
+    for q in range(rs0, rs1):
+        P[q, q] = cfg.relative_scale_sigma**2
 
     Q1 = np.zeros((NB, NB))
     Q1[3:6, 3:6] = np.eye(3) * sa**2
@@ -543,6 +553,7 @@ def run_filter(
     out_bg = np.empty((S + 1, 3))
     out_P = np.empty((S + 1, 9, 9))
     out_opt = np.zeros((S + 1, 5))
+    out_rs = np.zeros((S + 1, max(rs1 - rs0, 1)))
     ev_nis = np.full(max(nE, 1), np.nan)
     ev_status = np.full(max(nE, 1), K.ST_SKIPPED, np.int64)
     hs = S + 1 if smooth else 1
@@ -605,6 +616,9 @@ def run_filter(
         rel_cov,
         rel_clone,
         clone_uses,
+        rel_sidx,
+        rs0,
+        rs1,
         thr,
         bool(cfg.gate),
         int(cfg.gate_max_consecutive),
@@ -617,6 +631,7 @@ def run_filter(
         out_bg,
         out_P,
         out_opt,
+        out_rs,
         ev_nis,
         ev_status,
         h_Pp,
@@ -717,6 +732,8 @@ def run_filter(
         options["dvl_misalignment"] = out_opt[:, 1:4].copy()
     if i_c >= 0:
         options["heading_offset"] = out_opt[:, 4].copy()
+    for i, src in enumerate(rs_sources):
+        options[f"{src}_scale"] = out_rs[:, i].copy()
     sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)
     rejected = {
         s: sum(c for why, c in cnt.reasons.get(s, {}).items() if why not in ("no_lock", "partial_lock", "forced"))
