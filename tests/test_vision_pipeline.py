@@ -158,6 +158,14 @@ def test_bad_image_arrays_raise_one_line_errors():
         register_images(np.zeros((4, 64, 64)), np.zeros((64, 64)))
 
 
+@pytest.mark.parametrize("n", [8, 29, 30])
+def test_tiny_images_give_the_failure_object(n):
+    # 29 x 29 left a 1 x 1 interior inside the filters' border, where a scalar cv2.compare broke (found by the fuzz)
+    im = (np.random.default_rng(n).random((n, n)) * 255).astype(np.uint8)
+    reg = register_images(im, im, VisionConfig())
+    assert not reg and reg.fit.reason.startswith("no putative matches")
+
+
 def test_read_image_errors(tmp_path):
     with pytest.raises(DataError, match=r"nope\.png: image file not found"):
         read_image(tmp_path / "nope.png")

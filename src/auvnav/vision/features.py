@@ -265,12 +265,12 @@ def harris_corners(
     # local maxima above the threshold, inside the border (uint8 masks: cv2.findNonZero is the fast gather)
     inner = (slice(b, h - b), slice(b, w - b))
     peak = cv2.compare(R[inner], dil[inner], cv2.CMP_GE)
-    peak &= cv2.compare(R[inner], float(rmax * threshold_rel), cv2.CMP_GT)
+    peak &= np.greater(R[inner], np.float32(rmax * threshold_rel)).view(np.uint8)  # 0/1 from here on
     if mask is not None:
         m = np.asarray(mask, dtype=bool)
         if m.shape != R.shape:
             raise DataError(f"harris_corners: mask shape {m.shape}, expected {R.shape}", field="mask")
-        peak &= m[inner].view(np.uint8) * np.uint8(255)
+        peak &= m[inner].view(np.uint8)
     nz = cv2.findNonZero(peak)
     if nz is None:
         return empty
