@@ -81,6 +81,19 @@ def test_selected_sensors_only(mission):
     assert set(r.accepted) == {"dvl"}
 
 
+def test_relative_scale_error_is_estimated(mission):
+    """Sonar displacements 4 % too long: the per-source scale state finds it, and the fused track is not hurt."""
+    b, sonar, _ = mission
+    long = RelativeMotions(sonar.t0, sonar.t1, sonar.delta * [1.04, 1.04, 1.0], sonar.cov, "sonar")
+    base = run_filter(b, FusionConfig())
+    r = run_filter(b, FusionConfig(), relative=[long])
+    assert r.options["sonar_scale"][-1] == pytest.approx(0.04, abs=0.01)
+    assert _herr(r.trajectory, b.truth).mean() <= _herr(base.trajectory, b.truth).mean() + 0.01
+    off = run_filter(b, FusionConfig(estimate_relative_scale=False), relative=[long])
+    assert "sonar_scale" not in off.options
+    assert off.rejected.get("sonar", 0) >= r.rejected.get("sonar", 0)
+
+
 @pytest.mark.slow
 def test_monte_carlo_nees_inside_the_95_percent_bounds():
     """40 seeded runs, each started from the truth perturbed by a draw of the initial covariance: the average
