@@ -417,7 +417,31 @@ def _mosaic(bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int) -> A
     images = [
         cam.images[i] if cam.images is not None else read_image(cam.path(int(i)), grey=False) for i in idx[s0 : s0 + n]
     ]
-    return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision)
+    spec = bundle.meta.camera
+    kw: dict[str, Any] = {}
+    if spec is not None:
+        # the odometry's homographies are between undistorted pixels: undistort the frames too, and draw the
+        # floor top-down (forward up) from the first frame's height and tilt when the altimeter gives them
+        from .vision import floor_rectification, floor_roi
+
+        kw["camera"] = spec
+        t0 = float(cam.t[idx[s0]])
+        alt = bundle.altimeter
+        ok = alt.valid & np.isfinite(alt.altitude) if alt is not None else None
+        if alt is not None and ok.any():
+            h = float(np.interp(t0, alt.t[ok], alt.altitude[ok]))
+            r = p = 0.0
+            if bundle.attitude is not None:
+                r = float(np.interp(t0, bundle.attitude.t, bundle.attitude.rpy[:, 0]))
+                p = float(np.interp(t0, bundle.attitude.t, bundle.attitude.rpy[:, 1]))
+            kw["reference"] = floor_rectification(spec, height_m=h, roll=r, pitch=p)
+            kw["roi"] = floor_roi(spec, roll=r, pitch=p)
+    try:
+        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision, **kw)
+    except DataError:
+        if not kw:
+            raise
+        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision)
 
 
 def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
