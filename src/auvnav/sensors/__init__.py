@@ -1,9 +1,31 @@
 """Sensor measurement models (layer L3), shared by the simulator and the filter.
 
-Each function is the ideal (noise-free) measurement of a sensor given the vehicle state; the simulator adds noise
-to it and the filter linearises it. Vectorised: state arrays may be (3,) or (N, 3).
+Each function of :mod:`.models` is the ideal (noise-free) measurement of a sensor given the vehicle state; the
+simulator adds noise to it. Vectorised: state arrays may be (3,) or (N, 3).
+
+:mod:`.jacobians` holds the same models for one state with their analytic Jacobians with respect to the
+error state of :mod:`auvnav.fusion` (DVL with lever arm, scale and misalignment; depth with lever arm; compass
+heading; AHRS roll/pitch; planar relative motion), each tested against finite differences.
 """
 
+from .jacobians import (
+    depth_model,
+    dvl_model,
+    heading_model,
+    relative_motion_model,
+    roll_pitch_model,
+    yaw_jacobian,
+)
 from .models import depth_of_sensor, dvl_velocity, heading_of
 
-__all__ = ["depth_of_sensor", "dvl_velocity", "heading_of"]
+__all__ = [
+    "depth_model",
+    "depth_of_sensor",
+    "dvl_model",
+    "dvl_velocity",
+    "heading_model",
+    "heading_of",
+    "relative_motion_model",
+    "roll_pitch_model",
+    "yaw_jacobian",
+]
