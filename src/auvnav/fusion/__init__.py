@@ -17,6 +17,10 @@ Public API
     The paper's constant-velocity vehicle model (Fig. 10): a Kalman filter with a white-noise-acceleration
     model, corrected by the DVL velocity (rotated by the compass) and depth, without the IMU.
 ``initial_state(bundle, *, use_truth=True) -> InitialState``, ``interpolate_trajectory(traj, t) -> Trajectory``.
+``mounting.ahrs_yaw_mounting(bundle) -> AhrsMounting``, ``mounting.remount_ahrs(bundle, mounting) -> MissionBundle``
+    The yaw of an AHRS relative to the vehicle (compass) axes found from the data (St Pere marina MTi).
+
+The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``.
 """
 
 from .baselines import constant_velocity, dead_reckoning, ins_only
