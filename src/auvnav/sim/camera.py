@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import sys
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -303,6 +304,48 @@ def _worker_block(bounds: tuple[int, int]) -> int:
     return b1 - b0
 
 
+def _spawn_is_safe() -> bool:
+    """Whether spawned workers can import the main module without re-running the caller's work."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None:  # interactive, ``python -c``, stdin: nothing is re-imported
+        return True
+    try:
+        return "__main__" in Path(path).read_text(encoding="utf-8", errors="ignore")
+    except OSError:
+        return False
+
+
+def _render_in_workers(
+    blocks: list[tuple[int, int]], job: dict, workers: int, n: int, progress: Callable[[float], None] | None
+) -> list[tuple[int, int]]:
+    """Render and write blocks in spawned worker processes; return the blocks left for this process.
+
+    Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock. A spawned worker imports
+    the calling script again, so a script without an ``if __name__ == "__main__":`` guard would run itself in
+    every worker: then (and if the pool breaks) the blocks are rendered by this process, with the same output.
+    """
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    if not _spawn_is_safe():
+        return blocks
+    done: set[tuple[int, int]] = set()
+    try:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(job,)) as ex:
+            futures = {ex.submit(_worker_block, blk): blk for blk in blocks}
+            count = 0
+            for f in as_completed(futures):
+                count += f.result()
+                done.add(futures[f])
+                if progress is not None:
+                    progress(count / n)
+    except (BrokenProcessPool, OSError):
+        pass
+    return [blk for blk in blocks if blk not in done]
+
+
 def simulate_camera(
     truth: TruthTrajectory,
     world: World,
@@ -364,9 +407,12 @@ def simulate_camera(
             raise OutputError(f"{root}: cannot create the camera folder ({exc.strerror or exc})") from None
         # worker processes pay about a second to start: worth it only for longer missions
         workers = min(cfg.workers, len(blocks) // 2) if len(blocks) >= 4 else 1
-        if workers <= 1:
+        todo = blocks
+        if workers > 1:
+            todo = _render_in_workers(blocks, job, workers, n, progress)
+        if todo:
             with ThreadPoolExecutor(max_workers=1) as pool:
-                for b0, b1 in blocks:
+                for b0, b1 in todo:
                     futures: list = []
 
                     def put(k: int, img: NDArray[np.uint8], futures: list = futures) -> None:
@@ -377,15 +423,6 @@ def simulate_camera(
                         f.result()
                     if progress is not None:
                         progress(b1 / n)
-        else:
-            # spawned (not forked) workers: forking a process that runs OpenCV or BLAS threads can deadlock
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(workers, initializer=_worker_init, initargs=(job,)) as pool:
-                done = 0
-                for k in pool.imap_unordered(_worker_block, blocks):
-                    done += k
-                    if progress is not None:
-                        progress(done / n)
     R = R_bc
     spec = CameraSpec(
         file="camera.csv",
