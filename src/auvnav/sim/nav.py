@@ -39,7 +39,7 @@ from .config import (
     ImuSimConfig,
     MruSimConfig,
 )
-from .trajectory import TruthTrajectory, sample_times
+from .trajectory import TruthState, TruthTrajectory, sample_times
 from .world import World
 
 __all__ = [
@@ -157,7 +157,7 @@ def _dropouts(t: F64, rate_hz: float, mean_s: float, rng: np.random.Generator) -
     return lost
 
 
-def _sensor_pos(s, lever: F64) -> F64:
+def _sensor_pos(s: TruthState, lever: F64) -> F64:
     return s.pos_n + s.att.apply(lever)
 
 

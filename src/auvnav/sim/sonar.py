@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from ..errors import ConfigError
 from ..geometry import rotation_from_rpy
 from ..types import Mount, SonarPings, SonarSpec
 from ..units import DEG
@@ -241,7 +242,8 @@ def render_pings(
     rb = (np.arange(nb) + 0.5) * bin_size
     inten = inten * rb ** (cfg.tvg_log_coeff / 10.0)
     if not cfg.noiseless:
-        assert rng is not None
+        if rng is None:
+            raise ConfigError("render_pings: a random generator (rng=) is needed unless sonar.noiseless is set")
         ct = 10 ** (cfg.crosstalk_db / 10) * np.exp(-rb / cfg.crosstalk_range_m)
         ct = ct[None, :] * rng.gamma(4.0, 0.25, (n, 1)) * (1.0 + 0.3 * np.sin(rb / bin_size * 1.7))[None, :]
         noise = 10 ** (cfg.noise_floor_db / 10) * rng.exponential(1.0, (n, nb))
