@@ -80,7 +80,18 @@ def simulate_cmd(
             w.write(name, stream)
         root = w.camera_dir.parent
         res.world.save(root / "world.npz")
-        info = {"seed": seed, "timings_s": res.timings, "config": {"sim": cfg.model_dump(mode="json")}}
+        info: dict = {"seed": seed, "timings_s": res.timings, "cpu_s": res.cpu_timings}
+        e = res.imu_errors
+        if e is not None:  # the realised IMU errors, for checking a filter's bias and scale estimates
+            info["imu_errors"] = {
+                "gyro_bias_b_start_rad_s": e.gyro_bias_b[0].tolist(),
+                "gyro_bias_b_end_rad_s": e.gyro_bias_b[-1].tolist(),
+                "accel_bias_b_start_m_s2": e.accel_bias_b[0].tolist(),
+                "accel_bias_b_end_m_s2": e.accel_bias_b[-1].tolist(),
+                "gyro_scale": e.gyro_scale.tolist(),
+                "accel_scale": e.accel_scale.tolist(),
+            }
+        info["config"] = {"sim": cfg.model_dump(mode="json")}
         (root / "simulation.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     if not quiet:
         total = sum(res.timings.values())
