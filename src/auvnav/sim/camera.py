@@ -49,6 +49,7 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 MAX_MEMORY_BYTES = 2 * 1024**3
+_GAIN_UNIT = 50.0  # radiometric gain quantum 1/50 (2 %), range up to 5.1
 
 
 def camera_mount(cfg: CameraSimConfig) -> tuple[F64, Rotation]:
@@ -236,9 +237,11 @@ class _Renderer:
         gain = (irr[:, None] * ext + cfg.ambient) * ext
         veil = self.veil[None, :] * (1.0 - ext) * 255.0
         size = (w, h)
-        gg = cv2.resize(gain.reshape(*self.grid_shape, 3).astype(np.float32), size, interpolation=cv2.INTER_LINEAR)
+        # gain in uint8 fixed point (1/GAIN_UNIT steps up to 255/GAIN_UNIT): a same-type multiply is 4x faster
+        g8 = np.clip(gain * _GAIN_UNIT + 0.5, 0, 255).astype(np.uint8).reshape(*self.grid_shape, 3)
+        gg = cv2.resize(g8, size, interpolation=cv2.INTER_LINEAR)
         vv = cv2.resize(veil.reshape(*self.grid_shape, 3).astype(np.uint8), size, interpolation=cv2.INTER_LINEAR)
-        img8 = cv2.multiply(img, gg, dtype=cv2.CV_8U)
+        img8 = cv2.multiply(img, gg, scale=1.0 / _GAIN_UNIT)
         cv2.add(img8, vv, dst=img8)
         if not self.noise_pos:
             self._noise_bank()
