@@ -126,3 +126,48 @@ def test_vertical_beam_meets_the_floor(empty_pool):
         empty_pool, np.array([[20.0, 10.0, 1.75]]), R_ns, np.zeros(1), cfg.model_copy(update={"tilt_deg": -20.0})
     )[0]
     assert level[20:100].mean() < bins[20:100].mean()
+
+
+def _linear(bins: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return 10 ** ((bins / 255.0 * (hi - lo) + lo) / 10.0)
+
+
+@pytest.fixture(scope="module")
+def deep_pool():
+    # 50 m deep: the floor is out of the 20 m range, only walls echo
+    cfg = PoolConfig(depth_m=50.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.1, height_res_m=0.25)
+    return make_pool(cfg, np.random.default_rng(0))
+
+
+CLEAN = dict(speckle_looks=1e7, noise_floor_db=-300.0, crosstalk_db=-300.0, display_min_db=-200.0, display_max_db=0.0)
+
+
+def test_multipath_ghosts_arrive_after_the_direct_echo(deep_pool):
+    cfg = SonarSimConfig(tilt_deg=0.0, sidelobe_db=-300.0, **CLEAN)
+    R_ns = rotation_from_rpy([[0.0, 0.0, math.pi / 2]])
+    pos = np.array([[25.0, 10.0, 0.5]])  # half a metre below the surface, east wall 10 m ahead
+    rng = np.random.default_rng(0)
+    with_mp = _linear(render_pings(deep_pool, pos, R_ns, np.zeros(1), cfg, rng)[0], -200, 0)
+    cfg0 = cfg.model_copy(update={"multipath_db": -300.0})
+    direct = _linear(render_pings(deep_pool, pos, R_ns, np.zeros(1), cfg0, np.random.default_rng(0))[0], -200, 0)
+    ghost = with_mp - direct
+    r = (np.arange(200) + 0.5) * 0.1
+    assert np.all(ghost[:100] < 1e-6 * direct.max())  # nothing before the wall
+    assert ghost.sum() > 0
+    centroid = lambda e: float((e * r).sum() / e.sum())  # noqa: E731
+    assert centroid(ghost) > centroid(direct)  # the surface bounce is a longer path
+    assert ghost.sum() / direct.sum() < 10 ** (-8 / 10) * 1.01  # at most the configured -8 dB
+
+
+def test_side_lobes_see_a_wall_outside_the_main_beam(deep_pool):
+    # heading north 2 m from the west wall: the main beam sees nothing within 20 m, the side lobe at -12 deg
+    # meets the west wall at 2 / sin(12 deg) = 9.6 m
+    cfg = SonarSimConfig(tilt_deg=0.0, multipath_db=-300.0, **CLEAN)
+    R_ns = rotation_from_rpy([[0.0, 0.0, 0.0]])
+    pos = np.array([[10.0, 2.0, 0.5]])
+    lobes = _linear(render_pings(deep_pool, pos, R_ns, np.zeros(1), cfg, np.random.default_rng(0))[0], -200, 0)
+    cfg0 = cfg.model_copy(update={"sidelobe_db": -300.0})
+    main = _linear(render_pings(deep_pool, pos, R_ns, np.zeros(1), cfg0, np.random.default_rng(0))[0], -200, 0)
+    k = int(np.argmax(lobes))
+    assert abs(k - int(2.0 / math.sin(math.radians(12.0)) / 0.1)) <= 2
+    assert lobes[k] > 1e6 * main[k]
