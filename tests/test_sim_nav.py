@@ -112,6 +112,15 @@ def test_imu_white_noise_std_and_allan_slope():
     assert spec.gyro_arw_deg_sqrt_h == IMU_GRADES["mems"]["gyro_arw_deg_sqrt_h"]
 
 
+def test_imu_output_is_quantised_to_the_grade_lsb():
+    tr = TruthTrajectory(CircleCurve((0.0, 0.0, 5.0), 10.0, 0.05, t1=20.0))
+    imu, _, _ = simulate_imu(tr, ImuSimConfig(grade="mems"), np.random.default_rng(1))
+    q = IMU_GRADES["mems"]["gyro_quantum_rad_s"]
+    np.testing.assert_allclose(imu.gyro_b / q, np.round(imu.gyro_b / q), atol=1e-6)
+    qa = IMU_GRADES["mems"]["accel_quantum_m_s2"]
+    np.testing.assert_allclose(imu.accel_b / qa, np.round(imu.accel_b / qa), atol=1e-6)
+
+
 def test_gauss_markov_statistics():
     rng = np.random.default_rng(0)
     x = gauss_markov(200_000, 0.1, 2.0, 5.0, rng, dim=1)[:, 0]
@@ -130,6 +139,7 @@ def test_imu_bias_follows_the_configured_figures():
         accel_vrw_m_s_sqrt_h=0.0,
         gyro_scale_ppm=0.0,
         accel_scale_ppm=0.0,
+        gyro_quantum_rad_s=0.0,
     )
     biases = []
     for seed in range(40):

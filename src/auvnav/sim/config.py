@@ -92,7 +92,8 @@ ImuGrade = Literal["mems", "tactical", "navigation"]
 
 IMU_GRADES: dict[str, dict[str, float]] = {
     # Figures typical of datasheets of each class (e.g. MEMS: ADIS16470/STIM300 class; tactical: HG1700/FOG class;
-    # navigation: ring-laser PHINS/HG9900 class). Units: deg/sqrt(h), deg/h, m/s/sqrt(h), mg, ppm.
+    # navigation: ring-laser PHINS/HG9900 class). Units: deg/sqrt(h), deg/h, m/s/sqrt(h), mg, ppm; output LSB in
+    # rad/s and m/s^2 (a 16-bit MEMS output: 0.01 deg/s and 0.25 mg).
     "mems": dict(
         gyro_arw_deg_sqrt_h=0.3,
         gyro_bias_instability_deg_h=8.0,
@@ -102,6 +103,8 @@ IMU_GRADES: dict[str, dict[str, float]] = {
         accel_bias_instability_mg=0.05,
         accel_turn_on_bias_mg=2.0,
         accel_scale_ppm=1000.0,
+        gyro_quantum_rad_s=1.7e-4,
+        accel_quantum_m_s2=2.4e-3,
     ),
     "tactical": dict(
         gyro_arw_deg_sqrt_h=0.05,
@@ -112,6 +115,8 @@ IMU_GRADES: dict[str, dict[str, float]] = {
         accel_bias_instability_mg=0.02,
         accel_turn_on_bias_mg=0.5,
         accel_scale_ppm=300.0,
+        gyro_quantum_rad_s=1e-6,
+        accel_quantum_m_s2=1e-4,
     ),
     "navigation": dict(
         gyro_arw_deg_sqrt_h=0.002,
@@ -122,6 +127,8 @@ IMU_GRADES: dict[str, dict[str, float]] = {
         accel_bias_instability_mg=0.005,
         accel_turn_on_bias_mg=0.025,
         accel_scale_ppm=20.0,
+        gyro_quantum_rad_s=1e-7,
+        accel_quantum_m_s2=1e-5,
     ),
 }
 
@@ -141,8 +148,8 @@ class ImuSimConfig(_Section):
     accel_turn_on_bias_mg: float | None = Field(None, ge=0, description="one-sigma accel turn-on bias, mg")
     accel_scale_ppm: float | None = Field(None, ge=0, description="one-sigma accel scale-factor error, ppm")
     bias_correlation_time_s: float = Field(300.0, gt=0, description="Gauss-Markov bias correlation time, s")
-    gyro_quantum_rad_s: float = Field(0.0, ge=0, description="gyro output resolution (LSB), rad/s; 0 = none")
-    accel_quantum_m_s2: float = Field(0.0, ge=0, description="accel output resolution (LSB), m/s^2; 0 = none")
+    gyro_quantum_rad_s: float | None = Field(None, ge=0, description="gyro output resolution (LSB), rad/s; 0 = none")
+    accel_quantum_m_s2: float | None = Field(None, ge=0, description="accel output resolution (LSB), m/s^2; 0 = none")
     noiseless: bool = Field(False, description="output the exact angular rate and specific force")
 
     def figure(self, name: str) -> float:

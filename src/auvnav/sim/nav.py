@@ -124,10 +124,11 @@ def simulate_imu(
         a_b = a_on + gauss_markov(n, dt, abi, tau, rng)
         gyro = (1.0 + g_sc) * s.omega_b + g_b + rng.standard_normal((n, 3)) * arw * math.sqrt(cfg.rate_hz)
         accel = (1.0 + a_sc) * s.accel_b + a_b + rng.standard_normal((n, 3)) * vrw * math.sqrt(cfg.rate_hz)
-        if cfg.gyro_quantum_rad_s > 0:
-            gyro = np.round(gyro / cfg.gyro_quantum_rad_s) * cfg.gyro_quantum_rad_s
-        if cfg.accel_quantum_m_s2 > 0:
-            accel = np.round(accel / cfg.accel_quantum_m_s2) * cfg.accel_quantum_m_s2
+        qg, qa = cfg.figure("gyro_quantum_rad_s"), cfg.figure("accel_quantum_m_s2")
+        if qg > 0:
+            gyro = np.round(gyro / qg) * qg
+        if qa > 0:
+            accel = np.round(accel / qa) * qa
         errs = ImuErrors(g_b, a_b, g_sc, a_sc)
     spec = ImuSpec(
         file="imu.csv",
