@@ -105,3 +105,30 @@ def test_heading_crossing_plus_minus_pi_is_wrapped():
     assert r.rejected.get("heading", 0) <= 3
     assert abs(e1[-1] - e0[-1]) < 0.02
     assert e1.max() < 2 * e0.max() + 0.05
+
+
+def test_zero_velocity_updates_hold_a_stationary_vehicle():
+    """A still vehicle with a noisy tactical IMU and no DVL: ZUPTs keep the position within centimetres."""
+    from auvnav.types import ImuSamples, ImuSpec, Trajectory
+    from auvnav.units import DEG_PER_SQRT_H, G0, M_PER_S_PER_SQRT_H
+
+    rng = np.random.default_rng(0)
+    spec = ImuSpec(rate_hz=100.0, gyro_arw_deg_sqrt_h=0.05, accel_vrw_m_s_sqrt_h=0.03)
+    t = np.arange(0.0, 120.0, 0.01)
+    g = rng.normal(0, 0.05 * DEG_PER_SQRT_H * 10, (t.size, 3))
+    a = np.array([0, 0, -G0]) + rng.normal(0, 0.03 * M_PER_S_PER_SQRT_H * 10, (t.size, 3))
+    from scipy.spatial.transform import Rotation
+
+    truth = Trajectory(t[[0, -1]], np.zeros((2, 3)), Rotation.identity(2), vel_n=np.zeros((2, 3)), name="truth")
+    b = MissionBundle(meta=MissionMeta(imu=spec), imu=ImuSamples(t, g, a), truth=truth)
+    free = run_filter(b, FusionConfig())
+    r = run_filter(b, FusionConfig(zupt=True))
+    assert r.accepted["zupt"] >= 100
+    assert np.abs(r.trajectory.pos_n).max() < 0.05
+    assert np.abs(free.trajectory.pos_n).max() > 5 * np.abs(r.trajectory.pos_n).max()
+
+
+def test_earth_rotation_needs_the_origin_latitude():
+    b = make_bundle(5.0)
+    with pytest.raises(EstimationError, match=r"fusion.earth_rotation needs mission.origin_lat_deg"):
+        run_filter(b, FusionConfig(earth_rotation=True))
