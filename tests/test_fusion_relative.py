@@ -94,6 +94,39 @@ def test_relative_scale_error_is_estimated(mission):
     assert off.rejected.get("sonar", 0) >= r.rejected.get("sonar", 0)
 
 
+def test_streams_are_merged_in_time_order_whatever_order_they_arrive(mission):
+    """Relative motions handed over in any order (and overlapping in time) are buffered and applied at their times:
+    the estimate does not depend on the order of the lists."""
+    b, sonar, camera = mission
+    a = run_filter(b, FusionConfig(), relative=[sonar, camera])
+    c = run_filter(b, FusionConfig(), relative=[camera, sonar])
+    assert np.array_equal(a.trajectory.pos_n, c.trajectory.pos_n)
+    assert a.accepted == c.accepted
+
+
+def test_optional_states_move_towards_planted_errors():
+    """DVL 1.5 % fast, mounted 1 deg off in yaw, compass reading 2 deg high: the optional states estimate part of
+    each error with the right sign (they are only weakly observable without position fixes)."""
+    import dataclasses
+
+    from auvnav.types import DvlSamples, HeadingSamples
+
+    b = make_bundle(300.0, seed=3)
+    Rm = Rotation.from_euler("z", 1.0, degrees=True).as_matrix()
+    bad = dataclasses.replace(
+        b,
+        dvl=DvlSamples(b.dvl.t, (b.dvl.vel_d @ Rm) * 1.015, b.dvl.valid),
+        heading=HeadingSamples(b.heading.t, np.angle(np.exp(1j * (b.heading.yaw + np.deg2rad(2.0))))),
+    )
+    cfg = FusionConfig(estimate_dvl_scale=True, estimate_dvl_misalignment=True, estimate_heading_offset=True)
+    r = run_filter(bad, cfg)
+    assert 0.003 < r.options["dvl_scale"][-1] < 0.02
+    assert 0.2 < np.rad2deg(r.options["dvl_misalignment"][-1, 2]) < 1.5
+    assert 0.3 < np.rad2deg(r.options["heading_offset"][-1]) < 2.5
+    plain = run_filter(bad, FusionConfig())
+    assert _herr(r.trajectory, b.truth)[-1] < _herr(plain.trajectory, b.truth)[-1]
+
+
 @pytest.mark.slow
 def test_monte_carlo_nees_inside_the_95_percent_bounds():
     """40 seeded runs, each started from the truth perturbed by a draw of the initial covariance: the average
