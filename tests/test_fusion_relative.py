@@ -134,7 +134,15 @@ def test_monte_carlo_nees_inside_the_95_percent_bounds():
     90 % of the epochs (Bar-Shalom, Li, Kirubarajan 2001, Section 5.4.2)."""
     M, dof = 40, 9
     tq = np.arange(5.0, 90.0, 1.0)
-    cfg = FusionConfig(init_pos_sigma_m=0.05, init_vel_sigma_m_s=0.02, init_tilt_sigma_deg=0.1, init_yaw_sigma_deg=0.5)
+    # the generator's depth sensor has no offset: the matched model has no depth-bias state
+    cfg = FusionConfig(
+        init_pos_sigma_m=0.05,
+        init_vel_sigma_m_s=0.02,
+        init_tilt_sigma_deg=0.1,
+        init_yaw_sigma_deg=0.5,
+        estimate_depth_bias=False,
+    )
+
     rng = np.random.default_rng(42)
     nees = np.zeros((M, tq.size))
     for m in range(M):

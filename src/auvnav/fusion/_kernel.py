@@ -188,6 +188,7 @@ def filter_loop(
     i_s,
     i_mu,
     i_c,
+    i_db,
     ev_epoch,
     ev_type,
     ev_idx,
@@ -248,6 +249,7 @@ def filter_loop(
     dvl_s = 0.0
     R_bd = R_bd0.copy()
     hoff = 0.0
+    dbias = 0.0
     mis = np.zeros(3)
     xr = np.zeros(NB)  # nominal relative-motion scale factors at their state indices rs0..rs1-1
     nclone_max = clone_uses.shape[0]
@@ -371,8 +373,10 @@ def filter_loop(
                 H[0, 2] = 1.0
                 H[0, 6] = a[1]
                 H[0, 7] = -a[0]
+                if i_db >= 0:
+                    H[0, i_db] = 1.0
                 rr = np.empty(1)
-                rr[0] = dep_z[j] - (p[2] + a[2])
+                rr[0] = dep_z[j] - (p[2] + a[2] + dbias)
                 status, nis, dx, P = _update(P, H, rr, np.eye(1) * (dep_sig * dep_sig), thr[1], g_on)
             elif typ == EV_HEADING or typ == EV_ATT_YAW:
                 H = np.zeros((1, n))
@@ -478,6 +482,8 @@ def filter_loop(
                     mis = mis + dx[i_mu : i_mu + 3]
                 if i_c >= 0:
                     hoff += dx[i_c]
+                if i_db >= 0:
+                    dbias += dx[i_db]
                 for q in range(rs0, rs1):
                     xr[q] += dx[q]
                 for q in range(nc):
@@ -537,6 +543,8 @@ def filter_loop(
             out_opt[k1, 1:4] = mis
         if i_c >= 0:
             out_opt[k1, 4] = hoff
+        if i_db >= 0:
+            out_opt[k1, 5] = dbias
         for q in range(rs0, rs1):
             out_rs[k1, q - rs0] = xr[q]
         if smooth:
@@ -550,6 +558,9 @@ def filter_loop(
                 c3 += 3
             if i_c >= 0:
                 h_xo[k1, c3] = hoff
+                c3 += 1
+            if i_db >= 0:
+                h_xo[k1, c3] = dbias
                 c3 += 1
             for q in range(rs0, rs1):
                 h_xo[k1, c3] = xr[q]

@@ -48,6 +48,11 @@ class FusionConfig(BaseModel):
     dvl_misalignment_sigma_deg: float = Field(1.0, gt=0, description="prior one-sigma DVL misalignment, deg")
     estimate_heading_offset: bool = Field(False, description="add a compass heading-offset state")
     heading_offset_sigma_deg: float = Field(2.0, gt=0, description="prior one-sigma compass offset, deg")
+    estimate_depth_bias: bool = Field(
+        True,
+        description="add a depth-sensor offset state (unobservable: keeps the down covariance honest about it)",
+    )
+    depth_bias_sigma_m: float = Field(0.03, gt=0, description="prior one-sigma depth-sensor offset, m")
     estimate_relative_scale: bool = Field(
         True, description="add a scale-factor state per relative-motion source (sonar, camera displacements)"
     )

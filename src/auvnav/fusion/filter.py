@@ -12,7 +12,7 @@ index      name     error
 6:9        ``att``  attitude error, small rotation in ``n`` (``R_true = Exp(phi) R``), rad
 9:12       ``ba``   accelerometer bias error (subtracted from the output), m/s^2
 12:15      ``bg``   gyro bias error (subtracted from the output), rad/s
-15...      options  DVL scale factor (1), DVL misalignment (3), compass offset (1), one scale per relative source
+15...      options  DVL scale (1), DVL misalignment (3), compass offset (1), depth bias (1), relative scales
 then       clones   (position, attitude) error copies at the start times of pending relative motions
 =========  =======  ======================================================================
 
@@ -111,8 +111,8 @@ class FusionResult:
         Filter bias estimates at the trajectory times (m/s^2, rad/s).
     options : dict of str to ndarray
         Optional states at the trajectory times: ``"dvl_scale"`` (N,), ``"dvl_misalignment"`` (N, 3) rad,
-        ``"heading_offset"`` (N,) rad, ``"<source>_scale"`` (N,) of each relative-motion source, for those
-        configured.
+        ``"heading_offset"`` (N,) rad, ``"depth_bias"`` (N,) m, ``"<source>_scale"`` (N,) of each
+        relative-motion source, for those configured.
     rejected_t : dict of str to ndarray
         Times of the measurements the chi-square gate refused, per sensor, s.
     initial : InitialState
@@ -345,6 +345,9 @@ def run_filter(
         i_mu, n = n, n + 3
     if cfg.estimate_heading_offset:
         i_c, n = n, n + 1
+    i_db = -1
+    if cfg.estimate_depth_bias and "depth" in use and bundle.depth is not None:
+        i_db, n = n, n + 1
     NB = n
 
     # ---------------- measurement streams -> epoch times ----------------
@@ -523,6 +526,8 @@ def run_filter(
         P[i_mu : i_mu + 3, i_mu : i_mu + 3] = np.eye(3) * (cfg.dvl_misalignment_sigma_deg * DEG) ** 2
     if i_c >= 0:
         P[i_c, i_c] = (cfg.heading_offset_sigma_deg * DEG) ** 2
+    if i_db >= 0:
+        P[i_db, i_db] = cfg.depth_bias_sigma_m**2
     for q in range(rs0, rs1):
         P[q, q] = cfg.relative_scale_sigma**2
 
@@ -552,7 +557,7 @@ def run_filter(
     out_ba = np.empty((S + 1, 3))
     out_bg = np.empty((S + 1, 3))
     out_P = np.empty((S + 1, 9, 9))
-    out_opt = np.zeros((S + 1, 5))
+    out_opt = np.zeros((S + 1, 6))
     out_rs = np.zeros((S + 1, max(rs1 - rs0, 1)))
     ev_nis = np.full(max(nE, 1), np.nan)
     ev_status = np.full(max(nE, 1), K.ST_SKIPPED, np.int64)
@@ -593,6 +598,7 @@ def run_filter(
         i_s,
         i_mu,
         i_c,
+        i_db,
         ev_epoch,
         ev_type,
         ev_idx,
@@ -732,6 +738,8 @@ def run_filter(
         options["dvl_misalignment"] = out_opt[:, 1:4].copy()
     if i_c >= 0:
         options["heading_offset"] = out_opt[:, 4].copy()
+    if i_db >= 0:
+        options["depth_bias"] = out_opt[:, 5].copy()
     for i, src in enumerate(rs_sources):
         options[f"{src}_scale"] = out_rs[:, i].copy()
     sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)
