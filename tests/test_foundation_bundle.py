@@ -311,3 +311,23 @@ def test_real_stpere_round_trip(tmp_path: Path) -> None:
     back = read_bundle(write_bundle(bundle, tmp_path / "stpere"))
     assert_same(bundle, back, atol=1e-9)
     assert back.meta == bundle.meta
+
+
+def test_atomic_outputs_get_ordinary_permissions(tmp_path):
+    """Temporary files/folders are private while written; the published result follows the umask (not 0600/0700)."""
+    import os
+
+    from auvnav.atomic import atomic_dir, atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "x")
+        with atomic_dir(tmp_path / "run") as d:
+            (d / "sub").mkdir()
+            (d / "f.txt").write_text("y")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o755
+    assert (tmp_path / "a.txt").read_text() == "x"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

@@ -8,11 +8,8 @@ bare floor plus the objects lying on it) on a regular grid, the bare floor witho
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..atomic import atomic_write_bytes
 from ..errors import OutputError
 from .config import PoolConfig, SurveyConfig
 
@@ -121,11 +119,11 @@ class World:
             texture_preview=self.texture[::step, ::step],
             meta=np.array(json.dumps(meta)),
         )
-        _atomic_bytes(path, buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
         ok, png = cv2.imencode(".png", self.map_image())
         if not ok:  # pragma: no cover - cv2 failure
             raise OutputError(f"{path.with_suffix('.png')}: cannot encode the world map")
-        _atomic_bytes(path.with_suffix(".png"), png.tobytes())
+        atomic_write_bytes(path.with_suffix(".png"), png.tobytes())
         return path
 
     def map_image(self, *, px_per_m: float = 10.0) -> NDArray[np.uint8]:
@@ -142,19 +140,6 @@ class World:
             c = (int((ce - e0) * px_per_m), int((cn - n0) * px_per_m))
             cv2.circle(img, c, max(3, int(0.5 * max(ob["size_m"][:2]) * px_per_m)), (0, 0, 255), 1)
         return img[::-1].copy()  # north up
-
-
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except OSError as exc:
-        with contextlib.suppress(OSError, UnboundLocalError):
-            os.unlink(tmp)
-        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
 def fractal_noise(shape: tuple[int, int], rng: np.random.Generator, *, scale_px: float, octaves: int = 5) -> F64:
