@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 from ..errors import DataError
 from ..types import Mount, SonarPings, SonarSpec
 from ..units import SOUND_SPEED
+from ._files import read_input_bytes
 
 __all__ = [
     "PING360_DEVICE_DATA",
@@ -518,10 +519,7 @@ def read_ping360(path: str | Path, *, sound_speed_m_s: float = SOUND_SPEED) -> t
         Unreadable file, not a Ping Viewer Ping360 log, or no valid ping.
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    data = read_input_bytes(path)
     return parse_ping360_bytes(
         data, source=str(path), sound_speed_m_s=sound_speed_m_s, start_unix_s=_start_from_name(path.name)
     )

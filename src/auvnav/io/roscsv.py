@@ -48,6 +48,7 @@ from ..types import (
     MissionMeta,
     Mount,
 )
+from ._files import read_input_bytes
 from .stpere import ImportReport, mission_errors
 
 __all__ = [
@@ -234,12 +235,7 @@ def read_topic_csv(path: str | Path) -> CsvTopic:
         fields (a truncated last line included), an unterminated quote.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if b"\x00" in raw[:4096]:
-        raise DataError(f"{path}: binary data, expected a 'rostopic echo -p' CSV file")
+    raw = read_input_bytes(path, text="a 'rostopic echo -p' CSV file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

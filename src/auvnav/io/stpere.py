@@ -70,6 +70,7 @@ from ..types import (
     Trajectory,
 )
 from ..units import DEG
+from ._files import read_input_bytes
 
 __all__ = [
     "DVL_INVALID",
@@ -226,12 +227,7 @@ def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_row
         has fewer than ``min_rows`` data rows.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if b"\x00" in raw[:4096]:
-        raise DataError(f"{path}: binary data, expected a whitespace-separated text log")
+    raw = read_input_bytes(path, text="a whitespace-separated text log")
     text = raw.decode("latin-1")
     split = text.splitlines()
     data_lines = [i for i, ln in enumerate(split, start=1) if ln.strip()[:1] not in ("", "%")]
