@@ -9,6 +9,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -19,11 +20,12 @@ from scipy.spatial.transform import Rotation
 from auvnav.eval import evaluate, read_tum, rpe, write_tum
 from auvnav.types import Trajectory
 
-BIN = Path(os.environ.get("VIRTUAL_ENV", "")) / "bin"
+# the scripts folder of the interpreter running the tests: `.venv/bin/pytest` finds evo without an activated venv
+BIN = Path(sys.executable).parent
 
 
 def _evo(tool: str) -> str:
-    exe = shutil.which(tool) or (str(BIN / tool) if (BIN / tool).exists() else None)
+    exe = str(BIN / tool) if (BIN / tool).exists() else shutil.which(tool)
     if exe is None:
         pytest.skip(f"{tool} (evo 1.38.1, test-only dependency) is not installed")
     return exe
