@@ -10,7 +10,13 @@ from auvnav.errors import DataError
 from auvnav.geometry import rotation_from_rpy
 from auvnav.types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount
 from auvnav.vision import VisionConfig, apply_homography, register_images
-from auvnav.vision.egomotion import camera_relative_motions, image_motion, metric_motion
+from auvnav.vision.egomotion import (
+    camera_pair_frames,
+    camera_relative_motions,
+    image_motion,
+    merge_camera_motions,
+    metric_motion,
+)
 from auvnav.vision.synthetic import camera_pose, floor_homography, make_texture, render_view
 
 FLOOR = 10.0
@@ -68,6 +74,51 @@ def test_metric_motion_rejects_bad_heights():
     spec = CameraSpec()
     with pytest.raises(DataError, match="camera heights must be > 0 m"):
         metric_motion(np.zeros((5, 2)), np.zeros((5, 2)), spec, rp1=(0, 0), rp2=(0, 0), height1_m=0, height2_m=2)
+
+
+def planted_sequence(tex, n=8):
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.6, 0.0, 0.2), rotation_rpy_deg=(0.0, 0.0, 90.0)))
+    t = np.arange(n) * 0.5
+    pos = np.column_stack([0.2 * t, 0.05 * t, 7.0 + 0.02 * np.sin(t)])
+    rpy = np.column_stack([0.03 * np.sin(t), 0.02 * np.cos(t), 0.1 + 0.04 * t])
+    att = rotation_from_rpy(rpy)
+    images, rng_alt = [], []
+    for k in range(len(t)):
+        pc, Rnc = camera_pose(pos[k], att[k], spec.mount.R_bs, spec.mount.r_b)
+        images.append(render_view(tex, spec.K, pc, Rnc, noise_sigma=1.0, rng=k))
+        rng_alt.append((FLOOR - pos[k, 2]) / att[k].apply([0, 0, 1.0])[2])  # altimeter at the body origin
+    frames = CameraFrames(t=t, images=np.stack(images))
+    return spec, frames, AltimeterSamples(t=t, altitude=np.array(rng_alt)), AttitudeSamples(t=t, rpy=rpy)
+
+
+def test_camera_pair_frames_lists_the_pairs():
+    np.testing.assert_array_equal(camera_pair_frames(8, 3), [[0, 3], [3, 6]])
+    assert camera_pair_frames(1, 1).shape == (0, 2)
+    with pytest.raises(DataError, match="every must be >= 1"):
+        camera_pair_frames(5, 0)
+
+
+def test_camera_relative_motions_on_slices_merge_into_the_whole(tex):
+    spec, frames, alt, ahrs = planted_sequence(tex, n=6)
+    whole, rep = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=1)
+    parts = [
+        camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=1, pairs=sl)
+        for sl in (slice(0, 2), slice(2, 4), slice(4, None))
+    ]
+    assert [p[1].n_pairs for p in parts] == [2, 2, 1]
+    np.testing.assert_allclose(parts[1][1].t0, frames.t[[2, 3]])
+    rel, mrep = merge_camera_motions(parts)
+    assert rep.n_ok == 5 and mrep.n_ok == 5 and len(rel) == len(whole) == 5
+    np.testing.assert_array_equal(rel.t0, whole.t0)
+    np.testing.assert_array_equal(rel.t1, whole.t1)
+    np.testing.assert_array_equal(mrep.inliers[:2], rep.inliers[:2])  # no join before pair 2: identical
+    np.testing.assert_array_equal(rel.delta[:2], whole.delta[:2])
+    np.testing.assert_allclose(rel.delta, whole.delta, atol=1e-3)  # joins: only the disparity prior differs
+    assert mrep.H_21.shape == (5, 3, 3) and len(mrep.reasons) == 5
+    with pytest.raises(DataError, match="pairs must be a slice with step 1"):
+        camera_relative_motions(frames, spec, altimeter=alt, every=1, pairs=slice(0, 4, 2))
+    with pytest.raises(DataError, match="no parts to merge"):
+        merge_camera_motions([])
 
 
 def test_camera_relative_motions_on_a_planted_sequence(tex):

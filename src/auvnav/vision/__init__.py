@@ -27,6 +27,8 @@ Ego-motion (for the fusion filter):
   ``(dx, dy, dyaw)`` of the body between frames ``k`` and ``k + every`` in the level heading frame at ``t0``; the yaw
   change comes from the images (AHRS roll/pitch and the altimeter give the floor geometry), the covariance from
   the inlier residuals plus the AHRS roll/pitch and altimeter errors propagated to first order.
+  ``pairs=slice(a, b)`` registers only pairs ``a:b`` (rows of ``camera_pair_frames(len(frames), every)``, (P, 2)
+  frame indices) for worker processes; ``merge_camera_motions([(rel, rep), ...])`` joins the slices in order.
 * ``metric_motion(xy1, xy2, spec, *, rp1, rp2, height1_m, height2_m) -> MetricMotion`` for one pair;
   ``image_motion(H_21, shape) -> ImageMotion`` (pixels: tx, ty, angle, scale); ``undistort_points``.
 
@@ -45,10 +47,12 @@ from .egomotion import (
     CameraMotionReport,
     ImageMotion,
     MetricMotion,
+    camera_pair_frames,
     camera_relative_motions,
     floor_rectification,
     floor_roi,
     image_motion,
+    merge_camera_motions,
     metric_motion,
     undistort_points,
 )
@@ -76,10 +80,12 @@ __all__ = [
     "CameraMotionReport",
     "ImageMotion",
     "MetricMotion",
+    "camera_pair_frames",
     "camera_relative_motions",
     "floor_rectification",
     "floor_roi",
     "image_motion",
+    "merge_camera_motions",
     "metric_motion",
     "undistort_points",
     "Features",

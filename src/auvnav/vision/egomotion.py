@@ -26,7 +26,7 @@ Tracking and Navigation*, Sec. 3.4).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,11 +43,13 @@ __all__ = [
     "CameraMotionReport",
     "ImageMotion",
     "MetricMotion",
+    "camera_pair_frames",
     "camera_relative_motions",
     "floor_points",
     "floor_rectification",
     "floor_roi",
     "image_motion",
+    "merge_camera_motions",
     "metric_motion",
     "undistort_points",
 ]
@@ -400,6 +402,75 @@ def _interp_valid(t: F64, v: F64, valid: NDArray[np.bool_], tq: float) -> float:
     return float(np.interp(tq, tt, vv))
 
 
+def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
+    """Frame indices ``(j, i)`` of every pair :func:`camera_relative_motions` registers, in order: (P, 2).
+
+    Frames ``0, every, 2 every, ...`` are used and pair ``p`` is ``(p every, (p + 1) every)``; ``P`` is the
+    number of pairs, so ``pairs=slice(a, b)`` of :func:`camera_relative_motions` selects rows ``a:b`` of this.
+
+    Parameters
+    ----------
+    n_frames : int
+        Frames in the sequence (``len(frames)``).
+    every : int
+        Frame step between the two images of a pair.
+
+    Returns
+    -------
+    ndarray of int64, shape (P, 2)
+    """
+    if every < 1:
+        raise DataError(f"camera_relative_motions: every must be >= 1, got {every}", field="every")
+    idx = np.arange(0, max(int(n_frames), 0), every, dtype=np.int64)
+    return np.column_stack([idx[:-1], idx[1:]]) if idx.size > 1 else np.zeros((0, 2), np.int64)
+
+
+def merge_camera_motions(
+    parts: Sequence[tuple[RelativeMotions, CameraMotionReport]],
+) -> tuple[RelativeMotions, CameraMotionReport]:
+    """Concatenate the results of :func:`camera_relative_motions` on consecutive ``pairs`` slices, in order.
+
+    ``merge_camera_motions([f(pairs=slice(0, 50)), f(pairs=slice(50, None))])`` equals one call over all pairs
+    except at the joins: the first pair of each slice is registered without the previous pair's homography as
+    the disparity prior (see ``pairs``). The report's ``ms`` is the sum of the parts (CPU time, not wall time).
+
+    Parameters
+    ----------
+    parts : sequence of (RelativeMotions, CameraMotionReport)
+        In pair order.
+
+    Returns
+    -------
+    RelativeMotions
+        ``source="camera"``.
+    CameraMotionReport
+    """
+    if not parts:
+        raise DataError("merge_camera_motions: no parts to merge")
+    rels = [p[0] for p in parts]
+    reps = [p[1] for p in parts]
+    rel = RelativeMotions(
+        t0=np.concatenate([r.t0 for r in rels]),
+        t1=np.concatenate([r.t1 for r in rels]),
+        delta=np.concatenate([r.delta.reshape(-1, 3) for r in rels]),
+        cov=np.concatenate([r.cov.reshape(-1, 3, 3) for r in rels]),
+        source="camera",
+    )
+    rep = CameraMotionReport(
+        t0=np.concatenate([r.t0 for r in reps]),
+        t1=np.concatenate([r.t1 for r in reps]),
+        ok=np.concatenate([r.ok for r in reps]),
+        putative=np.concatenate([r.putative for r in reps]),
+        inliers=np.concatenate([r.inliers for r in reps]),
+        rms_px=np.concatenate([r.rms_px for r in reps]),
+        H_21=np.concatenate([r.H_21.reshape(-1, 3, 3) for r in reps]),
+        reasons=tuple(x for r in reps for x in r.reasons),
+        ms=float(sum(r.ms for r in reps)),
+        scale=np.concatenate([r.scale for r in reps]),
+    )
+    return rel, rep
+
+
 def camera_relative_motions(
     frames: CameraFrames,
     spec: CameraSpec,
@@ -413,6 +484,7 @@ def camera_relative_motions(
     attitude_sigma_rad: float | None = None,
     altitude_sigma_m: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    pairs: slice | None = None,
 ) -> tuple[RelativeMotions, CameraMotionReport]:
     """Relative-motion measurements of the vehicle from a camera sequence (paper Section II) for fusion.
 
@@ -443,7 +515,13 @@ def camera_relative_motions(
     altitude_sigma_m : float, optional
         Altimeter one-sigma, m (e.g. ``bundle.meta.altimeter.sigma_m``); default ``config.altitude_sigma_m``.
     progress : callable, optional
-        ``progress(done, total)`` after each pair (the CLI draws a bar with it).
+        ``progress(done, total)`` after each pair (the CLI draws a bar with it), ``total`` the pairs of this call.
+    pairs : slice, optional
+        Register only these pairs (rows of :func:`camera_pair_frames`, step 1), e.g. ``slice(100, 200)``: for
+        splitting a long sequence over worker processes; join the results with :func:`merge_camera_motions`. The
+        first pair of a slice starts without a disparity prior (as after a failed pair), so the join can differ
+        from one sequential call by that prior only. Everything passed in (frames, spec, streams, config) pickles;
+        a ``progress`` callback need not.
 
     Returns
     -------
@@ -453,11 +531,14 @@ def camera_relative_motions(
     """
     import time
 
-    if every < 1:
-        raise DataError(f"camera_relative_motions: every must be >= 1, got {every}", field="every")
     cfg = config or VisionConfig()
     t_start = time.perf_counter()
-    idx = np.arange(0, len(frames), every)
+    pair_frames = camera_pair_frames(len(frames), every)
+    if pairs is not None:
+        if not isinstance(pairs, slice) or pairs.step not in (None, 1):
+            raise DataError(f"camera_relative_motions: pairs must be a slice with step 1, got {pairs!r}", field="pairs")
+        pair_frames = pair_frames[pairs]
+    idx = np.concatenate([pair_frames[:1, 0], pair_frames[:, 1]]) if len(pair_frames) else np.zeros(0, np.int64)
     if attitude_sigma_rad is not None:
         att_sigma = float(attitude_sigma_rad)
     else:
