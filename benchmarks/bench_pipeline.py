@@ -6,6 +6,8 @@ command-line tool (``evo_ape``, the named peer) on the same TUM files of the fus
 
     python benchmarks/bench_pipeline.py --scenario survey --duration 3600 --camera-fps 4
     python benchmarks/bench_pipeline.py --scenario pool --duration 300          # the demo's mission
+    python benchmarks/bench_pipeline.py --keep /tmp/b --duration 600            # keep the bundle, then
+    python benchmarks/bench_pipeline.py --bundle /tmp/b/bundle --workers 1 2    # time worker counts on it
 
 The machine is shared with other work while this runs: prefer the ratios.
 """
@@ -31,6 +33,12 @@ def main() -> None:
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--keep", type=Path, default=None, help="keep the bundle and run folder here")
+    ap.add_argument(
+        "--bundle", type=Path, default=None, help="run this existing bundle (e.g. a kept one) instead of simulating"
+    )
+    ap.add_argument(
+        "--workers", type=int, nargs="+", default=[0], help="[run] workers values to time in turn (0: one per core)"
+    )
     args = ap.parse_args()
 
     from auvnav.config import AuvnavConfig
@@ -49,33 +57,55 @@ def main() -> None:
         data["run"]["camera_rate_hz"] = args.camera_rate
     cfg = AuvnavConfig.model_validate(data)
 
+    t_sim = None
+    bdir = args.bundle
+    if bdir is None:
+        bdir = work / "bundle"
+        t0 = time.perf_counter()
+        with BundleWriter(bdir) as w:
+            sim = simulate(cfg.sim, seed=args.seed, camera_dir=w.camera_dir)
+            w.write_meta(sim.bundle.meta)
+            for name, stream in sim.bundle.streams().items():
+                w.write(name, stream)
+        t_sim = time.perf_counter() - t0
+        del sim
+    compiled = _numba_cached()
     t0 = time.perf_counter()
-    with BundleWriter(work / "bundle") as w:
-        sim = simulate(cfg.sim, seed=args.seed, camera_dir=w.camera_dir)
-        w.write_meta(sim.bundle.meta)
-        for name, stream in sim.bundle.streams().items():
-            w.write(name, stream)
-    t_sim = time.perf_counter() - t0
-    del sim
-    t0 = time.perf_counter()
-    bundle = read_bundle(work / "bundle")
+    bundle = read_bundle(bdir)
     t_read = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    res = run_to_folder(bundle, work / "run", config=cfg)
-    t_run = time.perf_counter() - t0
+    duration = float(bundle.imu.t[-1] - bundle.imu.t[0])
     n = {k: len(v) for k, v in bundle.streams().items()}
-
     print(
-        f"mission: {args.scenario}, {args.duration:.0f} s, camera {args.camera_fps:g} fps "
-        f"(odometry at {cfg.run.camera_rate_hz:g} frames/s), streams {n}"
+        f"mission: {bundle.meta.mission.name}, {duration:.0f} s, odometry camera at {cfg.run.camera_rate_hz:g} "
+        f"frames/s, streams {n}; {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the start"
     )
-    print(f"simulate + write bundle: {t_sim:8.2f} s (not part of the run)")
-    print(f"{'stage':<14}{'seconds':>10}{'x real time':>14}")
-    rows = [("read_bundle", t_read), *res.timings.items()]
-    for k, v in rows:
-        print(f"{k:<14}{v:>10.2f}{args.duration / max(v, 1e-9):>14.1f}")
-    total = t_read + t_run
-    print(f"{'run total':<14}{total:>10.2f}{args.duration / total:>14.1f}   (target >= 10)")
+    if t_sim is not None:
+        print(f"simulate + write bundle: {t_sim:8.2f} s (not part of the run)")
+    print(
+        "numba cache of the fusion kernel: "
+        + ("present, the run loads it" if compiled else "absent: the first run's prior stage includes its compile")
+    )
+    res = None
+    for nw in args.workers:
+        data["run"]["workers"] = nw
+        cfg = AuvnavConfig.model_validate(data)
+        t0 = time.perf_counter()
+        res = run_to_folder(bundle, work / f"run_w{nw}", config=cfg)
+        t_run = time.perf_counter() - t0
+        par = res.parallel
+        print(
+            f"\n[run] workers = {nw} -> {par.get('workers')} process(es), {par.get('camera_chunks', 0)} camera chunks "
+            f"of {par.get('camera_chunk_pairs', 0)} pairs; load average {os.getloadavg()[0]:.1f} at the end"
+        )
+        print(f"{'stage':<14}{'seconds':>10}{'x real time':>14}{'busy s':>10}")
+        busy = par.get("busy_s", {})
+        for k, v in [("read_bundle", t_read), *res.timings.items()]:
+            b = f"{busy[k]:>10.2f}" if k in busy else ""
+            print(f"{k:<14}{v:>10.2f}{duration / max(v, 1e-9):>14.1f}{b}")
+        total = t_read + t_run
+        print(f"{'run total':<14}{total:>10.2f}{duration / total:>14.1f}   (wall; target >= 10)")
+    if res is None:
+        return
     if res.evaluation is not None:
         for m in res.evaluation.metrics:
             print(
@@ -108,6 +138,16 @@ def main() -> None:
     )
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _numba_cached() -> bool:
+    """Whether numba's on-disk cache of the fusion filter loop exists (else the first run compiles it)."""
+    import auvnav.fusion._kernel as k
+
+    base = Path(os.environ.get("NUMBA_CACHE_DIR", "")) if os.environ.get("NUMBA_CACHE_DIR") else None
+    here = Path(k.__file__).parent / "__pycache__"
+    roots = [here] if base is None else [base]
+    return any(any(r.rglob("_kernel.filter_loop-*.nbi")) for r in roots if r.exists())
 
 
 if __name__ == "__main__":

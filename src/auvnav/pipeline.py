@@ -11,20 +11,27 @@ Public API
     Everything of a run folder except ``report.html`` (written by :mod:`auvnav.report`): ``trajectory.csv``,
     ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv`` + ``truth.tum``, ``metrics.json``,
     ``relative_<source>.csv`` (the sonar/camera relative motions fed to the filter), ``sonar_map.png``,
-    ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json`` (``wall_s`` is the sum of
-    the stage timings up to the figures; the report is written after it).
+    ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json`` (``wall_s`` is the measured
+    wall time of :func:`run_mission` plus the outputs and figures; ``timings_s`` has each stage from its start to
+    its end, and the front ends overlap; ``parallel`` says how they ran; the report is written after it).
 ``RunResult``
     Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
 
 ``progress(stage, fraction)`` is called as the work proceeds (the command line draws a bar per stage).
-Stages, in order: ``prior``, ``sonar``, ``camera``, ``mosaic``, ``fusion``, ``baselines``, ``sonar_map``, ``evaluate``.
+Stages, in order of completion: ``prior``, ``sonar``, ``camera``, ``mosaic``, ``fusion``, ``baselines``,
+``sonar_map``, ``evaluate``. The first three overlap: the camera odometry runs in chunks of contiguous frame pairs
+(``[run] camera_chunk_pairs``) in a pool of ``[run] workers`` spawned processes from the start, the prior runs in
+a thread meanwhile, and the sonar odometry (which needs the prior) takes the next free worker; the results do not
+depend on the number of workers (each chunk depends on its bounds alone). Progress may be reported from a thread.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import platform
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -35,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from .config import AuvnavConfig
-from .errors import ConfigError, DataError, EstimationError
+from .errors import AuvnavError, ConfigError, DataError, EstimationError
 from .eval import (
     ESTIMATOR_ORDER,
     ESTIMATORS_DIR,
@@ -52,7 +59,7 @@ from .eval import (
 )
 from .io.atomic import atomic_write_text
 from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
-from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
+from .types import CameraFrames, CameraSpec, MissionBundle, RelativeMotions, Trajectory
 
 __all__ = ["STAGES", "Progress", "RunResult", "run_mission", "write_outputs"]
 
@@ -92,9 +99,15 @@ class RunResult:
     evaluation : RunEvaluation or None
         Metrics of every estimate against ``reference``.
     timings : dict of str to float
-        Wall-clock seconds per stage.
+        Wall-clock seconds per stage, from its start to its end; ``prior``, ``sonar`` and ``camera`` overlap
+        when they run in worker processes, so the sum can exceed ``wall_s``.
     notes : tuple of str
         What was skipped and why.
+    wall_s : float
+        Wall-clock seconds of the whole :func:`run_mission` call.
+    parallel : dict
+        How the front ends ran: ``workers`` (1: in this process), ``camera_chunks``, ``camera_chunk_pairs``, and
+        ``busy_s``, the seconds of work inside each front end (the sum over its chunks).
     """
 
     bundle: MissionBundle
@@ -113,6 +126,8 @@ class RunResult:
     evaluation: RunEvaluation | None = None
     timings: dict[str, float] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    wall_s: float = 0.0
+    parallel: dict[str, Any] = field(default_factory=dict)
 
     @property
     def main(self) -> Trajectory:
@@ -228,56 +243,30 @@ def run_mission(
     relative: dict[str, RelativeMotions] = {}
     reports: dict[str, Any] = {}
 
-    prior = None
-    if "sonar" in used or "camera" in used:
-        with clock.stage("prior"):
-            prior = run_filter(bundle, fcfg, sensors=_fusion_sensors(used, relative=False), name="prior").trajectory
-
-    if "sonar" in used:
-        with clock.stage("sonar"):
-            from .sonar import sonar_relative_motions
-
-            try:
-                rel, rep = sonar_relative_motions(
-                    bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), trajectory=prior
-                )
-            except (DataError, EstimationError) as exc:
-                notes.append(f"sonar: not used ({exc})")
-            else:
-                reports["sonar"] = rep
-                if len(rel):
-                    relative["sonar"] = rel
-                else:
-                    notes.append(f"sonar: no scan pair registered ({rep.summary()})")
-
+    t_run = time.perf_counter()
+    camera_job = None
     if "camera" in used:
         if bundle.altimeter is None:
             notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
         else:
-            with clock.stage("camera"):
-                from .vision import camera_relative_motions
-
-                every = _camera_every(bundle, cfg.run.camera_rate_hz)
-                try:
-                    rel, rep = camera_relative_motions(
-                        bundle.camera,
-                        bundle.meta.camera or CameraSpec(),
-                        altimeter=bundle.altimeter,
-                        attitude=bundle.attitude,
-                        altimeter_mount=bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None,
-                        config=cfg.vision,
-                        every=every,
-                        progress=lambda done, total: clock.tick("camera", done / max(total, 1)),
-                    )
-                except (DataError, EstimationError) as exc:
-                    notes.append(f"camera: not used ({exc})")
-                else:
-                    reports["camera"] = rep
-                    if len(rel):
-                        relative["camera"] = rel
-                    else:
-                        notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
-
+            camera_job = _camera_job(bundle, cfg)
+    front = _front_ends(bundle, cfg, used, camera_job, clock)
+    parallel = front.parallel
+    for src in ("sonar", "camera"):
+        if src not in front.outcomes:
+            continue
+        out = front.outcomes[src]
+        if isinstance(out, AuvnavError):
+            notes.append(f"{src}: not used ({out})")
+            continue
+        rel, rep = out
+        reports[src] = rep
+        if len(rel):
+            relative[src] = rel
+        elif src == "sonar":
+            notes.append(f"sonar: no scan pair registered ({rep.summary()})")
+        else:
+            notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
     mosaic = None
     if "camera" in reports:
         with clock.stage("mosaic"):
@@ -383,6 +372,8 @@ def run_mission(
         evaluation=evaluation,
         timings=clock.timings,
         notes=tuple(notes),
+        wall_s=time.perf_counter() - t_run,
+        parallel=parallel,
     )
 
 
@@ -391,6 +382,285 @@ def _camera_every(bundle: MissionBundle, rate_hz: float) -> int:
     cam = bundle.camera
     fps = (len(cam) - 1) / cam.duration if cam is not None and cam.duration > 0 else rate_hz
     return max(1, int(round(fps / rate_hz)))
+
+
+# ------------------------------------------------------------------------------------------- front ends in workers
+_JOB: dict[str, Any] = {}
+"""The camera job of a worker process (received once, pickled, by the pool initializer)."""
+
+
+@dataclass(frozen=True, eq=False)
+class _FrontEnds:
+    """What :func:`_front_ends` computed: the prior, each front end's ``(motions, report)`` or its error."""
+
+    prior: Trajectory | None
+    outcomes: dict[str, Any]
+    parallel: dict[str, Any]
+
+
+def _worker_count(cfg: AuvnavConfig) -> int:
+    return int(cfg.run.workers) if cfg.run.workers > 0 else max(1, os.cpu_count() or 1)
+
+
+def _spawn_is_safe() -> bool:
+    """Whether spawned workers can import the caller's main module without re-running the caller's work.
+
+    A spawned process imports ``__main__`` again; a script without an ``if __name__ == "__main__":`` guard would
+    then run itself in every worker, so such callers get the in-process path (same results).
+    """
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None:  # interactive, ``python -c``, stdin
+        return True
+    try:
+        return "__main__" in Path(path).read_text(encoding="utf-8", errors="ignore")
+    except OSError:
+        return False
+
+
+def _camera_job(bundle: MissionBundle, cfg: AuvnavConfig) -> dict[str, Any]:
+    """The camera front end's inputs, restricted to the frames the odometry uses (``[run] camera_rate_hz``)."""
+    cam = bundle.camera
+    idx = np.arange(0, len(cam), _camera_every(bundle, cfg.run.camera_rate_hz))
+    if cam.images is not None:
+        frames = CameraFrames(t=cam.t[idx], images=cam.images[idx])
+    else:
+        frames = CameraFrames(t=cam.t[idx], files=tuple(cam.files[int(i)] for i in idx), root=cam.root)
+    return {
+        "frames": frames,
+        "spec": bundle.meta.camera or CameraSpec(),
+        "altimeter": bundle.altimeter,
+        "attitude": bundle.attitude,
+        "altimeter_mount": bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None,
+        "config": cfg.vision,
+        "chunk": int(cfg.run.camera_chunk_pairs),
+    }
+
+
+def _camera_chunks(job: dict[str, Any]) -> list[tuple[int, int]]:
+    """Contiguous ranges ``(a, b)`` of used frames, ``b - a <= chunk`` pairs each, sharing their end frames."""
+    n, c = len(job["frames"]), job["chunk"]
+    return [(a, min(a + c, n - 1)) for a in range(0, n - 1, c)]
+
+
+def _worker_init(job: dict[str, Any] | None) -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
+    _JOB.clear()
+    if job is not None:
+        _JOB.update(job)
+
+
+def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any] | None = None) -> tuple[Any, float]:
+    """Register the used frames ``a..b`` (pairs ``a..b-1``); returns ``((motions, report) or error, seconds)``.
+
+    Each chunk starts without a homography prediction (the previous pair's homography only centres the disparity
+    search), so a chunk's result depends on its bounds alone: the same for any number of workers.
+    """
+    from .vision import camera_relative_motions
+
+    job = _JOB if job is None else job
+    a, b = bounds
+    fr = job["frames"]
+    sub = (
+        CameraFrames(t=fr.t[a : b + 1], images=fr.images[a : b + 1])
+        if fr.images is not None
+        else CameraFrames(t=fr.t[a : b + 1], files=fr.files[a : b + 1], root=fr.root)
+    )
+    t0 = time.perf_counter()
+    try:
+        out: Any = camera_relative_motions(
+            sub,
+            job["spec"],
+            altimeter=job["altimeter"],
+            attitude=job["attitude"],
+            altimeter_mount=job["altimeter_mount"],
+            config=job["config"],
+            every=1,
+        )
+    except (DataError, EstimationError) as exc:
+        out = exc
+    return out, time.perf_counter() - t0
+
+
+def _sonar_task(pings: Any, spec: Any, config: Any, prior: Trajectory | None) -> tuple[Any, float]:
+    """Sonar odometry of the whole mission; returns ``((motions, report) or error, seconds)``."""
+    from .sonar import sonar_relative_motions
+
+    t0 = time.perf_counter()
+    try:
+        out: Any = sonar_relative_motions(pings, spec, config, trajectory=prior)
+    except (DataError, EstimationError) as exc:
+        out = exc
+    return out, time.perf_counter() - t0
+
+
+def _merge_camera(parts: list[Any]) -> Any:
+    """Chunk results (in time order) into one ``(motions, report)``, or the first chunk's error."""
+    from .vision import CameraMotionReport
+
+    for p in parts:
+        if isinstance(p, AuvnavError):
+            return p
+    rels = [p[0] for p in parts]
+    reps = [p[1] for p in parts]
+    rel = RelativeMotions(
+        t0=np.concatenate([r.t0 for r in rels]),
+        t1=np.concatenate([r.t1 for r in rels]),
+        delta=np.concatenate([r.delta for r in rels]).reshape(-1, 3),
+        cov=np.concatenate([r.cov for r in rels]).reshape(-1, 3, 3),
+        source="camera",
+    )
+    arrays = ("t0", "t1", "ok", "putative", "inliers", "rms_px", "H_21", "scale")
+    rep = CameraMotionReport(
+        **{k: np.concatenate([getattr(r, k) for r in reps]) for k in arrays},
+        reasons=tuple(x for r in reps for x in r.reasons),
+        ms=float(sum(r.ms for r in reps)),
+    )
+    return rel, rep
+
+
+def _front_ends(
+    bundle: MissionBundle, cfg: AuvnavConfig, used: tuple[str, ...], camera_job: dict[str, Any] | None, clock: _Clock
+) -> _FrontEnds:
+    """The prior (for the sonar's motion compensation), the sonar and the camera odometry, overlapped.
+
+    The camera chunks run in a pool of spawned worker processes (``[run] workers``) from the start; the prior
+    aided-INS pass runs meanwhile in a thread of this process (its first call also compiles the fusion kernel),
+    and the sonar odometry, which needs the prior, goes to the next free worker as soon as the prior is done.
+    Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock. With one worker, a
+    caller whose main script has no ``__main__`` guard, or a pool that breaks, the same work runs in this process
+    with the same results.
+    """
+    from .fusion import run_filter
+
+    do_sonar = "sonar" in used
+    chunks = _camera_chunks(camera_job) if camera_job is not None else []
+    n_pairs = max(len(camera_job["frames"]) - 1, 1) if camera_job is not None else 1
+    n_workers = _worker_count(cfg)
+    outcomes: dict[str, Any] = {}
+    busy: dict[str, float] = {}
+    if not do_sonar and not chunks:
+        return _FrontEnds(None, outcomes, {"workers": 0})
+
+    def prior_pass() -> Trajectory:
+        with clock.stage("prior"):
+            sens = _fusion_sensors(used, relative=False)
+            return run_filter(bundle, cfg.fusion, sensors=sens, name="prior").trajectory
+
+    cam_parts: list[Any] = [None] * len(chunks)
+    cam_secs = [0.0] * len(chunks)
+    prior: Trajectory | None = None
+    sonar_out: Any = None
+    pooled = n_workers > 1 and len(chunks) + int(do_sonar) > 1 and _spawn_is_safe()
+    if pooled:
+        prior, sonar_out = _run_pool(
+            bundle, cfg, camera_job, chunks, cam_parts, cam_secs, prior_pass if do_sonar else None, n_workers, clock
+        )
+        if sonar_out is not None:
+            clock.tick("sonar", 1.0)
+    # the in-process path, and whatever a broken pool left undone
+    if do_sonar and sonar_out is None:
+        if prior is None:
+            prior = prior_pass()
+        t0 = time.perf_counter()
+        clock.tick("sonar", 0.0)
+        sonar_out = _sonar_task(bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), prior)
+        clock.timings["sonar"] = time.perf_counter() - t0
+        clock.tick("sonar", 1.0)
+    if do_sonar:
+        outcomes["sonar"], busy["sonar"] = sonar_out
+    if chunks:
+        t0 = time.perf_counter()
+        todo = [k for k, p in enumerate(cam_parts) if p is None]
+        for k in todo:
+            cam_parts[k], cam_secs[k] = _camera_chunk(chunks[k], camera_job)
+            clock.tick("camera", min(chunks[k][1] / n_pairs, 0.999))
+        if todo:
+            clock.timings["camera"] = clock.timings.get("camera", 0.0) + time.perf_counter() - t0
+        outcomes["camera"] = _merge_camera(cam_parts)
+        busy["camera"] = float(sum(cam_secs))
+        clock.tick("camera", 1.0)
+    parallel = {
+        "workers": n_workers if pooled else 1,
+        "camera_chunks": len(chunks),
+        "camera_chunk_pairs": int(cfg.run.camera_chunk_pairs),
+        "busy_s": busy,
+    }
+    return _FrontEnds(prior, outcomes, parallel)
+
+
+def _run_pool(
+    bundle: MissionBundle,
+    cfg: AuvnavConfig,
+    camera_job: dict[str, Any] | None,
+    chunks: list[tuple[int, int]],
+    cam_parts: list[Any],
+    cam_secs: list[float],
+    prior_pass: Callable[[], Trajectory] | None,
+    n_workers: int,
+    clock: _Clock,
+) -> tuple[Trajectory | None, Any]:
+    """Run the camera chunks and the sonar task in worker processes (fills ``cam_parts``); ``(prior, sonar)``.
+
+    At most ``n_workers`` tasks are handed to the pool at a time, so the sonar task, queued when the prior is
+    ready, starts on the next free worker instead of after every camera chunk.
+    """
+    import multiprocessing
+    from collections import deque
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    n_pairs = max(len(camera_job["frames"]) - 1, 1) if camera_job is not None else 1
+    prior: Trajectory | None = None
+    sonar_out: Any = None
+    ctx = multiprocessing.get_context("spawn")
+    pending = deque(range(len(chunks)))
+    done_pairs = 0
+    t_start = time.perf_counter()
+    t_sonar = t_start
+    with ThreadPoolExecutor(1) as thread:
+        prior_f = thread.submit(prior_pass) if prior_pass is not None else None
+        try:
+            with ProcessPoolExecutor(
+                n_workers, mp_context=ctx, initializer=_worker_init, initargs=(camera_job,)
+            ) as pool:
+                inflight: dict[Any, int] = {}  # future -> chunk index (-1: the sonar task)
+                sonar_sent = prior_f is None
+                if chunks:
+                    clock.tick("camera", 0.0)
+                while pending or inflight or not sonar_sent:
+                    if not sonar_sent and prior_f.done():
+                        prior = prior_f.result()
+                        clock.tick("sonar", 0.0)
+                        t_sonar = time.perf_counter()
+                        sonar_cfg = getattr(cfg, "sonar", None)
+                        inflight[pool.submit(_sonar_task, bundle.sonar, bundle.meta.sonar, sonar_cfg, prior)] = -1
+                        sonar_sent = True
+                    while pending and len(inflight) < n_workers:
+                        k = pending.popleft()
+                        inflight[pool.submit(_camera_chunk, chunks[k])] = k
+                    waiting = set(inflight) | ({prior_f} if not sonar_sent else set())
+                    finished, _ = wait(waiting, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        if f is prior_f:
+                            continue
+                        k = inflight.pop(f)
+                        if k < 0:
+                            sonar_out = f.result()
+                            clock.timings["sonar"] = time.perf_counter() - t_sonar
+                        else:
+                            cam_parts[k], cam_secs[k] = f.result()
+                            done_pairs += chunks[k][1] - chunks[k][0]
+                            clock.tick("camera", min(done_pairs / n_pairs, 0.999))
+                            if not pending and all(p is not None for p in cam_parts):
+                                clock.timings["camera"] = time.perf_counter() - t_start
+        except (BrokenProcessPool, OSError):
+            pass  # the caller runs what is left in this process
+        if prior is None and prior_f is not None:
+            prior = prior_f.result()
+    return prior, sonar_out
 
 
 def _mosaic(bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int) -> Any:
@@ -812,7 +1082,8 @@ def write_outputs(
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "timings_s": dict(result.timings),
-        "wall_s": float(sum(result.timings.values())),
+        "wall_s": float(result.wall_s + sum(clock.timings.values())),
+        "parallel": dict(result.parallel),
         "versions": _versions(),
         "estimators": list(result.estimates),
         "reference": result.reference_kind,

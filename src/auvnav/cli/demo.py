@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import typer
@@ -25,13 +26,14 @@ def demo_cmd(
 
     check_output_folder(out)
     cfg = load_config(config)
+    t0 = time.perf_counter()
     with stage_bars() as progress:
         result = demo_to_folder(out, duration_s=duration, seed=seed, config=cfg, progress=progress)
     if result.evaluation is not None:
         print_metrics_table(result.evaluation, title=f"demo ({duration:g} s pool mission, seed {seed})")
-    total = sum(result.timings.values())
+    total = time.perf_counter() - t0
     stages = ", ".join(f"{k} {v:.1f} s" for k, v in result.timings.items())
-    typer.echo(f"stages: {stages} (total {total:.1f} s)")
+    typer.echo(f"stages: {stages} (wall {total:.1f} s; the camera, sonar and prior stages overlap)")
     for note in result.notes:
         typer.echo(f"note: {note}", err=True)
     typer.echo(f"report: {out / 'report.html'}")

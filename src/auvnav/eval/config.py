@@ -52,6 +52,16 @@ class RunConfig(BaseModel):
     mosaic_max_frames: int = Field(
         120, ge=2, description="the mosaic shows this many consecutive odometry frames from the middle of the mission"
     )
+    workers: int = Field(
+        0,
+        ge=0,
+        description="worker processes for the camera and sonar front ends (0: one per CPU core; 1: in this process)",
+    )
+    camera_chunk_pairs: int = Field(
+        48,
+        ge=1,
+        description="camera frame pairs per work chunk (results depend on this, never on the number of workers)",
+    )
 
     @field_validator("sensors")
     @classmethod
