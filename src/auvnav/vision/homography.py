@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DataError
+from ._kernels import inlier_mask, ransac_batch
 
 __all__ = [
     "FitReport",
@@ -304,29 +305,6 @@ def ransac_trials(inlier_ratio: float, *, sample_size: int = 4, confidence: floa
     return float(max(1, math.ceil(math.log(1.0 - confidence) / math.log(1.0 - ws) - 1e-9)))
 
 
-def _four_point_batch(a4: F64, b4: F64) -> F64:
-    """Exact homographies (B, 3, 3) of B minimal samples (B, 4, 2) by the 8 x 9 DLT null vector."""
-    B = a4.shape[0]
-    x, y = a4[..., 0], a4[..., 1]
-    u, v = b4[..., 0], b4[..., 1]
-    z, o = np.zeros_like(x), np.ones_like(x)
-    A = np.empty((B, 8, 9))
-    A[:, 0::2] = np.stack([z, z, z, -x, -y, -o, v * x, v * y, v], axis=-1)
-    A[:, 1::2] = np.stack([x, y, o, z, z, z, -u * x, -u * y, -u], axis=-1)
-    _, _, vt = np.linalg.svd(A, full_matrices=True)
-    return vt[:, -1].reshape(B, 3, 3)
-
-
-def _degenerate(p4: F64) -> NDArray[np.bool_]:
-    """True for samples (B, 4, 2) in which some three points are (nearly) collinear."""
-    bad = np.zeros(p4.shape[0], dtype=bool)
-    for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
-        e1 = p4[:, j] - p4[:, i]
-        e2 = p4[:, k] - p4[:, i]
-        bad |= np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) < _DEGENERATE_AREA
-    return bad
-
-
 def _collinear(p: F64) -> bool:
     """All points on one line (or one point): second singular value of the centred set negligible."""
     c = p - p.mean(axis=0)
@@ -508,45 +486,20 @@ def estimate_homography(
     bn = b * T2[0, 0] + T2[:2, 2]
     T2inv = np.linalg.inv(T2)
 
-    best_count, best_sse, best_mask = -1, math.inf, None
-    trials = degenerate = 0
-    n_needed = float(max_trials)
+    # the hypothesis loop (compiled): samples drawn here in batches, evaluated in order by ransac_batch
+    state = np.array([0.0, 0.0, float(max_trials), -1.0, math.inf, 0.0])  # trials, degenerate, N, count, sse, done
+    best_H = np.full((3, 3), np.nan)
     max_draws = 20 * max_trials + 100
     draws = 0
-    while trials < n_needed and draws < max_draws:
+    while state[5] == 0.0 and draws < max_draws:
         nb = min(batch, 16 << min(draws // 16, 4)) if draws < batch else batch
         idx = gen.integers(0, n, size=(nb, 4))
         draws += nb
-        s1, s2 = an[idx], bn[idx]
-        bad = _degenerate(s1) | _degenerate(s2)
-        good = np.flatnonzero(~bad)
-        degenerate += int(bad.sum())
-        if good.size == 0:
-            continue
-        Hn = _four_point_batch(s1[good], s2[good])
-        H = T2inv[None] @ Hn @ T1[None]
-        det = np.linalg.det(H)
-        ok = np.isfinite(det) & (np.abs(det) > 1e-300)
-        if not ok.all():
-            degenerate += int((~ok).sum())
-            H = H[ok]
-        if H.shape[0] == 0:
-            continue
-        Hi = np.linalg.inv(H)
-        d2 = _sym_err_batch(H, Hi, a, b)
-        inl = d2 < t2
-        counts = inl.sum(axis=1)
-        sse = np.where(inl, d2, 0.0).sum(axis=1)
-        for j in range(H.shape[0]):
-            trials += 1
-            c = int(counts[j])
-            if c > best_count or (c == best_count and sse[j] < best_sse):
-                best_count, best_sse, best_mask = c, float(sse[j]), inl[j]
-                n_needed = min(float(max_trials), ransac_trials(c / n, sample_size=4, confidence=confidence))
-            if trials >= n_needed:
-                break
-    if best_mask is None:
+        ransac_batch(idx, an, bn, a, b, T1, T2inv, t2, _DEGENERATE_AREA, confidence, max_trials, state, best_H)
+    trials, degenerate, best_count = int(state[0]), int(state[1]), int(state[3])
+    if best_count < 0:
         return HomographyFailure(f"all {draws} random samples were degenerate (collinear points)", n, trials)
+    best_mask = inlier_mask(best_H, a, b, t2)
     need = max(4, int(min_inliers))
     if best_count < need:
         return HomographyFailure(f"only {best_count} inliers of {n} (need {need})", n, trials)

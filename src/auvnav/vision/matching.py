@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -9,9 +10,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
+from ._kernels import ncc_mutual_sparse
 from .features import as_gray_float
 
 __all__ = ["Matches", "extract_patches", "match_ncc", "ncc_matrix"]
+
+_SPARSE_AREA = 0.25  # search discs smaller than this fraction of the image: correlate the pairs inside only
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +67,21 @@ def extract_patches(image: NDArray, xy: NDArray, *, half_window: int) -> NDArray
     w = int(half_window)
     if w < 1:
         raise DataError(f"extract_patches: half_window must be >= 1, got {half_window}", field="half_window")
-    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    return _patches(im, np.asarray(xy, dtype=np.float64).reshape(-1, 2), w)
+
+
+def _as_image(image: NDArray) -> NDArray[np.float32]:
+    """float32 (H, W) as it is (the detector's own output), anything else through :func:`as_gray_float`."""
+    im = np.asarray(image)
+    if im.dtype == np.float32 and im.ndim == 2 and min(im.shape) >= 8 and im.flags.c_contiguous:
+        return im
+    return as_gray_float(im)
+
+
+def _patches(im: NDArray[np.float32], pts: NDArray[np.float64], w: int) -> NDArray[np.float32]:
+    """:func:`extract_patches` on a checked float32 image and (N, 2) points."""
+    if w < 1:
+        raise DataError(f"extract_patches: half_window must be >= 1, got {w}", field="half_window")
     if pts.shape[0] == 0:
         return np.zeros((0, (2 * w + 1) ** 2), np.float32)
     h, wd = im.shape
@@ -138,32 +156,41 @@ def match_ncc(
     none = Matches(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 2)), np.empty((0, 2)), np.empty(0))
     if a.shape[0] == 0 or b.shape[0] == 0:
         return none
-    p1 = extract_patches(image1, a, half_window=half_window)
-    p2 = extract_patches(image2, b, half_window=half_window)
-    c = ncc_matrix(p1, p2)
+    im1, im2 = _as_image(image1), _as_image(image2)
+    p1 = _patches(im1, a, int(half_window))
+    p2 = _patches(im2, b, int(half_window))
     centre = a
     if predicted_H is not None:
         Hp = np.asarray(predicted_H, dtype=np.float64)
         q = a @ Hp[:, :2].T + Hp[:, 2]
         centre = q[:, :2] / q[:, 2:3]
-    c32 = centre.astype(np.float32)
-    b32 = b.astype(np.float32)
-    dx = c32[:, 0:1] - b32[None, :, 0]
-    dy = c32[:, 1:2] - b32[None, :, 1]
-    dx *= dx
-    dy *= dy
-    dx += dy
-    np.putmask(c, dx > np.float32(max_disparity * max_disparity), np.float32(-np.inf))
-    best12 = np.argmax(c, axis=1)
-    best21 = np.argmax(c, axis=0)
+    c32 = np.ascontiguousarray(centre, dtype=np.float32)
+    b32 = np.ascontiguousarray(b, dtype=np.float32)
     i1 = np.arange(a.shape[0])
-    sc = c[i1, best12]
-    ok = (best21[best12] == i1) & (sc >= min_score) & np.isfinite(sc)
+    h, wd = im2.shape
+    if math.pi * max_disparity * max_disparity < _SPARSE_AREA * h * wd and np.isfinite(c32).all():
+        # a small search disc: correlate only the pairs inside it (compiled loop)
+        best12, sc, best21 = ncc_mutual_sparse(p1, p2, c32, b32, float(max_disparity))
+        has = best12 >= 0
+        ok = has & (best21[np.where(has, best12, 0)] == i1) & (sc >= min_score) & np.isfinite(sc)
+    else:
+        # a large one: the whole (N1, N2) matrix in one product, pairs outside the bound masked
+        c = ncc_matrix(p1, p2)
+        dx = c32[:, 0:1] - b32[None, :, 0]
+        dy = c32[:, 1:2] - b32[None, :, 1]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        np.putmask(c, ~(dx <= np.float32(max_disparity * max_disparity)), np.float32(-np.inf))
+        best12 = np.argmax(c, axis=1)
+        best21 = np.argmax(c, axis=0)
+        sc = c[i1, best12]
+        ok = (best21[best12] == i1) & (sc >= min_score) & np.isfinite(sc)
     i1 = i1[ok]
     i2 = best12[ok]
     x1, x2 = a[i1], b[i2]
     if subpixel and i1.size:
-        x1, x2 = _refine_subpixel(image2, p1[i1], x1, x2, half_window)
+        x1, x2 = _refine_subpixel(im2, p1[i1], x1, x2, half_window)
     return Matches(i1.astype(np.int64), i2.astype(np.int64), x1, x2, sc[ok].astype(np.float64))
 
 

@@ -1,0 +1,257 @@
+"""Compiled inner loops of the camera pipeline (numba, ``cache=True``): the RANSAC hypothesis loop.
+
+:func:`ransac_batch` evaluates minimal samples *in order* exactly as :func:`auvnav.vision.homography.
+estimate_homography` documents (degeneracy test, exact 4-point homography, symmetric transfer error of eq. 5,
+inlier count, adaptive number of samples of H&Z Alg. 4.5), with scalars instead of (B, N) temporaries. The exact
+homography of 4 points is the projective-basis construction (H&Z Sec. 2.3 / Example 2.12 style: the matrix that
+maps the canonical basis and (1, 1, 1) to the 4 points, ``H = B A^-1``), the same matrix as the null vector of the
+8 x 9 DLT system of H&Z Alg. 4.1 up to scale and rounding. Compiled once per machine and cached on disk.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, error_model="numpy")
+def _basis(p: np.ndarray, out: np.ndarray) -> bool:
+    """3 x 3 matrix mapping e1, e2, e3 to p0, p1, p2 and (1, 1, 1) to p3 (homogeneous); False if degenerate."""
+    x0, y0 = p[0, 0], p[0, 1]
+    x1, y1 = p[1, 0], p[1, 1]
+    x2, y2 = p[2, 0], p[2, 1]
+    x3, y3 = p[3, 0], p[3, 1]
+    # solve [p0 p1 p2] lam = p3 by Cramer's rule
+    det = x0 * (y1 - y2) - x1 * (y0 - y2) + x2 * (y0 - y1)
+    if det == 0.0 or not math.isfinite(det):
+        return False
+    l0 = (x3 * (y1 - y2) - x1 * (y3 - y2) + x2 * (y3 - y1)) / det
+    l1 = (x0 * (y3 - y2) - x3 * (y0 - y2) + x2 * (y0 - y3)) / det
+    l2 = (x0 * (y1 - y3) - x1 * (y0 - y3) + x3 * (y0 - y1)) / det
+    out[0, 0], out[0, 1], out[0, 2] = l0 * x0, l1 * x1, l2 * x2
+    out[1, 0], out[1, 1], out[1, 2] = l0 * y0, l1 * y1, l2 * y2
+    out[2, 0], out[2, 1], out[2, 2] = l0, l1, l2
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _adjugate(M: np.ndarray, out: np.ndarray) -> float:
+    """Adjugate of a 3 x 3 matrix into ``out`` (the inverse times det); returns det."""
+    out[0, 0] = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
+    out[0, 1] = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
+    out[0, 2] = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
+    out[1, 0] = M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]
+    out[1, 1] = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
+    out[1, 2] = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
+    out[2, 0] = M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]
+    out[2, 1] = M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]
+    out[2, 2] = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    return M[0, 0] * out[0, 0] + M[0, 1] * out[1, 0] + M[0, 2] * out[2, 0]
+
+
+@njit(cache=True, error_model="numpy")
+def _mul3(X: np.ndarray, Y: np.ndarray, out: np.ndarray) -> None:
+    """out = X @ Y for 3 x 3 matrices (no BLAS call)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = X[i, 0] * Y[0, j] + X[i, 1] * Y[1, j] + X[i, 2] * Y[2, j]
+
+
+@njit(cache=True, error_model="numpy")
+def _degenerate4(p: np.ndarray, area: float) -> bool:
+    """Some three of the 4 points (4, 2) span twice-area < ``area`` (nearly collinear)."""
+    for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        e1x, e1y = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+        e2x, e2y = p[k, 0] - p[i, 0], p[k, 1] - p[i, 1]
+        if abs(e1x * e2y - e1y * e2x) < area:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def _score(H: np.ndarray, Hi: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> tuple[int, float]:
+    """Inlier count and error sum of the symmetric transfer error d^2 < t2 (pixels^2)."""
+    cnt = 0
+    sse = 0.0
+    for m in range(a.shape[0]):
+        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
+        qz = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        fx = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / qz - u
+        fy = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / qz - v
+        fwd = fx * fx + fy * fy
+        if not fwd < t2:  # d^2 >= forward part (also catches NaN / inf)
+            continue
+        rz = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+        bx = (Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / rz - x
+        by = (Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / rz - y
+        d2 = fwd + bx * bx + by * by
+        if d2 < t2:
+            cnt += 1
+            sse += d2
+    return cnt, sse
+
+
+@njit(cache=True, error_model="numpy")
+def _trials_needed(count: int, n: int, confidence: float, max_trials: int) -> float:
+    """min(max_trials, N) with N = log(1 - p) / log(1 - w^4), w = count / n (H&Z eq. 4.18)."""
+    ws = (count / n) ** 4
+    if ws <= 0.0:
+        return float(max_trials)
+    if ws >= 1.0:
+        return 1.0
+    need = max(1.0, math.ceil(math.log(1.0 - confidence) / math.log(1.0 - ws) - 1e-9))
+    return min(float(max_trials), need)
+
+
+@njit(cache=True, error_model="numpy")
+def ransac_batch(
+    idx: np.ndarray,
+    an: np.ndarray,
+    bn: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    T1: np.ndarray,
+    T2inv: np.ndarray,
+    t2: float,
+    area: float,
+    confidence: float,
+    max_trials: int,
+    state: np.ndarray,
+    best_H: np.ndarray,
+) -> None:
+    """Evaluate the samples ``idx`` (B, 4) in order, updating ``state`` and ``best_H`` (3, 3) in place.
+
+    ``state`` (6,) float64: trials, degenerate, n_needed, best_count, best_sse, done (1.0 once trials >= n_needed).
+    ``an, bn`` are the Hartley-normalised points (N, 2) (degeneracy test and the 4-point solve), ``a, b`` the
+    pixels (N, 2) (errors); ``T1`` and ``T2inv`` (3, 3) take a normalised homography back to pixels.
+    """
+    n = a.shape[0]
+    s1 = np.empty((4, 2))
+    s2 = np.empty((4, 2))
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    Ai = np.empty((3, 3))
+    Hn = np.empty((3, 3))
+    Tmp = np.empty((3, 3))
+    H = np.empty((3, 3))
+    Hi = np.empty((3, 3))
+    for r in range(idx.shape[0]):
+        if state[0] >= state[2]:
+            state[5] = 1.0
+            return
+        for c in range(4):
+            k = idx[r, c]
+            s1[c, 0], s1[c, 1] = an[k, 0], an[k, 1]
+            s2[c, 0], s2[c, 1] = bn[k, 0], bn[k, 1]
+        if _degenerate4(s1, area) or _degenerate4(s2, area):
+            state[1] += 1.0
+            continue
+        if not (_basis(s1, A) and _basis(s2, B)):
+            state[1] += 1.0
+            continue
+        _adjugate(A, Ai)
+        _mul3(B, Ai, Hn)
+        nrm = math.sqrt((Hn * Hn).sum())
+        if not (nrm > 0.0 and math.isfinite(nrm)):
+            state[1] += 1.0
+            continue
+        Hn /= nrm
+        _mul3(T2inv, Hn, Tmp)
+        _mul3(Tmp, T1, H)
+        det = _adjugate(H, Hi)
+        if not (math.isfinite(det) and abs(det) > 1e-300):
+            state[1] += 1.0
+            continue
+        cnt, sse = _score(H, Hi, a, b, t2)
+        state[0] += 1.0
+        if cnt > state[3] or (cnt == state[3] and sse < state[4]):
+            state[3] = cnt
+            state[4] = sse
+            best_H[:, :] = H
+            state[2] = _trials_needed(cnt, n, confidence, max_trials)
+    if state[0] >= state[2]:
+        state[5] = 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def inlier_mask(H: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> np.ndarray:
+    """Boolean mask (N,) of symmetric transfer error d^2 < t2 under ``H`` (3, 3), as :func:`ransac_batch` scores."""
+    Hi = np.empty((3, 3))
+    _adjugate(H, Hi)
+    out = np.zeros(a.shape[0], dtype=np.bool_)
+    for m in range(a.shape[0]):
+        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
+        qz = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        fx = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / qz - u
+        fy = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / qz - v
+        fwd = fx * fx + fy * fy
+        if not fwd < t2:
+            continue
+        rz = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+        bx = (Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / rz - x
+        by = (Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / rz - y
+        out[m] = fwd + bx * bx + by * by < t2
+    return out
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+def ncc_mutual_sparse(
+    p1: np.ndarray, p2: np.ndarray, c1: np.ndarray, b: np.ndarray, max_d: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Best correlation partner of every corner within the disparity bound, both ways (paper eq. 4).
+
+    Only the pairs with ``|c1_i - b_j| <= max_d`` are correlated (image-2 corners sorted by x, a window of them
+    searched per image-1 corner), instead of the full (N1, N2) matrix. The dot products may be summed in any
+    order (vectorised), like a BLAS product.
+
+    Parameters
+    ----------
+    p1, p2 : float32 (N1, K), (N2, K)
+        Zero-mean unit-norm patches.
+    c1 : float32 (N1, 2)
+        Search centres in image 2 of the image-1 corners (x, y).
+    b : float32 (N2, 2)
+        Image-2 corners (x, y).
+    max_d : float
+        Disparity bound, pixels.
+
+    Returns
+    -------
+    best12 : int64 (N1,)
+        Index of the best image-2 corner of each image-1 corner (-1: none in range).
+    score12 : float32 (N1,)
+        Its correlation (-inf: none).
+    best21 : int64 (N2,)
+        Index of the best image-1 corner of each image-2 corner (-1: none).
+    """
+    n1, n2, k = p1.shape[0], p2.shape[0], p1.shape[1]
+    order = np.argsort(b[:, 0])
+    bx = b[order, 0]
+    best12 = np.full(n1, -1, np.int64)
+    score12 = np.full(n1, -np.inf, np.float32)
+    best21 = np.full(n2, -1, np.int64)
+    score21 = np.full(n2, -np.inf, np.float32)
+    d2max = np.float32(max_d * max_d)
+    for i in range(n1):
+        cx, cy = c1[i, 0], c1[i, 1]
+        lo = np.searchsorted(bx, cx - max_d, side="left")
+        hi = np.searchsorted(bx, cx + max_d, side="right")
+        for r in range(lo, hi):
+            j = order[r]
+            dx = cx - b[j, 0]
+            dy = cy - b[j, 1]
+            if dx * dx + dy * dy > d2max:
+                continue
+            s = np.float32(0.0)
+            for q in range(k):
+                s += p1[i, q] * p2[j, q]
+            # ties go to the lower index, as numpy's argmax
+            if s > score12[i] or (s == score12[i] and j < best12[i]):
+                score12[i] = s
+                best12[i] = j
+            if s > score21[j] or (s == score21[j] and i < best21[j]):
+                score21[j] = s
+                best21[j] = i
+    return best12, score12, best21
