@@ -11,7 +11,14 @@ import pytest
 
 from auvnav.errors import ConfigError, DataError
 from auvnav.io import read_bundle
-from auvnav.io.roscsv import load_map, read_roscsv, read_topic_csv, shipped_maps
+from auvnav.io.roscsv import (
+    bottom_track_check,
+    dvl_yaw_from_tilt,
+    load_map,
+    read_roscsv,
+    read_topic_csv,
+    shipped_maps,
+)
 from conftest import shared_data
 
 IMU_HEAD = (
@@ -176,3 +183,115 @@ def test_bad_spec_value_is_one_data_error(tmp_path: Path) -> None:
         DataError, match=rf"^{folder}: mission description ImuSpec.gyro_arw_deg_sqrt_h: Input should be"
     ):
         read_roscsv(folder, folder / "tiny.toml")
+
+
+BEAM_AZ = (45.0, -45.0, -135.0, 135.0)
+
+
+def _beams(angle_deg: float = 25.0) -> np.ndarray:
+    a, az = np.radians(angle_deg), np.radians(BEAM_AZ)
+    return np.column_stack([np.sin(a) * np.cos(az), np.sin(a) * np.sin(az), np.full(4, np.cos(a))])
+
+
+def _ranges(normal_d: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Exact slant ranges to a plane at distance h (N,) with unit normal normal_d (N, 3) (towards the bottom)."""
+    return h[:, None] / (normal_d @ _beams().T)
+
+
+def test_bottom_track_check_planted() -> None:
+    # a DVL tilted 7 deg about x glides over a flat bottom at 0.3 m/s along it while climbing 5 mm/s away from it
+    t = np.arange(0.0, 60.0, 0.125)
+    tilt = np.radians(7.0)
+    n = np.tile([0.0, -np.sin(tilt), np.cos(tilt)], (t.size, 1))
+    along = np.cross(n[0], [1.0, 0.0, 0.0])  # a unit vector in the bottom plane
+    h = 1.2 + 0.005 * t
+    v = 0.3 * along + (-0.005) * n  # v . n = -dh/dt
+    depth = 50.0 - 0.005 * t / np.cos(0.0)  # the vehicle rises as it climbs: the seabed below stays put
+    chk = bottom_track_check(
+        t, v, _ranges(n, h), beam_angle_deg=25.0, beam_azimuths_deg=BEAM_AZ, depth_t=t, depth_m=depth
+    )
+    assert chk.n_used == t.size
+    np.testing.assert_allclose(chk.mean_normal_d, n[0], atol=1e-12)
+    np.testing.assert_allclose(chk.altitude_m, h, atol=1e-12)
+    assert chk.tilt_deg == pytest.approx(7.0, abs=1e-9)
+    assert chk.speed_along_m_s == pytest.approx(0.3, abs=1e-12)
+    assert chk.normal_velocity_m_s == pytest.approx(-0.005, abs=1e-12)
+    assert chk.altitude_rate_m_s == pytest.approx(0.005, abs=1e-12)
+    assert chk.displacement_along_m == pytest.approx(0.3 * (t[-1] - t[0]), rel=1e-12)
+    assert chk.seabed_change_m == pytest.approx(0.0, abs=1e-9)  # depth + altitude constant
+    # a hovering DVL: zero velocity, constant altitude; one beam without echo still leaves a plane
+    r = _ranges(n, np.full(t.size, 1.2))
+    r[::3, 2] = 0.0
+    still = bottom_track_check(t, np.zeros((t.size, 3)), r, beam_angle_deg=25.0, beam_azimuths_deg=BEAM_AZ)
+    assert still.n_used == t.size and still.speed_along_m_s == 0.0 and still.displacement_along_m == 0.0
+    assert still.altitude_change_m == pytest.approx(0.0, abs=1e-12) and still.seabed_change_m is None
+    with pytest.raises(DataError, match=r"^bottom_track_check: no sample has 3 beam echoes and a valid velocity$"):
+        bottom_track_check(t, v, np.zeros((t.size, 4)), beam_angle_deg=25.0, beam_azimuths_deg=BEAM_AZ)
+
+
+def test_dvl_yaw_from_tilt_planted() -> None:
+    # the vehicle rocks in roll and pitch over a level bottom; the DVL sits at 30 deg yaw (R_bd = Rz(30 deg))
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import ImuSamples
+
+    t = np.arange(0.0, 60.0, 0.004)
+    roll = np.radians(3.0 * np.sin(2 * np.pi * t / 13.0))
+    pitch = np.radians(5.0 + 2.0 * np.sin(2 * np.pi * t / 7.0))
+    down_b = np.column_stack([-np.sin(pitch), np.sin(roll) * np.cos(pitch), np.cos(roll) * np.cos(pitch)])
+    imu = ImuSamples(t, np.zeros((t.size, 3)), -9.81 * down_b)
+    td = t[::31]
+    n_d = Rotation.from_euler("z", 30.0, degrees=True).inv().apply(down_b[::31])
+    chk = bottom_track_check(
+        td, np.zeros((td.size, 3)), _ranges(n_d, np.full(td.size, 1.3)), beam_angle_deg=25.0, beam_azimuths_deg=BEAM_AZ
+    )
+    ty = dvl_yaw_from_tilt(chk, imu)
+    assert ty and ty.yaw_deg == pytest.approx(30.0, abs=0.01) and ty.scale == pytest.approx(1.0, abs=0.01)
+    assert ty.r2 > 0.999 and ty.r2_mirrored < 0.9
+    level = ImuSamples(t, np.zeros((t.size, 3)), np.tile([0.0, 0.0, -9.81], (t.size, 1)))
+    flat = dvl_yaw_from_tilt(chk, level)
+    assert not flat and flat.reason == "the accelerometer tilt does not vary"
+
+
+DVL_HEAD = "time,field.header.seq,field.header.stamp,field.header.frame_id,field.vx,field.vy,field.vz"
+
+
+def test_water_track_is_not_a_ground_velocity(tmp_path: Path) -> None:
+    folder = _folder(tmp_path)
+    rows = [f"{T0 + i * 125_000_000},{i},{T0 + i * 125_000_000},dvl,0.1,0.2,0.0" for i in range(6)]
+    (folder / "dvl.csv").write_text("\n".join([DVL_HEAD, *rows]) + "\n")
+    text = MAP + '[dvl]\nfile = "dvl.csv"\nvel = ["field.vx", "field.vy", "field.vz"]\n'
+    (folder / "tiny.toml").write_text(text + 'track = "water"\n')
+    bundle, report = read_roscsv(folder, folder / "tiny.toml")
+    assert bundle.dvl is None and bundle.meta.dvl is None
+    np.testing.assert_allclose(report.extras["dvl_water_track"][:, 1:], np.tile([0.1, 0.2, 0.0, 1.0], (6, 1)))
+    assert report.kept["dvl water track (extras only)"] == 6
+    assert any("water track" in n and "not imported as the dvl stream" in n for n in report.notes)
+    (folder / "tiny.toml").write_text(text + "beam_angle_deg = 25.0\n")
+    with pytest.raises(ConfigError, match=r"tiny.toml: dvl: Value error, beam_ranges, beam_angle_deg and "):
+        load_map(folder / "tiny.toml")
+    (folder / "tiny.toml").write_text(text + "[dvl.mount]\ntime_offset_s = -0.25\n")
+    bundle, _ = read_roscsv(folder, folder / "tiny.toml")
+    assert bundle.dvl.t[1] == pytest.approx(bundle.imu.t[0] + 0.125 - 0.25, abs=1e-9)  # on the vehicle clock
+
+
+def test_real_eva_dvl_is_bottom_track_and_moving() -> None:
+    bundle, report = read_roscsv(shared_data("eva_auv"), "eva_auv")
+    chk = report.settings["dvl_bottom_check"]
+    assert chk["n_used"] == 576
+    # the velocity lies in the bottom plane fitted through the four beam footprints (|v . n| < 3 % of the speed)
+    assert chk["speed_along_m_s"] == pytest.approx(0.345, abs=0.002)
+    assert abs(chk["normal_velocity_m_s"]) < 0.03 * chk["speed_along_m_s"]
+    assert chk["tilt_deg"] == pytest.approx(8.9, abs=0.1)
+    # the altitude grows 0.12 m while the vehicle goes 0.03 m deeper: the seabed below is not the same one
+    assert chk["altitude_change_m"] == pytest.approx(0.124, abs=0.005)
+    assert chk["depth_change_m"] == pytest.approx(0.028, abs=0.003)
+    assert chk["seabed_change_m"] > 0.1
+    assert chk["displacement_along_m"] == pytest.approx(24.8, abs=0.1)
+    # the DVL's tilt changes are the accelerometer's turned by 45 deg: the map's mounting
+    tilt = report.settings["dvl_tilt_yaw"]
+    assert tilt["yaw_deg"] == pytest.approx(45.0, abs=0.3) and tilt["scale"] == pytest.approx(1.11, abs=0.02)
+    assert bundle.meta.dvl.mount.rotation_rpy_deg == (0.0, 0.0, 45.0)
+    # times: the header stamp 1680791200176588497 ns minus the 0.147 s from output message back to bottom echo
+    assert bundle.dvl.t[0] == pytest.approx(0.176588497 - 0.147, abs=1e-9)
+    assert bundle.meta.dvl.mount.time_offset_s == -0.147

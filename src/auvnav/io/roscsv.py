@@ -15,7 +15,9 @@ of a level vehicle at rest reads (0, 0, -g)).
 
 Times: ``time_column`` (default ``field.header.stamp``) in integer nanoseconds, made relative to
 ``start_unix_s`` (the whole second at or before the first sample of any stream), subtracted in integer arithmetic
-so that no precision is lost; the original stamps are ``t + start_unix_s``.
+so that no precision is lost; the original stamps are ``t + start_unix_s - mount.time_offset_s`` (a stream's
+``[<stream>.mount] time_offset_s`` in the map is added, as when a bundle is read: the in-memory bundle is on the
+vehicle clock, and a written bundle keeps the file stamps).
 """
 
 from __future__ import annotations
@@ -27,11 +29,11 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import ConfigError, DataError
 from ..types import (
@@ -53,11 +55,15 @@ from .stpere import ImportReport, mission_errors
 
 __all__ = [
     "AltimeterMap",
+    "BottomTrackCheck",
     "CsvTopic",
     "DepthMap",
     "DvlMap",
     "ImuMap",
     "RosCsvMap",
+    "TiltYaw",
+    "bottom_track_check",
+    "dvl_yaw_from_tilt",
     "load_map",
     "read_roscsv",
     "read_topic_csv",
@@ -88,13 +94,39 @@ class ImuMap(_Stream):
 
 
 class DvlMap(_Stream):
-    """DVL topic: three velocity columns and optional per-axis figure-of-merit columns."""
+    """DVL topic: three velocity columns, optional per-axis figure-of-merit columns and the beam geometry.
+
+    ``track`` says what the velocity is measured against. Only a bottom-track velocity is a velocity over the sea
+    floor (the ``dvl`` stream); a water-track velocity is relative to a layer of water that moves with the current,
+    so it is kept as the side table ``extras["dvl_water_track"]`` and never fed to the filter as ground velocity.
+    ``beam_ranges``, ``beam_angle_deg`` and ``beam_azimuths_deg`` (all three or none) enable the bottom-track check
+    (:func:`bottom_track_check`) reported by the importer.
+    """
 
     vel: tuple[str, str, str] = Field(description="velocity columns (m/s) of x, y, z in the DVL frame")
     fom: tuple[str, str, str] | None = Field(None, description="figure-of-merit column per axis")
     fom_max: float = Field(1.0, gt=0, description="an axis is invalid where its figure of merit is >= this")
     invalid_value: float | None = Field(-32.768, description="marker of an invalid velocity (Nortek: -32.768)")
+    track: Literal["bottom", "water"] = Field(
+        "bottom", description="'bottom': velocity over the sea floor (the dvl stream); 'water': relative to water"
+    )
+    beam_ranges: tuple[str, ...] | None = Field(None, description="slant range column per beam, m (<= 0: no echo)")
+    beam_angle_deg: float | None = Field(None, gt=0, lt=90, description="beam angle from the DVL z axis, deg")
+    beam_azimuths_deg: tuple[float, ...] | None = Field(
+        None, description="azimuth of each beam about the DVL z axis, from x towards y, deg (same order as ranges)"
+    )
     spec: dict[str, float] = Field(default_factory=dict, description="DvlSpec fields for mission.toml")
+
+    @model_validator(mode="after")
+    def _beams(self) -> DvlMap:
+        given = [self.beam_ranges is not None, self.beam_angle_deg is not None, self.beam_azimuths_deg is not None]
+        if any(given) and not all(given):
+            raise ValueError("beam_ranges, beam_angle_deg and beam_azimuths_deg go together (all three or none)")
+        if self.beam_ranges is not None and (
+            len(self.beam_ranges) < 3 or len(self.beam_ranges) != len(self.beam_azimuths_deg or ())
+        ):
+            raise ValueError("beam_ranges and beam_azimuths_deg need the same length, at least 3")
+        return self
 
 
 class DepthMap(_Stream):
@@ -276,6 +308,283 @@ def _rebuild(topic: CsvTopic, exc: DataError) -> DataError:
     return DataError(f"{loc}: {exc}", index=i, field=exc.field)
 
 
+@dataclass(frozen=True, eq=False)
+class BottomTrackCheck:
+    """A navigator's check of a DVL velocity against the bottom that its own beams range to.
+
+    The beam unit vectors in the DVL frame ``d`` are ``u_i = (sin a cos z_i, sin a sin z_i, cos a)`` (beam angle
+    ``a`` from the z axis, azimuth ``z_i``; ``d``'s z axis points from the transducer face towards the bottom).
+    The footprints ``p_i = r_i u_i`` of the slant ranges ``r_i`` give the bottom plane (least squares through the
+    footprints, exact for three beams): unit normal ``n`` (towards the bottom) and altitude ``h = n . p`` along it.
+    A velocity of the instrument over that bottom has ``v . n = -dh/dt`` and its along-bottom part
+    ``v - (v . n) n`` is the motion over the ground. A DVL that holds still over a static bottom therefore reads
+    a near-zero velocity and a constant ``h + depth``; a DVL that moves over it sees its altitude follow the
+    terrain. (The beam vectors are the standard Janus geometry behind the beam-to-instrument transform, e.g.
+    Brokloff, "Matrix algorithm for Doppler sonar navigation", OCEANS 1994; the plane is the total-least-squares
+    fit through the footprints.)
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        DVL sample times, s.
+    normal_d : ndarray, shape (N, 3)
+        Bottom normal in ``d`` per sample (NaN where fewer than 3 beams have an echo or the velocity is invalid).
+    altitude_m : ndarray, shape (N,)
+        Distance to the bottom plane along its normal, m (NaN as ``normal_d``).
+    n_used : int
+        Samples with a plane and a valid velocity.
+    mean_normal_d : ndarray, shape (3,)
+        Mean unit bottom normal in ``d``.
+    tilt_deg : float
+        Angle between the mean normal and ``d``'s z axis, deg.
+    speed_along_m_s : float
+        Mean magnitude of the along-bottom velocity, m/s.
+    normal_velocity_m_s : float
+        Mean ``v . n`` (positive towards the bottom), m/s.
+    altitude_rate_m_s : float
+        Least-squares slope of the altitude over time, m/s.
+    altitude_change_m : float
+        Mean altitude over the last ``window_s`` minus that over the first, m.
+    displacement_along_m : float
+        Straight-line length of the integrated along-bottom velocity in ``d``, m (a displacement over the
+        ground while the heading is steady).
+    depth_change_m : float or None
+        Same-window change of the vehicle depth, m (None without a depth stream).
+    seabed_change_m : float or None
+        ``depth_change_m + altitude_change_m``: change of the bottom depth below the DVL for a near-level bottom
+        (positive: deeper), m. Zero within the altitude noise for a vehicle that hovers in place.
+    """
+
+    t: F64
+    normal_d: F64
+    altitude_m: F64
+    n_used: int
+    mean_normal_d: F64
+    tilt_deg: float
+    speed_along_m_s: float
+    normal_velocity_m_s: float
+    altitude_rate_m_s: float
+    altitude_change_m: float
+    displacement_along_m: float
+    depth_change_m: float | None
+    seabed_change_m: float | None
+
+    def summary(self) -> str:
+        """One sentence with the numbers (used as an import-report note)."""
+        text = (
+            f"dvl bottom-track check ({self.n_used} samples with >= 3 beam echoes): bottom plane tilted "
+            f"{self.tilt_deg:.1f} deg in the DVL frame; velocity along the bottom {self.speed_along_m_s:.3f} m/s, "
+            f"across it {self.normal_velocity_m_s:+.4f} m/s; altitude {self.altitude_change_m:+.3f} m over the record"
+        )
+        if self.depth_change_m is not None and self.seabed_change_m is not None:
+            text += (
+                f" while the depth changed {self.depth_change_m:+.3f} m (seabed below {self.seabed_change_m:+.3f} m)"
+            )
+        return text + f"; along-bottom displacement {self.displacement_along_m:.2f} m"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Scalar results as plain values (for JSON)."""
+        return {
+            "n_used": self.n_used,
+            "mean_normal_d": [round(float(v), 6) for v in self.mean_normal_d],
+            "tilt_deg": round(self.tilt_deg, 4),
+            "speed_along_m_s": round(self.speed_along_m_s, 6),
+            "normal_velocity_m_s": round(self.normal_velocity_m_s, 6),
+            "altitude_rate_m_s": round(self.altitude_rate_m_s, 6),
+            "altitude_change_m": round(self.altitude_change_m, 6),
+            "displacement_along_m": round(self.displacement_along_m, 4),
+            "depth_change_m": None if self.depth_change_m is None else round(self.depth_change_m, 6),
+            "seabed_change_m": None if self.seabed_change_m is None else round(self.seabed_change_m, 6),
+        }
+
+
+def _window_means(t: F64, x: F64, window_s: float) -> tuple[float, float]:
+    ok = np.isfinite(x)
+    first = ok & (t <= t[0] + window_s)
+    last = ok & (t >= t[-1] - window_s)
+    if not first.any() or not last.any():
+        return math.nan, math.nan
+    return float(x[first].mean()), float(x[last].mean())
+
+
+def bottom_track_check(
+    t: F64,
+    vel_d: F64,
+    ranges: F64,
+    *,
+    beam_angle_deg: float,
+    beam_azimuths_deg: tuple[float, ...] | list[float],
+    depth_t: F64 | None = None,
+    depth_m: F64 | None = None,
+    window_s: float = 8.0,
+) -> BottomTrackCheck:
+    """Check a DVL velocity against the bottom plane seen by its beams (see :class:`BottomTrackCheck`).
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times, s (increasing).
+    vel_d : ndarray, shape (N, 3)
+        Velocity in the DVL frame, m/s (NaN where invalid).
+    ranges : ndarray, shape (N, B)
+        Slant range per beam, m; values <= 0 or NaN mean no echo. ``B >= 3``.
+    beam_angle_deg : float
+        Beam angle from the DVL z axis, deg (keyword-only).
+    beam_azimuths_deg : sequence of B floats
+        Azimuth of each beam about z, from x towards y, deg.
+    depth_t, depth_m : ndarray, shape (M,), optional
+        Vehicle depth samples (s, m, positive down) on the same clock, for ``seabed_change_m``.
+    window_s : float
+        Length of the first and last windows whose means give the changes, s.
+
+    Returns
+    -------
+    BottomTrackCheck
+
+    Raises
+    ------
+    DataError
+        Shapes that do not match, fewer than three beams, or no sample with a plane and a velocity.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    v = np.asarray(vel_d, dtype=np.float64)
+    r = np.asarray(ranges, dtype=np.float64)
+    az = np.radians(np.asarray(beam_azimuths_deg, dtype=np.float64))
+    n_beams = az.size
+    if v.shape != (t.size, 3) or r.shape != (t.size, n_beams) or n_beams < 3:
+        raise DataError(
+            f"bottom_track_check: vel_d {v.shape}, ranges {r.shape} for {t.size} times and {n_beams} beam azimuths "
+            "(expected (N, 3) and (N, B) with B >= 3)"
+        )
+    a = math.radians(beam_angle_deg)
+    u = np.column_stack([np.sin(a) * np.cos(az), np.sin(a) * np.sin(az), np.full(n_beams, np.cos(a))])
+    echo = np.isfinite(r) & (r > 0)
+    normals = np.full((t.size, 3), np.nan)
+    alt = np.full(t.size, np.nan)
+    ok_v = np.isfinite(v).all(axis=1)
+    for i in np.flatnonzero((echo.sum(axis=1) >= 3) & ok_v):
+        pts = r[i, echo[i], None] * u[echo[i]]
+        c = pts.mean(axis=0)
+        n = np.linalg.svd(pts - c)[2][-1]
+        n = -n if n[2] < 0 else n
+        normals[i], alt[i] = n, float(n @ c)
+    used = np.isfinite(alt)
+    if not used.any():
+        raise DataError("bottom_track_check: no sample has 3 beam echoes and a valid velocity")
+    vn = np.einsum("ij,ij->i", np.where(used[:, None], v, 0.0), np.nan_to_num(normals))
+    v_along = np.where(used[:, None], v - vn[:, None] * np.nan_to_num(normals), 0.0)
+    mean_n = np.nanmean(normals, axis=0)
+    mean_n /= np.linalg.norm(mean_n)
+    tu = t[used]
+    rate = float(np.polyfit(tu - tu[0], alt[used], 1)[0]) if used.sum() > 1 else 0.0
+    a0, a1 = _window_means(t, alt, window_s)
+    disp = np.trapezoid(v_along, t, axis=0) if t.size > 1 else np.zeros(3)
+    depth_change = seabed = None
+    if depth_t is not None and depth_m is not None:
+        dt_ = np.asarray(depth_t, dtype=np.float64)
+        d_at = np.interp(t, dt_, np.asarray(depth_m, dtype=np.float64), left=np.nan, right=np.nan)
+        d0, d1 = _window_means(t, np.where(used, d_at, np.nan), window_s)
+        if math.isfinite(d0) and math.isfinite(d1):
+            depth_change = d1 - d0
+            seabed = depth_change + (a1 - a0)
+    return BottomTrackCheck(
+        t=t,
+        normal_d=normals,
+        altitude_m=alt,
+        n_used=int(used.sum()),
+        mean_normal_d=mean_n,
+        tilt_deg=math.degrees(math.acos(min(1.0, float(mean_n[2])))),
+        speed_along_m_s=float(np.linalg.norm(v_along[used], axis=1).mean()),
+        normal_velocity_m_s=float(vn[used].mean()),
+        altitude_rate_m_s=rate,
+        altitude_change_m=a1 - a0,
+        displacement_along_m=float(np.linalg.norm(disp)),
+        depth_change_m=depth_change,
+        seabed_change_m=seabed,
+    )
+
+
+@dataclass(frozen=True)
+class TiltYaw:
+    """Yaw of the DVL frame in the IMU body frame from the tilt both see (:func:`dvl_yaw_from_tilt`).
+
+    ``yaw_deg`` is the yaw of ``R_bd`` (``[dvl.mount] rotation_rpy_deg = [0, 0, yaw_deg]`` when both z axes point
+    down); ``scale`` the ratio of the tilt changes seen by the DVL and by the accelerometer (1 when both are
+    right); ``r2`` the share of the DVL's tilt changes explained by the rotated accelerometer tilt, and
+    ``r2_mirrored`` the same for the best mirror image (a frame with one axis flipped): a rotation is supported
+    when ``r2`` is clearly the larger. ``reason`` is empty when a fit was made; the object is falsy otherwise.
+    """
+
+    yaw_deg: float
+    scale: float
+    r2: float
+    r2_mirrored: float
+    n_windows: int
+    reason: str = ""
+
+    def __bool__(self) -> bool:
+        return not self.reason
+
+
+def dvl_yaw_from_tilt(check: BottomTrackCheck, imu: ImuSamples, *, window_s: float = 2.0) -> TiltYaw:
+    """Yaw of the DVL relative to the IMU from how the tilt changes: the beams' bottom normal against gravity.
+
+    Over a planar bottom the normal seen by the beams (``check.normal_d``) and the gravity direction seen by the
+    accelerometer (``-f_b/|f_b|``, FRD) change together when the vehicle rolls and pitches: the changes in
+    ``d`` are those in ``b`` turned by ``R_db``. The horizontal parts of the window-mean changes are fitted as
+    ``z_d = c z_b`` in complex form (least squares); ``yaw_deg = -arg(c)``. The bottom's own slope only adds a
+    constant, which the de-meaning removes. Needs tilt that varies by more than the range quantisation.
+
+    Parameters
+    ----------
+    check : BottomTrackCheck
+        From :func:`bottom_track_check` on the DVL (times on the IMU's clock).
+    imu : ImuSamples
+        Specific force ``accel_b`` (N, 3) in the FRD body frame, m/s^2.
+    window_s : float
+        Averaging window, s (keyword-only).
+
+    Returns
+    -------
+    TiltYaw
+        Falsy with a reason when there are fewer than 8 windows or the tilt does not vary.
+    """
+    f = imu.accel_b
+    g_b = -f / np.linalg.norm(f, axis=1, keepdims=True)
+    # the gravity direction averaged over one DVL interval around each DVL time (the same instants on both sides)
+    half = 0.5 * float(np.median(np.diff(check.t))) if check.t.size > 1 else window_s
+    csum = np.vstack([np.zeros(3), np.cumsum(g_b, axis=0)])
+    lo_i = np.searchsorted(imu.t, check.t - half)
+    hi_i = np.searchsorted(imu.t, check.t + half)
+    count = (hi_i - lo_i)[:, None]
+    g_at = np.where(count > 0, (csum[hi_i] - csum[lo_i]) / np.maximum(count, 1), np.nan)
+    have = np.isfinite(check.altitude_m) & np.isfinite(g_at).all(axis=1)
+    edges = np.arange(check.t[0], check.t[-1] + window_s, window_s)
+    zb, zd = [], []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sd = (check.t >= lo) & (check.t < hi) & have
+        if sd.sum() >= 2:
+            nd, gb = check.normal_d[sd].mean(axis=0), g_at[sd].mean(axis=0)
+            zd.append(complex(nd[0], nd[1]))
+            zb.append(complex(gb[0], gb[1]))
+    if len(zb) < 8:
+        return TiltYaw(math.nan, math.nan, math.nan, math.nan, len(zb), f"{len(zb)} windows with data (need 8)")
+    b = np.array(zb) - np.mean(zb)
+    d = np.array(zd) - np.mean(zd)
+    if np.vdot(b, b).real < 1e-10:
+        return TiltYaw(math.nan, math.nan, math.nan, math.nan, len(zb), "the accelerometer tilt does not vary")
+    c = np.vdot(b, d) / np.vdot(b, b)
+    cm = np.sum(b * d) / np.vdot(b, b)  # mirror image: z_d = c conj(z_b)
+    total = float(np.vdot(d, d).real)
+    return TiltYaw(
+        yaw_deg=-math.degrees(float(np.angle(c))),
+        scale=float(abs(c)),
+        r2=1.0 - float(np.sum(np.abs(d - c * b) ** 2)) / total,
+        r2_mirrored=1.0 - float(np.sum(np.abs(d - cm * np.conj(b)) ** 2)) / total,
+        n_windows=len(zb),
+    )
+
+
 @mission_errors
 def read_roscsv(
     folder: str | Path,
@@ -325,7 +634,8 @@ def read_roscsv(
             raise DataError(f"{path}: file named by the map [{key}] is missing")
         same = [t for t in topics.values() if t.path == path]
         topics[key] = same[0] if same else read_topic_csv(path)
-        stamps[key] = topics[key].stamps_ns(sm.time_column)
+        # the mount's time offset puts the sensor's stamps on the vehicle clock (a bundle in memory is on it)
+        stamps[key] = topics[key].stamps_ns(sm.time_column) + round(sm.mount.time_offset_s * 1e9)
         files[key] = str(path)
     if not topics:
         raise ConfigError(f"map {m.name!r}: no stream sections ([imu], [dvl], [depth], [altimeter])")
@@ -341,6 +651,9 @@ def read_roscsv(
     notes: list[str] = []
     streams: dict[str, Any] = {}
     specs: dict[str, Any] = {}
+    extras: dict[str, F64] = {}
+    extra_columns: dict[str, tuple[str, ...]] = {}
+    settings: dict[str, Any] = {"map": m.name, "start_unix_s": t0_s}
 
     if m.imu is not None:
         tp, mi = topics["imu"], m.imu
@@ -370,12 +683,22 @@ def read_roscsv(
             valid &= ~bad_fom
         t = rel("dvl")
         try:
-            streams["dvl"] = DvlSamples(t, np.where(valid, vel, np.nan), valid)
+            dvl = DvlSamples(t, np.where(valid, vel, np.nan), valid)
         except DataError as exc:
             raise _rebuild(tp, exc) from None
-        specs["dvl"] = DvlSpec(rate_hz=_rate(t), mount=md.mount, **md.spec)
-        kept["dvl"] = len(t)
-        kept["dvl valid (all axes)"] = int(valid.all(axis=1).sum())
+        if md.track == "bottom":
+            streams["dvl"] = dvl
+            specs["dvl"] = DvlSpec(rate_hz=_rate(t), mount=md.mount, **md.spec)
+            kept["dvl"] = len(t)
+            kept["dvl valid (all axes)"] = int(valid.all(axis=1).sum())
+        else:
+            extras["dvl_water_track"] = np.column_stack([t, dvl.vel_d, valid.all(axis=1)])
+            extra_columns["dvl_water_track"] = ("t_s", "vx_m_s", "vy_m_s", "vz_m_s", "valid")
+            kept["dvl water track (extras only)"] = len(t)
+            notes.append(
+                "dvl: the map marks this velocity as water track (relative to a water layer, not the sea floor): "
+                "kept as extras['dvl_water_track'], not imported as the dvl stream"
+            )
         dropped["dvl (axes marked invalid)"] = reasons
     if m.depth is not None:
         tp, mp = topics["depth"], m.depth
@@ -406,6 +729,8 @@ def read_roscsv(
         kept["altimeter"] = int((n_ok > 0).sum())
         dropped["altimeter"] = {"no valid beam range": int((n_ok == 0).sum())}
         notes.append(f"altitude = mean valid slant range * cos({ma.beam_angle_deg:g} deg)")
+    if m.dvl is not None and m.dvl.track == "bottom" and m.dvl.beam_ranges is not None:
+        notes.extend(_dvl_checks(m.dvl, topics["dvl"], streams, settings))
     used = {Path(f).name for f in files.values()}
     for f in sorted(p.name for p in folder.iterdir() if p.is_file()):
         if f in m.ignore:
@@ -429,9 +754,44 @@ def read_roscsv(
         kept=kept,
         dropped={k: v for k, v in dropped.items() if any(v.values())},
         notes=tuple(notes),
-        settings={"map": m.name, "start_unix_s": t0_s},
+        extras=extras,
+        extra_columns=extra_columns,
+        settings=settings,
     )
     return bundle, report
+
+
+def _dvl_checks(md: DvlMap, tp: CsvTopic, streams: dict[str, Any], settings: dict[str, Any]) -> list[str]:
+    """Bottom-track check and the tilt-based DVL yaw, as report notes and settings (never changes a stream)."""
+    assert md.beam_ranges is not None and md.beam_angle_deg is not None and md.beam_azimuths_deg is not None
+    ranges = np.column_stack([tp.numbers(c) for c in md.beam_ranges])
+    dvl, dep = streams["dvl"], streams.get("depth")
+    try:
+        chk = bottom_track_check(
+            dvl.t,
+            dvl.vel_d,
+            ranges,
+            beam_angle_deg=md.beam_angle_deg,
+            beam_azimuths_deg=md.beam_azimuths_deg,
+            depth_t=None if dep is None else dep.t,
+            depth_m=None if dep is None else dep.depth,
+        )
+    except DataError as exc:
+        return [f"dvl bottom-track check not made: {exc}"]
+    settings["dvl_bottom_check"] = chk.to_dict()
+    notes = [chk.summary()]
+    if "imu" in streams:
+        ty = dvl_yaw_from_tilt(chk, streams["imu"])
+        settings["dvl_tilt_yaw"] = {k: getattr(ty, k) for k in ("yaw_deg", "scale", "r2", "r2_mirrored", "n_windows")}
+        if ty:
+            notes.append(
+                f"dvl tilt against accelerometer tilt: DVL yaw {ty.yaw_deg:+.1f} deg in the IMU frame (scale "
+                f"{ty.scale:.2f}, R^2 {ty.r2:.2f}, mirrored {ty.r2_mirrored:.2f}, {ty.n_windows} windows); the "
+                f"map's [dvl.mount] yaw is {md.mount.rotation_rpy_deg[2]:g} deg"
+            )
+        else:
+            notes.append(f"dvl tilt against accelerometer tilt: no fit ({ty.reason})")
+    return notes
 
 
 def _rate(t: F64) -> float:
