@@ -108,27 +108,50 @@ def eva(folder: Path, repeat: int) -> None:
     import pandas as pd
 
     from auvnav.fusion import FusionConfig, run_filter
-    from auvnav.io.roscsv import read_roscsv
+    from auvnav.io.roscsv import load_map, read_roscsv
+    from auvnav.types import Mount
 
-    t_ours, (bundle, _) = _best(lambda: read_roscsv(folder, "eva_auv"), repeat)
+    t_ours, (bundle, report) = _best(lambda: read_roscsv(folder, "eva_auv"), repeat)
     files = ["EVA_VMES_IMU.txt", "EVA_VMES_DVL.txt", "EVA_VMES_PRESSURE.txt"]
     t_peer, _ = _best(lambda: [pd.read_csv(folder / f) for f in files], repeat)
     print(f"\n## EVA ({folder})")
     print(
         f"import: read_roscsv {t_ours * 1e3:.0f} ms, pandas.read_csv of the same 3 files {t_peer * 1e3:.0f} ms, "
-        f"ratio ours/pandas {t_ours / t_peer:.2f}"
+        f"ratio ours/pandas {t_ours / t_peer:.2f} (ours also runs the DVL bottom-track and tilt checks)"
     )
-    print(_row("estimator", "max |p-p0| m", "final |p-p0| m", "depth span m", w=16))
-    for label, sensors in (("fusion IMU+DVL+depth", None), ("fusion IMU+depth (no DVL)", {"depth"})):
-        res = run_filter(bundle, FusionConfig(), sensors=sensors)
+    # what the DVL says about itself (auvnav.io.roscsv.bottom_track_check / dvl_yaw_from_tilt, in the report)
+    chk, tilt = report.settings["dvl_bottom_check"], report.settings["dvl_tilt_yaw"]
+    print(
+        f"DVL (bottom-track record, {chk['n_used']} samples, all valid): velocity along the bottom plane of its four "
+        f"beam ranges {chk['speed_along_m_s']:.3f} m/s, across it {chk['normal_velocity_m_s']:+.4f} m/s; "
+        f"altitude {chk['altitude_change_m']:+.3f} m while the depth changed {chk['depth_change_m']:+.3f} m "
+        f"(seabed below the DVL {chk['seabed_change_m']:+.3f} m): the vehicle moved "
+        f"{chk['displacement_along_m']:.1f} m over the bottom"
+    )
+    print(
+        f"DVL yaw in the IMU frame from the tilt both see: {tilt['yaw_deg']:+.1f} deg (R^2 {tilt['r2']:.2f}); "
+        f"map mount yaw {bundle.meta.dvl.mount.rotation_rpy_deg[2]:g} deg, DVL time offset "
+        f"{bundle.meta.dvl.mount.time_offset_s:+.3f} s (echo time field.dt2)"
+    )
+    m = load_map("eva_auv")
+    ident = m.model_copy(update={"dvl": m.dvl.model_copy(update={"mount": Mount()})})
+    b_ident, _ = read_roscsv(folder, ident)
+    print(_row("estimator", "max |p-p0| m", "final |p-p0| m", "depth span m", "DVL acc/rej", w=16))
+    for label, b, sensors in (
+        ("fusion IMU+DVL+depth", bundle, None),
+        ("same, DVL mount identity", b_ident, None),
+        ("fusion IMU+depth (no DVL)", bundle, {"depth"}),
+    ):
+        res = run_filter(b, FusionConfig(), sensors=sensors)
         p = res.trajectory.pos_n
         d = np.linalg.norm(p[:, :2] - p[0, :2], axis=1)
-        print(_row(label.ljust(28), f"{d.max():.2f}", f"{d[-1]:.2f}", f"{np.ptp(p[:, 2]):.3f}", w=16))
+        acc = f"{res.accepted.get('dvl', 0)}/{res.rejected.get('dvl', 0)}"
+        print(_row(label.ljust(28), f"{d.max():.2f}", f"{d[-1]:.2f}", f"{np.ptp(p[:, 2]):.3f}", acc, w=16))
     v = bundle.dvl.vel_d
     print(
         f"DVL mean velocity in its frame {np.round(np.nanmean(v, axis=0), 3).tolist()} m/s over "
         f"{bundle.dvl.duration:.1f} s: {np.linalg.norm(np.nanmean(v[:, :2], axis=0)) * bundle.dvl.duration:.1f} m "
-        "of horizontal motion according to the DVL"
+        "of horizontal motion according to the DVL; the 0.5 m hover target is not what these data show"
     )
 
 
