@@ -176,6 +176,48 @@ def test_refinement_jacobian_matches_finite_differences():
     np.testing.assert_allclose(J, num, rtol=1e-5, atol=1e-6)
 
 
+def test_compiled_kernels_agree_with_the_numpy_forms():
+    from auvnav.vision import _kernels as kn
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(30, 2))
+    Ht = np.array([[1.1, 0.1, 0.2], [-0.05, 0.9, 0.1], [0.05, -0.02, 1.0]])
+    b = apply_homography(Ht, a) + rng.normal(scale=0.01, size=(30, 2))
+    h = Ht.ravel() / np.linalg.norm(Ht)
+    # Gauss-Newton system == J^T J, J^T r, r.r of the tested residuals
+    r, J = _lm_residuals(h, a, b, 0.7, 1.3, True)
+    JTJ, g = np.empty((9, 9)), np.empty(9)
+    cost = kn.lm_system(h, a, b, 0.7, 1.3, JTJ, g)
+    np.testing.assert_allclose(JTJ, J.T @ J, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(g, J.T @ r, rtol=1e-10, atol=1e-14)
+    assert cost == pytest.approx(float(r @ r), rel=1e-12)
+    assert kn.lm_cost(h, a, b, 0.7, 1.3) == pytest.approx(cost, rel=1e-12)
+    # DLT normal matrix == A^T A of the explicit 2N x 9 system
+    x, y, u, v = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+    z, o = np.zeros(30), np.ones(30)
+    A = np.vstack(
+        [
+            np.column_stack([z, z, z, -x, -y, -o, v * x, v * y, v]),
+            np.column_stack([x, y, o, z, z, z, -u * x, -u * y, -u]),
+        ]
+    )
+    np.testing.assert_allclose(kn.dlt_normal_matrix(a, b), A.T @ A, rtol=1e-12, atol=1e-12)
+    # the projective-basis 4-point homography maps the 4 points exactly
+    Hb = np.empty((3, 3))
+    Ba, Bb, Ai = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    assert kn._basis(a[:4], Ba) and kn._basis(b[:4], Bb)
+    kn._adjugate(Ba, Ai)
+    kn._mul3(Bb, Ai, Hb)
+    np.testing.assert_allclose(apply_homography(Hb, a[:4]), b[:4], atol=1e-12)
+    # inlier mask and d^2 as the numpy definition of eq. (5)
+    d2 = kn.sym_transfer_d2(Ht, a, b)
+    back = apply_homography(np.linalg.inv(Ht), b)
+    want = ((apply_homography(Ht, a) - b) ** 2).sum(1) + ((back - a) ** 2).sum(1)
+    np.testing.assert_allclose(d2, want, rtol=1e-9, atol=1e-18)
+    t2 = float(np.median(want))
+    np.testing.assert_array_equal(kn.inlier_mask(Ht, a, b, t2), want < t2)
+
+
 def test_refinement_lowers_the_symmetric_transfer_cost():
     x1, x2, _ = planted(100, 0, noise=1.0, seed=12)
     H0 = dlt_homography(x1, x2)

@@ -255,3 +255,124 @@ def ncc_mutual_sparse(
                 score21[j] = s
                 best21[j] = i
     return best12, score12, best21
+
+
+@njit(cache=True, error_model="numpy")
+def dlt_normal_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``A^T A`` (9, 9) of the 2N x 9 DLT system of H&Z Alg. 4.1 for points (N, 2), accumulated row by row."""
+    M = np.zeros((9, 9))
+    r1 = np.zeros(9)
+    r2 = np.zeros(9)
+    for m in range(a.shape[0]):
+        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
+        r1[3], r1[4], r1[5] = -x, -y, -1.0
+        r1[6], r1[7], r1[8] = v * x, v * y, v
+        r2[0], r2[1], r2[2] = x, y, 1.0
+        r2[6], r2[7], r2[8] = -u * x, -u * y, -u
+        for i in range(9):
+            for j in range(i, 9):
+                M[i, j] += r1[i] * r1[j] + r2[i] * r2[j]
+    for i in range(9):
+        for j in range(i):
+            M[i, j] = M[j, i]
+    return M
+
+
+@njit(cache=True, error_model="numpy")
+def lm_system(
+    h: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float, JTJ: np.ndarray, g: np.ndarray
+) -> float:
+    """Gauss-Newton system of the symmetric transfer error at ``h`` (9,), normalised points (N, 2).
+
+    Same residuals and Jacobian as :func:`auvnav.vision.homography._lm_residuals` (pixels: forward residuals
+    divided by ``s2``, backward by ``s1``), accumulated point by point: fills ``JTJ`` (9, 9) and ``g = J^T r``
+    (9,), returns the cost ``r . r`` (NaN/inf when ``H`` is singular or a point maps to infinity).
+    """
+    H = h.reshape(3, 3)
+    Hi = np.empty((3, 3))
+    det = _adjugate(H, Hi)
+    Hi /= det
+    JTJ[:, :] = 0.0
+    g[:] = 0.0
+    cost = 0.0
+    jr = np.zeros((4, 9))
+    res = np.zeros(4)
+    for m in range(a.shape[0]):
+        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
+        u0 = H[0, 0] * x + H[0, 1] * y + H[0, 2]
+        u1 = H[1, 0] * x + H[1, 1] * y + H[1, 2]
+        u2 = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        p0, p1 = u0 / u2, u1 / u2
+        v0 = Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]
+        v1 = Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]
+        v2 = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+        q0, q1 = v0 / v2, v1 / v2
+        res[0], res[1] = (p0 - u) / s2, (p1 - v) / s2
+        res[2], res[3] = (q0 - x) / s1, (q1 - y) / s1
+        # forward: d p / d H (rows 0, 1)
+        f = 1.0 / (u2 * s2)
+        jr[0, :] = 0.0
+        jr[1, :] = 0.0
+        jr[0, 0], jr[0, 1], jr[0, 2] = x * f, y * f, f
+        jr[1, 3], jr[1, 4], jr[1, 5] = x * f, y * f, f
+        jr[0, 6], jr[0, 7], jr[0, 8] = -p0 * x * f, -p0 * y * f, -p0 * f
+        jr[1, 6], jr[1, 7], jr[1, 8] = -p1 * x * f, -p1 * y * f, -p1 * f
+        # backward: d q / d H[r, s] = -A[:, r] v[s] / v2 with A = Hi[:2] - q Hi[2]
+        fb = -1.0 / (v2 * s1)
+        vv = (v0, v1, v2)
+        for r in range(3):
+            A0 = (Hi[0, r] - q0 * Hi[2, r]) * fb
+            A1 = (Hi[1, r] - q1 * Hi[2, r]) * fb
+            for s in range(3):
+                jr[2, 3 * r + s] = A0 * vv[s]
+                jr[3, 3 * r + s] = A1 * vv[s]
+        for k in range(4):
+            cost += res[k] * res[k]
+            for i in range(9):
+                jki = jr[k, i]
+                g[i] += jki * res[k]
+                for j in range(i, 9):
+                    JTJ[i, j] += jki * jr[k, j]
+    for i in range(9):
+        for j in range(i):
+            JTJ[i, j] = JTJ[j, i]
+    return cost
+
+
+@njit(cache=True, error_model="numpy")
+def lm_cost(h: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float) -> float:
+    """The cost ``r . r`` of :func:`lm_system` alone."""
+    H = h.reshape(3, 3)
+    Hi = np.empty((3, 3))
+    det = _adjugate(H, Hi)
+    Hi /= det
+    cost = 0.0
+    for m in range(a.shape[0]):
+        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
+        u2 = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        e0 = ((H[0, 0] * x + H[0, 1] * y + H[0, 2]) / u2 - u) / s2
+        e1 = ((H[1, 0] * x + H[1, 1] * y + H[1, 2]) / u2 - v) / s2
+        v2 = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+        e2 = ((Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / v2 - x) / s1
+        e3 = ((Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / v2 - y) / s1
+        cost += e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+    return cost
+
+
+@njit(cache=True, error_model="numpy")
+def sym_transfer_d2(H: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Symmetric transfer error d^2 (N,) of eq. (5) under ``H`` (3, 3), pixels^2; inf where not finite."""
+    Hi = np.empty((3, 3))
+    _adjugate(H, Hi)
+    out = np.empty(a.shape[0])
+    for m in range(a.shape[0]):
+        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
+        qz = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+        fx = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / qz - u
+        fy = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / qz - v
+        rz = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+        bx = (Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / rz - x
+        by = (Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / rz - y
+        d2 = fx * fx + fy * fy + bx * bx + by * by
+        out[m] = d2 if math.isfinite(d2) else np.inf
+    return out

@@ -123,6 +123,22 @@ def _R_lb(roll: float, pitch: float) -> Rotation:
     return Rotation.from_euler("ZYX", [0.0, pitch, roll])
 
 
+def _R_lb_matrix(roll: float, pitch: float) -> F64:
+    """``_R_lb(roll, pitch).as_matrix()``, i.e. ``Ry(pitch) Rx(roll)`` (body into the level heading frame)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
+
+
+def _floor_from_rays(rays: F64, R_lc: F64, height_m: float) -> F64:
+    """:func:`floor_points` from camera rays (N, 3) ``K^-1 [x, y, 1]`` and a rotation matrix (3, 3)."""
+    r = rays @ R_lc.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = height_m * r[:, :2] / r[:, 2:3]
+    g[r[:, 2] <= 1e-6] = np.nan
+    return g
+
+
 def floor_points(xy: NDArray, K: NDArray, R_lc: Rotation, height_m: float) -> F64:
     """Back-project ideal pixels (N, 2) onto the floor ``height_m`` below the camera: (N, 2) (x fwd, y stbd), m.
 
@@ -281,13 +297,16 @@ def metric_motion(
     b = np.asarray(xy2, dtype=np.float64).reshape(-1, 2)
     if undistort:
         a, b = undistort_points(a, spec), undistort_points(b, spec)
-    R_bc = spec.mount.R_bs
-    r_bc = spec.mount.r_b
+    R_bc = spec.mount.R_bs.as_matrix()
+    r_bc = np.asarray(spec.mount.r_b, dtype=np.float64)
+    Kinv = np.linalg.inv(spec.K)
+    rays1 = a @ Kinv[:, :2].T + Kinv[:, 2]
+    rays2 = b @ Kinv[:, :2].T + Kinv[:, 2]
 
     def solve(rp1_: tuple[float, float], rp2_: tuple[float, float], h1: float, h2: float, final: bool):
-        Rl1b1, Rl2b2 = _R_lb(*rp1_), _R_lb(*rp2_)
-        g1 = floor_points(a, spec.K, Rl1b1 * R_bc, h1)
-        g2 = floor_points(b, spec.K, Rl2b2 * R_bc, h2)
+        Rl1b1, Rl2b2 = _R_lb_matrix(*rp1_), _R_lb_matrix(*rp2_)
+        g1 = _floor_from_rays(rays1, Rl1b1 @ R_bc, h1)
+        g2 = _floor_from_rays(rays2, Rl2b2 @ R_bc, h2)
         ok = np.isfinite(g1).all(axis=1) & np.isfinite(g2).all(axis=1)
         if final and not ok.all():
             g1, g2 = g1[ok], g2[ok]
@@ -298,7 +317,7 @@ def metric_motion(
         dyaw = -alpha
         cd, sd = math.cos(dyaw), math.sin(dyaw)
         R = np.array([[cd, -sd], [sd, cd]])
-        d_body = -(R @ c) - R @ Rl2b2.apply(r_bc)[:2] + Rl1b1.apply(r_bc)[:2]
+        d_body = -(R @ c) - R @ (Rl2b2 @ r_bc)[:2] + (Rl1b1 @ r_bc)[:2]
         return np.array([d_body[0], d_body[1], dyaw]), g1, g2, alpha, c, res, ok
 
     keep = np.ones(a.shape[0], dtype=bool)
@@ -320,8 +339,7 @@ def metric_motion(
     # delta(theta) = (-R(-alpha) c - R(-alpha) lever2 + lever1, -alpha): its Jacobian, analytic
     dyaw = -alpha
     cd, sd = math.cos(dyaw), math.sin(dyaw)
-    Rl2b2 = _R_lb(*rp2)
-    v = c + Rl2b2.apply(r_bc)[:2]  # delta_xy = -R(dyaw) v
+    v = c + (_R_lb_matrix(*rp2) @ r_bc)[:2]  # delta_xy = -R(dyaw) v
     dR = np.array([[-sd, -cd], [cd, -sd]])  # d R(dyaw) / d dyaw
     F = np.zeros((3, 3))
     F[:2, 0] = dR @ v  # d/d alpha = -d/d dyaw of -R v

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DataError
-from ._kernels import inlier_mask, ransac_batch
+from ._kernels import dlt_normal_matrix, inlier_mask, lm_cost, lm_system, ransac_batch, sym_transfer_d2
 
 __all__ = [
     "FitReport",
@@ -192,22 +192,23 @@ def _scale_h(H: F64) -> F64:
     return H
 
 
-def _dlt_normalised(a: F64, b: F64, w: F64 | None = None) -> F64:
-    """DLT (H&Z Alg. 4.1) on already normalised points (N, 2): the 2N x 9 system, smallest singular vector."""
+def _dlt_normalised(a: F64, b: F64) -> F64:
+    """DLT (H&Z Alg. 4.1) on already normalised points (N, 2): the 2N x 9 system, smallest singular vector.
+
+    For N > 4 the right singular vector of ``A`` is taken as the eigenvector of ``A^T A`` (accumulated without
+    forming ``A``) with the smallest eigenvalue, the same least-squares solution.
+    """
     n = a.shape[0]
-    x, y = a[:, 0], a[:, 1]
-    u, v = b[:, 0], b[:, 1]
-    z, o = np.zeros(n), np.ones(n)
-    r1 = np.column_stack([z, z, z, -x, -y, -o, v * x, v * y, v])
-    r2 = np.column_stack([x, y, o, z, z, z, -u * x, -u * y, -u])
-    A = np.empty((2 * n, 9))
-    A[0::2], A[1::2] = r1, r2
-    if w is not None:
-        A *= np.repeat(w, 2)[:, None]
     if n == 4:
+        x, y = a[:, 0], a[:, 1]
+        u, v = b[:, 0], b[:, 1]
+        z, o = np.zeros(n), np.ones(n)
+        A = np.empty((2 * n, 9))
+        A[0::2] = np.column_stack([z, z, z, -x, -y, -o, v * x, v * y, v])
+        A[1::2] = np.column_stack([x, y, o, z, z, z, -u * x, -u * y, -u])
         _, _, vt = np.linalg.svd(A, full_matrices=True)
     else:
-        _, _, vt = np.linalg.svd(A.T @ A)
+        _, _, vt = np.linalg.svd(dlt_normal_matrix(a, b))
     return vt[-1].reshape(3, 3)
 
 
@@ -237,22 +238,6 @@ def dlt_homography(xy1: ArrayLike, xy2: ArrayLike) -> F64:
     return _scale_h(np.linalg.solve(T2, Hn @ T1))
 
 
-def _sym_err_batch(H: F64, Hi: F64, a: F64, b: F64) -> F64:
-    """Symmetric transfer error d^2 (B, N) for B homographies (B, 3, 3) and their inverses."""
-    q = H[:, :, :2] @ a.T + H[:, :, 2:3]  # (B, 3, N)
-    r = Hi[:, :, :2] @ b.T + Hi[:, :, 2:3]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        iq = 1.0 / q[:, 2]
-        ir = 1.0 / r[:, 2]
-        fx = q[:, 0] * iq - b[:, 0]
-        fy = q[:, 1] * iq - b[:, 1]
-        bx = r[:, 0] * ir - a[:, 0]
-        by = r[:, 1] * ir - a[:, 1]
-        d2 = fx * fx + fy * fy + bx * bx + by * by
-    d2[~np.isfinite(d2)] = np.inf
-    return d2
-
-
 def symmetric_transfer_error(H_21: ArrayLike, xy1: ArrayLike, xy2: ArrayLike) -> F64:
     """Symmetric transfer error of paper eq. (5) / H&Z eq. (4.7), squared, per correspondence.
 
@@ -268,10 +253,12 @@ def symmetric_transfer_error(H_21: ArrayLike, xy1: ArrayLike, xy2: ArrayLike) ->
     ndarray, shape (N,)
         ``d(x, H^-1 x')^2 + d(x', H x)^2``, pixels^2 (inf where a point maps to infinity).
     """
-    H = np.asarray(H_21, dtype=np.float64)
+    H = np.ascontiguousarray(H_21, dtype=np.float64)
+    if H.shape != (3, 3):
+        raise DataError(f"H_21: shape {H.shape}, expected (3, 3)", field="H_21")
     a = _as_points("xy1", xy1)
     b = _as_points("xy2", xy2)
-    return _sym_err_batch(H[None], np.linalg.inv(H)[None], a, b)[0]
+    return sym_transfer_d2(H, a, b)
 
 
 def ransac_trials(inlier_ratio: float, *, sample_size: int = 4, confidence: float = 0.99) -> float:
@@ -374,13 +361,13 @@ def refine_homography(
     bn = b * s2 + T2[:2, 2]
     Hn = T2 @ np.asarray(H_21, dtype=np.float64) @ np.linalg.inv(T1)
     h = (Hn / np.linalg.norm(Hn)).ravel()
-    r, J = _lm_residuals(h, an, bn, s1, s2, True)
-    cost0 = cost = float(r @ r)
+    # the normal equations J^T J, J^T r of _lm_residuals, accumulated by the compiled lm_system
+    JTJ, g = np.empty((9, 9)), np.empty(9)
+    cost0 = cost = lm_system(h, an, bn, s1, s2, JTJ, g)
+    if not math.isfinite(cost):
+        return np.asarray(H_21, dtype=np.float64), cost0, cost0
     lam = 1e-3
     for _ in range(max_iter):
-        assert J is not None
-        g = J.T @ r
-        JTJ = J.T @ J
         improved = False
         for _ in range(8):
             Aug = JTJ + lam * np.diag(np.diag(JTJ)) + 1e-12 * np.eye(9)
@@ -391,12 +378,7 @@ def refine_homography(
                 continue
             hn = h + step
             hn /= np.linalg.norm(hn)
-            try:
-                rn, _ = _lm_residuals(hn, an, bn, s1, s2, False)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            cn = float(rn @ rn)
+            cn = lm_cost(hn, an, bn, s1, s2)
             if np.isfinite(cn) and cn < cost:
                 improved = True
                 break
@@ -408,7 +390,7 @@ def refine_homography(
         lam = max(lam / 10.0, 1e-12)
         if done:
             break
-        r, J = _lm_residuals(h, an, bn, s1, s2, True)
+        lm_system(h, an, bn, s1, s2, JTJ, g)
     H = np.linalg.solve(T2, h.reshape(3, 3) @ T1)
     return _scale_h(H), cost0, cost
 
