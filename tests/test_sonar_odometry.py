@@ -18,9 +18,9 @@ from auvnav.sonar import (
     sonar_trajectory,
 )
 from auvnav.sonar.odometry import constant_rate_trajectory
-from auvnav.sonar.scans import planar_poses, sensor_pose_b
+from auvnav.sonar.scans import fitted_poses, planar_poses, sensor_pose_b
 from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
-from auvnav.types import Mount, RelativeMotions, SonarSpec, Trajectory
+from auvnav.types import Mount, RelativeMotions, SonarPings, SonarSpec, Trajectory
 
 STEP = math.radians(1.8)
 
@@ -159,3 +159,78 @@ def test_simulated_pool_with_and_without_motion_compensation():
     assert np.median(e_comp[:, 0]) <= 0.05 + 0.02 * np.median(e_comp[:, 2]) + 0.01
     assert np.median(e_comp[:, 1]) <= 0.3
     assert np.median(e_none[:, 0]) > 3 * np.median(e_comp[:, 0])
+    # no scale bias once slant ranges are projected on the floor with the altimeter (its mount included); the
+    # whole-image correlation of before was 3-4 % short on this run
+    alt, _ = sonar_relative_motions(
+        b.sonar, b.meta.sonar, SonarConfig(), trajectory=b.truth, altitude=b.altimeter, altimeter=b.meta.altimeter
+    )
+    assert abs(motion_scale(alt, b.truth)[0] - 1.0) < 0.01
+    whole, _ = sonar_relative_motions(
+        b.sonar, b.meta.sonar, SonarConfig(footprint="off", rotation_method="search"), trajectory=b.truth
+    )
+    assert motion_scale(whole, b.truth)[0] < 0.975
+
+
+def floor_mission(*, seed=0, n_scans=12, v=0.4, yaw_rate_deg=0.5):
+    """A 135 deg sector swept in 3.5 s at 0.4 m/s (1.4 m per sweep) over a gravel floor (3 scatterers per m^2),
+    lit by a vertical beam fixed to the head: the echo strength follows a range window centred at 9 m
+    (``exp(-(r - 9)^2 / (2 3^2))``), as a down-tilted beam lights a flat floor. Content therefore leaves the
+    footprint at the far edge and is weighted by a head-fixed envelope: both pull a plain correlation towards
+    zero motion."""
+    spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
+    rng = np.random.default_rng(seed)
+    xy, refl = pool_scene(rng=seed, size_m=(60.0, 40.0), n_objects=60)
+    k = 3 * 60 * 40
+    scene = (np.r_[xy, rng.uniform([-30, -20], [30, 20], (k, 2))], np.r_[refl, rng.uniform(0.05, 0.3, k)])
+    n = 76 * n_scans
+    t = np.arange(n) * 0.046
+    ang = sweep_angles(n, step=STEP, sector=math.radians(135), center=0.0)
+    tt = np.linspace(-1.0, t[-1] + 1.0, 800)
+    yaw = math.radians(yaw_rate_deg) * tt
+    dt = np.gradient(tt)
+    pos = np.column_stack([-12.0 + np.cumsum(dt * v * np.cos(yaw)), -1.0 + np.cumsum(dt * v * np.sin(yaw))])
+    head = se2_compose(np.column_stack([pos, yaw]), sensor_pose_b(spec))
+    p = render_pings(t, ang, (tt, head), scene, n_bins=200, bin_size=0.1, rng=seed + 1, speckle=False, noise=0.0)
+    env = np.exp(-0.5 * ((np.arange(200) * 0.1 - 9.0) / 3.0) ** 2)
+    pings = SonarPings(p.t, p.angle, (p.bins * env[None, :]).astype(np.float32), None, 0.0, 0.1)
+    att = Rotation.from_euler("ZYX", np.column_stack([yaw, 0 * yaw, 0 * yaw]))
+    return pings, spec, Trajectory(tt, np.column_stack([pos, np.zeros(tt.size)]), att=att, name="truth")
+
+
+def motion_scale(rm, truth):
+    """Least-squares scale of the measured translations on the true ones (1: unbiased), and the true motions."""
+    d = np.array([se2_between(*planar_poses(truth, np.array([a, b]))) for a, b in zip(rm.t0, rm.t1, strict=True)])
+    return float(np.sum(rm.delta[:, :2] * d[:, :2]) / np.sum(d[:, :2] ** 2)), d
+
+
+def test_planted_motion_has_no_scale_bias():
+    """Regression of the measured on the planted displacement over a run: the scale is 1 within 0.5 %."""
+    pings, spec, truth = floor_mission()
+    rm, rep = sonar_relative_motions(pings, spec, SonarConfig(), trajectory=truth)
+    assert rep.n_accepted >= 11
+    scale, d = motion_scale(rm, truth)
+    assert np.median(np.hypot(d[:, 0], d[:, 1])) == pytest.approx(1.4, abs=0.05)
+    assert abs(scale - 1.0) < 0.005
+    assert np.degrees(np.median(np.abs(rm.delta[:, 2] - d[:, 2]))) < 0.15
+    # the former form (whole images, rotation by search, interpolated poses) is short on the same pings
+    old = SonarConfig(footprint="off", rotation_method="search", pose_fit_degree=None)
+    rm_old, _ = sonar_relative_motions(pings, spec, old, trajectory=truth)
+    assert motion_scale(rm_old, truth)[0] < scale - 0.003
+
+
+def test_fitted_poses_remove_heading_noise_but_keep_the_motion():
+    """A noisy heading buffer (0.5 deg white noise at 5 Hz) is smoothed by the per-scan polynomial."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 10.0, 0.2)
+    yaw = 0.05 * t + 0.01 * t**2
+    noisy = yaw + np.radians(0.5) * rng.standard_normal(t.size)
+    att = Rotation.from_euler("ZYX", np.column_stack([noisy, 0 * t, 0 * t]))
+    traj = Trajectory(t, np.column_stack([0.4 * t, 0.1 * t**2, 0 * t]), att=att, name="dr")
+    tq = np.linspace(3.0, 6.5, 50)
+    fit = fitted_poses(traj, tq, 3.0, 6.5, degree=2)
+    true_yaw = 0.05 * tq + 0.01 * tq**2
+    raw = planar_poses(traj, tq)
+    assert np.std(fit[:, 2] - true_yaw) < 0.5 * np.std(raw[:, 2] - true_yaw)
+    np.testing.assert_allclose(fit[:, 0], 0.4 * tq, atol=1e-9)  # a polynomial motion is kept exactly
+    np.testing.assert_allclose(fit[:, 1], 0.1 * tq**2, atol=1e-9)
+    np.testing.assert_allclose(fitted_poses(traj, tq, 3.0, 6.5, degree=None), raw)

@@ -55,11 +55,20 @@ class SonarConfig(BaseModel):
     )
     max_shift_m: float = Field(3.0, gt=0.0, description="largest translation searched between consecutive scans, m")
     max_rotation_deg: float = Field(10.0, ge=0.0, le=90.0, description="largest rotation searched, deg")
+    rotation_method: Literal["polar", "search"] = Field(
+        "polar",
+        description="Cartesian rotation from one polar correlation about the head, or by a search over rotations",
+    )
     rotation_step_deg: float | None = Field(
         None, gt=0.0, description="rotation search step, deg (unset: half the bearing step)"
     )
     taper: float = Field(
         0.0, ge=0.0, le=0.5, description="raised-cosine taper at the range and sector edges (fraction of the window)"
+    )
+    footprint: Literal["common", "masked", "off"] = Field(
+        "common",
+        description="with a prior motion, correlate only the area both scans observed ('common'); or normalise "
+        "every shift by the energies inside the footprints' overlap ('masked'); or use the whole images ('off')",
     )
     blur_cells: float = Field(1.0, ge=0.0, description="Gaussian blur of Cartesian images before correlation, cells")
     min_psr: float = Field(3.0, ge=0.0, description="reject a match whose peak-to-sidelobe ratio is below this")
@@ -72,6 +81,13 @@ class SonarConfig(BaseModel):
     )
     motion_compensation: bool = Field(
         True, description="place each ping with the pose at its own time when a trajectory is given"
+    )
+    pose_fit_degree: int | None = Field(
+        2,
+        ge=1,
+        le=3,
+        description="with a trajectory: place pings with a polynomial of this degree fitted to its poses over "
+        "each scan (removes heading noise from the compensation; unset: interpolate the poses)",
     )
     self_compensation_iterations: int = Field(
         2, ge=0, le=10, description="without a trajectory: compensate with the sonar's own constant-twist estimate"

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import EstimationError
 from ..geometry import se2_compose
-from ..types import AltimeterSamples, RelativeMotions, SonarPings, SonarSpec, Trajectory
+from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarPings, SonarSpec, Trajectory
 from .config import SonarConfig
 from .filtering import FilterReport, filter_pings
 from .register import ScanMatch, head_to_body, register_scans
@@ -140,13 +140,18 @@ def _seed_rate(
     return d_b / (m.t1 - m.t0)
 
 
-def _pair_height(altitude: AltimeterSamples | None, a: Scan, b: Scan, spec: SonarSpec | None) -> float | None:
+def _pair_height(
+    altitude: AltimeterSamples | None, a: Scan, b: Scan, spec: SonarSpec | None, alt_spec: AltimeterSpec | None
+) -> float | None:
     if altitude is None or len(altitude) == 0:
         return None
     sel = (altitude.t >= a.t_start) & (altitude.t <= b.t_end) & altitude.valid
     if not sel.any():
         return None
+    # z is down: the floor lies altitude + z_altimeter below the body origin, the head z_sonar below it
     dz = -float(spec.mount.lever_arm_m[2]) if spec is not None else 0.0
+    if alt_spec is not None:
+        dz += float(alt_spec.mount.lever_arm_m[2])
     h = float(np.median(altitude.altitude[sel])) + dz
     return h if h > 0 else None
 
@@ -159,6 +164,7 @@ def sonar_relative_motions(
     trajectory: Trajectory | None = None,
     settings_id: NDArray[np.int64] | None = None,
     altitude: AltimeterSamples | None = None,
+    altimeter: AltimeterSpec | None = None,
 ) -> tuple[RelativeMotions, SonarOdometryReport]:
     """Relative motions of the vehicle between consecutive sonar scans (paper Section III, Fig. 7).
 
@@ -183,7 +189,10 @@ def sonar_relative_motions(
     altitude : AltimeterSamples, optional
         Height above the floor: each pair's slant ranges are projected onto the floor with the median valid
         altitude over the two scans plus the head's height above the altimeter (``-lever_arm_z`` of the sonar
-        mount, the altimeter taken at the body origin). Without it ``slant_height_m`` applies (if set).
+        mount; plus the altimeter's ``lever_arm_z`` when ``altimeter`` is given, else the altimeter is taken at
+        the body origin). Without it ``slant_height_m`` applies (if set).
+    altimeter : AltimeterSpec, optional
+        The altimeter's mount (``bundle.meta.altimeter``): its depth below the body origin adds to the height.
 
     Returns
     -------
@@ -202,7 +211,7 @@ def sonar_relative_motions(
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
-        h = _pair_height(altitude, a, b, spec)
+        h = _pair_height(altitude, a, b, spec, altimeter)
         if self_comp:
             if rate_prev is None or a.t_mid - t_prev >= 3 * (b.t_mid - a.t_mid):
                 rate_prev = _seed_rate(scans, k, cfg, spec, h)

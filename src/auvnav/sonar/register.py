@@ -45,7 +45,7 @@ from ..errors import DataError
 from ..geometry import se2_compose, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
 from .config import SonarConfig
-from .scans import Scan, planar_poses, rasterize, scan_points, sensor_pose_b
+from .scans import Scan, _footprint_scan, planar_poses, rasterize, scan_points, sensor_pose_b
 
 __all__ = [
     "ScanMatch",
@@ -144,6 +144,11 @@ def correlate(
     method: str = "plain",
     fa: NDArray[np.complex128] | None = None,
     engine: str = "opencv",
+    normalize: bool = True,
+    mask_a: NDArray[np.floating] | None = None,
+    mask_b: NDArray[np.floating] | None = None,
+    mask_factor: int = 1,
+    min_overlap_energy: float = 0.2,
 ) -> NDArray[np.float64]:
     """Normalised cross-correlation ``y[s] = sum_x a[x] b[x + s]`` over a window of shifts (paper eq. 6).
 
@@ -165,6 +170,19 @@ def correlate(
     engine : {"opencv", "scipy"}
         FFT implementation for the plain form without ``fa`` (OpenCV's real DFT, slightly faster, or pocketfft;
         the same result to float32 rounding). The phase form and a given ``fa`` always use pocketfft.
+    normalize : bool
+        Divide the plain form by ``sqrt(sum a^2 sum b^2)`` (False: the raw sum of eq. 6).
+
+    mask_a, mask_b : ndarray, shape (H, W), optional
+        Footprints (1 where the scan observed, 0 outside) of ``a`` and ``b``. When both are given the plain form
+        is normalised per shift by the energies inside the overlap of the footprints (masked correlation, module
+        docstring): ``y[s] / sqrt(sum_x a[x]^2 M_b[x + s] * sum_x M_a[x] b[x + s]^2)``.
+    mask_factor : int
+        The two overlap energies are computed on grids coarsened by this factor (block sums) and interpolated
+        bilinearly onto the shift window: they vary on the scale of the footprints, not of the content.
+    min_overlap_energy : float
+        Each overlap energy is held at no less than this fraction of the image's whole energy, so that shifts
+        with almost no overlap cannot produce a high normalised score.
 
     Returns
     -------
@@ -195,11 +213,69 @@ def correlate(
     i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
     j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
     win = y[np.ix_(i, j)].astype(np.float64)
-    if method != "phase":
+    if method != "phase" and mask_a is not None and mask_b is not None:
+        ea, eb = _overlap_energies(a, b, mask_a, mask_b, (m0, m1), (c0, c1), int(mask_factor), circular)
+        aa, bb = float(np.dot(a.ravel(), a.ravel())), float(np.dot(b.ravel(), b.ravel()))
+        den = np.sqrt(np.maximum(ea, min_overlap_energy * aa) * np.maximum(eb, min_overlap_energy * bb))
+        return win / np.maximum(den, 1e-300)
+    if method != "phase" and normalize:
         fa_, fb_ = a.ravel(), b.ravel()
         norm = math.sqrt(float(np.dot(fa_, fa_)) * float(np.dot(fb_, fb_)))
         win /= norm if norm > 0 else 1.0
     return win
+
+
+def _block_sum(img: NDArray[np.floating], f: int) -> NDArray[np.float32]:
+    """Sum over ``f x f`` blocks (the image zero-padded to a multiple of ``f``)."""
+    if f <= 1:
+        return np.asarray(img, dtype=np.float32)
+    h, w = img.shape
+    H, W = -(-h // f) * f, -(-w // f) * f
+    p = np.zeros((H, W), dtype=np.float32)
+    p[:h, :w] = img
+    return p.reshape(H // f, f, W // f, f).sum(axis=(1, 3))
+
+
+def _overlap_energies(
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    mask_a: NDArray[np.floating],
+    mask_b: NDArray[np.floating],
+    max_shift: tuple[int, int],
+    center: tuple[int, int],
+    f: int,
+    circular: tuple[bool, bool],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``sum_x a[x]^2 M_b[x + s]`` and ``sum_x M_a[x] b[x + s]^2`` over the shift window (coarsened by ``f``)."""
+    from scipy.ndimage import map_coordinates
+
+    f = max(1, f)
+    a2, b2 = _block_sum(a * a, f), _block_sum(b * b, f)
+
+    def coarse_mask(m: NDArray[np.floating]) -> NDArray[np.float32]:
+        # a mask given on the coarse grid already (side ceil(n / f)) is used as it is
+        if f > 1 and m.shape == a.shape:
+            return _block_sum(np.asarray(m, dtype=np.float32), f) / np.float32(f * f)
+        if m.shape != a2.shape:
+            raise DataError(f"correlate: mask shape {m.shape}, expected {a.shape} or the coarse {a2.shape}")
+        return np.asarray(m, dtype=np.float32)
+
+    ma, mb = coarse_mask(mask_a), coarse_mask(mask_b)
+    m0, m1 = max_shift
+    c0, c1 = center
+    cc = (int(round(c0 / f)), int(round(c1 / f)))
+    mc = (int(np.ceil(m0 / f)) + 2, int(np.ceil(m1 / f)) + 2)
+    kw = {"max_shift": mc, "center": cc, "circular": circular, "engine": "scipy", "normalize": False}
+    ea = correlate(a2, mb, **kw)
+    eb = correlate(ma, b2, **kw)
+    # fine shift s -> coarse index (s / f) - (cc - mc)
+    s0 = (c0 + np.arange(-m0, m0 + 1)) / f - (cc[0] - mc[0])
+    s1 = (c1 + np.arange(-m1, m1 + 1)) / f - (cc[1] - mc[1])
+    g0, g1 = np.meshgrid(s0, s1, indexing="ij")
+    coords = np.stack([g0.ravel(), g1.ravel()])
+    ea_w = map_coordinates(ea, coords, order=1, mode="nearest").reshape(g0.shape)
+    eb_w = map_coordinates(eb, coords, order=1, mode="nearest").reshape(g0.shape)
+    return np.maximum(ea_w, 0.0), np.maximum(eb_w, 0.0)
 
 
 def find_peak(
@@ -499,7 +575,14 @@ def register_scans(
     rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
     max_rot = math.radians(cfg.max_rotation_deg)
     h = height if height is not None else cfg.slant_height_m
-    kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "height": h, "taper": cfg.taper}
+    kw = {
+        "spec": spec,
+        "trajectory": traj,
+        "max_range": rmax,
+        "height": h,
+        "taper": cfg.taper,
+        "pose_fit_degree": cfg.pose_fit_degree,
+    }
     # place the returns once (motion compensation included); each rotation only rotates and rasterises them
     pts_a = scan_points(a, cell=cell, **kw)
     pts_b = scan_points(b, cell=cell, **kw)
@@ -508,49 +591,100 @@ def register_scans(
     if not np.any(img_a):
         return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
 
+    masked = cfg.footprint == "masked" and cfg.correlation == "plain"
+    fp_cache: dict[float, tuple] = {}
+
+    def footprints(nn, cc, theta, f):
+        """Footprints of a and of b (rotated by theta) on the grid coarsened by f."""
+        if cc not in fp_cache:
+            kf = {k: v for k, v in kw.items() if k != "taper"} | {"cell": cc * f}
+            fpa = scan_points(_footprint_scan(a), **kf)
+            fpb = scan_points(_footprint_scan(b), **kf)
+            ma = (rasterize(*fpa, n=nn // f, cell=cc * f) > 0).astype(np.float32)
+            fp_cache[cc] = (ma, fpb)
+        ma, fpb = fp_cache[cc]
+        mb = (rasterize(*fpb, n=nn // f, cell=cc * f, rotation=theta) > 0).astype(np.float32)
+        return ma, mb
+
+    def masks(nn, cc, theta):
+        """Keyword arguments of :func:`correlate` for the masked correlation (none unless configured)."""
+        if not masked:
+            return {}
+        f = 4 if nn % 4 == 0 else (2 if nn % 2 == 0 else 1)
+        ma, mb = footprints(nn, cc, theta, f)
+        return {"mask_a": ma, "mask_b": mb, "mask_factor": f}
+
     def score_at(img_ref, fa, theta, nn, cc, mm, center):
         img_b = rasterize(*pts_b, n=nn, cell=cc, rotation=theta, blur_cells=blur)
-        y = correlate(img_ref, img_b, max_shift=(mm, mm), center=center, method=cfg.correlation, fa=fa)
+        y = correlate(
+            img_ref, img_b, max_shift=(mm, mm), center=center, method=cfg.correlation, fa=fa, **masks(nn, cc, theta)
+        )
         return float(y.max()), img_b, y
 
     def center_for(cc):
         # content shift expected for the prior translation: J(x) = I_a(x + t), so s = -t
         return (int(round(-prior[0] / cc)), int(round(-prior[1] / cc)))
 
-    # coarse stage: half resolution, bearing-step spacing over the whole rotation range
-    n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
-    m2 = max(2, int(np.ceil(cfg.max_shift_m / cell2)))
-    img_a2 = rasterize(*pts_a, n=n2, cell=cell2, blur_cells=blur2)
-    c2 = center_for(cell2)
-    shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
-    fa2 = sfft.rfft2(img_a2.astype(np.float32), s=shape2, workers=1)
-    coarse_step = max(a.bearing_step, rot_step)
-    thetas = prior[2] + np.arange(-max_rot, max_rot + 1e-12, coarse_step) if max_rot > 0 else np.array([prior[2]])
-    scores = []
-    for th in thetas:
-        img_b2 = rasterize(*pts_b, n=n2, cell=cell2, rotation=th, blur_cells=blur2)
-        y = correlate(img_a2, img_b2, max_shift=(m2, m2), center=c2, method=cfg.correlation, fa=fa2)
-        scores.append(float(y.max()))
-    th0 = float(thetas[int(np.argmax(scores))])
-    # fine stage: full resolution around the coarse best
-    c1 = center_for(cell)
-    shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
-    fa1 = sfft.rfft2(img_a.astype(np.float32), s=shape1, workers=1)
-    half = int(np.ceil(coarse_step / rot_step)) if max_rot > 0 else 0
-    fine = th0 + rot_step * np.arange(-half, half + 1)
-    fine_scores = np.array([score_at(img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
-    kbest = int(np.argmax(fine_scores))
-    theta = float(fine[kbest])
-    curv_theta = None
-    if 0 < kbest < fine.size - 1 and np.all(fine_scores[kbest - 1 : kbest + 2] > 0):
-        lf = np.log(fine_scores[kbest - 1 : kbest + 2])
-        den = lf[0] - 2 * lf[1] + lf[2]
-        if den < -1e-12:
-            theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
-            curv_theta = -den / rot_step**2
-    elif max_rot > 0 and (kbest == 0 or kbest == fine.size - 1) and abs(theta - prior[2]) >= max_rot - 1e-9:
-        return _fail(a, b, f"rotation at the search limit ({math.degrees(theta - prior[2]):.2f} deg)", "cartesian")
-    _, img_b, y = score_at(img_a, fa1, theta, n, cell, m, c1)
+    use_polar = cfg.rotation_method == "polar" and trajectory is not None and cfg.use_prior
+    if use_polar:
+        # the prior translation decouples the bearing shift from the translation: one polar correlation
+        rot = _polar_rotation(pts_a, pts_b, a, b, cfg, prior, masked, kw, rmax, cell)
+        if isinstance(rot, str):
+            return _fail(a, b, rot, "cartesian")
+        theta, var_theta0 = rot
+        curv_theta = None
+        c1 = center_for(cell)
+        fa1 = None
+        if cfg.footprint == "common":
+            # keep in each image only what the other scan observed at the prior motion: the part of the scene
+            # that leaves the footprint then cannot pull the peak towards zero shift
+            ma2, mb2 = footprints(n, cell, theta, 2)
+            ma_f = np.repeat(np.repeat(ma2, 2, axis=0), 2, axis=1)[:n, :n]
+            mb_f = np.repeat(np.repeat(mb2, 2, axis=0), 2, axis=1)[:n, :n]
+            img_b = rasterize(*pts_b, n=n, cell=cell, rotation=theta, blur_cells=blur)
+            crop_a = img_a * _shift_mask(mb_f, c1)
+            crop_b = img_b * _shift_mask(ma_f, (-c1[0], -c1[1]))
+    else:
+        # coarse stage: half resolution, bearing-step spacing over the whole rotation range
+        n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
+        m2 = max(2, int(np.ceil(cfg.max_shift_m / cell2)))
+        img_a2 = rasterize(*pts_a, n=n2, cell=cell2, blur_cells=blur2)
+        c2 = center_for(cell2)
+        shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
+        fa2 = sfft.rfft2(img_a2.astype(np.float32), s=shape2, workers=1)
+        coarse_step = max(a.bearing_step, rot_step)
+        thetas = prior[2] + np.arange(-max_rot, max_rot + 1e-12, coarse_step) if max_rot > 0 else np.array([prior[2]])
+        scores = []
+        for th in thetas:
+            img_b2 = rasterize(*pts_b, n=n2, cell=cell2, rotation=th, blur_cells=blur2)
+            y = correlate(
+                img_a2, img_b2, max_shift=(m2, m2), center=c2, method=cfg.correlation, fa=fa2, **masks(n2, cell2, th)
+            )
+            scores.append(float(y.max()))
+        th0 = float(thetas[int(np.argmax(scores))])
+        # fine stage: full resolution around the coarse best
+        c1 = center_for(cell)
+        shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
+        fa1 = sfft.rfft2(img_a.astype(np.float32), s=shape1, workers=1)
+        half = int(np.ceil(coarse_step / rot_step)) if max_rot > 0 else 0
+        fine = th0 + rot_step * np.arange(-half, half + 1)
+        fine_scores = np.array([score_at(img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
+        kbest = int(np.argmax(fine_scores))
+        theta = float(fine[kbest])
+        curv_theta = None
+        if 0 < kbest < fine.size - 1 and np.all(fine_scores[kbest - 1 : kbest + 2] > 0):
+            lf = np.log(fine_scores[kbest - 1 : kbest + 2])
+            den = lf[0] - 2 * lf[1] + lf[2]
+            if den < -1e-12:
+                theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
+                curv_theta = -den / rot_step**2
+        elif max_rot > 0 and (kbest == 0 or kbest == fine.size - 1) and abs(theta - prior[2]) >= max_rot - 1e-9:
+            return _fail(a, b, f"rotation at the search limit ({math.degrees(theta - prior[2]):.2f} deg)", "cartesian")
+    if use_polar and cfg.footprint == "common":
+        y = correlate(crop_a, crop_b, max_shift=(m, m), center=c1, method=cfg.correlation)
+        img_a = crop_a
+    else:
+        _, img_b, y = score_at(img_a, fa1, theta, n, cell, m, c1)
     n_sup = int(np.count_nonzero(img_a > 1e-6 * img_a.max()))
     est = find_peak(
         y,
@@ -564,7 +698,10 @@ def register_scans(
     if not np.all(np.isfinite(est.shift)):
         return _fail(a, b, est.reason or "no correlation peak", "cartesian")
     t = -est.shift * cell
-    var_theta = est.info_scale / curv_theta if curv_theta else (rot_step**2)
+    if use_polar:
+        var_theta = var_theta0
+    else:
+        var_theta = est.info_scale / curv_theta if curv_theta else (rot_step**2)
     cov = np.zeros((3, 3))
     cov[:2, :2] = est.cov * cell**2
     cov[2, 2] = var_theta
@@ -594,6 +731,104 @@ def register_scans(
         est.second_peak,
         "cartesian",
     )
+
+
+def _shift_mask(m: NDArray[np.float32], s: tuple[int, int]) -> NDArray[np.float32]:
+    """``out[x] = m[x + s]`` (0 where ``x + s`` leaves the grid)."""
+    out = np.zeros_like(m)
+    h, w = m.shape
+    s0, s1 = int(s[0]), int(s[1])
+    if abs(s0) >= h or abs(s1) >= w:
+        return out
+    out[max(0, -s0) : h - max(0, s0), max(0, -s1) : w - max(0, s1)] = m[
+        max(0, s0) : h - max(0, -s0), max(0, s1) : w - max(0, -s1)
+    ]
+    return out
+
+
+def _polar_image(
+    x: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
+) -> NDArray[np.float32]:
+    """Weighted points binned on a (bearing, range) grid about the origin: ``(round(2 pi / dphi), n_r)``."""
+    n_phi = int(round(2.0 * math.pi / dphi))
+    i = np.mod(np.round(np.arctan2(y, x) / dphi).astype(np.int64), n_phi)
+    k = np.round(np.hypot(x, y) / dr).astype(np.int64)
+    ok = k < n_r
+    img = np.bincount(i[ok] * n_r + k[ok], weights=w[ok], minlength=n_phi * n_r).reshape(n_phi, n_r)
+    return img.astype(np.float32)
+
+
+def _polar_rotation(
+    pts_a: tuple,
+    pts_b: tuple,
+    a: Scan,
+    b: Scan,
+    cfg: SonarConfig,
+    prior: NDArray[np.float64],
+    masked: bool,
+    kw: dict,
+    rmax: float,
+    cell: float,
+) -> tuple[float, float] | str:
+    """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
+
+    ``b``'s returns are first moved into ``a``'s frame with ``prior = (dx, dy, dyaw)`` (the trajectory's motion,
+    or a first translation estimate), then both are binned on a (bearing, range) grid about ``a``'s head
+    (``dphi`` = half the bearing step, ``dr`` = the Cartesian cell) and correlated, periodic in bearing. A residual
+    rotation ``eps`` of ``b`` moves content by ``-eps`` in bearing, so ``dyaw = prior_yaw - s_bearing``. The
+    residual translation moves content in range (the other axis of the search) and, by ``|t| / r``, in bearing;
+    the latter is why the prior translation is applied first. This is the rotation part of the polar
+    (Fourier-Mellin-like) decoupling of rotation and translation (Reddy & Chatterji, IEEE TIP 5(8), 1996), with
+    the polar grid about the head instead of the magnitude spectrum: a sonar scan is already centred on its head.
+
+    Returns
+    -------
+    (float, float) or str
+        ``(dyaw, var_dyaw)`` in rad and rad^2, or the reason of a failure.
+    """
+    dphi = 0.5 * a.bearing_step
+    dr = cell
+    n_r = int(np.ceil(rmax / dr)) + 2
+    c, s_ = math.cos(prior[2]), math.sin(prior[2])
+    xb, yb, wb = pts_b
+    xb2 = c * xb - s_ * yb + prior[0]
+    yb2 = s_ * xb + c * yb + prior[1]
+    pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_image(xb2, yb2, wb, dphi=dphi, dr=dr, n_r=n_r)
+    sig = 0.5 * max(cfg.blur_cells, 0.0)
+    if sig > 0:
+        from scipy.ndimage import gaussian_filter
+
+        pa = gaussian_filter(pa, sig, mode=("wrap", "constant"))
+        pb = gaussian_filter(pb, sig, mode=("wrap", "constant"))
+    if not np.any(pa) or not np.any(pb):
+        return "a scan has no returns after filtering"
+    mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
+    mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
+    mk: dict = {}
+    if cfg.footprint != "off":
+        kf = {k: v for k, v in kw.items() if k != "taper"}
+        fa_x, fa_y, fa_w = scan_points(_footprint_scan(a), cell=cell, **kf)
+        fb_x, fb_y, fb_w = scan_points(_footprint_scan(b), cell=cell, **kf)
+        ma = (_polar_image(fa_x, fa_y, np.ones_like(fa_w), dphi=dphi, dr=dr, n_r=n_r) > 0).astype(np.float32)
+        fbx2 = c * fb_x - s_ * fb_y + prior[0]
+        fby2 = s_ * fb_x + c * fb_y + prior[1]
+        mb = (_polar_image(fbx2, fby2, np.ones_like(fb_w), dphi=dphi, dr=dr, n_r=n_r) > 0).astype(np.float32)
+        if masked:
+            mk = {"mask_a": ma, "mask_b": mb, "mask_factor": 1}
+        else:  # common footprint: b is already moved into a's frame by the prior
+            pa, pb = pa * mb, pb * ma
+            if not np.any(pa) or not np.any(pb):
+                return "the two scans' footprints do not overlap at the prior motion"
+    y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False), **mk)
+    est = find_peak(y, max_shift=(mphi, mr), n_support=int(np.count_nonzero(pa)))
+    if not np.all(np.isfinite(est.shift)):
+        return est.reason or "no polar correlation peak"
+    if abs(est.shift[0]) >= mphi - 0.5:
+        return f"rotation at the search limit ({math.degrees(-est.shift[0] * dphi):.2f} deg from the prior)"
+    dyaw = float(prior[2] - est.shift[0] * dphi)
+    var = float(est.cov[0, 0]) * dphi**2 if np.isfinite(est.cov[0, 0]) else dphi**2
+    return dyaw, var
 
 
 def register_polar(

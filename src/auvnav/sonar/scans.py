@@ -33,9 +33,11 @@ __all__ = [
     "Scan",
     "build_scans",
     "estimate_bearing_step",
+    "fitted_poses",
     "planar_poses",
     "rasterize",
     "scan_cartesian",
+    "scan_footprint",
     "scan_points",
     "sensor_pose_b",
 ]
@@ -271,6 +273,54 @@ def planar_poses(trajectory: Trajectory, t: NDArray[np.float64]) -> NDArray[np.f
     return interp_vectors(trajectory.t, vals, np.asarray(t, dtype=np.float64), extrapolate=True)
 
 
+def fitted_poses(
+    trajectory: Trajectory, t: NDArray[np.float64], t_lo: float, t_hi: float, *, degree: int | None = 2
+) -> NDArray[np.float64]:
+    """Planar poses at times ``t`` from a least-squares polynomial in time fitted to the trajectory over a window.
+
+    Motion compensation needs the motion *within* a scan (a few seconds). A dead-reckoning or compass heading
+    carries white noise on every sample; placing each ping with its own noisy sample smears the scan, and the
+    reference pose (one noisy sample at the mid-time) rotates the whole scan against the mean of its pings, which
+    the registration then reports as rotation. Over a few seconds a vehicle's motion is smooth, so a low-degree
+    polynomial (local polynomial regression, the Savitzky-Golay smoother: Press et al., *Numerical Recipes*,
+    3rd ed., sec. 14.9) of ``(north, east, unwrapped yaw)`` on the trajectory's samples in ``[t_lo, t_hi]`` keeps
+    the motion and removes the noise; the polynomial's value at the mid-time equals the mean over the scan for
+    degree 1 and nearly so for degree 2, so the noise no longer rotates the scan.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+    t : ndarray, shape (M,)
+        Times to evaluate, s.
+    t_lo, t_hi : float
+        Fit window, s (the scan's first and last ping).
+    degree : int or None
+        Polynomial degree; lowered to what the samples in the window support (``samples >= 3 (degree + 1)``);
+        None, or fewer than 6 samples, interpolates the trajectory (:func:`planar_poses`).
+
+    Returns
+    -------
+    ndarray, shape (M, 3)
+        ``(north, east, yaw)``, m and rad.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if degree is None:
+        return planar_poses(trajectory, t)
+    tt = np.asarray(trajectory.t, dtype=np.float64)
+    sel = np.flatnonzero((tt >= t_lo) & (tt <= t_hi))
+    deg = min(int(degree), sel.size // 3 - 1)
+    if sel.size < 6 or deg < 1:
+        return planar_poses(trajectory, t)
+    vals = planar_poses(trajectory, tt[sel])
+    vals[:, 2] = np.unwrap(vals[:, 2])
+    tc = 0.5 * (t_lo + t_hi)
+    span = max(0.5 * (t_hi - t_lo), 1e-9)
+    u = (tt[sel] - tc) / span
+    coef = np.polynomial.polynomial.polyfit(u, vals, deg)
+    out = np.polynomial.polynomial.polyval((t - tc) / span, coef).T
+    return np.asarray(out, dtype=np.float64).reshape(t.size, 3)
+
+
 def _ramp(u: NDArray[np.float64]) -> NDArray[np.float64]:
     """Raised-cosine ramp: 0 at u <= 0, 1 at u >= 1."""
     u = np.clip(u, 0.0, 1.0)
@@ -306,6 +356,7 @@ def scan_points(
     extra_rotation: float = 0.0,
     height: float | None = None,
     taper: float = 0.0,
+    pose_fit_degree: int | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Nonzero returns of a scan as weighted points in the head frame at the scan's mid-time.
 
@@ -331,6 +382,9 @@ def scan_points(
         ``r_h = sqrt(r^2 - h^2)`` (the slant-range correction of side-scan sonar: Blondel, *The Handbook of
         Sidescan Sonar*, 2009, sec. 4.2), and returns nearer than ``h`` are dropped. Without it ranges are
         taken as horizontal (the paper's assumption).
+    pose_fit_degree : int, optional
+        With a trajectory: place the pings with a polynomial of this degree fitted to the trajectory over the
+        scan (:func:`fitted_poses`) instead of its interpolated samples.
 
     Returns
     -------
@@ -366,7 +420,8 @@ def scan_points(
     ys = rr * np.sin(phi)
     if trajectory is not None:
         T_bs = sensor_pose_b(spec)
-        poses = planar_poses(trajectory, np.concatenate([[scan.t_mid], p.t]))
+        tq = np.concatenate([[scan.t_mid], p.t])
+        poses = fitted_poses(trajectory, tq, scan.t_start, scan.t_end, degree=pose_fit_degree)
         T_ref_i = se2_between(poses[0], poses[1:])  # body at ping time i in body at t_mid
         T = se2_compose(se2_compose(se2_inverse(T_bs), T_ref_i), T_bs)  # head(i) in head(ref), (n_ping, 3)
         Ti = T[ii][rep]
@@ -469,3 +524,64 @@ def rasterize(
     if blur_cells > 0:
         img = gaussian_filter(img, blur_cells, mode="constant")
     return img.astype(np.float32)
+
+
+def _footprint_scan(scan: Scan) -> Scan:
+    """The scan with every bin from its first non-empty range bin to the last valid one set to 1."""
+    bins = np.asarray(scan.pings.bins)
+    nz = np.flatnonzero(bins.any(axis=0))
+    cols = np.arange(bins.shape[1])[None, :]
+    valid = cols < np.asarray(scan.pings.n_bins)[:, None]
+    ones = ((cols >= (nz[0] if nz.size else bins.shape[1])) & valid).astype(np.float32)
+    p = scan.pings
+    return Scan(
+        index=scan.index,
+        start=scan.start,
+        stop=scan.stop,
+        kind=scan.kind,
+        direction=scan.direction,
+        pings=SonarPings(p.t, p.angle, ones, p.n_bins, p.range0, p.bin_size),
+        bearing_step=scan.bearing_step,
+        polar=scan.polar,
+        beam_mask=scan.beam_mask,
+        range0=scan.range0,
+        bin_size=scan.bin_size,
+    )
+
+
+def scan_footprint(
+    scan: Scan,
+    *,
+    n: int,
+    cell: float,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    max_range: float | None = None,
+    height: float | None = None,
+    rotation: float = 0.0,
+    pose_fit_degree: int | None = None,
+) -> NDArray[np.float32]:
+    """Area the scan observed, on the ``(n, n)`` grid of :func:`scan_cartesian`: 1 inside, 0 outside.
+
+    The footprint spans the scan's bearings and the ranges from its first non-empty range bin (the blanked
+    near range is not observed) to ``max_range``; each ping is placed as in :func:`scan_points` (same
+    ``spec``, ``trajectory``, ``height``), and ``rotation`` rotates it as ``scan_cartesian`` rotates the content.
+    A registration normalises by the image energy inside the overlap of two footprints (masked correlation).
+
+    Returns
+    -------
+    ndarray, shape (n, n), float32
+        1 where at least one (ping, bin) of the scan falls, else 0.
+    """
+    xs, ys, w = scan_points(
+        _footprint_scan(scan),
+        spec=spec,
+        trajectory=trajectory,
+        cell=cell,
+        max_range=max_range,
+        extra_rotation=rotation,
+        height=height,
+        pose_fit_degree=pose_fit_degree,
+    )
+    img = rasterize(xs, ys, np.ones_like(w), n=n, cell=cell)
+    return (img > 0).astype(np.float32)
