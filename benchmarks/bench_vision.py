@@ -15,7 +15,8 @@ Ours (auvnav.vision.register_images: LoG, Harris, NCC, RANSAC + refinement) agai
 2. SUBVO pool (real, ../shared/data/subvo_pool): frame-to-frame similarity (image_motion of each H) integrated
    into a 2-D pixel path, aligned to the ground truth by a similarity (Umeyama), RMS error in % of path length;
    a failed pair (no homography) is bridged by the previous pair's motion, for every method alike.
-3. Speed: one 640x480 pair, whole pipeline from grey images to H, median of repeated runs.
+3. Speed: one 640x480 pair, whole pipeline from grey images to H, median and best of repeated runs, the methods
+   timed in interleaved rounds (shuffled order each round) so that the load of a shared machine falls on all.
 
     python benchmarks/bench_vision.py [--frames 40] [--repeat 30] [--quick]
 """
@@ -257,15 +258,28 @@ def subvo(methods, quick: bool) -> list[tuple[str, float, int, float, int]]:
 # ----------------------------------------------------------------------------------------------- main
 
 
-def timeit(fn, im1, im2, repeat: int) -> tuple[float, float]:
-    """(median, best) wall time of ``fn(im1, im2)``, ms."""
-    fn(im1, im2, None)
-    ts = []
+def timeit_interleaved(methods, im1, im2, repeat: int, seed: int) -> dict[str, tuple[float, float, float]]:
+    """(median, best) wall time and median CPU time of each method on the pair, ms, in interleaved rounds.
+
+    Every round runs each method once, in a shuffled order, so a load change on the shared machine falls on all
+    methods alike (the ratios are the numbers to read). CPU time (``time.process_time``, one thread) is less
+    inflated by other processes than wall time. One untimed warm-up run first (numba's cache load).
+    """
+    order = np.random.default_rng(seed)
+    ts: dict[str, list[float]] = {m.name: [] for m in methods}
+    cs: dict[str, list[float]] = {m.name: [] for m in methods}
+    for m in methods:
+        m(im1, im2, None)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn(im1, im2, None)
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts)), 1e3 * float(np.min(ts))
+        for k in order.permutation(len(methods)):
+            m = methods[int(k)]
+            c0, t0 = time.process_time(), time.perf_counter()
+            m(im1, im2, None)
+            ts[m.name].append(time.perf_counter() - t0)
+            cs[m.name].append(time.process_time() - c0)
+    return {
+        k: (1e3 * float(np.median(v)), 1e3 * float(np.min(v)), 1e3 * float(np.median(cs[k]))) for k, v in ts.items()
+    }
 
 
 def main() -> None:
@@ -314,12 +328,19 @@ def accuracy(methods, n: int, seed: int) -> None:
 def speed(methods, seed: int, repeat: int) -> None:
     ims, _ = make_sequence("survey", 2, seed)
     im1, im2 = ims[0], ims[1]
-    print(f"\n## speed, one core, 640x480 pair, whole pipeline ({repeat} runs)")
-    times = {m.name: timeit(m, im1, im2, repeat) for m in methods}
-    ref_med, ref_best = times[methods[1].name]
-    print(f"{'method':22s} {'median ms':>10s} {'best ms':>9s} {'x peer (a) median':>18s} {'x peer (a) best':>16s}")
-    for name, (med, best) in times.items():
-        print(f"{name:22s} {med:10.2f} {best:9.2f} {med / ref_med:18.2f} {best / ref_best:16.2f}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\n## speed, one core, 640x480 pair, whole pipeline ({repeat} interleaved rounds, load average {load:.1f})")
+    times = timeit_interleaved(methods, im1, im2, repeat, seed)
+    ref_med, ref_best, ref_cpu = times[methods[1].name]
+    print(
+        f"{'method':22s} {'median ms':>10s} {'best ms':>9s} {'cpu ms':>8s} {'x peer (a) median':>18s} "
+        f"{'x peer (a) best':>16s} {'x peer (a) cpu':>15s}"
+    )
+    for name, (med, best, cpu) in times.items():
+        print(
+            f"{name:22s} {med:10.2f} {best:9.2f} {cpu:8.2f} {med / ref_med:18.2f} {best / ref_best:16.2f} "
+            f"{cpu / ref_cpu:15.2f}"
+        )
 
 
 if __name__ == "__main__":
