@@ -155,17 +155,17 @@ def eva(folder: Path, repeat: int) -> None:
     )
 
 
-def subvo(folder: Path, height_m: float) -> None:
+def _subvo_path(folder: Path, height_m: float, hfov_deg: float) -> tuple:
+    """Camera-only SE(2) path of the SUBVO frames for one assumed field of view and height."""
     import cv2
     from scipy.spatial.transform import Rotation
 
-    from auvnav.eval import evaluate
     from auvnav.io.images import read_image_folder
     from auvnav.types import AltimeterSamples, Mount, Trajectory
     from auvnav.vision import camera_relative_motions
 
     mask_rect = (0, 0, 180, 16)
-    bundle, _ = read_image_folder(folder, mask=mask_rect)
+    bundle, _ = read_image_folder(folder, mask=mask_rect, nominal_hfov_deg=hfov_deg)
     spec = bundle.meta.camera
     t = bundle.camera.t
     mask = np.ones((spec.height, spec.width), dtype=bool)
@@ -178,9 +178,7 @@ def subvo(folder: Path, height_m: float) -> None:
         return spec.model_copy(update={"mount": Mount(rotation_rpy_deg=(ypr[2], ypr[1], ypr[0]))})
 
     # pass 1 (any tilt: the homographies do not depend on it) -> the floor normal from each homography
-    t0 = time.perf_counter()
     rel, rep = camera_relative_motions(bundle.camera, mounted(25.0), altimeter=alt, every=1, mask=mask)
-    t_ours = time.perf_counter() - t0
     tilts = []
     for k in np.flatnonzero(rep.ok):
         _, Rs, _, Ns = cv2.decomposeHomographyMat(rep.H_21[k], spec.K)
@@ -188,7 +186,29 @@ def subvo(folder: Path, height_m: float) -> None:
         n = best[1].ravel() * (1 if best[1].ravel()[1] >= 0 else -1)
         tilts.append(math.degrees(math.atan2(n[2], n[1])))
     tilt = float(np.median(tilts))
+    t0 = time.perf_counter()  # the second pass is timed: the first one also pays for numba's compilation
     rel, rep = camera_relative_motions(bundle.camera, mounted(tilt), altimeter=alt, every=1, mask=mask)
+    t_ours = time.perf_counter() - t0
+    x = y = yaw = 0.0
+    path = [(t[0], 0.0, 0.0)]
+    for k in range(len(rel)):
+        dx, dy, dyaw = rel.delta[k]
+        x += math.cos(yaw) * dx - math.sin(yaw) * dy
+        y += math.sin(yaw) * dx + math.cos(yaw) * dy
+        yaw += dyaw
+        path.append((rel.t1[k], x, y))
+    p = np.array(path)
+    est = Trajectory(p[:, 0], np.column_stack([p[:, 1], p[:, 2], np.zeros(len(p))]), name="camera")
+    return bundle, est, rep, tilt, len(tilts), t_ours, mask
+
+
+def subvo(folder: Path, height_m: float, hfov_deg: float, sweep: tuple[float, ...]) -> None:
+    import cv2
+
+    from auvnav.eval import evaluate
+
+    bundle, est, rep, tilt, n_tilts, t_ours, mask = _subvo_path(folder, height_m, hfov_deg)
+    t = bundle.camera.t
 
     # peer: OpenCV ORB + RANSAC findHomography on the same consecutive pairs
     orb = cv2.ORB_create(2000)
@@ -210,31 +230,47 @@ def subvo(folder: Path, height_m: float) -> None:
             n_ok += int(H is not None and inl.sum() >= 8)
     t_peer = time.perf_counter() - t0
 
-    x = y = yaw = 0.0
-    path = [(t[0], 0.0, 0.0)]
-    for k in range(len(rel)):
-        dx, dy, dyaw = rel.delta[k]
-        x += math.cos(yaw) * dx - math.sin(yaw) * dy
-        y += math.sin(yaw) * dx + math.cos(yaw) * dy
-        yaw += dyaw
-        path.append((rel.t1[k], x, y))
-    p = np.array(path)
-    est = Trajectory(p[:, 0], np.column_stack([p[:, 1], p[:, 2], np.zeros(len(p))]), name="camera")
+    ref = bundle.reference
     print(f"\n## SUBVO ({folder})")
     print(
-        f"camera tilt from the floor homographies (cv2.decomposeHomographyMat, median of {len(tilts)} pairs): "
-        f"{tilt:.1f} deg below horizontal (nominal 70 deg field of view); height {height_m:g} m assumed"
+        f"ASSUMED, not in the data: horizontal field of view {hfov_deg:g} deg (the shipped calibration is not "
+        f"usable: fx 12572 px would be a 5.8 deg view) and camera height {height_m:g} m above the floor (nothing "
+        "in the data gives it). MEASURED: the camera tilt, "
+        f"{tilt:.1f} deg below horizontal (median floor normal of {n_tilts} pair homographies, "
+        "cv2.decomposeHomographyMat). The height only scales the path: the sim3 row removes it, the unaligned row "
+        "rests on it entirely."
     )
     print(
         f"pairs: {int(rep.ok.sum())} of {len(rep.ok)} registered; auvnav camera_relative_motions {t_ours:.1f} s, "
         f"OpenCV ORB+findHomography {t_peer:.1f} s ({n_ok} pairs with >= 8 inliers), ratio ours/OpenCV "
         f"{t_ours / t_peer:.1f}"
     )
-    m = evaluate(est, bundle.reference, align="sim3").to_dict()
-    m0 = evaluate(est, bundle.reference, align="none").to_dict()
+    m = evaluate(est, ref, align="sim3").to_dict()
+    m0 = evaluate(est, ref, align="none").to_dict()
     print(_row("alignment", "ATE m", "final err m", "GT path m", w=14))
-    print(_row("sim3", f"{m['ate_m']:.3f}", f"{m['final_error_m']:.3f}", f"{bundle.reference.distance:.3f}", w=14))
-    print(_row("none", f"{m0['ate_m']:.3f}", f"{m0['final_error_m']:.3f}", f"{bundle.reference.distance:.3f}", w=14))
+    print(_row("sim3", f"{m['ate_m']:.3f}", f"{m['final_error_m']:.3f}", f"{ref.distance:.3f}", w=14))
+    print(_row("none", f"{m0['ate_m']:.3f}", f"{m0['final_error_m']:.3f}", f"{ref.distance:.3f}", w=14))
+    print(
+        f"camera path {est.distance:.3f} m against the ground truth's {ref.distance:.3f} m: the ground truth's scale "
+        f"implies a camera height of {height_m * ref.distance / est.distance:.2f} m for the {hfov_deg:g} deg view"
+    )
+    if sweep:
+        print("sensitivity to the assumed field of view (same height; tilt re-measured for each):")
+        print(_row("hfov deg", "tilt deg", "pairs ok", "sim3 ATE m", "implied h m", w=12))
+        for fov in sweep:
+            b2, e2, r2, tl2, _, _, _ = _subvo_path(folder, height_m, fov)
+            ms = evaluate(e2, b2.reference, align="sim3").to_dict()
+            h_imp = height_m * b2.reference.distance / e2.distance
+            print(
+                _row(
+                    f"{fov:g}",
+                    f"{tl2:.1f}",
+                    f"{int(r2.ok.sum())}/{len(r2.ok)}",
+                    f"{ms['ate_m']:.3f}",
+                    f"{h_imp:.2f}",
+                    w=12,
+                )
+            )
 
 
 def main() -> None:
@@ -243,13 +279,21 @@ def main() -> None:
     ap.add_argument("--only", choices=("stpere", "eva", "subvo"), help="run one data set")
     ap.add_argument("--repeat", type=int, default=3, help="timing repetitions (best of)")
     ap.add_argument("--subvo-height-m", type=float, default=1.0, help="assumed camera height (scale is aligned)")
+    ap.add_argument("--subvo-hfov-deg", type=float, default=70.0, help="assumed horizontal field of view, deg")
+    ap.add_argument(
+        "--subvo-fov-sweep",
+        type=float,
+        nargs="*",
+        default=[50.0, 60.0, 80.0, 90.0],
+        help="other fields of view to rerun for the sensitivity table (none: skip)",
+    )
     a = ap.parse_args()
     if a.only in (None, "stpere"):
         stpere(a.data / "stpere_marina", a.repeat)
     if a.only in (None, "eva"):
         eva(a.data / "eva_auv", a.repeat)
     if a.only in (None, "subvo"):
-        subvo(a.data / "subvo_pool", a.subvo_height_m)
+        subvo(a.data / "subvo_pool", a.subvo_height_m, a.subvo_hfov_deg, tuple(a.subvo_fov_sweep))
 
 
 if __name__ == "__main__":
