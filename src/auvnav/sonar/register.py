@@ -45,7 +45,7 @@ from ..errors import DataError
 from ..geometry import se2_compose, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
 from .config import SonarConfig
-from .scans import Scan, _footprint_scan, planar_poses, rasterize, scan_points, sensor_pose_b
+from .scans import Scan, in_mask, planar_poses, rasterize, scan_footprint, scan_points, sensor_pose_b
 
 __all__ = [
     "ScanMatch",
@@ -594,17 +594,14 @@ def register_scans(
     masked = cfg.footprint == "masked" and cfg.correlation == "plain"
     fp_cache: dict[float, tuple] = {}
 
+    kf = {k: v for k, v in kw.items() if k != "taper"}
+
     def footprints(nn, cc, theta, f):
         """Footprints of a and of b (rotated by theta) on the grid coarsened by f."""
         if cc not in fp_cache:
-            kf = {k: v for k, v in kw.items() if k != "taper"} | {"cell": cc * f}
-            fpa = scan_points(_footprint_scan(a), **kf)
-            fpb = scan_points(_footprint_scan(b), **kf)
-            ma = (rasterize(*fpa, n=nn // f, cell=cc * f) > 0).astype(np.float32)
-            fp_cache[cc] = (ma, fpb)
-        ma, fpb = fp_cache[cc]
-        mb = (rasterize(*fpb, n=nn // f, cell=cc * f, rotation=theta) > 0).astype(np.float32)
-        return ma, mb
+            fp_cache[cc] = scan_footprint(a, n=nn // f, cell=cc * f, **kf).astype(np.float32)
+        mb = scan_footprint(b, n=nn // f, cell=cc * f, rotation=theta, **kf).astype(np.float32)
+        return fp_cache[cc], mb
 
     def masks(nn, cc, theta):
         """Keyword arguments of :func:`correlate` for the masked correlation (none unless configured)."""
@@ -627,23 +624,31 @@ def register_scans(
 
     use_polar = cfg.rotation_method == "polar" and trajectory is not None and cfg.use_prior
     if use_polar:
+        if cfg.footprint == "common":
+            # keep of each scan only the returns the other scan also observed at the prior motion: the part of
+            # the scene that leaves the footprint then cannot pull the peak towards zero shift
+            ma = scan_footprint(a, n=n, cell=cell, **kf)
+            mb = scan_footprint(b, n=n, cell=cell, **kf)
+            cp, sp = math.cos(prior[2]), math.sin(prior[2])
+            xa, ya, wa = pts_a
+            xb, yb, wb = pts_b
+            keep_a = in_mask(
+                mb, cp * (xa - prior[0]) + sp * (ya - prior[1]), -sp * (xa - prior[0]) + cp * (ya - prior[1]), cell
+            )
+            keep_b = in_mask(ma, cp * xb - sp * yb + prior[0], sp * xb + cp * yb + prior[1], cell)
+            if not keep_a.any() or not keep_b.any():
+                return _fail(a, b, "the two scans' footprints do not overlap at the prior motion", "cartesian")
+            pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
+            pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
+            img_a = rasterize(*pts_a, n=n, cell=cell, blur_cells=blur)
         # the prior translation decouples the bearing shift from the translation: one polar correlation
-        rot = _polar_rotation(pts_a, pts_b, a, b, cfg, prior, masked, kw, rmax, cell)
+        rot = _polar_rotation(pts_a, pts_b, a, cfg, prior, rmax, cell)
         if isinstance(rot, str):
             return _fail(a, b, rot, "cartesian")
         theta, var_theta0 = rot
         curv_theta = None
         c1 = center_for(cell)
         fa1 = None
-        if cfg.footprint == "common":
-            # keep in each image only what the other scan observed at the prior motion: the part of the scene
-            # that leaves the footprint then cannot pull the peak towards zero shift
-            ma2, mb2 = footprints(n, cell, theta, 2)
-            ma_f = np.repeat(np.repeat(ma2, 2, axis=0), 2, axis=1)[:n, :n]
-            mb_f = np.repeat(np.repeat(mb2, 2, axis=0), 2, axis=1)[:n, :n]
-            img_b = rasterize(*pts_b, n=n, cell=cell, rotation=theta, blur_cells=blur)
-            crop_a = img_a * _shift_mask(mb_f, c1)
-            crop_b = img_b * _shift_mask(ma_f, (-c1[0], -c1[1]))
     else:
         # coarse stage: half resolution, bearing-step spacing over the whole rotation range
         n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
@@ -680,11 +685,7 @@ def register_scans(
                 curv_theta = -den / rot_step**2
         elif max_rot > 0 and (kbest == 0 or kbest == fine.size - 1) and abs(theta - prior[2]) >= max_rot - 1e-9:
             return _fail(a, b, f"rotation at the search limit ({math.degrees(theta - prior[2]):.2f} deg)", "cartesian")
-    if use_polar and cfg.footprint == "common":
-        y = correlate(crop_a, crop_b, max_shift=(m, m), center=c1, method=cfg.correlation)
-        img_a = crop_a
-    else:
-        _, img_b, y = score_at(img_a, fa1, theta, n, cell, m, c1)
+    _, img_b, y = score_at(img_a, fa1, theta, n, cell, m, c1)
     n_sup = int(np.count_nonzero(img_a > 1e-6 * img_a.max()))
     est = find_peak(
         y,
@@ -746,6 +747,17 @@ def _shift_mask(m: NDArray[np.float32], s: tuple[int, int]) -> NDArray[np.float3
     return out
 
 
+def _blur_polar(img: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
+    """Gaussian blur (truncated at 4 sigma) periodic along axis 0 (bearing), zero beyond the ends of axis 1."""
+    import cv2
+
+    r = int(4.0 * sigma + 0.5)
+    k = 2 * r + 1
+    padded = np.concatenate([img[-r:], img, img[:r]]) if r else img
+    out = cv2.GaussianBlur(padded, (k, k), sigma, borderType=cv2.BORDER_CONSTANT)
+    return out[r : r + img.shape[0]] if r else out
+
+
 def _polar_image(
     x: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
 ) -> NDArray[np.float32]:
@@ -762,24 +774,22 @@ def _polar_rotation(
     pts_a: tuple,
     pts_b: tuple,
     a: Scan,
-    b: Scan,
     cfg: SonarConfig,
     prior: NDArray[np.float64],
-    masked: bool,
-    kw: dict,
     rmax: float,
     cell: float,
 ) -> tuple[float, float] | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
-    ``b``'s returns are first moved into ``a``'s frame with ``prior = (dx, dy, dyaw)`` (the trajectory's motion,
-    or a first translation estimate), then both are binned on a (bearing, range) grid about ``a``'s head
-    (``dphi`` = half the bearing step, ``dr`` = the Cartesian cell) and correlated, periodic in bearing. A residual
-    rotation ``eps`` of ``b`` moves content by ``-eps`` in bearing, so ``dyaw = prior_yaw - s_bearing``. The
-    residual translation moves content in range (the other axis of the search) and, by ``|t| / r``, in bearing;
-    the latter is why the prior translation is applied first. This is the rotation part of the polar
-    (Fourier-Mellin-like) decoupling of rotation and translation (Reddy & Chatterji, IEEE TIP 5(8), 1996), with
-    the polar grid about the head instead of the magnitude spectrum: a sonar scan is already centred on its head.
+    ``b``'s returns are first moved into ``a``'s frame with ``prior = (dx, dy, dyaw)`` (the trajectory's motion),
+    then both are binned on a (bearing, range) grid about ``a``'s head (``dphi`` = half the bearing step,
+    ``dr`` = the Cartesian cell) and correlated, periodic in bearing. A residual rotation ``eps`` of ``b`` moves
+    content by ``-eps`` in bearing, so ``dyaw = prior_yaw - s_bearing``. A residual translation moves content
+    in range (the other axis of the search) and, by ``|t| / r``, in bearing; that is why the prior translation
+    is applied first. This is the rotation step of the polar decoupling of rotation and translation
+    (Reddy & Chatterji, IEEE TIP 5(8), 1996), with the polar grid about the head instead of the magnitude
+    spectrum: a sonar scan is already centred on its head, and the spectrum of a sector image is dominated by
+    its fixed edges.
 
     Returns
     -------
@@ -791,36 +801,16 @@ def _polar_rotation(
     n_r = int(np.ceil(rmax / dr)) + 2
     c, s_ = math.cos(prior[2]), math.sin(prior[2])
     xb, yb, wb = pts_b
-    xb2 = c * xb - s_ * yb + prior[0]
-    yb2 = s_ * xb + c * yb + prior[1]
     pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_image(xb2, yb2, wb, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_image(c * xb - s_ * yb + prior[0], s_ * xb + c * yb + prior[1], wb, dphi=dphi, dr=dr, n_r=n_r)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
-        from scipy.ndimage import gaussian_filter
-
-        pa = gaussian_filter(pa, sig, mode=("wrap", "constant"))
-        pb = gaussian_filter(pb, sig, mode=("wrap", "constant"))
+        pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
     if not np.any(pa) or not np.any(pb):
         return "a scan has no returns after filtering"
     mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
     mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
-    mk: dict = {}
-    if cfg.footprint != "off":
-        kf = {k: v for k, v in kw.items() if k != "taper"}
-        fa_x, fa_y, fa_w = scan_points(_footprint_scan(a), cell=cell, **kf)
-        fb_x, fb_y, fb_w = scan_points(_footprint_scan(b), cell=cell, **kf)
-        ma = (_polar_image(fa_x, fa_y, np.ones_like(fa_w), dphi=dphi, dr=dr, n_r=n_r) > 0).astype(np.float32)
-        fbx2 = c * fb_x - s_ * fb_y + prior[0]
-        fby2 = s_ * fb_x + c * fb_y + prior[1]
-        mb = (_polar_image(fbx2, fby2, np.ones_like(fb_w), dphi=dphi, dr=dr, n_r=n_r) > 0).astype(np.float32)
-        if masked:
-            mk = {"mask_a": ma, "mask_b": mb, "mask_factor": 1}
-        else:  # common footprint: b is already moved into a's frame by the prior
-            pa, pb = pa * mb, pb * ma
-            if not np.any(pa) or not np.any(pb):
-                return "the two scans' footprints do not overlap at the prior motion"
-    y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False), **mk)
+    y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
     est = find_peak(y, max_shift=(mphi, mr), n_support=int(np.count_nonzero(pa)))
     if not np.all(np.isfinite(est.shift)):
         return est.reason or "no polar correlation peak"

@@ -18,11 +18,12 @@ Images
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter, gaussian_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from ..errors import DataError
 from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
@@ -34,6 +35,7 @@ __all__ = [
     "build_scans",
     "estimate_bearing_step",
     "fitted_poses",
+    "in_mask",
     "planar_poses",
     "rasterize",
     "scan_cartesian",
@@ -521,9 +523,21 @@ def rasterize(
     ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
     flat = i[ok] * n + j[ok]
     img = np.bincount(flat, weights=w[ok], minlength=n * n).reshape(n, n)
+    img = img.astype(np.float32)
     if blur_cells > 0:
-        img = gaussian_filter(img, blur_cells, mode="constant")
-    return img.astype(np.float32)
+        import cv2
+
+        # the sampled Gaussian truncated at 4 sigma with zero borders, as scipy.ndimage.gaussian_filter(mode=
+        # "constant"), in OpenCV's separable filter (several times faster on a 512 x 512 grid)
+        k = 2 * int(4.0 * blur_cells + 0.5) + 1
+        img = cv2.GaussianBlur(img, (k, k), blur_cells, borderType=cv2.BORDER_CONSTANT)
+    return img
+
+
+def _first_range(scan: Scan) -> float:
+    """Range of the scan's first non-empty bin (the blanked near range is not observed), m."""
+    nz = np.flatnonzero(np.asarray(scan.pings.bins).any(axis=0))
+    return scan.range0 + (float(nz[0]) if nz.size else 0.0) * scan.bin_size
 
 
 def _footprint_scan(scan: Scan) -> Scan:
@@ -560,28 +574,60 @@ def scan_footprint(
     height: float | None = None,
     rotation: float = 0.0,
     pose_fit_degree: int | None = None,
-) -> NDArray[np.float32]:
-    """Area the scan observed, on the ``(n, n)`` grid of :func:`scan_cartesian`: 1 inside, 0 outside.
+) -> NDArray[np.bool_]:
+    """Area the scan observed, on the ``(n, n)`` grid of :func:`scan_cartesian`.
 
-    The footprint spans the scan's bearings and the ranges from its first non-empty range bin (the blanked
-    near range is not observed) to ``max_range``; each ping is placed as in :func:`scan_points` (same
-    ``spec``, ``trajectory``, ``height``), and ``rotation`` rotates it as ``scan_cartesian`` rotates the content.
-    A registration normalises by the image energy inside the overlap of two footprints (masked correlation).
+    Each ping observes the wedge of its bearing step between the scan's first non-empty range bin (the blanked
+    near range is not observed) and ``max_range`` (slant ranges projected with ``height`` as in
+    :func:`scan_points`); the wedge is placed with the ping's pose (``spec``, ``trajectory``,
+    ``pose_fit_degree`` as in :func:`scan_points`), rotated by ``rotation`` and filled as a polygon
+    (``cv2.fillPoly``), so the cost does not grow with the number of bins.
 
     Returns
     -------
-    ndarray, shape (n, n), float32
-        1 where at least one (ping, bin) of the scan falls, else 0.
+    ndarray of bool, shape (n, n)
+        True inside the footprint.
     """
-    xs, ys, w = scan_points(
-        _footprint_scan(scan),
-        spec=spec,
-        trajectory=trajectory,
-        cell=cell,
-        max_range=max_range,
-        extra_rotation=rotation,
-        height=height,
-        pose_fit_degree=pose_fit_degree,
-    )
-    img = rasterize(xs, ys, np.ones_like(w), n=n, cell=cell)
-    return (img > 0).astype(np.float32)
+    import cv2
+
+    p = scan.pings
+    r_lo = _first_range(scan)
+    r_hi = min(scan.max_range, max_range) if max_range is not None else scan.max_range
+    if height is not None and height > 0:
+        r_lo = math.sqrt(max(r_lo**2 - height**2, 0.0))
+        r_hi = math.sqrt(max(r_hi**2 - height**2, 0.0))
+    half = 0.5 * scan.bearing_step
+    ang = np.asarray(p.angle, dtype=np.float64)
+    # four corners per ping: (r_lo, -), (r_hi, -), (r_hi, +), (r_lo, +); shape (N, 4)
+    phi = ang[:, None] + np.array([-half, -half, half, half])[None, :]
+    rr = np.array([r_lo, r_hi, r_hi, r_lo])[None, :]
+    xs, ys = rr * np.cos(phi), rr * np.sin(phi)
+    if trajectory is not None:
+        T_bs = sensor_pose_b(spec)
+        poses = fitted_poses(
+            trajectory, np.concatenate([[scan.t_mid], p.t]), scan.t_start, scan.t_end, degree=pose_fit_degree
+        )
+        T = se2_compose(se2_compose(se2_inverse(T_bs), se2_between(poses[0], poses[1:])), T_bs)
+        c, s = np.cos(T[:, 2])[:, None], np.sin(T[:, 2])[:, None]
+        xs, ys = T[:, 0:1] + c * xs - s * ys, T[:, 1:2] + s * xs + c * ys
+    if rotation:
+        c, s = math.cos(rotation), math.sin(rotation)
+        xs, ys = c * xs - s * ys, s * xs + c * ys
+    cc = (n - 1) / 2.0
+    shift = 4  # sub-cell precision of the polygon vertices (cv2 fixed point, 1/16 cell)
+    pts = np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)
+    mask = np.zeros((n, n), dtype=np.uint8)
+    cv2.fillPoly(mask, list(np.round(pts).astype(np.int32)), 1, lineType=cv2.LINE_8, shift=shift)
+    return mask.astype(bool)
+
+
+def in_mask(mask: NDArray[np.bool_], x: NDArray[np.float64], y: NDArray[np.float64], cell: float) -> NDArray[np.bool_]:
+    """Whether points ``(x, y)`` (head frame, m) fall in a ``(n, n)`` grid mask of :func:`scan_footprint`, (P,)."""
+    n = mask.shape[0]
+    c = (n - 1) / 2.0
+    i = np.round(x / cell + c).astype(np.int64)
+    j = np.round(y / cell + c).astype(np.int64)
+    ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    out = np.zeros(x.shape, dtype=bool)
+    out[ok] = mask[i[ok], j[ok]]
+    return out
