@@ -12,7 +12,7 @@ import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from auvnav.errors import ConfigError, DataError
-from auvnav.io import read_bundle
+from auvnav.io import read_bundle, write_bundle
 from auvnav.io.rosbag import load_rosbag_map, read_rosbag
 from auvnav.units import G0
 from conftest import shared_data
@@ -166,6 +166,13 @@ def test_ambiguous_topics_need_a_map(tmp_path: Path) -> None:
     mp.write_text('name = "t"\n[topics]\nimu = "/imu2"\n')
     bundle, report = read_rosbag(bag, ros_map=mp)
     assert report.settings["topics"]["imu"] == "/imu2" and len(bundle.imu) == 20
+    # a mount's time offset is applied: the bundle in memory is on the vehicle clock, the file keeps the stamps
+    mp.write_text('name = "t"\n[topics]\nimu = "/imu2"\n[mounts.dvl]\ntime_offset_s = -0.25\n')
+    shifted, _ = read_rosbag(bag, ros_map=mp)
+    np.testing.assert_allclose(shifted.dvl.t, bundle.dvl.t - 0.25, atol=1e-12)
+    np.testing.assert_array_equal(shifted.imu.t, bundle.imu.t)
+    back = read_bundle(write_bundle(shifted, tmp_path / "shifted"))
+    np.testing.assert_allclose(back.dvl.t, shifted.dvl.t, atol=1e-9)
     mp.write_text('name = "t"\n[topics]\nimu = "/nope"\n')
     with pytest.raises(DataError, match=r"map topic '/nope' for imu is not in the bag"):
         read_rosbag(bag, ros_map=mp)

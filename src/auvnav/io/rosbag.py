@@ -322,9 +322,13 @@ def _read(
     kept: dict[str, int] = {}
     mounts = m.mounts
 
+    def offset(stream: str) -> float:
+        # a mount's time offset puts the stream on the vehicle clock: a bundle in memory is on it (as read_bundle)
+        return float(mounts.get(stream, Mount()).time_offset_s)
+
     def ordered(stream: str) -> tuple[F64, list[Any]]:
         a = acc[stream]
-        t = times(a)
+        t = times(a) + offset(stream)
         order = np.argsort(t, kind="stable")
         t, rows = t[order], [a.rows[i] for i in order]
         keep = np.ones(len(t), dtype=bool)
@@ -359,7 +363,8 @@ def _read(
             rot = Rotation.from_quat(q[has_q])
             att = _R_NED_ENU * rot * _R_FLU_FRD if m.imu_axes == "flu" else rot
             rpy = att.as_euler("ZYX")[:, ::-1]
-            streams["attitude"] = build("imu", lambda: AttitudeSamples(t[has_q], rpy))
+            t_att = t[has_q] - offset("imu") + offset("attitude")
+            streams["attitude"] = build("imu", lambda: AttitudeSamples(t_att, rpy))
             specs["attitude"] = AttitudeSpec(rate_hz=_rate(t[has_q]), mount=mounts.get("attitude", Mount()))
             kept["attitude (Imu orientation)"] = int(has_q.sum())
             if (~has_q).any():
@@ -423,7 +428,9 @@ def _read(
             ) from None
         kept["camera"] = len(t)
     if sonar is not None:
-        sp = SonarPings(sonar.t - t0, sonar.angle, sonar.bins, sonar.n_bins, sonar.range0, sonar.bin_size)
+        sp = SonarPings(
+            sonar.t - t0 + offset("sonar"), sonar.angle, sonar.bins, sonar.n_bins, sonar.range0, sonar.bin_size
+        )
         streams["sonar"] = sp
         step = float(np.median(np.abs(np.diff(np.unwrap(sp.angle))))) if len(sp) > 1 else math.radians(1.8)
         specs["sonar"] = SonarSpec(

@@ -782,7 +782,10 @@ def _dvl_checks(md: DvlMap, tp: CsvTopic, streams: dict[str, Any], settings: dic
     notes = [chk.summary()]
     if "imu" in streams:
         ty = dvl_yaw_from_tilt(chk, streams["imu"])
-        settings["dvl_tilt_yaw"] = {k: getattr(ty, k) for k in ("yaw_deg", "scale", "r2", "r2_mirrored", "n_windows")}
+        fit = {k: getattr(ty, k) for k in ("yaw_deg", "scale", "r2", "r2_mirrored", "n_windows")}
+        settings["dvl_tilt_yaw"] = {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in fit.items()
+        }
         if ty:
             notes.append(
                 f"dvl tilt against accelerometer tilt: DVL yaw {ty.yaw_deg:+.1f} deg in the IMU frame (scale "
