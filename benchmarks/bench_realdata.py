@@ -133,7 +133,33 @@ def eva(folder: Path, repeat: int) -> None:
         f"map mount yaw {bundle.meta.dvl.mount.rotation_rpy_deg[2]:g} deg, DVL time offset "
         f"{bundle.meta.dvl.mount.time_offset_s:+.3f} s (echo time field.dt2)"
     )
+    # seabed depth under each beam footprint with the accelerometer's tilt: depth + r_i (u_i . g_d), g_d = R_db g_b
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.io.roscsv import read_topic_csv
+
     m = load_map("eva_auv")
+    topic = read_topic_csv(folder / m.dvl.file)
+    ranges = np.column_stack([topic.numbers(c) for c in m.dvl.beam_ranges])
+    a, az = math.radians(m.dvl.beam_angle_deg), np.radians(m.dvl.beam_azimuths_deg)
+    u = np.column_stack([np.sin(a) * np.cos(az), np.sin(a) * np.sin(az), np.full(az.size, math.cos(a))])
+    f = bundle.imu.accel_b
+    g_b = -f / np.linalg.norm(f, axis=1, keepdims=True)
+    t_d = bundle.dvl.t
+    g_at = np.column_stack(
+        [np.interp(t_d, bundle.imu.t, np.convolve(g_b[:, k], np.ones(31) / 31, "same")) for k in range(3)]
+    )
+    dep = np.interp(t_d, bundle.depth.t, bundle.depth.depth)
+    for yaw in (bundle.meta.dvl.mount.rotation_rpy_deg[2], 0.0):
+        g_d = Rotation.from_euler("z", -yaw, degrees=True).apply(g_at)
+        seabed = dep[:, None] + ranges * (g_d @ u.T)
+        mean = seabed.mean(axis=1)
+        first, last = mean[t_d <= t_d[0] + 8.0].mean(), mean[t_d >= t_d[-1] - 8.0].mean()
+        print(
+            f"seabed depth under the 4 footprints (accelerometer tilt, DVL yaw {yaw:g} deg): beams agree to "
+            f"{np.ptp(seabed.mean(axis=0)):.3f} m (mean per beam), 4-beam mean {first:.3f} m in the first 8 s and "
+            f"{last:.3f} m in the last ({last - first:+.3f} m)"
+        )
     ident = m.model_copy(update={"dvl": m.dvl.model_copy(update={"mount": Mount()})})
     b_ident, _ = read_roscsv(folder, ident)
     print(_row("estimator", "max |p-p0| m", "final |p-p0| m", "depth span m", "DVL acc/rej", w=16))
