@@ -13,6 +13,12 @@ reading +g upwards at rest) is brought into the FRD body frame and our specific-
 ``f_frd = (ax, -ay, -az)``, ``omega_frd = (gx, -gy, -gz)`` (a rotation of 180 deg about x, so the specific force
 of a level vehicle at rest reads (0, 0, -g)).
 
+DVL: a map's ``[dvl] track`` says whether the velocity is bottom track (the ``dvl`` stream: over the sea floor)
+or water track (kept out of it, as a side table). With the beam geometry in the map the importer also runs
+:func:`bottom_track_check` (the velocity against the bottom plane and altitude that the beam ranges give, and the
+vehicle depth) and :func:`dvl_yaw_from_tilt` (the DVL's yaw in the IMU frame from the tilt both see) and reports
+them; they never change a sample.
+
 Times: ``time_column`` (default ``field.header.stamp``) in integer nanoseconds, made relative to
 ``start_unix_s`` (the whole second at or before the first sample of any stream), subtracted in integer arithmetic
 so that no precision is lost; the original stamps are ``t + start_unix_s - mount.time_offset_s`` (a stream's
