@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 from scipy.ndimage import fourier_shift, gaussian_filter
 
+from auvnav.errors import DataError
 from auvnav.sonar import SonarConfig, build_scans, correlate, register_polar, register_scans, register_translation
+from auvnav.sonar.register import register_grids
+from auvnav.sonar.scans import scan_cartesian
 from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
 from auvnav.types import SonarPings
 
@@ -145,3 +148,42 @@ def test_planted_cartesian_motion_recovered(d_s):
     assert math.degrees(abs(m.delta_s[2] - d_s[2])) < 0.2
     sd = np.sqrt(np.diag(m.cov_s))
     assert np.all(sd > 0) and sd[0] < 0.2 and math.degrees(sd[2]) < 1.0
+
+
+def test_cropping_to_the_content_keeps_eq6_exact():
+    rng = np.random.default_rng(7)
+    a = np.zeros((40, 36))
+    b = np.zeros((40, 36))
+    a[12:30, 5:20] = rng.random((18, 15))  # content away from the borders: correlate crops to the union box
+    b[15:33, 8:22] = rng.random((18, 14))
+    y = correlate(a, b, max_shift=(6, 5), center=(2, 1))
+    norm = math.sqrt((a * a).sum() * (b * b).sum())
+    for s0 in range(-4, 9):
+        for s1 in range(-4, 7):
+            direct = sum(
+                a[i, j] * b[i + s0, j + s1]
+                for i in range(40)
+                for j in range(36)
+                if 0 <= i + s0 < 40 and 0 <= j + s1 < 36
+            )
+            assert y[s0 - 2 + 6, s1 - 1 + 5] == pytest.approx(direct / norm, abs=1e-6)
+
+
+@pytest.mark.parametrize("d_s", [(0.8, -0.3, math.radians(4.0)), (1.2, 0.2, math.radians(-7.0))])
+def test_grid_registration_rotation_from_one_polar_correlation(d_s):
+    """register_grids: rotation from the polar form, then one translation correlation on the de-rotated grid."""
+    pings = _two_static_scans(d_s)
+    cfg = SonarConfig(threshold_fraction=0.0, smooth_sigma_m=0.0, max_gap_s=5.0)
+    scans = build_scans(pings, cfg)
+    cell = 20.0 / 256
+    a = scan_cartesian(scans[0], n=512, cell=cell, blur_cells=1.0)
+    b = scan_cartesian(scans[1], n=512, cell=cell, blur_cells=1.0)
+    # a prior as an INS gives it: translation to a few cm, rotation off by 1.5 deg
+    prior = (d_s[0] / cell + 0.3, d_s[1] / cell - 0.3, d_s[2] + math.radians(1.5))
+    m = register_grids(a, b, prior=prior)
+    assert m.ok, m.reason
+    np.testing.assert_allclose(m.delta[:2] * cell, d_s[:2], atol=0.04)
+    assert math.degrees(abs(m.delta[2] - d_s[2])) < 0.25
+    assert np.all(np.linalg.eigvalsh(m.cov) > 0)
+    with pytest.raises(DataError, match=r"register_grids: grid shapes \(512, 512\) and \(4, 4\)"):
+        register_grids(a, np.zeros((4, 4)))

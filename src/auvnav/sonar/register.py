@@ -48,11 +48,13 @@ from .config import SonarConfig
 from .scans import Scan, in_mask, planar_poses, rasterize, scan_footprint, scan_points, sensor_pose_b
 
 __all__ = [
+    "GridMatch",
     "ScanMatch",
     "ShiftEstimate",
     "correlate",
     "find_peak",
     "head_to_body",
+    "register_grids",
     "register_polar",
     "register_scans",
     "register_translation",
@@ -104,6 +106,21 @@ def _fft_len(n: int, pad: int, circular: bool) -> int:
     import cv2
 
     return int(cv2.getOptimalDFTSize(n + pad))
+
+
+def _crop_union(
+    a: NDArray[np.float32], b: NDArray[np.float32], circular: tuple[bool, bool]
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Both images cropped to the bounding box of ``a != 0 or b != 0`` along the axes that are not periodic."""
+    nz = (a != 0) | (b != 0)
+    sl = []
+    for ax in range(2):
+        if circular[ax]:
+            sl.append(slice(None))
+            continue
+        idx = np.flatnonzero(nz.any(axis=1 - ax))
+        sl.append(slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(None))
+    return a[tuple(sl)], b[tuple(sl)]
 
 
 def _zero_margin(a: NDArray[np.float32], b: NDArray[np.float32], axis: int, m: int) -> bool:
@@ -196,6 +213,10 @@ def correlate(
         raise DataError(f"correlate: image shapes {a.shape} and {b.shape} differ (expected two equal (H, W))")
     m0, m1 = (int(v) for v in max_shift)
     c0, c1 = (int(v) for v in center)
+    if fa is None and mask_a is None:
+        # the sum runs over the content only: crop both images to the bounding box of their union (exact; a
+        # forward sector fills little more than half of its head-centred grid)
+        a, b = _crop_union(a, b, circular)
     pads = (m0 + abs(c0), m1 + abs(c1))
     circ = [bool(circular[k]) or (fa is None and _zero_margin(a, b, k, pads[k])) for k in range(2)]
     shape = (_fft_len(a.shape[0], pads[0], circ[0]), _fft_len(a.shape[1], pads[1], circ[1]))
@@ -896,3 +917,148 @@ def register_polar(
         "polar",
         polar_shift=np.array([s_bear, s_rng]),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class GridMatch:
+    """Rigid registration of two head-centred Cartesian grids (falsy when rejected; ``reason`` says why).
+
+    Attributes
+    ----------
+    ok : bool
+    reason : str
+    delta : ndarray, shape (3,)
+        Motion of the head from grid ``a`` to grid ``b`` in ``a``'s axes: ``(dx, dy)`` in cells along axes 0 and
+        1, ``dyaw`` in rad about +z (``x_a = R(dyaw) x_b + (dx, dy)``).
+    cov : ndarray, shape (3, 3)
+        Covariance of ``delta``, cells^2 and rad^2 (no floors).
+    peak, psr, second_peak : float
+        Quality of the translation peak.
+    """
+
+    ok: bool
+    reason: str
+    delta: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    peak: float
+    psr: float
+    second_peak: float
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def register_grids(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    prior: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_rotation_deg: float = 10.0,
+    max_shift: int = 32,
+    dphi_deg: float = 0.9,
+    blur_cells: float = 1.0,
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+) -> GridMatch:
+    """Rotation and translation between two head-centred Cartesian grids: one polar and one Cartesian correlation.
+
+    The grids follow the Cartesian scan layout (head at the centre ``c = (n - 1) / 2``, axis 0 forward, axis 1
+    to starboard). Rotation: both grids are resampled on a (bearing, range) grid (``cv2.warpPolar``), ``a``
+    about its head and ``b`` about the point where ``prior`` puts ``a``'s head, so that the prior translation
+    does not leak into the bearing shift; a rotation ``dyaw`` then moves content by ``-dyaw`` in bearing and
+    one correlation, periodic in bearing, gives it (the polar step of Reddy & Chatterji, IEEE TIP 5(8), 1996,
+    on the image itself rather than its magnitude spectrum, since a sonar grid is centred on its head). Then
+    ``b`` is rotated by ``dyaw`` about its head (``cv2.warpAffine``) and ONE translation correlation gives
+    ``(dx, dy)``. Two correlations in all, whatever the rotation range.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (n, n)
+        Grids of scan ``k`` and scan ``k+1`` (intensities, any float type).
+    prior : (float, float, float)
+        Expected ``(dx, dy, dyaw)``, cells and rad (e.g. from the INS); the searches are centred on it.
+    max_rotation_deg : float
+        Half-width of the rotation search about ``prior[2]``, deg.
+    max_shift : int
+        Half-width of the translation search about ``prior[:2]``, cells.
+    dphi_deg : float
+        Bearing sampling of the polar grids, deg.
+    blur_cells : float
+        Gaussian blur of the polar grids, samples.
+    min_psr, max_second_peak : float
+        Rejection thresholds of the translation peak (:func:`find_peak`).
+
+    Returns
+    -------
+    GridMatch
+    """
+    import cv2
+
+    a32 = np.ascontiguousarray(a, dtype=np.float32)
+    b32 = np.ascontiguousarray(b, dtype=np.float32)
+    if a32.shape != b32.shape or a32.ndim != 2 or a32.shape[0] != a32.shape[1]:
+        raise DataError(f"register_grids: grid shapes {a32.shape} and {b32.shape} (expected two equal (n, n))")
+    n = a32.shape[0]
+    c = (n - 1) / 2.0
+    dx0, dy0, th0 = (float(v) for v in prior)
+    n_phi = int(round(360.0 / dphi_deg))
+    dphi = 2.0 * math.pi / n_phi
+    n_r = int(n // 2)
+    flags = cv2.INTER_LINEAR + cv2.WARP_FILL_OUTLIERS + cv2.WARP_POLAR_LINEAR
+    pa = cv2.warpPolar(a32, (n_r, n_phi), (c, c), n_r, flags)
+    if blur_cells > 0:
+        pa = _blur_polar(pa, blur_cells)
+    nan3 = np.full(3, np.nan)
+    if not np.any(pa) or not np.any(b32):
+        return GridMatch(False, "a grid is empty", nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
+    mphi = max(2, int(np.ceil(math.radians(max_rotation_deg) / dphi)))
+    n_sup = int(np.count_nonzero(pa))
+
+    def polar_step(t: tuple[float, float], th: float, window: int) -> tuple[float, float] | str:
+        """Rotation from one polar correlation, b resampled about a's head as ``(t, th)`` places it."""
+        # a's head in b's axes: q = R(-th) (-t); OpenCV's centre is (column, row) = (axis 1, axis 0)
+        ct, st = math.cos(th), math.sin(th)
+        qx, qy = -(ct * t[0] + st * t[1]), -(-st * t[0] + ct * t[1])
+        pb = cv2.warpPolar(b32, (n_r, n_phi), (c + qy, c + qx), n_r, flags)
+        if blur_cells > 0:
+            pb = _blur_polar(pb, blur_cells)
+        # OpenCV's polar angle is atan2(row, column) = atan2(x, y) = pi/2 - bearing: rows run against the
+        # bearing, so content that moves by -dyaw in bearing moves by +dyaw in rows
+        cphi = int(round(th / dphi))
+        yp = correlate(pa, pb, max_shift=(window, 4), center=(cphi, 0), circular=(True, False))
+        ep = find_peak(yp, max_shift=(window, 4), center=(cphi, 0), n_support=n_sup)
+        if not np.all(np.isfinite(ep.shift)):
+            return ep.reason or "no polar peak"
+        if abs(ep.shift[0] - cphi) >= window - 0.5:
+            return f"rotation at the search limit ({math.degrees(ep.shift[0] * dphi):.2f} deg)"
+        return float(ep.shift[0] * dphi), float(ep.cov[0, 0]) * dphi**2
+
+    # the bearing shift is coupled to the translation by |t| / r: resample b about a's head placed with the prior,
+    # once more with the rotation just found (a wrong prior rotation misplaces that centre by |t| * error)
+    r1 = polar_step((dx0, dy0), th0, mphi)
+    if isinstance(r1, str):
+        return GridMatch(False, r1, nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
+    r1 = polar_step((dx0, dy0), r1[0], 4)
+    if isinstance(r1, str):
+        return GridMatch(False, r1, nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
+    theta, var_theta = r1
+    # b rotated by theta about its head: content at x_b moves to R(theta) x_b; in OpenCV's (column, row) axes
+    # the rotation by theta about +z (x to y, i.e. row to column) is an angle of -theta
+    M = cv2.getRotationMatrix2D((c, c), math.degrees(theta), 1.0)
+    b_rot = cv2.warpAffine(b32, M, (n, n), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    ctr = (int(round(-dx0)), int(round(-dy0)))
+    y = correlate(a32, b_rot, max_shift=(max_shift, max_shift), center=ctr)
+    est = find_peak(
+        y,
+        max_shift=(max_shift, max_shift),
+        center=ctr,
+        min_psr=min_psr,
+        max_second_peak=max_second_peak,
+        n_support=int(np.count_nonzero(a32)),
+    )
+    t1 = -est.shift
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = est.cov
+    cov[2, 2] = var_theta
+    delta = np.array([t1[0], t1[1], theta])
+    return GridMatch(est.ok, est.reason, delta, cov, est.peak, est.psr, est.second_peak)
