@@ -160,6 +160,28 @@ def eva(folder: Path, repeat: int) -> None:
             f"{np.ptp(seabed.mean(axis=0)):.3f} m (mean per beam), 4-beam mean {first:.3f} m in the first 8 s and "
             f"{last:.3f} m in the last ({last - first:+.3f} m)"
         )
+    # the vehicle's controller and the DVL: 1-s means of the twelve thruster references against the DVL's y velocity
+    motors = read_topic_csv(folder / "EVA_VMES_MOTORS.txt")
+    t_m = (motors.stamps_ns("field.header.stamp") - int(bundle.meta.mission.start_unix_s) * 1_000_000_000) / 1e9
+    refs = np.column_stack([motors.numbers(f"field.motor_refs{k}.ref") for k in range(12)])
+    edges = np.arange(math.floor(t_d[0]), t_d[-1], 1.0)
+    thrust = np.array([np.abs(refs[(t_m >= e) & (t_m < e + 1)]).sum(axis=1).mean() for e in edges])
+    vy = np.array([bundle.dvl.vel_d[(t_d >= e) & (t_d < e + 1), 1].mean() for e in edges])
+    ok = np.isfinite(thrust) & np.isfinite(vy)
+    thrust, vy = thrust[ok], vy[ok]
+    corr = {
+        lag: float(
+            np.corrcoef(thrust[max(0, -lag) : thrust.size - max(0, lag)], vy[max(0, lag) : vy.size - max(0, -lag)])[
+                0, 1
+            ]
+        )
+        for lag in (-2, -1, 0, 1, 2)
+    }
+    print(
+        "thruster references vs DVL y velocity (1-s means, sum of |ref| of 12 thrusters): correlation "
+        + ", ".join(f"{c:+.2f} at {lag:+d} s" for lag, c in corr.items())
+        + f" (|ref| <= {np.abs(refs).max():.2f}: not saturated)"
+    )
     ident = m.model_copy(update={"dvl": m.dvl.model_copy(update={"mount": Mount()})})
     b_ident, _ = read_roscsv(folder, ident)
     print(_row("estimator", "max |p-p0| m", "final |p-p0| m", "depth span m", "DVL acc/rej", w=16))
