@@ -295,3 +295,11 @@ def test_real_eva_dvl_is_bottom_track_and_moving() -> None:
     # times: the header stamp 1680791200176588497 ns minus the 0.147 s from output message back to bottom echo
     assert bundle.dvl.t[0] == pytest.approx(0.176588497 - 0.147, abs=1e-9)
     assert bundle.meta.dvl.mount.time_offset_s == -0.147
+    # the vehicle's controller closed its loop on this velocity: 1-s means of the thrust follow it with no lag
+    motors = read_topic_csv(shared_data("eva_auv") / "EVA_VMES_MOTORS.txt")
+    t_m = (motors.stamps_ns("field.header.stamp") - 1680791200 * 1_000_000_000) / 1e9
+    thrust = np.abs(np.column_stack([motors.numbers(f"field.motor_refs{k}.ref") for k in range(12)])).sum(axis=1)
+    edges = np.arange(1.0, 71.0)
+    tb = [thrust[(t_m >= e) & (t_m < e + 1)].mean() for e in edges]
+    vb = [bundle.dvl.vel_d[(bundle.dvl.t >= e) & (bundle.dvl.t < e + 1), 1].mean() for e in edges]
+    assert np.corrcoef(tb, vb)[0, 1] < -0.95
