@@ -16,6 +16,7 @@ from auvnav.vision.egomotion import (
     image_motion,
     merge_camera_motions,
     metric_motion,
+    robust_floor_height,
 )
 from auvnav.vision.synthetic import camera_pose, floor_homography, make_texture, render_view
 
@@ -168,3 +169,23 @@ def test_undistort_points_inverts_opencv_projection():
 
     raw, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), spec.K, np.array(spec.dist))
     np.testing.assert_allclose(undistort_points(raw.reshape(-1, 2), spec), ideal, atol=1e-4)
+
+
+def test_robust_floor_height_rejects_an_object_under_the_altimeter():
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 20.0, 0.2)  # 5 Hz
+    truth = 2.0 + 0.05 * t - 0.002 * (t - 10.0) ** 2
+    h = truth + rng.normal(scale=0.02, size=t.size)
+    box = (t >= 9.4) & (t <= 10.6)  # 7 samples on a 0.5 m box (shorter ranges) around the query time
+    h[box] -= 0.5
+    want = 2.5
+    assert abs(robust_floor_height(t, h, 10.0, window_s=5.0, sigma_m=0.02) - want) < 0.02
+    assert abs(robust_floor_height(t, h, 10.0, window_s=0.0, sigma_m=0.02) - want) > 0.4  # plain interpolation
+    # the local line follows a trend without outliers, and averages the noise
+    errs = [robust_floor_height(t, h, tq, window_s=5.0, sigma_m=0.02) - np.interp(tq, t, truth) for tq in (3.0, 16.0)]
+    assert np.max(np.abs(errs)) < 0.015
+    # few samples: interpolation; outside the samples by more than 1 s: NaN
+    assert robust_floor_height(t[:2], h[:2], 0.1, window_s=5.0, sigma_m=0.02) == pytest.approx(
+        np.interp(0.1, t[:2], h[:2])
+    )
+    assert np.isnan(robust_floor_height(t, h, 25.0, window_s=5.0, sigma_m=0.02))

@@ -52,6 +52,13 @@ class VisionConfig(BaseModel):
     altitude_sigma_m: float = Field(
         0.05, gt=0.0, description="altimeter one-sigma used to inflate the ego-motion covariance (scale error), m"
     )
+    altitude_window_s: float = Field(
+        5.0,
+        ge=0.0,
+        le=60.0,
+        description="altimeter samples within this window around a frame give its floor distance by a robust line "
+        "fit (returns from objects above the floor rejected), s; 0: interpolate the two nearest samples",
+    )
     attitude_sigma_deg: float = Field(
         0.2, ge=0.0, description="AHRS roll/pitch one-sigma used in the ego-motion covariance, deg"
     )

@@ -51,6 +51,7 @@ __all__ = [
     "image_motion",
     "merge_camera_motions",
     "metric_motion",
+    "robust_floor_height",
     "undistort_points",
 ]
 
@@ -410,14 +411,54 @@ class CameraMotionReport:
         return int(self.ok.sum())
 
 
-def _interp_valid(t: F64, v: F64, valid: NDArray[np.bool_], tq: float) -> float:
-    m = valid & np.isfinite(v)
-    if not m.any():
+def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigma_m: float) -> float:
+    """Floor distance at ``tq`` from noisy samples ``h(t)`` with outliers: a robust local line, evaluated at ``tq``.
+
+    An altimeter also ranges on whatever is above the floor (boxes, rocks, fish: much *shorter* ranges), while the
+    camera's homography follows the dominant plane, the floor. Over the samples within ``window_s / 2`` of ``tq``
+    a Theil-Sen line (median of the pairwise slopes, Sen 1968; breakdown point 29 %) gives a robust start, samples
+    more than ``3 s`` from it are rejected (``s`` = max(1.4826 MAD of the residuals, ``sigma_m``)), and a
+    least-squares line through the rest is evaluated at ``tq``; the line also averages the white noise of the
+    samples. Fewer than 3 samples in the window: linear interpolation of the nearest ones.
+
+    Parameters
+    ----------
+    t, h : ndarray, shape (N,)
+        Sample times (s, increasing) and heights (m), valid samples only.
+    tq : float
+        Query time, s.
+    window_s : float
+        Full window length, s (0: plain interpolation).
+    sigma_m : float
+        One-sigma white noise of a sample, m (floor of the rejection scale).
+
+    Returns
+    -------
+    float
+        Height at ``tq``, m; NaN when ``tq`` is more than 1 s outside the samples.
+    """
+    if t.size == 0 or tq < t[0] - 1.0 or tq > t[-1] + 1.0:
         return math.nan
-    tt, vv = t[m], v[m]
-    if tq < tt[0] - 1.0 or tq > tt[-1] + 1.0:
-        return math.nan
-    return float(np.interp(tq, tt, vv))
+    if window_s > 0:
+        lo = int(np.searchsorted(t, tq - 0.5 * window_s, side="left"))
+        hi = int(np.searchsorted(t, tq + 0.5 * window_s, side="right"))
+        tw, hw = t[lo:hi] - tq, h[lo:hi]
+        if tw.size >= 3 and np.ptp(tw) > 0:
+            i, j = np.triu_indices(tw.size, 1)
+            dt = tw[j] - tw[i]
+            ok = dt > 0
+            slope = float(np.median((hw[j] - hw[i])[ok] / dt[ok]))
+            icept = float(np.median(hw - slope * tw))
+            res = hw - (icept + slope * tw)
+            scale = max(1.4826 * float(np.median(np.abs(res - np.median(res)))), float(sigma_m), 1e-6)
+            keep = np.abs(res) <= 3.0 * scale
+            if keep.sum() >= 2 and np.ptp(tw[keep]) > 0:
+                A = np.column_stack([np.ones(int(keep.sum())), tw[keep]])
+                icept = float(np.linalg.lstsq(A, hw[keep], rcond=None)[0][0])
+            elif keep.any():
+                icept = float(np.mean(hw[keep]))
+            return icept
+    return float(np.interp(tq, t, h))
 
 
 def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
@@ -578,14 +619,32 @@ def camera_relative_motions(
         p = float(np.interp(tq, attitude.t, attitude.rpy[:, 1]))
         return (r, p)
 
+    # height of the body origin above the floor at each valid altimeter sample: the range times the down-component
+    # of the beam plus the transducer's lever arm, with the attitude of that sample (smooth as the vehicle moves)
+    am = np.asarray(altimeter.valid, dtype=bool) & np.isfinite(altimeter.altitude)
+    alt_t = np.asarray(altimeter.t, dtype=np.float64)[am]
+    alt_r = np.asarray(altimeter.altitude, dtype=np.float64)[am]
+    if attitude is None or len(attitude) == 0:
+        rr = np.zeros(alt_t.size)
+        pp = np.zeros(alt_t.size)
+    else:
+        rr = np.interp(alt_t, attitude.t, attitude.rpy[:, 0])
+        pp = np.interp(alt_t, attitude.t, attitude.rpy[:, 1])
+    R_ba_m = R_ba.as_matrix()
+    r_ba_v = np.asarray(r_ba, dtype=np.float64)
+    r_bc_v = np.asarray(r_bc, dtype=np.float64)
+    hb = np.empty(alt_t.size)
+    for q in range(alt_t.size):
+        R_lb = _R_lb_matrix(float(rr[q]), float(pp[q]))
+        hb[q] = alt_r[q] * (R_lb @ R_ba_m[:, 2])[2] + (R_lb @ r_ba_v)[2]
+    alt_sigma = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
+    window = float(cfg.altitude_window_s)
+
     def height_at(tq: float, rp: tuple[float, float]) -> float:
-        rng_m = _interp_valid(altimeter.t, altimeter.altitude, altimeter.valid, tq)
-        if not math.isfinite(rng_m):
+        h_b = robust_floor_height(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma)
+        if not math.isfinite(h_b):
             return math.nan
-        R_lb = _R_lb(*rp)
-        beam_down = (R_lb * R_ba).apply([0.0, 0.0, 1.0])[2]
-        h_alt = rng_m * beam_down
-        return float(h_alt + R_lb.apply(r_ba)[2] - R_lb.apply(r_bc)[2])
+        return float(h_b - (_R_lb_matrix(*rp) @ r_bc_v)[2])
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
