@@ -69,7 +69,6 @@ def main() -> None:
                 w.write(name, stream)
         t_sim = time.perf_counter() - t0
         del sim
-    compiled = _numba_cached()
     t0 = time.perf_counter()
     bundle = read_bundle(bdir)
     t_read = time.perf_counter() - t0
@@ -81,10 +80,6 @@ def main() -> None:
     )
     if t_sim is not None:
         print(f"simulate + write bundle: {t_sim:8.2f} s (not part of the run)")
-    print(
-        "numba cache of the fusion kernel: "
-        + ("present, the run loads it" if compiled else "absent: the first run's prior stage includes its compile")
-    )
     res = None
     for nw in args.workers:
         data["run"]["workers"] = nw
@@ -104,6 +99,7 @@ def main() -> None:
             print(f"{k:<14}{v:>10.2f}{duration / max(v, 1e-9):>14.1f}{b}")
         total = t_read + t_run
         print(f"{'run total':<14}{total:>10.2f}{duration / total:>14.1f}   (wall; target >= 10)")
+        print(f"numba (fusion kernels, this process so far): {_numba_compiles()}")
     if res is None:
         return
     if res.evaluation is not None:
@@ -140,14 +136,16 @@ def main() -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _numba_cached() -> bool:
-    """Whether numba's on-disk cache of the fusion filter loop exists (else the first run compiles it)."""
+def _numba_compiles() -> str:
+    """What numba did for the fusion kernels in this process so far (compiled = a cache miss, in the timings)."""
     import auvnav.fusion._kernel as k
 
-    base = Path(os.environ.get("NUMBA_CACHE_DIR", "")) if os.environ.get("NUMBA_CACHE_DIR") else None
-    here = Path(k.__file__).parent / "__pycache__"
-    roots = [here] if base is None else [base]
-    return any(any(r.rglob("_kernel.filter_loop-*.nbi")) for r in roots if r.exists())
+    out = []
+    for name in ("filter_loop", "rts_loop"):
+        st = getattr(k, name).stats
+        miss, hit = sum(st.cache_misses.values()), sum(st.cache_hits.values())
+        out.append(f"{name} " + ("compiled" if miss else "loaded from the on-disk cache" if hit else "not called"))
+    return ", ".join(out)
 
 
 if __name__ == "__main__":

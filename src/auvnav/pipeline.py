@@ -59,7 +59,7 @@ from .eval import (
 )
 from .io.atomic import atomic_write_text
 from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
-from .types import CameraFrames, CameraSpec, MissionBundle, RelativeMotions, Trajectory
+from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
 
 __all__ = ["STAGES", "Progress", "RunResult", "run_mission", "write_outputs"]
 
@@ -419,28 +419,28 @@ def _spawn_is_safe() -> bool:
 
 
 def _camera_job(bundle: MissionBundle, cfg: AuvnavConfig) -> dict[str, Any]:
-    """The camera front end's inputs, restricted to the frames the odometry uses (``[run] camera_rate_hz``)."""
-    cam = bundle.camera
-    idx = np.arange(0, len(cam), _camera_every(bundle, cfg.run.camera_rate_hz))
-    if cam.images is not None:
-        frames = CameraFrames(t=cam.t[idx], images=cam.images[idx])
-    else:
-        frames = CameraFrames(t=cam.t[idx], files=tuple(cam.files[int(i)] for i in idx), root=cam.root)
+    """The camera front end's inputs (everything pickles; sent once to each worker)."""
+    from .vision import camera_pair_frames
+
+    every = _camera_every(bundle, cfg.run.camera_rate_hz)
     return {
-        "frames": frames,
+        "frames": bundle.camera,
         "spec": bundle.meta.camera or CameraSpec(),
         "altimeter": bundle.altimeter,
         "attitude": bundle.attitude,
         "altimeter_mount": bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None,
         "config": cfg.vision,
+        "every": every,
+        "n_pairs": len(camera_pair_frames(len(bundle.camera), every)),
         "chunk": int(cfg.run.camera_chunk_pairs),
     }
 
 
 def _camera_chunks(job: dict[str, Any]) -> list[tuple[int, int]]:
-    """Contiguous ranges ``(a, b)`` of used frames, ``b - a <= chunk`` pairs each, sharing their end frames."""
-    n, c = len(job["frames"]), job["chunk"]
-    return [(a, min(a + c, n - 1)) for a in range(0, n - 1, c)]
+    """Contiguous ranges ``(a, b)`` of pair indices (``b - a <= chunk``) covering every pair in order (one empty
+    range when there is no pair)."""
+    n, c = job["n_pairs"], job["chunk"]
+    return [(a, min(a + c, n)) for a in range(0, n, c)] or [(0, 0)]
 
 
 def _worker_init(job: dict[str, Any] | None) -> None:
@@ -453,31 +453,26 @@ def _worker_init(job: dict[str, Any] | None) -> None:
 
 
 def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any] | None = None) -> tuple[Any, float]:
-    """Register the used frames ``a..b`` (pairs ``a..b-1``); returns ``((motions, report) or error, seconds)``.
+    """Register pairs ``a..b-1``; returns ``((motions, report) or error, seconds)``.
 
     Each chunk starts without a homography prediction (the previous pair's homography only centres the disparity
-    search), so a chunk's result depends on its bounds alone: the same for any number of workers.
+    search; see ``pairs`` of :func:`auvnav.vision.camera_relative_motions`), so a chunk's result depends on its
+    bounds alone: the same for any number of workers.
     """
     from .vision import camera_relative_motions
 
     job = _JOB if job is None else job
-    a, b = bounds
-    fr = job["frames"]
-    sub = (
-        CameraFrames(t=fr.t[a : b + 1], images=fr.images[a : b + 1])
-        if fr.images is not None
-        else CameraFrames(t=fr.t[a : b + 1], files=fr.files[a : b + 1], root=fr.root)
-    )
     t0 = time.perf_counter()
     try:
         out: Any = camera_relative_motions(
-            sub,
+            job["frames"],
             job["spec"],
             altimeter=job["altimeter"],
             attitude=job["attitude"],
             altimeter_mount=job["altimeter_mount"],
             config=job["config"],
-            every=1,
+            every=job["every"],
+            pairs=slice(*bounds),
         )
     except (DataError, EstimationError) as exc:
         out = exc
@@ -497,28 +492,13 @@ def _sonar_task(pings: Any, spec: Any, config: Any, prior: Trajectory | None) ->
 
 
 def _merge_camera(parts: list[Any]) -> Any:
-    """Chunk results (in time order) into one ``(motions, report)``, or the first chunk's error."""
-    from .vision import CameraMotionReport
+    """Chunk results (in pair order) into one ``(motions, report)``, or the first chunk's error."""
+    from .vision import merge_camera_motions
 
     for p in parts:
         if isinstance(p, AuvnavError):
             return p
-    rels = [p[0] for p in parts]
-    reps = [p[1] for p in parts]
-    rel = RelativeMotions(
-        t0=np.concatenate([r.t0 for r in rels]),
-        t1=np.concatenate([r.t1 for r in rels]),
-        delta=np.concatenate([r.delta for r in rels]).reshape(-1, 3),
-        cov=np.concatenate([r.cov for r in rels]).reshape(-1, 3, 3),
-        source="camera",
-    )
-    arrays = ("t0", "t1", "ok", "putative", "inliers", "rms_px", "H_21", "scale")
-    rep = CameraMotionReport(
-        **{k: np.concatenate([getattr(r, k) for r in reps]) for k in arrays},
-        reasons=tuple(x for r in reps for x in r.reasons),
-        ms=float(sum(r.ms for r in reps)),
-    )
-    return rel, rep
+    return merge_camera_motions(parts)
 
 
 def _front_ends(
@@ -537,7 +517,7 @@ def _front_ends(
 
     do_sonar = "sonar" in used
     chunks = _camera_chunks(camera_job) if camera_job is not None else []
-    n_pairs = max(len(camera_job["frames"]) - 1, 1) if camera_job is not None else 1
+    n_pairs = max(camera_job["n_pairs"], 1) if camera_job is not None else 1
     n_workers = _worker_count(cfg)
     outcomes: dict[str, Any] = {}
     busy: dict[str, float] = {}
@@ -574,6 +554,8 @@ def _front_ends(
     if chunks:
         t0 = time.perf_counter()
         todo = [k for k, p in enumerate(cam_parts) if p is None]
+        if todo and not pooled:
+            clock.tick("camera", 0.0)
         for k in todo:
             cam_parts[k], cam_secs[k] = _camera_chunk(chunks[k], camera_job)
             clock.tick("camera", min(chunks[k][1] / n_pairs, 0.999))
@@ -612,7 +594,7 @@ def _run_pool(
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    n_pairs = max(len(camera_job["frames"]) - 1, 1) if camera_job is not None else 1
+    n_pairs = max(camera_job["n_pairs"], 1) if camera_job is not None else 1
     prior: Trajectory | None = None
     sonar_out: Any = None
     ctx = multiprocessing.get_context("spawn")

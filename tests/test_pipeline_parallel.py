@@ -1,0 +1,90 @@
+"""The camera and sonar front ends in worker processes: the same results for any number of workers.
+
+A short simulated pool mission with every sensor (camera frames on disk, as a real bundle) is run with the front
+ends in this process (``run.workers=1``) and in a pool of two spawned workers; everything must be bit-identical.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auvnav import pipeline
+from auvnav.config import load_config
+from auvnav.pipeline import STAGES, run_mission
+
+CHUNK = 6
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    from auvnav.io import BundleWriter, read_bundle
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"camera": {"fps": 4.0}}, duration_s=14.0)
+    path = tmp_path_factory.mktemp("pool") / "bundle"
+    with BundleWriter(path) as w:
+        sim = simulate(cfg, seed=5, camera_dir=w.camera_dir)
+        w.write_meta(sim.bundle.meta)
+        for name, stream in sim.bundle.streams().items():
+            w.write(name, stream)
+    return read_bundle(path)
+
+
+def _run(bundle, workers: int, stages: list | None = None):
+    cfg = load_config(overrides=[f"run.workers={workers}", f"run.camera_chunk_pairs={CHUNK}", "run.baselines=false"])
+    progress = (lambda s, f: stages.append((s, f))) if stages is not None else None
+    return run_mission(bundle, cfg, progress=progress)
+
+
+@pytest.fixture(scope="module")
+def runs(bundle):
+    stages: list = []
+    return _run(bundle, 1), _run(bundle, 2, stages), stages
+
+
+def _same_motions(a, b) -> None:
+    assert len(a) == len(b) > 0
+    for k in ("t0", "t1", "delta", "cov"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+def test_pooled_front_ends_equal_in_process(runs, bundle):
+    serial, pooled, _ = runs
+    assert serial.parallel["workers"] == 1 and pooled.parallel["workers"] == 2
+    n_pairs = (len(bundle.camera) - 1) // pipeline._camera_every(bundle, 4.0)
+    assert pooled.parallel["camera_chunks"] == -(-n_pairs // CHUNK) and pooled.parallel["camera_chunks"] > 2
+    assert set(serial.relative) == set(pooled.relative) == {"sonar", "camera"}
+    for src in ("sonar", "camera"):
+        _same_motions(serial.relative[src], pooled.relative[src])
+    rs, rp = serial.reports["camera"], pooled.reports["camera"]
+    assert rs.n_pairs == rp.n_pairs == n_pairs  # every pair, once, in time order
+    assert np.all(np.diff(rp.t0) > 0)
+    for k in ("t0", "t1", "ok", "putative", "inliers", "rms_px", "H_21", "scale"):
+        np.testing.assert_array_equal(getattr(rs, k), getattr(rp, k), err_msg=k)
+    assert rs.reasons == rp.reasons
+    np.testing.assert_array_equal(serial.main.pos_n, pooled.main.pos_n)
+    assert set(pooled.parallel["busy_s"]) == {"sonar", "camera"}
+    assert pooled.wall_s > 0
+
+
+def test_progress_finishes_stages_in_order(runs):
+    *_, stages = runs
+    ran = [s for s, f in stages if f == 1.0]
+    assert ran == [s for s in STAGES if s in ran]
+    assert {"prior", "sonar", "camera", "fusion"} <= set(ran)
+    cam = [f for s, f in stages if s == "camera"]
+    assert cam == sorted(cam) and cam[0] == 0.0 and cam[-1] == 1.0
+
+
+def test_main_script_without_guard_runs_in_process(bundle, runs, monkeypatch):
+    monkeypatch.setattr(pipeline, "_spawn_is_safe", lambda: False)
+    res = _run(bundle, 2)
+    assert res.parallel["workers"] == 1
+    _same_motions(res.relative["camera"], runs[0].relative["camera"])
+
+
+def test_chunks_cover_every_pair_once():
+    job = {"n_pairs": 13, "chunk": 5}
+    assert pipeline._camera_chunks(job) == [(0, 5), (5, 10), (10, 13)]
+    assert pipeline._camera_chunks({"n_pairs": 0, "chunk": 5}) == [(0, 0)]
