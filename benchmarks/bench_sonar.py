@@ -123,7 +123,39 @@ def sector_pair(nb: int, rng: np.random.Generator, *, k_bear: int = 3, k_rng: in
     return build_scans(p, cfg), cfg, step
 
 
+def rigid_pair(nb: int, d_s, seed: int = 0):
+    """Two 135 deg sector scans (76 beams at 1.8 deg) of the scatterer pool from head poses 0 and ``d_s``."""
+    from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+
+    scene = pool_scene(rng=seed, size_m=(40.0, 30.0), n_objects=60)
+    bin_size = 20.0 / nb
+    ang = sweep_angles(76, step=math.radians(1.8), sector=math.radians(135), center=0.0)
+    p0 = np.array([-4.0, 1.0, 0.2])
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
+    kw = {"n_bins": nb, "bin_size": bin_size, "rng": seed}
+    a = render_pings(np.arange(76) * 0.1, ang, (np.array([0.0]), p0[None]), scene, **kw)
+    b = render_pings(20 + np.arange(76) * 0.1, ang[::-1], (np.array([0.0]), p1[None]), scene, **kw)
+    pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
+    cfg = SonarConfig(max_gap_s=5.0)
+    f, _ = filter_pings(pings, cfg)
+    scans = build_scans(f, cfg)
+    # the head's trajectory in the frame of pose 0 (a jump between the scans; the body is the head)
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import Trajectory
+
+    tt = np.array([-1.0, 10.0, 19.0, 30.0])
+    poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    truth = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
+    return scans, cfg, truth
+
+
 def bench_polar(repeat: int, rng: np.random.Generator) -> None:
+    import cv2
+
+    cv2.setNumThreads(1)
     print(f"\nOne registration of a 135 deg sector at 1.8 deg steps (76 beams), one core, best of {repeat}")
     print(f"{'case':52s} {'time ms':>8s} {'bearing err deg':>16s} {'range err m':>12s}")
     for nb in (200, 500):
@@ -134,12 +166,57 @@ def bench_polar(repeat: int, rng: np.random.Generator) -> None:
         eb = math.degrees(abs(m.polar_shift[0] - 3 * step))
         er = abs(m.polar_shift[1] + 7 * 20.0 / nb)
         print(f"{'polar (range x bearing), ' + str(nb) + ' bins':52s} {1e3 * t:8.2f} {eb:16.4f} {er:12.4f}")
-        mc = register_scans(scans[0], scans[1], cfg)
-        t = best_of(lambda s=scans, c=cfg: register_scans(s[0], s[1], c), max(1, repeat // 3))
-        print(
-            f"{'Cartesian + rotation search (+-10 deg), ' + str(nb) + ' bins':52s} {1e3 * t:8.2f} "
-            f"{math.degrees(abs(mc.delta_s[2] + 3 * step)):16.4f} {'':>12s}"
-        )
+    d_s = (0.8, -0.3, math.radians(4.0))
+    print(
+        f"\nRigid motion (0.8, -0.3) m, 4 deg between two such sectors (scatterer pool, speckle), 512x512 grid "
+        f"({20.0 / 256:.4f} m cells); prior = truth + (0.03, -0.03) m, +1.5 deg as from an INS; one core, best of "
+        f"{repeat} interleaved rounds"
+    )
+    print(f"{'method':60s} {'time ms':>8s} {'trans err m':>11s} {'rot err deg':>11s} {'x grids':>8s}")
+    for nb in (200, 500):
+        _rigid_rows(nb, d_s, repeat)
+
+
+def _rigid_rows(nb: int, d_s, repeat: int) -> None:
+    import cv2
+    from skimage.registration import phase_cross_correlation
+
+    from auvnav.sonar import register_grids, scan_cartesian
+
+    scans, cfg, truth = rigid_pair(nb, d_s)
+    a, b = scans[0], scans[1]
+    cell = 20.0 / 256
+    ga = scan_cartesian(a, n=512, cell=cell, blur_cells=1.0)
+    gb = scan_cartesian(b, n=512, cell=cell, blur_cells=1.0)
+    prior = (d_s[0] / cell + 0.38, d_s[1] / cell - 0.38, d_s[2] + math.radians(1.5))
+    # b de-rotated by the true rotation for the translation-only peers (content x_b -> R x_b)
+    M = cv2.getRotationMatrix2D((255.5, 255.5), math.degrees(d_s[2]), 1.0)
+    gb_rot = cv2.warpAffine(gb, M, (512, 512), flags=cv2.INTER_LINEAR)
+    ga64, gbr64 = ga.astype(np.float64), gb_rot.astype(np.float64)
+    cfg_s = cfg.model_copy(update={"rotation_method": "search"})
+    cases = [
+        ("register_grids (polar rotation + 1 translation)", lambda: register_grids(ga, gb, prior=prior)),
+        ("register_scans, scan pair incl. image formation", lambda: register_scans(a, b, cfg, trajectory=truth)),
+        ("register_scans, rotation search (+-10 deg)", lambda: register_scans(a, b, cfg_s, trajectory=truth)),
+        ("cv2.phaseCorrelate (translation; b de-rotated by truth)", lambda: cv2.phaseCorrelate(ga, gb_rot)),
+        (
+            "skimage phase_cross_correlation x10 (same)",
+            lambda: phase_cross_correlation(ga64, gbr64, upsample_factor=10),
+        ),
+    ]
+    times = interleaved([f for _, f in cases], repeat)
+    res = [f() for _, f in cases]
+    g = res[0]
+    errs = [
+        (math.hypot(*(g.delta[:2] * cell - d_s[:2])), math.degrees(abs(g.delta[2] - d_s[2]))),
+        (math.hypot(*(res[1].delta_s[:2] - d_s[:2])), math.degrees(abs(res[1].delta_s[2] - d_s[2]))),
+        (math.hypot(*(res[2].delta_s[:2] - d_s[:2])), math.degrees(abs(res[2].delta_s[2] - d_s[2]))),
+        # content shift s = -t; OpenCV returns (axis 1, axis 0), skimage returns -s = t
+        (math.hypot(-res[3][0][1] * cell - d_s[0], -res[3][0][0] * cell - d_s[1]), float("nan")),
+        (math.hypot(res[4][0][0] * cell - d_s[0], res[4][0][1] * cell - d_s[1]), float("nan")),
+    ]
+    for (name, _), t, (et, er) in zip(cases, times, errs, strict=True):
+        print(f"{name + f' [{nb} bins]':60s} {1e3 * t:8.2f} {et:11.3f} {er:11.3f} {t / times[0]:8.2f}")
 
 
 def sim_pool(duration: float, seed: int, speed: float):
@@ -162,8 +239,8 @@ def sim_pool(duration: float, seed: int, speed: float):
         from auvnav.sim.sonar import simulate_sonar
 
         pings, spec = simulate_sonar(res.truth, res.world, cfg.sonar, np.random.default_rng(seed))
-        return pings, spec, b.truth, dr, b.altimeter
-    return b.sonar, b.meta.sonar, b.truth, dr, b.altimeter
+        return pings, spec, b.truth, dr, b.altimeter, b.meta.altimeter
+    return b.sonar, b.meta.sonar, b.truth, dr, b.altimeter, b.meta.altimeter
 
 
 def errors(rm, truth, spec):
@@ -186,39 +263,52 @@ def errors(rm, truth, spec):
 
 def bench_sim(duration: float, seed: int, speed: float) -> None:
     t0 = time.perf_counter()
-    pings, spec, truth, dr, alt = sim_pool(duration, seed, speed)
+    pings, spec, truth, dr, alt, alt_spec = sim_pool(duration, seed, speed)
     print(
         f"\nSimulated pool (auvnav.sim, seed {seed}, {duration:g} s at {speed} m/s, {len(pings)} pings, "
         f"135 deg sector at {spec.step_deg} deg, {spec.max_range_m:g} m): simulated in {time.perf_counter() - t0:.1f} s"
     )
+    print("scale = least-squares slope of the measured on the true displacements over the run (1 = unbiased)")
     print(
-        f"{'motion compensation':34s} {'pairs':>7s} {'med trans err m':>15s} {'target m':>9s} "
-        f"{'med rot err deg':>15s} {'p90 trans m':>11s} {'NEES mean':>9s} {'time s':>7s}"
+        f"{'motion compensation':40s} {'pairs':>7s} {'med trans err m':>15s} {'target m':>9s} "
+        f"{'med rot err deg':>15s} {'p90 trans m':>11s} {'NEES mean':>9s} {'scale':>7s} {'time s':>7s}"
     )
+    before = SonarConfig(footprint="off", rotation_method="search", pose_fit_degree=None)
     cases = [
         ("none (paper)", SonarConfig(motion_compensation=False), None, None),
         ("sonar's own constant twist", SonarConfig(), None, None),
         ("truth trajectory (perfect INS)", SonarConfig(), truth, None),
+        ("truth, whole images (before the fix)", before, truth, None),
     ]
     if alt is not None:
         cases.append(("truth + altimeter slant-range fix", SonarConfig(), truth, alt))
     if dr is not None:
         cases.append(("DVL+compass dead reckoning", SonarConfig(), dr, None))
+        cases.append(("dead reckoning, before the fix", before, dr, None))
         if alt is not None:
             cases.append(("dead reckoning + altimeter", SonarConfig(), dr, alt))
     for name, cfg, traj, altitude in cases:
         t0 = time.perf_counter()
-        rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=traj, altitude=altitude)
+        rm, rep = sonar_relative_motions(
+            pings, spec, cfg, trajectory=traj, altitude=altitude, altimeter=alt_spec if altitude is not None else None
+        )
         dt = time.perf_counter() - t0
         e = errors(rm, truth, spec)
         if not len(e):
-            print(f"{name:34s} {rep.n_accepted:3d}/{rep.n_pairs:<3d} (no accepted pair)")
+            print(f"{name:40s} {rep.n_accepted:3d}/{rep.n_pairs:<3d} (no accepted pair)")
             continue
         target = 0.05 + 0.02 * float(np.median(e[:, 1]))
         print(
-            f"{name:34s} {rep.n_accepted:3d}/{rep.n_pairs:<3d} {np.median(e[:, 0]):15.3f} {target:9.3f} "
-            f"{np.median(e[:, 2]):15.3f} {np.percentile(e[:, 0], 90):11.3f} {np.mean(e[:, 3]):9.2f} {dt:7.1f}"
+            f"{name:40s} {rep.n_accepted:3d}/{rep.n_pairs:<3d} {np.median(e[:, 0]):15.3f} {target:9.3f} "
+            f"{np.median(e[:, 2]):15.3f} {np.percentile(e[:, 0], 90):11.3f} {np.mean(e[:, 3]):9.2f} "
+            f"{scale_of(rm, truth):7.4f} {dt:7.1f}"
         )
+
+
+def scale_of(rm, truth) -> float:
+    """Least-squares scale of the measured translations on the true ones."""
+    d = np.array([se2_between(*planar_poses(truth, np.array([a, b]))) for a, b in zip(rm.t0, rm.t1, strict=True)])
+    return float(np.sum(rm.delta[:, :2] * d[:, :2]) / np.sum(d[:, :2] ** 2))
 
 
 def closure(m01, m12, m02):

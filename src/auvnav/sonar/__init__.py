@@ -10,16 +10,22 @@ Filtering (Section III-A)
 Scans
     ``build_scans(pings, config=None, *, settings_id=None, bearing_step=None) -> list[Scan]``;
     ``scan_cartesian(scan, *, n, cell, spec=None, trajectory=None, ...) -> (n, n) image`` (motion-compensated
-    when a trajectory is given).
+    when a trajectory is given); ``scan_footprint(scan, *, n, cell, ...) -> (n, n) bool`` (the area observed);
+    ``fitted_poses(trajectory, t, t_lo, t_hi, *, degree=2) -> (M, 3)`` (per-scan pose polynomial).
 Registration (Section III-B, eq. 6)
     ``register_scans(a, b, config=None, *, spec=None, trajectory=None) -> ScanMatch`` (Cartesian: rotation and
     translation; or polar with ``method="polar"``: :func:`register_polar`);
-    ``register_translation(a, b, *, max_shift=None, ...) -> ShiftEstimate`` on plain arrays;
+    ``register_grids(a, b, *, prior=(0, 0, 0), max_rotation_deg=10, max_shift=32) -> GridMatch`` on two
+    head-centred Cartesian grids (rotation from one polar correlation about the head, then one translation
+    correlation on the de-rotated grid); ``register_translation(a, b, *, max_shift=None, ...) -> ShiftEstimate``
+    on plain arrays;
     ``correlate`` / ``find_peak`` underneath. Index convention: ``y[s] = sum_x a[x] b[x + s]``; the peak is the
     displacement of the content from ``a`` to ``b``.
 Odometry
     ``sonar_relative_motions(pings, spec=None, config=None, *, trajectory=None, settings_id=None,
-    altitude=None) -> (RelativeMotions(source="sonar"), SonarOdometryReport)``;
+    altitude=None, altimeter=None) -> (RelativeMotions(source="sonar"), SonarOdometryReport)`` (pass
+    ``altitude=bundle.altimeter, altimeter=bundle.meta.altimeter``: without the floor projection of the slant
+    ranges, displacements come out ~2 % short on a down-tilted head);
     ``sonar_trajectory(motions, *, start_pose=None) -> Trajectory``;
     ``compose_relative_motions(motions, *, start_pose=None) -> (t, poses (K, 3), covs (K, 3, 3))``;
     ``constant_rate_trajectory(rate_b, t0, t_start, t_end) -> Trajectory`` (the self-compensation model).
@@ -51,18 +57,21 @@ from .odometry import (
     sonar_trajectory,
 )
 from .register import (
+    GridMatch,
     ScanMatch,
     ShiftEstimate,
     correlate,
     find_peak,
+    register_grids,
     register_polar,
     register_scans,
     register_translation,
 )
-from .scans import Scan, build_scans, scan_cartesian
+from .scans import Scan, build_scans, fitted_poses, scan_cartesian, scan_footprint
 
 __all__ = [
     "FilterReport",
+    "GridMatch",
     "Scan",
     "ScanMatch",
     "ShiftEstimate",
@@ -77,10 +86,13 @@ __all__ = [
     "estimate_ringing",
     "filter_pings",
     "find_peak",
+    "fitted_poses",
+    "register_grids",
     "register_polar",
     "register_scans",
     "register_translation",
     "scan_cartesian",
+    "scan_footprint",
     "sonar_relative_motions",
     "sonar_trajectory",
 ]

@@ -779,6 +779,23 @@ def _blur_polar(img: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     return out[r : r + img.shape[0]] if r else out
 
 
+def _polar_band(nonzero_rows: NDArray[np.bool_], margin: int) -> NDArray[np.int64] | None:
+    """Row indices (periodic) of the shortest arc holding every nonzero row, widened by ``margin`` each side;
+    None when that covers the whole circle. A periodic correlation over shifts up to ``margin`` equals the linear
+    correlation of that band: rows beyond it hold nothing of the reference."""
+    n = nonzero_rows.size
+    nz = np.flatnonzero(nonzero_rows)
+    if nz.size == 0:
+        return None
+    gaps = np.diff(np.r_[nz, nz[0] + n])  # gap after each nonzero row, circularly
+    k = int(np.argmax(gaps))
+    start = int(nz[(k + 1) % nz.size])  # the band starts after the largest gap
+    length = int((nz[k] - start) % n) + 1
+    if length + 2 * margin >= n:
+        return None
+    return np.arange(start - margin, start + length + margin) % n
+
+
 def _polar_image(
     x: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
 ) -> NDArray[np.float32]:
@@ -831,7 +848,11 @@ def _polar_rotation(
         return "a scan has no returns after filtering"
     mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
     mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
-    y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
+    rows = _polar_band(pa.any(axis=1), mphi + 1)
+    if rows is None:
+        y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
+    else:  # only rows within reach of a's content matter: correlate that band, linearly
+        y = correlate(pa[rows], pb[rows], max_shift=(mphi, mr))
     est = find_peak(y, max_shift=(mphi, mr), n_support=int(np.count_nonzero(pa)))
     if not np.all(np.isfinite(est.shift)):
         return est.reason or "no polar correlation peak"
@@ -1003,9 +1024,9 @@ def register_grids(
     dx0, dy0, th0 = (float(v) for v in prior)
     n_phi = int(round(360.0 / dphi_deg))
     dphi = 2.0 * math.pi / n_phi
-    n_r = int(n // 2)
+    n_r = max(8, int(n // 4))  # radial samples, 2 cells apart out to the grid's inscribed radius
     flags = cv2.INTER_LINEAR + cv2.WARP_FILL_OUTLIERS + cv2.WARP_POLAR_LINEAR
-    pa = cv2.warpPolar(a32, (n_r, n_phi), (c, c), n_r, flags)
+    pa = cv2.warpPolar(a32, (n_r, n_phi), (c, c), n // 2, flags)
     if blur_cells > 0:
         pa = _blur_polar(pa, blur_cells)
     nan3 = np.full(3, np.nan)
@@ -1013,20 +1034,25 @@ def register_grids(
         return GridMatch(False, "a grid is empty", nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
     mphi = max(2, int(np.ceil(math.radians(max_rotation_deg) / dphi)))
     n_sup = int(np.count_nonzero(pa))
+    band_a = pa.any(axis=1)
 
     def polar_step(t: tuple[float, float], th: float, window: int) -> tuple[float, float] | str:
         """Rotation from one polar correlation, b resampled about a's head as ``(t, th)`` places it."""
         # a's head in b's axes: q = R(-th) (-t); OpenCV's centre is (column, row) = (axis 1, axis 0)
         ct, st = math.cos(th), math.sin(th)
         qx, qy = -(ct * t[0] + st * t[1]), -(-st * t[0] + ct * t[1])
-        pb = cv2.warpPolar(b32, (n_r, n_phi), (c + qy, c + qx), n_r, flags)
+        pb = cv2.warpPolar(b32, (n_r, n_phi), (c + qy, c + qx), n // 2, flags)
         if blur_cells > 0:
             pb = _blur_polar(pb, blur_cells)
         # OpenCV's polar angle is atan2(row, column) = atan2(x, y) = pi/2 - bearing: rows run against the
         # bearing, so content that moves by -dyaw in bearing moves by +dyaw in rows
         cphi = int(round(th / dphi))
-        yp = correlate(pa, pb, max_shift=(window, 4), center=(cphi, 0), circular=(True, False))
-        ep = find_peak(yp, max_shift=(window, 4), center=(cphi, 0), n_support=n_sup)
+        rows = _polar_band(band_a, window + abs(cphi) + 1)
+        if rows is None:
+            yp = correlate(pa, pb, max_shift=(window, 3), center=(cphi, 0), circular=(True, False))
+        else:  # only rows within reach of a's content matter: correlate that band, linearly
+            yp = correlate(pa[rows], pb[rows], max_shift=(window, 3), center=(cphi, 0))
+        ep = find_peak(yp, max_shift=(window, 3), center=(cphi, 0), n_support=n_sup)
         if not np.all(np.isfinite(ep.shift)):
             return ep.reason or "no polar peak"
         if abs(ep.shift[0] - cphi) >= window - 0.5:
