@@ -96,8 +96,10 @@ def test_micron_static_head_near_zero_motion_and_cycles_close():
     cfg = SonarConfig()
     f, rep = filter_pings(pings, cfg)
     assert rep.ringing_m[0] == pytest.approx(1.15, abs=0.3)  # "strong ringing in the first metre"
-    scans = build_scans(f, cfg)[:12]
-    assert [s.kind for s in scans] == ["full"] * 12
+    # the whole bag (87 s, 18 full turns and a partial one): ambiguous pairs (a scene alike at every rotation)
+    # are rejected, so every turn is used
+    scans = build_scans(f, cfg)[:18]
+    assert [s.kind for s in scans] == ["full"] * 18
     m = [register_scans(a, b, cfg) for a, b in zip(scans[:-1], scans[1:], strict=True)]
     ok = [x for x in m if x]
     assert len(ok) >= 4

@@ -187,3 +187,21 @@ def test_grid_registration_rotation_from_one_polar_correlation(d_s):
     assert np.all(np.linalg.eigvalsh(m.cov) > 0)
     with pytest.raises(DataError, match=r"register_grids: grid shapes \(512, 512\) and \(4, 4\)"):
         register_grids(a, np.zeros((4, 4)))
+
+
+def test_scene_alike_at_every_rotation_is_rejected_with_a_reason():
+    """A head at the centre of a round tank: every rotation matches as well, so no rotation is claimed."""
+    ang_w = np.linspace(0, 2 * np.pi, 1500, endpoint=False)
+    scene = (np.column_stack([8.0 * np.cos(ang_w), 8.0 * np.sin(ang_w)]), np.ones(ang_w.size))
+    step = np.radians(1.8)
+    n = 400
+    ang = sweep_angles(n, step=step)
+    kw = {"n_bins": 200, "bin_size": 0.05, "rng": 0, "speckle": False, "noise": 0.0}
+    p = render_pings(np.arange(n) * 0.1, ang, (np.array([0.0]), np.zeros((1, 3))), scene, **kw)
+    cfg = SonarConfig(max_gap_s=5.0)
+    scans = build_scans(p, cfg)
+    assert len(scans) == 2 and scans[0].kind == "full"
+    m = register_scans(scans[0], scans[1], cfg)
+    assert not m
+    assert m.reason.startswith("ambiguous rotation: the best rotation scores")
+    assert "(limit 10 %)" in m.reason

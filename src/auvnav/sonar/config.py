@@ -76,6 +76,13 @@ class SonarConfig(BaseModel):
         0.9, gt=0.0, le=1.0, description="reject a match whose second peak reaches this fraction of the first"
     )
     min_overlap: float = Field(0.05, ge=0.0, le=1.0, description="reject a pair whose peak correlation is below this")
+    min_rotation_contrast: float = Field(
+        0.1,
+        ge=0.0,
+        lt=1.0,
+        description="reject a pair whose best rotation scores less than this fraction above the median score of "
+        "the rotations searched (a scene that looks alike at every rotation)",
+    )
     slant_height_m: float | None = Field(
         None, gt=0.0, description="head height above a flat floor for slant-range projection, m (unset: none)"
     )

@@ -688,6 +688,9 @@ def register_scans(
             )
             scores.append(float(y.max()))
         th0 = float(thetas[int(np.argmax(scores))])
+        contrast = _rotation_contrast(np.asarray(scores))
+        if contrast < cfg.min_rotation_contrast:
+            return _fail(a, b, _ambiguous_rotation(contrast, cfg), "cartesian")
         # fine stage: full resolution around the coarse best
         c1 = center_for(cell)
         shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
@@ -752,6 +755,20 @@ def register_scans(
         est.psr,
         est.second_peak,
         "cartesian",
+    )
+
+
+def _rotation_contrast(scores: NDArray[np.float64]) -> float:
+    """``1 - median / max`` of the correlation scores over the rotations searched (0: every rotation alike)."""
+    sc = np.asarray(scores, dtype=np.float64)
+    top = float(sc.max()) if sc.size else 0.0
+    return 1.0 - float(np.median(sc)) / top if top > 0 else 0.0
+
+
+def _ambiguous_rotation(contrast: float, cfg: SonarConfig) -> str:
+    return (
+        f"ambiguous rotation: the best rotation scores {100 * contrast:.1f} % above the median of the "
+        f"+-{cfg.max_rotation_deg:g} deg searched (limit {100 * cfg.min_rotation_contrast:g} %)"
     )
 
 
@@ -856,6 +873,9 @@ def _polar_rotation(
     est = find_peak(y, max_shift=(mphi, mr), n_support=int(np.count_nonzero(pa)))
     if not np.all(np.isfinite(est.shift)):
         return est.reason or "no polar correlation peak"
+    contrast = _rotation_contrast(y.max(axis=1))
+    if contrast < cfg.min_rotation_contrast:
+        return _ambiguous_rotation(contrast, cfg)
     if abs(est.shift[0]) >= mphi - 0.5:
         return f"rotation at the search limit ({math.degrees(-est.shift[0] * dphi):.2f} deg from the prior)"
     dyaw = float(prior[2] - est.shift[0] * dphi)
