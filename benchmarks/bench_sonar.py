@@ -370,6 +370,38 @@ def bench_real(max_scans: int) -> None:
             f"{chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
             f"{np.mean(chi < 7.81) if chi.size else float('nan'):7.2f}"
         )
+        if scans:
+            _self_compensated_row(name, pings, sid, scans, cfg)
+
+
+def _self_compensated_row(name, pings, sid, scans, cfg) -> None:
+    """The same scans through sonar_relative_motions without a trajectory (the sonar's own constant-twist
+    compensation); each cycle's k -> k+2 registration is compensated with the mean twist of its two pairs."""
+    from auvnav.sonar.odometry import constant_rate_trajectory
+
+    stop = scans[-1].stop
+    sub = pings.select(slice(0, stop))
+    _, rep = sonar_relative_motions(sub, None, cfg, settings_id=None if sid is None else sid[:stop])
+    m = rep.matches
+    sc = rep.scans
+    ok = [x for x in m if x]
+    free = cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None})
+    chi = []
+    for k in range(len(m) - 1):
+        if m[k] and m[k + 1]:
+            rate = 0.5 * (m[k].delta_s / (m[k].t1 - m[k].t0) + m[k + 1].delta_s / (m[k + 1].t1 - m[k + 1].t0))
+            traj = constant_rate_trajectory(rate, sc[k].t_mid, sc[k].t_start, sc[k + 2].t_end)
+            m02 = register_scans(sc[k], sc[k + 2], free, trajectory=traj)
+            if m02:
+                chi.append(closure(m[k], m[k + 1], m02)[1])
+    tr = np.hypot(*np.array([x.delta_s[:2] for x in ok]).T) if ok else np.array([np.nan])
+    rot = np.degrees(np.abs([x.delta_s[2] for x in ok])) if ok else np.array([np.nan])
+    chi = np.array(chi)
+    print(
+        f"{'  same, self-compensated':34s} {len(sc):5d} {len(ok):4d}/{len(m):<3d} {np.median(tr):9.3f} "
+        f"{np.median(rot):14.2f} {chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
+        f"{np.mean(chi < 7.81) if chi.size else float('nan'):7.2f}"
+    )
 
 
 def bench_import(repeat: int) -> None:

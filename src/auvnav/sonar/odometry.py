@@ -104,7 +104,10 @@ def _register_self_compensated(
     a: Scan, b: Scan, cfg: SonarConfig, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None
 ) -> ScanMatch:
     """Register with motion compensation from the sonar's own estimate (constant twist), iterated."""
-    cfg = cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None})  # no outside trajectory to gate on
+    # no outside trajectory to gate on; and the extrapolated twist is no INS: its translation may be off by a
+    # metre, which the polar rotation step (it trusts the prior translation) would turn into a rotation error,
+    # so the rotation is searched jointly with the translation
+    cfg = cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None, "rotation_method": "search"})
     if rate is None:
         first = register_scans(a, b, cfg, spec=spec, height=h)
         if not first:
