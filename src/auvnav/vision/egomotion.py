@@ -416,10 +416,12 @@ def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, s
 
     An altimeter also ranges on whatever is above the floor (boxes, rocks, fish: much *shorter* ranges), while the
     camera's homography follows the dominant plane, the floor. Over the samples within ``window_s / 2`` of ``tq``
-    a Theil-Sen line (median of the pairwise slopes, Sen 1968; breakdown point 29 %) gives a robust start, samples
-    more than ``3 s`` from it are rejected (``s`` = max(1.4826 MAD of the residuals, ``sigma_m``)), and a
-    least-squares line through the rest is evaluated at ``tq``; the line also averages the white noise of the
-    samples. Fewer than 3 samples in the window: linear interpolation of the nearest ones.
+    a Theil-Sen line (median of the pairwise slopes, Sen 1968; breakdown point 29 %; of at most 64 evenly spaced
+    samples) gives a robust start, samples more than ``3 s`` from it are rejected (``s`` = max(1.4826 MAD of the
+    residuals, ``sigma_m``)), and a least-squares line through the rest is evaluated at ``tq``; the line also
+    averages the white noise of the samples. Fewer than 3 samples in the window: linear interpolation of the
+    nearest ones. The window must be longer than twice the time the beam spends on one object (a 0.5 m box at
+    0.25 m/s: 2 s; default ``vision.altitude_window_s`` = 5 s); the line cannot follow relief that bends faster.
 
     Parameters
     ----------
@@ -444,10 +446,12 @@ def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, s
         hi = int(np.searchsorted(t, tq + 0.5 * window_s, side="right"))
         tw, hw = t[lo:hi] - tq, h[lo:hi]
         if tw.size >= 3 and np.ptp(tw) > 0:
-            i, j = np.triu_indices(tw.size, 1)
-            dt = tw[j] - tw[i]
+            sub = slice(None, None, -(-tw.size // 64))  # at most 64 samples for the O(n^2) pairwise slopes
+            i, j = np.triu_indices(tw[sub].size, 1)
+            ts_, hs_ = tw[sub], hw[sub]
+            dt = ts_[j] - ts_[i]
             ok = dt > 0
-            slope = float(np.median((hw[j] - hw[i])[ok] / dt[ok]))
+            slope = float(np.median((hs_[j] - hs_[i])[ok] / dt[ok])) if ok.any() else 0.0
             icept = float(np.median(hw - slope * tw))
             res = hw - (icept + slope * tw)
             scale = max(1.4826 * float(np.median(np.abs(res - np.median(res)))), float(sigma_m), 1e-6)
