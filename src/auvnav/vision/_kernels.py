@@ -229,6 +229,10 @@ def ncc_mutual_sparse(
     n1, n2, k = p1.shape[0], p2.shape[0], p1.shape[1]
     order = np.argsort(b[:, 0])
     bx = b[order, 0]
+    by = b[order, 1]
+    p2s = np.empty_like(p2)  # image-2 patches in x order: the inner loop reads consecutive rows
+    for r in range(n2):
+        p2s[r] = p2[order[r]]
     best12 = np.full(n1, -1, np.int64)
     score12 = np.full(n1, -np.inf, np.float32)
     best21 = np.full(n2, -1, np.int64)
@@ -239,14 +243,14 @@ def ncc_mutual_sparse(
         lo = np.searchsorted(bx, cx - max_d, side="left")
         hi = np.searchsorted(bx, cx + max_d, side="right")
         for r in range(lo, hi):
-            j = order[r]
-            dx = cx - b[j, 0]
-            dy = cy - b[j, 1]
+            dx = cx - bx[r]
+            dy = cy - by[r]
             if dx * dx + dy * dy > d2max:
                 continue
+            j = order[r]
             s = np.float32(0.0)
             for q in range(k):
-                s += p1[i, q] * p2[j, q]
+                s += p1[i, q] * p2s[r, q]
             # ties go to the lower index, as numpy's argmax
             if s > score12[i] or (s == score12[i] and j < best12[i]):
                 score12[i] = s
