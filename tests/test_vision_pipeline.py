@@ -93,6 +93,24 @@ def test_ncc_is_invariant_to_gain_and_offset():
     np.testing.assert_allclose(m.score, 1.0, atol=1e-4)
 
 
+@pytest.mark.parametrize("bound", [20.0, 60.0])
+def test_small_disparity_search_equals_the_full_correlation_matrix(bound, monkeypatch):
+    import auvnav.vision.matching as mt
+
+    rng = np.random.default_rng(11)
+    im1 = cv2.GaussianBlur(rng.uniform(0, 255, (240, 320)).astype(np.float32), (0, 0), 1.2)
+    im2 = np.roll(im1, (3, -5), axis=(0, 1)) + rng.normal(scale=2.0, size=im1.shape).astype(np.float32)
+    xy1 = rng.uniform(10, [310, 230], (300, 2))
+    xy2 = np.vstack([xy1[:200] + [-5, 3], rng.uniform(10, [310, 230], (100, 2))])
+    sparse = mt.match_ncc(im1, xy1, im2, xy2, max_disparity=bound)
+    monkeypatch.setattr(mt, "_SPARSE_AREA", 0.0)  # force the matrix product with the masked pairs
+    dense = mt.match_ncc(im1, xy1, im2, xy2, max_disparity=bound)
+    assert len(sparse) >= 150
+    np.testing.assert_array_equal(sparse.idx1, dense.idx1)
+    np.testing.assert_array_equal(sparse.idx2, dense.idx2)
+    np.testing.assert_allclose(sparse.score, dense.score, atol=1e-5)
+
+
 def test_integer_shift_is_recovered_exactly():
     t = texture(3)
     im1 = t[50:530, 60:700]
