@@ -12,6 +12,7 @@ from auvnav.fusion import _kernel as K
 from auvnav.ins import exp_so3
 from auvnav.sensors import depth_of_sensor, dvl_velocity, heading_of
 from auvnav.sensors.jacobians import (
+    compass_deviation_model,
     depth_model,
     dvl_model,
     heading_model,
@@ -87,6 +88,35 @@ def test_heading_and_roll_pitch_jacobians(state):
     rp, H = roll_pitch_model(R)
     assert np.allclose(rp, Rotation.from_matrix(R).as_euler("ZYX")[::-1][:2])
     assert np.allclose(H, _fd(lambda x: roll_pitch_model(exp_so3(x) @ R)[0], np.zeros(3)), atol=1e-6)
+
+
+def test_compass_deviation_jacobians(state):
+    """The deviation model is the simulator's (Bowditch's B, C, D, E), its Jacobians are the finite differences,
+    and the compiled kernel's copy is the same model."""
+    from auvnav.sim.nav import compass_deviation
+
+    R = state["R"]
+    coeffs = state["rng"].normal(0, np.deg2rad(2.0), 4)
+    z, Ha, Hd = compass_deviation_model(R, coeffs, 0.1)
+    yaw = float(heading_of(Rotation.from_matrix(R)))
+    assert z == pytest.approx(yaw + 0.1 + float(compass_deviation(np.array([yaw]), tuple(np.rad2deg(coeffs)))[0]))
+
+    def h(phi=np.zeros(3), c=coeffs):
+        return compass_deviation_model(exp_so3(phi) @ R, c, 0.1)[0]
+
+    fd = _fd(lambda x: np.unwrap([z, h(phi=x)])[1], np.zeros(3))
+    assert np.allclose(Ha, fd[0], atol=1e-6)
+    d = np.zeros(4)
+    for i in range(4):
+        d[:] = 0.0
+        d[i] = EPS
+        assert Hd[i] == pytest.approx((h(c=coeffs + d) - h(c=coeffs - d)) / (2 * EPS), abs=1e-7)
+    # no deviation: the plain heading model
+    z0, Ha0, _ = compass_deviation_model(R, np.zeros(4))
+    assert z0 == pytest.approx(heading_model(R)[0]) and np.allclose(Ha0, heading_model(R)[1])
+    zk, Hak, Hdk = K.heading_jac(np.ascontiguousarray(R), 0.1, coeffs)
+    assert zk == pytest.approx(z, abs=1e-14)
+    assert np.allclose(Hak, Ha, atol=1e-14) and np.allclose(Hdk, Hd, atol=1e-14)
 
 
 def test_relative_motion_jacobians(state):

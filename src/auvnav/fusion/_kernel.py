@@ -75,6 +75,22 @@ def dvl_jac(v, R, w_b, r_bd, R_bd, kk):
 
 
 @njit(cache=True)
+def heading_jac(R, hoff, dev):
+    """Compass model of :func:`auvnav.sensors.jacobians.compass_deviation_model`: (h, H_att, H_dev)."""
+    psi = math.atan2(R[1, 0], R[0, 0])
+    s1, c1 = math.sin(psi), math.cos(psi)
+    s2, c2 = 2.0 * s1 * c1, c1 * c1 - s1 * s1
+    h = psi + hoff + dev[0] * s1 + dev[1] * c1 + dev[2] * s2 + dev[3] * c2
+    gain = 1.0 + dev[0] * c1 - dev[1] * s1 + 2.0 * dev[2] * c2 - 2.0 * dev[3] * s2
+    Hd = np.empty(4)
+    Hd[0] = s1
+    Hd[1] = c1
+    Hd[2] = s2
+    Hd[3] = c2
+    return h, gain * _yaw_jac(R), Hd
+
+
+@njit(cache=True)
 def rel_jac(p0, R0, p, R):
     """Relative-motion model of :func:`auvnav.sensors.jacobians.relative_motion_model`: (h, H0p, H0a, H1p, H1a)."""
     psi0 = math.atan2(R0[1, 0], R0[0, 0])
@@ -189,6 +205,7 @@ def filter_loop(
     i_mu,
     i_c,
     i_db,
+    i_dev,
     ev_epoch,
     ev_type,
     ev_idx,
@@ -250,6 +267,7 @@ def filter_loop(
     R_bd = R_bd0.copy()
     hoff = 0.0
     dbias = 0.0
+    dev = np.zeros(4)  # compass deviation coefficients B, C, D, E, rad
     mis = np.zeros(3)
     xr = np.zeros(NB)  # nominal relative-motion scale factors at their state indices rs0..rs1-1
     nclone_max = clone_uses.shape[0]
@@ -380,7 +398,10 @@ def filter_loop(
                 status, nis, dx, P = _update(P, H, rr, np.eye(1) * (dep_sig * dep_sig), thr[1], g_on)
             elif typ == EV_HEADING or typ == EV_ATT_YAW:
                 H = np.zeros((1, n))
-                H[0, 6:9] = _yaw_jac(R)
+                hpred, Hya, Hdev = heading_jac(R, hoff, dev)
+                H[0, 6:9] = Hya
+                if i_dev >= 0:
+                    H[0, i_dev : i_dev + 4] = Hdev
                 if i_c >= 0:
                     H[0, i_c] = 1.0
                 rr = np.empty(1)
@@ -390,7 +411,7 @@ def filter_loop(
                 else:
                     z = att_yaw[j]
                     sg = att_ysig
-                rr[0] = _wrap(z - (math.atan2(R[1, 0], R[0, 0]) + hoff))
+                rr[0] = _wrap(z - hpred)
                 status, nis, dx, P = _update(P, H, rr, np.eye(1) * (sg * sg), thr[1], g_on)
             elif typ == EV_ATT:
                 psi = math.atan2(R[1, 0], R[0, 0])
@@ -484,6 +505,8 @@ def filter_loop(
                     hoff += dx[i_c]
                 if i_db >= 0:
                     dbias += dx[i_db]
+                if i_dev >= 0:
+                    dev += dx[i_dev : i_dev + 4]
                 for q in range(rs0, rs1):
                     xr[q] += dx[q]
                 for q in range(nc):
@@ -545,6 +568,8 @@ def filter_loop(
             out_opt[k1, 4] = hoff
         if i_db >= 0:
             out_opt[k1, 5] = dbias
+        if i_dev >= 0:
+            out_opt[k1, 6:10] = dev
         for q in range(rs0, rs1):
             out_rs[k1, q - rs0] = xr[q]
         if smooth:
@@ -562,6 +587,9 @@ def filter_loop(
             if i_db >= 0:
                 h_xo[k1, c3] = dbias
                 c3 += 1
+            if i_dev >= 0:
+                h_xo[k1, c3 : c3 + 4] = dev
+                c3 += 4
             for q in range(rs0, rs1):
                 h_xo[k1, c3] = xr[q]
                 c3 += 1

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = ["FusionConfig"]
@@ -33,6 +35,13 @@ class FusionConfig(BaseModel):
     gap_rate_sigma: float = Field(
         0.01, ge=0, description="root-PSD of the unknown angular rate during an IMU gap, rad/s/sqrt(Hz)"
     )
+    bias_model: Literal["random_walk", "gauss_markov"] = Field(
+        "random_walk",
+        description=(
+            "IMU bias states: random_walk = turn-on constant plus a random walk driven like the mission's "
+            "Gauss-Markov bias (never decays); gauss_markov = one first-order Gauss-Markov process"
+        ),
+    )
     noise_scale: float = Field(1.0, gt=0, description="multiplies the IMU noise densities of mission.toml")
     dvl_sigma_scale: float = Field(1.0, gt=0, description="multiplies the DVL noise of mission.toml")
     depth_sigma_scale: float = Field(1.0, gt=0, description="multiplies the depth noise of mission.toml")
@@ -53,6 +62,16 @@ class FusionConfig(BaseModel):
         description="add a depth-sensor offset state (unobservable: keeps the down covariance honest about it)",
     )
     depth_bias_sigma_m: float = Field(0.03, gt=0, description="prior one-sigma depth-sensor offset, m")
+    estimate_compass_deviation: bool = Field(
+        False,
+        description=(
+            "add four compass deviation states B, C, D, E (heading reads yaw + B sin + C cos + D sin 2 + E cos 2 "
+            "of the yaw; observable as the vehicle turns)"
+        ),
+    )
+    compass_deviation_sigma_deg: float = Field(
+        1.0, gt=0, description="prior one-sigma of each compass deviation coefficient, deg"
+    )
     estimate_relative_scale: bool = Field(
         True, description="add a scale-factor state per relative-motion source (sonar, camera displacements)"
     )

@@ -327,8 +327,18 @@ def run_filter(
     sbg = max(ispec.gyro_bias_instability_deg_h * DEG_PER_HOUR, 1e-9)
     sba = max(ispec.accel_bias_instability_mg * MG, 1e-9)
     tau = ispec.bias_correlation_time_s
-    sbg0 = max(ispec.gyro_turn_on_bias_deg_h * DEG_PER_HOUR, sbg)
-    sba0 = max(ispec.accel_turn_on_bias_mg * MG, sba)
+    gon = ispec.gyro_turn_on_bias_deg_h * DEG_PER_HOUR
+    aon = ispec.accel_turn_on_bias_mg * MG
+    if cfg.bias_model == "random_walk":
+        # bias = turn-on constant + Gauss-Markov: one state per axis that never decays (the constant stays), prior
+        # variance on^2 + sigma^2, driven by the Gauss-Markov's white noise 2 sigma^2 / tau as a random walk
+        sbg0, sba0 = math.hypot(gon, sbg), math.hypot(aon, sba)
+        q_bg, q_ba = 2.0 * sbg**2 / tau, 2.0 * sba**2 / tau
+        tau_k = math.inf
+    else:
+        sbg0, sba0 = max(gon, sbg), max(aon, sba)
+        q_bg = q_ba = 0.0
+        tau_k = tau
     gyro_b, accel_b = imu_in_body(imu, ispec.mount.R_bs)
     lat = None if meta.mission.origin_lat_deg is None else meta.mission.origin_lat_deg * DEG
     g_n = gravity_n(lat if cfg.latitude_gravity else None, meta.mission.origin_alt_m)
@@ -348,6 +358,9 @@ def run_filter(
     i_db = -1
     if cfg.estimate_depth_bias and "depth" in use and bundle.depth is not None:
         i_db, n = n, n + 1
+    i_dev = -1
+    if cfg.estimate_compass_deviation and "heading" in use and bundle.heading is not None:
+        i_dev, n = n, n + 4
     NB = n
 
     # ---------------- measurement streams -> epoch times ----------------
@@ -528,12 +541,16 @@ def run_filter(
         P[i_c, i_c] = (cfg.heading_offset_sigma_deg * DEG) ** 2
     if i_db >= 0:
         P[i_db, i_db] = cfg.depth_bias_sigma_m**2
+    if i_dev >= 0:
+        P[i_dev : i_dev + 4, i_dev : i_dev + 4] = np.eye(4) * (cfg.compass_deviation_sigma_deg * DEG) ** 2
     for q in range(rs0, rs1):
         P[q, q] = cfg.relative_scale_sigma**2
 
     Q1 = np.zeros((NB, NB))
     Q1[3:6, 3:6] = np.eye(3) * sa**2
     Q1[6:9, 6:9] = np.eye(3) * sg**2
+    Q1[9:12, 9:12] = np.eye(3) * q_ba
+    Q1[12:15, 12:15] = np.eye(3) * q_bg
     Q2 = np.zeros((NB, NB))
     Q2[0:3, 3:6] = Q2[3:6, 0:3] = np.eye(3) * sa**2 / 2.0
     Q3 = np.zeros((NB, NB))
@@ -557,7 +574,7 @@ def run_filter(
     out_ba = np.empty((S + 1, 3))
     out_bg = np.empty((S + 1, 3))
     out_P = np.empty((S + 1, 9, 9))
-    out_opt = np.zeros((S + 1, 6))
+    out_opt = np.zeros((S + 1, 10))
     out_rs = np.zeros((S + 1, max(rs1 - rs0, 1)))
     ev_nis = np.full(max(nE, 1), np.nan)
     ev_status = np.full(max(nE, 1), K.ST_SKIPPED, np.int64)
@@ -583,7 +600,7 @@ def run_filter(
         np.asarray(g_n, np.float64),
         np.zeros(3) if om is None else np.asarray(om, np.float64),
         om is not None,
-        float(tau),
+        float(tau_k),
         Q1,
         Q2,
         Q3,
@@ -599,6 +616,7 @@ def run_filter(
         i_mu,
         i_c,
         i_db,
+        i_dev,
         ev_epoch,
         ev_type,
         ev_idx,
@@ -740,6 +758,8 @@ def run_filter(
         options["heading_offset"] = out_opt[:, 4].copy()
     if i_db >= 0:
         options["depth_bias"] = out_opt[:, 5].copy()
+    if i_dev >= 0:
+        options["compass_deviation"] = out_opt[:, 6:10].copy()
     for i, src in enumerate(rs_sources):
         options[f"{src}_scale"] = out_rs[:, i].copy()
     sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)

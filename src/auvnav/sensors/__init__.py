@@ -9,6 +9,7 @@ heading; AHRS roll/pitch; planar relative motion), each tested against finite di
 """
 
 from .jacobians import (
+    compass_deviation_model,
     depth_model,
     dvl_model,
     heading_model,
@@ -23,6 +24,7 @@ __all__ = [
     "depth_of_sensor",
     "dvl_model",
     "dvl_velocity",
+    "compass_deviation_model",
     "heading_model",
     "heading_of",
     "relative_motion_model",

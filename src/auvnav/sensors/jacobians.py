@@ -8,7 +8,8 @@ Error conventions (used by :mod:`auvnav.fusion`; every Jacobian here is with res
 * gyro bias: additive, the bias is *subtracted* from the gyro output, ``omega_true = omega_meas - (bg + dbg)``;
 * DVL scale factor ``s`` (the DVL reads ``(1 + s)`` times the true velocity) and misalignment ``mu`` (a small
   rotation on the right of the nominal mounting, ``R_bd,true = R_bd Exp(mu)``);
-* compass heading offset ``c`` (the compass reads ``yaw + c``).
+* compass heading offset ``c`` (the compass reads ``yaw + c``) and deviation coefficients ``(B, C, D, E)`` (the
+  compass reads ``yaw + c + B sin(yaw) + C cos(yaw) + D sin(2 yaw) + E cos(2 yaw)``; rad).
 
 Each model returns the predicted measurement and the Jacobian blocks; the finite-difference tests in
 ``tests/test_fusion_models.py`` check every block. Euler-rate relations: Fossen, *Handbook of Marine Craft
@@ -27,6 +28,7 @@ from ..geometry import skew
 __all__ = [
     "depth_model",
     "dvl_model",
+    "compass_deviation_model",
     "heading_model",
     "relative_motion_model",
     "roll_pitch_model",
@@ -113,6 +115,39 @@ def heading_model(R_nb: F64, offset: float = 0.0) -> tuple[float, F64]:
     """Compass heading ``yaw(R_nb) + offset`` (rad) and its Jacobian (3,) with respect to the attitude error."""
     psi = math.atan2(R_nb[1, 0], R_nb[0, 0])
     return psi + offset, yaw_jacobian(R_nb)
+
+
+def compass_deviation_model(R_nb: F64, coeffs: F64, offset: float = 0.0) -> tuple[float, F64, F64]:
+    """Magnetic compass heading with the classical heading-dependent deviation, and its Jacobians.
+
+    ``h = yaw + offset + B sin(yaw) + C cos(yaw) + D sin(2 yaw) + E cos(2 yaw)``: the semicircular (B, C) and
+    quadrantal (D, E) deviation of a compass among hard and soft iron (Bowditch, *The American Practical
+    Navigator*, 2002, ch. 6; the constant A is ``offset``).
+
+    Parameters
+    ----------
+    R_nb : ndarray, shape (3, 3)
+        Attitude.
+    coeffs : ndarray, shape (4,)
+        ``(B, C, D, E)``, rad.
+    offset : float
+        Constant offset ``A``, rad.
+
+    Returns
+    -------
+    h : float
+        Predicted heading, rad (not wrapped).
+    H_att : ndarray, shape (3,)
+        Jacobian with respect to the attitude error (``(1 + d dev / d yaw)`` times :func:`yaw_jacobian`).
+    H_dev : ndarray, shape (4,)
+        Jacobian with respect to ``(B, C, D, E)``: ``(sin, cos, sin 2, cos 2)`` of the yaw.
+    """
+    b, c, d, e = (float(x) for x in np.asarray(coeffs, dtype=np.float64).reshape(4))
+    psi = math.atan2(R_nb[1, 0], R_nb[0, 0])
+    s1, c1, s2, c2 = math.sin(psi), math.cos(psi), math.sin(2.0 * psi), math.cos(2.0 * psi)
+    h = psi + offset + b * s1 + c * c1 + d * s2 + e * c2
+    gain = 1.0 + b * c1 - c * s1 + 2.0 * d * c2 - 2.0 * e * s2
+    return h, gain * yaw_jacobian(R_nb), np.array([s1, c1, s2, c2])
 
 
 def roll_pitch_model(R_nb: F64) -> tuple[F64, F64]:

@@ -1,0 +1,99 @@
+"""Filter consistency on the auvnav simulator's own sensor errors: the compass deviation states recover the planted
+deviation, the random-constant bias model keeps the turn-on biases, and the seeded Monte-Carlo NEES of the
+DVL-aided filter lies inside the 95 % chi-square bounds (Bar-Shalom, Li, Kirubarajan 2001, Section 5.4.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+
+from auvnav.fusion import FusionConfig, InitialState, run_filter
+from auvnav.geometry import interp_rotations, interp_vectors
+
+BASE = {"dvl", "depth", "heading"}
+
+
+def _sim(seed: int, duration: float = 300.0):
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"sonar": {"enabled": False}, "camera": {"enabled": False}}, duration_s=duration)
+    return simulate(cfg, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def sim3():
+    return _sim(3)
+
+
+def test_compass_deviation_states_recover_the_simulators_deviation(sim3):
+    """The simulated compass reads yaw + B sin + C cos + D sin 2 + E cos 2 of the yaw with (1, 0.5, 0.3, 0) deg;
+    the four states find it as the vehicle turns, and the heading NIS drops from about 2.5 to about 1."""
+    b = sim3.bundle
+    dev = np.array(sim3.config.heading.deviation_deg)
+    r = run_filter(b, FusionConfig(estimate_compass_deviation=True), sensors=BASE)
+    est = np.rad2deg(r.options["compass_deviation"][-1])
+    assert np.allclose(est, dev, atol=0.1), est
+    assert 0.85 < r.nis["heading"].mean() < 1.15
+    plain = run_filter(b, FusionConfig(), sensors=BASE)
+    assert "compass_deviation" not in plain.options
+    assert plain.nis["heading"].mean() > 2.0
+
+
+def test_random_constant_bias_model_keeps_the_turn_on_bias(sim3):
+    """The simulator's gyro bias is a turn-on constant (1 deg/h) plus a Gauss-Markov part (0.5 deg/h, 300 s): the
+    random-walk bias state keeps the constant (a Gauss-Markov state would decay its estimate back to zero)."""
+    b = sim3.bundle
+    true_bg = sim3.imu_errors.gyro_bias_b[-1]
+    rw = run_filter(b, FusionConfig(estimate_compass_deviation=True), sensors=BASE)
+    gm = run_filter(b, FusionConfig(estimate_compass_deviation=True, bias_model="gauss_markov"), sensors=BASE)
+    e_rw = np.abs(rw.gyro_bias_b[-1, :2] - true_bg[:2])
+    e_gm = np.abs(gm.gyro_bias_b[-1, :2] - true_bg[:2])
+    assert np.all(e_rw < 0.3 * np.abs(true_bg[:2]) + np.deg2rad(0.1) / 3600), (e_rw, true_bg)
+    assert e_rw.sum() < e_gm.sum()
+
+
+def _nees(sim, cfg: FusionConfig, tq: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(M, 3) NEES of position (3 dof), velocity (3 dof) and roll/pitch (2 dof) at ``tq``, started from the truth
+    perturbed by a draw of the initial covariance."""
+    b = sim.bundle
+    tr = b.truth
+    t0 = float(b.imu.t[0])
+    sa = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
+    init = InitialState(
+        t0,
+        interp_vectors(tr.t, tr.pos_n, [t0])[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
+        interp_vectors(tr.t, tr.vel_n, [t0])[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
+        Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
+        "perturbed truth",
+    )
+    out = run_filter(b, cfg, sensors=BASE, initial=init).at(tq)
+    ep = out.pos_n - interp_vectors(tr.t, tr.pos_n, tq)
+    ev = out.vel_n - interp_vectors(tr.t, tr.vel_n, tq)
+    ea = (interp_rotations(tr.t, tr.att, tq) * out.att.inv()).as_rotvec()
+    return np.stack(
+        [
+            np.einsum("ni,nij,nj->n", ep, np.linalg.inv(out.pos_cov_n), ep),
+            np.einsum("ni,nij,nj->n", ev, np.linalg.inv(out.vel_cov_n), ev),
+            np.einsum("ni,nij,nj->n", ea[:, :2], np.linalg.inv(out.att_cov[:, :2, :2]), ea[:, :2]),
+        ],
+        axis=1,
+    )
+
+
+@pytest.mark.slow
+def test_simulator_monte_carlo_nees_inside_the_95_percent_bounds():
+    """Ten seeded 300 s simulator missions (tactical IMU with turn-on biases and scale errors, DVL with its 0.2 %
+    scale error, compass deviation, depth offset): the average position and velocity NEES (3 dof each) and
+    roll/pitch NEES (2 dof) lie inside the two-sided 95 % chi-square interval for at least 90 % of the epochs."""
+    M = 10
+    tq = np.arange(10.0, 300.0, 2.0)
+    cfg = FusionConfig(estimate_compass_deviation=True)
+    rng = np.random.default_rng(7)
+    nees = np.stack([_nees(_sim(seed), cfg, tq, rng) for seed in range(M)])  # (M, T, 3)
+    avg = nees.mean(axis=0)
+    for j, dof in enumerate((3, 3, 2)):
+        lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
+        inside = (avg[:, j] > lo) & (avg[:, j] < hi)
+        assert inside.mean() >= 0.9, (j, inside.mean(), avg[:, j].mean(), lo, hi)
