@@ -131,6 +131,55 @@ def _R_lb_matrix(roll: float, pitch: float) -> F64:
     return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
 
 
+def _R_lb_batch(roll: F64, pitch: F64) -> F64:
+    """:func:`_R_lb_matrix` for arrays of angles (B,): (B, 3, 3)."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    R = np.empty((roll.shape[0], 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = cp, sp * sr, sp * cr
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 0.0, cr, -sr
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = -sp, cp * sr, cp * cr
+    return R
+
+
+def _rigid_deltas_batch(X: F64, rays1: F64, rays2: F64, R_bc: F64, r_bc: F64) -> F64:
+    """Body motions ``(dx, dy, dyaw)`` (B, 3) of the floor rigid fit for B input sets ``X`` (B, 6).
+
+    ``X[b] = (roll1, pitch1, roll2, pitch2, h1, h2)``; ``rays1, rays2`` (N, 3) are ``K^-1 [x, y, 1]`` of the
+    matched pixels. The same computation as the single solution of :func:`metric_motion` (back-projection onto
+    the floor in each level heading frame, closed-form 2-D rigid fit, lever arms), vectorised over B; a point
+    whose ray leaves the floor in one set is dropped from that set only.
+    """
+    R1 = _R_lb_batch(X[:, 0], X[:, 1])
+    R2 = _R_lb_batch(X[:, 2], X[:, 3])
+    q1 = np.einsum("nk,bjk->bnj", rays1, R1 @ R_bc)  # rays in each level frame (B, N, 3)
+    q2 = np.einsum("nk,bjk->bnj", rays2, R2 @ R_bc)
+    w = (q1[..., 2] > 1e-6) & (q2[..., 2] > 1e-6)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g1 = X[:, 4, None, None] * q1[..., :2] / q1[..., 2:3]
+        g2 = X[:, 5, None, None] * q2[..., :2] / q2[..., 2:3]
+    w &= np.isfinite(g1).all(axis=2) & np.isfinite(g2).all(axis=2)
+    wf = w.astype(np.float64)
+    g1 = np.where(w[..., None], g1, 0.0)
+    g2 = np.where(w[..., None], g2, 0.0)
+    cnt = wf.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m1 = g1.sum(axis=1) / cnt[:, None]
+        m2 = g2.sum(axis=1) / cnt[:, None]
+    A = (g1 - m1[:, None, :]) * wf[..., None]
+    B = (g2 - m2[:, None, :]) * wf[..., None]
+    sxx = (A * B).sum(axis=(1, 2))
+    sxy = (A[..., 0] * B[..., 1] - A[..., 1] * B[..., 0]).sum(axis=1)
+    alpha = np.arctan2(sxy, sxx)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    c = m2 - np.column_stack([ca * m1[:, 0] - sa * m1[:, 1], sa * m1[:, 0] + ca * m1[:, 1]])  # t = m2 - R m1
+    v = c + (R2 @ r_bc)[:, :2]
+    # d_body = -R(dyaw) v + lever1 with dyaw = -alpha, R(-alpha) = [[ca, sa], [-sa, ca]]
+    d = -np.column_stack([ca * v[:, 0] + sa * v[:, 1], -sa * v[:, 0] + ca * v[:, 1]]) + (R1 @ r_bc)[:, :2]
+    out = np.column_stack([d, -alpha])
+    out[cnt < 3] = np.nan
+    return out
+
+
 def _floor_from_rays(rays: F64, R_lc: F64, height_m: float) -> F64:
     """:func:`floor_points` from camera rays (N, 3) ``K^-1 [x, y, 1]`` and a rotation matrix (3, 3)."""
     r = rays @ R_lc.T
@@ -304,28 +353,18 @@ def metric_motion(
     rays1 = a @ Kinv[:, :2].T + Kinv[:, 2]
     rays2 = b @ Kinv[:, :2].T + Kinv[:, 2]
 
-    def solve(rp1_: tuple[float, float], rp2_: tuple[float, float], h1: float, h2: float, final: bool):
-        Rl1b1, Rl2b2 = _R_lb_matrix(*rp1_), _R_lb_matrix(*rp2_)
-        g1 = _floor_from_rays(rays1, Rl1b1 @ R_bc, h1)
-        g2 = _floor_from_rays(rays2, Rl2b2 @ R_bc, h2)
-        ok = np.isfinite(g1).all(axis=1) & np.isfinite(g2).all(axis=1)
-        if final and not ok.all():
-            g1, g2 = g1[ok], g2[ok]
-        elif not final:
-            both = keep & ok  # the same points as the solution (a perturbed ray may leave the floor)
-            g1, g2 = g1[both], g2[both]
-        _, alpha, c, res = _similarity_fit(g1, g2, with_scale=False)
-        dyaw = -alpha
-        cd, sd = math.cos(dyaw), math.sin(dyaw)
-        R = np.array([[cd, -sd], [sd, cd]])
-        d_body = -(R @ c) - R @ (Rl2b2 @ r_bc)[:2] + (Rl1b1 @ r_bc)[:2]
-        return np.array([d_body[0], d_body[1], dyaw]), g1, g2, alpha, c, res, ok
-
-    keep = np.ones(a.shape[0], dtype=bool)
-    delta, g1, g2, alpha, c, res, keep = solve(rp1, rp2, height1_m, height2_m, True)
+    Rl1b1, Rl2b2 = _R_lb_matrix(*rp1), _R_lb_matrix(*rp2)
+    g1 = _floor_from_rays(rays1, Rl1b1 @ R_bc, height1_m)
+    g2 = _floor_from_rays(rays2, Rl2b2 @ R_bc, height2_m)
+    keep = np.isfinite(g1).all(axis=1) & np.isfinite(g2).all(axis=1)
+    g1, g2 = g1[keep], g2[keep]
     n = g1.shape[0]
     if n < 3:
         raise DataError(f"metric_motion: only {n} matched pixels see the floor (need 3)")
+    _, alpha, c, res = _similarity_fit(g1, g2, with_scale=False)
+    cd, sd = math.cos(-alpha), math.sin(-alpha)
+    d_body = -(np.array([[cd, -sd], [sd, cd]]) @ (c + (Rl2b2 @ r_bc)[:2])) + (Rl1b1 @ r_bc)[:2]
+    delta = np.array([d_body[0], d_body[1], -alpha])
     scale, _, _, _ = _similarity_fit(g1, g2, with_scale=True)
     dof = max(2 * n - 3, 1)
     s2 = float((res * res).sum()) / dof
@@ -340,7 +379,7 @@ def metric_motion(
     # delta(theta) = (-R(-alpha) c - R(-alpha) lever2 + lever1, -alpha): its Jacobian, analytic
     dyaw = -alpha
     cd, sd = math.cos(dyaw), math.sin(dyaw)
-    v = c + (_R_lb_matrix(*rp2) @ r_bc)[:2]  # delta_xy = -R(dyaw) v
+    v = c + (Rl2b2 @ r_bc)[:2]  # delta_xy = -R(dyaw) v
     dR = np.array([[-sd, -cd], [cd, -sd]])  # d R(dyaw) / d dyaw
     F = np.zeros((3, 3))
     F[:2, 0] = dR @ v  # d/d alpha = -d/d dyaw of -R v
@@ -352,16 +391,16 @@ def metric_motion(
     sig = np.array([attitude_sigma_rad] * 4 + [altitude_sigma_m] * 2)
     if np.any(sig > 0):
         x0 = np.array([rp1[0], rp1[1], rp2[0], rp2[1], height1_m, height2_m])
+        ks = np.flatnonzero(sig > 0)
+        step = np.where(np.arange(6) < 4, 1e-5, 1e-4)[ks]
+        E = np.zeros((ks.size, 6))
+        E[np.arange(ks.size), ks] = step
+        # all perturbed solutions at once (the same points as the solution)
+        D = _rigid_deltas_batch(np.vstack([x0 + E, x0 - E]), rays1[keep], rays2[keep], R_bc, r_bc)
+        dp, dm = D[: ks.size], D[ks.size :]
+        good = np.isfinite(dp).all(axis=1) & np.isfinite(dm).all(axis=1)
         G = np.zeros((3, 6))
-        for k in range(6):
-            if sig[k] <= 0:
-                continue
-            e = np.zeros(6)
-            e[k] = 1e-5 if k < 4 else 1e-4
-            dp = solve((x0[0] + e[0], x0[1] + e[1]), (x0[2] + e[2], x0[3] + e[3]), x0[4] + e[4], x0[5] + e[5], False)[0]
-            dm = solve((x0[0] - e[0], x0[1] - e[1]), (x0[2] - e[2], x0[3] - e[3]), x0[4] - e[4], x0[5] - e[5], False)[0]
-            if np.all(np.isfinite(dp)) and np.all(np.isfinite(dm)):
-                G[:, k] = (dp - dm) / (2 * e[k])
+        G[:, ks[good]] = ((dp - dm)[good] / (2 * step[good, None])).T
         cov += (G * sig**2) @ G.T
     cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
     return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
