@@ -306,6 +306,8 @@ def main() -> None:
                 print(f"{name:22s} {pa:14.2f} {fa:7d} {pr:12.2f} {fr:7d}")
     if args.only in (None, "speed"):
         speed(methods, args.seed, args.repeat)
+        ims, _ = make_sequence("survey", 2, args.seed)
+        stages(cfg, ims[0], ims[1], args.repeat)
 
 
 def accuracy(methods, n: int, seed: int) -> None:
@@ -341,6 +343,52 @@ def speed(methods, seed: int, repeat: int) -> None:
             f"{name:22s} {med:10.2f} {best:9.2f} {cpu:8.2f} {med / ref_med:18.2f} {best / ref_best:16.2f} "
             f"{cpu / ref_cpu:15.2f}"
         )
+
+
+def stages(cfg: VisionConfig, im1: np.ndarray, im2: np.ndarray, repeat: int) -> None:
+    """Median CPU time of each stage of ours on the pair (both images for the per-image stages), ms."""
+    from auvnav.vision import estimate_homography, harris_corners, harris_response, log_filter, match_ncc
+    from auvnav.vision.register import _border
+
+    border = _border(cfg)
+
+    def detect(im):
+        f = log_filter(im, sigma=cfg.log_sigma_px)
+        R = harris_response(f, k=cfg.harris_k, window_sigma=cfg.harris_window_sigma_px)
+        xy, _ = harris_corners(
+            f, max_corners=cfg.max_corners, nms_radius=cfg.nms_radius_px, threshold_rel=cfg.threshold_rel,
+            grid=cfg.grid, border=border, subpixel=cfg.subpixel, response=R,
+        )  # fmt: skip
+        return f, R, xy
+
+    (f1, R1, xy1), (f2, R2, xy2) = detect(im1), detect(im2)
+    m = match_ncc(f1, xy1, f2, xy2, half_window=cfg.ncc_half_window_px, max_disparity=cfg.max_disparity_px)
+    steps = {
+        "LoG pre-filter (x2)": lambda: (
+            log_filter(im1, sigma=cfg.log_sigma_px),
+            log_filter(im2, sigma=cfg.log_sigma_px),
+        ),
+        "Harris response (x2)": lambda: (harris_response(f1), harris_response(f2)),
+        "NMS + spread + subpixel (x2)": lambda: (
+            harris_corners(f1, border=border, response=R1),
+            harris_corners(f2, border=border, response=R2),
+        ),
+        "NCC mutual matching": lambda: match_ncc(
+            f1, xy1, f2, xy2, half_window=cfg.ncc_half_window_px, max_disparity=cfg.max_disparity_px
+        ),
+        "RANSAC + refit + LM": lambda: estimate_homography(
+            m.xy1, m.xy2, sigma=cfg.sigma_px, max_trials=cfg.max_trials, min_inliers=cfg.min_inliers, rng=cfg.seed
+        ),
+    }
+    print(f"\nours by stage ({len(m)} putative matches), median CPU ms of {repeat} runs")
+    for name, fn in steps.items():
+        fn()
+        ts = []
+        for _ in range(repeat):
+            c0 = time.process_time()
+            fn()
+            ts.append(time.process_time() - c0)
+        print(f"  {name:30s} {1e3 * float(np.median(ts)):7.2f}")
 
 
 if __name__ == "__main__":
