@@ -23,6 +23,16 @@ variance follows from the residual at the peak, and
 ``A_c = 2 pi / sqrt(det(-hess log rho))`` is the correlation area of the peak, so ``N / A_c`` is the number of
 independent samples. A floor (``sigma_floor_m``, ``sigma_floor_deg``) and ``cov_scale`` apply on top.
 
+Footprints
+----------
+A plain correlation of two scans sums over the content both contain; the part of the scene that leaves the
+footprint between the scans lowers the sum for the true shift more than for zero shift, which pulls the peak
+towards zero (the simulated pool's displacements came out 4-5 % short). ``register_scans`` therefore correlates,
+with a trajectory, only the returns each scan has inside the other's footprint at the prior motion; the
+``footprint="masked"`` option instead divides each shift by the energies inside the footprints' overlap
+(masked normalised correlation, Padfield, IEEE TIP 21(5), 2012), which rewards small overlaps of bright content
+on real scans and is not the default.
+
 Ambiguity
 ---------
 A peak is rejected, with a reason, when its peak-to-sidelobe ratio ``(peak - mean) / std`` of the search window
@@ -560,11 +570,20 @@ def register_scans(
     """Register scan ``b`` onto scan ``a``: the head motion between their mid-times (paper eq. 6 and beyond).
 
     ``method="cartesian"`` (default): both scans are rasterised into Cartesian grids in their head frames at
-    their mid-times (each ping with its own pose when a trajectory is given and ``motion_compensation`` is on);
-    the rotation is found by a coarse-to-fine search over rotations of ``b`` about the head (each scored by the
-    peak of a translation correlation), refined by a parabola through the three best scores, then the
-    translation by correlation at that rotation. ``method="polar"`` is the paper's range/bearing form: see
-    :func:`register_polar`.
+    their mid-times (each ping with its own pose, from the per-scan pose polynomial :func:`fitted_poses`, when a
+    trajectory is given and ``motion_compensation`` is on).
+
+    * With a trajectory (``rotation_method="polar"``, ``use_prior``): each scan keeps only the returns that the
+      other scan also observed at the trajectory's motion (``footprint="common"``; the part of the scene that
+      leaves the footprint would otherwise pull the peak towards zero shift and shorten every displacement by a
+      few per cent), the rotation comes from one polar correlation about ``a``'s head with ``b`` moved by the
+      prior (:func:`_polar_rotation`), and the translation from one correlation at that rotation.
+    * Without one (or ``rotation_method="search"``): a coarse-to-fine search over rotations of ``b`` about the
+      head (each scored by the peak of a translation correlation), refined by a parabola through the three best
+      scores, then the translation at that rotation; a rotation profile flatter than ``min_rotation_contrast``
+      is rejected as ambiguous.
+
+    ``method="polar"`` is the paper's range/bearing form: see :func:`register_polar`.
 
     Parameters
     ----------
