@@ -205,3 +205,27 @@ def test_scene_alike_at_every_rotation_is_rejected_with_a_reason():
     assert not m
     assert m.reason.startswith("ambiguous rotation: the best rotation scores")
     assert "(limit 10 %)" in m.reason
+
+
+def test_masked_correlation_matches_its_direct_formula():
+    """footprint="masked": y[s] / sqrt(sum a^2 M_b(x+s) * sum M_a b(x+s)^2), overlap energies held >= 20 %."""
+    rng = np.random.default_rng(8)
+    ma = np.zeros((20, 22))
+    mb = np.zeros((20, 22))
+    ma[3:17, 2:15] = 1.0
+    mb[5:19, 6:20] = 1.0
+    a = rng.random((20, 22)) * ma
+    b = rng.random((20, 22)) * mb
+    y = correlate(a, b, max_shift=(3, 4), mask_a=ma, mask_b=mb, mask_factor=1)
+    aa, bb = (a * a).sum(), (b * b).sum()
+    for s0 in range(-3, 4):
+        for s1 in range(-4, 5):
+            num = ea = eb = 0.0
+            for i in range(20):
+                for j in range(22):
+                    if 0 <= i + s0 < 20 and 0 <= j + s1 < 22:
+                        num += a[i, j] * b[i + s0, j + s1]
+                        ea += a[i, j] ** 2 * mb[i + s0, j + s1]
+                        eb += ma[i, j] * b[i + s0, j + s1] ** 2
+            want = num / math.sqrt(max(ea, 0.2 * aa) * max(eb, 0.2 * bb))
+            assert y[s0 + 3, s1 + 4] == pytest.approx(want, rel=1e-5)
