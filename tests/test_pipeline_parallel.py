@@ -88,3 +88,22 @@ def test_chunks_cover_every_pair_once():
     job = {"n_pairs": 13, "chunk": 5}
     assert pipeline._camera_chunks(job) == [(0, 5), (5, 10), (10, 13)]
     assert pipeline._camera_chunks({"n_pairs": 0, "chunk": 5}) == [(0, 0)]
+
+
+@pytest.mark.slow
+def test_figures_drawn_in_the_pool_equal_in_process(runs, tmp_path):
+    from auvnav.pipeline import start_kernel_warmup, worker_pool, write_outputs
+
+    res = runs[1]
+    cfg = load_config(overrides=["run.workers=2"])
+    with worker_pool(cfg) as pool:
+        assert pool is not None
+        assert start_kernel_warmup(pool, cfg) is None  # the runs above left numba's cache valid
+        pooled = write_outputs(res, tmp_path / "pooled", pool=pool)
+    here = write_outputs(res, tmp_path / "here")
+    assert pooled == here and len(pooled.figures) >= 6
+    assert pooled.figures[0].paper_fig == "2-5"  # the camera figures come first, as the report reads
+    for f in pooled.figures:
+        assert (tmp_path / "pooled" / f.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with worker_pool(load_config(overrides=["run.workers=1"])) as pool:
+        assert pool is None

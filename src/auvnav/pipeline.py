@@ -2,18 +2,25 @@
 
 Public API
 ----------
-``run_mission(bundle, config=None, *, sensors=None, smooth=None, progress=None) -> RunResult``
+``run_mission(bundle, config=None, *, sensors=None, smooth=None, progress=None, pool=None, warmup=None) -> RunResult``
     The whole chain in memory: a first aided-INS pass (the prior that motion-compensates the sonar scans), sonar
     and camera relative motions, the fused filter (and RTS smoother), the baselines (INS-only, the paper's
     constant-velocity model, dead reckoning), the sonar map, and the metrics of every estimator against the
     bundle's truth (else its reference).
-``write_outputs(result, folder, *, background=None, progress=None) -> FigureIndex``
+``write_outputs(result, folder, *, background=None, progress=None, extra=None, pool=None) -> FigureIndex``
     Everything of a run folder except ``report.html`` (written by :mod:`auvnav.report`): ``trajectory.csv``,
     ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv`` + ``truth.tum``, ``metrics.json``,
     ``relative_<source>.csv`` (the sonar/camera relative motions fed to the filter), ``sonar_map.png``,
     ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json`` (``wall_s`` is the measured
     wall time of :func:`run_mission` plus the outputs and figures; ``timings_s`` has each stage from its start to
     its end, and the front ends overlap; ``parallel`` says how they ran; the report is written after it).
+``worker_pool(config=None)``
+    Context manager: a pool of ``[run] workers`` spawned processes (or None for in-process work), shared by
+    :func:`run_mission` (``pool=``, the camera chunks and the sonar task) and :func:`write_outputs` (``pool=``,
+    the figures).
+``start_kernel_warmup(pool, config=None) -> Future | None``
+    Compile numba's fusion kernels in a worker when no valid on-disk cache exists (``run_mission(warmup=...)``
+    waits for it before its first filter).
 ``RunResult``
     Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
 
@@ -61,7 +68,7 @@ from .io.atomic import atomic_write_text
 from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
 from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
 
-__all__ = ["STAGES", "Progress", "RunResult", "run_mission", "write_outputs"]
+__all__ = ["STAGES", "Progress", "RunResult", "run_mission", "start_kernel_warmup", "worker_pool", "write_outputs"]
 
 Progress = Callable[[str, float], None]
 STAGES = ("prior", "sonar", "camera", "mosaic", "fusion", "baselines", "sonar_map", "evaluate")
@@ -194,6 +201,8 @@ def run_mission(
     sensors: tuple[str, ...] | list[str] | None = None,
     smooth: bool | None = None,
     progress: Progress | None = None,
+    pool: Any = None,
+    warmup: Any = None,
 ) -> RunResult:
     """Run the whole navigation chain over a mission bundle (module docstring).
 
@@ -210,6 +219,11 @@ def run_mission(
         Also run the RTS smoother (default ``config.run.smooth``).
     progress : callable, optional
         ``progress(stage, fraction)``.
+    pool : concurrent.futures.Executor, optional
+        Worker processes from :func:`worker_pool` (shared with :func:`write_outputs`); without one, a pool of
+        ``[run] workers`` is opened for the camera and sonar front ends when there is enough work.
+    warmup : Future, optional
+        From :func:`start_kernel_warmup`: the first filter waits for it (and then loads numba's cache).
 
     Returns
     -------
@@ -250,7 +264,7 @@ def run_mission(
             notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
         else:
             camera_job = _camera_job(bundle, cfg)
-    front = _front_ends(bundle, cfg, used, camera_job, clock)
+    front = _front_ends(bundle, cfg, used, camera_job, clock, pool, warmup)
     parallel = front.parallel
     for src in ("sonar", "camera"):
         if src not in front.outcomes:
@@ -276,6 +290,7 @@ def run_mission(
                 notes.append(f"camera mosaic: not built ({exc})")
 
     with clock.stage("fusion"):
+        _await_warmup(warmup)
         fres = None
         drop: list[str] = []
         # a filter that fails with a relative-motion source is rerun without it (camera first), and the note says so
@@ -385,10 +400,6 @@ def _camera_every(bundle: MissionBundle, rate_hz: float) -> int:
 
 
 # ------------------------------------------------------------------------------------------- front ends in workers
-_JOB: dict[str, Any] = {}
-"""The camera job of a worker process (received once, pickled, by the pool initializer)."""
-
-
 @dataclass(frozen=True, eq=False)
 class _FrontEnds:
     """What :func:`_front_ends` computed: the prior, each front end's ``(motions, report)`` or its error."""
@@ -443,16 +454,106 @@ def _camera_chunks(job: dict[str, Any]) -> list[tuple[int, int]]:
     return [(a, min(a + c, n)) for a in range(0, n, c)] or [(0, 0)]
 
 
-def _worker_init(job: dict[str, Any] | None) -> None:
+def _worker_init() -> None:
     import cv2
 
     cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
-    _JOB.clear()
-    if job is not None:
-        _JOB.update(job)
 
 
-def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any] | None = None) -> tuple[Any, float]:
+@contextmanager
+def worker_pool(config: AuvnavConfig | None = None) -> Iterator[Any]:
+    """A pool of ``[run] workers`` spawned processes for :func:`run_mission` and :func:`write_outputs`, or None.
+
+    None (everything then runs in this process, with the same results) when one worker is configured or the
+    caller's main script has no ``if __name__ == "__main__":`` guard (a spawned process imports ``__main__``
+    again, and such a script would run itself in every worker). Spawned, not forked: forking a process that runs
+    OpenCV or BLAS threads can deadlock. The pool is shut down (waiting for its tasks) on leaving the block.
+
+    Yields
+    ------
+    concurrent.futures.ProcessPoolExecutor or None
+    """
+    cfg = config or AuvnavConfig()
+    n = _worker_count(cfg)
+    if n <= 1 or not _spawn_is_safe():
+        yield None
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _fusion_kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds compiled fusion kernels for their current source.
+
+    Reads numba's cache index (``numba.core.caching``, not a public API); any surprise counts as "not cached".
+    """
+    try:
+        from .fusion import _kernel
+
+        return all(bool(getattr(_kernel, f)._cache._cache_file._load_index()) for f in ("filter_loop", "rts_loop"))
+    except Exception:  # a numba internals change must never break a run
+        return False
+
+
+def _warm_fusion_kernels(fcfg: Any) -> float:
+    """Compile (and cache on disk) the fusion kernels by filtering and smoothing a short simulated mission.
+
+    Run in a worker while the main process simulates or reads its bundle, so that the first filter of the run
+    loads the cache instead of compiling (numba ``cache=True``). Returns the seconds it took.
+    """
+    from .fusion import run_filter
+    from .sim import make_sim_config, simulate
+
+    t0 = time.perf_counter()
+    b = simulate(
+        make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=6.0), seed=0
+    ).bundle
+    tr = b.truth
+    k = np.arange(0, len(tr), max(1, len(tr) // 4))
+    rel = RelativeMotions(
+        t0=tr.t[k[:-1]],
+        t1=tr.t[k[1:]],
+        delta=np.zeros((k.size - 1, 3)),
+        cov=np.tile(np.diag([1.0, 1.0, 0.1]), (k.size - 1, 1, 1)),
+        source="camera",
+    )
+    run_filter(b, fcfg, name="warm-up")
+    run_filter(b, fcfg, relative=[rel], smooth=True, name="warm-up")
+    return time.perf_counter() - t0
+
+
+def start_kernel_warmup(pool: Any, config: AuvnavConfig | None = None) -> Any:
+    """Compile the fusion kernels in a worker of ``pool`` when numba has no valid cache of them (else None).
+
+    Pass the returned future to :func:`run_mission` (``warmup=``): its first filter waits for it and then loads
+    the cache. On a fresh install this moves numba's one-off compilation (tens of seconds) off the critical path,
+    in parallel with the simulation or the camera odometry.
+    """
+    if pool is None or _fusion_kernels_cached():
+        return None
+    cfg = config or AuvnavConfig()
+    try:
+        return pool.submit(_warm_fusion_kernels, cfg.fusion)
+    except RuntimeError:  # a broken or shut-down pool: the run compiles in this process
+        return None
+
+
+def _await_warmup(warmup: Any) -> None:
+    if warmup is None:
+        return
+    try:
+        warmup.result()
+    except Exception:  # the warm-up is an optimisation: the run compiles itself if it failed
+        return
+
+
+def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any]) -> tuple[Any, float]:
     """Register pairs ``a..b-1``; returns ``((motions, report) or error, seconds)``.
 
     Each chunk starts without a homography prediction (the previous pair's homography only centres the disparity
@@ -461,7 +562,6 @@ def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any] | None = None) ->
     """
     from .vision import camera_relative_motions
 
-    job = _JOB if job is None else job
     t0 = time.perf_counter()
     try:
         out: Any = camera_relative_motions(
@@ -502,17 +602,24 @@ def _merge_camera(parts: list[Any]) -> Any:
 
 
 def _front_ends(
-    bundle: MissionBundle, cfg: AuvnavConfig, used: tuple[str, ...], camera_job: dict[str, Any] | None, clock: _Clock
+    bundle: MissionBundle,
+    cfg: AuvnavConfig,
+    used: tuple[str, ...],
+    camera_job: dict[str, Any] | None,
+    clock: _Clock,
+    pool: Any,
+    warmup: Any,
 ) -> _FrontEnds:
     """The prior (for the sonar's motion compensation), the sonar and the camera odometry, overlapped.
 
-    The camera chunks run in a pool of spawned worker processes (``[run] workers``) from the start; the prior
-    aided-INS pass runs meanwhile in a thread of this process (its first call also compiles the fusion kernel),
-    and the sonar odometry, which needs the prior, goes to the next free worker as soon as the prior is done.
-    Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock. With one worker, a
-    caller whose main script has no ``__main__`` guard, or a pool that breaks, the same work runs in this process
-    with the same results.
+    The camera chunks go to the worker pool (``pool``, else one of ``[run] workers`` opened here) from the start;
+    the prior aided-INS pass runs meanwhile in a thread of this process (its first call may compile the fusion
+    kernel), and the sonar odometry, which needs the prior, goes to the next free worker as soon as the prior is
+    done. Without a pool (one worker, no ``__main__`` guard) or when the pool breaks, the same work runs in this
+    process with the same results.
     """
+    from contextlib import ExitStack
+
     from .fusion import run_filter
 
     do_sonar = "sonar" in used
@@ -526,6 +633,7 @@ def _front_ends(
 
     def prior_pass() -> Trajectory:
         with clock.stage("prior"):
+            _await_warmup(warmup)
             sens = _fusion_sensors(used, relative=False)
             return run_filter(bundle, cfg.fusion, sensors=sens, name="prior").trajectory
 
@@ -533,13 +641,17 @@ def _front_ends(
     cam_secs = [0.0] * len(chunks)
     prior: Trajectory | None = None
     sonar_out: Any = None
-    pooled = n_workers > 1 and len(chunks) + int(do_sonar) > 1 and _spawn_is_safe()
-    if pooled:
-        prior, sonar_out = _run_pool(
-            bundle, cfg, camera_job, chunks, cam_parts, cam_secs, prior_pass if do_sonar else None, n_workers, clock
-        )
-        if sonar_out is not None:
-            clock.tick("sonar", 1.0)
+    pooled = False
+    with ExitStack() as stack:
+        if pool is None and n_workers > 1 and len(chunks) + int(do_sonar) > 1:
+            pool = stack.enter_context(worker_pool(cfg))
+        if pool is not None:
+            pooled = True
+            prior, sonar_out = _run_pool(
+                bundle, cfg, camera_job, chunks, cam_parts, cam_secs, prior_pass if do_sonar else None, pool, clock
+            )
+            if sonar_out is not None:
+                clock.tick("sonar", 1.0)
     # the in-process path, and whatever a broken pool left undone
     if do_sonar and sonar_out is None:
         if prior is None:
@@ -581,65 +693,63 @@ def _run_pool(
     cam_parts: list[Any],
     cam_secs: list[float],
     prior_pass: Callable[[], Trajectory] | None,
-    n_workers: int,
+    pool: Any,
     clock: _Clock,
 ) -> tuple[Trajectory | None, Any]:
-    """Run the camera chunks and the sonar task in worker processes (fills ``cam_parts``); ``(prior, sonar)``.
+    """Run the camera chunks and the sonar task in ``pool`` (fills ``cam_parts``); returns ``(prior, sonar)``.
 
-    At most ``n_workers`` tasks are handed to the pool at a time, so the sonar task, queued when the prior is
-    ready, starts on the next free worker instead of after every camera chunk.
+    At most ``[run] workers`` tasks are handed to the pool at a time, so the sonar task, queued when the prior is
+    ready, starts on the next free worker instead of after every camera chunk. A broken pool leaves the rest
+    undone (None) for the caller to run in this process.
     """
-    import multiprocessing
     from collections import deque
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
+    n_workers = _worker_count(cfg)
     n_pairs = max(camera_job["n_pairs"], 1) if camera_job is not None else 1
     prior: Trajectory | None = None
     sonar_out: Any = None
-    ctx = multiprocessing.get_context("spawn")
     pending = deque(range(len(chunks)))
     done_pairs = 0
     t_start = time.perf_counter()
     t_sonar = t_start
     with ThreadPoolExecutor(1) as thread:
         prior_f = thread.submit(prior_pass) if prior_pass is not None else None
+        inflight: dict[Any, int] = {}  # future -> chunk index (-1: the sonar task)
         try:
-            with ProcessPoolExecutor(
-                n_workers, mp_context=ctx, initializer=_worker_init, initargs=(camera_job,)
-            ) as pool:
-                inflight: dict[Any, int] = {}  # future -> chunk index (-1: the sonar task)
-                sonar_sent = prior_f is None
-                if chunks:
-                    clock.tick("camera", 0.0)
-                while pending or inflight or not sonar_sent:
-                    if not sonar_sent and prior_f.done():
-                        prior = prior_f.result()
-                        clock.tick("sonar", 0.0)
-                        t_sonar = time.perf_counter()
-                        sonar_cfg = getattr(cfg, "sonar", None)
-                        inflight[pool.submit(_sonar_task, bundle.sonar, bundle.meta.sonar, sonar_cfg, prior)] = -1
-                        sonar_sent = True
-                    while pending and len(inflight) < n_workers:
-                        k = pending.popleft()
-                        inflight[pool.submit(_camera_chunk, chunks[k])] = k
-                    waiting = set(inflight) | ({prior_f} if not sonar_sent else set())
-                    finished, _ = wait(waiting, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        if f is prior_f:
-                            continue
-                        k = inflight.pop(f)
-                        if k < 0:
-                            sonar_out = f.result()
-                            clock.timings["sonar"] = time.perf_counter() - t_sonar
-                        else:
-                            cam_parts[k], cam_secs[k] = f.result()
-                            done_pairs += chunks[k][1] - chunks[k][0]
-                            clock.tick("camera", min(done_pairs / n_pairs, 0.999))
-                            if not pending and all(p is not None for p in cam_parts):
-                                clock.timings["camera"] = time.perf_counter() - t_start
-        except (BrokenProcessPool, OSError):
-            pass  # the caller runs what is left in this process
+            sonar_sent = prior_f is None
+            if chunks:
+                clock.tick("camera", 0.0)
+            while pending or inflight or not sonar_sent:
+                if not sonar_sent and prior_f.done():
+                    prior = prior_f.result()
+                    clock.tick("sonar", 0.0)
+                    t_sonar = time.perf_counter()
+                    sonar_cfg = getattr(cfg, "sonar", None)
+                    inflight[pool.submit(_sonar_task, bundle.sonar, bundle.meta.sonar, sonar_cfg, prior)] = -1
+                    sonar_sent = True
+                while pending and len(inflight) < n_workers:
+                    k = pending.popleft()
+                    inflight[pool.submit(_camera_chunk, chunks[k], camera_job)] = k
+                waiting = set(inflight) | ({prior_f} if not sonar_sent else set())
+                finished, _ = wait(waiting, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    if f is prior_f:
+                        continue
+                    k = inflight.pop(f)
+                    if k < 0:
+                        sonar_out = f.result()
+                        clock.timings["sonar"] = time.perf_counter() - t_sonar
+                    else:
+                        cam_parts[k], cam_secs[k] = f.result()
+                        done_pairs += chunks[k][1] - chunks[k][0]
+                        clock.tick("camera", min(done_pairs / n_pairs, 0.999))
+                        if not pending and all(p is not None for p in cam_parts):
+                            clock.timings["camera"] = time.perf_counter() - t_start
+        except BrokenProcessPool:
+            for f in inflight:
+                f.cancel()  # the caller runs what is left in this process
         if prior is None and prior_f is not None:
             prior = prior_f.result()
     return prior, sonar_out
@@ -759,8 +869,48 @@ def _pick_pair(ok: np.ndarray, score: np.ndarray) -> int | None:
     return int(order[order.size // 2])
 
 
+class _Drawer:
+    """Draws figures in the worker pool when there is one (else at once); :meth:`wait` before using the files."""
+
+    def __init__(self, pool: Any) -> None:
+        self.pool = pool
+        self.jobs: list[tuple[Callable[..., Any], tuple, dict, Any]] = []
+
+    def __call__(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
+        if self.pool is not None:
+            try:
+                self.jobs.append((fn, args, kwargs, self.pool.submit(fn, *args, **kwargs)))
+                return
+            except RuntimeError:  # a broken or shut-down pool: draw here
+                self.pool = None
+        fn(*args, **kwargs)
+
+    def wait(self) -> None:
+        from concurrent.futures.process import BrokenProcessPool
+
+        for fn, args, kwargs, fut in self.jobs:
+            try:
+                fut.result()
+            except BrokenProcessPool:
+                fn(*args, **kwargs)
+        self.jobs.clear()
+
+
+def _save_sonar_figure(path: Path, kind: str, a: Any, b: Any = None, match: Any = None) -> None:
+    """Paper Fig. 6 (``kind="range_bin"``, scan ``a``) or Fig. 8 (``"consecutive"``, scans ``a``, ``b``)."""
+    from .plot.sonar import fig_consecutive_scans, fig_range_bin_map, save_figure
+
+    fig = fig_range_bin_map(a) if kind == "range_bin" else fig_consecutive_scans(a, b, match=match)
+    save_figure(fig, path)
+
+
 def _camera_figures(
-    result: RunResult, fdir: Path, figs: list[FigureEntry], omitted: list[OmittedFigure], folder: Path
+    result: RunResult,
+    fdir: Path,
+    figs: list[FigureEntry],
+    omitted: list[OmittedFigure],
+    folder: Path,
+    draw: _Drawer,
 ) -> None:
     """Paper Figs. 2-5 on a typical registered pair, and the camera mosaic."""
     rep = result.reports.get("camera")
@@ -791,7 +941,8 @@ def _camera_figures(
         reg = register_images(im1, im2, result.config.vision)
         inl = reg.fit.inliers if reg.fit else np.zeros(len(reg.matches), bool)
         name = "fig02_05_camera_registration.png"
-        plot_registration(
+        draw(
+            plot_registration,
             fdir / name,
             im1,
             im2,
@@ -821,7 +972,7 @@ def _camera_figures(
             h, w = spec.height, spec.width
         else:
             h, w = (cam.images[0] if cam.images is not None else read_image(cam.path(0))).shape[:2]
-        plot_mosaic(folder / "camera_mosaic.png", result.mosaic.image, centres=result.mosaic.centres((h, w)))
+        draw(plot_mosaic, folder / "camera_mosaic.png", result.mosaic.image, centres=result.mosaic.centres((h, w)))
         figs.append(
             FigureEntry(
                 "camera_mosaic.png",
@@ -833,7 +984,9 @@ def _camera_figures(
         )
 
 
-def _sonar_figures(result: RunResult, fdir: Path, figs: list[FigureEntry], omitted: list[OmittedFigure]) -> None:
+def _sonar_figures(
+    result: RunResult, fdir: Path, figs: list[FigureEntry], omitted: list[OmittedFigure], draw: _Drawer
+) -> None:
     """Paper Fig. 6 (range-bin map) and Fig. 8 (consecutive scans) from the sonar odometry's scans."""
     rep = result.reports.get("sonar")
     if rep is None or not rep.scans:
@@ -845,13 +998,11 @@ def _sonar_figures(result: RunResult, fdir: Path, figs: list[FigureEntry], omitt
         omitted.append(OmittedFigure("Range-bin map", why, "6"))
         omitted.append(OmittedFigure("Consecutive sonar scans", why, "8"))
         return
-    from .plot.sonar import fig_consecutive_scans, fig_range_bin_map, save_figure
-
     matches = list(rep.matches)
     k = _pick_pair(np.array([bool(m.ok) for m in matches]), np.array([float(m.psr) for m in matches]))
     i = matches[k].i if k is not None else len(rep.scans) // 2
     scan = rep.scans[i]
-    save_figure(fig_range_bin_map(scan), fdir / "fig06_range_bin_map.png")
+    draw(_save_sonar_figure, fdir / "fig06_range_bin_map.png", "range_bin", scan)
     figs.append(
         FigureEntry(
             f"{FIGURES_DIR}/fig06_range_bin_map.png",
@@ -865,7 +1016,7 @@ def _sonar_figures(result: RunResult, fdir: Path, figs: list[FigureEntry], omitt
         omitted.append(OmittedFigure("Consecutive sonar scans", "no scan pair was registered", "8"))
         return
     m = matches[k]
-    save_figure(fig_consecutive_scans(rep.scans[m.i], rep.scans[m.j], match=m), fdir / "fig08_consecutive_scans.png")
+    draw(_save_sonar_figure, fdir / "fig08_consecutive_scans.png", "consecutive", rep.scans[m.i], rep.scans[m.j], m)
     figs.append(
         FigureEntry(
             f"{FIGURES_DIR}/fig08_consecutive_scans.png",
@@ -877,22 +1028,28 @@ def _sonar_figures(result: RunResult, fdir: Path, figs: list[FigureEntry], omitt
     )
 
 
-def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock: _Clock) -> FigureIndex:
+def _figures(
+    result: RunResult, folder: Path, background: MapLayer | None, clock: _Clock, pool: Any = None
+) -> FigureIndex:
     from .plot import plot_error_norms, plot_errors, plot_metrics, plot_nis, plot_trajectories
 
     figs: list[FigureEntry] = []
     omitted: list[OmittedFigure] = []
     fdir = folder / FIGURES_DIR
+    draw = _Drawer(pool)
 
-    def add(fname: str, title: str, caption: str, paper: str, draw: Callable[[Path], Any]) -> None:
-        path = fdir / fname
-        draw(path)
+    def add(fname: str, title: str, caption: str, paper: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> None:
+        draw(fn, fdir / fname, *args, **kw)
         figs.append(FigureEntry(f"{FIGURES_DIR}/{fname}", title, caption, paper))
 
     est = result.estimates
     truth = result.reference
-    _camera_figures(result, fdir, figs, omitted, folder)
-    _sonar_figures(result, fdir, figs, omitted)
+    # sonar drawings go to the pool first, while this process registers the camera figure's pair
+    _sonar_figures(result, fdir, figs, omitted, draw)
+    n_fig, n_omit = len(figs), len(omitted)
+    _camera_figures(result, fdir, figs, omitted, folder, draw)
+    figs[:] = figs[n_fig:] + figs[:n_fig]  # the report shows the camera figures first
+    omitted[:] = omitted[n_omit:] + omitted[:n_omit]
     sonar_ok = result.bundle.sonar is not None and len(result.bundle.sonar) > 0
     reason_sonar = "the bundle has no sonar pings"
     layer = _map_layer(result.sonar_map) if result.sonar_map is not None else None
@@ -903,7 +1060,10 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
             "Pings stitched into a map of the environment, with the trajectory obtained by chaining the "
             "scan-to-scan registrations alone (dashed: truth).",
             "9",
-            lambda p: plot_trajectories(p, [result.sonar_track], truth=truth, background=layer),
+            plot_trajectories,
+            [result.sonar_track],
+            truth=truth,
+            background=layer,
         )
     else:
         omitted.append(
@@ -923,7 +1083,10 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
             + ("over the sonar map" if layer is not None else "over the scenario map" if bg is not None else "")
             + " (dashed: truth).",
             "10",
-            lambda p: plot_trajectories(p, base, truth=truth, background=bg),
+            plot_trajectories,
+            base,
+            truth=truth,
+            background=bg,
         )
     else:
         omitted.append(OmittedFigure("INS-only against the constant-velocity model", "baselines were not run", "10"))
@@ -935,7 +1098,10 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
             "Map of the environment stitched with the fused INS + DVL + sonar estimate, and that estimate "
             "(dashed: truth).",
             "11",
-            lambda p: plot_trajectories(p, main, truth=truth, background=layer),
+            plot_trajectories,
+            main,
+            truth=truth,
+            background=layer,
         )
     else:
         omitted.append(OmittedFigure("Sonar map with the fused trajectory", reason_sonar, "11"))
@@ -944,7 +1110,10 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
             "Fused trajectory",
             "The fused estimate" + (" over the scenario map" if background is not None else "") + " (dashed: truth).",
             "",
-            lambda p: plot_trajectories(p, main, truth=truth, background=background),
+            plot_trajectories,
+            main,
+            truth=truth,
+            background=background,
         )
     clock.tick("figures", 0.5)
     if truth is not None:
@@ -964,7 +1133,8 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
                 + (result.reference_kind or "reference")
                 + ", unaligned; shaded: the filter's own +-3 sigma bounds.",
                 "",
-                lambda p: plot_errors(p, with_cov),
+                plot_errors,
+                with_cov,
             )
         if errs:
             add(
@@ -972,7 +1142,8 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
                 "Error of every estimator",
                 "Horizontal position error magnitude of every estimator (log scale), unaligned.",
                 "",
-                lambda p: plot_error_norms(p, errs),
+                plot_error_norms,
+                errs,
             )
     else:
         omitted.append(OmittedFigure("Error against time", "no truth or reference trajectory"))
@@ -985,7 +1156,9 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
             "Normalised innovation squared of each aiding sensor's updates with the 95 % chi-square interval, and "
             "the counts of accepted and gated updates.",
             "",
-            lambda p: plot_nis(p, nis, rejections=counts),
+            plot_nis,
+            nis,
+            rejections=counts,
         )
     else:
         omitted.append(OmittedFigure("Innovation consistency", "the filter reported no NIS values"))
@@ -995,10 +1168,12 @@ def _figures(result: RunResult, folder: Path, background: MapLayer | None, clock
             "Errors per estimator",
             f"ATE RMSE, final error and CEP95 after {result.evaluation.alignment} alignment.",
             "",
-            lambda p: plot_metrics(p, result.evaluation.metrics),
+            plot_metrics,
+            result.evaluation.metrics,
         )
     if layer is not None:
-        plot_trajectories(folder / "sonar_map.png", main, truth=truth, background=layer, title="sonar map")
+        draw(plot_trajectories, folder / "sonar_map.png", main, truth=truth, background=layer, title="sonar map")
+    draw.wait()
     return FigureIndex(tuple(figs), tuple(omitted))
 
 
@@ -1009,6 +1184,7 @@ def write_outputs(
     background: MapLayer | None = None,
     progress: Progress | None = None,
     extra: dict[str, Any] | None = None,
+    pool: Any = None,
 ) -> FigureIndex:
     """Write a run folder's files (all but ``report.html``) into ``folder`` (module docstring).
 
@@ -1025,6 +1201,8 @@ def write_outputs(
         ``progress("outputs", fraction)``.
     extra : dict, optional
         More entries for ``run.json`` (e.g. the demo's simulator settings).
+    pool : concurrent.futures.Executor, optional
+        Worker processes from :func:`worker_pool`: the figures are drawn there in parallel (same files).
 
     Returns
     -------
@@ -1050,7 +1228,7 @@ def write_outputs(
     index = FigureIndex()
     if result.config.run.figures:
         with clock.stage("figures"):
-            index = _figures(result, folder, background, clock)
+            index = _figures(result, folder, background, clock, pool)
             index.write(folder)
     result.timings.update(clock.timings)
     meta = result.bundle.meta

@@ -2,7 +2,9 @@
 
 ``run_to_folder`` is ``auvnav run``; ``demo_to_folder`` is ``auvnav demo`` (simulate a pool mission into
 ``DIR/bundle``, then run it into ``DIR``). Both build the folder under a temporary name and move it into place
-only when everything succeeded, so a failure leaves no partial output.
+only when everything succeeded, so a failure leaves no partial output. Both share one pool of ``[run] workers``
+processes (:func:`auvnav.pipeline.worker_pool`) between the front ends and the figures, and compile numba's
+fusion kernels there first when no cache of them exists (:func:`auvnav.pipeline.start_kernel_warmup`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 from ..config import AuvnavConfig
 from ..errors import ConfigError, OutputError
 from ..io.atomic import atomic_dir
-from ..pipeline import Progress, RunResult, run_mission, write_outputs
+from ..pipeline import Progress, RunResult, run_mission, start_kernel_warmup, worker_pool, write_outputs
 from ..plot import MapLayer
 from ..types import MissionBundle
 from .html import write_report
@@ -69,9 +71,11 @@ def run_to_folder(
     """
     out = Path(out)
     check_output_folder(out)
-    with atomic_dir(out) as tmp:
-        result = run_mission(bundle, config, sensors=sensors, smooth=smooth, progress=progress)
-        write_outputs(result, tmp, background=background, progress=progress, extra=extra)
+    cfg = config or AuvnavConfig()
+    with atomic_dir(out) as tmp, worker_pool(cfg) as pool:
+        warm = start_kernel_warmup(pool, cfg)
+        result = run_mission(bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm)
+        write_outputs(result, tmp, background=background, progress=progress, extra=extra, pool=pool)
         if result.config.run.figures:
             t0 = time.perf_counter()
             write_report(tmp)
@@ -143,7 +147,9 @@ def demo_to_folder(
     cfg = AuvnavConfig.model_validate(data)
     out = Path(out)
     check_output_folder(out)
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out) as tmp, worker_pool(cfg) as pool:
+        # numba's first compile of the fusion kernels (fresh install) runs in a worker during the simulation
+        warm = start_kernel_warmup(pool, cfg)
         t0 = time.perf_counter()
         bdir = tmp / DEMO_BUNDLE_DIR
         with BundleWriter(bdir) as w:
@@ -163,11 +169,11 @@ def demo_to_folder(
         t_read = time.perf_counter() - t1
         if progress is not None:
             progress("simulate", 1.0)
-        result = run_mission(bundle, cfg, progress=progress)
+        result = run_mission(bundle, cfg, progress=progress, pool=pool, warmup=warm)
         result.timings["simulate"] = t_sim
         result.timings["read_bundle"] = t_read
         extra = {"demo": {"duration_s": duration_s, "seed": seed, "scenario": "pool", "sim_timings_s": sim.timings}}
-        write_outputs(result, tmp, background=_world_layer(sim.world), progress=progress, extra=extra)
+        write_outputs(result, tmp, background=_world_layer(sim.world), progress=progress, extra=extra, pool=pool)
         t2 = time.perf_counter()
         write_report(tmp)
         result.timings["report"] = time.perf_counter() - t2
