@@ -104,8 +104,16 @@ def _patches(im: NDArray[np.float32], pts: NDArray[np.float64], w: int) -> NDArr
 
 
 def ncc_matrix(p1: NDArray[np.float32], p2: NDArray[np.float32]) -> NDArray[np.float32]:
-    """All-pairs normalised cross-correlation (N1, N2) of patches from :func:`extract_patches`."""
-    return p1 @ p2.T
+    """All-pairs normalised cross-correlation (N1, N2) of patches from :func:`extract_patches`.
+
+    One product ``p1 p2^T`` by ``cv2.gemm``, which follows ``cv2.setNumThreads``: numpy's BLAS would start its own
+    threads, and on a loaded machine (or in worker processes) those cost 20-40x the single-threaded time.
+    """
+    a = np.ascontiguousarray(p1, dtype=np.float32)
+    b = np.ascontiguousarray(p2, dtype=np.float32)
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return np.zeros((a.shape[0], b.shape[0]), np.float32)
+    return cv2.gemm(a, b, 1.0, None, 0.0, flags=cv2.GEMM_2_T)
 
 
 def match_ncc(
