@@ -54,8 +54,21 @@ def test_random_constant_bias_model_keeps_the_turn_on_bias(sim3):
     assert e_rw.sum() < e_gm.sum()
 
 
+def test_gyro_scale_states_find_the_yaw_gyro_scale_error(sim3):
+    """The simulated gyros read (1 + s) times the rate (150 ppm one-sigma per axis); over 300 s of turns the z
+    state moves to the planted z scale error (x and y see almost no rate and stay near their prior mean)."""
+    for sim in (sim3, _sim(4)):
+        true_s = sim.imu_errors.gyro_scale
+        r = run_filter(
+            sim.bundle, FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True), sensors=BASE
+        )
+        est = r.options["gyro_scale"][-1]
+        assert abs(est[2] - true_s[2]) < 100e-6, (est, true_s)
+        assert np.all(np.abs(est[:2]) < 200e-6)
+
+
 def _nees(sim, cfg: FusionConfig, tq: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """(M, 3) NEES of position (3 dof), velocity (3 dof) and roll/pitch (2 dof) at ``tq``, started from the truth
+    """(M, 4) NEES of position (3 dof), velocity (3 dof), roll/pitch (2 dof) and yaw (1 dof) at ``tq``, from the truth
     perturbed by a draw of the initial covariance."""
     b = sim.bundle
     tr = b.truth
@@ -77,6 +90,7 @@ def _nees(sim, cfg: FusionConfig, tq: np.ndarray, rng: np.random.Generator) -> n
             np.einsum("ni,nij,nj->n", ep, np.linalg.inv(out.pos_cov_n), ep),
             np.einsum("ni,nij,nj->n", ev, np.linalg.inv(out.vel_cov_n), ev),
             np.einsum("ni,nij,nj->n", ea[:, :2], np.linalg.inv(out.att_cov[:, :2, :2]), ea[:, :2]),
+            ea[:, 2] ** 2 / out.att_cov[:, 2, 2],
         ],
         axis=1,
     )
@@ -85,15 +99,16 @@ def _nees(sim, cfg: FusionConfig, tq: np.ndarray, rng: np.random.Generator) -> n
 @pytest.mark.slow
 def test_simulator_monte_carlo_nees_inside_the_95_percent_bounds():
     """Ten seeded 300 s simulator missions (tactical IMU with turn-on biases and scale errors, DVL with its 0.2 %
-    scale error, compass deviation, depth offset): the average position and velocity NEES (3 dof each) and
-    roll/pitch NEES (2 dof) lie inside the two-sided 95 % chi-square interval for at least 90 % of the epochs."""
+    scale error, compass deviation, depth offset), filtered with the compass deviation and gyro scale states: the
+    average position and velocity NEES (3 dof each), roll/pitch NEES (2 dof) and yaw NEES (1 dof) lie inside the
+    two-sided 95 % chi-square interval for at least 90 % of the epochs."""
     M = 10
     tq = np.arange(10.0, 300.0, 2.0)
-    cfg = FusionConfig(estimate_compass_deviation=True)
+    cfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
     rng = np.random.default_rng(7)
-    nees = np.stack([_nees(_sim(seed), cfg, tq, rng) for seed in range(M)])  # (M, T, 3)
+    nees = np.stack([_nees(_sim(seed), cfg, tq, rng) for seed in range(M)])  # (M, T, 4)
     avg = nees.mean(axis=0)
-    for j, dof in enumerate((3, 3, 2)):
+    for j, dof in enumerate((3, 3, 2, 1)):
         lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
         inside = (avg[:, j] > lo) & (avg[:, j] < hi)
         assert inside.mean() >= 0.9, (j, inside.mean(), avg[:, j].mean(), lo, hi)

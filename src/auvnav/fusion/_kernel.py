@@ -206,6 +206,8 @@ def filter_loop(
     i_c,
     i_db,
     i_dev,
+    i_gs,
+    wbar,
     ev_epoch,
     ev_type,
     ev_idx,
@@ -268,6 +270,7 @@ def filter_loop(
     hoff = 0.0
     dbias = 0.0
     dev = np.zeros(4)  # compass deviation coefficients B, C, D, E, rad
+    gs = np.zeros(3)  # gyro scale-factor errors (the gyro reads (1 + gs) times the rate)
     mis = np.zeros(3)
     xr = np.zeros(NB)  # nominal relative-motion scale factors at their state indices rs0..rs1-1
     nclone_max = clone_uses.shape[0]
@@ -301,9 +304,11 @@ def filter_loop(
             # ---------------- propagate over segment k ----------------
             d = dt[k]
             R0 = R.copy()
-            dRb = dR[k] @ _exp(JRg[k] @ bg)
-            dvn = R0 @ (dv[k] + Jva[k] @ ba + Jvg[k] @ bg)
-            dpn = R0 @ (dp[k] + Jpa[k] @ ba + Jpg[k] @ bg)
+            # a scale error acts as the extra bias gs * omega over the segment (omega: its mean measured rate)
+            bge = bg + gs * wbar[k] if i_gs >= 0 else bg
+            dRb = dR[k] @ _exp(JRg[k] @ bge)
+            dvn = R0 @ (dv[k] + Jva[k] @ ba + Jvg[k] @ bge)
+            dpn = R0 @ (dp[k] + Jpa[k] @ ba + Jpg[k] @ bge)
             R = R0 @ dRb
             v1 = v + g_n * d + dvn
             p = p + v * d + (0.5 * d * d) * g_n + dpn
@@ -327,6 +332,11 @@ def filter_loop(
             Phi[3:6, 9:12] = R0 @ Jva[k]
             Phi[3:6, 12:15] = R0 @ Jvg[k]
             Phi[6:9, 12:15] = R @ JRg[k]
+            if i_gs >= 0:
+                for a in range(3):
+                    Phi[0:3, i_gs + a] = Phi[0:3, 12 + a] * wbar[k, a]
+                    Phi[3:6, i_gs + a] = Phi[3:6, 12 + a] * wbar[k, a]
+                    Phi[6:9, i_gs + a] = Phi[6:9, 12 + a] * wbar[k, a]
             if use_om:
                 Ox = _skew(om)
                 Phi[3:6, 3:6] = I3 - 2.0 * Ox * d
@@ -363,6 +373,8 @@ def filter_loop(
             g_on = gate and consec[typ] < max_consec
             if typ == EV_DVL:
                 w_b = gyro[k1] - bg
+                if i_gs >= 0:
+                    w_b = w_b - gs * gyro[k1]
                 u, h, Hv, Ha, Hbg, Hmu = dvl_jac(v, R, w_b, r_bd, R_bd, 1.0 + dvl_s)
                 speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
                 sig = dvl_sig0 + dvl_sigk * speed
@@ -378,6 +390,9 @@ def filter_loop(
                         H[row, 3:6] = Hv[a]
                         H[row, 6:9] = Ha[a]
                         H[row, 12:15] = Hbg[a]
+                        if i_gs >= 0:
+                            for q in range(3):
+                                H[row, i_gs + q] = Hbg[a, q] * gyro[k1, q]
                         if i_s >= 0:
                             H[row, i_s] = u[a]
                         if i_mu >= 0:
@@ -507,6 +522,8 @@ def filter_loop(
                     dbias += dx[i_db]
                 if i_dev >= 0:
                     dev += dx[i_dev : i_dev + 4]
+                if i_gs >= 0:
+                    gs += dx[i_gs : i_gs + 3]
                 for q in range(rs0, rs1):
                     xr[q] += dx[q]
                 for q in range(nc):
@@ -570,6 +587,8 @@ def filter_loop(
             out_opt[k1, 5] = dbias
         if i_dev >= 0:
             out_opt[k1, 6:10] = dev
+        if i_gs >= 0:
+            out_opt[k1, 10:13] = gs
         for q in range(rs0, rs1):
             out_rs[k1, q - rs0] = xr[q]
         if smooth:
@@ -590,6 +609,9 @@ def filter_loop(
             if i_dev >= 0:
                 h_xo[k1, c3 : c3 + 4] = dev
                 c3 += 4
+            if i_gs >= 0:
+                h_xo[k1, c3 : c3 + 3] = gs
+                c3 += 3
             for q in range(rs0, rs1):
                 h_xo[k1, c3] = xr[q]
                 c3 += 1

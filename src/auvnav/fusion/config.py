@@ -72,6 +72,12 @@ class FusionConfig(BaseModel):
     compass_deviation_sigma_deg: float = Field(
         1.0, gt=0, description="prior one-sigma of each compass deviation coefficient, deg"
     )
+    estimate_gyro_scale: bool = Field(
+        False, description="add three gyro scale-factor states (the gyro reads (1 + s) times the body rate)"
+    )
+    gyro_scale_sigma_ppm: float = Field(
+        200.0, gt=0, description="prior one-sigma gyro scale-factor error, ppm (tactical grade: 100-300)"
+    )
     estimate_relative_scale: bool = Field(
         True, description="add a scale-factor state per relative-motion source (sonar, camera displacements)"
     )

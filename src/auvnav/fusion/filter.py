@@ -361,6 +361,9 @@ def run_filter(
     i_dev = -1
     if cfg.estimate_compass_deviation and "heading" in use and bundle.heading is not None:
         i_dev, n = n, n + 4
+    i_gs = -1
+    if cfg.estimate_gyro_scale:
+        i_gs, n = n, n + 3
     NB = n
 
     # ---------------- measurement streams -> epoch times ----------------
@@ -543,6 +546,8 @@ def run_filter(
         P[i_db, i_db] = cfg.depth_bias_sigma_m**2
     if i_dev >= 0:
         P[i_dev : i_dev + 4, i_dev : i_dev + 4] = np.eye(4) * (cfg.compass_deviation_sigma_deg * DEG) ** 2
+    if i_gs >= 0:
+        P[i_gs : i_gs + 3, i_gs : i_gs + 3] = np.eye(3) * (cfg.gyro_scale_sigma_ppm * 1e-6) ** 2
     for q in range(rs0, rs1):
         P[q, q] = cfg.relative_scale_sigma**2
 
@@ -574,7 +579,11 @@ def run_filter(
     out_ba = np.empty((S + 1, 3))
     out_bg = np.empty((S + 1, 3))
     out_P = np.empty((S + 1, 9, 9))
-    out_opt = np.zeros((S + 1, 10))
+    out_opt = np.zeros((S + 1, 13))
+    # mean measured body rate of each segment (rad/s), for the gyro scale-factor states
+    wbar = np.zeros((S, 3))
+    if i_gs >= 0:
+        wbar = Rotation.from_matrix(pre.dR).as_rotvec() / np.maximum(pre.dt, 1e-12)[:, None]
     out_rs = np.zeros((S + 1, max(rs1 - rs0, 1)))
     ev_nis = np.full(max(nE, 1), np.nan)
     ev_status = np.full(max(nE, 1), K.ST_SKIPPED, np.int64)
@@ -617,6 +626,8 @@ def run_filter(
         i_c,
         i_db,
         i_dev,
+        i_gs,
+        np.ascontiguousarray(wbar),
         ev_epoch,
         ev_type,
         ev_idx,
@@ -760,6 +771,8 @@ def run_filter(
         options["depth_bias"] = out_opt[:, 5].copy()
     if i_dev >= 0:
         options["compass_deviation"] = out_opt[:, 6:10].copy()
+    if i_gs >= 0:
+        options["gyro_scale"] = out_opt[:, 10:13].copy()
     for i, src in enumerate(rs_sources):
         options[f"{src}_scale"] = out_rs[:, i].copy()
     sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)
