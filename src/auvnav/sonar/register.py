@@ -667,15 +667,21 @@ def register_scans(
         if cfg.footprint == "common":
             # keep of each scan only the returns the other scan also observed at the prior motion: the part of
             # the scene that leaves the footprint then cannot pull the peak towards zero shift
-            ma = scan_footprint(a, n=n, cell=cell, **kf)
-            mb = scan_footprint(b, n=n, cell=cell, **kf)
+            # each keeps what lies in BOTH footprints (so the two crops cover the same part of the scene); the
+            # filled wedges are eroded by one pixel, since the polygon fill also sets every pixel its outline
+            # touches (a dilation that lets back a strip of what left the other footprint)
+            nf, cf = n, cell
+            ma = _erode(scan_footprint(a, n=nf, cell=cf, **kf))
+            mb = _erode(scan_footprint(b, n=nf, cell=cf, **kf))
             cp, sp = math.cos(prior[2]), math.sin(prior[2])
             xa, ya, wa = pts_a
             xb, yb, wb = pts_b
-            keep_a = in_mask(
-                mb, cp * (xa - prior[0]) + sp * (ya - prior[1]), -sp * (xa - prior[0]) + cp * (ya - prior[1]), cell
+            keep_a = in_mask(ma, xa, ya, cf) & in_mask(
+                mb, cp * (xa - prior[0]) + sp * (ya - prior[1]), -sp * (xa - prior[0]) + cp * (ya - prior[1]), cf
             )
-            keep_b = in_mask(ma, cp * xb - sp * yb + prior[0], sp * xb + cp * yb + prior[1], cell)
+            keep_b = in_mask(mb, xb, yb, cf) & in_mask(
+                ma, cp * xb - sp * yb + prior[0], sp * xb + cp * yb + prior[1], cf
+            )
             if not keep_a.any() or not keep_b.any():
                 return _fail(a, b, "the two scans' footprints do not overlap at the prior motion", "cartesian")
             pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
@@ -789,6 +795,13 @@ def _ambiguous_rotation(contrast: float, cfg: SonarConfig) -> str:
         f"ambiguous rotation: the best rotation scores {100 * contrast:.1f} % above the median of the "
         f"+-{cfg.max_rotation_deg:g} deg searched (limit {100 * cfg.min_rotation_contrast:g} %)"
     )
+
+
+def _erode(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Binary erosion by one pixel (3 x 3)."""
+    import cv2
+
+    return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
 
 
 def _shift_mask(m: NDArray[np.float32], s: tuple[int, int]) -> NDArray[np.float32]:

@@ -19,6 +19,7 @@ Images
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -264,15 +265,24 @@ def sensor_pose_b(spec: SonarSpec | None) -> NDArray[np.float64]:
 def planar_poses(trajectory: Trajectory, t: NDArray[np.float64]) -> NDArray[np.float64]:
     """Planar body poses ``(north, east, yaw)`` of a trajectory interpolated at times ``t`` (M,) -> (M, 3).
 
-    Times outside the trajectory hold its end poses. Yaw is unwrapped before interpolation.
+    Times outside the trajectory hold its end poses. Yaw is unwrapped before interpolation (over the samples
+    that bracket ``t``, so its branch may differ from a whole-trajectory unwrap by a multiple of 2 pi). Only the
+    samples bracketing ``t`` are converted to Euler angles, so the cost does not grow with the mission length.
     """
     if trajectory.att is None:
         raise DataError(f"{trajectory.name}: the trajectory has no attitude; sonar placement needs the yaw")
     if len(trajectory) < 2:
         raise DataError(f"{trajectory.name}: {len(trajectory)} pose(s); at least 2 are needed to interpolate")
-    yaw = np.unwrap(trajectory.rpy[:, 2])
-    vals = np.column_stack([trajectory.pos_n[:, :2], yaw])
-    return interp_vectors(trajectory.t, vals, np.asarray(t, dtype=np.float64), extrapolate=True)
+    tq = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    tt = np.asarray(trajectory.t, dtype=np.float64)
+    if tq.size == 0:
+        return np.zeros((0, 3))
+    i0 = max(int(np.searchsorted(tt, tq.min(), side="right")) - 2, 0)
+    i1 = min(int(np.searchsorted(tt, tq.max(), side="left")) + 2, tt.size)
+    i0 = min(i0, max(i1 - 2, 0))
+    yaw = np.unwrap(trajectory.att[i0:i1].as_euler("ZYX")[:, 0])
+    vals = np.column_stack([trajectory.pos_n[i0:i1, :2], yaw])
+    return interp_vectors(tt[i0:i1], vals, tq, extrapolate=True)
 
 
 def fitted_poses(
@@ -321,6 +331,35 @@ def fitted_poses(
     coef = np.polynomial.polynomial.polyfit(u, vals, deg)
     out = np.polynomial.polynomial.polyval((t - tc) / span, coef).T
     return np.asarray(out, dtype=np.float64).reshape(t.size, 3)
+
+
+_TRANSFORMS: OrderedDict[tuple, tuple] = OrderedDict()
+
+
+def ping_transforms(
+    scan: Scan, *, spec: SonarSpec | None, trajectory: Trajectory, pose_fit_degree: int | None = None
+) -> NDArray[np.float64]:
+    """Pose of the head at each ping in the head frame at the scan's mid-time, ``(N, 3)`` (x, y m; yaw rad).
+
+    ``T_i = T_bs^-1 T_b(ref)b(i) T_bs`` from :func:`fitted_poses`. The last few results are kept (keyed by the
+    identity of the scan, trajectory and spec objects, which the cache holds), so that a registration that
+    places a scan's returns and its footprint computes them once.
+    """
+    key = (id(scan), id(trajectory), id(spec), pose_fit_degree)
+    hit = _TRANSFORMS.get(key)
+    if hit is not None and hit[0] is scan and hit[1] is trajectory and hit[2] is spec:
+        _TRANSFORMS.move_to_end(key)
+        return hit[3]
+    T_bs = sensor_pose_b(spec)
+    tq = np.concatenate([[scan.t_mid], scan.pings.t])
+    poses = fitted_poses(trajectory, tq, scan.t_start, scan.t_end, degree=pose_fit_degree)
+    T_ref_i = se2_between(poses[0], poses[1:])  # body at ping time i in body at t_mid
+    T = se2_compose(se2_compose(se2_inverse(T_bs), T_ref_i), T_bs)  # head(i) in head(ref)
+    T.setflags(write=False)
+    _TRANSFORMS[key] = (scan, trajectory, spec, T)
+    while len(_TRANSFORMS) > 8:
+        _TRANSFORMS.popitem(last=False)
+    return T
 
 
 def _ramp(u: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -421,11 +460,7 @@ def scan_points(
     xs = rr * np.cos(phi)
     ys = rr * np.sin(phi)
     if trajectory is not None:
-        T_bs = sensor_pose_b(spec)
-        tq = np.concatenate([[scan.t_mid], p.t])
-        poses = fitted_poses(trajectory, tq, scan.t_start, scan.t_end, degree=pose_fit_degree)
-        T_ref_i = se2_between(poses[0], poses[1:])  # body at ping time i in body at t_mid
-        T = se2_compose(se2_compose(se2_inverse(T_bs), T_ref_i), T_bs)  # head(i) in head(ref), (n_ping, 3)
+        T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=pose_fit_degree)
         Ti = T[ii][rep]
         c, s = np.cos(Ti[:, 2]), np.sin(Ti[:, 2])
         xs, ys = Ti[:, 0] + c * xs - s * ys, Ti[:, 1] + s * xs + c * ys
@@ -603,11 +638,7 @@ def scan_footprint(
     rr = np.array([r_lo, r_hi, r_hi, r_lo])[None, :]
     xs, ys = rr * np.cos(phi), rr * np.sin(phi)
     if trajectory is not None:
-        T_bs = sensor_pose_b(spec)
-        poses = fitted_poses(
-            trajectory, np.concatenate([[scan.t_mid], p.t]), scan.t_start, scan.t_end, degree=pose_fit_degree
-        )
-        T = se2_compose(se2_compose(se2_inverse(T_bs), se2_between(poses[0], poses[1:])), T_bs)
+        T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=pose_fit_degree)
         c, s = np.cos(T[:, 2])[:, None], np.sin(T[:, 2])[:, None]
         xs, ys = T[:, 0:1] + c * xs - s * ys, T[:, 1:2] + s * xs + c * ys
     if rotation:
