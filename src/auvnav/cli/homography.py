@@ -45,10 +45,11 @@ def homography(
 ) -> None:
     """Estimate the homography H mapping IMG1 pixels to IMG2 pixels (LoG, Harris, NCC, RANSAC).
 
-    Prints H, the number of putative matches and of RANSAC inliers, and the pipeline time in ms.
+    Prints H, the number of putative matches and of RANSAC inliers, and the pipeline time in ms (the
+    registration itself: reading the files and loading the compiled kernels come before it).
     Exit code 2 with one line when a file is missing or not an image; exit code 1 when no homography is found.
     """
-    from ..vision import VisionConfig, read_image, register_images
+    from ..vision import VisionConfig, read_image, register_images, warm_up_kernels
 
     if config is not None or set_:
         from ..config import load_config  # gathers every section: only when asked for
@@ -59,6 +60,7 @@ def homography(
     im1 = read_image(image1)
     im2 = read_image(image2)
     m1, m2 = _masks(mask, im1.shape), _masks(mask, im2.shape)
+    warm_up_kernels()  # numba's one-time cache load is not part of the reported registration time
     reg = register_images(im1, im2, cfg, rng=seed, mask1=m1, mask2=m2)
     out = reg.summary()
     if as_json:

@@ -38,10 +38,14 @@ blend=True, mask=None, reference=None, roi=None) -> Mosaic`` (``.image``, ``.cov
 ``roi=floor_roi(spec)`` it is a top-down floor mosaic (forward up) instead of the first frame's view.
 ``chain_homographies(H_pairs) -> (N+1, 3, 3)`` reference-from-frame.
 
+Compiled kernels (numba, ``cache=True``): ``warm_up_kernels()`` loads them all (about 0.3-0.5 s once per process,
+a full compile of 10-40 s once per machine); call it before timing, or at the start of a worker process.
+
 Planted truth (tests, benchmarks): ``vision.synthetic`` renders a textured flat floor from known camera poses
 (``make_texture``, ``camera_pose``, ``render_view``) and gives the exact floor-induced ``floor_homography``.
 """
 
+from ._kernels import warm_up as warm_up_kernels
 from .config import VisionConfig
 from .egomotion import (
     CameraMotionReport,
@@ -111,4 +115,5 @@ __all__ = [
     "register_features",
     "register_images",
     "symmetric_transfer_error",
+    "warm_up_kernels",
 ]

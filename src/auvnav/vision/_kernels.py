@@ -380,3 +380,24 @@ def sym_transfer_d2(H: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d2 = fx * fx + fy * fy + bx * bx + by * by
         out[m] = d2 if math.isfinite(d2) else np.inf
     return out
+
+
+def warm_up() -> None:
+    """Call every kernel once on tiny inputs, so that numba's compile (or cache load) happens here, not in a timing.
+
+    The first call of each compiled function in a process compiles it or loads it from numba's on-disk cache
+    (together about 0.3-0.5 s with a warm cache); the results here are discarded.
+    """
+    a = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 0.3]])
+    b = a * 1.1 + 0.2
+    eye = np.eye(3)
+    state = np.array([0.0, 0.0, 10.0, -1.0, np.inf, 0.0])
+    ransac_batch(np.array([[0, 1, 2, 3]]), a, b, a, b, eye, eye, 1.0, 1e-3, 0.99, 10, state, np.empty((3, 3)))
+    inlier_mask(eye, a, b, 1.0)
+    sym_transfer_d2(eye, a, b)
+    dlt_normal_matrix(a, b)
+    h = eye.ravel() / math.sqrt(3.0)
+    lm_system(h, a, b, 1.0, 1.0, np.empty((9, 9)), np.empty(9))
+    lm_cost(h, a, b, 1.0, 1.0)
+    p = np.ones((5, 9), np.float32) / 3.0
+    ncc_mutual_sparse(p, p, a.astype(np.float32), b.astype(np.float32), 2.0)
