@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from auvnav.errors import DataError
-from auvnav.sonar import SonarConfig, build_scans, estimate_ringing, filter_pings, scan_cartesian
+from auvnav.sonar import SonarConfig, build_scans, estimate_ringing, filter_pings, scan_cartesian, scan_footprint
 from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
 from auvnav.types import SonarPings
 
@@ -128,3 +128,22 @@ def test_cartesian_image_places_a_point_target():
     i, j = np.unravel_index(np.argmax(img), img.shape)
     assert (i - 100, j - 100) == (0, 40)  # x = 0, y = +4 m
     assert img.sum() == pytest.approx(1.0)
+
+
+def test_footprint_is_the_swept_annular_sector():
+    """scan_footprint of a still head: the wedge from the first non-empty bin to the last, over the bearings."""
+    step = math.radians(1.8)
+    n = 76
+    ang = -0.5 * (n - 1) * step + step * np.arange(n)  # 135 deg centred ahead
+    bins = np.zeros((n, 200), dtype=np.float32)
+    bins[:, 30:] = 1.0  # the first 30 bins (3 m) blanked
+    scans = build_scans(SonarPings(np.arange(n) * 0.1, ang, bins, None, 0.0, 0.1), SonarConfig(max_gap_s=5.0))
+    cell = 0.05
+    m = scan_footprint(scans[0], n=820, cell=cell)
+    r0, r1 = 3.0, 19.9
+    area = 0.5 * (r1**2 - r0**2) * n * step
+    assert m.sum() * cell**2 == pytest.approx(area, rel=0.03)
+    c = (820 - 1) / 2
+    assert m[int(round(c + 10 / cell)), int(round(c))]  # 10 m ahead: inside
+    assert not m[int(round(c + 2 / cell)), int(round(c))]  # 2 m ahead: blanked
+    assert not m[int(round(c - 10 / cell)), int(round(c))]  # behind: outside the sector

@@ -804,19 +804,6 @@ def _erode(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
 
 
-def _shift_mask(m: NDArray[np.float32], s: tuple[int, int]) -> NDArray[np.float32]:
-    """``out[x] = m[x + s]`` (0 where ``x + s`` leaves the grid)."""
-    out = np.zeros_like(m)
-    h, w = m.shape
-    s0, s1 = int(s[0]), int(s[1])
-    if abs(s0) >= h or abs(s1) >= w:
-        return out
-    out[max(0, -s0) : h - max(0, s0), max(0, -s1) : w - max(0, s1)] = m[
-        max(0, s0) : h - max(0, -s0), max(0, s1) : w - max(0, -s1)
-    ]
-    return out
-
-
 def _blur_polar(img: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     """Gaussian blur (truncated at 4 sigma) periodic along axis 0 (bearing), zero beyond the ends of axis 1."""
     import cv2

@@ -575,29 +575,6 @@ def _first_range(scan: Scan) -> float:
     return scan.range0 + (float(nz[0]) if nz.size else 0.0) * scan.bin_size
 
 
-def _footprint_scan(scan: Scan) -> Scan:
-    """The scan with every bin from its first non-empty range bin to the last valid one set to 1."""
-    bins = np.asarray(scan.pings.bins)
-    nz = np.flatnonzero(bins.any(axis=0))
-    cols = np.arange(bins.shape[1])[None, :]
-    valid = cols < np.asarray(scan.pings.n_bins)[:, None]
-    ones = ((cols >= (nz[0] if nz.size else bins.shape[1])) & valid).astype(np.float32)
-    p = scan.pings
-    return Scan(
-        index=scan.index,
-        start=scan.start,
-        stop=scan.stop,
-        kind=scan.kind,
-        direction=scan.direction,
-        pings=SonarPings(p.t, p.angle, ones, p.n_bins, p.range0, p.bin_size),
-        bearing_step=scan.bearing_step,
-        polar=scan.polar,
-        beam_mask=scan.beam_mask,
-        range0=scan.range0,
-        bin_size=scan.bin_size,
-    )
-
-
 def scan_footprint(
     scan: Scan,
     *,
