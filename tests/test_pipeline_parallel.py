@@ -107,3 +107,35 @@ def test_figures_drawn_in_the_pool_equal_in_process(runs, tmp_path):
         assert (tmp_path / "pooled" / f.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with worker_pool(load_config(overrides=["run.workers=1"])) as pool:
         assert pool is None
+
+
+def test_pose_homographies_match_the_registered_pairs(runs, bundle):
+    """Frames placed on the floor with the true poses imply the same pair homographies as the images show."""
+    from auvnav.fusion import interpolate_trajectory
+
+    res = runs[0]
+    assert res.mosaic is not None and res.mosaic_kind == "pose"
+    rep, spec, alt = res.reports["camera"], bundle.meta.camera, bundle.altimeter
+
+    def floor_maps(t):
+        tr = interpolate_trajectory(bundle.truth, t)
+        rng_m = np.interp(t, alt.t[alt.valid], alt.altitude[alt.valid])
+        h = pipeline._camera_heights(rng_m, tr.att, spec, bundle.meta.altimeter.mount)
+        return pipeline._pose_homographies(spec, tr.pos_n, tr.att, h)
+
+    G0, G1 = floor_maps(rep.t0), floor_maps(rep.t1)
+    w, h = spec.width, spec.height
+    pts = np.array([[0.25 * w, 0.6 * h, 1.0], [0.75 * w, 0.6 * h, 1.0], [0.5 * w, 0.9 * h, 1.0]]).T
+
+    def moved(H):
+        q = H @ pts
+        return q[:2] / q[2]
+
+    gap, motion = [], []
+    for k in np.flatnonzero(rep.ok):
+        seen = moved(rep.H_21[k])
+        gap.append(np.linalg.norm(moved(np.linalg.solve(G1[k], G0[k])) - seen, axis=0).max())
+        motion.append(np.linalg.norm(seen - pts[:2], axis=0).max())
+    assert len(gap) > 20
+    # a wrong direction, yaw sign or mounting would be off by about the motion itself
+    assert np.median(gap) < 0.06 * np.median(motion)

@@ -71,7 +71,7 @@ from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
 __all__ = ["STAGES", "Progress", "RunResult", "run_mission", "start_kernel_warmup", "worker_pool", "write_outputs"]
 
 Progress = Callable[[str, float], None]
-STAGES = ("prior", "sonar", "camera", "mosaic", "fusion", "baselines", "sonar_map", "evaluate")
+STAGES = ("prior", "sonar", "camera", "fusion", "baselines", "sonar_map", "mosaic", "evaluate")
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +102,10 @@ class RunResult:
     sonar_track : Trajectory or None
         The trajectory of sonar odometry alone (paper Fig. 9).
     mosaic : Mosaic or None
-        The camera mosaic (from the odometry's pair homographies).
+        The camera mosaic.
+    mosaic_kind : str or None
+        How its frames were placed: ``"pose"`` (each frame on the floor with the smoothed, else fused, pose, the
+        altimeter height and the camera mounting) or ``"chain"`` (the odometry's pair homographies chained).
     evaluation : RunEvaluation or None
         Metrics of every estimate against ``reference``.
     timings : dict of str to float
@@ -130,6 +133,7 @@ class RunResult:
     sonar_map: Any = None
     sonar_track: Trajectory | None = None
     mosaic: Any = None
+    mosaic_kind: str | None = None
     evaluation: RunEvaluation | None = None
     timings: dict[str, float] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
@@ -281,14 +285,6 @@ def run_mission(
             notes.append(f"sonar: no scan pair registered ({rep.summary()})")
         else:
             notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
-    mosaic = None
-    if "camera" in reports:
-        with clock.stage("mosaic"):
-            try:
-                mosaic = _mosaic(bundle, reports["camera"], cfg, _camera_every(bundle, cfg.run.camera_rate_hz))
-            except DataError as exc:
-                notes.append(f"camera mosaic: not built ({exc})")
-
     with clock.stage("fusion"):
         _await_warmup(warmup)
         fres = None
@@ -344,6 +340,20 @@ def run_mission(
             if "sonar" in relative:
                 sonar_track = _sonar_track(relative["sonar"], estimates["fused"], sonar_trajectory)
 
+    mosaic = mosaic_kind = None
+    if "camera" in reports:
+        with clock.stage("mosaic"):
+            try:
+                mosaic, mosaic_kind = _mosaic(
+                    bundle,
+                    reports["camera"],
+                    cfg,
+                    _camera_every(bundle, cfg.run.camera_rate_hz),
+                    estimates.get("smoothed", estimates["fused"]),
+                )
+            except DataError as exc:
+                notes.append(f"camera mosaic: not built ({exc})")
+
     ref, kind = (bundle.truth, "truth") if bundle.truth is not None else (bundle.reference, "reference")
     evaluation = None
     if ref is not None:
@@ -384,6 +394,7 @@ def run_mission(
         sonar_map=sonar_map,
         sonar_track=sonar_track,
         mosaic=mosaic,
+        mosaic_kind=mosaic_kind,
         evaluation=evaluation,
         timings=clock.timings,
         notes=tuple(notes),
@@ -755,12 +766,18 @@ def _run_pool(
     return prior, sonar_out
 
 
-def _mosaic(bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int) -> Any:
-    """Mosaic of consecutive used camera frames from the odometry's pair homographies (no second registration).
+def _mosaic(
+    bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int, fused: Trajectory | None = None
+) -> tuple[Any, str]:
+    """Camera mosaic of ``cfg.run.mosaic_max_frames`` consecutive used frames from the middle of the mission.
 
-    Chained homographies drift without bound (a perspective error compounds), so the mosaic shows a window of
-    ``cfg.run.mosaic_max_frames`` consecutive used frames from the middle of the mission. A failed pair takes the
-    previous pair's homography (the identity at the start).
+    With the camera's intrinsics and mounting, an altimeter and a fused trajectory with attitude, every frame is
+    placed on the floor with its own pose (:func:`_pose_homographies`): a top-down metric map whose geometry comes
+    from the navigation solution, so it does not drift like a chain of image homographies (each chained pair
+    adds its perspective error; with the survey's oblique camera the chained strip narrows and bends within a
+    hundred frames). Otherwise the frames are chained by the odometry's pair homographies (paper Section II-D;
+    a failed pair takes the previous pair's homography, the identity at the start), top-down from the first
+    frame's height and tilt when the altimeter gives them. Returns the mosaic and how it was placed.
     """
     from .vision import build_mosaic, read_image
 
@@ -776,34 +793,93 @@ def _mosaic(bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int) -> A
         prev = H[k]
     n = min(cfg.run.mosaic_max_frames, idx.size)
     s0 = (idx.size - n) // 2
-    images = [
-        cam.images[i] if cam.images is not None else read_image(cam.path(int(i)), grey=False) for i in idx[s0 : s0 + n]
-    ]
+    used = idx[s0 : s0 + n]
+    images = [cam.images[i] if cam.images is not None else read_image(cam.path(int(i)), grey=False) for i in used]
     spec = bundle.meta.camera
     kw: dict[str, Any] = {}
-    if spec is not None:
+    alt = bundle.altimeter
+    ok = alt.valid & np.isfinite(alt.altitude) if alt is not None else None
+    if spec is not None and alt is not None and ok.any():
         # the odometry's homographies are between undistorted pixels: undistort the frames too, and draw the
-        # floor top-down (forward up) from the first frame's height and tilt when the altimeter gives them
+        # floor top-down (forward up)
         from .vision import floor_rectification, floor_roi
 
         kw["camera"] = spec
-        t0 = float(cam.t[idx[s0]])
-        alt = bundle.altimeter
-        ok = alt.valid & np.isfinite(alt.altitude) if alt is not None else None
-        if alt is not None and ok.any():
-            h = float(np.interp(t0, alt.t[ok], alt.altitude[ok]))
-            r = p = 0.0
-            if bundle.attitude is not None:
-                r = float(np.interp(t0, bundle.attitude.t, bundle.attitude.rpy[:, 0]))
-                p = float(np.interp(t0, bundle.attitude.t, bundle.attitude.rpy[:, 1]))
-            kw["reference"] = floor_rectification(spec, height_m=h, roll=r, pitch=p)
+        t_used = cam.t[used]
+        h = np.interp(t_used, alt.t[ok], alt.altitude[ok])
+        if fused is not None and fused.att is not None:
+            from .fusion import interpolate_trajectory
+
+            at = interpolate_trajectory(fused, t_used)
+            r, p = float(at.rpy[0, 0]), float(at.rpy[0, 1])
+            mount = bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None
+            G = _pose_homographies(spec, at.pos_n, at.att, _camera_heights(h, at.att, spec, mount))
+            Hp = np.array([np.linalg.solve(G[k + 1], G[k]) for k in range(n - 1)])
+            kw["reference"] = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
             kw["roi"] = floor_roi(spec, roll=r, pitch=p)
+            try:
+                return build_mosaic(images, Hp, config=cfg.vision, **kw), "pose"
+            except DataError:
+                pass
+        r = p = 0.0
+        if bundle.attitude is not None:
+            r = float(np.interp(t_used[0], bundle.attitude.t, bundle.attitude.rpy[:, 0]))
+            p = float(np.interp(t_used[0], bundle.attitude.t, bundle.attitude.rpy[:, 1]))
+        kw["reference"] = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
+        kw["roi"] = floor_roi(spec, roll=r, pitch=p)
     try:
-        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision, **kw)
+        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision, **kw), "chain"
     except DataError:
         if not kw:
             raise
-        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision)
+        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision), "chain"
+
+
+def _camera_heights(rng_m: np.ndarray, att: Any, spec: CameraSpec, mount: Any) -> np.ndarray:
+    """Camera heights above the floor (N,), m, from altimeter ranges (N,) along its beam and the attitude.
+
+    The floor lies ``range * beam_down + (R_lb r_ba)_z`` below the body origin (beam: the altimeter's z axis,
+    ``R_lb`` the attitude without yaw) and the camera ``(R_lb r_bc)_z`` below it; body origin and straight down
+    when the altimeter has no mount (as :func:`auvnav.vision.camera_relative_motions` does).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from .types import Mount
+
+    m = mount or Mount()
+    rpy = att.as_euler("ZYX")[:, ::-1]
+    R_lb = Rotation.from_euler("ZYX", np.column_stack([np.zeros(len(rpy)), rpy[:, 1], rpy[:, 0]]))
+    beam_down = (R_lb * m.R_bs).apply([0.0, 0.0, 1.0])[:, 2]
+    r_ba = np.asarray(m.r_b, dtype=np.float64)
+    r_bc = np.asarray(spec.mount.r_b, dtype=np.float64)
+    return rng_m * beam_down + R_lb.apply(r_ba)[:, 2] - R_lb.apply(r_bc)[:, 2]
+
+
+def _pose_homographies(spec: CameraSpec, pos_n: np.ndarray, att: Any, height_m: np.ndarray) -> np.ndarray:
+    """Homographies (N, 3, 3) from each frame's ideal pixels to the floor's (north, east) in metres.
+
+    For frame ``k`` with vehicle position ``p_k`` (N, 3; NED, m), attitude ``R_nb,k`` (scipy Rotation, N) and
+    camera height ``h_k`` above a flat floor (N,; m): the pixel's ray ``K^-1 [u, v, 1]`` turned into the level
+    heading frame (``R_lb(roll, pitch) R_bc``) meets the floor at ``h_k (r_x, r_y) / r_z`` (the back-projection
+    of :func:`auvnav.vision.floor_points`), which the yaw turns into north/east about the camera centre
+    ``p_k + R_nb,k r_bc``. As one projective map: ``G_k = [[R(yaw), c], [0, 1]] diag(h, h, 1) R_lc K^-1``
+    (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., eq. 8.1: a plane's image is a homography of it).
+    ``G_(k+1)^-1 G_k`` is then the pair homography of frames ``k`` and ``k + 1`` implied by the poses.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rpy = att.as_euler("ZYX")[:, ::-1]  # roll, pitch, yaw
+    Kinv = np.linalg.inv(spec.K)
+    R_bc = spec.mount.R_bs
+    c_n = pos_n[:, :2] + att.apply(np.asarray(spec.mount.r_b, dtype=np.float64))[:, :2]
+    out = np.empty((pos_n.shape[0], 3, 3))
+    for k in range(pos_n.shape[0]):
+        r, p, y = (float(v) for v in rpy[k])
+        R_lc = (Rotation.from_euler("ZYX", [0.0, p, r]) * R_bc).as_matrix()
+        cy, sy = np.cos(y), np.sin(y)
+        T = np.array([[cy, -sy, c_n[k, 0]], [sy, cy, c_n[k, 1]], [0.0, 0.0, 1.0]])
+        out[k] = T @ np.diag([height_m[k], height_m[k], 1.0]) @ R_lc @ Kinv
+    return out
 
 
 def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
@@ -977,8 +1053,14 @@ def _camera_figures(
             FigureEntry(
                 "camera_mosaic.png",
                 "Camera mosaic",
-                f"{len(result.mosaic.frames)} frames warped by the chained pair homographies into one image "
-                f"(scale {result.mosaic.scale:.2f}); the line is the image-centre track.",
+                (
+                    f"{len(result.mosaic.frames)} consecutive odometry frames placed top-down on the floor, each with "
+                    f"its own {'smoothed' if 'smoothed' in result.estimates else 'fused'} pose, altimeter height "
+                    "and the camera mounting (a metric map, forward up at the first frame)"
+                    if result.mosaic_kind == "pose"
+                    else f"{len(result.mosaic.frames)} frames warped by the chained pair homographies into one image"
+                )
+                + f" (scale {result.mosaic.scale:.2f}); the line is the image-centre track.",
                 "",
             )
         )
