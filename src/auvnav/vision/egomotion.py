@@ -664,7 +664,13 @@ def camera_relative_motions(
 
     # height of the body origin above the floor at each valid altimeter sample: the range times the down-component
     # of the beam plus the transducer's lever arm, with the attitude of that sample (smooth as the vehicle moves)
+    # (only the samples that the frames of this call can use)
+    window = float(cfg.altitude_window_s)
     am = np.asarray(altimeter.valid, dtype=bool) & np.isfinite(altimeter.altitude)
+    if idx.size:
+        reach = 0.5 * window + 2.0
+        ft = np.asarray(frames.t, dtype=np.float64)[idx]
+        am &= (altimeter.t >= ft.min() - reach) & (altimeter.t <= ft.max() + reach)
     alt_t = np.asarray(altimeter.t, dtype=np.float64)[am]
     alt_r = np.asarray(altimeter.altitude, dtype=np.float64)[am]
     if attitude is None or len(attitude) == 0:
@@ -673,15 +679,11 @@ def camera_relative_motions(
     else:
         rr = np.interp(alt_t, attitude.t, attitude.rpy[:, 0])
         pp = np.interp(alt_t, attitude.t, attitude.rpy[:, 1])
-    R_ba_m = R_ba.as_matrix()
+    R_lb_s = _R_lb_batch(rr, pp)  # (M, 3, 3)
     r_ba_v = np.asarray(r_ba, dtype=np.float64)
     r_bc_v = np.asarray(r_bc, dtype=np.float64)
-    hb = np.empty(alt_t.size)
-    for q in range(alt_t.size):
-        R_lb = _R_lb_matrix(float(rr[q]), float(pp[q]))
-        hb[q] = alt_r[q] * (R_lb @ R_ba_m[:, 2])[2] + (R_lb @ r_ba_v)[2]
+    hb = alt_r * (R_lb_s @ R_ba.as_matrix()[:, 2])[:, 2] + (R_lb_s @ r_ba_v)[:, 2]
     alt_sigma = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
-    window = float(cfg.altitude_window_s)
 
     def height_at(tq: float, rp: tuple[float, float]) -> float:
         h_b = robust_floor_height(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma)
