@@ -133,12 +133,81 @@ def _run_pyins(b, lat0: float = 42.0, lon0: float = 3.0):
     return el, traj.index.to_numpy(), np.stack([n, e, d], axis=1)
 
 
-def _accuracy(duration: float, seeds: list[int], fps: float) -> None:
-    """Final horizontal error (% of distance) of every estimator, per seed, and the medians."""
+def _perturbed_start(b, cfg, rng):
+    """The truth's first state perturbed by a draw of the filter's initial covariance (Monte-Carlo NEES)."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.fusion import InitialState
+    from auvnav.geometry import interp_rotations, interp_vectors
+
+    tr = b.truth
+    t0 = float(b.imu.t[0])
+    sa = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
+    return InitialState(
+        t0,
+        interp_vectors(tr.t, tr.pos_n, [t0])[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
+        interp_vectors(tr.t, tr.vel_n, [t0])[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
+        Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
+        "perturbed truth",
+    )
+
+
+def _nees(traj, tr, tq):
+    """NEES at ``tq`` of position (3 dof), velocity (3), roll/pitch (2) and yaw (1): array (T, 4)."""
+    from auvnav.geometry import interp_rotations, interp_vectors
+
+    out = traj.at(tq) if hasattr(traj, "at") else traj
+    ep = out.pos_n - interp_vectors(tr.t, tr.pos_n, tq)
+    ev = out.vel_n - interp_vectors(tr.t, tr.vel_n, tq)
+    ea = (interp_rotations(tr.t, tr.att, tq) * out.att.inv()).as_rotvec()
+    return np.stack(
+        [
+            np.einsum("ni,nij,nj->n", ep, np.linalg.inv(out.pos_cov_n), ep),
+            np.einsum("ni,nij,nj->n", ev, np.linalg.inv(out.vel_cov_n), ev),
+            np.einsum("ni,nij,nj->n", ea[:, :2], np.linalg.inv(out.att_cov[:, :2, :2]), ea[:, :2]),
+            ea[:, 2] ** 2 / out.att_cov[:, 2, 2],
+        ],
+        axis=1,
+    )
+
+
+def _synthetic(rel, tr, rng):
+    """The front ends' rows (same t0, t1, covariance) with the truth's motion plus a draw of their covariance."""
+    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.types import RelativeMotions
+
+    out = []
+    for src, rm in rel.items():
+        p0, p1 = interp_vectors(tr.t, tr.pos_n, rm.t0), interp_vectors(tr.t, tr.pos_n, rm.t1)
+        y0 = interp_rotations(tr.t, tr.att, rm.t0).as_euler("ZYX")[:, 0]
+        y1 = interp_rotations(tr.t, tr.att, rm.t1).as_euler("ZYX")[:, 0]
+        dn = p1 - p0
+        c, s = np.cos(y0), np.sin(y0)
+        true = np.stack(
+            [c * dn[:, 0] + s * dn[:, 1], -s * dn[:, 0] + c * dn[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1
+        )
+        z = true + np.einsum("nij,nj->ni", np.linalg.cholesky(rm.cov), rng.standard_normal((len(rm), 3)))
+        out.append(RelativeMotions(rm.t0, rm.t1, z, rm.cov, src))
+    return out
+
+
+def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool) -> None:
+    """Final horizontal error (% of distance) of every estimator, per seed, and the medians; relative-motion NIS per
+    source; Monte-Carlo NEES (filter started from a perturbed truth) with the fraction of epochs inside the 95 %
+    chi-square bounds; the same relative rows made consistent (truth + a draw of their covariance)."""
+    from scipy.stats import chi2
+
+    from auvnav.config import AuvnavConfig
+    from auvnav.fusion import FusionConfig, run_filter
     from auvnav.geometry import interp_vectors
     from auvnav.pipeline import run_mission
     from auvnav.sim import make_sim_config, simulate
 
+    # the simulator's compass has a heading-dependent deviation and its gyros a scale error: the matched model
+    # carries them as states (--plain-model: the default configuration)
+    fcfg = FusionConfig() if plain else FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    acfg = AuvnavConfig(fusion=fcfg)
+    print(f"fusion model: {'default configuration' if plain else 'compass deviation + gyro scale states'}")
     base = ("imu", "dvl", "depth", "heading")
     cols = [
         ("INS+DVL+depth+compass", base, "fused"),
@@ -150,21 +219,48 @@ def _accuracy(duration: float, seeds: list[int], fps: float) -> None:
         ("DVL + compass dead reckoning", base, "dead_reckoning"),
     ]
     table = np.full((len(seeds), len(cols)), np.nan)
+    synth = np.full((len(seeds), 2), np.nan)
     extra = []
+    nis_all: dict[str, list[np.ndarray]] = {}
+    nees = {"base": [], "relative": []}
+    fs = {"dvl", "depth", "heading"}
     for i, seed in enumerate(seeds):
         b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
         tr = b.truth
-        runs = {s: run_mission(b, sensors=s, smooth=True) for s in {c[1] for c in cols}}
+        runs = {s: run_mission(b, acfg, sensors=s, smooth=True) for s in {c[1] for c in cols}}
         for j, (_, sens, est) in enumerate(cols):
             traj = runs[sens].estimates.get(est)
             if traj is None:
                 continue
             pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
             table[i, j] = 100.0 * np.linalg.norm(traj.pos_n[-1, :2] - pt[-1, :2]) / tr.distance
-        fr = runs[base + ("sonar", "camera")].fusion
+        full = runs[base + ("sonar", "camera")]
+        fr, rel = full.fusion, full.relative
+        for k in ("sonar", "camera"):
+            if k in fr.nis:
+                nis_all.setdefault(k, []).append(fr.nis[k])
+        rng = np.random.default_rng(1000 + seed)
+        tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+        r0 = run_filter(b, fcfg, sensors=fs, initial=_perturbed_start(b, fcfg, rng))
+        r1 = run_filter(
+            b, fcfg, sensors=fs | set(rel), relative=list(rel.values()), initial=_perturbed_start(b, fcfg, rng)
+        )
+        nees["base"].append(_nees(r0, tr, tq))
+        nees["relative"].append(_nees(r1, tr, tq))
+        rs = run_filter(b, fcfg, sensors=fs | set(rel), relative=_synthetic(rel, tr, rng))
+        r0s = run_filter(b, fcfg, sensors=fs)
+        for j, r in enumerate((r0s, rs)):
+            t = r.trajectory
+            synth[i, j] = 100 * np.linalg.norm(t.pos_n[-1, :2] - interp_vectors(tr.t, tr.pos_n, t.t[-1:])[0, :2])
+            synth[i, j] /= tr.distance
         extra.append(
-            f"seed {seed}: distance {tr.distance:.0f} m; relative rows used/refused: "
-            + ", ".join(f"{k} {fr.accepted.get(k, 0)}/{fr.rejected.get(k, 0)}" for k in ("sonar", "camera"))
+            f"seed {seed}: distance {tr.distance:.0f} m; relative rows used/refused, NIS mean/median, scale state: "
+            + ", ".join(
+                f"{k} {fr.accepted.get(k, 0)}/{fr.rejected.get(k, 0)} "
+                f"{np.mean(fr.nis.get(k, [np.nan])):.2f}/{np.median(fr.nis.get(k, [np.nan])):.2f} "
+                f"{100 * fr.options.get(k + '_scale', np.full(1, np.nan))[-1]:+.2f} %"
+                for k in ("sonar", "camera")
+            )
         )
         print(f"seed {seed}: " + " ".join(f"{v:.3f}" for v in table[i]), flush=True)
     print()
@@ -173,6 +269,35 @@ def _accuracy(duration: float, seeds: list[int], fps: float) -> None:
     for j, (name, _, _) in enumerate(cols):
         v = table[:, j]
         print(f"| {name.strip()} | {np.nanmedian(v):.3f} | {np.nanmax(v):.3f} | {int(np.isfinite(v).sum())} |")
+    print()
+    worse = table[:, 2] > table[:, 0]
+    print(
+        "per seed (fused / + sonar + camera): "
+        + ", ".join(f"{a:.3f}/{c:.3f}" for a, c in zip(table[:, 0], table[:, 2], strict=True))
+        + f"; worse with the relative motions in {int(worse.sum())} of {len(seeds)} seeds"
+        + (f" (by up to {np.max(table[:, 2] - table[:, 0]):.3f} points)" if worse.any() else "")
+    )
+    ws = synth[:, 1] > synth[:, 0]
+    print(
+        "the same rows made consistent (truth + a draw of their covariance), per seed: "
+        + ", ".join(f"{a:.3f}/{c:.3f}" for a, c in synth)
+        + f"; median {np.median(synth[:, 0]):.3f} -> {np.median(synth[:, 1]):.3f}, worse in {int(ws.sum())} of "
+        f"{len(seeds)}"
+    )
+    for k, v in nis_all.items():
+        a = np.concatenate(v)
+        print(
+            f"relative NIS {k} (3 dof): mean {a.mean():.2f}, median {np.median(a):.2f} (chi2 median 2.37), n {a.size}"
+        )
+    M = len(seeds)
+    for key, label in (("base", "INS+DVL+depth+compass"), ("relative", "+ sonar + camera")):
+        avg = np.mean(np.stack(nees[key]), axis=0)
+        parts = []
+        for j, (name, dof) in enumerate((("position", 3), ("velocity", 3), ("roll/pitch", 2), ("yaw", 1))):
+            lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
+            inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
+            parts.append(f"{name} ({dof} dof) mean {avg[:, j].mean():.2f}, {inside:.0f} % of epochs inside")
+        print(f"NEES {label}, {M} seeds: " + "; ".join(parts))
     print()
     for line in extra:
         print(line)
@@ -235,6 +360,9 @@ def main() -> None:
     ap.add_argument("--accuracy", action="store_true", help="run the accuracy table instead of the speed one")
     ap.add_argument("--seeds", default="0-9", help="seeds of the accuracy table, e.g. 0-9 or 0,3,5")
     ap.add_argument("--camera-fps", type=float, default=2.0, help="camera frame rate of the accuracy missions")
+    ap.add_argument(
+        "--plain-model", action="store_true", help="accuracy with the default filter configuration (no extra states)"
+    )
     ap.add_argument("--marina", action="store_true", help="run the St Pere marina comparison")
     ap.add_argument("--data", default="../shared/data/stpere_marina", help="St Pere marina folder")
     args = ap.parse_args()
@@ -242,7 +370,9 @@ def main() -> None:
         _marina(args.data)
         return
     if args.accuracy:
-        _accuracy(args.duration if args.duration != 3600.0 else 600.0, _seeds(args.seeds), args.camera_fps)
+        _accuracy(
+            args.duration if args.duration != 3600.0 else 600.0, _seeds(args.seeds), args.camera_fps, args.plain_model
+        )
         return
 
     from auvnav.fusion import FusionConfig, run_filter

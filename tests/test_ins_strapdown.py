@@ -185,3 +185,41 @@ def test_agrees_with_pyins_on_the_same_imu_data():
     yaw_diff = np.angle(np.exp(1j * (ours.rpy[:, 2] - np.deg2rad(pt.heading.to_numpy()))))
     assert np.abs(yaw_diff).max() < 1e-5
     assert np.abs(ours.vel_n - pt[["VN", "VE", "VD"]].to_numpy()).max() < 0.005
+
+
+def test_imu_lever_arm_moves_the_specific_force_to_the_body_origin():
+    """An IMU 0.8 m forward and 0.3 m below the body origin reads f + dw/dt x r + w x (w x r); imu_in_body with
+    the lever arm gives back the origin's specific force (central-difference dw/dt: second order), and the filter
+    with the mount in mission.toml navigates the noiseless mission as well as an IMU at the origin."""
+    import dataclasses
+
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.geometry import interp_vectors
+    from auvnav.ins import imu_in_body
+    from auvnav.types import Mount
+    from test_fusion_truth import kinematics, make_bundle
+
+    b = make_bundle(120.0, noise=False, wobble=3.0)
+    t = b.imu.t
+    r = np.array([0.8, 0.0, 0.3])
+    h = 1e-4
+    _, _, _, _, om = kinematics(t, wobble=3.0)
+    wdot = (kinematics(t + h, wobble=3.0)[4] - kinematics(t - h, wobble=3.0)[4]) / (2 * h)
+    f_imu = b.imu.accel_b + np.cross(wdot, r) + np.cross(om, np.cross(om, r))
+    imu = ImuSamples(t, b.imu.gyro_b, f_imu)
+    _, f0 = imu_in_body(imu, None, r)
+    assert np.max(np.abs(f0[1:-1] - b.imu.accel_b[1:-1])) < 1e-5
+    assert np.max(np.abs(f_imu - b.imu.accel_b)) > 1e-3  # the lever-arm terms are not negligible here
+    meta = b.meta.model_copy(update={"imu": b.meta.imu.model_copy(update={"mount": Mount(lever_arm_m=tuple(r))})})
+    moved = dataclasses.replace(b, imu=imu, meta=meta)
+    cfg = FusionConfig()
+
+    def err(bb):
+        tr = run_filter(bb, cfg).trajectory
+        return np.linalg.norm(tr.pos_n[:, :2] - interp_vectors(b.truth.t, b.truth.pos_n, tr.t)[:, :2], axis=1).max()
+
+    e_ref = err(b)
+    e_moved = err(moved)
+    e_ignored = err(dataclasses.replace(b, imu=imu))
+    assert e_moved < e_ref + 1e-3
+    assert e_ignored > 1e3 * max(e_moved, 1e-6), (e_ref, e_moved, e_ignored)  # about 1 cm against 0.2 um

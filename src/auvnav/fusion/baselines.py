@@ -38,7 +38,7 @@ def ins_only(bundle: MissionBundle, config: FusionConfig | None = None, *, inter
         raise EstimationError("ins_only: the bundle has no IMU stream (at least 2 samples are needed)")
     init = initial_state(bundle, use_truth=cfg.init_from_truth)
     spec = bundle.meta.imu or ImuSpec()
-    gyro, accel = imu_in_body(imu, spec.mount.R_bs)
+    gyro, accel = imu_in_body(imu, spec.mount.R_bs, spec.mount.r_b)
     lat = None if bundle.meta.mission.origin_lat_deg is None else bundle.meta.mission.origin_lat_deg * DEG
     g = gravity_n(lat if cfg.latitude_gravity else None, bundle.meta.mission.origin_alt_m)
     om = earth_rate_n(lat) if (cfg.earth_rotation and lat is not None) else None

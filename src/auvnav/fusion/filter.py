@@ -195,7 +195,7 @@ def initial_state(bundle: MissionBundle, *, use_truth: bool = True) -> InitialSt
     src = []
     meta = bundle.meta
     imu_spec = meta.imu or ImuSpec()
-    gyro, accel = imu_in_body(imu, imu_spec.mount.R_bs)
+    gyro, accel = imu_in_body(imu, imu_spec.mount.R_bs, imu_spec.mount.r_b)
     yaw = None
     if bundle.attitude is not None:
         roll, pitch = float(bundle.attitude.rpy[0, 0]), float(bundle.attitude.rpy[0, 1])
@@ -339,7 +339,7 @@ def run_filter(
         sbg0, sba0 = max(gon, sbg), max(aon, sba)
         q_bg = q_ba = 0.0
         tau_k = tau
-    gyro_b, accel_b = imu_in_body(imu, ispec.mount.R_bs)
+    gyro_b, accel_b = imu_in_body(imu, ispec.mount.R_bs, ispec.mount.r_b)
     lat = None if meta.mission.origin_lat_deg is None else meta.mission.origin_lat_deg * DEG
     g_n = gravity_n(lat if cfg.latitude_gravity else None, meta.mission.origin_alt_m)
     om = earth_rate_n(lat) if (cfg.earth_rotation and lat is not None) else None

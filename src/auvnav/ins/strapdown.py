@@ -60,14 +60,26 @@ def exp_so3(phi: ArrayLike) -> F64:
     return _I3 + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
-def imu_in_body(imu: ImuSamples, R_bs: Rotation | None = None) -> tuple[F64, F64]:
-    """Gyro and accelerometer samples rotated from the IMU case frame into ``b`` ((N, 3) each, rad/s and m/s^2)."""
-    if R_bs is None:
-        return np.asarray(imu.gyro_b), np.asarray(imu.accel_b)
-    M = R_bs.as_matrix()
-    if np.allclose(M, _I3):
-        return np.asarray(imu.gyro_b), np.asarray(imu.accel_b)
-    return imu.gyro_b @ M.T, imu.accel_b @ M.T
+def imu_in_body(imu: ImuSamples, R_bs: Rotation | None = None, r_b: ArrayLike | None = None) -> tuple[F64, F64]:
+    """Gyro and accelerometer samples in ``b`` at the body origin ((N, 3) each, rad/s and m/s^2).
+
+    The samples are rotated from the IMU case frame into ``b`` by ``R_bs``; with a lever arm ``r_b`` (3,), m, of
+    the IMU from the body origin, the specific force is moved to the origin by rigid-body kinematics,
+    ``f_o = f_imu - dw/dt x r - w x (w x r)`` (Groves 2013, Section 2.5.5, specific force at two points of one
+    rigid body), with ``dw/dt`` the central difference of the rates (second order in time; its noise integrates to
+    the rate noise times ``r``, so it does not accumulate). The angular rate is the same everywhere on the body.
+    """
+    gyro, accel = np.asarray(imu.gyro_b), np.asarray(imu.accel_b)
+    if R_bs is not None:
+        M = R_bs.as_matrix()
+        if not np.allclose(M, _I3):
+            gyro, accel = gyro @ M.T, accel @ M.T
+    if r_b is not None:
+        r = np.asarray(r_b, dtype=np.float64).reshape(3)
+        if np.any(r != 0.0) and gyro.shape[0] >= 2:
+            wdot = np.gradient(gyro, np.asarray(imu.t, dtype=np.float64), axis=0)
+            accel = accel - np.cross(wdot, r) - np.cross(gyro, np.cross(gyro, r))
+    return gyro, accel
 
 
 @dataclass(frozen=True, eq=False)
