@@ -189,3 +189,19 @@ def test_robust_floor_height_rejects_an_object_under_the_altimeter():
         np.interp(0.1, t[:2], h[:2])
     )
     assert np.isnan(robust_floor_height(t, h, 25.0, window_s=5.0, sigma_m=0.02))
+
+
+def test_camera_relative_motions_ignore_an_altimeter_return_from_an_object(tex):
+    spec, frames, alt, ahrs = planted_sequence(tex, n=5)
+    t = np.arange(0.0, 2.01, 0.1)  # 10 Hz altimeter
+    rng_m = np.interp(t, alt.t, alt.altitude)
+    box = np.abs(t - 1.0) <= 0.25  # a 0.5 m tall object under the transducer around frame 2
+    rng_m[box] -= 0.5
+    dense = AltimeterSamples(t=t, altitude=rng_m)
+    ref, _ = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=1)
+    rel, rep = camera_relative_motions(frames, spec, altimeter=dense, attitude=ahrs, every=1)
+    assert rep.n_ok == 4
+    np.testing.assert_allclose(rel.delta[:, :2], ref.delta[:, :2], atol=3e-3)
+    plain = VisionConfig(altitude_window_s=0.0)
+    bad, _ = camera_relative_motions(frames, spec, altimeter=dense, attitude=ahrs, every=1, config=plain)
+    assert np.abs(bad.delta[:, :2] - ref.delta[:, :2]).max() > 0.01  # interpolating the short ranges shrinks them
