@@ -65,6 +65,32 @@ def test_overlapping_camera_and_sonar_rows_are_never_worse(mission):
     assert np.all(both.nis_dof["camera"] == 3)
 
 
+def test_clones_are_taken_at_the_exact_row_times_between_imu_samples():
+    """Rows between off-grid times (never on the 200 Hz IMU samples) from the closed-form motion, noiseless IMU and
+    a 0.5 mm sigma: the filter predicts them exactly (NIS about 1e-12), so the clone holds the state at t0 itself
+    (interpolated between IMU samples), not at the nearest IMU epoch; the same rows with t0 2.5 ms late (half an
+    IMU interval: 2.5 mm at 1 m/s) give a NIS about 1e10 times larger."""
+    from test_fusion_truth import kinematics
+
+    b = make_bundle(60.0, noise=False)
+    t0 = np.arange(2.0013, 55.0, 1.7)
+    t1 = t0 + 1.2031
+    p0, _, _, a0, _ = kinematics(t0)
+    p1, _, _, a1, _ = kinematics(t1)
+    y0, y1 = a0.as_euler("ZYX")[:, 0], a1.as_euler("ZYX")[:, 0]
+    d = p1[:, :2] - p0[:, :2]
+    c, s = np.cos(y0), np.sin(y0)
+    delta = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1)
+    sig = np.array([5e-4, 5e-4, 1e-4])
+    rm = RelativeMotions(t0, t1, delta, np.tile(np.diag(sig**2), (t0.size, 1, 1)), "sonar")
+    r = run_filter(b, FusionConfig(), relative=[rm], sensors={"dvl", "depth", "heading", "sonar"})
+    assert r.accepted["sonar"] == t0.size
+    assert r.nis["sonar"].max() < 1e-6, r.nis["sonar"].max()
+    late = RelativeMotions(t0 + 0.0025, t1, delta, rm.cov, "sonar")  # the same rows with t0 half a sample late
+    r2 = run_filter(b, FusionConfig(gate=False), relative=[late], sensors={"dvl", "depth", "heading", "sonar"})
+    assert r2.nis["sonar"].mean() > 1e6 * r.nis["sonar"].mean()
+
+
 def test_rows_outside_the_imu_span_are_counted(mission):
     b, sonar, _ = mission
     late = RelativeMotions(
