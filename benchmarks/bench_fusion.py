@@ -191,7 +191,7 @@ def _synthetic(rel, tr, rng):
     return out
 
 
-def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool) -> None:
+def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: str | None = None) -> None:
     """Final horizontal error (% of distance) of every estimator, per seed, and the medians; relative-motion NIS per
     source; Monte-Carlo NEES (filter started from a perturbed truth) with the fraction of epochs inside the 95 %
     chi-square bounds; the same relative rows made consistent (truth + a draw of their covariance)."""
@@ -263,6 +263,16 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool) -> Non
             )
         )
         print(f"seed {seed}: " + " ".join(f"{v:.3f}" for v in table[i]), flush=True)
+    if save:
+        np.savez(
+            save,
+            seeds=np.array(seeds),
+            table=table,
+            synth=synth,
+            nees_base=np.stack(nees["base"]),
+            nees_relative=np.stack(nees["relative"]),
+            **{f"nis_{k}": np.concatenate(v) for k, v in nis_all.items()},
+        )
     print()
     print("| estimator | median final drift (% of distance) | max | seeds |")
     print("|---|---|---|---|")
@@ -363,6 +373,7 @@ def main() -> None:
     ap.add_argument(
         "--plain-model", action="store_true", help="accuracy with the default filter configuration (no extra states)"
     )
+    ap.add_argument("--save", default=None, help="also write the accuracy arrays to this .npz file")
     ap.add_argument("--marina", action="store_true", help="run the St Pere marina comparison")
     ap.add_argument("--data", default="../shared/data/stpere_marina", help="St Pere marina folder")
     args = ap.parse_args()
@@ -371,7 +382,11 @@ def main() -> None:
         return
     if args.accuracy:
         _accuracy(
-            args.duration if args.duration != 3600.0 else 600.0, _seeds(args.seeds), args.camera_fps, args.plain_model
+            args.duration if args.duration != 3600.0 else 600.0,
+            _seeds(args.seeds),
+            args.camera_fps,
+            args.plain_model,
+            args.save,
         )
         return
 

@@ -12,7 +12,8 @@ index      name     error
 6:9        ``att``  attitude error, small rotation in ``n`` (``R_true = Exp(phi) R``), rad
 9:12       ``ba``   accelerometer bias error (subtracted from the output), m/s^2
 12:15      ``bg``   gyro bias error (subtracted from the output), rad/s
-15...      options  DVL scale (1), DVL misalignment (3), compass offset (1), depth bias (1), relative scales
+15...      options  DVL scale (1), DVL misalignment (3), compass offset (1), depth bias (1), compass deviation
+                    B, C, D, E (4), gyro scale (3), relative scales (one per source)
 then       clones   (position, attitude) error copies at the start times of pending relative motions
 =========  =======  ======================================================================
 
@@ -22,8 +23,10 @@ the covariance is propagated at the aiding rate with the segment's transition ma
 Updates use the Joseph form (Bucy & Joseph 1968; Grewal & Andrews, *Kalman Filtering*, 4th ed., eq. 4.23); the
 covariance is symmetrised after every update and its Cholesky factor checked every ``check_every`` epochs. The
 error is fed back into the nominal state after every update and reset to zero (the reset Jacobian is taken as the
-identity, a standard first-order approximation: Sola 2017 eq. 287). Bias errors are first-order Gauss-Markov with
-the mission's bias instability as steady-state sigma and its correlation time.
+identity, a standard first-order approximation: Sola 2017 eq. 287). IMU biases are by default a turn-on constant
+plus a random walk driven by the Gauss-Markov part's white noise ``2 sigma^2 / tau`` (one state per axis that never
+decays; prior variance ``turn_on^2 + sigma^2``); ``bias_model = "gauss_markov"`` keeps the single first-order
+Gauss-Markov state with the bias instability as steady-state sigma.
 
 Relative motions ``(dx, dy, dyaw)`` between ``t0`` and ``t1`` are delayed-state measurements by stochastic
 cloning (Roumeliotis & Burdick, "Stochastic cloning: a generalized framework for processing relative state
@@ -111,8 +114,9 @@ class FusionResult:
         Filter bias estimates at the trajectory times (m/s^2, rad/s).
     options : dict of str to ndarray
         Optional states at the trajectory times: ``"dvl_scale"`` (N,), ``"dvl_misalignment"`` (N, 3) rad,
-        ``"heading_offset"`` (N,) rad, ``"depth_bias"`` (N,) m, ``"<source>_scale"`` (N,) of each
-        relative-motion source, for those configured.
+        ``"heading_offset"`` (N,) rad, ``"depth_bias"`` (N,) m, ``"compass_deviation"`` (N, 4) rad (B, C, D, E),
+        ``"gyro_scale"`` (N, 3) (fraction), ``"<source>_scale"`` (N,) of each relative-motion source, for those
+        configured.
     rejected_t : dict of str to ndarray
         Times of the measurements the chi-square gate refused, per sensor, s.
     initial : InitialState
