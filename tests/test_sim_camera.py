@@ -152,3 +152,26 @@ def test_parallel_workers_write_the_same_images(tmp_path):
         assert (tmp_path / "one" / one.bundle.camera.files[k]).read_bytes() == (
             tmp_path / "two" / two.bundle.camera.files[k]
         ).read_bytes()
+
+
+def test_coarse_grid_upsampling_interpolates_between_the_nodes():
+    """The renderer's coarse grid (nodes at pixels 0, 8, ..., w - 1) is interpolated between the nodes' own pixels.
+
+    A field linear in the pixel coordinates, sampled at the nodes, must come back exactly at every pixel
+    (cv2.resize would treat the nodes as pixel-centred samples and shift the map by up to 4 px).
+    """
+    from auvnav.sim.camera import _Renderer
+    from auvnav.sim.world import make_pool
+
+    cfg = make_sim_config({"camera": {"noiseless": True}}, duration_s=6.0)
+    world = make_pool(cfg.pool, np.random.default_rng(0))
+    ren = _Renderer(world, cfg.camera, np.random.default_rng(0))
+    h, w = cfg.camera.height, cfg.camera.width
+    gu = np.r_[np.arange(0, w, ren.gs), w - 1]
+    gv = np.r_[np.arange(0, h, ren.gs), h - 1]
+    gx, gy = np.meshgrid(gu, gv)
+    coarse = (0.37 * gx + 1.9 * gy + 5.0).astype(np.float32)
+    fine = ren._upsample(coarse)
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    assert fine.shape == (h, w)
+    np.testing.assert_allclose(fine, 0.37 * u + 1.9 * v + 5.0, atol=2e-3)

@@ -157,6 +157,11 @@ class _Renderer:
         gpts = np.stack([gx.ravel(), gy.ravel()], -1).reshape(-1, 1, 2)
         gund = cv2.undistortPoints(gpts, self.K, self.dist).reshape(-1, 2)
         self.grid_shape = gx.shape
+        # each pixel's fractional node index: cv2.resize would assume pixel-centred samples, but the nodes sit
+        # on pixels 0, 8, ..., and the last one on w - 1 (h - 1), so interpolate between the nodes themselves
+        fu = np.interp(np.arange(w), gu, np.arange(gu.size)).astype(np.float32)
+        fv = np.interp(np.arange(h), gv, np.arange(gv.size)).astype(np.float32)
+        self.node_u, self.node_v = np.meshgrid(fu, fv)  # (h, w) float32 maps for cv2.remap
         self.ray_c_grid = np.c_[gund, np.ones(len(gund))]  # (G, 3) rays in c
         self.att = np.array(cfg.attenuation_m, dtype=np.float64)[::-1]  # BGR order
         self.veil = np.array(cfg.veil, dtype=np.float64)[::-1]
@@ -182,6 +187,10 @@ class _Renderer:
             nz = np.round(rng.standard_normal((cfg.height, cfg.width, 3)) * cfg.noise_sigma)
             self.noise_pos.append(np.clip(nz, 0, 255).astype(np.uint8))
             self.noise_neg.append(np.clip(-nz, 0, 255).astype(np.uint8))
+
+    def _upsample(self, coarse: NDArray) -> NDArray:
+        """Bilinear interpolation of a coarse-grid array (grid_shape[, C]) to every pixel (h, w[, C])."""
+        return cv2.remap(coarse, self.node_u, self.node_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def _grid_rays_n(self, R_nc: Rotation) -> F64:
         return R_nc.apply(self.ray_c_grid)
@@ -214,8 +223,8 @@ class _Renderer:
             X = C + lam_g[:, None] * d_g
             coarse_row = ((X[:, 0] - n0) / world.texture_res).reshape(self.grid_shape).astype(np.float32)
             coarse_col = ((X[:, 1] - e0) / world.texture_res).reshape(self.grid_shape).astype(np.float32)
-            map_row = cv2.resize(coarse_row, (w, h), interpolation=cv2.INTER_LINEAR)
-            map_col = cv2.resize(coarse_col, (w, h), interpolation=cv2.INTER_LINEAR)
+            map_row = self._upsample(coarse_row)
+            map_col = self._upsample(coarse_col)
         img = cv2.remap(self.tex, map_col, map_row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         if self.detail is not None:
             # fine periodic detail: the same map in detail texels, wrapped by the border mode
@@ -224,7 +233,7 @@ class _Renderer:
             dcol, drow = map_col * sc, map_row * sc
             dcol -= np.float32(size_d * math.floor(float(dcol.min()) / size_d))
             drow -= np.float32(size_d * math.floor(float(drow.min()) / size_d))
-            det = cv2.remap(self.detail, dcol, drow, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+            det = cv2.remap(self.detail, dcol, drow, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
             img = cv2.multiply(img, cv2.merge([det, det, det]), scale=1.0 / 128.0)
         if cfg.noiseless:
             return img
@@ -236,11 +245,10 @@ class _Renderer:
         ext = np.exp(-np.outer(dist, self.att))  # (G, 3) one-way transmission
         gain = (irr[:, None] * ext + cfg.ambient) * ext
         veil = self.veil[None, :] * (1.0 - ext) * 255.0
-        size = (w, h)
         # gain in uint8 fixed point (1/GAIN_UNIT steps up to 255/GAIN_UNIT): a same-type multiply is 4x faster
         g8 = np.clip(gain * _GAIN_UNIT + 0.5, 0, 255).astype(np.uint8).reshape(*self.grid_shape, 3)
-        gg = cv2.resize(g8, size, interpolation=cv2.INTER_LINEAR)
-        vv = cv2.resize(veil.reshape(*self.grid_shape, 3).astype(np.uint8), size, interpolation=cv2.INTER_LINEAR)
+        gg = self._upsample(g8)
+        vv = self._upsample(veil.reshape(*self.grid_shape, 3).astype(np.uint8))
         img8 = cv2.multiply(img, gg, scale=1.0 / _GAIN_UNIT)
         cv2.add(img8, vv, dst=img8)
         if not self.noise_pos:
