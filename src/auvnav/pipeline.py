@@ -1111,7 +1111,12 @@ def _sonar_figures(
 
 
 def _figures(
-    result: RunResult, folder: Path, background: MapLayer | None, clock: _Clock, pool: Any = None
+    result: RunResult,
+    folder: Path,
+    background: MapLayer | None,
+    clock: _Clock,
+    pool: Any = None,
+    after: Callable[[], None] | None = None,
 ) -> FigureIndex:
     from .plot import plot_error_norms, plot_errors, plot_metrics, plot_nis, plot_trajectories
 
@@ -1255,6 +1260,8 @@ def _figures(
         )
     if layer is not None:
         draw(plot_trajectories, folder / "sonar_map.png", main, truth=truth, background=layer, title="sonar map")
+    if after is not None:
+        after()  # this process's own work while the pool draws
     draw.wait()
     return FigureIndex(tuple(figs), tuple(omitted))
 
@@ -1293,25 +1300,34 @@ def write_outputs(
     """
     folder = Path(folder)
     clock = _Clock(progress)
-    with clock.stage("outputs"):
-        atomic_write_text(folder / TRAJECTORY_FILE, format_trajectory_csv(result.main))
-        atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
-        for name, tr in result.estimates.items():
-            atomic_write_text(folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr))
-        if result.reference is not None:
-            atomic_write_text(folder / TRUTH_FILE, format_trajectory_csv(result.reference))
-            atomic_write_text(folder / "truth.tum", format_tum(result.reference))
-        if result.evaluation is not None:
-            atomic_write_text(
-                folder / METRICS_FILE, json.dumps(result.evaluation.to_dict(), indent=2, allow_nan=False) + "\n"
-            )
-        for src, rel in result.relative.items():
-            atomic_write_text(folder / f"relative_{src}.csv", _relative_csv(rel))
+    t_start = time.perf_counter()
+
+    def tables() -> None:
+        with clock.stage("outputs"):
+            atomic_write_text(folder / TRAJECTORY_FILE, format_trajectory_csv(result.main))
+            atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
+            for name, tr in result.estimates.items():
+                atomic_write_text(folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr))
+            if result.reference is not None:
+                atomic_write_text(folder / TRUTH_FILE, format_trajectory_csv(result.reference))
+                atomic_write_text(folder / "truth.tum", format_tum(result.reference))
+            if result.evaluation is not None:
+                atomic_write_text(
+                    folder / METRICS_FILE, json.dumps(result.evaluation.to_dict(), indent=2, allow_nan=False) + "\n"
+                )
+            for src, rel in result.relative.items():
+                atomic_write_text(folder / f"relative_{src}.csv", _relative_csv(rel))
+
     index = FigureIndex()
     if result.config.run.figures:
+        # the tables are written here while the pool draws the figures (the two stages overlap)
         with clock.stage("figures"):
-            index = _figures(result, folder, background, clock, pool)
+            index = _figures(result, folder, background, clock, pool, after=tables if pool is not None else None)
             index.write(folder)
+        if "outputs" not in clock.timings:
+            tables()
+    else:
+        tables()
     result.timings.update(clock.timings)
     meta = result.bundle.meta
     fres = result.fusion
@@ -1324,7 +1340,7 @@ def write_outputs(
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "timings_s": dict(result.timings),
-        "wall_s": float(result.wall_s + sum(clock.timings.values())),
+        "wall_s": float(result.wall_s + time.perf_counter() - t_start),
         "parallel": dict(result.parallel),
         "versions": _versions(),
         "estimators": list(result.estimates),
