@@ -512,6 +512,34 @@ def _fusion_kernels_cached() -> bool:
         return False
 
 
+def _vision_kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds any compiled vision kernel for the current source (as above)."""
+    try:
+        from .vision import _kernels
+
+        disp = [v for v in vars(_kernels).values() if hasattr(v, "_cache") and hasattr(v, "py_func")]
+        return any(bool(d._cache._cache_file._load_index()) for d in disp)
+    except Exception:  # a numba internals change must never break a run
+        return False
+
+
+def _warm_vision_kernels(vcfg: Any) -> float:
+    """Compile (and cache on disk) the camera front end's numba kernels on three pairs of a short simulation.
+
+    Run in a worker at the start so that the camera chunks load the cache instead of every worker compiling the
+    same kernels at once. Returns the seconds it took.
+    """
+    from .sim import make_sim_config, simulate
+    from .vision import camera_relative_motions
+
+    t0 = time.perf_counter()
+    b = simulate(make_sim_config({"sonar": {"enabled": False}}, duration_s=2.0), seed=0).bundle
+    camera_relative_motions(
+        b.camera, b.meta.camera, altimeter=b.altimeter, attitude=b.attitude, config=vcfg, every=1, pairs=slice(0, 3)
+    )
+    return time.perf_counter() - t0
+
+
 def _warm_fusion_kernels(fcfg: Any) -> float:
     """Compile (and cache on disk) the fusion kernels by filtering and smoothing a short simulated mission.
 
@@ -542,14 +570,20 @@ def _warm_fusion_kernels(fcfg: Any) -> float:
 def start_kernel_warmup(pool: Any, config: AuvnavConfig | None = None) -> Any:
     """Compile the fusion kernels in a worker of ``pool`` when numba has no valid cache of them (else None).
 
+    The camera front end's kernels, when not cached either, are compiled in another worker at the same time.
+
     Pass the returned future to :func:`run_mission` (``warmup=``): its first filter waits for it and then loads
     the cache. On a fresh install this moves numba's one-off compilation (tens of seconds) off the critical path,
     in parallel with the simulation or the camera odometry.
     """
-    if pool is None or _fusion_kernels_cached():
+    if pool is None:
         return None
     cfg = config or AuvnavConfig()
     try:
+        if not _vision_kernels_cached():
+            pool.submit(_warm_vision_kernels, cfg.vision)  # its own worker; nothing waits for it
+        if _fusion_kernels_cached():
+            return None
         return pool.submit(_warm_fusion_kernels, cfg.fusion)
     except RuntimeError:  # a broken or shut-down pool: the run compiles in this process
         return None
