@@ -421,7 +421,13 @@ class _FrontEnds:
 
 
 def _worker_count(cfg: AuvnavConfig) -> int:
-    return int(cfg.run.workers) if cfg.run.workers > 0 else max(1, os.cpu_count() or 1)
+    """``[run] workers``, or the CPU cores this process may use (``os.cpu_count()`` where affinity is unknown)."""
+    if cfg.run.workers > 0:
+        return int(cfg.run.workers)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def _spawn_is_safe() -> bool:
