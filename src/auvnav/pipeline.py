@@ -19,17 +19,18 @@ Public API
     :func:`run_mission` (``pool=``, the camera chunks and the sonar task) and :func:`write_outputs` (``pool=``,
     the figures).
 ``start_kernel_warmup(pool, config=None) -> Future | None``
-    Compile numba's fusion kernels in a worker when no valid on-disk cache exists (``run_mission(warmup=...)``
-    waits for it before its first filter).
+    Compile numba's fusion kernels (and the camera front end's) in workers when no valid on-disk cache exists
+    (``run_mission(warmup=...)`` waits for the fusion one before its first filter).
 ``RunResult``
     Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
 
 ``progress(stage, fraction)`` is called as the work proceeds (the command line draws a bar per stage).
-Stages, in order of completion: ``prior``, ``sonar``, ``camera``, ``mosaic``, ``fusion``, ``baselines``,
-``sonar_map``, ``evaluate``. The first three overlap: the camera odometry runs in chunks of contiguous frame pairs
-(``[run] camera_chunk_pairs``) in a pool of ``[run] workers`` spawned processes from the start, the prior runs in
-a thread meanwhile, and the sonar odometry (which needs the prior) takes the next free worker; the results do not
-depend on the number of workers (each chunk depends on its bounds alone). Progress may be reported from a thread.
+Stages, in order of completion: ``prior``, ``sonar``, ``camera``, ``fusion``, ``baselines``, ``sonar_map``,
+``mosaic`` (placed with the fused/smoothed poses), ``evaluate``. The first three overlap: the camera odometry
+runs in chunks of contiguous frame pairs (``[run] camera_chunk_pairs``) in a pool of ``[run] workers`` spawned
+processes from the start, the prior runs in a thread meanwhile, and the sonar odometry (which needs the prior)
+takes the next free worker; the results do not depend on the number of workers (each chunk depends on its bounds
+alone). Progress may be reported from a thread.
 """
 
 from __future__ import annotations
