@@ -91,6 +91,21 @@ def test_clones_are_taken_at_the_exact_row_times_between_imu_samples():
     assert r2.nis["sonar"].mean() > 1e6 * r.nis["sonar"].mean()
 
 
+def test_gate_refusals_in_a_row_are_counted_per_relative_source(mission):
+    """Twenty camera rows in a row 0.1 m off (10 sigma), sonar rows (clean, every 2 s) in between: with
+    gate_max_consecutive = 5 the camera's own streak forces its sixth row through; the sonar's acceptances (at most
+    two camera rows apart) do not reset the camera's count (one counter per source), and every sonar row is used."""
+    b, sonar, camera = mission
+    d = np.array(camera.delta)
+    bad = (camera.t1 > 60.0) & (camera.t1 < 81.0)
+    d[bad, 0] += 0.1
+    cam = RelativeMotions(camera.t0, camera.t1, d, camera.cov, "camera")
+    r = run_filter(b, FusionConfig(gate_max_consecutive=5), relative=[sonar, cam])
+    assert r.reasons["camera"].get("forced", 0) >= 1
+    assert r.reasons["camera"]["gate"] >= 5
+    assert r.accepted["sonar"] == len(sonar) and "gate" not in r.reasons.get("sonar", {})
+
+
 def test_rows_outside_the_imu_span_are_counted(mission):
     b, sonar, _ = mission
     late = RelativeMotions(

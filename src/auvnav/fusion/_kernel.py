@@ -232,6 +232,7 @@ def filter_loop(
     rel_clone,
     clone_uses,
     rel_sidx,
+    rel_src,
     rs0,
     rs1,
     thr,
@@ -283,7 +284,8 @@ def filter_loop(
     I3 = np.eye(3)
     E = ev_epoch.shape[0]
     ie = 0
-    consec = np.zeros(8, np.int64)
+    # gate refusals in a row, per sensor: one counter per event type, and one per relative-motion source
+    consec = np.zeros(8 + rel_src.max() + 1, np.int64)
 
     # ---- epoch 0 output ----
     out_p[0] = p
@@ -370,7 +372,8 @@ def filter_loop(
             status = ST_SKIPPED
             nis = np.nan
             dx = np.zeros(n)
-            g_on = gate and consec[typ] < max_consec
+            ci = 8 + rel_src[j] if typ == EV_REL else typ
+            g_on = gate and consec[ci] < max_consec
             if typ == EV_DVL:
                 w_b = gyro[k1] - bg
                 if i_gs >= 0:
@@ -499,11 +502,11 @@ def filter_loop(
                 nc += 1
                 status = ST_OK
             if status == ST_GATE:
-                consec[typ] += 1
+                consec[ci] += 1
             elif status == ST_OK and typ != EV_CLONE:
                 if gate and not g_on:
                     status = ST_FORCED
-                consec[typ] = 0
+                consec[ci] = 0
             if (status == ST_OK or status == ST_FORCED) and typ != EV_CLONE:
                 # feed the error back into the nominal state and reset it
                 p = p + dx[0:3]

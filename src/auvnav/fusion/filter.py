@@ -519,6 +519,8 @@ def run_filter(
             add(ce, K.EV_CLONE, np.array([clone_of_epoch[int(e)] for e in ce], np.int64))
     clone_uses = np.array(uses if uses else [0], np.int64)
     rel_sidx = np.array([rs_index.get(row[4], -1) for row in rel_rows] or [-1], np.int64)
+    src_names = sorted({row[4] for row in rel_rows})
+    rel_src_id = np.array([src_names.index(row[4]) for row in rel_rows] or [0], np.int64)
     if ev_e:
         ev_epoch = np.concatenate(ev_e)
         ev_type = np.concatenate(ev_ty)
@@ -656,6 +658,7 @@ def run_filter(
         rel_clone,
         clone_uses,
         rel_sidx,
+        rel_src_id,
         rs0,
         rs1,
         thr,
