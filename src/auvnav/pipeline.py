@@ -1332,7 +1332,8 @@ def write_outputs(
     extra : dict, optional
         More entries for ``run.json`` (e.g. the demo's simulator settings).
     pool : concurrent.futures.Executor, optional
-        Worker processes from :func:`worker_pool`: the figures are drawn there in parallel (same files).
+        Worker processes from :func:`worker_pool`: the figures are drawn there in parallel (same files) when the
+        run's front ends used it too (its workers are then started; else the figures are drawn here).
 
     Returns
     -------
@@ -1360,6 +1361,8 @@ def write_outputs(
                 atomic_write_text(folder / f"relative_{src}.csv", _relative_csv(rel))
 
     index = FigureIndex()
+    if result.parallel.get("workers", 1) <= 1:
+        pool = None  # workers that have not started yet would cost more than they save on the figures alone
     if result.config.run.figures:
         # the tables are written here while the pool draws the figures (the two stages overlap)
         with clock.stage("figures"):
