@@ -631,13 +631,19 @@ def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any]) -> tuple[Any, fl
     return out, time.perf_counter() - t0
 
 
-def _sonar_task(pings: Any, spec: Any, config: Any, prior: Trajectory | None) -> tuple[Any, float]:
-    """Sonar odometry of the whole mission; returns ``((motions, report) or error, seconds)``."""
+def _sonar_task(
+    pings: Any, spec: Any, config: Any, prior: Trajectory | None, altitude: Any = None, altimeter: Any = None
+) -> tuple[Any, float]:
+    """Sonar odometry of the whole mission; returns ``((motions, report) or error, seconds)``.
+
+    ``altitude``/``altimeter`` (the bundle's altimeter stream and its spec) give the head's height over the floor,
+    so slant ranges are projected to the floor (without them the displacements come out about 1 % short).
+    """
     from .sonar import sonar_relative_motions
 
     t0 = time.perf_counter()
     try:
-        out: Any = sonar_relative_motions(pings, spec, config, trajectory=prior)
+        out: Any = sonar_relative_motions(pings, spec, config, trajectory=prior, altitude=altitude, altimeter=altimeter)
     except (DataError, EstimationError) as exc:
         out = exc
     return out, time.perf_counter() - t0
@@ -710,7 +716,9 @@ def _front_ends(
             prior = prior_pass()
         t0 = time.perf_counter()
         clock.tick("sonar", 0.0)
-        sonar_out = _sonar_task(bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), prior)
+        sonar_out = _sonar_task(
+            bundle.sonar, bundle.meta.sonar, getattr(cfg, "sonar", None), prior, bundle.altimeter, bundle.meta.altimeter
+        )
         clock.timings["sonar"] = time.perf_counter() - t0
         clock.tick("sonar", 1.0)
     if do_sonar:
@@ -779,7 +787,17 @@ def _run_pool(
                     clock.tick("sonar", 0.0)
                     t_sonar = time.perf_counter()
                     sonar_cfg = getattr(cfg, "sonar", None)
-                    inflight[pool.submit(_sonar_task, bundle.sonar, bundle.meta.sonar, sonar_cfg, prior)] = -1
+                    inflight[
+                        pool.submit(
+                            _sonar_task,
+                            bundle.sonar,
+                            bundle.meta.sonar,
+                            sonar_cfg,
+                            prior,
+                            bundle.altimeter,
+                            bundle.meta.altimeter,
+                        )
+                    ] = -1
                     sonar_sent = True
                 while pending and len(inflight) < n_workers:
                     k = pending.popleft()
