@@ -223,3 +223,30 @@ def test_imu_lever_arm_moves_the_specific_force_to_the_body_origin():
     e_ignored = err(dataclasses.replace(b, imu=imu))
     assert e_moved < e_ref + 1e-3
     assert e_ignored > 1e3 * max(e_moved, 1e-6), (e_ref, e_moved, e_ignored)  # about 1 cm against 0.2 um
+
+
+def test_gyro_scale_as_bias_times_mean_rate_matches_reintegration():
+    """The filter's gyro-scale model: a gyro reading (1 + s) times the rate is corrected over a segment as the extra
+    bias s * w_mean (w_mean: the segment's mean measured rate) through the bias Jacobians. Against re-integrating
+    the true rates (0.5 s segments, rates varying within a segment): the rotation error left is below 1 % of the
+    uncorrected one on all axes; the velocity error (through the tilt) below 15 % for a yaw-gyro scale error. For
+    x/y rates that change sign within a segment the mean-rate form misses the velocity term's time profile (about
+    1e-4 m/s per segment here), a first-order limit of the one-number-per-segment model."""
+    from auvnav.ins import exp_so3
+
+    t = np.arange(0.0, 10.0 + 1e-9, 1.0 / 200.0)
+    w = np.stack([0.1 * np.sin(2 * t), 0.05 * np.cos(3 * t), 0.3 + 0.2 * np.sin(t)], axis=1)
+    f = np.stack([0.2 * np.cos(t), 0.1 * np.sin(2 * t), -G0 + 0.05 * np.sin(3 * t)], axis=1)
+    T = np.arange(0.0, 10.0 + 1e-9, 0.5)
+    true = preintegrate(ImuSamples(t, w, f), T)
+    for s, check_v in ((np.array([2e-3, -1e-3, 3e-3]), False), (np.array([0.0, 0.0, 3e-3]), True)):
+        meas = preintegrate(ImuSamples(t, w * (1 + s), f), T)
+        wbar = Rotation.from_matrix(meas.dR).as_rotvec() / meas.dt[:, None]
+        for k in range(len(meas)):
+            b = s * wbar[k]
+            dR = meas.dR[k] @ exp_so3(meas.J_Rg[k] @ b)
+            e_rot = Rotation.from_matrix(dR.T @ true.dR[k]).magnitude()
+            assert e_rot < 0.01 * Rotation.from_matrix(meas.dR[k].T @ true.dR[k]).magnitude()
+            if check_v:
+                dv = meas.dv[k] + meas.J_vg[k] @ b
+                assert np.linalg.norm(dv - true.dv[k]) < 0.15 * np.linalg.norm(meas.dv[k] - true.dv[k])
