@@ -87,8 +87,12 @@ def demo_config(config: AuvnavConfig | None = None, *, duration_s: float = 300.0
     """The demo's configuration: a pool mission of ``duration_s`` with every sensor, the camera at 4 frames/s.
 
     The paper processes one frame in five of its 20 frames/s camera (Section V); 4 frames/s is the same.
+    Unless the configuration sets them, the filter also models what the simulated vehicle's sensors have:
+    compass deviation states when the simulated compass has a deviation, and gyro scale-factor states (a user
+    with such a compass and IMU would switch them on; without them the filter is over-confident in yaw).
     """
     cfg = config or AuvnavConfig()
+    chosen = cfg.fusion.model_fields_set
     if not duration_s > 0:
         raise ConfigError(f"--duration: expected a positive number of seconds, got {duration_s}")
     data = cfg.model_dump()
@@ -96,6 +100,11 @@ def demo_config(config: AuvnavConfig | None = None, *, duration_s: float = 300.0
     data["sim"]["scenario"] = "pool"
     data["sim"]["camera"]["fps"] = min(float(data["sim"]["camera"]["fps"]), 4.0)
     data["run"]["smooth"] = True
+    heading = data["sim"]["heading"]
+    if "estimate_compass_deviation" not in chosen:
+        data["fusion"]["estimate_compass_deviation"] = not heading["noiseless"] and any(heading["deviation_deg"])
+    if "estimate_gyro_scale" not in chosen:
+        data["fusion"]["estimate_gyro_scale"] = True
     try:
         return AuvnavConfig.model_validate(data)
     except Exception as exc:  # pydantic ValidationError: report the first problem on one line
