@@ -154,21 +154,9 @@ def _perturbed_start(b, cfg, rng):
 
 def _nees(traj, tr, tq):
     """NEES at ``tq`` of position (3 dof), velocity (3), roll/pitch (2) and yaw (1): array (T, 4)."""
-    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.eval import state_nees
 
-    out = traj.at(tq) if hasattr(traj, "at") else traj
-    ep = out.pos_n - interp_vectors(tr.t, tr.pos_n, tq)
-    ev = out.vel_n - interp_vectors(tr.t, tr.vel_n, tq)
-    ea = (interp_rotations(tr.t, tr.att, tq) * out.att.inv()).as_rotvec()
-    return np.stack(
-        [
-            np.einsum("ni,nij,nj->n", ep, np.linalg.inv(out.pos_cov_n), ep),
-            np.einsum("ni,nij,nj->n", ev, np.linalg.inv(out.vel_cov_n), ev),
-            np.einsum("ni,nij,nj->n", ea[:, :2], np.linalg.inv(out.att_cov[:, :2, :2]), ea[:, :2]),
-            ea[:, 2] ** 2 / out.att_cov[:, 2, 2],
-        ],
-        axis=1,
-    )
+    return state_nees(traj.at(tq) if hasattr(traj, "at") else traj, tr)
 
 
 def _synthetic(rel, tr, rng):

@@ -200,3 +200,27 @@ def test_nis_summary_splits_mixed_dimensions():
     for k, dof in (("dvl", 3), ("relative/dof1", 1), ("relative/dof3", 3)):
         assert s[k].dof == dof and s[k].n == 4000
         assert s[k].mean_bounds[0] < s[k].mean < s[k].mean_bounds[1]
+
+
+def test_state_nees_is_the_planted_squared_error_over_the_variance():
+    from auvnav.eval import state_nees
+
+    n = 5
+    t = np.arange(n, dtype=float)
+    truth = Trajectory(t, np.zeros((n, 3)), Rotation.identity(n), vel_n=np.zeros((n, 3)), name="truth")
+    eye = np.tile(np.eye(3), (n, 1, 1))
+    est = Trajectory(
+        t,
+        np.tile([0.3, 0.4, 0.0], (n, 1)),
+        Rotation.from_rotvec(np.tile([0.0, 0.0, -0.02], (n, 1))),
+        vel_n=np.tile([0.0, 0.0, 0.1], (n, 1)),
+        pos_cov_n=0.25 * eye,
+        vel_cov_n=0.01 * eye,
+        att_cov=1e-4 * eye,
+        name="est",
+    )
+    nees = state_nees(est, truth)
+    # position 0.5^2 / 0.25, velocity 0.1^2 / 0.01, no tilt error, yaw 0.02^2 / 1e-4
+    np.testing.assert_allclose(nees, np.tile([1.0, 1.0, 0.0, 4.0], (n, 1)), atol=1e-9)
+    with pytest.raises(DataError, match="state_nees: the estimate has no"):
+        state_nees(truth, truth)

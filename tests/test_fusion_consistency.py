@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
+from auvnav.eval import state_nees
 from auvnav.fusion import FusionConfig, InitialState, run_filter
 from auvnav.geometry import interp_rotations, interp_vectors
 
@@ -81,19 +82,7 @@ def _nees(sim, cfg: FusionConfig, tq: np.ndarray, rng: np.random.Generator) -> n
         Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
         "perturbed truth",
     )
-    out = run_filter(b, cfg, sensors=BASE, initial=init).at(tq)
-    ep = out.pos_n - interp_vectors(tr.t, tr.pos_n, tq)
-    ev = out.vel_n - interp_vectors(tr.t, tr.vel_n, tq)
-    ea = (interp_rotations(tr.t, tr.att, tq) * out.att.inv()).as_rotvec()
-    return np.stack(
-        [
-            np.einsum("ni,nij,nj->n", ep, np.linalg.inv(out.pos_cov_n), ep),
-            np.einsum("ni,nij,nj->n", ev, np.linalg.inv(out.vel_cov_n), ev),
-            np.einsum("ni,nij,nj->n", ea[:, :2], np.linalg.inv(out.att_cov[:, :2, :2]), ea[:, :2]),
-            ea[:, 2] ** 2 / out.att_cov[:, 2, 2],
-        ],
-        axis=1,
-    )
+    return state_nees(run_filter(b, cfg, sensors=BASE, initial=init).at(tq), tr)
 
 
 @pytest.mark.slow

@@ -26,7 +26,17 @@ Public API
 from .align import AlignmentResult, align_points, umeyama
 from .associate import Associated, associate
 from .config import ALIGNMENTS, SENSORS, EvalConfig, RunConfig
-from .metrics import Consistency, ErrorSeries, Metrics, RpeSegment, consistency, evaluate, position_errors, rpe
+from .metrics import (
+    Consistency,
+    ErrorSeries,
+    Metrics,
+    RpeSegment,
+    consistency,
+    evaluate,
+    position_errors,
+    rpe,
+    state_nees,
+)
 from .runfiles import (
     ESTIMATOR_ORDER,
     ESTIMATORS_DIR,
@@ -76,6 +86,7 @@ __all__ = [
     "position_errors",
     "read_tum",
     "rpe",
+    "state_nees",
     "umeyama",
     "write_tum",
 ]

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 
 from ..errors import DataError
-from ..geometry import wrap_angle
+from ..geometry import interp_rotations, interp_vectors, wrap_angle
 from ..types import Trajectory
 from .align import AlignmentResult, align_points
 from .associate import Associated, associate
@@ -425,4 +425,39 @@ def evaluate(
         rpe=rpe(pos, assoc.ref_pos_n, rpe_lengths_m, est_att=att, ref_att=assoc.ref_att),
         nees=_nees(assoc),
         transform=tr,
+    )
+
+
+def state_nees(estimate: Trajectory, truth: Trajectory) -> NDArray[np.float64]:
+    """NEES of position, velocity, roll/pitch and yaw of ``estimate`` at its own times against ``truth``.
+
+    Parameters
+    ----------
+    estimate : Trajectory
+        Estimate with ``pos_cov_n``, ``vel_cov_n`` (m^2, m^2/s^2, NED) and ``att_cov`` (rad^2, attitude error as
+        a rotation vector in the navigation frame) at the times to check (e.g. ``FusionResult.at(t)``).
+    truth : Trajectory
+        Reference, interpolated at ``estimate.t`` (linear in position and velocity, slerp in attitude).
+
+    Returns
+    -------
+    ndarray, shape (N, 4)
+        Columns: position (3 dof), velocity (3 dof), roll/pitch (2 dof) and yaw (1 dof). The attitude error is
+        ``log(R_true R_est^-1)``, the convention of the filter's attitude covariance. Unaligned errors, as NEES
+        requires (Bar-Shalom et al. 2001, Sec. 5.4.2).
+    """
+    if estimate.pos_cov_n is None or estimate.vel_cov_n is None or estimate.att_cov is None:
+        raise DataError("state_nees: the estimate has no position, velocity and attitude covariances")
+    tq = estimate.t
+    ep = estimate.pos_n - interp_vectors(truth.t, truth.pos_n, tq)
+    ev = estimate.vel_n - interp_vectors(truth.t, truth.vel_n, tq)
+    ea = (interp_rotations(truth.t, truth.att, tq) * estimate.att.inv()).as_rotvec()
+    return np.stack(
+        [
+            np.einsum("ni,nij,nj->n", ep, np.linalg.inv(estimate.pos_cov_n), ep),
+            np.einsum("ni,nij,nj->n", ev, np.linalg.inv(estimate.vel_cov_n), ev),
+            np.einsum("ni,nij,nj->n", ea[:, :2], np.linalg.inv(estimate.att_cov[:, :2, :2]), ea[:, :2]),
+            ea[:, 2] ** 2 / estimate.att_cov[:, 2, 2],
+        ],
+        axis=1,
     )
