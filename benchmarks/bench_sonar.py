@@ -355,21 +355,13 @@ def bench_real(max_scans: int) -> None:
         f, _ = filter_pings(pings, cfg)
         scans = build_scans(f, cfg, settings_id=sid)[:max_scans]
         m = [register_scans(a, b, cfg) for a, b in zip(scans[:-1], scans[1:], strict=True)]
-        ok = [x for x in m if x]
         chi = []
         for k in range(len(scans) - 2):
             if m[k] and m[k + 1]:
                 m02 = register_scans(scans[k], scans[k + 2], cfg)
                 if m02:
                     chi.append(closure(m[k], m[k + 1], m02)[1])
-        tr = np.hypot(*np.array([x.delta_s[:2] for x in ok]).T) if ok else np.array([np.nan])
-        rot = np.degrees(np.abs([x.delta_s[2] for x in ok])) if ok else np.array([np.nan])
-        chi = np.array(chi)
-        print(
-            f"{name:34s} {len(scans):5d} {len(ok):4d}/{len(m):<3d} {np.median(tr):9.3f} {np.median(rot):14.2f} "
-            f"{chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
-            f"{np.mean(chi < 7.81) if chi.size else float('nan'):7.2f}"
-        )
+        _closure_row(name, len(scans), m, chi)
         if scans:
             _self_compensated_row(name, pings, sid, scans, cfg)
 
@@ -384,7 +376,6 @@ def _self_compensated_row(name, pings, sid, scans, cfg) -> None:
     _, rep = sonar_relative_motions(sub, None, cfg, settings_id=None if sid is None else sid[:stop])
     m = rep.matches
     sc = rep.scans
-    ok = [x for x in m if x]
     free = cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None})
     chi = []
     for k in range(len(m) - 1):
@@ -394,12 +385,18 @@ def _self_compensated_row(name, pings, sid, scans, cfg) -> None:
             m02 = register_scans(sc[k], sc[k + 2], free, trajectory=traj)
             if m02:
                 chi.append(closure(m[k], m[k + 1], m02)[1])
+    _closure_row("  same, self-compensated", len(sc), m, chi)
+
+
+def _closure_row(label, n_scans, m, chi) -> None:
+    """One table row: scans, accepted pairs, median |translation| and |rotation|, cycles and their chi-square."""
+    ok = [x for x in m if x]
     tr = np.hypot(*np.array([x.delta_s[:2] for x in ok]).T) if ok else np.array([np.nan])
     rot = np.degrees(np.abs([x.delta_s[2] for x in ok])) if ok else np.array([np.nan])
     chi = np.array(chi)
     print(
-        f"{'  same, self-compensated':34s} {len(sc):5d} {len(ok):4d}/{len(m):<3d} {np.median(tr):9.3f} "
-        f"{np.median(rot):14.2f} {chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
+        f"{label:34s} {n_scans:5d} {len(ok):4d}/{len(m):<3d} {np.median(tr):9.3f} {np.median(rot):14.2f} "
+        f"{chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
         f"{np.mean(chi < 7.81) if chi.size else float('nan'):7.2f}"
     )
 
