@@ -44,6 +44,7 @@ maximum outside the guard zone reaches ``max_second_peak`` of the peak, when the
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,18 +148,105 @@ def _zero_margin(a: NDArray[np.float32], b: NDArray[np.float32], axis: int, m: i
     return True
 
 
+class _Workspace(threading.local):
+    """Per-thread scratch arrays reused across calls, keyed by name, shape and dtype.
+
+    The registration's large temporaries (padded images, spectra, warped grids: 0.2-1 MB each) would otherwise be
+    fresh allocations on every call; the C library serves blocks that large from new pages (``mmap``, or a heap
+    it has just trimmed), and the page faults of filling them cost about as much as the FFTs themselves
+    (measured: 6.2 ms against 4.3 ms per ``register_grids`` with the allocator told to keep its pages). A buffer
+    handed out here is valid until the next request of the same name in the same thread; it never escapes a
+    public function.
+    """
+
+    def __init__(self) -> None:
+        self.bufs: dict[tuple, NDArray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype: type = np.float32) -> NDArray:
+        key = (name, tuple(int(v) for v in shape), np.dtype(dtype).str)
+        buf = self.bufs.get(key)
+        if buf is None:
+            if len(self.bufs) > 64:  # many different shapes in one thread: start over rather than grow
+                self.bufs.clear()
+            buf = self.bufs[key] = np.empty(key[1], dtype=dtype)
+        return buf
+
+
+_WS = _Workspace()
+
+
+def _padded(name: str, img: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
+    """``img`` in the top-left corner of a zeroed scratch array of ``shape``."""
+    p = _WS.get(name, shape)
+    h, w = img.shape
+    p[:h, :w] = img
+    p[h:, :] = 0.0
+    p[:h, w:] = 0.0
+    return p
+
+
 def _correlate_cv2(a: NDArray[np.float32], b: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
-    """``IFFT(conj(FFT a) FFT b)`` with OpenCV's real DFT (packed CCS spectra), zero-padded to ``shape``."""
+    """``IFFT(conj(FFT a) FFT b)`` with OpenCV's real DFT (packed CCS spectra), zero-padded to ``shape``.
+
+    The result lives in a scratch array of :data:`_WS` (overwritten by the next call in this thread).
+    """
     import cv2
 
-    pa = np.zeros(shape, dtype=np.float32)
-    pb = np.zeros(shape, dtype=np.float32)
-    pa[: a.shape[0], : a.shape[1]] = a
-    pb[: b.shape[0], : b.shape[1]] = b
-    fa = cv2.dft(pa)
-    fb = cv2.dft(pb)
-    cross = cv2.mulSpectrums(fb, fa, 0, conjB=True)
-    return cv2.idft(cross, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
+    pa = _padded("pa", a, shape)
+    pb = _padded("pb", b, shape)
+    fa = cv2.dft(pa, dst=_WS.get("fa", shape))
+    fb = cv2.dft(pb, dst=_WS.get("fb", shape))
+    cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
+    return cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
+
+
+def _segments(o: int, h: int, n: int) -> list[tuple[int, int, int, int]]:
+    """``(dst0, dst1, src0, src1)`` slices that place ``h`` samples at offset ``o`` of a periodic axis of ``n``."""
+    o %= n
+    first = min(h, n - o)
+    segs = [(o, o + first, 0, first)]
+    if first < h:
+        segs.append((0, h - first, first, h))
+    return segs
+
+
+def _spectrum(name: str, img: NDArray[np.float32], shape: tuple[int, int], offset: tuple[int, int] = (0, 0)):
+    """OpenCV real DFT (CCS) of ``img`` placed at ``offset`` (periodically) in zeros of ``shape``; also returns
+    ``sum img^2``. Both the placed image and the spectrum are scratch arrays of :data:`_WS` under ``name``."""
+    import cv2
+
+    p = _WS.get(name, shape)
+    p.fill(0.0)
+    h, w = img.shape
+    for r0, r1, s0, s1 in _segments(offset[0], h, shape[0]):
+        for q0, q1, t0, t1 in _segments(offset[1], w, shape[1]):
+            p[r0:r1, q0:q1] = img[s0:s1, t0:t1]
+    flat = p.ravel()
+    return cv2.dft(p, dst=_WS.get(name + "_f", shape)), float(np.dot(flat, flat))
+
+
+def _xcorr_window(
+    fa: NDArray[np.float32],
+    b: NDArray[np.float32],
+    shape: tuple[int, int],
+    max_shift: tuple[int, int],
+    center: tuple[int, int],
+) -> tuple[NDArray[np.float64], float]:
+    """Unnormalised window of ``y[s] = sum_x a[x] b[x + s]`` from ``a``'s CCS spectrum ``fa`` (of ``shape``).
+
+    ``b`` is placed at offset ``o = max_shift - center`` (periodically), which moves the shift window
+    ``center +- max_shift`` to the first rows and columns of the circular correlation (``y_o[s'] = y[s' - o]``),
+    so that the inverse DFT computes only those rows. The caller chooses ``shape`` so that the circular
+    correlation equals the linear one over the window (``n + max_shift + |center|`` on axes that are not
+    periodic). Returns the window, shape ``(2 m0 + 1, 2 m1 + 1)``, and ``sum b^2``.
+    """
+    import cv2
+
+    m0, m1 = max_shift
+    fb, bb = _spectrum("xb", b, shape, (m0 - center[0], m1 - center[1]))
+    cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
+    y = cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=2 * m0 + 1)
+    return y[: 2 * m0 + 1, : 2 * m1 + 1].astype(np.float64), bb
 
 
 def correlate(
@@ -347,50 +435,63 @@ def find_peak(
     if p0 <= 0:
         return ShiftEstimate(False, "no positive correlation (empty scans?)", nan2, np.full((2, 2), np.nan), p0, 0, 1)
     # Newton step on log y over the 3x3 neighbourhood (periodic padding would be wrong: clamp at the border).
-    on_border = pi in (0, y.shape[0] - 1) or pj in (0, y.shape[1] - 1)
-    ii = np.clip([pi - 1, pi, pi + 1], 0, y.shape[0] - 1)
-    jj = np.clip([pj - 1, pj, pj + 1], 0, y.shape[1] - 1)
-    nb = y[np.ix_(ii, jj)]
-    use_log = bool(np.all(nb > 0))
-    f = np.log(nb) if use_log else nb / p0
-    g = np.array([(f[2, 1] - f[0, 1]) / 2.0, (f[1, 2] - f[1, 0]) / 2.0])
-    h = np.array(
-        [
-            [f[2, 1] + f[0, 1] - 2 * f[1, 1], (f[2, 2] - f[2, 0] - f[0, 2] + f[0, 0]) / 4.0],
-            [(f[2, 2] - f[2, 0] - f[0, 2] + f[0, 0]) / 4.0, f[1, 2] + f[1, 0] - 2 * f[1, 1]],
-        ]
-    )
-    neg = -h
-    ok_h = bool(np.all(np.linalg.eigvalsh(neg) > 1e-12))
+    # Everything below is 2 x 2 algebra in closed form (numpy's linalg costs more in call overhead than in work).
+    ny, nx = y.shape
+    on_border = pi in (0, ny - 1) or pj in (0, nx - 1)
+    ii = (max(pi - 1, 0), pi, min(pi + 1, ny - 1))
+    jj = (max(pj - 1, 0), pj, min(pj + 1, nx - 1))
+    nb = [[float(y[i0, j0]) for j0 in jj] for i0 in ii]
+    use_log = all(v > 0 for row in nb for v in row)
+    f = [[math.log(v) for v in row] for row in nb] if use_log else [[v / p0 for v in row] for row in nb]
+    g0, g1 = (f[2][1] - f[0][1]) / 2.0, (f[1][2] - f[1][0]) / 2.0
+    h00 = f[2][1] + f[0][1] - 2 * f[1][1]
+    h11 = f[1][2] + f[1][0] - 2 * f[1][1]
+    h01 = (f[2][2] - f[2][0] - f[0][2] + f[0][0]) / 4.0
+
+    def min_eig(a00: float, a01: float, a11: float) -> float:
+        return 0.5 * (a00 + a11) - math.hypot(0.5 * (a00 - a11), a01)
+
+    # n = -h, the negative Hessian of log y (positive definite at a proper maximum)
+    n00, n01, n11 = -h00, -h01, -h11
+    ok_h = min_eig(n00, n01, n11) > 1e-12
     if ok_h:
-        delta = np.linalg.solve(h, -g)
-        if np.any(np.abs(delta) > 1.0):
+        det_h = h00 * h11 - h01 * h01
+        d0 = (-g0 * h11 + g1 * h01) / det_h
+        d1 = (-g1 * h00 + g0 * h01) / det_h
+        if abs(d0) > 1.0 or abs(d1) > 1.0:
             ok_h = False
     if not ok_h:
-        delta = np.zeros(2)
-        for ax in range(2):
-            curv = h[ax, ax]
-            if curv < -1e-12:
-                delta[ax] = np.clip(-g[ax] / curv, -0.5, 0.5)
-        neg = np.diag(np.maximum(-np.diag(h), 1e-3))
-    shift = np.array([center[0] + pi - m0 + delta[0], center[1] + pj - m1 + delta[1]], dtype=np.float64)
+        d0 = float(np.clip(-g0 / h00, -0.5, 0.5)) if h00 < -1e-12 else 0.0
+        d1 = float(np.clip(-g1 / h11, -0.5, 0.5)) if h11 < -1e-12 else 0.0
+        n00, n01, n11 = max(-h00, 1e-3), 0.0, max(-h11, 1e-3)
+    shift = np.array([center[0] + pi - m0 + d0, center[1] + pj - m1 + d1], dtype=np.float64)
     # guard zone from the peak width: 2 sigma of the fitted Gaussian, at least 2 cells
-    sig = 1.0 / np.sqrt(np.maximum(np.linalg.eigvalsh(neg), 1e-6))
-    guard = int(np.clip(np.ceil(2.0 * sig.max()), 2, max(2, min(m0, m1))))
-    side = np.ones_like(y, dtype=bool)
-    side[max(0, pi - guard) : pi + guard + 1, max(0, pj - guard) : pj + guard + 1] = False
-    if side.sum() >= 4:
-        sl = y[side]
-        psr = float((p0 - sl.mean()) / (sl.std() + 1e-12 * abs(p0) + 1e-300))
-        locmax = (y == maximum_filter(y, size=3, mode="nearest")) & side
+    sig_max = 1.0 / math.sqrt(max(min_eig(n00, n01, n11), 1e-6))
+    guard = int(np.clip(math.ceil(2.0 * sig_max), 2, max(2, min(m0, m1))))
+    r0, r1 = max(0, pi - guard), min(ny, pi + guard + 1)
+    q0, q1 = max(0, pj - guard), min(nx, pj + guard + 1)
+    n_side = y.size - (r1 - r0) * (q1 - q0)
+    if n_side >= 4:
+        # mean and spread of the window outside the guard zone: whole-window sums less the guard block's
+        blk = y[r0:r1, q0:q1]
+        s1 = float(y.sum()) - float(blk.sum())
+        s2 = float(np.vdot(y, y)) - float(np.vdot(blk, blk))
+        mean = s1 / n_side
+        std = math.sqrt(max(s2 / n_side - mean * mean, 0.0))
+        psr = float((p0 - mean) / (std + 1e-12 * abs(p0) + 1e-300))
+        locmax = y == maximum_filter(y, size=3, mode="nearest")
+        locmax[r0:r1, q0:q1] = False
         second = float(y[locmax].max() / p0) if locmax.any() else 0.0
     else:
         psr, second = float("inf"), 0.0
     n_sup = float(n_support if n_support else y.size)
-    area = 2.0 * math.pi / math.sqrt(max(float(np.linalg.det(neg)), 1e-12))
+    det_n = n00 * n11 - n01 * n01
+    area = 2.0 * math.pi / math.sqrt(max(det_n, 1e-12))
     rho = min(max(p0, 1e-6), 1.0)
     scale = max(1.0 - rho, 0.02) / rho * max(area, 1.0) / max(n_sup, 1.0)
-    cov = scale * np.linalg.inv(neg if use_log else neg * rho)
+    # inverse of n (or of rho n when the values were not logged)
+    k_inv = scale / (det_n if use_log else det_n * rho)
+    cov = k_inv * np.array([[n11, -n01], [-n01, n00]])
     reason = ""
     if on_border:
         reason = f"peak at the border of the search window (shift {shift.round(2).tolist()} cells)"
@@ -804,15 +905,35 @@ def _erode(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
 
 
-def _blur_polar(img: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
-    """Gaussian blur (truncated at 4 sigma) periodic along axis 0 (bearing), zero beyond the ends of axis 1."""
+def _content_box(img: NDArray[np.float32]) -> tuple[int, int, int, int]:
+    """``(row0, row1, col0, col1)``: the half-open bounding box of the nonzero cells (a single-cell box at the
+    origin when there are none)."""
+    import cv2
+
+    x, y, w, h = cv2.boundingRect(cv2.compare(img, 0.0, cv2.CMP_NE))
+    return (y, y + max(h, 1), x, x + max(w, 1))
+
+
+def _blur_polar(img: NDArray[np.float32], sigma: float, name: str | None = None) -> NDArray[np.float32]:
+    """Gaussian blur (truncated at 4 sigma) periodic along axis 0 (bearing), zero beyond the ends of axis 1.
+
+    With ``name`` the padded copy and the result live in scratch arrays of :data:`_WS` under that name.
+    """
     import cv2
 
     r = int(4.0 * sigma + 0.5)
     k = 2 * r + 1
-    padded = np.concatenate([img[-r:], img, img[:r]]) if r else img
-    out = cv2.GaussianBlur(padded, (k, k), sigma, borderType=cv2.BORDER_CONSTANT)
-    return out[r : r + img.shape[0]] if r else out
+    if not r:
+        return cv2.GaussianBlur(img, (k, k), sigma, borderType=cv2.BORDER_CONSTANT)
+    h = img.shape[0]
+    shape = (h + 2 * r, img.shape[1])
+    padded = _WS.get(name + "_pad", shape) if name else np.empty(shape, dtype=np.float32)
+    padded[:r] = img[h - r :]
+    padded[r : r + h] = img
+    padded[r + h :] = img[:r]
+    out = _WS.get(name + "_blur", shape) if name else None
+    out = cv2.GaussianBlur(padded, (k, k), sigma, dst=out, borderType=cv2.BORDER_CONSTANT)
+    return out[r : r + h]
 
 
 def _polar_band(nonzero_rows: NDArray[np.bool_], margin: int) -> NDArray[np.int64] | None:
@@ -1065,33 +1186,41 @@ def register_grids(
     dphi = 2.0 * math.pi / n_phi
     n_r = max(8, int(n // 4))  # radial samples, 2 cells apart out to the grid's inscribed radius
     flags = cv2.INTER_LINEAR + cv2.WARP_FILL_OUTLIERS + cv2.WARP_POLAR_LINEAR
-    pa = cv2.warpPolar(a32, (n_r, n_phi), (c, c), n // 2, flags)
+    pa = cv2.warpPolar(a32, (n_r, n_phi), (c, c), n // 2, flags, dst=_WS.get("grid_pa", (n_phi, n_r)))
     if blur_cells > 0:
-        pa = _blur_polar(pa, blur_cells)
+        pa = _blur_polar(pa, blur_cells, "grid_pa")
     nan3 = np.full(3, np.nan)
     if not np.any(pa) or not np.any(b32):
         return GridMatch(False, "a grid is empty", nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
     mphi = max(2, int(np.ceil(math.radians(max_rotation_deg) / dphi)))
-    n_sup = int(np.count_nonzero(pa))
-    band_a = pa.any(axis=1)
+    n_sup = cv2.countNonZero(pa)
+    # a's polar spectrum serves both polar steps: one band of rows (periodic) wide enough for both windows
+    # (the second is centred within mphi of the first's centre, with a half-width of 4)
+    cphi0 = int(round(th0 / dphi))
+    rows = _polar_band(pa.any(axis=1), mphi + abs(cphi0) + 5)
+    pad_r = 3  # range search +-3 samples, about 0: a linear correlation along range
+    if rows is None:  # a's content (and the margin) spans the whole circle: correlate periodically in bearing
+        pa_use, shape_p = pa, (n_phi, _fft_len(n_r, pad_r, False))
+    else:  # only rows within reach of a's content matter: correlate that band, linearly
+        pa_use = pa[rows]
+        shape_p = (_fft_len(rows.size, mphi + abs(cphi0) + 5, False), _fft_len(n_r, pad_r, False))
+    fpa, aa = _spectrum("grid_pa_f", pa_use, shape_p)
 
     def polar_step(t: tuple[float, float], th: float, window: int) -> tuple[float, float] | str:
         """Rotation from one polar correlation, b resampled about a's head as ``(t, th)`` places it."""
         # a's head in b's axes: q = R(-th) (-t); OpenCV's centre is (column, row) = (axis 1, axis 0)
         ct, st = math.cos(th), math.sin(th)
         qx, qy = -(ct * t[0] + st * t[1]), -(-st * t[0] + ct * t[1])
-        pb = cv2.warpPolar(b32, (n_r, n_phi), (c + qy, c + qx), n // 2, flags)
+        pb = cv2.warpPolar(b32, (n_r, n_phi), (c + qy, c + qx), n // 2, flags, dst=_WS.get("grid_pb", (n_phi, n_r)))
         if blur_cells > 0:
-            pb = _blur_polar(pb, blur_cells)
+            pb = _blur_polar(pb, blur_cells, "grid_pb")
         # OpenCV's polar angle is atan2(row, column) = atan2(x, y) = pi/2 - bearing: rows run against the
         # bearing, so content that moves by -dyaw in bearing moves by +dyaw in rows
         cphi = int(round(th / dphi))
-        rows = _polar_band(band_a, window + abs(cphi) + 1)
-        if rows is None:
-            yp = correlate(pa, pb, max_shift=(window, 3), center=(cphi, 0), circular=(True, False))
-        else:  # only rows within reach of a's content matter: correlate that band, linearly
-            yp = correlate(pa[rows], pb[rows], max_shift=(window, 3), center=(cphi, 0))
-        ep = find_peak(yp, max_shift=(window, 3), center=(cphi, 0), n_support=n_sup)
+        yp, bb = _xcorr_window(fpa, pb if rows is None else pb[rows], shape_p, (window, pad_r), (cphi, 0))
+        norm = math.sqrt(aa * bb)
+        yp /= norm if norm > 0 else 1.0
+        ep = find_peak(yp, max_shift=(window, pad_r), center=(cphi, 0), n_support=n_sup)
         if not np.all(np.isfinite(ep.shift)):
             return ep.reason or "no polar peak"
         if abs(ep.shift[0] - cphi) >= window - 0.5:
@@ -1110,16 +1239,39 @@ def register_grids(
     # b rotated by theta about its head: content at x_b moves to R(theta) x_b; in OpenCV's (column, row) axes
     # the rotation by theta about +z (x to y, i.e. row to column) is an angle of -theta
     M = cv2.getRotationMatrix2D((c, c), math.degrees(theta), 1.0)
-    b_rot = cv2.warpAffine(b32, M, (n, n), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    # only the bounding box of a's content and of b's rotated content takes part in the correlation (the sum
+    # runs over the content; :func:`correlate` would crop to it anyway): warp b straight into that box
+    r0, r1, q0, q1 = _content_box(a32)
+    br = _content_box(b32)
+    rows_b, cols_b = np.array([br[0] - 1, br[1]]), np.array([br[2] - 1, br[3]])
+    corners = np.array([[x, y, 1.0] for y in rows_b for x in cols_b]) @ M.T  # (column, row) after rotation
+    r0, r1 = min(r0, max(0, int(math.floor(corners[:, 1].min())) - 1)), max(r1, int(corners[:, 1].max()) + 2)
+    q0, q1 = min(q0, max(0, int(math.floor(corners[:, 0].min())) - 1)), max(q1, int(corners[:, 0].max()) + 2)
+    r1, q1 = min(r1, n), min(q1, n)
+    Mo = M.copy()
+    Mo[:, 2] -= (q0, r0)
+    b_rot = cv2.warpAffine(
+        b32,
+        Mo,
+        (q1 - q0, r1 - r0),
+        dst=_WS.get("grid_brot", (r1 - r0, q1 - q0)),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+    )
     ctr = (int(round(-dx0)), int(round(-dy0)))
-    y = correlate(a32, b_rot, max_shift=(max_shift, max_shift), center=ctr)
+    box_a = a32[r0:r1, q0:q1]
+    shape_t = (_fft_len(r1 - r0, max_shift + abs(ctr[0]), False), _fft_len(q1 - q0, max_shift + abs(ctr[1]), False))
+    fta, aa = _spectrum("grid_ta", box_a, shape_t)
+    y, bb = _xcorr_window(fta, b_rot, shape_t, (max_shift, max_shift), ctr)
+    norm = math.sqrt(aa * bb)
+    y /= norm if norm > 0 else 1.0
     est = find_peak(
         y,
         max_shift=(max_shift, max_shift),
         center=ctr,
         min_psr=min_psr,
         max_second_peak=max_second_peak,
-        n_support=int(np.count_nonzero(a32)),
+        n_support=cv2.countNonZero(a32),
     )
     t1 = -est.shift
     cov = np.zeros((3, 3))
