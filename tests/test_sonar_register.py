@@ -229,3 +229,31 @@ def test_masked_correlation_matches_its_direct_formula():
                         eb += ma[i, j] * b[i + s0, j + s1] ** 2
             want = num / math.sqrt(max(ea, 0.2 * aa) * max(eb, 0.2 * bb))
             assert y[s0 + 3, s1 + 4] == pytest.approx(want, rel=1e-5)
+
+
+@pytest.mark.parametrize(("center", "periodic"), [((0, 0), False), ((5, -4), False), ((-7, 9), True), ((3, 2), True)])
+def test_shift_window_by_offset_placement_matches_direct_sum(center, periodic):
+    """The fast path of register_grids (b placed at max_shift - center, partial inverse DFT) is eq. 6 exactly:
+    linear on padded axes, periodic along axis 0 when its length is the image's."""
+    from auvnav.sonar.register import _fft_len, _spectrum, _xcorr_window
+
+    rng = np.random.default_rng(7)
+    h, w, m = 13, 10, (3, 2)
+    a = rng.random((h, w)).astype(np.float32)
+    b = rng.random((h, w)).astype(np.float32)
+    shape = (h if periodic else _fft_len(h, m[0] + abs(center[0]), False), _fft_len(w, m[1] + abs(center[1]), False))
+    fa, aa = _spectrum("test_a", a, shape)
+    y, bb = _xcorr_window(fa, b, shape, m, center)
+    assert y.shape == (2 * m[0] + 1, 2 * m[1] + 1)
+    assert aa == pytest.approx(float((a.astype(np.float64) ** 2).sum()), rel=1e-5)
+    assert bb == pytest.approx(float((b.astype(np.float64) ** 2).sum()), rel=1e-5)
+    for k0 in range(y.shape[0]):
+        for k1 in range(y.shape[1]):
+            s0, s1 = center[0] + k0 - m[0], center[1] + k1 - m[1]
+            direct = 0.0
+            for i in range(h):
+                for j in range(w):
+                    ib = (i + s0) % h if periodic else i + s0
+                    if 0 <= ib < h and 0 <= j + s1 < w:
+                        direct += float(a[i, j]) * float(b[ib, j + s1])
+            assert y[k0, k1] == pytest.approx(direct, abs=1e-4)
