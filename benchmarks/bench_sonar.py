@@ -13,6 +13,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -311,7 +312,13 @@ def scale_of(rm, truth) -> float:
     return float(np.sum(rm.delta[:, :2] * d[:, :2]) / np.sum(d[:, :2] ** 2))
 
 
+# 95 % chi-square bounds by degrees of freedom
+CHI2_95 = {2: 5.991, 3: 7.815}
+
+
 def closure(m01, m12, m02):
+    """Cycle k->k+1->k+2 against k->k+2: error, chi-square, and its degrees of freedom (3, or 2 on the
+    translation when a match holds its rotation at the prior's: ``rotation_observed`` False)."""
     e = se2_compose(m01.delta_s, m12.delta_s) - m02.delta_s
     e[2] = wrap_angle(e[2])
     th, d = m01.delta_s[2], m12.delta_s
@@ -319,7 +326,9 @@ def closure(m01, m12, m02):
     J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
     J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     S = J1 @ m01.cov_s @ J1.T + J2 @ m12.cov_s @ J2.T + m02.cov_s
-    return e, float(e @ np.linalg.solve(S, e))
+    dof = 3 if all(getattr(m, "rotation_observed", True) for m in (m01, m12, m02)) else 2
+    k = slice(0, dof)
+    return e, float(e[k] @ np.linalg.solve(S[k, k], e[k])), dof
 
 
 def bench_real(max_scans: int) -> None:
@@ -328,11 +337,14 @@ def bench_real(max_scans: int) -> None:
 
     print(
         f"\nReal scans (first {max_scans} scans of each log): consecutive-pair motion and cycle closure "
-        "k->k+1->k+2 vs k->k+2 (chi-square, 3 dof: 95 % bound 7.81)"
+        "k->k+1->k+2 vs k->k+2 (chi-square on the observed dof: 3, 95 % bound 7.81; or 2 on the translation, "
+        "bound 5.99, when a match of the cycle holds its rotation at the prior's)"
     )
+    print("2-dof = pairs whose rotation was ambiguous (held at the prior's, declared unobserved); NEES0 = median")
+    print("NEES of the accepted pairs against zero motion, on their observed dof (a static head: near the dof)")
     print(
-        f"{'log':34s} {'scans':>5s} {'pairs ok':>8s} {'med |t| m':>9s} {'med |dyaw| deg':>14s} "
-        f"{'cycles':>6s} {'med chi2':>8s} {'in 95 %':>7s}"
+        f"{'log':34s} {'scans':>5s} {'pairs ok':>8s} {'2-dof':>5s} {'med |t| m':>9s} {'med |dyaw| deg':>14s} "
+        f"{'NEES0':>6s} {'cycles 3+2':>10s} {'med chi2':>8s} {'in 95 %':>7s}"
     )
     logs = []
     mb = DATA / "micron_bags"
@@ -349,24 +361,29 @@ def bench_real(max_scans: int) -> None:
                     return p, r.settings.settings_id()
 
                 logs.append((name, load))
-    cfg = SonarConfig()
+    # BENCH_SONAR_CFG='{"max_rotation_deg": 30}' tries other settings on every log
+    base = SonarConfig(**json.loads(os.environ.get("BENCH_SONAR_CFG", "{}")))
+    wide = base.model_copy(update={"max_rotation_deg": max(20.0, base.max_rotation_deg)})
     for name, load in logs:
         pings, sid = load()
-        f, _ = filter_pings(pings, cfg)
-        scans = build_scans(f, cfg, settings_id=sid)[:max_scans]
-        m = [register_scans(a, b, cfg) for a, b in zip(scans[:-1], scans[1:], strict=True)]
-        chi = []
-        for k in range(len(scans) - 2):
-            if m[k] and m[k + 1]:
-                m02 = register_scans(scans[k], scans[k + 2], cfg)
-                if m02:
-                    chi.append(closure(m[k], m[k + 1], m02)[1])
-        _closure_row(name, len(scans), m, chi)
-        if scans:
-            _self_compensated_row(name, pings, sid, scans, cfg)
+        # the Micron platform of the second bag yaws 3-16 deg per turn: a wider rotation search as well
+        variants = [("", base)] + ([(" +-20 deg", wide)] if name.endswith(".bag") else [])
+        for tag, cfg in variants:
+            f, _ = filter_pings(pings, cfg)
+            scans = build_scans(f, cfg, settings_id=sid)[:max_scans]
+            m = [register_scans(a, b, cfg) for a, b in zip(scans[:-1], scans[1:], strict=True)]
+            chi = []
+            for k in range(len(scans) - 2):
+                if m[k] and m[k + 1]:
+                    m02 = register_scans(scans[k], scans[k + 2], cfg)
+                    if m02:
+                        chi.append(closure(m[k], m[k + 1], m02)[1:])
+            _closure_row(name if not tag else f"  same,{tag} search", len(scans), m, chi)
+            if scans:
+                _self_compensated_row(f"  same,{tag} self-compensated", pings, sid, scans, cfg)
 
 
-def _self_compensated_row(name, pings, sid, scans, cfg) -> None:
+def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
     """The same scans through sonar_relative_motions without a trajectory (the sonar's own constant-twist
     compensation); each cycle's k -> k+2 registration is compensated with the mean twist of its two pairs."""
     from auvnav.sonar.odometry import constant_rate_trajectory
@@ -384,20 +401,28 @@ def _self_compensated_row(name, pings, sid, scans, cfg) -> None:
             traj = constant_rate_trajectory(rate, sc[k].t_mid, sc[k].t_start, sc[k + 2].t_end)
             m02 = register_scans(sc[k], sc[k + 2], free, trajectory=traj)
             if m02:
-                chi.append(closure(m[k], m[k + 1], m02)[1])
-    _closure_row("  same, self-compensated", len(sc), m, chi)
+                chi.append(closure(m[k], m[k + 1], m02)[1:])
+    _closure_row(label, len(sc), m, chi)
 
 
 def _closure_row(label, n_scans, m, chi) -> None:
-    """One table row: scans, accepted pairs, median |translation| and |rotation|, cycles and their chi-square."""
+    """One table row: scans, accepted pairs (of which 2-dof), median |translation| and |rotation| (observed
+    rotations only), median NEES against zero motion, cycles (3-dof + 2-dof) and their chi-square."""
     ok = [x for x in m if x]
+    obs = [x for x in ok if getattr(x, "rotation_observed", True)]
     tr = np.hypot(*np.array([x.delta_s[:2] for x in ok]).T) if ok else np.array([np.nan])
-    rot = np.degrees(np.abs([x.delta_s[2] for x in ok])) if ok else np.array([np.nan])
-    chi = np.array(chi)
+    rot = np.degrees(np.abs([x.delta_s[2] for x in obs])) if obs else np.array([np.nan])
+    nees0 = []
+    for x in ok:
+        k = slice(0, 3 if getattr(x, "rotation_observed", True) else 2)
+        nees0.append(float(x.delta_s[k] @ np.linalg.solve(x.cov_s[k, k], x.delta_s[k])))
+    n3 = sum(1 for _, d in chi if d == 3)
+    inside = [c < CHI2_95[d] for c, d in chi]
+    med_chi = np.median([c for c, _ in chi]) if chi else float("nan")
     print(
-        f"{label:34s} {n_scans:5d} {len(ok):4d}/{len(m):<3d} {np.median(tr):9.3f} {np.median(rot):14.2f} "
-        f"{chi.size:6d} {np.median(chi) if chi.size else float('nan'):8.2f} "
-        f"{np.mean(chi < 7.81) if chi.size else float('nan'):7.2f}"
+        f"{label:34s} {n_scans:5d} {len(ok):4d}/{len(m):<3d} {len(ok) - len(obs):5d} {np.median(tr):9.3f} "
+        f"{np.median(rot):14.2f} {np.median(nees0) if nees0 else float('nan'):6.2f} "
+        f"{f'{n3}+{len(chi) - n3}':>10s} {med_chi:8.2f} {np.mean(inside) if chi else float('nan'):7.2f}"
     )
 
 

@@ -189,8 +189,10 @@ def test_grid_registration_rotation_from_one_polar_correlation(d_s):
         register_grids(a, np.zeros((4, 4)))
 
 
-def test_scene_alike_at_every_rotation_is_rejected_with_a_reason():
-    """A head at the centre of a round tank: every rotation matches as well, so no rotation is claimed."""
+def test_scene_alike_at_every_rotation_gives_translation_only_or_a_reason():
+    """A head at the centre of a round tank: every rotation matches as well, so no rotation is claimed: the
+    translation (sharp: the wall's range) is measured with the rotation held at the prior's (zero), declared
+    unobserved with the variance of a rotation uniform over the search; or, as configured, the pair is rejected."""
     ang_w = np.linspace(0, 2 * np.pi, 1500, endpoint=False)
     scene = (np.column_stack([8.0 * np.cos(ang_w), 8.0 * np.sin(ang_w)]), np.ones(ang_w.size))
     step = np.radians(1.8)
@@ -202,9 +204,19 @@ def test_scene_alike_at_every_rotation_is_rejected_with_a_reason():
     scans = build_scans(p, cfg)
     assert len(scans) == 2 and scans[0].kind == "full"
     m = register_scans(scans[0], scans[1], cfg)
-    assert not m
-    assert m.reason.startswith("ambiguous rotation: the best rotation scores")
-    assert "(limit 10 %)" in m.reason
+    assert m, m.reason
+    assert not m.rotation_observed
+    np.testing.assert_allclose(m.delta_s, 0.0, atol=0.01)  # static head, rotation held at zero
+    assert m.cov_s[2, 2] == pytest.approx(math.radians(10.0) ** 2 / 3.0)  # uniform over +-10 deg, no floor added
+    assert np.sqrt(np.diag(m.cov_s)[:2]).max() < 0.1  # the translation itself is well determined
+    assert np.all(np.linalg.eigvalsh(m.cov_s) > 0)
+    rej = register_scans(scans[0], scans[1], cfg.model_copy(update={"ambiguous_rotation": "reject"}))
+    assert not rej
+    assert rej.reason.startswith("ambiguous rotation: the best rotation scores")
+    assert "(limit 10 %)" in rej.reason
+    strict = register_scans(scans[0], scans[1], cfg.model_copy(update={"unobserved_min_psr": 1e6}))
+    assert not strict
+    assert "needed when the rotation is not observed" in strict.reason
 
 
 def test_masked_correlation_matches_its_direct_formula():

@@ -80,8 +80,25 @@ class SonarConfig(BaseModel):
         0.1,
         ge=0.0,
         lt=1.0,
-        description="reject a pair whose best rotation scores less than this fraction above the median score of "
-        "the rotations searched (a scene that looks alike at every rotation)",
+        description="a pair whose best rotation scores less than this fraction above the median score of the "
+        "rotations searched has an ambiguous rotation (a scene that looks alike at every rotation)",
+    )
+    ambiguous_rotation: Literal["translation", "reject"] = Field(
+        "translation",
+        description="with an ambiguous rotation: measure the translation with the rotation held at the prior's "
+        "(declared unobserved) when the translation peak passes its own tests, or reject the pair",
+    )
+    unobserved_rotation_sigma_deg: float | None = Field(
+        None,
+        gt=0.0,
+        description="one-sigma of a rotation held at the prior's, deg (unset: max_rotation_deg / sqrt(3), a "
+        "rotation uniform over the search window)",
+    )
+    unobserved_min_psr: float = Field(
+        6.0,
+        ge=0.0,
+        description="with the rotation held at the prior's, reject a translation whose peak-to-sidelobe ratio is "
+        "below this (no rotation peak corroborates it: stricter than min_psr)",
     )
     slant_height_m: float | None = Field(
         None, gt=0.0, description="head height above a flat floor for slant-range projection, m (unset: none)"

@@ -569,6 +569,12 @@ class ScanMatch:
         ``"cartesian"`` or ``"polar"``.
     polar_shift : ndarray, shape (2,), optional
         For the polar method: the (bearing rad, range m) displacement of the content.
+    rotation_observed : bool
+        False when the scene did not fix the rotation (it scored alike at every rotation searched) and only the
+        translation was measured: ``delta_s[2]`` is then the prior's rotation (the trajectory's, zero without
+        one), ``cov_s[2, 2]`` the variance of ``unobserved_rotation_sigma_deg`` (not a measured one), and the
+        translation's covariance includes its measured sensitivity to that rotation. A consumer that wants only
+        the observed degrees of freedom uses ``delta_s[:2]`` and ``cov_s[:2, :2]``.
     """
 
     ok: bool
@@ -584,6 +590,7 @@ class ScanMatch:
     second_peak: float
     method: str
     polar_shift: NDArray[np.float64] | None = field(default=None, repr=False)
+    rotation_observed: bool = True
 
     def __bool__(self) -> bool:
         return self.ok
@@ -764,6 +771,7 @@ def register_scans(
         return (int(round(-prior[0] / cc)), int(round(-prior[1] / cc)))
 
     use_polar = cfg.rotation_method == "polar" and trajectory is not None and cfg.use_prior
+    unobserved = ""  # the reason why the rotation is held at the prior's (empty: it is measured)
     if use_polar:
         if cfg.footprint == "common":
             # keep of each scan only the returns the other scan also observed at the prior motion: the part of
@@ -790,8 +798,11 @@ def register_scans(
             img_a = rasterize(*pts_a, n=n, cell=cell, blur_cells=blur)
         # the prior translation decouples the bearing shift from the translation: one polar correlation
         rot = _polar_rotation(pts_a, pts_b, a, cfg, prior, rmax, cell)
-        if isinstance(rot, str):
-            return _fail(a, b, rot, "cartesian")
+        if isinstance(rot, _Unobserved) and cfg.ambiguous_rotation == "translation":
+            unobserved = rot.reason
+            rot = (float(prior[2]), _unobserved_var(cfg))
+        if isinstance(rot, str | _Unobserved):
+            return _fail(a, b, str(rot), "cartesian")
         theta, var_theta0 = rot
         curv_theta = None
         c1 = center_for(cell)
@@ -816,12 +827,16 @@ def register_scans(
         th0 = float(thetas[int(np.argmax(scores))])
         contrast = _rotation_contrast(np.asarray(scores))
         if contrast < cfg.min_rotation_contrast:
-            return _fail(a, b, _ambiguous_rotation(contrast, cfg), "cartesian")
+            if cfg.ambiguous_rotation != "translation":
+                return _fail(a, b, _ambiguous_rotation(contrast, cfg), "cartesian")
+            unobserved = _ambiguous_rotation(contrast, cfg)
         # fine stage: full resolution around the coarse best
         c1 = center_for(cell)
         shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
         fa1 = sfft.rfft2(img_a.astype(np.float32), s=shape1, workers=1)
-        half = int(np.ceil(coarse_step / rot_step)) if max_rot > 0 else 0
+        half = int(np.ceil(coarse_step / rot_step)) if (max_rot > 0 and not unobserved) else 0
+        if unobserved:  # the rotation is held at the prior's; only the translation is measured below
+            th0 = float(prior[2])
         fine = th0 + rot_step * np.arange(-half, half + 1)
         fine_scores = np.array([score_at(img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
         kbest = int(np.argmax(fine_scores))
@@ -833,7 +848,12 @@ def register_scans(
             if den < -1e-12:
                 theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
                 curv_theta = -den / rot_step**2
-        elif max_rot > 0 and (kbest == 0 or kbest == fine.size - 1) and abs(theta - prior[2]) >= max_rot - 1e-9:
+        elif (
+            max_rot > 0
+            and not unobserved
+            and (kbest == 0 or kbest == fine.size - 1)
+            and abs(theta - prior[2]) >= max_rot - 1e-9
+        ):
             return _fail(a, b, f"rotation at the search limit ({math.degrees(theta - prior[2]):.2f} deg)", "cartesian")
     _, img_b, y = score_at(img_a, fa1, theta, n, cell, m, c1)
     n_sup = int(np.count_nonzero(img_a > 1e-6 * img_a.max()))
@@ -849,7 +869,9 @@ def register_scans(
     if not np.all(np.isfinite(est.shift)):
         return _fail(a, b, est.reason or "no correlation peak", "cartesian")
     t = -est.shift * cell
-    if use_polar:
+    if unobserved:
+        var_theta = _unobserved_var(cfg)
+    elif use_polar:
         var_theta = var_theta0
     else:
         var_theta = est.info_scale / curv_theta if curv_theta else (rot_step**2)
@@ -858,6 +880,30 @@ def register_scans(
     cov[2, 2] = var_theta
     cov = _floor_cov(cov, cfg)
     ok, reason = est.ok, est.reason
+    if unobserved:
+        cov[2, 2] = var_theta  # a stated prior variance: no floor on top
+        if not ok:
+            return _fail(a, b, f"{unobserved}; and the translation: {reason}", "cartesian")
+        if est.psr < cfg.unobserved_min_psr:
+            # without a rotation peak to corroborate it, the translation peak alone must stand out more
+            return _fail(
+                a,
+                b,
+                f"{unobserved}; and the translation's peak-to-sidelobe ratio {est.psr:.2f} is below "
+                f"{cfg.unobserved_min_psr:g} (needed when the rotation is not observed)",
+                "cartesian",
+            )
+        # the translation measured at the prior's rotation moves with the (unknown) rotation error:
+        # t(theta_true) ~ t(theta_prior) + J (theta_true - theta_prior), J by central differences
+        sens = []
+        for dth in (rot_step, -rot_step):
+            e2 = find_peak(score_at(img_a, fa1, theta + dth, n, cell, m, c1)[2], max_shift=(m, m), center=c1)
+            sens.append(-e2.shift * cell)
+        if not np.all(np.isfinite(sens)):
+            return _fail(a, b, f"{unobserved}; and the translation's sensitivity to it is not measurable", "cartesian")
+        J = (sens[0] - sens[1]) / (2.0 * rot_step)
+        cov[:2, :2] += np.outer(J, J) * var_theta
+        cov[:2, 2] = cov[2, :2] = J * var_theta
     if ok and trajectory is not None and cfg.use_prior:
         dev_t = float(np.hypot(t[0] - prior[0], t[1] - prior[1]))
         dev_r = abs(float(wrap_angle(theta - prior[2])))
@@ -881,7 +927,27 @@ def register_scans(
         est.psr,
         est.second_peak,
         "cartesian",
+        rotation_observed=not unobserved,
     )
+
+
+@dataclass(frozen=True)
+class _Unobserved:
+    """The rotation step found no rotation that stands out (``reason`` says by how little)."""
+
+    reason: str
+
+    def __str__(self) -> str:
+        return self.reason
+
+
+def _unobserved_var(cfg: SonarConfig) -> float:
+    """Variance of a rotation the scene did not fix: ``unobserved_rotation_sigma_deg`` squared, by default that
+    of a rotation uniform over the search window (``max_rotation_deg^2 / 3``)."""
+    sd = cfg.unobserved_rotation_sigma_deg
+    if sd is None:
+        return math.radians(max(cfg.max_rotation_deg, cfg.sigma_floor_deg)) ** 2 / 3.0
+    return math.radians(sd) ** 2
 
 
 def _rotation_contrast(scores: NDArray[np.float64]) -> float:
@@ -973,7 +1039,7 @@ def _polar_rotation(
     prior: NDArray[np.float64],
     rmax: float,
     cell: float,
-) -> tuple[float, float] | str:
+) -> tuple[float, float] | _Unobserved | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
     ``b``'s returns are first moved into ``a``'s frame with ``prior = (dx, dy, dyaw)`` (the trajectory's motion),
@@ -988,8 +1054,9 @@ def _polar_rotation(
 
     Returns
     -------
-    (float, float) or str
-        ``(dyaw, var_dyaw)`` in rad and rad^2, or the reason of a failure.
+    (float, float) or _Unobserved or str
+        ``(dyaw, var_dyaw)`` in rad and rad^2; ``_Unobserved`` with the reason when no rotation stands out of the
+        score profile (the caller may then hold the rotation at the prior's); or the reason of a failure.
     """
     dphi = 0.5 * a.bearing_step
     dr = cell
@@ -1015,7 +1082,7 @@ def _polar_rotation(
         return est.reason or "no polar correlation peak"
     contrast = _rotation_contrast(y.max(axis=1))
     if contrast < cfg.min_rotation_contrast:
-        return _ambiguous_rotation(contrast, cfg)
+        return _Unobserved(_ambiguous_rotation(contrast, cfg))
     if abs(est.shift[0]) >= mphi - 0.5:
         return f"rotation at the search limit ({math.degrees(-est.shift[0] * dphi):.2f} deg from the prior)"
     dyaw = float(prior[2] - est.shift[0] * dphi)
