@@ -124,10 +124,15 @@ class SonarConfig(BaseModel):
         3.0, gt=0.0, description="with a trajectory: reject a match whose rotation differs from it by more, deg"
     )
     sigma_floor_m: float = Field(
-        0.05, gt=0.0, description="one-sigma model-error floor added to the translation, m (pool simulation)"
+        0.02,
+        gt=0.0,
+        description="one-sigma model-error floor added to the translation, m (the spread of dead-reckoning "
+        "compensated pool simulations beyond the peak-curvature part)",
     )
     sigma_floor_deg: float = Field(
-        0.3, gt=0.0, description="one-sigma model-error floor added to the rotation, deg (pool simulation)"
+        0.2,
+        gt=0.0,
+        description="one-sigma model-error floor added to the rotation, deg (as sigma_floor_m, same simulations)",
     )
     cov_scale: float = Field(1.0, gt=0.0, description="multiplies every reported covariance")
 
