@@ -171,6 +171,35 @@ def test_simulated_pool_with_and_without_motion_compensation():
     assert motion_scale(whole, b.truth)[0] < 0.975
 
 
+@pytest.mark.slow
+def test_simulated_pool_covariance_is_consistent_with_dead_reckoning():
+    """The declared covariance (curvature part + model floors) against the errors of DVL + compass dead-reckoning
+    compensated pool runs whose seeds did not set the floors: NEES mean near 3 for 3 dof, most inside 95 %."""
+    sim = pytest.importorskip("auvnav.sim")
+    fusion = pytest.importorskip("auvnav.fusion")
+    from auvnav.geometry import wrap_angle
+
+    nees = []
+    for seed, speed in ((4, 0.4), (5, 0.3)):
+        cfg = sim.make_sim_config(
+            {"camera": {"enabled": False}, "trajectory": {"speed_m_s": speed, "turn_speed_m_s": min(speed, 0.4)}},
+            duration_s=120,
+        )
+        b = sim.simulate(cfg, seed=seed).bundle
+        if b.sonar is None:
+            pytest.skip("this simulator build writes no sonar stream")
+        rm, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=fusion.dead_reckoning(b))
+        assert rep.n_accepted >= 0.9 * rep.n_pairs
+        for k in range(len(rm)):
+            pp = planar_poses(b.truth, np.array([rm.t0[k], rm.t1[k]]))
+            e = rm.delta[k] - se2_between(pp[0], pp[1])
+            e[2] = wrap_angle(e[2])
+            nees.append(float(e @ np.linalg.solve(rm.cov[k], e)))
+    nees = np.array(nees)
+    assert 2.0 < nees.mean() < 4.0  # 3.0 when measured (the floors 0.05 m / 0.3 deg of before gave about 1)
+    assert np.mean(nees < 7.815) >= 0.85  # chi-square(3) 95 % bound
+
+
 def floor_mission(*, seed=0, n_scans=12, v=0.4, yaw_rate_deg=0.5):
     """A 135 deg sector swept in 3.5 s at 0.4 m/s (1.4 m per sweep) over a gravel floor (3 scatterers per m^2),
     lit by a vertical beam fixed to the head: the echo strength follows a range window centred at 9 m

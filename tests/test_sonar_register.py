@@ -269,3 +269,25 @@ def test_shift_window_by_offset_placement_matches_direct_sum(center, periodic):
                     if 0 <= ib < h and 0 <= j + s1 < w:
                         direct += float(a[i, j]) * float(b[ib, j + s1])
             assert y[k0, k1] == pytest.approx(direct, abs=1e-4)
+
+
+def test_grid_registration_is_thread_safe():
+    """register_grids keeps its scratch buffers per thread: two threads registering different pairs at once get
+    exactly the results of one thread doing them in turn."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cell = 20.0 / 256
+    jobs = []
+    for d_s in ((0.8, -0.3, math.radians(4.0)), (1.2, 0.2, math.radians(-7.0))):
+        scans = build_scans(
+            _two_static_scans(d_s), SonarConfig(threshold_fraction=0.0, smooth_sigma_m=0.0, max_gap_s=5.0)
+        )
+        ga = scan_cartesian(scans[0], n=512, cell=cell, blur_cells=1.0)
+        gb = scan_cartesian(scans[1], n=512, cell=cell, blur_cells=1.0)
+        jobs.append((ga, gb, (d_s[0] / cell, d_s[1] / cell, d_s[2])))
+    seq = [register_grids(a, b, prior=p).delta for a, b, p in jobs]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for _ in range(10):
+            futs = [pool.submit(lambda j=j: register_grids(j[0], j[1], prior=j[2]).delta) for j in jobs]
+            for f, ref in zip(futs, seq, strict=True):
+                np.testing.assert_array_equal(f.result(), ref)
