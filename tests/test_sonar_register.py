@@ -217,6 +217,21 @@ def test_scene_alike_at_every_rotation_gives_translation_only_or_a_reason():
     strict = register_scans(scans[0], scans[1], cfg.model_copy(update={"unobserved_min_psr": 1e6}))
     assert not strict
     assert "needed when the rotation is not observed" in strict.reason
+    # with a trajectory (the polar rotation step) the rotation is held at the trajectory's: a turn of 2 deg over
+    # 51 s, interpolated between the scans' mid-times 20 s apart
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import Trajectory
+
+    att = Rotation.from_euler("ZYX", [[0.0, 0.0, 0.0], [math.radians(2.0), 0.0, 0.0]])
+    traj = Trajectory(np.array([-1.0, 50.0]), np.zeros((2, 3)), att=att, name="turning")
+    mt = register_scans(scans[0], scans[1], cfg, trajectory=traj)
+    assert mt, mt.reason
+    assert not mt.rotation_observed
+    prior_yaw = math.radians(2.0) * (scans[1].t_mid - scans[0].t_mid) / 51.0
+    assert mt.delta_s[2] == pytest.approx(prior_yaw, abs=1e-9)
+    np.testing.assert_allclose(mt.delta_s[:2], 0.0, atol=0.01)
+    assert mt.cov_s[2, 2] == pytest.approx(math.radians(10.0) ** 2 / 3.0)
 
 
 def test_masked_correlation_matches_its_direct_formula():

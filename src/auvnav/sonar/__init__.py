@@ -14,7 +14,9 @@ Scans
     ``fitted_poses(trajectory, t, t_lo, t_hi, *, degree=2) -> (M, 3)`` (per-scan pose polynomial).
 Registration (Section III-B, eq. 6)
     ``register_scans(a, b, config=None, *, spec=None, trajectory=None) -> ScanMatch`` (Cartesian: rotation and
-    translation; or polar with ``method="polar"``: :func:`register_polar`);
+    translation; or polar with ``method="polar"``: :func:`register_polar`); a scene alike at every rotation
+    gives a translation-only match, ``ScanMatch.rotation_observed`` False (rotation held at the prior's, its
+    variance a stated prior, not a measurement: use ``delta_s[:2]``, ``cov_s[:2, :2]`` for the observed dof);
     ``register_grids(a, b, *, prior=(0, 0, 0), max_rotation_deg=10, max_shift=32) -> GridMatch`` on two
     head-centred Cartesian grids (rotation from one polar correlation about the head, then one translation
     correlation on the de-rotated grid); ``register_translation(a, b, *, max_shift=None, ...) -> ShiftEstimate``
