@@ -149,27 +149,28 @@ def _zero_margin(a: NDArray[np.float32], b: NDArray[np.float32], axis: int, m: i
 
 
 class _Workspace(threading.local):
-    """Per-thread scratch arrays reused across calls, keyed by name, shape and dtype.
+    """Per-thread scratch arrays reused across calls: one per name, replaced when a call needs another shape.
 
     The registration's large temporaries (padded images, spectra, warped grids: 0.2-1 MB each) would otherwise be
     fresh allocations on every call; the C library serves blocks that large from new pages (``mmap``, or a heap
     it has just trimmed), and the page faults of filling them cost about as much as the FFTs themselves
     (measured: 6.2 ms against 4.3 ms per ``register_grids`` with the allocator told to keep its pages). A buffer
     handed out here is valid until the next request of the same name in the same thread; it never escapes a
-    public function.
+    public function. Memory: one flat array per name (a dozen names), as large as the largest request so far, of
+    which each request gets a contiguous view of its shape: a few MB per thread, whatever the shapes of the pairs.
     """
 
     def __init__(self) -> None:
-        self.bufs: dict[tuple, NDArray] = {}
+        self.bufs: dict[tuple[str, str], NDArray] = {}
 
     def get(self, name: str, shape: tuple[int, ...], dtype: type = np.float32) -> NDArray:
-        key = (name, tuple(int(v) for v in shape), np.dtype(dtype).str)
+        shape = tuple(int(v) for v in shape)
+        size = math.prod(shape)
+        key = (name, np.dtype(dtype).str)
         buf = self.bufs.get(key)
-        if buf is None:
-            if len(self.bufs) > 64:  # many different shapes in one thread: start over rather than grow
-                self.bufs.clear()
-            buf = self.bufs[key] = np.empty(key[1], dtype=dtype)
-        return buf
+        if buf is None or buf.size < size:
+            buf = self.bufs[key] = np.empty(size, dtype=dtype)
+        return buf[:size].reshape(shape)
 
 
 _WS = _Workspace()
