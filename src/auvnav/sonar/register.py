@@ -38,7 +38,12 @@ Ambiguity
 A peak is rejected, with a reason, when its peak-to-sidelobe ratio ``(peak - mean) / std`` of the search window
 outside a guard zone around the peak (Bolme et al., CVPR 2010) is below ``min_psr``, when a second local
 maximum outside the guard zone reaches ``max_second_peak`` of the peak, when the peak correlation is below
-``min_overlap``, or when the peak lies on the border of the search window.
+``min_overlap``, or when the peak lies on the border of the search window. A rotation whose score profile is flat
+(the best less than ``min_rotation_contrast`` above the median of the rotations searched) is not measured: the
+translation is registered with the rotation held at the prior's and the match says so
+(``ScanMatch.rotation_observed``), provided that translation peak passes the tests above and the stricter
+``unobserved_min_psr``; its covariance then carries the rotation as a stated prior (``max_rotation_deg^2 / 3``,
+a rotation uniform over the search) and the translation's measured sensitivity to it.
 """
 
 from __future__ import annotations
