@@ -150,6 +150,27 @@ def test_kernel_exp_matches_rodrigues():
         assert np.allclose(exp_so3(phi), Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)
 
 
+def test_factored_joseph_update_equals_the_explicit_joseph_form_with_clones():
+    """The O(n^2 m) evaluation equals (I - KH) P (I - KH)^T + K R K^T on a large augmented state (many clones)."""
+    rng = np.random.default_rng(7)
+    n, m = 23 + 6 * 20, 3
+    A = rng.normal(size=(n, n))
+    P = A @ A.T / n + np.eye(n)
+    H = np.zeros((m, n))
+    H[:, :9] = rng.normal(size=(m, 9))
+    H[:, 40:46] = rng.normal(size=(m, 6))  # a clone's columns
+    Rm = np.diag([0.3, 0.2, 0.1])
+    r = rng.normal(size=m)
+    st, _, dx, Pn = K._update(P, H, r, Rm, 1e9, True)
+    S = H @ P @ H.T + Rm
+    Kg = np.linalg.solve(S, H @ P).T
+    IKH = np.eye(n) - Kg @ H
+    assert st == K.ST_OK
+    assert np.allclose(Pn, IKH @ P @ IKH.T + Kg @ Rm @ Kg.T, atol=1e-12, rtol=1e-10)
+    assert np.array_equal(Pn, Pn.T)
+    assert np.allclose(dx, Kg @ r)
+
+
 def test_joseph_update_matches_the_textbook_update():
     """The kernel's Joseph-form update equals P - K H P for the optimal gain, and its NIS is r' S^-1 r."""
     rng = np.random.default_rng(3)

@@ -165,10 +165,12 @@ def _update(P, H, r, Rm, thr, gate):
     if gate and nis > thr:
         return ST_GATE, nis, np.zeros(n), P
     K = np.linalg.solve(S, PHt.T).T.copy()
-    A = -(K @ H)
-    for i in range(n):
-        A[i, i] += 1.0
-    Pn = A @ P @ A.T + K @ Rm @ K.T
+    # Joseph form (I - KH) P (I - KH)^T + K R K^T, evaluated in factors of n x m so that it costs O(n^2 m), not
+    # O(n^3) (the state grows with the clones that loop closures keep alive):
+    #   (I - KH) P = P - K PHt^T;  (I - KH) P H^T = PHt - K (S - R);  then subtract that times K^T
+    AP = P - K @ PHt.T
+    APHt = PHt - K @ (S - Rm)
+    Pn = AP - APHt @ K.T + K @ Rm @ K.T
     Pn = 0.5 * (Pn + Pn.T)
     return ST_OK, nis, K @ r, Pn
 

@@ -59,7 +59,9 @@ __all__ = ["FusionResult", "InitialState", "initial_state", "interpolate_traject
 
 F64 = NDArray[np.float64]
 _I3 = np.eye(3)
-ALL_SENSORS = frozenset({"imu", "dvl", "depth", "heading", "attitude", "zupt", "sonar", "camera", "relative"})
+ALL_SENSORS = frozenset(
+    {"imu", "dvl", "depth", "heading", "attitude", "zupt", "sonar", "camera", "sonar_loop", "camera_loop", "relative"}
+)
 
 
 @dataclass(frozen=True, eq=False)
