@@ -136,6 +136,27 @@ class SonarConfig(BaseModel):
     )
     cov_scale: float = Field(1.0, gt=0.0, description="multiplies every reported covariance")
 
+    # --- loop closure (non-consecutive scans of the same place; auvnav.sonar.loops) ---
+    loop_closure: bool = Field(
+        False, description="also register each scan with an earlier scan of the same place (needs a trajectory)"
+    )
+    loop_min_gap_s: float = Field(
+        30.0, gt=0.0, description="an earlier scan is a loop candidate only this long before, s"
+    )
+    loop_max_distance_m: float = Field(
+        2.0, gt=0.0, description="largest horizontal distance between the two scans' poses on the trajectory, m"
+    )
+    loop_max_yaw_deg: float = Field(
+        10.0, gt=0.0, le=90.0, description="largest heading difference between the two scans on the trajectory, deg"
+    )
+    loop_prior_gate_m: float = Field(
+        1.5, gt=0.0, description="reject a loop match whose translation differs from the trajectory's by more, m"
+    )
+    loop_iterations: int = Field(
+        1, ge=0, le=5, description="re-registrations of a loop match centred on its own estimate"
+    )
+    loop_tries: int = Field(2, ge=1, le=10, description="candidates registered per scan until one is accepted")
+
     # --- map ---
     map_cell_m: float = Field(0.2, gt=0.0, description="sonar map cell, m (coarsened if the map would be too big)")
     map_max_cells: int = Field(4_000_000, ge=1024, description="largest number of map cells (memory bound)")

@@ -146,9 +146,15 @@ def _seed_rate(
 def _pair_height(
     altitude: AltimeterSamples | None, a: Scan, b: Scan, spec: SonarSpec | None, alt_spec: AltimeterSpec | None
 ) -> float | None:
+    """Height of the head over the floor for a pair: the median valid altitude over the scans' spans (from the
+    start of ``a`` to the end of ``b`` when they are consecutive, else the two spans), plus the mounts' offsets."""
     if altitude is None or len(altitude) == 0:
         return None
-    sel = (altitude.t >= a.t_start) & (altitude.t <= b.t_end) & altitude.valid
+    if b.t_start <= a.t_end + 1.0:
+        sel = (altitude.t >= a.t_start) & (altitude.t <= b.t_end)
+    else:
+        sel = ((altitude.t >= a.t_start) & (altitude.t <= a.t_end)) | ((altitude.t >= b.t_start) & (altitude.t <= b.t_end))
+    sel &= altitude.valid
     if not sel.any():
         return None
     # z is down: the floor lies altitude + z_altimeter below the body origin, the head z_sonar below it

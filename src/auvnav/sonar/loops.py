@@ -1,0 +1,246 @@
+"""Sonar loop closure: register a scan with an earlier scan of the same place (beyond the paper).
+
+Consecutive-scan odometry (paper Section III) is a chain: its errors add up, and against a DVL-aided INS it mostly
+repeats what the DVL already measured. When the vehicle comes back to a place it has scanned before (the laps of a
+pool mission, the crossings of a survey), the same terrain seen again ties the two visits together directly, so
+the drift accumulated in between becomes observable. The measurement is the same kind of row as the odometry's
+(the body motion between two scan mid-times, with covariance); the fusion filter serves it with a stochastic
+clone of the state at the earlier time (:func:`auvnav.fusion.run_filter`), whatever the time between the two.
+
+Candidates come from a trajectory (the prior aided-INS pass of the pipeline, dead reckoning, or a fused
+estimate): scan ``j`` is a candidate for scan ``k`` when it lies ``loop_min_gap_s`` or more before it, within
+``loop_max_distance_m`` and ``loop_max_yaw_deg`` of it on the trajectory, and has the same geometry. The
+earliest candidate is tried first (it anchors the scan to the first visit, whose state carries the least drift),
+then the nearest; registration is :func:`~auvnav.sonar.register.register_scans` centred on the trajectory's
+relative pose, with the wider gate ``loop_prior_gate_m`` (the trajectory's own drift between the visits is what
+is being measured). This is the scan-matching form of loop closure used by pose-graph SLAM with sonar (e.g.
+Mallios et al., "Scan matching SLAM in underwater environments", Autonomous Robots 36, 2014), here fed to the
+filter rather than a graph.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scipy.spatial.transform import Rotation
+
+from ..geometry import interp_rotations, interp_vectors, se2_compose, se2_inverse, wrap_angle
+from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarSpec, Trajectory
+from .config import SonarConfig
+from .odometry import _pair_height
+from .register import ScanMatch, head_to_body, register_scans
+from .scans import Scan, planar_poses, sensor_pose_b
+
+__all__ = ["LoopClosureReport", "loop_candidates", "sonar_loop_closures"]
+
+SOURCE = "sonar_loop"
+
+
+@dataclass(frozen=True, eq=False)
+class LoopClosureReport:
+    """What :func:`sonar_loop_closures` did.
+
+    Attributes
+    ----------
+    n_scans : int
+        Scans searched.
+    n_with_candidates : int
+        Scans that had at least one earlier scan of the same place.
+    n_tried, n_accepted : int
+        Registrations run, and accepted (at most one per scan).
+    rejections : list of (int, int, str)
+        ``(j, k, reason)`` for every rejected registration.
+    matches : list of ScanMatch
+        Every registration, accepted or not.
+    reason : str
+        Why nothing was searched (empty otherwise).
+    """
+
+    n_scans: int
+    n_with_candidates: int
+    n_tried: int
+    n_accepted: int
+    rejections: list[tuple[int, int, str]]
+    matches: list[ScanMatch] = field(repr=False)
+    reason: str = ""
+
+    def summary(self) -> str:
+        """One line for logs and the CLI."""
+        if self.reason:
+            return f"sonar loop closure: none ({self.reason})"
+        return (
+            f"sonar loop closure: {self.n_with_candidates}/{self.n_scans} scans revisit a place, "
+            f"{self.n_accepted}/{self.n_tried} registrations accepted"
+        )
+
+
+def loop_candidates(
+    scans: list[Scan], trajectory: Trajectory, config: SonarConfig | None = None
+) -> list[list[int]]:
+    """Earlier scans of the same place, per scan, in the order they are to be tried.
+
+    Parameters
+    ----------
+    scans : list of Scan
+        Time-ordered scans (:func:`~auvnav.sonar.scans.build_scans`).
+    trajectory : Trajectory
+        Body poses covering the scans (north, east and yaw at each scan's mid-time are used).
+    config : SonarConfig, optional
+        ``loop_min_gap_s``, ``loop_max_distance_m``, ``loop_max_yaw_deg``, ``loop_tries``.
+
+    Returns
+    -------
+    list of list of int
+        For scan ``k``, the indices (into ``scans``) of at most ``loop_tries`` candidates: the earliest first,
+        then the nearest on the trajectory.
+    """
+    cfg = config or SonarConfig()
+    if len(scans) < 2:
+        return [[] for _ in scans]
+    t = np.array([s.t_mid for s in scans])
+    poses = planar_poses(trajectory, t)
+    out: list[list[int]] = []
+    max_yaw = math.radians(cfg.loop_max_yaw_deg)
+    for k in range(len(scans)):
+        j = np.flatnonzero(t <= t[k] - cfg.loop_min_gap_s)
+        if j.size:
+            dist = np.hypot(poses[j, 0] - poses[k, 0], poses[j, 1] - poses[k, 1])
+            dyaw = np.abs(wrap_angle(poses[j, 2] - poses[k, 2]))
+            ok = (dist <= cfg.loop_max_distance_m) & (dyaw <= max_yaw)
+            ok &= np.array([scans[int(i)].same_geometry(scans[k]) for i in j])
+            j, dist = j[ok], dist[ok]
+        order: list[int] = []
+        if j.size:
+            order.append(int(j[0]))
+            for i in j[np.argsort(dist, kind="stable")]:
+                if len(order) >= cfg.loop_tries:
+                    break
+                if int(i) not in order:
+                    order.append(int(i))
+        out.append(order)
+    return out
+
+
+def sonar_loop_closures(
+    scans: list[Scan],
+    trajectory: Trajectory | None,
+    spec: SonarSpec | None = None,
+    config: SonarConfig | None = None,
+    *,
+    altitude: AltimeterSamples | None = None,
+    altimeter: AltimeterSpec | None = None,
+) -> tuple[RelativeMotions, LoopClosureReport]:
+    """Body motions between each scan and an earlier scan of the same place (module docstring).
+
+    Parameters
+    ----------
+    scans : list of Scan
+        The odometry's filtered scans (``SonarOdometryReport.scans``).
+    trajectory : Trajectory or None
+        Poses for the candidate search, the motion compensation and the centre of the search; without one
+        nothing is searched (the report says so).
+    spec : SonarSpec, optional
+        Head mounting.
+    config : SonarConfig, optional
+        The odometry's settings plus the ``loop_*`` fields; ``loop_closure = false`` turns the search off.
+    altitude, altimeter : optional
+        As for :func:`~auvnav.sonar.odometry.sonar_relative_motions` (floor projection of the slant ranges).
+
+    Returns
+    -------
+    motions : RelativeMotions
+        ``source="sonar_loop"``: one row per accepted closure, ``t0`` the earlier scan's mid-time, ``t1`` the
+        later one's, ``delta`` the body motion ``(dx, dy, dyaw)`` in the level heading frame at ``t0``, ``cov``
+        its covariance; rows sorted by ``t1``.
+    report : LoopClosureReport
+    """
+    cfg = config or SonarConfig()
+    empty = RelativeMotions(np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), source=SOURCE)
+    why = ""
+    if not cfg.loop_closure:
+        why = "loop_closure is off"
+    elif trajectory is None:
+        why = "no trajectory to find revisits with"
+    if why:
+        return empty, LoopClosureReport(len(scans), 0, 0, 0, [], [], reason=why)
+    rcfg = cfg.model_copy(update={"prior_gate_m": cfg.loop_prior_gate_m})
+    cands = loop_candidates(scans, trajectory, cfg)
+    matches: list[ScanMatch] = []
+    rejections: list[tuple[int, int, str]] = []
+    rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
+    for k, order in enumerate(cands):
+        for j in order:
+            a, b = scans[j], scans[k]
+            h = _pair_height(altitude, a, b, spec, altimeter)
+            mt = register_scans(a, b, rcfg, spec=spec, trajectory=trajectory, height=h)
+            for _ in range(cfg.loop_iterations):
+                if not mt:
+                    break
+                # the polar rotation step trusts the prior translation, and the trajectory's drift between the
+                # visits (what is being measured) would turn into a rotation error: re-centre on the estimate
+                mt = register_scans(
+                    a, b, rcfg, spec=spec, trajectory=_recentred(trajectory, a, b, mt, spec), height=h
+                )
+            matches.append(mt)
+            if not mt:
+                rejections.append((a.index, b.index, mt.reason))
+                continue
+            d_b, c_b = head_to_body(mt.delta_s, mt.cov_s, spec)
+            rows_t0.append(mt.t0)
+            rows_t1.append(mt.t1)
+            rows_d.append(d_b)
+            rows_c.append(0.5 * (c_b + c_b.T))
+            break
+    motions = RelativeMotions(
+        t0=np.array(rows_t0, dtype=np.float64),
+        t1=np.array(rows_t1, dtype=np.float64),
+        delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
+        cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
+        source=SOURCE,
+    )
+    report = LoopClosureReport(
+        n_scans=len(scans),
+        n_with_candidates=sum(1 for c in cands if c),
+        n_tried=len(matches),
+        n_accepted=len(motions),
+        rejections=rejections,
+        matches=matches,
+    )
+    return motions, report
+
+
+def _recentred(trajectory: Trajectory, a: Scan, b: Scan, mt: ScanMatch, spec: SonarSpec | None) -> Trajectory:
+    """The trajectory over the spans of scans ``a`` and ``b`` only, with ``b``'s part moved rigidly (in the
+    horizontal plane) so that the relative pose between the two mid-times equals the match's.
+
+    Within each span the shape of the trajectory (the motion compensation) is kept; only the pose of ``b``'s
+    span relative to ``a``'s changes.
+    """
+    pad = 1.0
+    t_tr = np.asarray(trajectory.t, dtype=np.float64)
+
+    def span(s: Scan) -> np.ndarray:
+        inner = t_tr[(t_tr > s.t_start - pad) & (t_tr < s.t_end + pad)]
+        ends = np.clip([s.t_start - pad, s.t_mid, s.t_end + pad], t_tr[0], t_tr[-1])
+        return np.unique(np.concatenate([ends, inner]))
+
+    ta, tb = span(a), span(b)
+    pa, pb = interp_vectors(t_tr, trajectory.pos_n, ta), interp_vectors(t_tr, trajectory.pos_n, tb)
+    ra, rb = interp_rotations(t_tr, trajectory.att, ta), interp_rotations(t_tr, trajectory.att, tb)
+    poses = planar_poses(trajectory, np.array([a.t_mid, b.t_mid]))
+    T_bs = sensor_pose_b(spec)
+    d_body = se2_compose(se2_compose(T_bs, mt.delta_s), se2_inverse(T_bs))
+    want_b = se2_compose(poses[0], d_body)
+    # world-frame correction C with want_b = C o pose_b
+    corr = se2_compose(want_b, se2_inverse(poses[1]))
+    c, s_ = np.cos(corr[2]), np.sin(corr[2])
+    pb = pb.copy()
+    pb[:, :2] = np.column_stack([c * pb[:, 0] - s_ * pb[:, 1], s_ * pb[:, 0] + c * pb[:, 1]]) + corr[:2]
+    rb = Rotation.from_euler("Z", corr[2]) * rb
+    keep_a = ta < tb[0]
+    t = np.concatenate([ta[keep_a], tb])
+    att = Rotation.concatenate([ra[np.flatnonzero(keep_a)], rb])
+    return Trajectory(t=t, pos_n=np.vstack([pa[keep_a], pb]), att=att, name=f"{trajectory.name} (re-centred)")
