@@ -63,3 +63,24 @@ class VisionConfig(BaseModel):
         0.2, ge=0.0, description="AHRS roll/pitch one-sigma used in the ego-motion covariance, deg"
     )
     seed: int = Field(0, ge=0, description="seed of the RANSAC sampler")
+
+    # --- loop closure (frames of the same floor seen again; auvnav.vision.loops) ---
+    loop_closure: bool = Field(
+        True, description="also register frames with earlier frames of the same floor patch (needs a trajectory)"
+    )
+    loop_min_gap_s: float = Field(
+        30.0, gt=0.0, description="an earlier frame is a loop candidate only this long before, s"
+    )
+    loop_max_offset: float = Field(
+        0.25,
+        gt=0.0,
+        le=0.8,
+        description="largest horizontal distance between the two views on the trajectory, as a fraction of the "
+        "narrower side of the floor footprint",
+    )
+    loop_max_yaw_deg: float = Field(
+        15.0, gt=0.0, le=90.0, description="largest heading difference of the two views, deg"
+    )
+    loop_spacing_s: float = Field(
+        10.0, ge=0.0, description="shortest time between two loop closures (each keeps a filter clone alive), s"
+    )

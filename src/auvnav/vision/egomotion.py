@@ -587,6 +587,8 @@ def camera_relative_motions(
     altitude_sigma_m: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     pairs: slice | None = None,
+    pair_frames: NDArray[np.int64] | None = None,
+    source: str = "camera",
 ) -> tuple[RelativeMotions, CameraMotionReport]:
     """Relative-motion measurements of the vehicle from a camera sequence (paper Section II) for fusion.
 
@@ -624,23 +626,47 @@ def camera_relative_motions(
         first pair of a slice starts without a disparity prior (as after a failed pair), so the join can differ
         from one sequential call by that prior only. Everything passed in (frames, spec, streams, config) pickles;
         a ``progress`` callback need not.
+    pair_frames : ndarray of int, shape (P, 2), optional
+        Register exactly these frame pairs ``(j, i)`` (``j`` the earlier frame; rows sorted by ``i``) instead of
+        the ``every`` sequence, e.g. loop closures from :func:`camera_loop_pairs`. A pair that continues the
+        previous one (its ``j`` is the previous ``i``) gets the previous homography as its disparity prior, as in
+        the sequence; any other pair starts without one. ``every`` and ``pairs`` are then ignored.
+    source : str
+        ``source`` of the returned rows (``"camera_loop"`` for loop closures).
 
     Returns
     -------
     RelativeMotions
-        ``source="camera"``, rows sorted by ``t1``.
+        ``source`` as given, rows sorted by ``t1``.
     CameraMotionReport
     """
     import time
 
     cfg = config or VisionConfig()
     t_start = time.perf_counter()
-    pair_frames = camera_pair_frames(len(frames), every)
-    if pairs is not None:
-        if not isinstance(pairs, slice) or pairs.step not in (None, 1):
-            raise DataError(f"camera_relative_motions: pairs must be a slice with step 1, got {pairs!r}", field="pairs")
-        pair_frames = pair_frames[pairs]
-    idx = np.concatenate([pair_frames[:1, 0], pair_frames[:, 1]]) if len(pair_frames) else np.zeros(0, np.int64)
+    if pair_frames is not None:
+        pair_frames = np.asarray(pair_frames, dtype=np.int64).reshape(-1, 2)
+        bad = np.flatnonzero(
+            (pair_frames[:, 0] >= pair_frames[:, 1]) | (pair_frames[:, 0] < 0) | (pair_frames[:, 1] >= len(frames))
+        )
+        if bad.size:
+            raise DataError(
+                f"camera_relative_motions: pair_frames row {bad[0]} = {pair_frames[bad[0]].tolist()} is not (j, i) "
+                f"with 0 <= j < i < {len(frames)}",
+                field="pair_frames",
+                index=int(bad[0]),
+            )
+        if np.any(np.diff(pair_frames[:, 1]) < 0):
+            raise DataError("camera_relative_motions: pair_frames rows must be sorted by their second frame")
+    else:
+        pair_frames = camera_pair_frames(len(frames), every)
+        if pairs is not None:
+            if not isinstance(pairs, slice) or pairs.step not in (None, 1):
+                raise DataError(
+                    f"camera_relative_motions: pairs must be a slice with step 1, got {pairs!r}", field="pairs"
+                )
+            pair_frames = pair_frames[pairs]
+    idx = np.unique(pair_frames) if len(pair_frames) else np.zeros(0, np.int64)
     if attitude_sigma_rad is not None:
         att_sigma = float(attitude_sigma_rad)
     else:
@@ -693,17 +719,27 @@ def camera_relative_motions(
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
-    prev_feat: Features | None = None
     prev_H: NDArray | None = None
-    total = max(len(idx) - 1, 0)
-    for k in range(len(idx)):
-        i = int(idx[k])
-        feat = detect_features(image(i), cfg, mask=mask)
-        if prev_feat is None:
-            prev_feat = feat
-            continue
-        j = int(idx[k - 1])
+    prev_i = -1
+    total = len(pair_frames)
+    # features of the frames still needed by a later pair (a sequence keeps one; loop pairs a few)
+    last_use = {int(f): r for r, row in enumerate(pair_frames) for f in row}
+    feats: dict[int, Features] = {}
+
+    def features(f: int) -> Features:
+        if f not in feats:
+            feats[f] = detect_features(image(f), cfg, mask=mask)
+        return feats[f]
+
+    for k, (j, i) in enumerate(pair_frames.tolist()):
         t0, t1 = float(frames.t[j]), float(frames.t[i])
+        if j != prev_i:
+            prev_H = None
+        prev_feat, feat = features(j), features(i)
+        for f in (j, i):
+            if last_use[f] == k:
+                feats.pop(f, None)
+        prev_i = i
         reg = register_features(prev_feat, feat, cfg, predicted_H=prev_H, camera=spec)
         if not reg and prev_H is not None:
             reg = register_features(prev_feat, feat, cfg, camera=spec)
@@ -753,15 +789,14 @@ def camera_relative_motions(
         rep_H.append(H)
         rep_reason.append(reason)
         rep_scale.append(scale)
-        prev_feat = feat
         if progress is not None:
-            progress(k, total)
+            progress(k + 1, total)
     rel = RelativeMotions(
         t0=np.array(rows_t0, dtype=np.float64),
         t1=np.array(rows_t1, dtype=np.float64),
         delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
         cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
-        source="camera",
+        source=source,
     )
     report = CameraMotionReport(
         t0=np.array(rep_t0, dtype=np.float64),

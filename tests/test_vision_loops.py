@@ -1,0 +1,120 @@
+"""Camera loop closure: candidate pairs from a trajectory, and registration of explicit frame pairs (planted truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from auvnav.errors import DataError
+from auvnav.geometry import rotation_from_rpy
+from auvnav.types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount, Trajectory
+from auvnav.vision import VisionConfig
+from auvnav.vision.egomotion import camera_pair_frames, camera_relative_motions
+from auvnav.vision.loops import camera_loop_pairs
+from auvnav.vision.synthetic import camera_pose, make_texture, render_view
+
+FLOOR = 10.0
+
+
+@pytest.fixture(scope="module")
+def tex():
+    return make_texture((1600, 1600), res_m=0.004, floor_down_m=FLOOR, rng=1)
+
+
+def _traj(t, pos, yaw, name="planted"):
+    att = Rotation.from_euler("ZYX", np.column_stack([yaw, np.zeros_like(yaw), np.zeros_like(yaw)]))
+    return Trajectory(t=np.asarray(t, float), pos_n=np.asarray(pos, float), att=att, name=name)
+
+
+def _revisit(tex):
+    """Four frames along a line, then (60 s later) four more over the same floor, offset by a few cm."""
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.6, 0.0, 0.2), rotation_rpy_deg=(0.0, 0.0, 90.0)))
+    t = np.r_[np.arange(4) * 0.5, 60.0 + np.arange(4) * 0.5]
+    x = np.r_[0.3 * np.arange(4), 0.06 + 0.3 * np.arange(4)]
+    pos = np.column_stack([x, np.r_[np.zeros(4), np.full(4, 0.04)], np.full(8, 7.0)])
+    rpy = np.column_stack([np.zeros(8), np.zeros(8), np.r_[np.full(4, 0.1), np.full(4, 0.12)]])
+    att = rotation_from_rpy(rpy)
+    images = []
+    for k in range(8):
+        pc, Rnc = camera_pose(pos[k], att[k], spec.mount.R_bs, spec.mount.r_b)
+        images.append(render_view(tex, spec.K, pc, Rnc, noise_sigma=1.0, rng=k))
+    alt = AltimeterSamples(t=t, altitude=np.full(8, FLOOR - 7.0))
+    return spec, CameraFrames(t=t, images=np.stack(images)), alt, AttitudeSamples(t=t, rpy=rpy), pos, rpy
+
+
+def test_camera_loop_pairs_pick_the_nearest_frame_of_the_earliest_visit():
+    spec = CameraSpec()  # 640 x 480, f = 500: at 2 m the narrower side of the footprint is 1.92 m
+    t = np.arange(0.0, 300.0, 1.0)
+    # three passes along north at 0.5 m/s, 100 s apart; the third pass 0.2 m to the east
+    along = 0.5 * (t % 100.0)
+    pos = np.column_stack([along, np.where(t >= 200, 0.2, 0.0), np.zeros_like(t)])
+    traj = _traj(t, pos, np.zeros_like(t))
+    alt = AltimeterSamples(t=t, altitude=np.full(t.size, 2.0))
+    cfg = VisionConfig(loop_spacing_s=10.0, loop_min_gap_s=30.0)
+    pf = camera_loop_pairs(t, traj, spec, altimeter=alt, config=cfg)
+    j, i = pf[:, 0], pf[:, 1]
+    assert len(pf) > 10
+    assert np.all(t[i] - t[j] >= 30.0)
+    assert np.all(j < 100), "every closure goes back to the first pass (earliest visit)"
+    np.testing.assert_array_equal(j, i % 100)  # the same place on the first pass
+    assert np.all(np.diff(t[i]) >= 10.0)  # spacing
+    assert np.all(np.diff(i) > 0)
+    # a third pass 0.6 m away is beyond 0.25 of the footprint (0.48 m): no closure from it
+    far = np.column_stack([along, np.where(t >= 200, 0.6, 0.0), np.zeros_like(t)])
+    pf_far = camera_loop_pairs(t, _traj(t, far, np.zeros_like(t)), spec, altimeter=alt, config=cfg)
+    assert np.all(pf_far[:, 1] < 200) and np.all(pf_far[:, 0] < 100)
+    # a heading change beyond loop_max_yaw_deg, a disabled search, no valid altimeter: none
+    turned = _traj(t, pos, np.where(t >= 100, np.radians(30.0), 0.0))
+    pf_t = camera_loop_pairs(t, turned, spec, altimeter=alt, config=cfg)
+    assert np.all(pf_t[:, 0] >= 100), "the turned passes only match each other"
+    turned_all = _traj(t, pos, np.radians(30.0) * (t // 100))
+    assert len(camera_loop_pairs(t, turned_all, spec, altimeter=alt, config=cfg)) == 0
+    off = VisionConfig(loop_closure=False)
+    assert camera_loop_pairs(t, traj, spec, altimeter=alt, config=off).shape == (0, 2)
+    dead = AltimeterSamples(t=t, altitude=np.full(t.size, 2.0), valid=np.zeros(t.size, bool))
+    assert camera_loop_pairs(t, traj, spec, altimeter=dead, config=cfg).shape == (0, 2)
+
+
+def test_loop_pairs_register_to_the_planted_motion(tex):
+    spec, frames, alt, ahrs, pos, rpy = _revisit(tex)
+    # the trajectory the search uses has drifted by 9 cm and 0.5 deg between the visits
+    drift = np.r_[np.zeros((4, 3)), np.tile([-0.05, -0.08, 0.0], (4, 1))]
+    traj = _traj(frames.t, pos + drift, rpy[:, 2] + np.r_[np.zeros(4), np.full(4, np.radians(0.5))])
+    cfg = VisionConfig(loop_spacing_s=0.0, loop_min_gap_s=30.0)
+    pf = camera_loop_pairs(frames.t, traj, spec, altimeter=alt, config=cfg)
+    np.testing.assert_array_equal(pf, [[0, 4], [1, 5], [2, 6], [3, 7]])
+    rel, rep = camera_relative_motions(
+        frames, spec, altimeter=alt, attitude=ahrs, pair_frames=pf, source="camera_loop", config=cfg
+    )
+    assert rel.source == "camera_loop" and rep.n_ok == 4
+    np.testing.assert_allclose(rel.t0, frames.t[:4])
+    np.testing.assert_allclose(rel.t1, frames.t[4:])
+    for r, (j, i) in enumerate(pf):
+        R0 = Rotation.from_euler("z", rpy[j, 2]).as_matrix()
+        want = np.r_[(R0.T @ (pos[i] - pos[j]))[:2], rpy[i, 2] - rpy[j, 2]]
+        np.testing.assert_allclose(rel.delta[r, :2], want[:2], atol=3e-3)
+        assert abs(rel.delta[r, 2] - want[2]) < 1e-3
+
+
+def test_explicit_consecutive_pairs_equal_the_sequence(tex):
+    spec, frames, alt, ahrs, _, _ = _revisit(tex)
+    seq, rep = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=1)
+    pf = camera_pair_frames(len(frames), 1)
+    exp, rep2 = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, pair_frames=pf)
+    np.testing.assert_array_equal(exp.delta, seq.delta)
+    np.testing.assert_array_equal(exp.cov, seq.cov)
+    np.testing.assert_array_equal(rep2.ok, rep.ok)
+
+
+def test_pair_frames_are_checked():
+    spec = CameraSpec()
+    t = np.arange(4) * 0.5
+    frames = CameraFrames(t=t, images=np.zeros((4, 480, 640), np.uint8))
+    alt = AltimeterSamples(t=t, altitude=np.full(4, 2.0))
+    with pytest.raises(DataError, match=r"pair_frames row 1 = \[2, 2\] is not \(j, i\) with 0 <= j < i < 4"):
+        camera_relative_motions(frames, spec, altimeter=alt, pair_frames=np.array([[0, 1], [2, 2]]))
+    with pytest.raises(DataError, match="pair_frames row 0 = \\[0, 9\\]"):
+        camera_relative_motions(frames, spec, altimeter=alt, pair_frames=np.array([[0, 9]]))
+    with pytest.raises(DataError, match="sorted by their second frame"):
+        camera_relative_motions(frames, spec, altimeter=alt, pair_frames=np.array([[0, 3], [1, 2]]))
