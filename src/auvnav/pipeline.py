@@ -25,12 +25,15 @@ Public API
     Typed result (estimates by name, fusion result, relative motions, reports, map, evaluation, timings, notes).
 
 ``progress(stage, fraction)`` is called as the work proceeds (the command line draws a bar per stage).
-Stages, in order of completion: ``prior``, ``sonar``, ``camera``, ``fusion``, ``baselines``, ``sonar_map``,
-``mosaic`` (placed with the fused/smoothed poses), ``evaluate``. The first three overlap: the camera odometry
-runs in chunks of contiguous frame pairs (``[run] camera_chunk_pairs``) in a pool of ``[run] workers`` spawned
-processes from the start, the prior runs in a thread meanwhile, and the sonar odometry (which needs the prior)
-takes the next free worker; the results do not depend on the number of workers (each chunk depends on its bounds
-alone). Progress may be reported from a thread.
+Stages, in order of completion: ``prior``, ``sonar``, ``camera``, ``loops``, ``fusion``, ``baselines``,
+``sonar_map``, ``mosaic`` (placed with the fused/smoothed poses), ``evaluate``. The first three overlap: the
+camera odometry runs in chunks of contiguous frame pairs (``[run] camera_chunk_pairs``) in a pool of ``[run]
+workers`` spawned processes from the start, the prior runs in a thread meanwhile, and the sonar odometry (which
+needs the prior) takes the next free worker; the results do not depend on the number of workers (each chunk
+depends on its bounds alone). ``loops`` then registers the loop closures, frames (and, when ``[sonar]
+loop_closure`` is on, scans) of a place seen before, found on the prior (:mod:`auvnav.vision.loops`,
+:mod:`auvnav.sonar.loops`): they enter the filter as ``camera_loop`` / ``sonar_loop`` relative motions. Progress
+may be reported from a thread.
 """
 
 from __future__ import annotations
@@ -72,7 +75,7 @@ from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
 __all__ = ["STAGES", "Progress", "RunResult", "run_mission", "start_kernel_warmup", "worker_pool", "write_outputs"]
 
 Progress = Callable[[str, float], None]
-STAGES = ("prior", "sonar", "camera", "fusion", "baselines", "sonar_map", "mosaic", "evaluate")
+STAGES = ("prior", "sonar", "camera", "loops", "fusion", "baselines", "sonar_map", "mosaic", "evaluate")
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,6 +199,7 @@ def _fusion_sensors(used: tuple[str, ...], *, relative: bool) -> set[str]:
         out |= {"heading", "attitude"}
     if relative:
         out |= {s for s in used if s in ("sonar", "camera")}
+        out |= {f"{s}_loop" for s in used if s in ("sonar", "camera")}
     return out
 
 
@@ -286,6 +290,12 @@ def run_mission(
             notes.append(f"sonar: no scan pair registered ({rep.summary()})")
         else:
             notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
+    if camera_job is not None or "sonar" in reports:
+        with clock.stage("loops"):
+            for src, (rel, rep) in _loop_closures(bundle, cfg, used, front, camera_job, reports, notes).items():
+                reports[src] = rep
+                if len(rel):
+                    relative[src] = rel
     with clock.stage("fusion"):
         _await_warmup(warmup)
         fres = None
@@ -629,6 +639,70 @@ def _camera_chunk(bounds: tuple[int, int], job: dict[str, Any]) -> tuple[Any, fl
     except (DataError, EstimationError) as exc:
         out = exc
     return out, time.perf_counter() - t0
+
+
+def _loop_closures(
+    bundle: MissionBundle,
+    cfg: AuvnavConfig,
+    used: tuple[str, ...],
+    front: _FrontEnds,
+    camera_job: dict[str, Any] | None,
+    reports: dict[str, Any],
+    notes: list[str],
+) -> dict[str, tuple[RelativeMotions, Any]]:
+    """Loop closures of the camera (and of the sonar when configured), found on the prior; by source.
+
+    Registered in this process: there are few of them (at most one per ``loop_spacing_s``), and each keeps a filter
+    clone alive. The prior is the front ends' (computed here when the sonar did not need one).
+    """
+    from .fusion import run_filter
+
+    vcfg = cfg.vision
+    scfg = getattr(cfg, "sonar", None)
+    want_cam = camera_job is not None and vcfg.loop_closure
+    want_sonar = "sonar" in reports and scfg is not None and scfg.loop_closure
+    if not (want_cam or want_sonar):
+        return {}
+    prior = front.prior
+    if prior is None:
+        prior = run_filter(bundle, cfg.fusion, sensors=_fusion_sensors(used, relative=False), name="prior").trajectory
+    out: dict[str, tuple[RelativeMotions, Any]] = {}
+    if want_cam:
+        from .vision import camera_loop_pairs, camera_relative_motions
+
+        job = camera_job
+        pf = camera_loop_pairs(
+            job["frames"].t, prior, job["spec"], altimeter=job["altimeter"], config=vcfg, every=job["every"]
+        )
+        if len(pf):
+            try:
+                out["camera_loop"] = camera_relative_motions(
+                    job["frames"],
+                    job["spec"],
+                    altimeter=job["altimeter"],
+                    attitude=job["attitude"],
+                    altimeter_mount=job["altimeter_mount"],
+                    config=vcfg,
+                    pair_frames=pf,
+                    source="camera_loop",
+                )
+            except (DataError, EstimationError) as exc:
+                notes.append(f"camera loop closure: not used ({exc})")
+    if want_sonar:
+        from .sonar.loops import sonar_loop_closures
+
+        try:
+            out["sonar_loop"] = sonar_loop_closures(
+                reports["sonar"].scans,
+                prior,
+                bundle.meta.sonar,
+                scfg,
+                altitude=bundle.altimeter,
+                altimeter=bundle.meta.altimeter,
+            )
+        except (DataError, EstimationError) as exc:
+            notes.append(f"sonar loop closure: not used ({exc})")
+    return out
 
 
 def _sonar_task(

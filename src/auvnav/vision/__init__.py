@@ -32,6 +32,9 @@ Ego-motion (for the fusion filter):
 * ``metric_motion(xy1, xy2, spec, *, rp1, rp2, height1_m, height2_m) -> MetricMotion`` for one pair;
   ``image_motion(H_21, shape) -> ImageMotion`` (pixels: tx, ty, angle, scale); ``undistort_points``.
 
+Loop closure (frames of a floor patch seen before, for the filter): ``camera_loop_pairs(t, trajectory, spec, *,
+altimeter, config=None, every=1) -> (P, 2)`` frame pairs ``(j, i)``, registered by ``camera_relative_motions(...,
+pair_frames=pairs, source="camera_loop")`` (:mod:`auvnav.vision.loops`).
 Mosaic: ``build_mosaic(images | CameraFrames, homographies=None, *, config=None, every=1, max_size_px=2048,
 blend=True, mask=None, reference=None, roi=None) -> Mosaic`` (``.image``, ``.coverage``, ``.canvas_from_frame``
 (N, 3, 3), ``.centres(shape)``); with ``reference=floor_rectification(spec, height_m=h, roll=r, pitch=p)`` and
@@ -73,6 +76,7 @@ from .homography import (
     refine_homography,
     symmetric_transfer_error,
 )
+from .loops import camera_loop_pairs
 from .matching import Matches, match_ncc
 from .mosaic import Mosaic, build_mosaic, chain_homographies
 from .register import Features, PairRegistration, detect_features, read_image, register_features, register_images
@@ -80,6 +84,7 @@ from .register import Features, PairRegistration, detect_features, read_image, r
 __all__ = [
     "Mosaic",
     "build_mosaic",
+    "camera_loop_pairs",
     "chain_homographies",
     "CameraMotionReport",
     "ImageMotion",
