@@ -195,18 +195,24 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
     # carries them as states (--plain-model: the default configuration)
     fcfg = FusionConfig() if plain else FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
     acfg = AuvnavConfig(fusion=fcfg)
+    # the same without the loop closures (odometry rows only): the paper's consecutive-pair measurements
+    acfg_odo = AuvnavConfig(fusion=fcfg, vision={"loop_closure": False}, sonar={"loop_closure": False})
     print(f"fusion model: {'default configuration' if plain else 'compass deviation + gyro scale states'}")
     base = ("imu", "dvl", "depth", "heading")
+    full_s = base + ("sonar", "camera")
     cols = [
-        ("INS+DVL+depth+compass", base, "fused"),
-        ("  smoothed", base, "smoothed"),
-        ("+ sonar + camera", base + ("sonar", "camera"), "fused"),
-        ("  smoothed", base + ("sonar", "camera"), "smoothed"),
-        ("INS only", base, "ins_only"),
-        ("constant velocity (Fig. 10)", base, "constant_velocity"),
-        ("DVL + compass dead reckoning", base, "dead_reckoning"),
+        ("INS+DVL+depth+compass", (base, "loops"), "fused"),
+        ("  smoothed", (base, "loops"), "smoothed"),
+        ("+ sonar + camera odometry", (full_s, "odometry"), "fused"),
+        ("  smoothed", (full_s, "odometry"), "smoothed"),
+        ("+ sonar + camera with loop closures", (full_s, "loops"), "fused"),
+        ("  smoothed", (full_s, "loops"), "smoothed"),
+        ("INS only", (base, "loops"), "ins_only"),
+        ("constant velocity (Fig. 10)", (base, "loops"), "constant_velocity"),
+        ("DVL + compass dead reckoning", (base, "loops"), "dead_reckoning"),
     ]
     table = np.full((len(seeds), len(cols)), np.nan)
+    ate = np.full((len(seeds), len(cols)), np.nan)  # horizontal RMS error over the run, m
     synth = np.full((len(seeds), 2), np.nan)
     extra = []
     nis_all: dict[str, list[np.ndarray]] = {}
@@ -215,16 +221,20 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
     for i, seed in enumerate(seeds):
         b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
         tr = b.truth
-        runs = {s: run_mission(b, acfg, sensors=s, smooth=True) for s in {c[1] for c in cols}}
+        runs = {
+            key: run_mission(b, acfg if key[1] == "loops" else acfg_odo, sensors=key[0], smooth=True)
+            for key in {c[1] for c in cols}
+        }
         for j, (_, sens, est) in enumerate(cols):
             traj = runs[sens].estimates.get(est)
             if traj is None:
                 continue
             pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
             table[i, j] = 100.0 * np.linalg.norm(traj.pos_n[-1, :2] - pt[-1, :2]) / tr.distance
-        full = runs[base + ("sonar", "camera")]
+            ate[i, j] = float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+        full = runs[(full_s, "loops")]
         fr, rel = full.fusion, full.relative
-        for k in ("sonar", "camera"):
+        for k in ("sonar", "camera", "camera_loop", "sonar_loop"):
             if k in fr.nis:
                 nis_all.setdefault(k, []).append(fr.nis[k])
         rng = np.random.default_rng(1000 + seed)
@@ -247,7 +257,7 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
                 f"{k} {fr.accepted.get(k, 0)}/{fr.rejected.get(k, 0)} "
                 f"{np.mean(fr.nis.get(k, [np.nan])):.2f}/{np.median(fr.nis.get(k, [np.nan])):.2f} "
                 f"{100 * fr.options.get(k + '_scale', np.full(1, np.nan))[-1]:+.2f} %"
-                for k in ("sonar", "camera")
+                for k in ("sonar", "camera", "camera_loop")
             )
         )
         print(f"seed {seed}: " + " ".join(f"{v:.3f}" for v in table[i]), flush=True)
@@ -256,25 +266,30 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
             save,
             seeds=np.array(seeds),
             table=table,
+            ate=ate,
             synth=synth,
             nees_base=np.stack(nees["base"]),
             nees_relative=np.stack(nees["relative"]),
             **{f"nis_{k}": np.concatenate(v) for k, v in nis_all.items()},
         )
     print()
-    print("| estimator | median final drift (% of distance) | max | seeds |")
-    print("|---|---|---|---|")
+    print("| estimator | median final drift (% of distance) | max | median horizontal ATE (m) | seeds |")
+    print("|---|---|---|---|---|")
     for j, (name, _, _) in enumerate(cols):
         v = table[:, j]
-        print(f"| {name.strip()} | {np.nanmedian(v):.3f} | {np.nanmax(v):.3f} | {int(np.isfinite(v).sum())} |")
+        print(
+            f"| {name.strip()} | {np.nanmedian(v):.4f} | {np.nanmax(v):.4f} | {np.nanmedian(ate[:, j]):.3f} | "
+            f"{int(np.isfinite(v).sum())} |"
+        )
     print()
-    worse = table[:, 2] > table[:, 0]
-    print(
-        "per seed (fused / + sonar + camera): "
-        + ", ".join(f"{a:.3f}/{c:.3f}" for a, c in zip(table[:, 0], table[:, 2], strict=True))
-        + f"; worse with the relative motions in {int(worse.sum())} of {len(seeds)} seeds"
-        + (f" (by up to {np.max(table[:, 2] - table[:, 0]):.3f} points)" if worse.any() else "")
-    )
+    for j, label in ((2, "+ sonar + camera odometry"), (4, "+ sonar + camera with loop closures")):
+        worse = table[:, j] > table[:, 0]
+        print(
+            f"per seed (fused / {label}): "
+            + ", ".join(f"{a:.4f}/{c:.4f}" for a, c in zip(table[:, 0], table[:, j], strict=True))
+            + f"; worse in {int(worse.sum())} of {len(seeds)} seeds"
+            + (f" (by up to {np.max(table[:, j] - table[:, 0]):.4f} points)" if worse.any() else "")
+        )
     ws = synth[:, 1] > synth[:, 0]
     print(
         "the same rows made consistent (truth + a draw of their covariance), per seed: "

@@ -65,6 +65,27 @@ def test_overlapping_camera_and_sonar_rows_are_never_worse(mission):
     assert np.all(both.nis_dof["camera"] == 3)
 
 
+def test_loop_closures_across_a_long_gap_bound_the_drift(mission):
+    """Rows between times 90 s apart (loop closures: 15 clones alive at once) pull the late track back to the
+    early one: smaller error over the closures' span than without, consistent NIS, every row served by a clone."""
+    b, _, _ = mission
+    rng = np.random.default_rng(11)
+    t0 = np.arange(5.0, 80.0, 5.0)
+    loops = _relative_from_truth(b.truth, t0, t0 + 90.0, [0.005, 0.005, np.deg2rad(0.05)], rng, "camera_loop")
+    base = run_filter(b, FusionConfig(), sensors={"dvl", "depth", "heading"})
+    r = run_filter(b, FusionConfig(), relative=[loops], sensors={"dvl", "depth", "heading", "camera_loop"})
+    assert r.accepted["camera_loop"] == len(loops) == 15
+    assert not r.reasons.get("camera_loop")
+    assert 1.0 < r.nis["camera_loop"].mean() < 6.0
+    span = (r.trajectory.t >= 95.0) & (r.trajectory.t <= 165.0)
+    e_loop = _herr(r.trajectory, b.truth)[span]
+    e_base = _herr(base.trajectory, b.truth)[span]
+    assert e_loop.mean() < 0.85 * e_base.mean()  # 0.056 against 0.074 m
+    # the state grew by 6 per clone and came back: the covariance stayed symmetric positive definite
+    P = r.trajectory.pos_cov_n
+    assert np.all(np.linalg.eigvalsh(P[:, :2, :2]) > 0)
+
+
 def test_clones_are_taken_at_the_exact_row_times_between_imu_samples():
     """Rows between off-grid times (never on the 200 Hz IMU samples) from the closed-form motion, noiseless IMU and
     a 0.5 mm sigma: the filter predicts them exactly (NIS about 1e-12), so the clone holds the state at t0 itself
