@@ -159,22 +159,33 @@ def _nees(traj, tr, tq):
     return state_nees(traj.at(tq) if hasattr(traj, "at") else traj, tr)
 
 
+def _true_rows(rm, tr):
+    """The truth's motion ``(dx, dy, dyaw)`` over the rows' ``(t0, t1)``, in the level heading frame at ``t0``."""
+    from auvnav.geometry import interp_rotations, interp_vectors
+
+    p0, p1 = interp_vectors(tr.t, tr.pos_n, rm.t0), interp_vectors(tr.t, tr.pos_n, rm.t1)
+    y0 = interp_rotations(tr.t, tr.att, rm.t0).as_euler("ZYX")[:, 0]
+    y1 = interp_rotations(tr.t, tr.att, rm.t1).as_euler("ZYX")[:, 0]
+    dn = p1 - p0
+    c, s = np.cos(y0), np.sin(y0)
+    return np.stack([c * dn[:, 0] + s * dn[:, 1], -s * dn[:, 0] + c * dn[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1)
+
+
+def _row_errors(rm, tr):
+    """Median translation (m) and yaw (deg) error of relative-motion rows against the truth, and their mean NEES."""
+    e = rm.delta - _true_rows(rm, tr)
+    e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
+    nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(rm.cov), e)
+    return float(np.median(np.hypot(e[:, 0], e[:, 1]))), float(np.degrees(np.median(np.abs(e[:, 2])))), nees.mean()
+
+
 def _synthetic(rel, tr, rng):
     """The front ends' rows (same t0, t1, covariance) with the truth's motion plus a draw of their covariance."""
-    from auvnav.geometry import interp_rotations, interp_vectors
     from auvnav.types import RelativeMotions
 
     out = []
     for src, rm in rel.items():
-        p0, p1 = interp_vectors(tr.t, tr.pos_n, rm.t0), interp_vectors(tr.t, tr.pos_n, rm.t1)
-        y0 = interp_rotations(tr.t, tr.att, rm.t0).as_euler("ZYX")[:, 0]
-        y1 = interp_rotations(tr.t, tr.att, rm.t1).as_euler("ZYX")[:, 0]
-        dn = p1 - p0
-        c, s = np.cos(y0), np.sin(y0)
-        true = np.stack(
-            [c * dn[:, 0] + s * dn[:, 1], -s * dn[:, 0] + c * dn[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1
-        )
-        z = true + np.einsum("nij,nj->ni", np.linalg.cholesky(rm.cov), rng.standard_normal((len(rm), 3)))
+        z = _true_rows(rm, tr) + np.einsum("nij,nj->ni", np.linalg.cholesky(rm.cov), rng.standard_normal((len(rm), 3)))
         out.append(RelativeMotions(rm.t0, rm.t1, z, rm.cov, src))
     return out
 
@@ -260,7 +271,16 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
                 for k in ("sonar", "camera", "camera_loop")
             )
         )
-        print(f"seed {seed}: " + " ".join(f"{v:.3f}" for v in table[i]), flush=True)
+        extra.append(
+            f"seed {seed}: rows against the truth (median translation m / yaw deg, mean NEES): "
+            + ", ".join(
+                f"{k} {len(rm)} rows {e[0]:.4f} / {e[1]:.3f} / {e[2]:.2f}"
+                for k, rm in rel.items()
+                if len(rm)
+                for e in [_row_errors(rm, tr)]
+            )
+        )
+        print(f"seed {seed}: " + " ".join(f"{v:.4f}" for v in table[i]), flush=True)
     if save:
         np.savez(
             save,
