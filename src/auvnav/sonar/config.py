@@ -153,9 +153,19 @@ class SonarConfig(BaseModel):
         1.5, gt=0.0, description="reject a loop match whose translation differs from the trajectory's by more, m"
     )
     loop_iterations: int = Field(
-        1, ge=0, le=5, description="re-registrations of a loop match centred on its own estimate"
+        2, ge=0, le=5, description="re-registrations of a loop match centred on its own estimate"
     )
     loop_tries: int = Field(2, ge=1, le=10, description="candidates registered per scan until one is accepted")
+    loop_rotation_method: Literal["search", "polar"] = Field(
+        "search",
+        description="loop rotation by a search over rotations, each with its translation correlation, on scans "
+        "cropped to their common footprint ('search'); or the odometry's polar step, which takes the "
+        "trajectory's translation as given ('polar')",
+    )
+    loop_max_rotation_deg: float = Field(
+        3.0, gt=0.0, le=20.0, description="rotation searched either side of the trajectory's, deg (search)"
+    )
+    loop_rotation_step_deg: float = Field(0.25, gt=0.0, le=2.0, description="rotation search step, deg (search)")
 
     # --- map ---
     map_cell_m: float = Field(0.2, gt=0.0, description="sonar map cell, m (coarsened if the map would be too big)")

@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from scipy.spatial.transform import Rotation
 
 from ..geometry import interp_rotations, interp_vectors, se2_compose, se2_inverse, wrap_angle
@@ -77,9 +76,7 @@ class LoopClosureReport:
         )
 
 
-def loop_candidates(
-    scans: list[Scan], trajectory: Trajectory, config: SonarConfig | None = None
-) -> list[list[int]]:
+def loop_candidates(scans: list[Scan], trajectory: Trajectory, config: SonarConfig | None = None) -> list[list[int]]:
     """Earlier scans of the same place, per scan, in the order they are to be tried.
 
     Parameters
@@ -166,7 +163,8 @@ def sonar_loop_closures(
         why = "no trajectory to find revisits with"
     if why:
         return empty, LoopClosureReport(len(scans), 0, 0, 0, [], [], reason=why)
-    rcfg = cfg.model_copy(update={"prior_gate_m": cfg.loop_prior_gate_m})
+    rcfg = _registration_config(cfg)
+    crop = cfg.loop_rotation_method == "search"
     cands = loop_candidates(scans, trajectory, cfg)
     matches: list[ScanMatch] = []
     rejections: list[tuple[int, int, str]] = []
@@ -175,15 +173,13 @@ def sonar_loop_closures(
         for j in order:
             a, b = scans[j], scans[k]
             h = _pair_height(altitude, a, b, spec, altimeter)
-            mt = register_scans(a, b, rcfg, spec=spec, trajectory=trajectory, height=h)
+            mt = register_scans(a, b, rcfg, spec=spec, trajectory=trajectory, height=h, crop_search=crop)
             for _ in range(cfg.loop_iterations):
                 if not mt:
                     break
                 # the polar rotation step trusts the prior translation, and the trajectory's drift between the
                 # visits (what is being measured) would turn into a rotation error: re-centre on the estimate
-                mt = register_scans(
-                    a, b, rcfg, spec=spec, trajectory=_recentred(trajectory, a, b, mt, spec), height=h
-                )
+                mt = register_scans(a, b, rcfg, spec=spec, trajectory=_recentred(trajectory, a, b, mt, spec), height=h)
             matches.append(mt)
             if not mt:
                 rejections.append((a.index, b.index, mt.reason))
@@ -210,6 +206,20 @@ def sonar_loop_closures(
         matches=matches,
     )
     return motions, report
+
+
+def _registration_config(cfg: SonarConfig) -> SonarConfig:
+    """The odometry's registration settings with the loop closure's overrides (``loop_*`` fields)."""
+    update: dict = {"prior_gate_m": cfg.loop_prior_gate_m}
+    if cfg.loop_rotation_method == "search":
+        # a narrow search about the trajectory's heading: its profile is flat by nature, so no contrast test
+        update |= {
+            "rotation_method": "search",
+            "max_rotation_deg": cfg.loop_max_rotation_deg,
+            "rotation_step_deg": cfg.loop_rotation_step_deg,
+            "min_rotation_contrast": 0.0,
+        }
+    return cfg.model_copy(update=update)
 
 
 def _recentred(trajectory: Trajectory, a: Scan, b: Scan, mt: ScanMatch, spec: SonarSpec | None) -> Trajectory:

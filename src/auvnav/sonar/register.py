@@ -680,6 +680,7 @@ def register_scans(
     spec: SonarSpec | None = None,
     trajectory: Trajectory | None = None,
     height: float | None = None,
+    crop_search: bool = False,
 ) -> ScanMatch:
     """Register scan ``b`` onto scan ``a``: the head motion between their mid-times (paper eq. 6 and beyond).
 
@@ -711,6 +712,10 @@ def register_scans(
     height : float, optional
         Height of the head above the floor for the slant-range projection, m (default: ``slant_height_m``
         of the configuration; none when unset).
+    crop_search : bool
+        With ``rotation_method="search"`` and a trajectory, also crop both scans to their common footprint at
+        the trajectory's motion (``footprint="common"``), as the polar path does (loop closure:
+        :mod:`auvnav.sonar.loops`, which re-centres the trajectory on the estimate and registers again).
 
     Returns
     -------
@@ -778,30 +783,29 @@ def register_scans(
 
     use_polar = cfg.rotation_method == "polar" and trajectory is not None and cfg.use_prior
     unobserved = ""  # the reason why the rotation is held at the prior's (empty: it is measured)
+    crop = cfg.footprint == "common" and trajectory is not None and cfg.use_prior and (use_polar or crop_search)
+    if crop:
+        # keep of each scan only the returns the other scan also observed at the prior motion: the part of
+        # the scene that leaves the footprint then cannot pull the peak towards zero shift
+        # each keeps what lies in BOTH footprints (so the two crops cover the same part of the scene); the
+        # filled wedges are eroded by one pixel, since the polygon fill also sets every pixel its outline
+        # touches (a dilation that lets back a strip of what left the other footprint)
+        nf, cf = n, cell
+        ma = _erode(scan_footprint(a, n=nf, cell=cf, **kf))
+        mb = _erode(scan_footprint(b, n=nf, cell=cf, **kf))
+        cp, sp = math.cos(prior[2]), math.sin(prior[2])
+        xa, ya, wa = pts_a
+        xb, yb, wb = pts_b
+        keep_a = in_mask(ma, xa, ya, cf) & in_mask(
+            mb, cp * (xa - prior[0]) + sp * (ya - prior[1]), -sp * (xa - prior[0]) + cp * (ya - prior[1]), cf
+        )
+        keep_b = in_mask(mb, xb, yb, cf) & in_mask(ma, cp * xb - sp * yb + prior[0], sp * xb + cp * yb + prior[1], cf)
+        if not keep_a.any() or not keep_b.any():
+            return _fail(a, b, "the two scans' footprints do not overlap at the prior motion", "cartesian")
+        pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
+        pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
+        img_a = rasterize(*pts_a, n=n, cell=cell, blur_cells=blur)
     if use_polar:
-        if cfg.footprint == "common":
-            # keep of each scan only the returns the other scan also observed at the prior motion: the part of
-            # the scene that leaves the footprint then cannot pull the peak towards zero shift
-            # each keeps what lies in BOTH footprints (so the two crops cover the same part of the scene); the
-            # filled wedges are eroded by one pixel, since the polygon fill also sets every pixel its outline
-            # touches (a dilation that lets back a strip of what left the other footprint)
-            nf, cf = n, cell
-            ma = _erode(scan_footprint(a, n=nf, cell=cf, **kf))
-            mb = _erode(scan_footprint(b, n=nf, cell=cf, **kf))
-            cp, sp = math.cos(prior[2]), math.sin(prior[2])
-            xa, ya, wa = pts_a
-            xb, yb, wb = pts_b
-            keep_a = in_mask(ma, xa, ya, cf) & in_mask(
-                mb, cp * (xa - prior[0]) + sp * (ya - prior[1]), -sp * (xa - prior[0]) + cp * (ya - prior[1]), cf
-            )
-            keep_b = in_mask(mb, xb, yb, cf) & in_mask(
-                ma, cp * xb - sp * yb + prior[0], sp * xb + cp * yb + prior[1], cf
-            )
-            if not keep_a.any() or not keep_b.any():
-                return _fail(a, b, "the two scans' footprints do not overlap at the prior motion", "cartesian")
-            pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
-            pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
-            img_a = rasterize(*pts_a, n=n, cell=cell, blur_cells=blur)
         # the prior translation decouples the bearing shift from the translation: one polar correlation
         rot = _polar_rotation(pts_a, pts_b, a, cfg, prior, rmax, cell)
         if isinstance(rot, _Unobserved) and cfg.ambiguous_rotation == "translation":
