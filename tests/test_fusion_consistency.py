@@ -4,6 +4,8 @@ DVL-aided filter lies inside the 95 % chi-square bounds (Bar-Shalom, Li, Kirubar
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -37,9 +39,24 @@ def test_compass_deviation_states_recover_the_simulators_deviation(sim3):
     est = np.rad2deg(r.options["compass_deviation"][-1])
     assert np.allclose(est, dev, atol=0.1), est
     assert 0.85 < r.nis["heading"].mean() < 1.15
-    plain = run_filter(b, FusionConfig(), sensors=BASE)
+    plain = run_filter(b, FusionConfig(estimate_compass_deviation=False), sensors=BASE)
     assert "compass_deviation" not in plain.options
     assert plain.nis["heading"].mean() > 2.0
+    # by default the filter follows mission.toml: the simulator declares its deviation (1 deg) and gyro scale error
+    assert b.meta.heading.deviation_sigma_deg == pytest.approx(1.0) and b.meta.imu.gyro_scale_ppm > 0
+    auto = run_filter(b, FusionConfig(), sensors=BASE)
+    assert "compass_deviation" in auto.options and "gyro_scale" in auto.options
+    calibrated = dataclasses.replace(
+        b,
+        meta=b.meta.model_copy(
+            update={
+                "heading": b.meta.heading.model_copy(update={"deviation_sigma_deg": 0.0}),
+                "imu": b.meta.imu.model_copy(update={"gyro_scale_ppm": 0.0}),
+            }
+        ),
+    )
+    none = run_filter(calibrated, FusionConfig(), sensors=BASE)
+    assert "compass_deviation" not in none.options and "gyro_scale" not in none.options
 
 
 def test_random_constant_bias_model_keeps_the_turn_on_bias(sim3):

@@ -62,21 +62,30 @@ class FusionConfig(BaseModel):
         description="add a depth-sensor offset state (unobservable: keeps the down covariance honest about it)",
     )
     depth_bias_sigma_m: float = Field(0.03, gt=0, description="prior one-sigma depth-sensor offset, m")
-    estimate_compass_deviation: bool = Field(
-        False,
+    estimate_compass_deviation: bool | None = Field(
+        None,
         description=(
             "add four compass deviation states B, C, D, E (heading reads yaw + B sin + C cos + D sin 2 + E cos 2 "
-            "of the yaw; observable as the vehicle turns)"
+            "of the yaw; observable as the vehicle turns); unset: when mission.toml declares "
+            "heading.deviation_sigma_deg > 0"
         ),
     )
-    compass_deviation_sigma_deg: float = Field(
-        1.0, gt=0, description="prior one-sigma of each compass deviation coefficient, deg"
+    compass_deviation_sigma_deg: float | None = Field(
+        None,
+        gt=0,
+        description="prior one-sigma of each compass deviation coefficient, deg (unset: the mission's "
+        "heading.deviation_sigma_deg, else 1.0)",
     )
-    estimate_gyro_scale: bool = Field(
-        False, description="add three gyro scale-factor states (the gyro reads (1 + s) times the body rate)"
+    estimate_gyro_scale: bool | None = Field(
+        None,
+        description="add three gyro scale-factor states (the gyro reads (1 + s) times the body rate); unset: when "
+        "mission.toml declares imu.gyro_scale_ppm > 0",
     )
-    gyro_scale_sigma_ppm: float = Field(
-        200.0, gt=0, description="prior one-sigma gyro scale-factor error, ppm (tactical grade: 100-300)"
+    gyro_scale_sigma_ppm: float | None = Field(
+        None,
+        gt=0,
+        description="prior one-sigma gyro scale-factor error, ppm (unset: the mission's imu.gyro_scale_ppm, else "
+        "200, a tactical grade's 100-300)",
     )
     estimate_relative_scale: bool = Field(
         True, description="add a scale-factor state per relative-motion source (sonar, camera displacements)"

@@ -364,11 +364,18 @@ def run_filter(
     i_db = -1
     if cfg.estimate_depth_bias and "depth" in use and bundle.depth is not None:
         i_db, n = n, n + 1
+    # compass deviation and gyro scale states: as configured, else as the mission declares its sensors
+    dev_decl = meta.heading.deviation_sigma_deg if meta.heading is not None else 0.0
+    want_dev = cfg.estimate_compass_deviation if cfg.estimate_compass_deviation is not None else dev_decl > 0
+    dev_sigma = cfg.compass_deviation_sigma_deg or (dev_decl if dev_decl > 0 else 1.0)
+    gs_decl = ispec.gyro_scale_ppm
+    want_gs = cfg.estimate_gyro_scale if cfg.estimate_gyro_scale is not None else gs_decl > 0
+    gs_sigma = cfg.gyro_scale_sigma_ppm or (gs_decl if gs_decl > 0 else 200.0)
     i_dev = -1
-    if cfg.estimate_compass_deviation and "heading" in use and bundle.heading is not None:
+    if want_dev and "heading" in use and bundle.heading is not None:
         i_dev, n = n, n + 4
     i_gs = -1
-    if cfg.estimate_gyro_scale:
+    if want_gs:
         i_gs, n = n, n + 3
     NB = n
 
@@ -553,9 +560,9 @@ def run_filter(
     if i_db >= 0:
         P[i_db, i_db] = cfg.depth_bias_sigma_m**2
     if i_dev >= 0:
-        P[i_dev : i_dev + 4, i_dev : i_dev + 4] = np.eye(4) * (cfg.compass_deviation_sigma_deg * DEG) ** 2
+        P[i_dev : i_dev + 4, i_dev : i_dev + 4] = np.eye(4) * (dev_sigma * DEG) ** 2
     if i_gs >= 0:
-        P[i_gs : i_gs + 3, i_gs : i_gs + 3] = np.eye(3) * (cfg.gyro_scale_sigma_ppm * 1e-6) ** 2
+        P[i_gs : i_gs + 3, i_gs : i_gs + 3] = np.eye(3) * (gs_sigma * 1e-6) ** 2
     for q in range(rs0, rs1):
         P[q, q] = cfg.relative_scale_sigma**2
 

@@ -86,13 +86,12 @@ def run_to_folder(
 def demo_config(config: AuvnavConfig | None = None, *, duration_s: float = 300.0) -> AuvnavConfig:
     """The demo's configuration: a pool mission of ``duration_s`` with every sensor, the camera at 4 frames/s.
 
-    The paper processes one frame in five of its 20 frames/s camera (Section V); 4 frames/s is the same.
-    Unless the configuration sets them, the filter also models what the simulated vehicle's sensors have:
-    compass deviation states when the simulated compass has a deviation, and gyro scale-factor states (a user
-    with such a compass and IMU would switch them on; without them the filter is over-confident in yaw).
+    The paper processes one frame in five of its 20 frames/s camera (Section V); 4 frames/s is the same. The
+    simulated mission declares its compass deviation and gyro scale error in mission.toml
+    (``heading.deviation_sigma_deg``, ``imu.gyro_scale_ppm``), so the filter models them unless the configuration
+    says otherwise.
     """
     cfg = config or AuvnavConfig()
-    chosen = cfg.fusion.model_fields_set
     if not duration_s > 0:
         raise ConfigError(f"--duration: expected a positive number of seconds, got {duration_s}")
     data = cfg.model_dump()
@@ -100,11 +99,6 @@ def demo_config(config: AuvnavConfig | None = None, *, duration_s: float = 300.0
     data["sim"]["scenario"] = "pool"
     data["sim"]["camera"]["fps"] = min(float(data["sim"]["camera"]["fps"]), 4.0)
     data["run"]["smooth"] = True
-    heading = data["sim"]["heading"]
-    if "estimate_compass_deviation" not in chosen:
-        data["fusion"]["estimate_compass_deviation"] = not heading["noiseless"] and any(heading["deviation_deg"])
-    if "estimate_gyro_scale" not in chosen:
-        data["fusion"]["estimate_gyro_scale"] = True
     try:
         return AuvnavConfig.model_validate(data)
     except Exception as exc:  # pydantic ValidationError: report the first problem on one line

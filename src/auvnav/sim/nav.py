@@ -140,6 +140,7 @@ def simulate_imu(
         bias_correlation_time_s=tau,
         gyro_turn_on_bias_deg_h=0.0 if cfg.noiseless else cfg.figure("gyro_turn_on_bias_deg_h"),
         accel_turn_on_bias_mg=0.0 if cfg.noiseless else cfg.figure("accel_turn_on_bias_mg"),
+        gyro_scale_ppm=0.0 if cfg.noiseless else cfg.figure("gyro_scale_ppm"),
     )
     return ImuSamples(t, gyro, accel), spec, errs
 
@@ -231,7 +232,11 @@ def simulate_heading(
     yaw = truth.state(t).rpy[:, 2]
     if not cfg.noiseless:
         yaw = yaw + compass_deviation(yaw, cfg.deviation_deg) + rng.standard_normal(t.size) * cfg.sigma_deg * DEG
-    spec = HeadingSpec(file="heading.csv", rate_hz=cfg.rate_hz, sigma_deg=max(cfg.sigma_deg, 1e-6))
+    # the deviation is declared by its size (the largest coefficient) as the one-sigma of an uncalibrated compass
+    dev = 0.0 if cfg.noiseless else float(np.max(np.abs(cfg.deviation_deg)))
+    spec = HeadingSpec(
+        file="heading.csv", rate_hz=cfg.rate_hz, sigma_deg=max(cfg.sigma_deg, 1e-6), deviation_sigma_deg=dev
+    )
     return HeadingSamples(t, wrap_angle(yaw)), spec
 
 

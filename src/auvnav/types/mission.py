@@ -95,6 +95,9 @@ class ImuSpec(_Sensor):
     accel_bias_instability_mg: float = Field(0.05, ge=0, description="accelerometer bias instability, mg")
     bias_correlation_time_s: float = Field(300.0, gt=0, description="Gauss-Markov bias correlation time, s")
     gyro_turn_on_bias_deg_h: float = Field(0.0, ge=0, description="one-sigma turn-on gyro bias, deg/h")
+    gyro_scale_ppm: float = Field(
+        0.0, ge=0, description="one-sigma gyro scale-factor error, ppm (0: calibrated, no scale states by default)"
+    )
     accel_turn_on_bias_mg: float = Field(0.0, ge=0, description="one-sigma turn-on accelerometer bias, mg")
 
 
@@ -119,6 +122,12 @@ class HeadingSpec(_Sensor):
 
     rate_hz: float = Field(10.0, gt=0, description="nominal sample rate, Hz")
     sigma_deg: float = Field(1.0, gt=0, description="one-sigma heading noise, deg")
+    deviation_sigma_deg: float = Field(
+        0.0,
+        ge=0,
+        description="one-sigma of each uncalibrated compass deviation coefficient B, C, D, E (a heading-dependent "
+        "error), deg (0: calibrated, no deviation states by default)",
+    )
 
 
 class AttitudeSpec(_Sensor):
