@@ -441,6 +441,65 @@ def bench_import(repeat: int) -> None:
     )
 
 
+def _loop_truth(rm, truth) -> np.ndarray:
+    """True body motions ``(dx, dy, dyaw)`` between the rows' times, (K, 3)."""
+    out = np.zeros((len(rm), 3))
+    for k in range(len(rm)):
+        pp = planar_poses(truth, np.array([rm.t0[k], rm.t1[k]]))
+        out[k] = se2_between(pp[0], pp[1])
+    return out
+
+
+def bench_loops(seeds: list[int], sectors: list[float], duration: float, max_distance: float) -> None:
+    """Sonar loop closure on the simulated pool, against the prior it is searched with (the aided-INS pass of the
+    pipeline: DVL, depth, compass heading and attitude, compass deviation and gyro scale estimated): the loop
+    rows' error, the prior's own relative-pose error on the same pairs, and the NEES of the rows."""
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.sim import make_sim_config, simulate
+    from auvnav.sonar.loops import sonar_loop_closures
+
+    print(
+        f"\nSonar loop closure, simulated pool ({duration:g} s, camera off), prior = aided-INS pass; loops within "
+        f"{max_distance:g} m and 10 deg of an earlier scan >= 30 s before; errors against the truth, median "
+        "(p90); NEES on 3 dof (chi-square(3): mean 3, median 2.37)"
+    )
+    hdr = (
+        f"{'sector':>6} {'seed':>4} {'method':<7} {'loops':>7} {'loop err m':>12} {'deg':>6} {'prior err m':>12} "
+        f"{'deg':>6} {'NEES mean':>9} {'med':>6} {'time s':>6}"
+    )
+    print(hdr)
+    for sector in sectors:
+        for seed in seeds:
+            sim = make_sim_config({"camera": {"enabled": False}, "sonar": {"sector_deg": sector}}, duration_s=duration)
+            b = simulate(sim, seed=seed).bundle
+            fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+            prior = run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"}, name="prior").trajectory
+            kw = {"altitude": b.altimeter, "altimeter": b.meta.altimeter}
+            _, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=prior, **kw)
+            for method in ("search", "polar"):
+                cfg = SonarConfig(loop_closure=True, loop_max_distance_m=max_distance, loop_rotation_method=method)
+                t0 = time.perf_counter()
+                rm, lrep = sonar_loop_closures(rep.scans, prior, b.meta.sonar, cfg, **kw)
+                dt = time.perf_counter() - t0
+                if not len(rm):
+                    print(f"{sector:>6g} {seed:>4d} {method:<7} {lrep.n_accepted:>3d}/{lrep.n_tried:<3d}")
+                    continue
+                true = _loop_truth(rm, b.truth)
+                pp0, pp1 = planar_poses(prior, rm.t0), planar_poses(prior, rm.t1)
+                e = rm.delta - true
+                ep = np.array([se2_between(x, y) for x, y in zip(pp0, pp1, strict=True)]) - true
+                e[:, 2], ep[:, 2] = wrap_angle(e[:, 2]), wrap_angle(ep[:, 2])
+                nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(rm.cov), e)
+                et, ept = np.hypot(e[:, 0], e[:, 1]), np.hypot(ep[:, 0], ep[:, 1])
+                yaw, yaw_p = np.degrees(np.median(abs(e[:, 2]))), np.degrees(np.median(abs(ep[:, 2])))
+                print(
+                    f"{sector:>6g} {seed:>4d} {method:<7} {lrep.n_accepted:>3d}/{lrep.n_tried:<3d} "
+                    f"{np.median(et):>5.3f} ({np.percentile(et, 90):.2f}) {yaw:>6.2f} "
+                    f"{np.median(ept):>5.3f} ({np.percentile(ept, 90):.2f}) {yaw_p:>6.2f} "
+                    f"{nees.mean():>9.2f} {np.median(nees):>6.2f} {dt:>6.1f}"
+                )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=7, help="timing repeats (best of)")
@@ -450,7 +509,18 @@ def main() -> None:
     ap.add_argument("--scans", type=int, default=12, help="real scans per log for the cycle check")
     ap.add_argument("--quick", action="store_true", help="short simulation, fewer scans")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: timing,sim,real,import")
+    ap.add_argument("--loops", action="store_true", help="only the loop-closure table (600 s missions, slow)")
+    ap.add_argument("--loop-seeds", default="0,1,2", help="comma list of seeds for --loops")
+    ap.add_argument("--loop-sectors", default="135,360", help="comma list of sonar sectors (deg) for --loops")
+    ap.add_argument("--loop-duration", type=float, default=600.0, help="mission length for --loops, s")
+    ap.add_argument("--loop-distance", type=float, default=6.0, help="loop_max_distance_m for --loops")
     args = ap.parse_args()
+    if args.loops:
+        print(f"load average at start: {os.getloadavg()[0]:.1f}")
+        seeds = [int(v) for v in args.loop_seeds.split(",")]
+        sectors = [float(v) for v in args.loop_sectors.split(",")]
+        bench_loops(seeds, sectors, args.loop_duration, args.loop_distance)
+        return
     if args.quick:
         args.duration, args.scans, args.repeat = 60.0, 6, 3
     skip = set(filter(None, args.skip.split(",")))

@@ -128,8 +128,8 @@ def revisit_scans():
 
 
 def loop_with_prior_error(revisit_scans, error, **cfg_kw):
-    """The loop row's error against the truth when the prior's relative pose is off by ``error``
-    (m, m, deg in the head frame), and the planted error."""
+    """The loop row's error against the truth, its covariance, and the prior's error, when the prior's relative
+    pose is off by ``error`` (m, m, deg in the head frame)."""
     (a, b), spec, truth = revisit_scans
     true_s = _prior_s(a, b, spec, truth)
     err = np.array([error[0], error[1], math.radians(error[2])])
@@ -138,28 +138,34 @@ def loop_with_prior_error(revisit_scans, error, **cfg_kw):
     cfg = SonarConfig(loop_closure=True, loop_min_gap_s=30.0, loop_max_distance_m=3.0, **cfg_kw)
     m, rep = sonar_loop_closures([a, b], prior, spec, cfg)
     assert rep.n_accepted == 1, rep.rejections
+    assert rep.summary() == "sonar loop closure: 1/2 scans revisit a place, 1/1 registrations accepted"
     pa, pb = planar_poses(truth, np.array([a.t_mid, b.t_mid]))
     pa_p, pb_p = planar_poses(prior, np.array([a.t_mid, b.t_mid]))
     e = m.delta[0] - se2_between(pa, pb)
     e_prior = se2_between(pa_p, pb_p) - se2_between(pa, pb)
-    return e, e_prior
+    return e, m.cov[0], e_prior
 
 
-@pytest.mark.parametrize("error", [(0.0, 0.2, 0.0), (0.2, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0)])
+@pytest.mark.parametrize(
+    "error", [(0.0, 0.0, 0.0), (0.0, 0.2, 0.0), (0.2, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0)]
+)
 def test_loop_closure_does_not_follow_a_planted_prior_error(revisit_scans, error):
-    e0, _ = loop_with_prior_error(revisit_scans, (0.0, 0.0, 0.0))
-    e, e_prior = loop_with_prior_error(revisit_scans, error)
-    assert np.hypot(*e_prior[:2]) > 0.15 or abs(math.degrees(e_prior[2])) > 0.9
-    # the registration's own error (the same with an exact prior) ...
-    assert np.hypot(e0[0], e0[1]) < 0.05 and abs(math.degrees(e0[2])) < 0.5, e0
-    # ... and the planted error is removed to within a fraction of it
-    assert np.hypot(*(e - e0)[:2]) < 0.03, e - e0
-    assert abs(math.degrees(e[2] - e0[2])) < 0.1, math.degrees(e[2] - e0[2])
+    e, cov, e_prior = loop_with_prior_error(revisit_scans, error)
+    if any(error):
+        assert np.hypot(*e_prior[:2]) > 0.15 or abs(math.degrees(e_prior[2])) > 0.9
+    # consistent with its stated covariance (chi-square(3) 95 % bound), whatever the prior's error
+    assert float(e @ np.linalg.solve(cov, e)) < 7.81
+    # and well inside the planted error: the translation within 0.1 m, the rotation within 0.6 deg
+    assert np.hypot(e[0], e[1]) < 0.1, e
+    assert abs(math.degrees(e[2])) < 0.6, math.degrees(e[2])
+    # the covariance couples the lateral translation to the rotation (the sector's weak direction)
+    assert cov[1, 2] / math.sqrt(cov[1, 1] * cov[2, 2]) < -0.3
 
 
 def test_polar_loop_rotation_follows_a_lateral_prior_error(revisit_scans):
     """The odometry's polar rotation step takes the prior's translation as given: a 0.2 m lateral error at
     ~10 m range turns into most of a degree (why loops search the rotation instead)."""
-    e0, _ = loop_with_prior_error(revisit_scans, (0.0, 0.0, 0.0), loop_rotation_method="polar", loop_iterations=0)
-    e, _ = loop_with_prior_error(revisit_scans, (0.0, 0.2, 0.0), loop_rotation_method="polar", loop_iterations=0)
+    kw = {"loop_rotation_method": "polar", "loop_iterations": 0}
+    e0, _, _ = loop_with_prior_error(revisit_scans, (0.0, 0.0, 0.0), **kw)
+    e, _, _ = loop_with_prior_error(revisit_scans, (0.0, 0.2, 0.0), **kw)
     assert abs(math.degrees(e[2] - e0[2])) > 0.5

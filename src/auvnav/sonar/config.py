@@ -156,6 +156,12 @@ class SonarConfig(BaseModel):
         2, ge=0, le=5, description="re-registrations of a loop match centred on its own estimate"
     )
     loop_tries: int = Field(2, ge=1, le=10, description="candidates registered per scan until one is accepted")
+    loop_cov_scale: float = Field(
+        4.5,
+        gt=0.0,
+        description="multiplies each loop row's covariance: the model error of a change of viewpoint between the "
+        "visits (wall visibility, speckle) that the correlation's curvature does not see",
+    )
     loop_rotation_method: Literal["search", "polar"] = Field(
         "search",
         description="loop rotation by a search over rotations, each with its translation correlation, on scans "

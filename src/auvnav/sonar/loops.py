@@ -11,11 +11,32 @@ Candidates come from a trajectory (the prior aided-INS pass of the pipeline, dea
 estimate): scan ``j`` is a candidate for scan ``k`` when it lies ``loop_min_gap_s`` or more before it, within
 ``loop_max_distance_m`` and ``loop_max_yaw_deg`` of it on the trajectory, and has the same geometry. The
 earliest candidate is tried first (it anchors the scan to the first visit, whose state carries the least drift),
-then the nearest; registration is :func:`~auvnav.sonar.register.register_scans` centred on the trajectory's
-relative pose, with the wider gate ``loop_prior_gate_m`` (the trajectory's own drift between the visits is what
-is being measured). This is the scan-matching form of loop closure used by pose-graph SLAM with sonar (e.g.
-Mallios et al., "Scan matching SLAM in underwater environments", Autonomous Robots 36, 2014), here fed to the
-filter rather than a graph.
+then the nearest, until one is accepted (``loop_tries``).
+
+Registration must measure the trajectory's drift between the visits, not repeat it. The odometry's registration
+(:func:`~auvnav.sonar.register.register_scans`) leans on the trajectory in two ways: both scans are cut to their
+common footprint *at the trajectory's motion* (the cut ends of the walls then coincide at that motion), and its
+polar rotation step takes the trajectory's translation as given (a lateral error ``e`` at range ``r`` turns into
+a rotation of about ``e / r``: 0.2 m at 10 m is 1.1 deg). Between consecutive scans that costs nothing (dead
+reckoning is good over one sweep, so the pull is small in metres, though those rows then partly repeat the
+trajectory); over a loop it makes the match follow the prior. So a loop is registered with
+``loop_rotation_method="search"``: for each rotation within ``loop_max_rotation_deg`` of the trajectory's, at
+``loop_rotation_step_deg`` steps, the best translation correlation on the two scans cropped to their common
+footprint, the rotation refined by a parabola through the best three scores; then registered again
+``loop_iterations`` times with the crop and the search centred on the previous estimate (a fixed-point
+iteration, :func:`_recentred`). ``loop_rotation_method="polar"`` keeps the odometry's rotation step.
+
+Covariance. A sector sees best the content some metres ahead and least the rotation about it, which it trades
+for a lateral translation: on the simulated pool the loop errors in lateral translation and rotation correlate
+at -0.93. The translation is the best one *at* the estimated rotation, so its covariance gets the coupling
+``J = d t / d theta`` (``couple_rotation`` of :func:`~auvnav.sonar.register.register_scans`:
+``cov_tt + J J^T var_theta``, cross terms ``J var_theta``), and the whole is multiplied by ``loop_cov_scale``
+(the model error of a change of viewpoint: which walls return above the threshold, speckle), set on simulated
+pool runs (docs/sonar.md, "Loop closure").
+
+This is the scan-matching form of loop closure used by pose-graph SLAM with sonar (e.g. Mallios et al., "Scan
+matching SLAM in underwater environments", Autonomous Robots 36, 2014), here fed to the filter rather than a
+graph.
 """
 
 from __future__ import annotations
@@ -164,7 +185,11 @@ def sonar_loop_closures(
     if why:
         return empty, LoopClosureReport(len(scans), 0, 0, 0, [], [], reason=why)
     rcfg = _registration_config(cfg)
-    crop = cfg.loop_rotation_method == "search"
+    kw_reg = {
+        "spec": spec,
+        "crop_search": cfg.loop_rotation_method == "search",
+        "couple_rotation": True,
+    }
     cands = loop_candidates(scans, trajectory, cfg)
     matches: list[ScanMatch] = []
     rejections: list[tuple[int, int, str]] = []
@@ -173,13 +198,13 @@ def sonar_loop_closures(
         for j in order:
             a, b = scans[j], scans[k]
             h = _pair_height(altitude, a, b, spec, altimeter)
-            mt = register_scans(a, b, rcfg, spec=spec, trajectory=trajectory, height=h, crop_search=crop)
+            mt = register_scans(a, b, rcfg, trajectory=trajectory, **kw_reg, height=h)
             for _ in range(cfg.loop_iterations):
                 if not mt:
                     break
-                # the polar rotation step trusts the prior translation, and the trajectory's drift between the
-                # visits (what is being measured) would turn into a rotation error: re-centre on the estimate
-                mt = register_scans(a, b, rcfg, spec=spec, trajectory=_recentred(trajectory, a, b, mt, spec), height=h)
+                # the trajectory's drift between the visits (what is being measured) is in the crop and the
+                # centre of the search: register again at the estimate (a fixed-point iteration)
+                mt = register_scans(a, b, rcfg, trajectory=_recentred(trajectory, a, b, mt, spec), **kw_reg, height=h)
             matches.append(mt)
             if not mt:
                 rejections.append((a.index, b.index, mt.reason))
@@ -188,7 +213,7 @@ def sonar_loop_closures(
             rows_t0.append(mt.t0)
             rows_t1.append(mt.t1)
             rows_d.append(d_b)
-            rows_c.append(0.5 * (c_b + c_b.T))
+            rows_c.append(0.5 * (c_b + c_b.T) * cfg.loop_cov_scale)
             break
     motions = RelativeMotions(
         t0=np.array(rows_t0, dtype=np.float64),

@@ -153,7 +153,9 @@ def _pair_height(
     if b.t_start <= a.t_end + 1.0:
         sel = (altitude.t >= a.t_start) & (altitude.t <= b.t_end)
     else:
-        sel = ((altitude.t >= a.t_start) & (altitude.t <= a.t_end)) | ((altitude.t >= b.t_start) & (altitude.t <= b.t_end))
+        sel = ((altitude.t >= a.t_start) & (altitude.t <= a.t_end)) | (
+            (altitude.t >= b.t_start) & (altitude.t <= b.t_end)
+        )
     sel &= altitude.valid
     if not sel.any():
         return None

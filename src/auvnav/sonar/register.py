@@ -681,6 +681,7 @@ def register_scans(
     trajectory: Trajectory | None = None,
     height: float | None = None,
     crop_search: bool = False,
+    couple_rotation: bool = False,
 ) -> ScanMatch:
     """Register scan ``b`` onto scan ``a``: the head motion between their mid-times (paper eq. 6 and beyond).
 
@@ -716,6 +717,11 @@ def register_scans(
         With ``rotation_method="search"`` and a trajectory, also crop both scans to their common footprint at
         the trajectory's motion (``footprint="common"``), as the polar path does (loop closure:
         :mod:`auvnav.sonar.loops`, which re-centres the trajectory on the estimate and registers again).
+    couple_rotation : bool
+        Give the covariance the coupling of the translation to the rotation's error: ``J = d t / d theta`` by
+        central differences of the translation peak (two more correlations), ``cov_tt += J J^T var_theta``,
+        ``cov_t,theta = J var_theta`` (first-order propagation of ``t(theta)``; as for a translation-only match).
+        Off by default (the consecutive-pair covariances were calibrated without it); loop closure turns it on.
 
     Returns
     -------
@@ -796,10 +802,12 @@ def register_scans(
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
         xa, ya, wa = pts_a
         xb, yb, wb = pts_b
-        keep_a = in_mask(ma, xa, ya, cf) & in_mask(
-            mb, cp * (xa - prior[0]) + sp * (ya - prior[1]), -sp * (xa - prior[0]) + cp * (ya - prior[1]), cf
-        )
-        keep_b = in_mask(mb, xb, yb, cf) & in_mask(ma, cp * xb - sp * yb + prior[0], sp * xb + cp * yb + prior[1], cf)
+        xa_b = cp * (xa - prior[0]) + sp * (ya - prior[1])  # a's returns in b's frame at the prior motion
+        ya_b = -sp * (xa - prior[0]) + cp * (ya - prior[1])
+        xb_a = cp * xb - sp * yb + prior[0]  # b's returns in a's frame
+        yb_a = sp * xb + cp * yb + prior[1]
+        keep_a = in_mask(ma, xa, ya, cf) & in_mask(mb, xa_b, ya_b, cf)
+        keep_b = in_mask(mb, xb, yb, cf) & in_mask(ma, xb_a, yb_a, cf)
         if not keep_a.any() or not keep_b.any():
             return _fail(a, b, "the two scans' footprints do not overlap at the prior motion", "cartesian")
         pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
@@ -879,6 +887,17 @@ def register_scans(
     if not np.all(np.isfinite(est.shift)):
         return _fail(a, b, est.reason or "no correlation peak", "cartesian")
     t = -est.shift * cell
+
+    def rotation_sensitivity() -> NDArray[np.float64] | None:
+        """``d t / d theta`` at ``theta`` by central differences of the translation peak (m/rad)."""
+        sens = []
+        for dth in (rot_step, -rot_step):
+            e2 = find_peak(score_at(img_a, fa1, theta + dth, n, cell, m, c1)[2], max_shift=(m, m), center=c1)
+            sens.append(-e2.shift * cell)
+        if not np.all(np.isfinite(sens)):
+            return None
+        return (sens[0] - sens[1]) / (2.0 * rot_step)
+
     if unobserved:
         var_theta = _unobserved_var(cfg)
     elif use_polar:
@@ -905,15 +924,20 @@ def register_scans(
             )
         # the translation measured at the prior's rotation moves with the (unknown) rotation error:
         # t(theta_true) ~ t(theta_prior) + J (theta_true - theta_prior), J by central differences
-        sens = []
-        for dth in (rot_step, -rot_step):
-            e2 = find_peak(score_at(img_a, fa1, theta + dth, n, cell, m, c1)[2], max_shift=(m, m), center=c1)
-            sens.append(-e2.shift * cell)
-        if not np.all(np.isfinite(sens)):
+        J = rotation_sensitivity()
+        if J is None:
             return _fail(a, b, f"{unobserved}; and the translation's sensitivity to it is not measurable", "cartesian")
-        J = (sens[0] - sens[1]) / (2.0 * rot_step)
         cov[:2, :2] += np.outer(J, J) * var_theta
         cov[:2, 2] = cov[2, :2] = J * var_theta
+    elif couple_rotation and ok:
+        # the translation is the best one at the estimated rotation and moves with that rotation's error (a
+        # sector constrains least the rotation about the content far ahead, traded for a lateral translation):
+        # the joint covariance of t(theta) = t_hat + J (theta - theta_hat) with the rotation's variance
+        J = rotation_sensitivity()
+        if J is None:
+            return _fail(a, b, "the translation's sensitivity to the rotation is not measurable", "cartesian")
+        cov[:2, :2] += np.outer(J, J) * cov[2, 2]
+        cov[:2, 2] = cov[2, :2] = J * cov[2, 2]
     if ok and trajectory is not None and cfg.use_prior:
         dev_t = float(np.hypot(t[0] - prior[0], t[1] - prior[1]))
         dev_r = abs(float(wrap_angle(theta - prior[2])))
