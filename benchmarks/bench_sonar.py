@@ -450,7 +450,75 @@ def _loop_truth(rm, truth) -> np.ndarray:
     return out
 
 
-def bench_loops(seeds: list[int], sectors: list[float], duration: float, max_distance: float) -> None:
+def _fused_errors(e: np.ndarray, cov: np.ndarray, ep: np.ndarray) -> np.ndarray:
+    """Errors of the information-weighted mean of each loop row (error ``e``, covariance ``cov``) and the prior's
+    relative pose (error ``ep``, covariance the sample covariance of ``ep``), (K, 3)."""
+    p_inv = np.linalg.inv(np.cov(ep.T) + np.diag([1e-8, 1e-8, 1e-10]))
+    out = np.zeros_like(e)
+    for k in range(len(e)):
+        c_inv = np.linalg.inv(cov[k])
+        out[k] = np.linalg.solve(p_inv + c_inv, p_inv @ ep[k] + c_inv @ e[k])
+    return out
+
+
+def _planted_rows(scans, prior, b, max_distance: float, every: int = 6) -> None:
+    """How far a loop match follows an error planted in the prior's relative pose (the prior's pose of the later
+    scan moved rigidly by 0.2 m or 1 deg): median change of the estimate over every ``every``-th loop pair."""
+    from auvnav.sonar.loops import _recentred, loop_candidates, sonar_loop_closures
+    from auvnav.sonar.register import ScanMatch, _prior_s
+
+    cfg0 = SonarConfig(loop_closure=True, loop_max_distance_m=max_distance)
+    cands = loop_candidates(scans, prior, cfg0)
+    pairs = [(c[0], k) for k, c in enumerate(cands) if c][::every]
+    spec = b.meta.sonar
+    kw = {"altitude": b.altimeter, "altimeter": b.meta.altimeter}
+    plants = {"0.2 m forward": (0.2, 0, 0), "0.2 m lateral": (0, 0.2, 0), "+1 deg": (0, 0, 1), "-1 deg": (0, 0, -1)}
+    print(f"\nPlanted prior error: change of the loop estimate, median over {len(pairs)} loop pairs (body-motion rows)")
+    print(f"{'method':<7} " + " ".join(f"{k:>22}" for k in plants))
+    for method in ("search", "polar"):
+        cfg = cfg0.model_copy(update={"loop_rotation_method": method})
+        base, moved = [], {k: [] for k in plants}
+        for j, k in pairs:
+            a, bb = scans[j], scans[k]
+            ps = _prior_s(a, bb, spec, prior)
+            m0, _ = sonar_loop_closures([a, bb], prior, spec, cfg.model_copy(update={"loop_min_gap_s": 1.0}), **kw)
+            if not len(m0):
+                continue
+            row = {}
+            for name, (dx, dy, dz) in plants.items():
+                fake = ScanMatch(
+                    True,
+                    "",
+                    a.index,
+                    bb.index,
+                    a.t_mid,
+                    bb.t_mid,
+                    ps + [dx, dy, math.radians(dz)],
+                    np.eye(3),
+                    1.0,
+                    1.0,
+                    0.0,
+                    "x",
+                )
+                tr2 = _recentred(prior, a, bb, fake, spec)
+                m1, _ = sonar_loop_closures([a, bb], tr2, spec, cfg.model_copy(update={"loop_min_gap_s": 1.0}), **kw)
+                row[name] = m1.delta[0] - m0.delta[0] if len(m1) else None
+            if all(v is not None for v in row.values()):
+                base.append(m0.delta[0])
+                for name in plants:
+                    moved[name].append(row[name])
+        cells = []
+        for name in plants:
+            d = np.array(moved[name]).reshape(-1, 3)
+            cells.append(
+                f"{np.median(np.hypot(d[:, 0], d[:, 1])):>9.3f} m {np.degrees(np.median(abs(d[:, 2]))):>6.2f} deg"
+            )
+        print(f"{method:<7} " + " ".join(f"{c:>22}" for c in cells) + f"   ({len(base)} pairs)")
+
+
+def bench_loops(
+    seeds: list[int], sectors: list[float], duration: float, max_distance: float, *, planted: bool = True
+) -> None:
     """Sonar loop closure on the simulated pool, against the prior it is searched with (the aided-INS pass of the
     pipeline: DVL, depth, compass heading and attitude, compass deviation and gyro scale estimated): the loop
     rows' error, the prior's own relative-pose error on the same pairs, and the NEES of the rows."""
@@ -461,11 +529,13 @@ def bench_loops(seeds: list[int], sectors: list[float], duration: float, max_dis
     print(
         f"\nSonar loop closure, simulated pool ({duration:g} s, camera off), prior = aided-INS pass; loops within "
         f"{max_distance:g} m and 10 deg of an earlier scan >= 30 s before; errors against the truth, median "
-        "(p90); NEES on 3 dof (chi-square(3): mean 3, median 2.37)"
+        "(p90); NEES on 3 dof (chi-square(3): mean 3, median 2.37); fused = each loop row combined with the "
+        "prior's relative pose weighted by the rows' covariance and the prior errors' sample covariance (an "
+        "oracle for the prior's uncertainty: what a filter could gain, not a filter run)"
     )
     hdr = (
         f"{'sector':>6} {'seed':>4} {'method':<7} {'loops':>7} {'loop err m':>12} {'deg':>6} {'prior err m':>12} "
-        f"{'deg':>6} {'NEES mean':>9} {'med':>6} {'time s':>6}"
+        f"{'deg':>6} {'NEES mean':>9} {'med':>6} {'fused m':>8} {'deg':>6} {'time s':>6}"
     )
     print(hdr)
     for sector in sectors:
@@ -476,6 +546,8 @@ def bench_loops(seeds: list[int], sectors: list[float], duration: float, max_dis
             prior = run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"}, name="prior").trajectory
             kw = {"altitude": b.altimeter, "altimeter": b.meta.altimeter}
             _, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=prior, **kw)
+            if planted and sector == sectors[0] and seed == seeds[0]:
+                _planted_rows(rep.scans, prior, b, max_distance)
             for method in ("search", "polar"):
                 cfg = SonarConfig(loop_closure=True, loop_max_distance_m=max_distance, loop_rotation_method=method)
                 t0 = time.perf_counter()
@@ -492,11 +564,13 @@ def bench_loops(seeds: list[int], sectors: list[float], duration: float, max_dis
                 nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(rm.cov), e)
                 et, ept = np.hypot(e[:, 0], e[:, 1]), np.hypot(ep[:, 0], ep[:, 1])
                 yaw, yaw_p = np.degrees(np.median(abs(e[:, 2]))), np.degrees(np.median(abs(ep[:, 2])))
+                ef = _fused_errors(e, rm.cov, ep)
+                eft, yaw_f = np.median(np.hypot(ef[:, 0], ef[:, 1])), np.degrees(np.median(abs(ef[:, 2])))
                 print(
                     f"{sector:>6g} {seed:>4d} {method:<7} {lrep.n_accepted:>3d}/{lrep.n_tried:<3d} "
                     f"{np.median(et):>5.3f} ({np.percentile(et, 90):.2f}) {yaw:>6.2f} "
                     f"{np.median(ept):>5.3f} ({np.percentile(ept, 90):.2f}) {yaw_p:>6.2f} "
-                    f"{nees.mean():>9.2f} {np.median(nees):>6.2f} {dt:>6.1f}"
+                    f"{nees.mean():>9.2f} {np.median(nees):>6.2f} {eft:>8.3f} {yaw_f:>6.2f} {dt:>6.1f}"
                 )
 
 
@@ -514,12 +588,13 @@ def main() -> None:
     ap.add_argument("--loop-sectors", default="135,360", help="comma list of sonar sectors (deg) for --loops")
     ap.add_argument("--loop-duration", type=float, default=600.0, help="mission length for --loops, s")
     ap.add_argument("--loop-distance", type=float, default=6.0, help="loop_max_distance_m for --loops")
+    ap.add_argument("--no-planted", action="store_true", help="--loops without the planted-prior-error table")
     args = ap.parse_args()
     if args.loops:
         print(f"load average at start: {os.getloadavg()[0]:.1f}")
         seeds = [int(v) for v in args.loop_seeds.split(",")]
         sectors = [float(v) for v in args.loop_sectors.split(",")]
-        bench_loops(seeds, sectors, args.loop_duration, args.loop_distance)
+        bench_loops(seeds, sectors, args.loop_duration, args.loop_distance, planted=not args.no_planted)
         return
     if args.quick:
         args.duration, args.scans, args.repeat = 60.0, 6, 3
