@@ -517,7 +517,13 @@ def _planted_rows(scans, prior, b, max_distance: float, every: int = 6) -> None:
 
 
 def bench_loops(
-    seeds: list[int], sectors: list[float], duration: float, max_distance: float, *, planted: bool = True
+    seeds: list[int],
+    sectors: list[float],
+    duration: float,
+    max_distance: float,
+    *,
+    planted: bool = True,
+    fusion: bool = False,
 ) -> None:
     """Sonar loop closure on the simulated pool, against the prior it is searched with (the aided-INS pass of the
     pipeline: DVL, depth, compass heading and attitude, compass deviation and gyro scale estimated): the loop
@@ -538,6 +544,7 @@ def bench_loops(
         f"{'deg':>6} {'NEES mean':>9} {'med':>6} {'fused m':>8} {'deg':>6} {'time s':>6}"
     )
     print(hdr)
+    fused_rows = []
     for sector in sectors:
         for seed in seeds:
             sim = make_sim_config({"camera": {"enabled": False}, "sonar": {"sector_deg": sector}}, duration_s=duration)
@@ -545,7 +552,7 @@ def bench_loops(
             fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
             prior = run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"}, name="prior").trajectory
             kw = {"altitude": b.altimeter, "altimeter": b.meta.altimeter}
-            _, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=prior, **kw)
+            odo, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=prior, **kw)
             if planted and sector == sectors[0] and seed == seeds[0]:
                 _planted_rows(rep.scans, prior, b, max_distance)
             for method in ("search", "polar"):
@@ -553,6 +560,8 @@ def bench_loops(
                 t0 = time.perf_counter()
                 rm, lrep = sonar_loop_closures(rep.scans, prior, b.meta.sonar, cfg, **kw)
                 dt = time.perf_counter() - t0
+                if fusion:
+                    fused_rows.append((sector, seed, method, _fusion_check(b, fcfg, odo, rm)))
                 if not len(rm):
                     print(f"{sector:>6g} {seed:>4d} {method:<7} {lrep.n_accepted:>3d}/{lrep.n_tried:<3d}")
                     continue
@@ -573,6 +582,47 @@ def bench_loops(
                     f"{nees.mean():>9.2f} {np.median(nees):>6.2f} {eft:>8.3f} {yaw_f:>6.2f} {dt:>6.1f}"
                 )
 
+    if fusion:
+        print(
+            "\nFusion filter (run_filter, compass deviation and gyro scale estimated), base = DVL + depth + heading "
+            "+ attitude; final horizontal drift, % of the distance, and ATE (RMS horizontal error), m; loop rows' NIS"
+        )
+        print(
+            f"{'sector':>6} {'seed':>4} {'method':<7} {'base %':>7} {'+sonar':>7} {'+s+loops':>8} {'+loops':>7} "
+            f"{'ATE base':>8} {'+sonar':>7} {'+s+loops':>8} {'+loops':>7} {'NIS mean':>8} {'med':>5} {'acc/rej':>8}"
+        )
+        for sector, seed, method, (fe, ate, nis, acc, rej) in fused_rows:
+            print(
+                f"{sector:>6g} {seed:>4d} {method:<7} {fe[0]:>7.4f} {fe[1]:>7.4f} {fe[2]:>8.4f} {fe[3]:>7.4f} "
+                f"{ate[0]:>8.3f} {ate[1]:>7.3f} {ate[2]:>8.3f} {ate[3]:>7.3f} {np.mean(nis):>8.2f} "
+                f"{np.median(nis):>5.2f} {acc:>4d}/{rej:<3d}"
+            )
+
+
+def _fusion_check(b, fcfg, odo, loops):
+    """Final drift (% of distance) and ATE (m) of the filter with base sensors, + sonar odometry, + odometry and
+    loops, + loops only; the loop rows' NIS, accepted and rejected counts."""
+    from auvnav.fusion import run_filter
+    from auvnav.geometry import interp_vectors
+
+    tr = b.truth
+    base = {"dvl", "depth", "heading", "attitude"}
+    runs = [
+        run_filter(b, fcfg, sensors=base),
+        run_filter(b, fcfg, sensors=base | {"sonar"}, relative=[odo]),
+        run_filter(b, fcfg, sensors=base | {"sonar", "sonar_loop"}, relative=[odo, loops]),
+        run_filter(b, fcfg, sensors=base | {"sonar_loop"}, relative=[loops]),
+    ]
+    fe, ate = [], []
+    for r in runs:
+        t = r.trajectory
+        p = interp_vectors(tr.t, tr.pos_n, t.t)
+        fe.append(100.0 * float(np.linalg.norm(t.pos_n[-1, :2] - p[-1, :2])) / tr.distance)
+        ate.append(float(np.sqrt(np.mean(np.sum((t.pos_n[:, :2] - p[:, :2]) ** 2, axis=1)))))
+    r2 = runs[2]
+    nis = np.asarray(r2.nis.get("sonar_loop", [np.nan]))
+    return fe, ate, nis, int(r2.accepted.get("sonar_loop", 0)), int(r2.rejected.get("sonar_loop", 0))
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
@@ -589,12 +639,15 @@ def main() -> None:
     ap.add_argument("--loop-duration", type=float, default=600.0, help="mission length for --loops, s")
     ap.add_argument("--loop-distance", type=float, default=6.0, help="loop_max_distance_m for --loops")
     ap.add_argument("--no-planted", action="store_true", help="--loops without the planted-prior-error table")
+    ap.add_argument("--loop-fusion", action="store_true", help="--loops: also run the fusion filter with the rows")
     args = ap.parse_args()
     if args.loops:
         print(f"load average at start: {os.getloadavg()[0]:.1f}")
         seeds = [int(v) for v in args.loop_seeds.split(",")]
         sectors = [float(v) for v in args.loop_sectors.split(",")]
-        bench_loops(seeds, sectors, args.loop_duration, args.loop_distance, planted=not args.no_planted)
+        bench_loops(
+            seeds, sectors, args.loop_duration, args.loop_distance, planted=not args.no_planted, fusion=args.loop_fusion
+        )
         return
     if args.quick:
         args.duration, args.scans, args.repeat = 60.0, 6, 3

@@ -172,7 +172,8 @@ def sonar_loop_closures(
     motions : RelativeMotions
         ``source="sonar_loop"``: one row per accepted closure, ``t0`` the earlier scan's mid-time, ``t1`` the
         later one's, ``delta`` the body motion ``(dx, dy, dyaw)`` in the level heading frame at ``t0``, ``cov``
-        its covariance; rows sorted by ``t1``.
+        its covariance (the registration's, with the translation's coupling to the rotation, times
+        ``loop_cov_scale``); rows sorted by ``t1``.
     report : LoopClosureReport
     """
     cfg = config or SonarConfig()
