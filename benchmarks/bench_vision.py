@@ -288,7 +288,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=30, help="timing repetitions")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="short run (CI smoke)")
-    ap.add_argument("--only", choices=("accuracy", "subvo", "speed"), help="run one part only")
+    ap.add_argument("--only", choices=("accuracy", "subvo", "speed", "loops"), help="run one part only")
+    ap.add_argument("--loop-seeds", default="0,1,2", help="seeds of the loop-closure missions (--only loops)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     n = 8 if args.quick else args.frames
@@ -304,10 +305,90 @@ def main() -> None:
             print(f"{'method':22s} {'all 40 frames':>14s} {'failed':>7s} {'frames 0-28':>12s} {'failed':>7s}")
             for name, pa, fa, pr, fr in rows:
                 print(f"{name:22s} {pa:14.2f} {fa:7d} {pr:12.2f} {fr:7d}")
+    if args.only == "loops":  # a 600 s simulation per seed: only on request
+        loops([int(x) for x in args.loop_seeds.split(",")])
     if args.only in (None, "speed"):
         speed(methods, args.seed, args.repeat)
         ims, _ = make_sequence("survey", 2, args.seed)
         stages(cfg, ims[0], ims[1], args.repeat)
+
+
+def loops(seeds: list[int], duration_s: float = 600.0, fps: float = 2.0) -> None:
+    """Camera loop closures on the simulated pool: pairs found on the aided-INS prior, registered, against the truth
+    and against the prior's own relative pose over the same pairs (what the filter gains)."""
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.sim import make_sim_config, simulate
+    from auvnav.types import CameraSpec, RelativeMotions
+    from auvnav.vision import camera_loop_pairs, camera_relative_motions
+
+    def true_rows(tr, t0, t1):
+        p0, p1 = interp_vectors(tr.t, tr.pos_n, t0), interp_vectors(tr.t, tr.pos_n, t1)
+        y0 = interp_rotations(tr.t, tr.att, t0).as_euler("ZYX")[:, 0]
+        y1 = interp_rotations(tr.t, tr.att, t1).as_euler("ZYX")[:, 0]
+        d = p1 - p0
+        c, s = np.cos(y0), np.sin(y0)
+        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1)
+
+    def errs(rm: RelativeMotions, ref: np.ndarray) -> tuple[float, float, float]:
+        e = rm.delta - ref
+        e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
+        nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(rm.cov), e)
+        return float(np.median(np.hypot(e[:, 0], e[:, 1]))), float(np.degrees(np.median(np.abs(e[:, 2])))), nees
+
+    print(f"\n## camera loop closures: simulated pool, {duration_s:.0f} s, camera {fps:g} fps, prior = aided INS")
+    print(
+        "| seed | spacing s | pairs | registered | error median (m / deg) | NEES mean | prior's error (m / deg) "
+        "| ms/pair |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for seed in seeds:
+        cfg_sim = make_sim_config({"camera": {"fps": fps}, "sonar": {"enabled": False}}, duration_s=duration_s)
+        b = simulate(cfg_sim, seed=seed).bundle
+        tr = b.truth
+        prior = run_filter(b, FusionConfig(), sensors={"dvl", "depth", "heading", "attitude"}).trajectory
+        spec = b.meta.camera or CameraSpec()
+        for spacing in (0.0, VisionConfig().loop_spacing_s):
+            vc = VisionConfig(loop_spacing_s=spacing)
+            pf = camera_loop_pairs(b.camera.t, prior, spec, altimeter=b.altimeter, config=vc)
+            t0 = time.perf_counter()
+            rel, rep = camera_relative_motions(
+                b.camera,
+                spec,
+                altimeter=b.altimeter,
+                attitude=b.attitude,
+                altimeter_mount=b.meta.altimeter.mount if b.meta.altimeter else None,
+                config=vc,
+                pair_frames=pf,
+                source="camera_loop",
+            )
+            ms = 1e3 * (time.perf_counter() - t0) / max(len(pf), 1)
+            if not len(rel):
+                print(f"| {seed} | {spacing:g} | {len(pf)} | 0 | - | - | - | {ms:.0f} |")
+                continue
+            ref = true_rows(tr, rel.t0, rel.t1)
+            et, ey, nees = errs(rel, ref)
+            pp0 = np.column_stack(
+                [
+                    interp_vectors(prior.t, prior.pos_n, rel.t0)[:, :2],
+                    interp_rotations(prior.t, prior.att, rel.t0).as_euler("ZYX")[:, 0],
+                ]
+            )
+            pp1 = np.column_stack(
+                [
+                    interp_vectors(prior.t, prior.pos_n, rel.t1)[:, :2],
+                    interp_rotations(prior.t, prior.att, rel.t1).as_euler("ZYX")[:, 0],
+                ]
+            )
+            c, s = np.cos(pp0[:, 2]), np.sin(pp0[:, 2])
+            d = pp1[:, :2] - pp0[:, :2]
+            pr = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], pp1[:, 2] - pp0[:, 2]], 1)
+            pt, py, _ = errs(RelativeMotions(rel.t0, rel.t1, pr, rel.cov, "prior"), ref)
+            print(
+                f"| {seed} | {spacing:g} | {len(pf)} | {len(rel)} | {et:.4f} / {ey:.3f} | {nees.mean():.2f} | "
+                f"{pt:.3f} / {py:.3f} | {ms:.0f} |",
+                flush=True,
+            )
 
 
 def accuracy(methods, n: int, seed: int) -> None:
