@@ -216,13 +216,7 @@ def sonar_loop_closures(
             rows_d.append(d_b)
             rows_c.append(0.5 * (c_b + c_b.T) * cfg.loop_cov_scale)
             break
-    motions = RelativeMotions(
-        t0=np.array(rows_t0, dtype=np.float64),
-        t1=np.array(rows_t1, dtype=np.float64),
-        delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
-        cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
-        source=SOURCE,
-    )
+    motions = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, SOURCE)
     report = LoopClosureReport(
         n_scans=len(scans),
         n_with_candidates=sum(1 for c in cands if c),

@@ -242,13 +242,7 @@ def sonar_relative_motions(
         rows_t1.append(mt.t1)
         rows_d.append(d_b)
         rows_c.append(0.5 * (c_b + c_b.T))
-    motions = RelativeMotions(
-        t0=np.array(rows_t0, dtype=np.float64),
-        t1=np.array(rows_t1, dtype=np.float64),
-        delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
-        cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
-        source="sonar",
-    )
+    motions = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, "sonar")
     report = SonarOdometryReport(
         n_pings=len(pings),
         n_scans=len(scans),

@@ -457,5 +457,18 @@ class RelativeMotions:
         if n and np.any(np.linalg.eigvalsh(0.5 * (self.cov + np.swapaxes(self.cov, 1, 2))) <= 0):
             raise DataError(f"{self.source}.cov: not positive definite")
 
+    @classmethod
+    def from_rows(
+        cls, t0: list[float], t1: list[float], delta: list[F64], cov: list[F64], source: str
+    ) -> RelativeMotions:
+        """Build from per-row lists (as a front end collects them); empty lists give an empty table."""
+        return cls(
+            t0=np.array(t0, dtype=np.float64),
+            t1=np.array(t1, dtype=np.float64),
+            delta=np.array(delta, dtype=np.float64).reshape(-1, 3),
+            cov=np.array(cov, dtype=np.float64).reshape(-1, 3, 3),
+            source=source,
+        )
+
     def __len__(self) -> int:
         return int(self.t1.shape[0])

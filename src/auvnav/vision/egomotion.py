@@ -791,13 +791,7 @@ def camera_relative_motions(
         rep_scale.append(scale)
         if progress is not None:
             progress(k + 1, total)
-    rel = RelativeMotions(
-        t0=np.array(rows_t0, dtype=np.float64),
-        t1=np.array(rows_t1, dtype=np.float64),
-        delta=np.array(rows_d, dtype=np.float64).reshape(-1, 3),
-        cov=np.array(rows_c, dtype=np.float64).reshape(-1, 3, 3),
-        source=source,
-    )
+    rel = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, source)
     report = CameraMotionReport(
         t0=np.array(rep_t0, dtype=np.float64),
         t1=np.array(rep_t1, dtype=np.float64),
