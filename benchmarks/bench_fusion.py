@@ -161,14 +161,10 @@ def _nees(traj, tr, tq):
 
 def _true_rows(rm, tr):
     """The truth's motion ``(dx, dy, dyaw)`` over the rows' ``(t0, t1)``, in the level heading frame at ``t0``."""
-    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.geometry import se2_between
+    from auvnav.sonar.scans import planar_poses
 
-    p0, p1 = interp_vectors(tr.t, tr.pos_n, rm.t0), interp_vectors(tr.t, tr.pos_n, rm.t1)
-    y0 = interp_rotations(tr.t, tr.att, rm.t0).as_euler("ZYX")[:, 0]
-    y1 = interp_rotations(tr.t, tr.att, rm.t1).as_euler("ZYX")[:, 0]
-    dn = p1 - p0
-    c, s = np.cos(y0), np.sin(y0)
-    return np.stack([c * dn[:, 0] + s * dn[:, 1], -s * dn[:, 0] + c * dn[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1)
+    return se2_between(planar_poses(tr, rm.t0), planar_poses(tr, rm.t1))
 
 
 def _row_errors(rm, tr):

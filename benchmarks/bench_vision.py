@@ -317,18 +317,15 @@ def loops(seeds: list[int], duration_s: float = 600.0, fps: float = 2.0) -> None
     """Camera loop closures on the simulated pool: pairs found on the aided-INS prior, registered, against the truth
     and against the prior's own relative pose over the same pairs (what the filter gains)."""
     from auvnav.fusion import FusionConfig, run_filter
-    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.geometry import se2_between
     from auvnav.sim import make_sim_config, simulate
+    from auvnav.sonar.scans import planar_poses
     from auvnav.types import CameraSpec, RelativeMotions
     from auvnav.vision import camera_loop_pairs, camera_relative_motions
 
-    def true_rows(tr, t0, t1):
-        p0, p1 = interp_vectors(tr.t, tr.pos_n, t0), interp_vectors(tr.t, tr.pos_n, t1)
-        y0 = interp_rotations(tr.t, tr.att, t0).as_euler("ZYX")[:, 0]
-        y1 = interp_rotations(tr.t, tr.att, t1).as_euler("ZYX")[:, 0]
-        d = p1 - p0
-        c, s = np.cos(y0), np.sin(y0)
-        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], np.angle(np.exp(1j * (y1 - y0)))], 1)
+    def rows(traj, t0, t1):
+        """The trajectory's motion (dx, dy, dyaw) from t0 to t1, in the level heading frame at t0."""
+        return se2_between(planar_poses(traj, t0), planar_poses(traj, t1))
 
     def errs(rm: RelativeMotions, ref: np.ndarray) -> tuple[float, float, float]:
         e = rm.delta - ref
@@ -366,23 +363,9 @@ def loops(seeds: list[int], duration_s: float = 600.0, fps: float = 2.0) -> None
             if not len(rel):
                 print(f"| {seed} | {spacing:g} | {len(pf)} | 0 | - | - | - | {ms:.0f} |")
                 continue
-            ref = true_rows(tr, rel.t0, rel.t1)
+            ref = rows(tr, rel.t0, rel.t1)
             et, ey, nees = errs(rel, ref)
-            pp0 = np.column_stack(
-                [
-                    interp_vectors(prior.t, prior.pos_n, rel.t0)[:, :2],
-                    interp_rotations(prior.t, prior.att, rel.t0).as_euler("ZYX")[:, 0],
-                ]
-            )
-            pp1 = np.column_stack(
-                [
-                    interp_vectors(prior.t, prior.pos_n, rel.t1)[:, :2],
-                    interp_rotations(prior.t, prior.att, rel.t1).as_euler("ZYX")[:, 0],
-                ]
-            )
-            c, s = np.cos(pp0[:, 2]), np.sin(pp0[:, 2])
-            d = pp1[:, :2] - pp0[:, :2]
-            pr = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], pp1[:, 2] - pp0[:, 2]], 1)
+            pr = rows(prior, rel.t0, rel.t1)
             pt, py, _ = errs(RelativeMotions(rel.t0, rel.t1, pr, rel.cov, "prior"), ref)
             print(
                 f"| {seed} | {spacing:g} | {len(pf)} | {len(rel)} | {et:.4f} / {ey:.3f} | {nees.mean():.2f} | "
