@@ -70,23 +70,29 @@ def _degenerate4(p: np.ndarray, area: float) -> bool:
     return False
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _transfer_err2(H: np.ndarray, Hi: np.ndarray, x: float, y: float, u: float, v: float, t2: float) -> float:
+    """Symmetric transfer error d^2 of one match (pixels^2); only its forward part when that alone reaches ``t2``
+    (then d^2 >= t2 anyway; NaN / inf stay NaN / inf, so a comparison ``< t2`` is False)."""
+    qz = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+    fx = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / qz - u
+    fy = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / qz - v
+    fwd = fx * fx + fy * fy
+    if not fwd < t2:
+        return fwd
+    rz = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
+    bx = (Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / rz - x
+    by = (Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / rz - y
+    return fwd + bx * bx + by * by
+
+
 @njit(cache=True, error_model="numpy")
 def _score(H: np.ndarray, Hi: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> tuple[int, float]:
     """Inlier count and error sum of the symmetric transfer error d^2 < t2 (pixels^2)."""
     cnt = 0
     sse = 0.0
     for m in range(a.shape[0]):
-        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
-        qz = H[2, 0] * x + H[2, 1] * y + H[2, 2]
-        fx = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / qz - u
-        fy = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / qz - v
-        fwd = fx * fx + fy * fy
-        if not fwd < t2:  # d^2 >= forward part (also catches NaN / inf)
-            continue
-        rz = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
-        bx = (Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / rz - x
-        by = (Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / rz - y
-        d2 = fwd + bx * bx + by * by
+        d2 = _transfer_err2(H, Hi, a[m, 0], a[m, 1], b[m, 0], b[m, 1], t2)
         if d2 < t2:
             cnt += 1
             sse += d2
@@ -182,17 +188,7 @@ def inlier_mask(H: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> np.nd
     _adjugate(H, Hi)
     out = np.zeros(a.shape[0], dtype=np.bool_)
     for m in range(a.shape[0]):
-        x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
-        qz = H[2, 0] * x + H[2, 1] * y + H[2, 2]
-        fx = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / qz - u
-        fy = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / qz - v
-        fwd = fx * fx + fy * fy
-        if not fwd < t2:
-            continue
-        rz = Hi[2, 0] * u + Hi[2, 1] * v + Hi[2, 2]
-        bx = (Hi[0, 0] * u + Hi[0, 1] * v + Hi[0, 2]) / rz - x
-        by = (Hi[1, 0] * u + Hi[1, 1] * v + Hi[1, 2]) / rz - y
-        out[m] = fwd + bx * bx + by * by < t2
+        out[m] = _transfer_err2(H, Hi, a[m, 0], a[m, 1], b[m, 0], b[m, 1], t2) < t2
     return out
 
 
