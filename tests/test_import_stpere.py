@@ -308,3 +308,16 @@ def test_real_estimated_dvl_mount(real) -> None:
     bundle, _ = read_stpere(shared_data("stpere_marina"), estimate_dvl_mount=True)
     assert bundle.meta.dvl.mount.rotation_rpy_deg[2] == pytest.approx(-25.4, abs=0.1)
     assert real[0].meta.dvl.mount.rotation_rpy_deg == (180.0, 0.0, 0.0)
+
+
+def test_file_names_case_insensitive(tmp_path: Path) -> None:
+    """Copies of the data set name the AHRS log ``_MTi.log`` and others ``_MTI.log``: both are found."""
+    folder = _mini(tmp_path)
+    (folder / f"{PREFIX}_MTI.log").rename(folder / f"{PREFIX}_MTi.log")
+    (folder / f"{PREFIX}_DVL.log").rename(folder / f"{PREFIX}_dvl.LOG")
+    bundle, report = read_stpere(folder)
+    np.testing.assert_array_equal(bundle.imu.t, [0.042, 0.149, 0.243])
+    assert len(bundle.dvl) == 3 and report.files["mti"].endswith("_MTi.log")
+    (folder / f"{PREFIX}_mti.log").write_bytes((folder / f"{PREFIX}_MTi.log").read_bytes())
+    with pytest.raises(DataError, match=r"2 files end in '_MTI.log'"):
+        read_stpere(folder)

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError
 from ..types import CameraFrames, CameraSpec, MissionBundle, MissionInfo, MissionMeta, Trajectory
-from .stpere import ImportReport, mission_errors
+from .report import ImportReport, mission_errors
 
 __all__ = [
     "IMAGE_SUFFIXES",

@@ -67,7 +67,7 @@ from ..types import (
     Trajectory,
 )
 from ..units import G0
-from .stpere import ImportReport, mission_errors
+from .report import ImportReport, mission_errors
 
 __all__ = ["STREAM_TYPES", "RosbagMap", "load_rosbag_map", "read_rosbag"]
 

@@ -57,7 +57,7 @@ from ..types import (
     Mount,
 )
 from ._files import read_input_bytes
-from .stpere import ImportReport, mission_errors
+from .report import ImportReport, mission_errors
 
 __all__ = [
     "AltimeterMap",

@@ -37,16 +37,14 @@ exactly to the printed precision.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import ValidationError
 
 from ..errors import DataError
 from ..types import (
@@ -71,6 +69,7 @@ from ..types import (
 )
 from ..units import DEG
 from ._files import read_input_bytes
+from .report import ImportReport, mission_errors
 
 __all__ = [
     "DVL_INVALID",
@@ -103,74 +102,6 @@ _STREAM_FILES = {
     "is": "IS_timestamps",
 }
 _NCOLS = {"mti": 10, "dvl": 32, "dgps": 10, "pid": 13, "is": 2}
-
-
-@dataclass(frozen=True, eq=False)
-class ImportReport:
-    """What an importer read, kept, dropped (and why), and the side data that has no stream in a bundle.
-
-    Attributes
-    ----------
-    source : str
-        Format name (``"stpere"``, ``"roscsv"``, ...).
-    files : dict of str to str
-        Role -> path of every file read.
-    kept : dict of str to int
-        Stream name -> samples kept.
-    dropped : dict of str to dict of str to int
-        Stream or file name -> reason -> count (e.g. ``{"dvl": {"bottom status != 1": 45}}``).
-    notes : tuple of str
-        Conventions applied and findings (one sentence each).
-    extras : dict of str to ndarray
-        Side tables, each 2-D with its column names in ``extra_columns``.
-    extra_columns : dict of str to tuple of str
-        Column names (with units) of each side table.
-    sonar_spec : SonarSpec or None
-        Sonar geometry found in the log when there are no pings to carry it.
-    settings : dict
-        Importer choices and findings as plain values (e.g. ``{"mask": (x, y, w, h)}``), for JSON.
-    """
-
-    source: str
-    files: dict[str, str] = field(default_factory=dict)
-    kept: dict[str, int] = field(default_factory=dict)
-    dropped: dict[str, dict[str, int]] = field(default_factory=dict)
-    notes: tuple[str, ...] = ()
-    extras: dict[str, F64] = field(default_factory=dict)
-    extra_columns: dict[str, tuple[str, ...]] = field(default_factory=dict)
-    sonar_spec: SonarSpec | None = None
-    settings: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_dropped(self) -> int:
-        """Total number of dropped items over all reasons."""
-        return sum(sum(v.values()) for v in self.dropped.values())
-
-    def summary(self) -> str:
-        """A few human-readable lines: kept counts, dropped counts with reasons, notes."""
-        lines = [f"{self.source}: kept " + ", ".join(f"{k} {v}" for k, v in self.kept.items())]
-        for k, reasons in self.dropped.items():
-            for why, n in reasons.items():
-                if n:
-                    lines.append(f"  dropped {n} from {k}: {why}")
-        lines.extend(f"  note: {n}" for n in self.notes)
-        return "\n".join(lines)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (extras by shape and columns only)."""
-        return {
-            "source": self.source,
-            "files": dict(self.files),
-            "kept": dict(self.kept),
-            "dropped": {k: dict(v) for k, v in self.dropped.items()},
-            "notes": list(self.notes),
-            "extras": {
-                k: {"shape": list(v.shape), "columns": list(self.extra_columns.get(k, ()))}
-                for k, v in self.extras.items()
-            },
-            "sonar_spec": None if self.sonar_spec is None else self.sonar_spec.model_dump(),
-            "settings": dict(self.settings),
-        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,10 +270,11 @@ def pressure_counts_to_depth(counts: F64 | float) -> F64:
 
 
 def _find(folder: Path, key: str, *, required: bool) -> Path | None:
+    # case-insensitive: copies of the data set exist as _MTI.log and as _MTi.log
     suffix = f"_{_STREAM_FILES[key]}.log"
-    hits = sorted(p for p in folder.iterdir() if p.is_file() and p.name.endswith(suffix))
+    hits = sorted(p for p in folder.iterdir() if p.is_file() and p.name.lower().endswith(suffix.lower()))
     if key == "mti" or key == "dvl":
-        hits = [p for p in hits if not p.name.endswith("_IS_timestamps.log")]
+        hits = [p for p in hits if not p.name.lower().endswith("_is_timestamps.log")]
     if len(hits) > 1:
         raise DataError(f"{folder}: {len(hits)} files end in {suffix!r}, expected one mission per folder")
     if not hits:
@@ -360,27 +292,6 @@ def _build(table: LogTable, make: Callable[[], T]) -> T:
         line = table.line_of(exc.index)
         loc = f"{table.path}:{line}" if line is not None else f"{table.path}"
         raise DataError(f"{loc}: {exc}", index=exc.index, field=exc.field) from None
-
-
-def mission_errors(func: Callable[..., T]) -> Callable[..., T]:
-    """Decorator for importers: a mission-description value that fails validation becomes one DataError line.
-
-    The importers build ``mission.toml`` sections from the data (rates, sizes, intrinsics); a value out of range
-    there is a property of the input, so it is reported as :class:`~auvnav.errors.DataError` naming the source
-    (the importer's first argument), the section and the field, never as a pydantic traceback.
-    """
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> T:
-        try:
-            return func(*args, **kwargs)
-        except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = ".".join(str(x) for x in err["loc"])
-            src = args[0] if args else "import"
-            raise DataError(f"{src}: mission description {exc.title}.{loc}: {err['msg']}") from None
-
-    return wrapper
 
 
 @mission_errors
