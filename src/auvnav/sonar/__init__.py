@@ -12,7 +12,10 @@ Scans
     ``scan_cartesian(scan, *, n, cell, spec=None, trajectory=None, ...) -> (n, n) image`` (motion-compensated
     when a trajectory is given); ``scan_footprint(scan, *, n, cell, ...) -> (n, n) bool`` (the area observed);
     ``fitted_poses(trajectory, t, t_lo, t_hi, *, degree=2) -> (M, 3)`` (per-scan pose polynomial).
-Registration (Section III-B, eq. 6)
+Registration (Section III-B, eq. 6), one way: scans -> ``prepare_pair`` (returns and footprints placed with the
+motion-compensated pose of each ping, the prior) -> a matcher chosen once by ``make_matcher(config)`` -> ScanMatch.
+Modules: :mod:`.correlation` (plain arrays), :mod:`.scanmatch` (scan matching by correlation), :mod:`.register`
+(the old import path, re-exports).
     ``register_scans(a, b, config=None, *, spec=None, trajectory=None) -> ScanMatch`` (Cartesian: rotation and
     translation; or polar with ``method="polar"``: :func:`register_polar`); a scene alike at every rotation
     gives a translation-only match, ``ScanMatch.rotation_observed`` False (rotation held at the prior's, its
@@ -49,6 +52,7 @@ at ``t0`` (see :class:`auvnav.types.RelativeMotions`).
 """
 
 from .config import SonarConfig
+from .correlation import GridMatch, ShiftEstimate, correlate, find_peak, register_grids, register_translation
 from .filtering import FilterReport, estimate_ringing, filter_pings
 from .mapping import SonarMap, build_sonar_map
 from .odometry import (
@@ -58,17 +62,7 @@ from .odometry import (
     sonar_relative_motions,
     sonar_trajectory,
 )
-from .register import (
-    GridMatch,
-    ScanMatch,
-    ShiftEstimate,
-    correlate,
-    find_peak,
-    register_grids,
-    register_polar,
-    register_scans,
-    register_translation,
-)
+from .scanmatch import ScanMatch, make_matcher, prepare_pair, register_polar, register_scans
 from .scans import Scan, build_scans, fitted_poses, scan_cartesian, scan_footprint
 
 __all__ = [
@@ -89,6 +83,8 @@ __all__ = [
     "filter_pings",
     "find_peak",
     "fitted_poses",
+    "make_matcher",
+    "prepare_pair",
     "register_grids",
     "register_polar",
     "register_scans",

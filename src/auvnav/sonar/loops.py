@@ -14,7 +14,7 @@ earliest candidate is tried first (it anchors the scan to the first visit, whose
 then the nearest, until one is accepted (``loop_tries``).
 
 Registration must measure the trajectory's drift between the visits, not repeat it. The odometry's registration
-(:func:`~auvnav.sonar.register.register_scans`) leans on the trajectory in two ways: both scans are cut to their
+(:func:`~auvnav.sonar.scanmatch.register_scans`) leans on the trajectory in two ways: both scans are cut to their
 common footprint *at the trajectory's motion* (the cut ends of the walls then coincide at that motion), and its
 polar rotation step takes the trajectory's translation as given (a lateral error ``e`` at range ``r`` turns into
 a rotation of about ``e / r``: 0.2 m at 10 m is 1.1 deg). Between consecutive scans that costs nothing (dead
@@ -29,7 +29,7 @@ iteration, :func:`_recentred`). ``loop_rotation_method="polar"`` keeps the odome
 Covariance. A sector sees best the content some metres ahead and least the rotation about it, which it trades
 for a lateral translation: on the simulated pool the loop errors in lateral translation and rotation correlate
 at -0.93. The translation is the best one *at* the estimated rotation, so its covariance gets the coupling
-``J = d t / d theta`` (``couple_rotation`` of :func:`~auvnav.sonar.register.register_scans`:
+``J = d t / d theta`` (``couple_rotation`` of :func:`~auvnav.sonar.scanmatch.register_scans`:
 ``cov_tt + J J^T var_theta``, cross terms ``J var_theta``), and the whole is multiplied by ``loop_cov_scale``
 (the model error of a change of viewpoint: which walls return above the threshold, speckle), set on simulated
 pool runs (docs/sonar.md, "Loop closure").
@@ -51,7 +51,7 @@ from ..geometry import interp_rotations, interp_vectors, se2_compose, se2_invers
 from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarSpec, Trajectory
 from .config import SonarConfig
 from .odometry import _pair_height
-from .register import ScanMatch, head_to_body, register_scans
+from .scanmatch import ScanMatch, head_to_body, register_scans
 from .scans import Scan, planar_poses, sensor_pose_b
 
 __all__ = ["LoopClosureReport", "loop_candidates", "sonar_loop_closures"]

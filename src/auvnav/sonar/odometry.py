@@ -13,7 +13,7 @@ from ..geometry import se2_compose
 from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarPings, SonarSpec, Trajectory
 from .config import SonarConfig
 from .filtering import FilterReport, filter_pings
-from .register import ScanMatch, head_to_body, register_scans
+from .scanmatch import ScanMatch, head_to_body, register_scans
 from .scans import Scan, build_scans
 
 __all__ = [
@@ -180,7 +180,7 @@ def sonar_relative_motions(
     """Relative motions of the vehicle between consecutive sonar scans (paper Section III, Fig. 7).
 
     Pipeline: :func:`~auvnav.sonar.filtering.filter_pings` -> :func:`~auvnav.sonar.scans.build_scans` ->
-    :func:`~auvnav.sonar.register.register_scans` on each consecutive pair -> body-frame motion.
+    :func:`~auvnav.sonar.scanmatch.register_scans` on each consecutive pair -> body-frame motion.
 
     Parameters
     ----------

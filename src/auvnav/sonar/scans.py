@@ -35,7 +35,9 @@ __all__ = [
     "Scan",
     "build_scans",
     "estimate_bearing_step",
+    "fill_footprint",
     "fitted_poses",
+    "footprint_wedges",
     "in_mask",
     "planar_poses",
     "rasterize",
@@ -593,15 +595,36 @@ def scan_footprint(
     near range is not observed) and ``max_range`` (slant ranges projected with ``height`` as in
     :func:`scan_points`); the wedge is placed with the ping's pose (``spec``, ``trajectory``,
     ``pose_fit_degree`` as in :func:`scan_points`), rotated by ``rotation`` and filled as a polygon
-    (``cv2.fillPoly``), so the cost does not grow with the number of bins.
+    (``cv2.fillPoly``), so the cost does not grow with the number of bins. The same as
+    ``fill_footprint(*footprint_wedges(scan, ...), n=n, cell=cell, rotation=rotation)``.
 
     Returns
     -------
     ndarray of bool, shape (n, n)
         True inside the footprint.
     """
-    import cv2
+    xs, ys = footprint_wedges(
+        scan, spec=spec, trajectory=trajectory, max_range=max_range, height=height, pose_fit_degree=pose_fit_degree
+    )
+    return fill_footprint(xs, ys, n=n, cell=cell, rotation=rotation)
 
+
+def footprint_wedges(
+    scan: Scan,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    max_range: float | None = None,
+    height: float | None = None,
+    pose_fit_degree: int | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Corners of the wedge each ping observed, in the head frame at the scan's mid-time (:func:`scan_footprint`).
+
+    Returns
+    -------
+    xs, ys : ndarray, shape (N, 4)
+        Per ping, the corners ``(r_lo, -half step)``, ``(r_hi, -)``, ``(r_hi, +)``, ``(r_lo, +)``, m.
+    """
     p = scan.pings
     r_lo = _first_range(scan)
     r_hi = min(scan.max_range, max_range) if max_range is not None else scan.max_range
@@ -618,6 +641,15 @@ def scan_footprint(
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=pose_fit_degree)
         c, s = np.cos(T[:, 2])[:, None], np.sin(T[:, 2])[:, None]
         xs, ys = T[:, 0:1] + c * xs - s * ys, T[:, 1:2] + s * xs + c * ys
+    return xs, ys
+
+
+def fill_footprint(
+    xs: NDArray[np.float64], ys: NDArray[np.float64], *, n: int, cell: float, rotation: float = 0.0
+) -> NDArray[np.bool_]:
+    """Fill the wedges of :func:`footprint_wedges` (rotated by ``rotation`` about +z, rad) on the ``(n, n)`` grid."""
+    import cv2
+
     if rotation:
         c, s = math.cos(rotation), math.sin(rotation)
         xs, ys = c * xs - s * ys, s * xs + c * ys

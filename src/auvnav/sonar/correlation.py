@@ -1,0 +1,793 @@
+"""Plain-array FFT cross-correlation: shifts, peaks, grids (paper Section III-B, equation 6).
+
+Nothing here knows about scans, pings or configuration: images in, shifts and their quality out. The scan
+matcher (:mod:`auvnav.sonar.scanmatch`) forms the images from scans and calls these.
+
+Index convention
+----------------
+Equation 6 in its second form is ``y[s] = sum_x I_k[x] I_{k+1}[x + s]``; we use exactly that, with ``a = I_k``
+and ``b = I_{k+1}``, computed as ``y = IFFT(conj(FFT(a)) * FFT(b))`` (the correlation theorem: Gonzalez & Woods,
+*Digital Image Processing*, 4th ed., eq. 4-95). The peak ``s`` is therefore the displacement of the image
+content from scan ``k`` to scan ``k+1``: what lies at index ``x`` in ``a`` lies at ``x + s`` in ``b``. Axes
+that are not periodic are zero-padded to at least ``n + max_shift`` (a linear, not circular, correlation);
+the bearing axis of a polar scan on the full-circle grid is periodic. The paper's sum is not normalised; we
+divide by ``sqrt(sum a^2 sum b^2)`` so that the peak ``rho`` lies in [0, 1] (1: identical content), which is
+what the quality tests and the covariance below use. ``correlation="phase"`` whitens the cross-power spectrum
+instead (phase correlation, Kuglin & Hines 1975) for comparison.
+
+Sub-bin peak and covariance
+---------------------------
+The peak is refined by one Newton step on ``log y`` over its 3x3 neighbourhood (a Gaussian peak fit, exact for
+a Gaussian-shaped peak), falling back to a per-axis parabola. The covariance is the Laplace approximation
+(Bishop, *Pattern Recognition and Machine Learning*, 2006, sec. 4.4) of the sum-of-squared-differences
+likelihood: with both images normalised, ``SSD(s) = 2 (1 - rho(s))`` in units of the image energy, the noise
+variance follows from the residual at the peak, and
+``cov = (1 - rho0) / rho0 * (A_c / N) * inv(-hess log rho)``, where ``N`` counts the cells with returns and
+``A_c = 2 pi / sqrt(det(-hess log rho))`` is the correlation area of the peak, so ``N / A_c`` is the number of
+independent samples.
+
+Masked correlation
+------------------
+With footprints ``M_a``, ``M_b`` each shift may be normalised by the energies inside the footprints' overlap
+(masked normalised correlation, Padfield, IEEE TIP 21(5), 2012).
+
+Ambiguity
+---------
+A peak is rejected, with a reason, when its peak-to-sidelobe ratio ``(peak - mean) / std`` of the search window
+outside a guard zone around the peak (Bolme et al., CVPR 2010) is below ``min_psr``, when a second local
+maximum outside the guard zone reaches ``max_second_peak`` of the peak, when the peak correlation is below
+``min_peak``, or when the peak lies on the border of the search window.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import fft as sfft
+from scipy.ndimage import maximum_filter
+
+from ..errors import DataError
+
+__all__ = [
+    "GridMatch",
+    "ShiftEstimate",
+    "correlate",
+    "find_peak",
+    "register_grids",
+    "register_translation",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class ShiftEstimate:
+    """A correlation peak: the content displacement from ``a`` to ``b`` (falsy when rejected).
+
+    Attributes
+    ----------
+    ok : bool
+        False when the peak was rejected; ``reason`` says why.
+    reason : str
+        Empty when accepted.
+    shift : ndarray, shape (2,)
+        Sub-bin displacement ``s`` (axis 0, axis 1) in cells: ``a[x] ~ b[x + s]``.
+    cov : ndarray, shape (2, 2)
+        Covariance of ``shift``, cells^2 (before floors and scaling).
+    peak : float
+        Normalised correlation at the peak (``rho0``).
+    psr : float
+        Peak-to-sidelobe ratio.
+    second_peak : float
+        Highest local maximum outside the guard zone, as a fraction of the peak.
+    info_scale : float
+        ``(1 - rho0) / rho0 * A_c / N``: multiplies the inverse log-curvature into a covariance.
+    """
+
+    ok: bool
+    reason: str
+    shift: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    peak: float
+    psr: float
+    second_peak: float
+    info_scale: float = 1.0
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def _fft_len(n: int, pad: int, circular: bool) -> int:
+    if circular:
+        return n
+    # a length that both pocketfft and OpenCV transform fast (2^a 3^b 5^c; scipy's next_fast_len also allows 7
+    # and 11, which OpenCV's DFT handles slowly)
+    import cv2
+
+    return int(cv2.getOptimalDFTSize(n + pad))
+
+
+def _crop_union(
+    a: NDArray[np.float32], b: NDArray[np.float32], circular: tuple[bool, bool]
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Both images cropped to the bounding box of ``a != 0 or b != 0`` along the axes that are not periodic."""
+    nz = (a != 0) | (b != 0)
+    sl = []
+    for ax in range(2):
+        if circular[ax]:
+            sl.append(slice(None))
+            continue
+        idx = np.flatnonzero(nz.any(axis=1 - ax))
+        sl.append(slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(None))
+    return a[tuple(sl)], b[tuple(sl)]
+
+
+def _zero_margin(a: NDArray[np.float32], b: NDArray[np.float32], axis: int, m: int) -> bool:
+    """True when both images are zero within ``m`` cells of both ends of ``axis``: a circular correlation then
+    equals the linear one for shifts up to ``m`` and no padding is needed."""
+    n = a.shape[axis]
+    if 2 * m >= n:
+        return False
+    for img in (a, b):
+        lo = img[:m] if axis == 0 else img[:, :m]
+        hi = img[n - m :] if axis == 0 else img[:, n - m :]
+        if np.any(lo) or np.any(hi):
+            return False
+    return True
+
+
+class _Workspace(threading.local):
+    """Per-thread scratch arrays reused across calls: one per name, replaced when a call needs another shape.
+
+    The registration's large temporaries (padded images, spectra, warped grids: 0.2-1 MB each) would otherwise be
+    fresh allocations on every call; the C library serves blocks that large from new pages (``mmap``, or a heap
+    it has just trimmed), and the page faults of filling them cost about as much as the FFTs themselves
+    (measured: 6.2 ms against 4.3 ms per ``register_grids`` with the allocator told to keep its pages). A buffer
+    handed out here is valid until the next request of the same name in the same thread; it never escapes a
+    public function. Memory: one flat array per name (a dozen names), as large as the largest request so far, of
+    which each request gets a contiguous view of its shape: a few MB per thread, whatever the shapes of the pairs.
+    """
+
+    def __init__(self) -> None:
+        self.bufs: dict[tuple[str, str], NDArray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype: type = np.float32) -> NDArray:
+        shape = tuple(int(v) for v in shape)
+        size = math.prod(shape)
+        key = (name, np.dtype(dtype).str)
+        buf = self.bufs.get(key)
+        if buf is None or buf.size < size:
+            buf = self.bufs[key] = np.empty(size, dtype=dtype)
+        return buf[:size].reshape(shape)
+
+
+_WS = _Workspace()
+
+
+def _padded(name: str, img: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
+    """``img`` in the top-left corner of a zeroed scratch array of ``shape``."""
+    p = _WS.get(name, shape)
+    h, w = img.shape
+    p[:h, :w] = img
+    p[h:, :] = 0.0
+    p[:h, w:] = 0.0
+    return p
+
+
+def _correlate_cv2(a: NDArray[np.float32], b: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
+    """``IFFT(conj(FFT a) FFT b)`` with OpenCV's real DFT (packed CCS spectra), zero-padded to ``shape``.
+
+    The result lives in a scratch array of :data:`_WS` (overwritten by the next call in this thread).
+    """
+    import cv2
+
+    pa = _padded("pa", a, shape)
+    pb = _padded("pb", b, shape)
+    fa = cv2.dft(pa, dst=_WS.get("fa", shape))
+    fb = cv2.dft(pb, dst=_WS.get("fb", shape))
+    cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
+    return cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
+
+
+def _segments(o: int, h: int, n: int) -> list[tuple[int, int, int, int]]:
+    """``(dst0, dst1, src0, src1)`` slices that place ``h`` samples at offset ``o`` of a periodic axis of ``n``."""
+    o %= n
+    first = min(h, n - o)
+    segs = [(o, o + first, 0, first)]
+    if first < h:
+        segs.append((0, h - first, first, h))
+    return segs
+
+
+def _spectrum(name: str, img: NDArray[np.float32], shape: tuple[int, int], offset: tuple[int, int] = (0, 0)):
+    """OpenCV real DFT (CCS) of ``img`` placed at ``offset`` (periodically) in zeros of ``shape``; also returns
+    ``sum img^2``. Both the placed image and the spectrum are scratch arrays of :data:`_WS` under ``name``."""
+    import cv2
+
+    p = _WS.get(name, shape)
+    p.fill(0.0)
+    h, w = img.shape
+    for r0, r1, s0, s1 in _segments(offset[0], h, shape[0]):
+        for q0, q1, t0, t1 in _segments(offset[1], w, shape[1]):
+            p[r0:r1, q0:q1] = img[s0:s1, t0:t1]
+    flat = p.ravel()
+    return cv2.dft(p, dst=_WS.get(name + "_f", shape)), float(np.dot(flat, flat))
+
+
+def _xcorr_window(
+    fa: NDArray[np.float32],
+    b: NDArray[np.float32],
+    shape: tuple[int, int],
+    max_shift: tuple[int, int],
+    center: tuple[int, int],
+) -> tuple[NDArray[np.float64], float]:
+    """Unnormalised window of ``y[s] = sum_x a[x] b[x + s]`` from ``a``'s CCS spectrum ``fa`` (of ``shape``).
+
+    ``b`` is placed at offset ``o = max_shift - center`` (periodically), which moves the shift window
+    ``center +- max_shift`` to the first rows and columns of the circular correlation (``y_o[s'] = y[s' - o]``),
+    so that the inverse DFT computes only those rows. The caller chooses ``shape`` so that the circular
+    correlation equals the linear one over the window (``n + max_shift + |center|`` on axes that are not
+    periodic). Returns the window, shape ``(2 m0 + 1, 2 m1 + 1)``, and ``sum b^2``.
+    """
+    import cv2
+
+    m0, m1 = max_shift
+    fb, bb = _spectrum("xb", b, shape, (m0 - center[0], m1 - center[1]))
+    cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
+    y = cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=2 * m0 + 1)
+    return y[: 2 * m0 + 1, : 2 * m1 + 1].astype(np.float64), bb
+
+
+def correlate(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    max_shift: tuple[int, int],
+    center: tuple[int, int] = (0, 0),
+    circular: tuple[bool, bool] = (False, False),
+    method: str = "plain",
+    fa: NDArray[np.complex128] | None = None,
+    engine: str = "opencv",
+    normalize: bool = True,
+    mask_a: NDArray[np.floating] | None = None,
+    mask_b: NDArray[np.floating] | None = None,
+    mask_factor: int = 1,
+    min_overlap_energy: float = 0.2,
+) -> NDArray[np.float64]:
+    """Normalised cross-correlation ``y[s] = sum_x a[x] b[x + s]`` over a window of shifts (paper eq. 6).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (H, W)
+        Images of the same shape (scan ``k`` and scan ``k+1``).
+    max_shift : (int, int)
+        Half-size of the shift window per axis, cells.
+    center : (int, int)
+        Centre of the shift window, cells (a predicted displacement).
+    circular : (bool, bool)
+        Periodic axes (no padding).
+    method : {"plain", "phase"}
+        Plain correlation (normalised by the image energies) or phase correlation.
+    fa : ndarray, optional
+        Precomputed ``rfft2`` of ``a`` (float32 input, complex64) with the same padding (speeds up a rotation
+        search).
+    engine : {"opencv", "scipy"}
+        FFT implementation for the plain form without ``fa`` (OpenCV's real DFT, slightly faster, or pocketfft;
+        the same result to float32 rounding). The phase form and a given ``fa`` always use pocketfft.
+    normalize : bool
+        Divide the plain form by ``sqrt(sum a^2 sum b^2)`` (False: the raw sum of eq. 6).
+
+    mask_a, mask_b : ndarray, shape (H, W), optional
+        Footprints (1 where the scan observed, 0 outside) of ``a`` and ``b``. When both are given the plain form
+        is normalised per shift by the energies inside the overlap of the footprints (masked correlation, module
+        docstring): ``y[s] / sqrt(sum_x a[x]^2 M_b[x + s] * sum_x M_a[x] b[x + s]^2)``.
+    mask_factor : int
+        The two overlap energies are computed on grids coarsened by this factor (block sums) and interpolated
+        bilinearly onto the shift window: they vary on the scale of the footprints, not of the content.
+    min_overlap_energy : float
+        Each overlap energy is held at no less than this fraction of the image's whole energy, so that shifts
+        with almost no overlap cannot produce a high normalised score.
+
+    Returns
+    -------
+    ndarray, shape (2 * max_shift[0] + 1, 2 * max_shift[1] + 1)
+        ``y`` at shifts ``center + (i - max_shift[0], j - max_shift[1])``.
+    """
+    # single precision FFTs: twice as fast, and the peak fit needs far less than float32's 7 digits
+    a = np.asarray(a, dtype=np.float32)
+    b = np.asarray(b, dtype=np.float32)
+    if a.shape != b.shape or a.ndim != 2:
+        raise DataError(f"correlate: image shapes {a.shape} and {b.shape} differ (expected two equal (H, W))")
+    m0, m1 = (int(v) for v in max_shift)
+    c0, c1 = (int(v) for v in center)
+    if fa is None and mask_a is None:
+        # the sum runs over the content only: crop both images to the bounding box of their union (exact; a
+        # forward sector fills little more than half of its head-centred grid)
+        a, b = _crop_union(a, b, circular)
+    pads = (m0 + abs(c0), m1 + abs(c1))
+    circ = [bool(circular[k]) or (fa is None and _zero_margin(a, b, k, pads[k])) for k in range(2)]
+    shape = (_fft_len(a.shape[0], pads[0], circ[0]), _fft_len(a.shape[1], pads[1], circ[1]))
+    if method == "plain" and fa is None and engine == "opencv":
+        y = _correlate_cv2(a, b, shape)
+    else:
+        if fa is None:
+            fa = sfft.rfft2(a, s=shape, workers=1)
+        fb = sfft.rfft2(b, s=shape, workers=1)
+        cross = np.conj(fa) * fb
+        if method == "phase":
+            mag = np.abs(cross)
+            cross /= np.maximum(mag, np.float32(1e-12) * (mag.max() + np.float32(1e-30)))
+        y = sfft.irfft2(cross, s=shape, workers=1)
+    i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
+    j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
+    win = y[np.ix_(i, j)].astype(np.float64)
+    if method != "phase" and mask_a is not None and mask_b is not None:
+        ea, eb = _overlap_energies(a, b, mask_a, mask_b, (m0, m1), (c0, c1), int(mask_factor), circular)
+        aa, bb = float(np.dot(a.ravel(), a.ravel())), float(np.dot(b.ravel(), b.ravel()))
+        den = np.sqrt(np.maximum(ea, min_overlap_energy * aa) * np.maximum(eb, min_overlap_energy * bb))
+        return win / np.maximum(den, 1e-300)
+    if method != "phase" and normalize:
+        fa_, fb_ = a.ravel(), b.ravel()
+        norm = math.sqrt(float(np.dot(fa_, fa_)) * float(np.dot(fb_, fb_)))
+        win /= norm if norm > 0 else 1.0
+    return win
+
+
+def _block_sum(img: NDArray[np.floating], f: int) -> NDArray[np.float32]:
+    """Sum over ``f x f`` blocks (the image zero-padded to a multiple of ``f``)."""
+    if f <= 1:
+        return np.asarray(img, dtype=np.float32)
+    h, w = img.shape
+    H, W = -(-h // f) * f, -(-w // f) * f
+    p = np.zeros((H, W), dtype=np.float32)
+    p[:h, :w] = img
+    return p.reshape(H // f, f, W // f, f).sum(axis=(1, 3))
+
+
+def _overlap_energies(
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    mask_a: NDArray[np.floating],
+    mask_b: NDArray[np.floating],
+    max_shift: tuple[int, int],
+    center: tuple[int, int],
+    f: int,
+    circular: tuple[bool, bool],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``sum_x a[x]^2 M_b[x + s]`` and ``sum_x M_a[x] b[x + s]^2`` over the shift window (coarsened by ``f``)."""
+    from scipy.ndimage import map_coordinates
+
+    f = max(1, f)
+    a2, b2 = _block_sum(a * a, f), _block_sum(b * b, f)
+
+    def coarse_mask(m: NDArray[np.floating]) -> NDArray[np.float32]:
+        # a mask given on the coarse grid already (side ceil(n / f)) is used as it is
+        if f > 1 and m.shape == a.shape:
+            return _block_sum(np.asarray(m, dtype=np.float32), f) / np.float32(f * f)
+        if m.shape != a2.shape:
+            raise DataError(f"correlate: mask shape {m.shape}, expected {a.shape} or the coarse {a2.shape}")
+        return np.asarray(m, dtype=np.float32)
+
+    ma, mb = coarse_mask(mask_a), coarse_mask(mask_b)
+    m0, m1 = max_shift
+    c0, c1 = center
+    cc = (int(round(c0 / f)), int(round(c1 / f)))
+    mc = (int(np.ceil(m0 / f)) + 2, int(np.ceil(m1 / f)) + 2)
+    kw = {"max_shift": mc, "center": cc, "circular": circular, "engine": "scipy", "normalize": False}
+    ea = correlate(a2, mb, **kw)
+    eb = correlate(ma, b2, **kw)
+    # fine shift s -> coarse index (s / f) - (cc - mc)
+    s0 = (c0 + np.arange(-m0, m0 + 1)) / f - (cc[0] - mc[0])
+    s1 = (c1 + np.arange(-m1, m1 + 1)) / f - (cc[1] - mc[1])
+    g0, g1 = np.meshgrid(s0, s1, indexing="ij")
+    coords = np.stack([g0.ravel(), g1.ravel()])
+    ea_w = map_coordinates(ea, coords, order=1, mode="nearest").reshape(g0.shape)
+    eb_w = map_coordinates(eb, coords, order=1, mode="nearest").reshape(g0.shape)
+    return np.maximum(ea_w, 0.0), np.maximum(eb_w, 0.0)
+
+
+def find_peak(
+    y: NDArray[np.float64],
+    *,
+    max_shift: tuple[int, int],
+    center: tuple[int, int] = (0, 0),
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+    min_peak: float = 0.0,
+    n_support: int | None = None,
+) -> ShiftEstimate:
+    """Locate, refine and judge the peak of a correlation window from :func:`correlate`.
+
+    Parameters
+    ----------
+    y : ndarray, shape (2 m0 + 1, 2 m1 + 1)
+        Correlation window.
+    max_shift, center : (int, int)
+        As given to :func:`correlate`.
+    min_psr, max_second_peak, min_peak : float
+        Rejection thresholds (module docstring).
+    n_support : int, optional
+        Cells carrying returns (``N`` of the covariance); the window size when omitted.
+
+    Returns
+    -------
+    ShiftEstimate
+        Falsy with a reason when rejected; ``shift`` and ``cov`` are filled either way when a peak exists.
+    """
+    m0, m1 = max_shift
+    nan2 = np.full(2, np.nan)
+    if not np.all(np.isfinite(y)) or y.size == 0:
+        return ShiftEstimate(False, "correlation is not finite", nan2, np.full((2, 2), np.nan), 0.0, 0.0, 1.0)
+    k = int(np.argmax(y))
+    pi, pj = divmod(k, y.shape[1])
+    p0 = float(y[pi, pj])
+    if p0 <= 0:
+        return ShiftEstimate(False, "no positive correlation (empty scans?)", nan2, np.full((2, 2), np.nan), p0, 0, 1)
+    # Newton step on log y over the 3x3 neighbourhood (periodic padding would be wrong: clamp at the border).
+    # Everything below is 2 x 2 algebra in closed form (numpy's linalg costs more in call overhead than in work).
+    ny, nx = y.shape
+    on_border = pi in (0, ny - 1) or pj in (0, nx - 1)
+    ii = (max(pi - 1, 0), pi, min(pi + 1, ny - 1))
+    jj = (max(pj - 1, 0), pj, min(pj + 1, nx - 1))
+    nb = [[float(y[i0, j0]) for j0 in jj] for i0 in ii]
+    use_log = all(v > 0 for row in nb for v in row)
+    f = [[math.log(v) for v in row] for row in nb] if use_log else [[v / p0 for v in row] for row in nb]
+    g0, g1 = (f[2][1] - f[0][1]) / 2.0, (f[1][2] - f[1][0]) / 2.0
+    h00 = f[2][1] + f[0][1] - 2 * f[1][1]
+    h11 = f[1][2] + f[1][0] - 2 * f[1][1]
+    h01 = (f[2][2] - f[2][0] - f[0][2] + f[0][0]) / 4.0
+
+    def min_eig(a00: float, a01: float, a11: float) -> float:
+        return 0.5 * (a00 + a11) - math.hypot(0.5 * (a00 - a11), a01)
+
+    # n = -h, the negative Hessian of log y (positive definite at a proper maximum)
+    n00, n01, n11 = -h00, -h01, -h11
+    ok_h = min_eig(n00, n01, n11) > 1e-12
+    if ok_h:
+        det_h = h00 * h11 - h01 * h01
+        d0 = (-g0 * h11 + g1 * h01) / det_h
+        d1 = (-g1 * h00 + g0 * h01) / det_h
+        if abs(d0) > 1.0 or abs(d1) > 1.0:
+            ok_h = False
+    if not ok_h:
+        d0 = float(np.clip(-g0 / h00, -0.5, 0.5)) if h00 < -1e-12 else 0.0
+        d1 = float(np.clip(-g1 / h11, -0.5, 0.5)) if h11 < -1e-12 else 0.0
+        n00, n01, n11 = max(-h00, 1e-3), 0.0, max(-h11, 1e-3)
+    shift = np.array([center[0] + pi - m0 + d0, center[1] + pj - m1 + d1], dtype=np.float64)
+    # guard zone from the peak width: 2 sigma of the fitted Gaussian, at least 2 cells
+    sig_max = 1.0 / math.sqrt(max(min_eig(n00, n01, n11), 1e-6))
+    guard = int(np.clip(math.ceil(2.0 * sig_max), 2, max(2, min(m0, m1))))
+    r0, r1 = max(0, pi - guard), min(ny, pi + guard + 1)
+    q0, q1 = max(0, pj - guard), min(nx, pj + guard + 1)
+    n_side = y.size - (r1 - r0) * (q1 - q0)
+    if n_side >= 4:
+        # mean and spread of the window outside the guard zone: whole-window sums less the guard block's
+        blk = y[r0:r1, q0:q1]
+        s1 = float(y.sum()) - float(blk.sum())
+        s2 = float(np.vdot(y, y)) - float(np.vdot(blk, blk))
+        mean = s1 / n_side
+        std = math.sqrt(max(s2 / n_side - mean * mean, 0.0))
+        psr = float((p0 - mean) / (std + 1e-12 * abs(p0) + 1e-300))
+        locmax = y == maximum_filter(y, size=3, mode="nearest")
+        locmax[r0:r1, q0:q1] = False
+        second = float(y[locmax].max() / p0) if locmax.any() else 0.0
+    else:
+        psr, second = float("inf"), 0.0
+    n_sup = float(n_support if n_support else y.size)
+    det_n = n00 * n11 - n01 * n01
+    area = 2.0 * math.pi / math.sqrt(max(det_n, 1e-12))
+    rho = min(max(p0, 1e-6), 1.0)
+    scale = max(1.0 - rho, 0.02) / rho * max(area, 1.0) / max(n_sup, 1.0)
+    # inverse of n (or of rho n when the values were not logged)
+    k_inv = scale / (det_n if use_log else det_n * rho)
+    cov = k_inv * np.array([[n11, -n01], [-n01, n00]])
+    reason = ""
+    if on_border:
+        reason = f"peak at the border of the search window (shift {shift.round(2).tolist()} cells)"
+    elif p0 < min_peak:
+        reason = f"peak correlation {p0:.3f} below {min_peak:g} (too little overlap)"
+    elif psr < min_psr:
+        reason = f"ambiguous peak: peak-to-sidelobe ratio {psr:.2f} below {min_psr:g}"
+    elif second >= max_second_peak:
+        reason = f"ambiguous peak: second peak at {second:.2f} of the first (limit {max_second_peak:g})"
+    return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale)
+
+
+def register_translation(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    max_shift: int | tuple[int, int] | None = None,
+    center: tuple[int, int] = (0, 0),
+    method: str = "plain",
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+) -> ShiftEstimate:
+    """Translation between two images by FFT cross-correlation with sub-cell refinement.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (H, W)
+        Reference and moved image.
+    max_shift : int or (int, int), optional
+        Half-size of the search window, cells (default: a quarter of each side).
+    center : (int, int)
+        Centre of the search window, cells.
+    method : {"plain", "phase"}
+    min_psr, max_second_peak : float
+        Rejection thresholds.
+
+    Returns
+    -------
+    ShiftEstimate
+        ``shift`` = displacement of the content from ``a`` to ``b`` (``a[x] ~ b[x + shift]``), cells.
+        Note: ``skimage.registration.phase_cross_correlation(a, b)`` returns ``-shift`` (the shift that
+        registers ``b`` onto ``a``) and ``cv2.phaseCorrelate(a, b)`` returns ``+shift`` as (x = axis 1, y = axis 0).
+    """
+    a = np.asarray(a, dtype=np.float32)
+    if max_shift is None:
+        max_shift = (max(1, a.shape[0] // 4), max(1, a.shape[1] // 4))
+    elif isinstance(max_shift, int | np.integer):
+        max_shift = (int(max_shift), int(max_shift))
+    y = correlate(a, b, max_shift=max_shift, center=center, method=method)
+    n_sup = int(np.count_nonzero(a)) or None
+    return find_peak(
+        y, max_shift=max_shift, center=center, min_psr=min_psr, max_second_peak=max_second_peak, n_support=n_sup
+    )
+
+
+def _rotation_contrast(scores: NDArray[np.float64]) -> float:
+    """``1 - median / max`` of the correlation scores over the rotations searched (0: every rotation alike)."""
+    sc = np.asarray(scores, dtype=np.float64)
+    top = float(sc.max()) if sc.size else 0.0
+    return 1.0 - float(np.median(sc)) / top if top > 0 else 0.0
+
+
+def _erode(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Binary erosion by one pixel (3 x 3)."""
+    import cv2
+
+    return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def _content_box(img: NDArray[np.float32]) -> tuple[int, int, int, int]:
+    """``(row0, row1, col0, col1)``: the half-open bounding box of the nonzero cells (a single-cell box at the
+    origin when there are none)."""
+    import cv2
+
+    x, y, w, h = cv2.boundingRect(cv2.compare(img, 0.0, cv2.CMP_NE))
+    return (y, y + max(h, 1), x, x + max(w, 1))
+
+
+def _blur_polar(img: NDArray[np.float32], sigma: float, name: str | None = None) -> NDArray[np.float32]:
+    """Gaussian blur (truncated at 4 sigma) periodic along axis 0 (bearing), zero beyond the ends of axis 1.
+
+    With ``name`` the padded copy and the result live in scratch arrays of :data:`_WS` under that name.
+    """
+    import cv2
+
+    r = int(4.0 * sigma + 0.5)
+    k = 2 * r + 1
+    if not r:
+        return cv2.GaussianBlur(img, (k, k), sigma, borderType=cv2.BORDER_CONSTANT)
+    h = img.shape[0]
+    shape = (h + 2 * r, img.shape[1])
+    padded = _WS.get(name + "_pad", shape) if name else np.empty(shape, dtype=np.float32)
+    padded[:r] = img[h - r :]
+    padded[r : r + h] = img
+    padded[r + h :] = img[:r]
+    out = _WS.get(name + "_blur", shape) if name else None
+    out = cv2.GaussianBlur(padded, (k, k), sigma, dst=out, borderType=cv2.BORDER_CONSTANT)
+    return out[r : r + h]
+
+
+def _polar_band(nonzero_rows: NDArray[np.bool_], margin: int) -> NDArray[np.int64] | None:
+    """Row indices (periodic) of the shortest arc holding every nonzero row, widened by ``margin`` each side;
+    None when that covers the whole circle. A periodic correlation over shifts up to ``margin`` equals the linear
+    correlation of that band: rows beyond it hold nothing of the reference."""
+    n = nonzero_rows.size
+    nz = np.flatnonzero(nonzero_rows)
+    if nz.size == 0:
+        return None
+    gaps = np.diff(np.r_[nz, nz[0] + n])  # gap after each nonzero row, circularly
+    k = int(np.argmax(gaps))
+    start = int(nz[(k + 1) % nz.size])  # the band starts after the largest gap
+    length = int((nz[k] - start) % n) + 1
+    if length + 2 * margin >= n:
+        return None
+    return np.arange(start - margin, start + length + margin) % n
+
+
+def _polar_image(
+    x: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
+) -> NDArray[np.float32]:
+    """Weighted points binned on a (bearing, range) grid about the origin: ``(round(2 pi / dphi), n_r)``."""
+    n_phi = int(round(2.0 * math.pi / dphi))
+    i = np.mod(np.round(np.arctan2(y, x) / dphi).astype(np.int64), n_phi)
+    k = np.round(np.hypot(x, y) / dr).astype(np.int64)
+    ok = k < n_r
+    img = np.bincount(i[ok] * n_r + k[ok], weights=w[ok], minlength=n_phi * n_r).reshape(n_phi, n_r)
+    return img.astype(np.float32)
+
+
+@dataclass(frozen=True, eq=False)
+class GridMatch:
+    """Rigid registration of two head-centred Cartesian grids (falsy when rejected; ``reason`` says why).
+
+    Attributes
+    ----------
+    ok : bool
+    reason : str
+    delta : ndarray, shape (3,)
+        Motion of the head from grid ``a`` to grid ``b`` in ``a``'s axes: ``(dx, dy)`` in cells along axes 0 and
+        1, ``dyaw`` in rad about +z (``x_a = R(dyaw) x_b + (dx, dy)``).
+    cov : ndarray, shape (3, 3)
+        Covariance of ``delta``, cells^2 and rad^2 (no floors).
+    peak, psr, second_peak : float
+        Quality of the translation peak.
+    """
+
+    ok: bool
+    reason: str
+    delta: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    peak: float
+    psr: float
+    second_peak: float
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def register_grids(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    prior: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_rotation_deg: float = 10.0,
+    max_shift: int = 32,
+    dphi_deg: float = 0.9,
+    blur_cells: float = 1.0,
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+) -> GridMatch:
+    """Rotation and translation between two head-centred Cartesian grids: one polar and one Cartesian correlation.
+
+    The grids follow the Cartesian scan layout (head at the centre ``c = (n - 1) / 2``, axis 0 forward, axis 1
+    to starboard). Rotation: both grids are resampled on a (bearing, range) grid (``cv2.warpPolar``), ``a``
+    about its head and ``b`` about the point where ``prior`` puts ``a``'s head, so that the prior translation
+    does not leak into the bearing shift; a rotation ``dyaw`` then moves content by ``-dyaw`` in bearing and
+    one correlation, periodic in bearing, gives it (the polar step of Reddy & Chatterji, IEEE TIP 5(8), 1996,
+    on the image itself rather than its magnitude spectrum, since a sonar grid is centred on its head). Then
+    ``b`` is rotated by ``dyaw`` about its head (``cv2.warpAffine``) and ONE translation correlation gives
+    ``(dx, dy)``. Two correlations in all, whatever the rotation range.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (n, n)
+        Grids of scan ``k`` and scan ``k+1`` (intensities, any float type).
+    prior : (float, float, float)
+        Expected ``(dx, dy, dyaw)``, cells and rad (e.g. from the INS); the searches are centred on it.
+    max_rotation_deg : float
+        Half-width of the rotation search about ``prior[2]``, deg.
+    max_shift : int
+        Half-width of the translation search about ``prior[:2]``, cells.
+    dphi_deg : float
+        Bearing sampling of the polar grids, deg.
+    blur_cells : float
+        Gaussian blur of the polar grids, samples.
+    min_psr, max_second_peak : float
+        Rejection thresholds of the translation peak (:func:`find_peak`).
+
+    Returns
+    -------
+    GridMatch
+    """
+    import cv2
+
+    a32 = np.ascontiguousarray(a, dtype=np.float32)
+    b32 = np.ascontiguousarray(b, dtype=np.float32)
+    if a32.shape != b32.shape or a32.ndim != 2 or a32.shape[0] != a32.shape[1]:
+        raise DataError(f"register_grids: grid shapes {a32.shape} and {b32.shape} (expected two equal (n, n))")
+    n = a32.shape[0]
+    c = (n - 1) / 2.0
+    dx0, dy0, th0 = (float(v) for v in prior)
+    n_phi = int(round(360.0 / dphi_deg))
+    dphi = 2.0 * math.pi / n_phi
+    n_r = max(8, int(n // 4))  # radial samples, 2 cells apart out to the grid's inscribed radius
+    flags = cv2.INTER_LINEAR + cv2.WARP_FILL_OUTLIERS + cv2.WARP_POLAR_LINEAR
+    pa = cv2.warpPolar(a32, (n_r, n_phi), (c, c), n // 2, flags, dst=_WS.get("grid_pa", (n_phi, n_r)))
+    if blur_cells > 0:
+        pa = _blur_polar(pa, blur_cells, "grid_pa")
+    nan3 = np.full(3, np.nan)
+    if not np.any(pa) or not np.any(b32):
+        return GridMatch(False, "a grid is empty", nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
+    mphi = max(2, int(np.ceil(math.radians(max_rotation_deg) / dphi)))
+    n_sup = cv2.countNonZero(pa)
+    # a's polar spectrum serves both polar steps: one band of rows (periodic) wide enough for both windows
+    # (the second is centred within mphi of the first's centre, with a half-width of 4)
+    cphi0 = int(round(th0 / dphi))
+    rows = _polar_band(pa.any(axis=1), mphi + abs(cphi0) + 5)
+    pad_r = 3  # range search +-3 samples, about 0: a linear correlation along range
+    if rows is None:  # a's content (and the margin) spans the whole circle: correlate periodically in bearing
+        pa_use, shape_p = pa, (n_phi, _fft_len(n_r, pad_r, False))
+    else:  # only rows within reach of a's content matter: correlate that band, linearly
+        pa_use = pa[rows]
+        shape_p = (_fft_len(rows.size, mphi + abs(cphi0) + 5, False), _fft_len(n_r, pad_r, False))
+    fpa, aa = _spectrum("grid_pa_f", pa_use, shape_p)
+
+    def polar_step(t: tuple[float, float], th: float, window: int) -> tuple[float, float] | str:
+        """Rotation from one polar correlation, b resampled about a's head as ``(t, th)`` places it."""
+        # a's head in b's axes: q = R(-th) (-t); OpenCV's centre is (column, row) = (axis 1, axis 0)
+        ct, st = math.cos(th), math.sin(th)
+        qx, qy = -(ct * t[0] + st * t[1]), -(-st * t[0] + ct * t[1])
+        pb = cv2.warpPolar(b32, (n_r, n_phi), (c + qy, c + qx), n // 2, flags, dst=_WS.get("grid_pb", (n_phi, n_r)))
+        if blur_cells > 0:
+            pb = _blur_polar(pb, blur_cells, "grid_pb")
+        # OpenCV's polar angle is atan2(row, column) = atan2(x, y) = pi/2 - bearing: rows run against the
+        # bearing, so content that moves by -dyaw in bearing moves by +dyaw in rows
+        cphi = int(round(th / dphi))
+        yp, bb = _xcorr_window(fpa, pb if rows is None else pb[rows], shape_p, (window, pad_r), (cphi, 0))
+        norm = math.sqrt(aa * bb)
+        yp /= norm if norm > 0 else 1.0
+        ep = find_peak(yp, max_shift=(window, pad_r), center=(cphi, 0), n_support=n_sup)
+        if not np.all(np.isfinite(ep.shift)):
+            return ep.reason or "no polar peak"
+        if abs(ep.shift[0] - cphi) >= window - 0.5:
+            return f"rotation at the search limit ({math.degrees(ep.shift[0] * dphi):.2f} deg)"
+        return float(ep.shift[0] * dphi), float(ep.cov[0, 0]) * dphi**2
+
+    # the bearing shift is coupled to the translation by |t| / r: resample b about a's head placed with the prior,
+    # once more with the rotation just found (a wrong prior rotation misplaces that centre by |t| * error)
+    r1 = polar_step((dx0, dy0), th0, mphi)
+    if isinstance(r1, str):
+        return GridMatch(False, r1, nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
+    r1 = polar_step((dx0, dy0), r1[0], 4)
+    if isinstance(r1, str):
+        return GridMatch(False, r1, nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
+    theta, var_theta = r1
+    # b rotated by theta about its head: content at x_b moves to R(theta) x_b; in OpenCV's (column, row) axes
+    # the rotation by theta about +z (x to y, i.e. row to column) is an angle of -theta
+    M = cv2.getRotationMatrix2D((c, c), math.degrees(theta), 1.0)
+    # only the bounding box of a's content and of b's rotated content takes part in the correlation (the sum
+    # runs over the content; :func:`correlate` would crop to it anyway): warp b straight into that box
+    r0, r1, q0, q1 = _content_box(a32)
+    br = _content_box(b32)
+    rows_b, cols_b = np.array([br[0] - 1, br[1]]), np.array([br[2] - 1, br[3]])
+    corners = np.array([[x, y, 1.0] for y in rows_b for x in cols_b]) @ M.T  # (column, row) after rotation
+    r0, r1 = min(r0, max(0, int(math.floor(corners[:, 1].min())) - 1)), max(r1, int(corners[:, 1].max()) + 2)
+    q0, q1 = min(q0, max(0, int(math.floor(corners[:, 0].min())) - 1)), max(q1, int(corners[:, 0].max()) + 2)
+    r1, q1 = min(r1, n), min(q1, n)
+    Mo = M.copy()
+    Mo[:, 2] -= (q0, r0)
+    b_rot = cv2.warpAffine(
+        b32,
+        Mo,
+        (q1 - q0, r1 - r0),
+        dst=_WS.get("grid_brot", (r1 - r0, q1 - q0)),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+    )
+    ctr = (int(round(-dx0)), int(round(-dy0)))
+    box_a = a32[r0:r1, q0:q1]
+    shape_t = (_fft_len(r1 - r0, max_shift + abs(ctr[0]), False), _fft_len(q1 - q0, max_shift + abs(ctr[1]), False))
+    fta, aa = _spectrum("grid_ta", box_a, shape_t)
+    y, bb = _xcorr_window(fta, b_rot, shape_t, (max_shift, max_shift), ctr)
+    norm = math.sqrt(aa * bb)
+    y /= norm if norm > 0 else 1.0
+    est = find_peak(
+        y,
+        max_shift=(max_shift, max_shift),
+        center=ctr,
+        min_psr=min_psr,
+        max_second_peak=max_second_peak,
+        n_support=cv2.countNonZero(a32),
+    )
+    t1 = -est.shift
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = est.cov
+    cov[2, 2] = var_theta
+    delta = np.array([t1[0], t1[1], theta])
+    return GridMatch(est.ok, est.reason, delta, cov, est.peak, est.psr, est.second_peak)

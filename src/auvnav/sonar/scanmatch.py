@@ -1,0 +1,818 @@
+"""Scan matching: register one scan onto another by correlation (paper Section III-B, equation 6, and beyond).
+
+Flow (one way): scans -> :func:`prepare_pair` (each scan's returns placed with the motion-compensated pose of
+its ping, the wedges each ping observed, the trajectory's prior motion, the grid) -> a matcher chosen once from the
+configuration by :func:`make_matcher` -> :class:`ScanMatch`. The plain-array correlation underneath is
+:mod:`auvnav.sonar.correlation`; the point-based matcher is :mod:`auvnav.sonar.points`.
+
+Footprints
+----------
+A plain correlation of two scans sums over the content both contain; the part of the scene that leaves the
+footprint between the scans lowers the sum for the true shift more than for zero shift, which pulls the peak
+towards zero (the simulated pool's displacements came out 4-5 % short). ``register_scans`` therefore correlates,
+with a trajectory, only the returns each scan has inside the other's footprint at the prior motion; the
+``footprint="masked"`` option instead divides each shift by the energies inside the footprints' overlap
+(masked normalised correlation, Padfield, IEEE TIP 21(5), 2012), which rewards small overlaps of bright content
+on real scans and is not the default.
+
+Ambiguity
+---------
+Peaks are judged by :func:`~auvnav.sonar.correlation.find_peak` (peak-to-sidelobe ratio, second peak, overlap,
+border). A rotation whose score profile is flat (the best less than ``min_rotation_contrast`` above the median of
+the rotations searched) is not measured: the translation is registered with the rotation held at the prior's and
+the match says so (``ScanMatch.rotation_observed``), provided that translation peak passes the tests above and the
+stricter ``unobserved_min_psr``; its covariance then carries the rotation as a stated prior (``max_rotation_deg^2
+/ 3``, a rotation uniform over the search) and the translation's measured sensitivity to it.
+
+Covariance floors ``sigma_floor_m``, ``sigma_floor_deg`` and ``cov_scale`` apply on top of the peak curvature.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import fft as sfft
+
+from ..geometry import se2_compose, se2_inverse, wrap_angle
+from ..types import SonarSpec, Trajectory
+from .config import SonarConfig
+from .correlation import (
+    _blur_polar,
+    _erode,
+    _fft_len,
+    _polar_band,
+    _polar_image,
+    _rotation_contrast,
+    correlate,
+    find_peak,
+)
+from .scans import (
+    Scan,
+    fill_footprint,
+    footprint_wedges,
+    in_mask,
+    planar_poses,
+    rasterize,
+    scan_points,
+    sensor_pose_b,
+)
+
+__all__ = [
+    "CorrelationMatcher",
+    "PolarMatcher",
+    "PreparedPair",
+    "ScanMatch",
+    "head_to_body",
+    "make_matcher",
+    "prepare_pair",
+    "register_polar",
+    "register_scans",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class ScanMatch:
+    """Registration of scan ``j`` against scan ``i`` (falsy when rejected; ``reason`` says why).
+
+    Attributes
+    ----------
+    ok : bool
+    reason : str
+    i, j : int
+        Scan indices (``j`` registered onto ``i``).
+    t0, t1 : float
+        Reference (mid-) times of the two scans, s.
+    delta_s : ndarray, shape (3,)
+        Motion of the head from ``t0`` to ``t1`` in the head frame at ``t0``: ``(dx, dy, dyaw)``, m and rad.
+    cov_s : ndarray, shape (3, 3)
+        Covariance of ``delta_s``, m^2 and rad^2.
+    peak, psr, second_peak : float
+        Quality of the final correlation peak.
+    method : str
+        ``"cartesian"`` or ``"polar"``.
+    polar_shift : ndarray, shape (2,), optional
+        For the polar method: the (bearing rad, range m) displacement of the content.
+    rotation_observed : bool
+        False when the scene did not fix the rotation (it scored alike at every rotation searched) and only the
+        translation was measured: ``delta_s[2]`` is then the prior's rotation (the trajectory's, zero without
+        one), ``cov_s[2, 2]`` the variance of ``unobserved_rotation_sigma_deg`` (not a measured one), and the
+        translation's covariance includes its measured sensitivity to that rotation. A consumer that wants only
+        the observed degrees of freedom uses ``delta_s[:2]`` and ``cov_s[:2, :2]``.
+    """
+
+    ok: bool
+    reason: str
+    i: int
+    j: int
+    t0: float
+    t1: float
+    delta_s: NDArray[np.float64]
+    cov_s: NDArray[np.float64]
+    peak: float
+    psr: float
+    second_peak: float
+    method: str
+    polar_shift: NDArray[np.float64] | None = field(default=None, repr=False)
+    rotation_observed: bool = True
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def _fail(a: Scan, b: Scan, reason: str, method: str) -> ScanMatch:
+    return ScanMatch(
+        False, reason, a.index, b.index, a.t_mid, b.t_mid, np.full(3, np.nan), np.full((3, 3), np.nan), 0, 0, 1, method
+    )
+
+
+def _floor_cov(cov: NDArray[np.float64], cfg: SonarConfig) -> NDArray[np.float64]:
+    c = 0.5 * (cov + cov.T) * cfg.cov_scale
+    c[0, 0] += cfg.sigma_floor_m**2
+    c[1, 1] += cfg.sigma_floor_m**2
+    c[2, 2] += math.radians(cfg.sigma_floor_deg) ** 2
+    return c
+
+
+def head_to_body(
+    delta_s: NDArray[np.float64], cov_s: NDArray[np.float64], spec: SonarSpec | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Convert a head-frame motion ``T_s0s1`` and its covariance into the body motion ``T_b0b1``.
+
+    ``T_b0b1 = T_bs T_s0s1 T_bs^-1`` with the planar mount ``T_bs`` of :func:`~auvnav.sonar.scans.sensor_pose_b`;
+    the covariance is propagated with the (numerical, central-difference) Jacobian of that map.
+
+    Parameters
+    ----------
+    delta_s : ndarray, shape (3,)
+        Head motion ``(dx, dy, dyaw)`` in the head frame at the first time, m and rad.
+    cov_s : ndarray, shape (3, 3)
+        Its covariance, m^2 and rad^2.
+    spec : SonarSpec or None
+        Head mounting (identity when None).
+
+    Returns
+    -------
+    delta_b : ndarray, shape (3,)
+        Body motion in the body (level heading) frame at the first time.
+    cov_b : ndarray, shape (3, 3)
+        Its covariance.
+    """
+    T_bs = sensor_pose_b(spec)
+
+    def f(d: NDArray[np.float64]) -> NDArray[np.float64]:
+        return se2_compose(se2_compose(T_bs, d), se2_inverse(T_bs))
+
+    d0 = np.asarray(delta_s, dtype=np.float64)
+    out = f(d0)
+    J = np.zeros((3, 3))
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1e-6
+        diff = f(d0 + e) - f(d0 - e)
+        diff[2] = wrap_angle(diff[2])
+        J[:, k] = diff / 2e-6
+    return out, J @ cov_s @ J.T
+
+
+def _grid(a: Scan, cfg: SonarConfig) -> tuple[int, float, float]:
+    rmax = min(a.max_range, cfg.register_range_m) if cfg.register_range_m else a.max_range
+    cell = cfg.cell_size_m or max(a.bin_size, 2.0 * rmax / cfg.max_grid)
+    n = int(np.ceil(2.0 * rmax / cell)) + 1
+    n += n % 2
+    return n, cell, rmax
+
+
+def _prior_s(a: Scan, b: Scan, spec: SonarSpec | None, trajectory: Trajectory) -> NDArray[np.float64]:
+    poses = planar_poses(trajectory, np.array([a.t_mid, b.t_mid]))
+    d_b = se2_compose(se2_inverse(poses[0]), poses[1])
+    T_bs = sensor_pose_b(spec)
+    return se2_compose(se2_compose(se2_inverse(T_bs), d_b), T_bs)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedPair:
+    """A scan pair ready for a matcher: everything taken from the scans, once (one-way flow).
+
+    Attributes
+    ----------
+    a, b : Scan
+        The scans (``b`` is registered onto ``a``).
+    prior : ndarray, shape (3,)
+        The trajectory's head motion ``(dx, dy, dyaw)`` from ``a`` to ``b`` (m, rad); zeros without one.
+    has_prior : bool
+        A trajectory was given and ``use_prior`` is on: the search is centred on ``prior`` and gated by it.
+    n, cell, rmax : int, float, float
+        Cartesian grid side (cells), cell (m) and the largest range used (m).
+    pts_a, pts_b : tuple of ndarray
+        ``(x, y, w)``: each scan's returns in its head frame at its mid-time (motion-compensated when a trajectory
+        is given and ``motion_compensation`` is on), m, and their intensities.
+    wedges_a, wedges_b : tuple of ndarray
+        ``(xs, ys)``, shape (N, 4) each: the corners of the wedge each ping observed (:func:`footprint_wedges`),
+        placed like the returns.
+    """
+
+    a: Scan
+    b: Scan
+    prior: NDArray[np.float64]
+    has_prior: bool
+    n: int
+    cell: float
+    rmax: float
+    pts_a: tuple = field(repr=False)
+    pts_b: tuple = field(repr=False)
+    wedges_a: tuple = field(repr=False)
+    wedges_b: tuple = field(repr=False)
+
+
+def prepare_pair(
+    a: Scan,
+    b: Scan,
+    config: SonarConfig | None = None,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    height: float | None = None,
+) -> PreparedPair:
+    """Place both scans' returns and footprints (scans -> points and footprints), with the prior and the grid.
+
+    Parameters
+    ----------
+    a, b : Scan
+    config : SonarConfig, optional
+    spec : SonarSpec, optional
+        Head mounting.
+    trajectory : Trajectory, optional
+        Motion compensation (``motion_compensation``) and the prior (``use_prior``).
+    height : float, optional
+        Head height over a flat floor for the slant-range projection, m (default ``slant_height_m``).
+    """
+    cfg = config or SonarConfig()
+    traj = trajectory if (trajectory is not None and cfg.motion_compensation) else None
+    has_prior = trajectory is not None and cfg.use_prior
+    prior = _prior_s(a, b, spec, trajectory) if has_prior else np.zeros(3)
+    n, cell, rmax = _grid(a, cfg)
+    h = height if height is not None else cfg.slant_height_m
+    kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "height": h, "pose_fit_degree": cfg.pose_fit_degree}
+    pts_a = scan_points(a, cell=cell, taper=cfg.taper, **kw)
+    pts_b = scan_points(b, cell=cell, taper=cfg.taper, **kw)
+    return PreparedPair(
+        a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, footprint_wedges(a, **kw), footprint_wedges(b, **kw)
+    )
+
+
+class _Correlator:
+    """Grid and correlation state of one Cartesian pair: rasterising rotated returns and scoring shifts."""
+
+    def __init__(self, pair: PreparedPair, cfg: SonarConfig, masked: bool) -> None:
+        self.pair, self.cfg, self.masked = pair, cfg, masked
+        self.n, self.cell = pair.n, pair.cell
+        self.m = max(2, int(np.ceil(cfg.max_shift_m / pair.cell)))
+        a = pair.a
+        self.rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
+        self.max_rot = math.radians(cfg.max_rotation_deg)
+        self.blur, self.blur2 = cfg.blur_cells, max(cfg.blur_cells * 0.5, 0.0)
+        self.pts_a, self.pts_b = pair.pts_a, pair.pts_b
+        self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur)
+        self._fp_a: dict[float, NDArray[np.float32]] = {}
+
+    def masks(self, nn: int, cc: float, theta: float) -> dict:
+        """Keyword arguments of :func:`correlate` for the masked correlation (none unless configured)."""
+        if not self.masked:
+            return {}
+        f = 4 if nn % 4 == 0 else (2 if nn % 2 == 0 else 1)
+        if cc not in self._fp_a:
+            self._fp_a[cc] = fill_footprint(*self.pair.wedges_a, n=nn // f, cell=cc * f).astype(np.float32)
+        mb = fill_footprint(*self.pair.wedges_b, n=nn // f, cell=cc * f, rotation=theta).astype(np.float32)
+        return {"mask_a": self._fp_a[cc], "mask_b": mb, "mask_factor": f}
+
+    def score_at(self, img_ref, fa, theta, nn, cc, mm, center):
+        img_b = rasterize(*self.pts_b, n=nn, cell=cc, rotation=theta, blur_cells=self.blur)
+        y = correlate(
+            img_ref,
+            img_b,
+            max_shift=(mm, mm),
+            center=center,
+            method=self.cfg.correlation,
+            fa=fa,
+            **self.masks(nn, cc, theta),
+        )
+        return float(y.max()), img_b, y
+
+    def center_for(self, cc: float) -> tuple[int, int]:
+        # content shift expected for the prior translation: J(x) = I_a(x + t), so s = -t
+        prior = self.pair.prior
+        return (int(round(-prior[0] / cc)), int(round(-prior[1] / cc)))
+
+    def crop_common(self) -> str:
+        """Keep of each scan only the returns both scans observed at the prior motion; the reason on failure.
+
+        The part of the scene that leaves the footprint then cannot pull the peak towards zero shift. Each keeps
+        what lies in BOTH footprints (so the two crops cover the same part of the scene); the filled wedges are
+        eroded by one pixel, since the polygon fill also sets every pixel its outline touches (a dilation that
+        lets back a strip of what left the other footprint).
+        """
+        n, cell, prior = self.n, self.cell, self.pair.prior
+        ma = _erode(fill_footprint(*self.pair.wedges_a, n=n, cell=cell))
+        mb = _erode(fill_footprint(*self.pair.wedges_b, n=n, cell=cell))
+        cp, sp = math.cos(prior[2]), math.sin(prior[2])
+        xa, ya, wa = self.pts_a
+        xb, yb, wb = self.pts_b
+        xa_b = cp * (xa - prior[0]) + sp * (ya - prior[1])  # a's returns in b's frame at the prior motion
+        ya_b = -sp * (xa - prior[0]) + cp * (ya - prior[1])
+        xb_a = cp * xb - sp * yb + prior[0]  # b's returns in a's frame
+        yb_a = sp * xb + cp * yb + prior[1]
+        keep_a = in_mask(ma, xa, ya, cell) & in_mask(mb, xa_b, ya_b, cell)
+        keep_b = in_mask(mb, xb, yb, cell) & in_mask(ma, xb_a, yb_a, cell)
+        if not keep_a.any() or not keep_b.any():
+            return "the two scans' footprints do not overlap at the prior motion"
+        self.pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
+        self.pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
+        self.img_a = rasterize(*self.pts_a, n=n, cell=cell, blur_cells=self.blur)
+        return ""
+
+
+@dataclass(frozen=True)
+class _Rotation:
+    """What a rotation strategy found: the rotation, the ingredients of its variance, where to correlate."""
+
+    theta: float
+    var: float | None  # a measured variance (polar step); None: from the search's curvature
+    curv: float | None  # curvature of the log score profile (search); None when not fitted
+    unobserved: str  # why the rotation is held at the prior's ("" when measured)
+    center: tuple[int, int]
+    fa: NDArray | None
+
+
+def _rotation_polar(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
+    """Rotation from one polar correlation about ``a``'s head with ``b`` moved by the prior (needs a prior)."""
+    p = c.pair
+    rot = _polar_rotation(c.pts_a, c.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell)
+    unobserved = ""
+    if isinstance(rot, _Unobserved) and hold_ambiguous:
+        unobserved = rot.reason
+        rot = (float(p.prior[2]), _unobserved_var(c.cfg))
+    if isinstance(rot, str | _Unobserved):
+        return str(rot)
+    return _Rotation(rot[0], rot[1], None, unobserved, c.center_for(c.cell), None)
+
+
+def _rotation_search(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
+    """Coarse (half resolution, one bearing step apart over ``+-max_rotation_deg``) then fine search, each
+    rotation scored by the peak of a translation correlation, refined by a parabola through log scores."""
+    cfg, prior, a = c.cfg, c.pair.prior, c.pair.a
+    n, cell, m, rot_step, max_rot = c.n, c.cell, c.m, c.rot_step, c.max_rot
+    unobserved = ""
+    n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
+    m2 = max(2, int(np.ceil(cfg.max_shift_m / cell2)))
+    img_a2 = rasterize(*c.pts_a, n=n2, cell=cell2, blur_cells=c.blur2)
+    c2 = c.center_for(cell2)
+    shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
+    fa2 = sfft.rfft2(img_a2.astype(np.float32), s=shape2, workers=1)
+    coarse_step = max(a.bearing_step, rot_step)
+    thetas = prior[2] + np.arange(-max_rot, max_rot + 1e-12, coarse_step) if max_rot > 0 else np.array([prior[2]])
+    scores = []
+    for th in thetas:
+        img_b2 = rasterize(*c.pts_b, n=n2, cell=cell2, rotation=th, blur_cells=c.blur2)
+        y = correlate(
+            img_a2, img_b2, max_shift=(m2, m2), center=c2, method=cfg.correlation, fa=fa2, **c.masks(n2, cell2, th)
+        )
+        scores.append(float(y.max()))
+    th0 = float(thetas[int(np.argmax(scores))])
+    contrast = _rotation_contrast(np.asarray(scores))
+    if contrast < cfg.min_rotation_contrast:
+        if not hold_ambiguous:
+            return _ambiguous_rotation(contrast, cfg)
+        unobserved = _ambiguous_rotation(contrast, cfg)
+    # fine stage: full resolution around the coarse best
+    c1 = c.center_for(cell)
+    shape1 = (_fft_len(n, m + abs(c1[0]), False), _fft_len(n, m + abs(c1[1]), False))
+    fa1 = sfft.rfft2(c.img_a.astype(np.float32), s=shape1, workers=1)
+    half = int(np.ceil(coarse_step / rot_step)) if (max_rot > 0 and not unobserved) else 0
+    if unobserved:  # the rotation is held at the prior's; only the translation is measured
+        th0 = float(prior[2])
+    fine = th0 + rot_step * np.arange(-half, half + 1)
+    fine_scores = np.array([c.score_at(c.img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
+    kbest = int(np.argmax(fine_scores))
+    theta = float(fine[kbest])
+    curv_theta = None
+    if 0 < kbest < fine.size - 1 and np.all(fine_scores[kbest - 1 : kbest + 2] > 0):
+        lf = np.log(fine_scores[kbest - 1 : kbest + 2])
+        den = lf[0] - 2 * lf[1] + lf[2]
+        if den < -1e-12:
+            theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
+            curv_theta = -den / rot_step**2
+    elif (
+        max_rot > 0
+        and not unobserved
+        and (kbest == 0 or kbest == fine.size - 1)
+        and abs(theta - prior[2]) >= max_rot - 1e-9
+    ):
+        return f"rotation at the search limit ({math.degrees(theta - prior[2]):.2f} deg)"
+    return _Rotation(theta, None, curv_theta, unobserved, c1, fa1)
+
+
+class CorrelationMatcher:
+    """Cartesian scan matching by correlation, its strategies chosen once from the configuration.
+
+    * rotation: with a prior, ``rotation_method="polar"`` (one polar correlation about the head, b moved by the
+      prior) or ``"search"`` (coarse-to-fine search over rotations); without a prior always the search;
+    * footprint: ``"common"`` crops both scans to the area both observed at the prior motion (with a prior, when
+      the rotation is polar or ``crop_search``), ``"masked"`` normalises each shift by the footprints' overlap
+      energies, ``"off"`` correlates the whole images;
+    * ambiguity: a flat rotation profile holds the rotation at the prior's (``ambiguous_rotation="translation"``)
+      or rejects the pair (``"reject"``);
+    * covariance: ``couple_rotation`` adds the translation's coupling to the rotation's error.
+
+    ``match(pair)`` runs on a :class:`PreparedPair` (from :func:`prepare_pair`) and returns a :class:`ScanMatch`.
+    """
+
+    name = "correlation"
+
+    def __init__(self, config: SonarConfig, *, crop_search: bool = False, couple_rotation: bool = False) -> None:
+        cfg = config
+        self.cfg = cfg
+        self.masked = cfg.footprint == "masked" and cfg.correlation == "plain"
+        self.rotation_with_prior = _rotation_polar if cfg.rotation_method == "polar" else _rotation_search
+        self.crop_with_prior = cfg.footprint == "common" and (cfg.rotation_method == "polar" or crop_search)
+        self.hold_ambiguous = cfg.ambiguous_rotation == "translation"
+        self.couple_rotation = couple_rotation
+
+    def match(self, pair: PreparedPair) -> ScanMatch:
+        """Register ``pair.b`` onto ``pair.a`` (:func:`register_scans`)."""
+        cfg = self.cfg
+        a, b, prior = pair.a, pair.b, pair.prior
+        c = _Correlator(pair, cfg, self.masked)
+        if not np.any(c.img_a):
+            return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
+        if pair.has_prior and self.crop_with_prior:
+            why = c.crop_common()
+            if why:
+                return _fail(a, b, why, "cartesian")
+        strategy = self.rotation_with_prior if pair.has_prior else _rotation_search
+        rot = strategy(c, self.hold_ambiguous)
+        if isinstance(rot, str):
+            return _fail(a, b, rot, "cartesian")
+        theta, unobserved, c1, fa1 = rot.theta, rot.unobserved, rot.center, rot.fa
+        n, cell, m, rot_step = c.n, c.cell, c.m, c.rot_step
+        _, img_b, y = c.score_at(c.img_a, fa1, theta, n, cell, m, c1)
+        img_a = c.img_a
+        n_sup = int(np.count_nonzero(img_a > 1e-6 * img_a.max()))
+        est = find_peak(
+            y,
+            max_shift=(m, m),
+            center=c1,
+            min_psr=cfg.min_psr,
+            max_second_peak=cfg.max_second_peak,
+            min_peak=cfg.min_overlap if cfg.correlation == "plain" else 0.0,
+            n_support=n_sup,
+        )
+        if not np.all(np.isfinite(est.shift)):
+            return _fail(a, b, est.reason or "no correlation peak", "cartesian")
+        t = -est.shift * cell
+
+        def rotation_sensitivity() -> NDArray[np.float64] | None:
+            """``d t / d theta`` at ``theta`` by central differences of the translation peak (m/rad)."""
+            sens = []
+            for dth in (rot_step, -rot_step):
+                e2 = find_peak(c.score_at(img_a, fa1, theta + dth, n, cell, m, c1)[2], max_shift=(m, m), center=c1)
+                sens.append(-e2.shift * cell)
+            if not np.all(np.isfinite(sens)):
+                return None
+            return (sens[0] - sens[1]) / (2.0 * rot_step)
+
+        if unobserved:
+            var_theta = _unobserved_var(cfg)
+        elif rot.var is not None:
+            var_theta = rot.var
+        else:
+            var_theta = est.info_scale / rot.curv if rot.curv else (rot_step**2)
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = est.cov * cell**2
+        cov[2, 2] = var_theta
+        cov = _floor_cov(cov, cfg)
+        ok, reason = est.ok, est.reason
+        if unobserved:
+            cov[2, 2] = var_theta  # a stated prior variance: no floor on top
+            if not ok:
+                return _fail(a, b, f"{unobserved}; and the translation: {reason}", "cartesian")
+            if est.psr < cfg.unobserved_min_psr:
+                # without a rotation peak to corroborate it, the translation peak alone must stand out more
+                return _fail(
+                    a,
+                    b,
+                    f"{unobserved}; and the translation's peak-to-sidelobe ratio {est.psr:.2f} is below "
+                    f"{cfg.unobserved_min_psr:g} (needed when the rotation is not observed)",
+                    "cartesian",
+                )
+            # the translation measured at the prior's rotation moves with the (unknown) rotation error:
+            # t(theta_true) ~ t(theta_prior) + J (theta_true - theta_prior), J by central differences
+            J = rotation_sensitivity()
+            if J is None:
+                return _fail(
+                    a, b, f"{unobserved}; and the translation's sensitivity to it is not measurable", "cartesian"
+                )
+            cov[:2, :2] += np.outer(J, J) * var_theta
+            cov[:2, 2] = cov[2, :2] = J * var_theta
+        elif self.couple_rotation and ok:
+            # the translation is the best one at the estimated rotation and moves with that rotation's error (a
+            # sector constrains least the rotation about the content far ahead, traded for a lateral translation):
+            # the joint covariance of t(theta) = t_hat + J (theta - theta_hat) with the rotation's variance
+            J = rotation_sensitivity()
+            if J is None:
+                return _fail(a, b, "the translation's sensitivity to the rotation is not measurable", "cartesian")
+            cov[:2, :2] += np.outer(J, J) * cov[2, 2]
+            cov[:2, 2] = cov[2, :2] = J * cov[2, 2]
+        if ok and pair.has_prior:
+            ok, reason = _prior_gate(t, theta, prior, cfg)
+        return ScanMatch(
+            ok,
+            reason,
+            a.index,
+            b.index,
+            a.t_mid,
+            b.t_mid,
+            np.array([t[0], t[1], wrap_angle(theta)]),
+            cov,
+            est.peak,
+            est.psr,
+            est.second_peak,
+            "cartesian",
+            rotation_observed=not unobserved,
+        )
+
+
+def _prior_gate(t: NDArray[np.float64], theta: float, prior: NDArray[np.float64], cfg: SonarConfig) -> tuple[bool, str]:
+    """``(ok, reason)``: the match against the trajectory's motion and the gates ``prior_gate_m`` / ``_deg``."""
+    dev_t = float(np.hypot(t[0] - prior[0], t[1] - prior[1]))
+    dev_r = abs(float(wrap_angle(theta - prior[2])))
+    if cfg.prior_gate_m is not None and dev_t > cfg.prior_gate_m:
+        return False, f"disagrees with the trajectory by {dev_t:.2f} m (gate {cfg.prior_gate_m:g} m)"
+    if cfg.prior_gate_deg is not None and math.degrees(dev_r) > cfg.prior_gate_deg:
+        return (
+            False,
+            f"disagrees with the trajectory by {math.degrees(dev_r):.2f} deg (gate {cfg.prior_gate_deg:g} deg)",
+        )
+    return True, ""
+
+
+class PolarMatcher:
+    """The paper's polar form (``method="polar"``): :func:`register_polar` on the scans' polar images."""
+
+    name = "polar"
+
+    def __init__(self, config: SonarConfig) -> None:
+        self.cfg = config
+
+    def match_scans(self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None) -> ScanMatch:
+        return register_polar(a, b, self.cfg, spec=spec, trajectory=trajectory)
+
+
+def make_matcher(config: SonarConfig | None = None, *, crop_search: bool = False, couple_rotation: bool = False):
+    """The scan matcher the configuration asks for (``method``), its strategies fixed once.
+
+    Returns an object with ``match_scans(a, b, *, spec=None, trajectory=None, height=None) -> ScanMatch``.
+    """
+    cfg = config or SonarConfig()
+    if cfg.method == "polar":
+        return PolarMatcher(cfg)
+    return _ScanPairMatcher(cfg, CorrelationMatcher(cfg, crop_search=crop_search, couple_rotation=couple_rotation))
+
+
+class _ScanPairMatcher:
+    """Scans -> :func:`prepare_pair` -> a matcher on the prepared pair -> :class:`ScanMatch`."""
+
+    def __init__(self, cfg: SonarConfig, matcher) -> None:
+        self.cfg, self.matcher = cfg, matcher
+        self.name = matcher.name
+
+    def match_scans(self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None) -> ScanMatch:
+        if not a.same_geometry(b):
+            return _fail(a, b, "scans have different geometry (settings changed)", "cartesian")
+        pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height)
+        return self.matcher.match(pair)
+
+
+def register_scans(
+    a: Scan,
+    b: Scan,
+    config: SonarConfig | None = None,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    height: float | None = None,
+    crop_search: bool = False,
+    couple_rotation: bool = False,
+) -> ScanMatch:
+    """Register scan ``b`` onto scan ``a``: the head motion between their mid-times (paper eq. 6 and beyond).
+
+    ``method="cartesian"`` (default): both scans are rasterised into Cartesian grids in their head frames at
+    their mid-times (each ping with its own pose, from the per-scan pose polynomial :func:`fitted_poses`, when a
+    trajectory is given and ``motion_compensation`` is on).
+
+    * With a trajectory (``rotation_method="polar"``, ``use_prior``): each scan keeps only the returns that the
+      other scan also observed at the trajectory's motion (``footprint="common"``; the part of the scene that
+      leaves the footprint would otherwise pull the peak towards zero shift and shorten every displacement by a
+      few per cent), the rotation comes from one polar correlation about ``a``'s head with ``b`` moved by the
+      prior (:func:`_polar_rotation`), and the translation from one correlation at that rotation.
+    * Without one (or ``rotation_method="search"``): a coarse-to-fine search over rotations of ``b`` about the
+      head (each scored by the peak of a translation correlation), refined by a parabola through the three best
+      scores, then the translation at that rotation; a rotation profile flatter than ``min_rotation_contrast``
+      is rejected as ambiguous.
+
+    ``method="polar"`` is the paper's range/bearing form: see :func:`register_polar`.
+
+    Parameters
+    ----------
+    a, b : Scan
+        Consecutive scans with the same geometry.
+    config : SonarConfig, optional
+    spec : SonarSpec, optional
+        Head mounting, needed with a trajectory.
+    trajectory : Trajectory, optional
+        Vehicle poses: motion compensation and, with ``use_prior``, the centre of the search.
+    height : float, optional
+        Height of the head above the floor for the slant-range projection, m (default: ``slant_height_m``
+        of the configuration; none when unset).
+    crop_search : bool
+        With ``rotation_method="search"`` and a trajectory, also crop both scans to their common footprint at
+        the trajectory's motion (``footprint="common"``), as the polar path does (loop closure:
+        :mod:`auvnav.sonar.loops`, which re-centres the trajectory on the estimate and registers again).
+    couple_rotation : bool
+        Give the covariance the coupling of the translation to the rotation's error: ``J = d t / d theta`` by
+        central differences of the translation peak (two more correlations), ``cov_tt += J J^T var_theta``,
+        ``cov_t,theta = J var_theta`` (first-order propagation of ``t(theta)``; as for a translation-only match).
+        Off by default (the consecutive-pair covariances were calibrated without it); loop closure turns it on.
+
+    Returns
+    -------
+    ScanMatch
+        Falsy with a reason when the scans cannot be registered reliably.
+    """
+    return make_matcher(config, crop_search=crop_search, couple_rotation=couple_rotation).match_scans(
+        a, b, spec=spec, trajectory=trajectory, height=height
+    )
+
+
+@dataclass(frozen=True)
+class _Unobserved:
+    """The rotation step found no rotation that stands out (``reason`` says by how little)."""
+
+    reason: str
+
+    def __str__(self) -> str:
+        return self.reason
+
+
+def _unobserved_var(cfg: SonarConfig) -> float:
+    """Variance of a rotation the scene did not fix: ``unobserved_rotation_sigma_deg`` squared, by default that
+    of a rotation uniform over the search window (``max_rotation_deg^2 / 3``)."""
+    sd = cfg.unobserved_rotation_sigma_deg
+    if sd is None:
+        return math.radians(max(cfg.max_rotation_deg, cfg.sigma_floor_deg)) ** 2 / 3.0
+    return math.radians(sd) ** 2
+
+
+def _ambiguous_rotation(contrast: float, cfg: SonarConfig) -> str:
+    return (
+        f"ambiguous rotation: the best rotation scores {100 * contrast:.1f} % above the median of the "
+        f"+-{cfg.max_rotation_deg:g} deg searched (limit {100 * cfg.min_rotation_contrast:g} %)"
+    )
+
+
+def _polar_rotation(
+    pts_a: tuple,
+    pts_b: tuple,
+    a: Scan,
+    cfg: SonarConfig,
+    prior: NDArray[np.float64],
+    rmax: float,
+    cell: float,
+) -> tuple[float, float] | _Unobserved | str:
+    """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
+
+    ``b``'s returns are first moved into ``a``'s frame with ``prior = (dx, dy, dyaw)`` (the trajectory's motion),
+    then both are binned on a (bearing, range) grid about ``a``'s head (``dphi`` = half the bearing step,
+    ``dr`` = the Cartesian cell) and correlated, periodic in bearing. A residual rotation ``eps`` of ``b`` moves
+    content by ``-eps`` in bearing, so ``dyaw = prior_yaw - s_bearing``. A residual translation moves content
+    in range (the other axis of the search) and, by ``|t| / r``, in bearing; that is why the prior translation
+    is applied first. This is the rotation step of the polar decoupling of rotation and translation
+    (Reddy & Chatterji, IEEE TIP 5(8), 1996), with the polar grid about the head instead of the magnitude
+    spectrum: a sonar scan is already centred on its head, and the spectrum of a sector image is dominated by
+    its fixed edges.
+
+    Returns
+    -------
+    (float, float) or _Unobserved or str
+        ``(dyaw, var_dyaw)`` in rad and rad^2; ``_Unobserved`` with the reason when no rotation stands out of the
+        score profile (the caller may then hold the rotation at the prior's); or the reason of a failure.
+    """
+    dphi = 0.5 * a.bearing_step
+    dr = cell
+    n_r = int(np.ceil(rmax / dr)) + 2
+    c, s_ = math.cos(prior[2]), math.sin(prior[2])
+    xb, yb, wb = pts_b
+    pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_image(c * xb - s_ * yb + prior[0], s_ * xb + c * yb + prior[1], wb, dphi=dphi, dr=dr, n_r=n_r)
+    sig = 0.5 * max(cfg.blur_cells, 0.0)
+    if sig > 0:
+        pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
+    if not np.any(pa) or not np.any(pb):
+        return "a scan has no returns after filtering"
+    mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
+    mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
+    rows = _polar_band(pa.any(axis=1), mphi + 1)
+    if rows is None:
+        y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
+    else:  # only rows within reach of a's content matter: correlate that band, linearly
+        y = correlate(pa[rows], pb[rows], max_shift=(mphi, mr))
+    est = find_peak(y, max_shift=(mphi, mr), n_support=int(np.count_nonzero(pa)))
+    if not np.all(np.isfinite(est.shift)):
+        return est.reason or "no polar correlation peak"
+    contrast = _rotation_contrast(y.max(axis=1))
+    if contrast < cfg.min_rotation_contrast:
+        return _Unobserved(_ambiguous_rotation(contrast, cfg))
+    if abs(est.shift[0]) >= mphi - 0.5:
+        return f"rotation at the search limit ({math.degrees(-est.shift[0] * dphi):.2f} deg from the prior)"
+    dyaw = float(prior[2] - est.shift[0] * dphi)
+    var = float(est.cov[0, 0]) * dphi**2 if np.isfinite(est.cov[0, 0]) else dphi**2
+    return dyaw, var
+
+
+def register_polar(
+    a: Scan,
+    b: Scan,
+    config: SonarConfig | None = None,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+) -> ScanMatch:
+    """The paper's polar form: range and bearing displacement of the content between two scans.
+
+    The polar images (bearing x range, on the common bearing grid, periodic in bearing) are correlated; the
+    peak ``(s_bearing, s_range)`` says that content moved by ``s_bearing`` rad and ``s_range`` m. A head rotation
+    by ``dyaw`` moves content by ``-dyaw`` in bearing, and a translation ``t`` moves content at bearing ``phi``
+    by about ``-(t . u(phi))`` in range, so the motion is read as ``dyaw = -s_bearing`` and ``(dx, dy) = -s_range
+    u(phi_c)`` along the scan's mean bearing ``phi_c``; the cross-bearing component is unobserved and gets the
+    variance of the full search window. This is exact for a pure rotation or a pure motion along ``phi_c``
+    (narrow sector), and an approximation otherwise; the Cartesian method is the general one.
+    """
+    cfg = config or SonarConfig()
+    if not a.same_geometry(b):
+        return _fail(a, b, "scans have different geometry (settings changed)", "polar")
+    pa = np.asarray(a.polar, dtype=np.float64)
+    pb = np.asarray(b.polar, dtype=np.float64)
+    if cfg.register_range_m:
+        k = int(np.clip(np.ceil((cfg.register_range_m - a.range0) / a.bin_size) + 1, 1, pa.shape[1]))
+        pa, pb = pa[:, :k], pb[:, :k]
+    if not np.any(pa) or not np.any(pb):
+        return _fail(a, b, "a scan has no returns after filtering", "polar")
+    mb = max(1, int(np.ceil(math.radians(cfg.max_rotation_deg) / a.bearing_step)))
+    mr = max(2, int(np.ceil(cfg.max_shift_m / a.bin_size)))
+    center = (0, 0)
+    if trajectory is not None and cfg.use_prior:
+        pr = _prior_s(a, b, spec, trajectory)
+        center = (int(round(-pr[2] / a.bearing_step)), 0)
+    y = correlate(pa, pb, max_shift=(mb, mr), center=center, circular=(True, False), method=cfg.correlation)
+    n_sup = int(np.count_nonzero(pa))
+    est = find_peak(
+        y,
+        max_shift=(mb, mr),
+        center=center,
+        min_psr=cfg.min_psr,
+        max_second_peak=cfg.max_second_peak,
+        min_peak=cfg.min_overlap if cfg.correlation == "plain" else 0.0,
+        n_support=n_sup,
+    )
+    if not np.all(np.isfinite(est.shift)):
+        return _fail(a, b, est.reason or "no correlation peak", "polar")
+    s_bear = est.shift[0] * a.bearing_step
+    s_rng = est.shift[1] * a.bin_size
+    rows = np.flatnonzero(a.beam_mask)
+    phi = np.angle(np.sum(np.exp(1j * rows * a.bearing_step)))
+    u = np.array([math.cos(phi), math.sin(phi)])
+    v = np.array([-u[1], u[0]])
+    var_r = est.cov[1, 1] * a.bin_size**2
+    var_cross = (mr * a.bin_size) ** 2 / 3.0
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = var_r * np.outer(u, u) + var_cross * np.outer(v, v)
+    cov[2, 2] = est.cov[0, 0] * a.bearing_step**2
+    cov = _floor_cov(cov, cfg)
+    d = np.array([-s_rng * u[0], -s_rng * u[1], wrap_angle(-s_bear)])
+    return ScanMatch(
+        est.ok,
+        est.reason,
+        a.index,
+        b.index,
+        a.t_mid,
+        b.t_mid,
+        d,
+        cov,
+        est.peak,
+        est.psr,
+        est.second_peak,
+        "polar",
+        polar_shift=np.array([s_bear, s_rng]),
+    )
