@@ -148,7 +148,7 @@ def test_ros1_planted_values(tmp_path: Path) -> None:
     np.testing.assert_allclose(imu.gyro_b[0], [0.01, -0.02, -0.03])
     np.testing.assert_allclose(bundle.depth.depth, 10.0)
     assert bundle.dvl.valid[:, 0].tolist() == [True, False, True, True]
-    assert report.dropped["dvl (axes marked invalid)"] == {"negative variance or non-finite": 1}
+    assert report.dropped["dvl (axes marked invalid)"] == {"flagged invalid by the message or non-finite": 1}
     # Odometry ENU (1, 2, -3) -> NED (2, 1, 3); identity ENU/FLU attitude = heading east
     np.testing.assert_allclose(bundle.reference.pos_n[0], [2.0, 1.0, 3.0])
     np.testing.assert_allclose(bundle.reference.rpy[0], [0.0, 0.0, math.pi / 2], atol=1e-12)
@@ -179,8 +179,8 @@ def test_ambiguous_topics_need_a_map(tmp_path: Path) -> None:
     mp.write_text('name = "t"\n[topics]\nimu = "/pressure"\n')
     with pytest.raises(DataError, match=r"topic '/pressure' has type sensor_msgs/msg/FluidPressure, expected"):
         read_rosbag(bag, ros_map=mp)
-    mp.write_text('name = "t"\n[topics]\ngps = "/fix"\n')
-    with pytest.raises(ConfigError, match=r"m.toml: topics.gps: unknown stream"):
+    mp.write_text('name = "t"\n[topics]\nlidar = "/fix"\n')
+    with pytest.raises(ConfigError, match=r"m.toml: topics.lidar: unknown stream"):
         load_rosbag_map(mp)
     mp.write_text('name = "t"\nimu_axis = "flu"\n')
     with pytest.raises(ConfigError, match=r"m.toml: imu_axis: unknown key"):
@@ -209,7 +209,7 @@ def test_ros2_mcap(tmp_path: Path) -> None:
     np.testing.assert_allclose(bundle.imu.accel_b[:, 2], -9.81)
     # 30 deg counter-clockwise from east (ENU yaw) is a heading of 60 deg from north, level
     np.testing.assert_allclose(bundle.attitude.rpy, np.tile(np.radians([0.0, 0.0, 60.0]), (15, 1)), atol=1e-12)
-    assert report.kept["attitude (Imu orientation)"] == 15
+    assert report.kept["attitude"] == 15
     np.testing.assert_array_equal(bundle.camera.images[0], img)
     assert bundle.camera.t[0] == 0.03
 
@@ -260,3 +260,5 @@ def test_real_micron_bags() -> None:
         assert bundle.meta.sonar.step_deg == pytest.approx(1.8, abs=0.01)
         assert sonar.t[0] < 5.0 and bundle.meta.mission.start_unix_s == math.floor(bundle.meta.mission.start_unix_s)
         assert any("/rosout" in note for note in report.notes)
+        rosout = {t.name: t for t in report.topics}["/rosout"]
+        assert rosout.status == "unknown" and not report.warnings

@@ -131,24 +131,39 @@ def roscsv(
 @import_app.command("rosbag")
 def rosbag(
     bag: Path = typer.Argument(..., help="ROS1 .bag file or ROS2 bag folder (sqlite3 or MCAP)"),
-    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
-    map_: Path | None = typer.Option(None, "--map", help="map TOML naming the topic of each stream (when ambiguous)"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="bundle folder to create"),
+    map_: str | None = typer.Option(
+        None, "--map", help="map TOML file, or a shipped map name (bluerov2, sparus2, girona500)"
+    ),
+    inspect: bool = typer.Option(False, "--inspect", help="list the topics and types, propose a map, write nothing"),
+    strict: bool = typer.Option(False, "--strict", help="an unused topic of a known sensor type is an error"),
     overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success but the warnings"),
 ) -> None:
-    """Import a ROS bag: Imu, FluidPressure, TwistWithCovarianceStamped, Odometry, images, Micron ScanLine."""
+    """Import a ROS bag: IMU, pressure, DVLs (Twist, A50, marine_acoustic_msgs, UUV), altimeter, heading,
+    odometry, images, Ping360 and Micron sonar, /tf mountings; every unused sensor topic is a warning."""
     from rich.progress import Progress
 
+    from ..errors import DataError
     from ..io import BundleWriter
-    from ..io.rosbag import read_rosbag
+    from ..io.rosbag import inspect_rosbag, read_rosbag
 
+    if inspect:
+        typer.echo(inspect_rosbag(bag).summary())
+        return
+    if out is None:
+        raise DataError("import rosbag: --out BUNDLE is required (or --inspect to list the topics)")
     with Progress(disable=quiet, transient=True) as bar, BundleWriter(out, overwrite=overwrite) as w:
         task = bar.add_task("reading bag", total=None)
         bundle, report = read_rosbag(
             bag,
             ros_map=map_,
             image_dir=w.camera_dir,
+            strict=strict,
             progress=lambda done, total: bar.update(task, completed=done, total=total),
         )
         _write_into(w, bundle, report)
+    if quiet:
+        for line in report.warnings:
+            typer.echo(f"warning: {line}", err=True)
     _finish(report, out, quiet)

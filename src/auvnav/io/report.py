@@ -204,12 +204,14 @@ class ReportBuilder:
         streams: tuple[str, ...] = (),
         reason: str = "",
         messages: int = 0,
+        warn: bool = True,
     ) -> None:
-        """Record what became of one topic; a ``"dropped"`` topic also gets a warning line."""
+        """Record what became of one topic; a ``"dropped"`` topic also gets a warning line (unless ``warn`` is
+        false: a drop the user asked for)."""
         if status not in ("used", "extras", "dropped", "unknown"):
             raise ValueError(f"topic status {status!r}")
         self.topics[name] = TopicEntry(name, msgtype, status, tuple(streams), reason, int(messages))
-        if status == "dropped":
+        if status == "dropped" and warn:
             self.warn(f"topic {name} ({msgtype}, {messages} messages) not used: {reason}")
 
     def build(self) -> ImportReport:

@@ -156,6 +156,7 @@ class AltimeterMap(_Stream):
 class RosCsvMap(_Model):
     """A ROS-CSV map: which topic file feeds which stream (``mission.toml`` sections are made from it)."""
 
+    kind: Literal["roscsv"] = Field("roscsv", description="map kind (a shipped map folder holds several kinds)")
     name: str = Field(description="vehicle / data-set name")
     description: str = Field("", description="free text written to mission.toml")
     imu: ImuMap | None = Field(None, description="IMU topic")
@@ -169,9 +170,18 @@ def shipped_maps() -> list[str]:
     """Names of the maps shipped in ``auvnav/data/maps`` (``eva_auv``, ...)."""
     root = resources.files("auvnav") / "data" / "maps"
     try:
-        return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+        files = sorted((p for p in root.iterdir() if p.name.endswith(".toml")), key=lambda p: p.name)
     except (FileNotFoundError, NotADirectoryError):
         return []
+    out = []
+    for p in files:
+        try:
+            kind = tomllib.loads(p.read_text(encoding="utf-8")).get("kind", "roscsv")
+        except tomllib.TOMLDecodeError:  # pragma: no cover - shipped maps are tested
+            continue
+        if kind == "roscsv":
+            out.append(p.name[: -len(".toml")])
+    return out
 
 
 def load_map(path_or_name: str | Path) -> RosCsvMap:
@@ -196,6 +206,8 @@ def load_map(path_or_name: str | Path) -> RosCsvMap:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{label}: TOML syntax error: {exc}") from None
+    if data.get("kind", "roscsv") != "roscsv":
+        raise ConfigError(f"{label}: kind = {data.get('kind')!r}: not a ROS CSV map (use it with auvnav import rosbag)")
     try:
         return RosCsvMap.model_validate(data)
     except ValidationError as exc:

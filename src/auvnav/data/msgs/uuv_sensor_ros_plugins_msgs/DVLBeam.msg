@@ -1,0 +1,5 @@
+float64 range
+float64 range_covariance
+float64 velocity
+float64 velocity_covariance
+geometry_msgs/PoseStamped pose
