@@ -151,3 +151,21 @@ def test_real_subvo() -> None:
     assert K[0, 0] == pytest.approx(12572.304618814589) and dist[1] == pytest.approx(-255.94269577153807)
     assert report.settings["calibration"] == "implausible"
     assert report.settings["calibration_hfov_deg"] == pytest.approx(5.83, abs=0.01)
+
+
+def test_pgm_and_ppm_frames(tmp_path: Path) -> None:
+    """Netpbm frames (PGM grey, PPM colour), as some machine-vision cameras write them, are image frames."""
+    rng = np.random.default_rng(1)
+    img_dir = tmp_path / "images"
+    img_dir.mkdir()
+    grey = rng.integers(0, 255, size=(24, 32), dtype=np.uint8)
+    colour = rng.integers(0, 255, size=(24, 32, 3), dtype=np.uint8)
+    assert cv2.imwrite(str(img_dir / "frame_00_00_01.000.pgm"), grey)
+    assert cv2.imwrite(str(img_dir / "frame_00_00_02.000.ppm"), colour)
+    assert (img_dir / "frame_00_00_01.000.pgm").read_bytes()[:2] == b"P5"  # binary PGM
+    bundle, _ = read_image_folder(tmp_path, ground_truth=False, calibration=False)
+    np.testing.assert_array_equal(bundle.camera.t, [1.0, 2.0])
+    assert (bundle.meta.camera.width, bundle.meta.camera.height) == (32, 24)
+    back = read_bundle(write_image_bundle(bundle, tmp_path / "b"))
+    np.testing.assert_array_equal(cv2.imread(str(back.camera.path(0)), cv2.IMREAD_UNCHANGED), grey)
+    np.testing.assert_array_equal(cv2.imread(str(back.camera.path(1)), cv2.IMREAD_UNCHANGED), colour)

@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm")
 _NAME_TIME = re.compile(r"(\d{1,3})_(\d{2})_(\d{2}(?:\.\d+)?)(?=\.[A-Za-z]+$)")
 
 

@@ -49,6 +49,8 @@ from ..types import (
     DepthSpec,
     DvlSamples,
     DvlSpec,
+    HeadingSamples,
+    HeadingSpec,
     ImuSamples,
     ImuSpec,
     MissionBundle,
@@ -65,6 +67,7 @@ __all__ = [
     "CsvTopic",
     "DepthMap",
     "DvlMap",
+    "HeadingMap",
     "ImuMap",
     "RosCsvMap",
     "TiltYaw",
@@ -112,6 +115,10 @@ class DvlMap(_Stream):
     vel: tuple[str, str, str] = Field(description="velocity columns (m/s) of x, y, z in the DVL frame")
     fom: tuple[str, str, str] | None = Field(None, description="figure-of-merit column per axis")
     fom_max: float = Field(1.0, gt=0, description="an axis is invalid where its figure of merit is >= this")
+    valid: str | None = Field(
+        None,
+        description="validity-flag column (True/False, 1/0; an A50 velocity_valid): all axes invalid where false",
+    )
     invalid_value: float | None = Field(-32.768, description="marker of an invalid velocity (Nortek: -32.768)")
     track: Literal["bottom", "water"] = Field(
         "bottom", description="'bottom': velocity over the sea floor (the dvl stream); 'water': relative to water"
@@ -145,6 +152,15 @@ class DepthMap(_Stream):
     spec: dict[str, float] = Field(default_factory=dict, description="DepthSpec fields for mission.toml")
 
 
+class HeadingMap(_Stream):
+    """Heading topic: one column, clockwise from north (a compass, or mavros ``compass_hdg``)."""
+
+    yaw: str = Field(description="heading column")
+    unit: Literal["deg", "rad"] = Field("deg", description="unit of the column")
+    offset_deg: float = Field(0.0, description="added to the heading (e.g. a declination), deg")
+    spec: dict[str, float] = Field(default_factory=dict, description="HeadingSpec fields for mission.toml")
+
+
 class AltimeterMap(_Stream):
     """Altitude from DVL beam ranges: mean of the valid slant ranges times cos(beam_angle)."""
 
@@ -163,6 +179,7 @@ class RosCsvMap(_Model):
     dvl: DvlMap | None = Field(None, description="DVL topic")
     depth: DepthMap | None = Field(None, description="pressure/depth topic")
     altimeter: AltimeterMap | None = Field(None, description="altitude from DVL ranges")
+    heading: HeadingMap | None = Field(None, description="compass heading")
     ignore: tuple[str, ...] = Field((), description="files present but deliberately not imported (reported)")
 
 
@@ -226,38 +243,110 @@ class CsvTopic:
     header: tuple[str, ...]
     rows: list[list[str]]
     lines: list[int]
+    layout: str = "echo"
 
     def __len__(self) -> int:
         return len(self.rows)
 
+    def has(self, name: str) -> bool:
+        """Whether ``name`` (in either layout's spelling) is a column."""
+        return self._find(name) is not None
+
+    def _find(self, name: str) -> int | None:
+        # one map serves both layouts: rostopic echo -p writes field.velocity.x, bagpy velocity.x
+        bare = name[len("field.") :] if name.startswith("field.") else name
+        for cand in (name, bare, f"field.{bare}"):
+            if cand in self.header:
+                return self.header.index(cand)
+        return None
+
     def index(self, name: str) -> int:
-        """Column index of ``name``; DataError naming the file when absent."""
-        try:
-            return self.header.index(name)
-        except ValueError:
-            raise DataError(f"{self.path}:1: no column {name!r} in the header") from None
+        """Column index of ``name`` (``field.`` prefix optional); DataError naming the file when absent."""
+        j = self._find(name)
+        if j is None:
+            raise DataError(f"{self.path}:1: no column {name!r} in the header")
+        return j
+
+    def _cells(self, name: str) -> tuple[list[str], str]:
+        """Cells of ``name`` or ``name[i]`` (element ``i`` of a cell holding ``(a, b, ...)`` or ``[a, b, ...]``)."""
+        if name.endswith("]") and "[" in name:
+            base, _, idx = name[:-1].rpartition("[")
+            j, k = self.index(base), int(idx)
+            cells = []
+            for i, row in enumerate(self.rows):
+                parts = row[j].strip().strip("()[]").split(",")
+                if k >= len(parts):
+                    raise DataError(f"{self.path}:{self.lines[i]}: column {base!r}: no element {k} in {row[j][:30]!r}")
+                cells.append(parts[k].strip())
+            return cells, name
+        j = self.index(name)
+        return [row[j] for row in self.rows], name
 
     def numbers(self, spec: str) -> F64:
-        """Column ``spec`` (``name`` or ``-name``) as float64 (N,); DataError naming file and line of a bad cell."""
+        """Column ``spec`` (``name``, ``-name``, ``name[i]``) as float64 (N,); DataError naming file and line of a
+        bad cell."""
         sign = -1.0 if spec.startswith("-") else 1.0
-        j = self.index(spec.lstrip("-"))
+        cells, name = self._cells(spec.lstrip("-"))
         try:
-            return sign * np.array([row[j] for row in self.rows], dtype=np.float64)
+            return sign * np.array(cells, dtype=np.float64)
         except ValueError:
             pass  # find and name the bad cell
-        out = np.empty(len(self.rows))
-        for i, row in enumerate(self.rows):
-            cell = row[j]
+        out = np.empty(len(cells))
+        for i, cell in enumerate(cells):
             try:
                 out[i] = float(cell)
             except ValueError:
                 raise DataError(
-                    f"{self.path}:{self.lines[i]}: column {spec.lstrip('-')!r}: {cell[:30]!r} is not a number"
+                    f"{self.path}:{self.lines[i]}: column {name!r}: {cell[:30]!r} is not a number"
                 ) from None
         return sign * out
 
+    def flags(self, name: str) -> NDArray[np.bool_]:
+        """A validity-flag column: True/true/1 (and any non-zero number) are set, False/false/0 are not."""
+        cells, _ = self._cells(name)
+        out = np.empty(len(cells), dtype=bool)
+        for i, c in enumerate(cells):
+            v = c.strip().lower()
+            if v in ("true", "1", "yes"):
+                out[i] = True
+            elif v in ("false", "0", "no", ""):
+                out[i] = False
+            else:
+                try:
+                    out[i] = float(v) != 0.0
+                except ValueError:
+                    raise DataError(
+                        f"{self.path}:{self.lines[i]}: column {name!r}: {c[:30]!r} is not a flag (True/False/1/0)"
+                    ) from None
+        return out
+
     def stamps_ns(self, name: str) -> NDArray[np.int64]:
-        """Integer nanosecond stamps of column ``name``; DataError on a non-integer cell."""
+        """Integer nanosecond stamps of column ``name``; DataError on a non-integer cell.
+
+        In the bagpy layout, a header stamp is the pair ``header.stamp.secs`` + ``header.stamp.nsecs`` and
+        ``Time`` is float seconds (read digit by digit, so no precision is lost).
+        """
+        bare = name[len("field.") :] if name.startswith("field.") else name
+        if self._find(name) is None and self.has(f"{bare}.secs") and self.has(f"{bare}.nsecs"):
+            return self._int_col(f"{bare}.secs") * 1_000_000_000 + self._int_col(f"{bare}.nsecs")
+        if self.layout == "bagpy" and bare == "Time":
+            return self._seconds_col("Time")
+        return self._int_col(name)
+
+    def _seconds_col(self, name: str) -> NDArray[np.int64]:
+        j = self.index(name)
+        out = np.empty(len(self.rows), dtype=np.int64)
+        for i, row in enumerate(self.rows):
+            cell = row[j].strip()
+            whole, _, frac = cell.partition(".")
+            if not whole.isdigit() or (frac and not frac.isdigit()):
+                raise DataError(
+                    f"{self.path}:{self.lines[i]}: column {name!r}: {cell[:30]!r} is not seconds (digits[.digits])"
+                )
+            out[i] = int(whole) * 1_000_000_000 + round(int((frac + "0" * 10)[:10]) / 10)
+        return out
+
+    def _int_col(self, name: str) -> NDArray[np.int64]:
         j = self.index(name)
         try:
             return np.array([row[j] for row in self.rows], dtype=object).astype(np.int64)
@@ -271,12 +360,18 @@ class CsvTopic:
             except ValueError:
                 raise DataError(
                     f"{self.path}:{self.lines[i]}: column {name!r}: {cell[:30]!r} is not integer nanoseconds"
+                    if name.endswith("stamp") or name == "time"
+                    else f"{self.path}:{self.lines[i]}: column {name!r}: {cell[:30]!r} is not an integer"
                 ) from None
         return out
 
 
 def read_topic_csv(path: str | Path) -> CsvTopic:
-    """Read one ``rostopic echo -p`` CSV file (quoted fields may hold commas and newlines).
+    """Read one ``rostopic echo -p`` or bagpy CSV file (quoted fields may hold commas and newlines).
+
+    The bagpy layout (``bagreader.message_by_topic``) starts with ``Time`` (float seconds) and names fields
+    without the ``field.`` prefix (``header.stamp.secs``, ``velocity.x``); :class:`CsvTopic` resolves a map's
+    column names in either spelling.
 
     Raises
     ------
@@ -297,9 +392,13 @@ def read_topic_csv(path: str | Path) -> CsvTopic:
         raise DataError(f"{path}: empty file, expected a header row starting with 'time'") from None
     except csv.Error as exc:
         raise DataError(f"{path}:1: {exc}") from None
-    if not header or header[0].lstrip("%").strip() != "time":
-        raise DataError(f"{path}:1: header starts with {header[:1]!r}, expected 'time' (rostopic echo -p output)")
-    header = [header[0].lstrip("%").strip(), *header[1:]]
+    first = header[0].lstrip("%").strip() if header else ""
+    if first not in ("time", "Time"):
+        raise DataError(
+            f"{path}:1: header starts with {header[:1]!r}, expected 'time' (rostopic echo -p) or 'Time' (bagpy)"
+        )
+    layout = "echo" if first == "time" else "bagpy"
+    header = [first, *header[1:]]
     rows: list[list[str]] = []
     lines: list[int] = []
     n = len(header)
@@ -316,7 +415,7 @@ def read_topic_csv(path: str | Path) -> CsvTopic:
         raise DataError(f"{path}:{start}: {exc}") from None
     if not rows:
         raise DataError(f"{path}: header only, no records")
-    return CsvTopic(path, tuple(header), rows, lines)
+    return CsvTopic(path, tuple(header), rows, lines, layout)
 
 
 def _rebuild(topic: CsvTopic, exc: DataError) -> DataError:
@@ -643,7 +742,7 @@ def read_roscsv(
     topics: dict[str, CsvTopic] = {}
     stamps: dict[str, NDArray[np.int64]] = {}
     files: dict[str, str] = {}
-    for key in ("imu", "dvl", "depth", "altimeter"):
+    for key in ("imu", "dvl", "depth", "altimeter", "heading"):
         sm = getattr(m, key)
         if sm is None:
             continue
@@ -656,7 +755,7 @@ def read_roscsv(
         stamps[key] = topics[key].stamps_ns(sm.time_column) + round(sm.mount.time_offset_s * 1e9)
         files[key] = str(path)
     if not topics:
-        raise ConfigError(f"map {m.name!r}: no stream sections ([imu], [dvl], [depth], [altimeter])")
+        raise ConfigError(f"map {m.name!r}: no stream sections ([imu], [dvl], [depth], [altimeter], [heading])")
     t0_ns = min(int(s[0]) for s in stamps.values())
     t0_s = t0_ns // 1_000_000_000
     base = t0_s * 1_000_000_000
@@ -699,6 +798,10 @@ def read_roscsv(
             bad_fom = ~(fom < md.fom_max)
             reasons[f"figure of merit >= {md.fom_max:g}"] = int((bad_fom & valid).any(axis=1).sum())
             valid &= ~bad_fom
+        if md.valid is not None:
+            flag = tp.flags(md.valid)
+            reasons[f"validity flag {md.valid} false"] = int((~flag & valid.any(axis=1)).sum())
+            valid &= flag[:, None]
         t = rel("dvl")
         try:
             dvl = DvlSamples(t, np.where(valid, vel, np.nan), valid)
@@ -747,6 +850,19 @@ def read_roscsv(
         kept["altimeter"] = int((n_ok > 0).sum())
         dropped["altimeter"] = {"no valid beam range": int((n_ok == 0).sum())}
         notes.append(f"altitude = mean valid slant range * cos({ma.beam_angle_deg:g} deg)")
+    if m.heading is not None:
+        tp, mh = topics["heading"], m.heading
+        y = tp.numbers(mh.yaw)
+        yaw = (np.radians(y + mh.offset_deg) if mh.unit == "deg" else y + math.radians(mh.offset_deg)) + math.pi
+        yaw = yaw % (2 * math.pi) - math.pi
+        t = rel("heading")
+        try:
+            streams["heading"] = HeadingSamples(t, yaw)
+        except DataError as exc:
+            raise _rebuild(tp, exc) from None
+        specs["heading"] = HeadingSpec(rate_hz=_rate(t), mount=mh.mount, **mh.spec)
+        kept["heading"] = len(t)
+        notes.append(f"heading = {mh.yaw} ({mh.unit}, clockwise from north) + {mh.offset_deg:g} deg")
     if m.dvl is not None and m.dvl.track == "bottom" and m.dvl.beam_ranges is not None:
         notes.extend(_dvl_checks(m.dvl, topics["dvl"], streams, settings))
     used = {Path(f).name for f in files.values()}
