@@ -12,3 +12,4 @@ from . import run  # noqa: F401
 from . import demo  # noqa: F401
 from . import simulate  # noqa: F401
 from . import import_sonar  # noqa: F401
+from . import merge_cmd  # noqa: F401
