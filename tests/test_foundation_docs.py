@@ -36,6 +36,7 @@ SECTIONS: list[tuple[str, type[BaseModel]]] = [
     ("`[heading]`", m.HeadingSpec),
     ("`[attitude]`", m.AttitudeSpec),
     ("`[altimeter]`", m.AltimeterSpec),
+    ("`[position]`", m.PositionSpec),
     ("`[sonar]`", m.SonarSpec),
     ("`[camera]`", m.CameraSpec),
     ("`[truth] and [reference]`", m._Sensor),

@@ -36,6 +36,7 @@ from ..types import (
     ImuSamples,
     MissionBundle,
     MissionMeta,
+    PositionFixes,
     SonarPings,
     Trajectory,
 )
@@ -69,6 +70,7 @@ DEFAULT_FILES: dict[str, str] = {
     "heading": "heading.csv",
     "attitude": "attitude.csv",
     "altimeter": "altimeter.csv",
+    "position": "position.csv",
     "sonar": "sonar.npz",
     "camera": "camera.csv",
     "truth": "truth.csv",
@@ -117,6 +119,18 @@ SCHEMAS: dict[str, tuple[Column, ...]] = {
     "heading": (Column("t_s"), Column("yaw_rad")),
     "attitude": (Column("t_s"), Column("roll_rad"), Column("pitch_rad"), Column("yaw_rad", allow_nan=True)),
     "altimeter": (Column("t_s"), Column("altitude_m", allow_nan=True), Column("valid", required=False)),
+    "position": (
+        Column("t_s"),
+        Column("north_m"),
+        Column("east_m"),
+        Column("down_m", allow_nan=True),
+        Column("cov_nn_m2"),
+        Column("cov_ne_m2"),
+        Column("cov_nd_m2", allow_nan=True),
+        Column("cov_ee_m2"),
+        Column("cov_ed_m2", allow_nan=True),
+        Column("cov_dd_m2", allow_nan=True),
+    ),
     "camera": (Column("t_s"), Column("file", text=True)),
     "truth": _TRAJ_COLUMNS,
     "reference": _TRAJ_COLUMNS,
@@ -140,6 +154,7 @@ _TYPES: dict[str, type] = {
     "heading": HeadingSamples,
     "attitude": AttitudeSamples,
     "altimeter": AltimeterSamples,
+    "position": PositionFixes,
     "sonar": SonarPings,
     "camera": CameraFrames,
     "truth": Trajectory,
@@ -286,6 +301,19 @@ def _read_csv_stream(name: str, path: Path, offset: float) -> Any:
                 i = int(np.flatnonzero(bad)[0])
                 raise DataError(f"{label}:{i + 2}: column 'altitude_m': nan but valid is 1", index=i)
             return AltimeterSamples(t, alt, valid)
+        if name == "position":
+            pos = np.column_stack([c["north_m"], c["east_m"], c["down_m"]])
+            cov = np.empty((len(t), 3, 3))
+            for k, (i, j) in enumerate(_COV_IDX):
+                cov[:, i, j] = cov[:, j, i] = c[_GROUPS[2][k]]
+            flat = ~np.isfinite(pos[:, 2])
+            bad = ~np.isfinite(cov).all(axis=(1, 2)) & ~flat
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise DataError(
+                    f"{label}:{i + 2}: a fix with a down_m needs finite cov_nd_m2, cov_ed_m2, cov_dd_m2", index=i
+                )
+            return PositionFixes(t, pos, cov)
         if name in ("truth", "reference"):
             rpy = _group(label, c, _GROUPS[0])
             vel = _group(label, c, _GROUPS[1])
@@ -472,6 +500,13 @@ def _csv_columns(name: str, s: Any, offset: float) -> dict[str, np.ndarray]:
         return {"t_s": t, "roll_rad": s.rpy[:, 0], "pitch_rad": s.rpy[:, 1], "yaw_rad": s.rpy[:, 2]}
     if name == "altimeter":
         return {"t_s": t, "altitude_m": s.altitude, "valid": s.valid.astype(np.float64)}
+    if name == "position":
+        p, cv = s.pos_n, s.cov_n
+        flat = s.horizontal_only
+        cols = {"t_s": t, "north_m": p[:, 0], "east_m": p[:, 1], "down_m": p[:, 2]}
+        for k, (i, j) in zip(_GROUPS[2], _COV_IDX, strict=True):
+            cols[k] = np.where(flat & ((i == 2) | (j == 2)), np.nan, cv[:, i, j])
+        return cols
     if name in ("truth", "reference"):
         p = s.pos_n
         cols: dict[str, np.ndarray] = {"t_s": t, "north_m": p[:, 0], "east_m": p[:, 1], "down_m": p[:, 2]}

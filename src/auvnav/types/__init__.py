@@ -12,6 +12,7 @@ from .mission import (
     MissionInfo,
     MissionMeta,
     Mount,
+    PositionSpec,
     SonarSpec,
 )
 from .streams import (
@@ -22,6 +23,7 @@ from .streams import (
     DvlSamples,
     HeadingSamples,
     ImuSamples,
+    PositionFixes,
     RelativeMotions,
     SonarPings,
     Trajectory,
@@ -46,6 +48,8 @@ __all__ = [
     "MissionInfo",
     "MissionMeta",
     "Mount",
+    "PositionFixes",
+    "PositionSpec",
     "RelativeMotions",
     "SonarPings",
     "SonarSpec",

@@ -24,6 +24,7 @@ from .streams import (
     DvlSamples,
     HeadingSamples,
     ImuSamples,
+    PositionFixes,
     SonarPings,
     Trajectory,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "MissionInfo",
     "MissionMeta",
     "Mount",
+    "PositionSpec",
     "SonarSpec",
 ]
 
@@ -145,6 +147,17 @@ class AltimeterSpec(_Sensor):
     sigma_m: float = Field(0.05, gt=0, description="one-sigma range noise, m")
 
 
+class PositionSpec(_Sensor):
+    """Absolute position fixes (USBL, GPS at the surface, NavSatFix) of ``position.csv``.
+
+    Each fix carries its own covariance; ``mount.lever_arm_m`` is the transponder/antenna position in ``b`` and
+    ``mount.time_offset_s`` compensates the latency (a fix stamped ``L`` seconds late has ``time_offset_s = -L``).
+    """
+
+    kind: str = Field("usbl", description="what gives the fixes (usbl, gps, navsatfix, ...): a label for reports")
+    rate_hz: float = Field(0.1, gt=0, description="nominal fix rate, Hz")
+
+
 class SonarSpec(_Sensor):
     """Mechanically scanned imaging sonar geometry (paper Section V-B)."""
 
@@ -211,6 +224,7 @@ class MissionMeta(_Model):
     heading: HeadingSpec | None = Field(None, description="compass stream heading.csv")
     attitude: AttitudeSpec | None = Field(None, description="AHRS stream attitude.csv")
     altimeter: AltimeterSpec | None = Field(None, description="altimeter stream altimeter.csv")
+    position: PositionSpec | None = Field(None, description="position-fix stream position.csv (USBL, GPS)")
     sonar: SonarSpec | None = Field(None, description="imaging sonar stream sonar.npz")
     camera: CameraSpec | None = Field(None, description="camera stream camera.csv + camera/")
     truth: _Sensor | None = Field(None, description="ground-truth trajectory truth.csv")
@@ -228,6 +242,7 @@ class MissionBundle:
     heading: HeadingSamples | None = None
     attitude: AttitudeSamples | None = None
     altimeter: AltimeterSamples | None = None
+    position: PositionFixes | None = None
     sonar: SonarPings | None = None
     camera: CameraFrames | None = None
     truth: Trajectory | None = None
@@ -241,6 +256,7 @@ class MissionBundle:
         "heading",
         "attitude",
         "altimeter",
+        "position",
         "sonar",
         "camera",
         "truth",

@@ -27,6 +27,7 @@ __all__ = [
     "DvlSamples",
     "HeadingSamples",
     "ImuSamples",
+    "PositionFixes",
     "RelativeMotions",
     "SonarPings",
     "Trajectory",
@@ -215,6 +216,57 @@ class AltimeterSamples(_Stream):
             raise DataError(f"altimeter.altitude: negative range {a[i]} at sample {i}", index=i)
         _set(self, "altitude", a)
         _set(self, "valid", valid)
+
+
+@dataclass(frozen=True, eq=False)
+class PositionFixes(_Stream):
+    """Absolute position fixes of a sensor (USBL transponder, GPS antenna at the surface, a NavSatFix), in ``n``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Fix times on the vehicle clock, s (the mission's ``[position] mount.time_offset_s`` already added: a USBL
+        fix stamped on reception with latency ``L`` has ``time_offset_s = -L``).
+    pos_n : ndarray, shape (N, 3)
+        Position of the sensor (not the body origin: the lever arm is ``[position] mount.lever_arm_m``) in ``n``
+        (north, east, down), m; a NaN down marks a horizontal-only fix (GPS: the depth sensor gives the depth).
+    cov_n : ndarray, shape (N, 3, 3)
+        Covariance of each fix, m^2, symmetric positive definite on the axes the fix has (the down row and column
+        of a horizontal-only fix are ignored and stored as 0).
+    """
+
+    t: F64
+    pos_n: F64
+    cov_n: F64
+
+    def __post_init__(self) -> None:
+        self._time("position")
+        n = len(self)
+        p = as_f64("position.pos_n", self.pos_n, (n, 3))
+        check_finite("position.pos_n[:, :2]", p[:, :2])
+        c = np.array(as_f64("position.cov_n", self.cov_n, (n, 3, 3)))
+        h = ~np.isfinite(p[:, 2])
+        c[h, 2, :] = 0.0
+        c[h, :, 2] = 0.0
+        check_finite("position.cov_n", c)
+        asym = np.any(np.abs(c - np.swapaxes(c, 1, 2)) > 1e-9 * (1.0 + np.abs(c)), axis=(1, 2))
+        if asym.any():
+            i = int(np.flatnonzero(asym)[0])
+            raise DataError(f"position.cov_n: not symmetric at fix {i}", index=i)
+        for rows, m in ((~h, 3), (h, 2)):
+            if rows.any():
+                w = np.linalg.eigvalsh(c[rows][:, :m, :m])[:, 0]
+                if np.any(w <= 0):
+                    i = int(np.flatnonzero(rows)[np.flatnonzero(w <= 0)[0]])
+                    raise DataError(f"position.cov_n: not positive definite at fix {i}", index=i)
+        c.setflags(write=False)
+        _set(self, "pos_n", p)
+        _set(self, "cov_n", c)
+
+    @property
+    def horizontal_only(self) -> BOOL:
+        """True for the fixes without a down coordinate (N,)."""
+        return ~np.isfinite(self.pos_n[:, 2])
 
 
 @dataclass(frozen=True, eq=False)
