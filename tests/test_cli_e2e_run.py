@@ -60,7 +60,9 @@ def test_run_writes_every_output(bundle_dir, tmp_path):
     assert {"fusion", "baselines", "evaluate", "outputs", "figures"} <= set(run["timings_s"])
     assert run["versions"]["numpy"] == np.__version__
     assert run["config"]["eval"]["align"] == "se2"
-    assert "camera: requested but the bundle has no camera stream" in run["notes"]
+    assert run["sensor_selection"]["absent"] == [] and "camera" not in run["sensor_selection"]["used"]
+    assert run["estimator"].startswith("eskf")
+    assert run["fusion"]["diagnostics"]["dvl"]["accepted"] == run["fusion"]["accepted"]["dvl"]
     html = (out / "report.html").read_text()
     index = json.loads((out / "figures" / "figures.json").read_text())
     assert html.count("<img src='data:image/png;base64,") == len(index["figures"]) >= 5
@@ -82,6 +84,8 @@ def test_run_sensor_subset_and_missing_bundle(bundle_dir, tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["sensors"] == ["imu", "depth", "heading"]
     assert "dvl" not in run["fusion"]["accepted"]
+    assert "dvl" in run["sensor_selection"]["unused"]
+    assert "note: sensor dvl: present in the bundle but not in --sensors (not used)" in r.stderr
     assert not (out / "report.html").exists()
     r = auvnav("run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"))
     assert r.returncode == 2

@@ -42,7 +42,9 @@ def test_every_estimator_runs_and_is_evaluated(result):
     ran = [s for s, f in stages if f == 1.0]
     assert ran == [s for s in STAGES if s in ran]
     assert set(res.timings) >= {"fusion", "baselines", "evaluate"}
-    assert "sonar: requested but the bundle has no sonar stream" in res.notes
+    # the default selection asks for nothing in particular: no sensor is "asked for but absent"
+    assert not [n for n in res.notes if "asked for" in n]
+    assert res.selection["used"] == ["imu", "dvl", "depth", "heading", "attitude", "altimeter"]
 
 
 def test_sensor_subset_is_what_the_filter_used(bundle):
@@ -50,6 +52,11 @@ def test_sensor_subset_is_what_the_filter_used(bundle):
     assert res.sensors == ("imu", "depth", "heading")
     assert "dvl" not in res.fusion.accepted and res.fusion.accepted.get("depth", 0) > 0
     assert "smoothed" not in res.estimates
+    # heading and attitude are separate sensors; each present one left out is one loud note
+    assert "attitude" not in res.fusion.accepted
+    for s in ("dvl", "attitude"):
+        assert f"sensor {s}: present in the bundle but not in --sensors (not used)" in res.notes
+    assert res.selection["unused"] == ["dvl", "attitude", "altimeter"]
 
 
 def test_bad_sensor_lists_and_missing_imu(bundle):

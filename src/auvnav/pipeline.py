@@ -119,6 +119,11 @@ class RunResult:
         What was skipped and why.
     wall_s : float
         Wall-clock seconds of the whole :func:`run_mission` call.
+    selection : dict
+        The sensor selection: ``requested``, ``used``, ``absent`` (asked for, no stream), ``unused`` (present,
+        not asked for); in run.json as ``sensor_selection``.
+    estimator : str
+        Which estimator made the fused estimate (backend and mode); in run.json.
     parallel : dict
         How the front ends ran: ``workers`` (1: in this process), ``camera_chunks``, ``camera_chunk_pairs``, and
         ``busy_s``, the seconds of work inside each front end (the sum over its chunks).
@@ -143,6 +148,8 @@ class RunResult:
     notes: tuple[str, ...] = ()
     wall_s: float = 0.0
     parallel: dict[str, Any] = field(default_factory=dict)
+    selection: dict[str, Any] = field(default_factory=dict)
+    estimator: str = ""
 
     @property
     def main(self) -> Trajectory:
@@ -174,33 +181,42 @@ def _renamed(tr: Trajectory, name: str) -> Trajectory:
     return tr if tr.name == name else dataclasses.replace(tr, name=name)
 
 
-def _select_sensors(bundle: MissionBundle, sensors: tuple[str, ...]) -> tuple[tuple[str, ...], list[str]]:
-    """Requested sensors that have data, and notes for those that do not."""
-    present = {
-        "imu": bundle.imu is not None,
-        "dvl": bundle.dvl is not None,
-        "depth": bundle.depth is not None,
-        "heading": bundle.heading is not None or bundle.attitude is not None,
-        "sonar": bundle.sonar is not None and len(bundle.sonar) > 0,
-        "camera": bundle.camera is not None and len(bundle.camera) > 1,
-    }
-    used, notes = [], []
-    for s in sensors:
-        if present[s]:
-            used.append(s)
-        else:
-            notes.append(f"{s}: requested but the bundle has no {s} stream")
-    return tuple(used), notes
+def _select_sensors(
+    bundle: MissionBundle, sensors: tuple[str, ...]
+) -> tuple[MissionBundle, tuple[str, ...], list[str], dict[str, Any]]:
+    """The bundle with only the selected sensor streams, the sensors used, one loud note for each sensor asked for
+    but absent or present but not asked for, and the selection for run.json."""
+    from .fusion import build_problem
+    from .sensors import SENSORS as ALL
+
+    explicit = tuple(sensors) != tuple(ALL)
+    prob = build_problem(bundle, sensors=sensors if explicit else None)
+    notes = [f"sensor {s}: asked for but the bundle has no {s} stream (not used)" for s in prob.absent]
+    notes += [f"sensor {s}: present in the bundle but not in --sensors (not used)" for s in prob.unused]
+    selection = {"requested": list(prob.requested), "used": list(prob.sensors)}
+    selection.update(absent=list(prob.absent), unused=list(prob.unused))
+    return prob.bundle, prob.sensors, notes, selection
 
 
 def _fusion_sensors(used: tuple[str, ...], *, relative: bool) -> set[str]:
-    out = {s for s in used if s in ("dvl", "depth")}
-    if "heading" in used:
-        out |= {"heading", "attitude"}
+    """The filter's aiding-sensor names for the registry names ``used`` (relative sources only when asked)."""
+    from .sensors import REGISTRY
+
+    out = {s for s in used if REGISTRY[s].role == "aiding"}
     if relative:
-        out |= {s for s in used if s in ("sonar", "camera")}
-        out |= {f"{s}_loop" for s in used if s in ("sonar", "camera")}
+        out |= {s for s in used if REGISTRY[s].role == "relative"}
+        out |= {f"{s}_loop" for s in used if REGISTRY[s].role == "relative"}
     return out
+
+
+def _fuse(
+    bundle: MissionBundle, fcfg: Any, used: tuple[str, ...], relative: dict[str, RelativeMotions], smooth: bool
+) -> Any:
+    """The fused estimate through the estimator seam (``[fusion] backend``)."""
+    from .fusion import build_problem, estimate
+
+    problem = build_problem(bundle, fcfg, sensors=used, relative=relative.values(), smooth=smooth, name="fused")
+    return estimate(problem)
 
 
 def run_mission(
@@ -247,7 +263,7 @@ def run_mission(
     EstimationError
         The filter cannot run.
     """
-    from .fusion import constant_velocity, dead_reckoning, ins_only, run_filter
+    from .fusion import constant_velocity, dead_reckoning, ins_only
 
     cfg = config or AuvnavConfig()
     req = tuple(dict.fromkeys(sensors if sensors is not None else cfg.run.sensors))
@@ -260,7 +276,8 @@ def run_mission(
         where = f"{bundle.root}: " if bundle.root is not None else ""
         raise DataError(f"{where}the bundle has no imu stream; the fused estimate needs one")
     do_smooth = cfg.run.smooth if smooth is None else bool(smooth)
-    used, notes = _select_sensors(bundle, req)
+    whole = bundle
+    bundle, used, notes, selection = _select_sensors(whole, req)
     clock = _Clock(progress)
     fcfg = cfg.fusion
     relative: dict[str, RelativeMotions] = {}
@@ -304,13 +321,12 @@ def run_mission(
         for attempt in [[], *[list(relative)[::-1][: k + 1] for k in range(len(relative))]]:
             drop = attempt
             try:
-                fres = run_filter(
+                fres = _fuse(
                     bundle,
                     fcfg,
-                    relative=[r for k, r in relative.items() if k not in drop],
-                    sensors=_fusion_sensors(tuple(u for u in used if u not in drop), relative=True),
-                    smooth=do_smooth,
-                    name="fused",
+                    tuple(u for u in used if u not in drop),
+                    {k: r for k, r in relative.items() if k not in drop},
+                    do_smooth,
                 )
                 break
             except EstimationError as exc:
@@ -392,9 +408,11 @@ def run_mission(
         kind = None
 
     return RunResult(
-        bundle=bundle,
+        bundle=whole,
         config=cfg,
         sensors=used,
+        selection=selection,
+        estimator=f"{fcfg.backend}: IMU-aided INS",
         smooth=do_smooth,
         estimates=estimates,
         reference=ref,
@@ -1472,6 +1490,8 @@ def write_outputs(
         "description": meta.mission.description,
         "bundle": str(result.bundle.root) if result.bundle.root is not None else None,
         "sensors": list(result.sensors),
+        "sensor_selection": dict(result.selection),
+        "estimator": result.estimator,
         "smooth": result.smooth,
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -1487,6 +1507,7 @@ def write_outputs(
             "accepted": dict(fres.accepted),
             "rejected": dict(fres.rejected),
             "reasons": {k: dict(v) for k, v in fres.reasons.items()},
+            "diagnostics": {k: dataclasses.asdict(v) for k, v in fres.diagnostics.items()},
             "epochs": int(fres.epochs),
         },
         "relative": {k: len(v) for k, v in result.relative.items()},

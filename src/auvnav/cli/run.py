@@ -49,7 +49,10 @@ def run_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="run folder to write (replaced atomically)"),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML (see `auvnav config dump`)"),
     sensors: str | None = typer.Option(
-        None, "--sensors", help="comma-separated subset of imu,dvl,depth,heading,sonar,camera (default: all)"
+        None,
+        "--sensors",
+        help="comma-separated subset of imu,dvl,depth,heading,attitude,position,altimeter,sonar,camera "
+        "(auvnav.sensors.SENSORS; default: every stream present)",
     ),
     smooth: bool | None = typer.Option(None, "--smooth/--no-smooth", help="also run the RTS smoother"),
     overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),

@@ -10,11 +10,12 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from ..sensors.registry import SENSORS
+
 __all__ = ["ALIGNMENTS", "SENSORS", "Alignment", "EvalConfig", "RunConfig"]
 
 Alignment = Literal["none", "se2", "posyaw", "se3", "sim3"]
 ALIGNMENTS: tuple[str, ...] = ("none", "se2", "posyaw", "se3", "sim3")
-SENSORS: tuple[str, ...] = ("imu", "dvl", "depth", "heading", "sonar", "camera")
 
 
 class EvalConfig(BaseModel):
@@ -42,7 +43,9 @@ class RunConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    sensors: tuple[str, ...] = Field(SENSORS, description="sensors used by the fused estimate")
+    sensors: tuple[str, ...] = Field(
+        SENSORS, description="sensors used by the fused estimate (auvnav.sensors.REGISTRY names; default all)"
+    )
     smooth: bool = Field(False, description="also run the smoother and evaluate it")
     baselines: bool = Field(True, description="also run INS-only, constant-velocity and dead-reckoning baselines")
     figures: bool = Field(True, description="write the figures and report.html")

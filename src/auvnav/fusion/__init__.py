@@ -2,13 +2,21 @@
 
 Public API
 ----------
+``build_problem(bundle, config=None, *, sensors=None, relative=(), initial=None, smooth=False, name="fusion")``
+    -> ``EstimationProblem``: the frozen input of every backend (the bundle with only the selected streams, the
+    relative motions, the config, the initial state, the sensors used / asked for but absent / present but
+    unused, the named ESKF ``StateLayout``).
+``estimate(problem, backend=None) -> FusionResult``
+    Runs ``problem.config.backend`` (``[fusion] backend``; default ``"eskf"``, the filter + RTS below) from the
+    registry of :mod:`.backends` (``register_backend(name, fn)``; ``backend_names()``).
 ``FusionConfig``
     The ``[fusion]`` config section (``AuvnavConfig.fusion``).
 ``run_filter(bundle, config=None, *, relative=(), sensors=None, smooth=False, name="fusion") -> FusionResult``
     INS + DVL + depth + heading (+ AHRS roll/pitch, ZUPT, sonar/camera relative motions by stochastic cloning).
     ``FusionResult``: ``.trajectory`` (Trajectory with position/velocity/attitude covariances), ``.smoothed``
     (RTS, when ``smooth=True``), ``.nis`` / ``.nis_t`` / ``.nis_dof`` per sensor, ``.accepted`` / ``.rejected``
-    counts per sensor, ``.reasons`` (why), bias estimates, ``.at(t)`` for output at extra times.
+    counts per sensor, ``.reasons`` (why), ``.diagnostics`` (``SensorDiagnostics`` per sensor: accepted, gated,
+    rejected, mean NIS), bias estimates, ``.at(t)`` for output at extra times.
 ``ins_only(bundle, config=None) -> Trajectory``
     Free inertial navigation from the filter's initial state.
 ``dead_reckoning(bundle, config=None) -> Trajectory``
@@ -23,14 +31,28 @@ Public API
 The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``.
 """
 
+from .backends import BACKENDS, backend_names, estimate, register_backend
 from .baselines import constant_velocity, dead_reckoning, ins_only
 from .config import FusionConfig
-from .filter import FusionResult, InitialState, initial_state, interpolate_trajectory, run_filter
+from .filter import FusionResult, InitialState, SensorDiagnostics, initial_state, interpolate_trajectory, run_filter
+from .layout import StateLayout, eskf_layout
+from .problem import EstimationProblem, build_problem, check_sensor_names, present_sensors
 
 __all__ = [
+    "BACKENDS",
+    "EstimationProblem",
     "FusionConfig",
     "FusionResult",
     "InitialState",
+    "SensorDiagnostics",
+    "StateLayout",
+    "backend_names",
+    "build_problem",
+    "check_sensor_names",
+    "eskf_layout",
+    "estimate",
+    "present_sensors",
+    "register_backend",
     "constant_velocity",
     "dead_reckoning",
     "initial_state",

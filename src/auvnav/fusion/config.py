@@ -14,6 +14,10 @@ class FusionConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    backend: str = Field(
+        "eskf",
+        description="estimator backend (auvnav.fusion.backends registry): eskf = error-state Kalman filter + RTS",
+    )
     earth_rotation: bool = Field(False, description="include the Earth rate and Coriolis terms (needs origin_lat_deg)")
     latitude_gravity: bool = Field(
         False, description="WGS-84 normal gravity at the mission origin latitude instead of the standard 9.80665 m/s^2"
@@ -46,6 +50,9 @@ class FusionConfig(BaseModel):
     dvl_sigma_scale: float = Field(1.0, gt=0, description="multiplies the DVL noise of mission.toml")
     depth_sigma_scale: float = Field(1.0, gt=0, description="multiplies the depth noise of mission.toml")
     heading_sigma_scale: float = Field(1.0, gt=0, description="multiplies the heading noise of mission.toml")
+    position_sigma_scale: float = Field(
+        1.0, gt=0, description="multiplies the per-fix standard deviations of position.csv (USBL, GPS)"
+    )
     init_pos_sigma_m: float = Field(0.1, gt=0, description="initial one-sigma position uncertainty per axis, m")
     init_vel_sigma_m_s: float = Field(0.05, gt=0, description="initial one-sigma velocity uncertainty per axis, m/s")
     init_tilt_sigma_deg: float = Field(0.5, gt=0, description="initial one-sigma roll/pitch uncertainty, deg")

@@ -54,8 +54,16 @@ from ..types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajectory
 from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from . import _kernel as K
 from .config import FusionConfig
+from .layout import eskf_layout
 
-__all__ = ["FusionResult", "InitialState", "initial_state", "interpolate_trajectory", "run_filter"]
+__all__ = [
+    "FusionResult",
+    "InitialState",
+    "SensorDiagnostics",
+    "initial_state",
+    "interpolate_trajectory",
+    "run_filter",
+]
 
 F64 = NDArray[np.float64]
 _I3 = np.eye(3)
@@ -87,9 +95,41 @@ class InitialState:
     source: str
 
 
+@dataclass(frozen=True)
+class SensorDiagnostics:
+    """How one sensor's measurements fared in an estimator.
+
+    Attributes
+    ----------
+    sensor : str
+        Sensor (or relative-motion source) name.
+    accepted : int
+        Measurements used.
+    gated : int
+        Measurements the chi-square (or robust) gate refused.
+    rejected : int
+        All refusals (gated, outside the IMU span, no clone, singular).
+    nis_mean : float
+        Mean normalised innovation squared of the measurements considered (NaN when none).
+    nis_dof_mean : float
+        Mean degrees of freedom of those measurements (a consistent estimator has ``nis_mean`` close to it).
+    reasons : dict of str to int
+        Counts by reason (see :attr:`FusionResult.reasons`).
+    """
+
+    sensor: str
+    accepted: int
+    gated: int
+    rejected: int
+    nis_mean: float
+    nis_dof_mean: float
+    reasons: dict[str, int]
+
+
 @dataclass(frozen=True, eq=False)
 class FusionResult:
-    """Output of :func:`run_filter`.
+    """Output of every estimator backend (:func:`run_filter` is the ESKF one); :attr:`diagnostics` summarises
+    the per-sensor counts and NIS.
 
     Attributes
     ----------
@@ -141,6 +181,25 @@ class FusionResult:
     rejected_t: dict[str, F64] = field(default_factory=dict)
     initial: InitialState | None = None
     epochs: int = 0
+
+    @property
+    def diagnostics(self) -> dict[str, SensorDiagnostics]:
+        """Per-sensor accepted / gated / rejected counts and NIS summary, whatever the backend."""
+        out = {}
+        for s in sorted(set(self.accepted) | set(self.rejected) | set(self.nis)):
+            nis = np.asarray(self.nis.get(s, np.zeros(0)), dtype=np.float64)
+            dof = np.asarray(self.nis_dof.get(s, np.zeros(0)), dtype=np.float64)
+            fin = np.isfinite(nis)
+            out[s] = SensorDiagnostics(
+                sensor=s,
+                accepted=int(self.accepted.get(s, 0)),
+                gated=int(self.reasons.get(s, {}).get("gate", 0)),
+                rejected=int(self.rejected.get(s, 0)),
+                nis_mean=float(nis[fin].mean()) if fin.any() else math.nan,
+                nis_dof_mean=float(dof[fin].mean()) if fin.any() else math.nan,
+                reasons=dict(self.reasons.get(s, {})),
+            )
+        return out
 
     def at(self, t: ArrayLike, *, smoothed: bool = False) -> Trajectory:
         """The estimate interpolated at extra times ``t`` (M,), s; the estimate itself is never changed."""
@@ -353,31 +412,20 @@ def run_filter(
         raise EstimationError("run_filter: fusion.earth_rotation needs mission.origin_lat_deg in mission.toml")
 
     # ---------------- state layout ----------------
-    n = 15
-    i_s = i_mu = i_c = -1
-    if cfg.estimate_dvl_scale:
-        i_s, n = n, n + 1
-    if cfg.estimate_dvl_misalignment:
-        i_mu, n = n, n + 3
-    if cfg.estimate_heading_offset:
-        i_c, n = n, n + 1
-    i_db = -1
-    if cfg.estimate_depth_bias and "depth" in use and bundle.depth is not None:
-        i_db, n = n, n + 1
-    # compass deviation and gyro scale states: as configured, else as the mission declares its sensors
     dev_decl = meta.heading.deviation_sigma_deg if meta.heading is not None else 0.0
-    want_dev = cfg.estimate_compass_deviation if cfg.estimate_compass_deviation is not None else dev_decl > 0
     dev_sigma = cfg.compass_deviation_sigma_deg or (dev_decl if dev_decl > 0 else 1.0)
     gs_decl = ispec.gyro_scale_ppm
-    want_gs = cfg.estimate_gyro_scale if cfg.estimate_gyro_scale is not None else gs_decl > 0
     gs_sigma = cfg.gyro_scale_sigma_ppm or (gs_decl if gs_decl > 0 else 200.0)
-    i_dev = -1
-    if want_dev and "heading" in use and bundle.heading is not None:
-        i_dev, n = n, n + 4
-    i_gs = -1
-    if want_gs:
-        i_gs, n = n, n + 3
-    NB = n
+    layout = eskf_layout(
+        meta,
+        cfg,
+        depth="depth" in use and bundle.depth is not None,
+        heading="heading" in use and bundle.heading is not None,
+        relative_sources=_relative_sources(relative, use),
+    )
+    i_s, i_mu, i_c = layout.start("dvl_scale"), layout.start("dvl_misalignment"), layout.start("heading_offset")
+    i_db, i_dev, i_gs = layout.start("depth_bias"), layout.start("compass_deviation"), layout.start("gyro_scale")
+    NB = layout.size
 
     # ---------------- measurement streams -> epoch times ----------------
     times = [np.array([t_start, t_end])]
@@ -418,10 +466,7 @@ def run_filter(
         s_rp = (aspec.sigma_deg if aspec else 0.2) * DEG
         s_ay = (aspec.yaw_sigma_deg if aspec else 1.0) * DEG * cfg.heading_sigma_scale
         att_yaw = hdg is None
-    rel: list[RelativeMotions] = []
-    for rm in relative:
-        if len(rm) and (rm.source in use or "relative" in use):
-            rel.append(rm)
+    rel = [rm for rm in relative if len(rm) and (rm.source in use or "relative" in use)]
     rel_rows = []  # (t0, t1, delta, cov, source)
     for rm in rel:
         m = (rm.t0 >= t_start) & (rm.t1 <= t_end)
@@ -432,11 +477,10 @@ def run_filter(
         times.append(rm.t0[m])
         times.append(rm.t1[m])
     # one scale-factor state per relative-motion source (sonar, camera), after the other options
-    rs_sources = sorted({row[4] for row in rel_rows}) if cfg.estimate_relative_scale else []
-    rs0 = NB
-    NB += len(rs_sources)
-    rs1 = NB
-    rs_index = {src: rs0 + i for i, src in enumerate(rs_sources)}
+    rs_sources = list(layout.relative_sources())
+    rs_index = {src: layout.start(f"{src}_scale") for src in rs_sources}
+    rs0 = min(rs_index.values()) if rs_index else NB
+    rs1 = rs0 + len(rs_sources)
     zupt_t = np.zeros(0)
     if "zupt" in use:
         zupt_t = _stationary_times(imu.t, gyro_b, accel_b, float(g_n[2]), cfg)
@@ -812,6 +856,11 @@ def run_filter(
         initial=init,
         epochs=S + 1,
     )
+
+
+def _relative_sources(relative: list[RelativeMotions] | tuple[RelativeMotions, ...], use: set[str]) -> list[str]:
+    """Sources of the relative motions that feed the filter (non-empty and selected)."""
+    return sorted({rm.source for rm in relative if len(rm) and (rm.source in use or "relative" in use)})
 
 
 def _stationary_times(t: F64, gyro: F64, accel: F64, g: float, cfg: FusionConfig) -> F64:
