@@ -11,14 +11,26 @@ from .import_cmd import import_app
 
 @import_app.command("ping360")
 def ping360(
-    src: Path = typer.Argument(..., help="Ping Viewer log (*.bin) of a Blue Robotics Ping360"),
+    src: Path = typer.Argument(
+        ..., help="Ping Viewer log (*.bin) of a Blue Robotics Ping360, or a brping-script CSV (*.csv)"
+    ),
     out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
     sound_speed: float = typer.Option(1500.0, "--sound-speed", help="sound speed for the sample ranges, m/s"),
     overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
-    """Import a Ping360 sonar log: pings (with settings changes) plus a report of what was dropped."""
+    """Import a Ping360 sonar log: pings (with settings changes) plus a report of what was dropped. A .csv file
+    is read as one row per ping, as scripts around brping write it (docs/importers.md)."""
     import json
+
+    if src.suffix.lower() == ".csv":
+        from ..io.ping360csv import read_ping360_csv
+        from .import_real import _finish, _write
+
+        bundle, rep = read_ping360_csv(src, sound_speed_m_s=sound_speed)
+        _write(bundle, rep, out, overwrite=overwrite)
+        _finish(rep, out, quiet)
+        return
 
     import numpy as np
     from rich.progress import Progress

@@ -951,16 +951,22 @@ class _Build:
         angle = np.array([r[0] for r in rows], dtype=np.float64)
         sp = self.build("sonar", lambda: SonarPings(t, angle, bins, nb, np.zeros(len(t)), rng / nb))
         step = float(np.median(np.abs(np.diff(np.unwrap(angle))))) if len(t) > 1 else math.radians(0.9)
+        mt = self.mount("sonar", "sonar")
+        if mt == Mount():  # the Ping360 head's zero points backwards (as in auvnav.io.ping360)
+            mt = Mount(rotation_rpy_deg=(0.0, 0.0, 180.0))
         spec = SonarSpec(
             frequency_hz=750e3,
             max_range_m=float(np.median(rng)),
             n_bins=int(np.median(nb)),
             step_deg=round(math.degrees(step), 3) if step > 0 else 0.9,
             sector_deg=360.0,
-            mount=self.mount("sonar", "sonar"),
+            mount=mt,
         )
         self.add("sonar", "sonar", sp, spec, len(t))
-        self.rb.note("sonar: ping360_sonar SonarEcho, bin k at k * range / number_of_samples")
+        self.rb.note(
+            "sonar: ping360_sonar SonarEcho, bin k at k * range / number_of_samples; head angle as published "
+            "(rad), mounted with the head's 200 grad forward unless the map or tf says otherwise"
+        )
 
     def sonar_micron(self, sonar: Any, rep: Any) -> None:
         sp = SonarPings(
