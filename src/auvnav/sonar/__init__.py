@@ -55,6 +55,7 @@ from .config import SonarConfig
 from .correlation import GridMatch, ShiftEstimate, correlate, find_peak, register_grids, register_translation
 from .filtering import FilterReport, estimate_ringing, filter_pings
 from .mapping import SonarMap, build_sonar_map
+from .matching import make_matcher
 from .odometry import (
     SonarOdometryReport,
     compose_relative_motions,
@@ -62,7 +63,7 @@ from .odometry import (
     sonar_relative_motions,
     sonar_trajectory,
 )
-from .scanmatch import ScanMatch, make_matcher, prepare_pair, register_polar, register_scans
+from .scanmatch import ScanMatch, prepare_pair, register_polar, register_scans
 from .scans import Scan, build_scans, fitted_poses, scan_cartesian, scan_footprint
 
 __all__ = [

@@ -55,6 +55,29 @@ class SonarConfig(BaseModel):
     )
     max_shift_m: float = Field(3.0, gt=0.0, description="largest translation searched between consecutive scans, m")
     max_rotation_deg: float = Field(10.0, ge=0.0, le=90.0, description="largest rotation searched, deg")
+    rotation_range: Literal["window", "wide"] = Field(
+        "window",
+        description="rotations searched: +-max_rotation_deg about the prior ('window'), or every rotation the head "
+        "and the vehicle allow ('wide': the whole circle for 360 deg scans, the sectors' overlap otherwise), the "
+        "prior's heading breaking ties among near-equal peaks",
+    )
+    min_sector_overlap: float = Field(
+        0.5, gt=0.0, le=1.0, description="wide rotation range of sector scans: the sectors still overlap this much"
+    )
+    max_yaw_rate_deg_s: float | None = Field(
+        None, gt=0.0, description="wide rotation range: the vehicle turns no faster than this, deg/s (unset: no bound)"
+    )
+    rotation_candidates: int = Field(4, ge=1, le=20, description="wide rotation range: peaks of the profile refined")
+    rotation_tie_fraction: float = Field(
+        0.05,
+        ge=0.0,
+        lt=1.0,
+        description="wide rotation range: refined peaks scoring within this fraction of the best are near-equal; "
+        "the prior's heading (prior_sigma_deg, unaided_yaw_sigma_deg) breaks the tie or the pair is ambiguous",
+    )
+    unaided_yaw_sigma_deg: float = Field(
+        20.0, gt=0.0, description="without a trajectory: one-sigma of the heading change between scans, deg"
+    )
     rotation_method: Literal["polar", "search"] = Field(
         "polar",
         description="Cartesian rotation from one polar correlation about the head, or by a search over rotations",
@@ -135,6 +158,58 @@ class SonarConfig(BaseModel):
         description="one-sigma model-error floor added to the rotation, deg (as sigma_floor_m, same simulations)",
     )
     cov_scale: float = Field(1.0, gt=0.0, description="multiplies every reported covariance")
+
+    # --- the matcher, and the point-based registration (auvnav.sonar.points, auvnav.sonar.matching) ---
+    matcher: Literal["correlation", "points", "auto"] = Field(
+        "correlation",
+        description="scan matcher: correlation of intensity images, probabilistic ICP on per-beam returns, or "
+        "'auto' (the cheap one first, the other when it declines or disagrees with the prior)",
+    )
+    auto_first: Literal["correlation", "points"] = Field(
+        "correlation", description="with matcher = 'auto': the method tried first"
+    )
+    agreement_chi2: float = Field(
+        11.34,
+        gt=0.0,
+        description="with matcher = 'auto' and a prior: the first method's match disagrees with the prior when "
+        "its Mahalanobis distance (3 dof, the match's and the prior's covariance) exceeds this (11.34 = 99 %)",
+    )
+    prior_sigma_m: float = Field(
+        0.1, gt=0.0, description="one-sigma of a trajectory's relative translation between two scans, m"
+    )
+    prior_sigma_deg: float = Field(
+        2.0, gt=0.0, description="one-sigma of a trajectory's relative heading between two scans, deg"
+    )
+    points_per_beam: int = Field(3, ge=1, le=20, description="strongest local maxima kept per beam")
+    point_min_separation_m: float = Field(
+        0.3, gt=0.0, description="smallest range between two returns kept on one beam, m"
+    )
+    point_returns: Literal["maxima", "first"] = Field(
+        "maxima", description="per beam: the strongest local maxima, or the first strong return only"
+    )
+    point_first_fraction: float = Field(
+        0.5, gt=0.0, le=1.0, description="a first strong return reaches this fraction of the beam's strongest"
+    )
+    point_sigma_range_m: float | None = Field(
+        None, gt=0.0, description="one-sigma range uncertainty of a return, m (unset: the bin size)"
+    )
+    point_sigma_floor_m: float = Field(
+        0.05, ge=0.0, description="isotropic one-sigma added to every return: echo extent, compensation error, m"
+    )
+    point_gate_chi2: float = Field(
+        9.21, gt=0.0, description="association gate on the squared Mahalanobis distance (2 dof; 9.21 = 99 %)"
+    )
+    point_max_iterations: int = Field(40, ge=1, le=500, description="probabilistic ICP iteration limit")
+    point_min_matches: int = Field(12, ge=3, description="reject a point match with fewer associations")
+    point_min_fraction: float = Field(
+        0.15, ge=0.0, le=1.0, description="reject a point match associating less than this of the smaller cloud"
+    )
+    point_min_information: float = Field(
+        0.01, ge=0.0, lt=1.0, description="reject a point match whose weakest direction carries less information"
+    )
+    point_cov_scale: float = Field(
+        1.0, gt=0.0, description="multiplies a point match's covariance (neighbouring returns are not independent)"
+    )
 
     # --- loop closure (non-consecutive scans of the same place; auvnav.sonar.loops) ---
     loop_closure: bool = Field(

@@ -91,7 +91,10 @@ def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -
     Ringing is the same on every bearing, so the per-bin median over pings (robust to real targets, which occupy
     few bearings) is raised from bin 0. The floor is the median of that profile over the far half of the range;
     the zone ends at the first bin where the profile falls below ``floor + 0.1 (peak - floor)``, with ``peak`` the
-    profile's maximum over the first ``max_fraction`` of the range. A profile that does not rise above that level
+    profile's maximum over the first ``max_fraction`` of the range and ``floor`` lowered to the profile's minimum
+    beyond that peak when that is lower: a band every bearing shares farther out (the floor or the surface met by
+    the vertical beam) raises the far half, on the second Micron bag to 30-40 against a peak of 89, which ended
+    the zone at 0.8 m inside the ring (1.05 m now). A profile that does not rise above that level
     within its first ``max(3, B / 20)`` bins (some instruments zero the very first bins), or whose rise is within
     the noise (3 MAD of the far half), has no ringing.
     """
@@ -107,6 +110,10 @@ def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -
     peak = float(prof[:lim].max())
     if peak - floor <= 3.0 * mad or peak - floor <= 1e-9:
         return 0
+    # a return every bearing shares farther out (the floor or the surface met by the vertical beam) raises the
+    # far half: the level is then measured from the valley between the ring and that band
+    k_peak = int(np.argmax(prof[:lim]))
+    floor = min(floor, float(prof[k_peak:].min()))
     level = floor + 0.1 * (peak - floor)
     start = max(3, nb // 20)
     if prof[:start].max() <= level:

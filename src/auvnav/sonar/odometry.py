@@ -13,7 +13,8 @@ from ..geometry import se2_compose
 from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarPings, SonarSpec, Trajectory
 from .config import SonarConfig
 from .filtering import FilterReport, filter_pings
-from .scanmatch import ScanMatch, head_to_body, register_scans
+from .matching import make_matcher
+from .scanmatch import ScanMatch, head_to_body
 from .scans import Scan, build_scans
 
 __all__ = [
@@ -100,24 +101,27 @@ def constant_rate_trajectory(
     return Trajectory(t=t, pos_n=np.column_stack([x, y, np.zeros(n)]), att=att, name="constant-rate")
 
 
+def _self_compensation_config(cfg: SonarConfig) -> SonarConfig:
+    """The registration settings of self-compensation: no outside trajectory to gate on; and the extrapolated
+    twist is no INS (its translation may be off by a metre, which the polar rotation step, trusting the prior
+    translation, would turn into a rotation error), so the rotation is searched jointly with the translation."""
+    return cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None, "rotation_method": "search"})
+
+
 def _register_self_compensated(
-    a: Scan, b: Scan, cfg: SonarConfig, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None
+    a: Scan, b: Scan, matcher, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None, n_iter: int
 ) -> ScanMatch:
     """Register with motion compensation from the sonar's own estimate (constant twist), iterated."""
-    # no outside trajectory to gate on; and the extrapolated twist is no INS: its translation may be off by a
-    # metre, which the polar rotation step (it trusts the prior translation) would turn into a rotation error,
-    # so the rotation is searched jointly with the translation
-    cfg = cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None, "rotation_method": "search"})
     if rate is None:
-        first = register_scans(a, b, cfg, spec=spec, height=h)
+        first = matcher.match_scans(a, b, spec=spec, height=h)
         if not first:
             return first
         d_b, _ = head_to_body(first.delta_s, first.cov_s, spec)
         rate = d_b / (first.t1 - first.t0)
     mt = None
-    for _ in range(cfg.self_compensation_iterations):
+    for _ in range(n_iter):
         traj = constant_rate_trajectory(rate, a.t_mid, a.t_start, b.t_end)
-        mt = register_scans(a, b, cfg, spec=spec, trajectory=traj, height=h)
+        mt = matcher.match_scans(a, b, spec=spec, trajectory=traj, height=h)
         if not mt:
             return mt
         d_b, _ = head_to_body(mt.delta_s, mt.cov_s, spec)
@@ -126,7 +130,7 @@ def _register_self_compensated(
 
 
 def _seed_rate(
-    scans: list[Scan], k: int, cfg: SonarConfig, spec: SonarSpec | None, h: float | None
+    scans: list[Scan], k: int, matcher, spec: SonarSpec | None, h: float | None
 ) -> NDArray[np.float64] | None:
     """A first body twist for self-compensation: scans ``k`` and ``k + 2`` of a back-and-forth sector sweep in
     the same direction, so their motion distortion is alike and an uncompensated registration is nearly unbiased;
@@ -136,7 +140,7 @@ def _seed_rate(
     a, c = scans[k], scans[k + 2]
     if c.direction != a.direction:
         return None
-    m = register_scans(a, c, cfg, spec=spec, height=h)
+    m = matcher.match_scans(a, c, spec=spec, height=h)
     if not m:
         return None
     d_b, _ = head_to_body(m.delta_s, m.cov_s, spec)
@@ -219,18 +223,20 @@ def sonar_relative_motions(
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rejections: list[tuple[int, int, str]] = []
     self_comp = trajectory is None and cfg.motion_compensation and cfg.self_compensation_iterations > 0
+    # the matchers, chosen once: the configured one, and the self-compensation's (no gates, rotation searched)
+    matcher = make_matcher(cfg)
+    self_matcher = make_matcher(_self_compensation_config(cfg)) if self_comp else None
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
         h = _pair_height(altitude, a, b, spec, altimeter)
         if self_comp:
             if rate_prev is None or a.t_mid - t_prev >= 3 * (b.t_mid - a.t_mid):
-                rate_prev = _seed_rate(scans, k, cfg, spec, h)
-            mt = _register_self_compensated(
-                a, b, cfg, spec, h, rate_prev if a.t_mid - t_prev < 3 * (b.t_mid - a.t_mid) else None
-            )
+                rate_prev = _seed_rate(scans, k, matcher, spec, h)
+            rate = rate_prev if a.t_mid - t_prev < 3 * (b.t_mid - a.t_mid) else None
+            mt = _register_self_compensated(a, b, self_matcher, spec, h, rate, cfg.self_compensation_iterations)
         else:
-            mt = register_scans(a, b, cfg, spec=spec, trajectory=trajectory, height=h)
+            mt = matcher.match_scans(a, b, spec=spec, trajectory=trajectory, height=h)
         matches.append(mt)
         if not mt:
             rejections.append((a.index, b.index, mt.reason))

@@ -49,6 +49,7 @@ from .correlation import (
     correlate,
     find_peak,
 )
+from .points import ScanPoints, scan_point_cloud
 from .scans import (
     Scan,
     fill_footprint,
@@ -101,6 +102,12 @@ class ScanMatch:
         one), ``cov_s[2, 2]`` the variance of ``unobserved_rotation_sigma_deg`` (not a measured one), and the
         translation's covariance includes its measured sensitivity to that rotation. A consumer that wants only
         the observed degrees of freedom uses ``delta_s[:2]`` and ``cov_s[:2, :2]``.
+    tried : tuple of str
+        With ``matcher="auto"``: the matchers run on the pair, in order (``"correlation"``, ``"points"``); the
+        one that served it is ``method`` (``"cartesian"`` or ``"polar"`` for the correlation, ``"points"``).
+    agreement : float
+        Where both matchers produced a match: the squared Mahalanobis distance between them (their covariances
+        summed; on the translation when a rotation is unobserved); NaN otherwise.
     """
 
     ok: bool
@@ -117,6 +124,8 @@ class ScanMatch:
     method: str
     polar_shift: NDArray[np.float64] | None = field(default=None, repr=False)
     rotation_observed: bool = True
+    tried: tuple[str, ...] = ()
+    agreement: float = float("nan")
 
     def __bool__(self) -> bool:
         return self.ok
@@ -225,6 +234,8 @@ class PreparedPair:
     pts_b: tuple = field(repr=False)
     wedges_a: tuple = field(repr=False)
     wedges_b: tuple = field(repr=False)
+    cloud_a: ScanPoints | None = field(default=None, repr=False)
+    cloud_b: ScanPoints | None = field(default=None, repr=False)
 
 
 def prepare_pair(
@@ -235,6 +246,7 @@ def prepare_pair(
     spec: SonarSpec | None = None,
     trajectory: Trajectory | None = None,
     height: float | None = None,
+    points: bool = False,
 ) -> PreparedPair:
     """Place both scans' returns and footprints (scans -> points and footprints), with the prior and the grid.
 
@@ -248,6 +260,8 @@ def prepare_pair(
         Motion compensation (``motion_compensation``) and the prior (``use_prior``).
     height : float, optional
         Head height over a flat floor for the slant-range projection, m (default ``slant_height_m``).
+    points : bool
+        Also extract and place each scan's per-beam returns (:func:`~auvnav.sonar.points.scan_point_cloud`).
     """
     cfg = config or SonarConfig()
     traj = trajectory if (trajectory is not None and cfg.motion_compensation) else None
@@ -258,8 +272,23 @@ def prepare_pair(
     kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "height": h, "pose_fit_degree": cfg.pose_fit_degree}
     pts_a = scan_points(a, cell=cell, taper=cfg.taper, **kw)
     pts_b = scan_points(b, cell=cell, taper=cfg.taper, **kw)
+    clouds = (None, None)
+    if points:
+        kc = {"spec": spec, "trajectory": traj, "height": h, "max_range": rmax}
+        clouds = (scan_point_cloud(a, cfg, **kc), scan_point_cloud(b, cfg, **kc))
     return PreparedPair(
-        a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, footprint_wedges(a, **kw), footprint_wedges(b, **kw)
+        a,
+        b,
+        prior,
+        has_prior,
+        n,
+        cell,
+        rmax,
+        pts_a,
+        pts_b,
+        footprint_wedges(a, **kw),
+        footprint_wedges(b, **kw),
+        *clouds,
     )
 
 
@@ -414,6 +443,98 @@ def _rotation_search(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     return _Rotation(theta, None, curv_theta, unobserved, c1, fa1)
 
 
+def _fine_search(
+    c: _Correlator, th0: float, half: int, fa1, c1: tuple[int, int]
+) -> tuple[float, float | None, float, int, int]:
+    """Full-resolution rotations ``th0 + rot_step * (-half .. half)``, each scored by its translation peak; the
+    best refined by a parabola through the log scores. Returns ``(theta, curvature or None, best score, index of
+    the best, number of rotations)``."""
+    n, cell, m, rot_step = c.n, c.cell, c.m, c.rot_step
+    fine = th0 + rot_step * np.arange(-half, half + 1)
+    fine_scores = np.array([c.score_at(c.img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
+    kbest = int(np.argmax(fine_scores))
+    theta = float(fine[kbest])
+    curv_theta = None
+    if 0 < kbest < fine.size - 1 and np.all(fine_scores[kbest - 1 : kbest + 2] > 0):
+        lf = np.log(fine_scores[kbest - 1 : kbest + 2])
+        den = lf[0] - 2 * lf[1] + lf[2]
+        if den < -1e-12:
+            theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
+            curv_theta = -den / rot_step**2
+    return theta, curv_theta, float(fine_scores[kbest]), kbest, int(fine.size)
+
+
+def _rotation_wide(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
+    """Every rotation the head and the vehicle allow (:func:`rotation_profile`), the prior's heading breaking ties.
+
+    The profile's peaks (``rotation_candidates``) are each refined by a full-resolution search over one bearing
+    step either side, scored by their translation peak. The best wins unless others score within
+    ``rotation_tie_fraction`` of it: then the one nearest the prior's heading in Mahalanobis distance (sigma
+    ``prior_sigma_deg`` with a trajectory, ``unaided_yaw_sigma_deg`` without) wins if it is nearer by at least
+    4 (a likelihood ratio of e^2) than every other; otherwise the rotation is ambiguous. A flat profile (contrast
+    below ``min_rotation_contrast``) is ambiguous too. An ambiguous rotation is held at the prior's (translation
+    only) or rejected, as ``ambiguous_rotation`` says.
+    """
+    cfg, pair = c.cfg, c.pair
+    prior = pair.prior
+    prof = rotation_profile(pair, cfg)
+    if not prof.candidates:
+        return "a scan has no returns after filtering"
+    c1 = c.center_for(c.cell)
+    shape1 = (_fft_len(c.n, c.m + abs(c1[0]), False), _fft_len(c.n, c.m + abs(c1[1]), False))
+    fa1 = sfft.rfft2(c.img_a.astype(np.float32), s=shape1, workers=1)
+
+    def ambiguous(why: str) -> _Rotation | str:
+        if not hold_ambiguous:
+            return why
+        th, curv, _, _, _ = _fine_search(c, float(prior[2]), 0, fa1, c1)
+        return _Rotation(th, None, curv, why, c1, fa1)
+
+    if prof.contrast < cfg.min_rotation_contrast:
+        return ambiguous(
+            f"ambiguous rotation: the best rotation scores {100 * prof.contrast:.1f} % above the median of the "
+            f"+-{math.degrees(prof.half_range):.0f} deg searched (limit {100 * cfg.min_rotation_contrast:g} %)"
+        )
+    half = int(np.ceil(max(pair.a.bearing_step, c.rot_step) / c.rot_step))
+
+    def climb(th: float) -> tuple[float, float | None, float, int, int]:
+        # the coarse profile's peak may lie a few steps off (it sees b at the prior translation): follow the
+        # refinement uphill while its best lies on its edge, up to four bearing steps of its own width
+        r = _fine_search(c, th, half, fa1, c1)
+        for _ in range(4):
+            if r[3] not in (0, r[4] - 1):
+                break
+            th = th + (r[3] - half) * c.rot_step
+            r = _fine_search(c, th, half, fa1, c1)
+        return r
+
+    refined = [climb(th) for th, _ in prof.candidates]
+    scores = np.array([r[2] for r in refined])
+    best = int(np.argmax(scores))
+    near = np.flatnonzero(scores >= (1.0 - cfg.rotation_tie_fraction) * scores[best])
+    # distinct peaks only: refinements that met again are one peak
+    thetas = np.array([r[0] for r in refined])
+    distinct = [int(k) for k in near if abs(wrap_angle(thetas[k] - thetas[best])) > 2 * pair.a.bearing_step]
+    pick = best
+    if distinct:
+        sig = math.radians(cfg.prior_sigma_deg if pair.has_prior else cfg.unaided_yaw_sigma_deg)
+        group = [best, *distinct]
+        maha = np.array([(wrap_angle(thetas[k] - prior[2]) / sig) ** 2 for k in group])
+        order = np.argsort(maha)
+        if maha[order[1]] - maha[order[0]] < 4.0:
+            listed = ", ".join(f"{math.degrees(wrap_angle(thetas[k])):.1f}" for k in group)
+            return ambiguous(
+                f"ambiguous rotation: peaks at {listed} deg score within {100 * cfg.rotation_tie_fraction:g} % "
+                f"and the prior's heading ({math.degrees(wrap_angle(prior[2])):.1f} +- {math.degrees(sig):.1f} "
+                "deg) does not separate them"
+            )
+        pick = group[int(order[0])]
+    theta, curv, _, kbest, n_fine = refined[pick]
+    if curv is None and (kbest == 0 or kbest == n_fine - 1):
+        return f"rotation at the edge of its refinement ({math.degrees(theta):.2f} deg)"
+    return _Rotation(theta, None, curv, "", c1, fa1)
+
+
 class CorrelationMatcher:
     """Cartesian scan matching by correlation, its strategies chosen once from the configuration.
 
@@ -435,7 +556,12 @@ class CorrelationMatcher:
         cfg = config
         self.cfg = cfg
         self.masked = cfg.footprint == "masked" and cfg.correlation == "plain"
-        self.rotation_with_prior = _rotation_polar if cfg.rotation_method == "polar" else _rotation_search
+        wide = cfg.rotation_range == "wide"
+        if wide:
+            self.rotation_with_prior = _rotation_wide
+        else:
+            self.rotation_with_prior = _rotation_polar if cfg.rotation_method == "polar" else _rotation_search
+        self.rotation_without_prior = _rotation_wide if wide else _rotation_search
         self.crop_with_prior = cfg.footprint == "common" and (cfg.rotation_method == "polar" or crop_search)
         self.hold_ambiguous = cfg.ambiguous_rotation == "translation"
         self.couple_rotation = couple_rotation
@@ -451,7 +577,7 @@ class CorrelationMatcher:
             why = c.crop_common()
             if why:
                 return _fail(a, b, why, "cartesian")
-        strategy = self.rotation_with_prior if pair.has_prior else _rotation_search
+        strategy = self.rotation_with_prior if pair.has_prior else self.rotation_without_prior
         rot = strategy(c, self.hold_ambiguous)
         if isinstance(rot, str):
             return _fail(a, b, rot, "cartesian")
@@ -815,4 +941,109 @@ def register_polar(
         est.second_peak,
         "polar",
         polar_shift=np.array([s_bear, s_rng]),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class RotationProfile:
+    """Scores of every residual rotation the head and the vehicle allow, from one polar correlation.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (K,)
+        Rotations ``dyaw`` of ``b`` in ``a``'s frame (the prior's plus the residual), rad.
+    score : ndarray, shape (K,)
+        Best normalised correlation over the range shifts at each rotation.
+    candidates : list of (float, float)
+        ``(theta, score)`` of the profile's local maxima (at most ``rotation_candidates``), each at least two
+        bearing steps from one listed before it and scoring at least half of the best: first those within twice
+        ``rotation_tie_fraction`` of the best, nearest the prior's heading first, then the others, best first.
+    contrast : float
+        ``1 - median / max`` of the profile (0: every rotation alike).
+    half_range : float
+        Largest residual rotation searched, rad (pi for two full-circle scans).
+    """
+
+    theta: NDArray[np.float64]
+    score: NDArray[np.float64]
+    candidates: list[tuple[float, float]]
+    contrast: float
+    half_range: float
+
+
+def rotation_half_range(a: Scan, b: Scan, cfg: SonarConfig) -> float:
+    """Largest residual rotation the head and the vehicle allow between two scans, rad.
+
+    ``rotation_range="window"``: ``max_rotation_deg``. ``"wide"``: the whole circle for two full-circle scans;
+    for sector scans the rotations at which the two sectors still overlap by ``min_sector_overlap`` of the
+    narrower; either bounded by ``max_yaw_rate_deg_s`` times the time between the scans when that is set.
+    """
+    if cfg.rotation_range == "window":
+        return math.radians(cfg.max_rotation_deg)
+    if a.kind == "full" and b.kind == "full":
+        half = math.pi
+    else:
+        half = max(min(a.span, b.span) * (1.0 - cfg.min_sector_overlap), a.bearing_step)
+    if cfg.max_yaw_rate_deg_s is not None:
+        half = min(half, math.radians(cfg.max_yaw_rate_deg_s) * abs(b.t_mid - a.t_mid))
+    return half
+
+
+def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float | None = None) -> RotationProfile:
+    """The rotation profile of a pair over the allowed range (:func:`rotation_half_range`) from one polar
+    correlation about ``a``'s head, ``b``'s returns moved by the prior (as :func:`_polar_rotation`, at the bearing
+    step and twice the Cartesian cell: a coarse profile for the candidates)."""
+    a = pair.a
+    half = rotation_half_range(a, pair.b, cfg) if half_range is None else half_range
+    dphi = a.bearing_step
+    dr = 2.0 * pair.cell
+    n_r = int(np.ceil(pair.rmax / dr)) + 2
+    prior = pair.prior
+    c, s_ = math.cos(prior[2]), math.sin(prior[2])
+    xb, yb, wb = pair.pts_b
+    pa = _polar_image(*pair.pts_a, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_image(c * xb - s_ * yb + prior[0], s_ * xb + c * yb + prior[1], wb, dphi=dphi, dr=dr, n_r=n_r)
+    sig = 0.5 * max(cfg.blur_cells, 0.0)
+    if sig > 0:
+        pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
+    n_phi = pa.shape[0]
+    empty = RotationProfile(np.zeros(0), np.zeros(0), [], 0.0, half)
+    if not np.any(pa) or not np.any(pb):
+        return empty
+    full = half >= math.pi - 1e-9
+    mphi = (n_phi - 1) // 2 if full else max(2, min(int(np.ceil(half / dphi)), (n_phi - 1) // 2))
+    mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
+    rows = None if full else _polar_band(pa.any(axis=1), mphi + 1)
+    if rows is None:
+        y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
+    else:
+        y = correlate(pa[rows], pb[rows], max_shift=(mphi, mr))
+    prof = y.max(axis=1)
+    shifts = np.arange(-mphi, mphi + 1)
+    theta = prior[2] - shifts * dphi
+    top = float(prof.max())
+    cands: list[tuple[float, float]] = []
+    if top > 0:
+        n = prof.size
+        left = np.roll(prof, 1) if full else np.r_[-np.inf, prof[:-1]]
+        right = np.roll(prof, -1) if full else np.r_[prof[1:], -np.inf]
+        is_max = (prof >= left) & (prof >= right) & (prof >= 0.5 * top)
+        # best first; but among the peaks near the best (within twice the tie fraction) the prior's heading
+        # orders them, so that a cap on the candidates cannot drop the ones the prior would choose
+        sig = math.radians(cfg.prior_sigma_deg if pair.has_prior else cfg.unaided_yaw_sigma_deg)
+        ks = np.flatnonzero(is_max)
+        near = prof[ks] >= (1.0 - 2.0 * cfg.rotation_tie_fraction) * top
+        maha = (shifts[ks] * dphi / sig) ** 2
+        ks = ks[np.lexsort((-prof[ks], np.where(near, maha, np.inf), ~near))]
+        for k in ks:
+            if all(min(abs(int(k) - j), n - abs(int(k) - j)) > 2 if full else abs(int(k) - j) > 2 for j, _ in cands):
+                cands.append((int(k), float(prof[k])))
+            if len(cands) >= cfg.rotation_candidates:
+                break
+    return RotationProfile(
+        theta,
+        prof,
+        [(float(theta[k]), sc) for k, sc in cands],
+        _rotation_contrast(prof),
+        half,
     )

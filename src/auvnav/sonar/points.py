@@ -1,0 +1,452 @@
+"""Point-based scan registration: per-beam returns and probabilistic ICP (beyond the paper's correlation).
+
+The correlation of :mod:`auvnav.sonar.scanmatch` compares intensity images; the scan matchers of MSIS SLAM on real
+harbour and cave data (Ribas et al., "Underwater SLAM in man-made structured environments", J. Field Robotics
+25(11-12), 2008; Mallios et al., "Scan matching SLAM in underwater environments", Autonomous Robots 36, 2014:
+MSISpIC) work on points with their range and beam-width uncertainty. This module does that.
+
+Returns (:func:`beam_returns`)
+    Per ping (beam) of the filtered scan (its bins already thresholded above the ping's adaptive level by
+    :func:`~auvnav.sonar.filtering.filter_pings`), the local maxima along range, strongest first, at least
+    ``point_min_separation_m`` apart, at most ``points_per_beam`` of them; ``point_returns="first"`` keeps only
+    the nearest local maximum that reaches ``point_first_fraction`` of the beam's strongest (the first strong
+    return: the surface that hides what lies behind it).
+Placement (:func:`scan_point_cloud`)
+    Each return at slant range ``r`` (projected on a flat floor with ``height``) and head angle ``phi`` is placed
+    with the motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
+    mid-time (:func:`~auvnav.sonar.scans.ping_transforms`): ``p = t_i + r u(psi_i + phi)``. Its covariance is the
+    polar uncertainty turned Cartesian, ``R(psi_i + phi) diag(sigma_r^2, r^2 sigma_phi^2) R^T + sigma_p^2 I``:
+    ``sigma_r`` the range resolution (``point_sigma_range_m``, default the bin size), ``sigma_phi`` the horizontal
+    beam width as a Gaussian (FWHM / 2.355; ``SonarSpec.beam_width_h_deg``, or the bearing step without a spec) and
+    ``sigma_p`` (``point_sigma_floor_m``) the extent of a real echo (surface roughness, the compensation's error).
+Registration (:func:`pic_register`)
+    Probabilistic ICP (Montesano, Minguez & Montano, "Probabilistic scan matching for motion estimation in
+    unstructured environments", IROS 2005): find ``q = (x, y, theta)`` with ``a_i ~ R(theta) b_j + t``. Each
+    iteration moves ``b``'s points with the current ``q``, finds candidates among ``a``'s points with a k-d tree
+    (scipy ``cKDTree``, ``k`` nearest within the gate's Euclidean radius) and keeps, per point of ``b``, the
+    candidate of smallest Mahalanobis distance ``d^2 = e^T C^-1 e``, ``C = A_i + R B_j R^T + J_q P J_q^T`` (``P``
+    the pose uncertainty: the prior's at the start), when ``d^2`` is inside the ``point_gate_chi2`` bound; then
+    one Gauss-Newton step on ``sum e^T C^-1 e`` (``C`` without the pose term). Converged when the step is below
+    0.1 mm and 1e-5 rad and the association no longer changes. Covariance: ``H^-1`` of the Gauss-Newton normal
+    equations at the solution, times ``max(1, chi2 / dof)`` of the residuals and the oversampling factor
+    ``point_cov_scale`` (neighbouring returns of one surface are not independent), plus the floors
+    ``sigma_floor_m`` and ``sigma_floor_deg``.
+Rejection, with the reason
+    Too few associations (``point_min_matches``, or less than ``point_min_fraction`` of the smaller cloud),
+    no convergence, a degenerate geometry (the weakest direction of the information ``H`` carries less than
+    ``point_min_information`` of the strongest, e.g. one straight wall), and, with several starts, two distinct
+    solutions that fit alike (an ambiguous scene).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geometry import wrap_angle
+from ..types import SonarSpec, Trajectory
+from .config import SonarConfig
+from .scans import Scan, ping_transforms
+
+__all__ = ["PicResult", "ScanPoints", "beam_returns", "pic_register", "scan_point_cloud"]
+
+
+@dataclass(frozen=True, eq=False)
+class ScanPoints:
+    """Returns of one scan as points with covariance, in the head frame at the scan's mid-time.
+
+    Attributes
+    ----------
+    xy : ndarray, shape (P, 2)
+        ``(x, y)`` of each return, m (x forward of the head's zero angle, y to starboard).
+    cov : ndarray, shape (P, 2, 2)
+        Covariance of each point, m^2.
+    w : ndarray, shape (P,)
+        Intensity of each return (instrument units, filtered).
+    ping : ndarray of int, shape (P,)
+        Index of the return's ping in the scan.
+    """
+
+    xy: NDArray[np.float64]
+    cov: NDArray[np.float64] = field(repr=False)
+    w: NDArray[np.float64] = field(repr=False)
+    ping: NDArray[np.int64] = field(repr=False)
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+
+def beam_returns(
+    bins: NDArray[np.floating],
+    *,
+    bin_size: float,
+    max_per_beam: int = 3,
+    min_separation_m: float = 0.3,
+    mode: str = "maxima",
+    first_fraction: float = 0.5,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """Per-beam returns of filtered pings: local maxima along range (module docstring).
+
+    Parameters
+    ----------
+    bins : ndarray, shape (N, B)
+        Filtered intensities (0 below the ping's adaptive threshold), one row per ping.
+    bin_size : float
+        Range step, m.
+    max_per_beam : int
+        Strongest local maxima kept per beam (``mode="maxima"``).
+    min_separation_m : float
+        Smallest range between two kept returns of a beam, m (non-maximum suppression, strongest first).
+    mode : {"maxima", "first"}
+        The strongest local maxima, or only the first (nearest) local maximum reaching ``first_fraction`` of the
+        beam's strongest.
+    first_fraction : float
+        Level of a "first strong return" relative to the beam's strongest return.
+
+    Returns
+    -------
+    ping, bin : ndarray of int, shape (P,)
+        Row and column of each return.
+    w : ndarray, shape (P,)
+        Its intensity.
+    """
+    b = np.asarray(bins, dtype=np.float64)
+    if b.ndim != 2 or b.shape[1] < 3:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    left = np.concatenate([np.zeros((b.shape[0], 1)), b[:, :-1]], axis=1)
+    right = np.concatenate([b[:, 1:], np.zeros((b.shape[0], 1))], axis=1)
+    peak = (b > 0) & (b >= left) & (b > right)
+    ii, kk = np.nonzero(peak)
+    w = b[ii, kk]
+    if ii.size == 0:
+        return ii.astype(np.int64), kk.astype(np.int64), w
+    if mode == "first":
+        level = first_fraction * b.max(axis=1)
+        ok = w >= level[ii]
+        ii, kk, w = ii[ok], kk[ok], w[ok]
+        # np.nonzero is row-major: the first of each row is the nearest
+        first = np.r_[True, ii[1:] != ii[:-1]]
+        return ii[first].astype(np.int64), kk[first].astype(np.int64), w[first]
+    sep = max(1, int(math.ceil(min_separation_m / bin_size)))
+    order = np.lexsort((-w, ii))  # by ping, strongest first
+    ii, kk, w = ii[order], kk[order], w[order]
+    keep = np.zeros(ii.size, dtype=bool)
+    starts = np.flatnonzero(np.r_[True, ii[1:] != ii[:-1]])
+    ends = np.r_[starts[1:], ii.size]
+    for s0, s1 in zip(starts, ends, strict=True):
+        taken: list[int] = []
+        for q in range(s0, s1):
+            if all(abs(int(kk[q]) - t) >= sep for t in taken):
+                taken.append(int(kk[q]))
+                keep[q] = True
+                if len(taken) >= max_per_beam:
+                    break
+    return ii[keep].astype(np.int64), kk[keep].astype(np.int64), w[keep]
+
+
+def scan_point_cloud(
+    scan: Scan,
+    config: SonarConfig | None = None,
+    *,
+    spec: SonarSpec | None = None,
+    trajectory: Trajectory | None = None,
+    height: float | None = None,
+    max_range: float | None = None,
+) -> ScanPoints:
+    """Per-beam returns of a scan placed with the motion-compensated pose of their ping (module docstring).
+
+    Parameters
+    ----------
+    scan : Scan
+        A filtered scan (:func:`~auvnav.sonar.scans.build_scans` on filtered pings).
+    config : SonarConfig, optional
+        ``points_per_beam``, ``point_min_separation_m``, ``point_returns``, ``point_first_fraction``,
+        ``point_sigma_range_m``, ``point_sigma_floor_m``, ``pose_fit_degree``.
+    spec : SonarSpec, optional
+        Mount (lever arm, yaw) and the horizontal beam width.
+    trajectory : Trajectory, optional
+        Motion compensation: each ping placed with its own pose.
+    height : float, optional
+        Head height over a flat floor: slant ranges projected, returns nearer than it dropped, m.
+    max_range : float, optional
+        Drop returns beyond this slant range, m.
+
+    Returns
+    -------
+    ScanPoints
+    """
+    cfg = config or SonarConfig()
+    p = scan.pings
+    nb = int(np.max(p.n_bins)) if len(p) else 0
+    ii, kk, w = beam_returns(
+        np.asarray(p.bins)[:, :nb],
+        bin_size=scan.bin_size,
+        max_per_beam=cfg.points_per_beam,
+        min_separation_m=cfg.point_min_separation_m,
+        mode=cfg.point_returns,
+        first_fraction=cfg.point_first_fraction,
+    )
+    r = p.range0[ii] + kk * p.bin_size[ii]
+    keep = np.ones(r.size, dtype=bool)
+    if max_range is not None:
+        keep &= r <= max_range
+    if height is not None and height > 0:
+        keep &= r > height
+    ii, r, w = ii[keep], r[keep], w[keep]
+    if height is not None and height > 0:
+        r = np.sqrt(r**2 - height**2)
+    phi = np.asarray(p.angle, dtype=np.float64)[ii]
+    if trajectory is not None:
+        T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=cfg.pose_fit_degree)[ii]
+    else:
+        T = np.zeros((ii.size, 3))
+    ang = T[:, 2] + phi
+    c, s = np.cos(ang), np.sin(ang)
+    xy = np.column_stack([T[:, 0] + r * c, T[:, 1] + r * s])
+    bw = math.radians(spec.beam_width_h_deg) if spec is not None else scan.bearing_step
+    s_phi = bw / 2.355
+    s_r = cfg.point_sigma_range_m if cfg.point_sigma_range_m is not None else scan.bin_size
+    vr, vt = s_r**2, (r * s_phi) ** 2
+    cov = np.empty((ii.size, 2, 2))
+    cov[:, 0, 0] = c * c * vr + s * s * vt
+    cov[:, 1, 1] = s * s * vr + c * c * vt
+    cov[:, 0, 1] = cov[:, 1, 0] = c * s * (vr - vt)
+    cov[:, 0, 0] += cfg.point_sigma_floor_m**2
+    cov[:, 1, 1] += cfg.point_sigma_floor_m**2
+    return ScanPoints(xy, cov, w, ii)
+
+
+@dataclass(frozen=True, eq=False)
+class PicResult:
+    """Probabilistic ICP of two point clouds (falsy when rejected; ``reason`` says why).
+
+    Attributes
+    ----------
+    ok : bool
+    reason : str
+    delta : ndarray, shape (3,)
+        ``(x, y, theta)`` with ``a ~ R(theta) b + (x, y)``: the pose of ``b``'s frame in ``a``'s, m and rad.
+    cov : ndarray, shape (3, 3)
+        Its covariance (the Gauss-Newton ``H^-1`` scaled by the residuals, before floors and ``point_cov_scale``).
+    n_matches : int
+        Associations at the solution.
+    chi2 : float
+        Sum of the associations' squared Mahalanobis distances at the solution.
+    iterations : int
+    information_ratio : float
+        Smallest over largest eigenvalue of ``H`` with the rotation scaled by the clouds' RMS radius (1: every
+        direction constrained alike; near 0: degenerate).
+    """
+
+    ok: bool
+    reason: str
+    delta: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    n_matches: int
+    chi2: float
+    iterations: int
+    information_ratio: float
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def _line_aware_information(a, tree, ia, c00, c01, c11, w00, w01, w11, g0, g1) -> NDArray[np.float64]:
+    """``sum J^T I J`` with ``I`` the association's information, across the line where ``a``'s neighbourhood of
+    the associated point is linear, ``C^-1`` elsewhere (:func:`pic_register`, ``line_aware``)."""
+    k = min(7, len(a))
+    _, nb = tree.query(a.xy[ia], k=k)
+    d = a.xy[nb] - a.xy[ia][:, None, :]
+    s00 = np.mean(d[..., 0] ** 2, axis=1)
+    s11 = np.mean(d[..., 1] ** 2, axis=1)
+    s01 = np.mean(d[..., 0] * d[..., 1], axis=1)
+    half_tr = 0.5 * (s00 + s11)
+    disc = np.hypot(0.5 * (s00 - s11), s01)
+    lam1, lam2 = half_tr + disc, half_tr - disc
+    linear = lam2 < 0.1 * lam1
+    # the line's normal: the eigenvector of the smaller eigenvalue
+    ang = 0.5 * np.arctan2(2 * s01, s00 - s11) + 0.5 * math.pi
+    n0, n1 = np.cos(ang), np.sin(ang)
+    cnn = n0 * n0 * c00 + 2 * n0 * n1 * c01 + n1 * n1 * c11
+    i00 = np.where(linear, n0 * n0 / cnn, w00)
+    i01 = np.where(linear, n0 * n1 / cnn, w01)
+    i11 = np.where(linear, n1 * n1 / cnn, w11)
+    v0, v1 = i00 * g0 + i01 * g1, i01 * g0 + i11 * g1
+    return np.array(
+        [
+            [i00.sum(), i01.sum(), v0.sum()],
+            [i01.sum(), i11.sum(), v1.sum()],
+            [v0.sum(), v1.sum(), float(np.dot(g0, v0) + np.dot(g1, v1))],
+        ]
+    )
+
+
+def _failed(reason: str, q: NDArray[np.float64], n: int, chi2: float, it: int) -> PicResult:
+    return PicResult(False, reason, q, np.full((3, 3), np.nan), n, chi2, it, 0.0)
+
+
+def pic_register(
+    a: ScanPoints,
+    b: ScanPoints,
+    *,
+    init: NDArray[np.float64] | tuple[float, float, float] = (0.0, 0.0, 0.0),
+    init_cov: NDArray[np.float64] | None = None,
+    gate_chi2: float = 9.21,
+    max_iterations: int = 30,
+    k: int = 4,
+    min_matches: int = 12,
+    min_fraction: float = 0.15,
+    min_information: float = 0.01,
+    tree=None,
+    line_aware: bool = True,
+) -> PicResult:
+    """Probabilistic ICP: the pose of ``b``'s frame in ``a``'s from two point clouds (module docstring).
+
+    Parameters
+    ----------
+    a, b : ScanPoints
+        Reference and moving clouds.
+    init : (float, float, float)
+        Starting pose ``(x, y, theta)``, m and rad (the prior).
+    init_cov : ndarray, shape (3, 3), optional
+        Its covariance, used in the association (``J_q P J_q^T``) until the first Gauss-Newton solution; none:
+        the points' own covariances only.
+    gate_chi2 : float
+        Association gate on ``d^2`` (2 dof; 9.21 = 99 %).
+    max_iterations, k : int
+        Iteration limit; candidates per point.
+    min_matches, min_fraction, min_information : float
+        Rejection thresholds (module docstring).
+    tree : scipy.spatial.cKDTree, optional
+        A tree of ``a.xy`` (built when omitted).
+    line_aware : bool
+        Information (covariance and degeneracy test) from the associations' local structure: a point of ``a``
+        whose six nearest neighbours lie along a line (smaller spread below a tenth of the larger) informs only
+        across that line, ``n n^T / (n^T C n)``, as a point-to-line match would (Censi, "An ICP variant using a
+        point-to-line metric", ICRA 2008); point-to-point association alone pretends that a wall fixes the slide
+        along it at the spacing of its returns. False: ``C^-1`` for every association.
+
+    Returns
+    -------
+    PicResult
+    """
+    from scipy.spatial import cKDTree
+
+    q = np.asarray(init, dtype=np.float64).copy()
+    nan3 = np.full(3, np.nan)
+    if len(a) < min_matches or len(b) < min_matches:
+        return _failed(f"too few returns ({len(a)} and {len(b)}, need {min_matches})", nan3, 0, 0.0, 0)
+    tree = tree if tree is not None else cKDTree(a.xy)
+    # components, so that every per-point product below is a plain vector operation (2 x 2 algebra by hand)
+    ax, ay = a.xy[:, 0], a.xy[:, 1]
+    a00, a01, a11 = a.cov[:, 0, 0], a.cov[:, 0, 1], a.cov[:, 1, 1]
+    bx0, by0 = b.xy[:, 0], b.xy[:, 1]
+    b00, b01, b11 = b.cov[:, 0, 0], b.cov[:, 0, 1], b.cov[:, 1, 1]
+    # the Euclidean search radius: the gate at the largest combined standard deviation
+    s_max2 = float(max(a00.max(), a11.max())) + float(max(b00.max(), b11.max()))
+    P = None if init_cov is None else np.asarray(init_cov, dtype=np.float64)
+    prev = None
+    H = np.eye(3)
+    it = 0
+    n_b = len(b)
+    rows = np.arange(n_b)
+    jb = np.zeros(0, np.int64)
+    d2 = np.zeros(0)
+    converged = False
+    for it in range(1, max_iterations + 1):
+        c, s = math.cos(q[2]), math.sin(q[2])
+        mx = c * bx0 - s * by0 + q[0]  # b's points moved by q
+        my = s * bx0 + c * by0 + q[1]
+        d0, d1 = -s * bx0 - c * by0, c * bx0 - s * by0  # d(R b)/d theta
+        cc, ss, cs = c * c, s * s, c * s
+        r00 = cc * b00 - 2 * cs * b01 + ss * b11  # R B R^T
+        r11 = ss * b00 + 2 * cs * b01 + cc * b11
+        r01 = cs * (b00 - b11) + (cc - ss) * b01
+        p00, p01, p11 = r00, r01, r11
+        radius2 = s_max2
+        if P is not None:
+            # + J_q P J_q^T with J_q = [I, d]: the moved point's spread from the pose's
+            u0 = P[0, 2] * d0
+            u1 = P[1, 2] * d1
+            p00 = r00 + P[0, 0] + 2 * u0 + P[2, 2] * d0 * d0
+            p11 = r11 + P[1, 1] + 2 * u1 + P[2, 2] * d1 * d1
+            p01 = r01 + P[0, 1] + P[0, 2] * d1 + P[1, 2] * d0 + P[2, 2] * d0 * d1
+            radius2 = s_max2 + float(max(p00.max() - r00.min(), p11.max() - r11.min()))
+        dist, idx = tree.query(np.column_stack([mx, my]), k=k, distance_upper_bound=math.sqrt(gate_chi2 * radius2))
+        dist = dist.reshape(n_b, k)
+        idx = np.minimum(idx.reshape(n_b, k), len(a) - 1)
+        # Mahalanobis distance to each candidate, with the combined covariance (pose spread included)
+        e0 = ax[idx] - mx[:, None]
+        e1 = ay[idx] - my[:, None]
+        q00 = a00[idx] + p00[:, None]
+        q01 = a01[idx] + p01[:, None]
+        q11 = a11[idx] + p11[:, None]
+        dd = (q11 * e0 * e0 - 2 * q01 * e0 * e1 + q00 * e1 * e1) / (q00 * q11 - q01 * q01)
+        dd[~np.isfinite(dist)] = np.inf
+        best = np.argmin(dd, axis=1)
+        d2 = dd[rows, best]
+        sel = d2 <= gate_chi2
+        jb = rows[sel]
+        ia = idx[jb, best[sel]]
+        if jb.size < max(min_matches, 3):
+            return _failed(f"too few associations ({jb.size}, need {min_matches})", nan3, int(jb.size), 0.0, it)
+        # Gauss-Newton on sum e^T C^-1 e, C = A + R B R^T (no pose term): e(q + dq) ~ e - J dq, J = [I, d]
+        f0, f1 = ax[ia] - mx[jb], ay[ia] - my[jb]
+        c00, c01, c11 = a00[ia] + r00[jb], a01[ia] + r01[jb], a11[ia] + r11[jb]
+        det = c00 * c11 - c01 * c01
+        w00, w01, w11 = c11 / det, -c01 / det, c00 / det
+        g0, g1 = d0[jb], d1[jb]
+        v0, v1 = w00 * g0 + w01 * g1, w01 * g0 + w11 * g1  # W d
+        we0, we1 = w00 * f0 + w01 * f1, w01 * f0 + w11 * f1  # W e
+        H = np.array(
+            [
+                [w00.sum(), w01.sum(), v0.sum()],
+                [w01.sum(), w11.sum(), v1.sum()],
+                [v0.sum(), v1.sum(), float(np.dot(g0, v0) + np.dot(g1, v1))],
+            ]
+        )
+        g = np.array([we0.sum(), we1.sum(), float(np.dot(g0, we0) + np.dot(g1, we1))])
+        try:
+            dq = np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            return _failed("degenerate: the associations do not fix the pose", nan3, int(jb.size), 0.0, it)
+        q = q + dq
+        q[2] = wrap_angle(q[2])
+        P = None  # the prior's spread only for the first association
+        key = (jb.size, int(ia.sum()), int(jb.sum()))
+        if abs(dq[0]) < 1e-4 and abs(dq[1]) < 1e-4 and abs(dq[2]) < 1e-5 and key == prev:
+            converged = True
+            break
+        prev = key
+    d2 = d2[jb]
+    if not converged:
+        return _failed(f"no convergence in {max_iterations} iterations", q, int(jb.size), float(d2.sum()), it)
+    n_m = int(jb.size)
+    chi2 = float(d2.sum())
+    dof = max(2 * n_m - 3, 1)
+    if line_aware:
+        H = _line_aware_information(a, tree, ia, c00, c01, c11, w00, w01, w11, g0, g1)
+    try:
+        cov = np.linalg.inv(H) * max(1.0, chi2 / dof)
+    except np.linalg.LinAlgError:
+        return _failed("degenerate: the associations do not fix the pose", q, n_m, chi2, it)
+    # degeneracy on a common scale: the rotation in metres at the clouds' RMS radius
+    rr = math.sqrt(float(np.mean(np.sum(b.xy[jb] ** 2, axis=1)))) or 1.0
+    S = np.diag([1.0, 1.0, 1.0 / rr])
+    ev = np.linalg.eigvalsh(S @ H @ S)
+    ratio = float(ev[0] / ev[-1]) if ev[-1] > 0 else 0.0
+    reason = ""
+    if n_m < max(min_matches, min_fraction * min(len(a), len(b))):
+        reason = (
+            f"too little overlap: {n_m} associations, less than {min_fraction:g} of the smaller cloud "
+            f"({min(len(a), len(b))} returns)"
+        )
+    elif ratio < min_information:
+        reason = (
+            f"degenerate geometry: the weakest direction carries {ratio:.4f} of the strongest's information "
+            f"(limit {min_information:g}; e.g. one straight wall)"
+        )
+    return PicResult(not reason, reason, q, 0.5 * (cov + cov.T), n_m, chi2, it, ratio)

@@ -1,0 +1,202 @@
+"""Point-based registration (probabilistic ICP on per-beam returns), wide yaw, and the choice per pair."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher
+from auvnav.sonar.points import ScanPoints, beam_returns, pic_register
+from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+from auvnav.types import SonarPings
+
+
+def _rot(th: float) -> np.ndarray:
+    c, s = math.cos(th), math.sin(th)
+    return np.array([[c, -s], [s, c]])
+
+
+def _cloud(xy: np.ndarray, sigma: float) -> ScanPoints:
+    n = len(xy)
+    return ScanPoints(xy, np.tile(np.eye(2) * sigma**2, (n, 1, 1)), np.ones(n), np.arange(n))
+
+
+def test_beam_returns_keep_the_strongest_separated_maxima_or_the_first_strong_one():
+    b = np.zeros((2, 40))
+    b[0, [5, 6, 7]] = [1, 3, 1]  # maximum at 6
+    b[0, [9]] = 2.0  # 3 bins from 6: inside 0.3 m / 0.1 m? no, exactly at the separation: kept
+    b[0, [20, 21, 22]] = [4, 9, 4]  # the strongest
+    b[0, 30] = 1.0
+    b[1, 12] = 5.0
+    ii, kk, w = beam_returns(b, bin_size=0.1, max_per_beam=3, min_separation_m=0.3)
+    assert ii.tolist() == [0, 0, 0, 1] and kk.tolist() == [21, 6, 9, 12]
+    assert w.tolist() == [9.0, 3.0, 2.0, 5.0]
+    ii, kk, _ = beam_returns(b, bin_size=0.1, max_per_beam=2, min_separation_m=0.5)
+    assert kk.tolist() == [21, 6, 12]  # 9 lies within 0.5 m of 6
+    # the first strong return: the nearest maximum reaching half the beam's strongest (9): bin 21 on ping 0
+    ii, kk, _ = beam_returns(b, bin_size=0.1, mode="first", first_fraction=0.3)
+    assert ii.tolist() == [0, 1] and kk.tolist() == [6, 12]  # 3 >= 0.3 * 9
+    ii, kk, _ = beam_returns(b, bin_size=0.1, mode="first", first_fraction=0.5)
+    assert kk.tolist() == [21, 12]
+
+
+def test_pic_closed_form_exact_and_weighted_procrustes():
+    """Noise-free correspondences give the planted pose exactly; with noise and equal isotropic covariances the
+    pIC estimate is the least-squares rigid fit of the same correspondences (Arun, Huang & Blostein, IEEE PAMI
+    9(5), 1987), and its covariance ``sigma_e^2 (J^T J)^-1`` (``sigma_e^2`` the combined variance)."""
+    rng = np.random.default_rng(0)
+    a_xy = rng.uniform(-10, 10, (60, 2))
+    a_xy = a_xy[np.hypot(*a_xy.T) > 2]
+    q_true = np.array([0.7, -0.4, math.radians(12.0)])
+    b_xy = (a_xy - q_true[:2]) @ _rot(q_true[2])  # a = R b + t
+    sig = 0.01
+    init = (0.62, -0.33, math.radians(11.0))
+    spread = np.diag([0.1**2, 0.1**2, math.radians(2.0) ** 2])  # the start's uncertainty, for the first association
+    r = pic_register(_cloud(a_xy, sig), _cloud(b_xy, sig), init=init, init_cov=spread)
+    assert r, r.reason
+    np.testing.assert_allclose(r.delta, q_true, atol=1e-9)
+    assert r.n_matches == len(a_xy) and r.chi2 < 1e-12
+    # noisy: the closed-form least squares fit of the true correspondences
+    bn = b_xy + rng.normal(0, sig, b_xy.shape)
+    r = pic_register(_cloud(a_xy, sig), _cloud(bn, sig), init=init, init_cov=spread, line_aware=False)
+    assert r, r.reason
+    ma, mb = a_xy.mean(0), bn.mean(0)
+    U, _, Vt = np.linalg.svd((bn - mb).T @ (a_xy - ma))
+    D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    th = math.atan2(R[1, 0], R[0, 0])
+    t = ma - R @ mb
+    np.testing.assert_allclose(r.delta, [t[0], t[1], th], atol=1e-7)
+    # covariance: (J^T W J)^-1 with W = I / (2 sigma^2), J = [I, R' b], scaled by chi2/dof when above 1
+    c, s = math.cos(th), math.sin(th)
+    d = np.column_stack([-s * bn[:, 0] - c * bn[:, 1], c * bn[:, 0] - s * bn[:, 1]])
+    J = np.zeros((len(bn), 2, 3))
+    J[:, 0, 0] = J[:, 1, 1] = 1.0
+    J[:, :, 2] = d
+    H = np.einsum("nij,nik->jk", J, J) / (2 * sig**2)
+    e = a_xy - (bn @ R.T + t)
+    chi2 = float(np.sum(e**2) / (2 * sig**2))
+    np.testing.assert_allclose(r.cov, np.linalg.inv(H) * max(1.0, chi2 / (2 * len(bn) - 3)), rtol=1e-6)
+
+
+def test_pic_rejects_a_straight_wall_and_too_little_overlap():
+    x = np.linspace(2, 12, 80)
+    wall = np.column_stack([x, np.full_like(x, 3.0)])  # one straight wall: sliding along it costs nothing
+    r = pic_register(_cloud(wall, 0.05), _cloud(wall - [0.3, 0.0], 0.05), init=(0.0, 0.0, 0.0))
+    assert not r and r.reason.startswith("degenerate geometry")
+    rng = np.random.default_rng(1)
+    a_xy = rng.uniform(-10, 10, (80, 2))
+    r = pic_register(_cloud(a_xy, 0.05), _cloud(a_xy + 30.0, 0.05))
+    assert not r and "too few associations" in r.reason
+
+
+def _circle_scans(d_s, *, sector=2 * math.pi, seed=0, n=200, step=math.radians(1.8)):
+    """Two scans of the scatterer pool from head poses 0 and d_s, 20 s apart (the second about a different
+    centre, so a rotation of the head is also a change of what the sector sees)."""
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=70)
+    full = sector >= 2 * math.pi - 1e-9
+    m = n if full else int(round(sector / step))
+    ang = sweep_angles(m, step=step) if full else sweep_angles(m, step=step, sector=sector, center=0.0)
+    p0 = np.array([-2.0, 1.0, 0.3])
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
+    kw = {"n_bins": 200, "bin_size": 0.05 if full else 0.1, "rng": seed}
+    a = render_pings(np.arange(m) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
+    b = render_pings(20 + np.arange(m) * 0.04, ang if full else ang[::-1], (np.array([0.0]), p1[None]), scene, **kw)
+    both = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, a.bin_size[0])
+    cfg = SonarConfig(max_gap_s=5.0, rotation_range="wide")
+    f, _ = filter_pings(both, cfg)
+    scans = build_scans(f, cfg)
+    assert len(scans) == 2
+    return scans, cfg
+
+
+@pytest.mark.parametrize("method", ["points", "correlation"])
+@pytest.mark.parametrize(
+    "d_s",
+    [
+        (0.4, -0.2, 0.0),
+        (0.5, 0.3, math.radians(30.0)),
+        (-0.3, 0.4, math.radians(-60.0)),
+        (0.2, 0.2, math.radians(90.0)),
+    ],
+)
+def test_wide_yaw_planted_truth_full_circle(method, d_s):
+    """Full-circle scans, rotations of 0-90 deg, no prior: both matchers find the planted motion over the
+    whole circle (the +-10 deg window of before could not)."""
+    scans, cfg = _circle_scans(d_s)
+    m = make_matcher(cfg.model_copy(update={"matcher": method})).match_scans(scans[0], scans[1])
+    assert m, m.reason
+    _check_planted(m, d_s, 0.07, 0.6)
+
+
+def _check_planted(m, d_s, tol_m, tol_deg):
+    e = m.delta_s - d_s
+    e[2] = math.remainder(e[2], 2 * math.pi)
+    assert math.hypot(e[0], e[1]) < tol_m and abs(math.degrees(e[2])) < tol_deg, (e, m.method)
+    # and within 4.5 standard deviations of the stated covariance on every component
+    assert np.all(np.abs(e) < 4.5 * np.sqrt(np.diag(m.cov_s))), (e, np.sqrt(np.diag(m.cov_s)))
+    assert np.all(np.linalg.eigvalsh(m.cov_s) > 0)
+
+
+@pytest.mark.parametrize("method", ["points", "correlation"])
+def test_wide_yaw_partial_overlap_sector(method):
+    """135 deg sectors rotated by 30 deg: the sectors overlap on 105 deg."""
+    d_s = (0.4, -0.3, math.radians(30.0))
+    for seed in (0, 1):
+        scans, cfg = _circle_scans(d_s, sector=math.radians(135.0), seed=seed)
+        m = make_matcher(cfg.model_copy(update={"matcher": method})).match_scans(scans[0], scans[1])
+        assert m, m.reason
+        _check_planted(m, d_s, 0.12, 1.2)
+
+
+def _symmetric_scans(yaw_b: float):
+    """A static head amid a scene with 12-fold symmetry (posts every 30 deg at 4, 6.5 and 8 m): rotations that
+    differ by 30 deg look alike."""
+    ang = np.radians(np.arange(12) * 30.0)
+    pts = [
+        np.column_stack([r * np.cos(ang + off), r * np.sin(ang + off)]) for r, off in ((4, 0.0), (6.5, 0.2), (8, -0.1))
+    ]
+    scene = (np.vstack(pts), np.ones(36))
+    step = math.radians(1.8)
+    ang_h = sweep_angles(200, step=step)
+    kw = {"n_bins": 200, "bin_size": 0.05, "rng": 0, "speckle": False, "noise": 0.0}
+    a = render_pings(np.arange(200) * 0.04, ang_h, (np.array([0.0]), np.zeros((1, 3))), scene, **kw)
+    b = render_pings(20 + np.arange(200) * 0.04, ang_h, (np.array([0.0]), np.array([[0, 0, yaw_b]])), scene, **kw)
+    both = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, 0.05)
+    cfg = SonarConfig(max_gap_s=5.0, rotation_range="wide")
+    f, _ = filter_pings(both, cfg)
+    return build_scans(f, cfg), cfg
+
+
+@pytest.mark.parametrize("method", ["points", "correlation"])
+def test_wide_yaw_symmetric_scene_is_ambiguous_unless_the_prior_separates(method):
+    """Turned by 15 deg amid 12-fold symmetry, the rotations 15 and -15 deg fit alike; with no prior (0 +- 20
+    deg) neither is preferred: rejected, the reason naming both (with the correlation's default policy the
+    rotation is held at the prior's, where the translation does not stand out: rejected too, saying both); a
+    prior of 14 +- 2 deg (a trajectory) picks the right one."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import Trajectory
+
+    scans, cfg = _symmetric_scans(math.radians(15.0))
+    reject = cfg.model_copy(update={"matcher": method, "ambiguous_rotation": "reject"})
+    m = make_matcher(reject).match_scans(scans[0], scans[1])
+    assert not m and "ambiguous" in m.reason, m.reason
+    listed = [float(v) for v in re.findall(r"-?\d+\.\d", m.reason.split("deg")[0])]
+    assert any(abs(v - 15) < 1 for v in listed) and any(abs(v + 15) < 1 for v in listed), m.reason
+    if method == "correlation":
+        # held at the prior's (0 deg, 15 deg off): the translation there does not stand out either
+        held = make_matcher(cfg).match_scans(scans[0], scans[1])
+        assert not held and held.reason.startswith("ambiguous rotation") and "and the translation" in held.reason
+    # still during each scan, turned by 14 deg between them
+    yaw = np.radians([0.0, 0.0, 14.0, 14.0])
+    att = Rotation.from_euler("ZYX", np.column_stack([yaw, np.zeros(4), np.zeros(4)]))
+    t = np.array([scans[0].t_start - 1, scans[0].t_end + 0.5, scans[1].t_start - 0.5, scans[1].t_end + 1])
+    traj = Trajectory(t, np.zeros((4, 3)), att=att, name="prior")
+    mt = make_matcher(reject).match_scans(scans[0], scans[1], trajectory=traj)
+    assert mt, mt.reason
+    assert abs(math.degrees(mt.delta_s[2]) - 15.0) < 0.5
