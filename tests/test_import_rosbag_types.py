@@ -184,7 +184,7 @@ def _vehicle_bag(path: Path, flavour: str) -> Path:
                 latitude=42.0 + 1e-5 * k,
                 longitude=3.0,
                 altitude=0.5,
-                position_covariance=np.diag([4.0, 4.0, 9.0]).ravel(),
+                position_covariance=np.diag([4.0, 1.0, 9.0]).ravel(),  # ENU: east 4, north 1 m^2
                 position_covariance_type=2,
             )
             b.write("/mavros/global_position/raw/fix", "sensor_msgs/msg/NavSatFix", ns, fix)
@@ -365,7 +365,7 @@ def test_every_type_planted_values(tmp_path: Path, flavour: str) -> None:
     # side tables
     ex = report.extras
     np.testing.assert_allclose(ex["gps"][1, 1:3], [42.00001, 3.0])
-    np.testing.assert_allclose(ex["gps"][0, 5:8], [4.0, 4.0, 9.0])
+    np.testing.assert_allclose(ex["gps"][0, 5:8], [4.0, 1.0, 9.0])
     np.testing.assert_allclose(ex["usbl"][0, 1:], [5.0, -2.0, 10.0, 0.25, 0.25, 1.0])
     np.testing.assert_allclose(ex["magnetic_field"][0, 1:], [2e-5, 0.0, 4e-5])
     np.testing.assert_allclose(ex["dvl_dead_reckoning"][3, 1], 3.0)
@@ -374,7 +374,13 @@ def test_every_type_planted_values(tmp_path: Path, flavour: str) -> None:
     # every topic reported: used, extras, dropped (with warnings), unknown
     top = {t.name: t for t in report.topics}
     assert top["/dvl/data"].status == "used" and "dvl" in top["/dvl/data"].streams
-    assert top["/usbl/fix"].status == "extras" and "position stream" in top["/usbl/fix"].reason
+    assert top["/usbl/fix"].status == "used" and "position" in top["/usbl/fix"].streams
+    gps_t = top["/mavros/global_position/raw/fix"]
+    assert gps_t.status == "extras" and "position stream is read from /usbl/fix" in gps_t.reason
+    # USBL fixes (ENU local frame, REP-103) -> the position stream in NED, per-fix covariance from the message
+    np.testing.assert_allclose(bundle.position.pos_n[0], [-2.0, 5.0, -10.0])
+    np.testing.assert_allclose(np.diagonal(bundle.position.cov_n[0]), [0.25, 0.25, 1.0])
+    assert bundle.meta.position.kind == "usbl" and len(bundle.position) == 4
     assert top["/mavros/imu/data_raw"].status == "dropped" and "ignore" in top["/mavros/imu/data_raw"].reason
     assert top["/dvl/twist"].status == "dropped"
     assert top["/mavros/global_position/rel_alt"].status == "unknown"
@@ -386,6 +392,22 @@ def test_every_type_planted_values(tmp_path: Path, flavour: str) -> None:
     )
     with pytest.raises(DataError, match=r"strict: topic /dvl/twist .* not used: dvl is read from /dvl/data"):
         read_rosbag(bag, ros_map=mp, strict=True)
+
+
+def test_navsatfix_position_stream(tmp_path: Path) -> None:
+    import pymap3d
+
+    bag = _vehicle_bag(tmp_path / "v", "mcap")
+    mp = _map(tmp_path)
+    mp.write_text(mp.read_text().replace('name = "t"\n', 'name = "t"\nposition_source = "gps"\n'))
+    bundle, report = read_rosbag(bag, ros_map=mp)
+    pos = bundle.position
+    n, e, _ = pymap3d.geodetic2ned(42.00003, 3.0, 0.0, 42.0, 3.0, 0.0)
+    np.testing.assert_allclose(pos.pos_n[3, :2], [n, e], atol=1e-9)
+    assert pos.horizontal_only.all()  # the depth sensor gives the depth
+    np.testing.assert_allclose(np.diagonal(pos.cov_n[0])[:2], [1.0, 4.0])  # ENU -> NED
+    assert bundle.meta.position.kind == "gps" and bundle.meta.mission.origin_lat_deg == 42.0
+    assert report.topics[[t.name for t in report.topics].index("/usbl/fix")].status == "extras"
 
 
 def test_custom_definitions_only_in_shipped_msg_text(tmp_path: Path) -> None:

@@ -135,6 +135,12 @@ class RosbagMap(_Model):
     heading_unit: Literal["deg", "rad"] = Field("deg", description="unit of a Float64 heading (mavros: deg)")
     pressure_offset_pa: float = Field(101325.0, description="pressure at the surface, Pa (FluidPressure is absolute)")
     water_density_kg_m3: float = Field(1025.0, gt=900, lt=1100, description="water density for depth, kg/m^3")
+    position_source: Literal["auto", "usbl", "gps"] = Field(
+        "auto", description="what feeds the position stream: usbl, gps, or auto (usbl where the bag has both)"
+    )
+    position_sigma_m: float = Field(
+        2.0, gt=0, description="one-sigma of a fix whose message has no usable covariance, m (noted)"
+    )
     base_frame: str = Field("base_link", description="tf frame of the vehicle body (REP-103: FLU)")
     use_tf: bool = Field(True, description="take mountings from /tf and /tf_static where the map gives none")
     topic_time_offsets_s: dict[str, float] = Field(
@@ -515,6 +521,7 @@ def _read(
     for ch, a in acc.items():
         if ch in CHANNELS and ch not in STREAM_CHANNELS and a.rows:
             b.extra(ch)
+    b.position()
     for role, ts_ in chosen.items():
         t = ts_[0]
         if role == "tf":
@@ -528,7 +535,11 @@ def _read(
         status = "extras" if extras_only else "used" if feeds else "dropped"
         reason = {
             "extras": "kept as side tables (extras/<name>.csv); "
-            + ("no position stream in a bundle yet" if role in ("gps", "usbl") else "no bundle stream for it"),
+            + (
+                f"the position stream is read from {b.position_topic}"
+                if role in ("gps", "usbl") and b.position_topic
+                else "no bundle stream for it"
+            ),
             "used": "",
             "dropped": "no message could be decoded",
         }[status]
@@ -545,6 +556,8 @@ def _read(
             description=m.description,
             start_unix_s=float(t0),
             source=f"rosbag:{path}",
+            origin_lat_deg=rb.settings.get("mission_origin", {}).get("lat_deg"),
+            origin_lon_deg=rb.settings.get("mission_origin", {}).get("lon_deg"),
         ),
         **b.specs,
     )
@@ -692,6 +705,7 @@ class _Build:
         self.fed: dict[str, set[str]] = {}
         self.noise: dict[str, dict[str, float]] = {}
         self.tf_note = ""
+        self.position_topic = ""
         if transforms:
             self.tf_note = f"{len(transforms)} transforms; base frame {m.base_frame!r}"
 
@@ -988,6 +1002,73 @@ class _Build:
         self.add("sonar", "sonar_micron", sp, spec, len(sp))
         self.rb.drop("sonar", "ScanLine messages dropped by read_micron_bag", int(rep.n_dropped))
         self.rb.note(rep.summary())
+
+    def position(self) -> None:
+        """USBL fixes (PoseWithCovarianceStamped) or NavSatFix fixes -> the position stream (the other: extras)."""
+        have = [c for c in ("usbl", "gps") if c in self.acc and self.acc[c].rows]
+        if not have:
+            return
+        src = self.m.position_source
+        ch = have[0] if src == "auto" else src
+        if ch not in have:
+            self.rb.note(f"position: position_source = {src!r} but the bag has no such fixes")
+            return
+        if len(have) > 1:
+            other = [c for c in have if c != ch][0]
+            self.rb.note(f"position: from {ch} ({self.acc[ch].topic}); {other} kept as extras only")
+        t, rows = self.ordered(ch, "position")
+        r = np.array(rows, dtype=np.float64).reshape(len(t), -1)
+        sig2 = self.m.position_sigma_m**2
+        n_nominal = 0
+        if ch == "usbl":
+            ok = np.all(np.isfinite(r[:, :3]), axis=1)
+            p = r[:, :3]
+            if self.m.odometry_frames == "enu":  # a local world frame per REP-103: ENU -> NED
+                p = np.column_stack([p[:, 1], p[:, 0], -p[:, 2]])
+                var = r[:, [4, 3, 5]]
+            else:
+                var = r[:, 3:6]
+            kind = "usbl"
+        else:
+            import pymap3d
+
+            ok = np.all(np.isfinite(r[:, :2]), axis=1) & (r[:, 3] >= 0)  # status -1: no fix
+            self.rb.drop("position", "NavSatFix status -1 (no fix) or no latitude/longitude", int((~ok).sum()))
+            if not ok.any():
+                self.rb.note("position: no NavSatFix with a fix")
+                return
+            lat0, lon0 = float(r[ok][0, 0]), float(r[ok][0, 1])
+            n_, e_, _ = pymap3d.geodetic2ned(r[:, 0], r[:, 1], np.zeros(len(t)), lat0, lon0, 0.0)
+            # horizontal only: the depth sensor gives the depth of a vehicle that surfaced for the fix
+            p = np.column_stack([n_, e_, np.full(len(t), np.nan)])
+            var = np.column_stack([r[:, 5], r[:, 4], np.ones(len(t))])  # NavSatFix covariance is ENU: (n, e) = (5, 4)
+            kind = "gps"
+            self.rb.note(
+                f"position: NavSatFix latitude/longitude -> NED about the first fix ({lat0:.7f}, {lon0:.7f}) with "
+                "pymap3d.geodetic2ned; horizontal only (down from the depth sensor)"
+            )
+        bad_var = ~np.all(np.isfinite(var) & (var > 0), axis=1)
+        n_nominal = int((bad_var & ok).sum())
+        var = np.where(bad_var[:, None], sig2, var)
+        t, p, var = t[ok], p[ok], var[ok]
+        cov = np.zeros((len(t), 3, 3))
+        for i in range(3):
+            cov[:, i, i] = var[:, i]
+        if n_nominal:
+            self.rb.note(
+                f"position: {n_nominal} fixes without a usable covariance get sigma {self.m.position_sigma_m:g} m "
+                "(position_sigma_m in the map)"
+            )
+        else:
+            self.rb.note("position: per-fix covariance from the messages (diagonal; marked as message noise)")
+        from ..types import PositionFixes, PositionSpec
+
+        fixes = self.build(ch, lambda: PositionFixes(t, p, cov))
+        spec = PositionSpec(kind=kind, rate_hz=_rate(t), mount=self.mount("position", ch))
+        self.add("position", ch, fixes, spec, len(t))
+        self.position_topic = self.acc[ch].topic
+        if ch == "gps" and "mission_origin" not in self.rb.settings:
+            self.rb.settings["mission_origin"] = {"lat_deg": lat0, "lon_deg": lon0}
 
     def extra(self, ch: str) -> None:
         a = self.acc[ch]
