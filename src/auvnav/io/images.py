@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError
 from ..types import CameraFrames, CameraSpec, MissionBundle, MissionInfo, MissionMeta, Trajectory
-from .report import ImportReport, mission_errors
+from .report import ImportReport, ReportBuilder, mission_errors
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -347,8 +347,8 @@ def read_image_folder(
         raise DataError(f"{folder}: not a folder (expected a folder of images)")
     root, names = _list_images(folder)
     files: dict[str, str] = {"images": str(root)}
-    notes: list[str] = []
-    dropped: dict[str, dict[str, int]] = {}
+    rb = ReportBuilder("images")
+    notes = rb.notes
 
     # times
     if times is None:
@@ -397,7 +397,8 @@ def read_image_folder(
     # calibration
     fps = float(1.0 / np.median(np.diff(t))) if len(t) > 1 else 1.0
     spec = None
-    settings: dict[str, object] = {"mask": None if mask is None else list(mask), "calibration": "none"}
+    settings = rb.settings
+    settings.update({"mask": None if mask is None else list(mask), "calibration": "none"})
     cal_path = _optional(folder, calibration, "camera_calibration.yaml")
     if cal_path is not None:
         files["calibration"] = str(cal_path)
@@ -456,18 +457,11 @@ def read_image_folder(
         reference={} if reference is not None else None,  # type: ignore[arg-type]
     )
     bundle = MissionBundle(meta=meta, camera=camera, reference=reference)
-    kept = {"camera": len(camera)}
+    rb.keep("camera", len(camera))
     if reference is not None:
-        kept["reference"] = len(reference)
-    report = ImportReport(
-        source="images",
-        files=files,
-        kept=kept,
-        dropped=dropped,
-        notes=tuple(notes),
-        settings=settings,
-    )
-    return bundle, report
+        rb.keep("reference", len(reference))
+    rb.files.update(files)
+    return bundle, rb.build()
 
 
 def _optional(folder: Path, arg: str | Path | None | bool, default: str) -> Path | None:

@@ -59,7 +59,7 @@ from ..types import (
     Mount,
 )
 from ._files import read_input_bytes
-from .report import ImportReport, mission_errors
+from .report import ImportReport, ReportBuilder, mission_errors
 
 __all__ = [
     "AltimeterMap",
@@ -763,14 +763,12 @@ def read_roscsv(
     def rel(key: str) -> F64:
         return (stamps[key] - base).astype(np.float64) / 1e9
 
-    kept: dict[str, int] = {}
-    dropped: dict[str, dict[str, int]] = {}
-    notes: list[str] = []
+    rb = ReportBuilder("roscsv")
+    kept, dropped, notes = rb.kept, rb.dropped, rb.notes
     streams: dict[str, Any] = {}
     specs: dict[str, Any] = {}
-    extras: dict[str, F64] = {}
-    extra_columns: dict[str, tuple[str, ...]] = {}
-    settings: dict[str, Any] = {"map": m.name, "start_unix_s": t0_s}
+    extras, extra_columns, settings = rb.extras, rb.extra_columns, rb.settings
+    settings.update({"map": m.name, "start_unix_s": t0_s})
 
     if m.imu is not None:
         tp, mi = topics["imu"], m.imu
@@ -882,17 +880,8 @@ def read_roscsv(
         **specs,
     )
     bundle = MissionBundle(meta=meta, **streams)
-    report = ImportReport(
-        source="roscsv",
-        files=files,
-        kept=kept,
-        dropped={k: v for k, v in dropped.items() if any(v.values())},
-        notes=tuple(notes),
-        extras=extras,
-        extra_columns=extra_columns,
-        settings=settings,
-    )
-    return bundle, report
+    rb.files.update(files)
+    return bundle, rb.build()
 
 
 def _dvl_checks(md: DvlMap, tp: CsvTopic, streams: dict[str, Any], settings: dict[str, Any]) -> list[str]:

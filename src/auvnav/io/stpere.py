@@ -69,7 +69,7 @@ from ..types import (
 )
 from ..units import DEG
 from ._files import read_input_bytes
-from .report import ImportReport, mission_errors
+from .report import ImportReport, ReportBuilder, mission_errors
 
 __all__ = [
     "DVL_INVALID",
@@ -342,11 +342,8 @@ def read_stpere(
         raise DataError(f"{folder}: not a folder (expected a St Pere log folder)")
     paths = {k: _find(folder, k, required=k in ("mti", "dvl")) for k in _STREAM_FILES}
     files = {k: str(p) for k, p in paths.items() if p is not None}
-    dropped: dict[str, dict[str, int]] = {}
-    notes: list[str] = []
-    extras: dict[str, F64] = {}
-    extra_columns: dict[str, tuple[str, ...]] = {}
-    kept: dict[str, int] = {}
+    rb = ReportBuilder("stpere")
+    dropped, notes, extras, extra_columns, kept = rb.dropped, rb.notes, rb.extras, rb.extra_columns, rb.kept
 
     tables: dict[str, LogTable] = {}
     for k in ("mti", "dvl", "dgps", "pid", "is"):
@@ -530,17 +527,9 @@ def read_stpere(
         altimeter=altimeter,
         reference=reference,
     )
-    report = ImportReport(
-        source="stpere",
-        files=files,
-        kept=kept,
-        dropped={k: v for k, v in dropped.items() if any(v.values())},
-        notes=tuple(notes),
-        extras=extras,
-        extra_columns=extra_columns,
-        sonar_spec=sonar_spec,
-    )
-    return bundle, report
+    rb.files.update(files)
+    rb.sonar_spec = sonar_spec
+    return bundle, rb.build()
 
 
 def _rel(t_log: F64, t0: float) -> F64:
