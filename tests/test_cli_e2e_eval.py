@@ -59,7 +59,8 @@ def test_eval_prints_a_table_and_writes_metrics_json(run_dir):
     r = auvnav("eval", str(run_dir), "--align", "none")
     assert r.returncode == 0, r.stderr
     assert "fused" in r.stdout and "ins_only" in r.stdout
-    m = json.loads((run_dir / "metrics.json").read_text())
+    m = json.loads((run_dir / "eval" / "metrics.json").read_text())
+    assert not (run_dir / "metrics.json").exists()  # the run's own files are left alone
     assert m["alignment"] == "none"
     assert m["estimators"]["fused"]["ate_m"] == pytest.approx(0.5)
     assert m["estimators"]["ins_only"]["ate_m"] == pytest.approx(5.0)
@@ -71,9 +72,9 @@ def test_eval_prints_a_table_and_writes_metrics_json(run_dir):
 
 def test_eval_with_a_tum_truth_and_se2_alignment(run_dir, tmp_path):
     truth = write_tum(_truth(), tmp_path / "ref.tum")
-    r = auvnav("eval", str(run_dir), "--truth", str(truth), "--align", "se2")
+    r = auvnav("eval", str(run_dir), "--truth", str(truth), "--align", "se2", "--out", str(tmp_path / "ev"))
     assert r.returncode == 0, r.stderr
-    m = json.loads((run_dir / "metrics.json").read_text())
+    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
     assert m["estimators"]["ins_only"]["ate_m"] == pytest.approx(0.0, abs=1e-6)
 
 
@@ -95,4 +96,4 @@ def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir)
     r = auvnav("eval", str(run_dir))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "truth.csv:3" in r.stderr
-    assert not (run_dir / "metrics.json").exists()
+    assert not (run_dir / "metrics.json").exists() and not (run_dir / "eval").exists()

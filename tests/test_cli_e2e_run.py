@@ -68,10 +68,12 @@ def test_run_writes_every_output(bundle_dir, tmp_path):
     assert html.count("<img src='data:image/png;base64,") == len(index["figures"]) >= 5
     assert any(o["paper_fig"] == "6" for o in index["omitted"])
     assert _leftovers(tmp_path) == []
-    # eval on the run folder reproduces the run's own metrics
+    # eval on the run folder reproduces the run's own metrics, in DIR/eval, leaving the run's files alone
+    before = (out / "metrics.json").read_bytes()
     r = auvnav("eval", str(out))
     assert r.returncode == 0, r.stderr
-    m2 = json.loads((out / "metrics.json").read_text())
+    assert (out / "metrics.json").read_bytes() == before
+    m2 = json.loads((out / "eval" / "metrics.json").read_text())
     assert m2["estimators"]["fused"]["ate_m"] == pytest.approx(m["estimators"]["fused"]["ate_m"], rel=1e-6)
 
 
@@ -122,11 +124,12 @@ def test_run_bad_input_fails_with_one_line_and_no_partial_output(bundle_dir, tmp
 def test_a_failure_while_writing_leaves_the_previous_run_untouched(bundle_dir, tmp_path, monkeypatch):
     from auvnav import pipeline
     from auvnav.errors import OutputError
+    from auvnav.outputs import MARKER, output_dir
     from auvnav.report import run_to_folder
 
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "keep.txt").write_text("previous run")
+    with output_dir(out, kind="run") as tmp:
+        (tmp / "keep.txt").write_text("previous run")
 
     def boom(*a, **k):
         raise OutputError("disk full (planted)")
@@ -134,7 +137,7 @@ def test_a_failure_while_writing_leaves_the_previous_run_untouched(bundle_dir, t
     monkeypatch.setattr(pipeline, "_figures", boom)
     with pytest.raises(OutputError, match="planted"):
         run_to_folder(read_bundle(bundle_dir), out)
-    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "keep.txt"]
     assert _leftovers(tmp_path) == []
 
 

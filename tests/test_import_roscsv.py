@@ -148,7 +148,9 @@ def test_cli_roscsv(tmp_path: Path) -> None:
     back = read_bundle(out)
     np.testing.assert_allclose(back.imu.accel_b[:, 2], -9.8)
     (folder / "p.csv").write_text("time,field.pressure\n1,2\n")
-    r = subprocess.run([*args, "--out", str(out), "-q"], capture_output=True, text=True, timeout=120, check=False)
+    r = subprocess.run(
+        [*args, "--out", str(out), "-q", "--overwrite"], capture_output=True, text=True, timeout=120, check=False
+    )
     assert r.returncode == 2
     assert r.stderr.strip() == f"auvnav: error: {folder / 'p.csv'}:1: no column 'field.header.stamp' in the header"
 

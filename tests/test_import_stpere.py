@@ -269,7 +269,8 @@ def test_cli_round_trip(tmp_path: Path) -> None:
 
 
 def test_cli_bad_input_one_line_exit_2(tmp_path: Path) -> None:
-    folder = _mini(tmp_path)
+    (tmp_path / "src").mkdir()
+    folder = _mini(tmp_path / "src")
     path = _write(folder, "MTI", [*MTI_ROWS, "1093455407.341 0.574292"])
     out = tmp_path / "bundle"
     r = _cli("import", "stpere", str(folder), "--out", str(out))

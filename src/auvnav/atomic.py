@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .errors import OutputError
 
-__all__ = ["atomic_dir", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_dir", "atomic_write_bytes", "atomic_write_text", "publish_tree"]
 
 
 def _umask() -> int:
@@ -28,6 +28,15 @@ def _umask() -> int:
 def _publish_mode(path: str | Path, *, folder: bool) -> None:
     """Give a private temporary file/folder the mode an ordinary ``open``/``mkdir`` would (0666/0777 & ~umask)."""
     os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
+
+
+def publish_tree(folder: str | Path) -> None:
+    """Give a private temporary folder, and the private folders inside it, the usual permissions of a new folder."""
+    folder = Path(folder)
+    _publish_mode(folder, folder=True)
+    for sub in folder.rglob("*"):
+        if sub.is_dir() and not sub.is_symlink() and sub.stat().st_mode & 0o777 == 0o700:
+            _publish_mode(sub, folder=True)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -58,7 +67,9 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 def atomic_dir(path: str | Path, *, overwrite: bool = True) -> Iterator[Path]:
     """Build a folder under a temporary name and move it into place only when the block succeeds.
 
-    On any exception the temporary folder is removed and ``path`` is left as it was.
+    On any exception the temporary folder is removed and ``path`` is left as it was. This is the bare mechanism:
+    commands write their folders through :func:`auvnav.outputs.output_dir`, which adds the marker file and the
+    checks that keep auvnav from replacing the user's files or its own inputs.
 
     Parameters
     ----------
@@ -79,10 +90,7 @@ def atomic_dir(path: str | Path, *, overwrite: bool = True) -> Iterator[Path]:
         raise OutputError(f"{path}: cannot create output folder ({exc.strerror or exc})") from None
     try:
         yield tmp
-        _publish_mode(tmp, folder=True)
-        for sub in tmp.rglob("*"):
-            if sub.is_dir() and sub.stat().st_mode & 0o777 == 0o700:
-                _publish_mode(sub, folder=True)
+        publish_tree(tmp)
         if path.exists():
             old = path.with_name(f".{path.name}.old-{os.getpid()}")
             os.replace(path, old)

@@ -15,10 +15,15 @@ app.add_typer(config_app, name="config")
 @config_app.command("dump")
 def dump(
     out: Path | None = typer.Option(None, "--out", "-o", help="write to FILE instead of stdout"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing FILE"),
 ) -> None:
     """Print every configuration key with its default and a comment."""
     from ..config import dump_defaults
     from ..io.atomic import atomic_write_text
+    from ..outputs import check_output_file
+
+    if out is not None:
+        check_output_file(out, overwrite=overwrite, what="TOML file")
 
     text = dump_defaults()
     if out is None:

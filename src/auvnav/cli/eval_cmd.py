@@ -44,15 +44,25 @@ def eval_cmd(
     ),
     align: str | None = typer.Option(None, "--align", help="none|se2|posyaw|se3|sim3 (default from config: se2)"),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML ([eval] section)"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="folder for the results (default DIR/eval)"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav eval folder"),
 ) -> None:
-    """ATE, RPE, final drift, CEP and NEES of every estimator in a run folder; writes DIR/metrics.json."""
+    """ATE, RPE, final drift, CEP and NEES of every estimator in a run folder; writes DIR/eval/metrics.json.
+
+    The run's own files are never changed: the results go to a new ``eval`` folder inside the run (or to --out).
+    """
     from ..config import load_config
     from ..errors import ConfigError
     from ..eval import ALIGNMENTS, METRICS_FILE, evaluate_run, write_metrics_json
+    from ..outputs import check_output_dir, output_dir
 
     if align is not None and align not in ALIGNMENTS:
         raise ConfigError(f"--align: {align!r} is not one of {', '.join(ALIGNMENTS)}")
+    # the default folder lies inside the run (which it may); --out must stay clear of the run
+    dest, inputs = (run_dir / "eval", (truth, config)) if out is None else (out, (run_dir, truth, config))
+    check_output_dir(dest, kind="eval", inputs=inputs, overwrite=overwrite)
     cfg = load_config(config)
     evaluation = evaluate_run(run_dir, truth=truth, config=cfg.eval, align=align)
-    write_metrics_json(evaluation, Path(run_dir) / METRICS_FILE)
+    with output_dir(dest, kind="eval", command="auvnav eval", inputs=inputs, overwrite=overwrite) as tmp:
+        write_metrics_json(evaluation, tmp / METRICS_FILE)
     print_metrics_table(evaluation)

@@ -10,11 +10,19 @@ import typer
 from .import_cmd import import_app
 
 
-def _write(bundle: Any, report: Any, out: Path, *, overwrite: bool) -> None:
+def guard(out: Path, command: str, inputs: tuple[Any, ...], overwrite: bool) -> dict[str, Any]:
+    """Refuse a bad ``--out`` before reading anything; returns the BundleWriter keywords that check it again."""
+    from ..outputs import check_output_dir
+
+    check_output_dir(out, kind="bundle", inputs=inputs, overwrite=overwrite)
+    return {"overwrite": overwrite, "command": f"auvnav import {command}", "inputs": inputs}
+
+
+def _write(bundle: Any, report: Any, out: Path, **writer: Any) -> None:
     """Write the bundle and the report's side tables (``extras/<name>.csv``, ``extras/import_report.json``)."""
     from ..io import BundleWriter
 
-    with BundleWriter(out, overwrite=overwrite) as w:
+    with BundleWriter(out, **writer) as w:
         _write_into(w, bundle, report)
 
 
@@ -48,14 +56,15 @@ def stpere(
     estimate_dvl_mount: bool = typer.Option(
         False, "--estimate-dvl-mount", help="set the DVL mounting yaw from DVL compass minus MTi yaw"
     ),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Import the Ictineu AUV St Pere Pescador marina logs (MTi, DVL, DGPS, PID, sonar beam times)."""
     from ..io.stpere import read_stpere
 
+    writer = guard(out, "stpere", (src,), overwrite)
     bundle, report = read_stpere(src, strict=not lenient, estimate_dvl_mount=estimate_dvl_mount)
-    _write(bundle, report, out, overwrite=overwrite)
+    _write(bundle, report, out, **writer)
     _finish(report, out, quiet)
 
 
@@ -88,7 +97,7 @@ def images(
         False, "--trust-calibration", help="use the calibration even if implausible"
     ),
     hfov: float = typer.Option(70.0, "--hfov-deg", help="field of view of the nominal camera when no calibration fits"),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Import a folder of camera images (times from frame_HH_MM_SS.mmm names) with optional ground truth."""
@@ -97,6 +106,7 @@ def images(
     from ..io.images import read_image_folder, write_image_bundle
 
     m = _parse_mask(mask)
+    writer = guard(out, "images", (src, times, truth, calibration), overwrite)
     bundle, report = read_image_folder(
         src,
         times=times,
@@ -108,7 +118,7 @@ def images(
     )
     with Progress(disable=quiet, transient=True) as bar:
         task = bar.add_task("writing images", total=len(bundle.camera))
-        write_image_bundle(bundle, out, mask=m, overwrite=overwrite, progress=lambda: bar.advance(task))
+        write_image_bundle(bundle, out, mask=m, progress=lambda: bar.advance(task), **writer)
     _finish(report, out, quiet)
 
 
@@ -117,14 +127,15 @@ def roscsv(
     src: Path = typer.Argument(..., help="folder of 'rostopic echo -p' CSV files"),
     map_: str = typer.Option(..., "--map", help="map TOML file, or a shipped map name (eva_auv)"),
     out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Import ROS topics exported as CSV (rostopic echo -p), as a map file says."""
     from ..io.roscsv import read_roscsv
 
+    writer = guard(out, "roscsv", (src, map_ if Path(map_).exists() else None), overwrite)
     bundle, report = read_roscsv(src, map_)
-    _write(bundle, report, out, overwrite=overwrite)
+    _write(bundle, report, out, **writer)
     _finish(report, out, quiet)
 
 
@@ -137,7 +148,7 @@ def rosbag(
     ),
     inspect: bool = typer.Option(False, "--inspect", help="list the topics and types, propose a map, write nothing"),
     strict: bool = typer.Option(False, "--strict", help="an unused topic of a known sensor type is an error"),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success but the warnings"),
 ) -> None:
     """Import a ROS bag: IMU, pressure, DVLs (Twist, A50, marine_acoustic_msgs, UUV), altimeter, heading,
@@ -153,7 +164,8 @@ def rosbag(
         return
     if out is None:
         raise DataError("import rosbag: --out BUNDLE is required (or --inspect to list the topics)")
-    with Progress(disable=quiet, transient=True) as bar, BundleWriter(out, overwrite=overwrite) as w:
+    writer = guard(out, "rosbag", (bag, map_ if map_ is not None and Path(map_).exists() else None), overwrite)
+    with Progress(disable=quiet, transient=True) as bar, BundleWriter(out, **writer) as w:
         task = bar.add_task("reading bag", total=None)
         bundle, report = read_rosbag(
             bag,

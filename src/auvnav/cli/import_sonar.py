@@ -16,19 +16,22 @@ def ping360(
     ),
     out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
     sound_speed: float = typer.Option(1500.0, "--sound-speed", help="sound speed for the sample ranges, m/s"),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Import a Ping360 sonar log: pings (with settings changes) plus a report of what was dropped. A .csv file
     is read as one row per ping, as scripts around brping write it (docs/importers.md)."""
     import json
 
+    from .import_real import guard
+
+    writer = guard(out, "ping360", (src,), overwrite)
     if src.suffix.lower() == ".csv":
         from ..io.ping360csv import read_ping360_csv
         from .import_real import _finish, _write
 
         bundle, rep = read_ping360_csv(src, sound_speed_m_s=sound_speed)
-        _write(bundle, rep, out, overwrite=overwrite)
+        _write(bundle, rep, out, **writer)
         _finish(rep, out, quiet)
         return
 
@@ -54,7 +57,7 @@ def ping360(
         sonar=spec,
     )
     st = report.settings
-    with BundleWriter(out, overwrite=overwrite) as w:
+    with BundleWriter(out, **writer) as w:
         w.write_meta(meta)
         w.write("sonar", pings)
         extras = w.camera_dir.parent / "extras"

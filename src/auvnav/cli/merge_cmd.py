@@ -20,7 +20,7 @@ def merge(
     ),
     max_offset: float = typer.Option(60.0, "--max-offset", help="search range of the estimate, s"),
     prefer: list[str] = typer.Option([], "--prefer", help="STREAM=a|b: which bundle wins a stream both have"),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Merge two bundles of one mission (e.g. a Ping360 log and a ROS bag) with a given or estimated clock offset;
@@ -28,7 +28,9 @@ def merge(
     from ..errors import DataError
     from ..io import read_bundle, write_bundle
     from ..io.merge import merge_bundles
+    from ..outputs import check_output_dir
 
+    check_output_dir(out, kind="bundle", inputs=(a, b), overwrite=overwrite)
     pref: dict[str, str] = {}
     for p in prefer:
         k, sep, v = p.partition("=")
@@ -43,7 +45,7 @@ def merge(
         prefer=pref,  # type: ignore[arg-type]
         max_offset_s=max_offset,
     )
-    write_bundle(bundle, out, overwrite=overwrite)
+    write_bundle(bundle, out, overwrite=overwrite, command="auvnav merge", inputs=(a, b))
     if not quiet:
         typer.echo(report.summary())
         typer.echo(f"wrote {out}")

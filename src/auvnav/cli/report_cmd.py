@@ -13,9 +13,14 @@ from . import app
 def report_cmd(
     run_dir: Path = typer.Argument(..., help="run folder written by `auvnav run` or `auvnav demo`"),
     out: Path | None = typer.Option(None, "--out", "-o", help="write the HTML here instead of DIR/report.html"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing file at --out"),
 ) -> None:
     """One HTML file with every figure embedded, the metrics of every estimator and the run's settings."""
+    from ..outputs import check_output_file
     from ..report import write_report
+
+    if out is not None:
+        check_output_file(out, overwrite=overwrite, what="HTML file")
 
     path = write_report(run_dir, path=out)
     typer.echo(str(path))

@@ -56,19 +56,31 @@ def run_cmd(
     ),
     smooth: bool | None = typer.Option(None, "--smooth/--no-smooth", help="also run the RTS smoother"),
     overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav run folder at --out"),
 ) -> None:
     """Navigate a mission: sonar/camera odometry, INS fusion, baselines, maps, metrics, figures and report.html."""
     from ..config import load_config
     from ..io import read_bundle
+    from ..outputs import check_output_dir
     from ..report import run_to_folder
-    from ..report.run import check_output_folder
     from .eval_cmd import print_metrics_table
 
-    check_output_folder(out)
+    inputs = (bundle, config)
+    check_output_dir(out, kind="run", inputs=inputs, overwrite=overwrite)
     cfg = load_config(config, overrides)
     b = read_bundle(bundle)
     with stage_bars() as progress:
-        result = run_to_folder(b, out, config=cfg, sensors=parse_sensors(sensors), smooth=smooth, progress=progress)
+        result = run_to_folder(
+            b,
+            out,
+            config=cfg,
+            sensors=parse_sensors(sensors),
+            smooth=smooth,
+            progress=progress,
+            overwrite=overwrite,
+            inputs=inputs,
+            command="auvnav run",
+        )
     if result.evaluation is not None:
         print_metrics_table(
             result.evaluation, title=f"{b.meta.mission.name}: metrics against the {result.reference_kind}"

@@ -24,7 +24,7 @@ def simulate_cmd(
         None, "--config", help="configuration TOML (its sim section is used; see auvnav config dump)"
     ),
     set_: list[str] = typer.Option([], "--set", help="override, e.g. --set sim.dvl.sigma_m_s=0.01 (repeatable)"),
-    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="replace an existing bundle"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar or summary"),
 ) -> None:
     """Simulate a mission with exact truth: IMU, DVL, depth, compass, MRU, altimeter, imaging sonar, camera."""
@@ -34,8 +34,10 @@ def simulate_cmd(
 
     from ..config import load_config
     from ..io import BundleWriter
+    from ..outputs import check_output_dir
     from ..sim import make_sim_config, simulate
 
+    check_output_dir(out, kind="bundle", inputs=(config,), overwrite=overwrite)
     overrides = list(set_)
     cli = {
         "scenario": scenario,
@@ -65,7 +67,7 @@ def simulate_cmd(
             disable=quiet,
             transient=True,
         ) as bar,
-        BundleWriter(out, overwrite=overwrite) as w,
+        BundleWriter(out, overwrite=overwrite, command="auvnav simulate", inputs=(config,)) as w,
     ):
         task = bar.add_task("simulate", total=1.0)
         res = simulate(

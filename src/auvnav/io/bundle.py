@@ -16,7 +16,7 @@ import logging
 import shutil
 import tomllib
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path, PurePosixPath
 from types import TracebackType
 from typing import Any
@@ -26,6 +26,7 @@ from pydantic import ValidationError
 from scipy.spatial.transform import Rotation
 
 from ..errors import DataError, OutputError
+from ..outputs import output_dir
 from ..types import (
     AltimeterSamples,
     AttitudeSamples,
@@ -41,7 +42,6 @@ from ..types import (
     Trajectory,
 )
 from ..types.mission import _Sensor
-from .atomic import atomic_dir
 from .tables import Column, format_table, read_table
 from .tomlw import dumps_toml
 
@@ -545,7 +545,13 @@ class BundleWriter:
     path : str or Path
         The bundle folder to create.
     overwrite : bool
-        Replace an existing folder at ``path`` (only once the new bundle is complete).
+        Replace an earlier auvnav bundle at ``path`` (only once the new bundle is complete). Whatever it says, a
+        folder auvnav did not write, or one holding another kind of output, is never replaced
+        (:func:`auvnav.outputs.output_dir`).
+    command : str, optional
+        The command writing the bundle, recorded in its ``.auvnav-output`` marker.
+    inputs : sequence of path
+        Files and folders the bundle is made from: ``path`` may not be, be inside or contain any of them.
 
     Attributes
     ----------
@@ -564,9 +570,18 @@ class BundleWriter:
     ...     w.write("camera", CameraFrames(t, files=("000000.png",)))
     """
 
-    def __init__(self, path: str | Path, *, overwrite: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        overwrite: bool = True,
+        command: str | None = None,
+        inputs: Sequence[str | Path | None] = (),
+    ) -> None:
         self.path = Path(path)
         self._overwrite = overwrite
+        self._command = command
+        self._inputs = tuple(inputs)
         self._cm: Any = None
         self._tmp: Path | None = None
         self._meta: MissionMeta | None = None
@@ -575,7 +590,9 @@ class BundleWriter:
 
     # context management
     def __enter__(self) -> BundleWriter:
-        self._cm = atomic_dir(self.path, overwrite=self._overwrite)
+        self._cm = output_dir(
+            self.path, kind="bundle", command=self._command, inputs=self._inputs, overwrite=self._overwrite
+        )
         self._tmp = self._cm.__enter__()
         (self._tmp / CAMERA_DIR).mkdir()
         return self
@@ -748,7 +765,14 @@ class BundleWriter:
         (root / MISSION_FILE).write_text(text, encoding="utf-8")
 
 
-def write_bundle(bundle: MissionBundle, path: str | Path, *, overwrite: bool = True) -> Path:
+def write_bundle(
+    bundle: MissionBundle,
+    path: str | Path,
+    *,
+    overwrite: bool = True,
+    command: str | None = None,
+    inputs: Sequence[str | Path | None] = (),
+) -> Path:
     """Write a mission bundle atomically.
 
     Parameters
@@ -759,7 +783,9 @@ def write_bundle(bundle: MissionBundle, path: str | Path, *, overwrite: bool = T
     path : str or Path
         Bundle folder to create.
     overwrite : bool
-        Replace an existing folder (only once the new bundle is complete).
+        Replace an earlier auvnav bundle (only once the new bundle is complete); see :class:`BundleWriter`.
+    command, inputs
+        As :class:`BundleWriter`.
 
     Returns
     -------
@@ -771,9 +797,11 @@ def write_bundle(bundle: MissionBundle, path: str | Path, *, overwrite: bool = T
     DataError
         A stream without its mission.toml section (or the reverse), a camera image not found.
     OutputError
-        The folder cannot be written, or exists and ``overwrite`` is false.
+        The folder cannot be written, or exists and ``overwrite`` is false, or is not auvnav's to replace
+        (:class:`~auvnav.outputs.UnsafeOutputError`). Rewriting a bundle onto its own folder is allowed: the new
+        one is complete, images copied, before the old one is removed.
     """
-    with BundleWriter(path, overwrite=overwrite) as w:
+    with BundleWriter(path, overwrite=overwrite, command=command, inputs=inputs) as w:
         w.write_meta(bundle.meta)
         for name, stream in bundle.streams().items():
             w.write(name, stream)

@@ -483,6 +483,8 @@ def write_image_bundle(
     mask: tuple[int, int, int, int] | None = None,
     overwrite: bool = True,
     progress: object | None = None,
+    command: str | None = None,
+    inputs: tuple[str | Path | None, ...] = (),
 ) -> Path:
     """Write an image bundle atomically, copying the images (or inpainting ``mask`` and writing PNG).
 
@@ -498,6 +500,8 @@ def write_image_bundle(
         Replace an existing bundle (only once the new one is complete).
     progress : callable, optional
         Called with no argument after each image (for a progress bar in the CLI).
+    command, inputs
+        As :class:`~auvnav.io.BundleWriter`; the images' folder is always an input (``out`` must stay clear of it).
     """
     import cv2
 
@@ -506,7 +510,7 @@ def write_image_bundle(
     cam = bundle.camera
     if cam is None or not cam.files:
         raise DataError("write_image_bundle: the bundle has no camera files")
-    with BundleWriter(out, overwrite=overwrite) as w:
+    with BundleWriter(out, overwrite=overwrite, command=command, inputs=(cam.root, *inputs)) as w:
         w.write_meta(bundle.meta)
         names = []
         for i, f in enumerate(cam.files):

@@ -2,21 +2,23 @@
 
 ``run_to_folder`` is ``auvnav run``; ``demo_to_folder`` is ``auvnav demo`` (simulate a pool mission into
 ``DIR/bundle``, then run it into ``DIR``). Both build the folder under a temporary name and move it into place
-only when everything succeeded, so a failure leaves no partial output. Both share one pool of ``[run] workers``
+only when everything succeeded, so a failure leaves no partial output, through the output-folder guard
+(:func:`auvnav.outputs.output_dir`: marker file, never the user's files or the inputs, ``overwrite`` to replace an
+earlier output of the same kind). Both share one pool of ``[run] workers``
 processes (:func:`auvnav.pipeline.worker_pool`) between the front ends and the figures, and compile numba's
 fusion kernels there first when no cache of them exists (:func:`auvnav.pipeline.start_kernel_warmup`).
 """
 
 from __future__ import annotations
 
-import os
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from ..config import AuvnavConfig
-from ..errors import ConfigError, OutputError
-from ..io.atomic import atomic_dir
+from ..errors import ConfigError
+from ..outputs import check_output_dir, output_dir
 from ..pipeline import Progress, RunResult, run_mission, start_kernel_warmup, worker_pool, write_outputs
 from ..plot import MapLayer
 from ..types import MissionBundle
@@ -27,17 +29,21 @@ __all__ = ["DEMO_BUNDLE_DIR", "check_output_folder", "demo_config", "demo_to_fol
 DEMO_BUNDLE_DIR = "bundle"
 
 
-def check_output_folder(out: str | Path) -> None:
-    """Fail early (OutputError, one line) when ``out`` cannot become an output folder."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
-    parent = out.parent if str(out.parent) else Path(".")
-    probe = parent
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputError(f"{out}: cannot create the output folder ({probe} is not writable)")
+def check_output_folder(
+    out: str | Path, *, kind: str = "run", inputs: Iterable[str | Path | None] = (), overwrite: bool = True
+) -> None:
+    """Fail early (:class:`~auvnav.outputs.UnsafeOutputError`, one line) when ``out`` must not be written.
+
+    :func:`auvnav.outputs.check_output_dir` with a run's defaults; the writers check again themselves.
+    """
+    check_output_dir(out, kind=kind, inputs=inputs, overwrite=overwrite)
+
+
+def _bundle_inputs(bundle: MissionBundle) -> list[Path]:
+    paths = [bundle.root] if bundle.root is not None else []
+    if bundle.camera is not None and bundle.camera.root is not None:
+        paths.append(bundle.camera.root)
+    return paths
 
 
 def run_to_folder(
@@ -50,6 +56,9 @@ def run_to_folder(
     progress: Progress | None = None,
     background: MapLayer | None = None,
     extra: dict[str, Any] | None = None,
+    overwrite: bool = True,
+    inputs: Iterable[str | Path | None] = (),
+    command: str | None = None,
 ) -> RunResult:
     """Run :func:`auvnav.pipeline.run_mission` and write the run folder with its report, atomically.
 
@@ -64,15 +73,21 @@ def run_to_folder(
         Map drawn under trajectory figures that have no sonar map.
     extra : dict, optional
         More ``run.json`` entries.
+    overwrite : bool
+        Replace an earlier auvnav run folder at ``out``; a folder auvnav did not write is never replaced.
+    inputs : iterable of path
+        More inputs ``out`` must stay clear of (the bundle's own folder always is one), e.g. the config file.
+    command : str, optional
+        Recorded in the folder's ``.auvnav-output`` marker.
 
     Returns
     -------
     RunResult
     """
     out = Path(out)
-    check_output_folder(out)
     cfg = config or AuvnavConfig()
-    with atomic_dir(out) as tmp, worker_pool(cfg) as pool:
+    guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
+    with guard as tmp, worker_pool(cfg) as pool:
         warm = start_kernel_warmup(pool, cfg)
         result = run_mission(bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm)
         write_outputs(result, tmp, background=background, progress=progress, extra=extra, pool=pool)
@@ -119,6 +134,9 @@ def demo_to_folder(
     seed: int = 0,
     config: AuvnavConfig | None = None,
     progress: Progress | None = None,
+    overwrite: bool = True,
+    inputs: Iterable[str | Path | None] = (),
+    command: str | None = None,
 ) -> RunResult:
     """Simulate a pool mission into ``out/bundle`` and run every estimator on it into ``out``, atomically.
 
@@ -134,6 +152,8 @@ def demo_to_folder(
         Base configuration (see :func:`demo_config` for what the demo changes).
     progress : callable, optional
         ``progress(stage, fraction)``; the simulation reports as ``simulate``.
+    overwrite, inputs, command
+        As :func:`run_to_folder` (the folder's kind is ``demo``).
 
     Returns
     -------
@@ -149,8 +169,8 @@ def demo_to_folder(
     data["general"]["seed"] = int(seed)
     cfg = AuvnavConfig.model_validate(data)
     out = Path(out)
-    check_output_folder(out)
-    with atomic_dir(out) as tmp, worker_pool(cfg) as pool:
+    guard = output_dir(out, kind="demo", command=command, inputs=inputs, overwrite=overwrite)
+    with guard as tmp, worker_pool(cfg) as pool:
         # numba's first compile of the fusion kernels (fresh install) runs in a worker during the simulation
         warm = start_kernel_warmup(pool, cfg)
         t0 = time.perf_counter()
