@@ -262,3 +262,6 @@ def test_real_micron_bags() -> None:
         assert any("/rosout" in note for note in report.notes)
         rosout = {t.name: t for t in report.topics}["/rosout"]
         assert rosout.status == "unknown" and not report.warnings
+        # the shipped Sparus II map names this layout's topic
+        mapped, rep2 = read_rosbag(folder / name, ros_map="sparus2", strict=True)
+        assert len(mapped.sonar) == n and rep2.settings["topics"]["sonar"] == "/micron_driver/scan_line"

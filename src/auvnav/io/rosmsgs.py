@@ -97,16 +97,16 @@ def _f(x: Any) -> float:
 
 
 def _diag3(cov: Any, stride: int) -> tuple[float, float, float]:
-    c = np.asarray(cov, dtype=np.float64).ravel()
-    if c.size < 2 * stride + 3:
+    try:
+        return float(cov[0]), float(cov[stride + 1]), float(cov[2 * stride + 2])
+    except (IndexError, TypeError, ValueError):
         return NAN, NAN, NAN
-    return float(c[0]), float(c[stride + 1]), float(c[2 * stride + 2])
 
 
 def _var(diag: tuple[float, float, float]) -> float:
     """Mean of a covariance diagonal when every entry is a real variance (> 0); NaN when unknown or flagged."""
-    d = np.asarray(diag)
-    return float(d.mean()) if np.all(np.isfinite(d) & (d > 0)) else NAN
+    a, b, c = diag
+    return (a + b + c) / 3.0 if a > 0 and b > 0 and c > 0 and math.isfinite(a + b + c) else NAN
 
 
 def _vec(v: Any) -> tuple[float, float, float]:
