@@ -255,8 +255,9 @@ def _vehicle_bag(path: Path, flavour: str) -> Path:
                 ),
             )
             b.write("/odom", "nav_msgs/msg/Odometry", ns, od)
+            echo_t = "ping360_sonar/msg/SonarEcho" if b.ros1 else "ping360_sonar_msgs/msg/SonarEcho"
             echo = M(
-                "ping360_sonar/msg/SonarEcho",
+                echo_t,
                 header=b.header(ns, "sonar"),
                 angle=0.1 * k,
                 gain=1,
@@ -266,7 +267,7 @@ def _vehicle_bag(path: Path, flavour: str) -> Path:
                 range=10,
                 intensities=(np.arange(100) % 250).astype(np.uint8),
             )
-            b.write("/ping360_node/sonar/data", "ping360_sonar/msg/SonarEcho", ns, echo)
+            b.write("/ping360_node/sonar/data", echo_t, ns, echo)
         if i % 10 == 0:
             img = (np.arange(120, dtype=np.uint8) * (i + 1)).reshape(10, 12)
             b.write(

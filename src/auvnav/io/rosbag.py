@@ -28,7 +28,7 @@ type                                                stream            conversion
 ``nav_msgs/Odometry``                               ``reference``     ENU world, FLU body -> NED and ``R_nb``
 ``sensor_msgs/Image``, ``CompressedImage``          ``camera``        raw images to PNG; compressed bytes as written
 ``sensor_msgs/CameraInfo``                          (camera spec)     K, D of the first message
-``ping360_sonar/SonarEcho``                         ``sonar``         angle (rad), range / samples per bin
+``ping360_sonar[_msgs]/SonarEcho``                  ``sonar``         angle (rad), range / samples per bin
 ``micron_driver_ros/ScanLine``                      ``sonar``         :func:`auvnav.io.micron.read_micron_bag`
 ``tf2_msgs/TFMessage`` (``/tf``, ``/tf_static``)    (mountings)       base frame -> sensor frame: lever arm and
                                                                       ``R_bs`` of each stream's ``frame_id``

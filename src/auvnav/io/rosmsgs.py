@@ -387,7 +387,13 @@ DECODERS: dict[str, Decoder] = dict(
             "velocity, covariance, altitude, beams (-> dvl, altimeter)",
         ),
         _d("ping360_sonar/msg/SonarEcho", "sonar", ("sonar",), _sonar_echo, "Ping360 ping (-> sonar)"),
-        _d("ping360_sonar/msg/SonarEcho2", "sonar", ("sonar",), _sonar_echo, "Ping360 ping (-> sonar)"),
+        _d(
+            "ping360_sonar_msgs/msg/SonarEcho",
+            "sonar",
+            ("sonar",),
+            _sonar_echo,
+            "Ping360 ping, ROS 2 driver (-> sonar)",
+        ),
         _d("micron_driver_ros/msg/ScanLine", "sonar", (), None, "Micron ping (-> sonar)"),
         _d("tf2_msgs/msg/TFMessage", "tf", (), None, "transforms (-> mountings)"),
     ]
@@ -411,6 +417,7 @@ _SHIPPED = (
     "uuv_sensor_ros_plugins_msgs/msg/DVLBeam",
     "uuv_sensor_ros_plugins_msgs/msg/DVL",
     "ping360_sonar/msg/SonarEcho",
+    "ping360_sonar_msgs/msg/SonarEcho",
 )
 
 
