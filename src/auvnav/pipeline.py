@@ -38,6 +38,7 @@ may be reported from a thread.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -501,9 +502,26 @@ def _camera_chunks(job: dict[str, Any]) -> list[tuple[int, int]]:
 
 
 def _worker_init() -> None:
+    import signal
+
     import cv2
 
     cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
+    # Ctrl-C reaches the whole process group: the main process handles it (and stops the pool), the workers
+    # ignore it, so that no worker prints a KeyboardInterrupt traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Cancel what is queued and end the workers now (on an error or Ctrl-C: their results are not wanted)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(5)
 
 
 @contextmanager
@@ -513,7 +531,8 @@ def worker_pool(config: AuvnavConfig | None = None) -> Iterator[Any]:
     None (everything then runs in this process, with the same results) when one worker is configured or the
     caller's main script has no ``if __name__ == "__main__":`` guard (a spawned process imports ``__main__``
     again, and such a script would run itself in every worker). Spawned, not forked: forking a process that runs
-    OpenCV or BLAS threads can deadlock. The pool is shut down (waiting for its tasks) on leaving the block.
+    OpenCV or BLAS threads can deadlock. The pool is shut down (waiting for its tasks) on leaving the block, or
+    its workers ended at once when the block raises (Ctrl-C included: the workers themselves ignore SIGINT).
 
     Yields
     ------
@@ -530,6 +549,9 @@ def worker_pool(config: AuvnavConfig | None = None) -> Iterator[Any]:
     pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
     try:
         yield pool
+    except BaseException:
+        _stop_pool(pool)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 

@@ -1,11 +1,15 @@
 """The ``auvnav`` command line (layer L7): thin commands that parse, build config and call one library function.
 
-Known errors (:class:`~auvnav.errors.AuvnavError`) print one line on stderr and exit with code 2; anything else
-is a bug and shows its traceback. Heavy imports happen inside the commands so ``auvnav --help`` stays fast.
+Exit codes: 0 success; 2 bad input or usage (:class:`~auvnav.errors.AuvnavError`, click usage errors: one line on
+stderr); 1 an internal error (any other exception: one line naming it and a hint to rerun with ``--debug``, which
+shows the traceback), or a command's own "not found" result (``auvnav homography`` without a homography); 130
+interrupted (Ctrl-C: "interrupted; nothing written", the output folders being atomic). Heavy imports happen inside
+the commands so ``auvnav --help`` stays fast.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 import typer
@@ -20,6 +24,29 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+INTERRUPTED = "auvnav: interrupted; nothing written"
+DEBUG_ENV = "AUVNAV_DEBUG"
+"""Environment variable: set to 1 to show tracebacks of internal errors (as ``--debug``)."""
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        from .. import __version__
+
+        typer.echo(f"auvnav {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_show_version, is_eager=True, help="print the version and exit"
+    ),
+    debug: bool = typer.Option(False, "--debug", help="show the traceback of an internal error (anywhere on the line)"),
+) -> None:
+    """Terrain-aided navigation for AUVs: INS, DVL, imaging sonar and camera fusion."""
+
+
 # Each command module registers itself on ``app`` (or adds a sub-app) when imported.
 from . import _commands  # noqa: E402,F401
 
@@ -29,24 +56,47 @@ def _is_click_exception(exc: BaseException) -> bool:
     return any(c.__name__ == "ClickException" and "click" in c.__module__ for c in type(exc).__mro__)
 
 
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: run the CLI, turning known errors into one line and exit code 2."""
+    """Entry point: run the CLI; known errors are one line and exit code 2, internal errors one line and exit 1.
+
+    ``--debug`` (anywhere on the command line) or ``AUVNAV_DEBUG=1`` re-raises internal errors with their
+    traceback instead.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    args = [a for a in args if a != "--debug"]
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=args, standalone_mode=False)
     except AuvnavError as exc:
-        print(f"auvnav: error: {exc}", file=sys.stderr)
+        print(f"auvnav: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except typer.Exit as exc:
         return int(exc.exit_code or 0)
     except (typer.Abort, KeyboardInterrupt):
-        print("auvnav: aborted", file=sys.stderr)
+        print(INTERRUPTED, file=sys.stderr)
         return 130
     except Exception as exc:  # click usage errors (typer may vendor click) carry their own message
         if _is_click_exception(exc):
             exc.show()  # type: ignore[attr-defined]
             return 2
-        raise
-    return 0
+        if debug:
+            raise
+        what = _one_line(exc)
+        print(
+            f"auvnav: internal error: {type(exc).__name__}{': ' + what if what else ''} "
+            "(a bug: rerun with --debug for the traceback and report it)",
+            file=sys.stderr,
+        )
+        return 1
+    rc = int(rc) if isinstance(rc, int) else 0
+    if rc == 130:  # typer/click turn a KeyboardInterrupt inside a command into this return code
+        print(INTERRUPTED, file=sys.stderr)
+    return rc
 
 
 if __name__ == "__main__":  # pragma: no cover
