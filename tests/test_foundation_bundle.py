@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from auvnav.errors import DataError, OutputError
@@ -283,8 +285,46 @@ def test_toml_writer_round_trips() -> None:
         "weird key": 3,
         "empty": {},
     }
-    back = tomllib.loads(dumps_toml(data, header="hello\nworld"))
-    assert back == data
+    text = dumps_toml(data, header="hello\nworld")
+    assert text.startswith("# hello\n# world\n\n")
+    assert tomllib.loads(text) == data
+
+
+def test_toml_writer_none_policy() -> None:
+    """A None table value means 'absent' (left out); None inside an array is refused, never dropped."""
+    assert tomllib.loads(dumps_toml({"a": None, "t": {"b": None, "c": 1}})) == {"t": {"c": 1}}
+    with pytest.raises(DataError, match=r"TOML imu\.lever_arm_m\[1\]: None inside an array"):
+        dumps_toml({"imu": {"lever_arm_m": [0.1, None, 0.3]}})
+    with pytest.raises(DataError, match=r"TOML t\[0\]\.x\[0\]: None inside an array"):
+        dumps_toml({"t": [{"x": [None]}]})
+    with pytest.raises(DataError, match=r"TOML k: cannot write a complex"):
+        dumps_toml({"k": 1j})
+    assert tomllib.loads(dumps_toml({"k": np.float64(0.1), "i": np.int64(3), "b": np.bool_(True)})) == {
+        "k": 0.1,
+        "i": 3,
+        "b": True,
+    }
+
+
+_scalars = st.one_of(
+    st.booleans(),
+    st.integers(-(2**63), 2**63 - 1),
+    st.floats(allow_nan=False),
+    st.text(),
+)
+_keys = st.text(min_size=0, max_size=8)
+_values = st.recursive(
+    _scalars | st.lists(_scalars, max_size=4),
+    lambda inner: st.dictionaries(_keys, inner, max_size=4) | st.lists(st.dictionaries(_keys, inner), max_size=3),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.dictionaries(_keys, _values, max_size=5))
+def test_toml_writer_round_trips_anything_it_accepts(data) -> None:
+    """50 generated documents: tomllib reads back exactly what dumps_toml wrote."""
+    assert tomllib.loads(dumps_toml(data)) == data
 
 
 def test_example_bundle_is_valid() -> None:

@@ -1,75 +1,49 @@
-"""A small TOML writer for nested dicts of scalars and arrays (what ``mission.toml`` needs; no new dependency).
+"""Writing TOML (``mission.toml``, proposed import maps) with the maintained ``tomli-w`` writer.
 
-Writes TOML 1.0 that :mod:`tomllib` reads back to the same values: strings as basic strings with escapes, floats
-in Python's shortest round-trip form (``inf``/``nan`` as TOML spells them), ints, booleans, arrays of those, and
-nested tables as ``[a.b]`` headers. ``None`` values are left out (TOML has no null).
+:func:`dumps_toml` adds what auvnav needs around :func:`tomli_w.dumps`: a comment header, and a clear policy for
+``None``, which TOML cannot spell: a ``None`` value of a table key means "absent" and the key is left out; a
+``None`` inside an array has no such meaning and is refused (:class:`~auvnav.errors.DataError` naming the key),
+never silently dropped. Floats are written in Python's shortest round-trip form (``inf``/``nan`` as TOML spells
+them), so :mod:`tomllib` reads back exactly the values written.
 """
 
 from __future__ import annotations
 
-import math
+import numbers
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+import tomli_w
+
+from ..errors import DataError
+
 __all__ = ["dumps_toml"]
 
-_BARE = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
 
-
-def _key(k: str) -> str:
-    return k if k and set(k) <= _BARE else _string(k)
-
-
-def _string(s: str) -> str:
-    out = ['"']
-    for ch in s:
-        if ch == '"':
-            out.append('\\"')
-        elif ch == "\\":
-            out.append("\\\\")
-        elif ch == "\n":
-            out.append("\\n")
-        elif ch == "\t":
-            out.append("\\t")
-        elif ch == "\r":
-            out.append("\\r")
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04x}")
-        else:
-            out.append(ch)
-    out.append('"')
-    return "".join(out)
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _string(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_value(x) for x in v if x is not None) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def _table(d: Mapping[str, Any], prefix: str, out: list[str]) -> None:
-    scalars = [(k, v) for k, v in d.items() if v is not None and not isinstance(v, Mapping)]
-    subs = [(k, v) for k, v in d.items() if isinstance(v, Mapping)]
-    if prefix and (scalars or not subs):
-        out.append(f"[{prefix}]")
-    for k, v in scalars:
-        out.append(f"{_key(k)} = {_value(v)}")
-    if scalars or (prefix and not subs):
-        out.append("")
-    for k, v in subs:
-        _table(v, f"{prefix}.{_key(k)}" if prefix else _key(k), out)
+def _clean(value: Any, where: str) -> Any:
+    """``value`` with None-valued table keys removed; DataError for None in an array or an unwritable type."""
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise DataError(f"TOML {where or 'top level'}: key {k!r} is not a string")
+            if v is not None:
+                out[k] = _clean(v, f"{where}.{k}" if where else k)
+        return out
+    if isinstance(value, (list, tuple)):
+        items = []
+        for i, v in enumerate(value):
+            if v is None:
+                raise DataError(f"TOML {where}[{i}]: None inside an array cannot be written (TOML has no null)")
+            items.append(_clean(v, f"{where}[{i}]"))
+        return items
+    if isinstance(value, np.bool_):
+        return bool(value)
+    for base in (bool, numbers.Integral, numbers.Real, str):  # numpy scalars become plain Python ones
+        if isinstance(value, base):
+            return {numbers.Integral: int, numbers.Real: float}.get(base, base)(value)  # type: ignore[call-overload]
+    raise DataError(f"TOML {where}: cannot write a {type(value).__name__} (expected bool, int, float, str, array)")
 
 
 def dumps_toml(data: Mapping[str, Any], *, header: str = "") -> str:
@@ -78,8 +52,8 @@ def dumps_toml(data: Mapping[str, Any], *, header: str = "") -> str:
     Parameters
     ----------
     data : mapping
-        Keys are strings; values are bool, int, float, str, lists/tuples of those, ``None`` (skipped) or nested
-        mappings (tables).
+        Keys are strings; values are bool, int, float, str, lists/tuples of those (or of mappings: arrays of
+        tables), nested mappings (tables), or ``None`` for an absent key.
     header : str
         Comment text put at the top, one ``#`` line per line.
 
@@ -87,9 +61,14 @@ def dumps_toml(data: Mapping[str, Any], *, header: str = "") -> str:
     -------
     str
         TOML text ending in a newline.
+
+    Raises
+    ------
+    DataError
+        ``None`` inside an array, a non-string key or a value of another type, naming its dotted key.
     """
-    out = [f"# {line}".rstrip() for line in header.splitlines()]
-    if out:
-        out.append("")
-    _table(data, "", out)
-    return "\n".join(out).rstrip() + "\n"
+    text = tomli_w.dumps(_clean(data, ""))
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    if lines:
+        lines.append("")
+    return ("\n".join(lines) + "\n" if lines else "") + text.rstrip() + "\n"
