@@ -173,3 +173,16 @@ def test_problem_is_frozen(bundle):
     p = build_problem(bundle, sensors=["imu", "depth"])
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.smooth = True  # type: ignore[misc]
+
+
+def test_one_compiled_kernel_for_every_sensor_subset(bundle):
+    """Compile once: read-only bundle arrays and the stand-ins of absent sensors give the kernel one signature."""
+    from auvnav.fusion import _kernel as K
+
+    rel = RelativeMotions.from_rows([2.0, 4.0], [5.0, 8.0], [np.zeros(3)] * 2, [np.eye(3)] * 2, "camera")
+    for sensors in (["imu"], ["imu", "depth"], ["imu", "dvl", "heading"], ["imu", "attitude"], None):
+        estimate(build_problem(bundle, sensors=sensors))
+    estimate(build_problem(bundle, FusionConfig(estimate_dvl_scale=True), sensors=["imu", "dvl"]))
+    run_filter(bundle, relative=[rel], sensors={"dvl", "camera"}, smooth=True)
+    assert len(K.filter_loop.signatures) == 1
+    assert len(K.rts_loop.signatures) == 1

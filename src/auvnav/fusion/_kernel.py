@@ -14,8 +14,11 @@ import math
 import numpy as np
 from numba import njit
 
+from ..sensors.position import position_model
+
 # event types, in the order they are applied within one epoch
-EV_DVL, EV_DEPTH, EV_HEADING, EV_ATT, EV_ATT_YAW, EV_ZUPT, EV_REL, EV_CLONE = range(8)
+EV_DVL, EV_DEPTH, EV_HEADING, EV_ATT, EV_ATT_YAW, EV_ZUPT, EV_POS, EV_REL, EV_CLONE = range(9)
+N_EV = 9  # gate counters: one per event type, then one per relative-motion source
 # event status
 ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED, ST_FORCED = range(6)
 
@@ -229,6 +232,10 @@ def filter_loop(
     att_sig,
     att_ysig,
     zupt_sig,
+    pos_z,
+    pos_cov,
+    pos_m,
+    r_pos,
     rel_delta,
     rel_cov,
     rel_clone,
@@ -287,7 +294,7 @@ def filter_loop(
     E = ev_epoch.shape[0]
     ie = 0
     # gate refusals in a row, per sensor: one counter per event type, and one per relative-motion source
-    consec = np.zeros(8 + rel_src.max() + 1, np.int64)
+    consec = np.zeros(N_EV + rel_src.max() + 1, np.int64)
 
     # ---- epoch 0 output ----
     out_p[0] = p
@@ -374,7 +381,7 @@ def filter_loop(
             status = ST_SKIPPED
             nis = np.nan
             dx = np.zeros(n)
-            ci = 8 + rel_src[j] if typ == EV_REL else typ
+            ci = N_EV + rel_src[j] if typ == EV_REL else typ
             g_on = gate and consec[ci] < max_consec
             if typ == EV_DVL:
                 w_b = gyro[k1] - bg
@@ -453,6 +460,18 @@ def filter_loop(
                 for a in range(3):
                     H[a, 3 + a] = 1.0
                 status, nis, dx, P = _update(P, H, -v, np.eye(3) * (zupt_sig * zupt_sig), thr[3], g_on)
+            elif typ == EV_POS:
+                # absolute fix of the transponder/antenna: z = p + R r (sensors.position.position_model)
+                hp, Hp, Hpa = position_model(p, R, r_pos)
+                m = pos_m[j]
+                H = np.zeros((m, n))
+                rr = np.empty(m)
+                for a in range(m):
+                    H[a, 0:3] = Hp[a]
+                    H[a, 6:9] = Hpa[a]
+                    rr[a] = pos_z[j, a] - hp[a]
+                Rm = np.ascontiguousarray(pos_cov[j, :m, :m])
+                status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
             elif typ == EV_REL:
                 cid = rel_clone[j]
                 slot = -1

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -50,7 +51,7 @@ from scipy.stats import chi2
 from ..errors import EstimationError
 from ..geometry import interp_rotations, interp_vectors
 from ..ins import earth_rate_n, gravity_n, imu_in_body, preintegrate
-from ..types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajectory
+from ..types import DvlSpec, ImuSpec, MissionBundle, MissionMeta, PositionFixes, RelativeMotions, Trajectory
 from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from . import _kernel as K
 from .config import FusionConfig
@@ -68,7 +69,20 @@ __all__ = [
 F64 = NDArray[np.float64]
 _I3 = np.eye(3)
 ALL_SENSORS = frozenset(
-    {"imu", "dvl", "depth", "heading", "attitude", "zupt", "sonar", "camera", "sonar_loop", "camera_loop", "relative"}
+    {
+        "imu",
+        "dvl",
+        "depth",
+        "heading",
+        "attitude",
+        "position",
+        "zupt",
+        "sonar",
+        "camera",
+        "sonar_loop",
+        "camera_loop",
+        "relative",
+    }
 )
 
 
@@ -466,6 +480,10 @@ def run_filter(
         s_rp = (aspec.sigma_deg if aspec else 0.2) * DEG
         s_ay = (aspec.yaw_sigma_deg if aspec else 1.0) * DEG * cfg.heading_sigma_scale
         att_yaw = hdg is None
+    pos = bundle.position if "position" in use else None
+    if pos is not None:
+        pos_i = np.flatnonzero(inside(pos.t, "position"))
+        times.append(pos.t[pos_i])
     rel = [rm for rm in relative if len(rm) and (rm.source in use or "relative" in use)]
     rel_rows = []  # (t0, t1, delta, cov, source)
     for rm in rel:
@@ -539,6 +557,9 @@ def run_filter(
         del att_yaw_on
     if zupt_t.size:
         add(ep(zupt_t), K.EV_ZUPT, np.arange(zupt_t.size))
+    pos_z, pos_cov, pos_m, r_pos = _position_inputs(pos, meta, cfg)
+    if pos is not None:
+        add(ep(pos.t[pos_i]), K.EV_POS, pos_i)
     # relative motions: one clone per distinct start epoch
     nr = len(rel_rows)
     rel_delta = np.zeros((max(nr, 1), 3))
@@ -653,7 +674,8 @@ def run_filter(
     h_xm = np.zeros((hs, 12))
     h_Rm = np.zeros((hs, 3, 3))
     h_xo = np.zeros((hs, max(NB - 15, 1)))
-    rc = K.filter_loop(
+    rc = _call_fixed(
+        K.filter_loop,
         pre.dt,
         pre.dR,
         pre.dv,
@@ -706,6 +728,10 @@ def run_filter(
         float(srp_),
         float(say_),
         float(cfg.zupt_sigma_m_s),
+        pos_z,
+        pos_cov,
+        pos_m,
+        r_pos,
         rel_delta,
         rel_cov,
         rel_clone,
@@ -746,6 +772,7 @@ def run_filter(
         K.EV_ATT: "attitude",
         K.EV_ATT_YAW: "heading",
         K.EV_ZUPT: "zupt",
+        K.EV_POS: "position",
     }
     why = {K.ST_GATE: "gate", K.ST_SINGULAR: "singular", K.ST_NO_CLONE: "no_clone", K.ST_FORCED: "forced"}
     rej_t: dict[str, list[float]] = {}
@@ -753,6 +780,8 @@ def run_filter(
         dof = np.where(ev_type == K.EV_ATT, 2, np.where((ev_type == K.EV_REL) | (ev_type == K.EV_ZUPT), 3, 1))
         isd = ev_type == K.EV_DVL
         dof[isd] = dvl_valid[ev_idx[isd]].sum(axis=1)
+        isp = ev_type == K.EV_POS
+        dof[isp] = pos_m[ev_idx[isp]]
         rel_src_a = np.array(rel_src if rel_src else [""], dtype=object)
         for ty in np.unique(ev_type):
             if ty == K.EV_CLONE:
@@ -856,6 +885,38 @@ def run_filter(
         initial=init,
         epochs=S + 1,
     )
+
+
+def _fixed(a: Any) -> Any:
+    """One numba type per argument whatever the sensors: C-contiguous, aligned, writable arrays (a bundle's arrays
+    are read-only, the stand-ins of absent sensors are not: numba would compile one kernel per combination) and
+    plain Python scalars."""
+    if isinstance(a, np.ndarray):
+        return np.require(a, requirements=("C", "A", "W"))
+    if isinstance(a, (bool, np.bool_)):
+        return bool(a)
+    if isinstance(a, (int, np.integer)):
+        return int(a)
+    if isinstance(a, (float, np.floating)):
+        return float(a)
+    return a
+
+
+def _call_fixed(fn: Any, *args: Any) -> Any:
+    """``fn(*args)`` with every argument normalised by :func:`_fixed` (the compiled kernels' one signature)."""
+    return fn(*(_fixed(a) for a in args))
+
+
+def _position_inputs(pos: PositionFixes | None, meta: MissionMeta, cfg: FusionConfig) -> tuple[F64, F64, Any, F64]:
+    """Kernel inputs of the position fixes: values (N, 3) (0 where absent), covariances scaled by
+    ``position_sigma_scale``^2, the dimension of each fix (2 or 3) and the lever arm; one dummy row without fixes."""
+    if pos is None:
+        return np.zeros((1, 3)), np.tile(np.eye(3), (1, 1, 1)), np.full(1, 3, np.int64), np.zeros(3)
+    z = np.where(np.isfinite(pos.pos_n), pos.pos_n, 0.0)
+    cov = np.array(pos.cov_n) * cfg.position_sigma_scale**2
+    m = np.where(pos.horizontal_only, 2, 3).astype(np.int64)
+    r = meta.position.mount.r_b if meta.position is not None else np.zeros(3)
+    return z, cov, m, np.array(r, dtype=np.float64)
 
 
 def _relative_sources(relative: list[RelativeMotions] | tuple[RelativeMotions, ...], use: set[str]) -> list[str]:

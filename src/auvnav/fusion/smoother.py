@@ -75,7 +75,9 @@ def rts_smooth(
     Rs = np.ascontiguousarray(R_nb).copy()
     es = np.ascontiguousarray(extra).copy()
     Ps = np.ascontiguousarray(P_post).copy()
-    rts_loop(xs, Rs, es, np.ascontiguousarray(extra), P_post, P_prior, Phi, x_prior, R_prior, Ps)
+    args = (xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps)
+    # one numba signature whatever the state size: C-contiguous writable arrays (see filter._fixed)
+    rts_loop(*(np.require(a, requirements=("C", "A", "W")) for a in args))
     return Trajectory(
         np.asarray(t).copy(),
         xs[:, 0:3],

@@ -219,6 +219,30 @@ class AltimeterSimConfig(_Section):
     noiseless: bool = Field(False, description="exact range")
 
 
+class UsblSimConfig(_Section):
+    """USBL position fixes from a surface transceiver: range-dependent noise, outliers, dropouts, latency."""
+
+    enabled: bool = Field(False, description="simulate USBL position fixes (position.csv)")
+    rate_hz: float = Field(0.1, gt=0, le=10, description="fix rate, Hz (0.1: one fix every 10 s)")
+    lever_arm_m: Vec3 = Field((0.0, 0.0, -0.2), description="r_bt_b, transponder position in the body frame, m")
+    transceiver_n_m: Vec3 = Field(
+        (0.0, 0.0, 0.0), description="position of the surface transceiver in n (north, east, down), m"
+    )
+    sigma_m: float = Field(0.05, ge=0, description="one-sigma noise per axis at zero range, m")
+    sigma_per_range: float = Field(
+        0.005, ge=0, description="noise growth per metre of slant range (fraction: 0.005 = 0.5 % of range)"
+    )
+    outlier_probability: float = Field(
+        0.05, ge=0, lt=1, description="chance that a fix is an outlier (multipath: offset by outlier_sigma_m)"
+    )
+    outlier_sigma_m: float = Field(5.0, ge=0, description="one-sigma offset of an outlier per axis, m")
+    dropout_probability: float = Field(0.1, ge=0, lt=1, description="chance that a fix is lost")
+    latency_s: float = Field(
+        0.0, ge=0, description="fixes are stamped this late (mission.toml gets time_offset_s = -latency_s), s"
+    )
+    noiseless: bool = Field(False, description="exact transponder positions, no outliers or dropouts")
+
+
 class SonarSimConfig(_Section):
     """Mechanically scanned imaging sonar (paper Section V-B)."""
 
@@ -298,6 +322,7 @@ class SimConfig(_Section):
     heading: HeadingSimConfig = HeadingSimConfig()
     mru: MruSimConfig = MruSimConfig()
     altimeter: AltimeterSimConfig = AltimeterSimConfig()
+    usbl: UsblSimConfig = UsblSimConfig()
     sonar: SonarSimConfig = SonarSimConfig()
     camera: CameraSimConfig = CameraSimConfig()
 

@@ -22,6 +22,7 @@ from .nav import (
     simulate_heading,
     simulate_imu,
     simulate_mru,
+    simulate_usbl,
 )
 from .sonar import simulate_sonar
 from .trajectory import TruthTrajectory, plan_path
@@ -33,7 +34,7 @@ Progress = Callable[[str, float], None]
 """Progress callback: ``progress(stage, fraction_done)`` with fraction in [0, 1] over the whole simulation."""
 
 # independent random streams, one per component, so enabling a sensor never changes another's noise
-_STREAMS = ("world", "imu", "dvl", "depth", "heading", "mru", "altimeter", "sonar", "camera")
+_STREAMS = ("world", "imu", "dvl", "depth", "heading", "mru", "altimeter", "sonar", "camera", "usbl")
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,6 +171,8 @@ def simulate(
         streams["attitude"], specs["attitude"] = simulate_mru(truth, config.mru, rngs["mru"])
     if config.altimeter.enabled:
         streams["altimeter"], specs["altimeter"] = simulate_altimeter(truth, world, config.altimeter, rngs["altimeter"])
+    if config.usbl.enabled:
+        streams["position"], specs["position"], _ = simulate_usbl(truth, config.usbl, rngs["usbl"])
     finish("nav", t0)
     if config.sonar.enabled:
         t0 = time.perf_counter()

@@ -15,6 +15,7 @@ from scipy.signal import lfilter
 
 from ..geometry import rotation_from_rpy, wrap_angle
 from ..sensors import depth_of_sensor, dvl_velocity
+from ..sensors.position import position_model
 from ..types import (
     AltimeterSamples,
     AltimeterSpec,
@@ -29,6 +30,8 @@ from ..types import (
     ImuSamples,
     ImuSpec,
     Mount,
+    PositionFixes,
+    PositionSpec,
 )
 from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from .config import (
@@ -38,6 +41,7 @@ from .config import (
     HeadingSimConfig,
     ImuSimConfig,
     MruSimConfig,
+    UsblSimConfig,
 )
 from .trajectory import TruthState, TruthTrajectory, sample_times
 from .world import World
@@ -47,6 +51,7 @@ __all__ = [
     "compass_deviation",
     "gauss_markov",
     "simulate_altimeter",
+    "simulate_usbl",
     "simulate_depth",
     "simulate_dvl",
     "simulate_heading",
@@ -287,3 +292,38 @@ def simulate_altimeter(
         sigma_m=max(cfg.sigma_m, 1e-6),
     )
     return AltimeterSamples(t, r, valid), spec
+
+
+def simulate_usbl(
+    truth: TruthTrajectory, cfg: UsblSimConfig, rng: np.random.Generator
+) -> tuple[PositionFixes, PositionSpec, NDArray[np.bool_]]:
+    """USBL fixes of the transponder at its lever arm (:func:`auvnav.sensors.position.position_model`).
+
+    Each fix has isotropic noise of sigma ``sigma_m + sigma_per_range * range`` (slant range from the surface
+    transceiver), and reports that covariance; with probability ``outlier_probability`` a fix is moved by an extra
+    ``outlier_sigma_m`` per axis (its reported covariance unchanged: the filter must gate it), and with
+    ``dropout_probability`` it is lost. Returns the fixes, their ``[position]`` spec and which fixes are outliers.
+    """
+    t = sample_times(truth.t0, truth.t1, cfg.rate_hz)
+    s = truth.state(t)
+    r = np.array(cfg.lever_arm_m, dtype=np.float64)
+    R = s.att.as_matrix()
+    p = np.array([position_model(s.pos_n[i], R[i], r)[0] for i in range(t.size)]).reshape(-1, 3)
+    rng_m = np.linalg.norm(p - np.array(cfg.transceiver_n_m), axis=1)
+    sig = np.full(t.size, max(cfg.sigma_m, 1e-3)) if cfg.noiseless else cfg.sigma_m + cfg.sigma_per_range * rng_m
+    sig = np.maximum(sig, 1e-3)
+    outlier = np.zeros(t.size, dtype=bool)
+    keep = np.ones(t.size, dtype=bool)
+    if not cfg.noiseless:
+        p = p + rng.standard_normal(p.shape) * sig[:, None]
+        outlier = rng.random(t.size) < cfg.outlier_probability
+        p = p + outlier[:, None] * rng.standard_normal(p.shape) * cfg.outlier_sigma_m
+        keep = rng.random(t.size) >= cfg.dropout_probability
+    cov = np.eye(3)[None] * (sig**2)[:, None, None]
+    spec = PositionSpec(
+        file="position.csv",
+        mount=Mount(lever_arm_m=cfg.lever_arm_m, time_offset_s=-cfg.latency_s),
+        kind="usbl",
+        rate_hz=cfg.rate_hz,
+    )
+    return PositionFixes(t[keep], p[keep], cov[keep]), spec, outlier[keep]
