@@ -115,9 +115,12 @@ def test_run_bad_input_fails_with_one_line_and_no_partial_output(bundle_dir, tmp
     assert r.returncode == 2 and r.stderr.strip() == f"auvnav: error: {blocker}: exists and is not a folder"
     r = auvnav("run", str(bundle_dir), "--out", str(blocker / "sub"))
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "file.txt" in r.stderr
-    r = auvnav("run", str(bundle_dir), "--out", str(out), "--sensors", "dvl,depth")
+    r = auvnav("run", str(bundle_dir), "--out", str(out), "--sensors", "depth")
     assert r.returncode == 2
-    assert r.stderr.strip() == "auvnav: error: --sensors: imu is required (the fused estimate is an aided INS)"
+    assert r.stderr.strip().startswith("auvnav: error: ") and "no estimator for the sensors depth" in r.stderr
+    r = auvnav("run", str(bundle_dir), "--out", str(out), "--sensors", "imu,gps")
+    assert r.returncode == 2
+    assert r.stderr.strip().startswith("auvnav: error: --sensors: unknown sensor 'gps'; expected some of imu, dvl")
     assert blocker.read_text() == "x" and not out.exists()
 
 

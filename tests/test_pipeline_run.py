@@ -62,10 +62,14 @@ def test_sensor_subset_is_what_the_filter_used(bundle):
 def test_bad_sensor_lists_and_missing_imu(bundle):
     with pytest.raises(ConfigError, match=r"^--sensors: unknown sensor 'gps'; expected some of imu, dvl, depth"):
         run_mission(bundle, sensors=("imu", "gps"))
-    with pytest.raises(ConfigError, match=r"^--sensors: imu is required"):
-        run_mission(bundle, sensors=("dvl",))
-    with pytest.raises(DataError, match="the bundle has no imu stream"):
-        run_mission(dataclasses.replace(bundle, imu=None))
+    with pytest.raises(DataError, match=r"^no estimator for the sensors depth: need an imu, a dvl with heading"):
+        run_mission(bundle, sensors=("depth",))
+    # no IMU: DVL + heading + depth dead reckoning with propagated covariance, said so
+    res = run_mission(dataclasses.replace(bundle, imu=None), load_config(overrides=["run.baselines=false"]))
+    assert res.estimator.startswith("dead_reckoning: DVL + depth + heading + attitude")
+    m = {x.name: x for x in res.evaluation.metrics}["fused"]
+    assert m.ate_m < 1.0 and m.nees is not None
+    assert res.fusion.diagnostics["depth"].accepted > 0
 
 
 def test_outputs_read_back(result, tmp_path):

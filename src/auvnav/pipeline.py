@@ -73,9 +73,20 @@ from .io.atomic import atomic_write_text
 from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
 from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
 
-__all__ = ["STAGES", "Progress", "RunResult", "run_mission", "start_kernel_warmup", "worker_pool", "write_outputs"]
+__all__ = [
+    "STAGES",
+    "Progress",
+    "RunResult",
+    "choose_estimator",
+    "run_mission",
+    "start_kernel_warmup",
+    "worker_pool",
+    "write_outputs",
+]
 
 Progress = Callable[[str, float], None]
+COMPILE_STAGE = "compiling (once)"
+"""The progress stage shown while numba compiles the fusion kernels on a fresh install (cached afterwards)."""
 STAGES = ("prior", "sonar", "camera", "loops", "fusion", "baselines", "sonar_map", "mosaic", "evaluate")
 
 
@@ -210,14 +221,62 @@ def _fusion_sensors(used: tuple[str, ...], *, relative: bool) -> set[str]:
     return out
 
 
+def choose_estimator(used: tuple[str, ...], backend: str, *, root: Any = None) -> tuple[str, str]:
+    """The estimator the selected sensors allow: ``(backend name, description)``.
+
+    An IMU with any aiding: the configured backend (``[fusion] backend``), an aided INS. No IMU: DVL dead
+    reckoning with propagated covariance when a DVL and a heading (compass, or AHRS yaw) are selected; else the
+    relative-motion chain of the sonar or camera odometry. An IMU alone is free inertial navigation (nothing
+    bounds the position).
+
+    Raises
+    ------
+    DataError
+        No combination of the selected sensors makes a trajectory.
+    """
+    from .sensors import REGISTRY
+
+    aiding = [s for s in used if REGISTRY[s].role == "aiding"]
+    rel = [s for s in used if REGISTRY[s].role == "relative"]
+    if "imu" in used:
+        if aiding or rel:
+            return backend, f"{backend}: IMU-aided INS ({', '.join(aiding + rel)})"
+        return backend, f"{backend}: free inertial navigation (IMU alone: the position drifts without bound)"
+    if "dvl" in used and ("heading" in used or "attitude" in used):
+        extra = [s for s in aiding if s not in ("dvl",)]
+        return "dead_reckoning", f"dead_reckoning: DVL + {' + '.join(extra)} with propagated covariance (no IMU)"
+    if rel:
+        return "relative_chain", f"relative_chain: {' / '.join(rel)} odometry chained in SE(2) (no IMU)"
+    where = f"{root}: " if root is not None else ""
+    raise DataError(
+        f"{where}no estimator for the sensors {', '.join(used) or '(none)'}: need an imu, a dvl with heading or "
+        "attitude, or sonar/camera odometry"
+    )
+
+
+def _unit_altimeter(bundle: MissionBundle) -> MissionBundle:
+    """The bundle with a constant 1 m altimeter at the camera times: camera motions in units of the floor distance
+    (scale-free), for a camera-only chain without an altimeter."""
+    from .types import AltimeterSamples, AltimeterSpec
+
+    t = np.asarray(bundle.camera.t)
+    meta = bundle.meta.model_copy(update={"altimeter": AltimeterSpec()})
+    return dataclasses.replace(bundle, meta=meta, altimeter=AltimeterSamples(t, np.ones(t.size)))
+
+
 def _fuse(
-    bundle: MissionBundle, fcfg: Any, used: tuple[str, ...], relative: dict[str, RelativeMotions], smooth: bool
+    bundle: MissionBundle,
+    fcfg: Any,
+    used: tuple[str, ...],
+    relative: dict[str, RelativeMotions],
+    smooth: bool,
+    backend: str | None = None,
 ) -> Any:
-    """The fused estimate through the estimator seam (``[fusion] backend``)."""
+    """The fused estimate through the estimator seam (``backend``, default ``[fusion] backend``)."""
     from .fusion import build_problem, estimate
 
     problem = build_problem(bundle, fcfg, sensors=used, relative=relative.values(), smooth=smooth, name="fused")
-    return estimate(problem)
+    return estimate(problem, backend)
 
 
 def run_mission(
@@ -235,7 +294,7 @@ def run_mission(
     Parameters
     ----------
     bundle : MissionBundle
-        The mission (needs an ``imu`` stream).
+        The mission: any sensors; :func:`choose_estimator` picks the estimator they allow.
     config : AuvnavConfig, optional
         Every section (defaults when None).
     sensors : sequence of str, optional
@@ -258,9 +317,9 @@ def run_mission(
     Raises
     ------
     ConfigError
-        Unknown sensor names, or ``imu`` not among them.
+        Unknown sensor names.
     DataError
-        The bundle has no IMU stream.
+        The selected sensors allow no estimator (e.g. a depth sensor alone).
     EstimationError
         The filter cannot run.
     """
@@ -271,14 +330,10 @@ def run_mission(
     bad = [s for s in req if s not in SENSORS]
     if bad:
         raise ConfigError(f"--sensors: unknown sensor {bad[0]!r}; expected some of {', '.join(SENSORS)}")
-    if "imu" not in req:
-        raise ConfigError("--sensors: imu is required (the fused estimate is an aided INS)")
-    if bundle.imu is None:
-        where = f"{bundle.root}: " if bundle.root is not None else ""
-        raise DataError(f"{where}the bundle has no imu stream; the fused estimate needs one")
     do_smooth = cfg.run.smooth if smooth is None else bool(smooth)
     whole = bundle
     bundle, used, notes, selection = _select_sensors(whole, req)
+    backend, estimator = choose_estimator(used, cfg.fusion.backend, root=whole.root)
     clock = _Clock(progress)
     fcfg = cfg.fusion
     relative: dict[str, RelativeMotions] = {}
@@ -286,6 +341,14 @@ def run_mission(
 
     t_run = time.perf_counter()
     camera_job = None
+    scale_free = False
+    if "camera" in used and bundle.altimeter is None and backend == "relative_chain":
+        bundle, scale_free = _unit_altimeter(bundle), True
+        notes.append(
+            "camera: no altimeter: the camera motions are scale-free (a unit floor distance); the metrics use a "
+            "similarity (sim3) alignment"
+        )
+        selection["camera_scale"] = "free (unit floor distance)"
     if "camera" in used:
         if bundle.altimeter is None:
             notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
@@ -328,6 +391,7 @@ def run_mission(
                     tuple(u for u in used if u not in drop),
                     {k: r for k, r in relative.items() if k not in drop},
                     do_smooth,
+                    backend,
                 )
                 break
             except EstimationError as exc:
@@ -338,6 +402,8 @@ def run_mission(
             notes.append(f"{k}: relative motions dropped, the filter failed with them ({failure})")
             relative.pop(k)
         used = tuple(u for u in used if u not in drop)
+    if backend == "eskf" and do_smooth:  # both kernels (filter and smoother) are compiled now
+        _mark_kernels_compiled("fusion")
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if do_smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
@@ -395,7 +461,7 @@ def run_mission(
                         evaluate(
                             estimates[name],
                             ref,
-                            align=cfg.eval.align,
+                            align="sim3" if scale_free else cfg.eval.align,
                             rpe_lengths_m=cfg.eval.rpe_lengths_m,
                             max_gap_s=cfg.eval.max_gap_s,
                         )
@@ -403,7 +469,7 @@ def run_mission(
                 except DataError as exc:
                     notes.append(f"{name}: not evaluated ({exc})")
             nis = nis_summary(fres.nis, fres.nis_dof) if getattr(fres, "nis", None) else {}
-            evaluation = RunEvaluation(kind, cfg.eval.align, tuple(ms), nis) if ms else None
+            evaluation = RunEvaluation(kind, "sim3" if scale_free else cfg.eval.align, tuple(ms), nis) if ms else None
     else:
         notes.append("metrics: the bundle has neither a truth nor a reference trajectory")
         kind = None
@@ -413,7 +479,7 @@ def run_mission(
         config=cfg,
         sensors=used,
         selection=selection,
-        estimator=f"{fcfg.backend}: IMU-aided INS",
+        estimator=estimator,
         smooth=do_smooth,
         estimates=estimates,
         reference=ref,
@@ -556,28 +622,55 @@ def worker_pool(config: AuvnavConfig | None = None) -> Iterator[Any]:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _fusion_kernels_cached() -> bool:
-    """Whether numba's on-disk cache holds compiled fusion kernels for their current source.
+def _kernel_stamp(kind: str) -> Path:
+    """auvnav's own marker that the ``kind`` kernels (``"fusion"``, ``"vision"``) of this exact source were compiled
+    into numba's on-disk cache by this install (numba's cache files themselves are not read: not a public API).
 
-    Reads numba's cache index (``numba.core.caching``, not a public API); any surprise counts as "not cached".
+    The name hashes the kernel sources, the numba and Python versions; it lives in numba's cache folder
+    (``NUMBA_CACHE_DIR``, else the package's ``__pycache__``), so clearing that cache clears the stamp too.
     """
-    try:
-        from .fusion import _kernel
+    import hashlib
 
-        return all(bool(getattr(_kernel, f)._cache._cache_file._load_index()) for f in ("filter_loop", "rts_loop"))
-    except Exception:  # a numba internals change must never break a run
+    import numba
+
+    from .fusion import _kernel
+    from .sensors import position
+    from .vision import _kernels
+
+    mods = (_kernel, position) if kind == "fusion" else (_kernels,)
+    h = hashlib.sha256(f"{numba.__version__} {sys.version} {platform.machine()}".encode())
+    for mod in mods:
+        h.update(Path(str(mod.__file__)).read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR")
+    folder = Path(base) if base else Path(str(mods[0].__file__)).parent / "__pycache__"
+    return folder / f"auvnav-{kind}-kernels-{h.hexdigest()[:20]}.compiled"
+
+
+def _kernels_cached(kind: str) -> bool:
+    try:
+        return _kernel_stamp(kind).is_file()
+    except OSError:
         return False
+
+
+def _mark_kernels_compiled(kind: str) -> None:
+    """Leave the stamp of :func:`_kernel_stamp` (best effort: an unwritable cache folder only costs a warm-up)."""
+    try:
+        path = _kernel_stamp(kind)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, "compiled\n")
+    except (OSError, AuvnavError):
+        pass
+
+
+def _fusion_kernels_cached() -> bool:
+    """Whether this install has compiled the fusion kernels of the current source (auvnav's stamp)."""
+    return _kernels_cached("fusion")
 
 
 def _vision_kernels_cached() -> bool:
-    """Whether numba's on-disk cache holds any compiled vision kernel for the current source (as above)."""
-    try:
-        from .vision import _kernels
-
-        disp = [v for v in vars(_kernels).values() if hasattr(v, "_cache") and hasattr(v, "py_func")]
-        return any(bool(d._cache._cache_file._load_index()) for d in disp)
-    except Exception:  # a numba internals change must never break a run
-        return False
+    """Whether this install has compiled the camera kernels of the current source (auvnav's stamp)."""
+    return _kernels_cached("vision")
 
 
 def _warm_vision_kernels(vcfg: Any) -> float:
@@ -594,6 +687,7 @@ def _warm_vision_kernels(vcfg: Any) -> float:
     camera_relative_motions(
         b.camera, b.meta.camera, altimeter=b.altimeter, attitude=b.attitude, config=vcfg, every=1, pairs=slice(0, 3)
     )
+    _mark_kernels_compiled("vision")
     return time.perf_counter() - t0
 
 
@@ -621,10 +715,11 @@ def _warm_fusion_kernels(fcfg: Any) -> float:
     )
     run_filter(b, fcfg, name="warm-up")
     run_filter(b, fcfg, relative=[rel], smooth=True, name="warm-up")
+    _mark_kernels_compiled("fusion")
     return time.perf_counter() - t0
 
 
-def start_kernel_warmup(pool: Any, config: AuvnavConfig | None = None) -> Any:
+def start_kernel_warmup(pool: Any, config: AuvnavConfig | None = None, progress: Progress | None = None) -> Any:
     """Compile the fusion kernels in a worker of ``pool`` when numba has no valid cache of them (else None).
 
     The camera front end's kernels, when not cached either, are compiled in another worker at the same time.
@@ -641,7 +736,11 @@ def start_kernel_warmup(pool: Any, config: AuvnavConfig | None = None) -> Any:
             pool.submit(_warm_vision_kernels, cfg.vision)  # its own worker; nothing waits for it
         if _fusion_kernels_cached():
             return None
-        return pool.submit(_warm_fusion_kernels, cfg.fusion)
+        fut = pool.submit(_warm_fusion_kernels, cfg.fusion)
+        if progress is not None:
+            progress(COMPILE_STAGE, 0.0)
+            fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))
+        return fut
     except RuntimeError:  # a broken or shut-down pool: the run compiles in this process
         return None
 
@@ -704,6 +803,9 @@ def _loop_closures(
     if not (want_cam or want_sonar):
         return {}
     prior = front.prior
+    if prior is None and "imu" not in used:
+        notes.append("loop closures: not searched (no IMU: no prior trajectory to find them on)")
+        return {}
     if prior is None:
         prior = run_filter(bundle, cfg.fusion, sensors=_fusion_sensors(used, relative=False), name="prior").trajectory
     out: dict[str, tuple[RelativeMotions, Any]] = {}
@@ -803,7 +905,9 @@ def _front_ends(
     if not do_sonar and not chunks:
         return _FrontEnds(None, outcomes, {"workers": 0})
 
-    def prior_pass() -> Trajectory:
+    def prior_pass() -> Trajectory | None:
+        if "imu" not in used:
+            return None  # the sonar compensates its own motion
         with clock.stage("prior"):
             _await_warmup(warmup)
             sens = _fusion_sensors(used, relative=False)

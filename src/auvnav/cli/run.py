@@ -85,6 +85,7 @@ def run_cmd(
         print_metrics_table(
             result.evaluation, title=f"{b.meta.mission.name}: metrics against the {result.reference_kind}"
         )
+    typer.echo(f"estimator: {result.estimator}", err=True)
     for note in result.notes:
         typer.echo(f"note: {note}", err=True)
     typer.echo(f"wrote {out}")

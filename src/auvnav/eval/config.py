@@ -72,6 +72,4 @@ class RunConfig(BaseModel):
         bad = [s for s in v if s not in SENSORS]
         if bad:
             raise ValueError(f"unknown sensor {bad[0]!r}; expected some of {', '.join(SENSORS)}")
-        if "imu" not in v:
-            raise ValueError("imu is required (the fused estimate is an aided INS)")
         return tuple(dict.fromkeys(v))

@@ -23,7 +23,10 @@ Backend = Callable[[EstimationProblem], FusionResult]
 BACKENDS: dict[str, Backend] = {}
 """Registered backends by name."""
 
-BACKEND_MODULES: dict[str, str] = {}
+BACKEND_MODULES: dict[str, str] = {
+    "dead_reckoning": "auvnav.fusion.deadreckon",
+    "relative_chain": "auvnav.fusion.deadreckon",
+}
 """Modules (absolute names) that register a backend when imported, by backend name, for lazy loading."""
 
 

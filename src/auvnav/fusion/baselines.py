@@ -75,6 +75,13 @@ def _dvl_in_n(bundle: MissionBundle) -> tuple[F64, F64, NDArray[np.bool_]]:
     if bundle.imu is not None:
         w = interp_vectors(bundle.imu.t, bundle.imu.gyro_b, dvl.t, extrapolate=True)
         v_b = v_b - np.cross(w, spec.mount.r_b)
+    elif bundle.heading is not None and len(bundle.heading) > 2:
+        # no gyro: the yaw rate from the compass (a level vehicle) carries the lever-arm term through the turns
+        hd = bundle.heading
+        rate = np.gradient(np.unwrap(hd.yaw), hd.t)
+        w = np.zeros((dvl.t.size, 3))
+        w[:, 2] = interp_vectors(hd.t, rate, dvl.t, extrapolate=True)
+        v_b = v_b - np.cross(w, spec.mount.r_b)
     v_n = _attitude_at(bundle, dvl.t).apply(v_b)
     return dvl.t, v_n, ok
 

@@ -88,7 +88,7 @@ def run_to_folder(
     cfg = config or AuvnavConfig()
     guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
-        warm = start_kernel_warmup(pool, cfg)
+        warm = start_kernel_warmup(pool, cfg, progress)
         result = run_mission(bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm)
         write_outputs(result, tmp, background=background, progress=progress, extra=extra, pool=pool)
         if result.config.run.figures:
@@ -172,7 +172,7 @@ def demo_to_folder(
     guard = output_dir(out, kind="demo", command=command, inputs=inputs, overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
         # numba's first compile of the fusion kernels (fresh install) runs in a worker during the simulation
-        warm = start_kernel_warmup(pool, cfg)
+        warm = start_kernel_warmup(pool, cfg, progress)
         t0 = time.perf_counter()
         bdir = tmp / DEMO_BUNDLE_DIR
         with BundleWriter(bdir) as w:
