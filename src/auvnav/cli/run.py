@@ -69,6 +69,8 @@ def run_cmd(
     check_output_dir(out, kind="run", inputs=inputs, overwrite=overwrite)
     cfg = load_config(config, overrides)
     b = read_bundle(bundle)
+    for line in b.plausibility_warnings():
+        typer.echo(f"warning: {bundle}: {line}", err=True)
     with stage_bars() as progress:
         result = run_to_folder(
             b,

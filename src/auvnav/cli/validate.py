@@ -15,8 +15,9 @@ def validate(
 ) -> None:
     """Check a mission bundle (files, headers, every line, times, units, shapes) and summarise its streams.
 
-    Also checks that the streams share one clock (their time spans overlap). Exit code 0 when the bundle is
-    valid; on the first problem, one line naming the file and line and exit code 2.
+    Also checks that the streams share one clock (their time spans overlap), and warns (stderr, exit code still 0)
+    on values that are valid but implausible (a 25 m lever arm, a gyro at 20 rad/s, a depth spike). Exit code 0
+    when the bundle is valid; on the first problem, one line naming the file and line and exit code 2.
     """
     from rich.console import Console
     from rich.table import Table
@@ -27,6 +28,8 @@ def validate(
     with Console(stderr=True).status(f"reading {bundle} ...", spinner="dots"):  # shown on a terminal only
         b = read_bundle(bundle)
         check_clocks(b)
+    for line in b.plausibility_warnings():
+        typer.echo(f"warning: {line}", err=True)
     rows = summarize_bundle(b)
     table = Table(title=f"{bundle} ({b.meta.mission.name}): valid")
     for col in ("stream", "samples", "rate Hz", "start s", "duration s", "largest gap s", "invalid"):

@@ -244,7 +244,7 @@ def read_meta(path: str | Path) -> MissionMeta:
         path = path / MISSION_FILE
     label = str(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark (Windows editors) is accepted
     except FileNotFoundError:
         raise DataError(f"{label}: not found; a mission bundle needs a {MISSION_FILE}") from None
     except UnicodeDecodeError as exc:

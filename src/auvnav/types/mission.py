@@ -1,12 +1,19 @@
 """The vehicle description of a mission bundle (``mission.toml``) and the bundle itself.
 
 Every section is a frozen pydantic model that forbids unknown keys, so a misspelt key is an error, not a silent
-default. Angles are given in degrees in the file (fields named ``*_deg``) and exposed in radians by properties.
+default, and refuses NaN and infinite numbers (lever arms, rotations, rates, origins, start times, every float).
+Angles are given in degrees in the file (fields named ``*_deg``) and exposed in radians by properties.
 See ``docs/mission-format.md`` for the file, field by field.
+
+Values that are valid but physically implausible (a 25 m lever arm, a mounting rotation that looks like radians,
+a gyro at 20 rad/s, a depth that jumps at 100 m/s) are not errors: :meth:`MissionMeta.plausibility_warnings` and
+:meth:`MissionBundle.plausibility_warnings` return one line per suspicious field, naming it, for ``validate`` and
+``run`` to show.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,7 +54,7 @@ __all__ = [
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Mount(_Model):
@@ -230,6 +237,10 @@ class MissionMeta(_Model):
     truth: _Sensor | None = Field(None, description="ground-truth trajectory truth.csv")
     reference: _Sensor | None = Field(None, description="reference trajectory reference.csv (e.g. GPS)")
 
+    def plausibility_warnings(self) -> list[str]:
+        """One line per valid but physically implausible value, naming its dotted key (empty when none)."""
+        return _meta_warnings(self)
+
 
 @dataclass(frozen=True, eq=False)
 class MissionBundle:
@@ -266,3 +277,110 @@ class MissionBundle:
     def streams(self) -> dict[str, object]:
         """The streams present, by name, in a fixed order."""
         return {k: getattr(self, k) for k in self.STREAMS if getattr(self, k) is not None}
+
+    def plausibility_warnings(self) -> list[str]:
+        """:meth:`MissionMeta.plausibility_warnings` plus one line per implausible stream magnitude."""
+        return _meta_warnings(self.meta) + _stream_warnings(self)
+
+
+# ----------------------------------------------------------------------------------------- plausibility checks
+# Soft limits for an AUV: beyond them a value is legal but most likely in the wrong unit. Hard limits (errors)
+# live in the stream classes (e.g. |gyro| <= 35 rad/s, depth <= 11000 m).
+LEVER_ARM_MAX_M = 20.0
+TIME_OFFSET_MAX_S = 3600.0
+RATE_MAX_HZ = 10_000.0
+GYRO_P99_MAX_RAD_S = 5.0
+DEPTH_RATE_P99_MAX_M_S = 5.0
+DEPTH_SPIKE_M = 10.0
+DVL_SPEED_P99_MAX_M_S = 5.0
+YAW_RATE_P99_MAX_RAD_S = 3.0
+START_UNIX_RANGE_S = (0.0, 4_102_444_800.0)  # 1970 .. 2100
+
+
+def _looks_like_radians(deg: tuple[float, ...]) -> bool:
+    """Non-zero angles that are all multiples of pi/4 in radians (e.g. 1.5708 for a 90 deg turn)."""
+    nz = [abs(v) for v in deg if v != 0.0]
+    return bool(nz) and all(v < 6.3 and min(abs(v - k * math.pi / 4) for k in range(1, 9)) < 2e-3 for v in nz)
+
+
+def _meta_warnings(meta: MissionMeta) -> list[str]:
+    out: list[str] = []
+    for name in MissionBundle.STREAMS:
+        sec = getattr(meta, name)
+        if sec is None:
+            continue
+        m = sec.mount
+        far = [v for v in m.lever_arm_m if abs(v) > LEVER_ARM_MAX_M]
+        if far:
+            out.append(
+                f"{name}.mount.lever_arm_m: {far[0]:g} m is more than {LEVER_ARM_MAX_M:g} m from the body origin "
+                "(expected metres; is it mm or cm?)"
+            )
+        if any(abs(v) > 360.0 for v in m.rotation_rpy_deg):
+            out.append(f"{name}.mount.rotation_rpy_deg: {list(m.rotation_rpy_deg)} has an angle beyond one turn")
+        elif _looks_like_radians(m.rotation_rpy_deg):
+            out.append(
+                f"{name}.mount.rotation_rpy_deg: {list(m.rotation_rpy_deg)} look like radians; the field is in degrees"
+            )
+        if abs(m.time_offset_s) > TIME_OFFSET_MAX_S:
+            out.append(f"{name}.mount.time_offset_s: {m.time_offset_s:g} s is more than an hour (expected seconds)")
+        for key in ("rate_hz", "fps"):
+            rate = getattr(sec, key, None)
+            if rate is not None and rate > RATE_MAX_HZ:
+                out.append(f"{name}.{key}: {rate:g} is above {RATE_MAX_HZ:g} Hz (expected Hz)")
+    info = meta.mission
+    if info.start_unix_s is not None and not START_UNIX_RANGE_S[0] <= info.start_unix_s <= START_UNIX_RANGE_S[1]:
+        hint = " (milliseconds?)" if info.start_unix_s > 1e11 else ""
+        out.append(f"mission.start_unix_s: {info.start_unix_s:g} is not a time between 1970 and 2100{hint}")
+    if info.origin_lat_deg == 0.0 and info.origin_lon_deg == 0.0:
+        out.append("mission.origin_lat_deg/origin_lon_deg: 0, 0 is in the Gulf of Guinea; leave them out if unknown")
+    if not -11_000.0 <= info.origin_alt_m <= 9_000.0:
+        out.append(f"mission.origin_alt_m: {info.origin_alt_m:g} m is not an altitude on Earth (expected metres)")
+    cam = meta.camera
+    if cam is not None:
+        if max(cam.fx, cam.fy) > 50 * max(cam.width, cam.height):
+            out.append(f"camera.fx/fy: {max(cam.fx, cam.fy):g} px for a {cam.width}x{cam.height} image (< 1 deg view)")
+        if not (0 <= cam.cx <= cam.width and 0 <= cam.cy <= cam.height):
+            out.append(f"camera.cx/cy: ({cam.cx:g}, {cam.cy:g}) lies outside the {cam.width}x{cam.height} image")
+    return out
+
+
+def _p99(x: NDArray[np.float64]) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, 99)) if x.size else 0.0
+
+
+def _stream_warnings(b: MissionBundle) -> list[str]:
+    out: list[str] = []
+    if b.imu is not None and len(b.imu) > 0:
+        w = _p99(np.linalg.norm(b.imu.gyro_b, axis=1))
+        if w > GYRO_P99_MAX_RAD_S:
+            out.append(f"imu gyro: 99% of |omega| up to {w:.3g} rad/s, implausible for an AUV (expected rad/s; deg/s?)")
+    if b.depth is not None and len(b.depth) >= 5:
+        d = b.depth.depth
+        med = np.median(np.lib.stride_tricks.sliding_window_view(d, 5), axis=1)
+        jump = np.abs(d[2:-2] - med)
+        if np.nanmax(jump) > DEPTH_SPIKE_M:
+            i = int(np.nanargmax(jump)) + 2
+            out.append(
+                f"depth depth: sample {i} (line {i + 2} of the file) is {d[i]:.4g} m, {jump[i - 2]:.4g} m away "
+                "from its neighbours (a spike, or a wrong unit?)"
+            )
+    if b.depth is not None and len(b.depth) > 2:
+        rate = _p99(np.abs(np.diff(b.depth.depth)) / np.diff(b.depth.t))
+        if rate > DEPTH_RATE_P99_MAX_M_S:
+            out.append(
+                f"depth depth: changes at up to {rate:.3g} m/s between samples, faster than a vehicle dives "
+                "(expected metres; spikes or a unit change?)"
+            )
+    if b.dvl is not None and len(b.dvl) > 0:
+        v = np.linalg.norm(np.where(b.dvl.valid, b.dvl.vel_d, 0.0), axis=1)
+        sp = _p99(v)
+        if sp > DVL_SPEED_P99_MAX_M_S:
+            out.append(f"dvl velocity: 99% of speeds up to {sp:.3g} m/s, implausible for an AUV (expected m/s)")
+    if b.heading is not None and len(b.heading) > 2:
+        d = np.angle(np.exp(1j * np.diff(b.heading.yaw)))
+        r = _p99(np.abs(d) / np.diff(b.heading.t))
+        if r > YAW_RATE_P99_MAX_RAD_S:
+            out.append(f"heading yaw: turns at up to {r:.3g} rad/s between samples (expected radians)")
+    return out
