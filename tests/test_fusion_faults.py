@@ -113,3 +113,67 @@ def test_five_second_imu_gap_is_survived_with_growing_covariance(base, clean):
     e = _herr(tr, b.truth)
     assert e.max() < 0.5
     assert e[-1] < 0.02 * b.truth.distance
+
+
+# ---- gate lock-out after a fault (issue 16): detect, recover or drop, and never do worse than dead reckoning ----
+
+
+@pytest.fixture(scope="module")
+def short():
+    return make_bundle(120.0, seed=3)
+
+
+def _ate(traj, truth):
+    from auvnav.eval import evaluate
+
+    return evaluate(traj, truth, align="none").to_dict()["ate_m"]
+
+
+def _check_not_worse_than_dr(b, r):
+    from auvnav.fusion import dead_reckoning
+
+    dr = _ate(dead_reckoning(b), b.truth)
+    assert _ate(r.trajectory, b.truth) <= dr
+    assert _ate(r.smoothed, b.truth) <= dr
+
+
+def test_one_gyro_sample_of_30_rad_s_is_recovered_from_the_aids(short):
+    b = short
+    g = np.array(b.imu.gyro_b)
+    g[int(np.searchsorted(b.imu.t, 60.0)), 2] = 30.0  # 0.15 rad of yaw in one 5 ms sample
+    bad = dataclasses.replace(b, imu=ImuSamples(b.imu.t, g, b.imu.accel_b))
+    r = run_filter(bad, FusionConfig(), smooth=True)
+    acts = [(lk.sensor, lk.action) for lk in r.lockouts]
+    assert acts and acts[0][1] == "recovered_attitude_velocity"
+    assert 60.0 < r.lockouts[0].t < 63.0  # within seconds
+    assert sum(v.get("recovered", 0) for v in r.reasons.values()) >= 1
+    # after the recovery the filter takes the aids again: hardly any refusals beyond the lock-out run
+    assert r.rejected.get("dvl", 0) <= 20 and r.rejected.get("heading", 0) <= 20
+    e = _herr(r.trajectory, b.truth)
+    assert e[r.trajectory.t > 70.0].max() < 0.5
+    _check_not_worse_than_dr(bad, r)
+
+
+def test_thirty_second_imu_gap_is_bridged_by_the_aids(short):
+    b = short
+    keep = (b.imu.t < 45.0) | (b.imu.t > 75.0)
+    bad = dataclasses.replace(b, imu=ImuSamples(b.imu.t[keep], b.imu.gyro_b[keep], b.imu.accel_b[keep]))
+    r = run_filter(bad, FusionConfig(), smooth=True)
+    assert r.rejected.get("dvl", 0) <= 5 and r.rejected.get("heading", 0) <= 5
+    _check_not_worse_than_dr(bad, r)
+
+
+def test_compass_flipped_by_180_deg_is_dropped_not_followed(short):
+    b = short
+    yaw = np.array(b.heading.yaw)
+    flip = (b.heading.t > 60.0) & (b.heading.t < 70.0)
+    yaw[flip] = np.angle(np.exp(1j * (yaw[flip] + np.pi)))
+    bad = dataclasses.replace(b, heading=HeadingSamples(b.heading.t, yaw))
+    r = run_filter(bad, FusionConfig(), smooth=True)
+    acts = [lk.action for lk in r.lockouts if lk.sensor == "heading"]
+    assert acts == ["dropped_inconsistent", "accepted_again"]
+    # exactly the flipped samples are refused (the planted truth), the DVL is never refused for it
+    got = r.rejected_t["heading"]
+    assert got.size == int(flip.sum()) and np.allclose(got, b.heading.t[flip], atol=1e-5)
+    assert r.rejected.get("dvl", 0) <= 2
+    _check_not_worse_than_dr(bad, r)

@@ -193,6 +193,15 @@ def _renamed(tr: Trajectory, name: str) -> Trajectory:
     return tr if tr.name == name else dataclasses.replace(tr, name=name)
 
 
+def _lockout_notes(fres: Any) -> list[str]:
+    """One note per gate lock-out of a trusted aid (what the filter did about it), at most 10 and a count."""
+    lks = list(getattr(fres, "lockouts", ()))
+    out = [f"fusion: {lk.sensor} locked out at t = {lk.t:.1f} s: {lk.action.replace('_', ' ')}" for lk in lks[:10]]
+    if len(lks) > 10:
+        out.append(f"fusion: {len(lks) - 10} more lock-out events (run.json fusion.lockouts)")
+    return out
+
+
 def _select_sensors(
     bundle: MissionBundle, sensors: tuple[str, ...]
 ) -> tuple[MissionBundle, tuple[str, ...], list[str], dict[str, Any]]:
@@ -401,6 +410,7 @@ def run_mission(
         for k in drop:
             notes.append(f"{k}: relative motions dropped, the filter failed with them ({failure})")
             relative.pop(k)
+        notes.extend(_lockout_notes(fres))
         used = tuple(u for u in used if u not in drop)
     if backend == "eskf" and do_smooth:  # both kernels (filter and smoother) are compiled now
         _mark_kernels_compiled("fusion")
@@ -1635,6 +1645,7 @@ def write_outputs(
             "reasons": {k: dict(v) for k, v in fres.reasons.items()},
             "diagnostics": {k: dataclasses.asdict(v) for k, v in fres.diagnostics.items()},
             "epochs": int(fres.epochs),
+            "lockouts": [lk.to_dict() for lk in getattr(fres, "lockouts", ())],
         },
         "relative": {k: len(v) for k, v in result.relative.items()},
         "notes": list(result.notes),

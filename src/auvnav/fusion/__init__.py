@@ -34,7 +34,15 @@ The epoch loop and the smoother are compiled with numba (``cache=True``); see ``
 from .backends import BACKENDS, backend_names, estimate, register_backend
 from .baselines import constant_velocity, dead_reckoning, ins_only
 from .config import FusionConfig
-from .filter import FusionResult, InitialState, SensorDiagnostics, initial_state, interpolate_trajectory, run_filter
+from .filter import (
+    FusionResult,
+    InitialState,
+    Lockout,
+    SensorDiagnostics,
+    initial_state,
+    interpolate_trajectory,
+    run_filter,
+)
 from .layout import StateLayout, eskf_layout
 from .problem import EstimationProblem, build_problem, check_sensor_names, present_sensors
 
@@ -44,6 +52,7 @@ __all__ = [
     "FusionConfig",
     "FusionResult",
     "InitialState",
+    "Lockout",
     "SensorDiagnostics",
     "StateLayout",
     "backend_names",

@@ -20,7 +20,11 @@ from ..sensors.position import position_model
 EV_DVL, EV_DEPTH, EV_HEADING, EV_ATT, EV_ATT_YAW, EV_ZUPT, EV_POS, EV_REL, EV_CLONE = range(9)
 N_EV = 9  # gate counters: one per event type, then one per relative-motion source
 # event status
-ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED, ST_FORCED = range(6)
+ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED, ST_FORCED, ST_RECOVERED = range(7)
+# gate lock-out of a trusted aid (DVL, depth, heading, attitude): what the filter did about it
+LK_LOST, LK_VELOCITY, LK_DROP, LK_DEPTH, LK_TILT, LK_BACK = range(6)
+# the DVL says something about the yaw only when the vehicle moves faster than this, m/s
+LK_MIN_SPEED = 0.05
 
 
 @njit(cache=True)
@@ -179,6 +183,57 @@ def _update(P, H, r, Rm, thr, gate):
 
 
 @njit(cache=True)
+def _reinit(P, i, var):
+    """Forget state ``i``: variance ``max(P_ii, var)``, no correlation with any other state (stays PD)."""
+    v = max(P[i, i], var)
+    P[i, :] = 0.0
+    P[:, i] = 0.0
+    P[i, i] = v
+
+
+@njit(cache=True)
+def _lockout_inflate(P, act, dpsi, dvel, dur, e0, e1):
+    """Forget the states a locked-out aid observes (``LK_*``), sized by its refused residuals (rad, m/s, m)."""
+    if act == LK_LOST or act == LK_VELOCITY:
+        if act == LK_LOST:
+            # a gyro fault turns the attitude about any axis: all three, sized by the refused heading residual
+            for a in range(3):
+                _reinit(P, 6 + a, dpsi * dpsi)
+        elif dur > 0.0:
+            # a velocity that ran away over the run: the tilt that makes that error through gravity
+            th = dvel / (9.81 * dur)
+            for a in range(2):
+                _reinit(P, 6 + a, th * th)
+        for a in range(3):
+            _reinit(P, 3 + a, dvel * dvel)
+        for a in range(2):
+            P[a, a] += (dvel * dur) ** 2
+    elif act == LK_DEPTH:
+        _reinit(P, 2, e0 * e0)
+    else:
+        _reinit(P, 6, e0 * e0)
+        _reinit(P, 7, e1 * e1)
+
+
+@njit(cache=True)
+def _lockout_action(typ, consec, dropped, has_dvl, dvl_recent, speed):
+    """What a run of gate refusals of the trusted aid ``typ`` means (see :mod:`auvnav.fusion.filter`)."""
+    if typ == EV_HEADING or typ == EV_ATT_YAW:
+        # a moving vehicle whose DVL still agrees with the filter: the filter's yaw is right, the compass is not
+        if has_dvl and dvl_recent and consec[EV_DVL] == 0 and speed > LK_MIN_SPEED:
+            return LK_DROP
+        return LK_LOST
+    if typ == EV_DVL:
+        # the heading refused (or dropped) as well: the yaw is lost; else only the velocity is
+        if consec[EV_HEADING] > 0 or consec[EV_ATT_YAW] > 0 or dropped[EV_HEADING] or dropped[EV_ATT_YAW]:
+            return LK_LOST
+        return LK_VELOCITY
+    if typ == EV_DEPTH:
+        return LK_DEPTH
+    return LK_TILT
+
+
+@njit(cache=True)
 def filter_loop(
     dt,
     dR,
@@ -247,6 +302,8 @@ def filter_loop(
     thr,
     gate,
     max_consec,
+    lock_n,
+    T,
     check_every,
     smooth,
     out_p,
@@ -265,8 +322,16 @@ def filter_loop(
     h_xm,
     h_Rm,
     h_xo,
+    lock_k,
+    lock_ty,
+    lock_act,
+    lock_cnt,
 ):
-    """Run the filter over all segments; returns 0, or -(k + 1) when the covariance stopped being PD at epoch k."""
+    """Run the filter over all segments; returns 0, or -(k + 1) when the covariance stopped being PD at epoch k.
+
+    Lock-outs are written to ``lock_k`` (epoch), ``lock_ty`` (event type), ``lock_act`` (``LK_*``), their number
+    to ``lock_cnt[0]`` (at most ``lock_k.size`` are kept).
+    """
     S = dt.shape[0]
     NB = P0.shape[0]
     P = P0.copy()
@@ -295,6 +360,18 @@ def filter_loop(
     ie = 0
     # gate refusals in a row, per sensor: one counter per event type, and one per relative-motion source
     consec = np.zeros(N_EV + rel_src.max() + 1, np.int64)
+    # lock-out of the trusted aids: epoch at which the current refusal run began, aids found inconsistent,
+    # last residual sizes (heading, DVL) and when the DVL was last accepted
+    run_k0 = np.zeros(N_EV, np.int64)
+    dropped = np.zeros(N_EV, np.bool_)
+    last_rh = 0.0
+    last_rd = 0.0
+    t_dvl_ok = -np.inf
+    has_dvl = False
+    for q in range(E):
+        if ev_type[q] == EV_DVL:
+            has_dvl = True
+            break
 
     # ---- epoch 0 output ----
     out_p[0] = p
@@ -382,7 +459,12 @@ def filter_loop(
             nis = np.nan
             dx = np.zeros(n)
             ci = N_EV + rel_src[j] if typ == EV_REL else typ
-            g_on = gate and consec[ci] < max_consec
+            trusted = typ <= EV_ATT_YAW
+            g_on = gate and (trusted or consec[ci] < max_consec)
+            Rm = np.eye(1)
+            mth = 1
+            H = np.zeros((1, n))
+            rr = np.zeros(1)
             if typ == EV_DVL:
                 w_b = gyro[k1] - bg
                 if i_gs >= 0:
@@ -411,7 +493,11 @@ def filter_loop(
                             H[row, i_mu : i_mu + 3] = Hmu[a]
                         rr[row] = dvl_z[j, a] - h[a]
                         row += 1
-                status, nis, dx, P = _update(P, H, rr, np.eye(m) * (sig * sig), thr[m], g_on)
+                Rm = np.eye(m) * (sig * sig)
+                mth = m
+                status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
+                if status == ST_GATE:
+                    last_rd = math.sqrt(np.sum(rr * rr))
             elif typ == EV_DEPTH:
                 a = R @ r_dep
                 H = np.zeros((1, n))
@@ -422,7 +508,8 @@ def filter_loop(
                     H[0, i_db] = 1.0
                 rr = np.empty(1)
                 rr[0] = dep_z[j] - (p[2] + a[2] + dbias)
-                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (dep_sig * dep_sig), thr[1], g_on)
+                Rm = np.eye(1) * (dep_sig * dep_sig)
+                status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
             elif typ == EV_HEADING or typ == EV_ATT_YAW:
                 H = np.zeros((1, n))
                 hpred, Hya, Hdev = heading_jac(R, hoff, dev)
@@ -439,7 +526,10 @@ def filter_loop(
                     z = att_yaw[j]
                     sg = att_ysig
                 rr[0] = _wrap(z - hpred)
-                status, nis, dx, P = _update(P, H, rr, np.eye(1) * (sg * sg), thr[1], g_on)
+                Rm = np.eye(1) * (sg * sg)
+                status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
+                if status == ST_GATE:
+                    last_rh = abs(rr[0])
             elif typ == EV_ATT:
                 psi = math.atan2(R[1, 0], R[0, 0])
                 s = min(1.0, max(-1.0, -R[2, 0]))
@@ -454,7 +544,9 @@ def filter_loop(
                 rr = np.empty(2)
                 rr[0] = _wrap(att_rp[j, 0] - roll)
                 rr[1] = _wrap(att_rp[j, 1] - th)
-                status, nis, dx, P = _update(P, H, rr, np.eye(2) * (att_sig * att_sig), thr[2], g_on)
+                Rm = np.eye(2) * (att_sig * att_sig)
+                mth = 2
+                status, nis, dx, P = _update(P, H, rr, Rm, thr[2], g_on)
             elif typ == EV_ZUPT:
                 H = np.zeros((3, n))
                 for a in range(3):
@@ -522,13 +614,58 @@ def filter_loop(
                 cl_R[nc] = R
                 nc += 1
                 status = ST_OK
+            if trusted and status == ST_GATE:
+                # ---- gate lock-out of a trusted aid: a run of lock_n refusals ----
+                if consec[ci] == 0:
+                    run_k0[ci] = k1
+                if consec[ci] + 1 >= lock_n and not dropped[ci]:
+                    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                    act = _lockout_action(typ, consec, dropped, has_dvl, T[k1] - t_dvl_ok < 3.0, speed)
+                    if lock_cnt[0] < lock_k.shape[0]:
+                        lock_k[lock_cnt[0]] = k1
+                        lock_ty[lock_cnt[0]] = typ
+                        lock_act[lock_cnt[0]] = act
+                    lock_cnt[0] += 1
+                    if act == LK_DROP:
+                        dropped[ci] = True
+                    else:
+                        # re-initialise the states the aid observes from the aids: forget them (variance at least
+                        # the size of the refused residual), grow the position by what such an error did over
+                        # the run, then re-gate this measurement
+                        dur = T[k1] - T[run_k0[ci]]
+                        dpsi = last_rh + 3.0 * hdg_sig
+                        dvel = last_rd + 3.0 * dvl_sig0
+                        if act == LK_LOST:
+                            dvel += speed * dpsi
+                        e0 = abs(rr[0]) + 3.0 * (dep_sig if act == LK_DEPTH else att_sig)
+                        e1 = abs(rr[mth - 1]) + 3.0 * att_sig
+                        _lockout_inflate(P, act, dpsi, dvel, dur, e0, e1)
+                        if smooth:
+                            # the fault happened before the run began: the smoother does not carry what the filter
+                            # learnt after it back across that epoch (the inflation is process noise there)
+                            k0 = run_k0[ci]
+                            Pm0 = h_Pm[k0].copy()
+                            _lockout_inflate(Pm0, act, dpsi, dvel, 0.0, e0, e1)
+                            h_Pm[k0] = Pm0
+                        status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], True)
+                        if status == ST_OK:
+                            status = ST_RECOVERED
             if status == ST_GATE:
                 consec[ci] += 1
-            elif status == ST_OK and typ != EV_CLONE:
+            elif (status == ST_OK or status == ST_RECOVERED) and typ != EV_CLONE:
                 if gate and not g_on:
                     status = ST_FORCED
                 consec[ci] = 0
-            if (status == ST_OK or status == ST_FORCED) and typ != EV_CLONE:
+                if trusted and dropped[ci]:
+                    dropped[ci] = False
+                    if lock_cnt[0] < lock_k.shape[0]:
+                        lock_k[lock_cnt[0]] = k1
+                        lock_ty[lock_cnt[0]] = typ
+                        lock_act[lock_cnt[0]] = LK_BACK
+                    lock_cnt[0] += 1
+                if typ == EV_DVL:
+                    t_dvl_ok = T[k1]
+            if (status == ST_OK or status == ST_FORCED or status == ST_RECOVERED) and typ != EV_CLONE:
                 # feed the error back into the nominal state and reset it
                 p = p + dx[0:3]
                 v = v + dx[3:6]

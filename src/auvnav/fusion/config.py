@@ -28,16 +28,31 @@ class FusionConfig(BaseModel):
     )
     gate: bool = Field(True, description="reject measurements whose NIS exceeds the gate")
     gate_max_consecutive: int = Field(
-        50, ge=1, description="after this many gate refusals in a row of one sensor, accept the next one ungated"
+        50,
+        ge=1,
+        description="after this many gate refusals in a row of a relative-motion source or the ZUPT, accept the next "
+        "one ungated",
+    )
+    lockout_refusals: int = Field(
+        10,
+        ge=2,
+        description="this many gate refusals in a row of a trusted aid (DVL, depth, heading, attitude) is a lock-out: "
+        "the filter re-initialises the states the aid observes, or drops the aid when the others disagree with it",
     )
     imu_gap_s: float = Field(
         0.1, gt=0, description="an IMU sample interval longer than this is a time gap (extra process noise), s"
     )
     gap_accel_sigma: float = Field(
-        0.05, ge=0, description="root-PSD of the unknown acceleration during an IMU gap, m/s^2/sqrt(Hz)"
+        0.3,
+        ge=0,
+        description="root-PSD of the unknown acceleration during an IMU gap, m/s^2/sqrt(Hz) (an AUV's turn: 0.26 "
+        "m/s^2 centripetal at 0.8 m/s on a 2.5 m radius)",
     )
     gap_rate_sigma: float = Field(
-        0.01, ge=0, description="root-PSD of the unknown angular rate during an IMU gap, rad/s/sqrt(Hz)"
+        0.16,
+        ge=0,
+        description="root-PSD of the unknown angular rate during an IMU gap, rad/s/sqrt(Hz) (an AUV's turn rate: "
+        "0.16 rad/s at 0.4 m/s on a 2.5 m radius), so the aids carry the state across the gap",
     )
     bias_model: Literal["random_walk", "gauss_markov"] = Field(
         "random_walk",

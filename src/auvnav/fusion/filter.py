@@ -60,6 +60,7 @@ from .layout import eskf_layout
 __all__ = [
     "FusionResult",
     "InitialState",
+    "Lockout",
     "SensorDiagnostics",
     "initial_state",
     "interpolate_trajectory",
@@ -140,6 +141,41 @@ class SensorDiagnostics:
     reasons: dict[str, int]
 
 
+_LOCK_ACTIONS = {
+    K.LK_LOST: "recovered_attitude_velocity",
+    K.LK_VELOCITY: "recovered_velocity",
+    K.LK_DROP: "dropped_inconsistent",
+    K.LK_DEPTH: "recovered_depth",
+    K.LK_TILT: "recovered_tilt",
+    K.LK_BACK: "accepted_again",
+}
+
+
+@dataclass(frozen=True)
+class Lockout:
+    """One gate lock-out of a trusted aid, or the end of one (``action == "accepted_again"``).
+
+    Attributes
+    ----------
+    t : float
+        Time of the ``lockout_refusals``-th refusal in a row (or of the first acceptance after a drop), s.
+    sensor : str
+        ``"dvl"``, ``"depth"``, ``"heading"`` or ``"attitude"``.
+    action : str
+        ``"recovered_attitude_velocity"`` (yaw and velocity re-initialised from the aids: the filter was lost),
+        ``"recovered_velocity"``, ``"recovered_depth"``, ``"recovered_tilt"``, ``"dropped_inconsistent"`` (the
+        other aids agree with the filter, so the aid is refused until it agrees again) or ``"accepted_again"``.
+    """
+
+    t: float
+    sensor: str
+    action: str
+
+    def to_dict(self) -> dict[str, float | str]:
+        """JSON-ready form."""
+        return {"t": self.t, "sensor": self.sensor, "action": self.action}
+
+
 @dataclass(frozen=True, eq=False)
 class FusionResult:
     """Output of every estimator backend (:func:`run_filter` is the ESKF one); :attr:`diagnostics` summarises
@@ -179,6 +215,9 @@ class FusionResult:
         The start state and where it came from.
     epochs : int
         Number of filter epochs.
+    lockouts : tuple of Lockout
+        Gate lock-outs of the trusted aids and what the filter did (``config.lockout_refusals``); ``reasons``
+        counts the measurements taken after a re-initialisation as ``"recovered"``.
     """
 
     trajectory: Trajectory
@@ -195,6 +234,7 @@ class FusionResult:
     rejected_t: dict[str, F64] = field(default_factory=dict)
     initial: InitialState | None = None
     epochs: int = 0
+    lockouts: tuple[Lockout, ...] = ()
 
     @property
     def diagnostics(self) -> dict[str, SensorDiagnostics]:
@@ -674,6 +714,10 @@ def run_filter(
     h_xm = np.zeros((hs, 12))
     h_Rm = np.zeros((hs, 3, 3))
     h_xo = np.zeros((hs, max(NB - 15, 1)))
+    lock_k = np.zeros(256, np.int64)
+    lock_ty = np.zeros(256, np.int64)
+    lock_act = np.zeros(256, np.int64)
+    lock_cnt = np.zeros(1, np.int64)
     rc = _call_fixed(
         K.filter_loop,
         pre.dt,
@@ -743,6 +787,8 @@ def run_filter(
         thr,
         bool(cfg.gate),
         int(cfg.gate_max_consecutive),
+        int(cfg.lockout_refusals),
+        T,
         int(cfg.check_every),
         bool(smooth),
         out_p,
@@ -761,6 +807,10 @@ def run_filter(
         h_xm,
         h_Rm,
         h_xo,
+        lock_k,
+        lock_ty,
+        lock_act,
+        lock_cnt,
     )
     if rc < 0:
         raise EstimationError(f"run_filter: covariance lost positive definiteness at t = {T[-rc - 1]:.3f} s")
@@ -774,7 +824,13 @@ def run_filter(
         K.EV_ZUPT: "zupt",
         K.EV_POS: "position",
     }
-    why = {K.ST_GATE: "gate", K.ST_SINGULAR: "singular", K.ST_NO_CLONE: "no_clone", K.ST_FORCED: "forced"}
+    why = {
+        K.ST_GATE: "gate",
+        K.ST_SINGULAR: "singular",
+        K.ST_NO_CLONE: "no_clone",
+        K.ST_FORCED: "forced",
+        K.ST_RECOVERED: "recovered",
+    }
     rej_t: dict[str, list[float]] = {}
     if nE:
         dof = np.where(ev_type == K.EV_ATT, 2, np.where((ev_type == K.EV_REL) | (ev_type == K.EV_ZUPT), 3, 1))
@@ -803,7 +859,7 @@ def run_filter(
                 gated = ii[stt == K.ST_GATE]
                 if gated.size:
                     rej_t.setdefault(sensor, []).extend(T[ev_epoch[gated]].tolist())
-                nok = int(((stt == K.ST_OK) | (stt == K.ST_FORCED)).sum())
+                nok = int(((stt == K.ST_OK) | (stt == K.ST_FORCED) | (stt == K.ST_RECOVERED)).sum())
                 if nok:
                     cnt.accepted[sensor] = cnt.accepted.get(sensor, 0) + nok
                 for code, label in why.items():
@@ -866,9 +922,17 @@ def run_filter(
         options[f"{src}_scale"] = out_rs[:, i].copy()
     sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)
     rejected = {
-        s: sum(c for why, c in cnt.reasons.get(s, {}).items() if why not in ("no_lock", "partial_lock", "forced"))
+        s: sum(
+            c
+            for why, c in cnt.reasons.get(s, {}).items()
+            if why not in ("no_lock", "partial_lock", "forced", "recovered")
+        )
         for s in sensors_seen
     }
+    nlk = min(int(lock_cnt[0]), lock_k.size)
+    lockouts = tuple(
+        Lockout(float(T[lock_k[i]]), names[int(lock_ty[i])], _LOCK_ACTIONS[int(lock_act[i])]) for i in range(nlk)
+    )
     return FusionResult(
         trajectory=traj,
         smoothed=smoothed,
@@ -884,6 +948,7 @@ def run_filter(
         rejected_t={k: np.sort(np.asarray(x)) for k, x in rej_t.items()},
         initial=init,
         epochs=S + 1,
+        lockouts=lockouts,
     )
 
 
