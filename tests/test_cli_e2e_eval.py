@@ -55,12 +55,18 @@ def test_trajectory_csv_round_trip_keeps_covariance(run_dir):
     assert {"sigma_north_m", "sigma_east_m", "sigma_down_m"} <= set(header)
 
 
-def test_eval_prints_a_table_and_writes_metrics_json(run_dir):
-    r = auvnav("eval", str(run_dir), "--align", "none")
+def test_eval_prints_a_table_and_saves_metrics_without_touching_the_run(run_dir, tmp_path):
+    before = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
+    out = tmp_path / "eval-out"
+    r = auvnav("eval", str(run_dir), "--align", "none", "--save", str(out))
     assert r.returncode == 0, r.stderr
     assert "fused" in r.stdout and "ins_only" in r.stdout
-    m = json.loads((run_dir / "eval" / "metrics.json").read_text())
-    assert not (run_dir / "metrics.json").exists()  # the run's own files are left alone
+    assert {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()} == before
+    assert {"metrics.json", "ape.png", "errors.png", "errors"} <= {p.name for p in out.iterdir()}
+    err = (out / "errors" / "ins_only.csv").read_text().splitlines()
+    assert err[0].startswith("t_s,err_north_m,err_east_m,err_down_m,err_m")
+    assert float(err[1].split(",")[4]) == pytest.approx(5.0)
+    m = json.loads((out / "metrics.json").read_text())
     assert m["alignment"] == "none"
     assert m["estimators"]["fused"]["ate_m"] == pytest.approx(0.5)
     assert m["estimators"]["ins_only"]["ate_m"] == pytest.approx(5.0)
@@ -68,14 +74,54 @@ def test_eval_prints_a_table_and_writes_metrics_json(run_dir):
     assert m["estimators"]["fused"]["nees"]["dof"] == 3
     for k in ("distance_m", "ate_m", "final_error_m", "final_drift_pct", "alignment"):
         assert k in m["estimators"]["fused"]
+    # without --save: a new eval folder inside the run, the run's own files untouched
+    r = auvnav("eval", str(run_dir), "--align", "none")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((run_dir / "eval" / "metrics.json").read_text()) == m
+    assert not (run_dir / "metrics.json").exists()
+    assert before == {p: p.read_bytes() for p in before}
 
 
 def test_eval_with_a_tum_truth_and_se2_alignment(run_dir, tmp_path):
     truth = write_tum(_truth(), tmp_path / "ref.tum")
-    r = auvnav("eval", str(run_dir), "--truth", str(truth), "--align", "se2", "--out", str(tmp_path / "ev"))
+    out = tmp_path / "se2"
+    r = auvnav("eval", str(run_dir), "--truth", str(truth), "--align", "se2", "--save", str(out))
     assert r.returncode == 0, r.stderr
-    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    m = json.loads((out / "metrics.json").read_text())
     assert m["estimators"]["ins_only"]["ate_m"] == pytest.approx(0.0, abs=1e-6)
+    # a second --save into the same folder needs --overwrite; --save inside the run folder is refused
+    r = auvnav("eval", str(run_dir), "--ref", str(truth), "--save", str(out))
+    assert r.returncode == 2 and "--overwrite" in r.stderr
+    r = auvnav("eval", str(run_dir), "--ref", str(truth), "--save", str(out), "--overwrite", "--align", "none")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "metrics.json").read_text())["alignment"] == "none"
+    r = auvnav("eval", str(run_dir), "--save", str(run_dir / "sub"))
+    assert r.returncode == 2 and "inside" in r.stderr
+    assert not (run_dir / "sub").exists()
+
+
+def test_eval_of_two_tum_files_with_frame_rpe(tmp_path):
+    truth = _truth()
+    est = Trajectory(truth.t, truth.pos_n + [0.0, 0.0, 1.0], truth.att, name="est")
+    r = auvnav(
+        "eval",
+        str(write_tum(est, tmp_path / "est.tum")),
+        "--ref",
+        str(write_tum(truth, tmp_path / "ref.tum")),
+        "--align",
+        "none",
+        "--delta",
+        "10",
+        "--save",
+        str(tmp_path / "out"),
+    )
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())["estimators"]["est"]
+    assert m["ate_m"] == pytest.approx(1.0, abs=1e-6)
+    assert m["rpe_pairs"]["n"] == 100 and m["rpe_pairs"]["unit"] == "frames"
+    assert m["rpe_pairs"]["trans_m"]["rmse"] == pytest.approx(0.0, abs=1e-6)
+    r = auvnav("eval", str(tmp_path / "est.tum"))
+    assert r.returncode == 2 and "--ref" in r.stderr
 
 
 def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir):
@@ -91,7 +137,7 @@ def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir)
     r = auvnav("eval", str(run_dir), "--align", "foo")
     assert r.returncode == 2
     assert r.stderr.strip() == "auvnav: error: --align: 'foo' is not one of none, se2, posyaw, se3, sim3"
-    assert not (run_dir / "metrics.json").exists()
+    assert not (run_dir / "metrics.json").exists() and not (run_dir / "eval").exists()
     (run_dir / "truth.csv").write_text("t_s,north_m,east_m,down_m\n0,0,0,0\n1,nan,0,0\n")
     r = auvnav("eval", str(run_dir))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1

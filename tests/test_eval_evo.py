@@ -106,3 +106,47 @@ def test_rpe_matches_evo_rpe_on_equal_path_steps(tmp_path):
     (seg,) = rpe(e.pos_n, r.pos_n, [d], est_att=e.att, ref_att=r.att)
     assert seg.n == n - 10
     assert seg.trans_rmse_m == pytest.approx(stats["rmse"], rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("mode", "flags", "delta", "unit", "all_pairs"),
+    [
+        ("none", [], 1, "frames", False),  # evo_rpe's defaults
+        ("se3", ["-a"], 7, "frames", True),
+        ("sim3", ["-as"], 5, "frames", False),
+        ("none", ["--pairs_from_reference"], 4.0, "m", False),
+    ],
+)
+def test_pair_rpe_matches_evo_rpe(tmp_path, mode, flags, delta, unit, all_pairs):
+    _, _, ref, est = _pair(tmp_path)
+    args = [str(ref), str(est), *flags, "--delta", str(delta), "--delta_unit", "f" if unit == "frames" else "m"]
+    args += ["--all_pairs"] if all_pairs else []
+    trans = _run("evo_rpe", [*args, "-r", "trans_part"], tmp_path)
+    angle = _run("evo_rpe", [*args, "-r", "angle_deg"], tmp_path)
+    m = evaluate(read_tum(est), read_tum(ref), align=mode, rpe_delta=delta, rpe_unit=unit, rpe_all_pairs=all_pairs)
+    p = m.rpe_pairs
+    for key in ("rmse", "mean", "median", "std", "min", "max"):
+        assert getattr(p.trans, key) == pytest.approx(trans[key], rel=1e-6, abs=1e-9), key
+        assert getattr(p.rot_deg, key) == pytest.approx(angle[key], rel=1e-5, abs=1e-7), key
+
+
+def test_se2_horizontal_ate_matches_evo_ape_on_plane_projected_files(tmp_path):
+    # evo aligns in 3-D before --project_to_plane, so the peer of our se2 (yaw + north/east shift) is evo_ape -a
+    # on files whose down column is zeroed beforehand: Umeyama on the plane points is the se2 transform
+    truth, est, ref_f, est_f = _pair(tmp_path)
+
+    def flat(tr: Trajectory, name: str) -> Path:
+        pos = tr.pos_n * [1.0, 1.0, 0.0]
+        return write_tum(Trajectory(tr.t, pos, tr.att, name=tr.name), tmp_path / name)
+
+    stats = _run("evo_ape", [str(flat(truth, "ref2d.tum")), str(flat(est, "est2d.tum")), "-a"], tmp_path)
+    m = evaluate(read_tum(est_f), read_tum(ref_f), align="se2")
+    assert m.ate_horizontal_m == pytest.approx(stats["rmse"], rel=1e-6)
+
+
+def test_ate_stats_match_evo_ape_std_and_min(tmp_path):
+    _, _, ref, est = _pair(tmp_path)
+    stats = _run("evo_ape", [str(ref), str(est), "-a"], tmp_path)
+    m = evaluate(read_tum(est), read_tum(ref), align="se3")
+    assert m.ate_std_m == pytest.approx(stats["std"], rel=1e-6)
+    assert m.ate_min_m == pytest.approx(stats["min"], rel=1e-6)

@@ -1,4 +1,4 @@
-"""``auvnav eval DIR [--truth FILE] [--align ...]``: metrics of every estimator of a run folder."""
+"""``auvnav eval EST [--ref REF] [--align ...] [--save DIR]``: evo-style metrics of any trajectory or run folder."""
 
 from __future__ import annotations
 
@@ -17,12 +17,15 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
 
     table = Table(title=title or f"auvnav metrics (alignment {evaluation.alignment}, reference {evaluation.reference})")
     cols = ("estimator", "distance m", "ATE m", "final err m", "drift %DT", "CEP50 m", "CEP95 m", "yaw deg", "NEES")
+    have_pairs = any(m.rpe_pairs is not None for m in evaluation.metrics)
+    if have_pairs:
+        cols += ("RPE m", "RPE deg")
     for col in cols:
         table.add_column(col, justify="left" if col == "estimator" else "right", no_wrap=True)
     for m in evaluation.metrics:
         nees = f"{m.nees.mean:.2f}" if m.nees is not None else "-"
         yaw = f"{m.yaw_rmse_deg:.2f}" if m.yaw_rmse_deg is not None else "-"
-        table.add_row(
+        row = [
             m.name,
             f"{m.distance_m:.1f}",
             f"{m.ate_m:.3f}",
@@ -32,37 +35,67 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
             f"{m.cep95_m:.3f}",
             yaw,
             nees,
-        )
+        ]
+        if have_pairs:
+            p = m.rpe_pairs
+            row += [
+                f"{p.trans.rmse:.4f}" if p is not None else "-",
+                f"{p.rot_deg.rmse:.4f}" if p is not None and p.rot_deg is not None else "-",
+            ]
+        table.add_row(*row)
     Console(width=max(132, Console().width)).print(table)
 
 
 @app.command("eval")
 def eval_cmd(
-    run_dir: Path = typer.Argument(..., help="run folder written by `auvnav run`"),
-    truth: Path | None = typer.Option(
-        None, "--truth", help="reference: TUM file, trajectory CSV or bundle folder (default DIR/truth.csv)"
+    est: Path = typer.Argument(..., help="estimate: TUM file, trajectory CSV or run folder (every estimator)"),
+    ref: Path | None = typer.Option(
+        None,
+        "--ref",
+        "--truth",
+        help="reference: TUM file, trajectory CSV, bundle or run folder (default EST/truth.csv for a run folder)",
     ),
     align: str | None = typer.Option(None, "--align", help="none|se2|posyaw|se3|sim3 (default from config: se2)"),
-    config: Path | None = typer.Option(None, "--config", help="configuration TOML ([eval] section)"),
-    out: Path | None = typer.Option(None, "--out", "-o", help="folder for the results (default DIR/eval)"),
+    delta: float | None = typer.Option(
+        None, "--delta", help="also the evo_rpe-style relative pose error over pairs this far apart"
+    ),
+    delta_unit: str = typer.Option("f", "--delta-unit", help="unit of --delta: f (frames) or m (path length)"),
+    all_pairs: bool = typer.Option(False, "--all-pairs", help="RPE from every start index (evo's --all_pairs)"),
+    save: Path | None = typer.Option(
+        None,
+        "--save",
+        "--out",
+        "-o",
+        help="write metrics.json, error tables and plots into DIR (default: RUN/eval for a run folder)",
+    ),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav eval folder"),
+    config: Path | None = typer.Option(None, "--config", help="configuration TOML ([eval] section)"),
 ) -> None:
-    """ATE, RPE, final drift, CEP and NEES of every estimator in a run folder; writes DIR/eval/metrics.json.
+    """ATE, RPE, final drift, CEP and NEES like evo_ape/evo_rpe; the inputs are only read.
 
-    The run's own files are never changed: the results go to a new ``eval`` folder inside the run (or to --out).
+    The results go to a folder of their own: --save DIR, or a new ``eval`` folder inside a run folder.
     """
     from ..config import load_config
     from ..errors import ConfigError
-    from ..eval import ALIGNMENTS, METRICS_FILE, evaluate_run, write_metrics_json
-    from ..outputs import check_output_dir, output_dir
+    from ..eval import ALIGNMENTS
+    from ..report.evaluation import eval_to_folder
 
     if align is not None and align not in ALIGNMENTS:
         raise ConfigError(f"--align: {align!r} is not one of {', '.join(ALIGNMENTS)}")
-    # the default folder lies inside the run (which it may); --out must stay clear of the run
-    dest, inputs = (run_dir / "eval", (truth, config)) if out is None else (out, (run_dir, truth, config))
-    check_output_dir(dest, kind="eval", inputs=inputs, overwrite=overwrite)
+    units = {"f": "frames", "frames": "frames", "m": "m"}
+    if delta_unit not in units:
+        raise ConfigError(f"--delta-unit: {delta_unit!r} is not one of f, m")
     cfg = load_config(config)
-    evaluation = evaluate_run(run_dir, truth=truth, config=cfg.eval, align=align)
-    with output_dir(dest, kind="eval", command="auvnav eval", inputs=inputs, overwrite=overwrite) as tmp:
-        write_metrics_json(evaluation, tmp / METRICS_FILE)
+    evaluation = eval_to_folder(
+        est,
+        truth=ref,
+        save=save,
+        overwrite=overwrite,
+        config=cfg.eval,
+        align=align,
+        rpe_delta=delta,
+        rpe_unit=units[delta_unit],
+        rpe_all_pairs=all_pairs,
+        inputs=(config,),
+    )
     print_metrics_table(evaluation)

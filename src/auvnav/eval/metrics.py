@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from ..errors import DataError
@@ -34,11 +35,15 @@ __all__ = [
     "Consistency",
     "ErrorSeries",
     "Metrics",
+    "PairError",
     "RpeSegment",
+    "Stats",
     "consistency",
     "evaluate",
     "position_errors",
+    "relative_errors",
     "rpe",
+    "rpe_pairs",
 ]
 
 F64 = NDArray[np.float64]
@@ -67,6 +72,169 @@ class RpeSegment:
     trans_rmse_m: float
     trans_rmse_pct: float
     rot_rmse_deg: float | None
+
+
+@dataclass(frozen=True)
+class Stats:
+    """Summary of an error sample as evo reports it (``rmse, mean, median, std, min, max, sse``).
+
+    ``std`` is the population standard deviation (``numpy.std`` with ``ddof=0``) and ``sse`` the sum of squares.
+    """
+
+    rmse: float
+    mean: float
+    median: float
+    std: float
+    min: float
+    max: float
+    sse: float
+
+    @classmethod
+    def of(cls, values: ArrayLike) -> Stats:
+        v = np.asarray(values, dtype=np.float64).ravel()
+        if v.size == 0:
+            nan = math.nan
+            return cls(nan, nan, nan, nan, nan, nan, nan)
+        return cls(
+            float(np.sqrt(np.mean(v**2))),
+            float(v.mean()),
+            float(np.median(v)),
+            float(v.std()),
+            float(v.min()),
+            float(v.max()),
+            float(np.sum(v**2)),
+        )
+
+    def to_dict(self) -> dict[str, float | None]:
+        return {k: (None if not math.isfinite(v) else v) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class PairError:
+    """Relative pose error over index pairs chosen the way ``evo_rpe`` chooses them (:func:`rpe_pairs`).
+
+    Attributes
+    ----------
+    delta : float
+        Pair spacing, in ``unit``.
+    unit : str
+        ``"frames"`` or ``"m"`` (reference path length).
+    all_pairs : bool
+        Every start index (True) or consecutive, non-overlapping pairs (False, evo's default).
+    n : int
+        Number of pairs.
+    trans : Stats
+        Translation part of the relative pose error, m.
+    rot_deg : Stats or None
+        Rotation angle of the relative pose error, deg (None without attitudes).
+    """
+
+    delta: float
+    unit: str
+    all_pairs: bool
+    n: int
+    trans: Stats
+    rot_deg: Stats | None
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "delta": self.delta,
+            "unit": self.unit,
+            "all_pairs": self.all_pairs,
+            "n": self.n,
+            "trans_m": self.trans.to_dict(),
+            "rot_deg": self.rot_deg.to_dict() if self.rot_deg is not None else None,
+        }
+
+
+def rpe_pairs(
+    ref_pos_n: ArrayLike, delta: float, *, unit: str = "frames", all_pairs: bool = False, tol: float = 0.0
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Index pairs ``(i, j)`` for a relative pose error, with ``evo_rpe``'s selection rules.
+
+    * ``unit="frames"``: ``j = i + delta``; consecutive pairs start at ``0, delta, 2 delta, ...`` unless
+      ``all_pairs``, where every ``i`` starts one.
+    * ``unit="m"``: with ``all_pairs``, for every ``i`` the later index whose path length from ``i`` is nearest to
+      ``delta`` (kept when within ``tol`` m of it); otherwise a chain of indices, each the first whose path
+      length from the previous one reaches ``delta``.
+
+    Parameters
+    ----------
+    ref_pos_n : array_like, shape (N, 3)
+        Positions whose path length spaces the pairs, m.
+    delta : float
+        Spacing (frames: a positive integer).
+    unit : {"frames", "m"}
+    all_pairs : bool
+    tol : float
+        Path-length tolerance of ``all_pairs`` in metres, m.
+
+    Returns
+    -------
+    i, j : ndarray of int
+    """
+    p = np.asarray(ref_pos_n, dtype=np.float64)
+    n = p.shape[0]
+    if unit == "frames":
+        d = int(round(delta))
+        if d < 1 or abs(d - delta) > 1e-9:
+            raise DataError(f"rpe: a delta in frames must be a positive integer, got {delta}")
+        i = np.arange(n - d) if all_pairs else np.arange(0, n, d)[:-1]
+        i = i[i + d < n]
+        return i.astype(np.int64), (i + d).astype(np.int64)
+    if unit != "m":
+        raise DataError(f"rpe: unit {unit!r}, expected 'frames' or 'm'")
+    if not delta > 0:
+        raise DataError(f"rpe: delta must be > 0 m, got {delta}")
+    s = _path_length(p)
+    if all_pairs:
+        ii, jj = [], []
+        for a in range(n - 1):
+            rest = s[a + 1 :] - s[a]
+            k = int(np.argmin(np.abs(rest - delta)))
+            if abs(rest[k] - delta) <= tol:
+                ii.append(a)
+                jj.append(a + 1 + k)
+        return np.asarray(ii, dtype=np.int64), np.asarray(jj, dtype=np.int64)
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    ids, acc = [0], 0.0
+    for k, step in enumerate(steps, start=1):
+        acc += float(step)
+        if acc >= delta:
+            ids.append(k)
+            acc = 0.0
+    a = np.asarray(ids, dtype=np.int64)
+    return a[:-1], a[1:]
+
+
+def relative_errors(
+    est_pos_n: ArrayLike,
+    ref_pos_n: ArrayLike,
+    i: ArrayLike,
+    j: ArrayLike,
+    *,
+    est_att: Rotation | None = None,
+    ref_att: Rotation | None = None,
+) -> tuple[F64, F64 | None]:
+    """Translation (m) and rotation (deg) errors of the relative poses over the pairs ``(i, j)``.
+
+    With attitudes, ``E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)`` (Sturm et al. 2012, eq. 2): the translation error is
+    ``|t(E)|`` and the rotation error the angle of ``R(E)``; without, ``|(p_j - p_i) - (q_j - q_i)|``.
+    """
+    p = np.asarray(est_pos_n, dtype=np.float64)
+    q = np.asarray(ref_pos_n, dtype=np.float64)
+    i = np.asarray(i, dtype=np.int64)
+    j = np.asarray(j, dtype=np.int64)
+    if est_att is None or ref_att is None or i.size == 0:
+        return np.linalg.norm((p[j] - p[i]) - (q[j] - q[i]), axis=1), None
+    rel_e = est_att[i].inv() * est_att[j]
+    rel_r = ref_att[i].inv() * ref_att[j]
+    te = est_att[i].inv().apply(p[j] - p[i])
+    tr = ref_att[i].inv().apply(q[j] - q[i])
+    # t(E) = R(rel_r)^T (te - tr)
+    terr = np.linalg.norm(rel_r.inv().apply(te - tr), axis=1)
+    rerr = np.degrees((rel_r.inv() * rel_e).magnitude())
+    return terr, rerr
 
 
 @dataclass(frozen=True)
@@ -182,6 +350,10 @@ class Metrics:
     nees : Consistency or None
         Position NEES (3 DoF, unaligned errors) when the estimate has covariances.
     transform : AlignmentResult
+    ate_std_m, ate_min_m : float
+        Population standard deviation and minimum of the 3-D position error, m (evo's ``std``, ``min``).
+    rpe_pairs : PairError or None
+        The relative pose error over ``evo_rpe``-style pairs, when asked for (``evaluate(..., rpe_delta=)``).
     """
 
     name: str
@@ -202,6 +374,9 @@ class Metrics:
     rpe: tuple[RpeSegment, ...] = ()
     nees: Consistency | None = None
     transform: AlignmentResult | None = field(default=None, repr=False)
+    ate_std_m: float = math.nan
+    ate_min_m: float = math.nan
+    rpe_pairs: PairError | None = None
 
     def to_dict(self) -> dict[str, object]:
         """JSON-friendly dictionary (NaN becomes None)."""
@@ -219,6 +394,8 @@ class Metrics:
             "ate_mean_m": num(self.ate_mean_m),
             "ate_median_m": num(self.ate_median_m),
             "ate_max_m": num(self.ate_max_m),
+            "ate_std_m": num(self.ate_std_m),
+            "ate_min_m": num(self.ate_min_m),
             "ate_horizontal_m": num(self.ate_horizontal_m),
             "final_error_m": num(self.final_error_m),
             "final_drift_pct": num(self.final_drift_pct),
@@ -235,6 +412,7 @@ class Metrics:
                 }
                 for s in self.rpe
             ],
+            "rpe_pairs": self.rpe_pairs.to_dict() if self.rpe_pairs is not None else None,
             "nees": self.nees.to_dict() if self.nees is not None else None,
             "transform": self.transform.to_dict() if self.transform is not None else None,
         }
@@ -369,6 +547,9 @@ def evaluate(
     rpe_lengths_m: Sequence[float] = (5.0, 10.0, 20.0, 50.0),
     max_gap_s: float | None = None,
     at: str = "auto",
+    rpe_delta: float | None = None,
+    rpe_unit: str = "frames",
+    rpe_all_pairs: bool = False,
 ) -> Metrics:
     """Evaluate an estimate against the truth (or a reference such as GPS fixes).
 
@@ -386,6 +567,9 @@ def evaluate(
         Largest interpolation gap, s (see :func:`~auvnav.eval.associate`).
     at : {"auto", "estimate", "reference"}
         Whose times the metrics are computed at.
+    rpe_delta, rpe_unit, rpe_all_pairs
+        When ``rpe_delta`` is given, also the relative pose error over the pairs of :func:`rpe_pairs` (spaced on
+        the reference), as ``evo_rpe --delta D --delta_unit {f,m} [--all_pairs]`` computes it.
 
     Returns
     -------
@@ -425,6 +609,19 @@ def evaluate(
         rpe=rpe(pos, assoc.ref_pos_n, rpe_lengths_m, est_att=att, ref_att=assoc.ref_att),
         nees=_nees(assoc),
         transform=tr,
+        ate_std_m=float(e3.std()),
+        ate_min_m=float(e3.min()),
+        rpe_pairs=None if rpe_delta is None else _pair_error(pos, assoc, att, rpe_delta, rpe_unit, rpe_all_pairs),
+    )
+
+
+def _pair_error(
+    pos: F64, assoc: Associated, att: Rotation | None, delta: float, unit: str, all_pairs: bool
+) -> PairError:
+    i, j = rpe_pairs(assoc.ref_pos_n, delta, unit=unit, all_pairs=all_pairs, tol=0.01 * delta if unit == "m" else 0.0)
+    terr, rerr = relative_errors(pos, assoc.ref_pos_n, i, j, est_att=att, ref_att=assoc.ref_att)
+    return PairError(
+        float(delta), unit, bool(all_pairs), int(i.size), Stats.of(terr), Stats.of(rerr) if rerr is not None else None
     )
 
 

@@ -6,7 +6,8 @@ A run folder (written by ``auvnav run``) holds:
   roll_rad, pitch_rad, yaw_rad, vel_north_m_s, vel_east_m_s, vel_down_m_s``, the six position covariance entries
   ``cov_nn_m2 ... cov_dd_m2`` (same names as a bundle's ``truth.csv``, so either reads the other), and one-sigma
   columns ``sigma_north_m, sigma_east_m, sigma_down_m, sigma_vel_north_m_s, ..., sigma_att_n_rad,
-  sigma_att_e_rad, sigma_att_d_rad`` (attitude error about the ``n`` axes). Groups are present only when known.
+  sigma_att_e_rad, sigma_att_d_rad`` (attitude error about the ``n`` axes), and, when the mission's geodetic
+  origin is known, ``lat_deg, lon_deg, alt_m`` (WGS 84). Groups are present only when known.
 * ``estimators/<name>.csv``: every estimator run, same columns (``fused``, ``smoothed``, ``ins_only``, ...).
 * ``truth.csv``: the bundle's truth or reference, same columns.
 * ``metrics.json``: ``{"reference": ..., "alignment": ..., "estimators": {name: Metrics.to_dict()}}``.
@@ -57,11 +58,13 @@ _COV_IDX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 _SIG_POS = ("sigma_north_m", "sigma_east_m", "sigma_down_m")
 _SIG_VEL = ("sigma_vel_north_m_s", "sigma_vel_east_m_s", "sigma_vel_down_m_s")
 _SIG_ATT = ("sigma_att_n_rad", "sigma_att_e_rad", "sigma_att_d_rad")
+GEO_COLUMNS = ("lat_deg", "lon_deg", "alt_m")
+"""Geodetic columns of a georeferenced run's trajectory CSV (WGS 84 latitude, longitude, ellipsoidal height)."""
 
 SCHEMA = (
     Column("t_s"),
     *(Column(c) for c in _POS),
-    *(Column(c, required=False) for c in _RPY + _VEL + _COV + _SIG_POS + _SIG_VEL + _SIG_ATT),
+    *(Column(c, required=False) for c in _RPY + _VEL + _COV + _SIG_POS + _SIG_VEL + _SIG_ATT + GEO_COLUMNS),
 )
 
 
@@ -74,8 +77,12 @@ def _sigma(cov: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None))
 
 
-def format_trajectory_csv(traj: Trajectory) -> str:
-    """The CSV text of a trajectory in the run-folder format (module docstring)."""
+def format_trajectory_csv(traj: Trajectory, *, geo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> str:
+    """The CSV text of a trajectory in the run-folder format (module docstring).
+
+    ``geo``: latitude, longitude (deg) and ellipsoidal height (m) of each sample, written as the last columns
+    ``lat_deg, lon_deg, alt_m`` (a georeferenced run, :mod:`auvnav.export`); readers ignore them.
+    """
     cols: dict[str, np.ndarray] = {"t_s": traj.t}
     cols.update(zip(_POS, traj.pos_n.T, strict=True))
     if traj.att is not None:
@@ -89,6 +96,8 @@ def format_trajectory_csv(traj: Trajectory) -> str:
         cols.update(zip(_SIG_VEL, _sigma(traj.vel_cov_n).T, strict=True))
     if traj.att_cov is not None:
         cols.update(zip(_SIG_ATT, _sigma(traj.att_cov).T, strict=True))
+    if geo is not None:
+        cols.update(zip(GEO_COLUMNS, geo, strict=True))
     return format_table(cols)
 
 
@@ -157,9 +166,12 @@ def read_trajectory_csv(path: str | Path, *, name: str | None = None) -> Traject
 def load_trajectory(path: str | Path, *, name: str | None = None) -> Trajectory:
     """Read a trajectory from a TUM file (``.tum``/``.txt``), a trajectory CSV, or a bundle folder's truth.
 
-    A folder is read as a mission bundle and its ``truth`` (else ``reference``) stream is returned.
+    A folder is read as a mission bundle and its ``truth`` (else ``reference``) stream is returned; a run folder
+    (no ``mission.toml`` but a ``truth.csv``) gives its ``truth.csv``.
     """
     path = Path(path)
+    if path.is_dir() and not (path / "mission.toml").exists() and (path / TRUTH_FILE).exists():
+        return read_trajectory_csv(path / TRUTH_FILE, name=name or "truth")
     if path.is_dir():
         from ..io import read_bundle
 
@@ -245,25 +257,48 @@ def _estimator_files(run_dir: Path) -> list[Path]:
     return files
 
 
+def _reference(truth: str | Path | Trajectory | None, est: Path) -> tuple[Trajectory, str]:
+    if isinstance(truth, Trajectory):
+        return truth, truth.name
+    if truth is None:
+        tpath = est / TRUTH_FILE if est.is_dir() else None
+        if tpath is None or not tpath.exists():
+            where = f"no {TRUTH_FILE} in the run folder" if est.is_dir() else "a single trajectory file has no truth"
+            raise DataError(f"{est}: {where}; give the reference with --ref FILE")
+    else:
+        tpath = Path(truth)
+    return load_trajectory(tpath, name="truth"), str(tpath)
+
+
 def evaluate_run(
     run_dir: str | Path,
     *,
     truth: str | Path | Trajectory | None = None,
     config: EvalConfig = EvalConfig(),
     align: str | None = None,
+    rpe_delta: float | None = None,
+    rpe_unit: str = "frames",
+    rpe_all_pairs: bool = False,
 ) -> RunEvaluation:
-    """Evaluate every estimator trajectory of a run folder.
+    """Evaluate every estimator trajectory of a run folder, or one trajectory file.
+
+    Reads only: nothing in ``run_dir`` is written (:func:`write_metrics_json` or ``auvnav eval --save DIR``
+    write the results elsewhere).
 
     Parameters
     ----------
     run_dir : str or Path
-        A folder written by ``auvnav run`` (or any folder with a ``trajectory.csv``).
+        A folder written by ``auvnav run`` (or any folder with a ``trajectory.csv``), or one trajectory file
+        (TUM ``.tum``/``.txt`` or a trajectory CSV).
     truth : path or Trajectory, optional
-        The reference (TUM file, trajectory CSV or bundle folder); default ``run_dir/truth.csv``.
+        The reference: a TUM file, a trajectory CSV, a bundle folder (its truth, else its reference) or a run
+        folder (its ``truth.csv``); default ``run_dir/truth.csv``.
     config : EvalConfig
         Segment lengths, gap limit, default alignment.
     align : str, optional
         Overrides ``config.align``.
+    rpe_delta, rpe_unit, rpe_all_pairs
+        Also the ``evo_rpe``-style relative pose error (see :func:`~auvnav.eval.evaluate`).
 
     Returns
     -------
@@ -272,21 +307,18 @@ def evaluate_run(
     Raises
     ------
     DataError
-        Not a run folder, no reference, unreadable files, no overlap with the reference.
+        Not a run folder or trajectory file, no reference, unreadable files, no overlap with the reference.
     """
     run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise DataError(f"{run_dir}: run folder not found")
-    files = _estimator_files(run_dir)
-    if not files:
-        raise DataError(f"{run_dir}: no {TRAJECTORY_FILE} or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
-    if isinstance(truth, Trajectory):
-        ref, ref_name = truth, truth.name
+    if run_dir.is_dir():
+        files = _estimator_files(run_dir)
+        if not files:
+            raise DataError(f"{run_dir}: no {TRAJECTORY_FILE} or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
+    elif run_dir.exists():
+        files = [run_dir]
     else:
-        tpath = Path(truth) if truth is not None else run_dir / TRUTH_FILE
-        if truth is None and not tpath.exists():
-            raise DataError(f"{run_dir}: no {TRUTH_FILE} in the run folder; give the reference with --truth FILE")
-        ref, ref_name = load_trajectory(tpath, name="truth"), str(tpath)
+        raise DataError(f"{run_dir}: run folder not found")
+    ref, ref_name = _reference(truth, run_dir)
     mode = align if align is not None else config.align
     out = [
         evaluate(
@@ -295,6 +327,9 @@ def evaluate_run(
             align=mode,
             rpe_lengths_m=config.rpe_lengths_m,
             max_gap_s=config.max_gap_s,
+            rpe_delta=rpe_delta,
+            rpe_unit=rpe_unit,
+            rpe_all_pairs=rpe_all_pairs,
         )
         for f in files
     ]

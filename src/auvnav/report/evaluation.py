@@ -1,0 +1,116 @@
+"""``auvnav eval``: evaluate any trajectory file or run folder and write the results into a folder of their own.
+
+The evaluated files are only read: a run folder's own ``metrics.json`` is never rewritten (the run wrote it; a
+different reference or alignment goes to a folder of its own). The results folder (``--save DIR``; by default
+``RUN/eval`` for a run folder, nothing for a single file) is an auvnav output of kind ``eval``
+(:func:`auvnav.outputs.output_dir`: marker file, ``--overwrite``, atomic swap, never holding an input) and holds
+
+* ``metrics.json``: :meth:`auvnav.eval.RunEvaluation.to_dict`;
+* ``errors/<estimator>.csv``: ``t_s, err_north_m, err_east_m, err_down_m, err_m`` (after the alignment) and
+  ``sigma_north_m ...`` when the estimate has covariances;
+* ``ape.png`` (error norm of every estimator against time) and ``errors.png`` (per axis with +-3 sigma bands).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..eval import (
+    METRICS_FILE,
+    EvalConfig,
+    RunEvaluation,
+    evaluate_run,
+    load_trajectory,
+    position_errors,
+    write_metrics_json,
+)
+from ..eval.runfiles import _estimator_files, _reference
+from ..io import format_table
+from ..io.atomic import atomic_write_text
+from ..outputs import check_output_dir, output_dir
+from ..plot import plot_error_norms, plot_errors
+
+__all__ = ["DEFAULT_EVAL_DIR", "eval_to_folder"]
+
+DEFAULT_EVAL_DIR = "eval"
+"""Where the results of a run folder's evaluation go by default (inside the run, a folder of its own)."""
+
+
+def eval_to_folder(
+    est: str | Path,
+    *,
+    truth: str | Path | None = None,
+    save: str | Path | None = None,
+    overwrite: bool = False,
+    config: EvalConfig = EvalConfig(),
+    align: str | None = None,
+    rpe_delta: float | None = None,
+    rpe_unit: str = "frames",
+    rpe_all_pairs: bool = False,
+    inputs: tuple[str | Path | None, ...] = (),
+) -> RunEvaluation:
+    """Evaluate ``est`` (trajectory file or run folder) against ``truth``; with ``save``, write the results there.
+
+    Parameters
+    ----------
+    est : str or Path
+        TUM file, trajectory CSV or run folder (every estimator in it).
+    truth : str or Path, optional
+        Reference (see :func:`auvnav.eval.evaluate_run`).
+    save : str or Path, optional
+        Results folder (module docstring); default ``est/eval`` for a run folder, none for a file. Never an input,
+        inside one or holding one (the default inside the run excepted).
+    overwrite : bool
+        Replace an earlier ``eval`` output there.
+    inputs : sequence of path
+        Further inputs the folder must keep clear of (e.g. the configuration file).
+    config, align, rpe_delta, rpe_unit, rpe_all_pairs
+        As :func:`auvnav.eval.evaluate_run`.
+
+    Returns
+    -------
+    RunEvaluation
+
+    Raises
+    ------
+    DataError
+        Bad inputs (see :func:`auvnav.eval.evaluate_run`).
+    OutputError
+        The results folder may not be written there (:func:`auvnav.outputs.check_output_dir`), or cannot be.
+    """
+    est = Path(est)
+    if save is None and est.is_dir():
+        save, guarded = est / DEFAULT_EVAL_DIR, (truth, *inputs)  # inside the run: allowed for the default only
+    else:
+        guarded = (est, truth, *inputs)
+    if save is not None:
+        check_output_dir(save, kind="eval", inputs=guarded, overwrite=overwrite)
+    kw = {"rpe_delta": rpe_delta, "rpe_unit": rpe_unit, "rpe_all_pairs": rpe_all_pairs}
+    evaluation = evaluate_run(est, truth=truth, config=config, align=align, **kw)
+    if save is None:
+        return evaluation
+    out = Path(save)
+    ref, _ = _reference(truth, est)
+    files = _estimator_files(est) if est.is_dir() else [est]
+    series = {}
+    mode = evaluation.alignment
+    for f in files:
+        tr = load_trajectory(f, name=f.stem)
+        series[tr.name] = position_errors(tr, ref, align=mode, max_gap_s=config.max_gap_s)
+    with output_dir(out, kind="eval", command="auvnav eval", inputs=guarded, overwrite=overwrite) as tmp:
+        write_metrics_json(evaluation, tmp / METRICS_FILE)
+        for name, s in series.items():
+            cols = {"t_s": s.t}
+            cols.update(zip(("err_north_m", "err_east_m", "err_down_m"), s.err_n.T, strict=True))
+            cols["err_m"] = np.linalg.norm(s.err_n, axis=1)
+            if s.sigma_n is not None:
+                cols.update(zip(("sigma_north_m", "sigma_east_m", "sigma_down_m"), s.sigma_n.T, strict=True))
+            if s.yaw_err is not None:
+                cols["err_yaw_rad"] = s.yaw_err
+            atomic_write_text(tmp / "errors" / f"{name}.csv", format_table(cols))
+        title = f"alignment {mode}"
+        plot_error_norms(tmp / "ape.png", series, title=f"position error ({title})")
+        plot_errors(tmp / "errors.png", series, title=f"error and 3-sigma ({title})")
+    return evaluation
