@@ -91,3 +91,39 @@ def test_outputs_read_back(result, tmp_path):
     reasons = {o.paper_fig: o.reason for o in index.omitted}
     assert reasons["6"] == "the bundle has no sonar pings"
     assert reasons["2-5"] == "the run used no camera stream"
+
+
+def test_georeferenced_outputs_when_the_origin_is_known(result, tmp_path):
+    from auvnav.export import Georef, read_geojson_tracks
+
+    res, _ = result
+    assert not Georef.from_mission(res.bundle.meta).geodetic  # the simulator places no origin: local CRS
+    write_outputs(dataclasses.replace(res, config=load_config(overrides=["run.figures=false"])), tmp_path / "local")
+    geo = json.loads((tmp_path / "local" / "georef.json").read_text())
+    assert geo["georeferenced"] is False and "ENGCRS" in geo["crs_wkt"]
+    assert "lat_deg" not in (tmp_path / "local" / "trajectory.csv").read_text().splitlines()[0]
+    assert not (tmp_path / "local" / "trajectory.kml").exists()
+
+    mission = res.bundle.meta.mission.model_copy(
+        update={"origin_lat_deg": 41.98, "origin_lon_deg": 2.8, "origin_alt_m": 50.0, "start_unix_s": 1.7e9}
+    )
+    bundle = dataclasses.replace(res.bundle, meta=res.bundle.meta.model_copy(update={"mission": mission}))
+    cfg = load_config(overrides=["run.figures=false"])
+    out = tmp_path / "geo"
+    write_outputs(dataclasses.replace(res, bundle=bundle, config=cfg), out)
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[-3:] == ["lat_deg", "lon_deg", "alt_m"]
+    rows = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    g = Georef.read(out)
+    assert g.geodetic and g.start_unix_s == 1.7e9
+    back = g.geodetic_to_ned(rows[:, -3], rows[:, -2], rows[:, -1])
+    assert np.abs(back - res.main.pos_n).max() < 1e-3
+    tracks = read_geojson_tracks(out / "trajectory.geojson")
+    assert set(tracks) == set(res.estimates) | {res.reference_kind}
+    assert np.abs(tracks["fused"][1] - res.main.pos_n).max() < 1e-3
+    assert (out / "trajectory.kml").exists()
+    tum = read_tum(out / "tum" / "fused.tum")
+    np.testing.assert_allclose(tum.t, res.main.t + 1.7e9, atol=1e-6)
+    assert {p.stem for p in (out / "tum").glob("*.tum")} == set(tracks)
+    nis = np.loadtxt(out / "nis" / "dvl.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(nis[:, 1], res.fusion.nis["dvl"])

@@ -9,7 +9,9 @@ Public API
     bundle's truth (else its reference).
 ``write_outputs(result, folder, *, background=None, progress=None, extra=None, pool=None) -> FigureIndex``
     Everything of a run folder except ``report.html`` (written by :mod:`auvnav.report`): ``trajectory.csv``,
-    ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv`` + ``truth.tum``, ``metrics.json``,
+    ``trajectory.tum``, ``estimators/*.csv``, ``truth.csv`` + ``truth.tum``, ``metrics.json``, ``nis/<sensor>.csv``,
+    the georeferenced files of :func:`auvnav.export.write_geo_outputs` (``georef.json``, ``trajectory.geojson``,
+    ``trajectory.kml``, ``tum/*.tum``, ``maps/*.tif`` + ``.png``),
     ``relative_<source>.csv`` (the sonar/camera relative motions fed to the filter), ``sonar_map.png``,
     ``camera_mosaic.png``, ``figures/*.png`` with ``figures/figures.json``, ``run.json`` (``wall_s`` is the measured
     wall time of :func:`run_mission` plus the outputs and figures; ``timings_s`` has each stage from its start to
@@ -69,6 +71,8 @@ from .eval import (
     nis_summary,
     position_errors,
 )
+from .export import Georef, geo_columns, write_geo_outputs
+from .io import format_table
 from .io.atomic import atomic_write_text
 from .plot import FIGURES_DIR, FigureEntry, FigureIndex, MapLayer, NisSeries, OmittedFigure
 from .types import CameraSpec, MissionBundle, RelativeMotions, Trajectory
@@ -122,6 +126,9 @@ class RunResult:
     mosaic_kind : str or None
         How its frames were placed: ``"pose"`` (each frame on the floor with the smoothed, else fused, pose, the
         altimeter height and the camera mounting) or ``"chain"`` (the odometry's pair homographies chained).
+    mosaic_ne_from_canvas : ndarray, shape (3, 3), or None
+        For a ``"pose"`` mosaic, the homography from its canvas pixels to floor (north, east) metres (what
+        georeferences it, :func:`auvnav.export.mosaic_grid`).
     evaluation : RunEvaluation or None
         Metrics of every estimate against ``reference``.
     timings : dict of str to float
@@ -155,6 +162,7 @@ class RunResult:
     sonar_track: Trajectory | None = None
     mosaic: Any = None
     mosaic_kind: str | None = None
+    mosaic_ne_from_canvas: np.ndarray | None = None
     evaluation: RunEvaluation | None = None
     timings: dict[str, float] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
@@ -444,11 +452,11 @@ def run_mission(
             if "sonar" in relative:
                 sonar_track = _sonar_track(relative["sonar"], estimates["fused"], sonar_trajectory)
 
-    mosaic = mosaic_kind = None
+    mosaic = mosaic_kind = mosaic_ne = None
     if "camera" in reports:
         with clock.stage("mosaic"):
             try:
-                mosaic, mosaic_kind = _mosaic(
+                mosaic, mosaic_kind, mosaic_ne = _mosaic(
                     bundle,
                     reports["camera"],
                     cfg,
@@ -501,6 +509,7 @@ def run_mission(
         sonar_track=sonar_track,
         mosaic=mosaic,
         mosaic_kind=mosaic_kind,
+        mosaic_ne_from_canvas=mosaic_ne,
         evaluation=evaluation,
         timings=clock.timings,
         notes=tuple(notes),
@@ -1055,7 +1064,7 @@ def _run_pool(
 
 def _mosaic(
     bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int, fused: Trajectory | None = None
-) -> tuple[Any, str]:
+) -> tuple[Any, str, np.ndarray | None]:
     """Camera mosaic of ``cfg.run.mosaic_max_frames`` consecutive used frames from the middle of the mission.
 
     With the camera's intrinsics and mounting, an altimeter and a fused trajectory with attitude, every frame is
@@ -1064,7 +1073,8 @@ def _mosaic(
     adds its perspective error; with the survey's oblique camera the chained strip narrows and bends within a
     hundred frames). Otherwise the frames are chained by the odometry's pair homographies (paper Section II-D;
     a failed pair takes the previous pair's homography, the identity at the start), top-down from the first
-    frame's height and tilt when the altimeter gives them. Returns the mosaic and how it was placed.
+    frame's height and tilt when the altimeter gives them. Returns the mosaic, how it was placed and, placed by
+    poses, the homography from its canvas to (north, east) metres (else None).
     """
     from .vision import build_mosaic, read_image
 
@@ -1105,7 +1115,8 @@ def _mosaic(
             kw["reference"] = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
             kw["roi"] = floor_roi(spec, roll=r, pitch=p)
             try:
-                return build_mosaic(images, Hp, config=cfg.vision, **kw), "pose"
+                mos = build_mosaic(images, Hp, config=cfg.vision, **kw)
+                return mos, "pose", G[0] @ np.linalg.inv(mos.canvas_from_frame[0])
             except DataError:
                 pass
         r = p = 0.0
@@ -1115,11 +1126,11 @@ def _mosaic(
         kw["reference"] = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
         kw["roi"] = floor_roi(spec, roll=r, pitch=p)
     try:
-        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision, **kw), "chain"
+        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision, **kw), "chain", None
     except DataError:
         if not kw:
             raise
-        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision), "chain"
+        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision), "chain", None
 
 
 def _camera_heights(rng_m: np.ndarray, att: Any, spec: CameraSpec, mount: Any) -> np.ndarray:
@@ -1590,9 +1601,13 @@ def write_outputs(
     clock = _Clock(progress)
     t_start = time.perf_counter()
 
+    georef = Georef.from_mission(result.bundle.meta)
+
     def tables() -> None:
         with clock.stage("outputs"):
-            atomic_write_text(folder / TRAJECTORY_FILE, format_trajectory_csv(result.main))
+            atomic_write_text(
+                folder / TRAJECTORY_FILE, format_trajectory_csv(result.main, geo=geo_columns(result.main, georef))
+            )
             atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
             for name, tr in result.estimates.items():
                 atomic_write_text(folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr))
@@ -1605,6 +1620,23 @@ def write_outputs(
                 )
             for src, rel in result.relative.items():
                 atomic_write_text(folder / f"relative_{src}.csv", _relative_csv(rel))
+            tracks = dict(result.estimates)
+            if result.reference is not None:
+                tracks[result.reference_kind or "truth"] = result.reference
+            write_geo_outputs(
+                folder,
+                tracks,
+                georef,
+                sonar_map=result.sonar_map,
+                mosaic=result.mosaic,
+                mosaic_ne_from_canvas=result.mosaic_ne_from_canvas,
+            )
+            fres = result.fusion
+            for sensor, v in (getattr(fres, "nis", None) or {}).items():
+                if len(v):  # each update's NIS and its degrees of freedom (the interactive report's input)
+                    dof = np.broadcast_to(np.asarray(fres.nis_dof[sensor], dtype=np.float64), np.shape(v))
+                    cols = {"t_s": np.asarray(fres.nis_t[sensor]), "nis": np.asarray(v), "dof": dof}
+                    atomic_write_text(folder / "nis" / f"{sensor}.csv", format_table(cols))
 
     index = FigureIndex()
     if result.parallel.get("workers", 1) <= 1:

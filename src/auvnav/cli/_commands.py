@@ -13,3 +13,4 @@ from . import demo  # noqa: F401
 from . import simulate  # noqa: F401
 from . import import_sonar  # noqa: F401
 from . import merge_cmd  # noqa: F401
+from . import export_cmd  # noqa: F401

@@ -1,0 +1,64 @@
+"""Outputs for other tools (layer L6, beside ``plot`` and ``config``): georeferenced tracks and maps, TUM/KITTI
+files, and a Foxglove MCAP recording of a run.
+
+Public API
+----------
+``Georef(lat_deg, lon_deg, alt_m, start_unix_s, source)``, ``Georef.from_mission(meta)``, ``Georef.read(run_dir)``
+    Where ``n`` lies on the Earth: ``ned_to_geodetic``, ``geodetic_to_ned``, ``crs_wkt`` (a local transverse
+    Mercator on WGS 84, else :data:`LOCAL_CRS_WKT`), ``unix_times``.
+``write_geo_outputs(folder, tracks, georef, *, sonar_map=None, mosaic=None, mosaic_ne_from_canvas=None)``
+    A run folder's ``georef.json``, ``trajectory.geojson``/``.kml``, ``tum/*.tum``, north-up ``maps/*.tif``/``.png``.
+``geo_columns(traj, georef)``
+    The ``lat_deg, lon_deg, alt_m`` columns of ``trajectory.csv``.
+``export_run(run_dir, out, *, formats, overwrite=False, bundle=None)``
+    ``auvnav export``: any of ``geojson, kml, tum, kitti, geotiff, mcap`` from a finished run folder.
+``format_geojson``, ``format_kml``, ``read_geojson_tracks``, ``read_kml_tracks``, ``format_tum_absolute``,
+``format_kitti``, ``write_tracks``
+    The track formats (:mod:`auvnav.export.tracks`).
+``NorthUpGrid``, ``write_geotiff``, ``read_geotiff``, ``write_png``, ``sonar_grid``, ``mosaic_grid``
+    North-up rasters (:mod:`auvnav.export.rasters`).
+``write_run_mcap(run_dir, path, ...)``, ``read_mcap_messages(path)``
+    Foxglove MCAP (:mod:`auvnav.export.mcap`).
+"""
+
+from .geo import GEOREF_FILE, LOCAL_CRS_WKT, Georef
+from .mcap import SCHEMAS, read_mcap_messages, write_run_mcap
+from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
+from .run import FORMATS, MAPS_DIR, export_run, geo_columns, mosaic_grid, run_tracks, sonar_grid, write_geo_outputs
+from .tracks import (
+    format_geojson,
+    format_kitti,
+    format_kml,
+    format_tum_absolute,
+    read_geojson_tracks,
+    read_kml_tracks,
+    write_tracks,
+)
+
+__all__ = [
+    "FORMATS",
+    "GEOREF_FILE",
+    "LOCAL_CRS_WKT",
+    "MAPS_DIR",
+    "Georef",
+    "NorthUpGrid",
+    "SCHEMAS",
+    "export_run",
+    "format_geojson",
+    "format_kitti",
+    "format_kml",
+    "format_tum_absolute",
+    "geo_columns",
+    "mosaic_grid",
+    "read_geojson_tracks",
+    "read_geotiff",
+    "read_kml_tracks",
+    "read_mcap_messages",
+    "run_tracks",
+    "sonar_grid",
+    "write_geo_outputs",
+    "write_geotiff",
+    "write_png",
+    "write_run_mcap",
+    "write_tracks",
+]

@@ -1,0 +1,367 @@
+"""A run as a Foxglove MCAP recording: JSON messages under Foxglove's schema names, so Foxglove shows them natively.
+
+Every channel uses message encoding ``json`` and a ``jsonschema`` schema named after the Foxglove schema it
+follows (``foxglove.PoseInFrame`` ...); the schema text is written here from the field lists of Foxglove's
+published message schemas (bytes fields are base64 strings in JSON, as Foxglove expects). Frame ``ned`` is the
+navigation frame ``n`` (x north, y east, z down). Channels:
+
+* ``/<estimator>/pose`` (``foxglove.PoseInFrame``): position and ``R_nb`` of every estimator and the truth;
+* ``/<estimator>/covariance`` (``foxglove.SceneUpdate``): the 3-sigma position ellipsoid (a sphere primitive
+  rotated onto the covariance's eigenvectors, sized ``2 * 3 * sqrt(eigenvalue)`` per axis);
+* ``/<estimator>/fix`` (``foxglove.LocationFix``): latitude/longitude/height with the ENU position covariance,
+  when the run is georeferenced;
+* ``/sonar/ping`` (``foxglove.LaserScan``): each ping as a one-beam scan (``ranges`` the bin ranges, m,
+  ``intensities`` the echoes) in frame ``sonar`` at its head angle;
+* ``/camera/image`` (``foxglove.CompressedImage``): the camera files as recorded (PNG/JPEG bytes);
+* ``/map/<name>`` (``foxglove.Grid``): the run's north-up maps (``maps/*.tif``) as float32 grids in ``ned``.
+
+Log times are Unix nanoseconds when the start time is known, else mission time from 0.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..atomic import atomic_write_bytes
+from ..errors import DataError
+from ..types import Trajectory
+from .geo import Georef
+
+__all__ = ["SCHEMAS", "read_mcap_messages", "write_run_mcap"]
+
+_TIME = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}},
+}
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
+_COLOR = {"type": "object", "properties": {k: {"type": "number"} for k in ("r", "g", "b", "a")}}
+_BYTES = {"type": "string", "contentEncoding": "base64"}
+_NUMS = {"type": "array", "items": {"type": "number"}}
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "pose": _POSE,
+    },
+    "foxglove.LocationFix": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "latitude": {"type": "number"},
+        "longitude": {"type": "number"},
+        "altitude": {"type": "number"},
+        "position_covariance": {**_NUMS, "minItems": 9, "maxItems": 9},
+        "position_covariance_type": {"type": "integer"},
+    },
+    "foxglove.SceneUpdate": {
+        "deletions": {"type": "array"},
+        "entities": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "frame_id": {"type": "string"},
+                    "id": {"type": "string"},
+                    "lifetime": _TIME,
+                    "frame_locked": {"type": "boolean"},
+                    "spheres": {
+                        "type": "array",
+                        "items": {
+                            "type": "object",
+                            "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR},
+                        },
+                    },
+                },
+            },
+        },
+    },
+    "foxglove.LaserScan": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "pose": _POSE,
+        "start_angle": {"type": "number"},
+        "end_angle": {"type": "number"},
+        "ranges": _NUMS,
+        "intensities": _NUMS,
+    },
+    "foxglove.CompressedImage": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "data": _BYTES,
+        "format": {"type": "string"},
+    },
+    "foxglove.Grid": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "pose": _POSE,
+        "column_count": {"type": "integer"},
+        "cell_size": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}}},
+        "row_stride": {"type": "integer"},
+        "cell_stride": {"type": "integer"},
+        "fields": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "name": {"type": "string"},
+                    "offset": {"type": "integer"},
+                    "type": {"type": "integer"},
+                },
+            },
+        },
+        "data": _BYTES,
+    },
+}
+"""JSON Schemas (property lists) of the Foxglove messages written."""
+
+_FLOAT32 = 7  # foxglove.NumericType.FLOAT32
+_IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+
+
+def _schema_bytes(name: str) -> bytes:
+    return json.dumps({"title": name, "type": "object", "properties": SCHEMAS[name]}).encode()
+
+
+def _stamp(ns: int) -> dict[str, int]:
+    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
+
+
+def _pose(p: NDArray, q_xyzw: NDArray) -> dict[str, Any]:
+    return {
+        "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
+        "orientation": {"x": float(q_xyzw[0]), "y": float(q_xyzw[1]), "z": float(q_xyzw[2]), "w": float(q_xyzw[3])},
+    }
+
+
+class _Out:
+    def __init__(self, writer: Any) -> None:
+        self.w = writer
+        self.schemas: dict[str, int] = {}
+        self.channels: dict[str, int] = {}
+        self.count = 0
+
+    def send(self, topic: str, schema: str, ns: int, msg: dict[str, Any]) -> None:
+        if schema not in self.schemas:
+            self.schemas[schema] = self.w.register_schema(schema, "jsonschema", _schema_bytes(schema))
+        if topic not in self.channels:
+            self.channels[topic] = self.w.register_channel(topic, "json", self.schemas[schema])
+        data = json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+        self.w.add_message(self.channels[topic], log_time=ns, data=data, publish_time=ns)
+        self.count += 1
+
+
+def _ellipsoid(cov: NDArray) -> tuple[NDArray, NDArray]:
+    """Rotation quaternion (xyzw) onto the eigenvectors and the 3-sigma full axis lengths of a covariance."""
+    from scipy.spatial.transform import Rotation
+
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    if np.linalg.det(V) < 0:
+        V[:, 0] = -V[:, 0]
+    return Rotation.from_matrix(V).as_quat(), 6.0 * np.sqrt(np.clip(w, 0.0, None))
+
+
+def write_run_mcap(
+    run_dir: str | Path,
+    path: str | Path,
+    *,
+    tracks: dict[str, Trajectory],
+    georef: Georef,
+    bundle: str | Path | None = None,
+    max_images: int = 600,
+    max_pings: int = 200_000,
+) -> Path:
+    """Write a run folder (its tracks, maps and, from its bundle, sonar pings and camera images) as MCAP.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder (``maps/*.tif``; ``run.json``'s ``bundle`` is the default ``bundle``).
+    path : str or Path
+        The ``.mcap`` file (written atomically).
+    tracks : dict of str to Trajectory
+        The estimators (and truth) to write.
+    georef : Georef
+    bundle : str or Path, optional
+        The mission bundle with the sonar and camera streams; without one (or a missing one) those channels
+        are left out.
+    max_images, max_pings : int
+        At most this many camera images / sonar pings, evenly spaced.
+
+    Returns
+    -------
+    Path
+    """
+    from io import BytesIO
+
+    from mcap.writer import Writer
+
+    run_dir = Path(run_dir)
+    t_all = np.concatenate([tr.t for tr in tracks.values()]) if tracks else np.zeros(1)
+    unix0 = georef.start_unix_s
+    shift = float(unix0) if unix0 is not None else -min(0.0, float(t_all.min()))
+
+    def ns(t: float) -> int:
+        return int(round((float(t) + shift) * 1e9))
+
+    buf = BytesIO()
+    w = Writer(buf)
+    w.start(profile="", library="auvnav")
+    out = _Out(w)
+    for name, tr in tracks.items():
+        q = tr.att.as_quat() if tr.att is not None else np.tile([0.0, 0.0, 0.0, 1.0], (len(tr), 1))
+        geo = georef.ned_to_geodetic(tr.pos_n) if georef.geodetic else None
+        for k in range(len(tr)):
+            stamp = ns(tr.t[k])
+            out.send(
+                f"/{name}/pose",
+                "foxglove.PoseInFrame",
+                stamp,
+                {"timestamp": _stamp(stamp), "frame_id": "ned", "pose": _pose(tr.pos_n[k], q[k])},
+            )
+            if tr.pos_cov_n is not None:
+                qe, size = _ellipsoid(tr.pos_cov_n[k])
+                sphere = {
+                    "pose": _pose(tr.pos_n[k], qe),
+                    "size": {"x": float(size[0]), "y": float(size[1]), "z": float(size[2])},
+                    "color": {"r": 1.0, "g": 0.3, "b": 0.2, "a": 0.35},
+                }
+                ent = {
+                    "timestamp": _stamp(stamp),
+                    "frame_id": "ned",
+                    "id": f"{name}-3sigma",
+                    "lifetime": _stamp(0),
+                    "frame_locked": False,
+                    "spheres": [sphere],
+                }
+                out.send(f"/{name}/covariance", "foxglove.SceneUpdate", stamp, {"deletions": [], "entities": [ent]})
+            if geo is not None:
+                # NED covariance -> ENU (swap north/east, negate down)
+                P = tr.pos_cov_n[k] if tr.pos_cov_n is not None else np.zeros((3, 3))
+                T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+                fix = {
+                    "timestamp": _stamp(stamp),
+                    "frame_id": "ned",
+                    "latitude": float(geo[0][k]),
+                    "longitude": float(geo[1][k]),
+                    "altitude": float(geo[2][k]),
+                    "position_covariance": (T @ P @ T.T).ravel().tolist(),
+                    "position_covariance_type": 3 if tr.pos_cov_n is not None else 0,
+                }
+                out.send(f"/{name}/fix", "foxglove.LocationFix", stamp, fix)
+    t_map = ns(float(t_all.min()))
+    maps = sorted((run_dir / "maps").glob("*.tif")) if (run_dir / "maps").is_dir() else []
+    for tif in maps:
+        from .rasters import read_geotiff
+
+        bands, _, tr_aff, _ = read_geotiff(tif)
+        if bands.shape[0] != 1:
+            grid = bands.mean(axis=0)
+        else:
+            grid = bands[0]
+        south_up = np.asarray(grid[::-1], dtype=np.float32)  # row = north index from the south edge
+        h, wd = south_up.shape
+        cell = float(tr_aff.a)
+        north_min = float(tr_aff.f) - h * cell
+        # Grid cells: x (columns) along ned x = north, y (rows) along ned y = east
+        data = np.ascontiguousarray(south_up.T)
+        out.send(
+            f"/map/{tif.stem}",
+            "foxglove.Grid",
+            t_map,
+            {
+                "timestamp": _stamp(t_map),
+                "frame_id": "ned",
+                "pose": _pose(np.array([north_min, float(tr_aff.c), 0.0]), np.array([0.0, 0.0, 0.0, 1.0])),
+                "column_count": int(h),
+                "cell_size": {"x": cell, "y": cell},
+                "row_stride": int(h * 4),
+                "cell_stride": 4,
+                "fields": [{"name": "intensity", "offset": 0, "type": _FLOAT32}],
+                "data": base64.b64encode(data.astype("<f4").tobytes()).decode("ascii"),
+            },
+        )
+        del wd
+    bpath = _bundle_path(run_dir, bundle)
+    if bpath is not None:
+        from ..io import read_bundle
+
+        b = read_bundle(bpath, streams=("sonar", "camera"))
+        if b.sonar is not None:
+            s = b.sonar
+            for k in np.unique(np.linspace(0, len(s.t) - 1, min(len(s.t), max_pings)).round().astype(int)):
+                nb = int(s.n_bins[k])
+                stamp = ns(s.t[k])
+                out.send(
+                    "/sonar/ping",
+                    "foxglove.LaserScan",
+                    stamp,
+                    {
+                        "timestamp": _stamp(stamp),
+                        "frame_id": "sonar",
+                        "pose": _IDENTITY,
+                        "start_angle": float(s.angle[k]),
+                        "end_angle": float(s.angle[k]),
+                        "ranges": (s.range0[k] + s.bin_size[k] * np.arange(nb)).round(4).tolist(),
+                        "intensities": np.asarray(s.bins[k, :nb], dtype=np.float64).round(3).tolist(),
+                    },
+                )
+        if b.camera is not None and b.camera.files:
+            c = b.camera
+            for k in np.unique(np.linspace(0, len(c.t) - 1, min(len(c.t), max_images)).round().astype(int)):
+                f = c.path(int(k))
+                fmt = f.suffix.lower().lstrip(".").replace("jpg", "jpeg")
+                stamp = ns(c.t[k])
+                out.send(
+                    "/camera/image",
+                    "foxglove.CompressedImage",
+                    stamp,
+                    {
+                        "timestamp": _stamp(stamp),
+                        "frame_id": "camera",
+                        "data": base64.b64encode(f.read_bytes()).decode("ascii"),
+                        "format": fmt,
+                    },
+                )
+    w.finish()
+    path = Path(path)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def _bundle_path(run_dir: Path, bundle: str | Path | None) -> Path | None:
+    if bundle is not None:
+        p = Path(bundle)
+        if not (p / "mission.toml").exists():
+            raise DataError(f"{p}: --bundle is not a mission bundle (no mission.toml)")
+        return p
+    try:
+        run = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    p = run.get("bundle")
+    if p and (Path(p) / "mission.toml").exists():
+        return Path(p)
+    return run_dir / "bundle" if (run_dir / "bundle" / "mission.toml").exists() else None  # auvnav demo's layout
+
+
+def read_mcap_messages(path: str | Path) -> list[tuple[str, str, int, dict[str, Any]]]:
+    """Every message of an MCAP file: (topic, schema name, log time ns, decoded JSON), in log-time order."""
+    from mcap.reader import make_reader
+
+    out = []
+    try:
+        with open(path, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+                out.append((channel.topic, schema.name if schema else "", message.log_time, json.loads(message.data)))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable MCAP file ({exc})") from None
+    return out

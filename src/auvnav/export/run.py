@@ -1,0 +1,204 @@
+"""The georeferenced outputs of a run folder, and ``auvnav export RUN --format ...`` from a finished run.
+
+:func:`write_geo_outputs` is what ``auvnav run`` calls while it writes the run folder:
+
+* ``georef.json``: the origin, start time and CRS (:class:`~auvnav.export.geo.Georef`), or that there is none;
+* ``trajectory.geojson`` (every estimator, and the truth) and ``trajectory.kml`` (only with a geodetic origin);
+* ``tum/<estimator>.tum``: one TUM file per estimator (absolute Unix times when the start time is known);
+* ``maps/sonar_map.tif`` / ``maps/sonar_map.png``: the sonar intensity map, north-up, float32 (0: never seen);
+* ``maps/camera_mosaic.tif`` / ``maps/camera_mosaic.png``: the camera mosaic resampled north-up on a metric
+  grid, when it was placed with the navigation poses (a chained-homography mosaic has no metric frame).
+
+:func:`export_run` rebuilds any of ``geojson, kml, tum, kitti, geotiff, mcap`` from a finished run folder into
+a folder of its own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..atomic import atomic_write_text
+from ..errors import DataError
+from ..eval import ESTIMATORS_DIR, TRUTH_FILE, load_trajectory
+from ..eval.runfiles import _estimator_files
+from ..outputs import check_output_dir, output_dir
+from ..types import Trajectory
+from .geo import GEOREF_FILE, Georef
+from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
+from .tracks import write_tracks
+
+__all__ = ["FORMATS", "MAPS_DIR", "export_run", "geo_columns", "mosaic_grid", "sonar_grid", "write_geo_outputs"]
+
+FORMATS = ("geojson", "kml", "tum", "kitti", "geotiff", "mcap")
+MAPS_DIR = "maps"
+
+
+def geo_columns(traj: Trajectory, georef: Georef) -> tuple[NDArray, NDArray, NDArray] | None:
+    """Latitude, longitude (deg) and height (m) of a trajectory's samples; None without a geodetic origin."""
+    return georef.ned_to_geodetic(traj.pos_n) if georef.geodetic else None
+
+
+def sonar_grid(sonar_map: Any) -> NorthUpGrid:
+    """The north-up raster of a :class:`auvnav.sonar.SonarMap` (mean intensity, float32, 0 = never observed)."""
+    n0, e0 = (float(v) for v in sonar_map.origin_n)
+    img = np.asarray(sonar_map.intensity, dtype=np.float32)
+    return NorthUpGrid.from_grid(img, north_min_m=n0, east_min_m=e0, cell_m=float(sonar_map.cell_m), nodata=None)
+
+
+def mosaic_grid(mosaic: Any, ne_from_canvas: NDArray, *, cell_m: float | None = None) -> NorthUpGrid:
+    """Resample a camera mosaic north-up on a metric grid.
+
+    Parameters
+    ----------
+    mosaic : auvnav.vision.Mosaic
+        The mosaic (``image`` uint8, grey or BGR; ``coverage``).
+    ne_from_canvas : ndarray, shape (3, 3)
+        Homography from canvas pixels ``(x, y, 1)`` to floor ``(north, east, 1)`` metres.
+    cell_m : float, optional
+        Output pixel size, m (default: the canvas' own mean pixel size at the covered centre).
+
+    Returns
+    -------
+    NorthUpGrid
+        uint8 grey or RGB; uncovered pixels 0.
+    """
+    import cv2
+
+    M = np.asarray(ne_from_canvas, dtype=np.float64)
+    ys, xs = np.nonzero(mosaic.coverage)
+    if xs.size == 0:
+        raise DataError("camera mosaic: no covered pixel to georeference")
+    corners = np.array(
+        [[xs.min(), ys.min()], [xs.max() + 1, ys.min()], [xs.min(), ys.max() + 1], [xs.max() + 1, ys.max() + 1]],
+        dtype=np.float64,
+    )
+    h = np.column_stack([corners, np.ones(4)]) @ M.T
+    ne = h[:, :2] / h[:, 2:3]
+    if cell_m is None:
+        c = np.array([xs.mean(), ys.mean(), 1.0])
+        J = np.array([M @ (c + d) for d in ([0, 0, 0], [1, 0, 0], [0, 1, 0])])
+        J = J[:, :2] / J[:, 2:3]
+        cell_m = float(np.sqrt(abs(np.linalg.det(np.column_stack([J[1] - J[0], J[2] - J[0]])))))
+    if not cell_m > 0:
+        raise DataError("camera mosaic: degenerate canvas-to-floor mapping")
+    n_lo, n_hi = float(ne[:, 0].min()), float(ne[:, 0].max())
+    e_lo, e_hi = float(ne[:, 1].min()), float(ne[:, 1].max())
+    W = int(np.ceil((e_hi - e_lo) / cell_m))
+    H = int(np.ceil((n_hi - n_lo) / cell_m))
+    if W * H > 64e6:
+        raise DataError(f"camera mosaic: a north-up grid of {W} x {H} pixels is too large")
+    # (north, east) -> output pixel (col, row) in OpenCV's convention (integer coordinates at pixel centres, so
+    # the centre of pixel (col, row) is east e_lo + (col + 0.5) cell, north n_hi - (row + 0.5) cell)
+    out_from_ne = np.array(
+        [[0.0, 1.0 / cell_m, -e_lo / cell_m - 0.5], [-1.0 / cell_m, 0.0, n_hi / cell_m - 0.5], [0.0, 0.0, 1.0]]
+    )
+    out_from_canvas = out_from_ne @ M
+    img = np.asarray(mosaic.image)
+    warped = cv2.warpPerspective(img, out_from_canvas, (W, H), flags=cv2.INTER_LINEAR, borderValue=0)
+    cov = cv2.warpPerspective(mosaic.coverage.astype(np.uint8), out_from_canvas, (W, H), flags=cv2.INTER_NEAREST)
+    warped[cov == 0] = 0
+    if warped.ndim == 3:
+        warped = warped[..., ::-1]  # BGR -> RGB
+    return NorthUpGrid(np.ascontiguousarray(warped), n_hi, e_lo, float(cell_m), nodata=None)
+
+
+def write_geo_outputs(
+    folder: str | Path,
+    tracks: Mapping[str, Trajectory],
+    georef: Georef,
+    *,
+    sonar_map: Any = None,
+    mosaic: Any = None,
+    mosaic_ne_from_canvas: NDArray | None = None,
+) -> list[Path]:
+    """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them."""
+    folder = Path(folder)
+    atomic_write_text(folder / GEOREF_FILE, georef.to_json())
+    out = [folder / GEOREF_FILE]
+    out += write_tracks(tracks, georef, folder, formats=("geojson", "kml", "tum"))
+    if sonar_map is not None:
+        g = sonar_grid(sonar_map)
+        out.append(write_geotiff(folder / MAPS_DIR / "sonar_map.tif", g, georef, description="sonar intensity"))
+        out.append(write_png(folder / MAPS_DIR / "sonar_map.png", g))
+    if mosaic is not None and mosaic_ne_from_canvas is not None:
+        g = mosaic_grid(mosaic, mosaic_ne_from_canvas)
+        out.append(write_geotiff(folder / MAPS_DIR / "camera_mosaic.tif", g, georef, description="camera mosaic"))
+        out.append(write_png(folder / MAPS_DIR / "camera_mosaic.png", g))
+    return out
+
+
+def run_tracks(run_dir: Path) -> dict[str, Trajectory]:
+    """Every estimator of a run folder and its truth (as ``truth``), read from the CSV files."""
+    files = _estimator_files(run_dir)
+    if not files:
+        raise DataError(f"{run_dir}: no trajectory.csv or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
+    tracks = {f.stem: load_trajectory(f, name=f.stem) for f in files}
+    if (run_dir / TRUTH_FILE).exists():
+        tracks["truth"] = load_trajectory(run_dir / TRUTH_FILE, name="truth")
+    return tracks
+
+
+def export_run(
+    run_dir: str | Path,
+    out: str | Path,
+    *,
+    formats: tuple[str, ...] | list[str],
+    overwrite: bool = False,
+    bundle: str | Path | None = None,
+) -> list[Path]:
+    """Export a finished run folder in the given formats into the folder ``out`` (atomically).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A folder written by ``auvnav run``.
+    out : str or Path
+        The export folder: an auvnav output of kind ``export`` (:func:`auvnav.outputs.output_dir`: never an
+        input, inside one or holding one; an earlier export is replaced only with ``overwrite``, atomically).
+    formats : sequence of str
+        Some of :data:`FORMATS`. ``geotiff`` copies the run's north-up maps; ``mcap`` needs the mission bundle
+        (``bundle``, default the one named in ``run.json``).
+    overwrite : bool
+    bundle : str or Path, optional
+
+    Returns
+    -------
+    list of Path
+        Files written (their final paths).
+    """
+    run_dir, out = Path(run_dir), Path(out)
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise DataError(f"--format: {', '.join(bad) or 'none given'}; expected some of {', '.join(FORMATS)}")
+    if not run_dir.is_dir():
+        raise DataError(f"{run_dir}: run folder not found")
+    inputs = (run_dir, bundle)
+    check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
+    georef = Georef.read(run_dir)
+    tracks = run_tracks(run_dir)
+    if "kml" in formats and not georef.geodetic:
+        raise DataError(f"{run_dir}: KML needs a geodetic origin, and the run has none (georef.json)")
+    written: list[Path] = []
+    with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
+        files = write_tracks(tracks, georef, tmp, formats=tuple(formats))
+        atomic_write_text(tmp / GEOREF_FILE, georef.to_json())
+        if "geotiff" in formats:
+            tifs = sorted((run_dir / MAPS_DIR).glob("*.tif")) if (run_dir / MAPS_DIR).is_dir() else []
+            if not tifs:
+                raise DataError(f"{run_dir}: no {MAPS_DIR}/*.tif (the run made no sonar map or metric mosaic)")
+            for t in tifs:
+                read_geotiff(t)  # a readable GeoTIFF, or a one-line error
+                (tmp / MAPS_DIR).mkdir(exist_ok=True)
+                (tmp / MAPS_DIR / t.name).write_bytes(t.read_bytes())
+                files.append(tmp / MAPS_DIR / t.name)
+        if "mcap" in formats:
+            from .mcap import write_run_mcap
+
+            files.append(write_run_mcap(run_dir, tmp / "run.mcap", tracks=tracks, georef=georef, bundle=bundle))
+        written = [out / f.relative_to(tmp) for f in files]
+    return written

@@ -1,0 +1,218 @@
+"""Tracks for GIS and other tools: GeoJSON, KML (one layer per estimator, time stamps), TUM and KITTI files.
+
+* GeoJSON (RFC 7946): a ``FeatureCollection`` with one ``LineString`` feature per estimator; coordinates
+  ``[lon, lat, alt]`` (deg, deg, m above the ellipsoid) with 10 decimals (about 0.01 mm); ``properties`` carry
+  ``estimator``, ``t_s`` (mission times, s), ``times`` (ISO 8601 UTC, when the start time is known) and the
+  georeferencing. Without a geodetic origin the coordinates are ``[east, north, -down]`` metres in the local
+  engineering CRS, declared in a ``crs`` member and in ``properties.georeferenced = false`` (not RFC 7946 then:
+  that is said in the file).
+* KML 2.2: a ``Folder`` per estimator holding a ``gx:Track`` (a ``when`` per sample, ``gx:coord`` lon lat alt)
+  when the start time is known, else a ``LineString``; altitude mode ``absolute``. Geodetic origin required.
+* TUM: ``t x y z qx qy qz qw`` per estimator, absolute Unix times when the start time is known.
+* KITTI odometry: one line per pose, the 3x4 matrix ``[R_nb | p_n]`` row-major (12 numbers), with a
+  ``<name>_times.txt`` beside it (KITTI's poses have no time column).
+"""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..atomic import atomic_write_text
+from ..errors import DataError
+from ..types import Trajectory
+from .geo import LOCAL_CRS_WKT, Georef
+
+__all__ = [
+    "format_geojson",
+    "format_kitti",
+    "format_kml",
+    "format_tum_absolute",
+    "read_geojson_tracks",
+    "read_kml_tracks",
+    "write_tracks",
+]
+
+F64 = NDArray[np.float64]
+KML_NS = "http://www.opengis.net/kml/2.2"
+GX_NS = "http://www.google.com/kml/ext/2.2"
+
+
+def _iso(unix_s: float) -> str:
+    return datetime.fromtimestamp(float(unix_s), tz=UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def format_geojson(tracks: Mapping[str, Trajectory], georef: Georef) -> str:
+    """GeoJSON text of the tracks (module docstring)."""
+    feats = []
+    for name, tr in tracks.items():
+        if georef.geodetic:
+            lat, lon, alt = georef.ned_to_geodetic(tr.pos_n)
+            coords = [
+                [round(float(a), 10), round(float(b), 10), round(float(c), 4)]
+                for a, b, c in zip(lon, lat, alt, strict=True)
+            ]
+        else:
+            coords = [[round(float(e), 4), round(float(n), 4), round(float(-d), 4)] for n, e, d in tr.pos_n]
+        props: dict[str, object] = {
+            "estimator": name,
+            "georeferenced": georef.geodetic,
+            "t_s": [round(float(t), 6) for t in tr.t],
+        }
+        unix = georef.unix_times(tr.t)
+        if unix is not None:
+            props["times"] = [_iso(u) for u in unix]
+        feats.append(
+            {"type": "Feature", "properties": props, "geometry": {"type": "LineString", "coordinates": coords}}
+        )
+    doc: dict[str, object] = {"type": "FeatureCollection", "features": feats, "georef": georef.to_dict()}
+    if not georef.geodetic:
+        doc["crs"] = {"type": "name", "properties": {"name": "auvnav-local-engineering", "wkt": LOCAL_CRS_WKT}}
+        doc["note"] = "no geodetic origin: coordinates are east, north, up metres of the local engineering CRS"
+    return json.dumps(doc, separators=(",", ":")) + "\n"
+
+
+def read_geojson_tracks(path: str | Path, georef: Georef | None = None) -> dict[str, tuple[F64, F64]]:
+    """Read a track GeoJSON back: estimator name -> (times (N,) s, ``n``-frame positions (N, 3) m).
+
+    ``georef`` defaults to the one stored in the file.
+    """
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        g = georef or Georef(
+            doc["georef"]["origin_lat_deg"],
+            doc["georef"]["origin_lon_deg"],
+            float(doc["georef"]["origin_alt_m"]),
+            doc["georef"]["start_unix_s"],
+        )
+        out = {}
+        for f in doc["features"]:
+            c = np.asarray(f["geometry"]["coordinates"], dtype=np.float64)
+            t = np.asarray(f["properties"]["t_s"], dtype=np.float64)
+            pos = g.geodetic_to_ned(c[:, 1], c[:, 0], c[:, 2]) if g.geodetic else c[:, [1, 0, 2]] * [1, 1, -1]
+            out[str(f["properties"]["estimator"])] = (t, pos)
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+        raise DataError(f"{path}: not an auvnav track GeoJSON ({exc})") from None
+    return out
+
+
+def format_kml(tracks: Mapping[str, Trajectory], georef: Georef, *, name: str = "auvnav") -> str:
+    """KML text of the tracks (module docstring); needs a geodetic origin."""
+    if not georef.geodetic:
+        raise DataError("KML needs a geodetic origin (mission.toml origin_lat_deg/origin_lon_deg)")
+    ET.register_namespace("", KML_NS)
+    ET.register_namespace("gx", GX_NS)
+    k = f"{{{KML_NS}}}"
+    root = ET.Element(f"{k}kml")
+    doc = ET.SubElement(root, f"{k}Document")
+    ET.SubElement(doc, f"{k}name").text = name
+    colors = ("ff0000ff", "ffff0000", "ff00aa00", "ff00ffff", "ffff00ff", "ff888888")
+    for i, (est, tr) in enumerate(tracks.items()):
+        st = ET.SubElement(doc, f"{k}Style", id=f"s{i}")
+        ls = ET.SubElement(st, f"{k}LineStyle")
+        ET.SubElement(ls, f"{k}color").text = colors[i % len(colors)]
+        ET.SubElement(ls, f"{k}width").text = "2"
+        folder = ET.SubElement(doc, f"{k}Folder")
+        ET.SubElement(folder, f"{k}name").text = est
+        pm = ET.SubElement(folder, f"{k}Placemark")
+        ET.SubElement(pm, f"{k}name").text = est
+        ET.SubElement(pm, f"{k}styleUrl").text = f"#s{i}"
+        lat, lon, alt = georef.ned_to_geodetic(tr.pos_n)
+        unix = georef.unix_times(tr.t)
+        ext = ET.SubElement(pm, f"{k}ExtendedData")
+        d = ET.SubElement(ext, f"{k}Data", name="t_s")
+        ET.SubElement(d, f"{k}value").text = " ".join(f"{t:.6f}" for t in tr.t)
+        if unix is not None:
+            trk = ET.SubElement(pm, f"{{{GX_NS}}}Track")
+            ET.SubElement(trk, f"{k}altitudeMode").text = "absolute"
+            for u in unix:
+                ET.SubElement(trk, f"{k}when").text = _iso(u)
+            for a, b, c in zip(lon, lat, alt, strict=True):
+                ET.SubElement(trk, f"{{{GX_NS}}}coord").text = f"{a:.10f} {b:.10f} {c:.4f}"
+        else:
+            line = ET.SubElement(pm, f"{k}LineString")
+            ET.SubElement(line, f"{k}altitudeMode").text = "absolute"
+            ET.SubElement(line, f"{k}coordinates").text = " ".join(
+                f"{a:.10f},{b:.10f},{c:.4f}" for a, b, c in zip(lon, lat, alt, strict=True)
+            )
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def read_kml_tracks(path: str | Path, georef: Georef) -> dict[str, tuple[F64, F64]]:
+    """Read a track KML back: estimator name -> (times (N,) s, ``n``-frame positions (N, 3) m)."""
+    path = Path(path)
+    k, gx = f"{{{KML_NS}}}", f"{{{GX_NS}}}"
+    try:
+        root = ET.parse(path).getroot()
+        out = {}
+        for folder in root.iter(f"{k}Folder"):
+            est = folder.findtext(f"{k}name")
+            pm = folder.find(f"{k}Placemark")
+            t = np.array(pm.find(f".//{k}Data[@name='t_s']/{k}value").text.split(), dtype=np.float64)
+            trk = pm.find(f"{gx}Track")
+            if trk is not None:
+                c = np.array([e.text.split() for e in trk.findall(f"{gx}coord")], dtype=np.float64)
+            else:
+                txt = pm.find(f"{k}LineString/{k}coordinates").text.split()
+                c = np.array([p.split(",") for p in txt], dtype=np.float64)
+            out[str(est)] = (t, georef.geodetic_to_ned(c[:, 1], c[:, 0], c[:, 2]))
+    except (OSError, ET.ParseError, ValueError, AttributeError) as exc:
+        raise DataError(f"{path}: not an auvnav track KML ({exc})") from None
+    return out
+
+
+def format_tum_absolute(tr: Trajectory, georef: Georef) -> str:
+    """TUM text with absolute Unix times when ``georef.start_unix_s`` is known (else mission times)."""
+    from ..eval import format_tum
+
+    unix = georef.unix_times(tr.t)
+    if unix is None:
+        return format_tum(tr)
+    shifted = Trajectory(unix, tr.pos_n, tr.att, name=tr.name)
+    return format_tum(shifted).replace(": t north", ": unix_time north", 1)
+
+
+def format_kitti(tr: Trajectory) -> tuple[str, str]:
+    """KITTI odometry pose text (``[R_nb | p_n]`` row-major, 12 numbers a line) and the times text."""
+    R = tr.att.as_matrix() if tr.att is not None else np.tile(np.eye(3), (len(tr), 1, 1))
+    M = np.concatenate([R, tr.pos_n[:, :, None]], axis=2).reshape(len(tr), 12)
+    poses = "\n".join(" ".join(f"{v:.9e}" for v in row) for row in M) + "\n"
+    times = "\n".join(f"{t:.9f}" for t in tr.t) + "\n"
+    return poses, times
+
+
+def write_tracks(
+    tracks: Mapping[str, Trajectory], georef: Georef, folder: str | Path, *, formats: tuple[str, ...]
+) -> list[Path]:
+    """Write the tracks in each of ``formats`` (``geojson``, ``kml``, ``tum``, ``kitti``) into ``folder``.
+
+    File names: ``trajectory.geojson``, ``trajectory.kml``, ``tum/<estimator>.tum``,
+    ``kitti/<estimator>.txt`` + ``kitti/<estimator>_times.txt``. KML is skipped without a geodetic origin.
+    Returns the files written.
+    """
+    folder = Path(folder)
+    out: list[Path] = []
+    if "geojson" in formats:
+        out.append(folder / "trajectory.geojson")
+        atomic_write_text(out[-1], format_geojson(tracks, georef))
+    if "kml" in formats and georef.geodetic:
+        out.append(folder / "trajectory.kml")
+        atomic_write_text(out[-1], format_kml(tracks, georef))
+    for name, tr in tracks.items():
+        if "tum" in formats:
+            out.append(folder / "tum" / f"{name}.tum")
+            atomic_write_text(out[-1], format_tum_absolute(tr, georef))
+        if "kitti" in formats:
+            poses, times = format_kitti(tr)
+            out.append(folder / "kitti" / f"{name}.txt")
+            atomic_write_text(out[-1], poses)
+            atomic_write_text(folder / "kitti" / f"{name}_times.txt", times)
+    return out
