@@ -98,7 +98,11 @@ def test_report_is_self_contained_and_lists_every_figure(tmp_path):
     srcs = re.findall(r"<img src='([^']*)'", text)
     assert len(srcs) == n
     assert all(s.startswith("data:image/png;base64,") for s in srcs)
-    assert "http://" not in text and "https://" not in text
+    # nothing outside the inlined plotly.js refers to the network, and the page forbids any fetch
+    outside_js = re.sub(r"<script>.*?</script>", "", text, flags=re.S)
+    assert "http://" not in outside_js and "https://" not in outside_js
+    assert not re.search(r"""(src|href)\s*=\s*['"]?(https?:)?//""", outside_js)
+    assert "default-src 'none'" in text
     assert "Paper Fig. 11." in text
     assert "the bundle has no camera stream" in text
     assert "ins_only" in text and "fused" in text

@@ -11,8 +11,12 @@ Public API
     ``auvnav run``: pipeline + outputs + report into ``out``, atomically.
 ``demo_to_folder(out, *, duration_s=300, seed=0, config=None, progress=None) -> RunResult``
     ``auvnav demo``: simulate a pool mission into ``out/bundle`` and run it into ``out``, atomically.
+``eval_to_folder(est, *, truth=None, save=None, overwrite=False, ...) -> RunEvaluation``
+    ``auvnav eval``: evo-style metrics of a trajectory file or run folder; results (JSON, error tables, plots)
+    into ``save``, never into the inputs.
 """
 
+from .evaluation import eval_to_folder
 from .html import REPORT_FILE, build_report_html, write_report
 from .run import DEMO_BUNDLE_DIR, demo_config, demo_to_folder, run_to_folder
 
@@ -22,6 +26,7 @@ __all__ = [
     "build_report_html",
     "demo_config",
     "demo_to_folder",
+    "eval_to_folder",
     "run_to_folder",
     "write_report",
 ]

@@ -18,6 +18,7 @@ from typing import Any
 from ..errors import DataError
 from ..io.atomic import atomic_write_text
 from ..plot.index import FigureIndex
+from .interactive import CSP, CSP_LISTENER, interactive_sections, plots_script
 
 __all__ = ["REPORT_FILE", "build_report_html", "write_report"]
 
@@ -34,6 +35,7 @@ figure{margin:1.2em 0;padding:.6em;border:1px solid #e3e3e3;border-radius:4px;ba
 figure img{max-width:100%;height:auto;display:block;margin:0 auto}
 figcaption{font-size:.9em;color:#444;margin-top:.4em} .paper{color:#7a4b00;font-weight:600}
 .omitted{color:#666;font-size:.9em} code{background:#f3f3f3;padding:0 .2em}
+.plot{width:100%;min-height:300px;margin:.8em 0} tr.fail td{color:#b00020;font-weight:700}
 """
 
 _SCRIPT = """
@@ -197,10 +199,12 @@ def build_report_html(run_dir: str | Path) -> str:
         raise DataError(f"{run_dir}: no figures/figures.json, metrics.json or run.json (is it an auvnav run folder?)")
     name = (run or {}).get("mission") or run_dir.name
     desc = (run or {}).get("description", "")
+    interactive, plots = interactive_sections(run_dir, run)
     body = [
         f"<h1>auvnav report: {_e(name)}</h1>",
         f"<p>{_e(desc)}</p>" if desc else "",
         _metrics_section(metrics),
+        interactive,
         _notes_section(run),
         "<h2>Figures</h2>",
     ]
@@ -214,8 +218,11 @@ def build_report_html(run_dir: str | Path) -> str:
             body.append(f"<li><b>{_e(o.title)}</b>{paper}: {_e(o.reason)}</li>")
         body.append("</ul>")
     body.append(_run_section(run))
+    body.append(plots_script(plots))
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
+        f"<script>{CSP_LISTENER}</script>"
         f"<title>auvnav report: {_e(name)}</title><style>{_CSS}</style>"
         f"<script>{_SCRIPT}</script></head>\n<body>\n" + "\n".join(b for b in body if b) + "\n</body></html>\n"
     )
