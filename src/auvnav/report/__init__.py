@@ -4,7 +4,8 @@ Public API
 ----------
 ``write_report(run_dir, *, path=None) -> Path``
     ``run_dir/report.html`` from ``figures/figures.json``, ``metrics.json`` and ``run.json`` (figures embedded as
-    base64 data URIs).
+    base64 data URIs), plus the interactive plotly sections (:mod:`auvnav.report.interactive`: map, errors with
+    +-3 sigma, NEES/NIS verdicts, sensor table), all inlined under a CSP that forbids any request.
 ``build_report_html(run_dir) -> str``
     The same as a string.
 ``run_to_folder(bundle, out, *, config=None, sensors=None, smooth=None, progress=None) -> RunResult``

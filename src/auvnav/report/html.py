@@ -1,5 +1,8 @@
 """One self-contained HTML report of a run folder: figures embedded as base64 data URIs, no external links.
 
+Besides the static figures, the interactive sections of :mod:`auvnav.report.interactive` (plotly, its JavaScript
+inlined) and a Content-Security-Policy that forbids every fetch (``default-src 'none'``).
+
 The report is rebuilt from the folder alone: ``figures/figures.json`` (what each figure shows, what was omitted and
 why), ``metrics.json`` (every estimator) and ``run.json`` (configuration, versions, seed, timings). A small inline
 script marks, once the page has loaded, whether every ``<img>`` decoded (``data-loaded`` on each image and

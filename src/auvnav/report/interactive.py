@@ -396,7 +396,9 @@ def interactive_sections(run_dir: str | Path, run: dict[str, Any] | None) -> tup
         parts.append("<h2>Consistency (NEES, NIS)</h2>")
         parts.append(
             "<p>Each sample against its two-sided 95 % chi-square interval (dashed); the verdict tests the mean of "
-            "the n samples against the 95 % interval of a mean (red: outside).</p>"
+            "the n samples against the 95 % interval of a mean of n independent samples (red: outside). Position "
+            "NEES uses the full covariance; velocity and attitude NEES use the one-sigma columns of the run's "
+            "CSV files (their diagonal).</p>"
         )
         parts.append(
             "<table class='verdicts'><tr><th>check</th><th>n</th><th>DoF</th><th>mean</th>"
