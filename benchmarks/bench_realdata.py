@@ -104,6 +104,113 @@ def stpere(folder: Path, repeat: int) -> None:
     print(f"GPS path length {ref.distance:.0f} m over {ref.duration:.0f} s")
 
 
+def _window(traj, t0: float, t1: float):
+    """The part of a trajectory in [t0, t1] (positions and their covariances only)."""
+    from auvnav.types import Trajectory
+
+    m = (traj.t >= t0) & (traj.t <= t1)
+    cov = None if traj.pos_cov_n is None else traj.pos_cov_n[m]
+    return Trajectory(traj.t[m], traj.pos_n[m], pos_cov_n=cov, name=traj.name)
+
+
+def naive_dr(bundle, mount_yaw_rad: float):
+    """Naive dead reckoning: DVL velocity (x forward, y port as logged) rotated by the MTi yaw plus its mounting yaw,
+    integrated trapezoidally in 2-D at the DVL times; lost lock holds the last velocity. No filter, no gyro."""
+    from auvnav.types import Trajectory
+
+    dvl, att = bundle.dvl, bundle.attitude
+    yaw_m = np.unwrap(att.rpy[:, 2])
+    yaw = np.interp(dvl.t, att.t, yaw_m) + mount_yaw_rad
+    v = np.array(dvl.vel_d[:, :2], dtype=float)
+    v[:, 1] = -v[:, 1]  # SonTek y to port -> FRD y to starboard
+    ok = dvl.valid[:, :2].all(axis=1)
+    for k in range(len(v)):
+        if not ok[k]:
+            v[k] = v[k - 1] if k else 0.0
+    c, s = np.cos(yaw), np.sin(yaw)
+    vn = np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]])
+    p = np.zeros((len(v), 3))
+    p[1:, :2] = np.cumsum(0.5 * (vn[1:] + vn[:-1]) * np.diff(dvl.t)[:, None], axis=0)
+    return Trajectory(dvl.t.copy(), p, name="naive_dr")
+
+
+def gps_noise(ref) -> float:
+    """GPS noise one-sigma per horizontal axis from the data: second differences of the 1 Hz fixes (a smooth track
+    plus white noise sigma has var(second difference) = 6 sigma^2; the track's own curvature makes this an upper
+    bound), median-based so that jumps do not dominate."""
+    d2 = np.diff(ref.pos_n[:, :2], n=2, axis=0)
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0) * 1.4826
+    return float(np.sqrt(np.mean(mad**2) / 6.0))
+
+
+def ellipse_share(traj, ref, sigma_gps: float) -> float:
+    """Share of GPS fixes inside the estimate's 95 % horizontal ellipse (its covariance plus the GPS noise)."""
+    from auvnav.fusion.filter import interpolate_trajectory
+
+    m = (ref.t >= traj.t[0]) & (ref.t <= traj.t[-1])
+    if traj.pos_cov_n is None or not m.any():
+        return float("nan")
+    est = interpolate_trajectory(traj, ref.t[m])
+    d = ref.pos_n[m, :2] - est.pos_n[:, :2]
+    C = est.pos_cov_n[:, :2, :2] + np.eye(2) * sigma_gps**2
+    q = np.einsum("ni,nij,nj->n", d, np.linalg.inv(C), d)
+    return float(np.mean(q <= 5.991))  # chi-square(2) 95 %
+
+
+def stpere_table(folder: Path) -> None:
+    """One table: naive DR, auvnav DR, fused, smoothed on the tuning half, the other half and the whole."""
+    from auvnav.eval import evaluate
+    from auvnav.fusion import FusionConfig, dead_reckoning, run_filter
+    from auvnav.fusion.mounting import ahrs_yaw_mounting
+    from auvnav.io.stpere import read_stpere
+
+    bundle, report = read_stpere(folder)
+    ref = bundle.reference
+    mnt = ahrs_yaw_mounting(read_stpere(folder, estimate_dvl_mount=False)[0])
+    t0 = time.perf_counter()
+    res = run_filter(bundle, FusionConfig(), smooth=True)
+    secs = time.perf_counter() - t0
+    ests = {
+        "naive DR (DVL + MTi yaw)": naive_dr(bundle, mnt.yaw_rad),
+        "auvnav DR (defaults)": dead_reckoning(bundle),
+        "fused (defaults)": res.trajectory,
+        "smoothed (defaults)": res.smoothed,
+    }
+    sg = gps_noise(ref)
+    halves = (("tuning 0-750 s", -np.inf, 750.0), ("other 750-1500 s", 750.0, np.inf), ("whole", -np.inf, np.inf))
+    print(f"\n## St Pere, defaults (`read_stpere` + `run_filter(FusionConfig())`, fusion {secs:.1f} s)")
+    print(
+        f"GPS noise from the data (second differences of the fixes): {sg:.2f} m per axis; "
+        f"MTi yaw mounting {np.degrees(mnt.yaw_rad):+.2f} deg (ahrs_yaw_mounting, for the naive DR)"
+    )
+    dm, hc = report.settings.get("dvl_mount_yaw", {}), report.settings.get("heading_choice", {})
+    if dm:
+        print(f"import: DVL mount yaw {dm['yaw_deg']:+.2f} +- {dm['sigma_deg']:.2f} deg (applied: {dm['applied']})")
+    if hc:
+        print(
+            f"import: heading = {hc['chosen']} ({hc['decided_by']}); 10-s RMS against the gyro: MTi "
+            f"{hc['mti']['window_rms_deg']:.2f} deg, DVL compass {hc['dvl_compass']['window_rms_deg']:.2f} deg; "
+            f"declared sigma {bundle.meta.heading.sigma_deg:.2f} deg"
+        )
+    print(f"lock-outs: {[(round(lk.t, 1), lk.sensor, lk.action) for lk in res.lockouts][:8]}")
+    print(f"accepted {res.accepted}, rejected {res.rejected}")
+    print("| estimator | window | ATE se2 m | ATE none m | final err m | x naive DR (se2) | in 95 % ellipse |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for wname, a, b in halves:
+        rw = _window(ref, a, b)
+        base = None
+        for name, tr in ests.items():
+            tw = _window(tr, a, b)
+            m2 = evaluate(tw, rw, align="se2").to_dict()
+            m0 = evaluate(tw, rw, align="none").to_dict()
+            base = m2["ate_m"] if base is None else base
+            share = ellipse_share(tw, rw, sg)
+            print(
+                f"| {name} | {wname} | {m2['ate_m']:.2f} | {m0['ate_m']:.2f} | {m0['final_error_m']:.2f} | "
+                f"{m2['ate_m'] / base:.2f} | {'' if np.isnan(share) else f'{100 * share:.0f} %'} |"
+            )
+
+
 def eva(folder: Path, repeat: int) -> None:
     import pandas as pd
 
@@ -324,7 +431,7 @@ def subvo(folder: Path, height_m: float, hfov_deg: float, sweep: tuple[float, ..
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DATA, help="shared data folder")
-    ap.add_argument("--only", choices=("stpere", "eva", "subvo"), help="run one data set")
+    ap.add_argument("--only", choices=("stpere", "stpere-table", "eva", "subvo"), help="run one data set")
     ap.add_argument("--repeat", type=int, default=3, help="timing repetitions (best of)")
     ap.add_argument("--subvo-height-m", type=float, default=1.0, help="assumed camera height (scale is aligned)")
     ap.add_argument("--subvo-hfov-deg", type=float, default=70.0, help="assumed horizontal field of view, deg")
@@ -336,6 +443,8 @@ def main() -> None:
         help="other fields of view to rerun for the sensitivity table (none: skip)",
     )
     a = ap.parse_args()
+    if a.only in (None, "stpere", "stpere-table"):
+        stpere_table(a.data / "stpere_marina")
     if a.only in (None, "stpere"):
         stpere(a.data / "stpere_marina", a.repeat)
     if a.only in (None, "eva"):

@@ -18,7 +18,7 @@ from conftest import shared_data
 def marina():
     from auvnav.io.stpere import read_stpere
 
-    raw, _ = read_stpere(shared_data("stpere_marina"))
+    raw, _ = read_stpere(shared_data("stpere_marina"), estimate_dvl_mount=False)  # raw frames, DVL compass
     return raw
 
 

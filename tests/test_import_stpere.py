@@ -77,7 +77,7 @@ def test_pressure_conversion() -> None:
 
 
 def test_mini_folder_values(tmp_path: Path) -> None:
-    bundle, report = read_stpere(_mini(tmp_path))
+    bundle, report = read_stpere(_mini(tmp_path), estimate_dvl_mount=False)  # the values as logged
     t0 = 1093455407.0
     assert bundle.meta.mission.start_unix_s == t0
     np.testing.assert_array_equal(bundle.imu.t, [0.042, 0.149, 0.243])
@@ -219,7 +219,7 @@ def test_real_spot_values_and_conventions(real) -> None:
 
 def test_real_dvl_frame_matches_gps(real) -> None:
     """Dead reckoning with the DVL compass and (vx, -vy) follows the GPS: the DVL frame is x fwd, y port."""
-    bundle, _ = real
+    bundle, _ = read_stpere(shared_data("stpere_marina"), estimate_dvl_mount=False)  # DVL compass as heading
     dvl = bundle.dvl
     ok = dvl.valid.all(axis=1)
     t = dvl.t[ok]
@@ -306,9 +306,33 @@ def test_estimated_dvl_mount(tmp_path: Path) -> None:
 
 
 def test_real_estimated_dvl_mount(real) -> None:
-    bundle, _ = read_stpere(shared_data("stpere_marina"), estimate_dvl_mount=True)
+    bundle, report = real  # the default: the logs do not state the mounting, so it is estimated
     assert bundle.meta.dvl.mount.rotation_rpy_deg[2] == pytest.approx(-25.4, abs=0.1)
-    assert real[0].meta.dvl.mount.rotation_rpy_deg == (180.0, 0.0, 0.0)
+    dm = report.settings["dvl_mount_yaw"]
+    assert dm["applied"] and dm["yaw_deg"] == pytest.approx(-25.4, abs=0.1)
+    # its uncertainty from 60-s block means: below the 4.2 deg spread of single samples, above a white-noise
+    # standard error spread / sqrt(n) (the differences wander slowly)
+    assert 4.2 / math.sqrt(dm["n"]) < dm["sigma_deg"] < 2.0 and dm["spread_deg"] == pytest.approx(4.22, abs=0.05)
+    plain, _ = read_stpere(shared_data("stpere_marina"), estimate_dvl_mount=False)
+    assert plain.meta.dvl.mount.rotation_rpy_deg == (180.0, 0.0, 0.0)
+    assert len(plain.heading) == len(plain.dvl)  # the DVL compass, at the DVL times
+
+
+def test_real_heading_choice_declares_measured_noise(real) -> None:
+    """Both headings are compared with the MTi gyro; the one used is declared with its measured noise, the other
+    kept in the extras, and the report says why."""
+    bundle, report = real
+    hc = report.settings["heading_choice"]
+    assert hc["chosen"] == "mti" and "inconclusive" in hc["decided_by"]
+    assert len(bundle.heading) == len(bundle.attitude)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (bundle.heading.yaw - bundle.attitude.rpy[:, 2]))), 0.0, atol=1e-12)
+    assert bundle.meta.heading.sigma_deg == pytest.approx(hc["mti"]["sigma_deg"])
+    assert 0.5 <= bundle.meta.heading.sigma_deg < 5.0
+    assert report.extras["heading_other"].shape == (len(bundle.dvl), 2)
+    # the other heading is the DVL compass re-expressed in b: its mean difference to the MTi yaw is ~0
+    other = report.extras["heading_other"]
+    yaw_at = np.interp(other[:, 0], bundle.attitude.t, np.unwrap(bundle.attitude.rpy[:, 2]))
+    assert abs(math.degrees(np.angle(np.mean(np.exp(1j * (other[:, 1] - yaw_at)))))) < 0.1
 
 
 def test_file_names_case_insensitive(tmp_path: Path) -> None:

@@ -54,7 +54,9 @@ def stpere(
     out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
     lenient: bool = typer.Option(False, "--lenient", help="drop and count malformed lines instead of failing"),
     estimate_dvl_mount: bool = typer.Option(
-        False, "--estimate-dvl-mount", help="set the DVL mounting yaw from DVL compass minus MTi yaw"
+        True,
+        "--estimate-dvl-mount/--no-estimate-dvl-mount",
+        help="set the DVL mounting yaw from DVL compass minus MTi yaw (default: the logs do not state it)",
     ),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),

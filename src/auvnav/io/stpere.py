@@ -16,13 +16,16 @@ What goes where (see ``docs/importers.md`` for the column tables)
 * ``attitude`` <- MTi roll, pitch, yaw (deg -> rad) of the MTi frame, ZYX convention, yaw in [-pi, pi].
 * ``dvl`` <- SonTek Argonaut bottom-track velocity (cm/s -> m/s) in the instrument's XYZ frame as logged
   (x forward, y to port, z up; velocity of the instrument over the bottom). ``mission.toml`` records the DVL
-  mount as roll 180 deg (``R_bd`` flips y and z into FRD) and, by default, nothing more: the yaw between the DVL
-  and the MTi frames is left to the user (its estimate is in the report; ``estimate_dvl_mount=True`` writes it).
+  mount as roll 180 deg (``R_bd`` flips y and z into FRD) and, by default, the yaw between the DVL and the MTi
+  frames estimated from the data (the logs do not state it; estimate and uncertainty in the report;
+  ``estimate_dvl_mount=False`` leaves it out).
   An axis is invalid where the value is the 32767 marker or the bottom status (c14) is not 1.
 * ``depth`` <- DVL pressure counts, ``depth_m = 0.00377225 * (counts - 1440)`` (the conversion documented with the
   shared data, used by others with this data set; it is small here, the vehicle works near the surface).
-* ``heading`` <- DVL compass heading (deg -> rad): the heading of the DVL frame (vehicle x axis), not of the MTi
-  (with ``estimate_dvl_mount=True``: re-expressed as the heading of the MTi frame).
+* ``heading`` <- with the estimated mounting, the better of the MTi yaw and the DVL compass (re-expressed as the
+  heading of the MTi frame), chosen from the data and declared with its measured noise (``read_stpere``); the
+  other is in ``extras["heading_other"]``. Without the mounting: the DVL compass heading (deg -> rad), the heading
+  of the DVL frame (vehicle x axis).
 * ``altimeter`` <- mean of the valid DVL beam ranges c15-c17 (0 = no return), taken as reported.
 * ``reference`` <- DGPS fixes (antenna on a surface buoy), ``ddmm.mmmm`` parsed, converted with
   ``pymap3d.geodetic2ned`` about the first valid fix at height 0 (planar: the buoy floats); hemisphere N/E.
@@ -300,7 +303,7 @@ def read_stpere(
     *,
     strict: bool = True,
     name: str | None = None,
-    estimate_dvl_mount: bool = False,
+    estimate_dvl_mount: bool = True,
 ) -> tuple[MissionBundle, ImportReport]:
     """Read one St Pere Pescador mission folder into a :class:`~auvnav.types.MissionBundle`.
 
@@ -317,9 +320,14 @@ def read_stpere(
         Write ``[dvl.mount] rotation_rpy_deg = [180, 0, offset]`` with ``offset`` the circular mean of DVL
         compass heading minus MTi yaw (about -25.4 deg here), i.e. ``R_bd = Rz(offset) Rx(180 deg)`` from the DVL
         frame into the MTi frame ``b`` (the vehicle's x axis, at heading ``yaw_mti + offset``, lies at angle
-        ``offset`` in ``b``): an estimate from the data, so off by default (then ``[180, 0, 0]``, the
-        instrument's axis convention only). The ``heading`` stream (the yaw of ``R_nb``) then becomes the DVL
-        compass minus ``offset``, the heading of the MTi frame.
+        ``offset`` in ``b``). On by default, because the logs do not state the mounting; the estimate and its
+        uncertainty are in ``report.settings["dvl_mount_yaw"]``. False keeps ``[180, 0, 0]`` (the instrument's
+        axis convention only) and the DVL compass as the heading of the DVL frame.
+
+        With the mounting, both headings are the yaw of the MTi frame ``b`` and the importer picks the heading
+        stream from the data: the one that agrees better with the MTi gyro (10-s windows, numbers in
+        ``report.settings["heading_choice"]``), declared with its measured noise; the other goes to
+        ``extras["heading_other"]`` (t, yaw rad).
 
     Returns
     -------
@@ -410,11 +418,52 @@ def read_stpere(
             + (f"; applied: [dvl.mount] yaw {off:.1f} deg" if estimate_dvl_mount else "; not applied")
         )
     dvl_rpy = (180.0, 0.0, round(off, 2) if (estimate_dvl_mount and inside.any()) else 0.0)
+    heading_sigma_deg, heading_rate = 2.0, _rate(td)
+    if inside.any():
+        # uncertainty of the mounting: the differences wander slowly (magnetic disturbance), so the standard error
+        # comes from the scatter of 60-s block means, not from the sample count
+        blocks = np.floor((td[inside] - td[inside][0]) / 60.0)
+        bm = np.array([np.angle(np.mean(np.exp(1j * diff[blocks == b]))) for b in np.unique(blocks)])
+        spread = math.degrees(math.sqrt(max(-2.0 * math.log(abs(np.mean(np.exp(1j * diff)))), 0.0)))
+        se = math.degrees(float(np.std(np.angle(np.exp(1j * (bm - math.radians(off))))))) / math.sqrt(bm.size)
+        rb.settings["dvl_mount_yaw"] = {
+            "yaw_deg": off,
+            "sigma_deg": se,
+            "spread_deg": spread,
+            "n": int(inside.sum()),
+            "blocks_60s": int(bm.size),
+            "applied": bool(dvl_rpy[2] != 0.0),
+            "source": "estimated from the data (DVL compass minus MTi yaw): the logs do not state the mounting",
+        }
+        notes.append(
+            f"DVL mount yaw {off:+.2f} +- {se:.2f} deg (one sigma from 60-s block means; spread {spread:.1f} deg) "
+            + ("applied" if dvl_rpy[2] != 0.0 else "not applied")
+        )
     if dvl_rpy[2] != 0.0:
         # the heading stream is the yaw of R_nb with b the MTi frame: re-express the DVL compass in it
         yaw_b = np.mod(heading.yaw - math.radians(dvl_rpy[2]), 2.0 * math.pi)
         heading = _build(dvl_t, lambda: HeadingSamples(td, yaw_b))
-        notes.append(f"heading: DVL compass minus {dvl_rpy[2]:.2f} deg, the yaw of the MTi frame b")
+        # the choice needs minutes of data (10-s windows); a short log keeps the DVL compass as declared
+        long_enough = tm[-1] - tm[0] >= 60.0 and int(inside.sum()) >= 20
+        choice = _heading_choice(tm, rpy, mti.data[:, 4:7], td, yaw_b) if long_enough else {"chosen": "none"}
+        rb.settings["heading_choice"] = choice
+        if choice["chosen"] == "mti":
+            extras["heading_other"] = np.column_stack([td, yaw_b])
+            extra_columns["heading_other"] = ("t_s", "dvl_compass_yaw_b_rad")
+            heading = _build(mti, lambda: HeadingSamples(tm, np.mod(rpy[:, 2], 2.0 * math.pi)))
+            heading_sigma_deg, heading_rate = choice["mti"]["sigma_deg"], _rate(tm)
+            notes.append(
+                f"heading: MTi yaw (agrees with the MTi gyro to {choice['mti']['window_rms_deg']:.2f} deg over 10 s, "
+                f"the DVL compass to {choice['dvl_compass']['window_rms_deg']:.2f} deg); the DVL compass minus "
+                f"{dvl_rpy[2]:.2f} deg is in extras['heading_other']"
+            )
+        else:
+            if choice["chosen"] == "dvl_compass":
+                extras["heading_other"] = np.column_stack([tm, np.mod(rpy[:, 2], 2.0 * math.pi)])
+                extra_columns["heading_other"] = ("t_s", "mti_yaw_rad")
+                heading_sigma_deg = choice["dvl_compass"]["sigma_deg"]
+            notes.append(f"heading: DVL compass minus {dvl_rpy[2]:.2f} deg, the yaw of the MTi frame b")
+        kept["heading"] = len(heading)
 
     # --- DGPS -> reference -----------------------------------------------------------------------------------------
     reference = None
@@ -493,7 +542,7 @@ def read_stpere(
             description=(
                 "Ictineu AUV, abandoned marina of St Pere Pescador (Ribas et al., J. Field Robotics 2008). "
                 "b = raw MTi sensor frame (rotated about z relative to the vehicle); dvl in the SonTek XYZ frame "
-                "(x fwd, y port, z up); heading = DVL compass"
+                "(x fwd, y port, z up); heading chosen from the data (import report)"
             ),
             origin_lat_deg=None if origin is None else origin[0],
             origin_lon_deg=None if origin is None else origin[1],
@@ -513,7 +562,7 @@ def read_stpere(
         # horizontally, heading about 1.1 deg, depth below the 3.8 mm count step
         dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.15, mount=Mount(rotation_rpy_deg=dvl_rpy)),
         depth=DepthSpec(rate_hz=_rate(td), sigma_m=0.02),
-        heading=HeadingSpec(rate_hz=_rate(td), sigma_deg=2.0),
+        heading=HeadingSpec(rate_hz=heading_rate, sigma_deg=heading_sigma_deg),
         altimeter=AltimeterSpec(rate_hz=_rate(td), sigma_m=0.1),
         reference={} if reference is not None else None,  # type: ignore[arg-type]
     )
@@ -530,6 +579,53 @@ def read_stpere(
     rb.files.update(files)
     rb.sonar_spec = sonar_spec
     return bundle, rb.build()
+
+
+def _heading_choice(tm: F64, rpy: F64, gyro: F64, td: F64, yaw_dvl: F64) -> dict:
+    """Which heading agrees better with the MTi gyro: per candidate, the RMS over 10-s windows of (heading change
+    minus the gyro's yaw change) and the per-sample noise (differences at the candidate's own rate against the
+    gyro, / sqrt(2)); the declared sigma is the larger of the two (a slow wander is an error too), at least 0.5 deg.
+    The gyro's own bias enters both candidates alike, so it does not decide."""
+    phi, th = rpy[:, 0], rpy[:, 1]
+    rate = (gyro[:, 1] * np.sin(phi) + gyro[:, 2] * np.cos(phi)) / np.cos(th)
+    psi_g = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(tm))])
+    out: dict = {}
+    for key, t, y in (("mti", tm, rpy[:, 2]), ("dvl_compass", td, yaw_dvl)):
+        m = (t >= tm[0]) & (t <= tm[-1])
+        t, y = t[m], np.unwrap(y[m])
+        g = np.interp(t, tm, psi_g)
+        e = y - g
+        edges = np.arange(t[0], t[-1], 10.0)
+        k = np.searchsorted(t, edges)
+        w = np.diff(e[k]) if k.size > 1 else np.zeros(1)
+        w = w - np.median(w)  # the gyro bias is common to both candidates
+        per = float(np.std(np.diff(e)) / math.sqrt(2.0))
+        rms = float(np.sqrt(np.mean(w**2)))
+        out[key] = {
+            "window_rms_deg": math.degrees(rms),
+            "sample_noise_deg": math.degrees(per),
+            "sigma_deg": max(0.5, math.degrees(max(per, rms / math.sqrt(2.0)))),
+            "n": int(t.size),
+        }
+    a, c = out["mti"]["window_rms_deg"], out["dvl_compass"]["window_rms_deg"]
+    if max(a, c) > 1.25 * min(a, c):
+        out["chosen"] = "mti" if a < c else "dvl_compass"
+        out["decided_by"] = "agreement with the MTi gyro over 10 s (one is more than 1.25x the other)"
+    else:
+        # the MEMS gyro (bias about 360 deg/h) cannot tell them apart: prefer the AHRS, whose yaw is a
+        # gyro-stabilised heading from a calibrated magnetometer, to the bare fluxgate inside the DVL housing
+        out["chosen"] = "mti"
+        out["decided_by"] = (
+            "inconclusive against the MTi gyro (within 1.25x): the AHRS yaw (gyro-stabilised, calibrated "
+            "magnetometer) is preferred to the DVL's fluxgate"
+        )
+    # semicircular structure of their difference (B sin + C cos of the heading), for the report
+    d = np.angle(np.exp(1j * (np.interp(td, tm, np.unwrap(rpy[:, 2])) - yaw_dvl)))
+    m = (td >= tm[0]) & (td <= tm[-1])
+    A = np.column_stack([np.ones(int(m.sum())), np.sin(yaw_dvl[m]), np.cos(yaw_dvl[m])])
+    coef = np.linalg.lstsq(A, d[m], rcond=None)[0]
+    out["difference_semicircular_deg"] = [math.degrees(float(coef[1])), math.degrees(float(coef[2]))]
+    return out
 
 
 def _rel(t_log: F64, t0: float) -> F64:
