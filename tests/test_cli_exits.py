@@ -82,7 +82,7 @@ def test_workers_ignore_ctrl_c_and_a_failure_ends_them_at_once():
         assert pool is not None
         assert pool.submit(_say_alive_after_sigint).result(timeout=120) == "alive"
         pool.submit(time.sleep, 300)
-        procs = list(pool._processes.values())
+        procs = list(pool.executor._processes.values())  # the local executor: a ProcessPoolExecutor
         raise KeyboardInterrupt
     assert time.monotonic() - t0 < 120 and procs and not any(p.is_alive() for p in procs)
 

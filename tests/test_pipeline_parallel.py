@@ -78,7 +78,9 @@ def test_progress_finishes_stages_in_order(runs):
 
 
 def test_main_script_without_guard_runs_in_process(bundle, runs, monkeypatch):
-    monkeypatch.setattr(pipeline, "_spawn_is_safe", lambda: False)
+    from auvnav import executor
+
+    monkeypatch.setattr(executor, "_spawn_is_safe", lambda: False)
     res = _run(bundle, 2)
     assert res.parallel["workers"] == 1
     _same_motions(res.relative["camera"], runs[0].relative["camera"])

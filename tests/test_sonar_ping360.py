@@ -194,7 +194,7 @@ def test_real_truncated_and_one_byte_records():
     assert rep2.n_pings == 1207 and rep2.n_bytes_dropped >= 1 and rep2.truncated_tail_bytes == 0
 
 
-def test_real_all_logs_import_and_big_one_under_a_second():
+def test_real_all_logs_import_and_big_one_is_not_pathologically_slow():
     d = shared_data("ping360")
     total = 0
     for f in sorted(d.glob("*.bin")):
@@ -205,7 +205,9 @@ def test_real_all_logs_import_and_big_one_under_a_second():
         total += rep.n_pings
     big = d / "dakhel_inside-base.bin"
     assert big.stat().st_size > 3.5e6
-    t0 = time.perf_counter()
+    # CPU time, not wall time (a loaded machine must not fail this); the speed itself is measured in
+    # benchmarks/bench_sonar.py. The bound only catches a pathological slowdown (it reads in ~0.3 s idle).
+    t0 = time.process_time()
     pings, rep = read_ping360(big)
-    assert time.perf_counter() - t0 < 1.0
+    assert time.process_time() - t0 < 3.0
     assert rep.n_pings == 3035 and rep.start_unix_s is None

@@ -56,6 +56,7 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "clean_stale",
+    "mark_output",
     "output_dir",
     "read_marker",
 ]
@@ -121,6 +122,18 @@ def _version() -> str:
 def _new_marker(kind: str, command: str | None, *, complete: bool) -> OutputMarker:
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     return OutputMarker(kind, command or f"auvnav ({kind})", _version(), now, complete)
+
+
+def mark_output(folder: str | Path, *, kind: str, command: str | None = None) -> OutputMarker:
+    """Write a complete marker into ``folder`` (for outputs built in place, e.g. a resumable campaign folder).
+
+    Check the folder first with :func:`check_output_dir`; the marker is written atomically.
+    """
+    from .atomic import atomic_write_text
+
+    marker = _new_marker(kind, command, complete=True)
+    atomic_write_text(Path(folder) / MARKER, marker.to_json() + "\n")
+    return marker
 
 
 def read_marker(folder: str | Path) -> OutputMarker | None:

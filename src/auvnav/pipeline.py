@@ -17,7 +17,8 @@ Public API
     wall time of :func:`run_mission` plus the outputs and figures; ``timings_s`` has each stage from its start to
     its end, and the front ends overlap; ``parallel`` says how they ran; the report is written after it).
 ``worker_pool(config=None)``
-    Context manager: a pool of ``[run] workers`` spawned processes (or None for in-process work), shared by
+    Context manager: the executor of ``[run]`` (:mod:`auvnav.executor`: ``workers`` spawned processes, a Dask
+    scheduler's workers when ``scheduler`` is set, or None for in-process work), shared by
     :func:`run_mission` (``pool=``, the camera chunks and the sonar task) and :func:`write_outputs` (``pool=``,
     the figures).
 ``start_kernel_warmup(pool, config=None) -> Future | None``
@@ -40,7 +41,6 @@ may be reported from a thread.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import os
@@ -71,6 +71,7 @@ from .eval import (
     nis_summary,
     position_errors,
 )
+from .executor import WorkerPool, cpu_workers, open_pool
 from .export import Georef, geo_columns, write_geo_outputs
 from .io import format_table
 from .io.atomic import atomic_write_text
@@ -535,30 +536,11 @@ class _FrontEnds:
     parallel: dict[str, Any]
 
 
-def _worker_count(cfg: AuvnavConfig) -> int:
-    """``[run] workers``, or the CPU cores this process may use (``os.cpu_count()`` where affinity is unknown)."""
-    if cfg.run.workers > 0:
-        return int(cfg.run.workers)
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def _spawn_is_safe() -> bool:
-    """Whether spawned workers can import the caller's main module without re-running the caller's work.
-
-    A spawned process imports ``__main__`` again; a script without an ``if __name__ == "__main__":`` guard would
-    then run itself in every worker, so such callers get the in-process path (same results).
-    """
-    main = sys.modules.get("__main__")
-    path = getattr(main, "__file__", None)
-    if path is None:  # interactive, ``python -c``, stdin
-        return True
-    try:
-        return "__main__" in Path(path).read_text(encoding="utf-8", errors="ignore")
-    except OSError:
-        return False
+def _worker_count(cfg: AuvnavConfig, pool: Any = None) -> int:
+    """Tasks that run at once: the pool's, else ``[run] workers`` (0: the CPU cores this process may use)."""
+    if pool is not None and getattr(pool, "workers", 0):
+        return int(pool.workers)
+    return cpu_workers(cfg.run.workers)
 
 
 def _camera_job(bundle: MissionBundle, cfg: AuvnavConfig) -> dict[str, Any]:
@@ -586,59 +568,22 @@ def _camera_chunks(job: dict[str, Any]) -> list[tuple[int, int]]:
     return [(a, min(a + c, n)) for a in range(0, n, c)] or [(0, 0)]
 
 
-def _worker_init() -> None:
-    import signal
-
-    import cv2
-
-    cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
-    # Ctrl-C reaches the whole process group: the main process handles it (and stops the pool), the workers
-    # ignore it, so that no worker prints a KeyboardInterrupt traceback
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _stop_pool(pool: Any) -> None:
-    """Cancel what is queued and end the workers now (on an error or Ctrl-C: their results are not wanted)."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.terminate()
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.join(5)
-
-
 @contextmanager
-def worker_pool(config: AuvnavConfig | None = None) -> Iterator[Any]:
-    """A pool of ``[run] workers`` spawned processes for :func:`run_mission` and :func:`write_outputs`, or None.
+def worker_pool(config: AuvnavConfig | None = None) -> Iterator[WorkerPool | None]:
+    """The executor of ``config``'s ``[run]`` section for :func:`run_mission` and :func:`write_outputs`, or None.
 
-    None (everything then runs in this process, with the same results) when one worker is configured or the
-    caller's main script has no ``if __name__ == "__main__":`` guard (a spawned process imports ``__main__``
-    again, and such a script would run itself in every worker). Spawned, not forked: forking a process that runs
-    OpenCV or BLAS threads can deadlock. The pool is shut down (waiting for its tasks) on leaving the block, or
-    its workers ended at once when the block raises (Ctrl-C included: the workers themselves ignore SIGINT).
+    ``[run] scheduler`` set: a client of that Dask scheduler; else ``[run] workers`` spawned local processes, or
+    None (everything then runs in this process, with the same results) for one worker or a main script without
+    an ``if __name__ == "__main__":`` guard. See :mod:`auvnav.executor`. Closed on leaving the block; when the
+    block raises (Ctrl-C included: local workers ignore SIGINT) the local workers are ended at once.
 
     Yields
     ------
-    concurrent.futures.ProcessPoolExecutor or None
+    auvnav.executor.WorkerPool or None
     """
     cfg = config or AuvnavConfig()
-    n = _worker_count(cfg)
-    if n <= 1 or not _spawn_is_safe():
-        yield None
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
-    try:
+    with open_pool(workers=cfg.run.workers, scheduler=cfg.run.scheduler) as pool:
         yield pool
-    except BaseException:
-        _stop_pool(pool)
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _kernel_stamp(kind: str) -> Path:
@@ -918,7 +863,7 @@ def _front_ends(
     do_sonar = "sonar" in used
     chunks = _camera_chunks(camera_job) if camera_job is not None else []
     n_pairs = max(camera_job["n_pairs"], 1) if camera_job is not None else 1
-    n_workers = _worker_count(cfg)
+    n_workers = _worker_count(cfg, pool)
     outcomes: dict[str, Any] = {}
     busy: dict[str, float] = {}
     if not do_sonar and not chunks:
@@ -942,6 +887,7 @@ def _front_ends(
             pool = stack.enter_context(worker_pool(cfg))
         if pool is not None:
             pooled = True
+            n_workers = _worker_count(cfg, pool)
             prior, sonar_out = _run_pool(
                 bundle, cfg, camera_job, chunks, cam_parts, cam_secs, prior_pass if do_sonar else None, pool, clock
             )
@@ -1003,7 +949,7 @@ def _run_pool(
     from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    n_workers = _worker_count(cfg)
+    n_workers = _worker_count(cfg, pool)
     n_pairs = max(camera_job["n_pairs"], 1) if camera_job is not None else 1
     prior: Trajectory | None = None
     sonar_out: Any = None

@@ -14,3 +14,4 @@ from . import simulate  # noqa: F401
 from . import import_sonar  # noqa: F401
 from . import merge_cmd  # noqa: F401
 from . import export_cmd  # noqa: F401
+from . import campaign_cmd  # noqa: F401

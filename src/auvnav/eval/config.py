@@ -60,6 +60,10 @@ class RunConfig(BaseModel):
         ge=0,
         description="worker processes for the camera and sonar front ends (0: one per CPU core; 1: in this process)",
     )
+    scheduler: str | None = Field(
+        None,
+        description="address of a Dask scheduler (tcp://HOST:8786) to run the front ends on; unset: local workers",
+    )
     camera_chunk_pairs: int = Field(
         48,
         ge=1,

@@ -1,0 +1,7 @@
+"""``python -m auvnav``: the command line (the same as the ``auvnav`` script)."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

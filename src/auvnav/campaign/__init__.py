@@ -1,0 +1,24 @@
+"""Many missions at once (layer above :mod:`auvnav.report`): survey campaigns and Monte-Carlo studies.
+
+Each mission is one task on an executor (:mod:`auvnav.executor`): the local machine's processes by default, or
+a Dask cluster (``scheduler="tcp://HOST:8786"``). A task reads its bundle from a path every worker can see and
+writes its run folder atomically, so a worker that dies leaves nothing half-written and the scheduler reruns the
+task elsewhere.
+
+``run_batch(bundles, out, *, config=None, scheduler=None, workers=0, progress=None) -> Campaign``
+    ``auvnav batch``: one run folder per mission under ``out/missions/``, the campaign table
+    ``out/campaign.csv`` (distance, ATE against the reference where one exists, drift, gating counts, wall and
+    CPU time per mission) and ``out/campaign.html``. A failing mission is reported in its row and the others go
+    on; a rerun skips the missions already complete (resumable).
+``run_montecarlo(runs, out, *, scenario="pool", seeds=None, duration_s=None, config=None, sensors=None, ...)``
+    ``auvnav montecarlo``: simulate and run one mission per seed; NEES consistency over the runs (the share of
+    epochs whose run-averaged NEES lies inside the two-sided 95 % chi-square bounds, per state), ATE and drift
+    distributions, NIS per sensor, with figures.
+"""
+
+from __future__ import annotations
+
+from .batch import Campaign, MissionRow, run_batch
+from .montecarlo import MonteCarlo, run_montecarlo
+
+__all__ = ["Campaign", "MissionRow", "MonteCarlo", "run_batch", "run_montecarlo"]

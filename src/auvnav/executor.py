@@ -1,0 +1,195 @@
+"""Where the work runs: a local pool of spawned processes (the default) or a Dask cluster, behind one seam.
+
+The pipeline, ``auvnav batch`` and ``auvnav montecarlo`` hand their tasks (camera chunks, the sonar odometry,
+kernel warm-ups, figures, whole missions) to a :class:`WorkerPool` and never ask which kind it is. Both kinds
+return :class:`concurrent.futures.Future` objects, so ``concurrent.futures.wait`` and ``as_completed`` work on
+either. A task's result depends on its inputs alone, never on the worker that ran it, so results are identical
+for any executor and any number of workers (``tests/test_executor_dask.py``).
+
+- ``open_pool(workers=n)``: ``n`` spawned processes (:class:`concurrent.futures.ProcessPoolExecutor`), or None
+  when ``n <= 1`` or the caller's main script has no ``if __name__ == "__main__":`` guard (a spawned process
+  imports ``__main__`` again, and such a script would run itself in every worker): the caller then runs the same
+  tasks in its own process. Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock.
+- ``open_pool(scheduler="tcp://HOST:8786")``: a client of a running Dask scheduler (``dask scheduler`` and
+  ``dask worker`` processes, started by the user or a cluster manager; Dask is BSD-licensed). Its workers must
+  import the same auvnav and see the same paths (a shared filesystem): tasks carry bundles and configurations
+  by value, and a whole-mission task (``auvnav batch``) reads its bundle from the path it is given. A worker
+  that dies mid-task has its task rerun on another by the scheduler.
+
+An unreachable scheduler is a :class:`~auvnav.errors.ConfigError` (one line, exit 2 on the command line).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+__all__ = ["WorkerPool", "cpu_workers", "open_pool", "worker_init"]
+
+
+def cpu_workers(requested: int = 0) -> int:
+    """``requested`` when positive, else the CPU cores this process may use (``os.cpu_count()`` when unknown)."""
+    if requested > 0:
+        return int(requested)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def worker_init() -> None:
+    """Per-worker set-up: one OpenCV thread (one process or Dask thread per core: no nested threads)."""
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+def _local_worker_init() -> None:
+    import signal
+
+    worker_init()
+    # Ctrl-C reaches the whole process group: the main process handles it (and stops the pool), the workers
+    # ignore it, so that no worker prints a KeyboardInterrupt traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Cancel what is queued and end the workers now (on an error or Ctrl-C: their results are not wanted)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public API before Python 3.14
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(5)
+
+
+def _spawn_is_safe() -> bool:
+    """Whether spawned workers can import the caller's main module without re-running the caller's work."""
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if path is None:  # interactive, ``python -c``, stdin
+        return True
+    try:
+        return "__main__" in Path(path).read_text(encoding="utf-8", errors="ignore")
+    except OSError:
+        return False
+
+
+@dataclass(frozen=True, eq=False)
+class WorkerPool:
+    """An executor and what the callers need to know of it.
+
+    Attributes
+    ----------
+    executor : concurrent.futures.Executor
+        ``submit(fn, *args)`` returns a :class:`concurrent.futures.Future`.
+    workers : int
+        Tasks that run at once (processes, or the Dask cluster's worker threads when the pool was opened).
+    kind : str
+        ``"local"`` or ``"dask"``.
+    address : str or None
+        The Dask scheduler's address.
+    dashboard : str or None
+        The Dask dashboard's address, when the scheduler serves one.
+    """
+
+    executor: Any
+    workers: int
+    kind: str
+    address: str | None = None
+    dashboard: str | None = None
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        """Run ``fn(*args, **kwargs)`` on a worker; a :class:`concurrent.futures.Future` of its result."""
+        return self.executor.submit(fn, *args, **kwargs)
+
+    def describe(self) -> dict[str, Any]:
+        """``{"kind", "workers", "address", "dashboard"}`` for ``run.json`` and progress lines."""
+        return {"kind": self.kind, "workers": self.workers, "address": self.address, "dashboard": self.dashboard}
+
+
+@contextmanager
+def _local(workers: int) -> Iterator[WorkerPool | None]:
+    n = cpu_workers(workers)
+    if n <= 1 or not _spawn_is_safe():
+        yield None
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ex = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_local_worker_init)
+    try:
+        yield WorkerPool(ex, n, "local")
+    except BaseException:
+        _stop_pool(ex)
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+@contextmanager
+def _dask(address: str, timeout_s: float) -> Iterator[WorkerPool]:
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - dask[distributed] is a dependency
+        raise ConfigError(f"scheduler {address}: dask.distributed is not installed ({exc})") from None
+    try:
+        client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"scheduler {address}: cannot reach the Dask scheduler ({reason})") from None
+    try:
+        client.run(worker_init)
+        threads = sum(client.nthreads().values())
+        try:
+            dashboard = client.dashboard_link
+        except Exception:  # no dashboard (bokeh absent on the scheduler)
+            dashboard = None
+        # pure=False: every submit is its own task, even with equal arguments (a rerun must run again)
+        yield WorkerPool(client.get_executor(pure=False), max(1, threads), "dask", address, dashboard)
+    finally:
+        client.close()
+
+
+@contextmanager
+def open_pool(
+    *, workers: int = 0, scheduler: str | None = None, timeout_s: float = 10.0
+) -> Iterator[WorkerPool | None]:
+    """Open the executor for a run or a campaign (module docstring); closed on leaving the block.
+
+    Parameters
+    ----------
+    workers : int
+        Local processes (0: one per CPU core; 1: None, everything in the caller's process). Ignored with
+        ``scheduler``.
+    scheduler : str, optional
+        Address of a running Dask scheduler, e.g. ``"tcp://10.0.0.5:8786"``.
+    timeout_s : float
+        How long to wait for the scheduler.
+
+    Yields
+    ------
+    WorkerPool or None
+
+    Raises
+    ------
+    ConfigError
+        The scheduler cannot be reached.
+    """
+    if scheduler:
+        with _dask(str(scheduler), float(timeout_s)) as pool:
+            yield pool
+    else:
+        with _local(workers) as pool:
+            yield pool
