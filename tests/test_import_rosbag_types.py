@@ -427,8 +427,8 @@ def test_custom_definitions_only_in_shipped_msg_text(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("kind", ["marine", "uuv"])
-def test_other_dvl_messages(tmp_path: Path, kind: str) -> None:
-    b = Bag(tmp_path / "d", "mcap")
+def test_other_dvl_messages(tmp_path: Path, kind: str, flavour: str) -> None:
+    b = Bag(tmp_path / ("d.bag" if flavour == "ros1" else "d"), flavour)
     M = b.mk
     for k in range(4):
         ns = _ns(k, 0.2)

@@ -983,8 +983,9 @@ class _Build:
         )
 
     def sonar_micron(self, sonar: Any, rep: Any) -> None:
+        topic_offset = self.m.topic_time_offsets_s.get(self.acc["sonar_micron"].topic, 0.0)
         sp = SonarPings(
-            sonar.t - self.t0 + self.offset("sonar"),
+            sonar.t - self.t0 + self.offset("sonar") + topic_offset,
             sonar.angle,
             sonar.bins,
             sonar.n_bins,
