@@ -177,3 +177,25 @@ def test_compass_flipped_by_180_deg_is_dropped_not_followed(short):
     assert got.size == int(flip.sum()) and np.allclose(got, b.heading.t[flip], atol=1e-5)
     assert r.rejected.get("dvl", 0) <= 2
     _check_not_worse_than_dr(bad, r)
+
+
+def test_fusion_verdict_says_first_when_fusion_loses_and_why():
+    from types import SimpleNamespace as NS
+
+    from auvnav.fusion import Lockout
+    from auvnav.pipeline import fusion_verdict
+
+    def m(name, ate):
+        return NS(name=name, ate_m=ate)
+
+    fres = NS(lockouts=(), accepted={"heading": 100, "dvl": 50}, rejected={"heading": 20, "dvl": 0}, nis={})
+    v = fusion_verdict([m("fused", 0.5), m("smoothed", 0.4), m("dead_reckoning", 0.3)], fres, "truth")
+    assert v.startswith("FUSION LOSES to dead reckoning against the truth")
+    assert "fused 0.500 m" in v and "dead reckoning 0.300 m" in v and "heading: 20 of 120 refused" in v
+    assert "dvl" not in v.split("likely cause:")[1]
+    assert fusion_verdict([m("fused", 0.2), m("smoothed", 0.2), m("dead_reckoning", 0.3)], fres, "truth") is None
+    quiet = NS(lockouts=(Lockout(61.0, "heading", "dropped_inconsistent"),), accepted={}, rejected={}, nis={})
+    v = fusion_verdict([m("fused", 0.5), m("dead_reckoning", 0.3)], quiet, "reference")
+    assert "1 gate lock-out(s), first heading at 61.0 s (dropped_inconsistent)" in v
+    agree = NS(lockouts=(), accepted={"heading": 10}, rejected={}, nis={"heading": np.ones(10)})
+    assert "heading source" in fusion_verdict([m("smoothed", 0.5), m("dead_reckoning", 0.3)], agree, "truth")

@@ -202,6 +202,40 @@ def _renamed(tr: Trajectory, name: str) -> Trajectory:
     return tr if tr.name == name else dataclasses.replace(tr, name=name)
 
 
+def fusion_verdict(metrics: Any, fres: Any, kind: str) -> str | None:
+    """One line when the fused (or smoothed) track is worse than dead reckoning against the reference, with the
+    likely cause from the filter's own counts (lock-outs, gate refusals, heading NIS); None when fusion wins.
+
+    ``metrics`` is a sequence of :class:`~auvnav.eval.Metrics` named ``fused``, ``smoothed``, ``dead_reckoning``.
+    """
+    by = {m.name: m for m in metrics}
+    dr = by.get("dead_reckoning")
+    worse = [n for n in ("fused", "smoothed") if n in by and dr is not None and by[n].ate_m > dr.ate_m]
+    if not worse:
+        return None
+    causes = []
+    lks = list(getattr(fres, "lockouts", ()))
+    if lks:
+        causes.append(f"{len(lks)} gate lock-out(s), first {lks[0].sensor} at {lks[0].t:.1f} s ({lks[0].action})")
+    for s in ("heading", "dvl", "depth", "attitude"):
+        acc, rej = int(fres.accepted.get(s, 0)), int(fres.rejected.get(s, 0))
+        if rej and rej > 0.05 * (acc + rej):
+            causes.append(f"{s}: {rej} of {acc + rej} refused by the gate")
+    nh = np.asarray(fres.nis.get("heading", ())) if getattr(fres, "nis", None) else np.zeros(0)
+    if nh.size and float(np.mean(nh)) > 3.0:
+        causes.append(f"heading NIS mean {float(np.mean(nh)):.1f} (declared compass noise too small, or deviation)")
+    if not causes:
+        causes.append(
+            "the aids agree with the filter (few refusals), so the error is one they share: the heading source "
+            "(compass deviation) or the DVL mounting/scale"
+        )
+    vals = ", ".join(f"{n} {by[n].ate_m:.3f} m" for n in ("fused", "smoothed") if n in by)
+    return (
+        f"FUSION LOSES to dead reckoning against the {kind}: ATE {vals}, dead reckoning {dr.ate_m:.3f} m; "
+        f"likely cause: {'; '.join(causes)}"
+    )
+
+
 def _lockout_notes(fres: Any) -> list[str]:
     """One note per gate lock-out of a trusted aid (what the filter did about it), at most 10 and a count."""
     lks = list(getattr(fres, "lockouts", ()))
@@ -488,6 +522,9 @@ def run_mission(
                 except DataError as exc:
                     notes.append(f"{name}: not evaluated ({exc})")
             nis = nis_summary(fres.nis, fres.nis_dof) if getattr(fres, "nis", None) else {}
+            verdict = fusion_verdict(ms, fres, kind)
+            if verdict is not None:
+                notes.insert(0, verdict)
             evaluation = RunEvaluation(kind, "sim3" if scale_free else cfg.eval.align, tuple(ms), nis) if ms else None
     else:
         notes.append("metrics: the bundle has neither a truth nor a reference trajectory")

@@ -83,6 +83,9 @@ def run_cmd(
             inputs=inputs,
             command="auvnav run",
         )
+    for note in result.notes[:1]:
+        if note.startswith("FUSION LOSES"):
+            typer.echo(f"warning: {note}", err=True)  # said first, before the table
     if result.evaluation is not None:
         print_metrics_table(
             result.evaluation, title=f"{b.meta.mission.name}: metrics against the {result.reference_kind}"

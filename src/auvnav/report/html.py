@@ -206,6 +206,11 @@ def build_report_html(run_dir: str | Path) -> str:
     body = [
         f"<h1>auvnav report: {_e(name)}</h1>",
         f"<p>{_e(desc)}</p>" if desc else "",
+        "".join(
+            f"<p class='warning'><b>{_e(n)}</b></p>"
+            for n in ((run or {}).get("notes") or [])[:1]
+            if str(n).startswith("FUSION LOSES")
+        ),
         _metrics_section(metrics),
         interactive,
         _notes_section(run),
