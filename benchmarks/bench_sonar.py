@@ -220,6 +220,163 @@ def _rigid_rows(nb: int, d_s, repeat: int) -> None:
         print(f"{name + f' [{nb} bins]':60s} {1e3 * t:8.2f} {et:11.3f} {er:11.3f} {t / times[0]:8.2f}")
 
 
+def circle_pair(d_s, *, seed: int = 0, n_beams: int = 200, n_bins: int = 200, bin_size: float = 0.05):
+    """Two full-circle scans (Micron geometry: 200 beams at 1.8 deg, 200 bins x 0.05 m) of the scatterer pool from
+    head poses 0 and ``d_s``, 20 s apart, and the head's trajectory (still during each scan)."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+    from auvnav.types import Trajectory
+
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=70)
+    ang = sweep_angles(n_beams, step=2 * math.pi / n_beams)
+    p0 = np.array([-2.0, 1.0, 0.3])
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
+    kw = {"n_bins": n_bins, "bin_size": bin_size, "rng": seed}
+    a = render_pings(np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
+    b = render_pings(20 + np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p1[None]), scene, **kw)
+    pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
+    cfg = SonarConfig(max_gap_s=5.0)
+    f, _ = filter_pings(pings, cfg)
+    scans = build_scans(f, cfg)
+    tt = np.array([-1.0, 10.0, 19.0, 30.0])
+    poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    truth = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
+    return scans, cfg, truth
+
+
+def _icp_svd(a_xy, b_xy, init, *, max_iter: int = 40, max_dist: float = 0.5):
+    """Textbook point-to-point ICP (nearest neighbour by scipy's cKDTree, closed-form SVD step: Arun et al. 1987)
+    as a scipy-based peer; pose of b's frame in a's, ``a ~ R b + t``."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(a_xy)
+    q = np.array(init, dtype=np.float64)
+    for _ in range(max_iter):
+        c, s = math.cos(q[2]), math.sin(q[2])
+        R = np.array([[c, -s], [s, c]])
+        moved = b_xy @ R.T + q[:2]
+        d, i = tree.query(moved, distance_upper_bound=max_dist)
+        ok = np.isfinite(d)
+        if ok.sum() < 3:
+            break
+        pa, pb = a_xy[i[ok]], b_xy[ok]
+        ma, mb = pa.mean(0), pb.mean(0)
+        U, _, Vt = np.linalg.svd((pb - mb).T @ (pa - ma))
+        D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+        R = Vt.T @ D @ U.T
+        q_new = np.array([*(ma - R @ mb), math.atan2(R[1, 0], R[0, 0])])
+        done = np.all(np.abs(q_new - q) < [1e-5, 1e-5, 1e-6])
+        q = q_new
+        if done:
+            break
+    return q
+
+
+def bench_points(repeat: int) -> None:
+    """Point-based and correlation registration of a 200-bin full-circle pair, each against a peer."""
+    import cv2
+
+    from auvnav.sonar import make_matcher, prepare_pair, register_grids, scan_cartesian
+    from auvnav.sonar.matching import PointMatcher
+    from auvnav.sonar.scanmatch import CorrelationMatcher
+
+    cv2.setNumThreads(1)
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    scans, cfg, truth = circle_pair(d_s)
+    a, b = scans
+    prior_err = np.array([0.05, -0.05, math.radians(1.0)])
+    q0 = d_s + prior_err
+    wide = cfg.model_copy(update={"rotation_range": "wide"})
+    pair = prepare_pair(a, b, wide, points=True)  # no trajectory: the head still during each scan
+    ca, cb = pair.cloud_a, pair.cloud_b
+    pm, pm_wide = PointMatcher(cfg), PointMatcher(wide)
+    cm, cm_wide = CorrelationMatcher(cfg), CorrelationMatcher(wide)
+    pts3 = []
+    try:
+        import open3d as o3d
+
+        for cl in (ca, cb):
+            pc = o3d.geometry.PointCloud()
+            pc.points = o3d.utility.Vector3dVector(np.column_stack([cl.xy, np.zeros(len(cl))]))
+            pts3.append(pc)
+        T0 = np.eye(4)
+        T0[:2, :2] = [[math.cos(q0[2]), -math.sin(q0[2])], [math.sin(q0[2]), math.cos(q0[2])]]
+        T0[:2, 3] = q0[:2]
+        est = o3d.pipelines.registration.TransformationEstimationPointToPoint()
+        crit = o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=40)
+
+        def o3d_icp():
+            return o3d.pipelines.registration.registration_icp(pts3[1], pts3[0], 0.5, T0, est, crit)
+
+    except ImportError:
+        o3d_icp = None
+    # the correlation pair at the same prior (a trajectory moved by the prior error)
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import Trajectory
+
+    tt = np.array([-1.0, 10.0, 19.0, 30.0])
+    poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    prior_traj = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="prior")
+    pair_p = prepare_pair(a, b, cfg, trajectory=prior_traj, points=True)
+    cell = pair_p.cell
+    ga = scan_cartesian(a, n=pair_p.n, cell=cell, blur_cells=1.0)
+    gb = scan_cartesian(b, n=pair_p.n, cell=cell, blur_cells=1.0)
+    M = cv2.getRotationMatrix2D(((pair_p.n - 1) / 2, (pair_p.n - 1) / 2), math.degrees(d_s[2]), 1.0)
+    gb_rot = cv2.warpAffine(gb, M, (pair_p.n, pair_p.n), flags=cv2.INTER_LINEAR)
+    grid_prior = (q0[0] / cell, q0[1] / cell, q0[2])
+    auto = make_matcher(cfg.model_copy(update={"matcher": "auto"}))
+    cases = [
+        ("pIC on prepared points (prior +5 cm, +1 deg)", lambda: pm.match(pair_p), "points"),
+        ("pIC, scan pair incl. point extraction", lambda: pm.match_scans(a, b, trajectory=prior_traj), "points"),
+        ("pIC wide yaw, no prior (multi-start)", lambda: pm_wide.match(pair), "points"),
+        ("textbook ICP, scipy cKDTree + SVD (same points)", lambda: _icp_svd(ca.xy, cb.xy, q0), "q"),
+    ]
+    if o3d_icp is not None:
+        cases.append(("Open3D registration_icp point-to-point", o3d_icp, "o3d"))
+    cases += [
+        ("correlation on the prepared pair (prior)", lambda: cm.match(pair_p), "match"),
+        (
+            "correlation, scan pair incl. image formation",
+            lambda: make_matcher(cfg).match_scans(a, b, trajectory=prior_traj),
+            "match",
+        ),
+        ("correlation wide yaw, no prior", lambda: cm_wide.match(pair), "match"),
+        ("register_grids (polar rotation + 1 translation)", lambda: register_grids(ga, gb, prior=grid_prior), "grid"),
+        ("cv2.phaseCorrelate (translation; b de-rotated by truth)", lambda: cv2.phaseCorrelate(ga, gb_rot), "cv2"),
+        ("auto (correlation first), scan pair, prior", lambda: auto.match_scans(a, b, trajectory=prior_traj), "match"),
+    ]
+    times = interleaved([f for _, f, _ in cases], repeat)
+    print(
+        f"\nFull-circle pair, 200 beams x 200 bins (0.05 m, Micron geometry), planted motion (0.5, -0.3) m, 8 deg; "
+        f"{len(ca)} and {len(cb)} per-beam returns; one core, best of {repeat} interleaved rounds"
+    )
+    print(f"{'method':58s} {'time ms':>8s} {'trans err m':>11s} {'rot err deg':>11s} {'x peer':>7s}")
+    peer_pts = times[4] if o3d_icp is not None else times[3]
+    peer_corr = times[-2]
+    for k, ((name, fn, kind), t) in enumerate(zip(cases, times, strict=True)):
+        r = fn()
+        if kind in ("points", "match"):
+            q = r.delta_s if r else np.full(3, np.nan)
+        elif kind == "q":
+            q = r
+        elif kind == "o3d":
+            T = r.transformation
+            q = np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
+        elif kind == "grid":
+            q = np.array([r.delta[0] * cell, r.delta[1] * cell, r.delta[2]])
+        else:
+            q = np.array([-r[0][1] * cell, -r[0][0] * cell, d_s[2]])
+        et = math.hypot(*(q[:2] - d_s[:2]))
+        er = math.degrees(abs(wrap_angle(q[2] - d_s[2]))) if kind != "cv2" else float("nan")
+        ratio = t / (peer_pts if k < (5 if o3d_icp is not None else 4) else peer_corr)
+        print(f"{name:58s} {1e3 * t:8.2f} {et:11.3f} {er:11.3f} {ratio:7.2f}")
+
+
 def sim_pool(duration: float, seed: int, speed: float):
     from auvnav.sim import make_sim_config, simulate
 
@@ -338,7 +495,8 @@ def bench_real(max_scans: int) -> None:
     print(
         f"\nReal scans (first {max_scans} scans of each log): consecutive-pair motion and cycle closure "
         "k->k+1->k+2 vs k->k+2 (chi-square on the observed dof: 3, 95 % bound 7.81; or 2 on the translation, "
-        "bound 5.99, when a match of the cycle holds its rotation at the prior's)"
+        "bound 5.99, when a match of the cycle holds its rotation at the prior's; a rejected k->k+2 counts as a "
+        "cycle that does not close)"
     )
     print("2-dof = pairs whose rotation was ambiguous (held at the prior's, declared unobserved); NEES0 = median")
     print("NEES of the accepted pairs against zero motion, on their observed dof (a static head: near the dof)")
@@ -363,24 +521,30 @@ def bench_real(max_scans: int) -> None:
                 logs.append((name, load))
     # BENCH_SONAR_CFG='{"max_rotation_deg": 30}' tries other settings on every log
     base = SonarConfig(**json.loads(os.environ.get("BENCH_SONAR_CFG", "{}")))
-    wide = base.model_copy(update={"max_rotation_deg": max(20.0, base.max_rotation_deg)})
+    variants = [
+        ("", base),
+        (", +-10 deg window", base.model_copy(update={"rotation_range": "window"})),
+        (", points", base.model_copy(update={"matcher": "points"})),
+        (", auto", base.model_copy(update={"matcher": "auto"})),
+    ]
     for name, load in logs:
         pings, sid = load()
-        # the Micron platform of the second bag yaws 3-16 deg per turn: a wider rotation search as well
-        variants = [("", base)] + ([(" +-20 deg", wide)] if name.endswith(".bag") else [])
         for tag, cfg in variants:
+            from auvnav.sonar import make_matcher
+
+            matcher = make_matcher(cfg)
             f, _ = filter_pings(pings, cfg)
             scans = build_scans(f, cfg, settings_id=sid)[:max_scans]
-            m = [register_scans(a, b, cfg) for a, b in zip(scans[:-1], scans[1:], strict=True)]
+            m = [matcher.match_scans(a, b) for a, b in zip(scans[:-1], scans[1:], strict=True)]
             chi = []
             for k in range(len(scans) - 2):
                 if m[k] and m[k + 1]:
-                    m02 = register_scans(scans[k], scans[k + 2], cfg)
-                    if m02:
-                        chi.append(closure(m[k], m[k + 1], m02)[1:])
-            _closure_row(name if not tag else f"  same,{tag} search", len(scans), m, chi)
+                    m02 = matcher.match_scans(scans[k], scans[k + 2])
+                    # a cycle whose k -> k+2 registration is rejected does not close
+                    chi.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
+            _closure_row(name if not tag else f"  same{tag}", len(scans), m, chi)
             if scans:
-                _self_compensated_row(f"  same,{tag} self-compensated", pings, sid, scans, cfg)
+                _self_compensated_row(f"  same{tag}, self-compensated", pings, sid, scans, cfg)
 
 
 def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
@@ -393,15 +557,16 @@ def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
     _, rep = sonar_relative_motions(sub, None, cfg, settings_id=None if sid is None else sid[:stop])
     m = rep.matches
     sc = rep.scans
-    free = cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None})
+    from auvnav.sonar import make_matcher
+
+    free = make_matcher(cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None}))
     chi = []
     for k in range(len(m) - 1):
         if m[k] and m[k + 1]:
             rate = 0.5 * (m[k].delta_s / (m[k].t1 - m[k].t0) + m[k + 1].delta_s / (m[k + 1].t1 - m[k + 1].t0))
             traj = constant_rate_trajectory(rate, sc[k].t_mid, sc[k].t_start, sc[k + 2].t_end)
-            m02 = register_scans(sc[k], sc[k + 2], free, trajectory=traj)
-            if m02:
-                chi.append(closure(m[k], m[k + 1], m02)[1:])
+            m02 = free.match_scans(sc[k], sc[k + 2], trajectory=traj)
+            chi.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
     _closure_row(label, len(sc), m, chi)
 
 
@@ -632,7 +797,7 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=0.4, help="simulated cruise speed, m/s")
     ap.add_argument("--scans", type=int, default=12, help="real scans per log for the cycle check")
     ap.add_argument("--quick", action="store_true", help="short simulation, fewer scans")
-    ap.add_argument("--skip", default="", help="comma list of parts to skip: timing,sim,real,import")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: timing,points,sim,real,import")
     ap.add_argument("--loops", action="store_true", help="only the loop-closure table (600 s missions, slow)")
     ap.add_argument("--loop-seeds", default="0,1,2", help="comma list of seeds for --loops")
     ap.add_argument("--loop-sectors", default="135,360", help="comma list of sonar sectors (deg) for --loops")
@@ -657,6 +822,8 @@ def main() -> None:
     if "timing" not in skip:
         bench_translation(args.repeat, rng)
         bench_polar(args.repeat, rng)
+    if "points" not in skip:
+        bench_points(args.repeat)
     if "import" not in skip:
         bench_import(args.repeat)
     if "sim" not in skip:

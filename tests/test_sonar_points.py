@@ -200,3 +200,39 @@ def test_wide_yaw_symmetric_scene_is_ambiguous_unless_the_prior_separates(method
     mt = make_matcher(reject).match_scans(scans[0], scans[1], trajectory=traj)
     assert mt, mt.reason
     assert abs(math.degrees(mt.delta_s[2]) - 15.0) < 0.5
+
+
+def test_auto_runs_the_other_matcher_when_the_first_declines_or_disagrees_with_the_prior():
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.types import Trajectory
+
+    d_s = (0.5, 0.3, math.radians(30.0))
+    scans, cfg = _circle_scans(d_s)
+    a, b = scans
+    auto = cfg.model_copy(update={"matcher": "auto"})
+    m = make_matcher(auto).match_scans(a, b)
+    assert m and m.tried == ("correlation",) and m.method == "cartesian" and math.isnan(m.agreement)
+    # the correlation declines (an impossible peak-to-sidelobe ratio): the points serve, and say so
+    m = make_matcher(auto.model_copy(update={"min_psr": 1e9})).match_scans(a, b)
+    assert m, m.reason
+    assert m.tried == ("correlation", "points") and m.method == "points" and math.isnan(m.agreement)
+    _check_planted(m, d_s, 0.07, 0.6)
+
+    # a prior 0.4 m off (inside the 0.5 m gate, outside the prior's 0.1 m): both run, their agreement is reported
+    def traj_at(q):
+        yaw = np.array([0.0, 0.0, q[2], q[2]])
+        att = Rotation.from_euler("ZYX", np.column_stack([yaw, np.zeros(4), np.zeros(4)]))
+        t = np.array([a.t_start - 1, a.t_end + 0.5, b.t_start - 0.5, b.t_end + 1])
+        pos = np.array([[0, 0, 0], [0, 0, 0], [q[0], q[1], 0], [q[0], q[1], 0]], dtype=float)
+        return Trajectory(t, pos, att=att, name="prior")
+
+    off = np.array(d_s) + [0.4, 0.0, 0.0]
+    m = make_matcher(auto).match_scans(a, b, trajectory=traj_at(off))
+    assert m.tried == ("correlation", "points") and np.isfinite(m.agreement), (m.tried, m.agreement, m.reason)
+    pts = make_matcher(cfg.model_copy(update={"matcher": "points"})).match_scans(a, b, trajectory=traj_at(off))
+    _check_planted(pts, d_s, 0.07, 0.6)  # the points do not follow the prior
+    if m:  # served by the correlation only if the two agree
+        assert m.agreement <= 11.34 and m.method == "cartesian"
+    else:  # the correlation, its rotation step taking the prior's translation, follows the prior part of the way
+        assert "disagrees with it" in m.reason and m.agreement > 11.34

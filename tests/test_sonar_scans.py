@@ -147,3 +147,40 @@ def test_footprint_is_the_swept_annular_sector():
     assert m[int(round(c + 10 / cell)), int(round(c))]  # 10 m ahead: inside
     assert not m[int(round(c + 2 / cell)), int(round(c))]  # 2 m ahead: blanked
     assert not m[int(round(c - 10 / cell)), int(round(c))]  # behind: outside the sector
+
+
+def test_ringing_ends_at_the_valley_before_a_band_every_bearing_shares():
+    """A ring over the first metre and, farther out, a floor band on every bearing (as on the second Micron bag):
+    the ring's end is measured from the valley between them, not from the raised far half."""
+    rng = np.random.default_rng(3)
+    r = np.arange(200) * 0.05
+    prof = 90.0 * np.exp(-r / 0.25) * (r < 1.2) + 40.0 * np.exp(-0.5 * ((r - 7.5) / 1.5) ** 2)
+    b = (prof[None, :] + rng.uniform(0, 1, (400, 200))).astype(np.float32)
+    k = estimate_ringing(b, max_fraction=0.15)
+    # the ring falls to 10 % of its peak at 0.25 ln 10 = 0.58 m; with the far-half median as the floor (29, a
+    # third of the peak) it ended at 0.3 m
+    assert 0.5 <= k * 0.05 <= 0.7, k
+
+
+def test_persistent_returns_fixed_to_the_head_are_blanked_unless_the_scene_is_still():
+    """Returns at one bearing and range on every pass (the vehicle's own structure) are blanked when the rest
+    of the scene changes; a still head (everything persistent) keeps everything."""
+    nb, turns = 60, 8
+    ang = np.mod(np.arange(200 * turns) * STEP, 2 * math.pi)
+    rng = np.random.default_rng(4)
+    moving = np.zeros((ang.size, nb), dtype=np.float32)
+    for i in range(ang.size):  # a world target wandering in range and bearing from pass to pass
+        if (i % 200) in range(40 + 7 * (i // 200), 44 + 7 * (i // 200)):
+            moving[i, 20 + 3 * (i // 200)] = 100.0
+    moving[np.flatnonzero(np.isin(np.arange(ang.size) % 200, [100, 101])), 12] = 80.0  # head-fixed
+    moving += rng.uniform(0, 1, moving.shape).astype(np.float32)
+    cfg = SonarConfig(blanking="off", smooth_sigma_m=0.0, background_pings=0, min_intensity=5.0)
+    f0, _ = filter_pings(pings_at(ang, nb=nb, bins=moving), cfg)
+    assert np.count_nonzero(f0.bins[:, 12]) == 2 * turns
+    on = cfg.model_copy(update={"persistent_fraction": 0.8, "persistent_max_share": 0.5})
+    f1, rep = filter_pings(pings_at(ang, nb=nb, bins=moving), on)
+    assert rep.persistent_cells[0] == 2 and np.count_nonzero(f1.bins[:, 12]) == 0
+    assert np.count_nonzero(f1.bins) == np.count_nonzero(f0.bins) - 2 * turns
+    still = np.tile(moving[:200], (turns, 1))  # the same pass again and again: a still head
+    f2, rep2 = filter_pings(pings_at(ang, nb=nb, bins=still), on)
+    assert rep2.persistent_cells[0] == 0 and np.count_nonzero(f2.bins) > 0

@@ -29,6 +29,20 @@ class SonarConfig(BaseModel):
     max_ringing_fraction: float = Field(
         0.15, gt=0.0, le=1.0, description="an estimated ringing zone never exceeds this fraction of the range"
     )
+    persistent_fraction: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="blank (bearing, range) cells returning on at least this fraction of the passes over their "
+        "bearing: returns fixed to the head (the vehicle's own structure), unless the whole scene is (unset: off)",
+    )
+    persistent_min_passes: int = Field(5, ge=2, description="a persistent cell needs at least this many passes")
+    persistent_max_share: float = Field(
+        0.3,
+        gt=0.0,
+        le=1.0,
+        description="persistent cells holding more than this share of all returns mean a still scene: none blanked",
+    )
     smooth_sigma_m: float = Field(0.1, ge=0.0, description="Gaussian smoothing along range (one sigma), m")
     smooth_sigma_beams: float = Field(0.0, ge=0.0, description="Gaussian smoothing across beams, in beams")
     principal_return: bool = Field(False, description="keep only the strongest return of each beam")
@@ -56,7 +70,7 @@ class SonarConfig(BaseModel):
     max_shift_m: float = Field(3.0, gt=0.0, description="largest translation searched between consecutive scans, m")
     max_rotation_deg: float = Field(10.0, ge=0.0, le=90.0, description="largest rotation searched, deg")
     rotation_range: Literal["window", "wide"] = Field(
-        "window",
+        "wide",
         description="rotations searched: +-max_rotation_deg about the prior ('window'), or every rotation the head "
         "and the vehicle allow ('wide': the whole circle for 360 deg scans, the sectors' overlap otherwise), the "
         "prior's heading breaking ties among near-equal peaks",
@@ -197,7 +211,10 @@ class SonarConfig(BaseModel):
         0.05, ge=0.0, description="isotropic one-sigma added to every return: echo extent, compensation error, m"
     )
     point_gate_chi2: float = Field(
-        9.21, gt=0.0, description="association gate on the squared Mahalanobis distance (2 dof; 9.21 = 99 %)"
+        4.0,
+        gt=0.0,
+        description="association gate on the squared Mahalanobis distance (2 dof; 4.0 = 86 %: a trimmed association, "
+        "set on the simulated pool, seed 1: 9.21 gave 0.088 m, 5.99 0.069 m, 4.0 0.059 m median error)",
     )
     point_max_iterations: int = Field(40, ge=1, le=500, description="probabilistic ICP iteration limit")
     point_min_matches: int = Field(12, ge=3, description="reject a point match with fewer associations")
@@ -208,7 +225,10 @@ class SonarConfig(BaseModel):
         0.01, ge=0.0, lt=1.0, description="reject a point match whose weakest direction carries less information"
     )
     point_cov_scale: float = Field(
-        1.0, gt=0.0, description="multiplies a point match's covariance (neighbouring returns are not independent)"
+        4.0,
+        gt=0.0,
+        description="multiplies a point match's covariance before the floors: neighbouring returns of one surface "
+        "are not independent (set on the simulated pool, seed 1: NEES mean 8.9 with 1)",
     )
 
     # --- loop closure (non-consecutive scans of the same place; auvnav.sonar.loops) ---

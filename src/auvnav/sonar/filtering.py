@@ -45,12 +45,16 @@ class FilterReport:
         Adaptive threshold applied to each ping (instrument units).
     kept_fraction : float
         Fraction of valid bins that survived the threshold and blanking.
+    persistent_cells : ndarray of int, shape (G,)
+        (bearing, range) cells of each geometry group whose returns were suppressed as fixed to the head
+        (``persistent_fraction``; 0 where none or where the whole scene is persistent, a still head).
     """
 
     ringing_m: NDArray[np.float64]
     group_of_ping: NDArray[np.int64]
     thresholds: NDArray[np.float64]
     kept_fraction: float
+    persistent_cells: NDArray[np.int64] | None = None
 
 
 def geometry_groups(pings: SonarPings) -> NDArray[np.int64]:
@@ -124,6 +128,40 @@ def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -
     return min(k + 1, lim)
 
 
+def _suppress_persistent(
+    f: NDArray[np.float64], angle: NDArray[np.float64], cfg: SonarConfig, k_ring: int
+) -> tuple[NDArray[np.float64], int]:
+    """Blank the returns fixed to the head: (bearing, range) cells with a return on at least
+    ``persistent_fraction`` of the passes over that bearing (and at least ``persistent_min_passes`` passes), the
+    vehicle's own structure or a ring tail that moves with the head. When such cells hold more than
+    ``persistent_max_share`` of all returns the scene itself is still (a head that does not move sees everything
+    again): nothing is blanked. Returns the filtered pings and the number of cells blanked."""
+    step = _median_step(angle)
+    if step is None:
+        return f, 0
+    n_rows = max(1, int(round(2.0 * np.pi / step)))
+    rows = np.mod(np.round(np.mod(angle, 2.0 * np.pi) / step).astype(np.int64), n_rows)
+    hit = f > 0
+    seen = np.bincount(rows, minlength=n_rows).astype(np.float64)
+    count = np.zeros((n_rows, f.shape[1]))
+    np.add.at(count, rows, hit.astype(np.float64))
+    frac = count / np.maximum(seen, 1.0)[:, None]
+    pers = (frac >= cfg.persistent_fraction) & (seen[:, None] >= cfg.persistent_min_passes)
+    pers[:, :k_ring] = False
+    if not pers.any():
+        return f, 0
+    on = pers[rows] & hit
+    if on.sum() > cfg.persistent_max_share * max(int(hit.sum()), 1):
+        return f, 0
+    return np.where(pers[rows], 0.0, f), int(pers.sum())
+
+
+def _median_step(angle: NDArray[np.float64]) -> float | None:
+    d = np.abs(np.diff(np.unwrap(np.asarray(angle, dtype=np.float64))))
+    d = d[(d > 1e-6) & (d < 0.5)]
+    return float(np.median(d)) if d.size else None
+
+
 def filter_pings(
     pings: SonarPings, config: SonarConfig | None = None, *, ringing_m: float | None = None
 ) -> tuple[SonarPings, FilterReport]:
@@ -151,6 +189,7 @@ def filter_pings(
     out = np.zeros_like(raw)
     thresholds = np.zeros(len(pings))
     ring_m = np.zeros(int(groups.max()) + 1 if groups.size else 0)
+    persistent = np.zeros(ring_m.size, dtype=np.int64)
     valid_total = 0
     kept_total = 0
     for g in range(ring_m.size):
@@ -184,6 +223,9 @@ def filter_pings(
         if sig > 0.05:
             f = gaussian_filter1d(f, sig, axis=1, mode="constant")
             f[:, :k_ring] = 0.0  # keep the blanked zone empty after smoothing
+        if cfg.persistent_fraction is not None:
+            f, n_pers = _suppress_persistent(f, pings.angle[idx], cfg, k_ring)
+            persistent[g] = n_pers
         if cfg.principal_return:
             hw = max(1, int(round(cfg.principal_halfwidth_m / bs)))
             peak = np.argmax(f, axis=1)
@@ -198,5 +240,6 @@ def filter_pings(
         group_of_ping=groups,
         thresholds=thresholds,
         kept_fraction=kept_total / valid_total if valid_total else 0.0,
+        persistent_cells=persistent,
     )
     return filtered, rep

@@ -6,10 +6,12 @@ spec=None, trajectory=None, height=None) -> ScanMatch`` and runs the one-way flo
 
 * ``"correlation"``: :class:`~auvnav.sonar.scanmatch.CorrelationMatcher` (or the polar form, ``method="polar"``).
 * ``"points"``: :class:`PointMatcher`, probabilistic ICP on per-beam returns (:mod:`auvnav.sonar.points`).
-* ``"auto"``: :class:`AutoMatcher`: the cheap method first (``auto_first``, the correlation by default: one FFT
-  pair against a dozen k-d tree iterations), the other when the first declines or, with a prior, disagrees with
-  it beyond the two covariances (``agreement_chi2``). ``ScanMatch.tried`` says which ran, ``method`` which served
-  the pair, ``agreement`` how far apart the two were where both produced a match.
+* ``"auto"``: :class:`AutoMatcher`: the cheap method first (``auto_first``, the correlation by default), the
+  other when the first declines or, with a prior, disagrees with it beyond the two covariances
+  (``agreement_chi2``). When the first declined, the second serves (or the pair is rejected with both
+  reasons). When both measured: the second serves if it agrees with the prior; else the first if the two agree
+  with each other (the prior is what is off); else the pair is rejected, saying so. ``ScanMatch.tried`` says
+  which ran, ``method`` which served the pair, ``agreement`` how far apart the two were where both measured.
 """
 
 from __future__ import annotations
@@ -90,7 +92,8 @@ class PointMatcher:
     ) -> ScanMatch:
         if not a.same_geometry(b):
             return _fail(a, b, "scans have different geometry (settings changed)", self.name)
-        return self.match(prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, points=True))
+        pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, points=True, grids=False)
+        return self.match(pair)
 
     def match(self, pair: PreparedPair) -> ScanMatch:
         """Register ``pair.b`` onto ``pair.a`` from their per-beam returns."""
@@ -209,13 +212,23 @@ class AutoMatcher:
             if m1:  # the first disagreed with the prior and the second has nothing better: keep the first
                 return replace(m1, tried=names, agreement=agree)
             return replace(m1, reason=f"{m1.reason}; {self.second.name}: {m2.reason}", tried=names, agreement=agree)
-        if m1 and pair.has_prior:
-            # both measured: the one nearer the prior (on its observed dof) serves
-            d1 = match_distance(m1.delta_s, m1.cov_s, pair.prior, _prior_cov(cfg), 3 if m1.rotation_observed else 2)
-            d2 = match_distance(m2.delta_s, m2.cov_s, pair.prior, _prior_cov(cfg), 3 if m2.rotation_observed else 2)
-            if d1 <= d2:
-                return replace(m1, tried=names, agreement=agree)
-        return replace(m2, tried=names, agreement=agree)
+        if not m1:
+            return replace(m2, tried=names, agreement=agree)
+        # both measured, the first against the prior: the second serves if it agrees with the prior; if the two
+        # agree with each other (the prior is what is off), the first serves; otherwise nothing is sure
+        d2 = match_distance(m2.delta_s, m2.cov_s, pair.prior, _prior_cov(cfg), 3 if m2.rotation_observed else 2)
+        if d2 <= cfg.agreement_chi2:
+            return replace(m2, tried=names, agreement=agree)
+        if agree <= cfg.agreement_chi2:
+            return replace(m1, tried=names, agreement=agree)
+        return replace(
+            m1,
+            ok=False,
+            reason=f"{why}; {self.second.name} disagrees with it (chi-square {agree:.1f}) and with the prior "
+            f"(chi-square {d2:.1f})",
+            tried=names,
+            agreement=agree,
+        )
 
 
 def make_matcher(config: SonarConfig | None = None, *, crop_search: bool = False, couple_rotation: bool = False):

@@ -12,7 +12,8 @@ Returns (:func:`beam_returns`)
     the nearest local maximum that reaches ``point_first_fraction`` of the beam's strongest (the first strong
     return: the surface that hides what lies behind it).
 Placement (:func:`scan_point_cloud`)
-    Each return at slant range ``r`` (projected on a flat floor with ``height``) and head angle ``phi`` is placed
+    Each return at slant range ``r`` (refined within its bin by the parabola through the maximum and its two
+    neighbours) (projected on a flat floor with ``height``) and head angle ``phi`` is placed
     with the motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
     mid-time (:func:`~auvnav.sonar.scans.ping_transforms`): ``p = t_i + r u(psi_i + phi)``. Its covariance is the
     polar uncertainty turned Cartesian, ``R(psi_i + phi) diag(sigma_r^2, r^2 sigma_phi^2) R^T + sigma_p^2 I``:
@@ -25,11 +26,12 @@ Registration (:func:`pic_register`)
     iteration moves ``b``'s points with the current ``q``, finds candidates among ``a``'s points with a k-d tree
     (scipy ``cKDTree``, ``k`` nearest within the gate's Euclidean radius) and keeps, per point of ``b``, the
     candidate of smallest Mahalanobis distance ``d^2 = e^T C^-1 e``, ``C = A_i + R B_j R^T + J_q P J_q^T`` (``P``
-    the pose uncertainty: the prior's at the start), when ``d^2`` is inside the ``point_gate_chi2`` bound; then
-    one Gauss-Newton step on ``sum e^T C^-1 e`` (``C`` without the pose term). Converged when the step is below
-    0.1 mm and 1e-5 rad and the association no longer changes. Covariance: ``H^-1`` of the Gauss-Newton normal
-    equations at the solution, times ``max(1, chi2 / dof)`` of the residuals and the oversampling factor
-    ``point_cov_scale`` (neighbouring returns of one surface are not independent), plus the floors
+    the pose uncertainty: the start's, shrunk by 4 each iteration until below the points' spread), when ``d^2``
+    is inside the ``point_gate_chi2`` bound; then one Gauss-Newton step on ``sum e^T W e``, ``W = C^-1`` without
+    the pose term (across the line only where ``a``'s returns lie along one: ``line_aware``). Converged when the
+    step is below 0.1 mm and 1e-5 rad and the association no longer changes. Covariance: ``H^-1`` of the
+    Gauss-Newton normal equations at the solution, times ``max(1, chi2 / dof)`` of the residuals and the
+    oversampling factor ``point_cov_scale`` (neighbouring returns of one surface are not independent), plus the floors
     ``sigma_floor_m`` and ``sigma_floor_deg``.
 Rejection, with the reason
     Too few associations (``point_min_matches``, or less than ``point_min_fraction`` of the smaller cloud),
@@ -189,7 +191,13 @@ def scan_point_cloud(
         mode=cfg.point_returns,
         first_fraction=cfg.point_first_fraction,
     )
-    r = p.range0[ii] + kk * p.bin_size[ii]
+    # sub-bin range: the vertex of the parabola through the maximum and its two neighbours
+    bb = np.asarray(p.bins, dtype=np.float64)[:, :nb]
+    lo = bb[ii, np.maximum(kk - 1, 0)]
+    hi = bb[ii, np.minimum(kk + 1, nb - 1)]
+    den = lo - 2.0 * w + hi
+    frac = np.where(den < 0, np.clip(0.5 * (lo - hi) / np.where(den < 0, den, -1.0), -0.5, 0.5), 0.0)
+    r = p.range0[ii] + (kk + frac) * p.bin_size[ii]
     keep = np.ones(r.size, dtype=bool)
     if max_range is not None:
         keep &= r <= max_range
@@ -254,34 +262,20 @@ class PicResult:
         return self.ok
 
 
-def _line_aware_information(a, tree, ia, c00, c01, c11, w00, w01, w11, g0, g1) -> NDArray[np.float64]:
-    """``sum J^T I J`` with ``I`` the association's information, across the line where ``a``'s neighbourhood of
-    the associated point is linear, ``C^-1`` elsewhere (:func:`pic_register`, ``line_aware``)."""
+def _local_lines(a: ScanPoints, tree) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Per point of ``a``: whether its six nearest neighbours lie along a line (the smaller spread below a tenth
+    of the larger), and that line's unit normal ``(nx, ny)``."""
     k = min(7, len(a))
-    _, nb = tree.query(a.xy[ia], k=k)
-    d = a.xy[nb] - a.xy[ia][:, None, :]
+    _, nb = tree.query(a.xy, k=k)
+    d = a.xy[nb] - a.xy[:, None, :]
     s00 = np.mean(d[..., 0] ** 2, axis=1)
     s11 = np.mean(d[..., 1] ** 2, axis=1)
     s01 = np.mean(d[..., 0] * d[..., 1], axis=1)
     half_tr = 0.5 * (s00 + s11)
     disc = np.hypot(0.5 * (s00 - s11), s01)
-    lam1, lam2 = half_tr + disc, half_tr - disc
-    linear = lam2 < 0.1 * lam1
-    # the line's normal: the eigenvector of the smaller eigenvalue
-    ang = 0.5 * np.arctan2(2 * s01, s00 - s11) + 0.5 * math.pi
-    n0, n1 = np.cos(ang), np.sin(ang)
-    cnn = n0 * n0 * c00 + 2 * n0 * n1 * c01 + n1 * n1 * c11
-    i00 = np.where(linear, n0 * n0 / cnn, w00)
-    i01 = np.where(linear, n0 * n1 / cnn, w01)
-    i11 = np.where(linear, n1 * n1 / cnn, w11)
-    v0, v1 = i00 * g0 + i01 * g1, i01 * g0 + i11 * g1
-    return np.array(
-        [
-            [i00.sum(), i01.sum(), v0.sum()],
-            [i01.sum(), i11.sum(), v1.sum()],
-            [v0.sum(), v1.sum(), float(np.dot(g0, v0) + np.dot(g1, v1))],
-        ]
-    )
+    linear = (half_tr - disc) < 0.1 * (half_tr + disc)
+    ang = 0.5 * np.arctan2(2 * s01, s00 - s11) + 0.5 * math.pi  # normal: across the principal axis
+    return linear, np.cos(ang), np.sin(ang)
 
 
 def _failed(reason: str, q: NDArray[np.float64], n: int, chi2: float, it: int) -> PicResult:
@@ -312,8 +306,9 @@ def pic_register(
     init : (float, float, float)
         Starting pose ``(x, y, theta)``, m and rad (the prior).
     init_cov : ndarray, shape (3, 3), optional
-        Its covariance, used in the association (``J_q P J_q^T``) until the first Gauss-Newton solution; none:
-        the points' own covariances only.
+        Its covariance, added in the association (``J_q P J_q^T``) and shrunk by 4 each iteration until it is
+        below the points' own spread (annealed association, which widens the basin of convergence); none: the
+        points' own covariances only.
     gate_chi2 : float
         Association gate on ``d^2`` (2 dof; 9.21 = 99 %).
     max_iterations, k : int
@@ -323,11 +318,12 @@ def pic_register(
     tree : scipy.spatial.cKDTree, optional
         A tree of ``a.xy`` (built when omitted).
     line_aware : bool
-        Information (covariance and degeneracy test) from the associations' local structure: a point of ``a``
-        whose six nearest neighbours lie along a line (smaller spread below a tenth of the larger) informs only
-        across that line, ``n n^T / (n^T C n)``, as a point-to-line match would (Censi, "An ICP variant using a
-        point-to-line metric", ICRA 2008); point-to-point association alone pretends that a wall fixes the slide
-        along it at the spacing of its returns. False: ``C^-1`` for every association.
+        Weights (and so the covariance and the degeneracy test) from the associations' local structure: a point
+        of ``a`` whose six nearest neighbours lie along a line (smaller spread below a tenth of the larger)
+        informs only across that line, ``n n^T / (n^T C n)``, as in a point-to-line match (Censi, "An ICP variant
+        using a point-to-line metric", ICRA 2008); point-to-point alone pretends that a wall fixes the slide along
+        it at the spacing of its returns, and pulls the returns of two scans of one wall onto each other. False:
+        ``C^-1`` for every association (the pIC of Montesano et al.).
 
     Returns
     -------
@@ -345,6 +341,7 @@ def pic_register(
     a00, a01, a11 = a.cov[:, 0, 0], a.cov[:, 0, 1], a.cov[:, 1, 1]
     bx0, by0 = b.xy[:, 0], b.xy[:, 1]
     b00, b01, b11 = b.cov[:, 0, 0], b.cov[:, 0, 1], b.cov[:, 1, 1]
+    lin, nx, ny = _local_lines(a, tree) if line_aware else (np.zeros(len(a), bool), np.zeros(len(a)), np.zeros(len(a)))
     # the Euclidean search radius: the gate at the largest combined standard deviation
     s_max2 = float(max(a00.max(), a11.max())) + float(max(b00.max(), b11.max()))
     P = None if init_cov is None else np.asarray(init_cov, dtype=np.float64)
@@ -398,6 +395,13 @@ def pic_register(
         c00, c01, c11 = a00[ia] + r00[jb], a01[ia] + r01[jb], a11[ia] + r11[jb]
         det = c00 * c11 - c01 * c01
         w00, w01, w11 = c11 / det, -c01 / det, c00 / det
+        if line_aware:
+            # across the line only where a's neighbourhood is linear (point-to-line)
+            li, n0, n1 = lin[ia], nx[ia], ny[ia]
+            cnn = n0 * n0 * c00 + 2 * n0 * n1 * c01 + n1 * n1 * c11
+            w00 = np.where(li, n0 * n0 / cnn, w00)
+            w01 = np.where(li, n0 * n1 / cnn, w01)
+            w11 = np.where(li, n1 * n1 / cnn, w11)
         g0, g1 = d0[jb], d1[jb]
         v0, v1 = w00 * g0 + w01 * g1, w01 * g0 + w11 * g1  # W d
         we0, we1 = w00 * f0 + w01 * f1, w01 * f0 + w11 * f1  # W e
@@ -415,7 +419,12 @@ def pic_register(
             return _failed("degenerate: the associations do not fix the pose", nan3, int(jb.size), 0.0, it)
         q = q + dq
         q[2] = wrap_angle(q[2])
-        P = None  # the prior's spread only for the first association
+        if P is not None:
+            # the start's spread shrinks geometrically (annealed association: wide while far, the points' own
+            # covariances once near), until it is below the points' scale
+            P = P * 0.25
+            if max(P[0, 0], P[1, 1]) < 0.25 * s_max2 and P[2, 2] * 25.0 < 0.25 * s_max2:
+                P = None
         key = (jb.size, int(ia.sum()), int(jb.sum()))
         if abs(dq[0]) < 1e-4 and abs(dq[1]) < 1e-4 and abs(dq[2]) < 1e-5 and key == prev:
             converged = True
@@ -427,8 +436,6 @@ def pic_register(
     n_m = int(jb.size)
     chi2 = float(d2.sum())
     dof = max(2 * n_m - 3, 1)
-    if line_aware:
-        H = _line_aware_information(a, tree, ia, c00, c01, c11, w00, w01, w11, g0, g1)
     try:
         cov = np.linalg.inv(H) * max(1.0, chi2 / dof)
     except np.linalg.LinAlgError:

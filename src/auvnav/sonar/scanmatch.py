@@ -215,12 +215,15 @@ class PreparedPair:
         A trajectory was given and ``use_prior`` is on: the search is centred on ``prior`` and gated by it.
     n, cell, rmax : int, float, float
         Cartesian grid side (cells), cell (m) and the largest range used (m).
-    pts_a, pts_b : tuple of ndarray
+    pts_a, pts_b : tuple of ndarray or None
         ``(x, y, w)``: each scan's returns in its head frame at its mid-time (motion-compensated when a trajectory
-        is given and ``motion_compensation`` is on), m, and their intensities.
-    wedges_a, wedges_b : tuple of ndarray
+        is given and ``motion_compensation`` is on), m, and their intensities (None unless ``grids``).
+    wedges_a, wedges_b : tuple of ndarray or None
         ``(xs, ys)``, shape (N, 4) each: the corners of the wedge each ping observed (:func:`footprint_wedges`),
-        placed like the returns.
+        placed like the returns (None unless ``grids``).
+    cloud_a, cloud_b : ScanPoints or None
+        The per-beam returns with covariance (:func:`~auvnav.sonar.points.scan_point_cloud`; None unless
+        ``points``).
     """
 
     a: Scan
@@ -230,10 +233,10 @@ class PreparedPair:
     n: int
     cell: float
     rmax: float
-    pts_a: tuple = field(repr=False)
-    pts_b: tuple = field(repr=False)
-    wedges_a: tuple = field(repr=False)
-    wedges_b: tuple = field(repr=False)
+    pts_a: tuple | None = field(repr=False)
+    pts_b: tuple | None = field(repr=False)
+    wedges_a: tuple | None = field(repr=False)
+    wedges_b: tuple | None = field(repr=False)
     cloud_a: ScanPoints | None = field(default=None, repr=False)
     cloud_b: ScanPoints | None = field(default=None, repr=False)
 
@@ -247,6 +250,7 @@ def prepare_pair(
     trajectory: Trajectory | None = None,
     height: float | None = None,
     points: bool = False,
+    grids: bool = True,
 ) -> PreparedPair:
     """Place both scans' returns and footprints (scans -> points and footprints), with the prior and the grid.
 
@@ -262,6 +266,9 @@ def prepare_pair(
         Head height over a flat floor for the slant-range projection, m (default ``slant_height_m``).
     points : bool
         Also extract and place each scan's per-beam returns (:func:`~auvnav.sonar.points.scan_point_cloud`).
+    grids : bool
+        Place the returns for the correlation (sub-bearing points) and the footprint wedges (False: only the
+        per-beam points, for the point matcher alone).
     """
     cfg = config or SonarConfig()
     traj = trajectory if (trajectory is not None and cfg.motion_compensation) else None
@@ -270,26 +277,16 @@ def prepare_pair(
     n, cell, rmax = _grid(a, cfg)
     h = height if height is not None else cfg.slant_height_m
     kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "height": h, "pose_fit_degree": cfg.pose_fit_degree}
-    pts_a = scan_points(a, cell=cell, taper=cfg.taper, **kw)
-    pts_b = scan_points(b, cell=cell, taper=cfg.taper, **kw)
+    pts_a = pts_b = wedges_a = wedges_b = None
+    if grids:
+        pts_a = scan_points(a, cell=cell, taper=cfg.taper, **kw)
+        pts_b = scan_points(b, cell=cell, taper=cfg.taper, **kw)
+        wedges_a, wedges_b = footprint_wedges(a, **kw), footprint_wedges(b, **kw)
     clouds = (None, None)
     if points:
         kc = {"spec": spec, "trajectory": traj, "height": h, "max_range": rmax}
         clouds = (scan_point_cloud(a, cfg, **kc), scan_point_cloud(b, cfg, **kc))
-    return PreparedPair(
-        a,
-        b,
-        prior,
-        has_prior,
-        n,
-        cell,
-        rmax,
-        pts_a,
-        pts_b,
-        footprint_wedges(a, **kw),
-        footprint_wedges(b, **kw),
-        *clouds,
-    )
+    return PreparedPair(a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, wedges_a, wedges_b, *clouds)
 
 
 class _Correlator:
@@ -495,13 +492,30 @@ def _rotation_wide(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
             f"ambiguous rotation: the best rotation scores {100 * prof.contrast:.1f} % above the median of the "
             f"+-{math.degrees(prof.half_range):.0f} deg searched (limit {100 * cfg.min_rotation_contrast:g} %)"
         )
+    if pair.has_prior:
+        # a trajectory's heading is good to a few degrees: when a peak near the best lies inside the window about
+        # it, the window's own rotation step serves (decoupled from the translation by the prior: more accurate
+        # than the profile's refinement), its contrast test waived (the whole range just showed that the rotation
+        # is observed); the wide refinement only when the rotation left the window
+        top = max(sc for _, sc in prof.candidates)
+        window = math.radians(cfg.max_rotation_deg)
+        if any(
+            sc >= (1.0 - 2.0 * cfg.rotation_tie_fraction) * top and abs(wrap_angle(th - prior[2])) <= window
+            for th, sc in prof.candidates
+        ):
+            inner = _rotation_polar if cfg.rotation_method == "polar" else _rotation_search
+            c.cfg = cfg.model_copy(update={"min_rotation_contrast": 0.0})
+            try:
+                return inner(c, hold_ambiguous)
+            finally:
+                c.cfg = cfg
     half = int(np.ceil(max(pair.a.bearing_step, c.rot_step) / c.rot_step))
 
     def climb(th: float) -> tuple[float, float | None, float, int, int]:
         # the coarse profile's peak may lie a few steps off (it sees b at the prior translation): follow the
-        # refinement uphill while its best lies on its edge, up to four bearing steps of its own width
+        # refinement uphill while its best lies on its edge, up to eight times its own width
         r = _fine_search(c, th, half, fa1, c1)
-        for _ in range(4):
+        for _ in range(8):
             if r[3] not in (0, r[4] - 1):
                 break
             th = th + (r[3] - half) * c.rot_step
@@ -1000,8 +1014,12 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
     n_r = int(np.ceil(pair.rmax / dr)) + 2
     prior = pair.prior
     c, s_ = math.cos(prior[2]), math.sin(prior[2])
-    xb, yb, wb = pair.pts_b
-    pa = _polar_image(*pair.pts_a, dphi=dphi, dr=dr, n_r=n_r)
+    if pair.pts_a is not None:
+        pts_a, pts_b = pair.pts_a, pair.pts_b
+    else:  # the point matcher alone: its per-beam returns
+        pts_a, pts_b = ((cl.xy[:, 0], cl.xy[:, 1], cl.w) for cl in (pair.cloud_a, pair.cloud_b))
+    xb, yb, wb = pts_b
+    pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
     pb = _polar_image(c * xb - s_ * yb + prior[0], s_ * xb + c * yb + prior[1], wb, dphi=dphi, dr=dr, n_r=n_r)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
