@@ -442,6 +442,9 @@ def bench_sim(duration: float, seed: int, speed: float) -> None:
         cases.append(("truth + altimeter slant-range fix", SonarConfig(), truth, alt))
     if dr is not None:
         cases.append(("DVL+compass dead reckoning", SonarConfig(), dr, None))
+        cases.append(("dead reckoning, points (pIC)", SonarConfig(matcher="points"), dr, None))
+        cases.append(("dead reckoning, auto", SonarConfig(matcher="auto"), dr, None))
+        cases.append(("dead reckoning, +-10 deg window", SonarConfig(rotation_range="window"), dr, None))
         cases.append(("dead reckoning, before the fix", before, dr, None))
         if alt is not None:
             cases.append(("dead reckoning + altimeter", SonarConfig(), dr, alt))

@@ -14,8 +14,12 @@ Scans
     ``fitted_poses(trajectory, t, t_lo, t_hi, *, degree=2) -> (M, 3)`` (per-scan pose polynomial).
 Registration (Section III-B, eq. 6), one way: scans -> ``prepare_pair`` (returns and footprints placed with the
 motion-compensated pose of each ping, the prior) -> a matcher chosen once by ``make_matcher(config)`` -> ScanMatch.
-Modules: :mod:`.correlation` (plain arrays), :mod:`.scanmatch` (scan matching by correlation), :mod:`.register`
-(the old import path, re-exports).
+Modules: :mod:`.correlation` (plain arrays), :mod:`.scanmatch` (scan matching by correlation, the wide rotation
+profile ``rotation_profile``), :mod:`.points` (per-beam returns ``beam_returns``, ``scan_point_cloud`` and the
+probabilistic ICP ``pic_register``), :mod:`.matching` (``make_matcher``: ``[sonar] matcher`` = correlation, points
+or auto, the choice per pair; ``ScanMatch.tried`` / ``.agreement`` say which ran), :mod:`.register` (the old import
+path, re-exports). ``rotation_range = "wide"`` (default) searches every rotation the head and the vehicle allow,
+the prior's heading breaking near-equal ties.
     ``register_scans(a, b, config=None, *, spec=None, trajectory=None) -> ScanMatch`` (Cartesian: rotation and
     translation; or polar with ``method="polar"``: :func:`register_polar`); a scene alike at every rotation
     gives a translation-only match, ``ScanMatch.rotation_observed`` False (rotation held at the prior's, its

@@ -56,10 +56,21 @@ class SonarOdometryReport:
     filter: FilterReport = field(repr=False)
     motion_compensated: bool = False
 
+    def served_by(self) -> dict[str, int]:
+        """Accepted pairs per matcher that served them (``ScanMatch.method``: cartesian, polar, points)."""
+        out: dict[str, int] = {}
+        for m in self.matches:
+            if m:
+                out[m.method] = out.get(m.method, 0) + 1
+        return out
+
     def summary(self) -> str:
         """One line for logs and the CLI."""
+        served = self.served_by()
+        by = f" ({', '.join(f'{k} {v}' for k, v in sorted(served.items()))})" if len(served) > 1 else ""
         return (
             f"sonar: {self.n_pings} pings, {self.n_scans} scans, {self.n_accepted}/{self.n_pairs} pairs registered"
+            + by
             + (f"; {len(self.rejections)} rejected (first: {self.rejections[0][2]})" if self.rejections else "")
         )
 

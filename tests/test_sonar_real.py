@@ -1,0 +1,85 @@
+"""Real scans with the default matcher (wide yaw): consecutive pairs and cycle consistency (skip when absent).
+
+A cycle k -> k+1 -> k+2 against k -> k+2 closes when the error lies inside the 95 % chi-square bound of the
+composed covariance (3 dof; 2 on the translation when a match of the cycle holds its rotation at the prior's).
+A rejected k -> k+2 counts as a cycle that does not close. The thresholds are what the code measures on these
+logs (docs/benchmarks.md), a little below, so that a regression shows.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auvnav.geometry import se2_compose, wrap_angle
+from auvnav.io.micron import read_micron_bag
+from auvnav.io.ping360 import read_ping360
+from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher
+from conftest import shared_data
+
+CHI2_95 = {2: 5.991, 3: 7.815}
+
+
+def _cycle_chi2(m01, m12, m02) -> tuple[float, int]:
+    e = se2_compose(m01.delta_s, m12.delta_s) - m02.delta_s
+    e[2] = wrap_angle(e[2])
+    th, d = m01.delta_s[2], m12.delta_s
+    c, s = math.cos(th), math.sin(th)
+    J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
+    J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    S = J1 @ m01.cov_s @ J1.T + J2 @ m12.cov_s @ J2.T + m02.cov_s
+    dof = 3 if all(m.rotation_observed for m in (m01, m12, m02)) else 2
+    k = slice(0, dof)
+    return float(e[k] @ np.linalg.solve(S[k, k], e[k])), dof
+
+
+def _pairs_and_cycles(pings, settings_id=None, n_scans=12, config=None):
+    cfg = config or SonarConfig()
+    matcher = make_matcher(cfg)
+    f, _ = filter_pings(pings, cfg)
+    scans = build_scans(f, cfg, settings_id=settings_id)[:n_scans]
+    m = [matcher.match_scans(a, b) for a, b in zip(scans[:-1], scans[1:], strict=True)]
+    closes = []
+    for k in range(len(scans) - 2):
+        if m[k] and m[k + 1]:
+            m02 = matcher.match_scans(scans[k], scans[k + 2])
+            if not m02:
+                closes.append(False)
+                continue
+            chi2, dof = _cycle_chi2(m[k], m[k + 1], m02)
+            closes.append(chi2 < CHI2_95[dof])
+    return m, closes
+
+
+def test_second_micron_bag_yawing_platform_registers_with_wide_yaw():
+    """The platform yaws 3-16 deg between turns: the +-10 deg window registered 5 of 10 pairs and closed none of
+    3 cycles; the whole circle with the prior's tie-break registers 9 of 10 and closes 4 of 7."""
+    pings, _ = read_micron_bag(shared_data("micron_bags") / "2014-07-18-21-02-59.bag")
+    m, closes = _pairs_and_cycles(pings)
+    assert sum(bool(x) for x in m) >= 8
+    rot = [abs(math.degrees(x.delta_s[2])) for x in m if x and x.rotation_observed]
+    assert max(rot) > 10.0  # rotations beyond the old window are measured
+    assert len(closes) >= 6 and np.mean(closes) >= 0.5
+
+
+@pytest.mark.slow
+def test_second_micron_bag_wide_yaw_beats_the_window():
+    pings, _ = read_micron_bag(shared_data("micron_bags") / "2014-07-18-21-02-59.bag")
+    m, closes = _pairs_and_cycles(pings)
+    window, closes_w = _pairs_and_cycles(pings, config=SonarConfig(rotation_range="window"))
+    assert sum(bool(x) for x in m) > sum(bool(x) for x in window)
+    assert sum(closes) > sum(closes_w)
+
+
+@pytest.mark.slow
+def test_ping360_sector_scans_cycles_close():
+    """Rotationally ambiguous pool scenes: rotations are held where the tie-break cannot decide (translation
+    only) and the cycles close (5 of 6 measured)."""
+    path = shared_data("ping360") / "20210829-002738420-11.bin"
+    pings, rep = read_ping360(path)
+    m, closes = _pairs_and_cycles(pings, rep.settings.settings_id(), n_scans=11)
+    assert sum(bool(x) for x in m) >= 6
+    assert sum(1 for x in m if x and x.rotation_observed) >= 1  # at least one rigid match
+    assert len(closes) >= 4 and np.mean(closes) >= 0.8
