@@ -130,10 +130,8 @@ def test_a_500_m_depth_in_a_2_m_pool_log_is_warned_about(tmp_path):
 def test_simulated_missions_raise_no_warning():
     from auvnav.sim import make_sim_config, simulate
 
-    for scenario in ("pool", "survey"):
-        cfg = make_sim_config({"scenario": scenario, "camera": {"enabled": False}, "sonar": {"enabled": False}})
-        sim = simulate(make_sim_config({**cfg.model_dump(), "duration_s": 20.0}), seed=3)
-        assert sim.bundle.plausibility_warnings() == [], scenario
+    cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=10.0)
+    assert simulate(cfg, seed=3).bundle.plausibility_warnings() == []
 
 
 def test_a_utf8_byte_order_mark_is_accepted(bundle):

@@ -57,10 +57,14 @@ def run_cmd(
     smooth: bool | None = typer.Option(None, "--smooth/--no-smooth", help="also run the RTS smoother"),
     overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav run folder at --out"),
+    allow_outside: bool = typer.Option(
+        False, "--allow-outside", help="follow stream files and images whose links lead outside the bundle"
+    ),
 ) -> None:
     """Navigate a mission: sonar/camera odometry, INS fusion, baselines, maps, metrics, figures and report.html."""
     from ..config import load_config
     from ..io import read_bundle
+    from ..io.summary import check_camera_images
     from ..outputs import check_output_dir
     from ..report import run_to_folder
     from .eval_cmd import print_metrics_table
@@ -68,7 +72,8 @@ def run_cmd(
     inputs = (bundle, config)
     check_output_dir(out, kind="run", inputs=inputs, overwrite=overwrite)
     cfg = load_config(config, overrides)
-    b = read_bundle(bundle)
+    b = read_bundle(bundle, allow_outside=allow_outside)
+    check_camera_images(b)
     for line in b.plausibility_warnings():
         typer.echo(f"warning: {bundle}: {line}", err=True)
     with stage_bars() as progress:

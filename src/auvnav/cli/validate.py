@@ -12,10 +12,14 @@ from . import app
 @app.command("validate")
 def validate(
     bundle: Path = typer.Argument(..., help="mission bundle folder (holding mission.toml)"),
+    allow_outside: bool = typer.Option(
+        False, "--allow-outside", help="follow stream files and images whose links lead outside the bundle"
+    ),
 ) -> None:
     """Check a mission bundle (files, headers, every line, times, units, shapes) and summarise its streams.
 
-    Also checks that the streams share one clock (their time spans overlap), and warns (stderr, exit code still 0)
+    Also checks that the streams share one clock (their time spans overlap), decodes the header of every camera
+    image to check its size against [camera] (the pixels are not decoded), and warns (stderr, exit code still 0)
     on values that are valid but implausible (a 25 m lever arm, a gyro at 20 rad/s, a depth spike). Exit code 0
     when the bundle is valid; on the first problem, one line naming the file and line and exit code 2.
     """
@@ -23,11 +27,12 @@ def validate(
     from rich.table import Table
 
     from ..io import read_bundle
-    from ..io.summary import check_clocks, summarize_bundle
+    from ..io.summary import check_camera_images, check_clocks, summarize_bundle
 
     with Console(stderr=True).status(f"reading {bundle} ...", spinner="dots"):  # shown on a terminal only
-        b = read_bundle(bundle)
+        b = read_bundle(bundle, allow_outside=allow_outside)
         check_clocks(b)
+        check_camera_images(b)
     for line in b.plausibility_warnings():
         typer.echo(f"warning: {line}", err=True)
     rows = summarize_bundle(b)

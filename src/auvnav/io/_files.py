@@ -1,25 +1,208 @@
-"""Reading a whole input file for the importers, with the one-line errors they share."""
+"""Reading input files safely, with the one-line errors every reader shares.
+
+- :func:`regular_file`: a path must be an existing regular file; a folder, a device (``/dev/zero``), a FIFO or a
+  socket is refused before it is opened (opening a FIFO blocks, reading ``/dev/zero`` never ends).
+- :func:`read_input_bytes`: the whole of a regular file, refused when it is larger than a bound
+  (``max_bytes``, default :data:`MAX_FILE_BYTES`).
+- :func:`inside`: a path named by an input (a stream file, an image) must resolve inside its folder, symbolic links
+  followed, unless the user allows it (``--allow-outside``).
+- :func:`npz_headers`: the shapes and dtypes an ``.npz`` archive declares, read from each member's ``.npy``
+  header without inflating anything, so a decompression bomb (or a header claiming 643 GB) is refused before a byte
+  of it is allocated.
+
+The bounds can be raised with the environment variables ``AUVNAV_MAX_FILE_BYTES`` and ``AUVNAV_MAX_ARRAY_BYTES``.
+"""
 
 from __future__ import annotations
 
+import os
+import stat
+import zipfile
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import DataError
 
+__all__ = [
+    "MAX_ARRAY_BYTES",
+    "MAX_FILE_BYTES",
+    "inside",
+    "npz_headers",
+    "read_input_bytes",
+    "regular_file",
+]
 
-def read_input_bytes(path: Path, *, text: str | None = None) -> bytes:
-    """Return the bytes of ``path``; ``text`` names the expected text format and rejects binary data.
+
+def _env_bytes(name: str, default: int) -> int:
+    try:
+        return int(float(os.environ.get(name, default)))
+    except ValueError:
+        return default
+
+
+MAX_FILE_BYTES = _env_bytes("AUVNAV_MAX_FILE_BYTES", 8 << 30)
+"""Largest input file read whole (8 GiB; ``AUVNAV_MAX_FILE_BYTES``)."""
+
+MAX_ARRAY_BYTES = _env_bytes("AUVNAV_MAX_ARRAY_BYTES", 8 << 30)
+"""Largest total an ``.npz`` archive may declare for its arrays (8 GiB; ``AUVNAV_MAX_ARRAY_BYTES``)."""
+
+
+def _size(n: float) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{int(n)} bytes"
+
+
+def regular_file(path: str | Path, *, what: str = "file") -> os.stat_result:
+    """``os.stat`` of ``path`` (symbolic links followed) when it is a regular file.
 
     Raises
     ------
     DataError
-        ``"<path>: cannot read (...)"`` for an unreadable file; ``"<path>: binary data, expected <text>"`` when
-        ``text`` is given and a NUL byte occurs in the first 4 KiB.
+        ``"<path>: file not found"``, ``"<path>: is a folder, expected a <what>"`` or ``"<path>: is a device / FIFO
+        / socket, not a regular file; expected a <what>"``.
     """
     try:
-        raw = path.read_bytes()
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise DataError(f"{path}: file not found") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    mode = st.st_mode
+    if stat.S_ISDIR(mode):
+        raise DataError(f"{path}: is a folder, expected a {what}")
+    if not stat.S_ISREG(mode):
+        kind = (
+            "a FIFO (named pipe)"
+            if stat.S_ISFIFO(mode)
+            else "a socket"
+            if stat.S_ISSOCK(mode)
+            else "a device"
+            if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else "a special file"
+        )
+        raise DataError(f"{path}: is {kind}, not a regular file; expected a {what}")
+    return st
+
+
+def read_input_bytes(
+    path: Path, *, text: str | None = None, max_bytes: int | None = None, what: str | None = None
+) -> bytes:
+    """Return the bytes of the regular file ``path``; ``text`` names the expected text format and rejects binary.
+
+    Parameters
+    ----------
+    path : Path
+    text : str, optional
+        The expected text format: a NUL byte in the first 4 KiB is refused as binary data.
+    max_bytes : int, optional
+        Refuse a larger file (default :data:`MAX_FILE_BYTES`).
+    what : str, optional
+        What the file should be, for the messages (default ``text`` or "file").
+
+    Raises
+    ------
+    DataError
+        Not found, not a regular file (folder, device, FIFO), larger than ``max_bytes``, unreadable, or binary
+        when ``text`` is given.
+    """
+    limit = MAX_FILE_BYTES if max_bytes is None else int(max_bytes)
+    st = regular_file(path, what=what or text or "file")
+    if st.st_size > limit:
+        raise DataError(f"{path}: {_size(st.st_size)}, more than the {_size(limit)} a {what or text or 'file'} may be")
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(limit + 1)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if len(raw) > limit:  # grew while being read
+        raise DataError(f"{path}: more than the {_size(limit)} a {what or text or 'file'} may be")
     if text is not None and b"\x00" in raw[:4096]:
         raise DataError(f"{path}: binary data, expected {text}")
     return raw
+
+
+def inside(root: str | Path, path: str | Path, *, label: str, allow_outside: bool = False) -> Path:
+    """``path`` (relative to ``root`` or absolute), checked to resolve inside ``root`` with links followed.
+
+    Raises
+    ------
+    DataError
+        ``"<label>: <path> resolves to <target>, outside <root>; ..."`` unless ``allow_outside``.
+    """
+    p = Path(root) / path
+    if allow_outside:
+        return p
+    try:
+        real_root = Path(root).resolve()
+        real = p.resolve()
+    except (OSError, RuntimeError) as exc:  # a symbolic-link loop
+        raise DataError(f"{label}: {p}: cannot resolve ({exc})") from None
+    if not real.is_relative_to(real_root):
+        raise DataError(
+            f"{label}: {p} resolves to {real}, outside {root}; inputs stay inside their folder "
+            "(pass --allow-outside to allow it)"
+        )
+    return p
+
+
+def npz_headers(path: Path, *, max_bytes: int | None = None) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype of every array of an ``.npz`` archive, from the ``.npy`` headers only.
+
+    Raises
+    ------
+    DataError
+        Not a regular file; a ``.npy`` file (not an archive); not a zip archive; a member that is not ``.npy``, a
+        pickled object array, a bad header; arrays declaring more than ``max_bytes`` together (default
+        :data:`MAX_ARRAY_BYTES`), or a member whose declared size disagrees with the size stored in the archive.
+    """
+    limit = MAX_ARRAY_BYTES if max_bytes is None else int(max_bytes)
+    regular_file(path, what=".npz archive")
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(6)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if magic == b"\x93NUMPY":
+        raise DataError(f"{path}: is a single .npy array, not a .npz archive of named arrays")
+    if not zipfile.is_zipfile(path):
+        raise DataError(f"{path}: not a readable .npz archive (not a zip file)")
+    out: dict[str, tuple[tuple[int, ...], np.dtype]] = {}
+    total = 0
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                name = info.filename
+                if not name.endswith(".npy"):
+                    raise DataError(f"{path}: member {name!r} is not a .npy array")
+                with zf.open(info) as m:
+                    version = np.lib.format.read_magic(m)
+                    if version == (1, 0):
+                        shape, fortran, dtype = np.lib.format.read_array_header_1_0(m, max_header_size=10_000)
+                    elif version in ((2, 0), (3, 0)):
+                        shape, fortran, dtype = np.lib.format.read_array_header_2_0(m, max_header_size=10_000)
+                    else:
+                        raise DataError(f"{path}: array {name[:-4]!r}: .npy format version {version} is not known")
+                    header_len = m.tell()
+                if dtype.hasobject:
+                    raise DataError(f"{path}: array {name[:-4]!r} holds Python objects; expected numbers")
+                n = int(np.prod(shape, dtype=object)) * dtype.itemsize
+                total += n
+                if total > limit:
+                    raise DataError(
+                        f"{path}: array {name[:-4]!r} of shape {tuple(shape)} declares {_size(n)}; the archive "
+                        f"may hold at most {_size(limit)} (refused before inflating it)"
+                    )
+                if info.file_size != header_len + n:
+                    raise DataError(
+                        f"{path}: array {name[:-4]!r} declares shape {tuple(shape)} ({_size(n)}) but the archive "
+                        f"stores {_size(max(info.file_size - header_len, 0))}; corrupt or forged"
+                    )
+                out[name[:-4]] = (tuple(int(s) for s in shape), dtype)
+    except DataError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError, NotImplementedError) as exc:
+        raise DataError(f"{path}: not a readable .npz archive ({type(exc).__name__}: {exc})") from None
+    return out

@@ -42,6 +42,7 @@ from ..types import (
     Trajectory,
 )
 from ..types.mission import _Sensor
+from ._files import inside, npz_headers, read_input_bytes
 from .tables import Column, format_table, read_table
 from .tomlw import dumps_toml
 
@@ -58,6 +59,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+MAX_MISSION_BYTES = 1 << 20
+"""A mission.toml larger than this (1 MiB) is refused: it is a description, not data."""
 
 MISSION_FILE = "mission.toml"
 CAMERA_DIR = "camera"
@@ -243,18 +247,19 @@ def read_meta(path: str | Path) -> MissionMeta:
     if path.is_dir():
         path = path / MISSION_FILE
     label = str(path)
+    if not path.exists() and not path.is_symlink():
+        raise DataError(f"{label}: not found; a mission bundle needs a {MISSION_FILE}")
+    raw = read_input_bytes(path, max_bytes=MAX_MISSION_BYTES, what="TOML text file")
     try:
-        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark (Windows editors) is accepted
-    except FileNotFoundError:
-        raise DataError(f"{label}: not found; a mission bundle needs a {MISSION_FILE}") from None
+        text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is accepted
     except UnicodeDecodeError as exc:
         raise DataError(f"{label}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise DataError(f"{label}: cannot read ({exc.strerror or exc})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DataError(f"{label}: invalid TOML ({str(exc).splitlines()[0]})") from None
+    except RecursionError:
+        raise DataError(f"{label}: invalid TOML (arrays or tables nested too deeply)") from None
     try:
         meta = MissionMeta.model_validate(data)
     except ValidationError as exc:
@@ -336,10 +341,11 @@ def _read_csv_stream(name: str, path: Path, offset: float) -> Any:
     raise AssertionError(name)  # pragma: no cover
 
 
-def _read_camera(path: Path, offset: float) -> CameraFrames:
+def _read_camera(path: Path, offset: float, *, allow_outside: bool = False) -> CameraFrames:
     label = str(path)
     c = read_table(path, SCHEMAS["camera"], label=label)
     root = path.parent / CAMERA_DIR
+    bundle_root = path.parent
     files = []
     for i, f in enumerate(c["file"]):
         try:
@@ -349,7 +355,10 @@ def _read_camera(path: Path, offset: float) -> CameraFrames:
                 f"{label}:{i + 2}: column 'file': {f!r} must be a plain relative path inside {CAMERA_DIR}/",
                 index=i,
             ) from None
-        if not (root / f).is_file():
+        img = inside(bundle_root, Path(CAMERA_DIR) / f, label=f"{label}:{i + 2}", allow_outside=allow_outside)
+        if not img.is_file():
+            if img.exists():
+                raise DataError(f"{label}:{i + 2}: column 'file': {img} is not a regular file (an image)", index=i)
             raise DataError(f"{label}:{i + 2}: column 'file': image {f!r} not found in {root}", index=i)
         files.append(f)
     try:
@@ -360,8 +369,7 @@ def _read_camera(path: Path, offset: float) -> CameraFrames:
 
 def _read_sonar(path: Path, offset: float) -> SonarPings:
     label = str(path)
-    if not path.is_file():
-        raise DataError(f"{label}: file not found")
+    npz_headers(path)  # shapes and sizes from the headers: a bomb is refused before anything is inflated
     arrays: dict[str, np.ndarray] = {}
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -417,7 +425,9 @@ def _read_sonar(path: Path, offset: float) -> SonarPings:
         raise DataError(f"{label}: {where}{exc}", index=exc.index, field=exc.field) from None
 
 
-def read_bundle(path: str | Path, *, streams: Iterable[str] | None = None) -> MissionBundle:
+def read_bundle(
+    path: str | Path, *, streams: Iterable[str] | None = None, allow_outside: bool = False
+) -> MissionBundle:
     """Read and validate a mission bundle folder.
 
     Parameters
@@ -426,6 +436,8 @@ def read_bundle(path: str | Path, *, streams: Iterable[str] | None = None) -> Mi
         The bundle folder (holding ``mission.toml``).
     streams : iterable of str, optional
         Load only these streams (names of :attr:`MissionBundle.STREAMS`); default all that mission.toml declares.
+    allow_outside : bool
+        Follow stream files and images whose symbolic links lead outside the bundle folder (refused by default).
 
     Returns
     -------
@@ -452,14 +464,14 @@ def read_bundle(path: str | Path, *, streams: Iterable[str] | None = None) -> Mi
         fname = stream_file(meta, name)
         if fname is None or name not in wanted:
             continue
-        fpath = root / fname
-        if not fpath.is_file():
+        fpath = inside(root, fname, label=f"{root / MISSION_FILE}: {name}.file", allow_outside=allow_outside)
+        if not fpath.exists():
             raise DataError(f"{fpath}: file not found; {MISSION_FILE} has a [{name}] section naming it")
         off = _offset(meta, name)
         if name == "sonar":
             out[name] = _read_sonar(fpath, off)
         elif name == "camera":
-            out[name] = _read_camera(fpath, off)
+            out[name] = _read_camera(fpath, off, allow_outside=allow_outside)
         else:
             out[name] = _read_csv_stream(name, fpath, off)
     return MissionBundle(meta=meta, root=root, **out)

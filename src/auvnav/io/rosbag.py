@@ -189,7 +189,7 @@ def load_rosbag_map(path: str | Path) -> RosbagMap:
         label, text = f"{name}.toml (shipped)", res.read_text(encoding="utf-8")
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ConfigError(f"{label}: TOML syntax error: {exc}") from None
     if data.get("kind", "rosbag") != "rosbag":
         raise ConfigError(f"{label}: kind = {data.get('kind')!r}: not a rosbag map (use it with auvnav import roscsv)")

@@ -221,7 +221,7 @@ def load_map(path_or_name: str | Path) -> RosCsvMap:
         label, text = f"{name}.toml (shipped)", res.read_text(encoding="utf-8")
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ConfigError(f"{label}: TOML syntax error: {exc}") from None
     if data.get("kind", "roscsv") != "roscsv":
         raise ConfigError(f"{label}: kind = {data.get('kind')!r}: not a ROS CSV map (use it with auvnav import rosbag)")

@@ -9,7 +9,10 @@ import numpy as np
 from ..errors import DataError
 from ..types import AltimeterSamples, AttitudeSamples, DvlSamples, MissionBundle
 
-__all__ = ["StreamSummary", "check_clocks", "summarize_bundle"]
+__all__ = ["MAX_IMAGE_PIXELS", "StreamSummary", "check_camera_images", "check_clocks", "summarize_bundle"]
+
+MAX_IMAGE_PIXELS = 100_000_000
+"""Largest camera image accepted (pixels), whatever [camera] says: decoding it would need gigabytes."""
 
 
 @dataclass(frozen=True)
@@ -95,3 +98,39 @@ def check_clocks(bundle: MissionBundle) -> None:
                 f"no overlap; are they on different clocks? (set [{name}.mount] time_offset_s in mission.toml)",
                 field=name,
             )
+
+
+def check_camera_images(bundle: MissionBundle) -> None:
+    """Decode the header of every camera image (not its pixels) and check its size against ``[camera]``.
+
+    Raises
+    ------
+    DataError
+        ``camera.csv:<line>: <image>: 30000x30000 pixels, [camera] says 640x480`` (or beyond
+        :data:`MAX_IMAGE_PIXELS`, or not an image), naming the first bad frame.
+    """
+    cam, spec = bundle.camera, bundle.meta.camera
+    if cam is None or spec is None or not cam.files:
+        return
+    import warnings
+
+    from PIL import Image, UnidentifiedImageError
+
+    label = "camera.csv" if bundle.root is None else str(bundle.root / "camera.csv")
+    for i in range(len(cam.files)):
+        path = cam.path(i)
+        where = f"{label}:{i + 2}: {path}"
+        try:
+            with warnings.catch_warnings():  # the size is judged below, against [camera]
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                im = Image.open(path)  # reads the header only: no pixel is decoded
+                w, h = im.size
+                im.close()
+        except Image.DecompressionBombError as exc:
+            raise DataError(f"{where}: {exc}", index=i) from None
+        except (UnidentifiedImageError, OSError, ValueError) as exc:
+            raise DataError(f"{where}: not an image auvnav can read ({exc})", index=i) from None
+        if w * h > MAX_IMAGE_PIXELS:
+            raise DataError(f"{where}: {w}x{h} pixels, more than the {MAX_IMAGE_PIXELS:.0e} auvnav decodes", index=i)
+        if (w, h) != (spec.width, spec.height):
+            raise DataError(f"{where}: {w}x{h} pixels, but [camera] says {spec.width}x{spec.height}", index=i)

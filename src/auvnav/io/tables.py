@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
+from ._files import read_input_bytes
 
 __all__ = ["Column", "read_table", "format_table"]
 
@@ -194,11 +195,10 @@ def read_table(path: Path, schema: Sequence[Column], *, label: str | None = None
     """
     name = label if label is not None else str(path)
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DataError(f"{name}: file not found") from None
-    except OSError as exc:
-        raise DataError(f"{name}: cannot read ({exc.strerror or exc})") from None
+        raw = read_input_bytes(Path(path), what="CSV table")
+    except DataError as exc:  # name the file as the caller does
+        msg = str(exc)
+        raise DataError(name + msg[len(str(path)) :] if msg.startswith(str(path)) else msg) from None
     if raw.startswith(b"\xef\xbb\xbf"):
         raw = raw[3:]
     end = _content_end(raw)

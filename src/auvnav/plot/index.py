@@ -84,5 +84,5 @@ class FigureIndex:
                 tuple(FigureEntry(**f) for f in d.get("figures", [])),
                 tuple(OmittedFigure(**o) for o in d.get("omitted", [])),
             )
-        except (OSError, ValueError, TypeError) as exc:
-            raise DataError(f"{path}: not a valid figure index ({exc})") from None
+        except (OSError, ValueError, TypeError, AttributeError, RecursionError) as exc:
+            raise DataError(f"{path}: not a valid figure index ({type(exc).__name__}: {exc})") from None

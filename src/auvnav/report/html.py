@@ -80,9 +80,14 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise DataError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise DataError(f"{path}: not valid JSON (nested too deeply)") from None
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
 
 
 def _metrics_section(metrics: dict[str, Any] | None) -> str:
@@ -239,7 +244,15 @@ def build_report_html(run_dir: str | Path) -> str:
 def write_report(run_dir: str | Path, *, path: str | Path | None = None) -> Path:
     """Write ``run_dir/report.html`` (or ``path``) atomically; returns the path."""
     run_dir = Path(run_dir)
-    text = build_report_html(run_dir)
+    try:
+        text = build_report_html(run_dir)
+    except (KeyError, TypeError, AttributeError, IndexError, ValueError) as exc:
+        if isinstance(exc, DataError):
+            raise
+        raise DataError(
+            f"{run_dir}: metrics.json, run.json or figures/figures.json does not have the structure auvnav writes "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
     out = Path(path) if path is not None else run_dir / REPORT_FILE
     atomic_write_text(out, text)
     return out

@@ -37,13 +37,26 @@ def _check_shape(name: str, arr: np.ndarray, shape: tuple[int | None, ...]) -> N
         raise DataError(f"{name}: shape {arr.shape}, expected {want}", field=name)
 
 
+MAX_TIME_S = 1e10
+"""Largest time stamp magnitude, s: beyond any Unix time of this era, so a larger one is a unit or parsing error."""
+
+
 def check_time(name: str, t: NDArray[np.float64]) -> None:
-    """Times must be finite and strictly increasing."""
+    """Times must be finite, within :data:`MAX_TIME_S` and strictly increasing."""
     if t.ndim != 1:
         raise DataError(f"{name}: time must be 1-D, got shape {t.shape}", field=name)
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
         raise DataError(f"{name}: time is not finite at sample {bad[0]}", index=int(bad[0]), field=name)
+    bad = np.flatnonzero(np.abs(t) > MAX_TIME_S)
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(
+            f"{name}: time {float(t[i]):.6g} s at sample {i} is beyond {MAX_TIME_S:.0e} s (the year 2286 as Unix "
+            "time); times are seconds (milli- or nanoseconds?)",
+            index=i,
+            field=name,
+        )
     d = np.diff(t)
     bad = np.flatnonzero(d <= 0.0)
     if bad.size:
