@@ -61,13 +61,13 @@ def regular_file(path: str | Path, *, what: str = "file") -> os.stat_result:
     Raises
     ------
     DataError
-        ``"<path>: file not found"``, ``"<path>: is a folder, expected a <what>"`` or ``"<path>: is a device / FIFO
-        / socket, not a regular file; expected a <what>"``.
+        ``"<path>: cannot read (file not found)"``, ``"<path>: is a folder, expected a <what>"`` or
+        ``"<path>: is a device / FIFO / socket, not a regular file; expected a <what>"``.
     """
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise DataError(f"{path}: file not found") from None
+        raise DataError(f"{path}: cannot read (file not found)") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
     mode = st.st_mode

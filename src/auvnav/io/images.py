@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError
 from ..types import CameraFrames, CameraSpec, MissionBundle, MissionInfo, MissionMeta, Trajectory
+from ._files import read_input_bytes
 from .report import ImportReport, ReportBuilder, mission_errors
 
 __all__ = [
@@ -154,6 +155,7 @@ def read_calibration(path: str | Path) -> tuple[F64, F64]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: calibration file not found")
+    read_input_bytes(path, max_bytes=1 << 20, what="calibration file")  # a regular, small file
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:
@@ -167,13 +169,21 @@ def read_calibration(path: str | Path) -> tuple[F64, F64]:
             for n in names:
                 nd = fs.getNode(n)
                 if not nd.empty():
+                    if nd.isMap():  # a matrix declares rows x cols: bound it before OpenCV allocates it
+                        rows, cols = nd.getNode("rows").real(), nd.getNode("cols").real()
+                        if not (0 <= rows * cols <= 64):
+                            raise DataError(f"{path}: {n}: {rows:g}x{cols:g} matrix, expected 3x3 or 1x(4..14)")
                     m = nd.mat()
                     if m is not None:
                         return np.asarray(m, dtype=np.float64)
             return None
 
-        K = node("camera_matrix", "K", "cameraMatrix")
-        dist = node("dist_coeff", "distortion_coefficients", "dist_coeffs", "D")
+        try:
+            K = node("camera_matrix", "K", "cameraMatrix")
+            dist = node("dist_coeff", "distortion_coefficients", "dist_coeffs", "D")
+        except (cv2.error, SystemError, ValueError, TypeError) as exc:
+            msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            raise DataError(f"{path}: not a readable OpenCV calibration ({msg[:120]})") from None
     finally:
         fs.release()
     if K is None or K.shape != (3, 3):
