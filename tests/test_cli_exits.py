@@ -84,6 +84,8 @@ def test_workers_ignore_ctrl_c_and_a_failure_ends_them_at_once():
         pool.submit(time.sleep, 300)
         procs = list(pool.executor._processes.values())  # the local executor: a ProcessPoolExecutor
         raise KeyboardInterrupt
+    for p in procs:  # a loaded machine may take a moment to reap them
+        p.join(30)
     assert time.monotonic() - t0 < 120 and procs and not any(p.is_alive() for p in procs)
 
 

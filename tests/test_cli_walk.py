@@ -59,6 +59,8 @@ def _commands(x: str, out: str, bundle: str) -> list[list[str]]:
         ["validate", x],
         ["run", x, "--out", out],
         ["eval", x],
+        ["eval", x, "--ref", x],
+        ["export", x, "--format", "geojson", "--out", out],
         ["report", x],
         ["homography", x, x],
         ["import", "stpere", x, "--out", out],
@@ -100,5 +102,5 @@ def test_every_command_with_every_kind_of_malformed_input(tmp_path: Path, exampl
     if os.environ.get("AUVNAV_WALK_SHOW"):
         print("\n".join(f"{res['argv'][:2]} {res['code']} {res['stderr'].strip()[:150]}" for res in results))
     assert not bad, "\n".join(f"{a} -> {c}: {e!r}" for a, c, e in bad[:20])
-    assert len(results) == len(cases) > 90
+    assert len(results) == len(cases) > 100
     assert not Path(out).exists()  # nothing written by any of them

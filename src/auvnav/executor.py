@@ -72,6 +72,9 @@ def _stop_pool(pool: Any) -> None:
     for p in procs:
         with contextlib.suppress(Exception):
             p.join(5)
+            if p.is_alive():
+                p.kill()
+                p.join(5)
 
 
 def _spawn_is_safe() -> bool:
