@@ -242,3 +242,38 @@ def test_config_that_is_a_fifo_or_nested(tmp_path, capsys):
     (tmp_path / "deep.toml").write_text("a = " + "[" * 50000 + "]" * 50000)
     assert main(["run", "examples/none", "--out", str(tmp_path / "r"), "--config", str(tmp_path / "deep.toml")]) == 2
     assert "nested too deeply" in capsys.readouterr().err
+
+
+def test_import_map_paths_stay_inside_the_input_folder(tmp_path):
+    from auvnav.errors import ConfigError
+    from auvnav.io.rosbag import load_rosbag_map
+    from auvnav.io.roscsv import read_roscsv
+    from test_import_roscsv import MAP, _folder
+
+    (tmp_path / "src").mkdir()
+    folder = _folder(tmp_path / "src")
+    shutil.move(folder / "p.csv", tmp_path / "p.csv")
+    (folder / "out.toml").write_text(MAP.replace('file = "p.csv"', 'file = "../p.csv"'))
+    with pytest.raises(DataError, match=r"map \[depth\] file: .*p.csv resolves to .*, outside .*--allow-outside"):
+        read_roscsv(folder, folder / "out.toml")
+    bundle, _ = read_roscsv(folder, folder / "out.toml", allow_outside=True)
+    assert len(bundle.depth) == 5
+    # NaN/inf in a map are refused like in mission.toml
+    (folder / "nan.toml").write_text(MAP + "[imu.mount]\ntime_offset_s = nan\n")
+    with pytest.raises(ConfigError, match="finite"):
+        read_roscsv(folder, folder / "nan.toml")
+    (tmp_path / "bag.toml").write_text('kind = "rosbag"\n[topic_time_offsets_s]\n"/imu" = inf\n')
+    with pytest.raises(ConfigError, match="finite"):
+        load_rosbag_map(tmp_path / "bag.toml")
+
+
+@pytest.mark.parametrize("hfov", ["0", "-5", "nan", "180"])
+def test_a_zero_or_absurd_field_of_view_is_one_line(tmp_path, hfov, capsys):
+    import cv2
+
+    (tmp_path / "src").mkdir()
+    for i in range(2):
+        cv2.imwrite(str(tmp_path / "src" / f"frame_10_00_0{i}.000.png"), np.full((48, 64), 100 + i, np.uint8))
+    assert main(["import", "images", str(tmp_path / "src"), "--out", str(tmp_path / "o"), "--hfov-deg", hfov]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--hfov-deg" in err and not (tmp_path / "o").exists()

@@ -108,6 +108,10 @@ def images(
     from ..io.images import read_image_folder, write_image_bundle
 
     m = _parse_mask(mask)
+    if not 0.0 < hfov < 179.0:  # also refuses nan
+        from ..errors import ConfigError
+
+        raise ConfigError(f"--hfov-deg: {hfov:g} is not a field of view; expected degrees in (0, 179)")
     writer = guard(out, "images", (src, times, truth, calibration), overwrite)
     bundle, report = read_image_folder(
         src,
@@ -131,12 +135,13 @@ def roscsv(
     out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
+    allow_outside: bool = typer.Option(False, "--allow-outside", help="allow map file names that lead outside SRC"),
 ) -> None:
     """Import ROS topics exported as CSV (rostopic echo -p), as a map file says."""
     from ..io.roscsv import read_roscsv
 
     writer = guard(out, "roscsv", (src, map_ if Path(map_).exists() else None), overwrite)
-    bundle, report = read_roscsv(src, map_)
+    bundle, report = read_roscsv(src, map_, allow_outside=allow_outside)
     _write(bundle, report, out, **writer)
     _finish(report, out, quiet)
 

@@ -112,7 +112,7 @@ _R_FLU_FRD = Rotation.from_matrix(_D)
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)  # no NaN/inf offset or factor
 
 
 class RosbagMap(_Model):

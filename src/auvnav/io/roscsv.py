@@ -58,7 +58,7 @@ from ..types import (
     MissionMeta,
     Mount,
 )
-from ._files import read_input_bytes
+from ._files import inside, read_input_bytes
 from .report import ImportReport, ReportBuilder, mission_errors
 
 __all__ = [
@@ -83,7 +83,7 @@ F64 = NDArray[np.float64]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)  # no NaN/inf offset or factor
 
 
 class _Stream(_Model):
@@ -708,6 +708,7 @@ def read_roscsv(
     ros_map: RosCsvMap | str | Path,
     *,
     name: str | None = None,
+    allow_outside: bool = False,
 ) -> tuple[MissionBundle, ImportReport]:
     """Read a folder of ``rostopic echo -p`` CSV files into a :class:`~auvnav.types.MissionBundle`.
 
@@ -719,6 +720,8 @@ def read_roscsv(
         Which file feeds which stream and how (see :class:`RosCsvMap`, ``auvnav/data/maps/eva_auv.toml``).
     name : str, optional
         Mission name (default: the map's name).
+    allow_outside : bool
+        Allow map file names that resolve outside ``folder`` (``..``, absolute, links leading out).
 
     Returns
     -------
@@ -746,7 +749,7 @@ def read_roscsv(
         sm = getattr(m, key)
         if sm is None:
             continue
-        path = folder / sm.file
+        path = inside(folder, sm.file, label=f"map [{key}] file", allow_outside=allow_outside)
         if not path.is_file():
             raise DataError(f"{path}: file named by the map [{key}] is missing")
         same = [t for t in topics.values() if t.path == path]
