@@ -12,7 +12,12 @@ from . import app
 
 @app.command("demo")
 def demo_cmd(
-    out: Path = typer.Option(Path("auvnav-demo"), "--out", "-o", help="demo folder to write (replaced atomically)"),
+    out: Path = typer.Option(
+        Path("auvnav-demo"),
+        "--out",
+        "-o",
+        help="demo folder to write (new or empty; --overwrite replaces an earlier auvnav one)",
+    ),
     duration: float = typer.Option(300.0, "--duration", help="mission length, s"),
     seed: int = typer.Option(0, "--seed", help="random seed of the simulation"),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML (see `auvnav config dump`)"),

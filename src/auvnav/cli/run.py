@@ -46,7 +46,9 @@ def parse_sensors(text: str | None) -> tuple[str, ...] | None:
 @app.command("run")
 def run_cmd(
     bundle: Path = typer.Argument(..., help="mission bundle folder"),
-    out: Path = typer.Option(..., "--out", "-o", help="run folder to write (replaced atomically)"),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="run folder to write (new or empty; --overwrite replaces an earlier auvnav one)"
+    ),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML (see `auvnav config dump`)"),
     sensors: str | None = typer.Option(
         None,

@@ -11,7 +11,9 @@ from . import app
 
 @app.command("simulate")
 def simulate_cmd(
-    out: Path = typer.Option(..., "--out", "-o", help="bundle folder to create (replaced atomically)"),
+    out: Path = typer.Option(
+        ..., "--out", "-o", help="bundle folder to create (new or empty; --overwrite replaces an earlier auvnav one)"
+    ),
     scenario: str = typer.Option("pool", "--scenario", help="pool or survey"),
     duration: float | None = typer.Option(None, "--duration", help="mission length, s (default: config, 300)"),
     seed: int = typer.Option(0, "--seed", help="random seed (same seed, same bundle)"),
