@@ -1,0 +1,356 @@
+"""Compiled residuals and analytic Jacobians of the graph's custom factors (numba, ``cache=True``).
+
+Every residual is written on the GTSAM variables of a keyframe: the pose ``X = (R_nb, p_n)`` perturbed on the
+right (``R Exp(dtheta)``, ``p + R dt``: the tangent ``[dtheta, dt]`` in body axes, GTSAM's Pose3 chart), the
+velocity ``v_n`` (additive) and the IMU bias ``[b_a, b_g]`` (additive, subtracted from the outputs). A measurement
+at time ``t`` inside the keyframe interval is predicted from the keyframe with the IMU increments from the keyframe
+to ``t`` (``dR``, ``dv``, ``dp`` in the keyframe body axes, ``tau = t - t_k``)::
+
+    R_t = R_k dR,   v_t = v_k + g tau + R_k (dv + J_va b_a),   p_t = p_k + v_k tau + g tau^2 / 2 + R_k (dp + J_pa b_a)
+
+and the sensor models of :mod:`auvnav.sensors.jacobians` (Jacobians on the attitude error in ``n``, ``phi = R_k
+dtheta``) are chained through it. Residuals are ``(h(x) - z) / sigma`` (whitened); a per-sample robust kernel
+replaces a block ``e`` of norm ``s`` by ``e / s sqrt(2 rho(s))`` with the exact Jacobian of that map, so the
+squared norm of the returned residual is twice the robust cost and Gauss-Newton minimises it directly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["KERNEL_CAUCHY", "KERNEL_HUBER", "KERNEL_NONE", "aiding_eval", "kernel_weight", "relative_eval"]
+
+KERNEL_NONE, KERNEL_HUBER, KERNEL_CAUCHY = 0, 1, 2
+BLOCK_DVL, BLOCK_DEPTH, BLOCK_HEADING, BLOCK_ATT = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _skew(v):
+    K = np.zeros((3, 3))
+    K[0, 1] = -v[2]
+    K[0, 2] = v[1]
+    K[1, 0] = v[2]
+    K[1, 2] = -v[0]
+    K[2, 0] = -v[1]
+    K[2, 1] = v[0]
+    return K
+
+
+@njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def _yaw_jac(R):
+    psi = math.atan2(R[1, 0], R[0, 0])
+    s = min(1.0, max(-1.0, -R[2, 0]))
+    t = math.tan(math.asin(s))
+    out = np.empty(3)
+    out[0] = t * math.cos(psi)
+    out[1] = t * math.sin(psi)
+    out[2] = 1.0
+    return out
+
+
+@njit(cache=True)
+def _rho(s, kind, k):
+    """Robust cost rho(s) and its derivative at the whitened norm s."""
+    if kind == KERNEL_HUBER and s > k:
+        return k * s - 0.5 * k * k, k
+    if kind == KERNEL_CAUCHY:
+        q = 1.0 + (s / k) ** 2
+        return 0.5 * k * k * math.log(q), s / q
+    return 0.5 * s * s, s
+
+
+@njit(cache=True)
+def kernel_weight(s, kind, k):
+    """Iteratively-reweighted-least-squares weight ``rho'(s) / s`` (1 for a quadratic cost)."""
+    if s <= 0.0:
+        return 1.0
+    _, d = _rho(s, kind, k)
+    return d / s
+
+
+@njit(cache=True)
+def _robustify(r, J, a, b, kind, k):
+    """Apply the kernel to rows a:b of the whitened residual r and the Jacobian rows J[a:b] in place."""
+    if kind == KERNEL_NONE:
+        return
+    s = 0.0
+    for i in range(a, b):
+        s += r[i] * r[i]
+    s = math.sqrt(s)
+    if s < 1e-12:
+        return
+    rho, d = _rho(s, kind, k)
+    if kind == KERNEL_HUBER and s <= k:
+        return
+    q = math.sqrt(2.0 * rho)
+    c1 = q / s
+    c2 = d / q
+    m = b - a
+    u = r[a:b] / s
+    M = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            M[i, j] = (c2 - c1) * u[i] * u[j]
+        M[i, i] += c1
+    J[a:b] = M @ np.ascontiguousarray(J[a:b])
+    for i in range(a, b):
+        r[i] = u[i - a] * q
+
+
+@njit(cache=True)
+def _chain(Rk, tau, dpp, dvp, Hp, Hv, Hphi, Jva, Jpa, out, row):
+    """Chain n-frame Jacobians (H_p, H_v, H_phi; m x 3) of a sample predicted from keyframe k into
+    out[row:row+m, 0:15] = [d/dtheta, d/dt, d/dv, d/db_a, (d/db_g added by the caller)]."""
+    A = -Rk @ _skew(dpp)
+    B = -Rk @ _skew(dvp)
+    m = Hp.shape[0]
+    Jth = Hp @ A + Hv @ B + Hphi @ Rk
+    Jt = Hp @ Rk
+    Jv = Hp * tau + Hv
+    Jba = Hp @ (Rk @ Jpa) + Hv @ (Rk @ Jva)
+    for i in range(m):
+        for j in range(3):
+            out[row + i, j] = Jth[i, j]
+            out[row + i, 3 + j] = Jt[i, j]
+            out[row + i, 6 + j] = Jv[i, j]
+            out[row + i, 9 + j] = Jba[i, j]
+
+
+@njit(cache=True)
+def aiding_eval(
+    Rk,
+    pk,
+    vk,
+    ba,
+    bg,
+    dev,
+    dbias,
+    g,
+    kind,
+    kk,
+    # DVL samples a0:a1
+    v_tau,
+    v_dR,
+    v_dv,
+    v_Jva,
+    v_w,
+    v_z,
+    v_valid,
+    v_sig,
+    r_bd,
+    R_bd,
+    a0,
+    a1,
+    # depth samples d0:d1
+    d_tau,
+    d_dR,
+    d_dp,
+    d_Jpa,
+    d_z,
+    d_sig,
+    r_dep,
+    d0,
+    d1,
+    # heading samples h0:h1
+    h_dR,
+    h_z,
+    h_sig,
+    h0,
+    h1,
+    # roll/pitch samples q0:q1
+    q_dR,
+    q_z,
+    q_sig,
+    q0,
+    q1,
+    m,
+):
+    """Stacked whitened residual (m,) of the aiding samples of one keyframe and its Jacobian (m, 26).
+
+    Jacobian columns: pose (6: dtheta, dt), velocity (3), bias (6: b_a, b_g), compass deviation (4: B, C, D, E),
+    depth bias (1), then 6 unused. Also returns each sample's block (type, first row, rows, whitened norm before
+    the kernel).
+    """
+    r = np.zeros(m)
+    J = np.zeros((m, 26))
+    nb = (a1 - a0) + (d1 - d0) + (h1 - h0) + (q1 - q0)
+    blk = np.zeros((nb, 3), np.int64)
+    bnorm = np.zeros(nb)
+    row = 0
+    ib = 0
+    R_db = R_bd.T.copy()
+    zero3 = np.zeros((3, 3))
+    for j in range(a0, a1):
+        tau = v_tau[j]
+        Rt = Rk @ v_dR[j]
+        dvp = v_dv[j] + v_Jva[j] @ ba
+        vt = vk + g * tau + Rk @ dvp
+        w = v_w[j] - bg
+        vb = Rt.T @ vt + np.cross(w, r_bd)
+        h = R_db @ vb
+        Hv = R_db @ Rt.T
+        Hphi = Hv @ _skew(vt)
+        Hbg = R_db @ _skew(r_bd)
+        nv = 0
+        for a in range(3):
+            if v_valid[j, a]:
+                nv += 1
+        Hp = np.zeros((nv, 3))
+        Hv_s = np.zeros((nv, 3))
+        Hphi_s = np.zeros((nv, 3))
+        i = 0
+        # noise from the measured speed (a constant of the factor, so the Jacobian is exact)
+        speed = math.sqrt(v_z[j, 0] ** 2 + v_z[j, 1] ** 2 + v_z[j, 2] ** 2)
+        sig = v_sig[0] + v_sig[1] * speed
+        for a in range(3):
+            if v_valid[j, a]:
+                Hv_s[i] = Hv[a] / sig
+                Hphi_s[i] = Hphi[a] / sig
+                r[row + i] = (h[a] - v_z[j, a]) / sig
+                i += 1
+        _chain(Rk, tau, np.zeros(3), dvp, Hp, Hv_s, Hphi_s, v_Jva[j], zero3, J, row)
+        i = 0
+        for a in range(3):
+            if v_valid[j, a]:
+                for c in range(3):
+                    J[row + i, 12 + c] = Hbg[a, c] / sig
+                i += 1
+        s = 0.0
+        for i in range(nv):
+            s += r[row + i] ** 2
+        blk[ib, 0] = BLOCK_DVL
+        blk[ib, 1] = row
+        blk[ib, 2] = nv
+        bnorm[ib] = math.sqrt(s)
+        _robustify(r, J, row, row + nv, kind, kk[0])
+        row += nv
+        ib += 1
+    for j in range(d0, d1):
+        tau = d_tau[j]
+        Rt = Rk @ d_dR[j]
+        dpp = d_dp[j] + d_Jpa[j] @ ba
+        pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dpp
+        a = Rt @ r_dep
+        h = pt[2] + a[2] + dbias[0]
+        Hp = np.zeros((1, 3))
+        Hp[0, 2] = 1.0 / d_sig
+        Hphi = np.zeros((1, 3))
+        Hphi[0, 0] = a[1] / d_sig
+        Hphi[0, 1] = -a[0] / d_sig
+        _chain(Rk, tau, dpp, np.zeros(3), Hp, np.zeros((1, 3)), Hphi, np.zeros((3, 3)), d_Jpa[j], J, row)
+        J[row, 19] = 1.0 / d_sig
+        r[row] = (h - d_z[j]) / d_sig
+        blk[ib, 0] = BLOCK_DEPTH
+        blk[ib, 1] = row
+        blk[ib, 2] = 1
+        bnorm[ib] = abs(r[row])
+        _robustify(r, J, row, row + 1, kind, kk[1])
+        row += 1
+        ib += 1
+    for j in range(h0, h1):
+        Rt = Rk @ h_dR[j]
+        psi = math.atan2(Rt[1, 0], Rt[0, 0])
+        s1, c1 = math.sin(psi), math.cos(psi)
+        s2, c2 = 2.0 * s1 * c1, c1 * c1 - s1 * s1
+        h = psi + dev[0] * s1 + dev[1] * c1 + dev[2] * s2 + dev[3] * c2
+        gain = 1.0 + dev[0] * c1 - dev[1] * s1 + 2.0 * dev[2] * c2 - 2.0 * dev[3] * s2
+        yj = _yaw_jac(Rt)
+        Hphi = np.zeros((1, 3))
+        for c in range(3):
+            Hphi[0, c] = gain * yj[c] / h_sig
+        _chain(Rk, 0.0, np.zeros(3), np.zeros(3), np.zeros((1, 3)), np.zeros((1, 3)), Hphi, zero3, zero3, J, row)
+        J[row, 15] = s1 / h_sig
+        J[row, 16] = c1 / h_sig
+        J[row, 17] = s2 / h_sig
+        J[row, 18] = c2 / h_sig
+        r[row] = _wrap(h - h_z[j]) / h_sig
+        blk[ib, 0] = BLOCK_HEADING
+        blk[ib, 1] = row
+        blk[ib, 2] = 1
+        bnorm[ib] = abs(r[row])
+        _robustify(r, J, row, row + 1, kind, kk[2])
+        row += 1
+        ib += 1
+    for j in range(q0, q1):
+        Rt = Rk @ q_dR[j]
+        psi = math.atan2(Rt[1, 0], Rt[0, 0])
+        th = math.asin(min(1.0, max(-1.0, -Rt[2, 0])))
+        roll = math.atan2(Rt[2, 1], Rt[2, 2])
+        c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
+        Hphi = np.zeros((2, 3))
+        Hphi[0, 0] = c / ct / q_sig
+        Hphi[0, 1] = sn / ct / q_sig
+        Hphi[1, 0] = -sn / q_sig
+        Hphi[1, 1] = c / q_sig
+        _chain(Rk, 0.0, np.zeros(3), np.zeros(3), np.zeros((2, 3)), np.zeros((2, 3)), Hphi, zero3, zero3, J, row)
+        r[row] = _wrap(roll - q_z[j, 0]) / q_sig
+        r[row + 1] = _wrap(th - q_z[j, 1]) / q_sig
+        blk[ib, 0] = BLOCK_ATT
+        blk[ib, 1] = row
+        blk[ib, 2] = 2
+        bnorm[ib] = math.sqrt(r[row] ** 2 + r[row + 1] ** 2)
+        _robustify(r, J, row, row + 2, kind, kk[3])
+        row += 2
+        ib += 1
+    return r, J, blk, bnorm
+
+
+@njit(cache=True)
+def _predict(Rk, pk, vk, g, tau, dR, dp):
+    Rt = Rk @ dR
+    pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dp
+    return Rt, pt
+
+
+@njit(cache=True)
+def relative_eval(Ra, pa, va, Rb, pb, vb, scale, g, tau_a, dR_a, dp_a, tau_b, dR_b, dp_b, z):
+    """Planar relative motion between two predicted states (level heading frame at the start), not whitened.
+
+    ``h = ((1 + s) Rz(yaw0)^T (p1 - p0)[:2], yaw1 - yaw0)``; returns the residual ``h - z`` (3,) (yaw wrapped) and
+    the Jacobians on (pose a (3, 6), velocity a (3, 3), pose b (3, 6), velocity b (3, 3), scale (3, 1)).
+    """
+    R0, p0 = _predict(Ra, pa, va, g, tau_a, dR_a, dp_a)
+    R1, p1 = _predict(Rb, pb, vb, g, tau_b, dR_b, dp_b)
+    psi0 = math.atan2(R0[1, 0], R0[0, 0])
+    psi1 = math.atan2(R1[1, 0], R1[0, 0])
+    c, sn = math.cos(psi0), math.sin(psi0)
+    dn = p1 - p0
+    dxl = c * dn[0] + sn * dn[1]
+    dyl = -sn * dn[0] + c * dn[1]
+    k = 1.0 + scale
+    r = np.empty(3)
+    r[0] = k * dxl - z[0]
+    r[1] = k * dyl - z[1]
+    r[2] = _wrap(psi1 - psi0 - z[2])
+    Rt = np.zeros((3, 3))
+    Rt[0, 0] = k * c
+    Rt[0, 1] = k * sn
+    Rt[1, 0] = -k * sn
+    Rt[1, 1] = k * c
+    j0 = _yaw_jac(R0)
+    j1 = _yaw_jac(R1)
+    H0a = np.zeros((3, 3))
+    H0a[0] = k * dyl * j0
+    H0a[1] = -k * dxl * j0
+    H0a[2] = -j0
+    H1a = np.zeros((3, 3))
+    H1a[2] = j1
+    z3 = np.zeros((3, 3))
+    Ja = np.zeros((3, 15))
+    Jb = np.zeros((3, 15))
+    _chain(Ra, tau_a, dp_a, np.zeros(3), -Rt, z3, H0a, z3, z3, Ja, 0)
+    _chain(Rb, tau_b, dp_b, np.zeros(3), Rt, z3, H1a, z3, z3, Jb, 0)
+    Js = np.zeros((3, 1))
+    Js[0, 0] = dxl
+    Js[1, 0] = dyl
+    return r, np.ascontiguousarray(Ja[:, 0:6]), np.ascontiguousarray(Ja[:, 6:9]), np.ascontiguousarray(
+        Jb[:, 0:6]
+    ), np.ascontiguousarray(Jb[:, 6:9]), Js

@@ -1,0 +1,49 @@
+"""The ``[fusion.graph]`` settings of the factor-graph backend (frozen pydantic model, every field described)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["GraphConfig"]
+
+
+class GraphConfig(BaseModel):
+    """Factor-graph smoother settings (:func:`auvnav.fusion.graph.run_graph`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    keyframe_s: float = Field(
+        1.0, gt=0, le=10, description="keyframe spacing, s (pose, velocity and IMU bias variables; snapped to IMU samples)"
+    )
+    solver: Literal["lm", "isam2"] = Field(
+        "lm", description="batch Levenberg-Marquardt over the whole mission, or iSAM2 incremental (keyframe by keyframe)"
+    )
+    max_iterations: int = Field(50, ge=1, description="Levenberg-Marquardt iteration limit")
+    relative_tolerance: float = Field(1e-6, gt=0, description="Levenberg-Marquardt relative error decrease to stop")
+    aiding_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "huber", description="robust kernel of the DVL, depth, heading and roll/pitch residuals (per sample)"
+    )
+    aiding_kernel_k: float = Field(3.0, gt=0, description="kernel width of the aiding residuals, in sigmas")
+    odometry_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "huber", description="robust kernel of the sonar/camera odometry rows (between consecutive frames or scans)"
+    )
+    odometry_kernel_k: float = Field(3.0, gt=0, description="kernel width of the odometry rows, in sigmas")
+    loop_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "cauchy", description="robust kernel of the loop closures (sources ending in '_loop')"
+    )
+    loop_kernel_k: float = Field(2.0, gt=0, description="kernel width of the loop closures, in sigmas")
+    downweight_below: float = Field(
+        0.5, gt=0, le=1, description="a factor whose kernel weight at the solution is below this counts as down-weighted"
+    )
+    marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
+    pose_graph_heading_sigma_deg: float | None = Field(
+        None, gt=0, description="heading sigma of the no-IMU pose graph, deg (unset: the mission's heading sigma)"
+    )
+    pose_graph_motion_sigma_m_s: float = Field(
+        0.5,
+        gt=0,
+        description="no-IMU pose graph: one-sigma speed of the weak motion prior that links keyframes without "
+        "DVL or relative motion, m/s",
+    )

@@ -1,0 +1,283 @@
+"""The pose graph without an IMU: planar poses (GTSAM Pose2) linked by relative motions, DVL dead reckoning and
+compass heading, so camera-only and sonar-only logs get a smoothed path.
+
+Keyframes: a ``keyframe_s`` grid over the mission plus every relative-motion end point (merged within 1 ms), so a
+relative motion ``(dx, dy, dyaw)`` in the level heading frame at ``t0`` is exactly GTSAM's ``BetweenFactorPose2``
+(``Pose2.between`` expresses the displacement in the first pose's frame). Between consecutive keyframes the DVL
+velocity rotated by the compass/AHRS attitude (:func:`auvnav.fusion.dead_reckoning`'s model) is integrated into a
+planar displacement in the measured heading frame at the first keyframe, with the DVL white noise integrated over
+the interval and the heading noise's lateral effect; an interval without DVL
+gets a weak zero-motion prior (``pose_graph_motion_sigma_m_s``; rows that overlap, e.g. frame ``i`` to ``i + 3``,
+would otherwise leave the chain in disconnected pieces). Each keyframe gets the compass (else AHRS) yaw
+interpolated at its time as a prior on the yaw alone. The down position is the depth sensor's, the roll and pitch
+the AHRS's (their sigmas in the covariance); no velocity is estimated.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from ...errors import EstimationError
+from ...geometry import interp_vectors
+from ...types import DvlSpec, MissionBundle, RelativeMotions, Trajectory
+from ...units import DEG
+from ..baselines import _dvl_in_n
+from ..config import FusionConfig
+from ..filter import ALL_SENSORS, InitialState
+from . import _models as M
+from .config import GraphConfig
+from .smoother import FactorReport, GraphReport, GraphResult, _kernel
+
+__all__ = ["run_pose_graph"]
+
+F64 = NDArray[np.float64]
+
+
+def P(k: int) -> int:
+    return gtsam.symbol("p", k)
+
+
+def _yaw_stream(bundle: MissionBundle, use: set[str]) -> tuple[F64, F64, float] | None:
+    meta = bundle.meta
+    if bundle.heading is not None and "heading" in use:
+        s = (meta.heading.sigma_deg if meta.heading else 1.0) * DEG
+        return np.asarray(bundle.heading.t), np.unwrap(bundle.heading.yaw), s
+    a = bundle.attitude
+    if a is not None and ("attitude" in use or "heading" in use) and np.isfinite(a.rpy[:, 2]).all():
+        s = (meta.attitude.yaw_sigma_deg if meta.attitude else 1.0) * DEG
+        return np.asarray(a.t), np.unwrap(a.rpy[:, 2]), s
+    return None
+
+
+def run_pose_graph(
+    bundle: MissionBundle,
+    config: FusionConfig | None = None,
+    *,
+    relative: list[RelativeMotions] | tuple[RelativeMotions, ...] = (),
+    sensors: set[str] | frozenset[str] | None = None,
+    initial: InitialState | None = None,
+    name: str = "fusion",
+    graph: GraphConfig | None = None,
+) -> GraphResult:
+    """Smooth a mission without an IMU over a planar pose graph (see the module docstring).
+
+    Parameters are those of :func:`auvnav.fusion.graph.run_graph`; ``initial`` sets the first pose (default: the
+    truth's first sample when present and ``init_from_truth``, else the origin with the first heading).
+
+    Raises
+    ------
+    EstimationError
+        Neither relative motions nor DVL dead reckoning to chain the poses, or the solver failed.
+    """
+    tic = time.perf_counter()
+    cfg = config or FusionConfig()
+    gcfg = graph or getattr(cfg, "graph", None) or GraphConfig()
+    use = set(ALL_SENSORS - {"zupt"}) if sensors is None else set(sensors)
+    meta = bundle.meta
+    rows = []
+    for rm in relative:
+        if len(rm) and (rm.source in use or "relative" in use):
+            for j in range(len(rm)):
+                rows.append((float(rm.t0[j]), float(rm.t1[j]), rm.delta[j], rm.cov[j], rm.source))
+    dvl = None
+    if bundle.dvl is not None and "dvl" in use and len(bundle.dvl) >= 2 and bundle.dvl.valid.all(axis=1).any():
+        try:
+            dvl = _dvl_in_n(bundle)
+        except EstimationError:
+            dvl = None
+    yaw = _yaw_stream(bundle, use)
+    if not rows and dvl is None:
+        raise EstimationError("run_pose_graph: no relative motions and no DVL dead reckoning to chain the poses")
+    spans = [np.array([r[0] for r in rows] + [r[1] for r in rows])] if rows else []
+    if dvl is not None:
+        spans.append(dvl[0][dvl[2]])
+    tt = np.concatenate(spans)
+    ta, tb = float(tt.min()), float(tt.max())
+    n = max(1, int(math.ceil((tb - ta) / gcfg.keyframe_s - 1e-9)))
+    # the keyframe grid only where dead reckoning links it; without a DVL, the relative motions' end points
+    grid = np.linspace(ta, tb, n + 1) if dvl is not None else np.zeros(0)
+    T = np.unique(np.concatenate([grid, tt[: 2 * len(rows)] if rows else np.zeros(0)]))
+    T = T[np.concatenate([[True], np.diff(T) > 1e-3])]
+    K = T.size
+
+    def key_of(t: float) -> int:
+        j = int(np.clip(np.searchsorted(T, t), 1, K - 1))
+        return j - 1 if abs(T[j - 1] - t) <= abs(T[j] - t) else j
+
+    # measured yaw at the keyframes and the start pose
+    yk = interp_vectors(yaw[0], yaw[1], T, extrapolate=True) if yaw is not None else None
+    tr = bundle.truth
+    if initial is not None:
+        p0 = np.asarray(initial.pos_n, np.float64)
+        y0 = float(initial.att.as_euler("ZYX")[0])
+    elif cfg.init_from_truth and tr is not None and tr.att is not None:
+        p0 = interp_vectors(tr.t, tr.pos_n, [T[0]], extrapolate=True)[0]
+        from ...geometry import interp_rotations
+
+        y0 = float(interp_rotations(tr.t, tr.att, [T[0]], extrapolate=True)[0].as_euler("ZYX")[0])
+    else:
+        p0 = np.zeros(3)
+        y0 = float(yk[0]) if yk is not None else 0.0
+
+    g = gtsam.NonlinearFactorGraph()
+    g.add(
+        gtsam.PriorFactorPose2(
+            P(0),
+            gtsam.Pose2(float(p0[0]), float(p0[1]), y0),
+            gtsam.noiseModel.Diagonal.Sigmas(np.array([cfg.init_pos_sigma_m] * 2 + [cfg.init_yaw_sigma_deg * DEG])),
+        )
+    )
+    hs = None
+    if yk is not None:
+        hs = (gcfg.pose_graph_heading_sigma_deg * DEG) if gcfg.pose_graph_heading_sigma_deg else yaw[2]
+        hn = gtsam.noiseModel.Diagonal.Sigmas(np.array([1e4, 1e4, hs]))
+        for k in range(K):
+            g.add(gtsam.PriorFactorPose2(P(k), gtsam.Pose2(0.0, 0.0, float(yk[k])), hn))
+    covered = np.zeros(K - 1, bool)
+    step: dict[int, gtsam.Pose2] = {}  # initial values: the first factor that links k to k + 1
+    rel_f = []
+    for rt0, rt1, delta, cov, src in rows:
+        a, b = key_of(rt0), key_of(rt1)
+        if b <= a:
+            continue
+        loop = src.endswith("_loop")
+        kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
+        kwid = gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k
+        f = gtsam.BetweenFactorPose2(P(a), P(b), gtsam.Pose2(*map(float, delta)), _kernel(kname, kwid, cov))
+        g.add(f)
+        if b == a + 1 and not loop:
+            step.setdefault(a, f.measured())
+        rel_f.append((f, src, rt0, rt1, np.linalg.inv(cov), kname, kwid))
+    n_dr = 0
+    if dvl is not None:
+        t_d, v_n, ok = dvl
+        spec = meta.dvl or DvlSpec()
+        td, vd = t_d[ok], v_n[ok]
+        dt_s = float(np.median(np.diff(td))) if td.size > 1 else 0.2
+        # displacement integral at the keyframes (trapezoid on the valid samples)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (vd[1:, 0] + vd[:-1, 0]) * np.diff(td))])
+        cue = np.concatenate([[0.0], np.cumsum(0.5 * (vd[1:, 1] + vd[:-1, 1]) * np.diff(td))])
+        gap = np.concatenate([[0.0], np.diff(td)])
+        for k in range(K - 1):
+            i0, i1 = np.searchsorted(td, [T[k], T[k + 1]])
+            if i1 - i0 < 1 or T[k] < td[0] or T[k + 1] > td[-1] or gap[i0 : i1 + 1].max(initial=0) > 5 * dt_s:
+                continue
+            dn = np.interp(T[k + 1], td, cum) - np.interp(T[k], td, cum)
+            de = np.interp(T[k + 1], td, cue) - np.interp(T[k], td, cue)
+            psi = float(yk[k]) if yk is not None else y0
+            c, s = math.cos(psi), math.sin(psi)
+            dx, dy = c * dn + s * de, -s * dn + c * de
+            dT = float(T[k + 1] - T[k])
+            sv = spec.sigma_m_s + spec.sigma_per_speed * math.hypot(dn, de) / max(dT, 1e-9)
+            var = sv**2 * dT * dt_s + 1e-8
+            lat = (math.hypot(dx, dy) * (hs or 0.02)) ** 2
+            C = np.diag([var, var + lat, 1.0])
+            g.add(gtsam.BetweenFactorPose2(P(k), P(k + 1), gtsam.Pose2(dx, dy, 0.0), gtsam.noiseModel.Gaussian.Covariance(C)))
+            step[k] = gtsam.Pose2(dx, dy, 0.0)
+            covered[k] = True
+            n_dr += 1
+    weak = 0
+    for k in np.flatnonzero(~covered):
+        dT = float(T[k + 1] - T[k])
+        sm = gcfg.pose_graph_motion_sigma_m_s * dT
+        g.add(gtsam.BetweenFactorPose2(P(int(k)), P(int(k) + 1), gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(np.array([sm, sm, 1.0]))))
+        weak += 1
+
+    # initial values: chain the factors in time order from the start pose (DR, else relative motions, else still)
+    vals = gtsam.Values()
+    cur = gtsam.Pose2(float(p0[0]), float(p0[1]), y0)
+    vals.insert(P(0), cur)
+    for k in range(1, K):
+        d = step.get(k - 1, gtsam.Pose2())
+        cur = cur.compose(d)
+        if yk is not None:
+            cur = gtsam.Pose2(cur.x(), cur.y(), float(yk[k]))
+        vals.insert(P(k), cur)
+    err0 = g.error(vals)
+    t1 = time.perf_counter()
+    lmp = gtsam.LevenbergMarquardtParams()
+    lmp.setMaxIterations(gcfg.max_iterations)
+    lmp.setRelativeErrorTol(gcfg.relative_tolerance)
+    opt = gtsam.LevenbergMarquardtOptimizer(g, vals, lmp)
+    try:
+        res = opt.optimize()
+    except RuntimeError as exc:
+        raise EstimationError(f"run_pose_graph: Levenberg-Marquardt failed ({exc})") from None
+    t_solve = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    marg = gtsam.Marginals(g, res) if gcfg.marginals else None
+    xy = np.empty((K, 2))
+    th = np.empty(K)
+    pcov = np.zeros((K, 3, 3)) if marg is not None else None
+    acov = np.zeros((K, 3, 3)) if marg is not None else None
+    dep = bundle.depth
+    ds = (meta.depth.sigma_m if meta.depth else 0.02) if dep is not None else 1.0
+    rps = (meta.attitude.sigma_deg if meta.attitude else 0.2) * DEG if bundle.attitude is not None else 10 * DEG
+    for k in range(K):
+        pk = res.atPose2(P(k))
+        xy[k] = pk.x(), pk.y()
+        th[k] = pk.theta()
+        if marg is not None:
+            C = marg.marginalCovariance(P(k))
+            c, s = math.cos(th[k]), math.sin(th[k])
+            R2 = np.array([[c, -s], [s, c]])
+            pcov[k, :2, :2] = R2 @ C[:2, :2] @ R2.T
+            pcov[k, 2, 2] = ds**2
+            acov[k] = np.diag([rps**2, rps**2, C[2, 2]])
+    t_marg = time.perf_counter() - t2
+    z = interp_vectors(dep.t, dep.depth, T, extrapolate=True) if dep is not None else np.full(K, float(p0[2]))
+    if bundle.attitude is not None:
+        rp = interp_vectors(bundle.attitude.t, bundle.attitude.rpy[:, :2], T, extrapolate=True)
+    else:
+        rp = np.zeros((K, 2))
+    att = Rotation.from_euler("ZYX", np.stack([th, rp[:, 1], rp[:, 0]], axis=1))
+    traj = Trajectory(T.copy(), np.column_stack([xy, z]), att, pos_cov_n=pcov, att_cov=acov, name=name)
+    racc: dict[str, list] = {}
+    for f, src, rt0, rt1, W, kname, kwid in rel_f:
+        r = f.unwhitenedError(res)
+        s_ = math.sqrt(max(float(r @ W @ r), 0.0))
+        a = racc.setdefault(src, [[], [], [], [], []])
+        a[0].append(rt1)
+        a[1].append(s_)
+        a[2].append(3)
+        a[3].append(M.kernel_weight(s_, {"none": 0, "huber": 1, "cauchy": 2}[kname], kwid))
+        a[4].append(rt0)
+    reports = {
+        s: FactorReport(np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4]))
+        for s, a in racc.items()
+    }
+    down = {s: int(r.downweighted(gcfg.downweight_below).sum()) for s, r in reports.items()}
+    report = GraphReport(
+        factors=reports,
+        downweighted=down,
+        keyframes=K,
+        variables=int(res.size()),
+        n_factors=int(g.size()),
+        iterations=int(opt.iterations()),
+        error_initial=float(err0),
+        error_final=float(g.error(res)),
+        timings_s={"build": t1 - tic, "solve": t_solve, "marginals": t_marg, "dr_factors": float(n_dr), "weak_priors": float(weak)},
+        solver="lm (pose graph)",
+    )
+    zeros = np.zeros((K, 3))
+    return GraphResult(
+        trajectory=traj,
+        smoothed=traj,
+        nis={s: r.norm**2 for s, r in reports.items()},
+        nis_t={s: r.t for s, r in reports.items()},
+        nis_dof={s: r.dof for s, r in reports.items()},
+        accepted={s: int(r.t.size - down[s]) for s, r in reports.items()},
+        rejected=dict(down),
+        reasons={s: ({"downweighted": down[s]} if down[s] else {}) for s in reports},
+        accel_bias_b=zeros,
+        gyro_bias_b=zeros.copy(),
+        initial=initial,
+        epochs=K,
+        report=report,
+    )

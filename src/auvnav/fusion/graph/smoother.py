@@ -1,0 +1,749 @@
+"""The inertial factor graph: keyframes, factors, batch Levenberg-Marquardt or iSAM2, marginals.
+
+Variables at keyframes (every ``keyframe_s``, snapped to IMU samples): pose ``x_k`` (Pose3, ``R_nb`` and ``p_n``),
+velocity ``v_k`` (``n``) and IMU bias ``b_k`` (accelerometer, gyro). Constants over the mission: compass deviation
+``d`` (B, C, D, E), depth-sensor offset ``z`` and one scale per relative-motion source ``s_i``, as the filter has.
+
+Factors:
+
+* GTSAM's ``CombinedImuFactor`` between consecutive keyframes (preintegration on the manifold with the bias random
+  walk; Forster et al., "On-manifold preintegration for real-time visual-inertial odometry", T-RO 2017) with the
+  mission's IMU noise densities and the filter's bias model;
+* one *aiding factor* per keyframe that stacks every DVL, depth, compass and AHRS roll/pitch sample of the
+  keyframe's interval, each predicted at its own time from the keyframe with the IMU increments from the keyframe
+  to the sample (compiled residuals and analytic Jacobians in :mod:`._models`, per-sample robust kernel);
+* one factor per relative-motion row (sonar, camera odometry and loop closures), between the states at its two
+  times predicted from their keyframes, with the row's covariance and a GTSAM robust noise model
+  (``noiseModel.Robust`` with ``mEstimator.Huber`` / ``Cauchy``);
+* priors: initial pose, velocity and bias from the initial state and the ``init_*`` sigmas, deviation, depth offset
+  and relative scales from the mission/filter settings.
+
+The linearisation point is the ESKF (aids only, no relative motions), interpolated at the keyframes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tracemalloc
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from ...errors import EstimationError
+from ...geometry import interp_rotations, interp_vectors
+from ...ins import earth_rate_n, gravity_n, imu_in_body, preintegrate
+from ...types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajectory
+from ...units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
+from ..config import FusionConfig
+from ..filter import ALL_SENSORS, FusionResult, InitialState, initial_state, run_filter
+from . import _models as M
+from .config import GraphConfig
+
+__all__ = ["FactorReport", "GraphReport", "GraphResult", "run_graph"]
+
+F64 = NDArray[np.float64]
+_KERNELS = {"none": M.KERNEL_NONE, "huber": M.KERNEL_HUBER, "cauchy": M.KERNEL_CAUCHY}
+_AIDING = {M.BLOCK_DVL: "dvl", M.BLOCK_DEPTH: "depth", M.BLOCK_HEADING: "heading", M.BLOCK_ATT: "attitude"}
+
+
+def X(k: int) -> int:
+    return gtsam.symbol("x", k)
+
+
+def V(k: int) -> int:
+    return gtsam.symbol("v", k)
+
+
+def B(k: int) -> int:
+    return gtsam.symbol("b", k)
+
+
+DEV = gtsam.symbol("d", 0)
+DBIAS = gtsam.symbol("z", 0)
+
+
+def S(i: int) -> int:
+    return gtsam.symbol("s", i)
+
+
+@dataclass(frozen=True, eq=False)
+class FactorReport:
+    """Residuals of one measurement kind at the solution.
+
+    Attributes
+    ----------
+    t : ndarray, shape (M,)
+        Time of each measurement (a relative motion: its end time), s.
+    norm : ndarray, shape (M,)
+        Whitened residual norm ``sqrt(r^T C^-1 r)`` (before the kernel).
+    dof : ndarray, shape (M,)
+        Rows of each residual.
+    weight : ndarray, shape (M,)
+        Robust-kernel weight ``rho'(s) / s`` at the solution (1: not down-weighted).
+    t0 : ndarray, shape (M,) or None
+        Start times of relative motions.
+    """
+
+    t: F64
+    norm: F64
+    dof: NDArray[np.int64]
+    weight: F64
+    t0: F64 | None = None
+
+    def downweighted(self, below: float) -> NDArray[np.bool_]:
+        """Mask of the measurements the kernel down-weighted below ``below``."""
+        return self.weight < below
+
+
+@dataclass(frozen=True, eq=False)
+class GraphReport:
+    """What the smoother did: sizes, timings, residuals per sensor/source and what the kernels down-weighted.
+
+    Attributes
+    ----------
+    factors : dict of str to FactorReport
+        Per sensor (``dvl``, ``depth``, ``heading``, ``attitude``) and relative-motion source.
+    downweighted : dict of str to int
+        Measurements whose kernel weight is below ``GraphConfig.downweight_below``, per sensor/source.
+    keyframes, variables, n_factors : int
+        Graph size.
+    iterations : int
+        Solver iterations (LM) or updates (iSAM2).
+    error_initial, error_final : float
+        Graph error (half the robust cost) at the linearisation point and at the solution.
+    timings_s : dict of str to float
+        ``build``, ``solve``, ``marginals``, ``init`` (the ESKF pass).
+    peak_memory_mb : float
+        Peak Python-heap memory during build and solve (tracemalloc; GTSAM's C++ heap is not counted).
+    solver : str
+    """
+
+    factors: dict[str, FactorReport]
+    downweighted: dict[str, int]
+    keyframes: int
+    variables: int
+    n_factors: int
+    iterations: int
+    error_initial: float
+    error_final: float
+    timings_s: dict[str, float]
+    solver: str
+    peak_memory_mb: float = float("nan")
+
+
+@dataclass(frozen=True, eq=False)
+class GraphResult(FusionResult):
+    """:class:`~auvnav.fusion.FusionResult` of the graph smoother plus its :class:`GraphReport`.
+
+    ``trajectory`` and ``smoothed`` are both the smoothed solution at the keyframes with marginal covariances;
+    ``nis`` holds the squared whitened residuals at the solution (smoother residuals, not innovations), ``rejected``
+    the measurements the robust kernels down-weighted.
+    """
+
+    report: GraphReport | None = None
+
+
+def _kernel(kind: str, k: float, cov: F64) -> gtsam.noiseModel.Base:
+    base = gtsam.noiseModel.Gaussian.Covariance(np.ascontiguousarray(cov))
+    if kind == "huber":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
+    if kind == "cauchy":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), base)
+    return base
+
+
+def keyframe_indices(t_imu: F64, keyframe_s: float) -> NDArray[np.int64]:
+    """IMU sample indices of the keyframes: the first and last sample and the samples nearest a ``keyframe_s`` grid."""
+    t0, t1 = float(t_imu[0]), float(t_imu[-1])
+    n = max(1, int(math.ceil((t1 - t0) / keyframe_s - 1e-9)))
+    grid = np.linspace(t0, t1, n + 1)
+    j = np.clip(np.searchsorted(t_imu, grid), 1, t_imu.size - 1)
+    j = np.where(np.abs(t_imu[j - 1] - grid) <= np.abs(t_imu[j] - grid), j - 1, j)
+    j[0], j[-1] = 0, t_imu.size - 1
+    return np.unique(j)
+
+
+@dataclass(frozen=True, eq=False)
+class Increments:
+    """IMU increments from the keyframe at or before each query time (see :mod:`._models`)."""
+
+    k: NDArray[np.int64]
+    tau: F64
+    dR: F64
+    dv: F64
+    dp: F64
+    J_va: F64
+    J_pa: F64
+    gyro: F64
+
+
+def increments(imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e-6) -> Increments:
+    """IMU increments from the keyframe at or before each query time ``tq`` (inside the keyframe span)."""
+    K = tk.size
+    tq = np.asarray(tq, np.float64)
+    if tq.size == 0:
+        z = np.zeros((0, 3))
+        return Increments(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3, 3)), z, z, np.zeros((0, 3, 3)),
+                          np.zeros((0, 3, 3)), z)
+    near = np.clip(np.searchsorted(tk, tq), 1, K - 1)
+    dist = np.minimum(np.abs(tk[near - 1] - tq), np.abs(tk[near] - tq))
+    T = np.unique(np.concatenate([tk, tq[dist > tol]]))
+    keep = np.concatenate([[True], np.diff(T) > tol]) | np.isin(T, tk)
+    T = T[keep]
+    pre = preintegrate(imu, T, gyro_b=gyro_b, accel_b=accel_b)
+    grp = np.clip(np.searchsorted(tk, T + tol, side="right") - 1, 0, K - 1)
+    first = np.searchsorted(T, tk - tol)
+    pos = np.arange(T.size) - first[grp]
+    n = T.size
+    Ra = np.tile(np.eye(3), (n, 1, 1))
+    va = np.zeros((n, 3))
+    pa = np.zeros((n, 3))
+    ta = np.zeros(n)
+    Jv = np.zeros((n, 3, 3))
+    Jp = np.zeros((n, 3, 3))
+    for m in range(1, int(pos.max()) + 1):
+        idx = np.flatnonzero(pos == m)
+        s = idx - 1
+        Rs = Ra[s]
+        dt = pre.dt[s]
+        pa[idx] = pa[s] + va[s] * dt[:, None] + np.einsum("nij,nj->ni", Rs, pre.dp[s])
+        va[idx] = va[s] + np.einsum("nij,nj->ni", Rs, pre.dv[s])
+        Jp[idx] = Jp[s] + Jv[s] * dt[:, None, None] + Rs @ pre.J_pa[s]
+        Jv[idx] = Jv[s] + Rs @ pre.J_va[s]
+        Ra[idx] = Rs @ pre.dR[s]
+        ta[idx] = ta[s] + dt
+    qi = np.clip(np.searchsorted(T, tq), 1, n - 1)
+    qi = np.where(np.abs(T[qi - 1] - tq) <= np.abs(T[qi] - tq), qi - 1, qi)
+    return Increments(grp[qi], ta[qi], Ra[qi], va[qi], pa[qi], Jv[qi], Jp[qi], pre.gyro[qi])
+
+
+def _imu_params(sg: float, sa: float, q_ba: float, q_bg: float, g_n: F64, om: F64 | None):
+    p = gtsam.PreintegrationCombinedParams(np.asarray(g_n, np.float64))
+    p.setGyroscopeCovariance(np.eye(3) * sg**2)
+    p.setAccelerometerCovariance(np.eye(3) * sa**2)
+    p.setIntegrationCovariance(np.eye(3) * 1e-10)
+    p.setBiasAccCovariance(np.eye(3) * max(q_ba, 1e-16))
+    p.setBiasOmegaCovariance(np.eye(3) * max(q_bg, 1e-18))
+    if om is not None:
+        p.setOmegaCoriolis(np.asarray(om, np.float64))
+    return p
+
+
+def _initial_guess(bundle, cfg, use, init, tk):
+    """ESKF (aids only) interpolated at the keyframes; free inertial navigation if the filter fails."""
+    sens = {s for s in use if s in {"dvl", "depth", "heading", "attitude", "zupt"}}
+    res = run_filter(bundle, cfg, sensors=sens, initial=init, name="graph-init")
+    tr = res.trajectory
+    p = interp_vectors(tr.t, tr.pos_n, tk, extrapolate=True)
+    v = interp_vectors(tr.t, tr.vel_n, tk, extrapolate=True)
+    R = interp_rotations(tr.t, tr.att, tk, extrapolate=True).as_matrix()
+    ba = interp_vectors(tr.t, res.accel_bias_b, tk, extrapolate=True)
+    bg = interp_vectors(tr.t, res.gyro_bias_b, tk, extrapolate=True)
+    dev = res.options.get("compass_deviation")
+    db = res.options.get("depth_bias")
+    return p, v, R, ba, bg, (None if dev is None else dev[-1]), (None if db is None else float(db[-1]))
+
+
+def run_graph(
+    bundle: MissionBundle,
+    config: FusionConfig | None = None,
+    *,
+    relative: list[RelativeMotions] | tuple[RelativeMotions, ...] = (),
+    sensors: set[str] | frozenset[str] | None = None,
+    smooth: bool = True,
+    initial: InitialState | None = None,
+    name: str = "fusion",
+    graph: GraphConfig | None = None,
+) -> GraphResult:
+    """Smooth a mission over a factor graph (GTSAM); same inputs as :func:`auvnav.fusion.run_filter`.
+
+    Parameters
+    ----------
+    bundle : MissionBundle
+        With an IMU: the inertial graph of this module; without one, the pose graph of
+        :func:`auvnav.fusion.graph.pose_graph.run_pose_graph`.
+    config : FusionConfig, optional
+        Noise scales, initial sigmas, bias model and optional states as for the filter.
+    relative : sequence of RelativeMotions
+        Sonar/camera odometry and loop closures (used when their source, or ``"relative"``, is selected).
+    sensors : set of str, optional
+        As for :func:`run_filter` (None: every stream present).
+    smooth : bool
+        Ignored (the graph is a smoother); kept for the backend signature.
+    initial : InitialState, optional
+        Start state (default :func:`auvnav.fusion.initial_state`).
+    name : str
+        Name of the output trajectory.
+    graph : GraphConfig, optional
+        Graph settings (default: ``config.graph`` when the fusion config has one, else the defaults).
+
+    Returns
+    -------
+    GraphResult
+
+    Raises
+    ------
+    EstimationError
+        Too short a mission, or the solver/marginals failed (indefinite system).
+    """
+    del smooth
+    cfg = config or FusionConfig()
+    gcfg = graph or getattr(cfg, "graph", None) or GraphConfig()
+    imu = bundle.imu
+    use = set(ALL_SENSORS - {"zupt"}) if sensors is None else set(sensors)
+    if imu is None or len(imu) < 2:
+        from .pose_graph import run_pose_graph
+
+        return run_pose_graph(bundle, cfg, relative=relative, sensors=sensors, initial=initial, name=name, graph=gcfg)
+    tic = time.perf_counter()
+    tracemalloc.start()
+    try:
+        return _run(bundle, cfg, gcfg, relative, use, initial, name, tic)
+    finally:
+        tracemalloc.stop()
+
+
+def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
+    imu = bundle.imu
+    meta = bundle.meta
+    ispec = meta.imu or ImuSpec()
+    sg = ispec.gyro_arw_deg_sqrt_h * DEG_PER_SQRT_H * cfg.noise_scale
+    sa = ispec.accel_vrw_m_s_sqrt_h * M_PER_S_PER_SQRT_H * cfg.noise_scale
+    sbg = max(ispec.gyro_bias_instability_deg_h * DEG_PER_HOUR, 1e-9)
+    sba = max(ispec.accel_bias_instability_mg * MG, 1e-9)
+    tau = ispec.bias_correlation_time_s
+    gon = ispec.gyro_turn_on_bias_deg_h * DEG_PER_HOUR
+    aon = ispec.accel_turn_on_bias_mg * MG
+    sbg0, sba0 = math.hypot(gon, sbg), math.hypot(aon, sba)
+    q_bg, q_ba = 2.0 * sbg**2 / tau, 2.0 * sba**2 / tau
+    gyro_b, accel_b = imu_in_body(imu, ispec.mount.R_bs, ispec.mount.r_b)
+    lat = None if meta.mission.origin_lat_deg is None else meta.mission.origin_lat_deg * DEG
+    g_n = np.asarray(gravity_n(lat if cfg.latitude_gravity else None, meta.mission.origin_alt_m), np.float64)
+    om = earth_rate_n(lat) if (cfg.earth_rotation and lat is not None) else None
+    if cfg.earth_rotation and lat is None:
+        raise EstimationError("run_graph: fusion.earth_rotation needs mission.origin_lat_deg in mission.toml")
+    t_imu = np.asarray(imu.t)
+    kidx = keyframe_indices(t_imu, gcfg.keyframe_s)
+    tk = t_imu[kidx]
+    K = tk.size
+    if K < 2:
+        raise EstimationError("run_graph: the IMU span holds fewer than two keyframes")
+    t_start, t_end = float(tk[0]), float(tk[-1])
+
+    init = initial if initial is not None else initial_state(bundle, use_truth=cfg.init_from_truth)
+    t0 = time.perf_counter()
+    p0, v0, R0, ba0, bg0, dev0, db0 = _initial_guess(bundle, cfg, use, init, tk)
+    t_init = time.perf_counter() - t0
+
+    # ---------------- streams ----------------
+    def inside(t):
+        return (t >= t_start) & (t <= t_end)
+
+    dvl = bundle.dvl if "dvl" in use else None
+    dep = bundle.depth if "depth" in use else None
+    hdg = bundle.heading if "heading" in use else None
+    att = bundle.attitude if ("attitude" in use and cfg.use_attitude) else None
+    dev_decl = meta.heading.deviation_sigma_deg if meta.heading is not None else 0.0
+    want_dev = cfg.estimate_compass_deviation if cfg.estimate_compass_deviation is not None else dev_decl > 0
+    dev_sigma = (cfg.compass_deviation_sigma_deg or (dev_decl if dev_decl > 0 else 1.0)) * DEG
+    empty3 = np.zeros((0, 3))
+
+    def inc(t):
+        return increments(imu, gyro_b, accel_b, tk, t)
+
+    # DVL
+    if dvl is not None:
+        m = inside(dvl.t) & dvl.valid.any(axis=1)
+        dvl_i = np.flatnonzero(m)
+        Iv = inc(dvl.t[dvl_i])
+        dspec = meta.dvl or DvlSpec()
+        v_z = np.where(dvl.valid[dvl_i], dvl.vel_d[dvl_i], 0.0)
+        v_valid = np.ascontiguousarray(dvl.valid[dvl_i])
+        v_sig = np.array([dspec.sigma_m_s, dspec.sigma_per_speed]) * cfg.dvl_sigma_scale
+        r_bd = np.asarray(dspec.mount.r_b, np.float64)
+        R_bd = np.ascontiguousarray(dspec.mount.R_bs.as_matrix())
+        v_t = dvl.t[dvl_i]
+    else:
+        Iv = inc(np.zeros(0))
+        v_z, v_valid, v_sig, v_t = empty3, np.zeros((0, 3), bool), np.array([0.01, 0.0]), np.zeros(0)
+        r_bd, R_bd = np.zeros(3), np.eye(3)
+    if dep is not None:
+        dep_i = np.flatnonzero(inside(dep.t))
+        Id = inc(dep.t[dep_i])
+        d_z = np.asarray(dep.depth[dep_i], np.float64)
+        d_sig = (meta.depth.sigma_m if meta.depth else 0.02) * cfg.depth_sigma_scale
+        r_dep = np.asarray(meta.depth.mount.r_b if meta.depth else np.zeros(3), np.float64)
+        d_t = dep.t[dep_i]
+    else:
+        Id, d_z, d_sig, r_dep, d_t = inc(np.zeros(0)), np.zeros(0), 0.02, np.zeros(3), np.zeros(0)
+    use_db = cfg.estimate_depth_bias and dep is not None and d_z.size > 0
+    # heading: the compass, else the AHRS yaw
+    if hdg is not None:
+        hi = np.flatnonzero(inside(hdg.t))
+        h_t, h_z = hdg.t[hi], np.asarray(hdg.yaw[hi], np.float64)
+        h_sig = (meta.heading.sigma_deg if meta.heading else 1.0) * DEG * cfg.heading_sigma_scale
+    elif att is not None:
+        hi = np.flatnonzero(inside(att.t) & np.isfinite(att.rpy[:, 2]))
+        h_t, h_z = att.t[hi], np.asarray(att.rpy[hi, 2], np.float64)
+        h_sig = (meta.attitude.yaw_sigma_deg if meta.attitude else 1.0) * DEG * cfg.heading_sigma_scale
+    else:
+        h_t, h_z, h_sig = np.zeros(0), np.zeros(0), 1.0
+    Ih = inc(h_t)
+    use_dev = bool(want_dev and hdg is not None and h_z.size > 0)
+    if att is not None:
+        qi = np.flatnonzero(inside(att.t))
+        q_t, q_z = att.t[qi], np.ascontiguousarray(att.rpy[qi, :2])
+        q_sig = (meta.attitude.sigma_deg if meta.attitude else 0.2) * DEG
+    else:
+        q_t, q_z, q_sig = np.zeros(0), np.zeros((0, 2)), 1.0
+    Iq = inc(q_t)
+
+    # ---------------- graph ----------------
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    params = _imu_params(sg, sa, q_ba, q_bg, g_n, om)
+    for k in range(K):
+        values.insert(X(k), gtsam.Pose3(gtsam.Rot3(R0[k]), p0[k]))
+        values.insert(V(k), np.asarray(v0[k], np.float64))
+        values.insert(B(k), gtsam.imuBias.ConstantBias(ba0[k], bg0[k]))
+    if use_dev:
+        values.insert(DEV, np.zeros(4) if dev0 is None else np.asarray(dev0, np.float64))
+    if use_db:
+        values.insert(DBIAS, np.array([0.0 if db0 is None else db0]))
+    # priors
+    Ri = np.asarray(init.att.as_matrix())
+    cov_phi = np.diag([(cfg.init_tilt_sigma_deg * DEG) ** 2] * 2 + [(cfg.init_yaw_sigma_deg * DEG) ** 2])
+    cov6 = np.zeros((6, 6))
+    cov6[:3, :3] = Ri.T @ cov_phi @ Ri
+    cov6[3:, 3:] = np.eye(3) * cfg.init_pos_sigma_m**2
+    prior_factors = []
+    prior_factors.append(
+        gtsam.PriorFactorPose3(
+            X(0), gtsam.Pose3(gtsam.Rot3(Ri), np.asarray(init.pos_n, np.float64)), gtsam.noiseModel.Gaussian.Covariance(cov6)
+        )
+    )
+    prior_factors.append(
+        gtsam.PriorFactorVector(V(0), np.asarray(init.vel_n, np.float64), gtsam.noiseModel.Isotropic.Sigma(3, cfg.init_vel_sigma_m_s))
+    )
+    prior_factors.append(
+        gtsam.PriorFactorConstantBias(
+            B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(np.array([sba0] * 3 + [sbg0] * 3))
+        )
+    )
+    if use_dev:
+        prior_factors.append(gtsam.PriorFactorVector(DEV, np.zeros(4), gtsam.noiseModel.Isotropic.Sigma(4, dev_sigma)))
+    if use_db:
+        prior_factors.append(gtsam.PriorFactorVector(DBIAS, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.depth_bias_sigma_m)))
+
+    # IMU factors: midpoint samples between consecutive IMU times
+    am = 0.5 * (accel_b[1:] + accel_b[:-1])
+    wm = 0.5 * (gyro_b[1:] + gyro_b[:-1])
+    dts = np.diff(t_imu)
+    imu_factors = []
+    zero_bias = gtsam.imuBias.ConstantBias()
+    for k in range(K - 1):
+        pim = gtsam.PreintegratedCombinedMeasurements(params, zero_bias)
+        for i in range(int(kidx[k]), int(kidx[k + 1])):
+            pim.integrateMeasurement(am[i], wm[i], float(dts[i]))
+        imu_factors.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
+
+    # aiding factors
+    kind = _KERNELS[gcfg.aiding_kernel]
+    kk = np.full(4, gcfg.aiding_kernel_k)
+
+    def sl(I: Increments):
+        return np.searchsorted(I.k, np.arange(K)), np.searchsorted(I.k, np.arange(K), side="right")
+
+    va0, va1 = sl(Iv)
+    da0, da1 = sl(Id)
+    ha0, ha1 = sl(Ih)
+    qa0, qa1 = sl(Iq)
+    nvalid = v_valid.sum(axis=1) if v_valid.size else np.zeros(0, np.int64)
+    cum_v = np.concatenate([[0], np.cumsum(nvalid)])
+    g_c = np.ascontiguousarray(g_n)
+    w_at = np.ascontiguousarray(Iv.gyro)
+    dev_z = np.zeros(4)
+    db_z = np.zeros(1)
+    aid_keys = []
+
+    def make_aiding(k: int):
+        a0, a1, d0, d1 = int(va0[k]), int(va1[k]), int(da0[k]), int(da1[k])
+        h0, h1, q0, q1 = int(ha0[k]), int(ha1[k]), int(qa0[k]), int(qa1[k])
+        m = int(cum_v[a1] - cum_v[a0]) + (d1 - d0) + (h1 - h0) + 2 * (q1 - q0)
+        if m == 0:
+            return None
+        keys = [X(k), V(k), B(k)]
+        cols = [slice(0, 6), slice(6, 9), slice(9, 15)]
+        has_dev = use_dev and h1 > h0
+        has_db = use_db and d1 > d0
+        if has_dev:
+            keys.append(DEV)
+            cols.append(slice(15, 19))
+        if has_db:
+            keys.append(DBIAS)
+            cols.append(slice(19, 20))
+
+        def evaluate(values):
+            pose = values.atPose3(X(k))
+            Rk = pose.rotation().matrix()
+            pk = pose.translation()
+            vk = values.atVector(V(k))
+            bias = values.atConstantBias(B(k))
+            dev = values.atVector(DEV) if has_dev else dev_z
+            db = values.atVector(DBIAS) if has_db else db_z
+            return M.aiding_eval(
+                Rk, pk, vk, bias.accelerometer(), bias.gyroscope(), dev, db, g_c, kind, kk,
+                Iv.tau, Iv.dR, Iv.dv, Iv.J_va, w_at, v_z, v_valid, v_sig, r_bd, R_bd, a0, a1,
+                Id.tau, Id.dR, Id.dp, Id.J_pa, d_z, float(d_sig), r_dep, d0, d1,
+                Ih.dR, h_z, float(h_sig), h0, h1,
+                Iq.dR, q_z, float(q_sig), q0, q1,
+                m,
+            )  # fmt: skip
+
+        def err(this, values, H):
+            r, J, _, _ = evaluate(values)
+            if H is not None:
+                for i, c in enumerate(cols):
+                    H[i] = np.ascontiguousarray(J[:, c])
+            return r
+
+        return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(m), keys, err), evaluate
+
+    aiding = []
+    for k in range(K):
+        f = make_aiding(k)
+        if f is not None:
+            aiding.append((k, f[0], f[1]))
+            aid_keys.append(k)
+
+    # relative motions
+    rel_rows = []
+    for rm in relative:
+        if len(rm) and (rm.source in use or "relative" in use):
+            msk = (rm.t0 >= t_start) & (rm.t1 <= t_end)
+            for j in np.flatnonzero(msk):
+                rel_rows.append((float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(rm.cov[j]), rm.source))
+    src_names = sorted({r[4] for r in rel_rows})
+    use_scale = cfg.estimate_relative_scale
+    for i, _s in enumerate(src_names if use_scale else []):
+        values.insert(S(i), np.zeros(1))
+        prior_factors.append(
+            gtsam.PriorFactorVector(S(i), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.relative_scale_sigma))
+        )
+    rel_factors = []  # (kb, factor, source, t0, t1, whiten info)
+    if rel_rows:
+        I0 = inc(np.array([r[0] for r in rel_rows]))
+        I1 = inc(np.array([r[1] for r in rel_rows]))
+        for j, (rt0, rt1, delta, cov, src) in enumerate(rel_rows):
+            ka, kb = int(I0.k[j]), int(I1.k[j])
+            loop = src.endswith("_loop")
+            kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
+            kwid = gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k
+            noise = _kernel(kname, kwid, cov)
+            si = src_names.index(src)
+            keys = [X(ka), V(ka)] if ka == kb else [X(ka), V(ka), X(kb), V(kb)]
+            if use_scale:
+                keys.append(S(si))
+            consts = (float(I0.tau[j]), I0.dR[j].copy(), I0.dp[j].copy(), float(I1.tau[j]), I1.dR[j].copy(),
+                      I1.dp[j].copy(), np.asarray(delta, np.float64).copy())
+
+            def rerr(this, values, H, ka=ka, kb=kb, consts=consts, si=si):
+                pa_ = values.atPose3(X(ka))
+                pb_ = values.atPose3(X(kb))
+                s = float(values.atVector(S(si))[0]) if use_scale else 0.0
+                r, Jxa, Jva, Jxb, Jvb, Js = M.relative_eval(
+                    pa_.rotation().matrix(), pa_.translation(), values.atVector(V(ka)),
+                    pb_.rotation().matrix(), pb_.translation(), values.atVector(V(kb)),
+                    s, g_c, consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6],
+                )  # fmt: skip
+                if H is not None:
+                    if ka == kb:
+                        H[0] = Jxa + Jxb
+                        H[1] = Jva + Jvb
+                        o = 2
+                    else:
+                        H[0], H[1], H[2], H[3] = Jxa, Jva, Jxb, Jvb
+                        o = 4
+                    if use_scale:
+                        H[o] = Js
+                return r
+
+            rel_factors.append((kb, gtsam.CustomFactor(noise, keys, rerr), src, rt0, rt1, np.linalg.inv(cov), kname, kwid))
+    t_build = time.perf_counter() - tic - t_init
+
+    # ---------------- solve ----------------
+    for f in prior_factors + imu_factors:
+        graph.add(f)
+    for _, f, _ in aiding:
+        graph.add(f)
+    for row in rel_factors:
+        graph.add(row[1])
+    err0 = graph.error(values)
+    t1 = time.perf_counter()
+    if gcfg.solver == "lm":
+        lmp = gtsam.LevenbergMarquardtParams()
+        lmp.setMaxIterations(gcfg.max_iterations)
+        lmp.setRelativeErrorTol(gcfg.relative_tolerance)
+        lmp.setAbsoluteErrorTol(1e-9)
+        opt = gtsam.LevenbergMarquardtOptimizer(graph, values, lmp)
+        try:
+            result = opt.optimize()
+        except RuntimeError as exc:
+            raise EstimationError(f"run_graph: Levenberg-Marquardt failed ({exc})") from None
+        iters = int(opt.iterations())
+        isam = None
+    else:
+        result, isam, iters = _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, len(src_names) if use_scale else 0)
+    t_solve = time.perf_counter() - t1
+    err1 = graph.error(result)
+    _, peak = tracemalloc.get_traced_memory()
+
+    # ---------------- marginals ----------------
+    t2 = time.perf_counter()
+    pos = np.empty((K, 3))
+    vel = np.empty((K, 3))
+    Rs = np.empty((K, 3, 3))
+    ba = np.empty((K, 3))
+    bgs = np.empty((K, 3))
+    for k in range(K):
+        pose = result.atPose3(X(k))
+        Rs[k] = pose.rotation().matrix()
+        pos[k] = pose.translation()
+        vel[k] = result.atVector(V(k))
+        b = result.atConstantBias(B(k))
+        ba[k], bgs[k] = b.accelerometer(), b.gyroscope()
+    pcov = vcov = acov = None
+    if gcfg.marginals:
+        try:
+            if isam is not None:
+                mcov = isam.marginalCovariance
+            else:
+                mcov = gtsam.Marginals(graph, result).marginalCovariance
+            pcov = np.empty((K, 3, 3))
+            vcov = np.empty((K, 3, 3))
+            acov = np.empty((K, 3, 3))
+            for k in range(K):
+                C = mcov(X(k))
+                Rk = Rs[k]
+                acov[k] = Rk @ C[:3, :3] @ Rk.T
+                pcov[k] = Rk @ C[3:, 3:] @ Rk.T
+                vcov[k] = mcov(V(k))
+        except RuntimeError as exc:
+            raise EstimationError(f"run_graph: marginal covariances failed ({exc})") from None
+    t_marg = time.perf_counter() - t2
+
+    # ---------------- residual report ----------------
+    reports: dict[str, FactorReport] = {}
+    acc: dict[str, list] = {s: [[], [], [], []] for s in _AIDING.values()}
+    times = {M.BLOCK_DVL: (v_t, va0), M.BLOCK_DEPTH: (d_t, da0), M.BLOCK_HEADING: (h_t, ha0), M.BLOCK_ATT: (q_t, qa0)}
+    for k, _, evaluate in aiding:
+        _, _, blk, bn = evaluate(result)
+        cnt = {M.BLOCK_DVL: 0, M.BLOCK_DEPTH: 0, M.BLOCK_HEADING: 0, M.BLOCK_ATT: 0}
+        for (ty, _, dof), s in zip(blk, bn, strict=True):
+            tt, start = times[int(ty)]
+            j = int(start[k]) + cnt[int(ty)]
+            cnt[int(ty)] += 1
+            a = acc[_AIDING[int(ty)]]
+            a[0].append(tt[j])
+            a[1].append(s)
+            a[2].append(dof)
+            a[3].append(M.kernel_weight(s, kind, gcfg.aiding_kernel_k))
+    for s, a in acc.items():
+        if a[0]:
+            o = np.argsort(a[0], kind="stable")
+            reports[s] = FactorReport(np.asarray(a[0])[o], np.asarray(a[1])[o], np.asarray(a[2], np.int64)[o], np.asarray(a[3])[o])
+    racc: dict[str, list] = {}
+    for _, f, src, rt0, rt1, W, kname, kwid in rel_factors:
+        r = f.unwhitenedError(result)
+        s = math.sqrt(max(float(r @ W @ r), 0.0))
+        a = racc.setdefault(src, [[], [], [], [], []])
+        a[0].append(rt1)
+        a[1].append(s)
+        a[2].append(3)
+        a[3].append(M.kernel_weight(s, _KERNELS[kname], kwid))
+        a[4].append(rt0)
+    for s, a in racc.items():
+        reports[s] = FactorReport(np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4]))
+    down = {s: int(rep.downweighted(gcfg.downweight_below).sum()) for s, rep in reports.items()}
+    report = GraphReport(
+        factors=reports,
+        downweighted=down,
+        keyframes=K,
+        variables=int(result.size()),
+        n_factors=int(graph.size()),
+        iterations=iters,
+        error_initial=float(err0),
+        error_final=float(err1),
+        timings_s={"init": t_init, "build": t_build, "solve": t_solve, "marginals": t_marg},
+        solver=gcfg.solver,
+        peak_memory_mb=peak / 2**20,
+    )
+    traj = Trajectory(tk.copy(), pos, Rotation.from_matrix(Rs), vel_n=vel, pos_cov_n=pcov, vel_cov_n=vcov,
+                      att_cov=acov, name=name)  # fmt: skip
+    options: dict[str, F64] = {}
+    if use_dev:
+        options["compass_deviation"] = np.tile(result.atVector(DEV), (K, 1))
+    if use_db:
+        options["depth_bias"] = np.full(K, float(result.atVector(DBIAS)[0]))
+    if use_scale:
+        for i, s in enumerate(src_names):
+            options[f"{s}_scale"] = np.full(K, float(result.atVector(S(i))[0]))
+    nis = {s: rep.norm**2 for s, rep in reports.items()}
+    return GraphResult(
+        trajectory=traj,
+        smoothed=traj,
+        nis=nis,
+        nis_t={s: rep.t for s, rep in reports.items()},
+        nis_dof={s: rep.dof for s, rep in reports.items()},
+        accepted={s: int(rep.t.size - down[s]) for s, rep in reports.items()},
+        rejected=dict(down),
+        reasons={s: ({"downweighted": down[s]} if down[s] else {}) for s in reports},
+        accel_bias_b=ba,
+        gyro_bias_b=bgs,
+        options=options,
+        rejected_t={s: rep.t[rep.downweighted(gcfg.downweight_below)] for s, rep in reports.items()},
+        initial=init,
+        epochs=K,
+        report=report,
+    )
+
+
+def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, n_scale):
+    """Incremental solution: one iSAM2 update per keyframe with its new variables and the factors it completes."""
+    p = gtsam.ISAM2Params()
+    p.setRelinearizeThreshold(0.01)
+    p.relinearizeSkip = 1
+    isam = gtsam.ISAM2(p)
+    aid = {k: f for k, f, _ in aiding}
+    rel_by_k: dict[int, list] = {}
+    for row in rel_factors:
+        rel_by_k.setdefault(row[0], []).append(row[1])
+    for k in range(K):
+        nf = gtsam.NonlinearFactorGraph()
+        nv = gtsam.Values()
+        if k == 0:
+            for f in prior_factors:
+                nf.add(f)
+            if use_dev:
+                nv.insert(DEV, values.atVector(DEV))
+            if use_db:
+                nv.insert(DBIAS, values.atVector(DBIAS))
+            for i in range(n_scale):
+                nv.insert(S(i), values.atVector(S(i)))
+        else:
+            nf.add(imu_factors[k - 1])
+        nv.insert(X(k), values.atPose3(X(k)))
+        nv.insert(V(k), values.atVector(V(k)))
+        nv.insert(B(k), values.atConstantBias(B(k)))
+        if k in aid:
+            nf.add(aid[k])
+        for f in rel_by_k.get(k, []):
+            nf.add(f)
+        isam.update(nf, nv)
+    for _ in range(3):
+        isam.update()
+    return isam.calculateEstimate(), isam, K + 3
