@@ -124,6 +124,44 @@ def _chain(Rk, tau, dpp, dvp, Hp, Hv, Hphi, Jva, Jpa, out, row):
             out[row + i, 9 + j] = Jba[i, j]
 
 
+@njit(cache=True, inline="always")
+def _mv(A, x, out):
+    for i in range(3):
+        out[i] = A[i, 0] * x[0] + A[i, 1] * x[1] + A[i, 2] * x[2]
+
+
+@njit(cache=True, inline="always")
+def _mtv(A, x, out):
+    for i in range(3):
+        out[i] = A[0, i] * x[0] + A[1, i] * x[1] + A[2, i] * x[2]
+
+
+@njit(cache=True, inline="always")
+def _mm(A, B, out):
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True)
+def _row(J, row, Rk, tau, dpp, dvp, Jpa, Jva, hp, hv, hphi, w):
+    """Row ``row`` of the keyframe Jacobian (columns 0:12) of a scalar with n-frame gradients hp, hv, hphi."""
+    up = np.empty(3)
+    uv = np.empty(3)
+    uf = np.empty(3)
+    _mtv(Rk, hp, up)
+    _mtv(Rk, hv, uv)
+    _mtv(Rk, hphi, uf)
+    J[row, 0] = (dpp[1] * up[2] - dpp[2] * up[1] + dvp[1] * uv[2] - dvp[2] * uv[1] + uf[0]) * w
+    J[row, 1] = (dpp[2] * up[0] - dpp[0] * up[2] + dvp[2] * uv[0] - dvp[0] * uv[2] + uf[1]) * w
+    J[row, 2] = (dpp[0] * up[1] - dpp[1] * up[0] + dvp[0] * uv[1] - dvp[1] * uv[0] + uf[2]) * w
+    for c in range(3):
+        J[row, 3 + c] = up[c] * w
+        J[row, 6 + c] = (tau * hp[c] + hv[c]) * w
+        J[row, 9 + c] = (Jpa[0, c] * up[0] + Jpa[1, c] * up[1] + Jpa[2, c] * up[2]
+                         + Jva[0, c] * uv[0] + Jva[1, c] * uv[1] + Jva[2, c] * uv[2]) * w  # fmt: skip
+
+
 @njit(cache=True)
 def aiding_eval(
     Rk,
@@ -176,8 +214,8 @@ def aiding_eval(
     """Stacked whitened residual (m,) of the aiding samples of one keyframe and its Jacobian (m, 26).
 
     Jacobian columns: pose (6: dtheta, dt), velocity (3), bias (6: b_a, b_g), compass deviation (4: B, C, D, E),
-    depth bias (1), then 6 unused. Also returns each sample's block (type, first row, rows, whitened norm before
-    the kernel).
+    depth bias (1), then 6 unused. Also returns each sample's block (type, first row, rows) and its whitened norm
+    before the kernel.
     """
     r = np.zeros(m)
     J = np.zeros((m, 26))
@@ -186,43 +224,57 @@ def aiding_eval(
     bnorm = np.zeros(nb)
     row = 0
     ib = 0
-    R_db = R_bd.T.copy()
-    zero3 = np.zeros((3, 3))
+    z3 = np.zeros(3)
+    Z33 = np.zeros((3, 3))
+    Rt = np.empty((3, 3))
+    dvp = np.empty(3)
+    dpp = np.empty(3)
+    t3 = np.empty(3)
+    vt = np.empty(3)
+    vb = np.empty(3)
+    h = np.empty(3)
+    hv = np.empty(3)
+    hphi = np.empty(3)
+    hp = np.zeros(3)
+    wxr = np.empty(3)
     for j in range(a0, a1):
         tau = v_tau[j]
-        Rt = Rk @ v_dR[j]
-        dvp = v_dv[j] + v_Jva[j] @ ba
-        vt = vk + g * tau + Rk @ dvp
-        w = v_w[j] - bg
-        vb = Rt.T @ vt + np.cross(w, r_bd)
-        h = R_db @ vb
-        Hv = R_db @ Rt.T
-        Hphi = Hv @ _skew(vt)
-        Hbg = R_db @ _skew(r_bd)
+        _mm(Rk, v_dR[j], Rt)
+        _mv(v_Jva[j], ba, t3)
+        for c in range(3):
+            dvp[c] = v_dv[j, c] + t3[c]
+        _mv(Rk, dvp, t3)
+        for c in range(3):
+            vt[c] = vk[c] + g[c] * tau + t3[c]
+        w0, w1, w2 = v_w[j, 0] - bg[0], v_w[j, 1] - bg[1], v_w[j, 2] - bg[2]
+        wxr[0] = w1 * r_bd[2] - w2 * r_bd[1]
+        wxr[1] = w2 * r_bd[0] - w0 * r_bd[2]
+        wxr[2] = w0 * r_bd[1] - w1 * r_bd[0]
+        _mtv(Rt, vt, vb)
+        for c in range(3):
+            vb[c] += wxr[c]
+        _mtv(R_bd, vb, h)
+        # noise from the measured speed (a constant of the factor, so the Jacobian is exact)
+        sig = v_sig[0] + v_sig[1] * math.sqrt(v_z[j, 0] ** 2 + v_z[j, 1] ** 2 + v_z[j, 2] ** 2)
         nv = 0
         for a in range(3):
-            if v_valid[j, a]:
-                nv += 1
-        Hp = np.zeros((nv, 3))
-        Hv_s = np.zeros((nv, 3))
-        Hphi_s = np.zeros((nv, 3))
-        i = 0
-        # noise from the measured speed (a constant of the factor, so the Jacobian is exact)
-        speed = math.sqrt(v_z[j, 0] ** 2 + v_z[j, 1] ** 2 + v_z[j, 2] ** 2)
-        sig = v_sig[0] + v_sig[1] * speed
-        for a in range(3):
-            if v_valid[j, a]:
-                Hv_s[i] = Hv[a] / sig
-                Hphi_s[i] = Hphi[a] / sig
-                r[row + i] = (h[a] - v_z[j, a]) / sig
-                i += 1
-        _chain(Rk, tau, np.zeros(3), dvp, Hp, Hv_s, Hphi_s, v_Jva[j], zero3, J, row)
-        i = 0
-        for a in range(3):
-            if v_valid[j, a]:
-                for c in range(3):
-                    J[row + i, 12 + c] = Hbg[a, c] / sig
-                i += 1
+            if not v_valid[j, a]:
+                continue
+            # row a of H_v = R_db R_t^T is (R_t R_bd[:, a])^T; of H_phi = H_v [v_t]x, (H_v row) x v_t
+            for c in range(3):
+                t3[c] = R_bd[c, a]
+            _mv(Rt, t3, hv)
+            hphi[0] = hv[1] * vt[2] - hv[2] * vt[1]
+            hphi[1] = hv[2] * vt[0] - hv[0] * vt[2]
+            hphi[2] = hv[0] * vt[1] - hv[1] * vt[0]
+            rr = row + nv
+            _row(J, rr, Rk, tau, z3, dvp, Z33, v_Jva[j], hp, hv, hphi, 1.0 / sig)
+            # gyro bias through the lever arm: d(w x r)/dbg = [r]x; row a of R_db [r]x is R_bd[:, a] x r
+            J[rr, 12] = (R_bd[1, a] * r_bd[2] - R_bd[2, a] * r_bd[1]) / sig
+            J[rr, 13] = (R_bd[2, a] * r_bd[0] - R_bd[0, a] * r_bd[2]) / sig
+            J[rr, 14] = (R_bd[0, a] * r_bd[1] - R_bd[1, a] * r_bd[0]) / sig
+            r[rr] = (h[a] - v_z[j, a]) / sig
+            nv += 1
         s = 0.0
         for i in range(nv):
             s += r[row + i] ** 2
@@ -233,21 +285,25 @@ def aiding_eval(
         _robustify(r, J, row, row + nv, kind, kk[0])
         row += nv
         ib += 1
+    hv[:] = 0.0
     for j in range(d0, d1):
         tau = d_tau[j]
-        Rt = Rk @ d_dR[j]
-        dpp = d_dp[j] + d_Jpa[j] @ ba
-        pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dpp
-        a = Rt @ r_dep
-        h = pt[2] + a[2] + dbias[0]
-        Hp = np.zeros((1, 3))
-        Hp[0, 2] = 1.0 / d_sig
-        Hphi = np.zeros((1, 3))
-        Hphi[0, 0] = a[1] / d_sig
-        Hphi[0, 1] = -a[0] / d_sig
-        _chain(Rk, tau, dpp, np.zeros(3), Hp, np.zeros((1, 3)), Hphi, np.zeros((3, 3)), d_Jpa[j], J, row)
+        _mm(Rk, d_dR[j], Rt)
+        _mv(d_Jpa[j], ba, t3)
+        for c in range(3):
+            dpp[c] = d_dp[j, c] + t3[c]
+        _mv(Rk, dpp, t3)
+        pz = pk[2] + vk[2] * tau + 0.5 * g[2] * tau * tau + t3[2]
+        _mv(Rt, r_dep, t3)
+        hp[0] = 0.0
+        hp[1] = 0.0
+        hp[2] = 1.0
+        hphi[0] = t3[1]
+        hphi[1] = -t3[0]
+        hphi[2] = 0.0
+        _row(J, row, Rk, tau, dpp, z3, d_Jpa[j], Z33, hp, hv, hphi, 1.0 / d_sig)
         J[row, 19] = 1.0 / d_sig
-        r[row] = (h - d_z[j]) / d_sig
+        r[row] = (pz + t3[2] + dbias[0] - d_z[j]) / d_sig
         blk[ib, 0] = BLOCK_DEPTH
         blk[ib, 1] = row
         blk[ib, 2] = 1
@@ -255,23 +311,24 @@ def aiding_eval(
         _robustify(r, J, row, row + 1, kind, kk[1])
         row += 1
         ib += 1
+    hp[:] = 0.0
     for j in range(h0, h1):
-        Rt = Rk @ h_dR[j]
+        _mm(Rk, h_dR[j], Rt)
         psi = math.atan2(Rt[1, 0], Rt[0, 0])
         s1, c1 = math.sin(psi), math.cos(psi)
         s2, c2 = 2.0 * s1 * c1, c1 * c1 - s1 * s1
-        h = psi + dev[0] * s1 + dev[1] * c1 + dev[2] * s2 + dev[3] * c2
+        hh = psi + dev[0] * s1 + dev[1] * c1 + dev[2] * s2 + dev[3] * c2
         gain = 1.0 + dev[0] * c1 - dev[1] * s1 + 2.0 * dev[2] * c2 - 2.0 * dev[3] * s2
-        yj = _yaw_jac(Rt)
-        Hphi = np.zeros((1, 3))
-        for c in range(3):
-            Hphi[0, c] = gain * yj[c] / h_sig
-        _chain(Rk, 0.0, np.zeros(3), np.zeros(3), np.zeros((1, 3)), np.zeros((1, 3)), Hphi, zero3, zero3, J, row)
+        tp = math.tan(math.asin(min(1.0, max(-1.0, -Rt[2, 0]))))
+        hphi[0] = gain * tp * c1
+        hphi[1] = gain * tp * s1
+        hphi[2] = gain
+        _row(J, row, Rk, 0.0, z3, z3, Z33, Z33, hp, hv, hphi, 1.0 / h_sig)
         J[row, 15] = s1 / h_sig
         J[row, 16] = c1 / h_sig
         J[row, 17] = s2 / h_sig
         J[row, 18] = c2 / h_sig
-        r[row] = _wrap(h - h_z[j]) / h_sig
+        r[row] = _wrap(hh - h_z[j]) / h_sig
         blk[ib, 0] = BLOCK_HEADING
         blk[ib, 1] = row
         blk[ib, 2] = 1
@@ -280,17 +337,18 @@ def aiding_eval(
         row += 1
         ib += 1
     for j in range(q0, q1):
-        Rt = Rk @ q_dR[j]
+        _mm(Rk, q_dR[j], Rt)
         psi = math.atan2(Rt[1, 0], Rt[0, 0])
         th = math.asin(min(1.0, max(-1.0, -Rt[2, 0])))
         roll = math.atan2(Rt[2, 1], Rt[2, 2])
         c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
-        Hphi = np.zeros((2, 3))
-        Hphi[0, 0] = c / ct / q_sig
-        Hphi[0, 1] = sn / ct / q_sig
-        Hphi[1, 0] = -sn / q_sig
-        Hphi[1, 1] = c / q_sig
-        _chain(Rk, 0.0, np.zeros(3), np.zeros(3), np.zeros((2, 3)), np.zeros((2, 3)), Hphi, zero3, zero3, J, row)
+        hphi[0] = c / ct
+        hphi[1] = sn / ct
+        hphi[2] = 0.0
+        _row(J, row, Rk, 0.0, z3, z3, Z33, Z33, hp, hv, hphi, 1.0 / q_sig)
+        hphi[0] = -sn
+        hphi[1] = c
+        _row(J, row + 1, Rk, 0.0, z3, z3, Z33, Z33, hp, hv, hphi, 1.0 / q_sig)
         r[row] = _wrap(roll - q_z[j, 0]) / q_sig
         r[row + 1] = _wrap(th - q_z[j, 1]) / q_sig
         blk[ib, 0] = BLOCK_ATT

@@ -18,7 +18,10 @@ Factors:
 * priors: initial pose, velocity and bias from the initial state and the ``init_*`` sigmas, deviation, depth offset
   and relative scales from the mission/filter settings.
 
-The linearisation point is the ESKF (aids only, no relative motions), interpolated at the keyframes.
+The linearisation point is the ESKF (aids only, no relative motions), interpolated at the keyframes; when the
+filter estimates a gyro scale factor (``estimate_gyro_scale``), its final value calibrates the gyro samples before
+preintegration (GTSAM's IMU factor has no scale states), and the graph does not re-estimate it. Not modelled in
+the graph: DVL scale and misalignment states, the compass offset state.
 """
 
 from __future__ import annotations
@@ -245,7 +248,11 @@ def _initial_guess(bundle, cfg, use, init, tk):
     bg = interp_vectors(tr.t, res.gyro_bias_b, tk, extrapolate=True)
     dev = res.options.get("compass_deviation")
     db = res.options.get("depth_bias")
-    return p, v, R, ba, bg, (None if dev is None else dev[-1]), (None if db is None else float(db[-1]))
+    gs = res.options.get("gyro_scale")
+    return (
+        p, v, R, ba, bg, (None if dev is None else dev[-1]), (None if db is None else float(db[-1])),
+        (None if gs is None else gs[-1]),
+    )  # fmt: skip
 
 
 def run_graph(
@@ -336,8 +343,12 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
 
     init = initial if initial is not None else initial_state(bundle, use_truth=cfg.init_from_truth)
     t0 = time.perf_counter()
-    p0, v0, R0, ba0, bg0, dev0, db0 = _initial_guess(bundle, cfg, use, init, tk)
+    p0, v0, R0, ba0, bg0, dev0, db0, gs = _initial_guess(bundle, cfg, use, init, tk)
     t_init = time.perf_counter() - t0
+    if gs is not None:
+        # the gyro scale factor (the gyro reads (1 + s) times the rate) has no place in GTSAM's IMU factor: the
+        # filter pass's estimate is applied as a calibration of the gyro samples (not re-estimated by the graph)
+        gyro_b = gyro_b / (1.0 + np.asarray(gs))[None, :]
 
     # ---------------- streams ----------------
     def inside(t):

@@ -1,0 +1,242 @@
+"""Factor-graph smoother (GTSAM) against the ESKF+RTS on the same runs: accuracy with loop closures, NEES of the
+smoothed output, solve time and memory on a 1 h survey, and the St Pere marina log.
+
+    PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 0-9      # 600 s pool, all sensors + loops
+    PYTHONPATH=src python benchmarks/bench_graph.py --survey                # 1 h survey, solve time and memory
+    PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
+
+The peer is auvnav's own ESKF + RTS smoother (``run_filter(..., smooth=True)``) on the same bundle and the same
+relative motions; the ratio graph / RTS is printed for every number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out.extend(range(int(a), int(b or a) + 1))
+    return out
+
+
+def _hate(traj, tr) -> float:
+    """Horizontal RMS position error over the run, m."""
+    from auvnav.geometry import interp_vectors
+
+    pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
+    return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+
+
+def _perturbed_start(b, cfg, rng):
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.fusion import InitialState
+    from auvnav.geometry import interp_rotations, interp_vectors
+
+    tr = b.truth
+    t0 = float(b.imu.t[0])
+    sa = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
+    return InitialState(
+        t0,
+        interp_vectors(tr.t, tr.pos_n, [t0])[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
+        interp_vectors(tr.t, tr.vel_n, [t0])[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
+        Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
+        "perturbed truth",
+    )
+
+
+def _pool(seeds: list[int], duration: float, fps: float) -> None:
+    from scipy.stats import chi2
+
+    from auvnav.config import AuvnavConfig
+    from auvnav.eval import state_nees
+    from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
+    from auvnav.fusion.graph import run_graph
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    acfg = AuvnavConfig(fusion=fcfg)
+    sens = ("imu", "dvl", "depth", "heading", "sonar", "camera")
+    rows = []
+    nees = {"rts": [], "graph": []}
+    for seed in seeds:
+        b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
+        tr = b.truth
+        t0 = time.perf_counter()
+        run = run_mission(b, acfg, sensors=sens, smooth=True)
+        t_front = time.perf_counter() - t0
+        rel = run.relative
+        fs = {"dvl", "depth", "heading", "attitude"} | set(rel)
+        t0 = time.perf_counter()
+        rts = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True)
+        t_rts = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        g = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()))
+        t_graph = time.perf_counter() - t0
+        a_f, a_r, a_g = _hate(rts.trajectory, tr), _hate(rts.smoothed, tr), _hate(g.trajectory, tr)
+        # Monte-Carlo NEES: both started from the same perturbed truth
+        rng = np.random.default_rng(1000 + seed)
+        init = _perturbed_start(b, fcfg, rng)
+        tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+        rp = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True, initial=init)
+        gp = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init)
+        nees["rts"].append(state_nees(interpolate_trajectory(rp.smoothed, tq), tr))
+        nees["graph"].append(state_nees(interpolate_trajectory(gp.trajectory, tq), tr))
+        nrel = {k: len(v) for k, v in rel.items()}
+        down = g.report.downweighted
+        rows.append((seed, a_f, a_r, a_g, t_rts, t_graph, t_front))
+        print(
+            f"seed {seed}: ATE filter {a_f:.3f} RTS {a_r:.3f} graph {a_g:.3f} m (graph/RTS {a_g / a_r:.2f}); "
+            f"rows {nrel}; down-weighted {down}; RTS {t_rts:.1f} s, graph {t_graph:.1f} s "
+            f"({g.report.keyframes} keyframes, {g.report.iterations} LM iterations), front ends {t_front:.0f} s",
+            flush=True,
+        )
+    a = np.array(rows)
+    print()
+    print("| estimator | median horizontal ATE (m) | max | ratio to RTS (median over seeds) | seeds |")
+    print("|---|---|---|---|---|")
+    for j, name in ((1, "ESKF (causal)"), (2, "ESKF + RTS"), (3, "graph (LM)")):
+        print(
+            f"| {name} | {np.median(a[:, j]):.3f} | {a[:, j].max():.3f} | {np.median(a[:, j] / a[:, 2]):.2f} | "
+            f"{len(a)} |"
+        )
+    print(f"graph better than RTS in {int((a[:, 3] < a[:, 2]).sum())} of {len(a)} seeds; median time RTS "
+          f"{np.median(a[:, 4]):.1f} s, graph {np.median(a[:, 5]):.1f} s")  # fmt: skip
+    M = len(seeds)
+    for key, label in (("rts", "ESKF + RTS"), ("graph", "graph")):
+        avg = np.mean(np.stack(nees[key]), axis=0)
+        parts = []
+        for j, (name, dof) in enumerate((("position", 3), ("velocity", 3), ("roll/pitch", 2), ("yaw", 1))):
+            lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
+            inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
+            parts.append(f"{name} mean {np.nanmean(avg[:, j]):.2f}, {inside:.0f} % inside")
+        print(f"NEES {label}, {M} seeds (95 % bounds of the {M}-run average): " + "; ".join(parts))
+
+
+def _survey_child(duration: float, solver: str, which: str) -> None:
+    """Run in a fresh process: one estimator on the survey, print timings and the peak RSS as JSON."""
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.fusion.graph import GraphConfig, run_graph
+    from auvnav.sim import make_sim_config, simulate
+
+    b = simulate(
+        make_sim_config({"scenario": "survey", "sonar": {"enabled": False}, "camera": {"enabled": False}},
+                        duration_s=duration),
+        seed=0,
+    ).bundle  # fmt: skip
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    cfg = FusionConfig()
+    t0 = time.perf_counter()
+    out: dict[str, object] = {}
+    if which == "rts":
+        r = run_filter(b, cfg, smooth=True)
+        traj = r.smoothed
+    else:
+        r = run_graph(b, cfg, graph=GraphConfig(solver=solver))
+        traj = r.trajectory
+        out.update(r.report.timings_s)
+        out["keyframes"] = r.report.keyframes
+        out["iterations"] = r.report.iterations
+    out["wall_s"] = time.perf_counter() - t0
+    out["rss_before_mb"] = rss0
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["ate_m"] = _hate(traj, b.truth)
+    print(json.dumps(out))
+
+
+def _survey(duration: float) -> None:
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    res = {}
+    for which, solver in (("rts", "lm"), ("graph", "lm"), ("graph", "isam2")):
+        cmd = [sys.executable, __file__, "--survey-child", which, solver, str(duration)]
+        # one core: taskset when available
+        if subprocess.run(["which", "taskset"], capture_output=True).returncode == 0:
+            cmd = ["taskset", "-c", "0", *cmd]
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+        if p.returncode:
+            print(p.stderr[-2000:])
+            continue
+        res[(which, solver)] = json.loads(p.stdout.strip().splitlines()[-1])
+        print(which, solver, res[(which, solver)], flush=True)
+    print()
+    print(f"| {duration / 3600:.1f} h survey, one core | wall (s) | peak RSS (MB) | horizontal ATE (m) |")
+    print("|---|---|---|---|")
+    for (which, solver), r in res.items():
+        name = "ESKF + RTS" if which == "rts" else f"graph ({solver})"
+        print(f"| {name} | {r['wall_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['ate_m']:.3f} |")
+    if ("rts", "lm") in res and ("graph", "lm") in res:
+        print(f"graph (LM) / RTS wall time: {res[('graph', 'lm')]['wall_s'] / res[('rts', 'lm')]['wall_s']:.1f}x")
+
+
+def _marina(path: str) -> None:
+    from auvnav.eval import evaluate
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.fusion.graph import run_graph
+    from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
+    from auvnav.io.stpere import read_stpere
+
+    raw, _ = read_stpere(path)
+    veh = remount_ahrs(raw, ahrs_yaw_mounting(raw), heading_sigma_deg=1.0)
+    ref = veh.reference
+    cfg = FusionConfig(init_from_truth=False)
+    t0 = time.perf_counter()
+    r = run_filter(veh, cfg, smooth=True)
+    t_r = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    g = run_graph(veh, cfg)
+    t_g = time.perf_counter() - t0
+    tm = 0.5 * (ref.t[0] + ref.t[-1])
+    print("| St Pere marina | ATE after SE(2), whole (m) | first half | second half | ATE unaligned (m) | time (s) |")
+    print("|---|---|---|---|---|---|")
+    for name, traj, t in (("ESKF + RTS", r.smoothed, t_r), ("graph (LM)", g.trajectory, t_g)):
+        w = evaluate(traj, ref, align="se2").ate_m
+        u = evaluate(traj, ref, align="none").ate_m
+        halves = []
+        for lo, hi in ((ref.t[0], tm), (tm, ref.t[-1])):
+            from auvnav.fusion import interpolate_trajectory
+            from auvnav.types import Trajectory
+
+            m = (ref.t >= lo) & (ref.t <= hi)
+            sub = Trajectory(ref.t[m], ref.pos_n[m], name="ref")
+            tt = traj.t[(traj.t >= lo) & (traj.t <= hi)]
+            halves.append(evaluate(interpolate_trajectory(traj, tt), sub, align="se2").ate_m)
+        print(f"| {name} | {w:.2f} | {halves[0]:.2f} | {halves[1]:.2f} | {u:.2f} | {t:.1f} |")
+    print(f"graph down-weighted: {g.report.downweighted}")
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--survey-child":
+        _survey_child(float(sys.argv[4]), sys.argv[3], sys.argv[2])
+        return
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pool", action="store_true", help="600 s pool accuracy and NEES against the ESKF+RTS")
+    ap.add_argument("--seeds", default="0-9")
+    ap.add_argument("--duration", type=float, default=600.0, help="pool mission length, s")
+    ap.add_argument("--camera-fps", type=float, default=2.0)
+    ap.add_argument("--survey", action="store_true", help="survey solve time and memory on one core")
+    ap.add_argument("--survey-duration", type=float, default=3600.0)
+    ap.add_argument("--marina", action="store_true", help="St Pere marina whole log")
+    ap.add_argument("--data", default="../shared/data/stpere_marina")
+    a = ap.parse_args()
+    if a.pool:
+        _pool(_seeds(a.seeds), a.duration, a.camera_fps)
+    if a.survey:
+        _survey(a.survey_duration)
+    if a.marina:
+        _marina(a.data)
+
+
+if __name__ == "__main__":
+    main()
