@@ -147,7 +147,9 @@ def test_square_loop_spreads_the_misclosure_as_the_closed_form():
     d = np.column_stack([np.ones(N), np.zeros(N)]) + rng.normal(0, so, (N, 2))
     cov = np.tile(np.diag([so**2, so**2, 1e-8]), (N, 1, 1))
     odo = RelativeMotions(t[:-1], t[1:], np.column_stack([d, dyaw]), cov, "camera")
-    loop = RelativeMotions(np.array([0.0]), np.array([float(N)]), np.zeros((1, 3)), np.diag([sl**2, sl**2, 1e-8])[None], "camera_loop")
+    loop = RelativeMotions(
+        np.array([0.0]), np.array([float(N)]), np.zeros((1, 3)), np.diag([sl**2, sl**2, 1e-8])[None], "camera_loop"
+    )
     init = InitialState(0.0, np.zeros(3), np.zeros(3), Rotation.identity(), "test")
     gc = GraphConfig(odometry_kernel="none", loop_kernel="none", pose_graph_motion_sigma_m_s=1e3)
     res = run_pose_graph(b, FusionConfig(), relative=[odo, loop], initial=init, graph=gc)
@@ -184,7 +186,9 @@ def test_planted_wrong_loop_is_downweighted():
     th = np.concatenate([[0.0], np.cumsum(dyaw)])[:-1]
     truth = np.vstack([[0.0, 0.0], np.cumsum(np.column_stack([np.cos(th), np.sin(th)]), axis=0)])
     robust = run_pose_graph(b, relative=[odo, loops], initial=init, graph=GraphConfig(pose_graph_motion_sigma_m_s=1e3))
-    plain = run_pose_graph(b, relative=[odo, loops], initial=init, graph=GraphConfig(loop_kernel="none", pose_graph_motion_sigma_m_s=1e3))
+    plain = run_pose_graph(
+        b, relative=[odo, loops], initial=init, graph=GraphConfig(loop_kernel="none", pose_graph_motion_sigma_m_s=1e3)
+    )
     rep = robust.report.factors["camera_loop"]
     wrong = rep.t0 == 5.0
     assert rep.weight[wrong][0] < 0.01 and rep.weight[~wrong][0] > 0.9
@@ -226,9 +230,55 @@ def test_graph_agrees_with_rts_without_loops(no_loop_mission):
     assert g.report.error_final < g.report.error_initial
 
 
-def test_isam2_matches_batch(no_loop_mission):
-    b = no_loop_mission
+@pytest.mark.slow
+def test_isam2_matches_batch():
+    """iSAM2, one update per keyframe, ends at the batch Levenberg-Marquardt solution and marginals."""
+    b = make_bundle(40.0, seed=2)
     lm = run_graph(b, graph=GraphConfig(solver="lm", keyframe_s=2.0))
     inc = run_graph(b, graph=GraphConfig(solver="isam2", keyframe_s=2.0))
     np.testing.assert_allclose(inc.trajectory.pos_n, lm.trajectory.pos_n, atol=5e-3)
     np.testing.assert_allclose(inc.trajectory.pos_cov_n, lm.trajectory.pos_cov_n, rtol=0.05, atol=1e-5)
+
+
+def test_backend_graph_through_the_seam():
+    """``[fusion] backend = "graph"``: estimate(build_problem(...)) runs the graph and returns its result."""
+    from auvnav.fusion import build_problem, estimate
+    from auvnav.fusion.graph import GraphResult
+
+    b = make_bundle(30.0, seed=3)
+    cfg = FusionConfig(backend="graph", graph={"keyframe_s": 2.0})
+    res = estimate(build_problem(b, cfg, sensors=("imu", "dvl", "depth", "heading")))
+    assert isinstance(res, GraphResult)
+    assert res.report.keyframes == 16
+    assert res.smoothed is res.trajectory and res.trajectory.pos_cov_n is not None
+    assert set(res.diagnostics) >= {"dvl", "depth", "heading"}
+
+
+def test_pose_graph_without_imu():
+    """No IMU: camera odometry (frame i to i+3) and a loop closure alone give a smoothed path within 0.5 % of the
+    distance; with DVL dead reckoning and the compass it is no worse than the same dead reckoning integrated
+    directly; the marginal covariances are of a consistent size."""
+    from auvnav.fusion import dead_reckoning
+    from test_fusion_relative import _relative_from_truth
+
+    b = make_bundle(120.0, seed=6)
+    rng = np.random.default_rng(6)
+    tc = np.arange(0.3, 119.0, 1.0)
+    sig = [0.02, 0.02, np.deg2rad(0.3)]
+    cam = _relative_from_truth(b.truth, tc[:-3], tc[3:], sig, rng, "camera")
+    loop = _relative_from_truth(b.truth, np.array([1.0]), np.array([118.0]), sig, rng, "camera_loop")
+    nb = dataclasses.replace(b, imu=None)
+
+    def rms(tr):
+        pt = interp_vectors(b.truth.t, b.truth.pos_n, tr.t)
+        return float(np.sqrt(np.mean(np.sum((tr.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+
+    cam_only = run_graph(dataclasses.replace(nb, dvl=None), FusionConfig(), relative=[cam, loop])
+    assert rms(cam_only.trajectory) < 0.005 * b.truth.distance
+    res = run_graph(nb, FusionConfig(), relative=[cam, loop])
+    assert rms(res.trajectory) <= 1.05 * rms(dead_reckoning(nb))
+    tr = res.trajectory
+    d = tr.pos_n[:, :2] - interp_vectors(b.truth.t, b.truth.pos_n, tr.t)[:, :2]
+    nees = np.einsum("ni,nij,nj->n", d, np.linalg.inv(tr.pos_cov_n[:, :2, :2]), d)
+    assert 0.1 < np.mean(nees) < 3 * 2.0
+    assert res.report.solver.startswith("lm (pose graph)")

@@ -26,6 +26,7 @@ BACKENDS: dict[str, Backend] = {}
 BACKEND_MODULES: dict[str, str] = {
     "dead_reckoning": "auvnav.fusion.deadreckon",
     "relative_chain": "auvnav.fusion.deadreckon",
+    "graph": "auvnav.fusion.graph.backend",
 }
 """Modules (absolute names) that register a backend when imported, by backend name, for lazy loading."""
 

@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .graph.config import GraphConfig
+
 __all__ = ["FusionConfig"]
 
 
@@ -16,8 +18,10 @@ class FusionConfig(BaseModel):
 
     backend: str = Field(
         "eskf",
-        description="estimator backend (auvnav.fusion.backends registry): eskf = error-state Kalman filter + RTS",
+        description="estimator backend (auvnav.fusion.backends registry): eskf = error-state Kalman filter + RTS, "
+        "graph = factor-graph smoother on GTSAM ([fusion.graph])",
     )
+    graph: GraphConfig = Field(default_factory=GraphConfig, description="factor-graph backend settings")
     earth_rotation: bool = Field(False, description="include the Earth rate and Coriolis terms (needs origin_lat_deg)")
     latitude_gravity: bool = Field(
         False, description="WGS-84 normal gravity at the mission origin latitude instead of the standard 9.80665 m/s^2"

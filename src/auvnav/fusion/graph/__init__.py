@@ -18,11 +18,31 @@ Public API
     The result (a :class:`~auvnav.fusion.FusionResult` whose ``trajectory`` and ``smoothed`` are the smoothed
     solution), and the per-factor residuals and robust-kernel weights at the solution.
 
-See ``docs/fusion.md`` (Factor-graph smoother).
+As the backend ``"graph"`` (``[fusion] backend = "graph"``, settings in ``[fusion.graph]``): module
+:mod:`.backend`. See ``docs/fusion.md`` (Factor-graph smoother).
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 from .config import GraphConfig
-from .pose_graph import run_pose_graph
-from .smoother import FactorReport, GraphReport, GraphResult, run_graph
 
 __all__ = ["FactorReport", "GraphConfig", "GraphReport", "GraphResult", "run_graph", "run_pose_graph"]
+
+_LAZY = {
+    "FactorReport": "smoother",
+    "GraphReport": "smoother",
+    "GraphResult": "smoother",
+    "run_graph": "smoother",
+    "run_pose_graph": "pose_graph",
+}
+
+
+def __getattr__(name: str) -> Any:
+    # GTSAM is imported on first use only (``auvnav.fusion.config`` imports this package for GraphConfig)
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

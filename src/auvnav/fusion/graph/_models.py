@@ -409,6 +409,11 @@ def relative_eval(Ra, pa, va, Rb, pb, vb, scale, g, tau_a, dR_a, dp_a, tau_b, dR
     Js = np.zeros((3, 1))
     Js[0, 0] = dxl
     Js[1, 0] = dyl
-    return r, np.ascontiguousarray(Ja[:, 0:6]), np.ascontiguousarray(Ja[:, 6:9]), np.ascontiguousarray(
-        Jb[:, 0:6]
-    ), np.ascontiguousarray(Jb[:, 6:9]), Js
+    return (
+        r,
+        np.ascontiguousarray(Ja[:, 0:6]),
+        np.ascontiguousarray(Ja[:, 6:9]),
+        np.ascontiguousarray(Jb[:, 0:6]),
+        np.ascontiguousarray(Jb[:, 6:9]),
+        Js,
+    )

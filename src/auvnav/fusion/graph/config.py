@@ -15,10 +15,14 @@ class GraphConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     keyframe_s: float = Field(
-        1.0, gt=0, le=10, description="keyframe spacing, s (pose, velocity and IMU bias variables; snapped to IMU samples)"
+        1.0,
+        gt=0,
+        le=10,
+        description="keyframe spacing, s (pose, velocity and IMU bias variables; snapped to IMU samples)",
     )
     solver: Literal["lm", "isam2"] = Field(
-        "lm", description="batch Levenberg-Marquardt over the whole mission, or iSAM2 incremental (keyframe by keyframe)"
+        "lm",
+        description="batch Levenberg-Marquardt over the whole mission, or iSAM2 incremental (keyframe by keyframe)",
     )
     max_iterations: int = Field(50, ge=1, description="Levenberg-Marquardt iteration limit")
     relative_tolerance: float = Field(1e-6, gt=0, description="Levenberg-Marquardt relative error decrease to stop")
@@ -35,7 +39,10 @@ class GraphConfig(BaseModel):
     )
     loop_kernel_k: float = Field(2.0, gt=0, description="kernel width of the loop closures, in sigmas")
     downweight_below: float = Field(
-        0.5, gt=0, le=1, description="a factor whose kernel weight at the solution is below this counts as down-weighted"
+        0.5,
+        gt=0,
+        le=1,
+        description="a factor whose kernel weight at the solution is below this counts as down-weighted",
     )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(

@@ -1,16 +1,17 @@
 """The pose graph without an IMU: planar poses (GTSAM Pose2) linked by relative motions, DVL dead reckoning and
 compass heading, so camera-only and sonar-only logs get a smoothed path.
 
-Keyframes: a ``keyframe_s`` grid over the mission plus every relative-motion end point (merged within 1 ms), so a
+Keyframes: the relative motions' end points (merged within 1 ms), and with a DVL also a ``keyframe_s`` grid, so a
 relative motion ``(dx, dy, dyaw)`` in the level heading frame at ``t0`` is exactly GTSAM's ``BetweenFactorPose2``
 (``Pose2.between`` expresses the displacement in the first pose's frame). Between consecutive keyframes the DVL
-velocity rotated by the compass/AHRS attitude (:func:`auvnav.fusion.dead_reckoning`'s model) is integrated into a
-planar displacement in the measured heading frame at the first keyframe, with the DVL white noise integrated over
-the interval and the heading noise's lateral effect; an interval without DVL
-gets a weak zero-motion prior (``pose_graph_motion_sigma_m_s``; rows that overlap, e.g. frame ``i`` to ``i + 3``,
-would otherwise leave the chain in disconnected pieces). Each keyframe gets the compass (else AHRS) yaw
-interpolated at its time as a prior on the yaw alone. The down position is the depth sensor's, the roll and pitch
-the AHRS's (their sigmas in the covariance); no velocity is estimated.
+velocity (lever-arm term from the compass yaw rate) rotated by the compass/AHRS attitude is integrated into a
+horizontal displacement in ``n`` (a custom factor on the two positions, independent of the poses' yaw), with the
+DVL white noise integrated over the interval and the heading noise's lateral effect averaged over the samples. An
+interval without DVL gets a weak zero-motion prior (``pose_graph_motion_sigma_m_s``; rows that overlap, e.g. frame
+``i`` to ``i + 3``, would otherwise leave the chain in disconnected pieces). Each keyframe gets the compass (else
+AHRS) yaw interpolated at its time as a prior on the yaw alone. The down position is the depth sensor's, the roll
+and pitch the AHRS's (their sigmas in the covariance); no velocity is estimated. Relative-motion scale states are
+not estimated here.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from ...errors import EstimationError
 from ...geometry import interp_vectors
 from ...types import DvlSpec, MissionBundle, RelativeMotions, Trajectory
 from ...units import DEG
-from ..baselines import _dvl_in_n
+from ..baselines import _attitude_at
 from ..config import FusionConfig
 from ..filter import ALL_SENSORS, InitialState
 from . import _models as M
@@ -41,6 +42,40 @@ F64 = NDArray[np.float64]
 
 def P(k: int) -> int:
     return gtsam.symbol("p", k)
+
+
+def _dr_factor(ka: int, kb: int, d_n: F64, cov: F64) -> gtsam.CustomFactor:
+    """Dead-reckoned horizontal displacement ``p_b - p_a = d_n`` in ``n`` (independent of the poses' yaw).
+
+    Pose2's chart moves the position by ``R(theta) dt``, so the Jacobians are ``[-R(theta_a), 0]`` and
+    ``[R(theta_b), 0]``.
+    """
+
+    def err(this, values, H):
+        pa, pb = values.atPose2(ka), values.atPose2(kb)
+        if H is not None:
+            ca, sa, cb, sb = math.cos(pa.theta()), math.sin(pa.theta()), math.cos(pb.theta()), math.sin(pb.theta())
+            H[0] = np.array([[-ca, sa, 0.0], [-sa, -ca, 0.0]])
+            H[1] = np.array([[cb, -sb, 0.0], [sb, cb, 0.0]])
+        return np.array([pb.x() - pa.x() - d_n[0], pb.y() - pa.y() - d_n[1]])
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), [ka, kb], err)
+
+
+def _dvl_n(bundle: MissionBundle) -> tuple[F64, F64, NDArray[np.bool_]]:
+    """DVL velocity of the body origin in ``n``: the lever-arm term ``omega x r`` with the yaw rate of the compass
+    (no gyro), rotated by the compass/AHRS attitude."""
+    dvl = bundle.dvl
+    spec = bundle.meta.dvl or DvlSpec()
+    ok = dvl.valid.all(axis=1)
+    v_b = np.where(ok[:, None], dvl.vel_d, 0.0) @ spec.mount.R_bs.as_matrix().T
+    att = _attitude_at(bundle, np.asarray(dvl.t))
+    yaw = np.unwrap(att.as_euler("ZYX")[:, 0])
+    if dvl.t.size > 2:
+        w = np.zeros((dvl.t.size, 3))
+        w[:, 2] = np.gradient(yaw, dvl.t)
+        v_b = v_b - np.cross(w, spec.mount.r_b)
+    return np.asarray(dvl.t), att.apply(v_b), ok
 
 
 def _yaw_stream(bundle: MissionBundle, use: set[str]) -> tuple[F64, F64, float] | None:
@@ -77,7 +112,7 @@ def run_pose_graph(
     """
     tic = time.perf_counter()
     cfg = config or FusionConfig()
-    gcfg = graph or getattr(cfg, "graph", None) or GraphConfig()
+    gcfg = graph or cfg.graph
     use = set(ALL_SENSORS - {"zupt"}) if sensors is None else set(sensors)
     meta = bundle.meta
     rows = []
@@ -88,7 +123,7 @@ def run_pose_graph(
     dvl = None
     if bundle.dvl is not None and "dvl" in use and len(bundle.dvl) >= 2 and bundle.dvl.valid.all(axis=1).any():
         try:
-            dvl = _dvl_in_n(bundle)
+            dvl = _dvl_n(bundle)
         except EstimationError:
             dvl = None
     yaw = _yaw_stream(bundle, use)
@@ -170,23 +205,27 @@ def run_pose_graph(
                 continue
             dn = np.interp(T[k + 1], td, cum) - np.interp(T[k], td, cum)
             de = np.interp(T[k + 1], td, cue) - np.interp(T[k], td, cue)
-            psi = float(yk[k]) if yk is not None else y0
-            c, s = math.cos(psi), math.sin(psi)
-            dx, dy = c * dn + s * de, -s * dn + c * de
             dT = float(T[k + 1] - T[k])
+            ns = max(int(i1 - i0), 1)
             sv = spec.sigma_m_s + spec.sigma_per_speed * math.hypot(dn, de) / max(dT, 1e-9)
             var = sv**2 * dT * dt_s + 1e-8
-            lat = (math.hypot(dx, dy) * (hs or 0.02)) ** 2
-            C = np.diag([var, var + lat, 1.0])
-            g.add(gtsam.BetweenFactorPose2(P(k), P(k + 1), gtsam.Pose2(dx, dy, 0.0), gtsam.noiseModel.Gaussian.Covariance(C)))
-            step[k] = gtsam.Pose2(dx, dy, 0.0)
+            # each sample rotated by its own compass reading: the heading noise averages over the samples
+            lat = math.hypot(dn, de) ** 2 * (hs or 0.02) ** 2 / ns
+            c, s = (dn / math.hypot(dn, de), de / math.hypot(dn, de)) if math.hypot(dn, de) > 1e-9 else (1.0, 0.0)
+            C = np.array([[c, -s], [s, c]]) @ np.diag([var, var + lat]) @ np.array([[c, s], [-s, c]])
+            g.add(_dr_factor(P(k), P(k + 1), np.array([dn, de]), C))
+            step[k] = (dn, de)
             covered[k] = True
             n_dr += 1
     weak = 0
     for k in np.flatnonzero(~covered):
         dT = float(T[k + 1] - T[k])
         sm = gcfg.pose_graph_motion_sigma_m_s * dT
-        g.add(gtsam.BetweenFactorPose2(P(int(k)), P(int(k) + 1), gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(np.array([sm, sm, 1.0]))))
+        g.add(
+            gtsam.BetweenFactorPose2(
+                P(int(k)), P(int(k) + 1), gtsam.Pose2(), gtsam.noiseModel.Diagonal.Sigmas(np.array([sm, sm, 1.0]))
+            )
+        )
         weak += 1
 
     # initial values: chain the factors in time order from the start pose (DR, else relative motions, else still)
@@ -195,7 +234,10 @@ def run_pose_graph(
     vals.insert(P(0), cur)
     for k in range(1, K):
         d = step.get(k - 1, gtsam.Pose2())
-        cur = cur.compose(d)
+        if isinstance(d, tuple):  # a dead-reckoning step, in n
+            cur = gtsam.Pose2(cur.x() + d[0], cur.y() + d[1], cur.theta())
+        else:
+            cur = cur.compose(d)
         if yk is not None:
             cur = gtsam.Pose2(cur.x(), cur.y(), float(yk[k]))
         vals.insert(P(k), cur)
@@ -249,7 +291,9 @@ def run_pose_graph(
         a[3].append(M.kernel_weight(s_, {"none": 0, "huber": 1, "cauchy": 2}[kname], kwid))
         a[4].append(rt0)
     reports = {
-        s: FactorReport(np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4]))
+        s: FactorReport(
+            np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4])
+        )
         for s, a in racc.items()
     }
     down = {s: int(r.downweighted(gcfg.downweight_below).sum()) for s, r in reports.items()}
@@ -262,7 +306,13 @@ def run_pose_graph(
         iterations=int(opt.iterations()),
         error_initial=float(err0),
         error_final=float(g.error(res)),
-        timings_s={"build": t1 - tic, "solve": t_solve, "marginals": t_marg, "dr_factors": float(n_dr), "weak_priors": float(weak)},
+        timings_s={
+            "build": t1 - tic,
+            "solve": t_solve,
+            "marginals": t_marg,
+            "dr_factors": float(n_dr),
+            "weak_priors": float(weak),
+        },
         solver="lm (pose graph)",
     )
     zeros = np.zeros((K, 3))

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 import tracemalloc
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import gtsam
 import numpy as np
@@ -190,8 +190,9 @@ def increments(imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e
     tq = np.asarray(tq, np.float64)
     if tq.size == 0:
         z = np.zeros((0, 3))
-        return Increments(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3, 3)), z, z, np.zeros((0, 3, 3)),
-                          np.zeros((0, 3, 3)), z)
+        return Increments(
+            np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3, 3)), z, z, np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), z
+        )
     near = np.clip(np.searchsorted(tk, tq), 1, K - 1)
     dist = np.minimum(np.abs(tk[near - 1] - tq), np.abs(tk[near] - tq))
     T = np.unique(np.concatenate([tk, tq[dist > tol]]))
@@ -286,7 +287,7 @@ def run_graph(
     name : str
         Name of the output trajectory.
     graph : GraphConfig, optional
-        Graph settings (default: ``config.graph`` when the fusion config has one, else the defaults).
+        Graph settings (default ``config.graph``, the ``[fusion.graph]`` section).
 
     Returns
     -------
@@ -299,7 +300,7 @@ def run_graph(
     """
     del smooth
     cfg = config or FusionConfig()
-    gcfg = graph or getattr(cfg, "graph", None) or GraphConfig()
+    gcfg = graph or cfg.graph
     imu = bundle.imu
     use = set(ALL_SENSORS - {"zupt"}) if sensors is None else set(sensors)
     if imu is None or len(imu) < 2:
@@ -434,11 +435,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     prior_factors = []
     prior_factors.append(
         gtsam.PriorFactorPose3(
-            X(0), gtsam.Pose3(gtsam.Rot3(Ri), np.asarray(init.pos_n, np.float64)), gtsam.noiseModel.Gaussian.Covariance(cov6)
+            X(0),
+            gtsam.Pose3(gtsam.Rot3(Ri), np.asarray(init.pos_n, np.float64)),
+            gtsam.noiseModel.Gaussian.Covariance(cov6),
         )
     )
     prior_factors.append(
-        gtsam.PriorFactorVector(V(0), np.asarray(init.vel_n, np.float64), gtsam.noiseModel.Isotropic.Sigma(3, cfg.init_vel_sigma_m_s))
+        gtsam.PriorFactorVector(
+            V(0), np.asarray(init.vel_n, np.float64), gtsam.noiseModel.Isotropic.Sigma(3, cfg.init_vel_sigma_m_s)
+        )
     )
     prior_factors.append(
         gtsam.PriorFactorConstantBias(
@@ -448,7 +453,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if use_dev:
         prior_factors.append(gtsam.PriorFactorVector(DEV, np.zeros(4), gtsam.noiseModel.Isotropic.Sigma(4, dev_sigma)))
     if use_db:
-        prior_factors.append(gtsam.PriorFactorVector(DBIAS, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.depth_bias_sigma_m)))
+        prior_factors.append(
+            gtsam.PriorFactorVector(DBIAS, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.depth_bias_sigma_m))
+        )
 
     # IMU factors: midpoint samples between consecutive IMU times
     am = 0.5 * (accel_b[1:] + accel_b[:-1])
@@ -537,7 +544,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         if len(rm) and (rm.source in use or "relative" in use):
             msk = (rm.t0 >= t_start) & (rm.t1 <= t_end)
             for j in np.flatnonzero(msk):
-                rel_rows.append((float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(rm.cov[j]), rm.source))
+                rel_rows.append(
+                    (float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(rm.cov[j]), rm.source)
+                )
     src_names = sorted({r[4] for r in rel_rows})
     use_scale = cfg.estimate_relative_scale
     for i, _s in enumerate(src_names if use_scale else []):
@@ -559,8 +568,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             keys = [X(ka), V(ka)] if ka == kb else [X(ka), V(ka), X(kb), V(kb)]
             if use_scale:
                 keys.append(S(si))
-            consts = (float(I0.tau[j]), I0.dR[j].copy(), I0.dp[j].copy(), float(I1.tau[j]), I1.dR[j].copy(),
-                      I1.dp[j].copy(), np.asarray(delta, np.float64).copy())
+            consts = (
+                float(I0.tau[j]),
+                I0.dR[j].copy(),
+                I0.dp[j].copy(),
+                float(I1.tau[j]),
+                I1.dR[j].copy(),
+                I1.dp[j].copy(),
+                np.asarray(delta, np.float64).copy(),
+            )
 
             def rerr(this, values, H, ka=ka, kb=kb, consts=consts, si=si):
                 pa_ = values.atPose3(X(ka))
@@ -583,7 +599,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                         H[o] = Js
                 return r
 
-            rel_factors.append((kb, gtsam.CustomFactor(noise, keys, rerr), src, rt0, rt1, np.linalg.inv(cov), kname, kwid))
+            rel_factors.append(
+                (kb, gtsam.CustomFactor(noise, keys, rerr), src, rt0, rt1, np.linalg.inv(cov), kname, kwid)
+            )
     t_build = time.perf_counter() - tic - t_init
 
     # ---------------- solve ----------------
@@ -608,7 +626,17 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         iters = int(opt.iterations())
         isam = None
     else:
-        result, isam, iters = _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, len(src_names) if use_scale else 0)
+        result, isam, iters = _isam2(
+            K,
+            values,
+            prior_factors,
+            imu_factors,
+            aiding,
+            rel_factors,
+            use_dev,
+            use_db,
+            len(src_names) if use_scale else 0,
+        )
     t_solve = time.perf_counter() - t1
     err1 = graph.error(result)
     _, peak = tracemalloc.get_traced_memory()
@@ -666,7 +694,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     for s, a in acc.items():
         if a[0]:
             o = np.argsort(a[0], kind="stable")
-            reports[s] = FactorReport(np.asarray(a[0])[o], np.asarray(a[1])[o], np.asarray(a[2], np.int64)[o], np.asarray(a[3])[o])
+            reports[s] = FactorReport(
+                np.asarray(a[0])[o], np.asarray(a[1])[o], np.asarray(a[2], np.int64)[o], np.asarray(a[3])[o]
+            )
     racc: dict[str, list] = {}
     for _, f, src, rt0, rt1, W, kname, kwid in rel_factors:
         r = f.unwhitenedError(result)
@@ -678,7 +708,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         a[3].append(M.kernel_weight(s, _KERNELS[kname], kwid))
         a[4].append(rt0)
     for s, a in racc.items():
-        reports[s] = FactorReport(np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4]))
+        reports[s] = FactorReport(
+            np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4])
+        )
     down = {s: int(rep.downweighted(gcfg.downweight_below).sum()) for s, rep in reports.items()}
     report = GraphReport(
         factors=reports,
