@@ -125,17 +125,13 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
         print(f"NEES {label}, {M} seeds (95 % bounds of the {M}-run average): " + "; ".join(parts))
 
 
-def _survey_child(duration: float, solver: str, which: str) -> None:
-    """Run in a fresh process: one estimator on the survey, print timings and the peak RSS as JSON."""
+def _survey_child(path: str, solver: str, which: str) -> None:
+    """Run in a fresh process: one estimator on the survey bundle, print timings and the peak RSS as JSON."""
     from auvnav.fusion import FusionConfig, run_filter
     from auvnav.fusion.graph import GraphConfig, run_graph
-    from auvnav.sim import make_sim_config, simulate
+    from auvnav.io import read_bundle
 
-    b = simulate(
-        make_sim_config({"scenario": "survey", "sonar": {"enabled": False}, "camera": {"enabled": False}},
-                        duration_s=duration),
-        seed=0,
-    ).bundle  # fmt: skip
+    b = read_bundle(path)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     cfg = FusionConfig()
     t0 = time.perf_counter()
@@ -156,13 +152,24 @@ def _survey_child(duration: float, solver: str, which: str) -> None:
     print(json.dumps(out))
 
 
-def _survey(duration: float) -> None:
+def _survey(duration: float, isam2: bool, pin: bool) -> None:
+    import tempfile
+
+    from auvnav.io import write_bundle
+    from auvnav.sim import make_sim_config, simulate
+
+    tmp = tempfile.mkdtemp(prefix="bench_graph_")
+    path = os.path.join(tmp, "survey")
+    cfg = make_sim_config(
+        {"scenario": "survey", "sonar": {"enabled": False}, "camera": {"enabled": False}}, duration_s=duration
+    )
+    write_bundle(simulate(cfg, seed=0).bundle, path)
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
     res = {}
-    for which, solver in (("rts", "lm"), ("graph", "lm"), ("graph", "isam2")):
-        cmd = [sys.executable, __file__, "--survey-child", which, solver, str(duration)]
-        # one core: taskset when available
-        if subprocess.run(["which", "taskset"], capture_output=True).returncode == 0:
+    for which, solver in (("rts", "lm"), ("graph", "lm"), *((("graph", "isam2"),) if isam2 else ())):
+        cmd = [sys.executable, __file__, "--survey-child", which, solver, path]
+        # one core: single-threaded BLAS/numba, and pinned to a core with --pin (taskset)
+        if pin and subprocess.run(["which", "taskset"], capture_output=True).returncode == 0:
             cmd = ["taskset", "-c", "0", *cmd]
         p = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
         if p.returncode:
@@ -170,6 +177,9 @@ def _survey(duration: float) -> None:
             continue
         res[(which, solver)] = json.loads(p.stdout.strip().splitlines()[-1])
         print(which, solver, res[(which, solver)], flush=True)
+    import shutil
+
+    shutil.rmtree(tmp, ignore_errors=True)
     print()
     print(f"| {duration / 3600:.1f} h survey, one core | wall (s) | peak RSS (MB) | horizontal ATE (m) |")
     print("|---|---|---|---|")
@@ -218,7 +228,7 @@ def _marina(path: str) -> None:
 
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--survey-child":
-        _survey_child(float(sys.argv[4]), sys.argv[3], sys.argv[2])
+        _survey_child(sys.argv[4], sys.argv[3], sys.argv[2])
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pool", action="store_true", help="600 s pool accuracy and NEES against the ESKF+RTS")
@@ -227,13 +237,15 @@ def main() -> None:
     ap.add_argument("--camera-fps", type=float, default=2.0)
     ap.add_argument("--survey", action="store_true", help="survey solve time and memory on one core")
     ap.add_argument("--survey-duration", type=float, default=3600.0)
+    ap.add_argument("--pin", action="store_true", help="pin each survey run to core 0 (taskset)")
+    ap.add_argument("--isam2", action="store_true", help="also time the iSAM2 solver on the survey")
     ap.add_argument("--marina", action="store_true", help="St Pere marina whole log")
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
     if a.pool:
         _pool(_seeds(a.seeds), a.duration, a.camera_fps)
     if a.survey:
-        _survey(a.survey_duration)
+        _survey(a.survey_duration, a.isam2, a.pin)
     if a.marina:
         _marina(a.data)
 
