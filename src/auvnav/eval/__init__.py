@@ -14,9 +14,11 @@ Public API
     Closed-form none/se2/posyaw/se3/sim3 alignment.
 ``read_tum(path) -> Trajectory``, ``write_tum(traj, path)``, ``format_tum(traj)``
     TUM ``t x y z qx qy qz qw`` files of n-frame positions and ``R_nb``.
-``evaluate_run(run_dir, *, truth=None, config=EvalConfig(), align=None) -> RunEvaluation``
-    Every estimator of a run folder (``estimators/*.csv`` or ``trajectory.csv``) against ``truth.csv`` or a
-    given TUM/CSV/bundle; ``write_metrics_json(evaluation, path)``.
+``evaluate_run(run_dir, *, truth=None, config=EvalConfig(), align=None, rpe_delta=None, ...) -> RunEvaluation``
+    Every estimator of a run folder (``estimators/*.csv`` or ``trajectory.csv``), or one TUM/CSV trajectory
+    file, against ``truth.csv`` or a given TUM/CSV/bundle/run folder; reads only. ``write_metrics_json``.
+``rpe_pairs(ref_pos_n, delta, *, unit, all_pairs)``, ``relative_errors``, ``Stats``, ``PairError``
+    The relative pose error over pairs chosen as ``evo_rpe`` chooses them, with evo's statistics.
 ``read_trajectory_csv``, ``write_trajectory_csv``, ``format_trajectory_csv``, ``load_trajectory``
     The run-folder trajectory CSV (columns in :mod:`auvnav.eval.runfiles`).
 ``EvalConfig``, ``RunConfig``

@@ -22,6 +22,7 @@ The page carries a strict Content-Security-Policy (``default-src 'none'``: inlin
 from __future__ import annotations
 
 import base64
+import functools
 import html
 import json
 import math
@@ -83,8 +84,9 @@ window.addEventListener('load', function () {
 """
 
 
+@functools.lru_cache(maxsize=1)
 def plotly_bundle() -> str:
-    """plotly.js (the copy the plotly package ships), to be inlined."""
+    """plotly.js (the copy the plotly package ships, read once per process), to be inlined."""
     from plotly.offline import get_plotlyjs
 
     return get_plotlyjs()
