@@ -160,3 +160,23 @@ def test_sonar_map_grid_is_flipped_north_up():
     g = sonar_grid(SonarMap(inten, z, z, np.array([-5.0, 3.0]), 0.5))
     assert g.north_max_m == 15.0 and g.east_min_m == 3.0
     assert g.image[g.pixel_of(10.25, 8.25)] == 2.0 and g.pixel_of(10.25, 8.25) == (9, 10)
+
+
+def test_kml_without_a_start_time_is_a_line_string_and_reads_back(tmp_path):
+    g = Georef(42.1, 3.1, 12.0)
+    write_tracks({"fused": _track()}, g, tmp_path, formats=("kml",))
+    text = (tmp_path / "trajectory.kml").read_text()
+    assert "<LineString>" in text and "<when>" not in text
+    (_, pos) = read_kml_tracks(tmp_path / "trajectory.kml", g)["fused"]
+    assert np.abs(pos - _track().pos_n).max() < 1e-3
+
+
+def test_a_map_that_cannot_be_rastered_is_left_out_not_fatal(tmp_path):
+    from auvnav.export import write_geo_outputs
+
+    class M:
+        image = np.zeros((10, 10), dtype=np.uint8)
+        coverage = np.zeros((10, 10), dtype=bool)  # nothing covered: no footprint
+
+    files = write_geo_outputs(tmp_path, {"fused": _track()}, GEO, mosaic=M(), mosaic_ne_from_canvas=np.eye(3))
+    assert {f.name for f in files} == {"georef.json", "trajectory.geojson", "trajectory.kml", "fused.tum"}

@@ -15,6 +15,7 @@ a folder of its own.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,8 @@ from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
 from .tracks import write_tracks
 
 __all__ = ["FORMATS", "MAPS_DIR", "export_run", "geo_columns", "mosaic_grid", "sonar_grid", "write_geo_outputs"]
+
+_log = logging.getLogger(__name__)
 
 FORMATS = ("geojson", "kml", "tum", "kitti", "geotiff", "mcap")
 MAPS_DIR = "maps"
@@ -116,19 +119,29 @@ def write_geo_outputs(
     mosaic: Any = None,
     mosaic_ne_from_canvas: NDArray | None = None,
 ) -> list[Path]:
-    """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them."""
+    """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them.
+
+    A map that cannot be made a north-up raster (an empty grid, a degenerate or huge mosaic footprint) is left out
+    with a logged warning: the run's other outputs do not depend on it.
+    """
     folder = Path(folder)
     atomic_write_text(folder / GEOREF_FILE, georef.to_json())
     out = [folder / GEOREF_FILE]
     out += write_tracks(tracks, georef, folder, formats=("geojson", "kml", "tum"))
-    if sonar_map is not None:
-        g = sonar_grid(sonar_map)
-        out.append(write_geotiff(folder / MAPS_DIR / "sonar_map.tif", g, georef, description="sonar intensity"))
-        out.append(write_png(folder / MAPS_DIR / "sonar_map.png", g))
-    if mosaic is not None and mosaic_ne_from_canvas is not None:
-        g = mosaic_grid(mosaic, mosaic_ne_from_canvas)
-        out.append(write_geotiff(folder / MAPS_DIR / "camera_mosaic.tif", g, georef, description="camera mosaic"))
-        out.append(write_png(folder / MAPS_DIR / "camera_mosaic.png", g))
+    grids = []
+    try:
+        if sonar_map is not None:
+            grids.append(("sonar_map", "sonar intensity", sonar_grid(sonar_map)))
+    except DataError as exc:
+        _log.warning("sonar map GeoTIFF left out: %s", exc)
+    try:
+        if mosaic is not None and mosaic_ne_from_canvas is not None:
+            grids.append(("camera_mosaic", "camera mosaic", mosaic_grid(mosaic, mosaic_ne_from_canvas)))
+    except DataError as exc:
+        _log.warning("camera mosaic GeoTIFF left out: %s", exc)
+    for stem, what, g in grids:
+        out.append(write_geotiff(folder / MAPS_DIR / f"{stem}.tif", g, georef, description=what))
+        out.append(write_png(folder / MAPS_DIR / f"{stem}.png", g))
     return out
 
 
