@@ -113,14 +113,40 @@ class PeerHarrisNCC:
         return H
 
 
+class PeerSIFT:
+    """OpenCV SIFT + Lowe ratio 0.75 + findHomography(RANSAC, 3 px): the issue's reference for viewpoint changes."""
+
+    name = "(c) SIFT+ratio+RANSAC"
+
+    def __init__(self) -> None:
+        self.sift = cv2.SIFT_create()
+        self.bf = cv2.BFMatcher(cv2.NORM_L2)
+
+    def __call__(self, im1: np.ndarray, im2: np.ndarray, mask: np.ndarray | None, mask2=None) -> np.ndarray | None:
+        m1 = None if mask is None else mask.astype(np.uint8) * 255
+        m2 = m1 if mask2 is None else mask2.astype(np.uint8) * 255
+        k1, d1 = self.sift.detectAndCompute(im1, m1)
+        k2, d2 = self.sift.detectAndCompute(im2, m2)
+        if d1 is None or d2 is None or len(k1) < 4 or len(k2) < 4:
+            return None
+        mm = [p[0] for p in self.bf.knnMatch(d1, d2, k=2) if len(p) == 2 and p[0].distance < 0.75 * p[1].distance]
+        if len(mm) < 4:
+            return None
+        p1 = np.float32([k1[m.queryIdx].pt for m in mm])
+        p2 = np.float32([k2[m.trainIdx].pt for m in mm])
+        H, _ = cv2.findHomography(p1, p2, cv2.RANSAC, 3.0)
+        return H
+
+
 class Ours:
     name = "ours (auvnav)"
 
     def __init__(self, cfg: VisionConfig) -> None:
         self.cfg = cfg
 
-    def __call__(self, im1: np.ndarray, im2: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
-        reg = register_images(im1, im2, self.cfg, mask1=mask, mask2=mask)
+    def __call__(self, im1: np.ndarray, im2: np.ndarray, mask: np.ndarray | None, mask2=None) -> np.ndarray | None:
+        reg = register_images(im1, im2, self.cfg, mask1=mask, mask2=mask if mask2 is None else mask2)
+        self.last_path = reg.path
         return reg.H_21 if reg else None
 
 
@@ -288,7 +314,10 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=30, help="timing repetitions")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="short run (CI smoke)")
-    ap.add_argument("--only", choices=("accuracy", "subvo", "speed", "loops"), help="run one part only")
+    ap.add_argument(
+        "--only", choices=("accuracy", "subvo", "speed", "loops", "planted", "survey"), help="run one part only"
+    )
+    ap.add_argument("--planted-seeds", type=int, default=2, help="noise seeds per planted viewpoint change")
     ap.add_argument("--loop-seeds", default="0,1,2", help="seeds of the loop-closure missions (--only loops)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
@@ -307,6 +336,10 @@ def main() -> None:
                 print(f"{name:22s} {pa:14.2f} {fa:7d} {pr:12.2f} {fr:7d}")
     if args.only == "loops":  # a 600 s simulation per seed: only on request
         loops([int(x) for x in args.loop_seeds.split(",")])
+    if args.only in (None, "planted"):
+        planted(args.planted_seeds if not args.quick else 1, args.quick)
+    if args.only == "survey":  # 600 s simulated lawnmower per seed: only on request
+        survey([int(x) for x in args.loop_seeds.split(",")])
     if args.only in (None, "speed"):
         speed(methods, args.seed, args.repeat)
         ims, _ = make_sequence("survey", 2, args.seed)
@@ -372,6 +405,122 @@ def loops(seeds: list[int], duration_s: float = 600.0, fps: float = 2.0) -> None
                 f"{pt:.3f} / {py:.3f} | {ms:.0f} |",
                 flush=True,
             )
+
+
+def survey(seeds: list[int], duration_s: float = 600.0, fps: float = 2.0) -> None:
+    """Simulated 600 s lawnmower (the simulator's pool: flat floor, the legs flown both ways from the second cycle
+    on), camera at ``fps``: the fusion filter (INS + DVL + depth + compass + camera) with the camera odometry
+    alone, with the loop closures of the old rule (same heading within 15 deg, centre distance), and with the new
+    ones (footprint overlap at any heading, invariant matcher, checked against the prior). Final horizontal drift
+    (% of the distance) and horizontal ATE against the truth, per seed and the medians."""
+    from auvnav.config import AuvnavConfig
+    from auvnav.geometry import interp_vectors
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    sensors = ("imu", "dvl", "depth", "heading", "camera")
+    cfgs = {
+        "odometry only": AuvnavConfig(vision={"loop_closure": False}),
+        "loops, same heading (old rule)": AuvnavConfig(vision={"loop_max_yaw_deg": 15.0, "loop_min_overlap": 0.0}),
+        "loops, any heading (new)": AuvnavConfig(),
+    }
+    print(f"\n## simulated lawnmower (pool), {duration_s:.0f} s, camera {fps:g} fps: fusion with camera loop closures")
+    print("| seed | configuration | loops kept (opposite heading) | final drift % | ATE m | paths |")
+    print("|---|---|---|---|---|---|")
+    res: dict[str, list[tuple[float, float]]] = {k: [] for k in cfgs}
+    for seed in seeds:
+        b = simulate(
+            make_sim_config({"camera": {"fps": fps}, "sonar": {"enabled": False}}, duration_s=duration_s), seed=seed
+        ).bundle
+        tr = b.truth
+        for name, acfg in cfgs.items():
+            run = run_mission(b, acfg, sensors=sensors)
+            traj = run.estimates["fused"]
+            pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
+            drift = 100.0 * float(np.linalg.norm(traj.pos_n[-1, :2] - pt[-1, :2])) / tr.distance
+            ate = float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+            res[name].append((drift, ate))
+            rl = run.relative.get("camera_loop")
+            rep = run.reports.get("camera_loop")
+            n_loop = len(rl) if rl is not None else 0
+            n_opp, paths = 0, {}
+            if rl is not None and n_loop:
+                n_opp = int(np.sum(np.abs(np.angle(np.exp(1j * rl.delta[:, 2]))) > np.pi / 2))
+            if rep is not None:
+                paths = rep.path_counts()
+            print(f"| {seed} | {name} | {n_loop} ({n_opp}) | {drift:.4f} | {ate:.3f} | {paths} |", flush=True)
+    print("\n| configuration | median final drift % | median ATE m | seeds |")
+    print("|---|---|---|---|")
+    for name, v in res.items():
+        a = np.array(v)
+        print(f"| {name} | {np.median(a[:, 0]):.4f} | {np.median(a[:, 1]):.3f} | {len(a)} |")
+
+
+def planted_sources(quick: bool):
+    """Floors for the planted viewpoint changes: a simulated seabed, the SUBVO pool frame, the Skerki seabed."""
+    from auvnav.vision.synthetic import FloorTexture
+
+    out = [("seabed (sim)", make_texture((1400, 1400), res_m=0.004, floor_down_m=10.0, rng=3))]
+    sub = DATA / "subvo_pool" / "images"
+    if sub.exists() and not quick:
+        im = read_image(sorted(sub.glob("*.jpg"))[5])
+        out.append(
+            ("SUBVO pool", FloorTexture(cv2.resize(im, (960, 540), interpolation=cv2.INTER_AREA), 0.002, 0, 0, 5))
+        )
+    sk = DATA / "skerki_pair" / "skerki_test_image_0.tif"
+    if sk.exists() and not quick:
+        im = read_image(sk)
+        out.append(("Skerki", FloorTexture(cv2.resize(im, (864, 576), interpolation=cv2.INTER_CUBIC), 0.002, 0, 0, 5)))
+    return out
+
+
+PLANTED = (
+    [(r, 1.0, 0.0) for r in (0, 30, 60, 90, 120, 150, 180)]
+    + [(0, s, 0.0) for s in (0.6, 0.8, 1.25, 1.6)]
+    + [(0, 1.0, t) for t in (10, 20, 30, 40)]
+    + [(90, 1.3, 20.0), (180, 0.7, 30.0), (135, 1.6, 40.0)]
+)
+
+
+def planted(seeds: int, quick: bool) -> None:
+    """Planted viewpoint changes (vision.synthetic.planted_pair, exact homography), ours (auto) against SIFT.
+
+    Each row: one change (in-plane rotation, scale, perspective tilt) over every floor and noise seed; the
+    median corner error of each method (failures count as infinite), the failures, the median time per pair of the
+    whole registration (both detections included) and its ratio to SIFT's. Both get the same coverage masks.
+    """
+    from auvnav.vision.synthetic import planted_pair
+
+    ours, sift = Ours(VisionConfig()), PeerSIFT()
+    srcs = planted_sources(quick)
+    changes = PLANTED[::4] if quick else PLANTED
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\n## planted viewpoint changes, 640x480, {len(srcs)} floors x {seeds} seeds, load average {load:.1f}")
+    print("floors: " + ", ".join(n for n, _ in srcs) + "; corner error px (median), failures, ms per pair (median)")
+    print("| rot deg | scale | tilt deg | ours px | SIFT px | ours fail | SIFT fail | ours ms | SIFT ms | time ratio "
+          "| ours paths |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    worst = []
+    for rot, sc, tilt in changes:
+        e_o, e_s, t_o, t_s, paths = [], [], [], [], {}
+        for _, tex in srcs:
+            for seed in range(seeds):
+                P = planted_pair(tex, rotation_deg=rot, scale=sc, tilt_deg=tilt, rng=1000 * seed + rot)
+                for m, e, tt in ((ours, e_o, t_o), (sift, e_s, t_s)):
+                    t0 = time.perf_counter()
+                    H = m(P.image1, P.image2, P.mask1, P.mask2)
+                    tt.append(1e3 * (time.perf_counter() - t0))
+                    e.append(corner_error(H, P.H_21))
+                paths[ours.last_path] = paths.get(ours.last_path, 0) + 1
+        mo, ms_ = float(np.median(e_o)), float(np.median(e_s))
+        fo, fs = int(np.sum(~np.isfinite(e_o))), int(np.sum(~np.isfinite(e_s)))
+        to, ts = float(np.median(t_o)), float(np.median(t_s))
+        worst.append((mo <= ms_, to / ts))
+        ptxt = ", ".join(f"{k} {v}" for k, v in sorted(paths.items()))
+        print(f"| {rot:g} | {sc:g} | {tilt:g} | {mo:.3f} | {ms_:.3f} | {fo} | {fs} | {to:.0f} | {ts:.0f} | "
+              f"{to / ts:.2f} | {ptxt} |", flush=True)  # fmt: skip
+    print(f"ours <= SIFT in {sum(w for w, _ in worst)} of {len(worst)} changes; time ratio max "
+          f"{max(r for _, r in worst):.2f}")  # fmt: skip
 
 
 def accuracy(methods, n: int, seed: int) -> None:

@@ -43,7 +43,7 @@ def _revisit(tex):
     return spec, CameraFrames(t=t, images=np.stack(images)), alt, AttitudeSamples(t=t, rpy=rpy), pos, rpy
 
 
-def test_camera_loop_pairs_pick_the_nearest_frame_of_the_earliest_visit():
+def test_camera_loop_pairs_pick_the_best_frame_of_the_earliest_visit_at_any_heading():
     spec = CameraSpec()  # 640 x 480, f = 500: at 2 m the narrower side of the footprint is 1.92 m
     t = np.arange(0.0, 300.0, 1.0)
     # three passes along north at 0.5 m/s, 100 s apart; the third pass 0.2 m to the east
@@ -60,16 +60,28 @@ def test_camera_loop_pairs_pick_the_nearest_frame_of_the_earliest_visit():
     np.testing.assert_array_equal(j, i % 100)  # the same place on the first pass
     assert np.all(np.diff(t[i]) >= 10.0)  # spacing
     assert np.all(np.diff(i) > 0)
-    # a third pass 0.6 m away is beyond 0.25 of the footprint (0.48 m): no closure from it
-    far = np.column_stack([along, np.where(t >= 200, 0.6, 0.0), np.zeros_like(t)])
+    # a third pass 1.3 m away shares less than loop_min_overlap (0.6) of the 2.56 x 1.92 m footprint: no closure
+    far = np.column_stack([along, np.where(t >= 200, 1.3, 0.0), np.zeros_like(t)])
     pf_far = camera_loop_pairs(t, _traj(t, far, np.zeros_like(t)), spec, altimeter=alt, config=cfg)
     assert np.all(pf_far[:, 1] < 200) and np.all(pf_far[:, 0] < 100)
-    # a heading change beyond loop_max_yaw_deg, a disabled search, no valid altimeter: none
+    # the old centre-distance rule (loop_min_overlap = 0): 0.6 m is beyond 0.25 of the narrower side (0.48 m)
+    old = cfg.model_copy(update={"loop_min_overlap": 0.0})
+    np.testing.assert_array_equal(camera_loop_pairs(t, traj, spec, altimeter=alt, config=old), pf)
+    far = np.column_stack([along, np.where(t >= 200, 0.6, 0.0), np.zeros_like(t)])
+    pf_far = camera_loop_pairs(t, _traj(t, far, np.zeros_like(t)), spec, altimeter=alt, config=old)
+    assert np.all(pf_far[:, 1] < 200) and np.all(pf_far[:, 0] < 100)
+    # any heading: passes turned by 30 deg, and by 180 deg (the opposite lane), still close on the first pass
+    for turn in (30.0, 180.0):
+        turned = _traj(t, pos, np.where(t >= 100, np.radians(turn), 0.0))
+        pf_t = camera_loop_pairs(t, turned, spec, altimeter=alt, config=cfg)
+        assert len(pf_t) > 10 and np.all(pf_t[:, 0] < 100), turn
+    # a heading gate (loop_max_yaw_deg) restricts them again
+    gated = cfg.model_copy(update={"loop_max_yaw_deg": 15.0})
     turned = _traj(t, pos, np.where(t >= 100, np.radians(30.0), 0.0))
-    pf_t = camera_loop_pairs(t, turned, spec, altimeter=alt, config=cfg)
+    pf_t = camera_loop_pairs(t, turned, spec, altimeter=alt, config=gated)
     assert np.all(pf_t[:, 0] >= 100), "the turned passes only match each other"
     turned_all = _traj(t, pos, np.radians(30.0) * (t // 100))
-    assert len(camera_loop_pairs(t, turned_all, spec, altimeter=alt, config=cfg)) == 0
+    assert len(camera_loop_pairs(t, turned_all, spec, altimeter=alt, config=gated)) == 0
     off = VisionConfig(loop_closure=False)
     assert camera_loop_pairs(t, traj, spec, altimeter=alt, config=off).shape == (0, 2)
     dead = AltimeterSamples(t=t, altitude=np.full(t.size, 2.0), valid=np.zeros(t.size, bool))
@@ -118,3 +130,74 @@ def test_pair_frames_are_checked():
         camera_relative_motions(frames, spec, altimeter=alt, pair_frames=np.array([[0, 9]]))
     with pytest.raises(DataError, match="sorted by their second frame"):
         camera_relative_motions(frames, spec, altimeter=alt, pair_frames=np.array([[0, 3], [1, 2]]))
+
+
+def _opposite_revisit(tex, other=None):
+    """Four frames heading north, then (60 s later) four heading south over the same floor (the opposite lane),
+    and two more frames (of the texture ``other`` when given: a floor never seen before)."""
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.6, 0.0, 0.2), rotation_rpy_deg=(0.0, 0.0, 90.0)))
+    t = np.r_[np.arange(4) * 0.5, 60.0 + np.arange(4) * 0.5, 120.0, 120.5]
+    x = np.r_[0.3 * np.arange(4), 0.95 - 0.3 * np.arange(4), 0.3, 0.6]
+    pos = np.column_stack([x, np.r_[np.zeros(4), np.full(4, 0.05), np.full(2, 3.0)], np.full(10, 7.0)])
+    yaw = np.r_[np.full(4, 0.1), np.full(4, 0.1 + np.pi - 0.05), np.full(2, 0.1)]
+    rpy = np.column_stack([np.zeros(10), np.zeros(10), yaw])
+    att = rotation_from_rpy(rpy)
+    images = []
+    for k in range(10):
+        pc, Rnc = camera_pose(pos[k], att[k], spec.mount.R_bs, spec.mount.r_b)
+        floor = other if (other is not None and k >= 8) else tex
+        images.append(render_view(floor, spec.K, pc, Rnc, noise_sigma=1.0, rng=k))
+    alt = AltimeterSamples(t=t, altitude=np.full(10, FLOOR - 7.0))
+    return spec, CameraFrames(t=t, images=np.stack(images)), alt, AttitudeSamples(t=t, rpy=rpy), pos, rpy
+
+
+def test_opposite_lane_loops_are_found_and_registered_with_the_invariant_path(tex):
+    from auvnav.vision.loops import loop_prior_motion
+
+    spec, frames, alt, ahrs, pos, rpy = _opposite_revisit(tex)
+    traj = _traj(frames.t, pos + np.r_[np.zeros(4), np.full(6, 0.04)][:, None] * [1, 1, 0], rpy[:, 2])
+    cfg = VisionConfig(loop_spacing_s=0.0, loop_min_gap_s=30.0)
+    pf = camera_loop_pairs(frames.t, traj, spec, altimeter=alt, config=cfg)
+    assert len(pf) >= 3 and np.all(pf[:, 0] < 4) and np.all((pf[:, 1] >= 4) & (pf[:, 1] < 8))
+    pm = loop_prior_motion(frames.t, traj, pf)
+    assert np.all(np.abs(np.abs(pm[:, 2]) - (np.pi - 0.05)) < 1e-6)
+    rel, rep = camera_relative_motions(
+        frames, spec, altimeter=alt, attitude=ahrs, pair_frames=pf, source="camera_loop", config=cfg,
+        prior_rotation_rad=pm[:, 2], prior_motion=pm,
+    )  # fmt: skip
+    assert rep.n_ok == len(pf) and set(rep.path) == {"invariant"}
+    assert rep.path_counts() == {"invariant": len(pf)}
+    for r, (j, i) in enumerate(pf):
+        R0 = Rotation.from_euler("z", rpy[j, 2]).as_matrix()
+        want = np.r_[(R0.T @ (pos[i] - pos[j]))[:2], rpy[i, 2] - rpy[j, 2]]
+        np.testing.assert_allclose(rel.delta[r, :2], want[:2], atol=3e-3)
+        assert abs(np.angle(np.exp(1j * (rel.delta[r, 2] - want[2])))) < 1e-3
+    # the paper path alone cannot register a half turn
+    paper = cfg.model_copy(update={"matcher": "paper"})
+    _, rep_p = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, pair_frames=pf, config=paper)
+    assert rep_p.n_ok == 0
+
+
+def test_planted_wrong_loop_candidates_are_rejected(tex):
+    other = make_texture((1600, 1600), res_m=0.004, floor_down_m=FLOOR, rng=99)
+    spec, frames, alt, ahrs, pos, rpy = _opposite_revisit(tex, other)
+    cfg = VisionConfig()
+    # (a) frames of two different places (another floor): no homography
+    _, rep = camera_relative_motions(
+        frames, spec, altimeter=alt, attitude=ahrs, pair_frames=np.array([[1, 8], [2, 9]]), config=cfg
+    )
+    assert rep.n_ok == 0
+    # (b) a pair that registers, but a prior that puts it 1.5 m elsewhere: the geometric check refuses it
+    pf = np.array([[1, 6], [0, 7]])
+    R0 = Rotation.from_euler("z", rpy[0, 2]).as_matrix()
+    true0 = np.r_[(R0.T @ (pos[7] - pos[0]))[:2], rpy[7, 2] - rpy[0, 2]]
+    R1 = Rotation.from_euler("z", rpy[1, 2]).as_matrix()
+    true1 = np.r_[(R1.T @ (pos[6] - pos[1]))[:2], rpy[6, 2] - rpy[1, 2]]
+    prior = np.array([true1 + [1.5, 0.0, 0.0], true0])
+    rel, rep = camera_relative_motions(
+        frames, spec, altimeter=alt, attitude=ahrs, pair_frames=pf, config=cfg,
+        prior_rotation_rad=prior[:, 2], prior_motion=prior,
+    )  # fmt: skip
+    assert rep.ok.tolist() == [False, True]
+    assert "disagrees with the prior" in rep.reasons[0]
+    assert len(rel) == 1

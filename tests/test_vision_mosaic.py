@@ -139,3 +139,32 @@ def test_floor_roi_keeps_the_near_floor_of_an_oblique_camera():
     up = CameraSpec(mount=Mount(rotation_rpy_deg=(180.0, 0.0, 0.0)))  # optical axis straight up (-z_b)
     with pytest.raises(DataError, match="no image row sees the floor"):
         floor_roi(up)
+
+
+def test_pose_placed_mosaic_drops_frames_at_the_horizon_instead_of_failing(sequence):
+    """Frames placed by their own floor homographies (no chain); one looking past the horizon is left out."""
+    from auvnav.vision.mosaic import pose_floor_homographies
+
+    tex, spec, poses, ims, H_true = sequence
+    # body poses of the planted frames (nadir camera at the body origin, level, yaw 0.04 k)
+    pos = np.array([p[0] for p in poses])
+    att = rotation_from_rpy(np.column_stack([np.zeros(8), np.zeros(8), 0.04 * np.arange(8)]))
+    h = tex.floor_down_m - pos[:, 2]
+    G = pose_floor_homographies(spec, pos, att, h)
+    # the placements imply the true pair homographies (G_(k+1)^-1 G_k)
+    for k in range(7):
+        Hk = np.linalg.solve(G[k + 1], G[k])
+        np.testing.assert_allclose(Hk / Hk[2, 2], H_true[k], atol=1e-6)
+    ppm = spec.fx / h[0]
+    M = np.array([[0.0, ppm, 0.0], [-ppm, 0.0, 0.0], [0.0, 0.0, 1.0]])  # (north, east) m -> canvas, north up
+    m = build_mosaic(ims, placements=G, reference=M, max_size_px=4000)
+    assert m.dropped == 0 and len(m.frames) == 8
+    # a frame whose placement sends part of it to infinity (pitched 80 deg: it sees the horizon) is dropped
+    att_bad = rotation_from_rpy(np.column_stack([np.zeros(8), np.r_[np.zeros(5), 1.4, 0.0, 0.0], 0.04 * np.arange(8)]))
+    G_bad = pose_floor_homographies(spec, pos, att_bad, h)
+    m2 = build_mosaic(ims, placements=G_bad, reference=M, max_size_px=4000)
+    assert m2.dropped == 1 and 5 not in m2.frames.tolist()
+    c, c2 = m.centres((480, 640))[np.r_[0:5, 6:8]], m2.centres((480, 640))
+    np.testing.assert_allclose(c2 - c2[0], c - c[0], atol=1e-6)
+    with pytest.raises(DataError, match="placements shape"):
+        build_mosaic(ims, H_true, placements=G)

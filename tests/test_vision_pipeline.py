@@ -115,10 +115,14 @@ def test_integer_shift_is_recovered_exactly():
     t = texture(3)
     im1 = t[50:530, 60:700]
     im2 = t[50 + 4 : 530 + 4, 60 - 7 : 700 - 7]  # scene moves by (+7, -4) px
-    reg = register_images(im1, im2, VisionConfig())
+    reg = register_images(im1, im2, VisionConfig(polish=False))  # the paper path alone: corners match exactly
     assert reg
     H = reg.H_21 / reg.H_21[2, 2]
     np.testing.assert_allclose(H, [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-6)
+    # the Lucas-Kanade polish stops within its 0.003 px tolerance of the same answer
+    reg = register_images(im1, im2, VisionConfig())
+    assert reg.polish == "lk"
+    np.testing.assert_allclose(reg.H_21 / reg.H_21[2, 2], [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-3)
 
 
 @pytest.mark.parametrize("ncc_subpixel", [False, True])
@@ -256,8 +260,8 @@ def test_cli_homography_json_and_bad_files(tmp_path):
     r = _cli("homography", str(p1), str(p2), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert set(out) >= {"H", "putative", "inliers", "ms"}
-    np.testing.assert_allclose(np.array(out["H"]), [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-6)
+    assert set(out) >= {"H", "putative", "inliers", "ms", "path"} and out["path"] == "paper"
+    np.testing.assert_allclose(np.array(out["H"]), [[1, 0, 7], [0, 1, -4], [0, 0, 1]], atol=1e-3)  # LK polish
     assert out["inliers"] > 50 and out["putative"] >= out["inliers"]
     r = _cli("homography", str(tmp_path / "missing.png"), str(p2))
     assert r.returncode == 2

@@ -417,6 +417,8 @@ def run_mission(
             continue
         rel, rep = out
         reports[src] = rep
+        if src == "camera" and hasattr(rep, "path_counts"):
+            notes.append(f"camera: pairs registered by matcher path {rep.path_counts()}")
         if len(rel):
             relative[src] = rel
         elif src == "sonar":
@@ -427,6 +429,8 @@ def run_mission(
         with clock.stage("loops"):
             for src, (rel, rep) in _loop_closures(bundle, cfg, used, front, camera_job, reports, notes).items():
                 reports[src] = rep
+                if src == "camera_loop":
+                    notes.append(f"camera loops: {len(rel)} of {rep.n_pairs} kept, by matcher path {rep.path_counts()}")
                 if len(rel):
                     relative[src] = rel
     with clock.stage("fusion"):
@@ -812,12 +816,14 @@ def _loop_closures(
     out: dict[str, tuple[RelativeMotions, Any]] = {}
     if want_cam:
         from .vision import camera_loop_pairs, camera_relative_motions
+        from .vision.loops import loop_prior_motion
 
         job = camera_job
         pf = camera_loop_pairs(
             job["frames"].t, prior, job["spec"], altimeter=job["altimeter"], config=vcfg, every=job["every"]
         )
         if len(pf):
+            pm = loop_prior_motion(job["frames"].t, prior, pf)  # the matcher's hint and the geometric check
             try:
                 out["camera_loop"] = camera_relative_motions(
                     job["frames"],
@@ -828,6 +834,8 @@ def _loop_closures(
                     config=vcfg,
                     pair_frames=pf,
                     source="camera_loop",
+                    prior_rotation_rad=pm[:, 2],
+                    prior_motion=pm,
                 )
             except (DataError, EstimationError) as exc:
                 notes.append(f"camera loop closure: not used ({exc})")
@@ -1094,12 +1102,22 @@ def _mosaic(
             r, p = float(at.rpy[0, 0]), float(at.rpy[0, 1])
             mount = bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None
             G = _pose_homographies(spec, at.pos_n, at.att, _camera_heights(h, at.att, spec, mount))
-            Hp = np.array([np.linalg.solve(G[k + 1], G[k]) for k in range(n - 1)])
-            kw["reference"] = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
-            kw["roi"] = floor_roi(spec, roll=r, pitch=p)
+            # each frame placed on the floor by its own pose (no chain), drawn top-down, forward (of the first
+            # frame) up at fx / h px/m; frames that look past the horizon are dropped, not fatal
+            ppm = spec.fx / max(float(h[0]), 1e-3)
+            y0 = float(at.rpy[0, 2])
+            c0 = G[0] @ np.array([spec.cx, spec.cy, 1.0])
+            c0 = c0[:2] / c0[2]
+            R0 = np.array([[np.cos(y0), np.sin(y0)], [-np.sin(y0), np.cos(y0)]])  # n -> heading frame
+            M = np.eye(3)
+            M[:2, :2] = np.array([[0.0, ppm], [-ppm, 0.0]]) @ R0
+            M[:2, 2] = -M[:2, :2] @ c0
             try:
-                mos = build_mosaic(images, Hp, config=cfg.vision, **kw)
-                return mos, "pose", G[0] @ np.linalg.inv(mos.canvas_from_frame[0])
+                pkw = {"camera": spec, "reference": M, "roi": floor_roi(spec, roll=r, pitch=p)}
+                mos = build_mosaic(images, placements=G, config=cfg.vision, **pkw)
+                # canvas -> (north, east) m: any drawn frame's floor map after its canvas map's inverse
+                k0 = int(mos.frames[0])
+                return mos, "pose", G[k0] @ np.linalg.inv(mos.canvas_from_frame[0])
             except DataError:
                 pass
         r = p = 0.0
@@ -1137,30 +1155,10 @@ def _camera_heights(rng_m: np.ndarray, att: Any, spec: CameraSpec, mount: Any) -
 
 
 def _pose_homographies(spec: CameraSpec, pos_n: np.ndarray, att: Any, height_m: np.ndarray) -> np.ndarray:
-    """Homographies (N, 3, 3) from each frame's ideal pixels to the floor's (north, east) in metres.
+    """Frame pixels to the floor (north, east), m: :func:`auvnav.vision.mosaic.pose_floor_homographies`."""
+    from .vision.mosaic import pose_floor_homographies
 
-    For frame ``k`` with vehicle position ``p_k`` (N, 3; NED, m), attitude ``R_nb,k`` (scipy Rotation, N) and
-    camera height ``h_k`` above a flat floor (N,; m): the pixel's ray ``K^-1 [u, v, 1]`` turned into the level
-    heading frame (``R_lb(roll, pitch) R_bc``) meets the floor at ``h_k (r_x, r_y) / r_z`` (the back-projection
-    of :func:`auvnav.vision.floor_points`), which the yaw turns into north/east about the camera centre
-    ``p_k + R_nb,k r_bc``. As one projective map: ``G_k = [[R(yaw), c], [0, 1]] diag(h, h, 1) R_lc K^-1``
-    (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., eq. 8.1: a plane's image is a homography of it).
-    ``G_(k+1)^-1 G_k`` is then the pair homography of frames ``k`` and ``k + 1`` implied by the poses.
-    """
-    from scipy.spatial.transform import Rotation
-
-    rpy = att.as_euler("ZYX")[:, ::-1]  # roll, pitch, yaw
-    Kinv = np.linalg.inv(spec.K)
-    R_bc = spec.mount.R_bs
-    c_n = pos_n[:, :2] + att.apply(np.asarray(spec.mount.r_b, dtype=np.float64))[:, :2]
-    out = np.empty((pos_n.shape[0], 3, 3))
-    for k in range(pos_n.shape[0]):
-        r, p, y = (float(v) for v in rpy[k])
-        R_lc = (Rotation.from_euler("ZYX", [0.0, p, r]) * R_bc).as_matrix()
-        cy, sy = np.cos(y), np.sin(y)
-        T = np.array([[cy, -sy, c_n[k, 0]], [sy, cy, c_n[k, 1]], [0.0, 0.0, 1.0]])
-        out[k] = T @ np.diag([height_m[k], height_m[k], 1.0]) @ R_lc @ Kinv
-    return out
+    return pose_floor_homographies(spec, pos_n, att, height_m)
 
 
 def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:

@@ -43,10 +43,12 @@ def homography(
         [], "--mask", help="x,y,w,h pixel rectangle where no corner is taken (e.g. a burnt-in overlay); repeatable"
     ),
 ) -> None:
-    """Estimate the homography H mapping IMG1 pixels to IMG2 pixels (LoG, Harris, NCC, RANSAC).
+    """Estimate the homography H mapping IMG1 pixels to IMG2 pixels (LoG, Harris, NCC, RANSAC; or invariant).
 
-    Prints H, the number of putative matches and of RANSAC inliers, and the pipeline time in ms (the
-    registration itself: reading the files and loading the compiled kernels come before it).
+    The [vision] matcher rule chooses the path (auto: the paper's Harris + NCC first, the rotation- and
+    scale-invariant path when it declines). Prints H, the number of putative matches and of RANSAC inliers, the
+    pipeline time in ms (the registration itself: reading the files and loading the compiled kernels come
+    before it) and which path served the pair.
     Exit code 2 with one line when a file is missing or not an image; exit code 1 when no homography is found.
     """
     from ..vision import VisionConfig, read_image, register_images, warm_up_kernels
@@ -78,6 +80,8 @@ def homography(
             f"corners {out['corners'][0]} / {out['corners'][1]}, putative {out['putative']}, "  # type: ignore[index]
             f"inliers {out['inliers']}, {out['ms']:.1f} ms"
         )
+        tried = " after " + ", ".join(reg.tried[:-1]) + " declined" if len(reg.tried) > 1 and reg else ""
+        typer.echo(f"matcher {cfg.matcher}: {reg.path} path{tried} (polish: {reg.polish})")
     if plot is not None:
         from ..plot.vision import plot_registration
 

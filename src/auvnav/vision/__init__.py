@@ -18,6 +18,13 @@ Per image and per pair (pixels are (x = column, y = row); ``H_21`` maps image-1 
   -> PairRegistration`` (truthy on success; ``.H_21``, ``.matches``, ``.fit``, ``.summary()``).
 * ``VisionConfig``: the ``[vision]`` configuration section.
 
+Invariant path and the matcher rule (:mod:`auvnav.vision.invariant`, beyond the paper): ``register_pair(f1, f2,
+config, *, predicted_H=None, predicted_rotation_rad=None) -> PairRegistration`` applies ``[vision] matcher``
+(``"paper"``, ``"invariant"``, ``"auto"``; ``.path`` says which served, ``.polish`` how the matches were refined);
+``register_invariant`` (ORB keypoints, ratio + mutual test, RANSAC/DLT/LM, then the paper chain on the pair
+warped by that fit), ``polish_registration`` (Lucas-Kanade refinement and refit), ``detect_oriented``,
+``match_descriptors``, ``lk_refine``, ``homography_rotation_scale``.
+
 Ego-motion (for the fusion filter):
 
 * ``camera_relative_motions(frames: CameraFrames, spec: CameraSpec, *, altimeter: AltimeterSamples,
@@ -76,12 +83,30 @@ from .homography import (
     refine_homography,
     symmetric_transfer_error,
 )
+from .invariant import (
+    OrientedFeatures,
+    detect_oriented,
+    homography_rotation_scale,
+    lk_refine,
+    match_descriptors,
+    polish_registration,
+    register_invariant,
+    register_pair,
+)
 from .loops import camera_loop_pairs
 from .matching import Matches, match_ncc
 from .mosaic import Mosaic, build_mosaic, chain_homographies
 from .register import Features, PairRegistration, detect_features, read_image, register_features, register_images
 
 __all__ = [
+    "OrientedFeatures",
+    "detect_oriented",
+    "homography_rotation_scale",
+    "lk_refine",
+    "match_descriptors",
+    "polish_registration",
+    "register_invariant",
+    "register_pair",
     "Mosaic",
     "build_mosaic",
     "camera_loop_pairs",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -64,6 +64,44 @@ class VisionConfig(BaseModel):
     )
     seed: int = Field(0, ge=0, description="seed of the RANSAC sampler")
 
+    # --- matcher choice and the invariant path (auvnav.vision.invariant) ---
+    matcher: Literal["paper", "invariant", "auto"] = Field(
+        "auto",
+        description="paper: Harris + NCC (Section II); invariant: oriented ORB keypoints, then the paper chain on the "
+        "warped pair; auto: the paper path first, the invariant one when it declines or the prior is beyond its reach",
+    )
+    paper_max_rotation_deg: float = Field(
+        30.0,
+        gt=0.0,
+        le=180.0,
+        description="auto: a prior (or a paper-path fit) turning the image more than this goes to the invariant path",
+    )
+    paper_max_scale: float = Field(
+        1.5, gt=1.0, description="auto: a prior (or paper-path fit) scaling beyond this (or 1/this): invariant path"
+    )
+    invariant_features: int = Field(1500, ge=50, le=20000, description="ORB keypoints per image (invariant path)")
+    invariant_ratio: float = Field(
+        0.85, gt=0.0, le=1.0, description="Lowe ratio test on the Hamming distances of the ORB descriptors"
+    )
+    invariant_sigma_px: float = Field(
+        2.0, gt=0.0, description="pixel sigma of the coarse ORB fit (keypoints on pyramid levels), px"
+    )
+    invariant_max_trials: int = Field(5000, ge=1, le=100000, description="RANSAC sample cap of the coarse ORB fit")
+    invariant_fine_disparity_px: float = Field(
+        16.0, gt=0.0, description="NCC search radius of the fine stage (the pair warped by the coarse fit), px"
+    )
+    polish: bool = Field(
+        True,
+        description="refine the inlier correspondences by Lucas-Kanade (on the pair warped by the first fit when it "
+        "turns or scales the image) and refit",
+    )
+    contrast: Literal["none", "clahe", "flatfield"] = Field(
+        "none",
+        description="contrast correction before the invariant path's detection: CLAHE, or division by a wide "
+        "low-pass (flat field)",
+    )
+    clahe_clip: float = Field(2.0, gt=0.0, le=40.0, description="CLAHE clip limit (contrast = clahe)")
+
     # --- loop closure (frames of the same floor seen again; auvnav.vision.loops) ---
     loop_closure: bool = Field(
         True, description="also register frames with earlier frames of the same floor patch (needs a trajectory)"
@@ -76,10 +114,29 @@ class VisionConfig(BaseModel):
         gt=0.0,
         le=0.8,
         description="largest horizontal distance between the two views on the trajectory, as a fraction of the "
-        "narrower side of the floor footprint",
+        "narrower side of the floor footprint (used only when loop_min_overlap = 0)",
+    )
+    loop_min_overlap: float = Field(
+        0.6,
+        ge=0.0,
+        le=1.0,
+        description="smallest fraction of a frame's floor footprint that the earlier frame's footprint covers, on the "
+        "trajectory (0: the centre-distance rule of loop_max_offset instead)",
     )
     loop_max_yaw_deg: float = Field(
-        15.0, gt=0.0, le=90.0, description="largest heading difference of the two views, deg"
+        180.0,
+        gt=0.0,
+        le=180.0,
+        description="largest heading difference of the two views, deg (180: any heading, the overlap decides)",
+    )
+    loop_prior_gate: float = Field(
+        0.5,
+        gt=0.0,
+        description="a loop registration whose translation differs from the prior's by more than this fraction of "
+        "the narrower footprint side, or whose rotation by more than loop_prior_gate_deg, is rejected",
+    )
+    loop_prior_gate_deg: float = Field(
+        10.0, gt=0.0, le=180.0, description="rotation gate of a loop registration against the prior, deg"
     )
     loop_spacing_s: float = Field(
         10.0, ge=0.0, description="shortest time between two loop closures (each keeps a filter clone alive), s"

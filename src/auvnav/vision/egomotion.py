@@ -37,7 +37,8 @@ from ..errors import DataError
 from ..types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount, RelativeMotions
 from .config import VisionConfig
 from .homography import HomographyFit, apply_homography
-from .register import Features, detect_features, read_image, register_features, undistort_points
+from .invariant import register_pair
+from .register import Features, detect_features, read_image, undistort_points
 
 __all__ = [
     "CameraMotionReport",
@@ -426,6 +427,10 @@ class CameraMotionReport:
         Failure reason per pair ("" when ok).
     ms : float
         Total wall time, ms.
+    scale : ndarray, shape (P,)
+        Scale of each pair's metric fit (NaN on failure).
+    path : tuple of str
+        The matcher that served each pair (``"paper"`` or ``"invariant"``, :func:`auvnav.vision.register_pair`).
     """
 
     t0: F64
@@ -438,6 +443,15 @@ class CameraMotionReport:
     reasons: tuple[str, ...]
     ms: float
     scale: F64 = field(default_factory=lambda: np.empty(0))
+    path: tuple[str, ...] = ()
+
+    def path_counts(self) -> dict[str, int]:
+        """Registered pairs by the matcher that served them, e.g. ``{"paper": 800, "invariant": 12}``."""
+        out: dict[str, int] = {}
+        for ok, p in zip(self.ok, self.path, strict=False):
+            if ok:
+                out[p] = out.get(p, 0) + 1
+        return out
 
     @property
     def n_pairs(self) -> int:
@@ -569,8 +583,22 @@ def merge_camera_motions(
         reasons=tuple(x for r in reps for x in r.reasons),
         ms=float(sum(r.ms for r in reps)),
         scale=np.concatenate([r.scale for r in reps]),
+        path=tuple(x for r in reps for x in r.path),
     )
     return rel, rep
+
+
+def _prior_check(delta: F64, prior: F64, height_m: float, spec: CameraSpec, cfg: VisionConfig) -> str:
+    """Why a loop registration disagrees with the prior beyond the gates ("" when it agrees)."""
+    side = height_m * min(spec.width / spec.fx, spec.height / spec.fy)
+    dt = float(np.hypot(delta[0] - prior[0], delta[1] - prior[1]))
+    dy = abs(math.degrees(math.remainder(float(delta[2] - prior[2]), 2 * math.pi)))
+    if dt > cfg.loop_prior_gate * side or dy > cfg.loop_prior_gate_deg:
+        return (
+            f"the registration disagrees with the prior by {dt:.2f} m / {dy:.1f} deg (gates "
+            f"{cfg.loop_prior_gate * side:.2f} m = vision.loop_prior_gate x footprint, {cfg.loop_prior_gate_deg:g} deg)"
+        )
+    return ""
 
 
 def camera_relative_motions(
@@ -589,6 +617,8 @@ def camera_relative_motions(
     pairs: slice | None = None,
     pair_frames: NDArray[np.int64] | None = None,
     source: str = "camera",
+    prior_rotation_rad: NDArray | None = None,
+    prior_motion: NDArray | None = None,
 ) -> tuple[RelativeMotions, CameraMotionReport]:
     """Relative-motion measurements of the vehicle from a camera sequence (paper Section II) for fusion.
 
@@ -633,6 +663,16 @@ def camera_relative_motions(
         the sequence; any other pair starts without one. ``every`` and ``pairs`` are then ignored.
     source : str
         ``source`` of the returned rows (``"camera_loop"`` for loop closures).
+    prior_rotation_rad : ndarray, shape (P,), optional
+        With ``pair_frames``: the heading change of each pair on the navigation prior, rad. Under ``[vision]
+        matcher = "auto"``, a pair turned beyond ``paper_max_rotation_deg`` goes to the invariant path directly
+        (:func:`auvnav.vision.register_pair`).
+    prior_motion : ndarray, shape (P, 3), optional
+        With ``pair_frames``: each pair's body motion ``(dx, dy, dyaw)`` on the navigation prior
+        (:func:`auvnav.vision.loops.loop_prior_motion`). A registration whose translation differs from it by more
+        than ``loop_prior_gate`` times the narrower side of the floor footprint, or whose rotation by more than
+        ``loop_prior_gate_deg``, is rejected (the geometric check of a loop closure: frames of another place that
+        happen to register, e.g. on a repetitive floor).
 
     Returns
     -------
@@ -666,6 +706,21 @@ def camera_relative_motions(
                     f"camera_relative_motions: pairs must be a slice with step 1, got {pairs!r}", field="pairs"
                 )
             pair_frames = pair_frames[pairs]
+    if prior_rotation_rad is not None:
+        prior_rotation_rad = np.asarray(prior_rotation_rad, dtype=np.float64).reshape(-1)
+        if prior_rotation_rad.shape[0] != len(pair_frames):
+            raise DataError(
+                f"camera_relative_motions: prior_rotation_rad has {prior_rotation_rad.shape[0]} values for "
+                f"{len(pair_frames)} pairs",
+                field="prior_rotation_rad",
+            )
+    if prior_motion is not None:
+        prior_motion = np.asarray(prior_motion, dtype=np.float64).reshape(-1, 3)
+        if prior_motion.shape[0] != len(pair_frames):
+            raise DataError(
+                f"camera_relative_motions: prior_motion has {prior_motion.shape[0]} rows for {len(pair_frames)} pairs",
+                field="prior_motion",
+            )
     idx = np.unique(pair_frames) if len(pair_frames) else np.zeros(0, np.int64)
     if attitude_sigma_rad is not None:
         att_sigma = float(attitude_sigma_rad)
@@ -719,6 +774,7 @@ def camera_relative_motions(
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
+    rep_path: list[str] = []
     prev_H: NDArray | None = None
     prev_i = -1
     total = len(pair_frames)
@@ -740,9 +796,10 @@ def camera_relative_motions(
             if last_use[f] == k:
                 feats.pop(f, None)
         prev_i = i
-        reg = register_features(prev_feat, feat, cfg, predicted_H=prev_H, camera=spec)
+        prot = None if prior_rotation_rad is None else float(prior_rotation_rad[k])
+        reg = register_pair(prev_feat, feat, cfg, predicted_H=prev_H, predicted_rotation_rad=prot, camera=spec)
         if not reg and prev_H is not None:
-            reg = register_features(prev_feat, feat, cfg, camera=spec)
+            reg = register_pair(prev_feat, feat, cfg, predicted_rotation_rad=prot, camera=spec)
         reason = "" if reg else str(getattr(reg.fit, "reason", "failed"))
         H = np.full((3, 3), np.nan)
         rms = math.nan
@@ -773,7 +830,9 @@ def camera_relative_motions(
                 except DataError as exc:
                     reason = str(exc)
                 else:
-                    good = True
+                    reason = "" if prior_motion is None else _prior_check(mm.delta, prior_motion[k], h1, spec, cfg)
+                    good = not reason
+                if good:
                     scale = mm.scale
                     rows_t0.append(t0)
                     rows_t1.append(t1)
@@ -789,6 +848,7 @@ def camera_relative_motions(
         rep_H.append(H)
         rep_reason.append(reason)
         rep_scale.append(scale)
+        rep_path.append(reg.path)
         if progress is not None:
             progress(k + 1, total)
     rel = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, source)
@@ -803,5 +863,6 @@ def camera_relative_motions(
         reasons=tuple(rep_reason),
         ms=1e3 * (time.perf_counter() - t_start),
         scale=np.array(rep_scale, dtype=np.float64),
+        path=tuple(rep_path),
     )
     return rel, report

@@ -21,9 +21,10 @@ from ..errors import DataError
 from ..types import CameraFrames, CameraSpec
 from .config import VisionConfig
 from .homography import apply_homography
-from .register import detect_features, read_image, register_features
+from .invariant import register_pair
+from .register import detect_features, read_image
 
-__all__ = ["Mosaic", "build_mosaic", "chain_homographies"]
+__all__ = ["Mosaic", "build_mosaic", "chain_homographies", "pose_floor_homographies"]
 
 F64 = NDArray[np.float64]
 
@@ -46,6 +47,9 @@ class Mosaic:
         Canvas pixels per reference-frame pixel (<= 1; < 1 when the canvas was bounded).
     failed_pairs : int
         Pairs whose registration failed (bridged by the previous pair's motion).
+    dropped : int
+        Frames left out because their placement maps part of the drawn region to infinity (or behind the camera)
+        or blows it up beyond ``MAX_BLOWUP`` times the median frame's canvas area.
     """
 
     image: NDArray[np.uint8]
@@ -54,6 +58,7 @@ class Mosaic:
     frames: NDArray[np.int64]
     scale: float
     failed_pairs: int
+    dropped: int = 0
 
     def centres(self, shape: tuple[int, int]) -> F64:
         """Canvas positions (N, 2) of the centres of frames of shape (H, W): the camera track in pixels."""
@@ -83,6 +88,39 @@ def chain_homographies(H_pairs: NDArray) -> F64:
     return np.stack(out)
 
 
+MAX_BLOWUP = 25.0  # a frame drawn larger than this many times the median frame area is a degenerate placement
+
+
+def pose_floor_homographies(spec: CameraSpec, pos_n: NDArray, att, height_m: NDArray) -> F64:
+    """Homographies (N, 3, 3) from each frame's ideal pixels to the floor's (north, east) in metres, from poses.
+
+    For frame ``k`` with vehicle position ``p_k`` (N, 3; NED, m), attitude ``R_nb,k`` (scipy Rotation, N) and
+    camera height ``h_k`` above a flat floor (N,; m): the pixel's ray ``K^-1 [u, v, 1]`` turned into the level
+    heading frame (``R_lb(roll, pitch) R_bc``) meets the floor at ``h_k (r_x, r_y) / r_z`` (the back-projection
+    of :func:`auvnav.vision.floor_points`), which the yaw turns into north/east about the camera centre
+    ``p_k + R_nb,k r_bc``. As one projective map: ``G_k = [[R(yaw), c], [0, 1]] diag(h, h, 1) R_lc K^-1``
+    (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., eq. 8.1: a plane's image is a homography of it).
+    ``G_(k+1)^-1 G_k`` is the pair homography of frames ``k`` and ``k + 1`` implied by the poses; ``G_k`` itself
+    places frame ``k`` on the floor for :func:`build_mosaic` (``placements=``), with no chain.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rpy = att.as_euler("ZYX")[:, ::-1]  # roll, pitch, yaw
+    Kinv = np.linalg.inv(spec.K)
+    R_bc = spec.mount.R_bs
+    pos = np.asarray(pos_n, dtype=np.float64)
+    c_n = pos[:, :2] + att.apply(np.asarray(spec.mount.r_b, dtype=np.float64))[:, :2]
+    h = np.asarray(height_m, dtype=np.float64)
+    out = np.empty((pos.shape[0], 3, 3))
+    for k in range(pos.shape[0]):
+        r, p, y = (float(v) for v in rpy[k])
+        R_lc = (Rotation.from_euler("ZYX", [0.0, p, r]) * R_bc).as_matrix()
+        cy, sy = np.cos(y), np.sin(y)
+        T = np.array([[cy, -sy, c_n[k, 0]], [sy, cy, c_n[k, 1]], [0.0, 0.0, 1.0]])
+        out[k] = T @ np.diag([h[k], h[k], 1.0]) @ R_lc @ Kinv
+    return out
+
+
 def _feather(h: int, w: int) -> NDArray[np.float32]:
     x = np.minimum(np.arange(1, w + 1), np.arange(w, 0, -1)).astype(np.float32)
     y = np.minimum(np.arange(1, h + 1), np.arange(h, 0, -1)).astype(np.float32)
@@ -102,6 +140,7 @@ def build_mosaic(
     roi: tuple[int, int, int, int] | None = None,
     camera: CameraSpec | None = None,
     progress: Callable[[int, int], None] | None = None,
+    placements: NDArray | None = None,
 ) -> Mosaic:
     """Warp a sequence of frames into one mosaic (paper Section II-D).
 
@@ -111,7 +150,7 @@ def build_mosaic(
         The frames, in order.
     homographies : ndarray, shape (M - 1, 3, 3), optional
         Pair homographies ``H_(k-1,k)`` between consecutive *used* frames (``every``-th); estimated with the
-        pipeline of :func:`~auvnav.vision.register.register_features` when omitted (a failed pair reuses the
+        rule of :func:`~auvnav.vision.invariant.register_pair` when omitted (a failed pair reuses the
         previous pair's homography, or the identity).
     config : VisionConfig, optional
         Pipeline settings when homographies are estimated.
@@ -135,15 +174,22 @@ def build_mosaic(
         (given ``homographies`` must then be in ideal pixels too, as ``CameraMotionReport.H_21`` are).
     progress : callable, optional
         ``progress(done, total)``.
+    placements : ndarray, shape (M, 3, 3), optional
+        Each used frame's own homography onto the mosaic plane (e.g. :func:`pose_floor_homographies`, floor metres,
+        with ``reference`` turning metres into canvas pixels): no pair homographies are chained (``homographies``
+        must then be omitted).
 
     Returns
     -------
     Mosaic
+        Frames whose placement maps part of the drawn region to infinity, behind the camera, or to more than
+        ``MAX_BLOWUP`` times the median frame's area are left out (``dropped``), so a bad pair or a frame looking
+        at the horizon cannot make the whole mosaic fail.
 
     Raises
     ------
     DataError
-        No frames, a homography array of the wrong shape, or a chain that maps a frame to infinity.
+        No frames, a homography array of the wrong shape, or no frame left to draw.
     """
     if every < 1:
         raise DataError(f"build_mosaic: every must be >= 1, got {every}", field="every")
@@ -173,16 +219,24 @@ def build_mosaic(
 
     first = ideal(raw_first)
     failed = 0
-    if homographies is None:
+    if placements is not None:
+        P = np.asarray(placements, dtype=np.float64)
+        if homographies is not None or P.shape != (len(used), 3, 3):
+            raise DataError(
+                f"build_mosaic: placements shape {P.shape}, expected ({len(used)}, 3, 3), and no homographies",
+                field="placements",
+            )
+        H_pairs = None
+    elif homographies is None:
         cfg = config or VisionConfig()
         pairs = []
         prev_f = detect_features(raw_first, cfg, mask=mask)
         last = np.eye(3)
         for k in range(1, len(used)):
             f = detect_features(get(int(used[k])), cfg, mask=mask)
-            reg = register_features(prev_f, f, cfg, predicted_H=last, camera=camera)
+            reg = register_pair(prev_f, f, cfg, predicted_H=last, camera=camera)
             if not reg:
-                reg = register_features(prev_f, f, cfg, camera=camera)
+                reg = register_pair(prev_f, f, cfg, camera=camera)
             if reg and reg.H_21 is not None:
                 last = reg.H_21
             else:
@@ -199,7 +253,7 @@ def build_mosaic(
                 f"build_mosaic: homographies shape {H_pairs.shape}, expected ({len(used) - 1}, 3, 3)",
                 field="homographies",
             )
-    T = chain_homographies(H_pairs)
+    T = chain_homographies(H_pairs) if H_pairs is not None else P
     if reference is not None:
         Rf = np.asarray(reference, dtype=np.float64)
         if Rf.shape != (3, 3) or not np.all(np.isfinite(Rf)):
@@ -209,16 +263,26 @@ def build_mosaic(
     if not (0 <= rx0 < rx1 <= w and 0 <= ry0 < ry1 <= h):
         raise DataError(f"build_mosaic: roi {roi} must satisfy 0 <= x0 < x1 <= {w} and 0 <= y0 < y1 <= {h}")
     box = np.array([[rx0, ry0], [rx1 - 1, ry0], [rx1 - 1, ry1 - 1], [rx0, ry1 - 1]], dtype=np.float64)
-    pts = []
+    pts, keep = [], []
     for k in range(T.shape[0]):
         q = box @ T[k][:, :2].T + T[k][:, 2]
-        if np.any(q[:, 2] <= 1e-9):
-            raise DataError(
-                f"build_mosaic: the homography chain maps frame {int(used[k])} to infinity "
-                "(part of the frame above the horizon: restrict roi)"
-            )
-        pts.append(q[:, :2] / q[:, 2:3])
-    allp = np.concatenate(pts)
+        w_ok = np.all(np.isfinite(q)) and np.all(q[:, 2] > 1e-9 * np.abs(q[:, :2]).max(initial=1.0))
+        pts.append(q[:, :2] / q[:, 2:3] if w_ok else np.full((4, 2), np.nan))
+        keep.append(bool(w_ok and np.all(np.isfinite(pts[-1]))))
+    keep_a = np.array(keep)
+    area = np.array(
+        [abs(float(cv2.contourArea(p.astype(np.float32)))) if ok else np.nan for p, ok in zip(pts, keep, strict=True)]
+    )
+    if keep_a.any():
+        med = float(np.nanmedian(area[keep_a]))
+        keep_a &= area <= MAX_BLOWUP * max(med, 1e-12)
+    if not keep_a.any():
+        raise DataError(
+            "build_mosaic: every frame's placement maps part of it to infinity (part of the frame above the "
+            "horizon: restrict roi)"
+        )
+    dropped = int((~keep_a).sum())
+    allp = np.concatenate([p for p, ok in zip(pts, keep_a, strict=True) if ok])
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     span = float(max(hi[0] - lo[0], hi[1] - lo[1])) + 1.0
     s = min(1.0, (max_size_px - 1) / span)
@@ -233,6 +297,8 @@ def build_mosaic(
     shift = np.array([[1.0, 0.0, rx0], [0.0, 1.0, ry0], [0.0, 0.0, 1.0]])
     C = S[None] @ T
     for k in range(C.shape[0]):
+        if not keep_a[k]:
+            continue
         im = first if k == 0 else ideal(get(int(used[k])))
         if im.shape[:2] != (h, w):
             raise DataError(f"build_mosaic: frame {int(used[k])} has shape {im.shape[:2]}, expected {(h, w)}")
@@ -264,4 +330,4 @@ def build_mosaic(
     out[cov] = acc[cov] / wsum[cov][:, None]
     img = np.clip(np.rint(out), 0, 255).astype(np.uint8)
     img = img if colour else img[:, :, 0]
-    return Mosaic(img, cov, C, used, float(s), failed)
+    return Mosaic(img, cov, C[keep_a], used[keep_a], float(s), failed, dropped)

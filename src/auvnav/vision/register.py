@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -102,12 +102,22 @@ class Features:
         The image the NCC windows are taken from (LoG band-passed when the pre-filter is on).
     ms : float
         Time spent, milliseconds.
+    raw : ndarray of uint8, shape (H, W), optional
+        The grey input image (the invariant path detects its oriented keypoints there and warps it).
+    mask : ndarray of bool, shape (H, W), optional
+        The detection mask given.
+    cache : dict
+        Per-frame results computed on demand (the invariant path's oriented keypoints), so that a sequence
+        computes them once per frame.
     """
 
     xy: NDArray[np.float64]
     strength: NDArray[np.float64]
     image: NDArray[np.float32]
     ms: float
+    raw: NDArray[np.uint8] | None = None
+    mask: NDArray[np.bool_] | None = None
+    cache: dict = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
         return int(self.xy.shape[0])
@@ -131,6 +141,15 @@ class PairRegistration:
         Truthy with ``fit.H_21`` (image-1 pixels to image-2 pixels), or falsy with ``fit.reason``.
     ms : float
         Wall time of the whole pair (both detections included when run by :func:`register_images`), ms.
+    path : str
+        Which matcher served the pair: ``"paper"`` (Harris + NCC, Section II) or ``"invariant"`` (oriented
+        keypoints, :mod:`auvnav.vision.invariant`).
+    tried : tuple of str
+        The paths tried, in order (``("paper", "invariant")`` when the paper path declined under ``auto``).
+    polish : str
+        How the final correspondences were refined: ``"none"``, ``"lk"`` (Lucas-Kanade from the first fit's
+        matches) or ``"warp"`` (NCC and Lucas-Kanade on image 2 warped by the first fit);
+        :func:`auvnav.vision.invariant.polish_registration`.
     """
 
     features1: Features
@@ -138,6 +157,9 @@ class PairRegistration:
     matches: Matches
     fit: HomographyFit | HomographyFailure
     ms: float
+    path: str = "paper"
+    tried: tuple[str, ...] = ("paper",)
+    polish: str = "none"
 
     def __bool__(self) -> bool:
         return bool(self.fit)
@@ -160,6 +182,9 @@ class PairRegistration:
             "inliers": self.n_inliers,
             "ms": round(self.ms, 3),
             "corners": [len(self.features1), len(self.features2)],
+            "path": self.path,
+            "tried": list(self.tried),
+            "polish": self.polish,
         }
         if isinstance(self.fit, HomographyFit):
             out["rms_px"] = round(self.fit.report.rms_px, 4)
@@ -217,7 +242,18 @@ def detect_features(image: NDArray, config: VisionConfig | None = None, *, mask:
         mask=mask,
         response=R,
     )
-    return Features(xy=xy, strength=s, image=filt, ms=1e3 * (time.perf_counter() - t0))
+    m = None if mask is None else np.asarray(mask, dtype=bool)
+    return Features(xy=xy, strength=s, image=filt, ms=1e3 * (time.perf_counter() - t0), raw=_grey_u8(im), mask=m)
+
+
+def _grey_u8(im: NDArray) -> NDArray[np.uint8]:
+    """The detector's grey input as uint8 (kept as is when it is one; else 0-255 values rounded, or stretched)."""
+    if im.dtype == np.uint8:
+        return im
+    lo, hi = float(im.min()), float(im.max())
+    if lo >= 0.0 and hi <= 255.0:
+        return np.rint(im).astype(np.uint8)
+    return cv2.normalize(im, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
 
 
 def _match_and_fit(
@@ -320,8 +356,12 @@ def register_images(
     mask2: NDArray | None = None,
     rng: int | np.random.Generator | None = None,
     camera: CameraSpec | None = None,
+    predicted_rotation_rad: float | None = None,
 ) -> PairRegistration:
-    """Register image 1 to image 2: the homography ``H_21`` of paper Section II from two images.
+    """Register image 1 to image 2: the homography ``H_21`` from two images, by the ``[vision] matcher`` rule.
+
+    ``matcher = "paper"`` is the chain of paper Section II (LoG, Harris, NCC, RANSAC); ``"invariant"`` and
+    ``"auto"`` (the default: the paper chain first) are :func:`auvnav.vision.invariant.register_pair`'s.
 
     Parameters
     ----------
@@ -334,14 +374,18 @@ def register_images(
         RANSAC seed (``config.seed`` when omitted).
     camera : CameraSpec, optional
         Undistort the matches first (see :func:`register_features`).
+    predicted_rotation_rad : float, optional
+        Prior heading change between the frames (``auto``: beyond the paper path's reach, the invariant path).
 
     Returns
     -------
     PairRegistration
         Falsy (``fit.reason`` set) when no homography could be found; ``ms`` is the whole pipeline.
     """
+    from .invariant import register_pair  # (it builds on this module)
+
     t0 = time.perf_counter()
     f1 = detect_features(image1, config, mask=mask1)
     f2 = detect_features(image2, config, mask=mask2)
-    r = register_features(f1, f2, config, rng=rng, camera=camera)
-    return PairRegistration(f1, f2, r.matches, r.fit, 1e3 * (time.perf_counter() - t0))
+    r = register_pair(f1, f2, config, rng=rng, camera=camera, predicted_rotation_rad=predicted_rotation_rad)
+    return PairRegistration(f1, f2, r.matches, r.fit, 1e3 * (time.perf_counter() - t0), r.path, r.tried, r.polish)

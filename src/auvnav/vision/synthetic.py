@@ -16,7 +16,16 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-__all__ = ["FloorTexture", "camera_pose", "floor_homography", "floor_to_image", "make_texture", "render_view"]
+__all__ = [
+    "FloorTexture",
+    "PlantedPair",
+    "camera_pose",
+    "floor_homography",
+    "floor_to_image",
+    "make_texture",
+    "planted_pair",
+    "render_view",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,3 +168,90 @@ def floor_homography(
     G2 = floor_to_image(texture, K, *pose2)
     H = G2 @ np.linalg.inv(G1)
     return H / H[2, 2]
+
+
+@dataclass(frozen=True, eq=False)
+class PlantedPair:
+    """Two views of a textured floor with the exact homography between them (:func:`planted_pair`).
+
+    Attributes
+    ----------
+    image1, image2 : ndarray of uint8, shape (H, W)
+    mask1, mask2 : ndarray of bool, shape (H, W)
+        True where the view sees the texture (False where it looks past the texture's edge).
+    H_21 : ndarray, shape (3, 3)
+        Image-1 pixels to image-2 pixels, exact (the floor-induced homography of the two camera poses).
+    """
+
+    image1: NDArray[np.uint8]
+    image2: NDArray[np.uint8]
+    mask1: NDArray[np.bool_]
+    mask2: NDArray[np.bool_]
+    H_21: NDArray[np.float64]
+
+
+def _coverage(texture: FloorTexture, K: NDArray, pose: tuple[NDArray, Rotation], size: tuple[int, int]) -> NDArray:
+    G = floor_to_image(texture, K, *pose)
+    ones = np.full(texture.image.shape[:2], 255, np.uint8)
+    m = cv2.warpPerspective(ones, G, size, flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+    return cv2.erode(m, np.ones((7, 7), np.uint8)) > 0
+
+
+def planted_pair(
+    texture: FloorTexture,
+    *,
+    rotation_deg: float = 0.0,
+    scale: float = 1.0,
+    tilt_deg: float = 0.0,
+    focal_px: float = 520.0,
+    size: tuple[int, int] = (640, 480),
+    noise_sigma: float = 2.0,
+    gain: float = 1.0,
+    rng: int | np.random.Generator | None = None,
+) -> PlantedPair:
+    """A viewpoint change over the floor with exact ground truth: in-plane rotation, scale and perspective tilt.
+
+    View 1 looks straight down at the texture's centre from the height at which one image pixel covers one texture
+    pixel (``focal_px * res_m``). View 2 looks at the same floor point, turned by ``rotation_deg`` about the
+    vertical, from ``1 / scale`` of that distance (the floor appears ``scale`` times larger at the image centre),
+    and pitched by ``tilt_deg`` along an arc about that point (the floor is seen obliquely: a perspective change
+    as from a camera mounted at that tilt). Both are rendered by :func:`render_view` with independent noise; the
+    homography is :func:`floor_homography` of the two poses, so it is exact.
+
+    Parameters
+    ----------
+    texture : FloorTexture
+        The floor (a real image placed on the floor plane works too: its pixels are the floor's).
+    rotation_deg, scale, tilt_deg : float
+        The viewpoint change of view 2 relative to view 1.
+    focal_px : float
+        Focal length of the pinhole camera, pixels (520 px: 63 deg across 640 px).
+    size : (int, int)
+        (width, height) of both views.
+    noise_sigma, gain : float
+        Grey-level noise of both views; brightness gain of view 2.
+    rng : int or Generator, optional
+
+    Returns
+    -------
+    PlantedPair
+    """
+    gen = np.random.default_rng(rng)
+    w, h = size
+    K = np.array([[focal_px, 0.0, (w - 1) / 2.0], [0.0, focal_px, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+    th, tw = texture.image.shape[:2]
+    target = texture.A @ np.array([(tw - 1) / 2.0, (th - 1) / 2.0, 1.0])
+    height = focal_px * texture.res_m
+    # camera axes in n: x east, y south, z down (nadir, heading north), then the yaw and the tilt about camera x
+    R0 = Rotation.from_matrix(np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
+    R1 = R0
+    R2 = Rotation.from_euler("z", np.radians(rotation_deg)) * R0 * Rotation.from_euler("x", np.radians(tilt_deg))
+    p1 = target - height * R1.apply([0.0, 0.0, 1.0])
+    p2 = target - (height / float(scale)) * R2.apply([0.0, 0.0, 1.0])
+    pose1, pose2 = (p1, R1), (p2, R2)
+    im1 = render_view(texture, K, *pose1, size, noise_sigma=noise_sigma, rng=gen)
+    im2 = render_view(texture, K, *pose2, size, noise_sigma=noise_sigma, gain=gain, rng=gen)
+    return PlantedPair(
+        im1, im2, _coverage(texture, K, pose1, size), _coverage(texture, K, pose2, size),
+        floor_homography(texture, K, pose1, pose2),
+    )  # fmt: skip
