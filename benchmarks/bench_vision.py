@@ -315,7 +315,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="short run (CI smoke)")
     ap.add_argument(
-        "--only", choices=("accuracy", "subvo", "speed", "loops", "planted", "survey"), help="run one part only"
+        "--only",
+        choices=("accuracy", "subvo", "speed", "loops", "planted", "survey", "contrast"),
+        help="run one part only",
     )
     ap.add_argument("--planted-seeds", type=int, default=2, help="noise seeds per planted viewpoint change")
     ap.add_argument("--loop-seeds", default="0,1,2", help="seeds of the loop-closure missions (--only loops)")
@@ -338,6 +340,8 @@ def main() -> None:
         loops([int(x) for x in args.loop_seeds.split(",")])
     if args.only in (None, "planted"):
         planted(args.planted_seeds if not args.quick else 1, args.quick)
+    if args.only == "contrast":
+        contrast(args.planted_seeds)
     if args.only == "survey":  # 600 s simulated lawnmower per seed: only on request
         survey([int(x) for x in args.loop_seeds.split(",")])
     if args.only in (None, "speed"):
@@ -480,6 +484,48 @@ PLANTED = (
     + [(0, 1.0, t) for t in (10, 20, 30, 40)]
     + [(90, 1.3, 20.0), (180, 0.7, 30.0), (135, 1.6, 40.0)]
 )
+
+
+def _dim(im: np.ndarray, centre: tuple[float, float]) -> np.ndarray:
+    """Low contrast (0.35 of the texture's) under a light whose cone falls off from ``centre`` (sigma 300 px)."""
+    h, w = im.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    f = im.astype(np.float32)
+    f = 110.0 + 0.35 * (f - f.mean())
+    g = np.exp(-((xx - centre[0]) ** 2 + (yy - centre[1]) ** 2) / (2 * 300.0**2))
+    return np.clip(f * (0.35 + 0.65 * g), 0, 255).astype(np.uint8)
+
+
+def contrast(seeds: int) -> None:
+    """vision.contrast (none / clahe / flatfield) on planted viewpoint changes, plain and dimmed (low contrast and a
+    light cone falling off differently in the two views): failures and median corner error of ours (auto), SIFT
+    for reference."""
+    from auvnav.vision.synthetic import planted_pair
+
+    srcs = planted_sources(False)
+    changes = [(90, 1.0, 0.0), (180, 0.7, 0.0), (45, 1.4, 20.0), (135, 1.0, 30.0), (30, 0.6, 0.0), (150, 1.25, 0.0)]
+    print(f"\n## vision.contrast on {len(changes)} planted changes x {len(srcs)} floors x {seeds} seeds")
+    print("| images | method | failures | median corner error px | median ms |")
+    print("|---|---|---|---|---|")
+    methods = [(f"ours, contrast={c}", Ours(VisionConfig(contrast=c))) for c in ("none", "clahe", "flatfield")]
+    methods.append(("SIFT", PeerSIFT()))
+    for dim in (False, True):
+        for label, m in methods:
+            e, ts = [], []
+            for _, tex in srcs:
+                for seed in range(seeds):
+                    for k, (rot, sc, tilt) in enumerate(changes):
+                        P = planted_pair(tex, rotation_deg=rot, scale=sc, tilt_deg=tilt, rng=100 * seed + k)
+                        a, b = P.image1, P.image2
+                        if dim:
+                            a, b = _dim(a, (100.0, 100.0)), _dim(b, (540.0, 380.0))
+                        t0 = time.perf_counter()
+                        H = m(a, b, P.mask1, P.mask2)
+                        ts.append(1e3 * (time.perf_counter() - t0))
+                        e.append(corner_error(H, P.H_21))
+            e = np.array(e)
+            print(f"| {'dimmed' if dim else 'plain'} | {label} | {int((~np.isfinite(e)).sum())} of {e.size} | "
+                  f"{np.median(e):.3f} | {np.median(ts):.0f} |", flush=True)  # fmt: skip
 
 
 def planted(seeds: int, quick: bool) -> None:

@@ -39,7 +39,17 @@ from numpy.typing import NDArray
 
 from ..types import CameraSpec
 from .config import VisionConfig
-from .homography import HomographyFailure, HomographyFit, apply_homography, dlt_homography, estimate_homography
+from .homography import (
+    CHI2_2DOF_95,
+    FitReport,
+    HomographyFailure,
+    HomographyFit,
+    apply_homography,
+    dlt_homography,
+    estimate_homography,
+    refine_homography,
+    symmetric_transfer_error,
+)
 from .matching import Matches
 from .register import Features, PairRegistration, detect_features, register_features, undistort_points
 
@@ -326,7 +336,7 @@ def _mirrored(H: F64, shape: tuple[int, int]) -> bool:
     return bool(np.linalg.det(A) <= 0.0)
 
 
-def _near_translation(H: F64, shape: tuple[int, int], tol: float = 0.03) -> bool:
+def _near_translation(H: F64, shape: tuple[int, int], tol: float = 0.05) -> bool:
     """Whether ``H`` is locally a translation everywhere in the image (Jacobian within ``tol`` of the identity)."""
     h, w = shape
     for x, y in ((0.0, 0.0), (w - 1.0, 0.0), (w - 1.0, h - 1.0), (0.0, h - 1.0), ((w - 1) / 2.0, (h - 1) / 2.0)):
@@ -385,8 +395,13 @@ def polish_registration(
         b2, ok = lk_refine(_bandpass_u8(f1), _bandpass_u8(f2), a, b, half_window=cfg.ncc_half_window_px + 2)
         p1, p2 = a[ok], b2[ok]
         idx = np.flatnonzero(ok).astype(np.int64)
-        score = np.ones(idx.size)
-        how = "lk"
+        if camera is not None and np.any(camera.dist):
+            p1, p2 = undistort_points(p1, camera), undistort_points(p2, camera)
+        # the first fit's inliers, moved by LK: no new outliers to sample away, so DLT + LM on them directly
+        fit_lk = _fit_all(p1, p2, cfg)
+        if fit_lk is None:
+            return None
+        return Matches(idx, idx, p1, p2, np.ones(idx.size)), fit_lk, "lk"
     else:
         out = _warp_stage(f1, f2, Hd, cfg, seed)
         if out is None:
@@ -410,6 +425,41 @@ def polish_registration(
     if not isinstance(fit, HomographyFit):
         return None
     return Matches(idx, idx, p1, p2, score), fit, how
+
+
+def _fit_all(p1: F64, p2: F64, cfg: VisionConfig) -> HomographyFit | None:
+    """DLT + LM (symmetric transfer error) on correspondences that are inliers already; the threshold drops the
+    few that the refinement moved away, and the fit is redone once without them."""
+    need = max(cfg.min_inliers, 4)
+    if p1.shape[0] < need:
+        return None
+    t = math.sqrt(CHI2_2DOF_95) * cfg.sigma_px
+    mask = np.ones(p1.shape[0], bool)
+    H = None
+    refined = False
+    for _ in range(2):
+        if mask.sum() < need:
+            return None
+        H = dlt_homography(p1[mask], p2[mask])
+        refined = False
+        if cfg.refine and mask.sum() >= 5:
+            Hr, c0, c1 = refine_homography(H, p1[mask], p2[mask])
+            if np.all(np.isfinite(Hr)) and c1 <= c0:
+                H, refined = Hr, True
+        d2 = symmetric_transfer_error(H, p1, p2)
+        new = d2 < t * t
+        if np.array_equal(new, mask):
+            break
+        mask = new
+    assert H is not None
+    k = int(mask.sum())
+    if k < need:
+        return None
+    err = np.sqrt(d2)
+    rep = FitReport(p1.shape[0], k, 0, 0, t, float(np.sqrt(np.mean(d2[mask]))), refined)
+    mask.setflags(write=False)
+    err.setflags(write=False)
+    return HomographyFit(H_21=H, inliers=mask, errors_px=err, report=rep)
 
 
 def _warp_stage(
@@ -477,8 +527,9 @@ def _warp_into(
 
 def _u8_bandpass(img: NDArray[np.float32]) -> NDArray[np.uint8]:
     """A band-passed float image as uint8 about 128, scaled by its own spread (gain-invariant)."""
-    sd = float(img.std()) or 1.0
-    return np.clip(128.0 + (24.0 / sd) * img, 0, 255).astype(np.uint8)
+    _, sd = cv2.meanStdDev(img)
+    k = 24.0 / (float(sd[0, 0]) or 1.0)
+    return cv2.addWeighted(img, k, img, 0.0, 128.0, dtype=cv2.CV_8U)  # saturating: 128 + k img, clipped to 0-255
 
 
 def lk_refine(
