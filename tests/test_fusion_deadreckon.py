@@ -87,3 +87,22 @@ def test_relative_chain_composes_the_truths_motions(sim):
     # the compounded covariance grows along the chain
     var = res.trajectory.pos_cov_n[:, 0, 0] + res.trajectory.pos_cov_n[:, 1, 1]
     assert var[-1] > var[1] > 0 and res.accepted["sonar"] == len(rel)
+
+
+def test_relative_chain_bridges_a_gap(sim):
+    tr = sim.truth
+    k = np.arange(0, len(tr), 40)[:8]
+    t0, t1 = tr.t[k[:-1]], tr.t[k[1:]]
+    d = np.tile([0.5, 0.0, 0.0], (len(t0), 1))
+    cov = np.tile(np.diag([0.01, 0.01, 1e-4]), (len(t0), 1, 1))
+    keep = np.array([0, 1, 2, 4, 5, 6])  # the pair 2 -> 3 did not register
+    rel = RelativeMotions(t0[keep], t1[keep], d[keep], cov[keep], source="camera")
+    prob = dataclasses.replace(build_problem(sim, sensors=["depth"]), relative=(rel,), sensors=("depth", "camera"))
+    res = estimate(prob, backend="relative_chain")
+    assert res.reasons["camera"] == {"gap": 1} and res.accepted["camera"] == 6
+    var = res.trajectory.pos_cov_n[:, 0, 0]
+    i = int(np.flatnonzero(np.isclose(res.trajectory.t, t0[4]))[0])
+    # held across the gap, its uncertainty grown by init_vel_sigma_m_s times the gap
+    assert np.allclose(res.trajectory.pos_n[i, :2], res.trajectory.pos_n[i - 1, :2])
+    gap = t0[4] - t1[2]
+    assert var[i] - var[i - 1] == pytest.approx((0.05 * gap) ** 2, rel=1e-6)

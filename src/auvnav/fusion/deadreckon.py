@@ -15,8 +15,10 @@ Both register themselves as backends of :mod:`auvnav.fusion.backends` (``"dead_r
     DVL lever-arm term uses the compass yaw rate.
 ``relative_chain``
     The relative motions of one front end (sonar or camera odometry, rows whose ``t0`` is the previous ``t1``)
-    composed in SE(2) from the start pose, the covariance compounded with the composition Jacobians; the down
-    coordinate from the depth sensor when there is one (else 0). Loop closures are not used by the chain.
+    composed in SE(2) from the start pose, the covariance compounded with the composition Jacobians; across a gap
+    (pairs that did not register) the pose is held and its uncertainty grows (``init_vel_sigma_m_s`` times the
+    gap, ``init_yaw_sigma_deg``); the down coordinate from the depth sensor when there is one (else 0). Loop
+    closures are not used by the chain.
 """
 
 from __future__ import annotations
@@ -244,10 +246,20 @@ def relative_chain_backend(problem: EstimationProblem) -> FusionResult:
     ts, poses, covs = [t0], [pose.copy()], [P.copy()]
     t_prev = t0
     for i in range(len(rm)):
-        if abs(rm.t0[i] - t_prev) > 1e-6:
+        if rm.t0[i] < t_prev - 1e-6:  # overlaps the chain (another frame step): not a link of it
             tally.reasons.setdefault(rm.source, {})
             tally.reasons[rm.source]["not_chained"] = tally.reasons[rm.source].get("not_chained", 0) + 1
             continue
+        if rm.t0[i] > t_prev + 1e-6:
+            # a gap (pairs that did not register): the pose is held across it and its uncertainty grows by the
+            # distance the vehicle may have covered at init_vel_sigma_m_s
+            gap = float(rm.t0[i] - t_prev)
+            P = P + np.diag([(cfg.init_vel_sigma_m_s * gap) ** 2] * 2 + [(cfg.init_yaw_sigma_deg * DEG) ** 2])
+            tally.reasons.setdefault(rm.source, {})
+            tally.reasons[rm.source]["gap"] = tally.reasons[rm.source].get("gap", 0) + 1
+            ts.append(float(rm.t0[i]))
+            poses.append(pose.copy())
+            covs.append(0.5 * (P + P.T))
         d = rm.delta[i]
         c, s = math.cos(pose[2]), math.sin(pose[2])
         J0 = np.array([[1.0, 0.0, -s * d[0] - c * d[1]], [0.0, 1.0, c * d[0] - s * d[1]], [0.0, 0.0, 1.0]])
@@ -258,7 +270,7 @@ def relative_chain_backend(problem: EstimationProblem) -> FusionResult:
         ts.append(t_prev)
         poses.append(pose.copy())
         covs.append(0.5 * (P + P.T))
-    tally.used(rm.source, len(ts) - 1)
+    tally.used(rm.source, len(ts) - 1 - tally.reasons.get(rm.source, {}).get("gap", 0))
     t = np.asarray(ts)
     xy = np.asarray(poses)
     cv = np.asarray(covs)
