@@ -42,7 +42,7 @@ def test_the_estimator_follows_the_sensors():
     assert choose_estimator(("dvl", "heading", "depth"), "eskf")[0] == "dead_reckoning"
     assert choose_estimator(("dvl", "attitude"), "eskf")[0] == "dead_reckoning"
     assert choose_estimator(("sonar", "depth"), "eskf")[0] == "relative_chain"
-    assert "free inertial" in choose_estimator(("imu",), "eskf")[1]
+    assert choose_estimator(("imu",), "eskf")[0] == "ahrs"
 
 
 def test_dvl_dead_reckoning_is_consistent_and_fixes_bound_it(sim):

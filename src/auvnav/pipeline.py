@@ -278,8 +278,7 @@ def choose_estimator(used: tuple[str, ...], backend: str, *, root: Any = None) -
 
     An IMU with any aiding: the configured backend (``[fusion] backend``), an aided INS. No IMU: DVL dead
     reckoning with propagated covariance when a DVL and a heading (compass, or AHRS yaw) are selected; else the
-    relative-motion chain of the sonar or camera odometry. An IMU alone is free inertial navigation (nothing
-    bounds the position).
+    relative-motion chain of the sonar or camera odometry. An IMU alone: the attitude-only AHRS (``"ahrs"``).
 
     Raises
     ------
@@ -293,7 +292,7 @@ def choose_estimator(used: tuple[str, ...], backend: str, *, root: Any = None) -
     if "imu" in used:
         if aiding or rel:
             return backend, f"{backend}: IMU-aided INS ({', '.join(aiding + rel)})"
-        return backend, f"{backend}: free inertial navigation (IMU alone: the position drifts without bound)"
+        return "ahrs", "ahrs: attitude only (IMU alone: gyro levelled by the accelerometer; position not estimated)"
     if "dvl" in used and ("heading" in used or "attitude" in used):
         extra = [s for s in aiding if s not in ("dvl",)]
         return "dead_reckoning", f"dead_reckoning: DVL + {' + '.join(extra)} with propagated covariance (no IMU)"

@@ -27,6 +27,7 @@ BACKEND_MODULES: dict[str, str] = {
     "dead_reckoning": "auvnav.fusion.deadreckon",
     "relative_chain": "auvnav.fusion.deadreckon",
     "graph": "auvnav.fusion.graph.backend",
+    "ahrs": "auvnav.fusion.ahrs",
 }
 """Modules (absolute names) that register a backend when imported, by backend name, for lazy loading."""
 

@@ -1,0 +1,76 @@
+"""First-run compile time of the fusion kernels on a fresh numba cache, for three sensor combinations in a row.
+
+Each combination runs in a new Python process with ``NUMBA_CACHE_DIR`` pointing at one fresh folder: the first
+process pays the compilation, the next ones show whether another combination compiles again (before issue 14,
+a new combination recompiled for 49-90 s). Per process: the seconds of the first ``estimate`` (compile or cache
+load + run) and of a second identical call in the same process (the run alone).
+
+    python benchmarks/bench_compile.py [--duration 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+CHILD = r"""
+import json, sys, time
+from auvnav.fusion import build_problem, estimate
+from auvnav.sim import make_sim_config, simulate
+from auvnav.types import RelativeMotions
+import numpy as np
+sensors, smooth, rel, duration = json.loads(sys.argv[1])
+cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}, "usbl": {"enabled": True}},
+                      duration_s=duration)
+b = simulate(cfg, seed=0).bundle
+rels = []
+if rel:
+    tr = b.truth
+    k = np.arange(0, len(tr), max(1, len(tr) // 8))
+    rels = [RelativeMotions(tr.t[k[:-1]], tr.t[k[1:]], np.zeros((k.size - 1, 3)),
+                            np.tile(np.diag([1.0, 1.0, 0.1]), (k.size - 1, 1, 1)), source="camera")]
+    sensors = sensors + ["camera"]
+out = []
+for _ in range(2):
+    t0 = time.perf_counter()
+    p = build_problem(b, sensors=sensors, relative=rels, smooth=smooth)
+    if rel:
+        import dataclasses
+        p = dataclasses.replace(p, relative=tuple(rels), sensors=p.sensors + ("camera",))
+    estimate(p)
+    out.append(time.perf_counter() - t0)
+print(json.dumps(out))
+"""
+
+COMBOS = (
+    ("imu+dvl+depth+heading", ["imu", "dvl", "depth", "heading"], False, False),
+    ("imu+attitude+position, smoothed", ["imu", "attitude", "position"], True, False),
+    (
+        "imu+dvl+depth+heading+attitude+camera relative, smoothed",
+        ["imu", "dvl", "depth", "heading", "attitude"],
+        True,
+        True,
+    ),
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0)
+    a = ap.parse_args()
+    cache = tempfile.mkdtemp(prefix="auvnav-numba-")
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    print(f"fresh numba cache: {cache}")
+    for label, sensors, smooth, rel in COMBOS:
+        arg = json.dumps([sensors, smooth, rel, a.duration])
+        r = subprocess.run([sys.executable, "-c", CHILD, arg], env=env, capture_output=True, text=True, check=True)
+        first, second = json.loads(r.stdout.strip().splitlines()[-1])
+        print(f"{label:60s} first call {first:7.1f} s, second {second:5.2f} s, compile/load ~{first - second:6.1f} s")
+
+
+if __name__ == "__main__":
+    main()
