@@ -183,6 +183,13 @@ def test_one_compiled_kernel_for_every_sensor_subset(bundle):
     for sensors in (["imu"], ["imu", "depth"], ["imu", "dvl", "heading"], ["imu", "attitude"], None):
         estimate(build_problem(bundle, sensors=sensors))
     estimate(build_problem(bundle, FusionConfig(estimate_dvl_scale=True), sensors=["imu", "dvl"]))
+    tr = bundle.truth
+    k = np.arange(0, len(tr), 50)
+    fixes = PositionFixes(tr.t[k], tr.pos_n[k], np.tile(np.eye(3) * 0.01, (k.size, 1, 1)))
+    with_fixes = dataclasses.replace(
+        bundle, position=fixes, meta=bundle.meta.model_copy(update={"position": PositionSpec()})
+    )
+    estimate(build_problem(with_fixes, sensors=["imu", "attitude", "position"]))
     run_filter(bundle, relative=[rel], sensors={"dvl", "camera"}, smooth=True)
     assert len(K.filter_loop.signatures) == 1
     assert len(K.rts_loop.signatures) == 1

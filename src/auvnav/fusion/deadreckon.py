@@ -11,7 +11,8 @@ Both register themselves as backends of :mod:`auvnav.fusion.backends` (``"dead_r
     systematic states and by ``dt^2 (R S_v R^T + J S_att J^T)`` with ``J = -[R v_b]_x`` (the attitude-error
     Jacobian of :mod:`auvnav.sensors.jacobians`), ``S_v`` the DVL noise of mission.toml and ``S_att`` the
     compass/AHRS noise. Depth samples and position fixes correct it (chi-square gated like the ESKF); during lost
-    bottom lock the last velocity is held and ``gap_accel_sigma`` inflates its uncertainty. Without a gyro the
+    bottom lock the last body-frame velocity is held (turned with the compass) and ``gap_accel_sigma`` inflates
+    its uncertainty. Without a gyro the
     DVL lever-arm term uses the compass yaw rate.
 ``relative_chain``
     The relative motions of one front end (sonar or camera odometry, rows whose ``t0`` is the previous ``t1``)
@@ -152,7 +153,9 @@ def dead_reckoning_backend(problem: EstimationProblem) -> FusionResult:
     x[:3] = _start(problem, float(T[0]))
     h_sig = [dev * DEG] * 4 if dev > 0 else [cfg.heading_offset_sigma_deg * DEG]
     P = np.diag([cfg.init_pos_sigma_m**2] * 3 + [cfg.dvl_scale_sigma**2] + [q**2 for q in h_sig])
-    yaw_d = _attitude_at(b, t_d).as_euler("ZYX")[:, 0]
+    att_d = _attitude_at(b, t_d)
+    yaw_d = att_d.as_euler("ZYX")[:, 0]
+    R_d = att_d.as_matrix()
     sd = (b.meta.depth or DepthSpec()).sigma_m * cfg.depth_sigma_scale
     r_dep = b.meta.depth.mount.r_b if b.meta.depth is not None else np.zeros(3)
     r_pos = b.meta.position.mount.r_b if b.meta.position is not None else np.zeros(3)
@@ -179,8 +182,13 @@ def dead_reckoning_backend(problem: EstimationProblem) -> FusionResult:
             else:
                 hold_var += (cfg.gap_accel_sigma**2) * dt
                 Qp = np.eye(3) * (hold_var + sig0**2) * dt * dt
-            vm = v_n[j_hold]
-            psi = yaw_d[j_hold]
+            if j_hold == j:
+                vm, psi = v_n[j], yaw_d[j]
+            else:
+                # lost bottom lock: the vehicle keeps its last body-frame velocity, turned with the compass
+                Rk = att_T[k - 1]
+                vm = Rk @ (R_d[j_hold].T @ v_n[j_hold])
+                psi = math.atan2(Rk[1, 0], Rk[0, 0])
             if n_h == 4:
                 hrow = np.array([math.sin(psi), math.cos(psi), math.sin(2 * psi), math.cos(2 * psi)])
             else:
