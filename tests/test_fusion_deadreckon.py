@@ -106,3 +106,17 @@ def test_relative_chain_bridges_a_gap(sim):
     assert np.allclose(res.trajectory.pos_n[i, :2], res.trajectory.pos_n[i - 1, :2])
     gap = t0[4] - t1[2]
     assert var[i] - var[i - 1] == pytest.approx((0.05 * gap) ** 2, rel=1e-6)
+
+
+def test_dead_reckoning_recovers_from_a_gate_lock_out(sim):
+    from auvnav.types import PositionFixes
+
+    f = sim.position
+    shifted = dataclasses.replace(sim, position=PositionFixes(f.t, f.pos_n + np.array([40.0, 0, 0]), f.cov_n))
+    cfg = FusionConfig(gate_max_consecutive=3)
+    res = estimate(build_problem(shifted, cfg, sensors=["dvl", "heading", "position"]), backend="dead_reckoning")
+    r = res.reasons["position"]
+    # three refusals, then one ungated fix moves the estimate onto the (shifted) fixes, which then pass the gate
+    assert r["gate"] == 3 and r["forced"] == 1
+    assert res.accepted["position"] == len(f) - 3 and res.rejected["position"] == 3
+    assert abs(res.trajectory.pos_n[-1, 0] - (sim.truth.pos_n[-1, 0] + 40.0)) < 1.0

@@ -458,7 +458,8 @@ def run_mission(
             relative.pop(k)
         notes.extend(_lockout_notes(fres))
         used = tuple(u for u in used if u not in drop)
-    if backend == "eskf" and do_smooth:  # both kernels (filter and smoother) are compiled now
+    if backend == "eskf":
+        # the filter kernel is compiled now (the smoother's, when not run, compiles on its first smoothed run)
         _mark_kernels_compiled("fusion")
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if do_smooth and fres.smoothed is not None:

@@ -10,7 +10,9 @@ Both register themselves as backends of :mod:`auvnav.fusion.backends` (``"dead_r
     AHRS yaw) and the AHRS roll/pitch: between DVL samples ``p += R v_b dt``; the covariance grows through those
     systematic states and by ``dt^2 (R S_v R^T + J S_att J^T)`` with ``J = -[R v_b]_x`` (the attitude-error
     Jacobian of :mod:`auvnav.sensors.jacobians`), ``S_v`` the DVL noise of mission.toml and ``S_att`` the
-    compass/AHRS noise. Depth samples and position fixes correct it (chi-square gated like the ESKF); during lost
+    compass/AHRS noise. Depth samples and position fixes correct it (chi-square gated like the ESKF, with its
+    ``gate_max_consecutive`` lock-out recovery: after that many refusals in a row the next one is taken
+    ungated and counted ``forced``; a forced position fix re-localises the position on it); during lost
     bottom lock the last body-frame velocity is held (turned with the compass) and ``gap_accel_sigma`` inflates
     its uncertainty. Without a gyro the
     DVL lever-arm term uses the compass yaw rate.
@@ -38,6 +40,7 @@ from ..types import AttitudeSpec, DepthSpec, HeadingSpec, Trajectory
 from ..units import DEG
 from .backends import register_backend
 from .baselines import _attitude_at, _dvl_in_n
+from .config import FusionConfig
 from .filter import FusionResult, InitialState
 from .problem import EstimationProblem
 
@@ -55,16 +58,28 @@ class _Tally:
         self.dof: dict[str, list[int]] = {}
         self.gated_t: dict[str, list[float]] = {}
 
-    def seen(self, s: str, t: float, nis: float, dof: int, ok: bool) -> None:
+        self.consec: dict[str, int] = {}
+
+    def gate_on(self, s: str, cfg: FusionConfig) -> bool:
+        """Gate this sensor's next measurement, unless ``gate_max_consecutive`` refusals in a row came before."""
+        return cfg.gate and self.consec.get(s, 0) < cfg.gate_max_consecutive
+
+    def seen(self, s: str, t: float, nis: float, dof: int, ok: bool, *, forced: bool = False) -> None:
         self.nis.setdefault(s, []).append(nis)
         self.nis_t.setdefault(s, []).append(t)
         self.dof.setdefault(s, []).append(dof)
+        d = self.reasons.setdefault(s, {})
         if ok:
             self.accepted[s] = self.accepted.get(s, 0) + 1
+            self.consec[s] = 0
+            if forced:
+                d["forced"] = d.get("forced", 0) + 1
         else:
-            d = self.reasons.setdefault(s, {})
             d["gate"] = d.get("gate", 0) + 1
             self.gated_t.setdefault(s, []).append(t)
+            self.consec[s] = self.consec.get(s, 0) + 1
+        if not d:
+            del self.reasons[s]
 
     def used(self, s: str, n: int) -> None:
         self.accepted[s] = self.accepted.get(s, 0) + n
@@ -81,7 +96,10 @@ class _Tally:
             nis_t={s: np.asarray(v) for s, v in self.nis_t.items()},
             nis_dof={s: np.asarray(v, dtype=np.int64) for s, v in self.dof.items()},
             accepted={s: self.accepted.get(s, 0) for s in names},
-            rejected={s: sum(self.reasons.get(s, {}).values()) for s in names},
+            rejected={
+                s: sum(c for why, c in self.reasons.get(s, {}).items() if why not in ("no_lock", "forced", "gap"))
+                for s in names
+            },
             reasons={s: dict(self.reasons.get(s, {})) for s in names},
             accel_bias_b=np.zeros((n, 3)),
             gyro_bias_b=np.zeros((n, 3)),
@@ -205,18 +223,31 @@ def dead_reckoning_backend(problem: EstimationProblem) -> FusionResult:
             a = att_T[k] @ r_dep
             H = np.zeros((1, n))
             H[0, 2] = 1.0
+            g_on = tally.gate_on("depth", cfg)
             good, nis, x, P = _kf(
-                P, x, H, np.array([dep.depth[jz[k]] - x[2] - a[2]]), np.array([[sd * sd]]), thr[1], cfg.gate
+                P, x, H, np.array([dep.depth[jz[k]] - x[2] - a[2]]), np.array([[sd * sd]]), thr[1], g_on
             )
-            tally.seen("depth", float(T[k]), nis, 1, good)
+            tally.seen("depth", float(T[k]), nis, 1, good, forced=cfg.gate and not g_on)
         if jp is not None and jp[k] < pos.t.size and abs(pos.t[jp[k]] - T[k]) < 1e-9:
             i = jp[k]
             h, _, _ = position_model(x[:3].copy(), att_T[k], np.asarray(r_pos, dtype=np.float64))
             m = 2 if pos.horizontal_only[i] else 3
             Rm = pos.cov_n[i, :m, :m] * cfg.position_sigma_scale**2
             H = np.eye(n)[:m]
-            good, nis, x, P = _kf(P, x, H, pos.pos_n[i, :m] - h[:m], Rm, thr[m], cfg.gate)
-            tally.seen("position", float(T[k]), nis, m, good)
+            g_on = tally.gate_on("position", cfg)
+            r_fix = pos.pos_n[i, :m] - h[:m]
+            if cfg.gate and not g_on:
+                # lock-out recovery: re-localise on the fix (a linear update of a far-off fix would throw the
+                # scale and compass states off), keeping the other states, decorrelated from the new position
+                nis = float(r_fix @ np.linalg.solve(H @ P @ H.T + Rm, r_fix))
+                x[:m] += r_fix
+                P[:m, :] = 0.0
+                P[:, :m] = 0.0
+                P[:m, :m] = Rm
+                good = True
+            else:
+                good, nis, x, P = _kf(P, x, H, r_fix, Rm, thr[m], g_on)
+            tally.seen("position", float(T[k]), nis, m, good, forced=cfg.gate and not g_on)
         out[k] = x[:3]
         Pout[k] = P[:3, :3]
     att_cov = np.broadcast_to(S_att, (T.size, 3, 3)).copy()
