@@ -96,9 +96,9 @@ class VisionConfig(BaseModel):
         "turns or scales the image) and refit",
     )
     contrast: Literal["none", "clahe", "flatfield"] = Field(
-        "none",
-        description="contrast correction before the invariant path's detection: CLAHE, or division by a wide "
-        "low-pass (flat field)",
+        "flatfield",
+        description="contrast correction before the invariant path's ORB detection: CLAHE, or division by a wide "
+        "low-pass (flat field: the light cone's fall-off; measured to remove the failures on dimmed planted pairs)",
     )
     clahe_clip: float = Field(2.0, gt=0.0, le=40.0, description="CLAHE clip limit (contrast = clahe)")
 

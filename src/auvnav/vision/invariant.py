@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -67,6 +68,7 @@ __all__ = [
 F64 = NDArray[np.float64]
 FINE_CORNERS_FACTOR = 1  # the warp stage takes this many times vision.max_corners (module constant, measured)
 _COARSE_ALONE = 20  # a coarse fit with fewer inliers stands only when the fine stage confirms it
+_LK_MAX_POINTS = 250  # Lucas-Kanade polish of consecutive frames: at most this many inliers (time)
 
 
 @dataclass(frozen=True, eq=False)
@@ -392,6 +394,9 @@ def polish_registration(
     if not np.all(np.isfinite(Hd)):
         return None
     if not force_warp and _near_translation(Hd, f1.shape):
+        if a.shape[0] > _LK_MAX_POINTS:  # an even subset of the (strongest-first, grid-spread) inliers
+            keep = np.linspace(0, a.shape[0] - 1, _LK_MAX_POINTS).round().astype(np.int64)
+            a, b = a[keep], b[keep]
         b2, ok = lk_refine(_bandpass_u8(f1), _bandpass_u8(f2), a, b, half_window=cfg.ncc_half_window_px + 2)
         p1, p2 = a[ok], b2[ok]
         idx = np.flatnonzero(ok).astype(np.int64)
@@ -574,6 +579,11 @@ def _beyond_reach(H: NDArray | None, shape: tuple[int, int], cfg: VisionConfig) 
     return abs(math.degrees(rot)) > cfg.paper_max_rotation_deg or not (1.0 / lim <= s <= lim)
 
 
+@lru_cache(maxsize=16)
+def _without_lm(cfg: VisionConfig) -> VisionConfig:
+    return cfg.model_copy(update={"refine": False}) if cfg.refine else cfg
+
+
 def _paper(
     f1: Features,
     f2: Features,
@@ -584,13 +594,18 @@ def _paper(
 ) -> PairRegistration:
     """The paper path, then (``vision.polish``) its inliers refined by :func:`polish_registration`."""
     t0 = time.perf_counter()
-    reg = register_features(f1, f2, cfg, rng=rng, predicted_H=predicted_H, camera=camera)
-    if not (cfg.polish and reg):
+    if not cfg.polish:
+        return register_features(f1, f2, cfg, rng=rng, predicted_H=predicted_H, camera=camera)
+    # the polish refits by LM itself: the first fit skips its own LM (the consecutive-frame path stays as fast)
+    reg = register_features(f1, f2, _without_lm(cfg), rng=rng, predicted_H=predicted_H, camera=camera)
+    if not reg:
         return reg
     inl = reg.fit.inliers
     a, b = f1.xy[reg.matches.idx1[inl]], f2.xy[reg.matches.idx2[inl]]
     out = polish_registration(f1, f2, a, b, cfg, rng=cfg.seed if rng is None else rng, camera=camera)
     if out is None:
+        if cfg.refine:  # the paper path's result as it would have been: its fit refined by LM
+            reg = register_features(f1, f2, cfg, rng=rng, predicted_H=predicted_H, camera=camera)
         return reg
     m, fit, how = out
     ms = reg.ms + 1e3 * (time.perf_counter() - t0)
