@@ -41,12 +41,17 @@ Ego-motion (for the fusion filter):
 
 Loop closure (frames of a floor patch seen before, for the filter): ``camera_loop_pairs(t, trajectory, spec, *,
 altimeter, config=None, every=1) -> (P, 2)`` frame pairs ``(j, i)``, registered by ``camera_relative_motions(...,
-pair_frames=pairs, source="camera_loop")`` (:mod:`auvnav.vision.loops`).
+pair_frames=pairs, source="camera_loop", prior_rotation_rad=pm[:, 2], prior_motion=pm)`` with ``pm =
+loops.loop_prior_motion(t, trajectory, pairs)`` (:mod:`auvnav.vision.loops`: candidates by floor-footprint overlap
+at any heading, ``loops.camera_footprints``; the prior's heading change picks the matcher, its motion checks the
+result).
 Mosaic: ``build_mosaic(images | CameraFrames, homographies=None, *, config=None, every=1, max_size_px=2048,
 blend=True, mask=None, reference=None, roi=None) -> Mosaic`` (``.image``, ``.coverage``, ``.canvas_from_frame``
 (N, 3, 3), ``.centres(shape)``); with ``reference=floor_rectification(spec, height_m=h, roll=r, pitch=p)`` and
 ``roi=floor_roi(spec)`` it is a top-down floor mosaic (forward up) instead of the first frame's view.
-``chain_homographies(H_pairs) -> (N+1, 3, 3)`` reference-from-frame.
+``chain_homographies(H_pairs) -> (N+1, 3, 3)`` reference-from-frame; ``build_mosaic(..., placements=G)`` places
+each frame by its own homography instead (``mosaic.pose_floor_homographies(spec, pos_n, att, height_m)``: floor
+metres from the poses), frames sent to infinity left out (``Mosaic.dropped``).
 
 Compiled kernels (numba, ``cache=True``): ``warm_up_kernels()`` loads them all (about 0.3-0.5 s once per process,
 a full compile of 10-40 s once per machine); call it before timing, or at the start of a worker process.
