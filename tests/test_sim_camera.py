@@ -175,3 +175,29 @@ def test_coarse_grid_upsampling_interpolates_between_the_nodes():
     u, v = np.meshgrid(np.arange(w), np.arange(h))
     assert fine.shape == (h, w)
     np.testing.assert_allclose(fine, 0.37 * u + 1.9 * v + 5.0, atol=2e-3)
+
+
+def test_fast_uint8_upsampling_matches_the_node_interpolation():
+    """The radiometric fields' fast path (warpAffine up to the last regular node) is the same interpolation.
+
+    A uint8 field linear in the pixel coordinates, sampled at the nodes (including the last ones at w - 1, h - 1),
+    comes back within one grey level of the exact plane at every pixel, and within one of the float-map path.
+    """
+    from auvnav.sim.camera import _Renderer
+    from auvnav.sim.world import make_pool
+
+    cfg = make_sim_config({"camera": {"noiseless": True}}, duration_s=6.0)
+    world = make_pool(cfg.pool, np.random.default_rng(0))
+    ren = _Renderer(world, cfg.camera, np.random.default_rng(0))
+    h, w = cfg.camera.height, cfg.camera.width
+    gu = np.r_[np.arange(0, w, ren.gs), w - 1]
+    gv = np.r_[np.arange(0, h, ren.gs), h - 1]
+    gx, gy = np.meshgrid(gu, gv)
+    planes = [(0.15, 0.25, 10.0), (0.35, 0.05, 4.0), (0.01, 0.4, 30.0)]  # all within 0-255
+    coarse = np.stack([a * gx + b * gy + c for a, b, c in planes], axis=-1).round().astype(np.uint8)
+    fine = ren._upsample8(coarse).astype(float)
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    exact = np.stack([a * u + b * v + c for a, b, c in planes], axis=-1)
+    assert fine.shape == (h, w, 3)
+    assert np.abs(fine - exact).max() <= 1.0
+    assert np.abs(fine - ren._upsample(coarse).astype(float)).max() <= 1.0

@@ -162,6 +162,12 @@ class _Renderer:
         fu = np.interp(np.arange(w), gu, np.arange(gu.size)).astype(np.float32)
         fv = np.interp(np.arange(h), gv, np.arange(gv.size)).astype(np.float32)
         self.node_u, self.node_v = np.meshgrid(fu, fv)  # (h, w) float32 maps for cv2.remap
+        # pixels up to the last regular node (a multiple of 8) have the fractional node index coordinate / 8: there
+        # cv2.warpAffine interpolates the smooth uint8 radiometric fields with fixed-point weights (1/32 steps),
+        # about 10x faster than cv2.remap with float maps; the few pixels past it are remapped as before
+        self.node_affine = np.array([[1.0 / self.gs, 0.0, 0.0], [0.0, 1.0 / self.gs, 0.0]])
+        self.x_edge = int(gu[-2]) + 1 if gu[-1] > gu[-2] else w
+        self.y_edge = int(gv[-2]) + 1 if gv[-1] > gv[-2] else h
         self.ray_c_grid = np.c_[gund, np.ones(len(gund))]  # (G, 3) rays in c
         self.att = np.array(cfg.attenuation_m, dtype=np.float64)[::-1]  # BGR order
         self.veil = np.array(cfg.veil, dtype=np.float64)[::-1]
@@ -192,6 +198,26 @@ class _Renderer:
         """Bilinear interpolation of a coarse-grid array (grid_shape[, C]) to every pixel (h, w[, C])."""
         return cv2.remap(coarse, self.node_u, self.node_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
+    def _upsample8(self, coarse: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """:meth:`_upsample` of a smooth uint8 field (fixed-point weights, 1/32 steps, up to the last regular node)."""
+        w, h, x1, y1 = self.cfg.width, self.cfg.height, self.x_edge, self.y_edge
+        fine = cv2.warpAffine(
+            coarse,
+            self.node_affine,
+            (w, h),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        if x1 < w:
+            fine[:, x1:] = cv2.remap(
+                coarse, self.node_u[:, x1:], self.node_v[:, x1:], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        if y1 < h:
+            fine[y1:] = cv2.remap(
+                coarse, self.node_u[y1:], self.node_v[y1:], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        return fine
+
     def _grid_rays_n(self, R_nc: Rotation) -> F64:
         return R_nc.apply(self.ray_c_grid)
 
@@ -209,11 +235,14 @@ class _Renderer:
             # X = C + lam R d_c with lam = (zf - C_z) / (R d_c)_z: projective in d_c = (x, y, 1)
             P = R_nc.as_matrix()
             top = (zf - C[2]) * P[:2] + np.outer(C[:2], P[2])  # numerators of north, east (times (R d_c)_z)
-            Hm = np.vstack([top, P[2]])
-            Hm[0] = (Hm[0] - n0 * Hm[2]) / world.texture_res
-            Hm[1] = (Hm[1] - e0 * Hm[2]) / world.texture_res
-            rc = cv2.perspectiveTransform(self.xn, Hm).reshape(h, w, 2)  # (row = north, col = east) texel coords
-            map_row, map_col = rc[..., 0], rc[..., 1]
+            # rows (east, north, 1): the output is one contiguous (col, row) map, which cv2.remap takes whole,
+            # instead of two strided views it would copy first
+            Hm = np.vstack([top[::-1], P[2]])
+            Hm[0] = (Hm[0] - e0 * Hm[2]) / world.texture_res
+            Hm[1] = (Hm[1] - n0 * Hm[2]) / world.texture_res
+            cr = cv2.perspectiveTransform(self.xn, Hm).reshape(h, w, 2)  # (col = east, row = north) texel coords
+            map_col, map_row = cr[..., 0], cr[..., 1]
+            tex_maps: tuple[NDArray, NDArray | None] = (cr, None)
         else:
             lam_g = (world.floor_at(C[0] + 0 * d_g[:, 0], C[1] + 0 * d_g[:, 1]) - C[2]) / d_g[:, 2]
             for _ in range(4):
@@ -225,7 +254,8 @@ class _Renderer:
             coarse_col = ((X[:, 1] - e0) / world.texture_res).reshape(self.grid_shape).astype(np.float32)
             map_row = self._upsample(coarse_row)
             map_col = self._upsample(coarse_col)
-        img = cv2.remap(self.tex, map_col, map_row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+            tex_maps = (map_col, map_row)
+        img = cv2.remap(self.tex, *tex_maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         if self.detail is not None:
             # fine periodic detail: the same map in detail texels, wrapped by the border mode
             sc = np.float32(world.texture_res / world.detail_res)
@@ -247,8 +277,8 @@ class _Renderer:
         veil = self.veil[None, :] * (1.0 - ext) * 255.0
         # gain in uint8 fixed point (1/GAIN_UNIT steps up to 255/GAIN_UNIT): a same-type multiply is 4x faster
         g8 = np.clip(gain * _GAIN_UNIT + 0.5, 0, 255).astype(np.uint8).reshape(*self.grid_shape, 3)
-        gg = self._upsample(g8)
-        vv = self._upsample(veil.reshape(*self.grid_shape, 3).astype(np.uint8))
+        gg = self._upsample8(g8)
+        vv = self._upsample8(veil.reshape(*self.grid_shape, 3).astype(np.uint8))
         img8 = cv2.multiply(img, gg, scale=1.0 / _GAIN_UNIT)
         cv2.add(img8, vv, dst=img8)
         if not self.noise_pos:
