@@ -193,7 +193,7 @@ def _survey(duration: float, isam2: bool, pin: bool) -> None:
 def _marina(path: str) -> None:
     from auvnav.eval import evaluate
     from auvnav.fusion import FusionConfig, run_filter
-    from auvnav.fusion.graph import run_graph
+    from auvnav.fusion.graph import GraphConfig, run_graph
     from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
     from auvnav.io.stpere import read_stpere
 
@@ -205,7 +205,8 @@ def _marina(path: str) -> None:
     r = run_filter(veh, cfg, smooth=True)
     t_r = time.perf_counter() - t0
     t0 = time.perf_counter()
-    g = run_graph(veh, cfg)
+    # the marginals of this log's graph fail (GTSAM: indeterminate system near a bias variable; see docs/fusion.md)
+    g = run_graph(veh, cfg, graph=GraphConfig(marginals=False))
     t_g = time.perf_counter() - t0
     tm = 0.5 * (ref.t[0] + ref.t[-1])
     print("| St Pere marina | ATE after SE(2), whole (m) | first half | second half | ATE unaligned (m) | time (s) |")
