@@ -189,6 +189,7 @@ def test_batch_survives_a_killed_worker(tmp_path, missions):
         while not list((out / "missions").glob(".*auvnav-tmp*")) and time.monotonic() < deadline:
             time.sleep(0.05)  # kill a worker while it is writing a run folder
         c.workers[0].send_signal(signal.SIGKILL)
+        c.workers[0].wait(timeout=30)  # reaped, as a nanny or init would: its pid is then gone
         th.join(timeout=600)
         assert not th.is_alive()
         camp = done["camp"]
