@@ -21,27 +21,12 @@ import math
 import numpy as np
 from numba import njit
 
+from .._kernel import _skew, _wrap  # the filter's own compiled helpers (one copy of each)
+
 __all__ = ["KERNEL_CAUCHY", "KERNEL_HUBER", "KERNEL_NONE", "aiding_eval", "kernel_weight", "relative_eval"]
 
 KERNEL_NONE, KERNEL_HUBER, KERNEL_CAUCHY = 0, 1, 2
 BLOCK_DVL, BLOCK_DEPTH, BLOCK_HEADING, BLOCK_ATT = 0, 1, 2, 3
-
-
-@njit(cache=True)
-def _skew(v):
-    K = np.zeros((3, 3))
-    K[0, 1] = -v[2]
-    K[0, 2] = v[1]
-    K[1, 0] = v[2]
-    K[1, 2] = -v[0]
-    K[2, 0] = -v[1]
-    K[2, 1] = v[0]
-    return K
-
-
-@njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @njit(cache=True)
