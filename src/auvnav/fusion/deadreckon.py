@@ -41,7 +41,7 @@ from ..units import DEG
 from .backends import register_backend
 from .baselines import _attitude_at, _dvl_in_n
 from .config import FusionConfig
-from .filter import FusionResult, InitialState
+from .filter import FusionResult, InitialState, _Counter
 from .problem import EstimationProblem
 
 __all__ = ["dead_reckoning_backend", "relative_chain_backend"]
@@ -49,15 +49,12 @@ __all__ = ["dead_reckoning_backend", "relative_chain_backend"]
 F64 = NDArray[np.float64]
 
 
-class _Tally:
-    def __init__(self) -> None:
-        self.accepted: dict[str, int] = {}
-        self.reasons: dict[str, dict[str, int]] = {}
-        self.nis: dict[str, list[float]] = {}
-        self.nis_t: dict[str, list[float]] = {}
-        self.dof: dict[str, list[int]] = {}
-        self.gated_t: dict[str, list[float]] = {}
+class _Tally(_Counter):
+    """The filter's per-sensor counters, plus the gate's refusal times and its run of refusals per sensor."""
 
+    def __init__(self) -> None:
+        super().__init__()
+        self.gated_t: dict[str, list[float]] = {}
         self.consec: dict[str, int] = {}
 
     def gate_on(self, s: str, cfg: FusionConfig) -> bool:
@@ -65,21 +62,16 @@ class _Tally:
         return cfg.gate and self.consec.get(s, 0) < cfg.gate_max_consecutive
 
     def seen(self, s: str, t: float, nis: float, dof: int, ok: bool, *, forced: bool = False) -> None:
-        self.nis.setdefault(s, []).append(nis)
-        self.nis_t.setdefault(s, []).append(t)
-        self.dof.setdefault(s, []).append(dof)
-        d = self.reasons.setdefault(s, {})
+        self.record(s, t, nis, dof)
         if ok:
-            self.accepted[s] = self.accepted.get(s, 0) + 1
+            self.ok(s)
             self.consec[s] = 0
             if forced:
-                d["forced"] = d.get("forced", 0) + 1
+                self.reason(s, "forced")
         else:
-            d["gate"] = d.get("gate", 0) + 1
+            self.reason(s, "gate")
             self.gated_t.setdefault(s, []).append(t)
             self.consec[s] = self.consec.get(s, 0) + 1
-        if not d:
-            del self.reasons[s]
 
     def used(self, s: str, n: int) -> None:
         self.accepted[s] = self.accepted.get(s, 0) + n
