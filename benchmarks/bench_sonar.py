@@ -222,7 +222,8 @@ def _rigid_rows(nb: int, d_s, repeat: int) -> None:
 
 def circle_pair(d_s, *, seed: int = 0, n_beams: int = 200, n_bins: int = 200, bin_size: float = 0.05):
     """Two full-circle scans (Micron geometry: 200 beams at 1.8 deg, 200 bins x 0.05 m) of the scatterer pool from
-    head poses 0 and ``d_s``, 20 s apart, and the head's trajectory (still during each scan)."""
+    head poses 0 and ``d_s``, one right after the other (a consecutive pair: the head jumps between them), and
+    the head's trajectory (still during each scan)."""
     from scipy.spatial.transform import Rotation
 
     from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
@@ -235,12 +236,12 @@ def circle_pair(d_s, *, seed: int = 0, n_beams: int = 200, n_bins: int = 200, bi
     p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
     kw = {"n_bins": n_bins, "bin_size": bin_size, "rng": seed}
     a = render_pings(np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
-    b = render_pings(20 + np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p1[None]), scene, **kw)
+    b = render_pings(n_beams * 0.04 + np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p1[None]), scene, **kw)
     pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
     cfg = SonarConfig(max_gap_s=5.0)
     f, _ = filter_pings(pings, cfg)
     scans = build_scans(f, cfg)
-    tt = np.array([-1.0, 10.0, 19.0, 30.0])
+    tt = np.array([-1.0, n_beams * 0.04 - 0.03, n_beams * 0.04 - 0.01, 30.0])
     poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
     att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
     truth = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
@@ -318,7 +319,7 @@ def bench_points(repeat: int) -> None:
 
     from auvnav.types import Trajectory
 
-    tt = np.array([-1.0, 10.0, 19.0, 30.0])
+    tt = np.array([-1.0, 7.97, 7.99, 30.0])  # as circle_pair's
     poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
     att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
     prior_traj = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="prior")
@@ -355,8 +356,11 @@ def bench_points(repeat: int) -> None:
         f"\nFull-circle pair, 200 beams x 200 bins (0.05 m, Micron geometry), planted motion (0.5, -0.3) m, 8 deg; "
         f"{len(ca)} and {len(cb)} per-beam returns; one core, best of {repeat} interleaved rounds"
     )
+    print("x peer: point rows against the scipy cKDTree + SVD ICP, correlation rows against cv2.phaseCorrelate")
     print(f"{'method':58s} {'time ms':>8s} {'trans err m':>11s} {'rot err deg':>11s} {'x peer':>7s}")
-    peer_pts = times[4] if o3d_icp is not None else times[3]
+    # peers: the scipy-based textbook ICP for the point rows (Open3D, when installed, is listed beside it), and
+    # cv2.phaseCorrelate (translation only, on the de-rotated grid) for the correlation rows
+    peer_pts = times[3]
     peer_corr = times[-2]
     for k, ((name, fn, kind), t) in enumerate(zip(cases, times, strict=True)):
         r = fn()

@@ -236,3 +236,71 @@ def test_auto_runs_the_other_matcher_when_the_first_declines_or_disagrees_with_t
         assert m.agreement <= 11.34 and m.method == "cartesian"
     else:  # the correlation, its rotation step taking the prior's translation, follows the prior part of the way
         assert "disagrees with it" in m.reason and m.agreement > 11.34
+
+
+def test_compiled_neighbour_search_equals_scipy_kdtree():
+    """The pIC's bucket-grid k-nearest search returns what scipy's cKDTree.query returns (distances, indices, the
+    missing ones as inf / len(a)), with the radius below, at and above the grid's cell."""
+    from scipy.spatial import cKDTree
+
+    from auvnav.sonar._kernels import build_grid, grid_knn
+
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-10, 10, (400, 2))
+    q = rng.uniform(-11, 11, (300, 2))
+    ax, ay = np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1])
+    cell = 0.4
+    grid = build_grid(ax, ay, cell)
+    tree = cKDTree(a)
+    for radius in (0.25, 0.4, 1.3):
+        d, i = grid_knn(q, ax, ay, grid[0], grid[1], cell, grid[2], grid[3], grid[4], grid[5], 4, radius)
+        d_ref, i_ref = tree.query(q, k=4, distance_upper_bound=radius)
+        np.testing.assert_array_equal(i, i_ref)
+        np.testing.assert_allclose(d, d_ref, rtol=1e-12)
+        assert np.isinf(d).any() and np.isfinite(d).any()
+
+
+def test_compiled_binning_equals_numpy_bincount():
+    """Polar and Cartesian binning of weighted points (compiled) against np.bincount on the same points."""
+    from auvnav.sonar.correlation import _polar_image
+    from auvnav.sonar.scans import in_mask, rasterize
+
+    rng = np.random.default_rng(4)
+    x, y, w = rng.uniform(-9, 9, 5000), rng.uniform(-9, 9, 5000), rng.uniform(0, 5, 5000)
+    dphi, dr, n_r, mot = math.radians(0.9), 0.1, 100, (0.3, -0.2, 0.1)
+    c, s = math.cos(mot[2]), math.sin(mot[2])
+    xm, ym = c * x - s * y + mot[0], s * x + c * y + mot[1]
+    n_phi = round(2 * math.pi / dphi)
+    i = np.mod(np.round(np.arctan2(ym, xm) / dphi).astype(int), n_phi)
+    k = np.round(np.hypot(xm, ym) / dr).astype(int)
+    ok = k < n_r
+    ref = np.bincount(i[ok] * n_r + k[ok], weights=w[ok], minlength=n_phi * n_r).reshape(n_phi, n_r)
+    np.testing.assert_allclose(_polar_image(x, y, w, dphi=dphi, dr=dr, n_r=n_r, motion=mot), ref, rtol=1e-6)
+    n, cell = 128, 0.1
+    xr, yr = c * x - s * y, s * x + c * y
+    ii, jj = np.round(xr / cell + (n - 1) / 2).astype(int), np.round(yr / cell + (n - 1) / 2).astype(int)
+    ok = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n)
+    ref = np.bincount(ii[ok] * n + jj[ok], weights=w[ok], minlength=n * n).reshape(n, n)
+    np.testing.assert_allclose(rasterize(x, y, w, n=n, cell=cell, rotation=mot[2]), ref, rtol=1e-6)
+    mask = ref > 2.0
+    inside = np.zeros(x.size, bool)
+    inside[ok] = mask[ii[ok], jj[ok]]
+    np.testing.assert_array_equal(in_mask(mask, xr, yr, cell), inside)
+
+
+def test_search_window_grows_with_the_scan_periods_between_unaided_scans():
+    """Without a prior the translation window bounds the motion, which grows with the time between the scans
+    (a cycle's k -> k+2 side spans two scan periods); with a prior it bounds the prior's error."""
+    from types import SimpleNamespace
+
+    from auvnav.sonar.scanmatch import max_shift_for
+
+    def scan(t0, t1):
+        return SimpleNamespace(t_start=t0, t_end=t1, t_mid=0.5 * (t0 + t1))
+
+    cfg = SonarConfig(max_shift_m=3.0)
+    s0, s1, s2 = scan(0.0, 8.5), scan(8.55, 17.05), scan(17.1, 25.6)
+    assert max_shift_for(s0, s1, cfg, False) == 3.0
+    assert max_shift_for(s0, s2, cfg, False) == 6.0
+    assert max_shift_for(s0, s2, cfg, True) == 3.0
+    assert max_shift_for(s1, scan(17.1, 18.3), cfg, False) == 3.0  # a short last fragment: one period

@@ -51,6 +51,7 @@ from scipy import fft as sfft
 from scipy.ndimage import maximum_filter
 
 from ..errors import DataError
+from ._kernels import polar_bin
 
 __all__ = [
     "GridMatch",
@@ -601,15 +602,34 @@ def _polar_band(nonzero_rows: NDArray[np.bool_], margin: int) -> NDArray[np.int6
 
 
 def _polar_image(
-    x: NDArray[np.float64], y: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    w: NDArray[np.float64],
+    *,
+    dphi: float,
+    dr: float,
+    n_r: int,
+    motion: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> NDArray[np.float32]:
-    """Weighted points binned on a (bearing, range) grid about the origin: ``(round(2 pi / dphi), n_r)``."""
+    """Weighted points binned on a (bearing, range) grid about the origin: ``(round(2 pi / dphi), n_r)``; with
+    ``motion = (dx, dy, dyaw)`` the points are first moved by it (``p -> R p + t``). Compiled
+    (:func:`~auvnav.sonar._kernels.polar_bin`)."""
     n_phi = int(round(2.0 * math.pi / dphi))
-    i = np.mod(np.round(np.arctan2(y, x) / dphi).astype(np.int64), n_phi)
-    k = np.round(np.hypot(x, y) / dr).astype(np.int64)
-    ok = k < n_r
-    img = np.bincount(i[ok] * n_r + k[ok], weights=w[ok], minlength=n_phi * n_r).reshape(n_phi, n_r)
-    return img.astype(np.float32)
+    cont = np.ascontiguousarray
+    c, s = math.cos(motion[2]), math.sin(motion[2])
+    return polar_bin(
+        cont(x, np.float64),
+        cont(y, np.float64),
+        cont(w, np.float64),
+        c,
+        s,
+        float(motion[0]),
+        float(motion[1]),
+        float(dphi),
+        float(dr),
+        n_phi,
+        int(n_r),
+    )
 
 
 @dataclass(frozen=True, eq=False)

@@ -50,6 +50,7 @@ from numpy.typing import NDArray
 
 from ..geometry import wrap_angle
 from ..types import SonarSpec, Trajectory
+from ._kernels import associate_step, build_grid, grid_knn, moved_points
 from .config import SonarConfig
 from .scans import Scan, ping_transforms
 
@@ -278,6 +279,13 @@ def _local_lines(a: ScanPoints, tree) -> tuple[NDArray[np.bool_], NDArray[np.flo
     return linear, np.cos(ang), np.sin(ang)
 
 
+def _degenerate(ratio: float, limit: float) -> str:
+    return (
+        f"degenerate geometry: the weakest direction carries {ratio:.4f} of the strongest's information "
+        f"(limit {limit:g}; e.g. one straight wall)"
+    )
+
+
 def _failed(reason: str, q: NDArray[np.float64], n: int, chi2: float, it: int) -> PicResult:
     return PicResult(False, reason, q, np.full((3, 3), np.nan), n, chi2, it, 0.0)
 
@@ -337,10 +345,11 @@ def pic_register(
         return _failed(f"too few returns ({len(a)} and {len(b)}, need {min_matches})", nan3, 0, 0.0, 0)
     tree = tree if tree is not None else cKDTree(a.xy)
     # components, so that every per-point product below is a plain vector operation (2 x 2 algebra by hand)
-    ax, ay = a.xy[:, 0], a.xy[:, 1]
-    a00, a01, a11 = a.cov[:, 0, 0], a.cov[:, 0, 1], a.cov[:, 1, 1]
-    bx0, by0 = b.xy[:, 0], b.xy[:, 1]
-    b00, b01, b11 = b.cov[:, 0, 0], b.cov[:, 0, 1], b.cov[:, 1, 1]
+    cont = np.ascontiguousarray
+    ax, ay = cont(a.xy[:, 0], np.float64), cont(a.xy[:, 1], np.float64)
+    a00, a01, a11 = (cont(a.cov[:, i, j], np.float64) for i, j in ((0, 0), (0, 1), (1, 1)))
+    bx0, by0 = cont(b.xy[:, 0], np.float64), cont(b.xy[:, 1], np.float64)
+    b00, b01, b11 = (cont(b.cov[:, i, j], np.float64) for i, j in ((0, 0), (0, 1), (1, 1)))
     lin, nx, ny = _local_lines(a, tree) if line_aware else (np.zeros(len(a), bool), np.zeros(len(a)), np.zeros(len(a)))
     # the Euclidean search radius: the gate at the largest combined standard deviation
     s_max2 = float(max(a00.max(), a11.max())) + float(max(b00.max(), b11.max()))
@@ -348,71 +357,31 @@ def pic_register(
     prev = None
     H = np.eye(3)
     it = 0
-    n_b = len(b)
-    rows = np.arange(n_b)
+
     jb = np.zeros(0, np.int64)
     d2 = np.zeros(0)
     converged = False
+    lin_u8 = cont(lin, np.bool_)
+    # candidates: the k nearest within the gate's radius, from a bucket grid of a's points (compiled; the same
+    # neighbours as the k-d tree, without its per-query overhead)
+    g_cell = max(math.sqrt(gate_chi2 * s_max2), 1e-6)
+    gx0, gy0, g_nx, g_ny, g_start, g_order = build_grid(ax, ay, g_cell)
+    nx, ny = cont(nx, np.float64), cont(ny, np.float64)
+    P0 = np.zeros((3, 3))
     for it in range(1, max_iterations + 1):
-        c, s = math.cos(q[2]), math.sin(q[2])
-        mx = c * bx0 - s * by0 + q[0]  # b's points moved by q
-        my = s * bx0 + c * by0 + q[1]
-        d0, d1 = -s * bx0 - c * by0, c * bx0 - s * by0  # d(R b)/d theta
-        cc, ss, cs = c * c, s * s, c * s
-        r00 = cc * b00 - 2 * cs * b01 + ss * b11  # R B R^T
-        r11 = ss * b00 + 2 * cs * b01 + cc * b11
-        r01 = cs * (b00 - b11) + (cc - ss) * b01
-        p00, p01, p11 = r00, r01, r11
-        radius2 = s_max2
-        if P is not None:
-            # + J_q P J_q^T with J_q = [I, d]: the moved point's spread from the pose's
-            u0 = P[0, 2] * d0
-            u1 = P[1, 2] * d1
-            p00 = r00 + P[0, 0] + 2 * u0 + P[2, 2] * d0 * d0
-            p11 = r11 + P[1, 1] + 2 * u1 + P[2, 2] * d1 * d1
-            p01 = r01 + P[0, 1] + P[0, 2] * d1 + P[1, 2] * d0 + P[2, 2] * d0 * d1
-            radius2 = s_max2 + float(max(p00.max() - r00.min(), p11.max() - r11.min()))
-        dist, idx = tree.query(np.column_stack([mx, my]), k=k, distance_upper_bound=math.sqrt(gate_chi2 * radius2))
-        dist = dist.reshape(n_b, k)
-        idx = np.minimum(idx.reshape(n_b, k), len(a) - 1)
-        # Mahalanobis distance to each candidate, with the combined covariance (pose spread included)
-        e0 = ax[idx] - mx[:, None]
-        e1 = ay[idx] - my[:, None]
-        q00 = a00[idx] + p00[:, None]
-        q01 = a01[idx] + p01[:, None]
-        q11 = a11[idx] + p11[:, None]
-        dd = (q11 * e0 * e0 - 2 * q01 * e0 * e1 + q00 * e1 * e1) / (q00 * q11 - q01 * q01)
-        dd[~np.isfinite(dist)] = np.inf
-        best = np.argmin(dd, axis=1)
-        d2 = dd[rows, best]
-        sel = d2 <= gate_chi2
-        jb = rows[sel]
-        ia = idx[jb, best[sel]]
+        moved, grow = moved_points(q, bx0, by0, b00, b01, b11, P if P is not None else P0, P is not None)
+        radius2 = s_max2 + grow
+        dist, idx = grid_knn(
+            moved, ax, ay, gx0, gy0, g_cell, g_nx, g_ny, g_start, g_order, k, math.sqrt(gate_chi2 * radius2)
+        )
+        # association (Mahalanobis, the pose's spread included) and the Gauss-Newton normal equations on
+        # sum e^T W e, W = C^-1 with C = A + R B R^T (no pose term), e(q + dq) ~ e - J dq, J = [I, d theta]
+        H, g, jb, ia, d2 = associate_step(
+            q, ax, ay, a00, a01, a11, lin_u8, nx, ny, bx0, by0, b00, b01, b11, idx, dist,
+            P if P is not None else P0, P is not None, gate_chi2, line_aware,
+        )  # fmt: skip
         if jb.size < max(min_matches, 3):
             return _failed(f"too few associations ({jb.size}, need {min_matches})", nan3, int(jb.size), 0.0, it)
-        # Gauss-Newton on sum e^T C^-1 e, C = A + R B R^T (no pose term): e(q + dq) ~ e - J dq, J = [I, d]
-        f0, f1 = ax[ia] - mx[jb], ay[ia] - my[jb]
-        c00, c01, c11 = a00[ia] + r00[jb], a01[ia] + r01[jb], a11[ia] + r11[jb]
-        det = c00 * c11 - c01 * c01
-        w00, w01, w11 = c11 / det, -c01 / det, c00 / det
-        if line_aware:
-            # across the line only where a's neighbourhood is linear (point-to-line)
-            li, n0, n1 = lin[ia], nx[ia], ny[ia]
-            cnn = n0 * n0 * c00 + 2 * n0 * n1 * c01 + n1 * n1 * c11
-            w00 = np.where(li, n0 * n0 / cnn, w00)
-            w01 = np.where(li, n0 * n1 / cnn, w01)
-            w11 = np.where(li, n1 * n1 / cnn, w11)
-        g0, g1 = d0[jb], d1[jb]
-        v0, v1 = w00 * g0 + w01 * g1, w01 * g0 + w11 * g1  # W d
-        we0, we1 = w00 * f0 + w01 * f1, w01 * f0 + w11 * f1  # W e
-        H = np.array(
-            [
-                [w00.sum(), w01.sum(), v0.sum()],
-                [w01.sum(), w11.sum(), v1.sum()],
-                [v0.sum(), v1.sum(), float(np.dot(g0, v0) + np.dot(g1, v1))],
-            ]
-        )
-        g = np.array([we0.sum(), we1.sum(), float(np.dot(g0, we0) + np.dot(g1, we1))])
         try:
             dq = np.linalg.solve(H, g)
         except np.linalg.LinAlgError:
@@ -430,21 +399,24 @@ def pic_register(
             converged = True
             break
         prev = key
-    d2 = d2[jb]
-    if not converged:
-        return _failed(f"no convergence in {max_iterations} iterations", q, int(jb.size), float(d2.sum()), it)
     n_m = int(jb.size)
     chi2 = float(d2.sum())
-    dof = max(2 * n_m - 3, 1)
-    try:
-        cov = np.linalg.inv(H) * max(1.0, chi2 / dof)
-    except np.linalg.LinAlgError:
-        return _failed("degenerate: the associations do not fix the pose", q, n_m, chi2, it)
     # degeneracy on a common scale: the rotation in metres at the clouds' RMS radius
     rr = math.sqrt(float(np.mean(np.sum(b.xy[jb] ** 2, axis=1)))) or 1.0
     S = np.diag([1.0, 1.0, 1.0 / rr])
     ev = np.linalg.eigvalsh(S @ H @ S)
     ratio = float(ev[0] / ev[-1]) if ev[-1] > 0 else 0.0
+    if not converged:
+        # a scene that does not fix the pose lets the iteration slide along its free direction: say so
+        why = f"no convergence in {max_iterations} iterations"
+        if ratio < min_information:
+            why = _degenerate(ratio, min_information) + f" ({why})"
+        return _failed(why, q, n_m, chi2, it)
+    dof = max(2 * n_m - 3, 1)
+    try:
+        cov = np.linalg.inv(H) * max(1.0, chi2 / dof)
+    except np.linalg.LinAlgError:
+        return _failed("degenerate: the associations do not fix the pose", q, n_m, chi2, it)
     reason = ""
     if n_m < max(min_matches, min_fraction * min(len(a), len(b))):
         reason = (
@@ -452,8 +424,5 @@ def pic_register(
             f"({min(len(a), len(b))} returns)"
         )
     elif ratio < min_information:
-        reason = (
-            f"degenerate geometry: the weakest direction carries {ratio:.4f} of the strongest's information "
-            f"(limit {min_information:g}; e.g. one straight wall)"
-        )
+        reason = _degenerate(ratio, min_information)
     return PicResult(not reason, reason, q, 0.5 * (cov + cov.T), n_m, chi2, it, ratio)

@@ -38,6 +38,7 @@ from scipy import fft as sfft
 
 from ..geometry import se2_compose, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
+from ._kernels import mask_lookup
 from .config import SonarConfig
 from .correlation import (
     _blur_polar,
@@ -224,6 +225,8 @@ class PreparedPair:
     cloud_a, cloud_b : ScanPoints or None
         The per-beam returns with covariance (:func:`~auvnav.sonar.points.scan_point_cloud`; None unless
         ``points``).
+    max_shift : float
+        Largest translation searched, m (:func:`max_shift_for`).
     """
 
     a: Scan
@@ -239,6 +242,7 @@ class PreparedPair:
     wedges_b: tuple | None = field(repr=False)
     cloud_a: ScanPoints | None = field(default=None, repr=False)
     cloud_b: ScanPoints | None = field(default=None, repr=False)
+    max_shift: float = 3.0
 
 
 def prepare_pair(
@@ -286,7 +290,24 @@ def prepare_pair(
     if points:
         kc = {"spec": spec, "trajectory": traj, "height": h, "max_range": rmax}
         clouds = (scan_point_cloud(a, cfg, **kc), scan_point_cloud(b, cfg, **kc))
-    return PreparedPair(a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, wedges_a, wedges_b, *clouds)
+    shift = max_shift_for(a, b, cfg, has_prior)
+    return PreparedPair(a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, wedges_a, wedges_b, *clouds, shift)
+
+
+def max_shift_for(a: Scan, b: Scan, cfg: SonarConfig, has_prior: bool) -> float:
+    """Largest translation searched between two scans, m.
+
+    ``max_shift_m`` bounds the motion between consecutive scans. With a prior it bounds the prior's error and
+    serves as is. Without one it bounds the motion itself, which grows with the time between the scans: scans
+    ``k`` and ``k + 2`` (a cycle's long side) are twice as far apart in time as consecutive ones, so the window
+    is ``max_shift_m`` times the number of scan periods between them (the time between their mid-times over
+    the longer scan's duration, rounded; at least 1).
+    """
+    if has_prior:
+        return cfg.max_shift_m
+    period = max(a.t_end - a.t_start, b.t_end - b.t_start)
+    k = round(abs(b.t_mid - a.t_mid) / period) if period > 0 else 1
+    return cfg.max_shift_m * max(1, k)
 
 
 class _Correlator:
@@ -295,7 +316,7 @@ class _Correlator:
     def __init__(self, pair: PreparedPair, cfg: SonarConfig, masked: bool) -> None:
         self.pair, self.cfg, self.masked = pair, cfg, masked
         self.n, self.cell = pair.n, pair.cell
-        self.m = max(2, int(np.ceil(cfg.max_shift_m / pair.cell)))
+        self.m = max(2, int(np.ceil(pair.max_shift / pair.cell)))
         a = pair.a
         self.rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
         self.max_rot = math.radians(cfg.max_rotation_deg)
@@ -346,11 +367,14 @@ class _Correlator:
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
         xa, ya, wa = self.pts_a
         xb, yb, wb = self.pts_b
-        xa_b = cp * (xa - prior[0]) + sp * (ya - prior[1])  # a's returns in b's frame at the prior motion
-        ya_b = -sp * (xa - prior[0]) + cp * (ya - prior[1])
         xb_a = cp * xb - sp * yb + prior[0]  # b's returns in a's frame
         yb_a = sp * xb + cp * yb + prior[1]
-        keep_a = in_mask(ma, xa, ya, cell) & in_mask(mb, xa_b, ya_b, cell)
+        # a's returns in b's frame at the prior motion, inside b's footprint
+        in_b = mask_lookup(
+            np.ascontiguousarray(mb), np.ascontiguousarray(xa, np.float64), np.ascontiguousarray(ya, np.float64),
+            cp, sp, float(prior[0]), float(prior[1]), cell,
+        )  # fmt: skip
+        keep_a = in_mask(ma, xa, ya, cell) & in_b
         keep_b = in_mask(mb, xb, yb, cell) & in_mask(ma, xb_a, yb_a, cell)
         if not keep_a.any() or not keep_b.any():
             return "the two scans' footprints do not overlap at the prior motion"
@@ -392,7 +416,7 @@ def _rotation_search(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     n, cell, m, rot_step, max_rot = c.n, c.cell, c.m, c.rot_step, c.max_rot
     unobserved = ""
     n2, cell2 = n // 2 + (n // 2) % 2, cell * 2.0
-    m2 = max(2, int(np.ceil(cfg.max_shift_m / cell2)))
+    m2 = max(2, int(np.ceil(c.pair.max_shift / cell2)))
     img_a2 = rasterize(*c.pts_a, n=n2, cell=cell2, blur_cells=c.blur2)
     c2 = c.center_for(cell2)
     shape2 = (_fft_len(n2, m2 + abs(c2[0]), False), _fft_len(n2, m2 + abs(c2[1]), False))
@@ -852,10 +876,9 @@ def _polar_rotation(
     dphi = 0.5 * a.bearing_step
     dr = cell
     n_r = int(np.ceil(rmax / dr)) + 2
-    c, s_ = math.cos(prior[2]), math.sin(prior[2])
     xb, yb, wb = pts_b
     pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_image(c * xb - s_ * yb + prior[0], s_ * xb + c * yb + prior[1], wb, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_image(xb, yb, wb, dphi=dphi, dr=dr, n_r=n_r, motion=(prior[0], prior[1], prior[2]))
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
@@ -1013,14 +1036,13 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
     dr = 2.0 * pair.cell
     n_r = int(np.ceil(pair.rmax / dr)) + 2
     prior = pair.prior
-    c, s_ = math.cos(prior[2]), math.sin(prior[2])
     if pair.pts_a is not None:
         pts_a, pts_b = pair.pts_a, pair.pts_b
     else:  # the point matcher alone: its per-beam returns
         pts_a, pts_b = ((cl.xy[:, 0], cl.xy[:, 1], cl.w) for cl in (pair.cloud_a, pair.cloud_b))
     xb, yb, wb = pts_b
     pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_image(c * xb - s_ * yb + prior[0], s_ * xb + c * yb + prior[1], wb, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_image(xb, yb, wb, dphi=dphi, dr=dr, n_r=n_r, motion=(prior[0], prior[1], prior[2]))
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
@@ -1030,7 +1052,7 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         return empty
     full = half >= math.pi - 1e-9
     mphi = (n_phi - 1) // 2 if full else max(2, min(int(np.ceil(half / dphi)), (n_phi - 1) // 2))
-    mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
+    mr = max(2, int(np.ceil(pair.max_shift / dr)))
     rows = None if full else _polar_band(pa.any(axis=1), mphi + 1)
     if rows is None:
         y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))

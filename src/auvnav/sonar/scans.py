@@ -29,6 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..errors import DataError
 from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
 from ..types import SonarPings, SonarSpec, Trajectory
+from ._kernels import grid_bin, mask_lookup
 from .config import SonarConfig
 
 __all__ = [
@@ -551,16 +552,17 @@ def rasterize(
     -------
     ndarray, shape (n, n), float32
     """
-    if rotation:
-        c_, s_ = np.cos(rotation), np.sin(rotation)
-        xs, ys = c_ * xs - s_ * ys, s_ * xs + c_ * ys
-    c = (n - 1) / 2.0
-    i = np.round(xs / cell + c).astype(np.int64)
-    j = np.round(ys / cell + c).astype(np.int64)
-    ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
-    flat = i[ok] * n + j[ok]
-    img = np.bincount(flat, weights=w[ok], minlength=n * n).reshape(n, n)
-    img = img.astype(np.float32)
+    cont = np.ascontiguousarray
+    img = grid_bin(
+        cont(xs, np.float64),
+        cont(ys, np.float64),
+        cont(w, np.float64),
+        math.cos(rotation),
+        math.sin(rotation),
+        bool(rotation),
+        int(n),
+        float(cell),
+    )  # compiled: one pass, no temporaries
     if blur_cells > 0:
         import cv2
 
@@ -663,11 +665,6 @@ def fill_footprint(
 
 def in_mask(mask: NDArray[np.bool_], x: NDArray[np.float64], y: NDArray[np.float64], cell: float) -> NDArray[np.bool_]:
     """Whether points ``(x, y)`` (head frame, m) fall in a ``(n, n)`` grid mask of :func:`scan_footprint`, (P,)."""
-    n = mask.shape[0]
-    c = (n - 1) / 2.0
-    i = np.round(x / cell + c).astype(np.int64)
-    j = np.round(y / cell + c).astype(np.int64)
-    ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
-    out = np.zeros(x.shape, dtype=bool)
-    out[ok] = mask[i[ok], j[ok]]
-    return out
+    cont = np.ascontiguousarray
+    out = mask_lookup(cont(mask), cont(x, np.float64).ravel(), cont(y, np.float64).ravel(), 1.0, 0.0, 0.0, 0.0, cell)
+    return out.reshape(np.shape(x))

@@ -1,0 +1,246 @@
+"""Compiled sonar kernels (numba, ``cache=True``): the probabilistic ICP's inner step and neighbour search
+(:func:`auvnav.sonar.points.pic_register`) and the polar binning of returns (:mod:`auvnav.sonar.correlation`).
+
+pIC: one iteration's work per point of the moving cloud, in one pass without temporaries: the moved point and its
+combined covariance, the Mahalanobis distance to each k-d tree candidate, the best candidate inside the gate, and
+the Gauss-Newton normal equations over the kept associations. The same arithmetic as the vectorised numpy form
+it replaced (per-point 2 x 2 algebra by hand; ties go to the first candidate, as ``np.argmin``), so the results
+agree to rounding; the k-d tree query stays in scipy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def moved_points(q, bx, by, b00, b01, b11, P, has_p):  # pragma: no cover - compiled
+    """``b``'s points moved by ``q`` (N, 2) and the largest growth of the moved spread by the pose term."""
+    n = bx.size
+    c, s = math.cos(q[2]), math.sin(q[2])
+    out = np.empty((n, 2))
+    grow = 0.0
+    rmin0 = np.inf
+    rmin1 = np.inf
+    pmax0 = -np.inf
+    pmax1 = -np.inf
+    cc, ss, cs = c * c, s * s, c * s
+    for j in range(n):
+        out[j, 0] = c * bx[j] - s * by[j] + q[0]
+        out[j, 1] = s * bx[j] + c * by[j] + q[1]
+        if has_p:
+            r00 = cc * b00[j] - 2 * cs * b01[j] + ss * b11[j]
+            r11 = ss * b00[j] + 2 * cs * b01[j] + cc * b11[j]
+            d0 = -s * bx[j] - c * by[j]
+            d1 = c * bx[j] - s * by[j]
+            p00 = r00 + P[0, 0] + 2 * P[0, 2] * d0 + P[2, 2] * d0 * d0
+            p11 = r11 + P[1, 1] + 2 * P[1, 2] * d1 + P[2, 2] * d1 * d1
+            rmin0 = min(rmin0, r00)
+            rmin1 = min(rmin1, r11)
+            pmax0 = max(pmax0, p00)
+            pmax1 = max(pmax1, p11)
+    if has_p and n > 0:
+        grow = max(pmax0 - rmin0, pmax1 - rmin1)
+    return out, grow
+
+
+@njit(cache=True)
+def associate_step(
+    q, ax, ay, a00, a01, a11, lin, nx, ny, bx, by, b00, b01, b11, idx, dist, P, has_p, gate, line_aware
+):  # pragma: no cover - compiled
+    """Association and normal equations of one pIC iteration.
+
+    Returns ``(H (3, 3), g (3,), jb, ia, d2)``: the kept points of ``b``, their partners in ``a`` and their
+    squared Mahalanobis distances (with the pose term in the association, without it in the weights).
+    """
+    n_b, k = idx.shape
+    n_a = ax.size
+    c, s = math.cos(q[2]), math.sin(q[2])
+    cc, ss, cs = c * c, s * s, c * s
+    H = np.zeros((3, 3))
+    g = np.zeros(3)
+    jb = np.empty(n_b, np.int64)
+    ia_out = np.empty(n_b, np.int64)
+    d2_out = np.empty(n_b)
+    m = 0
+    for j in range(n_b):
+        mx = c * bx[j] - s * by[j] + q[0]
+        my = s * bx[j] + c * by[j] + q[1]
+        d0 = -s * bx[j] - c * by[j]
+        d1 = c * bx[j] - s * by[j]
+        r00 = cc * b00[j] - 2 * cs * b01[j] + ss * b11[j]
+        r11 = ss * b00[j] + 2 * cs * b01[j] + cc * b11[j]
+        r01 = cs * (b00[j] - b11[j]) + (cc - ss) * b01[j]
+        p00, p01, p11 = r00, r01, r11
+        if has_p:
+            u0 = P[0, 2] * d0
+            u1 = P[1, 2] * d1
+            p00 = r00 + P[0, 0] + 2 * u0 + P[2, 2] * d0 * d0
+            p11 = r11 + P[1, 1] + 2 * u1 + P[2, 2] * d1 * d1
+            p01 = r01 + P[0, 1] + P[0, 2] * d1 + P[1, 2] * d0 + P[2, 2] * d0 * d1
+        best = np.inf
+        bi = -1
+        for t in range(k):
+            i = min(idx[j, t], n_a - 1)
+            if not np.isfinite(dist[j, t]):
+                continue
+            e0 = ax[i] - mx
+            e1 = ay[i] - my
+            q00 = a00[i] + p00
+            q01 = a01[i] + p01
+            q11 = a11[i] + p11
+            dd = (q11 * e0 * e0 - 2 * q01 * e0 * e1 + q00 * e1 * e1) / (q00 * q11 - q01 * q01)
+            if dd < best:
+                best = dd
+                bi = i
+        if bi < 0 or not (best <= gate):
+            continue
+        i = bi
+        jb[m] = j
+        ia_out[m] = i
+        d2_out[m] = best
+        m += 1
+        f0 = ax[i] - mx
+        f1 = ay[i] - my
+        c00 = a00[i] + r00
+        c01 = a01[i] + r01
+        c11 = a11[i] + r11
+        if line_aware and lin[i]:
+            n0, n1 = nx[i], ny[i]
+            cnn = n0 * n0 * c00 + 2 * n0 * n1 * c01 + n1 * n1 * c11
+            w00, w01, w11 = n0 * n0 / cnn, n0 * n1 / cnn, n1 * n1 / cnn
+        else:
+            det = c00 * c11 - c01 * c01
+            w00, w01, w11 = c11 / det, -c01 / det, c00 / det
+        v0 = w00 * d0 + w01 * d1
+        v1 = w01 * d0 + w11 * d1
+        H[0, 0] += w00
+        H[0, 1] += w01
+        H[1, 1] += w11
+        H[0, 2] += v0
+        H[1, 2] += v1
+        H[2, 2] += d0 * v0 + d1 * v1
+        we0 = w00 * f0 + w01 * f1
+        we1 = w01 * f0 + w11 * f1
+        g[0] += we0
+        g[1] += we1
+        g[2] += d0 * we0 + d1 * we1
+    H[1, 0] = H[0, 1]
+    H[2, 0] = H[0, 2]
+    H[2, 1] = H[1, 2]
+    return H, g, jb[:m], ia_out[:m], d2_out[:m]
+
+
+@njit(cache=True)
+def build_grid(ax, ay, cell):  # pragma: no cover - compiled
+    """Bucket ``a``'s points on a square grid of side ``cell``: ``(x0, y0, nx, ny, start, order)``, the points of
+    grid cell ``(i, j)`` being ``order[start[i * ny + j] : start[i * ny + j + 1]]``."""
+    n = ax.size
+    x0, y0 = ax.min() - cell, ay.min() - cell
+    gx = int((ax.max() - x0) / cell) + 2
+    gy = int((ay.max() - y0) / cell) + 2
+    key = np.empty(n, np.int64)
+    count = np.zeros(gx * gy + 1, np.int64)
+    for i in range(n):
+        key[i] = int((ax[i] - x0) / cell) * gy + int((ay[i] - y0) / cell)
+        count[key[i] + 1] += 1
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[fill[key[i]]] = i
+        fill[key[i]] += 1
+    return x0, y0, gx, gy, start, order
+
+
+@njit(cache=True)
+def grid_knn(moved, ax, ay, x0, y0, cell, gx, gy, start, order, k, radius):  # pragma: no cover - compiled
+    """The ``k`` nearest of ``a``'s points within ``radius`` of each moved point, nearest first, as
+    ``scipy.spatial.cKDTree.query(..., k, distance_upper_bound=radius)`` returns them (missing: ``inf`` and index
+    ``len(a)``)."""
+    n = moved.shape[0]
+    n_a = ax.size
+    dist = np.full((n, k), np.inf)
+    idx = np.full((n, k), n_a, np.int64)
+    reach = int(math.ceil(radius / cell))
+    r2 = radius * radius
+    for j in range(n):
+        px, py = moved[j, 0], moved[j, 1]
+        ci = int(math.floor((px - x0) / cell))
+        cj = int(math.floor((py - y0) / cell))
+        for ii in range(max(ci - reach, 0), min(ci + reach, gx - 1) + 1):
+            for jj in range(max(cj - reach, 0), min(cj + reach, gy - 1) + 1):
+                key = ii * gy + jj
+                for t in range(start[key], start[key + 1]):
+                    i = order[t]
+                    d2 = (ax[i] - px) ** 2 + (ay[i] - py) ** 2
+                    if d2 >= r2 or d2 >= dist[j, k - 1]:
+                        continue
+                    # insert, keeping the row sorted (ties: the lower index first, as a k-d tree's order is not
+                    # defined there either)
+                    p = k - 1
+                    while p > 0 and (dist[j, p - 1] > d2 or (dist[j, p - 1] == d2 and idx[j, p - 1] > i)):
+                        dist[j, p] = dist[j, p - 1]
+                        idx[j, p] = idx[j, p - 1]
+                        p -= 1
+                    dist[j, p] = d2
+                    idx[j, p] = i
+        for t in range(k):
+            if np.isfinite(dist[j, t]):
+                dist[j, t] = math.sqrt(dist[j, t])
+    return dist, idx
+
+
+@njit(cache=True)
+def polar_bin(x, y, w, c, s, tx, ty, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
+    """Weighted points, first moved by the rigid motion ``(R(c, s), t)``, summed on a (bearing, range) grid about
+    the origin, ``(n_phi, n_r)`` float32: bearing bin ``rint(atan2(y, x) / dphi) mod n_phi``, range bin
+    ``rint(hypot(x, y) / dr)``, points beyond ``n_r`` dropped (sums in float64, as ``np.bincount``)."""
+    acc = np.zeros(n_phi * n_r)
+    for j in range(x.size):
+        px = c * x[j] - s * y[j] + tx
+        py = s * x[j] + c * y[j] + ty
+        k = int(np.rint(math.hypot(px, py) / dr))
+        if k >= n_r:
+            continue
+        i = int(np.rint(math.atan2(py, px) / dphi)) % n_phi
+        acc[i * n_r + k] += w[j]
+    return acc.reshape(n_phi, n_r).astype(np.float32)
+
+
+@njit(cache=True)
+def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
+    """Weighted points, first rotated by ``R(c, s)`` when ``rotate``, summed on the ``(n, n)`` head-centred grid
+    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; float64 sums, as ``np.bincount``)."""
+    acc = np.zeros(n * n)
+    cc = (n - 1) / 2.0
+    for p in range(xs.size):
+        x, y = xs[p], ys[p]
+        if rotate:
+            x, y = c * xs[p] - s * ys[p], s * xs[p] + c * ys[p]
+        i = int(np.rint(x / cell + cc))
+        j = int(np.rint(y / cell + cc))
+        if 0 <= i < n and 0 <= j < n:
+            acc[i * n + j] += w[p]
+    return acc.reshape(n, n).astype(np.float32)
+
+
+@njit(cache=True)
+def mask_lookup(mask, x, y, c, s, tx, ty, cell):  # pragma: no cover - compiled
+    """Whether points ``(x, y)``, first moved to ``R(c, s)^T (p - t)`` (the inverse of the motion ``(R, t)``),
+    fall in the ``(n, n)`` grid mask (as :func:`~auvnav.sonar.scans.in_mask`)."""
+    n = mask.shape[0]
+    cc = (n - 1) / 2.0
+    out = np.zeros(x.size, np.bool_)
+    for p in range(x.size):
+        px, py = x[p], y[p]
+        qx = c * (px - tx) + s * (py - ty)
+        qy = -s * (px - tx) + c * (py - ty)
+        i = int(np.rint(qx / cell + cc))
+        j = int(np.rint(qy / cell + cc))
+        if 0 <= i < n and 0 <= j < n:
+            out[p] = mask[i, j]
+    return out
