@@ -316,7 +316,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short run (CI smoke)")
     ap.add_argument(
         "--only",
-        choices=("accuracy", "subvo", "speed", "loops", "planted", "survey", "contrast"),
+        choices=("accuracy", "subvo", "speed", "loops", "planted", "survey", "contrast", "consecutive"),
         help="run one part only",
     )
     ap.add_argument("--planted-seeds", type=int, default=2, help="noise seeds per planted viewpoint change")
@@ -344,10 +344,50 @@ def main() -> None:
         contrast(args.planted_seeds)
     if args.only == "survey":  # 600 s simulated lawnmower per seed: only on request
         survey([int(x) for x in args.loop_seeds.split(",")])
+    if args.only in (None, "consecutive"):
+        consecutive(n, args.seed, args.repeat)
     if args.only in (None, "speed"):
         speed(methods, args.seed, args.repeat)
         ims, _ = make_sequence("survey", 2, args.seed)
         stages(cfg, ims[0], ims[1], args.repeat)
+
+
+def consecutive(n: int, seed: int, repeat: int) -> None:
+    """Consecutive frames: the paper path alone and the default (auto, with the Lucas-Kanade polish) against peer
+    (a) ORB: corner error on the three sequences of ``accuracy`` and the time of the speed pair, in the same run."""
+    opts = [
+        ("paper path alone (polish = false)", VisionConfig(max_disparity_px=64.0, polish=False)),
+        ("default (auto, polish)", VisionConfig(max_disparity_px=64.0)),
+    ]
+    methods = []
+    for label, c in opts:
+        m = Ours(c)
+        m.name = label
+        methods.append(m)
+    methods.append(PeerORB())
+    seqs = [(kind, *make_sequence(kind, n, seed)) for kind in ("pool", "survey")]
+    sim = sim_sequence("pool", n / 20.0 + 0.05, seed)
+    if sim is not None:
+        seqs.append(("sim-pool", *sim))
+    ims, _ = make_sequence("survey", 2, seed)
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    times = timeit_interleaved(methods, ims[0], ims[1], repeat, seed)
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    ref = times[methods[-1].name]
+    print(
+        f"\n## consecutive frames ({n} per sequence; speed: {repeat} interleaved rounds, load {load0:.1f}-{load1:.1f})"
+    )
+    print("| method | " + " | ".join(f"{k} median / p90 px" for k, _, _ in seqs) + " | CPU ms | x ORB CPU | "
+          "median ms | x ORB median | best ms | x ORB best |")  # fmt: skip
+    print("|---" * (len(seqs) + 7) + "|")
+    for m in methods:
+        cells = []
+        for _, sims, Hs in seqs:
+            e = np.array([corner_error(m(sims[k], sims[k + 1], None), Hs[k]) for k in range(len(sims) - 1)])
+            cells.append(f"{np.median(e):.3f} / {np.percentile(e, 90):.3f}")
+        med, best, cpu = times[m.name]
+        print(f"| {m.name} | " + " | ".join(cells) + f" | {cpu:.2f} | {cpu / ref[2]:.2f} | {med:.2f} | "
+              f"{med / ref[0]:.2f} | {best:.2f} | {best / ref[1]:.2f} |", flush=True)  # fmt: skip
 
 
 def loops(seeds: list[int], duration_s: float = 600.0, fps: float = 2.0) -> None:

@@ -83,6 +83,61 @@ def test_harris_corners_spread_over_the_grid_and_respect_the_mask():
     assert not np.any((xy[:, 0] < 299.5) & (xy[:, 1] < 199.5))
 
 
+def _harris_numpy(im, k, window_sigma):
+    """harris_response's element-wise steps in numpy (the form the compiled passes replace)."""
+    b = cv2.BORDER_REFLECT_101
+    ix = cv2.Sobel(im, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=b)
+    iy = cv2.Sobel(im, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=b)
+    r = max(1, int(np.ceil(2.5 * window_sigma)))
+    ks = (2 * r + 1, 2 * r + 1)
+    sxx = cv2.GaussianBlur(ix * ix, ks, window_sigma, borderType=b)
+    syy = cv2.GaussianBlur(iy * iy, ks, window_sigma, borderType=b)
+    sxy = cv2.GaussianBlur(ix * iy, ks, window_sigma, borderType=b)
+    tr = sxx + syy
+    return (sxx * syy - sxy * sxy) - (tr * tr) * np.float32(k)
+
+
+def _spread_lexsort(strength, xy, shape, n, grid):
+    """The corner spread by one lexsort over (cell, -strength): the form _spread replaces."""
+    m = strength.shape[0]
+    if m <= n:
+        return np.argsort(-strength, kind="stable")
+    gx, gy = grid
+    cell = np.minimum((xy[:, 1] * gy / shape[0]).astype(int), gy - 1) * gx + np.minimum(
+        (xy[:, 0] * gx / shape[1]).astype(int), gx - 1
+    )
+    order = np.lexsort((-strength, cell))
+    sc = cell[order]
+    rank = np.empty(m, int)
+    rank[order] = np.arange(m) - np.searchsorted(sc, sc, side="left")
+    quota = max(1, n // (gx * gy))
+    prim = np.flatnonzero(rank < quota)
+    prim = prim[np.argsort(-strength[prim], kind="stable")][:n]
+    if prim.size < n:
+        rest = np.flatnonzero(rank >= quota)
+        prim = np.concatenate([prim, rest[np.argsort(-strength[rest], kind="stable")][: n - prim.size]])
+    return prim[np.argsort(-strength[prim], kind="stable")]
+
+
+def test_harris_passes_and_spread_equal_their_numpy_forms_to_the_bit():
+    from auvnav.vision.features import _spread
+
+    rng = np.random.default_rng(4)
+    im = texture(3, shape=(240, 320))
+    for x, k, ws in ((log_filter(im), 0.04, 1.5), (im, 0.06, 2.0), (log_filter(im) * 1e3, 0.04, 1.0)):
+        np.testing.assert_array_equal(harris_response(x, k=k, window_sigma=ws), _harris_numpy(x, k, ws))
+    for t in range(60):
+        m = int(rng.integers(1, 3000))
+        s = rng.random(m)
+        if t % 2:
+            s = np.round(s * 10) / 10  # many ties
+        xy = rng.random((m, 2)) * [640, 480] * ([0.2, 1.0] if t % 3 == 0 else [1.0, 1.0])
+        n = int(rng.integers(1, 600))
+        np.testing.assert_array_equal(
+            _spread(s, xy, (480, 640), n, (8, 6)), _spread_lexsort(s, xy, (480, 640), n, (8, 6))
+        )
+
+
 def test_ncc_is_invariant_to_gain_and_offset():
     t = texture(2)[:240, :320]
     im1 = log_filter(t)

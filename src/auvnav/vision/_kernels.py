@@ -378,6 +378,33 @@ def sym_transfer_d2(H: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True, error_model="numpy")
+def harris_products(ix: np.ndarray, iy: np.ndarray, sxy: np.ndarray) -> None:
+    """In place, one pass: ``sxy = ix iy``, ``ix = ix^2``, ``iy = iy^2`` (float32, the same operations as numpy's)."""
+    h, w = ix.shape
+    for i in range(h):
+        for j in range(w):
+            gx = ix[i, j]
+            gy = iy[i, j]
+            sxy[i, j] = gx * gy
+            ix[i, j] = gx * gx
+            iy[i, j] = gy * gy
+
+
+@njit(cache=True, error_model="numpy")
+def harris_strength(sxx: np.ndarray, syy: np.ndarray, sxy: np.ndarray, k: np.float32, out: np.ndarray) -> None:
+    """``out = (sxx syy - sxy^2) - k (sxx + syy)^2`` in one pass, float32, rounded step by step in numpy's order."""
+    h, w = sxx.shape
+    for i in range(h):
+        for j in range(w):
+            a = sxx[i, j]
+            b = syy[i, j]
+            c = sxy[i, j]
+            det = a * b - c * c
+            tr = a + b
+            out[i, j] = det - (tr * tr) * k
+
+
 def warm_up() -> None:
     """Call every kernel once on tiny inputs, so that numba's compile (or cache load) happens here, not in a timing.
 
@@ -397,3 +424,6 @@ def warm_up() -> None:
     lm_cost(h, a, b, 1.0, 1.0)
     p = np.ones((5, 9), np.float32) / 3.0
     ncc_mutual_sparse(p, p, a.astype(np.float32), b.astype(np.float32), 2.0)
+    g = np.ones((4, 4), np.float32)
+    harris_products(g, g.copy(), np.empty_like(g))
+    harris_strength(g, g, g, np.float32(0.04), np.empty_like(g))

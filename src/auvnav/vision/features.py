@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
+from ._kernels import harris_products, harris_strength
 
 __all__ = ["as_gray_float", "harris_corners", "harris_response", "log_filter", "log_kernel"]
 
@@ -154,20 +155,15 @@ def harris_response(image: NDArray, *, k: float = 0.04, window_sigma: float = 1.
     iy = cv2.Sobel(im, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=b)
     r = max(1, math.ceil(2.5 * window_sigma))
     ksize = (2 * r + 1, 2 * r + 1)
-    # few full-size temporaries, updated in place: the filter is memory-bound
-    sxy = np.multiply(ix, iy)
-    np.multiply(ix, ix, out=ix)
-    np.multiply(iy, iy, out=iy)
+    # few full-size temporaries, each element-wise step one compiled pass (the filter is memory-bound); the
+    # float32 operations and their order are numpy's: the same strength to the bit
+    sxy = np.empty_like(ix)
+    harris_products(ix, iy, sxy)
     sxx = cv2.GaussianBlur(ix, ksize, window_sigma, dst=ix, borderType=b)
     syy = cv2.GaussianBlur(iy, ksize, window_sigma, dst=iy, borderType=b)
     sxy = cv2.GaussianBlur(sxy, ksize, window_sigma, dst=sxy, borderType=b)
-    resp = np.multiply(sxx, syy)
-    np.multiply(sxy, sxy, out=sxy)
-    resp -= sxy
-    np.add(sxx, syy, out=sxx)  # trace
-    np.multiply(sxx, sxx, out=sxx)
-    sxx *= np.float32(k)
-    resp -= sxx
+    resp = np.empty_like(sxx)
+    harris_strength(sxx, syy, sxy, np.float32(k), resp)
     return resp
 
 
@@ -180,17 +176,17 @@ def _spread(strength: NDArray, xy: NDArray, shape: tuple[int, int], n: int, grid
     cx = np.minimum((xy[:, 0] * gx / shape[1]).astype(np.int64), gx - 1)
     cy = np.minimum((xy[:, 1] * gy / shape[0]).astype(np.int64), gy - 1)
     cell = cy * gx + cx
-    order = np.lexsort((-strength, cell))  # by cell, strongest first within a cell
-    sc = cell[order]
+    by_s = np.argsort(-strength, kind="stable")  # strongest first (ties by index)
+    cs = cell[by_s]
+    order = np.argsort(cs, kind="stable")  # by cell, strongest first within a cell
+    sc = cs[order]
     first = np.searchsorted(sc, sc, side="left")
     rank = np.empty(m, dtype=np.int64)
-    rank[order] = np.arange(m) - first
+    rank[order] = np.arange(m) - first  # rank within its cell, in the strongest-first order
     quota = max(1, n // (gx * gy))
-    primary = np.flatnonzero(rank < quota)
-    primary = primary[np.argsort(-strength[primary], kind="stable")][:n]
+    primary = by_s[rank < quota][:n]
     if primary.size < n:
-        rest = np.flatnonzero(rank >= quota)
-        rest = rest[np.argsort(-strength[rest], kind="stable")][: n - primary.size]
+        rest = by_s[rank >= quota][: n - primary.size]
         primary = np.concatenate([primary, rest])
     return primary[np.argsort(-strength[primary], kind="stable")]
 

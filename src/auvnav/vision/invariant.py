@@ -347,7 +347,11 @@ def _near_translation(H: F64, shape: tuple[int, int], tol: float = 0.05) -> bool
             return False
         p = q[:2] / q[2]
         A = (H[:2, :2] - np.outer(p, H[2, :2])) / q[2]
-        if np.linalg.norm(A - np.eye(2), 2) > tol:
+        a, b, c, d = A[0, 0] - 1.0, A[0, 1], A[1, 0], A[1, 1] - 1.0
+        # spectral norm of the 2 x 2 (A - I) in closed form: s^2 = (F + sqrt(F^2 - 4 det^2)) / 2, F = |A - I|_F^2
+        f = a * a + b * b + c * c + d * d
+        det = a * d - b * c
+        if 0.5 * (f + math.sqrt(max(f * f - 4.0 * det * det, 0.0))) > tol * tol:
             return False
     return True
 
@@ -369,6 +373,7 @@ def polish_registration(
     rng: int | np.random.Generator | None = None,
     camera: CameraSpec | None = None,
     force_warp: bool = False,
+    first_H: NDArray | None = None,
 ) -> tuple[Matches, HomographyFit, str] | None:
     """Sub-pixel correspondences and the final fit from a first fit's inliers (raw, distorted pixels).
 
@@ -378,6 +383,9 @@ def polish_registration(
     first when the warp shrinks it), the paper chain (Harris + NCC + RANSAC) matches image 1 with the warped image
     in a small disparity window, Lucas-Kanade refines those matches, and they are mapped back into image 2. The
     correspondences are then undistorted (with ``camera``) and fitted by the project's RANSAC/DLT/LM.
+
+    ``first_H``, when given, is the first fit's homography between these very pixels (the DLT on ``xy1``/``xy2``
+    that the paper path's refit loop ended with); else that DLT is computed here.
 
     Returns
     -------
@@ -390,7 +398,7 @@ def polish_registration(
     b = np.asarray(xy2, dtype=np.float64).reshape(-1, 2)
     if a.shape[0] < 4:
         return None
-    Hd = dlt_homography(a, b)
+    Hd = dlt_homography(a, b) if first_H is None else np.asarray(first_H, dtype=np.float64)
     if not np.all(np.isfinite(Hd)):
         return None
     if not force_warp and _near_translation(Hd, f1.shape):
@@ -602,7 +610,9 @@ def _paper(
         return reg
     inl = reg.fit.inliers
     a, b = f1.xy[reg.matches.idx1[inl]], f2.xy[reg.matches.idx2[inl]]
-    out = polish_registration(f1, f2, a, b, cfg, rng=cfg.seed if rng is None else rng, camera=camera)
+    # without distortion the first fit is the DLT on exactly these pixels (its refit loop ends with it)
+    first = reg.H_21 if camera is None or not np.any(camera.dist) else None
+    out = polish_registration(f1, f2, a, b, cfg, rng=cfg.seed if rng is None else rng, camera=camera, first_H=first)
     if out is None:
         if cfg.refine:  # the paper path's result as it would have been: its fit refined by LM
             reg = register_features(f1, f2, cfg, rng=rng, predicted_H=predicted_H, camera=camera)

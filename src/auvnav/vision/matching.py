@@ -96,7 +96,8 @@ def _patches(im: NDArray[np.float32], pts: NDArray[np.float64], w: int) -> NDArr
         p = win[ys, xs].reshape(pts.shape[0], -1)
     p -= p.mean(axis=1, keepdims=True)
     norm = np.sqrt((p * p).sum(axis=1, keepdims=True))
-    tiny = np.float32(1e-6 * max(1.0, float(np.abs(im).max())) * (2 * w + 1))
+    lo, hi, _, _ = cv2.minMaxLoc(im)  # max |im| without a full-size temporary
+    tiny = np.float32(1e-6 * max(1.0, abs(lo), abs(hi)) * (2 * w + 1))
     flat = norm[:, 0] <= tiny
     p /= np.maximum(norm, tiny)
     p[flat] = 0.0
