@@ -676,6 +676,9 @@ def run_filter(
     Q1[6:9, 6:9] = np.eye(3) * sg**2
     Q1[9:12, 9:12] = np.eye(3) * q_ba
     Q1[12:15, 12:15] = np.eye(3) * q_bg
+    if i_c >= 0 and meta.heading is not None:
+        # the compass offset wanders (magnetic disturbance): a random walk of mission.toml's PSD, rad^2/s
+        Q1[i_c, i_c] = (meta.heading.offset_rw_deg_sqrt_h * DEG) ** 2 / 3600.0
     Q2 = np.zeros((NB, NB))
     Q2[0:3, 3:6] = Q2[3:6, 0:3] = np.eye(3) * sa**2 / 2.0
     Q3 = np.zeros((NB, NB))

@@ -107,7 +107,8 @@ def eskf_layout(
     Parameters
     ----------
     meta : MissionMeta
-        Declares compass deviation (``heading.deviation_sigma_deg``) and gyro scale (``imu.gyro_scale_ppm``).
+        Declares compass deviation (``heading.deviation_sigma_deg``), a wandering compass offset
+        (``heading.offset_rw_deg_sqrt_h``) and gyro scale (``imu.gyro_scale_ppm``).
     config : FusionConfig
         The ``estimate_*`` switches.
     depth, heading : bool
@@ -121,7 +122,8 @@ def eskf_layout(
         opt.append("dvl_scale")
     if config.estimate_dvl_misalignment:
         opt.append("dvl_misalignment")
-    if config.estimate_heading_offset:
+    rw_decl = meta.heading.offset_rw_deg_sqrt_h if meta.heading is not None else 0.0
+    if config.estimate_heading_offset or (rw_decl > 0 and heading):
         opt.append("heading_offset")
     if config.estimate_depth_bias and depth:
         opt.append("depth_bias")

@@ -447,6 +447,14 @@ def read_stpere(
         long_enough = tm[-1] - tm[0] >= 60.0 and int(inside.sum()) >= 20
         choice = _heading_choice(tm, rpy, mti.data[:, 4:7], td, yaw_b) if long_enough else {"chosen": "none"}
         rb.settings["heading_choice"] = choice
+        rw = float(choice.get("offset_rw_deg_sqrt_h", 0.0))
+        if rw > 0:
+            # measured and reported, not declared: the variogram levels off after about 30 s (a bounded wander,
+            # not a random walk), and declaring it made the fused track worse on the half not used for tuning
+            notes.append(
+                f"heading offset wander {rw:.1f} deg/sqrt(h) per compass (variogram of the two compasses' "
+                "difference over 3-100 s); not declared in mission.toml (heading.offset_rw_deg_sqrt_h stays 0)"
+            )
         if choice["chosen"] == "mti":
             extras["heading_other"] = np.column_stack([td, yaw_b])
             extra_columns["heading_other"] = ("t_s", "dvl_compass_yaw_b_rad")
@@ -625,7 +633,24 @@ def _heading_choice(tm: F64, rpy: F64, gyro: F64, td: F64, yaw_dvl: F64) -> dict
     A = np.column_stack([np.ones(int(m.sum())), np.sin(yaw_dvl[m]), np.cos(yaw_dvl[m])])
     coef = np.linalg.lstsq(A, d[m], rcond=None)[0]
     out["difference_semicircular_deg"] = [math.degrees(float(coef[1])), math.degrees(float(coef[2]))]
+    out["offset_rw_deg_sqrt_h"] = _offset_random_walk(td[m], d[m] - A @ coef)
     return out
+
+
+def _offset_random_walk(t: F64, r: F64) -> float:
+    """Random walk of each compass's offset, deg/sqrt(h), from the variogram of the two compasses' difference ``r``
+    (rad, semicircular part removed; the gyro is not in it): ``E[(r(t + tau) - r(t))^2] = 2 s^2 + q tau`` fitted
+    on lags 3-100 s, the slope ``q`` shared equally by the two compasses (0 when the difference does not grow)."""
+    if t.size < 20 or t[-1] - t[0] < 200.0:
+        return 0.0
+    taus = np.array([3.0, 10.0, 30.0, 100.0])
+    v = []
+    for tau in taus:
+        k = np.searchsorted(t, t + tau)
+        ok = k < t.size
+        v.append(float(np.mean((r[k[ok]] - r[ok]) ** 2)))
+    q = float(np.polyfit(taus, np.degrees(np.sqrt(v)) ** 2, 1)[0])  # deg^2/s
+    return math.sqrt(max(q, 0.0) * 3600.0 / 2.0)
 
 
 def _rel(t_log: F64, t0: float) -> F64:

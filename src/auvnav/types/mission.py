@@ -137,6 +137,12 @@ class HeadingSpec(_Sensor):
         description="one-sigma of each uncalibrated compass deviation coefficient B, C, D, E (a heading-dependent "
         "error), deg (0: calibrated, no deviation states by default)",
     )
+    offset_rw_deg_sqrt_h: float = Field(
+        0.0,
+        ge=0,
+        description="random walk of the compass offset (magnetic disturbance near structures, normal in harbours), "
+        "deg/sqrt(h) (0: none; > 0: the filter keeps a heading-offset state driven by it)",
+    )
 
 
 class AttitudeSpec(_Sensor):
