@@ -184,3 +184,35 @@ def test_persistent_returns_fixed_to_the_head_are_blanked_unless_the_scene_is_st
     still = np.tile(moving[:200], (turns, 1))  # the same pass again and again: a still head
     f2, rep2 = filter_pings(pings_at(ang, nb=nb, bins=still), on)
     assert rep2.persistent_cells[0] == 0 and np.count_nonzero(f2.bins) > 0
+
+
+def test_constant_bottom_band_is_detected_from_the_data_and_blanked():
+    """A planted bottom return at 6.0-6.6 m on every bearing among pool targets (a moving head, so the targets'
+    ranges change from ping to ping): the band is found from the pings' return profile, blanked, and the targets
+    outside it are kept; the same scene without the band has none."""
+    from auvnav.sonar import estimate_bands
+
+    scene = pool_scene(rng=2)
+    n = 600
+    ang = np.mod(np.arange(n) * STEP, 2 * math.pi)
+    t = np.arange(n) * 0.05
+    poses = (np.array([0.0, t[-1]]), np.array([[-3.0, 0.0, 0.0], [3.0, 1.0, 0.5]]))
+    p = render_pings(t, ang, poses, scene, n_bins=150, bin_size=0.1, rng=4)
+    cfg = SonarConfig(band_blanking="auto", background_pings=0, smooth_sigma_m=0.0)
+    assert estimate_bands(p.bins) == []
+    _, rep0 = filter_pings(p, cfg)
+    assert rep0.bands_m == [[]]
+    banded = np.asarray(p.bins, dtype=np.float32).copy()
+    level = np.percentile(banded.max(axis=1), 50)
+    banded[:, 60:66] = np.maximum(banded[:, 60:66], 0.9 * level)  # bins 60-65: 6.0-6.6 m
+    pb = SonarPings(p.t, p.angle, banded, None, 0.0, 0.1)
+    bands = estimate_bands(pb.bins)
+    assert len(bands) == 1 and bands[0][0] in (58, 59, 60) and bands[0][1] in (66, 67, 68), bands
+    f, rep = filter_pings(pb, cfg)
+    ((r_lo, r_hi),) = rep.bands_m[0]
+    assert 5.8 <= r_lo <= 6.0 and 6.6 <= r_hi <= 6.8
+    assert np.all(f.bins[:, 60:66] == 0)
+    f0, _ = filter_pings(pb, cfg.model_copy(update={"band_blanking": "off"}))
+    outside = np.r_[0:55, 70:150]
+    kept0 = np.count_nonzero(f0.bins[:, outside])
+    assert np.count_nonzero(f.bins[:, outside]) >= 0.9 * kept0 > 0  # the targets elsewhere survive

@@ -6,7 +6,9 @@ Configuration
     :class:`SonarConfig` (the ``[sonar]`` section of :class:`auvnav.config.AuvnavConfig`).
 Filtering (Section III-A)
     ``filter_pings(pings, config=None, *, ringing_m=None) -> (SonarPings, FilterReport)``;
-    ``estimate_ringing(bins, *, max_fraction=0.3) -> int``.
+    ``estimate_ringing(bins, *, max_fraction=0.3) -> int``; ``estimate_bands(bins, *, threshold_fraction=0.5,
+    k_ring=0, min_fraction=0.5, ...) -> [(k0, k1), ...]`` (a constant bottom or surface band, blanked with
+    ``band_blanking = "auto"``; ``FilterReport.bands_m``).
 Scans
     ``build_scans(pings, config=None, *, settings_id=None, bearing_step=None) -> list[Scan]``;
     ``scan_cartesian(scan, *, n, cell, spec=None, trajectory=None, ...) -> (n, n) image`` (motion-compensated
@@ -57,7 +59,7 @@ at ``t0`` (see :class:`auvnav.types.RelativeMotions`).
 
 from .config import SonarConfig
 from .correlation import GridMatch, ShiftEstimate, correlate, find_peak, register_grids, register_translation
-from .filtering import FilterReport, estimate_ringing, filter_pings
+from .filtering import FilterReport, estimate_bands, estimate_ringing, filter_pings
 from .mapping import SonarMap, build_sonar_map
 from .matching import make_matcher
 from .odometry import (
@@ -84,6 +86,7 @@ __all__ = [
     "compose_relative_motions",
     "constant_rate_trajectory",
     "correlate",
+    "estimate_bands",
     "estimate_ringing",
     "filter_pings",
     "find_peak",

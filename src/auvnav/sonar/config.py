@@ -43,6 +43,20 @@ class SonarConfig(BaseModel):
         le=1.0,
         description="persistent cells holding more than this share of all returns mean a still scene: none blanked",
     )
+    band_blanking: Literal["auto", "off"] = Field(
+        "off",
+        description="blank range bins where most pings return (a constant bottom or surface band, found from the "
+        "data: filtering.estimate_bands)",
+    )
+    band_min_fraction: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description="band_blanking: a range bin is in a band when at least this fraction of the pings return there",
+    )
+    band_max_fraction: float = Field(
+        0.5, gt=0.0, le=1.0, description="band_blanking: bands covering more of the range than this are the scene"
+    )
     smooth_sigma_m: float = Field(0.1, ge=0.0, description="Gaussian smoothing along range (one sigma), m")
     smooth_sigma_beams: float = Field(0.0, ge=0.0, description="Gaussian smoothing across beams, in beams")
     principal_return: bool = Field(False, description="keep only the strongest return of each beam")

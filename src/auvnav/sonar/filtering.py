@@ -11,7 +11,9 @@
    profile falls back to within 10 % of the way from the far-range floor to its near-range peak.
 2. Per-ping adaptive threshold: ``threshold_fraction`` times the ping's maximum, taken on the *raw* ping (before
    any smoothing, as the paper insists) and outside the ringing zone, so the crosstalk does not set the level.
-3. Discard the returns below the threshold (set to 0) and blank the ringing zone.
+3. Discard the returns below the threshold (set to 0) and blank the ringing zone. (Addition, ``band_blanking =
+   "auto"``.) Blank too the range bins where most pings return (:func:`estimate_bands`): a bottom or surface
+   return at a constant range on every bearing, found from the data, not from a fixed range.
 4. Gaussian smoothing along range (``smooth_sigma_m``); smoothing across beams is done on the scan image.
 5. Optionally keep only the principal (strongest) return of each beam.
 """
@@ -28,7 +30,7 @@ from ..errors import DataError
 from ..types import SonarPings
 from .config import SonarConfig
 
-__all__ = ["FilterReport", "estimate_ringing", "filter_pings", "geometry_groups"]
+__all__ = ["FilterReport", "estimate_bands", "estimate_ringing", "filter_pings", "geometry_groups"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +50,9 @@ class FilterReport:
     persistent_cells : ndarray of int, shape (G,)
         (bearing, range) cells of each geometry group whose returns were suppressed as fixed to the head
         (``persistent_fraction``; 0 where none or where the whole scene is persistent, a still head).
+    bands_m : list of list of (float, float)
+        Per geometry group, the range intervals ``[r_lo, r_hi)`` blanked as a constant bottom or surface band
+        (``band_blanking``), m; empty lists where none.
     """
 
     ringing_m: NDArray[np.float64]
@@ -55,6 +60,7 @@ class FilterReport:
     thresholds: NDArray[np.float64]
     kept_fraction: float
     persistent_cells: NDArray[np.int64] | None = None
+    bands_m: list | None = None
 
 
 def geometry_groups(pings: SonarPings) -> NDArray[np.int64]:
@@ -128,6 +134,65 @@ def estimate_ringing(bins: NDArray[np.floating], *, max_fraction: float = 0.3) -
     return min(k + 1, lim)
 
 
+def estimate_bands(
+    bins: NDArray[np.floating],
+    *,
+    threshold_fraction: float = 0.5,
+    k_ring: int = 0,
+    min_fraction: float = 0.5,
+    max_fraction: float = 0.5,
+    min_width: int = 2,
+) -> list[tuple[int, int]]:
+    """Range bins where most pings return: a constant bottom or surface band, found from the data.
+
+    A real target occupies few bearings at one range; the floor met by a down-tilted beam, or the surface met by
+    an up-looking one, returns at the same range on every bearing and moves with the head, so it pulls a
+    registration towards zero motion. Per range bin, the fraction of pings whose raw intensity passes their own
+    adaptive threshold (``threshold_fraction`` of the ping's maximum beyond the ringing zone) is the scan's
+    mean return profile; the bins where it reaches ``min_fraction`` (after a 3-bin running mean) form the
+    bands, each widened by one bin either side.
+
+    Parameters
+    ----------
+    bins : ndarray, shape (N, B)
+        Raw intensities of pings that share one geometry.
+    threshold_fraction : float
+        The per-ping adaptive threshold, as in the filter.
+    k_ring : int
+        Bins ``0 .. k_ring - 1`` are ringing (not searched).
+    min_fraction : float
+        Fraction of the pings returning at a range bin that makes it a band.
+    max_fraction : float
+        Bands covering more than this fraction of the range beyond the ringing are the scene (a still head, a round
+        tank seen from its centre): none is returned.
+    min_width : int
+        Narrower runs are ignored, bins.
+
+    Returns
+    -------
+    list of (int, int)
+        ``[k0, k1)`` bin intervals, near first.
+    """
+    b = np.asarray(bins, dtype=np.float64)
+    if b.ndim != 2 or b.shape[0] < 8 or b.shape[1] - k_ring < 4:
+        return []
+    body = b[:, k_ring:]
+    thr = threshold_fraction * body.max(axis=1)
+    hit = (body >= thr[:, None]) & (body > 0)
+    frac = hit.mean(axis=0)
+    frac = np.convolve(frac, np.ones(3) / 3.0, mode="same")
+    on = frac >= min_fraction
+    if on.sum() > max_fraction * on.size:
+        return []
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(np.int8), 0]))
+    nb = b.shape[1]
+    out = []
+    for k0, k1 in zip(edges[::2], edges[1::2], strict=True):
+        if k1 - k0 >= min_width:
+            out.append((max(k_ring + int(k0) - 1, k_ring), min(k_ring + int(k1) + 1, nb)))
+    return out
+
+
 def _suppress_persistent(
     f: NDArray[np.float64], angle: NDArray[np.float64], cfg: SonarConfig, k_ring: int
 ) -> tuple[NDArray[np.float64], int]:
@@ -190,6 +255,7 @@ def filter_pings(
     thresholds = np.zeros(len(pings))
     ring_m = np.zeros(int(groups.max()) + 1 if groups.size else 0)
     persistent = np.zeros(ring_m.size, dtype=np.int64)
+    bands_m: list[list[tuple[float, float]]] = [[] for _ in range(ring_m.size)]
     valid_total = 0
     kept_total = 0
     for g in range(ring_m.size):
@@ -216,6 +282,18 @@ def filter_pings(
         keep = blk >= thr[:, None]
         keep &= blk > 0
         keep[:, :k_ring] = False
+        bands: list[tuple[int, int]] = []
+        if cfg.band_blanking == "auto":
+            bands = estimate_bands(
+                ring_src,
+                threshold_fraction=cfg.threshold_fraction,
+                k_ring=k_ring,
+                min_fraction=cfg.band_min_fraction,
+                max_fraction=cfg.band_max_fraction,
+            )
+            for k0, k1 in bands:
+                keep[:, k0:k1] = False
+        bands_m[g] = [(r0 + k0 * bs, r0 + k1 * bs) for k0, k1 in bands]
         f = np.where(keep, blk, 0.0)
         valid_total += f.size
         kept_total += int(keep.sum())
@@ -223,6 +301,8 @@ def filter_pings(
         if sig > 0.05:
             f = gaussian_filter1d(f, sig, axis=1, mode="constant")
             f[:, :k_ring] = 0.0  # keep the blanked zone empty after smoothing
+            for k0, k1 in bands:
+                f[:, k0:k1] = 0.0
         if cfg.persistent_fraction is not None:
             f, n_pers = _suppress_persistent(f, pings.angle[idx], cfg, k_ring)
             persistent[g] = n_pers
@@ -241,5 +321,6 @@ def filter_pings(
         thresholds=thresholds,
         kept_fraction=kept_total / valid_total if valid_total else 0.0,
         persistent_cells=persistent,
+        bands_m=bands_m,
     )
     return filtered, rep
