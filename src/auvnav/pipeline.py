@@ -43,9 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import platform
-import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -460,7 +458,9 @@ def run_mission(
         used = tuple(u for u in used if u not in drop)
     if backend == "eskf":
         # the filter kernel is compiled now (the smoother's, when not run, compiles on its first smoothed run)
-        _mark_kernels_compiled("fusion")
+        from .fusion.warmup import mark_fusion_kernels_compiled
+
+        mark_fusion_kernels_compiled()
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if do_smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
@@ -627,100 +627,14 @@ def worker_pool(config: AuvnavConfig | None = None) -> Iterator[WorkerPool | Non
         yield pool
 
 
-def _kernel_stamp(kind: str) -> Path:
-    """auvnav's own marker that the ``kind`` kernels (``"fusion"``, ``"vision"``) of this exact source were compiled
-    into numba's on-disk cache by this install (numba's cache files themselves are not read: not a public API).
-
-    The name hashes the kernel sources, the numba and Python versions; it lives in numba's cache folder
-    (``NUMBA_CACHE_DIR``, else the package's ``__pycache__``), so clearing that cache clears the stamp too.
-    """
-    import hashlib
-
-    import numba
-
-    from .fusion import _kernel
-    from .sensors import position
-    from .vision import _kernels
-
-    mods = (_kernel, position) if kind == "fusion" else (_kernels,)
-    h = hashlib.sha256(f"{numba.__version__} {sys.version} {platform.machine()}".encode())
-    for mod in mods:
-        h.update(Path(str(mod.__file__)).read_bytes())
-    base = os.environ.get("NUMBA_CACHE_DIR")
-    folder = Path(base) if base else Path(str(mods[0].__file__)).parent / "__pycache__"
-    return folder / f"auvnav-{kind}-kernels-{h.hexdigest()[:20]}.compiled"
-
-
-def _kernels_cached(kind: str) -> bool:
-    try:
-        return _kernel_stamp(kind).is_file()
-    except OSError:
-        return False
-
-
-def _mark_kernels_compiled(kind: str) -> None:
-    """Leave the stamp of :func:`_kernel_stamp` (best effort: an unwritable cache folder only costs a warm-up)."""
-    try:
-        path = _kernel_stamp(kind)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(path, "compiled\n")
-    except (OSError, AuvnavError):
-        pass
-
-
-def _fusion_kernels_cached() -> bool:
-    """Whether this install has compiled the fusion kernels of the current source (auvnav's stamp)."""
-    return _kernels_cached("fusion")
-
-
-def _vision_kernels_cached() -> bool:
-    """Whether this install has compiled the camera kernels of the current source (auvnav's stamp)."""
-    return _kernels_cached("vision")
-
-
 def _warm_vision_kernels(vcfg: Any) -> float:
-    """Compile (and cache on disk) the camera front end's numba kernels on three pairs of a short simulation.
-
-    Run in a worker at the start so that the camera chunks load the cache instead of every worker compiling the
-    same kernels at once. Returns the seconds it took.
-    """
+    """:func:`auvnav.vision.warmup.warm_vision_kernels` on a 2 s simulated mission (a worker's task)."""
     from .sim import make_sim_config, simulate
-    from .vision import camera_relative_motions
+    from .vision.warmup import warm_vision_kernels
 
     t0 = time.perf_counter()
     b = simulate(make_sim_config({"sonar": {"enabled": False}}, duration_s=2.0), seed=0).bundle
-    camera_relative_motions(
-        b.camera, b.meta.camera, altimeter=b.altimeter, attitude=b.attitude, config=vcfg, every=1, pairs=slice(0, 3)
-    )
-    _mark_kernels_compiled("vision")
-    return time.perf_counter() - t0
-
-
-def _warm_fusion_kernels(fcfg: Any) -> float:
-    """Compile (and cache on disk) the fusion kernels by filtering and smoothing a short simulated mission.
-
-    Run in a worker while the main process simulates or reads its bundle, so that the first filter of the run
-    loads the cache instead of compiling (numba ``cache=True``). Returns the seconds it took.
-    """
-    from .fusion import run_filter
-    from .sim import make_sim_config, simulate
-
-    t0 = time.perf_counter()
-    b = simulate(
-        make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=6.0), seed=0
-    ).bundle
-    tr = b.truth
-    k = np.arange(0, len(tr), max(1, len(tr) // 4))
-    rel = RelativeMotions(
-        t0=tr.t[k[:-1]],
-        t1=tr.t[k[1:]],
-        delta=np.zeros((k.size - 1, 3)),
-        cov=np.tile(np.diag([1.0, 1.0, 0.1]), (k.size - 1, 1, 1)),
-        source="camera",
-    )
-    run_filter(b, fcfg, name="warm-up")
-    run_filter(b, fcfg, relative=[rel], smooth=True, name="warm-up")
-    _mark_kernels_compiled("fusion")
+    warm_vision_kernels(b, vcfg)
     return time.perf_counter() - t0
 
 
@@ -736,12 +650,15 @@ def start_kernel_warmup(pool: Any, config: AuvnavConfig | None = None, progress:
     if pool is None:
         return None
     cfg = config or AuvnavConfig()
+    from .fusion.warmup import fusion_kernels_cached, warm_fusion_kernels
+    from .vision.warmup import vision_kernels_cached
+
     try:
-        if not _vision_kernels_cached():
+        if not vision_kernels_cached():
             pool.submit(_warm_vision_kernels, cfg.vision)  # its own worker; nothing waits for it
-        if _fusion_kernels_cached():
+        if fusion_kernels_cached():
             return None
-        fut = pool.submit(_warm_fusion_kernels, cfg.fusion)
+        fut = pool.submit(warm_fusion_kernels, cfg.fusion)
         if progress is not None:
             progress(COMPILE_STAGE, 0.0)
             fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))

@@ -1,0 +1,76 @@
+"""Compile the fusion kernels once per install, off the critical path (numba ``cache=True``; layer L5).
+
+The filter's epoch loop and the smoother (:mod:`auvnav.fusion._kernel`, with the compiled position-fix model of
+:mod:`auvnav.sensors.position`) compile on their first call on a machine: tens of seconds. A run started on a
+fresh install hands :func:`warm_fusion_kernels` to a worker at once (:func:`auvnav.pipeline.start_kernel_warmup`),
+so that the compilation overlaps the simulation or the camera work; the run's first filter then loads the cache.
+
+Public API
+----------
+``fusion_kernels_cached() -> bool``
+    Whether this install compiled the fusion kernels of the current source (auvnav's stamp,
+    :mod:`auvnav.kernelstamp`).
+``mark_fusion_kernels_compiled() -> None``
+    Leave that stamp (after a warm-up, or after any ESKF run: its kernels are compiled then).
+``warm_fusion_kernels(config=None) -> float``
+    Filter and smooth a 6 s simulated mission (with one relative-motion source, so the cloning path compiles
+    too); returns the seconds it took.
+"""
+
+from __future__ import annotations
+
+import time
+from types import ModuleType
+
+import numpy as np
+
+from ..kernelstamp import kernels_cached, mark_kernels_compiled
+from ..types import RelativeMotions
+from .config import FusionConfig
+
+__all__ = ["fusion_kernels_cached", "mark_fusion_kernels_compiled", "warm_fusion_kernels"]
+
+
+def _modules() -> tuple[ModuleType, ...]:
+    from ..sensors import position
+    from . import _kernel
+
+    return (_kernel, position)
+
+
+def fusion_kernels_cached() -> bool:
+    """Whether this install has compiled the fusion kernels of the current source (auvnav's stamp)."""
+    return kernels_cached("fusion", _modules())
+
+
+def mark_fusion_kernels_compiled() -> None:
+    """Leave the stamp that the fusion kernels of this source are in numba's cache (best effort)."""
+    mark_kernels_compiled("fusion", _modules())
+
+
+def warm_fusion_kernels(config: FusionConfig | None = None) -> float:
+    """Compile (and cache on disk) the fusion kernels by filtering and smoothing a short simulated mission.
+
+    Run in a worker while the main process simulates or reads its bundle, so that the first filter of the run
+    loads the cache instead of compiling. Returns the seconds it took.
+    """
+    from ..sim import make_sim_config, simulate
+    from .filter import run_filter
+
+    t0 = time.perf_counter()
+    b = simulate(
+        make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=6.0), seed=0
+    ).bundle
+    tr = b.truth
+    k = np.arange(0, len(tr), max(1, len(tr) // 4))
+    rel = RelativeMotions(
+        t0=tr.t[k[:-1]],
+        t1=tr.t[k[1:]],
+        delta=np.zeros((k.size - 1, 3)),
+        cov=np.tile(np.diag([1.0, 1.0, 0.1]), (k.size - 1, 1, 1)),
+        source="camera",
+    )
+    run_filter(b, config, name="warm-up")
+    run_filter(b, config, relative=[rel], smooth=True, name="warm-up")
+    mark_fusion_kernels_compiled()
+    return time.perf_counter() - t0
