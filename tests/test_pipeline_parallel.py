@@ -114,6 +114,7 @@ def test_figures_drawn_in_the_pool_equal_in_process(runs, tmp_path):
 def test_pose_homographies_match_the_registered_pairs(runs, bundle):
     """Frames placed on the floor with the true poses imply the same pair homographies as the images show."""
     from auvnav.fusion import interpolate_trajectory
+    from auvnav.vision.mosaic import camera_heights, pose_floor_homographies
 
     res = runs[0]
     assert res.mosaic is not None and res.mosaic_kind == "pose"
@@ -122,8 +123,8 @@ def test_pose_homographies_match_the_registered_pairs(runs, bundle):
     def floor_maps(t):
         tr = interpolate_trajectory(bundle.truth, t)
         rng_m = np.interp(t, alt.t[alt.valid], alt.altitude[alt.valid])
-        h = pipeline._camera_heights(rng_m, tr.att, spec, bundle.meta.altimeter.mount)
-        return pipeline._pose_homographies(spec, tr.pos_n, tr.att, h)
+        h = camera_heights(rng_m, tr.att, spec, bundle.meta.altimeter.mount)
+        return pose_floor_homographies(spec, tr.pos_n, tr.att, h)
 
     G0, G1 = floor_maps(rep.t0), floor_maps(rep.t1)
     w, h = spec.width, spec.height

@@ -494,14 +494,24 @@ def run_mission(
     mosaic = mosaic_kind = mosaic_ne = None
     if "camera" in reports:
         with clock.stage("mosaic"):
+            from .fusion import interpolate_trajectory
+            from .vision.mosaic import odometry_mosaic
+
+            placed_on = estimates.get("smoothed", estimates["fused"])
             try:
-                mosaic, mosaic_kind, mosaic_ne = _mosaic(
-                    bundle,
-                    reports["camera"],
-                    cfg,
-                    _camera_every(bundle, cfg.run.camera_rate_hz),
-                    estimates.get("smoothed", estimates["fused"]),
+                placed = odometry_mosaic(
+                    bundle.camera,
+                    reports["camera"].H_21,
+                    every=_camera_every(bundle, cfg.run.camera_rate_hz),
+                    max_frames=cfg.run.mosaic_max_frames,
+                    spec=bundle.meta.camera,
+                    altimeter=bundle.altimeter,
+                    altimeter_mount=bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None,
+                    attitude=bundle.attitude,
+                    pose_at=(lambda t: interpolate_trajectory(placed_on, t)) if placed_on.att is not None else None,
+                    config=cfg.vision,
                 )
+                mosaic, mosaic_kind, mosaic_ne = placed.mosaic, placed.kind, placed.ne_from_canvas
             except DataError as exc:
                 notes.append(f"camera mosaic: not built ({exc})")
 
@@ -968,114 +978,6 @@ def _run_pool(
         if prior is None and prior_f is not None:
             prior = prior_f.result()
     return prior, sonar_out
-
-
-def _mosaic(
-    bundle: MissionBundle, rep: Any, cfg: AuvnavConfig, every: int, fused: Trajectory | None = None
-) -> tuple[Any, str, np.ndarray | None]:
-    """Camera mosaic of ``cfg.run.mosaic_max_frames`` consecutive used frames from the middle of the mission.
-
-    With the camera's intrinsics and mounting, an altimeter and a fused trajectory with attitude, every frame is
-    placed on the floor with its own pose (:func:`_pose_homographies`): a top-down metric map whose geometry comes
-    from the navigation solution, so it does not drift like a chain of image homographies (each chained pair
-    adds its perspective error; with the survey's oblique camera the chained strip narrows and bends within a
-    hundred frames). Otherwise the frames are chained by the odometry's pair homographies (paper Section II-D;
-    a failed pair takes the previous pair's homography, the identity at the start), top-down from the first
-    frame's height and tilt when the altimeter gives them. Returns the mosaic, how it was placed and, placed by
-    poses, the homography from its canvas to (north, east) metres (else None).
-    """
-    from .vision import build_mosaic, read_image
-
-    cam = bundle.camera
-    H = np.array(rep.H_21, dtype=np.float64).reshape(-1, 3, 3)
-    idx = np.arange(0, len(cam), every)
-    if H.shape[0] != idx.size - 1 or H.shape[0] == 0:
-        raise DataError(f"{H.shape[0]} pair homographies for {idx.size} used frames")
-    prev = np.eye(3)
-    for k in range(H.shape[0]):
-        if not np.all(np.isfinite(H[k])):
-            H[k] = prev
-        prev = H[k]
-    n = min(cfg.run.mosaic_max_frames, idx.size)
-    s0 = (idx.size - n) // 2
-    used = idx[s0 : s0 + n]
-    images = [cam.images[i] if cam.images is not None else read_image(cam.path(int(i)), grey=False) for i in used]
-    spec = bundle.meta.camera
-    kw: dict[str, Any] = {}
-    alt = bundle.altimeter
-    ok = alt.valid & np.isfinite(alt.altitude) if alt is not None else None
-    if spec is not None and alt is not None and ok.any():
-        # the odometry's homographies are between undistorted pixels: undistort the frames too, and draw the
-        # floor top-down (forward up)
-        from .vision import floor_rectification, floor_roi
-
-        kw["camera"] = spec
-        t_used = cam.t[used]
-        h = np.interp(t_used, alt.t[ok], alt.altitude[ok])
-        if fused is not None and fused.att is not None:
-            from .fusion import interpolate_trajectory
-
-            at = interpolate_trajectory(fused, t_used)
-            r, p = float(at.rpy[0, 0]), float(at.rpy[0, 1])
-            mount = bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None
-            G = _pose_homographies(spec, at.pos_n, at.att, _camera_heights(h, at.att, spec, mount))
-            # each frame placed on the floor by its own pose (no chain), drawn top-down, forward (of the first
-            # frame) up at fx / h px/m; frames that look past the horizon are dropped, not fatal
-            ppm = spec.fx / max(float(h[0]), 1e-3)
-            y0 = float(at.rpy[0, 2])
-            c0 = G[0] @ np.array([spec.cx, spec.cy, 1.0])
-            c0 = c0[:2] / c0[2]
-            R0 = np.array([[np.cos(y0), np.sin(y0)], [-np.sin(y0), np.cos(y0)]])  # n -> heading frame
-            M = np.eye(3)
-            M[:2, :2] = np.array([[0.0, ppm], [-ppm, 0.0]]) @ R0
-            M[:2, 2] = -M[:2, :2] @ c0
-            try:
-                pkw = {"camera": spec, "reference": M, "roi": floor_roi(spec, roll=r, pitch=p)}
-                mos = build_mosaic(images, placements=G, config=cfg.vision, **pkw)
-                # canvas -> (north, east) m: any drawn frame's floor map after its canvas map's inverse
-                k0 = int(mos.frames[0])
-                return mos, "pose", G[k0] @ np.linalg.inv(mos.canvas_from_frame[0])
-            except DataError:
-                pass
-        r = p = 0.0
-        if bundle.attitude is not None:
-            r = float(np.interp(t_used[0], bundle.attitude.t, bundle.attitude.rpy[:, 0]))
-            p = float(np.interp(t_used[0], bundle.attitude.t, bundle.attitude.rpy[:, 1]))
-        kw["reference"] = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
-        kw["roi"] = floor_roi(spec, roll=r, pitch=p)
-    try:
-        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision, **kw), "chain", None
-    except DataError:
-        if not kw:
-            raise
-        return build_mosaic(images, H[s0 : s0 + n - 1], config=cfg.vision), "chain", None
-
-
-def _camera_heights(rng_m: np.ndarray, att: Any, spec: CameraSpec, mount: Any) -> np.ndarray:
-    """Camera heights above the floor (N,), m, from altimeter ranges (N,) along its beam and the attitude.
-
-    The floor lies ``range * beam_down + (R_lb r_ba)_z`` below the body origin (beam: the altimeter's z axis,
-    ``R_lb`` the attitude without yaw) and the camera ``(R_lb r_bc)_z`` below it; body origin and straight down
-    when the altimeter has no mount (as :func:`auvnav.vision.camera_relative_motions` does).
-    """
-    from scipy.spatial.transform import Rotation
-
-    from .types import Mount
-
-    m = mount or Mount()
-    rpy = att.as_euler("ZYX")[:, ::-1]
-    R_lb = Rotation.from_euler("ZYX", np.column_stack([np.zeros(len(rpy)), rpy[:, 1], rpy[:, 0]]))
-    beam_down = (R_lb * m.R_bs).apply([0.0, 0.0, 1.0])[:, 2]
-    r_ba = np.asarray(m.r_b, dtype=np.float64)
-    r_bc = np.asarray(spec.mount.r_b, dtype=np.float64)
-    return rng_m * beam_down + R_lb.apply(r_ba)[:, 2] - R_lb.apply(r_bc)[:, 2]
-
-
-def _pose_homographies(spec: CameraSpec, pos_n: np.ndarray, att: Any, height_m: np.ndarray) -> np.ndarray:
-    """Frame pixels to the floor (north, east), m: :func:`auvnav.vision.mosaic.pose_floor_homographies`."""
-    from .vision.mosaic import pose_floor_homographies
-
-    return pose_floor_homographies(spec, pos_n, att, height_m)
 
 
 def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:

@@ -6,25 +6,41 @@ Frame ``k`` is mapped into the reference frame 0 by ``T_k = T_(k-1) H_(k-1,k)^-1
 ``max_size_px`` (bounded memory for long sequences). Frames are blended by feathering: each pixel weighs its
 distance to its frame's border, so seams fade (Szeliski, *Image Alignment and Stitching: A Tutorial*, 2006,
 Sec. 6.2 "feathering").
+
+A mission's mosaic (:func:`odometry_mosaic`, what a run draws after the fusion) takes a window of the camera
+odometry's frames and places each on the floor with its own navigated pose (:func:`pose_floor_homographies`, the
+camera height from the altimeter range and the mountings: :func:`camera_heights`), else chains them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
-from ..types import CameraFrames, CameraSpec
+from ..types import AltimeterSamples, AttitudeSamples, CameraFrames, CameraSpec, Mount, Trajectory
 from .config import VisionConfig
 from .homography import apply_homography
 from .invariant import register_pair
 from .register import detect_features, read_image
 
-__all__ = ["Mosaic", "build_mosaic", "chain_homographies", "pose_floor_homographies"]
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "Mosaic",
+    "PlacedMosaic",
+    "build_mosaic",
+    "camera_heights",
+    "chain_homographies",
+    "odometry_mosaic",
+    "pose_floor_homographies",
+]
 
 F64 = NDArray[np.float64]
 
@@ -331,3 +347,139 @@ def build_mosaic(
     img = np.clip(np.rint(out), 0, 255).astype(np.uint8)
     img = img if colour else img[:, :, 0]
     return Mosaic(img, cov, C[keep_a], used[keep_a], float(s), failed, dropped)
+
+
+# ------------------------------------------------------------------------------------ a mission's odometry mosaic
+@dataclass(frozen=True, eq=False)
+class PlacedMosaic:
+    """A mission's camera mosaic (:func:`odometry_mosaic`) and how its frames were placed.
+
+    Attributes
+    ----------
+    mosaic : Mosaic
+    kind : str
+        ``"pose"`` (each frame on the floor with its own pose, the altimeter height and the camera mounting) or
+        ``"chain"`` (the odometry's pair homographies chained).
+    ne_from_canvas : ndarray, shape (3, 3), or None
+        For a ``"pose"`` mosaic, the homography from its canvas pixels to floor (north, east) metres (what
+        georeferences it, :func:`auvnav.export.mosaic_grid`); None for a chain.
+    """
+
+    mosaic: Mosaic
+    kind: str
+    ne_from_canvas: F64 | None = None
+
+
+def camera_heights(rng_m: F64, att: Rotation, spec: CameraSpec, mount: Mount | None) -> F64:
+    """Camera heights above the floor (N,), m, from altimeter ranges (N,) along its beam and the attitude.
+
+    ``att``: the N attitudes (``R_nb``). The floor lies ``range * beam_down + (R_lb r_ba)_z`` below the
+    body origin (beam: the altimeter's z axis, ``R_lb`` the attitude without yaw) and the camera ``(R_lb r_bc)_z``
+    below it; body origin and straight down when the altimeter has no mount (as
+    :func:`auvnav.vision.camera_relative_motions` does).
+    """
+    from scipy.spatial.transform import Rotation
+
+    m = mount or Mount()
+    rpy = att.as_euler("ZYX")[:, ::-1]
+    R_lb = Rotation.from_euler("ZYX", np.column_stack([np.zeros(len(rpy)), rpy[:, 1], rpy[:, 0]]))
+    beam_down = (R_lb * m.R_bs).apply([0.0, 0.0, 1.0])[:, 2]
+    r_ba = np.asarray(m.r_b, dtype=np.float64)
+    r_bc = np.asarray(spec.mount.r_b, dtype=np.float64)
+    return rng_m * beam_down + R_lb.apply(r_ba)[:, 2] - R_lb.apply(r_bc)[:, 2]
+
+
+def odometry_mosaic(
+    frames: CameraFrames,
+    H_21: NDArray,
+    *,
+    every: int,
+    max_frames: int,
+    spec: CameraSpec | None,
+    altimeter: AltimeterSamples | None,
+    altimeter_mount: Mount | None = None,
+    attitude: AttitudeSamples | None = None,
+    pose_at: Callable[[F64], Trajectory] | None = None,
+    config: VisionConfig | None = None,
+) -> PlacedMosaic:
+    """Camera mosaic of ``max_frames`` consecutive odometry frames (``0, every, 2 every, ...``) from the middle.
+
+    ``H_21`` are the odometry's pair homographies (one per pair of used frames; a failed pair, not finite, takes the
+    previous pair's, the identity at the start). With the camera's intrinsics and mounting (``spec``), an
+    altimeter and poses with attitude (``pose_at(t)``: the navigation solution at the frame times, e.g. the
+    smoothed trajectory interpolated), every frame is placed on the floor with its own pose
+    (:func:`pose_floor_homographies`): a top-down metric map whose geometry comes from the navigation solution, so
+    it does not drift like a chain of image homographies (each chained pair adds its perspective error; with an
+    oblique camera the chained strip narrows and bends within a hundred frames). Otherwise the frames are chained
+    by the pair homographies (paper Section II-D), top-down from the first frame's height and tilt when the
+    altimeter gives them.
+
+    Raises
+    ------
+    DataError
+        The homographies do not match the used frames, or no mosaic can be drawn.
+    """
+    cam = frames
+    H = np.array(H_21, dtype=np.float64).reshape(-1, 3, 3)
+    idx = np.arange(0, len(cam), every)
+    if H.shape[0] != idx.size - 1 or H.shape[0] == 0:
+        raise DataError(f"{H.shape[0]} pair homographies for {idx.size} used frames")
+    prev = np.eye(3)
+    for k in range(H.shape[0]):
+        if not np.all(np.isfinite(H[k])):
+            H[k] = prev
+        prev = H[k]
+    n = min(max_frames, idx.size)
+    s0 = (idx.size - n) // 2
+    used = idx[s0 : s0 + n]
+    images = [cam.images[i] if cam.images is not None else read_image(cam.path(int(i)), grey=False) for i in used]
+    on_floor: CameraSpec | None = None  # the chain drawn top-down on the floor (undistorted) when set
+    reference: F64 | None = None
+    roi: tuple[int, int, int, int] | None = None
+    alt = altimeter
+    ok = alt.valid & np.isfinite(alt.altitude) if alt is not None else None
+    if spec is not None and alt is not None and ok is not None and ok.any():
+        # the odometry's homographies are between undistorted pixels: undistort the frames too, and draw the
+        # floor top-down (forward up)
+        from .egomotion import floor_rectification, floor_roi
+
+        on_floor = spec
+        t_used = cam.t[used]
+        h = np.interp(t_used, alt.t[ok], alt.altitude[ok])
+        if pose_at is not None:
+            at = pose_at(t_used)
+            r, p = float(at.rpy[0, 0]), float(at.rpy[0, 1])
+            G = pose_floor_homographies(spec, at.pos_n, at.att, camera_heights(h, at.att, spec, altimeter_mount))
+            # each frame placed on the floor by its own pose (no chain), drawn top-down, forward (of the first
+            # frame) up at fx / h px/m; frames that look past the horizon are dropped, not fatal
+            ppm = spec.fx / max(float(h[0]), 1e-3)
+            y0 = float(at.rpy[0, 2])
+            c0 = G[0] @ np.array([spec.cx, spec.cy, 1.0])
+            c0 = c0[:2] / c0[2]
+            R0 = np.array([[np.cos(y0), np.sin(y0)], [-np.sin(y0), np.cos(y0)]])  # n -> heading frame
+            M = np.eye(3)
+            M[:2, :2] = np.array([[0.0, ppm], [-ppm, 0.0]]) @ R0
+            M[:2, 2] = -M[:2, :2] @ c0
+            try:
+                pose_roi = floor_roi(spec, roll=r, pitch=p)
+                mos = build_mosaic(images, placements=G, config=config, camera=spec, reference=M, roi=pose_roi)
+                # canvas -> (north, east) m: any drawn frame's floor map after its canvas map's inverse
+                k0 = int(mos.frames[0])
+                return PlacedMosaic(mos, "pose", G[k0] @ np.linalg.inv(mos.canvas_from_frame[0]))
+            except DataError:
+                pass
+        r = p = 0.0
+        if attitude is not None:
+            r = float(np.interp(t_used[0], attitude.t, attitude.rpy[:, 0]))
+            p = float(np.interp(t_used[0], attitude.t, attitude.rpy[:, 1]))
+        reference = floor_rectification(spec, height_m=float(h[0]), roll=r, pitch=p)
+        roi = floor_roi(spec, roll=r, pitch=p)
+    chain = H[s0 : s0 + n - 1]
+    try:
+        return PlacedMosaic(
+            build_mosaic(images, chain, config=config, camera=on_floor, reference=reference, roi=roi), "chain"
+        )
+    except DataError:
+        if on_floor is None:
+            raise
+        return PlacedMosaic(build_mosaic(images, chain, config=config), "chain")
