@@ -125,9 +125,9 @@ def test_run_bad_input_fails_with_one_line_and_no_partial_output(bundle_dir, tmp
 
 
 def test_a_failure_while_writing_leaves_the_previous_run_untouched(bundle_dir, tmp_path, monkeypatch):
-    from auvnav import pipeline
     from auvnav.errors import OutputError
     from auvnav.outputs import MARKER, output_dir
+    from auvnav.plot import run as run_figures
     from auvnav.report import run_to_folder
 
     out = tmp_path / "run"
@@ -137,7 +137,7 @@ def test_a_failure_while_writing_leaves_the_previous_run_untouched(bundle_dir, t
     def boom(*a, **k):
         raise OutputError("disk full (planted)")
 
-    monkeypatch.setattr(pipeline, "_figures", boom)
+    monkeypatch.setattr(run_figures, "draw_run_figures", boom)
     with pytest.raises(OutputError, match="planted"):
         run_to_folder(read_bundle(bundle_dir), out)
     assert sorted(p.name for p in out.iterdir()) == [MARKER, "keep.txt"]

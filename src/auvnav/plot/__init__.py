@@ -18,7 +18,8 @@ Public API
 ``new_figure``.
 
 Camera figures (Figs. 2-5, mosaic) are in :mod:`auvnav.plot.vision` and sonar figures (Figs. 6, 8, map) in
-:mod:`auvnav.plot.sonar`, owned by the vision and sonar code.
+:mod:`auvnav.plot.sonar`, owned by the vision and sonar code. A run folder's figures and their captions (which
+figure, drawn from what, and why one is left out) are in :mod:`auvnav.plot.run` (``draw_run_figures``).
 """
 
 from ._common import COLORS, MapLayer, new_figure, save_png
