@@ -27,6 +27,8 @@ Public API
 ``initial_state(bundle, *, use_truth=True) -> InitialState``, ``interpolate_trajectory(traj, t) -> Trajectory``.
 ``mounting.ahrs_yaw_mounting(bundle) -> AhrsMounting``, ``mounting.remount_ahrs(bundle, mounting) -> MissionBundle``
     The yaw of an AHRS relative to the vehicle (compass) axes found from the data (St Pere marina MTi).
+``observability.dvl_scale_observability(bundle, config=None, *, delta=0.02) -> ScaleObservability``
+    Planted-scale test: is the DVL scale observable from this mission's manoeuvres?
 
 The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``.
 """
