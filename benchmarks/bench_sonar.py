@@ -452,6 +452,7 @@ def bench_sim(duration: float, seed: int, speed: float) -> None:
         cases.append(("dead reckoning, before the fix", before, dr, None))
         if alt is not None:
             cases.append(("dead reckoning + altimeter", SonarConfig(), dr, alt))
+            cases.append(("dead reckoning + altimeter, points (pIC)", SonarConfig(matcher="points"), dr, alt))
     for name, cfg, traj, altitude in cases:
         t0 = time.perf_counter()
         rm, rep = sonar_relative_motions(

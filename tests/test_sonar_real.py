@@ -83,3 +83,22 @@ def test_ping360_sector_scans_cycles_close():
     assert sum(bool(x) for x in m) >= 6
     assert sum(1 for x in m if x and x.rotation_observed) >= 1  # at least one rigid match
     assert len(closes) >= 4 and np.mean(closes) >= 0.8
+
+
+@pytest.mark.slow
+def test_ping360_self_compensation_does_not_claim_wide_rotations_on_sector_scans():
+    """Without navigation the sonar compensates its own 90 deg sector sweeps with the twist of the previous pair.
+    With the wide range about that twist the pool's rotationally ambiguous scenes claimed 15-55 deg between
+    consecutive sweeps of a slow ROV (median 39 deg, no cycle closing); about the twist the window serves on
+    sector scans now, so the rotations stay small or are held (translation only)."""
+    from auvnav.sonar import sonar_relative_motions
+
+    pings, rep = read_ping360(shared_data("ping360") / "20210829-002738420-11.bin")
+    sid = rep.settings.settings_id()
+    scans = build_scans(filter_pings(pings)[0], settings_id=sid)[:11]
+    stop = scans[-1].stop
+    _, r = sonar_relative_motions(pings.select(slice(0, stop)), None, settings_id=sid[:stop])
+    ok = [m for m in r.matches if m]
+    assert len(ok) >= 5
+    rot = [abs(math.degrees(m.delta_s[2])) for m in ok if m.rotation_observed]
+    assert all(x < 12.0 for x in rot), rot

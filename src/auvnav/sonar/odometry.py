@@ -122,9 +122,13 @@ def _self_compensation_config(cfg: SonarConfig) -> SonarConfig:
 def _register_self_compensated(
     a: Scan, b: Scan, matcher, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None, n_iter: int
 ) -> ScanMatch:
-    """Register with motion compensation from the sonar's own estimate (constant twist), iterated."""
+    """Register with motion compensation from the sonar's own estimate (constant twist), iterated. ``matcher``
+    may be a pair ``(unaided, aided)``: the first for the uncompensated seed, the second about the twist."""
+    seed_matcher = matcher
+    if isinstance(matcher, tuple):
+        seed_matcher, matcher = matcher
     if rate is None:
-        first = matcher.match_scans(a, b, spec=spec, height=h)
+        first = seed_matcher.match_scans(a, b, spec=spec, height=h)
         if not first:
             return first
         d_b, _ = head_to_body(first.delta_s, first.cov_s, spec)
@@ -236,7 +240,16 @@ def sonar_relative_motions(
     self_comp = trajectory is None and cfg.motion_compensation and cfg.self_compensation_iterations > 0
     # the matchers, chosen once: the configured one, and the self-compensation's (no gates, rotation searched)
     matcher = make_matcher(cfg)
-    self_matcher = make_matcher(_self_compensation_config(cfg)) if self_comp else None
+    self_full = self_sector = None
+    if self_comp:
+        sc_cfg = _self_compensation_config(cfg)
+        self_full = make_matcher(sc_cfg)
+        self_sector = self_full
+        if sc_cfg.rotation_range == "wide":
+            # sector scans: about the extrapolated twist, the window (its wide range, the sectors' overlap, let
+            # a rotationally ambiguous scene claim 40-55 deg between consecutive sweeps of a slow ROV, which the
+            # next pair's twist then follows); the first, unaided pass keeps the wide range
+            self_sector = (self_full, make_matcher(sc_cfg.model_copy(update={"rotation_range": "window"})))
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
@@ -245,7 +258,8 @@ def sonar_relative_motions(
             if rate_prev is None or a.t_mid - t_prev >= 3 * (b.t_mid - a.t_mid):
                 rate_prev = _seed_rate(scans, k, matcher, spec, h)
             rate = rate_prev if a.t_mid - t_prev < 3 * (b.t_mid - a.t_mid) else None
-            mt = _register_self_compensated(a, b, self_matcher, spec, h, rate, cfg.self_compensation_iterations)
+            sm = self_full if (a.kind == "full" and b.kind == "full") else self_sector
+            mt = _register_self_compensated(a, b, sm, spec, h, rate, cfg.self_compensation_iterations)
         else:
             mt = matcher.match_scans(a, b, spec=spec, trajectory=trajectory, height=h)
         matches.append(mt)
