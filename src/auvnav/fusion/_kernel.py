@@ -234,6 +234,523 @@ def _lockout_action(typ, consec, dropped, has_dvl, dvl_recent, speed):
 
 
 @njit(cache=True)
+def _propagate(
+    k,
+    P,
+    Phi,
+    p,
+    v,
+    R,
+    ba,
+    bg,
+    gs,
+    i_gs,
+    wbar,
+    dt,
+    dR,
+    dv,
+    dp,
+    JRg,
+    Jva,
+    Jvg,
+    Jpa,
+    Jpg,
+    gapseg,
+    g_n,
+    om,
+    use_om,
+    tau,
+    Q1,
+    Q2,
+    Q3,
+    Qb,
+    Qg1,
+    Qg2,
+    Qg3,
+):
+    """Propagate the nominal state and the covariance over IMU segment ``k``; ``Phi`` is updated in place.
+
+    Returns ``(P, p, v, R, ba, bg)``.
+    """
+    NB = Phi.shape[0]
+    I3 = np.eye(3)
+    d = dt[k]
+    R0 = R.copy()
+    # a scale error acts as the extra bias gs * omega over the segment (omega: its mean measured rate)
+    bge = bg + gs * wbar[k] if i_gs >= 0 else bg
+    dRb = dR[k] @ _exp(JRg[k] @ bge)
+    dvn = R0 @ (dv[k] + Jva[k] @ ba + Jvg[k] @ bge)
+    dpn = R0 @ (dp[k] + Jpa[k] @ ba + Jpg[k] @ bge)
+    R = R0 @ dRb
+    v1 = v + g_n * d + dvn
+    p = p + v * d + (0.5 * d * d) * g_n + dpn
+    if use_om:
+        R = _exp(-om * d) @ R
+        vm = v + 0.5 * (g_n * d + dvn)
+        v1 = v1 - 2.0 * np.cross(om, vm) * d - 0.5 * np.cross(om, dvn) * d
+        p = p - np.cross(om, v) * d * d
+    v = v1
+    e = math.exp(-d / tau)
+    ba = ba * e
+    bg = bg * e
+    for i in range(3):
+        Phi[i, 3 + i] = d
+        Phi[9 + i, 9 + i] = e
+        Phi[12 + i, 12 + i] = e
+    Phi[0:3, 6:9] = -_skew(dpn)
+    Phi[0:3, 9:12] = R0 @ Jpa[k]
+    Phi[0:3, 12:15] = R0 @ Jpg[k]
+    Phi[3:6, 6:9] = -_skew(dvn)
+    Phi[3:6, 9:12] = R0 @ Jva[k]
+    Phi[3:6, 12:15] = R0 @ Jvg[k]
+    Phi[6:9, 12:15] = R @ JRg[k]
+    if i_gs >= 0:
+        for a in range(3):
+            Phi[0:3, i_gs + a] = Phi[0:3, 12 + a] * wbar[k, a]
+            Phi[3:6, i_gs + a] = Phi[3:6, 12 + a] * wbar[k, a]
+            Phi[6:9, i_gs + a] = Phi[6:9, 12 + a] * wbar[k, a]
+    if use_om:
+        Ox = _skew(om)
+        Phi[3:6, 3:6] = I3 - 2.0 * Ox * d
+        Phi[6:9, 6:9] = I3 - Ox * d
+    Q = Q1 * d + Q2 * (d * d) + Q3 * (d * d * d) + Qb * (1.0 - e * e)
+    if gapseg[k]:
+        Q = Q + Qg1 * d + Qg2 * (d * d) + Qg3 * (d * d * d)
+    n = P.shape[0]
+    if n == NB:
+        P = Phi @ P @ Phi.T + Q
+    else:
+        Pxx = Phi @ np.ascontiguousarray(P[:NB, :NB]) @ Phi.T + Q
+        Pxc = Phi @ np.ascontiguousarray(P[:NB, NB:])
+        P[:NB, :NB] = Pxx
+        P[:NB, NB:] = Pxc
+        P[NB:, :NB] = Pxc.T
+    return P, p, v, R, ba, bg
+
+
+@njit(cache=True)
+def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, i_mu, i_gs, thr, g_on):
+    """DVL update (the valid beams of ``z``): ``(status, nis, dx, P, H, r, Rm, m)``."""
+    n = P.shape[0]
+    u, h, Hv, Ha, Hbg, Hmu = dvl_jac(v, R, w_b, r_bd, R_bd, 1.0 + dvl_s)
+    speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
+    sig = sig0 + sigk * speed
+    m = 0
+    for a in range(3):
+        if valid[a]:
+            m += 1
+    H = np.zeros((m, n))
+    rr = np.empty(m)
+    row = 0
+    for a in range(3):
+        if valid[a]:
+            H[row, 3:6] = Hv[a]
+            H[row, 6:9] = Ha[a]
+            H[row, 12:15] = Hbg[a]
+            if i_gs >= 0:
+                for q in range(3):
+                    H[row, i_gs + q] = Hbg[a, q] * gyro_k[q]
+            if i_s >= 0:
+                H[row, i_s] = u[a]
+            if i_mu >= 0:
+                H[row, i_mu : i_mu + 3] = Hmu[a]
+            rr[row] = z[a] - h[a]
+            row += 1
+    Rm = np.eye(m) * (sig * sig)
+    status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
+    return status, nis, dx, P, H, rr, Rm, m
+
+
+@njit(cache=True)
+def _ev_depth(P, z, p, R, r_dep, dbias, i_db, sig, thr, g_on):
+    """Depth update: ``(status, nis, dx, P, H, r, Rm, 1)``."""
+    n = P.shape[0]
+    a = R @ r_dep
+    H = np.zeros((1, n))
+    H[0, 2] = 1.0
+    H[0, 6] = a[1]
+    H[0, 7] = -a[0]
+    if i_db >= 0:
+        H[0, i_db] = 1.0
+    rr = np.empty(1)
+    rr[0] = z - (p[2] + a[2] + dbias)
+    Rm = np.eye(1) * (sig * sig)
+    status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
+    return status, nis, dx, P, H, rr, Rm, 1
+
+
+@njit(cache=True)
+def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg, thr, g_on):
+    """Compass heading (or AHRS yaw) update: ``(status, nis, dx, P, H, r, Rm, 1)``."""
+    n = P.shape[0]
+    H = np.zeros((1, n))
+    hpred, Hya, Hdev = heading_jac(R, hoff, dev)
+    H[0, 6:9] = Hya
+    if i_dev >= 0:
+        H[0, i_dev : i_dev + 4] = Hdev
+    if i_c >= 0:
+        H[0, i_c] = 1.0
+    rr = np.empty(1)
+    rr[0] = _wrap(z - hpred)
+    Rm = np.eye(1) * (sg * sg)
+    status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
+    return status, nis, dx, P, H, rr, Rm, 1
+
+
+@njit(cache=True)
+def _ev_att(P, rp, R, sig, thr, g_on):
+    """AHRS roll/pitch update: ``(status, nis, dx, P, H, r, Rm, 2)``."""
+    n = P.shape[0]
+    psi = math.atan2(R[1, 0], R[0, 0])
+    s = min(1.0, max(-1.0, -R[2, 0]))
+    th = math.asin(s)
+    roll = math.atan2(R[2, 1], R[2, 2])
+    c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
+    H = np.zeros((2, n))
+    H[0, 6] = c / ct
+    H[0, 7] = sn / ct
+    H[1, 6] = -sn
+    H[1, 7] = c
+    rr = np.empty(2)
+    rr[0] = _wrap(rp[0] - roll)
+    rr[1] = _wrap(rp[1] - th)
+    Rm = np.eye(2) * (sig * sig)
+    status, nis, dx, P = _update(P, H, rr, Rm, thr[2], g_on)
+    return status, nis, dx, P, H, rr, Rm, 2
+
+
+@njit(cache=True)
+def _ev_zupt(P, v, sig, thr, g_on):
+    """Zero-velocity update: ``(status, nis, dx, P, H)``."""
+    n = P.shape[0]
+    H = np.zeros((3, n))
+    for a in range(3):
+        H[a, 3 + a] = 1.0
+    status, nis, dx, P = _update(P, H, -v, np.eye(3) * (sig * sig), thr[3], g_on)
+    return status, nis, dx, P, H
+
+
+@njit(cache=True)
+def _ev_pos(P, z, cov, m, p, R, r_pos, thr, g_on):
+    """Position-fix update (the first ``m`` axes): ``(status, nis, dx, P, H, r, Rm)``."""
+    n = P.shape[0]
+    # absolute fix of the transponder/antenna: z = p + R r (sensors.position.position_model)
+    hp, Hp, Hpa = position_model(p, R, r_pos)
+    H = np.zeros((m, n))
+    rr = np.empty(m)
+    for a in range(m):
+        H[a, 0:3] = Hp[a]
+        H[a, 6:9] = Hpa[a]
+        rr[a] = z[a] - hp[a]
+    Rm = np.ascontiguousarray(cov[:m, :m])
+    status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
+    return status, nis, dx, P, H, rr, Rm
+
+
+@njit(cache=True)
+def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov, thr, g_on):
+    """Relative-motion update against the clone in ``slot``: ``(status, nis, dx, P, H, r)``."""
+    n = P.shape[0]
+    hr, H0p, H0a, H1p, H1a = rel_jac(cl_p[slot], cl_R[slot], p, R)
+    o = NB + 6 * slot
+    H = np.zeros((3, n))
+    H[:, 0:3] = H1p
+    H[:, 6:9] = H1a
+    H[:, o : o + 3] = H0p
+    H[:, o + 3 : o + 6] = H0a
+    if si >= 0:
+        # the source reads (1 + s) times the planar displacement
+        ks = 1.0 + xr[si]
+        H[0:2, si] = hr[0:2]
+        for a in range(2):
+            for b in range(n):
+                if b != si:
+                    H[a, b] *= ks
+            hr[a] *= ks
+    rr = delta - hr
+    rr[2] = _wrap(rr[2])
+    status, nis, dx, P = _update(P, H, rr, cov.copy(), thr[3], g_on)
+    return status, nis, dx, P, H, rr
+
+
+@njit(cache=True)
+def _clone(P, nc, j, p, R, cl_id, cl_p, cl_R):
+    """Clone the (position, attitude) errors into slot ``nc`` with their cross-covariance; returns the new P."""
+    n0 = P.shape[0]
+    Pn = np.empty((n0 + 6, n0 + 6))
+    Pn[:n0, :n0] = P
+    for a in range(6):
+        src = a if a < 3 else a + 3
+        Pn[n0 + a, :n0] = P[src, :]
+        Pn[:n0, n0 + a] = P[:, src]
+    for a in range(6):
+        sa = a if a < 3 else a + 3
+        for b in range(6):
+            sb = b if b < 3 else b + 3
+            Pn[n0 + a, n0 + b] = P[sa, sb]
+    cl_id[nc] = j
+    cl_p[nc] = p
+    cl_R[nc] = R
+    return Pn
+
+
+@njit(cache=True)
+def _drop_clones(P, NB, nc, cl_left, cl_id, cl_p, cl_R):
+    """Drop the clones that no pending measurement needs; returns ``(P, nc)``."""
+    q = nc - 1
+    while q >= 0:
+        if cl_left[cl_id[q]] <= 0:
+            o = NB + 6 * q
+            n0 = P.shape[0]
+            keep = np.empty(n0 - 6, np.int64)
+            c2 = 0
+            for a in range(n0):
+                if a < o or a >= o + 6:
+                    keep[c2] = a
+                    c2 += 1
+            Pn = np.empty((n0 - 6, n0 - 6))
+            for a in range(n0 - 6):
+                for b in range(n0 - 6):
+                    Pn[a, b] = P[keep[a], keep[b]]
+            P = Pn
+            for r2 in range(q, nc - 1):
+                cl_id[r2] = cl_id[r2 + 1]
+                cl_p[r2] = cl_p[r2 + 1]
+                cl_R[r2] = cl_R[r2 + 1]
+            nc -= 1
+        q -= 1
+    return P, nc
+
+
+@njit(cache=True)
+def _feedback(
+    dx, p, v, R, ba, bg, opt, R_bd, dev, gs, mis, xr, rs0, rs1, cl_p, cl_R, nc, NB, i_s, i_mu, i_c, i_db, i_dev, i_gs
+):
+    """Feed the error ``dx`` back into the nominal state (the optional scalars ``opt`` = (DVL scale, compass
+    offset, depth bias), ``dev``, ``gs``, ``xr`` and the clones in place); returns ``(p, v, R, ba, bg, R_bd, mis)``.
+    """
+    p = p + dx[0:3]
+    v = v + dx[3:6]
+    R = _exp(dx[6:9].copy()) @ R
+    ba = ba + dx[9:12]
+    bg = bg + dx[12:15]
+    if i_s >= 0:
+        opt[0] += dx[i_s]
+    if i_mu >= 0:
+        R_bd = R_bd @ _exp(dx[i_mu : i_mu + 3].copy())
+        mis = mis + dx[i_mu : i_mu + 3]
+    if i_c >= 0:
+        opt[1] += dx[i_c]
+    if i_db >= 0:
+        opt[2] += dx[i_db]
+    if i_dev >= 0:
+        dev += dx[i_dev : i_dev + 4]
+    if i_gs >= 0:
+        gs += dx[i_gs : i_gs + 3]
+    for q in range(rs0, rs1):
+        xr[q] += dx[q]
+    for q in range(nc):
+        o = NB + 6 * q
+        cl_p[q] = cl_p[q] + dx[o : o + 3]
+        cl_R[q] = _exp(dx[o + 3 : o + 6].copy()) @ cl_R[q]
+    return p, v, R, ba, bg, R_bd, mis
+
+
+@njit(cache=True)
+def _cov_bad(P, NB):
+    """Whether the covariance stopped being positive definite (base block) or semi-definite (with clones)."""
+    for a in range(P.shape[0]):
+        if not (P[a, a] > 0.0) or not np.isfinite(P[a, a]):
+            return True
+    # the base block must be positive definite; with clones the whole matrix is only semi-definite
+    # right after a clone is taken (an exact copy), so it is checked for negative eigenvalues only
+    w = np.linalg.eigvalsh(np.ascontiguousarray(P[:NB, :NB]))
+    if w[0] <= 0.0:
+        return True
+    if P.shape[0] > NB:
+        w = np.linalg.eigvalsh(P)
+        if w[0] < -1e-9 * w[-1]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _store(
+    k1,
+    P,
+    p,
+    v,
+    R,
+    ba,
+    bg,
+    opt,
+    mis,
+    dev,
+    gs,
+    xr,
+    rs0,
+    rs1,
+    i_s,
+    i_mu,
+    i_c,
+    i_db,
+    i_dev,
+    i_gs,
+    out_p,
+    out_v,
+    out_R,
+    out_ba,
+    out_bg,
+    out_P9,
+    out_opt,
+    out_rs,
+):
+    """Write the posterior of epoch ``k1`` to the outputs."""
+    out_p[k1] = p
+    out_v[k1] = v
+    out_R[k1] = R
+    out_ba[k1] = ba
+    out_bg[k1] = bg
+    out_P9[k1] = P[0:9, 0:9]
+    if i_s >= 0:
+        out_opt[k1, 0] = opt[0]
+    if i_mu >= 0:
+        out_opt[k1, 1:4] = mis
+    if i_c >= 0:
+        out_opt[k1, 4] = opt[1]
+    if i_db >= 0:
+        out_opt[k1, 5] = opt[2]
+    if i_dev >= 0:
+        out_opt[k1, 6:10] = dev
+    if i_gs >= 0:
+        out_opt[k1, 10:13] = gs
+    for q in range(rs0, rs1):
+        out_rs[k1, q - rs0] = xr[q]
+
+
+@njit(cache=True)
+def _store_history(k1, P, opt, mis, dev, gs, xr, rs0, rs1, i_s, i_mu, i_c, i_db, i_dev, i_gs, h_Pp, h_xo):
+    """Write the posterior covariance and optional states of epoch ``k1`` to the smoother's history."""
+    NB = h_Pp.shape[1]
+    h_Pp[k1] = P[:NB, :NB]
+    c3 = 0
+    if i_s >= 0:
+        h_xo[k1, c3] = opt[0]
+        c3 += 1
+    if i_mu >= 0:
+        h_xo[k1, c3 : c3 + 3] = mis
+        c3 += 3
+    if i_c >= 0:
+        h_xo[k1, c3] = opt[1]
+        c3 += 1
+    if i_db >= 0:
+        h_xo[k1, c3] = opt[2]
+        c3 += 1
+    if i_dev >= 0:
+        h_xo[k1, c3 : c3 + 4] = dev
+        c3 += 4
+    if i_gs >= 0:
+        h_xo[k1, c3 : c3 + 3] = gs
+        c3 += 3
+    for q in range(rs0, rs1):
+        h_xo[k1, c3] = xr[q]
+        c3 += 1
+
+
+@njit(cache=True)
+def _store_prior(k, P, Phi, p, v, R, ba, bg, h_Phi, h_Pm, h_Rm, h_xm):
+    """Write the transition of segment ``k`` and the prediction of epoch ``k + 1`` to the smoother's history."""
+    NB = Phi.shape[0]
+    h_Phi[k] = Phi
+    h_Pm[k + 1] = P[:NB, :NB]
+    h_Rm[k + 1] = R
+    h_xm[k + 1, 0:3] = p
+    h_xm[k + 1, 3:6] = v
+    h_xm[k + 1, 6:9] = ba
+    h_xm[k + 1, 9:12] = bg
+
+
+@njit(cache=True)
+def _lockout(
+    status,
+    nis,
+    dx,
+    P,
+    H,
+    rr,
+    Rm,
+    mth,
+    thr,
+    regate,
+    typ,
+    ci,
+    k1,
+    consec,
+    dropped,
+    run_k0,
+    has_dvl,
+    dvl_recent,
+    v,
+    T,
+    last_rh,
+    last_rd,
+    hdg_sig,
+    dvl_sig0,
+    dep_sig,
+    att_sig,
+    lock_n,
+    smooth,
+    h_Pm,
+    lock_k,
+    lock_ty,
+    lock_act,
+    lock_cnt,
+):
+    """Gate lock-out of a trusted aid after a refusal (see :mod:`auvnav.fusion.filter`): ``(status, nis, dx, P)``.
+
+    Detects a run of ``lock_n`` refusals, decides what it means (``LK_*``), logs it and, unless the aid is dropped,
+    re-initialises the states it observes and re-gates the measurement (``regate``: the gate flag, True here).
+    """
+    if consec[ci] == 0:
+        run_k0[ci] = k1
+    if consec[ci] + 1 >= lock_n and not dropped[ci]:
+        speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        act = _lockout_action(typ, consec, dropped, has_dvl, dvl_recent, speed)
+        if lock_cnt[0] < lock_k.shape[0]:
+            lock_k[lock_cnt[0]] = k1
+            lock_ty[lock_cnt[0]] = typ
+            lock_act[lock_cnt[0]] = act
+        lock_cnt[0] += 1
+        if act == LK_DROP:
+            dropped[ci] = True
+        else:
+            # re-initialise the states the aid observes from the aids: forget them (variance at least
+            # the size of the refused residual), grow the position by what such an error did over
+            # the run, then re-gate this measurement
+            dur = T[k1] - T[run_k0[ci]]
+            dpsi = last_rh + 3.0 * hdg_sig
+            dvel = last_rd + 3.0 * dvl_sig0
+            if act == LK_LOST:
+                dvel += speed * dpsi
+            e0 = abs(rr[0]) + 3.0 * (dep_sig if act == LK_DEPTH else att_sig)
+            e1 = abs(rr[mth - 1]) + 3.0 * att_sig
+            _lockout_inflate(P, act, dpsi, dvel, dur, e0, e1)
+            if smooth:
+                # the fault happened before the run began: the smoother does not carry what the filter
+                # learnt after it back across that epoch (the inflation is process noise there)
+                k0 = run_k0[ci]
+                Pm0 = h_Pm[k0].copy()
+                _lockout_inflate(Pm0, act, dpsi, dvel, 0.0, e0, e1)
+                h_Pm[k0] = Pm0
+            # regate is the run's gate flag (True, since this refusal was gated), a variable rather than the
+            # literal True so that numba compiles _update once
+            status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], regate)
+            if status == ST_OK:
+                status = ST_RECOVERED
+    return status, nis, dx, P
+
+
+@njit(cache=True)
 def filter_loop(
     dt,
     dR,
@@ -331,6 +848,10 @@ def filter_loop(
 
     Lock-outs are written to ``lock_k`` (epoch), ``lock_ty`` (event type), ``lock_act`` (``LK_*``), their number
     to ``lock_cnt[0]`` (at most ``lock_k.size`` are kept).
+
+    The loop itself only dispatches: propagation, each sensor's update, cloning, the lock-out and the feedback are
+    separate compiled functions, so that LLVM optimises several medium functions instead of one huge one (the
+    first-run compile time; the arithmetic is the same).
     """
     S = dt.shape[0]
     NB = P0.shape[0]
@@ -340,10 +861,8 @@ def filter_loop(
     R = R.copy()
     ba = np.zeros(3)
     bg = np.zeros(3)
-    dvl_s = 0.0
+    opt = np.zeros(3)  # nominal DVL scale factor, compass offset, depth-sensor bias
     R_bd = R_bd0.copy()
-    hoff = 0.0
-    dbias = 0.0
     dev = np.zeros(4)  # compass deviation coefficients B, C, D, E, rad
     gs = np.zeros(3)  # gyro scale-factor errors (the gyro reads (1 + gs) times the rate)
     mis = np.zeros(3)
@@ -355,7 +874,6 @@ def filter_loop(
     cl_left = clone_uses.copy()
     nc = 0
     Phi = np.eye(NB)
-    I3 = np.eye(3)
     E = ev_epoch.shape[0]
     ie = 0
     # gate refusals in a row, per sensor: one counter per event type, and one per relative-motion source
@@ -374,12 +892,36 @@ def filter_loop(
             break
 
     # ---- epoch 0 output ----
-    out_p[0] = p
-    out_v[0] = v
-    out_R[0] = R
-    out_ba[0] = ba
-    out_bg[0] = bg
-    out_P9[0] = P[0:9, 0:9]
+    _store(
+        0,
+        P,
+        p,
+        v,
+        R,
+        ba,
+        bg,
+        opt,
+        mis,
+        dev,
+        gs,
+        xr,
+        0,
+        0,
+        -1,
+        -1,
+        -1,
+        -1,
+        -1,
+        -1,
+        out_p,
+        out_v,
+        out_R,
+        out_ba,
+        out_bg,
+        out_P9,
+        out_opt,
+        out_rs,
+    )
     if smooth:
         h_Pp[0] = P[:NB, :NB]
         h_Pm[0] = P[:NB, :NB]
@@ -390,65 +932,42 @@ def filter_loop(
     for k in range(-1, S):
         if k >= 0:
             # ---------------- propagate over segment k ----------------
-            d = dt[k]
-            R0 = R.copy()
-            # a scale error acts as the extra bias gs * omega over the segment (omega: its mean measured rate)
-            bge = bg + gs * wbar[k] if i_gs >= 0 else bg
-            dRb = dR[k] @ _exp(JRg[k] @ bge)
-            dvn = R0 @ (dv[k] + Jva[k] @ ba + Jvg[k] @ bge)
-            dpn = R0 @ (dp[k] + Jpa[k] @ ba + Jpg[k] @ bge)
-            R = R0 @ dRb
-            v1 = v + g_n * d + dvn
-            p = p + v * d + (0.5 * d * d) * g_n + dpn
-            if use_om:
-                R = _exp(-om * d) @ R
-                vm = v + 0.5 * (g_n * d + dvn)
-                v1 = v1 - 2.0 * np.cross(om, vm) * d - 0.5 * np.cross(om, dvn) * d
-                p = p - np.cross(om, v) * d * d
-            v = v1
-            e = math.exp(-d / tau)
-            ba = ba * e
-            bg = bg * e
-            for i in range(3):
-                Phi[i, 3 + i] = d
-                Phi[9 + i, 9 + i] = e
-                Phi[12 + i, 12 + i] = e
-            Phi[0:3, 6:9] = -_skew(dpn)
-            Phi[0:3, 9:12] = R0 @ Jpa[k]
-            Phi[0:3, 12:15] = R0 @ Jpg[k]
-            Phi[3:6, 6:9] = -_skew(dvn)
-            Phi[3:6, 9:12] = R0 @ Jva[k]
-            Phi[3:6, 12:15] = R0 @ Jvg[k]
-            Phi[6:9, 12:15] = R @ JRg[k]
-            if i_gs >= 0:
-                for a in range(3):
-                    Phi[0:3, i_gs + a] = Phi[0:3, 12 + a] * wbar[k, a]
-                    Phi[3:6, i_gs + a] = Phi[3:6, 12 + a] * wbar[k, a]
-                    Phi[6:9, i_gs + a] = Phi[6:9, 12 + a] * wbar[k, a]
-            if use_om:
-                Ox = _skew(om)
-                Phi[3:6, 3:6] = I3 - 2.0 * Ox * d
-                Phi[6:9, 6:9] = I3 - Ox * d
-            Q = Q1 * d + Q2 * (d * d) + Q3 * (d * d * d) + Qb * (1.0 - e * e)
-            if gapseg[k]:
-                Q = Q + Qg1 * d + Qg2 * (d * d) + Qg3 * (d * d * d)
-            n = P.shape[0]
-            if n == NB:
-                P = Phi @ P @ Phi.T + Q
-            else:
-                Pxx = Phi @ np.ascontiguousarray(P[:NB, :NB]) @ Phi.T + Q
-                Pxc = Phi @ np.ascontiguousarray(P[:NB, NB:])
-                P[:NB, :NB] = Pxx
-                P[:NB, NB:] = Pxc
-                P[NB:, :NB] = Pxc.T
+            P, p, v, R, ba, bg = _propagate(
+                k,
+                P,
+                Phi,
+                p,
+                v,
+                R,
+                ba,
+                bg,
+                gs,
+                i_gs,
+                wbar,
+                dt,
+                dR,
+                dv,
+                dp,
+                JRg,
+                Jva,
+                Jvg,
+                Jpa,
+                Jpg,
+                gapseg,
+                g_n,
+                om,
+                use_om,
+                tau,
+                Q1,
+                Q2,
+                Q3,
+                Qb,
+                Qg1,
+                Qg2,
+                Qg3,
+            )
             if smooth:
-                h_Phi[k] = Phi
-                h_Pm[k + 1] = P[:NB, :NB]
-                h_Rm[k + 1] = R
-                h_xm[k + 1, 0:3] = p
-                h_xm[k + 1, 3:6] = v
-                h_xm[k + 1, 6:9] = ba
-                h_xm[k + 1, 9:12] = bg
+                _store_prior(k, P, Phi, p, v, R, ba, bg, h_Phi, h_Pm, h_Rm, h_xm)
         k1 = k + 1
         # ---------------- events at epoch k1 ----------------
         while ie < E and ev_epoch[ie] == k1:
@@ -469,101 +988,47 @@ def filter_loop(
                 w_b = gyro[k1] - bg
                 if i_gs >= 0:
                     w_b = w_b - gs * gyro[k1]
-                u, h, Hv, Ha, Hbg, Hmu = dvl_jac(v, R, w_b, r_bd, R_bd, 1.0 + dvl_s)
-                speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
-                sig = dvl_sig0 + dvl_sigk * speed
-                m = 0
-                for a in range(3):
-                    if dvl_valid[j, a]:
-                        m += 1
-                H = np.zeros((m, n))
-                rr = np.empty(m)
-                row = 0
-                for a in range(3):
-                    if dvl_valid[j, a]:
-                        H[row, 3:6] = Hv[a]
-                        H[row, 6:9] = Ha[a]
-                        H[row, 12:15] = Hbg[a]
-                        if i_gs >= 0:
-                            for q in range(3):
-                                H[row, i_gs + q] = Hbg[a, q] * gyro[k1, q]
-                        if i_s >= 0:
-                            H[row, i_s] = u[a]
-                        if i_mu >= 0:
-                            H[row, i_mu : i_mu + 3] = Hmu[a]
-                        rr[row] = dvl_z[j, a] - h[a]
-                        row += 1
-                Rm = np.eye(m) * (sig * sig)
-                mth = m
-                status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
+                status, nis, dx, P, H, rr, Rm, mth = _ev_dvl(
+                    P,
+                    dvl_z[j],
+                    dvl_valid[j],
+                    w_b,
+                    gyro[k1],
+                    v,
+                    R,
+                    r_bd,
+                    R_bd,
+                    opt[0],
+                    dvl_sig0,
+                    dvl_sigk,
+                    i_s,
+                    i_mu,
+                    i_gs,
+                    thr,
+                    g_on,
+                )
                 if status == ST_GATE:
                     last_rd = math.sqrt(np.sum(rr * rr))
             elif typ == EV_DEPTH:
-                a = R @ r_dep
-                H = np.zeros((1, n))
-                H[0, 2] = 1.0
-                H[0, 6] = a[1]
-                H[0, 7] = -a[0]
-                if i_db >= 0:
-                    H[0, i_db] = 1.0
-                rr = np.empty(1)
-                rr[0] = dep_z[j] - (p[2] + a[2] + dbias)
-                Rm = np.eye(1) * (dep_sig * dep_sig)
-                status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
+                status, nis, dx, P, H, rr, Rm, mth = _ev_depth(
+                    P, dep_z[j], p, R, r_dep, opt[2], i_db, dep_sig, thr, g_on
+                )
             elif typ == EV_HEADING or typ == EV_ATT_YAW:
-                H = np.zeros((1, n))
-                hpred, Hya, Hdev = heading_jac(R, hoff, dev)
-                H[0, 6:9] = Hya
-                if i_dev >= 0:
-                    H[0, i_dev : i_dev + 4] = Hdev
-                if i_c >= 0:
-                    H[0, i_c] = 1.0
-                rr = np.empty(1)
                 if typ == EV_HEADING:
                     z = hdg_z[j]
                     sg = hdg_sig
                 else:
                     z = att_yaw[j]
                     sg = att_ysig
-                rr[0] = _wrap(z - hpred)
-                Rm = np.eye(1) * (sg * sg)
-                status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
+                status, nis, dx, P, H, rr, Rm, mth = _ev_yaw(P, z, R, opt[1], dev, i_dev, i_c, sg, thr, g_on)
                 if status == ST_GATE:
                     last_rh = abs(rr[0])
             elif typ == EV_ATT:
-                psi = math.atan2(R[1, 0], R[0, 0])
-                s = min(1.0, max(-1.0, -R[2, 0]))
-                th = math.asin(s)
-                roll = math.atan2(R[2, 1], R[2, 2])
-                c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
-                H = np.zeros((2, n))
-                H[0, 6] = c / ct
-                H[0, 7] = sn / ct
-                H[1, 6] = -sn
-                H[1, 7] = c
-                rr = np.empty(2)
-                rr[0] = _wrap(att_rp[j, 0] - roll)
-                rr[1] = _wrap(att_rp[j, 1] - th)
-                Rm = np.eye(2) * (att_sig * att_sig)
-                mth = 2
-                status, nis, dx, P = _update(P, H, rr, Rm, thr[2], g_on)
+                status, nis, dx, P, H, rr, Rm, mth = _ev_att(P, att_rp[j], R, att_sig, thr, g_on)
             elif typ == EV_ZUPT:
-                H = np.zeros((3, n))
-                for a in range(3):
-                    H[a, 3 + a] = 1.0
-                status, nis, dx, P = _update(P, H, -v, np.eye(3) * (zupt_sig * zupt_sig), thr[3], g_on)
+                status, nis, dx, P, H = _ev_zupt(P, v, zupt_sig, thr, g_on)
             elif typ == EV_POS:
-                # absolute fix of the transponder/antenna: z = p + R r (sensors.position.position_model)
-                hp, Hp, Hpa = position_model(p, R, r_pos)
-                m = pos_m[j]
-                H = np.zeros((m, n))
-                rr = np.empty(m)
-                for a in range(m):
-                    H[a, 0:3] = Hp[a]
-                    H[a, 6:9] = Hpa[a]
-                    rr[a] = pos_z[j, a] - hp[a]
-                Rm = np.ascontiguousarray(pos_cov[j, :m, :m])
-                status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
+                status, nis, dx, P, H, rr, Rm = _ev_pos(P, pos_z[j], pos_cov[j], pos_m[j], p, R, r_pos, thr, g_on)
             elif typ == EV_REL:
                 cid = rel_clone[j]
                 slot = -1
@@ -573,83 +1038,52 @@ def filter_loop(
                 if slot < 0:
                     status = ST_NO_CLONE
                 else:
-                    hr, H0p, H0a, H1p, H1a = rel_jac(cl_p[slot], cl_R[slot], p, R)
-                    o = NB + 6 * slot
-                    H = np.zeros((3, n))
-                    H[:, 0:3] = H1p
-                    H[:, 6:9] = H1a
-                    H[:, o : o + 3] = H0p
-                    H[:, o + 3 : o + 6] = H0a
-                    si = rel_sidx[j]
-                    if si >= 0:
-                        # the source reads (1 + s) times the planar displacement
-                        ks = 1.0 + xr[si]
-                        H[0:2, si] = hr[0:2]
-                        for a in range(2):
-                            for b in range(n):
-                                if b != si:
-                                    H[a, b] *= ks
-                            hr[a] *= ks
-                    rr = rel_delta[j] - hr
-                    rr[2] = _wrap(rr[2])
-                    status, nis, dx, P = _update(P, H, rr, rel_cov[j].copy(), thr[3], g_on)
+                    status, nis, dx, P, H, rr = _ev_rel(
+                        P, NB, slot, cl_p, cl_R, p, R, rel_sidx[j], xr, rel_delta[j], rel_cov[j], thr, g_on
+                    )
                     cl_left[cid] -= 1
             elif typ == EV_CLONE:
                 # j is the clone id; copy (position, attitude) errors with their cross-covariance
-                n0 = P.shape[0]
-                Pn = np.empty((n0 + 6, n0 + 6))
-                Pn[:n0, :n0] = P
-                for a in range(6):
-                    src = a if a < 3 else a + 3
-                    Pn[n0 + a, :n0] = P[src, :]
-                    Pn[:n0, n0 + a] = P[:, src]
-                for a in range(6):
-                    sa = a if a < 3 else a + 3
-                    for b in range(6):
-                        sb = b if b < 3 else b + 3
-                        Pn[n0 + a, n0 + b] = P[sa, sb]
-                P = Pn
-                cl_id[nc] = j
-                cl_p[nc] = p
-                cl_R[nc] = R
+                P = _clone(P, nc, j, p, R, cl_id, cl_p, cl_R)
                 nc += 1
                 status = ST_OK
             if trusted and status == ST_GATE:
                 # ---- gate lock-out of a trusted aid: a run of lock_n refusals ----
-                if consec[ci] == 0:
-                    run_k0[ci] = k1
-                if consec[ci] + 1 >= lock_n and not dropped[ci]:
-                    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                    act = _lockout_action(typ, consec, dropped, has_dvl, T[k1] - t_dvl_ok < 3.0, speed)
-                    if lock_cnt[0] < lock_k.shape[0]:
-                        lock_k[lock_cnt[0]] = k1
-                        lock_ty[lock_cnt[0]] = typ
-                        lock_act[lock_cnt[0]] = act
-                    lock_cnt[0] += 1
-                    if act == LK_DROP:
-                        dropped[ci] = True
-                    else:
-                        # re-initialise the states the aid observes from the aids: forget them (variance at least
-                        # the size of the refused residual), grow the position by what such an error did over
-                        # the run, then re-gate this measurement
-                        dur = T[k1] - T[run_k0[ci]]
-                        dpsi = last_rh + 3.0 * hdg_sig
-                        dvel = last_rd + 3.0 * dvl_sig0
-                        if act == LK_LOST:
-                            dvel += speed * dpsi
-                        e0 = abs(rr[0]) + 3.0 * (dep_sig if act == LK_DEPTH else att_sig)
-                        e1 = abs(rr[mth - 1]) + 3.0 * att_sig
-                        _lockout_inflate(P, act, dpsi, dvel, dur, e0, e1)
-                        if smooth:
-                            # the fault happened before the run began: the smoother does not carry what the filter
-                            # learnt after it back across that epoch (the inflation is process noise there)
-                            k0 = run_k0[ci]
-                            Pm0 = h_Pm[k0].copy()
-                            _lockout_inflate(Pm0, act, dpsi, dvel, 0.0, e0, e1)
-                            h_Pm[k0] = Pm0
-                        status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], True)
-                        if status == ST_OK:
-                            status = ST_RECOVERED
+                status, nis, dx, P = _lockout(
+                    status,
+                    nis,
+                    dx,
+                    P,
+                    H,
+                    rr,
+                    Rm,
+                    mth,
+                    thr,
+                    gate,
+                    typ,
+                    ci,
+                    k1,
+                    consec,
+                    dropped,
+                    run_k0,
+                    has_dvl,
+                    T[k1] - t_dvl_ok < 3.0,
+                    v,
+                    T,
+                    last_rh,
+                    last_rd,
+                    hdg_sig,
+                    dvl_sig0,
+                    dep_sig,
+                    att_sig,
+                    lock_n,
+                    smooth,
+                    h_Pm,
+                    lock_k,
+                    lock_ty,
+                    lock_act,
+                    lock_cnt,
+                )
             if status == ST_GATE:
                 consec[ci] += 1
             elif (status == ST_OK or status == ST_RECOVERED) and typ != EV_CLONE:
@@ -667,115 +1101,73 @@ def filter_loop(
                     t_dvl_ok = T[k1]
             if (status == ST_OK or status == ST_FORCED or status == ST_RECOVERED) and typ != EV_CLONE:
                 # feed the error back into the nominal state and reset it
-                p = p + dx[0:3]
-                v = v + dx[3:6]
-                R = _exp(dx[6:9].copy()) @ R
-                ba = ba + dx[9:12]
-                bg = bg + dx[12:15]
-                if i_s >= 0:
-                    dvl_s += dx[i_s]
-                if i_mu >= 0:
-                    R_bd = R_bd @ _exp(dx[i_mu : i_mu + 3].copy())
-                    mis = mis + dx[i_mu : i_mu + 3]
-                if i_c >= 0:
-                    hoff += dx[i_c]
-                if i_db >= 0:
-                    dbias += dx[i_db]
-                if i_dev >= 0:
-                    dev += dx[i_dev : i_dev + 4]
-                if i_gs >= 0:
-                    gs += dx[i_gs : i_gs + 3]
-                for q in range(rs0, rs1):
-                    xr[q] += dx[q]
-                for q in range(nc):
-                    o = NB + 6 * q
-                    cl_p[q] = cl_p[q] + dx[o : o + 3]
-                    cl_R[q] = _exp(dx[o + 3 : o + 6].copy()) @ cl_R[q]
+                p, v, R, ba, bg, R_bd, mis = _feedback(
+                    dx,
+                    p,
+                    v,
+                    R,
+                    ba,
+                    bg,
+                    opt,
+                    R_bd,
+                    dev,
+                    gs,
+                    mis,
+                    xr,
+                    rs0,
+                    rs1,
+                    cl_p,
+                    cl_R,
+                    nc,
+                    NB,
+                    i_s,
+                    i_mu,
+                    i_c,
+                    i_db,
+                    i_dev,
+                    i_gs,
+                )
             ev_nis[ie] = nis
             ev_status[ie] = status
             if typ == EV_REL:
-                # drop clones that no pending measurement needs
-                q = nc - 1
-                while q >= 0:
-                    if cl_left[cl_id[q]] <= 0:
-                        o = NB + 6 * q
-                        n0 = P.shape[0]
-                        keep = np.empty(n0 - 6, np.int64)
-                        c2 = 0
-                        for a in range(n0):
-                            if a < o or a >= o + 6:
-                                keep[c2] = a
-                                c2 += 1
-                        Pn = np.empty((n0 - 6, n0 - 6))
-                        for a in range(n0 - 6):
-                            for b in range(n0 - 6):
-                                Pn[a, b] = P[keep[a], keep[b]]
-                        P = Pn
-                        for r2 in range(q, nc - 1):
-                            cl_id[r2] = cl_id[r2 + 1]
-                            cl_p[r2] = cl_p[r2 + 1]
-                            cl_R[r2] = cl_R[r2 + 1]
-                        nc -= 1
-                    q -= 1
+                P, nc = _drop_clones(P, NB, nc, cl_left, cl_id, cl_p, cl_R)
             ie += 1
         # ---------------- store epoch k1 ----------------
         if k1 % check_every == 0 or k1 == S:
-            for a in range(P.shape[0]):
-                if not (P[a, a] > 0.0) or not np.isfinite(P[a, a]):
-                    return -(k1 + 1)
-            # the base block must be positive definite; with clones the whole matrix is only semi-definite
-            # right after a clone is taken (an exact copy), so it is checked for negative eigenvalues only
-            w = np.linalg.eigvalsh(np.ascontiguousarray(P[:NB, :NB]))
-            if w[0] <= 0.0:
+            if _cov_bad(P, NB):
                 return -(k1 + 1)
-            if P.shape[0] > NB:
-                w = np.linalg.eigvalsh(P)
-                if w[0] < -1e-9 * w[-1]:
-                    return -(k1 + 1)
-        out_p[k1] = p
-        out_v[k1] = v
-        out_R[k1] = R
-        out_ba[k1] = ba
-        out_bg[k1] = bg
-        out_P9[k1] = P[0:9, 0:9]
-        if i_s >= 0:
-            out_opt[k1, 0] = dvl_s
-        if i_mu >= 0:
-            out_opt[k1, 1:4] = mis
-        if i_c >= 0:
-            out_opt[k1, 4] = hoff
-        if i_db >= 0:
-            out_opt[k1, 5] = dbias
-        if i_dev >= 0:
-            out_opt[k1, 6:10] = dev
-        if i_gs >= 0:
-            out_opt[k1, 10:13] = gs
-        for q in range(rs0, rs1):
-            out_rs[k1, q - rs0] = xr[q]
+        _store(
+            k1,
+            P,
+            p,
+            v,
+            R,
+            ba,
+            bg,
+            opt,
+            mis,
+            dev,
+            gs,
+            xr,
+            rs0,
+            rs1,
+            i_s,
+            i_mu,
+            i_c,
+            i_db,
+            i_dev,
+            i_gs,
+            out_p,
+            out_v,
+            out_R,
+            out_ba,
+            out_bg,
+            out_P9,
+            out_opt,
+            out_rs,
+        )
         if smooth:
-            h_Pp[k1] = P[:NB, :NB]
-            c3 = 0
-            if i_s >= 0:
-                h_xo[k1, c3] = dvl_s
-                c3 += 1
-            if i_mu >= 0:
-                h_xo[k1, c3 : c3 + 3] = mis
-                c3 += 3
-            if i_c >= 0:
-                h_xo[k1, c3] = hoff
-                c3 += 1
-            if i_db >= 0:
-                h_xo[k1, c3] = dbias
-                c3 += 1
-            if i_dev >= 0:
-                h_xo[k1, c3 : c3 + 4] = dev
-                c3 += 4
-            if i_gs >= 0:
-                h_xo[k1, c3 : c3 + 3] = gs
-                c3 += 3
-            for q in range(rs0, rs1):
-                h_xo[k1, c3] = xr[q]
-                c3 += 1
+            _store_history(k1, P, opt, mis, dev, gs, xr, rs0, rs1, i_s, i_mu, i_c, i_db, i_dev, i_gs, h_Pp, h_xo)
     return 0
 
 
