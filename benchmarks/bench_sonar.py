@@ -551,8 +551,49 @@ def bench_real(max_scans: int) -> None:
                     # a cycle whose k -> k+2 registration is rejected does not close
                     chi.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
             _closure_row(name if not tag else f"  same{tag}", len(scans), m, chi)
+            if not tag:
+                # the same consecutive pairs; each k -> k+2 registered about the chain m01 o m12 (its composed
+                # covariance as the prior's spread, no gate, no motion compensation): the cycle check a consumer
+                # of the odometry would run
+                chi_c = []
+                for k in range(len(scans) - 2):
+                    if m[k] and m[k + 1]:
+                        m02 = _chain_match(cfg, scans[k], scans[k + 2], m[k], m[k + 1])
+                        chi_c.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
+                _closure_row("  same, k->k+2 about the chain", len(scans), m, chi_c)
             if scans:
                 _self_compensated_row(f"  same{tag}, self-compensated", pings, sid, scans, cfg)
+
+
+def _chain_match(cfg, a, c, m01, m12):
+    """Register scan ``c`` onto ``a`` about the composed motion ``m01 o m12``: a trajectory through it for the
+    prior (no motion compensation, no gates), the prior's spread from the composed covariance."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar import make_matcher
+    from auvnav.types import Trajectory
+
+    comp = se2_compose(m01.delta_s, m12.delta_s)
+    th, d = m01.delta_s[2], m12.delta_s
+    cs, sn = math.cos(th), math.sin(th)
+    J1 = np.array([[1, 0, -sn * d[0] - cs * d[1]], [0, 1, cs * d[0] - sn * d[1]], [0, 0, 1]])
+    J2 = np.array([[cs, -sn, 0], [sn, cs, 0], [0, 0, 1]])
+    S = J1 @ m01.cov_s @ J1.T + J2 @ m12.cov_s @ J2.T
+    sig_m = math.sqrt(float(np.linalg.eigvalsh(S[:2, :2])[-1]))
+    sig_deg = math.degrees(math.sqrt(S[2, 2]))
+    tt = np.array([a.t_start - 1.0, a.t_mid, c.t_mid, c.t_end + 1.0])
+    P = np.array([[0, 0, 0], [0, 0, 0], comp, comp], dtype=np.float64)
+    att = Rotation.from_euler("ZYX", np.column_stack([P[:, 2], np.zeros(4), np.zeros(4)]))
+    traj = Trajectory(tt, np.column_stack([P[:, :2], np.zeros(4)]), att=att, name="chain")
+    upd = {
+        "motion_compensation": False,
+        "prior_gate_m": None,
+        "prior_gate_deg": None,
+        "prior_sigma_m": max(sig_m, 0.05),
+        "prior_sigma_deg": max(sig_deg, 0.5),
+        "max_shift_m": max(cfg.max_shift_m, 3.0 * sig_m),
+    }
+    return make_matcher(cfg.model_copy(update=upd)).match_scans(a, c, trajectory=traj)
 
 
 def _self_compensated_row(label, pings, sid, scans, cfg) -> None:

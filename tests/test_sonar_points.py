@@ -286,21 +286,3 @@ def test_compiled_binning_equals_numpy_bincount():
     inside = np.zeros(x.size, bool)
     inside[ok] = mask[ii[ok], jj[ok]]
     np.testing.assert_array_equal(in_mask(mask, xr, yr, cell), inside)
-
-
-def test_search_window_grows_with_the_scan_periods_between_unaided_scans():
-    """Without a prior the translation window bounds the motion, which grows with the time between the scans
-    (a cycle's k -> k+2 side spans two scan periods); with a prior it bounds the prior's error."""
-    from types import SimpleNamespace
-
-    from auvnav.sonar.scanmatch import max_shift_for
-
-    def scan(t0, t1):
-        return SimpleNamespace(t_start=t0, t_end=t1, t_mid=0.5 * (t0 + t1))
-
-    cfg = SonarConfig(max_shift_m=3.0)
-    s0, s1, s2 = scan(0.0, 8.5), scan(8.55, 17.05), scan(17.1, 25.6)
-    assert max_shift_for(s0, s1, cfg, False) == 3.0
-    assert max_shift_for(s0, s2, cfg, False) == 6.0
-    assert max_shift_for(s0, s2, cfg, True) == 3.0
-    assert max_shift_for(s1, scan(17.1, 18.3), cfg, False) == 3.0  # a short last fragment: one period

@@ -68,8 +68,7 @@ class PointMatcher:
     Starts: the prior (the trajectory's motion, zero without one); with ``rotation_range="wide"`` also every
     candidate rotation of the polar profile (:func:`~auvnav.sonar.scanmatch.rotation_profile`) at the prior's
     translation. The start's spread, used in the first association: ``prior_sigma_m`` / ``prior_sigma_deg`` with
-    a trajectory, half the pair's search window (:func:`~auvnav.sonar.scanmatch.max_shift_for`) and two bearing
-    steps (candidates) or ``max_rotation_deg / 2`` without.
+    a trajectory, ``max_shift_m / 2`` and two bearing steps (candidates) or ``max_rotation_deg / 2`` without.
     Among the converged solutions the one with the most associations wins (then the lower chi-square per
     association); a distinct solution (more than two bearing steps or 3 sigma of translation away) with at least
     ``1 - rotation_tie_fraction`` as many associations makes the scene ambiguous unless the prior's heading

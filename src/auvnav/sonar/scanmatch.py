@@ -226,7 +226,7 @@ class PreparedPair:
         The per-beam returns with covariance (:func:`~auvnav.sonar.points.scan_point_cloud`; None unless
         ``points``).
     max_shift : float
-        Largest translation searched, m (:func:`max_shift_for`).
+        Largest translation searched, m (``max_shift_m``).
     """
 
     a: Scan
@@ -290,24 +290,9 @@ def prepare_pair(
     if points:
         kc = {"spec": spec, "trajectory": traj, "height": h, "max_range": rmax}
         clouds = (scan_point_cloud(a, cfg, **kc), scan_point_cloud(b, cfg, **kc))
-    shift = max_shift_for(a, b, cfg, has_prior)
-    return PreparedPair(a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, wedges_a, wedges_b, *clouds, shift)
-
-
-def max_shift_for(a: Scan, b: Scan, cfg: SonarConfig, has_prior: bool) -> float:
-    """Largest translation searched between two scans, m.
-
-    ``max_shift_m`` bounds the motion between consecutive scans. With a prior it bounds the prior's error and
-    serves as is. Without one it bounds the motion itself, which grows with the time between the scans: scans
-    ``k`` and ``k + 2`` (a cycle's long side) are twice as far apart in time as consecutive ones, so the window
-    is ``max_shift_m`` times the number of scan periods between them (the time between their mid-times over
-    the longer scan's duration, rounded; at least 1).
-    """
-    if has_prior:
-        return cfg.max_shift_m
-    period = max(a.t_end - a.t_start, b.t_end - b.t_start)
-    k = round(abs(b.t_mid - a.t_mid) / period) if period > 0 else 1
-    return cfg.max_shift_m * max(1, k)
+    return PreparedPair(
+        a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, wedges_a, wedges_b, *clouds, cfg.max_shift_m
+    )
 
 
 class _Correlator:
