@@ -41,7 +41,36 @@ def _row(label: str, b) -> tuple[float, float, float]:
         f"{label:34s} | {f:7.3f} | {s:7.3f} | {d:7.3f} | {f / d:5.2f} | {s / d:5.2f} | {secs:5.1f} | "
         f"{r.rejected.get('dvl', 0):4d} | {r.rejected.get('heading', 0):4d} | {lks}"
     )
+    _LAST.clear()
+    _LAST.append(r)
     return f, s, d
+
+
+_LAST: list = []  # the last _row's FusionResult (for the pool's heading breakdown)
+
+
+def _heading_why(b, r) -> str:
+    """Mean / RMS heading error of the compass (2-s means: what DR uses) and of the fused / smoothed yaw against the
+    truth, deg, and the fused yaw's own mean one-sigma: a shared, unobservable compass deviation shows as errors of
+    the same size."""
+    from auvnav.geometry import interp_rotations
+
+    def yaw_err(t, att):
+        ty = interp_rotations(b.truth.t, b.truth.att, t).as_euler("ZYX")[:, 0]
+        return np.degrees(np.angle(np.exp(1j * (att.as_euler("ZYX")[:, 0] - ty))))
+
+    h = b.heading
+    ty = interp_rotations(b.truth.t, b.truth.att, h.t).as_euler("ZYX")[:, 0]
+    ce = np.degrees(np.angle(np.exp(1j * (h.yaw - ty))))
+    n = max(1, int(round(2.0 * b.meta.heading.rate_hz)))
+    ce = np.convolve(ce, np.ones(n) / n, "same")  # 2-s means: the white noise DR averages away
+    fe, se = yaw_err(r.trajectory.t, r.trajectory.att), yaw_err(r.smoothed.t, r.smoothed.att)
+    sd = np.degrees(np.sqrt(r.trajectory.att_cov[:, 2, 2]))
+
+    def ms(e):
+        return f"{e.mean():+5.2f} / {np.sqrt(np.mean(e**2)):4.2f}"
+
+    return f"{ms(ce)} | {ms(fe)} | {ms(se)} | {sd.mean():5.2f}"
 
 
 def _header() -> None:
@@ -79,11 +108,17 @@ def pool(durations: list[float], seeds: int) -> None:
         print(f"\n## simulated pool {dur:g} s, seeds 0-{seeds - 1} (IMU + DVL + depth + compass + MRU)")
         _header()
         worse_f = worse_s = 0
+        why = []
         for seed in range(seeds):
-            f, s, d = _row(f"seed {seed}", _sim(dur, seed))
+            b = _sim(dur, seed)
+            f, s, d = _row(f"seed {seed}", b)
             worse_f += f > d
             worse_s += s > d
+            why.append(f"seed {seed:2d} | {_heading_why(b, _LAST[0])}")
         print(f"seeds with fused > DR: {worse_f} of {seeds}; smoothed > DR: {worse_s} of {seeds}")
+        print("heading error against the truth, mean / RMS, deg (compass in 2-s means = what DR uses):")
+        print("seed    | compass       | fused         | smoothed      | fused yaw 1-sigma")
+        print("\n".join(why))
 
 
 def main() -> None:

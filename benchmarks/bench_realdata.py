@@ -6,6 +6,8 @@ the camera registration). The machine is shared with other engineers while this 
 
     python benchmarks/bench_realdata.py                 # all three data sets from ../shared/data
     python benchmarks/bench_realdata.py --only stpere
+    python benchmarks/bench_realdata.py --only stpere-table    # the defaults' table on both halves
+    python benchmarks/bench_realdata.py --only stpere-budget   # what the error is made of
 """
 
 from __future__ import annotations
@@ -113,6 +115,19 @@ def _window(traj, t0: float, t1: float):
     return Trajectory(traj.t[m], traj.pos_n[m], pos_cov_n=cov, name=traj.name)
 
 
+def _clip(bundle, t0: float, t1: float):
+    """The bundle's streams in [t0, t1] (the IMU, DVL, depth, heading and attitude; the rest as it is)."""
+    import dataclasses
+
+    out = {}
+    for name in ("imu", "dvl", "depth", "heading", "attitude"):
+        s = getattr(bundle, name)
+        if s is not None:
+            m = (s.t >= t0) & (s.t <= t1)
+            out[name] = type(s)(*(getattr(s, f.name)[m] for f in dataclasses.fields(s)))
+    return dataclasses.replace(bundle, **out)
+
+
 def naive_dr(bundle, mount_yaw_rad: float):
     """Naive dead reckoning: DVL velocity (x forward, y port as logged) rotated by the MTi yaw plus its mounting yaw,
     integrated trapezoidally in 2-D at the DVL times; lost lock holds the last velocity. No filter, no gyro."""
@@ -192,6 +207,20 @@ def stpere_table(folder: Path) -> None:
             f"{hc['mti']['window_rms_deg']:.2f} deg, DVL compass {hc['dvl_compass']['window_rms_deg']:.2f} deg; "
             f"declared sigma {bundle.meta.heading.sigma_deg:.2f} deg"
         )
+    if hc.get("offset_rw_deg_sqrt_h"):
+        print(
+            f"import: compass offset wander {hc['offset_rw_deg_sqrt_h']:.1f} deg/sqrt(h) per compass (variogram of "
+            "the two compasses' difference, 3-100 s; reported, not declared)"
+        )
+    from auvnav.fusion.observability import dvl_scale_observability
+
+    for wname, a, b in (("tuning 0-750 s", -np.inf, 750.0), ("whole", -np.inf, np.inf)):
+        obs = dvl_scale_observability(_clip(bundle, a, b))
+        print(
+            f"DVL scale observability ({wname}): planted +-{100 * obs.delta:.0f} %, recovered gain {obs.gain:+.2f} "
+            f"(estimates {100 * obs.s_plus:+.1f} % / {100 * obs.s_minus:+.1f} %): "
+            + ("observable" if obs.observable else "not observable, so no scale state by default")
+        )
     print(f"lock-outs: {[(round(lk.t, 1), lk.sensor, lk.action) for lk in res.lockouts][:8]}")
     print(f"accepted {res.accepted}, rejected {res.rejected}")
     print("| estimator | window | ATE se2 m | ATE none m | final err m | x naive DR (se2) | in 95 % ellipse |")
@@ -208,6 +237,56 @@ def stpere_table(folder: Path) -> None:
             print(
                 f"| {name} | {wname} | {m2['ate_m']:.2f} | {m0['ate_m']:.2f} | {m0['final_error_m']:.2f} | "
                 f"{m2['ate_m'] / base:.2f} | {'' if np.isnan(share) else f'{100 * share:.0f} %'} |"
+            )
+
+
+def _fit2(est: np.ndarray, ref: np.ndarray) -> tuple[float, float, float, float]:
+    """Closed-form 2-D alignment of ``est`` onto ``ref`` (N, 2): rotation deg, scale, SE(2) and Sim(2) RMS, m."""
+    zg, ze = ref[:, 0] + 1j * ref[:, 1], est[:, 0] + 1j * est[:, 1]
+    zg, ze = zg - zg.mean(), ze - ze.mean()
+    k = (np.conj(ze) @ zg) / (np.conj(ze) @ ze)
+    se2 = float(np.sqrt(np.mean(np.abs(zg - k / abs(k) * ze) ** 2)))
+    sim2 = float(np.sqrt(np.mean(np.abs(zg - k * ze) ** 2)))
+    return math.degrees(float(np.angle(k))), float(abs(k)), se2, sim2
+
+
+def stpere_budget(folder: Path, draws: int = 300) -> None:
+    """Error budget of the default smoothed St Pere track against the GPS: scale, constant heading, and what an
+    integrated white DVL noise alone (sized from the GPS - DR variogram) gives as ATE(SE2) on the same path."""
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.fusion.mounting import ahrs_yaw_mounting
+    from auvnav.io.stpere import read_stpere
+
+    bundle, _ = read_stpere(folder)
+    ref = bundle.reference
+    res = run_filter(bundle, FusionConfig(), smooth=True)
+    dr = naive_dr(bundle, ahrs_yaw_mounting(read_stpere(folder, estimate_dvl_mount=False)[0]).yaw_rad)
+    rng = np.random.default_rng(0)
+    print("\n## St Pere error budget (smoothed defaults and naive DR against the GPS)")
+    print(
+        "| window | est | rotation deg | scale | ATE se2 m | ATE sim2 m | GPS-DR walk m/sqrt(s) "
+        "| ATE se2 of that walk alone m (10-90 %) |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for wname, a, b in (("tuning 0-750 s", 0.0, 750.0), ("other 750-1500 s", 750.0, 1500.0)):
+        m = (ref.t >= max(a, dr.t[0])) & (ref.t < min(b, dr.t[-1]))
+        t, g = ref.t[m], ref.pos_n[m, :2]
+        # per-axis random walk of GPS - DR from lags 10-60 s (its variogram grows as sqrt(lag): a white velocity error)
+        r = g - np.column_stack([np.interp(t, dr.t, dr.pos_n[:, k]) for k in range(2)])
+        lags = np.array([10.0, 20.0, 30.0, 60.0])
+        v = [np.mean((r[np.searchsorted(t, t + L)[t + L <= t[-1]]] - r[t + L <= t[-1]]) ** 2) / 2.0 for L in lags]
+        q = float(np.sqrt(np.polyfit(lags, v, 1)[0]))
+        walk = []
+        for _ in range(draws):
+            e = np.cumsum(rng.standard_normal((t.size, 2)) * q * np.sqrt(np.diff(t, prepend=t[0]))[:, None], axis=0)
+            walk.append(_fit2(g + e, g)[2])
+        lo, hi = np.percentile(walk, [10, 90])
+        for name, tr in (("smoothed", res.smoothed), ("naive DR", dr)):
+            est = np.column_stack([np.interp(t, tr.t, tr.pos_n[:, k]) for k in range(2)])
+            rot, sc, se2, sim2 = _fit2(est, g)
+            print(
+                f"| {wname} | {name} | {rot:+.2f} | {sc:.3f} | {se2:.2f} | {sim2:.2f} | {q:.3f} | "
+                f"{np.median(walk):.2f} ({lo:.2f}-{hi:.2f}) |"
             )
 
 
@@ -431,7 +510,9 @@ def subvo(folder: Path, height_m: float, hfov_deg: float, sweep: tuple[float, ..
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DATA, help="shared data folder")
-    ap.add_argument("--only", choices=("stpere", "stpere-table", "eva", "subvo"), help="run one data set")
+    ap.add_argument(
+        "--only", choices=("stpere", "stpere-table", "stpere-budget", "eva", "subvo"), help="run one data set"
+    )
     ap.add_argument("--repeat", type=int, default=3, help="timing repetitions (best of)")
     ap.add_argument("--subvo-height-m", type=float, default=1.0, help="assumed camera height (scale is aligned)")
     ap.add_argument("--subvo-hfov-deg", type=float, default=70.0, help="assumed horizontal field of view, deg")
@@ -445,6 +526,8 @@ def main() -> None:
     a = ap.parse_args()
     if a.only in (None, "stpere", "stpere-table"):
         stpere_table(a.data / "stpere_marina")
+    if a.only in (None, "stpere", "stpere-budget"):
+        stpere_budget(a.data / "stpere_marina")
     if a.only in (None, "stpere"):
         stpere(a.data / "stpere_marina", a.repeat)
     if a.only in (None, "eva"):
