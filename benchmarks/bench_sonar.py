@@ -46,19 +46,26 @@ def best_of(fn, repeat: int) -> float:
     return best
 
 
-def interleaved(fns, repeat: int) -> list[float]:
+def interleaved(fns, repeat: int, cpu: list | None = None) -> list[float]:
     """Best time of each function over ``repeat`` rounds, every round running each function once (in a
-    shuffled order), so that the load of the shared machine falls on all of them alike."""
+    shuffled order), so that the load of the shared machine falls on all of them alike. With ``cpu`` (a list),
+    the best thread CPU time of each is appended to it too (what the call cost its core, waits for the CPU
+    excluded: steadier than wall time on a loaded machine)."""
     best = [math.inf] * len(fns)
+    best_cpu = [math.inf] * len(fns)
     for f in fns:
         f()
     order = np.random.default_rng(0)
     for _ in range(repeat):
         # a shuffled order each round: whoever runs right after a memory-hungry peer pays its page faults
         for k in order.permutation(len(fns)):
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             fns[k]()
             best[k] = min(best[k], time.perf_counter() - t0)
+            best_cpu[k] = min(best_cpu[k], time.thread_time() - c0)
+    if cpu is not None:
+        cpu.extend(best_cpu)
     return best
 
 
@@ -351,17 +358,22 @@ def bench_points(repeat: int) -> None:
         ("cv2.phaseCorrelate (translation; b de-rotated by truth)", lambda: cv2.phaseCorrelate(ga, gb_rot), "cv2"),
         ("auto (correlation first), scan pair, prior", lambda: auto.match_scans(a, b, trajectory=prior_traj), "match"),
     ]
-    times = interleaved([f for _, f, _ in cases], repeat)
+    cpu: list[float] = []
+    times = interleaved([f for _, f, _ in cases], repeat, cpu)
     print(
         f"\nFull-circle pair, 200 beams x 200 bins (0.05 m, Micron geometry), planted motion (0.5, -0.3) m, 8 deg; "
         f"{len(ca)} and {len(cb)} per-beam returns; one core, best of {repeat} interleaved rounds"
     )
     print("x peer: point rows against the scipy cKDTree + SVD ICP, correlation rows against cv2.phaseCorrelate")
-    print(f"{'method':58s} {'time ms':>8s} {'trans err m':>11s} {'rot err deg':>11s} {'x peer':>7s}")
+    print("cpu ms: best thread CPU time (waits for the core excluded); x peer cpu: its ratio")
+    print(
+        f"{'method':58s} {'time ms':>8s} {'trans err m':>11s} {'rot err deg':>11s} {'x peer':>7s} "
+        f"{'cpu ms':>7s} {'x peer cpu':>10s}"
+    )
     # peers: the scipy-based textbook ICP for the point rows (Open3D, when installed, is listed beside it), and
     # cv2.phaseCorrelate (translation only, on the de-rotated grid) for the correlation rows
-    peer_pts = times[3]
-    peer_corr = times[-2]
+    peer_pts, peer_pts_cpu = times[3], cpu[3]
+    peer_corr, peer_corr_cpu = times[-2], cpu[-2]
     for k, ((name, fn, kind), t) in enumerate(zip(cases, times, strict=True)):
         r = fn()
         if kind in ("points", "match"):
@@ -377,8 +389,10 @@ def bench_points(repeat: int) -> None:
             q = np.array([-r[0][1] * cell, -r[0][0] * cell, d_s[2]])
         et = math.hypot(*(q[:2] - d_s[:2]))
         er = math.degrees(abs(wrap_angle(q[2] - d_s[2]))) if kind != "cv2" else float("nan")
-        ratio = t / (peer_pts if k < (5 if o3d_icp is not None else 4) else peer_corr)
-        print(f"{name:58s} {1e3 * t:8.2f} {et:11.3f} {er:11.3f} {ratio:7.2f}")
+        pts_row = k < (5 if o3d_icp is not None else 4)
+        ratio = t / (peer_pts if pts_row else peer_corr)
+        ratio_cpu = cpu[k] / (peer_pts_cpu if pts_row else peer_corr_cpu)
+        print(f"{name:58s} {1e3 * t:8.2f} {et:11.3f} {er:11.3f} {ratio:7.2f} {1e3 * cpu[k]:7.2f} {ratio_cpu:10.2f}")
 
 
 def sim_pool(duration: float, seed: int, speed: float):
