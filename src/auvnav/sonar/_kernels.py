@@ -1,5 +1,6 @@
 """Compiled sonar kernels (numba, ``cache=True``): the probabilistic ICP's inner step and neighbour search
-(:func:`auvnav.sonar.points.pic_register`) and the polar binning of returns (:mod:`auvnav.sonar.correlation`).
+(:func:`auvnav.sonar.points.pic_register`), the Cartesian binning of returns and the footprint mask lookup
+(:mod:`auvnav.sonar.scans`).
 
 pIC: one iteration's work per point of the moving cloud, in one pass without temporaries: the moved point and its
 combined covariance, the Mahalanobis distance to each k-d tree candidate, the best candidate inside the gate, and
@@ -192,23 +193,6 @@ def grid_knn(moved, ax, ay, x0, y0, cell, gx, gy, start, order, k, radius):  # p
             if np.isfinite(dist[j, t]):
                 dist[j, t] = math.sqrt(dist[j, t])
     return dist, idx
-
-
-@njit(cache=True)
-def polar_bin(x, y, w, c, s, tx, ty, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
-    """Weighted points, first moved by the rigid motion ``(R(c, s), t)``, summed on a (bearing, range) grid about
-    the origin, ``(n_phi, n_r)`` float32: bearing bin ``rint(atan2(y, x) / dphi) mod n_phi``, range bin
-    ``rint(hypot(x, y) / dr)``, points beyond ``n_r`` dropped (sums in float64, as ``np.bincount``)."""
-    acc = np.zeros(n_phi * n_r)
-    for j in range(x.size):
-        px = c * x[j] - s * y[j] + tx
-        py = s * x[j] + c * y[j] + ty
-        k = int(np.rint(math.hypot(px, py) / dr))
-        if k >= n_r:
-            continue
-        i = int(np.rint(math.atan2(py, px) / dphi)) % n_phi
-        acc[i * n_r + k] += w[j]
-    return acc.reshape(n_phi, n_r).astype(np.float32)
 
 
 @njit(cache=True)
