@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvnav import pipeline
 from auvnav.config import load_config
 from auvnav.pipeline import STAGES, run_mission
+from auvnav.pipeline.frontends import camera_chunks, camera_every
 
 CHUNK = 6
 
@@ -52,7 +52,7 @@ def _same_motions(a, b) -> None:
 def test_pooled_front_ends_equal_in_process(runs, bundle):
     serial, pooled, _ = runs
     assert serial.parallel["workers"] == 1 and pooled.parallel["workers"] == 2
-    n_pairs = (len(bundle.camera) - 1) // pipeline._camera_every(bundle, 4.0)
+    n_pairs = (len(bundle.camera) - 1) // camera_every(bundle, 4.0)
     assert pooled.parallel["camera_chunks"] == -(-n_pairs // CHUNK) and pooled.parallel["camera_chunks"] > 2
     assert set(serial.relative) == set(pooled.relative) == {"sonar", "camera"}
     for src in ("sonar", "camera"):
@@ -87,9 +87,8 @@ def test_main_script_without_guard_runs_in_process(bundle, runs, monkeypatch):
 
 
 def test_chunks_cover_every_pair_once():
-    job = {"n_pairs": 13, "chunk": 5}
-    assert pipeline._camera_chunks(job) == [(0, 5), (5, 10), (10, 13)]
-    assert pipeline._camera_chunks({"n_pairs": 0, "chunk": 5}) == [(0, 0)]
+    assert camera_chunks(13, 5) == [(0, 5), (5, 10), (10, 13)]
+    assert camera_chunks(0, 5) == [(0, 0)]
 
 
 @pytest.mark.slow

@@ -1,0 +1,226 @@
+"""A run folder's files (part of :mod:`auvnav.pipeline`): :func:`write_outputs`, everything but ``report.html``.
+
+The tables (``trajectory.csv`` / ``.tum``, ``estimators/*.csv``, ``truth.csv`` / ``.tum``, ``metrics.json``,
+``relative_<source>.csv``, ``nis/<sensor>.csv``, the georeferenced files of :func:`auvnav.export.write_geo_outputs`)
+are written by this process while the worker pool draws the figures (:mod:`auvnav.plot.run`); ``run.json`` comes
+last, with the timings of every stage and the outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..eval import ESTIMATORS_DIR, METRICS_FILE, TRAJECTORY_FILE, TRUTH_FILE, format_trajectory_csv, format_tum
+from ..executor import WorkerPool
+from ..export import Georef, geo_columns, write_geo_outputs
+from ..io import format_table
+from ..io.atomic import atomic_write_text
+from ..plot import FigureIndex, MapLayer
+from ..types import RelativeMotions
+from .result import Clock, Progress, RunResult
+
+if TYPE_CHECKING:
+    from ..plot.run import FigureInputs
+
+__all__ = ["write_outputs"]
+
+
+def _versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for pkg in ("auvnav", "numpy", "scipy", "opencv-python-headless", "matplotlib", "pydantic"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _json_default(o: object) -> object:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_outputs(
+    result: RunResult,
+    folder: str | Path,
+    *,
+    background: MapLayer | None = None,
+    progress: Progress | None = None,
+    extra: Mapping[str, object] | None = None,
+    pool: WorkerPool | None = None,
+) -> FigureIndex:
+    """Write a run folder's files (all but ``report.html``) into ``folder`` (module docstring).
+
+    Use inside :func:`auvnav.io.atomic.atomic_dir` so a failure leaves nothing half-written.
+
+    Parameters
+    ----------
+    result : RunResult
+    folder : str or Path
+        An existing (temporary) folder.
+    background : MapLayer, optional
+        A map drawn under trajectory figures that have no sonar map (e.g. the simulator's scenario map).
+    progress : callable, optional
+        ``progress("outputs", fraction)``.
+    extra : dict, optional
+        More entries for ``run.json`` (e.g. the demo's simulator settings).
+    pool : concurrent.futures.Executor, optional
+        Worker processes from :func:`worker_pool`: the figures are drawn there in parallel (same files) when the
+        run's front ends used it too (its workers are then started; else the figures are drawn here).
+
+    Returns
+    -------
+    FigureIndex
+        The figures written and those left out.
+    """
+    from ..plot.run import draw_run_figures
+
+    folder = Path(folder)
+    clock = Clock(progress)
+    t_start = time.perf_counter()
+
+    georef = Georef.from_mission(result.bundle.meta)
+
+    def tables() -> None:
+        with clock.stage("outputs"):
+            atomic_write_text(
+                folder / TRAJECTORY_FILE, format_trajectory_csv(result.main, geo=geo_columns(result.main, georef))
+            )
+            atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
+            for name, tr in result.estimates.items():
+                atomic_write_text(folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr))
+            if result.reference is not None:
+                atomic_write_text(folder / TRUTH_FILE, format_trajectory_csv(result.reference))
+                atomic_write_text(folder / "truth.tum", format_tum(result.reference))
+            if result.evaluation is not None:
+                atomic_write_text(
+                    folder / METRICS_FILE, json.dumps(result.evaluation.to_dict(), indent=2, allow_nan=False) + "\n"
+                )
+            for src, rel in result.relative.items():
+                atomic_write_text(folder / f"relative_{src}.csv", _relative_csv(rel))
+            tracks = dict(result.estimates)
+            if result.reference is not None:
+                tracks[result.reference_kind or "truth"] = result.reference
+            write_geo_outputs(
+                folder,
+                tracks,
+                georef,
+                sonar_map=result.sonar_map,
+                mosaic=result.mosaic,
+                mosaic_ne_from_canvas=result.mosaic_ne_from_canvas,
+            )
+            fres = result.fusion
+            for sensor, v in (getattr(fres, "nis", None) or {}).items():
+                if len(v):  # each update's NIS and its degrees of freedom (the interactive report's input)
+                    dof = np.broadcast_to(np.asarray(fres.nis_dof[sensor], dtype=np.float64), np.shape(v))
+                    cols = {"t_s": np.asarray(fres.nis_t[sensor]), "nis": np.asarray(v), "dof": dof}
+                    atomic_write_text(folder / "nis" / f"{sensor}.csv", format_table(cols))
+
+    index = FigureIndex()
+    if result.parallel.get("workers", 1) <= 1:
+        pool = None  # workers that have not started yet would cost more than they save on the figures alone
+    if result.config.run.figures:
+        # the tables are written here while the pool draws the figures (the two stages overlap)
+        with clock.stage("figures"):
+            index = draw_run_figures(
+                _figure_inputs(result),
+                folder,
+                background=background,
+                pool=pool,
+                tick=lambda f: clock.tick("figures", f),
+                after=tables if pool is not None else None,
+            )
+            index.write(folder)
+        if "outputs" not in clock.timings:
+            tables()
+    else:
+        tables()
+    result.timings.update(clock.timings)
+    meta = result.bundle.meta
+    fres = result.fusion
+    run = {
+        "mission": meta.mission.name,
+        "description": meta.mission.description,
+        "bundle": str(result.bundle.root) if result.bundle.root is not None else None,
+        "sensors": list(result.sensors),
+        "sensor_selection": dict(result.selection),
+        "estimator": result.estimator,
+        "smooth": result.smooth,
+        "seed": result.config.general.seed,
+        "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "timings_s": dict(result.timings),
+        "wall_s": float(result.wall_s + time.perf_counter() - t_start),
+        "parallel": dict(result.parallel),
+        "versions": _versions(),
+        "estimators": list(result.estimates),
+        "reference": result.reference_kind,
+        "fusion": None
+        if fres is None
+        else {
+            "accepted": dict(fres.accepted),
+            "rejected": dict(fres.rejected),
+            "reasons": {k: dict(v) for k, v in fres.reasons.items()},
+            "diagnostics": {k: dataclasses.asdict(v) for k, v in fres.diagnostics.items()},
+            "epochs": int(fres.epochs),
+            "lockouts": [lk.to_dict() for lk in getattr(fres, "lockouts", ())],
+        },
+        "relative": {k: len(v) for k, v in result.relative.items()},
+        "notes": list(result.notes),
+        "config": result.config.model_dump(mode="json"),
+    }
+    if extra:
+        run.update(extra)
+    atomic_write_text(folder / "run.json", json.dumps(run, indent=2, default=_json_default) + "\n")
+    return index
+
+
+def _figure_inputs(result: RunResult) -> FigureInputs:
+    """What :func:`auvnav.plot.run.draw_run_figures` needs of a run."""
+    from ..plot.run import FigureInputs
+
+    return FigureInputs(
+        bundle=result.bundle,
+        sensors=result.sensors,
+        estimates=result.estimates,
+        reference=result.reference,
+        reference_kind=result.reference_kind,
+        camera_report=result.reports.get("camera"),
+        sonar_report=result.reports.get("sonar"),
+        mosaic=result.mosaic,
+        mosaic_kind=result.mosaic_kind,
+        sonar_map=result.sonar_map,
+        sonar_track=result.sonar_track,
+        fusion=result.fusion,
+        evaluation=result.evaluation,
+        vision=result.config.vision,
+        max_gap_s=result.config.eval.max_gap_s,
+    )
+
+
+def _relative_csv(rel: RelativeMotions) -> str:
+    cols = {
+        "t0_s": rel.t0,
+        "t1_s": rel.t1,
+        "dx_m": rel.delta[:, 0],
+        "dy_m": rel.delta[:, 1],
+        "dyaw_rad": rel.delta[:, 2],
+        "sigma_dx_m": np.sqrt(rel.cov[:, 0, 0]),
+        "sigma_dy_m": np.sqrt(rel.cov[:, 1, 1]),
+        "sigma_dyaw_rad": np.sqrt(rel.cov[:, 2, 2]),
+    }
+    return format_table(cols)

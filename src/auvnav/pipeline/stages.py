@@ -1,0 +1,553 @@
+"""The stages of a run (part of :mod:`auvnav.pipeline`): each a function of typed inputs returning a frozen result.
+
+Every result carries the ``notes`` its stage made (what was skipped and why); :func:`auvnav.pipeline.run_mission`
+joins them in stage order. The front ends (prior, sonar, camera) run in :mod:`.frontends`.
+
+- :func:`select` -> :class:`Selection`: the sensors asked for and used, the estimator they allow.
+- :func:`collect` -> :class:`Motions`: the front ends' relative motions and reports by source.
+- :func:`loop_closures` -> :class:`Motions`: plus the camera (and sonar) loop closures found on the prior.
+- :func:`fuse` -> :class:`Fused`: the fused (and smoothed) estimate; a relative source the filter fails with is
+  dropped.
+- :func:`baselines` -> :class:`Estimates`: INS-only, the paper's constant-velocity model, dead reckoning.
+- :func:`sonar_mapping` -> :class:`SonarMapping`: the sonar map on the fused track, the sonar-odometry track.
+- :func:`camera_mosaic` -> :class:`CameraMosaic`: the odometry frames placed on the floor with the navigated poses.
+- :func:`score` -> :class:`Scores`: metrics of every estimate against the truth (else the reference).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..config import AuvnavConfig
+from ..errors import AuvnavError, ConfigError, DataError, EstimationError
+from ..eval import ESTIMATOR_ORDER, SENSORS, Metrics, RunEvaluation, evaluate, nis_summary
+from ..types import MissionBundle, RelativeMotions, Trajectory
+from .frontends import CameraJob, FrontEnds, camera_every, fusion_sensors
+
+if TYPE_CHECKING:
+    from ..fusion import FusionResult
+    from ..sonar import SonarMap
+    from ..vision import CameraMotionReport
+    from ..vision.mosaic import PlacedMosaic
+    from .result import FrontEndReport
+
+__all__ = [
+    "CameraMosaic",
+    "Estimates",
+    "Fused",
+    "Motions",
+    "Scores",
+    "Selection",
+    "SonarMapping",
+    "baselines",
+    "camera_mosaic",
+    "choose_estimator",
+    "collect",
+    "fuse",
+    "fusion_verdict",
+    "loop_closures",
+    "reference",
+    "score",
+    "select",
+    "sonar_mapping",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """What :func:`select` decided.
+
+    Attributes
+    ----------
+    whole : MissionBundle
+        The bundle as given (``RunResult.bundle``).
+    bundle : MissionBundle
+        Only the selected streams (with a unit altimeter for a scale-free camera chain).
+    used : tuple of str
+        The sensors selected and present.
+    smooth : bool
+    backend, estimator : str
+        The estimator backend and its description (:func:`choose_estimator`).
+    scale_free : bool
+        Camera motions in units of the floor distance (no altimeter): the metrics use a sim3 alignment.
+    camera : bool
+        The camera front end runs (a camera selected, and an altimeter to scale it).
+    selection : dict
+        ``RunResult.selection`` (run.json ``sensor_selection``).
+    notes : tuple of str
+    """
+
+    whole: MissionBundle
+    bundle: MissionBundle
+    used: tuple[str, ...]
+    smooth: bool
+    backend: str
+    estimator: str
+    scale_free: bool
+    camera: bool
+    selection: dict[str, list[str] | str]
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Motions:
+    """Relative motions by source (``sonar``, ``camera``, ``camera_loop``, ``sonar_loop``) and their reports."""
+
+    relative: dict[str, RelativeMotions] = field(default_factory=dict)
+    reports: dict[str, FrontEndReport] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Fused:
+    """What :func:`fuse` made: the estimator's result, ``fused`` (and ``smoothed``), and what fed it.
+
+    ``used`` and ``relative`` are without the relative sources dropped because the filter failed with them.
+    """
+
+    result: FusionResult
+    estimates: dict[str, Trajectory]
+    used: tuple[str, ...]
+    relative: dict[str, RelativeMotions]
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Estimates:
+    """Estimates by name (the baselines that ran)."""
+
+    estimates: dict[str, Trajectory] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class SonarMapping:
+    """The sonar map stitched with the fused trajectory, and the trajectory of sonar odometry alone (Fig. 9)."""
+
+    sonar_map: SonarMap | None = None
+    sonar_track: Trajectory | None = None
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class CameraMosaic:
+    """The camera mosaic and how it was placed (None when it could not be built)."""
+
+    placed: PlacedMosaic | None = None
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Scores:
+    """The metrics of every estimate against the reference, and the verdict when fusion loses to dead reckoning."""
+
+    evaluation: RunEvaluation | None = None
+    verdict: str | None = None
+    notes: tuple[str, ...] = ()
+
+
+def _renamed(tr: Trajectory, name: str) -> Trajectory:
+    return tr if tr.name == name else dataclasses.replace(tr, name=name)
+
+
+# ------------------------------------------------------------------------------------------------ the estimator
+def select(bundle: MissionBundle, cfg: AuvnavConfig, sensors: Sequence[str] | None, smooth: bool | None) -> Selection:
+    """The bundle with only the selected sensor streams, the sensors used and the estimator they allow.
+
+    One loud note for each sensor asked for but absent or present but not asked for, and for a camera that cannot
+    be used (no altimeter) or is scale-free (no altimeter, chained without an IMU).
+
+    Raises
+    ------
+    ConfigError
+        Unknown sensor names.
+    DataError
+        The selected sensors allow no estimator.
+    """
+    from ..fusion import build_problem
+    from ..sensors import SENSORS as ALL
+
+    req = tuple(dict.fromkeys(sensors if sensors is not None else cfg.run.sensors))
+    bad = [s for s in req if s not in SENSORS]
+    if bad:
+        raise ConfigError(f"--sensors: unknown sensor {bad[0]!r}; expected some of {', '.join(SENSORS)}")
+    do_smooth = cfg.run.smooth if smooth is None else bool(smooth)
+    explicit = tuple(req) != tuple(ALL)
+    prob = build_problem(bundle, sensors=req if explicit else None)
+    notes = [f"sensor {s}: asked for but the bundle has no {s} stream (not used)" for s in prob.absent]
+    notes += [f"sensor {s}: present in the bundle but not in --sensors (not used)" for s in prob.unused]
+    selection: dict[str, list[str] | str] = {"requested": list(prob.requested), "used": list(prob.sensors)}
+    selection.update(absent=list(prob.absent), unused=list(prob.unused))
+    chosen, used = prob.bundle, prob.sensors
+    backend, estimator = choose_estimator(used, cfg.fusion.backend, root=bundle.root)
+    scale_free = False
+    if "camera" in used and chosen.altimeter is None and backend == "relative_chain":
+        chosen, scale_free = _unit_altimeter(chosen), True
+        notes.append(
+            "camera: no altimeter: the camera motions are scale-free (a unit floor distance); the metrics use a "
+            "similarity (sim3) alignment"
+        )
+        selection["camera_scale"] = "free (unit floor distance)"
+    if "camera" in used and chosen.altimeter is None:
+        notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
+    camera = "camera" in used and chosen.altimeter is not None
+    return Selection(bundle, chosen, used, do_smooth, backend, estimator, scale_free, camera, selection, tuple(notes))
+
+
+def fusion_verdict(metrics: Sequence[Metrics], fres: FusionResult, kind: str) -> str | None:
+    """One line when the fused (or smoothed) track is worse than dead reckoning against the reference, with the
+    likely cause from the filter's own counts (lock-outs, gate refusals, heading NIS); None when fusion wins.
+
+    ``metrics`` is a sequence of :class:`~auvnav.eval.Metrics` named ``fused``, ``smoothed``, ``dead_reckoning``.
+    """
+    by = {m.name: m for m in metrics}
+    dr = by.get("dead_reckoning")
+    worse = [n for n in ("fused", "smoothed") if n in by and dr is not None and by[n].ate_m > dr.ate_m]
+    if not worse:
+        return None
+    causes = []
+    lks = list(getattr(fres, "lockouts", ()))
+    if lks:
+        causes.append(f"{len(lks)} gate lock-out(s), first {lks[0].sensor} at {lks[0].t:.1f} s ({lks[0].action})")
+    for s in ("heading", "dvl", "depth", "attitude"):
+        acc, rej = int(fres.accepted.get(s, 0)), int(fres.rejected.get(s, 0))
+        if rej and rej > 0.05 * (acc + rej):
+            causes.append(f"{s}: {rej} of {acc + rej} refused by the gate")
+    nh = np.asarray(fres.nis.get("heading", ())) if getattr(fres, "nis", None) else np.zeros(0)
+    if nh.size and float(np.mean(nh)) > 3.0:
+        causes.append(f"heading NIS mean {float(np.mean(nh)):.1f} (declared compass noise too small, or deviation)")
+    if not causes:
+        causes.append(
+            "the aids agree with the filter (few refusals), so the error is one they share: the heading source "
+            "(compass deviation) or the DVL mounting/scale"
+        )
+    vals = ", ".join(f"{n} {by[n].ate_m:.3f} m" for n in ("fused", "smoothed") if n in by)
+    return (
+        f"FUSION LOSES to dead reckoning against the {kind}: ATE {vals}, dead reckoning {dr.ate_m:.3f} m; "
+        f"likely cause: {'; '.join(causes)}"
+    )
+
+
+def _lockout_notes(fres: FusionResult) -> list[str]:
+    """One note per gate lock-out of a trusted aid (what the filter did about it), at most 10 and a count."""
+    lks = list(getattr(fres, "lockouts", ()))
+    out = [f"fusion: {lk.sensor} locked out at t = {lk.t:.1f} s: {lk.action.replace('_', ' ')}" for lk in lks[:10]]
+    if len(lks) > 10:
+        out.append(f"fusion: {len(lks) - 10} more lock-out events (run.json fusion.lockouts)")
+    return out
+
+
+def choose_estimator(used: tuple[str, ...], backend: str, *, root: Path | str | None = None) -> tuple[str, str]:
+    """The estimator the selected sensors allow: ``(backend name, description)``.
+
+    An IMU with any aiding: the configured backend (``[fusion] backend``), an aided INS. No IMU: DVL dead
+    reckoning with propagated covariance when a DVL and a heading (compass, or AHRS yaw) are selected; else the
+    relative-motion chain of the sonar or camera odometry. An IMU alone: the attitude-only AHRS (``"ahrs"``).
+
+    Raises
+    ------
+    DataError
+        No combination of the selected sensors makes a trajectory.
+    """
+    from ..sensors import REGISTRY
+
+    aiding = [s for s in used if REGISTRY[s].role == "aiding"]
+    rel = [s for s in used if REGISTRY[s].role == "relative"]
+    if "imu" in used:
+        if aiding or rel:
+            return backend, f"{backend}: IMU-aided INS ({', '.join(aiding + rel)})"
+        return "ahrs", "ahrs: attitude only (IMU alone: gyro levelled by the accelerometer; position not estimated)"
+    if "dvl" in used and ("heading" in used or "attitude" in used):
+        extra = [s for s in aiding if s not in ("dvl",)]
+        return "dead_reckoning", f"dead_reckoning: DVL + {' + '.join(extra)} with propagated covariance (no IMU)"
+    if rel:
+        return "relative_chain", f"relative_chain: {' / '.join(rel)} odometry chained in SE(2) (no IMU)"
+    where = f"{root}: " if root is not None else ""
+    raise DataError(
+        f"{where}no estimator for the sensors {', '.join(used) or '(none)'}: need an imu, a dvl with heading or "
+        "attitude, or sonar/camera odometry"
+    )
+
+
+def _unit_altimeter(bundle: MissionBundle) -> MissionBundle:
+    """The bundle with a constant 1 m altimeter at the camera times: camera motions in units of the floor distance
+    (scale-free), for a camera-only chain without an altimeter."""
+    from ..types import AltimeterSamples, AltimeterSpec
+
+    t = np.asarray(bundle.camera.t)
+    meta = bundle.meta.model_copy(update={"altimeter": AltimeterSpec()})
+    return dataclasses.replace(bundle, meta=meta, altimeter=AltimeterSamples(t, np.ones(t.size)))
+
+
+def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions) -> Fused:
+    """The fused estimate through the estimator seam (``sel.backend``), with the RTS smoother when asked.
+
+    A filter that fails with a relative-motion source is rerun without it (the last source first), and a note
+    says so.
+
+    Raises
+    ------
+    EstimationError
+        The filter fails without any relative source too.
+    """
+    from ..fusion import build_problem, estimate
+
+    relative = dict(motions.relative)
+    notes: list[str] = []
+    fres = None
+    drop: list[str] = []
+    failure = ""
+    for attempt in [[], *[list(relative)[::-1][: k + 1] for k in range(len(relative))]]:
+        drop = attempt
+        used = tuple(u for u in sel.used if u not in drop)
+        rel = {k: r for k, r in relative.items() if k not in drop}
+        try:
+            problem = build_problem(
+                sel.bundle, cfg.fusion, sensors=used, relative=rel.values(), smooth=sel.smooth, name="fused"
+            )
+            fres = estimate(problem, sel.backend)
+            break
+        except EstimationError as exc:
+            if not relative or len(drop) == len(relative):
+                raise
+            failure = str(exc)
+    assert fres is not None
+    for k in drop:
+        notes.append(f"{k}: relative motions dropped, the filter failed with them ({failure})")
+        relative.pop(k)
+    notes.extend(_lockout_notes(fres))
+    if sel.backend == "eskf":
+        # the filter kernel is compiled now (the smoother's, when not run, compiles on its first smoothed run)
+        from ..fusion.warmup import mark_fusion_kernels_compiled
+
+        mark_fusion_kernels_compiled()
+    estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
+    if sel.smooth and fres.smoothed is not None:
+        estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
+    return Fused(fres, estimates, tuple(u for u in sel.used if u not in drop), relative, tuple(notes))
+
+
+# ------------------------------------------------------------------------------------- relative-motion sources
+def collect(front: FrontEnds) -> Motions:
+    """The front ends' relative motions and reports by source, and a note for each that gave none."""
+    relative: dict[str, RelativeMotions] = {}
+    reports: dict[str, FrontEndReport] = {}
+    notes: list[str] = []
+    for src, out in (("sonar", front.sonar), ("camera", front.camera)):
+        if out is None:
+            continue
+        if isinstance(out, AuvnavError):
+            notes.append(f"{src}: not used ({out})")
+            continue
+        rel, rep = out
+        reports[src] = rep
+        if src == "camera" and hasattr(rep, "path_counts"):
+            notes.append(f"camera: pairs registered by matcher path {rep.path_counts()}")
+        if len(rel):
+            relative[src] = rel
+        elif src == "sonar":
+            notes.append(f"sonar: no scan pair registered ({rep.summary()})")
+        else:
+            notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
+    return Motions(relative, reports, tuple(notes))
+
+
+def loop_closures(
+    sel: Selection, cfg: AuvnavConfig, front: FrontEnds, job: CameraJob | None, motions: Motions
+) -> Motions:
+    """``motions`` plus the loop closures of the camera (and of the sonar when configured), found on the prior."""
+    relative, reports, notes = dict(motions.relative), dict(motions.reports), list(motions.notes)
+    for src, (rel, rep) in _loops(sel.bundle, cfg, sel.used, front, job, reports, notes).items():
+        reports[src] = rep
+        if src == "camera_loop":
+            notes.append(f"camera loops: {len(rel)} of {rep.n_pairs} kept, by matcher path {rep.path_counts()}")
+        if len(rel):
+            relative[src] = rel
+    return Motions(relative, reports, tuple(notes))
+
+
+def _loops(
+    bundle: MissionBundle,
+    cfg: AuvnavConfig,
+    used: tuple[str, ...],
+    front: FrontEnds,
+    camera_job: CameraJob | None,
+    reports: Mapping[str, FrontEndReport],
+    notes: list[str],
+) -> dict[str, tuple[RelativeMotions, FrontEndReport]]:
+    """Loop closures of the camera (and of the sonar when configured), found on the prior; by source.
+
+    Registered in this process: there are few of them (at most one per ``loop_spacing_s``), and each keeps a filter
+    clone alive. The prior is the front ends' (computed here when the sonar did not need one).
+    """
+    from ..fusion import run_filter
+
+    vcfg = cfg.vision
+    scfg = getattr(cfg, "sonar", None)
+    want_cam = camera_job is not None and vcfg.loop_closure
+    want_sonar = "sonar" in reports and scfg is not None and scfg.loop_closure
+    if not (want_cam or want_sonar):
+        return {}
+    prior = front.prior
+    if prior is None and "imu" not in used:
+        notes.append("loop closures: not searched (no IMU: no prior trajectory to find them on)")
+        return {}
+    if prior is None:
+        prior = run_filter(bundle, cfg.fusion, sensors=fusion_sensors(used, relative=False), name="prior").trajectory
+    out: dict[str, tuple[RelativeMotions, FrontEndReport]] = {}
+    if want_cam and camera_job is not None:
+        from ..vision import camera_loop_pairs, camera_relative_motions
+        from ..vision.loops import loop_prior_motion
+
+        job = camera_job
+        pf = camera_loop_pairs(job.frames.t, prior, job.spec, altimeter=job.altimeter, config=vcfg, every=job.every)
+        if len(pf):
+            pm = loop_prior_motion(job.frames.t, prior, pf)  # the matcher's hint and the geometric check
+            try:
+                out["camera_loop"] = camera_relative_motions(
+                    job.frames,
+                    job.spec,
+                    altimeter=job.altimeter,
+                    attitude=job.attitude,
+                    altimeter_mount=job.altimeter_mount,
+                    config=vcfg,
+                    pair_frames=pf,
+                    source="camera_loop",
+                    prior_rotation_rad=pm[:, 2],
+                    prior_motion=pm,
+                )
+            except (DataError, EstimationError) as exc:
+                notes.append(f"camera loop closure: not used ({exc})")
+    if want_sonar:
+        from ..sonar.loops import sonar_loop_closures
+
+        try:
+            out["sonar_loop"] = sonar_loop_closures(
+                reports["sonar"].scans,
+                prior,
+                bundle.meta.sonar,
+                scfg,
+                altitude=bundle.altimeter,
+                altimeter=bundle.meta.altimeter,
+            )
+        except (DataError, EstimationError) as exc:
+            notes.append(f"sonar loop closure: not used ({exc})")
+    return out
+
+
+# ------------------------------------------------------------------------------------------ after the fusion
+def baselines(bundle: MissionBundle, cfg: AuvnavConfig) -> Estimates:
+    """The baselines: free INS, the paper's constant-velocity model, dead reckoning (each that can run)."""
+    from ..fusion import constant_velocity, dead_reckoning, ins_only
+
+    estimates: dict[str, Trajectory] = {}
+    notes: list[str] = []
+    for name, fn in (
+        ("ins_only", ins_only),
+        ("constant_velocity", constant_velocity),
+        ("dead_reckoning", dead_reckoning),
+    ):
+        try:
+            estimates[name] = _renamed(fn(bundle, cfg.fusion), name)
+        except (DataError, EstimationError) as exc:
+            notes.append(f"{name}: not run ({exc})")
+    return Estimates(estimates, tuple(notes))
+
+
+def sonar_mapping(
+    bundle: MissionBundle, cfg: AuvnavConfig, fused: Trajectory, relative: Mapping[str, RelativeMotions]
+) -> SonarMapping:
+    """The sonar map stitched with the fused trajectory; the sonar-odometry track when there are sonar motions."""
+    from ..sonar import build_sonar_map, sonar_trajectory
+
+    sonar_map = sonar_track = None
+    notes: list[str] = []
+    assert bundle.sonar is not None
+    try:
+        sonar_map = build_sonar_map(bundle.sonar, bundle.meta.sonar, fused, getattr(cfg, "sonar", None))
+    except DataError as exc:
+        notes.append(f"sonar map: not built ({exc})")
+    if "sonar" in relative:
+        sonar_track = _sonar_track(relative["sonar"], fused, sonar_trajectory)
+    return SonarMapping(sonar_map, sonar_track, tuple(notes))
+
+
+def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
+    """Sonar odometry alone, started at the fused pose of its first scan time (paper Fig. 9)."""
+    from ..fusion import interpolate_trajectory
+
+    start = interpolate_trajectory(fused, [rel.t0[0]])
+    yaw0 = float(start.rpy[0, 2]) if start.att is not None else 0.0
+    pose = np.array([start.pos_n[0, 0], start.pos_n[0, 1], yaw0])
+    return sonar_trajectory(rel, start_pose=pose, depth=float(start.pos_n[0, 2]), name="sonar_odometry")
+
+
+def camera_mosaic(
+    bundle: MissionBundle, cfg: AuvnavConfig, rep: CameraMotionReport, placed_on: Trajectory
+) -> CameraMosaic:
+    """The camera mosaic (:func:`auvnav.vision.mosaic.odometry_mosaic`), frames placed with ``placed_on``'s poses."""
+    from ..fusion import interpolate_trajectory
+    from ..vision.mosaic import odometry_mosaic
+
+    assert bundle.camera is not None
+    try:
+        placed = odometry_mosaic(
+            bundle.camera,
+            rep.H_21,
+            every=camera_every(bundle, cfg.run.camera_rate_hz),
+            max_frames=cfg.run.mosaic_max_frames,
+            spec=bundle.meta.camera,
+            altimeter=bundle.altimeter,
+            altimeter_mount=bundle.meta.altimeter.mount if bundle.meta.altimeter is not None else None,
+            attitude=bundle.attitude,
+            pose_at=(lambda t: interpolate_trajectory(placed_on, t)) if placed_on.att is not None else None,
+            config=cfg.vision,
+        )
+    except DataError as exc:
+        return CameraMosaic(None, (f"camera mosaic: not built ({exc})",))
+    return CameraMosaic(placed)
+
+
+def reference(bundle: MissionBundle) -> tuple[Trajectory | None, str | None]:
+    """The bundle's truth, else its reference (GPS), and which (``"truth"``, ``"reference"``; None without)."""
+    if bundle.truth is not None:
+        return bundle.truth, "truth"
+    return (bundle.reference, "reference") if bundle.reference is not None else (None, None)
+
+
+def score(
+    sel: Selection,
+    cfg: AuvnavConfig,
+    estimates: Mapping[str, Trajectory],
+    fres: FusionResult,
+    ref: Trajectory,
+    kind: str,
+) -> Scores:
+    """Metrics of every estimate against ``ref`` (of ``kind``), and :func:`fusion_verdict`."""
+    notes: list[str] = []
+    ms = []
+    align = "sim3" if sel.scale_free else cfg.eval.align
+    for name in ESTIMATOR_ORDER:
+        if name not in estimates:
+            continue
+        try:
+            ms.append(
+                evaluate(
+                    estimates[name],
+                    ref,
+                    align=align,
+                    rpe_lengths_m=cfg.eval.rpe_lengths_m,
+                    max_gap_s=cfg.eval.max_gap_s,
+                )
+            )
+        except DataError as exc:
+            notes.append(f"{name}: not evaluated ({exc})")
+    nis = nis_summary(fres.nis, fres.nis_dof) if getattr(fres, "nis", None) else {}
+    verdict = fusion_verdict(ms, fres, kind)
+    return Scores(RunEvaluation(kind, align, tuple(ms), nis) if ms else None, verdict, tuple(notes))
