@@ -30,7 +30,9 @@ Public API
 ``observability.dvl_scale_observability(bundle, config=None, *, delta=0.02) -> ScaleObservability``
     Planted-scale test: is the DVL scale observable from this mission's manoeuvres?
 
-The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``.
+The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``. Their one-off
+compilation on a fresh install is done off the critical path by :mod:`.warmup` (``warm_fusion_kernels``, and the
+stamp that says it was done: ``fusion_kernels_cached``, ``mark_fusion_kernels_compiled``).
 """
 
 from .backends import BACKENDS, backend_names, estimate, register_backend

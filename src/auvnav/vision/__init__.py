@@ -55,6 +55,8 @@ metres from the poses), frames sent to infinity left out (``Mosaic.dropped``).
 
 Compiled kernels (numba, ``cache=True``): ``warm_up_kernels()`` loads them all (about 0.3-0.5 s once per process,
 a full compile of 10-40 s once per machine); call it before timing, or at the start of a worker process.
+:mod:`.warmup` compiles them once per install in one worker (``warm_vision_kernels``) and keeps the stamp that says
+so (``vision_kernels_cached``).
 
 Planted truth (tests, benchmarks): ``vision.synthetic`` renders a textured flat floor from known camera poses
 (``make_texture``, ``camera_pose``, ``render_view``) and gives the exact floor-induced ``floor_homography``.
