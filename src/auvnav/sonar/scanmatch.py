@@ -488,13 +488,20 @@ def _rotation_wide(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
         return "a scan has no returns after filtering"
     c1 = c.center_for(c.cell)
     shape1 = (_fft_len(c.n, c.m + abs(c1[0]), False), _fft_len(c.n, c.m + abs(c1[1]), False))
-    fa1 = sfft.rfft2(c.img_a.astype(np.float32), s=shape1, workers=1)
+    # a's spectrum for the full-resolution refinement, computed when first needed (not when the window's own
+    # rotation step serves, below)
+    spectrum: list = []
+
+    def fa() -> NDArray:
+        if not spectrum:
+            spectrum.append(sfft.rfft2(c.img_a.astype(np.float32), s=shape1, workers=1))
+        return spectrum[0]
 
     def ambiguous(why: str) -> _Rotation | str:
         if not hold_ambiguous:
             return why
-        th, curv, _, _, _ = _fine_search(c, float(prior[2]), 0, fa1, c1)
-        return _Rotation(th, None, curv, why, c1, fa1)
+        th, curv, _, _, _ = _fine_search(c, float(prior[2]), 0, fa(), c1)
+        return _Rotation(th, None, curv, why, c1, fa())
 
     if prof.contrast < cfg.min_rotation_contrast:
         return ambiguous(
@@ -519,6 +526,7 @@ def _rotation_wide(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
             finally:
                 c.cfg = cfg
     half = int(np.ceil(max(pair.a.bearing_step, c.rot_step) / c.rot_step))
+    fa1 = fa()
 
     def climb(th: float) -> tuple[float, float | None, float, int, int]:
         # the coarse profile's peak may lie a few steps off (it sees b at the prior translation): follow the
