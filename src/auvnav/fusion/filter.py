@@ -292,7 +292,8 @@ def initial_state(bundle: MissionBundle, *, use_truth: bool = True) -> InitialSt
 
     From the truth's first sample when the bundle has a truth and ``use_truth``; otherwise roll and pitch from the
     first AHRS sample (or by levelling the mean specific force of the first second: ``roll = atan2(-f_y, -f_z)``,
-    ``pitch = atan2(f_x, sqrt(f_y^2 + f_z^2))``, Groves 2013 eq. 5.101), yaw from the first heading (or AHRS yaw),
+    ``pitch = atan2(f_x, sqrt(f_y^2 + f_z^2))``, Groves 2013 eq. 5.101), yaw from the circular mean of the first
+    second of compass headings, each turned back to the start by the gyro's yaw change (or the first AHRS yaw),
     the horizontal position at the origin, the down position from the first depth sample (minus the sensor's
     lever-arm term), and the velocity from the first valid DVL sample within 2 s (else zero).
     """
@@ -328,8 +329,15 @@ def initial_state(bundle: MissionBundle, *, use_truth: bool = True) -> InitialSt
         pitch = math.atan2(f[0], math.hypot(f[1], f[2]))
         src.append("levelled accelerometer")
     if bundle.heading is not None:
-        yaw = float(bundle.heading.yaw[0])
-        src.append("heading")
+        # coarse alignment: the compass samples of the first second, each turned back to t0 by the gyro's yaw
+        # change (body rates through roll/pitch, Euler-rate kinematics), circular mean: noise / sqrt(n), no turn lag
+        h = bundle.heading
+        k = np.flatnonzero(h.t <= h.t[0] + 1.0)
+        rate = (gyro[:, 1] * math.sin(roll) + gyro[:, 2] * math.cos(roll)) / math.cos(pitch)
+        psi = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(imu.t))])
+        dpsi = np.interp(h.t[k], imu.t, psi) - psi[0]
+        yaw = float(np.angle(np.mean(np.exp(1j * (np.asarray(h.yaw)[k] - dpsi)))))
+        src.append(f"heading (mean of {k.size} in 1 s)")
     elif yaw is not None:
         src.append("attitude yaw")
     else:
