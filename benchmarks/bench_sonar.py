@@ -338,22 +338,27 @@ def bench_points(repeat: int) -> None:
     gb_rot = cv2.warpAffine(gb, M, (pair_p.n, pair_p.n), flags=cv2.INTER_LINEAR)
     grid_prior = (q0[0] / cell, q0[1] / cell, q0[2])
     auto = make_matcher(cfg.model_copy(update={"matcher": "auto"}))
+
+    def fresh(fn, p):
+        p.polar.clear()  # a prepared pair caches its polar coordinates: each timed call starts without them
+        return fn(p)
+
     cases = [
-        ("pIC on prepared points (prior +5 cm, +1 deg)", lambda: pm.match(pair_p), "points"),
+        ("pIC on prepared points (prior +5 cm, +1 deg)", lambda: fresh(pm.match, pair_p), "points"),
         ("pIC, scan pair incl. point extraction", lambda: pm.match_scans(a, b, trajectory=prior_traj), "points"),
-        ("pIC wide yaw, no prior (multi-start)", lambda: pm_wide.match(pair), "points"),
+        ("pIC wide yaw, no prior (multi-start)", lambda: fresh(pm_wide.match, pair), "points"),
         ("textbook ICP, scipy cKDTree + SVD (same points)", lambda: _icp_svd(ca.xy, cb.xy, q0), "q"),
     ]
     if o3d_icp is not None:
         cases.append(("Open3D registration_icp point-to-point", o3d_icp, "o3d"))
     cases += [
-        ("correlation on the prepared pair (prior)", lambda: cm.match(pair_p), "match"),
+        ("correlation on the prepared pair (prior)", lambda: fresh(cm.match, pair_p), "match"),
         (
             "correlation, scan pair incl. image formation",
             lambda: make_matcher(cfg).match_scans(a, b, trajectory=prior_traj),
             "match",
         ),
-        ("correlation wide yaw, no prior", lambda: cm_wide.match(pair), "match"),
+        ("correlation wide yaw, no prior", lambda: fresh(cm_wide.match, pair), "match"),
         ("register_grids (polar rotation + 1 translation)", lambda: register_grids(ga, gb, prior=grid_prior), "grid"),
         ("cv2.phaseCorrelate (translation; b de-rotated by truth)", lambda: cv2.phaseCorrelate(ga, gb_rot), "cv2"),
         ("auto (correlation first), scan pair, prior", lambda: auto.match_scans(a, b, trajectory=prior_traj), "match"),

@@ -613,12 +613,26 @@ def _polar_image(
     """Weighted points binned on a (bearing, range) grid about the origin: ``(round(2 pi / dphi), n_r)``; with
     ``motion = (dx, dy, dyaw)`` the points are first moved by it (``p -> R p + t``). (numpy: its vectorised
     ``arctan2`` beats a compiled scalar loop, 1.2 against 1.6 ms for 31,000 points.)"""
+    return _polar_bins(*polar_coords(x, y, motion), w, dphi=dphi, dr=dr, n_r=n_r)
+
+
+def polar_coords(
+    x: NDArray[np.float64], y: NDArray[np.float64], motion: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bearing ``atan2(y, x)`` and range ``hypot(x, y)`` of points, first moved by ``motion`` (``p -> R p + t``)."""
     if motion != (0.0, 0.0, 0.0):
         c, s = math.cos(motion[2]), math.sin(motion[2])
         x, y = c * x - s * y + motion[0], s * x + c * y + motion[1]
+    return np.arctan2(y, x), np.hypot(x, y)
+
+
+def _polar_bins(
+    phi: NDArray[np.float64], rng: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
+) -> NDArray[np.float32]:
+    """:func:`_polar_image` from the points' bearings and ranges (:func:`polar_coords`)."""
     n_phi = int(round(2.0 * math.pi / dphi))
-    i = np.mod(np.round(np.arctan2(y, x) / dphi).astype(np.int64), n_phi)
-    k = np.round(np.hypot(x, y) / dr).astype(np.int64)
+    i = np.mod(np.round(phi / dphi).astype(np.int64), n_phi)
+    k = np.round(rng / dr).astype(np.int64)
     ok = k < n_r
     img = np.bincount(i[ok] * n_r + k[ok], weights=w[ok], minlength=n_phi * n_r).reshape(n_phi, n_r)
     return img.astype(np.float32)

@@ -45,10 +45,11 @@ from .correlation import (
     _erode,
     _fft_len,
     _polar_band,
-    _polar_image,
+    _polar_bins,
     _rotation_contrast,
     correlate,
     find_peak,
+    polar_coords,
 )
 from .points import ScanPoints, scan_point_cloud
 from .scans import (
@@ -227,6 +228,9 @@ class PreparedPair:
         ``points``).
     max_shift : float
         Largest translation searched, m (``max_shift_m``).
+    polar : dict
+        Bearings and ranges of ``pts_a`` and of ``pts_b`` moved by the prior, computed once for the polar steps
+        (:func:`pair_polar`).
     """
 
     a: Scan
@@ -243,6 +247,7 @@ class PreparedPair:
     cloud_a: ScanPoints | None = field(default=None, repr=False)
     cloud_b: ScanPoints | None = field(default=None, repr=False)
     max_shift: float = 3.0
+    polar: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 def prepare_pair(
@@ -295,6 +300,19 @@ def prepare_pair(
     )
 
 
+def pair_polar(pair: PreparedPair) -> tuple[tuple, tuple]:
+    """``((phi_a, r_a), (phi_b, r_b))``: bearings and ranges about ``a``'s head of ``pair.pts_a`` and of
+    ``pair.pts_b`` moved by the prior, computed once per pair (the rotation profile and the polar rotation step
+    both bin them)."""
+    if "a" not in pair.polar:
+        xa, ya, _ = pair.pts_a
+        xb, yb, _ = pair.pts_b
+        pr = pair.prior
+        pair.polar["a"] = polar_coords(xa, ya)
+        pair.polar["b"] = polar_coords(xb, yb, (pr[0], pr[1], pr[2]))
+    return pair.polar["a"], pair.polar["b"]
+
+
 class _Correlator:
     """Grid and correlation state of one Cartesian pair: rasterising rotated returns and scoring shifts."""
 
@@ -307,6 +325,7 @@ class _Correlator:
         self.max_rot = math.radians(cfg.max_rotation_deg)
         self.blur, self.blur2 = cfg.blur_cells, max(cfg.blur_cells * 0.5, 0.0)
         self.pts_a, self.pts_b = pair.pts_a, pair.pts_b
+        self.keep_a = self.keep_b = None  # the crop of pair.pts_a / pts_b (crop_common)
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur)
         self._fp_a: dict[float, NDArray[np.float32]] = {}
 
@@ -363,6 +382,7 @@ class _Correlator:
         keep_b = in_mask(mb, xb, yb, cell) & in_mask(ma, xb_a, yb_a, cell)
         if not keep_a.any() or not keep_b.any():
             return "the two scans' footprints do not overlap at the prior motion"
+        self.keep_a, self.keep_b = keep_a, keep_b
         self.pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
         self.pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
         self.img_a = rasterize(*self.pts_a, n=n, cell=cell, blur_cells=self.blur)
@@ -384,7 +404,10 @@ class _Rotation:
 def _rotation_polar(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     """Rotation from one polar correlation about ``a``'s head with ``b`` moved by the prior (needs a prior)."""
     p = c.pair
-    rot = _polar_rotation(c.pts_a, c.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell)
+    (pa_, ra_), (pb_, rb_) = pair_polar(p)
+    ka, kb = c.keep_a, c.keep_b
+    coords = ((pa_, ra_), (pb_, rb_)) if ka is None else ((pa_[ka], ra_[ka]), (pb_[kb], rb_[kb]))
+    rot = _polar_rotation(c.pts_a, c.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=coords)
     unobserved = ""
     if isinstance(rot, _Unobserved) and hold_ambiguous:
         unobserved = rot.reason
@@ -847,6 +870,7 @@ def _polar_rotation(
     prior: NDArray[np.float64],
     rmax: float,
     cell: float,
+    coords: tuple | None = None,
 ) -> tuple[float, float] | _Unobserved | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
@@ -870,8 +894,10 @@ def _polar_rotation(
     dr = cell
     n_r = int(np.ceil(rmax / dr)) + 2
     xb, yb, wb = pts_b
-    pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_image(xb, yb, wb, dphi=dphi, dr=dr, n_r=n_r, motion=(prior[0], prior[1], prior[2]))
+    if coords is None:
+        coords = (polar_coords(pts_a[0], pts_a[1]), polar_coords(xb, yb, (prior[0], prior[1], prior[2])))
+    pa = _polar_bins(*coords[0], pts_a[2], dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_bins(*coords[1], wb, dphi=dphi, dr=dr, n_r=n_r)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
@@ -1030,12 +1056,14 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
     n_r = int(np.ceil(pair.rmax / dr)) + 2
     prior = pair.prior
     if pair.pts_a is not None:
-        pts_a, pts_b = pair.pts_a, pair.pts_b
+        (ca, cb), wa, wb = pair_polar(pair), pair.pts_a[2], pair.pts_b[2]
     else:  # the point matcher alone: its per-beam returns
-        pts_a, pts_b = ((cl.xy[:, 0], cl.xy[:, 1], cl.w) for cl in (pair.cloud_a, pair.cloud_b))
-    xb, yb, wb = pts_b
-    pa = _polar_image(*pts_a, dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_image(xb, yb, wb, dphi=dphi, dr=dr, n_r=n_r, motion=(prior[0], prior[1], prior[2]))
+        a_, b_ = pair.cloud_a, pair.cloud_b
+        ca = polar_coords(a_.xy[:, 0], a_.xy[:, 1])
+        cb = polar_coords(b_.xy[:, 0], b_.xy[:, 1], (prior[0], prior[1], prior[2]))
+        wa, wb = a_.w, b_.w
+    pa = _polar_bins(*ca, wa, dphi=dphi, dr=dr, n_r=n_r)
+    pb = _polar_bins(*cb, wb, dphi=dphi, dr=dr, n_r=n_r)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
