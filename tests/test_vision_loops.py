@@ -201,3 +201,46 @@ def test_planted_wrong_loop_candidates_are_rejected(tex):
     assert rep.ok.tolist() == [False, True]
     assert "disagrees with the prior" in rep.reasons[0]
     assert len(rel) == 1
+
+
+def _sim_lawnmower(scenario: str, duration_s: float = 600.0, fps: float = 2.0):
+    """The simulator's truth path (no rendering), the camera times, its CameraSpec and the floor distance."""
+    from auvnav.geometry import rpy_from_rotation
+    from auvnav.sim import make_sim_config
+    from auvnav.sim.camera import camera_intrinsics, camera_mount
+    from auvnav.sim.trajectory import plan_path, sample_times
+
+    cfg = make_sim_config({}, scenario=scenario, duration_s=duration_s)
+    m = cfg.trajectory.margin_m
+    if scenario == "pool":
+        area, floor = (m, cfg.pool.length_m - m, m, cfg.pool.width_m - m), cfg.pool.depth_m
+    else:
+        area, floor = (m, cfg.survey.size_m - m, m, cfg.survey.size_m - m), cfg.survey.depth_m
+    truth = plan_path(area, cfg.trajectory, duration_s=duration_s, floor_down=floor)
+    t = sample_times(truth.t0, truth.t1, fps)
+    s = truth.state(t)
+    traj = Trajectory(t=t, pos_n=s.pos_n, att=s.att, name="truth")
+    _, R_bc = camera_mount(cfg.camera)
+    K = camera_intrinsics(cfg.camera)
+    rpy = tuple(float(x) for x in np.degrees(rpy_from_rotation(R_bc)))
+    c = cfg.camera
+    spec = CameraSpec(
+        mount=Mount(lever_arm_m=c.lever_arm_m, rotation_rpy_deg=rpy), width=c.width, height=c.height, fx=c.fx,
+        fy=c.fy, cx=float(K[0, 2]), cy=float(K[1, 2]), dist=c.dist,
+    )  # fmt: skip
+    return t, traj, spec, AltimeterSamples(t=t, altitude=floor - s.pos_n[:, 2])
+
+
+def test_the_simulated_lawnmower_closes_loops_across_opposite_lanes():
+    from auvnav.vision.loops import loop_prior_motion
+
+    t, traj, spec, alt = _sim_lawnmower("pool")
+    pf = camera_loop_pairs(t, traj, spec, altimeter=alt, config=VisionConfig())
+    dyaw = np.abs(loop_prior_motion(t, traj, pf)[:, 2])
+    assert len(pf) >= 20 and np.sum(dyaw > np.pi / 2) >= 10  # the legs flown the other way on the second cycle
+    old = VisionConfig(loop_max_yaw_deg=15.0, loop_min_overlap=0.0)
+    pf_old = camera_loop_pairs(t, traj, spec, altimeter=alt, config=old)
+    assert len(pf_old) and np.all(np.abs(loop_prior_motion(t, traj, pf_old)[:, 2]) < np.radians(15.0))
+    # the open-seabed survey (140 m): 600 s fly four of its 14 legs, 10 m apart with a 3 m footprint: no revisit
+    t, traj, spec, alt = _sim_lawnmower("survey")
+    assert len(camera_loop_pairs(t, traj, spec, altimeter=alt, config=VisionConfig())) == 0
