@@ -39,6 +39,7 @@ relative motion whose ``t0`` lies in the past is served by its clone, so no meas
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -916,6 +917,10 @@ def run_filter(
             hist["Rm"],
             name=name + "_smoothed",
         )
+    sc = meta.heading.offset_sigma_deg * DEG if meta.heading is not None else 0.0
+    if hdg is not None and pos is None and i_c < 0 and sc > 0:
+        traj = _consider_heading_offset(traj, sc)
+        smoothed = None if smoothed is None else _consider_heading_offset(smoothed, sc)
     options: dict[str, F64] = {}
     if i_s >= 0:
         options["dvl_scale"] = out_opt[:, 0].copy()
@@ -961,6 +966,22 @@ def run_filter(
         epochs=S + 1,
         lockouts=lockouts,
     )
+
+
+def _consider_heading_offset(traj: Trajectory, sigma: float) -> Trajectory:
+    """Covariances with an unestimated constant compass offset of one-sigma ``sigma`` (rad): a consider parameter
+    (Schmidt 1966). A yaw error ``c`` held since the start turns the displacement ``d = p - p_0`` into
+    ``delta p = c (-d_y, d_x, 0)``, so the position covariance gains ``sigma^2 u u^T`` with ``u = (-d_y, d_x, 0)``,
+    and the yaw variance ``sigma^2`` (a trajectory keeps no position-yaw cross term); the estimate is unchanged."""
+    d = traj.pos_n - traj.pos_n[:1]
+    u = np.column_stack([-d[:, 1], d[:, 0], np.zeros(len(d))])
+    s2 = sigma * sigma
+    pos_cov = None if traj.pos_cov_n is None else traj.pos_cov_n + s2 * np.einsum("ni,nj->nij", u, u)
+    att_cov = None
+    if traj.att_cov is not None:
+        att_cov = np.array(traj.att_cov)
+        att_cov[:, 2, 2] += s2
+    return dataclasses.replace(traj, pos_cov_n=pos_cov, att_cov=att_cov)
 
 
 def _fixed(a: Any) -> Any:

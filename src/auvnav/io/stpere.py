@@ -570,7 +570,10 @@ def read_stpere(
         # horizontally, heading about 1.1 deg, depth below the 3.8 mm count step
         dvl=DvlSpec(rate_hz=_rate(td), sigma_m_s=0.15, mount=Mount(rotation_rpy_deg=dvl_rpy)),
         depth=DepthSpec(rate_hz=_rate(td), sigma_m=0.02),
-        heading=HeadingSpec(rate_hz=heading_rate, sigma_deg=heading_sigma_deg),
+        # the absolute offset from true north that nothing on board observes: the MTi/MTx manual (Xsens 2005,
+        # MT0100P) gives 1 deg static heading accuracy in a homogeneous field and 2 deg RMS dynamic; a marina's
+        # field is not homogeneous, so 2 deg, for either compass
+        heading=HeadingSpec(rate_hz=heading_rate, sigma_deg=heading_sigma_deg, offset_sigma_deg=2.0),
         altimeter=AltimeterSpec(rate_hz=_rate(td), sigma_m=0.1),
         reference={} if reference is not None else None,  # type: ignore[arg-type]
     )

@@ -137,6 +137,13 @@ class HeadingSpec(_Sensor):
         description="one-sigma of each uncalibrated compass deviation coefficient B, C, D, E (a heading-dependent "
         "error), deg (0: calibrated, no deviation states by default)",
     )
+    offset_sigma_deg: float = Field(
+        0.0,
+        ge=0,
+        description="one-sigma of the compass's constant offset from true north (declination, calibration, the "
+        "vehicle's own field) that no aid on board observes, deg (0: none; > 0: without position fixes the filter's "
+        "position and yaw covariances include it as a consider parameter)",
+    )
     offset_rw_deg_sqrt_h: float = Field(
         0.0,
         ge=0,
