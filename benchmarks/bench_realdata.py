@@ -212,7 +212,7 @@ def stpere_table(folder: Path) -> None:
             f"import: compass offset wander {hc['offset_rw_deg_sqrt_h']:.1f} deg/sqrt(h) per compass (variogram of "
             "the two compasses' difference, 3-100 s; reported, not declared)"
         )
-    from auvnav.fusion.observability import dvl_scale_observability
+    from auvnav.fusion.observability import dvl_scale_observability, dvl_yaw_observability
 
     for wname, a, b in (("tuning 0-750 s", -np.inf, 750.0), ("whole", -np.inf, np.inf)):
         obs = dvl_scale_observability(_clip(bundle, a, b))
@@ -220,6 +220,11 @@ def stpere_table(folder: Path) -> None:
             f"DVL scale observability ({wname}): planted +-{100 * obs.delta:.0f} %, recovered gain {obs.gain:+.2f} "
             f"(estimates {100 * obs.s_plus:+.1f} % / {100 * obs.s_minus:+.1f} %): "
             + ("observable" if obs.observable else "not observable, so no scale state by default")
+        )
+        oy = dvl_yaw_observability(_clip(bundle, a, b))
+        print(
+            f"DVL mounting yaw observability ({wname}): planted +-{math.degrees(oy.delta):.0f} deg, recovered gain "
+            f"{oy.gain:+.2f}: " + ("observable" if oy.observable else "not observable, so no misalignment state")
         )
     print(f"lock-outs: {[(round(lk.t, 1), lk.sensor, lk.action) for lk in res.lockouts][:8]}")
     print(f"accepted {res.accepted}, rejected {res.rejected}")

@@ -9,7 +9,7 @@ import dataclasses
 import pytest
 
 from auvnav.errors import EstimationError
-from auvnav.fusion.observability import dvl_scale_observability
+from auvnav.fusion.observability import dvl_scale_observability, dvl_yaw_observability
 from test_fusion_truth import make_bundle
 
 
@@ -43,3 +43,13 @@ def test_bad_input(bundle):
         dvl_scale_observability(bundle, delta=0.7)
     with pytest.raises(EstimationError, match="no DVL"):
         dvl_scale_observability(dataclasses.replace(bundle, dvl=None))
+
+
+def test_dvl_yaw_follows_the_same_rule(bundle):
+    o = dvl_yaw_observability(bundle)
+    assert o.observable and o.gain > 0.8 and o.s_plus > 0 > o.s_minus
+    imu = bundle.meta.imu.model_copy(update={"accel_vrw_m_s_sqrt_h": 300.0, "accel_bias_instability_mg": 500.0})
+    blind = dataclasses.replace(bundle, meta=bundle.meta.model_copy(update={"imu": imu}))
+    assert not dvl_yaw_observability(blind).observable
+    with pytest.raises(EstimationError, match="delta_deg"):
+        dvl_yaw_observability(bundle, delta_deg=0.0)

@@ -28,7 +28,8 @@ Public API
 ``mounting.ahrs_yaw_mounting(bundle) -> AhrsMounting``, ``mounting.remount_ahrs(bundle, mounting) -> MissionBundle``
     The yaw of an AHRS relative to the vehicle (compass) axes found from the data (St Pere marina MTi).
 ``observability.dvl_scale_observability(bundle, config=None, *, delta=0.02) -> ScaleObservability``
-    Planted-scale test: is the DVL scale observable from this mission's manoeuvres?
+    Planted-scale test: is the DVL scale observable from this mission's manoeuvres? (``dvl_yaw_observability``:
+    the same for the DVL mounting yaw.)
 
 The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``. Their one-off
 compilation on a fresh install is done off the critical path by :mod:`.warmup` (``warm_fusion_kernels``, and the

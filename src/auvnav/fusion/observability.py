@@ -1,4 +1,4 @@
-"""Is the DVL scale factor observable on this mission? A planted-scale test from the manoeuvres.
+"""Are the DVL scale factor and mounting yaw observable on this mission? Planted-error tests from the manoeuvres.
 
 Without absolute position, the DVL scale is seen only through the accelerometers: a scale error makes the DVL's
 velocity changes disagree with the integrated specific force, so it shows where the vehicle accelerates, turns or
@@ -7,7 +7,9 @@ error-state model, :func:`dvl_scale_observability` asks the filter itself: the D
 ``1 + delta`` and by ``1 - delta`` (two planted scale errors, the same data otherwise), the filter is run with a
 scale-factor state on each, and the share of the planted difference its estimates recover,
 ``gain = (s_plus - s_minus) / (2 delta)``, is the weight the data carry against the prior (1: the data decide,
-0: the prior decides). The scale is called observable when ``gain >= 0.5``.
+0: the prior decides). The scale is called observable when ``gain >= 0.5``. :func:`dvl_yaw_observability` does the
+same for the yaw of the DVL mounting (the misalignment state about z): the velocities are turned by ``+-delta``
+about the instrument's z axis.
 """
 
 from __future__ import annotations
@@ -16,18 +18,19 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..errors import EstimationError
 from ..types import MissionBundle
 from .config import FusionConfig
 from .filter import run_filter
 
-__all__ = ["ScaleObservability", "dvl_scale_observability"]
+__all__ = ["ScaleObservability", "dvl_scale_observability", "dvl_yaw_observability"]
 
 
 @dataclass(frozen=True)
 class ScaleObservability:
-    """Result of :func:`dvl_scale_observability`.
+    """Result of :func:`dvl_scale_observability` (or :func:`dvl_yaw_observability`, in rad).
 
     Attributes
     ----------
@@ -36,11 +39,11 @@ class ScaleObservability:
     observable : bool
         ``gain >= threshold``.
     delta : float
-        Planted scale error (fraction), applied as ``1 + delta`` and ``1 - delta``.
+        Planted scale error (fraction), applied as ``1 + delta`` and ``1 - delta`` (yaw: rad).
     s_plus, s_minus : float
-        Final scale estimates of the two runs (fraction).
+        Final estimates of the two runs (fraction; yaw: rad, in the sense of the planted turn).
     prior_sigma : float
-        The scale state's prior one-sigma (``config.dvl_scale_sigma``).
+        The state's prior one-sigma (``config.dvl_scale_sigma``; yaw: ``dvl_misalignment_sigma_deg`` in rad).
     """
 
     gain: float
@@ -97,3 +100,54 @@ def dvl_scale_observability(
         est.append(float(r.options["dvl_scale"][-1]))
     gain = (est[0] - est[1]) / (2.0 * delta)
     return ScaleObservability(gain, bool(gain >= threshold), delta, est[0], est[1], cfg.dvl_scale_sigma)
+
+
+def dvl_yaw_observability(
+    bundle: MissionBundle,
+    config: FusionConfig | None = None,
+    *,
+    delta_deg: float = 2.0,
+    threshold: float = 0.5,
+) -> ScaleObservability:
+    """Planted-yaw observability test of the DVL mounting yaw (the z misalignment state) on ``bundle``.
+
+    The DVL velocities are turned by ``+delta`` and ``-delta`` about the instrument's z axis; turning the measured
+    vector by ``+delta`` is a misalignment state of ``-delta``, so ``gain = -(m_plus - m_minus) / (2 delta)``.
+
+    Parameters
+    ----------
+    bundle : MissionBundle
+        Needs ``imu`` and ``dvl``.
+    config : FusionConfig, optional
+        Filter settings; ``estimate_dvl_misalignment`` is switched on for the test.
+    delta_deg : float
+        Planted yaw, deg (default 2, twice the default prior sigma).
+    threshold : float
+        Smallest ``gain`` called observable.
+
+    Returns
+    -------
+    ScaleObservability
+        With ``delta``, ``s_plus``, ``s_minus`` and ``prior_sigma`` in rad (``s_*`` in the planted turn's sense).
+
+    Raises
+    ------
+    EstimationError
+        No DVL stream, or ``delta_deg`` not in (0, 20).
+    """
+    if bundle.dvl is None or len(bundle.dvl) == 0:
+        raise EstimationError("dvl_yaw_observability: the bundle has no DVL stream")
+    if not 0.0 < delta_deg < 20.0:
+        raise EstimationError(f"dvl_yaw_observability: delta_deg = {delta_deg}, expected 0 < delta_deg < 20")
+    cfg = (config or FusionConfig()).model_copy(update={"estimate_dvl_misalignment": True})
+    d, delta = bundle.dvl, float(np.radians(delta_deg))
+    est = []
+    for sgn in (1.0, -1.0):
+        turned = Rotation.from_euler("z", sgn * delta).apply(np.array(d.vel_d))
+        partial = ~np.asarray(d.valid)[:, :2].all(axis=1)  # a turn would mix a missing axis into the valid one
+        turned[partial] = np.asarray(d.vel_d)[partial]
+        r = run_filter(dataclasses.replace(bundle, dvl=dataclasses.replace(d, vel_d=turned)), cfg)
+        est.append(-float(r.options["dvl_misalignment"][-1, 2]))
+    gain = (est[0] - est[1]) / (2.0 * delta)
+    prior = float(np.radians(cfg.dvl_misalignment_sigma_deg))
+    return ScaleObservability(gain, bool(gain >= threshold), delta, est[0], est[1], prior)
