@@ -5,7 +5,9 @@ process pays the compilation, the next ones show whether another combination com
 a new combination recompiled for 49-90 s). Per process: the seconds of the first ``estimate`` (compile or cache
 load + run) and of a second identical call in the same process (the run alone).
 
-    python benchmarks/bench_compile.py [--duration 60]
+    python benchmarks/bench_compile.py [--duration 60] [--separate]
+
+``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from auvnav.fusion import build_problem, estimate
 from auvnav.sim import make_sim_config, simulate
 from auvnav.types import RelativeMotions
 import numpy as np
-sensors, smooth, rel, duration = json.loads(sys.argv[1])
+sensors, smooth, rel, duration, backend = json.loads(sys.argv[1])
 cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}, "usbl": {"enabled": True}},
                       duration_s=duration)
 b = simulate(cfg, seed=0).bundle
@@ -41,32 +43,39 @@ for _ in range(2):
     if rel:
         import dataclasses
         p = dataclasses.replace(p, relative=tuple(rels), sensors=p.sensors + ("camera",))
-    estimate(p)
+    estimate(p, backend)
     out.append(time.perf_counter() - t0)
 print(json.dumps(out))
 """
 
 COMBOS = (
-    ("imu+dvl+depth+heading", ["imu", "dvl", "depth", "heading"], False, False),
-    ("imu+attitude+position, smoothed", ["imu", "attitude", "position"], True, False),
+    ("imu+dvl+depth+heading", ["imu", "dvl", "depth", "heading"], False, False, None),
+    ("imu+attitude+position, smoothed", ["imu", "attitude", "position"], True, False, None),
     (
         "imu+dvl+depth+heading+attitude+camera relative, smoothed",
         ["imu", "dvl", "depth", "heading", "attitude"],
         True,
         True,
+        None,
     ),
+    ("dvl+depth+heading, no IMU (dead reckoning)", ["dvl", "depth", "heading"], False, False, "dead_reckoning"),
 )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument(
+        "--separate", action="store_true", help="a fresh cache for every combination (each one a user's first run)"
+    )
     a = ap.parse_args()
     cache = tempfile.mkdtemp(prefix="auvnav-numba-")
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-    print(f"fresh numba cache: {cache}")
-    for label, sensors, smooth, rel in COMBOS:
-        arg = json.dumps([sensors, smooth, rel, a.duration])
+    print(f"fresh numba cache: {cache}" + (" (a new one per combination)" if a.separate else ""))
+    for label, sensors, smooth, rel, backend in COMBOS:
+        if a.separate:
+            env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="auvnav-numba-"))
+        arg = json.dumps([sensors, smooth, rel, a.duration, backend])
         r = subprocess.run([sys.executable, "-c", CHILD, arg], env=env, capture_output=True, text=True, check=True)
         first, second = json.loads(r.stdout.strip().splitlines()[-1])
         print(f"{label:60s} first call {first:7.1f} s, second {second:5.2f} s, compile/load ~{first - second:6.1f} s")

@@ -1,6 +1,7 @@
 """Every measurement Jacobian against central finite differences of the nonlinear model, perturbing the state the
 way the filter's error state does (``p + dp``, ``v + dv``, ``Exp(phi) R``, ``bg + dbg``, ``(1 + s)``,
-``R_bd Exp(mu)``); and the compiled kernel's copies of the models against the reference ones."""
+``R_bd Exp(mu)``). The models are the compiled ones of each sensor's module, the very functions the filter kernel
+calls (one copy of each); their values are checked against the simulator's vectorised models too."""
 
 from __future__ import annotations
 
@@ -10,15 +11,26 @@ from scipy.spatial.transform import Rotation
 
 from auvnav.fusion import _kernel as K
 from auvnav.ins import exp_so3
-from auvnav.sensors import depth_of_sensor, dvl_velocity, heading_of
-from auvnav.sensors.jacobians import (
-    compass_deviation_model,
-    depth_model,
-    dvl_model,
-    heading_model,
-    relative_motion_model,
-    roll_pitch_model,
-)
+from auvnav.sensors import attitude, depth, depth_of_sensor, dvl, dvl_velocity, heading, heading_of, relative
+from auvnav.sensors._so3 import exp_so3 as exp_compiled
+from auvnav.sensors._so3 import wrap_angle, yaw_jacobian
+
+
+def _c(f):
+    """``f`` with its array arguments made C-contiguous float64 (one compiled signature, as in the kernel)."""
+
+    def g(*args):
+        return f(*(np.ascontiguousarray(a, dtype=np.float64) if isinstance(a, np.ndarray) else a for a in args))
+
+    return g
+
+
+dvl_model = _c(dvl.dvl_model)
+depth_model = _c(depth.depth_model)
+compass_model = _c(heading.compass_model)
+heading_model = _c(heading.heading_model)
+roll_pitch_model = _c(attitude.roll_pitch_model)
+relative_motion_model = _c(relative.relative_motion_model)
 
 EPS = 1e-6
 
@@ -64,10 +76,6 @@ def test_dvl_jacobians(state):
     assert np.allclose(Hbg, _fd(lambda x: h(w_=w - x), np.zeros(3)), atol=1e-7)
     assert np.allclose(Hs, _fd(lambda x: h(s_=s + x[0]), np.zeros(1))[:, 0], atol=1e-7)
     assert np.allclose(Hmu, _fd(lambda x: h(Rbd_=Rbd @ exp_so3(x)), np.zeros(3)), atol=1e-7)
-    # the compiled copy is the same model
-    u, zk, Hvk, Hak, Hbgk, Hmuk = K.dvl_jac(v, R, w, r, np.ascontiguousarray(Rbd), 1.0 + s)
-    for a, b in ((zk, z), (Hvk, Hv), (Hak, Ha), (Hbgk, Hbg), (u, Hs), (Hmuk, Hmu)):
-        assert np.allclose(a, b, atol=1e-14)
 
 
 def test_depth_jacobians(state):
@@ -84,7 +92,7 @@ def test_heading_and_roll_pitch_jacobians(state):
     assert z == pytest.approx(float(heading_of(Rotation.from_matrix(R))) + 0.1)
     fd = _fd(lambda x: np.unwrap([heading_model(R, 0.1)[0], heading_model(exp_so3(x) @ R, 0.1)[0]])[1], np.zeros(3))
     assert np.allclose(Ha, fd[0], atol=1e-6)
-    assert np.allclose(K._yaw_jac(R), Ha, atol=1e-14)
+    assert np.array_equal(_c(yaw_jacobian)(R), Ha)
     rp, H = roll_pitch_model(R)
     assert np.allclose(rp, Rotation.from_matrix(R).as_euler("ZYX")[::-1][:2])
     assert np.allclose(H, _fd(lambda x: roll_pitch_model(exp_so3(x) @ R)[0], np.zeros(3)), atol=1e-6)
@@ -92,17 +100,17 @@ def test_heading_and_roll_pitch_jacobians(state):
 
 def test_compass_deviation_jacobians(state):
     """The deviation model is the simulator's (Bowditch's B, C, D, E), its Jacobians are the finite differences,
-    and the compiled kernel's copy is the same model."""
+    and with no deviation it is the plain heading model."""
     from auvnav.sim.nav import compass_deviation
 
     R = state["R"]
     coeffs = state["rng"].normal(0, np.deg2rad(2.0), 4)
-    z, Ha, Hd = compass_deviation_model(R, coeffs, 0.1)
+    z, Ha, Hd = compass_model(R, 0.1, coeffs)
     yaw = float(heading_of(Rotation.from_matrix(R)))
     assert z == pytest.approx(yaw + 0.1 + float(compass_deviation(np.array([yaw]), tuple(np.rad2deg(coeffs)))[0]))
 
     def h(phi=np.zeros(3), c=coeffs):
-        return compass_deviation_model(exp_so3(phi) @ R, c, 0.1)[0]
+        return compass_model(exp_so3(phi) @ R, 0.1, c)[0]
 
     fd = _fd(lambda x: np.unwrap([z, h(phi=x)])[1], np.zeros(3))
     assert np.allclose(Ha, fd[0], atol=1e-6)
@@ -112,11 +120,8 @@ def test_compass_deviation_jacobians(state):
         d[i] = EPS
         assert Hd[i] == pytest.approx((h(c=coeffs + d) - h(c=coeffs - d)) / (2 * EPS), abs=1e-7)
     # no deviation: the plain heading model
-    z0, Ha0, _ = compass_deviation_model(R, np.zeros(4))
-    assert z0 == pytest.approx(heading_model(R)[0]) and np.allclose(Ha0, heading_model(R)[1])
-    zk, Hak, Hdk = K.heading_jac(np.ascontiguousarray(R), 0.1, coeffs)
-    assert zk == pytest.approx(z, abs=1e-14)
-    assert np.allclose(Hak, Ha, atol=1e-14) and np.allclose(Hdk, Hd, atol=1e-14)
+    z0, Ha0, _ = compass_model(R, 0.0, np.zeros(4))
+    assert z0 == pytest.approx(heading_model(R, 0.0)[0]) and np.allclose(Ha0, heading_model(R, 0.0)[1])
 
 
 def test_relative_motion_jacobians(state):
@@ -137,16 +142,12 @@ def test_relative_motion_jacobians(state):
     assert np.allclose(H1p, _fd(lambda x: f(p1_=p1 + x), np.zeros(3)), atol=1e-7)
     assert np.allclose(H0a, _fd(lambda x: f(R0_=exp_so3(x) @ R0), np.zeros(3)), atol=1e-6)
     assert np.allclose(H1a, _fd(lambda x: f(R1_=exp_so3(x) @ R1), np.zeros(3)), atol=1e-6)
-    hk, *Hk = K.rel_jac(p0, R0, p1, R1)
-    assert np.allclose(hk, h, atol=1e-14)
-    for a, b in zip(Hk, (H0p, H0a, H1p, H1a), strict=True):
-        assert np.allclose(a, b, atol=1e-14)
 
 
 def test_kernel_exp_matches_rodrigues():
     rng = np.random.default_rng(0)
     for phi in (rng.normal(0, 1, 3), np.array([1e-9, -2e-9, 0.0]), np.zeros(3)):
-        assert np.allclose(K._exp(phi), Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)
+        assert np.allclose(exp_compiled(phi), Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)
         assert np.allclose(exp_so3(phi), Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)
 
 
@@ -188,3 +189,11 @@ def test_joseph_update_matches_the_textbook_update():
     assert np.allclose(Pn, P - Kg @ H @ P)
     st, nis2, dx, Pn = K._update(P, H, r, Rm, nis * 0.5, True)
     assert st == K.ST_GATE and np.array_equal(Pn, P) and not dx.any()
+
+
+def test_wrap_angle_is_the_representative_in_minus_pi_to_pi():
+    a = np.array([-7.0, -np.pi, -1.0, 0.0, 1.0, np.pi - 1e-12, np.pi, 4.0, 20.0])
+    w = np.array([wrap_angle(x) for x in a])
+    assert np.all((w >= -np.pi) & (w < np.pi))
+    assert np.allclose(np.round((a - w) / (2 * np.pi)), (a - w) / (2 * np.pi), atol=1e-12)
+    assert wrap_angle(np.pi) == pytest.approx(-np.pi)

@@ -2,8 +2,9 @@
 
 :func:`auvnav.fusion.run_filter` prepares every input as flat arrays (preintegrated IMU segments and one
 time-ordered event table) and calls :func:`filter_loop` once; the maths is the one documented in
-:mod:`auvnav.fusion.filter` and :mod:`auvnav.sensors.jacobians` (the same models, written with scalars here; the
-tests check both against each other and against finite differences). Compiled once and cached on disk
+:mod:`auvnav.fusion.filter`; each sensor's measurement model and Jacobian is the compiled one of its module in
+:mod:`auvnav.sensors` (``dvl``, ``depth``, ``heading``, ``attitude``, ``position``, ``relative``), called here, so
+that every model exists once (tested against central differences there). Compiled once and cached on disk
 (``cache=True``).
 """
 
@@ -14,7 +15,15 @@ import math
 import numpy as np
 from numba import njit
 
+from ..sensors._so3 import exp_so3 as _exp
+from ..sensors._so3 import skew as _skew
+from ..sensors._so3 import wrap_angle as _wrap
+from ..sensors.attitude import roll_pitch_model
+from ..sensors.depth import depth_model
+from ..sensors.dvl import dvl_model
+from ..sensors.heading import compass_model
 from ..sensors.position import position_model
+from ..sensors.relative import relative_motion_model
 
 # event types, in the order they are applied within one epoch
 EV_DVL, EV_DEPTH, EV_HEADING, EV_ATT, EV_ATT_YAW, EV_ZUPT, EV_POS, EV_REL, EV_CLONE = range(9)
@@ -25,110 +34,6 @@ ST_OK, ST_GATE, ST_SINGULAR, ST_NO_CLONE, ST_SKIPPED, ST_FORCED, ST_RECOVERED = 
 LK_LOST, LK_VELOCITY, LK_DROP, LK_DEPTH, LK_TILT, LK_BACK = range(6)
 # the DVL says something about the yaw only when the vehicle moves faster than this, m/s
 LK_MIN_SPEED = 0.05
-
-
-@njit(cache=True)
-def _skew(v):
-    K = np.zeros((3, 3))
-    K[0, 1] = -v[2]
-    K[0, 2] = v[1]
-    K[1, 0] = v[2]
-    K[1, 2] = -v[0]
-    K[2, 0] = -v[1]
-    K[2, 1] = v[0]
-    return K
-
-
-@njit(cache=True)
-def _exp(phi):
-    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
-    if th2 < 1e-12:
-        a = 1.0 - th2 / 6.0
-        b = 0.5 - th2 / 24.0
-    else:
-        th = math.sqrt(th2)
-        a = math.sin(th) / th
-        b = (1.0 - math.cos(th)) / th2
-    K = _skew(phi)
-    return np.eye(3) + a * K + b * (K @ K)
-
-
-@njit(cache=True)
-def _yaw_jac(R):
-    psi = math.atan2(R[1, 0], R[0, 0])
-    s = -R[2, 0]
-    if s > 1.0:
-        s = 1.0
-    if s < -1.0:
-        s = -1.0
-    t = math.tan(math.asin(s))
-    out = np.empty(3)
-    out[0] = t * math.cos(psi)
-    out[1] = t * math.sin(psi)
-    out[2] = 1.0
-    return out
-
-
-@njit(cache=True)
-def dvl_jac(v, R, w_b, r_bd, R_bd, kk):
-    """DVL model of :func:`auvnav.sensors.jacobians.dvl_model` with scale ``kk = 1 + s``: (u, h, Hv, Ha, Hbg, Hmu)."""
-    R_db = R_bd.T.copy()
-    Rt = R.T.copy()
-    v_b = Rt @ v + np.cross(w_b, r_bd)
-    u = R_db @ v_b
-    h = kk * u
-    A = kk * (R_db @ Rt)
-    return u, h, A, A @ _skew(v), kk * (R_db @ _skew(r_bd)), _skew(h)
-
-
-@njit(cache=True)
-def heading_jac(R, hoff, dev):
-    """Compass model of :func:`auvnav.sensors.jacobians.compass_deviation_model`: (h, H_att, H_dev)."""
-    psi = math.atan2(R[1, 0], R[0, 0])
-    s1, c1 = math.sin(psi), math.cos(psi)
-    s2, c2 = 2.0 * s1 * c1, c1 * c1 - s1 * s1
-    h = psi + hoff + dev[0] * s1 + dev[1] * c1 + dev[2] * s2 + dev[3] * c2
-    gain = 1.0 + dev[0] * c1 - dev[1] * s1 + 2.0 * dev[2] * c2 - 2.0 * dev[3] * s2
-    Hd = np.empty(4)
-    Hd[0] = s1
-    Hd[1] = c1
-    Hd[2] = s2
-    Hd[3] = c2
-    return h, gain * _yaw_jac(R), Hd
-
-
-@njit(cache=True)
-def rel_jac(p0, R0, p, R):
-    """Relative-motion model of :func:`auvnav.sensors.jacobians.relative_motion_model`: (h, H0p, H0a, H1p, H1a)."""
-    psi0 = math.atan2(R0[1, 0], R0[0, 0])
-    psi1 = math.atan2(R[1, 0], R[0, 0])
-    c, sn = math.cos(psi0), math.sin(psi0)
-    dn = p - p0
-    dxl = c * dn[0] + sn * dn[1]
-    dyl = -sn * dn[0] + c * dn[1]
-    j0 = _yaw_jac(R0)
-    j1 = _yaw_jac(R)
-    h = np.empty(3)
-    h[0] = dxl
-    h[1] = dyl
-    h[2] = psi1 - psi0
-    H1p = np.zeros((3, 3))
-    H1p[0, 0] = c
-    H1p[0, 1] = sn
-    H1p[1, 0] = -sn
-    H1p[1, 1] = c
-    H0a = np.zeros((3, 3))
-    H0a[0] = dyl * j0
-    H0a[1] = -dxl * j0
-    H0a[2] = -j0
-    H1a = np.zeros((3, 3))
-    H1a[2] = j1
-    return h, -H1p, H0a, H1p, H1a
-
-
-@njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @njit(cache=True)
@@ -329,10 +234,10 @@ def _propagate(
 
 
 @njit(cache=True)
-def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, i_mu, i_gs, thr, g_on):
-    """DVL update (the valid beams of ``z``): ``(status, nis, dx, P, H, r, Rm, m)``."""
+def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, i_mu, i_gs):
+    """DVL measurement block (the valid beams of ``z``): ``(H, r, Rm, m)``, ``m`` the number of rows."""
     n = P.shape[0]
-    u, h, Hv, Ha, Hbg, Hmu = dvl_jac(v, R, w_b, r_bd, R_bd, 1.0 + dvl_s)
+    h, Hv, Ha, Hbg, u, Hmu = dvl_model(v, R, w_b, r_bd, R_bd, dvl_s)
     speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
     sig = sig0 + sigk * speed
     m = 0
@@ -356,35 +261,30 @@ def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, 
                 H[row, i_mu : i_mu + 3] = Hmu[a]
             rr[row] = z[a] - h[a]
             row += 1
-    Rm = np.eye(m) * (sig * sig)
-    status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
-    return status, nis, dx, P, H, rr, Rm, m
+    return H, rr, np.eye(m) * (sig * sig), m
 
 
 @njit(cache=True)
-def _ev_depth(P, z, p, R, r_dep, dbias, i_db, sig, thr, g_on):
-    """Depth update: ``(status, nis, dx, P, H, r, Rm, 1)``."""
+def _ev_depth(P, z, p, R, r_dep, dbias, i_db, sig):
+    """Depth measurement block: ``(H, r, Rm, 1)``."""
     n = P.shape[0]
-    a = R @ r_dep
+    hd, Hp, Ha = depth_model(p, R, r_dep)
     H = np.zeros((1, n))
-    H[0, 2] = 1.0
-    H[0, 6] = a[1]
-    H[0, 7] = -a[0]
+    H[0, 0:3] = Hp
+    H[0, 6:9] = Ha
     if i_db >= 0:
         H[0, i_db] = 1.0
     rr = np.empty(1)
-    rr[0] = z - (p[2] + a[2] + dbias)
-    Rm = np.eye(1) * (sig * sig)
-    status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
-    return status, nis, dx, P, H, rr, Rm, 1
+    rr[0] = z - (hd + dbias)
+    return H, rr, np.eye(1) * (sig * sig), 1
 
 
 @njit(cache=True)
-def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg, thr, g_on):
-    """Compass heading (or AHRS yaw) update: ``(status, nis, dx, P, H, r, Rm, 1)``."""
+def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg):
+    """Compass heading (or AHRS yaw) measurement block: ``(H, r, Rm, 1)``."""
     n = P.shape[0]
     H = np.zeros((1, n))
-    hpred, Hya, Hdev = heading_jac(R, hoff, dev)
+    hpred, Hya, Hdev = compass_model(R, hoff, dev)
     H[0, 6:9] = Hya
     if i_dev >= 0:
         H[0, i_dev : i_dev + 4] = Hdev
@@ -392,47 +292,35 @@ def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg, thr, g_on):
         H[0, i_c] = 1.0
     rr = np.empty(1)
     rr[0] = _wrap(z - hpred)
-    Rm = np.eye(1) * (sg * sg)
-    status, nis, dx, P = _update(P, H, rr, Rm, thr[1], g_on)
-    return status, nis, dx, P, H, rr, Rm, 1
+    return H, rr, np.eye(1) * (sg * sg), 1
 
 
 @njit(cache=True)
-def _ev_att(P, rp, R, sig, thr, g_on):
-    """AHRS roll/pitch update: ``(status, nis, dx, P, H, r, Rm, 2)``."""
+def _ev_att(P, rp, R, sig):
+    """AHRS roll/pitch measurement block: ``(H, r, Rm, 2)``."""
     n = P.shape[0]
-    psi = math.atan2(R[1, 0], R[0, 0])
-    s = min(1.0, max(-1.0, -R[2, 0]))
-    th = math.asin(s)
-    roll = math.atan2(R[2, 1], R[2, 2])
-    c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
+    hrp, Hrp = roll_pitch_model(R)
     H = np.zeros((2, n))
-    H[0, 6] = c / ct
-    H[0, 7] = sn / ct
-    H[1, 6] = -sn
-    H[1, 7] = c
+    H[:, 6:9] = Hrp
     rr = np.empty(2)
-    rr[0] = _wrap(rp[0] - roll)
-    rr[1] = _wrap(rp[1] - th)
-    Rm = np.eye(2) * (sig * sig)
-    status, nis, dx, P = _update(P, H, rr, Rm, thr[2], g_on)
-    return status, nis, dx, P, H, rr, Rm, 2
+    rr[0] = _wrap(rp[0] - hrp[0])
+    rr[1] = _wrap(rp[1] - hrp[1])
+    return H, rr, np.eye(2) * (sig * sig), 2
 
 
 @njit(cache=True)
-def _ev_zupt(P, v, sig, thr, g_on):
-    """Zero-velocity update: ``(status, nis, dx, P, H)``."""
+def _ev_zupt(P, v, sig):
+    """Zero-velocity measurement block: ``(H, r, Rm, 3)``."""
     n = P.shape[0]
     H = np.zeros((3, n))
     for a in range(3):
         H[a, 3 + a] = 1.0
-    status, nis, dx, P = _update(P, H, -v, np.eye(3) * (sig * sig), thr[3], g_on)
-    return status, nis, dx, P, H
+    return H, -v, np.eye(3) * (sig * sig), 3
 
 
 @njit(cache=True)
-def _ev_pos(P, z, cov, m, p, R, r_pos, thr, g_on):
-    """Position-fix update (the first ``m`` axes): ``(status, nis, dx, P, H, r, Rm)``."""
+def _ev_pos(P, z, cov, m, p, R, r_pos):
+    """Position-fix measurement block (the first ``m`` axes): ``(H, r, Rm, m)``."""
     n = P.shape[0]
     # absolute fix of the transponder/antenna: z = p + R r (sensors.position.position_model)
     hp, Hp, Hpa = position_model(p, R, r_pos)
@@ -442,16 +330,14 @@ def _ev_pos(P, z, cov, m, p, R, r_pos, thr, g_on):
         H[a, 0:3] = Hp[a]
         H[a, 6:9] = Hpa[a]
         rr[a] = z[a] - hp[a]
-    Rm = np.ascontiguousarray(cov[:m, :m])
-    status, nis, dx, P = _update(P, H, rr, Rm, thr[m], g_on)
-    return status, nis, dx, P, H, rr, Rm
+    return H, rr, np.ascontiguousarray(cov[:m, :m]), m
 
 
 @njit(cache=True)
-def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov, thr, g_on):
-    """Relative-motion update against the clone in ``slot``: ``(status, nis, dx, P, H, r)``."""
+def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov):
+    """Relative-motion measurement block against the clone in ``slot``: ``(H, r, Rm, 3)``."""
     n = P.shape[0]
-    hr, H0p, H0a, H1p, H1a = rel_jac(cl_p[slot], cl_R[slot], p, R)
+    hr, H0p, H0a, H1p, H1a = relative_motion_model(cl_p[slot], cl_R[slot], p, R)
     o = NB + 6 * slot
     H = np.zeros((3, n))
     H[:, 0:3] = H1p
@@ -469,8 +355,7 @@ def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov, thr, g_on):
             hr[a] *= ks
     rr = delta - hr
     rr[2] = _wrap(rr[2])
-    status, nis, dx, P = _update(P, H, rr, cov.copy(), thr[3], g_on)
-    return status, nis, dx, P, H, rr
+    return H, rr, cov.copy(), 3
 
 
 @njit(cache=True)
@@ -672,16 +557,9 @@ def _store_prior(k, P, Phi, p, v, R, ba, bg, h_Phi, h_Pm, h_Rm, h_xm):
 
 @njit(cache=True)
 def _lockout(
-    status,
-    nis,
-    dx,
     P,
-    H,
     rr,
-    Rm,
     mth,
-    thr,
-    regate,
     typ,
     ci,
     k1,
@@ -706,10 +584,10 @@ def _lockout(
     lock_act,
     lock_cnt,
 ):
-    """Gate lock-out of a trusted aid after a refusal (see :mod:`auvnav.fusion.filter`): ``(status, nis, dx, P)``.
+    """Gate lock-out of a trusted aid after a refusal (see :mod:`auvnav.fusion.filter`).
 
-    Detects a run of ``lock_n`` refusals, decides what it means (``LK_*``), logs it and, unless the aid is dropped,
-    re-initialises the states it observes and re-gates the measurement (``regate``: the gate flag, True here).
+    Detects a run of ``lock_n`` refusals, decides what it means (``LK_*``) and logs it; unless the aid is dropped,
+    re-initialises (in ``P``) the states it observes and returns True: the caller then re-gates the measurement.
     """
     if consec[ci] == 0:
         run_k0[ci] = k1
@@ -742,12 +620,8 @@ def _lockout(
                 Pm0 = h_Pm[k0].copy()
                 _lockout_inflate(Pm0, act, dpsi, dvel, 0.0, e0, e1)
                 h_Pm[k0] = Pm0
-            # regate is the run's gate flag (True, since this refusal was gated), a variable rather than the
-            # literal True so that numba compiles _update once
-            status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], regate)
-            if status == ST_OK:
-                status = ST_RECOVERED
-    return status, nis, dx, P
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -980,15 +854,18 @@ def filter_loop(
             ci = N_EV + rel_src[j] if typ == EV_REL else typ
             trusted = typ <= EV_ATT_YAW
             g_on = gate and (trusted or consec[ci] < max_consec)
+            # the sensor's measurement block (H, r, Rm, m: its rows, also the chi-square threshold index); one
+            # update call site below, so that numba links the update into this loop only
             Rm = np.eye(1)
             mth = 1
             H = np.zeros((1, n))
             rr = np.zeros(1)
+            upd = True
             if typ == EV_DVL:
                 w_b = gyro[k1] - bg
                 if i_gs >= 0:
                     w_b = w_b - gs * gyro[k1]
-                status, nis, dx, P, H, rr, Rm, mth = _ev_dvl(
+                H, rr, Rm, mth = _ev_dvl(
                     P,
                     dvl_z[j],
                     dvl_valid[j],
@@ -1004,31 +881,19 @@ def filter_loop(
                     i_s,
                     i_mu,
                     i_gs,
-                    thr,
-                    g_on,
                 )
-                if status == ST_GATE:
-                    last_rd = math.sqrt(np.sum(rr * rr))
             elif typ == EV_DEPTH:
-                status, nis, dx, P, H, rr, Rm, mth = _ev_depth(
-                    P, dep_z[j], p, R, r_dep, opt[2], i_db, dep_sig, thr, g_on
-                )
-            elif typ == EV_HEADING or typ == EV_ATT_YAW:
-                if typ == EV_HEADING:
-                    z = hdg_z[j]
-                    sg = hdg_sig
-                else:
-                    z = att_yaw[j]
-                    sg = att_ysig
-                status, nis, dx, P, H, rr, Rm, mth = _ev_yaw(P, z, R, opt[1], dev, i_dev, i_c, sg, thr, g_on)
-                if status == ST_GATE:
-                    last_rh = abs(rr[0])
+                H, rr, Rm, mth = _ev_depth(P, dep_z[j], p, R, r_dep, opt[2], i_db, dep_sig)
+            elif typ == EV_HEADING:
+                H, rr, Rm, mth = _ev_yaw(P, hdg_z[j], R, opt[1], dev, i_dev, i_c, hdg_sig)
+            elif typ == EV_ATT_YAW:
+                H, rr, Rm, mth = _ev_yaw(P, att_yaw[j], R, opt[1], dev, i_dev, i_c, att_ysig)
             elif typ == EV_ATT:
-                status, nis, dx, P, H, rr, Rm, mth = _ev_att(P, att_rp[j], R, att_sig, thr, g_on)
+                H, rr, Rm, mth = _ev_att(P, att_rp[j], R, att_sig)
             elif typ == EV_ZUPT:
-                status, nis, dx, P, H = _ev_zupt(P, v, zupt_sig, thr, g_on)
+                H, rr, Rm, mth = _ev_zupt(P, v, zupt_sig)
             elif typ == EV_POS:
-                status, nis, dx, P, H, rr, Rm = _ev_pos(P, pos_z[j], pos_cov[j], pos_m[j], p, R, r_pos, thr, g_on)
+                H, rr, Rm, mth = _ev_pos(P, pos_z[j], pos_cov[j], pos_m[j], p, R, r_pos)
             elif typ == EV_REL:
                 cid = rel_clone[j]
                 slot = -1
@@ -1037,53 +902,59 @@ def filter_loop(
                         slot = q
                 if slot < 0:
                     status = ST_NO_CLONE
+                    upd = False
                 else:
-                    status, nis, dx, P, H, rr = _ev_rel(
-                        P, NB, slot, cl_p, cl_R, p, R, rel_sidx[j], xr, rel_delta[j], rel_cov[j], thr, g_on
-                    )
+                    H, rr, Rm, mth = _ev_rel(P, NB, slot, cl_p, cl_R, p, R, rel_sidx[j], xr, rel_delta[j], rel_cov[j])
                     cl_left[cid] -= 1
             elif typ == EV_CLONE:
                 # j is the clone id; copy (position, attitude) errors with their cross-covariance
                 P = _clone(P, nc, j, p, R, cl_id, cl_p, cl_R)
                 nc += 1
                 status = ST_OK
-            if trusted and status == ST_GATE:
-                # ---- gate lock-out of a trusted aid: a run of lock_n refusals ----
-                status, nis, dx, P = _lockout(
-                    status,
-                    nis,
-                    dx,
-                    P,
-                    H,
-                    rr,
-                    Rm,
-                    mth,
-                    thr,
-                    gate,
-                    typ,
-                    ci,
-                    k1,
-                    consec,
-                    dropped,
-                    run_k0,
-                    has_dvl,
-                    T[k1] - t_dvl_ok < 3.0,
-                    v,
-                    T,
-                    last_rh,
-                    last_rd,
-                    hdg_sig,
-                    dvl_sig0,
-                    dep_sig,
-                    att_sig,
-                    lock_n,
-                    smooth,
-                    h_Pm,
-                    lock_k,
-                    lock_ty,
-                    lock_act,
-                    lock_cnt,
-                )
+                upd = False
+            else:
+                upd = False
+            if upd:
+                status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], g_on)
+                if status == ST_GATE:
+                    if typ == EV_DVL:
+                        last_rd = math.sqrt(np.sum(rr * rr))
+                    elif typ == EV_HEADING or typ == EV_ATT_YAW:
+                        last_rh = abs(rr[0])
+                    # ---- gate lock-out of a trusted aid: a run of lock_n refusals ----
+                    if trusted and _lockout(
+                        P,
+                        rr,
+                        mth,
+                        typ,
+                        ci,
+                        k1,
+                        consec,
+                        dropped,
+                        run_k0,
+                        has_dvl,
+                        T[k1] - t_dvl_ok < 3.0,
+                        v,
+                        T,
+                        last_rh,
+                        last_rd,
+                        hdg_sig,
+                        dvl_sig0,
+                        dep_sig,
+                        att_sig,
+                        lock_n,
+                        smooth,
+                        h_Pm,
+                        lock_k,
+                        lock_ty,
+                        lock_act,
+                        lock_cnt,
+                    ):
+                        # re-gate (gate is True here, since this refusal was gated; the variable rather than the
+                        # literal True, so that numba compiles one _update)
+                        status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], gate)
+                        if status == ST_OK:
+                            status = ST_RECOVERED
             if status == ST_GATE:
                 consec[ci] += 1
             elif (status == ST_OK or status == ST_RECOVERED) and typ != EV_CLONE:

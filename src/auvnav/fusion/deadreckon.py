@@ -9,7 +9,7 @@ Both register themselves as backends of :mod:`auvnav.fusion.backends` (``"dead_r
     ``heading_offset_sigma_deg``), driven by the DVL velocity rotated into ``n`` by the compass heading (or the
     AHRS yaw) and the AHRS roll/pitch: between DVL samples ``p += R v_b dt``; the covariance grows through those
     systematic states and by ``dt^2 (R S_v R^T + J S_att J^T)`` with ``J = -[R v_b]_x`` (the attitude-error
-    Jacobian of :mod:`auvnav.sensors.jacobians`), ``S_v`` the DVL noise of mission.toml and ``S_att`` the
+    Jacobian of :mod:`auvnav.sensors`), ``S_v`` the DVL noise of mission.toml and ``S_att`` the
     compass/AHRS noise. Depth samples and position fixes correct it (chi-square gated like the ESKF, with its
     ``gate_max_consecutive`` lock-out recovery: after that many refusals in a row the next one is taken
     ungated and counted ``forced``; a forced position fix re-localises the position on it); during lost

@@ -1,7 +1,7 @@
 """Compile the fusion kernels once per install, off the critical path (numba ``cache=True``; layer L5).
 
-The filter's epoch loop and the smoother (:mod:`auvnav.fusion._kernel`, with the compiled position-fix model of
-:mod:`auvnav.sensors.position`) compile on their first call on a machine: tens of seconds. A run started on a
+The filter's epoch loop and the smoother (:mod:`auvnav.fusion._kernel`, with the compiled sensor models of
+:mod:`auvnav.sensors`) compile on their first call on a machine: tens of seconds. A run started on a
 fresh install hands :func:`warm_fusion_kernels` to a worker at once (:func:`auvnav.pipeline.start_kernel_warmup`),
 so that the compilation overlaps the simulation or the camera work; the run's first filter then loads the cache.
 
@@ -32,10 +32,10 @@ __all__ = ["fusion_kernels_cached", "mark_fusion_kernels_compiled", "warm_fusion
 
 
 def _modules() -> tuple[ModuleType, ...]:
-    from ..sensors import position
+    from ..sensors import _so3, attitude, depth, dvl, heading, position, relative
     from . import _kernel
 
-    return (_kernel, position)
+    return (_kernel, _so3, attitude, depth, dvl, heading, position, relative)
 
 
 def fusion_kernels_cached() -> bool:

@@ -8,7 +8,7 @@ to ``t`` (``dR``, ``dv``, ``dp`` in the keyframe body axes, ``tau = t - t_k``)::
 
     R_t = R_k dR,   v_t = v_k + g tau + R_k (dv + J_va b_a),   p_t = p_k + v_k tau + g tau^2 / 2 + R_k (dp + J_pa b_a)
 
-and the sensor models of :mod:`auvnav.sensors.jacobians` (Jacobians on the attitude error in ``n``, ``phi = R_k
+and the sensor models of :mod:`auvnav.sensors` (Jacobians on the attitude error in ``n``, ``phi = R_k
 dtheta``) are chained through it. Residuals are ``(h(x) - z) / sigma`` (whitened); a per-sample robust kernel
 replaces a block ``e`` of norm ``s`` by ``e / s sqrt(2 rho(s))`` with the exact Jacobian of that map, so the
 squared norm of the returned residual is twice the robust cost and Gauss-Newton minimises it directly.
