@@ -228,3 +228,19 @@ def mask_lookup(mask, x, y, c, s, tx, ty, cell):  # pragma: no cover - compiled
         if 0 <= i < n and 0 <= j < n:
             out[p] = mask[i, j]
     return out
+
+
+@njit(cache=True)
+def polar_bin(phi, rng, w, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
+    """Weighted points summed on the ``(n_phi, n_r)`` bearing x range grid from their bearings and ranges: row
+    ``rint(phi / dphi) mod n_phi``, column ``rint(rng / dr)`` (points at or beyond ``n_r`` dropped); float64 sums
+    in the points' order, as ``np.bincount`` (:func:`~auvnav.sonar.correlation._polar_bins`)."""
+    acc = np.zeros(n_phi * n_r)
+    for p in range(phi.size):
+        i = np.int64(np.rint(phi[p] / dphi)) % n_phi
+        if i < 0:
+            i += n_phi
+        k = np.int64(np.rint(rng[p] / dr))
+        if k < n_r:
+            acc[i * n_r + k] += w[p]
+    return acc.reshape(n_phi, n_r).astype(np.float32)

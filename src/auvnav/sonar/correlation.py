@@ -48,9 +48,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import fft as sfft
-from scipy.ndimage import maximum_filter
 
 from ..errors import DataError
+from ._kernels import polar_bin
 
 __all__ = [
     "GridMatch",
@@ -164,6 +164,7 @@ class _Workspace(threading.local):
 
 
 _WS = _Workspace()
+_K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 neighbourhood of the local-maximum test
 
 
 def _padded(name: str, img: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
@@ -416,6 +417,8 @@ def find_peak(
     ShiftEstimate
         Falsy with a reason when rejected; ``shift`` and ``cov`` are filled either way when a peak exists.
     """
+    import cv2
+
     m0, m1 = max_shift
     nan2 = np.full(2, np.nan)
     if not np.all(np.isfinite(y)) or y.size == 0:
@@ -470,7 +473,9 @@ def find_peak(
         mean = s1 / n_side
         std = math.sqrt(max(s2 / n_side - mean * mean, 0.0))
         psr = float((p0 - mean) / (std + 1e-12 * abs(p0) + 1e-300))
-        locmax = y == maximum_filter(y, size=3, mode="nearest")
+        # 3 x 3 maximum with the border replicated (scipy's maximum_filter(size=3, mode="nearest"), bit for bit;
+        # OpenCV's dilation is several times faster on these small windows)
+        locmax = y == cv2.dilate(np.ascontiguousarray(y), _K3, borderType=cv2.BORDER_REPLICATE)
         locmax[r0:r1, q0:q1] = False
         second = float(y[locmax].max() / p0) if locmax.any() else 0.0
     else:
@@ -631,11 +636,11 @@ def _polar_bins(
 ) -> NDArray[np.float32]:
     """:func:`_polar_image` from the points' bearings and ranges (:func:`polar_coords`)."""
     n_phi = int(round(2.0 * math.pi / dphi))
-    i = np.mod(np.round(phi / dphi).astype(np.int64), n_phi)
-    k = np.round(rng / dr).astype(np.int64)
-    ok = k < n_r
-    img = np.bincount(i[ok] * n_r + k[ok], weights=w[ok], minlength=n_phi * n_r).reshape(n_phi, n_r)
-    return img.astype(np.float32)
+    cont = np.ascontiguousarray
+    # compiled: one pass, no temporaries (the same float64 sums in the same order as np.bincount)
+    return polar_bin(
+        cont(phi, np.float64), cont(rng, np.float64), cont(w, np.float64), float(dphi), float(dr), n_phi, int(n_r)
+    )
 
 
 @dataclass(frozen=True, eq=False)

@@ -316,7 +316,7 @@ def pair_polar(pair: PreparedPair) -> tuple[tuple, tuple]:
 class _Correlator:
     """Grid and correlation state of one Cartesian pair: rasterising rotated returns and scoring shifts."""
 
-    def __init__(self, pair: PreparedPair, cfg: SonarConfig, masked: bool) -> None:
+    def __init__(self, pair: PreparedPair, cfg: SonarConfig, masked: bool, image: bool = True) -> None:
         self.pair, self.cfg, self.masked = pair, cfg, masked
         self.n, self.cell = pair.n, pair.cell
         self.m = max(2, int(np.ceil(pair.max_shift / pair.cell)))
@@ -326,8 +326,16 @@ class _Correlator:
         self.blur, self.blur2 = cfg.blur_cells, max(cfg.blur_cells * 0.5, 0.0)
         self.pts_a, self.pts_b = pair.pts_a, pair.pts_b
         self.keep_a = self.keep_b = None  # the crop of pair.pts_a / pts_b (crop_common)
-        self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur)
+        # a's image; without ``image`` (the crop to the common footprint rasterises its own) only once needed
+        self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
+
+    def has_content(self) -> bool:
+        """``a``'s image is not empty (the unblurred bins decide when the image is not formed yet: with
+        non-negative intensities the blur of a non-empty grid is not empty)."""
+        if self.img_a is not None:
+            return bool(np.any(self.img_a))
+        return bool(np.any(rasterize(*self.pts_a, n=self.n, cell=self.cell)))
 
     def masks(self, nn: int, cc: float, theta: float) -> dict:
         """Keyword arguments of :func:`correlate` for the masked correlation (none unless configured)."""
@@ -624,10 +632,11 @@ class CorrelationMatcher:
         """Register ``pair.b`` onto ``pair.a`` (:func:`register_scans`)."""
         cfg = self.cfg
         a, b, prior = pair.a, pair.b, pair.prior
-        c = _Correlator(pair, cfg, self.masked)
-        if not np.any(c.img_a):
+        crop = pair.has_prior and self.crop_with_prior
+        c = _Correlator(pair, cfg, self.masked, image=not crop)
+        if not c.has_content():
             return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
-        if pair.has_prior and self.crop_with_prior:
+        if crop:
             why = c.crop_common()
             if why:
                 return _fail(a, b, why, "cartesian")
