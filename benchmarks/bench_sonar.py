@@ -340,8 +340,18 @@ def bench_points(repeat: int) -> None:
     auto = make_matcher(cfg.model_copy(update={"matcher": "auto"}))
 
     def fresh(fn, p):
-        p.polar.clear()  # a prepared pair caches its polar coordinates: each timed call starts without them
+        p.forget()  # a prepared pair keeps what the matchers derived (polar coordinates, masks): start without
         return fn(p)
+
+    # a chain of consecutive pairs: one matcher, the pairs a -> b and b -> a in turn, so that each pair finds
+    # the scan it shares with the one before formed already (ScanCache) and forms the other one
+    chain = make_matcher(cfg)
+    turn = [0]
+
+    def chain_pair():
+        turn[0] ^= 1
+        x, y = (a, b) if turn[0] else (b, a)
+        return chain.match_scans(x, y, trajectory=prior_traj)
 
     cases = [
         ("pIC on prepared points (prior +5 cm, +1 deg)", lambda: fresh(pm.match, pair_p), "points"),
@@ -358,6 +368,7 @@ def bench_points(repeat: int) -> None:
             lambda: make_matcher(cfg).match_scans(a, b, trajectory=prior_traj),
             "match",
         ),
+        ("correlation, consecutive pairs (shared scan formed once)", chain_pair, "chain"),
         ("correlation wide yaw, no prior", lambda: fresh(cm_wide.match, pair), "match"),
         ("register_grids (polar rotation + 1 translation)", lambda: register_grids(ga, gb, prior=grid_prior), "grid"),
         ("cv2.phaseCorrelate (translation; b de-rotated by truth)", lambda: cv2.phaseCorrelate(ga, gb_rot), "cv2"),
@@ -380,8 +391,8 @@ def bench_points(repeat: int) -> None:
     peer_pts, peer_pts_cpu = times[3], cpu[3]
     peer_corr, peer_corr_cpu = times[-2], cpu[-2]
     for k, ((name, fn, kind), t) in enumerate(zip(cases, times, strict=True)):
-        r = fn()
-        if kind in ("points", "match"):
+        r = chain.match_scans(a, b, trajectory=prior_traj) if kind == "chain" else fn()
+        if kind in ("points", "match", "chain"):
             q = r.delta_s if r else np.full(3, np.nan)
         elif kind == "q":
             q = r

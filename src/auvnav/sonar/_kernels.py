@@ -244,3 +244,16 @@ def polar_bin(phi, rng, w, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
         if k < n_r:
             acc[i * n_r + k] += w[p]
     return acc.reshape(n_phi, n_r).astype(np.float32)
+
+
+@njit(cache=True)
+def any_on_grid(xs, ys, w, n, cell):  # pragma: no cover - compiled
+    """Whether a point of nonzero weight lands on the ``(n, n)`` head-centred grid (cells as :func:`grid_bin`):
+    with non-negative weights, whether :func:`grid_bin` is not all zero. Stops at the first such point."""
+    cc = (n - 1) / 2.0
+    for p in range(xs.size):
+        i = int(np.rint(xs[p] / cell + cc))
+        j = int(np.rint(ys[p] / cell + cc))
+        if 0 <= i < n and 0 <= j < n and w[p] != 0.0:
+            return True
+    return False

@@ -38,7 +38,7 @@ from scipy import fft as sfft
 
 from ..geometry import se2_compose, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
-from ._kernels import mask_lookup
+from ._kernels import any_on_grid, mask_lookup
 from .config import SonarConfig
 from .correlation import (
     _blur_polar,
@@ -231,6 +231,9 @@ class PreparedPair:
     polar : dict
         Bearings and ranges of ``pts_a`` and of ``pts_b`` moved by the prior, computed once for the polar steps
         (:func:`pair_polar`).
+    products : (dict, dict)
+        What belongs to each scan alone (its placed returns, wedges, footprint mask, ...), per scan: a matcher
+        that keeps the last pair's ``b`` (:class:`ScanCache`) hands them to the next pair, whose ``a`` it is.
     """
 
     a: Scan
@@ -248,6 +251,39 @@ class PreparedPair:
     cloud_b: ScanPoints | None = field(default=None, repr=False)
     max_shift: float = 3.0
     polar: dict = field(default_factory=dict, repr=False, compare=False)
+    products: tuple[dict, dict] = field(default_factory=lambda: ({}, {}), repr=False, compare=False)
+
+    def forget(self) -> None:
+        """Drop what the matchers derived and kept on the pair (polar coordinates, footprint masks), keeping the
+        placed returns, wedges and clouds: the next match computes them again (for timing a match alone)."""
+        self.polar.clear()
+        for prod in self.products:
+            for k in [k for k in prod if k not in ("pts", "wedges", "cloud")]:
+                del prod[k]
+
+
+class ScanCache:
+    """The per-scan products of the last scan registered as ``b``, for the next pair, whose ``a`` it is.
+
+    Consecutive pairs share a scan (``k -> k+1``, then ``k+1 -> k+2``): its returns and footprint wedges placed
+    with the motion-compensated poses of its pings, its footprint mask and its bearings about its own head are
+    the same in both pairs. They are reused only for the same scan object with the same mounting and trajectory
+    objects (identity: a trajectory or scan is not expected to change in place) and the same grid, slant height
+    and products; anything else computes afresh. One entry, replaced as a whole (threads sharing a matcher at
+    worst miss it).
+    """
+
+    def __init__(self) -> None:
+        self._last: tuple | None = None
+
+    def get(self, scan: Scan, spec: SonarSpec | None, trajectory: Trajectory | None, key: tuple) -> dict | None:
+        last = self._last
+        if last is not None and last[0] is scan and last[1] is spec and last[2] is trajectory and last[3] == key:
+            return last[4]
+        return None
+
+    def put(self, scan: Scan, spec: SonarSpec | None, trajectory: Trajectory | None, key: tuple, prod: dict) -> None:
+        self._last = (scan, spec, trajectory, key, prod)
 
 
 def prepare_pair(
@@ -260,6 +296,7 @@ def prepare_pair(
     height: float | None = None,
     points: bool = False,
     grids: bool = True,
+    cache: ScanCache | None = None,
 ) -> PreparedPair:
     """Place both scans' returns and footprints (scans -> points and footprints), with the prior and the grid.
 
@@ -278,6 +315,9 @@ def prepare_pair(
     grids : bool
         Place the returns for the correlation (sub-bearing points) and the footprint wedges (False: only the
         per-beam points, for the point matcher alone).
+    cache : ScanCache, optional
+        Take ``a``'s products from it when it holds them (``a`` was the last pair's ``b``); leaves ``b``'s there.
+        The same pair as without it.
     """
     cfg = config or SonarConfig()
     traj = trajectory if (trajectory is not None and cfg.motion_compensation) else None
@@ -286,17 +326,40 @@ def prepare_pair(
     n, cell, rmax = _grid(a, cfg)
     h = height if height is not None else cfg.slant_height_m
     kw = {"spec": spec, "trajectory": traj, "max_range": rmax, "height": h, "pose_fit_degree": cfg.pose_fit_degree}
-    pts_a = pts_b = wedges_a = wedges_b = None
-    if grids:
-        pts_a = scan_points(a, cell=cell, taper=cfg.taper, **kw)
-        pts_b = scan_points(b, cell=cell, taper=cfg.taper, **kw)
-        wedges_a, wedges_b = footprint_wedges(a, **kw), footprint_wedges(b, **kw)
-    clouds = (None, None)
-    if points:
-        kc = {"spec": spec, "trajectory": traj, "height": h, "max_range": rmax}
-        clouds = (scan_point_cloud(a, cfg, **kc), scan_point_cloud(b, cfg, **kc))
+    kc = {"spec": spec, "trajectory": traj, "height": h, "max_range": rmax}
+
+    def products(x: Scan) -> dict:
+        prod: dict = {"pts": None, "wedges": None, "cloud": None}
+        if grids:
+            prod["pts"] = scan_points(x, cell=cell, taper=cfg.taper, **kw)
+            prod["wedges"] = footprint_wedges(x, **kw)
+        if points:
+            prod["cloud"] = scan_point_cloud(x, cfg, **kc)
+        return prod
+
+    key = (n, cell, rmax, h, points, grids)
+    prod_a = cache.get(a, spec, traj, key) if cache is not None else None
+    if prod_a is None:
+        prod_a = products(a)
+    prod_b = products(b)
+    if cache is not None:
+        cache.put(b, spec, traj, key, prod_b)
     return PreparedPair(
-        a, b, prior, has_prior, n, cell, rmax, pts_a, pts_b, wedges_a, wedges_b, *clouds, cfg.max_shift_m
+        a,
+        b,
+        prior,
+        has_prior,
+        n,
+        cell,
+        rmax,
+        prod_a["pts"],
+        prod_b["pts"],
+        prod_a["wedges"],
+        prod_b["wedges"],
+        prod_a["cloud"],
+        prod_b["cloud"],
+        cfg.max_shift_m,
+        products=(prod_a, prod_b),
     )
 
 
@@ -308,7 +371,10 @@ def pair_polar(pair: PreparedPair) -> tuple[tuple, tuple]:
         xa, ya, _ = pair.pts_a
         xb, yb, _ = pair.pts_b
         pr = pair.prior
-        pair.polar["a"] = polar_coords(xa, ya)
+        prod_a = pair.products[0]
+        if "polar" not in prod_a:  # about a's own head: a's alone, kept for the next pair too
+            prod_a["polar"] = polar_coords(xa, ya)
+        pair.polar["a"] = prod_a["polar"]
         pair.polar["b"] = polar_coords(xb, yb, (pr[0], pr[1], pr[2]))
     return pair.polar["a"], pair.polar["b"]
 
@@ -331,11 +397,12 @@ class _Correlator:
         self._fp_a: dict[float, NDArray[np.float32]] = {}
 
     def has_content(self) -> bool:
-        """``a``'s image is not empty (the unblurred bins decide when the image is not formed yet: with
-        non-negative intensities the blur of a non-empty grid is not empty)."""
+        """``a``'s image is not empty (when it is not formed yet: some return of nonzero intensity lands on the
+        grid; with non-negative intensities the binned and blurred grid is then not empty)."""
         if self.img_a is not None:
             return bool(np.any(self.img_a))
-        return bool(np.any(rasterize(*self.pts_a, n=self.n, cell=self.cell)))
+        x, y, w = (np.ascontiguousarray(v, np.float64) for v in self.pts_a)
+        return bool(any_on_grid(x, y, w, int(self.n), float(self.cell)))
 
     def masks(self, nn: int, cc: float, theta: float) -> dict:
         """Keyword arguments of :func:`correlate` for the masked correlation (none unless configured)."""
@@ -374,8 +441,12 @@ class _Correlator:
         lets back a strip of what left the other footprint).
         """
         n, cell, prior = self.n, self.cell, self.pair.prior
-        ma = _erode(fill_footprint(*self.pair.wedges_a, n=n, cell=cell))
-        mb = _erode(fill_footprint(*self.pair.wedges_b, n=n, cell=cell))
+        prod_a, prod_b = self.pair.products
+        for prod, wedges, pts in ((prod_a, self.pair.wedges_a, self.pts_a), (prod_b, self.pair.wedges_b, self.pts_b)):
+            if "mask" not in prod:  # the scan's own: kept for its other pair
+                prod["mask"] = _erode(fill_footprint(*wedges, n=n, cell=cell))
+                prod["in_own"] = in_mask(prod["mask"], pts[0], pts[1], cell)
+        ma, mb = prod_a["mask"], prod_b["mask"]
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
         xa, ya, wa = self.pts_a
         xb, yb, wb = self.pts_b
@@ -386,8 +457,8 @@ class _Correlator:
             np.ascontiguousarray(mb), np.ascontiguousarray(xa, np.float64), np.ascontiguousarray(ya, np.float64),
             cp, sp, float(prior[0]), float(prior[1]), cell,
         )  # fmt: skip
-        keep_a = in_mask(ma, xa, ya, cell) & in_b
-        keep_b = in_mask(mb, xb, yb, cell) & in_mask(ma, xb_a, yb_a, cell)
+        keep_a = prod_a["in_own"] & in_b
+        keep_b = prod_b["in_own"] & in_mask(ma, xb_a, yb_a, cell)
         if not keep_a.any() or not keep_b.any():
             return "the two scans' footprints do not overlap at the prior motion"
         self.keep_a, self.keep_b = keep_a, keep_b
@@ -776,11 +847,12 @@ class _ScanPairMatcher:
     def __init__(self, cfg: SonarConfig, matcher) -> None:
         self.cfg, self.matcher = cfg, matcher
         self.name = matcher.name
+        self.cache = ScanCache()  # consecutive pairs share a scan: its products are formed once
 
     def match_scans(self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None) -> ScanMatch:
         if not a.same_geometry(b):
             return _fail(a, b, "scans have different geometry (settings changed)", "cartesian")
-        pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height)
+        pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, cache=self.cache)
         return self.matcher.match(pair)
 
 

@@ -1,0 +1,65 @@
+"""Per-scan products formed once for consecutive pairs (ScanCache): the same matches as without it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher, prepare_pair
+from auvnav.sonar.scanmatch import ScanCache
+from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
+from auvnav.types import SonarPings, Trajectory
+
+
+def _circle_pair_with_trajectory(d_s, n=200, bin_size=0.05, seed=0):
+    """Two full-circle scans from head poses 0 and ``d_s`` (the head still during each), and that trajectory."""
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=70)
+    ang = sweep_angles(n, step=2 * math.pi / n)
+    p0 = np.array([-2.0, 1.0, 0.3])
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
+    kw = {"n_bins": 200, "bin_size": bin_size, "rng": seed}
+    a = render_pings(np.arange(n) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
+    b = render_pings(n * 0.04 + np.arange(n) * 0.04, ang, (np.array([0.0]), p1[None]), scene, **kw)
+    pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
+    cfg = SonarConfig(max_gap_s=5.0)
+    f, _ = filter_pings(pings, cfg)
+    scans = build_scans(f, cfg)
+    assert len(scans) == 2
+    tt = np.array([-1.0, n * 0.04 - 0.03, n * 0.04 - 0.01, 30.0])
+    poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    traj = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
+    return scans, cfg, traj
+
+
+def _same(m1, m2):
+    assert bool(m1) == bool(m2) and m1.reason == m2.reason
+    np.testing.assert_array_equal(m1.delta_s, m2.delta_s)
+    np.testing.assert_array_equal(m1.cov_s, m2.cov_s)
+    assert (m1.peak, m1.psr, m1.second_peak) == (m2.peak, m2.psr, m2.second_peak)
+
+
+def test_consecutive_pairs_reuse_the_shared_scan_and_match_as_without():
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    (a, b), cfg, traj = _circle_pair_with_trajectory(d_s)
+    chain = make_matcher(cfg)  # one matcher for a chain a -> b -> a -> b: each pair reuses one scan
+    for x, y in ((a, b), (b, a), (a, b)):
+        _same(chain.match_scans(x, y, trajectory=traj), make_matcher(cfg).match_scans(x, y, trajectory=traj))
+    m = chain.match_scans(b, a, trajectory=traj)
+    assert m and np.hypot(*(m.delta_s[:2] + d_s[:2])) < 0.2  # b -> a: roughly the inverse motion
+    # the products are handed on only for the same scan, trajectory and grid
+    cache = ScanCache()
+    p1 = prepare_pair(a, b, cfg, trajectory=traj, cache=cache)
+    p2 = prepare_pair(b, a, cfg, trajectory=traj, cache=cache)
+    assert p2.pts_a is p1.pts_b and p2.wedges_a is p1.wedges_b and p2.products[0] is p1.products[1]
+    p3 = prepare_pair(a, b, cfg, trajectory=traj, cache=cache)
+    assert p3.pts_a is p2.pts_b and p3.pts_a is not p1.pts_a
+    np.testing.assert_array_equal(p3.pts_a[0], p1.pts_a[0])
+    other = Trajectory(traj.t, traj.pos_n, att=traj.att, name="copy")
+    p4 = prepare_pair(b, a, cfg, trajectory=other, cache=cache)
+    assert p4.pts_a is not p3.pts_b
+    p5 = prepare_pair(b, a, cfg.model_copy(update={"cell_size_m": 0.08}), trajectory=other, cache=cache)
+    assert p5.pts_a is not p4.pts_b
