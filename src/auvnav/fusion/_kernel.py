@@ -765,37 +765,13 @@ def filter_loop(
             has_dvl = True
             break
 
-    # ---- epoch 0 output ----
-    _store(
-        0,
-        P,
-        p,
-        v,
-        R,
-        ba,
-        bg,
-        opt,
-        mis,
-        dev,
-        gs,
-        xr,
-        0,
-        0,
-        -1,
-        -1,
-        -1,
-        -1,
-        -1,
-        -1,
-        out_p,
-        out_v,
-        out_R,
-        out_ba,
-        out_bg,
-        out_P9,
-        out_opt,
-        out_rs,
-    )
+    # ---- epoch 0 output (inline: _store with literal arguments would be compiled a second time) ----
+    out_p[0] = p
+    out_v[0] = v
+    out_R[0] = R
+    out_ba[0] = ba
+    out_bg[0] = bg
+    out_P9[0] = P[0:9, 0:9]
     if smooth:
         h_Pp[0] = P[:NB, :NB]
         h_Pm[0] = P[:NB, :NB]
