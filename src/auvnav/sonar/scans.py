@@ -456,17 +456,19 @@ def scan_points(
     rep = np.repeat(np.arange(ii.size), nsub)
     first = np.cumsum(nsub) - nsub
     j = np.arange(rep.size) - first[rep]
-    frac = (j + 0.5) / nsub[rep] - 0.5
-    phi = p.angle[ii][rep] + frac * step
+    nrep = nsub[rep]
+    frac = (j + 0.5) / nrep - 0.5
+    ping = ii[rep]  # the ping of each point
+    phi = p.angle[ping] + frac * step
     rr = r[rep]
-    ww = w[rep] / nsub[rep]
+    ww = w[rep] / nrep
     xs = rr * np.cos(phi)
     ys = rr * np.sin(phi)
     if trajectory is not None:
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=pose_fit_degree)
-        Ti = T[ii][rep]
-        c, s = np.cos(Ti[:, 2]), np.sin(Ti[:, 2])
-        xs, ys = Ti[:, 0] + c * xs - s * ys, Ti[:, 1] + s * xs + c * ys
+        # each ping's rotation once (the same values as per point), then spread to its points
+        c, s = np.cos(T[:, 2])[ping], np.sin(T[:, 2])[ping]
+        xs, ys = T[ping, 0] + c * xs - s * ys, T[ping, 1] + s * xs + c * ys
     if extra_rotation:
         c, s = np.cos(extra_rotation), np.sin(extra_rotation)
         xs, ys = c * xs - s * ys, s * xs + c * ys
