@@ -1143,11 +1143,22 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         ca = polar_coords(a_.xy[:, 0], a_.xy[:, 1])
         cb = polar_coords(b_.xy[:, 0], b_.xy[:, 1], (prior[0], prior[1], prior[2]))
         wa, wb = a_.w, b_.w
-    pa = _polar_bins(*ca, wa, dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_bins(*cb, wb, dphi=dphi, dr=dr, n_r=n_r)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
-    if sig > 0:
-        pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
+
+    def image(coords, w):
+        img = _polar_bins(*coords, w, dphi=dphi, dr=dr, n_r=n_r)
+        return _blur_polar(img, sig) if sig > 0 else img
+
+    if pair.pts_a is not None:
+        # a's image about its own head is a's alone: kept with its products for its other pair
+        key = ("profile_image", dphi, dr, n_r, sig)
+        prod_a = pair.products[0]
+        if key not in prod_a:
+            prod_a[key] = image(ca, wa)
+        pa = prod_a[key]
+    else:
+        pa = image(ca, wa)
+    pb = image(cb, wb)
     n_phi = pa.shape[0]
     empty = RotationProfile(np.zeros(0), np.zeros(0), [], 0.0, half)
     if not np.any(pa) or not np.any(pb):
