@@ -395,6 +395,7 @@ class _Correlator:
         # a's image; without ``image`` (the crop to the common footprint rasterises its own) only once needed
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
+        self.fine_scores: dict[tuple, float] = {}  # (rotation, spectrum, centre) -> translation peak (_fine_search)
 
     def has_content(self) -> bool:
         """``a``'s image is not empty (when it is not formed yet: some return of nonzero intensity lands on the
@@ -559,7 +560,13 @@ def _fine_search(
     the best, number of rotations)``."""
     n, cell, m, rot_step = c.n, c.cell, c.m, c.rot_step
     fine = th0 + rot_step * np.arange(-half, half + 1)
-    fine_scores = np.array([c.score_at(c.img_a, fa1, th, n, cell, m, c1)[0] for th in fine])
+    # a climb's searches overlap: a rotation scored before (the same float) is not scored again
+    memo = c.fine_scores
+    for th in fine:
+        key = (float(th), id(fa1), c1)
+        if key not in memo:
+            memo[key] = c.score_at(c.img_a, fa1, th, n, cell, m, c1)[0]
+    fine_scores = np.array([memo[(float(th), id(fa1), c1)] for th in fine])
     kbest = int(np.argmax(fine_scores))
     theta = float(fine[kbest])
     curv_theta = None
