@@ -5,6 +5,11 @@ the NEES of a state block (position 3 dof, velocity 3, roll/pitch 2, yaw 1) is a
 ``M`` times that average is chi-square with ``M * dof`` degrees of freedom when the filter is consistent; the
 share of epochs whose average lies inside the two-sided 95 % bounds ``chi2.ppf([0.025, 0.975], M dof) / M`` is
 reported per state. ATE and final drift come as distributions over the runs, NIS as the mean per sensor.
+
+A filter started exactly at the truth has no initial error to carry, so its early NEES sits below the bounds;
+``start="perturbed"`` starts each run's fused estimate from the truth plus a draw of the filter's own initial
+covariance (:func:`perturbed_start`, position, velocity, tilt and yaw), as the Monte-Carlo test of consistency
+asks for. The draw has its own random stream per seed, apart from the simulation's.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,13 +34,19 @@ from ..errors import AuvnavError, ConfigError
 from ..executor import WorkerPool, open_pool
 from ..outputs import output_dir
 
-__all__ = ["STATES", "MonteCarlo", "consistency_over_runs", "run_montecarlo"]
+if TYPE_CHECKING:
+    from ..fusion import FusionConfig, InitialState
+    from ..types import MissionBundle
+
+__all__ = ["STARTS", "STATES", "MonteCarlo", "consistency_over_runs", "perturbed_start", "run_montecarlo"]
 
 STATES = (("position", 3), ("velocity", 3), ("roll_pitch", 2), ("yaw", 1))
 ESTIMATES = ("fused", "smoothed")
 MC_JSON = "montecarlo.json"
 MC_CSV = "montecarlo.csv"
 RUNS_DIR = "runs"
+STARTS = ("truth", "perturbed")
+_START_STREAM = 0x5747  # second word of the start draw's seed: a stream apart from the simulator's ``seed``
 
 McProgress = Callable[[int, dict[str, Any], int, int], None]
 
@@ -64,6 +75,8 @@ class MonteCarlo:
         NEES per estimate, run, epoch and state.
     executor : dict
     wall_s : float
+    start : str
+        Where each run's fused estimate started (:data:`STARTS`).
     """
 
     out: Path
@@ -75,6 +88,7 @@ class MonteCarlo:
     nees: dict[str, np.ndarray]
     executor: dict[str, Any]
     wall_s: float
+    start: str = "truth"
 
 
 def consistency_over_runs(nees: np.ndarray) -> dict[str, dict[str, Any]]:
@@ -108,8 +122,45 @@ def consistency_over_runs(nees: np.ndarray) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _mc_task(seed: int, run_dir: str, config: dict[str, Any], sensors: list[str] | None, step_s: float) -> dict:
-    """Simulate seed ``seed`` into ``run_dir/bundle``, run it into ``run_dir/run``; NEES on a common grid."""
+def perturbed_start(bundle: MissionBundle, config: FusionConfig, seed: int) -> InitialState:
+    """The filter's start at the truth's state at the first IMU time, plus a draw of its initial covariance.
+
+    Position and velocity get ``N(0, sigma^2 I)`` of ``init_pos_sigma_m`` and ``init_vel_sigma_m_s``; the
+    attitude is turned by ``Exp(d)``, ``d ~ N(0, diag(tilt, tilt, yaw)^2)`` in the navigation frame (the filter's
+    attitude-error convention, :func:`auvnav.eval.state_nees`). The draw comes from the random stream
+    ``(seed, _START_STREAM)``: the same for a seed on any executor, independent of the simulator's.
+
+    Raises
+    ------
+    DataError
+        The bundle has no truth with attitude.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from ..errors import DataError
+    from ..fusion import InitialState, initial_state
+
+    tr = bundle.truth
+    if tr is None or tr.att is None or len(tr) < 2:
+        raise DataError("montecarlo --start perturbed: the bundle has no truth trajectory with attitude")
+    at = initial_state(bundle, use_truth=True)
+    rng = np.random.default_rng([int(seed), _START_STREAM])
+    deg = math.pi / 180.0
+    sa = np.array([config.init_tilt_sigma_deg, config.init_tilt_sigma_deg, config.init_yaw_sigma_deg]) * deg
+    return InitialState(
+        at.t,
+        at.pos_n + rng.normal(0.0, config.init_pos_sigma_m, 3),
+        at.vel_n + rng.normal(0.0, config.init_vel_sigma_m_s, 3),
+        Rotation.from_rotvec(rng.normal(0.0, 1.0, 3) * sa) * at.att,
+        "truth perturbed by a draw of the initial covariance",
+    )
+
+
+def _mc_task(
+    seed: int, run_dir: str, config: dict[str, Any], sensors: list[str] | None, step_s: float, start: str = "truth"
+) -> dict:
+    """Simulate seed ``seed`` into ``run_dir/bundle``, run it into ``run_dir/run`` (the fused estimate started as
+    ``start`` says); NEES on a common grid."""
     from ..eval import state_nees
     from ..io import BundleWriter, read_bundle
     from ..report import run_to_folder
@@ -125,7 +176,8 @@ def _mc_task(seed: int, run_dir: str, config: dict[str, Any], sensors: list[str]
             for name, stream in sim.bundle.streams().items():
                 w.write(name, stream)
         bundle = read_bundle(root / "bundle")
-        res = run_to_folder(bundle, root / "run", config=cfg, sensors=tuple(sensors) if sensors else None)
+        init = perturbed_start(bundle, cfg.fusion, seed) if start == "perturbed" else None
+        res = run_to_folder(bundle, root / "run", config=cfg, sensors=tuple(sensors) if sensors else None, initial=init)
     except AuvnavError as exc:
         return {"seed": int(seed), "error": str(exc).splitlines()[0]}
     except Exception as exc:  # one broken run must not stop the study: reported with its seed
@@ -212,6 +264,7 @@ def run_montecarlo(
     progress: McProgress | None = None,
     pool: WorkerPool | None = None,
     overwrite: bool = False,
+    start: str = "truth",
 ) -> MonteCarlo:
     """Simulate and run ``runs`` missions (one per seed) on an executor; write the study into ``out``.
 
@@ -241,6 +294,10 @@ def run_montecarlo(
         ``progress(seed, run_result, done, total)`` after each run.
     overwrite : bool
         Replace an earlier study at ``out`` (kept until the new one is complete).
+    start : str
+        ``"truth"``: each run's filter starts where the configuration says (the truth's state for a simulated
+        mission); ``"perturbed"``: from the truth plus a draw of the filter's initial covariance
+        (:func:`perturbed_start`; module docstring).
 
     Returns
     -------
@@ -248,13 +305,17 @@ def run_montecarlo(
     """
     if runs < 1:
         raise ConfigError(f"--runs: expected at least 1, got {runs}")
+    if start not in STARTS:
+        raise ConfigError(f"--start: expected {' or '.join(STARTS)}, got {start!r}")
     seed_list = [int(s) for s in (seeds if seeds is not None else range(runs))]
     if len(seed_list) != runs or len(set(seed_list)) != runs or min(seed_list) < 0:
         raise ConfigError(f"--seeds: expected {runs} distinct seeds >= 0, got {seed_list}")
     cfg = _study_config(config or AuvnavConfig(), scenario, duration_s)
     final = Path(out)
     with output_dir(final, kind="montecarlo", command="auvnav montecarlo", overwrite=overwrite) as tmp:
-        mc = _study(tmp, runs, seed_list, scenario, cfg, sensors, step_s, progress, pool, workers, scheduler, config)
+        mc = _study(
+            tmp, runs, seed_list, scenario, cfg, sensors, step_s, progress, pool, workers, scheduler, config, start
+        )
     return dataclasses.replace(mc, out=final)
 
 
@@ -271,6 +332,7 @@ def _study(
     workers: int,
     scheduler: str | None,
     config: AuvnavConfig | None,
+    start: str,
 ) -> MonteCarlo:
     """The study, written into ``out`` (the guarded temporary folder of :func:`run_montecarlo`)."""
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
@@ -288,9 +350,9 @@ def _study(
         dirs = {s: str(out / RUNS_DIR / f"seed-{s:04d}") for s in seed_list}
         if p is None:
             for s in seed_list:
-                finish(_mc_task(s, dirs[s], cfg_json, sens, step_s))
+                finish(_mc_task(s, dirs[s], cfg_json, sens, step_s, start))
             return {"kind": "local", "workers": 1, "address": None, "dashboard": None}
-        for f in as_completed([p.submit(_mc_task, s, dirs[s], cfg_json, sens, step_s) for s in seed_list]):
+        for f in as_completed([p.submit(_mc_task, s, dirs[s], cfg_json, sens, step_s, start) for s in seed_list]):
             finish(f.result())
         return p.describe()
 
@@ -315,6 +377,7 @@ def _study(
     summary = {
         "scenario": scenario,
         "duration_s": cfg.sim.duration_s,
+        "start": start,
         "seeds": [r["seed"] for r in ok],
         "failed": {str(k): v for k, v in failed.items()},
         "consistency": cons,
@@ -339,4 +402,5 @@ def _study(
         nees=nees,
         executor=executor,
         wall_s=wall,
+        start=start,
     )

@@ -71,6 +71,9 @@ def montecarlo_cmd(
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler, e.g. tcp://HOST:8786"),
     workers: int = typer.Option(0, "--workers", help="local processes (0: one per core); ignored with --scheduler"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier study in --out"),
+    start: str = typer.Option(
+        "truth", "--start", help="truth, or perturbed: each filter starts from a draw of its initial covariance"
+    ),
 ) -> None:
     """Simulate and run one mission per seed; NEES consistency per state, ATE/drift distributions, figures."""
     from ..campaign import run_montecarlo
@@ -96,6 +99,7 @@ def montecarlo_cmd(
         workers=workers,
         progress=progress,
         overwrite=overwrite,
+        start=start,
     )
     for est, states in mc.consistency.items():
         parts = ", ".join(f"{k} {100 * v['inside']:.0f} %" for k, v in states.items())

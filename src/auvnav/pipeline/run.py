@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from concurrent.futures import Future
+from typing import TYPE_CHECKING
 
 from ..config import AuvnavConfig
 from ..executor import WorkerPool
@@ -12,6 +13,9 @@ from ..types import MissionBundle
 from . import stages as st
 from .frontends import await_warmup, camera_job, run_front_ends
 from .result import Clock, Progress, RunResult
+
+if TYPE_CHECKING:
+    from ..fusion import InitialState
 
 __all__ = ["run_mission"]
 
@@ -25,6 +29,7 @@ def run_mission(
     progress: Progress | None = None,
     pool: WorkerPool | None = None,
     warmup: Future | None = None,
+    initial: InitialState | None = None,
 ) -> RunResult:
     """Run the whole navigation chain over a mission bundle (:mod:`auvnav.pipeline`).
 
@@ -33,7 +38,8 @@ def run_mission(
     requested sensors without data are skipped with a note. ``progress(stage, fraction)`` sees the stages of
     ``STAGES``. ``pool`` (:func:`~auvnav.pipeline.worker_pool`, shared with ``write_outputs``) runs the front
     ends; without one, a pool of ``[run] workers`` is opened when there is enough work. The first filter waits
-    for ``warmup`` (:func:`~auvnav.pipeline.start_kernel_warmup`).
+    for ``warmup`` (:func:`~auvnav.pipeline.start_kernel_warmup`). ``initial`` starts the fused estimate there
+    instead of the backend's default (e.g. a draw around the truth for a Monte-Carlo NEES study).
 
     Raises
     ------
@@ -54,7 +60,7 @@ def run_mission(
         motions = clock.timed("loops", st.loop_closures, sel, cfg, front, job, motions)
     with clock.stage("fusion"):
         await_warmup(warmup)
-        fused = st.fuse(sel, cfg, motions)
+        fused = st.fuse(sel, cfg, motions, initial)
     base = clock.timed("baselines", st.baselines, sel.bundle, cfg) if cfg.run.baselines else st.Estimates()
     estimates = {**fused.estimates, **base.estimates}
     sonar = st.SonarMapping()

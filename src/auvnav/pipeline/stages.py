@@ -31,7 +31,7 @@ from ..types import MissionBundle, RelativeMotions, Trajectory
 from .frontends import CameraJob, FrontEnds, camera_every, fusion_sensors
 
 if TYPE_CHECKING:
-    from ..fusion import FusionResult
+    from ..fusion import FusionResult, InitialState
     from ..sonar import SonarMap
     from ..vision import CameraMotionReport
     from ..vision.mosaic import PlacedMosaic
@@ -285,8 +285,9 @@ def _unit_altimeter(bundle: MissionBundle) -> MissionBundle:
     return dataclasses.replace(bundle, meta=meta, altimeter=AltimeterSamples(t, np.ones(t.size)))
 
 
-def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions) -> Fused:
-    """The fused estimate through the estimator seam (``sel.backend``), with the RTS smoother when asked.
+def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialState | None = None) -> Fused:
+    """The fused estimate through the estimator seam (``sel.backend``), with the RTS smoother when asked, started
+    from ``initial`` (default: the backend's own start).
 
     A filter that fails with a relative-motion source is rerun without it (the last source first), and a note
     says so.
@@ -309,7 +310,13 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions) -> Fused:
         rel = {k: r for k, r in relative.items() if k not in drop}
         try:
             problem = build_problem(
-                sel.bundle, cfg.fusion, sensors=used, relative=rel.values(), smooth=sel.smooth, name="fused"
+                sel.bundle,
+                cfg.fusion,
+                sensors=used,
+                relative=rel.values(),
+                initial=initial,
+                smooth=sel.smooth,
+                name="fused",
             )
             fres = estimate(problem, sel.backend)
             break

@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..config import AuvnavConfig
 from ..errors import ConfigError
@@ -23,6 +23,9 @@ from ..pipeline import Progress, RunResult, run_mission, start_kernel_warmup, wo
 from ..plot import MapLayer
 from ..types import MissionBundle
 from .html import write_report
+
+if TYPE_CHECKING:
+    from ..fusion import InitialState
 
 __all__ = ["DEMO_BUNDLE_DIR", "check_output_folder", "demo_config", "demo_to_folder", "run_to_folder"]
 
@@ -59,6 +62,7 @@ def run_to_folder(
     overwrite: bool = True,
     inputs: Iterable[str | Path | None] = (),
     command: str | None = None,
+    initial: InitialState | None = None,
 ) -> RunResult:
     """Run :func:`auvnav.pipeline.run_mission` and write the run folder with its report, atomically.
 
@@ -67,7 +71,7 @@ def run_to_folder(
     bundle : MissionBundle
     out : str or Path
         The run folder (replaced only when the new one is complete).
-    config, sensors, smooth, progress
+    config, sensors, smooth, progress, initial
         As :func:`auvnav.pipeline.run_mission`.
     background : MapLayer, optional
         Map drawn under trajectory figures that have no sonar map.
@@ -89,7 +93,9 @@ def run_to_folder(
     guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
         warm = start_kernel_warmup(pool, cfg, progress)
-        result = run_mission(bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm)
+        result = run_mission(
+            bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm, initial=initial
+        )
         write_outputs(result, tmp, background=background, progress=progress, extra=extra, pool=pool)
         if result.config.run.figures:
             t0 = time.perf_counter()

@@ -1,0 +1,80 @@
+"""``run_montecarlo(start="perturbed")``: each run's filter starts from the truth plus a draw of its initial
+covariance (the Monte-Carlo NEES set-up of Bar-Shalom, Li & Kirubarajan 2001, Sec. 5.4.2) on the local executor.
+
+The default start (``"truth"``) is the code path the Dask test (``tests/test_executor_dask.py``) already holds equal
+between executors; here the perturbed start is checked against its closed form and planted in the runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from auvnav.campaign import run_montecarlo
+from auvnav.campaign.montecarlo import perturbed_start
+from auvnav.config import load_config
+from auvnav.errors import ConfigError
+from auvnav.fusion import initial_state
+from auvnav.io import read_bundle
+
+FAST = ["run.figures=false", "run.baselines=false", "sim.camera.enabled=false", "sim.sonar.enabled=false"]
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    cfg = load_config(overrides=FAST)
+    out = tmp_path_factory.mktemp("mc") / "study"
+    mc = run_montecarlo(2, out, scenario="pool", duration_s=10.0, config=cfg, workers=1, start="perturbed")
+    return mc, cfg
+
+
+def test_perturbed_start_draws_the_filters_initial_covariance(study):
+    """Over 1000 seeds the offsets from the truth's start have the configured sigmas (position, velocity, tilt and
+    yaw, each axis within 8.5 % of it: 3.8 standard errors of a sample sigma), zero mean, and repeat per seed."""
+    mc, cfg = study
+    b = read_bundle(mc.out / "runs" / "seed-0000" / "bundle")
+    f = cfg.fusion
+    at = initial_state(b, use_truth=True)
+    draws = [perturbed_start(b, f, s) for s in range(1000)]
+    dp = np.array([d.pos_n - at.pos_n for d in draws])
+    dv = np.array([d.vel_n - at.vel_n for d in draws])
+    da = np.array([(d.att * at.att.inv()).as_rotvec() for d in draws])
+    deg = math.pi / 180.0
+    for x, sig in (
+        (dp, [f.init_pos_sigma_m] * 3),
+        (dv, [f.init_vel_sigma_m_s] * 3),
+        (da, np.array([f.init_tilt_sigma_deg, f.init_tilt_sigma_deg, f.init_yaw_sigma_deg]) * deg),
+    ):
+        np.testing.assert_allclose(x.std(axis=0), sig, rtol=0.085)
+        assert np.all(np.abs(x.mean(axis=0)) < 4 * np.asarray(sig) / math.sqrt(len(draws)))
+    assert all(d.t == at.t for d in draws[:5])
+    again = perturbed_start(b, f, 7)
+    np.testing.assert_array_equal(again.pos_n, draws[7].pos_n)
+    np.testing.assert_array_equal(again.att.as_quat(), draws[7].att.as_quat())
+
+
+def test_montecarlo_runs_start_from_their_seeds_draw(study):
+    """Each run's estimate starts at its seed's draw (the first horizontal position in trajectory.csv, which the
+    depth update at the start time leaves alone), not at the truth; the study records its start."""
+    mc, cfg = study
+    assert mc.seeds == (0, 1) and not mc.failed and mc.start == "perturbed"
+    assert json.loads((mc.out / "montecarlo.json").read_text())["start"] == "perturbed"
+    for s in mc.seeds:
+        run = mc.out / "runs" / f"seed-{s:04d}"
+        b = read_bundle(run / "bundle")
+        draw = perturbed_start(b, cfg.fusion, s)
+        with (run / "run" / "trajectory.csv").open() as fh:
+            first = next(csv.DictReader(fh))
+        ne = np.array([float(first["north_m"]), float(first["east_m"])])
+        np.testing.assert_allclose(ne, draw.pos_n[:2], rtol=0, atol=1e-9)
+        assert np.linalg.norm(ne - initial_state(b, use_truth=True).pos_n[:2]) > 1e-3
+    assert mc.nees["fused"].shape[:2] == (2, len(mc.t)) and set(mc.consistency) == {"fused", "smoothed"}
+
+
+def test_montecarlo_refuses_an_unknown_start(tmp_path):
+    with pytest.raises(ConfigError, match="--start: expected truth or perturbed"):
+        run_montecarlo(1, tmp_path / "x", start="zero")
