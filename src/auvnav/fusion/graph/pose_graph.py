@@ -32,6 +32,7 @@ from ..baselines import _attitude_at
 from ..config import FusionConfig
 from ..filter import ALL_SENSORS, InitialState
 from . import _models as M
+from ._solve import levenberg_marquardt
 from .config import GraphConfig
 from .smoother import FactorReport, GraphReport, GraphResult, _kernel
 
@@ -243,14 +244,13 @@ def run_pose_graph(
         vals.insert(P(k), cur)
     err0 = g.error(vals)
     t1 = time.perf_counter()
-    lmp = gtsam.LevenbergMarquardtParams()
-    lmp.setMaxIterations(gcfg.max_iterations)
-    lmp.setRelativeErrorTol(gcfg.relative_tolerance)
-    opt = gtsam.LevenbergMarquardtOptimizer(g, vals, lmp)
     try:
-        res = opt.optimize()
+        lm = levenberg_marquardt(
+            g, vals, max_iterations=gcfg.max_iterations, relative_tolerance=gcfg.relative_tolerance
+        )
     except RuntimeError as exc:
         raise EstimationError(f"run_pose_graph: Levenberg-Marquardt failed ({exc})") from None
+    res = lm.values
     t_solve = time.perf_counter() - t1
     t2 = time.perf_counter()
     marg = gtsam.Marginals(g, res) if gcfg.marginals else None
@@ -303,7 +303,7 @@ def run_pose_graph(
         keyframes=K,
         variables=int(res.size()),
         n_factors=int(g.size()),
-        iterations=int(opt.iterations()),
+        iterations=lm.iterations,
         error_initial=float(err0),
         error_final=float(g.error(res)),
         timings_s={

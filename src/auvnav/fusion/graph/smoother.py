@@ -44,6 +44,7 @@ from ...units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from ..config import FusionConfig
 from ..filter import ALL_SENSORS, FusionResult, InitialState, initial_state, run_filter
 from . import _models as M
+from ._solve import levenberg_marquardt
 from .config import GraphConfig
 
 __all__ = ["FactorReport", "GraphReport", "GraphResult", "run_graph"]
@@ -119,7 +120,8 @@ class GraphReport:
     error_initial, error_final : float
         Graph error (half the robust cost) at the linearisation point and at the solution.
     timings_s : dict of str to float
-        ``build``, ``solve``, ``marginals``, ``init`` (the ESKF pass).
+        Wall seconds of ``init`` (the ESKF pass that gives the linearisation point), ``build``, ``solve`` and
+        ``marginals``, and the process CPU seconds of each as ``init_cpu``, ``build_cpu``, ...
     peak_memory_mb : float
         Peak Python-heap memory during build and solve (tracemalloc; GTSAM's C++ heap is not counted).
     solver : str
@@ -148,6 +150,18 @@ class GraphResult(FusionResult):
     """
 
     report: GraphReport | None = None
+
+
+_STAGES = ("init", "build", "solve", "marginals")
+
+
+def _clock() -> F64:
+    """(wall, process CPU) seconds now: the stage timings report both (CPU time is what a loaded machine keeps)."""
+    return np.array([time.perf_counter(), time.process_time()])
+
+
+def _since(t0: F64) -> F64:
+    return _clock() - t0
 
 
 def _kernel(kind: str, k: float, cov: F64) -> gtsam.noiseModel.Base:
@@ -307,7 +321,7 @@ def run_graph(
         from .pose_graph import run_pose_graph
 
         return run_pose_graph(bundle, cfg, relative=relative, sensors=sensors, initial=initial, name=name, graph=gcfg)
-    tic = time.perf_counter()
+    tic = _clock()
     tracemalloc.start()
     try:
         return _run(bundle, cfg, gcfg, relative, use, initial, name, tic)
@@ -343,9 +357,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     t_start, t_end = float(tk[0]), float(tk[-1])
 
     init = initial if initial is not None else initial_state(bundle, use_truth=cfg.init_from_truth)
-    t0 = time.perf_counter()
+    t0 = _clock()
     p0, v0, R0, ba0, bg0, dev0, db0, gs = _initial_guess(bundle, cfg, use, init, tk)
-    t_init = time.perf_counter() - t0
+    t_init = _since(t0)
     if gs is not None:
         # the gyro scale factor (the gyro reads (1 + s) times the rate) has no place in GTSAM's IMU factor: the
         # filter pass's estimate is applied as a calibration of the gyro samples (not re-estimated by the graph)
@@ -602,7 +616,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             rel_factors.append(
                 (kb, gtsam.CustomFactor(noise, keys, rerr), src, rt0, rt1, np.linalg.inv(cov), kname, kwid)
             )
-    t_build = time.perf_counter() - tic - t_init
+    t_build = _since(tic) - t_init
 
     # ---------------- solve ----------------
     for f in prior_factors + imu_factors:
@@ -612,18 +626,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     for row in rel_factors:
         graph.add(row[1])
     err0 = graph.error(values)
-    t1 = time.perf_counter()
+    t1 = _clock()
     if gcfg.solver == "lm":
-        lmp = gtsam.LevenbergMarquardtParams()
-        lmp.setMaxIterations(gcfg.max_iterations)
-        lmp.setRelativeErrorTol(gcfg.relative_tolerance)
-        lmp.setAbsoluteErrorTol(1e-9)
-        opt = gtsam.LevenbergMarquardtOptimizer(graph, values, lmp)
         try:
-            result = opt.optimize()
+            lm = levenberg_marquardt(
+                graph, values, max_iterations=gcfg.max_iterations, relative_tolerance=gcfg.relative_tolerance
+            )
         except RuntimeError as exc:
             raise EstimationError(f"run_graph: Levenberg-Marquardt failed ({exc})") from None
-        iters = int(opt.iterations())
+        result, iters = lm.values, lm.iterations
         isam = None
     else:
         result, isam, iters = _isam2(
@@ -637,12 +648,12 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             use_db,
             len(src_names) if use_scale else 0,
         )
-    t_solve = time.perf_counter() - t1
+    t_solve = _since(t1)
     err1 = graph.error(result)
     _, peak = tracemalloc.get_traced_memory()
 
     # ---------------- marginals ----------------
-    t2 = time.perf_counter()
+    t2 = _clock()
     pos = np.empty((K, 3))
     vel = np.empty((K, 3))
     Rs = np.empty((K, 3, 3))
@@ -673,7 +684,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                 vcov[k] = mcov(V(k))
         except RuntimeError as exc:
             raise EstimationError(f"run_graph: marginal covariances failed ({exc})") from None
-    t_marg = time.perf_counter() - t2
+    t_marg = _since(t2)
 
     # ---------------- residual report ----------------
     reports: dict[str, FactorReport] = {}
@@ -721,7 +732,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         iterations=iters,
         error_initial=float(err0),
         error_final=float(err1),
-        timings_s={"init": t_init, "build": t_build, "solve": t_solve, "marginals": t_marg},
+        timings_s={
+            **{k: float(v[0]) for k, v in zip(_STAGES, (t_init, t_build, t_solve, t_marg), strict=True)},
+            **{f"{k}_cpu": float(v[1]) for k, v in zip(_STAGES, (t_init, t_build, t_solve, t_marg), strict=True)},
+        },
         solver=gcfg.solver,
         peak_memory_mb=peak / 2**20,
     )
