@@ -63,3 +63,16 @@ def test_consecutive_pairs_reuse_the_shared_scan_and_match_as_without():
     assert p4.pts_a is not p3.pts_b
     p5 = prepare_pair(b, a, cfg.model_copy(update={"cell_size_m": 0.08}), trajectory=other, cache=cache)
     assert p5.pts_a is not p4.pts_b
+
+
+def test_point_and_auto_matchers_chain_as_without():
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    (a, b), cfg, traj = _circle_pair_with_trajectory(d_s)
+    for method in ("points", "auto"):
+        c = cfg.model_copy(update={"matcher": method})
+        chain = make_matcher(c)
+        for x, y in ((a, b), (b, a), (a, b)):
+            m1, m2 = chain.match_scans(x, y, trajectory=traj), make_matcher(c).match_scans(x, y, trajectory=traj)
+            _same(m1, m2)
+            assert m1.method == m2.method and m1.tried == m2.tried
+        assert chain.match_scans(a, b, trajectory=traj)

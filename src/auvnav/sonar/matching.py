@@ -31,6 +31,7 @@ from .scanmatch import (
     CorrelationMatcher,
     PolarMatcher,
     PreparedPair,
+    ScanCache,
     ScanMatch,
     _fail,
     _floor_cov,
@@ -80,6 +81,7 @@ class PointMatcher:
 
     def __init__(self, config: SonarConfig) -> None:
         self.cfg = config
+        self.cache = ScanCache()  # consecutive pairs share a scan: its returns are extracted once
 
     def match_scans(
         self,
@@ -92,7 +94,9 @@ class PointMatcher:
     ) -> ScanMatch:
         if not a.same_geometry(b):
             return _fail(a, b, "scans have different geometry (settings changed)", self.name)
-        pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, points=True, grids=False)
+        pair = prepare_pair(
+            a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, points=True, grids=False, cache=self.cache
+        )
         return self.match(pair)
 
     def match(self, pair: PreparedPair) -> ScanMatch:
@@ -177,6 +181,7 @@ class AutoMatcher:
 
     def __init__(self, config: SonarConfig, first, second) -> None:
         self.cfg, self.first, self.second = config, first, second
+        self.cache = ScanCache()  # consecutive pairs share a scan: its products are formed once
 
     def match_scans(
         self,
@@ -190,7 +195,7 @@ class AutoMatcher:
         cfg = self.cfg
         if not a.same_geometry(b):
             return _fail(a, b, "scans have different geometry (settings changed)", "cartesian")
-        pair = prepare_pair(a, b, cfg, spec=spec, trajectory=trajectory, height=height, points=True)
+        pair = prepare_pair(a, b, cfg, spec=spec, trajectory=trajectory, height=height, points=True, cache=self.cache)
         m1 = self.first.match(pair)
         names = (self.first.name, self.second.name)
         why = ""
