@@ -269,8 +269,8 @@ class ScanCache:
     with the motion-compensated poses of its pings, its footprint mask and its bearings about its own head are
     the same in both pairs. They are reused only for the same scan object with the same mounting and trajectory
     objects (identity: a trajectory or scan is not expected to change in place) and the same grid, slant height
-    and products; anything else computes afresh. One entry, replaced as a whole (threads sharing a matcher at
-    worst miss it).
+    and products; anything else computes afresh. One entry, replaced as a whole, and what a matcher adds to a
+    scan's products is set in one assignment each (threads sharing a matcher at worst miss or repeat work).
     """
 
     def __init__(self) -> None:
@@ -444,10 +444,10 @@ class _Correlator:
         n, cell, prior = self.n, self.cell, self.pair.prior
         prod_a, prod_b = self.pair.products
         for prod, wedges, pts in ((prod_a, self.pair.wedges_a, self.pts_a), (prod_b, self.pair.wedges_b, self.pts_b)):
-            if "mask" not in prod:  # the scan's own: kept for its other pair
-                prod["mask"] = _erode(fill_footprint(*wedges, n=n, cell=cell))
-                prod["in_own"] = in_mask(prod["mask"], pts[0], pts[1], cell)
-        ma, mb = prod_a["mask"], prod_b["mask"]
+            if "footprint" not in prod:  # the scan's own: kept for its other pair (one entry, set at once)
+                mask = _erode(fill_footprint(*wedges, n=n, cell=cell))
+                prod["footprint"] = (mask, in_mask(mask, pts[0], pts[1], cell))
+        (ma, own_a), (mb, own_b) = prod_a["footprint"], prod_b["footprint"]
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
         xa, ya, wa = self.pts_a
         xb, yb, wb = self.pts_b
@@ -458,8 +458,8 @@ class _Correlator:
             np.ascontiguousarray(mb), np.ascontiguousarray(xa, np.float64), np.ascontiguousarray(ya, np.float64),
             cp, sp, float(prior[0]), float(prior[1]), cell,
         )  # fmt: skip
-        keep_a = prod_a["in_own"] & in_b
-        keep_b = prod_b["in_own"] & in_mask(ma, xb_a, yb_a, cell)
+        keep_a = own_a & in_b
+        keep_b = own_b & in_mask(ma, xb_a, yb_a, cell)
         if not keep_a.any() or not keep_b.any():
             return "the two scans' footprints do not overlap at the prior motion"
         self.keep_a, self.keep_b = keep_a, keep_b
