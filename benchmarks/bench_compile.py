@@ -1,4 +1,4 @@
-"""First-run compile time of the fusion kernels on a fresh numba cache, for three sensor combinations in a row.
+"""First-run compile time of the fusion kernels on a fresh numba cache, for four sensor combinations in a row.
 
 Each combination runs in a new Python process with ``NUMBA_CACHE_DIR`` pointing at one fresh folder: the first
 process pays the compilation, the next ones show whether another combination compiles again (before issue 14,
@@ -7,7 +7,11 @@ load + run) and of a second identical call in the same process (the run alone).
 
     python benchmarks/bench_compile.py [--duration 60] [--separate]
 
+    python benchmarks/bench_compile.py --kernels
+
 ``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
+``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`) on a fresh cache
+and prints the seconds of each compiled function, from numba's event API (``numba.core.event``).
 """
 
 from __future__ import annotations
@@ -48,6 +52,38 @@ for _ in range(2):
 print(json.dumps(out))
 """
 
+KERNELS = r"""
+import json, resource, sys, time
+from collections import defaultdict
+from numba.core import event
+
+class Times(event.Listener):
+    # exclusive seconds per compiled function (nested compiles of callees subtracted), numba's event API
+    def __init__(self):
+        self.stack, self.excl, self.n = [], defaultdict(float), defaultdict(int)
+    def on_start(self, ev):
+        f = ev.data["dispatcher"].py_func
+        self.stack.append([f"{f.__module__}.{f.__qualname__}", time.perf_counter(), 0.0])
+    def on_end(self, ev):
+        name, t0, child = self.stack.pop()
+        dt = time.perf_counter() - t0
+        self.excl[name] += dt - child
+        self.n[name] += 1
+        if self.stack:
+            self.stack[-1][2] += dt
+
+times = Times()
+event.register("numba:compile", times)
+from auvnav.fusion.warmup import warm_fusion_kernels
+t0 = time.perf_counter()
+warm_fusion_kernels()
+wall = time.perf_counter() - t0
+ru = resource.getrusage(resource.RUSAGE_SELF)
+top = sorted(times.excl.items(), key=lambda kv: -kv[1])
+print(json.dumps({"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "compile": sum(times.excl.values()),
+                  "top": [(k, v, times.n[k]) for k, v in top[:12]]}))
+"""
+
 COMBOS = (
     ("imu+dvl+depth+heading", ["imu", "dvl", "depth", "heading"], False, False, None),
     ("imu+attitude+position, smoothed", ["imu", "attitude", "position"], True, False, None),
@@ -68,7 +104,25 @@ def main() -> None:
     ap.add_argument(
         "--separate", action="store_true", help="a fresh cache for every combination (each one a user's first run)"
     )
+    ap.add_argument(
+        "--kernels",
+        action="store_true",
+        help="instead: compile the fusion warm-up on a fresh cache and print the seconds per compiled function",
+    )
     a = ap.parse_args()
+    if a.kernels:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="auvnav-numba-"))
+        r = subprocess.run([sys.executable, "-c", KERNELS], env=env, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise SystemExit(r.stderr)
+        res = json.loads(r.stdout.strip().splitlines()[-1])
+        print(
+            f"fusion warm-up on a fresh cache: wall {res['wall']:.1f} s, process CPU {res['cpu']:.1f} s, "
+            f"in numba's compile events {res['compile']:.1f} s; the largest (exclusive of nested compiles):"
+        )
+        for name, sec, n in res["top"]:
+            print(f"  {sec:7.2f} s  {name}" + (f"  ({n} compiles)" if n > 1 else ""))
+        return
     cache = tempfile.mkdtemp(prefix="auvnav-numba-")
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
     print(f"fresh numba cache: {cache}" + (" (a new one per combination)" if a.separate else ""))
