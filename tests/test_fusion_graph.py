@@ -282,3 +282,44 @@ def test_pose_graph_without_imu():
     nees = np.einsum("ni,nij,nj->n", d, np.linalg.inv(tr.pos_cov_n[:, :2, :2]), d)
     assert 0.1 < np.mean(nees) < 3 * 2.0
     assert res.report.solver.startswith("lm (pose graph)")
+
+
+def test_python_levenberg_marquardt_matches_gtsam_optimizer():
+    """The Python-driven LM (``_solve``) reaches GTSAM's own LM solution on a nonlinear Pose2 loop with custom
+    factors (range measurements), from a perturbed start."""
+    from auvnav.fusion.graph._solve import levenberg_marquardt
+
+    rng = np.random.default_rng(3)
+    n = 12
+    truth = [gtsam.Pose2(5 * np.cos(2 * np.pi * k / n), 5 * np.sin(2 * np.pi * k / n), 2 * np.pi * k / n + np.pi / 2)
+             for k in range(n)]  # fmt: skip
+    g = gtsam.NonlinearFactorGraph()
+    g.add(gtsam.PriorFactorPose2(0, truth[0], gtsam.noiseModel.Isotropic.Sigma(3, 0.01)))
+    odo = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1, 0.1, 0.05]))
+    for k in range(n):
+        d = truth[k].between(truth[(k + 1) % n])
+        g.add(gtsam.BetweenFactorPose2(k, (k + 1) % n, d, odo))
+
+    def rng_factor(k, z):
+        def err(this, values, H):
+            p = values.atPose2(k).translation()
+            r = float(np.hypot(*p))
+            if H is not None:
+                R = values.atPose2(k).rotation().matrix()
+                H[0] = np.concatenate([(p / r) @ R, [0.0]])[None, :]
+            return np.array([r - z])
+
+        return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(1, 0.05), [k], err)
+
+    for k in range(n):
+        g.add(rng_factor(k, 5.0 + rng.normal(0, 0.05)))
+    v = gtsam.Values()
+    for k, p in enumerate(truth):
+        v.insert(k, p.compose(gtsam.Pose2(*rng.normal(0, [0.5, 0.5, 0.2]))))
+    ours = levenberg_marquardt(g, v, max_iterations=100, relative_tolerance=1e-12)
+    peer = gtsam.LevenbergMarquardtOptimizer(g, v, gtsam.LevenbergMarquardtParams()).optimize()
+    assert ours.converged and ours.error_final < 1e-2 * ours.error_initial
+    assert ours.error_final <= g.error(peer) * (1 + 1e-6)
+    for k in range(n):
+        np.testing.assert_allclose(ours.values.atPose2(k).translation(), peer.atPose2(k).translation(), atol=1e-5)
+        assert abs(ours.values.atPose2(k).theta() - peer.atPose2(k).theta()) < 1e-6
