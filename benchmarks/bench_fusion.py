@@ -1,15 +1,22 @@
 """Benchmark: IMU samples per second through the fusion filter (DVL + depth + heading updates), against pyins'
 ``run_feedback_filter`` timed in the same run on the same data, plus the accuracy of both over the common window;
-and (``--accuracy``) the final-drift table of the simulated pool missions (paper Section IV) over several seeds.
+and (``--accuracy``) the final-drift table of the simulated pool missions (paper Section IV) over several seeds,
+followed by their Monte-Carlo consistency (``--consistency`` alone: only that part).
 
     python benchmarks/bench_fusion.py [--duration 3600] [--rate 200] [--pyins-seconds 60] [--seed 0]
     python benchmarks/bench_fusion.py --accuracy [--duration 600] [--seeds 0-9] [--camera-fps 2]
+    python benchmarks/bench_fusion.py --consistency [--duration 600] [--seeds 0-9] [--scheduler tcp://HOST:8786]
     python benchmarks/bench_fusion.py --marina [--data ../shared/data/stpere_marina]
 
 The data come from the auvnav simulator (pool scenario, tactical IMU, sonar and camera off). pyins works on a
 WGS-84 Earth, so its run gets the data placed at 42 N and measurement times snapped to IMU samples (it only
 uses a measurement at an IMU time); its depth and heading updates are the small ``Measurement`` classes below
 (pyins 1.0 has body/NED velocity and position only). pyins is a test-only dependency: imported here only.
+
+The consistency part is two calls of :func:`auvnav.campaign.run_montecarlo` (the engine of ``auvnav
+montecarlo``), one with the INS, DVL, depth and compass, one with every sensor (sonar and camera with their loop
+closures), each run's filter started from the truth plus a draw of its initial covariance (``start="perturbed"``),
+on the local executor or, with ``--scheduler``, a Dask cluster's workers.
 """
 
 from __future__ import annotations
@@ -133,32 +140,6 @@ def _run_pyins(b, lat0: float = 42.0, lon0: float = 3.0):
     return el, traj.index.to_numpy(), np.stack([n, e, d], axis=1)
 
 
-def _perturbed_start(b, cfg, rng):
-    """The truth's first state perturbed by a draw of the filter's initial covariance (Monte-Carlo NEES)."""
-    from scipy.spatial.transform import Rotation
-
-    from auvnav.fusion import InitialState
-    from auvnav.geometry import interp_rotations, interp_vectors
-
-    tr = b.truth
-    t0 = float(b.imu.t[0])
-    sa = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
-    return InitialState(
-        t0,
-        interp_vectors(tr.t, tr.pos_n, [t0])[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
-        interp_vectors(tr.t, tr.vel_n, [t0])[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
-        Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
-        "perturbed truth",
-    )
-
-
-def _nees(traj, tr, tq):
-    """NEES at ``tq`` of position (3 dof), velocity (3), roll/pitch (2) and yaw (1): array (T, 4)."""
-    from auvnav.eval import state_nees
-
-    return state_nees(traj.at(tq) if hasattr(traj, "at") else traj, tr)
-
-
 def _true_rows(rm, tr):
     """The truth's motion ``(dx, dy, dyaw)`` over the rows' ``(t0, t1)``, in the level heading frame at ``t0``."""
     from auvnav.geometry import se2_between
@@ -186,21 +167,25 @@ def _synthetic(rel, tr, rng):
     return out
 
 
+def _fusion_config(plain: bool):
+    from auvnav.fusion import FusionConfig
+
+    # the simulator's compass has a heading-dependent deviation and its gyros a scale error: the matched model
+    # carries them as states (--plain-model: the default configuration, which follows mission.toml)
+    return FusionConfig() if plain else FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+
+
 def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: str | None = None) -> None:
     """Final horizontal error (% of distance) of every estimator, per seed, and the medians; relative-motion NIS per
-    source; Monte-Carlo NEES (filter started from a perturbed truth) with the fraction of epochs inside the 95 %
-    chi-square bounds; the same relative rows made consistent (truth + a draw of their covariance)."""
-    from scipy.stats import chi2
-
+    source; the same relative rows made consistent (truth + a draw of their covariance). The Monte-Carlo NEES
+    follows from :func:`_consistency`."""
     from auvnav.config import AuvnavConfig
-    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.fusion import run_filter
     from auvnav.geometry import interp_vectors
     from auvnav.pipeline import run_mission
     from auvnav.sim import make_sim_config, simulate
 
-    # the simulator's compass has a heading-dependent deviation and its gyros a scale error: the matched model
-    # carries them as states (--plain-model: the default configuration)
-    fcfg = FusionConfig() if plain else FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    fcfg = _fusion_config(plain)
     acfg = AuvnavConfig(fusion=fcfg)
     # the same without the loop closures (odometry rows only): the paper's consecutive-pair measurements
     acfg_odo = AuvnavConfig(fusion=fcfg, vision={"loop_closure": False}, sonar={"loop_closure": False})
@@ -223,7 +208,6 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
     synth = np.full((len(seeds), 2), np.nan)
     extra = []
     nis_all: dict[str, list[np.ndarray]] = {}
-    nees = {"base": [], "relative": []}
     fs = {"dvl", "depth", "heading"}
     for i, seed in enumerate(seeds):
         b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
@@ -245,13 +229,6 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
             if k in fr.nis:
                 nis_all.setdefault(k, []).append(fr.nis[k])
         rng = np.random.default_rng(1000 + seed)
-        tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
-        r0 = run_filter(b, fcfg, sensors=fs, initial=_perturbed_start(b, fcfg, rng))
-        r1 = run_filter(
-            b, fcfg, sensors=fs | set(rel), relative=list(rel.values()), initial=_perturbed_start(b, fcfg, rng)
-        )
-        nees["base"].append(_nees(r0, tr, tq))
-        nees["relative"].append(_nees(r1, tr, tq))
         rs = run_filter(b, fcfg, sensors=fs | set(rel), relative=_synthetic(rel, tr, rng))
         r0s = run_filter(b, fcfg, sensors=fs)
         for j, r in enumerate((r0s, rs)):
@@ -284,8 +261,6 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
             table=table,
             ate=ate,
             synth=synth,
-            nees_base=np.stack(nees["base"]),
-            nees_relative=np.stack(nees["relative"]),
             **{f"nis_{k}": np.concatenate(v) for k, v in nis_all.items()},
         )
     print()
@@ -318,18 +293,94 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
         print(
             f"relative NIS {k} (3 dof): mean {a.mean():.2f}, median {np.median(a):.2f} (chi2 median 2.37), n {a.size}"
         )
-    M = len(seeds)
-    for key, label in (("base", "INS+DVL+depth+compass"), ("relative", "+ sonar + camera")):
-        avg = np.mean(np.stack(nees[key]), axis=0)
-        parts = []
-        for j, (name, dof) in enumerate((("position", 3), ("velocity", 3), ("roll/pitch", 2), ("yaw", 1))):
-            lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
-            inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
-            parts.append(f"{name} ({dof} dof) mean {avg[:, j].mean():.2f}, {inside:.0f} % of epochs inside")
-        print(f"NEES {label}, {M} seeds: " + "; ".join(parts))
     print()
     for line in extra:
         print(line)
+
+
+def _consistency(
+    duration: float,
+    seeds: list[int],
+    fps: float,
+    plain: bool,
+    scheduler: str | None,
+    workers: int,
+    out: str | None,
+    save: str | None = None,
+) -> None:
+    """Monte-Carlo NEES consistency of the fused and smoothed estimates over the seeds, by
+    :func:`auvnav.campaign.run_montecarlo` (module docstring): per state the mean of the run-averaged NEES and the
+    share of epochs inside its two-sided 95 % chi-square bounds, with the runs' median ATE and final drift."""
+    import tempfile
+    from pathlib import Path
+
+    from auvnav.campaign import run_montecarlo
+    from auvnav.config import AuvnavConfig
+
+    cfg = AuvnavConfig(
+        fusion=_fusion_config(plain),
+        sim={"camera": {"fps": fps}},
+        run={"figures": False, "baselines": False},
+        eval={"align": "none"},
+    )
+    base = ("imu", "dvl", "depth", "heading")
+    sets = (("INS+DVL+depth+compass", base), ("+ sonar + camera with loop closures", None))
+    studies = {}
+    with tempfile.TemporaryDirectory(prefix="bench_fusion_mc_") as tmp:
+        root = Path(out) if out else Path(tmp)
+        for k, (label, sensors) in enumerate(sets):
+            t0 = time.perf_counter()
+            mc = run_montecarlo(
+                len(seeds),
+                root / f"study-{k}",
+                scenario="pool",
+                seeds=seeds,
+                duration_s=duration,
+                config=cfg,
+                sensors=sensors,
+                scheduler=scheduler,
+                workers=workers,
+                step_s=2.0,
+                start="perturbed",
+                overwrite=True,
+            )
+            studies[label] = mc
+            ex = mc.executor
+            print(
+                f"run_montecarlo {label}: {len(mc.seeds)} runs of {duration:.0f} s on {ex['kind']} "
+                f"({ex['workers']} workers) in {time.perf_counter() - t0:.1f} s"
+                + (f"; failed {mc.failed}" if mc.failed else ""),
+                flush=True,
+            )
+    print()
+    print(
+        "| estimate | position (3 dof) | velocity (3 dof) | roll/pitch (2 dof) | yaw (1 dof) | median ATE (m) "
+        "| median final drift (% of distance) | runs |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for label, mc in studies.items():
+        for est, states in mc.consistency.items():
+            cells = [f"{v['mean']:.2f}, {100 * v['inside']:.0f} %" for v in states.values()]
+            ate = [r["metrics"][est]["ate_m"] for r in mc.runs if est in r["metrics"]]
+            drift = [r["metrics"][est]["final_drift_pct"] for r in mc.runs if est in r["metrics"]]
+            name = label if est == "fused" else "  smoothed"
+            print(
+                f"| {name.strip()} | " + " | ".join(cells) + f" | {np.median(ate):.3f} | {np.median(drift):.4f} | "
+                f"{len(mc.seeds)} |"
+            )
+    m = len(next(iter(studies.values())).seeds)
+    b = next(iter(next(iter(studies.values())).consistency.values()))
+    print(
+        f"(mean of the {m}-run average NEES over the epochs every 2 s from 1 s, % of epochs inside the 95 % bounds: "
+        + ", ".join(f"{k} {v['bounds'][0]:.2f}-{v['bounds'][1]:.2f}" for k, v in b.items())
+        + "; ATE 3-D RMS, unaligned)"
+    )
+    if save:
+        np.savez(
+            save,
+            seeds=np.array(seeds),
+            **{f"nees_{k}_{est}": v for k, mc in enumerate(studies.values()) for est, v in mc.nees.items()},
+        )
 
 
 def _marina(path: str) -> None:
@@ -393,19 +444,25 @@ def main() -> None:
         "--plain-model", action="store_true", help="accuracy with the default filter configuration (no extra states)"
     )
     ap.add_argument("--save", default=None, help="also write the accuracy arrays to this .npz file")
+    ap.add_argument("--consistency", action="store_true", help="only the Monte-Carlo consistency part of --accuracy")
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler of the Monte-Carlo runs, e.g. tcp://HOST:8786")
+    ap.add_argument("--workers", type=int, default=0, help="local processes of the Monte-Carlo runs (0: per core)")
+    ap.add_argument("--mc-out", default=None, help="keep the Monte-Carlo studies in this folder (default: a temporary)")
     ap.add_argument("--marina", action="store_true", help="run the St Pere marina comparison")
     ap.add_argument("--data", default="../shared/data/stpere_marina", help="St Pere marina folder")
     args = ap.parse_args()
     if args.marina:
         _marina(args.data)
         return
-    if args.accuracy:
-        _accuracy(
-            args.duration if args.duration != 3600.0 else 600.0,
-            _seeds(args.seeds),
-            args.camera_fps,
-            args.plain_model,
-            args.save,
+    if args.accuracy or args.consistency:
+        duration = args.duration if args.duration != 3600.0 else 600.0
+        seeds = _seeds(args.seeds)
+        if args.accuracy:
+            _accuracy(duration, seeds, args.camera_fps, args.plain_model, args.save)
+            print()
+        save = args.save and (args.save[:-4] if args.save.endswith(".npz") else args.save) + "_nees.npz"
+        _consistency(
+            duration, seeds, args.camera_fps, args.plain_model, args.scheduler, args.workers, args.mc_out, save
         )
         return
 

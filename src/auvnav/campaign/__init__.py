@@ -13,7 +13,9 @@ task elsewhere.
 ``run_montecarlo(runs, out, *, scenario="pool", seeds=None, duration_s=None, config=None, sensors=None, ...)``
     ``auvnav montecarlo``: simulate and run one mission per seed; NEES consistency over the runs (the share of
     epochs whose run-averaged NEES lies inside the two-sided 95 % chi-square bounds, per state), ATE and drift
-    distributions, NIS per sensor, with figures.
+    distributions, NIS per sensor, with figures. ``start="perturbed"`` starts each run's filter from the truth plus
+    a draw of its initial covariance (``montecarlo.perturbed_start``); ``benchmarks/bench_fusion.py --consistency``
+    is two such studies.
 """
 
 from __future__ import annotations
