@@ -76,7 +76,8 @@ def _update(P, H, r, Rm, thr, gate):
         nis += y[i] * y[i]
     if gate and nis > thr:
         return ST_GATE, nis, np.zeros(n), P
-    K = np.linalg.solve(S, PHt.T).T.copy()
+    # a C-contiguous right-hand side: the same solve specialisation as the smoother's (one compile, same values)
+    K = np.linalg.solve(S, np.ascontiguousarray(PHt.T)).T.copy()
     # Joseph form (I - KH) P (I - KH)^T + K R K^T, evaluated in factors of n x m so that it costs O(n^2 m), not
     # O(n^3) (the state grows with the clones that loop closures keep alive):
     #   (I - KH) P = P - K PHt^T;  (I - KH) P H^T = PHt - K (S - R);  then subtract that times K^T
@@ -746,7 +747,7 @@ def filter_loop(
     cl_p = np.zeros((nclone_max, 3))
     cl_R = np.zeros((nclone_max, 3, 3))
     cl_left = clone_uses.copy()
-    nc = 0
+    nc = np.int64(0)  # not the literal 0: numba would compile the callees taking nc for that type too
     Phi = np.eye(NB)
     E = ev_epoch.shape[0]
     ie = 0
@@ -872,7 +873,7 @@ def filter_loop(
                 H, rr, Rm, mth = _ev_pos(P, pos_z[j], pos_cov[j], pos_m[j], p, R, r_pos)
             elif typ == EV_REL:
                 cid = rel_clone[j]
-                slot = -1
+                slot = np.int64(-1)  # (not a literal, as nc)
                 for q in range(nc):
                     if cl_id[q] == cid:
                         slot = q
