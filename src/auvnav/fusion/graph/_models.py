@@ -21,9 +21,18 @@ import math
 import numpy as np
 from numba import njit
 
+from ...sensors.position import position_model
 from .._kernel import _skew, _wrap  # the filter's own compiled helpers (one copy of each)
 
-__all__ = ["KERNEL_CAUCHY", "KERNEL_HUBER", "KERNEL_NONE", "aiding_eval", "kernel_weight", "relative_eval"]
+__all__ = [
+    "KERNEL_CAUCHY",
+    "KERNEL_HUBER",
+    "KERNEL_NONE",
+    "aiding_eval",
+    "kernel_weight",
+    "position_eval",
+    "relative_eval",
+]
 
 KERNEL_NONE, KERNEL_HUBER, KERNEL_CAUCHY = 0, 1, 2
 BLOCK_DVL, BLOCK_DEPTH, BLOCK_HEADING, BLOCK_ATT = 0, 1, 2, 3
@@ -402,3 +411,26 @@ def relative_eval(Ra, pa, va, Rb, pb, vb, scale, g, tau_a, dR_a, dp_a, tau_b, dR
         np.ascontiguousarray(Jb[:, 6:9]),
         Js,
     )
+
+
+@njit(cache=True)
+def position_eval(Rk, pk, vk, ba, g, tau, dR, dp, Jpa, z, r_lev, m):
+    """Position fix at its own time, predicted from the keyframe through the IMU increments; not whitened.
+
+    ``h = p_t + R_t r`` with ``R_t = R_k dR`` and ``p_t = p_k + v_k tau + g tau^2 / 2 + R_k (dp + J_pa b_a)``
+    (:func:`auvnav.sensors.position.position_model` at the predicted state, ``r`` the transponder/antenna lever
+    arm in ``b``); returns the residual ``h[:m] - z[:m]`` (``m`` = 3, or 2 for a horizontal-only fix) and its
+    Jacobians on the keyframe pose (m, 6), velocity (m, 3) and bias (m, 6: accelerometer, then gyro, zero).
+    """
+    dpp = dp + Jpa @ ba
+    Rt = Rk @ dR
+    pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dpp
+    h, Hp, Ha = position_model(pt, Rt, r_lev)
+    J = np.zeros((3, 15))
+    _chain(Rk, tau, dpp, np.zeros(3), Hp, np.zeros((3, 3)), Ha, np.zeros((3, 3)), Jpa, J, 0)
+    r = np.empty(m)
+    for i in range(m):
+        r[i] = h[i] - z[i]
+    Jb = np.zeros((m, 6))
+    Jb[:, 0:3] = J[:m, 9:12]
+    return r, np.ascontiguousarray(J[:m, 0:6]), np.ascontiguousarray(J[:m, 6:9]), Jb

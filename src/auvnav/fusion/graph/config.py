@@ -39,6 +39,10 @@ class GraphConfig(BaseModel):
         "cauchy", description="robust kernel of the loop closures (sources ending in '_loop')"
     )
     loop_kernel_k: float = Field(2.0, gt=0, description="kernel width of the loop closures, in sigmas")
+    position_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "cauchy", description="robust kernel of the position fixes (USBL, GPS, NavSatFix; one per fix)"
+    )
+    position_kernel_k: float = Field(3.0, gt=0, description="kernel width of the position fixes, in sigmas")
     downweight_below: float = Field(
         0.5,
         gt=0,

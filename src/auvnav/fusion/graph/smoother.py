@@ -15,13 +15,16 @@ Factors:
 * one factor per relative-motion row (sonar, camera odometry and loop closures), between the states at its two
   times predicted from their keyframes, with the row's covariance and a GTSAM robust noise model
   (``noiseModel.Robust`` with ``mEstimator.Huber`` / ``Cauchy``);
+* one factor per position fix (USBL, GPS; :func:`._models.position_eval`): the transponder/antenna position
+  ``p_t + R_t r`` predicted to the fix's own time from the keyframe at or before it (as the aids), the per-fix
+  covariance, a GTSAM robust noise model (``position_kernel``, Cauchy by default);
 * priors: initial pose, velocity and bias from the initial state and the ``init_*`` sigmas, deviation, depth offset
   and relative scales from the mission/filter settings.
 
-The linearisation point is the ESKF (aids only, no relative motions), interpolated at the keyframes; when the
-filter estimates a gyro scale factor (``estimate_gyro_scale``), its final value calibrates the gyro samples before
-preintegration (GTSAM's IMU factor has no scale states), and the graph does not re-estimate it. Not modelled in
-the graph: DVL scale and misalignment states, the compass offset state.
+The linearisation point is the ESKF (aids and position fixes, no relative motions), interpolated at the
+keyframes; when the filter estimates a gyro scale factor (``estimate_gyro_scale``), its final value calibrates the
+gyro samples before preintegration (GTSAM's IMU factor has no scale states), and the graph does not re-estimate
+it. Not modelled in the graph: DVL scale and misalignment states, the compass offset state.
 """
 
 from __future__ import annotations
@@ -110,7 +113,7 @@ class GraphReport:
     Attributes
     ----------
     factors : dict of str to FactorReport
-        Per sensor (``dvl``, ``depth``, ``heading``, ``attitude``) and relative-motion source.
+        Per sensor (``dvl``, ``depth``, ``heading``, ``attitude``, ``position``) and relative-motion source.
     downweighted : dict of str to int
         Measurements whose kernel weight is below ``GraphConfig.downweight_below``, per sensor/source.
     keyframes, variables, n_factors : int
@@ -253,7 +256,7 @@ def _imu_params(sg: float, sa: float, q_ba: float, q_bg: float, g_n: F64, om: F6
 
 def _initial_guess(bundle, cfg, use, init, tk):
     """ESKF (aids only) interpolated at the keyframes; free inertial navigation if the filter fails."""
-    sens = {s for s in use if s in {"dvl", "depth", "heading", "attitude", "zupt"}}
+    sens = {s for s in use if s in {"dvl", "depth", "heading", "attitude", "position", "zupt"}}
     res = run_filter(bundle, cfg, sensors=sens, initial=init, name="graph-init")
     tr = res.trajectory
     p = interp_vectors(tr.t, tr.pos_n, tk, extrapolate=True)
@@ -427,6 +430,18 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     else:
         q_t, q_z, q_sig = np.zeros(0), np.zeros((0, 2)), 1.0
     Iq = inc(q_t)
+    # position fixes (USBL, GPS): each at its own time, predicted from the keyframe at or before it
+    fix = bundle.position if "position" in use else None
+    if fix is not None:
+        fi = np.flatnonzero(inside(fix.t))
+        f_t = fix.t[fi]
+        f_z = np.where(np.isfinite(fix.pos_n[fi]), fix.pos_n[fi], 0.0)
+        f_cov = np.asarray(fix.cov_n[fi], np.float64) * cfg.position_sigma_scale**2
+        f_m = np.where(fix.horizontal_only[fi], 2, 3)
+        r_fix = np.asarray(meta.position.mount.r_b if meta.position is not None else np.zeros(3), np.float64)
+    else:
+        f_t, f_z, f_cov, f_m, r_fix = np.zeros(0), empty3, np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(3)
+    If = inc(f_t)
 
     # ---------------- graph ----------------
     graph = gtsam.NonlinearFactorGraph()
@@ -616,6 +631,27 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             rel_factors.append(
                 (kb, gtsam.CustomFactor(noise, keys, rerr), src, rt0, rt1, np.linalg.inv(cov), kname, kwid)
             )
+    pos_factors = []  # (k, factor, t, W, dof)
+    pkind = gcfg.position_kernel
+    for j in range(f_t.size):
+        kf, mf = int(If.k[j]), int(f_m[j])
+        cf = np.ascontiguousarray(f_cov[j, :mf, :mf])
+        consts = (float(If.tau[j]), If.dR[j].copy(), If.dp[j].copy(), If.J_pa[j].copy(), f_z[j].copy())
+
+        def ferr(this, values, H, kf=kf, mf=mf, consts=consts):
+            pose = values.atPose3(X(kf))
+            r, Jx, Jv, Jb = M.position_eval(
+                pose.rotation().matrix(), pose.translation(), values.atVector(V(kf)),
+                values.atConstantBias(B(kf)).accelerometer(), g_c, consts[0], consts[1], consts[2], consts[3],
+                consts[4], r_fix, mf,
+            )  # fmt: skip
+            if H is not None:
+                H[0], H[1], H[2] = Jx, Jv, Jb
+            return r
+
+        noise = _kernel(pkind, gcfg.position_kernel_k, cf)
+        fac = gtsam.CustomFactor(noise, [X(kf), V(kf), B(kf)], ferr)
+        pos_factors.append((kf, fac, float(f_t[j]), np.linalg.inv(cf), mf))
     t_build = _since(tic) - t_init
 
     # ---------------- solve ----------------
@@ -623,7 +659,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         graph.add(f)
     for _, f, _ in aiding:
         graph.add(f)
-    for row in rel_factors:
+    for row in rel_factors + pos_factors:
         graph.add(row[1])
     err0 = graph.error(values)
     t1 = _clock()
@@ -643,7 +679,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             prior_factors,
             imu_factors,
             aiding,
-            rel_factors,
+            rel_factors + pos_factors,
             use_dev,
             use_db,
             len(src_names) if use_scale else 0,
@@ -721,6 +757,17 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     for s, a in racc.items():
         reports[s] = FactorReport(
             np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4])
+        )
+    if pos_factors:
+        fr = [f.unwhitenedError(result) for _, f, _, _, _ in pos_factors]
+        fn = np.array(
+            [math.sqrt(max(float(r @ W @ r), 0.0)) for r, (_, _, _, W, _) in zip(fr, pos_factors, strict=True)]
+        )
+        reports["position"] = FactorReport(
+            np.array([row[2] for row in pos_factors]),
+            fn,
+            np.array([row[4] for row in pos_factors], np.int64),
+            np.array([M.kernel_weight(s, _KERNELS[pkind], gcfg.position_kernel_k) for s in fn]),
         )
     down = {s: int(rep.downweighted(gcfg.downweight_below).sum()) for s, rep in reports.items()}
     report = GraphReport(
