@@ -154,3 +154,26 @@ def test_usbl_fixes_improve_the_graph_on_a_simulated_mission():
     rep = with_fixes.report.factors["position"]
     np.testing.assert_array_equal(rep.downweighted(gc.downweight_below), outlier)
     assert "position" not in without.report.factors
+    d = with_fixes.diagnostics["position"]
+    assert d.accepted + d.rejected == len(b.position) and d.rejected == int(outlier.sum())
+
+
+@pytest.mark.slow
+def test_isam2_with_fixes_matches_batch(short_mission):
+    """iSAM2 (one update per keyframe, the fix factors with their keyframe) ends at the batch solution, with the
+    same kernel weights (the planted outlier included)."""
+    b = short_mission
+    rng = np.random.default_rng(2)
+    lever = (0.0, 0.0, -0.3)
+    t = np.arange(0.5, 9.6, 1.0)
+    z = _transponder(b, t, lever) + rng.normal(0, 0.1, (t.size, 3))
+    z[4] += np.array([4.0, -3.0, 0.5])
+    bb = _with_fixes(b, t, z, np.tile(np.eye(3) * 0.1**2, (t.size, 1, 1)), lever)
+    cfg = FusionConfig(init_pos_sigma_m=10.0)
+    lm = run_graph(bb, cfg, sensors=SENSORS, graph=GraphConfig(keyframe_s=2.0))
+    inc = run_graph(bb, cfg, sensors=SENSORS, graph=GraphConfig(keyframe_s=2.0, solver="isam2"))
+    np.testing.assert_allclose(inc.trajectory.pos_n, lm.trajectory.pos_n, atol=2e-3)
+    np.testing.assert_allclose(inc.trajectory.pos_cov_n, lm.trajectory.pos_cov_n, rtol=0.05, atol=1e-5)
+    w_lm, w_inc = lm.report.factors["position"].weight, inc.report.factors["position"].weight
+    np.testing.assert_allclose(w_inc, w_lm, atol=0.01)
+    assert w_inc[4] < 0.01
