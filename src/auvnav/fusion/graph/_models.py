@@ -21,6 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ...sensors._so3 import yaw_jacobian as _yaw_jac  # the one compiled copy (filter and graph)
 from ...sensors.position import position_model
 from .._kernel import _skew, _wrap  # the filter's own compiled helpers (one copy of each)
 
@@ -36,18 +37,6 @@ __all__ = [
 
 KERNEL_NONE, KERNEL_HUBER, KERNEL_CAUCHY = 0, 1, 2
 BLOCK_DVL, BLOCK_DEPTH, BLOCK_HEADING, BLOCK_ATT = 0, 1, 2, 3
-
-
-@njit(cache=True)
-def _yaw_jac(R):
-    psi = math.atan2(R[1, 0], R[0, 0])
-    s = min(1.0, max(-1.0, -R[2, 0]))
-    t = math.tan(math.asin(s))
-    out = np.empty(3)
-    out[0] = t * math.cos(psi)
-    out[1] = t * math.sin(psi)
-    out[2] = 1.0
-    return out
 
 
 @njit(cache=True)
