@@ -177,3 +177,54 @@ def test_isam2_with_fixes_matches_batch(short_mission):
     w_lm, w_inc = lm.report.factors["position"].weight, inc.report.factors["position"].weight
     np.testing.assert_allclose(w_inc, w_lm, atol=0.01)
     assert w_inc[4] < 0.01
+
+
+def test_pose_graph_fix_jacobian_matches_central_differences():
+    """No-IMU pose graph: the horizontal fix residual ``(x, y) + R(theta) u - z`` on Pose2's chart."""
+    import gtsam
+
+    from auvnav.fusion.graph.pose_graph import fix_residual
+
+    u, z = np.array([0.4, -0.7]), np.array([3.0, -1.0])
+    pose = gtsam.Pose2(1.2, -0.4, 2.1)
+    r, H = fix_residual(pose.x(), pose.y(), pose.theta(), u, z)
+    eps = 1e-6
+    Hn = np.zeros((2, 3))
+    for i in range(3):
+        d = np.zeros(3)
+        d[i] = eps
+        pp, pm = pose.retract(d), pose.retract(-d)
+        Hn[:, i] = (
+            fix_residual(pp.x(), pp.y(), pp.theta(), u, z)[0] - fix_residual(pm.x(), pm.y(), pm.theta(), u, z)[0]
+        ) / (2 * eps)
+    np.testing.assert_allclose(H, Hn, atol=1e-8)
+
+
+def test_pose_graph_with_fixes_without_imu():
+    """No IMU (DVL + compass dead reckoning over a pose graph), 60 s, horizontal fixes every 5 s at a lever arm,
+    one planted 5 m off: the path is closer to the truth than without the fixes, the outlier's weight is below
+    0.01 and the others are kept (weight > 0.4)."""
+    b = make_bundle(60.0, seed=5)
+    rng = np.random.default_rng(3)
+    lever = (0.5, 0.3, 0.0)  # no AHRS in this bundle: the pose graph takes the roll and pitch as 0
+    t = np.arange(2.0, 59.0, 5.0)
+    cov = np.tile(np.diag([0.1**2, 0.1**2, 0.0]), (t.size, 1, 1))
+    z = _transponder(b, t, lever) + rng.normal(0, 0.1, (t.size, 3))
+    z[:, 2] = np.nan
+    bad = 5
+    z[bad, :2] += np.array([-3.0, 4.0])
+    nb = dataclasses.replace(_with_fixes(b, t, z, cov, lever), imu=None)
+    cfg = FusionConfig(init_pos_sigma_m=1.0)
+    with_fixes = run_graph(nb, cfg)
+    without = run_graph(nb, cfg, sensors={"dvl", "depth", "heading"})
+
+    def rms(tr):
+        pt = interp_vectors(b.truth.t, b.truth.pos_n, tr.t)
+        return float(np.sqrt(np.mean(np.sum((tr.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+
+    rep = with_fixes.report.factors["position"]
+    assert rep.t.size == t.size and np.all(rep.dof == 2)
+    # the good fixes' residuals reach 3.1 sigma here (Cauchy at 3 sigma: weight 0.49), the outlier's about 50
+    assert rep.weight[bad] < 0.01 and np.all(np.delete(rep.weight, bad) > 0.4)
+    assert t[bad] in with_fixes.rejected_t["position"]
+    assert rms(with_fixes.trajectory) < 0.7 * rms(without.trajectory)  # 0.042 m against 0.078 m

@@ -9,7 +9,10 @@ horizontal displacement in ``n`` (a custom factor on the two positions, independ
 DVL white noise integrated over the interval and the heading noise's lateral effect averaged over the samples. An
 interval without DVL gets a weak zero-motion prior (``pose_graph_motion_sigma_m_s``; rows that overlap, e.g. frame
 ``i`` to ``i + 3``, would otherwise leave the chain in disconnected pieces). Each keyframe gets the compass (else
-AHRS) yaw interpolated at its time as a prior on the yaw alone. The down position is the depth sensor's, the roll
+AHRS) yaw interpolated at its time as a prior on the yaw alone. Each position fix inside the span is a keyframe
+of its own with a horizontal factor ``(x, y) + R(yaw) u = z[:2]`` (``u`` the lever arm levelled by the AHRS roll
+and pitch; :func:`fix_residual`), its covariance and the ``position_kernel`` (with Cauchy, a first solve under
+Huber brings the dead-reckoned start to the fixes). The down position is the depth sensor's, the roll
 and pitch the AHRS's (their sigmas in the covariance); no velocity is estimated. Relative-motion scale states are
 not estimated here.
 """
@@ -61,6 +64,34 @@ def _dr_factor(ka: int, kb: int, d_n: F64, cov: F64) -> gtsam.CustomFactor:
         return np.array([pb.x() - pa.x() - d_n[0], pb.y() - pa.y() - d_n[1]])
 
     return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), [ka, kb], err)
+
+
+def fix_residual(x: float, y: float, theta: float, u: F64, z: F64) -> tuple[F64, F64]:
+    """Horizontal position fix on a Pose2: ``r = (x, y) + R(theta) u - z`` and its Jacobian (2, 3) on Pose2's chart.
+
+    ``u`` is the horizontal part of the lever arm levelled by the roll and pitch (``(R_y(pitch) R_x(roll)
+    r_lever)[:2]``), so ``R(theta) u`` is the lever arm in ``n``. The chart moves the position by ``R(theta) dt``
+    and the yaw by ``dtheta``: ``dr/dt = R(theta)``, ``dr/dtheta = R(theta) [[0, -1], [1, 0]] u``.
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    R = np.array([[c, -s], [s, c]])
+    a = R @ u
+    r = np.array([x + a[0] - z[0], y + a[1] - z[1]])
+    H = np.zeros((2, 3))
+    H[:, :2] = R
+    H[:, 2] = (-a[1], a[0])
+    return r, H
+
+
+def _fix_factor(k: int, u: F64, z: F64, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    def err(this, values, H):
+        pk = values.atPose2(k)
+        r, J = fix_residual(pk.x(), pk.y(), pk.theta(), u, z)
+        if H is not None:
+            H[0] = J
+        return r
+
+    return gtsam.CustomFactor(noise, [k], err)
 
 
 def _dvl_n(bundle: MissionBundle) -> tuple[F64, F64, NDArray[np.bool_]]:
@@ -138,7 +169,11 @@ def run_pose_graph(
     n = max(1, int(math.ceil((tb - ta) / gcfg.keyframe_s - 1e-9)))
     # the keyframe grid only where dead reckoning links it; without a DVL, the relative motions' end points
     grid = np.linspace(ta, tb, n + 1) if dvl is not None else np.zeros(0)
-    T = np.unique(np.concatenate([grid, tt[: 2 * len(rows)] if rows else np.zeros(0)]))
+    # position fixes inside the span, each a keyframe of its own (so the fix is at its time, not the nearest grid)
+    fix = bundle.position if ("position" in use and bundle.position is not None) else None
+    fi = np.flatnonzero((fix.t >= ta) & (fix.t <= tb)) if fix is not None else np.zeros(0, np.int64)
+    f_t = np.asarray(fix.t[fi]) if fix is not None else np.zeros(0)
+    T = np.unique(np.concatenate([grid, tt[: 2 * len(rows)] if rows else np.zeros(0), f_t]))
     T = T[np.concatenate([[True], np.diff(T) > 1e-3])]
     K = T.size
 
@@ -202,7 +237,14 @@ def run_pose_graph(
         gap = np.concatenate([[0.0], np.diff(td)])
         for k in range(K - 1):
             i0, i1 = np.searchsorted(td, [T[k], T[k + 1]])
-            if i1 - i0 < 1 or T[k] < td[0] or T[k + 1] > td[-1] or gap[i0 : i1 + 1].max(initial=0) > 5 * dt_s:
+            # an interval shorter than a DVL period may hold no sample (a fix's keyframe next to a grid one): the
+            # displacement integral is interpolated across it
+            if (
+                (i1 - i0 < 1 and T[k + 1] - T[k] > dt_s)
+                or T[k] < td[0]
+                or T[k + 1] > td[-1]
+                or gap[i0 : i1 + 1].max(initial=0) > 5 * dt_s
+            ):
                 continue
             dn = np.interp(T[k + 1], td, cum) - np.interp(T[k], td, cum)
             de = np.interp(T[k + 1], td, cue) - np.interp(T[k], td, cue)
@@ -218,6 +260,23 @@ def run_pose_graph(
             step[k] = (dn, de)
             covered[k] = True
             n_dr += 1
+    fix_rows = []  # (key, levelled lever arm (2,), z (2,), covariance (2, 2), t)
+    if f_t.size:
+        r_lev = np.asarray(meta.position.mount.r_b if meta.position is not None else np.zeros(3), np.float64)
+        if bundle.attitude is not None:
+            rp_f = interp_vectors(bundle.attitude.t, bundle.attitude.rpy[:, :2], f_t, extrapolate=True)
+        else:
+            rp_f = np.zeros((f_t.size, 2))
+        lev = Rotation.from_euler("YX", np.column_stack([rp_f[:, 1], rp_f[:, 0]])).apply(r_lev)
+        f_cov = np.asarray(fix.cov_n[fi, :2, :2], np.float64) * cfg.position_sigma_scale**2
+        f_z = np.asarray(fix.pos_n[fi, :2], np.float64)
+        for j in range(f_t.size):
+            fix_rows.append((P(key_of(float(f_t[j]))), lev[j, :2].copy(), f_z[j].copy(),
+                             np.ascontiguousarray(f_cov[j]), float(f_t[j])))  # fmt: skip
+
+    def fix_factors(kname: str) -> list[gtsam.CustomFactor]:
+        return [_fix_factor(k, u, z, _kernel(kname, gcfg.position_kernel_k, c)) for k, u, z, c, _ in fix_rows]
+
     weak = 0
     for k in np.flatnonzero(~covered):
         dT = float(T[k + 1] - T[k])
@@ -242,8 +301,22 @@ def run_pose_graph(
         if yk is not None:
             cur = gtsam.Pose2(cur.x(), cur.y(), float(yk[k]))
         vals.insert(P(k), cur)
-    err0 = g.error(vals)
     t1 = time.perf_counter()
+    if fix_rows and gcfg.position_kernel == "cauchy":
+        # the start is dead reckoning, possibly many fix sigmas off: a first solve with the fixes under Huber
+        # (convex) brings the path to them, so that the Cauchy kernel then refuses only the outliers
+        g1 = gtsam.NonlinearFactorGraph(g)
+        for f in fix_factors("huber"):
+            g1.add(f)
+        try:
+            vals = levenberg_marquardt(g1, vals, max_iterations=gcfg.max_iterations,
+                                       relative_tolerance=gcfg.relative_tolerance).values  # fmt: skip
+        except RuntimeError as exc:
+            raise EstimationError(f"run_pose_graph: Levenberg-Marquardt failed ({exc})") from None
+    fix_f = fix_factors(gcfg.position_kernel)
+    for f in fix_f:
+        g.add(f)
+    err0 = g.error(vals)
     try:
         lm = levenberg_marquardt(
             g, vals, max_iterations=gcfg.max_iterations, relative_tolerance=gcfg.relative_tolerance
@@ -290,10 +363,24 @@ def run_pose_graph(
         a[2].append(3)
         a[3].append(M.kernel_weight(s_, {"none": 0, "huber": 1, "cauchy": 2}[kname], kwid))
         a[4].append(rt0)
+    if fix_f:
+        fn = []
+        for f, (_, _, _, c, _) in zip(fix_f, fix_rows, strict=True):
+            r = f.unwhitenedError(res)
+            fn.append(math.sqrt(max(float(r @ np.linalg.solve(c, r)), 0.0)))
+        kid = {"none": 0, "huber": 1, "cauchy": 2}[gcfg.position_kernel]
+        racc["position"] = [
+            [row[4] for row in fix_rows], fn, [2] * len(fn),
+            [M.kernel_weight(x, kid, gcfg.position_kernel_k) for x in fn], None,
+        ]  # fmt: skip
     reports = {
         s: FactorReport(
-            np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4])
-        )
+            np.asarray(a[0]),
+            np.asarray(a[1]),
+            np.asarray(a[2], np.int64),
+            np.asarray(a[3]),
+            None if a[4] is None else np.asarray(a[4]),
+        )  # fmt: skip
         for s, a in racc.items()
     }
     down = {s: int(r.downweighted(gcfg.downweight_below).sum()) for s, r in reports.items()}
@@ -325,6 +412,7 @@ def run_pose_graph(
         accepted={s: int(r.t.size - down[s]) for s, r in reports.items()},
         rejected=dict(down),
         reasons={s: ({"downweighted": down[s]} if down[s] else {}) for s in reports},
+        rejected_t={s: r.t[r.downweighted(gcfg.downweight_below)] for s, r in reports.items()},
         accel_bias_b=zeros,
         gyro_bias_b=zeros.copy(),
         initial=initial,
