@@ -191,7 +191,7 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
     acfg_odo = AuvnavConfig(fusion=fcfg, vision={"loop_closure": False}, sonar={"loop_closure": False})
     print(f"fusion model: {'default configuration' if plain else 'compass deviation + gyro scale states'}")
     base = ("imu", "dvl", "depth", "heading")
-    full_s = base + ("sonar", "camera")
+    full_s = base + ("altimeter", "sonar", "camera")  # the altimeter scales the camera motion
     cols = [
         ("INS+DVL+depth+compass", (base, "loops"), "fused"),
         ("  smoothed", (base, "loops"), "smoothed"),

@@ -68,7 +68,7 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
 
     fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
     acfg = AuvnavConfig(fusion=fcfg)
-    sens = ("imu", "dvl", "depth", "heading", "sonar", "camera")
+    sens = ("imu", "dvl", "depth", "heading", "altimeter", "sonar", "camera")  # the altimeter scales the camera
     rows = []
     nees = {"rts": [], "graph": []}
     for seed in seeds:
