@@ -31,6 +31,7 @@ from auvnav.sonar import (  # noqa: E402
     register_translation,
     sonar_relative_motions,
 )
+from auvnav.sonar.scanmatch import cycle_chi2  # noqa: E402
 from auvnav.sonar.scans import planar_poses  # noqa: E402
 from auvnav.types import SonarPings  # noqa: E402
 
@@ -511,21 +512,6 @@ def scale_of(rm, truth) -> float:
 CHI2_95 = {2: 5.991, 3: 7.815}
 
 
-def closure(m01, m12, m02):
-    """Cycle k->k+1->k+2 against k->k+2: error, chi-square, and its degrees of freedom (3, or 2 on the
-    translation when a match holds its rotation at the prior's: ``rotation_observed`` False)."""
-    e = se2_compose(m01.delta_s, m12.delta_s) - m02.delta_s
-    e[2] = wrap_angle(e[2])
-    th, d = m01.delta_s[2], m12.delta_s
-    c, s = math.cos(th), math.sin(th)
-    J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
-    J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    S = J1 @ m01.cov_s @ J1.T + J2 @ m12.cov_s @ J2.T + m02.cov_s
-    dof = 3 if all(getattr(m, "rotation_observed", True) for m in (m01, m12, m02)) else 2
-    k = slice(0, dof)
-    return e, float(e[k] @ np.linalg.solve(S[k, k], e[k])), dof
-
-
 def bench_real(max_scans: int) -> None:
     from auvnav.io.micron import read_micron_bag
     from auvnav.io.ping360 import read_ping360
@@ -579,7 +565,7 @@ def bench_real(max_scans: int) -> None:
                 if m[k] and m[k + 1]:
                     m02 = matcher.match_scans(scans[k], scans[k + 2])
                     # a cycle whose k -> k+2 registration is rejected does not close
-                    chi.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
+                    chi.append(cycle_chi2(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
             _closure_row(name if not tag else f"  same{tag}", len(scans), m, chi)
             if not tag:
                 # the same consecutive pairs; each k -> k+2 registered about the chain m01 o m12 (its composed
@@ -589,7 +575,7 @@ def bench_real(max_scans: int) -> None:
                 for k in range(len(scans) - 2):
                     if m[k] and m[k + 1]:
                         m02 = _chain_match(cfg, scans[k], scans[k + 2], m[k], m[k + 1])
-                        chi_c.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
+                        chi_c.append(cycle_chi2(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
                 _closure_row("  same, k->k+2 about the chain", len(scans), m, chi_c)
             if scans:
                 _self_compensated_row(f"  same{tag}, self-compensated", pings, sid, scans, cfg)
@@ -645,7 +631,7 @@ def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
             rate = 0.5 * (m[k].delta_s / (m[k].t1 - m[k].t0) + m[k + 1].delta_s / (m[k + 1].t1 - m[k + 1].t0))
             traj = constant_rate_trajectory(rate, sc[k].t_mid, sc[k].t_start, sc[k + 2].t_end)
             m02 = free.match_scans(sc[k], sc[k + 2], trajectory=traj)
-            chi.append(closure(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
+            chi.append(cycle_chi2(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
     _closure_row(label, len(sc), m, chi)
 
 

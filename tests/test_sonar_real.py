@@ -13,26 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from auvnav.geometry import se2_compose, wrap_angle
 from auvnav.io.micron import read_micron_bag
 from auvnav.io.ping360 import read_ping360
 from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher
+from auvnav.sonar.scanmatch import cycle_chi2
 from conftest import shared_data
 
 CHI2_95 = {2: 5.991, 3: 7.815}
-
-
-def _cycle_chi2(m01, m12, m02) -> tuple[float, int]:
-    e = se2_compose(m01.delta_s, m12.delta_s) - m02.delta_s
-    e[2] = wrap_angle(e[2])
-    th, d = m01.delta_s[2], m12.delta_s
-    c, s = math.cos(th), math.sin(th)
-    J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
-    J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    S = J1 @ m01.cov_s @ J1.T + J2 @ m12.cov_s @ J2.T + m02.cov_s
-    dof = 3 if all(m.rotation_observed for m in (m01, m12, m02)) else 2
-    k = slice(0, dof)
-    return float(e[k] @ np.linalg.solve(S[k, k], e[k])), dof
 
 
 def _pairs_and_cycles(pings, settings_id=None, n_scans=12, config=None):
@@ -48,7 +35,7 @@ def _pairs_and_cycles(pings, settings_id=None, n_scans=12, config=None):
             if not m02:
                 closes.append(False)
                 continue
-            chi2, dof = _cycle_chi2(m[k], m[k + 1], m02)
+            _, chi2, dof = cycle_chi2(m[k], m[k + 1], m02)
             closes.append(chi2 < CHI2_95[dof])
     return m, closes
 

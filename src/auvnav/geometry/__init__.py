@@ -2,7 +2,7 @@
 
 from .interp import interp_rotations, interp_vectors
 from .rotations import Rotation, rotation_from_rpy, rpy_from_rotation, skew, wrap_angle
-from .se2 import se2_between, se2_compose, se2_inverse
+from .se2 import se2_between, se2_compose, se2_compose_cov, se2_inverse
 
 __all__ = [
     "Rotation",
@@ -12,6 +12,7 @@ __all__ = [
     "rpy_from_rotation",
     "se2_between",
     "se2_compose",
+    "se2_compose_cov",
     "se2_inverse",
     "skew",
     "wrap_angle",

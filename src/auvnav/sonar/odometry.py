@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from ..errors import EstimationError
-from ..geometry import se2_compose
+from ..geometry import se2_compose_cov
 from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarPings, SonarSpec, Trajectory
 from .config import SonarConfig
 from .filtering import FilterReport, filter_pings
@@ -316,21 +316,15 @@ def compose_relative_motions(
     ts, poses, covs = [float(motions.t0[0])], [pose.copy()], [P.copy()]
     last_d, last_c, last_dt = None, None, None
 
-    def step(pose, P, d, C):
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        J1 = np.array([[1, 0, -s * d[0] - c * d[1]], [0, 1, c * d[0] - s * d[1]], [0, 0, 1]])
-        J2 = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        return se2_compose(pose, d), J1 @ P @ J1.T + J2 @ C @ J2.T
-
     for k in range(len(motions)):
         t0, t1 = float(motions.t0[k]), float(motions.t1[k])
         if t0 > ts[-1] + 1e-3 and last_d is not None:
             sc = (t0 - ts[-1]) / last_dt
-            pose, P = step(pose, P, last_d * sc, last_c * 4.0 * sc)
+            pose, P = se2_compose_cov(pose, P, last_d * sc, last_c * 4.0 * sc)
             ts.append(t0)
             poses.append(pose.copy())
             covs.append(P.copy())
-        pose, P = step(pose, P, motions.delta[k], motions.cov[k])
+        pose, P = se2_compose_cov(pose, P, motions.delta[k], motions.cov[k])
         last_d, last_c, last_dt = motions.delta[k], motions.cov[k], t1 - t0
         ts.append(t1)
         poses.append(pose.copy())

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import fft as sfft
 
-from ..geometry import se2_compose, se2_inverse, wrap_angle
+from ..geometry import se2_compose, se2_compose_cov, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
 from ._kernels import any_on_grid, mask_lookup
 from .config import SonarConfig
@@ -68,6 +68,7 @@ __all__ = [
     "PolarMatcher",
     "PreparedPair",
     "ScanMatch",
+    "cycle_chi2",
     "head_to_body",
     "make_matcher",
     "prepare_pair",
@@ -1207,3 +1208,20 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         _rotation_contrast(prof),
         half,
     )
+
+
+def cycle_chi2(m01: ScanMatch, m12: ScanMatch, m02: ScanMatch) -> tuple[NDArray[np.float64], float, int]:
+    """Cycle consistency of three scan registrations: ``k -> k+1 -> k+2`` composed against ``k -> k+2``.
+
+    Returns the error ``(m01 * m12) - m02`` (yaw wrapped), its chi-square under the three matches' covariances
+    (the composition's to first order, :func:`~auvnav.geometry.se2_compose_cov`, plus ``m02``'s), and its degrees
+    of freedom: 3, or 2 on the translation when a match holds its rotation at the prior's
+    (``rotation_observed`` False). A chi-square under ``scipy.stats.chi2.ppf(0.95, dof)`` closes the cycle.
+    """
+    T, S = se2_compose_cov(m01.delta_s, m01.cov_s, m12.delta_s, m12.cov_s)
+    e = T - m02.delta_s
+    e[2] = wrap_angle(e[2])
+    S = S + m02.cov_s
+    dof = 3 if all(m.rotation_observed for m in (m01, m12, m02)) else 2
+    k = slice(0, dof)
+    return e, float(e[k] @ np.linalg.solve(S[k, k], e[k])), dof
