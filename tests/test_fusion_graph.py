@@ -53,7 +53,7 @@ def _aiding_case(rng, kind, kwid):
 
     def ev(s):
         return M.aiding_eval(
-            s["R"], s["p"], s["v"], s["ba"], s["bg"], s["dev"], s["db"], np.array([0, 0, 9.81]), kind,
+            s["R"], s["p"], s["v"], s["ba"], s["bg"], s["dev"], s["db"], np.zeros(4), np.array([0, 0, 9.81]), kind,
             np.full(4, kwid), c["v_tau"], c["v_dR"], c["v_dv"], c["v_Jva"], c["v_w"], c["v_z"], c["v_valid"],
             c["v_sig"], c["r_bd"], c["R_bd"], 0, n, c["d_tau"], c["d_dR"], c["d_dp"], c["d_Jpa"], c["d_z"], 0.05,
             c["r_dep"], 0, n, c["h_dR"], c["h_z"], 0.02, 0, n, c["q_dR"], c["q_z"], 0.01, 0, n, m,

@@ -8,8 +8,20 @@ to ``t`` (``dR``, ``dv``, ``dp`` in the keyframe body axes, ``tau = t - t_k``)::
 
     R_t = R_k dR,   v_t = v_k + g tau + R_k (dv + J_va b_a),   p_t = p_k + v_k tau + g tau^2 / 2 + R_k (dp + J_pa b_a)
 
-and the sensor models of :mod:`auvnav.sensors` (Jacobians on the attitude error in ``n``, ``phi = R_k
-dtheta``) are chained through it. Residuals are ``(h(x) - z) / sigma`` (whitened); a per-sample robust kernel
+The measurement and its Jacobians at the predicted state come from the compiled models of
+:mod:`auvnav.sensors` (``dvl_model``, ``depth_model``, ``compass_model``, ``roll_pitch_model``,
+``position_model``: one copy each, shared with the filter kernel), on the filter's error state there
+(``p + dp``, ``v + dv``, ``Exp(phi) R``, gyro bias subtracted). The chain rule to the keyframe variables, with
+``phi = R_k dtheta`` (``R_k Exp(dtheta) = Exp(R_k dtheta) R_k``) and the increments held fixed::
+
+    d p_t = R_k dt - R_k [dp + J_pa b_a]x dtheta + tau dv_k + R_k J_pa db_a
+    d v_t = -R_k [dv + J_va b_a]x dtheta + dv_k + R_k J_va db_a,      phi_t = R_k dtheta
+
+(:func:`_row` for one scalar row, :func:`_chain` for a block); the rate the DVL lever arm sees is the gyro at the
+sample less the keyframe's gyro bias, so the model's ``H_bg`` is the bias column. The DVL scale ``s`` is additive
+and the misalignment variable ``mu`` enters as ``R_bd Exp(mu)``, so the model's ``H_mu`` (a right perturbation of
+the mounting) is multiplied by the right Jacobian ``J_r(mu)``.
+Residuals are ``(h(x) - z) / sigma`` (whitened); a per-sample robust kernel
 replaces a block ``e`` of norm ``s`` by ``e / s sqrt(2 rho(s))`` with the exact Jacobian of that map, so the
 squared norm of the returned residual is twice the robust cost and Gauss-Newton minimises it directly.
 """
@@ -21,7 +33,12 @@ import math
 import numpy as np
 from numba import njit
 
+from ...sensors._so3 import exp_so3
 from ...sensors._so3 import yaw_jacobian as _yaw_jac  # the one compiled copy (filter and graph)
+from ...sensors.attitude import roll_pitch_model
+from ...sensors.depth import depth_model
+from ...sensors.dvl import dvl_model
+from ...sensors.heading import compass_model
 from ...sensors.position import position_model
 from .._kernel import _skew, _wrap  # the filter's own compiled helpers (one copy of each)
 
@@ -146,6 +163,17 @@ def _row(J, row, Rk, tau, dpp, dvp, Jpa, Jva, hp, hv, hphi, w):
 
 
 @njit(cache=True)
+def _right_jacobian(phi):
+    """Right Jacobian of SO(3) at ``phi``: ``Exp(phi + d) = Exp(phi) Exp(Jr(phi) d)`` to first order."""
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    K = _skew(phi)
+    if th2 < 1e-12:
+        return np.eye(3) - 0.5 * K + (K @ K) / 6.0
+    th = math.sqrt(th2)
+    return np.eye(3) - ((1.0 - math.cos(th)) / th2) * K + ((th - math.sin(th)) / (th2 * th)) * (K @ K)
+
+
+@njit(cache=True)
 def aiding_eval(
     Rk,
     pk,
@@ -154,6 +182,7 @@ def aiding_eval(
     bg,
     dev,
     dbias,
+    dvl_cal,
     g,
     kind,
     kk,
@@ -196,9 +225,16 @@ def aiding_eval(
 ):
     """Stacked whitened residual (m,) of the aiding samples of one keyframe and its Jacobian (m, 26).
 
+    Each sample's prediction and its Jacobians on the error state of :mod:`auvnav.sensors` come from the
+    compiled models there (:func:`~auvnav.sensors.dvl_model`, :func:`~auvnav.sensors.depth_model`,
+    :func:`~auvnav.sensors.compass_model`, :func:`~auvnav.sensors.roll_pitch_model`) at the state predicted
+    from the keyframe; :func:`_row` chains them to the keyframe variables (module docstring). ``dvl_cal`` is
+    ``(s, mu)``: the DVL scale-factor error and the mounting misalignment (``R_bd Exp(mu)``; zeros when not
+    estimated).
+
     Jacobian columns: pose (6: dtheta, dt), velocity (3), bias (6: b_a, b_g), compass deviation (4: B, C, D, E),
-    depth bias (1), then 6 unused. Also returns each sample's block (type, first row, rows) and its whitened norm
-    before the kernel.
+    depth bias (1), DVL scale (1), DVL misalignment (3), then 2 unused. Also returns each sample's block (type,
+    first row, rows) and its whitened norm before the kernel.
     """
     r = np.zeros(m)
     J = np.zeros((m, 26))
@@ -214,12 +250,17 @@ def aiding_eval(
     dpp = np.empty(3)
     t3 = np.empty(3)
     vt = np.empty(3)
-    vb = np.empty(3)
-    h = np.empty(3)
-    hv = np.empty(3)
-    hphi = np.empty(3)
-    hp = np.zeros(3)
-    wxr = np.empty(3)
+    pt = np.empty(3)
+    om = np.empty(3)
+    if a1 > a0:
+        mu = np.ascontiguousarray(dvl_cal[1:4])
+        R_bd_est = R_bd @ exp_so3(mu)  # the mounting with the estimated misalignment
+        Jr = _right_jacobian(mu)  # the variable mu is additive: chain d/d(right perturbation) through Jr(mu)
+        cal_mu = mu[0] != 0.0 or mu[1] != 0.0 or mu[2] != 0.0
+    else:
+        cal_mu = False
+        R_bd_est = R_bd.copy()
+        Jr = Z33
     for j in range(a0, a1):
         tau = v_tau[j]
         _mm(Rk, v_dR[j], Rt)
@@ -229,34 +270,22 @@ def aiding_eval(
         _mv(Rk, dvp, t3)
         for c in range(3):
             vt[c] = vk[c] + g[c] * tau + t3[c]
-        w0, w1, w2 = v_w[j, 0] - bg[0], v_w[j, 1] - bg[1], v_w[j, 2] - bg[2]
-        wxr[0] = w1 * r_bd[2] - w2 * r_bd[1]
-        wxr[1] = w2 * r_bd[0] - w0 * r_bd[2]
-        wxr[2] = w0 * r_bd[1] - w1 * r_bd[0]
-        _mtv(Rt, vt, vb)
-        for c in range(3):
-            vb[c] += wxr[c]
-        _mtv(R_bd, vb, h)
+            om[c] = v_w[j, c] - bg[c]
+        hd, Hv, Hva, Hbg, Hs, Hmu0 = dvl_model(vt, Rt, om, r_bd, R_bd_est, dvl_cal[0])
+        Hmu = Hmu0 @ Jr if cal_mu else Hmu0
         # noise from the measured speed (a constant of the factor, so the Jacobian is exact)
         sig = v_sig[0] + v_sig[1] * math.sqrt(v_z[j, 0] ** 2 + v_z[j, 1] ** 2 + v_z[j, 2] ** 2)
         nv = 0
         for a in range(3):
             if not v_valid[j, a]:
                 continue
-            # row a of H_v = R_db R_t^T is (R_t R_bd[:, a])^T; of H_phi = H_v [v_t]x, (H_v row) x v_t
-            for c in range(3):
-                t3[c] = R_bd[c, a]
-            _mv(Rt, t3, hv)
-            hphi[0] = hv[1] * vt[2] - hv[2] * vt[1]
-            hphi[1] = hv[2] * vt[0] - hv[0] * vt[2]
-            hphi[2] = hv[0] * vt[1] - hv[1] * vt[0]
             rr = row + nv
-            _row(J, rr, Rk, tau, z3, dvp, Z33, v_Jva[j], hp, hv, hphi, 1.0 / sig)
-            # gyro bias through the lever arm: d(w x r)/dbg = [r]x; row a of R_db [r]x is R_bd[:, a] x r
-            J[rr, 12] = (R_bd[1, a] * r_bd[2] - R_bd[2, a] * r_bd[1]) / sig
-            J[rr, 13] = (R_bd[2, a] * r_bd[0] - R_bd[0, a] * r_bd[2]) / sig
-            J[rr, 14] = (R_bd[0, a] * r_bd[1] - R_bd[1, a] * r_bd[0]) / sig
-            r[rr] = (h[a] - v_z[j, a]) / sig
+            _row(J, rr, Rk, tau, z3, dvp, Z33, v_Jva[j], z3, Hv[a], Hva[a], 1.0 / sig)
+            for c in range(3):
+                J[rr, 12 + c] = Hbg[a, c] / sig  # the rate at the sample is the keyframe's gyro bias removed
+                J[rr, 21 + c] = Hmu[a, c] / sig
+            J[rr, 20] = Hs[a] / sig
+            r[rr] = (hd[a] - v_z[j, a]) / sig
             nv += 1
         s = 0.0
         for i in range(nv):
@@ -268,7 +297,6 @@ def aiding_eval(
         _robustify(r, J, row, row + nv, kind, kk[0])
         row += nv
         ib += 1
-    hv[:] = 0.0
     for j in range(d0, d1):
         tau = d_tau[j]
         _mm(Rk, d_dR[j], Rt)
@@ -276,17 +304,12 @@ def aiding_eval(
         for c in range(3):
             dpp[c] = d_dp[j, c] + t3[c]
         _mv(Rk, dpp, t3)
-        pz = pk[2] + vk[2] * tau + 0.5 * g[2] * tau * tau + t3[2]
-        _mv(Rt, r_dep, t3)
-        hp[0] = 0.0
-        hp[1] = 0.0
-        hp[2] = 1.0
-        hphi[0] = t3[1]
-        hphi[1] = -t3[0]
-        hphi[2] = 0.0
-        _row(J, row, Rk, tau, dpp, z3, d_Jpa[j], Z33, hp, hv, hphi, 1.0 / d_sig)
+        for c in range(3):
+            pt[c] = pk[c] + vk[c] * tau + 0.5 * g[c] * tau * tau + t3[c]
+        hz, Hp, Hza = depth_model(pt, Rt, r_dep)
+        _row(J, row, Rk, tau, dpp, z3, d_Jpa[j], Z33, Hp, z3, Hza, 1.0 / d_sig)
         J[row, 19] = 1.0 / d_sig
-        r[row] = (pz + t3[2] + dbias[0] - d_z[j]) / d_sig
+        r[row] = (hz + dbias[0] - d_z[j]) / d_sig
         blk[ib, 0] = BLOCK_DEPTH
         blk[ib, 1] = row
         blk[ib, 2] = 1
@@ -294,23 +317,13 @@ def aiding_eval(
         _robustify(r, J, row, row + 1, kind, kk[1])
         row += 1
         ib += 1
-    hp[:] = 0.0
     for j in range(h0, h1):
         _mm(Rk, h_dR[j], Rt)
-        psi = math.atan2(Rt[1, 0], Rt[0, 0])
-        s1, c1 = math.sin(psi), math.cos(psi)
-        s2, c2 = 2.0 * s1 * c1, c1 * c1 - s1 * s1
-        hh = psi + dev[0] * s1 + dev[1] * c1 + dev[2] * s2 + dev[3] * c2
-        gain = 1.0 + dev[0] * c1 - dev[1] * s1 + 2.0 * dev[2] * c2 - 2.0 * dev[3] * s2
-        tp = math.tan(math.asin(min(1.0, max(-1.0, -Rt[2, 0]))))
-        hphi[0] = gain * tp * c1
-        hphi[1] = gain * tp * s1
-        hphi[2] = gain
-        _row(J, row, Rk, 0.0, z3, z3, Z33, Z33, hp, hv, hphi, 1.0 / h_sig)
-        J[row, 15] = s1 / h_sig
-        J[row, 16] = c1 / h_sig
-        J[row, 17] = s2 / h_sig
-        J[row, 18] = c2 / h_sig
+        # no compass offset state in the graph (module docstring of .smoother): offset 0
+        hh, Hha, Hd = compass_model(Rt, 0.0, dev)
+        _row(J, row, Rk, 0.0, z3, z3, Z33, Z33, z3, z3, Hha, 1.0 / h_sig)
+        for c in range(4):
+            J[row, 15 + c] = Hd[c] / h_sig
         r[row] = _wrap(hh - h_z[j]) / h_sig
         blk[ib, 0] = BLOCK_HEADING
         blk[ib, 1] = row
@@ -321,19 +334,10 @@ def aiding_eval(
         ib += 1
     for j in range(q0, q1):
         _mm(Rk, q_dR[j], Rt)
-        psi = math.atan2(Rt[1, 0], Rt[0, 0])
-        th = math.asin(min(1.0, max(-1.0, -Rt[2, 0])))
-        roll = math.atan2(Rt[2, 1], Rt[2, 2])
-        c, sn, ct = math.cos(psi), math.sin(psi), math.cos(th)
-        hphi[0] = c / ct
-        hphi[1] = sn / ct
-        hphi[2] = 0.0
-        _row(J, row, Rk, 0.0, z3, z3, Z33, Z33, hp, hv, hphi, 1.0 / q_sig)
-        hphi[0] = -sn
-        hphi[1] = c
-        _row(J, row + 1, Rk, 0.0, z3, z3, Z33, Z33, hp, hv, hphi, 1.0 / q_sig)
-        r[row] = _wrap(roll - q_z[j, 0]) / q_sig
-        r[row + 1] = _wrap(th - q_z[j, 1]) / q_sig
+        zq, Hq = roll_pitch_model(Rt)
+        for i in range(2):
+            _row(J, row + i, Rk, 0.0, z3, z3, Z33, Z33, z3, z3, Hq[i], 1.0 / q_sig)
+            r[row + i] = _wrap(zq[i] - q_z[j, i]) / q_sig
         blk[ib, 0] = BLOCK_ATT
         blk[ib, 1] = row
         blk[ib, 2] = 2

@@ -515,6 +515,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     w_at = np.ascontiguousarray(Iv.gyro)
     dev_z = np.zeros(4)
     db_z = np.zeros(1)
+    cal_z = np.zeros(4)
     aid_keys = []
 
     def make_aiding(k: int):
@@ -543,7 +544,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             dev = values.atVector(DEV) if has_dev else dev_z
             db = values.atVector(DBIAS) if has_db else db_z
             return M.aiding_eval(
-                Rk, pk, vk, bias.accelerometer(), bias.gyroscope(), dev, db, g_c, kind, kk,
+                Rk, pk, vk, bias.accelerometer(), bias.gyroscope(), dev, db, cal_z, g_c, kind, kk,
                 Iv.tau, Iv.dR, Iv.dv, Iv.J_va, w_at, v_z, v_valid, v_sig, r_bd, R_bd, a0, a1,
                 Id.tau, Id.dR, Id.dp, Id.J_pa, d_z, float(d_sig), r_dep, d0, d1,
                 Ih.dR, h_z, float(h_sig), h0, h1,

@@ -1,0 +1,201 @@
+"""The graph's aiding factors (:mod:`auvnav.fusion.graph._models`) against closed forms and a pinned mission.
+
+* Residuals: each DVL, depth, compass and roll/pitch row equals the measurement model written here from scratch
+  with scipy rotations (the keyframe state propagated by the IMU increments of the factor's docstring).
+* Jacobians: central differences on the keyframe variables (GTSAM's Pose3 chart), with DVL scale and misalignment.
+* Whole graph: a 30 s IMU + DVL (one partial lock) + depth + compass + AHRS mission with compass deviation and
+  depth offset solved and compared with ``tests/data/graph_pin.npz``, written by the graph before its aiding
+  factors called the compiled models of :mod:`auvnav.sensors` (the refactor keeps the results).
+  Regenerate on purpose only: ``PYTHONPATH=src python tests/test_fusion_graph_models.py --regen``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import gtsam
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from auvnav.fusion import FusionConfig
+from auvnav.fusion.graph import GraphConfig, run_graph
+from auvnav.fusion.graph import _models as M
+from auvnav.types import AttitudeSamples, AttitudeSpec, DvlSamples
+from test_fusion_truth import make_bundle
+
+PIN = Path(__file__).resolve().parent / "data" / "graph_pin.npz"
+G = np.array([0.0, 0.0, 9.81])
+
+
+def _rot(rng):
+    return Rotation.from_rotvec(rng.normal(0, 0.4, 3)).as_matrix()
+
+
+def _case(rng, n=3):
+    return {
+        "v_tau": rng.uniform(0, 0.8, n), "v_dR": np.stack([_rot(rng) for _ in range(n)]),
+        "v_dv": rng.normal(0, 0.3, (n, 3)), "v_Jva": rng.normal(0, 0.3, (n, 3, 3)), "v_w": rng.normal(0, 0.2, (n, 3)),
+        "v_z": rng.normal(0, 1, (n, 3)), "v_valid": np.array([[1, 1, 1], [1, 0, 1], [0, 1, 1]], bool)[:n],
+        "v_sig": np.array([0.01, 0.002]), "r_bd": np.array([0.3, -0.1, 0.2]), "R_bd": _rot(rng),
+        "d_tau": rng.uniform(0, 0.8, n), "d_dR": np.stack([_rot(rng) for _ in range(n)]),
+        "d_dp": rng.normal(0, 0.3, (n, 3)), "d_Jpa": rng.normal(0, 0.3, (n, 3, 3)), "d_z": rng.normal(0, 3, n),
+        "r_dep": np.array([-0.2, 0.1, 0.4]),
+        "h_dR": np.stack([_rot(rng) for _ in range(n)]), "h_z": rng.uniform(-3, 3, n),
+        "q_dR": np.stack([_rot(rng) for _ in range(n)]), "q_z": rng.normal(0, 0.3, (n, 2)),
+    }  # fmt: skip
+
+
+def _state(rng):
+    return {
+        "R": Rotation.from_euler("ZYX", [1.0, 0.2, -0.3]).as_matrix(),
+        "p": rng.normal(0, 3, 3),
+        "v": rng.normal(0, 1, 3),
+        "ba": rng.normal(0, 0.01, 3),
+        "bg": rng.normal(0, 0.001, 3),
+        "dev": rng.normal(0, 0.02, 4),
+        "db": rng.normal(0, 0.05, 1),
+        "dvl": np.array([0.003, 0.01, -0.02, 0.015]),  # DVL scale, misalignment (rad)
+    }
+
+
+def _eval(c, s, kind=M.KERNEL_NONE, kwid=3.0):
+    n = c["v_tau"].size
+    m = int(c["v_valid"].sum()) + 4 * n
+    return M.aiding_eval(
+        s["R"], s["p"], s["v"], s["ba"], s["bg"], s["dev"], s["db"], s["dvl"], G, kind, np.full(4, kwid),
+        c["v_tau"], c["v_dR"], c["v_dv"], c["v_Jva"], c["v_w"], c["v_z"], c["v_valid"], c["v_sig"], c["r_bd"],
+        c["R_bd"], 0, n, c["d_tau"], c["d_dR"], c["d_dp"], c["d_Jpa"], c["d_z"], 0.05, c["r_dep"], 0, n,
+        c["h_dR"], c["h_z"], 0.02, 0, n, c["q_dR"], c["q_z"], 0.01, 0, n, m,
+    )  # fmt: skip
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _reference(c, s):
+    """The whitened residuals written from the models' definitions (no kernel), in the factor's row order."""
+    out = []
+    Rk, pk, vk, ba, bg = s["R"], s["p"], s["v"], s["ba"], s["bg"]
+    k = 1.0 + s["dvl"][0]
+    R_bd = c["R_bd"] @ Rotation.from_rotvec(s["dvl"][1:]).as_matrix()
+    for j in range(c["v_tau"].size):
+        Rt = Rk @ c["v_dR"][j]
+        vt = vk + G * c["v_tau"][j] + Rk @ (c["v_dv"][j] + c["v_Jva"][j] @ ba)
+        vd = k * R_bd.T @ (Rt.T @ vt + np.cross(c["v_w"][j] - bg, c["r_bd"]))
+        sig = 0.01 + 0.002 * np.linalg.norm(c["v_z"][j])
+        out += [(vd[a] - c["v_z"][j, a]) / sig for a in range(3) if c["v_valid"][j, a]]
+    for j in range(c["d_tau"].size):
+        tau = c["d_tau"][j]
+        Rt = Rk @ c["d_dR"][j]
+        pt = pk + vk * tau + 0.5 * G * tau**2 + Rk @ (c["d_dp"][j] + c["d_Jpa"][j] @ ba)
+        out.append((pt[2] + (Rt @ c["r_dep"])[2] + s["db"][0] - c["d_z"][j]) / 0.05)
+    for j in range(c["h_z"].size):
+        psi = Rotation.from_matrix(Rk @ c["h_dR"][j]).as_euler("ZYX")[0]
+        B, C, D, E = s["dev"]
+        h = psi + B * np.sin(psi) + C * np.cos(psi) + D * np.sin(2 * psi) + E * np.cos(2 * psi)
+        out.append(_wrap(h - c["h_z"][j]) / 0.02)
+    for j in range(c["q_z"].shape[0]):
+        _, pitch, roll = Rotation.from_matrix(Rk @ c["q_dR"][j]).as_euler("ZYX")
+        out += [_wrap(roll - c["q_z"][j, 0]) / 0.01, _wrap(pitch - c["q_z"][j, 1]) / 0.01]
+    return np.array(out)
+
+
+def _perturb(s, i, eps):
+    """State moved along the i-th of the 24 tangent directions (GTSAM's Pose3 chart for the pose)."""
+    s = {k: np.array(v, dtype=float, copy=True) for k, v in s.items()}
+    d = np.zeros(24)
+    d[i] = eps
+    pose = gtsam.Pose3(gtsam.Rot3(s["R"]), s["p"]).retract(d[:6])
+    s["R"], s["p"] = pose.rotation().matrix(), pose.translation()
+    s["v"] = s["v"] + d[6:9]
+    s["ba"] = s["ba"] + d[9:12]
+    s["bg"] = s["bg"] + d[12:15]
+    s["dev"] = s["dev"] + d[15:19]
+    s["db"] = s["db"] + d[19:20]
+    s["dvl"] = s["dvl"] + d[20:24]
+    return s
+
+
+def test_aiding_residuals_match_the_measurement_models():
+    """Every row is ``(h(x) - z) / sigma`` of its sensor at the state predicted from the keyframe."""
+    rng = np.random.default_rng(11)
+    c, s = _case(rng), _state(rng)
+    r, _, blk, bn = _eval(c, s)
+    np.testing.assert_allclose(r, _reference(c, s), rtol=1e-12, atol=1e-10)
+    assert [int(b[0]) for b in blk] == [M.BLOCK_DVL] * 3 + [M.BLOCK_DEPTH] * 3 + [M.BLOCK_HEADING] * 3 + [
+        M.BLOCK_ATT
+    ] * 3
+    assert [int(b[2]) for b in blk] == [3, 2, 2] + [1] * 6 + [2] * 3
+    np.testing.assert_allclose(bn[:3], [np.linalg.norm(r[0:3]), np.linalg.norm(r[3:5]), np.linalg.norm(r[5:7])])
+
+
+@pytest.mark.parametrize(("kind", "kwid"), [(M.KERNEL_NONE, 3.0), (M.KERNEL_HUBER, 1.0), (M.KERNEL_CAUCHY, 1.0)])
+def test_aiding_jacobian_with_dvl_calibration_matches_central_differences(kind, kwid):
+    """All 24 columns (pose, velocity, biases, deviation, depth offset, DVL scale and misalignment)."""
+    rng = np.random.default_rng(13)
+    c, s = _case(rng), _state(rng)
+    r, J, _, bn = _eval(c, s, kind, kwid)
+    assert (bn > kwid).sum() > 5
+    eps = 1e-6
+    Jn = np.stack(
+        [(_eval(c, _perturb(s, i, eps), kind, kwid)[0] - _eval(c, _perturb(s, i, -eps), kind, kwid)[0]) / (2 * eps)
+         for i in range(24)],
+        axis=1,
+    )  # fmt: skip
+    np.testing.assert_allclose(J[:, :24], Jn, rtol=1e-5, atol=1e-5 * np.abs(Jn).max())
+    assert np.abs(J[: int(c["v_valid"].sum()), 20:24]).min() > 0  # the DVL rows see scale and misalignment
+    assert not J[int(c["v_valid"].sum()) :, 20:24].any()
+
+
+def pin_mission():
+    """30 s mission: IMU, DVL (one stretch of a lost beam), depth, compass and AHRS roll/pitch."""
+    b = make_bundle(30.0, seed=4)
+    tr = b.truth
+    rng = np.random.default_rng(40)
+    ta = np.arange(0.011, 30.0 - 1e-6, 0.1)
+    ypr = tr.att[np.round(ta * 200).astype(int)].as_euler("ZYX")
+    rpy = np.column_stack([ypr[:, 2], ypr[:, 1], np.full(ta.size, np.nan)])
+    rpy = rpy + rng.normal(0, 0.2 * np.pi / 180, rpy.shape)
+    valid = b.dvl.valid.copy()
+    valid[40:60, 1] = False
+    meta = b.meta.model_copy(update={"attitude": AttitudeSpec(rate_hz=10.0, sigma_deg=0.2)})
+    return dataclasses.replace(
+        b, meta=meta, attitude=AttitudeSamples(ta, rpy), dvl=DvlSamples(b.dvl.t, b.dvl.vel_d, valid)
+    )
+
+
+def pin_run():
+    cfg = FusionConfig(estimate_compass_deviation=True, estimate_depth_bias=True)
+    res = run_graph(pin_mission(), cfg, graph=GraphConfig(keyframe_s=1.0))
+    tr = res.trajectory
+    out = {
+        "pos": tr.pos_n, "att": tr.att.as_rotvec(), "vel": tr.vel_n, "pos_cov": tr.pos_cov_n,
+        "vel_cov": tr.vel_cov_n, "att_cov": tr.att_cov, "ba": res.accel_bias_b, "bg": res.gyro_bias_b,
+        "dev": res.options["compass_deviation"][-1], "db": res.options["depth_bias"][-1:],
+        "error": np.array([res.report.error_initial, res.report.error_final]),
+    }  # fmt: skip
+    for s, rep in res.report.factors.items():
+        out[f"norm_{s}"] = rep.norm
+    return out
+
+
+def test_graph_results_are_the_pinned_ones():
+    """The whole solution (path, attitude, velocity, biases, calibration, marginals, residuals) is the one pinned."""
+    pin = np.load(PIN)
+    got = pin_run()
+    assert set(got) == set(pin.files)
+    for key in ("pos", "vel", "att", "ba", "bg", "dev", "db"):
+        np.testing.assert_allclose(got[key], pin[key], rtol=0, atol=1e-7, err_msg=key)
+    for key in ("pos_cov", "vel_cov", "att_cov", "error"):
+        np.testing.assert_allclose(got[key], pin[key], rtol=1e-6, atol=1e-7 * np.abs(pin[key]).max(), err_msg=key)
+    for key in (k for k in pin.files if k.startswith("norm_")):
+        np.testing.assert_allclose(got[key], pin[key], rtol=1e-6, atol=1e-8, err_msg=key)
+
+
+if __name__ == "__main__" and "--regen" in sys.argv:
+    PIN.parent.mkdir(exist_ok=True)
+    np.savez_compressed(PIN, **pin_run())
