@@ -159,11 +159,20 @@ def ransac_batch(
             continue
         _adjugate(A, Ai)
         _mul3(B, Ai, Hn)
-        nrm = math.sqrt((Hn * Hn).sum())
+        # explicit loops rather than array expressions and slice assignment: the same operations in the same
+        # order (numpy's sum adds in memory order from 0), without the code numba generates for broadcasting
+        # and for its shape-mismatch error messages (a large part of the first-run compile)
+        ss = 0.0
+        for i in range(3):
+            for j in range(3):
+                ss += Hn[i, j] * Hn[i, j]
+        nrm = math.sqrt(ss)
         if not (nrm > 0.0 and math.isfinite(nrm)):
             state[1] += 1.0
             continue
-        Hn /= nrm
+        for i in range(3):
+            for j in range(3):
+                Hn[i, j] /= nrm
         _mul3(T2inv, Hn, Tmp)
         _mul3(Tmp, T1, H)
         det = _adjugate(H, Hi)
@@ -175,7 +184,9 @@ def ransac_batch(
         if cnt > state[3] or (cnt == state[3] and sse < state[4]):
             state[3] = cnt
             state[4] = sse
-            best_H[:, :] = H
+            for i in range(3):
+                for j in range(3):
+                    best_H[i, j] = H[i, j]
             state[2] = _trials_needed(cnt, n, confidence, max_trials)
     if state[0] >= state[2]:
         state[5] = 1.0
@@ -192,7 +203,6 @@ def inlier_mask(H: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> np.nd
     return out
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
 def ncc_mutual_sparse(
     p1: np.ndarray, p2: np.ndarray, c1: np.ndarray, b: np.ndarray, max_d: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -221,14 +231,31 @@ def ncc_mutual_sparse(
         Its correlation (-inf: none).
     best21 : int64 (N2,)
         Index of the best image-1 corner of each image-2 corner (-1: none).
+
+    Notes
+    -----
+    The x order of the image-2 corners is sorted here, by numpy, and the compiled loop
+    (:func:`_ncc_mutual_sorted`) takes it: a sort compiled by numba was a second of the first-run compile. How
+    equal x are ordered does not matter: the set of pairs within the bound is the same, each pair's correlation
+    is computed from the same two rows, and ties go to the lower index by an explicit rule.
     """
+    order = np.argsort(b[:, 0], kind="stable")
+    return _ncc_mutual_sorted(p1, p2, c1, b, order, max_d)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+def _ncc_mutual_sorted(
+    p1: np.ndarray, p2: np.ndarray, c1: np.ndarray, b: np.ndarray, order: np.ndarray, max_d: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`ncc_mutual_sparse` given ``order`` (N2,), the image-2 corners' indices in increasing x."""
     n1, n2, k = p1.shape[0], p2.shape[0], p1.shape[1]
-    order = np.argsort(b[:, 0])
     bx = b[order, 0]
     by = b[order, 1]
     p2s = np.empty_like(p2)  # image-2 patches in x order: the inner loop reads consecutive rows
     for r in range(n2):
-        p2s[r] = p2[order[r]]
+        o = order[r]
+        for q in range(k):
+            p2s[r, q] = p2[o, q]
     best12 = np.full(n1, -1, np.int64)
     score12 = np.full(n1, -np.inf, np.float32)
     best21 = np.full(n2, -1, np.int64)
@@ -291,7 +318,9 @@ def lm_system(
     H = h.reshape(3, 3)
     Hi = np.empty((3, 3))
     det = _adjugate(H, Hi)
-    Hi /= det
+    for i in range(3):
+        for j in range(3):
+            Hi[i, j] /= det
     JTJ[:, :] = 0.0
     g[:] = 0.0
     cost = 0.0
@@ -345,7 +374,9 @@ def lm_cost(h: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float) -
     H = h.reshape(3, 3)
     Hi = np.empty((3, 3))
     det = _adjugate(H, Hi)
-    Hi /= det
+    for i in range(3):
+        for j in range(3):
+            Hi[i, j] /= det
     cost = 0.0
     for m in range(a.shape[0]):
         x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
