@@ -165,7 +165,7 @@ def test_position_csv_round_trip_and_latency(tmp_path):
     f[9] = "nan"
     lines[3] = ",".join(f)
     (tmp_path / "b" / "position.csv").write_text("\n".join(lines) + "\n")
-    with pytest.raises(DataError, match=r"position.csv:4: a fix with a down_m needs finite"):
+    with pytest.raises(DataError, match=r"position.csv:4: a row with a down_m needs finite"):
         read_bundle(tmp_path / "b")
 
 

@@ -10,7 +10,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from ..sensors.registry import SENSORS
+from ..sensors.registry import REGISTRY, SENSORS
 
 __all__ = ["ALIGNMENTS", "SENSORS", "Alignment", "EvalConfig", "RunConfig"]
 
@@ -44,7 +44,8 @@ class RunConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     sensors: tuple[str, ...] = Field(
-        SENSORS, description="sensors used by the fused estimate (auvnav.sensors.REGISTRY names; default all)"
+        default_factory=lambda: tuple(REGISTRY),
+        description="sensors used by the fused estimate (auvnav.sensors.REGISTRY names; default all)",
     )
     smooth: bool = Field(False, description="also run the smoother and evaluate it")
     baselines: bool = Field(True, description="also run INS-only, constant-velocity and dead-reckoning baselines")

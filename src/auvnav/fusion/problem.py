@@ -9,7 +9,6 @@ caller can say so. A backend (:mod:`auvnav.fusion.backends`) turns the frozen :c
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -91,7 +90,7 @@ def present_sensors(bundle: MissionBundle) -> tuple[str, ...]:
     """Registry names whose stream the bundle has (with data: sonar pings, at least two camera frames)."""
     out = []
     for name, kind in REGISTRY.items():
-        s = getattr(bundle, kind.stream, None)
+        s = bundle.stream(kind.stream)
         if s is None:
             continue
         if kind.stream == "camera" and len(s) < 2:
@@ -139,7 +138,7 @@ def build_problem(
     absent = tuple(s for s in req if s not in present) if sensors is not None else ()
     unused = tuple(s for s in present if s not in req)
     drop = {REGISTRY[s].stream: None for s in REGISTRY if s not in used}
-    sel = dataclasses.replace(bundle, **drop) if drop else bundle
+    sel = bundle.replace_streams(drop) if drop else bundle
     rel = tuple(
         r
         for r in relative

@@ -8,6 +8,10 @@ renamed into place only when complete, so an interrupted or failed write leaves 
 Time offsets: each sensor's ``mount.time_offset_s`` in ``mission.toml`` is *added* to the times stored in its file
 on reading (files keep the sensor's own stamps; a :class:`~auvnav.types.MissionBundle` in memory is on the vehicle
 clock) and subtracted again on writing, so ``read_bundle(write_bundle(b))`` gives back ``b``.
+
+Every stream is read and written from its declaration in the stream registry (:data:`auvnav.sensors.STREAMS`):
+its file name, its codec (``table``: the declared columns mapped onto the stream dataclass; ``sonar.npz``;
+``images``) and its ``mission.toml`` section model. This module keeps no list of streams of its own.
 """
 
 from __future__ import annotations
@@ -16,7 +20,8 @@ import logging
 import shutil
 import tomllib
 import zipfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from functools import cache
 from pathlib import Path, PurePosixPath
 from types import TracebackType
 from typing import Any
@@ -27,21 +32,8 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import DataError, OutputError
 from ..outputs import output_dir
-from ..types import (
-    AltimeterSamples,
-    AttitudeSamples,
-    CameraFrames,
-    DepthSamples,
-    DvlSamples,
-    HeadingSamples,
-    ImuSamples,
-    MissionBundle,
-    MissionMeta,
-    PositionFixes,
-    SonarPings,
-    Trajectory,
-)
-from ..types.mission import _Sensor
+from ..sensors.registry import STREAMS, StreamSchema, TableColumn
+from ..types import CameraFrames, MissionBundle, MissionMeta, SonarPings
 from ._files import inside, npz_headers, read_input_bytes
 from .tables import Column, format_table, read_table
 from .tomlw import dumps_toml
@@ -67,103 +59,55 @@ MISSION_FILE = "mission.toml"
 CAMERA_DIR = "camera"
 """Folder (inside the bundle) that holds the camera images; ``camera.csv`` names files relative to it."""
 
-DEFAULT_FILES: dict[str, str] = {
-    "imu": "imu.csv",
-    "dvl": "dvl.csv",
-    "depth": "depth.csv",
-    "heading": "heading.csv",
-    "attitude": "attitude.csv",
-    "altimeter": "altimeter.csv",
-    "position": "position.csv",
-    "sonar": "sonar.npz",
-    "camera": "camera.csv",
-    "truth": "truth.csv",
-    "reference": "reference.csv",
-}
 
-_TRAJ_COLUMNS = (
-    Column("t_s"),
-    Column("north_m"),
-    Column("east_m"),
-    Column("down_m"),
-    Column("roll_rad", required=False),
-    Column("pitch_rad", required=False),
-    Column("yaw_rad", required=False),
-    Column("vel_north_m_s", required=False),
-    Column("vel_east_m_s", required=False),
-    Column("vel_down_m_s", required=False),
-    Column("cov_nn_m2", required=False),
-    Column("cov_ne_m2", required=False),
-    Column("cov_nd_m2", required=False),
-    Column("cov_ee_m2", required=False),
-    Column("cov_ed_m2", required=False),
-    Column("cov_dd_m2", required=False),
-)
+class _StreamView(Mapping[str, Any]):
+    """A read-only mapping over the registered streams (live: a stream registered later is in it)."""
 
-SCHEMAS: dict[str, tuple[Column, ...]] = {
-    "imu": (
-        Column("t_s"),
-        Column("gyro_x_rad_s"),
-        Column("gyro_y_rad_s"),
-        Column("gyro_z_rad_s"),
-        Column("accel_x_m_s2"),
-        Column("accel_y_m_s2"),
-        Column("accel_z_m_s2"),
-    ),
-    "dvl": (
-        Column("t_s"),
-        Column("vel_x_m_s", allow_nan=True),
-        Column("vel_y_m_s", allow_nan=True),
-        Column("vel_z_m_s", allow_nan=True),
-        Column("valid_x"),
-        Column("valid_y"),
-        Column("valid_z"),
-    ),
-    "depth": (Column("t_s"), Column("depth_m")),
-    "heading": (Column("t_s"), Column("yaw_rad")),
-    "attitude": (Column("t_s"), Column("roll_rad"), Column("pitch_rad"), Column("yaw_rad", allow_nan=True)),
-    "altimeter": (Column("t_s"), Column("altitude_m", allow_nan=True), Column("valid", required=False)),
-    "position": (
-        Column("t_s"),
-        Column("north_m"),
-        Column("east_m"),
-        Column("down_m", allow_nan=True),
-        Column("cov_nn_m2"),
-        Column("cov_ne_m2"),
-        Column("cov_nd_m2", allow_nan=True),
-        Column("cov_ee_m2"),
-        Column("cov_ed_m2", allow_nan=True),
-        Column("cov_dd_m2", allow_nan=True),
-    ),
-    "camera": (Column("t_s"), Column("file", text=True)),
-    "truth": _TRAJ_COLUMNS,
-    "reference": _TRAJ_COLUMNS,
-}
-"""CSV schema of every table stream (column names carry their unit; see docs/mission-format.md)."""
+    def __init__(self, value: Any, keep: Any = None) -> None:
+        self._value, self._keep = value, keep
 
-_GROUPS = (
-    ("roll_rad", "pitch_rad", "yaw_rad"),
-    ("vel_north_m_s", "vel_east_m_s", "vel_down_m_s"),
-    ("cov_nn_m2", "cov_ne_m2", "cov_nd_m2", "cov_ee_m2", "cov_ed_m2", "cov_dd_m2"),
-)
-_COV_IDX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+    def _names(self) -> list[str]:
+        return [n for n, sc in STREAMS.items() if self._keep is None or self._keep(sc)]
 
-SONAR_ARRAYS = ("t", "angle", "bins", "n_bins", "range0", "bin_size")
-_SONAR_REQUIRED = ("t", "angle", "bins", "bin_size")
+    def __getitem__(self, name: str) -> Any:
+        sc = STREAMS[name]
+        if self._keep is not None and not self._keep(sc):
+            raise KeyError(name)
+        return self._value(sc)
 
-_TYPES: dict[str, type] = {
-    "imu": ImuSamples,
-    "dvl": DvlSamples,
-    "depth": DepthSamples,
-    "heading": HeadingSamples,
-    "attitude": AttitudeSamples,
-    "altimeter": AltimeterSamples,
-    "position": PositionFixes,
-    "sonar": SonarPings,
-    "camera": CameraFrames,
-    "truth": Trajectory,
-    "reference": Trajectory,
-}
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+
+@cache
+def _io_columns(schema: StreamSchema) -> tuple[Column, ...]:
+    """The :mod:`.tables` schema of a declared table."""
+    return tuple(
+        Column(c.name, required=c.required, allow_nan=c.allow_nan, text=c.kind == "text") for c in schema.columns
+    )
+
+
+DEFAULT_FILES: Mapping[str, str] = _StreamView(lambda sc: sc.file)
+"""Default file of every registered stream (``mission.toml``'s ``[name] file`` overrides it)."""
+
+SCHEMAS: Mapping[str, tuple[Column, ...]] = _StreamView(_io_columns, lambda sc: sc.codec != "sonar.npz")
+"""CSV schema of every table stream, from its declaration (column names carry their unit; docs/mission-format.md)."""
+
+SONAR_ARRAYS = tuple(a.name for a in STREAMS["sonar"].arrays)
+"""The arrays of ``sonar.npz`` (declared by :mod:`auvnav.sensors.sonar`)."""
+
+
+def _schema(name: str, what: str) -> StreamSchema:
+    sc = STREAMS.get(name)
+    if sc is None:
+        raise DataError(f"{what}: unknown stream {name!r}; expected one of {', '.join(STREAMS)}")
+    return sc
 
 
 # ----------------------------------------------------------------------------------------------------- helpers
@@ -182,14 +126,14 @@ def stream_file(meta: MissionMeta, name: str, *, label: str = MISSION_FILE) -> s
 
     ``label`` names the mission.toml in the error raised for an unsafe file name (absolute, ``..``, commas).
     """
-    spec = getattr(meta, name)
+    spec = meta.section(name)
     if spec is None:
         return None
-    return _safe_relative(spec.file or DEFAULT_FILES[name], f"{label}: {name}.file")
+    return _safe_relative(spec.file or STREAMS[name].file, f"{label}: {name}.file")
 
 
 def _offset(meta: MissionMeta, name: str) -> float:
-    spec = getattr(meta, name)
+    spec = meta.section(name)
     return float(spec.mount.time_offset_s) if spec is not None else 0.0
 
 
@@ -201,9 +145,9 @@ def _with_line(label: str, exc: DataError, *, header_lines: int = 1) -> DataErro
     return DataError(f"{label}: {exc}", field=exc.field)
 
 
-def _format_validation(exc: ValidationError, label: str) -> str:
+def _format_validation(exc: ValidationError, label: str, section: str | None = None) -> str:
     err = exc.errors()[0]
-    loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
+    loc = ".".join(str(x) for x in ((section,) if section else ()) + tuple(err["loc"])) or "(top level)"
     if err["type"] == "extra_forbidden":
         msg = "unknown key (see docs/mission-format.md for the keys of each section)"
     else:
@@ -219,16 +163,6 @@ def _binary(label: str, a: np.ndarray, col: str) -> np.ndarray:
         i = int(np.flatnonzero(bad)[0])
         raise DataError(f"{label}:{i + 2}: column {col!r}: expected 0 or 1, got {float(a[i])!r}", index=i, field=col)
     return a.astype(bool)
-
-
-def _group(label: str, cols: dict[str, np.ndarray], names: tuple[str, ...]) -> np.ndarray | None:
-    present = [n for n in names if n in cols]
-    if not present:
-        return None
-    if len(present) != len(names):
-        missing = [n for n in names if n not in cols]
-        raise DataError(f"{label}:1: columns {', '.join(names)} go together; missing {', '.join(missing)}")
-    return np.column_stack([cols[n] for n in names])
 
 
 # ----------------------------------------------------------------------------------------------------- reading
@@ -260,90 +194,102 @@ def read_meta(path: str | Path) -> MissionMeta:
         raise DataError(f"{label}: invalid TOML ({str(exc).splitlines()[0]})") from None
     except RecursionError:
         raise DataError(f"{label}: invalid TOML (arrays or tables nested too deeply)") from None
+    other = {}
+    for name, sc in STREAMS.items():  # sections of registered streams without a MissionMeta field
+        if name in MissionMeta.model_fields or name not in data:
+            continue
+        try:
+            other[name] = sc.spec.model_validate(data.pop(name))
+        except ValidationError as exc:
+            raise DataError(_format_validation(exc, label, name)) from None
     try:
         meta = MissionMeta.model_validate(data)
     except ValidationError as exc:
         raise DataError(_format_validation(exc, label)) from None
-    for name in MissionBundle.STREAMS:
+    if other:
+        meta = meta.with_other_sections(other)
+    for name in STREAMS:
         stream_file(meta, name, label=label)  # checks the file names
     return meta
 
 
-def _read_csv_stream(name: str, path: Path, offset: float) -> Any:
-    label = str(path)
-    c = read_table(path, SCHEMAS[name], label=label)
-    t = c["t_s"] + offset
-    try:
-        if name == "imu":
-            return ImuSamples(
-                t,
-                np.column_stack([c["gyro_x_rad_s"], c["gyro_y_rad_s"], c["gyro_z_rad_s"]]),
-                np.column_stack([c["accel_x_m_s2"], c["accel_y_m_s2"], c["accel_z_m_s2"]]),
+def _decode_table(schema: StreamSchema, c: dict[str, np.ndarray], label: str) -> dict[str, Any]:
+    """The stream dataclass's keywords from the columns read, as the schema declares them."""
+    by_attr: dict[str, list[TableColumn]] = {}
+    for col in schema.columns:
+        by_attr.setdefault(col.attr, []).append(col)
+    values: dict[str, np.ndarray] = {}
+    kw: dict[str, Any] = {}
+    for attr, cols in by_attr.items():
+        present = [k for k in cols if k.name in c]
+        if present and len(present) != len(cols):
+            missing = [k.name for k in cols if k.name not in c]
+            names = ", ".join(k.name for k in cols)
+            raise DataError(f"{label}:1: columns {names} go together; missing {', '.join(missing)}")
+        for k in cols:
+            if k.name in c:
+                values[k.name] = _binary(label, c[k.name], k.name) if k.kind == "flag" else c[k.name]
+            elif k.default_finite_of is not None:
+                values[k.name] = np.isfinite(c[k.default_finite_of])
+        if not all(k.name in values for k in cols):
+            continue  # an optional attribute the file does not hold
+        kw[attr] = _assemble(cols, values)
+    flagged = [k for k in schema.columns if k.nan_unless_flag is not None and k.name in c]
+    if flagged:
+        bad = np.column_stack([np.isnan(c[k.name]) & values[k.nan_unless_flag] for k in flagged])  # type: ignore[index]
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            k = flagged[j]
+            raise DataError(
+                f"{label}:{i + 2}: column {k.name!r}: nan but {k.nan_unless_flag} is 1; a valid value must be a number",
+                index=i,
             )
-        if name == "dvl":
-            valid = np.column_stack([_binary(label, c[f"valid_{a}"], f"valid_{a}") for a in "xyz"])
-            vel = np.column_stack([c["vel_x_m_s"], c["vel_y_m_s"], c["vel_z_m_s"]])
-            bad = ~np.isfinite(vel) & valid
-            if bad.any():
-                i, j = (int(v) for v in np.argwhere(bad)[0])
-                raise DataError(
-                    f"{label}:{i + 2}: column 'vel_{'xyz'[j]}_m_s': nan but valid_{'xyz'[j]} is 1; "
-                    "a valid velocity must be a number",
-                    index=i,
-                )
-            return DvlSamples(t, vel, valid)
-        if name == "depth":
-            return DepthSamples(t, c["depth_m"])
-        if name == "heading":
-            return HeadingSamples(t, c["yaw_rad"])
-        if name == "attitude":
-            return AttitudeSamples(t, np.column_stack([c["roll_rad"], c["pitch_rad"], c["yaw_rad"]]))
-        if name == "altimeter":
-            alt = c["altitude_m"]
-            valid = _binary(label, c["valid"], "valid") if "valid" in c else np.isfinite(alt)
-            bad = ~np.isfinite(alt) & valid
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                raise DataError(f"{label}:{i + 2}: column 'altitude_m': nan but valid is 1", index=i)
-            return AltimeterSamples(t, alt, valid)
-        if name == "position":
-            pos = np.column_stack([c["north_m"], c["east_m"], c["down_m"]])
-            cov = np.empty((len(t), 3, 3))
-            for k, (i, j) in enumerate(_COV_IDX):
-                cov[:, i, j] = cov[:, j, i] = c[_GROUPS[2][k]]
-            flat = ~np.isfinite(pos[:, 2])
-            bad = ~np.isfinite(cov).all(axis=(1, 2)) & ~flat
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                raise DataError(
-                    f"{label}:{i + 2}: a fix with a down_m needs finite cov_nd_m2, cov_ed_m2, cov_dd_m2", index=i
-                )
-            return PositionFixes(t, pos, cov)
-        if name in ("truth", "reference"):
-            rpy = _group(label, c, _GROUPS[0])
-            vel = _group(label, c, _GROUPS[1])
-            cov6 = _group(label, c, _GROUPS[2])
-            cov = None
-            if cov6 is not None:
-                cov = np.empty((len(t), 3, 3))
-                for k, (i, j) in enumerate(_COV_IDX):
-                    cov[:, i, j] = cov6[:, k]
-                    cov[:, j, i] = cov6[:, k]
-            att = None
-            if rpy is not None:
-                att = Rotation.from_euler("ZYX", rpy[:, ::-1])
-            pos = np.column_stack([c["north_m"], c["east_m"], c["down_m"]])
-            return Trajectory(t, pos, att=att, vel_n=vel, pos_cov_n=cov, name=name)
+    for target in dict.fromkeys(k.nan_with for k in schema.columns if k.nan_with is not None and k.name in c):
+        cols = [k.name for k in schema.columns if k.nan_with == target and k.name in c]
+        assert target is not None
+        bad = ~np.isfinite(np.column_stack([c[n] for n in cols])).all(axis=1) & np.isfinite(c[target])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DataError(f"{label}:{i + 2}: a row with a {target} needs finite {', '.join(cols)}", index=i)
+    for src, dest in schema.rotations:
+        if src in kw:
+            rpy = kw.pop(src)
+            kw[dest] = Rotation.from_euler("ZYX", rpy[:, ::-1])
+    kw.update(schema.constants)
+    return kw
+
+
+def _assemble(cols: list[TableColumn], values: dict[str, np.ndarray]) -> np.ndarray:
+    """One attribute from its columns: 1-D, stacked ``(N, K)`` or a symmetric ``(N, M, M)``."""
+    first = cols[0]
+    if first.index is None:
+        return values[first.name]
+    if isinstance(first.index, int):
+        return np.column_stack([values[k.name] for k in sorted(cols, key=lambda k: k.index)])  # type: ignore[arg-type,return-value]
+    m = 1 + max(max(k.index) for k in cols)  # type: ignore[arg-type]
+    out = np.empty((len(values[first.name]), m, m))
+    for k in cols:
+        i, j = k.index  # type: ignore[misc]
+        out[:, i, j] = out[:, j, i] = values[k.name]
+    return out
+
+
+def _read_table_stream(schema: StreamSchema, path: Path, offset: float) -> Any:
+    label = str(path)
+    c = read_table(path, _io_columns(schema), label=label)
+    try:
+        kw = _decode_table(schema, c, label)
+        kw["t"] = kw["t"] + offset
+        return schema.data_type(**kw)
     except DataError as exc:
         if str(exc).startswith(label):
             raise
         raise _with_line(label, exc) from None
-    raise AssertionError(name)  # pragma: no cover
 
 
-def _read_camera(path: Path, offset: float, *, allow_outside: bool = False) -> CameraFrames:
+def _read_camera(schema: StreamSchema, path: Path, offset: float, *, allow_outside: bool = False) -> CameraFrames:
     label = str(path)
-    c = read_table(path, SCHEMAS["camera"], label=label)
+    c = read_table(path, _io_columns(schema), label=label)
     root = path.parent / CAMERA_DIR
     bundle_root = path.parent
     files = []
@@ -367,7 +313,7 @@ def _read_camera(path: Path, offset: float, *, allow_outside: bool = False) -> C
         raise _with_line(label, exc) from None
 
 
-def _read_sonar(path: Path, offset: float) -> SonarPings:
+def _read_sonar(schema: StreamSchema, path: Path, offset: float) -> SonarPings:
     label = str(path)
     npz_headers(path)  # shapes and sizes from the headers: a bomb is refused before anything is inflated
     arrays: dict[str, np.ndarray] = {}
@@ -381,7 +327,7 @@ def _read_sonar(path: Path, offset: float) -> SonarPings:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError, NotImplementedError) as exc:
         raise DataError(f"{label}: not a readable .npz archive ({type(exc).__name__}: {exc})") from None
-    for k in _SONAR_REQUIRED:
+    for k in (a.name for a in schema.arrays if a.required):
         if k not in arrays:
             raise DataError(f"{label}: array {k!r} is missing; expected arrays {', '.join(SONAR_ARRAYS)}", field=k)
     for k, a in arrays.items():
@@ -435,7 +381,7 @@ def read_bundle(
     path : str or Path
         The bundle folder (holding ``mission.toml``).
     streams : iterable of str, optional
-        Load only these streams (names of :attr:`MissionBundle.STREAMS`); default all that mission.toml declares.
+        Load only these streams (names of :data:`auvnav.sensors.STREAMS`); default all that mission.toml declares.
     allow_outside : bool
         Follow stream files and images whose symbolic links lead outside the bundle folder (refused by default).
 
@@ -455,12 +401,12 @@ def read_bundle(
     if not root.is_dir():
         raise DataError(f"{root}: not a folder; a mission bundle is a folder holding {MISSION_FILE}")
     meta = read_meta(root)
-    wanted = set(MissionBundle.STREAMS if streams is None else streams)
-    unknown = wanted - set(MissionBundle.STREAMS)
+    wanted = set(STREAMS if streams is None else streams)
+    unknown = wanted - set(STREAMS)
     if unknown:
-        raise DataError(f"streams: unknown stream {sorted(unknown)[0]!r}; expected {', '.join(MissionBundle.STREAMS)}")
+        raise DataError(f"streams: unknown stream {sorted(unknown)[0]!r}; expected {', '.join(STREAMS)}")
     out: dict[str, Any] = {}
-    for name in MissionBundle.STREAMS:
+    for name, schema in STREAMS.items():
         fname = stream_file(meta, name)
         if fname is None or name not in wanted:
             continue
@@ -468,70 +414,36 @@ def read_bundle(
         if not fpath.exists():
             raise DataError(f"{fpath}: file not found; {MISSION_FILE} has a [{name}] section naming it")
         off = _offset(meta, name)
-        if name == "sonar":
-            out[name] = _read_sonar(fpath, off)
-        elif name == "camera":
-            out[name] = _read_camera(fpath, off, allow_outside=allow_outside)
+        if schema.codec == "sonar.npz":
+            out[name] = _read_sonar(schema, fpath, off)
+        elif schema.codec == "images":
+            out[name] = _read_camera(schema, fpath, off, allow_outside=allow_outside)
         else:
-            out[name] = _read_csv_stream(name, fpath, off)
-    return MissionBundle(meta=meta, root=root, **out)
+            out[name] = _read_table_stream(schema, fpath, off)
+    return MissionBundle.with_streams(meta, out, root=root)
 
 
 # ----------------------------------------------------------------------------------------------------- writing
 
 
-def _csv_columns(name: str, s: Any, offset: float) -> dict[str, np.ndarray]:
-    t = s.t - offset
-    if name == "imu":
-        g, a = s.gyro_b, s.accel_b
-        return {
-            "t_s": t,
-            "gyro_x_rad_s": g[:, 0],
-            "gyro_y_rad_s": g[:, 1],
-            "gyro_z_rad_s": g[:, 2],
-            "accel_x_m_s2": a[:, 0],
-            "accel_y_m_s2": a[:, 1],
-            "accel_z_m_s2": a[:, 2],
-        }
-    if name == "dvl":
-        v, ok = s.vel_d, s.valid.astype(np.float64)
-        return {
-            "t_s": t,
-            "vel_x_m_s": v[:, 0],
-            "vel_y_m_s": v[:, 1],
-            "vel_z_m_s": v[:, 2],
-            "valid_x": ok[:, 0],
-            "valid_y": ok[:, 1],
-            "valid_z": ok[:, 2],
-        }
-    if name == "depth":
-        return {"t_s": t, "depth_m": s.depth}
-    if name == "heading":
-        return {"t_s": t, "yaw_rad": s.yaw}
-    if name == "attitude":
-        return {"t_s": t, "roll_rad": s.rpy[:, 0], "pitch_rad": s.rpy[:, 1], "yaw_rad": s.rpy[:, 2]}
-    if name == "altimeter":
-        return {"t_s": t, "altitude_m": s.altitude, "valid": s.valid.astype(np.float64)}
-    if name == "position":
-        p, cv = s.pos_n, s.cov_n
-        flat = s.horizontal_only
-        cols = {"t_s": t, "north_m": p[:, 0], "east_m": p[:, 1], "down_m": p[:, 2]}
-        for k, (i, j) in zip(_GROUPS[2], _COV_IDX, strict=True):
-            cols[k] = np.where(flat & ((i == 2) | (j == 2)), np.nan, cv[:, i, j])
-        return cols
-    if name in ("truth", "reference"):
-        p = s.pos_n
-        cols: dict[str, np.ndarray] = {"t_s": t, "north_m": p[:, 0], "east_m": p[:, 1], "down_m": p[:, 2]}
-        if s.att is not None:
-            rpy = s.rpy
-            cols.update(roll_rad=rpy[:, 0], pitch_rad=rpy[:, 1], yaw_rad=rpy[:, 2])
-        if s.vel_n is not None:
-            cols.update(vel_north_m_s=s.vel_n[:, 0], vel_east_m_s=s.vel_n[:, 1], vel_down_m_s=s.vel_n[:, 2])
-        if s.pos_cov_n is not None:
-            for k, (i, j) in zip(_GROUPS[2], _COV_IDX, strict=True):
-                cols[k] = s.pos_cov_n[:, i, j]
-        return cols
-    raise AssertionError(name)  # pragma: no cover
+def _table_columns(schema: StreamSchema, s: Any, offset: float) -> dict[str, np.ndarray]:
+    """The columns of a table stream to write, from the stream dataclass, as the schema declares them."""
+    attrs: dict[str, Any] = {}
+    cols: dict[str, np.ndarray] = {}
+    for k in schema.columns:
+        if k.attr not in attrs:
+            v = getattr(s, k.attr)
+            attrs[k.attr] = v - offset if k.attr == "t" else v
+        v = attrs[k.attr]
+        if v is None:
+            continue  # an optional attribute the stream does not hold
+        x = v if k.index is None else v[:, k.index] if isinstance(k.index, int) else v[:, k.index[0], k.index[1]]
+        if k.kind == "flag":
+            x = np.asarray(x).astype(np.float64)
+        if k.nan_with is not None:
+            x = np.where(~np.isfinite(cols[k.nan_with]), np.nan, x)
+        cols[k.name] = x
+    return cols
 
 
 def _int_dtype_for(b: np.ndarray) -> np.dtype:
@@ -649,7 +561,10 @@ class BundleWriter:
                     self._meta, name
                 ):
                     raise DataError(f"write_meta: [{name}] file or time offset changed after the stream was written")
-        for name in MissionBundle.STREAMS:
+        unknown = [k for k in meta.other_sections if k not in STREAMS]
+        if unknown:
+            raise DataError(f"write_meta: [{unknown[0]}] is no registered stream; expected one of {', '.join(STREAMS)}")
+        for name in STREAMS:
             stream_file(meta, name)
         self._meta = meta
         pending, self._pending = self._pending, []
@@ -662,7 +577,7 @@ class BundleWriter:
         Parameters
         ----------
         name : str
-            One of :attr:`MissionBundle.STREAMS`.
+            One of :data:`auvnav.sensors.STREAMS`.
         stream : the matching dataclass
             ``ImuSamples`` for ``"imu"``, ``Trajectory`` for ``"truth"``/``"reference"``, ...
 
@@ -672,15 +587,16 @@ class BundleWriter:
             Final path of the stream file (valid once the block ends).
         """
         root = self._root()
-        if name not in _TYPES:
-            raise DataError(f"write: unknown stream {name!r}; expected one of {', '.join(MissionBundle.STREAMS)}")
-        if not isinstance(stream, _TYPES[name]):
-            raise DataError(f"write: stream {name!r} must be a {_TYPES[name].__name__}, got {type(stream).__name__}")
+        schema = _schema(name, "write")
+        if not isinstance(stream, schema.data_type):
+            raise DataError(
+                f"write: stream {name!r} must be a {schema.data_type.__name__}, got {type(stream).__name__}"
+            )
         if name in self._written or any(n == name for n, _ in self._pending):
             raise DataError(f"write: stream {name!r} was already written")
         if self._meta is None:
             self._pending.append((name, stream))
-            return self.path / DEFAULT_FILES[name]
+            return self.path / schema.file
         meta = self._ensure_section(name)
         fname = stream_file(meta, name)
         assert fname is not None
@@ -688,12 +604,14 @@ class BundleWriter:
         dest = root / fname
         dest.parent.mkdir(parents=True, exist_ok=True)
         try:
-            if name == "sonar":
+            if schema.codec == "sonar.npz":
                 self._write_sonar(dest, stream, off)
-            elif name == "camera":
+            elif schema.codec == "images":
                 self._write_camera(dest, stream, off)
             else:
-                text = format_table(_csv_columns(name, stream, off))
+                text = format_table(
+                    _table_columns(schema, stream, off), text=tuple(k.name for k in schema.columns if k.kind == "text")
+                )
                 dest.write_text(text, encoding="utf-8")
         except OSError as exc:
             raise OutputError(f"{self.path / fname}: cannot write ({exc.strerror or exc})") from None
@@ -703,9 +621,14 @@ class BundleWriter:
     def _ensure_section(self, name: str) -> MissionMeta:
         meta = self._meta
         assert meta is not None
-        if getattr(meta, name) is None:
-            if name in ("truth", "reference"):
-                meta = meta.model_copy(update={name: _Sensor()})
+        if meta.section(name) is None:
+            schema = STREAMS[name]
+            if not schema.mission_keys():  # a section of file and mount only (truth, reference): made here
+                spec = schema.spec()
+                if name in MissionMeta.model_fields:
+                    meta = meta.model_copy(update={name: spec})
+                else:
+                    meta = meta.with_other_sections({**meta.other_sections, name: spec})
                 self._meta = meta
             else:
                 raise DataError(
@@ -764,8 +687,8 @@ class BundleWriter:
         root = self._root()
         if self._meta is None:
             raise OutputError(f"{self.path}: BundleWriter closed without write_meta(); nothing was written")
-        for name in MissionBundle.STREAMS:
-            if getattr(self._meta, name) is not None and name not in self._written:
+        for name in STREAMS:
+            if self._meta.section(name) is not None and name not in self._written:
                 raise DataError(
                     f"{self.path}: mission description has a [{name}] section but no {name} stream was written"
                 )
@@ -773,6 +696,8 @@ class BundleWriter:
         if "camera" not in self._written and cdir.is_dir() and not any(cdir.iterdir()):
             cdir.rmdir()
         data = self._meta.model_dump(mode="python", exclude_none=True)
+        for name, sec in self._meta.other_sections.items():
+            data[name] = sec.model_dump(mode="python", exclude_none=True)
         text = dumps_toml(data, header="auvnav mission bundle: vehicle description (see docs/mission-format.md)")
         (root / MISSION_FILE).write_text(text, encoding="utf-8")
 

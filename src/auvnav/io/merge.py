@@ -25,13 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DataError
+from ..sensors.registry import STREAMS
 from ..types import MissionBundle, MissionMeta
 
 __all__ = ["ClockOffset", "MergeReport", "estimate_clock_offset", "merge_bundles", "yaw_rate_cue"]
 
 F64 = NDArray[np.float64]
-
-_JOINABLE = ("imu", "dvl", "depth", "heading", "attitude", "altimeter")
 
 
 @dataclass(frozen=True)
@@ -232,8 +231,8 @@ def merge_bundles(
     """
     prefer = dict(prefer or {})
     for k, v in prefer.items():
-        if k not in MissionBundle.STREAMS or v not in ("a", "b"):
-            raise DataError(f"merge: prefer {k}={v}: expected a stream ({', '.join(MissionBundle.STREAMS)}) = a or b")
+        if k not in STREAMS or v not in ("a", "b"):
+            raise DataError(f"merge: prefer {k}={v}: expected a stream ({', '.join(STREAMS)}) = a or b")
     notes: list[str] = []
     est = None
     off = float(offset_s or 0.0)
@@ -246,8 +245,8 @@ def merge_bundles(
     streams: dict[str, Any] = {}
     specs: dict[str, Any] = {}
     sources: dict[str, str] = {}
-    for s in MissionBundle.STREAMS:
-        sa, sb = getattr(a, s), getattr(b, s)
+    for s, schema in STREAMS.items():
+        sa, sb = a.stream(s), b.stream(s)
         sb = None if sb is None else _shift(sb, dt)
         if sa is not None and sb is not None:
             side = prefer.get(s)
@@ -259,11 +258,11 @@ def merge_bundles(
                         f"merge: both bundles have {s} over {max(a0, b0):.3f} .. {min(a1, b1):.3f} s (on a's clock); "
                         f"say which wins (--prefer {s}=a or {s}=b)"
                     )
-                if s not in _JOINABLE:
+                if not schema.joinable:
                     raise DataError(f"merge: both bundles have {s} (apart in time); say which wins (--prefer {s}=a)")
                 first, second = (sa, sb) if a0 < b0 else (sb, sa)
                 streams[s] = _join(first, second)
-                specs[s] = getattr(a.meta, s)
+                specs[s] = a.meta.section(s)
                 sources[s] = "a + b (joined)"
                 notes.append(f"{s}: a and b do not overlap in time: joined, with a's mission.toml section")
                 continue
@@ -271,14 +270,14 @@ def merge_bundles(
                 continue
             win = sa if side == "a" else sb
             streams[s] = win
-            specs[s] = getattr((a if side == "a" else b).meta, s)
+            specs[s] = (a if side == "a" else b).meta.section(s)
             sources[s] = side
             notes.append(f"{s}: in both; {side} wins as asked")
             continue
         if sa is not None:
-            streams[s], specs[s], sources[s] = sa, getattr(a.meta, s), "a"
+            streams[s], specs[s], sources[s] = sa, a.meta.section(s), "a"
         elif sb is not None:
-            streams[s], specs[s], sources[s] = sb, getattr(b.meta, s), "b"
+            streams[s], specs[s], sources[s] = sb, b.meta.section(s), "b"
     unused = sorted(k for k in prefer if k not in sources or sources[k] not in ("a", "b"))
     if unused:
         notes.append(f"prefer given for {', '.join(unused)}, which is not in both bundles")
@@ -290,5 +289,5 @@ def merge_bundles(
             "source": f"merge:{ma.source}|{mb.source}",
         }
     )
-    meta = MissionMeta(mission=mission, **{k: v for k, v in specs.items() if v is not None})
-    return MissionBundle(meta=meta, **streams), MergeReport(off, est, sources, tuple(notes))
+    meta = MissionMeta.with_sections(specs, mission=mission)
+    return MissionBundle.with_streams(meta, streams), MergeReport(off, est, sources, tuple(notes))

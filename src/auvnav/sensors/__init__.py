@@ -20,26 +20,94 @@ Error conventions (every Jacobian is with respect to these errors):
   rotation on the right of the nominal mounting, ``R_bd,true = R_bd Exp(mu)``);
 * compass heading offset ``c`` and deviation coefficients ``(B, C, D, E)`` (rad).
 
-:mod:`.registry` is the one list of sensor kinds (``REGISTRY``, ``SENSORS``): their ``--sensors`` names, the
-bundle stream each reads and its role; the pipeline, ``[run] sensors`` and the fusion problem iterate it.
+Sensor kinds, declared (:mod:`.registry`, :mod:`.kinds`)
+-------------------------------------------------------
+Every sensor kind is declared once, as data, by a ``KIND`` in its own module of :mod:`.kinds`: ``imu``, ``dvl``,
+``depth``, ``heading`` (compass), ``attitude`` (AHRS), ``position`` (fixes), ``altimeter``, ``sonar``,
+``camera``; ``kinds.trajectories`` declares the ``truth`` and ``reference`` streams. A ``KIND`` holds the
+``--sensors`` name and role, the names of its compiled models above, its bundle stream (file, codec, columns
+with their units mapped onto the stream dataclass, the ``mission.toml`` section model with its noise and
+mounting keys) and its simulator hook. :mod:`.kinds` registers them, in the order of ``--sensors`` help and of
+diagnostics, into :data:`REGISTRY` (sensor kinds) and :data:`STREAMS` (bundle streams). Bundle I/O,
+``validate``, ``merge``, the simulator, ``--sensors`` and ``[run] sensors``, the fusion problem and the pipeline
+iterate them; no other list of sensors exists. A new sensor kind is one module with its ``KIND`` and one line
+of registration (or a :func:`register` call of its own, as ``tests/test_sensors_registry.py`` does with a kind
+made up in the test).
+
+The declarations import no compiled code; the compiled models are imported on first use (``from auvnav.sensors
+import dvl_model`` works as before), so reading the registry does not load numba.
 """
 
-from ._so3 import yaw_jacobian
-from .attitude import roll_pitch_model
-from .depth import depth_model
-from .dvl import dvl_model
-from .heading import compass_model, heading_model
-from .models import depth_of_sensor, dvl_velocity, heading_of
-from .position import position_model
-from .registry import REGISTRY, SENSORS, SensorKind, register, sensor
-from .relative import relative_motion_model
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from . import kinds
+from .registry import (
+    REGISTRY,
+    SENSORS,
+    STREAMS,
+    NpzArray,
+    SensorKind,
+    SimHook,
+    StreamSchema,
+    TableColumn,
+    register,
+    register_stream,
+    sensor,
+    unregister,
+)
+
+if TYPE_CHECKING:
+    from ._so3 import yaw_jacobian
+    from .attitude import roll_pitch_model
+    from .depth import depth_model
+    from .dvl import dvl_model
+    from .heading import compass_model, heading_model
+    from .models import depth_of_sensor, dvl_velocity, heading_of
+    from .position import position_model
+    from .relative import relative_motion_model
+
+_LAZY = {
+    "yaw_jacobian": "._so3",
+    "roll_pitch_model": ".attitude",
+    "depth_model": ".depth",
+    "dvl_model": ".dvl",
+    "compass_model": ".heading",
+    "heading_model": ".heading",
+    "depth_of_sensor": ".models",
+    "dvl_velocity": ".models",
+    "heading_of": ".models",
+    "position_model": ".position",
+    "relative_motion_model": ".relative",
+}
+"""The compiled (and numpy) models, imported on first use."""
+
+
+def __getattr__(name: str) -> Any:
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod, __name__), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "REGISTRY",
     "SENSORS",
+    "STREAMS",
+    "NpzArray",
     "SensorKind",
+    "SimHook",
+    "StreamSchema",
+    "TableColumn",
+    "kinds",
     "register",
+    "register_stream",
     "sensor",
+    "unregister",
     "depth_model",
     "depth_of_sensor",
     "dvl_model",

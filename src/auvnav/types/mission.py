@@ -13,13 +13,16 @@ a gyro at 20 rad/s, a depth that jumps at 100 m/s) are not errors: :meth:`Missio
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
 from scipy.spatial.transform import Rotation
 
 from ..units import DEG
@@ -37,6 +40,7 @@ from .streams import (
 )
 
 __all__ = [
+    "SensorSpec",
     "AltimeterSpec",
     "AttitudeSpec",
     "CameraSpec",
@@ -90,8 +94,18 @@ class Mount(_Model):
 
 
 class _Sensor(_Model):
+    """The keys every stream section of ``mission.toml`` has: its file and its mounting.
+
+    A sensor kind's section model (:class:`ImuSpec`, ...; a kind registered in :mod:`auvnav.sensors` names its
+    model) subclasses it and adds its noise figures, each a field with its unit in the description.
+    """
+
     file: str | None = Field(None, description="stream file relative to the bundle folder (default: the standard name)")
     mount: Mount = Field(Mount(), description="mounting and clock offset of the sensor")
+
+
+SensorSpec = _Sensor
+"""Public name of the base of every stream section (subclass it for the section of a new sensor kind)."""
 
 
 class ImuSpec(_Sensor):
@@ -249,10 +263,54 @@ class MissionMeta(_Model):
     camera: CameraSpec | None = Field(None, description="camera stream camera.csv + camera/")
     truth: _Sensor | None = Field(None, description="ground-truth trajectory truth.csv")
     reference: _Sensor | None = Field(None, description="reference trajectory reference.csv (e.g. GPS)")
+    _other: dict[str, _Sensor] = PrivateAttr(default_factory=dict)
+
+    @property
+    def other_sections(self) -> Mapping[str, _Sensor]:
+        """Sections of stream kinds registered beyond the fields above (:func:`auvnav.sensors.register`), by name.
+
+        In ``mission.toml`` each is a top-level section like the others; :mod:`auvnav.io` validates it with the
+        section model its stream declares. Not a field: set it with :meth:`with_sections` or
+        :meth:`with_other_sections`.
+        """
+        return MappingProxyType(self._other)
+
+    def with_other_sections(self, sections: Mapping[str, _Sensor]) -> MissionMeta:
+        """A copy whose :attr:`other_sections` are ``sections``."""
+        for k, v in sections.items():
+            if k in type(self).model_fields or not isinstance(v, _Sensor):
+                raise ValueError(f"other section {k!r}: expected a new name and a SensorSpec, got {type(v).__name__}")
+        new = self.model_copy()
+        new._other = dict(sections)
+        return new
+
+    @classmethod
+    def with_sections(cls, sections: Mapping[str, _Sensor | Mapping[str, object] | None], **kw: object) -> MissionMeta:
+        """A description from stream sections by name: each goes to its field, or to :attr:`other_sections`."""
+        fields = {k: v for k, v in sections.items() if k in cls.model_fields and v is not None}
+        other = {k: v for k, v in sections.items() if k not in cls.model_fields and v is not None}
+        meta = cls(**kw, **fields)  # type: ignore[arg-type]
+        return meta.with_other_sections(other) if other else meta  # type: ignore[arg-type]
+
+    def section(self, name: str) -> _Sensor | None:
+        """The section of stream ``name`` (a field or one of :attr:`other_sections`), None when absent."""
+        if name in type(self).model_fields:
+            sec = getattr(self, name)
+            return sec if isinstance(sec, _Sensor) else None
+        return self._other.get(name)
+
+    def sections(self) -> dict[str, _Sensor]:
+        """Every stream section present, by name (the fields first, in their order, then the others)."""
+        out = {k: v for k in type(self).model_fields if isinstance(v := getattr(self, k), _Sensor)}
+        out.update(self._other)
+        return out
 
     def plausibility_warnings(self) -> list[str]:
         """One line per valid but physically implausible value, naming its dotted key (empty when none)."""
         return _meta_warnings(self)
+
+
+_NOT_STREAMS = frozenset({"meta", "root", "other_streams"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -272,24 +330,48 @@ class MissionBundle:
     truth: Trajectory | None = None
     reference: Trajectory | None = None
     root: Path | None = None
+    other_streams: Mapping[str, object] = field(default_factory=dict)
+    """Streams of kinds registered beyond the typed attributes above (:mod:`auvnav.sensors`), by name."""
 
-    STREAMS = (
-        "imu",
-        "dvl",
-        "depth",
-        "heading",
-        "attitude",
-        "altimeter",
-        "position",
-        "sonar",
-        "camera",
-        "truth",
-        "reference",
-    )
+    @classmethod
+    def with_streams(
+        cls, meta: MissionMeta, streams: Mapping[str, object | None], *, root: Path | None = None
+    ) -> MissionBundle:
+        """A bundle from streams by name: each goes to its attribute, or to :attr:`other_streams`."""
+        typed = {f.name for f in fields(cls)} - _NOT_STREAMS
+        kw = {k: v for k, v in streams.items() if k in typed}
+        other = {k: v for k, v in streams.items() if k not in typed and v is not None}
+        return cls(meta=meta, root=root, other_streams=other, **kw)  # type: ignore[arg-type]
+
+    def stream(self, name: str) -> object | None:
+        """The stream called ``name`` (an attribute or one of :attr:`other_streams`), None when absent."""
+        if name in _NOT_STREAMS:
+            return None
+        return getattr(self, name) if name in self.__dataclass_fields__ else self.other_streams.get(name)
+
+    def replace_streams(self, streams: Mapping[str, object | None]) -> MissionBundle:
+        """A copy with the given streams replaced (None removes one), attributes and others alike."""
+        typed = {k: v for k, v in streams.items() if k in self.__dataclass_fields__ and k not in _NOT_STREAMS}
+        other = dict(self.other_streams)
+        for k, v in streams.items():
+            if k not in typed:
+                if v is None:
+                    other.pop(k, None)
+                else:
+                    other[k] = v
+        return dataclasses.replace(self, other_streams=other, **typed)  # type: ignore[arg-type]
 
     def streams(self) -> dict[str, object]:
-        """The streams present, by name, in a fixed order."""
-        return {k: getattr(self, k) for k in self.STREAMS if getattr(self, k) is not None}
+        """The streams present, by name: the typed attributes in their order, then :attr:`other_streams`.
+
+        :mod:`auvnav.io` and ``validate`` iterate the stream registry (:data:`auvnav.sensors.STREAMS`) instead,
+        which sits above this layer; this order is the attributes' own.
+        """
+        out = {
+            f.name: v for f in fields(self) if f.name not in _NOT_STREAMS and (v := getattr(self, f.name)) is not None
+        }
+        out.update({k: v for k, v in self.other_streams.items() if v is not None})
+        return out
 
     def plausibility_warnings(self) -> list[str]:
         """:meth:`MissionMeta.plausibility_warnings` plus one line per implausible stream magnitude."""
@@ -318,10 +400,7 @@ def _looks_like_radians(deg: tuple[float, ...]) -> bool:
 
 def _meta_warnings(meta: MissionMeta) -> list[str]:
     out: list[str] = []
-    for name in MissionBundle.STREAMS:
-        sec = getattr(meta, name)
-        if sec is None:
-            continue
+    for name, sec in meta.sections().items():
         m = sec.mount
         far = [v for v in m.lever_arm_m if abs(v) > LEVER_ARM_MAX_M]
         if far:
