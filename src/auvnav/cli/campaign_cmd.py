@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from . import app
-from .run import parse_sensors
+from .run import SENSORS_HELP, SensorsCommand, parse_sensors
 
 
 def _parse_seeds(text: str | None) -> list[int] | None:
@@ -58,14 +58,14 @@ def batch_cmd(
         raise typer.Exit(1)
 
 
-@app.command("montecarlo")
+@app.command("montecarlo", cls=SensorsCommand)
 def montecarlo_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="study folder to create"),
     scenario: str = typer.Option("pool", "--scenario", help="pool or survey"),
     runs: int | None = typer.Option(None, "--runs", help="number of simulated missions (default 10, or the seeds')"),
     seeds: str | None = typer.Option(None, "--seeds", help="seeds, e.g. 0-9 (default 0..runs-1)"),
     duration: float | None = typer.Option(None, "--duration", help="mission length, s (default: config)"),
-    sensors: str | None = typer.Option(None, "--sensors", help="sensor subset of the fused estimate"),
+    sensors: str | None = typer.Option(None, "--sensors", help=SENSORS_HELP),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML"),
     overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler, e.g. tcp://HOST:8786"),

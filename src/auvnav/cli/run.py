@@ -7,8 +7,34 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import typer
+from typer.core import TyperCommand
 
 from . import app
+
+SENSORS_HELP = "comma-separated subset of {names} (auvnav.sensors.REGISTRY; default: every stream present)"
+"""The ``--sensors`` help; ``{names}`` is filled from the sensor registry when the help is shown."""
+
+
+def sensors_help() -> str:
+    """The ``--sensors`` help with the registered sensor names (imports the registry: call it lazily)."""
+    from ..sensors.registry import REGISTRY
+
+    return SENSORS_HELP.format(names=",".join(REGISTRY))
+
+
+class SensorsCommand(TyperCommand):
+    """A command whose ``--sensors`` help lists the registered sensors, read only when parameters are needed.
+
+    The registry is not imported when the module is (``auvnav --help`` stays fast) but when the command's
+    parameters are asked for (its own ``--help``, or a run, which imports it anyway).
+    """
+
+    def get_params(self, ctx):  # type: ignore[no-untyped-def]
+        params = super().get_params(ctx)
+        for p in params:
+            if p.name == "sensors" and getattr(p, "help", None) == SENSORS_HELP:
+                p.help = sensors_help()
+        return params
 
 
 @contextmanager
@@ -43,7 +69,7 @@ def parse_sensors(text: str | None) -> tuple[str, ...] | None:
     return tuple(s.strip() for s in text.split(",") if s.strip())
 
 
-@app.command("run")
+@app.command("run", cls=SensorsCommand)
 def run_cmd(
     bundle: Path = typer.Argument(..., help="mission bundle folder"),
     out: Path = typer.Option(
@@ -53,8 +79,7 @@ def run_cmd(
     sensors: str | None = typer.Option(
         None,
         "--sensors",
-        help="comma-separated subset of imu,dvl,depth,heading,attitude,position,altimeter,sonar,camera "
-        "(auvnav.sensors.SENSORS; default: every stream present)",
+        help=SENSORS_HELP,
     ),
     smooth: bool | None = typer.Option(None, "--smooth/--no-smooth", help="also run the RTS smoother"),
     overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DataError
-from ..types import AltimeterSamples, AttitudeSamples, DvlSamples, MissionBundle
+from ..sensors.registry import STREAMS, StreamSchema
+from ..types import MissionBundle
 
 __all__ = ["MAX_IMAGE_PIXELS", "StreamSummary", "check_camera_images", "check_clocks", "summarize_bundle"]
 
@@ -34,7 +35,8 @@ class StreamSummary:
     largest_gap_s : float
         Largest interval between consecutive samples, s (0 for a single sample).
     invalid_fraction : float
-        Fraction of samples flagged invalid (DVL any axis, altimeter no bottom, attitude without yaw); 0 otherwise.
+        Fraction of samples its declaration marks invalid (:attr:`~auvnav.sensors.StreamSchema.invalid`: a flag at
+        0 or a nan in any of those columns: DVL any axis, altimeter no bottom, attitude without yaw); 0 otherwise.
     """
 
     name: str
@@ -46,20 +48,34 @@ class StreamSummary:
     invalid_fraction: float
 
 
-def _invalid(stream: object) -> float:
-    if isinstance(stream, DvlSamples):
-        return stream.invalid_fraction
-    if isinstance(stream, AltimeterSamples):
-        return float((~stream.valid).mean()) if len(stream) else 0.0
-    if isinstance(stream, AttitudeSamples):
-        return float(np.isnan(stream.rpy[:, 2]).mean()) if len(stream) else 0.0
-    return 0.0
+def _invalid(schema: StreamSchema, stream: object) -> float:
+    n = len(stream)  # type: ignore[arg-type]
+    if not schema.invalid or not n:
+        return 0.0
+    bad = np.zeros(n, dtype=bool)
+    for name in schema.invalid:
+        col = schema.column(name)
+        v = np.asarray(getattr(stream, col.attr))
+        if col.index is not None:
+            v = v[:, col.index] if isinstance(col.index, int) else v[:, col.index[0], col.index[1]]
+        bad |= ~v.astype(bool) if col.kind == "flag" else np.isnan(v)
+    return float(bad.mean())
+
+
+def _present(bundle: MissionBundle) -> dict[str, tuple[StreamSchema, object]]:
+    """The streams present, in registry order, with their declarations."""
+    out = {}
+    for name, schema in STREAMS.items():
+        s = bundle.stream(name)
+        if s is not None:
+            out[name] = (schema, s)
+    return out
 
 
 def summarize_bundle(bundle: MissionBundle) -> list[StreamSummary]:
-    """Summarise every stream present in ``bundle``, in :attr:`MissionBundle.STREAMS` order."""
+    """Summarise every stream present in ``bundle``, in registry order (:data:`auvnav.sensors.STREAMS`)."""
     out = []
-    for name, s in bundle.streams().items():
+    for name, (schema, s) in _present(bundle).items():
         t = np.asarray(s.t)  # type: ignore[attr-defined]
         dt = np.diff(t)
         out.append(
@@ -70,7 +86,7 @@ def summarize_bundle(bundle: MissionBundle) -> list[StreamSummary]:
                 start_s=float(t[0]) if t.size else float("nan"),
                 duration_s=float(t[-1] - t[0]) if t.size else 0.0,
                 largest_gap_s=float(dt.max()) if dt.size else 0.0,
-                invalid_fraction=_invalid(s),
+                invalid_fraction=_invalid(schema, s),
             )
         )
     return out
@@ -85,7 +101,7 @@ def check_clocks(bundle: MissionBundle) -> None:
         Naming the first stream whose span is disjoint from the span of all the others together, with both spans
         and the ``mission.toml`` key that usually fixes it.
     """
-    spans = {k: (float(v.t[0]), float(v.t[-1])) for k, v in bundle.streams().items() if len(v)}  # type: ignore[attr-defined]
+    spans = {k: (float(v.t[0]), float(v.t[-1])) for k, (_, v) in _present(bundle).items() if len(v)}  # type: ignore[attr-defined]
     if len(spans) < 2:
         return
     for name, (a, b) in spans.items():

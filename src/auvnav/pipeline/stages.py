@@ -215,7 +215,9 @@ def fusion_verdict(metrics: Sequence[Metrics], fres: FusionResult, kind: str) ->
     lks = list(getattr(fres, "lockouts", ()))
     if lks:
         causes.append(f"{len(lks)} gate lock-out(s), first {lks[0].sensor} at {lks[0].t:.1f} s ({lks[0].action})")
-    for s in ("heading", "dvl", "depth", "attitude"):
+    from ..sensors import REGISTRY
+
+    for s in (name for name, kind in REGISTRY.items() if kind.role == "aiding"):
         acc, rej = int(fres.accepted.get(s, 0)), int(fres.rejected.get(s, 0))
         if rej and rej > 0.05 * (acc + rej):
             causes.append(f"{s}: {rej} of {acc + rej} refused by the gate")

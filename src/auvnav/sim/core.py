@@ -1,4 +1,9 @@
-"""``simulate(config, seed=...)``: world + truth + every enabled sensor -> a :class:`SimResult`."""
+"""``simulate(config, seed=...)``: world + truth + every enabled sensor -> a :class:`SimResult`.
+
+The sensors are those of the registry (:data:`auvnav.sensors.REGISTRY`) that declare a simulator hook
+(:class:`auvnav.sensors.SimHook`): its function of this package, its :class:`SimConfig` section, its seed slot and
+timing stage. Nothing here lists the sensors.
+"""
 
 from __future__ import annotations
 
@@ -11,20 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..sensors.registry import REGISTRY, SensorKind
 from ..types import MissionBundle, MissionInfo, MissionMeta
-from .camera import simulate_camera
+from . import camera as _camera
+from . import nav as _nav
+from . import sonar as _sonar
 from .config import SimConfig, check_config
-from .nav import (
-    ImuErrors,
-    simulate_altimeter,
-    simulate_depth,
-    simulate_dvl,
-    simulate_heading,
-    simulate_imu,
-    simulate_mru,
-    simulate_usbl,
-)
-from .sonar import simulate_sonar
+from .nav import ImuErrors
 from .trajectory import TruthTrajectory, plan_path
 from .world import World, make_pool, make_survey
 
@@ -33,8 +31,26 @@ __all__ = ["Progress", "SimResult", "build_world", "plan_truth", "simulate"]
 Progress = Callable[[str, float], None]
 """Progress callback: ``progress(stage, fraction_done)`` with fraction in [0, 1] over the whole simulation."""
 
-# independent random streams, one per component, so enabling a sensor never changes another's noise
-_STREAMS = ("world", "imu", "dvl", "depth", "heading", "mru", "altimeter", "sonar", "camera", "usbl")
+_WORLD_SEED_SLOT = 0
+"""The world's child of ``SeedSequence(seed)``; each sensor's is its hook's ``seed_slot`` (independent random
+streams, one per component, so enabling or adding a sensor never changes another's noise)."""
+
+_HOOK_MODULES = (_nav, _sonar, _camera)
+"""Where a hook's ``function`` is looked up."""
+
+
+def _hook_function(kind: SensorKind) -> Callable[..., tuple[object, ...]]:
+    assert kind.sim is not None
+    for mod in _HOOK_MODULES:
+        fn = getattr(mod, kind.sim.function, None)
+        if fn is not None:
+            return fn  # type: ignore[no-any-return]
+    raise ConfigError(f"sensor {kind.name!r}: simulator hook {kind.sim.function!r} is no function of auvnav.sim")
+
+
+def _rng(seed: int, slot: int) -> np.random.Generator:
+    """The generator of child ``slot`` of ``SeedSequence(seed)`` (``SeedSequence(seed).spawn(n)[slot]``)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(slot,)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,8 +141,6 @@ def simulate(
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"sim seed: expected an integer >= 0, got {seed!r}")
     check_config(config)
-    children = np.random.SeedSequence(int(seed)).spawn(len(_STREAMS))
-    rngs = {k: np.random.default_rng(c) for k, c in zip(_STREAMS, children, strict=True)}
     timings: dict[str, float] = {}
     cpu: dict[str, float] = {}
     cpu_start = [_cpu_now()]
@@ -147,7 +161,7 @@ def simulate(
 
     t0 = time.perf_counter()
     cpu_start[0] = _cpu_now()
-    world = build_world(config, rngs["world"])
+    world = build_world(config, _rng(int(seed), _WORLD_SEED_SLOT))
     finish("world", t0)
     t0 = time.perf_counter()
     truth = plan_truth(config, world)
@@ -155,38 +169,38 @@ def simulate(
     finish("truth", t0)
     streams: dict[str, object] = {"truth": truth_traj}
     specs: dict[str, object] = {"truth": {"file": "truth.csv"}}
-    imu_errors = None
-    if config.imu.enabled:
-        t0 = time.perf_counter()
-        streams["imu"], specs["imu"], imu_errors = simulate_imu(truth, config.imu, rngs["imu"])
-        finish("imu", t0)
-    t0 = time.perf_counter()
-    if config.dvl.enabled:
-        streams["dvl"], specs["dvl"] = simulate_dvl(truth, world, config.dvl, rngs["dvl"])
-    if config.depth.enabled:
-        streams["depth"], specs["depth"] = simulate_depth(truth, config.depth, rngs["depth"])
-    if config.heading.enabled:
-        streams["heading"], specs["heading"] = simulate_heading(truth, config.heading, rngs["heading"])
-    if config.mru.enabled:
-        streams["attitude"], specs["attitude"] = simulate_mru(truth, config.mru, rngs["mru"])
-    if config.altimeter.enabled:
-        streams["altimeter"], specs["altimeter"] = simulate_altimeter(truth, world, config.altimeter, rngs["altimeter"])
-    if config.usbl.enabled:
-        streams["position"], specs["position"], _ = simulate_usbl(truth, config.usbl, rngs["usbl"])
-    finish("nav", t0)
-    if config.sonar.enabled:
-        t0 = time.perf_counter()
-        streams["sonar"], specs["sonar"] = simulate_sonar(
-            truth, world, config.sonar, rngs["sonar"], progress=lambda f: step("sonar", f)
-        )
-        finish("sonar", t0)
-    if config.camera.enabled:
-        t0 = time.perf_counter()
-        streams["camera"], specs["camera"] = simulate_camera(
-            truth, world, config.camera, rngs["camera"], camera_dir=camera_dir, progress=lambda f: step("camera", f)
-        )
-        finish("camera", t0)
-    meta = MissionMeta(
+    extras: dict[str, object] = {"imu_errors": None}
+    hooked = [k for k in REGISTRY.values() if k.sim is not None]
+    for i, kind in enumerate(hooked):
+        hook = kind.sim
+        assert hook is not None
+        first = i == 0 or hooked[i - 1].sim.stage != hook.stage  # type: ignore[union-attr]
+        last = i == len(hooked) - 1 or hooked[i + 1].sim.stage != hook.stage  # type: ignore[union-attr]
+        shared = not (first and last)  # a stage of several sensors is timed even when all of them are off
+        if first:
+            t0 = time.perf_counter()
+        section = getattr(config, hook.config)
+        if section.enabled:
+            stage = hook.stage
+            ctx: dict[str, object] = {
+                "truth": truth,
+                "world": world,
+                "config": section,
+                "rng": _rng(int(seed), hook.seed_slot),
+                "progress": lambda f, stage=stage: step(stage, f),
+                "camera_dir": camera_dir,
+            }
+            res = _hook_function(kind)(*(ctx[a] for a in hook.args), **{k: ctx[k] for k in hook.kwargs})
+            streams[kind.stream], specs[kind.stream] = res[0], res[1]
+            if hook.extra is not None:
+                extras[hook.extra] = res[2]
+            if not shared:
+                finish(stage, t0)
+        if shared and last:
+            finish(hook.stage, t0)
+    imu_errors = extras["imu_errors"]
+    meta = MissionMeta.with_sections(
+        specs,
         mission=MissionInfo(
             name=f"sim-{config.scenario}",
             description=(
@@ -195,9 +209,8 @@ def simulate(
             ),
             source=f"auvnav.sim seed={int(seed)}",
         ),
-        **specs,
     )
-    bundle = MissionBundle(meta=meta, **streams)
+    bundle = MissionBundle.with_streams(meta, streams)
     if progress is not None:
         progress("done", 1.0)
     return SimResult(bundle, world, truth, imu_errors, timings, cpu, config, int(seed))
