@@ -68,7 +68,8 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
 
     fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
     acfg = AuvnavConfig(fusion=fcfg)
-    sens = ("imu", "dvl", "depth", "heading", "altimeter", "sonar", "camera")  # the altimeter scales the camera
+    sens = ("imu", "dvl", "depth", "heading", "attitude", "altimeter", "sonar", "camera")  # the altimeter scales
+    # the camera, the AHRS levels it (without "attitude" the camera took the vehicle as level)
     rows = []
     nees = {"rts": [], "graph": []}
     for seed in seeds:

@@ -13,9 +13,11 @@ from auvnav.vision import VisionConfig, apply_homography, register_images
 from auvnav.vision.egomotion import (
     camera_pair_frames,
     camera_relative_motions,
+    floor_height_cov,
     image_motion,
     merge_camera_motions,
     metric_motion,
+    robust_floor_fit,
     robust_floor_height,
 )
 from auvnav.vision.synthetic import camera_pose, floor_homography, make_texture, render_view
@@ -62,6 +64,63 @@ def test_metric_motion_of_a_planted_pose_pair(tex, mount_rpy_deg):
     assert mm.scale == pytest.approx(1.0, abs=2e-3)
     sd = np.sqrt(np.diag(mm.cov))
     assert np.all(np.abs(mm.delta - want) < 4 * sd + 1e-4)  # consistent covariance
+
+
+def test_metric_motion_propagates_a_joint_height_covariance(tex):
+    # the height term is G_h S_h G_h^T with G_h the derivative of the motion by the two heights: planted S_h of a
+    # purely common error (the pair's scale) and of a purely differential one (its zoom), against central differences
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.5, 0.1, 0.3), rotation_rpy_deg=(0.0, -25.0, 90.0)))
+    p0, rpy0 = np.array([0.0, 0.0, 7.0]), np.array([0.05, -0.03, 0.3])
+    p1, rpy1 = np.array([0.3, 0.12, 7.05]), np.array([0.02, 0.01, 0.36])
+    c0 = camera_pose(p0, rotation_from_rpy(rpy0), spec.mount.R_bs, spec.mount.r_b)
+    c1 = camera_pose(p1, rotation_from_rpy(rpy1), spec.mount.R_bs, spec.mount.r_b)
+    reg = register_images(render_view(tex, spec.K, *c0), render_view(tex, spec.K, *c1), VisionConfig())
+    inl = reg.fit.inliers
+    h1, h2 = FLOOR - c0[0][2], FLOOR - c1[0][2]
+
+    def mm(dh1=0.0, dh2=0.0, **kw):
+        return metric_motion(
+            reg.matches.xy1[inl], reg.matches.xy2[inl], spec, rp1=tuple(rpy0[:2]), rp2=tuple(rpy1[:2]),
+            height1_m=h1 + dh1, height2_m=h2 + dh2, **kw,
+        )  # fmt: skip
+
+    base = mm(height_cov=np.zeros((2, 2))).cov
+    eps, s = 1e-4, 0.03
+    for u in (np.array([1.0, 1.0]), np.array([1.0, -1.0])):
+        g = (mm(*(eps * u)).delta - mm(*(-eps * u)).delta) / (2 * eps)
+        got = mm(height_cov=s**2 * np.outer(u, u) / 2).cov - base
+        np.testing.assert_allclose(got, s**2 / 2 * np.outer(g, g), rtol=1e-3, atol=1e-12)
+    # without height_cov: independent heights of altitude_sigma_m, as before
+    np.testing.assert_allclose(mm(altitude_sigma_m=s).cov, mm(height_cov=s**2 * np.eye(2)).cov, rtol=1e-9)
+
+
+def test_robust_floor_fit_variance_and_shared_sample_covariance_match_monte_carlo():
+    # each height is a line fit, linear in its samples: var = s^2 |w|^2, and two fits 0.5 s apart in a 5 s window
+    # share most samples, cov = s^2 w_a . w_b -- against 1500 noise draws of a planted sloping floor
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 20.0, 0.2)
+    truth = 2.0 + 0.05 * t
+    ta, tb, sig = 10.0, 10.5, 0.02
+    hs, pred = [], []
+    for _ in range(1500):
+        h = truth + rng.normal(scale=sig, size=t.size)
+        fa = robust_floor_fit(t, h, ta, window_s=5.0, sigma_m=sig)
+        fb = robust_floor_fit(t, h, tb, window_s=5.0, sigma_m=sig)
+        assert fa.height == pytest.approx(float(fa.weight @ h[fa.index]), abs=1e-12)
+        assert fa.height == pytest.approx(robust_floor_height(t, h, ta, window_s=5.0, sigma_m=sig), abs=1e-12)
+        hs.append((fa.height, fb.height))
+        pred.append(floor_height_cov(fa, fb))
+    emp = np.cov(np.array(hs).T)
+    want = np.mean(pred, axis=0)
+    assert np.all(np.linalg.eigvalsh(want) >= -1e-15)
+    assert 0.8 < emp[0, 0] / want[0, 0] < 1.3 and 0.8 < emp[1, 1] / want[1, 1] < 1.3
+    assert 0.75 < emp[0, 1] / want[0, 1] < 1.3
+    assert want[0, 1] / np.sqrt(want[0, 0] * want[1, 1]) > 0.8  # strongly correlated, as the samples are shared
+    assert np.sqrt(want[0, 0]) < 0.3 * sig  # 25 samples: far below one sample's noise
+    # interpolation fallback (window 0): the two neighbours' weights
+    f = robust_floor_fit(t, truth, 10.1, window_s=0.0, sigma_m=sig)
+    np.testing.assert_allclose(f.weight, [0.5, 0.5])
+    assert f.variance == pytest.approx(sig**2 / 2)
 
 
 def test_image_motion_of_a_pure_similarity():

@@ -12,6 +12,7 @@ hands the warm-ups of :mod:`auvnav.fusion.warmup` and :mod:`auvnav.vision.warmup
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
@@ -77,6 +78,9 @@ class CameraJob:
         Frame pairs to register.
     chunk : int
         Pairs per chunk (``[run] camera_chunk_pairs``).
+    attitude_sigma_rad, altitude_sigma_m : float or None
+        The AHRS roll/pitch and altimeter one-sigma the bundle declares (None: the ``[vision]`` defaults), for the
+        camera rows' covariance.
     """
 
     frames: CameraFrames
@@ -88,6 +92,8 @@ class CameraJob:
     every: int
     n_pairs: int
     chunk: int
+    attitude_sigma_rad: float | None = None
+    altitude_sigma_m: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,6 +139,12 @@ def camera_job(bundle: MissionBundle, cfg: AuvnavConfig) -> CameraJob:
         every=every,
         n_pairs=len(camera_pair_frames(len(bundle.camera), every)),
         chunk=int(cfg.run.camera_chunk_pairs),
+        attitude_sigma_rad=(
+            math.radians(bundle.meta.attitude.sigma_deg)
+            if bundle.attitude is not None and bundle.meta.attitude is not None
+            else None
+        ),
+        altitude_sigma_m=bundle.meta.altimeter.sigma_m if bundle.meta.altimeter is not None else None,
     )
 
 
@@ -250,6 +262,8 @@ def _camera_chunk(bounds: tuple[int, int], job: CameraJob) -> tuple[CameraOutcom
             config=job.config,
             every=job.every,
             pairs=slice(*bounds),
+            attitude_sigma_rad=job.attitude_sigma_rad,
+            altitude_sigma_m=job.altitude_sigma_m,
         )
     except (DataError, EstimationError) as exc:
         out = exc

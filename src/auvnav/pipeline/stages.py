@@ -197,6 +197,11 @@ def select(bundle: MissionBundle, cfg: AuvnavConfig, sensors: Sequence[str] | No
     if "camera" in used and chosen.altimeter is None:
         notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
     camera = "camera" in used and chosen.altimeter is not None
+    if camera and chosen.attitude is None:
+        notes.append(
+            f"camera: no attitude stream selected: the floor geometry takes the vehicle as level (roll/pitch "
+            f"one-sigma vision.level_sigma_deg = {cfg.vision.level_sigma_deg:g} deg in the camera covariance)"
+        )
     return Selection(bundle, chosen, used, do_smooth, backend, estimator, scale_free, camera, selection, tuple(notes))
 
 
@@ -430,6 +435,8 @@ def _loops(
                     source="camera_loop",
                     prior_rotation_rad=pm[:, 2],
                     prior_motion=pm,
+                    attitude_sigma_rad=job.attitude_sigma_rad,
+                    altitude_sigma_m=job.altitude_sigma_m,
                 )
             except (DataError, EstimationError) as exc:
                 notes.append(f"camera loop closure: not used ({exc})")

@@ -50,7 +50,10 @@ class VisionConfig(BaseModel):
         3.0, ge=1.0, le=20.0, description="a failed pair is retried once with the disparity bound times this (1: off)"
     )
     altitude_sigma_m: float = Field(
-        0.05, gt=0.0, description="altimeter one-sigma used to inflate the ego-motion covariance (scale error), m"
+        0.05,
+        gt=0.0,
+        description="one-sigma noise of an altimeter sample when the bundle does not declare one, m; the ego-motion "
+        "covariance takes the error of each frame's floor-line fit (and the correlation of two frames' fits) from it",
     )
     altitude_window_s: float = Field(
         5.0,
@@ -60,7 +63,16 @@ class VisionConfig(BaseModel):
         "fit (returns from objects above the floor rejected), s; 0: interpolate the two nearest samples",
     )
     attitude_sigma_deg: float = Field(
-        0.2, ge=0.0, description="AHRS roll/pitch one-sigma used in the ego-motion covariance, deg"
+        0.2,
+        ge=0.0,
+        description="AHRS roll/pitch one-sigma used in the ego-motion covariance when the bundle does not declare "
+        "one, deg",
+    )
+    level_sigma_deg: float = Field(
+        2.0,
+        ge=0.0,
+        description="without an attitude stream the camera takes the vehicle as level: the one-sigma roll and pitch "
+        "of that assumption in the ego-motion covariance (a prior on an unmeasured tilt, common to both frames), deg",
     )
     seed: int = Field(0, ge=0, description="seed of the RANSAC sampler")
 

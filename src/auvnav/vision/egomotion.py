@@ -16,11 +16,20 @@ the images* (the AHRS yaw is not used) and ``d_c``. The lever arm turns ``d_c`` 
 
 Covariance: the rigid fit's parameter covariance ``s^2 (J^T J)^-1`` with ``s^2`` the residual variance of the
 inliers (metres^2, ``2n - 3`` degrees of freedom), propagated to ``(dx, dy, dyaw)``, plus the input errors: the
-roll and pitch of both frames (``attitude_sigma``) and both camera heights (``altitude_sigma``), propagated to first
-order through the whole back-projection and fit by central differences (so an oblique camera, where a pitch error
-moves distant floor points more, is handled without a special case). This is the standard Gauss-Newton covariance
-with linearised input noise (Hartley & Zisserman Sec. 5.2.3; Bar-Shalom et al., *Estimation with Applications to
-Tracking and Navigation*, Sec. 3.4).
+roll and pitch of both frames (``attitude_sigma``, the AHRS's white noise, independent per frame) and both camera
+heights, propagated to first order through the whole back-projection and fit by central differences (so an oblique
+camera, where a pitch error moves distant floor points more, is handled without a special case). This is the
+standard Gauss-Newton covariance with linearised input noise (Hartley & Zisserman Sec. 5.2.3; Bar-Shalom et al.,
+*Estimation with Applications to Tracking and Navigation*, Sec. 3.4).
+
+The heights are not one altimeter sample each: each is a least-squares line through the samples of a window
+(:func:`robust_floor_fit`), linear in them, so its variance is ``s^2 |w|^2`` (``s`` the sample noise, ``w`` the
+line's weights) and two frames a fraction of the window apart share most samples: their joint covariance
+(:func:`floor_height_cov`) has a large common part (the pair's scale) and a small difference (its zoom). Taking
+each height as an independent sample of ``altitude_sigma`` overstated the displacement's variance several-fold
+(measured on the simulated pool against the truth: docs/benchmarks.md, "Factor-graph smoother"). Without an
+attitude stream the vehicle is taken as level and the unmeasured tilt (``level_sigma``) enters as a roll and a pitch
+error common to both frames (the trim; the change of tilt within a pair is not modelled).
 """
 
 from __future__ import annotations
@@ -46,12 +55,15 @@ __all__ = [
     "MetricMotion",
     "camera_pair_frames",
     "camera_relative_motions",
+    "FloorHeight",
+    "floor_height_cov",
     "floor_points",
     "floor_rectification",
     "floor_roi",
     "image_motion",
     "merge_camera_motions",
     "metric_motion",
+    "robust_floor_fit",
     "robust_floor_height",
     "undistort_points",
 ]
@@ -313,6 +325,8 @@ def metric_motion(
     altitude_sigma_m: float = 0.05,
     attitude_sigma_rad: float = 0.0,
     undistort: bool = True,
+    height_cov: NDArray | None = None,
+    level_sigma_rad: float = 0.0,
 ) -> MetricMotion:
     """Body displacement between two frames from matched floor pixels (see the module docstring).
 
@@ -327,11 +341,19 @@ def metric_motion(
     height1_m, height2_m : float
         Camera centre height above the floor at each frame, m.
     altitude_sigma_m : float
-        One-sigma error of each camera height, m.
+        One-sigma error of each camera height, m, independent per frame (ignored when ``height_cov`` is given).
     attitude_sigma_rad : float
         One-sigma roll/pitch error of the AHRS, rad, independent per frame and axis.
     undistort : bool
         Remove lens distortion first.
+    height_cov : ndarray, shape (2, 2), optional
+        Joint covariance of the two camera heights, m^2 (e.g. :func:`floor_height_cov` of two altimeter line
+        fits that share samples): replaces ``altitude_sigma_m``.
+    level_sigma_rad : float
+        One-sigma roll and pitch of a vehicle *taken as level* (no attitude measured), rad: the unmeasured trim,
+        taken as the same in both frames of the pair, so it enters as one common roll and one common pitch error.
+        The change of tilt between the two frames (in a turn) is not in this term: without an AHRS the rows
+        remain somewhat over-confident in turns (docs/benchmarks.md). 0: no such term.
 
     Returns
     -------
@@ -390,9 +412,14 @@ def metric_motion(
     # (2) the inputs: roll/pitch of both frames (AHRS) and both heights (altimeter), by central differences of the
     # whole solution -- first order for any camera tilt, lever arm and motion
     sig = np.array([attitude_sigma_rad] * 4 + [altitude_sigma_m] * 2)
-    if np.any(sig > 0):
+    S_h = None
+    if height_cov is not None:
+        S_h = np.asarray(height_cov, dtype=np.float64).reshape(2, 2)
+        sig[4:] = np.sqrt(np.maximum(np.diag(S_h), 0.0))  # which columns to difference; the term uses S_h
+    lvl = float(level_sigma_rad)
+    if np.any(sig > 0) or lvl > 0:
         x0 = np.array([rp1[0], rp1[1], rp2[0], rp2[1], height1_m, height2_m])
-        ks = np.flatnonzero(sig > 0)
+        ks = np.flatnonzero((sig > 0) | ((np.arange(6) < 4) & (lvl > 0)))
         step = np.where(np.arange(6) < 4, 1e-5, 1e-4)[ks]
         E = np.zeros((ks.size, 6))
         E[np.arange(ks.size), ks] = step
@@ -402,7 +429,13 @@ def metric_motion(
         good = np.isfinite(dp).all(axis=1) & np.isfinite(dm).all(axis=1)
         G = np.zeros((3, 6))
         G[:, ks[good]] = ((dp - dm)[good] / (2 * step[good, None])).T
-        cov += (G * sig**2) @ G.T
+        if S_h is None:
+            cov += (G * sig**2) @ G.T
+        else:
+            cov += (G[:, :4] * sig[:4] ** 2) @ G[:, :4].T + G[:, 4:] @ S_h @ G[:, 4:].T
+        if lvl > 0:
+            Gc = np.column_stack([G[:, 0] + G[:, 2], G[:, 1] + G[:, 3]])  # a common roll, a common pitch
+            cov += lvl**2 * (Gc @ Gc.T)
     cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
     return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
 
@@ -464,7 +497,49 @@ class CameraMotionReport:
         return int(self.ok.sum())
 
 
-def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigma_m: float) -> float:
+@dataclass(frozen=True, eq=False)
+class FloorHeight:
+    """A floor distance from :func:`robust_floor_fit`, linear in the altimeter samples it used.
+
+    Attributes
+    ----------
+    height : float
+        Height at the query time, m (NaN when there was none).
+    index : ndarray of int, shape (M,)
+        Samples that made it (indices into the ``t, h`` passed in).
+    weight : ndarray, shape (M,)
+        ``height == weight @ h[index]``: the least-squares line through the kept samples, evaluated at the query.
+    sigma_m : float
+        One-sigma white noise of a sample about that line: the residual standard deviation of the kept samples
+        (``n - 2`` degrees of freedom), never below the declared ``sigma_m`` (floor relief and a sensor noisier
+        than declared raise it).
+    """
+
+    height: float
+    index: NDArray[np.int64]
+    weight: F64
+    sigma_m: float
+
+    @property
+    def variance(self) -> float:
+        """Variance of ``height`` from the samples' white noise, m^2: ``sigma_m^2 |weight|^2``."""
+        return float(self.sigma_m**2 * (self.weight @ self.weight))
+
+
+def floor_height_cov(a: FloorHeight, b: FloorHeight) -> F64:
+    """Joint covariance (2, 2) of two floor heights made from (partly) the same altimeter samples, m^2.
+
+    ``cov(h_a, h_b) = s_a s_b sum_k w_a,k w_b,k`` over the samples both used (white sample noise, ``s`` each fit's
+    noise estimate; positive semi-definite by Cauchy-Schwarz). Two frames a fraction of the window apart share most
+    samples, so their heights err together: the scale of the pair's motion is uncertain, its differential zoom much
+    less so.
+    """
+    common, ia, ib = np.intersect1d(a.index, b.index, return_indices=True)
+    c = float(a.sigma_m * b.sigma_m * (a.weight[ia] @ b.weight[ib])) if common.size else 0.0
+    return np.array([[a.variance, c], [c, b.variance]])
+
+
+def robust_floor_fit(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigma_m: float) -> FloorHeight:
     """Floor distance at ``tq`` from noisy samples ``h(t)`` with outliers: a robust local line, evaluated at ``tq``.
 
     An altimeter also ranges on whatever is above the floor (boxes, rocks, fish: much *shorter* ranges), while the
@@ -476,6 +551,9 @@ def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, s
     nearest ones. The window must be longer than twice the time the beam spends on one object (a 0.5 m box at
     0.25 m/s: 2 s; default ``vision.altitude_window_s`` = 5 s); the line cannot follow relief that bends faster.
 
+    The result is linear in the samples it kept (``FloorHeight.weight``), which gives its variance and, with
+    :func:`floor_height_cov`, the correlation of two heights that share samples.
+
     Parameters
     ----------
     t, h : ndarray, shape (N,)
@@ -485,15 +563,16 @@ def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, s
     window_s : float
         Full window length, s (0: plain interpolation).
     sigma_m : float
-        One-sigma white noise of a sample, m (floor of the rejection scale).
+        One-sigma white noise of a sample, m (floor of the rejection scale and of the noise estimate).
 
     Returns
     -------
-    float
-        Height at ``tq``, m; NaN when ``tq`` is more than 1 s outside the samples.
+    FloorHeight
+        ``height`` NaN (and no samples) when ``tq`` is more than 1 s outside the samples.
     """
+    sig = max(float(sigma_m), 1e-6)
     if t.size == 0 or tq < t[0] - 1.0 or tq > t[-1] + 1.0:
-        return math.nan
+        return FloorHeight(math.nan, np.zeros(0, np.int64), np.zeros(0), sig)
     if window_s > 0:
         lo = int(np.searchsorted(t, tq - 0.5 * window_s, side="left"))
         hi = int(np.searchsorted(t, tq + 0.5 * window_s, side="right"))
@@ -507,15 +586,36 @@ def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, s
             slope = float(np.median((hs_[j] - hs_[i])[ok] / dt[ok])) if ok.any() else 0.0
             icept = float(np.median(hw - slope * tw))
             res = hw - (icept + slope * tw)
-            scale = max(1.4826 * float(np.median(np.abs(res - np.median(res)))), float(sigma_m), 1e-6)
+            scale = max(1.4826 * float(np.median(np.abs(res - np.median(res)))), sig)
             keep = np.abs(res) <= 3.0 * scale
-            if keep.sum() >= 2 and np.ptp(tw[keep]) > 0:
-                A = np.column_stack([np.ones(int(keep.sum())), tw[keep]])
-                icept = float(np.linalg.lstsq(A, hw[keep], rcond=None)[0][0])
-            elif keep.any():
-                icept = float(np.mean(hw[keep]))
-            return icept
-    return float(np.interp(tq, t, h))
+            idx = lo + np.flatnonzero(keep)
+            nk = int(keep.sum())
+            if nk >= 2 and np.ptp(tw[keep]) > 0:
+                A = np.column_stack([np.ones(nk), tw[keep]])
+                # intercept at tq = first row of the pseudo-inverse applied to the samples
+                w = np.linalg.pinv(A)[0]
+                hq = float(w @ hw[keep])
+                s = sig
+                if nk > 2:
+                    r = hw[keep] - A @ np.linalg.lstsq(A, hw[keep], rcond=None)[0]
+                    s = max(sig, math.sqrt(float(r @ r) / (nk - 2)))
+                return FloorHeight(hq, idx, w, s)
+            if nk:
+                return FloorHeight(float(np.mean(hw[keep])), idx, np.full(nk, 1.0 / nk), sig)
+            return FloorHeight(icept, lo + np.arange(tw.size), np.full(tw.size, 1.0 / tw.size), sig)
+    # linear interpolation of the two nearest samples (np.interp, clamped at the ends)
+    k = int(np.searchsorted(t, tq, side="right"))
+    if k <= 0 or k >= t.size:
+        e = 0 if k <= 0 else t.size - 1
+        return FloorHeight(float(h[e]), np.array([e]), np.ones(1), sig)
+    a = (tq - t[k - 1]) / (t[k] - t[k - 1]) if t[k] > t[k - 1] else 0.0
+    w = np.array([1.0 - a, a])
+    return FloorHeight(float(w @ h[k - 1 : k + 1]), np.array([k - 1, k]), w, sig)
+
+
+def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigma_m: float) -> float:
+    """Floor distance at ``tq``: the ``height`` of :func:`robust_floor_fit` (same parameters), m (NaN: none)."""
+    return robust_floor_fit(t, h, tq, window_s=window_s, sigma_m=sigma_m).height
 
 
 def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
@@ -645,9 +745,12 @@ def camera_relative_motions(
         Where corners may be detected (False over overlays).
     attitude_sigma_rad : float, optional
         Roll/pitch one-sigma of the AHRS, rad (e.g. ``bundle.meta.attitude.sigma_deg`` in radians); default
-        ``config.attitude_sigma_deg``; 0 when no attitude is given (level assumed, no term added).
+        ``config.attitude_sigma_deg``; 0 when no attitude is given: the vehicle is then taken as level, with
+        ``config.level_sigma_deg`` for that assumption (a tilt common to both frames of a pair).
     altitude_sigma_m : float, optional
-        Altimeter one-sigma, m (e.g. ``bundle.meta.altimeter.sigma_m``); default ``config.altitude_sigma_m``.
+        One-sigma noise of an altimeter sample, m (e.g. ``bundle.meta.altimeter.sigma_m``); default
+        ``config.altitude_sigma_m``. Each frame's height is a line fit through a window of samples; its error, and
+        the correlation of the two heights of a pair, follow from the fit (:func:`floor_height_cov`).
     progress : callable, optional
         ``progress(done, total)`` after each pair (the CLI draws a bar with it), ``total`` the pairs of this call.
     pairs : slice, optional
@@ -726,6 +829,8 @@ def camera_relative_motions(
         att_sigma = float(attitude_sigma_rad)
     else:
         att_sigma = math.radians(cfg.attitude_sigma_deg) if attitude is not None else 0.0
+    level = attitude is None or len(attitude) == 0
+    lvl_sigma = math.radians(cfg.level_sigma_deg) if level else 0.0
     amount = altimeter_mount or Mount()
     R_ba = amount.R_bs
     r_ba = amount.r_b
@@ -766,11 +871,11 @@ def camera_relative_motions(
     hb = alt_r * (R_lb_s @ R_ba.as_matrix()[:, 2])[:, 2] + (R_lb_s @ r_ba_v)[:, 2]
     alt_sigma = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
 
-    def height_at(tq: float, rp: tuple[float, float]) -> float:
-        h_b = robust_floor_height(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma)
-        if not math.isfinite(h_b):
-            return math.nan
-        return float(h_b - (_R_lb_matrix(*rp) @ r_bc_v)[2])
+    def height_at(tq: float, rp: tuple[float, float]) -> tuple[float, FloorHeight]:
+        fit = robust_floor_fit(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma)
+        if not math.isfinite(fit.height):
+            return math.nan, fit
+        return float(fit.height - (_R_lb_matrix(*rp) @ r_bc_v)[2]), fit
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
@@ -809,7 +914,7 @@ def camera_relative_motions(
             H = reg.fit.H_21
             rms = reg.fit.report.rms_px
             rp1, rp2 = rp_at(t0), rp_at(t1)
-            h1, h2 = height_at(t0, rp1), height_at(t1, rp2)
+            (h1, fit1), (h2, fit2) = height_at(t0, rp1), height_at(t1, rp2)
             if not (math.isfinite(h1) and math.isfinite(h2) and h1 > 0 and h2 > 0):
                 reason = "no valid altimeter range at the frame times"
             else:
@@ -823,9 +928,11 @@ def camera_relative_motions(
                         rp2=rp2,
                         height1_m=h1,
                         height2_m=h2,
-                        altitude_sigma_m=cfg.altitude_sigma_m if altitude_sigma_m is None else altitude_sigma_m,
+                        altitude_sigma_m=alt_sigma,
                         attitude_sigma_rad=att_sigma,
                         undistort=False,
+                        height_cov=floor_height_cov(fit1, fit2),
+                        level_sigma_rad=lvl_sigma,
                     )
                 except DataError as exc:
                     reason = str(exc)
