@@ -82,6 +82,19 @@ class SonarConfig(BaseModel):
         None, gt=0.0, description="use returns up to this range for registration, m (unset: all)"
     )
     max_shift_m: float = Field(3.0, gt=0.0, description="largest translation searched between consecutive scans, m")
+    shift_grows_with_gap: bool = Field(
+        True,
+        description="a pair whose translation peak lies at the border of the max_shift_m window is searched again "
+        "with the window scaled by the time between the scans over one sweep's duration (max_shift_m bounds the "
+        "motion over one sweep; scans further apart may have moved further)",
+    )
+    min_sweep_ratio: float = Field(
+        0.5,
+        ge=0.0,
+        le=1.0,
+        description="refuse a pair of a full-circle scan and a fragment of one (a full-circle head's log ending "
+        "mid-turn) that sweeps less than this fraction of the full circle (sector heads are not refused)",
+    )
     max_rotation_deg: float = Field(10.0, ge=0.0, le=90.0, description="largest rotation searched, deg")
     rotation_range: Literal["window", "wide"] = Field(
         "wide",

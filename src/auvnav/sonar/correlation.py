@@ -184,6 +184,7 @@ class _Workspace(threading.local):
 
 
 _WS = _Workspace()
+_BORDER = "peak at the border of the search window"  # find_peak's reason (a matcher may search a wider window)
 _K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 neighbourhood of the local-maximum test
 
 
@@ -510,7 +511,7 @@ def find_peak(
     cov = k_inv * np.array([[n11, -n01], [-n01, n00]])
     reason = ""
     if on_border:
-        reason = f"peak at the border of the search window (shift {shift.round(2).tolist()} cells)"
+        reason = f"{_BORDER} (shift {shift.round(2).tolist()} cells)"
     elif p0 < min_peak:
         reason = f"peak correlation {p0:.3f} below {min_peak:g} (too little overlap)"
     elif psr < min_psr:

@@ -36,6 +36,7 @@ from .scanmatch import (
     _fail,
     _floor_cov,
     _prior_gate,
+    pair_refusal,
     prepare_pair,
     rotation_profile,
 )
@@ -92,8 +93,9 @@ class PointMatcher:
         trajectory: Trajectory | None = None,
         height: float | None = None,
     ) -> ScanMatch:
-        if not a.same_geometry(b):
-            return _fail(a, b, "scans have different geometry (settings changed)", self.name)
+        why = pair_refusal(a, b, self.cfg)
+        if why:
+            return _fail(a, b, why, self.name)
         pair = prepare_pair(
             a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, points=True, grids=False, cache=self.cache
         )
@@ -193,8 +195,9 @@ class AutoMatcher:
         height: float | None = None,
     ) -> ScanMatch:
         cfg = self.cfg
-        if not a.same_geometry(b):
-            return _fail(a, b, "scans have different geometry (settings changed)", "cartesian")
+        why = pair_refusal(a, b, cfg)
+        if why:
+            return _fail(a, b, why, "cartesian")
         pair = prepare_pair(a, b, cfg, spec=spec, trajectory=trajectory, height=height, points=True, cache=self.cache)
         m1 = self.first.match(pair)
         names = (self.first.name, self.second.name)

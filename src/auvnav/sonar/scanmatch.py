@@ -30,7 +30,7 @@ Covariance floors ``sigma_floor_m``, ``sigma_floor_deg`` and ``cov_scale`` apply
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,7 @@ from ..types import SonarSpec, Trajectory
 from ._kernels import any_on_grid, mask_lookup
 from .config import SonarConfig
 from .correlation import (
+    _BORDER,
     _blur_polar,
     _erode,
     _fft_len,
@@ -140,6 +141,29 @@ def _fail(a: Scan, b: Scan, reason: str, method: str) -> ScanMatch:
     )
 
 
+def pair_refusal(a: Scan, b: Scan, cfg: SonarConfig) -> str:
+    """Why the pair ``a -> b`` is not registered at all ("" when it may be): different geometry, or a full circle
+    against a fragment of one (``min_sweep_ratio``).
+
+    A full-circle head whose log ends (or that stops) mid-turn leaves a fragment of a few dozen beams. Against a
+    whole scan it is a narrow wedge: the rotation is searched over the whole circle, the translation across the
+    wedge is left to its speckle, and on the second Micron bag such a pair (a 28-beam, 50 deg end fragment)
+    registered 2.5 m in 4.9 s, twice the platform's speed, and broke its cycle. Sector heads are not refused: a
+    sector sweep is registered as a sector by design, and on the Ping360 pool log a 17 deg fragment against a
+    90 deg sweep registers and its cycles close.
+    """
+    if not a.same_geometry(b):
+        return "scans have different geometry (settings changed)"
+    lo, hi = sorted((a.span, b.span))
+    if (a.kind == "full") != (b.kind == "full") and lo < cfg.min_sweep_ratio * hi:
+        short = a if a.span < b.span else b
+        return (
+            f"scan {short.index} is an incomplete sweep: {math.degrees(lo):.0f} deg ({int(short.beam_mask.sum())} "
+            f"beams) against the other's {math.degrees(hi):.0f} deg (min_sweep_ratio {cfg.min_sweep_ratio:g})"
+        )
+    return ""
+
+
 def _floor_cov(cov: NDArray[np.float64], cfg: SonarConfig) -> NDArray[np.float64]:
     c = 0.5 * (cov + cov.T) * cfg.cov_scale
     c[0, 0] += cfg.sigma_floor_m**2
@@ -213,7 +237,8 @@ class PreparedPair:
     a, b : Scan
         The scans (``b`` is registered onto ``a``).
     prior : ndarray, shape (3,)
-        The trajectory's head motion ``(dx, dy, dyaw)`` from ``a`` to ``b`` (m, rad); zeros without one.
+        The trajectory's head motion ``(dx, dy, dyaw)`` from ``a`` to ``b`` (m, rad); zeros without one, or the
+        centre of a second search (:meth:`CorrelationMatcher.match`) with ``has_prior`` False.
     has_prior : bool
         A trajectory was given and ``use_prior`` is on: the search is centred on ``prior`` and gated by it.
     n, cell, rmax : int, float, float
@@ -708,7 +733,44 @@ class CorrelationMatcher:
         self.couple_rotation = couple_rotation
 
     def match(self, pair: PreparedPair) -> ScanMatch:
-        """Register ``pair.b`` onto ``pair.a`` (:func:`register_scans`)."""
+        """Register ``pair.b`` onto ``pair.a`` (:func:`register_scans`).
+
+        Without a prior, a translation peak at the border of the ``max_shift_m`` window (the motion may lie beyond
+        it) is searched again when ``shift_grows_with_gap`` and the scans lie more than one sweep apart; a match
+        is kept only within ``max_shift_m`` times the time between the scans over one sweep's duration (the longer
+        of the two scans'): the bound holds per sweep. First the same window centred on the border peak (a wider
+        one lets more distractor peaks compete: on a planted 4 m motion over 2.5 sweeps a 7.5 m window found a
+        wrong rotation, this one the truth); if that declines, the window grown to the bound, its match kept only
+        if it lies outside the first window (the first search saw everything inside and found its best at the
+        border: a peak inside contradicts it). A pair that registers in the first window is never searched again.
+        """
+        m = self._match(pair)
+        cfg = self.cfg
+        if m or pair.has_prior or not cfg.shift_grows_with_gap or not m.reason.startswith(_BORDER):
+            return m
+        a, b = pair.a, pair.b
+        sweep = max(a.t_end - a.t_start, b.t_end - b.t_start)
+        scale = abs(b.t_mid - a.t_mid) / sweep if sweep > 0 else 1.0
+        if scale < 1.25 or not np.all(np.isfinite(m.delta_s)):
+            return m
+        reach = pair.max_shift * scale
+        centre = np.array([m.delta_s[0], m.delta_s[1], pair.prior[2]])
+        m2 = self._match(replace(pair, prior=centre, polar={}))
+        if m2 and math.hypot(m2.delta_s[0], m2.delta_s[1]) <= reach:
+            return m2
+        why = m2.reason if not m2 else f"it moved {math.hypot(m2.delta_s[0], m2.delta_s[1]):.2f} m"
+        m3 = self._match(replace(pair, max_shift=reach, polar={}))
+        outside = bool(m3) and float(np.max(np.abs(m3.delta_s[:2] - pair.prior[:2]))) > pair.max_shift
+        if outside and math.hypot(m3.delta_s[0], m3.delta_s[1]) <= reach:
+            return m3
+        why3 = m3.reason if not m3 else "its peak lies inside the first window"
+        return replace(
+            m,
+            reason=f"{m.reason}; searched again (within {reach:.1f} m for {scale:.1f} sweeps) about it: {why}; "
+            f"in the whole {reach:.1f} m: {why3}",
+        )
+
+    def _match(self, pair: PreparedPair) -> ScanMatch:
         cfg = self.cfg
         a, b, prior = pair.a, pair.b, pair.prior
         crop = pair.has_prior and self.crop_with_prior
@@ -858,8 +920,9 @@ class _ScanPairMatcher:
         self.cache = ScanCache()  # consecutive pairs share a scan: its products are formed once
 
     def match_scans(self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None) -> ScanMatch:
-        if not a.same_geometry(b):
-            return _fail(a, b, "scans have different geometry (settings changed)", "cartesian")
+        why = pair_refusal(a, b, self.cfg)
+        if why:
+            return _fail(a, b, why, "cartesian")
         pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, cache=self.cache)
         return self.matcher.match(pair)
 
