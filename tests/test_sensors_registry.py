@@ -17,13 +17,16 @@ from scipy.spatial.transform import Rotation
 import auvnav.sensors as sensors
 from auvnav.cli import main
 from auvnav.cli.run import sensors_help
+from auvnav.config import AuvnavConfig
 from auvnav.errors import ConfigError, DataError
 from auvnav.eval import RunConfig
 from auvnav.fusion.problem import check_sensor_names, present_sensors
 from auvnav.io import read_bundle, write_bundle
 from auvnav.io.merge import merge_bundles
 from auvnav.io.summary import summarize_bundle
-from auvnav.sensors import REGISTRY, STREAMS, StreamSchema
+from auvnav.pipeline.stages import select
+from auvnav.report.interactive import _sensor_table
+from auvnav.sensors import REGISTRY, SENSORS, STREAMS, StreamSchema
 from auvnav.sim.config import SimConfig
 from auvnav.types import CameraFrames, DepthSamples, DepthSpec, MissionBundle, MissionInfo, MissionMeta
 from auvnav.types.mission import SensorSpec
@@ -238,6 +241,23 @@ def test_a_new_sensor_module_needs_no_other_file(
     # merge joins two recordings of it apart in time (declared joinable)
     merged, _ = merge_bundles(b, _dummy_bundle(dummy, t0=100.0))
     assert len(merged.stream("water_temp")) == 16
+
+
+def test_a_new_sensor_reaches_the_run_selection_and_the_report(dummy: object) -> None:
+    b = _dummy_bundle(dummy)
+    b = b.replace_streams({"imu": _example(STREAMS["imu"])})
+    b = MissionBundle.with_streams(
+        b.meta.with_sections({**b.meta.sections(), "imu": STREAMS["imu"].spec()}, mission=b.meta.mission),
+        b.streams(),
+    )
+    sel = select(b, AuvnavConfig(), None, None)
+    assert sel.used == ("imu", "depth", "water_temp") and sel.backend == "eskf"
+    assert "water_temp" in sel.selection["requested"]
+    sel = select(b, AuvnavConfig(), ["imu", "depth"], None)
+    assert "sensor water_temp: present in the bundle but not in --sensors (not used)" in sel.notes
+    run = {"sensors": ["imu", "depth"], "notes": list(sel.notes), "config": {"run": {"sensors": list(SENSORS)}}}
+    html = _sensor_table(run)
+    assert "<tr><td>water_temp</td><td>no</td>" in html and "present in the bundle but not in --sensors" in html
 
 
 def test_a_new_sensor_is_validated_from_its_declaration(dummy: object, tmp_path: Path) -> None:

@@ -40,7 +40,7 @@ class AuvnavConfig(BaseModel):
     general: GeneralConfig = GeneralConfig()
     fusion: FusionConfig = FusionConfig()
     eval: EvalConfig = EvalConfig()
-    run: RunConfig = RunConfig()
+    run: RunConfig = Field(default_factory=RunConfig)  # its sensors default to the registry as it is then
     vision: VisionConfig = VisionConfig()
     sim: SimConfig = SimConfig()
     sonar: SonarConfig = SonarConfig()

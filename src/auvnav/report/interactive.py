@@ -312,6 +312,12 @@ def _read_nis(run_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarr
     return out
 
 
+def _note_sensor(note: str) -> str:
+    """The sensor a run note is about: the text before its colon, without the ``sensor`` of the selection's notes
+    (``"sensor dvl: asked for but ..."``, ``"camera: not used ..."``)."""
+    return note.split(":")[0].strip().removeprefix("sensor ").strip()
+
+
 def _sensor_table(run: dict[str, Any]) -> str:
     fusion = run.get("fusion") or {}
     acc, rej, reasons = fusion.get("accepted") or {}, fusion.get("rejected") or {}, fusion.get("reasons") or {}
@@ -323,7 +329,7 @@ def _sensor_table(run: dict[str, Any]) -> str:
         return "<p class='omitted'>No sensor information in run.json.</p>"
     rows = []
     for s in names:
-        dropped = "; ".join(n for n in notes if n.split(":")[0].strip().startswith(s))
+        dropped = "; ".join(n for n in notes if _note_sensor(n).startswith(s))
         why = ", ".join(f"{k} {v}" for k, v in (reasons.get(s) or {}).items())
         rows.append(
             f"<tr><td>{_e(s)}</td><td>{'yes' if s in used or s in acc else 'no'}</td>"
