@@ -27,6 +27,7 @@ from auvnav.io.summary import summarize_bundle
 from auvnav.pipeline.stages import select
 from auvnav.report.interactive import _sensor_table
 from auvnav.sensors import REGISTRY, SENSORS, STREAMS, StreamSchema
+from auvnav.sim import make_sim_config, simulate
 from auvnav.sim.config import SimConfig
 from auvnav.types import CameraFrames, DepthSamples, DepthSpec, MissionBundle, MissionInfo, MissionMeta
 from auvnav.types.mission import SensorSpec
@@ -139,7 +140,7 @@ import numpy as np
 from pydantic import Field
 
 from auvnav.errors import DataError
-from auvnav.sensors import SensorKind, StreamSchema, TableColumn, register
+from auvnav.sensors import SensorKind, SimHook, StreamSchema, TableColumn, register
 from auvnav.types.mission import SensorSpec
 
 
@@ -165,6 +166,13 @@ class WaterTempSpec(SensorSpec):
     sigma_c: float = Field(0.01, gt=0, description="one-sigma temperature noise, degC")
 
 
+def simulate_water_temp(truth, rng):
+    """Its simulator hook: 1 Hz, 12 degC at the surface cooling 0.05 degC per metre of depth, 0.01 degC noise."""
+    t = np.arange(truth.t0, truth.t1, 1.0)
+    temp = 12.0 - 0.05 * truth.state(t).pos_n[:, 2] + 0.01 * rng.standard_normal(t.size)
+    return WaterTemperature(t, temp), WaterTempSpec(sigma_c=0.01)
+
+
 KIND = register(
     SensorKind(
         "water_temp",
@@ -181,6 +189,7 @@ KIND = register(
             joinable=True,
             description="water temperature at the vehicle",
         ),
+        sim=SimHook("auvnav_water_temp:simulate_water_temp", None, seed_slot=101, args=("truth", "rng")),
     )
 )
 '''
@@ -276,3 +285,26 @@ def test_a_new_sensor_is_validated_from_its_declaration(dummy: object, tmp_path:
     toml.write_text(toml.read_text().replace("sigma_c = 0.02", "sigma_c = 0.02\nsigma_k = 1.0"))
     with pytest.raises(DataError, match=r"water_temp\.sigma_k: unknown key"):
         read_bundle(path)
+
+
+def test_a_new_sensor_is_simulated_by_its_own_hook_and_changes_no_other_stream(dummy: object, tmp_path: Path) -> None:
+    cfg = make_sim_config(
+        {"sonar": {"enabled": False}, "camera": {"enabled": False}, "pool": {"texture_res_m": 0.05}}, duration_s=10.0
+    )
+    with_it = simulate(cfg, seed=3)
+    wt = with_it.bundle.stream("water_temp")
+    assert isinstance(wt, dummy.WaterTemperature) and len(wt) == 10  # type: ignore[attr-defined]
+    depth = with_it.truth.state(wt.t).pos_n[:, 2]
+    np.testing.assert_allclose(wt.temp_c, 12.0 - 0.05 * depth, atol=0.05)  # the planted profile, 5 sigma
+    assert with_it.bundle.meta.section("water_temp").sigma_c == 0.01
+    back = read_bundle(write_bundle(with_it.bundle, tmp_path / "sim"))
+    np.testing.assert_array_equal(back.stream("water_temp").temp_c, wt.temp_c)
+    sensors.unregister("water_temp")
+    without = simulate(cfg, seed=3)
+    assert without.bundle.stream("water_temp") is None
+    assert list(without.bundle.streams()) == [n for n in with_it.bundle.streams() if n != "water_temp"]
+    for name, s in without.bundle.streams().items():  # its own seed slot: every other stream to the bit
+        other = with_it.bundle.stream(name)
+        for f in ("t", "gyro_b", "accel_b", "vel_d", "depth", "yaw", "rpy", "altitude", "pos_n"):
+            if hasattr(s, f):
+                np.testing.assert_array_equal(getattr(s, f), getattr(other, f))

@@ -222,9 +222,11 @@ class SimHook:
     Attributes
     ----------
     function : str
-        The name of the function in :mod:`auvnav.sim` that simulates it; it returns ``(stream, spec, ...)``.
-    config : str
-        The :class:`~auvnav.sim.config.SimConfig` section configuring it (its ``enabled`` switches it on).
+        The function that simulates it, returning ``(stream, spec, ...)``: a name in :mod:`auvnav.sim`
+        (``"simulate_dvl"``), or ``"module:function"`` for a kind that brings its own (imported when simulating).
+    config : str or None
+        The :class:`~auvnav.sim.config.SimConfig` section configuring it (its ``enabled`` switches it on); None
+        for a kind without a section of its own: it is simulated whenever registered, and gets ``config=None``.
     seed_slot : int
         Which child of ``SeedSequence(seed)`` feeds its noise (fixed per sensor, unique, 0 is the world), so that
         enabling or adding a sensor never changes another's noise.
@@ -239,7 +241,7 @@ class SimHook:
     """
 
     function: str
-    config: str
+    config: str | None
     seed_slot: int
     args: tuple[str, ...] = ("truth", "config", "rng")
     kwargs: tuple[str, ...] = ()

@@ -7,6 +7,7 @@ timing stage. Nothing here lists the sensors.
 
 from __future__ import annotations
 
+import importlib
 import resource
 import time
 from collections.abc import Callable
@@ -40,12 +41,17 @@ _HOOK_MODULES = (_nav, _sonar, _camera)
 
 
 def _hook_function(kind: SensorKind) -> Callable[..., tuple[object, ...]]:
+    """The function a kind's hook names: one of this package's, or ``module:function`` of the kind's own."""
     assert kind.sim is not None
-    for mod in _HOOK_MODULES:
-        fn = getattr(mod, kind.sim.function, None)
-        if fn is not None:
-            return fn  # type: ignore[no-any-return]
-    raise ConfigError(f"sensor {kind.name!r}: simulator hook {kind.sim.function!r} is no function of auvnav.sim")
+    name = kind.sim.function
+    if ":" in name:
+        mod_name, fn_name = name.split(":", 1)
+        fn = getattr(importlib.import_module(mod_name), fn_name, None)
+    else:
+        fn = next((f for f in (getattr(m, name, None) for m in _HOOK_MODULES) if f is not None), None)
+    if not callable(fn):
+        raise ConfigError(f"sensor {kind.name!r}: simulator hook {name!r} is no function of auvnav.sim or its module")
+    return fn  # type: ignore[no-any-return]
 
 
 def _rng(seed: int, slot: int) -> np.random.Generator:
@@ -179,8 +185,8 @@ def simulate(
         shared = not (first and last)  # a stage of several sensors is timed even when all of them are off
         if first:
             t0 = time.perf_counter()
-        section = getattr(config, hook.config)
-        if section.enabled:
+        section = getattr(config, hook.config) if hook.config is not None else None
+        if section is None or section.enabled:
             stage = hook.stage
             ctx: dict[str, object] = {
                 "truth": truth,
