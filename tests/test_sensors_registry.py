@@ -114,6 +114,19 @@ def test_declarations_name_what_exists() -> None:
     assert [n for n in STREAMS if n not in REGISTRY] == ["truth", "reference"]
 
 
+def test_typed_bundle_attributes_agree_with_the_declarations() -> None:
+    """The typed attributes of MissionBundle / MissionMeta (kept for ``bundle.dvl``) are registered streams of the
+    declared types: the declarations, not these attributes, are the list."""
+    import typing
+
+    hints = typing.get_type_hints(MissionBundle)
+    typed = [f for f in MissionBundle.__dataclass_fields__ if f not in ("meta", "root", "other_streams")]
+    assert set(typed) == set(STREAMS)
+    for name in typed:
+        assert STREAMS[name].data_type in typing.get_args(hints[name]), name
+        assert STREAMS[name].spec in typing.get_args(MissionMeta.model_fields[name].annotation), name
+
+
 def test_unknown_sensor_refused_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     b = MissionBundle.with_streams(_meta({"imu": STREAMS["imu"].spec()}), {"imu": _example(STREAMS["imu"])})
     path = write_bundle(b, tmp_path / "b")
