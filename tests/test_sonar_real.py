@@ -89,3 +89,22 @@ def test_ping360_self_compensation_does_not_claim_wide_rotations_on_sector_scans
     assert len(ok) >= 5
     rot = [abs(math.degrees(m.delta_s[2])) for m in ok if m.rotation_observed]
     assert all(x < 12.0 for x in rot), rot
+
+
+@pytest.mark.slow
+def test_ping360_points_self_compensation_does_not_claim_wide_rotations_on_sector_scans():
+    """With the point matcher the unaided pass of sector scans took the start that associated most: 70-76 deg
+    between consecutive sweeps, which the twist then followed (median 77.8 deg). Its unaided pass is the window
+    now and a solution beyond the window is refused, as the correlation's search limit is."""
+    from auvnav.sonar import sonar_relative_motions
+
+    pings, rep = read_ping360(shared_data("ping360") / "20210829-002738420-11.bin")
+    sid = rep.settings.settings_id()
+    cfg = SonarConfig(matcher="points")
+    scans = build_scans(filter_pings(pings, cfg)[0], cfg, settings_id=sid)[:11]
+    stop = scans[-1].stop
+    _, r = sonar_relative_motions(pings.select(slice(0, stop)), None, cfg, settings_id=sid[:stop])
+    ok = [m for m in r.matches if m]
+    assert len(ok) >= 5
+    rot = [abs(math.degrees(m.delta_s[2])) for m in ok]
+    assert all(x < 12.0 for x in rot), rot

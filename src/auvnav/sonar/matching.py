@@ -164,6 +164,18 @@ class PointMatcher:
                     self.name,
                 )
             best = group[int(order[0])]
+        if cfg.rotation_range == "window":
+            # the window bounds the rotation as the correlation's search does (its limit is a rejection there);
+            # an ICP started at the prior is not bounded by it otherwise: on the Ping360 pool log, about the
+            # sonar's own extrapolated twist, it claimed 25-78 deg between consecutive sweeps
+            dev = math.degrees(abs(wrap_angle(best.delta[2] - prior[2])))
+            if dev > cfg.max_rotation_deg:
+                return _fail(
+                    a,
+                    b,
+                    f"rotation {dev:.1f} deg from the prior's, beyond the +-{cfg.max_rotation_deg:g} deg window",
+                    self.name,
+                )
         cov = _floor_cov(best.cov * cfg.point_cov_scale, cfg)
         ok, reason = True, ""
         if pair.has_prior:

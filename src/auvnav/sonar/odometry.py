@@ -249,7 +249,11 @@ def sonar_relative_motions(
             # sector scans: about the extrapolated twist, the window (its wide range, the sectors' overlap, let
             # a rotationally ambiguous scene claim 40-55 deg between consecutive sweeps of a slow ROV, which the
             # next pair's twist then follows); the first, unaided pass keeps the wide range
-            self_sector = (self_full, make_matcher(sc_cfg.model_copy(update={"rotation_range": "window"})))
+            window = make_matcher(sc_cfg.model_copy(update={"rotation_range": "window"}))
+            # the correlation's unaided wide pass holds an ambiguous rotation at zero (translation only); the
+            # point matcher's takes the start that associates most, on the Ping360 pool's sweeps 70-76 deg, and
+            # the twist then follows it: with points (or auto) the unaided pass of sector scans is the window too
+            self_sector = (self_full if cfg.matcher == "correlation" else window, window)
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
