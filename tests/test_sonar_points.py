@@ -286,3 +286,25 @@ def test_compiled_binning_equals_numpy_bincount():
     inside = np.zeros(x.size, bool)
     inside[ok] = mask[ii[ok], jj[ok]]
     np.testing.assert_array_equal(in_mask(mask, xr, yr, cell), inside)
+
+
+def test_sub_beam_bearing_is_exact_for_a_gaussian_beam_pattern():
+    """A point scatterer between two beams, seen through a Gaussian beam pattern (3 deg FWHM at 1.8 deg steps):
+    the log-intensity parabola over the neighbouring pings puts it at its bearing (exact for a Gaussian), either
+    sweep direction; a return with a missing neighbour keeps its beam's centre."""
+    from auvnav.sonar.points import _sub_beam_bearing
+
+    step = math.radians(1.8)
+    sig = math.radians(3.0) / 2.355
+    for direction in (1, -1):
+        angle = direction * step * np.arange(8)
+        for true in (2.3, 4.5, 4.9):
+            b0 = direction * step * true
+            bins = np.zeros((8, 20))
+            bins[:, 7] = 50.0 * np.exp(-0.5 * ((angle - b0) / sig) ** 2)
+            i = int(np.argmax(bins[:, 7]))
+            off = _sub_beam_bearing(bins, angle, np.array([i]), np.array([7]), bins[[i], 7])
+            assert abs(angle[i] + off[0] - b0) < 1e-9
+    bins = np.zeros((3, 5))
+    bins[1, 2], bins[2, 2] = 10.0, 6.0  # no return on the ping before
+    assert _sub_beam_bearing(bins, step * np.arange(3), np.array([1]), np.array([2]), np.array([10.0]))[0] == 0.0

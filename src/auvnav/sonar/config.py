@@ -231,6 +231,11 @@ class SonarConfig(BaseModel):
     point_first_fraction: float = Field(
         0.5, gt=0.0, le=1.0, description="a first strong return reaches this fraction of the beam's strongest"
     )
+    point_bearing_refine: bool = Field(
+        False,
+        description="place each return between beams at the vertex of the log-intensity parabola over its bin on the "
+        "neighbouring pings (off: at its beam's centre)",
+    )
     point_sigma_range_m: float | None = Field(
         None, gt=0.0, description="one-sigma range uncertainty of a return, m (unset: the bin size)"
     )

@@ -208,6 +208,8 @@ def scan_point_cloud(
     if height is not None and height > 0:
         r = np.sqrt(r**2 - height**2)
     phi = np.asarray(p.angle, dtype=np.float64)[ii]
+    if cfg.point_bearing_refine and len(p) >= 3:
+        phi = phi + _sub_beam_bearing(bb, np.asarray(p.angle, dtype=np.float64), ii, kk[keep], w)
     if trajectory is not None:
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=cfg.pose_fit_degree)[ii]
     else:
@@ -226,6 +228,29 @@ def scan_point_cloud(
     cov[:, 0, 0] += cfg.point_sigma_floor_m**2
     cov[:, 1, 1] += cfg.point_sigma_floor_m**2
     return ScanPoints(xy, cov, w, ii)
+
+
+def _sub_beam_bearing(
+    bins: NDArray[np.float64], angle: NDArray[np.float64], ii: NDArray[np.int64], kk: NDArray[np.int64], w
+) -> NDArray[np.float64]:
+    """Bearing offset of each return from its beam's centre, rad: the vertex of the parabola through the log
+    intensities of the return and of the same range bin on the two neighbouring pings (a Gaussian beam pattern
+    sampled at three bearings; a scatterer between two beams shows in both). Returns without two neighbours of
+    positive intensity, or where the return is not the largest of the three, keep the beam's centre."""
+    n = angle.size
+    out = np.zeros(ii.size)
+    inner = (ii > 0) & (ii < n - 1)
+    i, k = ii[inner], kk[inner]
+    lo, mid, hi = bins[i - 1, k], np.asarray(w, dtype=np.float64)[inner], bins[i + 1, k]
+    ok = (lo > 0) & (hi > 0) & (mid > 0) & (mid >= lo) & (mid >= hi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ll, lm, lh = np.log(np.where(ok, lo, 1.0)), np.log(np.where(ok, mid, 1.0)), np.log(np.where(ok, hi, 1.0))
+        den = ll - 2.0 * lm + lh
+        frac = np.where(ok & (den < 0), np.clip(0.5 * (ll - lh) / np.where(den < 0, den, -1.0), -0.5, 0.5), 0.0)
+    # the signed bearing step towards ping i + 1 (the sweep may turn either way)
+    step = 0.5 * (np.angle(np.exp(1j * (angle[i + 1] - angle[i]))) + np.angle(np.exp(1j * (angle[i] - angle[i - 1]))))
+    out[inner] = frac * step
+    return out
 
 
 @dataclass(frozen=True, eq=False)
