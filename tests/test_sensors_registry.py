@@ -26,7 +26,7 @@ from auvnav.io.merge import merge_bundles
 from auvnav.io.summary import summarize_bundle
 from auvnav.pipeline.stages import select
 from auvnav.report.interactive import _sensor_table
-from auvnav.sensors import REGISTRY, SENSORS, STREAMS, StreamSchema
+from auvnav.sensors import REGISTRY, SENSORS, STREAMS, SensorKind, SimHook, StreamSchema, TableColumn
 from auvnav.sim import make_sim_config, simulate
 from auvnav.sim.config import SimConfig
 from auvnav.types import CameraFrames, DepthSamples, DepthSpec, MissionBundle, MissionInfo, MissionMeta
@@ -321,3 +321,35 @@ def test_a_new_sensor_is_simulated_by_its_own_hook_and_changes_no_other_stream(d
         for f in ("t", "gyro_b", "accel_b", "vel_d", "depth", "yaw", "rpy", "altitude", "pos_n"):
             if hasattr(s, f):
                 np.testing.assert_array_equal(getattr(s, f), getattr(other, f))
+
+
+def test_bad_declarations_are_refused() -> None:
+    t = TableColumn("t_s", "s", "t")
+    spec = STREAMS["depth"].spec
+    with pytest.raises(ValueError, match="refers to unknown column 'valid'"):
+        StreamSchema(
+            "x", "x.csv", "table", DepthSamples, spec, columns=(t, TableColumn("a", "m", "a", nan_with="valid"))
+        )
+    with pytest.raises(ValueError, match="needs a required flag"):
+        StreamSchema(
+            "x",
+            "x.csv",
+            "table",
+            DepthSamples,
+            spec,
+            columns=(t, TableColumn("a", "m", "a", nan_unless_flag="ok"), TableColumn("ok", "1", "ok", required=False)),
+        )
+    with pytest.raises(ValueError, match="no time column"):
+        StreamSchema("x", "x.csv", "table", DepthSamples, spec, columns=(TableColumn("a", "m", "a"),))
+    with pytest.raises(ValueError, match="codec"):
+        StreamSchema("x", "x.csv", "hdf5", DepthSamples, spec, columns=(t,))
+    depth = STREAMS["depth"]
+    with pytest.raises(ValueError, match="file 'depth.csv' is already stream 'depth'"):
+        sensors.register_stream(StreamSchema("depth2", "depth.csv", "table", DepthSamples, spec, columns=depth.columns))
+    with pytest.raises(ValueError, match="unknown role"):
+        sensors.register(SensorKind("x", "depth", "magic", "x"))
+    with pytest.raises(ValueError, match="seed slot 2 is 0 or taken"):
+        sensors.register(SensorKind("x", "depth", "support", "x", sim=SimHook("f", None, seed_slot=2)))
+    with pytest.raises(ValueError, match="already registered"):
+        sensors.register(SensorKind("dvl", "dvl", "support", "another dvl"))
+    assert "x" not in REGISTRY and "depth2" not in STREAMS

@@ -190,6 +190,9 @@ class StreamSchema:
             for ref in (c.nan_unless_flag, c.nan_with, c.default_finite_of):
                 if ref is not None and ref not in names:
                     raise ValueError(f"stream {self.name!r}: column {c.name!r} refers to unknown column {ref!r}")
+            flag = self.column(c.nan_unless_flag) if c.nan_unless_flag is not None else None
+            if flag is not None and (flag.kind != "flag" or not (flag.required or flag.default_finite_of)):
+                raise ValueError(f"stream {self.name!r}: {c.name!r} needs a required flag (or one with a default)")
         for k in self.invalid:
             if k not in names:
                 raise ValueError(f"stream {self.name!r}: invalid names unknown column {k!r}")

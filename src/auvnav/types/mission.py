@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator
 from scipy.spatial.transform import Rotation
 
+from ..errors import DataError
 from ..units import DEG
 from .streams import (
     AltimeterSamples,
@@ -279,7 +280,7 @@ class MissionMeta(_Model):
         """A copy whose :attr:`other_sections` are ``sections``."""
         for k, v in sections.items():
             if k in type(self).model_fields or not isinstance(v, _Sensor):
-                raise ValueError(f"other section {k!r}: expected a new name and a SensorSpec, got {type(v).__name__}")
+                raise DataError(f"other section {k!r}: expected a new name and a SensorSpec, got {type(v).__name__}")
         new = self.model_copy()
         new._other = dict(sections)
         return new
