@@ -353,3 +353,17 @@ def test_bad_declarations_are_refused() -> None:
     with pytest.raises(ValueError, match="already registered"):
         sensors.register(SensorKind("dvl", "dvl", "support", "another dvl"))
     assert "x" not in REGISTRY and "depth2" not in STREAMS
+
+
+def test_seed_slots_keep_every_old_simulation_reproducible() -> None:
+    """Each kind's seed slot is the child of ``SeedSequence(seed)`` it drew from before the registry (the old
+    spawn order world, imu, dvl, depth, heading, mru, altimeter, sonar, camera, usbl), so a seed gives the
+    bundles it always gave."""
+    sim_core = importlib.import_module("auvnav.sim.core")
+    old = ("world", "imu", "dvl", "depth", "heading", "attitude", "altimeter", "sonar", "camera", "position")
+    slots = {n: k.sim.seed_slot for n, k in REGISTRY.items() if k.sim is not None}
+    assert slots == {n: i for i, n in enumerate(old) if n != "world"}
+    children = np.random.SeedSequence(5).spawn(len(old))
+    for i in range(len(old)):
+        a = np.random.default_rng(children[i]).standard_normal(4)
+        np.testing.assert_array_equal(sim_core._rng(5, i).standard_normal(4), a)
