@@ -213,16 +213,28 @@ def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def mask_lookup(mask, x, y, c, s, tx, ty, cell):  # pragma: no cover - compiled
-    """Whether points ``(x, y)``, first moved to ``R(c, s)^T (p - t)`` (the inverse of the motion ``(R, t)``),
-    fall in the ``(n, n)`` grid mask (as :func:`~auvnav.sonar.scans.in_mask`)."""
+def mask_lookup(own, mask, x, y, c, s, tx, ty, cell, forward):  # pragma: no cover - compiled
+    """Whether points ``(x, y)`` fall in the ``(n, n)`` grid mask ``own`` (not tested when it is empty) and, moved
+    by the motion ``(R(c, s), t)`` (``forward``: to ``R p + t``) or by its inverse (to ``R^T (p - t)``), in the grid
+    mask ``mask`` (cells as :func:`~auvnav.sonar.scans.in_mask`); one pass (the crop to the common footprint)."""
     n = mask.shape[0]
+    m = own.shape[0]
     cc = (n - 1) / 2.0
+    co = (m - 1) / 2.0
     out = np.zeros(x.size, np.bool_)
     for p in range(x.size):
         px, py = x[p], y[p]
-        qx = c * (px - tx) + s * (py - ty)
-        qy = -s * (px - tx) + c * (py - ty)
+        if m:
+            i = int(np.rint(px / cell + co))
+            j = int(np.rint(py / cell + co))
+            if not (0 <= i < m and 0 <= j < m and own[i, j]):
+                continue
+        if forward:  # the same operations in the same order as c * x - s * y + tx in numpy
+            qx = c * px - s * py + tx
+            qy = s * px + c * py + ty
+        else:
+            qx = c * (px - tx) + s * (py - ty)
+            qy = -s * (px - tx) + c * (py - ty)
         i = int(np.rint(qx / cell + cc))
         j = int(np.rint(qy / cell + cc))
         if 0 <= i < n and 0 <= j < n:
@@ -231,12 +243,16 @@ def mask_lookup(mask, x, y, c, s, tx, ty, cell):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def polar_bin(phi, rng, w, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
+def polar_bin(phi, rng, w, keep, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
     """Weighted points summed on the ``(n_phi, n_r)`` bearing x range grid from their bearings and ranges: row
-    ``rint(phi / dphi) mod n_phi``, column ``rint(rng / dr)`` (points at or beyond ``n_r`` dropped); float64 sums
-    in the points' order, as ``np.bincount`` (:func:`~auvnav.sonar.correlation._polar_bins`)."""
+    ``rint(phi / dphi) mod n_phi``, column ``rint(rng / dr)`` (points at or beyond ``n_r`` dropped; with a
+    non-empty ``keep``, only the points it marks); float64 sums in the points' order, as ``np.bincount``
+    (:func:`~auvnav.sonar.correlation._polar_bins`)."""
     acc = np.zeros(n_phi * n_r)
+    some = keep.size > 0
     for p in range(phi.size):
+        if some and not keep[p]:
+            continue
         i = np.int64(np.rint(phi[p] / dphi)) % n_phi
         if i < 0:
             i += n_phi

@@ -185,7 +185,8 @@ class _Workspace(threading.local):
 
 _WS = _Workspace()
 _BORDER = "peak at the border of the search window"  # find_peak's reason (a matcher may search a wider window)
-_K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 neighbourhood of the local-maximum test
+_K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 neighbourhood of the local-maximum test and of the erosion
+_NO_KEEP = np.zeros(0, np.bool_)  # polar_bin's "every point"
 
 
 def _padded(name: str, img: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
@@ -575,7 +576,7 @@ def _erode(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """Binary erosion by one pixel (3 x 3)."""
     import cv2
 
-    return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    return cv2.erode(np.ascontiguousarray(mask, dtype=np.bool_).view(np.uint8), _K3).view(bool)
 
 
 def _content_box(img: NDArray[np.float32]) -> tuple[int, int, int, int]:
@@ -653,14 +654,23 @@ def polar_coords(
 
 
 def _polar_bins(
-    phi: NDArray[np.float64], rng: NDArray[np.float64], w: NDArray[np.float64], *, dphi: float, dr: float, n_r: int
+    phi: NDArray[np.float64],
+    rng: NDArray[np.float64],
+    w: NDArray[np.float64],
+    *,
+    dphi: float,
+    dr: float,
+    n_r: int,
+    keep: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float32]:
-    """:func:`_polar_image` from the points' bearings and ranges (:func:`polar_coords`)."""
+    """:func:`_polar_image` from the points' bearings and ranges (:func:`polar_coords`); with ``keep``, of the
+    points it marks only (the same as binning ``phi[keep], rng[keep], w[keep]``, without forming them)."""
     n_phi = int(round(2.0 * math.pi / dphi))
     cont = np.ascontiguousarray
+    sel = _NO_KEEP if keep is None else cont(keep, np.bool_)
     # compiled: one pass, no temporaries (the same float64 sums in the same order as np.bincount)
     return polar_bin(
-        cont(phi, np.float64), cont(rng, np.float64), cont(w, np.float64), float(dphi), float(dr), n_phi, int(n_r)
+        cont(phi, np.float64), cont(rng, np.float64), cont(w, np.float64), sel, float(dphi), float(dr), n_phi, int(n_r)
     )
 
 

@@ -57,7 +57,6 @@ from .scans import (
     Scan,
     fill_footprint,
     footprint_wedges,
-    in_mask,
     planar_poses,
     rasterize,
     scan_points,
@@ -469,23 +468,19 @@ class _Correlator:
         """
         n, cell, prior = self.n, self.cell, self.pair.prior
         prod_a, prod_b = self.pair.products
-        for prod, wedges, pts in ((prod_a, self.pair.wedges_a, self.pts_a), (prod_b, self.pair.wedges_b, self.pts_b)):
+        for prod, wedges in ((prod_a, self.pair.wedges_a), (prod_b, self.pair.wedges_b)):
             if "footprint" not in prod:  # the scan's own: kept for its other pair (one entry, set at once)
-                mask = _erode(fill_footprint(*wedges, n=n, cell=cell))
-                prod["footprint"] = (mask, in_mask(mask, pts[0], pts[1], cell))
-        (ma, own_a), (mb, own_b) = prod_a["footprint"], prod_b["footprint"]
+                prod["footprint"] = _erode(fill_footprint(*wedges, n=n, cell=cell))
+        ma, mb = prod_a["footprint"], prod_b["footprint"]
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
+        tx, ty = float(prior[0]), float(prior[1])
         xa, ya, wa = self.pts_a
         xb, yb, wb = self.pts_b
-        xb_a = cp * xb - sp * yb + prior[0]  # b's returns in a's frame
-        yb_a = sp * xb + cp * yb + prior[1]
-        # a's returns in b's frame at the prior motion, inside b's footprint
-        in_b = mask_lookup(
-            np.ascontiguousarray(mb), np.ascontiguousarray(xa, np.float64), np.ascontiguousarray(ya, np.float64),
-            cp, sp, float(prior[0]), float(prior[1]), cell,
-        )  # fmt: skip
-        keep_a = own_a & in_b
-        keep_b = own_b & in_mask(ma, xb_a, yb_a, cell)
+        cont = np.ascontiguousarray
+        # one compiled pass per scan: in its own footprint and, moved into the other's frame at the prior motion
+        # (a's returns by its inverse, b's by it), in the other's
+        keep_a = mask_lookup(ma, mb, cont(xa, np.float64), cont(ya, np.float64), cp, sp, tx, ty, cell, False)
+        keep_b = mask_lookup(mb, ma, cont(xb, np.float64), cont(yb, np.float64), cp, sp, tx, ty, cell, True)
         if not keep_a.any() or not keep_b.any():
             return "the two scans' footprints do not overlap at the prior motion"
         self.keep_a, self.keep_b = keep_a, keep_b
@@ -510,10 +505,9 @@ class _Rotation:
 def _rotation_polar(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     """Rotation from one polar correlation about ``a``'s head with ``b`` moved by the prior (needs a prior)."""
     p = c.pair
-    (pa_, ra_), (pb_, rb_) = pair_polar(p)
-    ka, kb = c.keep_a, c.keep_b
-    coords = ((pa_, ra_), (pb_, rb_)) if ka is None else ((pa_[ka], ra_[ka]), (pb_[kb], rb_[kb]))
-    rot = _polar_rotation(c.pts_a, c.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=coords)
+    # every return's bearing and range, binned where the crop kept it (as binning the cropped returns)
+    keep = None if c.keep_a is None else (c.keep_a, c.keep_b)
+    rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=pair_polar(p), keep=keep)
     unobserved = ""
     if isinstance(rot, _Unobserved) and hold_ambiguous:
         unobserved = rot.reason
@@ -1023,6 +1017,7 @@ def _polar_rotation(
     rmax: float,
     cell: float,
     coords: tuple | None = None,
+    keep: tuple | None = None,
 ) -> tuple[float, float] | _Unobserved | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
@@ -1036,6 +1031,10 @@ def _polar_rotation(
     spectrum: a sonar scan is already centred on its head, and the spectrum of a sector image is dominated by
     its fixed edges.
 
+    ``coords`` (bearings and ranges of ``pts_a`` and of ``pts_b`` moved by the prior, :func:`pair_polar`) saves
+    computing them; ``keep = (keep_a, keep_b)`` bins only the returns these mark (the crop to the common
+    footprint) without forming the cropped arrays.
+
     Returns
     -------
     (float, float) or _Unobserved or str
@@ -1048,8 +1047,9 @@ def _polar_rotation(
     xb, yb, wb = pts_b
     if coords is None:
         coords = (polar_coords(pts_a[0], pts_a[1]), polar_coords(xb, yb, (prior[0], prior[1], prior[2])))
-    pa = _polar_bins(*coords[0], pts_a[2], dphi=dphi, dr=dr, n_r=n_r)
-    pb = _polar_bins(*coords[1], wb, dphi=dphi, dr=dr, n_r=n_r)
+    ka, kb = keep if keep is not None else (None, None)
+    pa = _polar_bins(*coords[0], pts_a[2], dphi=dphi, dr=dr, n_r=n_r, keep=ka)
+    pb = _polar_bins(*coords[1], wb, dphi=dphi, dr=dr, n_r=n_r, keep=kb)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)

@@ -662,11 +662,14 @@ def fill_footprint(
     pts = np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)
     mask = np.zeros((n, n), dtype=np.uint8)
     cv2.fillPoly(mask, list(np.round(pts).astype(np.int32)), 1, lineType=cv2.LINE_8, shift=shift)
-    return mask.astype(bool)
+    return mask.view(bool)  # the filled cells hold 1, the others 0: a valid bool array, without a copy
 
 
 def in_mask(mask: NDArray[np.bool_], x: NDArray[np.float64], y: NDArray[np.float64], cell: float) -> NDArray[np.bool_]:
     """Whether points ``(x, y)`` (head frame, m) fall in a ``(n, n)`` grid mask of :func:`scan_footprint`, (P,)."""
     cont = np.ascontiguousarray
-    out = mask_lookup(cont(mask), cont(x, np.float64).ravel(), cont(y, np.float64).ravel(), 1.0, 0.0, 0.0, 0.0, cell)
+    m = cont(mask)
+    out = mask_lookup(
+        m[:0], m, cont(x, np.float64).ravel(), cont(y, np.float64).ravel(), 1.0, 0.0, 0.0, 0.0, cell, False
+    )
     return out.reshape(np.shape(x))
