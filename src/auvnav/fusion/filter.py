@@ -936,7 +936,8 @@ def run_filter(
         options["gyro_scale"] = out_opt[:, 10:13].copy()
     for i, src in enumerate(rs_sources):
         options[f"{src}_scale"] = out_rs[:, i].copy()
-    sensors_seen = set(cnt.accepted) | set(cnt.reasons) | set(cnt.nis)
+    # first-seen order, not a set: run.json comes out the same on every run
+    sensors_seen = tuple(dict.fromkeys([*cnt.accepted, *cnt.reasons, *cnt.nis]))
     rejected = {
         s: sum(
             c
