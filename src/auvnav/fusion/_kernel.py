@@ -35,8 +35,40 @@ LK_LOST, LK_VELOCITY, LK_DROP, LK_DEPTH, LK_TILT, LK_BACK = range(6)
 # the DVL says something about the yaw only when the vehicle moves faster than this, m/s
 LK_MIN_SPEED = 0.05
 
+# the compiled pieces of the loops, called from compiled code only: numba builds no Python (nor C) entry point for
+# them, code that was generated, optimised and compiled to machine code once per piece for nothing
+_piece = njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
-@njit(cache=True)
+
+# Copies into part of an array go through these loops rather than slice assignment (``a[i, 0:3] = b``): the
+# same values, without the broadcasting, overlap and shape-check code numba generates for every slice
+# assignment, whose error message is formatted at run time (numba's string machinery compiled into every piece).
+# Their integer arguments are passed as ``np.int64(3)``, not the literal ``3``: numba compiles a callee once per
+# literal value it is called with.
+@_piece
+def _copy_block(dst, i0, j0, src):
+    """``dst[i0:i0 + m, j0:j0 + n] = src``, ``src`` (m, n)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i0 + i, j0 + j] = src[i, j]
+
+
+@_piece
+def _copy_mat(dst, k, src, m, n):
+    """``dst[k, :m, :n] = src[:m, :n]``."""
+    for i in range(m):
+        for j in range(n):
+            dst[k, i, j] = src[i, j]
+
+
+@_piece
+def _copy_row(dst, i, j0, src):
+    """``dst[i, j0:j0 + src.size] = src``."""
+    for j in range(src.shape[0]):
+        dst[i, j0 + j] = src[j]
+
+
+@_piece
 def _chol_small(S):
     m = S.shape[0]
     L = np.zeros((m, m))
@@ -54,7 +86,7 @@ def _chol_small(S):
     return L, True
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _update(P, H, r, Rm, thr, gate):
     """Joseph-form update; returns (status, nis, dx, P_new)."""
     n = P.shape[0]
@@ -88,7 +120,7 @@ def _update(P, H, r, Rm, thr, gate):
     return ST_OK, nis, K @ r, Pn
 
 
-@njit(cache=True)
+@_piece
 def _reinit(P, i, var):
     """Forget state ``i``: variance ``max(P_ii, var)``, no correlation with any other state (stays PD)."""
     v = max(P[i, i], var)
@@ -97,7 +129,7 @@ def _reinit(P, i, var):
     P[i, i] = v
 
 
-@njit(cache=True)
+@_piece
 def _lockout_inflate(P, act, dpsi, dvel, dur, e0, e1):
     """Forget the states a locked-out aid observes (``LK_*``), sized by its refused residuals (rad, m/s, m)."""
     if act == LK_LOST or act == LK_VELOCITY:
@@ -115,13 +147,13 @@ def _lockout_inflate(P, act, dpsi, dvel, dur, e0, e1):
         for a in range(2):
             P[a, a] += (dvel * dur) ** 2
     elif act == LK_DEPTH:
-        _reinit(P, 2, e0 * e0)
+        _reinit(P, np.int64(2), e0 * e0)
     else:
-        _reinit(P, 6, e0 * e0)
-        _reinit(P, 7, e1 * e1)
+        _reinit(P, np.int64(6), e0 * e0)
+        _reinit(P, np.int64(7), e1 * e1)
 
 
-@njit(cache=True)
+@_piece
 def _lockout_action(typ, consec, dropped, has_dvl, dvl_recent, speed):
     """What a run of gate refusals of the trusted aid ``typ`` means (see :mod:`auvnav.fusion.filter`)."""
     if typ == EV_HEADING or typ == EV_ATT_YAW:
@@ -139,7 +171,7 @@ def _lockout_action(typ, consec, dropped, has_dvl, dvl_recent, speed):
     return LK_TILT
 
 
-@njit(cache=True)
+@_piece
 def _propagate(
     k,
     P,
@@ -203,22 +235,21 @@ def _propagate(
         Phi[i, 3 + i] = d
         Phi[9 + i, 9 + i] = e
         Phi[12 + i, 12 + i] = e
-    Phi[0:3, 6:9] = -_skew(dpn)
-    Phi[0:3, 9:12] = R0 @ Jpa[k]
-    Phi[0:3, 12:15] = R0 @ Jpg[k]
-    Phi[3:6, 6:9] = -_skew(dvn)
-    Phi[3:6, 9:12] = R0 @ Jva[k]
-    Phi[3:6, 12:15] = R0 @ Jvg[k]
-    Phi[6:9, 12:15] = R @ JRg[k]
+    _copy_block(Phi, np.int64(0), np.int64(6), -_skew(dpn))
+    _copy_block(Phi, np.int64(0), np.int64(9), R0 @ Jpa[k])
+    _copy_block(Phi, np.int64(0), np.int64(12), R0 @ Jpg[k])
+    _copy_block(Phi, np.int64(3), np.int64(6), -_skew(dvn))
+    _copy_block(Phi, np.int64(3), np.int64(9), R0 @ Jva[k])
+    _copy_block(Phi, np.int64(3), np.int64(12), R0 @ Jvg[k])
+    _copy_block(Phi, np.int64(6), np.int64(12), R @ JRg[k])
     if i_gs >= 0:
         for a in range(3):
-            Phi[0:3, i_gs + a] = Phi[0:3, 12 + a] * wbar[k, a]
-            Phi[3:6, i_gs + a] = Phi[3:6, 12 + a] * wbar[k, a]
-            Phi[6:9, i_gs + a] = Phi[6:9, 12 + a] * wbar[k, a]
+            for i in range(9):
+                Phi[i, i_gs + a] = Phi[i, 12 + a] * wbar[k, a]
     if use_om:
         Ox = _skew(om)
-        Phi[3:6, 3:6] = I3 - 2.0 * Ox * d
-        Phi[6:9, 6:9] = I3 - Ox * d
+        _copy_block(Phi, np.int64(3), np.int64(3), I3 - 2.0 * Ox * d)
+        _copy_block(Phi, np.int64(6), np.int64(6), I3 - Ox * d)
     Q = Q1 * d + Q2 * (d * d) + Q3 * (d * d * d) + Qb * (1.0 - e * e)
     if gapseg[k]:
         Q = Q + Qg1 * d + Qg2 * (d * d) + Qg3 * (d * d * d)
@@ -228,13 +259,15 @@ def _propagate(
     else:
         Pxx = Phi @ np.ascontiguousarray(P[:NB, :NB]) @ Phi.T + Q
         Pxc = Phi @ np.ascontiguousarray(P[:NB, NB:])
-        P[:NB, :NB] = Pxx
-        P[:NB, NB:] = Pxc
-        P[NB:, :NB] = Pxc.T
+        _copy_block(P, np.int64(0), np.int64(0), Pxx)
+        _copy_block(P, np.int64(0), NB, Pxc)
+        for i in range(NB):
+            for j in range(n - NB):
+                P[NB + j, i] = Pxc[i, j]
     return P, p, v, R, ba, bg
 
 
-@njit(cache=True)
+@_piece
 def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, i_mu, i_gs):
     """DVL measurement block (the valid beams of ``z``): ``(H, r, Rm, m)``, ``m`` the number of rows."""
     n = P.shape[0]
@@ -250,29 +283,29 @@ def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, 
     row = 0
     for a in range(3):
         if valid[a]:
-            H[row, 3:6] = Hv[a]
-            H[row, 6:9] = Ha[a]
-            H[row, 12:15] = Hbg[a]
+            _copy_row(H, row, np.int64(3), Hv[a])
+            _copy_row(H, row, np.int64(6), Ha[a])
+            _copy_row(H, row, np.int64(12), Hbg[a])
             if i_gs >= 0:
                 for q in range(3):
                     H[row, i_gs + q] = Hbg[a, q] * gyro_k[q]
             if i_s >= 0:
                 H[row, i_s] = u[a]
             if i_mu >= 0:
-                H[row, i_mu : i_mu + 3] = Hmu[a]
+                _copy_row(H, row, i_mu, Hmu[a])
             rr[row] = z[a] - h[a]
             row += 1
     return H, rr, np.eye(m) * (sig * sig), m
 
 
-@njit(cache=True)
+@_piece
 def _ev_depth(P, z, p, R, r_dep, dbias, i_db, sig):
     """Depth measurement block: ``(H, r, Rm, 1)``."""
     n = P.shape[0]
     hd, Hp, Ha = depth_model(p, R, r_dep)
     H = np.zeros((1, n))
-    H[0, 0:3] = Hp
-    H[0, 6:9] = Ha
+    _copy_row(H, np.int64(0), np.int64(0), Hp)
+    _copy_row(H, np.int64(0), np.int64(6), Ha)
     if i_db >= 0:
         H[0, i_db] = 1.0
     rr = np.empty(1)
@@ -280,15 +313,15 @@ def _ev_depth(P, z, p, R, r_dep, dbias, i_db, sig):
     return H, rr, np.eye(1) * (sig * sig), 1
 
 
-@njit(cache=True)
+@_piece
 def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg):
     """Compass heading (or AHRS yaw) measurement block: ``(H, r, Rm, 1)``."""
     n = P.shape[0]
     H = np.zeros((1, n))
     hpred, Hya, Hdev = compass_model(R, hoff, dev)
-    H[0, 6:9] = Hya
+    _copy_row(H, np.int64(0), np.int64(6), Hya)
     if i_dev >= 0:
-        H[0, i_dev : i_dev + 4] = Hdev
+        _copy_row(H, np.int64(0), i_dev, Hdev)
     if i_c >= 0:
         H[0, i_c] = 1.0
     rr = np.empty(1)
@@ -296,20 +329,20 @@ def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg):
     return H, rr, np.eye(1) * (sg * sg), 1
 
 
-@njit(cache=True)
+@_piece
 def _ev_att(P, rp, R, sig):
     """AHRS roll/pitch measurement block: ``(H, r, Rm, 2)``."""
     n = P.shape[0]
     hrp, Hrp = roll_pitch_model(R)
     H = np.zeros((2, n))
-    H[:, 6:9] = Hrp
+    _copy_block(H, np.int64(0), np.int64(6), Hrp)
     rr = np.empty(2)
     rr[0] = _wrap(rp[0] - hrp[0])
     rr[1] = _wrap(rp[1] - hrp[1])
     return H, rr, np.eye(2) * (sig * sig), 2
 
 
-@njit(cache=True)
+@_piece
 def _ev_zupt(P, v, sig):
     """Zero-velocity measurement block: ``(H, r, Rm, 3)``."""
     n = P.shape[0]
@@ -319,7 +352,7 @@ def _ev_zupt(P, v, sig):
     return H, -v, np.eye(3) * (sig * sig), 3
 
 
-@njit(cache=True)
+@_piece
 def _ev_pos(P, z, cov, m, p, R, r_pos):
     """Position-fix measurement block (the first ``m`` axes): ``(H, r, Rm, m)``."""
     n = P.shape[0]
@@ -328,27 +361,28 @@ def _ev_pos(P, z, cov, m, p, R, r_pos):
     H = np.zeros((m, n))
     rr = np.empty(m)
     for a in range(m):
-        H[a, 0:3] = Hp[a]
-        H[a, 6:9] = Hpa[a]
+        _copy_row(H, a, np.int64(0), Hp[a])
+        _copy_row(H, a, np.int64(6), Hpa[a])
         rr[a] = z[a] - hp[a]
     return H, rr, np.ascontiguousarray(cov[:m, :m]), m
 
 
-@njit(cache=True)
+@_piece
 def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov):
     """Relative-motion measurement block against the clone in ``slot``: ``(H, r, Rm, 3)``."""
     n = P.shape[0]
     hr, H0p, H0a, H1p, H1a = relative_motion_model(cl_p[slot], cl_R[slot], p, R)
     o = NB + 6 * slot
     H = np.zeros((3, n))
-    H[:, 0:3] = H1p
-    H[:, 6:9] = H1a
-    H[:, o : o + 3] = H0p
-    H[:, o + 3 : o + 6] = H0a
+    _copy_block(H, np.int64(0), np.int64(0), H1p)
+    _copy_block(H, np.int64(0), np.int64(6), H1a)
+    _copy_block(H, np.int64(0), o, H0p)
+    _copy_block(H, np.int64(0), o + 3, H0a)
     if si >= 0:
         # the source reads (1 + s) times the planar displacement
         ks = 1.0 + xr[si]
-        H[0:2, si] = hr[0:2]
+        H[0, si] = hr[0]
+        H[1, si] = hr[1]
         for a in range(2):
             for b in range(n):
                 if b != si:
@@ -359,28 +393,29 @@ def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov):
     return H, rr, cov.copy(), 3
 
 
-@njit(cache=True)
+@_piece
 def _clone(P, nc, j, p, R, cl_id, cl_p, cl_R):
     """Clone the (position, attitude) errors into slot ``nc`` with their cross-covariance; returns the new P."""
     n0 = P.shape[0]
     Pn = np.empty((n0 + 6, n0 + 6))
-    Pn[:n0, :n0] = P
+    _copy_block(Pn, np.int64(0), np.int64(0), P)
     for a in range(6):
         src = a if a < 3 else a + 3
-        Pn[n0 + a, :n0] = P[src, :]
-        Pn[:n0, n0 + a] = P[:, src]
+        for b in range(n0):
+            Pn[n0 + a, b] = P[src, b]
+            Pn[b, n0 + a] = P[b, src]
     for a in range(6):
         sa = a if a < 3 else a + 3
         for b in range(6):
             sb = b if b < 3 else b + 3
             Pn[n0 + a, n0 + b] = P[sa, sb]
     cl_id[nc] = j
-    cl_p[nc] = p
-    cl_R[nc] = R
+    _copy_row(cl_p, nc, np.int64(0), p)
+    _copy_mat(cl_R, nc, R, np.int64(3), np.int64(3))
     return Pn
 
 
-@njit(cache=True)
+@_piece
 def _drop_clones(P, NB, nc, cl_left, cl_id, cl_p, cl_R):
     """Drop the clones that no pending measurement needs; returns ``(P, nc)``."""
     q = nc - 1
@@ -401,14 +436,14 @@ def _drop_clones(P, NB, nc, cl_left, cl_id, cl_p, cl_R):
             P = Pn
             for r2 in range(q, nc - 1):
                 cl_id[r2] = cl_id[r2 + 1]
-                cl_p[r2] = cl_p[r2 + 1]
-                cl_R[r2] = cl_R[r2 + 1]
+                _copy_row(cl_p, r2, np.int64(0), cl_p[r2 + 1])
+                _copy_mat(cl_R, r2, cl_R[r2 + 1], np.int64(3), np.int64(3))
             nc -= 1
         q -= 1
     return P, nc
 
 
-@njit(cache=True)
+@_piece
 def _feedback(
     dx, p, v, R, ba, bg, opt, R_bd, dev, gs, mis, xr, rs0, rs1, cl_p, cl_R, nc, NB, i_s, i_mu, i_c, i_db, i_dev, i_gs
 ):
@@ -437,12 +472,13 @@ def _feedback(
         xr[q] += dx[q]
     for q in range(nc):
         o = NB + 6 * q
-        cl_p[q] = cl_p[q] + dx[o : o + 3]
-        cl_R[q] = _exp(dx[o + 3 : o + 6].copy()) @ cl_R[q]
+        for a in range(3):
+            cl_p[q, a] = cl_p[q, a] + dx[o + a]
+        _copy_mat(cl_R, q, _exp(dx[o + 3 : o + 6].copy()) @ cl_R[q], np.int64(3), np.int64(3))
     return p, v, R, ba, bg, R_bd, mis
 
 
-@njit(cache=True)
+@_piece
 def _cov_bad(P, NB):
     """Whether the covariance stopped being positive definite (base block) or semi-definite (with clones)."""
     for a in range(P.shape[0]):
@@ -460,7 +496,7 @@ def _cov_bad(P, NB):
     return False
 
 
-@njit(cache=True)
+@_piece
 def _store(
     k1,
     P,
@@ -492,39 +528,39 @@ def _store(
     out_rs,
 ):
     """Write the posterior of epoch ``k1`` to the outputs."""
-    out_p[k1] = p
-    out_v[k1] = v
-    out_R[k1] = R
-    out_ba[k1] = ba
-    out_bg[k1] = bg
-    out_P9[k1] = P[0:9, 0:9]
+    _copy_row(out_p, k1, np.int64(0), p)
+    _copy_row(out_v, k1, np.int64(0), v)
+    _copy_mat(out_R, k1, R, np.int64(3), np.int64(3))
+    _copy_row(out_ba, k1, np.int64(0), ba)
+    _copy_row(out_bg, k1, np.int64(0), bg)
+    _copy_mat(out_P9, k1, P, np.int64(9), np.int64(9))
     if i_s >= 0:
         out_opt[k1, 0] = opt[0]
     if i_mu >= 0:
-        out_opt[k1, 1:4] = mis
+        _copy_row(out_opt, k1, np.int64(1), mis)
     if i_c >= 0:
         out_opt[k1, 4] = opt[1]
     if i_db >= 0:
         out_opt[k1, 5] = opt[2]
     if i_dev >= 0:
-        out_opt[k1, 6:10] = dev
+        _copy_row(out_opt, k1, np.int64(6), dev)
     if i_gs >= 0:
-        out_opt[k1, 10:13] = gs
+        _copy_row(out_opt, k1, np.int64(10), gs)
     for q in range(rs0, rs1):
         out_rs[k1, q - rs0] = xr[q]
 
 
-@njit(cache=True)
+@_piece
 def _store_history(k1, P, opt, mis, dev, gs, xr, rs0, rs1, i_s, i_mu, i_c, i_db, i_dev, i_gs, h_Pp, h_xo):
     """Write the posterior covariance and optional states of epoch ``k1`` to the smoother's history."""
     NB = h_Pp.shape[1]
-    h_Pp[k1] = P[:NB, :NB]
+    _copy_mat(h_Pp, k1, P, NB, NB)
     c3 = 0
     if i_s >= 0:
         h_xo[k1, c3] = opt[0]
         c3 += 1
     if i_mu >= 0:
-        h_xo[k1, c3 : c3 + 3] = mis
+        _copy_row(h_xo, k1, c3, mis)
         c3 += 3
     if i_c >= 0:
         h_xo[k1, c3] = opt[1]
@@ -533,30 +569,30 @@ def _store_history(k1, P, opt, mis, dev, gs, xr, rs0, rs1, i_s, i_mu, i_c, i_db,
         h_xo[k1, c3] = opt[2]
         c3 += 1
     if i_dev >= 0:
-        h_xo[k1, c3 : c3 + 4] = dev
+        _copy_row(h_xo, k1, c3, dev)
         c3 += 4
     if i_gs >= 0:
-        h_xo[k1, c3 : c3 + 3] = gs
+        _copy_row(h_xo, k1, c3, gs)
         c3 += 3
     for q in range(rs0, rs1):
         h_xo[k1, c3] = xr[q]
         c3 += 1
 
 
-@njit(cache=True)
+@_piece
 def _store_prior(k, P, Phi, p, v, R, ba, bg, h_Phi, h_Pm, h_Rm, h_xm):
     """Write the transition of segment ``k`` and the prediction of epoch ``k + 1`` to the smoother's history."""
     NB = Phi.shape[0]
-    h_Phi[k] = Phi
-    h_Pm[k + 1] = P[:NB, :NB]
-    h_Rm[k + 1] = R
-    h_xm[k + 1, 0:3] = p
-    h_xm[k + 1, 3:6] = v
-    h_xm[k + 1, 6:9] = ba
-    h_xm[k + 1, 9:12] = bg
+    _copy_mat(h_Phi, k, Phi, NB, NB)
+    _copy_mat(h_Pm, k + 1, P, NB, NB)
+    _copy_mat(h_Rm, k + 1, R, np.int64(3), np.int64(3))
+    _copy_row(h_xm, k + 1, np.int64(0), p)
+    _copy_row(h_xm, k + 1, np.int64(3), v)
+    _copy_row(h_xm, k + 1, np.int64(6), ba)
+    _copy_row(h_xm, k + 1, np.int64(9), bg)
 
 
-@njit(cache=True)
+@_piece
 def _lockout(
     P,
     rr,
@@ -620,12 +656,12 @@ def _lockout(
                 k0 = run_k0[ci]
                 Pm0 = h_Pm[k0].copy()
                 _lockout_inflate(Pm0, act, dpsi, dvel, 0.0, e0, e1)
-                h_Pm[k0] = Pm0
+                _copy_mat(h_Pm, k0, Pm0, Pm0.shape[0], Pm0.shape[1])
             return True
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def filter_loop(
     dt,
     dR,
@@ -767,18 +803,19 @@ def filter_loop(
             break
 
     # ---- epoch 0 output (inline: _store with literal arguments would be compiled a second time) ----
-    out_p[0] = p
-    out_v[0] = v
-    out_R[0] = R
-    out_ba[0] = ba
-    out_bg[0] = bg
-    out_P9[0] = P[0:9, 0:9]
+    k0 = np.int64(0)
+    _copy_row(out_p, k0, np.int64(0), p)
+    _copy_row(out_v, k0, np.int64(0), v)
+    _copy_mat(out_R, k0, R, np.int64(3), np.int64(3))
+    _copy_row(out_ba, k0, np.int64(0), ba)
+    _copy_row(out_bg, k0, np.int64(0), bg)
+    _copy_mat(out_P9, k0, P, np.int64(9), np.int64(9))
     if smooth:
-        h_Pp[0] = P[:NB, :NB]
-        h_Pm[0] = P[:NB, :NB]
-        h_Rm[0] = R
-        h_xm[0, 0:3] = p
-        h_xm[0, 3:6] = v
+        _copy_mat(h_Pp, k0, P, NB, NB)
+        _copy_mat(h_Pm, k0, P, NB, NB)
+        _copy_mat(h_Rm, k0, R, np.int64(3), np.int64(3))
+        _copy_row(h_xm, k0, np.int64(0), p)
+        _copy_row(h_xm, k0, np.int64(3), v)
 
     for k in range(-1, S):
         if k >= 0:
@@ -1019,7 +1056,7 @@ def filter_loop(
     return 0
 
 
-@njit(cache=True)
+@_piece
 def _log(M):
     """Rotation vector of a rotation matrix (small and moderate angles; the smoother's corrections are small)."""
     c = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
@@ -1034,7 +1071,7 @@ def _log(M):
     return out * (th / (2.0 * math.sin(th)))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
     """Backward RTS pass in place over ``xs`` (S+1, 12), ``Rs``, ``es`` and ``Ps`` (see auvnav.fusion.smoother)."""
     S = Phi.shape[0]
@@ -1045,7 +1082,9 @@ def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
         C = np.linalg.solve(Pm, Phi[k] @ P_post[k]).T.copy()
         for i in range(6):
             diff[i] = xs[k + 1, i] - x_prior[k + 1, i]
-        diff[6:9] = _log(Rs[k + 1] @ R_prior[k + 1].T)
+        lg = _log(Rs[k + 1] @ R_prior[k + 1].T)
+        for i in range(3):
+            diff[6 + i] = lg[i]
         for i in range(6):
             diff[9 + i] = xs[k + 1, 6 + i] - x_prior[k + 1, 6 + i]
         for i in range(n - 15):
@@ -1053,10 +1092,10 @@ def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
         dx = C @ diff
         for i in range(6):
             xs[k, i] += dx[i]
-        Rs[k] = _exp(dx[6:9].copy()) @ Rs[k]
+        _copy_mat(Rs, k, _exp(dx[6:9].copy()) @ Rs[k], np.int64(3), np.int64(3))
         for i in range(6):
             xs[k, 6 + i] += dx[9 + i]
         for i in range(n - 15):
             es[k, i] += dx[15 + i]
         Pk = P_post[k] + C @ (Ps[k + 1] - Pm) @ C.T
-        Ps[k] = 0.5 * (Pk + Pk.T)
+        _copy_mat(Ps, k, 0.5 * (Pk + Pk.T), n, n)
