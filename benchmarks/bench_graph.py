@@ -4,6 +4,7 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 0-9      # 600 s pool, all sensors + loops
     PYTHONPATH=src python benchmarks/bench_graph.py --survey                # 1 h survey, solve time and memory
     PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
+    PYTHONPATH=src python benchmarks/bench_graph.py --marina-marginals      # St Pere marginals vs a sparse LU
 
 The peer is auvnav's own ESKF + RTS smoother (``run_filter(..., smooth=True)``) on the same bundle and the same
 relative motions; the ratio graph / RTS is printed for every number.
@@ -193,39 +194,117 @@ def _survey(duration: float, isam2: bool, pin: bool) -> None:
 
 def _marina(path: str) -> None:
     from auvnav.eval import evaluate
-    from auvnav.fusion import FusionConfig, run_filter
-    from auvnav.fusion.graph import GraphConfig, run_graph
+    from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
+    from auvnav.fusion.graph import run_graph
     from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
     from auvnav.io.stpere import read_stpere
+    from auvnav.types import Trajectory
+    from bench_realdata import ellipse_share, gps_noise
 
     raw, _ = read_stpere(path)
     veh = remount_ahrs(raw, ahrs_yaw_mounting(raw), heading_sigma_deg=1.0)
     ref = veh.reference
     cfg = FusionConfig(init_from_truth=False)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = run_filter(veh, cfg, smooth=True)
-    t_r = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    # the marginals of this log's graph fail (GTSAM: indeterminate system near a bias variable; see docs/fusion.md)
-    g = run_graph(veh, cfg, graph=GraphConfig(marginals=False))
-    t_g = time.perf_counter() - t0
+    t_r, c_r = time.perf_counter() - t0, time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
+    g = run_graph(veh, cfg)  # with its marginals (the joint (x_k, v_k) route of smoother._joint_blocks)
+    t_g, c_g = time.perf_counter() - t0, time.process_time() - c0
+    sg = gps_noise(ref)
     tm = 0.5 * (ref.t[0] + ref.t[-1])
-    print("| St Pere marina | ATE after SE(2), whole (m) | first half | second half | ATE unaligned (m) | time (s) |")
-    print("|---|---|---|---|---|---|")
-    for name, traj, t in (("ESKF + RTS", r.smoothed, t_r), ("graph (LM)", g.trajectory, t_g)):
+    print(f"GPS noise from the data: {sg:.2f} m per axis; graph stage CPU s: " + str(
+        {k: round(v, 1) for k, v in g.report.timings_s.items() if k.endswith("_cpu")}))  # fmt: skip
+    print(
+        "| St Pere marina | ATE after SE(2), whole (m) | first half | second half | ATE unaligned (m) "
+        "| GPS in 95 % ellipse, whole / first / second | horizontal 1-sigma median / max (m) | time wall / CPU (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for name, traj, t, c in (("ESKF + RTS", r.smoothed, t_r, c_r), ("graph (LM)", g.trajectory, t_g, c_g)):
         w = evaluate(traj, ref, align="se2").ate_m
         u = evaluate(traj, ref, align="none").ate_m
-        halves = []
+        halves, shares = [], [ellipse_share(traj, ref, sg)]
         for lo, hi in ((ref.t[0], tm), (tm, ref.t[-1])):
-            from auvnav.fusion import interpolate_trajectory
-            from auvnav.types import Trajectory
-
             m = (ref.t >= lo) & (ref.t <= hi)
             sub = Trajectory(ref.t[m], ref.pos_n[m], name="ref")
             tt = traj.t[(traj.t >= lo) & (traj.t <= hi)]
             halves.append(evaluate(interpolate_trajectory(traj, tt), sub, align="se2").ate_m)
-        print(f"| {name} | {w:.2f} | {halves[0]:.2f} | {halves[1]:.2f} | {u:.2f} | {t:.1f} |")
+            shares.append(ellipse_share(traj, sub, sg))
+        sh = " / ".join(f"{100 * x:.0f} %" for x in shares)
+        hs = np.sqrt(traj.pos_cov_n[:, 0, 0] + traj.pos_cov_n[:, 1, 1])
+        print(
+            f"| {name} | {w:.2f} | {halves[0]:.2f} | {halves[1]:.2f} | {u:.2f} | {sh} "
+            f"| {np.median(hs):.2f} / {hs.max():.2f} | {t:.1f} / {c:.1f} |"
+        )
     print(f"graph down-weighted: {g.report.downweighted}")
+
+
+def _marina_marginals_check(path: str) -> None:
+    """St Pere: the graph's marginals (GTSAM's joint (x_k, v_k) route) against the blocks of ``H^-1`` from an
+    independent sparse LU (scipy) of the same Gauss-Newton information, and GTSAM's single-variable route.
+
+    ``gtsam.Marginals`` is wrapped for the one call so that the graph and the solution ``run_graph`` hands it are
+    kept; ``H = J^T J`` from ``GaussianFactorGraph.sparseJacobian_`` (columns in key order), Jacobi-scaled.
+    """
+    import gtsam
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as sla
+
+    from auvnav.fusion import FusionConfig
+    from auvnav.fusion.graph import run_graph
+    from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
+    from auvnav.io.stpere import read_stpere
+
+    raw, _ = read_stpere(path)
+    veh = remount_ahrs(raw, ahrs_yaw_mounting(raw), heading_sigma_deg=1.0)
+    real, kept = gtsam.Marginals, {}
+
+    def keep(graph, values):
+        kept["graph"], kept["values"] = graph, values
+        return real(graph, values)
+
+    gtsam.Marginals = keep
+    try:
+        g = run_graph(veh, FusionConfig(init_from_truth=False))
+    finally:
+        gtsam.Marginals = real
+    graph, values = kept["graph"], kept["values"]
+    K = g.report.keyframes
+    marg = real(graph, values)
+    fails = {"v": 0, "b": 0}
+    for c in fails:
+        for k in range(K):
+            try:
+                marg.marginalCovariance(gtsam.symbol(c, k))
+            except RuntimeError:
+                fails[c] += 1
+    print(f"GTSAM single-variable marginalCovariance fails at: {fails} of {K} keyframes")
+    keys = sorted(values.keys())
+    zero = values.zeroVectors()
+    off = np.concatenate([[0], np.cumsum([zero.at(k).size for k in keys])])
+    n = int(off[-1])
+    ij = graph.linearize(values).sparseJacobian_()
+    r, c, v = ij[0].astype(int) - 1, ij[1].astype(int) - 1, ij[2]
+    m = c < n  # the last column is the right-hand side
+    J = sp.csr_matrix((v[m], (r[m], c[m])), shape=(int(r.max()) + 1, n))
+    H = (J.T @ J).tocsc()
+    s = 1.0 / np.sqrt(H.diagonal())
+    lu = sla.splu((sp.diags(s) @ H @ sp.diags(s)).tocsc())
+    worst = 0.0
+    for k in sorted({0, 258, 259, K // 2, K - 1}):
+        kv = gtsam.KeyVector()
+        kv.append(gtsam.symbol("x", k))
+        kv.append(gtsam.symbol("v", k))
+        jm = marg.jointMarginalCovariance(kv)
+        for key in kv:
+            i = keys.index(key)
+            cols = np.arange(off[i], off[i + 1])
+            E = np.zeros((n, cols.size))
+            E[cols, np.arange(cols.size)] = s[cols]
+            C = (s[:, None] * lu.solve(E))[cols]
+            worst = max(worst, float(np.abs(C - jm.at(key, key)).max() / np.abs(C).max()))
+    print(f"joint marginals against the sparse-LU H^-1 blocks (keyframes 0, 258, 259, K/2, K-1): {worst:.1e} relative")
+    print(f"run_graph's horizontal 1-sigma at the end: {np.sqrt(np.trace(g.trajectory.pos_cov_n[-1, :2, :2])):.2f} m")
 
 
 def main() -> None:
@@ -242,6 +321,9 @@ def main() -> None:
     ap.add_argument("--pin", action="store_true", help="pin each survey run to core 0 (taskset)")
     ap.add_argument("--isam2", action="store_true", help="also time the iSAM2 solver on the survey")
     ap.add_argument("--marina", action="store_true", help="St Pere marina whole log")
+    ap.add_argument(
+        "--marina-marginals", action="store_true", help="St Pere: the graph's marginals against a sparse LU of H"
+    )
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
     if a.pool:
@@ -250,6 +332,8 @@ def main() -> None:
         _survey(a.survey_duration, a.isam2, a.pin)
     if a.marina:
         _marina(a.data)
+    if a.marina_marginals:
+        _marina_marginals_check(a.data)
 
 
 if __name__ == "__main__":

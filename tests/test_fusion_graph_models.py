@@ -199,3 +199,21 @@ def test_graph_results_are_the_pinned_ones():
 if __name__ == "__main__" and "--regen" in sys.argv:
     PIN.parent.mkdir(exist_ok=True)
     np.savez_compressed(PIN, **pin_run())
+
+
+@pytest.mark.slow
+def test_stpere_graph_marginals_hold_the_gps():
+    """St Pere whole log (MTi + DVL + depth): the graph's marginals exist (GTSAM's single-variable route fails
+    there; the joint (x_k, v_k) route does not) and the DGPS fixes, never used, lie inside the graph's 95 %
+    horizontal ellipse (its covariance plus the GPS noise from the data) as for the ESKF's check."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from auvnav.fusion.mounting import ahrs_yaw_mounting, remount_ahrs
+    from auvnav.io.stpere import read_stpere
+    from bench_realdata import ellipse_share, gps_noise
+    from conftest import shared_data
+
+    raw, _ = read_stpere(shared_data("stpere_marina"))
+    veh = remount_ahrs(raw, ahrs_yaw_mounting(raw), heading_sigma_deg=1.0)
+    tr = run_graph(veh, FusionConfig(init_from_truth=False)).trajectory
+    assert tr.pos_cov_n is not None and np.all(np.linalg.eigvalsh(tr.pos_cov_n) > 0)
+    assert ellipse_share(tr, veh.reference, gps_noise(veh.reference)) >= 0.95

@@ -706,19 +706,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     pcov = vcov = acov = None
     if gcfg.marginals:
         try:
-            if isam is not None:
-                mcov = isam.marginalCovariance
-            else:
-                mcov = gtsam.Marginals(graph, result).marginalCovariance
             pcov = np.empty((K, 3, 3))
             vcov = np.empty((K, 3, 3))
             acov = np.empty((K, 3, 3))
+            blocks = _isam2_blocks(isam) if isam is not None else _joint_blocks(gtsam.Marginals(graph, result))
             for k in range(K):
-                C = mcov(X(k))
+                C, vcov[k] = blocks(k)
                 Rk = Rs[k]
                 acov[k] = Rk @ C[:3, :3] @ Rk.T
                 pcov[k] = Rk @ C[3:, 3:] @ Rk.T
-                vcov[k] = mcov(V(k))
         except RuntimeError as exc:
             raise EstimationError(f"run_graph: marginal covariances failed ({exc})") from None
     t_marg = _since(t2)
@@ -815,6 +811,35 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         epochs=K,
         report=report,
     )
+
+
+def _joint_blocks(marg: gtsam.Marginals):
+    """Keyframe ``k`` -> (pose (6, 6), velocity (3, 3)) marginal covariances from one joint marginal of
+    ``(x_k, v_k)`` of the batch solution's Bayes tree.
+
+    The joint route, not ``marginalCovariance`` of each variable: on the St Pere log GTSAM's single-variable
+    route (the marginal of one frontal variable of a clique, through the clique shortcuts) stops with an
+    indeterminate system at ``v_k`` / ``b_k`` for 1218 of 1501 keyframes from keyframe 258 on, while the joint
+    marginal of the same Bayes tree succeeds at every keyframe and equals the blocks of ``H^-1`` from an
+    independent sparse LU of the Gauss-Newton information (scipy, Jacobi-scaled) to 1.2e-6 relative
+    (``benchmarks/bench_graph.py --marina-marginals``). Where both routes succeed they agree (``tests/data/graph_pin.npz``).
+    """
+
+    def blocks(k: int) -> tuple[F64, F64]:
+        kv = gtsam.KeyVector()
+        kv.append(X(k))
+        kv.append(V(k))
+        jm = marg.jointMarginalCovariance(kv)
+        return jm.at(X(k), X(k)), jm.at(V(k), V(k))
+
+    return blocks
+
+
+def _isam2_blocks(isam: gtsam.ISAM2):
+    def blocks(k: int) -> tuple[F64, F64]:
+        return isam.marginalCovariance(X(k)), isam.marginalCovariance(V(k))
+
+    return blocks
 
 
 def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, n_scale):
