@@ -822,7 +822,8 @@ def _joint_blocks(marg: gtsam.Marginals):
     indeterminate system at ``v_k`` / ``b_k`` for 1218 of 1501 keyframes from keyframe 258 on, while the joint
     marginal of the same Bayes tree succeeds at every keyframe and equals the blocks of ``H^-1`` from an
     independent sparse LU of the Gauss-Newton information (scipy, Jacobi-scaled) to 1.2e-6 relative
-    (``benchmarks/bench_graph.py --marina-marginals``). Where both routes succeed they agree (``tests/data/graph_pin.npz``).
+    (``benchmarks/bench_graph.py --marina-marginals``). Where both routes succeed they agree
+    (``tests/data/graph_pin.npz``).
     """
 
     def blocks(k: int) -> tuple[F64, F64]:
