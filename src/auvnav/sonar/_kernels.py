@@ -1,6 +1,7 @@
 """Compiled sonar kernels (numba, ``cache=True``): the probabilistic ICP's inner step and neighbour search
-(:func:`auvnav.sonar.points.pic_register`), the Cartesian binning of returns and the footprint mask lookup
-(:mod:`auvnav.sonar.scans`).
+(:func:`auvnav.sonar.points.pic_register`), the spreading and placing of a scan's returns, their Cartesian and
+polar binning and the footprint mask lookup (:mod:`auvnav.sonar.scans`, :mod:`auvnav.sonar.correlation`; each the
+same arithmetic in the same order as the numpy form it replaced, bit for bit).
 
 pIC: one iteration's work per point of the moving cloud, in one pass without temporaries: the moved point and its
 combined covariance, the Mahalanobis distance to each k-d tree candidate, the best candidate inside the gate, and
@@ -193,6 +194,44 @@ def grid_knn(moved, ax, ay, x0, y0, cell, gx, gy, start, order, k, radius):  # p
             if np.isfinite(dist[j, t]):
                 dist[j, t] = math.sqrt(dist[j, t])
     return dist, idx
+
+
+@njit(cache=True)
+def spread_returns(ii, r, w, nsub, angle, step):  # pragma: no cover - compiled
+    """Each return ``q`` (ping ``ii[q]``, range ``r[q]``, intensity ``w[q]``) spread over ``nsub[q]`` sub-bearing
+    points across its bearing step: per point its ping, bearing, range and share of the intensity, in the order and
+    with the arithmetic of the numpy form it replaced (:func:`~auvnav.sonar.scans.scan_points`)."""
+    total = 0
+    for q in range(nsub.size):
+        total += nsub[q]
+    ping = np.empty(total, np.int64)
+    phi = np.empty(total)
+    rr = np.empty(total)
+    ww = np.empty(total)
+    p = 0
+    for q in range(ii.size):
+        m = nsub[q]
+        for j in range(m):
+            ping[p] = ii[q]
+            phi[p] = angle[ii[q]] + ((j + 0.5) / m - 0.5) * step
+            rr[p] = r[q]
+            ww[p] = w[q] / m
+            p += 1
+    return ping, phi, rr, ww
+
+
+@njit(cache=True)
+def place_points(xs, ys, ping, tx, ty, c, s):  # pragma: no cover - compiled
+    """Points ``(xs, ys)`` of ping ``k = ping[p]`` moved by that ping's pose, ``(tx[k], ty[k]) + R(c[k], s[k]) p``,
+    in the order of the numpy form it replaced (:func:`~auvnav.sonar.scans.scan_points`)."""
+    n = xs.size
+    ox = np.empty(n)
+    oy = np.empty(n)
+    for p in range(n):
+        k = ping[p]
+        ox[p] = tx[k] + c[k] * xs[p] - s[k] * ys[p]
+        oy[p] = ty[k] + s[k] * xs[p] + c[k] * ys[p]
+    return ox, oy
 
 
 @njit(cache=True)

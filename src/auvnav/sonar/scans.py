@@ -29,7 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..errors import DataError
 from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
 from ..types import SonarPings, SonarSpec, Trajectory
-from ._kernels import grid_bin, mask_lookup
+from ._kernels import grid_bin, mask_lookup, place_points, spread_returns
 from .config import SonarConfig
 
 __all__ = [
@@ -453,22 +453,19 @@ def scan_points(
         r = np.sqrt(r[keep] ** 2 - height**2)
     step = scan.bearing_step
     nsub = np.clip(np.ceil(r * step / cell).astype(np.int64), 1, 64)
-    rep = np.repeat(np.arange(ii.size), nsub)
-    first = np.cumsum(nsub) - nsub
-    j = np.arange(rep.size) - first[rep]
-    nrep = nsub[rep]
-    frac = (j + 0.5) / nrep - 0.5
-    ping = ii[rep]  # the ping of each point
-    phi = p.angle[ping] + frac * step
-    rr = r[rep]
-    ww = w[rep] / nrep
+    # per point: its ping, bearing (sub-bearing j of n at ((j + 0.5) / n - 0.5) of the step), range and share of
+    # the intensity (compiled: one pass, no index temporaries)
+    cont = np.ascontiguousarray
+    ping, phi, rr, ww = spread_returns(
+        cont(ii, np.int64), cont(r, np.float64), cont(w, np.float64), nsub, cont(p.angle, np.float64), float(step)
+    )
     xs = rr * np.cos(phi)
     ys = rr * np.sin(phi)
     if trajectory is not None:
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=pose_fit_degree)
-        # each ping's rotation once (the same values as per point), then spread to its points
-        c, s = np.cos(T[:, 2])[ping], np.sin(T[:, 2])[ping]
-        xs, ys = T[ping, 0] + c * xs - s * ys, T[ping, 1] + s * xs + c * ys
+        # each ping's rotation once (the same values as per point), then applied to its points (compiled)
+        c, s = np.cos(T[:, 2]), np.sin(T[:, 2])
+        xs, ys = place_points(xs, ys, ping, T[:, 0].copy(), T[:, 1].copy(), c, s)
     if extra_rotation:
         c, s = np.cos(extra_rotation), np.sin(extra_rotation)
         xs, ys = c * xs - s * ys, s * xs + c * ys
