@@ -288,6 +288,74 @@ def test_compiled_binning_equals_numpy_bincount():
     np.testing.assert_array_equal(in_mask(mask, xr, yr, cell), inside)
 
 
+def test_compiled_crop_and_spreading_equal_their_numpy_forms():
+    """The compiled crop look-up (own and other footprint, the motion applied in the kernel), the polar binning
+    through a keep mask, and the compiled spreading and placing of a scan's returns, against the numpy forms they
+    replaced, bit for bit."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar._kernels import mask_lookup
+    from auvnav.sonar.correlation import _polar_bins, polar_coords
+    from auvnav.sonar.scans import in_mask, scan_points
+    from auvnav.types import Trajectory
+
+    rng = np.random.default_rng(7)
+    n, cell = 96, 0.1
+    own, other = rng.random((n, n)) > 0.3, rng.random((n, n)) > 0.4
+    x, y = rng.uniform(-5, 5, 4000), rng.uniform(-5, 5, 4000)
+    c, s, tx, ty = math.cos(0.4), math.sin(0.4), 0.7, -0.3
+    got_f = mask_lookup(own, other, x, y, c, s, tx, ty, cell, True)
+    np.testing.assert_array_equal(
+        got_f, in_mask(own, x, y, cell) & in_mask(other, c * x - s * y + tx, s * x + c * y + ty, cell)
+    )
+    got_i = mask_lookup(own, other, x, y, c, s, tx, ty, cell, False)
+    xi, yi = c * (x - tx) + s * (y - ty), -s * (x - tx) + c * (y - ty)
+    np.testing.assert_array_equal(got_i, in_mask(own, x, y, cell) & in_mask(other, xi, yi, cell))
+    assert 0 < got_f.sum() < x.size and 0 < got_i.sum() < x.size
+    phi, r = polar_coords(x, y)
+    w, keep = rng.uniform(0, 3, x.size), got_f
+    kw = {"dphi": math.radians(0.9), "dr": 0.05, "n_r": 120}
+    np.testing.assert_array_equal(
+        _polar_bins(phi, r, w, keep=keep, **kw), _polar_bins(phi[keep], r[keep], w[keep], **kw)
+    )
+    # scan_points against its former numpy spreading and placement
+    scans, _ = _circle_scans((0.3, -0.2, 0.1))
+    scan = scans[1]
+    tt = np.array([scan.t_start - 1.0, scan.t_mid, scan.t_end + 1.0])
+    pos = np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.0], [0.5, 0.3, 0.0]])
+    traj = Trajectory(tt, pos, att=Rotation.from_euler("ZYX", np.column_stack([[0.0, 0.2, 0.3], np.zeros((3, 2))])))
+    for opts in ({}, {"trajectory": traj}, {"trajectory": traj, "taper": 0.1, "height": 1.0, "max_range": 7.0}):
+        xs, ys, ww = scan_points(scan, cell=0.05, **opts)
+        # the numpy form, from the same per-return ranges and weights (the code before the kernels)
+        ref_kw = {k: v for k, v in opts.items() if k != "trajectory"}
+        p = scan.pings
+        bins = np.asarray(p.bins, dtype=np.float64)
+        ii, kk = np.nonzero(bins)
+        r0 = p.range0[ii] + kk * p.bin_size[ii]
+        keep_r = r0 <= ref_kw.get("max_range", np.inf)
+        ii, r0, w0 = ii[keep_r], r0[keep_r], bins[ii, kk][keep_r]
+        h = ref_kw.get("height")
+        if h:
+            ii, w0, r0 = ii[r0 > h], w0[r0 > h], np.sqrt(r0[r0 > h] ** 2 - h**2)
+        nsub = np.clip(np.ceil(r0 * scan.bearing_step / 0.05).astype(np.int64), 1, 64)
+        rep = np.repeat(np.arange(ii.size), nsub)
+        j = np.arange(rep.size) - (np.cumsum(nsub) - nsub)[rep]
+        phi_ref = p.angle[ii[rep]] + ((j + 0.5) / nsub[rep] - 0.5) * scan.bearing_step
+        xr, yr = r0[rep] * np.cos(phi_ref), r0[rep] * np.sin(phi_ref)
+        if "trajectory" in opts:
+            from auvnav.sonar.scans import ping_transforms
+
+            T = ping_transforms(scan, spec=None, trajectory=traj, pose_fit_degree=None)
+            ping = ii[rep]
+            cp, sp = np.cos(T[:, 2])[ping], np.sin(T[:, 2])[ping]
+            xr, yr = T[ping, 0] + cp * xr - sp * yr, T[ping, 1] + sp * xr + cp * yr
+        np.testing.assert_array_equal(xs, xr)
+        np.testing.assert_array_equal(ys, yr)
+        if "taper" not in opts:
+            np.testing.assert_array_equal(ww, w0[rep] / nsub[rep])
+        assert ww.size == xs.size and np.all(np.isfinite(ww))
+
+
 def test_sub_beam_bearing_is_exact_for_a_gaussian_beam_pattern():
     """A point scatterer between two beams, seen through a Gaussian beam pattern (3 deg FWHM at 1.8 deg steps):
     the log-intensity parabola over the neighbouring pings puts it at its bearing (exact for a Gaussian), either
