@@ -217,3 +217,40 @@ def test_stpere_graph_marginals_hold_the_gps():
     tr = run_graph(veh, FusionConfig(init_from_truth=False)).trajectory
     assert tr.pos_cov_n is not None and np.all(np.linalg.eigvalsh(tr.pos_cov_n) > 0)
     assert ellipse_share(tr, veh.reference, gps_noise(veh.reference)) >= 0.95
+
+
+def test_graph_recovers_a_planted_dvl_scale_and_misalignment():
+    """IMU + DVL + depth + compass with position fixes every 2 s (0.05 m): the DVL readings planted with a scale
+    of 1 +- 1 % and a mounting misalignment of +-(0.5, -0.5, 1) deg are recovered by the graph's DVL variables
+    (``estimate_dvl_scale`` / ``estimate_dvl_misalignment``): the gain (estimate(+) - estimate(-)) / (2 planted)
+    is near 1 for the scale and the yaw, and each estimate is near its planted value."""
+    from auvnav.geometry import interp_vectors
+    from auvnav.types import PositionFixes, PositionSpec
+
+    b = make_bundle(60.0, seed=5)
+    tf = np.arange(1.0, 59.0, 2.0)
+    rng = np.random.default_rng(50)
+    zf = interp_vectors(b.truth.t, b.truth.pos_n, tf) + rng.normal(0, 0.05, (tf.size, 3))
+    meta = b.meta.model_copy(update={"position": PositionSpec()})
+    b = dataclasses.replace(b, meta=meta, position=PositionFixes(tf, zf, np.tile(np.eye(3) * 0.05**2, (tf.size, 1, 1))))
+    cfg = FusionConfig(estimate_dvl_scale=True, estimate_dvl_misalignment=True)
+    ds, mu = 0.01, np.deg2rad([0.5, -0.5, 1.0])
+    est = {}
+    for sgn in (1.0, -1.0):
+        R_planted = Rotation.from_rotvec(-sgn * mu).as_matrix()  # R_db,true = Exp(-mu) R_db
+        vd = (1.0 + sgn * ds) * (b.dvl.vel_d @ R_planted.T)
+        res = run_graph(dataclasses.replace(b, dvl=dataclasses.replace(b.dvl, vel_d=vd)), cfg)
+        est[sgn] = (res.options["dvl_scale"][-1], res.options["dvl_misalignment"][-1])
+        assert res.options["dvl_scale"].shape == (res.trajectory.t.size,)
+    gain_s = (est[1.0][0] - est[-1.0][0]) / (2 * ds)
+    gain_mu = (est[1.0][1] - est[-1.0][1]) / (2 * mu)
+    assert 0.8 < gain_s < 1.2 and 0.8 < gain_mu[2] < 1.2
+    for sgn in (1.0, -1.0):
+        assert abs(est[sgn][0] - sgn * ds) < 0.25 * ds
+        assert abs(est[sgn][1][2] - sgn * mu[2]) < 0.25 * mu[2]
+    print(f"gain scale {gain_s:.2f}, misalignment {np.round(gain_mu, 2)}")
+
+
+def test_dvl_calibration_is_off_by_default():
+    res = run_graph(make_bundle(10.0, seed=1), FusionConfig(), graph=GraphConfig(keyframe_s=2.0, marginals=False))
+    assert "dvl_scale" not in res.options and "dvl_misalignment" not in res.options

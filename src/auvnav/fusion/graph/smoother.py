@@ -2,7 +2,8 @@
 
 Variables at keyframes (every ``keyframe_s``, snapped to IMU samples): pose ``x_k`` (Pose3, ``R_nb`` and ``p_n``),
 velocity ``v_k`` (``n``) and IMU bias ``b_k`` (accelerometer, gyro). Constants over the mission: compass deviation
-``d`` (B, C, D, E), depth-sensor offset ``z`` and one scale per relative-motion source ``s_i``, as the filter has.
+``d`` (B, C, D, E), depth-sensor offset ``z``, DVL scale ``k`` and misalignment ``m`` (when estimated) and one
+scale per relative-motion source ``s_i``, as the filter has.
 
 Factors:
 
@@ -18,13 +19,15 @@ Factors:
 * one factor per position fix (USBL, GPS; :func:`._models.position_eval`): the transponder/antenna position
   ``p_t + R_t r`` predicted to the fix's own time from the keyframe at or before it (as the aids), the per-fix
   covariance, a GTSAM robust noise model (``position_kernel``, Cauchy by default);
-* priors: initial pose, velocity and bias from the initial state and the ``init_*`` sigmas, deviation, depth offset
-  and relative scales from the mission/filter settings.
+* priors: initial pose, velocity and bias from the initial state and the ``init_*`` sigmas, deviation, depth offset,
+  DVL scale/misalignment and relative scales from the mission/filter settings.
 
 The linearisation point is the ESKF (aids and position fixes, no relative motions), interpolated at the
 keyframes; when the filter estimates a gyro scale factor (``estimate_gyro_scale``), its final value calibrates the
 gyro samples before preintegration (GTSAM's IMU factor has no scale states), and the graph does not re-estimate
-it. Not modelled in the graph: DVL scale and misalignment states, the compass offset state.
+it. The DVL scale ``k`` and misalignment ``m`` (``estimate_dvl_scale`` / ``estimate_dvl_misalignment``, off by
+default) are constants of the mission with the filter's prior sigmas, started from the filter pass's estimate.
+Not modelled in the graph: the compass offset state.
 """
 
 from __future__ import annotations
@@ -71,6 +74,8 @@ def B(k: int) -> int:
 
 DEV = gtsam.symbol("d", 0)
 DBIAS = gtsam.symbol("z", 0)
+DSCALE = gtsam.symbol("k", 0)  # DVL scale-factor error s (the DVL reads (1 + s) v)
+DMIS = gtsam.symbol("m", 0)  # DVL mounting misalignment mu (R_bd Exp(mu)), rad
 
 
 def S(i: int) -> int:
@@ -267,9 +272,14 @@ def _initial_guess(bundle, cfg, use, init, tk):
     dev = res.options.get("compass_deviation")
     db = res.options.get("depth_bias")
     gs = res.options.get("gyro_scale")
+    cal = np.zeros(4)  # the filter pass's DVL scale and misalignment, when it estimates them
+    if "dvl_scale" in res.options:
+        cal[0] = res.options["dvl_scale"][-1]
+    if "dvl_misalignment" in res.options:
+        cal[1:] = res.options["dvl_misalignment"][-1]
     return (
         p, v, R, ba, bg, (None if dev is None else dev[-1]), (None if db is None else float(db[-1])),
-        (None if gs is None else gs[-1]),
+        (None if gs is None else gs[-1]), cal,
     )  # fmt: skip
 
 
@@ -361,7 +371,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
 
     init = initial if initial is not None else initial_state(bundle, use_truth=cfg.init_from_truth)
     t0 = _clock()
-    p0, v0, R0, ba0, bg0, dev0, db0, gs = _initial_guess(bundle, cfg, use, init, tk)
+    p0, v0, R0, ba0, bg0, dev0, db0, gs, cal0 = _initial_guess(bundle, cfg, use, init, tk)
     t_init = _since(t0)
     if gs is not None:
         # the gyro scale factor (the gyro reads (1 + s) times the rate) has no place in GTSAM's IMU factor: the
@@ -455,6 +465,14 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         values.insert(DEV, np.zeros(4) if dev0 is None else np.asarray(dev0, np.float64))
     if use_db:
         values.insert(DBIAS, np.array([0.0 if db0 is None else db0]))
+    # DVL scale and misalignment: constants of the mission, as the filter's optional states (off by default)
+    has_dvl = v_t.size > 0
+    use_ds = bool(cfg.estimate_dvl_scale and has_dvl)
+    use_dm = bool(cfg.estimate_dvl_misalignment and has_dvl)
+    if use_ds:
+        values.insert(DSCALE, cal0[:1].copy())
+    if use_dm:
+        values.insert(DMIS, cal0[1:].copy())
     # priors
     Ri = np.asarray(init.att.as_matrix())
     cov_phi = np.diag([(cfg.init_tilt_sigma_deg * DEG) ** 2] * 2 + [(cfg.init_yaw_sigma_deg * DEG) ** 2])
@@ -485,6 +503,13 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         prior_factors.append(
             gtsam.PriorFactorVector(DBIAS, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.depth_bias_sigma_m))
         )
+    if use_ds:
+        prior_factors.append(
+            gtsam.PriorFactorVector(DSCALE, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.dvl_scale_sigma))
+        )
+    if use_dm:
+        sig_mu = cfg.dvl_misalignment_sigma_deg * DEG
+        prior_factors.append(gtsam.PriorFactorVector(DMIS, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sig_mu)))
 
     # IMU factors: midpoint samples between consecutive IMU times
     am = 0.5 * (accel_b[1:] + accel_b[:-1])
@@ -534,6 +559,14 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         if has_db:
             keys.append(DBIAS)
             cols.append(slice(19, 20))
+        has_ds = use_ds and a1 > a0
+        has_dm = use_dm and a1 > a0
+        if has_ds:
+            keys.append(DSCALE)
+            cols.append(slice(20, 21))
+        if has_dm:
+            keys.append(DMIS)
+            cols.append(slice(21, 24))
 
         def evaluate(values):
             pose = values.atPose3(X(k))
@@ -543,8 +576,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             bias = values.atConstantBias(B(k))
             dev = values.atVector(DEV) if has_dev else dev_z
             db = values.atVector(DBIAS) if has_db else db_z
+            cal = cal_z
+            if has_ds or has_dm:
+                cal = np.zeros(4)
+                if has_ds:
+                    cal[0] = values.atVector(DSCALE)[0]
+                if has_dm:
+                    cal[1:] = values.atVector(DMIS)
             return M.aiding_eval(
-                Rk, pk, vk, bias.accelerometer(), bias.gyroscope(), dev, db, cal_z, g_c, kind, kk,
+                Rk, pk, vk, bias.accelerometer(), bias.gyroscope(), dev, db, cal, g_c, kind, kk,
                 Iv.tau, Iv.dR, Iv.dv, Iv.J_va, w_at, v_z, v_valid, v_sig, r_bd, R_bd, a0, a1,
                 Id.tau, Id.dR, Id.dp, Id.J_pa, d_z, float(d_sig), r_dep, d0, d1,
                 Ih.dR, h_z, float(h_sig), h0, h1,
@@ -684,6 +724,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             use_dev,
             use_db,
             len(src_names) if use_scale else 0,
+            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm)) if on],
         )
     t_solve = _since(t1)
     err1 = graph.error(result)
@@ -790,6 +831,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         options["compass_deviation"] = np.tile(result.atVector(DEV), (K, 1))
     if use_db:
         options["depth_bias"] = np.full(K, float(result.atVector(DBIAS)[0]))
+    if use_ds:
+        options["dvl_scale"] = np.full(K, float(result.atVector(DSCALE)[0]))
+    if use_dm:
+        options["dvl_misalignment"] = np.tile(result.atVector(DMIS), (K, 1))
     if use_scale:
         for i, s in enumerate(src_names):
             options[f"{s}_scale"] = np.full(K, float(result.atVector(S(i))[0]))
@@ -843,7 +888,7 @@ def _isam2_blocks(isam: gtsam.ISAM2):
     return blocks
 
 
-def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, n_scale):
+def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, n_scale, extra=()):
     """Incremental solution: one iSAM2 update per keyframe with its new variables and the factors it completes."""
     p = gtsam.ISAM2Params()
     p.setRelinearizeThreshold(0.01)
@@ -865,6 +910,8 @@ def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, 
                 nv.insert(DBIAS, values.atVector(DBIAS))
             for i in range(n_scale):
                 nv.insert(S(i), values.atVector(S(i)))
+            for key in extra:  # the DVL calibration variables
+                nv.insert(key, values.atVector(key))
         else:
             nf.add(imu_factors[k - 1])
         nv.insert(X(k), values.atPose3(X(k)))
