@@ -7,11 +7,15 @@ load + run) and of a second identical call in the same process (the run alone).
 
     python benchmarks/bench_compile.py [--duration 60] [--separate]
 
-    python benchmarks/bench_compile.py --kernels
+    python benchmarks/bench_compile.py --kernels [--against OTHER/src] [--rounds 2]
 
 ``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
-``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`) on a fresh cache
-and prints the seconds of each compiled function, from numba's event API (``numba.core.event``).
+``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`) and the camera
+kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs),
+each in a new process on a fresh cache, and prints the process CPU time, the wall time and the seconds of each
+compiled function, from numba's event API (``numba.core.event``). ``--against`` names the ``src`` folder of
+another checkout (e.g. ``git archive COMMIT src | tar -x -C /tmp/old``): its compile is measured in turn with
+ours, alternating for ``--rounds`` rounds, so that both see the same load; the CPU ratio is printed.
 """
 
 from __future__ import annotations
@@ -74,13 +78,18 @@ class Times(event.Listener):
 
 times = Times()
 event.register("numba:compile", times)
-from auvnav.fusion.warmup import warm_fusion_kernels
+if sys.argv[1] == "fusion":
+    from auvnav.fusion.warmup import warm_fusion_kernels as warm
+else:
+    from auvnav.vision import warm_up_kernels as warm
+ru0 = resource.getrusage(resource.RUSAGE_SELF)
 t0 = time.perf_counter()
-warm_fusion_kernels()
+warm()
 wall = time.perf_counter() - t0
 ru = resource.getrusage(resource.RUSAGE_SELF)
 top = sorted(times.excl.items(), key=lambda kv: -kv[1])
-print(json.dumps({"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "compile": sum(times.excl.values()),
+cpu = ru.ru_utime + ru.ru_stime - ru0.ru_utime - ru0.ru_stime
+print(json.dumps({"wall": wall, "cpu": cpu, "compile": sum(times.excl.values()),
                   "top": [(k, v, times.n[k]) for k, v in top[:12]]}))
 """
 
@@ -98,6 +107,31 @@ COMBOS = (
 )
 
 
+def _kernels(src: str | None) -> dict[str, dict]:
+    """The fusion and camera warm-ups, each in a new process on a fresh cache (``src``: another checkout's)."""
+    out = {}
+    for what in ("fusion", "vision"):
+        env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="auvnav-numba-"))
+        if src is not None:
+            env["PYTHONPATH"] = os.path.abspath(src)
+        r = subprocess.run([sys.executable, "-c", KERNELS, what], env=env, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise SystemExit(r.stderr)
+        out[what] = json.loads(r.stdout.strip().splitlines()[-1])
+    return out
+
+
+def _print_kernels(label: str, res: dict[str, dict]) -> None:
+    for what, title in (("fusion", "fusion warm-up (filter + smoother)"), ("vision", "camera kernels")):
+        r = res[what]
+        print(
+            f"{label}{title} on a fresh cache: process CPU {r['cpu']:.1f} s, wall {r['wall']:.1f} s, "
+            f"in numba's compile events {r['compile']:.1f} s; the largest (exclusive of nested compiles):"
+        )
+        for name, sec, n in r["top"]:
+            print(f"  {sec:7.2f} s  {name}" + (f"  ({n} compiles)" if n > 1 else ""))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
@@ -107,21 +141,32 @@ def main() -> None:
     ap.add_argument(
         "--kernels",
         action="store_true",
-        help="instead: compile the fusion warm-up on a fresh cache and print the seconds per compiled function",
+        help="instead: compile the fusion warm-up and the camera kernels on a fresh cache and print the seconds "
+        "per compiled function",
     )
+    ap.add_argument("--against", metavar="SRC", help="with --kernels: also measure this other checkout's src folder")
+    ap.add_argument("--rounds", type=int, default=1, help="with --against: alternating rounds")
     a = ap.parse_args()
     if a.kernels:
-        env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="auvnav-numba-"))
-        r = subprocess.run([sys.executable, "-c", KERNELS], env=env, capture_output=True, text=True)
-        if r.returncode != 0:
-            raise SystemExit(r.stderr)
-        res = json.loads(r.stdout.strip().splitlines()[-1])
-        print(
-            f"fusion warm-up on a fresh cache: wall {res['wall']:.1f} s, process CPU {res['cpu']:.1f} s, "
-            f"in numba's compile events {res['compile']:.1f} s; the largest (exclusive of nested compiles):"
-        )
-        for name, sec, n in res["top"]:
-            print(f"  {sec:7.2f} s  {name}" + (f"  ({n} compiles)" if n > 1 else ""))
+        if a.against is None:
+            _print_kernels("", _kernels(None))
+            return
+        cpu: dict[str, dict[str, list[float]]] = {
+            "ours": {"fusion": [], "vision": []},
+            "other": {"fusion": [], "vision": []},
+        }
+        for k in range(a.rounds):
+            for who, src in (("other", a.against), ("ours", None)):
+                res = _kernels(src)
+                _print_kernels(f"[round {k + 1}, {who}] ", res)
+                for what in ("fusion", "vision"):
+                    cpu[who][what].append(res[what]["cpu"])
+        for what in ("fusion", "vision"):
+            o, t = cpu["ours"][what], cpu["other"][what]
+            print(
+                f"{what}: process CPU ours {' '.join(f'{x:.1f}' for x in o)} s, {a.against}: "
+                f"{' '.join(f'{x:.1f}' for x in t)} s; ratio of the sums {sum(o) / sum(t):.2f}"
+            )
         return
     cache = tempfile.mkdtemp(prefix="auvnav-numba-")
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
