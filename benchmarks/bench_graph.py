@@ -5,6 +5,7 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
     PYTHONPATH=src python benchmarks/bench_graph.py --survey                # 1 h survey, solve time and memory
     PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
     PYTHONPATH=src python benchmarks/bench_graph.py --marina-marginals      # St Pere marginals vs a sparse LU
+    PYTHONPATH=src python benchmarks/bench_graph.py --subvo ../shared/data/subvo_pool   # camera only
 
 The peer is auvnav's own ESKF + RTS smoother (``run_filter(..., smooth=True)``) on the same bundle and the same
 relative motions; the ratio graph / RTS is printed for every number.
@@ -307,6 +308,52 @@ def _marina_marginals_check(path: str) -> None:
     print(f"run_graph's horizontal 1-sigma at the end: {np.sqrt(np.trace(g.trajectory.pos_cov_n[-1, :2, :2])):.2f} m")
 
 
+def _subvo(path: str) -> None:
+    """SUBVO pool, camera only: the no-IMU pose graph (``run_pose_graph``) against the relative chain (issue 14's
+    ``auvnav run`` estimator) on the same camera rows of ``run_mission``; path error after a similarity (sim3)
+    alignment, as docs/benchmarks.md's chain row (``auvnav import images ... --mask 0,0,420,60``)."""
+    import tempfile
+    from pathlib import Path
+
+    from auvnav.config import AuvnavConfig
+    from auvnav.eval import evaluate
+    from auvnav.fusion.graph import run_pose_graph
+    from auvnav.io.bundle import read_bundle
+    from auvnav.pipeline import run_mission
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "subvo"
+        cli = [sys.executable, "-m", "auvnav", "import", "images", path, "--out", str(out), "--mask", "0,0,420,60"]
+        subprocess.run(cli, check=True, capture_output=True)
+        bundle = read_bundle(out)
+        c0 = time.process_time()
+        res = run_mission(bundle, AuvnavConfig())
+        c_run = time.process_time() - c0
+        rows = list(res.relative.values())
+        c0 = time.process_time()
+        g = run_pose_graph(res.bundle, res.config.fusion, relative=rows)
+        c_g = time.process_time() - c0
+    ref = res.reference
+    chain = res.fusion.trajectory
+    print(f"estimator of auvnav run: {res.estimator}; rows: " + ", ".join(f"{r.source} {len(r)}" for r in rows))
+    print("| SUBVO camera only | poses | ATE (sim3) | ATE % of path | final error | final % of path | process CPU s |")
+    print("|---|---|---|---|---|---|---|")
+    for name, traj, cpu in (("relative chain", chain, c_run), ("pose graph", g.trajectory, c_g)):
+        m = evaluate(traj, ref, align="sim3").to_dict()
+        d = ref.distance
+        print(
+            f"| {name} | {traj.t.size} | {m['ate_m']:.3f} m | {100 * m['ate_m'] / d:.1f} % | "
+            f"{m['final_error_m']:.3f} m | {100 * m['final_error_m'] / d:.1f} % | {cpu:.2f} |"
+        )
+    from auvnav.geometry import interp_vectors
+
+    diff = np.abs(interp_vectors(chain.t, chain.pos_n, g.trajectory.t, extrapolate=True) - g.trajectory.pos_n)[:, :2]
+    print(
+        f"reference path {ref.distance:.2f} m; graph down-weighted: {g.report.downweighted}; largest horizontal "
+        f"difference graph - chain {diff.max():.2e} (units of the floor distance)"
+    )
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--survey-child":
         _survey_child(sys.argv[4], sys.argv[3], sys.argv[2])
@@ -324,6 +371,7 @@ def main() -> None:
     ap.add_argument(
         "--marina-marginals", action="store_true", help="St Pere: the graph's marginals against a sparse LU of H"
     )
+    ap.add_argument("--subvo", metavar="DIR", help="SUBVO camera-only folder: pose graph against the relative chain")
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
     if a.pool:
@@ -334,6 +382,8 @@ def main() -> None:
         _marina(a.data)
     if a.marina_marginals:
         _marina_marginals_check(a.data)
+    if a.subvo:
+        _subvo(a.subvo)
 
 
 if __name__ == "__main__":
