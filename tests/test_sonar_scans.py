@@ -216,3 +216,81 @@ def test_constant_bottom_band_is_detected_from_the_data_and_blanked():
     outside = np.r_[0:55, 70:150]
     kept0 = np.count_nonzero(f0.bins[:, outside])
     assert np.count_nonzero(f.bins[:, outside]) >= 0.9 * kept0 > 0  # the targets elsewhere survive
+
+
+def _inside_convex(px, py, xs, ys, margin):
+    """Whether points lie inside the convex quadrilateral (xs, ys) by more than ``margin`` (m) from every edge."""
+    x0, y0, x1, y1 = xs, ys, np.roll(xs, -1), np.roll(ys, -1)
+    ex, ey = x1 - x0, y1 - y0
+    ln = np.hypot(ex, ey)
+    ok = ln > 1e-12  # a degenerate edge (r_lo = 0) bounds nothing
+    # signed distance to each edge's line, positive on the interior side (the corners' winding sign)
+    sign = np.sign(np.sum(x0 * np.roll(ys, -1) - np.roll(xs, -1) * y0))
+    d = (
+        sign
+        * (ex[ok, None] * (py[None, :] - y0[ok, None]) - ey[ok, None] * (px[None, :] - x0[ok, None]))
+        / ln[ok, None]
+    )
+    return (d > margin).all(axis=0)
+
+
+def _planted_union(xs, ys, n, cell, margin):
+    """Cells whose centre lies inside some wedge by more than ``margin`` (must be filled) and cells whose centre is
+    more than ``margin`` outside every wedge (must be empty), by a point-in-polygon test on the grid."""
+    cc = (n - 1) / 2.0
+    gx, gy = np.meshgrid((np.arange(n) - cc) * cell, (np.arange(n) - cc) * cell, indexing="ij")  # mask[i, j] at x, y
+    px, py = gx.ravel(), gy.ravel()
+    inside = np.zeros(px.size, bool)
+    near = np.zeros(px.size, bool)
+    for wx, wy in zip(xs, ys, strict=True):
+        box = (px > wx.min() - 2 * margin) & (px < wx.max() + 2 * margin)
+        box &= (py > wy.min() - 2 * margin) & (py < wy.max() + 2 * margin)
+        k = np.flatnonzero(box)
+        inside[k] |= _inside_convex(px[k], py[k], wx, wy, margin)
+        near[k] |= _inside_convex(px[k], py[k], wx, wy, -margin)
+    return inside.reshape(n, n), ~near.reshape(n, n)
+
+
+def test_footprint_of_overlapping_wedges_is_their_union():
+    """Two wedges that overlap by half (a head yawing with the beam) and the seam of a full circle placed with a
+    yawing head: every cell whose centre is inside some wedge by more than a cell is filled (one even-odd fill of
+    all wedges left the overlaps empty: 1,257 and 1,381 such cells here), none more than a cell outside every
+    wedge is (a point-in-polygon test per wedge on the grid)."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar.scans import fill_footprint, footprint_wedges
+    from auvnav.types import Trajectory
+
+    n, cell = 401, 0.1
+    cc = (n - 1) / 2.0
+
+    # two 10 deg wedges 3-18 m, the second turned by 5 deg: the 5 deg between them is in both
+    phi = np.radians([[-5.0, -5.0, 5.0, 5.0], [0.0, 0.0, 10.0, 10.0]])
+    rr = np.array([3.0, 18.0, 18.0, 3.0])
+    xs, ys = rr * np.cos(phi), rr * np.sin(phi)
+    m = fill_footprint(xs, ys, n=n, cell=cell)
+    filled, empty = _planted_union(xs, ys, n, cell, margin=cell)
+    gx, gy = np.meshgrid((np.arange(n) - cc) * cell, (np.arange(n) - cc) * cell, indexing="ij")
+    px, py = gx.ravel(), gy.ravel()
+    overlap = _inside_convex(px, py, xs[0], ys[0], cell) & _inside_convex(px, py, xs[1], ys[1], cell)
+    assert overlap.sum() > 500  # the planted overlap is there
+    assert m[filled].all(), f"{int((filled & ~m).sum())} cells inside a wedge left empty"
+    assert not m[empty].any()
+
+    # a full circle (200 pings over 8 s) placed with a head yawing at +2 deg/s: the first and last pings overlap
+    # by 16 deg at the seam, behind the head
+    nb, dt = 180, 0.04
+    bins = np.zeros((200, nb), dtype=np.float32)
+    bins[:, 20:] = 1.0  # 2 m blanked
+    (scan,) = build_scans(SonarPings(np.arange(200) * dt, np.arange(200) * STEP, bins, None, 0.0, 0.1))
+    tt = np.array([-1.0, 10.0])
+    yaw = np.radians(2.0) * tt
+    att = Rotation.from_euler("ZYX", np.column_stack([yaw, 0 * tt, 0 * tt]))
+    traj = Trajectory(tt, np.zeros((2, 3)), att=att, name="yawing")
+    xs, ys = footprint_wedges(scan, trajectory=traj)
+    swept = np.degrees(np.arctan2(ys[-1, 2], xs[-1, 2]) - np.arctan2(ys[0, 0], xs[0, 0])) % 360.0
+    assert 10.0 < swept < 20.0  # the placed last wedge ends past the first one's start: a seam overlap
+    m = scan_footprint(scan, n=n, cell=cell, trajectory=traj)
+    filled, empty = _planted_union(xs, ys, n, cell, margin=cell)
+    assert m[filled].all(), f"{int((filled & ~m).sum())} cells inside a wedge left empty"
+    assert not m[empty].any()

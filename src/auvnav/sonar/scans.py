@@ -595,8 +595,9 @@ def scan_footprint(
     Each ping observes the wedge of its bearing step between the scan's first non-empty range bin (the blanked
     near range is not observed) and ``max_range`` (slant ranges projected with ``height`` as in
     :func:`scan_points`); the wedge is placed with the ping's pose (``spec``, ``trajectory``,
-    ``pose_fit_degree`` as in :func:`scan_points`), rotated by ``rotation`` and filled as a polygon
-    (``cv2.fillPoly``), so the cost does not grow with the number of bins. The same as
+    ``pose_fit_degree`` as in :func:`scan_points`), rotated by ``rotation`` and filled as a convex polygon
+    (``cv2.fillConvexPoly``; the footprint is the union of the wedges), so the cost does not grow with the
+    number of bins. The same as
     ``fill_footprint(*footprint_wedges(scan, ...), n=n, cell=cell, rotation=rotation)``.
 
     Returns
@@ -648,7 +649,12 @@ def footprint_wedges(
 def fill_footprint(
     xs: NDArray[np.float64], ys: NDArray[np.float64], *, n: int, cell: float, rotation: float = 0.0
 ) -> NDArray[np.bool_]:
-    """Fill the wedges of :func:`footprint_wedges` (rotated by ``rotation`` about +z, rad) on the ``(n, n)`` grid."""
+    """Fill the wedges of :func:`footprint_wedges` (rotated by ``rotation`` about +z, rad) on the ``(n, n)`` grid.
+
+    The result is the union of the wedges: each is filled alone (``cv2.fillConvexPoly``; a wedge is convex), so
+    where placed wedges overlap (a yawing head, the seam of a full circle) the overlap is filled. One
+    ``cv2.fillPoly`` call over all of them would fill by the even-odd rule and leave the overlaps empty.
+    """
     import cv2
 
     if rotation:
@@ -658,7 +664,8 @@ def fill_footprint(
     shift = 4  # sub-cell precision of the polygon vertices (cv2 fixed point, 1/16 cell)
     pts = np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)
     mask = np.zeros((n, n), dtype=np.uint8)
-    cv2.fillPoly(mask, list(np.round(pts).astype(np.int32)), 1, lineType=cv2.LINE_8, shift=shift)
+    for wedge in np.round(pts).astype(np.int32):
+        cv2.fillConvexPoly(mask, wedge, 1, lineType=cv2.LINE_8, shift=shift)
     return mask.view(bool)  # the filled cells hold 1, the others 0: a valid bool array, without a copy
 
 
