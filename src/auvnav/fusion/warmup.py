@@ -58,9 +58,14 @@ def warm_fusion_kernels(config: FusionConfig | None = None) -> float:
     from .filter import run_filter
 
     t0 = time.perf_counter()
-    b = simulate(
-        make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=6.0), seed=0
-    ).bundle
+    # the coarsest floor texture and height field: the world only serves the camera and the sonar, which are off,
+    # and the default 1 cm texture of the 50 m x 20 m pool was most of the simulation's time here (~2-3 s CPU)
+    sim = {
+        "camera": {"enabled": False},
+        "sonar": {"enabled": False},
+        "pool": {"texture_res_m": 0.2, "height_res_m": 1.0},
+    }
+    b = simulate(make_sim_config(sim, duration_s=6.0), seed=0).bundle
     tr = b.truth
     k = np.arange(0, len(tr), max(1, len(tr) // 4))
     rel = RelativeMotions(
