@@ -59,8 +59,6 @@ def _perturbed_start(b, cfg, rng):
 
 
 def _pool(seeds: list[int], duration: float, fps: float) -> None:
-    from scipy.stats import chi2
-
     from auvnav.config import AuvnavConfig
     from auvnav.eval import state_nees
     from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
@@ -89,6 +87,10 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
         g = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()))
         t_graph = time.perf_counter() - t0
         a_f, a_r, a_g = _hate(rts.trajectory, tr), _hate(rts.smoothed, tr), _hate(g.trajectory, tr)
+        # the same ESKF + RTS with the sonar rows only: does the camera help the filter?
+        son = [r for k, r in rel.items() if k.startswith("sonar")]
+        a_s = _hate(run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"} | {r.source for r in son},
+                               relative=son, smooth=True).smoothed, tr)  # fmt: skip
         # Monte-Carlo NEES: both started from the same perturbed truth
         rng = np.random.default_rng(1000 + seed)
         init = _perturbed_start(b, fcfg, rng)
@@ -97,11 +99,14 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
         gp = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init)
         nees["rts"].append(state_nees(interpolate_trajectory(rp.smoothed, tq), tr))
         nees["graph"].append(state_nees(interpolate_trajectory(gp.trajectory, tq), tr))
+        for key in ("rts", "graph"):  # this seed alone (the 1-run bounds), so that a cut-short run still reports
+            _print_nees(f"seed {seed} {key}", nees[key][-1:])
         nrel = {k: len(v) for k, v in rel.items()}
         down = g.report.downweighted
         rows.append((seed, a_f, a_r, a_g, t_rts, t_graph, t_front))
         print(
-            f"seed {seed}: ATE filter {a_f:.3f} RTS {a_r:.3f} graph {a_g:.3f} m (graph/RTS {a_g / a_r:.2f}); "
+            f"seed {seed}: ATE filter {a_f:.3f} RTS {a_r:.3f} graph {a_g:.3f} m (graph/RTS {a_g / a_r:.2f}; "
+            f"RTS with the sonar rows only {a_s:.3f} m); "
             f"rows {nrel}; down-weighted {down}; RTS {t_rts:.1f} s, graph {t_graph:.1f} s "
             f"({g.report.keyframes} keyframes, {g.report.iterations} LM iterations), front ends {t_front:.0f} s",
             flush=True,
@@ -117,15 +122,22 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
         )
     print(f"graph better than RTS in {int((a[:, 3] < a[:, 2]).sum())} of {len(a)} seeds; median time RTS "
           f"{np.median(a[:, 4]):.1f} s, graph {np.median(a[:, 5]):.1f} s")  # fmt: skip
-    M = len(seeds)
     for key, label in (("rts", "ESKF + RTS"), ("graph", "graph")):
-        avg = np.mean(np.stack(nees[key]), axis=0)
-        parts = []
-        for j, (name, dof) in enumerate((("position", 3), ("velocity", 3), ("roll/pitch", 2), ("yaw", 1))):
-            lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
-            inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
-            parts.append(f"{name} mean {np.nanmean(avg[:, j]):.2f}, {inside:.0f} % inside")
-        print(f"NEES {label}, {M} seeds (95 % bounds of the {M}-run average): " + "; ".join(parts))
+        _print_nees(label, nees[key])
+
+
+def _print_nees(label: str, runs: list) -> None:
+    """Mean NEES and the share of epochs inside the 95 % bounds of the M-run average, per state block."""
+    from scipy.stats import chi2
+
+    M = len(runs)
+    avg = np.mean(np.stack(runs), axis=0)
+    parts = []
+    for j, (name, dof) in enumerate((("position", 3), ("velocity", 3), ("roll/pitch", 2), ("yaw", 1))):
+        lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
+        inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
+        parts.append(f"{name} mean {np.nanmean(avg[:, j]):.2f}, {inside:.0f} % inside")
+    print(f"NEES {label}, {M} seeds (95 % bounds of the {M}-run average): " + "; ".join(parts), flush=True)
 
 
 def _survey_child(path: str, solver: str, which: str) -> None:
