@@ -78,9 +78,9 @@ def test_metric_motion_propagates_a_joint_height_covariance(tex):
     inl = reg.fit.inliers
     h1, h2 = FLOOR - c0[0][2], FLOOR - c1[0][2]
 
-    def mm(dh1=0.0, dh2=0.0, **kw):
+    def mm(dh1=0.0, dh2=0.0, drp=(0.0, 0.0), **kw):
         return metric_motion(
-            reg.matches.xy1[inl], reg.matches.xy2[inl], spec, rp1=tuple(rpy0[:2]), rp2=tuple(rpy1[:2]),
+            reg.matches.xy1[inl], reg.matches.xy2[inl], spec, rp1=tuple(rpy0[:2] + drp), rp2=tuple(rpy1[:2] + drp),
             height1_m=h1 + dh1, height2_m=h2 + dh2, **kw,
         )  # fmt: skip
 
@@ -90,6 +90,13 @@ def test_metric_motion_propagates_a_joint_height_covariance(tex):
         g = (mm(*(eps * u)).delta - mm(*(-eps * u)).delta) / (2 * eps)
         got = mm(height_cov=s**2 * np.outer(u, u) / 2).cov - base
         np.testing.assert_allclose(got, s**2 / 2 * np.outer(g, g), rtol=1e-3, atol=1e-12)
+    # a vehicle taken as level: one roll and one pitch error common to both frames, sigma^2 G_c G_c^T
+    lvl = np.radians(2.0)
+    Gc = np.column_stack(
+        [(mm(drp=eps * u).delta - mm(drp=-eps * u).delta) / (2 * eps) for u in (np.array([1.0, 0]), np.array([0, 1.0]))]
+    )
+    got = mm(height_cov=np.zeros((2, 2)), level_sigma_rad=lvl).cov - base
+    np.testing.assert_allclose(got, lvl**2 * Gc @ Gc.T, rtol=1e-3, atol=1e-12)
     # without height_cov: independent heights of altitude_sigma_m, as before
     np.testing.assert_allclose(mm(altitude_sigma_m=s).cov, mm(height_cov=s**2 * np.eye(2)).cov, rtol=1e-9)
 
