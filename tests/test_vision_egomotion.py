@@ -271,3 +271,25 @@ def test_camera_relative_motions_ignore_an_altimeter_return_from_an_object(tex):
     plain = VisionConfig(altitude_window_s=0.0)
     bad, _ = camera_relative_motions(frames, spec, altimeter=dense, attitude=ahrs, every=1, config=plain)
     assert np.abs(bad.delta[:, :2] - ref.delta[:, :2]).max() > 0.01  # interpolating the short ranges shrinks them
+
+
+def test_the_pipeline_says_when_the_camera_takes_the_vehicle_as_level():
+    from auvnav.config import AuvnavConfig
+    from auvnav.pipeline.frontends import camera_job
+    from auvnav.pipeline.stages import select
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config(
+        {"camera": {"fps": 2.0}, "sonar": {"enabled": False}, "pool": {"texture_res_m": 0.2, "height_res_m": 1.0}},
+        duration_s=2.0,
+    )
+    b = simulate(cfg, seed=1).bundle
+    acfg = AuvnavConfig()
+    level = select(b, acfg, ["imu", "dvl", "altimeter", "camera"], None)
+    assert level.camera and any("takes the vehicle as level" in n for n in level.notes)
+    assert camera_job(level.bundle, acfg).attitude_sigma_rad is None  # no AHRS: the level term, not its sigma
+    ahrs = select(b, acfg, ["imu", "dvl", "attitude", "altimeter", "camera"], None)
+    assert not any("takes the vehicle as level" in n for n in ahrs.notes)
+    job = camera_job(ahrs.bundle, acfg)  # the bundle's declared sigmas reach the camera rows' covariance
+    assert job.attitude_sigma_rad == pytest.approx(np.radians(b.meta.attitude.sigma_deg))
+    assert job.altitude_sigma_m == pytest.approx(b.meta.altimeter.sigma_m)
