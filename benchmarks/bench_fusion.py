@@ -190,10 +190,13 @@ def _accuracy(duration: float, seeds: list[int], fps: float, plain: bool, save: 
     # the same without the loop closures (odometry rows only): the paper's consecutive-pair measurements
     acfg_odo = AuvnavConfig(fusion=fcfg, vision={"loop_closure": False}, sonar={"loop_closure": False})
     print(f"fusion model: {'default configuration' if plain else 'compass deviation + gyro scale states'}")
-    base = ("imu", "dvl", "depth", "heading")
+    # the AHRS on every row: the camera's floor geometry needs the vehicle's roll and pitch (without an attitude
+    # stream it takes the vehicle as level, which biases its rows in every turn), and the base must have it too
+    # so that the "+ sonar + camera" rows differ from it only by the relative motions
+    base = ("imu", "dvl", "depth", "heading", "attitude")
     full_s = base + ("altimeter", "sonar", "camera")  # the altimeter scales the camera motion
     cols = [
-        ("INS+DVL+depth+compass", (base, "loops"), "fused"),
+        ("INS+DVL+depth+compass+AHRS", (base, "loops"), "fused"),
         ("  smoothed", (base, "loops"), "smoothed"),
         ("+ sonar + camera odometry", (full_s, "odometry"), "fused"),
         ("  smoothed", (full_s, "odometry"), "smoothed"),
@@ -323,8 +326,8 @@ def _consistency(
         run={"figures": False, "baselines": False},
         eval={"align": "none"},
     )
-    base = ("imu", "dvl", "depth", "heading")
-    sets = (("INS+DVL+depth+compass", base), ("+ sonar + camera with loop closures", None))
+    base = ("imu", "dvl", "depth", "heading", "attitude")  # every sensor but the altimeter, sonar and camera
+    sets = (("INS+DVL+depth+compass+AHRS", base), ("+ sonar + camera with loop closures", None))
     studies = {}
     with tempfile.TemporaryDirectory(prefix="bench_fusion_mc_") as tmp:
         root = Path(out) if out else Path(tmp)
