@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
+from auvnav.campaign.montecarlo import perturbed_start
 from auvnav.eval import state_nees
-from auvnav.fusion import FusionConfig, InitialState
+from auvnav.fusion import FusionConfig
 from auvnav.fusion.graph import GraphConfig, run_graph
 from auvnav.geometry import interp_rotations, interp_vectors
 from auvnav.types import RelativeMotions
@@ -49,18 +49,6 @@ def _relative(tr, rng, duration):
     return out
 
 
-def _perturbed_start(b, cfg, rng):
-    tr, t0 = b.truth, float(b.imu.t[0])
-    sa = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
-    return InitialState(
-        t0,
-        interp_vectors(tr.t, tr.pos_n, [t0])[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
-        interp_vectors(tr.t, tr.vel_n, [t0])[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
-        Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
-        "perturbed truth",
-    )
-
-
 def graph_nees_runs(runs: int, duration: float, keyframe_s: float, cfg: FusionConfig | None = None) -> np.ndarray:
     """Per-run mean NEES over the keyframes, (runs, 4): position, velocity, roll/pitch, yaw."""
     cfg = cfg or FusionConfig()
@@ -74,7 +62,7 @@ def graph_nees_runs(runs: int, duration: float, keyframe_s: float, cfg: FusionCo
             cfg,
             relative=rel,
             sensors={"dvl", "depth", "heading", "sonar", "camera_loop"},
-            initial=_perturbed_start(b, cfg, rng),
+            initial=perturbed_start(b, cfg, 500 + k),
             graph=GraphConfig(keyframe_s=keyframe_s),
         )
         assert g.report.keyframes >= duration / keyframe_s
