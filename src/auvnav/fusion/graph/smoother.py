@@ -549,24 +549,23 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         m = int(cum_v[a1] - cum_v[a0]) + (d1 - d0) + (h1 - h0) + 2 * (q1 - q0)
         if m == 0:
             return None
-        keys = [X(k), V(k), B(k)]
-        cols = [slice(0, 6), slice(6, 9), slice(9, 15)]
         has_dev = use_dev and h1 > h0
         has_db = use_db and d1 > d0
-        if has_dev:
-            keys.append(DEV)
-            cols.append(slice(15, 19))
-        if has_db:
-            keys.append(DBIAS)
-            cols.append(slice(19, 20))
         has_ds = use_ds and a1 > a0
         has_dm = use_dm and a1 > a0
-        if has_ds:
-            keys.append(DSCALE)
-            cols.append(slice(20, 21))
-        if has_dm:
-            keys.append(DMIS)
-            cols.append(slice(21, 24))
+        # the factor's variables and their columns of aiding_eval's Jacobian; the optional ones when they are in
+        # the graph and this keyframe has rows that see them
+        used = [
+            (X(k), slice(0, 6), True),
+            (V(k), slice(6, 9), True),
+            (B(k), slice(9, 15), True),
+            (DEV, slice(15, 19), has_dev),
+            (DBIAS, slice(19, 20), has_db),
+            (DSCALE, slice(20, 21), has_ds),
+            (DMIS, slice(21, 24), has_dm),
+        ]
+        keys = [key for key, _, on in used if on]
+        cols = [c for _, c, on in used if on]
 
         def evaluate(values):
             pose = values.atPose3(X(k))
