@@ -70,6 +70,19 @@ def _say_alive_after_sigint() -> str:
     return "alive"
 
 
+def _ended(p) -> bool:
+    """Whether worker process ``p`` has ended. ``is_alive()`` alone can read True for a process that is gone: the
+    executor's manager thread and this thread both ``waitpid`` it, and the one that loses gets ECHILD and leaves
+    ``returncode`` unset (seen here about 1 run in 4: ``is_alive()`` True, no ``/proc`` entry). The OS decides then."""
+    if not p.is_alive():
+        return True
+    try:
+        os.kill(p.pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
 def test_workers_ignore_ctrl_c_and_a_failure_ends_them_at_once():
     """The terminal's SIGINT reaches every worker: they leave it to the main process (no traceback from each),
     whose interrupt then ends them without waiting for their tasks."""
@@ -86,7 +99,7 @@ def test_workers_ignore_ctrl_c_and_a_failure_ends_them_at_once():
         raise KeyboardInterrupt
     for p in procs:  # a loaded machine may take a moment to reap them
         p.join(30)
-    assert time.monotonic() - t0 < 120 and procs and not any(p.is_alive() for p in procs)
+    assert time.monotonic() - t0 < 120 and procs and all(_ended(p) for p in procs)
 
 
 @pytest.mark.slow
