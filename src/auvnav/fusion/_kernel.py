@@ -6,6 +6,12 @@ time-ordered event table) and calls :func:`filter_loop` once; the maths is the o
 :mod:`auvnav.sensors` (``dvl``, ``depth``, ``heading``, ``attitude``, ``position``, ``relative``), called here, so
 that every model exists once (tested against central differences there). Compiled once and cached on disk
 (``cache=True``).
+
+The arithmetic is written as loops (and the small-matrix products of :mod:`auvnav.sensors._so3`), not with ``@``,
+``np.linalg`` or array expressions: numba generates a BLAS call with its checks, a LAPACK wrapper or a broadcasting
+loop for each of those in every function, and that was most of a first run's compile time. The sums run in
+another order than BLAS's, so results differ from the ``@`` version in the last bits (1e-11 of each array's
+largest value on filtered and smoothed 60 s missions).
 """
 
 from __future__ import annotations
@@ -16,6 +22,9 @@ import numpy as np
 from numba import njit
 
 from ..sensors._so3 import exp_so3 as _exp
+from ..sensors._so3 import mat_mul as _mm
+from ..sensors._so3 import mat_mul_t as _mmt
+from ..sensors._so3 import mat_vec as _mv
 from ..sensors._so3 import skew as _skew
 from ..sensors._so3 import wrap_angle as _wrap
 from ..sensors.attitude import roll_pitch_model
@@ -69,6 +78,15 @@ def _copy_row(dst, i, j0, src):
 
 
 @_piece
+def _eye_scaled(m, var):
+    """``np.eye(m) * var`` (a measurement block's noise)."""
+    Rm = np.zeros((m, m))
+    for i in range(m):
+        Rm[i, i] = var
+    return Rm
+
+
+@_piece
 def _chol_small(S):
     m = S.shape[0]
     L = np.zeros((m, m))
@@ -88,11 +106,18 @@ def _chol_small(S):
 
 @njit(cache=True, no_cfunc_wrapper=True)
 def _update(P, H, r, Rm, thr, gate):
-    """Joseph-form update; returns (status, nis, dx, P_new)."""
+    """Joseph-form update; returns (status, nis, dx, P_new).
+
+    Written as loops over the (n, m) factors (no ``@``, no LAPACK solve: numba's lowering of those was most of
+    this function's compile time); the gain comes from the Cholesky factor of ``S`` that the gate uses.
+    """
     n = P.shape[0]
     m = r.shape[0]
-    PHt = P @ H.T
-    S = H @ PHt + Rm
+    PHt = _mmt(P, H)
+    S = _mm(H, PHt)
+    for i in range(m):
+        for j in range(m):
+            S[i, j] += Rm[i, j]
     L, ok = _chol_small(S)
     if not ok:
         return ST_SINGULAR, np.nan, np.zeros(n), P
@@ -108,16 +133,50 @@ def _update(P, H, r, Rm, thr, gate):
         nis += y[i] * y[i]
     if gate and nis > thr:
         return ST_GATE, nis, np.zeros(n), P
-    # a C-contiguous right-hand side: the same solve specialisation as the smoother's (one compile, same values)
-    K = np.linalg.solve(S, np.ascontiguousarray(PHt.T)).T.copy()
+    # K = PHt S^-1: each row solves L L^T k = PHt[i] (forward, then back substitution)
+    K = np.empty((n, m))
+    for a in range(n):
+        for i in range(m):
+            s = PHt[a, i]
+            for k in range(i):
+                s -= L[i, k] * K[a, k]
+            K[a, i] = s / L[i, i]
+        for i in range(m - 1, -1, -1):
+            s = K[a, i]
+            for k in range(i + 1, m):
+                s -= L[k, i] * K[a, k]
+            K[a, i] = s / L[i, i]
     # Joseph form (I - KH) P (I - KH)^T + K R K^T, evaluated in factors of n x m so that it costs O(n^2 m), not
     # O(n^3) (the state grows with the clones that loop closures keep alive):
     #   (I - KH) P = P - K PHt^T;  (I - KH) P H^T = PHt - K (S - R);  then subtract that times K^T
-    AP = P - K @ PHt.T
-    APHt = PHt - K @ (S - Rm)
-    Pn = AP - APHt @ K.T + K @ Rm @ K.T
-    Pn = 0.5 * (Pn + Pn.T)
-    return ST_OK, nis, K @ r, Pn
+    SR = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            SR[i, j] = S[i, j] - Rm[i, j]
+    APHt = _mm(K, SR)
+    KR = _mm(K, Rm)
+    for a in range(n):
+        for i in range(m):
+            APHt[a, i] = PHt[a, i] - APHt[a, i]
+    Pn = np.empty((n, n))
+    for a in range(n):
+        for b in range(n):
+            s = P[a, b]
+            for i in range(m):
+                s += -K[a, i] * PHt[b, i] - APHt[a, i] * K[b, i] + KR[a, i] * K[b, i]
+            Pn[a, b] = s
+    for a in range(n):
+        for b in range(a + 1, n):
+            h = 0.5 * (Pn[a, b] + Pn[b, a])
+            Pn[a, b] = h
+            Pn[b, a] = h
+    dx = np.zeros(n)
+    for a in range(n):
+        s = 0.0
+        for i in range(m):
+            s += K[a, i] * r[i]
+        dx[a] = s
+    return ST_OK, nis, dx, Pn
 
 
 @_piece
@@ -211,59 +270,114 @@ def _propagate(
     Returns ``(P, p, v, R, ba, bg)``.
     """
     NB = Phi.shape[0]
-    I3 = np.eye(3)
     d = dt[k]
-    R0 = R.copy()
+    # (every product as loops or the helpers of auvnav.sensors._so3: numba's ``@`` and array expressions were most
+    # of this function's compile time)
     # a scale error acts as the extra bias gs * omega over the segment (omega: its mean measured rate)
-    bge = bg + gs * wbar[k] if i_gs >= 0 else bg
-    dRb = dR[k] @ _exp(JRg[k] @ bge)
-    dvn = R0 @ (dv[k] + Jva[k] @ ba + Jvg[k] @ bge)
-    dpn = R0 @ (dp[k] + Jpa[k] @ ba + Jpg[k] @ bge)
-    R = R0 @ dRb
-    v1 = v + g_n * d + dvn
-    p = p + v * d + (0.5 * d * d) * g_n + dpn
+    bge = bg.copy()
+    if i_gs >= 0:
+        for i in range(3):
+            bge[i] += gs[i] * wbar[k, i]
+    dRb = _mm(dR[k], _exp(_mv(JRg[k], bge)))
+    tv = np.empty(3)
+    tp = np.empty(3)
+    for i in range(3):
+        sv = dv[k, i]
+        sp = dp[k, i]
+        for j in range(3):
+            sv += Jva[k, i, j] * ba[j] + Jvg[k, i, j] * bge[j]
+            sp += Jpa[k, i, j] * ba[j] + Jpg[k, i, j] * bge[j]
+        tv[i] = sv
+        tp[i] = sp
+    R0 = R
+    dvn = _mv(R0, tv)
+    dpn = _mv(R0, tp)
+    R = _mm(R0, dRb)
+    v1 = np.empty(3)
+    p1 = np.empty(3)
+    for i in range(3):
+        v1[i] = v[i] + g_n[i] * d + dvn[i]
+        p1[i] = p[i] + v[i] * d + (0.5 * d * d) * g_n[i] + dpn[i]
     if use_om:
-        R = _exp(-om * d) @ R
-        vm = v + 0.5 * (g_n * d + dvn)
-        v1 = v1 - 2.0 * np.cross(om, vm) * d - 0.5 * np.cross(om, dvn) * d
-        p = p - np.cross(om, v) * d * d
+        w = np.empty(3)
+        for i in range(3):
+            w[i] = -om[i] * d
+        R = _mm(_exp(w), R)
+        vm = np.empty(3)
+        for i in range(3):
+            vm[i] = v[i] + 0.5 * (g_n[i] * d + dvn[i])
+        for i in range(3):
+            i1 = (i + 1) % 3
+            i2 = (i + 2) % 3
+            c_vm = om[i1] * vm[i2] - om[i2] * vm[i1]
+            c_dv = om[i1] * dvn[i2] - om[i2] * dvn[i1]
+            c_v = om[i1] * v[i2] - om[i2] * v[i1]
+            v1[i] = v1[i] - 2.0 * c_vm * d - 0.5 * c_dv * d
+            p1[i] = p1[i] - c_v * d * d
+    p = p1
     v = v1
     e = math.exp(-d / tau)
-    ba = ba * e
-    bg = bg * e
+    ba1 = np.empty(3)
+    bg1 = np.empty(3)
+    for i in range(3):
+        ba1[i] = ba[i] * e
+        bg1[i] = bg[i] * e
+    ba = ba1
+    bg = bg1
     for i in range(3):
         Phi[i, 3 + i] = d
         Phi[9 + i, 9 + i] = e
         Phi[12 + i, 12 + i] = e
-    _copy_block(Phi, np.int64(0), np.int64(6), -_skew(dpn))
-    _copy_block(Phi, np.int64(0), np.int64(9), R0 @ Jpa[k])
-    _copy_block(Phi, np.int64(0), np.int64(12), R0 @ Jpg[k])
-    _copy_block(Phi, np.int64(3), np.int64(6), -_skew(dvn))
-    _copy_block(Phi, np.int64(3), np.int64(9), R0 @ Jva[k])
-    _copy_block(Phi, np.int64(3), np.int64(12), R0 @ Jvg[k])
-    _copy_block(Phi, np.int64(6), np.int64(12), R @ JRg[k])
+    _copy_block(Phi, np.int64(0), np.int64(6), _skew(dpn))
+    _copy_block(Phi, np.int64(0), np.int64(9), _mm(R0, Jpa[k]))
+    _copy_block(Phi, np.int64(0), np.int64(12), _mm(R0, Jpg[k]))
+    _copy_block(Phi, np.int64(3), np.int64(6), _skew(dvn))
+    _copy_block(Phi, np.int64(3), np.int64(9), _mm(R0, Jva[k]))
+    _copy_block(Phi, np.int64(3), np.int64(12), _mm(R0, Jvg[k]))
+    _copy_block(Phi, np.int64(6), np.int64(12), _mm(R, JRg[k]))
+    for i in range(3):
+        for j in range(3):
+            # -[dpn]_x, -[dvn]_x
+            Phi[i, 6 + j] = -Phi[i, 6 + j]
+            Phi[3 + i, 6 + j] = -Phi[3 + i, 6 + j]
     if i_gs >= 0:
         for a in range(3):
             for i in range(9):
                 Phi[i, i_gs + a] = Phi[i, 12 + a] * wbar[k, a]
     if use_om:
         Ox = _skew(om)
-        _copy_block(Phi, np.int64(3), np.int64(3), I3 - 2.0 * Ox * d)
-        _copy_block(Phi, np.int64(6), np.int64(6), I3 - Ox * d)
-    Q = Q1 * d + Q2 * (d * d) + Q3 * (d * d * d) + Qb * (1.0 - e * e)
-    if gapseg[k]:
-        Q = Q + Qg1 * d + Qg2 * (d * d) + Qg3 * (d * d * d)
+        for i in range(3):
+            for j in range(3):
+                dij = 1.0 if i == j else 0.0
+                Phi[3 + i, 3 + j] = dij - 2.0 * Ox[i, j] * d
+                Phi[6 + i, 6 + j] = dij - Ox[i, j] * d
+    # P = Phi P Phi^T + Q on the base block, Phi P on the base-clone block (and its transpose)
     n = P.shape[0]
-    if n == NB:
-        P = Phi @ P @ Phi.T + Q
-    else:
-        Pxx = Phi @ np.ascontiguousarray(P[:NB, :NB]) @ Phi.T + Q
-        Pxc = Phi @ np.ascontiguousarray(P[:NB, NB:])
-        _copy_block(P, np.int64(0), np.int64(0), Pxx)
-        _copy_block(P, np.int64(0), NB, Pxc)
-        for i in range(NB):
-            for j in range(n - NB):
-                P[NB + j, i] = Pxc[i, j]
+    d2 = d * d
+    d3 = d2 * d
+    eb = 1.0 - e * e
+    gap = gapseg[k]
+    T = np.zeros((NB, n))
+    for i in range(NB):
+        for q in range(NB):
+            f = Phi[i, q]
+            if f != 0.0:
+                for j in range(n):
+                    T[i, j] += f * P[q, j]
+    Pn = P if n > NB else np.empty((n, n))
+    for i in range(NB):
+        for j in range(NB):
+            s = 0.0
+            for q in range(NB):
+                s += T[i, q] * Phi[j, q]
+            Qij = Q1[i, j] * d + Q2[i, j] * d2 + Q3[i, j] * d3 + Qb[i, j] * eb
+            if gap:
+                Qij = Qij + Qg1[i, j] * d + Qg2[i, j] * d2 + Qg3[i, j] * d3
+            Pn[i, j] = s + Qij
+        for j in range(NB, n):
+            Pn[i, j] = T[i, j]
+            Pn[j, i] = T[i, j]
+    P = Pn
     return P, p, v, R, ba, bg
 
 
@@ -295,7 +409,7 @@ def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, 
                 _copy_row(H, row, i_mu, Hmu[a])
             rr[row] = z[a] - h[a]
             row += 1
-    return H, rr, np.eye(m) * (sig * sig), m
+    return H, rr, _eye_scaled(m, sig * sig), m
 
 
 @_piece
@@ -310,7 +424,7 @@ def _ev_depth(P, z, p, R, r_dep, dbias, i_db, sig):
         H[0, i_db] = 1.0
     rr = np.empty(1)
     rr[0] = z - (hd + dbias)
-    return H, rr, np.eye(1) * (sig * sig), 1
+    return H, rr, _eye_scaled(np.int64(1), sig * sig), 1
 
 
 @_piece
@@ -326,7 +440,7 @@ def _ev_yaw(P, z, R, hoff, dev, i_dev, i_c, sg):
         H[0, i_c] = 1.0
     rr = np.empty(1)
     rr[0] = _wrap(z - hpred)
-    return H, rr, np.eye(1) * (sg * sg), 1
+    return H, rr, _eye_scaled(np.int64(1), sg * sg), 1
 
 
 @_piece
@@ -339,7 +453,7 @@ def _ev_att(P, rp, R, sig):
     rr = np.empty(2)
     rr[0] = _wrap(rp[0] - hrp[0])
     rr[1] = _wrap(rp[1] - hrp[1])
-    return H, rr, np.eye(2) * (sig * sig), 2
+    return H, rr, _eye_scaled(np.int64(2), sig * sig), 2
 
 
 @_piece
@@ -347,9 +461,11 @@ def _ev_zupt(P, v, sig):
     """Zero-velocity measurement block: ``(H, r, Rm, 3)``."""
     n = P.shape[0]
     H = np.zeros((3, n))
+    rr = np.empty(3)
     for a in range(3):
         H[a, 3 + a] = 1.0
-    return H, -v, np.eye(3) * (sig * sig), 3
+        rr[a] = -v[a]
+    return H, rr, _eye_scaled(np.int64(3), sig * sig), 3
 
 
 @_piece
@@ -364,7 +480,11 @@ def _ev_pos(P, z, cov, m, p, R, r_pos):
         _copy_row(H, a, np.int64(0), Hp[a])
         _copy_row(H, a, np.int64(6), Hpa[a])
         rr[a] = z[a] - hp[a]
-    return H, rr, np.ascontiguousarray(cov[:m, :m]), m
+    Rm = np.empty((m, m))
+    for a in range(m):
+        for b in range(m):
+            Rm[a, b] = cov[a, b]
+    return H, rr, Rm, m
 
 
 @_piece
@@ -388,7 +508,9 @@ def _ev_rel(P, NB, slot, cl_p, cl_R, p, R, si, xr, delta, cov):
                 if b != si:
                     H[a, b] *= ks
             hr[a] *= ks
-    rr = delta - hr
+    rr = np.empty(3)
+    for a in range(3):
+        rr[a] = delta[a] - hr[a]
     rr[2] = _wrap(rr[2])
     return H, rr, cov.copy(), 3
 
@@ -450,31 +572,50 @@ def _feedback(
     """Feed the error ``dx`` back into the nominal state (the optional scalars ``opt`` = (DVL scale, compass
     offset, depth bias), ``dev``, ``gs``, ``xr`` and the clones in place); returns ``(p, v, R, ba, bg, R_bd, mis)``.
     """
-    p = p + dx[0:3]
-    v = v + dx[3:6]
-    R = _exp(dx[6:9].copy()) @ R
-    ba = ba + dx[9:12]
-    bg = bg + dx[12:15]
+    # (element by element, no slices or array expressions: those were most of this function's compile time)
+    p1 = np.empty(3)
+    v1 = np.empty(3)
+    ba1 = np.empty(3)
+    bg1 = np.empty(3)
+    phi = np.empty(3)
+    for a in range(3):
+        p1[a] = p[a] + dx[a]
+        v1[a] = v[a] + dx[3 + a]
+        phi[a] = dx[6 + a]
+        ba1[a] = ba[a] + dx[9 + a]
+        bg1[a] = bg[a] + dx[12 + a]
+    R = _mm(_exp(phi), R)
     if i_s >= 0:
         opt[0] += dx[i_s]
     if i_mu >= 0:
-        R_bd = R_bd @ _exp(dx[i_mu : i_mu + 3].copy())
-        mis = mis + dx[i_mu : i_mu + 3]
+        mis1 = np.empty(3)
+        for a in range(3):
+            phi[a] = dx[i_mu + a]
+            mis1[a] = mis[a] + dx[i_mu + a]
+        R_bd = _mm(R_bd, _exp(phi))
+        mis = mis1
     if i_c >= 0:
         opt[1] += dx[i_c]
     if i_db >= 0:
         opt[2] += dx[i_db]
     if i_dev >= 0:
-        dev += dx[i_dev : i_dev + 4]
+        for a in range(4):
+            dev[a] += dx[i_dev + a]
     if i_gs >= 0:
-        gs += dx[i_gs : i_gs + 3]
+        for a in range(3):
+            gs[a] += dx[i_gs + a]
     for q in range(rs0, rs1):
         xr[q] += dx[q]
     for q in range(nc):
         o = NB + 6 * q
         for a in range(3):
             cl_p[q, a] = cl_p[q, a] + dx[o + a]
-        _copy_mat(cl_R, q, _exp(dx[o + 3 : o + 6].copy()) @ cl_R[q], np.int64(3), np.int64(3))
+            phi[a] = dx[o + 3 + a]
+        _copy_mat(cl_R, q, _mm(_exp(phi), cl_R[q]), np.int64(3), np.int64(3))
+    p = p1
+    v = v1
+    ba = ba1
+    bg = bg1
     return p, v, R, ba, bg, R_bd, mis
 
 
@@ -876,9 +1017,11 @@ def filter_loop(
             rr = np.zeros(1)
             upd = True
             if typ == EV_DVL:
-                w_b = gyro[k1] - bg
-                if i_gs >= 0:
-                    w_b = w_b - gs * gyro[k1]
+                w_b = np.empty(3)
+                for a in range(3):
+                    w_b[a] = gyro[k1, a] - bg[a]
+                    if i_gs >= 0:
+                        w_b[a] = w_b[a] - gs[a] * gyro[k1, a]
                 H, rr, Rm, mth = _ev_dvl(
                     P,
                     dvl_z[j],
@@ -932,7 +1075,10 @@ def filter_loop(
                 status, nis, dx, P = _update(P, H, rr, Rm, thr[mth], g_on)
                 if status == ST_GATE:
                     if typ == EV_DVL:
-                        last_rd = math.sqrt(np.sum(rr * rr))
+                        s2 = 0.0
+                        for a in range(rr.shape[0]):
+                            s2 += rr[a] * rr[a]
+                        last_rd = math.sqrt(s2)
                     elif typ == EV_HEADING or typ == EV_ATT_YAW:
                         last_rh = abs(rr[0])
                     # ---- gate lock-out of a trusted aid: a run of lock_n refusals ----
@@ -1057,6 +1203,46 @@ def filter_loop(
 
 
 @_piece
+def _solve_t(A, B):
+    """``solve(A, B).T`` by Gaussian elimination with partial pivoting (LAPACK's ``gesv`` method, as loops)."""
+    n = A.shape[0]
+    q = B.shape[1]
+    LU = A.copy()
+    X = B.copy()
+    for c in range(n):
+        piv = c
+        big = abs(LU[c, c])
+        for i in range(c + 1, n):
+            if abs(LU[i, c]) > big:
+                big = abs(LU[i, c])
+                piv = i
+        if piv != c:
+            for j in range(n):
+                t = LU[c, j]
+                LU[c, j] = LU[piv, j]
+                LU[piv, j] = t
+            for j in range(q):
+                t = X[c, j]
+                X[c, j] = X[piv, j]
+                X[piv, j] = t
+        for i in range(c + 1, n):
+            f = LU[i, c] / LU[c, c]
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    LU[i, j] -= f * LU[c, j]
+                for j in range(q):
+                    X[i, j] -= f * X[c, j]
+    out = np.empty((q, n))
+    for i in range(n - 1, -1, -1):
+        for j in range(q):
+            s = X[i, j]
+            for k in range(i + 1, n):
+                s -= LU[i, k] * out[j, k]
+            out[j, i] = s / LU[i, i]
+    return out
+
+
+@_piece
 def _log(M):
     """Rotation vector of a rotation matrix (small and moderate angles; the smoother's corrections are small)."""
     c = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
@@ -1066,9 +1252,10 @@ def _log(M):
     out[0] = M[2, 1] - M[1, 2]
     out[1] = M[0, 2] - M[2, 0]
     out[2] = M[1, 0] - M[0, 1]
-    if th < 1e-6:
-        return 0.5 * out
-    return out * (th / (2.0 * math.sin(th)))
+    f = 0.5 if th < 1e-6 else th / (2.0 * math.sin(th))
+    for i in range(3):
+        out[i] *= f
+    return out
 
 
 @njit(cache=True, no_cfunc_wrapper=True)
@@ -1077,25 +1264,35 @@ def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
     S = Phi.shape[0]
     n = P_post.shape[1]
     diff = np.zeros(n)
+    phi = np.empty(3)
     for k in range(S - 1, -1, -1):
-        Pm = np.ascontiguousarray(P_prior[k + 1])
-        C = np.linalg.solve(Pm, Phi[k] @ P_post[k]).T.copy()
+        Pm = P_prior[k + 1]
+        # C = P_post Phi^T Pm^-1 (Pm symmetric): C^T = solve(Pm, Phi P_post)
+        C = _solve_t(Pm, _mm(Phi[k], P_post[k]))
         for i in range(6):
             diff[i] = xs[k + 1, i] - x_prior[k + 1, i]
-        lg = _log(Rs[k + 1] @ R_prior[k + 1].T)
+        lg = _log(_mmt(Rs[k + 1], R_prior[k + 1]))
         for i in range(3):
             diff[6 + i] = lg[i]
         for i in range(6):
             diff[9 + i] = xs[k + 1, 6 + i] - x_prior[k + 1, 6 + i]
         for i in range(n - 15):
             diff[15 + i] = es[k + 1, i] - extra[k, i]
-        dx = C @ diff
+        dx = _mv(C, diff)
         for i in range(6):
             xs[k, i] += dx[i]
-        _copy_mat(Rs, k, _exp(dx[6:9].copy()) @ Rs[k], np.int64(3), np.int64(3))
+        for i in range(3):
+            phi[i] = dx[6 + i]
+        _copy_mat(Rs, k, _mm(_exp(phi), Rs[k]), np.int64(3), np.int64(3))
         for i in range(6):
             xs[k, 6 + i] += dx[9 + i]
         for i in range(n - 15):
             es[k, i] += dx[15 + i]
-        Pk = P_post[k] + C @ (Ps[k + 1] - Pm) @ C.T
-        _copy_mat(Ps, k, 0.5 * (Pk + Pk.T), n, n)
+        D = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                D[i, j] = Ps[k + 1, i, j] - Pm[i, j]
+        CDC = _mmt(_mm(C, D), C)
+        for i in range(n):
+            for j in range(n):
+                Ps[k, i, j] = 0.5 * ((P_post[k, i, j] + CDC[i, j]) + (P_post[k, j, i] + CDC[j, i]))

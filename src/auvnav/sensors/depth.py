@@ -26,11 +26,13 @@ def depth_model(pos_n, R_nb, r_bs_b):
     r_bs_b : ndarray, shape (3,)
         Lever arm of the pressure sensor in ``b``, m.
     """
-    a = R_nb @ r_bs_b
-    h = pos_n[2] + a[2]
+    a0 = R_nb[0, 0] * r_bs_b[0] + R_nb[0, 1] * r_bs_b[1] + R_nb[0, 2] * r_bs_b[2]
+    a1 = R_nb[1, 0] * r_bs_b[0] + R_nb[1, 1] * r_bs_b[1] + R_nb[1, 2] * r_bs_b[2]
+    a2 = R_nb[2, 0] * r_bs_b[0] + R_nb[2, 1] * r_bs_b[1] + R_nb[2, 2] * r_bs_b[2]
+    h = pos_n[2] + a2
     Hp = np.zeros(3)
     Hp[2] = 1.0
     Ha = np.zeros(3)
-    Ha[0] = a[1]
-    Ha[1] = -a[0]
+    Ha[0] = a1
+    Ha[1] = -a0
     return h, Hp, Ha

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._so3 import skew
+from ._so3 import mat_mul, mat_t_vec, skew
 
 __all__ = ["dvl_model"]
 
@@ -48,10 +48,30 @@ def dvl_model(vel_n, R_nb, omega_b, r_bd_b, R_bd, scale):
         Jacobian with respect to the mounting misalignment.
     """
     k = 1.0 + scale
-    R_db = R_bd.T.copy()
-    Rt = R_nb.T.copy()
-    v_b = Rt @ vel_n + np.cross(omega_b, r_bd_b)
-    u = R_db @ v_b
-    h = k * u
-    A = k * (R_db @ Rt)
-    return h, A, A @ skew(vel_n), k * (R_db @ skew(r_bd_b)), u, skew(h)
+    # small products as loops (see auvnav.sensors._so3.mat_mul): v_b = R_nb^T v + omega x r, u = R_bd^T v_b
+    v_b = mat_t_vec(R_nb, vel_n)
+    w, r = omega_b, r_bd_b
+    v_b[0] += w[1] * r[2] - w[2] * r[1]
+    v_b[1] += w[2] * r[0] - w[0] * r[2]
+    v_b[2] += w[0] * r[1] - w[1] * r[0]
+    u = mat_t_vec(R_bd, v_b)
+    h = np.empty(3)
+    A = np.empty((3, 3))
+    for i in range(3):
+        h[i] = k * u[i]
+        for j in range(3):
+            # k (R_bd^T R_nb^T)[i, j]
+            s = 0.0
+            for q in range(3):
+                s += R_bd[q, i] * R_nb[j, q]
+            A[i, j] = k * s
+    Hmu = mat_mul(A, skew(vel_n))
+    Hbg = np.empty((3, 3))
+    Sr = skew(r_bd_b)
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for q in range(3):
+                s += R_bd[q, i] * Sr[q, j]
+            Hbg[i, j] = k * s
+    return h, A, Hmu, Hbg, u, skew(h)

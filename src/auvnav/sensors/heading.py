@@ -51,7 +51,10 @@ def compass_model(R_nb, offset, coeffs):
     Hd[1] = c1
     Hd[2] = s2
     Hd[3] = c2
-    return h, gain * yaw_jacobian(R_nb), Hd
+    Ha = yaw_jacobian(R_nb)
+    for i in range(3):
+        Ha[i] *= gain
+    return h, Ha, Hd
 
 
 @njit(cache=True)

@@ -28,9 +28,13 @@ def position_model(pos_n, R_nb, r_bs_b):
     r_bs_b : ndarray, shape (3,)
         Lever arm of the transponder/antenna in ``b``, m.
     """
-    a = R_nb @ r_bs_b
-    h = pos_n + a
-    Hp = np.eye(3)
+    a = np.empty(3)
+    h = np.empty(3)
+    Hp = np.zeros((3, 3))
+    for i in range(3):
+        a[i] = R_nb[i, 0] * r_bs_b[0] + R_nb[i, 1] * r_bs_b[1] + R_nb[i, 2] * r_bs_b[2]
+        h[i] = pos_n[i] + a[i]
+        Hp[i, i] = 1.0
     Ha = np.zeros((3, 3))
     # -[a]_x
     Ha[0, 1] = a[2]

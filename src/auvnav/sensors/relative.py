@@ -29,9 +29,10 @@ def relative_motion_model(pos0_n, R0_nb, pos1_n, R1_nb):
     psi0 = math.atan2(R0_nb[1, 0], R0_nb[0, 0])
     psi1 = math.atan2(R1_nb[1, 0], R1_nb[0, 0])
     c, sn = math.cos(psi0), math.sin(psi0)
-    dn = pos1_n - pos0_n
-    dxl = c * dn[0] + sn * dn[1]
-    dyl = -sn * dn[0] + c * dn[1]
+    dn0 = pos1_n[0] - pos0_n[0]
+    dn1 = pos1_n[1] - pos0_n[1]
+    dxl = c * dn0 + sn * dn1
+    dyl = -sn * dn0 + c * dn1
     j0 = yaw_jacobian(R0_nb)
     j1 = yaw_jacobian(R1_nb)
     h = np.empty(3)
@@ -43,10 +44,16 @@ def relative_motion_model(pos0_n, R0_nb, pos1_n, R1_nb):
     H1p[0, 1] = sn
     H1p[1, 0] = -sn
     H1p[1, 1] = c
-    H0a = np.zeros((3, 3))
-    H0a[0] = dyl * j0
-    H0a[1] = -dxl * j0
-    H0a[2] = -j0
+    H0p = np.zeros((3, 3))
+    H0a = np.empty((3, 3))
     H1a = np.zeros((3, 3))
-    H1a[2] = j1
-    return h, -H1p, H0a, H1p, H1a
+    for q in range(2):
+        for a in range(2):
+            H0p[q, a] = -H1p[q, a]
+    for a in range(3):
+        # (element by element: numba compiles array expressions and row assignment into much more code)
+        H0a[0, a] = dyl * j0[a]
+        H0a[1, a] = -dxl * j0[a]
+        H0a[2, a] = -j0[a]
+        H1a[2, a] = j1[a]
+    return h, H0p, H0a, H1p, H1a
