@@ -306,3 +306,81 @@ def test_grid_registration_is_thread_safe():
             futs = [pool.submit(lambda j=j: register_grids(j[0], j[1], prior=j[2]).delta) for j in jobs]
             for f, ref in zip(futs, seq, strict=True):
                 np.testing.assert_array_equal(f.result(), ref)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_direct_shift_window_is_eq6(periodic):
+    """_kernels.shift_window (the coarse-to-fine climb's full-resolution windows) is the direct sum of eq. 6:
+    linear, or periodic along axis 0."""
+    from auvnav.sonar._kernels import shift_window
+
+    rng = np.random.default_rng(8)
+    h, w = 12, 9
+    a = rng.random((h, w)).astype(np.float32)
+    b = rng.random((h, w)).astype(np.float32)
+    for s0, s1 in ((0, 0), (3, -2), (-4, 5), (11, -8)):
+        y = shift_window(a, b, s0, s1, 2, periodic)
+        for k0 in range(5):
+            for k1 in range(5):
+                t0, t1 = s0 + k0 - 2, s1 + k1 - 2
+                direct = 0.0
+                for i in range(h):
+                    ib = (i + t0) % h if periodic else i + t0
+                    for j in range(w):
+                        if 0 <= ib < h and 0 <= j + t1 < w:
+                            direct += float(a[i, j]) * float(b[ib, j + t1])
+                assert y[k0, k1] == pytest.approx(direct, rel=1e-5, abs=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("shift", "center", "circular"),
+    [
+        ((5.4, -3.7), (0, 0), (False, False)),
+        ((-13.2, 9.6), (-10, 8), (False, False)),
+        ((7.3, 2.2), (0, 0), (True, False)),
+    ],
+)
+def test_coarse_to_fine_peak_is_the_full_windows(shift, center, circular):
+    """correlate_peak (decimated window, then the full-resolution climb) gives find_peak's estimate on the full
+    correlation: the same sub-cell shift, correlation and covariance, to float32 FFT rounding."""
+    from auvnav.sonar.correlation import correlate_peak, find_peak
+
+    rng = np.random.default_rng(9)
+    a = scene_image(rng, n=160, margin=30, blur=1.5)
+    if circular[0]:
+        a = gaussian_filter(rng.random((160, 100)) ** 4, 1.5, mode=("wrap", "constant"))
+        a[:, :20] = a[:, -20:] = 0.0
+    b = np.real(np.fft.ifft2(fourier_shift(np.fft.fft2(a), shift)))
+    if not circular[0]:
+        b[b < 0] = 0.0
+    kw = {"max_shift": (20, 20), "center": center, "circular": circular}
+    full = find_peak(correlate(a, b, **kw), max_shift=(20, 20), center=center, n_support=5000)
+    est, y = correlate_peak(a, b, decimation=2, n_support=5000, **kw)
+    assert y.shape == (21, 21)  # the decimated window served
+    assert est.ok and full.ok
+    np.testing.assert_allclose(est.shift, full.shift, atol=1e-4)
+    np.testing.assert_allclose(est.shift, shift, atol=0.1)
+    assert est.peak == pytest.approx(full.peak, rel=1e-5)
+    np.testing.assert_allclose(est.cov, full.cov, rtol=1e-3)
+    assert est.info_scale == pytest.approx(full.info_scale, rel=1e-3)
+    # decimation 1: the full correlation itself
+    one, y1 = correlate_peak(a, b, decimation=1, n_support=5000, **kw)
+    assert y1.shape == (41, 41)
+    np.testing.assert_array_equal(one.shift, full.shift)
+
+
+def test_coarse_to_fine_judges_close_calls_on_the_full_window():
+    """A peak-to-sidelobe ratio near a gate in the decimated window is decided on the full window: the estimate
+    and its quality figures are then find_peak's exactly."""
+    from auvnav.sonar.correlation import correlate_peak, find_peak
+
+    rng = np.random.default_rng(10)
+    a = scene_image(rng, n=128, margin=24, blur=1.0)
+    b = np.roll(a, (4, -6), axis=(0, 1)) + 0.8 * gaussian_filter(rng.random((128, 128)), 1.0)
+    kw = {"max_shift": (16, 16)}
+    full = find_peak(correlate(a, b, **kw), min_psr=1e3, **kw)
+    est, y = correlate_peak(a, b, min_psr=1e3, **kw)  # every ratio is a close call at this gate
+    assert y.shape == (33, 33)
+    assert not est.ok and est.reason == full.reason
+    np.testing.assert_array_equal(est.shift, full.shift)
+    assert est.psr == full.psr

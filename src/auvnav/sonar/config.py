@@ -135,6 +135,14 @@ class SonarConfig(BaseModel):
         "every shift by the energies inside the footprints' overlap ('masked'); or use the whole images ('off')",
     )
     blur_cells: float = Field(1.0, ge=0.0, description="Gaussian blur of Cartesian images before correlation, cells")
+    correlation_decimation: int = Field(
+        2,
+        ge=1,
+        le=4,
+        description="coarse to fine: the translation and the polar rotation step correlate the whole shift window "
+        "on images decimated by this factor, then climb to the full-resolution peak by direct sums (1: one "
+        "full-resolution correlation)",
+    )
     min_psr: float = Field(3.0, ge=0.0, description="reject a match whose peak-to-sidelobe ratio is below this")
     max_second_peak: float = Field(
         0.9, gt=0.0, le=1.0, description="reject a match whose second peak reaches this fraction of the first"

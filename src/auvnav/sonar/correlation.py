@@ -57,6 +57,7 @@ __all__ = [
     "GridMatch",
     "ShiftEstimate",
     "correlate",
+    "correlate_peak",
     "find_peak",
     "register_grids",
     "register_translation",
@@ -520,6 +521,149 @@ def find_peak(
     elif second >= max_second_peak:
         reason = f"ambiguous peak: second peak at {second:.2f} of the first (limit {max_second_peak:g})"
     return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale)
+
+
+def _decimate(img: NDArray[np.float32], f: int) -> NDArray[np.float32]:
+    """Mean over ``f x f`` blocks, the image zero-padded to a multiple of ``f`` (OpenCV's area resampling)."""
+    import cv2
+
+    h, w = img.shape
+    hh, ww = -(-h // f) * f, -(-w // f) * f
+    if (hh, ww) != (h, w):
+        p = np.zeros((hh, ww), dtype=np.float32)
+        p[:h, :w] = img
+        img = p
+    return cv2.resize(img, (ww // f, hh // f), interpolation=cv2.INTER_AREA)
+
+
+_CLIMB = 6  # full-resolution windows uphill from the coarse peak before correlate_peak falls back to one correlation
+_CLOSE_PSR = 1.5  # a decimated peak-to-sidelobe ratio below this times min_psr is a close call: the full window judges
+_CLOSE_SECOND = 0.15  # likewise a decimated second peak within this of max_second_peak
+_TIE, _TIES = 0.02, 4  # decimated local maxima within this fraction of the best (at most this many) are climbed too
+
+
+def correlate_peak(
+    a: NDArray[np.floating],
+    b: NDArray[np.floating],
+    *,
+    max_shift: tuple[int, int],
+    center: tuple[int, int] = (0, 0),
+    circular: tuple[bool, bool] = (False, False),
+    decimation: int = 2,
+    min_psr: float = 0.0,
+    max_second_peak: float = 1.0,
+    min_peak: float = 0.0,
+    n_support: int | None = None,
+    psr_gates: tuple[float, ...] = (),
+) -> tuple[ShiftEstimate, NDArray[np.float64]]:
+    """The correlation peak of two images, coarse to fine: :func:`find_peak` of :func:`correlate` at a fraction
+    of the cost.
+
+    The whole shift window is correlated on images decimated by ``decimation`` (block means, the window and its
+    centre scaled alike). Its peak, scaled back, starts a climb on the full-resolution correlation: 5 x 5 windows
+    of direct sums of eq. 6 (``_kernels.shift_window``, normalised by the full-resolution energies as
+    :func:`correlate` normalises), recentred on their best until that lies within one cell of the centre (two
+    full-resolution peaks a few cells apart merge into one decimated peak between them; the 5 x 5 window sees
+    both). Every decimated local maximum within 2 % of the best starts a climb too (near-equal peaks, which the
+    decimated window may rank otherwise: a real Micron pair had two 3 cells apart, 0.73853 against 0.73845), and
+    the highest full-resolution peak wins. The 3 x 3 about it gives the sub-cell peak, its correlation ``rho0``
+    and the covariance exactly as :func:`find_peak` does on the full window: the same local maximum gives the
+    same estimate, to float32 FFT rounding.
+
+    The peak-to-sidelobe ratio and the second peak are judged on the decimated window (the same shifts at a
+    quarter of the samples; on smooth scenes near the full window's, on speckled real scans often far higher:
+    a Ping360 pair 15.8 against 4.93). A close call there (a ratio below 1.5 times ``min_psr`` or a gate of
+    ``psr_gates``, a second peak within 0.15 of ``max_second_peak``) is judged on the full window instead, as is
+    a decimated peak on the window's border, a climb that leaves the window or does not settle within six
+    windows, ``decimation <= 1``, or a periodic axis that does not divide by it: then the full correlation serves
+    (the estimate of before).
+
+    ``psr_gates``: further peak-to-sidelobe thresholds the caller applies to the result; the other parameters as
+    :func:`find_peak`'s.
+
+    Returns
+    -------
+    (ShiftEstimate, ndarray)
+        The estimate, and the window it was judged on (the decimated one, or the full one when that served).
+    """
+    import cv2
+
+    from ._kernels import shift_window
+
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    b = np.ascontiguousarray(b, dtype=np.float32)
+    m0, m1 = (int(v) for v in max_shift)
+    c0, c1 = (int(v) for v in center)
+    f = int(decimation)
+    judge = {"min_psr": min_psr, "max_second_peak": max_second_peak, "min_peak": min_peak, "n_support": n_support}
+
+    def full() -> tuple[ShiftEstimate, NDArray[np.float64]]:
+        y = correlate(a, b, max_shift=(m0, m1), center=(c0, c1), circular=circular)
+        return find_peak(y, max_shift=(m0, m1), center=(c0, c1), **judge), y
+
+    if f <= 1 or min(m0, m1) < 2 * f or any(circular[k] and a.shape[k] % f for k in range(2)):
+        return full()
+    mc = (-(-m0 // f), -(-m1 // f))
+    cc = (int(round(c0 / f)), int(round(c1 / f)))
+    yc = correlate(_decimate(a, f), _decimate(b, f), max_shift=mc, center=cc, circular=circular)
+    ec = find_peak(yc, max_shift=mc, center=cc, min_psr=min_psr, max_second_peak=max_second_peak)
+    if not np.all(np.isfinite(ec.shift)):
+        return ec, yc
+    close = any(g > 0 and ec.psr < _CLOSE_PSR * g for g in (min_psr, *psr_gates)) or (
+        max_second_peak < 1 and ec.second_peak >= max_second_peak - _CLOSE_SECOND
+    )
+    if close or ec.reason.startswith(_BORDER):
+        return full()
+    aa = float(np.vdot(a, a))
+    bb = float(np.vdot(b, b))
+    norm = math.sqrt(aa * bb) if aa * bb > 0 else 1.0
+    lo = (c0 - m0, c1 - m1)
+    hi = (c0 + m0, c1 + m1)
+
+    def climb(s: list[int]) -> tuple[list[int], NDArray[np.float64]] | None:
+        for _ in range(_CLIMB):
+            y5 = shift_window(a, b, s[0], s[1], 2, bool(circular[0])) / norm
+            di, dj = divmod(int(np.argmax(y5)), 5)
+            s = [s[0] + di - 2, s[1] + dj - 2]
+            if not (lo[0] <= s[0] <= hi[0] and lo[1] <= s[1] <= hi[1]):
+                return None  # the climb left the window
+            if 1 <= di <= 3 and 1 <= dj <= 3:
+                return s, np.ascontiguousarray(y5[di - 1 : di + 2, dj - 1 : dj + 2])
+        return None
+
+    # every decimated local maximum within _TIE of the best starts a climb (near-equal full-resolution peaks a few
+    # cells apart: the decimated window may rank them otherwise); the highest full-resolution peak wins
+    ks = np.flatnonzero(
+        (yc == cv2.dilate(np.ascontiguousarray(yc), _K3, borderType=cv2.BORDER_REPLICATE))
+        & (yc >= (1 - _TIE) * ec.peak)
+    )
+    starts = [ec.shift] + [
+        np.array([cc[0] + i - mc[0], cc[1] + j - mc[1]], dtype=np.float64)
+        for i, j in (divmod(int(k), yc.shape[1]) for k in ks[np.argsort(-yc.ravel()[ks])][:_TIES])
+    ]
+    best = None
+    for st in starts:
+        r = climb([int(np.clip(round(f * st[k]), lo[k], hi[k])) for k in range(2)])
+        if r is None:
+            return full()
+        if best is None or r[1][1, 1] > best[1][1, 1]:
+            best = r
+    s, y3 = best
+    ef = find_peak(y3, max_shift=(1, 1), center=(s[0], s[1]), n_support=n_support if n_support else y3.size)
+    if not np.all(np.isfinite(ef.shift)):
+        return full()
+    p0 = ef.peak
+    reason = ""
+    if s[0] in (lo[0], hi[0]) or s[1] in (lo[1], hi[1]):
+        reason = f"{_BORDER} (shift {ef.shift.round(2).tolist()} cells)"
+    elif p0 < min_peak:
+        reason = f"peak correlation {p0:.3f} below {min_peak:g} (too little overlap)"
+    elif ec.psr < min_psr:
+        reason = f"ambiguous peak: peak-to-sidelobe ratio {ec.psr:.2f} below {min_psr:g}"
+    elif ec.second_peak >= max_second_peak:
+        reason = f"ambiguous peak: second peak at {ec.second_peak:.2f} of the first (limit {max_second_peak:g})"
+    est = ShiftEstimate(not reason, reason, ef.shift, ef.cov, p0, ec.psr, ec.second_peak, ef.info_scale)
+    return est, yc
 
 
 def register_translation(

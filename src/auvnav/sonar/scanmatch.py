@@ -49,6 +49,7 @@ from .correlation import (
     _polar_bins,
     _rotation_contrast,
     correlate,
+    correlate_peak,
     find_peak,
     polar_coords,
 )
@@ -781,18 +782,30 @@ class CorrelationMatcher:
             return _fail(a, b, rot, "cartesian")
         theta, unobserved, c1, fa1 = rot.theta, rot.unobserved, rot.center, rot.fa
         n, cell, m, rot_step = c.n, c.cell, c.m, c.rot_step
-        _, img_b, y = c.score_at(c.img_a, fa1, theta, n, cell, m, c1)
         img_a = c.img_a
         n_sup = int(np.count_nonzero(img_a > 1e-6 * img_a.max()))
-        est = find_peak(
-            y,
-            max_shift=(m, m),
-            center=c1,
-            min_psr=cfg.min_psr,
-            max_second_peak=cfg.max_second_peak,
-            min_peak=cfg.min_overlap if cfg.correlation == "plain" else 0.0,
-            n_support=n_sup,
-        )
+        judge = {
+            "min_psr": cfg.min_psr,
+            "max_second_peak": cfg.max_second_peak,
+            "min_peak": cfg.min_overlap if cfg.correlation == "plain" else 0.0,
+            "n_support": n_sup,
+        }
+        if pair.has_prior and cfg.correlation == "plain" and not self.masked:
+            # coarse to fine: the whole window decimated, the peak by direct full-resolution sums. Only about a
+            # trajectory's motion, whose gates bound the match: the decimated window's peak-to-sidelobe ratio is
+            # not the full window's on speckled real scans (a Ping360 pair without a prior: 15.8 against 4.93)
+            img_b = rasterize(*c.pts_b, n=n, cell=cell, rotation=theta, blur_cells=c.blur)
+            est, _ = correlate_peak(
+                img_a,
+                img_b,
+                max_shift=(m, m),
+                center=c1,
+                decimation=cfg.correlation_decimation,
+                psr_gates=(cfg.unobserved_min_psr,) if unobserved else (),
+                **judge,
+            )
+        else:
+            est = find_peak(c.score_at(img_a, fa1, theta, n, cell, m, c1)[2], max_shift=(m, m), center=c1, **judge)
         if not np.all(np.isfinite(est.shift)):
             return _fail(a, b, est.reason or "no correlation peak", "cartesian")
         t = -est.shift * cell
@@ -1058,11 +1071,13 @@ def _polar_rotation(
     mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
     mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
     rows = _polar_band(pa.any(axis=1), mphi + 1)
+    # coarse to fine unless the rotation contrast is tested (the window's own rotation profile, in full)
+    dec = cfg.correlation_decimation if cfg.min_rotation_contrast <= 0 else 1
+    kw = {"max_shift": (mphi, mr), "n_support": int(np.count_nonzero(pa)), "decimation": dec}
     if rows is None:
-        y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
+        est, y = correlate_peak(pa, pb, circular=(True, False), **kw)
     else:  # only rows within reach of a's content matter: correlate that band, linearly
-        y = correlate(pa[rows], pb[rows], max_shift=(mphi, mr))
-    est = find_peak(y, max_shift=(mphi, mr), n_support=int(np.count_nonzero(pa)))
+        est, y = correlate_peak(pa[rows], pb[rows], **kw)
     if not np.all(np.isfinite(est.shift)):
         return est.reason or "no polar correlation peak"
     contrast = _rotation_contrast(y.max(axis=1))
