@@ -81,6 +81,26 @@ def test_self_compensation_beats_none(mission):
     assert e_own <= 0.1
 
 
+def test_self_compensated_points_do_not_follow_a_wrong_twist():
+    """A still head; the self-compensation handed a twist of 0.1 m/s to starboard (as the previous pair's motion
+    would be, were it wrong): the point matcher measures about zero, rather than staying near the 0.76 m per pair
+    the twist predicts (it did, 0.24 m median, when the twist was also the ICP's start)."""
+    from auvnav.sonar import build_scans, filter_pings
+    from auvnav.sonar.odometry import _register_self_compensated, _self_compensation_matchers
+
+    pings, spec, _ = moving_mission(v=0.0, yaw_rate_deg=0.0, n_scans=4)
+    cfg = SonarConfig(matcher="points")
+    f, _ = filter_pings(pings, cfg)
+    scans = build_scans(f, cfg)
+    _, sector = _self_compensation_matchers(cfg)
+    t = []
+    for a, b in zip(scans[:-1], scans[1:], strict=True):
+        m = _register_self_compensated(a, b, sector, spec, None, np.array([0.0, 0.1, 0.0]), 2)
+        assert m, m.reason
+        t.append(math.hypot(*m.delta_s[:2]))
+    assert np.median(t) < 0.12
+
+
 def test_compose_and_sonar_trajectory_follow_the_chain():
     d = np.array([[1.0, 0.0, math.pi / 2], [1.0, 0.0, math.pi / 2], [1.0, 0.0, 0.0]])
     cov = np.repeat((np.eye(3) * 1e-4)[None], 3, axis=0)

@@ -119,6 +119,30 @@ def _self_compensation_config(cfg: SonarConfig) -> SonarConfig:
     return cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None, "rotation_method": "search"})
 
 
+def _self_compensation_matchers(cfg: SonarConfig):
+    """The self-compensation's matchers ``(full, sector)``: for full-circle pairs one matcher; for sector pairs
+    the pair ``(unaided, aided)`` of :func:`_register_self_compensated` (no gates, rotation searched)."""
+    sc_cfg = _self_compensation_config(cfg)
+    self_full = make_matcher(sc_cfg)
+    if sc_cfg.rotation_range != "wide":
+        return self_full, self_full
+    # sector scans: about the extrapolated twist, the window (its wide range, the sectors' overlap, let a
+    # rotationally ambiguous scene claim 40-55 deg between consecutive sweeps of a slow ROV, which the next pair's
+    # twist then follows); the first, unaided pass keeps the wide range
+    window = make_matcher(sc_cfg.model_copy(update={"rotation_range": "window"}))
+    if cfg.matcher == "correlation":
+        return self_full, (self_full, window)
+    # the correlation's unaided wide pass holds an ambiguous rotation at zero (translation only); the point
+    # matcher's takes the start that associates most, on the Ping360 pool's sweeps 70-76 deg, and the twist then
+    # follows it: with points (or auto) the unaided pass of sector scans is the window too. The aided pass uses
+    # the twist to place the pings only, not as the start: the twist is the previous pair's motion, not a
+    # measurement of this one, and the ICP's fixed point keeps part of its start's error (about 30 % of a 0.1 m
+    # offset on the simulated pool), so each pair repeated the last one's (Ping360 `-11`: 1.2 m per 8 s sweep, in
+    # one direction, where the unaided pairs measure about 0.1 m)
+    aided = make_matcher(sc_cfg.model_copy(update={"rotation_range": "window", "use_prior": False}))
+    return self_full, (window, aided)
+
+
 def _register_self_compensated(
     a: Scan, b: Scan, matcher, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None, n_iter: int
 ) -> ScanMatch:
@@ -213,7 +237,8 @@ def sonar_relative_motions(
         each scan and as the centre of the search; the measurement itself comes from the sonar. Without one
         (and with ``motion_compensation`` on) the sonar compensates itself: each pair is registered assuming
         the vehicle keeps the body-frame twist of the previous accepted pair (or of an uncompensated first
-        registration), and the estimate is iterated ``self_compensation_iterations`` times.
+        registration), and the estimate is iterated ``self_compensation_iterations`` times (with the point
+        matcher on sector scans the twist places the pings only; the registration starts from zero motion).
     settings_id : ndarray of int, shape (N,), optional
         Per-ping settings label (a change starts a new scan).
     altitude : AltimeterSamples, optional
@@ -240,20 +265,7 @@ def sonar_relative_motions(
     self_comp = trajectory is None and cfg.motion_compensation and cfg.self_compensation_iterations > 0
     # the matchers, chosen once: the configured one, and the self-compensation's (no gates, rotation searched)
     matcher = make_matcher(cfg)
-    self_full = self_sector = None
-    if self_comp:
-        sc_cfg = _self_compensation_config(cfg)
-        self_full = make_matcher(sc_cfg)
-        self_sector = self_full
-        if sc_cfg.rotation_range == "wide":
-            # sector scans: about the extrapolated twist, the window (its wide range, the sectors' overlap, let
-            # a rotationally ambiguous scene claim 40-55 deg between consecutive sweeps of a slow ROV, which the
-            # next pair's twist then follows); the first, unaided pass keeps the wide range
-            window = make_matcher(sc_cfg.model_copy(update={"rotation_range": "window"}))
-            # the correlation's unaided wide pass holds an ambiguous rotation at zero (translation only); the
-            # point matcher's takes the start that associates most, on the Ping360 pool's sweeps 70-76 deg, and
-            # the twist then follows it: with points (or auto) the unaided pass of sector scans is the window too
-            self_sector = (self_full if cfg.matcher == "correlation" else window, window)
+    self_full, self_sector = _self_compensation_matchers(cfg) if self_comp else (None, None)
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
