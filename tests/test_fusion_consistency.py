@@ -61,15 +61,22 @@ def test_compass_deviation_states_recover_the_simulators_deviation(sim3):
 
 def test_random_constant_bias_model_keeps_the_turn_on_bias(sim3):
     """The simulator's gyro bias is a turn-on constant (1 deg/h) plus a Gauss-Markov part (0.5 deg/h, 300 s): the
-    random-walk bias state keeps the constant (a Gauss-Markov state would decay its estimate back to zero)."""
+    random-walk bias state keeps the constant (a Gauss-Markov state would decay its estimate back to zero): its x/y
+    error is smaller over the second half of the mission (the mean over 150-300 s, 2.1e-6 against 2.6e-6 rad/s;
+    the last epoch alone is within noise of a tie)."""
     b = sim3.bundle
     true_bg = sim3.imu_errors.gyro_bias_b[-1]
     rw = run_filter(b, FusionConfig(estimate_compass_deviation=True), sensors=BASE)
     gm = run_filter(b, FusionConfig(estimate_compass_deviation=True, bias_model="gauss_markov"), sensors=BASE)
     e_rw = np.abs(rw.gyro_bias_b[-1, :2] - true_bg[:2])
-    e_gm = np.abs(gm.gyro_bias_b[-1, :2] - true_bg[:2])
     assert np.all(e_rw < 0.3 * np.abs(true_bg[:2]) + np.deg2rad(0.1) / 3600), (e_rw, true_bg)
-    assert e_rw.sum() < e_gm.sum()
+
+    def late_error(r):
+        t = r.trajectory.t
+        bg = interp_vectors(b.imu.t, sim3.imu_errors.gyro_bias_b, t)
+        return np.abs(r.gyro_bias_b - bg)[t >= 0.5 * t[-1], :2].mean(axis=0).sum()
+
+    assert late_error(rw) < 0.9 * late_error(gm)
 
 
 def test_gyro_scale_states_find_the_yaw_gyro_scale_error(sim3):

@@ -77,8 +77,17 @@ class FusionConfig(BaseModel):
     init_tilt_sigma_deg: float = Field(0.5, gt=0, description="initial one-sigma roll/pitch uncertainty, deg")
     init_yaw_sigma_deg: float = Field(2.0, gt=0, description="initial one-sigma yaw uncertainty, deg")
     init_from_truth: bool = Field(True, description="start from the truth's first sample when the bundle has one")
-    estimate_dvl_scale: bool = Field(False, description="add a DVL scale-factor state")
-    dvl_scale_sigma: float = Field(0.01, gt=0, description="prior one-sigma DVL scale-factor error (fraction)")
+    estimate_dvl_scale: bool | None = Field(
+        None,
+        description="add a DVL scale-factor state (the DVL reads (1 + s) times the velocity); unset: when "
+        "mission.toml declares dvl.scale_sigma > 0 and a DVL feeds the estimator",
+    )
+    dvl_scale_sigma: float | None = Field(
+        None,
+        gt=0,
+        description="prior one-sigma DVL scale-factor error (fraction; unset: the mission's dvl.scale_sigma, else "
+        "0.01)",
+    )
     estimate_dvl_misalignment: bool = Field(False, description="add three DVL mounting misalignment states")
     dvl_misalignment_sigma_deg: float = Field(1.0, gt=0, description="prior one-sigma DVL misalignment, deg")
     estimate_heading_offset: bool = Field(False, description="add a compass heading-offset state")

@@ -42,6 +42,7 @@ from .backends import register_backend
 from .baselines import _attitude_at, _dvl_in_n
 from .config import FusionConfig
 from .filter import FusionResult, InitialState, _Counter
+from .layout import dvl_scale_prior
 from .problem import EstimationProblem
 
 __all__ = ["dead_reckoning_backend", "relative_chain_backend"]
@@ -162,7 +163,7 @@ def dead_reckoning_backend(problem: EstimationProblem) -> FusionResult:
     x = np.zeros(n)
     x[:3] = _start(problem, float(T[0]))
     h_sig = [dev * DEG] * 4 if dev > 0 else [cfg.heading_offset_sigma_deg * DEG]
-    P = np.diag([cfg.init_pos_sigma_m**2] * 3 + [cfg.dvl_scale_sigma**2] + [q**2 for q in h_sig])
+    P = np.diag([cfg.init_pos_sigma_m**2] * 3 + [dvl_scale_prior(b.meta, cfg) ** 2] + [q**2 for q in h_sig])
     att_d = _attitude_at(b, t_d)
     yaw_d = att_d.as_euler("ZYX")[:, 0]
     R_d = att_d.as_matrix()

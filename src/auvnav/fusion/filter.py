@@ -56,7 +56,7 @@ from ..types import DvlSpec, ImuSpec, MissionBundle, MissionMeta, PositionFixes,
 from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from . import _kernel as K
 from .config import FusionConfig
-from .layout import eskf_layout
+from .layout import dvl_scale_prior, eskf_layout
 
 __all__ = [
     "FusionResult",
@@ -485,6 +485,7 @@ def run_filter(
         depth="depth" in use and bundle.depth is not None,
         heading="heading" in use and bundle.heading is not None,
         relative_sources=_relative_sources(relative, use),
+        dvl="dvl" in use and bundle.dvl is not None,
     )
     i_s, i_mu, i_c = layout.start("dvl_scale"), layout.start("dvl_misalignment"), layout.start("heading_offset")
     i_db, i_dev, i_gs = layout.start("depth_bias"), layout.start("compass_deviation"), layout.start("gyro_scale")
@@ -666,7 +667,7 @@ def run_filter(
     P[9:12, 9:12] = np.eye(3) * sba0**2
     P[12:15, 12:15] = np.eye(3) * sbg0**2
     if i_s >= 0:
-        P[i_s, i_s] = cfg.dvl_scale_sigma**2
+        P[i_s, i_s] = dvl_scale_prior(meta, cfg) ** 2
     if i_mu >= 0:
         P[i_mu : i_mu + 3, i_mu : i_mu + 3] = np.eye(3) * (cfg.dvl_misalignment_sigma_deg * DEG) ** 2
     if i_c >= 0:

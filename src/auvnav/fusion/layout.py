@@ -14,7 +14,15 @@ from dataclasses import dataclass
 from ..types import MissionMeta
 from .config import FusionConfig
 
-__all__ = ["BASE_BLOCKS", "OPTIONAL_BLOCKS", "StateLayout", "eskf_layout", "state_layout"]
+__all__ = [
+    "BASE_BLOCKS",
+    "OPTIONAL_BLOCKS",
+    "StateLayout",
+    "dvl_scale_prior",
+    "eskf_layout",
+    "state_layout",
+    "wants_dvl_scale",
+]
 
 BASE_BLOCKS: tuple[tuple[str, int], ...] = (("p", 3), ("v", 3), ("att", 3), ("ba", 3), ("bg", 3))
 """Always present: position, velocity, attitude errors, accelerometer and gyro bias errors."""
@@ -94,6 +102,23 @@ def state_layout(optional: Iterable[str], relative_scale_sources: Iterable[str] 
     return StateLayout(tuple(blocks))
 
 
+def wants_dvl_scale(meta: MissionMeta, config: FusionConfig, *, dvl: bool = True) -> bool:
+    """Whether the estimator carries a DVL scale-factor state: ``[fusion] estimate_dvl_scale`` when set, else
+    whether mission.toml declares ``dvl.scale_sigma > 0`` and a DVL feeds the estimator (``dvl``)."""
+    if config.estimate_dvl_scale is not None:
+        return bool(config.estimate_dvl_scale)
+    return dvl and meta.dvl is not None and meta.dvl.scale_sigma > 0
+
+
+def dvl_scale_prior(meta: MissionMeta, config: FusionConfig) -> float:
+    """Prior one-sigma of the DVL scale factor (fraction): ``[fusion] dvl_scale_sigma`` when set, else the
+    mission's declared ``dvl.scale_sigma``, else 0.01."""
+    if config.dvl_scale_sigma is not None:
+        return float(config.dvl_scale_sigma)
+    decl = meta.dvl.scale_sigma if meta.dvl is not None else 0.0
+    return float(decl) if decl > 0 else 0.01
+
+
 def eskf_layout(
     meta: MissionMeta,
     config: FusionConfig,
@@ -101,6 +126,7 @@ def eskf_layout(
     depth: bool,
     heading: bool,
     relative_sources: Iterable[str] = (),
+    dvl: bool = True,
 ) -> StateLayout:
     """The ESKF's state for a mission: which optional states the configuration (and ``mission.toml``) asks for.
 
@@ -108,7 +134,8 @@ def eskf_layout(
     ----------
     meta : MissionMeta
         Declares compass deviation (``heading.deviation_sigma_deg``), a wandering compass offset
-        (``heading.offset_rw_deg_sqrt_h``) and gyro scale (``imu.gyro_scale_ppm``).
+        (``heading.offset_rw_deg_sqrt_h``), gyro scale (``imu.gyro_scale_ppm``) and DVL scale
+        (``dvl.scale_sigma``).
     config : FusionConfig
         The ``estimate_*`` switches.
     depth, heading : bool
@@ -116,9 +143,11 @@ def eskf_layout(
         exist only then).
     relative_sources : iterable of str
         Relative-motion sources feeding the filter (one scale state each when ``estimate_relative_scale``).
+    dvl : bool
+        Whether a DVL stream feeds the filter (a declared DVL scale gets its state only then).
     """
     opt = []
-    if config.estimate_dvl_scale:
+    if wants_dvl_scale(meta, config, dvl=dvl):
         opt.append("dvl_scale")
     if config.estimate_dvl_misalignment:
         opt.append("dvl_misalignment")

@@ -43,7 +43,7 @@ class ScaleObservability:
     s_plus, s_minus : float
         Final estimates of the two runs (fraction; yaw: rad, in the sense of the planted turn).
     prior_sigma : float
-        The state's prior one-sigma (``config.dvl_scale_sigma``; yaw: ``dvl_misalignment_sigma_deg`` in rad).
+        The state's prior one-sigma (``config.dvl_scale_sigma``, else 0.01; yaw: ``dvl_misalignment_sigma_deg`` in rad).
     """
 
     gain: float
@@ -91,7 +91,10 @@ def dvl_scale_observability(
         raise EstimationError("dvl_scale_observability: the bundle has no DVL stream")
     if not 0.0 < delta < 0.5:
         raise EstimationError(f"dvl_scale_observability: delta = {delta}, expected 0 < delta < 0.5")
-    cfg = (config or FusionConfig()).model_copy(update={"estimate_dvl_scale": True})
+    cfg = config or FusionConfig()
+    # the prior must cover the planted +-delta: the configured one, else 0.01 (not a mission's declared scale sigma,
+    # which may be far smaller than delta)
+    cfg = cfg.model_copy(update={"estimate_dvl_scale": True, "dvl_scale_sigma": cfg.dvl_scale_sigma or 0.01})
     d = bundle.dvl
     est = []
     for sgn in (1.0, -1.0):

@@ -152,6 +152,7 @@ def build_problem(
         depth="depth" in used,
         heading="heading" in used,
         relative_sources=srcs,
+        dvl="dvl" in used,
     )
     return EstimationProblem(
         bundle=sel,

@@ -167,7 +167,12 @@ class DvlSimConfig(_Section):
     rotation_rpy_deg: Vec3 = Field((0.0, 0.0, 45.0), description="R_bd as roll, pitch, yaw, deg")
     sigma_m_s: float = Field(0.005, ge=0, description="one-sigma noise per axis at zero speed, m/s")
     sigma_per_speed: float = Field(0.01, ge=0, description="added one-sigma noise per m/s of speed, (m/s)/(m/s)")
-    scale_error: float = Field(0.002, ge=0, le=0.1, description="fixed scale-factor error (fraction)")
+    scale_error: float = Field(
+        0.002,
+        ge=0,
+        le=0.1,
+        description="fixed scale-factor error (fraction); mission.toml declares it as dvl.scale_sigma",
+    )
     max_altitude_m: float = Field(30.0, gt=0, description="bottom lock is lost above this altitude, m")
     min_altitude_m: float = Field(0.3, ge=0, description="bottom lock is lost below this altitude, m")
     dropout_rate_hz: float = Field(0.005, ge=0, description="rate at which random losses of lock start, 1/s")

@@ -173,7 +173,10 @@ def simulate_dvl(
 ) -> tuple[DvlSamples, DvlSpec]:
     """Bottom-track DVL: ``v_d = R_db (R_bn v_n + omega_b x r_bd_b)`` (:func:`auvnav.sensors.dvl_velocity`).
 
-    Noise per axis has sigma ``sigma_m_s + sigma_per_speed * |v|``; a fixed scale error multiplies the velocity.
+    Noise per axis has sigma ``sigma_m_s + sigma_per_speed * |v|``; a fixed scale error multiplies the velocity,
+    and mission.toml declares its size as the one-sigma ``dvl.scale_sigma`` (as the compass deviation is declared
+    by its size), so the estimators model it: undeclared, a 0.2 % scale at 0.5 m/s is a 1 mm/s bias along the
+    track that a smoothed velocity of 1.5 mm/s one-sigma does not allow for.
     Bottom lock is lost (all axes invalid, NaN) when the vertical altitude of the DVL over the floor is outside
     ``[min_altitude_m, max_altitude_m]`` or during random dropouts.
     """
@@ -196,6 +199,7 @@ def simulate_dvl(
         rate_hz=cfg.rate_hz,
         sigma_m_s=max(cfg.sigma_m_s, 1e-6),
         sigma_per_speed=cfg.sigma_per_speed,
+        scale_sigma=0.0 if cfg.noiseless else cfg.scale_error,
         max_altitude_m=cfg.max_altitude_m,
     )
     return DvlSamples(t, v, np.repeat(valid[:, None], 3, axis=1)), spec

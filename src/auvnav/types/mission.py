@@ -131,6 +131,13 @@ class DvlSpec(_Sensor):
     rate_hz: float = Field(5.0, gt=0, description="nominal sample rate, Hz")
     sigma_m_s: float = Field(0.01, gt=0, description="one-sigma velocity noise per axis at low speed, m/s")
     sigma_per_speed: float = Field(0.002, ge=0, description="noise growth per m/s of speed (fraction)")
+    scale_sigma: float = Field(
+        0.0,
+        ge=0,
+        description="one-sigma scale-factor error of the velocity (fraction, e.g. 0.002 for a datasheet's "
+        "0.2 % of the speed: the sound-speed and calibration error, constant over a mission; 0: calibrated; "
+        "> 0 turns on the filter's DVL scale state unless [fusion] estimate_dvl_scale says otherwise)",
+    )
     max_altitude_m: float = Field(30.0, gt=0, description="bottom lock is lost above this altitude, m")
 
 

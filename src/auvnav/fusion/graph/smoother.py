@@ -25,8 +25,9 @@ Factors:
 The linearisation point is the ESKF (aids and position fixes, no relative motions), interpolated at the
 keyframes; when the filter estimates a gyro scale factor (``estimate_gyro_scale``), its final value calibrates the
 gyro samples before preintegration (GTSAM's IMU factor has no scale states), and the graph does not re-estimate
-it. The DVL scale ``k`` and misalignment ``m`` (``estimate_dvl_scale`` / ``estimate_dvl_misalignment``, off by
-default) are constants of the mission with the filter's prior sigmas, started from the filter pass's estimate.
+it. The DVL scale ``k`` and misalignment ``m`` (``estimate_dvl_scale``, on by default where mission.toml declares
+``dvl.scale_sigma``; ``estimate_dvl_misalignment``, off by default) are constants of the mission with the
+filter's prior sigmas, started from the filter pass's estimate.
 Not modelled in the graph: the compass offset state.
 """
 
@@ -49,6 +50,7 @@ from ...types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajector
 from ...units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from ..config import FusionConfig
 from ..filter import ALL_SENSORS, FusionResult, InitialState, initial_state, run_filter
+from ..layout import dvl_scale_prior, wants_dvl_scale
 from . import _models as M
 from ._solve import levenberg_marquardt
 from .config import GraphConfig
@@ -465,9 +467,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         values.insert(DEV, np.zeros(4) if dev0 is None else np.asarray(dev0, np.float64))
     if use_db:
         values.insert(DBIAS, np.array([0.0 if db0 is None else db0]))
-    # DVL scale and misalignment: constants of the mission, as the filter's optional states (off by default)
+    # DVL scale and misalignment: constants of the mission, as the filter's optional states
     has_dvl = v_t.size > 0
-    use_ds = bool(cfg.estimate_dvl_scale and has_dvl)
+    use_ds = bool(wants_dvl_scale(meta, cfg) and has_dvl)
     use_dm = bool(cfg.estimate_dvl_misalignment and has_dvl)
     if use_ds:
         values.insert(DSCALE, cal0[:1].copy())
@@ -505,7 +507,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         )
     if use_ds:
         prior_factors.append(
-            gtsam.PriorFactorVector(DSCALE, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.dvl_scale_sigma))
+            gtsam.PriorFactorVector(
+                DSCALE, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, dvl_scale_prior(meta, cfg))
+            )
         )
     if use_dm:
         sig_mu = cfg.dvl_misalignment_sigma_deg * DEG
