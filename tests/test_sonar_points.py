@@ -376,3 +376,34 @@ def test_sub_beam_bearing_is_exact_for_a_gaussian_beam_pattern():
     bins = np.zeros((3, 5))
     bins[1, 2], bins[2, 2] = 10.0, 6.0  # no return on the ping before
     assert _sub_beam_bearing(bins, step * np.arange(3), np.array([1]), np.array([2]), np.array([10.0]))[0] == 0.0
+
+
+def test_fused_crop_and_binning_equal_the_separate_kernels():
+    """_kernels.crop_bin (the crop to the common footprint with the Cartesian, polar-step and profile binnings in
+    one pass) against mask_lookup, grid_bin and polar_bin run one after the other, bit for bit, with points on
+    cell edges (ranges on the bin grid, bearing 0) among them."""
+    from auvnav.sonar._kernels import crop_bin, grid_bin, mask_lookup, polar_bin
+    from auvnav.sonar.correlation import polar_coords
+
+    rng = np.random.default_rng(11)
+    n, cell = 96, 0.1
+    own, other = rng.random((n, n)) > 0.3, rng.random((n, n)) > 0.4
+    x, y = rng.uniform(-5, 5, 4000), rng.uniform(-5, 5, 4000)
+    x[:200], y[:200] = 0.05 * np.arange(200) * 0.2, 0.0  # on edges of the half-cell grids
+    w = rng.uniform(0, 3, x.size)
+    c, s, tx, ty = math.cos(0.4), math.sin(0.4), 0.7, -0.3
+    phi, r = polar_coords(x, y)
+    fine = np.array([math.radians(0.9), 0.05, round(2 * math.pi / math.radians(0.9)), 110.0])
+    prof = np.array([math.radians(1.8), 0.1, round(2 * math.pi / math.radians(1.8)), 57.0])
+    none = np.zeros(0, np.bool_)
+    for forward, nn in ((True, 0), (False, n)):
+        keep, img, pf, pp = crop_bin(own, other, x, y, w, c, s, tx, ty, cell, forward, nn, phi, r, fine, prof)
+        want = mask_lookup(own, other, x, y, c, s, tx, ty, cell, forward)
+        np.testing.assert_array_equal(keep, want)
+        assert 0 < keep.sum() < x.size
+        if nn:
+            np.testing.assert_array_equal(img, grid_bin(x[keep], y[keep], w[keep], 1.0, 0.0, False, nn, cell))
+        else:
+            assert img.size == 0
+        np.testing.assert_array_equal(pf, polar_bin(phi, r, w, keep, fine[0], fine[1], int(fine[2]), int(fine[3])))
+        np.testing.assert_array_equal(pp, polar_bin(phi, r, w, none, prof[0], prof[1], int(prof[2]), int(prof[3])))

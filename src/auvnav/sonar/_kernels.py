@@ -393,3 +393,77 @@ def fill_wedges(xs, ys, n, cell):  # pragma: no cover - compiled
             for j in range(j0, j1 + 1):
                 mask[i, j] = True
     return mask
+
+
+@njit(cache=True)
+def _wrap_row(i, n):  # pragma: no cover - compiled
+    """``i mod n`` for the row index of a bearing (a compare instead of an integer division for |i| < 2 n)."""
+    if 0 <= i < n:
+        return i
+    if -n <= i < 0:
+        return i + n
+    if n <= i < 2 * n:
+        return i - n
+    i %= n
+    return i + n if i < 0 else i
+
+
+@njit(cache=True)
+def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine, prof):  # pragma: no cover
+    """The crop to the common footprint and the binnings of one scan's returns, in one pass.
+
+    ``keep`` as :func:`mask_lookup` (``own``, ``mask``, the motion ``(c, s, tx, ty)``, ``forward``); the kept points
+    summed on the ``(n, n)`` Cartesian grid as :func:`grid_bin` without rotation (none when ``n`` is 0); and, from
+    the points' bearings ``phi`` and ranges ``rng``, the kept points on the polar grid ``fine`` and every point on
+    the polar grid ``prof`` as :func:`polar_bin` (each ``(dphi, dr, n_phi, n_r)``; none when ``n_phi`` is 0). The
+    same cells and the same float64 sums in the points' order as those kernels one after the other (the bearing
+    row wrapped by compares instead of an integer division; a division by the cell is kept: a reciprocal's
+    product moves points lying exactly on a cell's edge, as the returns of a ping at bearing 0 or ranges on a bin
+    boundary do).
+    """
+    m = own.shape[0]
+    nm = mask.shape[0]
+    co = (m - 1) / 2.0
+    cm = (nm - 1) / 2.0
+    cn = (n - 1) / 2.0
+    f_dphi, f_dr, f_nphi, f_nr = fine[0], fine[1], np.int64(fine[2]), np.int64(fine[3])
+    p_dphi, p_dr, p_nphi, p_nr = prof[0], prof[1], np.int64(prof[2]), np.int64(prof[3])
+    keep = np.zeros(x.size, np.bool_)
+    acc = np.zeros(n * n)
+    accf = np.zeros(f_nphi * f_nr)
+    accp = np.zeros(p_nphi * p_nr)
+    for p in range(x.size):
+        if p_nphi > 0:
+            k = np.int64(np.rint(rng[p] / p_dr))
+            if k < p_nr:
+                i = _wrap_row(np.int64(np.rint(phi[p] / p_dphi)), p_nphi)
+                accp[i * p_nr + k] += w[p]
+        px, py = x[p], y[p]
+        if m:
+            i = int(np.rint(px / cell + co))
+            j = int(np.rint(py / cell + co))
+            if not (0 <= i < m and 0 <= j < m and own[i, j]):
+                continue
+        if forward:
+            qx = c * px - s * py + tx
+            qy = s * px + c * py + ty
+        else:
+            qx = c * (px - tx) + s * (py - ty)
+            qy = -s * (px - tx) + c * (py - ty)
+        i = int(np.rint(qx / cell + cm))
+        j = int(np.rint(qy / cell + cm))
+        if not (0 <= i < nm and 0 <= j < nm and mask[i, j]):
+            continue
+        keep[p] = True
+        if n > 0:
+            i = int(np.rint(px / cell + cn))
+            j = int(np.rint(py / cell + cn))
+            if 0 <= i < n and 0 <= j < n:
+                acc[i * n + j] += w[p]
+        if f_nphi > 0:
+            k = np.int64(np.rint(rng[p] / f_dr))
+            if k < f_nr:
+                i = _wrap_row(np.int64(np.rint(phi[p] / f_dphi)), f_nphi)
+                accf[i * f_nr + k] += w[p]
+    img = acc.reshape(n, n).astype(np.float32)
+    return keep, img, accf.reshape(f_nphi, f_nr).astype(np.float32), accp.reshape(p_nphi, p_nr).astype(np.float32)

@@ -633,13 +633,15 @@ def correlate_peak(
 
     # every decimated local maximum within _TIE of the best starts a climb (near-equal full-resolution peaks a few
     # cells apart: the decimated window may rank them otherwise); the highest full-resolution peak wins
+    top = int(np.argmax(yc))
     ks = np.flatnonzero(
         (yc == cv2.dilate(np.ascontiguousarray(yc), _K3, borderType=cv2.BORDER_REPLICATE))
         & (yc >= (1 - _TIE) * ec.peak)
     )
+    ks = ks[ks != top]  # the best itself is the first start
     starts = [ec.shift] + [
         np.array([cc[0] + i - mc[0], cc[1] + j - mc[1]], dtype=np.float64)
-        for i, j in (divmod(int(k), yc.shape[1]) for k in ks[np.argsort(-yc.ravel()[ks])][:_TIES])
+        for i, j in (divmod(int(k), yc.shape[1]) for k in ks[np.argsort(-yc.ravel()[ks])][: _TIES - 1])
     ]
     best = None
     for st in starts:

@@ -38,7 +38,7 @@ from scipy import fft as sfft
 
 from ..geometry import se2_compose, se2_compose_cov, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
-from ._kernels import any_on_grid, mask_lookup
+from ._kernels import any_on_grid, crop_bin
 from .config import SonarConfig
 from .correlation import (
     _BORDER,
@@ -56,6 +56,7 @@ from .correlation import (
 from .points import ScanPoints, scan_point_cloud
 from .scans import (
     Scan,
+    blur_grid,
     fill_footprint,
     footprint_wedges,
     planar_poses,
@@ -405,6 +406,27 @@ def pair_polar(pair: PreparedPair) -> tuple[tuple, tuple]:
     return pair.polar["a"], pair.polar["b"]
 
 
+def _fine_polar_grid(a: Scan, rmax: float, cell: float) -> tuple[float, float, int]:
+    """``(dphi, dr, n_r)`` of the polar rotation step's grid (:func:`_polar_rotation`): half the bearing step, the
+    Cartesian cell."""
+    return 0.5 * a.bearing_step, cell, int(np.ceil(rmax / cell)) + 2
+
+
+def _profile_grid(pair: PreparedPair, cfg: SonarConfig) -> tuple[float, float, int, float]:
+    """``(dphi, dr, n_r, sigma)`` of the rotation profile's grid (:func:`rotation_profile`): the bearing step,
+    twice the Cartesian cell, its blur."""
+    dr = 2.0 * pair.cell
+    return pair.a.bearing_step, dr, int(np.ceil(pair.rmax / dr)) + 2, 0.5 * max(cfg.blur_cells, 0.0)
+
+
+def _grid_spec(dphi: float, dr: float, n_r: int) -> NDArray[np.float64]:
+    """A polar grid as :func:`~auvnav.sonar._kernels.crop_bin` takes it (``n_phi`` as :func:`_polar_bins`)."""
+    return np.array([dphi, dr, int(round(2.0 * math.pi / dphi)), n_r], dtype=np.float64)
+
+
+_NO_GRID = np.zeros(4)
+
+
 class _Correlator:
     """Grid and correlation state of one Cartesian pair: rasterising rotated returns and scoring shifts."""
 
@@ -418,6 +440,7 @@ class _Correlator:
         self.blur, self.blur2 = cfg.blur_cells, max(cfg.blur_cells * 0.5, 0.0)
         self.pts_a, self.pts_b = pair.pts_a, pair.pts_b
         self.keep_a = self.keep_b = None  # the crop of pair.pts_a / pts_b (crop_common)
+        self.polar_images: tuple | None = None  # the polar step's unblurred images of the crop (crop_common)
         # a's image; without ``image`` (the crop to the common footprint rasterises its own) only once needed
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
@@ -459,35 +482,59 @@ class _Correlator:
         prior = self.pair.prior
         return (int(round(-prior[0] / cc)), int(round(-prior[1] / cc)))
 
-    def crop_common(self) -> str:
+    def crop_common(self, polar: bool = False, profile: bool = False) -> str:
         """Keep of each scan only the returns both scans observed at the prior motion; the reason on failure.
 
         The part of the scene that leaves the footprint then cannot pull the peak towards zero shift. Each keeps
         what lies in BOTH footprints (so the two crops cover the same part of the scene); the filled wedges are
         eroded by one pixel, since the polygon fill also sets every pixel its outline touches (a dilation that
         lets back a strip of what left the other footprint).
+
+        One compiled pass per scan (``_kernels.crop_bin``) also bins what the rotation step will: ``a``'s kept
+        returns on the Cartesian grid; with ``polar`` both scans' kept returns on the polar step's grid
+        (:func:`_polar_rotation`); with ``profile`` every return on the rotation profile's grid
+        (:func:`rotation_profile`; ``a``'s kept with its products). The same images as binning them one after the
+        other (the same sums in the same order).
         """
-        n, cell, prior = self.n, self.cell, self.pair.prior
-        prod_a, prod_b = self.pair.products
-        for prod, wedges in ((prod_a, self.pair.wedges_a), (prod_b, self.pair.wedges_b)):
+        n, cell, prior, pair = self.n, self.cell, self.pair.prior, self.pair
+        prod_a, prod_b = pair.products
+        for prod, wedges in ((prod_a, pair.wedges_a), (prod_b, pair.wedges_b)):
             if "footprint" not in prod:  # the scan's own: kept for its other pair (one entry, set at once)
                 prod["footprint"] = _erode(fill_footprint(*wedges, n=n, cell=cell))
         ma, mb = prod_a["footprint"], prod_b["footprint"]
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
         tx, ty = float(prior[0]), float(prior[1])
-        xa, ya, wa = self.pts_a
-        xb, yb, wb = self.pts_b
+        xa, ya, wa = (np.ascontiguousarray(v, np.float64) for v in self.pts_a)
+        xb, yb, wb = (np.ascontiguousarray(v, np.float64) for v in self.pts_b)
+        fine = prof_a = prof_b = _NO_GRID
+        coords = ((xa, ya), (xb, yb))  # unused without a polar grid
+        if polar or profile:
+            coords = pair_polar(pair)
+        if polar:
+            fine = _grid_spec(*_fine_polar_grid(pair.a, pair.rmax, cell))
+        key = None
+        if profile:
+            dphi, dr, n_r, sig = _profile_grid(pair, self.cfg)
+            key = ("profile_image", dphi, dr, n_r, sig)
+            prof_b = _grid_spec(dphi, dr, n_r)
+            prof_a = prof_b if key not in prod_a else _NO_GRID
         cont = np.ascontiguousarray
-        # one compiled pass per scan: in its own footprint and, moved into the other's frame at the prior motion
-        # (a's returns by its inverse, b's by it), in the other's
-        keep_a = mask_lookup(ma, mb, cont(xa, np.float64), cont(ya, np.float64), cp, sp, tx, ty, cell, False)
-        keep_b = mask_lookup(mb, ma, cont(xb, np.float64), cont(yb, np.float64), cp, sp, tx, ty, cell, True)
+        ca, cb = ((cont(u, np.float64), cont(v, np.float64)) for u, v in coords)
+        # a's returns moved into b's frame by the prior's inverse, b's by the prior
+        keep_a, img_a, fa, pa = crop_bin(ma, mb, xa, ya, wa, cp, sp, tx, ty, cell, False, n, *ca, fine, prof_a)
+        keep_b, _, fb, pb = crop_bin(mb, ma, xb, yb, wb, cp, sp, tx, ty, cell, True, 0, *cb, fine, prof_b)
+        if profile:
+            pair.polar["profile_b"] = pb
+            if key not in prod_a:
+                prod_a[key] = _blur_polar(pa, sig) if sig > 0 else pa
         if not keep_a.any() or not keep_b.any():
             return "the two scans' footprints do not overlap at the prior motion"
         self.keep_a, self.keep_b = keep_a, keep_b
+        if polar:
+            self.polar_images = (fa, fb)
         self.pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
         self.pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
-        self.img_a = rasterize(*self.pts_a, n=n, cell=cell, blur_cells=self.blur)
+        self.img_a = blur_grid(img_a, self.blur)
         return ""
 
 
@@ -508,7 +555,10 @@ def _rotation_polar(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     p = c.pair
     # every return's bearing and range, binned where the crop kept it (as binning the cropped returns)
     keep = None if c.keep_a is None else (c.keep_a, c.keep_b)
-    rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=pair_polar(p), keep=keep)
+    if c.polar_images is not None:  # binned with the crop
+        rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, images=c.polar_images)
+    else:
+        rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=pair_polar(p), keep=keep)
     unobserved = ""
     if isinstance(rot, _Unobserved) and hold_ambiguous:
         unobserved = rot.reason
@@ -724,6 +774,9 @@ class CorrelationMatcher:
             self.rotation_with_prior = _rotation_polar if cfg.rotation_method == "polar" else _rotation_search
         self.rotation_without_prior = _rotation_wide if wide else _rotation_search
         self.crop_with_prior = cfg.footprint == "common" and (cfg.rotation_method == "polar" or crop_search)
+        # what the crop bins for the rotation step with a prior (the polar step's images, the wide profile's)
+        self.polar_crop = cfg.rotation_method == "polar"
+        self.profile_crop = wide
         self.hold_ambiguous = cfg.ambiguous_rotation == "translation"
         self.couple_rotation = couple_rotation
 
@@ -773,7 +826,7 @@ class CorrelationMatcher:
         if not c.has_content():
             return _fail(a, b, f"scan {a.index} has no returns after filtering", "cartesian")
         if crop:
-            why = c.crop_common()
+            why = c.crop_common(polar=self.polar_crop, profile=self.profile_crop)
             if why:
                 return _fail(a, b, why, "cartesian")
         strategy = self.rotation_with_prior if pair.has_prior else self.rotation_without_prior
@@ -1031,6 +1084,7 @@ def _polar_rotation(
     cell: float,
     coords: tuple | None = None,
     keep: tuple | None = None,
+    images: tuple | None = None,
 ) -> tuple[float, float] | _Unobserved | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
@@ -1046,7 +1100,8 @@ def _polar_rotation(
 
     ``coords`` (bearings and ranges of ``pts_a`` and of ``pts_b`` moved by the prior, :func:`pair_polar`) saves
     computing them; ``keep = (keep_a, keep_b)`` bins only the returns these mark (the crop to the common
-    footprint) without forming the cropped arrays.
+    footprint) without forming the cropped arrays; ``images`` are both unblurred polar images, binned already
+    (:meth:`_Correlator.crop_common`).
 
     Returns
     -------
@@ -1054,15 +1109,16 @@ def _polar_rotation(
         ``(dyaw, var_dyaw)`` in rad and rad^2; ``_Unobserved`` with the reason when no rotation stands out of the
         score profile (the caller may then hold the rotation at the prior's); or the reason of a failure.
     """
-    dphi = 0.5 * a.bearing_step
-    dr = cell
-    n_r = int(np.ceil(rmax / dr)) + 2
+    dphi, dr, n_r = _fine_polar_grid(a, rmax, cell)
     xb, yb, wb = pts_b
-    if coords is None:
-        coords = (polar_coords(pts_a[0], pts_a[1]), polar_coords(xb, yb, (prior[0], prior[1], prior[2])))
-    ka, kb = keep if keep is not None else (None, None)
-    pa = _polar_bins(*coords[0], pts_a[2], dphi=dphi, dr=dr, n_r=n_r, keep=ka)
-    pb = _polar_bins(*coords[1], wb, dphi=dphi, dr=dr, n_r=n_r, keep=kb)
+    if images is not None:
+        pa, pb = images
+    else:
+        if coords is None:
+            coords = (polar_coords(pts_a[0], pts_a[1]), polar_coords(xb, yb, (prior[0], prior[1], prior[2])))
+        ka, kb = keep if keep is not None else (None, None)
+        pa = _polar_bins(*coords[0], pts_a[2], dphi=dphi, dr=dr, n_r=n_r, keep=ka)
+        pb = _polar_bins(*coords[1], wb, dphi=dphi, dr=dr, n_r=n_r, keep=kb)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
@@ -1218,18 +1274,17 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
     step and twice the Cartesian cell: a coarse profile for the candidates)."""
     a = pair.a
     half = rotation_half_range(a, pair.b, cfg) if half_range is None else half_range
-    dphi = a.bearing_step
-    dr = 2.0 * pair.cell
-    n_r = int(np.ceil(pair.rmax / dr)) + 2
+    dphi, dr, n_r, sig = _profile_grid(pair, cfg)
     prior = pair.prior
-    if pair.pts_a is not None:
+    if "profile_b" in pair.polar:  # binned with the crop (_Correlator.crop_common), a's kept with its products
+        ca = cb = wa = wb = None
+    elif pair.pts_a is not None:
         (ca, cb), wa, wb = pair_polar(pair), pair.pts_a[2], pair.pts_b[2]
     else:  # the point matcher alone: its per-beam returns
         a_, b_ = pair.cloud_a, pair.cloud_b
         ca = polar_coords(a_.xy[:, 0], a_.xy[:, 1])
         cb = polar_coords(b_.xy[:, 0], b_.xy[:, 1], (prior[0], prior[1], prior[2]))
         wa, wb = a_.w, b_.w
-    sig = 0.5 * max(cfg.blur_cells, 0.0)
 
     def image(coords, w):
         img = _polar_bins(*coords, w, dphi=dphi, dr=dr, n_r=n_r)
@@ -1244,7 +1299,11 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         pa = prod_a[key]
     else:
         pa = image(ca, wa)
-    pb = image(cb, wb)
+    if "profile_b" in pair.polar:
+        pb = pair.polar["profile_b"]
+        pb = _blur_polar(pb, sig) if sig > 0 else pb
+    else:
+        pb = image(cb, wb)
     n_phi = pa.shape[0]
     empty = RotationProfile(np.zeros(0), np.zeros(0), [], 0.0, half)
     if not np.any(pa) or not np.any(pb):

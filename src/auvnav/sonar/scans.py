@@ -34,6 +34,7 @@ from .config import SonarConfig
 
 __all__ = [
     "Scan",
+    "blur_grid",
     "build_scans",
     "estimate_bearing_step",
     "fill_footprint",
@@ -562,14 +563,21 @@ def rasterize(
         int(n),
         float(cell),
     )  # compiled: one pass, no temporaries
-    if blur_cells > 0:
-        import cv2
+    return blur_grid(img, blur_cells)
 
-        # the sampled Gaussian truncated at 4 sigma with zero borders, as scipy.ndimage.gaussian_filter(mode=
-        # "constant"), in OpenCV's separable filter (several times faster on a 512 x 512 grid)
-        k = 2 * int(4.0 * blur_cells + 0.5) + 1
-        img = cv2.GaussianBlur(img, (k, k), blur_cells, borderType=cv2.BORDER_CONSTANT)
-    return img
+
+def blur_grid(img: NDArray[np.float32], blur_cells: float) -> NDArray[np.float32]:
+    """:func:`rasterize`'s Gaussian blur of a grid, ``blur_cells`` one sigma in cells (0: the grid as it is).
+
+    The sampled Gaussian truncated at 4 sigma with zero borders, as ``scipy.ndimage.gaussian_filter(mode=
+    "constant")``, in OpenCV's separable filter (several times faster on a 512 x 512 grid).
+    """
+    if blur_cells <= 0:
+        return img
+    import cv2
+
+    k = 2 * int(4.0 * blur_cells + 0.5) + 1
+    return cv2.GaussianBlur(img, (k, k), blur_cells, borderType=cv2.BORDER_CONSTANT)
 
 
 def _first_range(scan: Scan) -> float:
