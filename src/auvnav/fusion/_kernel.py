@@ -625,14 +625,29 @@ def _cov_bad(P, NB):
     for a in range(P.shape[0]):
         if not (P[a, a] > 0.0) or not np.isfinite(P[a, a]):
             return True
-    # the base block must be positive definite; with clones the whole matrix is only semi-definite
-    # right after a clone is taken (an exact copy), so it is checked for negative eigenvalues only
-    w = np.linalg.eigvalsh(np.ascontiguousarray(P[:NB, :NB]))
-    if w[0] <= 0.0:
+    # the base block must be positive definite (its Cholesky factorisation exists); with clones the whole matrix
+    # is only semi-definite right after a clone is taken (an exact copy), so it is tested for eigenvalues below
+    # -1e-9 times its infinity norm (an upper bound of the largest eigenvalue): the Cholesky factorisation of
+    # P + 1e-9 |P|_inf I must exist (factorisations as loops: numba's LAPACK eigvalsh wrapper was a large part
+    # of this function's compile time)
+    n = P.shape[0]
+    B = np.empty((NB, NB))
+    for a in range(NB):
+        for b in range(NB):
+            B[a, b] = P[a, b]
+    if not _chol_small(B)[1]:
         return True
-    if P.shape[0] > NB:
-        w = np.linalg.eigvalsh(P)
-        if w[0] < -1e-9 * w[-1]:
+    if n > NB:
+        norm = 0.0
+        for a in range(n):
+            s = 0.0
+            for b in range(n):
+                s += abs(P[a, b])
+            norm = max(norm, s)
+        A = P.copy()
+        for a in range(n):
+            A[a, a] += 1e-9 * norm
+        if not _chol_small(A)[1]:
             return True
     return False
 
@@ -929,7 +944,10 @@ def filter_loop(
     E = ev_epoch.shape[0]
     ie = 0
     # gate refusals in a row, per sensor: one counter per event type, and one per relative-motion source
-    consec = np.zeros(N_EV + rel_src.max() + 1, np.int64)
+    n_src = 0
+    for q in range(rel_src.shape[0]):
+        n_src = max(n_src, rel_src[q] + 1)
+    consec = np.zeros(N_EV + n_src, np.int64)
     # lock-out of the trusted aids: epoch at which the current refusal run began, aids found inconsistent,
     # last residual sizes (heading, DVL) and when the DVL was last accepted
     run_k0 = np.zeros(N_EV, np.int64)

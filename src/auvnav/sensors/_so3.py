@@ -84,7 +84,7 @@ def mat_t_vec(A, x):
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def skew(v):
     """``[v]_x`` (3, 3) of a 3-vector."""
     K = np.zeros((3, 3))
@@ -97,7 +97,7 @@ def skew(v):
     return K
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def exp_so3(phi):
     """Rotation matrix (3, 3) of the rotation vector ``phi`` (Rodrigues; series below 1e-6 rad)."""
     th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
@@ -123,7 +123,7 @@ def exp_so3(phi):
     return R
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def yaw_jacobian(R_nb):
     """Derivative (3,) of the ZYX yaw of ``R_nb`` with respect to the attitude error in ``n``."""
     psi = math.atan2(R_nb[1, 0], R_nb[0, 0])
@@ -140,7 +140,7 @@ def yaw_jacobian(R_nb):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def wrap_angle(a):
     """``a`` wrapped to ``[-pi, pi)``, rad."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

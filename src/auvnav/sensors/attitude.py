@@ -16,7 +16,7 @@ from numba import njit
 __all__ = ["roll_pitch_model"]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def roll_pitch_model(R_nb):
     """Predicted ``(roll, pitch)`` (2,) rad and its Jacobian (2, 3) with respect to the attitude error."""
     psi = math.atan2(R_nb[1, 0], R_nb[0, 0])

@@ -13,7 +13,7 @@ from numba import njit
 __all__ = ["depth_model"]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def depth_model(pos_n, R_nb, r_bs_b):
     """Predicted depth and its Jacobians: ``(h, H_p (3,), H_att (3,))``, m and m/rad.
 

@@ -17,7 +17,7 @@ from ._so3 import mat_mul, mat_t_vec, skew
 __all__ = ["dvl_model"]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def dvl_model(vel_n, R_nb, omega_b, r_bd_b, R_bd, scale):
     """Predicted DVL velocity and its Jacobians: ``(h, H_v, H_att, H_bg, H_s, H_mu)``.
 

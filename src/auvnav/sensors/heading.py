@@ -19,7 +19,7 @@ from ._so3 import yaw_jacobian
 __all__ = ["compass_model", "heading_model"]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def compass_model(R_nb, offset, coeffs):
     """Predicted compass heading and its Jacobians: ``(h, H_att (3,), H_dev (4,))``.
 
@@ -57,7 +57,7 @@ def compass_model(R_nb, offset, coeffs):
     return h, Ha, Hd
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def heading_model(R_nb, offset):
     """Heading ``yaw(R_nb) + offset`` (rad) and its Jacobian (3,) with respect to the attitude error."""
     return math.atan2(R_nb[1, 0], R_nb[0, 0]) + offset, yaw_jacobian(R_nb)

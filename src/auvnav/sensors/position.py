@@ -15,7 +15,7 @@ from numba import njit
 __all__ = ["position_model"]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def position_model(pos_n, R_nb, r_bs_b):
     """Predicted fix and its Jacobians: ``(h (3,), H_p (3, 3), H_att (3, 3))``.
 

@@ -19,7 +19,7 @@ from ._so3 import yaw_jacobian
 __all__ = ["relative_motion_model"]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def relative_motion_model(pos0_n, R0_nb, pos1_n, R1_nb):
     """Predicted relative motion and its Jacobians: ``(h (3,), H0_p, H0_att, H1_p, H1_att (3, 3))``.
 
