@@ -13,9 +13,12 @@ load + run) and of a second identical call in the same process (the run alone).
 ``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`) and the camera
 kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs),
 each in a new process on a fresh cache, and prints the process CPU time, the wall time and the seconds of each
-compiled function, from numba's event API (``numba.core.event``). ``--against`` names the ``src`` folder of
-another checkout (e.g. ``git archive COMMIT src | tar -x -C /tmp/old``): its compile is measured in turn with
-ours, alternating for ``--rounds`` rounds, so that both see the same load; the CPU ratio is printed.
+compiled function, from numba's event API (``numba.core.event``); then the fusion warm-up again with
+:func:`auvnav.fusion.warmup.warm_fusion_parts` started at the same time in a second process on one fresh cache, as
+``auvnav run`` does on a fresh install (the CPU and wall of each process and the wall until both ended).
+``--against`` names the ``src`` folder of another checkout (e.g. ``git archive COMMIT src | tar -x -C /tmp/old``):
+its compile is measured in turn with ours, alternating for ``--rounds`` rounds, so that both see the same load; the
+CPU ratio is printed.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 CHILD = r"""
 import json, sys, time
@@ -80,6 +84,8 @@ times = Times()
 event.register("numba:compile", times)
 if sys.argv[1] == "fusion":
     from auvnav.fusion.warmup import warm_fusion_kernels as warm
+elif sys.argv[1] == "parts":
+    from auvnav.fusion.warmup import warm_fusion_parts as warm
 else:
     from auvnav.vision import warm_up_kernels as warm
 ru0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -107,17 +113,48 @@ COMBOS = (
 )
 
 
-def _kernels(src: str | None) -> dict[str, dict]:
-    """The fusion and camera warm-ups, each in a new process on a fresh cache (``src``: another checkout's)."""
+def _env(src: str | None) -> dict[str, str]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="auvnav-numba-"))
+    if src is not None:
+        env["PYTHONPATH"] = os.path.abspath(src)
+    return env
+
+
+def _result(p: subprocess.Popen) -> dict:
+    out, err = p.communicate()
+    if p.returncode != 0:
+        raise SystemExit(err)
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _kernels(src: str | None, split: bool = False) -> dict[str, dict]:
+    """The fusion and camera warm-ups, each in a new process on a fresh cache (``src``: another checkout's).
+
+    ``split``: also the fusion warm-up with :func:`auvnav.fusion.warmup.warm_fusion_parts` started at the same
+    time in a second process on the same fresh cache (what ``auvnav run`` does on a fresh install), as
+    ``"split"`` (the kernels' process) and ``"parts"``, with ``"split_wall"`` the wall time until both ended.
+    """
     out = {}
     for what in ("fusion", "vision"):
-        env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="auvnav-numba-"))
-        if src is not None:
-            env["PYTHONPATH"] = os.path.abspath(src)
-        r = subprocess.run([sys.executable, "-c", KERNELS, what], env=env, capture_output=True, text=True)
-        if r.returncode != 0:
-            raise SystemExit(r.stderr)
-        out[what] = json.loads(r.stdout.strip().splitlines()[-1])
+        p = subprocess.Popen(
+            [sys.executable, "-c", KERNELS, what],
+            env=_env(src),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        out[what] = _result(p)
+    if split:
+        env = _env(src)
+        t0 = time.perf_counter()
+        ps = [
+            subprocess.Popen(
+                [sys.executable, "-c", KERNELS, w], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            )
+            for w in ("parts", "fusion")
+        ]
+        out["parts"], out["split"] = _result(ps[0]), _result(ps[1])
+        out["split_wall"] = {"wall": time.perf_counter() - t0}
     return out
 
 
@@ -130,6 +167,14 @@ def _print_kernels(label: str, res: dict[str, dict]) -> None:
         )
         for name, sec, n in r["top"]:
             print(f"  {sec:7.2f} s  {name}" + (f"  ({n} compiles)" if n > 1 else ""))
+    if "split" in res:
+        k, q = res["split"], res["parts"]
+        print(
+            f"{label}fusion warm-up with its parts compiled in a second process at the same time, one fresh cache: "
+            f"the kernels' process CPU {k['cpu']:.1f} s, wall {k['wall']:.1f} s; the parts' process CPU "
+            f"{q['cpu']:.1f} s, wall {q['wall']:.1f} s; both ended after {res['split_wall']['wall']:.1f} s; "
+            f"CPU of both {k['cpu'] + q['cpu']:.1f} s"
+        )
 
 
 def main() -> None:
@@ -149,24 +194,33 @@ def main() -> None:
     a = ap.parse_args()
     if a.kernels:
         if a.against is None:
-            _print_kernels("", _kernels(None))
+            _print_kernels("", _kernels(None, split=True))
             return
         cpu: dict[str, dict[str, list[float]]] = {
             "ours": {"fusion": [], "vision": []},
             "other": {"fusion": [], "vision": []},
         }
+        split: list[float] = []
         for k in range(a.rounds):
             for who, src in (("other", a.against), ("ours", None)):
-                res = _kernels(src)
+                res = _kernels(src, split=who == "ours")
                 _print_kernels(f"[round {k + 1}, {who}] ", res)
                 for what in ("fusion", "vision"):
                     cpu[who][what].append(res[what]["cpu"])
+                if who == "ours":
+                    split.append(res["split"]["cpu"])
         for what in ("fusion", "vision"):
             o, t = cpu["ours"][what], cpu["other"][what]
             print(
                 f"{what}: process CPU ours {' '.join(f'{x:.1f}' for x in o)} s, {a.against}: "
                 f"{' '.join(f'{x:.1f}' for x in t)} s; ratio of the sums {sum(o) / sum(t):.2f}"
             )
+        t = cpu["other"]["fusion"]
+        print(
+            f"fusion, the kernels' process with the parts in a second one: CPU "
+            f"{' '.join(f'{x:.1f}' for x in split)} s; ratio to {a.against}'s one-process warm-up "
+            f"{sum(split) / sum(t):.2f}"
+        )
         return
     cache = tempfile.mkdtemp(prefix="auvnav-numba-")
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)

@@ -15,6 +15,15 @@ Public API
 ``warm_fusion_kernels(config=None) -> float``
     Filter and smooth a 6 s simulated mission (with one relative-motion source, so the cloning path compiles
     too); returns the seconds it took.
+``warm_fusion_parts() -> float``
+    Compile the kernel's independent parts (the sensors' measurement models, the rotation helpers, the update,
+    the smoother's loop) by calling each on tiny arrays of the types the filter passes; returns the seconds.
+
+Run :func:`warm_fusion_parts` in a second worker at the same time as :func:`warm_fusion_kernels`: it writes
+those parts to numba's on-disk cache (``cache=True``) while the first worker simulates its mission and compiles
+the epoch loop's own pieces, and when the epoch loop reaches a part that is already there, numba loads it from
+the cache instead of compiling it (a part both reach first is compiled twice, once in each; nothing is lost but
+CPU). The epoch loop itself, and the linking of the parts into it, stays in the first worker.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from ..kernelstamp import kernels_cached, mark_kernels_compiled
 from ..types import RelativeMotions
 from .config import FusionConfig
 
-__all__ = ["fusion_kernels_cached", "mark_fusion_kernels_compiled", "warm_fusion_kernels"]
+__all__ = ["fusion_kernels_cached", "mark_fusion_kernels_compiled", "warm_fusion_kernels", "warm_fusion_parts"]
 
 
 def _modules() -> tuple[ModuleType, ...]:
@@ -78,4 +87,49 @@ def warm_fusion_kernels(config: FusionConfig | None = None) -> float:
     run_filter(b, config, name="warm-up")
     run_filter(b, config, relative=[rel], smooth=True, name="warm-up")
     mark_fusion_kernels_compiled()
+    return time.perf_counter() - t0
+
+
+def warm_fusion_parts() -> float:
+    """Compile (and cache on disk) the fusion kernel's parts that have a Python entry point, in the order the
+    epoch loop needs them, each on tiny writable C-contiguous float64 arrays (the one signature the filter
+    uses: see ``auvnav.fusion.filter._fixed``). Returns the seconds it took."""
+    from ..sensors import _so3, attitude, depth, dvl, heading, position, relative
+    from . import _kernel
+
+    t0 = time.perf_counter()
+    # in the order the epoch loop needs them: the first worker spends its first seconds simulating its mission and
+    # compiling the propagation, so that each part is in the cache before the epoch loop asks for it (measured
+    # against the reverse order: the first worker's CPU 13.3 s against 14.6 s, loaded)
+    v = np.zeros(3)
+    R = np.eye(3)
+    _so3.exp_so3(v)
+    _so3.skew(v)
+    dvl.dvl_model(v, R, v.copy(), v.copy(), R.copy(), 0.0)
+    depth.depth_model(v, R, v.copy())
+    heading.compass_model(R, 0.0, np.zeros(4))
+    _so3.wrap_angle(0.0)
+    attitude.roll_pitch_model(R)
+    position.position_model(v, R, v.copy())
+    relative.relative_motion_model(v, R, v.copy(), R.copy())
+    n = 15
+    H = np.zeros((1, n))
+    H[0, 2] = 1.0
+    _kernel._update(np.eye(n), H, np.zeros(1), np.eye(1), 1.0, True)
+    # the smoother's loop on a 2-epoch history of a 15-state filter
+    xs = np.zeros((2, 12))
+    Rs = np.tile(np.eye(3), (2, 1, 1))
+    Pp = np.tile(np.eye(n), (2, 1, 1))
+    _kernel.rts_loop(
+        xs,
+        Rs,
+        np.zeros((2, 0)),
+        np.zeros((2, 0)),
+        Pp,
+        Pp.copy(),
+        Pp[:1].copy(),
+        np.zeros((2, 12)),
+        Rs.copy(),
+        Pp.copy(),
+    )
     return time.perf_counter() - t0

@@ -206,7 +206,9 @@ def start_kernel_warmup(
 ) -> Future | None:
     """Compile the fusion kernels in a worker of ``pool`` when numba has no valid cache of them (else None).
 
-    The camera front end's kernels, when not cached either, are compiled in another worker at the same time.
+    With more than one local worker, the kernel's independent parts are compiled in a second worker at the same
+    time (:func:`auvnav.fusion.warmup.warm_fusion_parts`; numba's on-disk cache hands them to the first). The
+    camera front end's kernels, when not cached either, are compiled next in a worker.
 
     Pass the returned future to :func:`run_mission` (``warmup=``): its first filter waits for it and then loads
     the cache. On a fresh install this moves numba's one-off compilation (tens of seconds) off the critical path,
@@ -215,18 +217,23 @@ def start_kernel_warmup(
     if pool is None:
         return None
     cfg = config or AuvnavConfig()
-    from ..fusion.warmup import fusion_kernels_cached, warm_fusion_kernels
+    from ..fusion.warmup import fusion_kernels_cached, warm_fusion_kernels, warm_fusion_parts
     from ..vision.warmup import vision_kernels_cached
 
     try:
+        fut = None
+        if not fusion_kernels_cached():
+            # the kernel's independent parts in a second worker at the same time (numba's on-disk cache carries
+            # them over to the first: see auvnav.fusion.warmup; a Dask cluster's workers may not share a disk);
+            # the camera's warm-up follows them there
+            if pool.kind == "local" and pool.workers > 1:
+                pool.submit(warm_fusion_parts)
+            fut = pool.submit(warm_fusion_kernels, cfg.fusion)
+            if progress is not None:
+                progress(COMPILE_STAGE, 0.0)
+                fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))
         if not vision_kernels_cached():
-            pool.submit(_warm_vision_kernels, cfg.vision)  # its own worker; nothing waits for it
-        if fusion_kernels_cached():
-            return None
-        fut = pool.submit(warm_fusion_kernels, cfg.fusion)
-        if progress is not None:
-            progress(COMPILE_STAGE, 0.0)
-            fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))
+            pool.submit(_warm_vision_kernels, cfg.vision)  # nothing waits for it
         return fut
     except RuntimeError:  # a broken or shut-down pool: the run compiles in this process
         return None
