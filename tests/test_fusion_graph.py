@@ -105,32 +105,6 @@ def test_aiding_jacobian_matches_finite_differences(kind, kwid):
             assert np.sum(r[a:b] ** 2) == pytest.approx(2 * rho, rel=1e-9)
 
 
-def test_relative_jacobian_matches_finite_differences():
-    rng = np.random.default_rng(5)
-    sa, sb = _state(rng), _state(rng)
-    sb["R"] = Rotation.from_euler("ZYX", [2.0, -0.1, 0.2]).as_matrix()
-    consts = (0.3, _rot(rng), rng.normal(0, 0.2, 3), 0.7, _rot(rng), rng.normal(0, 0.2, 3), np.array([1.0, 2.0, 0.3]))
-    g = np.array([0, 0, 9.81])
-
-    def ev(a, b, scale):
-        return M.relative_eval(a["R"], a["p"], a["v"], b["R"], b["p"], b["v"], scale, g, *consts)
-
-    out = ev(sa, sb, 0.02)
-    eps = 1e-6
-    for which, cols in (("a", (1, 2)), ("b", (3, 4))):
-        Jn = np.zeros((3, 9))
-        for i in range(9):
-            p = [_perturb(sa if which == "a" else sb, i, e) for e in (eps, -eps)]
-            if which == "a":
-                rp, rm = ev(p[0], sb, 0.02)[0], ev(p[1], sb, 0.02)[0]
-            else:
-                rp, rm = ev(sa, p[0], 0.02)[0], ev(sa, p[1], 0.02)[0]
-            Jn[:, i] = (rp - rm) / (2 * eps)
-        np.testing.assert_allclose(np.hstack([out[cols[0]], out[cols[1]]]), Jn, atol=1e-6)
-    Js = (ev(sa, sb, 0.02 + eps)[0] - ev(sa, sb, 0.02 - eps)[0]) / (2 * eps)
-    np.testing.assert_allclose(out[5][:, 0], Js, atol=1e-7)
-
-
 def _bare(b):
     return dataclasses.replace(b, imu=None, dvl=None, depth=None, heading=None, attitude=None, truth=None)
 

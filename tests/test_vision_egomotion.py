@@ -293,3 +293,34 @@ def test_the_pipeline_says_when_the_camera_takes_the_vehicle_as_level():
     job = camera_job(ahrs.bundle, acfg)  # the bundle's declared sigmas reach the camera rows' covariance
     assert job.attitude_sigma_rad == pytest.approx(np.radians(b.meta.attitude.sigma_deg))
     assert job.altitude_sigma_m == pytest.approx(b.meta.altimeter.sigma_m)
+
+
+def test_metric_motion_roll_pitch_terms(tex):
+    # rp_jacobian: the motion's derivative by each frame's roll and pitch, against central differences of the whole
+    # solution; cov_given_rp: cov without the AHRS (sigma^2 G G^T) and level-vehicle terms, the heights kept
+    spec = CameraSpec(mount=Mount(lever_arm_m=(0.5, 0.1, 0.3), rotation_rpy_deg=(0.0, -25.0, 90.0)))
+    p0, rpy0 = np.array([0.0, 0.0, 7.0]), np.array([0.05, -0.03, 0.3])
+    p1, rpy1 = np.array([0.3, 0.12, 7.05]), np.array([0.02, 0.01, 0.36])
+    c0 = camera_pose(p0, rotation_from_rpy(rpy0), spec.mount.R_bs, spec.mount.r_b)
+    c1 = camera_pose(p1, rotation_from_rpy(rpy1), spec.mount.R_bs, spec.mount.r_b)
+    reg = register_images(render_view(tex, spec.K, *c0), render_view(tex, spec.K, *c1), VisionConfig())
+    inl = reg.fit.inliers
+    S_h = np.array([[4e-4, 3.5e-4], [3.5e-4, 4e-4]])
+
+    def mm(d=np.zeros(4), **kw):
+        return metric_motion(
+            reg.matches.xy1[inl], reg.matches.xy2[inl], spec, rp1=(rpy0[0] + d[0], rpy0[1] + d[1]),
+            rp2=(rpy1[0] + d[2], rpy1[1] + d[3]), height1_m=FLOOR - c0[0][2], height2_m=FLOOR - c1[0][2],
+            height_cov=S_h, **kw,
+        )  # fmt: skip
+
+    eps, sa = 1e-6, np.radians(0.3)
+    G = np.column_stack([(mm(eps * e).delta - mm(-eps * e).delta) / (2 * eps) for e in np.eye(4)])
+    m = mm(attitude_sigma_rad=sa)
+    np.testing.assert_allclose(m.rp_jacobian, G, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(m.cov - m.cov_given_rp, sa**2 * m.rp_jacobian @ m.rp_jacobian.T, rtol=1e-9, atol=1e-15)
+    # the heights stay in: the same as the covariance without any attitude term
+    np.testing.assert_allclose(m.cov_given_rp, mm().cov, rtol=1e-12)
+    lv = mm(level_sigma_rad=np.radians(2.0))
+    np.testing.assert_allclose(lv.cov_given_rp, mm().cov, rtol=1e-12)
+    assert np.all(np.linalg.eigvalsh(lv.cov - lv.cov_given_rp) > -1e-15)

@@ -487,6 +487,16 @@ class RelativeMotions:
         Covariance of ``delta`` (m^2, rad^2), symmetric positive definite.
     source : str
         ``"sonar"``, ``"camera"``, ...
+    rp_assumed : ndarray, shape (M, 4), optional
+        Roll and pitch of the body at ``t0`` and at ``t1`` (``roll0, pitch0, roll1, pitch1``, rad) that the
+        registration assumed (the camera's AHRS values; zeros for a vehicle taken as level). With the next two it
+        lets an estimator condition the row on its own attitude at the two times instead of treating the AHRS
+        error, which two consecutive rows share through their common frame, as independent per row.
+    rp_jacobian : ndarray, shape (M, 3, 4), optional
+        ``d delta / d rp_assumed``: how an error of the assumed roll/pitch moves the row.
+    cov_given_rp : ndarray, shape (M, 3, 3), optional
+        Covariance of ``delta`` given the true roll/pitch at both times (``cov`` less the roll/pitch terms), so
+        that ``delta - rp_jacobian @ (rp_assumed - rp_true)`` has this covariance. All three or none.
     """
 
     t0: F64
@@ -494,6 +504,9 @@ class RelativeMotions:
     delta: F64
     cov: F64
     source: str = "relative"
+    rp_assumed: F64 | None = None
+    rp_jacobian: F64 | None = None
+    cov_given_rp: F64 | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t1).shape[0] if np.ndim(self.t1) == 1 else -1
@@ -508,18 +521,46 @@ class RelativeMotions:
             raise DataError(f"{self.source}: rows must be sorted by t1")
         if n and np.any(np.linalg.eigvalsh(0.5 * (self.cov + np.swapaxes(self.cov, 1, 2))) <= 0):
             raise DataError(f"{self.source}.cov: not positive definite")
+        extra = ("rp_assumed", "rp_jacobian", "cov_given_rp")
+        given = [getattr(self, k) is not None for k in extra]
+        if any(given) and not all(given):
+            raise DataError(f"{self.source}: rp_assumed, rp_jacobian and cov_given_rp go together (all or none)")
+        if all(given):
+            for k, shape in zip(extra, ((n, 4), (n, 3, 4), (n, 3, 3)), strict=True):
+                a = as_f64(f"{self.source}.{k}", getattr(self, k), shape)
+                check_finite(f"{self.source}.{k}", a)
+                _set(self, k, a)
+            c = self.cov_given_rp
+            if n and np.any(np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, 1, 2))) <= 0):
+                raise DataError(f"{self.source}.cov_given_rp: not positive definite")
 
     @classmethod
     def from_rows(
-        cls, t0: list[float], t1: list[float], delta: list[F64], cov: list[F64], source: str
+        cls,
+        t0: list[float],
+        t1: list[float],
+        delta: list[F64],
+        cov: list[F64],
+        source: str,
+        rp_terms: tuple[list[F64], list[F64], list[F64]] | None = None,
     ) -> RelativeMotions:
-        """Build from per-row lists (as a front end collects them); empty lists give an empty table."""
+        """Build from per-row lists (as a front end collects them); empty lists give an empty table.
+
+        ``rp_terms`` is ``(rp_assumed, rp_jacobian, cov_given_rp)`` as per-row lists, or None.
+        """
+        rp = (None, None, None)
+        if rp_terms is not None:
+            shapes = ((4,), (3, 4), (3, 3))
+            rp = tuple(np.array(x, dtype=np.float64).reshape((-1, *s)) for x, s in zip(rp_terms, shapes, strict=True))
         return cls(
             t0=np.array(t0, dtype=np.float64),
             t1=np.array(t1, dtype=np.float64),
             delta=np.array(delta, dtype=np.float64).reshape(-1, 3),
             cov=np.array(cov, dtype=np.float64).reshape(-1, 3, 3),
             source=source,
+            rp_assumed=rp[0],
+            rp_jacobian=rp[1],
+            cov_given_rp=rp[2],
         )
 
     def __len__(self) -> int:

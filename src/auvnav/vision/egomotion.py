@@ -304,6 +304,13 @@ class MetricMotion:
         Scale of the similarity fit of the same points (1 when the altitudes are consistent).
     n : int
         Floor points used.
+    rp_jacobian : ndarray, shape (3, 4)
+        ``d delta / d (roll1, pitch1, roll2, pitch2)``: how an error of the assumed roll/pitch moves ``delta``
+        (central differences of the whole solution, as the covariance's input terms).
+    cov_given_rp : ndarray, shape (3, 3)
+        Covariance of ``delta`` given the true roll and pitch at both frames: ``cov`` without the AHRS and the
+        level-vehicle terms (the fit and the heights only). An estimator that has the attitude at both frames uses
+        this with ``rp_jacobian`` instead of ``cov`` (:class:`~auvnav.types.RelativeMotions`).
     """
 
     delta: F64
@@ -311,6 +318,8 @@ class MetricMotion:
     rms_m: float
     scale: float
     n: int
+    rp_jacobian: F64 = field(default_factory=lambda: np.zeros((3, 4)))
+    cov_given_rp: F64 = field(default_factory=lambda: np.zeros((3, 3)))
 
 
 def metric_motion(
@@ -417,27 +426,32 @@ def metric_motion(
         S_h = np.asarray(height_cov, dtype=np.float64).reshape(2, 2)
         sig[4:] = np.sqrt(np.maximum(np.diag(S_h), 0.0))  # which columns to difference; the term uses S_h
     lvl = float(level_sigma_rad)
-    if np.any(sig > 0) or lvl > 0:
-        x0 = np.array([rp1[0], rp1[1], rp2[0], rp2[1], height1_m, height2_m])
-        ks = np.flatnonzero((sig > 0) | ((np.arange(6) < 4) & (lvl > 0)))
-        step = np.where(np.arange(6) < 4, 1e-5, 1e-4)[ks]
-        E = np.zeros((ks.size, 6))
-        E[np.arange(ks.size), ks] = step
-        # all perturbed solutions at once (the same points as the solution)
-        D = _rigid_deltas_batch(np.vstack([x0 + E, x0 - E]), rays1[keep], rays2[keep], R_bc, r_bc)
-        dp, dm = D[: ks.size], D[ks.size :]
-        good = np.isfinite(dp).all(axis=1) & np.isfinite(dm).all(axis=1)
-        G = np.zeros((3, 6))
-        G[:, ks[good]] = ((dp - dm)[good] / (2 * step[good, None])).T
-        if S_h is None:
-            cov += (G * sig**2) @ G.T
-        else:
-            cov += (G[:, :4] * sig[:4] ** 2) @ G[:, :4].T + G[:, 4:] @ S_h @ G[:, 4:].T
-        if lvl > 0:
-            Gc = np.column_stack([G[:, 0] + G[:, 2], G[:, 1] + G[:, 3]])  # a common roll, a common pitch
-            cov += lvl**2 * (Gc @ Gc.T)
-    cov = 0.5 * (cov + cov.T) + np.diag([1e-8, 1e-8, 1e-10])
-    return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n)
+    cov_rp = cov.copy()  # the fit and the heights: the covariance given the true roll/pitch
+    G = np.zeros((3, 6))
+    # the roll/pitch columns always (rp_jacobian), the heights when they have an error
+    x0 = np.array([rp1[0], rp1[1], rp2[0], rp2[1], height1_m, height2_m])
+    ks = np.flatnonzero((sig > 0) | (np.arange(6) < 4))
+    step = np.where(np.arange(6) < 4, 1e-5, 1e-4)[ks]
+    E = np.zeros((ks.size, 6))
+    E[np.arange(ks.size), ks] = step
+    # all perturbed solutions at once (the same points as the solution)
+    D = _rigid_deltas_batch(np.vstack([x0 + E, x0 - E]), rays1[keep], rays2[keep], R_bc, r_bc)
+    dp, dm = D[: ks.size], D[ks.size :]
+    good = np.isfinite(dp).all(axis=1) & np.isfinite(dm).all(axis=1)
+    G[:, ks[good]] = ((dp - dm)[good] / (2 * step[good, None])).T
+    if S_h is None:
+        cov += (G * sig**2) @ G.T
+        cov_rp += (G[:, 4:] * sig[4:] ** 2) @ G[:, 4:].T
+    else:
+        cov += (G[:, :4] * sig[:4] ** 2) @ G[:, :4].T + G[:, 4:] @ S_h @ G[:, 4:].T
+        cov_rp += G[:, 4:] @ S_h @ G[:, 4:].T
+    if lvl > 0:
+        Gc = np.column_stack([G[:, 0] + G[:, 2], G[:, 1] + G[:, 3]])  # a common roll, a common pitch
+        cov += lvl**2 * (Gc @ Gc.T)
+    jitter = np.diag([1e-8, 1e-8, 1e-10])
+    cov = 0.5 * (cov + cov.T) + jitter
+    cov_rp = 0.5 * (cov_rp + cov_rp.T) + jitter
+    return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n, G[:, :4].copy(), cov_rp)
 
 
 @dataclass(frozen=True, eq=False)
@@ -641,6 +655,14 @@ def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
     return np.column_stack([idx[:-1], idx[1:]]) if idx.size > 1 else np.zeros((0, 2), np.int64)
 
 
+def _rp_terms(rels: Sequence[RelativeMotions]) -> dict[str, F64 | None]:
+    """The roll/pitch terms of the concatenated rows (None unless every part has them)."""
+    keys = ("rp_assumed", "rp_jacobian", "cov_given_rp")
+    if not rels or any(r.rp_assumed is None for r in rels):
+        return dict.fromkeys(keys)
+    return {k: np.concatenate([getattr(r, k) for r in rels]) for k in keys}
+
+
 def merge_camera_motions(
     parts: Sequence[tuple[RelativeMotions, CameraMotionReport]],
 ) -> tuple[RelativeMotions, CameraMotionReport]:
@@ -671,6 +693,7 @@ def merge_camera_motions(
         delta=np.concatenate([r.delta.reshape(-1, 3) for r in rels]),
         cov=np.concatenate([r.cov.reshape(-1, 3, 3) for r in rels]),
         source="camera",
+        **_rp_terms(rels),
     )
     rep = CameraMotionReport(
         t0=np.concatenate([r.t0 for r in reps]),
@@ -878,6 +901,7 @@ def camera_relative_motions(
         return float(fit.height - (_R_lb_matrix(*rp) @ r_bc_v)[2]), fit
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
+    rows_rp, rows_G, rows_cr = [], [], []  # the roll/pitch terms (RelativeMotions.rp_assumed ...)
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
     rep_path: list[str] = []
     prev_H: NDArray | None = None
@@ -945,6 +969,9 @@ def camera_relative_motions(
                     rows_t1.append(t1)
                     rows_d.append(mm.delta)
                     rows_c.append(mm.cov)
+                    rows_rp.append(np.array([rp1[0], rp1[1], rp2[0], rp2[1]]))
+                    rows_G.append(mm.rp_jacobian)
+                    rows_cr.append(mm.cov_given_rp)
         prev_H = H if good else None
         rep_t0.append(t0)
         rep_t1.append(t1)
@@ -958,7 +985,7 @@ def camera_relative_motions(
         rep_path.append(reg.path)
         if progress is not None:
             progress(k + 1, total)
-    rel = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, source)
+    rel = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, source, (rows_rp, rows_G, rows_cr))
     report = CameraMotionReport(
         t0=np.array(rep_t0, dtype=np.float64),
         t1=np.array(rep_t1, dtype=np.float64),

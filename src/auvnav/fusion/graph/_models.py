@@ -10,8 +10,9 @@ to ``t`` (``dR``, ``dv``, ``dp`` in the keyframe body axes, ``tau = t - t_k``)::
 
 The measurement and its Jacobians at the predicted state come from the compiled models of
 :mod:`auvnav.sensors` (``dvl_model``, ``depth_model``, ``compass_model``, ``roll_pitch_model``,
-``position_model``: one copy each, shared with the filter kernel), on the filter's error state there
-(``p + dp``, ``v + dv``, ``Exp(phi) R``, gyro bias subtracted). The chain rule to the keyframe variables, with
+``position_model``, ``relative_motion_model``: one copy each, shared with the filter kernel), on the filter's
+error state there (``p + dp``, ``v + dv``, ``Exp(phi) R``, gyro bias subtracted). The chain rule to the keyframe
+variables, with
 ``phi = R_k dtheta`` (``R_k Exp(dtheta) = Exp(R_k dtheta) R_k``) and the increments held fixed::
 
     d p_t = R_k dt - R_k [dp + J_pa b_a]x dtheta + tau dv_k + R_k J_pa db_a
@@ -34,12 +35,12 @@ import numpy as np
 from numba import njit
 
 from ...sensors._so3 import exp_so3
-from ...sensors._so3 import yaw_jacobian as _yaw_jac  # the one compiled copy (filter and graph)
 from ...sensors.attitude import roll_pitch_model
 from ...sensors.depth import depth_model
 from ...sensors.dvl import dvl_model
 from ...sensors.heading import compass_model
 from ...sensors.position import position_model
+from ...sensors.relative import relative_motion_model
 from .._kernel import _skew, _wrap  # the filter's own compiled helpers (one copy of each)
 
 __all__ = [
@@ -349,59 +350,91 @@ def aiding_eval(
 
 
 @njit(cache=True)
-def _predict(Rk, pk, vk, g, tau, dR, dp):
+def _predict(Rk, pk, vk, g, tau, dR, dpp):
+    """State at ``t_k + tau`` from the keyframe (``dpp``: the position increment with the accelerometer bias)."""
     Rt = Rk @ dR
-    pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dp
+    pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dpp
     return Rt, pt
 
 
 @njit(cache=True)
-def relative_eval(Ra, pa, va, Rb, pb, vb, scale, g, tau_a, dR_a, dp_a, tau_b, dR_b, dp_b, z):
+def relative_eval(
+    Ra, pa, va, ba_a, Rb, pb, vb, ba_b, scale, g, tau_a, dR_a, dp_a, Jpa_a, tau_b, dR_b, dp_b, Jpa_b, z, rp, G_rp
+):
     """Planar relative motion between two predicted states (level heading frame at the start), not whitened.
 
-    ``h = ((1 + s) Rz(yaw0)^T (p1 - p0)[:2], yaw1 - yaw0)``; returns the residual ``h - z`` (3,) (yaw wrapped) and
-    the Jacobians on (pose a (3, 6), velocity a (3, 3), pose b (3, 6), velocity b (3, 3), scale (3, 1)).
+    ``h = ((1 + s) Rz(yaw0)^T (p1 - p0)[:2], yaw1 - yaw0)`` from
+    :func:`auvnav.sensors.relative.relative_motion_model` at the two states predicted from their keyframes,
+    chained to the keyframe variables by :func:`_chain` (module docstring), the accelerometer bias of each
+    keyframe included (``p_t = p_k + v_k tau + g tau^2 / 2 + R_k (dp + J_pa b_a)``). A row that carries its roll/pitch
+    terms (``G_rp = d delta / d rp_assumed`` not all zero; :class:`~auvnav.types.RelativeMotions`) is
+    conditioned on the graph's own roll and pitch ``q(R)`` at both times::
+
+        r = h + G_rp (rp - [q(R0), q(R1)]) - z
+
+    whose covariance is the row's ``cov_given_rp``: the assumed attitude's error ``rp - q`` is then a function
+    of the states (and of the AHRS data the assumption came from), so two rows that share a frame no longer
+    count that frame's AHRS error twice as independent (:mod:`.smoother`). ``q`` and its Jacobian on the
+    attitude error are :func:`auvnav.sensors.attitude.roll_pitch_model`'s.
+
+    Returns the residual ``r`` (3,) (yaw wrapped) and the Jacobians on (pose a (3, 6), velocity a (3, 3), bias a
+    (3, 6: accelerometer, then gyro, zero), pose b, velocity b, bias b, scale (3, 1)).
     """
-    R0, p0 = _predict(Ra, pa, va, g, tau_a, dR_a, dp_a)
-    R1, p1 = _predict(Rb, pb, vb, g, tau_b, dR_b, dp_b)
-    psi0 = math.atan2(R0[1, 0], R0[0, 0])
-    psi1 = math.atan2(R1[1, 0], R1[0, 0])
-    c, sn = math.cos(psi0), math.sin(psi0)
-    dn = p1 - p0
-    dxl = c * dn[0] + sn * dn[1]
-    dyl = -sn * dn[0] + c * dn[1]
+    dpp_a = dp_a + Jpa_a @ ba_a
+    dpp_b = dp_b + Jpa_b @ ba_b
+    R0, p0 = _predict(Ra, pa, va, g, tau_a, dR_a, dpp_a)
+    R1, p1 = _predict(Rb, pb, vb, g, tau_b, dR_b, dpp_b)
+    h, H0p, H0a, H1p, H1a = relative_motion_model(p0, R0, p1, R1)
     k = 1.0 + scale
     r = np.empty(3)
-    r[0] = k * dxl - z[0]
-    r[1] = k * dyl - z[1]
-    r[2] = _wrap(psi1 - psi0 - z[2])
-    Rt = np.zeros((3, 3))
-    Rt[0, 0] = k * c
-    Rt[0, 1] = k * sn
-    Rt[1, 0] = -k * sn
-    Rt[1, 1] = k * c
-    j0 = _yaw_jac(R0)
-    j1 = _yaw_jac(R1)
-    H0a = np.zeros((3, 3))
-    H0a[0] = k * dyl * j0
-    H0a[1] = -k * dxl * j0
-    H0a[2] = -j0
-    H1a = np.zeros((3, 3))
-    H1a[2] = j1
+    r[0] = k * h[0] - z[0]
+    r[1] = k * h[1] - z[1]
+    r[2] = h[2] - z[2]
+    for i in range(2):
+        for c in range(3):
+            H0p[i, c] *= k
+            H0a[i, c] *= k
+            H1p[i, c] *= k
+            H1a[i, c] *= k
+    conditioned = False
+    for i in range(3):
+        for c in range(4):
+            if G_rp[i, c] != 0.0:
+                conditioned = True
+    if conditioned:
+        q0, Q0 = roll_pitch_model(R0)
+        q1, Q1 = roll_pitch_model(R1)
+        e = np.empty(4)
+        for c in range(2):
+            e[c] = _wrap(rp[c] - q0[c])
+            e[2 + c] = _wrap(rp[2 + c] - q1[c])
+        for i in range(3):
+            for c in range(4):
+                r[i] += G_rp[i, c] * e[c]
+            for c in range(3):
+                H0a[i, c] -= G_rp[i, 0] * Q0[0, c] + G_rp[i, 1] * Q0[1, c]
+                H1a[i, c] -= G_rp[i, 2] * Q1[0, c] + G_rp[i, 3] * Q1[1, c]
+    r[2] = _wrap(r[2])
     z3 = np.zeros((3, 3))
     Ja = np.zeros((3, 15))
     Jb = np.zeros((3, 15))
-    _chain(Ra, tau_a, dp_a, np.zeros(3), -Rt, z3, H0a, z3, z3, Ja, 0)
-    _chain(Rb, tau_b, dp_b, np.zeros(3), Rt, z3, H1a, z3, z3, Jb, 0)
+    _chain(Ra, tau_a, dpp_a, np.zeros(3), H0p, z3, H0a, z3, Jpa_a, Ja, 0)
+    _chain(Rb, tau_b, dpp_b, np.zeros(3), H1p, z3, H1a, z3, Jpa_b, Jb, 0)
     Js = np.zeros((3, 1))
-    Js[0, 0] = dxl
-    Js[1, 0] = dyl
+    Js[0, 0] = h[0]
+    Js[1, 0] = h[1]
+    Jba = np.zeros((3, 6))
+    Jbb = np.zeros((3, 6))
+    Jba[:, 0:3] = Ja[:, 9:12]
+    Jbb[:, 0:3] = Jb[:, 9:12]
     return (
         r,
         np.ascontiguousarray(Ja[:, 0:6]),
         np.ascontiguousarray(Ja[:, 6:9]),
+        Jba,
         np.ascontiguousarray(Jb[:, 0:6]),
         np.ascontiguousarray(Jb[:, 6:9]),
+        Jbb,
         Js,
     )
 

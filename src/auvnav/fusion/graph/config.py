@@ -49,6 +49,11 @@ class GraphConfig(BaseModel):
         le=1,
         description="a factor whose kernel weight at the solution is below this counts as down-weighted",
     )
+    condition_on_attitude: bool = Field(
+        True,
+        description="condition camera rows that carry their roll/pitch terms on the graph's own roll/pitch at "
+        "both frames (RelativeMotions.cov_given_rp) instead of counting each frame's AHRS error once per row",
+    )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(
         None, gt=0, description="heading sigma of the no-IMU pose graph, deg (unset: the mission's heading sigma)"

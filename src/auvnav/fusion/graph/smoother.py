@@ -15,7 +15,10 @@ Factors:
   to the sample (compiled residuals and analytic Jacobians in :mod:`._models`, per-sample robust kernel);
 * one factor per relative-motion row (sonar, camera odometry and loop closures), between the states at its two
   times predicted from their keyframes, with the row's covariance and a GTSAM robust noise model
-  (``noiseModel.Robust`` with ``mEstimator.Huber`` / ``Cauchy``);
+  (``noiseModel.Robust`` with ``mEstimator.Huber`` / ``Cauchy``); a camera row that carries its roll/pitch terms
+  (``RelativeMotions.rp_assumed``, ``rp_jacobian``, ``cov_given_rp``) is conditioned on the graph's roll/pitch at
+  its two frames (``GraphConfig.condition_on_attitude``; :func:`._models.relative_eval`), so that the AHRS error of
+  a frame shared by two rows is not counted once per row;
 * one factor per position fix (USBL, GPS; :func:`._models.position_eval`): the transponder/antenna position
   ``p_t + R_t r`` predicted to the fix's own time from the keyframe at or before it (as the aids), the per-fix
   covariance, a GTSAM robust noise model (``position_kernel``, Cauchy by default);
@@ -60,6 +63,7 @@ __all__ = ["FactorReport", "GraphReport", "GraphResult", "run_graph"]
 F64 = NDArray[np.float64]
 _KERNELS = {"none": M.KERNEL_NONE, "huber": M.KERNEL_HUBER, "cauchy": M.KERNEL_CAUCHY}
 _AIDING = {M.BLOCK_DVL: "dvl", M.BLOCK_DEPTH: "depth", M.BLOCK_HEADING: "heading", M.BLOCK_ATT: "attitude"}
+_NO_RP, _NO_G = np.zeros(4), np.zeros((3, 4))  # a row without roll/pitch terms: relative_eval's plain model
 
 
 def X(k: int) -> int:
@@ -616,9 +620,12 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     for rm in relative:
         if len(rm) and (rm.source in use or "relative" in use):
             msk = (rm.t0 >= t_start) & (rm.t1 <= t_end)
+            cond = gcfg.condition_on_attitude and rm.rp_assumed is not None
             for j in np.flatnonzero(msk):
+                cov_j = rm.cov_given_rp[j] if cond else rm.cov[j]
+                rp_j = (rm.rp_assumed[j], rm.rp_jacobian[j]) if cond else (_NO_RP, _NO_G)
                 rel_rows.append(
-                    (float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(rm.cov[j]), rm.source)
+                    (float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(cov_j), rm.source, rp_j)
                 )
     src_names = sorted({r[4] for r in rel_rows})
     use_scale = cfg.estimate_relative_scale
@@ -631,43 +638,50 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if rel_rows:
         I0 = inc(np.array([r[0] for r in rel_rows]))
         I1 = inc(np.array([r[1] for r in rel_rows]))
-        for j, (rt0, rt1, delta, cov, src) in enumerate(rel_rows):
+        for j, (rt0, rt1, delta, cov, src, rp_j) in enumerate(rel_rows):
             ka, kb = int(I0.k[j]), int(I1.k[j])
             loop = src.endswith("_loop")
             kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
             kwid = gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k
             noise = _kernel(kname, kwid, cov)
             si = src_names.index(src)
-            keys = [X(ka), V(ka)] if ka == kb else [X(ka), V(ka), X(kb), V(kb)]
+            keys = [X(ka), V(ka), B(ka)] if ka == kb else [X(ka), V(ka), B(ka), X(kb), V(kb), B(kb)]
             if use_scale:
                 keys.append(S(si))
             consts = (
                 float(I0.tau[j]),
                 I0.dR[j].copy(),
                 I0.dp[j].copy(),
+                I0.J_pa[j].copy(),
                 float(I1.tau[j]),
                 I1.dR[j].copy(),
                 I1.dp[j].copy(),
+                I1.J_pa[j].copy(),
                 np.asarray(delta, np.float64).copy(),
+                np.ascontiguousarray(rp_j[0], np.float64),
+                np.ascontiguousarray(rp_j[1], np.float64),
             )
 
             def rerr(this, values, H, ka=ka, kb=kb, consts=consts, si=si):
                 pa_ = values.atPose3(X(ka))
                 pb_ = values.atPose3(X(kb))
                 s = float(values.atVector(S(si))[0]) if use_scale else 0.0
-                r, Jxa, Jva, Jxb, Jvb, Js = M.relative_eval(
+                r, Jxa, Jva, Jba, Jxb, Jvb, Jbb, Js = M.relative_eval(
                     pa_.rotation().matrix(), pa_.translation(), values.atVector(V(ka)),
+                    values.atConstantBias(B(ka)).accelerometer(),
                     pb_.rotation().matrix(), pb_.translation(), values.atVector(V(kb)),
-                    s, g_c, consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6],
+                    values.atConstantBias(B(kb)).accelerometer(),
+                    s, g_c, *consts,
                 )  # fmt: skip
                 if H is not None:
                     if ka == kb:
                         H[0] = Jxa + Jxb
                         H[1] = Jva + Jvb
-                        o = 2
+                        H[2] = Jba + Jbb
+                        o = 3
                     else:
-                        H[0], H[1], H[2], H[3] = Jxa, Jva, Jxb, Jvb
-                        o = 4
+                        H[0], H[1], H[2], H[3], H[4], H[5] = Jxa, Jva, Jba, Jxb, Jvb, Jbb
+                        o = 6
                     if use_scale:
                         H[o] = Js
                 return r
