@@ -40,29 +40,12 @@ def _hate(traj, tr) -> float:
     return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
 
 
-def _perturbed_start(b, cfg, rng):
-    from scipy.spatial.transform import Rotation
-
-    from auvnav.fusion import InitialState
-    from auvnav.geometry import interp_rotations, interp_vectors
-
-    tr = b.truth
-    t0 = float(b.imu.t[0])
-    sa = np.deg2rad([cfg.init_tilt_sigma_deg, cfg.init_tilt_sigma_deg, cfg.init_yaw_sigma_deg])
-    return InitialState(
-        t0,
-        interp_vectors(tr.t, tr.pos_n, [t0])[0] + rng.normal(0, cfg.init_pos_sigma_m, 3),
-        interp_vectors(tr.t, tr.vel_n, [t0])[0] + rng.normal(0, cfg.init_vel_sigma_m_s, 3),
-        Rotation.from_rotvec(rng.normal(0, 1, 3) * sa) * interp_rotations(tr.t, tr.att, [t0])[0],
-        "perturbed truth",
-    )
-
-
 def _pool(seeds: list[int], duration: float, fps: float) -> None:
+    from auvnav.campaign.montecarlo import perturbed_start
     from auvnav.config import AuvnavConfig
     from auvnav.eval import state_nees
     from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
-    from auvnav.fusion.graph import run_graph
+    from auvnav.fusion.graph import GraphConfig, run_graph
     from auvnav.pipeline import run_mission
     from auvnav.sim import make_sim_config, simulate
 
@@ -71,7 +54,8 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
     sens = ("imu", "dvl", "depth", "heading", "attitude", "altimeter", "sonar", "camera")  # the altimeter scales
     # the camera, the AHRS levels it (without "attitude" the camera took the vehicle as level)
     rows = []
-    nees = {"rts": [], "graph": []}
+    nees = {"rts": [], "graph": [], "graph_indep": []}
+    indep = GraphConfig(condition_on_attitude=False)  # the camera rows as before: each with its AHRS term
     for seed in seeds:
         b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
         tr = b.truth
@@ -87,25 +71,32 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
         g = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()))
         t_graph = time.perf_counter() - t0
         a_f, a_r, a_g = _hate(rts.trajectory, tr), _hate(rts.smoothed, tr), _hate(g.trajectory, tr)
+        a_i = _hate(run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), graph=indep).trajectory, tr)
         # the same ESKF + RTS with the sonar rows only: does the camera help the filter?
         son = [r for k, r in rel.items() if k.startswith("sonar")]
         a_s = _hate(run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"} | {r.source for r in son},
                                relative=son, smooth=True).smoothed, tr)  # fmt: skip
         # Monte-Carlo NEES: both started from the same perturbed truth
-        rng = np.random.default_rng(1000 + seed)
-        init = _perturbed_start(b, fcfg, rng)
+        init = perturbed_start(b, fcfg, 1000 + seed)
         tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
         rp = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True, initial=init)
         gp = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init)
         nees["rts"].append(state_nees(interpolate_trajectory(rp.smoothed, tq), tr))
         nees["graph"].append(state_nees(interpolate_trajectory(gp.trajectory, tq), tr))
-        for key in ("rts", "graph"):  # this seed alone (the 1-run bounds), so that a cut-short run still reports
+        gi = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init, graph=indep)
+        nees["graph_indep"].append(state_nees(interpolate_trajectory(gi.trajectory, tq), tr))
+        for key in (
+            "rts",
+            "graph",
+            "graph_indep",
+        ):  # this seed alone (the 1-run bounds), so that a cut-short run still reports
             _print_nees(f"seed {seed} {key}", nees[key][-1:])
         nrel = {k: len(v) for k, v in rel.items()}
         down = g.report.downweighted
-        rows.append((seed, a_f, a_r, a_g, t_rts, t_graph, t_front))
+        rows.append((seed, a_f, a_r, a_g, t_rts, t_graph, t_front, a_i))
         print(
             f"seed {seed}: ATE filter {a_f:.3f} RTS {a_r:.3f} graph {a_g:.3f} m (graph/RTS {a_g / a_r:.2f}; "
+            f"graph with independent camera rows {a_i:.3f} m, {a_i / a_r:.2f}; "
             f"RTS with the sonar rows only {a_s:.3f} m); "
             f"rows {nrel}; down-weighted {down}; RTS {t_rts:.1f} s, graph {t_graph:.1f} s "
             f"({g.report.keyframes} keyframes, {g.report.iterations} LM iterations), front ends {t_front:.0f} s",
@@ -115,14 +106,15 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
     print()
     print("| estimator | median horizontal ATE (m) | max | ratio to RTS (median over seeds) | seeds |")
     print("|---|---|---|---|---|")
-    for j, name in ((1, "ESKF (causal)"), (2, "ESKF + RTS"), (3, "graph (LM)")):
+    names = ((1, "ESKF (causal)"), (2, "ESKF + RTS"), (3, "graph (LM)"), (7, "graph, camera rows independent"))
+    for j, name in names:
         print(
             f"| {name} | {np.median(a[:, j]):.3f} | {a[:, j].max():.3f} | {np.median(a[:, j] / a[:, 2]):.2f} | "
             f"{len(a)} |"
         )
     print(f"graph better than RTS in {int((a[:, 3] < a[:, 2]).sum())} of {len(a)} seeds; median time RTS "
           f"{np.median(a[:, 4]):.1f} s, graph {np.median(a[:, 5]):.1f} s")  # fmt: skip
-    for key, label in (("rts", "ESKF + RTS"), ("graph", "graph")):
+    for key, label in (("rts", "ESKF + RTS"), ("graph", "graph"), ("graph_indep", "graph, camera rows independent")):
         _print_nees(label, nees[key])
 
 
