@@ -107,7 +107,9 @@ def _circle_scans(d_s, *, sector=2 * math.pi, seed=0, n=200, step=math.radians(1
     a = render_pings(np.arange(m) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
     b = render_pings(20 + np.arange(m) * 0.04, ang if full else ang[::-1], (np.array([0.0]), p1[None]), scene, **kw)
     both = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, a.bin_size[0])
-    cfg = SonarConfig(max_gap_s=5.0, rotation_range="wide")
+    # isolated point scatterers, each its own echo: every local maximum is a return (the default first strong
+    # return, the nearest surface, is for extended surfaces; test_wall_returns_lie_on_the_wall)
+    cfg = SonarConfig(max_gap_s=5.0, rotation_range="wide", point_returns="maxima", point_range="peak")
     f, _ = filter_pings(both, cfg)
     scans = build_scans(f, cfg)
     assert len(scans) == 2
@@ -407,3 +409,62 @@ def test_fused_crop_and_binning_equal_the_separate_kernels():
             assert img.size == 0
         np.testing.assert_array_equal(pf, polar_bin(phi, r, w, keep, fine[0], fine[1], int(fine[2]), int(fine[3])))
         np.testing.assert_array_equal(pp, polar_bin(phi, r, w, none, prof[0], prof[1], int(prof[2]), int(prof[3])))
+
+
+def test_leading_edge_is_the_half_level_crossing_in_front_of_the_maximum():
+    """Closed form: linear between the two bins that bracket half the maximum, walking towards the head while the
+    echo falls; an echo in front (the profile rising again above the level) stops the walk at the valley."""
+    from auvnav.sonar.points import _leading_edge
+
+    b = np.zeros((3, 12))
+    b[0, 3:9] = [1, 2, 6, 10, 10, 4]  # maximum at 6 (the last of the plateau), half = 5 between bins 4 and 5
+    b[1, 2:8] = [8, 9, 7, 6, 9, 3]  # 9 at 6, falls to 6 at 5, rises again at 4: stops at the valley, bin 5
+    b[2, 0:3] = [7, 8, 9]  # reaches bin 0 above the level: bin 0
+    e = _leading_edge(b, np.array([0, 1, 2]), np.array([6, 6, 2]), 0.5)
+    assert e[0] == pytest.approx(4 + (5 - 2) / (6 - 2))
+    assert e[1] == 5.0 and e[2] == 0.0
+
+
+def test_wall_returns_lie_on_the_wall():
+    """Planted truth from the simulator's own echo model (auvnav.sim.sonar: a vertical wall across the 40 deg
+    vertical beam, surface-bounce multipath, speckle, 8-bit saturation): a head 4-16 m from a pool's wall, beams
+    within 20 deg of its normal. The default returns (the first strong return at its leading edge) lie within
+    0.15 m of the wall at every distance and none 0.25 m behind it; the strongest three local maxima at their
+    peaks (the old default) sat 0.08-0.19 m behind it, closer more, and 27 % of them were the echo's tail or its
+    ghost, 0.25 m or more behind the wall."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sim.config import PoolConfig, SonarSimConfig
+    from auvnav.sim.sonar import render_pings as sim_render
+    from auvnav.sim.world import make_pool
+    from auvnav.sonar.points import scan_point_cloud
+
+    pool = PoolConfig(length_m=20.0, width_m=12.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
+    world = make_pool(pool, np.random.default_rng(0))
+    scfg = SonarSimConfig()
+    rng = np.random.default_rng(1)
+    ang = np.radians(np.arange(-20.0, 20.1, 1.8))
+    dists = (4.0, 7.0, 10.0, 13.0, 16.0)
+    bins = np.concatenate(
+        [
+            sim_render(
+                world, np.tile([20.0 - d, 6.0, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng
+            )
+            for d in dists
+        ]
+    )
+    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
+    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])  # one scan per distance
+    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
+    wall = np.concatenate([d / np.cos(ang) for d in dists])  # range of the wall along each beam
+    for kw, ok in (({}, True), ({"point_returns": "maxima", "point_range": "peak"}, False)):
+        cfg = SonarConfig(**kw)
+        scans = build_scans(filter_pings(pings, cfg)[0], cfg)
+        assert len(scans) == len(dists)
+        err = []
+        for s in scans:
+            cl = scan_point_cloud(s, cfg)
+            err.append(np.hypot(*cl.xy.T) - wall[s.start + cl.ping])
+        meds = np.array([np.median(e) for e in err])
+        behind = float(np.mean(np.concatenate(err) > 0.25))
+        assert bool(np.all(np.abs(meds) < 0.15) and behind == 0.0) is ok, (kw, meds, behind)

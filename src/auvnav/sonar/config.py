@@ -234,10 +234,22 @@ class SonarConfig(BaseModel):
         0.3, gt=0.0, description="smallest range between two returns kept on one beam, m"
     )
     point_returns: Literal["maxima", "first"] = Field(
-        "maxima", description="per beam: the strongest local maxima, or the first strong return only"
+        "first",
+        description="per beam: the first strong return only (the nearest surface), or the strongest local maxima "
+        "(on the simulated pool the second and third maxima of a beam are mostly the tail and the surface-bounce "
+        "ghost of the same wall echo, 0.1-0.5 m behind it and moving with the head: out of sample, seeds 2-9, "
+        "'maxima' 0.054-0.076 m median error, 'first' with point_range = 'edge' 0.033-0.054 m)",
     )
     point_first_fraction: float = Field(
         0.5, gt=0.0, le=1.0, description="a first strong return reaches this fraction of the beam's strongest"
+    )
+    point_range: Literal["peak", "edge"] = Field(
+        "edge",
+        description="range of a return: its intensity maximum (refined by a parabola), or its leading edge, where the "
+        "echo first rises to point_edge_fraction of that maximum (the nearest part of an extended surface)",
+    )
+    point_edge_fraction: float = Field(
+        0.5, gt=0.0, lt=1.0, description="with point_range = 'edge': the level of the leading edge, of the maximum"
     )
     point_bearing_refine: bool = Field(
         False,

@@ -7,13 +7,21 @@ MSISpIC) work on points with their range and beam-width uncertainty. This module
 
 Returns (:func:`beam_returns`)
     Per ping (beam) of the filtered scan (its bins already thresholded above the ping's adaptive level by
-    :func:`~auvnav.sonar.filtering.filter_pings`), the local maxima along range, strongest first, at least
-    ``point_min_separation_m`` apart, at most ``points_per_beam`` of them; ``point_returns="first"`` keeps only
-    the nearest local maximum that reaches ``point_first_fraction`` of the beam's strongest (the first strong
-    return: the surface that hides what lies behind it).
+    :func:`~auvnav.sonar.filtering.filter_pings`): by default (``point_returns="first"``) only the nearest local
+    maximum that reaches ``point_first_fraction`` of the beam's strongest (the first strong return: the surface
+    that hides what lies behind it); ``"maxima"``: the local maxima along range, strongest first, at least
+    ``point_min_separation_m`` apart, at most ``points_per_beam`` of them (for isolated scatterers, each its own
+    echo). On extended surfaces the further maxima are mostly the same echo again: a wall seen across a 40 deg
+    vertical beam returns over a range spread (``rho / cos`` of the elevation), saturates an 8-bit head over
+    several bins and has a surface-bounce ghost behind it; those points lie 0.1-0.5 m behind the wall, by an
+    amount that changes with range, so they move with the head and pull the motion towards zero (planted truth on
+    the simulator's echo model: ``tests/test_sonar_points.py::test_wall_returns_lie_on_the_wall``).
 Placement (:func:`scan_point_cloud`)
-    Each return at slant range ``r`` (refined within its bin by the parabola through the maximum and its two
-    neighbours) (projected on a flat floor with ``height``) and head angle ``phi`` is placed
+    Each return at slant range ``r`` (``point_range="edge"``, default: its leading edge, where the echo first
+    rises to ``point_edge_fraction`` of its maximum, linear between bins, the nearest part of the surface;
+    ``"peak"``: the maximum refined within its bin by the parabola through it and its two neighbours, which on a
+    saturated or spread echo lies behind the surface) (projected on a flat floor with ``height``) and head angle
+    ``phi`` is placed
     with the motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
     mid-time (:func:`~auvnav.sonar.scans.ping_transforms`): ``p = t_i + r u(psi_i + phi)``. Its covariance is the
     polar uncertainty turned Cartesian, ``R(psi_i + phi) diag(sigma_r^2, r^2 sigma_phi^2) R^T + sigma_p^2 I``:
@@ -198,6 +206,8 @@ def scan_point_cloud(
     hi = bb[ii, np.minimum(kk + 1, nb - 1)]
     den = lo - 2.0 * w + hi
     frac = np.where(den < 0, np.clip(0.5 * (lo - hi) / np.where(den < 0, den, -1.0), -0.5, 0.5), 0.0)
+    if cfg.point_range == "edge":
+        frac = _leading_edge(bb, ii, kk, cfg.point_edge_fraction) - kk
     r = p.range0[ii] + (kk + frac) * p.bin_size[ii]
     keep = np.ones(r.size, dtype=bool)
     if max_range is not None:
@@ -228,6 +238,34 @@ def scan_point_cloud(
     cov[:, 0, 0] += cfg.point_sigma_floor_m**2
     cov[:, 1, 1] += cfg.point_sigma_floor_m**2
     return ScanPoints(xy, cov, w, ii)
+
+
+def _leading_edge(
+    bins: NDArray[np.float64], ii: NDArray[np.int64], kk: NDArray[np.int64], fraction: float
+) -> NDArray[np.float64]:
+    """Fractional bin of each return's leading edge: from the maximum ``bins[i, k]`` towards the head while the
+    intensity keeps falling, the first crossing of ``fraction`` of the maximum (linear between the two bins); where
+    it stops falling above that level first (another echo in front), the bin where it stopped."""
+    lev = fraction * bins[ii, kk]
+    j = kk.copy()
+    active = j > 0
+    edge = kk.astype(np.float64)
+    while np.any(active):
+        a = np.flatnonzero(active)
+        cur, prev = bins[ii[a], j[a]], bins[ii[a], j[a] - 1]
+        below = prev < lev[a]
+        # crossing between j - 1 and j
+        cross = a[below]
+        c0, c1 = bins[ii[cross], j[cross] - 1], bins[ii[cross], j[cross]]
+        edge[cross] = j[cross] - 1 + (lev[cross] - c0) / np.maximum(c1 - c0, 1e-12)
+        stop = a[~below & (prev > cur)]
+        edge[stop] = j[stop]
+        go = a[~below & (prev <= cur)]
+        j[go] -= 1
+        edge[go] = j[go]
+        active[:] = False
+        active[go[j[go] > 0]] = True
+    return edge
 
 
 def _sub_beam_bearing(
