@@ -468,3 +468,20 @@ def test_wall_returns_lie_on_the_wall():
         meds = np.array([np.median(e) for e in err])
         behind = float(np.mean(np.concatenate(err) > 0.25))
         assert bool(np.all(np.abs(meds) < 0.15) and behind == 0.0) is ok, (kw, meds, behind)
+
+
+def test_slant_projection_only_when_asked():
+    """With a height, the points' slant ranges are projected on the floor only with point_slant_projection
+    (closed form sqrt(r^2 - h^2), returns nearer than the height dropped); by default they stay as measured."""
+    from auvnav.sonar.points import scan_point_cloud
+
+    b = np.zeros((10, 100), np.float32)
+    b[:, 30] = 100.0  # 3.0 m at 0.1 m bins
+    b[:, 10] = 100.0  # 1.0 m: nearer than the 1.5 m height
+    p = SonarPings(np.arange(10) * 0.1, np.radians(np.arange(10) * 1.8), b, None, 0.0, 0.1)
+    cfg = SonarConfig(point_returns="maxima", point_range="peak", smooth_sigma_m=0.0, background_pings=0)
+    (scan,) = build_scans(filter_pings(p, cfg)[0], cfg)
+    plain = np.sort(np.hypot(*scan_point_cloud(scan, cfg, height=1.5).xy.T))
+    assert np.allclose(np.unique(plain.round(6)), [1.0, 3.0])
+    proj = scan_point_cloud(scan, cfg.model_copy(update={"point_slant_projection": True}), height=1.5)
+    assert np.allclose(np.hypot(*proj.xy.T), math.sqrt(3.0**2 - 1.5**2))

@@ -251,6 +251,13 @@ class SonarConfig(BaseModel):
     point_edge_fraction: float = Field(
         0.5, gt=0.0, lt=1.0, description="with point_range = 'edge': the level of the leading edge, of the maximum"
     )
+    point_slant_projection: bool = Field(
+        False,
+        description="project the returns' slant ranges on a flat floor with the head's height when one is given "
+        "(the altimeter, slant_height_m); off: the first return of a wall or of a standing object comes from the "
+        "head's own depth, at its horizontal distance (simulated pool, DR + altimeter, seeds 0-1: 0.089 / 0.083 m "
+        "median error projected, 0.037 / 0.038 m not)",
+    )
     point_bearing_refine: bool = Field(
         False,
         description="place each return between beams at the vertex of the log-intensity parabola over its bin on the "

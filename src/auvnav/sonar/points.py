@@ -20,8 +20,8 @@ Placement (:func:`scan_point_cloud`)
     Each return at slant range ``r`` (``point_range="edge"``, default: its leading edge, where the echo first
     rises to ``point_edge_fraction`` of its maximum, linear between bins, the nearest part of the surface;
     ``"peak"``: the maximum refined within its bin by the parabola through it and its two neighbours, which on a
-    saturated or spread echo lies behind the surface) (projected on a flat floor with ``height``) and head angle
-    ``phi`` is placed
+    saturated or spread echo lies behind the surface) and head angle
+    ``phi`` is placed (with ``point_slant_projection`` the slant range projected on a flat floor with ``height``)
     with the motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
     mid-time (:func:`~auvnav.sonar.scans.ping_transforms`): ``p = t_i + r u(psi_i + phi)``. Its covariance is the
     polar uncertainty turned Cartesian, ``R(psi_i + phi) diag(sigma_r^2, r^2 sigma_phi^2) R^T + sigma_p^2 I``:
@@ -181,7 +181,8 @@ def scan_point_cloud(
     trajectory : Trajectory, optional
         Motion compensation: each ping placed with its own pose.
     height : float, optional
-        Head height over a flat floor: slant ranges projected, returns nearer than it dropped, m.
+        Head height over a flat floor, m: with ``point_slant_projection`` the slant ranges are projected on the
+        floor and returns nearer than it dropped; otherwise unused.
     max_range : float, optional
         Drop returns beyond this slant range, m.
 
@@ -190,6 +191,8 @@ def scan_point_cloud(
     ScanPoints
     """
     cfg = config or SonarConfig()
+    if not cfg.point_slant_projection:
+        height = None
     p = scan.pings
     nb = int(np.max(p.n_bins)) if len(p) else 0
     ii, kk, w = beam_returns(
