@@ -384,7 +384,6 @@ def test_fused_crop_and_binning_equal_the_separate_kernels():
     """_kernels.crop_bin (the crop to the common footprint with the Cartesian, polar-step and profile binnings in
     one pass) against mask_lookup, grid_bin and polar_bin run one after the other, bit for bit, with points on
     cell edges (ranges on the bin grid, bearing 0) among them."""
-    from auvnav.sonar._kernels import crop_bin, grid_bin, mask_lookup, polar_bin
     from auvnav.sonar.correlation import polar_coords
 
     rng = np.random.default_rng(11)
@@ -395,8 +394,16 @@ def test_fused_crop_and_binning_equal_the_separate_kernels():
     w = rng.uniform(0, 3, x.size)
     c, s, tx, ty = math.cos(0.4), math.sin(0.4), 0.7, -0.3
     phi, r = polar_coords(x, y)
-    fine = np.array([math.radians(0.9), 0.05, round(2 * math.pi / math.radians(0.9)), 110.0])
-    prof = np.array([math.radians(1.8), 0.1, round(2 * math.pi / math.radians(1.8)), 57.0])
+    step = math.radians(1.8)
+    fine = np.array([0.5 * step, 0.05, 400.0, 110.0])
+    # the profile's steps twice the polar step's (quotients shared by halving), or not
+    for prof in (np.array([step, 0.1, 200.0, 57.0]), np.array([math.radians(2.0), 0.12, 180.0, 48.0])):
+        _check_crop_bin(own, other, x, y, w, c, s, tx, ty, cell, n, phi, r, fine, prof)
+
+
+def _check_crop_bin(own, other, x, y, w, c, s, tx, ty, cell, n, phi, r, fine, prof):
+    from auvnav.sonar._kernels import crop_bin, grid_bin, mask_lookup, polar_bin
+
     none = np.zeros(0, np.bool_)
     for forward, nn in ((True, 0), (False, n)):
         keep, img, pf, pp = crop_bin(own, other, x, y, w, c, s, tx, ty, cell, forward, nn, phi, r, fine, prof)

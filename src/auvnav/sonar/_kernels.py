@@ -416,10 +416,12 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     summed on the ``(n, n)`` Cartesian grid as :func:`grid_bin` without rotation (none when ``n`` is 0); and, from
     the points' bearings ``phi`` and ranges ``rng``, the kept points on the polar grid ``fine`` and every point on
     the polar grid ``prof`` as :func:`polar_bin` (each ``(dphi, dr, n_phi, n_r)``; none when ``n_phi`` is 0). The
-    same cells and the same float64 sums in the points' order as those kernels one after the other (the bearing
-    row wrapped by compares instead of an integer division; a division by the cell is kept: a reciprocal's
-    product moves points lying exactly on a cell's edge, as the returns of a ping at bearing 0 or ranges on a bin
-    boundary do).
+    same cells and the same float64 sums in the points' order as those kernels one after the other. Faster by
+    sharing divisions where that is exact: ``x / cell`` serves the own footprint and the Cartesian grid when their
+    sides are equal, and the profile's bearing and range steps are twice the polar step's (``prof = 2 fine``), so
+    its quotients are half the polar step's (halving is exact); the bearing row wraps by compares instead of an
+    integer division. A division by a cell is not replaced by a reciprocal's product, which moves points lying
+    exactly on a cell's edge (the returns of a ping at bearing 0, ranges on a bin boundary).
     """
     m = own.shape[0]
     nm = mask.shape[0]
@@ -432,16 +434,29 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     acc = np.zeros(n * n)
     accf = np.zeros(f_nphi * f_nr)
     accp = np.zeros(p_nphi * p_nr)
+    # the profile's quotients as halves of the polar step's when its steps are twice that one's (exact)
+    half = f_nphi > 0 and p_nphi > 0 and p_dphi == 2.0 * f_dphi and p_dr == 2.0 * f_dr
+    share = m == n and n > 0
     for p in range(x.size):
-        if p_nphi > 0:
-            k = np.int64(np.rint(rng[p] / p_dr))
-            if k < p_nr:
-                i = _wrap_row(np.int64(np.rint(phi[p] / p_dphi)), p_nphi)
-                accp[i * p_nr + k] += w[p]
         px, py = x[p], y[p]
+        if f_nphi > 0 or p_nphi > 0:
+            if half:
+                ur, vr = phi[p] / f_dphi, rng[p] / f_dr
+                up, vp = 0.5 * ur, 0.5 * vr
+            else:
+                ur = phi[p] / f_dphi if f_nphi > 0 else 0.0
+                vr = rng[p] / f_dr if f_nphi > 0 else 0.0
+                up = phi[p] / p_dphi if p_nphi > 0 else 0.0
+                vp = rng[p] / p_dr if p_nphi > 0 else 0.0
+            if p_nphi > 0:
+                k = np.int64(np.rint(vp))
+                if k < p_nr:
+                    i = _wrap_row(np.int64(np.rint(up)), p_nphi)
+                    accp[i * p_nr + k] += w[p]
+        xc, yc = px / cell, py / cell
         if m:
-            i = int(np.rint(px / cell + co))
-            j = int(np.rint(py / cell + co))
+            i = int(np.rint(xc + co))
+            j = int(np.rint(yc + co))
             if not (0 <= i < m and 0 <= j < m and own[i, j]):
                 continue
         if forward:
@@ -456,14 +471,18 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
             continue
         keep[p] = True
         if n > 0:
-            i = int(np.rint(px / cell + cn))
-            j = int(np.rint(py / cell + cn))
+            if share:
+                i = int(np.rint(xc + co))
+                j = int(np.rint(yc + co))
+            else:
+                i = int(np.rint(xc + cn))
+                j = int(np.rint(yc + cn))
             if 0 <= i < n and 0 <= j < n:
                 acc[i * n + j] += w[p]
         if f_nphi > 0:
-            k = np.int64(np.rint(rng[p] / f_dr))
+            k = np.int64(np.rint(vr))
             if k < f_nr:
-                i = _wrap_row(np.int64(np.rint(phi[p] / f_dphi)), f_nphi)
+                i = _wrap_row(np.int64(np.rint(ur)), f_nphi)
                 accf[i * f_nr + k] += w[p]
     img = acc.reshape(n, n).astype(np.float32)
     return keep, img, accf.reshape(f_nphi, f_nr).astype(np.float32), accp.reshape(p_nphi, p_nr).astype(np.float32)
