@@ -303,6 +303,7 @@ def bench_points(repeat: int) -> None:
     ca, cb = pair.cloud_a, pair.cloud_b
     pm, pm_wide = PointMatcher(cfg), PointMatcher(wide)
     cm, cm_wide = CorrelationMatcher(cfg), CorrelationMatcher(wide)
+    cm_full = CorrelationMatcher(cfg.model_copy(update={"correlation_decimation": 1}))  # one full correlation
     pts3 = []
     try:
         import open3d as o3d
@@ -364,6 +365,7 @@ def bench_points(repeat: int) -> None:
         cases.append(("Open3D registration_icp point-to-point", o3d_icp, "o3d"))
     cases += [
         ("correlation on the prepared pair (prior)", lambda: fresh(cm.match, pair_p), "match"),
+        ("  the same, full-resolution correlations (decimation 1)", lambda: fresh(cm_full.match, pair_p), "match"),
         (
             "correlation, scan pair incl. image formation",
             lambda: make_matcher(cfg).match_scans(a, b, trajectory=prior_traj),

@@ -1,7 +1,9 @@
 """Compiled sonar kernels (numba, ``cache=True``): the probabilistic ICP's inner step and neighbour search
 (:func:`auvnav.sonar.points.pic_register`), the spreading and placing of a scan's returns, their Cartesian and
 polar binning and the footprint mask lookup (:mod:`auvnav.sonar.scans`, :mod:`auvnav.sonar.correlation`; each the
-same arithmetic in the same order as the numpy form it replaced, bit for bit).
+same arithmetic in the same order as the numpy form it replaced, bit for bit), the crop to the common footprint
+fused with those binnings (:func:`crop_bin`, bit for bit the separate kernels), and the direct sums of eq. 6 over
+a small window of shifts for the coarse-to-fine peak (:func:`shift_window`).
 
 pIC: one iteration's work per point of the moving cloud, in one pass without temporaries: the moved point and its
 combined covariance, the Mahalanobis distance to each k-d tree candidate, the best candidate inside the gate, and
@@ -340,59 +342,6 @@ def shift_window(a, b, s0, s1, r, circ0):  # pragma: no cover - compiled
                     row += ra[j] * rb[j]
                 out[di, dj] += row
     return out
-
-
-@njit(cache=True)
-def fill_wedges(xs, ys, n, cell):  # pragma: no cover - compiled
-    """The union of convex polygons (one per row of ``xs``, ``ys``: corners in m, in order) on the ``(n, n)``
-    head-centred grid, by cell centres: cell ``(i, j)`` (centre ``x = (i - c) cell``, ``y = (j - c) cell``,
-    ``c = (n - 1) / 2``) is set when its centre lies inside or on the border of some polygon. Per polygon and grid
-    row, the span of columns inside every edge's half-plane is filled (a scanline fill; degenerate polygons
-    fill nothing; an edge along a row bounds nothing: the rows between the others' ends lie on its side)."""
-    mask = np.zeros((n, n), np.bool_)
-    cc = (n - 1) / 2.0
-    k = xs.shape[1]
-    u = np.empty(k)
-    v = np.empty(k)
-    lo_u, lo_v, lo_s = np.empty(k), np.empty(k), np.empty(k)
-    hi_u, hi_v, hi_s = np.empty(k), np.empty(k), np.empty(k)
-    for p in range(xs.shape[0]):
-        area = 0.0
-        for q in range(k):
-            u[q] = xs[p, q] / cell + cc
-            v[q] = ys[p, q] / cell + cc
-        for q in range(k):
-            r = (q + 1) % k
-            area += u[q] * v[r] - u[r] * v[q]
-        if area == 0.0:
-            continue
-        sgn = 1.0 if area > 0 else -1.0
-        # per edge: the column where the row crosses it, col = v0 + (row - u0) * slope, and which side is inside
-        nlo = nhi = 0
-        for q in range(k):
-            r = (q + 1) % k
-            du, dv = (u[r] - u[q]) * sgn, (v[r] - v[q]) * sgn
-            if du > 0:
-                lo_u[nlo], lo_v[nlo], lo_s[nlo] = u[q], v[q], dv / du
-                nlo += 1
-            elif du < 0:
-                hi_u[nhi], hi_v[nhi], hi_s[nhi] = u[q], v[q], dv / du
-                nhi += 1
-        i0 = max(0, int(math.ceil(u.min())))
-        i1 = min(n - 1, int(math.floor(u.max())))
-        for i in range(i0, i1 + 1):
-            lo, hi = -np.inf, np.inf
-            for q in range(nlo):
-                lo = max(lo, lo_v[q] + (i - lo_u[q]) * lo_s[q])
-            for q in range(nhi):
-                hi = min(hi, hi_v[q] + (i - hi_u[q]) * hi_s[q])
-            if hi < lo:
-                continue
-            j0 = max(0, int(math.ceil(lo)))
-            j1 = min(n - 1, int(math.floor(hi)))
-            for j in range(j0, j1 + 1):
-                mask[i, j] = True
-    return mask
 
 
 @njit(cache=True)
