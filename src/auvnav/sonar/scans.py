@@ -672,8 +672,9 @@ def fill_footprint(
     shift = 4  # sub-cell precision of the polygon vertices (cv2 fixed point, 1/16 cell)
     pts = np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)
     mask = np.zeros((n, n), dtype=np.uint8)
+    fill = cv2.fillConvexPoly
     for wedge in np.round(pts).astype(np.int32):
-        cv2.fillConvexPoly(mask, wedge, 1, lineType=cv2.LINE_8, shift=shift)
+        fill(mask, wedge, 1, cv2.LINE_8, shift)  # positional: the keyword parsing cost a tenth of the fill
     return mask.view(bool)  # the filled cells hold 1, the others 0: a valid bool array, without a copy
 
 
