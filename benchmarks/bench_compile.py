@@ -9,6 +9,8 @@ load + run) and of a second identical call in the same process (the run alone).
 
     python benchmarks/bench_compile.py --kernels [--against OTHER/src] [--rounds 2]
 
+    python benchmarks/bench_compile.py --results FILE.npz
+
 ``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
 ``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`) and the camera
 kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs),
@@ -19,6 +21,11 @@ compiled function, from numba's event API (``numba.core.event``); then the fusio
 ``--against`` names the ``src`` folder of another checkout (e.g. ``git archive COMMIT src | tar -x -C /tmp/old``):
 its compile is measured in turn with ours, alternating for ``--rounds`` rounds, so that both see the same load; the
 CPU ratio is printed.
+
+``--results`` is the check that a change of the kernels' arithmetic keeps the results: it filters and smooths
+three simulated 60 s missions (USBL fixes, two relative-motion sources; once with every optional state on) and
+saves every array of the results (108) to the file when it does not exist, else prints the largest difference
+from the saved arrays, relative to each array's largest absolute value. Run it with the other tree first.
 """
 
 from __future__ import annotations
@@ -177,6 +184,88 @@ def _print_kernels(label: str, res: dict[str, dict]) -> None:
         )
 
 
+def _mission_arrays() -> dict:
+    """Every array of three filtered and smoothed 60 s missions (see ``--results``)."""
+    import numpy as np
+
+    from auvnav.fusion.config import FusionConfig
+    from auvnav.fusion.filter import run_filter
+    from auvnav.sim import make_sim_config, simulate
+    from auvnav.types import RelativeMotions
+
+    sim = {
+        "camera": {"enabled": False},
+        "sonar": {"enabled": False},
+        "usbl": {"enabled": True},
+        "pool": {"texture_res_m": 0.2, "height_res_m": 1.0},
+    }
+    b = simulate(make_sim_config(sim, duration_s=60.0), seed=3).bundle
+    tr = b.truth
+    rng = np.random.default_rng(1)
+    yaw = tr.att.as_euler("ZYX")[:, 0]
+
+    def rel(k, source):
+        i0, i1 = k[:-1], k[1:]
+        d = tr.pos_n[i1] - tr.pos_n[i0]
+        c, s = np.cos(yaw[i0]), np.sin(yaw[i0])
+        dyaw = (yaw[i1] - yaw[i0] + np.pi) % (2 * np.pi) - np.pi
+        delta = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], dyaw], 1)
+        delta += rng.normal(0.0, [0.05, 0.05, 0.01], delta.shape)
+        cov = np.tile(np.diag([0.05**2, 0.05**2, 0.01**2]), (len(i0), 1, 1))
+        return RelativeMotions(t0=tr.t[i0], t1=tr.t[i1], delta=delta, cov=cov, source=source)
+
+    k = np.arange(0, len(tr), max(1, len(tr) // 40))
+    rels = [rel(k, "camera"), rel(k[::3], "sonar")]
+    every = FusionConfig(
+        estimate_dvl_scale=True,
+        estimate_dvl_misalignment=True,
+        estimate_heading_offset=True,
+        estimate_depth_bias=True,
+        estimate_compass_deviation=True,
+        estimate_gyro_scale=True,
+        estimate_relative_scale=True,
+    )
+    out = {}
+    for tag, cfg, rr in (("a", None, rels), ("b", every, rels), ("c", None, [])):
+        r = run_filter(b, cfg, relative=rr, smooth=True, name=tag)
+        for which in ("trajectory", "smoothed"):
+            t = getattr(r, which)
+            for f in ("t", "pos_n", "vel_n", "pos_cov_n", "vel_cov_n", "att_cov"):
+                if getattr(t, f) is not None:
+                    out[f"{tag}.{which}.{f}"] = np.asarray(getattr(t, f))
+            out[f"{tag}.{which}.att"] = t.att.as_matrix()
+        for group in ("nis", "nis_t", "options", "rejected_t"):
+            for key, a in getattr(r, group).items():
+                out[f"{tag}.{group}.{key}"] = np.asarray(a, dtype=float)
+        out[f"{tag}.ba"], out[f"{tag}.bg"] = r.accel_bias_b, r.gyro_bias_b
+        out[f"{tag}.accepted"] = np.array([r.accepted[s] for s in sorted(r.accepted)], dtype=float)
+    return out
+
+
+def _results(path: str) -> None:
+    import numpy as np
+
+    out = _mission_arrays()
+    if not os.path.exists(path):
+        np.savez(path, **out)
+        print(f"{len(out)} arrays saved to {path}")
+        return
+    ref = np.load(path)
+    if set(ref.files) != set(out):
+        raise SystemExit(f"different arrays: {sorted(set(ref.files) ^ set(out))}")
+    worst, where = 0.0, ""
+    for key in ref.files:
+        a, b = ref[key], out[key]
+        fa, fb = np.isfinite(a), np.isfinite(b)
+        if a.shape != b.shape or not (fa == fb).all():
+            raise SystemExit(f"{key}: shape or non-finite entries differ")
+        if fa.any():
+            d = np.abs(a[fa] - b[fa]).max() / max(np.abs(a[fa]).max(), 1e-300)
+            if d > worst:
+                worst, where = d, key
+    print(f"{len(out)} arrays; largest difference {worst:.3g} of the array's largest absolute value ({where})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
@@ -191,7 +280,11 @@ def main() -> None:
     )
     ap.add_argument("--against", metavar="SRC", help="with --kernels: also measure this other checkout's src folder")
     ap.add_argument("--rounds", type=int, default=1, help="with --against: alternating rounds")
+    ap.add_argument("--results", metavar="FILE", help="instead: save (or compare with) the results of three missions")
     a = ap.parse_args()
+    if a.results:
+        _results(a.results)
+        return
     if a.kernels:
         if a.against is None:
             _print_kernels("", _kernels(None, split=True))
