@@ -405,7 +405,7 @@ def _check_crop_bin(own, other, x, y, w, c, s, tx, ty, cell, n, phi, r, fine, pr
     from auvnav.sonar._kernels import crop_bin, grid_bin, mask_lookup, polar_bin
 
     none = np.zeros(0, np.bool_)
-    for forward, nn in ((True, 0), (False, n)):
+    for forward, nn in ((True, 0), (False, n), (False, n - 10)):  # n - 10: its own grid, not the footprint's
         keep, img, pf, pp = crop_bin(own, other, x, y, w, c, s, tx, ty, cell, forward, nn, phi, r, fine, prof)
         want = mask_lookup(own, other, x, y, c, s, tx, ty, cell, forward)
         np.testing.assert_array_equal(keep, want)

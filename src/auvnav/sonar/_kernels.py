@@ -357,6 +357,9 @@ def _wrap_row(i, n):  # pragma: no cover - compiled
     return i + n if i < 0 else i
 
 
+_BLOCK = 256  # points per block of crop_bin's vectorised index pass (its scratch stays in the L1 cache)
+
+
 @njit(cache=True)
 def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine, prof):  # pragma: no cover
     """The crop to the common footprint and the binnings of one scan's returns, in one pass.
@@ -369,7 +372,9 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     sharing divisions where that is exact: ``x / cell`` serves the own footprint and the Cartesian grid when their
     sides are equal, and the profile's bearing and range steps are twice the polar step's (``prof = 2 fine``), so
     its quotients are half the polar step's (halving is exact); the bearing row wraps by compares instead of an
-    integer division. A division by a cell is not replaced by a reciprocal's product, which moves points lying
+    integer division. The points go in blocks of :data:`_BLOCK`: first every cell index of the block in loops
+    without branches (they vectorise; IEEE division and ``rint`` give the same bits in a SIMD lane), then the tests
+    and sums point by point. A division by a cell is not replaced by a reciprocal's product, which moves points lying
     exactly on a cell's edge (the returns of a ping at bearing 0, ranges on a bin boundary).
     """
     m = own.shape[0]
@@ -379,59 +384,90 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     cn = (n - 1) / 2.0
     f_dphi, f_dr, f_nphi, f_nr = fine[0], fine[1], np.int64(fine[2]), np.int64(fine[3])
     p_dphi, p_dr, p_nphi, p_nr = prof[0], prof[1], np.int64(prof[2]), np.int64(prof[3])
-    keep = np.zeros(x.size, np.bool_)
+    npt = x.size
+    keep = np.zeros(npt, np.bool_)
     acc = np.zeros(n * n)
     accf = np.zeros(f_nphi * f_nr)
     accp = np.zeros(p_nphi * p_nr)
-    # the profile's quotients as halves of the polar step's when its steps are twice that one's (exact)
     half = f_nphi > 0 and p_nphi > 0 and p_dphi == 2.0 * f_dphi and p_dr == 2.0 * f_dr
     share = m == n and n > 0
-    for p in range(x.size):
-        px, py = x[p], y[p]
-        if f_nphi > 0 or p_nphi > 0:
+    polar = f_nphi > 0 or p_nphi > 0
+    # per block: the cells of every test, in loops without branches (they vectorise: IEEE division and rint
+    # give the same bits in SIMD lanes), then the scatter
+    io = np.empty(_BLOCK, np.int64)
+    jo = np.empty(_BLOCK, np.int64)
+    im = np.empty(_BLOCK, np.int64)
+    jm = np.empty(_BLOCK, np.int64)
+    ic = np.empty(_BLOCK, np.int64)
+    jc = np.empty(_BLOCK, np.int64)
+    rf = np.empty(_BLOCK, np.int64)
+    kf = np.empty(_BLOCK, np.int64)
+    rp = np.empty(_BLOCK, np.int64)
+    kp = np.empty(_BLOCK, np.int64)
+    for b0 in range(0, npt, _BLOCK):
+        nb = min(_BLOCK, npt - b0)
+        if polar:
             if half:
-                ur, vr = phi[p] / f_dphi, rng[p] / f_dr
-                up, vp = 0.5 * ur, 0.5 * vr
+                for q in range(nb):
+                    ur = phi[b0 + q] / f_dphi
+                    vr = rng[b0 + q] / f_dr
+                    rf[q] = np.int64(np.rint(ur))
+                    kf[q] = np.int64(np.rint(vr))
+                    rp[q] = np.int64(np.rint(0.5 * ur))
+                    kp[q] = np.int64(np.rint(0.5 * vr))
             else:
-                ur = phi[p] / f_dphi if f_nphi > 0 else 0.0
-                vr = rng[p] / f_dr if f_nphi > 0 else 0.0
-                up = phi[p] / p_dphi if p_nphi > 0 else 0.0
-                vp = rng[p] / p_dr if p_nphi > 0 else 0.0
-            if p_nphi > 0:
-                k = np.int64(np.rint(vp))
-                if k < p_nr:
-                    i = _wrap_row(np.int64(np.rint(up)), p_nphi)
-                    accp[i * p_nr + k] += w[p]
-        xc, yc = px / cell, py / cell
-        if m:
-            i = int(np.rint(xc + co))
-            j = int(np.rint(yc + co))
-            if not (0 <= i < m and 0 <= j < m and own[i, j]):
-                continue
+                if f_nphi > 0:
+                    for q in range(nb):
+                        rf[q] = np.int64(np.rint(phi[b0 + q] / f_dphi))
+                        kf[q] = np.int64(np.rint(rng[b0 + q] / f_dr))
+                if p_nphi > 0:
+                    for q in range(nb):
+                        rp[q] = np.int64(np.rint(phi[b0 + q] / p_dphi))
+                        kp[q] = np.int64(np.rint(rng[b0 + q] / p_dr))
+        for q in range(nb):
+            px, py = x[b0 + q], y[b0 + q]
+            xc, yc = px / cell, py / cell
+            io[q] = np.int64(np.rint(xc + co))
+            jo[q] = np.int64(np.rint(yc + co))
+            ic[q] = np.int64(np.rint(xc + cn))
+            jc[q] = np.int64(np.rint(yc + cn))
         if forward:
-            qx = c * px - s * py + tx
-            qy = s * px + c * py + ty
+            for q in range(nb):
+                px, py = x[b0 + q], y[b0 + q]
+                qx = c * px - s * py + tx
+                qy = s * px + c * py + ty
+                im[q] = np.int64(np.rint(qx / cell + cm))
+                jm[q] = np.int64(np.rint(qy / cell + cm))
         else:
-            qx = c * (px - tx) + s * (py - ty)
-            qy = -s * (px - tx) + c * (py - ty)
-        i = int(np.rint(qx / cell + cm))
-        j = int(np.rint(qy / cell + cm))
-        if not (0 <= i < nm and 0 <= j < nm and mask[i, j]):
-            continue
-        keep[p] = True
-        if n > 0:
-            if share:
-                i = int(np.rint(xc + co))
-                j = int(np.rint(yc + co))
-            else:
-                i = int(np.rint(xc + cn))
-                j = int(np.rint(yc + cn))
-            if 0 <= i < n and 0 <= j < n:
-                acc[i * n + j] += w[p]
-        if f_nphi > 0:
-            k = np.int64(np.rint(vr))
-            if k < f_nr:
-                i = _wrap_row(np.int64(np.rint(ur)), f_nphi)
-                accf[i * f_nr + k] += w[p]
+            for q in range(nb):
+                px, py = x[b0 + q], y[b0 + q]
+                qx = c * (px - tx) + s * (py - ty)
+                qy = -s * (px - tx) + c * (py - ty)
+                im[q] = np.int64(np.rint(qx / cell + cm))
+                jm[q] = np.int64(np.rint(qy / cell + cm))
+        for q in range(nb):
+            p = b0 + q
+            if p_nphi > 0:
+                k = kp[q]
+                if k < p_nr:
+                    i = _wrap_row(rp[q], p_nphi)
+                    accp[i * p_nr + k] += w[p]
+            if m:
+                i, j = io[q], jo[q]
+                if not (0 <= i < m and 0 <= j < m and own[i, j]):
+                    continue
+            i, j = im[q], jm[q]
+            if not (0 <= i < nm and 0 <= j < nm and mask[i, j]):
+                continue
+            keep[p] = True
+            if n > 0:
+                i, j = (io[q], jo[q]) if share else (ic[q], jc[q])
+                if 0 <= i < n and 0 <= j < n:
+                    acc[i * n + j] += w[p]
+            if f_nphi > 0:
+                k = kf[q]
+                if k < f_nr:
+                    i = _wrap_row(rf[q], f_nphi)
+                    accf[i * f_nr + k] += w[p]
     img = acc.reshape(n, n).astype(np.float32)
     return keep, img, accf.reshape(f_nphi, f_nr).astype(np.float32), accp.reshape(p_nphi, p_nr).astype(np.float32)
