@@ -294,3 +294,26 @@ def test_footprint_of_overlapping_wedges_is_their_union():
     filled, empty = _planted_union(xs, ys, n, cell, margin=cell)
     assert m[filled].all(), f"{int((filled & ~m).sum())} cells inside a wedge left empty"
     assert not m[empty].any()
+
+
+def test_grid_bin_equals_numpy_bincount_bit_for_bit():
+    """_kernels.grid_bin (blocked: the cells vectorised, then the sums) against the numpy form it replaced, with
+    points on cell edges, off the grid and more than one block, rotated and not."""
+    from auvnav.sonar._kernels import grid_bin
+
+    rng = np.random.default_rng(5)
+    x = np.r_[rng.uniform(-6, 6, 3000), 0.05 * np.arange(150)]
+    y = np.r_[rng.uniform(-6, 6, 3000), np.zeros(150)]
+    w = rng.uniform(0, 2, x.size)
+    cell = 0.1
+    for th, n in ((0.0, 96), (0.37, 96), (-2.0, 95)):
+        c, s = math.cos(th), math.sin(th)
+        xr, yr = (c * x - s * y, s * x + c * y) if th else (x, y)
+        cc = (n - 1) / 2.0
+        i = np.rint(xr / cell + cc).astype(np.int64)
+        j = np.rint(yr / cell + cc).astype(np.int64)
+        ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+        want = np.bincount(i[ok] * n + j[ok], weights=w[ok], minlength=n * n).reshape(n, n).astype(np.float32)
+        got = grid_bin(x, y, w, c, s, bool(th), n, cell)
+        assert 0 < ok.sum() < x.size
+        np.testing.assert_array_equal(got, want)

@@ -236,20 +236,37 @@ def place_points(xs, ys, ping, tx, ty, c, s):  # pragma: no cover - compiled
     return ox, oy
 
 
+_BLOCK = 256  # points per block of the binning kernels' vectorised index passes (their scratch stays in L1)
+
+
 @njit(cache=True)
 def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
     """Weighted points, first rotated by ``R(c, s)`` when ``rotate``, summed on the ``(n, n)`` head-centred grid
-    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; float64 sums, as ``np.bincount``)."""
+    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; float64 sums, as ``np.bincount``).
+
+    In blocks of :data:`_BLOCK` points: their cells first, in a loop without branches (it vectorises, with the
+    same bits per lane), then the sums in the points' order."""
     acc = np.zeros(n * n)
     cc = (n - 1) / 2.0
-    for p in range(xs.size):
-        x, y = xs[p], ys[p]
+    ib = np.empty(_BLOCK, np.int64)
+    jb = np.empty(_BLOCK, np.int64)
+    npt = xs.size
+    for b0 in range(0, npt, _BLOCK):
+        nb = min(_BLOCK, npt - b0)
         if rotate:
-            x, y = c * xs[p] - s * ys[p], s * xs[p] + c * ys[p]
-        i = int(np.rint(x / cell + cc))
-        j = int(np.rint(y / cell + cc))
-        if 0 <= i < n and 0 <= j < n:
-            acc[i * n + j] += w[p]
+            for q in range(nb):
+                x0, y0 = xs[b0 + q], ys[b0 + q]
+                x, y = c * x0 - s * y0, s * x0 + c * y0
+                ib[q] = np.int64(np.rint(x / cell + cc))
+                jb[q] = np.int64(np.rint(y / cell + cc))
+        else:
+            for q in range(nb):
+                ib[q] = np.int64(np.rint(xs[b0 + q] / cell + cc))
+                jb[q] = np.int64(np.rint(ys[b0 + q] / cell + cc))
+        for q in range(nb):
+            i, j = ib[q], jb[q]
+            if 0 <= i < n and 0 <= j < n:
+                acc[i * n + j] += w[b0 + q]
     return acc.reshape(n, n).astype(np.float32)
 
 
@@ -355,9 +372,6 @@ def _wrap_row(i, n):  # pragma: no cover - compiled
         return i - n
     i %= n
     return i + n if i < 0 else i
-
-
-_BLOCK = 256  # points per block of crop_bin's vectorised index pass (its scratch stays in the L1 cache)
 
 
 @njit(cache=True)
