@@ -297,9 +297,10 @@ def test_footprint_of_overlapping_wedges_is_their_union():
 
 
 def test_grid_bin_equals_numpy_bincount_bit_for_bit():
-    """_kernels.grid_bin (blocked: the cells vectorised, then the sums) against the numpy form it replaced, with
-    points on cell edges, off the grid and more than one block, rotated and not."""
-    from auvnav.sonar._kernels import grid_bin
+    """_kernels.grid_bin (blocked: the cells vectorised, then the sums) against the numpy form it replaced, and
+    grid_bin_kept against it on the kept points, with points on cell edges, off the grid and more than one block,
+    rotated and not."""
+    from auvnav.sonar._kernels import grid_bin, grid_bin_kept
 
     rng = np.random.default_rng(5)
     x = np.r_[rng.uniform(-6, 6, 3000), 0.05 * np.arange(150)]
@@ -317,3 +318,8 @@ def test_grid_bin_equals_numpy_bincount_bit_for_bit():
         got = grid_bin(x, y, w, c, s, bool(th), n, cell)
         assert 0 < ok.sum() < x.size
         np.testing.assert_array_equal(got, want)
+        keep = rng.random(x.size) > 0.3
+        np.testing.assert_array_equal(
+            grid_bin_kept(x, y, w, keep, c, s, bool(th), n, cell),
+            grid_bin(x[keep], y[keep], w[keep], c, s, bool(th), n, cell),
+        )

@@ -236,18 +236,27 @@ def place_points(xs, ys, ping, tx, ty, c, s):  # pragma: no cover - compiled
     return ox, oy
 
 
+_ALL = np.zeros(0, np.bool_)  # a kernel's ``keep`` that marks every point
 _BLOCK = 256  # points per block of the binning kernels' vectorised index passes (their scratch stays in L1)
 
 
 @njit(cache=True)
 def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
     """Weighted points, first rotated by ``R(c, s)`` when ``rotate``, summed on the ``(n, n)`` head-centred grid
-    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; float64 sums, as ``np.bincount``).
+    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; float64 sums, as ``np.bincount``)."""
+    return grid_bin_kept(xs, ys, w, _ALL, c, s, rotate, n, cell)
+
+
+@njit(cache=True)
+def grid_bin_kept(xs, ys, w, keep, c, s, rotate, n, cell):  # pragma: no cover - compiled
+    """:func:`grid_bin` of the points ``keep`` marks (every point when it is empty): the same image as binning
+    ``xs[keep], ys[keep], w[keep]``, without forming them.
 
     In blocks of :data:`_BLOCK` points: their cells first, in a loop without branches (it vectorises, with the
     same bits per lane), then the sums in the points' order."""
     acc = np.zeros(n * n)
     cc = (n - 1) / 2.0
+    some = keep.size > 0
     ib = np.empty(_BLOCK, np.int64)
     jb = np.empty(_BLOCK, np.int64)
     npt = xs.size
@@ -264,6 +273,8 @@ def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
                 ib[q] = np.int64(np.rint(xs[b0 + q] / cell + cc))
                 jb[q] = np.int64(np.rint(ys[b0 + q] / cell + cc))
         for q in range(nb):
+            if some and not keep[b0 + q]:
+                continue
             i, j = ib[q], jb[q]
             if 0 <= i < n and 0 <= j < n:
                 acc[i * n + j] += w[b0 + q]

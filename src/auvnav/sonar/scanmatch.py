@@ -438,13 +438,34 @@ class _Correlator:
         self.rot_step = math.radians(cfg.rotation_step_deg) if cfg.rotation_step_deg else 0.5 * a.bearing_step
         self.max_rot = math.radians(cfg.max_rotation_deg)
         self.blur, self.blur2 = cfg.blur_cells, max(cfg.blur_cells * 0.5, 0.0)
-        self.pts_a, self.pts_b = pair.pts_a, pair.pts_b
+        self._pts: list = [pair.pts_a, pair.pts_b]  # formed from the crop only when asked for (pts_a, pts_b)
         self.keep_a = self.keep_b = None  # the crop of pair.pts_a / pts_b (crop_common)
         self.polar_images: tuple | None = None  # the polar step's unblurred images of the crop (crop_common)
         # a's image; without ``image`` (the crop to the common footprint rasterises its own) only once needed
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
         self.fine_scores: dict[tuple, float] = {}  # (rotation, spectrum, centre) -> translation peak (_fine_search)
+
+    @property
+    def pts_a(self) -> tuple:
+        """``a``'s returns ``(x, y, w)``, only those the crop kept (formed on first use)."""
+        if self._pts[0] is None:
+            self._pts[0] = tuple(v[self.keep_a] for v in self.pair.pts_a)
+        return self._pts[0]
+
+    @property
+    def pts_b(self) -> tuple:
+        """``b``'s returns ``(x, y, w)``, only those the crop kept (formed on first use)."""
+        if self._pts[1] is None:
+            self._pts[1] = tuple(v[self.keep_b] for v in self.pair.pts_b)
+        return self._pts[1]
+
+    def image_b(self, nn: int, cc: float, theta: float, blur: float) -> NDArray[np.float32]:
+        """``b``'s kept returns rotated by ``theta`` on the ``(nn, nn)`` grid of cell ``cc``, blurred (the crop's
+        returns binned where it marks them, without forming them)."""
+        if self.keep_b is not None and self._pts[1] is None:
+            return rasterize(*self.pair.pts_b, n=nn, cell=cc, rotation=theta, blur_cells=blur, keep=self.keep_b)
+        return rasterize(*self.pts_b, n=nn, cell=cc, rotation=theta, blur_cells=blur)
 
     def has_content(self) -> bool:
         """``a``'s image is not empty (when it is not formed yet: some return of nonzero intensity lands on the
@@ -465,7 +486,7 @@ class _Correlator:
         return {"mask_a": self._fp_a[cc], "mask_b": mb, "mask_factor": f}
 
     def score_at(self, img_ref, fa, theta, nn, cc, mm, center):
-        img_b = rasterize(*self.pts_b, n=nn, cell=cc, rotation=theta, blur_cells=self.blur)
+        img_b = self.image_b(nn, cc, theta, self.blur)
         y = correlate(
             img_ref,
             img_b,
@@ -532,8 +553,7 @@ class _Correlator:
         self.keep_a, self.keep_b = keep_a, keep_b
         if polar:
             self.polar_images = (fa, fb)
-        self.pts_a = (xa[keep_a], ya[keep_a], wa[keep_a])
-        self.pts_b = (xb[keep_b], yb[keep_b], wb[keep_b])
+        self._pts = [None, None]  # the kept returns, formed when first asked for (pts_a, pts_b; image_b bins b's)
         self.img_a = blur_grid(img_a, self.blur)
         return ""
 
@@ -847,7 +867,7 @@ class CorrelationMatcher:
             # coarse to fine: the whole window decimated, the peak by direct full-resolution sums. Only about a
             # trajectory's motion, whose gates bound the match: the decimated window's peak-to-sidelobe ratio is
             # not the full window's on speckled real scans (a Ping360 pair without a prior: 15.8 against 4.93)
-            img_b = rasterize(*c.pts_b, n=n, cell=cell, rotation=theta, blur_cells=c.blur)
+            img_b = c.image_b(n, cell, theta, c.blur)
             est, _ = correlate_peak(
                 img_a,
                 img_b,

@@ -29,8 +29,10 @@ from scipy.ndimage import gaussian_filter1d
 from ..errors import DataError
 from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
 from ..types import SonarPings, SonarSpec, Trajectory
-from ._kernels import grid_bin, mask_lookup, place_points, spread_returns
+from ._kernels import grid_bin_kept, mask_lookup, place_points, spread_returns
 from .config import SonarConfig
+
+_EVERY = np.zeros(0, np.bool_)  # grid_bin_kept's "every point"
 
 __all__ = [
     "Scan",
@@ -530,6 +532,7 @@ def rasterize(
     cell: float,
     rotation: float = 0.0,
     blur_cells: float = 0.0,
+    keep: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float32]:
     """Accumulate weighted points (from :func:`scan_points`) into the ``(n, n)`` head-centred grid.
 
@@ -547,16 +550,19 @@ def rasterize(
         Rotate the points by this angle about +z first, rad.
     blur_cells : float
         Gaussian blur, cells (0: none).
+    keep : ndarray of bool, shape (P,), optional
+        Only the points it marks (the same image as of ``xs[keep], ys[keep], w[keep]``, without forming them).
 
     Returns
     -------
     ndarray, shape (n, n), float32
     """
     cont = np.ascontiguousarray
-    img = grid_bin(
+    img = grid_bin_kept(
         cont(xs, np.float64),
         cont(ys, np.float64),
         cont(w, np.float64),
+        _EVERY if keep is None else cont(keep, np.bool_),
         math.cos(rotation),
         math.sin(rotation),
         bool(rotation),
