@@ -570,6 +570,10 @@ def bench_real(max_scans: int) -> None:
                     chi.append(cycle_chi2(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
             _closure_row(name if not tag else f"  same{tag}", len(scans), m, chi)
             if not tag:
+                m_corr = m
+            elif cfg.matcher == "points":
+                _agreement_row(f"  same{tag}, against the correlation", m, m_corr)
+            if not tag:
                 # the same consecutive pairs; each k -> k+2 registered about the chain m01 o m12 (its composed
                 # covariance as the prior's spread, no gate, no motion compensation): the cycle check a consumer
                 # of the odometry would run
@@ -581,6 +585,22 @@ def bench_real(max_scans: int) -> None:
                 _closure_row("  same, k->k+2 about the chain", len(scans), m, chi_c)
             if scans:
                 _self_compensated_row(f"  same{tag}, self-compensated", pings, sid, scans, cfg)
+
+
+def _agreement_row(label, m, m_ref) -> None:
+    """Where a pair is accepted by both ``m`` and the reference ``m_ref`` (the correlation, which closes 7 of 8
+    cycles on the second Micron bag): how many, and the median and largest difference of their translations and
+    the median difference of their rotations. A pair count alone does not say whether the pairs are right."""
+    both = [(x, y) for x, y in zip(m, m_ref, strict=True) if x and y]
+    if not both:
+        print(f"{label:34s} no pair accepted by both")
+        return
+    dt = np.array([math.hypot(*(x.delta_s[:2] - y.delta_s[:2])) for x, y in both])
+    dr = np.degrees(np.abs([wrap_angle(x.delta_s[2] - y.delta_s[2]) for x, y in both]))
+    print(
+        f"{label:34s} {len(both)} pairs accepted by both: |dt| median {np.median(dt):.3f} m, max {dt.max():.2f} m; "
+        f"|dyaw| median {np.median(dr):.2f} deg"
+    )
 
 
 def _chain_match(cfg, a, c, m01, m12):
