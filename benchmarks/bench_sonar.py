@@ -229,31 +229,14 @@ def _rigid_rows(nb: int, d_s, repeat: int) -> None:
 
 
 def circle_pair(d_s, *, seed: int = 0, n_beams: int = 200, n_bins: int = 200, bin_size: float = 0.05):
-    """Two full-circle scans (Micron geometry: 200 beams at 1.8 deg, 200 bins x 0.05 m) of the scatterer pool from
-    head poses 0 and ``d_s``, one right after the other (a consecutive pair: the head jumps between them), and
-    the head's trajectory (still during each scan)."""
-    from scipy.spatial.transform import Rotation
+    """The filtered scans of :func:`auvnav.sonar.synthetic.circle_pair` (two consecutive full circles, Micron
+    geometry, the head jumping by ``d_s`` between them), their configuration and the head's trajectory."""
+    from auvnav.sonar.synthetic import circle_pair as render_pair
 
-    from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
-    from auvnav.types import Trajectory
-
-    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=70)
-    ang = sweep_angles(n_beams, step=2 * math.pi / n_beams)
-    p0 = np.array([-2.0, 1.0, 0.3])
-    c, s = math.cos(p0[2]), math.sin(p0[2])
-    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
-    kw = {"n_bins": n_bins, "bin_size": bin_size, "rng": seed}
-    a = render_pings(np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
-    b = render_pings(n_beams * 0.04 + np.arange(n_beams) * 0.04, ang, (np.array([0.0]), p1[None]), scene, **kw)
-    pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
+    pings, truth = render_pair(d_s, seed=seed, n_beams=n_beams, n_bins=n_bins, bin_size=bin_size)
     cfg = SonarConfig(max_gap_s=5.0)
     f, _ = filter_pings(pings, cfg)
-    scans = build_scans(f, cfg)
-    tt = np.array([-1.0, n_beams * 0.04 - 0.03, n_beams * 0.04 - 0.01, 30.0])
-    poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
-    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
-    truth = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
-    return scans, cfg, truth
+    return build_scans(f, cfg), cfg, truth
 
 
 def _icp_svd(a_xy, b_xy, init, *, max_iter: int = 40, max_dist: float = 0.5):

@@ -5,33 +5,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher, prepare_pair
 from auvnav.sonar.scanmatch import ScanCache
-from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
-from auvnav.types import SonarPings, Trajectory
+from auvnav.sonar.synthetic import circle_pair
+from auvnav.types import Trajectory
 
 
-def _circle_pair_with_trajectory(d_s, n=200, bin_size=0.05, seed=0):
+def _circle_pair_with_trajectory(d_s):
     """Two full-circle scans from head poses 0 and ``d_s`` (the head still during each), and that trajectory."""
-    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=70)
-    ang = sweep_angles(n, step=2 * math.pi / n)
-    p0 = np.array([-2.0, 1.0, 0.3])
-    c, s = math.cos(p0[2]), math.sin(p0[2])
-    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
-    kw = {"n_bins": 200, "bin_size": bin_size, "rng": seed}
-    a = render_pings(np.arange(n) * 0.04, ang, (np.array([0.0]), p0[None]), scene, **kw)
-    b = render_pings(n * 0.04 + np.arange(n) * 0.04, ang, (np.array([0.0]), p1[None]), scene, **kw)
-    pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
+    pings, traj = circle_pair(d_s)
     cfg = SonarConfig(max_gap_s=5.0)
     f, _ = filter_pings(pings, cfg)
     scans = build_scans(f, cfg)
     assert len(scans) == 2
-    tt = np.array([-1.0, n * 0.04 - 0.03, n * 0.04 - 0.01, 30.0])
-    poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
-    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
-    traj = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
     return scans, cfg, traj
 
 

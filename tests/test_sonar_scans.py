@@ -323,3 +323,23 @@ def test_grid_bin_equals_numpy_bincount_bit_for_bit():
             grid_bin_kept(x, y, w, keep, c, s, bool(th), n, cell),
             grid_bin(x[keep], y[keep], w[keep], c, s, bool(th), n, cell),
         )
+
+
+def test_circle_pair_plants_its_motion():
+    """The two-scan scene of tests and benchmarks: two full circles, and a trajectory whose motion from the first
+    scan to the second is the planted ``d_s``; the second scan is the scene rendered from the first pose moved by
+    ``d_s`` in its own frame."""
+    from auvnav.geometry import se2_between, se2_compose
+    from auvnav.sonar.scans import planar_poses
+    from auvnav.sonar.synthetic import circle_pair
+
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    pings, truth = circle_pair(d_s, n_beams=50, n_bins=80)
+    assert len(pings) == 100 and pings.bins.shape[1] == 80
+    np.testing.assert_allclose(np.diff(pings.t), 0.04, atol=1e-12)
+    pp = planar_poses(truth, np.array([pings.t[10], pings.t[60]]))
+    np.testing.assert_allclose(se2_between(pp[0], pp[1]), d_s, atol=1e-12)
+    p1 = se2_compose(np.array([-2.0, 1.0, 0.3]), d_s)
+    scene = pool_scene(rng=0, size_m=(30.0, 24.0), n_objects=70)
+    b = render_pings(pings.t[50:], pings.angle[50:], (np.array([0.0]), p1[None]), scene, n_bins=80, bin_size=0.05)
+    np.testing.assert_allclose(pings.bins[50:], b.bins, rtol=1e-5, atol=1e-5)

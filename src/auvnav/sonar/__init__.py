@@ -50,7 +50,8 @@ Readers (in :mod:`auvnav.io`, a sibling layer)
 Figures (in :mod:`auvnav.plot.sonar`)
     ``fig_range_bin_map``, ``fig_consecutive_scans``, ``fig_sonar_map``, ``save_figure``.
 Planted truth
-    :mod:`auvnav.sonar.synthetic`: ``pool_scene``, ``sweep_angles``, ``render_pings`` (for tests/benchmarks).
+    :mod:`auvnav.sonar.synthetic`: ``pool_scene``, ``sweep_angles``, ``render_pings``, ``circle_pair`` (for tests and
+    benchmarks).
 
 Frames: the head frame ``s`` has x along the head's zero angle and z down; head angles are radians about +z.
 Bin ``k`` of a ping lies at ``range0 + k * bin_size``. Motions are those of the body, in the level heading frame

@@ -10,13 +10,15 @@ exponential noise (fully developed speckle) plus an additive floor.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry import interp_vectors
-from ..types import SonarPings
+from ..types import SonarPings, Trajectory
 
-__all__ = ["pool_scene", "render_pings", "sweep_angles"]
+__all__ = ["circle_pair", "pool_scene", "render_pings", "sweep_angles"]
 
 
 def pool_scene(
@@ -166,3 +168,56 @@ def render_pings(
         range0=np.full(t.size, range0),
         bin_size=np.full(t.size, bin_size),
     )
+
+
+def circle_pair(
+    d_s: NDArray[np.float64],
+    *,
+    seed: int = 0,
+    n_beams: int = 200,
+    n_bins: int = 200,
+    bin_size: float = 0.05,
+    ping_dt: float = 0.04,
+) -> tuple[SonarPings, Trajectory]:
+    """Two consecutive full-circle scans of a scatterer pool, the head jumping by ``d_s`` between them.
+
+    Micron geometry by default (200 beams at 1.8 deg, 200 bins x 0.05 m); the pool of :func:`pool_scene` (30 m x
+    24 m, 70 objects, seeded by ``seed``); the first scan from the head pose ``(-2, 1, 0.3)`` in ``n``, the second
+    from that pose moved by ``d_s = (x, y, yaw)`` in its own frame, one right after the other.
+
+    Parameters
+    ----------
+    d_s : ndarray, shape (3,)
+        Motion of the head between the scans, in the first scan's head frame, m and rad.
+    seed : int
+        Seed of the scene and of the speckle.
+    n_beams, n_bins, bin_size : int, int, float
+        Beams per scan, bins per ping, range step (m).
+    ping_dt : float
+        Time between pings, s.
+
+    Returns
+    -------
+    pings : SonarPings
+        The two scans' raw pings, ``2 n_beams`` of them.
+    truth : Trajectory
+        The head's trajectory in the first scan's head frame: still at zero during the first scan, at ``d_s`` from
+        just before the second (the head is the body).
+    """
+    from scipy.spatial.transform import Rotation
+
+    d_s = np.asarray(d_s, dtype=np.float64)
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=70)
+    ang = sweep_angles(n_beams, step=2 * math.pi / n_beams)
+    p0 = np.array([-2.0, 1.0, 0.3])
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    p1 = np.array([p0[0] + c * d_s[0] - s * d_s[1], p0[1] + s * d_s[0] + c * d_s[1], p0[2] + d_s[2]])
+    kw = {"n_bins": n_bins, "bin_size": bin_size, "rng": seed}
+    a = render_pings(np.arange(n_beams) * ping_dt, ang, (np.array([0.0]), p0[None]), scene, **kw)
+    b = render_pings(n_beams * ping_dt + np.arange(n_beams) * ping_dt, ang, (np.array([0.0]), p1[None]), scene, **kw)
+    pings = SonarPings(np.r_[a.t, b.t], np.r_[a.angle, b.angle], np.r_[a.bins, b.bins], None, 0.0, bin_size)
+    tt = np.array([-1.0, n_beams * ping_dt - 0.03, n_beams * ping_dt - 0.01, 30.0])
+    poses = np.array([[0, 0, 0], [0, 0, 0], d_s, d_s], dtype=np.float64)
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    truth = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="truth")
+    return pings, truth
