@@ -15,8 +15,14 @@ import math
 import numpy as np
 from numba import njit
 
+# Functions that only compiled code calls get neither a Python nor a C entry point (calling one from Python
+# crashes), those called from Python (or from the tests) no C entry point: numba compiles and caches each wrapper
+# as code of its own, which nobody here calls.
+_inner = njit(cache=True, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
+_entry = njit(cache=True, error_model="numpy", no_cfunc_wrapper=True)
 
-@njit(cache=True, error_model="numpy")
+
+@_entry  # tests call it from Python
 def _basis(p: np.ndarray, out: np.ndarray) -> bool:
     """3 x 3 matrix mapping e1, e2, e3 to p0, p1, p2 and (1, 1, 1) to p3 (homogeneous); False if degenerate."""
     x0, y0 = p[0, 0], p[0, 1]
@@ -36,7 +42,7 @@ def _basis(p: np.ndarray, out: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@_entry  # tests call it from Python
 def _adjugate(M: np.ndarray, out: np.ndarray) -> float:
     """Adjugate of a 3 x 3 matrix into ``out`` (the inverse times det); returns det."""
     out[0, 0] = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
@@ -51,7 +57,7 @@ def _adjugate(M: np.ndarray, out: np.ndarray) -> float:
     return M[0, 0] * out[0, 0] + M[0, 1] * out[1, 0] + M[0, 2] * out[2, 0]
 
 
-@njit(cache=True, error_model="numpy")
+@_entry  # tests call it from Python
 def _mul3(X: np.ndarray, Y: np.ndarray, out: np.ndarray) -> None:
     """out = X @ Y for 3 x 3 matrices (no BLAS call)."""
     for i in range(3):
@@ -59,7 +65,7 @@ def _mul3(X: np.ndarray, Y: np.ndarray, out: np.ndarray) -> None:
             out[i, j] = X[i, 0] * Y[0, j] + X[i, 1] * Y[1, j] + X[i, 2] * Y[2, j]
 
 
-@njit(cache=True, error_model="numpy")
+@_inner
 def _degenerate4(p: np.ndarray, area: float) -> bool:
     """Some three of the 4 points (4, 2) span twice-area < ``area`` (nearly collinear)."""
     for i, j, k in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
@@ -86,7 +92,7 @@ def _transfer_err2(H: np.ndarray, Hi: np.ndarray, x: float, y: float, u: float, 
     return fwd + bx * bx + by * by
 
 
-@njit(cache=True, error_model="numpy")
+@_inner
 def _score(H: np.ndarray, Hi: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> tuple[int, float]:
     """Inlier count and error sum of the symmetric transfer error d^2 < t2 (pixels^2)."""
     cnt = 0
@@ -99,7 +105,7 @@ def _score(H: np.ndarray, Hi: np.ndarray, a: np.ndarray, b: np.ndarray, t2: floa
     return cnt, sse
 
 
-@njit(cache=True, error_model="numpy")
+@_inner
 def _trials_needed(count: int, n: int, confidence: float, max_trials: int) -> float:
     """min(max_trials, N) with N = log(1 - p) / log(1 - w^4), w = count / n (H&Z eq. 4.18)."""
     ws = (count / n) ** 4
@@ -111,7 +117,7 @@ def _trials_needed(count: int, n: int, confidence: float, max_trials: int) -> fl
     return min(float(max_trials), need)
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def ransac_batch(
     idx: np.ndarray,
     an: np.ndarray,
@@ -192,12 +198,12 @@ def ransac_batch(
         state[5] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def inlier_mask(H: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> np.ndarray:
     """Boolean mask (N,) of symmetric transfer error d^2 < t2 under ``H`` (3, 3), as :func:`ransac_batch` scores."""
     Hi = np.empty((3, 3))
     _adjugate(H, Hi)
-    out = np.zeros(a.shape[0], dtype=np.bool_)
+    out = np.empty(a.shape[0], dtype=np.bool_)
     for m in range(a.shape[0]):
         out[m] = _transfer_err2(H, Hi, a[m, 0], a[m, 1], b[m, 0], b[m, 1], t2) < t2
     return out
@@ -234,40 +240,66 @@ def ncc_mutual_sparse(
 
     Notes
     -----
-    The x order of the image-2 corners is sorted here, by numpy, and the compiled loop
-    (:func:`_ncc_mutual_sorted`) takes it: a sort compiled by numba was a second of the first-run compile. How
-    equal x are ordered does not matter: the set of pairs within the bound is the same, each pair's correlation
-    is computed from the same two rows, and ties go to the lower index by an explicit rule.
+    The x order of the image-2 corners, the window of each image-1 corner in it (``np.searchsorted``, compared in
+    float64 as numba compared them) and the output arrays are made here, by numpy, and the compiled loop
+    (:func:`_ncc_mutual_window`) takes them: a sort, a binary search, fancy indexing and ``np.full`` compiled by
+    numba were about half of this kernel's first-run compile. How equal x are ordered does not matter: the set of
+    pairs within the bound is the same, each pair's correlation is computed from the same two rows, and ties go to
+    the lower index by an explicit rule.
     """
     order = np.argsort(b[:, 0], kind="stable")
-    return _ncc_mutual_sorted(p1, p2, c1, b, order, max_d)
-
-
-@njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
-def _ncc_mutual_sorted(
-    p1: np.ndarray, p2: np.ndarray, c1: np.ndarray, b: np.ndarray, order: np.ndarray, max_d: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`ncc_mutual_sparse` given ``order`` (N2,), the image-2 corners' indices in increasing x."""
-    n1, n2, k = p1.shape[0], p2.shape[0], p1.shape[1]
-    bx = b[order, 0]
-    by = b[order, 1]
-    p2s = np.empty_like(p2)  # image-2 patches in x order: the inner loop reads consecutive rows
-    for r in range(n2):
-        o = order[r]
-        for q in range(k):
-            p2s[r, q] = p2[o, q]
+    bs = b[order]
+    bx64 = bs[:, 0].astype(np.float64)
+    cx64 = c1[:, 0].astype(np.float64)
+    lo = np.searchsorted(bx64, cx64 - max_d, side="left")
+    hi = np.searchsorted(bx64, cx64 + max_d, side="right")
+    p2s = np.ascontiguousarray(p2[order])  # image-2 patches in x order: the inner loop reads consecutive rows
+    n1, n2 = p1.shape[0], p2.shape[0]
     best12 = np.full(n1, -1, np.int64)
     score12 = np.full(n1, -np.inf, np.float32)
     best21 = np.full(n2, -1, np.int64)
     score21 = np.full(n2, -np.inf, np.float32)
-    d2max = np.float32(max_d * max_d)
-    for i in range(n1):
+    _ncc_mutual_window(
+        np.ascontiguousarray(p1),
+        p2s,
+        np.ascontiguousarray(c1),
+        np.ascontiguousarray(bs),
+        order,
+        lo,
+        hi,
+        np.float32(max_d * max_d),
+        best12,
+        score12,
+        best21,
+        score21,
+    )
+    return best12, score12, best21
+
+
+@njit(cache=True, error_model="numpy", no_cfunc_wrapper=True, fastmath={"reassoc", "contract"})
+def _ncc_mutual_window(
+    p1: np.ndarray,
+    p2s: np.ndarray,
+    c1: np.ndarray,
+    bs: np.ndarray,
+    order: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    d2max: np.float32,
+    best12: np.ndarray,
+    score12: np.ndarray,
+    best21: np.ndarray,
+    score21: np.ndarray,
+) -> None:
+    """:func:`ncc_mutual_sparse`'s loop: image-2 corners ``bs`` and patches ``p2s`` in increasing x (``order``
+    their original indices), the candidates of image-1 corner ``i`` at rows ``lo[i]:hi[i]``; fills the last four
+    arrays (initialised -1 / -inf) in place."""
+    k = p1.shape[1]
+    for i in range(p1.shape[0]):
         cx, cy = c1[i, 0], c1[i, 1]
-        lo = np.searchsorted(bx, cx - max_d, side="left")
-        hi = np.searchsorted(bx, cx + max_d, side="right")
-        for r in range(lo, hi):
-            dx = cx - bx[r]
-            dy = cy - by[r]
+        for r in range(lo[i], hi[i]):
+            dx = cx - bs[r, 0]
+            dy = cy - bs[r, 1]
             if dx * dx + dy * dy > d2max:
                 continue
             j = order[r]
@@ -281,15 +313,20 @@ def _ncc_mutual_sorted(
             if s > score21[j] or (s == score21[j] and i < best21[j]):
                 score21[j] = s
                 best21[j] = i
-    return best12, score12, best21
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def dlt_normal_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``A^T A`` (9, 9) of the 2N x 9 DLT system of H&Z Alg. 4.1 for points (N, 2), accumulated row by row."""
-    M = np.zeros((9, 9))
-    r1 = np.zeros(9)
-    r2 = np.zeros(9)
+    # np.empty and explicit zeroing (np.zeros compiled its own allocation and fill for each shape and flag set)
+    M = np.empty((9, 9))
+    r1 = np.empty(9)
+    r2 = np.empty(9)
+    for i in range(9):
+        r1[i] = 0.0
+        r2[i] = 0.0
+        for j in range(9):
+            M[i, j] = 0.0
     for m in range(a.shape[0]):
         x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
         r1[3], r1[4], r1[5] = -x, -y, -1.0
@@ -305,7 +342,7 @@ def dlt_normal_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return M
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def lm_system(
     h: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float, JTJ: np.ndarray, g: np.ndarray
 ) -> float:
@@ -321,11 +358,14 @@ def lm_system(
     for i in range(3):
         for j in range(3):
             Hi[i, j] /= det
-    JTJ[:, :] = 0.0
-    g[:] = 0.0
+    # explicit loops instead of slice assignment and np.zeros (the same values, less code for numba to compile)
+    jr = np.empty((4, 9))
+    res = np.empty(4)
+    for i in range(9):
+        g[i] = 0.0
+        for j in range(9):
+            JTJ[i, j] = 0.0
     cost = 0.0
-    jr = np.zeros((4, 9))
-    res = np.zeros(4)
     for m in range(a.shape[0]):
         x, y, u, v = a[m, 0], a[m, 1], b[m, 0], b[m, 1]
         u0 = H[0, 0] * x + H[0, 1] * y + H[0, 2]
@@ -340,8 +380,9 @@ def lm_system(
         res[2], res[3] = (q0 - x) / s1, (q1 - y) / s1
         # forward: d p / d H (rows 0, 1)
         f = 1.0 / (u2 * s2)
-        jr[0, :] = 0.0
-        jr[1, :] = 0.0
+        for i in range(9):
+            jr[0, i] = 0.0
+            jr[1, i] = 0.0
         jr[0, 0], jr[0, 1], jr[0, 2] = x * f, y * f, f
         jr[1, 3], jr[1, 4], jr[1, 5] = x * f, y * f, f
         jr[0, 6], jr[0, 7], jr[0, 8] = -p0 * x * f, -p0 * y * f, -p0 * f
@@ -368,7 +409,7 @@ def lm_system(
     return cost
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def lm_cost(h: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float) -> float:
     """The cost ``r . r`` of :func:`lm_system` alone."""
     H = h.reshape(3, 3)
@@ -390,7 +431,7 @@ def lm_cost(h: np.ndarray, a: np.ndarray, b: np.ndarray, s1: float, s2: float) -
     return cost
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def sym_transfer_d2(H: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Symmetric transfer error d^2 (N,) of eq. (5) under ``H`` (3, 3), pixels^2; inf where not finite."""
     Hi = np.empty((3, 3))
@@ -409,7 +450,7 @@ def sym_transfer_d2(H: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def harris_products(ix: np.ndarray, iy: np.ndarray, sxy: np.ndarray) -> None:
     """In place, one pass: ``sxy = ix iy``, ``ix = ix^2``, ``iy = iy^2`` (float32, the same operations as numpy's)."""
     h, w = ix.shape
@@ -422,7 +463,7 @@ def harris_products(ix: np.ndarray, iy: np.ndarray, sxy: np.ndarray) -> None:
             iy[i, j] = gy * gy
 
 
-@njit(cache=True, error_model="numpy")
+@_entry
 def harris_strength(sxx: np.ndarray, syy: np.ndarray, sxy: np.ndarray, k: np.float32, out: np.ndarray) -> None:
     """``out = (sxx syy - sxy^2) - k (sxx + syy)^2`` in one pass, float32, rounded step by step in numpy's order."""
     h, w = sxx.shape
