@@ -45,6 +45,9 @@ def test_every_estimator_runs_and_is_evaluated(result):
     # the default selection asks for nothing in particular: no sensor is "asked for but absent"
     assert not [n for n in res.notes if "asked for" in n]
     assert res.selection["used"] == ["imu", "dvl", "depth", "heading", "attitude", "altimeter"]
+    # no camera in this bundle: the altimeter (which only scales the camera) is read by nothing, said loudly
+    assert res.selection["idle"] == ["altimeter"]
+    assert "sensor altimeter: present but not used (it scales the camera motions, and no camera is used)" in res.notes
 
 
 def test_sensor_subset_is_what_the_filter_used(bundle):

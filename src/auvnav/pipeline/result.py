@@ -81,7 +81,8 @@ class RunResult:
         Wall-clock seconds of the whole :func:`run_mission` call.
     selection : dict
         The sensor selection: ``requested``, ``used``, ``absent`` (asked for, no stream), ``unused`` (present,
-        not asked for); in run.json as ``sensor_selection``.
+        not asked for), ``idle`` (used but read by nothing: an altimeter without a camera); in run.json as
+        ``sensor_selection``.
     estimator : str
         Which estimator made the fused estimate (backend and mode); in run.json.
     parallel : dict

@@ -160,8 +160,9 @@ def _renamed(tr: Trajectory, name: str) -> Trajectory:
 def select(bundle: MissionBundle, cfg: AuvnavConfig, sensors: Sequence[str] | None, smooth: bool | None) -> Selection:
     """The bundle with only the selected sensor streams, the sensors used and the estimator they allow.
 
-    One loud note for each sensor asked for but absent or present but not asked for, and for a camera that cannot
-    be used (no altimeter) or is scale-free (no altimeter, chained without an IMU).
+    One loud note for each sensor asked for but absent or present but not asked for, for an altimeter that nothing
+    reads (no camera used: ``selection["idle"]``), and for a camera that cannot be used (no altimeter) or is
+    scale-free (no altimeter, chained without an IMU).
 
     Raises
     ------
@@ -197,6 +198,10 @@ def select(bundle: MissionBundle, cfg: AuvnavConfig, sensors: Sequence[str] | No
     if "camera" in used and chosen.altimeter is None:
         notes.append("camera: not used (no altimeter stream: the floor distance scales the camera motion)")
     camera = "camera" in used and chosen.altimeter is not None
+    if "altimeter" in used and not camera:
+        # the altimeter only scales the camera motions (role "support"): without a camera nothing reads it
+        notes.append("sensor altimeter: present but not used (it scales the camera motions, and no camera is used)")
+        selection["idle"] = ["altimeter"]
     if camera and chosen.attitude is None:
         notes.append(
             f"camera: no attitude stream selected: the floor geometry takes the vehicle as level (roll/pitch "
