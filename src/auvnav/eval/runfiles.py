@@ -15,6 +15,7 @@ A run folder (written by ``auvnav run``) holds:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -257,6 +258,47 @@ def _estimator_files(run_dir: Path) -> list[Path]:
     return files
 
 
+def _start_unix_s(path: Path) -> float | None:
+    """``start_unix_s`` of a mission bundle (``mission.toml``) or a run folder (``georef.json``), else None."""
+    if not path.is_dir():
+        return None
+    if (path / "mission.toml").exists():
+        from ..io import read_bundle
+
+        return read_bundle(path, streams=()).meta.mission.start_unix_s
+    geo = path / "georef.json"
+    if geo.exists():
+        try:
+            start = json.loads(geo.read_text()).get("start_unix_s")
+        except (OSError, ValueError, AttributeError):
+            return None
+        return float(start) if isinstance(start, int | float) else None
+    return None
+
+
+def _start_for(est: Path, truth: str | Path | Trajectory | None) -> float | None:
+    """The ``start_unix_s`` that ties Unix-time TUM files to mission times: the reference's (a bundle or run
+    folder), else the estimate's run folder's."""
+    start = _start_unix_s(Path(truth)) if isinstance(truth, str | Path) else None
+    return start if start is not None else _start_unix_s(est if est.is_dir() else est.parent)
+
+
+def _overlaps(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.size > 0 and b.size > 0 and a[0] <= b[-1] and b[0] <= a[-1]
+
+
+def _on_clock(est: Trajectory, ref: Trajectory, start_unix_s: float | None) -> Trajectory:
+    """``ref`` on the clock of ``est``: shifted by ``start_unix_s`` when one is in Unix time (a TUM file of a
+    run with a known start) and the other in mission time (a bundle's or run folder's ``t``), and only then
+    (neither overlaps as given, and they overlap once shifted)."""
+    if start_unix_s is None or _overlaps(est.t, ref.t):
+        return ref
+    for shift in (start_unix_s, -start_unix_s):
+        if _overlaps(est.t, ref.t + shift):
+            return dataclasses.replace(ref, t=ref.t + shift)
+    return ref
+
+
 def _reference(truth: str | Path | Trajectory | None, est: Path) -> tuple[Trajectory, str]:
     if isinstance(truth, Trajectory):
         return truth, truth.name
@@ -319,11 +361,13 @@ def evaluate_run(
     else:
         raise DataError(f"{run_dir}: run folder not found")
     ref, ref_name = _reference(truth, run_dir)
+    start = _start_for(run_dir, truth)
     mode = align if align is not None else config.align
+    ests = [load_trajectory(f, name=f.stem) for f in files]
     out = [
         evaluate(
-            load_trajectory(f, name=f.stem),
-            ref,
+            est,
+            _on_clock(est, ref, start),
             align=mode,
             rpe_lengths_m=config.rpe_lengths_m,
             max_gap_s=config.max_gap_s,
@@ -331,6 +375,6 @@ def evaluate_run(
             rpe_unit=rpe_unit,
             rpe_all_pairs=rpe_all_pairs,
         )
-        for f in files
+        for est in ests
     ]
     return RunEvaluation(ref_name, mode, tuple(out))

@@ -1,0 +1,60 @@
+"""``auvnav eval`` of a Unix-time TUM file against a bundle (mission time), and of a run folder against a Unix-time
+TUM reference: the two clocks are tied by the mission's ``start_unix_s``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvnav.errors import DataError
+from auvnav.eval import evaluate_run, load_trajectory, write_trajectory_csv, write_tum
+from auvnav.report.evaluation import eval_to_folder
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "tiny_bundle"
+START = 1_700_000_000.0
+OFFSET = np.array([0.3, 0.4, 0.0])  # planted: ATE 0.5 m without alignment
+
+
+@pytest.fixture
+def bundle(tmp_path: Path) -> Path:
+    b = tmp_path / "bundle"
+    shutil.copytree(EXAMPLE, b)
+    toml = (b / "mission.toml").read_text()
+    (b / "mission.toml").write_text(toml.replace("[mission]\n", f"[mission]\nstart_unix_s = {START}\n", 1))
+    return b
+
+
+def _shifted(b: Path, dt: float):
+    truth = load_trajectory(b)
+    return dataclasses.replace(truth, t=truth.t + dt, pos_n=truth.pos_n + OFFSET, name="fused")
+
+
+def test_unix_tum_against_a_bundle(bundle, tmp_path):
+    tum = write_tum(_shifted(bundle, START), tmp_path / "fused.tum")
+    ev = evaluate_run(tum, truth=bundle, align="none")
+    assert ev.metrics[0].ate_m == pytest.approx(0.5, abs=1e-6)
+    ev = eval_to_folder(tum, truth=bundle, save=tmp_path / "ev", align="none")
+    err = (tmp_path / "ev" / "errors" / "fused.csv").read_text().splitlines()
+    assert len(err) > 2 and ev.metrics[0].ate_m == pytest.approx(0.5, abs=1e-6)
+
+
+def test_run_folder_against_a_unix_tum(bundle, tmp_path):
+    run = tmp_path / "run"
+    (run / "estimators").mkdir(parents=True)
+    write_trajectory_csv(_shifted(bundle, 0.0), run / "estimators" / "fused.csv")
+    (run / "georef.json").write_text(json.dumps({"georeferenced": False, "start_unix_s": START}))
+    truth = load_trajectory(bundle)
+    ref = write_tum(dataclasses.replace(truth, t=truth.t + START), tmp_path / "ref.tum")
+    assert evaluate_run(run, truth=ref, align="none").metrics[0].ate_m == pytest.approx(0.5, abs=1e-6)
+
+
+def test_unknown_start_still_refuses(bundle, tmp_path):
+    (bundle / "mission.toml").write_text((bundle / "mission.toml").read_text().replace(f"start_unix_s = {START}\n", ""))
+    tum = write_tum(_shifted(bundle, START), tmp_path / "fused.tum")
+    with pytest.raises(DataError, match="do not overlap"):
+        evaluate_run(tum, truth=bundle, align="none")
