@@ -69,7 +69,7 @@ def eval_cmd(
         help="write metrics.json, error tables and plots into DIR (default: RUN/eval for a run folder)",
     ),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav eval folder"),
-    config: Path | None = typer.Option(None, "--config", help="configuration TOML ([eval] section)"),
+    config: Path | None = typer.Option(None, "--config", help="configuration TOML (\\[eval] section)"),
 ) -> None:
     """ATE, RPE, final drift, CEP and NEES like evo_ape/evo_rpe; the inputs are only read.
 

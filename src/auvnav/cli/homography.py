@@ -36,7 +36,7 @@ def homography(
     image2: Path = typer.Argument(..., help="second image"),
     as_json: bool = typer.Option(False, "--json", help="print the result as one JSON object"),
     plot: Path | None = typer.Option(None, "--plot", help="write a PNG of corners, putative and inlier matches"),
-    config: Path | None = typer.Option(None, "--config", help="TOML configuration file ([vision] section)"),
+    config: Path | None = typer.Option(None, "--config", help="TOML configuration file (\\[vision] section)"),
     set_: list[str] = typer.Option([], "--set", help="override, e.g. --set vision.log_sigma_px=2.0"),
     seed: int | None = typer.Option(None, "--seed", help="RANSAC seed (default: vision.seed)"),
     mask: list[str] = typer.Option(
@@ -45,7 +45,7 @@ def homography(
 ) -> None:
     """Estimate the homography H mapping IMG1 pixels to IMG2 pixels (LoG, Harris, NCC, RANSAC; or invariant).
 
-    The [vision] matcher rule chooses the path (auto: the paper's Harris + NCC first, the rotation- and
+    The \\[vision] matcher rule chooses the path (auto: the paper's Harris + NCC first, the rotation- and
     scale-invariant path when it declines). Prints H, the number of putative matches and of RANSAC inliers, the
     pipeline time in ms (the registration itself: reading the files and loading the compiled kernels come
     before it) and which path served the pair.
