@@ -198,15 +198,14 @@ def ransac_batch(
         state[5] = 1.0
 
 
-@_entry
 def inlier_mask(H: np.ndarray, a: np.ndarray, b: np.ndarray, t2: float) -> np.ndarray:
-    """Boolean mask (N,) of symmetric transfer error d^2 < t2 under ``H`` (3, 3), as :func:`ransac_batch` scores."""
-    Hi = np.empty((3, 3))
-    _adjugate(H, Hi)
-    out = np.empty(a.shape[0], dtype=np.bool_)
-    for m in range(a.shape[0]):
-        out[m] = _transfer_err2(H, Hi, a[m, 0], a[m, 1], b[m, 0], b[m, 1], t2) < t2
-    return out
+    """Boolean mask (N,) of symmetric transfer error d^2 < t2 under ``H`` (3, 3), as :func:`ransac_batch` scores.
+
+    :func:`sym_transfer_d2` ``< t2``: the same decision bit for bit (its sum begins with the forward part that
+    :func:`_transfer_err2` stops at, and what is not finite is not below ``t2`` either way), one compiled function
+    fewer to compile on a first run.
+    """
+    return sym_transfer_d2(H, a, b) < t2
 
 
 def ncc_mutual_sparse(
