@@ -191,14 +191,10 @@ def worker_pool(config: AuvnavConfig | None = None) -> Iterator[WorkerPool | Non
 
 
 def _warm_vision_kernels(vcfg: VisionConfig) -> float:
-    """:func:`auvnav.vision.warmup.warm_vision_kernels` on a 2 s simulated mission (a worker's task)."""
-    from ..sim import make_sim_config, simulate
+    """:func:`auvnav.vision.warmup.warm_vision_kernels` on tiny inputs (a worker's task; no mission simulated)."""
     from ..vision.warmup import warm_vision_kernels
 
-    t0 = time.perf_counter()
-    b = simulate(make_sim_config({"sonar": {"enabled": False}}, duration_s=2.0), seed=0).bundle
-    warm_vision_kernels(b, vcfg)
-    return time.perf_counter() - t0
+    return warm_vision_kernels(None, vcfg)
 
 
 def start_kernel_warmup(
