@@ -55,7 +55,11 @@ def eval_cmd(
         "--truth",
         help="reference: TUM file, trajectory CSV, bundle or run folder (default EST/truth.csv for a run folder)",
     ),
-    align: str | None = typer.Option(None, "--align", help="none|se2|posyaw|se3|sim3 (default from config: se2)"),
+    align: str | None = typer.Option(
+        None,
+        "--align",
+        help="none|se2|posyaw|se3|sim3 (default: the one a run folder's metrics.json used, else the config's, se2)",
+    ),
     delta: float | None = typer.Option(
         None, "--delta", help="also the evo_rpe-style relative pose error over pairs this far apart"
     ),

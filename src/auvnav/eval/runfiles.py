@@ -283,6 +283,18 @@ def _start_for(est: Path, truth: str | Path | Trajectory | None) -> float | None
     return start if start is not None else _start_unix_s(est if est.is_dir() else est.parent)
 
 
+def _run_alignment(run_dir: Path) -> str | None:
+    """The alignment a run folder's own ``metrics.json`` used (``sim3`` for a scale-free camera chain), if any."""
+    path = run_dir / METRICS_FILE
+    if not run_dir.is_dir() or not path.exists():
+        return None
+    try:
+        mode = json.loads(path.read_text()).get("alignment")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return mode if isinstance(mode, str) else None
+
+
 def _overlaps(a: np.ndarray, b: np.ndarray) -> bool:
     return a.size > 0 and b.size > 0 and a[0] <= b[-1] and b[0] <= a[-1]
 
@@ -338,7 +350,8 @@ def evaluate_run(
     config : EvalConfig
         Segment lengths, gap limit, default alignment.
     align : str, optional
-        Overrides ``config.align``.
+        Overrides ``config.align``; by default a run folder is evaluated with the alignment its own
+        ``metrics.json`` records (``sim3`` for a scale-free camera chain), else ``config.align``.
     rpe_delta, rpe_unit, rpe_all_pairs
         Also the ``evo_rpe``-style relative pose error (see :func:`~auvnav.eval.evaluate`).
 
@@ -362,7 +375,7 @@ def evaluate_run(
         raise DataError(f"{run_dir}: run folder not found")
     ref, ref_name = _reference(truth, run_dir)
     start = _start_for(run_dir, truth)
-    mode = align if align is not None else config.align
+    mode = align if align is not None else (_run_alignment(run_dir) or config.align)
     ests = [load_trajectory(f, name=f.stem) for f in files]
     out = [
         evaluate(
