@@ -87,6 +87,15 @@ def test_synthetic_folder(tmp_path: Path) -> None:
     np.testing.assert_array_equal(img[20:], orig[20:])  # lossless outside the mask
 
 
+def test_no_ground_truth_is_said(tmp_path: Path) -> None:
+    # the images/ folder itself given: the ground truth beside it is not looked for, and the report says so
+    bundle, report = read_image_folder(_folder(tmp_path) / "images")
+    assert bundle.reference is None
+    assert any(n.startswith("ground truth: none (no ground_truth.csv in") for n in report.notes)
+    bundle, report = read_image_folder(tmp_path)
+    assert bundle.reference is not None and not any(n.startswith("ground truth: none") for n in report.notes)
+
+
 def test_bad_inputs(tmp_path: Path) -> None:
     folder = _folder(tmp_path, gt_rows=2)
     gt = folder / "ground_truth.csv"

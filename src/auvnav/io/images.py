@@ -457,6 +457,8 @@ def read_image_folder(
         pos = np.column_stack([-xz[:, 1], xz[:, 0], np.zeros(len(xz))])
         reference = Trajectory(t, pos, name="ground_truth")
         notes.append("ground truth (cm -> m): north = -Z, east = +X, down = 0 (planar)")
+    elif ground_truth is True:
+        notes.append(f"ground truth: none (no ground_truth.csv in {folder}; --truth FILE names one): no reference")
 
     desc = f"camera-only image sequence from {root}"
     if mask is not None:
