@@ -102,6 +102,10 @@ def test_given_offset_and_conflicts(tmp_path: Path) -> None:
     j, rj = merge_bundles(a, late, offset_s=200.0)
     assert rj.sources["depth"] == "a + b (joined)"
     assert len(j.depth) == len(a.depth) + len(late.depth) and np.all(np.diff(j.depth.t) > 0)
+    # b's streams would share no time with a's (an hour apart by start_unix_s): refused, not written unreadable
+    far = _b(0.0, START_A + 3600.0)
+    with pytest.raises(DataError, match=r"merge: stream 'heading' spans .* no overlap.* --offset S or --estimate"):
+        merge_bundles(a, far)
     with pytest.raises(DataError, match=r"prefer lidar=a: expected a stream"):
         merge_bundles(a, b, prefer={"lidar": "a"})
     with pytest.raises(DataError, match=r"bundle b has no yaw-rate cue .*\(--offset SECONDS\)"):

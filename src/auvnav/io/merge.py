@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from ..errors import DataError
 from ..sensors.registry import STREAMS
 from ..types import MissionBundle, MissionMeta
+from .summary import check_clocks
 
 __all__ = ["ClockOffset", "MergeReport", "estimate_clock_offset", "merge_bundles", "yaw_rate_cue"]
 
@@ -290,4 +291,13 @@ def merge_bundles(
         }
     )
     meta = MissionMeta.with_sections(specs, mission=mission)
-    return MissionBundle.with_streams(meta, streams), MergeReport(off, est, sources, tuple(notes))
+    merged = MissionBundle.with_streams(meta, streams)
+    try:
+        check_clocks(merged)  # what read_bundle/validate refuse: a stream that shares no time with the rest
+    except DataError as exc:
+        starts = f"start_unix_s a {ma.start_unix_s}, b {mb.start_unix_s}, b moved by {dt:+.6g} s"
+        raise DataError(
+            f"merge: {exc}; the merged bundle would be unreadable ({starts}; --offset S or --estimate-offset puts b "
+            "on a's clock)"
+        ) from None
+    return merged, MergeReport(off, est, sources, tuple(notes))
