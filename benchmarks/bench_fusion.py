@@ -171,7 +171,8 @@ def _fusion_config(plain: bool):
     from auvnav.fusion import FusionConfig
 
     # the simulator's compass has a heading-dependent deviation and its gyros a scale error: the matched model
-    # carries them as states (--plain-model: the default configuration, which follows mission.toml)
+    # carries them as states (--plain-model: the default configuration, which follows mission.toml); the DVL scale
+    # state is on in both, from mission.toml's declared dvl.scale_sigma
     return FusionConfig() if plain else FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
 
 
