@@ -273,6 +273,16 @@ def test_single_output_files(tmp_path, name):
     check_output_file(tmp_path / "new.html", overwrite=True)
 
 
+def test_overwrite_replaces_only_a_file_of_the_kind_written(tmp_path):
+    data = tmp_path / "imu.csv"  # e.g. `auvnav report RUN --out BUNDLE/imu.csv --overwrite`
+    data.write_text("t_s\n")
+    with pytest.raises(UnsafeOutputError, match=r"imu.csv: already exists and is not a HTML file .*\.html or \.htm"):
+        check_output_file(data, overwrite=True, what="HTML file", suffixes=(".html", ".htm"))
+    assert data.read_text() == "t_s\n"
+    (tmp_path / "old.HTML").write_text("x")
+    check_output_file(tmp_path / "old.HTML", overwrite=True, what="HTML file", suffixes=(".html", ".htm"))
+
+
 CLI = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
 
 

@@ -269,10 +269,16 @@ def check_output_dir(
 
 
 def check_output_file(
-    path: str | Path, *, inputs: Iterable[str | Path | None] = (), overwrite: bool = False, what: str = "file"
+    path: str | Path,
+    *,
+    inputs: Iterable[str | Path | None] = (),
+    overwrite: bool = False,
+    what: str = "file",
+    suffixes: Iterable[str] = (),
 ) -> None:
     """Refuse a single output file that would replace an input, a folder, a special file or (without
-    ``overwrite``) an existing file.
+    ``overwrite``) an existing file; with ``suffixes`` (e.g. ``(".html", ".htm")``), ``overwrite`` replaces only
+    an existing file of that kind (a ``report --out BUNDLE/imu.csv --overwrite`` is refused).
 
     Raises
     ------
@@ -291,6 +297,12 @@ def check_output_file(
             raise UnsafeOutputError(f"{path}: is a special file (device, FIFO or socket), expected a {what} name")
         if not overwrite:
             raise UnsafeOutputError(f"{path}: already exists; pass --overwrite to replace it")
+        kinds = tuple(x.lower() for x in suffixes)
+        if kinds and path.suffix.lower() not in kinds:
+            raise UnsafeOutputError(
+                f"{path}: already exists and is not a {what} (expected a name ending {' or '.join(kinds)}); "
+                "auvnav replaces only a file of the kind it writes"
+            )
     _check_writable_parent(path, real)
 
 

@@ -23,7 +23,7 @@ def dump(
     from ..outputs import check_output_file
 
     if out is not None:
-        check_output_file(out, overwrite=overwrite, what="TOML file")
+        check_output_file(out, overwrite=overwrite, what="TOML file", suffixes=(".toml",))
 
     text = dump_defaults()
     if out is None:

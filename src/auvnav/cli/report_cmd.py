@@ -20,7 +20,7 @@ def report_cmd(
     from ..report import write_report
 
     if out is not None:
-        check_output_file(out, overwrite=overwrite, what="HTML file")
+        check_output_file(out, overwrite=overwrite, what="HTML file", suffixes=(".html", ".htm"))
 
     path = write_report(run_dir, path=out)
     typer.echo(str(path))
