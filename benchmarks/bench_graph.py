@@ -8,7 +8,9 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
     PYTHONPATH=src python benchmarks/bench_graph.py --subvo ../shared/data/subvo_pool   # camera only
 
 The peer is auvnav's own ESKF + RTS smoother (``run_filter(..., smooth=True)``) on the same bundle and the same
-relative motions; the ratio graph / RTS is printed for every number.
+relative motions; the ratio graph / RTS is printed for every number. ``--pool`` also runs the graph with the camera
+rows independent (``GraphConfig(condition_on_attitude=False)``: each row with its AHRS term) on the same rows, and
+starts the NEES runs from ``campaign.montecarlo.perturbed_start(bundle, config, 1000 + seed)``.
 """
 
 from __future__ import annotations
