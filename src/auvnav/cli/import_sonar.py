@@ -98,6 +98,12 @@ def ping360(
         summary["header"] = report.header
         summary["settings_changes"] = int(st.change_points().size)
         (extras / "import_report.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if report.start_unix_s is None:  # printed even with -q: a merge with another log needs the start
+        typer.echo(
+            f"warning: {src.name}: start time unknown (the name is not Ping Viewer's YYYYMMDD-hhmmsszzz): times count "
+            "from the log's start and mission.toml has no start_unix_s; auvnav merge needs --offset",
+            err=True,
+        )
     if not quiet:
         typer.echo(report.summary())
         typer.echo(f"wrote {out}")
