@@ -96,6 +96,21 @@ def test_no_ground_truth_is_said(tmp_path: Path) -> None:
     assert bundle.reference is not None and not any(n.startswith("ground truth: none") for n in report.notes)
 
 
+def test_truncated_jpeg_is_refused(tmp_path: Path) -> None:
+    img_dir = tmp_path / "images"
+    img_dir.mkdir()
+    rng = np.random.default_rng(1)
+    for n in ("frame_00_00_01.000.jpg", "frame_00_00_02.000.jpg"):
+        assert cv2.imwrite(str(img_dir / n), rng.integers(0, 255, size=(64, 80, 3), dtype=np.uint8))
+    read_image_folder(tmp_path)  # complete files are read
+    cut = img_dir / "frame_00_00_02.000.jpg"
+    data = cut.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])  # OpenCV still decodes this (grey below the cut)
+    assert cv2.imread(str(cut)) is not None
+    with pytest.raises(DataError, match=r"frame_00_00_02.000.jpg: truncated JPEG \(no end-of-image marker"):
+        read_image_folder(tmp_path)
+
+
 def test_bad_inputs(tmp_path: Path) -> None:
     folder = _folder(tmp_path, gt_rows=2)
     gt = folder / "ground_truth.csv"
