@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -66,9 +68,10 @@ def test_metric_motion_of_a_planted_pose_pair(tex, mount_rpy_deg):
     assert np.all(np.abs(mm.delta - want) < 4 * sd + 1e-4)  # consistent covariance
 
 
-def test_metric_motion_propagates_a_joint_height_covariance(tex):
-    # the height term is G_h S_h G_h^T with G_h the derivative of the motion by the two heights: planted S_h of a
-    # purely common error (the pair's scale) and of a purely differential one (its zoom), against central differences
+@pytest.fixture(scope="module")
+def tilted_pair(tex):
+    """A registered pair from a pitched, tilted camera (lever arm, -25 deg mount) over the floor: the two frames'
+    roll/pitch, their heights above the floor, the matches' inlier points and the spec."""
     spec = CameraSpec(mount=Mount(lever_arm_m=(0.5, 0.1, 0.3), rotation_rpy_deg=(0.0, -25.0, 90.0)))
     p0, rpy0 = np.array([0.0, 0.0, 7.0]), np.array([0.05, -0.03, 0.3])
     p1, rpy1 = np.array([0.3, 0.12, 7.05]), np.array([0.02, 0.01, 0.36])
@@ -76,12 +79,21 @@ def test_metric_motion_propagates_a_joint_height_covariance(tex):
     c1 = camera_pose(p1, rotation_from_rpy(rpy1), spec.mount.R_bs, spec.mount.r_b)
     reg = register_images(render_view(tex, spec.K, *c0), render_view(tex, spec.K, *c1), VisionConfig())
     inl = reg.fit.inliers
-    h1, h2 = FLOOR - c0[0][2], FLOOR - c1[0][2]
+    return SimpleNamespace(
+        spec=spec, rpy0=rpy0, rpy1=rpy1, h1=FLOOR - c0[0][2], h2=FLOOR - c1[0][2],
+        xy1=reg.matches.xy1[inl], xy2=reg.matches.xy2[inl],
+    )  # fmt: skip
+
+
+def test_metric_motion_propagates_a_joint_height_covariance(tilted_pair):
+    # the height term is G_h S_h G_h^T with G_h the derivative of the motion by the two heights: planted S_h of a
+    # purely common error (the pair's scale) and of a purely differential one (its zoom), against central differences
+    tp = tilted_pair
 
     def mm(dh1=0.0, dh2=0.0, drp=(0.0, 0.0), **kw):
         return metric_motion(
-            reg.matches.xy1[inl], reg.matches.xy2[inl], spec, rp1=tuple(rpy0[:2] + drp), rp2=tuple(rpy1[:2] + drp),
-            height1_m=h1 + dh1, height2_m=h2 + dh2, **kw,
+            tp.xy1, tp.xy2, tp.spec, rp1=tuple(tp.rpy0[:2] + drp), rp2=tuple(tp.rpy1[:2] + drp),
+            height1_m=tp.h1 + dh1, height2_m=tp.h2 + dh2, **kw,
         )  # fmt: skip
 
     base = mm(height_cov=np.zeros((2, 2))).cov
@@ -295,23 +307,16 @@ def test_the_pipeline_says_when_the_camera_takes_the_vehicle_as_level():
     assert job.altitude_sigma_m == pytest.approx(b.meta.altimeter.sigma_m)
 
 
-def test_metric_motion_roll_pitch_terms(tex):
+def test_metric_motion_roll_pitch_terms(tilted_pair):
     # rp_jacobian: the motion's derivative by each frame's roll and pitch, against central differences of the whole
     # solution; cov_given_rp: cov without the AHRS (sigma^2 G G^T) and level-vehicle terms, the heights kept
-    spec = CameraSpec(mount=Mount(lever_arm_m=(0.5, 0.1, 0.3), rotation_rpy_deg=(0.0, -25.0, 90.0)))
-    p0, rpy0 = np.array([0.0, 0.0, 7.0]), np.array([0.05, -0.03, 0.3])
-    p1, rpy1 = np.array([0.3, 0.12, 7.05]), np.array([0.02, 0.01, 0.36])
-    c0 = camera_pose(p0, rotation_from_rpy(rpy0), spec.mount.R_bs, spec.mount.r_b)
-    c1 = camera_pose(p1, rotation_from_rpy(rpy1), spec.mount.R_bs, spec.mount.r_b)
-    reg = register_images(render_view(tex, spec.K, *c0), render_view(tex, spec.K, *c1), VisionConfig())
-    inl = reg.fit.inliers
+    tp = tilted_pair
     S_h = np.array([[4e-4, 3.5e-4], [3.5e-4, 4e-4]])
 
     def mm(d=np.zeros(4), **kw):
         return metric_motion(
-            reg.matches.xy1[inl], reg.matches.xy2[inl], spec, rp1=(rpy0[0] + d[0], rpy0[1] + d[1]),
-            rp2=(rpy1[0] + d[2], rpy1[1] + d[3]), height1_m=FLOOR - c0[0][2], height2_m=FLOOR - c1[0][2],
-            height_cov=S_h, **kw,
+            tp.xy1, tp.xy2, tp.spec, rp1=(tp.rpy0[0] + d[0], tp.rpy0[1] + d[1]),
+            rp2=(tp.rpy1[0] + d[2], tp.rpy1[1] + d[3]), height1_m=tp.h1, height2_m=tp.h2, height_cov=S_h, **kw,
         )  # fmt: skip
 
     eps, sa = 1e-6, np.radians(0.3)

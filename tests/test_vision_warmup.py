@@ -3,12 +3,6 @@ exactly what a run's frame pairs then call: on its cache, registering pairs of a
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 WARM = """
@@ -18,38 +12,25 @@ warm_vision_kernels()
 assert vision_kernels_cached()
 """
 
-PAIRS = r"""
-import json
-from numba.core import event
-compiled = []
-class Names(event.Listener):
-    def on_start(self, ev):
-        compiled.append(ev.data["dispatcher"].py_func.__qualname__)
-    def on_end(self, ev):
-        pass
+PAIRS = """
 from auvnav.sim import make_sim_config, simulate
 from auvnav.vision.egomotion import camera_relative_motions
 b = simulate(make_sim_config({"sonar": {"enabled": False}}, duration_s=2.0), seed=1).bundle
-event.register("numba:compile", Names())
+count_compiles()
 rel, rep = camera_relative_motions(
     b.camera, b.meta.camera, altimeter=b.altimeter, attitude=b.attitude, every=1, pairs=slice(0, 3)
 )
-print(json.dumps([compiled, int(rep.ok.sum())]))
+result = int(rep.ok.sum())
 """
 
 
 @pytest.mark.slow
-def test_the_tiny_input_warm_up_leaves_nothing_for_the_pairs_to_compile(tmp_path):
+def test_the_tiny_input_warm_up_leaves_nothing_for_the_pairs_to_compile(tmp_path, run_counting_compiles):
     """On a fresh cache, the warm-up leaves its stamp; three registered pairs afterwards compile nothing (~25 s)."""
-    src = str(Path(__file__).resolve().parents[1] / "src")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=src)
-    subprocess.run([sys.executable, "-c", WARM], env=env, capture_output=True, text=True, check=True)
-    r = subprocess.run([sys.executable, "-c", PAIRS], env=env, capture_output=True, text=True, check=True)
-    compiled, ok = json.loads(r.stdout.strip().splitlines()[-1])
+    run_counting_compiles(WARM, tmp_path)
+    compiled, ok = run_counting_compiles(PAIRS, tmp_path)
     assert ok == 3  # the pairs did run through the kernels
     assert compiled == [], compiled
     # the listener sees the compiles: the same pairs on a cache of their own compile the kernels (~10 s)
-    env["NUMBA_CACHE_DIR"] = str(tmp_path / "alone")
-    r = subprocess.run([sys.executable, "-c", PAIRS], env=env, capture_output=True, text=True, check=True)
-    compiled, ok = json.loads(r.stdout.strip().splitlines()[-1])
+    compiled, ok = run_counting_compiles(PAIRS, tmp_path / "alone")
     assert ok == 3 and {"ransac_batch", "_ncc_mutual_window", "lm_system"} <= set(compiled), compiled
