@@ -203,14 +203,14 @@ def scan_point_cloud(
         mode=cfg.point_returns,
         first_fraction=cfg.point_first_fraction,
     )
-    # sub-bin range: the vertex of the parabola through the maximum and its two neighbours
     bb = np.asarray(p.bins, dtype=np.float64)[:, :nb]
-    lo = bb[ii, np.maximum(kk - 1, 0)]
-    hi = bb[ii, np.minimum(kk + 1, nb - 1)]
-    den = lo - 2.0 * w + hi
-    frac = np.where(den < 0, np.clip(0.5 * (lo - hi) / np.where(den < 0, den, -1.0), -0.5, 0.5), 0.0)
     if cfg.point_range == "edge":
         frac = _leading_edge(bb, ii, kk, cfg.point_edge_fraction) - kk
+    else:  # sub-bin range: the vertex of the parabola through the maximum and its two neighbours
+        lo = bb[ii, np.maximum(kk - 1, 0)]
+        hi = bb[ii, np.minimum(kk + 1, nb - 1)]
+        den = lo - 2.0 * w + hi
+        frac = np.where(den < 0, np.clip(0.5 * (lo - hi) / np.where(den < 0, den, -1.0), -0.5, 0.5), 0.0)
     r = p.range0[ii] + (kk + frac) * p.bin_size[ii]
     keep = np.ones(r.size, dtype=bool)
     if max_range is not None:
