@@ -468,6 +468,12 @@ class Trajectory(_Stream):
         return float(np.linalg.norm(np.diff(self.pos_n[:, :2], axis=0), axis=1).sum()) if len(self) > 1 else 0.0
 
 
+def _check_pd(name: str, cov: F64) -> None:
+    """Refuse a stack of covariances ``(M, k, k)`` of which one is not positive definite (of its symmetric part)."""
+    if np.any(np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, 1, 2))) <= 0):
+        raise DataError(f"{name}: not positive definite")
+
+
 @dataclass(frozen=True, eq=False)
 class RelativeMotions:
     """Relative-motion measurements between two past times (from sonar or camera registration).
@@ -519,8 +525,8 @@ class RelativeMotions:
             raise DataError(f"{self.source}: t1 <= t0 at row {i}", index=i)
         if n > 1 and np.any(np.diff(self.t1) < 0):
             raise DataError(f"{self.source}: rows must be sorted by t1")
-        if n and np.any(np.linalg.eigvalsh(0.5 * (self.cov + np.swapaxes(self.cov, 1, 2))) <= 0):
-            raise DataError(f"{self.source}.cov: not positive definite")
+        if n:
+            _check_pd(f"{self.source}.cov", self.cov)
         extra = ("rp_assumed", "rp_jacobian", "cov_given_rp")
         given = [getattr(self, k) is not None for k in extra]
         if any(given) and not all(given):
@@ -530,9 +536,8 @@ class RelativeMotions:
                 a = as_f64(f"{self.source}.{k}", getattr(self, k), shape)
                 check_finite(f"{self.source}.{k}", a)
                 _set(self, k, a)
-            c = self.cov_given_rp
-            if n and np.any(np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, 1, 2))) <= 0):
-                raise DataError(f"{self.source}.cov_given_rp: not positive definite")
+            if n:
+                _check_pd(f"{self.source}.cov_given_rp", self.cov_given_rp)
 
     @classmethod
     def from_rows(
