@@ -58,3 +58,26 @@ def test_unknown_start_still_refuses(bundle, tmp_path):
     tum = write_tum(_shifted(bundle, START), tmp_path / "fused.tum")
     with pytest.raises(DataError, match="do not overlap"):
         evaluate_run(tum, truth=bundle, align="none")
+
+
+def test_georef_is_one_class_below_eval_and_export():
+    """``Georef`` lives in ``auvnav.types`` (L2), where ``eval`` may import it; the export path still works."""
+    from auvnav.export import Georef as ExportGeoref
+    from auvnav.export.geo import Georef as GeoGeoref
+    from auvnav.types import Georef
+
+    assert Georef is ExportGeoref is GeoGeoref
+
+
+@pytest.mark.parametrize("bad", ['{"start_unix_s": "yesterday"}', '{"start_unix_s": true}', "[1, 2"])
+def test_a_bad_georef_json_is_named_not_ignored(bundle, tmp_path, bad):
+    """eval reads a run folder's start through ``Georef.read``: a broken ``georef.json`` is one line naming it
+    (it was ignored, and the user got "do not overlap" for a Unix-time reference)."""
+    run = tmp_path / "run"
+    (run / "estimators").mkdir(parents=True)
+    write_trajectory_csv(_shifted(bundle, 0.0), run / "estimators" / "fused.csv")
+    (run / "georef.json").write_text(bad)
+    truth = load_trajectory(bundle)
+    ref = write_tum(dataclasses.replace(truth, t=truth.t + START), tmp_path / "ref.tum")
+    with pytest.raises(DataError, match=r"georef\.json: not a valid georef file"):
+        evaluate_run(run, truth=ref, align="none")

@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import DataError
 from ..io import Column, atomic_write_text, format_table, read_table
 from ..types import Trajectory
+from ..types.georef import Georef
 from .config import EvalConfig
 from .metrics import Consistency, Metrics, consistency, evaluate
 from .tum import read_tum
@@ -266,14 +267,7 @@ def _start_unix_s(path: Path) -> float | None:
         from ..io import read_bundle
 
         return read_bundle(path, streams=()).meta.mission.start_unix_s
-    geo = path / "georef.json"
-    if geo.exists():
-        try:
-            start = json.loads(geo.read_text()).get("start_unix_s")
-        except (OSError, ValueError, AttributeError):
-            return None
-        return float(start) if isinstance(start, int | float) else None
-    return None
+    return Georef.read(path).start_unix_s  # None without a georef.json
 
 
 def _start_for(est: Path, truth: str | Path | Trajectory | None) -> float | None:

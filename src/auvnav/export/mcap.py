@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from ..atomic import atomic_write_bytes
 from ..errors import DataError
 from ..types import Trajectory
-from .geo import Georef
+from ..types.georef import Georef
 
 __all__ = ["SCHEMAS", "read_mcap_messages", "write_run_mcap"]
 

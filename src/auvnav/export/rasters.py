@@ -3,7 +3,7 @@
 A map grid in ``n`` has row ``i`` at north ``n0 + i * cell`` (north grows with the row, as
 :class:`auvnav.sonar.SonarMap` stores it); a north-up raster has its first row at the northern edge, so the grid
 is flipped and the GeoTIFF's transform is ``x = e0 + (col) * cell``, ``y = n1 - (row) * cell`` at the pixel
-corner, with ``(x, y) = (east, north)`` of the CRS of :class:`~auvnav.export.geo.Georef`.
+corner, with ``(x, y) = (east, north)`` of the CRS of :class:`~auvnav.types.georef.Georef`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from ..atomic import atomic_write_bytes
 from ..errors import DataError, OutputError
-from .geo import Georef
+from ..types.georef import Georef
 
 __all__ = ["NorthUpGrid", "read_geotiff", "write_geotiff", "write_png"]
 

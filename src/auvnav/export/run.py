@@ -2,7 +2,7 @@
 
 :func:`write_geo_outputs` is what ``auvnav run`` calls while it writes the run folder:
 
-* ``georef.json``: the origin, start time and CRS (:class:`~auvnav.export.geo.Georef`), or that there is none;
+* ``georef.json``: the origin, start time and CRS (:class:`~auvnav.types.georef.Georef`), or that there is none;
 * ``trajectory.geojson`` (every estimator, and the truth) and ``trajectory.kml`` (only with a geodetic origin);
 * ``tum/<estimator>.tum``: one TUM file per estimator (absolute Unix times when the start time is known);
 * ``maps/sonar_map.tif`` / ``maps/sonar_map.png``: the sonar intensity map, north-up, float32 (0: never seen);
@@ -29,7 +29,7 @@ from ..eval import ESTIMATORS_DIR, TRUTH_FILE, load_trajectory
 from ..eval.runfiles import _estimator_files
 from ..outputs import check_output_dir, output_dir
 from ..types import Trajectory
-from .geo import GEOREF_FILE, Georef
+from ..types.georef import GEOREF_FILE, Georef
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
 from .tracks import write_tracks
 

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from ..atomic import atomic_write_text
 from ..errors import DataError
 from ..types import Trajectory
-from .geo import LOCAL_CRS_WKT, Georef
+from ..types.georef import LOCAL_CRS_WKT, Georef
 
 __all__ = [
     "format_geojson",

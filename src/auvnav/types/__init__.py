@@ -1,5 +1,7 @@
-"""Typed data (layer L2): frozen, self-checking stream dataclasses and the mission description."""
+"""Typed data (layer L2): frozen, self-checking stream dataclasses, the mission description, and ``Georef`` (where
+the navigation frame lies on the Earth, :mod:`auvnav.types.georef`; also importable as ``auvnav.export.Georef``)."""
 
+from .georef import GEOREF_FILE, LOCAL_CRS_WKT, Georef
 from .mission import (
     AltimeterSpec,
     AttitudeSpec,
@@ -30,6 +32,9 @@ from .streams import (
 )
 
 __all__ = [
+    "GEOREF_FILE",
+    "LOCAL_CRS_WKT",
+    "Georef",
     "AltimeterSamples",
     "AltimeterSpec",
     "AttitudeSamples",
