@@ -81,3 +81,25 @@ def test_a_bad_georef_json_is_named_not_ignored(bundle, tmp_path, bad):
     ref = write_tum(dataclasses.replace(truth, t=truth.t + START), tmp_path / "ref.tum")
     with pytest.raises(DataError, match=r"georef\.json: not a valid georef file"):
         evaluate_run(run, truth=ref, align="none")
+
+
+def test_eval_save_reads_each_file_once(bundle, tmp_path, monkeypatch):
+    """``eval --save`` writes its error tables from what ``evaluate_run`` read (it read the reference, every
+    estimate and the start time a second time)."""
+    import auvnav.eval.runfiles as rf
+    import auvnav.io as aio
+
+    run = tmp_path / "run"
+    (run / "estimators").mkdir(parents=True)
+    for name in ("fused", "smoothed"):
+        write_trajectory_csv(_shifted(bundle, 0.0), run / "estimators" / f"{name}.csv")
+    reads: list[str] = []
+    csv_reader, bundle_reader = rf.read_trajectory_csv, aio.read_bundle
+    monkeypatch.setattr(rf, "read_trajectory_csv", lambda p, **kw: reads.append(Path(p).name) or csv_reader(p, **kw))
+    monkeypatch.setattr(aio, "read_bundle", lambda p, **kw: reads.append("bundle") or bundle_reader(p, **kw))
+    ev = eval_to_folder(run, truth=bundle, save=tmp_path / "ev", align="none")
+    assert sorted(reads) == ["bundle", "bundle", "fused.csv", "smoothed.csv"]  # the truth, then the start
+    assert [p[0].name for p in ev.pairs] == ["fused", "smoothed"]
+    for name in ("fused", "smoothed"):
+        err = np.loadtxt(tmp_path / "ev" / "errors" / f"{name}.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(err[:, 4], 0.5, atol=1e-9)  # the planted offset, at every sample

@@ -205,12 +205,18 @@ class RunEvaluation:
         ``estimators/`` folder exists).
     nis : dict of str to Consistency
         Chi-square summary of the fused filter's normalised innovations per sensor (empty when unknown).
+    pairs : tuple of (Trajectory, Trajectory)
+        What :func:`evaluate_run` read and evaluated, one ``(estimate, reference)`` pair per entry of ``metrics``,
+        the reference on the estimate's clock (:func:`_on_clock`), so that a caller (``auvnav eval --save``) need
+        not read the files again; empty when the evaluation was built elsewhere (a run's own scores). Not in
+        :meth:`to_dict`.
     """
 
     reference: str
     alignment: str
     metrics: tuple[Metrics, ...]
     nis: dict[str, Consistency] = field(default_factory=dict)
+    pairs: tuple[tuple[Trajectory, Trajectory], ...] = field(default=(), repr=False, compare=False)
 
     def to_dict(self) -> dict[str, object]:
         out: dict[str, object] = {
@@ -352,6 +358,7 @@ def evaluate_run(
     Returns
     -------
     RunEvaluation
+        With ``pairs``: each estimate read and the reference on its clock.
 
     Raises
     ------
@@ -370,11 +377,11 @@ def evaluate_run(
     ref, ref_name = _reference(truth, run_dir)
     start = _start_for(run_dir, truth)
     mode = align if align is not None else (_run_alignment(run_dir) or config.align)
-    ests = [load_trajectory(f, name=f.stem) for f in files]
+    pairs = tuple((est, _on_clock(est, ref, start)) for est in (load_trajectory(f, name=f.stem) for f in files))
     out = [
         evaluate(
             est,
-            _on_clock(est, ref, start),
+            ref_t,
             align=mode,
             rpe_lengths_m=config.rpe_lengths_m,
             max_gap_s=config.max_gap_s,
@@ -382,6 +389,6 @@ def evaluate_run(
             rpe_unit=rpe_unit,
             rpe_all_pairs=rpe_all_pairs,
         )
-        for est in ests
+        for est, ref_t in pairs
     ]
-    return RunEvaluation(ref_name, mode, tuple(out))
+    return RunEvaluation(ref_name, mode, tuple(out), pairs=pairs)

@@ -17,16 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..eval import (
-    METRICS_FILE,
-    EvalConfig,
-    RunEvaluation,
-    evaluate_run,
-    load_trajectory,
-    position_errors,
-    write_metrics_json,
-)
-from ..eval.runfiles import _estimator_files, _on_clock, _reference, _start_for
+from ..eval import METRICS_FILE, EvalConfig, RunEvaluation, evaluate_run, position_errors, write_metrics_json
 from ..io import format_table
 from ..io.atomic import atomic_write_text
 from ..outputs import check_output_dir, output_dir
@@ -92,14 +83,8 @@ def eval_to_folder(
     if save is None:
         return evaluation
     out = Path(save)
-    ref, _ = _reference(truth, est)
-    start = _start_for(est, truth)
-    files = _estimator_files(est) if est.is_dir() else [est]
-    series = {}
     mode = evaluation.alignment
-    for f in files:
-        tr = load_trajectory(f, name=f.stem)
-        series[tr.name] = position_errors(tr, _on_clock(tr, ref, start), align=mode, max_gap_s=config.max_gap_s)
+    series = {tr.name: position_errors(tr, ref, align=mode, max_gap_s=config.max_gap_s) for tr, ref in evaluation.pairs}
     with output_dir(out, kind="eval", command="auvnav eval", inputs=guarded, overwrite=overwrite) as tmp:
         write_metrics_json(evaluation, tmp / METRICS_FILE)
         for name, s in series.items():
