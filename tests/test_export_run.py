@@ -165,3 +165,63 @@ def test_export_cli(tmp_path):
         env=env,
     )
     assert r.returncode == 2 and r.stderr.startswith("auvnav: error:") and r.stderr.count("\n") == 1
+
+
+def test_a_format_the_run_cannot_give(tmp_path, caplog):
+    """A run without a map or origin: ``geotiff`` / ``kml`` asked by name are refused before anything is written
+    (naming what is missing and which runs make one); ``all`` (the default) leaves them out with one note each."""
+    import shutil
+
+    from auvnav.export import plan_export
+
+    run = _run(tmp_path, None, Georef())
+    shutil.rmtree(run / "maps")
+    for fmt, says in (("geojson,tum,geotiff", "the run made no map"), ("kml", "needs a geodetic origin")):
+        with pytest.raises(DataError, match=f"--format {fmt.split(',')[-1]}: .*{says}"):
+            export_run(run, tmp_path / "o", formats=tuple(fmt.split(",")))
+        assert not (tmp_path / "o").exists()
+    assert "sonar stream" in str(pytest.raises(DataError, plan_export, run, "geotiff").value)
+    plan = plan_export(run, "all")
+    assert plan.formats == ("geojson", "tum", "kitti", "mcap") and len(plan.notes) == 2
+    assert plan.notes[0].startswith("kml left out") and plan.notes[1].startswith("geotiff left out")
+    with caplog.at_level("WARNING", logger="auvnav.export.run"):
+        files = export_run(run, tmp_path / "o")  # the default: all
+    names = {f.relative_to(tmp_path / "o").as_posix() for f in files}
+    assert {"trajectory.geojson", "tum/fused.tum", "kitti/fused.txt", "run.mcap"} <= names
+    assert not any(n.startswith("maps/") or n.endswith(".kml") for n in names)
+    assert [r.getMessage().split(": ", 1)[1] for r in caplog.records] == list(plan.notes)
+    # a georeferenced run with a map: all is every format
+    run2 = _run(tmp_path / "geo", None)
+    assert plan_export(run2, "all") == plan_export(
+        run2, ",".join(("geojson", "kml", "tum", "kitti", "geotiff", "mcap"))
+    )
+    assert plan_export(run2, "all").formats == ("geojson", "kml", "tum", "kitti", "geotiff", "mcap")
+
+
+def test_export_cli_default_is_all_with_a_note(tmp_path):
+    import shutil
+
+    run = _run(tmp_path, None, Georef())
+    shutil.rmtree(run / "maps")
+    code = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    r = subprocess.run(
+        [sys.executable, "-c", code, "export", str(run), "--out", str(tmp_path / "e")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert r.returncode == 0, r.stderr
+    notes = r.stderr.splitlines()
+    assert len(notes) == 2 and notes[0].startswith("note: kml left out") and notes[1].startswith("note: geotiff")
+    assert str(tmp_path / "e" / "run.mcap") in r.stdout.split()
+    r = subprocess.run(
+        [sys.executable, "-c", code, "export", str(run), "-f", "tum,geotiff", "--out", str(tmp_path / "f")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--format geotiff: the run made no map" in r.stderr
+    assert not (tmp_path / "f").exists()

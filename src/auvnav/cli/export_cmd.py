@@ -12,7 +12,14 @@ from . import app
 @app.command("export")
 def export_cmd(
     run_dir: Path = typer.Argument(..., help="run folder written by `auvnav run` or `auvnav demo`"),
-    fmt: str = typer.Option(..., "--format", "-f", help="comma-separated: geojson, kml, tum, kitti, geotiff, mcap"),
+    fmt: str = typer.Option(
+        "all",
+        "--format",
+        "-f",
+        help="comma-separated: geojson, kml, tum, kitti, geotiff, mcap, or all (default: every format the run can "
+        "give; kml without a geodetic origin and geotiff without a map are left out with a note; a format named "
+        "here that the run cannot give is refused, nothing written)",
+    ),
     out: Path = typer.Option(..., "--out", "-o", help="export folder (created; never inside the run folder)"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing export folder"),
     bundle: Path | None = typer.Option(
@@ -20,9 +27,11 @@ def export_cmd(
     ),
 ) -> None:
     """Georeferenced tracks (GeoJSON/KML), TUM (absolute times) and KITTI files, GeoTIFF maps, a Foxglove MCAP."""
-    from ..export import export_run
+    from ..export import export_run, plan_export
 
-    formats = tuple(dict.fromkeys(f.strip().lower() for f in fmt.split(",") if f.strip()))
-    files = export_run(run_dir, out, formats=formats, overwrite=overwrite, bundle=bundle)
+    plan = plan_export(run_dir, fmt)
+    for note in plan.notes:
+        typer.echo(f"note: {note}", err=True)
+    files = export_run(run_dir, out, formats=plan, overwrite=overwrite, bundle=bundle)
     for f in files:
         typer.echo(str(f))

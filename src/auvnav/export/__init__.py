@@ -10,8 +10,11 @@ Public API
     A run folder's ``georef.json``, ``trajectory.geojson``/``.kml``, ``tum/*.tum``, north-up ``maps/*.tif``/``.png``.
 ``geo_columns(traj, georef)``
     The ``lat_deg, lon_deg, alt_m`` columns of ``trajectory.csv``.
-``export_run(run_dir, out, *, formats, overwrite=False, bundle=None)``
-    ``auvnav export``: any of ``geojson, kml, tum, kitti, geotiff, mcap`` from a finished run folder.
+``export_run(run_dir, out, *, formats="all", overwrite=False, bundle=None)``, ``plan_export(run_dir, formats)``
+    ``auvnav export``: any of ``geojson, kml, tum, kitti, geotiff, mcap`` from a finished run folder; ``all``
+    (the default) every one the run can give, leaving out ``kml`` without a geodetic origin and ``geotiff``
+    without a map with a note (``ExportPlan.notes``); a format named explicitly that the run cannot give is
+    refused before anything is written.
 ``format_geojson``, ``format_kml``, ``read_geojson_tracks``, ``read_kml_tracks``, ``format_tum_absolute``,
 ``format_kitti``, ``write_tracks``
     The track formats (:mod:`auvnav.export.tracks`).
@@ -24,7 +27,19 @@ Public API
 from .geo import GEOREF_FILE, LOCAL_CRS_WKT, Georef
 from .mcap import SCHEMAS, read_mcap_messages, write_run_mcap
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
-from .run import FORMATS, MAPS_DIR, export_run, geo_columns, mosaic_grid, run_tracks, sonar_grid, write_geo_outputs
+from .run import (
+    ALL,
+    FORMATS,
+    MAPS_DIR,
+    ExportPlan,
+    export_run,
+    geo_columns,
+    mosaic_grid,
+    plan_export,
+    run_tracks,
+    sonar_grid,
+    write_geo_outputs,
+)
 from .tracks import (
     format_geojson,
     format_kitti,
@@ -36,7 +51,10 @@ from .tracks import (
 )
 
 __all__ = [
+    "ALL",
     "FORMATS",
+    "ExportPlan",
+    "plan_export",
     "GEOREF_FILE",
     "LOCAL_CRS_WKT",
     "MAPS_DIR",

@@ -9,21 +9,22 @@
 * ``maps/camera_mosaic.tif`` / ``maps/camera_mosaic.png``: the camera mosaic resampled north-up on a metric
   grid, when it was placed with the navigation poses (a chained-homography mosaic has no metric frame).
 
-:func:`export_run` rebuilds any of ``geojson, kml, tum, kitti, geotiff, mcap`` from a finished run folder into
-a folder of its own.
+:func:`export_run` rebuilds any of ``geojson, kml, tum, kitti, geotiff, mcap`` (or ``all`` of those the run can
+give, :func:`plan_export`) from a finished run folder into a folder of its own.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_bytes, atomic_write_text
 from ..errors import DataError
 from ..eval import ESTIMATORS_DIR, TRUTH_FILE, load_trajectory
 from ..eval.runfiles import _estimator_files
@@ -33,7 +34,18 @@ from ..types.georef import GEOREF_FILE, Georef
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
 from .tracks import write_tracks
 
-__all__ = ["FORMATS", "MAPS_DIR", "export_run", "geo_columns", "mosaic_grid", "sonar_grid", "write_geo_outputs"]
+__all__ = [
+    "ALL",
+    "FORMATS",
+    "MAPS_DIR",
+    "ExportPlan",
+    "export_run",
+    "plan_export",
+    "geo_columns",
+    "mosaic_grid",
+    "sonar_grid",
+    "write_geo_outputs",
+]
 
 _log = logging.getLogger(__name__)
 
@@ -156,11 +168,94 @@ def run_tracks(run_dir: Path) -> dict[str, Trajectory]:
     return tracks
 
 
+ALL = "all"
+"""The ``--format`` value (and default) that asks for every format the run can give (:func:`plan_export`)."""
+
+_NO_MAP = (
+    "the run made no map (no {maps}/*.tif): a sonar map comes from a run that used a sonar stream, a metric "
+    "camera mosaic from a run whose camera frames were placed by the navigation (camera, altimeter and attitude)"
+)
+_NO_ORIGIN = (
+    "KML needs a geodetic origin, and the run has none (georef.json; a bundle gets one from [mission] "
+    "origin_lat_deg/origin_lon_deg in mission.toml)"
+)
+
+
+@dataclass(frozen=True)
+class ExportPlan:
+    """What an export of a run folder writes (:func:`plan_export`).
+
+    Attributes
+    ----------
+    formats : tuple of str
+        The formats to write, in :data:`FORMATS` order.
+    maps : tuple of Path
+        The run's GeoTIFF maps (checked readable) that ``geotiff`` copies.
+    notes : tuple of str
+        One line per format that ``all`` left out, and why.
+    """
+
+    formats: tuple[str, ...]
+    maps: tuple[Path, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] = ALL) -> ExportPlan:
+    """Decide what an export of ``run_dir`` writes, before anything is written.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A folder written by ``auvnav run``.
+    formats : str or sequence of str
+        Some of :data:`FORMATS`, or :data:`ALL` (a string is split at commas). A format named explicitly must be
+        producible; with ``all``, ``kml`` (no geodetic origin) and ``geotiff`` (no map) are left out with a note.
+
+    Returns
+    -------
+    ExportPlan
+
+    Raises
+    ------
+    DataError
+        An unknown format; no run folder; an explicitly named format the run cannot give (``kml`` without a
+        geodetic origin, ``geotiff`` without a map, each naming what is missing); an unreadable map.
+    """
+    run_dir = Path(run_dir)
+    asked = [f.strip().lower() for f in (formats.split(",") if isinstance(formats, str) else formats)]
+    asked = list(dict.fromkeys(f for f in asked if f))
+    bad = [f for f in asked if f not in (*FORMATS, ALL)]
+    if bad or not asked:
+        expected = f"some of {', '.join(FORMATS)}, or {ALL}"
+        raise DataError(f"--format: {', '.join(bad) or 'none given'}; expected {expected}")
+    if not run_dir.is_dir():
+        raise DataError(f"{run_dir}: run folder not found")
+    every = ALL in asked
+    wanted = [f for f in FORMATS if every or f in asked]
+    notes: list[str] = []
+    if "kml" in wanted and not Georef.read(run_dir).geodetic:
+        if "kml" in asked:
+            raise DataError(f"{run_dir}: --format kml: {_NO_ORIGIN}")
+        wanted.remove("kml")
+        notes.append(f"kml left out: {_NO_ORIGIN}")
+    maps: tuple[Path, ...] = ()
+    if "geotiff" in wanted:
+        maps = tuple(sorted((run_dir / MAPS_DIR).glob("*.tif"))) if (run_dir / MAPS_DIR).is_dir() else ()
+        if not maps and "geotiff" in asked:
+            raise DataError(f"{run_dir}: --format geotiff: {_NO_MAP.format(maps=MAPS_DIR)}")
+        if not maps:
+            wanted.remove("geotiff")
+            notes.append(f"geotiff left out: {_NO_MAP.format(maps=MAPS_DIR)}")
+        for t in maps:
+            read_geotiff(t)  # a readable GeoTIFF, or a one-line error, before anything is written
+    return ExportPlan(tuple(wanted), maps, tuple(notes))
+
+
 def export_run(
     run_dir: str | Path,
     out: str | Path,
     *,
-    formats: tuple[str, ...] | list[str],
+    formats: str | tuple[str, ...] | list[str] | ExportPlan = ALL,
     overwrite: bool = False,
     bundle: str | Path | None = None,
 ) -> list[Path]:
@@ -173,9 +268,11 @@ def export_run(
     out : str or Path
         The export folder: an auvnav output of kind ``export`` (:func:`auvnav.outputs.output_dir`: never an
         input, inside one or holding one; an earlier export is replaced only with ``overwrite``, atomically).
-    formats : sequence of str
-        Some of :data:`FORMATS`. ``geotiff`` copies the run's north-up maps; ``mcap`` needs the mission bundle
-        (``bundle``, default the one named in ``run.json``).
+    formats : str, sequence of str or ExportPlan
+        Some of :data:`FORMATS`, or :data:`ALL` (default; see :func:`plan_export`, whose notes are logged as
+        warnings), or the plan :func:`plan_export` made for this ``run_dir`` (a caller that shows its notes).
+        ``geotiff`` copies the run's north-up maps; ``mcap`` adds the sonar and camera channels from the mission
+        bundle (``bundle``, default the one named in ``run.json``).
     overwrite : bool
     bundle : str or Path, optional
 
@@ -183,32 +280,34 @@ def export_run(
     -------
     list of Path
         Files written (their final paths).
+
+    Raises
+    ------
+    DataError
+        See :func:`plan_export`; a run folder without tracks; ``bundle`` not a mission bundle. Nothing is
+        written then.
     """
     run_dir, out = Path(run_dir), Path(out)
-    bad = [f for f in formats if f not in FORMATS]
-    if bad or not formats:
-        raise DataError(f"--format: {', '.join(bad) or 'none given'}; expected some of {', '.join(FORMATS)}")
-    if not run_dir.is_dir():
-        raise DataError(f"{run_dir}: run folder not found")
+    plan = formats if isinstance(formats, ExportPlan) else plan_export(run_dir, formats)
+    if not isinstance(formats, ExportPlan):
+        for note in plan.notes:
+            _log.warning("%s: %s", run_dir, note)
     inputs = (run_dir, bundle)
     check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
     georef = Georef.read(run_dir)
     tracks = run_tracks(run_dir)
-    if "kml" in formats and not georef.geodetic:
-        raise DataError(f"{run_dir}: KML needs a geodetic origin, and the run has none (georef.json)")
+    if "mcap" in plan.formats:
+        from .mcap import _bundle_path
+
+        bundle = _bundle_path(run_dir, bundle)  # a --bundle that is not a bundle is refused here, before writing
+    formats = plan.formats
     written: list[Path] = []
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
-        files = write_tracks(tracks, georef, tmp, formats=tuple(formats))
+        files = write_tracks(tracks, georef, tmp, formats=formats)
         atomic_write_text(tmp / GEOREF_FILE, georef.to_json())
-        if "geotiff" in formats:
-            tifs = sorted((run_dir / MAPS_DIR).glob("*.tif")) if (run_dir / MAPS_DIR).is_dir() else []
-            if not tifs:
-                raise DataError(f"{run_dir}: no {MAPS_DIR}/*.tif (the run made no sonar map or metric mosaic)")
-            for t in tifs:
-                read_geotiff(t)  # a readable GeoTIFF, or a one-line error
-                (tmp / MAPS_DIR).mkdir(exist_ok=True)
-                (tmp / MAPS_DIR / t.name).write_bytes(t.read_bytes())
-                files.append(tmp / MAPS_DIR / t.name)
+        for t in plan.maps if "geotiff" in formats else ():
+            atomic_write_bytes(tmp / MAPS_DIR / t.name, t.read_bytes())
+            files.append(tmp / MAPS_DIR / t.name)
         if "mcap" in formats:
             from .mcap import write_run_mcap
 
