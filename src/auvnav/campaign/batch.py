@@ -21,6 +21,7 @@ from ..config import AuvnavConfig
 from ..errors import AuvnavError, ConfigError, OutputError
 from ..executor import WorkerPool, open_pool
 from ..outputs import check_output_dir, clean_stale, mark_output, read_marker
+from ..types import MissionBundle
 
 __all__ = ["CAMPAIGN_CSV", "Campaign", "MissionRow", "run_batch"]
 
@@ -48,8 +49,11 @@ class MissionRow:
         ``"done"`` (run now), ``"complete"`` (done by an earlier run of the batch, skipped), ``"failed"``.
     error : str
         Why it failed (one line), else empty.
-    duration_s, distance_m : float
-        Mission time span and the fused track's horizontal path length, m.
+    duration_s : float
+        The mission's time span, s: first to last sample of the bundle's sensor streams (its truth or reference
+        not counted), which may be longer than the fused track (a camera chain covers only its frames).
+    distance_m : float
+        The fused track's horizontal path length, m.
     reference : str
         ``"truth"``, ``"reference"`` or empty when the bundle has neither.
     ate_fused_m, ate_smoothed_m, ate_dead_reckoning_m : float
@@ -124,7 +128,15 @@ def _finite(x: Any) -> float:
     return v if math.isfinite(v) else math.nan
 
 
-def _row_from_result(name: str, bundle: str, result: Any, wall_s: float, cpu_s: float) -> MissionRow:
+def _mission_span_s(bundle: MissionBundle) -> float:
+    """First to last sample of a bundle's sensor streams, s (its truth and reference not counted; 0 if none)."""
+    ts = [s.t for k, s in bundle.streams().items() if k not in ("truth", "reference") and len(s.t)]
+    return float(max(t[-1] for t in ts) - min(t[0] for t in ts)) if ts else 0.0
+
+
+def _row_from_result(
+    name: str, bundle: str, result: Any, wall_s: float, cpu_s: float, *, duration_s: float
+) -> MissionRow:
     import numpy as np
 
     fused = result.estimates["fused"]
@@ -144,7 +156,7 @@ def _row_from_result(name: str, bundle: str, result: Any, wall_s: float, cpu_s: 
         name=name,
         bundle=bundle,
         status="done",
-        duration_s=float(fused.t[-1] - fused.t[0]) if len(fused.t) else 0.0,
+        duration_s=duration_s,
         distance_m=dist,
         reference=result.reference_kind or "",
         ate_fused_m=ate.get("fused", math.nan),
@@ -162,20 +174,24 @@ def _row_from_result(name: str, bundle: str, result: Any, wall_s: float, cpu_s: 
 def _run_mission_task(name: str, bundle: str, run_dir: str, config: dict[str, Any]) -> MissionRow:
     """One mission, in a worker: read the bundle, run it into ``run_dir`` (atomically); never raises for bad data."""
     from ..io import read_bundle
+    from ..io.summary import check_camera_images
     from ..report import run_to_folder
 
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         cfg = AuvnavConfig.model_validate(config)
+        b = read_bundle(bundle)
+        check_camera_images(b)  # as `auvnav run` does: a cut or wrong-sized frame is the row's reason
         # overwrite: a run folder without its row (a worker killed between the two) is run again
-        result = run_to_folder(read_bundle(bundle), run_dir, config=cfg, overwrite=True, command="auvnav batch")
+        result = run_to_folder(b, run_dir, config=cfg, overwrite=True, command="auvnav batch")
     except AuvnavError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return MissionRow(name, bundle, "failed", error=msg, wall_s=time.perf_counter() - t0)
     except Exception as exc:  # a bug in one mission must not stop the campaign: reported in its row
         first = str(exc).splitlines()[0] if str(exc) else ""
         return MissionRow(name, bundle, "failed", error=f"internal error: {type(exc).__name__}: {first}")
-    return _row_from_result(name, bundle, result, time.perf_counter() - t0, time.process_time() - c0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return _row_from_result(name, bundle, result, wall, cpu, duration_s=_mission_span_s(b))
 
 
 def _row_json(row: MissionRow) -> str:

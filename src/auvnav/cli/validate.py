@@ -19,7 +19,8 @@ def validate(
     """Check a mission bundle (files, headers, every line, times, units, shapes) and summarise its streams.
 
     Also checks that the streams share one clock (their time spans overlap), decodes the header of every camera
-    image to check its size against \\[camera] (the pixels are not decoded), and warns (stderr, exit code still 0)
+    image to check its size against \\[camera] (the pixels are not decoded) and reads its last bytes to check that
+    a JPEG or PNG is not cut short (`auvnav run` checks the same), and warns (stderr, exit code still 0)
     on values that are valid but implausible (a 25 m lever arm, a gyro at 20 rad/s, a depth spike). Exit code 0
     when the bundle is valid; on the first problem, one line naming the file and line and exit code 2.
     """

@@ -9,6 +9,8 @@
 - :func:`npz_headers`: the shapes and dtypes an ``.npz`` archive declares, read from each member's ``.npy``
   header without inflating anything, so a decompression bomb (or a header claiming 643 GB) is refused before a byte
   of it is allocated.
+- :func:`image_truncation`: whether a JPEG or PNG file is cut short (OpenCV decodes a cut JPEG without an error,
+  grey below the cut), from its last bytes; only a file whose tail lacks the end marker is decoded to tell.
 
 The bounds can be raised with the environment variables ``AUVNAV_MAX_FILE_BYTES`` and ``AUVNAV_MAX_ARRAY_BYTES``.
 """
@@ -27,6 +29,7 @@ from ..errors import DataError
 __all__ = [
     "MAX_ARRAY_BYTES",
     "MAX_FILE_BYTES",
+    "image_truncation",
     "inside",
     "npz_headers",
     "read_input_bytes",
@@ -206,3 +209,45 @@ def npz_headers(path: Path, *, max_bytes: int | None = None) -> dict[str, tuple[
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError, NotImplementedError) as exc:
         raise DataError(f"{path}: not a readable .npz archive ({type(exc).__name__}: {exc})") from None
     return out
+
+
+_END_MARKERS = {
+    ".jpg": ("JPEG", b"\xff\xd9", "end-of-image marker FF D9"),
+    ".jpeg": ("JPEG", b"\xff\xd9", "end-of-image marker FF D9"),
+    ".png": ("PNG", b"IEND\xaeB`\x82", "IEND chunk"),
+}
+
+
+def image_truncation(path: str | Path) -> str | None:
+    """Why a JPEG or PNG file is cut short, or None when it is complete (or of another format).
+
+    The last 64 bytes are read: a file ending with its format's end marker (JPEG ``FF D9``, PNG ``IEND``; trailing
+    NUL or whitespace padding allowed) is complete, which costs one small read per image. A file whose tail lacks
+    the marker is decoded in full (Pillow, which, unlike OpenCV, raises on a cut file), so that one with bytes after
+    its end marker (some cameras append data) is still accepted. The format is the file name's suffix.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"truncated JPEG (no end-of-image marker FF D9 at the end of the file; image file is truncated)"``.
+    """
+    path = Path(path)
+    kind = _END_MARKERS.get(path.suffix.lower())
+    if kind is None:
+        return None
+    name, marker, what = kind
+    with path.open("rb") as fh:
+        size = fh.seek(0, os.SEEK_END)
+        fh.seek(max(0, size - 64))
+        tail = fh.read()
+    if tail.rstrip(b"\x00\r\n\t ").endswith(marker):
+        return None
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.load()
+    except (OSError, ValueError, SyntaxError) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        return f"truncated {name} (no {what} at the end of the file; {why})"
+    return None

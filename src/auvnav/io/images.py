@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import DataError
 from ..types import CameraFrames, CameraSpec, MissionBundle, MissionInfo, MissionMeta, Trajectory
-from ._files import read_input_bytes
+from ._files import image_truncation, read_input_bytes
 from .report import ImportReport, ReportBuilder, mission_errors
 
 __all__ = [
@@ -382,9 +382,9 @@ def read_image_folder(
         img = cv2.imread(str(root / n), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise DataError(f"{root / n}: cannot decode the image (truncated or not an image)")
-        if Path(n).suffix.lower() in (".jpg", ".jpeg") and not _jpeg_complete(root / n):
-            # OpenCV decodes a truncated JPEG (grey below the cut, a warning on stderr): refuse it here
-            raise DataError(f"{root / n}: truncated JPEG (no end-of-image marker FF D9 at the end of the file)")
+        cut = image_truncation(root / n)  # OpenCV decodes a truncated JPEG (grey below the cut): refuse it here
+        if cut is not None:
+            raise DataError(f"{root / n}: {cut}")
         hw = img.shape[:2]
         if size is None:
             size = hw
@@ -477,14 +477,6 @@ def read_image_folder(
         rb.keep("reference", len(reference))
     rb.files.update(files)
     return bundle, rb.build()
-
-
-def _jpeg_complete(path: Path) -> bool:
-    """Whether a JPEG file ends with its end-of-image marker (``FF D9``; trailing padding bytes allowed)."""
-    with path.open("rb") as fh:
-        fh.seek(max(0, path.stat().st_size - 64))
-        tail = fh.read()
-    return tail.rstrip(b"\x00\r\n\t ").endswith(b"\xff\xd9")
 
 
 def _optional(folder: Path, arg: str | Path | None | bool, default: str) -> Path | None:

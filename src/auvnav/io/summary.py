@@ -9,6 +9,7 @@ import numpy as np
 from ..errors import DataError
 from ..sensors.registry import STREAMS, StreamSchema
 from ..types import MissionBundle
+from ._files import image_truncation
 
 __all__ = ["MAX_IMAGE_PIXELS", "StreamSummary", "check_camera_images", "check_clocks", "summarize_bundle"]
 
@@ -117,13 +118,14 @@ def check_clocks(bundle: MissionBundle) -> None:
 
 
 def check_camera_images(bundle: MissionBundle) -> None:
-    """Decode the header of every camera image (not its pixels) and check its size against ``[camera]``.
+    """Decode the header of every camera image (not its pixels), check its size against ``[camera]``, and that a
+    JPEG or PNG is not cut short (its end marker, :func:`auvnav.io._files.image_truncation`: one 64-byte read).
 
     Raises
     ------
     DataError
         ``camera.csv:<line>: <image>: 30000x30000 pixels, [camera] says 640x480`` (or beyond
-        :data:`MAX_IMAGE_PIXELS`, or not an image), naming the first bad frame.
+        :data:`MAX_IMAGE_PIXELS`, not an image, or ``truncated JPEG (...)``), naming the first bad frame.
     """
     cam, spec = bundle.camera, bundle.meta.camera
     if cam is None or spec is None or not cam.files:
@@ -150,3 +152,6 @@ def check_camera_images(bundle: MissionBundle) -> None:
             raise DataError(f"{where}: {w}x{h} pixels, more than the {MAX_IMAGE_PIXELS:.0e} auvnav decodes", index=i)
         if (w, h) != (spec.width, spec.height):
             raise DataError(f"{where}: {w}x{h} pixels, but [camera] says {spec.width}x{spec.height}", index=i)
+        cut = image_truncation(path)
+        if cut is not None:
+            raise DataError(f"{where}: {cut}", index=i)

@@ -1,0 +1,81 @@
+"""A camera image cut short inside a bundle (OpenCV decodes a cut JPEG without an error, grey below the cut): found by
+``validate`` from its last bytes, naming camera.csv's line and the file; ``run`` and ``batch`` refuse it before they
+start, with the same line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from auvnav.cli import main
+from auvnav.errors import DataError
+from auvnav.io import write_bundle
+from auvnav.io._files import image_truncation
+from auvnav.io.summary import check_camera_images
+
+
+def _camera_bundle(tmp_path: Path, suffix: str = ".jpg") -> Path:
+    from auvnav.types import CameraFrames, CameraSpec, MissionBundle, MissionMeta
+
+    src = tmp_path / "frames"
+    src.mkdir()
+    rng = np.random.default_rng(3)
+    names = [f"f{i}{suffix}" for i in range(3)]
+    for n in names:
+        assert cv2.imwrite(str(src / n), rng.integers(0, 255, size=(48, 64, 3), dtype=np.uint8))
+    frames = CameraFrames(np.array([0.0, 1.0, 2.0]), files=tuple(names), root=src)
+    meta = MissionMeta(camera=CameraSpec(width=64, height=48))
+    return write_bundle(MissionBundle(meta, camera=frames), tmp_path / "b")
+
+
+def _cut(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def test_a_cut_jpeg_in_a_bundle_is_named_by_validate_and_run(tmp_path, capsys):
+    b = _camera_bundle(tmp_path)
+    assert main(["validate", str(b)]) == 0
+    capsys.readouterr()
+    frame = sorted((b / "camera").iterdir())[1]
+    _cut(frame)
+    assert cv2.imread(str(frame)) is not None  # what the run would have used: half grey
+    assert main(["validate", str(b)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"camera.csv:3: {frame}: truncated JPEG (no end-of-image marker FF D9" in err
+    out = tmp_path / "run"
+    assert main(["run", str(b), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{frame}: truncated JPEG" in err and not out.exists()
+
+
+def test_a_cut_frame_is_a_failed_batch_row(tmp_path):
+    from auvnav.campaign import run_batch
+
+    b = _camera_bundle(tmp_path)
+    _cut(sorted((b / "camera").iterdir())[0])
+    (row,) = run_batch([b], tmp_path / "camp", workers=1).rows
+    assert row.status == "failed" and "camera.csv:2" in row.error and "truncated JPEG" in row.error
+
+
+def test_cut_png_and_a_jpeg_with_bytes_after_its_end(tmp_path):
+    from auvnav.io import read_bundle
+
+    b = _camera_bundle(tmp_path, ".png")
+    check_camera_images(read_bundle(b))  # complete PNGs pass
+    frame = sorted((b / "camera").iterdir())[2]
+    _cut(frame)
+    with pytest.raises(DataError, match=r"camera.csv:4: .*f2.png: truncated PNG \(no IEND chunk"):
+        check_camera_images(read_bundle(b))
+    jpg = tmp_path / "extra.jpg"
+    assert cv2.imwrite(str(jpg), np.full((16, 16), 100, np.uint8))
+    jpg.write_bytes(jpg.read_bytes() + b"vendor trailer" * 10)  # data after FF D9: decoded in full, complete
+    assert image_truncation(jpg) is None
+    _cut(jpg)
+    assert image_truncation(jpg).startswith("truncated JPEG")
+    tif = tmp_path / "x.tif"
+    tif.write_bytes(b"II*\x00")  # other formats: left to the header check
+    assert image_truncation(tif) is None
