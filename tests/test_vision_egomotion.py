@@ -329,3 +329,39 @@ def test_metric_motion_roll_pitch_terms(tilted_pair):
     lv = mm(level_sigma_rad=np.radians(2.0))
     np.testing.assert_allclose(lv.cov_given_rp, mm().cov, rtol=1e-12)
     assert np.all(np.linalg.eigvalsh(lv.cov - lv.cov_given_rp) > -1e-15)
+
+
+def test_metric_motion_roll_pitch_terms_carry_the_heights_made_with_them(tilted_pair):
+    # camera_relative_motions makes each camera height as H - (R_lb(rp) r_bc)_z (the body origin's height less the
+    # lever arm), so an error of the assumed roll/pitch also moves the heights: rp_jacobian is then the total
+    # derivative of the whole chain (heights, then motion) by the four angles -- against central differences of it
+    from auvnav.vision.egomotion import _height_rp_jacobian, _R_lb_matrix
+
+    tp = tilted_pair
+    r_bc = np.asarray(tp.spec.mount.r_b, dtype=np.float64)
+    H1, H2 = tp.h1 + (_R_lb_matrix(*tp.rpy0[:2]) @ r_bc)[2], tp.h2 + (_R_lb_matrix(*tp.rpy1[:2]) @ r_bc)[2]
+
+    def chain(d=np.zeros(4), **kw):
+        rp1, rp2 = (tp.rpy0[0] + d[0], tp.rpy0[1] + d[1]), (tp.rpy1[0] + d[2], tp.rpy1[1] + d[3])
+        h1, h2 = H1 - (_R_lb_matrix(*rp1) @ r_bc)[2], H2 - (_R_lb_matrix(*rp2) @ r_bc)[2]
+        return metric_motion(
+            tp.xy1, tp.xy2, tp.spec, rp1=rp1, rp2=rp2, height1_m=h1, height2_m=h2,
+            height_cov=np.zeros((2, 2)), height_rp_jacobian=_height_rp_jacobian(rp1, rp2, r_bc), **kw,
+        )  # fmt: skip
+
+    eps = 1e-6
+    # the heights' own derivative (closed form) against central differences
+    hs = [lambda d, i=i: H1 - (_R_lb_matrix(tp.rpy0[0] + d[0], tp.rpy0[1] + d[1]) @ r_bc)[2] if i == 0 else
+          H2 - (_R_lb_matrix(tp.rpy1[0] + d[2], tp.rpy1[1] + d[3]) @ r_bc)[2] for i in range(2)]  # fmt: skip
+    Jn = np.array([[(h(eps * e) - h(-eps * e)) / (2 * eps) for e in np.eye(4)] for h in hs])
+    Jh = _height_rp_jacobian(tuple(tp.rpy0[:2]), tuple(tp.rpy1[:2]), r_bc)
+    np.testing.assert_allclose(Jh, Jn, rtol=1e-6, atol=1e-9)
+    assert np.abs(Jh).max() > 0.3  # the 0.5 m lever arm: a pitch error moves the height by about 0.5 m/rad
+    G = np.column_stack([(chain(eps * e).delta - chain(-eps * e).delta) / (2 * eps) for e in np.eye(4)])
+    m = chain(attitude_sigma_rad=np.radians(0.3))
+    np.testing.assert_allclose(m.rp_jacobian, G, rtol=1e-4, atol=1e-7)
+    # and it differs from the derivative with the heights held (the path through the heights is not negligible)
+    held = metric_motion(tp.xy1, tp.xy2, tp.spec, rp1=tuple(tp.rpy0[:2]), rp2=tuple(tp.rpy1[:2]),
+                         height1_m=tp.h1, height2_m=tp.h2, height_cov=np.zeros((2, 2)))  # fmt: skip
+    assert np.abs(held.rp_jacobian - G).max() > 0.02 * np.abs(G).max()
+    np.testing.assert_allclose(m.cov - m.cov_given_rp, np.radians(0.3) ** 2 * G @ G.T, rtol=1e-4, atol=1e-15)

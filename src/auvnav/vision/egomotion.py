@@ -21,6 +21,9 @@ heights, propagated to first order through the whole back-projection and fit by 
 camera, where a pitch error moves distant floor points more, is handled without a special case). This is the
 standard Gauss-Newton covariance with linearised input noise (Hartley & Zisserman Sec. 5.2.3; Bar-Shalom et al.,
 *Estimation with Applications to Tracking and Navigation*, Sec. 3.4).
+Each camera height is the body origin's height less the camera's lever arm turned by the assumed roll/pitch
+(``(R_lb r_bc)_z``), so the roll/pitch Jacobian (``rp_jacobian``) is the total derivative: through the floor
+rays and through the two heights (a pitch error of 0.1 deg moves a camera 0.7 m forward of the origin by 1.2 mm).
 
 The heights are not one altimeter sample each: each is a least-squares line through the samples of a window
 (:func:`robust_floor_fit`), linear in them, so its variance is ``s^2 |w|^2`` (``s`` the sample noise, ``w`` the
@@ -152,6 +155,20 @@ def _R_lb_batch(roll: F64, pitch: F64) -> F64:
     R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 0.0, cr, -sr
     R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = -sp, cp * sr, cp * cr
     return R
+
+
+def _height_rp_jacobian(rp1: tuple[float, float], rp2: tuple[float, float], r_bc: F64) -> F64:
+    """``d (h1, h2) / d (roll1, pitch1, roll2, pitch2)`` (2, 4) of camera heights ``h_i = H_i - (R_lb(rp_i) r_bc)_z``.
+
+    ``(R_lb r)_z = -sin(pitch) r_x + cos(pitch) sin(roll) r_y + cos(pitch) cos(roll) r_z`` (:func:`_R_lb_matrix`'s
+    last row), with ``H_i`` the body origin's height (which does not depend on ``rp_i``).
+    """
+    J = np.zeros((2, 4))
+    for i, (roll, pitch) in enumerate((rp1, rp2)):
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        J[i, 2 * i] = -(cp * cr * r_bc[1] - cp * sr * r_bc[2])
+        J[i, 2 * i + 1] = -(-cp * r_bc[0] - sp * sr * r_bc[1] - sp * cr * r_bc[2])
+    return J
 
 
 def _rigid_deltas_batch(X: F64, rays1: F64, rays2: F64, R_bc: F64, r_bc: F64) -> F64:
@@ -306,7 +323,8 @@ class MetricMotion:
         Floor points used.
     rp_jacobian : ndarray, shape (3, 4)
         ``d delta / d (roll1, pitch1, roll2, pitch2)``: how an error of the assumed roll/pitch moves ``delta``
-        (central differences of the whole solution, as the covariance's input terms).
+        (central differences of the whole solution, as the covariance's input terms; with
+        ``height_rp_jacobian`` also through the heights made with that roll/pitch).
     cov_given_rp : ndarray, shape (3, 3)
         Covariance of ``delta`` given the true roll and pitch at both frames: ``cov`` without the AHRS and the
         level-vehicle terms (the fit and the heights only). An estimator that has the attitude at both frames uses
@@ -336,6 +354,7 @@ def metric_motion(
     undistort: bool = True,
     height_cov: NDArray | None = None,
     level_sigma_rad: float = 0.0,
+    height_rp_jacobian: NDArray | None = None,
 ) -> MetricMotion:
     """Body displacement between two frames from matched floor pixels (see the module docstring).
 
@@ -363,6 +382,11 @@ def metric_motion(
         taken as the same in both frames of the pair, so it enters as one common roll and one common pitch error.
         The change of tilt between the two frames (in a turn) is not in this term: without an AHRS the rows
         remain somewhat over-confident in turns (docs/benchmarks.md). 0: no such term.
+    height_rp_jacobian : ndarray, shape (2, 4), optional
+        ``d (height1, height2) / d (roll1, pitch1, roll2, pitch2)`` when the heights were themselves made with
+        ``rp1, rp2`` (the camera's lever arm turned by them, as :func:`camera_relative_motions` makes them): an
+        error of the assumed roll/pitch then also moves the heights, and ``rp_jacobian`` (and the AHRS term of
+        ``cov``) carries that path too. None: the heights do not depend on the roll/pitch.
 
     Returns
     -------
@@ -428,9 +452,10 @@ def metric_motion(
     lvl = float(level_sigma_rad)
     cov_rp = cov.copy()  # the fit and the heights: the covariance given the true roll/pitch
     G = np.zeros((3, 6))
-    # the roll/pitch columns always (rp_jacobian), the heights when they have an error
+    Jh = None if height_rp_jacobian is None else np.asarray(height_rp_jacobian, dtype=np.float64).reshape(2, 4)
+    # the roll/pitch columns always (rp_jacobian), the heights when they have an error or move with the roll/pitch
     x0 = np.array([rp1[0], rp1[1], rp2[0], rp2[1], height1_m, height2_m])
-    ks = np.flatnonzero((sig > 0) | (np.arange(6) < 4))
+    ks = np.flatnonzero((sig > 0) | (np.arange(6) < 4) | (Jh is not None))
     step = np.where(np.arange(6) < 4, 1e-5, 1e-4)[ks]
     E = np.zeros((ks.size, 6))
     E[np.arange(ks.size), ks] = step
@@ -439,6 +464,9 @@ def metric_motion(
     dp, dm = D[: ks.size], D[ks.size :]
     good = np.isfinite(dp).all(axis=1) & np.isfinite(dm).all(axis=1)
     G[:, ks[good]] = ((dp - dm)[good] / (2 * step[good, None])).T
+    if Jh is not None:
+        # the total derivative of delta along an assumed roll/pitch: directly, and through the heights made with it
+        G[:, :4] += G[:, 4:] @ Jh
     if S_h is None:
         cov += (G * sig**2) @ G.T
         cov_rp += (G[:, 4:] * sig[4:] ** 2) @ G[:, 4:].T
@@ -957,6 +985,7 @@ def camera_relative_motions(
                         undistort=False,
                         height_cov=floor_height_cov(fit1, fit2),
                         level_sigma_rad=lvl_sigma,
+                        height_rp_jacobian=_height_rp_jacobian(rp1, rp2, r_bc_v),
                     )
                 except DataError as exc:
                     reason = str(exc)
