@@ -369,6 +369,38 @@ def test_coarse_to_fine_peak_is_the_full_windows(shift, center, circular):
     np.testing.assert_array_equal(one.shift, full.shift)
 
 
+def test_coarse_window_given_replaces_the_decimated_correlation():
+    """A coarse window formed elsewhere (here the correlation of the same scene binned on a twice coarser grid,
+    not the decimated images') starts the same full-resolution climb: the same estimate bit for bit as the
+    decimated window's, while its peak-to-sidelobe ratio is the given window's. The decimated window itself given
+    as ``coarse`` reproduces the default call exactly; a window of another shape is ignored."""
+    from auvnav.sonar.correlation import _decimate, correlate_peak
+
+    rng = np.random.default_rng(11)
+    a = scene_image(rng, n=160, margin=30, blur=1.5)
+    b = np.real(np.fft.ifft2(fourier_shift(np.fft.fft2(a), (5.4, -3.7))))
+    b[b < 0] = 0.0
+    kw = {"max_shift": (20, 20), "decimation": 2, "n_support": 5000}
+    est, y = correlate_peak(a, b, **kw)
+    same, y_same = correlate_peak(a, b, coarse=y.copy(), **kw)
+    np.testing.assert_array_equal(y_same, y)
+    np.testing.assert_array_equal(same.shift, est.shift)
+    np.testing.assert_array_equal(same.cov, est.cov)
+    assert (same.peak, same.psr, same.second_peak) == (est.peak, est.psr, est.second_peak)
+    # another coarse form of the same scene: 4 x 4 block sums correlated, then every other shift dropped
+    a4 = _decimate(np.asarray(a, np.float32), 4)
+    b4 = _decimate(np.asarray(b, np.float32), 4)
+    y4 = correlate(np.kron(a4, np.ones((2, 2))), np.kron(b4, np.ones((2, 2))), max_shift=(10, 10))
+    other, y_other = correlate_peak(a, b, coarse=y4, **kw)
+    assert y_other.shape == (21, 21) and not np.array_equal(y_other, y)
+    np.testing.assert_array_equal(other.shift, est.shift)
+    np.testing.assert_array_equal(other.cov, est.cov)
+    assert other.peak == est.peak and other.psr != est.psr
+    ignored, _ = correlate_peak(a, b, coarse=np.zeros((5, 5)), **kw)
+    np.testing.assert_array_equal(ignored.shift, est.shift)
+    assert ignored.psr == est.psr
+
+
 def test_coarse_to_fine_judges_close_calls_on_the_full_window():
     """A peak-to-sidelobe ratio near a gate in the decimated window is decided on the full window: the estimate
     and its quality figures are then find_peak's exactly."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher, prepare_pair
 from auvnav.sonar.scanmatch import ScanCache
@@ -63,3 +64,29 @@ def test_point_and_auto_matchers_chain_as_without():
             _same(m1, m2)
             assert m1.method == m2.method and m1.tried == m2.tried
         assert chain.match_scans(a, b, trajectory=traj)
+
+
+def test_polar_step_starts_from_the_rotation_profile_and_finds_the_same_rotation():
+    """With a prior the wide rotation's polar step takes the profile's window (twice its grid's steps) as its
+    coarse stage instead of correlating its own images decimated by 2: on the planted pair, at priors off by up
+    to 2 deg, the same rotation and variance bit for bit, near the truth."""
+    from auvnav.sonar.scanmatch import _Correlator, _polar_rotation, rotation_profile
+
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    (a, b), cfg, _ = _circle_pair_with_trajectory(d_s)
+    for err_deg in (-2.0, 0.5, 1.0, 2.0):
+        q0 = d_s + np.array([0.05, -0.05, math.radians(err_deg)])
+        tt = np.array([-1.0, 7.97, 7.99, 30.0])  # as circle_pair's: head still during each scan
+        poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
+        att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+        prior = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="prior")
+        pair = prepare_pair(a, b, cfg, trajectory=prior)
+        c = _Correlator(pair, cfg, False, image=False)
+        assert c.crop_common(polar=True, profile=True) == ""
+        prof = rotation_profile(pair, cfg)
+        assert prof.window is not None and prof.grid == (a.bearing_step, 2.0 * pair.cell)
+        args = (pair.pts_a, pair.pts_b, a, cfg, pair.prior, pair.rmax, c.cell)
+        own = _polar_rotation(*args, images=c.polar_images)
+        shared = _polar_rotation(*args, images=c.polar_images, profile=prof)
+        assert isinstance(own, tuple) and shared == own
+        assert abs(math.degrees(shared[0] - d_s[2])) < 0.5

@@ -555,6 +555,7 @@ def correlate_peak(
     min_peak: float = 0.0,
     n_support: int | None = None,
     psr_gates: tuple[float, ...] = (),
+    coarse: NDArray[np.float64] | None = None,
 ) -> tuple[ShiftEstimate, NDArray[np.float64]]:
     """The correlation peak of two images, coarse to fine: :func:`find_peak` of :func:`correlate` at a fraction
     of the cost.
@@ -581,6 +582,12 @@ def correlate_peak(
     ``psr_gates``: further peak-to-sidelobe thresholds the caller applies to the result; the other parameters as
     :func:`find_peak`'s.
 
+    ``coarse``: the coarse window formed elsewhere, shape ``(2 ceil(m0 / f) + 1, 2 ceil(m1 / f) + 1)`` about
+    ``round(center / f)``: the correlation of the same content binned on a grid ``decimation`` times coarser (the
+    wide rotation profile of a scan pair serves the polar rotation step so). It replaces the decimated
+    correlation (its starts and its judgement); the climb and everything after it are the same. A window of another
+    shape is ignored.
+
     Returns
     -------
     (ShiftEstimate, ndarray)
@@ -605,7 +612,10 @@ def correlate_peak(
         return full()
     mc = (-(-m0 // f), -(-m1 // f))
     cc = (int(round(c0 / f)), int(round(c1 / f)))
-    yc = correlate(_decimate(a, f), _decimate(b, f), max_shift=mc, center=cc, circular=circular)
+    if coarse is not None and coarse.shape == (2 * mc[0] + 1, 2 * mc[1] + 1):
+        yc = np.ascontiguousarray(coarse, dtype=np.float64)
+    else:
+        yc = correlate(_decimate(a, f), _decimate(b, f), max_shift=mc, center=cc, circular=circular)
     ec = find_peak(yc, max_shift=mc, center=cc, min_psr=min_psr, max_second_peak=max_second_peak)
     if not np.all(np.isfinite(ec.shift)):
         return ec, yc

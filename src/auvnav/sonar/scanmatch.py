@@ -445,6 +445,7 @@ class _Correlator:
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
         self.fine_scores: dict[tuple, float] = {}  # (rotation, spectrum, centre) -> translation peak (_fine_search)
+        self.profile: RotationProfile | None = None  # the wide rotation profile, when one was formed (_rotation_wide)
 
     @property
     def pts_a(self) -> tuple:
@@ -575,10 +576,13 @@ def _rotation_polar(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     p = c.pair
     # every return's bearing and range, binned where the crop kept it (as binning the cropped returns)
     keep = None if c.keep_a is None else (c.keep_a, c.keep_b)
+    kw = {"profile": c.profile}
     if c.polar_images is not None:  # binned with the crop
-        rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, images=c.polar_images)
+        rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, images=c.polar_images, **kw)
     else:
-        rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=pair_polar(p), keep=keep)
+        rot = _polar_rotation(
+            p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, coords=pair_polar(p), keep=keep, **kw
+        )
     unobserved = ""
     if isinstance(rot, _Unobserved) and hold_ambiguous:
         unobserved = rot.reason
@@ -684,6 +688,7 @@ def _rotation_wide(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     cfg, pair = c.cfg, c.pair
     prior = pair.prior
     prof = rotation_profile(pair, cfg)
+    c.profile = prof
     if not prof.candidates:
         return "a scan has no returns after filtering"
     c1 = c.center_for(c.cell)
@@ -1105,6 +1110,7 @@ def _polar_rotation(
     coords: tuple | None = None,
     keep: tuple | None = None,
     images: tuple | None = None,
+    profile: RotationProfile | None = None,
 ) -> tuple[float, float] | _Unobserved | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
@@ -1121,7 +1127,11 @@ def _polar_rotation(
     ``coords`` (bearings and ranges of ``pts_a`` and of ``pts_b`` moved by the prior, :func:`pair_polar`) saves
     computing them; ``keep = (keep_a, keep_b)`` bins only the returns these mark (the crop to the common
     footprint) without forming the cropped arrays; ``images`` are both unblurred polar images, binned already
-    (:meth:`_Correlator.crop_common`).
+    (:meth:`_Correlator.crop_common`). ``profile``: the pair's wide rotation profile (:func:`rotation_profile`, at
+    twice this grid's bearing and range steps, ``b`` moved by the same prior): its window about zero shift is the
+    coarse stage of the coarse-to-fine peak (:func:`~auvnav.sonar.correlation.correlate_peak`'s ``coarse``) instead
+    of a correlation of this grid's images decimated by 2 (the same shifts on the same grid, one correlation
+    fewer; the peak itself and its covariance come from the full-resolution climb either way).
 
     Returns
     -------
@@ -1150,6 +1160,12 @@ def _polar_rotation(
     # coarse to fine unless the rotation contrast is tested (the window's own rotation profile, in full)
     dec = cfg.correlation_decimation if cfg.min_rotation_contrast <= 0 else 1
     kw = {"max_shift": (mphi, mr), "n_support": int(np.count_nonzero(pa)), "decimation": dec}
+    if profile is not None and profile.window is not None and dec == 2 and profile.grid == (2.0 * dphi, 2.0 * dr):
+        # the profile's window at the decimated grid's shifts (ceil(m / 2) each side of zero)
+        kp0, kp1 = (profile.window.shape[0] - 1) // 2, (profile.window.shape[1] - 1) // 2
+        h0, h1 = -(-mphi // 2), -(-mr // 2)
+        if kp0 >= h0 and kp1 >= h1:
+            kw["coarse"] = profile.window[kp0 - h0 : kp0 + h0 + 1, kp1 - h1 : kp1 + h1 + 1]
     if rows is None:
         est, y = correlate_peak(pa, pb, circular=(True, False), **kw)
     else:  # only rows within reach of a's content matter: correlate that band, linearly
@@ -1261,6 +1277,11 @@ class RotationProfile:
         ``1 - median / max`` of the profile (0: every rotation alike).
     half_range : float
         Largest residual rotation searched, rad (pi for two full-circle scans).
+    window : ndarray or None
+        The profile's correlation window, shape ``(2 mphi + 1, 2 mr + 1)``: rotation shifts ``-mphi .. mphi`` (rows,
+        ``theta`` in reverse) by range shifts ``-mr .. mr`` of the profile's grid (None when empty).
+    grid : tuple of float
+        ``(dphi, dr)`` of the profile's grid, rad and m (empty when ``window`` is None).
     """
 
     theta: NDArray[np.float64]
@@ -1268,6 +1289,8 @@ class RotationProfile:
     candidates: list[tuple[float, float]]
     contrast: float
     half_range: float
+    window: NDArray[np.float64] | None = field(default=None, repr=False)
+    grid: tuple[float, ...] = ()
 
 
 def rotation_half_range(a: Scan, b: Scan, cfg: SonarConfig) -> float:
@@ -1364,6 +1387,8 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         [(float(theta[k]), sc) for k, sc in cands],
         _rotation_contrast(prof),
         half,
+        y,
+        (dphi, dr),
     )
 
 
