@@ -225,3 +225,23 @@ def test_export_cli_default_is_all_with_a_note(tmp_path):
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--format geotiff: the run made no map" in r.stderr
     assert not (tmp_path / "f").exists()
+
+
+def test_a_gps_reference_keeps_its_name_and_every_file_is_listed(tmp_path):
+    """A run whose ``truth.csv`` is a GPS reference (``run.json`` ``reference``) wrote ``tum/reference.tum``; the
+    export wrote it as ``tum/truth.tum``. The KITTI times files are listed with the rest."""
+    run = _run(tmp_path, None)
+    (run / "run.json").write_text(json.dumps({"bundle": None, "reference": "reference"}))
+    files = export_run(run, tmp_path / "o", formats=("geojson", "tum", "kitti"))
+    names = sorted(f.relative_to(tmp_path / "o").as_posix() for f in files)
+    assert names == [
+        "kitti/fused.txt",
+        "kitti/fused_times.txt",
+        "kitti/reference.txt",
+        "kitti/reference_times.txt",
+        "trajectory.geojson",
+        "tum/fused.tum",
+        "tum/reference.tum",
+    ]
+    assert all(f.is_file() for f in files)
+    assert set(read_geojson_tracks(tmp_path / "o" / "trajectory.geojson")) == {"fused", "reference"}

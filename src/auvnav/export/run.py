@@ -15,6 +15,7 @@ give, :func:`plan_export`) from a finished run folder into a folder of its own.
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -251,6 +252,18 @@ def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] 
     return ExportPlan(tuple(wanted), maps, tuple(notes))
 
 
+def _named_as_in_the_run(run_dir: Path, tracks: dict[str, Trajectory]) -> dict[str, Trajectory]:
+    """``tracks`` with the run's ``truth.csv`` under the name the run gave it (``run.json`` ``reference``: a GPS
+    track is ``reference``, as in the run's own ``tum/reference.tum`` and ``trajectory.geojson``)."""
+    try:
+        kind = json.loads((run_dir / "run.json").read_text(encoding="utf-8")).get("reference")
+    except (OSError, ValueError, AttributeError):
+        kind = None
+    if "truth" not in tracks or kind != "reference" or kind in tracks:
+        return tracks
+    return {(kind if k == "truth" else k): v for k, v in tracks.items()}
+
+
 def export_run(
     run_dir: str | Path,
     out: str | Path,
@@ -295,7 +308,7 @@ def export_run(
     inputs = (run_dir, bundle)
     check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
     georef = Georef.read(run_dir)
-    tracks = run_tracks(run_dir)
+    tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir))
     if "mcap" in plan.formats:
         from .mcap import _bundle_path
 

@@ -212,7 +212,7 @@ def write_tracks(
             atomic_write_text(out[-1], format_tum_absolute(tr, georef))
         if "kitti" in formats:
             poses, times = format_kitti(tr)
-            out.append(folder / "kitti" / f"{name}.txt")
-            atomic_write_text(out[-1], poses)
-            atomic_write_text(folder / "kitti" / f"{name}_times.txt", times)
+            out += [folder / "kitti" / f"{name}.txt", folder / "kitti" / f"{name}_times.txt"]
+            atomic_write_text(out[-2], poses)
+            atomic_write_text(out[-1], times)
     return out
