@@ -180,7 +180,7 @@ def test_a_format_the_run_cannot_give(tmp_path, caplog):
         with pytest.raises(DataError, match=f"--format {fmt.split(',')[-1]}: .*{says}"):
             export_run(run, tmp_path / "o", formats=tuple(fmt.split(",")))
         assert not (tmp_path / "o").exists()
-    assert "sonar stream" in str(pytest.raises(DataError, plan_export, run, "geotiff").value)
+    assert "used sonar" in str(pytest.raises(DataError, plan_export, run, "geotiff").value)
     plan = plan_export(run, "all")
     assert plan.formats == ("geojson", "tum", "kitti", "mcap") and len(plan.notes) == 2
     assert plan.notes[0].startswith("kml left out") and plan.notes[1].startswith("geotiff left out")

@@ -173,13 +173,10 @@ ALL = "all"
 """The ``--format`` value (and default) that asks for every format the run can give (:func:`plan_export`)."""
 
 _NO_MAP = (
-    "the run made no map (no {maps}/*.tif): a sonar map comes from a run that used a sonar stream, a metric "
-    "camera mosaic from a run whose camera frames were placed by the navigation (camera, altimeter and attitude)"
+    "the run made no map (no {maps}/*.tif; a run that used sonar makes one, and a camera run whose frames the "
+    "navigation placed, with an altimeter)"
 )
-_NO_ORIGIN = (
-    "KML needs a geodetic origin, and the run has none (georef.json; a bundle gets one from [mission] "
-    "origin_lat_deg/origin_lon_deg in mission.toml)"
-)
+_NO_ORIGIN = "KML needs a geodetic origin (mission.toml [mission] origin_lat_deg/origin_lon_deg); the run has none"
 
 
 @dataclass(frozen=True)
