@@ -245,3 +245,15 @@ def test_a_gps_reference_keeps_its_name_and_every_file_is_listed(tmp_path):
     ]
     assert all(f.is_file() for f in files)
     assert set(read_geojson_tracks(tmp_path / "o" / "trajectory.geojson")) == {"fused", "reference"}
+
+
+def test_a_broken_run_json_is_one_line(tmp_path):
+    """``run.json`` not an object was an AttributeError (internal error) in ``export``; a non-text ``bundle`` a
+    TypeError. Now: one line naming the file, and a ``bundle`` that is not a path is no bundle."""
+    run = _run(tmp_path, None)
+    (run / "run.json").write_text("[1, 2]")
+    with pytest.raises(DataError, match=r"run\.json: expected a JSON object, got list"):
+        export_run(run, tmp_path / "o", formats=("geojson", "mcap"))
+    (run / "run.json").write_text('{"bundle": 5, "reference": 3}')
+    files = export_run(run, tmp_path / "o", formats=("tum", "mcap"))
+    assert {f.name for f in files} == {"fused.tum", "truth.tum", "run.mcap"}

@@ -337,18 +337,34 @@ def write_run_mcap(
     return path
 
 
+def run_info(run_dir: str | Path) -> dict[str, Any]:
+    """A run folder's ``run.json`` as a dict (empty when the folder has none).
+
+    Raises
+    ------
+    DataError
+        ``run.json`` is not valid JSON, or not a JSON object.
+    """
+    path = Path(run_dir) / "run.json"
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise DataError(f"{path}: not valid JSON ({type(exc).__name__}: {exc})") from None
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
 def _bundle_path(run_dir: Path, bundle: str | Path | None) -> Path | None:
     if bundle is not None:
         p = Path(bundle)
         if not (p / "mission.toml").exists():
             raise DataError(f"{p}: --bundle is not a mission bundle (no mission.toml)")
         return p
-    try:
-        run = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    p = run.get("bundle")
-    if p and (Path(p) / "mission.toml").exists():
+    p = run_info(run_dir).get("bundle")
+    if isinstance(p, str) and p and (Path(p) / "mission.toml").exists():
         return Path(p)
     return run_dir / "bundle" if (run_dir / "bundle" / "mission.toml").exists() else None  # auvnav demo's layout
 

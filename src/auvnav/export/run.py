@@ -15,7 +15,6 @@ give, :func:`plan_export`) from a finished run folder into a folder of its own.
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -252,10 +251,9 @@ def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] 
 def _named_as_in_the_run(run_dir: Path, tracks: dict[str, Trajectory]) -> dict[str, Trajectory]:
     """``tracks`` with the run's ``truth.csv`` under the name the run gave it (``run.json`` ``reference``: a GPS
     track is ``reference``, as in the run's own ``tum/reference.tum`` and ``trajectory.geojson``)."""
-    try:
-        kind = json.loads((run_dir / "run.json").read_text(encoding="utf-8")).get("reference")
-    except (OSError, ValueError, AttributeError):
-        kind = None
+    from .mcap import run_info
+
+    kind = run_info(run_dir).get("reference")
     if "truth" not in tracks or kind != "reference" or kind in tracks:
         return tracks
     return {(kind if k == "truth" else k): v for k, v in tracks.items()}
