@@ -296,6 +296,60 @@ def test_footprint_of_overlapping_wedges_is_their_union():
     assert not m[empty].any()
 
 
+def _cv2_fill_union(pts, n):
+    """The union of ``cv2.fillConvexPoly(mask, poly, 1, cv2.LINE_8, 4)`` over int32 polygons ``pts`` (K, V, 2)."""
+    import cv2
+
+    mask = np.zeros((n, n), np.uint8)
+    for poly in pts:
+        cv2.fillConvexPoly(mask, poly, 1, cv2.LINE_8, 4)
+    return mask
+
+
+def test_compiled_convex_fill_is_opencvs_bit_for_bit():
+    """_kernels.fill_convex_polys against cv2.fillConvexPoly (LINE_8, 4 fractional bits), one OpenCV call per
+    polygon: 3,000 random convex polygons of 3-6 vertices, many reaching beyond the image on any side (clipped
+    outlines), slivers and single-cell ones; and fill_footprint against the per-wedge OpenCV loop it replaced on a
+    yawing full circle and a sector at four grids."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar._kernels import fill_convex_polys
+    from auvnav.sonar.scans import fill_footprint, footprint_wedges
+    from auvnav.types import Trajectory
+
+    rng = np.random.default_rng(17)
+    for trial in range(3000):
+        n = int(rng.integers(3, 48))
+        k = int(rng.integers(3, 7))
+        centre = rng.uniform(-8, n + 8, 2)
+        radius = rng.uniform(0.05, 0.8 * n) * (rng.uniform(0.3, 1.0, k) if trial % 2 else 1.0)
+        ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, k))
+        poly = np.stack([centre[0] + radius * np.cos(ang), centre[1] + radius * np.sin(ang)], axis=-1)
+        pts = np.round(poly * 16)[None].astype(np.int32)
+        if trial % 3 == 0:
+            pts = pts[:, ::-1].copy()  # the other orientation
+        got = fill_convex_polys(pts[..., 0].astype(np.int64), pts[..., 1].astype(np.int64), n, 4)
+        np.testing.assert_array_equal(got, _cv2_fill_union(pts, n), err_msg=f"polygon {pts[0].tolist()}, n {n}")
+    # the footprint of a full circle placed with a yawing head (its seam overlaps) and of a 90 deg sector
+    bins = np.zeros((200, 180), dtype=np.float32)
+    bins[:, 20:] = 1.0
+    (full,) = build_scans(SonarPings(np.arange(200) * 0.04, np.arange(200) * STEP, bins, None, 0.0, 0.1))
+    tt = np.array([-1.0, 10.0])
+    att = Rotation.from_euler("ZYX", np.column_stack([np.radians(2.0) * tt, 0 * tt, 0 * tt]))
+    traj = Trajectory(tt, np.array([[0.0, 0.0, 0.0], [1.0, -0.5, 0.0]]), att=att, name="yawing")
+    sector = SonarPings(np.arange(50) * 0.04, np.arange(50) * STEP - np.radians(45.0), bins[:50], None, 0.0, 0.1)
+    (sec,) = build_scans(sector)
+    for scan in (full, sec):
+        xs, ys = footprint_wedges(scan, trajectory=traj)
+        for n, cell, rot in ((401, 0.1, 0.0), (200, 0.2, 0.3), (96, 0.4, -1.0), (40, 0.25, 2.0)):
+            c, s = math.cos(rot), math.sin(rot)
+            rx, ry = (c * xs - s * ys, s * xs + c * ys) if rot else (xs, ys)
+            cc = (n - 1) / 2.0
+            pts = np.round(np.stack([ry / cell + cc, rx / cell + cc], axis=-1) * 16).astype(np.int32)
+            want = _cv2_fill_union(pts, n).view(bool)
+            np.testing.assert_array_equal(fill_footprint(xs, ys, n=n, cell=cell, rotation=rot), want)
+
+
 def test_grid_bin_equals_numpy_bincount_bit_for_bit():
     """_kernels.grid_bin (blocked: the cells vectorised, then the sums) against the numpy form it replaced, and
     grid_bin_kept against it on the kept points, with points on cell edges, off the grid and more than one block,

@@ -496,3 +496,203 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
                     accf[i * f_nr + k] += w[p]
     img = acc.reshape(n, n).astype(np.float32)
     return keep, img, accf.reshape(f_nphi, f_nr).astype(np.float32), accp.reshape(p_nphi, p_nr).astype(np.float32)
+
+
+# OpenCV's fixed point for polygon drawing (imgproc/src/drawing.cpp): 16 fractional bits
+_XY_SHIFT = 16
+_XY_ONE = 1 << _XY_SHIFT
+_XY_HALF = _XY_ONE >> 1
+
+
+@njit(cache=True)
+def _cdiv(a, b):  # pragma: no cover - compiled
+    """C's integer division of ``int64`` (truncated towards zero; ``//`` floors)."""
+    q = abs(a) // abs(b)
+    return q if (a >= 0) == (b >= 0) else -q
+
+
+@njit(cache=True)
+def _outcode(x, y, right, bottom):  # pragma: no cover - compiled
+    """Cohen-Sutherland region code of a point against ``[0, right] x [0, bottom]``."""
+    c = 0
+    if x < 0:
+        c |= 1
+    if x > right:
+        c |= 2
+    if y < 0:
+        c |= 4
+    if y > bottom:
+        c |= 8
+    return c
+
+
+@njit(cache=True)
+def _fill_outline(img, x1, y1, x2, y2):  # pragma: no cover - compiled
+    """One polygon side in 16-bit fixed point, as ``cv2.fillConvexPoly`` draws it (8-connected, value 1): clipped
+    to the image (integer intersections, truncated divisions), stepped along its major axis from the end with the
+    smaller coordinate, the far end set by rounding."""
+    h, w = img.shape
+    right = (np.int64(w) << _XY_SHIFT) - 1
+    bottom = (np.int64(h) << _XY_SHIFT) - 1
+    c1 = _outcode(x1, y1, right, bottom)
+    c2 = _outcode(x2, y2, right, bottom)
+    if (c1 & c2) == 0 and (c1 | c2) != 0:
+        if c1 & 12:
+            a = 0 if c1 < 8 else bottom
+            x1 += _cdiv((a - y1) * (x2 - x1), y2 - y1)
+            y1 = a
+            c1 = _outcode(x1, 0, right, bottom)
+        if c2 & 12:
+            a = 0 if c2 < 8 else bottom
+            x2 += _cdiv((a - y2) * (x2 - x1), y2 - y1)
+            y2 = a
+            c2 = _outcode(x2, 0, right, bottom)
+        if (c1 & c2) == 0 and (c1 | c2) != 0:
+            if c1:
+                a = 0 if c1 == 1 else right
+                y1 += _cdiv((a - x1) * (y2 - y1), x2 - x1)
+                x1 = a
+                c1 = 0
+            if c2:
+                a = 0 if c2 == 1 else right
+                y2 += _cdiv((a - x2) * (y2 - y1), x2 - x1)
+                x2 = a
+                c2 = 0
+    if (c1 | c2) != 0:
+        return
+    dx = x2 - x1
+    dy = y2 - y1
+    ax, ay = abs(dx), abs(dy)
+    step = np.int64(0)
+    if ax > ay:
+        if dx < 0:
+            dy = -dy
+            x1, x2, y1, y2 = x2, x1, y2, y1
+        step = _cdiv(dy << _XY_SHIFT, ax | 1)
+        count = (x2 - x1) >> _XY_SHIFT
+    else:
+        if dy < 0:
+            dx = -dx
+            x1, x2, y1, y2 = x2, x1, y2, y1
+        step = _cdiv(dx << _XY_SHIFT, ay | 1)
+        count = (y2 - y1) >> _XY_SHIFT
+    x1 += _XY_HALF
+    y1 += _XY_HALF
+    x = (x2 + _XY_HALF) >> _XY_SHIFT
+    y = (y2 + _XY_HALF) >> _XY_SHIFT
+    if 0 <= x < w and 0 <= y < h:
+        img[y, x] = 1
+    if ax > ay:
+        x = x1 >> _XY_SHIFT
+        for _ in range(count + 1):
+            y = y1 >> _XY_SHIFT
+            if 0 <= x < w and 0 <= y < h:
+                img[y, x] = 1
+            x += 1
+            y1 += step
+    else:
+        y = y1 >> _XY_SHIFT
+        for _ in range(count + 1):
+            x = x1 >> _XY_SHIFT
+            if 0 <= x < w and 0 <= y < h:
+                img[y, x] = 1
+            x1 += step
+            y += 1
+
+
+@njit(cache=True)
+def _next_side(vx, vy, idx0, di, sides, y, delta, shift):  # pragma: no cover - compiled
+    """The next polygon side of one chain (direction ``di``) that ends below row ``y``: ``(sides left, found,
+    vertex, its row, x at the side's start, x step per row)`` in fixed point, as ``cv2.fillConvexPoly`` walks
+    them (each vertex tried uses up one of the ``sides``)."""
+    npts = vx.size
+    up = _XY_SHIFT - shift
+    idx = idx0 + di
+    if idx >= npts:
+        idx -= npts
+    while True:
+        more = sides > 0
+        sides -= 1
+        if not more:
+            return sides, False, idx0, np.int64(0), np.int64(0), np.int64(0)
+        ty = (vy[idx] + delta) >> shift
+        if ty > y:
+            xs = vx[idx0] << up
+            xe = vx[idx] << up
+            return sides, True, idx, ty, xs, _cdiv((xe - xs) * 2 + (ty - y), 2 * (ty - y))
+        idx0 = idx
+        idx += di
+        if idx >= npts:
+            idx -= npts
+
+
+@njit(cache=True)
+def _fill_convex(img, vx, vy, shift):  # pragma: no cover - compiled
+    """``cv2.fillConvexPoly(img, pts, 1, cv2.LINE_8, shift)`` of one polygon, ``pts[:, 0] = vx`` (columns) and
+    ``pts[:, 1] = vy`` (rows) with ``shift`` fractional bits: its outline (:func:`_fill_outline`), then each row
+    between the left and the right chain, rounded."""
+    npts = vx.size
+    h, w = img.shape
+    delta = (1 << shift) >> 1
+    up = _XY_SHIFT - shift
+    p0x, p0y = vx[npts - 1] << up, vy[npts - 1] << up
+    xmin = xmax = vx[0]
+    ymin = ymax = vy[0]
+    imin = 0
+    for i in range(npts):
+        if vy[i] < ymin:
+            ymin = vy[i]
+            imin = i
+        ymax = max(ymax, vy[i])
+        xmax = max(xmax, vx[i])
+        xmin = min(xmin, vx[i])
+        px, py = vx[i] << up, vy[i] << up
+        _fill_outline(img, p0x, p0y, px, py)
+        p0x, p0y = px, py
+    xmin = (xmin + delta) >> shift
+    xmax = (xmax + delta) >> shift
+    ymin = (ymin + delta) >> shift
+    ymax = (ymax + delta) >> shift
+    if npts < 3 or xmax < 0 or ymax < 0 or xmin >= w or ymin >= h:
+        return
+    ymax = min(ymax, h - 1)
+    i0 = i1 = imin
+    ye0 = ye1 = ymin
+    x0 = x1 = np.int64(-_XY_ONE)
+    dx0 = dx1 = np.int64(0)
+    y = ymin
+    sides = npts
+    while True:
+        if y >= ye0:
+            sides, ok, idx, ye, xs, dxs = _next_side(vx, vy, i0, 1, sides, y, delta, shift)
+            if ok:
+                i0, ye0, x0, dx0 = idx, ye, xs, dxs
+        if y >= ye1:
+            sides, ok, idx, ye, xs, dxs = _next_side(vx, vy, i1, npts - 1, sides, y, delta, shift)
+            if ok:
+                i1, ye1, x1, dx1 = idx, ye, xs, dxs
+        if sides < 0:
+            break
+        if y >= 0:
+            xl, xr = (x1, x0) if x0 > x1 else (x0, x1)
+            c0 = (xl + _XY_HALF) >> _XY_SHIFT
+            c1 = (xr + _XY_HALF) >> _XY_SHIFT
+            if c1 >= 0 and c0 < w:
+                img[y, max(c0, 0) : min(c1, w - 1) + 1] = 1
+        x0 += dx0
+        x1 += dx1
+        y += 1
+        if y > ymax:
+            break
+
+
+@njit(cache=True)
+def fill_convex_polys(px, py, n, shift):  # pragma: no cover - compiled
+    """The ``(n, n)`` uint8 mask of the union of convex polygons ``k`` with vertices ``(px[k], py[k])`` (int64,
+    shape (K, V): columns and rows with ``shift`` fractional bits), each filled as ``cv2.fillConvexPoly`` fills it
+    with ``LINE_8`` (the same pixels, bit for bit: the same fixed-point arithmetic), in one call instead of one
+    OpenCV call per polygon (:func:`~auvnav.sonar.scans.fill_footprint`)."""
+    img = np.zeros((n, n), np.uint8)
+    for k in range(px.shape[0]):
+        _fill_convex(img, px[k], py[k], shift)
+    return img

@@ -29,7 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..errors import DataError
 from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
 from ..types import SonarPings, SonarSpec, Trajectory
-from ._kernels import grid_bin_kept, mask_lookup, place_points, spread_returns
+from ._kernels import fill_convex_polys, grid_bin_kept, mask_lookup, place_points, spread_returns
 from .config import SonarConfig
 
 _EVERY = np.zeros(0, np.bool_)  # grid_bin_kept's "every point"
@@ -665,22 +665,20 @@ def fill_footprint(
 ) -> NDArray[np.bool_]:
     """Fill the wedges of :func:`footprint_wedges` (rotated by ``rotation`` about +z, rad) on the ``(n, n)`` grid.
 
-    The result is the union of the wedges: each is filled alone (``cv2.fillConvexPoly``; a wedge is convex), so
-    where placed wedges overlap (a yawing head, the seam of a full circle) the overlap is filled. One
-    ``cv2.fillPoly`` call over all of them would fill by the even-odd rule and leave the overlaps empty.
+    The result is the union of the wedges: each is filled alone as ``cv2.fillConvexPoly(mask, wedge, 1,
+    cv2.LINE_8, 4)`` fills it (a wedge is convex), so where placed wedges overlap (a yawing head, the seam of a full
+    circle) the overlap is filled. One ``cv2.fillPoly`` call over all of them would fill by the even-odd rule and
+    leave the overlaps empty. Compiled (:func:`~auvnav.sonar._kernels.fill_convex_polys`): OpenCV's fixed-point
+    fill, the same cells bit for bit, in one call instead of one OpenCV call per wedge (0.37 -> 0.22 ms for 200).
     """
-    import cv2
-
     if rotation:
         c, s = math.cos(rotation), math.sin(rotation)
         xs, ys = c * xs - s * ys, s * xs + c * ys
     cc = (n - 1) / 2.0
-    shift = 4  # sub-cell precision of the polygon vertices (cv2 fixed point, 1/16 cell)
-    pts = np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)
-    mask = np.zeros((n, n), dtype=np.uint8)
-    fill = cv2.fillConvexPoly
-    for wedge in np.round(pts).astype(np.int32):
-        fill(mask, wedge, 1, cv2.LINE_8, shift)  # positional: the keyword parsing cost a tenth of the fill
+    shift = 4  # sub-cell precision of the polygon vertices (fixed point, 1/16 cell)
+    pts = np.round(np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)).astype(np.int32)
+    pts = pts.reshape(-1, np.shape(xs)[-1], 2).astype(np.int64)
+    mask = fill_convex_polys(np.ascontiguousarray(pts[..., 0]), np.ascontiguousarray(pts[..., 1]), int(n), shift)
     return mask.view(bool)  # the filled cells hold 1, the others 0: a valid bool array, without a copy
 
 
