@@ -182,6 +182,13 @@ def test_tum_round_trip_and_errors(tmp_path):
         read_tum(bad)
     with pytest.raises(DataError, match="TUM file not found"):
         read_tum(tmp_path / "none.tum")
+    # a huge quaternion is a rotation (its norm overflowed into "zero norm quaternions", an internal error)
+    bad.write_text("0 0 0 0 1e300 1e300 0 0\n1 0 0 0 0 0 0 1e-320\n")
+    with pytest.raises(DataError, match=r"bad.tum:2: zero quaternion"):
+        read_tum(bad)
+    bad.write_text("0 0 0 0 1e300 1e300 0 0\n1 0 0 0 0 0 0 1\n")
+    q = read_tum(bad).att.as_quat()
+    np.testing.assert_allclose(np.abs(q[0]), [0.5**0.5, 0.5**0.5, 0.0, 0.0], atol=1e-15)
 
 
 def test_umeyama_rejects_mismatched_shapes():

@@ -225,6 +225,18 @@ def test_export_cli_default_is_all_with_a_note(tmp_path):
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--format geotiff: the run made no map" in r.stderr
     assert not (tmp_path / "f").exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    r = subprocess.run(  # a refused folder: one line, the refusal (the notes were printed before it)
+        [sys.executable, "-c", code, "export", str(run), "--out", str(mine)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "auvnav did not write" in r.stderr
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]
 
 
 def test_a_gps_reference_keeps_its_name_and_every_file_is_listed(tmp_path):

@@ -30,8 +30,8 @@ def export_cmd(
     from ..export import export_run, plan_export
 
     plan = plan_export(run_dir, fmt)
-    for note in plan.notes:
-        typer.echo(f"note: {note}", err=True)
     files = export_run(run_dir, out, formats=plan, overwrite=overwrite, bundle=bundle)
     for f in files:
         typer.echo(str(f))
+    for note in plan.notes:  # after the export: a refused one says only why, in one line
+        typer.echo(f"note: {note}", err=True)

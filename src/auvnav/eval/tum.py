@@ -81,8 +81,12 @@ def read_tum(path: str | Path, *, name: str | None = None) -> Trajectory:
             raise DataError(f"{path}:{k}: not a number in {s!r}") from None
         if not np.all(np.isfinite(vals)):
             raise DataError(f"{path}:{k}: NaN or infinite value")
-        if np.linalg.norm(vals[4:]) < 1e-9:
+        q = np.asarray(vals[4:])
+        scale = float(np.abs(q).max())
+        if scale == 0.0 or np.linalg.norm(q / scale) * scale < 1e-9:
             raise DataError(f"{path}:{k}: zero quaternion")
+        if scale > 1e100:  # normalised below; scaled first so that the norm does not overflow
+            vals[4:] = list(q / scale)
         rows.append(vals)
         lines.append(k)
     if len(rows) < 2:
