@@ -7,9 +7,10 @@ task elsewhere.
 
 ``run_batch(bundles, out, *, config=None, scheduler=None, workers=0, progress=None) -> Campaign``
     ``auvnav batch``: one run folder per mission under ``out/missions/``, the campaign table
-    ``out/campaign.csv`` (distance, ATE against the reference where one exists, drift, gating counts, wall and
-    CPU time per mission) and ``out/campaign.html``. A failing mission is reported in its row and the others go
-    on; a rerun skips the missions already complete (resumable).
+    ``out/campaign.csv`` (the mission's duration, the fused track's distance, ATE against the reference where one
+    exists, drift, gating counts, wall and CPU time per mission; columns in :class:`MissionRow`) and
+    ``out/campaign.html``. A failing mission is reported in its row and the others go on; a rerun skips the
+    missions already complete (resumable).
 ``run_montecarlo(runs, out, *, scenario="pool", seeds=None, duration_s=None, config=None, sensors=None, ...)``
     ``auvnav montecarlo``: simulate and run one mission per seed; NEES consistency over the runs (the share of
     epochs whose run-averaged NEES lies inside the two-sided 95 % chi-square bounds, per state), ATE and drift
