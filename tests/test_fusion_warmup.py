@@ -16,34 +16,16 @@ count_compiles()
 warm_fusion_kernels()
 """
 
-# what warm_fusion_parts calls (and the loop helpers they call)
-PART_NAMES = {
-    "exp_so3",
-    "skew",
-    "wrap_angle",
-    "dvl_model",
-    "depth_model",
-    "compass_model",
-    "roll_pitch_model",
-    "position_model",
-    "relative_motion_model",
-    "yaw_jacobian",
-    "mat_mul",
-    "mat_mul_t",
-    "mat_vec",
-    "mat_t_vec",
-    "_update",
-    "_chol_small",
-    "rts_loop",
-    "_solve_t",
-    "_log",
-}
-
 
 @pytest.mark.slow
 def test_the_kernels_warm_up_loads_the_parts_from_the_cache(tmp_path, run_counting_compiles):
-    """On a fresh cache, the parts' warm-up first; the kernels' warm-up then compiles none of them (~20 s)."""
+    """On a fresh cache, the parts' warm-up first; the kernels' warm-up then compiles the epoch loop alone (~20 s).
+
+    Every piece of the loop, the sensors' models and rotation helpers they call and the smoother's loop come from
+    the cache: the signatures of ``auvnav.fusion.warmup._LOOP_PIECES`` are the ones the filter uses. What else is
+    compiled is numba's own (the array constructors the loop calls, ``...<locals>.impl``).
+    """
     run_counting_compiles(PARTS, tmp_path)
     compiled, _ = run_counting_compiles(KERNELS, tmp_path)
-    assert "filter_loop" in compiled and "_propagate" in compiled  # the epoch loop's own pieces compiled here
-    assert PART_NAMES.isdisjoint(compiled), sorted(PART_NAMES.intersection(compiled))
+    ours = sorted({name for name in compiled if "<locals>" not in name})
+    assert ours == ["filter_loop"], ours

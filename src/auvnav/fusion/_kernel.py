@@ -388,13 +388,15 @@ def _ev_dvl(P, z, valid, w_b, gyro_k, v, R, r_bd, R_bd, dvl_s, sig0, sigk, i_s, 
     h, Hv, Ha, Hbg, u, Hmu = dvl_model(v, R, w_b, r_bd, R_bd, dvl_s)
     speed = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
     sig = sig0 + sigk * speed
-    m = 0
+    # (np.int64(0), not the literal 0: numba would type the callees taking m and row for Literal[int](0) first and
+    # compile them twice)
+    m = np.int64(0)
     for a in range(3):
         if valid[a]:
             m += 1
     H = np.zeros((m, n))
     rr = np.empty(m)
-    row = 0
+    row = np.int64(0)
     for a in range(3):
         if valid[a]:
             _copy_row(H, row, np.int64(3), Hv[a])

@@ -16,20 +16,23 @@ Public API
     Filter and smooth a 6 s simulated mission (with one relative-motion source, so the cloning path compiles
     too); returns the seconds it took.
 ``warm_fusion_parts() -> float``
-    Compile the kernel's independent parts (the sensors' measurement models, the rotation helpers, the update,
-    the smoother's loop) by calling each on tiny arrays of the types the filter passes; returns the seconds.
+    Compile the epoch loop's pieces (with the sensors' measurement models and the rotation helpers they call) and
+    the smoother's loop with the argument types the filter passes (numba's ``Dispatcher.compile``), the loop's
+    pieces in the reverse of the order in which the loop reaches them; returns the seconds.
 
 Run :func:`warm_fusion_parts` in a second worker at the same time as :func:`warm_fusion_kernels`: it writes
-those parts to numba's on-disk cache (``cache=True``) while the first worker simulates its mission and compiles
-the epoch loop's own pieces, and when the epoch loop reaches a part that is already there, numba loads it from
-the cache instead of compiling it (a part both reach first is compiled twice, once in each; nothing is lost but
-CPU). The epoch loop itself, and the linking of the parts into it, stays in the first worker.
+those pieces to numba's on-disk cache (``cache=True``) from the loop's last piece backwards while the first worker
+simulates its mission and compiles the epoch loop from its first piece forwards; when the epoch loop reaches a
+piece that is already there, numba loads it from the cache instead of compiling it, so the two workers meet in the
+middle (a piece both reach at the same time is compiled twice, once in each; nothing is lost but CPU). The epoch
+loop itself, and the linking of the pieces into it, stays in the first worker.
 """
 
 from __future__ import annotations
 
 import time
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -90,46 +93,62 @@ def warm_fusion_kernels(config: FusionConfig | None = None) -> float:
     return time.perf_counter() - t0
 
 
+# The epoch loop's compiled pieces with the argument types the loop calls them with (``auvnav.fusion.filter._fixed``:
+# C-contiguous writable arrays), in the REVERSE of the order in which the loop's compilation reaches them (its calls
+# in source order): the second worker starts at the loop's end while the first starts at its beginning, so that
+# they meet in the middle and each piece is compiled once (the loop worker loads the rest from numba's on-disk
+# cache). Codes: f1/f2/f3 float64 arrays of 1-3 dimensions, i1 int64 and b1 bool vectors, i8/f8/b scalars.
+# ``tests/test_fusion_warmup.py`` checks that the loop then compiles none of these.
+_LOOP_PIECES = (
+    ("_store_history", "i8 f2 f1 f1 f1 f1 f1 i8 i8 i8 i8 i8 i8 i8 i8 f3 f2"),
+    ("_store", "i8 f2 f1 f1 f2 f1 f1 f1 f1 f1 f1 f1 i8 i8 i8 i8 i8 i8 i8 i8 f2 f2 f3 f2 f2 f3 f2 f2"),
+    ("_cov_bad", "f2 i8"),
+    ("_drop_clones", "f2 i8 i8 i1 i1 f2 f3"),
+    ("_feedback", "f1 f1 f1 f2 f1 f1 f1 f2 f1 f1 f1 f1 i8 i8 f2 f3 i8 i8 i8 i8 i8 i8 i8 i8"),
+    ("_lockout", "f2 f1 i8 i8 i8 i8 i1 b1 i1 b b f1 f1 f8 f8 f8 f8 f8 f8 i8 b f3 i1 i1 i1 i1"),
+    ("_update", "f2 f2 f1 f2 f8 b"),
+    ("_clone", "f2 i8 i8 f1 f2 i1 f2 f3"),
+    ("_ev_rel", "f2 i8 i8 f2 f3 f1 f2 i8 f1 f1 f2"),
+    ("_ev_pos", "f2 f1 f2 i8 f1 f2 f1"),
+    ("_ev_zupt", "f2 f1 f8"),
+    ("_ev_att", "f2 f1 f2 f8"),
+    ("_ev_yaw", "f2 f8 f2 f8 f1 i8 i8 f8"),
+    ("_ev_depth", "f2 f8 f1 f2 f1 f8 i8 f8"),
+    ("_ev_dvl", "f2 f1 b1 f1 f1 f1 f2 f1 f2 f8 f8 f8 i8 i8 i8"),
+    ("_store_prior", "i8 f2 f2 f1 f1 f2 f1 f1 f3 f3 f3 f2"),
+    ("_propagate", "i8 f2 f2 f1 f1 f2 f1 f1 f1 i8 f2 f1 f3 f2 f2 f3 f3 f3 f3 f3 b1 f1 f1 b f8 f2 f2 f2 f2 f2 f2 f2"),
+)
+# the smoother's loop, which the first worker needs last (after the epoch loop has run)
+_SMOOTHER = ("rts_loop", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3")
+
+
+def _signature(spec: str) -> tuple[Any, ...]:
+    """numba argument types of a code string of ``_LOOP_PIECES``."""
+    from numba import types as nt
+
+    codes = {
+        "f1": nt.Array(nt.float64, 1, "C"),
+        "f2": nt.Array(nt.float64, 2, "C"),
+        "f3": nt.Array(nt.float64, 3, "C"),
+        "i1": nt.Array(nt.int64, 1, "C"),
+        "b1": nt.Array(nt.bool_, 1, "C"),
+        "i8": nt.int64,
+        "f8": nt.float64,
+        "b": nt.boolean,
+    }
+    return tuple(codes[c] for c in spec.split())
+
+
 def warm_fusion_parts() -> float:
-    """Compile (and cache on disk) the fusion kernel's parts that have a Python entry point, in the order the
-    epoch loop needs them, each on tiny writable C-contiguous float64 arrays (the one signature the filter
-    uses: see ``auvnav.fusion.filter._fixed``). Returns the seconds it took."""
-    from ..sensors import _so3, attitude, depth, dvl, heading, position, relative
+    """Compile (and cache on disk) the epoch loop's pieces and the smoother's loop with the filter's signatures.
+
+    Each is compiled by numba's public ``Dispatcher.compile`` with the argument types the filter passes (the one
+    signature it uses: see ``auvnav.fusion.filter._fixed``), the loop's pieces from the last one the loop reaches
+    to the first (see ``_LOOP_PIECES``), then the smoother's loop. Returns the seconds it took.
+    """
     from . import _kernel
 
     t0 = time.perf_counter()
-    # in the order the epoch loop needs them: the first worker spends its first seconds simulating its mission and
-    # compiling the propagation, so that each part is in the cache before the epoch loop asks for it (measured
-    # against the reverse order: the first worker's CPU 13.3 s against 14.6 s, loaded)
-    v = np.zeros(3)
-    R = np.eye(3)
-    _so3.exp_so3(v)
-    _so3.skew(v)
-    dvl.dvl_model(v, R, v.copy(), v.copy(), R.copy(), 0.0)
-    depth.depth_model(v, R, v.copy())
-    heading.compass_model(R, 0.0, np.zeros(4))
-    _so3.wrap_angle(0.0)
-    attitude.roll_pitch_model(R)
-    position.position_model(v, R, v.copy())
-    relative.relative_motion_model(v, R, v.copy(), R.copy())
-    n = 15
-    H = np.zeros((1, n))
-    H[0, 2] = 1.0
-    _kernel._update(np.eye(n), H, np.zeros(1), np.eye(1), 1.0, True)
-    # the smoother's loop on a 2-epoch history of a 15-state filter
-    xs = np.zeros((2, 12))
-    Rs = np.tile(np.eye(3), (2, 1, 1))
-    Pp = np.tile(np.eye(n), (2, 1, 1))
-    _kernel.rts_loop(
-        xs,
-        Rs,
-        np.zeros((2, 0)),
-        np.zeros((2, 0)),
-        Pp,
-        Pp.copy(),
-        Pp[:1].copy(),
-        np.zeros((2, 12)),
-        Rs.copy(),
-        Pp.copy(),
-    )
+    for name, spec in (*_LOOP_PIECES, _SMOOTHER):
+        getattr(_kernel, name).compile(_signature(spec))
     return time.perf_counter() - t0
