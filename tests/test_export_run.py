@@ -269,3 +269,12 @@ def test_a_broken_run_json_is_one_line(tmp_path):
     (run / "run.json").write_text('{"bundle": 5, "reference": 3}')
     files = export_run(run, tmp_path / "o", formats=("tum", "mcap"))
     assert {f.name for f in files} == {"fused.tum", "truth.tum", "run.mcap"}
+
+
+def test_the_bundle_the_mcap_reads_is_an_input(tmp_path, bundle_dir):
+    """``run.json``'s bundle, which the MCAP reads, is guarded like ``--bundle``: an export folder inside it was
+    written into the user's bundle."""
+    run = _run(tmp_path, bundle_dir)
+    with pytest.raises(OutputError, match="inside the input"):
+        export_run(run, bundle_dir / "export", formats=("mcap",))
+    assert not (bundle_dir / "export").exists()

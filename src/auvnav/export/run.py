@@ -300,14 +300,14 @@ def export_run(
     if not isinstance(formats, ExportPlan):
         for note in plan.notes:
             _log.warning("%s: %s", run_dir, note)
-    inputs = (run_dir, bundle)
-    check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
-    georef = Georef.read(run_dir)
-    tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir))
     if "mcap" in plan.formats:
         from .mcap import _bundle_path
 
         bundle = _bundle_path(run_dir, bundle)  # a --bundle that is not a bundle is refused here, before writing
+    inputs = (run_dir, bundle)  # the bundle the MCAP reads (run.json's, by default) is an input too
+    check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
+    georef = Georef.read(run_dir)
+    tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir))
     formats = plan.formats
     written: list[Path] = []
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
