@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -138,10 +137,14 @@ def _survey_child(path: str, solver: str, which: str) -> None:
     """Run in a fresh process: one estimator on the survey bundle, print timings and the peak RSS as JSON."""
     from auvnav.fusion import FusionConfig, run_filter
     from auvnav.fusion.graph import GraphConfig, run_graph
+    from auvnav.fusion.graph.smoother import peak_rss_mb
     from auvnav.io import read_bundle
 
+    # VmHWM (this process image), not ru_maxrss: Linux carries a parent's high-water mark across fork + exec, so
+    # ru_maxrss here started at the parent's ~900 MB and hid the estimator's own peak
     b = read_bundle(path)
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss0 = peak_rss_mb()
+    c0 = time.process_time()
     cfg = FusionConfig()
     t0 = time.perf_counter()
     out: dict[str, object] = {}
@@ -155,8 +158,9 @@ def _survey_child(path: str, solver: str, which: str) -> None:
         out["keyframes"] = r.report.keyframes
         out["iterations"] = r.report.iterations
     out["wall_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0
     out["rss_before_mb"] = rss0
-    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["peak_rss_mb"] = peak_rss_mb()
     out["ate_m"] = _hate(traj, b.truth)
     print(json.dumps(out))
 

@@ -37,8 +37,8 @@ Not modelled in the graph: the compass offset state.
 from __future__ import annotations
 
 import math
+import sys
 import time
-import tracemalloc
 from dataclasses import dataclass
 
 import gtsam
@@ -137,7 +137,8 @@ class GraphReport:
         Wall seconds of ``init`` (the ESKF pass that gives the linearisation point), ``build``, ``solve`` and
         ``marginals``, and the process CPU seconds of each as ``init_cpu``, ``build_cpu``, ...
     peak_memory_mb : float
-        Peak Python-heap memory during build and solve (tracemalloc; GTSAM's C++ heap is not counted).
+        Peak resident memory of the process by the end of the solve (:func:`peak_rss_mb`: GTSAM's C++ heap
+        included, and whatever the process held before the graph; NaN where the platform does not tell).
     solver : str
     """
 
@@ -176,6 +177,28 @@ def _clock() -> F64:
 
 def _since(t0: F64) -> F64:
     return _clock() - t0
+
+
+def peak_rss_mb() -> float:
+    """The process's peak resident memory so far, MB: ``VmHWM`` of ``/proc/self/status`` (Linux; the high-water
+    mark of this process image, not of a parent it was started from), else ``getrusage`` ``ru_maxrss``, else NaN.
+
+    Not tracemalloc: tracing every Python allocation made the whole 1 h survey backend about 20x slower (a 600 s
+    survey 28 s of CPU against 1.4 s without it), and it never saw GTSAM's C++ heap anyway.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0  # kB
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import resource
+    except ImportError:  # Windows
+        return float("nan")
+    peak = float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0  # bytes on macOS, KiB elsewhere
 
 
 def _kernel(kind: str, k: float, cov: F64) -> gtsam.noiseModel.Base:
@@ -340,12 +363,7 @@ def run_graph(
         from .pose_graph import run_pose_graph
 
         return run_pose_graph(bundle, cfg, relative=relative, sensors=sensors, initial=initial, name=name, graph=gcfg)
-    tic = _clock()
-    tracemalloc.start()
-    try:
-        return _run(bundle, cfg, gcfg, relative, use, initial, name, tic)
-    finally:
-        tracemalloc.stop()
+    return _run(bundle, cfg, gcfg, relative, use, initial, name, _clock())
 
 
 def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
@@ -745,7 +763,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         )
     t_solve = _since(t1)
     err1 = graph.error(result)
-    _, peak = tracemalloc.get_traced_memory()
+    peak = peak_rss_mb()
 
     # ---------------- marginals ----------------
     t2 = _clock()
@@ -839,7 +857,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             **{f"{k}_cpu": float(v[1]) for k, v in zip(_STAGES, (t_init, t_build, t_solve, t_marg), strict=True)},
         },
         solver=gcfg.solver,
-        peak_memory_mb=peak / 2**20,
+        peak_memory_mb=peak,
     )
     traj = Trajectory(tk.copy(), pos, Rotation.from_matrix(Rs), vel_n=vel, pos_cov_n=pcov, vel_cov_n=vcov,
                       att_cov=acov, name=name)  # fmt: skip
