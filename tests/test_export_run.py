@@ -156,7 +156,8 @@ def test_export_cli(tmp_path):
         env=env,
     )
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == [str(tmp_path / "e" / "trajectory.geojson"), str(tmp_path / "e" / "trajectory.kml")]
+    e = tmp_path / "e"
+    assert r.stdout.split() == [str(e / "trajectory.geojson"), str(e / "trajectory.kml"), str(e / "georef.json")]
     r = subprocess.run(
         [sys.executable, "-c", code, "export", str(run), "--format", "kml", "--out", str(run / "in")],
         capture_output=True,
@@ -247,6 +248,7 @@ def test_a_gps_reference_keeps_its_name_and_every_file_is_listed(tmp_path):
     files = export_run(run, tmp_path / "o", formats=("geojson", "tum", "kitti"))
     names = sorted(f.relative_to(tmp_path / "o").as_posix() for f in files)
     assert names == [
+        "georef.json",
         "kitti/fused.txt",
         "kitti/fused_times.txt",
         "kitti/reference.txt",
@@ -255,7 +257,8 @@ def test_a_gps_reference_keeps_its_name_and_every_file_is_listed(tmp_path):
         "tum/fused.tum",
         "tum/reference.tum",
     ]
-    assert all(f.is_file() for f in files)
+    on_disk = (p.relative_to(tmp_path / "o").as_posix() for p in (tmp_path / "o").rglob("*") if p.is_file())
+    assert sorted(n for n in on_disk if n != ".auvnav-output") == names  # the list is what was written
     assert set(read_geojson_tracks(tmp_path / "o" / "trajectory.geojson")) == {"fused", "reference"}
 
 
@@ -268,7 +271,7 @@ def test_a_broken_run_json_is_one_line(tmp_path):
         export_run(run, tmp_path / "o", formats=("geojson", "mcap"))
     (run / "run.json").write_text('{"bundle": 5, "reference": 3}')
     files = export_run(run, tmp_path / "o", formats=("tum", "mcap"))
-    assert {f.name for f in files} == {"fused.tum", "truth.tum", "run.mcap"}
+    assert {f.name for f in files} == {"fused.tum", "truth.tum", "georef.json", "run.mcap"}
 
 
 def test_the_bundle_the_mcap_reads_is_an_input(tmp_path, bundle_dir):

@@ -313,6 +313,7 @@ def export_run(
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
         files = write_tracks(tracks, georef, tmp, formats=formats)
         atomic_write_text(tmp / GEOREF_FILE, georef.to_json())
+        files.append(tmp / GEOREF_FILE)
         for t in plan.maps if "geotiff" in formats else ():
             atomic_write_bytes(tmp / MAPS_DIR / t.name, t.read_bytes())
             files.append(tmp / MAPS_DIR / t.name)
