@@ -15,8 +15,8 @@ Public API
 ``mark_kernels_compiled(kind, modules) -> None``
     Leave the stamp (best effort: an unwritable cache folder only costs a later warm-up).
 
-Users: :mod:`auvnav.fusion.warmup` and :mod:`auvnav.vision.warmup`. A foundation utility (layer L0++, above
-:mod:`auvnav.atomic`).
+Users: :mod:`auvnav.fusion.warmup`, :mod:`auvnav.vision.warmup` and :mod:`auvnav.sonar.warmup`. A foundation
+utility (layer L0++, above :mod:`auvnav.atomic`).
 """
 
 from __future__ import annotations

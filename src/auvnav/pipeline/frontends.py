@@ -7,7 +7,8 @@ aided-INS pass in a thread of this process meanwhile, and the sonar odometry (wh
 free worker. Each chunk depends on its bounds alone, so the results do not depend on the executor or the number
 of workers; without a pool (one worker, no ``__main__`` guard) or when the pool breaks, the same tasks run in this
 process. :func:`worker_pool` opens the ``[run]`` executor (:mod:`auvnav.executor`), :func:`start_kernel_warmup`
-hands the warm-ups of :mod:`auvnav.fusion.warmup` and :mod:`auvnav.vision.warmup` to it.
+hands the warm-ups of :mod:`auvnav.fusion.warmup`, :mod:`auvnav.vision.warmup` and :mod:`auvnav.sonar.warmup` to
+it.
 """
 
 from __future__ import annotations
@@ -204,7 +205,8 @@ def start_kernel_warmup(
 
     With more than one local worker, the kernel's independent parts are compiled in a second worker at the same
     time (:func:`auvnav.fusion.warmup.warm_fusion_parts`; numba's on-disk cache hands them to the first). The
-    camera front end's kernels, when not cached either, are compiled next in a worker.
+    camera front end's kernels and then the sonar's (:func:`auvnav.sonar.warmup.warm_sonar_kernels`), when not
+    cached either, are compiled next in a worker.
 
     Pass the returned future to :func:`run_mission` (``warmup=``): its first filter waits for it and then loads
     the cache. On a fresh install this moves numba's one-off compilation (tens of seconds) off the critical path,
@@ -214,6 +216,7 @@ def start_kernel_warmup(
         return None
     cfg = config or AuvnavConfig()
     from ..fusion.warmup import fusion_kernels_cached, warm_fusion_kernels, warm_fusion_parts
+    from ..sonar.warmup import sonar_kernels_cached, warm_sonar_kernels
     from ..vision.warmup import vision_kernels_cached
 
     try:
@@ -230,6 +233,10 @@ def start_kernel_warmup(
                 fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))
         if not vision_kernels_cached():
             pool.submit(_warm_vision_kernels, cfg.vision)  # nothing waits for it
+        if not sonar_kernels_cached():
+            # after the camera's: the sonar task starts only when the prior is done (after the fusion warm-up) and
+            # is queued behind the first camera chunks, which need the camera kernels first
+            pool.submit(warm_sonar_kernels, getattr(cfg, "sonar", None))
         return fut
     except RuntimeError:  # a broken or shut-down pool: the run compiles in this process
         return None
