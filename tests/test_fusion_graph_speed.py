@@ -34,3 +34,38 @@ def test_graph_reports_process_peak_without_tracing_allocations(monkeypatch):
     assert not calls and not tracemalloc.is_tracing()
     # (Linux's RSS counters are cached per thread: the mark may read a fraction of a MB lower later)
     assert before - 2.0 <= g.report.peak_memory_mb <= peak_rss_mb() + 2.0
+
+
+def test_isam2_callbacks_get_the_held_linearisation_point_not_a_copy():
+    """What ``smoother._isam2`` relies on: with a Python reference to iSAM2's linearisation point held, every
+    custom-factor callback receives that very object (no copy of the state per call); without it, copies."""
+    import gtsam
+
+    def run(hold: bool) -> tuple[int, int, bool]:
+        seen: list[object] = []
+
+        def err(this, values, H):
+            seen.append(values)  # keep them alive: distinct copies keep distinct ids
+            if H is not None:
+                H[0] = np.eye(1)
+            return values.atVector(1) - 1.0
+
+        isam = gtsam.ISAM2()
+        theta = isam.getLinearizationPoint() if hold else None
+        for k in range(20):
+            g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            v.insert(100 + k, np.zeros(1))
+            if k == 0:
+                v.insert(1, np.zeros(1))
+                g.add(gtsam.PriorFactorVector(100, np.zeros(1), gtsam.noiseModel.Unit.Create(1)))
+            else:
+                g.add(gtsam.BetweenFactorVector(100 + k - 1, 100 + k, np.zeros(1), gtsam.noiseModel.Unit.Create(1)))
+            g.add(gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(1), [1], err))
+            isam.update(g, v)
+        assert abs(isam.calculateEstimate().atVector(1)[0] - 1.0) < 1e-9
+        return len(seen), len({id(s) for s in seen}), all(s is theta for s in seen)
+
+    n, distinct, same = run(hold=True)
+    assert n >= 20 and distinct == 1 and same
+    n, distinct, same = run(hold=False)
+    assert distinct == n and not same

@@ -22,8 +22,8 @@ class GraphConfig(BaseModel):
     )
     solver: Literal["lm", "isam2"] = Field(
         "lm",
-        description="batch Levenberg-Marquardt over the whole mission, or iSAM2 incremental (keyframe by keyframe; "
-        "slow on long missions: GTSAM copies its state into every custom-factor call)",
+        description="batch Levenberg-Marquardt over the whole mission, or iSAM2 incremental (keyframe by keyframe, "
+        "relinearising as it goes: several times the batch solve's time)",
     )
     max_iterations: int = Field(50, ge=1, description="Levenberg-Marquardt iteration limit")
     relative_tolerance: float = Field(1e-6, gt=0, description="Levenberg-Marquardt relative error decrease to stop")

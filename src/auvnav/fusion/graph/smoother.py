@@ -929,6 +929,10 @@ def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, 
     p.setRelinearizeThreshold(0.01)
     p.relinearizeSkip = 1
     isam = gtsam.ISAM2(p)
+    # iSAM2 hands its own linearisation point to the custom factors' Python callbacks; pybind11 passes a C++
+    # ``const Values&`` that no Python object wraps *by copy* (the whole state, at every callback: quadratic in the
+    # mission length). Holding a Python reference to that very object makes pybind11 find it and pass it as is.
+    theta = isam.getLinearizationPoint()
     aid = {k: f for k, f, _ in aiding}
     rel_by_k: dict[int, list] = {}
     for row in rel_factors:
@@ -959,4 +963,5 @@ def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, 
         isam.update(nf, nv)
     for _ in range(3):
         isam.update()
+    del theta
     return isam.calculateEstimate(), isam, K + 3
