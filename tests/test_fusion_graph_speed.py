@@ -4,8 +4,10 @@ that the backend no longer traces Python allocations (tracemalloc made the 1 h s
 from __future__ import annotations
 
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from auvnav.fusion import FusionConfig
 from auvnav.fusion.graph import GraphConfig, run_graph
@@ -13,11 +15,19 @@ from auvnav.fusion.graph.smoother import peak_rss_mb
 from test_fusion_truth import make_bundle
 
 
+def _rss_mb() -> float:
+    with open("/proc/self/status", encoding="ascii") as fh:
+        return next(float(line.split()[1]) / 1024.0 for line in fh if line.startswith("VmRSS:"))
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="Linux /proc only")
 def test_peak_rss_sees_a_planted_allocation():
-    """200 MB written page by page raise the process's high-water mark by at least 190 MB (the planted truth)."""
+    """An allocation written page by page that takes the resident set 200 MB above the high-water mark raises the
+    mark by at least 190 MB (the planted truth; earlier tests may have left the mark above the current RSS)."""
     before = peak_rss_mb()
     assert np.isfinite(before) and before > 0
-    a = np.empty(25_000_000)  # 200 MB
+    mb = max(before - _rss_mb(), 0.0) + 200.0
+    a = np.empty(int(mb * 2**20 / 8))
     a[::512] = 1.0  # touch every 4 KiB page
     after = peak_rss_mb()
     del a

@@ -134,8 +134,10 @@ class GraphReport:
     error_initial, error_final : float
         Graph error (half the robust cost) at the linearisation point and at the solution.
     timings_s : dict of str to float
-        Wall seconds of ``init`` (the ESKF pass that gives the linearisation point), ``build``, ``solve`` and
-        ``marginals``, and the process CPU seconds of each as ``init_cpu``, ``build_cpu``, ...
+        Wall seconds of ``init`` (the ESKF pass that gives the linearisation point), ``build`` (streams, IMU
+        increments and preintegration, factors; from the call on, less ``init``), ``solve`` (with the graph error
+        at the start and the solution), ``marginals`` and ``report`` (the residuals at the solution), and the
+        process CPU seconds of each as ``init_cpu``, ``build_cpu``, ...
     peak_memory_mb : float
         Peak resident memory of the process by the end of the solve (:func:`peak_rss_mb`: GTSAM's C++ heap
         included, and whatever the process held before the graph; NaN where the platform does not tell).
@@ -167,7 +169,7 @@ class GraphResult(FusionResult):
     report: GraphReport | None = None
 
 
-_STAGES = ("init", "build", "solve", "marginals")
+_STAGES = ("init", "build", "solve", "marginals", "report")
 
 
 def _clock() -> F64:
@@ -728,16 +730,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         noise = _kernel(pkind, gcfg.position_kernel_k, cf)
         fac = gtsam.CustomFactor(noise, [X(kf), V(kf), B(kf)], ferr)
         pos_factors.append((kf, fac, float(f_t[j]), np.linalg.inv(cf), mf))
-    t_build = _since(tic) - t_init
-
-    # ---------------- solve ----------------
     for f in prior_factors + imu_factors:
         graph.add(f)
     for _, f, _ in aiding:
         graph.add(f)
     for row in rel_factors + pos_factors:
         graph.add(row[1])
-    err0 = graph.error(values)
+    t_build = _since(tic) - t_init
+
+    # ---------------- solve ----------------
     t1 = _clock()
     if gcfg.solver == "lm":
         try:
@@ -747,8 +748,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         except RuntimeError as exc:
             raise EstimationError(f"run_graph: Levenberg-Marquardt failed ({exc})") from None
         result, iters = lm.values, lm.iterations
+        err0, err1 = lm.error_initial, lm.error_final  # graph.error at the start and at lm.values
         isam = None
     else:
+        err0 = graph.error(values)
         result, isam, iters = _isam2(
             K,
             values,
@@ -761,8 +764,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             len(src_names) if use_scale else 0,
             [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm)) if on],
         )
+        err1 = graph.error(result)
     t_solve = _since(t1)
-    err1 = graph.error(result)
     peak = peak_rss_mb()
 
     # ---------------- marginals ----------------
@@ -796,6 +799,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     t_marg = _since(t2)
 
     # ---------------- residual report ----------------
+    t3 = _clock()
     reports: dict[str, FactorReport] = {}
     acc: dict[str, list] = {s: [[], [], [], []] for s in _AIDING.values()}
     times = {M.BLOCK_DVL: (v_t, va0), M.BLOCK_DEPTH: (d_t, da0), M.BLOCK_HEADING: (h_t, ha0), M.BLOCK_ATT: (q_t, qa0)}
@@ -843,6 +847,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             np.array([M.kernel_weight(s, _KERNELS[pkind], gcfg.position_kernel_k) for s in fn]),
         )
     down = {s: int(rep.downweighted(gcfg.downweight_below).sum()) for s, rep in reports.items()}
+    stages = (t_init, t_build, t_solve, t_marg, _since(t3))
     report = GraphReport(
         factors=reports,
         downweighted=down,
@@ -853,8 +858,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         error_initial=float(err0),
         error_final=float(err1),
         timings_s={
-            **{k: float(v[0]) for k, v in zip(_STAGES, (t_init, t_build, t_solve, t_marg), strict=True)},
-            **{f"{k}_cpu": float(v[1]) for k, v in zip(_STAGES, (t_init, t_build, t_solve, t_marg), strict=True)},
+            **{k: float(v[0]) for k, v in zip(_STAGES, stages, strict=True)},
+            **{f"{k}_cpu": float(v[1]) for k, v in zip(_STAGES, stages, strict=True)},
         },
         solver=gcfg.solver,
         peak_memory_mb=peak,
