@@ -416,3 +416,22 @@ def test_coarse_to_fine_judges_close_calls_on_the_full_window():
     assert not est.ok and est.reason == full.reason
     np.testing.assert_array_equal(est.shift, full.shift)
     assert est.psr == full.psr
+
+
+def test_rotation_contrast_is_the_numpy_median_form():
+    """_rotation_contrast's partition median against ``1 - np.median / max`` bit for bit: odd and even counts, ties,
+    plateaus, a single score; 0 for no score, all-zero scores and a NaN score."""
+    from auvnav.sonar.correlation import _rotation_contrast
+
+    rng = np.random.default_rng(21)
+    for n in (1, 2, 3, 4, 5, 61, 199, 200, 201):
+        for t in range(60):
+            sc = rng.random(n) * rng.uniform(0.1, 2.0)
+            if t % 3 == 0:
+                sc[rng.integers(n)] = sc.max()
+            if t % 5 == 0:
+                sc[: n // 2] = sc[0]
+            assert _rotation_contrast(sc) == 1.0 - float(np.median(sc)) / float(sc.max())
+    assert _rotation_contrast(np.zeros(0)) == 0.0
+    assert _rotation_contrast(np.zeros(4)) == 0.0
+    assert _rotation_contrast(np.array([np.nan, 1.0, 0.5])) == 0.0

@@ -478,13 +478,14 @@ def find_peak(
         if abs(d0) > 1.0 or abs(d1) > 1.0:
             ok_h = False
     if not ok_h:
-        d0 = float(np.clip(-g0 / h00, -0.5, 0.5)) if h00 < -1e-12 else 0.0
-        d1 = float(np.clip(-g1 / h11, -0.5, 0.5)) if h11 < -1e-12 else 0.0
+        # clamps of Python floats (np.clip's value, NaN kept, without its array round trip)
+        d0 = min(max(-g0 / h00, -0.5), 0.5) if h00 < -1e-12 else 0.0
+        d1 = min(max(-g1 / h11, -0.5), 0.5) if h11 < -1e-12 else 0.0
         n00, n01, n11 = max(-h00, 1e-3), 0.0, max(-h11, 1e-3)
     shift = np.array([center[0] + pi - m0 + d0, center[1] + pj - m1 + d1], dtype=np.float64)
     # guard zone from the peak width: 2 sigma of the fitted Gaussian, at least 2 cells
     sig_max = 1.0 / math.sqrt(max(min_eig(n00, n01, n11), 1e-6))
-    guard = int(np.clip(math.ceil(2.0 * sig_max), 2, max(2, min(m0, m1))))
+    guard = min(max(math.ceil(2.0 * sig_max), 2), max(2, min(m0, m1)))
     r0, r1 = max(0, pi - guard), min(ny, pi + guard + 1)
     q0, q1 = max(0, pj - guard), min(nx, pj + guard + 1)
     n_side = y.size - (r1 - r0) * (q1 - q0)
@@ -655,7 +656,7 @@ def correlate_peak(
     ]
     best = None
     for st in starts:
-        r = climb([int(np.clip(round(f * st[k]), lo[k], hi[k])) for k in range(2)])
+        r = climb([int(min(max(round(f * st[k]), lo[k]), hi[k])) for k in range(2)])
         if r is None:
             return full()
         if best is None or r[1][1, 1] > best[1][1, 1]:
@@ -722,10 +723,22 @@ def register_translation(
 
 
 def _rotation_contrast(scores: NDArray[np.float64]) -> float:
-    """``1 - median / max`` of the correlation scores over the rotations searched (0: every rotation alike)."""
-    sc = np.asarray(scores, dtype=np.float64)
-    top = float(sc.max()) if sc.size else 0.0
-    return 1.0 - float(np.median(sc)) / top if top > 0 else 0.0
+    """``1 - median / max`` of the correlation scores over the rotations searched (0: every rotation alike).
+
+    The median as ``np.median`` forms it (the middle value, or the mean of the two middle values of a partition),
+    without its general-axis machinery; a NaN score gives 0, as before (the maximum is then NaN)."""
+    sc = np.asarray(scores, dtype=np.float64).ravel()
+    n = sc.size
+    top = float(sc.max()) if n else 0.0
+    if not top > 0:
+        return 0.0
+    k = n // 2
+    if n % 2:
+        med = float(np.partition(sc, k)[k])
+    else:
+        part = np.partition(sc, (k - 1, k))
+        med = (float(part[k - 1]) + float(part[k])) / 2.0
+    return 1.0 - med / top
 
 
 def _erode(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:

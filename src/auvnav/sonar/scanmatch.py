@@ -635,7 +635,7 @@ def _rotation_search(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
         lf = np.log(fine_scores[kbest - 1 : kbest + 2])
         den = lf[0] - 2 * lf[1] + lf[2]
         if den < -1e-12:
-            theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
+            theta += rot_step * min(max(float(0.5 * (lf[0] - lf[2]) / den), -0.5), 0.5)
             curv_theta = -den / rot_step**2
     elif (
         max_rot > 0
@@ -669,7 +669,7 @@ def _fine_search(
         lf = np.log(fine_scores[kbest - 1 : kbest + 2])
         den = lf[0] - 2 * lf[1] + lf[2]
         if den < -1e-12:
-            theta += rot_step * float(np.clip(0.5 * (lf[0] - lf[2]) / den, -0.5, 0.5))
+            theta += rot_step * min(max(float(0.5 * (lf[0] - lf[2]) / den), -0.5), 0.5)
             curv_theta = -den / rot_step**2
     return theta, curv_theta, float(fine_scores[kbest]), kbest, int(fine.size)
 
