@@ -541,12 +541,12 @@ def _fill_outline(img, x1, y1, x2, y2):  # pragma: no cover - compiled
             a = 0 if c1 < 8 else bottom
             x1 += _cdiv((a - y1) * (x2 - x1), y2 - y1)
             y1 = a
-            c1 = _outcode(x1, 0, right, bottom)
+            c1 = _outcode(x1, np.int64(0), right, bottom)
         if c2 & 12:
             a = 0 if c2 < 8 else bottom
             x2 += _cdiv((a - y2) * (x2 - x1), y2 - y1)
             y2 = a
-            c2 = _outcode(x2, 0, right, bottom)
+            c2 = _outcode(x2, np.int64(0), right, bottom)
         if (c1 & c2) == 0 and (c1 | c2) != 0:
             if c1:
                 a = 0 if c1 == 1 else right
@@ -638,7 +638,8 @@ def _fill_convex(img, vx, vy, shift):  # pragma: no cover - compiled
     p0x, p0y = vx[npts - 1] << up, vy[npts - 1] << up
     xmin = xmax = vx[0]
     ymin = ymax = vy[0]
-    imin = 0
+    # (np.int64 rather than the literals 0 and 1: numba would compile _next_side for each literal argument type too)
+    imin = np.int64(0)
     for i in range(npts):
         if vy[i] < ymin:
             ymin = vy[i]
@@ -664,7 +665,7 @@ def _fill_convex(img, vx, vy, shift):  # pragma: no cover - compiled
     sides = npts
     while True:
         if y >= ye0:
-            sides, ok, idx, ye, xs, dxs = _next_side(vx, vy, i0, 1, sides, y, delta, shift)
+            sides, ok, idx, ye, xs, dxs = _next_side(vx, vy, i0, np.int64(1), sides, y, delta, shift)
             if ok:
                 i0, ye0, x0, dx0 = idx, ye, xs, dxs
         if y >= ye1:
