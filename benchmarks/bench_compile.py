@@ -12,8 +12,9 @@ load + run) and of a second identical call in the same process (the run alone).
     python benchmarks/bench_compile.py --results FILE.npz
 
 ``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
-``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`) and the camera
-kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs),
+``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`), the camera
+kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs) and
+the sonar kernels (:func:`auvnav.sonar.warmup.warm_sonar_kernels`, one planted pair of scans),
 each in a new process on a fresh cache, and prints the process CPU time, the wall time and the seconds of each
 compiled function, from numba's event API (``numba.core.event``); then the fusion warm-up again with
 :func:`auvnav.fusion.warmup.warm_fusion_parts` started at the same time in a second process on one fresh cache, as
@@ -93,6 +94,8 @@ if sys.argv[1] == "fusion":
     from auvnav.fusion.warmup import warm_fusion_kernels as warm
 elif sys.argv[1] == "parts":
     from auvnav.fusion.warmup import warm_fusion_parts as warm
+elif sys.argv[1] == "sonar":
+    from auvnav.sonar.warmup import warm_sonar_kernels as warm
 else:
     from auvnav.vision import warm_up_kernels as warm
 ru0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -142,7 +145,9 @@ def _kernels(src: str | None, split: bool = False) -> dict[str, dict]:
     ``"split"`` (the kernels' process) and ``"parts"``, with ``"split_wall"`` the wall time until both ended.
     """
     out = {}
-    for what in ("fusion", "vision"):
+    # (a checkout from before the sonar warm-up has none to measure)
+    sonar = src is None or os.path.exists(os.path.join(src, "auvnav", "sonar", "warmup.py"))
+    for what in ("fusion", "vision", "sonar") if sonar else ("fusion", "vision"):
         p = subprocess.Popen(
             [sys.executable, "-c", KERNELS, what],
             env=_env(src),
@@ -166,7 +171,13 @@ def _kernels(src: str | None, split: bool = False) -> dict[str, dict]:
 
 
 def _print_kernels(label: str, res: dict[str, dict]) -> None:
-    for what, title in (("fusion", "fusion warm-up (filter + smoother)"), ("vision", "camera kernels")):
+    for what, title in (
+        ("fusion", "fusion warm-up (filter + smoother)"),
+        ("vision", "camera kernels"),
+        ("sonar", "sonar kernels (planted pair, with and without a prior)"),
+    ):
+        if what not in res:
+            continue
         r = res[what]
         print(
             f"{label}{title} on a fresh cache: process CPU {r['cpu']:.1f} s, wall {r['wall']:.1f} s, "
