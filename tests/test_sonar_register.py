@@ -435,3 +435,25 @@ def test_rotation_contrast_is_the_numpy_median_form():
     assert _rotation_contrast(np.zeros(0)) == 0.0
     assert _rotation_contrast(np.zeros(4)) == 0.0
     assert _rotation_contrast(np.array([np.nan, 1.0, 0.5])) == 0.0
+
+
+def test_polar_coords_moved_is_the_numpy_form_bit_for_bit():
+    """polar_coords moves float64 points by the compiled pass (_kernels.move_points): the same bearings and ranges,
+    bit for bit, as the numpy expression it replaced, for contiguous and strided points, numpy-scalar motions and
+    no points; float32 points keep the numpy form."""
+    from auvnav.sonar.correlation import polar_coords
+
+    rng = np.random.default_rng(23)
+    for n in (0, 1, 7, 31000):
+        x, y = rng.normal(0.0, 5.0, n), rng.normal(0.0, 5.0, n)
+        m = (float(rng.normal()), float(rng.normal()), float(rng.normal()))
+        c, s = math.cos(m[2]), math.sin(m[2])
+        xr, yr = c * x - s * y + m[0], s * x + c * y + m[1]
+        want = (np.arctan2(yr, xr), np.hypot(xr, yr))
+        for got in (polar_coords(x, y, m), polar_coords(*np.stack([x, y], 1).T, tuple(np.float64(v) for v in m))):
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+    x32, y32 = x.astype(np.float32), y.astype(np.float32)
+    phi, r = polar_coords(x32, y32, m)
+    assert phi.dtype == np.float32
+    np.testing.assert_array_equal(r, np.hypot(c * x32 - s * y32 + m[0], s * x32 + c * y32 + m[1]))

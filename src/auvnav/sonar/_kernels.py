@@ -312,6 +312,19 @@ def mask_lookup(own, mask, x, y, c, s, tx, ty, cell, forward):  # pragma: no cov
 
 
 @njit(cache=True)
+def move_points(x, y, c, s, tx, ty):  # pragma: no cover - compiled
+    """Points moved by ``(R(c, s), t)``: ``(c x - s y + tx, s x + c y + ty)``, the operations of the numpy form in its
+    order (:func:`~auvnav.sonar.correlation.polar_coords`), one pass without temporaries."""
+    n = x.size
+    ox = np.empty(n)
+    oy = np.empty(n)
+    for p in range(n):
+        ox[p] = c * x[p] - s * y[p] + tx
+        oy[p] = s * x[p] + c * y[p] + ty
+    return ox, oy
+
+
+@njit(cache=True)
 def polar_bin(phi, rng, w, keep, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
     """Weighted points summed on the ``(n_phi, n_r)`` bearing x range grid from their bearings and ranges: row
     ``rint(phi / dphi) mod n_phi``, column ``rint(rng / dr)`` (points at or beyond ``n_r`` dropped; with a

@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from scipy import fft as sfft
 
 from ..errors import DataError
-from ._kernels import polar_bin
+from ._kernels import move_points, polar_bin
 
 __all__ = [
     "GridMatch",
@@ -815,10 +815,15 @@ def _polar_image(
 def polar_coords(
     x: NDArray[np.float64], y: NDArray[np.float64], motion: tuple[float, float, float] = (0.0, 0.0, 0.0)
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Bearing ``atan2(y, x)`` and range ``hypot(x, y)`` of points, first moved by ``motion`` (``p -> R p + t``)."""
+    """Bearing ``atan2(y, x)`` and range ``hypot(x, y)`` of points, first moved by ``motion`` (``p -> R p + t``;
+    float64 points by one compiled pass, :func:`~auvnav.sonar._kernels.move_points`, the same values)."""
     if motion != (0.0, 0.0, 0.0):
         c, s = math.cos(motion[2]), math.sin(motion[2])
-        x, y = c * x - s * y + motion[0], s * x + c * y + motion[1]
+        if isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and x.dtype == y.dtype == np.float64 and x.ndim == 1:
+            cont = np.ascontiguousarray
+            x, y = move_points(cont(x), cont(y), c, s, float(motion[0]), float(motion[1]))
+        else:
+            x, y = c * x - s * y + motion[0], s * x + c * y + motion[1]
     return np.arctan2(y, x), np.hypot(x, y)
 
 
