@@ -194,13 +194,26 @@ def _survey(duration: float, isam2: bool, pin: bool) -> None:
 
     shutil.rmtree(tmp, ignore_errors=True)
     print()
-    print(f"| {duration / 3600:.1f} h survey, one core | wall (s) | peak RSS (MB) | horizontal ATE (m) |")
-    print("|---|---|---|---|")
+    st = ("init", "build", "solve", "marginals", "report")
+    print(
+        f"| {duration / 3600:.1f} h survey, one core | wall (s) | process CPU (s) | "
+        + " | ".join(f"{k} CPU (s)" for k in st)
+        + " | peak RSS (MB) | horizontal ATE (m) |"
+    )
+    print("|---" * (len(st) + 5) + "|")
     for (which, solver), r in res.items():
         name = "ESKF + RTS" if which == "rts" else f"graph ({solver})"
-        print(f"| {name} | {r['wall_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['ate_m']:.3f} |")
-    if ("rts", "lm") in res and ("graph", "lm") in res:
-        print(f"graph (LM) / RTS wall time: {res[('graph', 'lm')]['wall_s'] / res[('rts', 'lm')]['wall_s']:.1f}x")
+        parts = " | ".join(f"{r[k + '_cpu']:.2f}" if k + "_cpu" in r else "-" for k in st)
+        print(
+            f"| {name} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | {parts} | {r['peak_rss_mb']:.0f} | {r['ate_m']:.3f} |"
+        )
+    rts = res.get(("rts", "lm"))
+    for key, r in res.items():
+        if rts is not None and key[0] == "graph":
+            print(
+                f"graph ({key[1]}) / ESKF + RTS: CPU {r['cpu_s'] / rts['cpu_s']:.1f}x, wall "
+                f"{r['wall_s'] / rts['wall_s']:.1f}x (same run)"
+            )
 
 
 def _marina(path: str) -> None:
