@@ -13,8 +13,9 @@ Public API
 ``mark_fusion_kernels_compiled() -> None``
     Leave that stamp (after a warm-up, or after any ESKF run: its kernels are compiled then).
 ``warm_fusion_kernels(config=None) -> float``
-    Filter and smooth a 6 s simulated mission (with one relative-motion source, so the cloning path compiles
-    too); returns the seconds it took.
+    Compile the filter's epoch loop (with every piece it calls) and the smoother's loop for the one signature
+    :func:`auvnav.fusion.run_filter` uses (numba's ``Dispatcher.compile``, no mission filtered); returns the
+    seconds it took.
 ``warm_fusion_parts() -> float``
     Compile the epoch loop's pieces (with the sensors' measurement models and the rotation helpers they call) and
     the smoother's loop with the argument types the filter passes (numba's ``Dispatcher.compile``), the loop's
@@ -22,7 +23,7 @@ Public API
 
 Run :func:`warm_fusion_parts` in a second worker at the same time as :func:`warm_fusion_kernels`: it writes
 those pieces to numba's on-disk cache (``cache=True``) from the loop's last piece backwards while the first worker
-simulates its mission and compiles the epoch loop from its first piece forwards; when the epoch loop reaches a
+compiles the epoch loop from its first piece forwards; when the epoch loop reaches a
 piece that is already there, numba loads it from the cache instead of compiling it, so the two workers meet in the
 middle (a piece both reach at the same time is compiled twice, once in each; nothing is lost but CPU). The epoch
 loop itself, and the linking of the pieces into it, stays in the first worker.
@@ -34,10 +35,7 @@ import time
 from types import ModuleType
 from typing import Any
 
-import numpy as np
-
 from ..kernelstamp import kernels_cached, mark_kernels_compiled
-from ..types import RelativeMotions
 from .config import FusionConfig
 
 __all__ = ["fusion_kernels_cached", "mark_fusion_kernels_compiled", "warm_fusion_kernels", "warm_fusion_parts"]
@@ -61,43 +59,38 @@ def mark_fusion_kernels_compiled() -> None:
 
 
 def warm_fusion_kernels(config: FusionConfig | None = None) -> float:
-    """Compile (and cache on disk) the fusion kernels by filtering and smoothing a short simulated mission.
+    """Compile (and cache on disk) the filter's epoch loop, with every piece it calls, and the smoother's loop.
 
-    Run in a worker while the main process simulates or reads its bundle, so that the first filter of the run
-    loads the cache instead of compiling. Returns the seconds it took.
+    Each by numba's public ``Dispatcher.compile`` with the argument types :func:`auvnav.fusion.run_filter` passes
+    (its one signature whatever the sensors and the configuration, ``auvnav.fusion.filter._fixed``; ``config`` is
+    accepted for that reason and not needed), without a mission to filter: no simulation and no filter run before
+    the compilation starts (they were about a second of CPU ahead of it). Run in a worker while the main process
+    simulates or reads its bundle, so that the first filter of the run loads the cache instead of compiling.
+    ``tests/test_fusion_warmup.py`` checks that a filter and a smoother run afterwards compile nothing. Returns the
+    seconds it took.
     """
-    from ..sim import make_sim_config, simulate
-    from .filter import run_filter
+    from . import _kernel
 
+    del config
     t0 = time.perf_counter()
-    # the coarsest floor texture and height field: the world only serves the camera and the sonar, which are off,
-    # and the default 1 cm texture of the 50 m x 20 m pool was most of the simulation's time here (~2-3 s CPU)
-    sim = {
-        "camera": {"enabled": False},
-        "sonar": {"enabled": False},
-        "pool": {"texture_res_m": 0.2, "height_res_m": 1.0},
-    }
-    b = simulate(make_sim_config(sim, duration_s=6.0), seed=0).bundle
-    tr = b.truth
-    k = np.arange(0, len(tr), max(1, len(tr) // 4))
-    rel = RelativeMotions(
-        t0=tr.t[k[:-1]],
-        t1=tr.t[k[1:]],
-        delta=np.zeros((k.size - 1, 3)),
-        cov=np.tile(np.diag([1.0, 1.0, 0.1]), (k.size - 1, 1, 1)),
-        source="camera",
-    )
-    run_filter(b, config, name="warm-up")
-    run_filter(b, config, relative=[rel], smooth=True, name="warm-up")
+    _kernel.filter_loop.compile(_signature(_FILTER_LOOP))
+    _kernel.rts_loop.compile(_signature(_SMOOTHER[1]))
     mark_fusion_kernels_compiled()
     return time.perf_counter() - t0
 
+
+# the filter's epoch loop: the argument types run_filter passes (codes below)
+_FILTER_LOOP = (
+    "f1 f3 f2 f2 f3 f3 f3 f3 f3 f2 b1 f1 f1 b f8 f2 f2 f2 f2 f2 f2 f2 f1 f1 f2 f2 i8 i8 i8 i8 i8 i8 f2 i1 i1 i1 f2 b2 "
+    "f8 f8 f1 f2 f1 f8 f1 f1 f8 f2 f1 f8 f8 f8 f2 f3 i1 f1 f2 f3 i1 i1 i1 i1 i8 i8 f1 b i8 i8 f1 i8 b f2 f2 f3 f2 f2 "
+    "f3 f2 f2 f1 i1 f3 f3 f3 f2 f3 f2 i1 i1 i1 i1"
+)
 
 # The epoch loop's compiled pieces with the argument types the loop calls them with (``auvnav.fusion.filter._fixed``:
 # C-contiguous writable arrays), in the REVERSE of the order in which the loop's compilation reaches them (its calls
 # in source order): the second worker starts at the loop's end while the first starts at its beginning, so that
 # they meet in the middle and each piece is compiled once (the loop worker loads the rest from numba's on-disk
-# cache). Codes: f1/f2/f3 float64 arrays of 1-3 dimensions, i1 int64 and b1 bool vectors, i8/f8/b scalars.
+# cache). Codes: f1/f2/f3 float64 arrays of 1-3 dimensions, i1 int64 vectors, b1/b2 bool arrays, i8/f8/b scalars.
 # ``tests/test_fusion_warmup.py`` checks that the loop then compiles none of these.
 _LOOP_PIECES = (
     ("_store_history", "i8 f2 f1 f1 f1 f1 f1 i8 i8 i8 i8 i8 i8 i8 i8 f3 f2"),
@@ -132,6 +125,7 @@ def _signature(spec: str) -> tuple[Any, ...]:
         "f3": nt.Array(nt.float64, 3, "C"),
         "i1": nt.Array(nt.int64, 1, "C"),
         "b1": nt.Array(nt.bool_, 1, "C"),
+        "b2": nt.Array(nt.bool_, 2, "C"),
         "i8": nt.int64,
         "f8": nt.float64,
         "b": nt.boolean,
