@@ -154,7 +154,9 @@ def _zero_margin(a: NDArray[np.float32], b: NDArray[np.float32], axis: int, m: i
     for img in (a, b):
         lo = img[:m] if axis == 0 else img[:, :m]
         hi = img[n - m :] if axis == 0 else img[:, n - m :]
-        if np.any(lo) or np.any(hi):
+        # (x != 0).any() is np.any(x) (NaN counts, -0.0 does not), several times faster on float arrays, which
+        # np.any and np.count_nonzero first cast to bool element by element
+        if (lo != 0).any() or (hi != 0).any():
             return False
     return True
 
@@ -716,7 +718,7 @@ def register_translation(
     elif isinstance(max_shift, int | np.integer):
         max_shift = (int(max_shift), int(max_shift))
     y = correlate(a, b, max_shift=max_shift, center=center, method=method)
-    n_sup = int(np.count_nonzero(a)) or None
+    n_sup = int(np.count_nonzero(a != 0)) or None
     return find_peak(
         y, max_shift=max_shift, center=center, min_psr=min_psr, max_second_peak=max_second_peak, n_support=n_sup
     )
@@ -938,14 +940,14 @@ def register_grids(
     if blur_cells > 0:
         pa = _blur_polar(pa, blur_cells, "grid_pa")
     nan3 = np.full(3, np.nan)
-    if not np.any(pa) or not np.any(b32):
+    if not (pa != 0).any() or not (b32 != 0).any():
         return GridMatch(False, "a grid is empty", nan3, np.full((3, 3), np.nan), 0.0, 0.0, 1.0)
     mphi = max(2, int(np.ceil(math.radians(max_rotation_deg) / dphi)))
     n_sup = cv2.countNonZero(pa)
     # a's polar spectrum serves both polar steps: one band of rows (periodic) wide enough for both windows
     # (the second is centred within mphi of the first's centre, with a half-width of 4)
     cphi0 = int(round(th0 / dphi))
-    rows = _polar_band(pa.any(axis=1), mphi + abs(cphi0) + 5)
+    rows = _polar_band((pa != 0).any(axis=1), mphi + abs(cphi0) + 5)
     pad_r = 3  # range search +-3 samples, about 0: a linear correlation along range
     if rows is None:  # a's content (and the margin) spans the whole circle: correlate periodically in bearing
         pa_use, shape_p = pa, (n_phi, _fft_len(n_r, pad_r, False))

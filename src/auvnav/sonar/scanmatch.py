@@ -472,7 +472,7 @@ class _Correlator:
         """``a``'s image is not empty (when it is not formed yet: some return of nonzero intensity lands on the
         grid; with non-negative intensities the binned and blurred grid is then not empty)."""
         if self.img_a is not None:
-            return bool(np.any(self.img_a))
+            return bool((self.img_a != 0).any())
         x, y, w = (np.ascontiguousarray(v, np.float64) for v in self.pts_a)
         return bool(any_on_grid(x, y, w, int(self.n), float(self.cell)))
 
@@ -1152,14 +1152,14 @@ def _polar_rotation(
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
         pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
-    if not np.any(pa) or not np.any(pb):
+    if not (pa != 0).any() or not (pb != 0).any():
         return "a scan has no returns after filtering"
     mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
     mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
-    rows = _polar_band(pa.any(axis=1), mphi + 1)
+    rows = _polar_band((pa != 0).any(axis=1), mphi + 1)
     # coarse to fine unless the rotation contrast is tested (the window's own rotation profile, in full)
     dec = cfg.correlation_decimation if cfg.min_rotation_contrast <= 0 else 1
-    kw = {"max_shift": (mphi, mr), "n_support": int(np.count_nonzero(pa)), "decimation": dec}
+    kw = {"max_shift": (mphi, mr), "n_support": int(np.count_nonzero(pa != 0)), "decimation": dec}
     if profile is not None and profile.window is not None and dec == 2 and profile.grid == (2.0 * dphi, 2.0 * dr):
         # the profile's window at the decimated grid's shifts (ceil(m / 2) each side of zero)
         kp0, kp1 = (profile.window.shape[0] - 1) // 2, (profile.window.shape[1] - 1) // 2
@@ -1208,7 +1208,7 @@ def register_polar(
     if cfg.register_range_m:
         k = int(np.clip(np.ceil((cfg.register_range_m - a.range0) / a.bin_size) + 1, 1, pa.shape[1]))
         pa, pb = pa[:, :k], pb[:, :k]
-    if not np.any(pa) or not np.any(pb):
+    if not (pa != 0).any() or not (pb != 0).any():
         return _fail(a, b, "a scan has no returns after filtering", "polar")
     mb = max(1, int(np.ceil(math.radians(cfg.max_rotation_deg) / a.bearing_step)))
     mr = max(2, int(np.ceil(cfg.max_shift_m / a.bin_size)))
@@ -1217,7 +1217,7 @@ def register_polar(
         pr = _prior_s(a, b, spec, trajectory)
         center = (int(round(-pr[2] / a.bearing_step)), 0)
     y = correlate(pa, pb, max_shift=(mb, mr), center=center, circular=(True, False), method=cfg.correlation)
-    n_sup = int(np.count_nonzero(pa))
+    n_sup = int(np.count_nonzero(pa != 0))
     est = find_peak(
         y,
         max_shift=(mb, mr),
@@ -1349,12 +1349,12 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         pb = image(cb, wb)
     n_phi = pa.shape[0]
     empty = RotationProfile(np.zeros(0), np.zeros(0), [], 0.0, half)
-    if not np.any(pa) or not np.any(pb):
+    if not (pa != 0).any() or not (pb != 0).any():
         return empty
     full = half >= math.pi - 1e-9
     mphi = (n_phi - 1) // 2 if full else max(2, min(int(np.ceil(half / dphi)), (n_phi - 1) // 2))
     mr = max(2, int(np.ceil(pair.max_shift / dr)))
-    rows = None if full else _polar_band(pa.any(axis=1), mphi + 1)
+    rows = None if full else _polar_band((pa != 0).any(axis=1), mphi + 1)
     if rows is None:
         y = correlate(pa, pb, max_shift=(mphi, mr), circular=(True, False))
     else:
