@@ -348,7 +348,8 @@ def correlate(
         y = sfft.irfft2(cross, s=shape, workers=1)
     i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
     j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
-    win = y[np.ix_(i, j)].astype(np.float64)
+    # rows, then columns: np.ix_'s window (C order, as the peak tests' sums need) in a third to a half of its time
+    win = np.ascontiguousarray(y.take(i, axis=0).take(j, axis=1), dtype=np.float64)
     if method != "phase" and mask_a is not None and mask_b is not None:
         ea, eb = _overlap_energies(a, b, mask_a, mask_b, (m0, m1), (c0, c1), int(mask_factor), circular)
         aa, bb = float(np.dot(a.ravel(), a.ravel())), float(np.dot(b.ravel(), b.ravel()))
