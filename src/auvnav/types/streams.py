@@ -9,6 +9,7 @@ Times are float64 seconds on the vehicle clock (sensor time offsets already appl
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -474,6 +475,23 @@ def _check_pd(name: str, cov: F64) -> None:
         raise DataError(f"{name}: not positive definite")
 
 
+def pad_height_terms(
+    jac: Sequence[NDArray], t: Sequence[Sequence[NDArray]], w: Sequence[Sequence[NDArray]]
+) -> tuple[F64, F64, F64]:
+    """``(height_jacobian, height_t, height_w)`` of :class:`RelativeMotions` from per-row lists: row ``i``'s two
+    ends' sample times ``t[i][e]`` and weights ``w[i][e]`` (any lengths), padded to the longest with weight 0."""
+    m = len(jac)
+    kk = max([len(x) for row in t for x in row], default=0)
+    T = np.zeros((m, 2, kk))
+    W = np.zeros((m, 2, kk))
+    for i in range(m):
+        for e in range(2):
+            te = np.asarray(t[i][e], dtype=np.float64)
+            T[i, e, : te.size] = te
+            W[i, e, : te.size] = np.asarray(w[i][e], dtype=np.float64)
+    return np.array(jac, dtype=np.float64).reshape(m, 3, 2), T, W
+
+
 @dataclass(frozen=True, eq=False)
 class RelativeMotions:
     """Relative-motion measurements between two past times (from sonar or camera registration).
@@ -503,6 +521,17 @@ class RelativeMotions:
     cov_given_rp : ndarray, shape (M, 3, 3), optional
         Covariance of ``delta`` given the true roll/pitch at both times (``cov`` less the roll/pitch terms), so
         that ``delta - rp_jacobian @ (rp_assumed - rp_true)`` has this covariance. All three or none.
+    height_jacobian : ndarray, shape (M, 3, 2), optional
+        ``d delta / d (h0, h1)``: how an error of the floor height assumed at each end moves the row (a camera's
+        scale). With the next two (they need the roll/pitch terms) the heights' errors are written as linear in the
+        altimeter samples' noise, so that an estimator can correlate rows whose heights share samples.
+    height_t : ndarray, shape (M, 2, K), optional
+        Times of the altimeter samples each end's height was made from, s (padding: weight 0).
+    height_w : ndarray, shape (M, 2, K), optional
+        Their weights times each sample's one-sigma noise, m: the height error at end ``e`` is
+        ``sum_k height_w[e, k] n(height_t[e, k])`` with ``n`` unit white noise per sample, and the height part
+        of ``cov_given_rp`` is ``height_jacobian S height_jacobian^T`` with ``S`` the heights' covariance
+        ``sum over the shared samples of the products of the weights``. All three or none.
     """
 
     t0: F64
@@ -513,6 +542,9 @@ class RelativeMotions:
     rp_assumed: F64 | None = None
     rp_jacobian: F64 | None = None
     cov_given_rp: F64 | None = None
+    height_jacobian: F64 | None = None
+    height_t: F64 | None = None
+    height_w: F64 | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t1).shape[0] if np.ndim(self.t1) == 1 else -1
@@ -538,6 +570,20 @@ class RelativeMotions:
                 _set(self, k, a)
             if n:
                 _check_pd(f"{self.source}.cov_given_rp", self.cov_given_rp)
+        hkeys = ("height_jacobian", "height_t", "height_w")
+        hgiven = [getattr(self, k) is not None for k in hkeys]
+        if any(hgiven) and not (all(hgiven) and all(given)):
+            raise DataError(
+                f"{self.source}: height_jacobian, height_t and height_w go together (all or none) and need the "
+                "roll/pitch terms"
+            )
+        if all(hgiven):
+            ht = np.asarray(self.height_t)
+            kk = ht.shape[2] if ht.ndim == 3 else None
+            for k, shape in zip(hkeys, ((n, 3, 2), (n, 2, None), (n, 2, kk)), strict=True):
+                a = as_f64(f"{self.source}.{k}", getattr(self, k), shape)
+                check_finite(f"{self.source}.{k}", a)
+                _set(self, k, a)
 
     @classmethod
     def from_rows(
@@ -548,11 +594,17 @@ class RelativeMotions:
         cov: list[F64],
         source: str,
         rp_terms: tuple[list[F64], list[F64], list[F64]] | None = None,
+        height_terms: tuple[list[F64], list[F64], list[F64]] | None = None,
     ) -> RelativeMotions:
         """Build from per-row lists (as a front end collects them); empty lists give an empty table.
 
-        ``rp_terms`` is ``(rp_assumed, rp_jacobian, cov_given_rp)`` as per-row lists, or None.
+        ``rp_terms`` is ``(rp_assumed, rp_jacobian, cov_given_rp)`` as per-row lists, or None; ``height_terms``
+        ``(height_jacobian, height_t, height_w)`` with ``height_t[i], height_w[i]`` two sequences (one per end) of
+        any lengths (padded here with weight 0), or None.
         """
+        hj = ht = hw = None
+        if height_terms is not None:
+            hj, ht, hw = pad_height_terms(*height_terms)
         rp = (None, None, None)
         if rp_terms is not None:
             shapes = ((4,), (3, 4), (3, 3))
@@ -566,6 +618,9 @@ class RelativeMotions:
             rp_assumed=rp[0],
             rp_jacobian=rp[1],
             cov_given_rp=rp[2],
+            height_jacobian=hj,
+            height_t=ht,
+            height_w=hw,
         )
 
     def __len__(self) -> int:

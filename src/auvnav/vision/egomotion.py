@@ -329,6 +329,9 @@ class MetricMotion:
         Covariance of ``delta`` given the true roll and pitch at both frames: ``cov`` without the AHRS and the
         level-vehicle terms (the fit and the heights only). An estimator that has the attitude at both frames uses
         this with ``rp_jacobian`` instead of ``cov`` (:class:`~auvnav.types.RelativeMotions`).
+    height_jacobian : ndarray, shape (3, 2)
+        ``d delta / d (height1, height2)`` (central differences; zeros when the heights have no error and do not
+        depend on the roll/pitch): the height part of ``cov_given_rp`` is ``height_jacobian S_h height_jacobian^T``.
     """
 
     delta: F64
@@ -338,6 +341,7 @@ class MetricMotion:
     n: int
     rp_jacobian: F64 = field(default_factory=lambda: np.zeros((3, 4)))
     cov_given_rp: F64 = field(default_factory=lambda: np.zeros((3, 3)))
+    height_jacobian: F64 = field(default_factory=lambda: np.zeros((3, 2)))
 
 
 def metric_motion(
@@ -479,7 +483,7 @@ def metric_motion(
     jitter = np.diag([1e-8, 1e-8, 1e-10])
     cov = 0.5 * (cov + cov.T) + jitter
     cov_rp = 0.5 * (cov_rp + cov_rp.T) + jitter
-    return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n, G[:, :4].copy(), cov_rp)
+    return MetricMotion(delta, cov, float(math.sqrt(s2)), float(scale), n, G[:, :4].copy(), cov_rp, G[:, 4:].copy())
 
 
 @dataclass(frozen=True, eq=False)
@@ -684,11 +688,20 @@ def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
 
 
 def _rp_terms(rels: Sequence[RelativeMotions]) -> dict[str, F64 | None]:
-    """The roll/pitch terms of the concatenated rows (None unless every part has them)."""
+    """The roll/pitch and height terms of the concatenated rows (None unless every part has them; the heights'
+    samples padded to the longest part)."""
     keys = ("rp_assumed", "rp_jacobian", "cov_given_rp")
+    hkeys = ("height_jacobian", "height_t", "height_w")
     if not rels or any(r.rp_assumed is None for r in rels):
-        return dict.fromkeys(keys)
-    return {k: np.concatenate([getattr(r, k) for r in rels]) for k in keys}
+        return dict.fromkeys(keys + hkeys)
+    out: dict[str, F64 | None] = {k: np.concatenate([getattr(r, k) for r in rels]) for k in keys}
+    if any(r.height_t is None for r in rels):
+        return out | dict.fromkeys(hkeys)
+    kk = max(r.height_t.shape[2] for r in rels)
+    out["height_jacobian"] = np.concatenate([r.height_jacobian for r in rels])
+    for k in ("height_t", "height_w"):
+        out[k] = np.concatenate([np.pad(getattr(r, k), ((0, 0), (0, 0), (0, kk - r.height_t.shape[2]))) for r in rels])
+    return out
 
 
 def merge_camera_motions(
@@ -930,6 +943,7 @@ def camera_relative_motions(
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rows_rp, rows_G, rows_cr = [], [], []  # the roll/pitch terms (RelativeMotions.rp_assumed ...)
+    rows_hj, rows_ht, rows_hw = [], [], []  # the heights' terms (RelativeMotions.height_jacobian ...)
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
     rep_path: list[str] = []
     prev_H: NDArray | None = None
@@ -1001,6 +1015,9 @@ def camera_relative_motions(
                     rows_rp.append(np.array([rp1[0], rp1[1], rp2[0], rp2[1]]))
                     rows_G.append(mm.rp_jacobian)
                     rows_cr.append(mm.cov_given_rp)
+                    rows_hj.append(mm.height_jacobian)
+                    rows_ht.append((alt_t[fit1.index], alt_t[fit2.index]))
+                    rows_hw.append((fit1.sigma_m * fit1.weight, fit2.sigma_m * fit2.weight))
         prev_H = H if good else None
         rep_t0.append(t0)
         rep_t1.append(t1)
@@ -1014,7 +1031,9 @@ def camera_relative_motions(
         rep_path.append(reg.path)
         if progress is not None:
             progress(k + 1, total)
-    rel = RelativeMotions.from_rows(rows_t0, rows_t1, rows_d, rows_c, source, (rows_rp, rows_G, rows_cr))
+    rel = RelativeMotions.from_rows(
+        rows_t0, rows_t1, rows_d, rows_c, source, (rows_rp, rows_G, rows_cr), (rows_hj, rows_ht, rows_hw)
+    )
     report = CameraMotionReport(
         t0=np.array(rep_t0, dtype=np.float64),
         t1=np.array(rep_t1, dtype=np.float64),

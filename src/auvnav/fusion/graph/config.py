@@ -54,6 +54,12 @@ class GraphConfig(BaseModel):
         description="condition camera rows that carry their roll/pitch terms on the graph's own roll/pitch at "
         "both frames (RelativeMotions.cov_given_rp) instead of counting each frame's AHRS error once per row",
     )
+    correlate_heights: bool = Field(
+        True,
+        description="with condition_on_attitude: give the altimeter samples that camera rows' floor heights share "
+        "one unit noise variable each (RelativeMotions.height_t/height_w), so rows whose heights share samples "
+        "err together instead of as independent rows",
+    )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(
         None, gt=0, description="heading sigma of the no-IMU pose graph, deg (unset: the mission's heading sigma)"

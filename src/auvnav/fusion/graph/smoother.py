@@ -18,7 +18,12 @@ Factors:
   (``noiseModel.Robust`` with ``mEstimator.Huber`` / ``Cauchy``); a camera row that carries its roll/pitch terms
   (``RelativeMotions.rp_assumed``, ``rp_jacobian``, ``cov_given_rp``) is conditioned on the graph's roll/pitch at
   its two frames (``GraphConfig.condition_on_attitude``; :func:`._models.relative_eval`), so that the AHRS error of
-  a frame shared by two rows is not counted once per row;
+  a frame shared by two rows is not counted once per row; and when the row also carries its heights' terms
+  (``height_jacobian``, ``height_t``, ``height_w``; ``GraphConfig.correlate_heights``) its floor heights' error is
+  written as ``A n``, linear in one unit noise variable ``a_i`` (prior N(0, 1)) per altimeter sample that the
+  heights were fitted through, with the row's covariance given the heights (:func:`_height_terms`): rows whose
+  heights share samples (consecutive frames' windows overlap) then err together, as they do, instead of averaging
+  a common scale error down as independent rows;
 * one factor per position fix (USBL, GPS; :func:`._models.position_eval`): the transponder/antenna position
   ``p_t + R_t r`` predicted to the fix's own time from the keyframe at or before it (as the aids), the per-fix
   covariance, a GTSAM robust noise model (``position_kernel``, Cauchy by default);
@@ -86,6 +91,11 @@ DMIS = gtsam.symbol("m", 0)  # DVL mounting misalignment mu (R_bd Exp(mu)), rad
 
 def S(i: int) -> int:
     return gtsam.symbol("s", i)
+
+
+def A(i: int) -> int:
+    """The unit noise of altimeter sample ``i`` (the floor heights of camera rows are linear in it)."""
+    return gtsam.symbol("a", i)
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,6 +211,24 @@ def peak_rss_mb() -> float:
         return float("nan")
     peak = float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
     return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0  # bytes on macOS, KiB elsewhere
+
+
+def _height_terms(cov: F64, G_h: F64, t: F64, w: F64) -> tuple[F64, tuple[F64, F64]]:
+    """A camera row's covariance given its heights and the heights' error as a linear map of sample noises.
+
+    ``t, w`` (2, K): each end's altimeter sample times and weights (:class:`~auvnav.types.RelativeMotions`
+    ``height_t``, ``height_w``; weight 0 is padding). Returns ``cov - G_h S G_h^T`` (``S`` the two heights'
+    covariance, ``sum w_0 w_1`` over the shared samples) and ``(times, A)``: the distinct sample times (U,) and
+    ``A = G_h W`` (3, U), so that the row's height error is ``A n`` with ``n`` the samples' unit noises.
+    """
+    keep = w != 0.0
+    times = np.unique(t[keep])
+    Wm = np.zeros((2, times.size))
+    for e in range(2):
+        np.add.at(Wm[e], np.searchsorted(times, t[e, keep[e]]), w[e, keep[e]])
+    S_h = Wm @ Wm.T
+    c = cov - G_h @ S_h @ G_h.T
+    return 0.5 * (c + c.T), (times, G_h @ Wm)
 
 
 def _kernel(kind: str, k: float, cov: F64) -> gtsam.noiseModel.Base:
@@ -641,12 +669,22 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         if len(rm) and (rm.source in use or "relative" in use):
             msk = (rm.t0 >= t_start) & (rm.t1 <= t_end)
             cond = gcfg.condition_on_attitude and rm.rp_assumed is not None
+            hgt = cond and gcfg.correlate_heights and rm.height_t is not None
             for j in np.flatnonzero(msk):
                 cov_j = rm.cov_given_rp[j] if cond else rm.cov[j]
                 rp_j = (rm.rp_assumed[j], rm.rp_jacobian[j]) if cond else (_NO_RP, _NO_G)
+                h_j = None
+                if hgt:
+                    cov_j, h_j = _height_terms(cov_j, rm.height_jacobian[j], rm.height_t[j], rm.height_w[j])
                 rel_rows.append(
-                    (float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(cov_j), rm.source, rp_j)
-                )
+                    (float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(cov_j), rm.source, rp_j,
+                     h_j)
+                )  # fmt: skip
+    # the altimeter samples the camera rows' heights share: one unit noise variable each (prior N(0, 1))
+    a_times = np.unique(np.concatenate([r[6][0] for r in rel_rows if r[6] is not None] or [np.zeros(0)]))
+    for i in range(a_times.size):
+        values.insert(A(i), np.zeros(1))
+        prior_factors.append(gtsam.PriorFactorVector(A(i), np.zeros(1), gtsam.noiseModel.Unit.Create(1)))
     src_names = sorted({r[4] for r in rel_rows})
     use_scale = cfg.estimate_relative_scale
     for i, _s in enumerate(src_names if use_scale else []):
@@ -658,7 +696,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if rel_rows:
         I0 = inc(np.array([r[0] for r in rel_rows]))
         I1 = inc(np.array([r[1] for r in rel_rows]))
-        for j, (rt0, rt1, delta, cov, src, rp_j) in enumerate(rel_rows):
+        for j, (rt0, rt1, delta, cov, src, rp_j, h_j) in enumerate(rel_rows):
             ka, kb = int(I0.k[j]), int(I1.k[j])
             loop = src.endswith("_loop")
             kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
@@ -668,6 +706,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             keys = [X(ka), V(ka), B(ka)] if ka == kb else [X(ka), V(ka), B(ka), X(kb), V(kb), B(kb)]
             if use_scale:
                 keys.append(S(si))
+            o_h = len(keys)  # the altimeter samples' noise variables, then
+            a_keys = [] if h_j is None else [A(int(i)) for i in np.searchsorted(a_times, h_j[0])]
+            Ah = None if h_j is None else np.ascontiguousarray(h_j[1])
+            keys.extend(a_keys)
             consts = (
                 float(I0.tau[j]),
                 I0.dR[j].copy(),
@@ -682,7 +724,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                 np.ascontiguousarray(rp_j[1], np.float64),
             )
 
-            def rerr(this, values, H, ka=ka, kb=kb, consts=consts, si=si):
+            def rerr(this, values, H, ka=ka, kb=kb, consts=consts, si=si, o_h=o_h, a_keys=a_keys, Ah=Ah):
                 pa_ = values.atPose3(X(ka))
                 pb_ = values.atPose3(X(kb))
                 s = float(values.atVector(S(si))[0]) if use_scale else 0.0
@@ -704,6 +746,12 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                         o = 6
                     if use_scale:
                         H[o] = Js
+                if a_keys:
+                    n = np.array([values.atVector(key)[0] for key in a_keys])
+                    r = r + Ah @ n  # the heights' errors, linear in the samples' noise
+                    if H is not None:
+                        for i in range(len(a_keys)):
+                            H[o_h + i] = Ah[:, i : i + 1].copy()
                 return r
 
             rel_factors.append(
@@ -762,7 +810,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             use_dev,
             use_db,
             len(src_names) if use_scale else 0,
-            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm)) if on],
+            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm)) if on] + [A(i) for i in range(a_times.size)],
         )
         err1 = graph.error(result)
     t_solve = _since(t1)
