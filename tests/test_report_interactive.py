@@ -69,3 +69,12 @@ def test_map_hover_has_time_and_lat_lon_when_georeferenced(tmp_path, georef):
     text = build_report_html(run)
     assert "t %{customdata[0]} s" in text
     assert ("lat %{customdata[1]" in text) is georef
+
+
+def test_an_unreadable_track_is_an_error_not_a_report_without_a_map(tmp_path):
+    from auvnav.errors import DataError
+
+    run, _ = _interactive_run(tmp_path)
+    (run / "estimators" / "fused.csv").write_text("t_s,x_m\nnot,a number\n")
+    with pytest.raises(DataError, match="fused.csv"):
+        build_report_html(run)

@@ -157,10 +157,16 @@ def write_geo_outputs(
     return out
 
 
-def run_tracks(run_dir: Path) -> dict[str, Trajectory]:
-    """Every estimator of a run folder and its truth (as ``truth``), read from the CSV files."""
+def run_tracks(run_dir: Path, *, missing_ok: bool = False) -> dict[str, Trajectory]:
+    """Every estimator of a run folder and its truth (as ``truth``), read from the CSV files.
+
+    A folder without any estimator file is a :class:`DataError`, or ``{}`` with ``missing_ok`` (a run that made no
+    track, e.g. attitude-only); a file that is there but unreadable is a :class:`DataError` either way.
+    """
     files = _estimator_files(run_dir)
     if not files:
+        if missing_ok:
+            return {}
         raise DataError(f"{run_dir}: no trajectory.csv or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
     tracks = {f.stem: load_trajectory(f, name=f.stem) for f in files}
     if (run_dir / TRUTH_FILE).exists():

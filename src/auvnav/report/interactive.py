@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DataError
 from ..eval import consistency
 from ..export import MAPS_DIR, Georef, read_geotiff, run_tracks
 from ..geometry import interp_rotations, interp_vectors
@@ -359,10 +358,7 @@ def interactive_sections(run_dir: str | Path, run: dict[str, Any] | None) -> tup
         plots.append({"id": pid, **spec})
         return f"<div class='plot' id='{pid}'></div>"
 
-    try:
-        tracks = run_tracks(run_dir)
-    except DataError:
-        tracks = {}
+    tracks = run_tracks(run_dir, missing_ok=True)
     georef = Georef.read(run_dir)
     truth = tracks.get("truth")
     if tracks:
