@@ -64,15 +64,19 @@ def test_the_kernels_warm_up_loads_the_parts_from_the_cache(tmp_path, run_counti
 
 
 def test_every_declared_signature_has_one_type_per_parameter():
-    """The warm-ups' declared argument types (``_LOOP_PIECES``, the epoch loop's, the smoother's) name one type per
-    parameter of their function: a kernel that gains or loses an argument must update them (the slow test above
-    checks the types themselves)."""
+    """The warm-ups' declared argument types (``_HELPERS``, ``_LOOP_PIECES``, the epoch loop's, the smoother's)
+    name one type per parameter of their function: a kernel that gains or loses an argument must update them (the
+    slow test above checks the types themselves)."""
     import inspect
 
     from auvnav.fusion import _kernel, warmup
+    from auvnav.sensors import _so3
 
     table = [*warmup._LOOP_PIECES, warmup._SMOOTHER, ("filter_loop", warmup._FILTER_LOOP)]
     assert len({name for name, _ in table}) == len(table)
     for name, spec in table:
         n_params = len(inspect.signature(getattr(_kernel, name).py_func).parameters)
+        assert len(warmup._signature(spec)) == n_params, name
+    for name, spec in warmup._HELPERS:
+        n_params = len(inspect.signature(getattr(_so3, name).py_func).parameters)
         assert len(warmup._signature(spec)) == n_params, name

@@ -111,6 +111,19 @@ _LOOP_PIECES = (
     ("_store_prior", "i8 f2 f2 f1 f1 f2 f1 f1 f3 f3 f3 f2"),
     ("_propagate", "i8 f2 f2 f1 f1 f2 f1 f1 f1 i8 f2 f1 f3 f2 f2 f3 f3 f3 f3 f3 b1 f1 f1 b f8 f2 f2 f2 f2 f2 f2 f2"),
 )
+# the rotation helpers (auvnav.sensors._so3) that the loop's first piece (the propagation) and many later pieces
+# call: compiled first, while the first worker is still typing the loop itself, so that neither piece's compile in
+# the two workers compiles them twice
+_HELPERS = (
+    ("mat_mul", "f2 f2"),
+    ("exp_so3", "f1"),
+    ("mat_vec", "f2 f1"),
+    ("skew", "f1"),
+    ("mat_mul_t", "f2 f2"),
+    ("mat_t_vec", "f2 f1"),
+    ("yaw_jacobian", "f2"),
+    ("wrap_angle", "f8"),
+)
 # the smoother's loop, which the first worker needs last (after the epoch loop has run)
 _SMOOTHER = ("rts_loop", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3")
 
@@ -137,12 +150,16 @@ def warm_fusion_parts() -> float:
     """Compile (and cache on disk) the epoch loop's pieces and the smoother's loop with the filter's signatures.
 
     Each is compiled by numba's public ``Dispatcher.compile`` with the argument types the filter passes (the one
-    signature it uses: see ``auvnav.fusion.filter._fixed``), the loop's pieces from the last one the loop reaches
-    to the first (see ``_LOOP_PIECES``), then the smoother's loop. Returns the seconds it took.
+    signature it uses: see ``auvnav.fusion.filter._fixed``): the rotation helpers most pieces call, then the loop's
+    pieces from the last one the loop reaches to the first (see ``_LOOP_PIECES``), then the smoother's loop.
+    Returns the seconds it took.
     """
+    from ..sensors import _so3
     from . import _kernel
 
     t0 = time.perf_counter()
+    for name, spec in _HELPERS:
+        getattr(_so3, name).compile(_signature(spec))
     for name, spec in (*_LOOP_PIECES, _SMOOTHER):
         getattr(_kernel, name).compile(_signature(spec))
     return time.perf_counter() - t0
