@@ -32,7 +32,8 @@ Public API
     the same for the DVL mounting yaw.)
 
 The epoch loop and the smoother are compiled with numba (``cache=True``); see ``docs/fusion.md``. Their one-off
-compilation on a fresh install is done off the critical path by :mod:`.warmup` (``warm_fusion_kernels``, and the
+compilation on a fresh install is done off the critical path by :mod:`.warmup` (``warm_fusion_kernels`` and, in a
+second worker, ``warm_fusion_parts``, both by numba's ``Dispatcher.compile`` with the filter's one signature; the
 stamp that says it was done: ``fusion_kernels_cached``, ``mark_fusion_kernels_compiled``).
 """
 
