@@ -141,3 +141,31 @@ def test_pose_homographies_match_the_registered_pairs(runs, bundle):
     assert len(gap) > 20
     # a wrong direction, yaw sign or mounting would be off by about the motion itself
     assert np.median(gap) < 0.06 * np.median(motion)
+
+
+def test_warmup_skips_the_front_ends_a_bundle_does_not_have(monkeypatch):
+    """On a fresh cache the camera and sonar warm-ups are queued only for a bundle with that stream (St Pere has
+    neither: their ~9 s of compile would only take the fusion compile's second core)."""
+    import auvnav.fusion.warmup as fw
+    import auvnav.sonar.warmup as sw
+    import auvnav.vision.warmup as vw
+    from auvnav.pipeline import start_kernel_warmup
+
+    for mod, name in ((fw, "fusion_kernels_cached"), (sw, "sonar_kernels_cached"), (vw, "vision_kernels_cached")):
+        monkeypatch.setattr(mod, name, lambda: False)
+
+    class Queue:  # records what would run; a real pool would compile for ~20 s here
+        kind, workers = "local", 2
+
+        def __init__(self):
+            self.names = []
+
+        def submit(self, fn, *args):
+            self.names.append(fn.__name__)
+
+    for camera, sonar in ((True, True), (False, False), (True, False), (False, True)):
+        q = Queue()
+        start_kernel_warmup(q, camera=camera, sonar=sonar)
+        assert q.names[:2] == ["warm_fusion_parts", "warm_fusion_kernels"]
+        assert ("_warm_vision_kernels" in q.names) == camera
+        assert ("warm_sonar_kernels" in q.names) == sonar

@@ -21,7 +21,7 @@ Public API
     scheduler's workers when ``scheduler`` is set, or None for in-process work), shared by
     :func:`run_mission` (``pool=``, the camera chunks and the sonar task) and :func:`write_outputs` (``pool=``,
     the figures).
-``start_kernel_warmup(pool, config=None, progress=None) -> Future | None``
+``start_kernel_warmup(pool, config=None, progress=None, *, camera=True, sonar=True) -> Future | None``
     Compile numba's fusion kernels (and the camera front end's) in workers when no valid on-disk cache exists
     (``run_mission(warmup=...)`` waits for the fusion one before its first filter).
 ``choose_estimator(used, backend, *, root=None) -> (backend, description)``, ``fusion_verdict(metrics, fres, kind)``

@@ -199,7 +199,12 @@ def _warm_vision_kernels(vcfg: VisionConfig) -> float:
 
 
 def start_kernel_warmup(
-    pool: WorkerPool | None, config: AuvnavConfig | None = None, progress: Progress | None = None
+    pool: WorkerPool | None,
+    config: AuvnavConfig | None = None,
+    progress: Progress | None = None,
+    *,
+    camera: bool = True,
+    sonar: bool = True,
 ) -> Future | None:
     """Compile the fusion kernels in a worker of ``pool`` when numba has no valid cache of them (else None).
 
@@ -210,7 +215,8 @@ def start_kernel_warmup(
 
     Pass the returned future to :func:`run_mission` (``warmup=``): its first filter waits for it and then loads
     the cache. On a fresh install this moves numba's one-off compilation (tens of seconds) off the critical path,
-    in parallel with the simulation or the camera odometry.
+    in parallel with the simulation or the camera odometry. ``camera`` / ``sonar`` False (a bundle without that
+    stream) skip that front end's warm-up: on two cores it would only take CPU from the fusion compile.
     """
     if pool is None:
         return None
@@ -231,9 +237,9 @@ def start_kernel_warmup(
             if progress is not None:
                 progress(COMPILE_STAGE, 0.0)
                 fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))
-        if not vision_kernels_cached():
+        if camera and not vision_kernels_cached():
             pool.submit(_warm_vision_kernels, cfg.vision)  # nothing waits for it
-        if not sonar_kernels_cached():
+        if sonar and not sonar_kernels_cached():
             # after the camera's: the sonar task starts only when the prior is done (after the fusion warm-up) and
             # is queued behind the first camera chunks, which need the camera kernels first
             pool.submit(warm_sonar_kernels, getattr(cfg, "sonar", None))

@@ -92,7 +92,8 @@ def run_to_folder(
     cfg = config or AuvnavConfig()
     guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
-        warm = start_kernel_warmup(pool, cfg, progress)
+        has = {"camera": bundle.camera is not None, "sonar": bundle.sonar is not None}
+        warm = start_kernel_warmup(pool, cfg, progress, **has)
         result = run_mission(
             bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm, initial=initial
         )
