@@ -7,6 +7,16 @@ followed by their Monte-Carlo consistency (``--consistency`` alone: only that pa
     python benchmarks/bench_fusion.py --accuracy [--duration 600] [--seeds 0-9] [--camera-fps 2]
     python benchmarks/bench_fusion.py --consistency [--duration 600] [--seeds 0-9] [--scheduler tcp://HOST:8786]
     python benchmarks/bench_fusion.py --marina [--data ../shared/data/stpere_marina]
+    python benchmarks/bench_fusion.py --reduce-yaw 7 [--duration 600] [--draws 10]
+    python benchmarks/bench_fusion.py --rts-loop-leak 8 [--duration 600]
+
+``--reduce-yaw SEED`` reduces one seed's smoothed yaw NEES (IMU + DVL + depth + compass + AHRS, no sonar or
+camera, the matched model, started as ``bench_graph --pool`` starts): each stream swapped for the noiseless
+simulator's (the same draws otherwise; mission.toml still declares the noisy sensors), the compass's white noise
+and deviation apart, the gyro scale state off in both backends, and the compass noise redrawn ``--draws`` times
+(the ESKF + RTS and the graph on each). ``--rts-loop-leak SEED`` runs the front ends once (all sensors, as
+``bench_graph --pool``) and prints the horizontal position one-sigma of the causal filter, the RTS and the graph
+against the start's: relative motions cannot make the absolute position better known than the start.
 
 The data come from the auvnav simulator (pool scenario, tactical IMU, sonar and camera off). pyins works on a
 WGS-84 Earth, so its run gets the data placed at 42 N and measurement times snapped to IMU samples (it only
@@ -426,6 +436,136 @@ def _marina(path: str) -> None:
         print(f"| {name.strip()} | {a:.2f} | {u:.2f} |")
 
 
+def _yaw_stats(traj, tq, tr) -> tuple[float, float, float]:
+    """Mean yaw NEES, share of epochs inside its 1-run 95 % bounds, RMS yaw error (deg) of ``traj`` at ``tq``."""
+    from scipy.stats import chi2
+
+    from auvnav.eval import state_nees
+    from auvnav.fusion import interpolate_trajectory
+    from auvnav.geometry import interp_rotations
+
+    tj = interpolate_trajectory(traj, tq)
+    n = state_nees(tj, tr)[:, 3]
+    lo, hi = chi2.ppf([0.025, 0.975], 1)
+    e = (interp_rotations(tr.t, tr.att, tq) * tj.att.inv()).as_rotvec()[:, 2]
+    return float(n.mean()), float(np.mean((n > lo) & (n < hi))), float(np.degrees(np.sqrt(np.mean(e**2))))
+
+
+def _reduce_yaw(seed: int, duration: float, draws: int) -> None:
+    """The planted-truth reduction of one seed's smoothed yaw NEES (module docstring)."""
+    import dataclasses
+
+    from auvnav.campaign.montecarlo import perturbed_start
+    from auvnav.fusion import FusionConfig, run_filter
+    from auvnav.fusion.graph import run_graph
+    from auvnav.geometry import wrap_angle
+    from auvnav.sim import make_sim_config, simulate
+    from auvnav.types import HeadingSamples
+
+    base = {"sonar": {"enabled": False}, "camera": {"enabled": False}}
+    sens = {"dvl", "depth", "heading", "attitude"}
+    b = simulate(make_sim_config(base, duration_s=duration), seed=seed).bundle
+    tr = b.truth
+    tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+
+    def clean(over: dict, streams: tuple[str, ...]):
+        """``b`` with ``streams`` from the simulator run with ``over`` (mission.toml stays ``b``'s)."""
+        b0 = simulate(make_sim_config({**base, **over}, duration_s=duration), seed=seed).bundle
+        return dataclasses.replace(b, **{k: getattr(b0, k) for k in streams})
+
+    def row(label: str, bb, graph: bool = True, scale: bool = True) -> tuple[float, float]:
+        fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=scale)
+        init = perturbed_start(bb, fcfg, 1000 + seed)  # as bench_graph --pool
+        r = run_filter(bb, fcfg, sensors=sens, smooth=True, initial=init)
+        f, s = _yaw_stats(r.trajectory, tq, tr), _yaw_stats(r.smoothed, tq, tr)
+        g = (
+            _yaw_stats(run_graph(bb, fcfg, sensors=sens, relative=[], initial=init).trajectory, tq, tr)
+            if graph
+            else None
+        )
+        print(
+            f"| {label} | {f[0]:.2f} | {s[0]:.2f}, {100 * s[1]:.0f} % ({s[2]:.4f} deg) | "
+            + (f"{g[0]:.2f}, {100 * g[1]:.0f} % ({g[2]:.4f} deg) |" if g else "- |"),
+            flush=True,
+        )
+        return s[0], (g[0] if g else np.nan)
+
+    print(f"seed {seed}, {duration:.0f} s: yaw NEES (1 dof), mean and share inside the 1-run 95 % bounds (RMS error)")
+    print("| run | fused | ESKF + RTS | graph |")
+    print("|---|---|---|---|")
+    row("as simulated", b)
+    row("gyro scale state off (both backends)", b, scale=False)
+    row("IMU noiseless", clean({"imu": {"noiseless": True}}, ("imu",)), graph=False)
+    row("compass noiseless (no noise, no deviation)", clean({"heading": {"noiseless": True}}, ("heading",)), False)
+    quiet = {"imu": {"noiseless": True}}
+    row(
+        "IMU noiseless, compass deviation only",
+        clean({**quiet, "heading": {"sigma_deg": 0.0}}, ("imu", "heading")),
+        False,
+    )
+    row(
+        "IMU noiseless, compass white noise only",
+        clean({**quiet, "heading": {"deviation_deg": (0.0, 0.0, 0.0, 0.0)}}, ("imu", "heading")),
+        False,
+    )
+    # the compass's white noise redrawn (the seed's IMU and everything else kept): is the seed's draw the cause?
+    b0 = simulate(make_sim_config({**base, "heading": {"sigma_deg": 0.0}}, duration_s=duration), seed=seed).bundle
+    sig = np.deg2rad(b.meta.heading.sigma_deg)
+    out = []
+    for k in range(1, draws + 1):
+        rng = np.random.default_rng([seed, 777, k])
+        h = HeadingSamples(b0.heading.t, wrap_angle(b0.heading.yaw + rng.standard_normal(len(b0.heading.t)) * sig))
+        out.append(row(f"compass noise redrawn ({k})", dataclasses.replace(b, heading=h)))
+    a = np.array(out)
+    print(
+        f"over the {draws} redraws: mean yaw NEES ESKF + RTS {a[:, 0].mean():.2f} (sd {a[:, 0].std():.2f}), graph "
+        f"{a[:, 1].mean():.2f} (sd {a[:, 1].std():.2f}); runs under 90 % inside are in the rows above"
+    )
+
+
+def _rts_loop_leak(seed: int, duration: float) -> None:
+    """Horizontal position one-sigma against the start's with relative motions only (module docstring)."""
+    from scipy.stats import chi2
+
+    from auvnav.campaign.montecarlo import perturbed_start
+    from auvnav.config import AuvnavConfig
+    from auvnav.eval import state_nees
+    from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
+    from auvnav.fusion.graph import run_graph
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    b = simulate(make_sim_config({"camera": {"fps": 2.0}}, duration_s=duration), seed=seed).bundle
+    tr = b.truth
+    sens = ("imu", "dvl", "depth", "heading", "attitude", "altimeter", "sonar", "camera")
+    rel = run_mission(b, AuvnavConfig(fusion=fcfg), sensors=sens, smooth=True).relative
+    init = perturbed_start(b, fcfg, 1000 + seed)
+    d0 = init.pos_n - np.array([np.interp(init.t, tr.t, tr.pos_n[:, i]) for i in range(3)])
+    s0 = fcfg.init_pos_sigma_m
+    print(f"seed {seed}: start position drawn {np.round(d0, 3)} m off the truth (sigma {s0} m; horizontal NEES "
+          f"{float(d0[:2] @ d0[:2]) / s0**2:.2f}, 2 dof)")  # fmt: skip
+    tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+    lo, hi = chi2.ppf([0.025, 0.975], 3)
+    print("| rows | estimate | smallest horizontal one-sigma (m) | epochs under the start's | position NEES, inside |")
+    print("|---|---|---|---|---|")
+    base = {"dvl", "depth", "heading", "attitude"}
+    loops = [v for k, v in rel.items() if k.endswith("_loop")]
+    odo = [v for k, v in rel.items() if not k.endswith("_loop")]
+    for label, rows in (("odometry", odo), ("loop closures", loops), ("all", list(rel.values()))):
+        use = base | {x.source for x in rows}
+        r = run_filter(b, fcfg, sensors=use, relative=rows, smooth=True, initial=init)
+        g = run_graph(b, fcfg, sensors=use, relative=rows, initial=init)
+        for name, traj in (("ESKF", r.trajectory), ("ESKF + RTS", r.smoothed), ("graph", g.trajectory)):
+            s = np.sqrt(np.linalg.eigvalsh(traj.pos_cov_n[:, :2, :2])[:, 0])
+            n = state_nees(interpolate_trajectory(traj, tq), tr)[:, 0]
+            print(
+                f"| {label} | {name} | {s.min():.4f} | {100 * np.mean(s < s0 - 1e-6):.0f} % | {n.mean():.2f}, "
+                f"{100 * np.mean((n > lo) & (n < hi)):.0f} % |",
+                flush=True,
+            )
+
+
 def _seeds(text: str) -> list[int]:
     out: list[int] = []
     for part in text.split(","):
@@ -454,7 +594,17 @@ def main() -> None:
     ap.add_argument("--mc-out", default=None, help="keep the Monte-Carlo studies in this folder (default: a temporary)")
     ap.add_argument("--marina", action="store_true", help="run the St Pere marina comparison")
     ap.add_argument("--data", default="../shared/data/stpere_marina", help="St Pere marina folder")
+    ap.add_argument("--reduce-yaw", type=int, default=None, metavar="SEED", help="the yaw reduction of one seed")
+    ap.add_argument("--draws", type=int, default=10, help="compass-noise redraws of --reduce-yaw")
+    ap.add_argument("--rts-loop-leak", type=int, default=None, metavar="SEED", help="position one-sigma, one seed")
     args = ap.parse_args()
+    if args.reduce_yaw is not None or args.rts_loop_leak is not None:
+        duration = args.duration if args.duration != 3600.0 else 600.0
+        if args.reduce_yaw is not None:
+            _reduce_yaw(args.reduce_yaw, duration, args.draws)
+        if args.rts_loop_leak is not None:
+            _rts_loop_leak(args.rts_loop_leak, duration)
+        return
     if args.marina:
         _marina(args.data)
         return
