@@ -169,8 +169,8 @@ def test_run_graph_gives_the_shared_samples_their_variables():
                            rp_jacobian=np.zeros((m, 3, 4)), cov_given_rp=np.array(cg), height_jacobian=hj,
                            height_t=ht, height_w=hw)  # fmt: skip
     cfg = FusionConfig()
-    on = run_graph(b, cfg, relative=[rows], graph=GraphConfig(odometry_kernel="none"))
-    off = run_graph(b, cfg, relative=[rows], graph=GraphConfig(odometry_kernel="none", correlate_heights=False))
+    on = run_graph(b, cfg, relative=[rows], graph=GraphConfig(odometry_kernel="none", correlate_heights=True))
+    off = run_graph(b, cfg, relative=[rows], graph=GraphConfig(odometry_kernel="none"))
     used = np.unique(ht[hw != 0])
     assert on.report.variables - off.report.variables == used.size
 

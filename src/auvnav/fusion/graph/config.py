@@ -56,10 +56,11 @@ class GraphConfig(BaseModel):
         "both frames (RelativeMotions.cov_given_rp) instead of counting each frame's AHRS error once per row",
     )
     correlate_heights: bool = Field(
-        True,
+        False,
         description="with condition_on_attitude: give the altimeter samples that camera rows' floor heights share "
         "one unit noise variable each (RelativeMotions.height_t/height_w), so rows whose heights share samples "
-        "err together instead of as independent rows",
+        "err together instead of as independent rows (off: on the simulated pool it made ATE and NEES worse on "
+        "seeds 0, 3, 8, the heights' unmodelled line bias then driving the stiffer rows; docs/fusion.md)",
     )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(

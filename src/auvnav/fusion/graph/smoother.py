@@ -19,11 +19,11 @@ Factors:
   (``RelativeMotions.rp_assumed``, ``rp_jacobian``, ``cov_given_rp``) is conditioned on the graph's roll/pitch at
   its two frames (``GraphConfig.condition_on_attitude``; :func:`._models.relative_eval`), so that the AHRS error of
   a frame shared by two rows is not counted once per row; and when the row also carries its heights' terms
-  (``height_jacobian``, ``height_t``, ``height_w``; ``GraphConfig.correlate_heights``) its floor heights' error is
-  written as ``A n``, linear in one unit noise variable ``a_i`` (prior N(0, 1)) per altimeter sample that the
-  heights were fitted through, with the row's covariance given the heights (:func:`_height_terms`): rows whose
-  heights share samples (consecutive frames' windows overlap) then err together, as they do, instead of averaging
-  a common scale error down as independent rows;
+  (``height_jacobian``, ``height_t``, ``height_w``; ``GraphConfig.correlate_heights``, off by default) its floor
+  heights' error is written as ``A n``, linear in one unit noise variable ``a_i`` (prior N(0, 1)) per altimeter
+  sample that the heights were fitted through, with the row's covariance given the heights
+  (:func:`_height_terms`): rows whose heights share samples (consecutive frames' windows overlap) then err
+  together, as they do, instead of averaging a common scale error down as independent rows;
 * one factor per position fix (USBL, GPS; :func:`._models.position_eval`): the transponder/antenna position
   ``p_t + R_t r`` predicted to the fix's own time from the keyframe at or before it (as the aids), the per-fix
   covariance, a GTSAM robust noise model (``position_kernel``, Cauchy by default);
