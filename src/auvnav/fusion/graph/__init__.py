@@ -12,7 +12,8 @@ Public API
     Without an IMU: :func:`run_pose_graph`.
 ``run_pose_graph(bundle, config=None, *, relative=(), ...) -> GraphResult``
     Planar pose graph (Pose2) of relative motions, DVL dead-reckoning between keyframes and compass heading, for
-    camera-only or sonar-only logs.
+    camera-only or sonar-only logs; with an AHRS, camera rows that carry their roll/pitch terms are conditioned on
+    a roll/pitch variable at each frame (``GraphConfig.condition_on_attitude``).
 ``GraphConfig``
     The graph settings (keyframe spacing, solver, robust kernels, marginals).
 ``GraphResult``, ``GraphReport``, ``FactorReport``

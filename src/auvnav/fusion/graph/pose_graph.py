@@ -15,6 +15,17 @@ and pitch; :func:`fix_residual`), its covariance and the ``position_kernel`` (wi
 Huber brings the dead-reckoned start to the fixes). The down position is the depth sensor's, the roll
 and pitch the AHRS's (their sigmas in the covariance); no velocity is estimated. Relative-motion scale states are
 not estimated here.
+
+Camera rows that carry their roll/pitch terms (``RelativeMotions.rp_assumed``, ``rp_jacobian``, ``cov_given_rp``)
+are conditioned on the attitude when the mission has an AHRS (``GraphConfig.condition_on_attitude``): each keyframe
+that is a frame of such a row gets a roll/pitch variable ``x_k`` (2,) with the AHRS values the rows assumed as a
+prior at the AHRS's declared sigma, and the row becomes ``h(P_a, P_b) + G (rp - [x_a, x_b]) = delta`` with
+``cov_given_rp`` (:func:`conditioned_residual`; ``G`` the whole (3, 4) ``rp_jacobian``, as all three of
+``(dx, dy, dyaw)`` are the pose graph's). With no other roll/pitch information this is exactly the rows' joint
+Gaussian, whose covariance is banded (consecutive rows share a frame's AHRS error), instead of the rows taken as
+independent with ``cov`` (each frame's AHRS error then counted once per row). Rows without the terms, and all rows
+of a mission without an AHRS (their level-vehicle term is a common trim, not a per-frame error), are unchanged.
+The output roll and pitch stay the AHRS's.
 """
 
 from __future__ import annotations
@@ -39,13 +50,82 @@ from ._solve import levenberg_marquardt
 from .config import GraphConfig
 from .smoother import FactorReport, GraphReport, GraphResult, _kernel
 
-__all__ = ["run_pose_graph"]
+__all__ = ["conditioned_residual", "run_pose_graph"]
 
 F64 = NDArray[np.float64]
 
 
 def P(k: int) -> int:
     return gtsam.symbol("p", k)
+
+
+def Q(k: int) -> int:
+    """Roll/pitch variable of keyframe ``k`` (conditioned camera rows only)."""
+    return gtsam.symbol("q", k)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def conditioned_residual(
+    pa: tuple[float, float, float],
+    pb: tuple[float, float, float],
+    xa: F64,
+    xb: F64,
+    z: F64,
+    rp: F64,
+    G: F64,
+) -> tuple[F64, F64, F64, F64, F64]:
+    """Relative-motion row conditioned on the roll/pitch at its two frames, and its Jacobians.
+
+    ``r = h(P_a, P_b) + G (rp - [x_a, x_b]) - z`` (yaw wrapped) with ``h = (R(theta_a)^T (t_b - t_a),
+    theta_b - theta_a)`` (:class:`~auvnav.types.RelativeMotions`, ``Pose2.between``), ``rp`` the roll/pitch the row
+    assumed (4,), ``x_a, x_b`` the roll/pitch variables (2,) and ``G`` its ``rp_jacobian`` (3, 4). Pose2's chart
+    moves the position by ``R(theta) dt``: ``dh/dt_a = -I``, ``dh_xy/dtheta_a = (h_y, -h_x)``, ``dh/dt_b =
+    R(theta_b - theta_a)``, ``dh_yaw/dtheta = -1, +1``; ``dr/dx_a = -G[:, :2]``, ``dr/dx_b = -G[:, 2:]``.
+
+    Returns
+    -------
+    r : ndarray, shape (3,)
+    H_a, H_b : ndarray, shape (3, 3)
+        On the two poses' charts.
+    H_xa, H_xb : ndarray, shape (3, 2)
+        On the two roll/pitch variables.
+    """
+    xa_, ya_, ta = pa
+    xb_, yb_, tb = pb
+    c, s = math.cos(ta), math.sin(ta)
+    dx, dy = xb_ - xa_, yb_ - ya_
+    h = np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(tb - ta)])
+    e = np.asarray(rp, np.float64) - np.concatenate([xa, xb])
+    r = h + np.asarray(G, np.float64) @ e - np.asarray(z, np.float64)
+    r[2] = _wrap(float(r[2]))
+    Ha = np.zeros((3, 3))
+    Ha[0, 0] = Ha[1, 1] = -1.0
+    Ha[0, 2], Ha[1, 2] = h[1], -h[0]
+    Ha[2, 2] = -1.0
+    cd, sd = math.cos(tb - ta), math.sin(tb - ta)
+    Hb = np.array([[cd, -sd, 0.0], [sd, cd, 0.0], [0.0, 0.0, 1.0]])
+    return r, Ha, Hb, -np.asarray(G[:, :2], np.float64), -np.asarray(G[:, 2:], np.float64)
+
+
+def _conditioned_factor(ka: int, kb: int, z: F64, rp: F64, G: F64, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    z = np.array(z, np.float64)
+    rp = np.array(rp, np.float64)
+    G = np.array(G, np.float64)
+
+    def err(this, values, H):
+        pa, pb = values.atPose2(P(ka)), values.atPose2(P(kb))
+        r, Ha, Hb, Hxa, Hxb = conditioned_residual(
+            (pa.x(), pa.y(), pa.theta()), (pb.x(), pb.y(), pb.theta()), values.atVector(Q(ka)),
+            values.atVector(Q(kb)), z, rp, G,
+        )  # fmt: skip
+        if H is not None:
+            H[0], H[1], H[2], H[3] = Ha, Hb, np.ascontiguousarray(Hxa), np.ascontiguousarray(Hxb)
+        return r
+
+    return gtsam.CustomFactor(noise, [P(ka), P(kb), Q(ka), Q(kb)], err)
 
 
 def _dr_factor(ka: int, kb: int, d_n: F64, cov: F64) -> gtsam.CustomFactor:
@@ -148,10 +228,14 @@ def run_pose_graph(
     use = set(ALL_SENSORS - {"zupt"}) if sensors is None else set(sensors)
     meta = bundle.meta
     rows = []
+    # conditioning on the attitude needs the AHRS the rows' roll/pitch came from (a level vehicle's trim is common)
+    ahrs = bundle.attitude is not None and len(bundle.attitude) > 0
     for rm in relative:
         if len(rm) and (rm.source in use or "relative" in use):
+            cond = gcfg.condition_on_attitude and ahrs and rm.rp_assumed is not None
             for j in range(len(rm)):
-                rows.append((float(rm.t0[j]), float(rm.t1[j]), rm.delta[j], rm.cov[j], rm.source))
+                rpj = (rm.rp_assumed[j], rm.rp_jacobian[j], rm.cov_given_rp[j]) if cond else None
+                rows.append((float(rm.t0[j]), float(rm.t1[j]), rm.delta[j], rm.cov[j], rm.source, rpj))
     dvl = None
     if bundle.dvl is not None and "dvl" in use and len(bundle.dvl) >= 2 and bundle.dvl.valid.all(axis=1).any():
         try:
@@ -213,18 +297,31 @@ def run_pose_graph(
     covered = np.zeros(K - 1, bool)
     step: dict[int, gtsam.Pose2] = {}  # initial values: the first factor that links k to k + 1
     rel_f = []
-    for rt0, rt1, delta, cov, src in rows:
+    rp_mean: dict[int, list[F64]] = {}  # the roll/pitch the conditioned rows assumed at each keyframe
+    for rt0, rt1, delta, cov, src, rpj in rows:
         a, b = key_of(rt0), key_of(rt1)
         if b <= a:
             continue
         loop = src.endswith("_loop")
         kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
         kwid = gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k
-        f = gtsam.BetweenFactorPose2(P(a), P(b), gtsam.Pose2(*map(float, delta)), _kernel(kname, kwid, cov))
+        if rpj is None:
+            f = gtsam.BetweenFactorPose2(P(a), P(b), gtsam.Pose2(*map(float, delta)), _kernel(kname, kwid, cov))
+        else:
+            rp_a, G_a, cov = rpj
+            f = _conditioned_factor(a, b, delta, rp_a, G_a, _kernel(kname, kwid, cov))
+            rp_mean.setdefault(a, []).append(np.asarray(rp_a[:2]))
+            rp_mean.setdefault(b, []).append(np.asarray(rp_a[2:]))
         g.add(f)
         if b == a + 1 and not loop:
-            step.setdefault(a, f.measured())
+            step.setdefault(a, gtsam.Pose2(*map(float, delta)))
         rel_f.append((f, src, rt0, rt1, np.linalg.inv(cov), kname, kwid))
+    if rp_mean:
+        # the AHRS as the prior of each roll/pitch variable, at its declared sigma (the one the camera rows used)
+        s_rp = (meta.attitude.sigma_deg if meta.attitude else 0.2) * DEG
+        n_rp = gtsam.noiseModel.Isotropic.Sigma(2, s_rp)
+        for k, v in rp_mean.items():
+            g.add(gtsam.PriorFactorVector(Q(k), np.mean(v, axis=0), n_rp))
     n_dr = 0
     if dvl is not None:
         t_d, v_n, ok = dvl
@@ -292,6 +389,8 @@ def run_pose_graph(
     vals = gtsam.Values()
     cur = gtsam.Pose2(float(p0[0]), float(p0[1]), y0)
     vals.insert(P(0), cur)
+    for k, v in rp_mean.items():
+        vals.insert(Q(k), np.mean(v, axis=0))
     for k in range(1, K):
         d = step.get(k - 1, gtsam.Pose2())
         if isinstance(d, tuple):  # a dead-reckoning step, in n
@@ -399,6 +498,7 @@ def run_pose_graph(
             "marginals": t_marg,
             "dr_factors": float(n_dr),
             "weak_priors": float(weak),
+            "roll_pitch_variables": float(len(rp_mean)),
         },
         solver="lm (pose graph)",
     )
