@@ -2,6 +2,7 @@
 smoothed output, solve time and memory on a 1 h survey, and the St Pere marina log.
 
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 0-9      # 600 s pool, all sensors + loops
+    PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 5 --lean # only the RTS and the graph
     PYTHONPATH=src python benchmarks/bench_graph.py --survey                # 1 h survey, solve time and memory
     PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
     PYTHONPATH=src python benchmarks/bench_graph.py --marina-marginals      # St Pere marginals vs a sparse LU
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -41,7 +43,7 @@ def _hate(traj, tr) -> float:
     return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
 
 
-def _pool(seeds: list[int], duration: float, fps: float) -> None:
+def _pool(seeds: list[int], duration: float, fps: float, lean: bool = False, corr_heights: bool = False) -> None:
     from auvnav.campaign.montecarlo import perturbed_start
     from auvnav.config import AuvnavConfig
     from auvnav.eval import state_nees
@@ -57,6 +59,7 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
     rows = []
     nees = {"rts": [], "graph": [], "graph_indep": []}
     indep = GraphConfig(condition_on_attitude=False)  # the camera rows as before: each with its AHRS term
+    gdef = GraphConfig(correlate_heights=corr_heights)  # the graph measured (default: the library's default)
     for seed in seeds:
         b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
         tr = b.truth
@@ -69,29 +72,29 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
         rts = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True)
         t_rts = time.perf_counter() - t0
         t0 = time.perf_counter()
-        g = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()))
+        g = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), graph=gdef)
         t_graph = time.perf_counter() - t0
         a_f, a_r, a_g = _hate(rts.trajectory, tr), _hate(rts.smoothed, tr), _hate(g.trajectory, tr)
-        a_i = _hate(run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), graph=indep).trajectory, tr)
-        # the same ESKF + RTS with the sonar rows only: does the camera help the filter?
-        son = [r for k, r in rel.items() if k.startswith("sonar")]
-        a_s = _hate(run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"} | {r.source for r in son},
-                               relative=son, smooth=True).smoothed, tr)  # fmt: skip
+        a_i = a_s = math.nan
+        if not lean:
+            a_i = _hate(run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), graph=indep).trajectory, tr)
+            # the same ESKF + RTS with the sonar rows only: does the camera help the filter?
+            son = [r for k, r in rel.items() if k.startswith("sonar")]
+            a_s = _hate(run_filter(b, fcfg, sensors={"dvl", "depth", "heading", "attitude"} | {r.source for r in son},
+                                   relative=son, smooth=True).smoothed, tr)  # fmt: skip
         # Monte-Carlo NEES: both started from the same perturbed truth
         init = perturbed_start(b, fcfg, 1000 + seed)
         tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
-        rp = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True, initial=init)
-        gp = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init)
-        nees["rts"].append(state_nees(interpolate_trajectory(rp.smoothed, tq), tr))
+        gp = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init, graph=gdef)
         nees["graph"].append(state_nees(interpolate_trajectory(gp.trajectory, tq), tr))
-        gi = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init, graph=indep)
-        nees["graph_indep"].append(state_nees(interpolate_trajectory(gi.trajectory, tq), tr))
-        for key in (
-            "rts",
-            "graph",
-            "graph_indep",
-        ):  # this seed alone (the 1-run bounds), so that a cut-short run still reports
-            _print_nees(f"seed {seed} {key}", nees[key][-1:])
+        if not lean:
+            rp = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True, initial=init)
+            nees["rts"].append(state_nees(interpolate_trajectory(rp.smoothed, tq), tr))
+            gi = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init, graph=indep)
+            nees["graph_indep"].append(state_nees(interpolate_trajectory(gi.trajectory, tq), tr))
+        for key in ("rts", "graph", "graph_indep"):  # this seed alone (the 1-run bounds): a cut-short run reports
+            if nees[key]:
+                _print_nees(f"seed {seed} {key}", nees[key][-1:])
         nrel = {k: len(v) for k, v in rel.items()}
         down = g.report.downweighted
         rows.append((seed, a_f, a_r, a_g, t_rts, t_graph, t_front, a_i))
@@ -116,7 +119,8 @@ def _pool(seeds: list[int], duration: float, fps: float) -> None:
     print(f"graph better than RTS in {int((a[:, 3] < a[:, 2]).sum())} of {len(a)} seeds; median time RTS "
           f"{np.median(a[:, 4]):.1f} s, graph {np.median(a[:, 5]):.1f} s")  # fmt: skip
     for key, label in (("rts", "ESKF + RTS"), ("graph", "graph"), ("graph_indep", "graph, camera rows independent")):
-        _print_nees(label, nees[key])
+        if nees[key]:
+            _print_nees(label, nees[key])
 
 
 def _print_nees(label: str, runs: list) -> None:
@@ -386,6 +390,13 @@ def main() -> None:
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--duration", type=float, default=600.0, help="pool mission length, s")
     ap.add_argument("--camera-fps", type=float, default=2.0)
+    ap.add_argument(
+        "--lean", action="store_true", help="pool: only the ESKF + RTS and the graph (no independent-rows or "
+        "sonar-only peers, no RTS NEES): about half the time"
+    )  # fmt: skip
+    ap.add_argument(
+        "--correlate-heights", action="store_true", help="pool: the graph with GraphConfig.correlate_heights on"
+    )
     ap.add_argument("--survey", action="store_true", help="survey solve time and memory on one core")
     ap.add_argument("--survey-duration", type=float, default=3600.0)
     ap.add_argument("--pin", action="store_true", help="pin each survey run to core 0 (taskset)")
@@ -398,7 +409,7 @@ def main() -> None:
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
     if a.pool:
-        _pool(_seeds(a.seeds), a.duration, a.camera_fps)
+        _pool(_seeds(a.seeds), a.duration, a.camera_fps, a.lean, a.correlate_heights)
     if a.survey:
         _survey(a.survey_duration, a.isam2, a.pin)
     if a.marina:
