@@ -7,11 +7,14 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
     PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
     PYTHONPATH=src python benchmarks/bench_graph.py --marina-marginals      # St Pere marginals vs a sparse LU
     PYTHONPATH=src python benchmarks/bench_graph.py --subvo ../shared/data/subvo_pool   # camera only
+    PYTHONPATH=src python benchmarks/bench_graph.py --pose-camera --seeds 0-9 --duration 60   # no IMU, camera+AHRS
 
 The peer is auvnav's own ESKF + RTS smoother (``run_filter(..., smooth=True)``) on the same bundle and the same
 relative motions; the ratio graph / RTS is printed for every number. ``--pool`` also runs the graph with the camera
 rows independent (``GraphConfig(condition_on_attitude=False)``: each row with its AHRS term) on the same rows, and
-starts the NEES runs from ``campaign.montecarlo.perturbed_start(bundle, config, 1000 + seed)``.
+starts the NEES runs from ``campaign.montecarlo.perturbed_start(bundle, config, 1000 + seed)``. ``--pose-camera``
+compares the no-IMU pose graph with its camera rows conditioned on a roll/pitch variable per frame against the
+same rows taken as independent (its peer is itself with ``condition_on_attitude=False``).
 """
 
 from __future__ import annotations
@@ -335,6 +338,50 @@ def _marina_marginals_check(path: str) -> None:
     print(f"run_graph's horizontal 1-sigma at the end: {np.sqrt(np.trace(g.trajectory.pos_cov_n[-1, :2, :2])):.2f} m")
 
 
+def _pose_camera(seeds: list[int], duration: float, fps: float, deviation: bool = True) -> None:
+    """Simulated pool, camera + AHRS + compass + depth, no IMU or DVL: the no-IMU pose graph with the camera rows
+    conditioned on a roll/pitch variable per frame against the same rows taken as independent (full ``cov``);
+    horizontal RMS error against the truth and the horizontal position NEES (2 dof) at the keyframes.
+    ``deviation=False`` simulates the compass without its heading-dependent deviation (the pose graph has no
+    deviation states: its compass priors take the deviation as white)."""
+    from auvnav.config import AuvnavConfig
+    from auvnav.fusion import FusionConfig
+    from auvnav.fusion.graph import GraphConfig, run_pose_graph
+    from auvnav.geometry import interp_vectors
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    sens = ("depth", "heading", "attitude", "altimeter", "camera")
+    gs = {"conditioned": GraphConfig(), "independent": GraphConfig(condition_on_attitude=False)}
+    out = {k: [] for k in gs}
+    print("| seed | rows | rows given rp: ATE m | NEES mean (2 dof) | rows independent: ATE m | NEES mean | CPU s |")
+    print("|---|---|---|---|---|---|---|")
+    for seed in seeds:
+        over: dict = {"camera": {"fps": fps}}
+        if not deviation:
+            over["heading"] = {"deviation_deg": [0.0, 0.0, 0.0, 0.0]}
+        b = simulate(make_sim_config(over, duration_s=duration), seed=seed).bundle
+        tr = b.truth
+        run = run_mission(b, AuvnavConfig(), sensors=sens)
+        rel = [r for k, r in run.relative.items() if k.startswith("camera")]
+        line = [str(seed), str(sum(len(r) for r in rel))]
+        cpu = []
+        for k, gc in gs.items():
+            c0 = time.process_time()
+            g = run_pose_graph(b, FusionConfig(), relative=rel, sensors={"camera", "heading", "attitude", "depth"},
+                               graph=gc)  # fmt: skip
+            cpu.append(time.process_time() - c0)
+            traj = g.trajectory
+            e = traj.pos_n[:, :2] - interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)[:, :2]
+            nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(traj.pos_cov_n[:, :2, :2]), e)
+            out[k].append((_hate(traj, tr), float(nees.mean())))
+            line += [f"{out[k][-1][0]:.3f}", f"{out[k][-1][1]:.2f}"]
+        print("| " + " | ".join(line) + f" | {cpu[0]:.2f} / {cpu[1]:.2f} |", flush=True)
+    for k, v in out.items():
+        a = np.array(v)
+        print(f"{k}: median ATE {np.median(a[:, 0]):.3f} m, median of the mean NEES {np.median(a[:, 1]):.2f} (2 dof)")
+
+
 def _subvo(path: str) -> None:
     """SUBVO pool, camera only: the no-IMU pose graph (``run_pose_graph``) against the relative chain (issue 14's
     ``auvnav run`` estimator) on the same camera rows of ``run_mission``; path error after a similarity (sim3)
@@ -360,12 +407,27 @@ def _subvo(path: str) -> None:
         c0 = time.process_time()
         g = run_pose_graph(res.bundle, res.config.fusion, relative=rows)
         c_g = time.process_time() - c0
+        # the same rows taken as independent with their full covariance (condition_on_attitude off)
+        fu = res.config.fusion
+        off = fu.model_copy(update={"graph": fu.graph.model_copy(update={"condition_on_attitude": False})})
+        c0 = time.process_time()
+        g_off = run_pose_graph(res.bundle, off, relative=rows)
+        c_off = time.process_time() - c0
     ref = res.reference
     chain = res.fusion.trajectory
     print(f"estimator of auvnav run: {res.estimator}; rows: " + ", ".join(f"{r.source} {len(r)}" for r in rows))
+    print(
+        f"AHRS in the bundle: {res.bundle.attitude is not None}; rows with roll/pitch terms: "
+        f"{[r.rp_assumed is not None for r in rows]}; roll/pitch variables of the pose graph: "
+        f"{int(g.report.timings_s.get('roll_pitch_variables', 0))}"
+    )
     print("| SUBVO camera only | poses | ATE (sim3) | ATE % of path | final error | final % of path | process CPU s |")
     print("|---|---|---|---|---|---|---|")
-    for name, traj, cpu in (("relative chain", chain, c_run), ("pose graph", g.trajectory, c_g)):
+    for name, traj, cpu in (
+        ("relative chain", chain, c_run),
+        ("pose graph", g.trajectory, c_g),
+        ("pose graph, rows unconditioned", g_off.trajectory, c_off),
+    ):
         m = evaluate(traj, ref, align="sim3").to_dict()
         d = ref.distance
         print(
@@ -405,6 +467,12 @@ def main() -> None:
     ap.add_argument(
         "--marina-marginals", action="store_true", help="St Pere: the graph's marginals against a sparse LU of H"
     )
+    ap.add_argument(
+        "--pose-camera", action="store_true", help="no-IMU pose graph, camera + AHRS: rows conditioned or not"
+    )
+    ap.add_argument(
+        "--no-compass-deviation", action="store_true", help="--pose-camera: the compass simulated without deviation"
+    )
     ap.add_argument("--subvo", metavar="DIR", help="SUBVO camera-only folder: pose graph against the relative chain")
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
@@ -418,6 +486,8 @@ def main() -> None:
         _marina_marginals_check(a.data)
     if a.subvo:
         _subvo(a.subvo)
+    if a.pose_camera:
+        _pose_camera(_seeds(a.seeds), a.duration, a.camera_fps, deviation=not a.no_compass_deviation)
 
 
 if __name__ == "__main__":
