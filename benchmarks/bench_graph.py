@@ -352,7 +352,7 @@ def _pose_camera(seeds: list[int], duration: float, fps: float, deviation: bool 
     from auvnav.sim import make_sim_config, simulate
 
     sens = ("depth", "heading", "attitude", "altimeter", "camera")
-    gs = {"conditioned": GraphConfig(), "independent": GraphConfig(condition_on_attitude=False)}
+    gs = {"conditioned": GraphConfig(pose_graph_condition_on_attitude=True), "independent": GraphConfig()}
     out = {k: [] for k in gs}
     print("| seed | rows | rows given rp: ATE m | NEES mean (2 dof) | rows independent: ATE m | NEES mean | CPU s |")
     print("|---|---|---|---|---|---|---|")
@@ -404,14 +404,15 @@ def _subvo(path: str) -> None:
         res = run_mission(bundle, AuvnavConfig())
         c_run = time.process_time() - c0
         rows = list(res.relative.values())
-        c0 = time.process_time()
-        g = run_pose_graph(res.bundle, res.config.fusion, relative=rows)
-        c_g = time.process_time() - c0
-        # the same rows taken as independent with their full covariance (condition_on_attitude off)
+        # the rows conditioned on the roll/pitch (pose_graph_condition_on_attitude, off by default) against the
+        # same rows taken as independent with their full covariance (the default)
         fu = res.config.fusion
-        off = fu.model_copy(update={"graph": fu.graph.model_copy(update={"condition_on_attitude": False})})
+        on = fu.model_copy(update={"graph": fu.graph.model_copy(update={"pose_graph_condition_on_attitude": True})})
         c0 = time.process_time()
-        g_off = run_pose_graph(res.bundle, off, relative=rows)
+        g = run_pose_graph(res.bundle, on, relative=rows)
+        c_g = time.process_time() - c0
+        c0 = time.process_time()
+        g_off = run_pose_graph(res.bundle, fu, relative=rows)
         c_off = time.process_time() - c0
     ref = res.reference
     chain = res.fusion.trajectory

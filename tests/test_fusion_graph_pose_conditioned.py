@@ -154,8 +154,8 @@ def test_pose_graph_rows_conditioned_on_roll_pitch_are_the_joint_gaussian(case, 
     b, rows, pr, s = case
     cfg = FusionConfig()
     init = InitialState(0.0, np.zeros(3), np.zeros(3), Rotation.identity(), "test")
-    gc = GraphConfig(odometry_kernel="none", condition_on_attitude=condition, pose_graph_motion_sigma_m_s=1e4,
-                     relative_tolerance=1e-12)  # fmt: skip
+    gc = GraphConfig(odometry_kernel="none", pose_graph_condition_on_attitude=condition,
+                     pose_graph_motion_sigma_m_s=1e4, relative_tolerance=1e-12)  # fmt: skip
     res = run_pose_graph(b, cfg, relative=[rows], initial=init, graph=gc, sensors={"camera"})
     assert res.report.timings_s["roll_pitch_variables"] == (5.0 if condition else 0.0)
     x_j, C_j = _gls(rows, pr, _dense(rows, pr, s, True), cfg.init_pos_sigma_m, cfg.init_yaw_sigma_deg * DEG)
@@ -181,9 +181,9 @@ def test_pose_graph_without_an_ahrs_keeps_the_full_covariance(case):
     b, rows, pr, s = case
     bare = dataclasses.replace(b, attitude=None)
     init = InitialState(0.0, np.zeros(3), np.zeros(3), Rotation.identity(), "test")
-    gc = GraphConfig(odometry_kernel="none")
+    gc = GraphConfig(odometry_kernel="none", pose_graph_condition_on_attitude=True)
     on = run_pose_graph(bare, relative=[rows], initial=init, graph=gc, sensors={"camera"})
-    off = run_pose_graph(bare, relative=[rows], initial=init, graph=gc.model_copy(update={"condition_on_attitude":
-                         False}), sensors={"camera"})  # fmt: skip
+    gc_off = gc.model_copy(update={"pose_graph_condition_on_attitude": False})
+    off = run_pose_graph(bare, relative=[rows], initial=init, graph=gc_off, sensors={"camera"})
     assert on.report.timings_s["roll_pitch_variables"] == 0.0
     np.testing.assert_array_equal(on.trajectory.pos_n, off.trajectory.pos_n)

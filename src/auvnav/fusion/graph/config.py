@@ -55,6 +55,12 @@ class GraphConfig(BaseModel):
         description="condition camera rows that carry their roll/pitch terms on the graph's own roll/pitch at "
         "both frames (RelativeMotions.cov_given_rp) instead of counting each frame's AHRS error once per row",
     )
+    pose_graph_condition_on_attitude: bool = Field(
+        False,
+        description="the no-IMU pose graph's condition_on_attitude: a roll/pitch variable per camera frame with the "
+        "AHRS as its prior (off: the pose graph has no compass-deviation states, and with a deviating compass the "
+        "conditioned rows carried the yaw misfit into the positions, simulated pool 1.15x the ATE; docs/benchmarks.md)",
+    )
     correlate_heights: bool = Field(
         False,
         description="with condition_on_attitude: give the altimeter samples that camera rows' floor heights share "

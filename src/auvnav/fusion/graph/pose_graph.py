@@ -17,9 +17,10 @@ and pitch the AHRS's (their sigmas in the covariance); no velocity is estimated.
 not estimated here.
 
 Camera rows that carry their roll/pitch terms (``RelativeMotions.rp_assumed``, ``rp_jacobian``, ``cov_given_rp``)
-are conditioned on the attitude when the mission has an AHRS (``GraphConfig.condition_on_attitude``): each keyframe
-that is a frame of such a row gets a roll/pitch variable ``x_k`` (2,) with the AHRS values the rows assumed as a
-prior at the AHRS's declared sigma, and the row becomes ``h(P_a, P_b) + G (rp - [x_a, x_b]) = delta`` with
+are conditioned on the attitude when the mission has an AHRS and ``GraphConfig.pose_graph_condition_on_attitude``
+is on (off by default: without compass-deviation states the conditioned rows did worse with a deviating compass):
+each keyframe that is a frame of such a row gets a roll/pitch variable ``x_k`` (2,) with the AHRS values the rows
+assumed as a prior at the AHRS's declared sigma, and the row becomes ``h(P_a, P_b) + G (rp - [x_a, x_b]) = delta`` with
 ``cov_given_rp`` (:func:`conditioned_residual`; ``G`` the whole (3, 4) ``rp_jacobian``, as all three of
 ``(dx, dy, dyaw)`` are the pose graph's). With no other roll/pitch information this is exactly the rows' joint
 Gaussian, whose covariance is banded (consecutive rows share a frame's AHRS error), instead of the rows taken as
@@ -232,7 +233,7 @@ def run_pose_graph(
     ahrs = bundle.attitude is not None and len(bundle.attitude) > 0
     for rm in relative:
         if len(rm) and (rm.source in use or "relative" in use):
-            cond = gcfg.condition_on_attitude and ahrs and rm.rp_assumed is not None
+            cond = gcfg.pose_graph_condition_on_attitude and ahrs and rm.rp_assumed is not None
             for j in range(len(rm)):
                 rpj = (rm.rp_assumed[j], rm.rp_jacobian[j], rm.cov_given_rp[j]) if cond else None
                 rows.append((float(rm.t0[j]), float(rm.t1[j]), rm.delta[j], rm.cov[j], rm.source, rpj))
