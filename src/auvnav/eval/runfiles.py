@@ -24,7 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import DataError
-from ..io import Column, atomic_write_text, format_table, read_table
+from ..io import Column, atomic_write_text, format_table, read_json_object, read_table
 from ..types import Trajectory
 from ..types.georef import Georef
 from .config import EvalConfig
@@ -285,13 +285,13 @@ def _start_for(est: Path, truth: str | Path | Trajectory | None) -> float | None
 
 def _run_alignment(run_dir: Path) -> str | None:
     """The alignment a run folder's own ``metrics.json`` used (``sim3`` for a scale-free camera chain), if any."""
-    path = run_dir / METRICS_FILE
-    if not run_dir.is_dir() or not path.exists():
+    if not run_dir.is_dir():
         return None
     try:
-        mode = json.loads(path.read_text()).get("alignment")
-    except (OSError, ValueError, AttributeError):
+        metrics = read_json_object(run_dir / METRICS_FILE)
+    except DataError:  # an unreadable metrics.json: the configured alignment
         return None
+    mode = (metrics or {}).get("alignment")
     return mode if isinstance(mode, str) else None
 
 

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from ..atomic import atomic_write_bytes
 from ..errors import DataError
+from ..io import read_json_object
 from ..types import Trajectory
 from ..types.georef import Georef
 
@@ -345,16 +346,7 @@ def run_info(run_dir: str | Path) -> dict[str, Any]:
     DataError
         ``run.json`` is not valid JSON, or not a JSON object.
     """
-    path = Path(run_dir) / "run.json"
-    if not path.exists():
-        return {}
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError) as exc:
-        raise DataError(f"{path}: not valid JSON ({type(exc).__name__}: {exc})") from None
-    if not isinstance(data, dict):
-        raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
-    return data
+    return read_json_object(Path(run_dir) / "run.json") or {}
 
 
 def _bundle_path(run_dir: Path, bundle: str | Path | None) -> Path | None:

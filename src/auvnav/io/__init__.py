@@ -20,10 +20,14 @@ Public API
     The strict CSV reader and exact writer underneath, for other table files.
 ``atomic_write_bytes``, ``atomic_write_text``, ``atomic_dir``
     Atomic output helpers.
+``read_json_object(path) -> dict | None``
+    A small JSON file that must hold an object (``run.json``, ``metrics.json``); None when absent, else a one-line
+    :class:`~auvnav.errors.DataError` for invalid JSON or another JSON type.
 
 The on-disk format is documented field by field in ``docs/mission-format.md``.
 """
 
+from ._files import read_json_object
 from .atomic import atomic_dir, atomic_write_bytes, atomic_write_text
 from .bundle import (
     CAMERA_DIR,
@@ -55,6 +59,7 @@ __all__ = [
     "dumps_toml",
     "format_table",
     "read_bundle",
+    "read_json_object",
     "read_meta",
     "read_table",
     "stream_file",

@@ -9,6 +9,8 @@
 - :func:`npz_headers`: the shapes and dtypes an ``.npz`` archive declares, read from each member's ``.npy``
   header without inflating anything, so a decompression bomb (or a header claiming 643 GB) is refused before a byte
   of it is allocated.
+- :func:`read_json_object`: a small JSON file that must hold an object (``run.json``, ``metrics.json``), or None
+  when it is absent; invalid JSON or another JSON type is one line naming the file.
 - :func:`image_truncation`: whether a JPEG or PNG file is cut short (OpenCV decodes a cut JPEG without an error,
   grey below the cut), from its last bytes; only a file whose tail lacks the end marker is decoded to tell.
 
@@ -17,10 +19,12 @@ The bounds can be raised with the environment variables ``AUVNAV_MAX_FILE_BYTES`
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +37,7 @@ __all__ = [
     "inside",
     "npz_headers",
     "read_input_bytes",
+    "read_json_object",
     "regular_file",
 ]
 
@@ -251,3 +256,25 @@ def image_truncation(path: str | Path) -> str | None:
         why = " ".join(str(exc).split()) or type(exc).__name__
         return f"truncated {name} (no {what} at the end of the file; {why})"
     return None
+
+
+def read_json_object(path: str | Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``, or None when there is no such file.
+
+    Raises
+    ------
+    DataError
+        The file is not valid JSON (or nested too deeply to parse), or holds another JSON type than an object.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise DataError(f"{path}: not valid JSON (nested too deeply)") from None
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data

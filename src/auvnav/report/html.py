@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 from ..errors import DataError
+from ..io import read_json_object
 from ..io.atomic import atomic_write_text
 from ..plot.index import FigureIndex
 from .interactive import CSP, CSP_LISTENER, interactive_sections, plots_script
@@ -74,20 +74,6 @@ def _num(v: Any, digits: int) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
     return f"{float(v):.{digits}f}"
-
-
-def _read_json(path: Path) -> dict[str, Any] | None:
-    if not path.exists():
-        return None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise DataError(f"{path}: not valid JSON ({exc})") from None
-    except RecursionError:
-        raise DataError(f"{path}: not valid JSON (nested too deeply)") from None
-    if not isinstance(data, dict):
-        raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
-    return data
 
 
 def _metrics_section(metrics: dict[str, Any] | None) -> str:
@@ -201,8 +187,8 @@ def build_report_html(run_dir: str | Path) -> str:
     if not run_dir.is_dir():
         raise DataError(f"{run_dir}: run folder not found")
     index = FigureIndex.read(run_dir)
-    metrics = _read_json(run_dir / "metrics.json")
-    run = _read_json(run_dir / "run.json")
+    metrics = read_json_object(run_dir / "metrics.json")
+    run = read_json_object(run_dir / "run.json")
     if not index.figures and metrics is None and run is None:
         raise DataError(f"{run_dir}: no figures/figures.json, metrics.json or run.json (is it an auvnav run folder?)")
     name = (run or {}).get("mission") or run_dir.name
