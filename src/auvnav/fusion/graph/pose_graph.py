@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from ...errors import EstimationError
-from ...geometry import interp_vectors
+from ...geometry import interp_vectors, wrap_angle
 from ...types import DvlSpec, MissionBundle, RelativeMotions, Trajectory
 from ...units import DEG
 from ..baselines import _attitude_at
@@ -63,10 +63,6 @@ def P(k: int) -> int:
 def Q(k: int) -> int:
     """Roll/pitch variable of keyframe ``k`` (conditioned camera rows only)."""
     return gtsam.symbol("q", k)
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def conditioned_residual(
@@ -98,10 +94,10 @@ def conditioned_residual(
     xb_, yb_, tb = pb
     c, s = math.cos(ta), math.sin(ta)
     dx, dy = xb_ - xa_, yb_ - ya_
-    h = np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(tb - ta)])
+    h = np.array([c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(tb - ta))])
     e = np.asarray(rp, np.float64) - np.concatenate([xa, xb])
     r = h + np.asarray(G, np.float64) @ e - np.asarray(z, np.float64)
-    r[2] = _wrap(float(r[2]))
+    r[2] = float(wrap_angle(r[2]))
     Ha = np.zeros((3, 3))
     Ha[0, 0] = Ha[1, 1] = -1.0
     Ha[0, 2], Ha[1, 2] = h[1], -h[0]
