@@ -79,3 +79,16 @@ def test_cut_png_and_a_jpeg_with_bytes_after_its_end(tmp_path):
     tif = tmp_path / "x.tif"
     tif.write_bytes(b"II*\x00")  # other formats: left to the header check
     assert image_truncation(tif) is None
+
+
+def test_run_to_folder_itself_refuses_a_cut_frame_before_writing(tmp_path):
+    from auvnav.io import read_bundle
+    from auvnav.report import run_to_folder
+
+    b = _camera_bundle(tmp_path)
+    frame = sorted((b / "camera").iterdir())[2]
+    _cut(frame)
+    out = tmp_path / "run"
+    with pytest.raises(DataError, match=rf"camera.csv:4: {frame}: truncated JPEG"):
+        run_to_folder(read_bundle(b), out)  # the library entry, not the CLI: the same check
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if "auvnav-tmp" in p.name]

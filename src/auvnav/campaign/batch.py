@@ -174,14 +174,13 @@ def _row_from_result(
 def _run_mission_task(name: str, bundle: str, run_dir: str, config: dict[str, Any]) -> MissionRow:
     """One mission, in a worker: read the bundle, run it into ``run_dir`` (atomically); never raises for bad data."""
     from ..io import read_bundle
-    from ..io.summary import check_camera_images
     from ..report import run_to_folder
 
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         cfg = AuvnavConfig.model_validate(config)
         b = read_bundle(bundle)
-        check_camera_images(b)  # as `auvnav run` does: a cut or wrong-sized frame is the row's reason
+        # run_to_folder checks the camera images first: a cut or wrong-sized frame is the row's reason.
         # overwrite: a run folder without its row (a worker killed between the two) is run again
         result = run_to_folder(b, run_dir, config=cfg, overwrite=True, command="auvnav batch")
     except AuvnavError as exc:

@@ -100,7 +100,7 @@ def run_cmd(
     check_output_dir(out, kind="run", inputs=inputs, overwrite=overwrite)
     cfg = load_config(config, overrides)
     b = read_bundle(bundle, allow_outside=allow_outside)
-    check_camera_images(b)
+    check_camera_images(b)  # run_to_folder checks too (header + tail, cheap); here the refusal is the only line
     for line in b.plausibility_warnings():
         typer.echo(f"warning: {bundle}: {line}", err=True)
     with stage_bars() as progress:

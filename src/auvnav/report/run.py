@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..config import AuvnavConfig
 from ..errors import ConfigError
+from ..io.summary import check_camera_images
 from ..outputs import check_output_dir, output_dir
 from ..pipeline import Progress, RunResult, run_mission, start_kernel_warmup, worker_pool, write_outputs
 from ..plot import MapLayer
@@ -87,9 +88,17 @@ def run_to_folder(
     Returns
     -------
     RunResult
+
+    Raises
+    ------
+    DataError
+        A camera image is cut short, of another size than ``[camera]`` or not an image
+        (:func:`auvnav.io.summary.check_camera_images`), before anything starts or is written; or what
+        :func:`auvnav.pipeline.run_mission` raises.
     """
     out = Path(out)
     cfg = config or AuvnavConfig()
+    check_camera_images(bundle)  # before anything starts or is written: a cut or wrong-sized frame is one line
     guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
         has = {"camera": bundle.camera is not None, "sonar": bundle.sonar is not None}
