@@ -3,7 +3,9 @@
 ``auvnav.io.summary.check_camera_images`` reads each image's header (its size against ``[camera]``) and its last
 64 bytes (a JPEG or PNG cut short, :func:`auvnav.io._files.image_truncation`). Its CPU time per frame is printed
 beside, in the same run, the header read alone (Pillow ``Image.open``, what the check did before the tail was read)
-and the peers that would find a cut frame by decoding it: ``cv2.imread`` and Pillow ``Image.load``.
+and the peers that would find a cut frame by decoding it: ``cv2.imread`` and Pillow ``Image.load``. A second
+bundle of the same frames with 4.4 kB appended after each end marker (as some cameras write) times the walk over
+the JPEG segments that finds a marker not at the end (before, such a frame was decoded in full by Pillow).
 
 Data: the SUBVO pool frames (``../shared/data/subvo_pool/images``, 40 JPEG 1280x720) imported as a bundle without
 the mask (so the frames stay JPEG), each frame hard-linked ``--copies`` times (default 25: 1,000 frames).
@@ -23,15 +25,19 @@ from pathlib import Path
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "subvo_pool"
 
 
-def _bundle(root: Path, copies: int) -> Path:
-    """The SUBVO frames as a bundle, every frame hard-linked ``copies`` times (one frame a second)."""
+def _bundle(root: Path, copies: int, trailer: bytes = b"") -> Path:
+    """The SUBVO frames as a bundle, every frame hard-linked ``copies`` times (one frame a second), each frame with
+    ``trailer`` appended after its end marker."""
     from auvnav.io.images import read_image_folder, write_image_bundle
 
     bundle, _ = read_image_folder(DATA / "images", ground_truth=False)
-    out = root / "subvo"
+    out = root / ("subvo_trailer" if trailer else "subvo")
     write_image_bundle(bundle, out)
     cam = out / "camera"
     names = sorted(p.name for p in cam.iterdir())
+    for n in names:
+        with (cam / n).open("ab") as fh:
+            fh.write(trailer)
     rows = ["t_s,file"]
     for k in range(copies):
         for n in names:
@@ -42,6 +48,10 @@ def _bundle(root: Path, copies: int) -> Path:
         (cam / n).unlink()
     (out / "camera.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
     return out
+
+
+TRAILER = b"\x00camera vendor data\xff\xd8\x00" * 200
+"""What the trailer frames carry after their end marker (4.4 kB: more than the 64 bytes read first)."""
 
 
 def _cpu(fn: Callable[[], object], repeat: int) -> float:
@@ -71,6 +81,7 @@ def main() -> int:
     cv2.setNumThreads(1)
     with tempfile.TemporaryDirectory() as tmp:
         b = read_bundle(_bundle(Path(tmp), args.copies))
+        bt = read_bundle(_bundle(Path(tmp), args.copies, TRAILER))
         n = len(b.camera.t)
         paths = [b.camera.path(i) for i in range(n)]
         k = min(args.decode, n)
@@ -91,6 +102,7 @@ def main() -> int:
 
         rows = [
             ("auvnav check_camera_images (header + tail)", _cpu(lambda: check_camera_images(b), args.repeat) / n),
+            ("  the same, frames with 4 kB after FF D9", _cpu(lambda: check_camera_images(bt), args.repeat) / n),
             ("Pillow Image.open (header only)", _cpu(header_only, args.repeat) / n),
             ("cv2.imread (full decode)", _cpu(cv2_decode, args.repeat) / k),
             ("Pillow Image.load (full decode)", _cpu(pil_load, args.repeat) / k),

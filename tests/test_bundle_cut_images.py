@@ -92,3 +92,50 @@ def test_run_to_folder_itself_refuses_a_cut_frame_before_writing(tmp_path):
     with pytest.raises(DataError, match=rf"camera.csv:4: {frame}: truncated JPEG"):
         run_to_folder(read_bundle(b), out)  # the library entry, not the CLI: the same check
     assert not out.exists() and not [p for p in tmp_path.iterdir() if "auvnav-tmp" in p.name]
+
+
+def _jpeg_bytes(progressive: bool = False) -> bytes:
+    img = np.random.default_rng(5).integers(0, 255, size=(40, 56, 3), dtype=np.uint8)
+    params = [cv2.IMWRITE_JPEG_PROGRESSIVE, int(progressive), cv2.IMWRITE_JPEG_RST_INTERVAL, 2]
+    ok, enc = cv2.imencode(".jpg", img, params)
+    assert ok
+    return enc.tobytes()
+
+
+@pytest.mark.parametrize(("suffix", "progressive"), [(".jpg", False), (".jpg", True), (".png", False)])
+def test_bytes_after_the_end_marker_are_found_without_a_decode(tmp_path, monkeypatch, suffix, progressive):
+    from PIL import Image
+
+    from auvnav.io._files import _jpeg_end, _png_end
+
+    if suffix == ".png":
+        ok, enc = cv2.imencode(".png", np.random.default_rng(6).integers(0, 255, size=(40, 56), dtype=np.uint8))
+        data, end_of = enc.tobytes(), _png_end
+    else:
+        data, end_of = _jpeg_bytes(progressive), _jpeg_end
+    trailer = b"\x00vendor\xff\xd8 trailer" * 40  # more than the 64 bytes looked at first, an FF D8 among them
+    path = tmp_path / f"frame{suffix}"
+    path.write_bytes(data + trailer)
+
+    def no_decode(self):  # the end marker must be found by walking the segments, not by decoding the frame
+        raise AssertionError("decoded")
+
+    monkeypatch.setattr(Image.Image, "load", no_decode)
+    assert image_truncation(path) is None
+    assert end_of(data + trailer) == len(data)
+    for cut in range(0, len(data), 7):  # every prefix of the file lacks its end marker
+        assert end_of(data[:cut]) is None, cut
+
+
+def test_an_end_marker_inside_a_segment_is_not_the_files(tmp_path):
+    """An EXIF-like APP1 segment holding a whole thumbnail JPEG (its own FF D9): a file cut in its scan data is still
+    cut, although FF D9 occurs in it and bytes follow that FF D9."""
+    data = _jpeg_bytes()
+    thumb = _jpeg_bytes()
+    app1 = b"\xff\xe1" + (len(thumb) + 2 + 6).to_bytes(2, "big") + b"Exif\x00\x00" + thumb
+    with_thumb = data[:2] + app1 + data[2:]
+    path = tmp_path / "thumb.jpg"
+    path.write_bytes(with_thumb)
+    assert image_truncation(path) is None and cv2.imdecode(np.frombuffer(with_thumb, np.uint8), 1) is not None
+    path.write_bytes(with_thumb[: len(with_thumb) - len(data) // 3])
+    assert image_truncation(path).startswith("truncated JPEG")

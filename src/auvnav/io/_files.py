@@ -12,7 +12,8 @@
 - :func:`read_json_object`: a small JSON file that must hold an object (``run.json``, ``metrics.json``), or None
   when it is absent; invalid JSON or another JSON type is one line naming the file.
 - :func:`image_truncation`: whether a JPEG or PNG file is cut short (OpenCV decodes a cut JPEG without an error,
-  grey below the cut), from its last bytes; only a file whose tail lacks the end marker is decoded to tell.
+  grey below the cut), from its last bytes; a file whose tail lacks the end marker (bytes appended after it) is
+  walked segment by segment to it, and decoded only when the walk finds none.
 
 The bounds can be raised with the environment variables ``AUVNAV_MAX_FILE_BYTES`` and ``AUVNAV_MAX_ARRAY_BYTES``.
 """
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
 import zipfile
 from pathlib import Path
@@ -222,14 +224,74 @@ _END_MARKERS = {
     ".png": ("PNG", b"IEND\xaeB`\x82", "IEND chunk"),
 }
 
+IMAGE_SCAN_BYTES = 64 << 20
+"""Largest JPEG or PNG whose segments :func:`image_truncation` walks to find an end marker that is not at the end
+(64 MiB); a larger one is decoded to tell."""
+
+_JPEG_NEXT_MARKER = re.compile(rb"\xff[^\x00\xd0-\xd7\xff]")  # in entropy-coded data: not a stuffed FF 00, not RSTn
+
+
+def _jpeg_end(data: bytes) -> int | None:
+    """Offset just past a JPEG's end-of-image marker, found by walking its segments (no pixel decoded), or None.
+
+    Segments with a length (APPn, DQT, DHT, SOFn, ...) are skipped by it, so an end marker inside one (an EXIF
+    thumbnail) is not taken for the file's; after each start of scan the entropy-coded data run to the next marker
+    that is neither a stuffed ``FF 00`` nor a restart marker (ITU-T T.81, B.1.1.2 and B.1.1.5).
+    """
+    n = len(data)
+    if not data.startswith(b"\xff\xd8"):
+        return None
+    pos = 2
+    while pos < n:
+        if data[pos] != 0xFF:
+            return None
+        while pos + 1 < n and data[pos + 1] == 0xFF:  # fill bytes before a marker
+            pos += 1
+        if pos + 1 >= n:
+            return None
+        marker = data[pos + 1]
+        pos += 2
+        if marker == 0xD9:
+            return pos
+        if marker == 0x01 or 0xD0 <= marker <= 0xD7:  # TEM, RSTn: no length
+            continue
+        if pos + 2 > n:
+            return None
+        length = int.from_bytes(data[pos : pos + 2], "big")
+        if length < 2:
+            return None
+        pos += length
+        if marker == 0xDA:  # start of scan: its entropy-coded data end at the next marker
+            hit = _JPEG_NEXT_MARKER.search(data, pos)
+            if hit is None:
+                return None
+            pos = hit.start()
+    return None
+
+
+def _png_end(data: bytes) -> int | None:
+    """Offset just past a PNG's IEND chunk, found by walking its chunks by their lengths, or None."""
+    if not data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return None
+    pos, n = 8, len(data)
+    while pos + 8 <= n:
+        length = int.from_bytes(data[pos : pos + 4], "big")
+        kind = data[pos + 4 : pos + 8]
+        pos += 12 + length
+        if kind == b"IEND":
+            return pos if pos <= n else None
+    return None
+
 
 def image_truncation(path: str | Path) -> str | None:
     """Why a JPEG or PNG file is cut short, or None when it is complete (or of another format).
 
     The last 64 bytes are read: a file ending with its format's end marker (JPEG ``FF D9``, PNG ``IEND``; trailing
     NUL or whitespace padding allowed) is complete, which costs one small read per image. A file whose tail lacks
-    the marker is decoded in full (Pillow, which, unlike OpenCV, raises on a cut file), so that one with bytes after
-    its end marker (some cameras append data) is still accepted. The format is the file name's suffix.
+    the marker (some cameras append data after it) is read whole, up to :data:`IMAGE_SCAN_BYTES`, and its segments
+    (JPEG) or chunks (PNG) are walked to the end marker without decoding a pixel: found, the file is complete. Only
+    when the walk finds none is the file decoded in full (Pillow, which, unlike OpenCV, raises on a cut file) to
+    tell a cut file from one the walk does not understand. The format is the file name's suffix.
 
     Returns
     -------
@@ -245,8 +307,13 @@ def image_truncation(path: str | Path) -> str | None:
         size = fh.seek(0, os.SEEK_END)
         fh.seek(max(0, size - 64))
         tail = fh.read()
-    if tail.rstrip(b"\x00\r\n\t ").endswith(marker):
-        return None
+        if tail.rstrip(b"\x00\r\n\t ").endswith(marker):
+            return None
+        if size <= IMAGE_SCAN_BYTES:
+            fh.seek(0)
+            end = (_jpeg_end if name == "JPEG" else _png_end)(fh.read())
+            if end is not None:
+                return None
     from PIL import Image
 
     try:
