@@ -139,3 +139,22 @@ def test_an_end_marker_inside_a_segment_is_not_the_files(tmp_path):
     assert image_truncation(path) is None and cv2.imdecode(np.frombuffer(with_thumb, np.uint8), 1) is not None
     path.write_bytes(with_thumb[: len(with_thumb) - len(data) // 3])
     assert image_truncation(path).startswith("truncated JPEG")
+
+
+def test_a_cut_jpeg_is_named_before_opencv_decodes_it(tmp_path, capfd):
+    """libjpeg's own "Premature end of JPEG file" (written by OpenCV's decoder straight to file descriptor 2) must
+    not follow or precede auvnav's line: `import images` and `homography` check the end marker before decoding."""
+    src = tmp_path / "frames"
+    src.mkdir()
+    rng = np.random.default_rng(4)
+    for i in range(3):
+        assert cv2.imwrite(str(src / f"frame_00_00_0{i}.000.jpg"), rng.integers(0, 255, (48, 64), dtype=np.uint8))
+    cut = src / "frame_00_00_01.000.jpg"
+    _cut(cut)
+    assert main(["import", "images", str(src), "--out", str(tmp_path / "b")]) == 2
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and f"{cut}: truncated JPEG" in err and "Premature" not in err, err
+    assert not (tmp_path / "b").exists()
+    assert main(["homography", str(cut), str(src / "frame_00_00_00.000.jpg")]) == 2
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and f"{cut}: truncated JPEG" in err and "Premature" not in err, err

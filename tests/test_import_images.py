@@ -124,7 +124,9 @@ def test_bad_inputs(tmp_path: Path) -> None:
         read_ground_truth_cm(gt)
     bad = folder / "images" / NAMES[1]
     bad.write_bytes(bad.read_bytes()[:40])  # truncated image
-    with pytest.raises(DataError, match=rf"^{bad}: cannot decode the image"):
+    with pytest.raises(
+        DataError, match=rf"^{bad}: truncated PNG \(no IEND chunk at the end of the file; cannot identify image file\)$"
+    ):
         read_image_folder(folder, ground_truth=False)
     bad.unlink()
     (folder / "images" / "shot.png").write_bytes((folder / "images" / NAMES[0]).read_bytes())

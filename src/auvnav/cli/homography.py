@@ -30,6 +30,18 @@ def _masks(rects: list[str], shape: tuple[int, ...]):
     return m
 
 
+def _refuse_cut(path: Path) -> None:
+    """A JPEG or PNG cut short is refused naming it, before OpenCV decodes it grey below the cut (and libjpeg
+    prints "Premature end of JPEG file" on stderr)."""
+    from ..errors import DataError
+    from ..io._files import image_truncation
+
+    if path.is_file():
+        cut = image_truncation(path)
+        if cut is not None:
+            raise DataError(f"{path}: {cut}")
+
+
 @app.command("homography")
 def homography(
     image1: Path = typer.Argument(..., help="first image (any format OpenCV reads)"),
@@ -59,6 +71,8 @@ def homography(
         cfg = load_config(config, set_).vision
     else:
         cfg = VisionConfig()
+    for path in (image1, image2):
+        _refuse_cut(path)
     im1 = read_image(image1)
     im2 = read_image(image2)
     m1, m2 = _masks(mask, im1.shape), _masks(mask, im2.shape)

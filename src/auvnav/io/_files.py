@@ -320,7 +320,7 @@ def image_truncation(path: str | Path) -> str | None:
         with Image.open(path) as im:
             im.load()
     except (OSError, ValueError, SyntaxError) as exc:
-        why = " ".join(str(exc).split()) or type(exc).__name__
+        why = " ".join(str(exc).replace(f" {str(path)!r}", "").split()) or type(exc).__name__  # path: said once
         return f"truncated {name} (no {what} at the end of the file; {why})"
     return None
 

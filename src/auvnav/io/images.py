@@ -379,12 +379,13 @@ def read_image_folder(
     # image size (and that every image decodes)
     size = None
     for n in names:
+        # before OpenCV sees it: it decodes a cut JPEG (grey below the cut), and libjpeg says so on stderr
+        cut = image_truncation(root / n)
+        if cut is not None:
+            raise DataError(f"{root / n}: {cut}")
         img = cv2.imread(str(root / n), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise DataError(f"{root / n}: cannot decode the image (truncated or not an image)")
-        cut = image_truncation(root / n)  # OpenCV decodes a truncated JPEG (grey below the cut): refuse it here
-        if cut is not None:
-            raise DataError(f"{root / n}: {cut}")
         hw = img.shape[:2]
         if size is None:
             size = hw
