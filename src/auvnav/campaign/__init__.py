@@ -10,7 +10,8 @@ task elsewhere.
     ``out/campaign.csv`` (the mission's duration, the fused track's distance, ATE against the reference where one
     exists, drift, gating counts, wall and CPU time per mission; columns in :class:`MissionRow`) and
     ``out/campaign.html``. A failing mission is reported in its row and the others go on; a rerun skips the
-    missions already complete (resumable).
+    missions already complete (resumable); their rows saved by an older auvnav (``duration_s`` was the fused
+    track's span) get the mission's span from the bundle (``batch.ROW_VERSION``).
 ``run_montecarlo(runs, out, *, scenario="pool", seeds=None, duration_s=None, config=None, sensors=None, ...)``
     ``auvnav montecarlo``: simulate and run one mission per seed; NEES consistency over the runs (the share of
     epochs whose run-averaged NEES lies inside the two-sided 95 % chi-square bounds, per state), ATE and drift

@@ -31,6 +31,12 @@ CAMPAIGN_HTML = "campaign.html"
 MISSIONS_DIR = "missions"
 ROWS_DIR = "rows"
 CAMPAIGN_KIND = "campaign"
+ROW_VERSION = 2
+"""Version of a saved row (``rows/<name>.json``, key ``row_version``): 2 since ``duration_s`` is the mission's span.
+
+A row saved without it (version 1, before the ninth session) holds the fused track's span in ``duration_s``; a
+resumed campaign rewrites that from the bundle (:func:`_mission_span_s`), or leaves it empty when the bundle can no
+longer be read, so that one table never mixes the two meanings."""
 
 BatchProgress = Callable[["MissionRow", int, int], None]
 
@@ -193,21 +199,42 @@ def _run_mission_task(name: str, bundle: str, run_dir: str, config: dict[str, An
     return _row_from_result(name, bundle, result, wall, cpu, duration_s=_mission_span_s(b))
 
 
-def _row_json(row: MissionRow) -> str:
-    d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(row).items()}
+def _row_json(row: MissionRow, *, saved: bool = False) -> str:
+    d: dict[str, Any] = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(row).items()
+    }
+    if saved:
+        d["row_version"] = ROW_VERSION
     return json.dumps(d, indent=2) + "\n"
 
 
-def _read_row(path: Path) -> MissionRow | None:
-    """A mission's row saved by an earlier run of the batch, or None when absent or unreadable."""
+def _read_row(path: Path) -> tuple[MissionRow, int] | None:
+    """A mission's row saved by an earlier run of the batch and its :data:`ROW_VERSION`, or None when absent or
+    unreadable."""
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
         kw = {
             f.name: (math.nan if d.get(f.name) is None and f.type == "float" else d[f.name]) for f in fields(MissionRow)
         }
-        return MissionRow(**kw)
+        version = d.get("row_version", 1)
+        return MissionRow(**kw), version if isinstance(version, int) else 1
     except (OSError, ValueError, KeyError, TypeError):
         return None
+
+
+def _upgrade_row(row: MissionRow, version: int, path: Path, bundle: Path) -> MissionRow:
+    """A saved row in today's meaning (:data:`ROW_VERSION`; ``bundle`` as given now), rewritten in ``path``."""
+    if version >= ROW_VERSION:
+        return row
+    from ..io import read_bundle
+
+    try:
+        span = _mission_span_s(read_bundle(bundle))
+    except AuvnavError:
+        span = math.nan  # the bundle moved or changed: no duration rather than the fused track's
+    row = MissionRow(**{**asdict(row), "duration_s": span})
+    atomic_write_text(path, _row_json(row, saved=True))
+    return row
 
 
 def _csv_text(rows: Sequence[MissionRow]) -> str:
@@ -356,9 +383,11 @@ def _run_missions(
     rows: dict[str, MissionRow] = {}
     todo: list[tuple[str, Path]] = []
     for name, b in zip(names, paths, strict=True):
-        saved = _read_row(out / ROWS_DIR / f"{name}.json")
-        if saved is not None and saved.status in ("done", "complete") and (out / MISSIONS_DIR / name).is_dir():
-            rows[name] = MissionRow(**{**asdict(saved), "status": "complete"})
+        row_file = out / ROWS_DIR / f"{name}.json"
+        saved = _read_row(row_file)
+        if saved is not None and saved[0].status in ("done", "complete") and (out / MISSIONS_DIR / name).is_dir():
+            row = _upgrade_row(*saved, row_file, b)
+            rows[name] = MissionRow(**{**asdict(row), "status": "complete"})
         else:
             todo.append((name, b))
     total = len(names)
@@ -370,7 +399,7 @@ def _run_missions(
     def finish(row: MissionRow) -> None:
         rows[row.name] = row
         if row.status == "done":
-            atomic_write_text(out / ROWS_DIR / f"{row.name}.json", _row_json(row))
+            atomic_write_text(out / ROWS_DIR / f"{row.name}.json", _row_json(row, saved=True))
         if progress is not None:
             progress(row, len(rows), total)
 
