@@ -231,3 +231,16 @@ def test_state_nees_is_the_planted_squared_error_over_the_variance():
     np.testing.assert_allclose(nees, np.tile([1.0, 1.0, 0.0, 4.0], (n, 1)), atol=1e-9)
     with pytest.raises(DataError, match="state_nees: the estimate has no"):
         state_nees(truth, truth)
+
+
+def test_a_tum_file_of_identity_quaternions_has_no_attitude(tmp_path):
+    """A position-only trajectory (a GPS reference) is written with identity quaternions; read back, it has no
+    attitude, so eval computes no yaw error against it (it was a yaw error against a north-pointing fake)."""
+    truth = lawnmower(n=50)
+    gps = Trajectory(truth.t, truth.pos_n, None, name="gps")
+    back = read_tum(write_tum(gps, tmp_path / "gps.tum"))
+    assert back.att is None
+    np.testing.assert_allclose(back.pos_n, truth.pos_n, rtol=1e-8)
+    m = evaluate(read_tum(write_tum(truth, tmp_path / "est.tum")), back, align="se2")
+    assert m.yaw_rmse_deg is None and m.ate_m < 1e-6
+    assert read_tum(write_tum(truth, tmp_path / "t.tum")).att is not None  # real attitudes are kept

@@ -2,7 +2,9 @@
 
 auvnav writes its ``n``-frame positions (north, east, down, m) as ``x y z`` and the attitude ``R_nb`` as the unit
 quaternion ``qx qy qz qw`` (scalar last). A trajectory without attitudes is written with the identity quaternion
-(so tools comparing positions only, e.g. ``evo_ape`` with its default translation part, read it correctly).
+(so tools comparing positions only, e.g. ``evo_ape`` with its default translation part, read it correctly), and a
+file whose every quaternion is exactly the identity is read back as a trajectory without attitudes (a GPS
+reference), so that no yaw error is computed against it.
 Lines starting with ``#`` are comments.
 """
 
@@ -53,7 +55,8 @@ def read_tum(path: str | Path, *, name: str | None = None) -> Trajectory:
     Returns
     -------
     Trajectory
-        With positions and attitudes; quaternions are normalised.
+        With positions and attitudes; quaternions are normalised. Without attitudes (``att`` None) when every
+        quaternion is exactly ``0 0 0 1``, as auvnav writes a trajectory that has none.
 
     Raises
     ------
@@ -96,4 +99,6 @@ def read_tum(path: str | Path, *, name: str | None = None) -> Trajectory:
     if np.any(d <= 0):
         i = int(np.flatnonzero(d <= 0)[0]) + 1
         raise DataError(f"{path}:{lines[i]}: time {float(a[i, 0])!r} s is not after {float(a[i - 1, 0])!r} s")
-    return Trajectory(a[:, 0], a[:, 1:4], Rotation.from_quat(a[:, 4:8]), name=name or path.stem)
+    no_attitude = bool(np.all(a[:, 4:8] == [0.0, 0.0, 0.0, 1.0]))
+    att = None if no_attitude else Rotation.from_quat(a[:, 4:8])
+    return Trajectory(a[:, 0], a[:, 1:4], att, name=name or path.stem)
