@@ -104,6 +104,11 @@ def _other_kind(tmp):
     return tmp / "b", (), True, "run", "holds an auvnav bundle output, not a run output"
 
 
+def _other_kind_with_a_vowel(tmp):
+    _make_output(tmp / "b", "bundle")
+    return tmp / "b", (), True, "eval", "holds an auvnav bundle output, not an eval output"
+
+
 def _same_kind_without_overwrite(tmp):
     _make_output(tmp / "r", "run")
     return tmp / "r", (), False, "run", "pass --overwrite"
@@ -131,6 +136,7 @@ CASES = [
     _out_is_a_file,
     _out_under_a_file,
     _other_kind,
+    _other_kind_with_a_vowel,
     _same_kind_without_overwrite,
     _forged_marker,
     _marker_is_a_fifo,
@@ -276,7 +282,7 @@ def test_single_output_files(tmp_path, name):
 def test_overwrite_replaces_only_a_file_of_the_kind_written(tmp_path):
     data = tmp_path / "imu.csv"  # e.g. `auvnav report RUN --out BUNDLE/imu.csv --overwrite`
     data.write_text("t_s\n")
-    with pytest.raises(UnsafeOutputError, match=r"imu.csv: already exists and is not a HTML file .*\.html or \.htm"):
+    with pytest.raises(UnsafeOutputError, match=r"imu.csv: already exists and is not an HTML file .*\.html or \.htm"):
         check_output_file(data, overwrite=True, what="HTML file", suffixes=(".html", ".htm"))
     assert data.read_text() == "t_s\n"
     (tmp_path / "old.HTML").write_text("x")

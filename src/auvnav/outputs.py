@@ -113,6 +113,13 @@ class OutputMarker:
         )
 
 
+def _a(words: str) -> str:
+    """``words`` with its indefinite article: "an eval", "an HTML file", "a run"."""
+    first = words.split()[0] if words.split() else words
+    vowel = first[:1].lower() in "aeiou" or (first.isupper() and first[:1] in "AEFHILMNORSX")
+    return f"{'an' if vowel else 'a'} {words}"
+
+
 def _version() -> str:
     from . import __version__
 
@@ -258,7 +265,7 @@ def check_output_dir(
         return None
     if marker.kind != kind:
         raise UnsafeOutputError(
-            f"{out}: holds an auvnav {marker.kind} output, not a {kind} output; name another folder"
+            f"{out}: holds an auvnav {marker.kind} output, not {_a(kind)} output; name another folder"
         )
     if not overwrite:
         raise UnsafeOutputError(
@@ -300,7 +307,7 @@ def check_output_file(
         kinds = tuple(x.lower() for x in suffixes)
         if kinds and path.suffix.lower() not in kinds:
             raise UnsafeOutputError(
-                f"{path}: already exists and is not a {what} (expected a name ending {' or '.join(kinds)}); "
+                f"{path}: already exists and is not {_a(what)} (expected a name ending {' or '.join(kinds)}); "
                 "auvnav replaces only a file of the kind it writes"
             )
     _check_writable_parent(path, real)
