@@ -68,6 +68,14 @@ class GraphConfig(BaseModel):
         "err together instead of as independent rows (off: on the simulated pool it made ATE and NEES worse on "
         "seeds 0, 3, 8, the heights' unmodelled line bias then driving the stiffer rows; docs/fusion.md)",
     )
+    estimate_gyro_scale: bool = Field(
+        True,
+        description="where the filter estimates a gyro scale factor (fusion.estimate_gyro_scale): a per-axis "
+        "scale variable, a constant of the mission with the filter's prior, entering every IMU factor as the "
+        "interval's mean rate times the scale change (off: the filter pass's final estimate calibrates the gyro "
+        "and the graph holds it fixed, so its error is counted nowhere; on the simulated pool that fixed estimate "
+        "left seed 7's yaw over-confident; docs/benchmarks.md)",
+    )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(
         None, gt=0, description="heading sigma of the no-IMU pose graph, deg (unset: the mission's heading sigma)"

@@ -2,8 +2,8 @@
 
 Variables at keyframes (every ``keyframe_s``, snapped to IMU samples): pose ``x_k`` (Pose3, ``R_nb`` and ``p_n``),
 velocity ``v_k`` (``n``) and IMU bias ``b_k`` (accelerometer, gyro). Constants over the mission: compass deviation
-``d`` (B, C, D, E), depth-sensor offset ``z``, DVL scale ``k`` and misalignment ``m`` (when estimated) and one
-scale per relative-motion source ``s_i``, as the filter has.
+``d`` (B, C, D, E), gyro scale ``g`` (when estimated), depth-sensor offset ``z``, DVL scale ``k`` and misalignment
+``m`` (when estimated) and one scale per relative-motion source ``s_i``, as the filter has.
 
 Factors:
 
@@ -32,8 +32,11 @@ Factors:
 
 The linearisation point is the ESKF (aids and position fixes, no relative motions), interpolated at the
 keyframes; when the filter estimates a gyro scale factor (``estimate_gyro_scale``), its final value calibrates the
-gyro samples before preintegration (GTSAM's IMU factor has no scale states), and the graph does not re-estimate
-it. The DVL scale ``k`` and misalignment ``m`` (``estimate_dvl_scale``, on by default where mission.toml declares
+gyro samples before preintegration, and a per-axis scale variable ``g`` (a constant of the mission with the
+filter's prior; ``GraphConfig.estimate_gyro_scale``) corrects every IMU factor from there: GTSAM's IMU factor has
+no scale, so :func:`scaled_imu_factor` adds the derivative of its error on each axis's scale, from the same
+interval preintegrated with that scale moved a step (first order in the change, exact in the samples). The DVL
+scale ``k`` and misalignment ``m`` (``estimate_dvl_scale``, on by default where mission.toml declares
 ``dvl.scale_sigma``; ``estimate_dvl_misalignment``, off by default) are constants of the mission with the
 filter's prior sigmas, started from the filter pass's estimate.
 Not modelled in the graph: the compass offset state.
@@ -44,7 +47,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
@@ -87,6 +90,7 @@ DEV = gtsam.symbol("d", 0)
 DBIAS = gtsam.symbol("z", 0)
 DSCALE = gtsam.symbol("k", 0)  # DVL scale-factor error s (the DVL reads (1 + s) v)
 DMIS = gtsam.symbol("m", 0)  # DVL mounting misalignment mu (R_bd Exp(mu)), rad
+GSCALE = gtsam.symbol("g", 0)  # gyro scale-factor error s per axis (the gyro reads (1 + s) times the rate)
 
 
 def S(i: int) -> int:
@@ -152,6 +156,9 @@ class GraphReport:
         Peak resident memory of the process by the end of the solve (:func:`peak_rss_mb`: GTSAM's C++ heap
         included, and whatever the process held before the graph; NaN where the platform does not tell).
     solver : str
+    constants_sigma : dict of str to ndarray
+        Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction) and the compass deviation
+        (``compass_deviation`` (4,), rad) where the graph estimates them; empty without marginals.
     """
 
     factors: dict[str, FactorReport]
@@ -165,6 +172,7 @@ class GraphReport:
     timings_s: dict[str, float]
     solver: str
     peak_memory_mb: float = float("nan")
+    constants_sigma: dict[str, F64] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -306,6 +314,61 @@ def increments(imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e
     return Increments(grp[qi], ta[qi], Ra[qi], va[qi], pa[qi], Jv[qi], Jp[qi], pre.gyro[qi])
 
 
+def gyro_scale_sigma(cfg: FusionConfig, ispec: ImuSpec) -> float:
+    """Prior one-sigma of the gyro scale-factor error (fraction), as the filter's: ``fusion.gyro_scale_sigma_ppm``,
+    else the mission's ``imu.gyro_scale_ppm``, else 200 ppm."""
+    decl = ispec.gyro_scale_ppm
+    return (cfg.gyro_scale_sigma_ppm or (decl if decl > 0 else 200.0)) * 1e-6
+
+
+GYRO_SCALE_STEP = 1e-4  # the scale step of scaled_imu_factor's derivative preintegrations (100 ppm)
+
+
+def scaled_imu_factor(imus: list[gtsam.CombinedImuFactor], s0: F64, step: float, key: int) -> gtsam.CustomFactor:
+    """An IMU factor with the gyro scale variable ``key``: first order in the scale change, exact in the samples.
+
+    ``imus[0]`` is GTSAM's ``CombinedImuFactor`` preintegrated from the gyro samples calibrated with the scale
+    ``s0`` (the gyro reads ``(1 + s)`` times the rate: samples ``/ (1 + s0)``); ``imus[1 + a]`` the same interval
+    preintegrated with axis ``a``'s scale at ``s0 + step``. With ``e_a`` their whitened errors at the current
+    variables, each brought to ``imus[0]``'s whitening (``T_a = R_0 R_a^-1``, the square-root informations), the
+    residual is ``e_0 + sum_a (T_a e_a - e_0) (s_a - s0_a) / step``: the derivative on the scale is a difference of
+    preintegrations of the very samples, so the rate's variation inside the interval acts through the rotation
+    increments as it does (a gyro-bias equivalent ``w_bar * (s - s0)`` missed it: 30 % on a rate that swings about
+    a small mean). Its Jacobians on the six keyframe variables are the same combination of GTSAM's;
+    ``tests/test_fusion_graph_gyro_scale.py`` checks them against central differences, and the residual at a moved
+    scale against a re-preintegration at that scale.
+
+    Keys: ``imus[0]``'s six (pose i, velocity i, pose j, velocity j, bias i, bias j), then ``key``; unit noise model.
+    """
+    ks = list(imus[0].keys())
+    R0 = imus[0].noiseModel().R()
+    T = [R0 @ np.linalg.inv(f.noiseModel().R()) for f in imus[1:]]
+    s0 = np.asarray(s0, np.float64).copy()
+    base, moved = imus[0], imus[1:]
+
+    def err(this, values, H):
+        w = (values.atVector(key) - s0) / step
+        if H is None:
+            e0 = base.whitenedError(values)
+            e = [Ta @ f.whitenedError(values) for Ta, f in zip(T, moved, strict=True)]
+            return e0 + sum((ea - e0) * wa for ea, wa in zip(e, w, strict=True))
+        A0, b0 = base.linearize(values).jacobian()  # whitened: b = -whitened error
+        A = A0 * (1.0 - w.sum())
+        r = -b0 * (1.0 - w.sum())
+        Hs = np.empty((15, 3))
+        for a, (Ta, f) in enumerate(zip(T, moved, strict=True)):
+            Aa, ba = f.linearize(values).jacobian()
+            A += (Ta @ Aa) * w[a]
+            r -= (Ta @ ba) * w[a]
+            Hs[:, a] = (b0 - Ta @ ba) / step
+        for i, c in enumerate((slice(0, 6), slice(6, 9), slice(9, 15), slice(15, 18), slice(18, 24), slice(24, 30))):
+            H[i] = np.ascontiguousarray(A[:, c])
+        H[6] = Hs
+        return r
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(15), [*ks, key], err)
+
+
 def _imu_params(sg: float, sa: float, q_ba: float, q_bg: float, g_n: F64, om: F64 | None):
     p = gtsam.PreintegrationCombinedParams(np.asarray(g_n, np.float64))
     p.setGyroscopeCovariance(np.eye(3) * sg**2)
@@ -427,10 +490,13 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     t0 = _clock()
     p0, v0, R0, ba0, bg0, dev0, db0, gs, cal0 = _initial_guess(bundle, cfg, use, init, tk)
     t_init = _since(t0)
+    use_gs = gs is not None and gcfg.estimate_gyro_scale
     if gs is not None:
-        # the gyro scale factor (the gyro reads (1 + s) times the rate) has no place in GTSAM's IMU factor: the
-        # filter pass's estimate is applied as a calibration of the gyro samples (not re-estimated by the graph)
-        gyro_b = gyro_b / (1.0 + np.asarray(gs))[None, :]
+        # the gyro scale factor (the gyro reads (1 + s) times the rate): the filter pass's estimate calibrates the
+        # gyro samples; with estimate_gyro_scale the graph's scale variable corrects each IMU factor from there
+        # (scaled_imu_factor), else the estimate stays fixed
+        gs = np.asarray(gs, np.float64)
+        gyro_b = gyro_b / (1.0 + gs)[None, :]
 
     # ---------------- streams ----------------
     def inside(t):
@@ -527,6 +593,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         values.insert(DSCALE, cal0[:1].copy())
     if use_dm:
         values.insert(DMIS, cal0[1:].copy())
+    if use_gs:
+        values.insert(GSCALE, gs.copy())
     # priors
     Ri = np.asarray(init.att.as_matrix())
     cov_phi = np.diag([(cfg.init_tilt_sigma_deg * DEG) ** 2] * 2 + [(cfg.init_yaw_sigma_deg * DEG) ** 2])
@@ -566,6 +634,12 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if use_dm:
         sig_mu = cfg.dvl_misalignment_sigma_deg * DEG
         prior_factors.append(gtsam.PriorFactorVector(DMIS, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sig_mu)))
+    if use_gs:
+        prior_factors.append(
+            gtsam.PriorFactorVector(
+                GSCALE, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, gyro_scale_sigma(cfg, ispec))
+            )
+        )
 
     # IMU factors: midpoint samples between consecutive IMU times
     am = 0.5 * (accel_b[1:] + accel_b[:-1])
@@ -573,11 +647,17 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     dts = np.diff(t_imu)
     imu_factors = []
     zero_bias = gtsam.imuBias.ConstantBias()
+    # with the gyro scale variable: each axis's scale also moved by GYRO_SCALE_STEP (scaled_imu_factor)
+    wms = [wm] + [wm * ((1.0 + gs) / (1.0 + gs + GYRO_SCALE_STEP * e))[None, :] for e in np.eye(3)] if use_gs else [wm]
     for k in range(K - 1):
-        pim = gtsam.PreintegratedCombinedMeasurements(params, zero_bias)
-        for i in range(int(kidx[k]), int(kidx[k + 1])):
-            pim.integrateMeasurement(am[i], wm[i], float(dts[i]))
-        imu_factors.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
+        i0, i1 = int(kidx[k]), int(kidx[k + 1])
+        facs = []
+        for w_s in wms:
+            pim = gtsam.PreintegratedCombinedMeasurements(params, zero_bias)
+            for i in range(i0, i1):
+                pim.integrateMeasurement(am[i], w_s[i], float(dts[i]))
+            facs.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
+        imu_factors.append(scaled_imu_factor(facs, gs, GYRO_SCALE_STEP, GSCALE) if use_gs else facs[0])
 
     # aiding factors
     kind = _KERNELS[gcfg.aiding_kernel]
@@ -810,7 +890,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             use_dev,
             use_db,
             len(src_names) if use_scale else 0,
-            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm)) if on] + [A(i) for i in range(a_times.size)],
+            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm), (GSCALE, use_gs)) if on]
+            + [A(i) for i in range(a_times.size)],
         )
         err1 = graph.error(result)
     t_solve = _since(t1)
@@ -831,12 +912,18 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         b = result.atConstantBias(B(k))
         ba[k], bgs[k] = b.accelerometer(), b.gyroscope()
     pcov = vcov = acov = None
+    const_sigma: dict[str, F64] = {}
     if gcfg.marginals:
         try:
             pcov = np.empty((K, 3, 3))
             vcov = np.empty((K, 3, 3))
             acov = np.empty((K, 3, 3))
-            blocks = _isam2_blocks(isam) if isam is not None else _joint_blocks(gtsam.Marginals(graph, result))
+            marg = None if isam is not None else gtsam.Marginals(graph, result)
+            blocks = _isam2_blocks(isam) if marg is None else _joint_blocks(marg)
+            for key, on, label in ((GSCALE, use_gs, "gyro_scale"), (DEV, use_dev, "compass_deviation")):
+                if on:
+                    cm = isam.marginalCovariance(key) if marg is None else marg.marginalCovariance(key)
+                    const_sigma[label] = np.sqrt(np.diag(cm))
             for k in range(K):
                 C, vcov[k] = blocks(k)
                 Rk = Rs[k]
@@ -911,6 +998,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         },
         solver=gcfg.solver,
         peak_memory_mb=peak,
+        constants_sigma=const_sigma,
     )
     traj = Trajectory(tk.copy(), pos, Rotation.from_matrix(Rs), vel_n=vel, pos_cov_n=pcov, vel_cov_n=vcov,
                       att_cov=acov, name=name)  # fmt: skip
@@ -923,6 +1011,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         options["dvl_scale"] = np.full(K, float(result.atVector(DSCALE)[0]))
     if use_dm:
         options["dvl_misalignment"] = np.tile(result.atVector(DMIS), (K, 1))
+    if use_gs:
+        options["gyro_scale"] = np.tile(result.atVector(GSCALE), (K, 1))
     if use_scale:
         for i, s in enumerate(src_names):
             options[f"{s}_scale"] = np.full(K, float(result.atVector(S(i))[0]))
