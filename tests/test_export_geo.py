@@ -180,3 +180,38 @@ def test_a_map_that_cannot_be_rastered_is_left_out_not_fatal(tmp_path):
 
     files = write_geo_outputs(tmp_path, {"fused": _track()}, GEO, mosaic=M(), mosaic_ne_from_canvas=np.eye(3))
     assert {f.name for f in files} == {"georef.json", "trajectory.geojson", "trajectory.kml", "fused.tum"}
+
+
+def test_map_geotiffs_carry_what_was_seen_as_their_mask_band(tmp_path):
+    """A QGIS user sees only the covered part of a mosaic (and the observed cells of a sonar map): the rest is the
+    GeoTIFF's mask band (0), not black pixels drawn over the basemap."""
+    import rasterio
+
+    from auvnav.export import sonar_grid
+    from auvnav.sonar.mapping import SonarMap
+
+    class M:
+        pass
+
+    m = M()
+    m.image = np.full((60, 80), 90, dtype=np.uint8)
+    m.coverage = np.zeros((60, 80), dtype=bool)
+    m.coverage[10:40, 20:70] = True  # 30 x 50 canvas pixels seen, 1:1 with the output grid below
+    g = mosaic_grid(m, np.array([[0.0, -0.1, 5.0], [0.1, 0.0, 2.0], [0.0, 0.0, 1.0]]))  # north = 5 - y/10, east = ..
+    path = write_geotiff(tmp_path / "mosaic.tif", g, Georef())
+    with rasterio.open(path) as ds:
+        mask, band = ds.read_masks(1), ds.read(1)
+    assert mask.shape == band.shape
+    assert set(np.unique(mask)) <= {0, 255} and (mask == 255).sum() == int(g.valid.sum()) > 0
+    np.testing.assert_array_equal(mask == 255, band == 90)  # the mask is exactly the seen pixels
+
+    inten = np.zeros((40, 60), dtype=np.float32)
+    observed = np.zeros((40, 60), dtype=np.int32)
+    observed[5:25, 10:30] = 3  # seen, with a mean intensity of 0 in part of it: still data
+    inten[5:25, 10:20] = 1.5
+    path = write_geotiff(
+        tmp_path / "sonar.tif", sonar_grid(SonarMap(inten, observed, observed, np.zeros(2), 0.5)), Georef()
+    )
+    with rasterio.open(path) as ds:
+        mask = ds.read_masks(1)[::-1]  # back to row 0 = south
+    np.testing.assert_array_equal(mask == 255, observed > 0)

@@ -37,6 +37,9 @@ class NorthUpGrid:
         Pixel size, m.
     nodata : float or None
         Value of pixels with no data.
+    valid : ndarray of bool, shape (H, W), optional
+        Pixels that hold data (north-up like ``image``): written as the GeoTIFF's mask band, so that GIS tools
+        (QGIS, GDAL) show the rest as transparent instead of black; None when every pixel holds data.
     """
 
     image: NDArray
@@ -44,16 +47,30 @@ class NorthUpGrid:
     east_min_m: float
     cell_m: float
     nodata: float | None = None
+    valid: NDArray[np.bool_] | None = None
+
+    def __post_init__(self) -> None:
+        if self.valid is not None and np.shape(self.valid) != np.shape(self.image)[:2]:
+            raise DataError(f"map grid: valid mask {np.shape(self.valid)} for an image {np.shape(self.image)}")
 
     @classmethod
     def from_grid(
-        cls, grid: NDArray, *, north_min_m: float, east_min_m: float, cell_m: float, nodata: float | None = None
+        cls,
+        grid: NDArray,
+        *,
+        north_min_m: float,
+        east_min_m: float,
+        cell_m: float,
+        nodata: float | None = None,
+        valid: NDArray[np.bool_] | None = None,
     ) -> NorthUpGrid:
-        """From a grid whose row 0 is the southern row (north grows with the row index)."""
+        """From a grid (and its ``valid`` mask) whose row 0 is the southern row (north grows with the row index)."""
         g = np.asarray(grid)
         if g.ndim not in (2, 3) or g.shape[0] < 1 or g.shape[1] < 1 or not cell_m > 0:
             raise DataError(f"map grid: shape {g.shape} and cell {cell_m} m are not a raster")
-        return cls(g[::-1].copy(), float(north_min_m + g.shape[0] * cell_m), float(east_min_m), float(cell_m), nodata)
+        v = None if valid is None else np.asarray(valid, dtype=bool)[::-1].copy()
+        n1 = float(north_min_m + g.shape[0] * cell_m)
+        return cls(g[::-1].copy(), n1, float(east_min_m), float(cell_m), nodata, v)
 
     def pixel_of(self, north_m: float, east_m: float) -> tuple[int, int]:
         """Row and column of the pixel holding the point (north, east), m."""
@@ -65,7 +82,8 @@ class NorthUpGrid:
 def write_geotiff(path: str | Path, grid: NorthUpGrid, georef: Georef, *, description: str = "") -> Path:
     """Write ``grid`` as a GeoTIFF (deflate) with its CRS and transform, atomically.
 
-    The tags ``AUVNAV_GEOREFERENCED`` (``yes``/``no``) and ``AUVNAV_CRS`` say which CRS it is in.
+    The tags ``AUVNAV_GEOREFERENCED`` (``yes``/``no``) and ``AUVNAV_CRS`` say which CRS it is in. A grid's
+    ``valid`` pixels become the file's internal mask band (GDAL's per-dataset mask: 255 data, 0 none).
     """
     import rasterio
     from affine import Affine
@@ -87,9 +105,11 @@ def write_geotiff(path: str | Path, grid: NorthUpGrid, georef: Georef, *, descri
     if grid.nodata is not None:
         profile["nodata"] = grid.nodata
     try:
-        with rasterio.Env(), MemoryFile() as mem:
+        with rasterio.Env(GDAL_TIFF_INTERNAL_MASK=True), MemoryFile() as mem:
             with mem.open(**profile) as ds:
                 ds.write(bands)
+                if grid.valid is not None:
+                    ds.write_mask(np.where(grid.valid, 255, 0).astype(np.uint8))
                 ds.update_tags(
                     AUVNAV_GEOREFERENCED="yes" if georef.geodetic else "no",
                     AUVNAV_CRS=georef.to_dict()["crs"],

@@ -59,10 +59,12 @@ def geo_columns(traj: Trajectory, georef: Georef) -> tuple[NDArray, NDArray, NDA
 
 
 def sonar_grid(sonar_map: Any) -> NorthUpGrid:
-    """The north-up raster of a :class:`auvnav.sonar.SonarMap` (mean intensity, float32, 0 = never observed)."""
+    """The north-up raster of a :class:`auvnav.sonar.SonarMap` (mean intensity, float32, 0 = never observed; the
+    observed cells are the raster's ``valid`` mask)."""
     n0, e0 = (float(v) for v in sonar_map.origin_n)
     img = np.asarray(sonar_map.intensity, dtype=np.float32)
-    return NorthUpGrid.from_grid(img, north_min_m=n0, east_min_m=e0, cell_m=float(sonar_map.cell_m), nodata=None)
+    seen = np.asarray(sonar_map.observed) > 0
+    return NorthUpGrid.from_grid(img, north_min_m=n0, east_min_m=e0, cell_m=float(sonar_map.cell_m), valid=seen)
 
 
 def mosaic_grid(mosaic: Any, ne_from_canvas: NDArray, *, cell_m: float | None = None) -> NorthUpGrid:
@@ -80,7 +82,7 @@ def mosaic_grid(mosaic: Any, ne_from_canvas: NDArray, *, cell_m: float | None = 
     Returns
     -------
     NorthUpGrid
-        uint8 grey or RGB; uncovered pixels 0.
+        uint8 grey or RGB; uncovered pixels 0 and outside its ``valid`` mask.
     """
     import cv2
 
@@ -119,7 +121,7 @@ def mosaic_grid(mosaic: Any, ne_from_canvas: NDArray, *, cell_m: float | None = 
     warped[cov == 0] = 0
     if warped.ndim == 3:
         warped = warped[..., ::-1]  # BGR -> RGB
-    return NorthUpGrid(np.ascontiguousarray(warped), n_hi, e_lo, float(cell_m), nodata=None)
+    return NorthUpGrid(np.ascontiguousarray(warped), n_hi, e_lo, float(cell_m), nodata=None, valid=cov > 0)
 
 
 def write_geo_outputs(
