@@ -286,6 +286,32 @@ def test_shift_window_by_offset_placement_matches_direct_sum(center, periodic):
             assert y[k0, k1] == pytest.approx(direct, abs=1e-4)
 
 
+@pytest.mark.parametrize(
+    ("center", "circular"), [((0, 0), False), ((5, -4), False), ((-6, 3), False), ((-7, 9), True), ((3, 2), True)]
+)
+def test_correlate_window_by_offset_placement_is_eq6(center, circular):
+    """correlate's OpenCV path (b placed at max_shift - center, the inverse DFT of the window's rows only, the
+    forward DFTs skipping zero rows; ninth session) is eq. 6 over the window: linear on padded axes (negative
+    centres wrap the placement), periodic along axis 0 when asked."""
+    rng = np.random.default_rng(17)
+    h, w, m = 14, 11, (4, 3)
+    a = rng.random((h, w))
+    b = rng.random((h, w))
+    y = correlate(a, b, max_shift=m, center=center, circular=(circular, False))
+    assert y.shape == (2 * m[0] + 1, 2 * m[1] + 1)
+    norm = math.sqrt((a * a).sum() * (b * b).sum())
+    for k0 in range(y.shape[0]):
+        for k1 in range(y.shape[1]):
+            s0, s1 = center[0] + k0 - m[0], center[1] + k1 - m[1]
+            direct = 0.0
+            for i in range(h):
+                for j in range(w):
+                    ib = (i + s0) % h if circular else i + s0
+                    if 0 <= ib < h and 0 <= j + s1 < w:
+                        direct += a[i, j] * b[ib, j + s1]
+            assert y[k0, k1] == pytest.approx(direct / norm, abs=1e-6)
+
+
 def test_grid_registration_is_thread_safe():
     """register_grids keeps its scratch buffers per thread: two threads registering different pairs at once get
     exactly the results of one thread doing them in turn."""
@@ -438,9 +464,10 @@ def test_rotation_contrast_is_the_numpy_median_form():
 
 
 def test_polar_coords_moved_is_the_numpy_form_bit_for_bit():
-    """polar_coords moves float64 points by the compiled pass (_kernels.move_points): the same bearings and ranges,
-    bit for bit, as the numpy expression it replaced, for contiguous and strided points, numpy-scalar motions and
-    no points; float32 points keep the numpy form."""
+    """polar_coords moves float64 points by the compiled pass (_kernels.move_points): the same bearings, bit for
+    bit, as the numpy expression it replaced, and ranges sqrt(x^2 + y^2) (_kernels.point_ranges) bit for bit as
+    numpy's and within 2 ulp of np.hypot (which served before the ninth session), for contiguous and strided
+    points, numpy-scalar motions and no points; float32 points keep the numpy form (np.hypot)."""
     from auvnav.sonar.correlation import polar_coords
 
     rng = np.random.default_rng(23)
@@ -449,10 +476,12 @@ def test_polar_coords_moved_is_the_numpy_form_bit_for_bit():
         m = (float(rng.normal()), float(rng.normal()), float(rng.normal()))
         c, s = math.cos(m[2]), math.sin(m[2])
         xr, yr = c * x - s * y + m[0], s * x + c * y + m[1]
-        want = (np.arctan2(yr, xr), np.hypot(xr, yr))
+        want = (np.arctan2(yr, xr), np.sqrt(xr * xr + yr * yr))
         for got in (polar_coords(x, y, m), polar_coords(*np.stack([x, y], 1).T, tuple(np.float64(v) for v in m))):
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
+            np.testing.assert_array_max_ulp(got[1], np.hypot(xr, yr), maxulp=2)
+        np.testing.assert_array_equal(polar_coords(x, y)[1], np.sqrt(x * x + y * y))
     x32, y32 = x.astype(np.float32), y.astype(np.float32)
     phi, r = polar_coords(x32, y32, m)
     assert phi.dtype == np.float32

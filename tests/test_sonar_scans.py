@@ -350,10 +350,20 @@ def test_compiled_convex_fill_is_opencvs_bit_for_bit():
             np.testing.assert_array_equal(fill_footprint(xs, ys, n=n, cell=cell, rotation=rot), want)
 
 
+def _f32_bincount(idx, w, size):
+    """Weights summed per cell in float32, point after point (each sum rounded to float32), as the compiled
+    binning kernels accumulate."""
+    acc = np.zeros(size, np.float32)
+    for i, v in zip(idx.tolist(), w.tolist(), strict=True):
+        acc[i] = np.float32(float(acc[i]) + v)
+    return acc
+
+
 def test_grid_bin_equals_numpy_bincount_bit_for_bit():
-    """_kernels.grid_bin (blocked: the cells vectorised, then the sums) against the numpy form it replaced, and
-    grid_bin_kept against it on the kept points, with points on cell edges, off the grid and more than one block,
-    rotated and not."""
+    """_kernels.grid_bin (blocked: the cells vectorised, then the sums) against a float32 accumulation in the
+    points' order (bit for bit; within float32 rounding of the float64 np.bincount it replaced), and grid_bin_kept
+    against it on the kept points, with points on cell edges, off the grid and more than one block, rotated and
+    not. The kernels accumulate in float32 since the ninth session (half the memory to zero and to scatter into)."""
     from auvnav.sonar._kernels import grid_bin, grid_bin_kept
 
     rng = np.random.default_rng(5)
@@ -368,10 +378,12 @@ def test_grid_bin_equals_numpy_bincount_bit_for_bit():
         i = np.rint(xr / cell + cc).astype(np.int64)
         j = np.rint(yr / cell + cc).astype(np.int64)
         ok = (i >= 0) & (i < n) & (j >= 0) & (j < n)
-        want = np.bincount(i[ok] * n + j[ok], weights=w[ok], minlength=n * n).reshape(n, n).astype(np.float32)
+        want = _f32_bincount(i[ok] * n + j[ok], w[ok], n * n).reshape(n, n)
         got = grid_bin(x, y, w, c, s, bool(th), n, cell)
-        assert 0 < ok.sum() < x.size
+        assert 0 < ok.sum() < x.size and got.dtype == np.float32
         np.testing.assert_array_equal(got, want)
+        f64 = np.bincount(i[ok] * n + j[ok], weights=w[ok], minlength=n * n).reshape(n, n)
+        np.testing.assert_allclose(got, f64, rtol=1e-6, atol=0)
         keep = rng.random(x.size) > 0.3
         np.testing.assert_array_equal(
             grid_bin_kept(x, y, w, keep, c, s, bool(th), n, cell),

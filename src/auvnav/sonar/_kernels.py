@@ -1,8 +1,10 @@
 """Compiled sonar kernels (numba, ``cache=True``): the probabilistic ICP's inner step and neighbour search
 (:func:`auvnav.sonar.points.pic_register`), the spreading and placing of a scan's returns, their Cartesian and
 polar binning and the footprint mask lookup (:mod:`auvnav.sonar.scans`, :mod:`auvnav.sonar.correlation`; each the
-same arithmetic in the same order as the numpy form it replaced, bit for bit), the crop to the common footprint
-fused with those binnings (:func:`crop_bin`, bit for bit the separate kernels), and the direct sums of eq. 6 over
+same arithmetic in the same order as the numpy form it replaced, bit for bit, except that the binnings sum in
+float32 since the ninth session, each sum rounded to float32 in the points' order: half the memory to zero and
+scatter into, within float32 rounding of the float64 ``np.bincount``), the crop to the common footprint fused with
+those binnings (:func:`crop_bin`, bit for bit the separate kernels), and the direct sums of eq. 6 over
 a small window of shifts for the coarse-to-fine peak (:func:`shift_window`).
 
 pIC: one iteration's work per point of the moving cloud, in one pass without temporaries: the moved point and its
@@ -243,7 +245,7 @@ _BLOCK = 256  # points per block of the binning kernels' vectorised index passes
 @njit(cache=True)
 def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
     """Weighted points, first rotated by ``R(c, s)`` when ``rotate``, summed on the ``(n, n)`` head-centred grid
-    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; float64 sums, as ``np.bincount``)."""
+    (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; the sums in float32, in the points' order)."""
     return grid_bin_kept(xs, ys, w, _ALL, c, s, rotate, n, cell)
 
 
@@ -254,7 +256,7 @@ def grid_bin_kept(xs, ys, w, keep, c, s, rotate, n, cell):  # pragma: no cover -
 
     In blocks of :data:`_BLOCK` points: their cells first, in a loop without branches (it vectorises, with the
     same bits per lane), then the sums in the points' order."""
-    acc = np.zeros(n * n)
+    acc = np.zeros(n * n, np.float32)
     cc = (n - 1) / 2.0
     some = keep.size > 0
     ib = np.empty(_BLOCK, np.int64)
@@ -278,7 +280,7 @@ def grid_bin_kept(xs, ys, w, keep, c, s, rotate, n, cell):  # pragma: no cover -
             i, j = ib[q], jb[q]
             if 0 <= i < n and 0 <= j < n:
                 acc[i * n + j] += w[b0 + q]
-    return acc.reshape(n, n).astype(np.float32)
+    return acc.reshape(n, n)
 
 
 @njit(cache=True)
@@ -325,12 +327,26 @@ def move_points(x, y, c, s, tx, ty):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def point_ranges(x, y):  # pragma: no cover - compiled
+    """Ranges ``sqrt(x^2 + y^2)`` of points, in one vectorised pass (:func:`~auvnav.sonar.correlation.polar_coords`).
+
+    Not ``np.hypot``: libm's hypot avoids overflow and underflow at several times the cost (0.14 against 0.02 ms
+    for 31,000 points, one core), which sonar ranges (metres to hundreds of metres) never need; the two differ by
+    at most an ulp or two (IEEE multiply, add and square root are each correctly rounded)."""
+    n = x.size
+    out = np.empty(n)
+    for p in range(n):
+        out[p] = math.sqrt(x[p] * x[p] + y[p] * y[p])
+    return out
+
+
+@njit(cache=True)
 def polar_bin(phi, rng, w, keep, dphi, dr, n_phi, n_r):  # pragma: no cover - compiled
     """Weighted points summed on the ``(n_phi, n_r)`` bearing x range grid from their bearings and ranges: row
     ``rint(phi / dphi) mod n_phi``, column ``rint(rng / dr)`` (points at or beyond ``n_r`` dropped; with a
-    non-empty ``keep``, only the points it marks); float64 sums in the points' order, as ``np.bincount``
+    non-empty ``keep``, only the points it marks); the sums in float32, in the points' order
     (:func:`~auvnav.sonar.correlation._polar_bins`)."""
-    acc = np.zeros(n_phi * n_r)
+    acc = np.zeros(n_phi * n_r, np.float32)
     some = keep.size > 0
     for p in range(phi.size):
         if some and not keep[p]:
@@ -341,7 +357,7 @@ def polar_bin(phi, rng, w, keep, dphi, dr, n_phi, n_r):  # pragma: no cover - co
         k = np.int64(np.rint(rng[p] / dr))
         if k < n_r:
             acc[i * n_r + k] += w[p]
-    return acc.reshape(n_phi, n_r).astype(np.float32)
+    return acc.reshape(n_phi, n_r)
 
 
 @njit(cache=True)
@@ -406,7 +422,7 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     summed on the ``(n, n)`` Cartesian grid as :func:`grid_bin` without rotation (none when ``n`` is 0); and, from
     the points' bearings ``phi`` and ranges ``rng``, the kept points on the polar grid ``fine`` and every point on
     the polar grid ``prof`` as :func:`polar_bin` (each ``(dphi, dr, n_phi, n_r)``; none when ``n_phi`` is 0). The
-    same cells and the same float64 sums in the points' order as those kernels one after the other. Faster by
+    same cells and the same float32 sums in the points' order as those kernels one after the other. Faster by
     sharing divisions where that is exact: ``x / cell`` serves the own footprint and the Cartesian grid when their
     sides are equal, and the profile's bearing and range steps are twice the polar step's (``prof = 2 fine``), so
     its quotients are half the polar step's (halving is exact); the bearing row wraps by compares instead of an
@@ -424,9 +440,9 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     p_dphi, p_dr, p_nphi, p_nr = prof[0], prof[1], np.int64(prof[2]), np.int64(prof[3])
     npt = x.size
     keep = np.zeros(npt, np.bool_)
-    acc = np.zeros(n * n)
-    accf = np.zeros(f_nphi * f_nr)
-    accp = np.zeros(p_nphi * p_nr)
+    acc = np.zeros(n * n, np.float32)
+    accf = np.zeros(f_nphi * f_nr, np.float32)
+    accp = np.zeros(p_nphi * p_nr, np.float32)
     half = f_nphi > 0 and p_nphi > 0 and p_dphi == 2.0 * f_dphi and p_dr == 2.0 * f_dr
     share = m == n and n > 0
     polar = f_nphi > 0 or p_nphi > 0
@@ -507,8 +523,7 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
                 if k < f_nr:
                     i = _wrap_row(rf[q], f_nphi)
                     accf[i * f_nr + k] += w[p]
-    img = acc.reshape(n, n).astype(np.float32)
-    return keep, img, accf.reshape(f_nphi, f_nr).astype(np.float32), accp.reshape(p_nphi, p_nr).astype(np.float32)
+    return keep, acc.reshape(n, n), accf.reshape(f_nphi, f_nr), accp.reshape(p_nphi, p_nr)
 
 
 # OpenCV's fixed point for polygon drawing (imgproc/src/drawing.cpp): 16 fractional bits

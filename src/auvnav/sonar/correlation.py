@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from scipy import fft as sfft
 
 from ..errors import DataError
-from ._kernels import move_points, polar_bin
+from ._kernels import move_points, point_ranges, polar_bin
 
 __all__ = [
     "GridMatch",
@@ -202,19 +202,38 @@ def _padded(name: str, img: NDArray[np.float32], shape: tuple[int, int]) -> NDAr
     return p
 
 
-def _correlate_cv2(a: NDArray[np.float32], b: NDArray[np.float32], shape: tuple[int, int]) -> NDArray[np.float32]:
-    """``IFFT(conj(FFT a) FFT b)`` with OpenCV's real DFT (packed CCS spectra), zero-padded to ``shape``.
+def _correlate_cv2(
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    shape: tuple[int, int],
+    max_shift: tuple[int, int],
+    center: tuple[int, int],
+) -> NDArray[np.float32]:
+    """The window ``center +- max_shift`` of ``IFFT(conj(FFT a) FFT b)`` (OpenCV's real DFT, packed CCS spectra,
+    zero-padded to ``shape``), shape ``(2 m0 + 1, 2 m1 + 1)``.
 
-    The result lives in a scratch array of :data:`_WS` (overwritten by the next call in this thread).
+    ``b`` is placed at offset ``max_shift - center`` (periodically), which moves the window to the first rows and
+    columns of the circular correlation, so that the inverse DFT computes only those rows (as
+    :func:`_xcorr_window`); the forward DFTs skip the zero rows below each image. The same window as taking it
+    from the whole inverse DFT of the images placed at the origin, to float32 FFT rounding. The result lives in a
+    scratch array of :data:`_WS` (overwritten by the next call in this thread).
     """
     import cv2
 
+    m0, m1 = max_shift
+    h = a.shape[0]
     pa = _padded("pa", a, shape)
-    pb = _padded("pb", b, shape)
-    fa = cv2.dft(pa, dst=_WS.get("fa", shape))
-    fb = cv2.dft(pb, dst=_WS.get("fb", shape))
+    fa = cv2.dft(pa, dst=_WS.get("fa", shape), nonzeroRows=h)
+    pb = _WS.get("pb", shape)
+    pb.fill(0.0)
+    o0, o1 = (m0 - center[0]) % shape[0], (m1 - center[1]) % shape[1]
+    for r0, r1, s0, s1 in _segments(o0, h, shape[0]):
+        for q0, q1, t0, t1 in _segments(o1, b.shape[1], shape[1]):
+            pb[r0:r1, q0:q1] = b[s0:s1, t0:t1]
+    fb = cv2.dft(pb, dst=_WS.get("fb", shape), nonzeroRows=o0 + h if o0 + h <= shape[0] else 0)
     cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
-    return cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
+    y = cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=2 * m0 + 1)
+    return y[: 2 * m0 + 1, : 2 * m1 + 1]
 
 
 def _segments(o: int, h: int, n: int) -> list[tuple[int, int, int, int]]:
@@ -336,7 +355,7 @@ def correlate(
     circ = [bool(circular[k]) or (fa is None and _zero_margin(a, b, k, pads[k])) for k in range(2)]
     shape = (_fft_len(a.shape[0], pads[0], circ[0]), _fft_len(a.shape[1], pads[1], circ[1]))
     if method == "plain" and fa is None and engine == "opencv":
-        y = _correlate_cv2(a, b, shape)
+        win = np.ascontiguousarray(_correlate_cv2(a, b, shape, (m0, m1), (c0, c1)), dtype=np.float64)
     else:
         if fa is None:
             fa = sfft.rfft2(a, s=shape, workers=1)
@@ -346,10 +365,11 @@ def correlate(
             mag = np.abs(cross)
             cross /= np.maximum(mag, np.float32(1e-12) * (mag.max() + np.float32(1e-30)))
         y = sfft.irfft2(cross, s=shape, workers=1)
-    i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
-    j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
-    # rows, then columns: np.ix_'s window (C order, as the peak tests' sums need) in a third to a half of its time
-    win = np.ascontiguousarray(y.take(i, axis=0).take(j, axis=1), dtype=np.float64)
+        i = np.arange(c0 - m0, c0 + m0 + 1) % shape[0]
+        j = np.arange(c1 - m1, c1 + m1 + 1) % shape[1]
+        # rows, then columns: np.ix_'s window (C order, as the peak tests' sums need) in a third to a half of its
+        # time
+        win = np.ascontiguousarray(y.take(i, axis=0).take(j, axis=1), dtype=np.float64)
     if method != "phase" and mask_a is not None and mask_b is not None:
         ea, eb = _overlap_energies(a, b, mask_a, mask_b, (m0, m1), (c0, c1), int(mask_factor), circular)
         aa, bb = float(np.dot(a.ravel(), a.ravel())), float(np.dot(b.ravel(), b.ravel()))
@@ -818,15 +838,21 @@ def _polar_image(
 def polar_coords(
     x: NDArray[np.float64], y: NDArray[np.float64], motion: tuple[float, float, float] = (0.0, 0.0, 0.0)
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Bearing ``atan2(y, x)`` and range ``hypot(x, y)`` of points, first moved by ``motion`` (``p -> R p + t``;
-    float64 points by one compiled pass, :func:`~auvnav.sonar._kernels.move_points`, the same values)."""
+    """Bearing ``atan2(y, x)`` and range ``sqrt(x^2 + y^2)`` of points, first moved by ``motion`` (``p -> R p + t``).
+
+    Float64 points are moved and their ranges taken by compiled passes (:func:`~auvnav.sonar._kernels.move_points`,
+    the numpy form's values; :func:`~auvnav.sonar._kernels.point_ranges`, within an ulp or two of ``np.hypot`` at
+    a seventh of its cost); other points by numpy, ranges by ``np.hypot``."""
+    f64 = isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and x.dtype == y.dtype == np.float64 and x.ndim == 1
+    cont = np.ascontiguousarray
     if motion != (0.0, 0.0, 0.0):
         c, s = math.cos(motion[2]), math.sin(motion[2])
-        if isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and x.dtype == y.dtype == np.float64 and x.ndim == 1:
-            cont = np.ascontiguousarray
+        if f64:
             x, y = move_points(cont(x), cont(y), c, s, float(motion[0]), float(motion[1]))
         else:
             x, y = c * x - s * y + motion[0], s * x + c * y + motion[1]
+    if f64:
+        return np.arctan2(y, x), point_ranges(cont(x), cont(y))
     return np.arctan2(y, x), np.hypot(x, y)
 
 
@@ -845,7 +871,7 @@ def _polar_bins(
     n_phi = int(round(2.0 * math.pi / dphi))
     cont = np.ascontiguousarray
     sel = _NO_KEEP if keep is None else cont(keep, np.bool_)
-    # compiled: one pass, no temporaries (the same float64 sums in the same order as np.bincount)
+    # compiled: one pass, no temporaries (float32 sums in the points' order; np.bincount's to float32 rounding)
     return polar_bin(
         cont(phi, np.float64), cont(rng, np.float64), cont(w, np.float64), sel, float(dphi), float(dr), n_phi, int(n_r)
     )
