@@ -127,3 +127,30 @@ def test_cli_merge(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["merge", str(pa), str(pb), "--out", str(tmp_path / "d"), "--prefer", "imu"])
     _, err = capsys.readouterr()
     assert rc == 2 and "--prefer 'imu': expected STREAM=a or STREAM=b" in err
+
+
+def test_cli_merge_far_clocks_and_a_bad_offset_are_one_line_that_says_what_to_do(tmp_path, capsys) -> None:
+    """The refusal of two clocks an hour apart ends with its remedy (it was cut at 300 characters, remedy and all,
+    and carried validate's mission.toml advice); a non-number --offset is one line naming the option (it was
+    click's four-line usage block)."""
+    from auvnav.cli import main
+
+    pa = write_bundle(_a(), tmp_path / "a")
+    pb = write_bundle(_b(0.0, START_A + 3600.0), tmp_path / "b")
+    assert main(["merge", str(pa), str(pb), "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("auvnav: error: merge: stream 'imu' spans"), err
+    assert err.rstrip().endswith("pass --offset S or --estimate-offset to put b on a's clock")
+    assert "mission.toml" not in err and not (tmp_path / "c").exists()
+    assert main(["merge", str(pa), str(pb), "--out", str(tmp_path / "c"), "--offset", "abc"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("auvnav: error: Invalid value for '--offset'"), err
+    assert "(see 'auvnav merge --help')" in err
+
+
+def test_a_long_error_line_loses_its_middle_not_its_end() -> None:
+    from auvnav.cli import _one_line
+
+    text = _one_line(DataError("f.csv:3: " + "x" * 600 + " expected the header 't_s,depth_m'"))
+    assert len(text) == 400 and text.startswith("f.csv:3: xxx") and " ... " in text
+    assert text.endswith("expected the header 't_s,depth_m'")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 import typer
 
@@ -56,9 +57,23 @@ def _is_click_exception(exc: BaseException) -> bool:
     return any(c.__name__ == "ClickException" and "click" in c.__module__ for c in type(exc).__mro__)
 
 
-def _one_line(exc: BaseException) -> str:
+def _one_line(exc: BaseException, limit: int = 400) -> str:
+    """The message on one line, at most ``limit`` characters: a longer one loses its middle, not its end, where
+    messages say what was expected or what to do."""
     text = " ".join(str(exc).split())
-    return text if len(text) <= 300 else text[:297] + "..."
+    if len(text) <= limit:
+        return text
+    tail = limit // 3
+    return f"{text[: limit - tail - 5]} ... {text[-tail:]}"
+
+
+def _usage_line(exc: Any) -> str:
+    """A click usage error (bad option value, missing argument, unknown option) as one line that names the
+    command's help."""
+    text = _one_line(exc.format_message() if hasattr(exc, "format_message") else exc)
+    ctx = getattr(exc, "ctx", None)
+    path = getattr(ctx, "command_path", None) if ctx is not None else None
+    return f"{text} (see '{path} --help')" if path else text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in args or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     args = [a for a in args if a != "--debug"]
     try:
-        rc = app(args=args, standalone_mode=False)
+        rc = app(args=args, standalone_mode=False, prog_name="auvnav")
     except AuvnavError as exc:
         print(f"auvnav: error: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -82,7 +97,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except Exception as exc:  # click usage errors (typer may vendor click) carry their own message
         if _is_click_exception(exc):
-            exc.show()  # type: ignore[attr-defined]
+            if type(exc).__name__ == "NoArgsIsHelpError":  # a bare group (`auvnav import`): its help, as click does
+                exc.show()  # type: ignore[attr-defined]
+            else:
+                print(f"auvnav: error: {_usage_line(exc)}", file=sys.stderr)
             return 2
         if debug:
             raise

@@ -295,9 +295,10 @@ def merge_bundles(
     try:
         check_clocks(merged)  # what read_bundle/validate refuse: a stream that shares no time with the rest
     except DataError as exc:
-        starts = f"start_unix_s a {ma.start_unix_s}, b {mb.start_unix_s}, b moved by {dt:+.6g} s"
+        what = str(exc).split("; are they on different clocks?")[0]  # its mission.toml remedy is not merge's
+        starts = f"start_unix_s a {ma.start_unix_s}, b {mb.start_unix_s}; b moved by {dt:+.6g} s"
         raise DataError(
-            f"merge: {exc}; the merged bundle would be unreadable ({starts}; --offset S or --estimate-offset puts b "
-            "on a's clock)"
+            f"merge: {what} ({starts}): pass --offset S or --estimate-offset to put b on a's clock",
+            field=exc.field,
         ) from None
     return merged, MergeReport(off, est, sources, tuple(notes))
