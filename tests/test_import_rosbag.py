@@ -214,6 +214,33 @@ def test_ros2_mcap(tmp_path: Path) -> None:
     assert bundle.camera.t[0] == 0.03
 
 
+@pytest.mark.parametrize("to_files", [False, True])
+def test_a_compressed_image_cut_short_is_dropped_not_decoded_grey(tmp_path: Path, to_files: bool) -> None:
+    """OpenCV decodes a cut JPEG message (grey below the cut): it is dropped with its reason, in memory or on its
+    way to a bundle's image files, and the complete frames are kept."""
+    import cv2
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    M = _Msgs(Stores.ROS2_HUMBLE)
+    path = tmp_path / "r2"
+    img = np.random.default_rng(1).integers(0, 255, size=(24, 32), dtype=np.uint8)
+    jpg = cv2.imencode(".jpg", img)[1].tobytes()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        ci = w.add_connection("/cam/compressed", "sensor_msgs/msg/CompressedImage", typestore=M.ts)
+        for k, data in enumerate((jpg, jpg[: len(jpg) // 2], jpg)):
+            cm = M.CompressedImage(header=M.header(k, 0.1, "cam"), format="jpeg", data=np.frombuffer(data, np.uint8))
+            w.write(ci, T0 * 10**9 + k * 100_000_000, M.serialize(cm, "sensor_msgs/msg/CompressedImage"))
+    image_dir = tmp_path / "img" if to_files else None
+    if image_dir is not None:
+        image_dir.mkdir()
+    bundle, report = read_rosbag(path, image_dir=image_dir)
+    assert len(bundle.camera) == 2 and report.kept["camera"] == 2
+    assert report.dropped["camera"] == {"compressed image cut short (no end marker)": 1}
+    np.testing.assert_allclose(bundle.camera.t, [0.0, 0.2])  # the middle frame (0.1 s) is the cut one
+    if image_dir is not None:
+        assert sorted(p.name for p in image_dir.iterdir()) == list(bundle.camera.files)
+
+
 def test_bad_bags(tmp_path: Path) -> None:
     junk = tmp_path / "junk.bag"
     junk.write_bytes(b"#ROSBAG V2.0\n" + b"\x00garbage" * 20)

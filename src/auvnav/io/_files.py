@@ -35,6 +35,7 @@ from ..errors import DataError
 __all__ = [
     "MAX_ARRAY_BYTES",
     "MAX_FILE_BYTES",
+    "image_bytes_truncation",
     "image_truncation",
     "inside",
     "npz_headers",
@@ -302,25 +303,47 @@ def image_truncation(path: str | Path) -> str | None:
     kind = _END_MARKERS.get(path.suffix.lower())
     if kind is None:
         return None
-    name, marker, what = kind
     with path.open("rb") as fh:
         size = fh.seek(0, os.SEEK_END)
         fh.seek(max(0, size - 64))
-        tail = fh.read()
-        if tail.rstrip(b"\x00\r\n\t ").endswith(marker):
+        if _ends_with_marker(fh.read(), kind[1]):
             return None
+        data = None
         if size <= IMAGE_SCAN_BYTES:
             fh.seek(0)
-            end = (_jpeg_end if name == "JPEG" else _png_end)(fh.read())
-            if end is not None:
-                return None
+            data = fh.read()
+    return _why_cut(data, path, kind)
+
+
+def image_bytes_truncation(data: bytes, suffix: str) -> str | None:
+    """:func:`image_truncation` of an encoded image held in memory (e.g. a ROS ``CompressedImage``); ``suffix``
+    (``".jpg"``, ``".png"``) names its format."""
+    kind = _END_MARKERS.get(suffix.lower())
+    if kind is None or _ends_with_marker(data[-64:], kind[1]):
+        return None
+    return _why_cut(data if len(data) <= IMAGE_SCAN_BYTES else None, data, kind)
+
+
+def _ends_with_marker(tail: bytes, marker: bytes) -> bool:
+    return tail.rstrip(b"\x00\r\n\t ").endswith(marker)
+
+
+def _why_cut(data: bytes | None, source: Path | bytes, kind: tuple[str, bytes, str]) -> str | None:
+    """The verdict on an image whose tail lacks its end marker: the walk over ``data`` (None: too large to walk),
+    else a full Pillow decode of ``source`` (a path or the bytes)."""
+    name, _, what = kind
+    if data is not None and (_jpeg_end if name == "JPEG" else _png_end)(data) is not None:
+        return None
+    import io
+
     from PIL import Image
 
     try:
-        with Image.open(path) as im:
+        with Image.open(io.BytesIO(source) if isinstance(source, bytes) else source) as im:
             im.load()
     except (OSError, ValueError, SyntaxError) as exc:
-        why = " ".join(str(exc).replace(f" {str(path)!r}", "").split()) or type(exc).__name__  # path: said once
+        text = str(exc) if isinstance(source, bytes) else str(exc).replace(f" {str(source)!r}", "")  # path: once
+        why = " ".join(text.split()) or type(exc).__name__
         return f"truncated {name} (no {what} at the end of the file; {why})"
     return None
 

@@ -84,6 +84,7 @@ from ..types import (
     Trajectory,
 )
 from ..units import G0
+from ._files import image_bytes_truncation
 from .report import ImportReport, ReportBuilder, mission_errors
 from .rosmsgs import CHANNELS, DECODERS, ROLES, STREAM_CHANNELS, shipped_msgdefs
 
@@ -1113,6 +1114,8 @@ def _image(msg: Any, msgtype: str, root: Path | None, i: int, sec: int, nsec: in
         data = bytes(np.asarray(msg.data, dtype=np.uint8))
         fmt = str(msg.format).lower()
         ext = ".png" if "png" in fmt else ".jpg"
+        if image_bytes_truncation(data, ext) is not None:  # OpenCV would decode it grey below the cut
+            return "!compressed image cut short (no end marker)"
         if root is not None:
             f = f"{sec:010d}_{nsec:09d}{ext}"
             (root / f).write_bytes(data)
