@@ -19,6 +19,7 @@ from auvnav.export import (
     Georef,
     NorthUpGrid,
     export_run,
+    plan_export,
     read_geojson_tracks,
     read_geotiff,
     read_mcap_messages,
@@ -281,3 +282,37 @@ def test_the_bundle_the_mcap_reads_is_an_input(tmp_path, bundle_dir):
     with pytest.raises(OutputError, match="inside the input"):
         export_run(run, bundle_dir / "export", formats=("mcap",))
     assert not (bundle_dir / "export").exists()
+
+
+def test_the_mcap_reads_only_the_runs_own_bundle(tmp_path, bundle_dir):
+    """The MCAP's sonar and camera come from the run's bundle only: ``--bundle`` of another mission is refused (it
+    was embedded without a word); ``run.json``'s relative path is found beside the run folder when the export runs
+    elsewhere (it was silently left out), and when it cannot be found the plan says so."""
+    import shutil
+
+    from auvnav.cli import main
+    from auvnav.io import read_meta
+
+    mission = read_meta(bundle_dir).mission.name
+    here = tmp_path / "work"
+    here.mkdir()
+    shutil.copytree(bundle_dir, here / "b")
+    run = _run(here, None)
+    (run / "run.json").write_text(json.dumps({"bundle": "b", "mission": mission, "sensors": ["imu", "camera"]}))
+    plan = plan_export(run, "mcap")  # from the test's folder, not `here`: "b" is beside the run folder
+    assert plan.bundle == here / "b" and plan.notes == ()
+    topics = {t for t, *_ in read_mcap_messages(export_run(run, tmp_path / "o1", formats=plan)[-1])}
+    assert "/camera/image" in topics
+
+    other = tmp_path / "other"
+    shutil.copytree(bundle_dir, other)
+    toml = (other / "mission.toml").read_text()
+    (other / "mission.toml").write_text(toml.replace(f'name = "{mission}"', 'name = "another dive"', 1))
+    with pytest.raises(DataError, match=r"--bundle holds mission 'another dive', but .* is a run of"):
+        plan_export(run, "mcap", bundle=other)
+    assert main(["export", str(run), "--format", "mcap", "--bundle", str(other), "--out", str(tmp_path / "o2")]) == 2
+    assert not (tmp_path / "o2").exists()
+
+    (run / "run.json").write_text(json.dumps({"bundle": "gone", "mission": mission, "sensors": ["camera"]}))
+    plan = plan_export(run, "all")
+    assert plan.bundle is None and any(n.startswith("mcap without camera: the run's bundle 'gone'") for n in plan.notes)

@@ -29,7 +29,7 @@ def export_cmd(
     """Georeferenced tracks (GeoJSON/KML), TUM (absolute times) and KITTI files, GeoTIFF maps, a Foxglove MCAP."""
     from ..export import export_run, plan_export
 
-    plan = plan_export(run_dir, fmt)
+    plan = plan_export(run_dir, fmt, bundle=bundle)
     files = export_run(run_dir, out, formats=plan, overwrite=overwrite, bundle=bundle)
     for f in files:
         typer.echo(str(f))

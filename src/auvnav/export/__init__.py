@@ -10,7 +10,8 @@ Public API
     A run folder's ``georef.json``, ``trajectory.geojson``/``.kml``, ``tum/*.tum``, north-up ``maps/*.tif``/``.png``.
 ``geo_columns(traj, georef)``
     The ``lat_deg, lon_deg, alt_m`` columns of ``trajectory.csv``.
-``export_run(run_dir, out, *, formats="all", overwrite=False, bundle=None)``, ``plan_export(run_dir, formats)``
+``export_run(run_dir, out, *, formats="all", overwrite=False, bundle=None)``,
+``plan_export(run_dir, formats, *, bundle=None)``
     ``auvnav export``: any of ``geojson, kml, tum, kitti, geotiff, mcap`` from a finished run folder; ``all``
     (the default) every one the run can give, leaving out ``kml`` without a geodetic origin and ``geotiff``
     without a map with a note (``ExportPlan.notes``); a format named explicitly that the run cannot give is

@@ -350,15 +350,48 @@ def run_info(run_dir: str | Path) -> dict[str, Any]:
 
 
 def _bundle_path(run_dir: Path, bundle: str | Path | None) -> Path | None:
+    """The mission bundle a run was made from: ``bundle`` (checked), else the one ``run.json`` names, else the demo
+    layout's ``RUN/bundle``; None when none is found.
+
+    ``run.json`` keeps the bundle path as it was given to ``auvnav run``, relative to the folder it ran in: it is
+    looked for as is and beside the run folder. A bundle whose mission is not the run's (``run.json`` ``mission``)
+    is never taken for it: given as ``bundle``, it is refused.
+    """
+    info = run_info(run_dir)
+    mission = info.get("mission")
     if bundle is not None:
         p = Path(bundle)
         if not (p / "mission.toml").exists():
             raise DataError(f"{p}: --bundle is not a mission bundle (no mission.toml)")
+        name = _mission_of(p)
+        if isinstance(mission, str) and name != mission:
+            raise DataError(
+                f"{p}: --bundle holds mission {name!r}, but {run_dir} is a run of {mission!r} (run.json); "
+                "pass the bundle the run was made from"
+            )
         return p
-    p = run_info(run_dir).get("bundle")
-    if isinstance(p, str) and p and (Path(p) / "mission.toml").exists():
-        return Path(p)
-    return run_dir / "bundle" if (run_dir / "bundle" / "mission.toml").exists() else None  # auvnav demo's layout
+    named = info.get("bundle")
+    found = []
+    if isinstance(named, str) and named:
+        found.append(Path(named))
+        if not Path(named).is_absolute():
+            found.append(run_dir.parent / named)  # `auvnav run B --out R` in one folder, exported from another
+    found.append(run_dir / "bundle")  # auvnav demo's layout
+    for p in found:
+        if (p / "mission.toml").exists() and (not isinstance(mission, str) or _mission_of(p) == mission):
+            return p
+    return None
+
+
+def _mission_of(bundle: Path) -> str | None:
+    """The mission name in a bundle's mission.toml, or None when it cannot be read."""
+    from ..errors import AuvnavError
+    from ..io import read_meta
+
+    try:
+        return read_meta(bundle).mission.name
+    except AuvnavError:
+        return None
 
 
 def read_mcap_messages(path: str | Path) -> list[tuple[str, str, int, dict[str, Any]]]:

@@ -197,15 +197,21 @@ class ExportPlan:
     maps : tuple of Path
         The run's GeoTIFF maps (checked readable) that ``geotiff`` copies.
     notes : tuple of str
-        One line per format that ``all`` left out, and why.
+        One line per format that ``all`` left out, and why (and when ``mcap`` has to go without the sonar and
+        camera channels of a run that used them).
+    bundle : Path or None
+        The mission bundle ``mcap`` reads its sonar pings and camera images from (None: without them).
     """
 
     formats: tuple[str, ...]
     maps: tuple[Path, ...] = ()
     notes: tuple[str, ...] = ()
+    bundle: Path | None = None
 
 
-def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] = ALL) -> ExportPlan:
+def plan_export(
+    run_dir: str | Path, formats: str | tuple[str, ...] | list[str] = ALL, *, bundle: str | Path | None = None
+) -> ExportPlan:
     """Decide what an export of ``run_dir`` writes, before anything is written.
 
     Parameters
@@ -215,6 +221,9 @@ def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] 
     formats : str or sequence of str
         Some of :data:`FORMATS`, or :data:`ALL` (a string is split at commas). A format named explicitly must be
         producible; with ``all``, ``kml`` (no geodetic origin) and ``geotiff`` (no map) are left out with a note.
+    bundle : str or Path, optional
+        The run's mission bundle for ``mcap`` (default: the one ``run.json`` names, when it is found and holds the
+        run's mission; else a note says the MCAP goes without the sonar and camera channels).
 
     Returns
     -------
@@ -224,7 +233,8 @@ def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] 
     ------
     DataError
         An unknown format; no run folder; an explicitly named format the run cannot give (``kml`` without a
-        geodetic origin, ``geotiff`` without a map, each naming what is missing); an unreadable map.
+        geodetic origin, ``geotiff`` without a map, each naming what is missing); an unreadable map; a ``bundle``
+        that is not a mission bundle or holds another mission than the run's.
     """
     run_dir = Path(run_dir)
     asked = [f.strip().lower() for f in (formats.split(",") if isinstance(formats, str) else formats)]
@@ -253,7 +263,19 @@ def plan_export(run_dir: str | Path, formats: str | tuple[str, ...] | list[str] 
             notes.append(f"geotiff left out: {_NO_MAP.format(maps=MAPS_DIR)}")
         for t in maps:
             read_geotiff(t)  # a readable GeoTIFF, or a one-line error, before anything is written
-    return ExportPlan(tuple(wanted), maps, tuple(notes))
+    found = None
+    if "mcap" in wanted:
+        from .mcap import _bundle_path, run_info
+
+        found = _bundle_path(run_dir, bundle)  # a --bundle that is not the run's is refused here, before writing
+        info = run_info(run_dir)
+        used = {s for s in info.get("sensors") or () if s in ("sonar", "camera")}
+        if found is None and used:
+            notes.append(
+                f"mcap without {' and '.join(sorted(used))}: the run's bundle {info.get('bundle')!r} (run.json) is "
+                "not found from here or holds another mission; pass --bundle"
+            )
+    return ExportPlan(tuple(wanted), maps, tuple(notes), found)
 
 
 def _named_as_in_the_run(run_dir: Path, tracks: dict[str, Trajectory]) -> dict[str, Trajectory]:
@@ -291,6 +313,7 @@ def export_run(
         bundle (``bundle``, default the one named in ``run.json``).
     overwrite : bool
     bundle : str or Path, optional
+        As :func:`plan_export`'s.
 
     Returns
     -------
@@ -300,18 +323,22 @@ def export_run(
     Raises
     ------
     DataError
-        See :func:`plan_export`; a run folder without tracks; ``bundle`` not a mission bundle. Nothing is
-        written then.
+        See :func:`plan_export`; a run folder without tracks; ``bundle`` not a mission bundle or not the run's.
+        Nothing is written then.
     """
     run_dir, out = Path(run_dir), Path(out)
-    plan = formats if isinstance(formats, ExportPlan) else plan_export(run_dir, formats)
+    plan = formats if isinstance(formats, ExportPlan) else plan_export(run_dir, formats, bundle=bundle)
     if not isinstance(formats, ExportPlan):
         for note in plan.notes:
             _log.warning("%s: %s", run_dir, note)
-    if "mcap" in plan.formats:
+    if "mcap" not in plan.formats:
+        bundle = None
+    elif bundle is None or not isinstance(formats, ExportPlan):
+        bundle = plan.bundle
+    else:  # a caller's plan and its own bundle: checked as plan_export checks it, before writing
         from .mcap import _bundle_path
 
-        bundle = _bundle_path(run_dir, bundle)  # a --bundle that is not a bundle is refused here, before writing
+        bundle = _bundle_path(run_dir, bundle)
     inputs = (run_dir, bundle)  # the bundle the MCAP reads (run.json's, by default) is an input too
     check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
     georef = Georef.read(run_dir)
