@@ -405,8 +405,12 @@ def _check_crop_bin(own, other, x, y, w, c, s, tx, ty, cell, n, phi, r, fine, pr
     from auvnav.sonar._kernels import crop_bin, grid_bin, mask_lookup, polar_bin
 
     none = np.zeros(0, np.bool_)
+    # the images' scratch arrays, longer than needed and holding another pair's values: zeroed by the kernel
+    buf, buf_f = np.full(n * n + 7, 3.0, np.float32), np.full(int(fine[2] * fine[3]) + 5, -2.0, np.float32)
     for forward, nn in ((True, 0), (False, n), (False, n - 10)):  # n - 10: its own grid, not the footprint's
-        keep, img, pf, pp = crop_bin(own, other, x, y, w, c, s, tx, ty, cell, forward, nn, phi, r, fine, prof)
+        keep, img, pf, pp = crop_bin(
+            own, other, x, y, w, c, s, tx, ty, cell, forward, nn, phi, r, fine, prof, buf, buf_f
+        )
         want = mask_lookup(own, other, x, y, c, s, tx, ty, cell, forward)
         np.testing.assert_array_equal(keep, want)
         assert 0 < keep.sum() < x.size

@@ -386,9 +386,24 @@ def test_grid_bin_equals_numpy_bincount_bit_for_bit():
         np.testing.assert_allclose(got, f64, rtol=1e-6, atol=0)
         keep = rng.random(x.size) > 0.3
         np.testing.assert_array_equal(
-            grid_bin_kept(x, y, w, keep, c, s, bool(th), n, cell),
+            grid_bin_kept(x, y, w, keep, c, s, bool(th), n, cell, np.full(n * n + 3, 9.0, np.float32)),
             grid_bin(x[keep], y[keep], w[keep], c, s, bool(th), n, cell),
         )
+
+
+def test_rasterize_into_a_scratch_array_is_rasterize():
+    """The correlation's b image bins into a per-thread scratch array (scans._rasterize with a buffer holding an
+    earlier pair's values): the same image as rasterize, blurred or not, and never the scratch array itself."""
+    from auvnav.sonar.scans import _rasterize, rasterize
+
+    rng = np.random.default_rng(8)
+    x, y, w = rng.uniform(-4, 4, 2000), rng.uniform(-4, 4, 2000), rng.uniform(0, 2, 2000)
+    keep = rng.random(x.size) > 0.4
+    buf = np.full(64 * 64 + 11, 5.0, np.float32)
+    for blur, kp in ((0.0, None), (1.0, keep), (0.0, keep)):
+        got = _rasterize(x, y, w, 64, 0.1, 0.3, blur, kp, buf)
+        np.testing.assert_array_equal(got, rasterize(x, y, w, n=64, cell=0.1, rotation=0.3, blur_cells=blur, keep=kp))
+        assert not np.shares_memory(got, buf)
 
 
 def test_circle_pair_plants_its_motion():

@@ -246,17 +246,19 @@ _BLOCK = 256  # points per block of the binning kernels' vectorised index passes
 def grid_bin(xs, ys, w, c, s, rotate, n, cell):  # pragma: no cover - compiled
     """Weighted points, first rotated by ``R(c, s)`` when ``rotate``, summed on the ``(n, n)`` head-centred grid
     (cell ``rint(x / cell + (n - 1) / 2)``; points off the grid dropped; the sums in float32, in the points' order)."""
-    return grid_bin_kept(xs, ys, w, _ALL, c, s, rotate, n, cell)
+    return grid_bin_kept(xs, ys, w, _ALL, c, s, rotate, n, cell, np.empty(n * n, np.float32))
 
 
 @njit(cache=True)
-def grid_bin_kept(xs, ys, w, keep, c, s, rotate, n, cell):  # pragma: no cover - compiled
+def grid_bin_kept(xs, ys, w, keep, c, s, rotate, n, cell, buf):  # pragma: no cover - compiled
     """:func:`grid_bin` of the points ``keep`` marks (every point when it is empty): the same image as binning
-    ``xs[keep], ys[keep], w[keep]``, without forming them.
+    ``xs[keep], ys[keep], w[keep]``, without forming them. The image is ``buf[:n * n]`` (float32, zeroed here;
+    a caller's scratch array spares the fresh pages of a new one).
 
     In blocks of :data:`_BLOCK` points: their cells first, in a loop without branches (it vectorises, with the
     same bits per lane), then the sums in the points' order."""
-    acc = np.zeros(n * n, np.float32)
+    acc = buf[: n * n]
+    acc[:] = 0.0
     cc = (n - 1) / 2.0
     some = keep.size > 0
     ib = np.empty(_BLOCK, np.int64)
@@ -314,12 +316,13 @@ def mask_lookup(own, mask, x, y, c, s, tx, ty, cell, forward):  # pragma: no cov
 
 
 @njit(cache=True)
-def move_points(x, y, c, s, tx, ty):  # pragma: no cover - compiled
+def move_points(x, y, c, s, tx, ty, ox, oy):  # pragma: no cover - compiled
     """Points moved by ``(R(c, s), t)``: ``(c x - s y + tx, s x + c y + ty)``, the operations of the numpy form in its
-    order (:func:`~auvnav.sonar.correlation.polar_coords`), one pass without temporaries."""
+    order (:func:`~auvnav.sonar.correlation.polar_coords`), one pass without temporaries, into ``ox[:n], oy[:n]``
+    (the caller's arrays, at least as long as ``x``; returned as views of the first ``n``)."""
     n = x.size
-    ox = np.empty(n)
-    oy = np.empty(n)
+    ox = ox[:n]
+    oy = oy[:n]
     for p in range(n):
         ox[p] = c * x[p] - s * y[p] + tx
         oy[p] = s * x[p] + c * y[p] + ty
@@ -415,7 +418,7 @@ def _wrap_row(i, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine, prof):  # pragma: no cover
+def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine, prof, buf, buf_f):  # pragma: no cover
     """The crop to the common footprint and the binnings of one scan's returns, in one pass.
 
     ``keep`` as :func:`mask_lookup` (``own``, ``mask``, the motion ``(c, s, tx, ty)``, ``forward``); the kept points
@@ -440,8 +443,10 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
     p_dphi, p_dr, p_nphi, p_nr = prof[0], prof[1], np.int64(prof[2]), np.int64(prof[3])
     npt = x.size
     keep = np.zeros(npt, np.bool_)
-    acc = np.zeros(n * n, np.float32)
-    accf = np.zeros(f_nphi * f_nr, np.float32)
+    acc = buf[: n * n]
+    acc[:] = 0.0
+    accf = buf_f[: f_nphi * f_nr]
+    accf[:] = 0.0
     accp = np.zeros(p_nphi * p_nr, np.float32)
     half = f_nphi > 0 and p_nphi > 0 and p_dphi == 2.0 * f_dphi and p_dr == 2.0 * f_dr
     share = m == n and n > 0

@@ -847,8 +847,9 @@ def polar_coords(
     cont = np.ascontiguousarray
     if motion != (0.0, 0.0, 0.0):
         c, s = math.cos(motion[2]), math.sin(motion[2])
-        if f64:
-            x, y = move_points(cont(x), cont(y), c, s, float(motion[0]), float(motion[1]))
+        if f64:  # the moved points are temporaries: in scratch arrays (no fresh pages per call)
+            ox, oy = _WS.get("moved_x", x.shape, np.float64), _WS.get("moved_y", x.shape, np.float64)
+            x, y = move_points(cont(x), cont(y), c, s, float(motion[0]), float(motion[1]), ox, oy)
         else:
             x, y = c * x - s * y + motion[0], s * x + c * y + motion[1]
     if f64:

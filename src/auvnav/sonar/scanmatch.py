@@ -42,6 +42,7 @@ from ._kernels import any_on_grid, crop_bin
 from .config import SonarConfig
 from .correlation import (
     _BORDER,
+    _WS,
     _blur_polar,
     _erode,
     _fft_len,
@@ -56,6 +57,7 @@ from .correlation import (
 from .points import ScanPoints, scan_point_cloud
 from .scans import (
     Scan,
+    _rasterize,
     blur_grid,
     fill_footprint,
     footprint_wedges,
@@ -464,9 +466,10 @@ class _Correlator:
     def image_b(self, nn: int, cc: float, theta: float, blur: float) -> NDArray[np.float32]:
         """``b``'s kept returns rotated by ``theta`` on the ``(nn, nn)`` grid of cell ``cc``, blurred (the crop's
         returns binned where it marks them, without forming them)."""
+        buf = _WS.get("image_b", (nn * nn,))  # binned in a scratch array, then blurred into a new one
         if self.keep_b is not None and self._pts[1] is None:
-            return rasterize(*self.pair.pts_b, n=nn, cell=cc, rotation=theta, blur_cells=blur, keep=self.keep_b)
-        return rasterize(*self.pts_b, n=nn, cell=cc, rotation=theta, blur_cells=blur)
+            return _rasterize(*self.pair.pts_b, nn, cc, theta, blur, self.keep_b, buf)
+        return _rasterize(*self.pts_b, nn, cc, theta, blur, None, buf)
 
     def has_content(self) -> bool:
         """``a``'s image is not empty (when it is not formed yet: some return of nonzero intensity lands on the
@@ -543,8 +546,14 @@ class _Correlator:
         cont = np.ascontiguousarray
         ca, cb = ((cont(u, np.float64), cont(v, np.float64)) for u, v in coords)
         # a's returns moved into b's frame by the prior's inverse, b's by the prior
-        keep_a, img_a, fa, pa = crop_bin(ma, mb, xa, ya, wa, cp, sp, tx, ty, cell, False, n, *ca, fine, prof_a)
-        keep_b, _, fb, pb = crop_bin(mb, ma, xb, yb, wb, cp, sp, tx, ty, cell, True, 0, *cb, fine, prof_b)
+        # the Cartesian and polar-step images in scratch arrays (each used within this match only): no fresh
+        # pages to fault in per pair
+        n_f = int(fine[2] * fine[3])
+        buf, buf_fa, buf_fb = _WS.get("crop_img", (n * n,)), _WS.get("crop_fa", (n_f,)), _WS.get("crop_fb", (n_f,))
+        keep_a, img_a, fa, pa = crop_bin(
+            ma, mb, xa, ya, wa, cp, sp, tx, ty, cell, False, n, *ca, fine, prof_a, buf, buf_fa
+        )
+        keep_b, _, fb, pb = crop_bin(mb, ma, xb, yb, wb, cp, sp, tx, ty, cell, True, 0, *cb, fine, prof_b, buf, buf_fb)
         if profile:
             pair.polar["profile_b"] = pb
             if key not in prod_a:
@@ -555,7 +564,7 @@ class _Correlator:
         if polar:
             self.polar_images = (fa, fb)
         self._pts = [None, None]  # the kept returns, formed when first asked for (pts_a, pts_b; image_b bins b's)
-        self.img_a = blur_grid(img_a, self.blur)
+        self.img_a = blur_grid(img_a, self.blur) if self.blur > 0 else img_a.copy()  # not the scratch array
         return ""
 
 

@@ -557,6 +557,22 @@ def rasterize(
     -------
     ndarray, shape (n, n), float32
     """
+    return _rasterize(xs, ys, w, n, cell, rotation, blur_cells, keep, None)
+
+
+def _rasterize(
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    w: NDArray[np.float64],
+    n: int,
+    cell: float,
+    rotation: float,
+    blur_cells: float,
+    keep: NDArray[np.bool_] | None,
+    buf: NDArray[np.float32] | None,
+) -> NDArray[np.float32]:
+    """:func:`rasterize`, binning into ``buf`` (a flat float32 scratch array of at least ``n * n``; None: a new one)
+    before the blur; the result never is ``buf`` (the unblurred grid is copied out of it)."""
     cont = np.ascontiguousarray
     img = grid_bin_kept(
         cont(xs, np.float64),
@@ -568,7 +584,10 @@ def rasterize(
         bool(rotation),
         int(n),
         float(cell),
+        np.empty(int(n) * int(n), np.float32) if buf is None else buf,
     )  # compiled: one pass, no temporaries
+    if buf is not None and blur_cells <= 0:
+        return img.copy()
     return blur_grid(img, blur_cells)
 
 
