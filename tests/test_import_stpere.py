@@ -165,6 +165,23 @@ def test_wrong_format_and_missing(tmp_path: Path) -> None:
         read_stpere(tmp_path / "nope")
 
 
+def test_a_missing_optional_log_is_said(tmp_path: Path) -> None:
+    """Without its DGPS log a folder imports, but the report says there is no reference (it said nothing, and the
+    run then had no metrics); other optional logs absent are listed."""
+    folder = _mini(tmp_path)
+    _, report = read_stpere(folder)
+    assert not any(n.startswith("no *_DGPS.log") for n in report.notes)
+    assert f"not in {folder} (optional, not imported): *_PID.log" in report.notes
+    (folder / f"{PREFIX}_DGPS.log").unlink()
+    (folder / f"{PREFIX}_SETUP.log").unlink()
+    bundle, report = read_stpere(folder)
+    assert bundle.reference is None
+    assert (
+        f"no *_DGPS.log in {folder}: the bundle has no reference, so run and eval have nothing to score" in report.notes
+    )
+    assert f"not in {folder} (optional, not imported): *_PID.log, *_SETUP.log" in report.notes
+
+
 def test_read_log_table_empty(tmp_path: Path) -> None:
     p = tmp_path / "x_MTI.log"
     p.write_text("% only a header\r\n\r\n")

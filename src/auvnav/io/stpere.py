@@ -352,6 +352,11 @@ def read_stpere(
     files = {k: str(p) for k, p in paths.items() if p is not None}
     rb = ReportBuilder("stpere")
     dropped, notes, extras, extra_columns, kept = rb.dropped, rb.notes, rb.extras, rb.extra_columns, rb.kept
+    if paths["dgps"] is None:
+        notes.append(f"no *_DGPS.log in {folder}: the bundle has no reference, so run and eval have nothing to score")
+    absent = [f"*_{_STREAM_FILES[k]}.log" for k in ("pid", "setup", "is") if paths[k] is None]
+    if absent:
+        notes.append(f"not in {folder} (optional, not imported): {', '.join(absent)}")
 
     tables: dict[str, LogTable] = {}
     for k in ("mti", "dvl", "dgps", "pid", "is"):
