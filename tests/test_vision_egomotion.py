@@ -365,3 +365,81 @@ def test_metric_motion_roll_pitch_terms_carry_the_heights_made_with_them(tilted_
                          height1_m=tp.h1, height2_m=tp.h2, height_cov=np.zeros((2, 2)))  # fmt: skip
     assert np.abs(held.rp_jacobian - G).max() > 0.02 * np.abs(G).max()
     np.testing.assert_allclose(m.cov - m.cov_given_rp, np.radians(0.3) ** 2 * G @ G.T, rtol=1e-4, atol=1e-15)
+
+
+def _floor_z(t, h, tqs, truth, degree, draws, rng, sig=0.02):
+    """z = (fit - truth) / declared sigma of robust_floor_fit at each query time, over ``draws`` noise draws."""
+    z = np.empty((draws, len(tqs)))
+    for d in range(draws):
+        hn = h + rng.normal(scale=sig, size=h.size)
+        for k, tq in enumerate(tqs):
+            f = robust_floor_fit(t, hn, tq, window_s=5.0, sigma_m=sig, degree=degree)
+            z[d, k] = (f.height - np.interp(tq, t, truth)) / np.sqrt(f.variance)
+    return z
+
+
+def test_robust_floor_fit_planted_bending_floor_and_a_box_wider_than_half_the_window():
+    # planted truth: a floor distance that bends (the vehicle changing depth over the relief: 0.1 m of 20 s
+    # period) and a 0.4 m box under the transducer for 2.8 s (more than half of the 5 s window: the median of the
+    # old Theil-Sen start took the box's top for the floor); at every query time, over 300 noise draws, the fitted
+    # distance minus the true floor's, in units of the fit's declared sigma, is chi-square with one degree of freedom
+    from scipy.stats import chi2
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 40.0, 0.2)  # 5 Hz
+    truth = 2.0 + 0.03 * t + 0.1 * np.sin(2 * np.pi * t / 20.0)
+    h = truth.copy()
+    h[(t >= 14.2) & (t <= 17.0)] -= 0.4
+    tqs = np.array([10.0, 13.0, 14.5, 15.5, 16.5, 18.0, 25.0])
+    draws = 300
+    lo, hi = chi2.ppf([0.0005, 0.9995], draws) / draws
+    z2 = _floor_z(t, h, tqs, truth, 2, draws, rng)
+    for k, tq in enumerate(tqs):
+        assert lo < np.mean(z2[:, k] ** 2) < hi, (tq, np.mean(z2[:, k] ** 2))
+    # the line cannot follow the bend: its error exceeds its sigma where the floor distance curves most
+    z1 = _floor_z(t, h, np.array([5.0, 15.0, 25.0]), truth, 1, 100, rng)
+    assert np.mean(z1**2) > 1.5
+    # the line on a floor distance that does not bend: honest, the box rejected as well (where the floor's samples
+    # lie on both sides of the query; extrapolated from one side, 14.5 and 16.5 s, its chi-square is 1.1-1.3)
+    lin = 2.0 + 0.03 * t
+    h1 = lin.copy()
+    h1[(t >= 14.2) & (t <= 17.0)] -= 0.4
+    tq1 = np.array([10.0, 13.0, 15.5, 18.0, 25.0])
+    z1 = _floor_z(t, h1, tq1, lin, 1, draws, rng)
+    for k, tq in enumerate(tq1):
+        assert lo < np.mean(z1[:, k] ** 2) < hi, (tq, np.mean(z1[:, k] ** 2))
+
+
+def test_robust_floor_fit_ignores_sparse_long_ranges():
+    # missed echoes / multipath (ranges far too long, sparse) have no support: the floor is still the fit
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 20.0, 0.2)
+    truth = 2.0 + 0.02 * t
+    h = truth + rng.normal(scale=0.02, size=t.size)
+    h[::9] += 3.0
+    for tq in (5.0, 10.0, 15.0):
+        f = robust_floor_fit(t, h, tq, window_s=5.0, sigma_m=0.02)
+        assert abs(f.height - np.interp(tq, t, truth)) < 4 * np.sqrt(f.variance)
+        assert f.sigma_m < 0.03
+
+
+def test_sequence_gate_rejects_a_pair_locked_one_tile_off():
+    # a vehicle speeding up smoothly (0.2 -> 0.4 m/s over 60 s, turning) with 2 mm of registration noise, pairs of
+    # 0.5 s; two pairs registered one 0.25 m tile off along x (an alias on a periodic floor): exactly those go
+    from auvnav.vision.egomotion import _continuity_outliers
+
+    rng = np.random.default_rng(2)
+    t0 = np.arange(0.0, 60.0, 0.5)
+    t1 = t0 + 0.5
+    speed = 0.2 + 0.2 * t0 / 60.0
+    delta = [np.array([0.5 * v + rng.normal(0, 0.002), rng.normal(0, 0.002), 0.01]) for v in speed]
+    cov = [np.diag([0.002**2, 0.002**2, 1e-6])] * len(t0)
+    cfg = VisionConfig()
+    assert _continuity_outliers(t0, t1, delta, cov, cfg) == {}
+    for r in (40, 42):
+        delta[r] = delta[r] - np.array([0.25, 0.0, 0.0])
+    out = _continuity_outliers(t0, t1, delta, cov, cfg)
+    assert sorted(out) == [40, 42] and "periodic floor" in out[40]
+    # a jerky platform (velocity scatter 0.1 m/s between pairs): the gate scales with the scatter, nothing goes
+    jerky = [np.array([0.5 * (0.3 + rng.normal(0, 0.1)), 0.5 * rng.normal(0, 0.1), 0.0]) for _ in t0]
+    assert _continuity_outliers(t0, t1, jerky, cov, cfg) == {}

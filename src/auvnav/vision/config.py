@@ -62,6 +62,14 @@ class VisionConfig(BaseModel):
         description="altimeter samples within this window around a frame give its floor distance by a robust line "
         "fit (returns from objects above the floor rejected), s; 0: interpolate the two nearest samples",
     )
+    altitude_fit_degree: int = Field(
+        2,
+        ge=1,
+        le=2,
+        description="degree of the floor-distance fit over altitude_window_s: 2 a parabola (follows a floor distance "
+        "that bends within the window, e.g. while the vehicle changes depth; its declared error honest), 1 a line "
+        "(about 0.7x the noise, but biased where the distance bends: on the simulated pool 1.09 sigma rms)",
+    )
     attitude_sigma_deg: float = Field(
         0.2,
         ge=0.0,
@@ -140,6 +148,17 @@ class VisionConfig(BaseModel):
         gt=0.0,
         le=180.0,
         description="largest heading difference of the two views, deg (180: any heading, the overlap decides)",
+    )
+    sequence_gate: float = Field(
+        8.0,
+        ge=0.0,
+        description="a sequence pair whose velocity (its translation over its duration) differs from the median of "
+        "the pairs within sequence_gate_window_s by more than this many times their scatter (robust; at least the "
+        "pair's own one-sigma) is rejected: on a periodic floor (tiles, grids) a registration can lock one period "
+        "off, consistent in every inlier; the vehicle cannot change speed by a period per frame; 0: off",
+    )
+    sequence_gate_window_s: float = Field(
+        2.0, gt=0.0, description="half-width of the neighbourhood of sequence_gate, s (at least 4 pairs in it)"
     )
     loop_prior_gate: float = Field(
         0.5,

@@ -25,9 +25,9 @@ Each camera height is the body origin's height less the camera's lever arm turne
 (``(R_lb r_bc)_z``), so the roll/pitch Jacobian (``rp_jacobian``) is the total derivative: through the floor
 rays and through the two heights (a pitch error of 0.1 deg moves a camera 0.7 m forward of the origin by 1.2 mm).
 
-The heights are not one altimeter sample each: each is a least-squares line through the samples of a window
-(:func:`robust_floor_fit`), linear in them, so its variance is ``s^2 |w|^2`` (``s`` the sample noise, ``w`` the
-line's weights) and two frames a fraction of the window apart share most samples: their joint covariance
+The heights are not one altimeter sample each: each is a least-squares parabola through the floor's samples of
+a window (:func:`robust_floor_fit`; objects under the beam set aside), linear in them, so its variance is
+``s^2 |w|^2`` (``s`` the sample noise, ``w`` the fit's weights) and two frames a fraction of the window apart share most samples: their joint covariance
 (:func:`floor_height_cov`) has a large common part (the pair's scale) and a small difference (its zoom). Taking
 each height as an independent sample of ``altitude_sigma`` overstated the displacement's variance several-fold
 (measured on the simulated pool against the truth: docs/benchmarks.md, "Factor-graph smoother"). Without an
@@ -585,17 +585,67 @@ def floor_height_cov(a: FloorHeight, b: FloorHeight) -> F64:
     return np.array([[a.variance, c], [c, b.variance]])
 
 
-def robust_floor_fit(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigma_m: float) -> FloorHeight:
-    """Floor distance at ``tq`` from noisy samples ``h(t)`` with outliers: a robust local line, evaluated at ``tq``.
+_FLOOR_ITERATIONS = 20  # robust_floor_fit's re-centring passes converge in a few (a cap, not a tuning)
+_FLOOR_JUMP = 4.5  # a jump between consecutive samples, in sigmas of their difference (noise: 7e-6 of the steps)
+
+
+def _floor_start(tw: F64, hw: F64, sig: float) -> F64:
+    """A line ``(level at tw = 0, slope)`` through the floor's samples under objects, for :func:`robust_floor_fit`.
+
+    Objects under the altimeter only *shorten* its range (their tops are above the floor), and a vehicle passing
+    over a box may see it for more than half of a window, so the median (or any estimate of 50 % breakdown) then
+    takes the box's top for the floor, and a line through all samples tilts from the floor onto the box. The beam
+    crosses an object's edge within a sample or two, while the floor distance changes smoothly (the vehicle's
+    depth rate, the relief along track): a *jump* between consecutive samples differs from the window's typical
+    rate (the median of the consecutive slopes) times their time step by more than ``4.5 sqrt(2) sig`` (objects lower
+    than 0.13 m at 2 cm noise are left to the re-centring's 3-sigma rejection). Samples that jump from
+    both neighbours (a missed echo, a multipath return, a beam half on an edge) are set aside first; the jumps then
+    cut the rest into runs, and a run is on the floor unless it is the shallower side of a jump (a box's top is
+    shallower than what the beam saw on either side; a second tier shallower than the first). None is: the
+    deepest run. The line is the least-squares line through the floor runs.
+    """
+    V = np.column_stack([np.ones(tw.size), tw])
+    dt, dh = np.diff(tw), np.diff(hw)
+    good = dt > 0
+    rate = float(np.median(dh[good] / dt[good])) if good.any() else 0.0
+    band = _FLOOR_JUMP * math.sqrt(2.0) * sig
+    jump = np.abs(dh - rate * dt) > band
+    lone = np.r_[True, jump] & np.r_[jump, True]
+    if (~lone).sum() < 2:
+        return np.linalg.lstsq(V, hw, rcond=None)[0]
+    k = np.flatnonzero(~lone)
+    tk, hk = tw[k], hw[k]
+    d = np.diff(hk) - rate * np.diff(tk)
+    cut = np.abs(d) > band
+    run = np.r_[0, np.cumsum(cut)]  # run label of each kept sample
+    above = np.zeros(run[-1] + 1, dtype=bool)
+    for c in np.flatnonzero(cut):  # the shallower side of each jump: the smaller floor distance
+        above[run[c] if d[c] > 0 else run[c + 1]] = True
+    if above.all():
+        mean = np.array([np.mean(hk[run == r] - rate * tk[run == r]) for r in range(run[-1] + 1)])
+        above = np.arange(run[-1] + 1) != int(np.argmax(mean))
+    on = ~above[run]
+    if on.sum() < 2 or np.ptp(tk[on]) <= 0:
+        return np.array([float(np.mean(hk[on])), rate])
+    return np.linalg.lstsq(V[k[on]], hk[on], rcond=None)[0]
+
+
+def robust_floor_fit(
+    t: NDArray, h: NDArray, tq: float, *, window_s: float, sigma_m: float, degree: int = 1
+) -> FloorHeight:
+    """Floor distance at ``tq`` from noisy samples ``h(t)`` with outliers: a robust local fit, evaluated at ``tq``.
 
     An altimeter also ranges on whatever is above the floor (boxes, rocks, fish: much *shorter* ranges), while the
     camera's homography follows the dominant plane, the floor. Over the samples within ``window_s / 2`` of ``tq``
-    a Theil-Sen line (median of the pairwise slopes, Sen 1968; breakdown point 29 %; of at most 64 evenly spaced
-    samples) gives a robust start, samples more than ``3 s`` from it are rejected (``s`` = max(1.4826 MAD of the
-    residuals, ``sigma_m``)), and a least-squares line through the rest is evaluated at ``tq``; the line also
-    averages the white noise of the samples. Fewer than 3 samples in the window: linear interpolation of the
-    nearest ones. The window must be longer than twice the time the beam spends on one object (a 0.5 m box at
-    0.25 m/s: 2 s; default ``vision.altitude_window_s`` = 5 s); the line cannot follow relief that bends faster.
+    :func:`_floor_start` finds a line through the floor's samples (the deepest surface; an object may cover more
+    than half of the window), samples more than ``3 s`` from the current line are rejected and a least-squares
+    line through the rest is refitted until the kept set stops changing (``s`` = max(1.4826 MAD of the kept
+    residuals, ``sigma_m``)), and a least-squares polynomial of ``degree`` through the kept samples is evaluated at
+    ``tq``; it also averages the white noise of the samples. Degree 2 follows a floor distance that bends within the
+    window (the vehicle changing depth, relief): a line is then biased by about ``h'' window^2 / 24``, more than
+    its noise for 0.1 m of bend over 20 s. Fewer than 3 samples in the window: linear interpolation of the nearest
+    ones. The window must be longer than the time the beam spends on one object plus a few floor samples (a 0.5 m
+    box at 0.25 m/s: 2 s; default ``vision.altitude_window_s`` = 5 s).
 
     The result is linear in the samples it kept (``FloorHeight.weight``), which gives its variance and, with
     :func:`floor_height_cov`, the correlation of two heights that share samples.
@@ -610,6 +660,8 @@ def robust_floor_fit(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigm
         Full window length, s (0: plain interpolation).
     sigma_m : float
         One-sigma white noise of a sample, m (floor of the rejection scale and of the noise estimate).
+    degree : int
+        Degree of the final fit, 1 (line) or 2 (parabola; ``vision.altitude_fit_degree``).
 
     Returns
     -------
@@ -624,31 +676,36 @@ def robust_floor_fit(t: NDArray, h: NDArray, tq: float, *, window_s: float, sigm
         hi = int(np.searchsorted(t, tq + 0.5 * window_s, side="right"))
         tw, hw = t[lo:hi] - tq, h[lo:hi]
         if tw.size >= 3 and np.ptp(tw) > 0:
-            sub = slice(None, None, -(-tw.size // 64))  # at most 64 samples for the O(n^2) pairwise slopes
-            i, j = np.triu_indices(tw[sub].size, 1)
-            ts_, hs_ = tw[sub], hw[sub]
-            dt = ts_[j] - ts_[i]
-            ok = dt > 0
-            slope = float(np.median((hs_[j] - hs_[i])[ok] / dt[ok])) if ok.any() else 0.0
-            icept = float(np.median(hw - slope * tw))
-            res = hw - (icept + slope * tw)
-            scale = max(1.4826 * float(np.median(np.abs(res - np.median(res)))), sig)
-            keep = np.abs(res) <= 3.0 * scale
+            # re-centre on a line (a parabola through one side's samples could bend onto an object's top), then fit
+            # the floor's curve through the samples that line kept
+            c = _floor_start(tw, hw, sig)
+            V = tw[:, None] ** np.arange(2)
+            keep = np.ones(tw.size, dtype=bool)
+            scale = sig
+            for _ in range(_FLOOR_ITERATIONS):  # the least-squares line through the samples near the last one
+                new_keep = np.abs(hw - V @ c) <= 3.0 * scale
+                if new_keep.sum() < 2 or np.ptp(tw[new_keep]) <= 0 or np.array_equal(new_keep, keep):
+                    break
+                keep = new_keep
+                c = np.linalg.lstsq(V[keep], hw[keep], rcond=None)[0]
+                r = hw[keep] - V[keep] @ c
+                scale = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), sig)
+            keep = np.abs(hw - V @ c) <= 3.0 * scale
             idx = lo + np.flatnonzero(keep)
             nk = int(keep.sum())
-            if nk >= 2 and np.ptp(tw[keep]) > 0:
-                A = np.column_stack([np.ones(nk), tw[keep]])
-                # intercept at tq = first row of the pseudo-inverse applied to the samples
+            if nk > degree and np.unique(tw[keep]).size > degree:
+                A = tw[keep, None] ** np.arange(degree + 1)  # (nk, degree + 1): 1, t, t^2
+                # the value at tq = first row of the pseudo-inverse applied to the samples
                 w = np.linalg.pinv(A)[0]
                 hq = float(w @ hw[keep])
                 s = sig
-                if nk > 2:
+                if nk > degree + 1:
                     r = hw[keep] - A @ np.linalg.lstsq(A, hw[keep], rcond=None)[0]
-                    s = max(sig, math.sqrt(float(r @ r) / (nk - 2)))
+                    s = max(sig, math.sqrt(float(r @ r) / (nk - degree - 1)))
                 return FloorHeight(hq, idx, w, s)
             if nk:
                 return FloorHeight(float(np.mean(hw[keep])), idx, np.full(nk, 1.0 / nk), sig)
-            return FloorHeight(icept, lo + np.arange(tw.size), np.full(tw.size, 1.0 / tw.size), sig)
+            return FloorHeight(float(c[0]), lo + np.arange(tw.size), np.full(tw.size, 1.0 / tw.size), sig)
     # linear interpolation of the two nearest samples (np.interp, clamped at the ends)
     k = int(np.searchsorted(t, tq, side="right"))
     if k <= 0 or k >= t.size:
@@ -765,6 +822,45 @@ def _prior_check(delta: F64, prior: F64, height_m: float, spec: CameraSpec, cfg:
     return ""
 
 
+def _continuity_outliers(
+    t0: Sequence[float], t1: Sequence[float], delta: Sequence[F64], cov: Sequence[F64], cfg: VisionConfig
+) -> dict[int, str]:
+    """Rows of a pair sequence whose velocity breaks with their neighbours': ``{row: reason}``.
+
+    On a periodic floor (tiles with grout lines, a grid) a registration can lock one period off: every inlier
+    agrees, the fit looks as good as any, and the motion is off by a tile (in the simulated pool 0.25 m in 0.5 s).
+    The vehicle cannot change its speed by that much from one frame to the next. Each row's velocity (its
+    translation over its duration, in its first frame's axes: surge and sway, unchanged by a turn) is compared with
+    the median of the other rows within ``sequence_gate_window_s`` of its middle; a row more than ``sequence_gate``
+    times their scatter (1.4826 times the median distance from that median; at least the row's own one-sigma)
+    away is rejected. Fewer than 4 neighbours: no check.
+    """
+    n = len(t0)
+    if n < 5:
+        return {}
+    tm = 0.5 * (np.asarray(t0) + np.asarray(t1))
+    dt = np.maximum(np.asarray(t1) - np.asarray(t0), 1e-9)
+    v = np.array([d[:2] for d in delta]) / dt[:, None]
+    sv = np.sqrt(np.array([c[0, 0] + c[1, 1] for c in cov])) / dt
+    out: dict[int, str] = {}
+    w = float(cfg.sequence_gate_window_s)
+    for r in range(n):
+        nb = np.flatnonzero(np.abs(tm - tm[r]) <= w)
+        nb = nb[nb != r]
+        if nb.size < 4:
+            continue
+        med = np.median(v[nb], axis=0)
+        spread = 1.4826 * float(np.median(np.linalg.norm(v[nb] - med, axis=1)))
+        dev = float(np.linalg.norm(v[r] - med))
+        scale = max(spread, float(sv[r]))
+        if dev > cfg.sequence_gate * scale:
+            out[r] = (
+                f"velocity {dev:.3f} m/s off the median of the {nb.size} pairs within {w:g} s "
+                f"({dev / scale:.0f} x their scatter; an alias on a periodic floor?)"
+            )
+    return out
+
+
 def camera_relative_motions(
     frames: CameraFrames,
     spec: CameraSpec,
@@ -851,6 +947,7 @@ def camera_relative_motions(
 
     cfg = config or VisionConfig()
     t_start = time.perf_counter()
+    sequence = pair_frames is None  # consecutive pairs (their motions are checked against each other)
     if pair_frames is not None:
         pair_frames = np.asarray(pair_frames, dtype=np.int64).reshape(-1, 2)
         bad = np.flatnonzero(
@@ -936,7 +1033,7 @@ def camera_relative_motions(
     alt_sigma = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
 
     def height_at(tq: float, rp: tuple[float, float]) -> tuple[float, FloorHeight]:
-        fit = robust_floor_fit(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma)
+        fit = robust_floor_fit(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma, degree=cfg.altitude_fit_degree)
         if not math.isfinite(fit.height):
             return math.nan, fit
         return float(fit.height - (_R_lb_matrix(*rp) @ r_bc_v)[2]), fit
@@ -944,6 +1041,7 @@ def camera_relative_motions(
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rows_rp, rows_G, rows_cr = [], [], []  # the roll/pitch terms (RelativeMotions.rp_assumed ...)
     rows_hj, rows_ht, rows_hw = [], [], []  # the heights' terms (RelativeMotions.height_jacobian ...)
+    rows_k: list[int] = []  # the pair of each row
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
     rep_path: list[str] = []
     prev_H: NDArray | None = None
@@ -1008,6 +1106,7 @@ def camera_relative_motions(
                     good = not reason
                 if good:
                     scale = mm.scale
+                    rows_k.append(k)
                     rows_t0.append(t0)
                     rows_t1.append(t1)
                     rows_d.append(mm.delta)
@@ -1031,6 +1130,15 @@ def camera_relative_motions(
         rep_path.append(reg.path)
         if progress is not None:
             progress(k + 1, total)
+    if sequence and cfg.sequence_gate > 0:
+        for r, why in _continuity_outliers(rows_t0, rows_t1, rows_d, rows_c, cfg).items():
+            rep_ok[rows_k[r]] = False
+            rep_reason[rows_k[r]] = why
+        keep = [r for r in range(len(rows_k)) if rep_ok[rows_k[r]]]
+        rows = (rows_t0, rows_t1, rows_d, rows_c, rows_rp, rows_G, rows_cr, rows_hj, rows_ht, rows_hw)
+        rows_t0, rows_t1, rows_d, rows_c, rows_rp, rows_G, rows_cr, rows_hj, rows_ht, rows_hw = (
+            [x[r] for r in keep] for x in rows
+        )
     rel = RelativeMotions.from_rows(
         rows_t0, rows_t1, rows_d, rows_c, source, (rows_rp, rows_G, rows_cr), (rows_hj, rows_ht, rows_hw)
     )
