@@ -46,7 +46,14 @@ def _hate(traj, tr) -> float:
     return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
 
 
-def _pool(seeds: list[int], duration: float, fps: float, lean: bool = False, corr_heights: bool = False) -> None:
+def _pool(
+    seeds: list[int],
+    duration: float,
+    fps: float,
+    lean: bool = False,
+    corr_heights: bool = False,
+    indep_nees: bool = False,
+) -> None:
     from auvnav.campaign.montecarlo import perturbed_start
     from auvnav.config import AuvnavConfig
     from auvnav.eval import state_nees
@@ -93,6 +100,7 @@ def _pool(seeds: list[int], duration: float, fps: float, lean: bool = False, cor
         if not lean:
             rp = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True, initial=init)
             nees["rts"].append(state_nees(interpolate_trajectory(rp.smoothed, tq), tr))
+        if not lean or indep_nees:
             gi = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=init, graph=indep)
             nees["graph_indep"].append(state_nees(interpolate_trajectory(gi.trajectory, tq), tr))
         for key in ("rts", "graph", "graph_indep"):  # this seed alone (the 1-run bounds): a cut-short run reports
@@ -460,6 +468,10 @@ def main() -> None:
     ap.add_argument(
         "--correlate-heights", action="store_true", help="pool: the graph with GraphConfig.correlate_heights on"
     )
+    ap.add_argument(
+        "--indep-nees", action="store_true", help="pool, with --lean: also the NEES of the graph with the camera rows "
+        "independent (GraphConfig(condition_on_attitude=False))"
+    )  # fmt: skip
     ap.add_argument("--survey", action="store_true", help="survey solve time and memory on one core")
     ap.add_argument("--survey-duration", type=float, default=3600.0)
     ap.add_argument("--pin", action="store_true", help="pin each survey run to core 0 (taskset)")
@@ -478,7 +490,7 @@ def main() -> None:
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
     if a.pool:
-        _pool(_seeds(a.seeds), a.duration, a.camera_fps, a.lean, a.correlate_heights)
+        _pool(_seeds(a.seeds), a.duration, a.camera_fps, a.lean, a.correlate_heights, a.indep_nees)
     if a.survey:
         _survey(a.survey_duration, a.isam2, a.pin)
     if a.marina:
