@@ -27,9 +27,10 @@ rays and through the two heights (a pitch error of 0.1 deg moves a camera 0.7 m 
 
 The heights are not one altimeter sample each: each is a least-squares parabola through the floor's samples of
 a window (:func:`robust_floor_fit`; objects under the beam set aside), linear in them, so its variance is
-``s^2 |w|^2`` (``s`` the sample noise, ``w`` the fit's weights) and two frames a fraction of the window apart share most samples: their joint covariance
-(:func:`floor_height_cov`) has a large common part (the pair's scale) and a small difference (its zoom). Taking
-each height as an independent sample of ``altitude_sigma`` overstated the displacement's variance several-fold
+``s^2 |w|^2`` (``s`` the sample noise, ``w`` the fit's weights) and two frames a fraction of the window apart
+share most samples: their joint covariance (:func:`floor_height_cov`) has a large common part (the pair's scale)
+and a small difference (its zoom). Taking each height as an independent sample of ``altitude_sigma`` overstated
+the displacement's variance several-fold
 (measured on the simulated pool against the truth: docs/benchmarks.md, "Factor-graph smoother"). Without an
 attitude stream the vehicle is taken as level and the unmeasured tilt (``level_sigma``) enters as a roll and a pitch
 error common to both frames (the trim; the change of tilt within a pair is not modelled).
