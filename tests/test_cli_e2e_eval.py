@@ -124,7 +124,9 @@ def test_eval_of_two_tum_files_with_frame_rpe(tmp_path):
     assert r.returncode == 2 and "--ref" in r.stderr
 
 
-def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir):
+def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir, capsys):
+    from auvnav.cli import main
+
     r = auvnav("eval", str(tmp_path / "nope"))
     assert r.returncode == 2
     assert r.stderr.strip() == f"auvnav: error: {tmp_path / 'nope'}: run folder not found"
@@ -138,6 +140,15 @@ def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir)
     assert r.returncode == 2
     assert r.stderr.strip() == "auvnav: error: --align: 'foo' is not one of none, se2, posyaw, se3, sim3"
     assert not (run_dir / "metrics.json").exists() and not (run_dir / "eval").exists()
+    for args, says in (
+        (("--delta", "-3"), "--delta: expected a whole number of frames >= 1 (--delta-unit f), got -3"),
+        (("--delta", "2.5"), "--delta: expected a whole number of frames >= 1 (--delta-unit f), got 2.5"),
+        (("--delta", "0", "--delta-unit", "m"), "--delta: expected a path length > 0 m (--delta-unit m), got 0"),
+    ):  # named by the option the user typed (it was "rpe: ...", after the whole evaluation)
+        assert main(["eval", str(run_dir), *args]) == 2
+        err = capsys.readouterr().err
+        assert err.strip() == f"auvnav: error: {says}", err
+    assert not (run_dir / "eval").exists()
     (run_dir / "truth.csv").write_text("t_s,north_m,east_m,down_m\n0,0,0,0\n1,nan,0,0\n")
     r = auvnav("eval", str(run_dir))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1

@@ -89,6 +89,10 @@ def eval_cmd(
     units = {"f": "frames", "frames": "frames", "m": "m"}
     if delta_unit not in units:
         raise ConfigError(f"--delta-unit: {delta_unit!r} is not one of f, m")
+    if delta is not None and units[delta_unit] == "frames" and not (delta >= 1 and float(delta).is_integer()):
+        raise ConfigError(f"--delta: expected a whole number of frames >= 1 (--delta-unit f), got {delta:g}")
+    if delta is not None and not delta > 0:
+        raise ConfigError(f"--delta: expected a path length > 0 m (--delta-unit m), got {delta:g}")
     cfg = load_config(config)
     evaluation = eval_to_folder(
         est,
