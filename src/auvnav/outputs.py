@@ -282,10 +282,13 @@ def check_output_file(
     overwrite: bool = False,
     what: str = "file",
     suffixes: Iterable[str] = (),
+    signature: bytes | None = None,
 ) -> None:
     """Refuse a single output file that would replace an input, a folder, a special file or (without
     ``overwrite``) an existing file; with ``suffixes`` (e.g. ``(".html", ".htm")``), ``overwrite`` replaces only
-    an existing file of that kind (a ``report --out BUNDLE/imu.csv --overwrite`` is refused).
+    an existing file of that kind (a ``report --out BUNDLE/imu.csv --overwrite`` is refused), and with
+    ``signature`` only one whose first 4 kB hold it, i.e. a file auvnav wrote (a user's own ``notes.html`` is
+    refused even with ``overwrite``).
 
     Raises
     ------
@@ -310,6 +313,17 @@ def check_output_file(
                 f"{path}: already exists and is not {_a(what)} (expected a name ending {' or '.join(kinds)}); "
                 "auvnav replaces only a file of the kind it writes"
             )
+        if signature is not None:
+            try:
+                with path.open("rb") as fh:
+                    head = fh.read(4096)
+            except OSError as exc:
+                raise UnsafeOutputError(f"{path}: cannot be read to check it ({exc.strerror or exc})") from None
+            if signature not in head:
+                raise UnsafeOutputError(
+                    f"{path}: already exists and is not {_a(what)} auvnav wrote; auvnav never replaces your files "
+                    "(name another file)"
+                )
     _check_writable_parent(path, real)
 
 

@@ -23,7 +23,9 @@ def dump(
     from ..outputs import check_output_file
 
     if out is not None:
-        check_output_file(out, overwrite=overwrite, what="TOML file", suffixes=(".toml",))
+        check_output_file(
+            out, overwrite=overwrite, what="TOML file", suffixes=(".toml",), signature=b"# auvnav configuration"
+        )
 
     text = dump_defaults()
     if out is None:

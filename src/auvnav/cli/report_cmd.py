@@ -18,9 +18,12 @@ def report_cmd(
     """One HTML file with every figure embedded, the metrics of every estimator and the run's settings."""
     from ..outputs import check_output_file
     from ..report import write_report
+    from ..report.html import REPORT_SIGNATURE
 
     if out is not None:
-        check_output_file(out, overwrite=overwrite, what="HTML file", suffixes=(".html", ".htm"))
+        check_output_file(
+            out, overwrite=overwrite, what="HTML file", suffixes=(".html", ".htm"), signature=REPORT_SIGNATURE
+        )
 
     path = write_report(run_dir, path=out)
     typer.echo(str(path))

@@ -23,7 +23,7 @@ from ..io.atomic import atomic_write_text
 from ..plot.index import FigureIndex
 from .interactive import CSP, CSP_LISTENER, interactive_sections, plots_script
 
-__all__ = ["REPORT_FILE", "build_report_html", "write_report"]
+__all__ = ["REPORT_FILE", "REPORT_SIGNATURE", "build_report_html", "write_report"]
 
 REPORT_FILE = "report.html"
 
@@ -64,6 +64,11 @@ _COLUMNS = (
     ("CEP95 (m)", "cep95_m", 3),
     ("yaw RMSE (deg)", "yaw_rmse_deg", 2),
 )
+
+
+REPORT_SIGNATURE = b"<title>auvnav report"
+"""What every report holds in its first 4 kB (its title, after the CSP header): ``auvnav report --out FILE
+--overwrite`` replaces only a file that holds it."""
 
 
 def _e(x: object) -> str:
