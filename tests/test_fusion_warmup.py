@@ -72,7 +72,7 @@ def test_every_declared_signature_has_one_type_per_parameter():
     from auvnav.fusion import _kernel, warmup
     from auvnav.sensors import _so3
 
-    table = [*warmup._LOOP_PIECES, warmup._SMOOTHER, ("filter_loop", warmup._FILTER_LOOP)]
+    table = [*warmup._LOOP_PIECES, warmup._SMOOTHER, *warmup._SMOOTHER_CLONES, ("filter_loop", warmup._FILTER_LOOP)]
     assert len({name for name, _ in table}) == len(table)
     for name, spec in table:
         n_params = len(inspect.signature(getattr(_kernel, name).py_func).parameters)

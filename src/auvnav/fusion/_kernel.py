@@ -1316,3 +1316,626 @@ def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
         for i in range(n):
             for j in range(n):
                 Ps[k, i, j] = 0.5 * ((P_post[k, i, j] + CDC[i, j]) + (P_post[k, j, i] + CDC[j, i]))
+
+
+# ---------------- the clone-aware backward pass (see auvnav.fusion.smoother) ----------------
+# A clone is kept as three numbers, the errors of x, y and yaw at its epoch (``T x``: the relative-motion model
+# reads nothing else of it; z, roll and pitch of a clone are in no measurement, so leaving them out is exact). The
+# forward reconstruction holds, for the clones alive at the end of epoch k, the regression on the base state
+#     c | x_k, Z_k  ~  N(ch_k + M_k (x_k [-] x+_k), Sig_k)
+# (M_k: 3 m x n; Sig_k: 3 m x 3 m; ch_k: the filter's clone estimates, errors from the base state at creation).
+
+
+@_piece
+def _rts_gain(Pp, Phi, Pm):
+    """Base RTS gain ``C = P+ Phi^T (P-)^-1`` and the covariance of ``x_k`` given ``x_k+1``, ``P+ - C Phi P+``."""
+    PhiP = _mm(Phi, Pp)
+    C = _solve_t(Pm, PhiP)
+    CP = _mm(C, PhiP)
+    n = Pp.shape[0]
+    Lb = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            Lb[i, j] = 0.5 * ((Pp[i, j] - CP[i, j]) + (Pp[j, i] - CP[j, i]))
+    return C, Lb
+
+
+@_piece
+def _prior_diff(xs, Rs, es, extra, x_prior, R_prior, k1, n):
+    """``x_k1 [-] x-_k1``: the state of epoch ``k1`` (``xs``, ``Rs``, ``es``) less its prediction (left error)."""
+    diff = np.zeros(n)
+    for i in range(6):
+        diff[i] = xs[k1, i] - x_prior[k1, i]
+    lg = _log(_mmt(Rs[k1], R_prior[k1]))
+    for i in range(3):
+        diff[6 + i] = lg[i]
+    for i in range(6):
+        diff[9 + i] = xs[k1, 6 + i] - x_prior[k1, 6 + i]
+    for i in range(n - 15):
+        diff[15 + i] = es[k1, i] - extra[k1 - 1, i]
+    return diff
+
+
+@_piece
+def _apply_dx(xs, Rs, es, k, dx):
+    """Add the error ``dx`` to the state of epoch ``k`` (attitude on the left)."""
+    n = dx.shape[0]
+    phi = np.empty(3)
+    for i in range(6):
+        xs[k, i] += dx[i]
+    for i in range(3):
+        phi[i] = dx[6 + i]
+    _copy_mat(Rs, k, _mm(_exp(phi), Rs[k]), np.int64(3), np.int64(3))
+    for i in range(6):
+        xs[k, 6 + i] += dx[9 + i]
+    for i in range(n - 15):
+        es[k, i] += dx[15 + i]
+
+
+@_piece
+def _chol_psd(S):
+    """Cholesky factor of a positive semi-definite ``S``; a pivot under 1e-12 of its diagonal entry (a direction that
+    earlier ones determine exactly, e.g. a clone just taken) gets a zero column. Returns ``(L, rank-ok flags)``."""
+    m = S.shape[0]
+    L = np.zeros((m, m))
+    ok = np.zeros(m, np.bool_)
+    for i in range(m):
+        for j in range(i + 1):
+            if j < i and not ok[j]:
+                continue
+            s = S[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s > 1e-12 * S[i, i] and s > 0.0:
+                    L[i, i] = math.sqrt(s)
+                    ok[i] = True
+            else:
+                L[i, j] = s / L[j, j]
+    return L, ok
+
+
+@_piece
+def _chol_solve(L, ok, B):
+    """``X`` with ``L L^T X = B`` (``B`` m x q); the components of zero pivots are 0 (see :func:`_chol_psd`)."""
+    m = L.shape[0]
+    q = B.shape[1]
+    X = np.zeros((m, q))
+    for c in range(q):
+        for i in range(m):
+            if ok[i]:
+                s = B[i, c]
+                for k in range(i):
+                    s -= L[i, k] * X[k, c]
+                X[i, c] = s / L[i, i]
+        for i in range(m - 1, -1, -1):
+            if ok[i]:
+                s = X[i, c]
+                for k in range(i + 1, m):
+                    s -= L[k, i] * X[k, c]
+                X[i, c] = s / L[i, i]
+    return X
+
+
+@_piece
+def _sym_add_abt(Sig, A, B, sign):
+    """``Sig + sign A B^T``, symmetrised (``A``, ``B`` m x n)."""
+    m = Sig.shape[0]
+    ABt = _mmt(A, B)
+    out = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            out[i, j] = Sig[i, j] + sign * 0.5 * (ABt[i, j] + ABt[j, i])
+    return out
+
+
+@_piece
+def _rel_update(M, Sig, g, i0, Hx, Hc, rr, Rm):
+    """Condition the clones on one relative motion given the base state, in place (``M``, ``Sig``, ``g``).
+
+    ``Hx`` (3, NB) and ``Hc`` (3, 3) are its Jacobians on the base state and on the clone's x, y and yaw at rows
+    ``i0``, ``rr`` its residual at the linearisation point (``auvnav.fusion.smoother.relative_blocks``). Given
+    ``x``, ``z - Hx x = Hc c + v``: a 3-row Kalman update of the clones' conditional (``Sig``) and of its dependence
+    on ``x`` (``M -= K (Hx + Hc M_i)``); ``g`` is the clones' conditional mean at the prediction.
+    """
+    n3 = M.shape[0]
+    NB = M.shape[1]
+    U = np.zeros((n3, 3))
+    for r in range(n3):
+        for a in range(3):
+            s = 0.0
+            for b in range(3):
+                s += Sig[r, i0 + b] * Hc[a, b]
+            U[r, a] = s
+    Sm = np.empty((3, 3))
+    for a in range(3):
+        for c in range(3):
+            s = Rm[a, c]
+            for b in range(3):
+                s += Hc[a, b] * U[i0 + b, c]
+            Sm[a, c] = s
+    for a in range(3):
+        for c in range(a + 1, 3):
+            h = 0.5 * (Sm[a, c] + Sm[c, a])
+            Sm[a, c] = h
+            Sm[c, a] = h
+    L, ok = _chol_small(Sm)
+    if not ok:
+        return False
+    # K = U Sm^-1, row by row from the Cholesky factor
+    K = np.empty((n3, 3))
+    for r in range(n3):
+        for i in range(3):
+            s = U[r, i]
+            for k in range(i):
+                s -= L[i, k] * K[r, k]
+            K[r, i] = s / L[i, i]
+        for i in range(2, -1, -1):
+            s = K[r, i]
+            for k in range(i + 1, 3):
+                s -= L[k, i] * K[r, k]
+            K[r, i] = s / L[i, i]
+    r0 = np.empty(3)
+    for a in range(3):
+        s = rr[a]
+        for b in range(3):
+            s -= Hc[a, b] * g[i0 + b]
+        r0[a] = s
+    HM = np.empty((3, NB))
+    for a in range(3):
+        for col in range(NB):
+            s = Hx[a, col]
+            for b in range(3):
+                s += Hc[a, b] * M[i0 + b, col]
+            HM[a, col] = s
+    for r in range(n3):
+        for a in range(3):
+            g[r] += K[r, a] * r0[a]
+        for col in range(NB):
+            s = 0.0
+            for a in range(3):
+                s += K[r, a] * HM[a, col]
+            M[r, col] -= s
+    for r in range(n3):
+        for c in range(r, n3):
+            s = 0.0
+            for a in range(3):
+                s += K[r, a] * U[c, a]
+            s2 = 0.0
+            for a in range(3):
+                s2 += K[c, a] * U[r, a]
+            v = 0.5 * ((Sig[r, c] - s) + (Sig[c, r] - s2))
+            Sig[r, c] = v
+            Sig[c, r] = v
+    return True
+
+
+@njit(cache=True, no_cfunc_wrapper=True)
+def clones_forward(
+    xs,
+    Rs,
+    extra,
+    P_post,
+    P_prior,
+    Phi,
+    x_prior,
+    R_prior,
+    cl_drop,
+    j0,
+    rel_ep,
+    rel_cl,
+    rel_r,
+    rel_Hx,
+    rel_Hc,
+    rel_R,
+    ep_new,
+    nd,
+    snap,
+    off,
+    bufM,
+    bufc,
+    bufS,
+    bufF,
+    bufJ,
+    bufD,
+    bufcD,
+):
+    """Reconstruct the clones' regression on the base state from the filter's stored base history (forward).
+
+    Between relative motions only the base state is measured, which leaves ``c | x`` as it is; propagation turns it
+    onto the next epoch through the base state's backward conditional (``x_k = C (x_k+1 - x-_k+1) + w``,
+    ``cov w = Lb``): ``M <- M C``, ``Sig <- Sig + M Lb M^T``; a relative motion conditions it (``_rel_update``);
+    a clone taken at epoch j enters as ``M = T`` (its rows of x, y and yaw), ``Sig = 0``: the augmentation
+    ``[x; T x]`` is exact, no covariance is inverted. Writes each epoch's ``M``, ``ch`` (and the snapshots of
+    ``Sig`` before the events of an epoch with relative motions or drops, and at each drop the regression of the
+    dropped clones on the base state and the others); returns the last epoch's ``(Sig, alive clones, their number)``.
+    """
+    S = Phi.shape[0]
+    NB = P_post.shape[1]
+    ncl = cl_drop.shape[0]
+    nrel = rel_ep.shape[0]
+    act = np.empty(ncl, np.int64)
+    na = np.int64(0)
+    M = np.zeros((0, NB))
+    Sig = np.zeros((0, 0))
+    ch = np.zeros(0)
+    ir = 0
+    for k1 in range(S + 1):
+        n3 = 3 * na
+        if k1 > 0 and na > 0:
+            C, Lb = _rts_gain(P_post[k1 - 1], Phi[k1 - 1], P_prior[k1])
+            Sig = _sym_add_abt(Sig, _mm(M, Lb), M, 1.0)
+            M = _mm(M, C)
+        if snap[k1]:
+            o = off[k1, 2]
+            for i in range(n3):
+                for j in range(n3):
+                    bufS[o + i * n3 + j] = Sig[i, j]
+        # ---- the relative motions of epoch k1 ----
+        while ir < nrel and rel_ep[ir] == k1:
+            c = rel_cl[ir]
+            slot = -1
+            for i in range(na):
+                if act[i] == c:
+                    slot = i
+            if slot >= 0:
+                _rel_update(M, Sig, ch, 3 * slot, rel_Hx[ir], rel_Hc[ir], rel_r[ir], rel_R[ir])
+            ir += 1
+        # ---- the clones' estimates after the epoch's base-state corrections ----
+        if k1 > 0 and na > 0:
+            d = _prior_diff(xs, Rs, extra, extra, x_prior, R_prior, k1, NB)
+            Md = _mv(M, d)
+            for i in range(n3):
+                ch[i] += Md[i]
+        # ---- drops: the regression of the dropped clones on the base state and the others ----
+        if nd[k1] > 0:
+            dpos = np.empty(nd[k1], np.int64)
+            rpos = np.empty(na - nd[k1], np.int64)
+            a1 = 0
+            a2 = 0
+            for i in range(na):
+                if cl_drop[act[i]] == k1:
+                    dpos[a1] = i
+                    a1 += 1
+                else:
+                    rpos[a2] = i
+                    a2 += 1
+            d3 = 3 * a1
+            r3 = 3 * a2
+            ix_d = np.empty(d3, np.int64)
+            ix_r = np.empty(r3, np.int64)
+            for i in range(a1):
+                for b in range(3):
+                    ix_d[3 * i + b] = 3 * dpos[i] + b
+            for i in range(a2):
+                for b in range(3):
+                    ix_r[3 * i + b] = 3 * rpos[i] + b
+            SRD = np.empty((r3, d3))
+            SRR = np.empty((r3, r3))
+            for i in range(r3):
+                for j in range(d3):
+                    SRD[i, j] = Sig[ix_r[i], ix_d[j]]
+                for j in range(r3):
+                    SRR[i, j] = Sig[ix_r[i], ix_r[j]]
+            L, okv = _chol_psd(SRR)
+            Ft = _chol_solve(L, okv, SRD)  # (r3, d3): F^T = SRR^-1 SRD
+            oF = off[k1, 3]
+            oJ = off[k1, 4]
+            oD = off[k1, 5]
+            oc = off[k1, 6]
+            for i in range(d3):
+                for j in range(r3):
+                    bufF[oF + i * r3 + j] = Ft[j, i]
+                for col in range(NB):
+                    s = M[ix_d[i], col]
+                    for j in range(r3):
+                        s -= Ft[j, i] * M[ix_r[j], col]
+                    bufJ[oJ + i * NB + col] = s
+                for j in range(d3):
+                    s = Sig[ix_d[i], ix_d[j]]
+                    for q2 in range(r3):
+                        s -= Ft[q2, i] * SRD[q2, j]
+                    s2 = Sig[ix_d[j], ix_d[i]]
+                    for q2 in range(r3):
+                        s2 -= Ft[q2, j] * SRD[q2, i]
+                    bufD[oD + i * d3 + j] = 0.5 * (s + s2)
+                bufcD[oc + i] = ch[ix_d[i]]
+            M2 = np.empty((r3, NB))
+            Sig2 = np.empty((r3, r3))
+            ch2 = np.empty(r3)
+            for i in range(r3):
+                ch2[i] = ch[ix_r[i]]
+                for col in range(NB):
+                    M2[i, col] = M[ix_r[i], col]
+                for j in range(r3):
+                    Sig2[i, j] = SRR[i, j]
+            for i in range(a2):
+                act[i] = act[rpos[i]]
+            na = a2
+            n3 = r3
+            M = M2
+            Sig = Sig2
+            ch = ch2
+        # ---- a clone taken at epoch k1: its rows of x, y and yaw of the base state, known exactly ----
+        c = ep_new[k1]
+        if c >= 0:
+            M2 = np.zeros((n3 + 3, NB))
+            Sig2 = np.zeros((n3 + 3, n3 + 3))
+            ch2 = np.zeros(n3 + 3)
+            for i in range(n3):
+                ch2[i] = ch[i]
+                for col in range(NB):
+                    M2[i, col] = M[i, col]
+                for j in range(n3):
+                    Sig2[i, j] = Sig[i, j]
+            M2[n3, 0] = 1.0
+            M2[n3 + 1, 1] = 1.0
+            for a in range(3):
+                M2[n3 + 2, 6 + a] = j0[c, a]
+            act[na] = c
+            na += 1
+            n3 += 3
+            M = M2
+            Sig = Sig2
+            ch = ch2
+        oM = off[k1, 0]
+        oc = off[k1, 1]
+        for i in range(n3):
+            bufc[oc + i] = ch[i]
+            for col in range(NB):
+                bufM[oM + i * NB + col] = M[i, col]
+    return Sig, act, na
+
+
+@njit(cache=True, no_cfunc_wrapper=True)
+def clones_backward(
+    xs,
+    Rs,
+    es,
+    extra,
+    P_post,
+    P_prior,
+    Phi,
+    x_prior,
+    R_prior,
+    Ps,
+    cl_drop,
+    ep_new,
+    cnt,
+    nd,
+    snap,
+    off,
+    bufM,
+    bufc,
+    bufS,
+    bufF,
+    bufJ,
+    bufD,
+    bufcD,
+    Sig,
+    act,
+    na,
+):
+    """The backward pass over the base state and the clones alive at each epoch (see auvnav.fusion.smoother)."""
+    S = Phi.shape[0]
+    NB = P_post.shape[1]
+    n3 = 3 * na
+    M = np.empty((n3, NB))
+    cs = np.empty(n3)
+    for i in range(n3):
+        cs[i] = bufc[off[S, 1] + i]
+        for col in range(NB):
+            M[i, col] = bufM[off[S, 0] + i * NB + col]
+    A = P_post[S].copy()
+    Pxc = _mmt(A, M)  # cov(x_S, c) = P+ M^T
+    Pcc = _sym_add_abt(Sig, M, _mmt(M, A), 1.0)  # M P+ M^T + Sig
+    xi = np.zeros(NB)
+    for k in range(S - 1, -1, -1):
+        k1 = k + 1
+        # ---- the clone taken at k1 is the base state's x, y, yaw there: leave it out (it is the last one) ----
+        if ep_new[k1] >= 0:
+            n3 -= 3
+            na -= 1
+            Pxc2 = np.empty((NB, n3))
+            for i in range(NB):
+                for j in range(n3):
+                    Pxc2[i, j] = Pxc[i, j]
+            Pcc2 = np.empty((n3, n3))
+            Sig2 = np.empty((n3, n3))
+            for i in range(n3):
+                for j in range(n3):
+                    Pcc2[i, j] = Pcc[i, j]
+                    Sig2[i, j] = Sig[i, j]
+            Pxc = Pxc2
+            Pcc = Pcc2
+            Sig = Sig2
+            cs = cs[:n3].copy()
+        # ---- the clones dropped at k1 come back by their regression on the base state and the others ----
+        if nd[k1] > 0:
+            d3 = 3 * nd[k1]
+            r3 = n3
+            oF = off[k1, 3]
+            oJ = off[k1, 4]
+            oD = off[k1, 5]
+            oc = off[k1, 6]
+            och = off[k1, 1]
+            # the others' estimates at k1 (the first r3 of the epoch's record: a clone taken there is the last)
+            cD = np.empty(d3)
+            for i in range(d3):
+                s = bufcD[oc + i]
+                for col in range(NB):
+                    s += bufJ[oJ + i * NB + col] * xi[col]
+                for j in range(r3):
+                    s += bufF[oF + i * r3 + j] * (cs[j] - bufc[och + j])
+                cD[i] = s
+            # Z = [J F]: cov(D, x) = J Ps + F Pxc^T, cov(D, R) = J Pxc + F Pcc, var D = Z P Z^T + Sig_D|R
+            J = np.empty((d3, NB))
+            F = np.empty((d3, r3))
+            for i in range(d3):
+                for col in range(NB):
+                    J[i, col] = bufJ[oJ + i * NB + col]
+                for j in range(r3):
+                    F[i, j] = bufF[oF + i * r3 + j]
+            PsT = Ps[k1].copy()
+            PDx = _mm(J, PsT)
+            PDR = _mm(J, Pxc)
+            if r3 > 0:
+                FPt = _mmt(F, Pxc)  # F Pxc^T (d3, NB)
+                FPcc = _mm(F, Pcc)
+                for i in range(d3):
+                    for col in range(NB):
+                        PDx[i, col] += FPt[i, col]
+                    for j in range(r3):
+                        PDR[i, j] += FPcc[i, j]
+            PDD = np.empty((d3, d3))
+            JPt = _mmt(PDx, J)
+            FPt2 = _mmt(PDR, F) if r3 > 0 else np.zeros((d3, d3))
+            for i in range(d3):
+                for j in range(d3):
+                    PDD[i, j] = bufD[oD + i * d3 + j]
+            for i in range(d3):
+                for j in range(d3):
+                    PDD[i, j] += 0.5 * ((JPt[i, j] + FPt2[i, j]) + (JPt[j, i] + FPt2[j, i]))
+            # the clones alive before k1's events, in their order: the others and the dropped ones merged
+            na2 = na + nd[k1]
+            n32 = 3 * na2
+            src = np.empty(n32, np.int64)  # index into [others; dropped]
+            ir2 = 0
+            id2 = 0
+            q = 0
+            for c in range(cl_drop.shape[0]):
+                if ir2 < na and act[ir2] == c:
+                    for b in range(3):
+                        src[3 * q + b] = 3 * ir2 + b
+                    q += 1
+                    ir2 += 1
+                elif cl_drop[c] == k1:
+                    for b in range(3):
+                        src[3 * q + b] = r3 + 3 * id2 + b
+                    id2 += 1
+                    q += 1
+            # act: rebuild in order
+            act2 = np.empty(act.shape[0], np.int64)
+            ir2 = 0
+            q = 0
+            for c in range(cl_drop.shape[0]):
+                if ir2 < na and act[ir2] == c:
+                    act2[q] = c
+                    q += 1
+                    ir2 += 1
+                elif cl_drop[c] == k1:
+                    act2[q] = c
+                    q += 1
+            ecs = np.empty(n32)
+            ePxc = np.empty((NB, n32))
+            ePcc = np.empty((n32, n32))
+            for i in range(r3):
+                ecs[i] = cs[i]
+                for col in range(NB):
+                    ePxc[col, i] = Pxc[col, i]
+                for j in range(r3):
+                    ePcc[i, j] = Pcc[i, j]
+            for i in range(d3):
+                ecs[r3 + i] = cD[i]
+                for col in range(NB):
+                    ePxc[col, r3 + i] = PDx[i, col]
+                for j in range(r3):
+                    ePcc[r3 + i, j] = PDR[i, j]
+                    ePcc[j, r3 + i] = PDR[i, j]
+                for j in range(d3):
+                    ePcc[r3 + i, r3 + j] = PDD[i, j]
+            cs = np.empty(n32)
+            Pxc = np.empty((NB, n32))
+            Pcc = np.empty((n32, n32))
+            for i in range(n32):
+                cs[i] = ecs[src[i]]
+                for col in range(NB):
+                    Pxc[col, i] = ePxc[col, src[i]]
+                for j in range(n32):
+                    Pcc[i, j] = ePcc[src[i], src[j]]
+            act = act2
+            na = na2
+            n3 = n32
+        # ---- Sig before k1's events: its snapshot where they changed it, else Sig_k1 as it is ----
+        if snap[k1]:
+            o = off[k1, 2]
+            Sig = np.empty((n3, n3))
+            for i in range(n3):
+                for j in range(n3):
+                    Sig[i, j] = bufS[o + i * n3 + j]
+        # ---- the RTS step over (x_k, c) ----
+        d = _prior_diff(xs, Rs, es, extra, x_prior, R_prior, k1, NB)
+        C, Lb = _rts_gain(P_post[k], Phi[k], P_prior[k1])
+        Psk = np.empty((NB, NB))
+        if na == 0:
+            dx = _mv(C, d)
+            CPC = _mmt(_mm(C, Ps[k1]), C)
+            for i in range(NB):
+                for j in range(NB):
+                    Psk[i, j] = 0.5 * ((Lb[i, j] + CPC[i, j]) + (Lb[j, i] + CPC[j, i]))
+        else:
+            M = np.empty((n3, NB))
+            ch = np.empty(n3)
+            for i in range(n3):
+                ch[i] = bufc[off[k, 1] + i]
+                for col in range(NB):
+                    M[i, col] = bufM[off[k, 0] + i * NB + col]
+            # x_k given x_k+1 and the clones: the clones (c - ch_k = M xi_k + e, cov e = Sig_k) condition the
+            # base state's backward conditional (mean C d, cov Lb); cov(c | x_k+1) = Sig_k + M Lb M^T = Sig here
+            MLb = _mm(M, Lb)
+            L, okv = _chol_psd(Sig)
+            Kt = _chol_solve(L, okv, MLb)  # Kc^T (n3, NB)
+            MG = _mm(M, C)
+            MGd = _mv(MG, d)
+            v = np.empty(n3)
+            for i in range(n3):
+                v[i] = cs[i] - ch[i] - MGd[i]
+            dx = _mv(C, d)
+            for a in range(NB):
+                s = 0.0
+                for i in range(n3):
+                    s += Kt[i, a] * v[i]
+                dx[a] += s
+            # x_k = Gxx d + Kc (c - ch) + w: Gxx = C - Kc M C, cov w = Lb - Kc M Lb
+            Gxx = C.copy()
+            Lp = Lb.copy()
+            for a in range(NB):
+                for b in range(NB):
+                    s = 0.0
+                    s2 = 0.0
+                    for i in range(n3):
+                        s += Kt[i, a] * MG[i, b]
+                        s2 += Kt[i, a] * MLb[i, b]
+                    Gxx[a, b] -= s
+                    Lp[a, b] -= s2
+            Kc = np.empty((NB, n3))
+            for a in range(NB):
+                for i in range(n3):
+                    Kc[a, i] = Kt[i, a]
+            W = _mm(Gxx, Pxc)  # Gxx cov(x_k+1, c)
+            Y = _mm(Kc, Pcc)
+            for a in range(NB):
+                for i in range(n3):
+                    W[a, i] += Y[a, i]
+            # W is now cov(x_k, c); var x_k = Gxx Ps Gxx^T + cov(x_k, c) Kc^T + Kc (Gxx cov(x_k+1, c))^T + cov w
+            GPG = _mmt(_mm(Gxx, Ps[k1]), Gxx)
+            XK = _mm(W, Kt)
+            KY = _mmt(Kc, Y)  # Kc Pcc Kc^T
+            for a in range(NB):
+                for b in range(NB):
+                    # Kc (Gxx Pxc)^T = Kc (W - Y)^T = (XK)^T - Kc Y^T
+                    t = GPG[a, b] + XK[a, b] + (XK[b, a] - KY[a, b]) + Lp[a, b]
+                    Psk[a, b] = t
+            for a in range(NB):
+                for b in range(a + 1, NB):
+                    h = 0.5 * (Psk[a, b] + Psk[b, a])
+                    Psk[a, b] = h
+                    Psk[b, a] = h
+            Pxc = W
+            if k >= 1 and not snap[k]:
+                Sig = _sym_add_abt(Sig, MLb, M, -1.0)
+        _apply_dx(xs, Rs, es, k, dx)
+        for i in range(NB):
+            for j in range(NB):
+                Ps[k, i, j] = Psk[i, j]
+        xi = dx

@@ -901,8 +901,11 @@ def run_filter(
     )
     smoothed = None
     if hist is not None:
-        from .smoother import rts_smooth
+        from .smoother import clone_history, rts_smooth
 
+        clones = clone_history(
+            ev_epoch, ev_type, ev_idx, ev_status, rel_clone, clone_uses, rel_delta, rel_cov, rel_sidx, S + 1
+        )
         smoothed = rts_smooth(
             T,
             out_p,
@@ -916,6 +919,7 @@ def run_filter(
             hist["Phi"],
             hist["xm"],
             hist["Rm"],
+            clones=clones,
             name=name + "_smoothed",
         )
     sc = meta.heading.offset_sigma_deg * DEG if meta.heading is not None else 0.0

@@ -126,6 +126,11 @@ _HELPERS = (
 )
 # the smoother's loop, which the first worker needs last (after the epoch loop has run)
 _SMOOTHER = ("rts_loop", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3")
+# the smoother's clone-aware passes (runs with relative motions: auvnav.fusion.smoother._smooth_clones)
+_SMOOTHER_CLONES = (
+    ("clones_forward", "f2 f3 f2 f3 f3 f3 f2 f3 i1 f2 i1 i1 f2 f3 f3 f3 i1 i1 b1 i2 f1 f1 f1 f1 f1 f1 f1"),
+    ("clones_backward", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3 i1 i1 i1 i1 b1 i2 f1 f1 f1 f1 f1 f1 f1 f2 i1 i8"),
+)
 
 
 def _signature(spec: str) -> tuple[Any, ...]:
@@ -137,6 +142,7 @@ def _signature(spec: str) -> tuple[Any, ...]:
         "f2": nt.Array(nt.float64, 2, "C"),
         "f3": nt.Array(nt.float64, 3, "C"),
         "i1": nt.Array(nt.int64, 1, "C"),
+        "i2": nt.Array(nt.int64, 2, "C"),
         "b1": nt.Array(nt.bool_, 1, "C"),
         "b2": nt.Array(nt.bool_, 2, "C"),
         "i8": nt.int64,
@@ -146,13 +152,14 @@ def _signature(spec: str) -> tuple[Any, ...]:
     return tuple(codes[c] for c in spec.split())
 
 
-def warm_fusion_parts() -> float:
+def warm_fusion_parts(clones: bool = True) -> float:
     """Compile (and cache on disk) the epoch loop's pieces and the smoother's loop with the filter's signatures.
 
     Each is compiled by numba's public ``Dispatcher.compile`` with the argument types the filter passes (the one
     signature it uses: see ``auvnav.fusion.filter._fixed``): the rotation helpers most pieces call, then the loop's
-    pieces from the last one the loop reaches to the first (see ``_LOOP_PIECES``), then the smoother's loop.
-    Returns the seconds it took.
+    pieces from the last one the loop reaches to the first (see ``_LOOP_PIECES``), then the smoother's loop, then
+    (``clones``: for a bundle with relative motions) the smoother's clone-aware passes (``_SMOOTHER_CLONES``, about
+    9 s of CPU; a run without relative motions never calls them). Returns the seconds it took.
     """
     from ..sensors import _so3
     from . import _kernel
@@ -160,6 +167,6 @@ def warm_fusion_parts() -> float:
     t0 = time.perf_counter()
     for name, spec in _HELPERS:
         getattr(_so3, name).compile(_signature(spec))
-    for name, spec in (*_LOOP_PIECES, _SMOOTHER):
+    for name, spec in (*_LOOP_PIECES, _SMOOTHER, *(_SMOOTHER_CLONES if clones else ())):
         getattr(_kernel, name).compile(_signature(spec))
     return time.perf_counter() - t0

@@ -232,7 +232,8 @@ def start_kernel_warmup(
             # them over to the first: see auvnav.fusion.warmup; a Dask cluster's workers may not share a disk);
             # the camera's warm-up follows them there
             if pool.kind == "local" and pool.workers > 1:
-                pool.submit(warm_fusion_parts)
+                # (the smoother's clone-aware passes only for a bundle with relative motions to smooth)
+                pool.submit(warm_fusion_parts, camera or sonar)
             fut = pool.submit(warm_fusion_kernels, cfg.fusion)
             if progress is not None:
                 progress(COMPILE_STAGE, 0.0)
