@@ -350,6 +350,64 @@ def test_compiled_convex_fill_is_opencvs_bit_for_bit():
             np.testing.assert_array_equal(fill_footprint(xs, ys, n=n, cell=cell, rotation=rot), want)
 
 
+def test_convex_fill_without_outline_is_the_polygons_interior():
+    """fill_convex_polys(outline=False), the crop's footprint since the ninth session: within OpenCV's fill (which
+    adds the outline), every cell whose centre lies more than one cell inside the polygon set and none more than one
+    cell outside it (600 random convex polygons, clipped ones among them); the 200-wedge full circle, 400-wedge
+    circle and 76-wedge sector footprints have no hole more than two cells inside their annulus or sector."""
+    from auvnav.sonar._kernels import fill_convex_polys
+    from auvnav.sonar.scans import fill_footprint
+
+    rng = np.random.default_rng(29)
+    tested = 0
+    for _ in range(600):
+        n = int(rng.integers(6, 48))
+        k = int(rng.integers(3, 7))
+        centre = rng.uniform(-4, n + 4, 2)
+        radius = rng.uniform(1.0, 0.8 * n)
+        ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, k))
+        poly = np.stack([centre[0] + radius * np.cos(ang), centre[1] + radius * np.sin(ang)], axis=-1)
+        pts = np.round(poly * 16)[None].astype(np.int32)
+        got = fill_convex_polys(pts[..., 0].astype(np.int64), pts[..., 1].astype(np.int64), n, 4, False)
+        assert not (got.astype(bool) & ~_cv2_fill_union(pts, n).astype(bool)).any()
+        v = pts[0] / 16.0  # (column, row) vertices
+        rows, cols = np.mgrid[0:n, 0:n]
+        # signed distance of each cell centre to each side's line, positive inside; only polygons that stay
+        # strictly convex after the vertices' rounding (OpenCV's fill, outline or not, assumes it)
+        e = np.roll(v, -1, axis=0) - v
+        turn = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+        if np.hypot(*e.T).min() < 0.5 or not (np.all(turn > 0) or np.all(turn < 0)):
+            continue
+        orient = np.sign(turn[0])
+        dist = np.min(
+            [orient * (e[i, 0] * (rows - v[i, 1]) - e[i, 1] * (cols - v[i, 0])) / np.hypot(*e[i]) for i in range(k)],
+            axis=0,
+        )
+        assert got.astype(bool)[dist > 1.0].all()
+        assert not got.astype(bool)[dist < -1.0].any()
+        tested += 1
+    assert tested > 400, tested
+    n, cell = 400, 0.05
+    cc = (n - 1) / 2
+    ii, jj = np.mgrid[0:n, 0:n]
+    r, a = np.hypot((ii - cc) * cell, (jj - cc) * cell), np.arctan2((jj - cc) * cell, (ii - cc) * cell)
+    for angles in (
+        np.arange(200) * 2 * np.pi / 200,
+        np.arange(400) * 2 * np.pi / 400,
+        np.radians(np.arange(-67.5, 67.6, 1.8)),
+    ):
+        half = 0.5 * (angles[1] - angles[0])
+        phi = angles[:, None] + np.array([-half, -half, half, half])[None, :]
+        rr = np.array([0.3, 9.9, 9.9, 0.3])[None, :]
+        m = fill_footprint(rr * np.cos(phi), rr * np.sin(phi), n=n, cell=cell, outline=False)
+        inside = (r > 0.3 + 2 * cell) & (r < 9.9 * np.cos(half) - 2 * cell)
+        if angles.size == 76:
+            margin = 2 * cell / np.maximum(r, 1e-9)
+            inside &= (a > angles[0] - half + margin) & (a < angles[-1] + half - margin)
+        assert m[inside].all()
+        assert not (m & ~fill_footprint(rr * np.cos(phi), rr * np.sin(phi), n=n, cell=cell)).any()
+
+
 def _f32_bincount(idx, w, size):
     """Weights summed per cell in float32, point after point (each sum rounded to float32), as the compiled
     binning kernels accumulate."""

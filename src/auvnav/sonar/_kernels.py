@@ -660,7 +660,7 @@ def _next_side(vx, vy, idx0, di, sides, y, delta, shift):  # pragma: no cover - 
 
 
 @njit(cache=True)
-def _fill_convex(img, vx, vy, shift):  # pragma: no cover - compiled
+def _fill_convex(img, vx, vy, shift, outline):  # pragma: no cover - compiled
     """``cv2.fillConvexPoly(img, pts, 1, cv2.LINE_8, shift)`` of one polygon, ``pts[:, 0] = vx`` (columns) and
     ``pts[:, 1] = vy`` (rows) with ``shift`` fractional bits: its outline (:func:`_fill_outline`), then each row
     between the left and the right chain, rounded."""
@@ -681,7 +681,8 @@ def _fill_convex(img, vx, vy, shift):  # pragma: no cover - compiled
         xmax = max(xmax, vx[i])
         xmin = min(xmin, vx[i])
         px, py = vx[i] << up, vy[i] << up
-        _fill_outline(img, p0x, p0y, px, py)
+        if outline:
+            _fill_outline(img, p0x, p0y, px, py)
         p0x, p0y = px, py
     xmin = (xmin + delta) >> shift
     xmax = (xmax + delta) >> shift
@@ -721,12 +722,12 @@ def _fill_convex(img, vx, vy, shift):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def fill_convex_polys(px, py, n, shift):  # pragma: no cover - compiled
+def fill_convex_polys(px, py, n, shift, outline=True):  # pragma: no cover - compiled
     """The ``(n, n)`` uint8 mask of the union of convex polygons ``k`` with vertices ``(px[k], py[k])`` (int64,
     shape (K, V): columns and rows with ``shift`` fractional bits), each filled as ``cv2.fillConvexPoly`` fills it
     with ``LINE_8`` (the same pixels, bit for bit: the same fixed-point arithmetic), in one call instead of one
     OpenCV call per polygon (:func:`~auvnav.sonar.scans.fill_footprint`)."""
     img = np.zeros((n, n), np.uint8)
     for k in range(px.shape[0]):
-        _fill_convex(img, px[k], py[k], shift)
+        _fill_convex(img, px[k], py[k], shift, outline)
     return img

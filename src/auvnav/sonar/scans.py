@@ -680,7 +680,13 @@ def footprint_wedges(
 
 
 def fill_footprint(
-    xs: NDArray[np.float64], ys: NDArray[np.float64], *, n: int, cell: float, rotation: float = 0.0
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    *,
+    n: int,
+    cell: float,
+    rotation: float = 0.0,
+    outline: bool = True,
 ) -> NDArray[np.bool_]:
     """Fill the wedges of :func:`footprint_wedges` (rotated by ``rotation`` about +z, rad) on the ``(n, n)`` grid.
 
@@ -689,6 +695,10 @@ def fill_footprint(
     circle) the overlap is filled. One ``cv2.fillPoly`` call over all of them would fill by the even-odd rule and
     leave the overlaps empty. Compiled (:func:`~auvnav.sonar._kernels.fill_convex_polys`): OpenCV's fixed-point
     fill, the same cells bit for bit, in one call instead of one OpenCV call per wedge (0.37 -> 0.22 ms for 200).
+    ``outline=False`` leaves out the drawn outline (the pixels every side touches, a one-pixel dilation of each
+    wedge): only the rows between the two chains, rounded, which is cheaper to fill (0.12 against 0.25 ms for the
+    200 wedges of a full circle), inside the full fill (the crop's footprint, eroded by one pixel:
+    :meth:`~auvnav.sonar.scanmatch._Correlator.crop_common`).
     """
     if rotation:
         c, s = math.cos(rotation), math.sin(rotation)
@@ -697,7 +707,8 @@ def fill_footprint(
     shift = 4  # sub-cell precision of the polygon vertices (fixed point, 1/16 cell)
     pts = np.round(np.stack([ys / cell + cc, xs / cell + cc], axis=-1) * (1 << shift)).astype(np.int32)
     pts = pts.reshape(-1, np.shape(xs)[-1], 2).astype(np.int64)
-    mask = fill_convex_polys(np.ascontiguousarray(pts[..., 0]), np.ascontiguousarray(pts[..., 1]), int(n), shift)
+    px, py = np.ascontiguousarray(pts[..., 0]), np.ascontiguousarray(pts[..., 1])
+    mask = fill_convex_polys(px, py, int(n), shift, bool(outline))
     return mask.view(bool)  # the filled cells hold 1, the others 0: a valid bool array, without a copy
 
 
