@@ -7,7 +7,8 @@ The missions, rows and start are ``bench_graph.py --pool``'s: 600 s pool, all se
 ends of ``pipeline.run_mission``), the matched model (compass deviation and gyro scale estimated), every estimator
 started from ``campaign.montecarlo.perturbed_start(bundle, config, 1000 + seed)``, NEES at epochs every 2 s from
 10 s. The peer is the ESKF + RTS (``run_filter(..., smooth=True)``) on the same rows; ``graph, scale fixed`` is
-``GraphConfig(estimate_gyro_scale=False)`` (the graph before the variable), ``graph`` the default. Per estimator
+``GraphConfig(estimate_gyro_scale=False)`` (the graph before the variable), ``graph`` the default (``--start
+truth``: every estimator from the truth's first sample instead, as ``bench_graph.py --pool``'s ATE). Per estimator
 and seed: horizontal ATE, mean NEES and the share of epochs inside the one-run 95 % bounds per block (position 3,
 velocity 3, roll/pitch 2, yaw 1 dof), yaw RMS error and median one-sigma; for the graph its z gyro scale and
 marginal sigma against the simulated truth. ``--cache DIR`` keeps each seed's bundle and rows (pickle) so a rerun
@@ -134,6 +135,12 @@ def main() -> None:
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--cache", default=None, help="folder for each seed's bundle and rows (pickle)")
+    ap.add_argument(
+        "--start",
+        choices=("perturbed", "truth"),
+        default="perturbed",
+        help="every estimator from the perturbed start (the NEES runs) or from the truth (bench_graph --pool's ATE)",
+    )
     a = ap.parse_args()
     from auvnav.campaign.montecarlo import perturbed_start
     from auvnav.fusion import FusionConfig, run_filter
@@ -146,7 +153,7 @@ def main() -> None:
         b, rel, sim = _mission(seed, a.duration, a.cache)
         tr = b.truth
         fs = {"dvl", "depth", "heading", "attitude"} | set(rel)
-        init = perturbed_start(b, fcfg, 1000 + seed)
+        init = perturbed_start(b, fcfg, 1000 + seed) if a.start == "perturbed" else None
         tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
         rows = list(rel.values())
         c0 = time.process_time()
