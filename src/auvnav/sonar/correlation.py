@@ -214,7 +214,8 @@ def _correlate_cv2(
 
     ``b`` is placed at offset ``max_shift - center`` (periodically), which moves the window to the first rows and
     columns of the circular correlation, so that the inverse DFT computes only those rows (as
-    :func:`_xcorr_window`); the forward DFTs skip the zero rows below each image. The same window as taking it
+    :func:`_xcorr_window`; the forward DFTs are told no zero rows: OpenCV's ``nonzeroRows`` path measured 10-50 %
+    slower on a 240 x 240 forward transform). The same window as taking it
     from the whole inverse DFT of the images placed at the origin, to float32 FFT rounding. The result lives in a
     scratch array of :data:`_WS` (overwritten by the next call in this thread).
     """
@@ -223,14 +224,14 @@ def _correlate_cv2(
     m0, m1 = max_shift
     h = a.shape[0]
     pa = _padded("pa", a, shape)
-    fa = cv2.dft(pa, dst=_WS.get("fa", shape), nonzeroRows=h)
+    fa = cv2.dft(pa, dst=_WS.get("fa", shape))
     pb = _WS.get("pb", shape)
     pb.fill(0.0)
     o0, o1 = (m0 - center[0]) % shape[0], (m1 - center[1]) % shape[1]
     for r0, r1, s0, s1 in _segments(o0, h, shape[0]):
         for q0, q1, t0, t1 in _segments(o1, b.shape[1], shape[1]):
             pb[r0:r1, q0:q1] = b[s0:s1, t0:t1]
-    fb = cv2.dft(pb, dst=_WS.get("fb", shape), nonzeroRows=o0 + h if o0 + h <= shape[0] else 0)
+    fb = cv2.dft(pb, dst=_WS.get("fb", shape))
     cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
     y = cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=2 * m0 + 1)
     return y[: 2 * m0 + 1, : 2 * m1 + 1]
