@@ -144,7 +144,7 @@ def test_graph_recovers_a_planted_gyro_scale():
     much (planted on scale-free samples): the graph's scale is within three marginal sigmas of the truth on every
     axis, and on z (the axis the turns show) its sigma is under a tenth of the 1000 ppm prior."""
     from auvnav.fusion import FusionConfig
-    from auvnav.fusion.graph import run_graph
+    from auvnav.fusion.graph import GraphConfig, run_graph
     from auvnav.sim import make_sim_config, simulate
 
     over = {"imu": {"gyro_scale_ppm": 0.0}, "camera": {"enabled": False}, "sonar": {"enabled": False}}
@@ -158,3 +158,9 @@ def test_graph_recovers_a_planted_gyro_scale():
     assert np.all(np.abs(s - s_true) < 3.0 * sig), (s * 1e6, sig * 1e6)
     assert sig[2] < 100e-6
     assert np.all(sig < 1000e-6)  # every axis learnt something
+    # switched off, the graph holds the filter pass's estimate (no variable, nothing reported for it)
+    off = run_graph(
+        b, cfg, sensors={"dvl", "depth", "heading", "attitude"}, graph=GraphConfig(estimate_gyro_scale=False)
+    )
+    assert "gyro_scale" not in off.options and "gyro_scale" not in off.report.constants_sigma
+    assert off.report.variables == g.report.variables - 1

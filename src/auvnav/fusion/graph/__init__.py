@@ -5,10 +5,10 @@ Public API
 ``run_graph(bundle, config=None, *, relative=(), sensors=None, initial=None, name="fusion", graph=None)
 -> GraphResult``
     Same inputs as :func:`auvnav.fusion.run_filter`. With an IMU: keyframes with pose, velocity and bias, GTSAM's
-    ``CombinedImuFactor``, DVL body velocity with lever arm, depth, compass heading with deviation, AHRS
-    roll/pitch, position fixes with lever arm (compiled custom factors with analytic Jacobians), sonar/camera
-    odometry and loop closures as robust between factors, priors; solved by batch Levenberg-Marquardt or iSAM2;
-    marginal covariances at the keyframes.
+    ``CombinedImuFactor`` (with a per-axis gyro scale variable where the filter estimates one), DVL body velocity
+    with lever arm, depth, compass heading with deviation, AHRS roll/pitch, position fixes with lever arm (compiled
+    custom factors with analytic Jacobians), sonar/camera odometry and loop closures as robust between factors,
+    priors; solved by batch Levenberg-Marquardt or iSAM2; marginal covariances at the keyframes.
     Without an IMU: :func:`run_pose_graph`.
 ``run_pose_graph(bundle, config=None, *, relative=(), ...) -> GraphResult``
     Planar pose graph (Pose2) of relative motions, DVL dead-reckoning between keyframes and compass heading, for
