@@ -12,7 +12,7 @@ truth``: every estimator from the truth's first sample instead, as ``bench_graph
 and seed: horizontal ATE, mean NEES and the share of epochs inside the one-run 95 % bounds per block (position 3,
 velocity 3, roll/pitch 2, yaw 1 dof), yaw RMS error and median one-sigma; for the graph its z gyro scale and
 marginal sigma against the simulated truth. ``--cache DIR`` keeps each seed's bundle and rows (pickle) so a rerun
-skips the front ends (about 3 min of CPU a seed).
+skips the front ends (about 3 min of CPU a seed; the pickles hold the camera images, about 1.1 GB a seed).
 
 Two diagnostics of the yaw one-sigma follow per seed. The compass-noise offset: the constant of a least-squares fit
 of the simulated compass noise on the deviation's regressors, the one number of the noise that no estimator can
