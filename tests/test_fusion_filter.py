@@ -132,3 +132,38 @@ def test_earth_rotation_needs_the_origin_latitude():
     b = make_bundle(5.0)
     with pytest.raises(EstimationError, match=r"fusion.earth_rotation needs mission.origin_lat_deg"):
         run_filter(b, FusionConfig(earth_rotation=True))
+
+
+def test_output_times_have_no_near_duplicates_when_the_imu_starts_off_the_sensor_clocks():
+    """The epochs were the measurement times plus a regular ``max_segment_s`` grid from the first IMU sample; a
+    grid point drifted against the sensors' clocks and landed microseconds from a measurement (St Pere: 108 pairs
+    under 0.1 ms, e.g. 0.541992 / 0.542, which evo mis-pairs). Planted: IMU from 0.015 s, aids on 0.1 s."""
+    import dataclasses
+
+    from auvnav.types import ImuSamples
+
+    b = make_bundle(60.0, noise=False)
+    k = 3  # first IMU sample at 0.015 s: the old grid's step was 59.985 / 120 = 0.499875 s
+    b = dataclasses.replace(b, imu=ImuSamples(t=b.imu.t[k:], gyro_b=b.imu.gyro_b[k:], accel_b=b.imu.accel_b[k:]))
+    r = run_filter(b, FusionConfig())
+    t = r.trajectory.t
+    aids = np.unique(np.concatenate([b.dvl.t, b.depth.t, b.heading.t, b.imu.t[[0, -1]]]))
+    aids = aids[(aids >= b.imu.t[0]) & (aids <= b.imu.t[-1])]
+    assert np.diff(t).min() >= 1e-3  # strictly increasing, at least a millisecond apart (the aids' own spacing)
+    # the aids leave no gap over max_segment_s: the epochs are the measurement times, each once
+    np.testing.assert_array_equal(t, aids)
+    assert _herr(r.trajectory, b.truth).max() < 2e-3
+
+
+def test_segment_grid_splits_only_the_long_gaps_into_equal_parts():
+    from auvnav.fusion.filter import _segment_grid
+
+    t = np.array([0.015, 0.1, 0.2, 2.3, 2.4, 2.9, 3.5])
+    g = _segment_grid(t, 0.5)
+    # 0.2 -> 2.3 (2.1 s) in 5 parts of 0.42 s; 2.9 -> 3.5 (0.6 s) in 2 of 0.3 s; 2.4 -> 2.9 (exactly 0.5) untouched
+    np.testing.assert_allclose(g, [0.62, 1.04, 1.46, 1.88, 3.2], rtol=0, atol=1e-12)
+    T = np.union1d(t, g)
+    assert np.diff(T).max() <= 0.5 + 1e-12 and np.diff(T).min() >= np.diff(t).min()
+    assert _segment_grid(np.array([0.0, 0.4]), 0.5).size == 0
+    # IMU alone (no aids): the one gap is split as the former regular grid split it
+    np.testing.assert_allclose(_segment_grid(np.array([0.0, 10.0]), 0.5), np.linspace(0, 10, 21)[1:-1], atol=1e-12)

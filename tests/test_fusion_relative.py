@@ -77,9 +77,12 @@ def test_loop_closures_across_a_long_gap_bound_the_drift(mission):
     assert r.accepted["camera_loop"] == len(loops) == 15
     assert not r.reasons.get("camera_loop")
     assert 1.0 < r.nis["camera_loop"].mean() < 6.0
-    span = (r.trajectory.t >= 95.0) & (r.trajectory.t <= 165.0)
-    e_loop = _herr(r.trajectory, b.truth)[span]
-    e_base = _herr(base.trajectory, b.truth)[span]
+
+    def span(t):  # the loop rows' epochs are the base run's plus their own times
+        return (t >= 95.0) & (t <= 165.0)
+
+    e_loop = _herr(r.trajectory, b.truth)[span(r.trajectory.t)]
+    e_base = _herr(base.trajectory, b.truth)[span(base.trajectory.t)]
     assert e_loop.mean() < 0.85 * e_base.mean()  # 0.056 against 0.074 m
     # the state grew by 6 per clone and came back: the covariance stayed symmetric positive definite
     P = r.trajectory.pos_cov_n

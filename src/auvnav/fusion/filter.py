@@ -17,9 +17,10 @@ index      name     error
 then       clones   (position, attitude) error copies at the start times of pending relative motions
 =========  =======  ======================================================================
 
-Propagation is one step per segment between *epochs* (the times of measurements, clone times and a regular grid of
-``max_segment_s``) with the increments preintegrated for all segments at once (:mod:`auvnav.ins.strapdown`), so
-the covariance is propagated at the aiding rate with the segment's transition matrix, never per IMU sample.
+Propagation is one step per segment between *epochs* (the times of measurements and clone times; a gap longer
+than ``max_segment_s`` is split into equal parts no longer than it) with the increments preintegrated for all
+segments at once (:mod:`auvnav.ins.strapdown`), so the covariance is propagated at the aiding rate with the
+segment's transition matrix, never per IMU sample.
 Updates use the Joseph form (Bucy & Joseph 1968; Grewal & Andrews, *Kalman Filtering*, 4th ed., eq. 4.23); the
 covariance is symmetrised after every update and its Cholesky factor checked every ``check_every`` epochs. The
 error is fed back into the nominal state after every update and reset to zero (the reset Jacobian is taken as the
@@ -396,6 +397,22 @@ def _merge_times(t: F64, tol: float) -> F64:
     return t[keep]
 
 
+def _segment_grid(t: F64, max_s: float) -> F64:
+    """Times that split each gap of the sorted epochs ``t`` longer than ``max_s`` into equal parts.
+
+    Only the gaps are split, so that no added epoch falls a rounding away from a measurement's epoch (a regular
+    grid from the first IMU sample drifts against the sensors' clocks and gave near-duplicate epochs, a few
+    microseconds apart, in the output trajectory); an added epoch is at least ``max_s / 2`` from its neighbours.
+    """
+    gaps = np.diff(t)
+    parts = np.maximum(np.ceil(gaps / max_s), 1.0).astype(np.int64)
+    long = np.flatnonzero(parts > 1)
+    extra = parts[long] - 1
+    gap = np.repeat(long, extra)
+    k = np.arange(1, extra.sum() + 1) - np.repeat(np.cumsum(extra) - extra, extra)
+    return t[gap] + gaps[gap] * (k / parts[gap])
+
+
 def run_filter(
     bundle: MissionBundle,
     config: FusionConfig | None = None,
@@ -553,12 +570,9 @@ def run_filter(
     if "zupt" in use:
         zupt_t = _stationary_times(imu.t, gyro_b, accel_b, float(g_n[2]), cfg)
         times.append(zupt_t)
-    tt = np.concatenate(times)
-    span = t_end - t_start
-    nseg = max(1, int(math.ceil(span / cfg.max_segment_s)))
-    times.append(np.linspace(t_start, t_end, nseg + 1))
-    T = _merge_times(np.concatenate([tt] + times[-1:]), 1e-6)
+    T = _merge_times(np.concatenate(times), 1e-6)
     T[0], T[-1] = t_start, t_end
+    T = np.union1d(T, _segment_grid(T, cfg.max_segment_s))
     pre = preintegrate(imu, T, gyro_b=gyro_b, accel_b=accel_b)
     S = len(pre)
 
