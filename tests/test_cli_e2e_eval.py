@@ -74,10 +74,11 @@ def test_eval_prints_a_table_and_saves_metrics_without_touching_the_run(run_dir,
     assert m["estimators"]["fused"]["nees"]["dof"] == 3
     for k in ("distance_m", "ate_m", "final_error_m", "final_drift_pct", "alignment"):
         assert k in m["estimators"]["fused"]
-    # without --save: a new eval folder inside the run, the run's own files untouched
+    # without --save: a new eval folder inside the run (one per alignment: "none" is not the run's se2), the
+    # run's own files untouched
     r = auvnav("eval", str(run_dir), "--align", "none")
     assert r.returncode == 0, r.stderr
-    assert json.loads((run_dir / "eval" / "metrics.json").read_text()) == m
+    assert json.loads((run_dir / "eval-none" / "metrics.json").read_text()) == m
     assert not (run_dir / "metrics.json").exists()
     assert before == {p: p.read_bytes() for p in before}
 
@@ -154,3 +155,34 @@ def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir,
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "truth.csv:3" in r.stderr
     assert not (run_dir / "metrics.json").exists() and not (run_dir / "eval").exists()
+
+
+def test_each_alignment_has_its_own_default_folder_and_a_users_folder_is_never_replaced(run_dir, capsys):
+    """``auvnav eval RUN`` then ``auvnav eval RUN --align se3`` (as evo's ``-a`` against its default): the second
+    was refused (RUN/eval exists, pass --overwrite), which would have replaced the first. Now each alignment has
+    its default folder; a second run of one is still refused without --overwrite, and --overwrite never replaces
+    a folder auvnav did not write."""
+    from auvnav.cli import main
+
+    def alignment(folder: str) -> str:
+        return json.loads((run_dir / folder / "metrics.json").read_text())["alignment"]
+
+    assert main(["eval", str(run_dir)]) == 0  # no metrics.json in the run: the configured se2
+    assert main(["eval", str(run_dir), "--align", "se3"]) == 0, capsys.readouterr().err
+    assert alignment("eval") == "se2" and alignment("eval-se3") == "se3"
+    assert not (run_dir / "eval-se2").exists()  # --align se2 is the run's own alignment: RUN/eval
+    capsys.readouterr()
+    for args in ((), ("--align", "se2"), ("--align", "se3")):
+        assert main(["eval", str(run_dir), *args]) == 2
+        assert "already exists (an earlier auvnav eval output); pass --overwrite" in capsys.readouterr().err
+    before = (run_dir / "eval" / "metrics.json").read_bytes()
+    assert main(["eval", str(run_dir), "--align", "se3", "--overwrite"]) == 0
+    assert alignment("eval-se3") == "se3" and (run_dir / "eval" / "metrics.json").read_bytes() == before
+    mine = run_dir / "eval-sim3"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("my notes")
+    capsys.readouterr()
+    assert main(["eval", str(run_dir), "--align", "sim3", "--overwrite"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"auvnav: error: {mine}: is a non-empty folder that auvnav did not write") and "\n" not in err
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"] and (mine / "notes.txt").read_text() == "my notes"

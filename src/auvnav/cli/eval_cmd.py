@@ -70,14 +70,17 @@ def eval_cmd(
         "--save",
         "--out",
         "-o",
-        help="write metrics.json, error tables and plots into DIR (default: RUN/eval for a run folder)",
+        help="write metrics.json, error tables and plots into DIR (default for a run folder: RUN/eval with the run's "
+        "own alignment, RUN/eval-ALIGN with another --align, e.g. RUN/eval-se3)",
     ),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav eval folder"),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML (\\[eval] section)"),
 ) -> None:
     """ATE, RPE, final drift, CEP and NEES like evo_ape/evo_rpe; the inputs are only read.
 
-    The results go to a folder of their own: --save DIR, or a new ``eval`` folder inside a run folder.
+    The results go to a folder of their own: --save DIR, or a new folder inside a run folder, one per alignment
+    (``eval`` for the run's own, ``eval-se3`` for --align se3, ...), so alignments can be compared side by side;
+    --overwrite replaces only an earlier auvnav eval folder, never a folder of yours.
     """
     from ..config import load_config
     from ..errors import ConfigError

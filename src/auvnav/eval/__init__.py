@@ -17,6 +17,9 @@ Public API
 ``evaluate_run(run_dir, *, truth=None, config=EvalConfig(), align=None, rpe_delta=None, ...) -> RunEvaluation``
     Every estimator of a run folder (``estimators/*.csv`` or ``trajectory.csv``), or one TUM/CSV trajectory
     file, against ``truth.csv`` or a given TUM/CSV/bundle/run folder; reads only. ``write_metrics_json``.
+``resolve_alignment(run_dir, *, config=EvalConfig(), align=None) -> str``
+    The alignment ``evaluate_run`` uses: ``align``, else the run folder's own (its ``metrics.json``), else the
+    configured one.
 ``rpe_pairs(ref_pos_n, delta, *, unit, all_pairs)``, ``relative_errors``, ``Stats``, ``PairError``
     The relative pose error over pairs chosen as ``evo_rpe`` chooses them, with evo's statistics.
 ``read_trajectory_csv``, ``write_trajectory_csv``, ``format_trajectory_csv``, ``load_trajectory``
@@ -55,6 +58,7 @@ from .runfiles import (
     load_trajectory,
     nis_summary,
     read_trajectory_csv,
+    resolve_alignment,
     write_metrics_json,
     write_trajectory_csv,
 )
@@ -73,6 +77,7 @@ __all__ = [
     "load_trajectory",
     "nis_summary",
     "read_trajectory_csv",
+    "resolve_alignment",
     "write_metrics_json",
     "write_trajectory_csv",
     "SENSORS",

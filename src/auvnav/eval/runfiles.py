@@ -40,6 +40,7 @@ __all__ = [
     "RunEvaluation",
     "evaluate_run",
     "format_trajectory_csv",
+    "resolve_alignment",
     "load_trajectory",
     "nis_summary",
     "read_trajectory_csv",
@@ -295,6 +296,14 @@ def _run_alignment(run_dir: Path) -> str | None:
     return mode if isinstance(mode, str) else None
 
 
+def resolve_alignment(run_dir: str | Path, *, config: EvalConfig = EvalConfig(), align: str | None = None) -> str:
+    """The alignment :func:`evaluate_run` uses: ``align``, else the one a run folder's own ``metrics.json`` used
+    (``sim3`` for a scale-free camera chain), else ``config.align``."""
+    if align is not None:
+        return align
+    return _run_alignment(Path(run_dir)) or config.align
+
+
 def _overlaps(a: np.ndarray, b: np.ndarray) -> bool:
     return a.size > 0 and b.size > 0 and a[0] <= b[-1] and b[0] <= a[-1]
 
@@ -376,7 +385,7 @@ def evaluate_run(
         raise DataError(f"{run_dir}: run folder not found")
     ref, ref_name = _reference(truth, run_dir)
     start = _start_for(run_dir, truth)
-    mode = align if align is not None else (_run_alignment(run_dir) or config.align)
+    mode = resolve_alignment(run_dir, config=config, align=align)
     pairs = tuple((est, _on_clock(est, ref, start)) for est in (load_trajectory(f, name=f.stem) for f in files))
     out = [
         evaluate(

@@ -1,8 +1,10 @@
 """``auvnav eval``: evaluate any trajectory file or run folder and write the results into a folder of their own.
 
 The evaluated files are only read: a run folder's own ``metrics.json`` is never rewritten (the run wrote it; a
-different reference or alignment goes to a folder of its own). The results folder (``--save DIR``; by default
-``RUN/eval`` for a run folder, nothing for a single file) is an auvnav output of kind ``eval``
+different reference or alignment goes to a folder of its own). The results folder (``--save DIR``; by default, for
+a run folder, ``RUN/eval`` with the run's own alignment and ``RUN/eval-<align>`` with another one, e.g.
+``RUN/eval-se3``, so that alignments are compared side by side as with evo's ``-a`` / ``-as``; nothing for a
+single file) is an auvnav output of kind ``eval``
 (:func:`auvnav.outputs.output_dir`: marker file, ``--overwrite``, atomic swap, never holding an input) and holds
 
 * ``metrics.json``: :meth:`auvnav.eval.RunEvaluation.to_dict`;
@@ -17,16 +19,33 @@ from pathlib import Path
 
 import numpy as np
 
-from ..eval import METRICS_FILE, EvalConfig, RunEvaluation, evaluate_run, position_errors, write_metrics_json
+from ..eval import (
+    METRICS_FILE,
+    EvalConfig,
+    RunEvaluation,
+    evaluate_run,
+    position_errors,
+    resolve_alignment,
+    write_metrics_json,
+)
 from ..io import format_table
 from ..io.atomic import atomic_write_text
 from ..outputs import check_output_dir, output_dir
 from ..plot import plot_error_norms, plot_errors
 
-__all__ = ["DEFAULT_EVAL_DIR", "eval_to_folder"]
+__all__ = ["DEFAULT_EVAL_DIR", "default_eval_dir", "eval_to_folder"]
 
 DEFAULT_EVAL_DIR = "eval"
 """Where the results of a run folder's evaluation go by default (inside the run, a folder of its own)."""
+
+
+def default_eval_dir(run_dir: str | Path, *, config: EvalConfig = EvalConfig(), align: str | None = None) -> Path:
+    """The default results folder of a run folder's evaluation: ``RUN/eval`` when the alignment is the one the run
+    itself used (:func:`auvnav.eval.resolve_alignment` without ``align``), else ``RUN/eval-<align>``."""
+    run_dir = Path(run_dir)
+    own = resolve_alignment(run_dir, config=config)
+    mode = resolve_alignment(run_dir, config=config, align=align)
+    return run_dir / (DEFAULT_EVAL_DIR if mode == own else f"{DEFAULT_EVAL_DIR}-{mode}")
 
 
 def eval_to_folder(
@@ -51,8 +70,9 @@ def eval_to_folder(
     truth : str or Path, optional
         Reference (see :func:`auvnav.eval.evaluate_run`).
     save : str or Path, optional
-        Results folder (module docstring); default ``est/eval`` for a run folder, none for a file. Never an input,
-        inside one or holding one (the default inside the run excepted).
+        Results folder (module docstring); default :func:`default_eval_dir` for a run folder (``est/eval``, or
+        ``est/eval-<align>`` for another alignment than the run's own), none for a file. Never an input, inside one
+        or holding one (the default inside the run excepted).
     overwrite : bool
         Replace an earlier ``eval`` output there.
     inputs : sequence of path
@@ -73,7 +93,8 @@ def eval_to_folder(
     """
     est = Path(est)
     if save is None and est.is_dir():
-        save, guarded = est / DEFAULT_EVAL_DIR, (truth, *inputs)  # inside the run: allowed for the default only
+        save = default_eval_dir(est, config=config, align=align)
+        guarded = (truth, *inputs)  # inside the run: allowed for the default only
     else:
         guarded = (est, truth, *inputs)
     if save is not None:
