@@ -316,3 +316,24 @@ def test_the_mcap_reads_only_the_runs_own_bundle(tmp_path, bundle_dir):
     (run / "run.json").write_text(json.dumps({"bundle": "gone", "mission": mission, "sensors": ["camera"]}))
     plan = plan_export(run, "all")
     assert plan.bundle is None and any(n.startswith("mcap without camera: the run's bundle 'gone'") for n in plan.notes)
+
+
+def test_the_runs_bundle_is_found_by_its_resolved_path_from_any_folder(tmp_path, bundle_dir):
+    """``auvnav run data/pool --out runs/r1`` in one folder, ``auvnav export runs/r1`` from another: run.json's
+    typed path ``data/pool`` is neither there nor beside the run folder, so the MCAP went without the camera; the
+    resolved path run.json now keeps too (``bundle_abs``) finds it."""
+    import shutil
+
+    from auvnav.io import read_meta
+
+    mission = read_meta(bundle_dir).mission.name
+    shutil.copytree(bundle_dir, tmp_path / "work" / "data" / "pool")
+    (tmp_path / "runs").mkdir()
+    run = _run(tmp_path / "runs", None)
+    info = {"bundle": "data/pool", "bundle_abs": str(tmp_path / "work" / "data" / "pool"), "mission": mission}
+    (run / "run.json").write_text(json.dumps({**info, "sensors": ["imu", "camera"]}))
+    plan = plan_export(run, "mcap")  # from the test's folder: neither "data/pool" nor runs/data/pool exists
+    assert plan.bundle == tmp_path / "work" / "data" / "pool" and plan.notes == ()
+    # a resolved path to another mission's bundle is not taken for the run's
+    (run / "run.json").write_text(json.dumps({**info, "mission": "another dive", "sensors": ["camera"]}))
+    assert plan_export(run, "all").bundle is None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,8 +76,12 @@ def test_bad_sensor_lists_and_missing_imu(bundle):
     assert res.fusion.diagnostics["depth"].accepted > 0
 
 
-def test_outputs_read_back(result, tmp_path):
+def test_outputs_read_back(result, tmp_path, monkeypatch):
     res, _ = result
+    # a bundle given as a relative path (`auvnav run pool --out R`): run.json keeps it as typed and resolved, so
+    # that export and report find it from any folder (the typed path alone was relative to a folder now unknown)
+    monkeypatch.chdir(tmp_path.parent)
+    res = dataclasses.replace(res, bundle=dataclasses.replace(res.bundle, root=Path("pool")))
     index = write_outputs(res, tmp_path)
     assert isinstance(index, FigureIndex) and FigureIndex.read(tmp_path) == index
     fused = read_trajectory_csv(tmp_path / "trajectory.csv")
@@ -89,6 +94,7 @@ def test_outputs_read_back(result, tmp_path):
     assert m["nis"]["dvl"]["dof"] == 3 and m["nis"]["dvl"]["n"] == len(res.fusion.nis["dvl"])
     run = json.loads((tmp_path / "run.json").read_text())
     assert AuvnavConfig.model_validate(run["config"]) == res.config  # the run can be reproduced from run.json
+    assert run["bundle"] == "pool" and run["bundle_abs"] == str((tmp_path.parent / "pool").resolve())
     for f in index.figures:
         assert (tmp_path / f.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     reasons = {o.paper_fig: o.reason for o in index.omitted}

@@ -353,9 +353,10 @@ def _bundle_path(run_dir: Path, bundle: str | Path | None) -> Path | None:
     """The mission bundle a run was made from: ``bundle`` (checked), else the one ``run.json`` names, else the demo
     layout's ``RUN/bundle``; None when none is found.
 
-    ``run.json`` keeps the bundle path as it was given to ``auvnav run``, relative to the folder it ran in: it is
-    looked for as is and beside the run folder. A bundle whose mission is not the run's (``run.json`` ``mission``)
-    is never taken for it: given as ``bundle``, it is refused.
+    ``run.json`` keeps the bundle path resolved (``bundle_abs``) and as it was given to ``auvnav run``
+    (``bundle``, relative to the folder it ran in): the resolved one is looked for first, then the given one as is
+    and beside the run folder (run folders written before ``bundle_abs`` existed). A bundle whose mission is not
+    the run's (``run.json`` ``mission``) is never taken for it: given as ``bundle``, it is refused.
     """
     info = run_info(run_dir)
     mission = info.get("mission")
@@ -372,6 +373,9 @@ def _bundle_path(run_dir: Path, bundle: str | Path | None) -> Path | None:
         return p
     named = info.get("bundle")
     found = []
+    resolved = info.get("bundle_abs")
+    if isinstance(resolved, str) and resolved:
+        found.append(Path(resolved))
     if isinstance(named, str) and named:
         found.append(Path(named))
         if not Path(named).is_absolute():

@@ -157,6 +157,7 @@ def write_outputs(
         "mission": meta.mission.name,
         "description": meta.mission.description,
         "bundle": str(result.bundle.root) if result.bundle.root is not None else None,
+        "bundle_abs": str(Path(result.bundle.root).resolve()) if result.bundle.root is not None else None,
         "sensors": list(result.sensors),
         "sensor_selection": dict(result.selection),
         "estimator": result.estimator,

@@ -152,7 +152,7 @@ def _run_section(run: dict[str, Any] | None) -> str:
     if not run:
         return "<h2>Run</h2><p class='omitted'>No run.json in the folder.</p>"
     parts = ["<h2>Run</h2><table>"]
-    for k in ("bundle", "sensors", "smooth", "seed", "started_utc", "wall_s"):
+    for k in ("bundle", "bundle_abs", "sensors", "smooth", "seed", "started_utc", "wall_s"):
         if k in run:
             v = run[k]
             v = ", ".join(v) if isinstance(v, list) else v
