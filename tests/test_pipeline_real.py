@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from auvnav.io.stpere import read_stpere
@@ -24,3 +25,7 @@ def test_stpere_run_against_the_dgps_reference():
         assert math.isfinite(m[k].ate_m) and m[k].ate_m < 20.0  # the buoy GPS is good to a few metres
     # free inertial navigation on the 10 Hz MEMS unit is useless; any aiding is orders of magnitude better
     assert m["fused"].ate_m < 1e-3 * m["ins_only"].ate_m
+    # the output track's times rise strictly, a millisecond apart at least (the logs' resolution): the regular
+    # max_segment_s grid of the filter put 108 samples under 0.1 ms from another (0.541992 / 0.542), which evo
+    # and other tools mis-pair
+    assert np.diff(res.main.t).min() >= 1e-3 - 1e-9
