@@ -152,8 +152,8 @@ class VisionConfig(BaseModel):
     sequence_gate: float = Field(
         8.0,
         ge=0.0,
-        description="a sequence pair whose velocity (its translation over its duration) differs from the median of "
-        "the pairs within sequence_gate_window_s by more than this many times their scatter (robust; at least the "
+        description="a sequence pair whose velocity (its translation over its duration) differs from the robust "
+        "trend of the pairs within sequence_gate_window_s by more than this many times their scatter (at least the "
         "pair's own one-sigma) is rejected: on a periodic floor (tiles, grids) a registration can lock one period "
         "off, consistent in every inlier; the vehicle cannot change speed by a period per frame; 0: off",
     )

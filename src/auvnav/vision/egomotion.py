@@ -832,9 +832,11 @@ def _continuity_outliers(
     agrees, the fit looks as good as any, and the motion is off by a tile (in the simulated pool 0.25 m in 0.5 s).
     The vehicle cannot change its speed by that much from one frame to the next. Each row's velocity (its
     translation over its duration, in its first frame's axes: surge and sway, unchanged by a turn) is compared with
-    the median of the other rows within ``sequence_gate_window_s`` of its middle; a row more than ``sequence_gate``
-    times their scatter (1.4826 times the median distance from that median; at least the row's own one-sigma)
-    away is rejected. Fewer than 4 neighbours: no check.
+    the robust trend of the other rows within ``sequence_gate_window_s`` of its middle (per axis a Theil-Sen line in
+    time, so that a vehicle speeding up is no outlier), at its time; a row more than ``sequence_gate`` times their
+    scatter about that trend (1.4826 times the median distance; at least the row's own one-sigma) away is rejected.
+    Fewer than 4 neighbours: no check. On the simulated pool (seeds 0 and 5, against the truth) the tile aliases
+    stand 15-34 times the scatter off, the good rows at most 5 (the first pair, speeding up from rest).
     """
     n = len(t0)
     if n < 5:
@@ -850,13 +852,18 @@ def _continuity_outliers(
         nb = nb[nb != r]
         if nb.size < 4:
             continue
-        med = np.median(v[nb], axis=0)
-        spread = 1.4826 * float(np.median(np.linalg.norm(v[nb] - med, axis=1)))
-        dev = float(np.linalg.norm(v[r] - med))
+        # the neighbours' robust trend (Theil-Sen per axis: the vehicle may be speeding up), at this row's time
+        i, j = np.triu_indices(nb.size, 1)
+        ok = tm[nb][j] > tm[nb][i]
+        acc = np.median((v[nb][j] - v[nb][i])[ok] / (tm[nb][j] - tm[nb][i])[ok, None], axis=0) if ok.any() else 0.0
+        lvl = np.median(v[nb] - acc * (tm[nb] - tm[r])[:, None], axis=0)
+        res = v[nb] - (lvl + acc * (tm[nb] - tm[r])[:, None])
+        spread = 1.4826 * float(np.median(np.linalg.norm(res, axis=1)))
+        dev = float(np.linalg.norm(v[r] - lvl))
         scale = max(spread, float(sv[r]))
         if dev > cfg.sequence_gate * scale:
             out[r] = (
-                f"velocity {dev:.3f} m/s off the median of the {nb.size} pairs within {w:g} s "
+                f"velocity {dev:.3f} m/s off the trend of the {nb.size} pairs within {w:g} s "
                 f"({dev / scale:.0f} x their scatter; an alias on a periodic floor?)"
             )
     return out
