@@ -9,6 +9,7 @@ followed by their Monte-Carlo consistency (``--consistency`` alone: only that pa
     python benchmarks/bench_fusion.py --marina [--data ../shared/data/stpere_marina]
     python benchmarks/bench_fusion.py --reduce-yaw 7 [--duration 600] [--draws 10]
     python benchmarks/bench_fusion.py --rts-loop-leak 8 [--duration 600]
+    python benchmarks/bench_fusion.py --rts-pool 0-9 [--duration 600]
 
 ``--reduce-yaw SEED`` reduces one seed's smoothed yaw NEES (IMU + DVL + depth + compass + AHRS, no sonar or
 camera, the matched model, started as ``bench_graph --pool`` starts): each stream swapped for the noiseless
@@ -17,6 +18,9 @@ and deviation apart, the gyro scale state off in both backends, and the compass 
 (the ESKF + RTS and the graph on each). ``--rts-loop-leak SEED`` runs the front ends once (all sensors, as
 ``bench_graph --pool``) and prints the horizontal position one-sigma of the causal filter, the RTS and the graph
 against the start's: relative motions cannot make the absolute position better known than the start.
+``--rts-pool SEEDS`` runs the same front ends per seed and compares the clone-aware RTS with the RTS as it was
+(the smoother given no clone history: the base-state recursion, the clones marginalised) and with the graph on the
+same rows: horizontal ATE (started as ``bench_graph --pool``), NEES from the perturbed start, the filter+RTS CPU.
 
 The data come from the auvnav simulator (pool scenario, tactical IMU, sonar and camera off). pyins works on a
 WGS-84 Earth, so its run gets the data placed at 42 N and measurement times snapped to IMU samples (it only
@@ -32,6 +36,7 @@ on the local executor or, with ``--scheduler``, a Dask cluster's workers.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import numpy as np
@@ -566,6 +571,85 @@ def _rts_loop_leak(seed: int, duration: float) -> None:
             )
 
 
+def _rts_pool(seeds: list[int], duration: float) -> None:
+    """The clone-aware RTS against the base-state RTS (clones marginalised) and the graph on the pool's runs."""
+    from unittest import mock
+
+    from scipy.stats import chi2
+
+    from auvnav.campaign.montecarlo import perturbed_start
+    from auvnav.config import AuvnavConfig
+    from auvnav.eval import state_nees
+    from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
+    from auvnav.fusion.graph import run_graph
+    from auvnav.geometry import interp_vectors
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    def hate(traj, tr) -> float:
+        pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
+        return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+
+    fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    sens = ("imu", "dvl", "depth", "heading", "attitude", "altimeter", "sonar", "camera")
+    print("| seed | RTS ATE, clones marginalised (m) | clone-aware (m) | graph (m) | graph / RTS before | after | "
+          "position NEES mean, inside before | after | velocity before | after | yaw before | after | "
+          "RTS CPU before / after (s) |")  # fmt: skip
+    print("|---" * 13 + "|")
+    res = []
+    nees: dict[str, list] = {"before": [], "after": []}
+    for seed in seeds:
+        b = simulate(make_sim_config({"camera": {"fps": 2.0}}, duration_s=duration), seed=seed).bundle
+        tr = b.truth
+        rel = run_mission(b, AuvnavConfig(fusion=fcfg), sensors=sens, smooth=True).relative
+        fs = {"dvl", "depth", "heading", "attitude"} | set(rel)
+        rows = list(rel.values())
+        init = perturbed_start(b, fcfg, 1000 + seed)  # as bench_graph --pool
+        tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+        out = {}
+        for key in ("before", "after"):
+            # "before": the smoother given no clone history, the base-state recursion (the clones marginalised)
+            patch = mock.patch("auvnav.fusion.smoother.clone_history", lambda *a, **k: None)
+            with patch if key == "before" else contextlib.nullcontext():
+                c0 = time.process_time()
+                r = run_filter(b, fcfg, sensors=fs, relative=rows, smooth=True)
+                cpu = time.process_time() - c0
+                rp = run_filter(b, fcfg, sensors=fs, relative=rows, smooth=True, initial=init)
+            n = state_nees(interpolate_trajectory(rp.smoothed, tq), tr)
+            nees[key].append(n)
+            out[key] = (hate(r.smoothed, tr), n, cpu)
+        g = hate(run_graph(b, fcfg, sensors=fs, relative=rows).trajectory, tr)
+
+        def cell(n, j, dof):
+            lo, hi = chi2.ppf([0.025, 0.975], dof)
+            return f"{np.mean(n[:, j]):.2f}, {100 * np.mean((n[:, j] > lo) & (n[:, j] < hi)):.0f} %"
+
+        a0, n0, c0_ = out["before"]
+        a1, n1, c1_ = out["after"]
+        res.append((seed, a0, a1, g))
+        print(
+            f"| {seed} | {a0:.3f} | {a1:.3f} | {g:.3f} | {g / a0:.2f} | {g / a1:.2f} | {cell(n0, 0, 3)} | "
+            f"{cell(n1, 0, 3)} | {cell(n0, 1, 3)} | {cell(n1, 1, 3)} | {cell(n0, 3, 1)} | {cell(n1, 3, 1)} | "
+            f"{c0_:.1f} / {c1_:.1f} |",
+            flush=True,
+        )
+    a = np.array(res)
+    print(
+        f"median ATE: RTS before {np.median(a[:, 1]):.3f}, after {np.median(a[:, 2]):.3f}, graph "
+        f"{np.median(a[:, 3]):.3f} m; median graph / RTS: before {np.median(a[:, 3] / a[:, 1]):.2f}, after "
+        f"{np.median(a[:, 3] / a[:, 2]):.2f} ({len(a)} seeds)"
+    )
+    M = len(a)
+    for key in ("before", "after"):
+        avg = np.mean(np.stack(nees[key]), axis=0)
+        parts = []
+        for j, (name, dof) in enumerate((("position", 3), ("velocity", 3), ("roll/pitch", 2), ("yaw", 1))):
+            lo, hi = chi2.ppf([0.025, 0.975], M * dof) / M
+            inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
+            parts.append(f"{name} mean {np.nanmean(avg[:, j]):.2f}, {inside:.0f} % inside")
+        print(f"NEES of the RTS {key}, {M} seeds (95 % bounds of the {M}-run average): " + "; ".join(parts))
+
+
 def _seeds(text: str) -> list[int]:
     out: list[int] = []
     for part in text.split(","):
@@ -597,7 +681,11 @@ def main() -> None:
     ap.add_argument("--reduce-yaw", type=int, default=None, metavar="SEED", help="the yaw reduction of one seed")
     ap.add_argument("--draws", type=int, default=10, help="compass-noise redraws of --reduce-yaw")
     ap.add_argument("--rts-loop-leak", type=int, default=None, metavar="SEED", help="position one-sigma, one seed")
+    ap.add_argument("--rts-pool", default=None, metavar="SEEDS", help="the clone-aware RTS on the pool, e.g. 0-9")
     args = ap.parse_args()
+    if args.rts_pool is not None:
+        _rts_pool(_seeds(args.rts_pool), args.duration if args.duration != 3600.0 else 600.0)
+        return
     if args.reduce_yaw is not None or args.rts_loop_leak is not None:
         duration = args.duration if args.duration != 3600.0 else 600.0
         if args.reduce_yaw is not None:
