@@ -41,6 +41,8 @@ import time
 
 import numpy as np
 
+from _seeds import parse_seeds as _seeds
+
 
 def _simulate(duration: float, rate: float, seed: int):
     from auvnav.sim import make_sim_config, simulate
@@ -648,14 +650,6 @@ def _rts_pool(seeds: list[int], duration: float) -> None:
             inside = 100 * np.mean((avg[:, j] > lo) & (avg[:, j] < hi))
             parts.append(f"{name} mean {np.nanmean(avg[:, j]):.2f}, {inside:.0f} % inside")
         print(f"NEES of the RTS {key}, {M} seeds (95 % bounds of the {M}-run average): " + "; ".join(parts))
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out.extend(range(int(a), int(b) + 1) if b else [int(a)])
-    return out
 
 
 def main() -> None:

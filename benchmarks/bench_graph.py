@@ -29,13 +29,7 @@ import time
 
 import numpy as np
 
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out.extend(range(int(a), int(b or a) + 1))
-    return out
+from _seeds import parse_seeds as _seeds
 
 
 def _hate(traj, tr) -> float:

@@ -32,15 +32,9 @@ import time
 
 import numpy as np
 
+from _seeds import parse_seeds as _seeds
+
 BOUNDS = ((0.2158, 9.3484), (0.2158, 9.3484), (0.0506, 7.3778), (0.000982, 5.0239))  # chi2 2.5 / 97.5 %, 3 3 2 1
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out.extend(range(int(a), int(b or a) + 1))
-    return out
 
 
 def _mission(seed: int, duration: float, cache: str | None):

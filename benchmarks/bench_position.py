@@ -16,12 +16,7 @@ import time
 
 import numpy as np
 
-
-def _seeds(text: str) -> list[int]:
-    if "-" in text:
-        a, b = text.split("-")
-        return list(range(int(a), int(b) + 1))
-    return [int(x) for x in text.split(",")]
+from _seeds import parse_seeds as _seeds
 
 
 def main() -> None:
