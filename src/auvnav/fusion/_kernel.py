@@ -1283,31 +1283,11 @@ def rts_loop(xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps):
     """Backward RTS pass in place over ``xs`` (S+1, 12), ``Rs``, ``es`` and ``Ps`` (see auvnav.fusion.smoother)."""
     S = Phi.shape[0]
     n = P_post.shape[1]
-    diff = np.zeros(n)
-    phi = np.empty(3)
     for k in range(S - 1, -1, -1):
         Pm = P_prior[k + 1]
         # C = P_post Phi^T Pm^-1 (Pm symmetric): C^T = solve(Pm, Phi P_post)
         C = _solve_t(Pm, _mm(Phi[k], P_post[k]))
-        for i in range(6):
-            diff[i] = xs[k + 1, i] - x_prior[k + 1, i]
-        lg = _log(_mmt(Rs[k + 1], R_prior[k + 1]))
-        for i in range(3):
-            diff[6 + i] = lg[i]
-        for i in range(6):
-            diff[9 + i] = xs[k + 1, 6 + i] - x_prior[k + 1, 6 + i]
-        for i in range(n - 15):
-            diff[15 + i] = es[k + 1, i] - extra[k, i]
-        dx = _mv(C, diff)
-        for i in range(6):
-            xs[k, i] += dx[i]
-        for i in range(3):
-            phi[i] = dx[6 + i]
-        _copy_mat(Rs, k, _mm(_exp(phi), Rs[k]), np.int64(3), np.int64(3))
-        for i in range(6):
-            xs[k, 6 + i] += dx[9 + i]
-        for i in range(n - 15):
-            es[k, i] += dx[15 + i]
+        _apply_dx(xs, Rs, es, k, _mv(C, _prior_diff(xs, Rs, es, extra, x_prior, R_prior, k + 1, n)))
         D = np.empty((n, n))
         for i in range(n):
             for j in range(n):
