@@ -119,7 +119,7 @@ def test_every_format_and_the_mcap_read_back_message_by_message(tmp_path, bundle
     for k in (0, len(pings) // 2, len(pings) - 1):
         _, t_ns, p = pings[k]
         nb = int(b.sonar.n_bins[k])
-        assert t_ns == round((b.sonar.t[k] + 1.7e9) * 1e9)
+        assert t_ns == round(b.sonar.t[k] * 1e9) + 1_700_000_000 * 10**9  # exact, no float64 noise
         assert p["start_angle"] == pytest.approx(b.sonar.angle[k])
         np.testing.assert_allclose(p["intensities"], b.sonar.bins[k, :nb], atol=1e-3)
         np.testing.assert_allclose(p["ranges"], b.sonar.range0[k] + b.sonar.bin_size[k] * np.arange(nb), atol=1e-4)

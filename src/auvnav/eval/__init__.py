@@ -12,8 +12,9 @@ Public API
     Common-time sampling by interpolation.
 ``align_points(est_n, ref_n, *, mode) -> AlignmentResult``, ``umeyama(src, dst, *, with_scale)``
     Closed-form none/se2/posyaw/se3/sim3 alignment.
-``read_tum(path) -> Trajectory``, ``write_tum(traj, path)``, ``format_tum(traj)``
-    TUM ``t x y z qx qy qz qw`` files of n-frame positions and ``R_nb``.
+``read_tum(path) -> Trajectory``, ``write_tum(traj, path)``, ``format_tum(traj, *, time_offset_s=None)``
+    TUM ``t x y z qx qy qz qw`` files of n-frame positions and ``R_nb``; ``epoch_ns(t, offset_s)`` and
+    ``format_tum_times`` give ``t + start_unix_s`` exact to the nanosecond (no float64 noise).
 ``evaluate_run(run_dir, *, truth=None, config=EvalConfig(), align=None, rpe_delta=None, ...) -> RunEvaluation``
     Every estimator of a run folder (``estimators/*.csv`` or ``trajectory.csv``), or one TUM/CSV trajectory
     file, against ``truth.csv`` or a given TUM/CSV/bundle/run folder; reads only. ``write_metrics_json``.
@@ -62,7 +63,7 @@ from .runfiles import (
     write_metrics_json,
     write_trajectory_csv,
 )
-from .tum import format_tum, read_tum, write_tum
+from .tum import epoch_ns, format_tum, format_tum_times, read_tum, write_tum
 
 __all__ = [
     "ALIGNMENTS",
@@ -95,7 +96,9 @@ __all__ = [
     "associate",
     "consistency",
     "evaluate",
+    "epoch_ns",
     "format_tum",
+    "format_tum_times",
     "position_errors",
     "read_tum",
     "relative_errors",

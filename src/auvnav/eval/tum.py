@@ -10,26 +10,57 @@ Lines starting with ``#`` are comments.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from ..errors import DataError
 from ..types import Trajectory
 
-__all__ = ["format_tum", "read_tum", "write_tum"]
+__all__ = ["epoch_ns", "format_tum", "format_tum_times", "read_tum", "write_tum"]
 
 
-def format_tum(traj: Trajectory) -> str:
-    """The TUM text of a trajectory (what :func:`write_tum` writes)."""
+def epoch_ns(t: ArrayLike, offset_s: float = 0.0) -> NDArray[np.int64]:
+    """Integer nanoseconds of ``t + offset_s`` (s), without the float64 rounding of the sum.
+
+    A Unix time near 1.1e9 s held in a float64 has a step of 0.24 us, so ``t + start_unix_s`` printed to the
+    nanosecond shows noise (``1093455407.042000055``). The offset's whole seconds are added as an integer and
+    only its fraction in floating point, so each result is the sum rounded to the nearest nanosecond.
+    """
+    off = float(offset_s)
+    whole = math.floor(off)
+    frac = off - whole  # exact: both are float64 and |frac| < 1
+    ns = np.rint((np.asarray(t, dtype=np.float64) + frac) * 1e9).astype(np.int64)
+    return ns + np.int64(whole) * np.int64(1_000_000_000)
+
+
+def format_tum_times(t: ArrayLike, offset_s: float = 0.0) -> list[str]:
+    """``t + offset_s`` as decimal text with 9 fractional digits (the TUM time column), see :func:`epoch_ns`."""
+    out = []
+    for v in epoch_ns(t, offset_s).tolist():
+        sec, sub = divmod(abs(v), 1_000_000_000)
+        out.append(f"{'-' if v < 0 else ''}{sec}.{sub:09d}")
+    return out
+
+
+def format_tum(traj: Trajectory, *, time_offset_s: float | None = None) -> str:
+    """The TUM text of a trajectory (what :func:`write_tum` writes).
+
+    With ``time_offset_s`` (a mission's ``start_unix_s``) the times are ``t + time_offset_s``, exact to the
+    nanosecond (:func:`epoch_ns`), and the header names the column ``unix_time``.
+    """
     if traj.att is not None:
         quat_xyzw = traj.att.as_quat()
     else:
         quat_xyzw = np.tile([0.0, 0.0, 0.0, 1.0], (len(traj), 1))
-    rows = np.column_stack([traj.t, traj.pos_n, quat_xyzw])
-    lines = [f"# {traj.name}: t north east down qx qy qz qw (R_nb), auvnav"]
-    lines += [" ".join(f"{v:.9f}" if k == 0 else f"{v:.9g}" for k, v in enumerate(r)) for r in rows]
+    values = np.column_stack([traj.pos_n, quat_xyzw]) + 0.0  # + 0.0 turns -0.0 into 0
+    times = format_tum_times(traj.t, 0.0 if time_offset_s is None else time_offset_s)
+    col = "t" if time_offset_s is None else "unix_time"
+    lines = [f"# {traj.name}: {col} north east down qx qy qz qw (R_nb), auvnav"]
+    lines += [" ".join([tt, *(f"{v:.9g}" for v in r)]) for tt, r in zip(times, values, strict=True)]
     return "\n".join(lines) + "\n"
 
 

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from ..atomic import atomic_write_bytes
 from ..errors import DataError
+from ..eval import epoch_ns
 from ..io import read_json_object
 from ..types import Trajectory
 from ..types.georef import Georef
@@ -211,7 +212,7 @@ def write_run_mcap(
     shift = float(unix0) if unix0 is not None else -min(0.0, float(t_all.min()))
 
     def ns(t: float) -> int:
-        return int(round((float(t) + shift) * 1e9))
+        return int(epoch_ns(t, shift))  # exact to the nanosecond: no float64 noise of t + start_unix_s
 
     buf = BytesIO()
     w = Writer(buf)

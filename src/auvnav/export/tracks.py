@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from ..atomic import atomic_write_text
 from ..errors import DataError
+from ..eval import epoch_ns
 from ..types import Trajectory
 from ..types.georef import LOCAL_CRS_WKT, Georef
 
@@ -44,8 +45,18 @@ KML_NS = "http://www.opengis.net/kml/2.2"
 GX_NS = "http://www.google.com/kml/ext/2.2"
 
 
-def _iso(unix_s: float) -> str:
-    return datetime.fromtimestamp(float(unix_s), tz=UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
+
+
+def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
+    """ISO 8601 UTC times of mission times ``t``, to the nearest millisecond (None without a start time)."""
+    if georef.start_unix_s is None:
+        return None
+    ms = (epoch_ns(t, float(georef.start_unix_s)) + 500_000) // 1_000_000
+    return [
+        (_EPOCH + timedelta(milliseconds=int(m))).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+        for m in ms.tolist()
+    ]
 
 
 def format_geojson(tracks: Mapping[str, Trajectory], georef: Georef) -> str:
@@ -65,9 +76,9 @@ def format_geojson(tracks: Mapping[str, Trajectory], georef: Georef) -> str:
             "georeferenced": georef.geodetic,
             "t_s": [round(float(t), 6) for t in tr.t],
         }
-        unix = georef.unix_times(tr.t)
-        if unix is not None:
-            props["times"] = [_iso(u) for u in unix]
+        iso = _iso_times(tr.t, georef)
+        if iso is not None:
+            props["times"] = iso
         feats.append(
             {"type": "Feature", "properties": props, "geometry": {"type": "LineString", "coordinates": coords}}
         )
@@ -125,15 +136,15 @@ def format_kml(tracks: Mapping[str, Trajectory], georef: Georef, *, name: str = 
         ET.SubElement(pm, f"{k}name").text = est
         ET.SubElement(pm, f"{k}styleUrl").text = f"#s{i}"
         lat, lon, alt = georef.ned_to_geodetic(tr.pos_n)
-        unix = georef.unix_times(tr.t)
+        iso = _iso_times(tr.t, georef)
         ext = ET.SubElement(pm, f"{k}ExtendedData")
         d = ET.SubElement(ext, f"{k}Data", name="t_s")
         ET.SubElement(d, f"{k}value").text = " ".join(f"{t:.6f}" for t in tr.t)
-        if unix is not None:
+        if iso is not None:
             trk = ET.SubElement(pm, f"{{{GX_NS}}}Track")
             ET.SubElement(trk, f"{k}altitudeMode").text = "absolute"
-            for u in unix:
-                ET.SubElement(trk, f"{k}when").text = _iso(u)
+            for u in iso:
+                ET.SubElement(trk, f"{k}when").text = u
             for a, b, c in zip(lon, lat, alt, strict=True):
                 ET.SubElement(trk, f"{{{GX_NS}}}coord").text = f"{a:.10f} {b:.10f} {c:.4f}"
         else:
@@ -173,11 +184,9 @@ def format_tum_absolute(tr: Trajectory, georef: Georef) -> str:
     """TUM text with absolute Unix times when ``georef.start_unix_s`` is known (else mission times)."""
     from ..eval import format_tum
 
-    unix = georef.unix_times(tr.t)
-    if unix is None:
+    if georef.start_unix_s is None:
         return format_tum(tr)
-    shifted = Trajectory(unix, tr.pos_n, tr.att, name=tr.name)
-    return format_tum(shifted).replace(": t north", ": unix_time north", 1)
+    return format_tum(tr, time_offset_s=float(georef.start_unix_s))
 
 
 def format_kitti(tr: Trajectory) -> tuple[str, str]:
