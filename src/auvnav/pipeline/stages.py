@@ -366,15 +366,26 @@ def collect(front: FrontEnds) -> Motions:
             continue
         rel, rep = out
         reports[src] = rep
-        if src == "camera" and hasattr(rep, "path_counts"):
-            notes.append(f"camera: pairs registered by matcher path {rep.path_counts()}")
         if len(rel):
             relative[src] = rel
+            # every source says how many of its pairs it kept and why it refused the others
+            notes.append(rep.summary() if src == "sonar" else _camera_pairs_note(rep))
         elif src == "sonar":
             notes.append(f"sonar: no scan pair registered ({rep.summary()})")
         else:
             notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
     return Motions(relative, reports, tuple(notes))
+
+
+def _camera_pairs_note(rep: CameraMotionReport) -> str:
+    """``camera: 38 of 39 pairs registered (...); 1 refused (first: frames at 12.000-13.000 s, reason)``."""
+    line = f"camera: {rep.n_ok} of {rep.n_pairs} pairs registered (by matcher path {rep.path_counts()})"
+    bad = np.flatnonzero(~np.asarray(rep.ok, dtype=bool))
+    if bad.size:
+        k = int(bad[0])
+        why = rep.reasons[k] if k < len(rep.reasons) and rep.reasons[k] else "no reason given"
+        line += f"; {bad.size} refused (first: frames at {float(rep.t0[k]):.3f}-{float(rep.t1[k]):.3f} s, {why})"
+    return line
 
 
 def loop_closures(
