@@ -100,7 +100,7 @@ def run_cmd(
     check_output_dir(out, kind="run", inputs=inputs, overwrite=overwrite)
     cfg = load_config(config, overrides)
     b = read_bundle(bundle, allow_outside=allow_outside)
-    check_camera_images(b)  # run_to_folder checks too (header + tail, cheap); here the refusal is the only line
+    check_camera_images(b)  # before the warnings and progress bars, so that a refusal is the only line
     for line in b.plausibility_warnings():
         typer.echo(f"warning: {bundle}: {line}", err=True)
     with stage_bars() as progress:
@@ -114,15 +114,16 @@ def run_cmd(
             overwrite=overwrite,
             inputs=inputs,
             command="auvnav run",
+            images_checked=True,
         )
-    for note in result.notes[:1]:
-        if note.startswith("FUSION LOSES"):
-            typer.echo(f"warning: {note}", err=True)  # said first, before the table
+    notes = list(result.notes)
+    if notes and notes[0].startswith("FUSION LOSES"):
+        typer.echo(f"warning: {notes.pop(0)}", err=True)  # said first, before the table, and only there
     if result.evaluation is not None:
         print_metrics_table(
             result.evaluation, title=f"{b.meta.mission.name}: metrics against the {result.reference_kind}"
         )
     typer.echo(f"estimator: {result.estimator}", err=True)
-    for note in result.notes:
+    for note in notes:
         typer.echo(f"note: {note}", err=True)
     typer.echo(f"wrote {out}")

@@ -64,6 +64,7 @@ def run_to_folder(
     inputs: Iterable[str | Path | None] = (),
     command: str | None = None,
     initial: InitialState | None = None,
+    images_checked: bool = False,
 ) -> RunResult:
     """Run :func:`auvnav.pipeline.run_mission` and write the run folder with its report, atomically.
 
@@ -84,6 +85,9 @@ def run_to_folder(
         More inputs ``out`` must stay clear of (the bundle's own folder always is one), e.g. the config file.
     command : str, optional
         Recorded in the folder's ``.auvnav-output`` marker.
+    images_checked : bool
+        The caller has already run :func:`auvnav.io.summary.check_camera_images` on ``bundle`` (the run CLI does,
+        so that its refusal comes before any other line); the images are then not read again.
 
     Returns
     -------
@@ -98,7 +102,8 @@ def run_to_folder(
     """
     out = Path(out)
     cfg = config or AuvnavConfig()
-    check_camera_images(bundle)  # before anything starts or is written: a cut or wrong-sized frame is one line
+    if not images_checked:
+        check_camera_images(bundle)  # before anything starts or is written: a cut or wrong-sized frame is one line
     guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
         has = {"camera": bundle.camera is not None, "sonar": bundle.sonar is not None}
