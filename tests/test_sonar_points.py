@@ -11,7 +11,7 @@ import pytest
 from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher
 from auvnav.sonar.points import ScanPoints, beam_returns, pic_register
 from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
-from auvnav.types import SonarPings
+from auvnav.types import SonarPings, SonarSpec
 
 
 def _rot(th: float) -> np.ndarray:
@@ -496,3 +496,88 @@ def test_slant_projection_only_when_asked():
     assert np.allclose(np.unique(plain.round(6)), [1.0, 3.0])
     proj = scan_point_cloud(scan, cfg.model_copy(update={"point_slant_projection": True}), height=1.5)
     assert np.allclose(np.hypot(*proj.xy.T), math.sqrt(3.0**2 - 1.5**2))
+
+
+def test_nearest_ray_offset_closed_form_on_a_plane_wall():
+    """Closed form: a wall at distance d with its normal at bearing phi_n; each beam of half-width h hears it first
+    on its ray nearest the normal (the edge ray turned towards it, or the normal's foot where that lies inside the
+    beam), at that ray's range. The offsets turn each return onto that ray: -h (or +h) wherever the incidence
+    exceeds the half-width, so the corrected point lies on the wall; within h of the normal they land beside the
+    foot, on the wall to r (1 - cos 2h); the first and last returns (a neighbour on one side only) and a return
+    whose neighbours lie on another surface keep their axis."""
+    from auvnav.sonar.points import nearest_ray_offset
+
+    d, phi_n, h = 6.0, math.radians(10.0), math.radians(1.5)
+    phi = np.radians(np.arange(-60.0, 60.01, 1.8))
+    a = phi - phi_n
+    nearest = phi_n + np.where(np.abs(a) <= h, 0.0, a - np.sign(a) * h)  # the ray of the beam nearest the wall
+    r = d / np.cos(nearest - phi_n)
+    ping = np.arange(phi.size) * 2  # every other ping: pings need not be consecutive
+    off = nearest_ray_offset(ping, r, phi, h, neighbours=4)
+    assert off[0] == 0.0 and off[-1] == 0.0
+    inner = slice(2, -2)
+    far = np.abs(a[inner]) > h
+    np.testing.assert_array_equal(off[inner][far], -np.sign(a[inner][far]) * h)
+    x = r * np.cos(phi + off - phi_n)  # distance of each corrected point from the head along the wall's normal
+    assert np.all(np.abs(x[inner][far] - d) < 1e-9)
+    assert np.all(np.abs(x[inner] - d) <= d * (1 - math.cos(2 * h)) + 1e-12)
+    axis = r * np.cos(phi - phi_n)  # on the axis: in front of the wall by r (1 - cos a / cos(a - h))
+    assert np.all(axis[inner][far] < d - 1e-3)
+    # a return whose neighbours lie on another surface (a jump of several metres) keeps its axis
+    r2 = r.copy()
+    r2[20:] += 5.0
+    r2[:19] -= 3.0
+    assert nearest_ray_offset(ping, r2, phi, h, neighbours=1)[19] == 0.0
+
+
+def test_oblique_wall_returns_lie_on_the_wall_with_the_nearest_ray():
+    """Planted truth from the simulator's echo model at oblique incidence (beams 20-60 deg off a wall's normal,
+    the head 3-6 m from it): on the beam's axis the first returns sit in front of the wall by a distance that
+    grows with the obliqueness (the leading edge is the nearest ray's, about r h tan(a) short), so the default
+    placement measures motions short; on the nearest ray (point_nearest_ray) and at the centre of the bin the echo
+    begins in (point_edge_interpolate off) they lie on it, at every incidence."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sim.config import PoolConfig, SonarSimConfig
+    from auvnav.sim.sonar import render_pings as sim_render
+    from auvnav.sim.world import make_pool
+    from auvnav.sonar.points import scan_point_cloud
+
+    pool = PoolConfig(length_m=20.0, width_m=40.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
+    world = make_pool(pool, np.random.default_rng(0))
+    scfg = SonarSimConfig()
+    rng = np.random.default_rng(2)
+    ang = np.radians(np.arange(20.0, 60.1, 1.8))
+    dists = (3.0, 4.5, 6.0)
+    bins = np.concatenate(
+        [
+            sim_render(
+                world, np.tile([20.0 - d, 20.0, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng
+            )
+            for d in dists
+        ]
+    )
+    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
+    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])
+    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
+    spec = SonarSpec(file="sonar.npz", beam_width_h_deg=scfg.beam_width_h_deg, max_range_m=scfg.max_range_m)
+    res = {}
+    for name, kw in (
+        ("axis", {}),
+        ("nearest", {"point_nearest_ray": True, "point_edge_interpolate": False}),
+    ):
+        cfg = SonarConfig(**kw)
+        scans = build_scans(filter_pings(pings, cfg)[0], cfg)
+        assert len(scans) == len(dists)
+        low, high = [], []  # error along the wall's normal (+: behind it), incidence below / above 40 deg
+        for s, d in zip(scans, dists, strict=True):
+            cl = scan_point_cloud(s, cfg, spec=spec)
+            e = cl.xy[:, 0] - d
+            inc = ang[cl.ping]
+            low.append(e[inc < math.radians(40)])
+            high.append(e[inc >= math.radians(40)])
+        res[name] = (np.median(np.concatenate(low)), np.median(np.concatenate(high)))
+    ax_lo, ax_hi = res["axis"]
+    nr_lo, nr_hi = res["nearest"]
+    assert ax_hi < ax_lo < -0.05, res  # in front, more so the more oblique
+    assert abs(nr_lo) < 0.02 and abs(nr_hi) < 0.02, res

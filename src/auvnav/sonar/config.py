@@ -251,6 +251,13 @@ class SonarConfig(BaseModel):
     point_edge_fraction: float = Field(
         0.5, gt=0.0, lt=1.0, description="with point_range = 'edge': the level of the leading edge, of the maximum"
     )
+    point_edge_interpolate: bool = Field(
+        True,
+        description="with point_range = 'edge': the leading edge interpolated linearly between the last bin below "
+        "the level and the first at or above it; off: the centre of that first bin (on a logarithmic display a bin "
+        "the surface only begins in is already near its maximum, so the interpolation sits about 0.6 bin short; "
+        "on by default: off did not lower the simulated pool's median error, docs/benchmarks.md, 17k)",
+    )
     point_slant_projection: bool = Field(
         False,
         description="project the returns' slant ranges on a flat floor with the head's height when one is given "
@@ -262,6 +269,15 @@ class SonarConfig(BaseModel):
         False,
         description="place each return between beams at the vertex of the log-intensity parabola over its bin on the "
         "neighbouring pings (off: at its beam's centre)",
+    )
+    point_nearest_ray: bool = Field(
+        False,
+        description="with point_returns = 'first': place each return on the ray of its beam nearest its surface (the "
+        "beam's edge turned towards the surface's normal, the incidence from the neighbouring returns), where its "
+        "leading edge comes from, not on the beam's axis (points.nearest_ray_offset). Off by default: it puts the "
+        "simulator's wall returns on the wall (0.11-0.16 m in front on the axis, 0.04-0.05 m on the nearest ray, "
+        "0.01 m with point_edge_interpolate off; tests/test_sonar_points.py), but on the simulated pool, DR, seeds "
+        "0-9, the median error grew on 8 of 10 seeds and the rotation error with it (docs/benchmarks.md, 17k)",
     )
     point_sigma_range_m: float | None = Field(
         None, gt=0.0, description="one-sigma range uncertainty of a return, m (unset: the bin size)"

@@ -20,9 +20,11 @@ Placement (:func:`scan_point_cloud`)
     Each return at slant range ``r`` (``point_range="edge"``, default: its leading edge, where the echo first
     rises to ``point_edge_fraction`` of its maximum, linear between bins, the nearest part of the surface;
     ``"peak"``: the maximum refined within its bin by the parabola through it and its two neighbours, which on a
-    saturated or spread echo lies behind the surface) and head angle
-    ``phi`` is placed (with ``point_slant_projection`` the slant range projected on a flat floor with ``height``)
-    with the motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
+    saturated or spread echo lies behind the surface; ``point_edge_interpolate`` off: the centre of the first bin
+    at the level) and head angle ``phi`` (with ``point_nearest_ray`` the bearing of the beam's ray nearest its
+    surface, where the leading edge comes from: :func:`nearest_ray_offset`) is placed (with
+    ``point_slant_projection`` the slant range projected on a flat floor with ``height``) with the
+    motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
     mid-time (:func:`~auvnav.sonar.scans.ping_transforms`): ``p = t_i + r u(psi_i + phi)``. Its covariance is the
     polar uncertainty turned Cartesian, ``R(psi_i + phi) diag(sigma_r^2, r^2 sigma_phi^2) R^T + sigma_p^2 I``:
     ``sigma_r`` the range resolution (``point_sigma_range_m``, default the bin size), ``sigma_phi`` the horizontal
@@ -62,7 +64,7 @@ from ._kernels import associate_step, build_grid, grid_knn, moved_points
 from .config import SonarConfig
 from .scans import Scan, ping_transforms
 
-__all__ = ["PicResult", "ScanPoints", "beam_returns", "pic_register", "scan_point_cloud"]
+__all__ = ["PicResult", "ScanPoints", "beam_returns", "nearest_ray_offset", "pic_register", "scan_point_cloud"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,6 +177,7 @@ def scan_point_cloud(
         A filtered scan (:func:`~auvnav.sonar.scans.build_scans` on filtered pings).
     config : SonarConfig, optional
         ``points_per_beam``, ``point_min_separation_m``, ``point_returns``, ``point_first_fraction``,
+        ``point_range``, ``point_edge_fraction``, ``point_edge_interpolate``, ``point_nearest_ray``,
         ``point_sigma_range_m``, ``point_sigma_floor_m``, ``pose_fit_degree``.
     spec : SonarSpec, optional
         Mount (lever arm, yaw) and the horizontal beam width.
@@ -205,7 +208,7 @@ def scan_point_cloud(
     )
     bb = np.asarray(p.bins, dtype=np.float64)[:, :nb]
     if cfg.point_range == "edge":
-        frac = _leading_edge(bb, ii, kk, cfg.point_edge_fraction) - kk
+        frac = _leading_edge(bb, ii, kk, cfg.point_edge_fraction, cfg.point_edge_interpolate) - kk
     else:  # sub-bin range: the vertex of the parabola through the maximum and its two neighbours
         lo = bb[ii, np.maximum(kk - 1, 0)]
         hi = bb[ii, np.minimum(kk + 1, nb - 1)]
@@ -223,6 +226,9 @@ def scan_point_cloud(
     phi = np.asarray(p.angle, dtype=np.float64)[ii]
     if cfg.point_bearing_refine and len(p) >= 3:
         phi = phi + _sub_beam_bearing(bb, np.asarray(p.angle, dtype=np.float64), ii, kk[keep], w)
+    bw = math.radians(spec.beam_width_h_deg) if spec is not None else scan.bearing_step
+    if cfg.point_nearest_ray and cfg.point_returns == "first" and ii.size >= 3:
+        phi = phi + nearest_ray_offset(ii, r, phi, 0.5 * bw)
     if trajectory is not None:
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=cfg.pose_fit_degree)[ii]
     else:
@@ -230,7 +236,6 @@ def scan_point_cloud(
     ang = T[:, 2] + phi
     c, s = np.cos(ang), np.sin(ang)
     xy = np.column_stack([T[:, 0] + r * c, T[:, 1] + r * s])
-    bw = math.radians(spec.beam_width_h_deg) if spec is not None else scan.bearing_step
     s_phi = bw / 2.355
     s_r = cfg.point_sigma_range_m if cfg.point_sigma_range_m is not None else scan.bin_size
     vr, vt = s_r**2, (r * s_phi) ** 2
@@ -243,12 +248,105 @@ def scan_point_cloud(
     return ScanPoints(xy, cov, w, ii)
 
 
+def nearest_ray_offset(
+    ping: NDArray[np.int64],
+    r: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    half_width: float,
+    *,
+    neighbours: int = 2,
+    max_incidence_deg: float = 80.0,
+) -> NDArray[np.float64]:
+    """Bearing offset of each first return from its beam's axis to the nearest ray of the beam on its surface, rad.
+
+    A beam of half-width ``h`` on a surface at incidence ``a`` (the angle between the axis and the surface's
+    normal) first hears the surface where it is nearest inside the beam: at the edge ray turned towards the
+    normal, ``h`` off the axis, or at the foot of the normal when that lies inside the beam (``|a| < h``). Its
+    leading edge lies at that ray's range, so a return placed on the axis at that range sits in front of the
+    surface by ``r (1 - cos(a) / cos(a - h))`` (a plane wall), short by a fraction that grows with the
+    obliqueness, and every motion towards or along a wall is measured short. Placing the return on the nearest
+    ray puts it on the surface at its measured range. Which side the nearest ray is on is read off the
+    neighbouring returns: their ranges are the nearest rays' ranges, ``r(phi) = d / cos(phi - phi_n -+ h)`` on a
+    plane, so the slope ``dr / dphi`` of a least-squares line through the returns of the ``neighbours`` pings each
+    side (those on the same surface: within the range change a surface at ``max_incidence_deg`` allows) has the
+    sign of ``a`` wherever ``|a| > h``, and the offset is ``-sign(dr / dphi) h``. Within ``h`` of the normal the
+    ranges are flat (every such beam hears the normal's foot) and the offset may land up to ``2 h`` beside the
+    foot, which moves the point along the surface and by only ``r (1 - cos 2h)`` across it (2 mm at 6 m for a
+    3 deg beam). A return without a neighbour on its surface on both sides, or whose neighbours' ranges are flat,
+    keeps its axis (an isolated scatterer is heard at one range by the beams around it).
+
+    Parameters
+    ----------
+    ping : ndarray of int, shape (P,)
+        Ping of each return, increasing, at most one return per ping.
+    r, phi : ndarray, shape (P,)
+        Range (m) and beam-axis bearing (rad) of each return.
+    half_width : float
+        Half the horizontal beam width, rad (the -3 dB half-width: the simulator's outer ray).
+    neighbours : int
+        Pings each side whose returns fit the slope.
+    max_incidence_deg : float
+        Largest incidence read as one surface between neighbouring returns.
+
+    Returns
+    -------
+    ndarray, shape (P,)
+        Offsets to add to ``phi``, rad.
+    """
+    ping = np.asarray(ping, dtype=np.int64)
+    r = np.asarray(r, dtype=np.float64)
+    phi = np.asarray(phi, dtype=np.float64)
+    n = ping.size
+    out = np.zeros(n)
+    if n < 3 or half_width <= 0:
+        return out
+    tan_max = math.tan(math.radians(max_incidence_deg))
+    s_d = np.zeros(n)
+    s_r = np.zeros(n)
+    s_dd = np.zeros(n)
+    s_dr = np.zeros(n)
+    cnt = np.zeros(n)
+    left = np.zeros(n, dtype=bool)
+    right = np.zeros(n, dtype=bool)
+    for lag in range(1, neighbours + 1):
+        for sgn in (-1, 1):
+            j = np.arange(n) + sgn * lag
+            ok = (j >= 0) & (j < n)
+            jj = np.clip(j, 0, n - 1)
+            ok &= np.abs(ping[jj] - ping) <= neighbours
+            dphi = np.angle(np.exp(1j * (phi[jj] - phi)))
+            dr = r[jj] - r
+            ok &= (np.abs(dphi) > 0) & (np.abs(dr) <= tan_max * r * np.abs(dphi))
+            dphi, dr = np.where(ok, dphi, 0.0), np.where(ok, dr, 0.0)
+            s_d += dphi
+            s_r += dr
+            s_dd += dphi * dphi
+            s_dr += dphi * dr
+            cnt += ok
+            if sgn < 0:
+                left |= ok
+            else:
+                right |= ok
+    # the line through the return itself and its neighbours (the return counts as (0, 0))
+    m = cnt + 1.0
+    den = s_dd - s_d * s_d / m
+    good = left & right & (den > 0)
+    slope = np.where(good, (s_dr - s_d * s_r / m) / np.where(good, den, 1.0), 0.0)
+    out[good] = -np.sign(slope[good]) * half_width
+    return out
+
+
 def _leading_edge(
-    bins: NDArray[np.float64], ii: NDArray[np.int64], kk: NDArray[np.int64], fraction: float
+    bins: NDArray[np.float64],
+    ii: NDArray[np.int64],
+    kk: NDArray[np.int64],
+    fraction: float,
+    interpolate: bool = True,
 ) -> NDArray[np.float64]:
     """Fractional bin of each return's leading edge: from the maximum ``bins[i, k]`` towards the head while the
-    intensity keeps falling, the first crossing of ``fraction`` of the maximum (linear between the two bins); where
-    it stops falling above that level first (another echo in front), the bin where it stopped."""
+    intensity keeps falling, the first crossing of ``fraction`` of the maximum (linear between the two bins; with
+    ``interpolate=False`` the first bin at or above the level, the one the surface begins in); where it stops
+    falling above that level first (another echo in front), the bin where it stopped."""
     lev = fraction * bins[ii, kk]
     j = kk.copy()
     active = j > 0
@@ -260,7 +358,10 @@ def _leading_edge(
         # crossing between j - 1 and j
         cross = a[below]
         c0, c1 = bins[ii[cross], j[cross] - 1], bins[ii[cross], j[cross]]
-        edge[cross] = j[cross] - 1 + (lev[cross] - c0) / np.maximum(c1 - c0, 1e-12)
+        if interpolate:
+            edge[cross] = j[cross] - 1 + (lev[cross] - c0) / np.maximum(c1 - c0, 1e-12)
+        else:
+            edge[cross] = j[cross]
         stop = a[~below & (prev > cur)]
         edge[stop] = j[stop]
         go = a[~below & (prev <= cur)]
