@@ -103,9 +103,8 @@ def images(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),
 ) -> None:
     """Import a folder of camera images (times from frame_HH_MM_SS.mmm names) with optional ground truth."""
-    from rich.progress import Progress
-
     from ..io.images import read_image_folder, write_image_bundle
+    from ._progress import progress_bar
 
     m = _parse_mask(mask)
     if not 0.0 < hfov < 179.0:  # also refuses nan
@@ -122,7 +121,7 @@ def images(
         trust_calibration=trust_calibration,
         nominal_hfov_deg=hfov,
     )
-    with Progress(disable=quiet, transient=True) as bar:
+    with progress_bar(quiet=quiet) as bar:
         task = bar.add_task("writing images", total=len(bundle.camera))
         write_image_bundle(bundle, out, mask=m, progress=lambda: bar.advance(task), **writer)
     _finish(report, out, quiet)
@@ -160,11 +159,10 @@ def rosbag(
 ) -> None:
     """Import a ROS bag: IMU, pressure, DVLs (Twist, A50, marine_acoustic_msgs, UUV), altimeter, heading,
     odometry, images, Ping360 and Micron sonar, /tf mountings; every unused sensor topic is a warning."""
-    from rich.progress import Progress
-
     from ..errors import DataError
     from ..io import BundleWriter
     from ..io.rosbag import inspect_rosbag, read_rosbag
+    from ._progress import progress_bar
 
     if inspect:
         typer.echo(inspect_rosbag(bag).summary())
@@ -172,7 +170,7 @@ def rosbag(
     if out is None:
         raise DataError("import rosbag: --out BUNDLE is required (or --inspect to list the topics)")
     writer = guard(out, "rosbag", (bag, map_ if map_ is not None and Path(map_).exists() else None), overwrite)
-    with Progress(disable=quiet, transient=True) as bar, BundleWriter(out, **writer) as w:
+    with progress_bar(quiet=quiet) as bar, BundleWriter(out, **writer) as w:
         task = bar.add_task("reading bag", total=None)
         bundle, report = read_rosbag(
             bag,

@@ -36,13 +36,13 @@ def ping360(
         return
 
     import numpy as np
-    from rich.progress import Progress
 
     from ..io import BundleWriter, format_table
     from ..io.ping360 import ping360_spec, read_ping360
     from ..types import MissionInfo, MissionMeta
+    from ._progress import progress_bar
 
-    with Progress(disable=quiet, transient=True) as bar:
+    with progress_bar(quiet=quiet) as bar:
         task = bar.add_task("parsing log", total=None)
         pings, report = read_ping360(src, sound_speed_m_s=sound_speed)
         bar.update(task, total=1, completed=1)

@@ -32,12 +32,13 @@ def simulate_cmd(
     """Simulate a mission with exact truth: IMU, DVL, depth, compass, MRU, altimeter, imaging sonar, camera."""
     import json
 
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 
     from ..config import load_config
     from ..io import BundleWriter
     from ..outputs import check_output_dir
     from ..sim import make_sim_config, simulate
+    from ._progress import progress_bar
 
     check_output_dir(out, kind="bundle", inputs=(config,), overwrite=overwrite)
     overrides = list(set_)
@@ -61,13 +62,12 @@ def simulate_cmd(
         d[last] = value
     cfg = make_sim_config(base)
     with (
-        Progress(
+        progress_bar(
             TextColumn("{task.description:<10}"),
             BarColumn(),
             TextColumn("{task.percentage:>3.0f}%"),
             TimeElapsedColumn(),
-            disable=quiet,
-            transient=True,
+            quiet=quiet,
         ) as bar,
         BundleWriter(out, overwrite=overwrite, command="auvnav simulate", inputs=(config,)) as w,
     ):
