@@ -277,13 +277,6 @@ def _start_unix_s(path: Path) -> float | None:
     return Georef.read(path).start_unix_s  # None without a georef.json
 
 
-def _start_for(est: Path, truth: str | Path | Trajectory | None) -> float | None:
-    """The ``start_unix_s`` that ties Unix-time TUM files to mission times: the reference's (a bundle or run
-    folder), else the estimate's run folder's."""
-    start = _start_unix_s(Path(truth)) if isinstance(truth, str | Path) else None
-    return start if start is not None else _start_unix_s(est if est.is_dir() else est.parent)
-
-
 def _run_alignment(run_dir: Path) -> str | None:
     """The alignment a run folder's own ``metrics.json`` used (``sim3`` for a scale-free camera chain), if any."""
     if not run_dir.is_dir():
@@ -318,6 +311,36 @@ def _on_clock(est: Trajectory, ref: Trajectory, start_unix_s: float | None) -> T
         if _overlaps(est.t, ref.t + shift):
             return dataclasses.replace(ref, t=ref.t + shift)
     return ref
+
+
+def _iso_utc(unix_s: float) -> str:
+    from datetime import UTC, datetime
+
+    return datetime.fromtimestamp(unix_s, tz=UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
+
+
+def _on_mission_clock(
+    est: Path, truth: str | Path | Trajectory | None, ref: Trajectory
+) -> tuple[Trajectory, float | None]:
+    """The reference on the mission clock of the estimate, and the ``start_unix_s`` for :func:`_on_clock`.
+
+    When the estimate's run folder and the reference's bundle or run folder both know their mission's start and the
+    two differ, the reference's mission times are moved by the difference (so a reference bundle of the same dive
+    imported with another start lines up), and a reference that then does not overlap the estimate is refused:
+    it is another mission's (evaluated as given, the two mission clocks both start near 0 and overlap).
+    """
+    ref_start = _start_unix_s(Path(truth)) if isinstance(truth, str | Path) else None
+    est_start = _start_unix_s(est if est.is_dir() else est.parent)
+    if ref_start is None or est_start is None or abs(ref_start - est_start) < 1e-6:
+        return ref, ref_start if ref_start is not None else est_start
+    moved = dataclasses.replace(ref, t=ref.t + (ref_start - est_start))
+    est_t = load_trajectory(_estimator_files(est)[0] if est.is_dir() else est).t
+    if not (_overlaps(est_t, moved.t) or _overlaps(est_t, moved.t + est_start)):
+        raise DataError(
+            f"{truth}: its mission starts at {_iso_utc(ref_start)} (start_unix_s {ref_start:.3f}), {est}'s at "
+            f"{_iso_utc(est_start)} ({est_start:.3f}): the reference does not cover the run (another mission's?)"
+        )
+    return moved, est_start
 
 
 def _reference(truth: str | Path | Trajectory | None, est: Path) -> tuple[Trajectory, str]:
@@ -384,7 +407,7 @@ def evaluate_run(
     else:
         raise DataError(f"{run_dir}: run folder not found")
     ref, ref_name = _reference(truth, run_dir)
-    start = _start_for(run_dir, truth)
+    ref, start = _on_mission_clock(run_dir, truth, ref)
     mode = resolve_alignment(run_dir, config=config, align=align)
     pairs = tuple((est, _on_clock(est, ref, start)) for est in (load_trajectory(f, name=f.stem) for f in files))
     out = [
