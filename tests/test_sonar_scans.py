@@ -451,17 +451,18 @@ def test_grid_bin_equals_numpy_bincount_bit_for_bit():
 
 def test_rasterize_into_a_scratch_array_is_rasterize():
     """The correlation's b image bins into a per-thread scratch array (scans._rasterize with a buffer holding an
-    earlier pair's values): the same image as rasterize, blurred or not, and never the scratch array itself."""
+    earlier pair's values): the same image as rasterize, blurred or not; blurred in place there (the result a view
+    of the scratch array), unblurred copied out of it."""
     from auvnav.sonar.scans import _rasterize, rasterize
 
     rng = np.random.default_rng(8)
     x, y, w = rng.uniform(-4, 4, 2000), rng.uniform(-4, 4, 2000), rng.uniform(0, 2, 2000)
     keep = rng.random(x.size) > 0.4
     buf = np.full(64 * 64 + 11, 5.0, np.float32)
-    for blur, kp in ((0.0, None), (1.0, keep), (0.0, keep)):
+    for blur, kp in ((0.0, None), (1.0, keep), (0.0, keep), (1.0, None)):
         got = _rasterize(x, y, w, 64, 0.1, 0.3, blur, kp, buf)
         np.testing.assert_array_equal(got, rasterize(x, y, w, n=64, cell=0.1, rotation=0.3, blur_cells=blur, keep=kp))
-        assert not np.shares_memory(got, buf)
+        assert np.shares_memory(got, buf) == (blur > 0)
 
 
 def test_circle_pair_plants_its_motion():

@@ -488,8 +488,10 @@ def crop_bin(own, mask, x, y, w, c, s, tx, ty, cell, forward, n, phi, rng, fine,
             xc, yc = px / cell, py / cell
             io[q] = np.int64(np.rint(xc + co))
             jo[q] = np.int64(np.rint(yc + co))
-            ic[q] = np.int64(np.rint(xc + cn))
-            jc[q] = np.int64(np.rint(yc + cn))
+        if n > 0 and not share:  # the Cartesian grid's own cells only when they are not the own footprint's
+            for q in range(nb):
+                ic[q] = np.int64(np.rint(x[b0 + q] / cell + cn))
+                jc[q] = np.int64(np.rint(y[b0 + q] / cell + cn))
         if forward:
             for q in range(nb):
                 px, py = x[b0 + q], y[b0 + q]

@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from scipy import fft as sfft
 
 from ..errors import DataError
-from ._kernels import move_points, point_ranges, polar_bin
+from ._kernels import move_points, point_ranges, polar_bin, shift_window
 
 __all__ = [
     "GridMatch",
@@ -133,15 +133,26 @@ def _fft_len(n: int, pad: int, circular: bool) -> int:
 def _crop_union(
     a: NDArray[np.float32], b: NDArray[np.float32], circular: tuple[bool, bool]
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """Both images cropped to the bounding box of ``a != 0 or b != 0`` along the axes that are not periodic."""
-    nz = (a != 0) | (b != 0)
+    """Both images cropped to the bounding box of ``a != 0 or b != 0`` along the axes that are not periodic.
+
+    That box is the union of the two images' own boxes (OpenCV's ``!= 0``, NaN counting as nonzero as in numpy,
+    and its bounding rectangle: a third of the time of forming the union mask and reducing it); an axis on which
+    neither image has a nonzero cell is left whole."""
+    import cv2
+
+    if circular[0] and circular[1]:
+        return a, b
+    boxes = []
+    for img in (a, b):
+        x, y, w, h = cv2.boundingRect(cv2.compare(img, 0.0, cv2.CMP_NE))
+        if w > 0:  # (0, 0, 0, 0) when every cell is zero
+            boxes.append((y, y + h, x, x + w))
     sl = []
     for ax in range(2):
-        if circular[ax]:
+        if circular[ax] or not boxes:
             sl.append(slice(None))
             continue
-        idx = np.flatnonzero(nz.any(axis=1 - ax))
-        sl.append(slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(None))
+        sl.append(slice(min(bx[2 * ax] for bx in boxes), max(bx[2 * ax + 1] for bx in boxes)))
     return a[tuple(sl)], b[tuple(sl)]
 
 
@@ -174,16 +185,17 @@ class _Workspace(threading.local):
     """
 
     def __init__(self) -> None:
-        self.bufs: dict[tuple[str, str], NDArray] = {}
+        self.bufs: dict[tuple[str, type], NDArray] = {}
 
     def get(self, name: str, shape: tuple[int, ...], dtype: type = np.float32) -> NDArray:
-        shape = tuple(int(v) for v in shape)
+        # keyed by the dtype as given (np.float32, the class, is hashable: no np.dtype() per call); a call that
+        # spells one dtype two ways only keeps two buffers
         size = math.prod(shape)
-        key = (name, np.dtype(dtype).str)
+        key = (name, dtype)
         buf = self.bufs.get(key)
         if buf is None or buf.size < size:
-            buf = self.bufs[key] = np.empty(size, dtype=dtype)
-        return buf[:size].reshape(shape)
+            buf = self.bufs[key] = np.empty(int(size), dtype=dtype)
+        return buf[: int(size)].reshape(shape)
 
 
 _WS = _Workspace()
@@ -232,8 +244,10 @@ def _correlate_cv2(
         for q0, q1, t0, t1 in _segments(o1, b.shape[1], shape[1]):
             pb[r0:r1, q0:q1] = b[s0:s1, t0:t1]
     fb = cv2.dft(pb, dst=_WS.get("fb", shape))
-    cross = cv2.mulSpectrums(fb, fa, 0, c=_WS.get("cross", shape), conjB=True)
-    y = cv2.idft(cross, dst=_WS.get("y", shape), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=2 * m0 + 1)
+    # the cross-power spectrum over b's spectrum and the inverse into a's placed image (neither is needed again):
+    # two arrays fewer to bring through the cache, the same values (element-wise products; a separate output)
+    cross = cv2.mulSpectrums(fb, fa, 0, c=fb, conjB=True)
+    y = cv2.idft(cross, dst=pa, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=2 * m0 + 1)
     return y[: 2 * m0 + 1, : 2 * m1 + 1]
 
 
@@ -467,13 +481,15 @@ def find_peak(
     import cv2
 
     m0, m1 = max_shift
-    nan2 = np.full(2, np.nan)
-    if not np.all(np.isfinite(y)) or y.size == 0:
+    # the array methods, not np.all / np.argmax (whose dispatch wrappers cost more than the work on these windows)
+    if y.size == 0 or not np.isfinite(y).all():
+        nan2 = np.full(2, np.nan)
         return ShiftEstimate(False, "correlation is not finite", nan2, np.full((2, 2), np.nan), 0.0, 0.0, 1.0)
-    k = int(np.argmax(y))
+    k = int(y.argmax())
     pi, pj = divmod(k, y.shape[1])
     p0 = float(y[pi, pj])
     if p0 <= 0:
+        nan2 = np.full(2, np.nan)
         return ShiftEstimate(False, "no positive correlation (empty scans?)", nan2, np.full((2, 2), np.nan), p0, 0, 1)
     # Newton step on log y over the 3x3 neighbourhood (periodic padding would be wrong: clamp at the border).
     # Everything below is 2 x 2 algebra in closed form (numpy's linalg costs more in call overhead than in work).
@@ -620,8 +636,6 @@ def correlate_peak(
     """
     import cv2
 
-    from ._kernels import shift_window
-
     a = np.ascontiguousarray(a, dtype=np.float32)
     b = np.ascontiguousarray(b, dtype=np.float32)
     m0, m1 = (int(v) for v in max_shift)
@@ -642,7 +656,7 @@ def correlate_peak(
     else:
         yc = correlate(_decimate(a, f), _decimate(b, f), max_shift=mc, center=cc, circular=circular)
     ec = find_peak(yc, max_shift=mc, center=cc, min_psr=min_psr, max_second_peak=max_second_peak)
-    if not np.all(np.isfinite(ec.shift)):
+    if not np.isfinite(ec.shift).all():
         return ec, yc
     close = any(g > 0 and ec.psr < _CLOSE_PSR * g for g in (min_psr, *psr_gates)) or (
         max_second_peak < 1 and ec.second_peak >= max_second_peak - _CLOSE_SECOND
@@ -658,7 +672,7 @@ def correlate_peak(
     def climb(s: list[int]) -> tuple[list[int], NDArray[np.float64]] | None:
         for _ in range(_CLIMB):
             y5 = shift_window(a, b, s[0], s[1], 2, bool(circular[0])) / norm
-            di, dj = divmod(int(np.argmax(y5)), 5)
+            di, dj = divmod(int(y5.argmax()), 5)
             s = [s[0] + di - 2, s[1] + dj - 2]
             if not (lo[0] <= s[0] <= hi[0] and lo[1] <= s[1] <= hi[1]):
                 return None  # the climb left the window
@@ -668,7 +682,7 @@ def correlate_peak(
 
     # every decimated local maximum within _TIE of the best starts a climb (near-equal full-resolution peaks a few
     # cells apart: the decimated window may rank them otherwise); the highest full-resolution peak wins
-    top = int(np.argmax(yc))
+    top = int(yc.argmax())
     ks = np.flatnonzero(
         (yc == cv2.dilate(np.ascontiguousarray(yc), _K3, borderType=cv2.BORDER_REPLICATE))
         & (yc >= (1 - _TIE) * ec.peak)
@@ -687,7 +701,7 @@ def correlate_peak(
             best = r
     s, y3 = best
     ef = find_peak(y3, max_shift=(1, 1), center=(s[0], s[1]), n_support=n_support if n_support else y3.size)
-    if not np.all(np.isfinite(ef.shift)):
+    if not np.isfinite(ef.shift).all():
         return full()
     p0 = ef.peak
     reason = ""
@@ -781,19 +795,40 @@ def _content_box(img: NDArray[np.float32]) -> tuple[int, int, int, int]:
     return (y, y + max(h, 1), x, x + max(w, 1))
 
 
-def _blur_polar(img: NDArray[np.float32], sigma: float, name: str | None = None) -> NDArray[np.float32]:
+def _blur_radius(sigma: float) -> int:
+    """Rows of periodic padding each side of :func:`_blur_polar`'s blur (its kernel's half width)."""
+    return int(4.0 * sigma + 0.5)
+
+
+def _blur_polar(
+    img: NDArray[np.float32], sigma: float, name: str | None = None, pad: NDArray[np.float32] | None = None
+) -> NDArray[np.float32]:
     """Gaussian blur (truncated at 4 sigma) periodic along axis 0 (bearing), zero beyond the ends of axis 1.
 
-    With ``name`` the padded copy and the result live in scratch arrays of :data:`_WS` under that name.
+    With ``name`` the padded copy and the result live in scratch arrays of :data:`_WS` under that name. With
+    ``pad``, ``img`` is its middle rows already (``pad[r : r + h]``, ``r`` of :func:`_blur_radius`; binned there):
+    the wrapped rows are filled and ``pad`` blurred in place, the result its middle rows (the same values as the
+    copy's: no copy, no second array).
     """
     import cv2
 
-    r = int(4.0 * sigma + 0.5)
+    r = _blur_radius(sigma)
     k = 2 * r + 1
     if not r:
         return cv2.GaussianBlur(img, (k, k), sigma, borderType=cv2.BORDER_CONSTANT)
     h = img.shape[0]
     shape = (h + 2 * r, img.shape[1])
+    if (
+        pad is not None
+        and pad.shape == shape
+        and r <= h
+        and img.strides == pad.strides
+        and img.ctypes.data == pad.ctypes.data + r * pad.strides[0]
+    ):
+        pad[:r] = pad[h : h + r]  # img[h - r :]
+        pad[r + h :] = pad[r : 2 * r]  # img[:r]
+        cv2.GaussianBlur(pad, (k, k), sigma, dst=pad, borderType=cv2.BORDER_CONSTANT)
+        return pad[r : r + h]
     padded = _WS.get(name + "_pad", shape) if name else np.empty(shape, dtype=np.float32)
     padded[:r] = img[h - r :]
     padded[r : r + h] = img
@@ -811,7 +846,7 @@ def _polar_band(nonzero_rows: NDArray[np.bool_], margin: int) -> NDArray[np.int6
     nz = np.flatnonzero(nonzero_rows)
     if nz.size == 0:
         return None
-    gaps = np.diff(np.r_[nz, nz[0] + n])  # gap after each nonzero row, circularly
+    gaps = np.diff(np.concatenate((nz, nz[:1] + n)))  # gap after each nonzero row, circularly
     k = int(np.argmax(gaps))
     start = int(nz[(k + 1) % nz.size])  # the band starts after the largest gap
     length = int((nz[k] - start) % n) + 1

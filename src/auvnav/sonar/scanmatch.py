@@ -44,6 +44,7 @@ from .correlation import (
     _BORDER,
     _WS,
     _blur_polar,
+    _blur_radius,
     _erode,
     _fft_len,
     _polar_band,
@@ -427,6 +428,7 @@ def _grid_spec(dphi: float, dr: float, n_r: int) -> NDArray[np.float64]:
 
 
 _NO_GRID = np.zeros(4)
+_NEG_INF = np.array([-np.inf])
 
 
 class _Correlator:
@@ -443,6 +445,7 @@ class _Correlator:
         self._pts: list = [pair.pts_a, pair.pts_b]  # formed from the crop only when asked for (pts_a, pts_b)
         self.keep_a = self.keep_b = None  # the crop of pair.pts_a / pts_b (crop_common)
         self.polar_images: tuple | None = None  # the polar step's unblurred images of the crop (crop_common)
+        self.polar_pads: tuple | None = None  # the arrays those images are the middle rows of (_blur_polar(pad=))
         # a's image; without ``image`` (the crop to the common footprint rasterises its own) only once needed
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
@@ -466,7 +469,9 @@ class _Correlator:
     def image_b(self, nn: int, cc: float, theta: float, blur: float) -> NDArray[np.float32]:
         """``b``'s kept returns rotated by ``theta`` on the ``(nn, nn)`` grid of cell ``cc``, blurred (the crop's
         returns binned where it marks them, without forming them)."""
-        buf = _WS.get("image_b", (nn * nn,))  # binned in a scratch array, then blurred into a new one
+        # binned and blurred in a scratch array: the image is valid until the next image_b in this thread (each
+        # caller uses it at once)
+        buf = _WS.get("image_b", (nn * nn,))
         if self.keep_b is not None and self._pts[1] is None:
             return _rasterize(*self.pair.pts_b, nn, cc, theta, blur, self.keep_b, buf)
         return _rasterize(*self.pts_b, nn, cc, theta, blur, None, buf)
@@ -550,8 +555,16 @@ class _Correlator:
         # a's returns moved into b's frame by the prior's inverse, b's by the prior
         # the Cartesian and polar-step images in scratch arrays (each used within this match only): no fresh
         # pages to fault in per pair
-        n_f = int(fine[2] * fine[3])
-        buf, buf_fa, buf_fb = _WS.get("crop_img", (n * n,)), _WS.get("crop_fa", (n_f,)), _WS.get("crop_fb", (n_f,))
+        # the polar-step images binned straight into the middle rows of the arrays their periodic blur pads
+        # (_blur_polar(pad=)): rp rows each side
+        n_phi_f, n_r_f = int(fine[2]), int(fine[3])
+        sig_f = 0.5 * max(self.cfg.blur_cells, 0.0)
+        rp = _blur_radius(sig_f) if (n_phi_f and sig_f > 0) else 0
+        rp = rp if rp <= n_phi_f else 0
+        shape_f = (n_phi_f + 2 * rp, n_r_f)
+        buf = _WS.get("crop_img", (n * n,))
+        pad_fa, pad_fb = _WS.get("crop_fa", shape_f), _WS.get("crop_fb", shape_f)
+        buf_fa, buf_fb = pad_fa.reshape(-1)[rp * n_r_f :], pad_fb.reshape(-1)[rp * n_r_f :]
         keep_a, img_a, fa, pa = crop_bin(
             ma, mb, xa, ya, wa, cp, sp, tx, ty, cell, False, n, *ca, fine, prof_a, buf, buf_fa
         )
@@ -565,8 +578,10 @@ class _Correlator:
         self.keep_a, self.keep_b = keep_a, keep_b
         if polar:
             self.polar_images = (fa, fb)
+            self.polar_pads = (pad_fa, pad_fb) if rp else None
         self._pts = [None, None]  # the kept returns, formed when first asked for (pts_a, pts_b; image_b bins b's)
-        self.img_a = blur_grid(img_a, self.blur) if self.blur > 0 else img_a.copy()  # not the scratch array
+        # blurred in place: a's image lives in the scratch array until the next crop in this thread (this match's)
+        self.img_a = blur_grid(img_a, self.blur, dst=img_a) if self.blur > 0 else img_a.copy()
         return ""
 
 
@@ -589,6 +604,7 @@ def _rotation_polar(c: _Correlator, hold_ambiguous: bool) -> _Rotation | str:
     keep = None if c.keep_a is None else (c.keep_a, c.keep_b)
     kw = {"profile": c.profile}
     if c.polar_images is not None:  # binned with the crop
+        kw["pads"] = c.polar_pads
         rot = _polar_rotation(p.pts_a, p.pts_b, p.a, c.cfg, p.prior, p.rmax, c.cell, images=c.polar_images, **kw)
     else:
         rot = _polar_rotation(
@@ -1122,6 +1138,7 @@ def _polar_rotation(
     keep: tuple | None = None,
     images: tuple | None = None,
     profile: RotationProfile | None = None,
+    pads: tuple | None = None,
 ) -> tuple[float, float] | _Unobserved | str:
     """Rotation of scan ``b`` against scan ``a`` from one polar correlation about ``a``'s head.
 
@@ -1138,11 +1155,13 @@ def _polar_rotation(
     ``coords`` (bearings and ranges of ``pts_a`` and of ``pts_b`` moved by the prior, :func:`pair_polar`) saves
     computing them; ``keep = (keep_a, keep_b)`` bins only the returns these mark (the crop to the common
     footprint) without forming the cropped arrays; ``images`` are both unblurred polar images, binned already
-    (:meth:`_Correlator.crop_common`). ``profile``: the pair's wide rotation profile (:func:`rotation_profile`, at
-    twice this grid's bearing and range steps, ``b`` moved by the same prior): its window about zero shift is the
-    coarse stage of the coarse-to-fine peak (:func:`~auvnav.sonar.correlation.correlate_peak`'s ``coarse``) instead
-    of a correlation of this grid's images decimated by 2 (the same shifts on the same grid, one correlation
-    fewer; the peak itself and its covariance come from the full-resolution climb either way).
+    (:meth:`_Correlator.crop_common`), with ``pads`` the arrays they are the middle rows of (blurred there in
+    place, :func:`~auvnav.sonar.correlation._blur_polar`). ``profile``: the pair's wide rotation profile
+    (:func:`rotation_profile`, at twice this grid's bearing and range steps, ``b`` moved by the same prior): its
+    window about zero shift is the coarse stage of the coarse-to-fine peak
+    (:func:`~auvnav.sonar.correlation.correlate_peak`'s ``coarse``) instead of a correlation of this grid's images
+    decimated by 2 (the same shifts on the same grid, one correlation fewer; the peak itself and its covariance
+    come from the full-resolution climb either way).
 
     Returns
     -------
@@ -1162,7 +1181,8 @@ def _polar_rotation(
         pb = _polar_bins(*coords[1], wb, dphi=dphi, dr=dr, n_r=n_r, keep=kb)
     sig = 0.5 * max(cfg.blur_cells, 0.0)
     if sig > 0:
-        pa, pb = _blur_polar(pa, sig), _blur_polar(pb, sig)
+        pad_a, pad_b = pads if (pads is not None and images is not None) else (None, None)
+        pa, pb = _blur_polar(pa, sig, pad=pad_a), _blur_polar(pb, sig, pad=pad_b)
     if not (pa != 0).any() or not (pb != 0).any():
         return "a scan has no returns after filtering"
     mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
@@ -1183,9 +1203,11 @@ def _polar_rotation(
         est, y = correlate_peak(pa[rows], pb[rows], **kw)
     if not np.all(np.isfinite(est.shift)):
         return est.reason or "no polar correlation peak"
-    contrast = _rotation_contrast(y.max(axis=1))
-    if contrast < cfg.min_rotation_contrast:
-        return _Unobserved(_ambiguous_rotation(contrast, cfg))
+    # (a contrast is never negative: without a contrast test it is not formed)
+    if cfg.min_rotation_contrast > 0:
+        contrast = _rotation_contrast(y.max(axis=1))
+        if contrast < cfg.min_rotation_contrast:
+            return _Unobserved(_ambiguous_rotation(contrast, cfg))
     if abs(est.shift[0]) >= mphi - 0.5:
         return f"rotation at the search limit ({math.degrees(-est.shift[0] * dphi):.2f} deg from the prior)"
     dyaw = float(prior[2] - est.shift[0] * dphi)
@@ -1377,8 +1399,11 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
     cands: list[tuple[float, float]] = []
     if top > 0:
         n = prof.size
-        left = np.roll(prof, 1) if full else np.r_[-np.inf, prof[:-1]]
-        right = np.roll(prof, -1) if full else np.r_[prof[1:], -np.inf]
+        # each score's neighbours (periodic on the full circle), by concatenation (np.roll's general-axis path and
+        # np.r_'s parsing cost more than the work)
+        ends = (prof[-1:], prof[:1]) if full else (_NEG_INF, _NEG_INF)
+        left = np.concatenate((ends[0], prof[:-1]))
+        right = np.concatenate((prof[1:], ends[1]))
         is_max = (prof >= left) & (prof >= right) & (prof >= 0.5 * top)
         # best first; but among the peaks near the best (within twice the tie fraction) the prior's heading
         # orders them, so that a cap on the candidates cannot drop the ones the prior would choose

@@ -572,7 +572,8 @@ def _rasterize(
     buf: NDArray[np.float32] | None,
 ) -> NDArray[np.float32]:
     """:func:`rasterize`, binning into ``buf`` (a flat float32 scratch array of at least ``n * n``; None: a new one)
-    before the blur; the result never is ``buf`` (the unblurred grid is copied out of it)."""
+    and blurring there in place: with ``buf`` the result is a view of it, valid until its next use (without a blur
+    the grid is copied out of it)."""
     cont = np.ascontiguousarray
     img = grid_bin_kept(
         cont(xs, np.float64),
@@ -586,23 +587,27 @@ def _rasterize(
         float(cell),
         np.empty(int(n) * int(n), np.float32) if buf is None else buf,
     )  # compiled: one pass, no temporaries
-    if buf is not None and blur_cells <= 0:
-        return img.copy()
+    if buf is not None:
+        return blur_grid(img, blur_cells, dst=img) if blur_cells > 0 else img.copy()
     return blur_grid(img, blur_cells)
 
 
-def blur_grid(img: NDArray[np.float32], blur_cells: float) -> NDArray[np.float32]:
+def blur_grid(
+    img: NDArray[np.float32], blur_cells: float, dst: NDArray[np.float32] | None = None
+) -> NDArray[np.float32]:
     """:func:`rasterize`'s Gaussian blur of a grid, ``blur_cells`` one sigma in cells (0: the grid as it is).
 
     The sampled Gaussian truncated at 4 sigma with zero borders, as ``scipy.ndimage.gaussian_filter(mode=
-    "constant")``, in OpenCV's separable filter (several times faster on a 512 x 512 grid).
+    "constant")``, in OpenCV's separable filter (several times faster on a 512 x 512 grid). ``dst``: the array to
+    write the result into (``img`` itself blurs in place: OpenCV's filter buffers its rows, the same values as into
+    a new array; one grid less to bring through the cache).
     """
     if blur_cells <= 0:
         return img
     import cv2
 
     k = 2 * int(4.0 * blur_cells + 0.5) + 1
-    return cv2.GaussianBlur(img, (k, k), blur_cells, borderType=cv2.BORDER_CONSTANT)
+    return cv2.GaussianBlur(img, (k, k), blur_cells, dst=dst, borderType=cv2.BORDER_CONSTANT)
 
 
 def _first_range(scan: Scan) -> float:
