@@ -564,8 +564,9 @@ def find_peak(
     return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale)
 
 
-def _decimate(img: NDArray[np.float32], f: int) -> NDArray[np.float32]:
-    """Mean over ``f x f`` blocks, the image zero-padded to a multiple of ``f`` (OpenCV's area resampling)."""
+def _decimate(img: NDArray[np.float32], f: int, name: str | None = None) -> NDArray[np.float32]:
+    """Mean over ``f x f`` blocks, the image zero-padded to a multiple of ``f`` (OpenCV's area resampling); with
+    ``name`` into a scratch array of :data:`_WS` (valid until the next call with that name in this thread)."""
     import cv2
 
     h, w = img.shape
@@ -574,7 +575,8 @@ def _decimate(img: NDArray[np.float32], f: int) -> NDArray[np.float32]:
         p = np.zeros((hh, ww), dtype=np.float32)
         p[:h, :w] = img
         img = p
-    return cv2.resize(img, (ww // f, hh // f), interpolation=cv2.INTER_AREA)
+    dst = _WS.get(name, (hh // f, ww // f)) if name and img.dtype == np.float32 else None
+    return cv2.resize(img, (ww // f, hh // f), dst=dst, interpolation=cv2.INTER_AREA)
 
 
 _CLIMB = 6  # full-resolution windows uphill from the coarse peak before correlate_peak falls back to one correlation
@@ -654,7 +656,8 @@ def correlate_peak(
     if coarse is not None and coarse.shape == (2 * mc[0] + 1, 2 * mc[1] + 1):
         yc = np.ascontiguousarray(coarse, dtype=np.float64)
     else:
-        yc = correlate(_decimate(a, f), _decimate(b, f), max_shift=mc, center=cc, circular=circular)
+        # the decimated images in scratch arrays (used by this correlation only)
+        yc = correlate(_decimate(a, f, "dec_a"), _decimate(b, f, "dec_b"), max_shift=mc, center=cc, circular=circular)
     ec = find_peak(yc, max_shift=mc, center=cc, min_psr=min_psr, max_second_peak=max_second_peak)
     if not np.isfinite(ec.shift).all():
         return ec, yc
