@@ -73,3 +73,19 @@ def test_mcap_log_times_are_exact_nanoseconds(tmp_path):
         ]
     assert [g[0] for g in got] == epoch_ns(T, START).tolist()
     assert got[-1][1] == {"sec": 1093456907, "nsec": 18_000_000}  # float64 gave 17_999_872
+
+
+def test_mcap_ellipsoids_of_a_whole_track_at_once_rebuild_each_covariance():
+    """The 3-sigma spheres are computed for a track at once (St Pere's export: 4.5-5.0 s -> 1.8-2.0 s of CPU for
+    the MCAP, loaded): each rotated, scaled sphere gives back its planted covariance, and the rotation is proper."""
+    from auvnav.export.mcap import _ellipsoids
+
+    rng = np.random.default_rng(3)
+    R = Rotation.random(50, random_state=rng).as_matrix()
+    sig = rng.uniform(0.05, 3.0, (50, 3))
+    cov = R @ (sig[:, :, None] ** 2 * np.eye(3)) @ np.swapaxes(R, 1, 2)
+    q, size = _ellipsoids(cov)
+    Rq = Rotation.from_quat(q).as_matrix()
+    back = Rq @ ((size[:, :, None] / 6.0) ** 2 * np.eye(3)) @ np.swapaxes(Rq, 1, 2)
+    np.testing.assert_allclose(back, cov, atol=1e-12)
+    np.testing.assert_allclose(np.sort(size, axis=1), np.sort(6.0 * sig, axis=1), rtol=1e-12)

@@ -126,6 +126,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 """JSON Schemas (property lists) of the Foxglove messages written."""
 
 _FLOAT32 = 7  # foxglove.NumericType.FLOAT32
+_NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 _IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
 
 
@@ -161,13 +162,14 @@ class _Out:
         self.count += 1
 
 
-def _ellipsoid(cov: NDArray) -> tuple[NDArray, NDArray]:
-    """Rotation quaternion (xyzw) onto the eigenvectors and the 3-sigma full axis lengths of a covariance."""
+def _ellipsoids(cov: NDArray) -> tuple[NDArray, NDArray]:
+    """Rotation quaternions (N, 4, xyzw) onto the eigenvectors and the 3-sigma full axis lengths (N, 3) of
+    covariances (N, 3, 3), all at once (one eigen-decomposition and one rotation conversion per track)."""
     from scipy.spatial.transform import Rotation
 
-    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
-    if np.linalg.det(V) < 0:
-        V[:, 0] = -V[:, 0]
+    w, V = np.linalg.eigh(0.5 * (cov + np.swapaxes(cov, 1, 2)))
+    flip = np.linalg.det(V) < 0
+    V[flip, :, 0] = -V[flip, :, 0]
     return Rotation.from_matrix(V).as_quat(), 6.0 * np.sqrt(np.clip(w, 0.0, None))
 
 
@@ -221,16 +223,21 @@ def write_run_mcap(
     for name, tr in tracks.items():
         q = tr.att.as_quat() if tr.att is not None else np.tile([0.0, 0.0, 0.0, 1.0], (len(tr), 1))
         geo = georef.ned_to_geodetic(tr.pos_n) if georef.geodetic else None
+        ell = _ellipsoids(tr.pos_cov_n) if tr.pos_cov_n is not None else None
+        stamps = epoch_ns(tr.t, shift).tolist()
+        if geo is not None:  # NED covariance -> ENU (swap north/east, negate down), row-major
+            P = tr.pos_cov_n if tr.pos_cov_n is not None else np.zeros((len(tr), 3, 3))
+            cov_enu = (_NED_TO_ENU @ P @ _NED_TO_ENU.T).reshape(len(tr), 9).tolist()
         for k in range(len(tr)):
-            stamp = ns(tr.t[k])
+            stamp = stamps[k]
             out.send(
                 f"/{name}/pose",
                 "foxglove.PoseInFrame",
                 stamp,
                 {"timestamp": _stamp(stamp), "frame_id": "ned", "pose": _pose(tr.pos_n[k], q[k])},
             )
-            if tr.pos_cov_n is not None:
-                qe, size = _ellipsoid(tr.pos_cov_n[k])
+            if ell is not None:
+                qe, size = ell[0][k], ell[1][k]
                 sphere = {
                     "pose": _pose(tr.pos_n[k], qe),
                     "size": {"x": float(size[0]), "y": float(size[1]), "z": float(size[2])},
@@ -246,16 +253,13 @@ def write_run_mcap(
                 }
                 out.send(f"/{name}/covariance", "foxglove.SceneUpdate", stamp, {"deletions": [], "entities": [ent]})
             if geo is not None:
-                # NED covariance -> ENU (swap north/east, negate down)
-                P = tr.pos_cov_n[k] if tr.pos_cov_n is not None else np.zeros((3, 3))
-                T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
                 fix = {
                     "timestamp": _stamp(stamp),
                     "frame_id": "ned",
                     "latitude": float(geo[0][k]),
                     "longitude": float(geo[1][k]),
                     "altitude": float(geo[2][k]),
-                    "position_covariance": (T @ P @ T.T).ravel().tolist(),
+                    "position_covariance": cov_enu[k],
                     "position_covariance_type": 3 if tr.pos_cov_n is not None else 0,
                 }
                 out.send(f"/{name}/fix", "foxglove.LocationFix", stamp, fix)
