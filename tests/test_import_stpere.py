@@ -63,6 +63,8 @@ def _mini(folder: Path) -> Path:
 
 def test_parse_ddmm_closed_form() -> None:
     np.testing.assert_allclose(parse_ddmm(np.array([4212.225, 306.2832])), [42 + 12.225 / 60, 3 + 6.2832 / 60])
+    # St Pere's first fix is the origin written to mission.toml: no float64 noise of 4212.225 - 4200
+    assert parse_ddmm(np.array([4212.225, 306.2832])).tolist() == [42.20375, 3.10472]
     assert float(parse_ddmm(-4230.0)) == -42.5
     with pytest.raises(DataError, match="minutes outside"):
         parse_ddmm(4275.0)

@@ -251,7 +251,9 @@ def parse_ddmm(value: F64 | float) -> F64:
     Returns
     -------
     ndarray, shape (N,) (or a 0-d array)
-        Decimal degrees.
+        Decimal degrees. The minutes are rounded to 1e-9 min (2 um) after ``a - 100 * deg``, whose float64 noise
+        (``4212.225 - 4200 = 12.225000000000364``) otherwise reached the origin written to ``mission.toml`` and
+        ``georef.json`` (``42.20375000000001``).
 
     Raises
     ------
@@ -261,7 +263,7 @@ def parse_ddmm(value: F64 | float) -> F64:
     v = np.asarray(value, dtype=np.float64)
     a = np.abs(v)
     deg = np.floor(a / 100.0)
-    minutes = a - 100.0 * deg
+    minutes = np.round(a - 100.0 * deg, 9)
     if np.any((minutes < 0) | (minutes >= 60.0)):
         raise DataError("ddmm.mmmm value with minutes outside [0, 60)")
     return np.sign(v) * (deg + minutes / 60.0)
