@@ -497,7 +497,12 @@ def find_peak(
     on_border = pi in (0, ny - 1) or pj in (0, nx - 1)
     ii = (max(pi - 1, 0), pi, min(pi + 1, ny - 1))
     jj = (max(pj - 1, 0), pj, min(pj + 1, nx - 1))
-    nb = [[float(y[i0, j0]) for j0 in jj] for i0 in ii]
+    # the 3 x 3 as Python floats: one slice's tolist off the border (the same values as indexing each cell)
+    nb = (
+        y[pi - 1 : pi + 2, pj - 1 : pj + 2].tolist()
+        if not on_border
+        else [[float(y[i0, j0]) for j0 in jj] for i0 in ii]
+    )
     use_log = all(v > 0 for row in nb for v in row)
     f = [[math.log(v) for v in row] for row in nb] if use_log else [[v / p0 for v in row] for row in nb]
     g0, g1 = (f[2][1] - f[0][1]) / 2.0, (f[1][2] - f[1][0]) / 2.0

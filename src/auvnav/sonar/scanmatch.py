@@ -1183,14 +1183,15 @@ def _polar_rotation(
     if sig > 0:
         pad_a, pad_b = pads if (pads is not None and images is not None) else (None, None)
         pa, pb = _blur_polar(pa, sig, pad=pad_a), _blur_polar(pb, sig, pad=pad_b)
-    if not (pa != 0).any() or not (pb != 0).any():
+    nz_a = pa != 0  # formed once: the emptiness test, the band of rows and the support below
+    if not nz_a.any() or not (pb != 0).any():
         return "a scan has no returns after filtering"
     mphi = max(2, int(np.ceil(math.radians(cfg.max_rotation_deg) / dphi)))
     mr = max(2, int(np.ceil(cfg.max_shift_m / dr)))
-    rows = _polar_band((pa != 0).any(axis=1), mphi + 1)
+    rows = _polar_band(nz_a.any(axis=1), mphi + 1)
     # coarse to fine unless the rotation contrast is tested (the window's own rotation profile, in full)
     dec = cfg.correlation_decimation if cfg.min_rotation_contrast <= 0 else 1
-    kw = {"max_shift": (mphi, mr), "n_support": int(np.count_nonzero(pa != 0)), "decimation": dec}
+    kw = {"max_shift": (mphi, mr), "n_support": int(np.count_nonzero(nz_a)), "decimation": dec}
     if profile is not None and profile.window is not None and dec == 2 and profile.grid == (2.0 * dphi, 2.0 * dr):
         # the profile's window at the decimated grid's shifts (ceil(m / 2) each side of zero)
         kp0, kp1 = (profile.window.shape[0] - 1) // 2, (profile.window.shape[1] - 1) // 2
@@ -1377,7 +1378,8 @@ def rotation_profile(pair: PreparedPair, cfg: SonarConfig, *, half_range: float 
         pa = image(ca, wa)
     if "profile_b" in pair.polar:
         pb = pair.polar["profile_b"]
-        pb = _blur_polar(pb, sig) if sig > 0 else pb
+        # blurred into scratch arrays: this image is used by the correlation below only (the window is kept)
+        pb = _blur_polar(pb, sig, "profile_b") if sig > 0 else pb
     else:
         pb = image(cb, wb)
     n_phi = pa.shape[0]
