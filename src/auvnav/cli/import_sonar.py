@@ -106,4 +106,17 @@ def ping360(
         )
     if not quiet:
         typer.echo(report.summary())
+        if report.start_unix_s is not None:
+            typer.echo(f"note: {_start_note(src.name, report.start_unix_s)}", err=True)
         typer.echo(f"wrote {out}")
+
+
+def _start_note(name: str, start_unix_s: float) -> str:
+    """The start time read from a Ping Viewer file name, and that its zone is an assumption."""
+    from datetime import UTC, datetime
+
+    iso = datetime.fromtimestamp(start_unix_s, tz=UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    return (
+        f"{name}: start {iso} from the file name, taken as UTC (Ping Viewer names a log by the PC's clock, often "
+        "local time): if it was not UTC, correct [mission] start_unix_s or give auvnav merge the zone's --offset"
+    )
