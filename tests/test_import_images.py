@@ -177,6 +177,9 @@ def test_real_subvo() -> None:
     assert K[0, 0] == pytest.approx(12572.304618814589) and dist[1] == pytest.approx(-255.94269577153807)
     assert report.settings["calibration"] == "implausible"
     assert report.settings["calibration_hfov_deg"] == pytest.approx(5.83, abs=0.01)
+    # the rejection names the way to use the file anyway (a user whose odd calibration is right)
+    (line,) = [n for n in report.notes if "rejected" in n]
+    assert line.endswith("(--trust-calibration / trust_calibration=True uses it anyway)")
 
 
 def test_pgm_and_ppm_frames(tmp_path: Path) -> None:

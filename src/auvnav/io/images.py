@@ -439,7 +439,11 @@ def read_image_folder(
                 + ("" if verdict else " although implausible: " + "; ".join(verdict.reasons))
             )
         else:
-            notes.append(f"calibration {cal_path.name} rejected: " + "; ".join(verdict.reasons))
+            notes.append(
+                f"calibration {cal_path.name} rejected: "
+                + "; ".join(verdict.reasons)
+                + " (--trust-calibration / trust_calibration=True uses it anyway)"
+            )
     if spec is None:
         f = (width / 2.0) / math.tan(math.radians(nominal_hfov_deg) / 2.0)
         spec = CameraSpec(
