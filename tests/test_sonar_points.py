@@ -528,6 +528,19 @@ def test_nearest_ray_offset_closed_form_on_a_plane_wall():
     r2[20:] += 5.0
     r2[:19] -= 3.0
     assert nearest_ray_offset(ping, r2, phi, h, neighbours=1)[19] == 0.0
+    # a head moving towards the wall between pings (5 cm a ping): each range from its own ping's position. With
+    # the pings' poses the side is read as for a still head; without them the motion's range change decides it
+    # near the normal
+    step = 0.05 * np.arange(phi.size)
+    a0 = phi  # normal at bearing 0
+    near0 = np.where(np.abs(a0) <= h, 0.0, a0 - np.sign(a0) * h)
+    rm = (d - step) / np.cos(near0)
+    T = np.column_stack([step, np.zeros(phi.size), np.zeros(phi.size)])
+    with_o = nearest_ray_offset(ping, rm, phi, h, neighbours=2, origin=T)
+    without = nearest_ray_offset(ping, rm, phi, h, neighbours=2)
+    sel = (np.abs(a0) > h) & (np.arange(phi.size) >= 2) & (np.arange(phi.size) < phi.size - 2)
+    np.testing.assert_array_equal(with_o[sel], -np.sign(a0[sel]) * h)
+    assert np.any(without[sel] != -np.sign(a0[sel]) * h)
 
 
 def test_oblique_wall_returns_lie_on_the_wall_with_the_nearest_ray():

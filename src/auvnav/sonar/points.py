@@ -227,12 +227,12 @@ def scan_point_cloud(
     if cfg.point_bearing_refine and len(p) >= 3:
         phi = phi + _sub_beam_bearing(bb, np.asarray(p.angle, dtype=np.float64), ii, kk[keep], w)
     bw = math.radians(spec.beam_width_h_deg) if spec is not None else scan.bearing_step
-    if cfg.point_nearest_ray and cfg.point_returns == "first" and ii.size >= 3:
-        phi = phi + nearest_ray_offset(ii, r, phi, 0.5 * bw)
     if trajectory is not None:
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=cfg.pose_fit_degree)[ii]
     else:
         T = np.zeros((ii.size, 3))
+    if cfg.point_nearest_ray and cfg.point_returns == "first" and ii.size >= 3:
+        phi = phi + nearest_ray_offset(ii, r, phi, 0.5 * bw, origin=T if trajectory is not None else None)
     ang = T[:, 2] + phi
     c, s = np.cos(ang), np.sin(ang)
     xy = np.column_stack([T[:, 0] + r * c, T[:, 1] + r * s])
@@ -256,6 +256,7 @@ def nearest_ray_offset(
     *,
     neighbours: int = 2,
     max_incidence_deg: float = 80.0,
+    origin: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """Bearing offset of each first return from its beam's axis to the nearest ray of the beam on its surface, rad.
 
@@ -287,6 +288,11 @@ def nearest_ray_offset(
         Pings each side whose returns fit the slope.
     max_incidence_deg : float
         Largest incidence read as one surface between neighbouring returns.
+    origin : ndarray, shape (P, 3), optional
+        Each return's ping pose ``(x, y, psi)`` in a common frame (the motion compensation's): the neighbours'
+        ranges and bearings are then taken from the return's own ping position. Without it, from each ping's own
+        (the head moving between pings adds ``-v cos(phi) dt`` to the range change, which near the normal sets the
+        side by the sweep's direction).
 
     Returns
     -------
@@ -301,6 +307,10 @@ def nearest_ray_offset(
     if n < 3 or half_width <= 0:
         return out
     tan_max = math.tan(math.radians(max_incidence_deg))
+    if origin is not None:
+        o = np.asarray(origin, dtype=np.float64)
+        ox, oy, opsi = o[:, 0], o[:, 1], o[:, 2]
+        px, py = ox + r * np.cos(opsi + phi), oy + r * np.sin(opsi + phi)
     s_d = np.zeros(n)
     s_r = np.zeros(n)
     s_dd = np.zeros(n)
@@ -314,8 +324,14 @@ def nearest_ray_offset(
             ok = (j >= 0) & (j < n)
             jj = np.clip(j, 0, n - 1)
             ok &= np.abs(ping[jj] - ping) <= neighbours
-            dphi = np.angle(np.exp(1j * (phi[jj] - phi)))
-            dr = r[jj] - r
+            if origin is None:
+                dphi = np.angle(np.exp(1j * (phi[jj] - phi)))
+                dr = r[jj] - r
+            else:  # neighbour jj's return seen from return i's ping
+                qx = px[jj] - ox
+                qy = py[jj] - oy
+                dphi = np.angle(np.exp(1j * (np.arctan2(qy, qx) - opsi - phi)))
+                dr = np.hypot(qx, qy) - r
             ok &= (np.abs(dphi) > 0) & (np.abs(dr) <= tan_max * r * np.abs(dphi))
             dphi, dr = np.where(ok, dphi, 0.0), np.where(ok, dr, 0.0)
             s_d += dphi

@@ -1,0 +1,168 @@
+"""Where the points' first returns lie, and what the point registration measures, against the simulator's truth.
+
+Two planted-truth parts, each option set against the default placement (the peer) in the same run:
+
+* ``returns``: the simulated pool mission (``bench_sonar.sim_pool``: 120 s at 0.4 m/s, 135 deg sector); each first
+  return (:func:`auvnav.sonar.points.scan_point_cloud`) placed with its ping's true pose and compared with the
+  pool's walls: the median distance in front of the wall by the beam's incidence on it.
+* ``static``: pairs of sweeps rendered from planted static poses in a wall-only pool (25 x 16 m; one sweep left to
+  right, the next right to left; 1.4 m forward, +-0.1 m across, +-3 deg) and registered by the point matcher with
+  the true motion as the prior: the mean and median error of the measured motion (a bias of the registration
+  with no motion compensation involved); ``--objects``: with the pool's boxes, cylinders and pipe.
+
+Run: ``python benchmarks/bench_sonar_points.py [--seed 6] [--pairs 30]`` (about a minute of CPU).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher
+from auvnav.sonar.points import scan_point_cloud
+from auvnav.types import SonarPings, SonarSpec, Trajectory
+
+OPTIONS = {
+    "axis (default)": {},
+    "nearest ray": {"point_nearest_ray": True},
+    "nearest ray, bin-centre edge": {"point_nearest_ray": True, "point_edge_interpolate": False},
+}
+
+
+def _walls(extent, px, py):
+    """Signed distance inside the pool to the nearest wall and that wall's outward normal."""
+    n0, n1, e0, e1 = extent
+    dd = np.stack([px - n0, n1 - px, py - e0, e1 - py], -1)
+    k = np.argmin(dd, axis=1)
+    nrm = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])[k]
+    return dd[np.arange(k.size), k], nrm
+
+
+def bench_returns(seed: int) -> None:
+    from auvnav.geometry import rotation_from_rpy
+    from auvnav.sim import make_sim_config, simulate
+
+    # the mission of bench_sonar.sim_pool(120, seed, 0.4), built here for its world and truth
+    traj_cfg = {"speed_m_s": 0.4, "turn_speed_m_s": 0.4}
+    cfg = make_sim_config({"camera": {"enabled": False}, "trajectory": traj_cfg}, duration_s=120.0)
+    res = simulate(cfg, seed=seed)
+    sc, truth, world = cfg.sonar, res.truth, res.world
+    spec = res.bundle.meta.sonar
+    tilt = math.radians(sc.tilt_deg)
+    R_bs = rotation_from_rpy(np.radians(np.array(sc.rotation_rpy_deg)))
+    bands = list(range(0, 80, 10))
+    print(f"\nFirst returns against the pool's walls (seed {seed}, 120 s): median distance in front of the wall, m")
+    print(f"{'placement':32s} " + " ".join(f"{b:>2d}-{b + 10:<3d}" for b in bands) + "    all      n")
+    for name, upd in OPTIONS.items():
+        scfg = SonarConfig(**upd)
+        scans = build_scans(filter_pings(res.bundle.sonar, scfg)[0], scfg)
+        rows = []
+        for s in scans:
+            cl = scan_point_cloud(s, scfg, spec=spec)  # no trajectory: in each ping's own head frame
+            ii = cl.ping
+            r, phi = np.hypot(*cl.xy.T), np.arctan2(cl.xy[:, 1], cl.xy[:, 0])
+            ax = np.asarray(s.pings.angle)[ii]
+            st = truth.state(np.asarray(s.pings.t)[ii])
+            pos = st.pos_n + st.att.apply(np.array(sc.lever_arm_m))
+            R = st.att * R_bs
+
+            def azimuth(a, R=R):
+                u = R.apply(
+                    np.stack(
+                        [np.cos(a) * math.cos(tilt), np.sin(a) * math.cos(tilt), np.full(a.size, math.sin(tilt))], -1
+                    )
+                )
+                return np.arctan2(u[:, 1], u[:, 0])
+
+            psi, psi_ax = azimuth(phi), azimuth(ax)
+            dist, nrm = _walls(world.extent, pos[:, 0] + r * np.cos(psi), pos[:, 1] + r * np.sin(psi))
+            inc = np.degrees(np.arccos(np.clip(np.cos(psi_ax) * nrm[:, 0] + np.sin(psi_ax) * nrm[:, 1], -1, 1)))
+            rows.append(np.column_stack([dist, inc]))
+        A = np.concatenate(rows)
+        A = A[A[:, 0] < 0.6]  # on a wall (the rest: objects, floor)
+        med = [np.median(A[(A[:, 1] >= b) & (A[:, 1] < b + 10), 0]) for b in bands]
+        print(f"{name:32s} " + " ".join(f"{m:6.3f}" for m in med) + f" {np.median(A[:, 0]):6.3f} {len(A):6d}")
+
+
+def bench_static(n_pairs: int, seed: int, objects: bool = False) -> None:
+    from auvnav.sim.config import PoolConfig, SonarSimConfig
+    from auvnav.sim.sonar import head_angles, render_pings
+    from auvnav.sim.world import make_pool
+
+    world = make_pool(
+        PoolConfig(length_m=25.0, width_m=16.0, n_boxes=3 * objects, n_cylinders=2 * objects, pipe=objects),
+        np.random.default_rng(seed),
+    )
+    sc = SonarSimConfig()
+    m = int(round(sc.sector_deg / sc.step_deg))
+    ang = head_angles(2 * m, sc)
+    bs = sc.max_range_m / sc.n_bins
+    spec = SonarSpec(file="sonar.npz", beam_width_h_deg=sc.beam_width_h_deg, max_range_m=sc.max_range_m)
+    rng = np.random.default_rng(seed + 1)
+    cases = []
+    for _ in range(n_pairs):
+        pa = np.array([rng.uniform(5, 20), rng.uniform(4, 12), 1.5])
+        ya = rng.uniform(-math.pi, math.pi)
+        mot = np.array([1.4, rng.uniform(-0.1, 0.1), math.radians(rng.uniform(-3, 3))])
+        c, s = math.cos(ya), math.sin(ya)
+        pb = pa + np.array([c * mot[0] - s * mot[1], s * mot[0] + c * mot[1], 0.0])
+        pos = np.vstack([np.tile(pa, (m, 1)), np.tile(pb, (m, 1))])
+        yaw = np.r_[np.full(m, ya), np.full(m, ya + mot[2])]
+        bins = render_pings(world, pos, Rotation.from_euler("z", yaw[:, None]), ang, sc, rng)
+        t = 0.047 * np.arange(2 * m) + np.r_[np.zeros(m), np.ones(m)]
+        cases.append((SonarPings(t, ang, bins, None, np.full(2 * m, 0.5 * bs), np.full(2 * m, bs)), pa, pb, ya, mot))
+    print(
+        f"\nStatic sweep pairs in a {'pool with boxes, cylinders and a pipe' if objects else 'wall-only pool'} "
+        f"({n_pairs} planted pairs, 1.4 m forward, the true motion as the "
+        "prior): error of the point matcher's motion"
+    )
+    print(f"{'placement':32s} {'pairs':>5s} {'mean x m':>9s} {'mean y m':>9s} {'mean th deg':>11s} {'med |t| m':>9s}")
+    for name, upd in OPTIONS.items():
+        cfg = SonarConfig(matcher="points", **upd)
+        E = []
+        for pings, pa, pb, ya, mot in cases:
+            scans = build_scans(filter_pings(pings, cfg)[0], cfg)
+            if len(scans) != 2:
+                continue
+            a, b = scans
+            tt = np.array([a.t_start - 1, a.t_end + 0.01, b.t_start - 0.01, b.t_end + 1])
+            yy = np.array([ya, ya, ya + mot[2], ya + mot[2]])
+            att = Rotation.from_euler("ZYX", np.column_stack([yy, np.zeros(4), np.zeros(4)]))
+            traj = Trajectory(tt, np.array([pa, pa, pb, pb]), att=att, name="truth")
+            mt = make_matcher(cfg).match_scans(a, b, spec=spec, trajectory=traj)
+            if mt:
+                e = np.asarray(mt.delta_s, dtype=np.float64) - mot
+                e[2] = math.atan2(math.sin(e[2]), math.cos(e[2]))
+                E.append(e)
+        E = np.array(E).reshape(-1, 3)
+        print(
+            f"{name:32s} {len(E):5d} {E[:, 0].mean():+9.4f} {E[:, 1].mean():+9.4f} "
+            f"{math.degrees(E[:, 2].mean()):+11.3f} {np.median(np.hypot(E[:, 0], E[:, 1])):9.4f}"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seed", type=int, default=6)
+    ap.add_argument("--pairs", type=int, default=30, help="planted static pairs")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: returns,static")
+    ap.add_argument("--objects", action="store_true", help="static part: the pool's boxes, cylinders and pipe too")
+    ap.add_argument("--options", default="", help="JSON of extra SonarConfig updates for every placement")
+    args = ap.parse_args()
+    if args.options:
+        extra = json.loads(args.options)
+        for k in OPTIONS:
+            OPTIONS[k] = {**extra, **OPTIONS[k]}
+    skip = set(filter(None, args.skip.split(",")))
+    if "returns" not in skip:
+        bench_returns(args.seed)
+    if "static" not in skip:
+        bench_static(args.pairs, args.seed, args.objects)
+
+
+if __name__ == "__main__":
+    main()
