@@ -24,6 +24,7 @@ from numba import njit
 from ..sensors._so3 import exp_so3 as _exp
 from ..sensors._so3 import mat_mul as _mm
 from ..sensors._so3 import mat_mul_t as _mmt
+from ..sensors._so3 import mat_t_vec as _mtv
 from ..sensors._so3 import mat_vec as _mv
 from ..sensors._so3 import skew as _skew
 from ..sensors._so3 import wrap_angle as _wrap
@@ -1490,16 +1491,136 @@ def _rel_update(M, Sig, g, i0, Hx, Hc, rr, Rm):
     return True
 
 
+# ---- the clone-aware passes' block helpers: each loop nest that the two passes repeat is one compiled call ----
+# (numba types, lowers and optimises every loop nest written inline again, about 60 ms of compile each; a call to a
+# compiled helper costs a few ms). The copies are exact; the arithmetic ones sum in the order the loops did.
+
+
+@_piece
+def _unflat(buf, o, n, m):
+    """The (n, m) array stored row by row in ``buf`` from ``o``."""
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = buf[o + i * m + j]
+    return out
+
+
+@_piece
+def _flat(buf, o, A):
+    """Store ``A`` row by row in ``buf`` from ``o``."""
+    m = A.shape[1]
+    for i in range(A.shape[0]):
+        for j in range(m):
+            buf[o + i * m + j] = A[i, j]
+
+
+@_piece
+def _put1(dst, o, src):
+    """``dst[o:o + src.size] = src``."""
+    for i in range(src.shape[0]):
+        dst[o + i] = src[i]
+
+
+@_piece
+def _slice1(src, o, n):
+    """``src[o:o + n]`` as a new array."""
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = src[o + i]
+    return out
+
+
+@_piece
+def _head(A, n, m):
+    """``A[:n, :m]`` as a new array."""
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = A[i, j]
+    return out
+
+
+@_piece
+def _take(A, ri, ci):
+    """``A[ri][:, ci]`` as a new array."""
+    out = np.empty((ri.shape[0], ci.shape[0]))
+    for i in range(ri.shape[0]):
+        for j in range(ci.shape[0]):
+            out[i, j] = A[ri[i], ci[j]]
+    return out
+
+
+@_piece
+def _take1(x, ix):
+    """``x[ix]`` as a new array."""
+    out = np.empty(ix.shape[0])
+    for i in range(ix.shape[0]):
+        out[i] = x[ix[i]]
+    return out
+
+
+@_piece
+def _iota(n):
+    """``np.arange(n)``."""
+    out = np.empty(n, np.int64)
+    for i in range(n):
+        out[i] = i
+    return out
+
+
+@_piece
+def _rows3(pos, a):
+    """The rows ``3 p + b`` (b = 0, 1, 2) of the first ``a`` clone positions ``pos``."""
+    ix = np.empty(3 * a, np.int64)
+    for i in range(a):
+        for b in range(3):
+            ix[3 * i + b] = 3 * pos[i] + b
+    return ix
+
+
+@_piece
+def _transpose(A):
+    """``A.T`` as a new (C-contiguous) array."""
+    out = np.empty((A.shape[1], A.shape[0]))
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            out[j, i] = A[i, j]
+    return out
+
+
+@_piece
+def _add_to(A, B):
+    """``A += B`` in place."""
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            A[i, j] += B[i, j]
+
+
+@_piece
+def _sub_atb(G, A, B):
+    """``G -= A.T @ B`` in place, each entry's sum formed first (``A`` m x n, ``B`` m x q)."""
+    m = A.shape[0]
+    for a in range(G.shape[0]):
+        for b in range(G.shape[1]):
+            s = 0.0
+            for i in range(m):
+                s += A[i, a] * B[i, b]
+            G[a, b] -= s
+
+
 @njit(cache=True, no_cfunc_wrapper=True)
-def clones_forward(
+def clones_smooth(
     xs,
     Rs,
+    es,
     extra,
     P_post,
     P_prior,
     Phi,
     x_prior,
     R_prior,
+    Ps,
     cl_drop,
     j0,
     rel_ep,
@@ -1520,20 +1641,26 @@ def clones_forward(
     bufD,
     bufcD,
 ):
-    """Reconstruct the clones' regression on the base state from the filter's stored base history (forward).
+    """The clone-aware RTS pass in place over ``xs``, ``Rs``, ``es``, ``Ps`` (see auvnav.fusion.smoother).
 
+    Forward, it reconstructs the clones' regression on the base state from the filter's stored base history.
     Between relative motions only the base state is measured, which leaves ``c | x`` as it is; propagation turns it
     onto the next epoch through the base state's backward conditional (``x_k = C (x_k+1 - x-_k+1) + w``,
     ``cov w = Lb``): ``M <- M C``, ``Sig <- Sig + M Lb M^T``; a relative motion conditions it (``_rel_update``);
     a clone taken at epoch j enters as ``M = T`` (its rows of x, y and yaw), ``Sig = 0``: the augmentation
-    ``[x; T x]`` is exact, no covariance is inverted. Writes each epoch's ``M``, ``ch`` (and the snapshots of
+    ``[x; T x]`` is exact, no covariance is inverted. It writes each epoch's ``M``, ``ch`` (and the snapshots of
     ``Sig`` before the events of an epoch with relative motions or drops, and at each drop the regression of the
-    dropped clones on the base state and the others); returns the last epoch's ``(Sig, alive clones, their number)``.
+    dropped clones on the base state and the others) to the flat records ``buf*`` (offsets ``off``).
+
+    Backward, the RTS recursion over the base state and the clones alive at each epoch, from the last epoch's
+    ``(Sig, alive clones, their number)``. One compiled function for both passes: the helpers they share are linked
+    and compiled to machine code once, and there is one Python entry point.
     """
     S = Phi.shape[0]
     NB = P_post.shape[1]
     ncl = cl_drop.shape[0]
     nrel = rel_ep.shape[0]
+    zero = np.int64(0)
     act = np.empty(ncl, np.int64)
     na = np.int64(0)
     M = np.zeros((0, NB))
@@ -1547,10 +1674,7 @@ def clones_forward(
             Sig = _sym_add_abt(Sig, _mm(M, Lb), M, 1.0)
             M = _mm(M, C)
         if snap[k1]:
-            o = off[k1, 2]
-            for i in range(n3):
-                for j in range(n3):
-                    bufS[o + i * n3 + j] = Sig[i, j]
+            _flat(bufS, off[k1, 2], Sig)
         # ---- the relative motions of epoch k1 ----
         while ir < nrel and rel_ep[ir] == k1:
             c = rel_cl[ir]
@@ -1563,16 +1687,15 @@ def clones_forward(
             ir += 1
         # ---- the clones' estimates after the epoch's base-state corrections ----
         if k1 > 0 and na > 0:
-            d = _prior_diff(xs, Rs, extra, extra, x_prior, R_prior, k1, NB)
-            Md = _mv(M, d)
+            Md = _mv(M, _prior_diff(xs, Rs, extra, extra, x_prior, R_prior, k1, NB))
             for i in range(n3):
                 ch[i] += Md[i]
         # ---- drops: the regression of the dropped clones on the base state and the others ----
         if nd[k1] > 0:
             dpos = np.empty(nd[k1], np.int64)
             rpos = np.empty(na - nd[k1], np.int64)
-            a1 = 0
-            a2 = 0
+            a1 = zero
+            a2 = zero
             for i in range(na):
                 if cl_drop[act[i]] == k1:
                     dpos[a1] = i
@@ -1582,30 +1705,16 @@ def clones_forward(
                     a2 += 1
             d3 = 3 * a1
             r3 = 3 * a2
-            ix_d = np.empty(d3, np.int64)
-            ix_r = np.empty(r3, np.int64)
-            for i in range(a1):
-                for b in range(3):
-                    ix_d[3 * i + b] = 3 * dpos[i] + b
-            for i in range(a2):
-                for b in range(3):
-                    ix_r[3 * i + b] = 3 * rpos[i] + b
-            SRD = np.empty((r3, d3))
-            SRR = np.empty((r3, r3))
-            for i in range(r3):
-                for j in range(d3):
-                    SRD[i, j] = Sig[ix_r[i], ix_d[j]]
-                for j in range(r3):
-                    SRR[i, j] = Sig[ix_r[i], ix_r[j]]
+            ix_d = _rows3(dpos, a1)
+            ix_r = _rows3(rpos, a2)
+            SRD = _take(Sig, ix_r, ix_d)
+            SRR = _take(Sig, ix_r, ix_r)
             L, okv = _chol_psd(SRR)
             Ft = _chol_solve(L, okv, SRD)  # (r3, d3): F^T = SRR^-1 SRD
-            oF = off[k1, 3]
+            _flat(bufF, off[k1, 3], _transpose(Ft))
             oJ = off[k1, 4]
             oD = off[k1, 5]
-            oc = off[k1, 6]
             for i in range(d3):
-                for j in range(r3):
-                    bufF[oF + i * r3 + j] = Ft[j, i]
                 for col in range(NB):
                     s = M[ix_d[i], col]
                     for j in range(r3):
@@ -1619,35 +1728,23 @@ def clones_forward(
                     for q2 in range(r3):
                         s2 -= Ft[q2, j] * SRD[q2, i]
                     bufD[oD + i * d3 + j] = 0.5 * (s + s2)
-                bufcD[oc + i] = ch[ix_d[i]]
-            M2 = np.empty((r3, NB))
-            Sig2 = np.empty((r3, r3))
-            ch2 = np.empty(r3)
-            for i in range(r3):
-                ch2[i] = ch[ix_r[i]]
-                for col in range(NB):
-                    M2[i, col] = M[ix_r[i], col]
-                for j in range(r3):
-                    Sig2[i, j] = SRR[i, j]
+            _put1(bufcD, off[k1, 6], _take1(ch, ix_d))
             for i in range(a2):
                 act[i] = act[rpos[i]]
             na = a2
             n3 = r3
-            M = M2
-            Sig = Sig2
-            ch = ch2
+            M = _take(M, ix_r, _iota(NB))
+            Sig = SRR
+            ch = _take1(ch, ix_r)
         # ---- a clone taken at epoch k1: its rows of x, y and yaw of the base state, known exactly ----
         c = ep_new[k1]
         if c >= 0:
             M2 = np.zeros((n3 + 3, NB))
             Sig2 = np.zeros((n3 + 3, n3 + 3))
             ch2 = np.zeros(n3 + 3)
-            for i in range(n3):
-                ch2[i] = ch[i]
-                for col in range(NB):
-                    M2[i, col] = M[i, col]
-                for j in range(n3):
-                    Sig2[i, j] = Sig[i, j]
+            _copy_block(M2, zero, zero, M)
+            _copy_block(Sig2, zero, zero, Sig)
+            _put1(ch2, zero, ch)
             M2[n3, 0] = 1.0
             M2[n3 + 1, 1] = 1.0
             for a in range(3):
@@ -1658,54 +1755,12 @@ def clones_forward(
             M = M2
             Sig = Sig2
             ch = ch2
-        oM = off[k1, 0]
-        oc = off[k1, 1]
-        for i in range(n3):
-            bufc[oc + i] = ch[i]
-            for col in range(NB):
-                bufM[oM + i * NB + col] = M[i, col]
-    return Sig, act, na
-
-
-@njit(cache=True, no_cfunc_wrapper=True)
-def clones_backward(
-    xs,
-    Rs,
-    es,
-    extra,
-    P_post,
-    P_prior,
-    Phi,
-    x_prior,
-    R_prior,
-    Ps,
-    cl_drop,
-    ep_new,
-    cnt,
-    nd,
-    snap,
-    off,
-    bufM,
-    bufc,
-    bufS,
-    bufF,
-    bufJ,
-    bufD,
-    bufcD,
-    Sig,
-    act,
-    na,
-):
-    """The backward pass over the base state and the clones alive at each epoch (see auvnav.fusion.smoother)."""
-    S = Phi.shape[0]
-    NB = P_post.shape[1]
+        _put1(bufc, off[k1, 1], ch)
+        _flat(bufM, off[k1, 0], M)
+    # ================= backward =================
     n3 = 3 * na
-    M = np.empty((n3, NB))
-    cs = np.empty(n3)
-    for i in range(n3):
-        cs[i] = bufc[off[S, 1] + i]
-        for col in range(NB):
-            M[i, col] = bufM[off[S, 0] + i * NB + col]
+    M = _unflat(bufM, off[S, 0], n3, NB)
+    cs = _slice1(bufc, off[S, 1], n3)
     A = P_post[S].copy()
     Pxc = _mmt(A, M)  # cov(x_S, c) = P+ M^T
     Pcc = _sym_add_abt(Sig, M, _mmt(M, A), 1.0)  # M P+ M^T + Sig
@@ -1716,27 +1771,16 @@ def clones_backward(
         if ep_new[k1] >= 0:
             n3 -= 3
             na -= 1
-            Pxc2 = np.empty((NB, n3))
-            for i in range(NB):
-                for j in range(n3):
-                    Pxc2[i, j] = Pxc[i, j]
-            Pcc2 = np.empty((n3, n3))
-            Sig2 = np.empty((n3, n3))
-            for i in range(n3):
-                for j in range(n3):
-                    Pcc2[i, j] = Pcc[i, j]
-                    Sig2[i, j] = Sig[i, j]
-            Pxc = Pxc2
-            Pcc = Pcc2
-            Sig = Sig2
-            cs = cs[:n3].copy()
+            Pxc = _head(Pxc, NB, n3)
+            Pcc = _head(Pcc, n3, n3)
+            Sig = _head(Sig, n3, n3)
+            cs = _slice1(cs, zero, n3)
         # ---- the clones dropped at k1 come back by their regression on the base state and the others ----
         if nd[k1] > 0:
             d3 = 3 * nd[k1]
             r3 = n3
             oF = off[k1, 3]
             oJ = off[k1, 4]
-            oD = off[k1, 5]
             oc = off[k1, 6]
             och = off[k1, 1]
             # the others' estimates at k1 (the first r3 of the epoch's record: a clone taken there is the last)
@@ -1749,30 +1793,17 @@ def clones_backward(
                     s += bufF[oF + i * r3 + j] * (cs[j] - bufc[och + j])
                 cD[i] = s
             # Z = [J F]: cov(D, x) = J Ps + F Pxc^T, cov(D, R) = J Pxc + F Pcc, var D = Z P Z^T + Sig_D|R
-            J = np.empty((d3, NB))
-            F = np.empty((d3, r3))
-            for i in range(d3):
-                for col in range(NB):
-                    J[i, col] = bufJ[oJ + i * NB + col]
-                for j in range(r3):
-                    F[i, j] = bufF[oF + i * r3 + j]
+            J = _unflat(bufJ, oJ, d3, NB)
+            F = _unflat(bufF, oF, d3, r3)
             PsT = Ps[k1].copy()
             PDx = _mm(J, PsT)
             PDR = _mm(J, Pxc)
             if r3 > 0:
-                FPt = _mmt(F, Pxc)  # F Pxc^T (d3, NB)
-                FPcc = _mm(F, Pcc)
-                for i in range(d3):
-                    for col in range(NB):
-                        PDx[i, col] += FPt[i, col]
-                    for j in range(r3):
-                        PDR[i, j] += FPcc[i, j]
-            PDD = np.empty((d3, d3))
+                _add_to(PDx, _mmt(F, Pxc))  # F Pxc^T (d3, NB)
+                _add_to(PDR, _mm(F, Pcc))
             JPt = _mmt(PDx, J)
             FPt2 = _mmt(PDR, F) if r3 > 0 else np.zeros((d3, d3))
-            for i in range(d3):
-                for j in range(d3):
-                    PDD[i, j] = bufD[oD + i * d3 + j]
+            PDD = _unflat(bufD, off[k1, 5], d3, d3)
             for i in range(d3):
                 for j in range(d3):
                     PDD[i, j] += 0.5 * ((JPt[i, j] + FPt2[i, j]) + (JPt[j, i] + FPt2[j, i]))
@@ -1780,6 +1811,7 @@ def clones_backward(
             na2 = na + nd[k1]
             n32 = 3 * na2
             src = np.empty(n32, np.int64)  # index into [others; dropped]
+            act2 = np.empty(act.shape[0], np.int64)
             ir2 = 0
             id2 = 0
             q = 0
@@ -1787,62 +1819,35 @@ def clones_backward(
                 if ir2 < na and act[ir2] == c:
                     for b in range(3):
                         src[3 * q + b] = 3 * ir2 + b
+                    act2[q] = c
                     q += 1
                     ir2 += 1
                 elif cl_drop[c] == k1:
                     for b in range(3):
                         src[3 * q + b] = r3 + 3 * id2 + b
+                    act2[q] = c
                     id2 += 1
                     q += 1
-            # act: rebuild in order
-            act2 = np.empty(act.shape[0], np.int64)
-            ir2 = 0
-            q = 0
-            for c in range(cl_drop.shape[0]):
-                if ir2 < na and act[ir2] == c:
-                    act2[q] = c
-                    q += 1
-                    ir2 += 1
-                elif cl_drop[c] == k1:
-                    act2[q] = c
-                    q += 1
             ecs = np.empty(n32)
+            _put1(ecs, zero, cs)
+            _put1(ecs, r3, cD)
             ePxc = np.empty((NB, n32))
+            _copy_block(ePxc, zero, zero, Pxc)
+            _copy_block(ePxc, zero, r3, _transpose(PDx))
             ePcc = np.empty((n32, n32))
-            for i in range(r3):
-                ecs[i] = cs[i]
-                for col in range(NB):
-                    ePxc[col, i] = Pxc[col, i]
-                for j in range(r3):
-                    ePcc[i, j] = Pcc[i, j]
-            for i in range(d3):
-                ecs[r3 + i] = cD[i]
-                for col in range(NB):
-                    ePxc[col, r3 + i] = PDx[i, col]
-                for j in range(r3):
-                    ePcc[r3 + i, j] = PDR[i, j]
-                    ePcc[j, r3 + i] = PDR[i, j]
-                for j in range(d3):
-                    ePcc[r3 + i, r3 + j] = PDD[i, j]
-            cs = np.empty(n32)
-            Pxc = np.empty((NB, n32))
-            Pcc = np.empty((n32, n32))
-            for i in range(n32):
-                cs[i] = ecs[src[i]]
-                for col in range(NB):
-                    Pxc[col, i] = ePxc[col, src[i]]
-                for j in range(n32):
-                    Pcc[i, j] = ePcc[src[i], src[j]]
+            _copy_block(ePcc, zero, zero, Pcc)
+            _copy_block(ePcc, r3, zero, PDR)
+            _copy_block(ePcc, zero, r3, _transpose(PDR))
+            _copy_block(ePcc, r3, r3, PDD)
+            cs = _take1(ecs, src)
+            Pxc = _take(ePxc, _iota(NB), src)
+            Pcc = _take(ePcc, src, src)
             act = act2
             na = na2
             n3 = n32
         # ---- Sig before k1's events: its snapshot where they changed it, else Sig_k1 as it is ----
         if snap[k1]:
-            o = off[k1, 2]
-            Sig = np.empty((n3, n3))
-            for i in range(n3):
-                for j in range(n3):
-                    Sig[i, j] = bufS[o + i * n3 + j]
+            Sig = _unflat(bufS, off[k1, 2], n3, n3)
         # ---- the RTS step over (x_k, c) ----
         d = _prior_diff(xs, Rs, es, extra, x_prior, R_prior, k1, NB)
         C, Lb = _rts_gain(P_post[k], Phi[k], P_prior[k1])
@@ -1854,12 +1859,8 @@ def clones_backward(
                 for j in range(NB):
                     Psk[i, j] = 0.5 * ((Lb[i, j] + CPC[i, j]) + (Lb[j, i] + CPC[j, i]))
         else:
-            M = np.empty((n3, NB))
-            ch = np.empty(n3)
-            for i in range(n3):
-                ch[i] = bufc[off[k, 1] + i]
-                for col in range(NB):
-                    M[i, col] = bufM[off[k, 0] + i * NB + col]
+            M = _unflat(bufM, off[k, 0], n3, NB)
+            ch = _slice1(bufc, off[k, 1], n3)
             # x_k given x_k+1 and the clones: the clones (c - ch_k = M xi_k + e, cov e = Sig_k) condition the
             # base state's backward conditional (mean C d, cov Lb); cov(c | x_k+1) = Sig_k + M Lb M^T = Sig here
             MLb = _mm(M, Lb)
@@ -1871,32 +1872,18 @@ def clones_backward(
             for i in range(n3):
                 v[i] = cs[i] - ch[i] - MGd[i]
             dx = _mv(C, d)
+            Kv = _mtv(Kt, v)
             for a in range(NB):
-                s = 0.0
-                for i in range(n3):
-                    s += Kt[i, a] * v[i]
-                dx[a] += s
+                dx[a] += Kv[a]
             # x_k = Gxx d + Kc (c - ch) + w: Gxx = C - Kc M C, cov w = Lb - Kc M Lb
             Gxx = C.copy()
             Lp = Lb.copy()
-            for a in range(NB):
-                for b in range(NB):
-                    s = 0.0
-                    s2 = 0.0
-                    for i in range(n3):
-                        s += Kt[i, a] * MG[i, b]
-                        s2 += Kt[i, a] * MLb[i, b]
-                    Gxx[a, b] -= s
-                    Lp[a, b] -= s2
-            Kc = np.empty((NB, n3))
-            for a in range(NB):
-                for i in range(n3):
-                    Kc[a, i] = Kt[i, a]
+            _sub_atb(Gxx, Kt, MG)
+            _sub_atb(Lp, Kt, MLb)
+            Kc = _transpose(Kt)
             W = _mm(Gxx, Pxc)  # Gxx cov(x_k+1, c)
             Y = _mm(Kc, Pcc)
-            for a in range(NB):
-                for i in range(n3):
-                    W[a, i] += Y[a, i]
+            _add_to(W, Y)
             # W is now cov(x_k, c); var x_k = Gxx Ps Gxx^T + cov(x_k, c) Kc^T + Kc (Gxx cov(x_k+1, c))^T + cov w
             GPG = _mmt(_mm(Gxx, Ps[k1]), Gxx)
             XK = _mm(W, Kt)
@@ -1904,8 +1891,7 @@ def clones_backward(
             for a in range(NB):
                 for b in range(NB):
                     # Kc (Gxx Pxc)^T = Kc (W - Y)^T = (XK)^T - Kc Y^T
-                    t = GPG[a, b] + XK[a, b] + (XK[b, a] - KY[a, b]) + Lp[a, b]
-                    Psk[a, b] = t
+                    Psk[a, b] = GPG[a, b] + XK[a, b] + (XK[b, a] - KY[a, b]) + Lp[a, b]
             for a in range(NB):
                 for b in range(a + 1, NB):
                     h = 0.5 * (Psk[a, b] + Psk[b, a])
@@ -1915,7 +1901,5 @@ def clones_backward(
             if k >= 1 and not snap[k]:
                 Sig = _sym_add_abt(Sig, MLb, M, -1.0)
         _apply_dx(xs, Rs, es, k, dx)
-        for i in range(NB):
-            for j in range(NB):
-                Ps[k, i, j] = Psk[i, j]
+        _copy_mat(Ps, k, Psk, NB, NB)
         xi = dx

@@ -22,16 +22,16 @@ augmentation ``[x_j; T x_j]``, a transition with no noise and a singular predict
 base state's ``T x_j``, by conditioning on it exactly (no inverse of that singular covariance is formed).
 
 The filter keeps only the base block of each covariance, so the clones' part is reconstructed from the stored base
-history (``auvnav.fusion._kernel._clones_forward``), in the form ``c | x_k, Z_k ~ N(ch_k + M_k (x_k [-] x+_k),
-Sig_k)``: a base-state measurement leaves that conditional as it is (it is independent of ``c`` given ``x_k``),
-propagation carries it over the base state's backward conditional (``M <- M C_k``, ``Sig <- Sig + M L_k M^T``
-with ``L_k = P+_k - C_k Phi_k P+_k``), a relative motion conditions it (a 3-row update given ``x``), a drop
+history (the forward half of ``auvnav.fusion._kernel.clones_smooth``), in the form ``c | x_k, Z_k ~ N(ch_k + M_k (x_k
+[-] x+_k), Sig_k)``: a base-state measurement leaves that conditional as it is (it is independent of ``c`` given
+``x_k``), propagation carries it over the base state's backward conditional (``M <- M C_k``, ``Sig <- Sig + M L_k
+M^T`` with ``L_k = P+_k - C_k Phi_k P+_k``), a relative motion conditions it (a 3-row update given ``x``), a drop
 marginalises it, a new clone enters with ``M = T``, ``Sig = 0``. The backward step conditions the base state's
-backward conditional ``x_k | x_{k+1} ~ N(x+_k + C_k d, L_k)`` on the clones (``Sig_k + M_k L_k M_k^T = Sig`` of
-``c | x_{k+1}``) and carries the smoothed joint covariance of the base state and the clones; a dropped clone comes
-back by its regression on the base state and the others where it was dropped. For a linear-Gaussian model the
-result is the batch (dense joint Gaussian) posterior (``tests/test_fusion_rts_relative.py``). A clone is kept as
-its x, y and yaw errors (``T``), all that the planar relative-motion model reads of it.
+backward conditional ``x_k | x_{k+1} ~ N(x+_k + C_k d, L_k)`` on the clones (``Sig_k + M_k L_k M_k^T = Sig`` of ``c |
+x_{k+1}``) and carries the smoothed joint covariance of the base state and the clones; a dropped clone comes back by
+its regression on the base state and the others where it was dropped. For a linear-Gaussian model the result is the
+batch (dense joint Gaussian) posterior (``tests/test_fusion_rts_relative.py``). A clone is kept as its x, y and yaw
+errors (``T``), all that the planar relative-motion model reads of it.
 
 The relative motions are relinearised at the filter's prediction of their end epoch and the posterior of their
 clone's epoch (the filter used its state just before each update, a few mm and mrad away). Gate lock-outs (which
@@ -207,8 +207,8 @@ def _smooth_clones(
 ) -> None:
     """The clone-aware pass in place over ``xs``, ``Rs``, ``es``, ``Ps`` (the module docstring): the schedule and
     the relative motions' blocks here, the forward reconstruction and the backward pass compiled
-    (``_kernel.clones_forward``, ``_kernel.clones_backward``)."""
-    from ._kernel import clones_backward, clones_forward
+    (``_kernel.clones_smooth``)."""
+    from ._kernel import clones_smooth
 
     S, n = Phi.shape[0], P_post.shape[1]
     h = clones
@@ -233,10 +233,8 @@ def _smooth_clones(
     off[1:] = np.cumsum(sizes, axis=0)
     bufs = [np.empty(int(off[S + 1, i])) for i in range(7)]
     c = lambda a: np.require(a, requirements=("C", "A", "W"))  # noqa: E731 (one numba signature)
-    fwd = (xs, Rs, extra, P_post, P_prior, Phi, x_prior, R_prior, h.dropped, j0, h.rel_epoch, h.rel_clone, r, Hx, Hc)
-    Sig, alive, na = clones_forward(*map(c, fwd), c(h.cov[h.rel_row]), c(ep_new), c(nd), c(snap), c(off), *bufs)
-    bwd = (xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps, h.dropped, ep_new, cnt, nd, snap, off)
-    clones_backward(*map(c, bwd), *bufs, Sig, alive, int(na))
+    args = (xs, Rs, es, extra, P_post, P_prior, Phi, x_prior, R_prior, Ps, h.dropped, j0, h.rel_epoch, h.rel_clone)
+    clones_smooth(*map(c, args), c(r), c(Hx), c(Hc), c(h.cov[h.rel_row]), c(ep_new), c(nd), c(snap), c(off), *bufs)
 
 
 def rts_smooth(

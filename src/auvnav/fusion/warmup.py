@@ -126,10 +126,9 @@ _HELPERS = (
 )
 # the smoother's loop, which the first worker needs last (after the epoch loop has run)
 _SMOOTHER = ("rts_loop", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3")
-# the smoother's clone-aware passes (runs with relative motions: auvnav.fusion.smoother._smooth_clones)
+# the smoother's clone-aware pass, forward and backward (runs with relative motions: smoother._smooth_clones)
 _SMOOTHER_CLONES = (
-    ("clones_forward", "f2 f3 f2 f3 f3 f3 f2 f3 i1 f2 i1 i1 f2 f3 f3 f3 i1 i1 b1 i2 f1 f1 f1 f1 f1 f1 f1"),
-    ("clones_backward", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3 i1 i1 i1 i1 b1 i2 f1 f1 f1 f1 f1 f1 f1 f2 i1 i8"),
+    ("clones_smooth", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3 i1 f2 i1 i1 f2 f3 f3 f3 i1 i1 b1 i2 f1 f1 f1 f1 f1 f1 f1"),
 )
 
 
@@ -158,8 +157,8 @@ def warm_fusion_parts(clones: bool = True) -> float:
     Each is compiled by numba's public ``Dispatcher.compile`` with the argument types the filter passes (the one
     signature it uses: see ``auvnav.fusion.filter._fixed``): the rotation helpers most pieces call, then the loop's
     pieces from the last one the loop reaches to the first (see ``_LOOP_PIECES``), then the smoother's loop, then
-    (``clones``: for a bundle with relative motions) the smoother's clone-aware passes (``_SMOOTHER_CLONES``, about
-    9 s of CPU; a run without relative motions never calls them). Returns the seconds it took.
+    (``clones``: for a bundle with relative motions) the smoother's clone-aware pass (``_SMOOTHER_CLONES``, about
+    7 s of CPU; a run without relative motions never calls it). Returns the seconds it took.
     """
     from ..sensors import _so3
     from . import _kernel
