@@ -8,7 +8,8 @@ Two planted-truth parts, each option set against the default placement (the peer
 * ``static``: pairs of sweeps rendered from planted static poses in a wall-only pool (25 x 16 m; one sweep left to
   right, the next right to left; 1.4 m forward, +-0.1 m across, +-3 deg) and registered by the point matcher with
   the true motion as the prior: the mean and median error of the measured motion (a bias of the registration
-  with no motion compensation involved); ``--objects``: with the pool's boxes, cylinders and pipe.
+  with no motion compensation involved); ``--objects``: with the pool's boxes, cylinders and pipe; ``--roll``,
+  ``--pitch``: the vehicle's attitude (the simulator's fan stays horizontal, the beam's axis tilts with it).
 
 Run: ``python benchmarks/bench_sonar_points.py [--seed 6] [--pairs 30]`` (about a minute of CPU).
 """
@@ -88,7 +89,7 @@ def bench_returns(seed: int) -> None:
         print(f"{name:32s} " + " ".join(f"{m:6.3f}" for m in med) + f" {np.median(A[:, 0]):6.3f} {len(A):6d}")
 
 
-def bench_static(n_pairs: int, seed: int, objects: bool = False) -> None:
+def bench_static(n_pairs: int, seed: int, objects: bool = False, roll_deg: float = 0.0, pitch_deg: float = 0.0) -> None:
     from auvnav.sim.config import PoolConfig, SonarSimConfig
     from auvnav.sim.sonar import head_angles, render_pings
     from auvnav.sim.world import make_pool
@@ -112,36 +113,53 @@ def bench_static(n_pairs: int, seed: int, objects: bool = False) -> None:
         pb = pa + np.array([c * mot[0] - s * mot[1], s * mot[0] + c * mot[1], 0.0])
         pos = np.vstack([np.tile(pa, (m, 1)), np.tile(pb, (m, 1))])
         yaw = np.r_[np.full(m, ya), np.full(m, ya + mot[2])]
-        bins = render_pings(world, pos, Rotation.from_euler("z", yaw[:, None]), ang, sc, rng)
+        # the vehicle's roll (either side) and pitch, the same through both sweeps (a steady turn or climb)
+        roll = math.radians(roll_deg) * (1.0 if rng.uniform() < 0.5 else -1.0)
+        pitch = math.radians(pitch_deg) * rng.uniform(-1.0, 1.0)
+        eul = np.column_stack([yaw, np.full(2 * m, pitch), np.full(2 * m, roll)])
+        bins = render_pings(world, pos, Rotation.from_euler("ZYX", eul), ang, sc, rng)
         t = 0.047 * np.arange(2 * m) + np.r_[np.zeros(m), np.ones(m)]
-        cases.append((SonarPings(t, ang, bins, None, np.full(2 * m, 0.5 * bs), np.full(2 * m, bs)), pa, pb, ya, mot))
+        pings = SonarPings(t, ang, bins, None, np.full(2 * m, 0.5 * bs), np.full(2 * m, bs))
+        cases.append((pings, pa, pb, ya, mot, roll, pitch))
     print(
         f"\nStatic sweep pairs in a {'pool with boxes, cylinders and a pipe' if objects else 'wall-only pool'} "
-        f"({n_pairs} planted pairs, 1.4 m forward, the true motion as the "
-        "prior): error of the point matcher's motion"
+        f"({n_pairs} planted pairs, 1.4 m forward, roll +-{roll_deg:g} deg, pitch up to +-{pitch_deg:g} deg, the true "
+        "motion as the prior): error of the point matcher's motion"
     )
-    print(f"{'placement':32s} {'pairs':>5s} {'mean x m':>9s} {'mean y m':>9s} {'mean th deg':>11s} {'med |t| m':>9s}")
+    print("wall returns: distance in front of the wall of the first sweep's returns, p10 / median / p90, m")
+    print(
+        f"{'placement':32s} {'pairs':>5s} {'mean x m':>9s} {'mean y m':>9s} {'mean th deg':>11s} {'med |t| m':>9s} "
+        f"{'wall returns p10 / med / p90 m':>23s}"
+    )
     for name, upd in OPTIONS.items():
         cfg = SonarConfig(matcher="points", **upd)
-        E = []
-        for pings, pa, pb, ya, mot in cases:
+        E, D = [], []
+        for pings, pa, pb, ya, mot, roll, pitch in cases:
             scans = build_scans(filter_pings(pings, cfg)[0], cfg)
             if len(scans) != 2:
                 continue
             a, b = scans
             tt = np.array([a.t_start - 1, a.t_end + 0.01, b.t_start - 0.01, b.t_end + 1])
             yy = np.array([ya, ya, ya + mot[2], ya + mot[2]])
-            att = Rotation.from_euler("ZYX", np.column_stack([yy, np.zeros(4), np.zeros(4)]))
+            att = Rotation.from_euler("ZYX", np.column_stack([yy, np.full(4, pitch), np.full(4, roll)]))
             traj = Trajectory(tt, np.array([pa, pa, pb, pb]), att=att, name="truth")
+            cl = scan_point_cloud(a, cfg, spec=spec, trajectory=traj)  # a's returns against the walls
+            c, s = math.cos(ya), math.sin(ya)
+            d, _ = _walls(
+                world.extent, pa[0] + c * cl.xy[:, 0] - s * cl.xy[:, 1], pa[1] + s * cl.xy[:, 0] + c * cl.xy[:, 1]
+            )
+            D.append(d[d < 0.6])
             mt = make_matcher(cfg).match_scans(a, b, spec=spec, trajectory=traj)
             if mt:
                 e = np.asarray(mt.delta_s, dtype=np.float64) - mot
                 e[2] = math.atan2(math.sin(e[2]), math.cos(e[2]))
                 E.append(e)
         E = np.array(E).reshape(-1, 3)
+        D = np.concatenate(D) if D else np.full(1, np.nan)
         print(
             f"{name:32s} {len(E):5d} {E[:, 0].mean():+9.4f} {E[:, 1].mean():+9.4f} "
-            f"{math.degrees(E[:, 2].mean()):+11.3f} {np.median(np.hypot(E[:, 0], E[:, 1])):9.4f}"
+            f"{math.degrees(E[:, 2].mean()):+11.3f} {np.median(np.hypot(E[:, 0], E[:, 1])):9.4f} "
+            f"{np.percentile(D, 10):+7.3f} {np.median(D):+7.3f} {np.percentile(D, 90):+7.3f}"
         )
 
 
@@ -151,6 +169,8 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=30, help="planted static pairs")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: returns,static")
     ap.add_argument("--objects", action="store_true", help="static part: the pool's boxes, cylinders and pipe too")
+    ap.add_argument("--roll", type=float, default=0.0, help="static part: roll of each pair, deg (either side)")
+    ap.add_argument("--pitch", type=float, default=0.0, help="static part: largest pitch of a pair, deg")
     ap.add_argument("--options", default="", help="JSON of extra SonarConfig updates for every placement")
     args = ap.parse_args()
     if args.options:
@@ -161,7 +181,7 @@ def main() -> None:
     if "returns" not in skip:
         bench_returns(args.seed)
     if "static" not in skip:
-        bench_static(args.pairs, args.seed, args.objects)
+        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch)
 
 
 if __name__ == "__main__":
