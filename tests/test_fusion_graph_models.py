@@ -224,6 +224,7 @@ def test_graph_recovers_a_planted_dvl_scale_and_misalignment():
     of 1 +- 1 % and a mounting misalignment of +-(0.5, -0.5, 1) deg are recovered by the graph's DVL variables
     (``estimate_dvl_scale`` / ``estimate_dvl_misalignment``): the gain (estimate(+) - estimate(-)) / (2 planted)
     is near 1 for the scale and the yaw, and each estimate is near its planted value."""
+    from auvnav.fusion.layout import dvl_scale_prior
     from auvnav.geometry import interp_vectors
     from auvnav.types import PositionFixes, PositionSpec
 
@@ -242,6 +243,12 @@ def test_graph_recovers_a_planted_dvl_scale_and_misalignment():
         res = run_graph(dataclasses.replace(b, dvl=dataclasses.replace(b.dvl, vel_d=vd)), cfg)
         est[sgn] = (res.options["dvl_scale"][-1], res.options["dvl_misalignment"][-1])
         assert res.options["dvl_scale"].shape == (res.trajectory.t.size,)
+        # the scale's marginal one-sigma (GraphReport.constants_sigma): learnt from the fixes, inside its prior,
+        # and the estimate within 4 of it of the planted scale
+        sig = res.report.constants_sigma["dvl_scale"]
+        assert sig.shape == (1,) and 0.0 < sig[0] < dvl_scale_prior(b.meta, cfg)
+        assert abs(est[sgn][0] - sgn * ds) < 4.0 * sig[0], (est[sgn][0], sig[0])
+        print(f"planted {sgn * ds:+.3f}: scale {est[sgn][0]:+.5f} +- {sig[0]:.5f}")
     gain_s = (est[1.0][0] - est[-1.0][0]) / (2 * ds)
     gain_mu = (est[1.0][1] - est[-1.0][1]) / (2 * mu)
     assert 0.8 < gain_s < 1.2 and 0.8 < gain_mu[2] < 1.2

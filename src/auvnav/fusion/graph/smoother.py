@@ -157,8 +157,9 @@ class GraphReport:
         included, and whatever the process held before the graph; NaN where the platform does not tell).
     solver : str
     constants_sigma : dict of str to ndarray
-        Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction) and the compass deviation
-        (``compass_deviation`` (4,), rad) where the graph estimates them; empty without marginals.
+        Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction), the compass deviation
+        (``compass_deviation`` (4,), rad), the DVL scale (``dvl_scale`` (1,)) and each relative-motion source's
+        scale (``{source}_scale`` (1,)) where the graph estimates them; empty without marginals.
     """
 
     factors: dict[str, FactorReport]
@@ -920,7 +921,13 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             acov = np.empty((K, 3, 3))
             marg = None if isam is not None else gtsam.Marginals(graph, result)
             blocks = _isam2_blocks(isam) if marg is None else _joint_blocks(marg)
-            for key, on, label in ((GSCALE, use_gs, "gyro_scale"), (DEV, use_dev, "compass_deviation")):
+            consts = [
+                (GSCALE, use_gs, "gyro_scale"),
+                (DEV, use_dev, "compass_deviation"),
+                (DSCALE, use_ds, "dvl_scale"),
+            ]
+            consts += [(S(i), use_scale, f"{s}_scale") for i, s in enumerate(src_names)]
+            for key, on, label in consts:
                 if on:
                     cm = isam.marginalCovariance(key) if marg is None else marg.marginalCovariance(key)
                     const_sigma[label] = np.sqrt(np.diag(cm))
