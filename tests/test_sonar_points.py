@@ -594,3 +594,28 @@ def test_oblique_wall_returns_lie_on_the_wall_with_the_nearest_ray():
     nr_lo, nr_hi = res["nearest"]
     assert ax_hi < ax_lo < -0.05, res  # in front, more so the more oblique
     assert abs(nr_lo) < 0.02 and abs(nr_hi) < 0.02, res
+
+
+def test_attitude_bearing_offset_closed_form():
+    """Closed form: a beam tilted down by t at head angle phi on a vehicle rolled by r (pitch 0) points at azimuth
+    atan2(sin phi cos t cos r - sin t sin r, cos phi cos t) from the heading; pitched by p (roll 0) at
+    atan2(sin phi cos t, cos phi cos t cos p + sin t sin p). The offset is that minus phi, whatever the yaw."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar.points import attitude_bearing_offset
+    from auvnav.types import Trajectory
+
+    phi = np.radians([-60.0, -20.0, 0.0, 35.0, 70.0])
+    t = math.radians(10.0)
+    spec = SonarSpec(file="sonar.npz", tilt_deg=10.0)
+    for yaw, roll, pitch in ((0.3, math.radians(6.0), 0.0), (-2.0, 0.0, math.radians(-4.0))):
+        att = Rotation.from_euler("ZYX", np.tile([yaw, pitch, roll], (3, 1)))
+        traj = Trajectory(np.array([0.0, 1.0, 2.0]), np.zeros((3, 3)), att=att, name="still")
+        off = attitude_bearing_offset(np.full(phi.size, 1.0), phi, spec, traj)
+        sp, cp, ct, st = np.sin(phi), np.cos(phi), math.cos(t), math.sin(t)
+        if roll:
+            want = np.arctan2(sp * ct * math.cos(roll) - st * math.sin(roll), cp * ct)
+        else:
+            want = np.arctan2(sp * ct, cp * ct * math.cos(pitch) + st * math.sin(pitch))
+        np.testing.assert_allclose(off, want - phi, atol=1e-12)
+        assert np.max(np.abs(off)) > math.radians(0.3)  # not trivially zero

@@ -279,6 +279,13 @@ class SonarConfig(BaseModel):
         "0.01 m with point_edge_interpolate off; tests/test_sonar_points.py), but on the simulated pool, DR, seeds "
         "0-9, the median error grew on 8 of 10 seeds and the rotation error with it (docs/benchmarks.md, 17k)",
     )
+    point_attitude_bearing: bool = Field(
+        False,
+        description="with a trajectory: turn each return's bearing by the azimuth change of its tilted beam's axis on "
+        "the rolled and pitched vehicle (points.attitude_bearing_offset). Off by default: on planted still pairs "
+        "rolled 6 deg it takes the nearest-ray returns' scatter about the wall back to that of no roll, but on the "
+        "simulated pool, DR, it did not lower the points' median error (docs/benchmarks.md, 17k)",
+    )
     point_sigma_range_m: float | None = Field(
         None, gt=0.0, description="one-sigma range uncertainty of a return, m (unset: the bin size)"
     )

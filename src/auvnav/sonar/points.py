@@ -22,7 +22,9 @@ Placement (:func:`scan_point_cloud`)
     ``"peak"``: the maximum refined within its bin by the parabola through it and its two neighbours, which on a
     saturated or spread echo lies behind the surface; ``point_edge_interpolate`` off: the centre of the first bin
     at the level) and head angle ``phi`` (with ``point_nearest_ray`` the bearing of the beam's ray nearest its
-    surface, where the leading edge comes from: :func:`nearest_ray_offset`) is placed (with
+    surface, where the leading edge comes from: :func:`nearest_ray_offset`; with ``point_attitude_bearing`` turned
+    by the azimuth change of the tilted beam on the rolled and pitched vehicle: :func:`attitude_bearing_offset`) is
+    placed (with
     ``point_slant_projection`` the slant range projected on a flat floor with ``height``) with the
     motion-compensated pose ``T_i = (x_i, y_i, psi_i)`` of its ping in the head frame at the scan's
     mid-time (:func:`~auvnav.sonar.scans.ping_transforms`): ``p = t_i + r u(psi_i + phi)``. Its covariance is the
@@ -64,7 +66,15 @@ from ._kernels import associate_step, build_grid, grid_knn, moved_points
 from .config import SonarConfig
 from .scans import Scan, ping_transforms
 
-__all__ = ["PicResult", "ScanPoints", "beam_returns", "nearest_ray_offset", "pic_register", "scan_point_cloud"]
+__all__ = [
+    "PicResult",
+    "ScanPoints",
+    "attitude_bearing_offset",
+    "beam_returns",
+    "nearest_ray_offset",
+    "pic_register",
+    "scan_point_cloud",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,6 +188,7 @@ def scan_point_cloud(
     config : SonarConfig, optional
         ``points_per_beam``, ``point_min_separation_m``, ``point_returns``, ``point_first_fraction``,
         ``point_range``, ``point_edge_fraction``, ``point_edge_interpolate``, ``point_nearest_ray``,
+        ``point_attitude_bearing``,
         ``point_sigma_range_m``, ``point_sigma_floor_m``, ``pose_fit_degree``.
     spec : SonarSpec, optional
         Mount (lever arm, yaw) and the horizontal beam width.
@@ -231,6 +242,8 @@ def scan_point_cloud(
         T = ping_transforms(scan, spec=spec, trajectory=trajectory, pose_fit_degree=cfg.pose_fit_degree)[ii]
     else:
         T = np.zeros((ii.size, 3))
+    if cfg.point_attitude_bearing and trajectory is not None and spec is not None and trajectory.att is not None:
+        phi = phi + attitude_bearing_offset(np.asarray(p.t, dtype=np.float64)[ii], phi, spec, trajectory)
     if cfg.point_nearest_ray and cfg.point_returns == "first" and ii.size >= 3:
         phi = phi + nearest_ray_offset(ii, r, phi, 0.5 * bw, origin=T if trajectory is not None else None)
     ang = T[:, 2] + phi
@@ -246,6 +259,35 @@ def scan_point_cloud(
     cov[:, 0, 0] += cfg.point_sigma_floor_m**2
     cov[:, 1, 1] += cfg.point_sigma_floor_m**2
     return ScanPoints(xy, cov, w, ii)
+
+
+def attitude_bearing_offset(
+    t: NDArray[np.float64], phi: NDArray[np.float64], spec: SonarSpec, trajectory: Trajectory
+) -> NDArray[np.float64]:
+    """Azimuth change of each beam's axis by the vehicle's roll and pitch, rad (add to the head angle ``phi``).
+
+    A beam tilted down by ``spec.tilt_deg`` points along ``a_s = (cos phi cos t, sin phi cos t, sin t)`` in the head
+    frame; on a rolled or pitched vehicle its azimuth is that of ``R_nb R_bs a_s``, not the planar heading plus
+    ``phi`` (6 deg of roll turns a 10 deg down-tilted beam abeam by about 1 deg). The offset is the azimuth of
+    ``R_nb R_bs a_s`` minus that of ``R_z(yaw) R_bs a_s``, with ``R_nb`` the trajectory's attitude at the nearest
+    sample to each ping time.
+    """
+    from scipy.spatial.transform import Rotation
+
+    tt = np.asarray(trajectory.t, dtype=np.float64)
+    k = np.clip(np.searchsorted(tt, t), 1, max(tt.size - 1, 1))
+    k = np.where(np.abs(tt[k - 1] - t) <= np.abs(tt[np.minimum(k, tt.size - 1)] - t), k - 1, k)
+    k = np.clip(k, 0, tt.size - 1)
+    R_nb = trajectory.att[k]
+    R_bs = spec.mount.R_bs
+    tilt = math.radians(spec.tilt_deg)
+    a_s = np.column_stack(
+        [np.cos(phi) * math.cos(tilt), np.sin(phi) * math.cos(tilt), np.full(phi.size, math.sin(tilt))]
+    )
+    a_n = (R_nb * R_bs).apply(a_s)
+    yaw = R_nb.as_euler("ZYX")[:, 0]
+    a_0 = (Rotation.from_euler("z", yaw[:, None]) * R_bs).apply(a_s)
+    return np.angle(np.exp(1j * (np.arctan2(a_n[:, 1], a_n[:, 0]) - np.arctan2(a_0[:, 1], a_0[:, 0]))))
 
 
 def nearest_ray_offset(
