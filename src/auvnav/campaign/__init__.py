@@ -7,11 +7,13 @@ task elsewhere.
 
 ``run_batch(bundles, out, *, config=None, scheduler=None, workers=0, progress=None) -> Campaign``
     ``auvnav batch``: one run folder per mission under ``out/missions/``, the campaign table
-    ``out/campaign.csv`` (the mission's duration, the fused track's distance, ATE against the reference where one
-    exists, drift, gating counts, wall and CPU time per mission; columns in :class:`MissionRow`) and
-    ``out/campaign.html``. A failing mission is reported in its row and the others go on; a rerun skips the
-    missions already complete (resumable); their rows saved by an older auvnav (``duration_s`` was the fused
-    track's span) get the mission's span from the bundle (``batch.ROW_VERSION``).
+    ``out/campaign.csv`` (the mission's duration, the distance the drift divides by (the reference's path length,
+    else the fused track's; ``distance_source`` names which), ATE against the reference where one exists, drift,
+    gating counts, wall and CPU time per mission; columns in :class:`MissionRow`) and ``out/campaign.html``. A
+    failing mission is reported in its row and the others go on; a rerun skips the missions already complete
+    (resumable); their rows saved by an older auvnav (``duration_s`` was the fused track's span, ``distance_m``
+    the fused track's path length) are rewritten from the bundle and the mission's ``metrics.json``
+    (``batch.ROW_VERSION``).
 ``run_montecarlo(runs, out, *, scenario="pool", seeds=None, duration_s=None, config=None, sensors=None, ...)``
     ``auvnav montecarlo``: simulate and run one mission per seed; NEES consistency over the runs (the share of
     epochs whose run-averaged NEES lies inside the two-sided 95 % chi-square bounds, per state), ATE and drift

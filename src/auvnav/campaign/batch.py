@@ -31,12 +31,16 @@ CAMPAIGN_HTML = "campaign.html"
 MISSIONS_DIR = "missions"
 ROWS_DIR = "rows"
 CAMPAIGN_KIND = "campaign"
-ROW_VERSION = 2
-"""Version of a saved row (``rows/<name>.json``, key ``row_version``): 2 since ``duration_s`` is the mission's span.
+ROW_VERSION = 3
+"""Version of a saved row (``rows/<name>.json``, key ``row_version``): 2 since ``duration_s`` is the mission's span,
+3 since ``distance_m`` is the distance ``drift_fused_pct`` divides by (named by ``distance_source``).
 
 A row saved without it (version 1, before the ninth session) holds the fused track's span in ``duration_s``; a
 resumed campaign rewrites that from the bundle (:func:`_mission_span_s`), or leaves it empty when the bundle can no
-longer be read, so that one table never mixes the two meanings."""
+longer be read, so that one table never mixes the two meanings. A row of version 1 or 2 holds the fused track's
+path length in ``distance_m`` whatever its reference; a resumed campaign rewrites it with the reference's path
+length from the mission's ``metrics.json`` (empty when that is gone), or names it ``"fused"`` without a
+reference."""
 
 BatchProgress = Callable[["MissionRow", int, int], None]
 
@@ -59,7 +63,13 @@ class MissionRow:
         The mission's time span, s: first to last sample of the bundle's sensor streams (its truth or reference
         not counted), which may be longer than the fused track (a camera chain covers only its frames).
     distance_m : float
-        The fused track's horizontal path length, m.
+        The distance ``drift_fused_pct`` is a percentage of, m: with a reference, the reference's 3-D path length
+        over the span the fused track was evaluated on (``metrics.json`` ``distance_m`` of ``fused``); without one,
+        the fused track's horizontal path length (a filtered track's small jumps at each aiding update make that
+        longer than the path travelled, e.g. St Pere 515.9 m against the GPS's 290.9 m).
+    distance_source : str
+        Whose path ``distance_m`` is: ``"truth"`` or ``"reference"`` (as ``reference``), ``"fused"`` without one,
+        empty when unknown.
     reference : str
         ``"truth"``, ``"reference"`` or empty when the bundle has neither.
     ate_fused_m, ate_smoothed_m, ate_dead_reckoning_m : float
@@ -80,6 +90,7 @@ class MissionRow:
     error: str = ""
     duration_s: float = math.nan
     distance_m: float = math.nan
+    distance_source: str = ""
     reference: str = ""
     ate_fused_m: float = math.nan
     ate_smoothed_m: float = math.nan
@@ -145,16 +156,18 @@ def _row_from_result(
 ) -> MissionRow:
     import numpy as np
 
-    fused = result.estimates["fused"]
-    xy = np.asarray(fused.pos_n)[:, :2]
-    dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
     ate: dict[str, float] = {}
-    drift = math.nan
+    drift = dist = math.nan
+    source = ""
     if result.evaluation is not None:
         for m in result.evaluation.metrics:
             ate[m.name] = _finite(m.ate_m)
-            if m.name == "fused":
-                drift = _finite(m.final_drift_pct)
+            if m.name == "fused":  # the distance the drift divides by: the reference's path
+                drift, dist, source = _finite(m.final_drift_pct), _finite(m.distance_m), result.reference_kind or ""
+    if not source:
+        xy = np.asarray(result.estimates["fused"].pos_n)[:, :2]
+        dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+        source = "fused"
     fres = result.fusion
     gated = sum(int(r.get("gate", 0)) for r in fres.reasons.values()) if fres is not None else 0
     accepted = sum(int(v) for v in fres.accepted.values()) if fres is not None else 0
@@ -164,6 +177,7 @@ def _row_from_result(
         status="done",
         duration_s=duration_s,
         distance_m=dist,
+        distance_source=source,
         reference=result.reference_kind or "",
         ate_fused_m=ate.get("fused", math.nan),
         ate_smoothed_m=ate.get("smoothed", math.nan),
@@ -214,7 +228,9 @@ def _read_row(path: Path) -> tuple[MissionRow, int] | None:
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
         kw = {
-            f.name: (math.nan if d.get(f.name) is None and f.type == "float" else d[f.name]) for f in fields(MissionRow)
+            f.name: (math.nan if d.get(f.name) is None and f.type == "float" else d[f.name])
+            for f in fields(MissionRow)
+            if f.name != "distance_source" or f.name in d  # added in row version 3
         }
         version = d.get("row_version", 1)
         return MissionRow(**kw), version if isinstance(version, int) else 1
@@ -228,13 +244,30 @@ def _upgrade_row(row: MissionRow, version: int, path: Path, bundle: Path) -> Mis
         return row
     from ..io import read_bundle
 
-    try:
-        span = _mission_span_s(read_bundle(bundle))
-    except AuvnavError:
-        span = math.nan  # the bundle moved or changed: no duration rather than the fused track's
-    row = MissionRow(**{**asdict(row), "duration_s": span})
+    new: dict[str, Any] = {}
+    if version < 2:
+        try:
+            new["duration_s"] = _mission_span_s(read_bundle(bundle))
+        except AuvnavError:
+            new["duration_s"] = math.nan  # the bundle moved or changed: no duration rather than the fused track's
+    if row.status != "failed":
+        new["distance_m"], new["distance_source"] = row.distance_m, "fused"
+        if row.reference:
+            dist = _metrics_distance(path.parent.parent / MISSIONS_DIR / row.name)
+            new["distance_m"], new["distance_source"] = dist, (row.reference if math.isfinite(dist) else "")
+    row = MissionRow(**{**asdict(row), **new})
     atomic_write_text(path, _row_json(row, saved=True))
     return row
+
+
+def _metrics_distance(run_dir: Path) -> float:
+    """The fused track's evaluated distance (its reference's path length) in a run folder's ``metrics.json``, m;
+    NaN when the file or the number is gone."""
+    try:
+        d = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
+        return _finite(d["estimators"]["fused"]["distance_m"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return math.nan
 
 
 def _csv_text(rows: Sequence[MissionRow]) -> str:

@@ -16,7 +16,8 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
     from rich.table import Table
 
     table = Table(title=title or f"auvnav metrics (alignment {evaluation.alignment}, reference {evaluation.reference})")
-    cols = ("estimator", "distance m", "ATE m", "final err m", "drift %DT", "CEP50 m", "CEP95 m", "yaw deg", "NEES")
+    # the distance is the reference's path length over the evaluated span: the one the drift divides by
+    cols = ("estimator", "ref path m", "ATE m", "final err m", "drift %DT", "CEP50 m", "CEP95 m", "yaw deg", "NEES")
     have_pairs = any(m.rpe_pairs is not None for m in evaluation.metrics)
     if have_pairs:
         cols += ("RPE m", "RPE deg")
@@ -43,6 +44,7 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
                 f"{p.rot_deg.rmse:.4f}" if p is not None and p.rot_deg is not None else "-",
             ]
         table.add_row(*row)
+    table.caption = "ref path m: the reference's 3-D path length over the span evaluated; drift %DT = final err / it"
     Console(width=max(132, Console().width)).print(table)
 
 

@@ -55,11 +55,11 @@ window.addEventListener('load', function () {
 
 _COLUMNS = (
     ("estimator", "name", None),
-    ("distance (m)", "distance_m", 1),
+    ("reference path (m)", "distance_m", 1),
     ("ATE RMSE (m)", "ate_m", 3),
     ("ATE max (m)", "ate_max_m", 3),
     ("final error (m)", "final_error_m", 3),
-    ("drift (% distance)", "final_drift_pct", 2),
+    ("drift (% reference path)", "final_drift_pct", 2),
     ("CEP50 (m)", "cep50_m", 3),
     ("CEP95 (m)", "cep95_m", 3),
     ("yaw RMSE (deg)", "yaw_rmse_deg", 2),
@@ -125,9 +125,10 @@ def _metrics_section(metrics: dict[str, Any] | None) -> str:
     return (
         "<h2>Metrics</h2>"
         f"<p>Against <code>{_e(metrics.get('reference', 'truth'))}</code>, alignment "
-        f"<code>{_e(metrics.get('alignment', '?'))}</code>. ATE: RMSE of the 3-D position error; drift: final "
-        "horizontal error in % of the distance travelled; CEP: percentiles of the horizontal error; NEES uses "
-        "the unaligned error (3 = consistent).</p>"
+        f"<code>{_e(metrics.get('alignment', '?'))}</code>. ATE: RMSE of the 3-D position error; reference path: the "
+        "reference's 3-D path length over the span evaluated (not the estimate's own, which a filter's small jumps "
+        "at each aiding update lengthen); drift: final horizontal error in % of it; CEP: percentiles of the "
+        "horizontal error; NEES uses the unaligned error (3 = consistent).</p>"
         f"<table><tr>{head}</tr>{''.join(rows)}</table>" + nis_html
     )
 
