@@ -128,11 +128,12 @@ def test_georeferenced_outputs_when_the_origin_is_known(result, tmp_path):
     back = g.geodetic_to_ned(rows[:, -3], rows[:, -2], rows[:, -1])
     assert np.abs(back - res.main.pos_n).max() < 1e-3
     tracks = read_geojson_tracks(out / "trajectory.geojson")
-    assert set(tracks) == set(res.estimates) | {res.reference_kind}
+    # the diverged estimators (the INS-only baseline) are left off the map (tests/test_export_diverged.py)
+    assert set(tracks) == (set(res.estimates) - {"ins_only"}) | {res.reference_kind}
     assert np.abs(tracks["fused"][1] - res.main.pos_n).max() < 1e-3
     assert (out / "trajectory.kml").exists()
     tum = read_tum(out / "tum" / "fused.tum")
     np.testing.assert_allclose(tum.t, res.main.t + 1.7e9, atol=1e-6)
-    assert {p.stem for p in (out / "tum").glob("*.tum")} == set(tracks)
+    assert {p.stem for p in (out / "tum").glob("*.tum")} == set(tracks) | {"ins_only"}  # TUM: every one
     nis = np.loadtxt(out / "nis" / "dvl.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(nis[:, 1], res.fusion.nis["dvl"])

@@ -25,11 +25,17 @@ def export_cmd(
     bundle: Path | None = typer.Option(
         None, "--bundle", help="mission bundle for mcap's sonar and images (default: the one in run.json)"
     ),
+    include_diverged: bool = typer.Option(
+        False,
+        "--include-diverged",
+        help="keep the diverged estimators (ins_only, any that leaves the mission area by > 1 km or its size) in "
+        "the GeoJSON/KML; by default they are left out with a note (TUM/KITTI/MCAP always hold every estimator)",
+    ),
 ) -> None:
     """Georeferenced tracks (GeoJSON/KML), TUM (absolute times) and KITTI files, GeoTIFF maps, a Foxglove MCAP."""
     from ..export import export_run, plan_export
 
-    plan = plan_export(run_dir, fmt, bundle=bundle)
+    plan = plan_export(run_dir, fmt, bundle=bundle, include_diverged=include_diverged)
     files = export_run(run_dir, out, formats=plan, overwrite=overwrite, bundle=bundle)
     for f in files:
         typer.echo(str(f))

@@ -16,6 +16,10 @@ Public API
     (the default) every one the run can give, leaving out ``kml`` without a geodetic origin and ``geotiff``
     without a map with a note (``ExportPlan.notes``); a format named explicitly that the run cannot give is
     refused before anything is written.
+``diverged_tracks(tracks)``, ``left_out_note(left)``, ``DIVERGED_MARGIN_M``
+    The estimators the GeoJSON/KML leave out by default (the INS-only baseline, any that leaves the mission area
+    by more than ``max(DIVERGED_MARGIN_M, the area's size)``) and the one note line that says so;
+    ``include_diverged=True`` (``auvnav export --include-diverged``) keeps them.
 ``format_geojson``, ``format_kml``, ``read_geojson_tracks``, ``read_kml_tracks``, ``format_tum_absolute``,
 ``format_kitti``, ``write_tracks``
     The track formats (:mod:`auvnav.export.tracks`).
@@ -42,10 +46,13 @@ from .run import (
     write_geo_outputs,
 )
 from .tracks import (
+    DIVERGED_MARGIN_M,
+    diverged_tracks,
     format_geojson,
     format_kitti,
     format_kml,
     format_tum_absolute,
+    left_out_note,
     read_geojson_tracks,
     read_kml_tracks,
     write_tracks,
@@ -53,6 +60,9 @@ from .tracks import (
 
 __all__ = [
     "ALL",
+    "DIVERGED_MARGIN_M",
+    "diverged_tracks",
+    "left_out_note",
     "FORMATS",
     "ExportPlan",
     "plan_export",

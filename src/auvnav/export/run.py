@@ -32,7 +32,7 @@ from ..outputs import check_output_dir, output_dir
 from ..types import Trajectory
 from ..types.georef import GEOREF_FILE, Georef
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
-from .tracks import write_tracks
+from .tracks import diverged_tracks, left_out_note, write_tracks
 
 __all__ = [
     "ALL",
@@ -132,8 +132,12 @@ def write_geo_outputs(
     sonar_map: Any = None,
     mosaic: Any = None,
     mosaic_ne_from_canvas: NDArray | None = None,
+    include_diverged: bool = False,
 ) -> list[Path]:
     """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them.
+
+    The GeoJSON/KML leave out the diverged estimators (:func:`~auvnav.export.tracks.diverged_tracks`) unless
+    ``include_diverged``; the caller says so (:func:`~auvnav.export.tracks.left_out_note`).
 
     A map that cannot be made a north-up raster (an empty grid, a degenerate or huge mosaic footprint) is left out
     with a logged warning: the run's other outputs do not depend on it.
@@ -141,7 +145,7 @@ def write_geo_outputs(
     folder = Path(folder)
     atomic_write_text(folder / GEOREF_FILE, georef.to_json())
     out = [folder / GEOREF_FILE]
-    out += write_tracks(tracks, georef, folder, formats=("geojson", "kml", "tum"))
+    out += write_tracks(tracks, georef, folder, formats=("geojson", "kml", "tum"), include_diverged=include_diverged)
     grids = []
     try:
         if sonar_map is not None:
@@ -201,16 +205,23 @@ class ExportPlan:
         camera channels of a run that used them).
     bundle : Path or None
         The mission bundle ``mcap`` reads its sonar pings and camera images from (None: without them).
+    include_diverged : bool
+        Whether the GeoJSON/KML keep the diverged estimators (by default they are left out, said in ``notes``).
     """
 
     formats: tuple[str, ...]
     maps: tuple[Path, ...] = ()
     notes: tuple[str, ...] = ()
     bundle: Path | None = None
+    include_diverged: bool = False
 
 
 def plan_export(
-    run_dir: str | Path, formats: str | tuple[str, ...] | list[str] = ALL, *, bundle: str | Path | None = None
+    run_dir: str | Path,
+    formats: str | tuple[str, ...] | list[str] = ALL,
+    *,
+    bundle: str | Path | None = None,
+    include_diverged: bool = False,
 ) -> ExportPlan:
     """Decide what an export of ``run_dir`` writes, before anything is written.
 
@@ -224,6 +235,9 @@ def plan_export(
     bundle : str or Path, optional
         The run's mission bundle for ``mcap`` (default: the one ``run.json`` names, when it is found and holds the
         run's mission; else a note says the MCAP goes without the sonar and camera channels).
+    include_diverged : bool
+        Keep the diverged estimators in the GeoJSON/KML (by default they are left out, with one note:
+        :func:`~auvnav.export.tracks.diverged_tracks`).
 
     Returns
     -------
@@ -275,7 +289,11 @@ def plan_export(
                 f"mcap without {' and '.join(sorted(used))}: the run's bundle {info.get('bundle')!r} (run.json) is "
                 "not found from here or holds another mission; pass --bundle"
             )
-    return ExportPlan(tuple(wanted), maps, tuple(notes), found)
+    if not include_diverged and {"geojson", "kml"} & set(wanted):
+        note = left_out_note(diverged_tracks(_named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))))
+        if note:
+            notes.append(note)
+    return ExportPlan(tuple(wanted), maps, tuple(notes), found, include_diverged)
 
 
 def _named_as_in_the_run(run_dir: Path, tracks: dict[str, Trajectory]) -> dict[str, Trajectory]:
@@ -296,6 +314,7 @@ def export_run(
     formats: str | tuple[str, ...] | list[str] | ExportPlan = ALL,
     overwrite: bool = False,
     bundle: str | Path | None = None,
+    include_diverged: bool = False,
 ) -> list[Path]:
     """Export a finished run folder in the given formats into the folder ``out`` (atomically).
 
@@ -314,6 +333,8 @@ def export_run(
     overwrite : bool
     bundle : str or Path, optional
         As :func:`plan_export`'s.
+    include_diverged : bool
+        As :func:`plan_export`'s (a caller's plan's own setting is used when ``formats`` is a plan).
 
     Returns
     -------
@@ -327,7 +348,11 @@ def export_run(
         Nothing is written then.
     """
     run_dir, out = Path(run_dir), Path(out)
-    plan = formats if isinstance(formats, ExportPlan) else plan_export(run_dir, formats, bundle=bundle)
+    plan = (
+        formats
+        if isinstance(formats, ExportPlan)
+        else plan_export(run_dir, formats, bundle=bundle, include_diverged=include_diverged)
+    )
     if not isinstance(formats, ExportPlan):
         for note in plan.notes:
             _log.warning("%s: %s", run_dir, note)
@@ -346,7 +371,7 @@ def export_run(
     formats = plan.formats
     written: list[Path] = []
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
-        files = write_tracks(tracks, georef, tmp, formats=formats)
+        files = write_tracks(tracks, georef, tmp, formats=formats, include_diverged=plan.include_diverged)
         atomic_write_text(tmp / GEOREF_FILE, georef.to_json())
         files.append(tmp / GEOREF_FILE)
         for t in plan.maps if "geotiff" in formats else ():

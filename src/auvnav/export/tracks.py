@@ -8,6 +8,11 @@
   that is said in the file).
 * KML 2.2: a ``Folder`` per estimator holding a ``gx:Track`` (a ``when`` per sample, ``gx:coord`` lon lat alt)
   when the start time is known, else a ``LineString``; altitude mode ``absolute``. Geodetic origin required.
+* Diverged estimators (:func:`diverged_tracks`: the INS-only baseline, and any estimator that leaves the mission
+  area by more than :data:`DIVERGED_MARGIN_M` or its size) are left out of the GeoJSON and the KML by default, so
+  that a GIS "zoom to layer" shows the mission, not half the globe; each file names them (GeoJSON ``left_out``, the
+  KML document's ``description``), :func:`write_tracks` ``include_diverged=True`` keeps them. TUM and KITTI keep
+  every estimator.
 * TUM: ``t x y z qx qy qz qw`` per estimator, absolute Unix times when the start time is known.
 * KITTI odometry: one line per pose, the 3x4 matrix ``[R_nb | p_n]`` row-major (12 numbers), with a
   ``<name>_times.txt`` beside it (KITTI's poses have no time column).
@@ -31,6 +36,9 @@ from ..types import Trajectory
 from ..types.georef import LOCAL_CRS_WKT, Georef
 
 __all__ = [
+    "DIVERGED_MARGIN_M",
+    "diverged_tracks",
+    "left_out_note",
     "format_geojson",
     "format_kitti",
     "format_kml",
@@ -47,6 +55,57 @@ GX_NS = "http://www.google.com/kml/ext/2.2"
 
 _EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 
+DIVERGED_MARGIN_M = 1000.0
+"""The least distance, m, an estimator may go outside the mission area before it counts as diverged
+(:func:`diverged_tracks`; the bound is this or the area's own size, whichever is larger)."""
+
+INS_ONLY = "ins_only"
+_ANCHORS = (("truth", "reference"), ("smoothed",), ("fused",))
+
+
+def diverged_tracks(tracks: Mapping[str, Trajectory]) -> dict[str, str]:
+    """The estimators a map would better leave out, with why: ``{name: reason}``.
+
+    The mission area is the box the reference spans (``truth`` / ``reference``), else the ``smoothed``, else the
+    ``fused`` track's, else the first track's (north, east, down). An estimator is diverged when it is the
+    INS-only baseline (``ins_only``: free inertial navigation, which drifts without bound and is a baseline, not a
+    position) or when a sample of it is not finite or lies outside that box grown on every side by
+    ``max(DIVERGED_MARGIN_M, the box's largest side)``. The tracks the area is taken from are never left out.
+    """
+    if not tracks:
+        return {}
+    anchors = next(([n for n in names if n in tracks] for names in _ANCHORS if any(n in tracks for n in names)), [])
+    anchors = anchors or [next(iter(tracks))]
+    pts = np.concatenate([np.asarray(tracks[n].pos_n, dtype=np.float64) for n in anchors])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if not len(pts):
+        return {}
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    margin = max(DIVERGED_MARGIN_M, float((hi - lo).max()))
+    out: dict[str, str] = {}
+    for name, tr in tracks.items():
+        if name in anchors:
+            continue
+        p = np.asarray(tr.pos_n, dtype=np.float64)
+        if not np.isfinite(p).all():
+            out[name] = "has non-finite positions"
+            continue
+        far = float(np.max(np.maximum(lo - p, p - hi).clip(min=0.0), initial=0.0))
+        where = f"goes {far / 1000.0:,.1f} km outside the mission area (bound {margin / 1000.0:,.1f} km)"
+        if name == INS_ONLY:
+            out[name] = "the INS-only baseline" + (f", {where}" if far > margin else "")
+        elif far > margin:
+            out[name] = where
+    return out
+
+
+def left_out_note(left: Mapping[str, str], *, how: str = "auvnav export --include-diverged keeps them") -> str | None:
+    """One note line naming the estimators left out of the GeoJSON/KML and why, or None when none was."""
+    if not left:
+        return None
+    why = "; ".join(f"{k}: {v}" for k, v in left.items())
+    return f"{', '.join(left)} left out of the GeoJSON/KML tracks as diverged ({why}); {how}"
+
 
 def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
     """ISO 8601 UTC times of mission times ``t``, to the nearest millisecond (None without a start time)."""
@@ -59,8 +118,10 @@ def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
     ]
 
 
-def format_geojson(tracks: Mapping[str, Trajectory], georef: Georef) -> str:
-    """GeoJSON text of the tracks (module docstring)."""
+def format_geojson(
+    tracks: Mapping[str, Trajectory], georef: Georef, *, left_out: Mapping[str, str] | None = None
+) -> str:
+    """GeoJSON text of the tracks (module docstring); ``left_out`` (name -> reason) is recorded as ``left_out``."""
     feats = []
     for name, tr in tracks.items():
         if georef.geodetic:
@@ -86,6 +147,8 @@ def format_geojson(tracks: Mapping[str, Trajectory], georef: Georef) -> str:
     if not georef.geodetic:
         doc["crs"] = {"type": "name", "properties": {"name": "auvnav-local-engineering", "wkt": LOCAL_CRS_WKT}}
         doc["note"] = "no geodetic origin: coordinates are east, north, up metres of the local engineering CRS"
+    if left_out:
+        doc["left_out"] = dict(left_out)
     return json.dumps(doc, separators=(",", ":")) + "\n"
 
 
@@ -114,8 +177,15 @@ def read_geojson_tracks(path: str | Path, georef: Georef | None = None) -> dict[
     return out
 
 
-def format_kml(tracks: Mapping[str, Trajectory], georef: Georef, *, name: str = "auvnav") -> str:
-    """KML text of the tracks (module docstring); needs a geodetic origin."""
+def format_kml(
+    tracks: Mapping[str, Trajectory],
+    georef: Georef,
+    *,
+    name: str = "auvnav",
+    left_out: Mapping[str, str] | None = None,
+) -> str:
+    """KML text of the tracks (module docstring); needs a geodetic origin. ``left_out`` (name -> reason) is said
+    in the document's ``description``."""
     if not georef.geodetic:
         raise DataError("KML needs a geodetic origin (mission.toml origin_lat_deg/origin_lon_deg)")
     ET.register_namespace("", KML_NS)
@@ -124,6 +194,10 @@ def format_kml(tracks: Mapping[str, Trajectory], georef: Georef, *, name: str = 
     root = ET.Element(f"{k}kml")
     doc = ET.SubElement(root, f"{k}Document")
     ET.SubElement(doc, f"{k}name").text = name
+    if left_out:
+        ET.SubElement(doc, f"{k}description").text = "left out as diverged: " + "; ".join(
+            f"{n} ({why})" for n, why in left_out.items()
+        )
     colors = ("ff0000ff", "ffff0000", "ff00aa00", "ff00ffff", "ffff00ff", "ff888888")
     for i, (est, tr) in enumerate(tracks.items()):
         st = ET.SubElement(doc, f"{k}Style", id=f"s{i}")
@@ -199,22 +273,30 @@ def format_kitti(tr: Trajectory) -> tuple[str, str]:
 
 
 def write_tracks(
-    tracks: Mapping[str, Trajectory], georef: Georef, folder: str | Path, *, formats: tuple[str, ...]
+    tracks: Mapping[str, Trajectory],
+    georef: Georef,
+    folder: str | Path,
+    *,
+    formats: tuple[str, ...],
+    include_diverged: bool = False,
 ) -> list[Path]:
     """Write the tracks in each of ``formats`` (``geojson``, ``kml``, ``tum``, ``kitti``) into ``folder``.
 
     File names: ``trajectory.geojson``, ``trajectory.kml``, ``tum/<estimator>.tum``,
-    ``kitti/<estimator>.txt`` + ``kitti/<estimator>_times.txt``. KML is skipped without a geodetic origin.
-    Returns the files written.
+    ``kitti/<estimator>.txt`` + ``kitti/<estimator>_times.txt``. KML is skipped without a geodetic origin. The
+    GeoJSON and KML leave out the :func:`diverged_tracks` unless ``include_diverged``; TUM and KITTI hold every
+    track. Returns the files written.
     """
     folder = Path(folder)
     out: list[Path] = []
+    left = {} if include_diverged else diverged_tracks(tracks)
+    on_map = {k: v for k, v in tracks.items() if k not in left}
     if "geojson" in formats:
         out.append(folder / "trajectory.geojson")
-        atomic_write_text(out[-1], format_geojson(tracks, georef))
+        atomic_write_text(out[-1], format_geojson(on_map, georef, left_out=left))
     if "kml" in formats and georef.geodetic:
         out.append(folder / "trajectory.kml")
-        atomic_write_text(out[-1], format_kml(tracks, georef))
+        atomic_write_text(out[-1], format_kml(on_map, georef, left_out=left))
     for name, tr in tracks.items():
         if "tum" in formats:
             out.append(folder / "tum" / f"{name}.tum")

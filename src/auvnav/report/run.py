@@ -11,6 +11,7 @@ fusion kernels there first when no cache of them exists (:func:`auvnav.pipeline.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -31,6 +32,18 @@ if TYPE_CHECKING:
 __all__ = ["DEMO_BUNDLE_DIR", "check_output_folder", "demo_config", "demo_to_folder", "run_to_folder"]
 
 DEMO_BUNDLE_DIR = "bundle"
+
+
+def _with_map_note(result: RunResult) -> RunResult:
+    """``result`` with one note naming the estimators its ``trajectory.geojson``/``.kml`` leave out as diverged
+    (:func:`auvnav.export.diverged_tracks`; ``pipeline.write_outputs`` leaves them out), when there are any."""
+    from ..export import diverged_tracks, left_out_note
+
+    tracks = dict(result.estimates)
+    if result.reference is not None:
+        tracks[result.reference_kind or "truth"] = result.reference
+    note = left_out_note(diverged_tracks(tracks), how="auvnav export RUN --include-diverged keeps them")
+    return result if note is None else dataclasses.replace(result, notes=(*result.notes, note))
 
 
 def check_output_folder(
@@ -111,6 +124,7 @@ def run_to_folder(
         result = run_mission(
             bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm, initial=initial
         )
+        result = _with_map_note(result)
         write_outputs(result, tmp, background=background, progress=progress, extra=extra, pool=pool)
         if result.config.run.figures:
             t0 = time.perf_counter()
@@ -213,7 +227,7 @@ def demo_to_folder(
         t_read = time.perf_counter() - t1
         if progress is not None:
             progress("simulate", 1.0)
-        result = run_mission(bundle, cfg, progress=progress, pool=pool, warmup=warm)
+        result = _with_map_note(run_mission(bundle, cfg, progress=progress, pool=pool, warmup=warm))
         result.timings["simulate"] = t_sim
         result.timings["read_bundle"] = t_read
         extra = {"demo": {"duration_s": duration_s, "seed": seed, "scenario": "pool", "sim_timings_s": sim.timings}}

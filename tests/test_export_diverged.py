@@ -1,0 +1,81 @@
+"""Diverged estimators (the INS-only baseline, any that leaves the mission area) stay off the GeoJSON/KML maps."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from auvnav.export import DIVERGED_MARGIN_M, Georef, diverged_tracks, export_run, read_geojson_tracks
+from auvnav.types import Trajectory
+
+GEO = Georef(42.2, 3.1, 0.0, 1.7e9, "test")
+
+
+def _tracks() -> dict[str, Trajectory]:
+    t = np.linspace(0.0, 100.0, 101)
+    square = np.c_[100.0 * np.sin(t / 16.0), 100.0 * np.cos(t / 16.0), np.full_like(t, 5.0)]  # 200 m across
+    ramp = (t / t[-1])[:, None]
+
+    def tr(name: str, pos: np.ndarray) -> Trajectory:
+        return Trajectory(t=t, pos_n=pos, name=name)
+
+    return {
+        "fused": tr("fused", square + 1.0),
+        "ins_only": tr("ins_only", square + ramp * [0.0, 50.0, 0.0]),  # stays near, still the INS-only baseline
+        "wanders": tr("wanders", square + ramp * [0.0, 900.0, 0.0]),  # 800 m out: inside the 1 km bound
+        "gone": tr("gone", square + ramp * [4e6, 0.0, 1.3e6]),  # St Pere's ins_only: thousands of km
+        "truth": tr("truth", square),
+    }
+
+
+def test_the_rule_leaves_out_the_ins_baseline_and_what_leaves_the_area():
+    left = diverged_tracks(_tracks())
+    assert set(left) == {"ins_only", "gone"}
+    assert left["gone"].startswith("goes 3,999.9 km outside the mission area (bound 1.0 km)")
+    assert left["ins_only"] == "the INS-only baseline"
+    assert DIVERGED_MARGIN_M == 1000.0
+    # without a reference the smoothed, else the fused, track is the area; it is never left out itself
+    no_ref = {k: v for k, v in _tracks().items() if k != "truth"}
+    assert set(diverged_tracks(no_ref)) == {"ins_only", "gone"}
+
+
+def test_export_leaves_them_off_the_maps_with_a_note_and_keeps_them_on_request(tmp_path):
+    """A hand-made run folder exported: GeoJSON/KML without ``ins_only``/``gone`` (and each file names them),
+    the TUM files with every estimator; ``include_diverged`` keeps them. The GeoJSON's extent, read back with
+    json and pyproj, is the mission's few hundred metres."""
+    pyproj = pytest.importorskip("pyproj")
+    from auvnav.eval import write_trajectory_csv
+    from auvnav.export import plan_export
+
+    run = tmp_path / "run"
+    for name, tr in _tracks().items():
+        write_trajectory_csv(tr, run / ("truth.csv" if name == "truth" else f"estimators/{name}.csv"))
+    (run / "georef.json").write_text(GEO.to_json())
+    (run / "run.json").write_text(json.dumps({"reference": "truth"}))
+    plan = plan_export(run, "geojson,kml,tum")
+    (note,) = plan.notes
+    assert note.startswith("ins_only, gone left out of the GeoJSON/KML tracks as diverged (ins_only: the INS-only")
+    assert note.endswith("auvnav export --include-diverged keeps them")
+    export_run(run, tmp_path / "e", formats=plan)
+    doc = json.loads((tmp_path / "e" / "trajectory.geojson").read_text())
+    assert [f["properties"]["estimator"] for f in doc["features"]] == ["fused", "wanders", "truth"]
+    assert set(doc["left_out"]) == {"ins_only", "gone"}
+    lonlat = np.concatenate([np.asarray(f["geometry"]["coordinates"])[:, :2] for f in doc["features"]])
+    tm = pyproj.Transformer.from_crs("EPSG:4326", pyproj.CRS.from_wkt(GEO.crs_wkt()), always_xy=True)
+    east, north = tm.transform(lonlat[:, 0], lonlat[:, 1])
+    assert np.ptp(east) < 1200.0 and np.ptp(north) < 300.0  # the mission, not half the globe
+    kml = ET.parse(tmp_path / "e" / "trajectory.kml").getroot()
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    assert [f.findtext("k:name", namespaces=ns) for f in kml.iter(f"{{{ns['k']}}}Folder")] == [
+        "fused",
+        "wanders",
+        "truth",
+    ]
+    assert "ins_only" in kml.find("k:Document/k:description", ns).text
+    assert {p.stem for p in (tmp_path / "e" / "tum").glob("*.tum")} == set(_tracks())
+    export_run(run, tmp_path / "all", formats="geojson", include_diverged=True)
+    assert set(read_geojson_tracks(tmp_path / "all" / "trajectory.geojson")) == set(_tracks())
+    assert not plan_export(run, "geojson", include_diverged=True).notes
