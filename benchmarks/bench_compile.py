@@ -12,7 +12,8 @@ load + run) and of a second identical call in the same process (the run alone).
     python benchmarks/bench_compile.py --results FILE.npz
 
 ``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
-``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`), the camera
+``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`), the fusion parts'
+warm-up alone (:func:`auvnav.fusion.warmup.warm_fusion_parts`, with the smoother's clone-aware pass), the camera
 kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs) and
 the sonar kernels (:func:`auvnav.sonar.warmup.warm_sonar_kernels`, one planted pair of scans),
 each in a new process on a fresh cache, and prints the process CPU time, the wall time and the seconds of each
@@ -140,14 +141,20 @@ def _result(p: subprocess.Popen) -> dict:
 def _kernels(src: str | None, split: bool = False) -> dict[str, dict]:
     """The fusion and camera warm-ups, each in a new process on a fresh cache (``src``: another checkout's).
 
-    ``split``: also the fusion warm-up with :func:`auvnav.fusion.warmup.warm_fusion_parts` started at the same
-    time in a second process on the same fresh cache (what ``auvnav run`` does on a fresh install), as
-    ``"split"`` (the kernels' process) and ``"parts"``, with ``"split_wall"`` the wall time until both ended.
+    ``"parts"`` is :func:`auvnav.fusion.warmup.warm_fusion_parts` alone in its own process (every piece, the
+    smoother's loop and its clone-aware pass compiled there). ``split``: also the fusion warm-up with the parts'
+    warm-up started at the same time in a second process on the same fresh cache (what ``auvnav run`` does on a
+    fresh install), as ``"split"`` (the kernels' process) and ``"split_parts"``, with ``"split_wall"`` the wall
+    time until both ended.
     """
     out = {}
     # (a checkout from before the sonar warm-up has none to measure)
     sonar = src is None or os.path.exists(os.path.join(src, "auvnav", "sonar", "warmup.py"))
-    for what in ("fusion", "vision", "sonar") if sonar else ("fusion", "vision"):
+    # (nor, from before the two fusion workers, a parts' warm-up)
+    parts = src is None or "def warm_fusion_parts" in open(os.path.join(src, "auvnav", "fusion", "warmup.py")).read()
+    for what in ("fusion", "parts", "vision", "sonar"):
+        if (what == "sonar" and not sonar) or (what == "parts" and not parts):
+            continue
         p = subprocess.Popen(
             [sys.executable, "-c", KERNELS, what],
             env=_env(src),
@@ -165,7 +172,7 @@ def _kernels(src: str | None, split: bool = False) -> dict[str, dict]:
             )
             for w in ("parts", "fusion")
         ]
-        out["parts"], out["split"] = _result(ps[0]), _result(ps[1])
+        out["split_parts"], out["split"] = _result(ps[0]), _result(ps[1])
         out["split_wall"] = {"wall": time.perf_counter() - t0}
     return out
 
@@ -173,6 +180,7 @@ def _kernels(src: str | None, split: bool = False) -> dict[str, dict]:
 def _print_kernels(label: str, res: dict[str, dict]) -> None:
     for what, title in (
         ("fusion", "fusion warm-up (filter + smoother)"),
+        ("parts", "fusion parts' warm-up alone (warm_fusion_parts, with the clone-aware pass)"),
         ("vision", "camera kernels"),
         ("sonar", "sonar kernels (planted pair, with and without a prior)"),
     ):
@@ -186,7 +194,7 @@ def _print_kernels(label: str, res: dict[str, dict]) -> None:
         for name, sec, n in r["top"]:
             print(f"  {sec:7.2f} s  {name}" + (f"  ({n} compiles)" if n > 1 else ""))
     if "split" in res:
-        k, q = res["split"], res["parts"]
+        k, q = res["split"], res["split_parts"]
         print(
             f"{label}fusion warm-up with its parts compiled in a second process at the same time, one fresh cache: "
             f"the kernels' process CPU {k['cpu']:.1f} s, wall {k['wall']:.1f} s; the parts' process CPU "
@@ -301,20 +309,23 @@ def main() -> None:
             _print_kernels("", _kernels(None, split=True))
             return
         cpu: dict[str, dict[str, list[float]]] = {
-            "ours": {"fusion": [], "vision": []},
-            "other": {"fusion": [], "vision": []},
+            "ours": {"fusion": [], "parts": [], "vision": []},
+            "other": {"fusion": [], "parts": [], "vision": []},
         }
         split: list[float] = []
         for k in range(a.rounds):
             for who, src in (("other", a.against), ("ours", None)):
                 res = _kernels(src, split=who == "ours")
                 _print_kernels(f"[round {k + 1}, {who}] ", res)
-                for what in ("fusion", "vision"):
-                    cpu[who][what].append(res[what]["cpu"])
+                for what in ("fusion", "parts", "vision"):
+                    if what in res:
+                        cpu[who][what].append(res[what]["cpu"])
                 if who == "ours":
                     split.append(res["split"]["cpu"])
-        for what in ("fusion", "vision"):
+        for what in ("fusion", "parts", "vision"):
             o, t = cpu["ours"][what], cpu["other"][what]
+            if not t:
+                continue
             print(
                 f"{what}: process CPU ours {' '.join(f'{x:.1f}' for x in o)} s, {a.against}: "
                 f"{' '.join(f'{x:.1f}' for x in t)} s; ratio of the sums {sum(o) / sum(t):.2f}"
