@@ -1,0 +1,206 @@
+"""Where the graph's velocity scale comes from on the simulated pool: planted exact camera rows (issue 15).
+
+    PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 0-9            # per seed, planted rows
+    PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 5 --imu-draws 10   # one trajectory, IMU re-drawn
+    ... --cache DIR    # keep the front ends' rows per seed (about a minute of CPU each) and reuse them
+
+Each seed's camera rows (``camera``, ``camera_loop``) come from the pipeline's front ends as in ``bench_graph.py
+--pool``; then every row's ``delta`` is replaced by its exact value given the AHRS it was made with,
+``h_true + rp_jacobian (rp_assumed - rp_true)`` (the truth's relative motion and roll/pitch at the row's two
+times), so that the rows carry no error at all in the model the graph conditions them on; their declared
+covariances, Jacobians and times are kept. The sonar rows are left out (they have their own errors). With these
+rows the graph's velocity scale can only be wrong through the other sensors and the priors.
+
+Per seed: the graph (rows conditioned on its attitude, the default), the graph with the rows independent
+(``condition_on_attitude=False``) and the peer, the ESKF + RTS, on the same bundle and rows: horizontal ATE, the
+surge velocity error over the mission as a fraction of the speed and in the graph's own sigma, the DVL and camera
+scale estimates with their marginal sigmas (``GraphReport.constants_sigma``). Then the graph without the DVL: the
+camera's scale variable is then fixed only by the IMU (and the priors), so its estimate against 0 (the planted
+rows' scale) in its sigma measures the inertial scale information and its honesty.
+
+``--imu-draws N``: one seed's trajectory and planted rows; the IMU alone re-drawn with the random streams of seeds
+0..N-1 (``sim.core._rng(j, 1)``, the IMU's slot); the graph without the DVL each time: the spread of the camera
+scale over the draws against the sigma the graph declares.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from _seeds import parse_seeds
+
+
+def _hate(traj, tr) -> float:
+    from auvnav.geometry import interp_vectors
+
+    pt = interp_vectors(tr.t, tr.pos_n, traj.t, extrapolate=True)
+    return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
+
+
+def planted_rows(rel: dict, truth, attitude) -> dict:
+    """The camera rows of ``rel`` with ``delta`` = their exact value given the AHRS (module docstring); the
+    roll/pitch assumed is re-read from ``attitude`` at the rows' times (as the front end reads it)."""
+    from scipy.spatial.transform import Slerp
+
+    from auvnav.geometry import interp_vectors
+
+    out = {}
+    slerp = Slerp(truth.t, truth.att)
+    for src, rm in rel.items():
+        if not src.startswith("camera") or rm.rp_assumed is None:
+            continue
+        p0, p1 = interp_vectors(truth.t, truth.pos_n, rm.t0), interp_vectors(truth.t, truth.pos_n, rm.t1)
+        e0, e1 = slerp(rm.t0).as_euler("ZYX"), slerp(rm.t1).as_euler("ZYX")
+        c, s = np.cos(e0[:, 0]), np.sin(e0[:, 0])
+        dn = p1 - p0
+        h = np.column_stack(
+            [c * dn[:, 0] + s * dn[:, 1], -s * dn[:, 0] + c * dn[:, 1], np.angle(np.exp(1j * (e1[:, 0] - e0[:, 0])))]
+        )
+        rp_true = np.column_stack([e0[:, 2], e0[:, 1], e1[:, 2], e1[:, 1]])
+        at = attitude
+        rpa = np.column_stack(
+            [np.interp(tt, at.t, at.rpy[:, a]) for tt in (rm.t0, rm.t1) for a in (0, 1)]
+        )  # (roll0, pitch0, roll1, pitch1)
+        z = h + np.einsum("nij,nj->ni", rm.rp_jacobian, rpa - rp_true)
+        out[src] = dataclasses.replace(rm, delta=z, rp_assumed=rpa)
+    return out
+
+
+def _surge(traj, tr) -> tuple[float, float]:
+    """Mean surge velocity error over the run as a fraction of the speed, and in the trajectory's own sigma."""
+    from auvnav.fusion import interpolate_trajectory
+    from auvnav.geometry import interp_vectors
+
+    tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+    o = interpolate_trajectory(traj, tq)
+    vt = interp_vectors(tr.t, tr.vel_n, tq)
+    ev = o.vel_n - vt
+    c, s = np.cos(o.rpy[:, 2]), np.sin(o.rpy[:, 2])
+    e = c * ev[:, 0] + s * ev[:, 1]
+    sp = np.maximum(np.linalg.norm(vt[:, :2], axis=1), 0.05)
+    if o.vel_cov_n is None:
+        return float(np.mean(e / sp)), math.nan
+    C = o.vel_cov_n
+    v = c * c * C[:, 0, 0] + 2 * c * s * C[:, 0, 1] + s * s * C[:, 1, 1]
+    return float(np.mean(e / sp)), float(np.mean(e / np.sqrt(v)))
+
+
+def _scale(g, key: str) -> tuple[float, float]:
+    v = g.options.get(key)
+    s = g.report.constants_sigma.get(key)
+    return (math.nan if v is None else float(v[0])), (math.nan if s is None else float(s[0]))
+
+
+def _front(seed: int, duration: float, fps: float, cache: str | None = None):
+    """The seed's bundle (without images and pings) and the front ends' rows, as ``bench_graph.py --pool`` makes
+    them; with ``cache`` kept in ``cache/s{seed}_{duration}_{fps}.pkl`` (read back when it exists)."""
+    import os
+    import pickle
+
+    from auvnav.config import AuvnavConfig
+    from auvnav.fusion import FusionConfig
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    path = None if cache is None else os.path.join(cache, f"s{seed}_{duration:g}_{fps:g}.pkl")
+    if path is not None and os.path.exists(path):
+        with open(path, "rb") as f:
+            d = pickle.load(f)
+        return d["bundle"], d["rel"], fcfg
+    sens = ("imu", "dvl", "depth", "heading", "attitude", "altimeter", "sonar", "camera")
+    b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
+    run = run_mission(b, AuvnavConfig(fusion=fcfg), sensors=sens, smooth=True)
+    b = dataclasses.replace(b, camera=None, sonar=None)
+    if path is not None:
+        os.makedirs(cache, exist_ok=True)
+        with open(path, "wb") as f:
+            pickle.dump({"bundle": b, "rel": run.relative}, f)
+    return b, run.relative, fcfg
+
+
+def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None) -> None:
+    from auvnav.fusion import run_filter
+    from auvnav.fusion.graph import GraphConfig, run_graph
+
+    print("| seed | RTS ATE (m) | graph ATE | graph, rows independent | graph surge error / speed (in its sigma) | "
+          "graph DVL scale (truth +0.0020) | graph camera scale | no DVL: camera scale (z) | no DVL ATE |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    zs = []
+    for seed in seeds:
+        t0 = time.perf_counter()
+        b, rel, fcfg = _front(seed, duration, fps, cache)
+        rows = planted_rows(rel, b.truth, b.attitude)
+        base = {"dvl", "depth", "heading", "attitude"}
+        fs = base | set(rows)
+        rl = list(rows.values())
+        rts = run_filter(b, fcfg, sensors=fs, relative=rl, smooth=True)
+        g = run_graph(b, fcfg, sensors=fs, relative=rl)
+        gi = run_graph(b, fcfg, sensors=fs, relative=rl, graph=GraphConfig(condition_on_attitude=False))
+        gn = run_graph(b, fcfg, sensors=fs - {"dvl"}, relative=rl)
+        sf, sz = _surge(g.trajectory, b.truth)
+        ds, dss = _scale(g, "dvl_scale")
+        cs, css = _scale(g, "camera_scale")
+        ns, nss = _scale(gn, "camera_scale")
+        zs.append(ns / nss)
+        print(
+            f"| {seed} | {_hate(rts.smoothed, b.truth):.4f} | {_hate(g.trajectory, b.truth):.4f} | "
+            f"{_hate(gi.trajectory, b.truth):.4f} | {sf:+.2e} ({sz:+.2f}) | {ds:+.4f} +- {dss:.4f} | "
+            f"{cs:+.4f} +- {css:.4f} | {ns:+.4f} +- {nss:.4f} ({ns / nss:+.2f}) | "
+            f"{_hate(gn.trajectory, b.truth):.4f} |",
+            flush=True,
+        )
+        print(f"  (seed {seed}: {time.perf_counter() - t0:.0f} s wall)", flush=True)
+    z = np.array(zs)
+    print(f"no DVL, camera scale / sigma over {z.size} seeds: mean {z.mean():+.2f}, mean z^2 {np.mean(z**2):.2f}")
+
+
+def _imu_draws(seed: int, n: int, duration: float, fps: float, cache: str | None) -> None:
+    from auvnav.fusion.graph import run_graph
+    from auvnav.sim import make_sim_config
+    from auvnav.sim.core import _WORLD_SEED_SLOT, _rng, build_world, plan_truth
+    from auvnav.sim.nav import simulate_imu
+
+    b, rel, fcfg = _front(seed, duration, fps, cache)
+    rows = planted_rows(rel, b.truth, b.attitude)
+    cfg = make_sim_config({"camera": {"fps": fps}}, duration_s=duration)
+    truth = plan_truth(cfg, build_world(cfg, _rng(seed, _WORLD_SEED_SLOT)))
+    fs = {"depth", "heading", "attitude"} | set(rows)
+    est, sig = [], []
+    for j in range(n):
+        imu = simulate_imu(truth, cfg.imu, _rng(j, 1))[0]
+        g = run_graph(dataclasses.replace(b, imu=imu), fcfg, sensors=fs, relative=list(rows.values()))
+        s, ss = _scale(g, "camera_scale")
+        est.append(s)
+        sig.append(ss)
+        ate = _hate(g.trajectory, b.truth)
+        print(f"IMU draw {j}: camera scale {s:+.5f} +- {ss:.5f} ({s / ss:+.2f}); ATE {ate:.4f} m", flush=True)
+    e, s = np.array(est), np.array(sig)
+    sd = e.std(ddof=1)
+    print(f"seed {seed}'s trajectory, {n} IMU draws, no DVL: camera scale mean {e.mean():+.5f}, spread (std) "
+          f"{sd:.5f} against the declared sigma {np.median(s):.5f} (ratio {sd / np.median(s):.2f}); "
+          f"mean z^2 {np.mean((e / s) ** 2):.2f}")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="5")
+    ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--camera-fps", type=float, default=2.0)
+    ap.add_argument("--imu-draws", type=int, default=0, help="re-draw the IMU N times on the first seed's trajectory")
+    ap.add_argument("--cache", help="keep each seed's bundle and front-end rows here (pickles) and reuse them")
+    a = ap.parse_args()
+    seeds = parse_seeds(a.seeds)
+    if a.imu_draws:
+        _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache)
+    else:
+        _seeds(seeds, a.duration, a.camera_fps, a.cache)
+
+
+if __name__ == "__main__":
+    main()
