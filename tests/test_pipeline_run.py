@@ -137,3 +137,43 @@ def test_georeferenced_outputs_when_the_origin_is_known(result, tmp_path):
     assert {p.stem for p in (out / "tum").glob("*.tum")} == set(tracks) | {"ins_only"}  # TUM: every one
     nis = np.loadtxt(out / "nis" / "dvl.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(nis[:, 1], res.fusion.nis["dvl"])
+
+
+def test_a_scale_free_run_says_its_unit_where_a_reader_sees_it(result, tmp_path):
+    """A scale-free camera chain (``camera_scale`` free: lengths in floor distances) with a geodetic origin: the
+    CSV columns are ``north_fd`` ..., no lat/lon columns, no KML, the GeoJSON in the local CRS naming the unit,
+    the TUM files a ``# length unit`` comment, ``run.json`` ``length_unit``; the truth stays in metres. auvnav
+    reads the files back."""
+    from auvnav.eval import load_trajectory, read_tum
+    from auvnav.export import plan_export
+
+    res, _ = result
+    mission = res.bundle.meta.mission.model_copy(
+        update={"origin_lat_deg": 41.98, "origin_lon_deg": 2.8, "origin_alt_m": 0.0, "start_unix_s": 1.7e9}
+    )
+    bundle = dataclasses.replace(res.bundle, meta=res.bundle.meta.model_copy(update={"mission": mission}))
+    sel = {**res.selection, "camera_scale": "free (unit floor distance)"}
+    out = tmp_path / "sf"
+    cfg = load_config(overrides=["run.figures=false"])
+    write_outputs(dataclasses.replace(res, bundle=bundle, config=cfg, selection=sel), out)
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[1:4] == ["north_fd", "east_fd", "down_fd"] and "lat_deg" not in header
+    assert (out / "truth.csv").read_text().startswith("t_s,north_m,")
+    back = load_trajectory(out / "estimators" / "fused.csv")
+    np.testing.assert_allclose(back.pos_n, res.estimates["fused"].pos_n, atol=1e-9)
+    assert json.loads((out / "run.json").read_text())["length_unit"].startswith("unit floor distance")
+    assert not (out / "trajectory.kml").exists()
+    doc = json.loads((out / "trajectory.geojson").read_text())
+    assert json.loads((out / "georef.json").read_text())["georeferenced"] is True  # georef.json keeps the origin
+    assert doc["georef"]["georeferenced"] is False  # ... the GeoJSON does not place the floor units with it
+    assert doc["crs"]["properties"]["name"] == "auvnav-local-engineering"
+    assert doc["length_unit"].startswith("unit floor distance")
+    units = {f["properties"]["estimator"]: f["properties"]["length_unit"] for f in doc["features"]}
+    assert units[res.reference_kind] == "m" and units["fused"].startswith("unit floor distance")
+    tum = (out / "tum" / "fused.tum").read_text().splitlines()
+    assert tum[1].startswith("# length unit: unit floor distance")
+    assert not (out / "tum" / f"{res.reference_kind}.tum").read_text().splitlines()[1].startswith("#")
+    assert len(read_tum(out / "tum" / "fused.tum")) == len(res.estimates["fused"])
+    with pytest.raises(DataError, match="kml: the run's estimates are in unit floor distance"):
+        plan_export(out, "kml")
+    assert any(n.startswith("kml left out: the run's estimates are in unit floor") for n in plan_export(out).notes)

@@ -11,6 +11,11 @@ A run folder (written by ``auvnav run``) holds:
 * ``estimators/<name>.csv``: every estimator run, same columns (``fused``, ``smoothed``, ``ins_only``, ...).
 * ``truth.csv``: the bundle's truth or reference, same columns.
 * ``metrics.json``: ``{"reference": ..., "alignment": ..., "estimators": {name: Metrics.to_dict()}}``.
+
+A scale-free run (a camera chain without an altimeter: its lengths are in units of the camera's floor distance,
+not metres; ``run.json`` ``length_unit``) writes its estimates with ``_fd`` in place of ``_m`` in the names
+(``north_fd, east_fd, down_fd``, ``vel_north_fd_s``, ``cov_nn_fd2``, ``sigma_north_fd``, ...; no geodetic
+columns), :data:`FLOOR_UNIT`; :func:`read_trajectory_csv` reads either.
 """
 
 from __future__ import annotations
@@ -70,6 +75,35 @@ SCHEMA = (
     *(Column(c, required=False) for c in _RPY + _VEL + _COV + _SIG_POS + _SIG_VEL + _SIG_ATT + GEO_COLUMNS),
 )
 
+FLOOR_UNIT = "fd"
+"""The column-name unit of a scale-free run's lengths: the camera's floor distance (``north_fd`` ...)."""
+LENGTH_UNITS = {"m": "m", FLOOR_UNIT: "unit floor distance (scale-free camera chain: not metres)"}
+"""Column-name unit -> what it is (``run.json`` ``length_unit`` holds the value)."""
+
+
+def _fd_name(name: str) -> str:
+    """A metre column's name in floor-distance units (``north_m`` -> ``north_fd``, ``cov_nn_m2`` -> ``cov_nn_fd2``)."""
+    for old, new in (("_m_s", "_fd_s"), ("_m2", "_fd2")):
+        if name.endswith(old):
+            return name[: -len(old)] + new
+    return name[:-2] + "_fd" if name.endswith("_m") else name
+
+
+_LENGTH_COLUMNS = _POS + _VEL + _COV + _SIG_POS + _SIG_VEL
+_TO_FD = {c: _fd_name(c) for c in _LENGTH_COLUMNS}
+_FROM_FD = {v: k for k, v in _TO_FD.items()}
+SCHEMA_FD = tuple(Column(_TO_FD.get(c.name, c.name), required=c.required) for c in SCHEMA if c.name not in GEO_COLUMNS)
+
+
+def csv_length_unit(path: str | Path) -> str:
+    """``"fd"`` when a trajectory CSV's header names floor-distance columns (``north_fd``), else ``"m"``."""
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            head = fh.readline()
+    except (OSError, UnicodeDecodeError):
+        return "m"  # read_table says what is wrong with it
+    return FLOOR_UNIT if "north_fd" in [h.strip() for h in head.split(",")] else "m"
+
 
 def _diag(sigma: np.ndarray) -> np.ndarray:
     """(N, 3) one-sigma values -> (N, 3, 3) diagonal covariances."""
@@ -80,12 +114,20 @@ def _sigma(cov: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0.0, None))
 
 
-def format_trajectory_csv(traj: Trajectory, *, geo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> str:
+def format_trajectory_csv(
+    traj: Trajectory,
+    *,
+    geo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    length_unit: str = "m",
+) -> str:
     """The CSV text of a trajectory in the run-folder format (module docstring).
 
     ``geo``: latitude, longitude (deg) and ellipsoidal height (m) of each sample, written as the last columns
     ``lat_deg, lon_deg, alt_m`` (a georeferenced run, :mod:`auvnav.export`); readers ignore them.
+    ``length_unit``: ``"m"``, or :data:`FLOOR_UNIT` for a scale-free track (``north_fd`` ...; no ``geo``).
     """
+    if length_unit not in LENGTH_UNITS:
+        raise DataError(f"length_unit: expected one of {', '.join(LENGTH_UNITS)}, got {length_unit!r}")
     cols: dict[str, np.ndarray] = {"t_s": traj.t}
     cols.update(zip(_POS, traj.pos_n.T, strict=True))
     if traj.att is not None:
@@ -99,6 +141,10 @@ def format_trajectory_csv(traj: Trajectory, *, geo: tuple[np.ndarray, np.ndarray
         cols.update(zip(_SIG_VEL, _sigma(traj.vel_cov_n).T, strict=True))
     if traj.att_cov is not None:
         cols.update(zip(_SIG_ATT, _sigma(traj.att_cov).T, strict=True))
+    if length_unit == FLOOR_UNIT:
+        if geo is not None:
+            raise DataError("a scale-free track (floor-distance units) has no geodetic columns")
+        cols = {_TO_FD.get(k, k): v for k, v in cols.items()}
     if geo is not None:
         cols.update(zip(GEO_COLUMNS, geo, strict=True))
     return format_table(cols)
@@ -124,6 +170,9 @@ def _group(c: dict[str, np.ndarray], names: tuple[str, ...], label: str) -> np.n
 def read_trajectory_csv(path: str | Path, *, name: str | None = None) -> Trajectory:
     """Read a run-folder trajectory CSV (or a bundle's ``truth.csv``/``reference.csv``).
 
+    A scale-free track's floor-distance columns (``north_fd`` ..., :func:`csv_length_unit`) are read as they are,
+    into the same fields.
+
     Parameters
     ----------
     path : str or Path
@@ -138,7 +187,10 @@ def read_trajectory_csv(path: str | Path, *, name: str | None = None) -> Traject
     """
     path = Path(path)
     label = str(path)
-    c = read_table(path, SCHEMA, label=label)
+    if csv_length_unit(path) == FLOOR_UNIT:
+        c = {_FROM_FD.get(k, k): v for k, v in read_table(path, SCHEMA_FD, label=label).items()}
+    else:
+        c = read_table(path, SCHEMA, label=label)
     pos = np.column_stack([c[k] for k in _POS])
     rpy = _group(c, _RPY, label)
     vel = _group(c, _VEL, label)

@@ -46,11 +46,13 @@ def format_tum_times(t: ArrayLike, offset_s: float = 0.0) -> list[str]:
     return out
 
 
-def format_tum(traj: Trajectory, *, time_offset_s: float | None = None) -> str:
+def format_tum(traj: Trajectory, *, time_offset_s: float | None = None, length_unit: str | None = None) -> str:
     """The TUM text of a trajectory (what :func:`write_tum` writes).
 
     With ``time_offset_s`` (a mission's ``start_unix_s``) the times are ``t + time_offset_s``, exact to the
-    nanosecond (:func:`epoch_ns`), and the header names the column ``unix_time``.
+    nanosecond (:func:`epoch_ns`), and the header names the column ``unix_time``. ``length_unit`` (a scale-free
+    track's, e.g. ``"unit floor distance ..."``) is said in a second comment line (evo and :func:`read_tum` skip
+    ``#`` lines); metres need none.
     """
     if traj.att is not None:
         quat_xyzw = traj.att.as_quat()
@@ -60,6 +62,8 @@ def format_tum(traj: Trajectory, *, time_offset_s: float | None = None) -> str:
     times = format_tum_times(traj.t, 0.0 if time_offset_s is None else time_offset_s)
     col = "t" if time_offset_s is None else "unix_time"
     lines = [f"# {traj.name}: {col} north east down qx qy qz qw (R_nb), auvnav"]
+    if length_unit is not None:
+        lines.append(f"# length unit: {length_unit}")
     lines += [" ".join([tt, *(f"{v:.9g}" for v in r)]) for tt, r in zip(times, values, strict=True)]
     return "\n".join(lines) + "\n"
 

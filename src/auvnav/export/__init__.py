@@ -16,6 +16,9 @@ Public API
     (the default) every one the run can give, leaving out ``kml`` without a geodetic origin and ``geotiff``
     without a map with a note (``ExportPlan.notes``); a format named explicitly that the run cannot give is
     refused before anything is written.
+``run_length_unit(run_dir)``, ``scale_free_georef(georef)``
+    A scale-free run's unit (its camera chain without an altimeter: floor distances, not metres; ``run.json``
+    ``length_unit``) and the local CRS its GeoJSON/GeoTIFF are written in (said in the files; no KML).
 ``diverged_tracks(tracks)``, ``left_out_note(left)``, ``DIVERGED_MARGIN_M``
     The estimators the GeoJSON/KML leave out by default (the INS-only baseline, any that leaves the mission area
     by more than ``max(DIVERGED_MARGIN_M, the area's size)``) and the one note line that says so;
@@ -41,7 +44,9 @@ from .run import (
     geo_columns,
     mosaic_grid,
     plan_export,
+    run_length_unit,
     run_tracks,
+    scale_free_georef,
     sonar_grid,
     write_geo_outputs,
 )
@@ -83,7 +88,9 @@ __all__ = [
     "read_geotiff",
     "read_kml_tracks",
     "read_mcap_messages",
+    "run_length_unit",
     "run_tracks",
+    "scale_free_georef",
     "sonar_grid",
     "write_geo_outputs",
     "write_geotiff",

@@ -79,12 +79,21 @@ class NorthUpGrid:
         )
 
 
-def write_geotiff(path: str | Path, grid: NorthUpGrid, georef: Georef, *, description: str = "") -> Path:
+def write_geotiff(
+    path: str | Path, grid: NorthUpGrid, georef: Georef, *, description: str = "", length_unit: str | None = None
+) -> Path:
     """Write ``grid`` as a GeoTIFF (deflate) with its CRS and transform, atomically.
 
-    The tags ``AUVNAV_GEOREFERENCED`` (``yes``/``no``) and ``AUVNAV_CRS`` say which CRS it is in. A grid's
-    ``valid`` pixels become the file's internal mask band (GDAL's per-dataset mask: 255 data, 0 none).
+    The tags ``AUVNAV_GEOREFERENCED`` (``yes``/``no``) and ``AUVNAV_CRS`` say which CRS it is in, and
+    ``AUVNAV_LENGTH_UNIT`` the unit of its cells and transform: ``m``, or a scale-free run's ``length_unit``
+    (then also in the description; such a grid is refused with a geodetic ``georef``: its units are not metres
+    on the Earth). A grid's ``valid`` pixels become the file's internal mask band (GDAL's per-dataset mask: 255
+    data, 0 none).
     """
+    if length_unit is not None and georef.geodetic:
+        raise OutputError(f"{path}: a grid in {length_unit} cannot be georeferenced; write it without the origin")
+    if length_unit is not None:
+        description = f"{description} ({length_unit})" if description else length_unit
     import rasterio
     from affine import Affine
     from rasterio.crs import CRS
@@ -112,8 +121,11 @@ def write_geotiff(path: str | Path, grid: NorthUpGrid, georef: Georef, *, descri
                     ds.write_mask(np.where(grid.valid, 255, 0).astype(np.uint8))
                 ds.update_tags(
                     AUVNAV_GEOREFERENCED="yes" if georef.geodetic else "no",
-                    AUVNAV_CRS=georef.to_dict()["crs"],
+                    AUVNAV_CRS=georef.to_dict()["crs"]
+                    if length_unit is None
+                    else f"local engineering CRS: {length_unit} east/north of the mission origin (its 'metre')",
                     AUVNAV_DESCRIPTION=description,
+                    AUVNAV_LENGTH_UNIT=length_unit or "m",
                 )
                 if bands.shape[0] == 3:
                     ds.colorinterp = [rasterio.enums.ColorInterp.red, rasterio.enums.ColorInterp.green,

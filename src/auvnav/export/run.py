@@ -45,6 +45,8 @@ __all__ = [
     "mosaic_grid",
     "sonar_grid",
     "write_geo_outputs",
+    "run_length_unit",
+    "scale_free_georef",
 ]
 
 _log = logging.getLogger(__name__)
@@ -133,6 +135,7 @@ def write_geo_outputs(
     mosaic: Any = None,
     mosaic_ne_from_canvas: NDArray | None = None,
     include_diverged: bool = False,
+    length_unit: str | None = None,
 ) -> list[Path]:
     """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them.
 
@@ -145,7 +148,14 @@ def write_geo_outputs(
     folder = Path(folder)
     atomic_write_text(folder / GEOREF_FILE, georef.to_json())
     out = [folder / GEOREF_FILE]
-    out += write_tracks(tracks, georef, folder, formats=("geojson", "kml", "tum"), include_diverged=include_diverged)
+    out += write_tracks(
+        tracks,
+        georef,
+        folder,
+        formats=("geojson", "kml", "tum"),
+        include_diverged=include_diverged,
+        length_unit=length_unit,
+    )
     grids = []
     try:
         if sonar_map is not None:
@@ -158,9 +168,32 @@ def write_geo_outputs(
     except DataError as exc:
         _log.warning("camera mosaic GeoTIFF left out: %s", exc)
     for stem, what, g in grids:
-        out.append(write_geotiff(folder / MAPS_DIR / f"{stem}.tif", g, georef, description=what))
+        tif = folder / MAPS_DIR / f"{stem}.tif"
+        out.append(write_geotiff(tif, g, georef, description=what, length_unit=length_unit))
         out.append(write_png(folder / MAPS_DIR / f"{stem}.png", g))
     return out
+
+
+def scale_free_georef(georef: Georef) -> Georef:
+    """``georef`` without its geodetic origin: where a scale-free run's tracks and maps are placed (the local
+    engineering CRS; floor-distance units are not metres on the Earth)."""
+    import dataclasses
+
+    return dataclasses.replace(georef, lat_deg=None, lon_deg=None) if georef.geodetic else georef
+
+
+def run_length_unit(run_dir: str | Path) -> str | None:
+    """The unit of a run folder's estimates when it is not metres (a scale-free camera chain: ``run.json``
+    ``length_unit``, or in an older folder its ``sensor_selection.camera_scale`` ``free ...``), else None."""
+    from ..eval.runfiles import FLOOR_UNIT, LENGTH_UNITS
+    from .mcap import run_info
+
+    info = run_info(Path(run_dir))
+    unit = info.get("length_unit")
+    if isinstance(unit, str) and unit != "m":
+        return unit
+    scale = (info.get("sensor_selection") or {}).get("camera_scale")
+    return LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
 
 
 def run_tracks(run_dir: Path, *, missing_ok: bool = False) -> dict[str, Trajectory]:
@@ -262,11 +295,20 @@ def plan_export(
     every = ALL in asked
     wanted = [f for f in FORMATS if every or f in asked]
     notes: list[str] = []
-    if "kml" in wanted and not Georef.read(run_dir).geodetic:
+    unit = run_length_unit(run_dir)
+    if "kml" in wanted and unit is not None:
+        why = f"the run's estimates are in {unit}, which cannot be placed on the Earth"
+        if "kml" in asked:
+            raise DataError(f"{run_dir}: --format kml: {why}")
+        wanted.remove("kml")
+        notes.append(f"kml left out: {why}")
+    elif "kml" in wanted and not Georef.read(run_dir).geodetic:
         if "kml" in asked:
             raise DataError(f"{run_dir}: --format kml: {_NO_ORIGIN}")
         wanted.remove("kml")
         notes.append(f"kml left out: {_NO_ORIGIN}")
+    if unit is not None and {"geojson", "tum", "kitti", "mcap"} & set(wanted):
+        notes.append(f"the estimates are in {unit}: the GeoJSON/GeoTIFF use the local engineering CRS and say so")
     maps: tuple[Path, ...] = ()
     if "geotiff" in wanted:
         maps = tuple(sorted((run_dir / MAPS_DIR).glob("*.tif"))) if (run_dir / MAPS_DIR).is_dir() else ()
@@ -371,7 +413,10 @@ def export_run(
     formats = plan.formats
     written: list[Path] = []
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
-        files = write_tracks(tracks, georef, tmp, formats=formats, include_diverged=plan.include_diverged)
+        unit = run_length_unit(run_dir)
+        files = write_tracks(
+            tracks, georef, tmp, formats=formats, include_diverged=plan.include_diverged, length_unit=unit
+        )
         atomic_write_text(tmp / GEOREF_FILE, georef.to_json())
         files.append(tmp / GEOREF_FILE)
         for t in plan.maps if "geotiff" in formats else ():
@@ -380,6 +425,7 @@ def export_run(
         if "mcap" in formats:
             from .mcap import write_run_mcap
 
-            files.append(write_run_mcap(run_dir, tmp / "run.mcap", tracks=tracks, georef=georef, bundle=bundle))
+            mgeo = georef if unit is None else scale_free_georef(georef)  # no LocationFix of scale-free units
+            files.append(write_run_mcap(run_dir, tmp / "run.mcap", tracks=tracks, georef=mgeo, bundle=bundle))
         written = [out / f.relative_to(tmp) for f in files]
     return written

@@ -13,6 +13,9 @@
   that a GIS "zoom to layer" shows the mission, not half the globe; each file names them (GeoJSON ``left_out``, the
   KML document's ``description``), :func:`write_tracks` ``include_diverged=True`` keeps them. TUM and KITTI keep
   every estimator.
+* Scale-free tracks (a camera chain without an altimeter, ``length_unit``: units of the floor distance, not
+  metres) are only ever written in the local engineering CRS: the GeoJSON says the unit (``length_unit`` and its
+  ``note``), the TUM files in a comment line; a geodetic origin is not used for them (no KML).
 * TUM: ``t x y z qx qy qz qw`` per estimator, absolute Unix times when the start time is known.
 * KITTI odometry: one line per pose, the 3x4 matrix ``[R_nb | p_n]`` row-major (12 numbers), with a
   ``<name>_times.txt`` beside it (KITTI's poses have no time column).
@@ -20,6 +23,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
@@ -119,9 +123,20 @@ def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
 
 
 def format_geojson(
-    tracks: Mapping[str, Trajectory], georef: Georef, *, left_out: Mapping[str, str] | None = None
+    tracks: Mapping[str, Trajectory],
+    georef: Georef,
+    *,
+    left_out: Mapping[str, str] | None = None,
+    length_unit: str | None = None,
+    metric: tuple[str, ...] = ("truth", "reference"),
 ) -> str:
-    """GeoJSON text of the tracks (module docstring); ``left_out`` (name -> reason) is recorded as ``left_out``."""
+    """GeoJSON text of the tracks (module docstring); ``left_out`` (name -> reason) is recorded as ``left_out``.
+
+    ``length_unit`` (a scale-free run's estimates, None: metres; the tracks named in ``metric`` are in metres,
+    each feature's ``properties.length_unit`` says which) needs a ``georef`` without a geodetic origin: placing
+    floor-distance units on the Earth is refused (:class:`DataError`)."""
+    if length_unit is not None and georef.geodetic:
+        raise DataError(f"tracks in {length_unit} cannot be placed on a map: write them without the geodetic origin")
     feats = []
     for name, tr in tracks.items():
         if georef.geodetic:
@@ -137,6 +152,8 @@ def format_geojson(
             "georeferenced": georef.geodetic,
             "t_s": [round(float(t), 6) for t in tr.t],
         }
+        if length_unit is not None:
+            props["length_unit"] = "m" if name in metric else length_unit
         iso = _iso_times(tr.t, georef)
         if iso is not None:
             props["times"] = iso
@@ -147,6 +164,12 @@ def format_geojson(
     if not georef.geodetic:
         doc["crs"] = {"type": "name", "properties": {"name": "auvnav-local-engineering", "wkt": LOCAL_CRS_WKT}}
         doc["note"] = "no geodetic origin: coordinates are east, north, up metres of the local engineering CRS"
+    if length_unit is not None:
+        doc["length_unit"] = length_unit
+        doc["note"] = (
+            f"coordinates are east, north, up of the local engineering CRS, the estimates' in {length_unit}, "
+            f"{' and '.join(m for m in metric if m in tracks) or 'no reference'} in metres (properties.length_unit)"
+        )
     if left_out:
         doc["left_out"] = dict(left_out)
     return json.dumps(doc, separators=(",", ":")) + "\n"
@@ -254,13 +277,13 @@ def read_kml_tracks(path: str | Path, georef: Georef) -> dict[str, tuple[F64, F6
     return out
 
 
-def format_tum_absolute(tr: Trajectory, georef: Georef) -> str:
-    """TUM text with absolute Unix times when ``georef.start_unix_s`` is known (else mission times)."""
+def format_tum_absolute(tr: Trajectory, georef: Georef, *, length_unit: str | None = None) -> str:
+    """TUM text with absolute Unix times when ``georef.start_unix_s`` is known (else mission times);
+    ``length_unit`` (a scale-free track's) in a comment line."""
     from ..eval import format_tum
 
-    if georef.start_unix_s is None:
-        return format_tum(tr)
-    return format_tum(tr, time_offset_s=float(georef.start_unix_s))
+    off = None if georef.start_unix_s is None else float(georef.start_unix_s)
+    return format_tum(tr, time_offset_s=off, length_unit=length_unit)
 
 
 def format_kitti(tr: Trajectory) -> tuple[str, str]:
@@ -279,28 +302,36 @@ def write_tracks(
     *,
     formats: tuple[str, ...],
     include_diverged: bool = False,
+    length_unit: str | None = None,
+    metric: tuple[str, ...] = ("truth", "reference"),
 ) -> list[Path]:
     """Write the tracks in each of ``formats`` (``geojson``, ``kml``, ``tum``, ``kitti``) into ``folder``.
 
     File names: ``trajectory.geojson``, ``trajectory.kml``, ``tum/<estimator>.tum``,
     ``kitti/<estimator>.txt`` + ``kitti/<estimator>_times.txt``. KML is skipped without a geodetic origin. The
     GeoJSON and KML leave out the :func:`diverged_tracks` unless ``include_diverged``; TUM and KITTI hold every
-    track. Returns the files written.
+    track. ``length_unit`` (a scale-free run's estimates; the tracks named in ``metric``, its reference, are in
+    metres): the GeoJSON in the local engineering CRS saying the unit, no KML, the unit in the TUM files.
+    Returns the files written.
     """
     folder = Path(folder)
+    if length_unit is not None and georef.geodetic:
+        georef = dataclasses.replace(georef, lat_deg=None, lon_deg=None)  # never scale-free units on the Earth
     out: list[Path] = []
     left = {} if include_diverged else diverged_tracks(tracks)
     on_map = {k: v for k, v in tracks.items() if k not in left}
     if "geojson" in formats:
         out.append(folder / "trajectory.geojson")
-        atomic_write_text(out[-1], format_geojson(on_map, georef, left_out=left))
+        text = format_geojson(on_map, georef, left_out=left, length_unit=length_unit, metric=metric)
+        atomic_write_text(out[-1], text)
     if "kml" in formats and georef.geodetic:
         out.append(folder / "trajectory.kml")
         atomic_write_text(out[-1], format_kml(on_map, georef, left_out=left))
     for name, tr in tracks.items():
         if "tum" in formats:
             out.append(folder / "tum" / f"{name}.tum")
-            atomic_write_text(out[-1], format_tum_absolute(tr, georef))
+            unit = None if name in metric else length_unit
+            atomic_write_text(out[-1], format_tum_absolute(tr, georef, length_unit=unit))
         if "kitti" in formats:
             poses, times = format_kitti(tr)
             out += [folder / "kitti" / f"{name}.txt", folder / "kitti" / f"{name}_times.txt"]

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..eval import ESTIMATORS_DIR, METRICS_FILE, TRAJECTORY_FILE, TRUTH_FILE, format_trajectory_csv, format_tum
+from ..eval.runfiles import FLOOR_UNIT, LENGTH_UNITS
 from ..executor import WorkerPool
 from ..export import Georef, geo_columns, write_geo_outputs
 from ..io import format_table
@@ -95,15 +96,22 @@ def write_outputs(
     t_start = time.perf_counter()
 
     georef = Georef.from_mission(result.bundle.meta)
+    scale = result.selection.get("camera_scale")
+    unit = LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
 
     def tables() -> None:
         with clock.stage("outputs"):
+            # a scale-free camera chain's lengths are floor distances: named so in the columns, never on the Earth
+            geo = None if unit is not None else geo_columns(result.main, georef)
+            csv_unit = FLOOR_UNIT if unit is not None else "m"
             atomic_write_text(
-                folder / TRAJECTORY_FILE, format_trajectory_csv(result.main, geo=geo_columns(result.main, georef))
+                folder / TRAJECTORY_FILE, format_trajectory_csv(result.main, geo=geo, length_unit=csv_unit)
             )
-            atomic_write_text(folder / "trajectory.tum", format_tum(result.main))
+            atomic_write_text(folder / "trajectory.tum", format_tum(result.main, length_unit=unit))
             for name, tr in result.estimates.items():
-                atomic_write_text(folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr))
+                atomic_write_text(
+                    folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr, length_unit=csv_unit)
+                )
             if result.reference is not None:
                 atomic_write_text(folder / TRUTH_FILE, format_trajectory_csv(result.reference))
                 atomic_write_text(folder / "truth.tum", format_tum(result.reference))
@@ -123,6 +131,7 @@ def write_outputs(
                 sonar_map=result.sonar_map,
                 mosaic=result.mosaic,
                 mosaic_ne_from_canvas=result.mosaic_ne_from_canvas,
+                length_unit=unit,
             )
             fres = result.fusion
             for sensor, v in (getattr(fres, "nis", None) or {}).items():
@@ -170,6 +179,7 @@ def write_outputs(
         "versions": _versions(),
         "estimators": list(result.estimates),
         "reference": result.reference_kind,
+        "length_unit": unit or "m",
         "fusion": None
         if fres is None
         else {
