@@ -13,7 +13,12 @@ navigation frame ``n`` (x north, y east, z down). Channels:
 * ``/sonar/ping`` (``foxglove.LaserScan``): each ping as a one-beam scan (``ranges`` the bin ranges, m,
   ``intensities`` the echoes) in frame ``sonar`` at its head angle;
 * ``/camera/image`` (``foxglove.CompressedImage``): the camera files as recorded (PNG/JPEG bytes);
-* ``/map/<name>`` (``foxglove.Grid``): the run's north-up maps (``maps/*.tif``) as float32 grids in ``ned``.
+* ``/map/<name>`` (``foxglove.Grid``): the run's north-up maps (``maps/*.tif``) as float32 grids in ``ned``;
+* ``/tf`` (``foxglove.FrameTransform``): ``ned`` -> ``base_link`` at every pose of the ``fused`` (else
+  ``smoothed``) estimator (translation ``p_n``, rotation ``R_nb``), and, from the bundle's ``mission.toml``, the
+  static ``base_link`` -> ``sonar`` / ``camera`` mountings (lever arm ``r_bs_b``, rotation ``R_bs``) at the first
+  pose's time, so that Foxglove's 3D panel places the pings (a ping's ``start_angle`` turns about the ``sonar``
+  frame's z axis) and the camera in ``ned``.
 
 Log times are Unix nanoseconds when the start time is known, else mission time from 0.
 """
@@ -35,7 +40,7 @@ from ..io import read_json_object
 from ..types import Trajectory
 from ..types.georef import Georef
 
-__all__ = ["SCHEMAS", "read_mcap_messages", "write_run_mcap"]
+__all__ = ["BODY_FRAME", "SCHEMAS", "TF_SOURCES", "read_mcap_messages", "write_run_mcap"]
 
 _TIME = {
     "type": "object",
@@ -95,6 +100,13 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "ranges": _NUMS,
         "intensities": _NUMS,
     },
+    "foxglove.FrameTransform": {
+        "timestamp": _TIME,
+        "parent_frame_id": {"type": "string"},
+        "child_frame_id": {"type": "string"},
+        "translation": _VEC3,
+        "rotation": _QUAT,
+    },
     "foxglove.CompressedImage": {
         "timestamp": _TIME,
         "frame_id": {"type": "string"},
@@ -142,6 +154,23 @@ def _pose(p: NDArray, q_xyzw: NDArray) -> dict[str, Any]:
     return {
         "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
         "orientation": {"x": float(q_xyzw[0]), "y": float(q_xyzw[1]), "z": float(q_xyzw[2]), "w": float(q_xyzw[3])},
+    }
+
+
+BODY_FRAME = "base_link"
+"""The MCAP's frame of the vehicle body ``b`` (x forward, y starboard, z down), child of ``ned`` on ``/tf``."""
+TF_SOURCES = ("fused", "smoothed")
+"""The estimators whose poses give ``ned`` -> :data:`BODY_FRAME` on ``/tf``, the first one present."""
+
+
+def _transform(stamp: int, parent: str, child: str, p: NDArray, q_xyzw: NDArray) -> dict[str, Any]:
+    pose = _pose(p, q_xyzw)
+    return {
+        "timestamp": _stamp(stamp),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": pose["position"],
+        "rotation": pose["orientation"],
     }
 
 
@@ -263,6 +292,11 @@ def write_run_mcap(
                     "position_covariance_type": 3 if tr.pos_cov_n is not None else 0,
                 }
                 out.send(f"/{name}/fix", "foxglove.LocationFix", stamp, fix)
+    body = next((tracks[n] for n in TF_SOURCES if n in tracks and tracks[n].att is not None), None)
+    if body is not None:
+        qb = body.att.as_quat()
+        for stamp, p, q in zip(epoch_ns(body.t, shift).tolist(), body.pos_n, qb, strict=True):
+            out.send("/tf", "foxglove.FrameTransform", stamp, _transform(stamp, "ned", BODY_FRAME, p, q))
     t_map = ns(float(t_all.min()))
     maps = sorted((run_dir / "maps").glob("*.tif")) if (run_dir / "maps").is_dir() else []
     for tif in maps:
@@ -301,6 +335,13 @@ def write_run_mcap(
         from ..io import read_bundle
 
         b = read_bundle(bpath, streams=("sonar", "camera"))
+        if body is not None:  # the static mountings, at the first pose: the pings' and images' frames in ned
+            t_tf = int(epoch_ns(body.t[:1], shift)[0])
+            for frame, spec, stream in (("sonar", b.meta.sonar, b.sonar), ("camera", b.meta.camera, b.camera)):
+                if spec is not None and stream is not None:
+                    m = spec.mount
+                    msg = _transform(t_tf, BODY_FRAME, frame, m.r_b, m.R_bs.as_quat())
+                    out.send("/tf", "foxglove.FrameTransform", t_tf, msg)
         if b.sonar is not None:
             s = b.sonar
             for k in np.unique(np.linspace(0, len(s.t) - 1, min(len(s.t), max_pings)).round().astype(int)):
