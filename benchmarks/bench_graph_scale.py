@@ -3,6 +3,7 @@
     PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 0-9            # per seed, planted rows
     PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 5 --imu-draws 10   # one trajectory, IMU re-drawn
     ... --cache DIR    # keep the front ends' rows per seed (about a minute of CPU each) and reuse them
+    ... --dvl-scale draw   # the DVL's scale error drawn per seed from its declared prior (not +0.002 on all)
 
 Each seed's camera rows (``camera``, ``camera_loop``) come from the pipeline's front ends as in ``bench_graph.py
 --pool``; then every row's ``delta`` is replaced by its exact value given the AHRS it was made with,
@@ -17,6 +18,10 @@ surge velocity error over the mission as a fraction of the speed and in the grap
 scale estimates with their marginal sigmas (``GraphReport.constants_sigma``). Then the graph without the DVL: the
 camera's scale variable is then fixed only by the IMU (and the priors), so its estimate against 0 (the planted
 rows' scale) in its sigma measures the inertial scale information and its honesty.
+
+``--dvl-scale draw``: the simulator gives the DVL a fixed scale error, +0.002, and declares that size as the
+one-sigma of its prior, so the prior is off by +1 sigma the same way on every seed; this rescales the DVL readings
+to an error drawn per seed from that prior instead (or to a given fraction), the declared prior unchanged.
 
 ``--imu-draws N``: one seed's trajectory and planted rows; the IMU alone re-drawn with the random streams of seeds
 0..N-1 (``sim.core._rng(j, 1)``, the IMU's slot); the graph without the DVL each time: the spread of the camera
@@ -124,17 +129,32 @@ def _front(seed: int, duration: float, fps: float, cache: str | None = None):
     return b, run.relative, fcfg
 
 
-def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None) -> None:
+def _dvl_scaled(b, seed: int, how: str | None):
+    """The bundle with its DVL's scale error set to ``how`` (a fraction, or ``draw``: N(0, declared sigma) from
+    ``default_rng(500 + seed)``) in place of the simulator's fixed +0.002; the declared prior is kept."""
+    if how is None:
+        return b, math.nan
+    s0 = float(b.meta.dvl.scale_sigma)  # the simulator's error is its declared size
+    e = float(np.random.default_rng(500 + seed).normal(0.0, s0)) if how == "draw" else float(how)
+    dvl = dataclasses.replace(b.dvl, vel_d=b.dvl.vel_d * ((1.0 + e) / (1.0 + s0)))
+    return dataclasses.replace(b, dvl=dvl), e
+
+
+def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None, dvl_scale: str | None = None) -> None:
     from auvnav.fusion import run_filter
     from auvnav.fusion.graph import GraphConfig, run_graph
 
     print("| seed | RTS ATE (m) | graph ATE | graph, rows independent | graph surge error / speed (in its sigma) | "
-          "graph DVL scale (truth +0.0020) | graph camera scale | no DVL: camera scale (z) | no DVL ATE |")  # fmt: skip
+          "graph DVL scale (truth +0.0020 unless --dvl-scale) | graph camera scale | no DVL: camera scale (z) | "
+          "no DVL ATE |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
-    zs = []
+    zs, ratio = [], []
     for seed in seeds:
         t0 = time.perf_counter()
         b, rel, fcfg = _front(seed, duration, fps, cache)
+        b, e_dvl = _dvl_scaled(b, seed, dvl_scale)
+        if dvl_scale is not None:
+            print(f"  (seed {seed}: DVL scale error {e_dvl:+.5f})")
         rows = planted_rows(rel, b.truth, b.attitude)
         base = {"dvl", "depth", "heading", "attitude"}
         fs = base | set(rows)
@@ -148,6 +168,7 @@ def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None) -> 
         cs, css = _scale(g, "camera_scale")
         ns, nss = _scale(gn, "camera_scale")
         zs.append(ns / nss)
+        ratio.append(_hate(g.trajectory, b.truth) / _hate(rts.smoothed, b.truth))
         print(
             f"| {seed} | {_hate(rts.smoothed, b.truth):.4f} | {_hate(g.trajectory, b.truth):.4f} | "
             f"{_hate(gi.trajectory, b.truth):.4f} | {sf:+.2e} ({sz:+.2f}) | {ds:+.4f} +- {dss:.4f} | "
@@ -157,6 +178,7 @@ def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None) -> 
         )
         print(f"  (seed {seed}: {time.perf_counter() - t0:.0f} s wall)", flush=True)
     z = np.array(zs)
+    print(f"median graph / RTS {np.median(ratio):.2f}; graph better on {int(np.sum(np.array(ratio) < 1))} of {z.size}")
     print(f"no DVL, camera scale / sigma over {z.size} seeds: mean {z.mean():+.2f}, mean z^2 {np.mean(z**2):.2f}")
 
 
@@ -193,13 +215,18 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--camera-fps", type=float, default=2.0)
     ap.add_argument("--imu-draws", type=int, default=0, help="re-draw the IMU N times on the first seed's trajectory")
+    ap.add_argument(
+        "--dvl-scale",
+        help="set the DVL's scale error (a fraction, or 'draw': one per seed from the declared prior) instead of "
+        "the simulator's +0.002 on every seed",
+    )
     ap.add_argument("--cache", help="keep each seed's bundle and front-end rows here (pickles) and reuse them")
     a = ap.parse_args()
     seeds = parse_seeds(a.seeds)
     if a.imu_draws:
         _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache)
     else:
-        _seeds(seeds, a.duration, a.camera_fps, a.cache)
+        _seeds(seeds, a.duration, a.camera_fps, a.cache, a.dvl_scale)
 
 
 if __name__ == "__main__":
