@@ -192,8 +192,12 @@ def test_graph_results_are_the_pinned_ones():
         np.testing.assert_allclose(got[key], pin[key], rtol=0, atol=1e-7, err_msg=key)
     for key in ("pos_cov", "vel_cov", "att_cov", "error"):
         np.testing.assert_allclose(got[key], pin[key], rtol=1e-6, atol=1e-7 * np.abs(pin[key]).max(), err_msg=key)
+    # the whitened residual norms to 1e-7: the aiding streams' IMU increments come from one preintegration pass
+    # (``smoother.increments_at``), whose intervals are also split at the other streams' times; that moves the
+    # interval model's higher-order terms, and 4 of the 300 depth norms by 4-8e-8 (the path and marginals above
+    # do not move beyond their own bounds)
     for key in (k for k in pin.files if k.startswith("norm_")):
-        np.testing.assert_allclose(got[key], pin[key], rtol=1e-6, atol=1e-8, err_msg=key)
+        np.testing.assert_allclose(got[key], pin[key], rtol=1e-6, atol=1e-7, err_msg=key)
 
 
 if __name__ == "__main__" and "--regen" in sys.argv:

@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import gtsam
 import numpy as np
@@ -274,8 +274,13 @@ class Increments:
     gyro: F64
 
 
-def increments(imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e-6) -> Increments:
-    """IMU increments from the keyframe at or before each query time ``tq`` (inside the keyframe span)."""
+def increments(
+    imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e-6, merge: float | None = None
+) -> Increments:
+    """IMU increments from the keyframe at or before each query time ``tq`` (inside the keyframe span).
+
+    A query within ``tol`` of a keyframe takes the keyframe's; queries closer than ``merge`` (default ``tol``) to
+    each other share one epoch."""
     K = tk.size
     tq = np.asarray(tq, np.float64)
     if tq.size == 0:
@@ -286,7 +291,7 @@ def increments(imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e
     near = np.clip(np.searchsorted(tk, tq), 1, K - 1)
     dist = np.minimum(np.abs(tk[near - 1] - tq), np.abs(tk[near] - tq))
     T = np.unique(np.concatenate([tk, tq[dist > tol]]))
-    keep = np.concatenate([[True], np.diff(T) > tol]) | np.isin(T, tk)
+    keep = np.concatenate([[True], np.diff(T) > (tol if merge is None else merge)]) | np.isin(T, tk)
     T = T[keep]
     pre = preintegrate(imu, T, gyro_b=gyro_b, accel_b=accel_b)
     grp = np.clip(np.searchsorted(tk, T + tol, side="right") - 1, 0, K - 1)
@@ -313,6 +318,32 @@ def increments(imu, gyro_b: F64, accel_b: F64, tk: F64, tq: F64, tol: float = 1e
     qi = np.clip(np.searchsorted(T, tq), 1, n - 1)
     qi = np.where(np.abs(T[qi - 1] - tq) <= np.abs(T[qi] - tq), qi - 1, qi)
     return Increments(grp[qi], ta[qi], Ra[qi], va[qi], pa[qi], Jv[qi], Jp[qi], pre.gyro[qi])
+
+
+def increments_at(
+    imu, gyro_b: F64, accel_b: F64, tk: F64, tqs, tol: float = 1e-6, snap_s: float = 1e-7
+) -> list[Increments]:
+    """:func:`increments` at several sets of query times from one preintegration pass, each set's in its order.
+
+    Every query keeps its own epoch, as one :func:`increments` call per set gives it: times of different sets are
+    not merged, except those within ``snap_s`` of one IMU sample, which :func:`~auvnav.ins.preintegrate` puts on
+    that sample anyway. What differs from one call per set is where the IMU intervals are split (at the other
+    sets' times too), which moves the interval model's higher-order terms only (1e-11 m of the 1 h survey's path).
+    """
+    tqs = [np.asarray(t, np.float64) for t in tqs]
+    allq = np.concatenate(tqs) if tqs else np.zeros(0)
+    ti = np.asarray(imu.t)
+    if allq.size:
+        j = np.clip(np.searchsorted(ti, allq), 1, ti.size - 1)
+        near = np.where(allq - ti[j - 1] < ti[j] - allq, j - 1, j)
+        allq = np.where(np.abs(ti[near] - allq) <= snap_s, ti[near], allq)
+    whole = increments(imu, gyro_b, accel_b, tk, allq, tol, merge=0.0)
+    out, a = [], 0
+    for t in tqs:
+        sl = slice(a, a + t.size)
+        out.append(Increments(*(getattr(whole, f.name)[sl] for f in fields(Increments))))
+        a += t.size
+    return out
 
 
 def gyro_scale_sigma(cfg: FusionConfig, ispec: ImuSpec) -> float:
@@ -519,7 +550,6 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if dvl is not None:
         m = inside(dvl.t) & dvl.valid.any(axis=1)
         dvl_i = np.flatnonzero(m)
-        Iv = inc(dvl.t[dvl_i])
         dspec = meta.dvl or DvlSpec()
         v_z = np.where(dvl.valid[dvl_i], dvl.vel_d[dvl_i], 0.0)
         v_valid = np.ascontiguousarray(dvl.valid[dvl_i])
@@ -528,18 +558,16 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         R_bd = np.ascontiguousarray(dspec.mount.R_bs.as_matrix())
         v_t = dvl.t[dvl_i]
     else:
-        Iv = inc(np.zeros(0))
         v_z, v_valid, v_sig, v_t = empty3, np.zeros((0, 3), bool), np.array([0.01, 0.0]), np.zeros(0)
         r_bd, R_bd = np.zeros(3), np.eye(3)
     if dep is not None:
         dep_i = np.flatnonzero(inside(dep.t))
-        Id = inc(dep.t[dep_i])
         d_z = np.asarray(dep.depth[dep_i], np.float64)
         d_sig = (meta.depth.sigma_m if meta.depth else 0.02) * cfg.depth_sigma_scale
         r_dep = np.asarray(meta.depth.mount.r_b if meta.depth else np.zeros(3), np.float64)
         d_t = dep.t[dep_i]
     else:
-        Id, d_z, d_sig, r_dep, d_t = inc(np.zeros(0)), np.zeros(0), 0.02, np.zeros(3), np.zeros(0)
+        d_z, d_sig, r_dep, d_t = np.zeros(0), 0.02, np.zeros(3), np.zeros(0)
     use_db = cfg.estimate_depth_bias and dep is not None and d_z.size > 0
     # heading: the compass, else the AHRS yaw
     if hdg is not None:
@@ -552,7 +580,6 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         h_sig = (meta.attitude.yaw_sigma_deg if meta.attitude else 1.0) * DEG * cfg.heading_sigma_scale
     else:
         h_t, h_z, h_sig = np.zeros(0), np.zeros(0), 1.0
-    Ih = inc(h_t)
     use_dev = bool(want_dev and hdg is not None and h_z.size > 0)
     if att is not None:
         qi = np.flatnonzero(inside(att.t))
@@ -560,7 +587,6 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         q_sig = (meta.attitude.sigma_deg if meta.attitude else 0.2) * DEG
     else:
         q_t, q_z, q_sig = np.zeros(0), np.zeros((0, 2)), 1.0
-    Iq = inc(q_t)
     # position fixes (USBL, GPS): each at its own time, predicted from the keyframe at or before it
     fix = bundle.position if "position" in use else None
     if fix is not None:
@@ -572,7 +598,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         r_fix = np.asarray(meta.position.mount.r_b if meta.position is not None else np.zeros(3), np.float64)
     else:
         f_t, f_z, f_cov, f_m, r_fix = np.zeros(0), empty3, np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(3)
-    If = inc(f_t)
+    # the IMU increments to every aiding sample and fix from one preintegration pass over the IMU (one pass per
+    # stream cost 0.4 s each on the 1 h survey)
+    Iv, Id, Ih, Iq, If = increments_at(imu, gyro_b, accel_b, tk, (v_t, d_t, h_t, q_t, f_t))
 
     # ---------------- graph ----------------
     graph = gtsam.NonlinearFactorGraph()
