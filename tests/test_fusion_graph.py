@@ -206,7 +206,7 @@ def test_graph_agrees_with_rts_without_loops(no_loop_mission):
 
 @pytest.mark.slow
 def test_isam2_matches_batch():
-    """iSAM2, one update per keyframe, ends at the batch Levenberg-Marquardt solution and marginals."""
+    """iSAM2, one update per 10 keyframes, ends at the batch Levenberg-Marquardt solution and marginals."""
     b = make_bundle(40.0, seed=2)
     lm = run_graph(b, graph=GraphConfig(solver="lm", keyframe_s=2.0))
     inc = run_graph(b, graph=GraphConfig(solver="isam2", keyframe_s=2.0))

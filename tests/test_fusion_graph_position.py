@@ -160,7 +160,7 @@ def test_usbl_fixes_improve_the_graph_on_a_simulated_mission():
 
 @pytest.mark.slow
 def test_isam2_with_fixes_matches_batch(short_mission):
-    """iSAM2 (one update per keyframe, the fix factors with their keyframe) ends at the batch solution, with the
+    """iSAM2 (one update per 10 keyframes, the fix factors with their keyframe) ends at the batch solution, with the
     same kernel weights (the planted outlier included)."""
     b = short_mission
     rng = np.random.default_rng(2)

@@ -1101,11 +1101,35 @@ def _isam2_blocks(isam: gtsam.ISAM2):
     return blocks
 
 
-def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, n_scale, extra=()):
-    """Incremental solution: one iSAM2 update per keyframe with its new variables and the factors it completes."""
+# the dimension of each variable type of the graph, by its key's symbol character (iSAM2's per-type thresholds)
+_KEY_DIMS = {"x": 6, "v": 3, "b": 6, "d": 4, "z": 1, "k": 1, "m": 3, "g": 3, "s": 1, "a": 1}
+
+
+def _isam2_threshold(threshold: float | dict[str, float]):
+    """iSAM2's relinearisation threshold: one number, or one per variable type (symbol character: ``x`` pose,
+    ``v`` velocity, ``b`` bias, ...; the types not named keep 0.01)."""
+    if not isinstance(threshold, dict):
+        return float(threshold)
+    m = gtsam.ISAM2ThresholdMap()
+    for c, n in _KEY_DIMS.items():
+        m.insert((c, np.full(n, float(threshold.get(c, 0.01)))))
+    return m
+
+
+def _isam2(
+    K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, use_db, n_scale, extra=(), *,
+    threshold: float | dict[str, float] = 0.01, skip: int = 5, batch: int = 10,
+):  # fmt: skip
+    """Incremental solution: iSAM2 updates with each keyframe's new variables and the factors it completes.
+
+    ``batch`` keyframes per update, relinearisation checked every ``skip`` updates against ``threshold``
+    (:func:`_isam2_threshold`); the last three updates relinearise whatever moved past the threshold. One update
+    per keyframe with relinearisation checked at each (``batch=1, skip=1``) relinearised old keyframes and
+    re-eliminated through the mission constants at every keyframe: 600 s survey, solve 17.9 -> 1.3 s CPU with the
+    defaults (loaded), as close to the batch solution (7.9 against 8.2 mm, ``docs/benchmarks.md``, 15m)."""
     p = gtsam.ISAM2Params()
-    p.setRelinearizeThreshold(0.01)
-    p.relinearizeSkip = 1
+    p.setRelinearizeThreshold(_isam2_threshold(threshold))
+    p.relinearizeSkip = skip
     isam = gtsam.ISAM2(p)
     # iSAM2 hands its own linearisation point to the custom factors' Python callbacks; pybind11 passes a C++
     # ``const Values&`` that no Python object wraps *by copy* (the whole state, at every callback: quadratic in the
@@ -1115,9 +1139,9 @@ def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, 
     rel_by_k: dict[int, list] = {}
     for row in rel_factors:
         rel_by_k.setdefault(row[0], []).append(row[1])
+    nf = gtsam.NonlinearFactorGraph()
+    nv = gtsam.Values()
     for k in range(K):
-        nf = gtsam.NonlinearFactorGraph()
-        nv = gtsam.Values()
         if k == 0:
             for f in prior_factors:
                 nf.add(f)
@@ -1138,8 +1162,11 @@ def _isam2(K, values, prior_factors, imu_factors, aiding, rel_factors, use_dev, 
             nf.add(aid[k])
         for f in rel_by_k.get(k, []):
             nf.add(f)
-        isam.update(nf, nv)
+        if (k + 1) % batch == 0 or k == K - 1:
+            isam.update(nf, nv)
+            nf = gtsam.NonlinearFactorGraph()
+            nv = gtsam.Values()
     for _ in range(3):
-        isam.update()
+        isam.update(force_relinearize=True)
     del theta
     return isam.calculateEstimate(), isam, K + 3
