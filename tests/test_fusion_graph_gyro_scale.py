@@ -139,6 +139,35 @@ def test_residual_at_a_moved_scale_against_repreintegration():
             np.testing.assert_allclose(A[:, -3 + a], num, rtol=0, atol=tol, err_msg=f"axis {a}")
 
 
+def test_derivative_taken_once_at_the_initial_values():
+    """``scaled_imu_factor(at=...)``: at the values it was built at, the same residual and Jacobians as the factor
+    that re-linearises all four preintegrations; elsewhere exactly ``e_0 + D (s - s0)`` with the kept ``D``, and
+    within second order of the full factor."""
+    gyro, accel, dt = _samples()
+    s0 = np.array([300e-6, -150e-6, 800e-6])
+    cal = [gyro / (1.0 + s0 + GYRO_SCALE_STEP * e) for e in (np.zeros(3), *np.eye(3))]
+    imus = [_imu(c, accel, dt) for c in cal]
+    at = _values(s0 + np.array([-200e-6, 100e-6, 400e-6]))
+    full = scaled_imu_factor(imus, s0, GYRO_SCALE_STEP, KG)
+    once = scaled_imu_factor(imus, s0, GYRO_SCALE_STEP, KG, at=at)
+    Af, bf = full.linearize(at).jacobian()
+    Ao, bo = once.linearize(at).jacobian()
+    scale = np.abs(Af).max()
+    np.testing.assert_allclose(bo, bf, rtol=0, atol=1e-6 * max(np.abs(bf).max(), 1.0))
+    np.testing.assert_allclose(Ao[:, -3:], Af[:, -3:], rtol=0, atol=1e-9 * scale)  # the scale's D, same point
+    # the keyframe columns: imus[0]'s, against the full factor's blend, which differs by (s - s0) / step of
+    # the moved preintegrations' Jacobian differences (O(step) each)
+    np.testing.assert_allclose(Ao[:, :-3], Af[:, :-3], rtol=0, atol=1e-3 * scale)
+    D = Ao[:, -3:]
+    moved = _perturbed(_perturbed(at, KS[2], 4, 0.005), KS[3], 0, 0.002)  # 5 mm and 2 mm/s off
+    for s in (s0, s0 + np.array([500e-6, -300e-6, 900e-6])):
+        moved.update(KG, s)
+        e0 = imus[0].whitenedError(moved)
+        np.testing.assert_allclose(once.whitenedError(moved), e0 + D @ (s - s0), rtol=0, atol=1e-12 * np.abs(e0).max())
+        ef = full.whitenedError(moved)
+        np.testing.assert_allclose(once.whitenedError(moved), ef, rtol=0, atol=1e-3 * np.abs(ef - e0).max() + 1e-9)
+
+
 def test_graph_recovers_a_planted_gyro_scale():
     """A 300 s pool mission (IMU, DVL, depth, compass with deviation, AHRS) whose gyro z axis reads 1500 ppm too
     much (planted on scale-free samples): the graph's scale is within three marginal sigmas of the truth on every

@@ -356,7 +356,9 @@ def gyro_scale_sigma(cfg: FusionConfig, ispec: ImuSpec) -> float:
 GYRO_SCALE_STEP = 1e-4  # the scale step of scaled_imu_factor's derivative preintegrations (100 ppm)
 
 
-def scaled_imu_factor(imus: list[gtsam.CombinedImuFactor], s0: F64, step: float, key: int) -> gtsam.CustomFactor:
+def scaled_imu_factor(
+    imus: list[gtsam.CombinedImuFactor], s0: F64, step: float, key: int, at: gtsam.Values | None = None
+) -> gtsam.CustomFactor:
     """An IMU factor with the gyro scale variable ``key``: first order in the scale change, exact in the samples.
 
     ``imus[0]`` is GTSAM's ``CombinedImuFactor`` preintegrated from the gyro samples calibrated with the scale
@@ -370,6 +372,11 @@ def scaled_imu_factor(imus: list[gtsam.CombinedImuFactor], s0: F64, step: float,
     ``tests/test_fusion_graph_gyro_scale.py`` checks them against central differences, and the residual at a moved
     scale against a re-preintegration at that scale.
 
+    With ``at`` (the graph's initial values), the derivative on the scale ``D = [(T_a e_a - e_0) / step]`` is
+    taken once, at ``at``, and kept: the residual is ``e_0 + D (s - s0)``, its Jacobians ``imus[0]``'s and ``D``
+    (one GTSAM linearisation per call instead of four). What that leaves out is the change of ``D`` with the
+    keyframe variables times the scale change, second order (1 h survey: ``docs/benchmarks.md``, 15m).
+
     Keys: ``imus[0]``'s six (pose i, velocity i, pose j, velocity j, bias i, bias j), then ``key``; unit noise model.
     """
     ks = list(imus[0].keys())
@@ -377,6 +384,22 @@ def scaled_imu_factor(imus: list[gtsam.CombinedImuFactor], s0: F64, step: float,
     T = [R0 @ np.linalg.inv(f.noiseModel().R()) for f in imus[1:]]
     s0 = np.asarray(s0, np.float64).copy()
     base, moved = imus[0], imus[1:]
+    cols = (slice(0, 6), slice(6, 9), slice(9, 15), slice(15, 18), slice(18, 24), slice(24, 30))
+    if at is not None:
+        e_at = base.whitenedError(at)
+        D = np.column_stack([(Ta @ f.whitenedError(at) - e_at) / step for Ta, f in zip(T, moved, strict=True)])
+
+        def err_once(this, values, H):
+            ds = values.atVector(key) - s0
+            if H is None:
+                return base.whitenedError(values) + D @ ds
+            A0, b0 = base.linearize(values).jacobian()  # whitened: b = -whitened error
+            for i, c in enumerate(cols):
+                H[i] = np.ascontiguousarray(A0[:, c])
+            H[6] = D
+            return D @ ds - b0
+
+        return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(15), [*ks, key], err_once)
 
     def err(this, values, H):
         w = (values.atVector(key) - s0) / step
@@ -393,7 +416,7 @@ def scaled_imu_factor(imus: list[gtsam.CombinedImuFactor], s0: F64, step: float,
             A += (Ta @ Aa) * w[a]
             r -= (Ta @ ba) * w[a]
             Hs[:, a] = (b0 - Ta @ ba) / step
-        for i, c in enumerate((slice(0, 6), slice(6, 9), slice(9, 15), slice(15, 18), slice(18, 24), slice(24, 30))):
+        for i, c in enumerate(cols):
             H[i] = np.ascontiguousarray(A[:, c])
         H[6] = Hs
         return r
@@ -686,7 +709,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             for i in range(i0, i1):
                 pim.integrateMeasurement(am[i], w_s[i], float(dts[i]))
             facs.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
-        imu_factors.append(scaled_imu_factor(facs, gs, GYRO_SCALE_STEP, GSCALE) if use_gs else facs[0])
+        imu_factors.append(scaled_imu_factor(facs, gs, GYRO_SCALE_STEP, GSCALE, at=values) if use_gs else facs[0])
 
     # aiding factors
     kind = _KERNELS[gcfg.aiding_kernel]
@@ -1169,4 +1192,4 @@ def _isam2(
     for _ in range(3):
         isam.update(force_relinearize=True)
     del theta
-    return isam.calculateEstimate(), isam, K + 3
+    return isam.calculateEstimate(), isam, -(-K // batch) + 3
