@@ -424,6 +424,30 @@ def scaled_imu_factor(
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(15), [*ks, key], err)
 
 
+def imu_noise(ispec: ImuSpec, cfg: FusionConfig) -> tuple[float, float, float, float]:
+    """The IMU's continuous-time noise as the graph declares it to GTSAM, from the mission's ``ImuSpec``.
+
+    Returns
+    -------
+    sg, sa : float
+        White-noise densities of the gyro (rad/s/sqrt(Hz)) and accelerometer (m/s^2/sqrt(Hz)): the datasheet's ARW
+        and VRW times ``cfg.noise_scale``. GTSAM takes ``sg**2``, ``sa**2`` as continuous covariances and divides by
+        each step's ``dt``, so a sample's sigma is ``density * sqrt(rate)``, as ``sim.nav.simulate_imu`` draws it.
+    q_bg, q_ba : float
+        Bias random-walk intensities, ``2 sigma**2 / tau`` (the white noise driving the Gauss-Markov bias of
+        steady-state sigma = the bias instability), rad^2/s^3 and m^2/s^5.
+
+    ``tests/test_fusion_graph_imu_noise.py`` checks these against the simulator's draws through GTSAM's
+    preintegration covariance.
+    """
+    sg = ispec.gyro_arw_deg_sqrt_h * DEG_PER_SQRT_H * cfg.noise_scale
+    sa = ispec.accel_vrw_m_s_sqrt_h * M_PER_S_PER_SQRT_H * cfg.noise_scale
+    sbg = max(ispec.gyro_bias_instability_deg_h * DEG_PER_HOUR, 1e-9)
+    sba = max(ispec.accel_bias_instability_mg * MG, 1e-9)
+    tau = ispec.bias_correlation_time_s
+    return sg, sa, 2.0 * sbg**2 / tau, 2.0 * sba**2 / tau
+
+
 def _imu_params(sg: float, sa: float, q_ba: float, q_bg: float, g_n: F64, om: F64 | None):
     p = gtsam.PreintegrationCombinedParams(np.asarray(g_n, np.float64))
     p.setGyroscopeCovariance(np.eye(3) * sg**2)
@@ -518,15 +542,12 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     imu = bundle.imu
     meta = bundle.meta
     ispec = meta.imu or ImuSpec()
-    sg = ispec.gyro_arw_deg_sqrt_h * DEG_PER_SQRT_H * cfg.noise_scale
-    sa = ispec.accel_vrw_m_s_sqrt_h * M_PER_S_PER_SQRT_H * cfg.noise_scale
+    sg, sa, q_bg, q_ba = imu_noise(ispec, cfg)
     sbg = max(ispec.gyro_bias_instability_deg_h * DEG_PER_HOUR, 1e-9)
     sba = max(ispec.accel_bias_instability_mg * MG, 1e-9)
-    tau = ispec.bias_correlation_time_s
     gon = ispec.gyro_turn_on_bias_deg_h * DEG_PER_HOUR
     aon = ispec.accel_turn_on_bias_mg * MG
     sbg0, sba0 = math.hypot(gon, sbg), math.hypot(aon, sba)
-    q_bg, q_ba = 2.0 * sbg**2 / tau, 2.0 * sba**2 / tau
     gyro_b, accel_b = imu_in_body(imu, ispec.mount.R_bs, ispec.mount.r_b)
     lat = None if meta.mission.origin_lat_deg is None else meta.mission.origin_lat_deg * DEG
     g_n = np.asarray(gravity_n(lat if cfg.latitude_gravity else None, meta.mission.origin_alt_m), np.float64)
