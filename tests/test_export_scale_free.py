@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -51,3 +52,14 @@ def test_evo_reads_a_tum_file_with_the_unit_comment(tmp_path):
         "MPLBACKEND": "Agg", "HOME": str(tmp_path), "PATH": "/usr/bin:/bin"})  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "5 poses, 4.000m path length" in r.stdout
+
+
+def test_the_unit_sniff_leaves_devices_and_fifos_to_the_reader(tmp_path):
+    """``/dev/zero`` and a FIFO as a trajectory CSV: the one-line refusal, not an unbounded header read."""
+    from auvnav.eval import read_trajectory_csv
+
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    for bad in (Path("/dev/zero"), fifo):
+        with pytest.raises(DataError, match="not a regular file"):
+            read_trajectory_csv(bad)

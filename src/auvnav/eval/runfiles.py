@@ -96,10 +96,17 @@ SCHEMA_FD = tuple(Column(_TO_FD.get(c.name, c.name), required=c.required) for c 
 
 
 def csv_length_unit(path: str | Path) -> str:
-    """``"fd"`` when a trajectory CSV's header names floor-distance columns (``north_fd``), else ``"m"``."""
+    """``"fd"`` when a trajectory CSV's header names floor-distance columns (``north_fd``), else ``"m"``.
+
+    Only a regular file is sniffed, and only its first 64 KiB: a FIFO, ``/dev/zero`` or a file without line breaks
+    is left to ``read_table``, which says what is wrong with it (an unbounded ``readline`` of ``/dev/zero`` filled
+    the memory).
+    """
+    if not Path(path).is_file():
+        return "m"
     try:
         with open(path, encoding="utf-8-sig") as fh:
-            head = fh.readline()
+            head = fh.readline(65536)
     except (OSError, UnicodeDecodeError):
         return "m"  # read_table says what is wrong with it
     return FLOOR_UNIT if "north_fd" in [h.strip() for h in head.split(",")] else "m"
