@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -240,6 +240,9 @@ class ExportPlan:
         The mission bundle ``mcap`` reads its sonar pings and camera images from (None: without them).
     include_diverged : bool
         Whether the GeoJSON/KML keep the diverged estimators (by default they are left out, said in ``notes``).
+    tracks : dict of str to Trajectory or None
+        The run's tracks, when the plan read them to find the diverged ones (:func:`export_run` writes these
+        rather than reading the CSV files again); None: not read.
     """
 
     formats: tuple[str, ...]
@@ -247,6 +250,7 @@ class ExportPlan:
     notes: tuple[str, ...] = ()
     bundle: Path | None = None
     include_diverged: bool = False
+    tracks: dict[str, Trajectory] | None = field(default=None, repr=False, compare=False)
 
 
 def plan_export(
@@ -331,11 +335,14 @@ def plan_export(
                 f"mcap without {' and '.join(sorted(used))}: the run's bundle {info.get('bundle')!r} (run.json) is "
                 "not found from here or holds another mission; pass --bundle"
             )
+    tracks = None
     if not include_diverged and {"geojson", "kml"} & set(wanted):
-        note = left_out_note(diverged_tracks(_named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))))
+        tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))
+        note = left_out_note(diverged_tracks(tracks))
         if note:
             notes.append(note)
-    return ExportPlan(tuple(wanted), maps, tuple(notes), found, include_diverged)
+    # none found ({}) is not kept: export_run reads them itself and refuses a run folder without any
+    return ExportPlan(tuple(wanted), maps, tuple(notes), found, include_diverged, tracks or None)
 
 
 def _named_as_in_the_run(run_dir: Path, tracks: dict[str, Trajectory]) -> dict[str, Trajectory]:
@@ -409,7 +416,7 @@ def export_run(
     inputs = (run_dir, bundle)  # the bundle the MCAP reads (run.json's, by default) is an input too
     check_output_dir(out, kind="export", inputs=inputs, overwrite=overwrite)
     georef = Georef.read(run_dir)
-    tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir))
+    tracks = plan.tracks if plan.tracks is not None else _named_as_in_the_run(run_dir, run_tracks(run_dir))
     formats = plan.formats
     written: list[Path] = []
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
