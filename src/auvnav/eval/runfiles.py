@@ -379,9 +379,10 @@ def _iso_utc(unix_s: float) -> str:
 
 
 def _on_mission_clock(
-    est: Path, truth: str | Path | Trajectory | None, ref: Trajectory
+    est: Path, truth: str | Path | Trajectory | None, ref: Trajectory, est_t: np.ndarray
 ) -> tuple[Trajectory, float | None]:
-    """The reference on the mission clock of the estimate, and the ``start_unix_s`` for :func:`_on_clock`.
+    """The reference on the mission clock of the estimate (``est``, its times ``est_t``), and the ``start_unix_s``
+    for :func:`_on_clock`.
 
     When the estimate's run folder and the reference's bundle or run folder both know their mission's start and the
     two differ, the reference's mission times are moved by the difference (so a reference bundle of the same dive
@@ -393,7 +394,6 @@ def _on_mission_clock(
     if ref_start is None or est_start is None or abs(ref_start - est_start) < 1e-6:
         return ref, ref_start if ref_start is not None else est_start
     moved = dataclasses.replace(ref, t=ref.t + (ref_start - est_start))
-    est_t = load_trajectory(_estimator_files(est)[0] if est.is_dir() else est).t
     if not (_overlaps(est_t, moved.t) or _overlaps(est_t, moved.t + est_start)):
         raise DataError(
             f"{truth}: its mission starts at {_iso_utc(ref_start)} (start_unix_s {ref_start:.3f}), {est}'s at "
@@ -466,9 +466,10 @@ def evaluate_run(
     else:
         raise DataError(f"{run_dir}: run folder not found")
     ref, ref_name = _reference(truth, run_dir)
-    ref, start = _on_mission_clock(run_dir, truth, ref)
+    ests = [load_trajectory(f, name=f.stem) for f in files]
+    ref, start = _on_mission_clock(run_dir, truth, ref, ests[0].t)
     mode = resolve_alignment(run_dir, config=config, align=align)
-    pairs = tuple((est, _on_clock(est, ref, start)) for est in (load_trajectory(f, name=f.stem) for f in files))
+    pairs = tuple((est, _on_clock(est, ref, start)) for est in ests)
     out = [
         evaluate(
             est,
