@@ -79,3 +79,35 @@ def test_export_leaves_them_off_the_maps_with_a_note_and_keeps_them_on_request(t
     export_run(run, tmp_path / "all", formats="geojson", include_diverged=True)
     assert set(read_geojson_tracks(tmp_path / "all" / "trajectory.geojson")) == set(_tracks())
     assert not plan_export(run, "geojson", include_diverged=True).notes
+
+
+def test_the_mcap_map_leaves_them_out_too_with_the_same_note(tmp_path):
+    """The MCAP's map part (``/<estimator>/fix`` LocationFix) follows the GeoJSON/KML rule: no fix of ``ins_only``
+    or ``gone`` by default, a metadata record and the one note line name them, their poses stay;
+    ``include_diverged`` gives them their fixes back. (The old export drew St Pere's INS-only fix at -1,310 km.)"""
+    from auvnav.eval import write_trajectory_csv
+    from auvnav.export import plan_export, read_mcap_messages, read_mcap_metadata
+    from auvnav.export.mcap import LEFT_OUT_METADATA
+
+    run = tmp_path / "run"
+    for name, tr in _tracks().items():
+        write_trajectory_csv(tr, run / ("truth.csv" if name == "truth" else f"estimators/{name}.csv"))
+    (run / "georef.json").write_text(GEO.to_json())
+    (run / "run.json").write_text(json.dumps({"reference": "truth"}))
+    (note,) = plan_export(run, "mcap").notes
+    assert note.startswith("ins_only, gone left out of the MCAP map (/<estimator>/fix) as diverged (ins_only: the")
+    assert note.endswith("auvnav export --include-diverged keeps them")
+    (both,) = plan_export(run, "geojson,mcap").notes
+    assert "left out of the GeoJSON/KML tracks and the MCAP map (/<estimator>/fix) as diverged" in both
+    export_run(run, tmp_path / "e", formats="mcap")
+    topics = {topic for topic, *_ in read_mcap_messages(tmp_path / "e" / "run.mcap")}
+    assert {f"/{n}/fix" for n in ("fused", "wanders", "truth")} <= topics
+    assert not {"/ins_only/fix", "/gone/fix"} & topics
+    assert {"/ins_only/pose", "/gone/pose"} <= topics  # the poses keep every estimator
+    left = read_mcap_metadata(tmp_path / "e" / "run.mcap")[LEFT_OUT_METADATA]
+    assert left == diverged_tracks(_tracks())
+    export_run(run, tmp_path / "all", formats="mcap", include_diverged=True)
+    topics = {topic for topic, *_ in read_mcap_messages(tmp_path / "all" / "run.mcap")}
+    assert {f"/{n}/fix" for n in _tracks()} <= topics
+    assert LEFT_OUT_METADATA not in read_mcap_metadata(tmp_path / "all" / "run.mcap")
+    assert not plan_export(run, "mcap", include_diverged=True).notes

@@ -29,7 +29,8 @@ def export_cmd(
         False,
         "--include-diverged",
         help="keep the diverged estimators (ins_only, any that leaves the mission area by > 1 km or its size) in "
-        "the GeoJSON/KML; by default they are left out with a note (TUM/KITTI/MCAP always hold every estimator)",
+        "the GeoJSON/KML and the MCAP's map (/<estimator>/fix); by default they are left out with a note "
+        "(TUM/KITTI and the MCAP's poses always hold every estimator)",
     ),
 ) -> None:
     """Georeferenced tracks (GeoJSON/KML), TUM (absolute times) and KITTI files, GeoTIFF maps, a Foxglove MCAP."""

@@ -20,20 +20,22 @@ Public API
     A scale-free run's unit (its camera chain without an altimeter: floor distances, not metres; ``run.json``
     ``length_unit``) and the local CRS its GeoJSON/GeoTIFF are written in (said in the files; no KML).
 ``diverged_tracks(tracks)``, ``left_out_note(left)``, ``DIVERGED_MARGIN_M``
-    The estimators the GeoJSON/KML leave out by default (the INS-only baseline, any that leaves the mission area
-    by more than ``max(DIVERGED_MARGIN_M, the area's size)``) and the one note line that says so;
+    The estimators the GeoJSON/KML and the MCAP's ``/<estimator>/fix`` channels leave out by default (the
+    INS-only baseline, any that leaves the mission area by more than ``max(DIVERGED_MARGIN_M, the area's size)``)
+    and the one note line that says so;
     ``include_diverged=True`` (``auvnav export --include-diverged``) keeps them.
 ``format_geojson``, ``format_kml``, ``read_geojson_tracks``, ``read_kml_tracks``, ``format_tum_absolute``,
 ``format_kitti``, ``write_tracks``
     The track formats (:mod:`auvnav.export.tracks`).
 ``NorthUpGrid``, ``write_geotiff``, ``read_geotiff``, ``write_png``, ``sonar_grid``, ``mosaic_grid``
     North-up rasters (:mod:`auvnav.export.rasters`).
-``write_run_mcap(run_dir, path, ...)``, ``read_mcap_messages(path)``
+``write_run_mcap(run_dir, path, ..., include_diverged=False)``, ``read_mcap_messages(path)``,
+``read_mcap_metadata(path)``
     Foxglove MCAP (:mod:`auvnav.export.mcap`).
 """
 
 from .geo import GEOREF_FILE, LOCAL_CRS_WKT, Georef
-from .mcap import SCHEMAS, read_mcap_messages, write_run_mcap
+from .mcap import SCHEMAS, read_mcap_messages, read_mcap_metadata, write_run_mcap
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
 from .run import (
     ALL,
@@ -88,6 +90,7 @@ __all__ = [
     "read_geotiff",
     "read_kml_tracks",
     "read_mcap_messages",
+    "read_mcap_metadata",
     "run_length_unit",
     "run_tracks",
     "scale_free_georef",

@@ -9,7 +9,10 @@ navigation frame ``n`` (x north, y east, z down). Channels:
 * ``/<estimator>/covariance`` (``foxglove.SceneUpdate``): the 3-sigma position ellipsoid (a sphere primitive
   rotated onto the covariance's eigenvectors, sized ``2 * 3 * sqrt(eigenvalue)`` per axis);
 * ``/<estimator>/fix`` (``foxglove.LocationFix``): latitude/longitude/height with the ENU position covariance,
-  when the run is georeferenced;
+  when the run is georeferenced; the map's part, so a diverged estimator
+  (:func:`~auvnav.export.tracks.diverged_tracks`: the INS-only baseline, one that leaves the mission area) has
+  none unless ``include_diverged``, as in the GeoJSON/KML, and a metadata record :data:`LEFT_OUT_METADATA`
+  names them with why (their poses and covariances stay);
 * ``/sonar/ping`` (``foxglove.LaserScan``): each ping as a one-beam scan (``ranges`` the bin ranges, m,
   ``intensities`` the echoes) in frame ``sonar`` at its head angle;
 * ``/camera/image`` (``foxglove.CompressedImage``): the camera files as recorded (PNG/JPEG bytes);
@@ -39,8 +42,17 @@ from ..eval import epoch_ns
 from ..io import read_json_object
 from ..types import Trajectory
 from ..types.georef import Georef
+from .tracks import diverged_tracks
 
-__all__ = ["BODY_FRAME", "SCHEMAS", "TF_SOURCES", "read_mcap_messages", "write_run_mcap"]
+__all__ = [
+    "BODY_FRAME",
+    "LEFT_OUT_METADATA",
+    "SCHEMAS",
+    "TF_SOURCES",
+    "read_mcap_messages",
+    "read_mcap_metadata",
+    "write_run_mcap",
+]
 
 _TIME = {
     "type": "object",
@@ -159,6 +171,8 @@ def _pose(p: NDArray, q_xyzw: NDArray) -> dict[str, Any]:
 
 BODY_FRAME = "base_link"
 """The MCAP's frame of the vehicle body ``b`` (x forward, y starboard, z down), child of ``ned`` on ``/tf``."""
+LEFT_OUT_METADATA = "auvnav.left_out"
+"""The MCAP metadata record naming the estimators without a ``/fix`` channel as diverged: ``{name: reason}``."""
 TF_SOURCES = ("fused", "smoothed")
 """The estimators whose poses give ``ned`` -> :data:`BODY_FRAME` on ``/tf``, the first one present."""
 
@@ -211,6 +225,7 @@ def write_run_mcap(
     bundle: str | Path | None = None,
     max_images: int = 600,
     max_pings: int = 200_000,
+    include_diverged: bool = False,
 ) -> Path:
     """Write a run folder (its tracks, maps and, from its bundle, sonar pings and camera images) as MCAP.
 
@@ -228,6 +243,10 @@ def write_run_mcap(
         are left out.
     max_images, max_pings : int
         At most this many camera images / sonar pings, evenly spaced.
+    include_diverged : bool
+        Give the diverged estimators (:func:`~auvnav.export.tracks.diverged_tracks`) a ``/fix`` channel too; by
+        default they have none and the :data:`LEFT_OUT_METADATA` record names them (as the GeoJSON/KML leave
+        them out). Their poses and covariances are written either way.
 
     Returns
     -------
@@ -249,9 +268,12 @@ def write_run_mcap(
     w = Writer(buf)
     w.start(profile="", library="auvnav")
     out = _Out(w)
+    left = {} if include_diverged or not georef.geodetic else diverged_tracks(tracks)
+    if left:
+        w.add_metadata(LEFT_OUT_METADATA, dict(left))
     for name, tr in tracks.items():
         q = tr.att.as_quat() if tr.att is not None else np.tile([0.0, 0.0, 0.0, 1.0], (len(tr), 1))
-        geo = georef.ned_to_geodetic(tr.pos_n) if georef.geodetic else None
+        geo = georef.ned_to_geodetic(tr.pos_n) if georef.geodetic and name not in left else None
         ell = _ellipsoids(tr.pos_cov_n) if tr.pos_cov_n is not None else None
         stamps = epoch_ns(tr.t, shift).tolist()
         if geo is not None:  # NED covariance -> ENU (swap north/east, negate down), row-major
@@ -453,6 +475,20 @@ def read_mcap_messages(path: str | Path) -> list[tuple[str, str, int, dict[str, 
         with open(path, "rb") as f:
             for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
                 out.append((channel.topic, schema.name if schema else "", message.log_time, json.loads(message.data)))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable MCAP file ({exc})") from None
+    return out
+
+
+def read_mcap_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """Every metadata record of an MCAP file: ``{name: {key: value}}`` (a later record of a name wins)."""
+    from mcap.reader import make_reader
+
+    out: dict[str, dict[str, str]] = {}
+    try:
+        with open(path, "rb") as f:
+            for rec in make_reader(f).iter_metadata():
+                out[rec.name] = dict(rec.metadata)
     except (OSError, ValueError) as exc:
         raise DataError(f"{path}: not a readable MCAP file ({exc})") from None
     return out

@@ -32,7 +32,7 @@ from ..outputs import check_output_dir, output_dir
 from ..types import Trajectory
 from ..types.georef import GEOREF_FILE, Georef
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
-from .tracks import diverged_tracks, left_out_note, write_tracks
+from .tracks import MAP_TRACKS, MCAP_MAP, diverged_tracks, left_out_note, write_tracks
 
 __all__ = [
     "ALL",
@@ -239,7 +239,8 @@ class ExportPlan:
     bundle : Path or None
         The mission bundle ``mcap`` reads its sonar pings and camera images from (None: without them).
     include_diverged : bool
-        Whether the GeoJSON/KML keep the diverged estimators (by default they are left out, said in ``notes``).
+        Whether the GeoJSON/KML and the MCAP's ``/<estimator>/fix`` channels keep the diverged estimators (by
+        default they are left out, said in ``notes``).
     tracks : dict of str to Trajectory or None
         The run's tracks, when the plan read them to find the diverged ones (:func:`export_run` writes these
         rather than reading the CSV files again); None: not read.
@@ -273,8 +274,9 @@ def plan_export(
         The run's mission bundle for ``mcap`` (default: the one ``run.json`` names, when it is found and holds the
         run's mission; else a note says the MCAP goes without the sonar and camera channels).
     include_diverged : bool
-        Keep the diverged estimators in the GeoJSON/KML (by default they are left out, with one note:
-        :func:`~auvnav.export.tracks.diverged_tracks`).
+        Keep the diverged estimators in the GeoJSON/KML and give them the MCAP's ``/<estimator>/fix`` channel
+        (by default they are left out of those maps, with one note: :func:`~auvnav.export.tracks.diverged_tracks`;
+        their MCAP poses, TUM and KITTI files are written either way).
 
     Returns
     -------
@@ -336,9 +338,12 @@ def plan_export(
                 "not found from here or holds another mission; pass --bundle"
             )
     tracks = None
-    if not include_diverged and {"geojson", "kml"} & set(wanted):
+    maps_of_tracks = [MAP_TRACKS] if {"geojson", "kml"} & set(wanted) else []
+    if "mcap" in wanted and unit is None and Georef.read(run_dir).geodetic:
+        maps_of_tracks.append(MCAP_MAP)  # its LocationFix channels (a scale-free run's MCAP has none)
+    if not include_diverged and maps_of_tracks:
         tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))
-        note = left_out_note(diverged_tracks(tracks))
+        note = left_out_note(diverged_tracks(tracks), where=" and ".join(maps_of_tracks))
         if note:
             notes.append(note)
     # none found ({}) is not kept: export_run reads them itself and refuses a run folder without any
@@ -433,6 +438,14 @@ def export_run(
             from .mcap import write_run_mcap
 
             mgeo = georef if unit is None else scale_free_georef(georef)  # no LocationFix of scale-free units
-            files.append(write_run_mcap(run_dir, tmp / "run.mcap", tracks=tracks, georef=mgeo, bundle=bundle))
+            mcap = write_run_mcap(
+                run_dir,
+                tmp / "run.mcap",
+                tracks=tracks,
+                georef=mgeo,
+                bundle=bundle,
+                include_diverged=plan.include_diverged,
+            )
+            files.append(mcap)
         written = [out / f.relative_to(tmp) for f in files]
     return written

@@ -11,8 +11,9 @@
 * Diverged estimators (:func:`diverged_tracks`: the INS-only baseline, and any estimator that leaves the mission
   area by more than :data:`DIVERGED_MARGIN_M` or its size) are left out of the GeoJSON and the KML by default, so
   that a GIS "zoom to layer" shows the mission, not half the globe; each file names them (GeoJSON ``left_out``, the
-  KML document's ``description``), :func:`write_tracks` ``include_diverged=True`` keeps them. TUM and KITTI keep
-  every estimator.
+  KML document's ``description``), :func:`write_tracks` ``include_diverged=True`` keeps them. The MCAP's map
+  channels (``/<estimator>/fix``) follow the same rule (:func:`auvnav.export.mcap.write_run_mcap`); TUM, KITTI
+  and the MCAP's poses keep every estimator.
 * Scale-free tracks (a camera chain without an altimeter, ``length_unit``: units of the floor distance, not
   metres) are only ever written in the local engineering CRS: the GeoJSON says the unit (``length_unit`` and its
   ``note``), the TUM files in a comment line; a geodetic origin is not used for them (no KML).
@@ -41,6 +42,8 @@ from ..types.georef import LOCAL_CRS_WKT, Georef
 
 __all__ = [
     "DIVERGED_MARGIN_M",
+    "MAP_TRACKS",
+    "MCAP_MAP",
     "diverged_tracks",
     "left_out_note",
     "format_geojson",
@@ -103,12 +106,24 @@ def diverged_tracks(tracks: Mapping[str, Trajectory]) -> dict[str, str]:
     return out
 
 
-def left_out_note(left: Mapping[str, str], *, how: str = "auvnav export --include-diverged keeps them") -> str | None:
-    """One note line naming the estimators left out of the GeoJSON/KML and why, or None when none was."""
+MAP_TRACKS = "the GeoJSON/KML tracks"
+"""Where :func:`left_out_note` says the diverged estimators were left out, by default."""
+MCAP_MAP = "the MCAP map (/<estimator>/fix)"
+"""The MCAP's map part (its ``foxglove.LocationFix`` channels) as :func:`left_out_note` names it."""
+
+
+def left_out_note(
+    left: Mapping[str, str],
+    *,
+    how: str = "auvnav export --include-diverged keeps them",
+    where: str = MAP_TRACKS,
+) -> str | None:
+    """One note line naming the estimators left out of the maps (``where``: :data:`MAP_TRACKS`, and/or
+    :data:`MCAP_MAP`) and why, or None when none was."""
     if not left:
         return None
     why = "; ".join(f"{k}: {v}" for k, v in left.items())
-    return f"{', '.join(left)} left out of the GeoJSON/KML tracks as diverged ({why}); {how}"
+    return f"{', '.join(left)} left out of {where} as diverged ({why}); {how}"
 
 
 def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
