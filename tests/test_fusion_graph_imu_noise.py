@@ -5,10 +5,13 @@ Planted truth: a fixed trajectory (a descending turn that speeds up, with sidesl
 turn-on biases, bias instability and scale factors set to zero so that only the white noise is left), each fed to
 GTSAM's combined preintegration exactly as the graph feeds it (midpoint samples, ``imu_noise`` + ``_imu_params``).
 Each draw's ``CombinedImuFactor`` error at the true poses and velocities, minus the noiseless IMU's (which removes
-the deterministic discretisation error), whitened by the factor's own noise model (the [rot, pos, vel] block of the
-preintegration covariance), must have mean z^2 of 1 within its 99.9 % chi-square bound: a sqrt(2) in a density, a
-rate mix-up (per-sample sigma taken as a density) or a missing noise term would put it at 2 or 0.5, or 1e-4 or 1e4.
-Over a chain of intervals the whitened errors of consecutive factors must also be uncorrelated.
+the deterministic discretisation error), whitened by the factor's own noise model (the [rot, pos, vel] block of its
+covariance), must have mean z^2 of 1 within its 99.9 % chi-square bound: a sqrt(2) in a density, a rate mix-up
+(per-sample sigma taken as a density) or a missing noise term would put it at 2 or 0.5, or 1e-4 or 1e4. Over a chain
+of intervals the whitened errors of consecutive factors must also be uncorrelated. Long intervals that turn 1.3 and
+2.7 rad (a ``keyframe_s`` of 10-20 s on a fast turn) are honest too: the factor's noise model is not
+``preintMeasCov()`` (the tangent-coordinate covariance, which read 1.39-4.9x too tight there) but that covariance
+mapped through the Jacobian of ``Exp`` at the turn (closed form checked below).
 """
 
 from __future__ import annotations
@@ -62,6 +65,16 @@ def _preintegrate(imu, params, k: np.ndarray) -> list:
     return out
 
 
+def _noise_cov(pim) -> np.ndarray:
+    """The (15, 15) covariance of the ``CombinedImuFactor`` noise model GTSAM builds from ``pim``: what the factor
+    (and ``smoother.scaled_imu_factor``, through ``whitenedError``) whitens its error with. Not
+    ``pim.preintMeasCov()``: GTSAM 4.3 preintegrates in the tangent coordinates of the rotation increment and maps
+    that covariance through the Jacobian of ``Exp`` to the residual's (``residualCovariance``)."""
+    f = gtsam.CombinedImuFactor(X(0), V(0), X(1), V(1), B(0), B(1), pim)
+    R = f.noiseModel().R()
+    return np.linalg.inv(R.T @ R)
+
+
 def _factor_errors(pims, truth, t) -> np.ndarray:
     """The unwhitened [rot, pos, vel] error (n, 9) of each interval's ``CombinedImuFactor``, as the graph builds it,
     at the true poses and velocities of its keyframes ``t`` (n + 1,) and zero biases."""
@@ -81,7 +94,7 @@ def _factor_errors(pims, truth, t) -> np.ndarray:
 
 def _z2(grade: str, t1: float, n_int: int, draws: int, seed: int):
     """Per draw and interval the factor's error (draws, n_int, 9) minus the noiseless IMU's, whitened by the
-    [rot, pos, vel] block of the preintegration covariance GTSAM reports (the factor's noise model)."""
+    [rot, pos, vel] block of the factor's noise model (``_noise_cov``)."""
     truth = _truth(t1)
     cfg = ImuSimConfig(grade=grade, **QUIET)
     clean, _, _ = simulate_imu(truth, ImuSimConfig(grade=grade, noiseless=True), np.random.default_rng(0))
@@ -93,7 +106,7 @@ def _z2(grade: str, t1: float, n_int: int, draws: int, seed: int):
     e0 = _factor_errors(ref, truth, clean.t[k])
     # the covariance is the same for every draw (it depends on the rotations only, which the noise moves by
     # micro-radians)
-    L = [np.linalg.cholesky(np.linalg.inv(np.asarray(p.preintMeasCov())[:9, :9])) for p in ref]
+    L = [np.linalg.cholesky(np.linalg.inv(_noise_cov(p)[:9, :9])) for p in ref]
     rng = np.random.default_rng(seed)
     z = np.empty((draws, n_int, 9))
     for d in range(draws):
@@ -154,3 +167,35 @@ def test_chain_of_intervals_spread_and_independence():
     a, b = z[:, :-1, :].reshape(-1), z[:, 1:, :].reshape(-1)
     rho = float(np.mean(a * b))
     assert abs(rho) < 3.3 / np.sqrt(a.size), f"consecutive intervals correlated: {rho:.3f}"
+
+
+@pytest.mark.parametrize(("t1", "draws"), [(10.0, 300), (20.0, 150)])
+def test_long_turning_interval_spread_matches_noise_model(t1, draws):
+    """One interval of 10 s (1.3 rad turned) and of 20 s (3.6 rad turned, 2.7 rad net): the draws' spread as the
+    factor's noise model declares, in dR too (a ``keyframe_s`` up to 10 s is allowed; nothing splits the interval)."""
+    *_, z = _z2("tactical", t1, 1, draws, 13)
+    _check_mean_z2(z, f"tactical {t1:.0f} s")
+
+
+def test_noise_model_is_tangent_covariance_mapped_through_exp():
+    """Closed form for the rotation block: GTSAM's factor covariance is ``J_r(theta) P J_r(theta)^T`` of the
+    preintegration's tangent covariance ``P = preintMeasCov()`` at ``theta = Log(dR)`` (``Rot3.ExpmapDerivative``
+    is the right Jacobian of ``Exp``), so the two differ by the Jacobian's shrink across the turn axis,
+    ``2 sin(theta / 2) / theta`` (0.93 at 1.3 rad): whitening with ``P`` reads the draws as too wide there."""
+    truth = _truth(10.0)
+    clean, _, _ = simulate_imu(truth, ImuSimConfig(noiseless=True), np.random.default_rng(0))
+    params = _imu_params(1e-4, 1e-3, 1e-6, 1e-8, np.array([0.0, 0.0, G]), None)
+    (p,) = _preintegrate(clean, params, np.array([0, clean.t.size - 1]))
+    theta = gtsam.Rot3.Logmap(p.deltaRij())
+    assert 1.2 < np.linalg.norm(theta) < 1.4
+    J = np.asarray(gtsam.Rot3.ExpmapDerivative(theta))
+    P = np.asarray(p.preintMeasCov())[:3, :3]
+    N = _noise_cov(p)[:3, :3]
+    np.testing.assert_allclose(N, J @ P @ J.T, rtol=1e-7, atol=1e-9 * np.abs(N).max())
+    assert np.abs(N - P).max() > 0.1 * np.abs(N).max()  # at 1.3 rad they are not the same matrix
+    # across the turn axis the tangent covariance is wider by 1 / shrink^2 than the residual's
+    a = theta / np.linalg.norm(theta)
+    u = np.cross(a, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    shrink = 2 * np.sin(np.linalg.norm(theta) / 2) / np.linalg.norm(theta)
+    assert np.linalg.norm(J @ u) == pytest.approx(shrink, rel=1e-9)
