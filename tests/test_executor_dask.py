@@ -98,9 +98,7 @@ def _simulate(path: Path, seed: int, duration: float = 12.0, camera: bool = Fals
     cfg = make_sim_config(data, duration_s=duration)
     with BundleWriter(path) as w:
         sim = simulate(cfg, seed=seed, camera_dir=w.camera_dir)
-        w.write_meta(sim.bundle.meta)
-        for name, stream in sim.bundle.streams().items():
-            w.write(name, stream)
+        w.write_all(sim.bundle)
     return path
 
 

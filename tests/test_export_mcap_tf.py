@@ -3,6 +3,7 @@ Foxglove can place ``/sonar/ping`` (frame ``sonar``) in ``ned``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -27,9 +28,7 @@ def bundle_dir(tmp_path_factory) -> Path:
         meta = sim.bundle.meta
         mount = meta.sonar.mount.model_copy(update={"lever_arm_m": (0.4, -0.1, 0.3), "rotation_rpy_deg": (0, 0, 90)})
         meta = meta.model_copy(update={"sonar": meta.sonar.model_copy(update={"mount": mount})})
-        w.write_meta(meta)
-        for name, stream in sim.bundle.streams().items():
-            w.write(name, stream)
+        w.write_all(dataclasses.replace(sim.bundle, meta=meta))
     return d
 
 

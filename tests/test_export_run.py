@@ -40,9 +40,7 @@ def bundle_dir(tmp_path_factory) -> Path:
     cfg = make_sim_config({"camera": {"fps": 2.0}}, duration_s=4.0)
     with BundleWriter(d) as w:
         sim = simulate(cfg, seed=1, camera_dir=w.camera_dir)
-        w.write_meta(sim.bundle.meta)
-        for name, stream in sim.bundle.streams().items():
-            w.write(name, stream)
+        w.write_all(sim.bundle)
     return d
 
 

@@ -25,9 +25,7 @@ def bundle(tmp_path_factory):
     path = tmp_path_factory.mktemp("pool") / "bundle"
     with BundleWriter(path) as w:
         sim = simulate(cfg, seed=5, camera_dir=w.camera_dir)
-        w.write_meta(sim.bundle.meta)
-        for name, stream in sim.bundle.streams().items():
-            w.write(name, stream)
+        w.write_all(sim.bundle)
     return read_bundle(path)
 
 

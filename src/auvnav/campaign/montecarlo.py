@@ -172,9 +172,7 @@ def _mc_task(
         root = Path(run_dir)
         with BundleWriter(root / "bundle") as w:
             sim = simulate(cfg.sim, seed=int(seed), camera_dir=w.camera_dir)
-            w.write_meta(sim.bundle.meta)
-            for name, stream in sim.bundle.streams().items():
-                w.write(name, stream)
+            w.write_all(sim.bundle)
         bundle = read_bundle(root / "bundle")
         init = perturbed_start(bundle, cfg.fusion, seed) if start == "perturbed" else None
         res = run_to_folder(bundle, root / "run", config=cfg, sensors=tuple(sensors) if sensors else None, initial=init)

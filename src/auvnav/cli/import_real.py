@@ -31,9 +31,7 @@ def _write_into(w: Any, bundle: Any, report: Any) -> None:
 
     from ..io import format_table
 
-    w.write_meta(bundle.meta)
-    for name, stream in bundle.streams().items():
-        w.write(name, stream)
+    w.write_all(bundle)
     root = w.camera_dir.parent / "extras"
     root.mkdir()
     for name, table in report.extras.items():

@@ -79,9 +79,7 @@ def simulate_cmd(
             camera_dir=w.camera_dir,
         )
         bar.update(task, description="writing")
-        w.write_meta(res.bundle.meta)
-        for name, stream in res.bundle.streams().items():
-            w.write(name, stream)
+        w.write_all(res.bundle)
         root = w.camera_dir.parent
         res.world.save(root / "world.npz")
         info: dict = {"seed": seed, "timings_s": res.timings, "cpu_s": res.cpu_timings}

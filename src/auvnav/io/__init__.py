@@ -8,8 +8,9 @@ Public API
 ``write_bundle(bundle, path, *, overwrite=True) -> Path``
     Write a bundle atomically (temporary folder, then rename).
 ``BundleWriter(path, *, overwrite=True)``
-    Streaming, atomic writer (context manager): ``write_meta(meta)``, ``write(name, stream)``, and ``camera_dir``
-    into which a producer writes images directly before registering them with
+    Streaming, atomic writer (context manager): ``write_meta(meta)``, ``write(name, stream)``, ``write_all(bundle)``
+    (the meta, then every stream: ``write_bundle`` for a producer inside the writer), and ``camera_dir`` into which
+    a producer writes images directly before registering them with
     ``write("camera", CameraFrames(t, files=names relative to camera_dir))``.
 ``read_meta(path) -> MissionMeta``
     Only the ``mission.toml`` of a bundle.

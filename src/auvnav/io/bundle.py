@@ -488,6 +488,9 @@ class BundleWriter:
     Examples
     --------
     >>> with BundleWriter(out) as w:                        # doctest: +SKIP
+    ...     sim = simulate(cfg, camera_dir=w.camera_dir)
+    ...     w.write_all(sim.bundle)                         # meta, then every stream
+    >>> with BundleWriter(out) as w:                        # doctest: +SKIP
     ...     w.write_meta(meta)
     ...     w.write("imu", imu)
     ...     cv2.imwrite(str(w.camera_dir / "000000.png"), img)
@@ -550,6 +553,28 @@ class BundleWriter:
         return self._tmp
 
     # writing
+    def write_all(self, bundle: MissionBundle) -> list[Path]:
+        """Write a whole bundle: its meta (:meth:`write_meta`), then each of its streams (:meth:`write`).
+
+        What :func:`write_bundle` does, for a producer that needs the writer before the bundle exists (a
+        simulation writing its camera images into :attr:`camera_dir`, whose ``CameraFrames`` name them relative
+        to it).
+
+        Parameters
+        ----------
+        bundle : MissionBundle
+            The vehicle description and the streams, on the vehicle clock.
+
+        Returns
+        -------
+        list of Path
+            The final paths of the stream files, in the order written (valid once the block ends).
+        """
+        if not isinstance(bundle, MissionBundle):
+            raise DataError(f"write_all: expected a MissionBundle, got {type(bundle).__name__}")
+        self.write_meta(bundle.meta)
+        return [self.write(name, stream) for name, stream in bundle.streams().items()]
+
     def write_meta(self, meta: MissionMeta) -> None:
         """Set the vehicle description (written as ``mission.toml`` when the block ends)."""
         self._root()
@@ -739,7 +764,5 @@ def write_bundle(
         one is complete, images copied, before the old one is removed.
     """
     with BundleWriter(path, overwrite=overwrite, command=command, inputs=inputs) as w:
-        w.write_meta(bundle.meta)
-        for name, stream in bundle.streams().items():
-            w.write(name, stream)
+        w.write_all(bundle)
     return Path(path)

@@ -217,9 +217,7 @@ def demo_to_folder(
                     progress("simulate", fraction)
 
             sim = simulate(cfg.sim, seed=int(seed), progress=sim_progress, camera_dir=w.camera_dir)
-            w.write_meta(sim.bundle.meta)
-            for name, stream in sim.bundle.streams().items():
-                w.write(name, stream)
+            w.write_all(sim.bundle)
         t_sim = time.perf_counter() - t0
         sim.world.save(tmp / "world.npz")
         t1 = time.perf_counter()
