@@ -7,7 +7,9 @@ renamed into place only when complete, so an interrupted or failed write leaves 
 
 Time offsets: each sensor's ``mount.time_offset_s`` in ``mission.toml`` is *added* to the times stored in its file
 on reading (files keep the sensor's own stamps; a :class:`~auvnav.types.MissionBundle` in memory is on the vehicle
-clock) and subtracted again on writing, so ``read_bundle(write_bundle(b))`` gives back ``b``.
+clock) and subtracted again on writing, so ``read_bundle(write_bundle(b))`` gives back ``b``, time for time to the
+bit: the stamp written is the shortest decimal that reads back to the same time (:func:`sensor_times`), so a stamp
+recorded as ``12.3`` is written ``12.3``, not the subtraction's ``12.300000000000001``.
 
 Every stream is read and written from its declaration in the stream registry (:data:`auvnav.sensors.STREAMS`):
 its file name, its codec (``table``: the declared columns mapped onto the stream dataclass; ``sonar.npz``;
@@ -46,6 +48,7 @@ __all__ = [
     "BundleWriter",
     "read_bundle",
     "read_meta",
+    "sensor_times",
     "stream_file",
     "write_bundle",
 ]
@@ -426,6 +429,66 @@ def read_bundle(
 # ----------------------------------------------------------------------------------------------------- writing
 
 
+_NS_EXACT_S = float(2**22)
+"""Below this (s), nanosecond stamps are exact integers over 1e9 and a float64 step is finer than a nanosecond."""
+
+
+def sensor_times(t: np.ndarray, offset: float) -> np.ndarray:
+    """The sensor's own stamps to store for vehicle-clock times ``t``: for each, the float with the shortest
+    decimal form ``x`` such that ``x + offset == t`` exactly in float64 (what reading adds back).
+
+    ``t - offset`` alone carries the subtraction's rounding (a stamp recorded as ``12.3`` with an offset of
+    0.1 s comes back as ``12.300000000000001``) although ``12.3 + 0.1`` reads back to the same ``t``; this picks
+    ``12.3``. A stamp exact in decimal is therefore written as it was recorded, and every time reads back to the
+    same bits (lossless by construction). Where no such ``x`` is found (an offset much larger than the times, so
+    that float64 cannot hit ``t`` exactly), ``t - offset`` is kept. With a zero offset ``t`` is returned as is.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Times on the vehicle clock, s.
+    offset : float
+        The sensor's ``mount.time_offset_s``, s.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The stamps, s (float64; ``repr`` of each prints the short decimal).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if offset == 0.0:
+        return t
+    off = float(offset)
+    d = t - off
+    out = d.copy()
+    # fast path, below 2**22 s (48 days: mission clocks): d rounded to the nanosecond, (s * 1e9 + ns) / 1e9 being
+    # one correctly rounded division of exact integers (the float of that decimal). A float64 step is finer than
+    # a nanosecond there, so at most one nanosecond stamp reads back to t, and it is the shortest decimal that does.
+    small = np.abs(d) < _NS_EXACT_S
+    sec = np.floor(d[small])
+    grid = (sec * 1e9 + np.round((d[small] - sec) * 1e9)) / 1e9
+    hit = np.zeros(d.shape, dtype=bool)
+    hit[small] = (grid + off == t[small]) & (np.abs(t[small]) < _NS_EXACT_S)
+    out[hit] = grid[hit[small]]
+    # the rest (Unix-epoch stamps, stamps finer than a nanosecond): d rounded to k = 1..16 significant digits, the
+    # shortest that reads back to t (d itself, 17 digits, when none does); where d does not read back to t, its two
+    # float neighbours are rounded too
+    todo = np.flatnonzero(~hit & np.isfinite(d))
+    off_by = todo[d[todo] + off != t[todo]]
+    for direction in (np.inf, -np.inf):  # a float step off: the neighbour that does read back
+        nb = np.nextafter(d[off_by], direction)
+        ok = nb + off == t[off_by]
+        out[off_by[ok]] = nb[ok]
+    for k in range(1, 17):
+        if not todo.size:
+            break
+        c = np.char.mod(f"%.{k}g", out[todo]).astype(np.float64)
+        ok = c + off == t[todo]
+        out[todo[ok]] = c[ok]
+        todo = todo[~ok]
+    return out
+
+
 def _table_columns(schema: StreamSchema, s: Any, offset: float) -> dict[str, np.ndarray]:
     """The columns of a table stream to write, from the stream dataclass, as the schema declares them."""
     attrs: dict[str, Any] = {}
@@ -433,7 +496,7 @@ def _table_columns(schema: StreamSchema, s: Any, offset: float) -> dict[str, np.
     for k in schema.columns:
         if k.attr not in attrs:
             v = getattr(s, k.attr)
-            attrs[k.attr] = v - offset if k.attr == "t" else v
+            attrs[k.attr] = sensor_times(v, offset) if k.attr == "t" else v
         v = attrs[k.attr]
         if v is None:
             continue  # an optional attribute the stream does not hold
@@ -667,7 +730,7 @@ class BundleWriter:
         with open(dest, "wb") as f:
             np.savez(
                 f,
-                t=s.t - off,
+                t=sensor_times(s.t, off),
                 angle=s.angle,
                 bins=bins,
                 n_bins=s.n_bins,
@@ -705,7 +768,7 @@ class BundleWriter:
                         raise DataError(f"write: camera image {src} not found")
                     (cdir / f).parent.mkdir(parents=True, exist_ok=True)
                     shutil.copy2(src, cdir / f)
-        text = format_table({"t_s": cam.t - off, "file": np.array(files, dtype=object)}, text=("file",))
+        text = format_table({"t_s": sensor_times(cam.t, off), "file": np.array(files, dtype=object)}, text=("file",))
         dest.write_text(text, encoding="utf-8")
 
     def _finish(self) -> None:
