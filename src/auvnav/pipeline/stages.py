@@ -33,6 +33,7 @@ from .frontends import CameraJob, FrontEnds, camera_every, fusion_sensors
 if TYPE_CHECKING:
     from ..fusion import FusionResult, InitialState
     from ..sonar import SonarMap
+    from ..sonar.odometry import SonarOdometryReport
     from ..vision import CameraMotionReport
     from ..vision.mosaic import PlacedMosaic
     from .result import FrontEndReport
@@ -102,6 +103,9 @@ class Motions:
     relative: dict[str, RelativeMotions] = field(default_factory=dict)
     reports: dict[str, FrontEndReport] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    none_from: tuple[str, ...] = ()
+    """The notes (also in ``notes``) of the sources that ran and gave no motion, each saying why: what an estimator
+    that has nothing to chain names in its error."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -333,6 +337,8 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
             fres = estimate(problem, sel.backend)
             break
         except EstimationError as exc:
+            if not relative and motions.none_from:  # say why the sources gave nothing, not only that they did
+                raise EstimationError(f"{exc}; {'; '.join(motions.none_from)}") from exc
             if not relative or len(drop) == len(relative):
                 raise
             failure = str(exc)
@@ -358,11 +364,13 @@ def collect(front: FrontEnds) -> Motions:
     relative: dict[str, RelativeMotions] = {}
     reports: dict[str, FrontEndReport] = {}
     notes: list[str] = []
+    none_from: list[str] = []
     for src, out in (("sonar", front.sonar), ("camera", front.camera)):
         if out is None:
             continue
         if isinstance(out, AuvnavError):
             notes.append(f"{src}: not used ({out})")
+            none_from.append(notes[-1])
             continue
         rel, rep = out
         reports[src] = rep
@@ -371,10 +379,38 @@ def collect(front: FrontEnds) -> Motions:
             # every source says how many of its pairs it kept and why it refused the others
             notes.append(rep.summary() if src == "sonar" else _camera_pairs_note(rep))
         elif src == "sonar":
-            notes.append(f"sonar: no scan pair registered ({rep.summary()})")
+            notes.append(_no_sonar_pair_note(rep))
+            none_from.append(notes[-1])
         else:
             notes.append(f"camera: no image pair registered ({rep.n_pairs} tried)")
-    return Motions(relative, reports, tuple(notes))
+            none_from.append(notes[-1])
+    return Motions(relative, reports, tuple(notes), tuple(none_from))
+
+
+def _no_sonar_pair_note(rep: SonarOdometryReport) -> str:
+    """Why the sonar gave no motion, short enough for a one-line error: ``sonar: none of 2 scan pairs registered
+    (770 pings, 3 scans): <reason> (1 pair, first at 3.4 -> 23.8 s); <reason> (1 pair, ...)``; each reason to its
+    first colon (``ambiguous rotation``), counted, with the mid times of the first pair it refused."""
+    if rep.n_pairs == 0:
+        return (
+            f"sonar: no scan pair to register ({rep.n_pings} pings made {rep.n_scans} scan"
+            f"{'' if rep.n_scans == 1 else 's'}; a pair needs two scans of the same settings)"
+        )
+    seen: dict[str, tuple[int, str]] = {}
+    for i, j, reason in rep.rejections:
+        short = reason.split(":")[0].strip()
+        if short not in seen:
+            at = (
+                f"{rep.scans[i].t_mid:.1f} -> {rep.scans[j].t_mid:.1f} s"
+                if max(i, j) < len(rep.scans)
+                else f"scans {i} -> {j}"
+            )
+            seen[short] = (0, at)
+        seen[short] = (seen[short][0] + 1, seen[short][1])
+    why = "; ".join(f"{k} ({n} pair{'' if n == 1 else 's'}, first at {at})" for k, (n, at) in seen.items())
+    return f"sonar: none of {rep.n_pairs} scan pairs registered ({rep.n_pings} pings, {rep.n_scans} scans)" + (
+        f": {why}" if why else ""
+    )
 
 
 def _camera_pairs_note(rep: CameraMotionReport) -> str:
@@ -399,7 +435,7 @@ def loop_closures(
             notes.append(f"camera loops: {len(rel)} of {rep.n_pairs} kept, by matcher path {rep.path_counts()}")
         if len(rel):
             relative[src] = rel
-    return Motions(relative, reports, tuple(notes))
+    return Motions(relative, reports, tuple(notes), motions.none_from)
 
 
 def _loops(
