@@ -42,3 +42,31 @@ def test_every_pair_refused_is_named_in_the_error():
 def test_a_log_of_one_scan_says_a_pair_needs_two():
     with pytest.raises(EstimationError, match=r"; sonar: no scan pair to register \(200 pings made 1 scan; a pair"):
         run_mission(_sonar_only(1, bin_sizes=(0.1,)))
+
+
+@pytest.fixture(scope="module")
+def imu_bundle():
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=8.0)
+    return simulate(cfg, seed=6).bundle
+
+
+def test_a_track_without_any_absolute_heading_says_its_north_is_the_start_heading(imu_bundle):
+    """EVA's log (IMU, DVL, pressure; no magnetometer) gave north/east on an arbitrary start yaw of 0 and said
+    nothing. The note comes exactly when nothing fixes the heading: not with a compass, an AHRS yaw, position
+    fixes, a start from the truth or one given by the caller."""
+    from auvnav.config import load_config
+    from auvnav.pipeline.stages import NO_HEADING_NOTE, _no_heading_note, select
+
+    no_truth = load_config(overrides=["fusion.init_from_truth=false"])
+    sel = select(imu_bundle, no_truth, ("imu", "dvl", "depth"), False)
+    assert _no_heading_note(sel, no_truth, None) == NO_HEADING_NOTE
+    compass = select(imu_bundle, no_truth, ("imu", "dvl", "depth", "heading"), False)
+    assert _no_heading_note(compass, no_truth, None) is None
+    assert _no_heading_note(sel, load_config(), None) is None  # started from the truth's attitude
+    res = run_mission(imu_bundle, no_truth, sensors=("imu", "dvl", "depth"), smooth=False)
+    assert NO_HEADING_NOTE in res.notes
+    assert abs(res.fusion.initial.att.as_euler("ZYX")[0]) < 1e-12  # the yaw the note says it took
+    with_compass = run_mission(imu_bundle, no_truth, sensors=("imu", "dvl", "depth", "heading"), smooth=False)
+    assert NO_HEADING_NOTE not in with_compass.notes

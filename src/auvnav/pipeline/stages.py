@@ -347,6 +347,9 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
         notes.append(f"{k}: relative motions dropped, the filter failed with them ({failure})")
         relative.pop(k)
     notes.extend(_lockout_notes(fres))
+    note = _no_heading_note(sel, cfg, initial)
+    if note:
+        notes.append(note)
     if sel.backend == "eskf":
         # the filter kernel is compiled now (the smoother's, when not run, compiles on its first smoothed run)
         from ..fusion.warmup import mark_fusion_kernels_compiled
@@ -356,6 +359,25 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
     if sel.smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
     return Fused(fres, estimates, tuple(u for u in sel.used if u not in drop), relative, tuple(notes))
+
+
+NO_HEADING_NOTE = (
+    "heading: no compass, AHRS yaw or position fix was fused, so the start heading is unknown and taken as north "
+    "(yaw 0): north/east are along/across the vehicle's heading at the start, not geographic, and the position "
+    "sigmas leave that out"
+)
+
+
+def _no_heading_note(sel: Selection, cfg: AuvnavConfig, initial: InitialState | None) -> str | None:
+    """:data:`NO_HEADING_NOTE` when nothing gives the fused track an absolute heading: no start given (``initial``)
+    or taken from the truth, and no heading stream, AHRS yaw or position fixes among the fused sensors (a MEMS gyro
+    cannot find north; DVL, depth and relative motions do not observe it)."""
+    b = sel.bundle
+    if initial is not None or (cfg.fusion.init_from_truth and b.truth is not None and b.truth.att is not None):
+        return None
+    used = set(sel.used)
+    yaw = "attitude" in used and b.attitude is not None and bool(np.isfinite(np.asarray(b.attitude.rpy)[:, 2]).any())
+    return None if ({"heading", "position"} & used or yaw) else NO_HEADING_NOTE
 
 
 # ------------------------------------------------------------------------------------- relative-motion sources
