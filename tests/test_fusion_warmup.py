@@ -45,14 +45,16 @@ result = [int(sum(r.accepted.values())), int(s.smoothed is not None)]
 
 
 @pytest.mark.slow
-def test_the_kernels_warm_up_loads_the_parts_from_the_cache(tmp_path, run_counting_compiles):
+def test_the_kernels_warm_up_loads_the_parts_from_the_cache(tmp_path, run_counting_compiles, monkeypatch):
     """On a fresh cache, the parts' warm-up first; the kernels' warm-up then compiles the epoch loop alone, and a
     run's filters and smoother afterwards compile nothing of ours (~25 s).
 
     Every piece of the loop, the sensors' models and rotation helpers they call and the smoother's loop come from
     the cache: the signatures of ``auvnav.fusion.warmup._LOOP_PIECES`` are the ones the filter uses. What else is
-    compiled is numba's own (the array constructors the loop calls, ``...<locals>.impl``).
+    compiled is numba's own (the array constructors the loop calls, ``...<locals>.impl``). The JIT path:
+    ``AUVNAV_AOT=0`` (an install's ahead-of-time build, ``auvnav.fusion._aot``, would need no warm-up).
     """
+    monkeypatch.setenv("AUVNAV_AOT", "0")
     run_counting_compiles(PARTS, tmp_path)
     compiled, _ = run_counting_compiles(KERNELS, tmp_path)
     ours = sorted({name for name in compiled if "<locals>" not in name})

@@ -56,6 +56,7 @@ from ..ins import earth_rate_n, gravity_n, imu_in_body, preintegrate
 from ..types import DvlSpec, ImuSpec, MissionBundle, MissionMeta, PositionFixes, RelativeMotions, Trajectory
 from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from . import _kernel as K
+from ._aot import kernels
 from .config import FusionConfig
 from .layout import dvl_scale_prior, eskf_layout
 
@@ -746,7 +747,7 @@ def run_filter(
     lock_act = np.zeros(256, np.int64)
     lock_cnt = np.zeros(1, np.int64)
     rc = _call_fixed(
-        K.filter_loop,
+        kernels().filter_loop,
         pre.dt,
         pre.dR,
         pre.dv,

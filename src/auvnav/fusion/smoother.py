@@ -208,7 +208,9 @@ def _smooth_clones(
     """The clone-aware pass in place over ``xs``, ``Rs``, ``es``, ``Ps`` (the module docstring): the schedule and
     the relative motions' blocks here, the forward reconstruction and the backward pass compiled
     (``_kernel.clones_smooth``)."""
-    from ._kernel import clones_smooth
+    from ._aot import kernels
+
+    clones_smooth = kernels().clones_smooth
 
     S, n = Phi.shape[0], P_post.shape[1]
     h = clones
@@ -278,7 +280,9 @@ def rts_smooth(
         The filter's clones and the relative motions it accepted; without it (or without clones) the base-state
         recursion.
     """
-    from ._kernel import rts_loop
+    from ._aot import kernels
+
+    rts_loop = kernels().rts_loop
 
     xs = np.ascontiguousarray(np.concatenate([pos_n, vel_n, accel_bias, gyro_bias], axis=1))
     Rs = np.ascontiguousarray(R_nb).copy()

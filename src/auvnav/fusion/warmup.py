@@ -4,12 +4,18 @@ The filter's epoch loop and the smoother (:mod:`auvnav.fusion._kernel`, with the
 :mod:`auvnav.sensors`) compile on their first call on a machine: tens of seconds. A run started on a
 fresh install hands :func:`warm_fusion_kernels` to a worker at once (:func:`auvnav.pipeline.start_kernel_warmup`),
 so that the compilation overlaps the simulation or the camera work; the run's first filter then loads the cache.
+An install whose ahead-of-time build of the kernels the fusion calls from Python is valid (:mod:`auvnav.fusion._aot`,
+built by ``pip install``) needs none of this: :func:`fusion_kernels_cached` is then true and no warm-up starts.
 
 Public API
 ----------
 ``fusion_kernels_cached() -> bool``
-    Whether this install compiled the fusion kernels of the current source (auvnav's stamp,
+    Whether the fusion kernels need no compiling: the install's ahead-of-time build of them is valid
+    (:func:`auvnav.fusion._aot.kernels`), or numba's cache holds them for the current source (auvnav's stamp,
     :mod:`auvnav.kernelstamp`).
+``fusion_kernel_path_note() -> str``
+    One line: whether the fusion kernels come from the ahead-of-time build or numba's JIT, and why
+    (:func:`auvnav.fusion._aot.kernel_path_note`).
 ``mark_fusion_kernels_compiled() -> None``
     Leave that stamp (after a warm-up, or after any ESKF run: its kernels are compiled then).
 ``warm_fusion_kernels(config=None) -> float``
@@ -33,12 +39,19 @@ from __future__ import annotations
 
 import time
 from types import ModuleType
-from typing import Any
 
 from ..kernelstamp import kernels_cached, mark_kernels_compiled
+from ._aot import CLONES_SMOOTH, FILTER_LOOP, RTS_LOOP, kernels, signature
+from ._aot import kernel_path_note as fusion_kernel_path_note
 from .config import FusionConfig
 
-__all__ = ["fusion_kernels_cached", "mark_fusion_kernels_compiled", "warm_fusion_kernels", "warm_fusion_parts"]
+__all__ = [
+    "fusion_kernel_path_note",
+    "fusion_kernels_cached",
+    "mark_fusion_kernels_compiled",
+    "warm_fusion_kernels",
+    "warm_fusion_parts",
+]
 
 
 def _modules() -> tuple[ModuleType, ...]:
@@ -49,8 +62,9 @@ def _modules() -> tuple[ModuleType, ...]:
 
 
 def fusion_kernels_cached() -> bool:
-    """Whether this install has compiled the fusion kernels of the current source (auvnav's stamp)."""
-    return kernels_cached("fusion", _modules())
+    """Whether the fusion kernels need no compiling: they come from the install's ahead-of-time build
+    (:mod:`auvnav.fusion._aot`), or numba's cache holds them for the current source (auvnav's stamp)."""
+    return kernels().aot or kernels_cached("fusion", _modules())
 
 
 def mark_fusion_kernels_compiled() -> None:
@@ -79,12 +93,8 @@ def warm_fusion_kernels(config: FusionConfig | None = None) -> float:
     return time.perf_counter() - t0
 
 
-# the filter's epoch loop: the argument types run_filter passes (codes below)
-_FILTER_LOOP = (
-    "f1 f3 f2 f2 f3 f3 f3 f3 f3 f2 b1 f1 f1 b f8 f2 f2 f2 f2 f2 f2 f2 f1 f1 f2 f2 i8 i8 i8 i8 i8 i8 f2 i1 i1 i1 f2 b2 "
-    "f8 f8 f1 f2 f1 f8 f1 f1 f8 f2 f1 f8 f8 f8 f2 f3 i1 f1 f2 f3 i1 i1 i1 i1 i8 i8 f1 b i8 i8 f1 i8 b f2 f2 f3 f2 f2 "
-    "f3 f2 f2 f1 i1 f3 f3 f3 f2 f3 f2 i1 i1 i1 i1"
-)
+# the filter's epoch loop: the argument types run_filter passes (codes of auvnav.fusion._aot.signature)
+_FILTER_LOOP = FILTER_LOOP
 
 # The epoch loop's compiled pieces with the argument types the loop calls them with (``auvnav.fusion.filter._fixed``:
 # C-contiguous writable arrays), in the REVERSE of the order in which the loop's compilation reaches them (its calls
@@ -125,30 +135,10 @@ _HELPERS = (
     ("wrap_angle", "f8"),
 )
 # the smoother's loop, which the first worker needs last (after the epoch loop has run)
-_SMOOTHER = ("rts_loop", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3")
+_SMOOTHER = ("rts_loop", RTS_LOOP)
 # the smoother's clone-aware pass, forward and backward (runs with relative motions: smoother._smooth_clones)
-_SMOOTHER_CLONES = (
-    ("clones_smooth", "f2 f3 f2 f2 f3 f3 f3 f2 f3 f3 i1 f2 i1 i1 f2 f3 f3 f3 i1 i1 b1 i2 f1 f1 f1 f1 f1 f1 f1"),
-)
-
-
-def _signature(spec: str) -> tuple[Any, ...]:
-    """numba argument types of a code string of ``_LOOP_PIECES``."""
-    from numba import types as nt
-
-    codes = {
-        "f1": nt.Array(nt.float64, 1, "C"),
-        "f2": nt.Array(nt.float64, 2, "C"),
-        "f3": nt.Array(nt.float64, 3, "C"),
-        "i1": nt.Array(nt.int64, 1, "C"),
-        "i2": nt.Array(nt.int64, 2, "C"),
-        "b1": nt.Array(nt.bool_, 1, "C"),
-        "b2": nt.Array(nt.bool_, 2, "C"),
-        "i8": nt.int64,
-        "f8": nt.float64,
-        "b": nt.boolean,
-    }
-    return tuple(codes[c] for c in spec.split())
+_SMOOTHER_CLONES = (("clones_smooth", CLONES_SMOOTH),)
+_signature = signature
 
 
 def warm_fusion_parts(clones: bool = True) -> float:

@@ -352,9 +352,10 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
         notes.append(note)
     if sel.backend == "eskf":
         # the filter kernel is compiled now (the smoother's, when not run, compiles on its first smoothed run)
-        from ..fusion.warmup import mark_fusion_kernels_compiled
+        from ..fusion.warmup import fusion_kernel_path_note, mark_fusion_kernels_compiled
 
         mark_fusion_kernels_compiled()
+        notes.append(fusion_kernel_path_note())  # ahead-of-time build or numba's JIT: one line, never silent
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if sel.smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
