@@ -76,6 +76,14 @@ class GraphConfig(BaseModel):
         "and the graph holds it fixed, so its error is counted nowhere; on the simulated pool that fixed estimate "
         "left seed 7's yaw over-confident; docs/benchmarks.md)",
     )
+    accel_scale_sigma_ppm: float | None = Field(
+        None,
+        gt=0,
+        description="prior one-sigma of a per-axis accelerometer scale-factor variable, ppm (a constant of the "
+        "mission entering every IMU factor as the derivative of its error on each axis's scale; unset: no such "
+        "variable, the accelerometer scale taken as exact; mission.toml declares no accelerometer scale figure, "
+        "and the simulator's tactical IMU draws 300 ppm per axis; docs/benchmarks.md, 15p)",
+    )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(
         None, gt=0, description="heading sigma of the no-IMU pose graph, deg (unset: the mission's heading sigma)"

@@ -91,6 +91,7 @@ DBIAS = gtsam.symbol("z", 0)
 DSCALE = gtsam.symbol("k", 0)  # DVL scale-factor error s (the DVL reads (1 + s) v)
 DMIS = gtsam.symbol("m", 0)  # DVL mounting misalignment mu (R_bd Exp(mu)), rad
 GSCALE = gtsam.symbol("g", 0)  # gyro scale-factor error s per axis (the gyro reads (1 + s) times the rate)
+ASCALE = gtsam.symbol("n", 0)  # accelerometer scale-factor error per axis (it reads (1 + s) times the force)
 
 
 def S(i: int) -> int:
@@ -157,7 +158,8 @@ class GraphReport:
         included, and whatever the process held before the graph; NaN where the platform does not tell).
     solver : str
     constants_sigma : dict of str to ndarray
-        Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction), the compass deviation
+        Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction), the accelerometer scale
+        (``accel_scale`` (3,), with ``GraphConfig.accel_scale_sigma_ppm``), the compass deviation
         (``compass_deviation`` (4,), rad), the DVL scale (``dvl_scale`` (1,)) and each relative-motion source's
         scale (``{source}_scale`` (1,)) where the graph estimates them; empty without marginals.
     """
@@ -354,6 +356,7 @@ def gyro_scale_sigma(cfg: FusionConfig, ispec: ImuSpec) -> float:
 
 
 GYRO_SCALE_STEP = 1e-4  # the scale step of scaled_imu_factor's derivative preintegrations (100 ppm)
+ACCEL_SCALE_STEP = 1e-4  # the same for the accelerometer scale variable (imu_scale_factor)
 
 
 def scaled_imu_factor(
@@ -422,6 +425,42 @@ def scaled_imu_factor(
         return r
 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(15), [*ks, key], err)
+
+
+def imu_scale_factor(base: gtsam.CombinedImuFactor, groups: list, at: gtsam.Values) -> gtsam.CustomFactor:
+    """An IMU factor with scale variables, first order in each scale change, the derivatives taken once at ``at``.
+
+    ``groups`` holds ``(key, s0, step, moved)`` per scale variable: ``moved[a]`` is ``base``'s interval
+    preintegrated with axis ``a``'s scale at ``s0 + step`` (the samples divided by ``1 + s0 + step e_a`` instead
+    of ``1 + s0``). As :func:`scaled_imu_factor` with ``at`` (which it equals for one gyro group): the residual is
+    ``e_0 + sum_g D_g (s_g - s0_g)``, ``D_g = [(T_a e_a - e_0) / step]`` at ``at``, ``T_a`` bringing each moved
+    factor's whitening to ``base``'s. For the accelerometer's scale the preintegrated velocity and position are
+    linear in the samples, so ``D`` is exact in them; what is left out is ``D``'s change with the keyframe
+    variables times the scale change (second order). Keys: ``base``'s six, then each group's key; unit noise.
+    """
+    R0 = base.noiseModel().R()
+    e_at = base.whitenedError(at)
+    keys, Ds, s0s = list(base.keys()), [], []
+    for key, s0, step, moved in groups:
+        T = [R0 @ np.linalg.inv(f.noiseModel().R()) for f in moved]
+        Ds.append(np.column_stack([(Ta @ f.whitenedError(at) - e_at) / step for Ta, f in zip(T, moved, strict=True)]))
+        keys.append(key)
+        s0s.append(np.asarray(s0, np.float64).copy())
+    gkeys = keys[6:]
+    cols = (slice(0, 6), slice(6, 9), slice(9, 15), slice(15, 18), slice(18, 24), slice(24, 30))
+
+    def err(this, values, H):
+        r = sum(D @ (values.atVector(k) - s) for D, k, s in zip(Ds, gkeys, s0s, strict=True))
+        if H is None:
+            return base.whitenedError(values) + r
+        A0, b0 = base.linearize(values).jacobian()  # whitened: b = -whitened error
+        for i, c in enumerate(cols):
+            H[i] = np.ascontiguousarray(A0[:, c])
+        for j, D in enumerate(Ds):
+            H[6 + j] = D
+        return r - b0
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(15), keys, err)
 
 
 def imu_noise(ispec: ImuSpec, cfg: FusionConfig) -> tuple[float, float, float, float]:
@@ -668,6 +707,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         values.insert(DMIS, cal0[1:].copy())
     if use_gs:
         values.insert(GSCALE, gs.copy())
+    use_as = gcfg.accel_scale_sigma_ppm is not None
+    if use_as:
+        values.insert(ASCALE, np.zeros(3))
     # priors
     Ri = np.asarray(init.att.as_matrix())
     cov_phi = np.diag([(cfg.init_tilt_sigma_deg * DEG) ** 2] * 2 + [(cfg.init_yaw_sigma_deg * DEG) ** 2])
@@ -714,6 +756,13 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             )
         )
 
+    if use_as:
+        prior_factors.append(
+            gtsam.PriorFactorVector(
+                ASCALE, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, gcfg.accel_scale_sigma_ppm * 1e-6)
+            )
+        )
+
     # IMU factors: midpoint samples between consecutive IMU times
     am = 0.5 * (accel_b[1:] + accel_b[:-1])
     wm = 0.5 * (gyro_b[1:] + gyro_b[:-1])
@@ -730,7 +779,19 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             for i in range(i0, i1):
                 pim.integrateMeasurement(am[i], w_s[i], float(dts[i]))
             facs.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
-        imu_factors.append(scaled_imu_factor(facs, gs, GYRO_SCALE_STEP, GSCALE, at=values) if use_gs else facs[0])
+        if use_as:  # each accelerometer axis's scale moved by ACCEL_SCALE_STEP (the samples / (1 + step))
+            afacs = []
+            for e in np.eye(3):
+                a_s = am[i0:i1] / (1.0 + ACCEL_SCALE_STEP * e)[None, :]
+                pim = gtsam.PreintegratedCombinedMeasurements(params, zero_bias)
+                for i in range(i0, i1):
+                    pim.integrateMeasurement(a_s[i - i0], wms[0][i], float(dts[i]))
+                afacs.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
+            groups = [(GSCALE, gs, GYRO_SCALE_STEP, facs[1:])] if use_gs else []
+            groups.append((ASCALE, np.zeros(3), ACCEL_SCALE_STEP, afacs))
+            imu_factors.append(imu_scale_factor(facs[0], groups, values))
+        else:
+            imu_factors.append(scaled_imu_factor(facs, gs, GYRO_SCALE_STEP, GSCALE, at=values) if use_gs else facs[0])
 
     # aiding factors
     kind = _KERNELS[gcfg.aiding_kernel]
@@ -963,7 +1024,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             use_dev,
             use_db,
             len(src_names) if use_scale else 0,
-            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm), (GSCALE, use_gs)) if on]
+            [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm), (GSCALE, use_gs), (ASCALE, use_as)) if on]
             + [A(i) for i in range(a_times.size)],
         )
         err1 = graph.error(result)
@@ -995,6 +1056,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             blocks = _isam2_blocks(isam) if marg is None else _joint_blocks(marg)
             consts = [
                 (GSCALE, use_gs, "gyro_scale"),
+                (ASCALE, use_as, "accel_scale"),
                 (DEV, use_dev, "compass_deviation"),
                 (DSCALE, use_ds, "dvl_scale"),
             ]
@@ -1092,6 +1154,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         options["dvl_misalignment"] = np.tile(result.atVector(DMIS), (K, 1))
     if use_gs:
         options["gyro_scale"] = np.tile(result.atVector(GSCALE), (K, 1))
+    if use_as:
+        options["accel_scale"] = np.tile(result.atVector(ASCALE), (K, 1))
     if use_scale:
         for i, s in enumerate(src_names):
             options[f"{s}_scale"] = np.full(K, float(result.atVector(S(i))[0]))
