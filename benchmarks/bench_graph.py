@@ -3,6 +3,7 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
 
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 0-9      # 600 s pool, all sensors + loops
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 5 --lean # only the RTS and the graph
+    PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 11 --lean --cache DIR --start-draws 20
     PYTHONPATH=src python benchmarks/bench_graph.py --survey                # 1 h survey, solve time and memory
     PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
     PYTHONPATH=src python benchmarks/bench_graph.py --marina-marginals      # St Pere marginals vs a sparse LU
@@ -12,9 +13,12 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
 The peer is auvnav's own ESKF + RTS smoother (``run_filter(..., smooth=True)``) on the same bundle and the same
 relative motions; the ratio graph / RTS is printed for every number. ``--pool`` also runs the graph with the camera
 rows independent (``GraphConfig(condition_on_attitude=False)``: each row with its AHRS term) on the same rows, and
-starts the NEES runs from ``campaign.montecarlo.perturbed_start(bundle, config, 1000 + seed)``. ``--pose-camera``
-compares the no-IMU pose graph with its camera rows conditioned on a roll/pitch variable per frame against the
-same rows taken as independent (its peer is itself with ``condition_on_attitude=False``).
+starts the NEES runs from ``campaign.montecarlo.perturbed_start(bundle, config, 1000 + seed)``; it also prints each
+seed's horizontal position NEES with the start's offset taken out (the pool's horizontal position is a gauge that
+the start's prior alone fixes: ``_start_offset_nees``) and, with ``--start-draws M``, the position NEES of the M-run
+average over M start draws on the seed's mission. ``--pose-camera`` compares the no-IMU pose graph with its camera
+rows conditioned on a roll/pitch variable per frame against the same rows taken as independent (its peer is itself
+with ``condition_on_attitude=False``).
 """
 
 from __future__ import annotations
@@ -40,6 +44,29 @@ def _hate(traj, tr) -> float:
     return float(np.sqrt(np.mean(np.sum((traj.pos_n[:, :2] - pt[:, :2]) ** 2, axis=1))))
 
 
+def _start_offset_nees(traj, tr, off, sigma0: float):
+    """Horizontal position NEES with the start's offset taken out (2 dof), and the down error in sigmas.
+
+    On a mission without absolute horizontal aiding (no position fixes: the pool) the horizontal position is a gauge
+    that only the start's prior ``N(init.pos_n, sigma0^2 I)`` fixes, so in any exact Gaussian smoother ``x_k = x_0 +
+    r_k`` with ``r_k`` independent of ``x_0``: the error is the start's own offset (one draw per run, constant over
+    the mission) plus the error of ``r_k``, and the marginal is ``sigma0^2 I + Cov(r_k)``. The per-epoch NEES of one
+    run then reads one draw of that offset at every epoch. This takes it out exactly: ``e_k - off`` (``off`` = the
+    start's position minus the truth's) against ``P_k - sigma0^2 I`` (epochs where that is not positive definite,
+    near the start, are skipped). The down error (in sigmas) is returned as it is: on the pool it is the posterior
+    of the start's down draw against the depth sensor's constant offset, also one value per run.
+    """
+    from auvnav.geometry import interp_vectors
+
+    e = traj.pos_n - interp_vectors(tr.t, tr.pos_n, traj.t)
+    d = e[:, :2] - off[:2]
+    D = traj.pos_cov_n[:, :2, :2] - sigma0**2 * np.eye(2)
+    ok = np.linalg.eigvalsh(D)[:, 0] > 1e-10
+    n = np.einsum("ni,nij,nj->n", d[ok], np.linalg.inv(D[ok]), d[ok])
+    zd = e[:, 2] / np.sqrt(traj.pos_cov_n[:, 2, 2])
+    return n, zd
+
+
 def _pool(
     seeds: list[int],
     duration: float,
@@ -47,11 +74,16 @@ def _pool(
     lean: bool = False,
     corr_heights: bool = False,
     indep_nees: bool = False,
+    cache: str | None = None,
+    start_draws: int = 0,
+    accel_scale_ppm: float | None = None,
 ) -> None:
+    from scipy.stats import chi2
+
     from auvnav.campaign.montecarlo import perturbed_start
     from auvnav.config import AuvnavConfig
     from auvnav.eval import state_nees
-    from auvnav.fusion import FusionConfig, interpolate_trajectory, run_filter
+    from auvnav.fusion import FusionConfig, initial_state, interpolate_trajectory, run_filter
     from auvnav.fusion.graph import GraphConfig, run_graph
     from auvnav.pipeline import run_mission
     from auvnav.sim import make_sim_config, simulate
@@ -63,14 +95,19 @@ def _pool(
     rows = []
     nees = {"rts": [], "graph": [], "graph_indep": []}
     indep = GraphConfig(condition_on_attitude=False)  # the camera rows as before: each with its AHRS term
-    gdef = GraphConfig(correlate_heights=corr_heights)  # the graph measured (default: the library's default)
+    # the graph measured (default: the library's default)
+    gdef = GraphConfig(correlate_heights=corr_heights, accel_scale_sigma_ppm=accel_scale_ppm)
     for seed in seeds:
-        b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
-        tr = b.truth
         t0 = time.perf_counter()
-        run = run_mission(b, acfg, sensors=sens, smooth=True)
+        if cache is not None:  # bench_graph_scale's front ends, kept per seed (the same calls as below)
+            from bench_graph_scale import _front
+
+            b, rel, _ = _front(seed, duration, fps, cache)
+        else:
+            b = simulate(make_sim_config({"camera": {"fps": fps}}, duration_s=duration), seed=seed).bundle
+            rel = run_mission(b, acfg, sensors=sens, smooth=True).relative
         t_front = time.perf_counter() - t0
-        rel = run.relative
+        tr = b.truth
         fs = {"dvl", "depth", "heading", "attitude"} | set(rel)
         t0 = time.perf_counter()
         rts = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True)
@@ -100,6 +137,44 @@ def _pool(
         for key in ("rts", "graph", "graph_indep"):  # this seed alone (the 1-run bounds): a cut-short run reports
             if nees[key]:
                 _print_nees(f"seed {seed} {key}", nees[key][-1:])
+        # the position's one-run NEES reads the start's offset (a gauge) at every epoch: also without it
+        off = init.pos_n - initial_state(b, use_truth=True).pos_n
+        lo2, hi2 = chi2.ppf([0.025, 0.975], 2)
+        offs = [("graph", gp.trajectory)] + ([] if lean else [("rts", rp.smoothed)])
+        for key, tj in offs:
+            n, zd = _start_offset_nees(interpolate_trajectory(tj, tq), tr, off, fcfg.init_pos_sigma_m)
+            print(
+                f"seed {seed} {key}: start offset {np.round(off / fcfg.init_pos_sigma_m, 2)} sigma, horizontal z^2 "
+                f"{float(off[:2] @ off[:2]) / fcfg.init_pos_sigma_m**2:.2f}; horizontal NEES without it (2 dof) mean "
+                f"{n.mean():.2f}, {100 * np.mean((n > lo2) & (n < hi2)):.0f} % inside ({n.size} epochs); down error "
+                f"mean {zd.mean():+.2f} sigma (z^2 {np.mean(zd**2):.2f})",
+                flush=True,
+            )
+        if start_draws > 1:  # the M-run average over start draws on this seed's mission (Bar-Shalom's test)
+            runs = {"graph": [nees["graph"][-1]], "rts": [nees["rts"][-1]] if nees["rts"] else []}
+            for m in range(1, start_draws):
+                im = perturbed_start(b, fcfg, 50000 + 100 * seed + m)
+                g_m = run_graph(b, fcfg, sensors=fs, relative=list(rel.values()), initial=im, graph=gdef)
+                runs["graph"].append(state_nees(interpolate_trajectory(g_m.trajectory, tq), tr))
+                if not lean:
+                    r_m = run_filter(b, fcfg, sensors=fs, relative=list(rel.values()), smooth=True, initial=im)
+                    runs["rts"].append(state_nees(interpolate_trajectory(r_m.smoothed, tq), tr))
+            for key, v in runs.items():  # position only: the start draw barely moves the other blocks' errors
+                if v:  # (the same sensor draws), so their M runs are not independent and the M-run bounds not theirs
+                    M = len(v)
+                    avg = np.mean(np.stack(v), axis=0)[:, 0]
+                    lo, hi = chi2.ppf([0.025, 0.975], 3 * M) / M
+                    print(
+                        f"seed {seed} {key}, {M} start draws: position NEES of the {M}-run average mean "
+                        f"{avg.mean():.2f}, {100 * np.mean((avg > lo) & (avg < hi)):.0f} % inside its {M}-run bounds",
+                        flush=True,
+                    )
+        if "accel_scale" in gp.options:
+            print(
+                f"seed {seed} graph: accelerometer scale {np.round(gp.options['accel_scale'][0] * 1e6)} +- "
+                f"{np.round(gp.report.constants_sigma['accel_scale'] * 1e6)} ppm",
+                flush=True,
+            )
         nrel = {k: len(v) for k, v in rel.items()}
         down = g.report.downweighted
         rows.append((seed, a_f, a_r, a_g, t_rts, t_graph, t_front, a_i))
@@ -466,6 +541,19 @@ def main() -> None:
         "--indep-nees", action="store_true", help="pool, with --lean: also the NEES of the graph with the camera rows "
         "independent (GraphConfig(condition_on_attitude=False))"
     )  # fmt: skip
+    ap.add_argument(
+        "--cache", metavar="DIR", help="pool: keep each seed's bundle and front-end rows in DIR and reuse them "
+        "(bench_graph_scale.py's pickles)"
+    )  # fmt: skip
+    ap.add_argument(
+        "--start-draws", type=int, default=0, metavar="M", help="pool: also the position NEES of the M-run average "
+        "over M start draws on each seed's mission (the graph; the RTS too without --lean), in the M-run bounds"
+    )  # fmt: skip
+    ap.add_argument(
+        "--accel-scale-ppm", type=float, default=None, metavar="P", help="pool: the graph with an accelerometer "
+        "scale variable of prior one-sigma P ppm (GraphConfig.accel_scale_sigma_ppm; the simulator's tactical IMU "
+        "draws 300 ppm per axis and declares none)"
+    )  # fmt: skip
     ap.add_argument("--survey", action="store_true", help="survey solve time and memory on one core")
     ap.add_argument("--survey-duration", type=float, default=3600.0)
     ap.add_argument("--pin", action="store_true", help="pin each survey run to core 0 (taskset)")
@@ -484,7 +572,8 @@ def main() -> None:
     ap.add_argument("--data", default="../shared/data/stpere_marina")
     a = ap.parse_args()
     if a.pool:
-        _pool(_seeds(a.seeds), a.duration, a.camera_fps, a.lean, a.correlate_heights, a.indep_nees)
+        _pool(_seeds(a.seeds), a.duration, a.camera_fps, a.lean, a.correlate_heights, a.indep_nees, a.cache,
+              a.start_draws, a.accel_scale_ppm)  # fmt: skip
     if a.survey:
         _survey(a.survey_duration, a.isam2, a.pin)
     if a.marina:
