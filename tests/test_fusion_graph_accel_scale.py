@@ -118,7 +118,7 @@ def test_graph_option_adds_the_variable(short_mission):
     on = run_graph(b, cfg, graph=GraphConfig(accel_scale_sigma_ppm=300.0))
     assert "accel_scale" not in off.options and "accel_scale" not in off.report.constants_sigma
     sig = on.report.constants_sigma["accel_scale"]
-    assert sig.shape == (3,) and np.all(sig > 0) and np.all(sig <= 300e-6 * (1 + 1e-6))  # never wider than its prior
+    assert sig.shape == (2,) and np.all(sig > 0) and np.all(sig <= 300e-6 * (1 + 1e-6))  # never wider than its prior
     assert np.all(np.abs(on.options["accel_scale"][0]) < 4 * sig)  # the simulator's draw of 300 ppm: within 4 sigma
     d = on.trajectory.pos_n - off.trajectory.pos_n
     assert np.abs(d).max() < 3 * np.sqrt(on.trajectory.pos_cov_n[:, [0, 1, 2], [0, 1, 2]]).max()

@@ -79,10 +79,11 @@ class GraphConfig(BaseModel):
     accel_scale_sigma_ppm: float | None = Field(
         None,
         gt=0,
-        description="prior one-sigma of a per-axis accelerometer scale-factor variable, ppm (a constant of the "
-        "mission entering every IMU factor as the derivative of its error on each axis's scale; unset: no such "
-        "variable, the accelerometer scale taken as exact; mission.toml declares no accelerometer scale figure, "
-        "and the simulator's tactical IMU draws 300 ppm per axis; docs/benchmarks.md, 15p)",
+        description="prior one-sigma of an accelerometer scale-factor variable on the x and y axes, ppm (a "
+        "constant of the mission entering every IMU factor as the derivative of its error on each axis's scale; z's "
+        "scale times gravity is a z bias to first order and is left to it; unset: no such variable, the "
+        "accelerometer scale taken as exact; mission.toml declares no accelerometer scale figure, and the "
+        "simulator's tactical IMU draws 300 ppm per axis; docs/benchmarks.md, 15p)",
     )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(

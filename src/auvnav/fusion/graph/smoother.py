@@ -91,7 +91,7 @@ DBIAS = gtsam.symbol("z", 0)
 DSCALE = gtsam.symbol("k", 0)  # DVL scale-factor error s (the DVL reads (1 + s) v)
 DMIS = gtsam.symbol("m", 0)  # DVL mounting misalignment mu (R_bd Exp(mu)), rad
 GSCALE = gtsam.symbol("g", 0)  # gyro scale-factor error s per axis (the gyro reads (1 + s) times the rate)
-ASCALE = gtsam.symbol("n", 0)  # accelerometer scale-factor error per axis (it reads (1 + s) times the force)
+ASCALE = gtsam.symbol("n", 0)  # accelerometer x, y scale-factor errors (each reads (1 + s) times the force)
 
 
 def S(i: int) -> int:
@@ -159,7 +159,7 @@ class GraphReport:
     solver : str
     constants_sigma : dict of str to ndarray
         Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction), the accelerometer scale
-        (``accel_scale`` (3,), with ``GraphConfig.accel_scale_sigma_ppm``), the compass deviation
+        (``accel_scale`` (2,): x and y, with ``GraphConfig.accel_scale_sigma_ppm``), the compass deviation
         (``compass_deviation`` (4,), rad), the DVL scale (``dvl_scale`` (1,)) and each relative-motion source's
         scale (``{source}_scale`` (1,)) where the graph estimates them; empty without marginals.
     """
@@ -709,7 +709,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         values.insert(GSCALE, gs.copy())
     use_as = gcfg.accel_scale_sigma_ppm is not None
     if use_as:
-        values.insert(ASCALE, np.zeros(3))
+        values.insert(ASCALE, np.zeros(2))
     # priors
     Ri = np.asarray(init.att.as_matrix())
     cov_phi = np.diag([(cfg.init_tilt_sigma_deg * DEG) ** 2] * 2 + [(cfg.init_yaw_sigma_deg * DEG) ** 2])
@@ -759,7 +759,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if use_as:
         prior_factors.append(
             gtsam.PriorFactorVector(
-                ASCALE, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, gcfg.accel_scale_sigma_ppm * 1e-6)
+                ASCALE, np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, gcfg.accel_scale_sigma_ppm * 1e-6)
             )
         )
 
@@ -779,16 +779,19 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             for i in range(i0, i1):
                 pim.integrateMeasurement(am[i], w_s[i], float(dts[i]))
             facs.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
-        if use_as:  # each accelerometer axis's scale moved by ACCEL_SCALE_STEP (the samples / (1 + step))
+        if use_as:  # the x and y accelerometer scales moved by ACCEL_SCALE_STEP (the samples / (1 + step)); z's
+            # times gravity is a z bias to first order in the tilt, so it is left to the z bias (a z variable
+            # came out with 41 ppm sigmas, 2-10 of them off the simulator's draws on five pool seeds: what little
+            # tells the two apart, second order in the tilt, is below the vertical channel's own model errors)
             afacs = []
-            for e in np.eye(3):
+            for e in np.eye(3)[:2]:
                 a_s = am[i0:i1] / (1.0 + ACCEL_SCALE_STEP * e)[None, :]
                 pim = gtsam.PreintegratedCombinedMeasurements(params, zero_bias)
                 for i in range(i0, i1):
                     pim.integrateMeasurement(a_s[i - i0], wms[0][i], float(dts[i]))
                 afacs.append(gtsam.CombinedImuFactor(X(k), V(k), X(k + 1), V(k + 1), B(k), B(k + 1), pim))
             groups = [(GSCALE, gs, GYRO_SCALE_STEP, facs[1:])] if use_gs else []
-            groups.append((ASCALE, np.zeros(3), ACCEL_SCALE_STEP, afacs))
+            groups.append((ASCALE, np.zeros(2), ACCEL_SCALE_STEP, afacs))
             imu_factors.append(imu_scale_factor(facs[0], groups, values))
         else:
             imu_factors.append(scaled_imu_factor(facs, gs, GYRO_SCALE_STEP, GSCALE, at=values) if use_gs else facs[0])
