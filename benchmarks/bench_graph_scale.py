@@ -25,7 +25,15 @@ to an error drawn per seed from that prior instead (or to a given fraction), the
 
 ``--imu-draws N``: one seed's trajectory and planted rows; the IMU alone re-drawn with the random streams of seeds
 0..N-1 (``sim.core._rng(j, 1)``, the IMU's slot); the graph without the DVL each time: the spread of the camera
-scale over the draws against the sigma the graph declares.
+scale over the draws against the sigma the graph declares. ``--rng-base B`` draws from
+``numpy.random.default_rng(B + j)`` instead; ``--imu-model white`` simulates the IMU with its white noise only (the
+biases and scale factors of the simulator zeroed, the declared ``ImuSpec`` unchanged), to tell the white noise's
+share of the spread from the biases' and the unmodelled accelerometer scale factors'.
+
+``--row-errors``: per seed, the camera odometry rows' errors given the AHRS (front-end row less its planted exact
+value), whitened by ``cov_given_rp``: their lag correlations between rows, the variance of sums of 1-64 consecutive
+rows against the independent rows' prediction, and the correlation that the heights' shared altimeter samples
+predict (``GraphConfig.correlate_heights``' model, ``smoother._height_terms``).
 """
 
 from __future__ import annotations
@@ -182,7 +190,13 @@ def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None, dvl
     print(f"no DVL, camera scale / sigma over {z.size} seeds: mean {z.mean():+.2f}, mean z^2 {np.mean(z**2):.2f}")
 
 
-def _imu_draws(seed: int, n: int, duration: float, fps: float, cache: str | None) -> None:
+_IMU_ERRORS = ("gyro_bias_instability_deg_h", "gyro_turn_on_bias_deg_h", "gyro_scale_ppm",
+               "accel_bias_instability_mg", "accel_turn_on_bias_mg", "accel_scale_ppm")  # fmt: skip
+
+
+def _imu_draws(
+    seed: int, n: int, duration: float, fps: float, cache: str | None, model: str = "full", rng_base: int | None = None
+) -> None:
     from auvnav.fusion.graph import run_graph
     from auvnav.sim import make_sim_config
     from auvnav.sim.core import _WORLD_SEED_SLOT, _rng, build_world, plan_truth
@@ -192,10 +206,12 @@ def _imu_draws(seed: int, n: int, duration: float, fps: float, cache: str | None
     rows = planted_rows(rel, b.truth, b.attitude)
     cfg = make_sim_config({"camera": {"fps": fps}}, duration_s=duration)
     truth = plan_truth(cfg, build_world(cfg, _rng(seed, _WORLD_SEED_SLOT)))
+    icfg = cfg.imu if model == "full" else cfg.imu.model_copy(update=dict.fromkeys(_IMU_ERRORS, 0.0))
     fs = {"depth", "heading", "attitude"} | set(rows)
     est, sig = [], []
     for j in range(n):
-        imu = simulate_imu(truth, cfg.imu, _rng(j, 1))[0]
+        rng = _rng(j, 1) if rng_base is None else np.random.default_rng(rng_base + j)
+        imu = simulate_imu(truth, icfg, rng)[0]  # the bundle's declared ImuSpec is kept
         g = run_graph(dataclasses.replace(b, imu=imu), fcfg, sensors=fs, relative=list(rows.values()))
         s, ss = _scale(g, "camera_scale")
         est.append(s)
@@ -204,9 +220,46 @@ def _imu_draws(seed: int, n: int, duration: float, fps: float, cache: str | None
         print(f"IMU draw {j}: camera scale {s:+.5f} +- {ss:.5f} ({s / ss:+.2f}); ATE {ate:.4f} m", flush=True)
     e, s = np.array(est), np.array(sig)
     sd = e.std(ddof=1)
-    print(f"seed {seed}'s trajectory, {n} IMU draws, no DVL: camera scale mean {e.mean():+.5f}, spread (std) "
+    print(f"seed {seed}'s trajectory, {n} IMU draws ({model}), no DVL: camera scale mean {e.mean():+.5f}, spread (std) "
           f"{sd:.5f} against the declared sigma {np.median(s):.5f} (ratio {sd / np.median(s):.2f}); "
           f"mean z^2 {np.mean((e / s) ** 2):.2f}")  # fmt: skip
+
+
+def _row_errors(seeds: list[int], duration: float, fps: float, cache: str | None) -> None:
+    """The camera odometry rows' errors given the AHRS, whitened: correlation between rows (module docstring)."""
+    from auvnav.fusion.graph.smoother import _height_terms
+
+    lags = (1, 2, 3, 5, 10)
+    for seed in seeds:
+        b, rel, _ = _front(seed, duration, fps, cache)
+        rm = rel["camera"]
+        o = np.argsort(rm.t0)
+        e = (rm.delta - planted_rows(rel, b.truth, b.attitude)["camera"].delta)[o]
+        e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
+        C = rm.cov_given_rp[o]
+        s = np.sqrt(np.einsum("nii->ni", C))
+        w = e / s
+        # the heights' model: each row's height error A n over the altimeter samples it shares with its neighbours
+        hj, ht, hw = rm.height_jacobian[o], rm.height_t[o], rm.height_w[o]
+        terms = [_height_terms(C[j], hj[j], ht[j], hw[j])[1] for j in range(o.size)]
+
+        def model(i: int, j: int, a: int, terms=terms, s=s) -> float:
+            _, ii, jj = np.intersect1d(terms[i][0], terms[j][0], return_indices=True)
+            return float(terms[i][1][a, ii] @ terms[j][1][a, jj]) / (s[i, a] * s[j, a])
+
+        for a, name in ((0, "along (x)"), (1, "across (y)"), (2, "yaw")):
+            meas = [float(np.mean(w[:-L, a] * w[L:, a])) for L in lags]
+            mod = [float(np.mean([model(i, i + L, a) for i in range(0, o.size - L)])) for L in lags]
+            sums = []
+            for k in (1, 4, 16, 64):
+                m = (o.size // k) * k
+                sums.append(float(w[:m, a].reshape(-1, k).sum(1).var() / k))
+            print(
+                f"seed {seed} camera rows, {name}: mean z^2 {np.mean(w[:, a] ** 2):.2f}; whitened covariance at lags "
+                f"{lags}: measured {np.round(meas, 2)}, heights' model {np.round(mod, 2)}; var(sum of k rows) / k "
+                f"for k = 1, 4, 16, 64: {np.round(sums, 2)} (independent rows: 1)",
+                flush=True,
+            )
 
 
 def main() -> None:
@@ -221,10 +274,21 @@ def main() -> None:
         "the simulator's +0.002 on every seed",
     )
     ap.add_argument("--cache", help="keep each seed's bundle and front-end rows here (pickles) and reuse them")
+    ap.add_argument(
+        "--imu-model",
+        choices=("full", "white"),
+        default="full",
+        help="--imu-draws: the simulator's "
+        "whole IMU model, or its white noise only (biases and scale factors zeroed; declared spec kept)",
+    )
+    ap.add_argument("--rng-base", type=int, help="--imu-draws: draw j from numpy.random.default_rng(BASE + j)")
+    ap.add_argument("--row-errors", action="store_true", help="the camera rows' error correlation per seed")
     a = ap.parse_args()
     seeds = parse_seeds(a.seeds)
-    if a.imu_draws:
-        _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache)
+    if a.row_errors:
+        _row_errors(seeds, a.duration, a.camera_fps, a.cache)
+    elif a.imu_draws:
+        _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache, a.imu_model, a.rng_base)
     else:
         _seeds(seeds, a.duration, a.camera_fps, a.cache, a.dvl_scale)
 
