@@ -186,6 +186,13 @@ def _pool(
             f"({g.report.keyframes} keyframes, {g.report.iterations} LM iterations), front ends {t_front:.0f} s",
             flush=True,
         )
+        if "dvl_scale" in g.options:  # the velocity's scale, which the graph's ATE follows (docs/benchmarks.md, 15o)
+            sig = g.report.constants_sigma.get("dvl_scale", [math.nan])[0]
+            print(
+                f"seed {seed}: DVL scale RTS {rts.options.get('dvl_scale', [math.nan])[-1]:+.5f}, graph "
+                f"{g.options['dvl_scale'][-1]:+.5f} +- {sig:.5f}",
+                flush=True,
+            )
     a = np.array(rows)
     print()
     print("| estimator | median horizontal ATE (m) | max | ratio to RTS (median over seeds) | seeds |")
