@@ -178,6 +178,7 @@ def write_outputs(
         "parallel": dict(result.parallel),
         "versions": _versions(),
         "estimators": list(result.estimates),
+        "baselines_not_run": dict(result.baselines_not_run),
         "reference": result.reference_kind,
         "length_unit": unit or "m",
         "fusion": None

@@ -85,6 +85,9 @@ class RunResult:
         ``sensor_selection``.
     estimator : str
         Which estimator made the fused estimate (backend and mode); in run.json.
+    baselines_not_run : dict of str to str
+        The baselines (``ins_only``, ``constant_velocity``, ``dead_reckoning``) that could not run, each with its
+        reason; in run.json (the notes say it in one line).
     parallel : dict
         How the front ends ran: ``workers`` (1: in this process), ``camera_chunks``, ``camera_chunk_pairs``, and
         ``busy_s``, the seconds of work inside each front end (the sum over its chunks).
@@ -112,6 +115,7 @@ class RunResult:
     parallel: dict[str, int | dict[str, float]] = field(default_factory=dict)
     selection: dict[str, list[str] | str] = field(default_factory=dict)
     estimator: str = ""
+    baselines_not_run: dict[str, str] = field(default_factory=dict)
 
     @property
     def main(self) -> Trajectory:

@@ -100,4 +100,5 @@ def run_mission(
         notes=tuple([scores.verdict, *notes] if scores.verdict is not None else notes),
         wall_s=time.perf_counter() - t_run,
         parallel=front.parallel,
+        baselines_not_run=dict(base.not_run),
     )

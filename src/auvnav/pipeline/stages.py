@@ -124,10 +124,12 @@ class Fused:
 
 @dataclass(frozen=True, eq=False)
 class Estimates:
-    """Estimates by name (the baselines that ran)."""
+    """Estimates by name (the baselines that ran), and why each of the others did not (``not_run``: name to
+    reason; the notes say it in one line)."""
 
     estimates: dict[str, Trajectory] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    not_run: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -534,11 +536,16 @@ def _loops(
 
 # ------------------------------------------------------------------------------------------ after the fusion
 def baselines(bundle: MissionBundle, cfg: AuvnavConfig) -> Estimates:
-    """The baselines: free INS, the paper's constant-velocity model, dead reckoning (each that can run)."""
+    """The baselines: free INS, the paper's constant-velocity model, dead reckoning (each that can run).
+
+    Those that cannot run (a sonar-only or camera-only bundle has none of them) are named in one note,
+    :func:`baselines_not_run_note`, and kept by name with their reasons in ``not_run`` (run.json's
+    ``baselines_not_run``).
+    """
     from ..fusion import constant_velocity, dead_reckoning, ins_only
 
     estimates: dict[str, Trajectory] = {}
-    notes: list[str] = []
+    not_run: dict[str, str] = {}
     for name, fn in (
         ("ins_only", ins_only),
         ("constant_velocity", constant_velocity),
@@ -547,8 +554,33 @@ def baselines(bundle: MissionBundle, cfg: AuvnavConfig) -> Estimates:
         try:
             estimates[name] = _renamed(fn(bundle, cfg.fusion), name)
         except (DataError, EstimationError) as exc:
-            notes.append(f"{name}: not run ({exc})")
-    return Estimates(estimates, tuple(notes))
+            not_run[name] = _baseline_reason(str(exc))
+    note = baselines_not_run_note(not_run)
+    return Estimates(estimates, (note,) if note else (), not_run)
+
+
+_BASELINE_LABELS = ("ins_only: ", "ins_only ", "dead reckoning: ", "dead reckoning ", "constant velocity: ")
+
+
+def _baseline_reason(message: str) -> str:
+    """A baseline's error without the estimator's own label (``dead reckoning needs a DVL stream ...`` -> ``needs a
+    DVL stream ...``): the constant-velocity model raises dead reckoning's DVL error, and one reason is shared."""
+    for label in _BASELINE_LABELS:
+        if message.startswith(label):
+            return message[len(label) :]
+    return message
+
+
+def baselines_not_run_note(not_run: Mapping[str, str]) -> str | None:
+    """One line for the baselines that did not run, grouped by reason in their order:
+    ``baselines not run: ins_only (the bundle has no IMU stream ...); constant_velocity, dead_reckoning (needs a DVL
+    stream with at least 2 samples)``; None when every baseline ran."""
+    if not not_run:
+        return None
+    by_reason: dict[str, list[str]] = {}
+    for name, reason in not_run.items():
+        by_reason.setdefault(reason, []).append(name)
+    return "baselines not run: " + "; ".join(f"{', '.join(names)} ({why})" for why, names in by_reason.items())
 
 
 def sonar_mapping(
