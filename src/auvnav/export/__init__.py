@@ -46,6 +46,7 @@ from .run import (
     geo_columns,
     mosaic_grid,
     plan_export,
+    run_heading_reference,
     run_length_unit,
     run_tracks,
     scale_free_georef,
@@ -54,6 +55,7 @@ from .run import (
 )
 from .tracks import (
     DIVERGED_MARGIN_M,
+    START_HEADING_NOTE,
     diverged_tracks,
     format_geojson,
     format_kitti,
@@ -68,6 +70,8 @@ from .tracks import (
 __all__ = [
     "ALL",
     "DIVERGED_MARGIN_M",
+    "START_HEADING_NOTE",
+    "run_heading_reference",
     "diverged_tracks",
     "left_out_note",
     "FORMATS",

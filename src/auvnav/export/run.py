@@ -45,6 +45,7 @@ __all__ = [
     "mosaic_grid",
     "sonar_grid",
     "write_geo_outputs",
+    "run_heading_reference",
     "run_length_unit",
     "scale_free_georef",
 ]
@@ -136,8 +137,13 @@ def write_geo_outputs(
     mosaic_ne_from_canvas: NDArray | None = None,
     include_diverged: bool = False,
     length_unit: str | None = None,
+    start_heading: bool = False,
 ) -> list[Path]:
     """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them.
+
+    ``start_heading`` (the estimates' north is their start heading, :data:`~auvnav.export.tracks.START_HEADING_NOTE`):
+    nothing is placed on the Earth (``georef`` without its geodetic origin: no KML, the GeoJSON and the maps in the
+    local engineering CRS), and the files say why.
 
     The GeoJSON/KML leave out the diverged estimators (:func:`~auvnav.export.tracks.diverged_tracks`) unless
     ``include_diverged``; the caller says so (:func:`~auvnav.export.tracks.left_out_note`).
@@ -148,6 +154,8 @@ def write_geo_outputs(
     folder = Path(folder)
     atomic_write_text(folder / GEOREF_FILE, georef.to_json())
     out = [folder / GEOREF_FILE]
+    if start_heading:
+        georef = scale_free_georef(georef)  # rotated by the unknown start heading, it would be wrong on the map
     out += write_tracks(
         tracks,
         georef,
@@ -155,6 +163,7 @@ def write_geo_outputs(
         formats=("geojson", "kml", "tum"),
         include_diverged=include_diverged,
         length_unit=length_unit,
+        start_heading=start_heading,
     )
     grids = []
     try:
@@ -196,6 +205,14 @@ def run_length_unit(run_dir: str | Path) -> str | None:
     return LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
 
 
+def run_heading_reference(run_dir: str | Path) -> str:
+    """``"start"`` when a run folder's estimates take their north from the start heading (``run.json``
+    ``heading_reference``: no compass, AHRS yaw or position fix was fused), else ``"north"`` (older folders too)."""
+    from .mcap import run_info
+
+    return "start" if run_info(Path(run_dir)).get("heading_reference") == "start" else "north"
+
+
 def run_tracks(run_dir: Path, *, missing_ok: bool = False) -> dict[str, Trajectory]:
     """Every estimator of a run folder and its truth (as ``truth``), read from the CSV files.
 
@@ -221,6 +238,10 @@ _NO_MAP = (
     "navigation placed, with an altimeter)"
 )
 _NO_ORIGIN = "KML needs a geodetic origin (mission.toml [mission] origin_lat_deg/origin_lon_deg); the run has none"
+_START_HEADING = (
+    "the run's north is its start heading (no compass, AHRS yaw or position fix was fused, run.json "
+    "heading_reference): on the Earth its tracks would be rotated by that unknown heading"
+)
 
 
 @dataclass(frozen=True)
@@ -302,6 +323,14 @@ def plan_export(
     wanted = [f for f in FORMATS if every or f in asked]
     notes: list[str] = []
     unit = run_length_unit(run_dir)
+    relative = run_heading_reference(run_dir) == "start"
+    if "kml" in wanted and relative and unit is None:
+        if "kml" in asked:
+            raise DataError(f"{run_dir}: --format kml: {_START_HEADING}")
+        wanted.remove("kml")
+        notes.append(f"kml left out: {_START_HEADING}")
+    if relative and {"geojson", "mcap"} & set(wanted) and Georef.read(run_dir).geodetic:
+        notes.append("the GeoJSON/MCAP use the local engineering CRS, not the geodetic origin: " + _START_HEADING)
     if "kml" in wanted and unit is not None:
         why = f"the run's estimates are in {unit}, which cannot be placed on the Earth"
         if "kml" in asked:
@@ -339,7 +368,7 @@ def plan_export(
             )
     tracks = None
     maps_of_tracks = [MAP_TRACKS] if {"geojson", "kml"} & set(wanted) else []
-    if "mcap" in wanted and unit is None and Georef.read(run_dir).geodetic:
+    if "mcap" in wanted and unit is None and not relative and Georef.read(run_dir).geodetic:
         maps_of_tracks.append(MCAP_MAP)  # its LocationFix channels (a scale-free run's MCAP has none)
     if not include_diverged and maps_of_tracks:
         tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))
@@ -426,8 +455,15 @@ def export_run(
     written: list[Path] = []
     with output_dir(out, kind="export", command="auvnav export", inputs=inputs, overwrite=overwrite) as tmp:
         unit = run_length_unit(run_dir)
+        relative = run_heading_reference(run_dir) == "start"
         files = write_tracks(
-            tracks, georef, tmp, formats=formats, include_diverged=plan.include_diverged, length_unit=unit
+            tracks,
+            georef,
+            tmp,
+            formats=formats,
+            include_diverged=plan.include_diverged,
+            length_unit=unit,
+            start_heading=relative,
         )
         atomic_write_text(tmp / GEOREF_FILE, georef.to_json())
         files.append(tmp / GEOREF_FILE)
@@ -437,7 +473,8 @@ def export_run(
         if "mcap" in formats:
             from .mcap import write_run_mcap
 
-            mgeo = georef if unit is None else scale_free_georef(georef)  # no LocationFix of scale-free units
+            # no LocationFix of scale-free units, nor of a track rotated by an unknown start heading
+            mgeo = georef if unit is None and not relative else scale_free_georef(georef)
             mcap = write_run_mcap(
                 run_dir,
                 tmp / "run.mcap",

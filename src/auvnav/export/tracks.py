@@ -17,6 +17,11 @@
 * Scale-free tracks (a camera chain without an altimeter, ``length_unit``: units of the floor distance, not
   metres) are only ever written in the local engineering CRS: the GeoJSON says the unit (``length_unit`` and its
   ``note``), the TUM files in a comment line; a geodetic origin is not used for them (no KML).
+* Start-heading tracks (``start_heading``: a run that fused no compass, AHRS yaw or position fix, so its "north"
+  is the vehicle's heading at the start, :data:`START_HEADING_NOTE`) are never placed on the Earth either: rotated
+  by the unknown start heading they would look right and be wrong. The GeoJSON is in the local engineering CRS and
+  says so (``heading_reference`` ``"start"`` and its ``note``), no KML, and each estimator's TUM file says it in a
+  comment line; a reference or truth (``metric``) keeps geographic north.
 * TUM: ``t x y z qx qy qz qw`` per estimator, absolute Unix times when the start time is known.
 * KITTI odometry: one line per pose, the 3x4 matrix ``[R_nb | p_n]`` row-major (12 numbers), with a
   ``<name>_times.txt`` beside it (KITTI's poses have no time column).
@@ -44,12 +49,14 @@ __all__ = [
     "DIVERGED_MARGIN_M",
     "MAP_TRACKS",
     "MCAP_MAP",
+    "START_HEADING_NOTE",
     "diverged_tracks",
     "left_out_note",
     "format_geojson",
     "format_kitti",
     "format_kml",
     "format_tum_absolute",
+    "tum_heading_comment",
     "read_geojson_tracks",
     "read_kml_tracks",
     "write_tracks",
@@ -137,6 +144,13 @@ def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
     ]
 
 
+START_HEADING_NOTE = (
+    "north is the vehicle's heading at the start, not geographic (no compass, AHRS yaw or position fix was fused): "
+    "yaw and north/east are relative to it, and the yaw sigma is the uncertainty in that frame"
+)
+"""What a start-heading track's files say of its frame (module docstring)."""
+
+
 def format_geojson(
     tracks: Mapping[str, Trajectory],
     georef: Georef,
@@ -144,14 +158,21 @@ def format_geojson(
     left_out: Mapping[str, str] | None = None,
     length_unit: str | None = None,
     metric: tuple[str, ...] = ("truth", "reference"),
+    start_heading: bool = False,
 ) -> str:
     """GeoJSON text of the tracks (module docstring); ``left_out`` (name -> reason) is recorded as ``left_out``.
 
     ``length_unit`` (a scale-free run's estimates, None: metres; the tracks named in ``metric`` are in metres,
     each feature's ``properties.length_unit`` says which) needs a ``georef`` without a geodetic origin: placing
-    floor-distance units on the Earth is refused (:class:`DataError`)."""
+    floor-distance units on the Earth is refused (:class:`DataError`). ``start_heading`` (the estimates' north is
+    their start heading, :data:`START_HEADING_NOTE`) likewise needs a ``georef`` without a geodetic origin."""
     if length_unit is not None and georef.geodetic:
         raise DataError(f"tracks in {length_unit} cannot be placed on a map: write them without the geodetic origin")
+    if start_heading and georef.geodetic:
+        raise DataError(
+            "tracks whose north is their start heading cannot be placed on a map (they would be rotated by it): "
+            "write them without the geodetic origin"
+        )
     feats = []
     for name, tr in tracks.items():
         if georef.geodetic:
@@ -185,6 +206,9 @@ def format_geojson(
             f"coordinates are east, north, up of the local engineering CRS, the estimates' in {length_unit}, "
             f"{' and '.join(m for m in metric if m in tracks) or 'no reference'} in metres (properties.length_unit)"
         )
+    if start_heading:
+        doc["heading_reference"] = "start"
+        doc["note"] = f"{doc['note']}; the estimates' {START_HEADING_NOTE}"
     if left_out:
         doc["left_out"] = dict(left_out)
     return json.dumps(doc, separators=(",", ":")) + "\n"
@@ -292,13 +316,24 @@ def read_kml_tracks(path: str | Path, georef: Georef) -> dict[str, tuple[F64, F6
     return out
 
 
-def format_tum_absolute(tr: Trajectory, georef: Georef, *, length_unit: str | None = None) -> str:
+def format_tum_absolute(
+    tr: Trajectory, georef: Georef, *, length_unit: str | None = None, start_heading: bool = False
+) -> str:
     """TUM text with absolute Unix times when ``georef.start_unix_s`` is known (else mission times);
-    ``length_unit`` (a scale-free track's) in a comment line."""
+    ``length_unit`` (a scale-free track's) in a comment line, and ``start_heading`` (its north is its start
+    heading) in another (:func:`tum_heading_comment`)."""
     from ..eval import format_tum
 
     off = None if georef.start_unix_s is None else float(georef.start_unix_s)
-    return format_tum(tr, time_offset_s=off, length_unit=length_unit)
+    text = format_tum(tr, time_offset_s=off, length_unit=length_unit)
+    return tum_heading_comment(text) if start_heading else text
+
+
+def tum_heading_comment(text: str) -> str:
+    """TUM ``text`` with ``# heading: <START_HEADING_NOTE>`` after its first comment line (evo and
+    :func:`auvnav.eval.read_tum` skip ``#`` lines)."""
+    head, _, rest = text.partition("\n")
+    return f"{head}\n# heading: {START_HEADING_NOTE}\n{rest}"
 
 
 def format_kitti(tr: Trajectory) -> tuple[str, str]:
@@ -319,6 +354,7 @@ def write_tracks(
     include_diverged: bool = False,
     length_unit: str | None = None,
     metric: tuple[str, ...] = ("truth", "reference"),
+    start_heading: bool = False,
 ) -> list[Path]:
     """Write the tracks in each of ``formats`` (``geojson``, ``kml``, ``tum``, ``kitti``) into ``folder``.
 
@@ -327,17 +363,20 @@ def write_tracks(
     GeoJSON and KML leave out the :func:`diverged_tracks` unless ``include_diverged``; TUM and KITTI hold every
     track. ``length_unit`` (a scale-free run's estimates; the tracks named in ``metric``, its reference, are in
     metres): the GeoJSON in the local engineering CRS saying the unit, no KML, the unit in the TUM files.
+    ``start_heading`` (the estimates' north is their start heading): the same, saying that (module docstring).
     Returns the files written.
     """
     folder = Path(folder)
-    if length_unit is not None and georef.geodetic:
+    if (length_unit is not None or start_heading) and georef.geodetic:
         georef = dataclasses.replace(georef, lat_deg=None, lon_deg=None)  # never scale-free units on the Earth
     out: list[Path] = []
     left = {} if include_diverged else diverged_tracks(tracks)
     on_map = {k: v for k, v in tracks.items() if k not in left}
     if "geojson" in formats:
         out.append(folder / "trajectory.geojson")
-        text = format_geojson(on_map, georef, left_out=left, length_unit=length_unit, metric=metric)
+        text = format_geojson(
+            on_map, georef, left_out=left, length_unit=length_unit, metric=metric, start_heading=start_heading
+        )
         atomic_write_text(out[-1], text)
     if "kml" in formats and georef.geodetic:
         out.append(folder / "trajectory.kml")
@@ -346,7 +385,8 @@ def write_tracks(
         if "tum" in formats:
             out.append(folder / "tum" / f"{name}.tum")
             unit = None if name in metric else length_unit
-            atomic_write_text(out[-1], format_tum_absolute(tr, georef, length_unit=unit))
+            relative = start_heading and name not in metric
+            atomic_write_text(out[-1], format_tum_absolute(tr, georef, length_unit=unit, start_heading=relative))
         if "kitti" in formats:
             poses, times = format_kitti(tr)
             out += [folder / "kitti" / f"{name}.txt", folder / "kitti" / f"{name}_times.txt"]

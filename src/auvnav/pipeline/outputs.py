@@ -22,6 +22,7 @@ from ..eval import ESTIMATORS_DIR, METRICS_FILE, TRAJECTORY_FILE, TRUTH_FILE, fo
 from ..eval.runfiles import FLOOR_UNIT, LENGTH_UNITS
 from ..executor import WorkerPool
 from ..export import Georef, geo_columns, write_geo_outputs
+from ..export.tracks import tum_heading_comment
 from ..io import format_table
 from ..io.atomic import atomic_write_text
 from ..plot import FigureIndex, MapLayer
@@ -98,16 +99,19 @@ def write_outputs(
     georef = Georef.from_mission(result.bundle.meta)
     scale = result.selection.get("camera_scale")
     unit = LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
+    relative = result.heading_reference == "start"
 
     def tables() -> None:
         with clock.stage("outputs"):
             # a scale-free camera chain's lengths are floor distances: named so in the columns, never on the Earth
-            geo = None if unit is not None else geo_columns(result.main, georef)
+            # nor is a track whose north is its start heading (no compass, AHRS yaw or fix): no lat/lon columns
+            geo = None if unit is not None or relative else geo_columns(result.main, georef)
             csv_unit = FLOOR_UNIT if unit is not None else "m"
             atomic_write_text(
                 folder / TRAJECTORY_FILE, format_trajectory_csv(result.main, geo=geo, length_unit=csv_unit)
             )
-            atomic_write_text(folder / "trajectory.tum", format_tum(result.main, length_unit=unit))
+            tum = format_tum(result.main, length_unit=unit)
+            atomic_write_text(folder / "trajectory.tum", tum_heading_comment(tum) if relative else tum)
             for name, tr in result.estimates.items():
                 atomic_write_text(
                     folder / ESTIMATORS_DIR / f"{name}.csv", format_trajectory_csv(tr, length_unit=csv_unit)
@@ -132,6 +136,7 @@ def write_outputs(
                 mosaic=result.mosaic,
                 mosaic_ne_from_canvas=result.mosaic_ne_from_canvas,
                 length_unit=unit,
+                start_heading=relative,
             )
             fres = result.fusion
             for sensor, v in (getattr(fres, "nis", None) or {}).items():
@@ -181,6 +186,7 @@ def write_outputs(
         "baselines_not_run": dict(result.baselines_not_run),
         "reference": result.reference_kind,
         "length_unit": unit or "m",
+        "heading_reference": result.heading_reference,
         "fusion": None
         if fres is None
         else {

@@ -85,6 +85,10 @@ class RunResult:
         ``sensor_selection``.
     estimator : str
         Which estimator made the fused estimate (backend and mode); in run.json.
+    heading_reference : str
+        ``"north"``, or ``"start"`` when nothing fixed an absolute heading (no compass, AHRS yaw or position fix):
+        the run's frame is then the start-heading frame (:data:`auvnav.pipeline.stages.NO_HEADING_NOTE`); in
+        run.json, and no output places the estimates on the Earth.
     baselines_not_run : dict of str to str
         The baselines (``ins_only``, ``constant_velocity``, ``dead_reckoning``) that could not run, each with its
         reason; in run.json (the notes say it in one line).
@@ -116,6 +120,7 @@ class RunResult:
     selection: dict[str, list[str] | str] = field(default_factory=dict)
     estimator: str = ""
     baselines_not_run: dict[str, str] = field(default_factory=dict)
+    heading_reference: str = "north"
 
     @property
     def main(self) -> Trajectory:

@@ -101,4 +101,5 @@ def run_mission(
         wall_s=time.perf_counter() - t_run,
         parallel=front.parallel,
         baselines_not_run=dict(base.not_run),
+        heading_reference=fused.heading_reference,
     )

@@ -120,6 +120,9 @@ class Fused:
     used: tuple[str, ...]
     relative: dict[str, RelativeMotions]
     notes: tuple[str, ...] = ()
+    heading_reference: str = "north"
+    """``"start"`` when nothing fixed an absolute heading (:data:`NO_HEADING_NOTE`): the run's frame is then defined
+    as the start-heading frame."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -352,6 +355,7 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
     note = _no_heading_note(sel, cfg, initial)
     if note:
         notes.append(note)
+    heading = "start" if note else "north"
     if sel.backend == "eskf":
         # the filter kernel is compiled now (the smoother's, when not run, compiles on its first smoothed run)
         from ..fusion.warmup import fusion_kernel_path_note, mark_fusion_kernels_compiled
@@ -361,20 +365,30 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if sel.smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
-    return Fused(fres, estimates, tuple(u for u in sel.used if u not in drop), relative, tuple(notes))
+    return Fused(fres, estimates, tuple(u for u in sel.used if u not in drop), relative, tuple(notes), heading)
 
 
 NO_HEADING_NOTE = (
-    "heading: no compass, AHRS yaw or position fix was fused, so the start heading is unknown and taken as north "
-    "(yaw 0): north/east are along/across the vehicle's heading at the start, not geographic, and the position "
-    "sigmas leave that out"
+    "heading: no compass, AHRS yaw or position fix was fused, so the run's frame is the start-heading frame (yaw 0 "
+    "at the start): yaw and north/east are relative to the vehicle's heading at the start, not geographic, and the "
+    "yaw and position sigmas are in that frame (run.json heading_reference 'start'; no track is placed on the Earth)"
 )
 
 
 def _no_heading_note(sel: Selection, cfg: AuvnavConfig, initial: InitialState | None) -> str | None:
     """:data:`NO_HEADING_NOTE` when nothing gives the fused track an absolute heading: no start given (``initial``)
     or taken from the truth, and no heading stream, AHRS yaw or position fixes among the fused sensors (a MEMS gyro
-    cannot find north; DVL, depth and relative motions do not observe it)."""
+    cannot find north; DVL, depth and relative motions do not observe it).
+
+    What is honest then: the run's frame is *defined* as the start-heading frame. The filter starts at yaw 0 with
+    ``init_yaw_sigma_deg`` (2 deg), which is right in that frame: the start yaw is 0 there by definition, and the
+    small sigma keeps the ESKF's small-angle error linearisation valid (a wide yaw sigma, e.g. 180 deg, would break
+    it; the gyro alone cannot shrink it). The yaw sigma column is then the heading's uncertainty relative to the
+    start, not to geographic north, so every output says so: run.json ``heading_reference`` ``"start"``, a comment
+    line in each estimator's TUM file, and the geodetic outputs refuse to place the track on the Earth (no KML and
+    no lat/lon columns; GeoJSON, GeoTIFF and MCAP in the local engineering CRS, saying why), since rotated by the
+    unknown start heading it would look right on a map and be wrong (:mod:`auvnav.export.tracks`).
+    """
     b = sel.bundle
     if initial is not None or (cfg.fusion.init_from_truth and b.truth is not None and b.truth.att is not None):
         return None

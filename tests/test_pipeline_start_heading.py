@@ -1,0 +1,83 @@
+"""A run with no absolute heading (EVA's log: IMU, DVL, pressure) is in the start-heading frame, and says so.
+
+Its yaw 0 and 2 deg start sigma are right in that frame only, so run.json names the frame, every estimator's TUM
+file says it, and nothing places the track on the Earth (it would be rotated by the unknown start heading): no
+lat/lon columns, no KML, the GeoJSON/MCAP in the local engineering CRS, an explicit ``--format kml`` refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from auvnav.config import load_config
+from auvnav.errors import DataError
+from auvnav.eval import read_tum
+from auvnav.export import START_HEADING_NOTE, export_run, plan_export, read_geojson_tracks
+from auvnav.pipeline import run_mission, write_outputs
+
+HEADINGLESS = ("imu", "dvl", "depth")  # the heading (compass) stream stripped
+
+
+@pytest.fixture(scope="module")
+def geo_bundle():
+    """8 s of simulated IMU, DVL, depth and compass, given a geodetic origin and a start time."""
+    from auvnav.sim import make_sim_config, simulate
+
+    cfg = make_sim_config({"camera": {"enabled": False}, "sonar": {"enabled": False}}, duration_s=8.0)
+    b = simulate(cfg, seed=6).bundle
+    mission = b.meta.mission.model_copy(
+        update={"origin_lat_deg": 41.98, "origin_lon_deg": 2.8, "origin_alt_m": 0.0, "start_unix_s": 1.7e9}
+    )
+    return dataclasses.replace(b, meta=b.meta.model_copy(update={"mission": mission}))
+
+
+CFG = ["fusion.init_from_truth=false", "run.figures=false", "run.baselines=false"]
+
+
+def test_a_headingless_run_is_marked_and_never_placed_on_the_earth(geo_bundle, tmp_path):
+    res = run_mission(geo_bundle, load_config(overrides=CFG), sensors=HEADINGLESS, smooth=False)
+    assert res.heading_reference == "start"
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    write_outputs(res, run_dir)
+    run = json.loads((run_dir / "run.json").read_text())
+    assert run["heading_reference"] == "start"
+    assert "lat_deg" not in (run_dir / "trajectory.csv").read_text().splitlines()[0]
+    assert not (run_dir / "trajectory.kml").exists()
+    for tum in (run_dir / "trajectory.tum", run_dir / "tum" / "fused.tum"):
+        assert tum.read_text().splitlines()[1] == f"# heading: {START_HEADING_NOTE}"
+        assert len(read_tum(tum)) == len(res.main)  # the comment line is skipped by a TUM reader
+    truth = (run_dir / "tum" / "truth.tum").read_text()
+    assert "# heading:" not in truth  # the truth keeps geographic north
+    doc = json.loads((run_dir / "trajectory.geojson").read_text())
+    assert doc["heading_reference"] == "start" and START_HEADING_NOTE in doc["note"]
+    assert doc["features"][0]["properties"]["georeferenced"] is False
+    # read as local east/north metres, the GeoJSON gives back the estimate's own north/east
+    _, pos_n = read_geojson_tracks(run_dir / "trajectory.geojson")["fused"]
+    assert abs(pos_n - res.main.pos_n).max() < 1e-3
+
+    with pytest.raises(DataError, match="--format kml: the run's north is its start heading"):
+        plan_export(run_dir, "kml")
+    plan = plan_export(run_dir)
+    assert "kml" not in plan.formats
+    assert any(n.startswith("kml left out: the run's north is its start heading") for n in plan.notes)
+    files = export_run(run_dir, tmp_path / "export", formats="geojson,tum")
+    names = {f.name for f in files}
+    assert "trajectory.kml" not in names
+    exported = json.loads((tmp_path / "export" / "trajectory.geojson").read_text())
+    assert exported["heading_reference"] == "start"
+    assert (tmp_path / "export" / "tum" / "fused.tum").read_text().splitlines()[1].startswith("# heading:")
+
+
+def test_a_run_with_a_compass_keeps_the_map(geo_bundle, tmp_path):
+    res = run_mission(geo_bundle, load_config(overrides=CFG), sensors=(*HEADINGLESS, "heading"), smooth=False)
+    assert res.heading_reference == "north"
+    write_outputs(res, tmp_path)
+    assert json.loads((tmp_path / "run.json").read_text())["heading_reference"] == "north"
+    assert (tmp_path / "trajectory.kml").exists()
+    assert "# heading:" not in (tmp_path / "trajectory.tum").read_text()
+    assert "heading_reference" not in json.loads((tmp_path / "trajectory.geojson").read_text())
+    assert "kml" in plan_export(tmp_path).formats
