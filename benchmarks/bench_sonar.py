@@ -315,7 +315,9 @@ def bench_points(repeat: int) -> None:
     poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
     att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
     prior_traj = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="prior")
-    pair_p = prepare_pair(a, b, cfg, trajectory=prior_traj, points=True)
+    # the correlation rows with a prior as sonar_relative_motions registers under an outside trajectory (the
+    # returns in float32, prepare_pair's float32_returns)
+    pair_p = prepare_pair(a, b, cfg, trajectory=prior_traj, points=True, float32_returns=True)
     cell = pair_p.cell
     ga = scan_cartesian(a, n=pair_p.n, cell=cell, blur_cells=1.0)
     gb = scan_cartesian(b, n=pair_p.n, cell=cell, blur_cells=1.0)
@@ -336,7 +338,7 @@ def bench_points(repeat: int) -> None:
     def chain_pair():
         turn[0] ^= 1
         x, y = (a, b) if turn[0] else (b, a)
-        return chain.match_scans(x, y, trajectory=prior_traj)
+        return chain.match_scans(x, y, trajectory=prior_traj, float32_returns=True)
 
     cases = [
         ("pIC on prepared points (prior +5 cm, +1 deg)", lambda: fresh(pm.match, pair_p), "points"),
@@ -351,14 +353,18 @@ def bench_points(repeat: int) -> None:
         ("  the same, full-resolution correlations (decimation 1)", lambda: fresh(cm_full.match, pair_p), "match"),
         (
             "correlation, scan pair incl. image formation",
-            lambda: make_matcher(cfg).match_scans(a, b, trajectory=prior_traj),
+            lambda: make_matcher(cfg).match_scans(a, b, trajectory=prior_traj, float32_returns=True),
             "match",
         ),
         ("correlation, consecutive pairs (shared scan formed once)", chain_pair, "chain"),
         ("correlation wide yaw, no prior", lambda: fresh(cm_wide.match, pair), "match"),
         ("register_grids (polar rotation + 1 translation)", lambda: register_grids(ga, gb, prior=grid_prior), "grid"),
         ("cv2.phaseCorrelate (translation; b de-rotated by truth)", lambda: cv2.phaseCorrelate(ga, gb_rot), "cv2"),
-        ("auto (correlation first), scan pair, prior", lambda: auto.match_scans(a, b, trajectory=prior_traj), "match"),
+        (
+            "auto (correlation first), scan pair, prior",
+            lambda: auto.match_scans(a, b, trajectory=prior_traj, float32_returns=True),
+            "match",
+        ),
     ]
     cpu: list[float] = []
     times = interleaved([f for _, f, _ in cases], repeat, cpu)
@@ -377,7 +383,7 @@ def bench_points(repeat: int) -> None:
     peer_pts, peer_pts_cpu = times[3], cpu[3]
     peer_corr, peer_corr_cpu = times[-2], cpu[-2]
     for k, ((name, fn, kind), t) in enumerate(zip(cases, times, strict=True)):
-        r = chain.match_scans(a, b, trajectory=prior_traj) if kind == "chain" else fn()
+        r = chain.match_scans(a, b, trajectory=prior_traj, float32_returns=True) if kind == "chain" else fn()
         if kind in ("points", "match", "chain"):
             q = r.delta_s if r else np.full(3, np.nan)
         elif kind == "q":

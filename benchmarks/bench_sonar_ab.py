@@ -88,7 +88,12 @@ def bench_pair(pkg: str):
     poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
     att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
     traj = types.Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="prior")
-    pair = sonar.prepare_pair(a, b, cfg, trajectory=traj, points=True)
+    # the path sonar_relative_motions takes under an outside trajectory: float32 returns where the revision has
+    # them (prepare_pair's float32_returns; revisions before it take the trajectory's prior in float64)
+    import inspect
+
+    f32 = {"float32_returns": True} if "float32_returns" in inspect.signature(sonar.prepare_pair).parameters else {}
+    pair = sonar.prepare_pair(a, b, cfg, trajectory=traj, points=True, **f32)
     cm = sm.CorrelationMatcher(cfg)
     cm1 = sm.CorrelationMatcher(cfg.model_copy(update={"correlation_decimation": 1}))
     chain = sm.make_matcher(cfg)
@@ -101,12 +106,12 @@ def bench_pair(pkg: str):
     def chain_pair():
         turn[0] ^= 1
         x, y = (a, b) if turn[0] else (b, a)
-        return chain.match_scans(x, y, trajectory=traj)
+        return chain.match_scans(x, y, trajectory=traj, **f32)
 
     paths = {
         "correlation on the prepared pair (prior)": lambda: fresh(cm),
         "  the same, decimation 1": lambda: fresh(cm1),
-        "scan pair incl. image formation": lambda: sm.make_matcher(cfg).match_scans(a, b, trajectory=traj),
+        "scan pair incl. image formation": lambda: sm.make_matcher(cfg).match_scans(a, b, trajectory=traj, **f32),
         "consecutive pairs (shared scan formed once)": chain_pair,
     }
     grids = (sonar.scan_cartesian, a, b, pair.n, pair.cell, d_s)

@@ -467,7 +467,9 @@ def test_polar_coords_moved_is_the_numpy_form_bit_for_bit():
     """polar_coords moves float64 points by the compiled pass (_kernels.move_points): the same bearings, bit for
     bit, as the numpy expression it replaced, and ranges sqrt(x^2 + y^2) (_kernels.point_ranges) bit for bit as
     numpy's and within 2 ulp of np.hypot (which served before the ninth session), for contiguous and strided
-    points, numpy-scalar motions and no points; float32 points keep the numpy form (np.hypot)."""
+    points, numpy-scalar motions and no points; float32 points (a prepared pair's with a prior) take the same
+    passes: moved in float64 and rounded to float32, their bearings numpy's float32 arctan2, their ranges the
+    float32 sqrt(x^2 + y^2)."""
     from auvnav.sonar.correlation import polar_coords
 
     rng = np.random.default_rng(23)
@@ -484,5 +486,9 @@ def test_polar_coords_moved_is_the_numpy_form_bit_for_bit():
         np.testing.assert_array_equal(polar_coords(x, y)[1], np.sqrt(x * x + y * y))
     x32, y32 = x.astype(np.float32), y.astype(np.float32)
     phi, r = polar_coords(x32, y32, m)
-    assert phi.dtype == np.float32
-    np.testing.assert_array_equal(r, np.hypot(c * x32 - s * y32 + m[0], s * x32 + c * y32 + m[1]))
+    assert phi.dtype == r.dtype == np.float32
+    x64, y64 = x32.astype(np.float64), y32.astype(np.float64)
+    xr, yr = (c * x64 - s * y64 + m[0]).astype(np.float32), (s * x64 + c * y64 + m[1]).astype(np.float32)
+    np.testing.assert_array_equal(phi, np.arctan2(yr, xr))
+    np.testing.assert_array_equal(r, np.sqrt(xr * xr + yr * yr))
+    np.testing.assert_array_max_ulp(r, np.hypot(xr, yr), maxulp=2)

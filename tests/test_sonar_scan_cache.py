@@ -90,3 +90,83 @@ def test_polar_step_starts_from_the_rotation_profile_and_finds_the_same_rotation
         shared = _polar_rotation(*args, images=c.polar_images, profile=prof)
         assert isinstance(own, tuple) and shared == own
         assert abs(math.degrees(shared[0] - d_s[2])) < 0.5
+
+
+def test_float32_returns_with_an_outside_prior_within_tolerance_of_float64():
+    """``float32_returns`` with a trajectory prior holds a prepared pair's returns in float32 (half the memory
+    through the cache per pass), each within float32 rounding of scan_points' float64; without it, or without a
+    prior, scan_points' float64 arrays as they are. The bench pair matched from the float32 returns makes the
+    same decision as the float64 pair (the default), its estimate within 1 mm and 0.01 deg (cells on their edges
+    round either way; arctan2 in float32)."""
+    from auvnav.sonar.scanmatch import CorrelationMatcher
+    from auvnav.sonar.scans import scan_points
+
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    (a, b), cfg, _ = _circle_pair_with_trajectory(d_s)
+    # bench_sonar's pair: a trajectory prior off the planted motion by +5 cm, -5 cm, +1 deg
+    q0 = d_s + np.array([0.05, -0.05, math.radians(1.0)])
+    poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    traj = Trajectory(np.array([-1.0, 7.97, 7.99, 30.0]), np.column_stack([poses[:, :2], np.zeros(4)]), att=att)
+    p32 = prepare_pair(a, b, cfg, trajectory=traj, float32_returns=True)
+    p64 = prepare_pair(a, b, cfg, trajectory=traj)
+    p0 = prepare_pair(a, b, cfg, float32_returns=True)  # no prior: float64 whatever is asked
+    assert all(v.dtype == np.float32 for v in (*p32.pts_a, *p32.pts_b))
+    assert all(v.dtype == np.float64 for p in (p64, p0) for v in (*p.pts_a, *p.pts_b))
+    want = scan_points(
+        a, cell=p32.cell, taper=cfg.taper, trajectory=traj, max_range=p32.rmax, height=cfg.slant_height_m
+    )
+    for got, g64, w in zip(p32.pts_a, p64.pts_a, want, strict=True):
+        np.testing.assert_array_equal(g64, w)
+        np.testing.assert_allclose(got, w, rtol=2.0**-24, atol=1e-30)
+    # a chain never hands float32 products to a float64 pair, nor the other way round
+    cache = ScanCache()
+    q1 = prepare_pair(a, b, cfg, trajectory=traj, cache=cache, float32_returns=True)
+    q2 = prepare_pair(b, a, cfg, trajectory=traj, cache=cache)
+    assert q2.pts_a is not q1.pts_b and q2.pts_a[0].dtype == np.float64
+    q3 = prepare_pair(a, b, cfg, trajectory=traj, cache=cache, float32_returns=True)
+    assert q3.pts_a is not q2.pts_b and q3.pts_a[0].dtype == np.float32
+    cm = CorrelationMatcher(cfg)
+    m32, m64 = cm.match(p32), cm.match(p64)
+    assert m32 and m64 and m32.reason == m64.reason
+    assert m32.rotation_observed == m64.rotation_observed
+    np.testing.assert_allclose(m32.delta_s[:2], m64.delta_s[:2], atol=1e-3)
+    assert abs(m32.delta_s[2] - m64.delta_s[2]) < math.radians(0.01)
+    assert np.hypot(*(m32.delta_s[:2] - d_s[:2])) < 0.05
+    # the float64 pair is the one a matcher forms by default, to the bit
+    _same(make_matcher(cfg).match_scans(a, b, trajectory=traj), m64)
+    _same(make_matcher(cfg).match_scans(a, b, trajectory=traj, float32_returns=True), m32)
+
+
+def test_odometry_float32_only_under_an_outside_trajectory(monkeypatch):
+    """sonar_relative_motions asks for float32 returns only for the pairs it registers under the caller's
+    trajectory; the self-compensated pairs (the sonar's own extrapolated twist as the prior, its first
+    uncompensated registration without one) and the pairs without any prior keep float64, so their arithmetic is
+    the float64 path's to the bit (each estimate there becomes the next pair's prior)."""
+    from auvnav.sonar import matching, scanmatch
+    from auvnav.sonar.odometry import sonar_relative_motions
+
+    seen: list[tuple[bool, object]] = []
+    real = scanmatch.prepare_pair
+
+    def spy(*args, **kw):
+        pair = real(*args, **kw)
+        if pair.pts_a is not None:
+            seen.append((pair.has_prior, pair.pts_a[0].dtype))
+        return pair
+
+    monkeypatch.setattr(scanmatch, "prepare_pair", spy)
+    monkeypatch.setattr(matching, "prepare_pair", spy)
+    d_s = np.array([0.3, 0.1, 0.05])
+    pings, truth = circle_pair(d_s)
+    cfg = SonarConfig(max_gap_s=5.0)
+    for kw, want in (({"trajectory": truth}, np.float32), ({}, np.float64)):
+        seen.clear()
+        rm, _ = sonar_relative_motions(pings, None, cfg, **kw)
+        assert len(rm) == 1 and np.hypot(*(rm.delta[0, :2])) > 0.1
+        assert seen and all(dt == want for _, dt in seen), seen
+        if not kw:  # self-compensation: a first pair without a prior, then pairs about the twist (float64)
+            assert {hp for hp, _ in seen} == {False, True}
+    seen.clear()
+    sonar_relative_motions(pings, None, cfg.model_copy(update={"self_compensation_iterations": 0}))
+    assert seen and all(not hp and dt == np.float64 for hp, dt in seen)

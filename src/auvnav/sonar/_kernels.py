@@ -239,6 +239,15 @@ def place_points(xs, ys, ping, tx, ty, c, s):  # pragma: no cover - compiled
 
 
 _ALL = np.zeros(0, np.bool_)  # a kernel's ``keep`` that marks every point
+
+
+def point_dtype(*arrays) -> type:
+    """The float type the point kernels take a set of point arrays in: ``np.float32`` when every one is a float32
+    array (a prepared pair's returns, :func:`~auvnav.sonar.scanmatch.prepare_pair`), else ``np.float64``. The
+    kernels compute in float64 either way; float32 points halve the memory a pass brings through the cache."""
+    return np.float32 if all(getattr(v, "dtype", None) == np.float32 for v in arrays) else np.float64
+
+
 _BLOCK = 256  # points per block of the binning kernels' vectorised index passes (their scratch stays in L1)
 
 
@@ -337,7 +346,7 @@ def point_ranges(x, y):  # pragma: no cover - compiled
     for 31,000 points, one core), which sonar ranges (metres to hundreds of metres) never need; the two differ by
     at most an ulp or two (IEEE multiply, add and square root are each correctly rounded)."""
     n = x.size
-    out = np.empty(n)
+    out = np.empty_like(x)  # float32 points: float32 ranges (each the float64 root, rounded)
     for p in range(n):
         out[p] = math.sqrt(x[p] * x[p] + y[p] * y[p])
     return out

@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from scipy import fft as sfft
 
 from ..errors import DataError
-from ._kernels import move_points, point_ranges, polar_bin, shift_window
+from ._kernels import move_points, point_dtype, point_ranges, polar_bin, shift_window
 
 __all__ = [
     "GridMatch",
@@ -880,23 +880,32 @@ def _polar_image(
 
 
 def polar_coords(
-    x: NDArray[np.float64], y: NDArray[np.float64], motion: tuple[float, float, float] = (0.0, 0.0, 0.0)
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    x: NDArray[np.floating], y: NDArray[np.floating], motion: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> tuple[NDArray[np.floating], NDArray[np.floating]]:
     """Bearing ``atan2(y, x)`` and range ``sqrt(x^2 + y^2)`` of points, first moved by ``motion`` (``p -> R p + t``).
 
-    Float64 points are moved and their ranges taken by compiled passes (:func:`~auvnav.sonar._kernels.move_points`,
-    the numpy form's values; :func:`~auvnav.sonar._kernels.point_ranges`, within an ulp or two of ``np.hypot`` at
-    a seventh of its cost); other points by numpy, ranges by ``np.hypot``."""
-    f64 = isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and x.dtype == y.dtype == np.float64 and x.ndim == 1
+    Float64 or float32 points (1-D, both of one type) are moved and their ranges taken by compiled passes
+    (:func:`~auvnav.sonar._kernels.move_points`, the numpy form's values; :func:`~auvnav.sonar._kernels.point_ranges`,
+    within an ulp or two of ``np.hypot`` at a seventh of its cost), the bearings by numpy's vectorised ``arctan2``;
+    the results in the points' type (float32: half the memory, and ``arctan2`` in single precision at about half
+    the cost, its error some 1e-7 rad); other points by numpy, ranges by ``np.hypot``."""
+    fast = (
+        isinstance(x, np.ndarray)
+        and isinstance(y, np.ndarray)
+        and x.dtype == y.dtype
+        and x.dtype in (np.float64, np.float32)
+        and x.ndim == 1
+    )
     cont = np.ascontiguousarray
     if motion != (0.0, 0.0, 0.0):
         c, s = math.cos(motion[2]), math.sin(motion[2])
-        if f64:  # the moved points are temporaries: in scratch arrays (no fresh pages per call)
-            ox, oy = _WS.get("moved_x", x.shape, np.float64), _WS.get("moved_y", x.shape, np.float64)
+        if fast:  # the moved points are temporaries: in scratch arrays (no fresh pages per call)
+            dt = point_dtype(x, y)
+            ox, oy = _WS.get("moved_x", x.shape, dt), _WS.get("moved_y", x.shape, dt)
             x, y = move_points(cont(x), cont(y), c, s, float(motion[0]), float(motion[1]), ox, oy)
         else:
             x, y = c * x - s * y + motion[0], s * x + c * y + motion[1]
-    if f64:
+    if fast:
         return np.arctan2(y, x), point_ranges(cont(x), cont(y))
     return np.arctan2(y, x), np.hypot(x, y)
 
@@ -916,10 +925,9 @@ def _polar_bins(
     n_phi = int(round(2.0 * math.pi / dphi))
     cont = np.ascontiguousarray
     sel = _NO_KEEP if keep is None else cont(keep, np.bool_)
+    dt = point_dtype(phi, rng, w)  # float32 points stay float32 (no float64 copies)
     # compiled: one pass, no temporaries (float32 sums in the points' order; np.bincount's to float32 rounding)
-    return polar_bin(
-        cont(phi, np.float64), cont(rng, np.float64), cont(w, np.float64), sel, float(dphi), float(dr), n_phi, int(n_r)
-    )
+    return polar_bin(cont(phi, dt), cont(rng, dt), cont(w, dt), sel, float(dphi), float(dr), n_phi, int(n_r))
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,8 +1,8 @@
 """The scan matcher of a configuration, and the choice per pair between correlation and points.
 
 :func:`make_matcher` builds, once, what ``[sonar] matcher`` asks for; each matcher has ``match_scans(a, b, *,
-spec=None, trajectory=None, height=None) -> ScanMatch`` and runs the one-way flow scans -> :func:`prepare_pair`
-(returns, footprints, per-beam points, prior) -> matcher -> match.
+spec=None, trajectory=None, height=None, float32_returns=False) -> ScanMatch`` and runs the one-way flow scans ->
+:func:`prepare_pair` (returns, footprints, per-beam points, prior) -> matcher -> match.
 
 * ``"correlation"``: :class:`~auvnav.sonar.scanmatch.CorrelationMatcher` (or the polar form, ``method="polar"``).
 * ``"points"``: :class:`PointMatcher`, probabilistic ICP on per-beam returns (:mod:`auvnav.sonar.points`).
@@ -92,6 +92,7 @@ class PointMatcher:
         spec: SonarSpec | None = None,
         trajectory: Trajectory | None = None,
         height: float | None = None,
+        float32_returns: bool = False,
     ) -> ScanMatch:
         why = pair_refusal(a, b, self.cfg)
         if why:
@@ -205,12 +206,23 @@ class AutoMatcher:
         spec: SonarSpec | None = None,
         trajectory: Trajectory | None = None,
         height: float | None = None,
+        float32_returns: bool = False,
     ) -> ScanMatch:
         cfg = self.cfg
         why = pair_refusal(a, b, cfg)
         if why:
             return _fail(a, b, why, "cartesian")
-        pair = prepare_pair(a, b, cfg, spec=spec, trajectory=trajectory, height=height, points=True, cache=self.cache)
+        pair = prepare_pair(
+            a,
+            b,
+            cfg,
+            spec=spec,
+            trajectory=trajectory,
+            height=height,
+            points=True,
+            cache=self.cache,
+            float32_returns=float32_returns,
+        )
         m1 = self.first.match(pair)
         names = (self.first.name, self.second.name)
         why = ""
@@ -254,8 +266,9 @@ class AutoMatcher:
 def make_matcher(config: SonarConfig | None = None, *, crop_search: bool = False, couple_rotation: bool = False):
     """The scan matcher ``[sonar] matcher`` (and ``method``) asks for, its strategies fixed once.
 
-    Returns an object with ``match_scans(a, b, *, spec=None, trajectory=None, height=None) -> ScanMatch`` and a
-    ``name``.
+    Returns an object with ``match_scans(a, b, *, spec=None, trajectory=None, height=None,
+    float32_returns=False) -> ScanMatch`` and a ``name`` (``float32_returns``:
+    :func:`~auvnav.sonar.scanmatch.prepare_pair`'s; the point matcher keeps no sub-bearing returns and ignores it).
     """
     from .scanmatch import make_matcher as correlation_matcher
 

@@ -234,7 +234,8 @@ def sonar_relative_motions(
     config : SonarConfig, optional
     trajectory : Trajectory, optional
         Any trajectory covering the pings (INS, dead reckoning, fused): used for motion compensation inside
-        each scan and as the centre of the search; the measurement itself comes from the sonar. Without one
+        each scan and as the centre of the search; the measurement itself comes from the sonar (its pairs'
+        returns held in float32, :func:`~auvnav.sonar.scanmatch.prepare_pair`'s ``float32_returns``). Without one
         (and with ``motion_compensation`` on) the sonar compensates itself: each pair is registered assuming
         the vehicle keeps the body-frame twist of the previous accepted pair (or of an uncompensated first
         registration), and the estimate is iterated ``self_compensation_iterations`` times (with the point
@@ -277,7 +278,9 @@ def sonar_relative_motions(
             sm = self_full if (a.kind == "full" and b.kind == "full") else self_sector
             mt = _register_self_compensated(a, b, sm, spec, h, rate, cfg.self_compensation_iterations)
         else:
-            mt = matcher.match_scans(a, b, spec=spec, trajectory=trajectory, height=h)
+            # an outside trajectory's prior: the returns in float32 (prepare_pair's float32_returns); the
+            # self-compensated pairs above keep float64 (their estimates feed the next pair's prior)
+            mt = matcher.match_scans(a, b, spec=spec, trajectory=trajectory, height=h, float32_returns=True)
         matches.append(mt)
         if not mt:
             rejections.append((a.index, b.index, mt.reason))

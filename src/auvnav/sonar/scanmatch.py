@@ -38,7 +38,7 @@ from scipy import fft as sfft
 
 from ..geometry import se2_compose, se2_compose_cov, se2_inverse, wrap_angle
 from ..types import SonarSpec, Trajectory
-from ._kernels import any_on_grid, crop_bin
+from ._kernels import any_on_grid, crop_bin, point_dtype
 from .config import SonarConfig
 from .correlation import (
     _BORDER,
@@ -249,7 +249,8 @@ class PreparedPair:
         Cartesian grid side (cells), cell (m) and the largest range used (m).
     pts_a, pts_b : tuple of ndarray or None
         ``(x, y, w)``: each scan's returns in its head frame at its mid-time (motion-compensated when a trajectory
-        is given and ``motion_compensation`` is on), m, and their intensities (None unless ``grids``).
+        is given and ``motion_compensation`` is on), m, and their intensities; float32 when prepared with
+        ``float32_returns`` and a prior, float64 otherwise (:func:`prepare_pair`; None unless ``grids``).
     wedges_a, wedges_b : tuple of ndarray or None
         ``(xs, ys)``, shape (N, 4) each: the corners of the wedge each ping observed (:func:`footprint_wedges`),
         placed like the returns (None unless ``grids``).
@@ -327,6 +328,7 @@ def prepare_pair(
     points: bool = False,
     grids: bool = True,
     cache: ScanCache | None = None,
+    float32_returns: bool = False,
 ) -> PreparedPair:
     """Place both scans' returns and footprints (scans -> points and footprints), with the prior and the grid.
 
@@ -348,10 +350,19 @@ def prepare_pair(
     cache : ScanCache, optional
         Take ``a``'s products from it when it holds them (``a`` was the last pair's ``b``); leaves ``b``'s there.
         The same pair as without it.
+    float32_returns : bool
+        With a prior, hold the placed returns in float32 (the correlation's passes over them then bring half the
+        memory through the cache: 0.9x the match's time on the 200-bin bench pair; a return moves by at most
+        6e-8 of its range, which changes its cell only on a cell's edge). For a trajectory from outside the
+        sonar (INS, dead reckoning, a fused solution: :func:`~auvnav.sonar.odometry.sonar_relative_motions`
+        passes it for its ``trajectory``). Off (float64) by default and wherever the prior is made of the
+        sonar's own estimates (self-compensation's extrapolated twist): there each estimate becomes the next
+        pair's prior, and a last-bit change of one pair changes later decisions. Ignored without a prior.
     """
     cfg = config or SonarConfig()
     traj = trajectory if (trajectory is not None and cfg.motion_compensation) else None
     has_prior = trajectory is not None and cfg.use_prior
+    single = bool(float32_returns) and has_prior  # the returns in float32 (``float32_returns``)
     prior = _prior_s(a, b, spec, trajectory) if has_prior else np.zeros(3)
     n, cell, rmax = _grid(a, cfg)
     h = height if height is not None else cfg.slant_height_m
@@ -361,13 +372,19 @@ def prepare_pair(
     def products(x: Scan) -> dict:
         prod: dict = {"pts": None, "wedges": None, "cloud": None}
         if grids:
-            prod["pts"] = scan_points(x, cell=cell, taper=cfg.taper, **kw)
+            # float32 (``float32_returns`` with a prior): every pass of the crop path over them (the crop, the
+            # binnings, the bearings) brings half the memory through the cache; a point moves by at most 6e-8 of
+            # its range, which changes its cell only on a cell's edge (where the rounding is arbitrary either
+            # way). Never without a prior: the wide search's decisions on real scans follow those edge cells (a
+            # Ping360 pair declined in float32), and nothing there is timed against the 5 ms target
+            pts = scan_points(x, cell=cell, taper=cfg.taper, **kw)
+            prod["pts"] = tuple(v.astype(np.float32) for v in pts) if single else pts
             prod["wedges"] = footprint_wedges(x, **kw)
         if points:
             prod["cloud"] = scan_point_cloud(x, cfg, **kc)
         return prod
 
-    key = (n, cell, rmax, h, points, grids)
+    key = (n, cell, rmax, h, points, grids, single)
     prod_a = cache.get(a, spec, traj, key) if cache is not None else None
     if prod_a is None:
         prod_a = products(a)
@@ -481,7 +498,8 @@ class _Correlator:
         grid; with non-negative intensities the binned and blurred grid is then not empty)."""
         if self.img_a is not None:
             return bool((self.img_a != 0).any())
-        x, y, w = (np.ascontiguousarray(v, np.float64) for v in self.pts_a)
+        dt = point_dtype(*self.pts_a)
+        x, y, w = (np.ascontiguousarray(v, dt) for v in self.pts_a)
         return bool(any_on_grid(x, y, w, int(self.n), float(self.cell)))
 
     def masks(self, nn: int, cc: float, theta: float) -> dict:
@@ -536,8 +554,9 @@ class _Correlator:
         ma, mb = prod_a["footprint"], prod_b["footprint"]
         cp, sp = math.cos(prior[2]), math.sin(prior[2])
         tx, ty = float(prior[0]), float(prior[1])
-        xa, ya, wa = (np.ascontiguousarray(v, np.float64) for v in self.pts_a)
-        xb, yb, wb = (np.ascontiguousarray(v, np.float64) for v in self.pts_b)
+        dt = point_dtype(*self.pts_a, *self.pts_b)  # a prepared pair's: float32
+        xa, ya, wa = (np.ascontiguousarray(v, dt) for v in self.pts_a)
+        xb, yb, wb = (np.ascontiguousarray(v, dt) for v in self.pts_b)
         fine = prof_a = prof_b = _NO_GRID
         coords = ((xa, ya), (xb, yb))  # unused without a polar grid
         if polar or profile:
@@ -551,7 +570,7 @@ class _Correlator:
             prof_b = _grid_spec(dphi, dr, n_r)
             prof_a = prof_b if key not in prod_a else _NO_GRID
         cont = np.ascontiguousarray
-        ca, cb = ((cont(u, np.float64), cont(v, np.float64)) for u, v in coords)
+        ca, cb = ((cont(u, dt), cont(v, dt)) for u, v in coords)
         # a's returns moved into b's frame by the prior's inverse, b's by the prior
         # the Cartesian and polar-step images in scratch arrays (each used within this match only): no fresh
         # pages to fault in per pair
@@ -1008,14 +1027,17 @@ class PolarMatcher:
     def __init__(self, config: SonarConfig) -> None:
         self.cfg = config
 
-    def match_scans(self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None) -> ScanMatch:
-        return register_polar(a, b, self.cfg, spec=spec, trajectory=trajectory)
+    def match_scans(
+        self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None, float32_returns: bool = False
+    ) -> ScanMatch:
+        return register_polar(a, b, self.cfg, spec=spec, trajectory=trajectory)  # (its images: no returns kept)
 
 
 def make_matcher(config: SonarConfig | None = None, *, crop_search: bool = False, couple_rotation: bool = False):
     """The scan matcher the configuration asks for (``method``), its strategies fixed once.
 
-    Returns an object with ``match_scans(a, b, *, spec=None, trajectory=None, height=None) -> ScanMatch``.
+    Returns an object with ``match_scans(a, b, *, spec=None, trajectory=None, height=None,
+    float32_returns=False) -> ScanMatch`` (``float32_returns``: :func:`prepare_pair`'s).
     """
     cfg = config or SonarConfig()
     if cfg.method == "polar":
@@ -1031,11 +1053,22 @@ class _ScanPairMatcher:
         self.name = matcher.name
         self.cache = ScanCache()  # consecutive pairs share a scan: its products are formed once
 
-    def match_scans(self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None) -> ScanMatch:
+    def match_scans(
+        self, a: Scan, b: Scan, *, spec=None, trajectory=None, height=None, float32_returns: bool = False
+    ) -> ScanMatch:
         why = pair_refusal(a, b, self.cfg)
         if why:
             return _fail(a, b, why, "cartesian")
-        pair = prepare_pair(a, b, self.cfg, spec=spec, trajectory=trajectory, height=height, cache=self.cache)
+        pair = prepare_pair(
+            a,
+            b,
+            self.cfg,
+            spec=spec,
+            trajectory=trajectory,
+            height=height,
+            cache=self.cache,
+            float32_returns=float32_returns,
+        )
         return self.matcher.match(pair)
 
 

@@ -29,7 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..errors import DataError
 from ..geometry import interp_vectors, se2_between, se2_compose, se2_inverse
 from ..types import SonarPings, SonarSpec, Trajectory
-from ._kernels import fill_convex_polys, grid_bin_kept, mask_lookup, place_points, spread_returns
+from ._kernels import fill_convex_polys, grid_bin_kept, mask_lookup, place_points, point_dtype, spread_returns
 from .config import SonarConfig
 
 _EVERY = np.zeros(0, np.bool_)  # grid_bin_kept's "every point"
@@ -575,10 +575,11 @@ def _rasterize(
     and blurring there in place: with ``buf`` the result is a view of it, valid until its next use (without a blur
     the grid is copied out of it)."""
     cont = np.ascontiguousarray
+    dt = point_dtype(xs, ys, w)  # float32 points (a prepared pair's) binned as they are, others in float64
     img = grid_bin_kept(
-        cont(xs, np.float64),
-        cont(ys, np.float64),
-        cont(w, np.float64),
+        cont(xs, dt),
+        cont(ys, dt),
+        cont(w, dt),
         _EVERY if keep is None else cont(keep, np.bool_),
         math.cos(rotation),
         math.sin(rotation),
