@@ -12,6 +12,9 @@ load + run) and of a second identical call in the same process (the run alone).
     python benchmarks/bench_compile.py --results FILE.npz
 
 ``--separate`` gives every combination its own fresh cache instead: each row is then a user's first run.
+On an install with the fusion kernels built ahead of time (:mod:`auvnav.fusion._aot`, ``pip install``) the
+combinations run on that path; ``AUVNAV_AOT=0`` measures numba's JIT instead. ``--kernels`` always times the JIT
+warm-ups (the fallback path).
 ``--kernels`` compiles the fusion warm-up (:func:`auvnav.fusion.warmup.warm_fusion_kernels`), the fusion parts'
 warm-up alone (:func:`auvnav.fusion.warmup.warm_fusion_parts`, with the smoother's clone-aware pass), the camera
 kernels (:func:`auvnav.vision.warm_up_kernels`, every kernel of :mod:`auvnav.vision._kernels` on tiny inputs) and
