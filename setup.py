@@ -29,6 +29,7 @@ class BuildAot(build_ext):
             super().build_extension(ext)
             return
         out = Path(self.get_ext_fullpath(ext.name))
+        out.unlink(missing_ok=True)  # a module left in build/ by an earlier build is not this one
         if os.environ.get("AUVNAV_AOT", "1").strip() == "0":
             print(f"auvnav: AUVNAV_AOT=0, not building {NAME} (the fusion kernels will use numba's JIT)")
             return
