@@ -32,7 +32,7 @@ from ..outputs import check_output_dir, output_dir
 from ..types import Trajectory
 from ..types.georef import GEOREF_FILE, Georef
 from .rasters import NorthUpGrid, read_geotiff, write_geotiff, write_png
-from .tracks import MAP_TRACKS, MCAP_MAP, diverged_tracks, left_out_note, write_tracks
+from .tracks import MAP_TRACKS, MCAP_MAP, diverged_tracks, left_out_note, tum_pairing_note, write_tracks
 
 __all__ = [
     "ALL",
@@ -367,11 +367,18 @@ def plan_export(
                 "not found from here or holds another mission; pass --bundle"
             )
     tracks = None
+    if "tum" in wanted:
+        tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))
+        kind = next((k for k in ("reference", "truth") if k in tracks), None)
+        pairing = tum_pairing_note(tracks, kind) if kind is not None else None
+        if pairing:
+            notes.append(pairing)
     maps_of_tracks = [MAP_TRACKS] if {"geojson", "kml"} & set(wanted) else []
     if "mcap" in wanted and unit is None and not relative and Georef.read(run_dir).geodetic:
         maps_of_tracks.append(MCAP_MAP)  # its LocationFix channels (a scale-free run's MCAP has none)
     if not include_diverged and maps_of_tracks:
-        tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))
+        if tracks is None:
+            tracks = _named_as_in_the_run(run_dir, run_tracks(run_dir, missing_ok=True))
         note = left_out_note(diverged_tracks(tracks), where=" and ".join(maps_of_tracks))
         if note:
             notes.append(note)

@@ -50,7 +50,10 @@ __all__ = [
     "MAP_TRACKS",
     "MCAP_MAP",
     "START_HEADING_NOTE",
+    "EVO_DEFAULT_MAX_DIFF_S",
     "diverged_tracks",
+    "nearest_stamp_gap_s",
+    "tum_pairing_note",
     "left_out_note",
     "format_geojson",
     "format_kitti",
@@ -131,6 +134,61 @@ def left_out_note(
         return None
     why = "; ".join(f"{k}: {v}" for k, v in left.items())
     return f"{', '.join(left)} left out of {where} as diverged ({why}); {how}"
+
+
+EVO_DEFAULT_MAX_DIFF_S = 0.01
+"""evo's default ``--t_max_diff`` (s): a pose pair counts only when its stamps are at most this far apart."""
+
+
+def nearest_stamp_gap_s(t_ref: NDArray, t_est: NDArray) -> NDArray:
+    """For each reference time inside the estimate's span, the time to the estimate's nearest sample (s).
+
+    Parameters
+    ----------
+    t_ref, t_est : ndarray, shape (N,) and (M,)
+        Increasing times (s) of the reference and of the estimate, on one clock.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        One value per reference time in ``[t_est[0], t_est[-1]]`` (K <= N).
+    """
+    t_ref, t_est = np.asarray(t_ref, dtype=np.float64), np.asarray(t_est, dtype=np.float64)
+    inside = t_ref[(t_ref >= t_est[0]) & (t_ref <= t_est[-1])]
+    j = np.clip(np.searchsorted(t_est, inside), 1, len(t_est) - 1) if len(t_est) > 1 else np.zeros(len(inside), int)
+    return np.minimum(np.abs(inside - t_est[j]), np.abs(inside - t_est[np.maximum(j - 1, 0)]))
+
+
+def tum_pairing_note(tracks: Mapping[str, Trajectory], reference: str) -> str | None:
+    """One note line when a TUM peer's timestamp pairing would drop reference poses, else None.
+
+    A stamp-pairing tool (evo's ``evo_ape``/``evo_rpe``: the reference pose pairs with the estimate's nearest
+    pose when they are at most ``--t_max_diff`` apart, default :data:`EVO_DEFAULT_MAX_DIFF_S`) pairs few poses
+    when the estimate is not sampled at the reference's times: St Pere's fused track (the MTi's irregular 11.5 Hz)
+    paired 62 of the 1500 DGPS fixes, and the ATE evo printed was on those 62. For each estimator that loses
+    reference poses so, the note gives how many pair at the default and the ``--t_max_diff`` (rounded up to the
+    millisecond) that pairs every reference pose inside its span: the largest time from a reference stamp to
+    the estimate's nearest sample.
+    """
+    ref = tracks.get(reference)
+    if ref is None or len(ref) == 0:
+        return None
+    parts = []
+    for name, tr in tracks.items():
+        if name == reference or name in ("truth", "reference") or len(tr) == 0:
+            continue
+        gap = nearest_stamp_gap_s(ref.t, tr.t)
+        paired = int(np.count_nonzero(gap <= EVO_DEFAULT_MAX_DIFF_S))
+        if len(gap) and paired < len(gap):
+            need = np.ceil(float(gap.max()) * 1000.0 + 1e-6) / 1000.0
+            parts.append(f"{name} {paired} of {len(gap)} ({need:.3f})")
+    if not parts:
+        return None
+    return (
+        f"tum: paired by time stamp with tum/{reference}.tum at evo's default --t_max_diff "
+        f"{EVO_DEFAULT_MAX_DIFF_S:g} s, the estimates keep few of its poses (estimator, poses paired of those in "
+        f"its span, the --t_max_diff that pairs them all): {', '.join(parts)}"
+    )
 
 
 def _iso_times(t: NDArray, georef: Georef) -> list[str] | None:
