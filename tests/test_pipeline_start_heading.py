@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from auvnav.config import load_config
@@ -81,3 +82,26 @@ def test_a_run_with_a_compass_keeps_the_map(geo_bundle, tmp_path):
     assert "# heading:" not in (tmp_path / "trajectory.tum").read_text()
     assert "heading_reference" not in json.loads((tmp_path / "trajectory.geojson").read_text())
     assert "kml" in plan_export(tmp_path).formats
+
+
+def test_a_start_heading_geotiff_is_tagged_and_never_georeferenced(tmp_path):
+    import rasterio
+
+    from auvnav.errors import OutputError
+    from auvnav.export import Georef, NorthUpGrid
+    from auvnav.export.rasters import write_geotiff
+
+    grid = NorthUpGrid(np.arange(12, dtype=np.float32).reshape(3, 4), 5.0, -2.0, 0.5, nodata=None, valid=None)
+    local, geo = Georef(None, None, 0.0, None, ""), Georef(41.98, 2.8, 0.0, None, "test")
+    write_geotiff(tmp_path / "a.tif", grid, local, description="sonar intensity", start_heading=True)
+    with rasterio.open(tmp_path / "a.tif") as ds:
+        tags = ds.tags()
+        np.testing.assert_array_equal(ds.read(1), grid.image)
+    assert tags["AUVNAV_HEADING_REFERENCE"] == "start" and tags["AUVNAV_GEOREFERENCED"] == "no"
+    assert "north is the vehicle's heading at the start" in tags["AUVNAV_CRS"]
+    with pytest.raises(OutputError, match="north is the start heading cannot be georeferenced"):
+        write_geotiff(tmp_path / "b.tif", grid, geo, start_heading=True)
+    assert not (tmp_path / "b.tif").exists()
+    write_geotiff(tmp_path / "c.tif", grid, geo)
+    with rasterio.open(tmp_path / "c.tif") as ds:
+        assert ds.tags()["AUVNAV_HEADING_REFERENCE"] == "north"

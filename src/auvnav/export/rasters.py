@@ -80,7 +80,13 @@ class NorthUpGrid:
 
 
 def write_geotiff(
-    path: str | Path, grid: NorthUpGrid, georef: Georef, *, description: str = "", length_unit: str | None = None
+    path: str | Path,
+    grid: NorthUpGrid,
+    georef: Georef,
+    *,
+    description: str = "",
+    length_unit: str | None = None,
+    start_heading: bool = False,
 ) -> Path:
     """Write ``grid`` as a GeoTIFF (deflate) with its CRS and transform, atomically.
 
@@ -89,9 +95,17 @@ def write_geotiff(
     (then also in the description; such a grid is refused with a geodetic ``georef``: its units are not metres
     on the Earth). A grid's ``valid`` pixels become the file's internal mask band (GDAL's per-dataset mask: 255
     data, 0 none).
+
+    ``start_heading`` (the run's north is its start heading: no compass, AHRS yaw or position fix was fused) adds
+    the tag ``AUVNAV_HEADING_REFERENCE`` ``start`` (``north`` otherwise) and says it in ``AUVNAV_CRS``; such a grid
+    is refused with a geodetic ``georef`` too (it would lie on the map rotated by that unknown heading).
     """
     if length_unit is not None and georef.geodetic:
         raise OutputError(f"{path}: a grid in {length_unit} cannot be georeferenced; write it without the origin")
+    if start_heading and georef.geodetic:
+        raise OutputError(
+            f"{path}: a grid whose north is the start heading cannot be georeferenced; write it without the origin"
+        )
     if length_unit is not None:
         description = f"{description} ({length_unit})" if description else length_unit
     import rasterio
@@ -119,13 +133,19 @@ def write_geotiff(
                 ds.write(bands)
                 if grid.valid is not None:
                     ds.write_mask(np.where(grid.valid, 255, 0).astype(np.uint8))
+                crs = (
+                    georef.to_dict()["crs"]
+                    if length_unit is None
+                    else f"local engineering CRS: {length_unit} east/north of the mission origin (its 'metre')"
+                )
+                if start_heading:
+                    crs += "; its north is the vehicle's heading at the start, not geographic"
                 ds.update_tags(
                     AUVNAV_GEOREFERENCED="yes" if georef.geodetic else "no",
-                    AUVNAV_CRS=georef.to_dict()["crs"]
-                    if length_unit is None
-                    else f"local engineering CRS: {length_unit} east/north of the mission origin (its 'metre')",
+                    AUVNAV_CRS=crs,
                     AUVNAV_DESCRIPTION=description,
                     AUVNAV_LENGTH_UNIT=length_unit or "m",
+                    AUVNAV_HEADING_REFERENCE="start" if start_heading else "north",
                 )
                 if bands.shape[0] == 3:
                     ds.colorinterp = [rasterio.enums.ColorInterp.red, rasterio.enums.ColorInterp.green,

@@ -178,7 +178,9 @@ def write_geo_outputs(
         _log.warning("camera mosaic GeoTIFF left out: %s", exc)
     for stem, what, g in grids:
         tif = folder / MAPS_DIR / f"{stem}.tif"
-        out.append(write_geotiff(tif, g, georef, description=what, length_unit=length_unit))
+        out.append(
+            write_geotiff(tif, g, georef, description=what, length_unit=length_unit, start_heading=start_heading)
+        )
         out.append(write_png(folder / MAPS_DIR / f"{stem}.png", g))
     return out
 
