@@ -98,7 +98,7 @@ def test_the_mcap_map_leaves_them_out_too_with_the_same_note(tmp_path):
     assert note.startswith("ins_only, gone left out of the MCAP map (/<estimator>/fix) as diverged (ins_only: the")
     assert note.endswith("auvnav export --include-diverged keeps them")
     (both,) = plan_export(run, "geojson,mcap").notes
-    assert "left out of the GeoJSON/KML tracks and the MCAP map (/<estimator>/fix) as diverged" in both
+    assert "left out of the GeoJSON tracks and the MCAP map (/<estimator>/fix) as diverged" in both  # no KML asked
     export_run(run, tmp_path / "e", formats="mcap")
     topics = {topic for topic, *_ in read_mcap_messages(tmp_path / "e" / "run.mcap")}
     assert {f"/{n}/fix" for n in ("fused", "wanders", "truth")} <= topics

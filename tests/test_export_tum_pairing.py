@@ -57,3 +57,15 @@ def test_export_of_a_run_folder_says_it(tmp_path):
     notes = plan_export(tmp_path, "tum").notes
     assert [n for n in notes if n.startswith("tum: paired by time stamp with tum/truth.tum")]
     assert not [n for n in plan_export(tmp_path, "kitti").notes if n.startswith("tum:")]
+
+
+def test_the_diverged_note_names_only_the_track_maps_written(tmp_path):
+    """EVA's export (no geodetic origin: no KML) said the INS-only track was left out of "the GeoJSON/KML tracks"."""
+    tr = _tracks()
+    (tmp_path / ESTIMATORS_DIR).mkdir()
+    for name in ("fused", "ins_only"):  # the INS-only baseline is always kept off the maps
+        (tmp_path / ESTIMATORS_DIR / f"{name}.csv").write_text(format_trajectory_csv(tr["fused"]))
+    notes = plan_export(tmp_path).notes
+    assert any(n.startswith("kml left out") for n in notes)
+    assert any(n.startswith("ins_only left out of the GeoJSON tracks as diverged") for n in notes)
+    assert not [n for n in notes if "GeoJSON/KML" in n]

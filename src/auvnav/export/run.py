@@ -240,6 +240,7 @@ _NO_MAP = (
     "navigation placed, with an altimeter)"
 )
 _NO_ORIGIN = "KML needs a geodetic origin (mission.toml [mission] origin_lat_deg/origin_lon_deg); the run has none"
+_MAP_NAMES = {"geojson": "GeoJSON", "kml": "KML"}
 _START_HEADING = (
     "the run's north is its start heading (no compass, AHRS yaw or position fix was fused, run.json "
     "heading_reference): on the Earth its tracks would be rotated by that unknown heading"
@@ -375,7 +376,8 @@ def plan_export(
         pairing = tum_pairing_note(tracks, kind) if kind is not None else None
         if pairing:
             notes.append(pairing)
-    maps_of_tracks = [MAP_TRACKS] if {"geojson", "kml"} & set(wanted) else []
+    on_maps = [f for f in ("geojson", "kml") if f in wanted]  # name only the track maps this export writes
+    maps_of_tracks = [MAP_TRACKS if len(on_maps) == 2 else f"the {_MAP_NAMES[on_maps[0]]} tracks"] if on_maps else []
     if "mcap" in wanted and unit is None and not relative and Georef.read(run_dir).geodetic:
         maps_of_tracks.append(MCAP_MAP)  # its LocationFix channels (a scale-free run's MCAP has none)
     if not include_diverged and maps_of_tracks:
