@@ -20,6 +20,7 @@ from auvnav.fusion import (
     register_backend,
     run_filter,
 )
+from auvnav.fusion._aot import kernels
 from auvnav.fusion.backends import BACKENDS
 from auvnav.io import read_bundle, write_bundle
 from auvnav.sensors import SENSORS
@@ -191,5 +192,13 @@ def test_one_compiled_kernel_for_every_sensor_subset(bundle):
     )
     estimate(build_problem(with_fixes, sensors=["imu", "attitude", "position"]))
     run_filter(bundle, relative=[rel], sensors={"dvl", "camera"}, smooth=True)
-    assert len(K.filter_loop.signatures) == 1
-    assert len(K.rts_loop.signatures) == 1
+    run_filter(bundle, sensors={"dvl", "depth", "heading"}, smooth=True)  # no clones: the plain RTS loop
+    ks = kernels()
+    if ks.aot:
+        # the ahead-of-time functions take one signature each: every call above matched it (none went to the JIT);
+        # the JIT dispatchers are compiled only where another test compares the two paths, once at most
+        assert not ks.mismatched, ks.mismatched
+        assert len(K.filter_loop.signatures) <= 1 and len(K.rts_loop.signatures) <= 1
+    else:
+        assert len(K.filter_loop.signatures) == 1
+        assert len(K.rts_loop.signatures) == 1
