@@ -65,12 +65,19 @@ def test_a_headingless_run_is_marked_and_never_placed_on_the_earth(geo_bundle, t
     plan = plan_export(run_dir)
     assert "kml" not in plan.formats
     assert any(n.startswith("kml left out: the run's north is its start heading") for n in plan.notes)
-    files = export_run(run_dir, tmp_path / "export", formats="geojson,tum")
+    files = export_run(run_dir, tmp_path / "export", formats="geojson,tum,mcap")
     names = {f.name for f in files}
     assert "trajectory.kml" not in names
     exported = json.loads((tmp_path / "export" / "trajectory.geojson").read_text())
     assert exported["heading_reference"] == "start"
     assert (tmp_path / "export" / "tum" / "fused.tum").read_text().splitlines()[1].startswith("# heading:")
+    from auvnav.export import read_mcap_messages, read_mcap_metadata
+    from auvnav.export.mcap import HEADING_METADATA
+
+    mcap = tmp_path / "export" / "run.mcap"
+    assert read_mcap_metadata(mcap)[HEADING_METADATA] == {"heading_reference": "start", "note": START_HEADING_NOTE}
+    topics = {topic for topic, *_ in read_mcap_messages(mcap)}
+    assert "/fused/pose" in topics and not [t for t in topics if t.endswith("/fix")]  # no LocationFix
 
 
 def test_a_run_with_a_compass_keeps_the_map(geo_bundle, tmp_path):

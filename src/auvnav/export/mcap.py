@@ -12,7 +12,8 @@ navigation frame ``n`` (x north, y east, z down). Channels:
   when the run is georeferenced; the map's part, so a diverged estimator
   (:func:`~auvnav.export.tracks.diverged_tracks`: the INS-only baseline, one that leaves the mission area) has
   none unless ``include_diverged``, as in the GeoJSON/KML, and a metadata record :data:`LEFT_OUT_METADATA`
-  names them with why (their poses and covariances stay);
+  names them with why (their poses and covariances stay); a run whose north is its start heading has no
+  ``/fix`` channel and a metadata record :data:`HEADING_METADATA` says so;
 * ``/sonar/ping`` (``foxglove.LaserScan``): each ping as a one-beam scan (``ranges`` the bin ranges, m,
   ``intensities`` the echoes) in frame ``sonar`` at its head angle;
 * ``/camera/image`` (``foxglove.CompressedImage``): the camera files as recorded (PNG/JPEG bytes);
@@ -46,6 +47,7 @@ from .tracks import diverged_tracks
 
 __all__ = [
     "BODY_FRAME",
+    "HEADING_METADATA",
     "LEFT_OUT_METADATA",
     "SCHEMAS",
     "TF_SOURCES",
@@ -173,6 +175,9 @@ BODY_FRAME = "base_link"
 """The MCAP's frame of the vehicle body ``b`` (x forward, y starboard, z down), child of ``ned`` on ``/tf``."""
 LEFT_OUT_METADATA = "auvnav.left_out"
 """The MCAP metadata record naming the estimators without a ``/fix`` channel as diverged: ``{name: reason}``."""
+HEADING_METADATA = "auvnav.heading"
+"""The MCAP metadata record of a run whose ``ned`` north is its start heading (``run.json`` ``heading_reference``
+``start``: no compass, AHRS yaw or position fix was fused): ``{"heading_reference": "start", "note": ...}``."""
 TF_SOURCES = ("fused", "smoothed")
 """The estimators whose poses give ``ned`` -> :data:`BODY_FRAME` on ``/tf``, the first one present."""
 
@@ -271,6 +276,10 @@ def write_run_mcap(
     left = {} if include_diverged or not georef.geodetic else diverged_tracks(tracks)
     if left:
         w.add_metadata(LEFT_OUT_METADATA, dict(left))
+    if run_info(run_dir).get("heading_reference") == "start":
+        from .tracks import START_HEADING_NOTE
+
+        w.add_metadata(HEADING_METADATA, {"heading_reference": "start", "note": START_HEADING_NOTE})
     for name, tr in tracks.items():
         q = tr.att.as_quat() if tr.att is not None else np.tile([0.0, 0.0, 0.0, 1.0], (len(tr), 1))
         geo = georef.ned_to_geodetic(tr.pos_n) if georef.geodetic and name not in left else None
