@@ -112,3 +112,14 @@ def test_a_start_heading_geotiff_is_tagged_and_never_georeferenced(tmp_path):
     write_geotiff(tmp_path / "c.tif", grid, geo)
     with rasterio.open(tmp_path / "c.tif") as ds:
         assert ds.tags()["AUVNAV_HEADING_REFERENCE"] == "north"
+
+
+def test_the_runs_diverged_note_names_only_the_maps_it_writes(geo_bundle):
+    """The run leaves ins_only off its maps; with no KML written (start heading) the note names the GeoJSON alone."""
+    from auvnav.report.run import _with_map_note
+
+    cfg = load_config(overrides=["fusion.init_from_truth=false", "run.figures=false"])
+    for sensors, where in ((HEADINGLESS, "the GeoJSON tracks"), (None, "the GeoJSON/KML tracks")):
+        res = _with_map_note(run_mission(geo_bundle, cfg, sensors=sensors, smooth=False))
+        (note,) = [n for n in res.notes if "as diverged" in n]
+        assert note.startswith(f"ins_only left out of {where} as diverged"), note

@@ -35,14 +35,23 @@ DEMO_BUNDLE_DIR = "bundle"
 
 
 def _with_map_note(result: RunResult) -> RunResult:
-    """``result`` with one note naming the estimators its ``trajectory.geojson``/``.kml`` leave out as diverged
-    (:func:`auvnav.export.diverged_tracks`; ``pipeline.write_outputs`` leaves them out), when there are any."""
-    from ..export import diverged_tracks, left_out_note
+    """``result`` with one note naming the estimators its ``trajectory.geojson`` (and ``.kml``, when the run writes
+    one) leave out as diverged (:func:`auvnav.export.diverged_tracks`; ``pipeline.write_outputs`` leaves them
+    out), when there are any.
+
+    The run writes a KML only on a geodetic origin, in metres and with north known (``write_tracks``): a
+    scale-free camera run or a start-heading run has the GeoJSON alone, and the note names only that."""
+    from ..export import Georef, diverged_tracks, left_out_note
+    from ..export.tracks import MAP_TRACKS
 
     tracks = dict(result.estimates)
     if result.reference is not None:
         tracks[result.reference_kind or "truth"] = result.reference
-    note = left_out_note(diverged_tracks(tracks), how="auvnav export RUN --include-diverged keeps them")
+    scale = result.selection.get("camera_scale")
+    scale_free = isinstance(scale, str) and scale.startswith("free")
+    kml = Georef.from_mission(result.bundle.meta).geodetic and not scale_free and result.heading_reference != "start"
+    where = MAP_TRACKS if kml else "the GeoJSON tracks"
+    note = left_out_note(diverged_tracks(tracks), how="auvnav export RUN --include-diverged keeps them", where=where)
     return result if note is None else dataclasses.replace(result, notes=(*result.notes, note))
 
 
