@@ -538,11 +538,30 @@ def _warp_into(
     return xy1[ok], xy2[ok], i1[ok], reg.matches.score[inl][ok]
 
 
+_ENVELOPE_SIGMA_PX = 16.0
+"""Gaussian sigma of the local contrast envelope of :func:`_u8_bandpass`, px: about twice the LK window (15 px), far
+below the scale on which the lamps' illumination changes (hundreds of px)."""
+
+
 def _u8_bandpass(img: NDArray[np.float32]) -> NDArray[np.uint8]:
-    """A band-passed float image as uint8 about 128, scaled by its own spread (gain-invariant)."""
+    """A band-passed float image as uint8 about 128, divided by its *local* contrast envelope (gain-invariant).
+
+    The envelope is ``sqrt(G * img^2)`` (Gaussian ``_ENVELOPE_SIGMA_PX``) plus a twentieth of the global spread (so
+    that a textureless patch's noise is not blown up). A camera's lamps light the floor with a pattern fixed in the
+    image (cone and ``1/d^2`` fall-off, :mod:`auvnav.sim.camera`), so the band-passed texture is multiplied by a
+    smooth gain ``g(x)`` that does not move with the floor. Lucas-Kanade (a window's sum of squared differences)
+    is biased by a gain *ratio* that varies across its window: after the warp stage's coarse warp the two images'
+    gains differ by ``g(H x) / g(x)``, whose gradient grows with the turn, and a global normalisation left the
+    camera's yaw increments reading ``+2.4e-4`` of the turn too large on the simulated pool (docs/benchmarks.md,
+    "The camera yaw-rate scale", 15q). Divided by the local envelope, a smooth gain cancels in both images.
+    """
     _, sd = cv2.meanStdDev(img)
-    k = 24.0 / (float(sd[0, 0]) or 1.0)
-    return cv2.addWeighted(img, k, img, 0.0, 128.0, dtype=cv2.CV_8U)  # saturating: 128 + k img, clipped to 0-255
+    s = float(sd[0, 0]) or 1.0
+    env = cv2.GaussianBlur(img * img, (0, 0), _ENVELOPE_SIGMA_PX)
+    cv2.sqrt(env, dst=env)
+    env += np.float32(0.05 * s)
+    g = img / env
+    return cv2.addWeighted(g, 24.0, g, 0.0, 128.0, dtype=cv2.CV_8U)  # saturating: 128 + 24 g, clipped to 0-255
 
 
 def lk_refine(
