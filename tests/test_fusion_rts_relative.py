@@ -324,7 +324,7 @@ def test_the_warmup_compiles_the_clone_passes_only_for_a_bundle_with_relative_mo
     from auvnav.pipeline import start_kernel_warmup
 
     for mod, name in ((fw, "fusion_kernels_cached"), (sw, "sonar_kernels_cached"), (vw, "vision_kernels_cached")):
-        monkeypatch.setattr(mod, name, lambda: False)
+        monkeypatch.setattr(mod, name, lambda *a, **k: False)
 
     class Queue:  # records what would run
         kind, workers = "local", 2

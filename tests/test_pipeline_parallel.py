@@ -150,7 +150,7 @@ def test_warmup_skips_the_front_ends_a_bundle_does_not_have(monkeypatch):
     from auvnav.pipeline import start_kernel_warmup
 
     for mod, name in ((fw, "fusion_kernels_cached"), (sw, "sonar_kernels_cached"), (vw, "vision_kernels_cached")):
-        monkeypatch.setattr(mod, name, lambda: False)
+        monkeypatch.setattr(mod, name, lambda *a, **k: False)
 
     class Queue:  # records what would run; a real pool would compile for ~20 s here
         kind, workers = "local", 2

@@ -21,9 +21,11 @@ Public API
     scheduler's workers when ``scheduler`` is set, or None for in-process work), shared by
     :func:`run_mission` (``pool=``, the camera chunks and the sonar task) and :func:`write_outputs` (``pool=``,
     the figures).
-``start_kernel_warmup(pool, config=None, progress=None, *, camera=True, sonar=True) -> Future | None``
-    Compile numba's fusion kernels (and the camera front end's) in workers when no valid on-disk cache exists
-    (``run_mission(warmup=...)`` waits for the fusion one before its first filter).
+``start_kernel_warmup(pool, config=None, progress=None, *, camera=True, sonar=True, sonar_trajectory=None)``
+    Compile numba's fusion kernels (and the camera's, and the sonar's of the path the run takes:
+    ``sonar_trajectory``, see ``sonar_has_prior(bundle, config=None, sensors=None) -> bool``) in workers when no
+    valid on-disk cache exists (``run_mission(warmup=...)`` waits for the fusion one before its first filter);
+    returns that future or None.
 ``choose_estimator(used, backend, *, root=None) -> (backend, description)``, ``fusion_verdict(metrics, fres, kind)``
     The estimator the selected sensors allow; the one-line verdict when fusion loses to dead reckoning.
 ``RunResult``
@@ -55,7 +57,7 @@ Modules
     :class:`RunResult`, ``STAGES``, the stage clock.
 """
 
-from .frontends import start_kernel_warmup, worker_pool
+from .frontends import sonar_has_prior, start_kernel_warmup, worker_pool
 from .outputs import write_outputs
 from .result import COMPILE_STAGE, STAGES, Progress, RunResult
 from .run import run_mission
@@ -69,6 +71,7 @@ __all__ = [
     "choose_estimator",
     "fusion_verdict",
     "run_mission",
+    "sonar_has_prior",
     "start_kernel_warmup",
     "worker_pool",
     "write_outputs",

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -55,6 +55,7 @@ __all__ = [
     "camera_job",
     "fusion_sensors",
     "run_front_ends",
+    "sonar_has_prior",
     "start_kernel_warmup",
     "worker_count",
     "worker_pool",
@@ -205,6 +206,7 @@ def start_kernel_warmup(
     *,
     camera: bool = True,
     sonar: bool = True,
+    sonar_trajectory: bool | None = None,
 ) -> Future | None:
     """Compile the fusion kernels in a worker of ``pool`` when numba has no valid cache of them (else None).
 
@@ -217,6 +219,9 @@ def start_kernel_warmup(
     the cache. On a fresh install this moves numba's one-off compilation (tens of seconds) off the critical path,
     in parallel with the simulation or the camera odometry. ``camera`` / ``sonar`` False (a bundle without that
     stream) skip that front end's warm-up: on two cores it would only take CPU from the fusion compile.
+    ``sonar_trajectory`` says whether the run's sonar task will have an outside trajectory prior (an IMU used:
+    :func:`sonar_has_prior`), so that only that path's kernels are compiled (float32 returns with a prior,
+    float64 without); None (not known yet) compiles both.
     """
     if pool is None:
         return None
@@ -240,13 +245,29 @@ def start_kernel_warmup(
                 fut.add_done_callback(lambda _f: progress(COMPILE_STAGE, 1.0))
         if camera and not vision_kernels_cached():
             pool.submit(_warm_vision_kernels, cfg.vision)  # nothing waits for it
-        if sonar and not sonar_kernels_cached():
+        if sonar and not sonar_kernels_cached(sonar_trajectory):
             # after the camera's: the sonar task starts only when the prior is done (after the fusion warm-up) and
             # is queued behind the first camera chunks, which need the camera kernels first
-            pool.submit(warm_sonar_kernels, getattr(cfg, "sonar", None))
+            pool.submit(warm_sonar_kernels, getattr(cfg, "sonar", None), sonar_trajectory)
         return fut
     except RuntimeError:  # a broken or shut-down pool: the run compiles in this process
         return None
+
+
+def sonar_has_prior(
+    bundle: MissionBundle, config: AuvnavConfig | None = None, sensors: Sequence[str] | None = None
+) -> bool:
+    """Whether a run of ``bundle`` hands its sonar task the prior pass's trajectory (before anything runs).
+
+    The prior aided-INS pass runs only with an IMU among the sensors used (``sensors``, else ``[run] sensors``,
+    as :func:`auvnav.pipeline.stages.select` chooses them); without one the sonar compensates its own motion.
+    For :func:`start_kernel_warmup`'s ``sonar_trajectory``.
+    """
+    from ..fusion import present_sensors
+
+    cfg = config or AuvnavConfig()
+    req = sensors if sensors is not None else cfg.run.sensors
+    return "imu" in req and "imu" in present_sensors(bundle)
 
 
 def await_warmup(warmup: Future | None) -> None:

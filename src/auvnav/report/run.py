@@ -21,7 +21,15 @@ from ..config import AuvnavConfig
 from ..errors import ConfigError
 from ..io.summary import check_camera_images
 from ..outputs import check_output_dir, output_dir
-from ..pipeline import Progress, RunResult, run_mission, start_kernel_warmup, worker_pool, write_outputs
+from ..pipeline import (
+    Progress,
+    RunResult,
+    run_mission,
+    sonar_has_prior,
+    start_kernel_warmup,
+    worker_pool,
+    write_outputs,
+)
 from ..plot import MapLayer
 from ..types import MissionBundle
 from .html import write_report
@@ -129,7 +137,8 @@ def run_to_folder(
     guard = output_dir(out, kind="run", command=command, inputs=[*_bundle_inputs(bundle), *inputs], overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
         has = {"camera": bundle.camera is not None, "sonar": bundle.sonar is not None}
-        warm = start_kernel_warmup(pool, cfg, progress, **has)
+        # only the sonar path the run takes: with the prior pass's trajectory (an IMU used) or self-compensated
+        warm = start_kernel_warmup(pool, cfg, progress, **has, sonar_trajectory=sonar_has_prior(bundle, cfg, sensors))
         result = run_mission(
             bundle, cfg, sensors=sensors, smooth=smooth, progress=progress, pool=pool, warmup=warm, initial=initial
         )
@@ -216,7 +225,9 @@ def demo_to_folder(
     guard = output_dir(out, kind="demo", command=command, inputs=inputs, overwrite=overwrite)
     with guard as tmp, worker_pool(cfg) as pool:
         # numba's first compile of the fusion kernels (fresh install) runs in a worker during the simulation
-        warm = start_kernel_warmup(pool, cfg, progress)
+        # (the demo's sonar task has the prior pass's trajectory when the simulated IMU is on and used)
+        imu = cfg.sim.imu.enabled and "imu" in cfg.run.sensors
+        warm = start_kernel_warmup(pool, cfg, progress, sonar_trajectory=imu)
         t0 = time.perf_counter()
         bdir = tmp / DEMO_BUNDLE_DIR
         with BundleWriter(bdir) as w:
