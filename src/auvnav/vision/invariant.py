@@ -541,6 +541,7 @@ def _warp_into(
 _ENVELOPE_SIGMA_PX = 16.0
 """Gaussian sigma of the local contrast envelope of :func:`_u8_bandpass`, px: about twice the LK window (15 px), far
 below the scale on which the lamps' illumination changes (hundreds of px)."""
+_ENVELOPE_DOWNSAMPLE = 4
 
 
 def _u8_bandpass(img: NDArray[np.float32]) -> NDArray[np.uint8]:
@@ -557,7 +558,12 @@ def _u8_bandpass(img: NDArray[np.float32]) -> NDArray[np.uint8]:
     """
     _, sd = cv2.meanStdDev(img)
     s = float(sd[0, 0]) or 1.0
-    env = cv2.GaussianBlur(img * img, (0, 0), _ENVELOPE_SIGMA_PX)
+    h, w = img.shape[:2]
+    f = _ENVELOPE_DOWNSAMPLE
+    # the envelope is smooth: the blur on a 1/4-size image (sigma / 4), interpolated back, costs a tenth as much
+    small = cv2.resize(img * img, (max(w // f, 1), max(h // f, 1)), interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), _ENVELOPE_SIGMA_PX / f)
+    env = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
     cv2.sqrt(env, dst=env)
     env += np.float32(0.05 * s)
     g = img / env
