@@ -53,8 +53,9 @@ Planted truth
     :mod:`auvnav.sonar.synthetic`: ``pool_scene``, ``sweep_angles``, ``render_pings``, ``circle_pair`` (for tests and
     benchmarks).
 Compilation
-    :mod:`auvnav.sonar.warmup`: ``warm_sonar_kernels(config=None)`` compiles the numba kernels on a planted pair
-    (a worker's task on a fresh install, :func:`auvnav.pipeline.start_kernel_warmup`), ``sonar_kernels_cached``.
+    :mod:`auvnav.sonar.warmup`: ``warm_sonar_kernels(config=None, trajectory=None)`` compiles the numba kernels
+    on a planted pair, of the path a run takes (with a trajectory prior, without, None both) (a worker's task on a
+    fresh install, :func:`auvnav.pipeline.start_kernel_warmup`), ``sonar_kernels_cached(trajectory=None)``.
 
 Frames: the head frame ``s`` has x along the head's zero angle and z down; head angles are radians about +z.
 Bin ``k`` of a ping lies at ``range0 + k * bin_size``. Motions are those of the body, in the level heading frame
