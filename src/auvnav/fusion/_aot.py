@@ -286,15 +286,21 @@ def _main(argv: Sequence[str]) -> int:
         print("usage: python _aot.py OUTPUT_MODULE_FILE", file=sys.stderr)
         return 2
     pkg = Path(__file__).resolve().parent.parent
-    # numba's cache of the kernels' pieces (compiled on the way) goes to a scratch folder, not the source tree
-    os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="auvnav-aot-")
+    # numba's cache of the kernels' pieces (compiled on the way) goes to a scratch folder, not the source tree,
+    # removed afterwards (each install would otherwise leave one in the temporary folder)
+    scratch = tempfile.mkdtemp(prefix="auvnav-aot-")
+    os.environ["NUMBA_CACHE_DIR"] = scratch
     for name, path in (("auvnav", pkg), ("auvnav.fusion", pkg / "fusion"), ("auvnav.sensors", pkg / "sensors")):
         mod = types.ModuleType(name)
         mod.__path__ = [str(path)]
         sys.modules[name] = mod
     import importlib
+    import shutil
 
-    importlib.import_module("auvnav.fusion._aot").build(argv[0])
+    try:
+        importlib.import_module("auvnav.fusion._aot").build(argv[0])
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     return 0
 
 
