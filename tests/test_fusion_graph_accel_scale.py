@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from auvnav.fusion.graph.smoother import ACCEL_SCALE_STEP, GYRO_SCALE_STEP, imu_scale_factor, scaled_imu_factor
-from test_fusion_graph_gyro_scale import KB, KG, KS, _imu, _perturbed, _samples, _values
+from test_fusion_graph_gyro_scale import KB, KG, KS, _check_jacobians, _imu, _perturbed, _samples, _values
 
 KA = gtsam.symbol("n", 0)
 
@@ -86,18 +86,7 @@ def test_jacobians_against_central_differences():
     fac = imu_scale_factor(imus[0], [(KG, s0, GYRO_SCALE_STEP, imus[1:]), (KA, np.zeros(3), ACCEL_SCALE_STEP, acc)], at)
     values = _perturbed(_with_accel(_values(s0 + np.array([-200e-6, 100e-6, 400e-6])), [500e-6, -300e-6, 100e-6]),
                         KS[2], 3, 0.004)  # fmt: skip
-    A, b = fac.linearize(values).jacobian()
-    np.testing.assert_allclose(-b, fac.whitenedError(values), rtol=1e-12, atol=1e-12)
-    col = 0
-    for key, dim in zip([*KS, *KB, KG, KA], [6, 3, 6, 3, 6, 6, 3, 3], strict=True):
-        h = 1e-6
-        for i in range(dim):
-            num = (
-                fac.whitenedError(_perturbed(values, key, i, h)) - fac.whitenedError(_perturbed(values, key, i, -h))
-            ) / (2 * h)
-            scale = max(np.abs(A[:, col]).max(), 1.0)
-            np.testing.assert_allclose(A[:, col], num, rtol=0, atol=2e-5 * scale, err_msg=f"key {key} column {i}")
-            col += 1
+    _check_jacobians(fac, values, [*KS, *KB, KG, KA], [6, 3, 6, 3, 6, 6, 3, 3])
 
 
 @pytest.fixture(scope="module")

@@ -83,6 +83,22 @@ def _perturbed(values, key, i, h):
     return out
 
 
+def _check_jacobians(fac, values, keys, dims, h=1e-6):
+    """``fac``'s whitened Jacobian at ``values`` against central differences of its whitened error, column by
+    column over ``keys`` (each of tangent dimension ``dims``), and its right-hand side against the error."""
+    A, b = fac.linearize(values).jacobian()
+    np.testing.assert_allclose(-b, fac.whitenedError(values), rtol=1e-12, atol=1e-12)
+    col = 0
+    for key, dim in zip(keys, dims, strict=True):
+        for i in range(dim):
+            num = (
+                fac.whitenedError(_perturbed(values, key, i, h)) - fac.whitenedError(_perturbed(values, key, i, -h))
+            ) / (2 * h)
+            scale = max(np.abs(A[:, col]).max(), 1.0)
+            np.testing.assert_allclose(A[:, col], num, rtol=0, atol=2e-5 * scale, err_msg=f"key {key} column {i}")
+            col += 1
+
+
 def _factor(gyro, accel, dt, s0):
     """The scaled factor as the graph builds it: the samples calibrated with ``s0``, and each axis moved a step."""
     cal = [gyro / (1.0 + s0 + GYRO_SCALE_STEP * e) for e in (np.zeros(3), *np.eye(3))]
@@ -94,18 +110,7 @@ def test_jacobians_against_central_differences():
     s0 = np.array([300e-6, -150e-6, 800e-6])
     fac = _factor(gyro, accel, dt, s0)
     values = _values(s0 + np.array([-200e-6, 100e-6, 400e-6]))
-    A, b = fac.linearize(values).jacobian()
-    np.testing.assert_allclose(-b, fac.whitenedError(values), rtol=1e-12, atol=1e-12)
-    col = 0
-    for key, dim in zip([*KS, *KB, KG], [6, 3, 6, 3, 6, 6, 3], strict=True):
-        h = 1e-6
-        for i in range(dim):
-            num = (
-                fac.whitenedError(_perturbed(values, key, i, h)) - fac.whitenedError(_perturbed(values, key, i, -h))
-            ) / (2 * h)
-            scale = max(np.abs(A[:, col]).max(), 1.0)
-            np.testing.assert_allclose(A[:, col], num, rtol=0, atol=2e-5 * scale, err_msg=f"key {key} column {i}")
-            col += 1
+    _check_jacobians(fac, values, [*KS, *KB, KG], [6, 3, 6, 3, 6, 6, 3])
 
 
 def test_residual_at_a_moved_scale_against_repreintegration():

@@ -315,6 +315,18 @@ def test_the_rts_smoother_keeps_the_start_uncertainty(loop_run):
     assert _min_horizontal_sigma(with_loop.smoothed).min() >= SIG0 * (1 - 1e-3)
 
 
+class RecordingQueue:
+    """A stand-in for a local two-worker pool that records what ``start_kernel_warmup`` would submit to it."""
+
+    kind, workers = "local", 2
+
+    def __init__(self):
+        self.calls = []
+
+    def submit(self, fn, *args):
+        self.calls.append((fn.__name__, args))
+
+
 def test_the_warmup_compiles_the_clone_passes_only_for_a_bundle_with_relative_motions(monkeypatch):
     """``start_kernel_warmup`` asks the parts' worker for the clone-aware passes (~9 s of compile) only when the
     bundle has a camera or a sonar (St Pere has neither and never calls them)."""
@@ -326,16 +338,7 @@ def test_the_warmup_compiles_the_clone_passes_only_for_a_bundle_with_relative_mo
     for mod, name in ((fw, "fusion_kernels_cached"), (sw, "sonar_kernels_cached"), (vw, "vision_kernels_cached")):
         monkeypatch.setattr(mod, name, lambda *a, **k: False)
 
-    class Queue:  # records what would run
-        kind, workers = "local", 2
-
-        def __init__(self):
-            self.calls = []
-
-        def submit(self, fn, *args):
-            self.calls.append((fn.__name__, args))
-
     for camera, sonar in ((True, True), (False, False), (True, False), (False, True)):
-        q = Queue()
+        q = RecordingQueue()
         start_kernel_warmup(q, camera=camera, sonar=sonar)
         assert [a for name, a in q.calls if name == "warm_fusion_parts"] == [(camera or sonar,)]

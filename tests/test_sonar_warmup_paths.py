@@ -8,6 +8,7 @@ import pytest
 
 import auvnav.sonar.odometry as odometry
 from auvnav.sonar import warmup as sw
+from test_fusion_rts_relative import RecordingQueue
 
 
 @pytest.fixture
@@ -76,27 +77,18 @@ def test_start_kernel_warmup_queues_the_sonar_path_the_run_takes(cache, monkeypa
     monkeypatch.setattr(fw, "fusion_kernels_cached", lambda: True)
     monkeypatch.setattr(vw, "vision_kernels_cached", lambda: True)
 
-    class Queue:  # records what would run
-        kind, workers = "local", 2
-
-        def __init__(self):
-            self.calls = []
-
-        def submit(self, fn, *args):
-            self.calls.append((fn.__name__, args))
-
     for path in (True, False, None):
-        q = Queue()
+        q = RecordingQueue()
         start_kernel_warmup(q, camera=False, sonar_trajectory=path)
         assert [(n, a[1]) for n, a in q.calls] == [("warm_sonar_kernels", path)]
     sw.mark_sonar_kernels_compiled(True)
-    q = Queue()
+    q = RecordingQueue()
     start_kernel_warmup(q, camera=False, sonar_trajectory=True)
     assert q.calls == []  # that path is cached
-    q = Queue()
+    q = RecordingQueue()
     start_kernel_warmup(q, camera=False, sonar_trajectory=False)
     assert [n for n, _ in q.calls] == ["warm_sonar_kernels"]  # the other is not
-    q = Queue()
+    q = RecordingQueue()
     start_kernel_warmup(q, camera=False)
     assert [n for n, _ in q.calls] == ["warm_sonar_kernels"]  # nor both
 
