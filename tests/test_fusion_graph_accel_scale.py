@@ -16,7 +16,17 @@ import numpy as np
 import pytest
 
 from auvnav.fusion.graph.smoother import ACCEL_SCALE_STEP, GYRO_SCALE_STEP, imu_scale_factor, scaled_imu_factor
-from test_fusion_graph_gyro_scale import KB, KG, KS, _check_jacobians, _imu, _perturbed, _samples, _values
+from test_fusion_graph_gyro_scale import (
+    KB,
+    KG,
+    KS,
+    _check_jacobians,
+    _check_scale_columns,
+    _imu,
+    _perturbed,
+    _samples,
+    _values,
+)
 
 KA = gtsam.symbol("n", 0)
 
@@ -64,16 +74,7 @@ def test_residual_at_a_moved_accel_scale_against_repreintegration():
         moved = np.abs(want - R0 @ ref0.unwhitenedError(values)).max()
         assert moved > 1.0  # the scale change moves the whitened residual by more than a sigma
         np.testing.assert_allclose(fac.whitenedError(values), want, rtol=0, atol=2e-3 * moved)  # second order
-        A, _ = fac.linearize(values).jacobian()
-        h = 1e-5
-        for a in range(3):
-            e = []
-            for sgn in (1, -1):
-                sa = s.copy()
-                sa[a] += sgn * h
-                e.append(R0 @ _imu(gyro, accel / (1.0 + sa), dt).unwhitenedError(values))
-            num = (e[0] - e[1]) / (2 * h)
-            np.testing.assert_allclose(A[:, -3 + a], num, rtol=0, atol=5e-3 * np.abs(num).max(), err_msg=f"axis {a}")
+        _check_scale_columns(fac, values, s, R0, lambda sa: _imu(gyro, accel / (1.0 + sa), dt))
 
 
 def test_jacobians_against_central_differences():

@@ -83,6 +83,21 @@ def _perturbed(values, key, i, h):
     return out
 
 
+def _check_scale_columns(fac, values, s, R0, factor_at, h=1e-5):
+    """The last three columns of ``fac``'s whitened Jacobian at ``values`` (a three-axis scale variable at ``s``)
+    against central differences of the error of ``factor_at(scale)`` (the interval re-preintegrated at that
+    scale) whitened by ``R0``, within 5e-3 of each column's largest entry (second order in the scale change)."""
+    A, _ = fac.linearize(values).jacobian()
+    for a in range(3):
+        e = []
+        for sgn in (1, -1):
+            sa = s.copy()
+            sa[a] += sgn * h
+            e.append(R0 @ factor_at(sa).unwhitenedError(values))
+        num = (e[0] - e[1]) / (2 * h)
+        np.testing.assert_allclose(A[:, -3 + a], num, rtol=0, atol=5e-3 * np.abs(num).max(), err_msg=f"axis {a}")
+
+
 def _check_jacobians(fac, values, keys, dims, h=1e-6):
     """``fac``'s whitened Jacobian at ``values`` against central differences of its whitened error, column by
     column over ``keys`` (each of tangent dimension ``dims``), and its right-hand side against the error."""
@@ -131,17 +146,8 @@ def test_residual_at_a_moved_scale_against_repreintegration():
         moved = np.abs(want - R0 @ ref0.unwhitenedError(values)).max()
         assert moved > 1.0  # the scale change moves the whitened residual by more than a sigma
         np.testing.assert_allclose(got, want, rtol=0, atol=2e-3 * moved)  # second order in a 2000 ppm change
-        A, _ = fac.linearize(values).jacobian()
-        h = 1e-5
-        for a in range(3):
-            e = []
-            for sgn in (1, -1):
-                sa = s.copy()
-                sa[a] += sgn * h
-                e.append(R0 @ _imu(gyro / (1.0 + sa), accel, dt).unwhitenedError(values))
-            num = (e[0] - e[1]) / (2 * h)
-            tol = 5e-3 * np.abs(num).max()  # the derivative at s0 against the one at s: second order again
-            np.testing.assert_allclose(A[:, -3 + a], num, rtol=0, atol=tol, err_msg=f"axis {a}")
+        # the derivative at s0 against the one at s: second order again
+        _check_scale_columns(fac, values, s, R0, lambda sa: _imu(gyro / (1.0 + sa), accel, dt))
 
 
 def test_derivative_taken_once_at_the_initial_values():
