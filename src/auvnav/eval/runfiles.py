@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -37,6 +39,7 @@ from .metrics import Consistency, Metrics, consistency, evaluate
 from .tum import read_tum
 
 __all__ = [
+    "selection_length_unit",
     "ESTIMATORS_DIR",
     "ESTIMATOR_ORDER",
     "METRICS_FILE",
@@ -79,6 +82,14 @@ FLOOR_UNIT = "fd"
 """The column-name unit of a scale-free run's lengths: the camera's floor distance (``north_fd`` ...)."""
 LENGTH_UNITS = {"m": "m", FLOOR_UNIT: "unit floor distance (scale-free camera chain: not metres)"}
 """Column-name unit -> what it is (``run.json`` ``length_unit`` holds the value)."""
+
+
+def selection_length_unit(selection: Mapping[str, Any]) -> str | None:
+    """The unit of a run's estimates from its sensor selection (``RunResult.selection``, run.json's
+    ``sensor_selection``): :data:`LENGTH_UNITS`' floor distance when the camera chain is scale-free
+    (``camera_scale`` ``free ...``), else None (metres)."""
+    scale = selection.get("camera_scale")
+    return LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
 
 
 def _fd_name(name: str) -> str:

@@ -196,15 +196,14 @@ def scale_free_georef(georef: Georef) -> Georef:
 def run_length_unit(run_dir: str | Path) -> str | None:
     """The unit of a run folder's estimates when it is not metres (a scale-free camera chain: ``run.json``
     ``length_unit``, or in an older folder its ``sensor_selection.camera_scale`` ``free ...``), else None."""
-    from ..eval.runfiles import FLOOR_UNIT, LENGTH_UNITS
+    from ..eval.runfiles import selection_length_unit
     from .mcap import run_info
 
     info = run_info(Path(run_dir))
     unit = info.get("length_unit")
     if isinstance(unit, str) and unit != "m":
         return unit
-    scale = (info.get("sensor_selection") or {}).get("camera_scale")
-    return LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
+    return selection_length_unit(info.get("sensor_selection") or {})
 
 
 def run_heading_reference(run_dir: str | Path) -> str:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..eval import ESTIMATORS_DIR, METRICS_FILE, TRAJECTORY_FILE, TRUTH_FILE, format_trajectory_csv, format_tum
-from ..eval.runfiles import FLOOR_UNIT, LENGTH_UNITS
+from ..eval.runfiles import FLOOR_UNIT, selection_length_unit
 from ..executor import WorkerPool
 from ..export import Georef, geo_columns, write_geo_outputs
 from ..export.tracks import tum_heading_comment
@@ -97,8 +97,7 @@ def write_outputs(
     t_start = time.perf_counter()
 
     georef = Georef.from_mission(result.bundle.meta)
-    scale = result.selection.get("camera_scale")
-    unit = LENGTH_UNITS[FLOOR_UNIT] if isinstance(scale, str) and scale.startswith("free") else None
+    unit = selection_length_unit(result.selection)
     relative = result.heading_reference == "start"
 
     def tables() -> None:

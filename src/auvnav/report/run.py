@@ -49,14 +49,14 @@ def _with_map_note(result: RunResult) -> RunResult:
 
     The run writes a KML only on a geodetic origin, in metres and with north known (``write_tracks``): a
     scale-free camera run or a start-heading run has the GeoJSON alone, and the note names only that."""
+    from ..eval.runfiles import selection_length_unit
     from ..export import Georef, diverged_tracks, left_out_note
     from ..export.tracks import MAP_TRACKS
 
     tracks = dict(result.estimates)
     if result.reference is not None:
         tracks[result.reference_kind or "truth"] = result.reference
-    scale = result.selection.get("camera_scale")
-    scale_free = isinstance(scale, str) and scale.startswith("free")
+    scale_free = selection_length_unit(result.selection) is not None
     kml = Georef.from_mission(result.bundle.meta).geodetic and not scale_free and result.heading_reference != "start"
     where = MAP_TRACKS if kml else "the GeoJSON tracks"
     note = left_out_note(diverged_tracks(tracks), how="auvnav export RUN --include-diverged keeps them", where=where)
