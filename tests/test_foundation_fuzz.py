@@ -28,8 +28,14 @@ FUZZ = settings(
 
 
 @functools.cache
+def _scratch() -> tempfile.TemporaryDirectory:
+    # removed when the test process exits (weakref.finalize), unlike a bare mkdtemp
+    return tempfile.TemporaryDirectory(prefix="auvnav-fuzz-")
+
+
+@functools.cache
 def _good() -> Path:
-    return write_bundle(make_bundle(11, n=8), Path(tempfile.mkdtemp(prefix="auvnav-fuzz-")) / "good")
+    return write_bundle(make_bundle(11, n=8), Path(_scratch().name) / "good")
 
 
 CSV_FILES = ["imu.csv", "dvl.csv", "depth.csv", "heading.csv", "attitude.csv", "altimeter.csv", "truth.csv"]

@@ -46,7 +46,8 @@ def _only_auvnav_errors(fn, *args, **kwargs) -> None:
 def _good_bag() -> bytes:
     from test_import_rosbag import _ros1_bag
 
-    return _ros1_bag(Path(tempfile.mkdtemp(prefix="auvnav-fuzz-")) / "t.bag").read_bytes()
+    with tempfile.TemporaryDirectory(prefix="auvnav-fuzz-") as d:
+        return _ros1_bag(Path(d) / "t.bag").read_bytes()
 
 
 @FUZZ
@@ -63,7 +64,8 @@ def test_rosbag_fuzz(tmp_path: Path, cut: int, pos: int, junk: bytes) -> None:
 def _good_ping360_csv() -> bytes:
     from test_import_ping360csv import _csv
 
-    return _csv(Path(tempfile.mkdtemp(prefix="auvnav-fuzz-")) / "p.csv", "list").read_bytes()
+    with tempfile.TemporaryDirectory(prefix="auvnav-fuzz-") as d:
+        return _csv(Path(d) / "p.csv", "list").read_bytes()
 
 
 @FUZZ

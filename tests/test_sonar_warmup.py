@@ -21,7 +21,8 @@ from auvnav.io.bundle import read_bundle, write_bundle
 from auvnav.pipeline.frontends import _sonar_task
 from auvnav.sim import make_sim_config, simulate
 b = simulate(make_sim_config({"camera": {"enabled": False}}, duration_s=30.0), seed=0).bundle
-d = tempfile.mkdtemp()
+_scratch = tempfile.TemporaryDirectory()  # removed at exit
+d = _scratch.name
 write_bundle(b, d)
 b = read_bundle(d)
 count_compiles()
