@@ -619,3 +619,75 @@ def test_attitude_bearing_offset_closed_form():
             want = np.arctan2(sp * ct, cp * ct * math.cos(pitch) + st * math.sin(pitch))
         np.testing.assert_allclose(off, want - phi, atol=1e-12)
         assert np.max(np.abs(off)) > math.radians(0.3)  # not trivially zero
+
+
+def test_elevation_ambiguity_closed_form():
+    """The mean and variance of a return's horizontal range, its depth below the head uniform between the head's
+    level (or the beam's upper edge) and the lower of the beam's lower edge and the floor, against the moments of
+    ``r sqrt(1 - u^2)`` sampled densely over that span; a planted floor object inside the span lies inside the
+    predicted interval; no span (the beam above the floor's depression at that range) gives ``r cos e_lo`` and 0."""
+    from auvnav.sonar.points import elevation_ambiguity
+
+    tilt, half = math.radians(10.0), math.radians(20.0)
+    for h in (1.0, 2.15, 5.0):
+        r = np.array([0.5, 1.0, 2.0, 3.0, 4.3, 6.0, 10.0, 19.0])
+        mean, var = elevation_ambiguity(r, h, tilt, half)
+        for k, rk in enumerate(r):
+            e_hi = min(tilt + half, math.asin(min(1.0, h / rk)))
+            u = np.linspace(0.0, math.sin(e_hi), 200_001)
+            rho = rk * np.sqrt(1.0 - u * u)
+            assert mean[k] == pytest.approx(rho.mean(), rel=1e-6)
+            assert var[k] == pytest.approx(rho.var(), rel=2e-4, abs=1e-14)
+            # small angles: r - rho ~ r u^2 / 2 with u uniform on [0, s], whose standard deviation is r s^2 / sqrt(45)
+            s = math.sin(e_hi)
+            assert math.sqrt(var[k]) == pytest.approx(rk * s * s / math.sqrt(45.0), rel=0.12)
+    # a planted floor object, its top 1.75 m below the head at 8 m horizontally (head 2.15 m over the floor)
+    rho_true, dz = 8.0, 1.75
+    r = math.hypot(rho_true, dz)
+    mean, var = elevation_ambiguity(np.array([r]), 2.15, tilt, half)
+    lo = r * math.cos(min(tilt + half, math.asin(2.15 / r)))
+    assert lo <= rho_true <= r and lo < mean[0] < r
+    # the beam wholly below the head's level and above the floor's depression: no span
+    tilt2, half2 = math.radians(40.0), math.radians(5.0)
+    mean, var = elevation_ambiguity(np.array([10.0]), 2.0, tilt2, half2)
+    assert mean[0] == pytest.approx(10.0 * math.cos(math.radians(35.0))) and var[0] == 0.0
+
+
+def test_point_elevation_places_and_weighs_a_planted_return():
+    """A planted return at slant range r: with point_elevation the point lies at the closed-form mean horizontal
+    range ('mean', 'both') and its covariance along the beam gains the closed-form variance ('spread', 'both');
+    'off', or without a height or a spec, the point is today's, bit for bit."""
+    from auvnav.sonar.points import elevation_ambiguity, scan_point_cloud
+
+    b = np.zeros((10, 100), np.float32)
+    b[:, 60] = 100.0  # 6.0 m at 0.1 m bins
+    p = SonarPings(np.arange(10) * 0.1, np.radians(np.arange(10) * 1.8), b, None, 0.0, 0.1)
+    cfg = SonarConfig(point_range="peak", smooth_sigma_m=0.0, background_pings=0)
+    (scan,) = build_scans(filter_pings(p, cfg)[0], cfg)
+    spec = SonarSpec(beam_width_v_deg=30.0, tilt_deg=12.0, beam_width_h_deg=3.0)
+    h = 2.5
+    base = scan_point_cloud(scan, cfg, spec=spec, height=h)
+    r = np.hypot(*base.xy.T)
+    assert np.allclose(r, 6.0)
+    mean, var = elevation_ambiguity(r, h, math.radians(12.0), math.radians(15.0))
+    assert mean[0] < 6.0 and var[0] > 0
+    ang = np.arctan2(base.xy[:, 1], base.xy[:, 0])
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+
+    def along(cl):
+        return np.einsum("pi,pij,pj->p", u, cl.cov, u)
+
+    for mode in ("off", "spread", "mean", "both"):
+        c = cfg.model_copy(update={"point_elevation": mode})
+        cl = scan_point_cloud(scan, c, spec=spec, height=h)
+        rho = np.hypot(*cl.xy.T)
+        np.testing.assert_allclose(rho, mean if mode in ("mean", "both") else r, rtol=1e-12)
+        np.testing.assert_allclose(np.arctan2(cl.xy[:, 1], cl.xy[:, 0]), ang, atol=1e-12)
+        extra = var if mode in ("spread", "both") else 0.0
+        # along the beam: the range variance (bin size) plus the floor, plus the elevation's variance
+        np.testing.assert_allclose(along(cl), 0.1**2 + cfg.point_sigma_floor_m**2 + extra, rtol=1e-9)
+        for kw in ({"spec": None, "height": h}, {"spec": spec, "height": None}):
+            same = scan_point_cloud(scan, c, **kw)
+            ref = scan_point_cloud(scan, cfg, **kw)
+            np.testing.assert_array_equal(same.xy, ref.xy)
+            np.testing.assert_array_equal(same.cov, ref.cov)

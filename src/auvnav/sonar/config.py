@@ -265,6 +265,14 @@ class SonarConfig(BaseModel):
         "head's own depth, at its horizontal distance (simulated pool, DR + altimeter, seeds 0-1: 0.089 / 0.083 m "
         "median error projected, 0.037 / 0.038 m not)",
     )
+    point_elevation: Literal["off", "spread", "mean", "both"] = Field(
+        "off",
+        description="with the head's height over the floor (altimeter, slant_height_m) and a sonar spec (tilt, "
+        "vertical beam width): model each return's unknown elevation inside the vertical beam, between the head's "
+        "level and the floor (points.elevation_ambiguity): 'spread' adds the variance of its horizontal range to "
+        "the range covariance, 'mean' places it at the mean horizontal range, 'both' does both; 'off', or without "
+        "a height or spec: the slant range on the horizontal, as before",
+    )
     point_bearing_refine: bool = Field(
         False,
         description="place each return between beams at the vertex of the log-intensity parabola over its bin on the "

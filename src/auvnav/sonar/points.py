@@ -32,6 +32,11 @@ Placement (:func:`scan_point_cloud`)
     ``sigma_r`` the range resolution (``point_sigma_range_m``, default the bin size), ``sigma_phi`` the horizontal
     beam width as a Gaussian (FWHM / 2.355; ``SonarSpec.beam_width_h_deg``, or the bearing step without a spec) and
     ``sigma_p`` (``point_sigma_floor_m``) the extent of a real echo (surface roughness, the compensation's error).
+    With ``point_elevation`` and the head's height over the floor, the elevation a 2-D scan does not tell (a wall's
+    first return from the head's level, a floor object's from its top, below the head, at a slant range longer than
+    its horizontal distance) is modelled per return (:func:`elevation_ambiguity`): the mean horizontal range
+    replaces ``r`` ('mean') and its variance adds to ``sigma_r^2`` ('spread'), as MSISpIC carries each return's
+    range and beam uncertainty into the Mahalanobis association.
 Registration (:func:`pic_register`)
     Probabilistic ICP (Montesano, Minguez & Montano, "Probabilistic scan matching for motion estimation in
     unstructured environments", IROS 2005): find ``q = (x, y, theta)`` with ``a_i ~ R(theta) b_j + t``. Each
@@ -71,6 +76,7 @@ __all__ = [
     "ScanPoints",
     "attitude_bearing_offset",
     "beam_returns",
+    "elevation_ambiguity",
     "nearest_ray_offset",
     "pic_register",
     "scan_point_cloud",
@@ -188,7 +194,7 @@ def scan_point_cloud(
     config : SonarConfig, optional
         ``points_per_beam``, ``point_min_separation_m``, ``point_returns``, ``point_first_fraction``,
         ``point_range``, ``point_edge_fraction``, ``point_edge_interpolate``, ``point_nearest_ray``,
-        ``point_attitude_bearing``,
+        ``point_attitude_bearing``, ``point_elevation``,
         ``point_sigma_range_m``, ``point_sigma_floor_m``, ``pose_fit_degree``.
     spec : SonarSpec, optional
         Mount (lever arm, yaw) and the horizontal beam width.
@@ -196,7 +202,8 @@ def scan_point_cloud(
         Motion compensation: each ping placed with its own pose.
     height : float, optional
         Head height over a flat floor, m: with ``point_slant_projection`` the slant ranges are projected on the
-        floor and returns nearer than it dropped; otherwise unused.
+        floor and returns nearer than it dropped; with ``point_elevation`` (and ``spec``) each return's unknown
+        elevation inside the vertical beam is modelled (:func:`elevation_ambiguity`); otherwise unused.
     max_range : float, optional
         Drop returns beyond this slant range, m.
 
@@ -205,6 +212,7 @@ def scan_point_cloud(
     ScanPoints
     """
     cfg = config or SonarConfig()
+    elev_height = height  # the elevation model's (point_elevation), whatever point_slant_projection says
     if not cfg.point_slant_projection:
         height = None
     p = scan.pings
@@ -234,6 +242,15 @@ def scan_point_cloud(
     ii, r, w = ii[keep], r[keep], w[keep]
     if height is not None and height > 0:
         r = np.sqrt(r**2 - height**2)
+    var_e = None
+    if cfg.point_elevation != "off" and spec is not None and elev_height is not None and elev_height > 0:
+        rho, var_e = elevation_ambiguity(
+            r, elev_height, math.radians(spec.tilt_deg), math.radians(0.5 * spec.beam_width_v_deg)
+        )
+        if cfg.point_elevation in ("mean", "both"):
+            r = rho
+        if cfg.point_elevation == "mean":
+            var_e = None
     phi = np.asarray(p.angle, dtype=np.float64)[ii]
     if cfg.point_bearing_refine and len(p) >= 3:
         phi = phi + _sub_beam_bearing(bb, np.asarray(p.angle, dtype=np.float64), ii, kk[keep], w)
@@ -252,6 +269,8 @@ def scan_point_cloud(
     s_phi = bw / 2.355
     s_r = cfg.point_sigma_range_m if cfg.point_sigma_range_m is not None else scan.bin_size
     vr, vt = s_r**2, (r * s_phi) ** 2
+    if var_e is not None:
+        vr = vr + var_e
     cov = np.empty((ii.size, 2, 2))
     cov[:, 0, 0] = c * c * vr + s * s * vt
     cov[:, 1, 1] = s * s * vr + c * c * vt
@@ -259,6 +278,61 @@ def scan_point_cloud(
     cov[:, 0, 0] += cfg.point_sigma_floor_m**2
     cov[:, 1, 1] += cfg.point_sigma_floor_m**2
     return ScanPoints(xy, cov, w, ii)
+
+
+def elevation_ambiguity(
+    r: NDArray[np.float64], height: float, tilt: float, half_width_v: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Mean and variance of each return's horizontal range when its elevation inside the vertical beam is unknown.
+
+    A 2-D scan gives a return's slant range ``r``, not the depression ``e`` of the surface it came from. The first
+    return of a vertical surface that crosses the head's level (a wall) comes from that level (``e = 0``, when the
+    beam reaches it), that of an object standing on the floor from its top, ``dz`` below the head, at a
+    horizontal distance ``sqrt(r^2 - dz^2)`` (the slant-range correction of side-scan sonar, Blondel, *The
+    Handbook of Sidescan Sonar*, 2009, ch. 4, for ``dz`` the height over the floor). The return's depression lies
+    between the head's level (or the beam's upper edge, ``tilt - half_width_v``, when that is below the level)
+    and the lower of the beam's lower edge ``tilt + half_width_v`` and the floor's depression at that range,
+    ``asin(height / r)``. Taking the depth of the surface below the head, ``dz = r u``, as uniform over that span
+    (the unknown height of the object), ``u`` uniform on ``[s0, s1] = [sin e_lo, sin e_hi]``, the horizontal range
+    ``r sqrt(1 - u^2)`` has, in closed form, with ``F(u) = (u sqrt(1 - u^2) + asin u) / 2``,
+
+    ``mean = r (F(s1) - F(s0)) / (s1 - s0)``, ``E[rho^2] = r^2 (1 - (s0^2 + s0 s1 + s1^2) / 3)``,
+
+    (``r sqrt(1 - s0^2)`` and variance 0 where the span is empty). For small angles the spread is about
+    ``r (1 - cos e_hi) / 3``: near, low returns of a wide vertical beam are the least certain horizontally.
+
+    Parameters
+    ----------
+    r : ndarray
+        Slant ranges, m.
+    height : float
+        Height of the head over a flat floor, m.
+    tilt, half_width_v : float
+        Down-tilt of the beam's axis and half the vertical -3 dB beam width, rad.
+
+    Returns
+    -------
+    mean, var : ndarray
+        Mean horizontal range (m) and its variance (m^2), per return.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    e_lo = max(0.0, tilt - half_width_v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        floor = np.arcsin(np.clip(height / np.maximum(r, 1e-12), 0.0, 1.0))
+    e_hi = np.minimum(min(tilt + half_width_v, 0.5 * math.pi), floor)
+    s0 = math.sin(e_lo)
+    s1 = np.maximum(np.sin(e_hi), s0)
+    span = s1 - s0
+    wide = span > 1e-9
+
+    def f(u):
+        return 0.5 * (u * np.sqrt(np.maximum(1.0 - u * u, 0.0)) + np.arcsin(u))
+
+    c0 = math.sqrt(max(1.0 - s0 * s0, 0.0))
+    m1 = np.where(wide, (f(s1) - f(s0)) / np.where(wide, span, 1.0), c0)
+    m2 = 1.0 - (s0 * s0 + s0 * s1 + s1 * s1) / 3.0
+    var = np.where(wide, np.maximum(m2 - m1 * m1, 0.0), 0.0) * r * r
+    return r * m1, var
 
 
 def attitude_bearing_offset(
