@@ -691,3 +691,36 @@ def test_point_elevation_places_and_weighs_a_planted_return():
             ref = scan_point_cloud(scan, cfg, **kw)
             np.testing.assert_array_equal(same.xy, ref.xy)
             np.testing.assert_array_equal(same.cov, ref.cov)
+
+
+def test_point_elevation_without_a_height_falls_back_and_says_so():
+    """Odometry with point_elevation on and the point matcher: without a head height (no altimeter, no
+    slant_height_m) every pair's motion is that of point_elevation off, bit for bit, and the report says that no
+    pair had the model; with slant_height_m every pair has it and the motions differ."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sonar import sonar_relative_motions
+    from auvnav.types import Mount, Trajectory
+
+    spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
+    scene = pool_scene(rng=3, size_m=(30.0, 24.0), n_objects=40)
+    n = 76 * 3
+    t = np.arange(n) * 0.1
+    ang = sweep_angles(n, step=math.radians(1.8), sector=math.radians(135), center=0.0)
+    tt = np.linspace(-1.0, t[-1] + 1.0, 200)
+    body = np.column_stack([-4.0 + 0.3 * (tt + 1.0), -1.0 + 0.0 * tt, 0.0 * tt])
+    head = body + np.array([0.5, 0.0, 0.0])
+    pings = render_pings(t, ang, (tt, head), scene, n_bins=200, bin_size=0.1, rng=4)
+    att = Rotation.from_euler("ZYX", np.zeros((tt.size, 3)))
+    truth = Trajectory(tt, np.column_stack([body[:, :2], np.zeros(tt.size)]), att=att, name="truth")
+    off = SonarConfig(matcher="points")
+    on = off.model_copy(update={"point_elevation": "both"})
+    rm0, rep0 = sonar_relative_motions(pings, spec, off, trajectory=truth)
+    rm1, rep1 = sonar_relative_motions(pings, spec, on, trajectory=truth)
+    assert len(rm0) == 2 and rep0.elevation_note == ""
+    np.testing.assert_array_equal(rm1.delta, rm0.delta)
+    np.testing.assert_array_equal(rm1.cov, rm0.cov)
+    assert "on 0 of 2 pairs" in rep1.elevation_note and "no head height" in rep1.summary()
+    rm2, rep2 = sonar_relative_motions(pings, spec, on.model_copy(update={"slant_height_m": 2.0}), trajectory=truth)
+    assert rep2.elevation_note == "point elevation model 'both' on 2 of 2 pairs"
+    assert len(rm2) == 2 and not np.array_equal(rm2.delta, rm0.delta)

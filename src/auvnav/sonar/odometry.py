@@ -44,6 +44,10 @@ class SonarOdometryReport:
         The ping filter's report (estimated ringing length per geometry).
     motion_compensated : bool
         Whether pings were placed with the trajectory's poses.
+    elevation_note : str
+        With ``point_elevation`` on and a point matcher: how many pairs had the head's height and a sonar spec for
+        the elevation model; the others' points are placed as with it off (no altimeter, no ``slant_height_m``,
+        or no spec). Empty otherwise.
     """
 
     n_pings: int
@@ -55,6 +59,7 @@ class SonarOdometryReport:
     scans: list[Scan] = field(repr=False)
     filter: FilterReport = field(repr=False)
     motion_compensated: bool = False
+    elevation_note: str = ""
 
     def served_by(self) -> dict[str, int]:
         """Accepted pairs per matcher that served them (``ScanMatch.method``: cartesian, polar, points)."""
@@ -72,6 +77,7 @@ class SonarOdometryReport:
             f"sonar: {self.n_pings} pings, {self.n_scans} scans, {self.n_accepted}/{self.n_pairs} pairs registered"
             + by
             + (f"; {len(self.rejections)} rejected (first: {self.rejections[0][2]})" if self.rejections else "")
+            + (f"; {self.elevation_note}" if self.elevation_note else "")
         )
 
 
@@ -269,8 +275,10 @@ def sonar_relative_motions(
     self_full, self_sector = _self_compensation_matchers(cfg) if self_comp else (None, None)
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
+    n_elev = 0  # pairs whose points had a height and a spec for the elevation model (point_elevation)
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
         h = _pair_height(altitude, a, b, spec, altimeter)
+        n_elev += spec is not None and (h if h is not None else cfg.slant_height_m) is not None
         if self_comp:
             if rate_prev is None or a.t_mid - t_prev >= 3 * (b.t_mid - a.t_mid):
                 rate_prev = _seed_rate(scans, k, matcher, spec, h)
@@ -303,8 +311,19 @@ def sonar_relative_motions(
         scans=scans,
         filter=frep,
         motion_compensated=trajectory is not None and cfg.motion_compensation,
+        elevation_note=_elevation_note(cfg, n_elev, len(matches)),
     )
     return motions, report
+
+
+def _elevation_note(cfg: SonarConfig, n_elev: int, n_pairs: int) -> str:
+    """The report's ``elevation_note``: empty unless ``point_elevation`` is on for a point matcher."""
+    if cfg.point_elevation == "off" or cfg.matcher == "correlation" or n_pairs == 0:
+        return ""
+    note = f"point elevation model '{cfg.point_elevation}' on {n_elev} of {n_pairs} pairs"
+    if n_elev < n_pairs:
+        note += " (the others had no head height over the floor or no sonar spec: slant ranges as measured)"
+    return note
 
 
 def compose_relative_motions(
