@@ -146,6 +146,7 @@ def simulate_imu(
         gyro_turn_on_bias_deg_h=0.0 if cfg.noiseless else cfg.figure("gyro_turn_on_bias_deg_h"),
         accel_turn_on_bias_mg=0.0 if cfg.noiseless else cfg.figure("accel_turn_on_bias_mg"),
         gyro_scale_ppm=0.0 if cfg.noiseless else cfg.figure("gyro_scale_ppm"),
+        accel_scale_ppm=0.0 if cfg.noiseless else cfg.figure("accel_scale_ppm"),
     )
     return ImuSamples(t, gyro, accel), spec, errs
 

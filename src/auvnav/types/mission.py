@@ -123,6 +123,13 @@ class ImuSpec(_Sensor):
         0.0, ge=0, description="one-sigma gyro scale-factor error, ppm (0: calibrated, no scale states by default)"
     )
     accel_turn_on_bias_mg: float = Field(0.0, ge=0, description="one-sigma turn-on accelerometer bias, mg")
+    accel_scale_ppm: float | None = Field(
+        None,
+        ge=0,
+        description="one-sigma accelerometer scale-factor error, ppm (absent: not declared, the accelerometer "
+        "scale taken as exact; 0: calibrated; > 0: the graph backend estimates an x/y accelerometer scale variable "
+        "with this prior unless [fusion.graph] says otherwise; the ESKF does not model it)",
+    )
 
 
 class DvlSpec(_Sensor):
