@@ -10,6 +10,9 @@ Two planted-truth parts, each option set against the default placement (the peer
   the true motion as the prior: the mean and median error of the measured motion (a bias of the registration
   with no motion compensation involved); ``--objects``: with the pool's boxes, cylinders and pipe; ``--roll``,
   ``--pitch``: the vehicle's attitude (the simulator's fan stays horizontal, the beam's axis tilts with it).
+* ``pool``: the simulated pool mission's points (pIC) on the DVL + compass dead reckoning with the altimeter, per
+  ``point_elevation`` mode (the model of a return's unknown elevation, :func:`auvnav.sonar.points.elevation_ambiguity`)
+  against 'off' (today's placement) in the same run, seeds ``--pool-seeds``: medians, NEES, scale, signed biases.
 
 Run: ``python benchmarks/bench_sonar_points.py [--seed 6] [--pairs 30]`` (about a minute of CPU).
 """
@@ -163,11 +166,67 @@ def bench_static(n_pairs: int, seed: int, objects: bool = False, roll_deg: float
         )
 
 
+ELEVATION = ("off", "spread", "mean", "both")
+
+
+def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION) -> None:
+    """The simulated pool mission (``bench_sonar.sim_pool``), points (pIC) on the DVL + compass dead reckoning with
+    the altimeter's height, per ``point_elevation`` mode; 'off' is today's placement (the peer), and 'no altimeter'
+    the bench's "dead reckoning, points (pIC)" row (the model's fallback)."""
+    from auvnav.geometry import se2_between
+    from auvnav.sonar import sonar_relative_motions
+    from auvnav.sonar.scans import planar_poses
+    from bench_sonar import errors, scale_of, sim_pool
+
+    print(
+        "\nSimulated pool, points (pIC) on DVL + compass dead reckoning with the altimeter's height, by point_elevation"
+        " (120 s at 0.4 m/s); signed medians: along / across the true motion, m, and rotation, deg"
+    )
+    print(
+        f"{'mode':12s} {'seed':>4s} {'pairs':>6s} {'med t m':>8s} {'med rot deg':>11s} {'p90 t m':>8s} "
+        f"{'NEES':>6s} {'scale':>7s} {'along':>7s} {'across':>7s} {'rot':>7s}"
+    )
+    rows: dict[str, list] = {}
+    for seed in seeds:
+        pings, spec, truth, dr, alt, alt_spec = sim_pool(120.0, seed, 0.4)
+        for mode in ("no altimeter", *modes):
+            cfg = SonarConfig(matcher="points", point_elevation="off" if mode == "no altimeter" else mode)
+            kw = {} if mode == "no altimeter" else {"altitude": alt, "altimeter": alt_spec}
+            rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=dr, **kw)
+            e = errors(rm, truth, spec)
+            sg = []
+            for k in range(len(rm)):
+                pp = planar_poses(truth, np.array([rm.t0[k], rm.t1[k]]))
+                d = se2_between(pp[0], pp[1])
+                ee = rm.delta[k] - d
+                u = d[:2] / max(float(np.hypot(d[0], d[1])), 1e-9)
+                sg.append((ee[:2] @ u, u[0] * ee[1] - u[1] * ee[0], math.degrees(math.remainder(ee[2], 2 * math.pi))))
+            sm = np.median(np.array(sg).reshape(-1, 3), axis=0)
+            r = (
+                np.median(e[:, 0]),
+                np.median(e[:, 2]),
+                np.percentile(e[:, 0], 90),
+                np.mean(e[:, 3]),
+                scale_of(rm, truth),
+            )
+            rows.setdefault(mode, []).append(r)
+            print(
+                f"{mode:12s} {seed:4d} {rep.n_accepted:2d}/{rep.n_pairs:<3d} {r[0]:8.3f} {r[1]:11.3f} {r[2]:8.3f} "
+                f"{r[3]:6.2f} {r[4]:7.4f} {sm[0]:+7.3f} {sm[1]:+7.3f} {sm[2]:+7.3f}"
+            )
+    print(f"{'mode':12s} {'mean med t':>10s} {'max med t':>9s} {'max med rot':>11s} {'seeds > 0.05 m or 0.3 deg':>26s}")
+    for mode, rr in rows.items():
+        a = np.array(rr)
+        bad = [sd for sd, x in zip(seeds, a, strict=True) if x[0] > 0.05 or x[1] > 0.3]
+        print(f"{mode:12s} {a[:, 0].mean():10.4f} {a[:, 0].max():9.3f} {a[:, 1].max():11.3f} {str(bad):>26s}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=6)
     ap.add_argument("--pairs", type=int, default=30, help="planted static pairs")
-    ap.add_argument("--skip", default="", help="comma list of parts to skip: returns,static")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: returns,static,pool")
+    ap.add_argument("--pool-seeds", default="0,1,2,3,4,5,6,7,8,9", help="pool part: comma list of seeds")
     ap.add_argument("--objects", action="store_true", help="static part: the pool's boxes, cylinders and pipe too")
     ap.add_argument("--roll", type=float, default=0.0, help="static part: roll of each pair, deg (either side)")
     ap.add_argument("--pitch", type=float, default=0.0, help="static part: largest pitch of a pair, deg")
@@ -182,6 +241,8 @@ def main() -> None:
         bench_returns(args.seed)
     if "static" not in skip:
         bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch)
+    if "pool" not in skip:
+        bench_pool([int(x) for x in args.pool_seeds.split(",") if x])
 
 
 if __name__ == "__main__":
