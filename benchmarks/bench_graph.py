@@ -4,6 +4,7 @@ smoothed output, solve time and memory on a 1 h survey, and the St Pere marina l
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 0-9      # 600 s pool, all sensors + loops
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 5 --lean # only the RTS and the graph
     PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 11 --lean --cache DIR --start-draws 20
+    PYTHONPATH=src python benchmarks/bench_graph.py --pool --seeds 0-9 --lean --cache DIR --no-accel-scale
     PYTHONPATH=src python benchmarks/bench_graph.py --survey                # 1 h survey, solve time and memory
     PYTHONPATH=src python benchmarks/bench_graph.py --marina                # St Pere whole log and halves
     PYTHONPATH=src python benchmarks/bench_graph.py --marina-marginals      # St Pere marginals vs a sparse LU
@@ -18,7 +19,9 @@ seed's horizontal position NEES with the start's offset taken out (the pool's ho
 the start's prior alone fixes: ``_start_offset_nees``) and, with ``--start-draws M``, the position NEES of the M-run
 average over M start draws on the seed's mission. ``--pose-camera`` compares the no-IMU pose graph with its camera
 rows conditioned on a roll/pitch variable per frame against the same rows taken as independent (its peer is itself
-with ``condition_on_attitude=False``).
+with ``condition_on_attitude=False``). The simulated missions declare their accelerometer scale figure
+(``imu.accel_scale_ppm``, 300 ppm), so the pool's graph has the accelerometer scale variable unless
+``--no-accel-scale`` (the graph as before the figure was declared) or ``--accel-scale-ppm P``.
 """
 
 from __future__ import annotations
@@ -77,6 +80,7 @@ def _pool(
     cache: str | None = None,
     start_draws: int = 0,
     accel_scale_ppm: float | None = None,
+    accel_scale_off: bool = False,
 ) -> None:
     from scipy.stats import chi2
 
@@ -96,7 +100,12 @@ def _pool(
     nees = {"rts": [], "graph": [], "graph_indep": []}
     indep = GraphConfig(condition_on_attitude=False)  # the camera rows as before: each with its AHRS term
     # the graph measured (default: the library's default)
-    gdef = GraphConfig(correlate_heights=corr_heights, accel_scale_sigma_ppm=accel_scale_ppm)
+    # (the accelerometer scale: the figure the simulated mission declares unless --accel-scale-ppm / --no-accel-scale)
+    gdef = GraphConfig(
+        correlate_heights=corr_heights,
+        accel_scale_sigma_ppm=accel_scale_ppm,
+        estimate_accel_scale=False if accel_scale_off else None,
+    )
     for seed in seeds:
         t0 = time.perf_counter()
         if cache is not None:  # bench_graph_scale's front ends, kept per seed (the same calls as below)
@@ -169,6 +178,7 @@ def _pool(
                         f"{avg.mean():.2f}, {100 * np.mean((avg > lo) & (avg < hi)):.0f} % inside its {M}-run bounds",
                         flush=True,
                     )
+        print(f"seed {seed} graph: {gp.report.accel_scale_note}", flush=True)
         if "accel_scale" in gp.options:
             print(
                 f"seed {seed} graph: accelerometer scale {np.round(gp.options['accel_scale'][0] * 1e6)} +- "
@@ -203,6 +213,8 @@ def _pool(
             f"| {name} | {np.median(a[:, j]):.3f} | {a[:, j].max():.3f} | {np.median(a[:, j] / a[:, 2]):.2f} | "
             f"{len(a)} |"
         )
+    print(f"ratio of the median ATEs: graph / RTS {np.median(a[:, 3]) / np.median(a[:, 2]):.2f} (median of the "
+          f"per-seed ratios {np.median(a[:, 3] / a[:, 2]):.2f})")  # fmt: skip
     print(f"graph better than RTS in {int((a[:, 3] < a[:, 2]).sum())} of {len(a)} seeds; median time RTS "
           f"{np.median(a[:, 4]):.1f} s, graph {np.median(a[:, 5]):.1f} s")  # fmt: skip
     for key, label in (("rts", "ESKF + RTS"), ("graph", "graph"), ("graph_indep", "graph, camera rows independent")):
@@ -558,8 +570,12 @@ def main() -> None:
     )  # fmt: skip
     ap.add_argument(
         "--accel-scale-ppm", type=float, default=None, metavar="P", help="pool: the graph with an accelerometer "
-        "scale variable of prior one-sigma P ppm (GraphConfig.accel_scale_sigma_ppm; the simulator's tactical IMU "
-        "draws 300 ppm per axis and declares none)"
+        "scale variable of prior one-sigma P ppm (GraphConfig.accel_scale_sigma_ppm; default: the figure the "
+        "simulated mission declares, imu.accel_scale_ppm, 300 ppm for the simulator's tactical IMU)"
+    )  # fmt: skip
+    ap.add_argument(
+        "--no-accel-scale", action="store_true", help="pool: the graph without the accelerometer scale variable "
+        "(GraphConfig(estimate_accel_scale=False)), whatever the mission declares"
     )  # fmt: skip
     ap.add_argument("--survey", action="store_true", help="survey solve time and memory on one core")
     ap.add_argument("--survey-duration", type=float, default=3600.0)
@@ -580,7 +596,7 @@ def main() -> None:
     a = ap.parse_args()
     if a.pool:
         _pool(_seeds(a.seeds), a.duration, a.camera_fps, a.lean, a.correlate_heights, a.indep_nees, a.cache,
-              a.start_draws, a.accel_scale_ppm)  # fmt: skip
+              a.start_draws, a.accel_scale_ppm, a.no_accel_scale)  # fmt: skip
     if a.survey:
         _survey(a.survey_duration, a.isam2, a.pin)
     if a.marina:

@@ -1,5 +1,5 @@
 """The graph's accelerometer scale-factor variable (:func:`auvnav.fusion.graph.smoother.imu_scale_factor`,
-``GraphConfig.accel_scale_sigma_ppm``).
+``GraphConfig.accel_scale_sigma_ppm``; the declared figure's wiring: ``test_fusion_graph_accel_scale_declared.py``).
 
 * With one gyro group the factor is :func:`scaled_imu_factor` with ``at`` (residual and Jacobians).
 * The accelerometer's scale: the factor's residual at a moved scale against GTSAM's ``CombinedImuFactor``
@@ -104,7 +104,7 @@ def test_graph_option_adds_the_variable(short_mission):
 
     b = short_mission
     cfg = FusionConfig()
-    off = run_graph(b, cfg)
+    off = run_graph(b, cfg, graph=GraphConfig(estimate_accel_scale=False))  # the simulator declares 300 ppm
     on = run_graph(b, cfg, graph=GraphConfig(accel_scale_sigma_ppm=300.0))
     assert "accel_scale" not in off.options and "accel_scale" not in off.report.constants_sigma
     sig = on.report.constants_sigma["accel_scale"]

@@ -352,6 +352,11 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
         notes.append(f"{k}: relative motions dropped, the filter failed with them ({failure})")
         relative.pop(k)
     notes.extend(_lockout_notes(fres))
+    rep = getattr(fres, "report", None)  # the graph backend: which accelerometer scale figure it used
+    ispec = sel.bundle.meta.imu
+    declared = ispec is not None and ispec.accel_scale_ppm is not None
+    if getattr(rep, "accel_scale_note", "") and (declared or getattr(rep, "accel_scale_sigma_ppm", None) is not None):
+        notes.append(f"graph: {rep.accel_scale_note}")
     note = _no_heading_note(sel, cfg, initial)
     if note:
         notes.append(note)

@@ -76,14 +76,20 @@ class GraphConfig(BaseModel):
         "and the graph holds it fixed, so its error is counted nowhere; on the simulated pool that fixed estimate "
         "left seed 7's yaw over-confident; docs/benchmarks.md)",
     )
+    estimate_accel_scale: bool | None = Field(
+        None,
+        description="an accelerometer scale-factor variable on the x and y axes: a constant of the mission entering "
+        "every IMU factor as the derivative of its error on each axis's scale (z's scale times gravity is a z bias "
+        "to first order and is left to it). Unset: on where mission.toml declares imu.accel_scale_ppm > 0 (the "
+        "simulator does: 300 ppm for its tactical IMU) or accel_scale_sigma_ppm is set, else off; false: off, the "
+        "accelerometer scale taken as exact; true: on, with accel_scale_sigma_ppm, else the mission's figure (an "
+        "error when neither gives one). The ESKF does not model it (docs/benchmarks.md, 15p, 15r)",
+    )
     accel_scale_sigma_ppm: float | None = Field(
         None,
         gt=0,
-        description="prior one-sigma of an accelerometer scale-factor variable on the x and y axes, ppm (a "
-        "constant of the mission entering every IMU factor as the derivative of its error on each axis's scale; z's "
-        "scale times gravity is a z bias to first order and is left to it; unset: no such variable, the "
-        "accelerometer scale taken as exact; mission.toml declares no accelerometer scale figure, and the "
-        "simulator's tactical IMU draws 300 ppm per axis; docs/benchmarks.md, 15p)",
+        description="prior one-sigma of the accelerometer scale variable, ppm (unset: the mission's "
+        "imu.accel_scale_ppm); setting it turns the variable on unless estimate_accel_scale is false",
     )
     marginals: bool = Field(True, description="compute the marginal covariances at the keyframes (honest 1-sigma)")
     pose_graph_heading_sigma_deg: float | None = Field(

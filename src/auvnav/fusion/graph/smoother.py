@@ -3,7 +3,9 @@
 Variables at keyframes (every ``keyframe_s``, snapped to IMU samples): pose ``x_k`` (Pose3, ``R_nb`` and ``p_n``),
 velocity ``v_k`` (``n``) and IMU bias ``b_k`` (accelerometer, gyro). Constants over the mission: compass deviation
 ``d`` (B, C, D, E), gyro scale ``g`` (when estimated), depth-sensor offset ``z``, DVL scale ``k`` and misalignment
-``m`` (when estimated) and one scale per relative-motion source ``s_i``, as the filter has.
+``m`` (when estimated) and one scale per relative-motion source ``s_i``, as the filter has; and one the filter does
+not have: the accelerometer's x/y scale ``n`` where mission.toml declares ``imu.accel_scale_ppm > 0`` (the prior;
+``GraphConfig.estimate_accel_scale`` / ``accel_scale_sigma_ppm`` override it; :func:`accel_scale_prior`).
 
 Factors:
 
@@ -54,7 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from ...errors import EstimationError
+from ...errors import ConfigError, EstimationError
 from ...geometry import interp_rotations, interp_vectors
 from ...ins import earth_rate_n, gravity_n, imu_in_body, preintegrate
 from ...types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajectory
@@ -159,9 +161,15 @@ class GraphReport:
     solver : str
     constants_sigma : dict of str to ndarray
         Marginal one-sigma of the gyro scale (``gyro_scale`` (3,), fraction), the accelerometer scale
-        (``accel_scale`` (2,): x and y, with ``GraphConfig.accel_scale_sigma_ppm``), the compass deviation
+        (``accel_scale`` (2,): x and y, where :func:`accel_scale_prior` gives a figure), the compass deviation
         (``compass_deviation`` (4,), rad), the DVL scale (``dvl_scale`` (1,)) and each relative-motion source's
         scale (``{source}_scale`` (1,)) where the graph estimates them; empty without marginals.
+    accel_scale_sigma_ppm : float or None
+        The accelerometer scale variable's prior one-sigma, ppm (None: no variable; :func:`accel_scale_prior`).
+    accel_scale_note : str
+        One line saying whether the accelerometer scale was modelled and which figure the prior came from
+        (``fusion.graph.accel_scale_sigma_ppm`` or mission.toml's ``imu.accel_scale_ppm``); empty for the pose
+        graph (no IMU).
     """
 
     factors: dict[str, FactorReport]
@@ -176,6 +184,8 @@ class GraphReport:
     solver: str
     peak_memory_mb: float = float("nan")
     constants_sigma: dict[str, F64] = field(default_factory=dict)
+    accel_scale_sigma_ppm: float | None = None
+    accel_scale_note: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -353,6 +363,38 @@ def gyro_scale_sigma(cfg: FusionConfig, ispec: ImuSpec) -> float:
     else the mission's ``imu.gyro_scale_ppm``, else 200 ppm."""
     decl = ispec.gyro_scale_ppm
     return (cfg.gyro_scale_sigma_ppm or (decl if decl > 0 else 200.0)) * 1e-6
+
+
+def accel_scale_prior(gcfg: GraphConfig, ispec: ImuSpec) -> tuple[float | None, str]:
+    """The accelerometer scale variable's prior one-sigma (ppm; None: no variable) and one line saying which figure.
+
+    ``GraphConfig.estimate_accel_scale`` false: none. Unset: on where ``GraphConfig.accel_scale_sigma_ppm`` is
+    set or mission.toml declares ``imu.accel_scale_ppm > 0``. The figure: ``accel_scale_sigma_ppm``, else the
+    mission's ``imu.accel_scale_ppm``.
+
+    Raises
+    ------
+    ConfigError
+        ``estimate_accel_scale`` true, and neither the setting nor the mission gives a figure above 0.
+    """
+    decl = ispec.accel_scale_ppm
+    own = gcfg.accel_scale_sigma_ppm
+    what = f"mission.toml imu.accel_scale_ppm {'not declared' if decl is None else f'declared {decl:g} ppm'}"
+    if gcfg.estimate_accel_scale is False:
+        return None, f"accelerometer scale: not modelled (fusion.graph.estimate_accel_scale = false; {what})"
+    if own is not None:
+        return (
+            own,
+            f"accelerometer scale: x/y variable, prior {own:g} ppm from fusion.graph.accel_scale_sigma_ppm ({what})",
+        )
+    if decl is not None and decl > 0:
+        return decl, f"accelerometer scale: x/y variable, prior {decl:g} ppm from mission.toml imu.accel_scale_ppm"
+    if gcfg.estimate_accel_scale:
+        raise ConfigError(
+            "fusion.graph.estimate_accel_scale: true needs a figure: set fusion.graph.accel_scale_sigma_ppm or "
+            f"declare imu.accel_scale_ppm > 0 in mission.toml ({what})"
+        )
+    return None, f"accelerometer scale: not modelled ({what})"
 
 
 GYRO_SCALE_STEP = 1e-4  # the scale step of scaled_imu_factor's derivative preintegrations (100 ppm)
@@ -707,7 +749,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         values.insert(DMIS, cal0[1:].copy())
     if use_gs:
         values.insert(GSCALE, gs.copy())
-    use_as = gcfg.accel_scale_sigma_ppm is not None
+    as_ppm, as_note = accel_scale_prior(gcfg, ispec)
+    use_as = as_ppm is not None
     if use_as:
         values.insert(ASCALE, np.zeros(2))
     # priors
@@ -758,9 +801,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
 
     if use_as:
         prior_factors.append(
-            gtsam.PriorFactorVector(
-                ASCALE, np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, gcfg.accel_scale_sigma_ppm * 1e-6)
-            )
+            gtsam.PriorFactorVector(ASCALE, np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, as_ppm * 1e-6))
         )
 
     # IMU factors: midpoint samples between consecutive IMU times
@@ -1143,6 +1184,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         solver=gcfg.solver,
         peak_memory_mb=peak,
         constants_sigma=const_sigma,
+        accel_scale_sigma_ppm=as_ppm,
+        accel_scale_note=as_note,
     )
     traj = Trajectory(tk.copy(), pos, Rotation.from_matrix(Rs), vel_n=vel, pos_cov_n=pcov, vel_cov_n=vcov,
                       att_cov=acov, name=name)  # fmt: skip
