@@ -271,7 +271,9 @@ class SonarConfig(BaseModel):
         "vertical beam width): model each return's unknown elevation inside the vertical beam, between the head's "
         "level and the floor (points.elevation_ambiguity): 'spread' adds the variance of its horizontal range to "
         "the range covariance, 'mean' places it at the mean horizontal range, 'both' does both; 'off', or without "
-        "a height or spec: the slant range on the horizontal, as before",
+        "a height or spec: the slant range on the horizontal, as before. Off by default: on the simulated pool "
+        "(DR + altimeter, seeds 0-9) 'mean' takes the scale from 0.970-0.981 to 0.976-0.992 but brings a rotation "
+        "bias, and no mode lowers the median error (docs/benchmarks.md, 17n)",
     )
     point_bearing_refine: bool = Field(
         False,
