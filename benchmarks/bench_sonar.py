@@ -625,23 +625,24 @@ def _chain_match(cfg, a, c, m01, m12):
 
 def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
     """The same scans through sonar_relative_motions without a trajectory (the sonar's own constant-twist
-    compensation); each cycle's k -> k+2 registration is compensated with the mean twist of its two pairs."""
-    from auvnav.sonar.odometry import constant_rate_trajectory
+    compensation); each cycle's k -> k+2 registration goes through the odometry's own self-compensated
+    registration (``odometry._register_self_compensated``) seeded with the mean twist of its two pairs: about it,
+    else about its own uncompensated registration, else that registration (what a pair of the odometry gets)."""
+    from auvnav.sonar.odometry import _register_self_compensated, _self_compensation_matchers
 
     stop = scans[-1].stop
     sub = pings.select(slice(0, stop))
     _, rep = sonar_relative_motions(sub, None, cfg, settings_id=None if sid is None else sid[:stop])
     m = rep.matches
     sc = rep.scans
-    from auvnav.sonar import make_matcher
-
-    free = make_matcher(cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None}))
+    full, sector = _self_compensation_matchers(cfg)
     chi = []
     for k in range(len(m) - 1):
         if m[k] and m[k + 1]:
             rate = 0.5 * (m[k].delta_s / (m[k].t1 - m[k].t0) + m[k + 1].delta_s / (m[k + 1].t1 - m[k + 1].t0))
-            traj = constant_rate_trajectory(rate, sc[k].t_mid, sc[k].t_start, sc[k + 2].t_end)
-            m02 = free.match_scans(sc[k], sc[k + 2], trajectory=traj)
+            a, c = sc[k], sc[k + 2]
+            sm = full if (a.kind == "full" and c.kind == "full") else sector
+            m02 = _register_self_compensated(a, c, sm, None, None, rate, cfg.self_compensation_iterations)
             chi.append(cycle_chi2(m[k], m[k + 1], m02)[1:] if m02 else (math.inf, 3))
     _closure_row(label, len(sc), m, chi)
 

@@ -143,7 +143,21 @@ class SonarConfig(BaseModel):
         "on images decimated by this factor, then climb to the full-resolution peak by direct sums (1: one "
         "full-resolution correlation)",
     )
-    min_psr: float = Field(3.0, ge=0.0, description="reject a match whose peak-to-sidelobe ratio is below this")
+    min_psr: float = Field(
+        3.0,
+        ge=0.0,
+        description="reject a match whose peak-to-sidelobe ratio is below this (with psr_false_alarm set, only "
+        "the choice of the window the ratio is judged on still uses it)",
+    )
+    psr_false_alarm: float | None = Field(
+        None,
+        gt=0.0,
+        lt=1.0,
+        description="the translation peak's peak-to-sidelobe threshold from its own correlation window, in place of "
+        "min_psr: the level the window's largest sidelobe reaches with this probability when nothing matches "
+        "(the expected Euler characteristic of a smooth t-like random field over the window, its smoothness "
+        "from the window's gradient variance: Worsley 1994, 1996; scanmatch.psr_threshold); unset: min_psr",
+    )
     max_second_peak: float = Field(
         0.9, gt=0.0, le=1.0, description="reject a match whose second peak reaches this fraction of the first"
     )

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -153,25 +154,78 @@ def _register_self_compensated(
     a: Scan, b: Scan, matcher, spec: SonarSpec | None, h: float | None, rate: NDArray[np.float64] | None, n_iter: int
 ) -> ScanMatch:
     """Register with motion compensation from the sonar's own estimate (constant twist), iterated. ``matcher``
-    may be a pair ``(unaided, aided)``: the first for the uncompensated seed, the second about the twist."""
+    may be a pair ``(unaided, aided)``: the first for the uncompensated seed, the second about the twist.
+
+    ``rate`` is the sequence's prior: the previous accepted pair's twist (a constant-velocity model). When the
+    registration about it declines, that hypothesis is dropped, not the pair: the pair's own uncompensated
+    registration seeds the twist instead and the compensation is iterated from there; if that declines too, the
+    uncompensated registration serves (it passed its own tests; its error is the sweep's motion distortion,
+    which the constant twist failed to remove). A vehicle that changes its motion between sweeps (the second
+    Micron bag's platform yaws -14 to +20 deg from one 8.6 s sweep to the next) breaks the constant-velocity
+    prior, not the scans: about the previous twist 5 of its 10 pairs were declined, four of them registered
+    unaided."""
     seed_matcher = matcher
     if isinstance(matcher, tuple):
         seed_matcher, matcher = matcher
+
+    def iterate(r: NDArray[np.float64], seed: ScanMatch | None = None) -> ScanMatch:
+        mt = None
+        for _ in range(n_iter):
+            traj = constant_rate_trajectory(r, a.t_mid, a.t_start, b.t_end)
+            mt = matcher.match_scans(a, b, spec=spec, trajectory=traj, height=h)
+            if not mt:
+                return mt
+            if seed is not None and not _within_compensation(mt, seed, a, b):
+                # the iteration ran away from its own seed (a motion that changed between the sweeps)
+                return seed
+            r = _twist(mt, spec)
+        return mt
+
+    first = None
     if rate is None:
         first = seed_matcher.match_scans(a, b, spec=spec, height=h)
         if not first:
             return first
-        d_b, _ = head_to_body(first.delta_s, first.cov_s, spec)
-        rate = d_b / (first.t1 - first.t0)
-    mt = None
-    for _ in range(n_iter):
-        traj = constant_rate_trajectory(rate, a.t_mid, a.t_start, b.t_end)
-        mt = matcher.match_scans(a, b, spec=spec, trajectory=traj, height=h)
-        if not mt:
-            return mt
-        d_b, _ = head_to_body(mt.delta_s, mt.cov_s, spec)
-        rate = d_b / (mt.t1 - mt.t0)
-    return mt
+        rate = _twist(first, spec)
+    mt = iterate(rate, first)
+    if mt is None or mt:
+        return mt
+    if first is None:
+        # the previous pair's twist did not serve this pair: seed from the pair's own uncompensated registration
+        first = seed_matcher.match_scans(a, b, spec=spec, height=h)
+        if not first:
+            if first.reason == mt.reason:  # refused before any registration (geometry, an incomplete sweep)
+                return mt
+            return replace(mt, reason=f"{mt.reason} (about the previous pair's twist; unaided: {first.reason})")
+        mt2 = iterate(_twist(first, spec), first)
+        if mt2:
+            return mt2
+    return first
+
+
+def _within_compensation(mt: ScanMatch, seed: ScanMatch, a: Scan, b: Scan) -> bool:
+    """Whether a compensated match lies where compensating its uncompensated seed can move it: each scan's pings
+    move by at most the seed's twist times half that scan's sweep, so the match moves by at most the twist times
+    the mean sweep (translation and rotation alike), plus three sigma of the two matches' spread. A compensated
+    match beyond that came from another peak, not from the compensation (on a planted change of motion between
+    two sweeps the iteration ran from 0.9 m to 2.3 m, the truth 0.6 m)."""
+    sweep = 0.5 * ((a.t_end - a.t_start) + (b.t_end - b.t_start))
+    dt = seed.t1 - seed.t0
+    if not dt > 0:
+        return True
+    rate = seed.delta_s / dt
+    d = mt.delta_s - seed.delta_s
+    d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
+    var = np.diag(mt.cov_s) + np.diag(seed.cov_s)
+    move_t = float(np.hypot(rate[0], rate[1])) * sweep + 3.0 * math.sqrt(float(var[0] + var[1]))
+    move_r = abs(float(rate[2])) * sweep + 3.0 * math.sqrt(float(var[2]))
+    return bool(np.hypot(d[0], d[1]) <= move_t and (not mt.rotation_observed or abs(d[2]) <= move_r))
+
+
+def _twist(m: ScanMatch, spec: SonarSpec | None) -> NDArray[np.float64]:
+    """The body twist ``(vx, vy, wz)`` of an accepted match (its motion over the time between the scans)."""
+    d_b, _ = head_to_body(m.delta_s, m.cov_s, spec)
+    return d_b / (m.t1 - m.t0)
 
 
 def _seed_rate(
