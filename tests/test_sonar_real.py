@@ -108,3 +108,25 @@ def test_ping360_points_self_compensation_does_not_claim_wide_rotations_on_secto
     assert len(ok) >= 5
     rot = [abs(math.degrees(m.delta_s[2])) for m in ok]
     assert all(x < 12.0 for x in rot), rot
+
+
+def test_second_micron_bag_sonar_only_self_compensated_pairs_and_cycles():
+    """What a sonar-only log gets (no IMU/DVL: the sonar's own constant twist compensates the sweeps): 9 of 10
+    pairs and 7 of 8 cycles closing (each k -> k+2 through the same self-compensated registration, seeded with
+    its two pairs' mean twist); about the previous pair's twist alone, 5 of 10 pairs and 2 of 3 cycles."""
+    from auvnav.sonar import sonar_relative_motions
+    from auvnav.sonar.odometry import _register_self_compensated, _self_compensation_matchers
+
+    pings, _ = read_micron_bag(shared_data("micron_bags") / "2014-07-18-21-02-59.bag")
+    cfg = SonarConfig()
+    _, rep = sonar_relative_motions(pings, None, cfg)
+    m, sc = rep.matches, rep.scans
+    assert sum(bool(x) for x in m) >= 8, rep.rejections
+    full, sector = _self_compensation_matchers(cfg)
+    closes = []
+    for k in range(len(m) - 1):
+        if m[k] and m[k + 1]:
+            rate = 0.5 * (m[k].delta_s / (m[k].t1 - m[k].t0) + m[k + 1].delta_s / (m[k + 1].t1 - m[k + 1].t0))
+            m02 = _register_self_compensated(sc[k], sc[k + 2], full, None, None, rate, 2)
+            closes.append(bool(m02) and (lambda r: r[1] < CHI2_95[r[2]])(cycle_chi2(m[k], m[k + 1], m02)))
+    assert len(closes) >= 7 and np.mean(closes) >= 0.75
