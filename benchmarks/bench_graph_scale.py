@@ -4,6 +4,7 @@
     PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 5 --imu-draws 10   # one trajectory, IMU re-drawn
     ... --cache DIR    # keep the front ends' rows per seed (about a minute of CPU each) and reuse them
     ... --dvl-scale draw   # the DVL's scale error drawn per seed from its declared prior (not +0.002 on all)
+    PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 0-19 --cache DIR --ab camera_scale_sigma=0.001
 
 Each seed's camera rows (``camera``, ``camera_loop``) come from the pipeline's front ends as in ``bench_graph.py
 --pool``; then every row's ``delta`` is replaced by its exact value given the AHRS it was made with,
@@ -29,6 +30,12 @@ scale over the draws against the sigma the graph declares. ``--rng-base B`` draw
 ``numpy.random.default_rng(B + j)`` instead; ``--imu-model white`` simulates the IMU with its white noise only (the
 biases and scale factors of the simulator zeroed, the declared ``ImuSpec`` unchanged), to tell the white noise's
 share of the spread from the biases' and the unmodelled accelerometer scale factors'.
+
+``--ab K=V,...`` (repeatable): the front end's real rows, all sources, as ``bench_graph.py --pool``: per seed the
+ESKF + RTS, the default graph and the graph with each set of ``GraphConfig`` settings, ATE from the truth's start and
+NEES (% inside the one-run bounds) from the perturbed start, the DVL and camera scales, the camera rows' true scale
+(least squares of their translations on the exact ones); then the median of the per-seed graph / RTS ratios and
+the ratio of the median ATEs.
 
 ``--row-errors``: per seed, the camera odometry rows' errors given the AHRS (front-end row less its planted exact
 value), whitened by ``cov_given_rp``: their lag correlations between rows, the variance of sums of 1-64 consecutive
@@ -190,6 +197,79 @@ def _seeds(seeds: list[int], duration: float, fps: float, cache: str | None, dvl
     print(f"no DVL, camera scale / sigma over {z.size} seeds: mean {z.mean():+.2f}, mean z^2 {np.mean(z**2):.2f}")
 
 
+def _variant(text: str) -> dict:
+    """``"camera_scale_sigma=0.001,correlate_heights=true"`` -> GraphConfig keyword arguments."""
+    out: dict = {}
+    for part in filter(None, text.split(",")):
+        k, v = part.split("=")
+        out[k.strip()] = {"true": True, "false": False}.get(v.strip().lower(), None)
+        if out[k.strip()] is None:
+            out[k.strip()] = float(v)
+    return out
+
+
+def _ab(seeds: list[int], duration: float, fps: float, cache: str | None, variants: list[str]) -> None:
+    """The front end's real rows (all sources, as ``bench_graph.py --pool``): the ESKF + RTS, the default graph and
+    each variant on the same bundle and rows; ATE from the truth's start, NEES from ``perturbed_start(1000 + seed)``
+    (% of epochs inside the one-run 95 % bounds, position / velocity / roll-pitch / yaw)."""
+    from scipy.stats import chi2
+
+    from auvnav.campaign.montecarlo import perturbed_start
+    from auvnav.eval import state_nees
+    from auvnav.fusion import interpolate_trajectory, run_filter
+    from auvnav.fusion.graph import GraphConfig, run_graph
+
+    names = ["default"] + variants
+    cfgs = [GraphConfig()] + [GraphConfig(**_variant(v)) for v in variants]
+    bounds = [chi2.ppf([0.025, 0.975], d) for d in (3, 3, 2, 1)]
+    ate: dict[str, list[float]] = {n: [] for n in ["rts"] + names}
+    for seed in seeds:
+        b, rel, fcfg = _front(seed, duration, fps, cache)
+        tr = b.truth
+        fs = {"dvl", "depth", "heading", "attitude"} | set(rel)
+        rl = list(rel.values())
+        rts = run_filter(b, fcfg, sensors=fs, relative=rl, smooth=True)
+        ate["rts"].append(_hate(rts.smoothed, tr))
+        # the camera rows' true scale: their translations against the exact ones given the AHRS (least squares)
+        ex = planted_rows(rel, tr, b.attitude)["camera"].delta[:, :2]
+        s_true = float(np.sum(rel["camera"].delta[:, :2] * ex) / np.sum(ex * ex)) - 1.0
+        print(
+            f"seed {seed}: the camera rows' true scale {s_true:+.5f}; RTS camera scale "
+            f"{rts.options.get('camera_scale', [math.nan])[-1]:+.5f}, DVL scale "
+            f"{rts.options.get('dvl_scale', [math.nan])[-1]:+.5f} (truth +0.00200)",
+            flush=True,
+        )
+        init = perturbed_start(b, fcfg, 1000 + seed)
+        tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
+        for name, gc in zip(names, cfgs, strict=True):
+            c0 = time.process_time()
+            g = run_graph(b, fcfg, sensors=fs, relative=rl, graph=gc)
+            a = _hate(g.trajectory, tr)
+            ate[name].append(a)
+            gp = run_graph(b, fcfg, sensors=fs, relative=rl, initial=init, graph=gc)
+            n = state_nees(interpolate_trajectory(gp.trajectory, tq), tr)
+            ins = "/".join(f"{100 * np.mean((n[:, i] > lo) & (n[:, i] < hi)):.0f}" for i, (lo, hi) in enumerate(bounds))
+            ds, dss = _scale(g, "dvl_scale")
+            cs, css = _scale(g, "camera_scale")
+            print(
+                f"seed {seed} {name}: ATE RTS {ate['rts'][-1]:.4f} graph {a:.4f} m "
+                f"(graph / RTS {a / ate['rts'][-1]:.2f}); "
+                f"NEES % inside {ins} (means {'/'.join(f'{m:.2f}' for m in n.mean(axis=0))}); DVL scale {ds:+.5f} +- "
+                f"{dss:.5f}, camera scale {cs:+.5f} +- {css:.5f}; {time.process_time() - c0:.0f} s CPU",
+                flush=True,
+            )
+    r = np.array(ate["rts"])
+    print("| graph | seeds | median of per-seed graph / RTS | median graph ATE / median RTS ATE (m) | better on |")
+    print("|---|---|---|---|---|")
+    for name in names:
+        a = np.array(ate[name])
+        print(
+            f"| {name} | {','.join(map(str, seeds))} | {np.median(a / r):.2f} | "
+            f"{np.median(a):.4f} / {np.median(r):.4f} "
+            f"= {np.median(a) / np.median(r):.2f} | {int(np.sum(a < r))} of {a.size} |"
+        )
+
+
 _IMU_ERRORS = ("gyro_bias_instability_deg_h", "gyro_turn_on_bias_deg_h", "gyro_scale_ppm",
                "accel_bias_instability_mg", "accel_turn_on_bias_mg", "accel_scale_ppm")  # fmt: skip
 
@@ -283,9 +363,18 @@ def main() -> None:
     )
     ap.add_argument("--rng-base", type=int, help="--imu-draws: draw j from numpy.random.default_rng(BASE + j)")
     ap.add_argument("--row-errors", action="store_true", help="the camera rows' error correlation per seed")
+    ap.add_argument(
+        "--ab",
+        action="append",
+        metavar="K=V,...",
+        help="the real rows: the RTS, the default graph and the graph with these GraphConfig settings (repeatable), "
+        "ATE and NEES per seed and the two ratios",
+    )
     a = ap.parse_args()
     seeds = parse_seeds(a.seeds)
-    if a.row_errors:
+    if a.ab:
+        _ab(seeds, a.duration, a.camera_fps, a.cache, a.ab)
+    elif a.row_errors:
         _row_errors(seeds, a.duration, a.camera_fps, a.cache)
     elif a.imu_draws:
         _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache, a.imu_model, a.rng_base)

@@ -68,6 +68,15 @@ class GraphConfig(BaseModel):
         "err together instead of as independent rows (off: on the simulated pool it made ATE and NEES worse on "
         "seeds 0, 3, 8, the heights' unmodelled line bias then driving the stiffer rows; docs/fusion.md)",
     )
+    camera_scale_sigma: float | None = Field(
+        None,
+        gt=0,
+        description="prior one-sigma of the camera sources' scale variables (camera, camera_loop), a fraction: the "
+        "rows' metric scale is the altimeter's floor distance (sound speed) and the calibrated focal length, which "
+        "mission.toml declares no figure for (unset: fusion.relative_scale_sigma, 0.05, for every source; on the "
+        "simulated pool, whose rows read 0.02-0.04 % short, 0.001 pins the velocity scale that the graph's ATE "
+        "follows; the ESKF keeps the shared prior; docs/benchmarks.md, 15s)",
+    )
     estimate_gyro_scale: bool = Field(
         True,
         description="where the filter estimates a gyro scale factor (fusion.estimate_gyro_scale): a per-axis "

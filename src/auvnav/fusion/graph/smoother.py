@@ -3,9 +3,11 @@
 Variables at keyframes (every ``keyframe_s``, snapped to IMU samples): pose ``x_k`` (Pose3, ``R_nb`` and ``p_n``),
 velocity ``v_k`` (``n``) and IMU bias ``b_k`` (accelerometer, gyro). Constants over the mission: compass deviation
 ``d`` (B, C, D, E), gyro scale ``g`` (when estimated), depth-sensor offset ``z``, DVL scale ``k`` and misalignment
-``m`` (when estimated) and one scale per relative-motion source ``s_i``, as the filter has; and one the filter does
-not have: the accelerometer's x/y scale ``n`` where mission.toml declares ``imu.accel_scale_ppm > 0`` (the prior;
-``GraphConfig.estimate_accel_scale`` / ``accel_scale_sigma_ppm`` override it; :func:`accel_scale_prior`).
+``m`` (when estimated) and one scale per relative-motion source ``s_i``, as the filter has (prior
+``FusionConfig.relative_scale_sigma``; the camera sources' ``GraphConfig.camera_scale_sigma`` when set: their scale
+is the altimeter's, not a free one); and one the filter does not have: the accelerometer's x/y scale ``n`` where
+mission.toml declares ``imu.accel_scale_ppm > 0`` (the prior; ``GraphConfig.estimate_accel_scale`` /
+``accel_scale_sigma_ppm`` override it; :func:`accel_scale_prior`).
 
 Factors:
 
@@ -947,9 +949,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     use_scale = cfg.estimate_relative_scale
     for i, _s in enumerate(src_names if use_scale else []):
         values.insert(S(i), np.zeros(1))
-        prior_factors.append(
-            gtsam.PriorFactorVector(S(i), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, cfg.relative_scale_sigma))
-        )
+        sig_s = cfg.relative_scale_sigma
+        if gcfg.camera_scale_sigma is not None and _s.startswith("camera"):
+            sig_s = gcfg.camera_scale_sigma
+        prior_factors.append(gtsam.PriorFactorVector(S(i), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sig_s)))
     rel_factors = []  # (kb, factor, source, t0, t1, whiten info)
     if rel_rows:
         I0 = inc(np.array([r[0] for r in rel_rows]))
