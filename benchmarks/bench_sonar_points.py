@@ -9,7 +9,8 @@ Two planted-truth parts, each option set against the default placement (the peer
   right, the next right to left; 1.4 m forward, +-0.1 m across, +-3 deg) and registered by the point matcher with
   the true motion as the prior: the mean and median error of the measured motion (a bias of the registration
   with no motion compensation involved); ``--objects``: with the pool's boxes, cylinders and pipe; ``--roll``,
-  ``--pitch``: the vehicle's attitude (the simulator's fan stays horizontal, the beam's axis tilts with it).
+  ``--pitch``: the vehicle's attitude (the simulator's fan stays horizontal, the beam's axis tilts with it);
+  ``--lateral Y``: every pair heading north along the pool at ``Y +- 0.5`` m across it (3: a wall 3 m to port).
 * ``pool``: the simulated pool mission's points (pIC) on the DVL + compass dead reckoning with the altimeter, per
   ``point_elevation`` mode (the model of a return's unknown elevation, :func:`auvnav.sonar.points.elevation_ambiguity`)
   against 'off' (today's placement) in the same run, seeds ``--pool-seeds``: medians, NEES, scale, signed biases.
@@ -92,7 +93,14 @@ def bench_returns(seed: int) -> None:
         print(f"{name:32s} " + " ".join(f"{m:6.3f}" for m in med) + f" {np.median(A[:, 0]):6.3f} {len(A):6d}")
 
 
-def bench_static(n_pairs: int, seed: int, objects: bool = False, roll_deg: float = 0.0, pitch_deg: float = 0.0) -> None:
+def bench_static(
+    n_pairs: int,
+    seed: int,
+    objects: bool = False,
+    roll_deg: float = 0.0,
+    pitch_deg: float = 0.0,
+    lateral: float | None = None,
+) -> None:
     from auvnav.sim.config import PoolConfig, SonarSimConfig
     from auvnav.sim.sonar import head_angles, render_pings
     from auvnav.sim.world import make_pool
@@ -109,8 +117,12 @@ def bench_static(n_pairs: int, seed: int, objects: bool = False, roll_deg: float
     rng = np.random.default_rng(seed + 1)
     cases = []
     for _ in range(n_pairs):
-        pa = np.array([rng.uniform(5, 20), rng.uniform(4, 12), 1.5])
-        ya = rng.uniform(-math.pi, math.pi)
+        if lateral is None:
+            pa = np.array([rng.uniform(5, 20), rng.uniform(4, 12), 1.5])
+            ya = rng.uniform(-math.pi, math.pi)
+        else:  # along the pool's length, lateral +- 0.5 m across it, heading within +-3 deg of north
+            pa = np.array([rng.uniform(5, 18), lateral + rng.uniform(-0.5, 0.5), 1.5])
+            ya = rng.uniform(-0.05, 0.05)
         mot = np.array([1.4, rng.uniform(-0.1, 0.1), math.radians(rng.uniform(-3, 3))])
         c, s = math.cos(ya), math.sin(ya)
         pb = pa + np.array([c * mot[0] - s * mot[1], s * mot[0] + c * mot[1], 0.0])
@@ -230,6 +242,12 @@ def main() -> None:
     ap.add_argument("--objects", action="store_true", help="static part: the pool's boxes, cylinders and pipe too")
     ap.add_argument("--roll", type=float, default=0.0, help="static part: roll of each pair, deg (either side)")
     ap.add_argument("--pitch", type=float, default=0.0, help="static part: largest pitch of a pair, deg")
+    ap.add_argument(
+        "--lateral",
+        type=float,
+        default=None,
+        help="static part: the pairs' across position, m (0-16; 3: a wall to port)",
+    )
     ap.add_argument("--options", default="", help="JSON of extra SonarConfig updates for every placement")
     args = ap.parse_args()
     if args.options:
@@ -240,7 +258,7 @@ def main() -> None:
     if "returns" not in skip:
         bench_returns(args.seed)
     if "static" not in skip:
-        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch)
+        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch, args.lateral)
     if "pool" not in skip:
         bench_pool([int(x) for x in args.pool_seeds.split(",") if x])
 
