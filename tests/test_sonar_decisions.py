@@ -136,3 +136,52 @@ def test_different_scenes_are_rejected_with_the_reason(false_alarm):
     assert len(scans) == 2
     m = register_scans(scans[0], scans[1], cfg)
     assert not m and m.reason
+
+
+class _Scripted:
+    """A matcher that answers from a script: the uncompensated call (no trajectory) and the compensated ones."""
+
+    def __init__(self, unaided, aided):
+        self.unaided, self.aided, self.calls = unaided, list(aided), []
+
+    def match_scans(self, a, b, *, spec=None, trajectory=None, height=None):
+        self.calls.append("aided" if trajectory is not None else "unaided")
+        return self.unaided if trajectory is None else self.aided.pop(0)
+
+
+def _match(ok, d, reason=""):
+    from auvnav.sonar.scanmatch import ScanMatch
+
+    return ScanMatch(ok, reason, 0, 1, 4.0, 12.0, np.asarray(d, float), np.diag([1e-3, 1e-3, 1e-5]), 0.7, 5.0, 0.1, "x")
+
+
+@pytest.mark.parametrize("direction_b", [1, -1])
+def test_uncompensated_registration_serves_only_scans_swept_the_same_way(direction_b):
+    """The decision of ``_register_self_compensated`` when the compensation declines: about the previous twist
+    declined, about the pair's own uncompensated seed declined; the seed serves two scans swept the same way
+    (alike distortions: nearly unbiased), not the opposite passes of a back-and-forth sector, which keep the
+    reason."""
+    from types import SimpleNamespace
+
+    from auvnav.sonar.odometry import _register_self_compensated
+
+    a = SimpleNamespace(t_mid=4.0, t_start=0.0, t_end=8.0, direction=1)
+    b = SimpleNamespace(t_mid=12.0, t_start=8.0, t_end=16.0, direction=direction_b)
+    seed = _match(True, [0.8, 0.1, 0.02])
+    declined = _match(False, [np.nan] * 3, "ambiguous peak: peak-to-sidelobe ratio 2.80 below 3")
+    m = _Scripted(seed, [declined, declined])
+    out = _register_self_compensated(a, b, m, None, None, np.array([0.5, 0.0, 0.0]), 2)
+    assert m.calls == ["aided", "unaided", "aided"]
+    if direction_b == 1:
+        assert out is seed
+    else:
+        assert not out and out.reason.startswith("ambiguous peak")
+    # a compensated match far beyond what compensating the seed can move it (0.1 m/s over an 8 s sweep: 0.8 m)
+    far = _match(True, [3.0, 0.1, 0.02])
+    m = _Scripted(seed, [declined, far])
+    out = _register_self_compensated(a, b, m, None, None, np.array([0.5, 0.0, 0.0]), 2)
+    assert (out is seed) if direction_b == 1 else (not out and "beyond what compensating" in out.reason)
+    # a compensated match within it serves
+    near = _match(True, [0.9, 0.1, 0.02])
+    m = _Scripted(seed, [declined, near, near])
+    assert _register_self_compensated(a, b, m, None, None, np.array([0.5, 0.0, 0.0]), 2) is near

@@ -167,6 +167,10 @@ def _register_self_compensated(
     seed_matcher = matcher
     if isinstance(matcher, tuple):
         seed_matcher, matcher = matcher
+    # two scans swept the same way (full circles; a sector's passes in one direction) carry alike distortions,
+    # so their uncompensated registration is nearly unbiased and may serve; a back-and-forth sector's
+    # consecutive passes are distorted oppositely and their uncompensated registration does not serve
+    same_way = a.direction == b.direction
 
     def iterate(r: NDArray[np.float64], seed: ScanMatch | None = None) -> ScanMatch:
         mt = None
@@ -177,7 +181,7 @@ def _register_self_compensated(
                 return mt
             if seed is not None and not _within_compensation(mt, seed, a, b):
                 # the iteration ran away from its own seed (a motion that changed between the sweeps)
-                return seed
+                return seed if same_way else replace(mt, ok=False, reason=_RUNAWAY)
             r = _twist(mt, spec)
         return mt
 
@@ -198,9 +202,12 @@ def _register_self_compensated(
                 return mt
             return replace(mt, reason=f"{mt.reason} (about the previous pair's twist; unaided: {first.reason})")
         mt2 = iterate(_twist(first, spec), first)
-        if mt2:
+        if mt2 or not same_way:
             return mt2
     return first
+
+
+_RUNAWAY = "the compensated registration moved beyond what compensating its uncompensated seed can move it"
 
 
 def _within_compensation(mt: ScanMatch, seed: ScanMatch, a: Scan, b: Scan) -> bool:
