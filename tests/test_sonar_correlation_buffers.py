@@ -75,3 +75,40 @@ def test_crop_union_is_the_union_mask_box():
             for g, r in zip(got, ref, strict=True):
                 assert g.shape == r.shape
                 np.testing.assert_array_equal(g, r)
+
+
+def test_masked_max_is_the_gathered_maximum():
+    """``_masked_max`` (find_peak's second peak: the largest local maximum outside the guard zone) is
+    ``y[mask].max()`` to the bit, on random windows and masks, with ties, tiny and huge values, one marked cell and
+    none (None)."""
+    from auvnav.sonar.correlation import _masked_max
+
+    rng = np.random.default_rng(11)
+    for t in range(500):
+        shape = (int(rng.integers(1, 70)), int(rng.integers(1, 70)))
+        y = rng.standard_normal(shape) * [1.0, 1e-300, 1e300][t % 3]
+        if t % 4 == 0:
+            y = np.round(y * 4) / 4  # ties
+        mask = rng.random(shape) < [0.5, 0.02, 0.0, 1.0][t % 4]
+        ref = float(y[mask].max()) if mask.any() else None
+        assert _masked_max(y, mask) == ref
+
+
+def test_find_peak_hands_back_its_local_maximum_filter():
+    """The 3 x 3 filter ``_find_peak`` hands ``correlate_peak`` is ``scipy.ndimage.maximum_filter(size=3,
+    mode="nearest")`` of the window (None for a window too small for sidelobes), and its estimate is find_peak's."""
+    from scipy.ndimage import maximum_filter
+
+    from auvnav.sonar.correlation import _find_peak, find_peak
+
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        shape = (int(rng.integers(9, 40)), int(rng.integers(9, 40)))
+        y = rng.random(shape) + 0.01
+        m = ((shape[0] - 1) // 2, (shape[1] - 1) // 2)
+        est, dil = _find_peak(y, m, (0, 0), 0.0, 1.0, 0.0, None)
+        np.testing.assert_array_equal(dil, maximum_filter(y, size=3, mode="nearest"))
+        ref = find_peak(y, max_shift=m)
+        assert (est.psr, est.second_peak, est.peak) == (ref.psr, ref.second_peak, ref.peak)
+        np.testing.assert_array_equal(est.shift, ref.shift)
+    assert _find_peak(np.full((3, 3), 0.5), (1, 1), (0, 0), 0.0, 1.0, 0.0, None)[1] is None

@@ -478,19 +478,47 @@ def find_peak(
     ShiftEstimate
         Falsy with a reason when rejected; ``shift`` and ``cov`` are filled either way when a peak exists.
     """
+    return _find_peak(y, max_shift, center, min_psr, max_second_peak, min_peak, n_support)[0]
+
+
+def _masked_max(y: NDArray[np.float64], mask: NDArray[np.bool_]) -> float | None:
+    """``y[mask].max()`` (None when ``mask`` marks nothing), for a finite float64 ``y`` and a C-contiguous bool
+    ``mask`` of its shape: OpenCV's masked maximum (the same float64 values; location -1 when the mask is empty),
+    without gathering them into a new array."""
     import cv2
 
+    _, top, _, at = cv2.minMaxLoc(y, mask.view(np.uint8))
+    return float(top) if at[0] >= 0 else None
+
+
+def _find_peak(
+    y: NDArray[np.float64],
+    max_shift: tuple[int, int],
+    center: tuple[int, int],
+    min_psr: float,
+    max_second_peak: float,
+    min_peak: float,
+    n_support: int | None,
+) -> tuple[ShiftEstimate, NDArray[np.float64] | None]:
+    """:func:`find_peak`, and the window's 3 x 3 maximum filter when it formed one (its local-maximum test; None
+    otherwise), which :func:`correlate_peak` takes for its own local maxima instead of filtering the window again."""
+    import cv2
+
+    dil = None
     m0, m1 = max_shift
     # the array methods, not np.all / np.argmax (whose dispatch wrappers cost more than the work on these windows)
     if y.size == 0 or not np.isfinite(y).all():
         nan2 = np.full(2, np.nan)
-        return ShiftEstimate(False, "correlation is not finite", nan2, np.full((2, 2), np.nan), 0.0, 0.0, 1.0)
+        return ShiftEstimate(False, "correlation is not finite", nan2, np.full((2, 2), np.nan), 0.0, 0.0, 1.0), None
     k = int(y.argmax())
     pi, pj = divmod(k, y.shape[1])
     p0 = float(y[pi, pj])
     if p0 <= 0:
         nan2 = np.full(2, np.nan)
-        return ShiftEstimate(False, "no positive correlation (empty scans?)", nan2, np.full((2, 2), np.nan), p0, 0, 1)
+        return (
+            ShiftEstimate(False, "no positive correlation (empty scans?)", nan2, np.full((2, 2), np.nan), p0, 0, 1),
+            None,
+        )
     # Newton step on log y over the 3x3 neighbourhood (periodic padding would be wrong: clamp at the border).
     # Everything below is 2 x 2 algebra in closed form (numpy's linalg costs more in call overhead than in work).
     ny, nx = y.shape
@@ -544,9 +572,11 @@ def find_peak(
         psr = float((p0 - mean) / (std + 1e-12 * abs(p0) + 1e-300))
         # 3 x 3 maximum with the border replicated (scipy's maximum_filter(size=3, mode="nearest"), bit for bit;
         # OpenCV's dilation is several times faster on these small windows)
-        locmax = y == cv2.dilate(np.ascontiguousarray(y), _K3, borderType=cv2.BORDER_REPLICATE)
+        dil = cv2.dilate(np.ascontiguousarray(y), _K3, borderType=cv2.BORDER_REPLICATE)
+        locmax = y == dil
         locmax[r0:r1, q0:q1] = False
-        second = float(y[locmax].max() / p0) if locmax.any() else 0.0
+        top2 = _masked_max(y, locmax)
+        second = float(top2 / p0) if top2 is not None else 0.0
     else:
         psr, second = float("inf"), 0.0
     n_sup = float(n_support if n_support else y.size)
@@ -566,7 +596,7 @@ def find_peak(
         reason = f"ambiguous peak: peak-to-sidelobe ratio {psr:.2f} below {min_psr:g}"
     elif second >= max_second_peak:
         reason = f"ambiguous peak: second peak at {second:.2f} of the first (limit {max_second_peak:g})"
-    return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale)
+    return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale), dil
 
 
 def _decimate(img: NDArray[np.float32], f: int, name: str | None = None) -> NDArray[np.float32]:
@@ -663,7 +693,7 @@ def correlate_peak(
     else:
         # the decimated images in scratch arrays (used by this correlation only)
         yc = correlate(_decimate(a, f, "dec_a"), _decimate(b, f, "dec_b"), max_shift=mc, center=cc, circular=circular)
-    ec = find_peak(yc, max_shift=mc, center=cc, min_psr=min_psr, max_second_peak=max_second_peak)
+    ec, dil = _find_peak(yc, mc, cc, min_psr, max_second_peak, 0.0, None)
     if not np.isfinite(ec.shift).all():
         return ec, yc
     close = any(g > 0 and ec.psr < _CLOSE_PSR * g for g in (min_psr, *psr_gates)) or (
@@ -691,10 +721,9 @@ def correlate_peak(
     # every decimated local maximum within _TIE of the best starts a climb (near-equal full-resolution peaks a few
     # cells apart: the decimated window may rank them otherwise); the highest full-resolution peak wins
     top = int(yc.argmax())
-    ks = np.flatnonzero(
-        (yc == cv2.dilate(np.ascontiguousarray(yc), _K3, borderType=cv2.BORDER_REPLICATE))
-        & (yc >= (1 - _TIE) * ec.peak)
-    )
+    if dil is None:  # (find_peak's local-maximum filter of yc when it formed one: the same array)
+        dil = cv2.dilate(np.ascontiguousarray(yc), _K3, borderType=cv2.BORDER_REPLICATE)
+    ks = np.flatnonzero((yc == dil) & (yc >= (1 - _TIE) * ec.peak))
     ks = ks[ks != top]  # the best itself is the first start
     starts = [ec.shift] + [
         np.array([cc[0] + i - mc[0], cc[1] + j - mc[1]], dtype=np.float64)
