@@ -112,3 +112,66 @@ def test_find_peak_hands_back_its_local_maximum_filter():
         assert (est.psr, est.second_peak, est.peak) == (ref.psr, ref.second_peak, ref.peak)
         np.testing.assert_array_equal(est.shift, ref.shift)
     assert _find_peak(np.full((3, 3), 0.5), (1, 1), (0, 0), 0.0, 1.0, 0.0, None)[1] is None
+
+
+def _climb_5x5(a, b, s, lo, hi, norm, circ0):
+    """correlate_peak's climb until the eleventh session (5 x 5 windows moved to their best until it lies within a
+    cell of the centre, at most six), and whether any window's best lay on its outer ring."""
+    from auvnav.sonar._kernels import shift_window
+
+    ring = False
+    for _ in range(6):
+        y5 = shift_window(a, b, s[0], s[1], 2, circ0) / norm
+        di, dj = divmod(int(y5.argmax()), 5)
+        ring |= not (1 <= di <= 3 and 1 <= dj <= 3)
+        s = [s[0] + di - 2, s[1] + dj - 2]
+        if not (lo[0] <= s[0] <= hi[0] and lo[1] <= s[1] <= hi[1]):
+            return None, ring
+        if 1 <= di <= 3 and 1 <= dj <= 3:
+            return (s, np.ascontiguousarray(y5[di - 1 : di + 2, dj - 1 : dj + 2])), ring
+    return None, ring
+
+
+@pytest.mark.parametrize("circ0", [False, True])
+@pytest.mark.parametrize("blur", [1.2, 3.0])
+def test_climb_3x3_is_the_5x5_climb_wherever_no_window_best_lies_on_its_ring(circ0, blur):
+    """The 3 x 3 climb (``correlation._climb``) ends on the 5 x 5 climb's shift with its 3 x 3, bit for bit, from
+    every start whose 5 x 5 windows never had their best on the outer ring (every start within a cell of the peak)
+    and from the starts two cells off, where the 5 x 5 jumps to the peak on its ring and the 3 x 3 climbs to it;
+    from the others it ends on a local maximum (its 3 x 3's best the centre); leaving the window gives None."""
+    from scipy.ndimage import gaussian_filter
+
+    from auvnav.sonar.correlation import _climb
+
+    rng = np.random.default_rng(21)
+    a = gaussian_filter(rng.random((60, 50)) ** 4, blur).astype(np.float32)
+    a[:, :6] = a[:, -6:] = 0.0
+    if not circ0:
+        a[:6] = a[-6:] = 0.0
+    b = np.roll(a, (3, -2), axis=(0, 1))
+    norm = float(np.sqrt(np.vdot(a, a) * np.vdot(b, b)))
+    lo, hi = (-15, -15), (15, 15)
+    same = []
+    for s0 in range(-6, 13):
+        for s1 in range(-10, 7):
+            got = _climb(a, b, [s0, s1], lo, hi, norm, circ0)
+            ref, ring = _climb_5x5(a, b, [s0, s1], lo, hi, norm, circ0)
+            if got is not None:  # a local maximum of the correlation (its 3 x 3 centre is the best)
+                assert int(got[1].argmax()) == 4
+            if not ring:
+                assert (got is None) == (ref is None)
+                if got is not None:
+                    assert got[0] == ref[0]
+                    np.testing.assert_array_equal(got[1], ref[1])
+                same.append((s0, s1))
+    assert {(3 + i, -2 + j) for i in (-1, 0, 1) for j in (-1, 0, 1)} <= set(same)
+    # two cells off the peak the 5 x 5 jumps to it (its ring) and the 3 x 3 climbs to it: the same end, bit for bit
+    for i in range(-2, 3):
+        for j in range(-2, 3):
+            got = _climb(a, b, [3 + i, -2 + j], lo, hi, norm, circ0)
+            ref, _ = _climb_5x5(a, b, [3 + i, -2 + j], lo, hi, norm, circ0)
+            assert got[0] == ref[0] == [3, -2]
+            np.testing.assert_array_equal(got[1], ref[1])
+    tight = _climb(a, b, [3, -2], (3, -2), (3, -2), norm, circ0)  # the peak itself, at the window's bounds
+    assert tight is not None and tight[0] == [3, -2]
+    assert _climb(a, b, [5, -2], (4, -3), (6, -1), norm, circ0) is None  # climbs out of a window beside the peak

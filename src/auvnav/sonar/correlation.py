@@ -614,10 +614,45 @@ def _decimate(img: NDArray[np.float32], f: int, name: str | None = None) -> NDAr
     return cv2.resize(img, (ww // f, hh // f), dst=dst, interpolation=cv2.INTER_AREA)
 
 
-_CLIMB = 6  # full-resolution windows uphill from the coarse peak before correlate_peak falls back to one correlation
+_CLIMB = 12  # full-resolution steps uphill from the coarse peak before correlate_peak falls back to one correlation
 _CLOSE_PSR = 1.5  # a decimated peak-to-sidelobe ratio below this times min_psr is a close call: the full window judges
 _CLOSE_SECOND = 0.15  # likewise a decimated second peak within this of max_second_peak
 _TIE, _TIES = 0.02, 4  # decimated local maxima within this fraction of the best (at most this many) are climbed too
+
+
+def _climb(
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    s: list[int],
+    lo: tuple[int, int],
+    hi: tuple[int, int],
+    norm: float,
+    circ0: bool,
+) -> tuple[list[int], NDArray[np.float64]] | None:
+    """:func:`correlate_peak`'s climb on the full-resolution correlation from the shift ``s``: the 3 x 3 window of
+    direct sums of eq. 6 about it (``_kernels.shift_window``, over ``norm``), moved one cell to its best until the
+    best is the centre; ``(s, window)`` then, None when the climb leaves ``[lo, hi]`` or does not settle within
+    :data:`_CLIMB` steps.
+
+    Until the twelfth session the windows were 5 x 5, moved to their best until it lay within one cell of the
+    centre. Each cell is the same sum either way (the same rows in the same order), so the two climbs end on the
+    same shift with the same 3 x 3, bit for bit, whenever no 5 x 5 window's best lay on its outer ring; the 3 x 3
+    takes 9 sums where the 5 x 5 took 25. Where one did (a higher cell two cells off the centre), the 5 x 5 jumped
+    to it, while the 3 x 3 climbs from its centre's best neighbour (to the same peak on a slope, to another local
+    maximum when the centre is one: a second peak two cells away). Counted on the bench's real scans (four logs,
+    12 scans each, every row): 45 of 239 windows had their best on the ring, 5 of them at a centre that is a 3 x 3
+    maximum; the simulated pool, seeds 0-4: 24 of 2342, none at such a centre; every row of both tables is the
+    same with either climb (``docs/benchmarks.md``, issue 17, twelfth session).
+    """
+    for _ in range(_CLIMB):
+        y3 = shift_window(a, b, s[0], s[1], 1, circ0) / norm
+        di, dj = divmod(int(y3.argmax()), 3)
+        if di == 1 and dj == 1:
+            return s, y3
+        s = [s[0] + di - 1, s[1] + dj - 1]
+        if not (lo[0] <= s[0] <= hi[0] and lo[1] <= s[1] <= hi[1]):
+            return None  # the climb left the window
+    return None
 
 
 def correlate_peak(
@@ -639,11 +674,11 @@ def correlate_peak(
     of the cost.
 
     The whole shift window is correlated on images decimated by ``decimation`` (block means, the window and its
-    centre scaled alike). Its peak, scaled back, starts a climb on the full-resolution correlation: 5 x 5 windows
+    centre scaled alike). Its peak, scaled back, starts a climb on the full-resolution correlation: 3 x 3 windows
     of direct sums of eq. 6 (``_kernels.shift_window``, normalised by the full-resolution energies as
-    :func:`correlate` normalises), recentred on their best until that lies within one cell of the centre (two
-    full-resolution peaks a few cells apart merge into one decimated peak between them; the 5 x 5 window sees
-    both). Every decimated local maximum within 2 % of the best starts a climb too (near-equal peaks, which the
+    :func:`correlate` normalises), moved to their best until that is the centre (:func:`_climb`; 5 x 5 windows
+    until the twelfth session). Every decimated local maximum within 2 % of the best starts a climb too (two
+    full-resolution peaks a few cells apart merge into one decimated peak between them, or near-equal peaks the
     decimated window may rank otherwise: a real Micron pair had two 3 cells apart, 0.73853 against 0.73845), and
     the highest full-resolution peak wins. The 3 x 3 about it gives the sub-cell peak, its correlation ``rho0``
     and the covariance exactly as :func:`find_peak` does on the full window: the same local maximum gives the
@@ -653,8 +688,8 @@ def correlate_peak(
     quarter of the samples; on smooth scenes near the full window's, on speckled real scans often far higher:
     a Ping360 pair 15.8 against 4.93). A close call there (a ratio below 1.5 times ``min_psr`` or a gate of
     ``psr_gates``, a second peak within 0.15 of ``max_second_peak``) is judged on the full window instead, as is
-    a decimated peak on the window's border, a climb that leaves the window or does not settle within six
-    windows, ``decimation <= 1``, or a periodic axis that does not divide by it: then the full correlation serves
+    a decimated peak on the window's border, a climb that leaves the window or does not settle within twelve
+    steps, ``decimation <= 1``, or a periodic axis that does not divide by it: then the full correlation serves
     (the estimate of before).
 
     ``psr_gates``: further peak-to-sidelobe thresholds the caller applies to the result; the other parameters as
@@ -706,17 +741,7 @@ def correlate_peak(
     norm = math.sqrt(aa * bb) if aa * bb > 0 else 1.0
     lo = (c0 - m0, c1 - m1)
     hi = (c0 + m0, c1 + m1)
-
-    def climb(s: list[int]) -> tuple[list[int], NDArray[np.float64]] | None:
-        for _ in range(_CLIMB):
-            y5 = shift_window(a, b, s[0], s[1], 2, bool(circular[0])) / norm
-            di, dj = divmod(int(y5.argmax()), 5)
-            s = [s[0] + di - 2, s[1] + dj - 2]
-            if not (lo[0] <= s[0] <= hi[0] and lo[1] <= s[1] <= hi[1]):
-                return None  # the climb left the window
-            if 1 <= di <= 3 and 1 <= dj <= 3:
-                return s, np.ascontiguousarray(y5[di - 1 : di + 2, dj - 1 : dj + 2])
-        return None
+    circ0 = bool(circular[0])
 
     # every decimated local maximum within _TIE of the best starts a climb (near-equal full-resolution peaks a few
     # cells apart: the decimated window may rank them otherwise); the highest full-resolution peak wins
@@ -731,7 +756,7 @@ def correlate_peak(
     ]
     best = None
     for st in starts:
-        r = climb([int(min(max(round(f * st[k]), lo[k]), hi[k])) for k in range(2)])
+        r = _climb(a, b, [int(min(max(round(f * st[k]), lo[k]), hi[k])) for k in range(2)], lo, hi, norm, circ0)
         if r is None:
             return full()
         if best is None or r[1][1, 1] > best[1][1, 1]:
