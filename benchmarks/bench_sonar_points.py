@@ -10,7 +10,9 @@ Two planted-truth parts, each option set against the default placement (the peer
   the true motion as the prior: the mean and median error of the measured motion (a bias of the registration
   with no motion compensation involved); ``--objects``: with the pool's boxes, cylinders and pipe; ``--roll``,
   ``--pitch``: the vehicle's attitude (the simulator's fan stays horizontal, the beam's axis tilts with it);
-  ``--lateral Y``: every pair heading north along the pool at ``Y +- 0.5`` m across it (3: a wall 3 m to port).
+  ``--lateral Y``: every pair heading north along the pool at ``Y +- 0.5`` m across it (3: a wall 3 m to port);
+  ``--moving V``: the head moving straight on at ``V`` m/s through both sweeps (the sweep's pings from a moving
+  head, each placed with its own pose), as on a mission's straight leg.
 * ``pool``: the simulated pool mission's points (pIC) on the DVL + compass dead reckoning with the altimeter, per
   ``point_elevation`` mode (the model of a return's unknown elevation, :func:`auvnav.sonar.points.elevation_ambiguity`)
   against 'off' (today's placement) in the same run, seeds ``--pool-seeds``: medians, NEES, scale, signed biases.
@@ -100,6 +102,7 @@ def bench_static(
     roll_deg: float = 0.0,
     pitch_deg: float = 0.0,
     lateral: float | None = None,
+    moving: float = 0.0,
 ) -> None:
     from auvnav.sim.config import PoolConfig, SonarSimConfig
     from auvnav.sim.sonar import head_angles, render_pings
@@ -128,18 +131,24 @@ def bench_static(
         pb = pa + np.array([c * mot[0] - s * mot[1], s * mot[0] + c * mot[1], 0.0])
         pos = np.vstack([np.tile(pa, (m, 1)), np.tile(pb, (m, 1))])
         yaw = np.r_[np.full(m, ya), np.full(m, ya + mot[2])]
+        if moving > 0:  # straight on at ``moving`` m/s through both sweeps, no gap, heading ya
+            mot = np.array([moving * 0.047 * m, 0.0, 0.0])
+            pos = pa + moving * 0.047 * np.arange(2 * m)[:, None] * np.array([c, s, 0.0])
+            yaw = np.full(2 * m, ya)
+            pb = pa + mot[0] * np.array([c, s, 0.0])
         # the vehicle's roll (either side) and pitch, the same through both sweeps (a steady turn or climb)
         roll = math.radians(roll_deg) * (1.0 if rng.uniform() < 0.5 else -1.0)
         pitch = math.radians(pitch_deg) * rng.uniform(-1.0, 1.0)
         eul = np.column_stack([yaw, np.full(2 * m, pitch), np.full(2 * m, roll)])
         bins = render_pings(world, pos, Rotation.from_euler("ZYX", eul), ang, sc, rng)
-        t = 0.047 * np.arange(2 * m) + np.r_[np.zeros(m), np.ones(m)]
+        t = 0.047 * np.arange(2 * m) + (0.0 if moving > 0 else np.r_[np.zeros(m), np.ones(m)])
         pings = SonarPings(t, ang, bins, None, np.full(2 * m, 0.5 * bs), np.full(2 * m, bs))
         cases.append((pings, pa, pb, ya, mot, roll, pitch))
+    run = f", moving at {moving:g} m/s through both sweeps" if moving else ""
     print(
         f"\nStatic sweep pairs in a {'pool with boxes, cylinders and a pipe' if objects else 'wall-only pool'} "
-        f"({n_pairs} planted pairs, 1.4 m forward, roll +-{roll_deg:g} deg, pitch up to +-{pitch_deg:g} deg, the true "
-        "motion as the prior): error of the point matcher's motion"
+        f"({n_pairs} planted pairs, 1.4 m forward{run}, roll +-{roll_deg:g} deg, pitch up to +-{pitch_deg:g} deg, "
+        "the true motion as the prior): error of the point matcher's motion"
     )
     print("wall returns: distance in front of the wall of the first sweep's returns, p10 / median / p90, m")
     print(
@@ -158,6 +167,14 @@ def bench_static(
             yy = np.array([ya, ya, ya + mot[2], ya + mot[2]])
             att = Rotation.from_euler("ZYX", np.column_stack([yy, np.full(4, pitch), np.full(4, roll)]))
             traj = Trajectory(tt, np.array([pa, pa, pb, pb]), att=att, name="truth")
+            if moving > 0:  # the straight run's poses, and its motion between the scans' mid-times
+                tt = np.linspace(a.t_start - 1, b.t_end + 1, 200)
+                uu = np.array([math.cos(ya), math.sin(ya), 0.0])
+                att = Rotation.from_euler(
+                    "ZYX", np.column_stack([np.full(200, ya), np.full(200, pitch), np.full(200, roll)])
+                )
+                traj = Trajectory(tt, pa + moving * tt[:, None] * uu, att=att, name="truth")
+                mot = np.array([moving * (b.t_mid - a.t_mid), 0.0, 0.0])
             cl = scan_point_cloud(a, cfg, spec=spec, trajectory=traj)  # a's returns against the walls
             c, s = math.cos(ya), math.sin(ya)
             d, _ = _walls(
@@ -242,6 +259,7 @@ def main() -> None:
     ap.add_argument("--objects", action="store_true", help="static part: the pool's boxes, cylinders and pipe too")
     ap.add_argument("--roll", type=float, default=0.0, help="static part: roll of each pair, deg (either side)")
     ap.add_argument("--pitch", type=float, default=0.0, help="static part: largest pitch of a pair, deg")
+    ap.add_argument("--moving", type=float, default=0.0, help="static part: move straight on at this speed, m/s")
     ap.add_argument(
         "--lateral",
         type=float,
@@ -258,7 +276,7 @@ def main() -> None:
     if "returns" not in skip:
         bench_returns(args.seed)
     if "static" not in skip:
-        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch, args.lateral)
+        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch, args.lateral, args.moving)
     if "pool" not in skip:
         bench_pool([int(x) for x in args.pool_seeds.split(",") if x])
 
