@@ -503,13 +503,13 @@ def scale_of(rm, truth) -> float:
 CHI2_95 = {2: 5.991, 3: 7.815}
 
 
-def bench_real(max_scans: int) -> None:
+def bench_real(max_scans: int, first_scan: int = 0) -> None:
     from auvnav.io.micron import read_micron_bag
     from auvnav.io.ping360 import read_ping360
 
     print(
-        f"\nReal scans (first {max_scans} scans of each log): consecutive-pair motion and cycle closure "
-        "k->k+1->k+2 vs k->k+2 (chi-square on the observed dof: 3, 95 % bound 7.81; or 2 on the translation, "
+        f"\nReal scans ({max_scans} scans of each log from scan {first_scan}): consecutive-pair motion and cycle "
+        "closure k->k+1->k+2 vs k->k+2 (chi-square on the observed dof: 3, 95 % bound 7.81; or 2 on the translation, "
         "bound 5.99, when a match of the cycle holds its rotation at the prior's; a rejected k->k+2 counts as a "
         "cycle that does not close)"
     )
@@ -549,7 +549,7 @@ def bench_real(max_scans: int) -> None:
 
             matcher = make_matcher(cfg)
             f, _ = filter_pings(pings, cfg)
-            scans = build_scans(f, cfg, settings_id=sid)[:max_scans]
+            scans = build_scans(f, cfg, settings_id=sid)[first_scan : first_scan + max_scans]
             m = [matcher.match_scans(a, b) for a, b in zip(scans[:-1], scans[1:], strict=True)]
             chi = []
             for k in range(len(scans) - 2):
@@ -630,9 +630,9 @@ def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
     else about its own uncompensated registration, else that registration (what a pair of the odometry gets)."""
     from auvnav.sonar.odometry import _register_self_compensated, _self_compensation_matchers
 
-    stop = scans[-1].stop
-    sub = pings.select(slice(0, stop))
-    _, rep = sonar_relative_motions(sub, None, cfg, settings_id=None if sid is None else sid[:stop])
+    start, stop = scans[0].start, scans[-1].stop
+    sub = pings.select(slice(start, stop))
+    _, rep = sonar_relative_motions(sub, None, cfg, settings_id=None if sid is None else sid[start:stop])
     m = rep.matches
     sc = rep.scans
     full, sector = _self_compensation_matchers(cfg)
@@ -873,6 +873,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=120.0, help="simulated mission length, s")
     ap.add_argument("--speed", type=float, default=0.4, help="simulated cruise speed, m/s")
     ap.add_argument("--scans", type=int, default=12, help="real scans per log for the cycle check")
+    ap.add_argument("--first-scan", type=int, default=0, help="real scans: start at this scan of each log")
     ap.add_argument("--quick", action="store_true", help="short simulation, fewer scans")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: timing,points,sim,real,import")
     ap.add_argument("--loops", action="store_true", help="only the loop-closure table (600 s missions, slow)")
@@ -906,7 +907,7 @@ def main() -> None:
     if "sim" not in skip:
         bench_sim(args.duration, args.seed, args.speed)
     if "real" not in skip:
-        bench_real(args.scans)
+        bench_real(args.scans, args.first_scan)
 
 
 if __name__ == "__main__":
