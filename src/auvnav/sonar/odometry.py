@@ -20,6 +20,7 @@ from .scans import Scan, build_scans
 
 __all__ = [
     "SonarOdometryReport",
+    "alternating_pairs",
     "compose_relative_motions",
     "constant_rate_trajectory",
     "sonar_relative_motions",
@@ -49,6 +50,10 @@ class SonarOdometryReport:
         With ``point_elevation`` on and a point matcher: how many pairs had the head's height and a sonar spec for
         the elevation model; the others' points are placed as with it off (no altimeter, no ``slant_height_m``,
         or no spec). Empty otherwise.
+    alternation : list of (int, int, float)
+        Without an outside trajectory, on a back-and-forth sector: ``(i, j, chi2)`` for each opposite-pass pair
+        whose motion zigzags against its two neighbours beyond their covariance (:func:`alternating_pairs`), the
+        signature of a sweep distortion the constant-twist compensation did not remove. Empty otherwise.
     """
 
     n_pings: int
@@ -61,6 +66,17 @@ class SonarOdometryReport:
     filter: FilterReport = field(repr=False)
     motion_compensated: bool = False
     elevation_note: str = ""
+    alternation: list[tuple[int, int, float]] = field(default_factory=list)
+
+    def alternation_note(self) -> str:
+        """One clause naming the pairs of :attr:`alternation`, empty when there are none."""
+        if not self.alternation:
+            return ""
+        names = ", ".join(f"{i}->{j} (chi2 {c:.0f})" for i, j, c in self.alternation)
+        return (
+            f"{len(self.alternation)} opposite-pass pairs zigzag beyond their covariance (sweep distortion not "
+            f"compensated; their motions are suspect): {names}"
+        )
 
     def served_by(self) -> dict[str, int]:
         """Accepted pairs per matcher that served them (``ScanMatch.method``: cartesian, polar, points)."""
@@ -79,7 +95,62 @@ class SonarOdometryReport:
             + by
             + (f"; {len(self.rejections)} rejected (first: {self.rejections[0][2]})" if self.rejections else "")
             + (f"; {self.elevation_note}" if self.elevation_note else "")
+            + (f"; {self.alternation_note()}" if self.alternation else "")
         )
+
+
+# 95 % chi-square bound on 2 degrees of freedom (the translation's second difference)
+_ZIGZAG_CHI2 = 5.991
+
+
+def alternating_pairs(matches: list[ScanMatch], scans: list[Scan]) -> list[tuple[int, int, float]]:
+    """Opposite-pass pairs of a back-and-forth sector whose motions zigzag beyond their covariance.
+
+    Consecutive passes of a back-and-forth sector are swept in opposite directions, so a vehicle's motion
+    distorts them oppositely, and a registration of two opposite passes that leaves the distortion in measures
+    the motion plus a bias whose sign alternates from one pair to the next. For each accepted pair ``k`` with
+    accepted neighbours ``k - 1`` and ``k + 1`` (consecutive, the middle one's scans swept opposite ways), the
+    translation rates' second difference ``D_k = r_k - (r_{k-1} + r_{k+1}) / 2`` (head frame, m/s) is tested
+    against its covariance ``C_k + (C_{k-1} + C_{k+1}) / 4`` (chi-square, 2 dof, 95 %): a constant twist gives
+    about zero, an alternating bias ``+-b`` gives ``+-2b``. A pair is named when it exceeds the bound and its
+    ``D`` points against a neighbour's that exceeds it too (the sign flips: a smooth change of motion does not).
+
+    Parameters
+    ----------
+    matches : list of ScanMatch
+        The consecutive pairs' registrations, ``matches[k]`` between ``scans[k]`` and ``scans[k + 1]``.
+    scans : list of Scan
+
+    Returns
+    -------
+    list of (int, int, float)
+        ``(i, j, chi2)``: the scans' indices and the chi-square, in pair order.
+    """
+    n = len(matches)
+    d: dict[int, tuple[NDArray[np.float64], float]] = {}
+    for k in range(1, n - 1):
+        ms = matches[k - 1 : k + 2]
+        if not all(ms) or scans[k].direction == scans[k + 1].direction or scans[k].direction == 0:
+            continue
+        if any(abs(m.t0 - p.t1) > 1e-3 for p, m in zip(ms[:-1], ms[1:], strict=True)):
+            continue
+        r = [m.delta_s[:2] / (m.t1 - m.t0) for m in ms]
+        c = [m.cov_s[:2, :2] / (m.t1 - m.t0) ** 2 for m in ms]
+        dk = r[1] - 0.5 * (r[0] + r[2])
+        sk = c[1] + 0.25 * (c[0] + c[2])
+        try:
+            chi = float(dk @ np.linalg.solve(sk, dk))
+        except np.linalg.LinAlgError:
+            continue
+        d[k] = (dk, chi)
+    out = []
+    for k, (dk, chi) in d.items():
+        if chi <= _ZIGZAG_CHI2:
+            continue
+        flips = any(j in d and d[j][1] > _ZIGZAG_CHI2 and float(dk @ d[j][0]) < 0.0 for j in (k - 1, k + 1))
+        if flips:
+            out.append((scans[k].index, scans[k + 1].index, chi))
+    return out
 
 
 def constant_rate_trajectory(
@@ -373,6 +444,7 @@ def sonar_relative_motions(
         filter=frep,
         motion_compensated=trajectory is not None and cfg.motion_compensation,
         elevation_note=_elevation_note(cfg, n_elev, len(matches)),
+        alternation=alternating_pairs(matches, scans) if trajectory is None else [],
     )
     return motions, report
 
