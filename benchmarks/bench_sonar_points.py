@@ -12,7 +12,10 @@ Two planted-truth parts, each option set against the default placement (the peer
   ``--pitch``: the vehicle's attitude (the simulator's fan stays horizontal, the beam's axis tilts with it);
   ``--lateral Y``: every pair heading north along the pool at ``Y +- 0.5`` m across it (3: a wall 3 m to port);
   ``--moving V``: the head moving straight on at ``V`` m/s through both sweeps (the sweep's pings from a moving
-  head, each placed with its own pose), as on a mission's straight leg.
+  head, each placed with its own pose), as on a mission's straight leg; ``--oracle``: each placement's row again
+  with every wall return of both scans moved onto its wall, where its ping's beam axis meets it (the planted
+  truth of the placement; the registration unchanged), which parts a bias of the placement from one of the
+  registration.
 * ``pool``: the simulated pool mission's points (pIC) on the DVL + compass dead reckoning with the altimeter, per
   ``point_elevation`` mode (the model of a return's unknown elevation, :func:`auvnav.sonar.points.elevation_ambiguity`)
   against 'off' (today's placement) in the same run, seeds ``--pool-seeds``: medians, NEES, scale, signed biases.
@@ -30,7 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from auvnav.sonar import SonarConfig, build_scans, filter_pings, make_matcher
-from auvnav.sonar.points import scan_point_cloud
+from auvnav.sonar.points import ScanPoints, scan_point_cloud
 from auvnav.types import SonarPings, SonarSpec, Trajectory
 
 OPTIONS = {
@@ -47,6 +50,31 @@ def _walls(extent, px, py):
     k = np.argmin(dd, axis=1)
     nrm = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])[k]
     return dd[np.arange(k.size), k], nrm
+
+
+def _exact_axis(cloud: ScanPoints, scan, traj: Trajectory, spec: SonarSpec, cfg: SonarConfig, extent) -> ScanPoints:
+    """``cloud`` with each wall return (within 0.6 m of a wall) moved to where its ping's beam axis meets that wall
+    (the oracle of ``--oracle``; the head frame at the scan's mid-time, zero lever arm)."""
+    from auvnav.sonar.scans import ping_transforms, planar_poses
+
+    ref = planar_poses(traj, np.array([scan.t_mid]))[0]
+    c0, s0 = math.cos(ref[2]), math.sin(ref[2])
+    T = ping_transforms(scan, spec=spec, trajectory=traj, pose_fit_degree=cfg.pose_fit_degree)[cloud.ping]
+    hx, hy = ref[0] + c0 * T[:, 0] - s0 * T[:, 1], ref[1] + s0 * T[:, 0] + c0 * T[:, 1]
+    psi = ref[2] + T[:, 2] + np.asarray(scan.pings.angle, dtype=np.float64)[cloud.ping]
+    px = ref[0] + c0 * cloud.xy[:, 0] - s0 * cloud.xy[:, 1]
+    py = ref[1] + s0 * cloud.xy[:, 0] + c0 * cloud.xy[:, 1]
+    n0, n1, e0, e1 = extent
+    dd = np.stack([px - n0, n1 - px, py - e0, e1 - py], -1)
+    k = np.argmin(dd, axis=1)
+    gap = np.choose(k, [hx - n0, n1 - hx, hy - e0, e1 - hy])  # the head's distance to that wall
+    beta = np.array([math.pi, 0.0, -0.5 * math.pi, 0.5 * math.pi])[k]  # its outward normal's bearing
+    inc = np.angle(np.exp(1j * (psi - beta)))
+    ok = (dd[np.arange(k.size), k] < 0.6) & (np.abs(inc) < math.radians(85.0))
+    rr = gap / np.cos(np.where(ok, inc, 0.0))
+    qx, qy = np.where(ok, hx + rr * np.cos(psi), px), np.where(ok, hy + rr * np.sin(psi), py)
+    dx, dy = qx - ref[0], qy - ref[1]
+    return ScanPoints(np.column_stack([c0 * dx + s0 * dy, -s0 * dx + c0 * dy]), cloud.cov, cloud.w, cloud.ping)
 
 
 def bench_returns(seed: int) -> None:
@@ -103,10 +131,14 @@ def bench_static(
     pitch_deg: float = 0.0,
     lateral: float | None = None,
     moving: float = 0.0,
+    oracle: bool = False,
 ) -> None:
+    from dataclasses import replace
+
     from auvnav.sim.config import PoolConfig, SonarSimConfig
     from auvnav.sim.sonar import head_angles, render_pings
     from auvnav.sim.world import make_pool
+    from auvnav.sonar.scanmatch import prepare_pair
 
     world = make_pool(
         PoolConfig(length_m=25.0, width_m=16.0, n_boxes=3 * objects, n_cylinders=2 * objects, pipe=objects),
@@ -157,7 +189,7 @@ def bench_static(
     )
     for name, upd in OPTIONS.items():
         cfg = SonarConfig(matcher="points", **upd)
-        E, D = [], []
+        E, D, X = [], [], []
         for pings, pa, pb, ya, mot, roll, pitch in cases:
             scans = build_scans(filter_pings(pings, cfg)[0], cfg)
             if len(scans) != 2:
@@ -181,18 +213,30 @@ def bench_static(
                 world.extent, pa[0] + c * cl.xy[:, 0] - s * cl.xy[:, 1], pa[1] + s * cl.xy[:, 0] + c * cl.xy[:, 1]
             )
             D.append(d[d < 0.6])
-            mt = make_matcher(cfg).match_scans(a, b, spec=spec, trajectory=traj)
-            if mt:
-                e = np.asarray(mt.delta_s, dtype=np.float64) - mot
-                e[2] = math.atan2(math.sin(e[2]), math.cos(e[2]))
-                E.append(e)
-        E = np.array(E).reshape(-1, 3)
+            matcher = make_matcher(cfg)
+            pair = prepare_pair(a, b, cfg, spec=spec, trajectory=traj, points=True, grids=False)
+            mts = [(E, matcher.match(pair))]
+            if oracle:  # the same pair with its wall returns on the walls (each on its beam's axis)
+                ca = _exact_axis(pair.cloud_a, a, traj, spec, cfg, world.extent)
+                cb = _exact_axis(pair.cloud_b, b, traj, spec, cfg, world.extent)
+                mts.append((X, make_matcher(cfg).match(replace(pair, cloud_a=ca, cloud_b=cb))))
+            for out, mt in mts:
+                if mt:
+                    e = np.asarray(mt.delta_s, dtype=np.float64) - mot
+                    e[2] = math.atan2(math.sin(e[2]), math.cos(e[2]))
+                    out.append(e)
         D = np.concatenate(D) if D else np.full(1, np.nan)
-        print(
-            f"{name:32s} {len(E):5d} {E[:, 0].mean():+9.4f} {E[:, 1].mean():+9.4f} "
-            f"{math.degrees(E[:, 2].mean()):+11.3f} {np.median(np.hypot(E[:, 0], E[:, 1])):9.4f} "
-            f"{np.percentile(D, 10):+7.3f} {np.median(D):+7.3f} {np.percentile(D, 90):+7.3f}"
-        )
+        for label, rows in ((name, E), (f"{name}, walls exact", X))[: 1 + oracle]:
+            R = np.array(rows).reshape(-1, 3)
+            print(
+                f"{label:32s} {len(R):5d} {R[:, 0].mean():+9.4f} {R[:, 1].mean():+9.4f} "
+                f"{math.degrees(R[:, 2].mean()):+11.3f} {np.median(np.hypot(R[:, 0], R[:, 1])):9.4f} "
+                + (
+                    f"{np.percentile(D, 10):+7.3f} {np.median(D):+7.3f} {np.percentile(D, 90):+7.3f}"
+                    if label == name
+                    else ""
+                )
+            )
 
 
 ELEVATION = ("off", "spread", "mean", "both")
@@ -266,6 +310,7 @@ def main() -> None:
         default=None,
         help="static part: the pairs' across position, m (0-16; 3: a wall to port)",
     )
+    ap.add_argument("--oracle", action="store_true", help="static part: each row again with the wall returns exact")
     ap.add_argument("--options", default="", help="JSON of extra SonarConfig updates for every placement")
     args = ap.parse_args()
     if args.options:
@@ -276,7 +321,7 @@ def main() -> None:
     if "returns" not in skip:
         bench_returns(args.seed)
     if "static" not in skip:
-        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch, args.lateral, args.moving)
+        bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch, args.lateral, args.moving, args.oracle)
     if "pool" not in skip:
         bench_pool([int(x) for x in args.pool_seeds.split(",") if x])
 
