@@ -26,10 +26,10 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from functools import cache
 from pathlib import Path, PurePosixPath
 from types import TracebackType
-from typing import Any
+from typing import Any, Union, get_args, get_origin
 
 import numpy as np
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 from scipy.spatial.transform import Rotation
 
 from ..errors import DataError, OutputError
@@ -160,6 +160,37 @@ def _format_validation(exc: ValidationError, label: str, section: str | None = N
     return f"{label}: {loc}: {msg}{more}"
 
 
+def _numeric_only(ann: Any) -> bool:
+    """Whether a field annotation takes a number (int/float, maybe optional) and not a boolean."""
+    if get_origin(ann) is Union or type(ann).__name__ == "UnionType":
+        args = [a for a in get_args(ann) if a is not type(None)]
+        return bool(args) and all(_numeric_only(a) for a in args)
+    return ann is float or ann is int
+
+
+def _reject_booleans(data: Mapping[str, Any], model: type[BaseModel], label: str, where: str) -> None:
+    """Refuse a TOML boolean where a section's model wants a number (pydantic would read ``true`` as 1).
+
+    ``accel_scale_ppm = true`` would otherwise be taken as 1 ppm, ``rate_hz = true`` as 1 Hz, without a word.
+    """
+    for key, value in data.items():
+        info = model.model_fields.get(key) if isinstance(key, str) else None
+        if info is None:
+            continue
+        ann, name = info.annotation, f"{where}.{key}" if where else key
+        sub = [a for a in (get_args(ann) or (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if isinstance(value, Mapping) and sub:
+            _reject_booleans(value, sub[0], label, name)
+            continue
+        items = get_args(ann) if get_origin(ann) in (tuple, list) else ()
+        if isinstance(value, list) and items and all(_numeric_only(a) for a in items if a is not Ellipsis):
+            for i, v in enumerate(value):
+                if isinstance(v, bool):
+                    raise DataError(f"{label}: {name}[{i}]: expected a number, got {str(v).lower()} (a TOML boolean)")
+        elif isinstance(value, bool) and _numeric_only(ann):
+            raise DataError(f"{label}: {name}: expected a number, got {str(value).lower()} (a TOML boolean)")
+
+
 def _binary(label: str, a: np.ndarray, col: str) -> np.ndarray:
     bad = ~np.isin(a, (0.0, 1.0))
     if bad.any():
@@ -201,10 +232,14 @@ def read_meta(path: str | Path) -> MissionMeta:
     for name, sc in STREAMS.items():  # sections of registered streams without a MissionMeta field
         if name in MissionMeta.model_fields or name not in data:
             continue
+        section = data.pop(name)
+        if isinstance(section, Mapping):
+            _reject_booleans(section, sc.spec, label, name)
         try:
-            other[name] = sc.spec.model_validate(data.pop(name))
+            other[name] = sc.spec.model_validate(section)
         except ValidationError as exc:
             raise DataError(_format_validation(exc, label, name)) from None
+    _reject_booleans(data, MissionMeta, label, "")
     try:
         meta = MissionMeta.model_validate(data)
     except ValidationError as exc:
