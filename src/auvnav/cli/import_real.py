@@ -54,7 +54,8 @@ def stpere(
     estimate_dvl_mount: bool = typer.Option(
         True,
         "--estimate-dvl-mount/--no-estimate-dvl-mount",
-        help="set the DVL mounting yaw from DVL compass minus MTi yaw (default: the logs do not state it)",
+        help="set the DVL mounting yaw from DVL compass minus MTi yaw (on by default, as the logs do not state the "
+        "mounting; --no-estimate-dvl-mount keeps yaw 0 and only reports the figure)",
     ),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav bundle at --out"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing on success"),

@@ -412,7 +412,7 @@ def read_stpere(
     kept["altimeter"] = int((n_ok > 0).sum())
     dropped["altimeter"] = {"no beam range (all three 0)": int((n_ok == 0).sum())}
 
-    # yaw between the DVL compass (vehicle x) and the MTi x axis, a finding for the user, not applied
+    # yaw between the DVL compass (vehicle x) and the MTi x axis: applied to [dvl.mount] unless estimate_dvl_mount=False
     yaw_m = np.unwrap(rpy[:, 2])
     yaw_at_dvl = np.interp(td, tm, yaw_m)
     inside = (td >= tm[0]) & (td <= tm[-1])
