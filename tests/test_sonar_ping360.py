@@ -211,3 +211,13 @@ def test_real_all_logs_import_and_big_one_is_not_pathologically_slow():
     pings, rep = read_ping360(big)
     assert time.process_time() - t0 < 3.0
     assert rep.n_pings == 3035 and rep.start_unix_s is None
+
+
+def test_summary_names_a_message_cut_off_by_the_end_of_the_stream():
+    """A message the stream ends inside is dropped; the summary says so, not "0 bad checksums, 0 bad pings" alone."""
+    raw, _, _ = planted_log(n=5, split=4096)
+    cut = ping_msg(10, bytes(50))[:-20]  # a complete record whose bytes end inside a message
+    pings, rep = parse_ping360_bytes(raw + qstring(stamp(9.0)) + qbytes(cut))
+    assert rep.n_pings == 5 and rep.n_messages_dropped == 1 and rep.n_bad_checksum == 0
+    assert rep.n_bytes_dropped == len(cut) and rep.truncated_tail_bytes == 0
+    assert "1 messages (0 bad checksums, 1 cut off by the end of the stream) and 0 bad pings" in rep.summary()

@@ -193,7 +193,9 @@ class Ping360Report:
         return (
             f"{self.source}: {self.n_pings} pings from {self.n_records} records "
             f"({self.n_messages} valid messages); dropped {self.n_bytes_dropped} stream bytes and "
-            f"{self.n_messages_dropped} messages ({self.n_bad_checksum} bad checksums, {self.n_bad_pings} bad pings); "
+            f"{self.n_messages_dropped} messages ({self.n_bad_checksum} bad checksums, "
+            f"{self.n_messages_dropped - self.n_bad_checksum} cut off by the end of the stream) and "
+            f"{self.n_bad_pings} bad pings (valid checksum, inconsistent payload); "
             f"truncated tail {self.truncated_tail_bytes} bytes"
         )
 
