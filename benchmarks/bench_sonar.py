@@ -628,7 +628,7 @@ def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
     compensation); each cycle's k -> k+2 registration goes through the odometry's own self-compensated
     registration (``odometry._register_self_compensated``) seeded with the mean twist of its two pairs: about it,
     else about its own uncompensated registration, else that registration (what a pair of the odometry gets)."""
-    from auvnav.sonar.odometry import _register_self_compensated, _self_compensation_matchers
+    from auvnav.sonar.odometry import _register_self_compensated, _self_compensation_matchers, twist_of_motion
 
     start, stop = scans[0].start, scans[-1].stop
     sub = pings.select(slice(start, stop))
@@ -639,7 +639,10 @@ def _self_compensated_row(label, pings, sid, scans, cfg) -> None:
     chi = []
     for k in range(len(m) - 1):
         if m[k] and m[k + 1]:
-            rate = 0.5 * (m[k].delta_s / (m[k].t1 - m[k].t0) + m[k + 1].delta_s / (m[k + 1].t1 - m[k + 1].t0))
+            rate = 0.5 * (
+                twist_of_motion(m[k].delta_s, m[k].t1 - m[k].t0)
+                + twist_of_motion(m[k + 1].delta_s, m[k + 1].t1 - m[k + 1].t0)
+            )
             a, c = sc[k], sc[k + 2]
             sm = full if (a.kind == "full" and c.kind == "full") else sector
             m02 = _register_self_compensated(a, c, sm, None, None, rate, cfg.self_compensation_iterations)

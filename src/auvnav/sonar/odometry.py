@@ -25,6 +25,7 @@ __all__ = [
     "constant_rate_trajectory",
     "sonar_relative_motions",
     "sonar_trajectory",
+    "twist_of_motion",
 ]
 
 
@@ -303,7 +304,31 @@ def _within_compensation(mt: ScanMatch, seed: ScanMatch, a: Scan, b: Scan) -> bo
 def _twist(m: ScanMatch, spec: SonarSpec | None) -> NDArray[np.float64]:
     """The body twist ``(vx, vy, wz)`` of an accepted match (its motion over the time between the scans)."""
     d_b, _ = head_to_body(m.delta_s, m.cov_s, spec)
-    return d_b / (m.t1 - m.t0)
+    return twist_of_motion(d_b, m.t1 - m.t0)
+
+
+def twist_of_motion(d_b: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
+    """The constant body twist ``(vx, vy, wz)`` that moves the body by ``d_b = (dx, dy, dyaw)`` in ``dt``: the
+    SE(2) logarithm over ``dt``, the inverse of :func:`constant_rate_trajectory`.
+
+    A turning vehicle's displacement is a chord, turned from its initial heading by half the turn: ``d_b / dt``
+    takes that chord for the velocity and so puts a lateral velocity of ``v sin(dyaw / 2)`` into a vehicle that
+    only moves ahead (0.04 m/s at 0.3 m/s and 15 deg per pair), and the compensation with it distorts each
+    pass of a back-and-forth sector oppositely (a zigzag of about 0.1 m per pair on the simulated sector).
+    """
+    d = np.asarray(d_b, dtype=np.float64)
+    th = float(d[2])
+    w = th / dt
+    if abs(th) > 1e-9:
+        sx = math.sin(th) / w
+        cx = (1.0 - math.cos(th)) / w
+    else:
+        sx = dt
+        cx = 0.5 * w * dt * dt
+    det = sx * sx + cx * cx
+    vx = (sx * d[0] + cx * d[1]) / det
+    vy = (-cx * d[0] + sx * d[1]) / det
+    return np.array([vx, vy, w])
 
 
 def _seed_rate(
@@ -320,8 +345,7 @@ def _seed_rate(
     m = matcher.match_scans(a, c, spec=spec, height=h)
     if not m:
         return None
-    d_b, _ = head_to_body(m.delta_s, m.cov_s, spec)
-    return d_b / (m.t1 - m.t0)
+    return _twist(m, spec)
 
 
 def _pair_height(
@@ -426,7 +450,7 @@ def sonar_relative_motions(
             rejections.append((a.index, b.index, mt.reason))
             continue
         d_b, c_b = head_to_body(mt.delta_s, mt.cov_s, spec)
-        rate_prev = d_b / (mt.t1 - mt.t0)
+        rate_prev = twist_of_motion(d_b, mt.t1 - mt.t0)
         t_prev = mt.t1
         rows_t0.append(mt.t0)
         rows_t1.append(mt.t1)
