@@ -33,7 +33,7 @@ from pydantic import BaseModel, ValidationError
 from scipy.spatial.transform import Rotation
 
 from ..errors import DataError, OutputError
-from ..outputs import output_dir
+from ..outputs import output_dir, read_marker
 from ..sensors.registry import STREAMS, StreamSchema, TableColumn
 from ..types import CameraFrames, MissionBundle, MissionMeta, SonarPings
 from ._files import inside, npz_headers, read_input_bytes
@@ -199,6 +199,17 @@ def _binary(label: str, a: np.ndarray, col: str) -> np.ndarray:
     return a.astype(bool)
 
 
+def _not_a_bundle_hint(folder: Path) -> str:
+    """When ``folder`` is another auvnav output (a run, an export, ...), a clause saying so; else empty."""
+    try:
+        marker = read_marker(folder)
+    except OutputError:
+        return ""
+    if marker is None or marker.kind == "bundle":
+        return ""
+    return f" ({folder} is {marker.command}'s output, not a mission bundle: give the bundle it was made from)"
+
+
 # ----------------------------------------------------------------------------------------------------- reading
 
 
@@ -216,7 +227,7 @@ def read_meta(path: str | Path) -> MissionMeta:
         path = path / MISSION_FILE
     label = str(path)
     if not path.exists() and not path.is_symlink():
-        raise DataError(f"{label}: not found; a mission bundle needs a {MISSION_FILE}")
+        raise DataError(f"{label}: not found; a mission bundle needs a {MISSION_FILE}{_not_a_bundle_hint(path.parent)}")
     raw = read_input_bytes(path, max_bytes=MAX_MISSION_BYTES, what="TOML text file")
     try:
         text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is accepted
