@@ -18,6 +18,7 @@ its file name, its codec (``table``: the declared columns mapped onto the stream
 
 from __future__ import annotations
 
+import difflib
 import logging
 import shutil
 import tomllib
@@ -148,11 +149,40 @@ def _with_line(label: str, exc: DataError, *, header_lines: int = 1) -> DataErro
     return DataError(f"{label}: {exc}", field=exc.field)
 
 
-def _format_validation(exc: ValidationError, label: str, section: str | None = None) -> str:
+def _submodel(ann: Any) -> type[BaseModel] | None:
+    """The pydantic model a field annotation holds (``Spec | None`` included), or None."""
+    sub = [a for a in (get_args(ann) or (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
+    return sub[0] if sub else None
+
+
+def _unknown_key_hint(model: type[BaseModel] | None, loc: tuple[Any, ...]) -> str:
+    """For an unknown key at ``loc`` under ``model``: the section's key it is likely a misspelling of, or the other
+    sections that have it (a key put in the wrong section); empty when neither."""
+    for part in loc[:-1]:
+        info = model.model_fields.get(str(part)) if model is not None else None
+        model = _submodel(info.annotation) if info is not None else None
+    if model is None or not loc:
+        return ""
+    key = str(loc[-1])
+    close = difflib.get_close_matches(key, list(model.model_fields), n=1, cutoff=0.75)
+    if close:
+        return f"; did you mean {close[0]!r}?"
+    where = [
+        name
+        for name, info in MissionMeta.model_fields.items()
+        if (m := _submodel(info.annotation)) is not None and key in m.model_fields and name != str(loc[0])
+    ]
+    return f"; {key!r} is a key of [{'], ['.join(where)}]" if where and len(loc) == 2 else ""
+
+
+def _format_validation(
+    exc: ValidationError, label: str, section: str | None = None, model: type[BaseModel] | None = None
+) -> str:
     err = exc.errors()[0]
     loc = ".".join(str(x) for x in ((section,) if section else ()) + tuple(err["loc"])) or "(top level)"
     if err["type"] == "extra_forbidden":
-        msg = "unknown key (see docs/mission-format.md for the keys of each section)"
+        hint = _unknown_key_hint(model or MissionMeta, tuple(err["loc"]))
+        msg = f"unknown key{hint} (see docs/mission-format.md for the keys of each section)"
     else:
         got = err.get("input")
         msg = err["msg"] + (f", got {got!r}" if not isinstance(got, dict) else "")
@@ -249,7 +279,7 @@ def read_meta(path: str | Path) -> MissionMeta:
         try:
             other[name] = sc.spec.model_validate(section)
         except ValidationError as exc:
-            raise DataError(_format_validation(exc, label, name)) from None
+            raise DataError(_format_validation(exc, label, name, sc.spec)) from None
     _reject_booleans(data, MissionMeta, label, "")
     try:
         meta = MissionMeta.model_validate(data)
