@@ -75,8 +75,9 @@ class SonarOdometryReport:
             return ""
         names = ", ".join(f"{i}->{j} (chi2 {c:.0f})" for i, j, c in self.alternation)
         return (
-            f"{len(self.alternation)} opposite-pass pairs zigzag beyond their covariance (sweep distortion not "
-            f"compensated; their motions are suspect): {names}"
+            f"{len(self.alternation)} opposite-pass pairs zigzag beyond their covariance (a sweep distortion the "
+            f"constant twist did not remove, or a motion that changed between sweeps; their motions are suspect): "
+            f"{names}"
         )
 
     def served_by(self) -> dict[str, int]:
@@ -114,7 +115,11 @@ def alternating_pairs(matches: list[ScanMatch], scans: list[Scan]) -> list[tuple
     translation rates' second difference ``D_k = r_k - (r_{k-1} + r_{k+1}) / 2`` (head frame, m/s) is tested
     against its covariance ``C_k + (C_{k-1} + C_{k+1}) / 4`` (chi-square, 2 dof, 95 %): a constant twist gives
     about zero, an alternating bias ``+-b`` gives ``+-2b``. A pair is named when it exceeds the bound and its
-    ``D`` points against a neighbour's that exceeds it too (the sign flips: a smooth change of motion does not).
+    ``D`` points against a neighbour's that exceeds it too (the sign flips: a smooth change of motion does not;
+    a step in the motion between two sweeps does, for the two pairs about it, and is named too: the constant
+    twist does not describe it either. On the simulated pool the named pairs are the first pairs, which measured
+    about zero against 1.4 m, and a 0.25-0.47 m bump; on Ping360 `-11` four translation-only pairs that zigzag
+    by 1-2 m with or without compensation).
 
     Parameters
     ----------
