@@ -419,11 +419,6 @@ def read_stpere(
     if inside.any():
         diff = np.angle(np.exp(1j * (heading.yaw[inside] - yaw_at_dvl[inside])))
         off = math.degrees(float(np.angle(np.mean(np.exp(1j * diff)))))
-        notes.append(
-            f"DVL compass heading minus MTi yaw: circular mean {off:.1f} deg (the MTi is rotated about z relative "
-            "to the DVL/vehicle axes; b is the raw MTi frame)"
-            + (f"; applied: [dvl.mount] yaw {off:.1f} deg" if estimate_dvl_mount else "; not applied")
-        )
     dvl_rpy = (180.0, 0.0, round(off, 2) if (estimate_dvl_mount and inside.any()) else 0.0)
     heading_sigma_deg, heading_rate = 2.0, _rate(td)
     if inside.any():
@@ -442,9 +437,11 @@ def read_stpere(
             "applied": bool(dvl_rpy[2] != 0.0),
             "source": "estimated from the data (DVL compass minus MTi yaw): the logs do not state the mounting",
         }
-        notes.append(
-            f"DVL mount yaw {off:+.2f} +- {se:.2f} deg (one sigma from 60-s block means; spread {spread:.1f} deg) "
-            + ("applied" if dvl_rpy[2] != 0.0 else "not applied")
+        notes.append(  # one line: the figure, its uncertainty, and whether it went into mission.toml
+            f"DVL compass heading minus MTi yaw: circular mean {off:+.2f} +- {se:.2f} deg (one sigma from 60-s block "
+            f"means; spread {spread:.1f} deg; the MTi is rotated about z relative to the DVL/vehicle axes; b is the "
+            "raw MTi frame); "
+            + (f"applied: [dvl.mount] yaw {off:.1f} deg" if dvl_rpy[2] != 0.0 else "not applied")
         )
     if dvl_rpy[2] != 0.0:
         # the heading stream is the yaw of R_nb with b the MTi frame: re-express the DVL compass in it
