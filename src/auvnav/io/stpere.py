@@ -440,8 +440,7 @@ def read_stpere(
         notes.append(  # one line: the figure, its uncertainty, and whether it went into mission.toml
             f"DVL compass heading minus MTi yaw: circular mean {off:+.2f} +- {se:.2f} deg (one sigma from 60-s block "
             f"means; spread {spread:.1f} deg; the MTi is rotated about z relative to the DVL/vehicle axes; b is the "
-            "raw MTi frame); "
-            + (f"applied: [dvl.mount] yaw {off:.1f} deg" if dvl_rpy[2] != 0.0 else "not applied")
+            "raw MTi frame); " + (f"applied: [dvl.mount] yaw {off:.1f} deg" if dvl_rpy[2] != 0.0 else "not applied")
         )
     if dvl_rpy[2] != 0.0:
         # the heading stream is the yaw of R_nb with b the MTi frame: re-express the DVL compass in it
