@@ -185,3 +185,14 @@ def test_uncompensated_registration_serves_only_scans_swept_the_same_way(directi
     near = _match(True, [0.9, 0.1, 0.02])
     m = _Scripted(seed, [declined, near, near])
     assert _register_self_compensated(a, b, m, None, None, np.array([0.5, 0.0, 0.0]), 2) is near
+
+
+def test_a_reason_prints_its_value_on_the_side_of_the_limit_it_fell():
+    """A ratio of 2.996 against 3 reads '2.996 below 3', not '3.00 below 3' (the user's 'wrong comparison')."""
+    from auvnav.sonar.correlation import beside
+
+    assert beside(2.80, 3.0) == ("2.80", "3")
+    assert beside(2.996, 3.0) == ("2.996", "3")
+    assert beside(0.9004, 0.9) == ("0.9004", "0.9")
+    v, lim = beside(0.3333, 1 / 3)
+    assert float(v) < float(lim)

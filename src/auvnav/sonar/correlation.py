@@ -56,6 +56,7 @@ from ._kernels import move_points, point_dtype, point_ranges, polar_bin, shift_w
 __all__ = [
     "GridMatch",
     "ShiftEstimate",
+    "beside",
     "correlate",
     "correlate_peak",
     "find_peak",
@@ -200,6 +201,21 @@ class _Workspace(threading.local):
 
 _WS = _Workspace()
 _BORDER = "peak at the border of the search window"  # find_peak's reason (a matcher may search a wider window)
+
+
+def beside(value: float, limit: float, digits: int = 2) -> tuple[str, str]:
+    """A measured value and the limit it was compared with, as text that shows on which side it fell.
+
+    ``f"{value:.2f}"`` rounds a ratio of 2.996 to ``3.00``, which then reads "3.00 below 3"; the digits grow
+    (up to 6) until value and limit print differently, so a reason never looks like a wrong comparison.
+    """
+    for d in range(digits, 7):
+        v, lim = f"{value:.{d}f}", f"{limit:.{d}f}"
+        if v != lim:
+            return v, f"{limit:g}" if float(f"{limit:g}") == limit else lim
+    return f"{value:.6g}", f"{limit:.6g}"
+
+
 _K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 neighbourhood of the local-maximum test and of the erosion
 _NO_KEEP = np.zeros(0, np.bool_)  # polar_bin's "every point"
 
@@ -591,11 +607,11 @@ def _find_peak(
     if on_border:
         reason = f"{_BORDER} (shift {shift.round(2).tolist()} cells)"
     elif p0 < min_peak:
-        reason = f"peak correlation {p0:.3f} below {min_peak:g} (too little overlap)"
+        reason = "peak correlation {} below {} (too little overlap)".format(*beside(p0, min_peak, 3))
     elif psr < min_psr:
-        reason = f"ambiguous peak: peak-to-sidelobe ratio {psr:.2f} below {min_psr:g}"
+        reason = "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(psr, min_psr))
     elif second >= max_second_peak:
-        reason = f"ambiguous peak: second peak at {second:.2f} of the first (limit {max_second_peak:g})"
+        reason = "ambiguous peak: second peak at {} of the first (limit {})".format(*beside(second, max_second_peak))
     return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale), dil
 
 
@@ -770,11 +786,13 @@ def correlate_peak(
     if s[0] in (lo[0], hi[0]) or s[1] in (lo[1], hi[1]):
         reason = f"{_BORDER} (shift {ef.shift.round(2).tolist()} cells)"
     elif p0 < min_peak:
-        reason = f"peak correlation {p0:.3f} below {min_peak:g} (too little overlap)"
+        reason = "peak correlation {} below {} (too little overlap)".format(*beside(p0, min_peak, 3))
     elif ec.psr < min_psr:
-        reason = f"ambiguous peak: peak-to-sidelobe ratio {ec.psr:.2f} below {min_psr:g}"
+        reason = "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(ec.psr, min_psr))
     elif ec.second_peak >= max_second_peak:
-        reason = f"ambiguous peak: second peak at {ec.second_peak:.2f} of the first (limit {max_second_peak:g})"
+        reason = "ambiguous peak: second peak at {} of the first (limit {})".format(
+            *beside(ec.second_peak, max_second_peak)
+        )
     est = ShiftEstimate(not reason, reason, ef.shift, ef.cov, p0, ec.psr, ec.second_peak, ef.info_scale)
     return est, yc
 

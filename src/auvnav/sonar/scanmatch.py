@@ -50,6 +50,7 @@ from .correlation import (
     _polar_band,
     _polar_bins,
     _rotation_contrast,
+    beside,
     correlate,
     correlate_peak,
     find_peak,
@@ -967,8 +968,8 @@ class CorrelationMatcher:
                 return _fail(
                     a,
                     b,
-                    f"{unobserved}; and the translation's peak-to-sidelobe ratio {est.psr:.2f} is below "
-                    f"{cfg.unobserved_min_psr:g} (needed when the rotation is not observed)",
+                    "{}; and the translation's peak-to-sidelobe ratio {} is below {} (needed when the rotation is "
+                    "not observed)".format(unobserved, *beside(est.psr, cfg.unobserved_min_psr)),
                     "cartesian",
                 )
             # the translation measured at the prior's rotation moves with the (unknown) rotation error:
@@ -1109,11 +1110,14 @@ def _judge_psr(est, y: NDArray[np.floating], cfg: SonarConfig):
     reason = ""
     if est.psr < u:
         reason = (
-            f"ambiguous peak: peak-to-sidelobe ratio {est.psr:.2f} below {u:.2f} (the level the largest sidelobe "
+            "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(est.psr, u))
+            + " (the level the largest sidelobe "
             f"of its window, {resels:.1f} resolution elements, reaches with probability {cfg.psr_false_alarm:g})"
         )
     elif est.second_peak >= cfg.max_second_peak:
-        reason = f"ambiguous peak: second peak at {est.second_peak:.2f} of the first (limit {cfg.max_second_peak:g})"
+        reason = "ambiguous peak: second peak at {} of the first (limit {})".format(
+            *beside(est.second_peak, cfg.max_second_peak)
+        )
     return replace(est, ok=not reason, reason=reason)
 
 
