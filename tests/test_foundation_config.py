@@ -28,7 +28,7 @@ def test_every_key_has_a_comment() -> None:
 
 def test_overrides_and_errors(tmp_path: Path) -> None:
     assert load_config(overrides=["general.seed=7"]).general.seed == 7
-    with pytest.raises(ConfigError, match=r"^config: general\.sed: unknown key$"):
+    with pytest.raises(ConfigError, match=r"^config: general\.sed: unknown key; did you mean 'seed'\?$"):
         load_config(overrides=["general.sed=7"])
     with pytest.raises(ConfigError, match=r"^config: general\.seed: Input should be greater than or equal to 0"):
         load_config(overrides=["general.seed=-1"])

@@ -19,6 +19,7 @@ from .eval.config import EvalConfig, RunConfig
 from .fusion.config import FusionConfig
 from .sim.config import SimConfig
 from .sonar.config import SonarConfig
+from .types._toml import boolean_for_number, misspelt_key_hint
 from .vision.config import VisionConfig
 
 __all__ = ["AuvnavConfig", "GeneralConfig", "dump_defaults", "load_config"]
@@ -51,7 +52,7 @@ def _format_validation(exc: ValidationError, source: str) -> str:
     loc = ".".join(str(x) for x in err["loc"])
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
-        msg = "unknown key"
+        msg = "unknown key" + misspelt_key_hint(AuvnavConfig, tuple(err["loc"]))[1]
     more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
     return f"{source}: {loc}: {msg}{more}"
 
@@ -109,6 +110,9 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
         except (tomllib.TOMLDecodeError, RecursionError):
             value = raw
         _set_dotted(data, key.strip(), value)
+    found = boolean_for_number(data, AuvnavConfig)
+    if found:  # pydantic would read it as 1: accel_scale_sigma_ppm = true would be a 1 ppm prior
+        raise ConfigError(f"{source}: {found}")
     try:
         return AuvnavConfig.model_validate(data)
     except ValidationError as exc:

@@ -18,7 +18,6 @@ its file name, its codec (``table``: the declared columns mapped onto the stream
 
 from __future__ import annotations
 
-import difflib
 import logging
 import shutil
 import tomllib
@@ -27,7 +26,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from functools import cache
 from pathlib import Path, PurePosixPath
 from types import TracebackType
-from typing import Any, Union, get_args, get_origin
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -37,6 +36,7 @@ from ..errors import DataError, OutputError
 from ..outputs import output_dir, read_marker
 from ..sensors.registry import STREAMS, StreamSchema, TableColumn
 from ..types import CameraFrames, MissionBundle, MissionMeta, SonarPings
+from ..types._toml import boolean_for_number, misspelt_key_hint, submodel
 from ._files import inside, npz_headers, read_input_bytes
 from .tables import Column, format_table, read_table
 from .tomlw import dumps_toml
@@ -149,28 +149,17 @@ def _with_line(label: str, exc: DataError, *, header_lines: int = 1) -> DataErro
     return DataError(f"{label}: {exc}", field=exc.field)
 
 
-def _submodel(ann: Any) -> type[BaseModel] | None:
-    """The pydantic model a field annotation holds (``Spec | None`` included), or None."""
-    sub = [a for a in (get_args(ann) or (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
-    return sub[0] if sub else None
-
-
 def _unknown_key_hint(model: type[BaseModel] | None, loc: tuple[Any, ...]) -> str:
     """For an unknown key at ``loc`` under ``model``: the section's key it is likely a misspelling of, or the other
     sections that have it (a key put in the wrong section); empty when neither."""
-    for part in loc[:-1]:
-        info = model.model_fields.get(str(part)) if model is not None else None
-        model = _submodel(info.annotation) if info is not None else None
-    if model is None or not loc:
-        return ""
+    model, hint = misspelt_key_hint(model, loc)
+    if hint or model is None or not loc:
+        return hint
     key = str(loc[-1])
-    close = difflib.get_close_matches(key, list(model.model_fields), n=1, cutoff=0.75)
-    if close:
-        return f"; did you mean {close[0]!r}?"
     where = [
         name
         for name, info in MissionMeta.model_fields.items()
-        if (m := _submodel(info.annotation)) is not None and key in m.model_fields and name != str(loc[0])
+        if (m := submodel(info.annotation)) is not None and key in m.model_fields and name != str(loc[0])
     ]
     return f"; {key!r} is a key of [{'], ['.join(where)}]" if where and len(loc) == 2 else ""
 
@@ -190,35 +179,11 @@ def _format_validation(
     return f"{label}: {loc}: {msg}{more}"
 
 
-def _numeric_only(ann: Any) -> bool:
-    """Whether a field annotation takes a number (int/float, maybe optional) and not a boolean."""
-    if get_origin(ann) is Union or type(ann).__name__ == "UnionType":
-        args = [a for a in get_args(ann) if a is not type(None)]
-        return bool(args) and all(_numeric_only(a) for a in args)
-    return ann is float or ann is int
-
-
 def _reject_booleans(data: Mapping[str, Any], model: type[BaseModel], label: str, where: str) -> None:
-    """Refuse a TOML boolean where a section's model wants a number (pydantic would read ``true`` as 1).
-
-    ``accel_scale_ppm = true`` would otherwise be taken as 1 ppm, ``rate_hz = true`` as 1 Hz, without a word.
-    """
-    for key, value in data.items():
-        info = model.model_fields.get(key) if isinstance(key, str) else None
-        if info is None:
-            continue
-        ann, name = info.annotation, f"{where}.{key}" if where else key
-        sub = [a for a in (get_args(ann) or (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
-        if isinstance(value, Mapping) and sub:
-            _reject_booleans(value, sub[0], label, name)
-            continue
-        items = get_args(ann) if get_origin(ann) in (tuple, list) else ()
-        if isinstance(value, list) and items and all(_numeric_only(a) for a in items if a is not Ellipsis):
-            for i, v in enumerate(value):
-                if isinstance(v, bool):
-                    raise DataError(f"{label}: {name}[{i}]: expected a number, got {str(v).lower()} (a TOML boolean)")
-        elif isinstance(value, bool) and _numeric_only(ann):
-            raise DataError(f"{label}: {name}: expected a number, got {str(value).lower()} (a TOML boolean)")
+    """Refuse a TOML boolean where a section's model wants a number (pydantic would read ``true`` as 1)."""
+    found = boolean_for_number(data, model, where)
+    if found:
+        raise DataError(f"{label}: {found}")
 
 
 def _binary(label: str, a: np.ndarray, col: str) -> np.ndarray:
