@@ -74,7 +74,7 @@ class GraphConfig(BaseModel):
         description="prior one-sigma of the camera sources' scale variables (camera, camera_loop), a fraction: the "
         "rows' metric scale is the altimeter's floor distance (sound speed) and the calibrated focal length, which "
         "mission.toml declares no figure for (unset: fusion.relative_scale_sigma, 0.05, for every source; on the "
-        "simulated pool, whose rows' true scale is within -0.04 to +0.08 %, 0.001 pins the velocity scale that the "
+        "simulated pool, whose rows' true scale is within -0.06 to +0.08 %, 0.001 pins the velocity scale that the "
         "graph's ATE follows; the ESKF keeps the shared prior; docs/benchmarks.md, 15s)",
     )
     estimate_gyro_scale: bool = Field(
