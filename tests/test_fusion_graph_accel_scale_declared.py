@@ -104,3 +104,26 @@ def test_the_run_notes_say_which_figure_the_graph_used():
     fused = fuse(select(undeclared, cfg, sensors, True), cfg, Motions())
     assert not [n for n in fused.notes if "accelerometer scale" in n]
     assert "accel_scale" not in fused.result.options
+
+
+def test_the_eskf_says_it_does_not_use_a_declared_accel_scale():
+    """The default backend (ESKF) on a mission declaring imu.accel_scale_ppm says in one note that it does not model
+    it (ux9: the figure was silently unused); undeclared, nothing is said."""
+    from auvnav.config import load_config
+    from auvnav.pipeline.stages import Motions, fuse, select
+    from auvnav.sim import make_sim_config, simulate
+
+    over = {"camera": {"enabled": False}, "sonar": {"enabled": False}}
+    b = simulate(make_sim_config(over, duration_s=20.0), seed=4).bundle
+    cfg = load_config()
+    sensors = ("imu", "dvl", "depth", "heading")
+    notes = fuse(select(b, cfg, sensors, False), cfg, Motions()).notes
+    said = [n for n in notes if "accel_scale_ppm" in n]
+    assert said == [
+        "imu: accel_scale_ppm 300 declared in mission.toml; the ESKF does not model an accelerometer scale factor "
+        '(the graph backend, fusion.backend = "graph", does)'
+    ]
+    undeclared = dataclasses.replace(
+        b, meta=b.meta.model_copy(update={"imu": b.meta.imu.model_copy(update={"accel_scale_ppm": None})})
+    )
+    assert not [n for n in fuse(select(undeclared, cfg, sensors, False), cfg, Motions()).notes if "accel_scale" in n]

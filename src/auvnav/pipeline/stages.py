@@ -367,6 +367,11 @@ def fuse(sel: Selection, cfg: AuvnavConfig, motions: Motions, initial: InitialSt
 
         mark_fusion_kernels_compiled()
         notes.append(fusion_kernel_path_note())  # ahead-of-time build or numba's JIT: one line, never silent
+        if declared and ispec.accel_scale_ppm > 0:  # declared, and this estimator does not use it: say so
+            notes.append(
+                f"imu: accel_scale_ppm {ispec.accel_scale_ppm:g} declared in mission.toml; the ESKF does not model an "
+                'accelerometer scale factor (the graph backend, fusion.backend = "graph", does)'
+            )
     estimates: dict[str, Trajectory] = {"fused": _renamed(fres.trajectory, "fused")}
     if sel.smooth and fres.smoothed is not None:
         estimates["smoothed"] = _renamed(fres.smoothed, "smoothed")
