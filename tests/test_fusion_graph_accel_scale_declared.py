@@ -127,3 +127,21 @@ def test_the_eskf_says_it_does_not_use_a_declared_accel_scale():
         b, meta=b.meta.model_copy(update={"imu": b.meta.imu.model_copy(update={"accel_scale_ppm": None})})
     )
     assert not [n for n in fuse(select(undeclared, cfg, sensors, False), cfg, Motions()).notes if "accel_scale" in n]
+
+
+def test_run_json_constants_carry_the_graphs_estimate_and_sigma():
+    """run.json ``fusion.constants`` (pipeline.outputs.fusion_constants) gives the graph's estimated accelerometer
+    scale with its marginal sigma, the value the estimator holds (ux9: a declared figure's estimate was nowhere)."""
+    from auvnav.config import load_config
+    from auvnav.pipeline.outputs import fusion_constants
+    from auvnav.pipeline.stages import Motions, fuse, select
+    from auvnav.sim import make_sim_config, simulate
+
+    over = {"camera": {"enabled": False}, "sonar": {"enabled": False}}
+    b = simulate(make_sim_config(over, duration_s=20.0), seed=4).bundle
+    cfg = load_config(overrides=["fusion.backend=graph", "fusion.graph.keyframe_s=2.0"])
+    res = fuse(select(b, cfg, ("imu", "dvl", "depth", "heading"), True), cfg, Motions()).result
+    c = fusion_constants(res)["accel_scale"]
+    np.testing.assert_array_equal(c["value"], res.options["accel_scale"][-1])
+    np.testing.assert_array_equal(c["sigma"], res.report.constants_sigma["accel_scale"])
+    assert c["unit"] == "fraction (x, y)" and 0 < max(c["sigma"]) <= 300e-6 * (1 + 1e-9)  # no wider than its prior

@@ -95,6 +95,12 @@ def test_outputs_read_back(result, tmp_path, monkeypatch):
     run = json.loads((tmp_path / "run.json").read_text())
     assert AuvnavConfig.model_validate(run["config"]) == res.config  # the run can be reproduced from run.json
     assert run["bundle"] == "pool" and run["bundle_abs"] == str((tmp_path.parent / "pool").resolve())
+    # the mission constants the filter estimated, at the run's end, with their units (ux9: none was surfaced)
+    consts = run["fusion"]["constants"]
+    assert set(consts) == set(res.fusion.options) and consts
+    for name, c in consts.items():
+        np.testing.assert_array_equal(np.asarray(c["value"]), np.asarray(res.fusion.options[name])[-1])
+        assert c["unit"] and "sigma" not in c  # the filter keeps no marginal of its constants' estimates
     for f in index.figures:
         assert (tmp_path / f.file).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     reasons = {o.paper_fig: o.reason for o in index.omitted}

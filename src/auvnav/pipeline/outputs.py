@@ -47,6 +47,46 @@ def _versions() -> dict[str, str]:
     return out
 
 
+#: the unit of each estimated mission constant in run.json ``fusion.constants`` (docs/outputs.md)
+CONSTANT_UNITS = {
+    "dvl_scale": "fraction",
+    "dvl_misalignment": "rad (x, y, z)",
+    "heading_offset": "rad",
+    "depth_bias": "m",
+    "compass_deviation": "rad (B, C, D, E)",
+    "gyro_scale": "fraction (x, y, z)",
+    "accel_scale": "fraction (x, y)",
+}
+
+
+def fusion_constants(fres: object) -> dict[str, dict[str, object]]:
+    """The mission constants the fused estimator estimated (DVL scale, gyro/accelerometer scale, compass deviation,
+    each relative source's scale, ...): for run.json's ``fusion.constants``.
+
+    Each is ``{"value": ..., "unit": ...}`` at the end of the run (the filter's last estimate of a constant uses
+    every sample; the graph's is one variable), with ``"sigma"`` where the estimator gives a marginal (the graph
+    backend's ``GraphReport.constants_sigma``). Vectors are lists.
+    """
+    options = getattr(fres, "options", None) or {}
+    report = getattr(fres, "report", None)
+    sigmas = getattr(report, "constants_sigma", None) or {}
+    out: dict[str, dict[str, object]] = {}
+    for name in sorted(options):
+        arr = np.asarray(options[name], dtype=float)
+        if arr.size == 0:
+            continue
+        last = arr[-1]
+        entry: dict[str, object] = {
+            "value": last.tolist() if np.ndim(last) else float(last),
+            "unit": CONSTANT_UNITS.get(name, "fraction" if name.endswith("_scale") else ""),
+        }
+        if name in sigmas:
+            sig = np.asarray(sigmas[name], dtype=float)
+            entry["sigma"] = sig.tolist() if sig.size > 1 else float(sig.reshape(-1)[0])
+        out[name] = entry
+    return out
+
+
 def _json_default(o: object) -> object:
     if isinstance(o, np.generic):
         return o.item()
@@ -195,6 +235,7 @@ def write_outputs(
             "diagnostics": {k: dataclasses.asdict(v) for k, v in fres.diagnostics.items()},
             "epochs": int(fres.epochs),
             "lockouts": [lk.to_dict() for lk in getattr(fres, "lockouts", ())],
+            "constants": fusion_constants(fres),
         },
         "relative": {k: len(v) for k, v in result.relative.items()},
         "notes": list(result.notes),
