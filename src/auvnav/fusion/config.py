@@ -126,6 +126,13 @@ class FusionConfig(BaseModel):
         True, description="add a scale-factor state per relative-motion source (sonar, camera displacements)"
     )
     relative_scale_sigma: float = Field(0.05, gt=0, description="prior one-sigma relative-motion scale error")
+    camera_scale_sigma: float | None = Field(
+        None,
+        gt=0,
+        description="prior one-sigma of the camera sources' scale states (camera, camera_loop), a fraction, for the "
+        "ESKF and the graph alike (unset: relative_scale_sigma; fusion.graph.camera_scale_sigma, when set, "
+        "overrides it for the graph alone; docs/benchmarks.md, 15t)",
+    )
     use_attitude: bool = Field(True, description="use AHRS roll/pitch (and its yaw when there is no heading stream)")
     zupt: bool = Field(False, description="apply zero-velocity updates when the IMU shows the vehicle stationary")
     zupt_sigma_m_s: float = Field(0.005, gt=0, description="zero-velocity update one-sigma, m/s")

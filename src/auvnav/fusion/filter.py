@@ -58,7 +58,7 @@ from ..units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from . import _kernel as K
 from ._aot import kernels
 from .config import FusionConfig
-from .layout import dvl_scale_prior, eskf_layout
+from .layout import dvl_scale_prior, eskf_layout, relative_scale_prior
 
 __all__ = [
     "FusionResult",
@@ -693,8 +693,8 @@ def run_filter(
         P[i_dev : i_dev + 4, i_dev : i_dev + 4] = np.eye(4) * (dev_sigma * DEG) ** 2
     if i_gs >= 0:
         P[i_gs : i_gs + 3, i_gs : i_gs + 3] = np.eye(3) * (gs_sigma * 1e-6) ** 2
-    for q in range(rs0, rs1):
-        P[q, q] = cfg.relative_scale_sigma**2
+    for src, q in rs_index.items():
+        P[q, q] = relative_scale_prior(src, cfg) ** 2
 
     Q1 = np.zeros((NB, NB))
     Q1[3:6, 3:6] = np.eye(3) * sa**2

@@ -119,6 +119,16 @@ def dvl_scale_prior(meta: MissionMeta, config: FusionConfig) -> float:
     return float(decl) if decl > 0 else 0.01
 
 
+def relative_scale_prior(source: str, config: FusionConfig) -> float:
+    """Prior one-sigma of a relative-motion source's scale state (fraction): ``[fusion] camera_scale_sigma`` for
+    the camera sources (names starting with ``camera``) when it is set, else ``[fusion] relative_scale_sigma``.
+    The ESKF and the graph both read it (``GraphConfig.camera_scale_sigma``, when set, overrides the camera's
+    figure for the graph alone)."""
+    if config.camera_scale_sigma is not None and source.startswith("camera"):
+        return float(config.camera_scale_sigma)
+    return float(config.relative_scale_sigma)
+
+
 def eskf_layout(
     meta: MissionMeta,
     config: FusionConfig,

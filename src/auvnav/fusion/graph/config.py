@@ -75,7 +75,8 @@ class GraphConfig(BaseModel):
         "rows' metric scale is the altimeter's floor distance (sound speed) and the calibrated focal length, which "
         "mission.toml declares no figure for (unset: fusion.relative_scale_sigma, 0.05, for every source; on the "
         "simulated pool, whose rows' true scale is within -0.06 to +0.08 %, 0.001 pins the velocity scale that the "
-        "graph's ATE follows; the ESKF keeps the shared prior; docs/benchmarks.md, 15s)",
+        "graph's ATE follows; overrides fusion.camera_scale_sigma, which the ESKF reads too, for the graph alone; "
+        "docs/benchmarks.md, 15s, 15t)",
     )
     estimate_gyro_scale: bool = Field(
         True,

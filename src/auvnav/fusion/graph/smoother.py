@@ -4,10 +4,11 @@ Variables at keyframes (every ``keyframe_s``, snapped to IMU samples): pose ``x_
 velocity ``v_k`` (``n``) and IMU bias ``b_k`` (accelerometer, gyro). Constants over the mission: compass deviation
 ``d`` (B, C, D, E), gyro scale ``g`` (when estimated), depth-sensor offset ``z``, DVL scale ``k`` and misalignment
 ``m`` (when estimated) and one scale per relative-motion source ``s_i``, as the filter has (prior
-``FusionConfig.relative_scale_sigma``; the camera sources' ``GraphConfig.camera_scale_sigma`` when set: their scale
-is the altimeter's, not a free one); and one the filter does not have: the accelerometer's x/y scale ``n`` where
-mission.toml declares ``imu.accel_scale_ppm > 0`` (the prior; ``GraphConfig.estimate_accel_scale`` /
-``accel_scale_sigma_ppm`` override it; :func:`accel_scale_prior`).
+``layout.relative_scale_prior``, the filter's: ``FusionConfig.relative_scale_sigma``, the camera sources'
+``FusionConfig.camera_scale_sigma`` when set; ``GraphConfig.camera_scale_sigma``, when set, overrides the camera's
+for the graph alone: their scale is the altimeter's, not a free one); and one the filter does not have: the
+accelerometer's x/y scale ``n`` where mission.toml declares ``imu.accel_scale_ppm > 0`` (the prior;
+``GraphConfig.estimate_accel_scale`` / ``accel_scale_sigma_ppm`` override it; :func:`accel_scale_prior`).
 
 Factors:
 
@@ -65,7 +66,7 @@ from ...types import DvlSpec, ImuSpec, MissionBundle, RelativeMotions, Trajector
 from ...units import DEG, DEG_PER_HOUR, DEG_PER_SQRT_H, M_PER_S_PER_SQRT_H, MG
 from ..config import FusionConfig
 from ..filter import ALL_SENSORS, FusionResult, InitialState, initial_state, run_filter
-from ..layout import dvl_scale_prior, wants_dvl_scale
+from ..layout import dvl_scale_prior, relative_scale_prior, wants_dvl_scale
 from . import _models as M
 from ._solve import levenberg_marquardt
 from .config import GraphConfig
@@ -949,7 +950,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     use_scale = cfg.estimate_relative_scale
     for i, _s in enumerate(src_names if use_scale else []):
         values.insert(S(i), np.zeros(1))
-        sig_s = cfg.relative_scale_sigma
+        sig_s = relative_scale_prior(_s, cfg)
         if gcfg.camera_scale_sigma is not None and _s.startswith("camera"):
             sig_s = gcfg.camera_scale_sigma
         prior_factors.append(gtsam.PriorFactorVector(S(i), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sig_s)))
