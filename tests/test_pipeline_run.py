@@ -68,6 +68,9 @@ def test_bad_sensor_lists_and_missing_imu(bundle):
         run_mission(bundle, sensors=("imu", "gps"))
     with pytest.raises(DataError, match=r"^no estimator for the sensors depth: need an imu, a dvl with heading"):
         run_mission(bundle, sensors=("depth",))
+    # asked for what the bundle lacks (ux9: --sensors dvl on a sonar-only log said only "(none)"): named
+    with pytest.raises(DataError, match=r"^no estimator for the sensors \(none\): .* \(asked for dvl, which the"):
+        run_mission(dataclasses.replace(bundle, dvl=None), sensors=("dvl",))
     # no IMU: DVL + heading + depth dead reckoning with propagated covariance, said so
     res = run_mission(dataclasses.replace(bundle, imu=None), load_config(overrides=["run.baselines=false"]))
     assert res.estimator.startswith("dead_reckoning: DVL + depth + heading + attitude")

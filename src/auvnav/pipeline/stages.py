@@ -195,7 +195,14 @@ def select(bundle: MissionBundle, cfg: AuvnavConfig, sensors: Sequence[str] | No
     selection: dict[str, list[str] | str] = {"requested": list(prob.requested), "used": list(prob.sensors)}
     selection.update(absent=list(prob.absent), unused=list(prob.unused))
     chosen, used = prob.bundle, prob.sensors
-    backend, estimator = choose_estimator(used, cfg.fusion.backend, root=bundle.root)
+    try:
+        backend, estimator = choose_estimator(used, cfg.fusion.backend, root=bundle.root)
+    except DataError as exc:
+        if not prob.absent:
+            raise
+        # the user asked for sensors the bundle lacks (--sensors dvl on a sonar-only log): say that first
+        absent = ", ".join(prob.absent)
+        raise DataError(f"{exc} (asked for {absent}, which the bundle has no stream of)") from None
     scale_free = False
     if "camera" in used and chosen.altimeter is None and backend == "relative_chain":
         chosen, scale_free = _unit_altimeter(chosen), True
