@@ -5,6 +5,7 @@
     ... --cache DIR    # keep the front ends' rows per seed (about a minute of CPU each) and reuse them
     ... --dvl-scale draw   # the DVL's scale error drawn per seed from its declared prior (not +0.002 on all)
     PYTHONPATH=src python benchmarks/bench_graph_scale.py --seeds 0-19 --cache DIR --ab camera_scale_sigma=0.001
+    ... --ab camera_scale_sigma=0.001 --peer-too   # the RTS given the same camera prior (FusionConfig's)
 
 Each seed's camera rows (``camera``, ``camera_loop``) come from the pipeline's front ends as in ``bench_graph.py
 --pool``; then every row's ``delta`` is replaced by its exact value given the AHRS it was made with,
@@ -35,7 +36,10 @@ share of the spread from the biases' and the unmodelled accelerometer scale fact
 ESKF + RTS, the default graph and the graph with each set of ``GraphConfig`` settings, ATE from the truth's start and
 NEES (% inside the one-run bounds) from the perturbed start, the DVL and camera scales, the camera rows' true scale
 (least squares of their translations on the exact ones); then the median of the per-seed graph / RTS ratios and
-the ratio of the median ATEs.
+the ratio of the median ATEs. With ``--peer-too`` a variant's ``camera_scale_sigma`` is set as
+``FusionConfig.camera_scale_sigma``, which the ESKF and the graph both read, and the ESKF + RTS is run again with it:
+each variant's ratios are then given against the default RTS and against the RTS with the same prior (like for
+like).
 
 ``--row-errors``: per seed, the camera odometry rows' errors given the AHRS (front-end row less its planted exact
 value), whitened by ``cov_given_rp``: their lag correlations between rows, the variance of sums of 1-64 consecutive
@@ -208,10 +212,16 @@ def _variant(text: str) -> dict:
     return out
 
 
-def _ab(seeds: list[int], duration: float, fps: float, cache: str | None, variants: list[str]) -> None:
+def _ab(
+    seeds: list[int], duration: float, fps: float, cache: str | None, variants: list[str], peer_too: bool = False
+) -> None:
     """The front end's real rows (all sources, as ``bench_graph.py --pool``): the ESKF + RTS, the default graph and
     each variant on the same bundle and rows; ATE from the truth's start, NEES from ``perturbed_start(1000 + seed)``
-    (% of epochs inside the one-run 95 % bounds, position / velocity / roll-pitch / yaw)."""
+    (% of epochs inside the one-run 95 % bounds, position / velocity / roll-pitch / yaw).
+
+    ``peer_too``: a variant's ``camera_scale_sigma`` is given as ``FusionConfig.camera_scale_sigma`` instead, which
+    the ESKF and the graph both read, and the ESKF + RTS is run again with it: the variant's graph / RTS ratio is
+    then against the RTS with the same prior (and against the default RTS too)."""
     from scipy.stats import chi2
 
     from auvnav.campaign.montecarlo import perturbed_start
@@ -220,9 +230,17 @@ def _ab(seeds: list[int], duration: float, fps: float, cache: str | None, varian
     from auvnav.fusion.graph import GraphConfig, run_graph
 
     names = ["default"] + variants
-    cfgs = [GraphConfig()] + [GraphConfig(**_variant(v)) for v in variants]
+    cfgs, fsig = [GraphConfig()], [None]
+    for v in variants:
+        kw = _variant(v)
+        fsig.append(kw.pop("camera_scale_sigma", None) if peer_too else None)
+        cfgs.append(GraphConfig(**kw))
     bounds = [chi2.ppf([0.025, 0.975], d) for d in (3, 3, 2, 1)]
     ate: dict[str, list[float]] = {n: [] for n in ["rts"] + names}
+    ate_rts = {n: ate["rts"] for n in names}  # each graph's own peer: the RTS with the same camera prior
+    for n, fs_ in zip(names, fsig, strict=True):
+        if fs_ is not None:
+            ate_rts[n] = []
     for seed in seeds:
         b, rel, fcfg = _front(seed, duration, fps, cache)
         tr = b.truth
@@ -241,33 +259,48 @@ def _ab(seeds: list[int], duration: float, fps: float, cache: str | None, varian
         )
         init = perturbed_start(b, fcfg, 1000 + seed)
         tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
-        for name, gc in zip(names, cfgs, strict=True):
+        for name, gc, fs_ in zip(names, cfgs, fsig, strict=True):
             c0 = time.process_time()
-            g = run_graph(b, fcfg, sensors=fs, relative=rl, graph=gc)
+            fc = fcfg if fs_ is None else fcfg.model_copy(update={"camera_scale_sigma": fs_})
+            if fs_ is not None:
+                rv = run_filter(b, fc, sensors=fs, relative=rl, smooth=True)
+                ate_rts[name].append(_hate(rv.smoothed, tr))
+                print(
+                    f"seed {seed} {name}: RTS with fusion.camera_scale_sigma={fs_:g}: ATE {ate_rts[name][-1]:.4f} m "
+                    f"(default RTS {ate['rts'][-1]:.4f}); camera scale {rv.options['camera_scale'][-1]:+.5f}, DVL "
+                    f"scale {rv.options.get('dvl_scale', [math.nan])[-1]:+.5f}",
+                    flush=True,
+                )
+            g = run_graph(b, fc, sensors=fs, relative=rl, graph=gc)
             a = _hate(g.trajectory, tr)
             ate[name].append(a)
-            gp = run_graph(b, fcfg, sensors=fs, relative=rl, initial=init, graph=gc)
+            gp = run_graph(b, fc, sensors=fs, relative=rl, initial=init, graph=gc)
             n = state_nees(interpolate_trajectory(gp.trajectory, tq), tr)
             ins = "/".join(f"{100 * np.mean((n[:, i] > lo) & (n[:, i] < hi)):.0f}" for i, (lo, hi) in enumerate(bounds))
             ds, dss = _scale(g, "dvl_scale")
             cs, css = _scale(g, "camera_scale")
             print(
-                f"seed {seed} {name}: ATE RTS {ate['rts'][-1]:.4f} graph {a:.4f} m "
-                f"(graph / RTS {a / ate['rts'][-1]:.2f}); "
+                f"seed {seed} {name}: ATE RTS {ate_rts[name][-1]:.4f} graph {a:.4f} m "
+                f"(graph / RTS {a / ate_rts[name][-1]:.2f}); "
                 f"NEES % inside {ins} (means {'/'.join(f'{m:.2f}' for m in n.mean(axis=0))}); DVL scale {ds:+.5f} +- "
                 f"{dss:.5f}, camera scale {cs:+.5f} +- {css:.5f}; {time.process_time() - c0:.0f} s CPU",
                 flush=True,
             )
-    r = np.array(ate["rts"])
-    print("| graph | seeds | median of per-seed graph / RTS | median graph ATE / median RTS ATE (m) | better on |")
-    print("|---|---|---|---|---|")
+    print(
+        "| graph | RTS | seeds | median of per-seed graph / RTS | median graph ATE / median RTS ATE (m) | better on |"
+    )
+    print("|---|---|---|---|---|---|")
     for name in names:
         a = np.array(ate[name])
-        print(
-            f"| {name} | {','.join(map(str, seeds))} | {np.median(a / r):.2f} | "
-            f"{np.median(a):.4f} / {np.median(r):.4f} "
-            f"= {np.median(a) / np.median(r):.2f} | {int(np.sum(a < r))} of {a.size} |"
-        )
+        for peer in dict.fromkeys(["rts", name]):  # the default RTS, then the RTS with the same prior
+            if peer != "rts" and ate_rts[name] is ate["rts"]:
+                continue
+            r = np.array(ate["rts"] if peer == "rts" else ate_rts[name])
+            print(
+                f"| {name} | {'default' if peer == 'rts' else 'same prior'} | {','.join(map(str, seeds))} | "
+                f"{np.median(a / r):.2f} | {np.median(a):.4f} / {np.median(r):.4f} "
+                f"= {np.median(a) / np.median(r):.2f} | {int(np.sum(a < r))} of {a.size} |"
+            )
 
 
 _IMU_ERRORS = ("gyro_bias_instability_deg_h", "gyro_turn_on_bias_deg_h", "gyro_scale_ppm",
@@ -370,10 +403,16 @@ def main() -> None:
         help="the real rows: the RTS, the default graph and the graph with these GraphConfig settings (repeatable), "
         "ATE and NEES per seed and the two ratios",
     )
+    ap.add_argument(
+        "--peer-too",
+        action="store_true",
+        help="--ab: a variant's camera_scale_sigma goes to FusionConfig (both estimators read it) and the ESKF + RTS "
+        "is run with it too: like for like",
+    )
     a = ap.parse_args()
     seeds = parse_seeds(a.seeds)
     if a.ab:
-        _ab(seeds, a.duration, a.camera_fps, a.cache, a.ab)
+        _ab(seeds, a.duration, a.camera_fps, a.cache, a.ab, a.peer_too)
     elif a.row_errors:
         _row_errors(seeds, a.duration, a.camera_fps, a.cache)
     elif a.imu_draws:
