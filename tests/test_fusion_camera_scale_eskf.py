@@ -10,8 +10,6 @@ the truth, 0.4 % long.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -34,18 +32,9 @@ def test_the_prior_per_source():
 
 @pytest.fixture(scope="module")
 def runs():
-    from test_fusion_relative import _relative_from_truth
-    from test_fusion_truth import make_bundle
+    from test_fusion_graph_camera_scale import planted_camera_rows
 
-    b = make_bundle(60.0, seed=3)
-    rng = np.random.default_rng(11)
-    tc = np.arange(2.0, 58.0, 0.5)
-    cam = _relative_from_truth(b.truth, tc[:-1], tc[1:], [2e-3, 2e-3, np.deg2rad(0.05)], rng, "camera")
-    d = cam.delta.copy()
-    d[:, :2] *= 1.004  # the rows read 0.4 % long: the scale state's truth is +0.004
-    cam = dataclasses.replace(cam, delta=d)
-    ts = np.arange(1.0, 59.0, 2.0)
-    son = _relative_from_truth(b.truth, ts[:-1], ts[1:], [0.02, 0.02, np.deg2rad(0.3)], rng, "sonar")
+    b, cam, son = planted_camera_rows()
     out = {}
     for key, cfg in (
         ("default", FusionConfig()),

@@ -18,8 +18,9 @@ from auvnav.fusion import FusionConfig
 from auvnav.fusion.graph import GraphConfig, run_graph
 
 
-@pytest.fixture(scope="module")
-def solves():
+def planted_camera_rows():
+    """A 60 s simulated mission, camera rows from its truth 0.4 % long (a scale state's truth +0.004) every 0.5 s,
+    and sonar rows from the truth every 2 s: ``(bundle, camera rows, sonar rows)`` (also the ESKF's test's)."""
     from test_fusion_relative import _relative_from_truth
     from test_fusion_truth import make_bundle
 
@@ -32,6 +33,12 @@ def solves():
     cam = dataclasses.replace(cam, delta=d)
     ts = np.arange(1.0, 59.0, 2.0)
     son = _relative_from_truth(b.truth, ts[:-1], ts[1:], [0.02, 0.02, np.deg2rad(0.3)], rng, "sonar")
+    return b, cam, son
+
+
+@pytest.fixture(scope="module")
+def solves():
+    b, cam, son = planted_camera_rows()
     cfg = FusionConfig()  # relative_scale_sigma 0.05
     out = {}
     for s1 in (None, 0.01, 0.002):
