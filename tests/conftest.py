@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -36,6 +37,14 @@ EXAMPLE_BUNDLE = REPO / "examples" / "tiny_bundle"
 def example_bundle() -> Path:
     """Path of ``examples/tiny_bundle`` (always present: it is part of the repository)."""
     return EXAMPLE_BUNDLE
+
+
+@pytest.fixture
+def example_bundle_copy(tmp_path: Path) -> Path:
+    """A copy of ``examples/tiny_bundle`` in the test's own folder (``tmp_path / "b"``), free to edit."""
+    dest = tmp_path / "b"
+    shutil.copytree(EXAMPLE_BUNDLE, dest)
+    return dest
 
 
 _COUNT_COMPILES = r"""

@@ -3,7 +3,6 @@ written back, refused with one line naming the file and key when bad, and declar
 
 from __future__ import annotations
 
-import shutil
 import tomllib
 from pathlib import Path
 
@@ -16,10 +15,8 @@ from auvnav.types import ImuSpec
 
 
 @pytest.fixture
-def bundle(tmp_path: Path, example_bundle: Path) -> Path:
-    dest = tmp_path / "b"
-    shutil.copytree(example_bundle, dest)
-    return dest
+def bundle(example_bundle_copy: Path) -> Path:
+    return example_bundle_copy
 
 
 def _set_imu_key(bundle: Path, line: str) -> None:

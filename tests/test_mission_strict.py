@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +14,8 @@ from auvnav.types import MissionMeta
 
 
 @pytest.fixture
-def bundle(tmp_path: Path, example_bundle: Path) -> Path:
-    dest = tmp_path / "b"
-    shutil.copytree(example_bundle, dest)
-    return dest
+def bundle(example_bundle_copy: Path) -> Path:
+    return example_bundle_copy
 
 
 def _edit(bundle: Path, old: str, new: str) -> None:

@@ -19,10 +19,8 @@ from auvnav.io import _files, read_bundle, write_bundle
 
 
 @pytest.fixture
-def bundle(tmp_path: Path, example_bundle: Path) -> Path:
-    dest = tmp_path / "b"
-    shutil.copytree(example_bundle, dest)
-    return dest
+def bundle(example_bundle_copy: Path) -> Path:
+    return example_bundle_copy
 
 
 def _fifo(bundle: Path, name: str) -> None:
