@@ -948,11 +948,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         prior_factors.append(gtsam.PriorFactorVector(A(i), np.zeros(1), gtsam.noiseModel.Unit.Create(1)))
     src_names = sorted({r[4] for r in rel_rows})
     use_scale = cfg.estimate_relative_scale
+    # the graph's own camera figure, when set, stands in for the filter's (the one rule: relative_scale_prior)
+    scale_cfg = (
+        cfg
+        if gcfg.camera_scale_sigma is None
+        else cfg.model_copy(update={"camera_scale_sigma": gcfg.camera_scale_sigma})
+    )
     for i, _s in enumerate(src_names if use_scale else []):
         values.insert(S(i), np.zeros(1))
-        sig_s = relative_scale_prior(_s, cfg)
-        if gcfg.camera_scale_sigma is not None and _s.startswith("camera"):
-            sig_s = gcfg.camera_scale_sigma
+        sig_s = relative_scale_prior(_s, scale_cfg)
         prior_factors.append(gtsam.PriorFactorVector(S(i), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sig_s)))
     rel_factors = []  # (kb, factor, source, t0, t1, whiten info)
     if rel_rows:
