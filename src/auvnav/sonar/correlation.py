@@ -60,6 +60,7 @@ __all__ = [
     "correlate",
     "correlate_peak",
     "find_peak",
+    "peak_reason",
     "register_grids",
     "register_translation",
 ]
@@ -214,6 +215,21 @@ def beside(value: float, limit: float, digits: int = 2) -> tuple[str, str]:
         if v != lim:
             return v, f"{limit:g}" if float(f"{limit:g}") == limit else lim
     return f"{value:.6g}", f"{limit:.6g}"
+
+
+def peak_reason(
+    peak: float, psr: float, second: float, min_peak: float, min_psr: float, max_second_peak: float, why: str = ""
+) -> str:
+    """Why a correlation peak off the window's border is rejected (empty when it passes), in the order the tests
+    apply: too little overlap (``peak < min_peak``), an ambiguous peak-to-sidelobe ratio (``psr < min_psr``;
+    ``why`` is appended, e.g. where the threshold came from), a second peak (``second >= max_second_peak``)."""
+    if peak < min_peak:
+        return "peak correlation {} below {} (too little overlap)".format(*beside(peak, min_peak, 3))
+    if psr < min_psr:
+        return "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(psr, min_psr)) + why
+    if second >= max_second_peak:
+        return "ambiguous peak: second peak at {} of the first (limit {})".format(*beside(second, max_second_peak))
+    return ""
 
 
 _K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 neighbourhood of the local-maximum test and of the erosion
@@ -603,15 +619,10 @@ def _find_peak(
     # inverse of n (or of rho n when the values were not logged)
     k_inv = scale / (det_n if use_log else det_n * rho)
     cov = k_inv * np.array([[n11, -n01], [-n01, n00]])
-    reason = ""
     if on_border:
         reason = f"{_BORDER} (shift {shift.round(2).tolist()} cells)"
-    elif p0 < min_peak:
-        reason = "peak correlation {} below {} (too little overlap)".format(*beside(p0, min_peak, 3))
-    elif psr < min_psr:
-        reason = "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(psr, min_psr))
-    elif second >= max_second_peak:
-        reason = "ambiguous peak: second peak at {} of the first (limit {})".format(*beside(second, max_second_peak))
+    else:
+        reason = peak_reason(p0, psr, second, min_peak, min_psr, max_second_peak)
     return ShiftEstimate(not reason, reason, shift, cov, p0, psr, second, scale), dil
 
 
@@ -782,17 +793,10 @@ def correlate_peak(
     if not np.isfinite(ef.shift).all():
         return full()
     p0 = ef.peak
-    reason = ""
     if s[0] in (lo[0], hi[0]) or s[1] in (lo[1], hi[1]):
         reason = f"{_BORDER} (shift {ef.shift.round(2).tolist()} cells)"
-    elif p0 < min_peak:
-        reason = "peak correlation {} below {} (too little overlap)".format(*beside(p0, min_peak, 3))
-    elif ec.psr < min_psr:
-        reason = "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(ec.psr, min_psr))
-    elif ec.second_peak >= max_second_peak:
-        reason = "ambiguous peak: second peak at {} of the first (limit {})".format(
-            *beside(ec.second_peak, max_second_peak)
-        )
+    else:
+        reason = peak_reason(p0, ec.psr, ec.second_peak, min_peak, min_psr, max_second_peak)
     est = ShiftEstimate(not reason, reason, ef.shift, ef.cov, p0, ec.psr, ec.second_peak, ef.info_scale)
     return est, yc
 

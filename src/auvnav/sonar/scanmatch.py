@@ -54,6 +54,7 @@ from .correlation import (
     correlate,
     correlate_peak,
     find_peak,
+    peak_reason,
     polar_coords,
 )
 from .points import ScanPoints, scan_point_cloud
@@ -1107,17 +1108,12 @@ def _judge_psr(est, y: NDArray[np.floating], cfg: SonarConfig):
     if est.reason and not est.reason.startswith(_AMBIGUOUS):
         return est  # the border or the overlap: decided before the ratio
     u, resels = psr_threshold(y, cfg.psr_false_alarm)
-    reason = ""
-    if est.psr < u:
-        reason = (
-            "ambiguous peak: peak-to-sidelobe ratio {} below {}".format(*beside(est.psr, u))
-            + " (the level the largest sidelobe "
-            f"of its window, {resels:.1f} resolution elements, reaches with probability {cfg.psr_false_alarm:g})"
-        )
-    elif est.second_peak >= cfg.max_second_peak:
-        reason = "ambiguous peak: second peak at {} of the first (limit {})".format(
-            *beside(est.second_peak, cfg.max_second_peak)
-        )
+    why = (
+        f" (the level the largest sidelobe of its window, {resels:.1f} resolution elements, reaches with "
+        f"probability {cfg.psr_false_alarm:g})"
+    )
+    # the overlap passed already (the reason is empty or the ratio's): only the ratio and the second peak
+    reason = peak_reason(math.inf, est.psr, est.second_peak, -math.inf, u, cfg.max_second_peak, why)
     return replace(est, ok=not reason, reason=reason)
 
 
