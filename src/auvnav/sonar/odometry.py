@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from ..errors import EstimationError
-from ..geometry import se2_compose_cov
+from ..geometry import se2_compose_cov, wrap_angle
 from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarPings, SonarSpec, Trajectory
 from .config import SonarConfig
 from .filtering import FilterReport, filter_pings
@@ -299,7 +299,7 @@ def _within_compensation(mt: ScanMatch, seed: ScanMatch, a: Scan, b: Scan) -> bo
         return True
     rate = seed.delta_s / dt
     d = mt.delta_s - seed.delta_s
-    d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
+    d[2] = float(wrap_angle(d[2]))
     var = np.diag(mt.cov_s) + np.diag(seed.cov_s)
     move_t = float(np.hypot(rate[0], rate[1])) * sweep + 3.0 * math.sqrt(float(var[0] + var[1]))
     move_r = abs(float(rate[2])) * sweep + 3.0 * math.sqrt(float(var[2]))
