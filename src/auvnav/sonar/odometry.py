@@ -50,7 +50,8 @@ class SonarOdometryReport:
     elevation_note : str
         With ``point_elevation`` on and a point matcher: how many pairs had the head's height and a sonar spec for
         the elevation model; the others' points are placed as with it off (no altimeter, no ``slant_height_m``,
-        or no spec). Empty otherwise.
+        or no spec). With it on and no pair served by the point matcher (``matcher = "correlation"``, or
+        ``"auto"`` where the correlation served all): that it was not used. Empty otherwise.
     alternation : list of (int, int, float)
         Without an outside trajectory, on a back-and-forth sector: ``(i, j, chi2)`` for each opposite-pass pair
         whose motion zigzags against its two neighbours beyond their covariance (:func:`alternating_pairs`), the
@@ -436,10 +437,10 @@ def sonar_relative_motions(
     self_full, self_sector = _self_compensation_matchers(cfg) if self_comp else (None, None)
     rate_prev: NDArray[np.float64] | None = None  # body twist (vx, vy, wz) of the last accepted pair
     t_prev = -np.inf
-    n_elev = 0  # pairs whose points had a height and a spec for the elevation model (point_elevation)
+    elev: list[bool] = []  # per pair: its points had a height and a spec for the elevation model (point_elevation)
     for k, (a, b) in enumerate(zip(scans[:-1], scans[1:], strict=True)):
         h = _pair_height(altitude, a, b, spec, altimeter)
-        n_elev += spec is not None and (h if h is not None else cfg.slant_height_m) is not None
+        elev.append(spec is not None and (h if h is not None else cfg.slant_height_m) is not None)
         if self_comp:
             if rate_prev is None or a.t_mid - t_prev >= 3 * (b.t_mid - a.t_mid):
                 rate_prev = _seed_rate(scans, k, matcher, spec, h)
@@ -472,17 +473,35 @@ def sonar_relative_motions(
         scans=scans,
         filter=frep,
         motion_compensated=trajectory is not None and cfg.motion_compensation,
-        elevation_note=_elevation_note(cfg, n_elev, len(matches)),
+        elevation_note=_elevation_note(cfg, elev, matches),
         alternation=alternating_pairs(matches, scans) if trajectory is None else [],
     )
     return motions, report
 
 
-def _elevation_note(cfg: SonarConfig, n_elev: int, n_pairs: int) -> str:
-    """The report's ``elevation_note``: empty unless ``point_elevation`` is on for a point matcher."""
-    if cfg.point_elevation == "off" or cfg.matcher == "correlation" or n_pairs == 0:
+def _elevation_note(cfg: SonarConfig, elev: list[bool], matches: list[ScanMatch]) -> str:
+    """The report's ``elevation_note``: empty unless ``point_elevation`` is on.
+
+    The elevation model acts on the point matcher's returns alone: with ``matcher = "correlation"``, or
+    ``"auto"`` where the correlation served every registered pair, the note says that the option did nothing (a
+    user who set it could not tell otherwise); with ``"auto"`` it counts the pairs the point matcher served.
+    ``elev[k]``: pair ``k`` had the head's height and a sonar spec.
+    """
+    if cfg.point_elevation == "off" or not matches:
         return ""
-    note = f"point elevation model '{cfg.point_elevation}' on {n_elev} of {n_pairs} pairs"
+    opt = f"point elevation model '{cfg.point_elevation}'"
+    if cfg.matcher == "correlation":
+        return f"{opt} not used: it acts on the point matcher's returns and [sonar] matcher is 'correlation'"
+    if cfg.matcher == "auto":
+        served = [e for e, m in zip(elev, matches, strict=True) if m and m.method == "points"]
+        if not served and any(matches):
+            return f"{opt} not used: the correlation served every registered pair ([sonar] matcher 'auto')"
+        what, n_elev, n_pairs = "pairs the point matcher served", sum(served), len(served)
+        if not served:
+            return ""  # no pair registered: the sonar line says why
+    else:
+        what, n_elev, n_pairs = "pairs", sum(elev), len(matches)
+    note = f"{opt} on {n_elev} of {n_pairs} {what}"
     if n_elev < n_pairs:
         note += " (the others had no head height over the floor or no sonar spec: slant ranges as measured)"
     return note
