@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 DEG = math.pi / 180.0
 """One degree in radians."""
 HOUR = 3600.0
@@ -28,3 +31,27 @@ KNOT = 1852.0 / 3600.0
 """One knot in m/s."""
 SOUND_SPEED = 1500.0
 """Nominal speed of sound in sea water, m/s."""
+
+
+def decimal_ns(seconds: ArrayLike) -> NDArray[np.int64]:
+    """Integer nanoseconds of float64 times (s), each read as the decimal it was written as.
+
+    A time is taken as the shortest decimal of at most nine fractional digits that reads back to the same
+    float64 (``1601118118.491``, as Python prints it, not the float's exact ``1601118118.4909999370...``), else
+    as the float rounded to the nearest nanosecond. Unix times near 1.6e9 s have a float64 step of 0.24 us, so
+    the sum of a fractional start time and a mission time as floats, or the float itself printed to the
+    nanosecond, shows that step (``...118.490999937``); summing these integers instead is exact.
+    """
+    t = np.asarray(seconds, dtype=np.float64)
+    whole = np.floor(t)
+    frac = t - whole  # exact: t and floor(t) share their binade's step, |t| < 2**52
+    ns = np.rint(frac * 1e9)
+    found = np.zeros(t.shape, dtype=bool)
+    half_step = 0.5 * np.spacing(np.abs(t))
+    for d in range(9):  # the fewest fractional digits whose decimal lies within half a float step of t
+        scale = 10.0**d
+        q = np.rint(frac * scale)
+        ok = ~found & ((whole + q / scale == t) | (np.abs(q / scale - frac) < half_step))
+        ns = np.where(ok, q * 10.0 ** (9 - d), ns)
+        found |= ok
+    return ns.astype(np.int64) + whole.astype(np.int64) * np.int64(1_000_000_000)

@@ -10,7 +10,6 @@ Lines starting with ``#`` are comments.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import DataError
 from ..types import Trajectory
+from ..units import decimal_ns
 
 __all__ = ["epoch_ns", "format_tum", "format_tum_times", "read_tum", "write_tum"]
 
@@ -27,14 +27,12 @@ def epoch_ns(t: ArrayLike, offset_s: float = 0.0) -> NDArray[np.int64]:
     """Integer nanoseconds of ``t + offset_s`` (s), without the float64 rounding of the sum.
 
     A Unix time near 1.1e9 s held in a float64 has a step of 0.24 us, so ``t + start_unix_s`` printed to the
-    nanosecond shows noise (``1093455407.042000055``). The offset's whole seconds are added as an integer and
-    only its fraction in floating point, so each result is the sum rounded to the nearest nanosecond.
+    nanosecond shows noise (``1093455407.042000055``), and so does a fractional start time itself (a Ping360
+    log's ``1601118118.491`` is the float ``1601118118.49099993...``). Each time and the offset are read as the
+    decimals they were written as (:func:`auvnav.units.decimal_ns`) and added as integers, so each result is the
+    decimal sum, exact to the nanosecond.
     """
-    off = float(offset_s)
-    whole = math.floor(off)
-    frac = off - whole  # exact: both are float64 and |frac| < 1
-    ns = np.rint((np.asarray(t, dtype=np.float64) + frac) * 1e9).astype(np.int64)
-    return ns + np.int64(whole) * np.int64(1_000_000_000)
+    return decimal_ns(t) + decimal_ns(float(offset_s))
 
 
 def format_tum_times(t: ArrayLike, offset_s: float = 0.0) -> list[str]:

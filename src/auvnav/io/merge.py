@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from ..errors import DataError
 from ..sensors.registry import STREAMS
 from ..types import MissionBundle, MissionMeta
+from ..units import decimal_ns
 from .summary import check_clocks
 
 __all__ = ["ClockOffset", "MergeReport", "estimate_clock_offset", "merge_bundles", "yaw_rate_cue"]
@@ -99,9 +100,15 @@ def yaw_rate_cue(bundle: MissionBundle) -> tuple[F64, F64, str] | None:
 
 
 def _base(a: MissionBundle, b: MissionBundle) -> float:
-    """``start_b - start_a`` when both are known, else 0 (both taken to start at t = 0)."""
+    """``start_b - start_a`` when both are known, else 0 (both taken to start at t = 0).
+
+    The difference of the decimals the start times were written as (:func:`auvnav.units.decimal_ns`): two
+    Ping360 starts ``1630196668.306`` and ``1630195257.895`` give 1410.411 s, where the float64 difference is
+    ``1410.4110000133514`` (each Unix time is a float64 with a 0.24 us step)."""
     sa, sb = a.meta.mission.start_unix_s, b.meta.mission.start_unix_s
-    return 0.0 if sa is None or sb is None else float(sb) - float(sa)
+    if sa is None or sb is None:
+        return 0.0
+    return float(int(decimal_ns(float(sb))) - int(decimal_ns(float(sa)))) / 1e9
 
 
 def estimate_clock_offset(
@@ -180,7 +187,12 @@ def estimate_clock_offset(
 
 
 def _shift(stream: Any, dt: float) -> Any:
-    return dataclasses.replace(stream, t=stream.t + dt)
+    """``stream`` with ``dt`` added to its times, in integer nanoseconds of their decimals (``decimal_ns``), so
+    that a stamp ``2.644`` moved by 1410.411 s is ``1413.055`` and is written so, not ``1413.0550000000001``."""
+    t = stream.t
+    if t.size and float(np.abs(t).max()) + abs(dt) < 9e6:  # the ns sums below 2**53: exact as float64 on the way
+        return dataclasses.replace(stream, t=(decimal_ns(t) + decimal_ns(dt)) / 1e9)
+    return dataclasses.replace(stream, t=t + dt)
 
 
 def _join(x: Any, y: Any) -> Any:
