@@ -57,8 +57,8 @@ def test_export_leaves_them_off_the_maps_with_a_note_and_keeps_them_on_request(t
     (run / "run.json").write_text(json.dumps({"reference": "truth"}))
     plan = plan_export(run, "geojson,kml,tum")
     (note,) = plan.notes
-    assert note.startswith("ins_only, gone left out of the GeoJSON/KML tracks as diverged (ins_only: the INS-only")
-    assert note.endswith("auvnav export --include-diverged keeps them")
+    assert note.startswith("ins_only and gone left out of the GeoJSON/KML tracks: ins_only is the INS-only baseline")
+    assert "; gone diverged: goes " in note and note.endswith("auvnav export --include-diverged keeps them")
     export_run(run, tmp_path / "e", formats=plan)
     doc = json.loads((tmp_path / "e" / "trajectory.geojson").read_text())
     assert [f["properties"]["estimator"] for f in doc["features"]] == ["fused", "wanders", "truth"]
@@ -74,7 +74,8 @@ def test_export_leaves_them_off_the_maps_with_a_note_and_keeps_them_on_request(t
         "wanders",
         "truth",
     ]
-    assert "ins_only" in kml.find("k:Document/k:description", ns).text
+    desc = kml.find("k:Document/k:description", ns).text
+    assert desc.startswith("left out: ins_only is the INS-only baseline") and "; gone diverged: goes " in desc
     assert {p.stem for p in (tmp_path / "e" / "tum").glob("*.tum")} == set(_tracks())
     export_run(run, tmp_path / "all", formats="geojson", include_diverged=True)
     assert set(read_geojson_tracks(tmp_path / "all" / "trajectory.geojson")) == set(_tracks())
@@ -95,10 +96,10 @@ def test_the_mcap_map_leaves_them_out_too_with_the_same_note(tmp_path):
     (run / "georef.json").write_text(GEO.to_json())
     (run / "run.json").write_text(json.dumps({"reference": "truth"}))
     (note,) = plan_export(run, "mcap").notes
-    assert note.startswith("ins_only, gone left out of the MCAP map (/<estimator>/fix) as diverged (ins_only: the")
+    assert note.startswith("ins_only and gone left out of the MCAP map (/<estimator>/fix): ins_only is the INS-only")
     assert note.endswith("auvnav export --include-diverged keeps them")
     (both,) = plan_export(run, "geojson,mcap").notes
-    assert "left out of the GeoJSON tracks and the MCAP map (/<estimator>/fix) as diverged" in both  # no KML asked
+    assert "left out of the GeoJSON tracks and the MCAP map (/<estimator>/fix): " in both  # no KML asked
     export_run(run, tmp_path / "e", formats="mcap")
     topics = {topic for topic, *_ in read_mcap_messages(tmp_path / "e" / "run.mcap")}
     assert {f"/{n}/fix" for n in ("fused", "wanders", "truth")} <= topics

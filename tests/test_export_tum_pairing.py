@@ -67,5 +67,5 @@ def test_the_diverged_note_names_only_the_track_maps_written(tmp_path):
         (tmp_path / ESTIMATORS_DIR / f"{name}.csv").write_text(format_trajectory_csv(tr["fused"]))
     notes = plan_export(tmp_path).notes
     assert any(n.startswith("kml left out") for n in notes)
-    assert any(n.startswith("ins_only left out of the GeoJSON tracks as diverged") for n in notes)
+    assert any(n.startswith("ins_only left out of the GeoJSON tracks: it is the INS-only baseline") for n in notes)
     assert not [n for n in notes if "GeoJSON/KML" in n]

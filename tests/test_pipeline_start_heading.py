@@ -121,5 +121,6 @@ def test_the_runs_diverged_note_names_only_the_maps_it_writes(geo_bundle):
     cfg = load_config(overrides=["fusion.init_from_truth=false", "run.figures=false"])
     for sensors, where in ((HEADINGLESS, "the GeoJSON tracks"), (None, "the GeoJSON/KML tracks")):
         res = _with_map_note(run_mission(geo_bundle, cfg, sensors=sensors, smooth=False))
-        (note,) = [n for n in res.notes if "as diverged" in n]
-        assert note.startswith(f"ins_only left out of {where} as diverged"), note
+        (note,) = [n for n in res.notes if n.startswith("ins_only left out of")]
+        assert note.startswith(f"ins_only left out of {where}: it is the INS-only baseline"), note
+        assert "diverged" not in note.split(";")[0]  # kept off the maps by default, not because it diverged

@@ -55,6 +55,7 @@ __all__ = [
     "nearest_stamp_gap_s",
     "tum_pairing_note",
     "left_out_note",
+    "left_out_reason",
     "format_geojson",
     "format_kitti",
     "format_kml",
@@ -122,18 +123,36 @@ MCAP_MAP = "the MCAP map (/<estimator>/fix)"
 """The MCAP's map part (its ``foxglove.LocationFix`` channels) as :func:`left_out_note` names it."""
 
 
+def left_out_reason(name: str, why: str, *, subject: str | None = None) -> str:
+    """Why ``name`` was left out of the maps, as a clause (``why`` from :func:`diverged_tracks`): the INS-only
+    baseline is left out by default whatever its drift, which the clause says instead of calling it diverged;
+    any other estimator diverged. ``subject`` replaces the name (``"it"`` where the sentence named it already)."""
+    who = name if subject is None else subject
+    if why.startswith("the INS-only baseline"):
+        far = why.removeprefix("the INS-only baseline").lstrip(", ")
+        return f"{who} is the INS-only baseline (free inertial navigation), left out by default" + (
+            f", and it {far}" if far else ""
+        )
+    return f"{who} diverged: {why}"
+
+
 def left_out_note(
     left: Mapping[str, str],
     *,
-    how: str = "auvnav export --include-diverged keeps them",
+    how: str = "auvnav export --include-diverged",
     where: str = MAP_TRACKS,
 ) -> str | None:
     """One note line naming the estimators left out of the maps (``where``: :data:`MAP_TRACKS`, and/or
-    :data:`MCAP_MAP`) and why, or None when none was."""
+    :data:`MCAP_MAP`), why (:func:`left_out_reason`) and the command that keeps them (``how``), or None when none
+    was: ``ins_only left out of the GeoJSON tracks: it is the INS-only baseline (free inertial navigation), left
+    out by default; auvnav export --include-diverged keeps it``."""
     if not left:
         return None
-    why = "; ".join(f"{k}: {v}" for k, v in left.items())
-    return f"{', '.join(left)} left out of {where} as diverged ({why}); {how}"
+    names = list(left)
+    one = len(names) == 1
+    who = names[0] if one else f"{', '.join(names[:-1])} and {names[-1]}"
+    why = "; ".join(left_out_reason(k, v, subject="it" if one else None) for k, v in left.items())
+    return f"{who} left out of {where}: {why}; {how} keeps {'it' if one else 'them'}"
 
 
 EVO_DEFAULT_MAX_DIFF_S = 0.01
@@ -315,8 +334,8 @@ def format_kml(
     doc = ET.SubElement(root, f"{k}Document")
     ET.SubElement(doc, f"{k}name").text = name
     if left_out:
-        ET.SubElement(doc, f"{k}description").text = "left out as diverged: " + "; ".join(
-            f"{n} ({why})" for n, why in left_out.items()
+        ET.SubElement(doc, f"{k}description").text = "left out: " + "; ".join(
+            left_out_reason(n, why) for n, why in left_out.items()
         )
     colors = ("ff0000ff", "ffff0000", "ff00aa00", "ff00ffff", "ffff00ff", "ff888888")
     for i, (est, tr) in enumerate(tracks.items()):

@@ -59,7 +59,7 @@ def _with_map_note(result: RunResult) -> RunResult:
     scale_free = selection_length_unit(result.selection) is not None
     kml = Georef.from_mission(result.bundle.meta).geodetic and not scale_free and result.heading_reference != "start"
     where = MAP_TRACKS if kml else "the GeoJSON tracks"
-    note = left_out_note(diverged_tracks(tracks), how="auvnav export RUN --include-diverged keeps them", where=where)
+    note = left_out_note(diverged_tracks(tracks), how="auvnav export RUN --include-diverged", where=where)
     return result if note is None else dataclasses.replace(result, notes=(*result.notes, note))
 
 
