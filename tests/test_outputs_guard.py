@@ -289,6 +289,23 @@ def test_overwrite_replaces_only_a_file_of_the_kind_written(tmp_path):
     check_output_file(tmp_path / "old.HTML", overwrite=True, what="HTML file", suffixes=(".html", ".htm"))
 
 
+def test_overwrite_is_offered_only_where_it_would_replace_the_file(tmp_path):
+    """``report --out notes.txt`` said "pass --overwrite to replace it", and with --overwrite refused the file (not
+    an HTML file); a user's own HTML page likewise (no report signature). The refusal without --overwrite now
+    gives the reason that holds with it too; an earlier report is still offered --overwrite."""
+    kw = {"what": "HTML file", "suffixes": (".html", ".htm"), "signature": b"<title>auvnav"}
+    (tmp_path / "notes.txt").write_text("my notes")
+    (tmp_path / "mine.html").write_text("<html><title>my dive</title></html>")
+    (tmp_path / "old.html").write_text("<html><title>auvnav report</title></html>")
+    for name, why in (("notes.txt", "is not an HTML file (expected"), ("mine.html", "is not an HTML file auvnav")):
+        with pytest.raises(UnsafeOutputError, match="already exists") as exc:
+            check_output_file(tmp_path / name, **kw)
+        assert why in str(exc.value) and "--overwrite" not in str(exc.value)
+    with pytest.raises(UnsafeOutputError, match="already exists; pass --overwrite to replace it$"):
+        check_output_file(tmp_path / "old.html", **kw)
+    check_output_file(tmp_path / "old.html", overwrite=True, **kw)
+
+
 CLI = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
@@ -331,7 +348,7 @@ def test_cli_guard_on_simulate_and_run(tmp_path, example_bundle, monkeypatch, ca
     code, e = err("import", "stpere", str(tmp_path / "precious"), "--out", str(tmp_path / "precious" / "b"))
     assert code == 2 and "is inside the input" in e
     code, e = err("config", "dump", "--out", str(tmp_path / "precious" / "thesis.tex"))
-    assert code == 2 and "already exists; pass --overwrite" in e
+    assert code == 2 and "already exists and is not" in e and "--overwrite" not in e  # it would not replace it
     assert (tmp_path / "precious" / "thesis.tex").read_text() == "years of work"
     assert _hidden(tmp_path) == []
 

@@ -285,7 +285,8 @@ def check_output_file(
     signature: bytes | None = None,
 ) -> None:
     """Refuse a single output file that would replace an input, a folder, a special file or (without
-    ``overwrite``) an existing file; with ``suffixes`` (e.g. ``(".html", ".htm")``), ``overwrite`` replaces only
+    ``overwrite``, which the message offers only where it would replace the file) an existing file; with
+    ``suffixes`` (e.g. ``(".html", ".htm")``), ``overwrite`` replaces only
     an existing file of that kind (a ``report --out BUNDLE/imu.csv --overwrite`` is refused), and with
     ``signature`` only one whose first 4 kB hold it, i.e. a file auvnav wrote (a user's own ``notes.html`` is
     refused even with ``overwrite``).
@@ -305,8 +306,8 @@ def check_output_file(
             raise UnsafeOutputError(f"{path}: is a folder, expected a {what} name")
         if not path.is_file():
             raise UnsafeOutputError(f"{path}: is a special file (device, FIFO or socket), expected a {what} name")
-        if not overwrite:
-            raise UnsafeOutputError(f"{path}: already exists; pass --overwrite to replace it")
+        # the file's kind first: --overwrite is offered only where it would replace the file (a user's
+        # notes.txt was told to pass --overwrite, which then refused it)
         kinds = tuple(x.lower() for x in suffixes)
         if kinds and path.suffix.lower() not in kinds:
             raise UnsafeOutputError(
@@ -324,6 +325,8 @@ def check_output_file(
                     f"{path}: already exists and is not {_a(what)} auvnav wrote; auvnav never replaces your files "
                     "(name another file)"
                 )
+        if not overwrite:
+            raise UnsafeOutputError(f"{path}: already exists; pass --overwrite to replace it")
     _check_writable_parent(path, real)
 
 
