@@ -119,7 +119,14 @@ CASES = [
         "decreasing timestamps",
         "depth.csv",
         _lines(_set_field(7, 0, "12.5")),
-        r"depth\.csv:7: depth\.t: decreasing timestamp at sample 5 \(12\.5 s after 1700000000\.\d+ s\)",
+        r"depth\.csv:7: depth\.t: decreasing timestamp at sample 5: 12\.5 s follows 1700000000\.\d+ s; times",
+    ),
+    (
+        "a time jump ahead",  # the first sample not increasing is the one after the jump: the message says so
+        "depth.csv",
+        _lines(_set_field(5, 0, "1700000099.5")),
+        r"depth\.csv:6: depth\.t: decreasing timestamp at sample 4: 1700000000\.\d+ s follows 1700000099\.5 s; the "
+        r"sample before is later than both its neighbours \(a time jump ahead there\?\)",
     ),
     (
         "file named in mission.toml but missing",

@@ -135,6 +135,34 @@ def test_decreasing_time(tmp_path: Path) -> None:
         read_stpere(folder)
 
 
+def test_a_time_jump_ahead_is_named_where_it_is(tmp_path: Path) -> None:
+    """One line stamped an hour late: the first line not increasing is the next one, and the message said only
+    that, sending the user to a line that is right; it now names the line before as later than both sides."""
+    folder = _mini(tmp_path)
+    rows = list(MTI_ROWS)
+    rows[1] = rows[1].replace("1093455407.149", "1093459007.149", 1)
+    path = _write(folder, "MTI", rows)
+    with pytest.raises(DataError) as exc:
+        read_stpere(folder)
+    assert str(exc.value) == (
+        f"{path}:9: decreasing log time 1093455407.243 (line 7: 1093459007.149); line 7 is later than the lines on "
+        "both sides (a time jump ahead?); times must be strictly increasing"
+    )
+    rows = [*MTI_ROWS, MTI_ROWS[0].replace("407.042", "407.100", 1)]  # a step back behind two lines: no jump
+    path = _write(folder, "MTI", rows)
+    with pytest.raises(DataError, match=rf"^{path}:11: decreasing log time 1093455407.100 \(line 9: [0-9.]+\); times"):
+        read_stpere(folder)
+
+
+def test_a_nan_names_its_column(tmp_path: Path) -> None:
+    folder = _mini(tmp_path)
+    rows = list(DVL_ROWS)
+    rows[1] = rows[1].replace(" 2007 ", " nan ", 1)  # column 2: the DVL clock, which is not even imported
+    path = _write(folder, "DVL", rows)
+    with pytest.raises(DataError, match=rf"^{path}:7: value 'nan' in column 2 is not finite$"):
+        read_stpere(folder)
+
+
 def test_lenient_mode_drops_and_counts(tmp_path: Path) -> None:
     folder = _mini(tmp_path)
     path = _write(folder, "MTI", [*MTI_ROWS[:2], MTI_ROWS[0], MTI_ROWS[2], "1093455407.5 nan 1 2 3 4 5 6 7 8", "1 2"])

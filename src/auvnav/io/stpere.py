@@ -181,7 +181,8 @@ def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_row
     rows: list[list[float]] = []
     lines: list[int] = []
     dropped = {"wrong number of values": 0, "not numeric or not finite": 0, "time not increasing": 0}
-    last_t = -math.inf
+    last_t = before_t = -math.inf
+    last_line, last_tok = 0, ""
     for lineno, tokens in numbered:
         if len(tokens) != ncols:
             if strict:
@@ -198,19 +199,25 @@ def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_row
             continue
         if not all(math.isfinite(v) for v in values):
             if strict:
-                raise DataError(f"{path}:{lineno}: NaN or infinite value")
+                k = next(k for k, v in enumerate(values) if not math.isfinite(v))
+                raise DataError(f"{path}:{lineno}: value {tokens[k][:20]!r} in column {k + 1} is not finite")
             dropped["not numeric or not finite"] += 1
             continue
         if values[0] <= last_t:
             if strict:
                 kind = "duplicate" if values[0] == last_t else "decreasing"
+                # the line before is the odd one out when this one is still after the one before it: a jump
+                # ahead there, which this line (the first not increasing) would not show
+                ahead = kind == "decreasing" and values[0] > before_t
+                jump = f"; line {last_line} is later than the lines on both sides (a time jump ahead?)"
                 raise DataError(
-                    f"{path}:{lineno}: {kind} log time {tokens[0]} (previous {last_t!r}); "
-                    "times must be strictly increasing"
+                    f"{path}:{lineno}: {kind} log time {tokens[0]} (line {last_line}: {last_tok})"
+                    + (jump if ahead else "")
+                    + "; times must be strictly increasing"
                 )
             dropped["time not increasing"] += 1
             continue
-        last_t = values[0]
+        before_t, last_t, last_line, last_tok = last_t, values[0], lineno, tokens[0]
         rows.append(values)
         lines.append(lineno)
     if len(rows) < min_rows:

@@ -62,9 +62,13 @@ def check_time(name: str, t: NDArray[np.float64]) -> None:
     if bad.size:
         i = int(bad[0]) + 1
         kind = "duplicate" if d[bad[0]] == 0 else "decreasing"
+        # the sample before is the odd one out when this one is still after the one before it: a jump ahead
+        # there, which the line named (this one, the first not increasing) would not show
+        ahead = kind == "decreasing" and i >= 2 and t[i] > t[i - 2]
         raise DataError(
-            f"{name}: {kind} timestamp at sample {i} ({float(t[i])!r} s after {float(t[i - 1])!r} s); "
-            "times must be strictly increasing",
+            f"{name}: {kind} timestamp at sample {i}: {float(t[i])!r} s follows {float(t[i - 1])!r} s"
+            + ("; the sample before is later than both its neighbours (a time jump ahead there?)" if ahead else "")
+            + "; times must be strictly increasing",
             index=i,
             field=name,
         )
