@@ -55,6 +55,20 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp", ".pgm", ".pp
 _NAME_TIME = re.compile(r"(\d{1,3})_(\d{2})_(\d{2}(?:\.\d+)?)(?=\.[A-Za-z]+$)")
 
 
+def imread_quiet(path: str | Path) -> NDArray | None:
+    """``cv2.imread(path, IMREAD_UNCHANGED)`` with OpenCV's own warnings held back (libtiff prints
+    ``TIFFReadDirectoryCheckOrder: Invalid TIFF directory; tags are not sorted`` on stderr for each of the Skerki
+    pair's frames, which it reads correctly; what cannot be decoded is None, said by the caller in one line)."""
+    import cv2
+
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+
+
 def frame_time_from_name(name: str) -> float | None:
     """Seconds from a ``..._HH_MM_SS[.mmm].ext`` file name (``frame_00_01_08.000.jpg`` -> 68.0), else None."""
     m = _NAME_TIME.search(name)
@@ -350,7 +364,6 @@ def read_image_folder(
     DataError
         Unreadable images, names without a time, non-increasing times, ground truth of the wrong length.
     """
-    import cv2
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -383,7 +396,7 @@ def read_image_folder(
         cut = image_truncation(root / n)
         if cut is not None:
             raise DataError(f"{root / n}: {cut}")
-        img = cv2.imread(str(root / n), cv2.IMREAD_UNCHANGED)
+        img = imread_quiet(root / n)
         if img is None:
             raise DataError(f"{root / n}: cannot decode the image (truncated or not an image)")
         hw = img.shape[:2]
@@ -539,7 +552,7 @@ def write_image_bundle(
                 dest_name = f
                 (w.camera_dir / dest_name).write_bytes(src.read_bytes())
             else:
-                img = cv2.imread(str(src), cv2.IMREAD_UNCHANGED)
+                img = imread_quiet(src)
                 if img is None:
                     raise DataError(f"{src}: cannot decode the image")
                 dest_name = str(Path(f).with_suffix(".png"))

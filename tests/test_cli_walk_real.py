@@ -1,0 +1,54 @@
+"""Walk the CLI as a new user does on the real logs and on planted runs: what each command says on success.
+
+Like ``tests/test_cli_walk.py`` all cases run in one subprocess through ``auvnav.cli.main``; each case records
+its exit code, stdout and stderr. Cases on the real data skip with a reason when ``../shared/data`` is absent.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import shared_data
+
+DRIVER = r"""
+import contextlib, io, json, sys
+from auvnav.cli import main
+
+results = []
+for argv in json.loads(sys.argv[1]):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            code = main(argv)
+        except BaseException as exc:  # an escaped exception fails the walk
+            code = f"{type(exc).__name__}: {exc}"
+    results.append({"argv": argv, "code": code, "stdout": out.getvalue(), "stderr": err.getvalue()})
+print(json.dumps(results))
+"""
+
+
+def _walk(cases: list[list[str]]) -> list[dict]:
+    env = dict(os.environ, MPLBACKEND="Agg", COLUMNS="160")
+    r = subprocess.run(
+        [sys.executable, "-c", DRIVER, json.dumps(cases)], capture_output=True, text=True, timeout=600, env=env
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    # OpenCV and libtiff write to the process's stderr, not Python's: what a user sees is both
+    results = json.loads(r.stdout.strip().splitlines()[-1])
+    return [dict(res, process_stderr=r.stderr) for res in results]
+
+
+def test_importing_the_skerki_tiffs_prints_no_opencv_warnings(tmp_path: Path) -> None:
+    """libtiff's 'TIFFReadDirectoryCheckOrder: Invalid TIFF directory; tags are not sorted' came out twice per
+    import (the frames read correctly): two lines of OpenCV noise above the importer's own."""
+    data = shared_data("skerki_pair")
+    times = tmp_path / "times.txt"
+    times.write_text("0\n1\n")
+    (res,) = _walk([["import", "images", str(data), "--times", str(times), "--out", str(tmp_path / "b")]])
+    assert res["code"] == 0, res["stderr"]
+    assert res["stdout"].startswith("images: kept camera 2")
+    assert "TIFF" not in res["process_stderr"] and "WARN" not in res["process_stderr"]
