@@ -52,3 +52,18 @@ def test_importing_the_skerki_tiffs_prints_no_opencv_warnings(tmp_path: Path) ->
     assert res["code"] == 0, res["stderr"]
     assert res["stdout"].startswith("images: kept camera 2")
     assert "TIFF" not in res["process_stderr"] and "WARN" not in res["process_stderr"]
+
+
+def test_eval_says_where_it_wrote(tmp_path: Path) -> None:
+    """``auvnav eval RUN`` writes RUN/eval (RUN/eval-se3 with --align se3) and said nothing of it, where every other
+    command that writes ends with 'wrote ...'."""
+    from test_report_html import make_run
+
+    run, _ = make_run(tmp_path)
+    save = tmp_path / "mine"
+    cases = [["eval", str(run)], ["eval", str(run), "--align", "se3"], ["eval", str(run), "--save", str(save)]]
+    results = _walk(cases)
+    for res, folder in zip(results, (run / "eval", run / "eval-se3", save), strict=True):
+        assert res["code"] == 0, res["stderr"]
+        assert res["stdout"].strip().splitlines()[-1] == f"wrote {folder}"
+        assert (folder / "metrics.json").is_file()

@@ -87,7 +87,7 @@ def eval_cmd(
     from ..config import load_config
     from ..errors import ConfigError
     from ..eval import ALIGNMENTS
-    from ..report.evaluation import eval_to_folder
+    from ..report.evaluation import default_eval_dir, eval_to_folder
 
     if align is not None and align not in ALIGNMENTS:
         raise ConfigError(f"--align: {align!r} is not one of {', '.join(ALIGNMENTS)}")
@@ -112,3 +112,7 @@ def eval_cmd(
         inputs=(config,),
     )
     print_metrics_table(evaluation)
+    if save is None and est.is_dir():
+        save = default_eval_dir(est, config=cfg.eval, align=align)
+    if save is not None:
+        typer.echo(f"wrote {save}")  # as every command that writes says where (the default is inside the run)
