@@ -67,3 +67,12 @@ def test_eval_says_where_it_wrote(tmp_path: Path) -> None:
         assert res["code"] == 0, res["stderr"]
         assert res["stdout"].strip().splitlines()[-1] == f"wrote {folder}"
         assert (folder / "metrics.json").is_file()
+
+
+def test_montecarlo_progress_labels_the_wall_time_and_gives_the_ate() -> None:
+    """'[1/2] seed 0: 272.6 s' read as the mission's length; it is the run's wall time."""
+    from auvnav.cli.campaign_cmd import montecarlo_progress
+
+    r = {"wall_s": 272.64, "metrics": {"fused": {"ate_m": 0.0782}, "smoothed": {"ate_m": 0.0273}, "ins_only": {}}}
+    assert montecarlo_progress(r) == "done in 272.6 s wall, fused ATE 0.078 m, smoothed ATE 0.027 m"
+    assert montecarlo_progress({"wall_s": 3.0, "metrics": {"fused": {"ate_m": float("nan")}}}) == "done in 3.0 s wall"

@@ -58,6 +58,17 @@ def batch_cmd(
         raise typer.Exit(1)
 
 
+def montecarlo_progress(r: dict) -> str:
+    """What one finished seed's progress line says: done, its wall time (labelled: it read as the mission's
+    length), and the fused and smoothed ATE, as ``auvnav batch`` says the fused ATE."""
+    ate = ", ".join(
+        f"{est} ATE {m['ate_m']:.3f} m"
+        for est, m in r.get("metrics", {}).items()
+        if est in ("fused", "smoothed") and m.get("ate_m") == m.get("ate_m")  # NaN: none
+    )
+    return f"done in {r['wall_s']:.1f} s wall" + (f", {ate}" if ate else "")
+
+
 @app.command("montecarlo", cls=SensorsCommand)
 def montecarlo_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="study folder to create"),
@@ -84,7 +95,7 @@ def montecarlo_cmd(
     n = runs if runs is not None else (len(seed_list) if seed_list is not None else 10)
 
     def progress(seed: int, r: dict, done: int, total: int) -> None:
-        what = f"failed: {r['error']}" if "error" in r else f"{r['wall_s']:.1f} s"
+        what = f"failed: {r['error']}" if "error" in r else montecarlo_progress(r)
         typer.echo(f"[{done}/{total}] seed {seed}: {what}", err=True)
 
     mc = run_montecarlo(
