@@ -18,7 +18,13 @@ Two planted-truth parts, each option set against the default placement (the peer
   registration.
 * ``pool``: the simulated pool mission's points (pIC) on the DVL + compass dead reckoning with the altimeter, per
   ``point_elevation`` mode (the model of a return's unknown elevation, :func:`auvnav.sonar.points.elevation_ambiguity`)
-  against 'off' (today's placement) in the same run, seeds ``--pool-seeds``: medians, NEES, scale, signed biases.
+  against 'off' (today's placement) in the same run, seeds ``--pool-seeds``: medians, NEES, scale, signed biases;
+  ``--pool-modes`` the modes, ``--pool-placements`` rows of the placements above (``OPTIONS``, e.g. "footprint"),
+  without the altimeter, against "no altimeter" (today's placement, the bench's "dead reckoning, points (pIC)" row).
+
+The placements (``OPTIONS``): the axis (default), the nearest ray (``point_nearest_ray``) and the footprint
+(``point_footprint``: the range moved to where the axis meets the wall the neighbouring returns trace), each also
+with the bin-centre edge (``point_edge_interpolate`` off).
 
 Run: ``python benchmarks/bench_sonar_points.py [--seed 6] [--pairs 30]`` (about a minute of CPU).
 """
@@ -40,6 +46,8 @@ OPTIONS = {
     "axis (default)": {},
     "nearest ray": {"point_nearest_ray": True},
     "nearest ray, bin-centre edge": {"point_nearest_ray": True, "point_edge_interpolate": False},
+    "footprint": {"point_footprint": True},
+    "footprint, bin-centre edge": {"point_footprint": True, "point_edge_interpolate": False},
 }
 
 
@@ -242,10 +250,11 @@ def bench_static(
 ELEVATION = ("off", "spread", "mean", "both")
 
 
-def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION) -> None:
+def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION, placements: tuple[str, ...] = ()) -> None:
     """The simulated pool mission (``bench_sonar.sim_pool``), points (pIC) on the DVL + compass dead reckoning with
     the altimeter's height, per ``point_elevation`` mode; 'off' is today's placement (the peer), and 'no altimeter'
-    the bench's "dead reckoning, points (pIC)" row (the model's fallback)."""
+    the bench's "dead reckoning, points (pIC)" row (the model's fallback). ``placements``: rows of ``OPTIONS`` too,
+    without the altimeter (each against 'no altimeter', the same call with today's placement)."""
     from auvnav.geometry import se2_between
     from auvnav.sonar import sonar_relative_motions
     from auvnav.sonar.scans import planar_poses
@@ -262,9 +271,13 @@ def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION) -> None:
     rows: dict[str, list] = {}
     for seed in seeds:
         pings, spec, truth, dr, alt, alt_spec = sim_pool(120.0, seed, 0.4)
-        for mode in ("no altimeter", *modes):
-            cfg = SonarConfig(matcher="points", point_elevation="off" if mode == "no altimeter" else mode)
-            kw = {} if mode == "no altimeter" else {"altitude": alt, "altimeter": alt_spec}
+        for mode in ("no altimeter", *modes, *placements):
+            if mode in placements:
+                cfg = SonarConfig(matcher="points", **OPTIONS[mode])
+                kw = {"altitude": alt, "altimeter": alt_spec} if cfg.point_elevation != "off" else {}
+            else:
+                cfg = SonarConfig(matcher="points", point_elevation="off" if mode == "no altimeter" else mode)
+                kw = {} if mode == "no altimeter" else {"altitude": alt, "altimeter": alt_spec}
             rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=dr, **kw)
             e = errors(rm, truth, spec)
             sg = []
@@ -284,14 +297,14 @@ def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION) -> None:
             )
             rows.setdefault(mode, []).append(r)
             print(
-                f"{mode:12s} {seed:4d} {rep.n_accepted:2d}/{rep.n_pairs:<3d} {r[0]:8.3f} {r[1]:11.3f} {r[2]:8.3f} "
+                f"{mode[:12]:12s} {seed:4d} {rep.n_accepted:2d}/{rep.n_pairs:<3d} {r[0]:8.3f} {r[1]:11.3f} {r[2]:8.3f} "
                 f"{r[3]:6.2f} {r[4]:7.4f} {sm[0]:+7.3f} {sm[1]:+7.3f} {sm[2]:+7.3f}"
             )
     print(f"{'mode':12s} {'mean med t':>10s} {'max med t':>9s} {'max med rot':>11s} {'seeds > 0.05 m or 0.3 deg':>26s}")
     for mode, rr in rows.items():
         a = np.array(rr)
         bad = [sd for sd, x in zip(seeds, a, strict=True) if x[0] > 0.05 or x[1] > 0.3]
-        print(f"{mode:12s} {a[:, 0].mean():10.4f} {a[:, 0].max():9.3f} {a[:, 1].max():11.3f} {str(bad):>26s}")
+        print(f"{mode[:12]:12s} {a[:, 0].mean():10.4f} {a[:, 0].max():9.3f} {a[:, 1].max():11.3f} {str(bad):>26s}")
 
 
 def main() -> None:
@@ -310,6 +323,12 @@ def main() -> None:
         default=None,
         help="static part: the pairs' across position, m (0-16; 3: a wall to port)",
     )
+    ap.add_argument("--pool-modes", default=",".join(ELEVATION), help="pool part: comma list of point_elevation modes")
+    ap.add_argument(
+        "--pool-placements",
+        default="",
+        help="pool part: semicolon list of placements (OPTIONS' names), each without the altimeter",
+    )
     ap.add_argument("--oracle", action="store_true", help="static part: each row again with the wall returns exact")
     ap.add_argument("--options", default="", help="JSON of extra SonarConfig updates for every placement")
     args = ap.parse_args()
@@ -323,7 +342,11 @@ def main() -> None:
     if "static" not in skip:
         bench_static(args.pairs, args.seed, args.objects, args.roll, args.pitch, args.lateral, args.moving, args.oracle)
     if "pool" not in skip:
-        bench_pool([int(x) for x in args.pool_seeds.split(",") if x])
+        bench_pool(
+            [int(x) for x in args.pool_seeds.split(",") if x],
+            tuple(filter(None, args.pool_modes.split(","))),
+            tuple(filter(None, args.pool_placements.split(";"))),
+        )
 
 
 if __name__ == "__main__":

@@ -724,3 +724,105 @@ def test_point_elevation_without_a_height_falls_back_and_says_so():
     rm2, rep2 = sonar_relative_motions(pings, spec, on.model_copy(update={"slant_height_m": 2.0}), trajectory=truth)
     assert rep2.elevation_note == "point elevation model 'both' on 2 of 2 pairs"
     assert len(rm2) == 2 and not np.array_equal(rm2.delta, rm0.delta)
+
+
+def test_footprint_range_closed_form_on_a_plane_wall():
+    """Closed form: a wall at distance d, its normal at bearing phi_n; a beam of half-width h at incidence a hears it
+    first on its ray nearest the normal, at d / cos(max(|a| - h, 0)). footprint_range moves each such leading
+    edge to where the beam's axis meets the wall, d / cos a, from the line the returns themselves trace: on the
+    wall to a few millimetres at every incidence up to its limit (the axis placement: in front by up to a metre),
+    from a head moving along the wall between pings too; a return on a line steeper than the limit (state -1) or
+    on none keeps its range; two walls meeting in a corner: each return takes its own wall's side."""
+    from auvnav.sonar.points import footprint_range
+
+    h = math.radians(1.5)
+    phi = np.radians(np.arange(-67.5, 67.5, 1.8))
+    ping = np.arange(phi.size)
+
+    def edge(d, a):
+        return d / np.cos(np.maximum(np.abs(a) - h, 0.0))
+
+    d, phi_n = 4.0, math.radians(-70.0)
+    a = np.angle(np.exp(1j * (phi - phi_n)))
+    vis = np.abs(a) < math.radians(84.0)
+    r = edge(d, a[vis])
+    out, var, state = footprint_range(ping[vis], r, phi[vis], h)
+    want = d / np.cos(a[vis])
+    inside = np.abs(a[vis]) < math.radians(74.0)
+    assert np.all(state[inside] == 1)
+    assert np.abs(out - want)[inside].max() < 5e-3
+    assert np.abs(r - want)[inside].max() > 0.9  # the leading edge on the axis
+    steep = np.abs(a[vis]) > math.radians(78.0)
+    assert np.all(state[steep] != 1) and np.all(out[steep] == r[steep]) and np.any(state[steep] == -1)
+    assert np.all(var >= 0) and np.all(var[state != 1] == 0)
+    # a head moving 5 cm a ping along the wall (normal at bearing 90 deg: the wall to starboard, 5 m off)
+    step = 0.05 * np.arange(phi.size)
+    a2 = phi - 0.5 * math.pi
+    sel = np.abs(a2) < math.radians(70.0)
+    T = np.column_stack([step, np.zeros(phi.size), np.zeros(phi.size)])[sel]
+    out2, _, st2 = footprint_range(ping[sel], edge(5.0, a2[sel]), phi[sel], h, origin=T)
+    y = out2 * np.sin(phi[sel])  # across the wall from each ping's own position
+    assert np.all(st2[2:-2] == 1) and np.abs(y - 5.0)[st2 == 1].max() < 5e-3
+    # a corner: the wall x = 6 ahead and the wall y = 6 to starboard
+    b = np.radians(np.arange(5.0, 85.0, 1.8))
+    r_front = edge(6.0, b)
+    r_side = edge(6.0, b - 0.5 * math.pi)
+    rc = np.minimum(r_front, r_side)
+    out3, _, st3 = footprint_range(np.arange(b.size), rc, b, h)
+    dist = np.where(r_front < r_side, 6.0 / np.cos(b), 6.0 / np.sin(b))  # the axis to the wall it hears
+    far = np.abs(b - math.radians(45.0)) > math.radians(4.0)  # not the beams the corner itself is in
+    assert np.abs(out3 - dist)[far & (st3 == 1)].max() < 5e-3
+    assert (st3[far] == 1).mean() > 0.9
+
+
+def test_footprint_wall_returns_do_not_depend_on_the_incidence():
+    """Planted truth from the simulator's echo model (a wall 3-6 m off, beams 10-70 deg off its normal): on the
+    beam's axis the first returns lie in front of the wall by an amount that grows with the incidence (about
+    r h tan a: 0.08 m near the normal to 0.25 m at 55-70 deg), so two viewpoints see one wall differently; with
+    point_footprint the medians by incidence band agree to a few centimetres, on the wall with the bin-centre
+    edge. The beam width is the spec's."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sim.config import PoolConfig, SonarSimConfig
+    from auvnav.sim.sonar import render_pings as sim_render
+    from auvnav.sim.world import make_pool
+    from auvnav.sonar.points import scan_point_cloud
+
+    pool = PoolConfig(length_m=20.0, width_m=40.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
+    world = make_pool(pool, np.random.default_rng(0))
+    scfg = SonarSimConfig()
+    rng = np.random.default_rng(2)
+    ang = np.radians(np.arange(10.0, 70.1, 1.8))
+    dists = (3.0, 4.5, 6.0)
+    bins = np.concatenate(
+        [
+            sim_render(
+                world, np.tile([20.0 - d, 20.0, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng
+            )
+            for d in dists
+        ]
+    )
+    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
+    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])
+    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
+    spec = SonarSpec(file="sonar.npz", beam_width_h_deg=scfg.beam_width_h_deg, max_range_m=scfg.max_range_m)
+    bands = {}
+    for name, kw in (
+        ("axis", {}),
+        ("footprint", {"point_footprint": True}),
+        ("footprint, bin-centre", {"point_footprint": True, "point_edge_interpolate": False}),
+    ):
+        cfg = SonarConfig(**kw)
+        scans = build_scans(filter_pings(pings, cfg)[0], cfg)
+        assert len(scans) == len(dists)
+        e, inc = [], []
+        for s, d in zip(scans, dists, strict=True):
+            cl = scan_point_cloud(s, cfg, spec=spec)
+            e.append(cl.xy[:, 0] - d)  # along the wall's normal (+: behind it)
+            inc.append(np.degrees(ang[cl.ping]))
+        e, inc = np.concatenate(e), np.concatenate(inc)
+        bands[name] = np.array([np.median(e[(inc >= lo) & (inc < lo + 15)]) for lo in (10, 25, 40, 55)])
+    ax, fp, fpb = bands["axis"], bands["footprint"], bands["footprint, bin-centre"]
+    assert np.all(ax < -0.05) and ax.max() - ax.min() > 0.12, bands
+    assert fp.max() - fp.min() < 0.04, bands
+    assert np.abs(fpb).max() < 0.03, bands

@@ -303,6 +303,17 @@ class SonarConfig(BaseModel):
         "0.01 m with point_edge_interpolate off; tests/test_sonar_points.py), but on the simulated pool, DR, seeds "
         "0-9, the median error grew on 8 of 10 seeds and the rotation error with it (docs/benchmarks.md, 17k)",
     )
+    point_footprint: bool = Field(
+        False,
+        description="with point_returns = 'first' (and without point_nearest_ray): move each return's leading-edge "
+        "range to where its beam's axis meets its surface, the surface's direction from the line the scan's own "
+        "neighbouring returns trace, the beam's footprint on it from the spec's horizontal beam width, the range "
+        "variance widened by the line's direction error (points.footprint_range): the wall returns' error no "
+        "longer grows with the incidence (simulated pool, seed 6: 0.085-0.360 m in front of the wall by incidence "
+        "on the axis, 0.026-0.060 m, and -0.008 to +0.014 m with point_edge_interpolate off). Off by default: on "
+        "the simulated pool, DR, seeds 0-9, the p90 error and the scale improve but the median does not (mean of "
+        "the medians 0.043 -> 0.047 m; a lateral bias of the other sign appears; docs/benchmarks.md, 17t)",
+    )
     point_attitude_bearing: bool = Field(
         False,
         description="with a trajectory: turn each return's bearing by the azimuth change of its tilted beam's axis on "

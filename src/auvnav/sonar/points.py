@@ -22,7 +22,9 @@ Placement (:func:`scan_point_cloud`)
     ``"peak"``: the maximum refined within its bin by the parabola through it and its two neighbours, which on a
     saturated or spread echo lies behind the surface; ``point_edge_interpolate`` off: the centre of the first bin
     at the level) and head angle ``phi`` (with ``point_nearest_ray`` the bearing of the beam's ray nearest its
-    surface, where the leading edge comes from: :func:`nearest_ray_offset`; with ``point_attitude_bearing`` turned
+    surface, where the leading edge comes from: :func:`nearest_ray_offset`; with ``point_footprint`` the range
+    moved from the leading edge to where the axis meets the surface its neighbouring returns trace, the variance
+    of that move added to ``sigma_r^2``: :func:`footprint_range`; with ``point_attitude_bearing`` turned
     by the azimuth change of the tilted beam on the rolled and pitched vehicle: :func:`attitude_bearing_offset`) is
     placed (with
     ``point_slant_projection`` the slant range projected on a flat floor with ``height``) with the
@@ -77,6 +79,7 @@ __all__ = [
     "attitude_bearing_offset",
     "beam_returns",
     "elevation_ambiguity",
+    "footprint_range",
     "nearest_ray_offset",
     "pic_register",
     "scan_point_cloud",
@@ -194,7 +197,7 @@ def scan_point_cloud(
     config : SonarConfig, optional
         ``points_per_beam``, ``point_min_separation_m``, ``point_returns``, ``point_first_fraction``,
         ``point_range``, ``point_edge_fraction``, ``point_edge_interpolate``, ``point_nearest_ray``,
-        ``point_attitude_bearing``, ``point_elevation``,
+        ``point_footprint``, ``point_attitude_bearing``, ``point_elevation``,
         ``point_sigma_range_m``, ``point_sigma_floor_m``, ``pose_fit_degree``.
     spec : SonarSpec, optional
         Mount (lever arm, yaw) and the horizontal beam width.
@@ -263,6 +266,9 @@ def scan_point_cloud(
         phi = phi + attitude_bearing_offset(np.asarray(p.t, dtype=np.float64)[ii], phi, spec, trajectory)
     if cfg.point_nearest_ray and cfg.point_returns == "first" and ii.size >= 3:
         phi = phi + nearest_ray_offset(ii, r, phi, 0.5 * bw, origin=T if trajectory is not None else None)
+    var_f = None
+    if cfg.point_footprint and cfg.point_returns == "first" and not cfg.point_nearest_ray:
+        r, var_f, _ = footprint_range(ii, r, phi, 0.5 * bw, origin=T if trajectory is not None else None)
     ang = T[:, 2] + phi
     c, s = np.cos(ang), np.sin(ang)
     xy = np.column_stack([T[:, 0] + r * c, T[:, 1] + r * s])
@@ -271,6 +277,8 @@ def scan_point_cloud(
     vr, vt = s_r**2, (r * s_phi) ** 2
     if var_e is not None:
         vr = vr + var_e
+    if var_f is not None:
+        vr = vr + var_f
     cov = np.empty((ii.size, 2, 2))
     cov[:, 0, 0] = c * c * vr + s * s * vt
     cov[:, 1, 1] = s * s * vr + c * c * vt
@@ -466,6 +474,126 @@ def nearest_ray_offset(
     slope = np.where(good, (s_dr - s_d * s_r / m) / np.where(good, den, 1.0), 0.0)
     out[good] = -np.sign(slope[good]) * half_width
     return out
+
+
+def footprint_range(
+    ping: NDArray[np.int64],
+    r: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    half_width: float,
+    *,
+    origin: NDArray[np.float64] | None = None,
+    neighbours: int = 4,
+    max_incidence_deg: float = 75.0,
+    line_ratio: float = 0.05,
+    line_spread: float = 0.1,
+    iterations: int = 3,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int8]]:
+    """Each first return's range moved from its leading edge to where its beam's axis meets its surface, m.
+
+    A beam of half-width ``h`` on a plane at incidence ``a`` (axis against the plane's normal) first hears the
+    plane on its ray nearest the normal: ``max(|a| - h, 0)`` off the normal, at the range ``d / cos(max(|a| - h, 0))``
+    for ``d`` the head's distance to the plane. Its axis meets the plane at ``d / cos a``. A leading edge ``r``
+    placed on the axis thus lies ``r (1 - cos a / cos(max(|a| - h, 0)))`` in front of the plane, by an amount that
+    changes with the incidence and so with the viewpoint (about ``r tan(a) h``), and moves the returns of one wall
+    seen from two poses differently. Here the plane is the one the scan's own returns trace: per return, the line
+    (principal axis of the scatter) through it and the returns of the ``neighbours`` pings on one side of it, or
+    of ``neighbours // 2`` on each side, whichever of the three is the straightest (so that a return near a corner
+    takes its own wall's side); a line where its across-line spread is below ``line_ratio`` of the along-line one
+    and below ``line_spread`` m, with at least three neighbours within the spacing a plane at
+    ``max_incidence_deg`` allows (a wall, not a corner or an object). With its normal ``n`` and the axis ``u``,
+    ``cos a = |u . n|`` and the return's range becomes ``r cos(max(a - h, 0)) / cos a``; the returns stay on their
+    axes, spaced along the wall like the beams. The lines are fitted again through the moved returns
+    (``iterations`` passes: a leading edge's trace is curved, not the wall's line). Returns without a line, or on
+    one beyond ``max_incidence_deg`` (where ``1 / cos a`` makes the correction too sensitive to the line's
+    direction), keep their range.
+
+    Parameters
+    ----------
+    ping : ndarray of int, shape (P,)
+        Ping of each return, increasing, at most one return per ping.
+    r, phi : ndarray, shape (P,)
+        Leading-edge range (m) and beam-axis bearing (rad) of each return.
+    half_width : float
+        Half the horizontal beam width, rad (the spec's -3 dB width over two).
+    origin : ndarray, shape (P, 3), optional
+        Each return's ping pose ``(x, y, psi)`` in a common frame (the motion compensation's); none: all at the
+        origin.
+    neighbours, max_incidence_deg, line_ratio, line_spread, iterations
+        The line test and its passes (above).
+
+    Returns
+    -------
+    r_axis : ndarray, shape (P,)
+        The ranges along the axes, m.
+    var : ndarray, shape (P,)
+        Variance of each correction from its line's direction, ``(r sin h / cos^2 a)^2 var(a)`` with
+        ``var(a) = lam_across / (m lam_along)`` of the line's ``m`` returns, m^2 (0 where none).
+    state : ndarray of int8, shape (P,)
+        1 where corrected, -1 on a line beyond ``max_incidence_deg``, 0 on none.
+    """
+    ping = np.asarray(ping, dtype=np.int64)
+    r0 = np.asarray(r, dtype=np.float64)
+    phi = np.asarray(phi, dtype=np.float64)
+    n = ping.size
+    out, var = r0.copy(), np.zeros(n)
+    state = np.zeros(n, dtype=np.int8)
+    if n < 4 or half_width <= 0:
+        return out, var, state
+    o = np.zeros((n, 3)) if origin is None else np.asarray(origin, dtype=np.float64)
+    ang = o[:, 2] + phi
+    ux, uy = np.cos(ang), np.sin(ang)
+    gap = math.hypot(1.0, math.tan(math.radians(max_incidence_deg)))
+    cos_max = math.cos(math.radians(max_incidence_deg))
+    idx = np.arange(n)
+    half = max(1, neighbours // 2)
+    windows = []  # per window: the neighbours' indices (P, L), those on it by ping, their bearing steps
+    one_side, centred = np.arange(1, neighbours + 1), np.r_[-np.arange(1, half + 1), np.arange(1, half + 1)]
+    for lags in (-one_side, one_side, centred):
+        j = idx[:, None] + lags[None, :]
+        jj = np.clip(j, 0, n - 1)
+        dp = np.abs(ping[jj] - ping[:, None])
+        ok = (j >= 0) & (j < n) & (dp > 0) & (dp <= neighbours)
+        dphi = np.abs(np.angle(np.exp(1j * (ang[jj] - ang[:, None]))))
+        windows.append((jj, ok, gap * dphi))
+    on = np.zeros(n, dtype=bool)
+    a, lo_hi = np.zeros(n), np.zeros(n)
+    for it in range(max(1, iterations)):
+        px, py = o[:, 0] + out * ux, o[:, 1] + out * uy
+        best = np.full(n, np.inf)
+        cos_b, m_b, lh_b = np.zeros(n), np.zeros(n), np.zeros(n)
+        for jj, ok0, lim in windows:
+            dx, dy = px[jj] - px[:, None], py[jj] - py[:, None]
+            # one surface: no further apart than a plane at the largest incidence spaces the beams
+            ok = ok0 & (dx * dx + dy * dy <= (lim * out[:, None] + 0.05) ** 2)
+            if it > 0:  # after the first pass, only the moved returns trace the wall
+                ok &= on[jj]
+            dx, dy = np.where(ok, dx, 0.0), np.where(ok, dy, 0.0)
+            m = 1.0 + ok.sum(axis=1)
+            mx, my = dx.sum(axis=1) / m, dy.sum(axis=1) / m
+            cxx = (dx * dx).sum(axis=1) / m - mx * mx
+            cyy = (dy * dy).sum(axis=1) / m - my * my
+            cxy = (dx * dy).sum(axis=1) / m - mx * my
+            half_tr = 0.5 * (cxx + cyy)
+            disc = np.hypot(0.5 * (cxx - cyy), cxy)
+            lam_hi, lam_lo = half_tr + disc, np.maximum(half_tr - disc, 0.0)
+            ratio = lam_lo / np.maximum(lam_hi, 1e-12)
+            good = (m >= (4 if it == 0 else 3)) & (lam_hi > 0) & (ratio < line_ratio) & (lam_lo < line_spread**2)
+            take = good & (ratio < best)
+            th = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * math.pi  # the normal: across the principal axis
+            best = np.where(take, ratio, best)
+            cos_b = np.where(take, np.abs(ux * np.cos(th) + uy * np.sin(th)), cos_b)
+            m_b, lh_b = np.where(take, m, m_b), np.where(take, ratio, lh_b)
+        found = np.isfinite(best)
+        if it == 0:  # the returns on a wall: fixed by the first pass, refitted among themselves after it
+            state = np.where(found, np.where(cos_b > cos_max, 1, -1), 0).astype(np.int8)
+            on = state == 1
+        fit = on & found
+        a = np.where(fit, np.arccos(np.clip(cos_b, 0.0, 1.0)), a)
+        lo_hi = np.where(fit, lh_b / np.maximum(m_b, 1.0), lo_hi)
+        out = np.where(on, r0 * np.cos(np.maximum(a - half_width, 0.0)) / np.maximum(np.cos(a), cos_max), r0)
+    dr_da = np.where(on & (a > half_width), r0 * math.sin(half_width) / np.maximum(np.cos(a), cos_max) ** 2, 0.0)
+    return out, dr_da**2 * lo_hi, state
 
 
 def _leading_edge(
