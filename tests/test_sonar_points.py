@@ -826,3 +826,31 @@ def test_footprint_wall_returns_do_not_depend_on_the_incidence():
     assert np.all(ax < -0.05) and ax.max() - ax.min() > 0.12, bands
     assert fp.max() - fp.min() < 0.04, bands
     assert np.abs(fpb).max() < 0.03, bands
+
+
+def test_line_test_neighbours_find_the_wall_returns_near_a_corner():
+    """Planted: returns every 0.3 m along two walls meeting in a corner (x = 0 and y = 0). The point matcher's line
+    test (six neighbours within a tenth, the default) misses the returns whose neighbours span both walls; with
+    three neighbours within 0.15 (point_line_neighbours, point_line_ratio) it finds more of them, each with its
+    own wall's normal, and the registration passes the test through (the default: the old test bit for bit)."""
+    from scipy.spatial import cKDTree
+
+    from auvnav.sonar.points import _local_lines, pic_register
+
+    s = 0.3 * np.arange(1, 21)
+    xy = np.vstack([np.column_stack([s, np.zeros(s.size)]), np.column_stack([np.zeros(s.size), s]), [[0.0, 0.0]]])
+    pts = ScanPoints(xy, np.tile(0.01 * np.eye(2), (len(xy), 1, 1)), np.ones(len(xy)), np.arange(len(xy)))
+    tree = cKDTree(xy)
+    lin6, nx6, ny6 = _local_lines(pts, tree)
+    lin3, nx3, ny3 = _local_lines(pts, tree, 3, 0.15)
+    assert lin3.sum() > lin6.sum()
+    on_x = np.r_[np.ones(s.size, bool), np.zeros(s.size + 1, bool)]  # the wall y = 0: normal along y
+    on_y = np.r_[np.zeros(s.size, bool), np.ones(s.size, bool), False]
+    for lin, nx, ny in ((lin6, nx6, ny6), (lin3, nx3, ny3)):
+        assert np.all(np.abs(ny[lin & on_x]) > 0.99) and np.all(np.abs(nx[lin & on_y]) > 0.99)
+    b = ScanPoints(xy - [0.05, -0.03], pts.cov, pts.w, pts.ping)
+    r_def = pic_register(pts, b, init=(0.0, 0.0, 0.0))
+    r_old = pic_register(pts, b, init=(0.0, 0.0, 0.0), line_neighbours=6, line_ratio=0.1)
+    r_new = pic_register(pts, b, init=(0.0, 0.0, 0.0), line_neighbours=3, line_ratio=0.15)
+    np.testing.assert_array_equal(r_def.delta, r_old.delta)
+    assert r_new and np.allclose(r_new.delta, [0.05, -0.03, 0.0], atol=1e-3)

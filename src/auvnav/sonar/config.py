@@ -333,6 +333,21 @@ class SonarConfig(BaseModel):
         description="association gate on the squared Mahalanobis distance (2 dof; 4.0 = 86 %: a trimmed association, "
         "set on the simulated pool, seed 1: 9.21 gave 0.088 m, 5.99 0.069 m, 4.0 0.059 m median error)",
     )
+    point_line_neighbours: int = Field(
+        6,
+        ge=2,
+        le=30,
+        description="the point matcher's line test: a reference return whose this many nearest neighbours lie "
+        "along a line informs only across it (point to line). With point_footprint, 4 (and point_line_ratio 0.2) "
+        "gave the simulated pool's lowest medians on seeds 0-9 and 10-14 but not on 15-19, and lost pairs on the "
+        "second Micron bag (docs/benchmarks.md, 17t): defaults unchanged",
+    )
+    point_line_ratio: float = Field(
+        0.1,
+        gt=0.0,
+        lt=1.0,
+        description="the line test's largest ratio of the neighbours' smaller spread to the larger",
+    )
     point_max_iterations: int = Field(40, ge=1, le=500, description="probabilistic ICP iteration limit")
     point_min_matches: int = Field(12, ge=3, description="reject a point match with fewer associations")
     point_min_fraction: float = Field(

@@ -133,6 +133,8 @@ class PointMatcher:
             "min_fraction": cfg.point_min_fraction,
             "min_information": cfg.point_min_information,
             "tree": tree,
+            "line_neighbours": cfg.point_line_neighbours,
+            "line_ratio": cfg.point_line_ratio,
         }
         results = [pic_register(ca, cb, init=q0, init_cov=c0, **kw) for q0, c0 in starts]
         good = [r for r in results if r]

@@ -690,10 +690,12 @@ class PicResult:
         return self.ok
 
 
-def _local_lines(a: ScanPoints, tree) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
-    """Per point of ``a``: whether its six nearest neighbours lie along a line (the smaller spread below a tenth
-    of the larger), and that line's unit normal ``(nx, ny)``."""
-    k = min(7, len(a))
+def _local_lines(
+    a: ScanPoints, tree, neighbours: int = 6, ratio: float = 0.1
+) -> tuple[NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Per point of ``a``: whether its ``neighbours`` nearest neighbours lie along a line (the smaller spread below
+    ``ratio`` of the larger), and that line's unit normal ``(nx, ny)``."""
+    k = min(neighbours + 1, len(a))
     _, nb = tree.query(a.xy, k=k)
     d = a.xy[nb] - a.xy[:, None, :]
     s00 = np.mean(d[..., 0] ** 2, axis=1)
@@ -701,7 +703,7 @@ def _local_lines(a: ScanPoints, tree) -> tuple[NDArray[np.bool_], NDArray[np.flo
     s01 = np.mean(d[..., 0] * d[..., 1], axis=1)
     half_tr = 0.5 * (s00 + s11)
     disc = np.hypot(0.5 * (s00 - s11), s01)
-    linear = (half_tr - disc) < 0.1 * (half_tr + disc)
+    linear = (half_tr - disc) < ratio * (half_tr + disc)
     ang = 0.5 * np.arctan2(2 * s01, s00 - s11) + 0.5 * math.pi  # normal: across the principal axis
     return linear, np.cos(ang), np.sin(ang)
 
@@ -731,6 +733,8 @@ def pic_register(
     min_information: float = 0.01,
     tree=None,
     line_aware: bool = True,
+    line_neighbours: int = 6,
+    line_ratio: float = 0.1,
 ) -> PicResult:
     """Probabilistic ICP: the pose of ``b``'s frame in ``a``'s from two point clouds (module docstring).
 
@@ -754,11 +758,16 @@ def pic_register(
         A tree of ``a.xy`` (built when omitted).
     line_aware : bool
         Weights (and so the covariance and the degeneracy test) from the associations' local structure: a point
-        of ``a`` whose six nearest neighbours lie along a line (smaller spread below a tenth of the larger)
-        informs only across that line, ``n n^T / (n^T C n)``, as in a point-to-line match (Censi, "An ICP variant
-        using a point-to-line metric", ICRA 2008); point-to-point alone pretends that a wall fixes the slide along
-        it at the spacing of its returns, and pulls the returns of two scans of one wall onto each other. False:
+        of ``a`` whose ``line_neighbours`` nearest neighbours lie along a line (smaller spread below ``line_ratio``
+        of the larger) informs only across that line, ``n n^T / (n^T C n)``, as in a point-to-line match (Censi,
+        "An ICP variant using a point-to-line metric", ICRA 2008); point-to-point alone pretends that a wall fixes
+        the slide along it at the spacing of its returns, and pulls the returns of two scans of one wall onto each
+        other. False:
         ``C^-1`` for every association (the pIC of Montesano et al.).
+    line_neighbours, line_ratio : int, float
+        The line test of ``line_aware``: the nearest neighbours it looks at and the largest ratio of their smaller
+        spread to the larger (six and a tenth: a looser test finds the wall returns near corners and at sparse far
+        walls, which otherwise associate point to point).
 
     Returns
     -------
@@ -777,7 +786,11 @@ def pic_register(
     a00, a01, a11 = (cont(a.cov[:, i, j], np.float64) for i, j in ((0, 0), (0, 1), (1, 1)))
     bx0, by0 = cont(b.xy[:, 0], np.float64), cont(b.xy[:, 1], np.float64)
     b00, b01, b11 = (cont(b.cov[:, i, j], np.float64) for i, j in ((0, 0), (0, 1), (1, 1)))
-    lin, nx, ny = _local_lines(a, tree) if line_aware else (np.zeros(len(a), bool), np.zeros(len(a)), np.zeros(len(a)))
+    lin, nx, ny = (
+        _local_lines(a, tree, line_neighbours, line_ratio)
+        if line_aware
+        else (np.zeros(len(a), bool), np.zeros(len(a)), np.zeros(len(a)))
+    )
     # the Euclidean search radius: the gate at the largest combined standard deviation
     s_max2 = float(max(a00.max(), a11.max())) + float(max(b00.max(), b11.max()))
     P = None if init_cov is None else np.asarray(init_cov, dtype=np.float64)
