@@ -76,3 +76,38 @@ def test_montecarlo_progress_labels_the_wall_time_and_gives_the_ate() -> None:
     r = {"wall_s": 272.64, "metrics": {"fused": {"ate_m": 0.0782}, "smoothed": {"ate_m": 0.0273}, "ins_only": {}}}
     assert montecarlo_progress(r) == "done in 272.6 s wall, fused ATE 0.078 m, smoothed ATE 0.027 m"
     assert montecarlo_progress({"wall_s": 3.0, "metrics": {"fused": {"ate_m": float("nan")}}}) == "done in 3.0 s wall"
+
+
+def test_two_bags_read_with_one_map_are_two_missions(tmp_path: Path) -> None:
+    """Both Micron bags imported with ``--map sparus2`` were named 'sparus2' (the map's name), so ``auvnav export
+    RUN --bundle`` took the other bag's pings for the run's (its check compares the mission names)."""
+    import pytest
+
+    from auvnav.errors import DataError
+    from auvnav.export.mcap import _bundle_path
+    from auvnav.io import read_meta
+
+    data = shared_data("micron_bags")
+    bags = sorted(data.glob("*.bag"))[:2]
+    cases = [["import", "rosbag", str(b), "--map", "sparus2", "--out", str(tmp_path / b.stem)] for b in bags]
+    for res in _walk(cases):
+        assert res["code"] == 0, res["stderr"]
+    names = [read_meta(tmp_path / b.stem).mission.name for b in bags]
+    assert names == [b.stem for b in bags]
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.json").write_text(json.dumps({"mission": names[0]}))
+    assert _bundle_path(run, tmp_path / bags[0].stem) == tmp_path / bags[0].stem
+    with pytest.raises(DataError, match="--bundle holds mission"):
+        _bundle_path(run, tmp_path / bags[1].stem)
+
+
+def test_the_eva_log_is_named_after_its_folder(tmp_path: Path) -> None:
+    """EVA's CSV export was named 'eva_auv' after the map, whatever folder it came from (here a link to it)."""
+    from auvnav.io import read_meta
+
+    dive = tmp_path / "dive_2023-04-06"
+    dive.symlink_to(shared_data("eva_auv"), target_is_directory=True)
+    (res,) = _walk([["import", "roscsv", str(dive), "--map", "eva_auv", "--out", str(tmp_path / "b")]])
+    assert res["code"] == 0, res["stderr"]
+    assert read_meta(tmp_path / "b").mission.name == "dive_2023-04-06"

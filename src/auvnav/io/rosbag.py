@@ -47,6 +47,7 @@ line, and ``strict=True`` makes it an error.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -367,7 +368,7 @@ def read_rosbag(
         Folder into which camera images are written (``camera.files`` are relative to it); without it the
         images are decoded and kept in memory.
     name : str, optional
-        Mission name (default: the map's name, else the bag's stem).
+        Mission name (default: the bag's stem; the map's name was the same for every bag read with it).
     strict : bool
         Make the first unused topic of a known sensor type an error instead of a warning.
     progress : callable, optional
@@ -553,7 +554,7 @@ def _read(
     rb.settings["start_unix_s"] = t0
     meta = MissionMeta(
         mission=MissionInfo(
-            name=name or (m.name if m.name != "rosbag" else path.stem),
+            name=name or Path(os.path.abspath(path)).stem or m.name,  # two bags read with one map: two missions
             description=m.description,
             start_unix_s=float(t0),
             source=f"rosbag:{path}",

@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -719,7 +720,7 @@ def read_roscsv(
     ros_map : RosCsvMap, path or shipped map name
         Which file feeds which stream and how (see :class:`RosCsvMap`, ``auvnav/data/maps/eva_auv.toml``).
     name : str, optional
-        Mission name (default: the map's name).
+        Mission name (default: the folder's name; the map's was the same for every log read with it).
     allow_outside : bool
         Allow map file names that resolve outside ``folder`` (``..``, absolute, links leading out).
 
@@ -875,7 +876,7 @@ def read_roscsv(
 
     meta = MissionMeta(
         mission=MissionInfo(
-            name=name or m.name,
+            name=name or Path(os.path.abspath(folder)).name or m.name,  # two logs, one map: two missions
             description=m.description,
             start_unix_s=float(t0_s),
             source=f"roscsv:{folder}",
