@@ -33,14 +33,14 @@ def test_a_refused_camera_pair_is_counted_with_its_reason():
     front = _camera([True, True, False, True], ("", "", "too few inliers (7 < 12)", ""))
     notes = collect(front).notes
     assert notes == (
-        "camera: 3 of 4 pairs registered (by matcher path {'paper': 3}); "
+        "camera: 3 of 4 pairs registered (by matcher path: paper 3); "
         "1 refused (first: frames at 2.000-3.000 s, too few inliers (7 < 12))",
     )
 
 
 def test_every_pair_registered_says_so():
     (note,) = collect(_camera([True, True], ("", ""))).notes
-    assert note == "camera: 2 of 2 pairs registered (by matcher path {'paper': 2})"
+    assert note == "camera: 2 of 2 pairs registered (by matcher path: paper 2)"
 
 
 def test_sonar_pairs_are_counted_when_some_registered():

@@ -469,9 +469,15 @@ def _no_sonar_pair_note(rep: SonarOdometryReport) -> str:
     )
 
 
+def _counts(counts: dict[str, int]) -> str:
+    """``paper 35, invariant 3`` (a note printed a Python dict, ``{'paper': 35, 'invariant': 3}``)."""
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+
+
 def _camera_pairs_note(rep: CameraMotionReport) -> str:
-    """``camera: 38 of 39 pairs registered (...); 1 refused (first: frames at 12.000-13.000 s, reason)``."""
-    line = f"camera: {rep.n_ok} of {rep.n_pairs} pairs registered (by matcher path {rep.path_counts()})"
+    """``camera: 38 of 39 pairs registered (by matcher path: paper 35, invariant 3); 1 refused (first: frames at
+    12.000-13.000 s, reason)``."""
+    line = f"camera: {rep.n_ok} of {rep.n_pairs} pairs registered (by matcher path: {_counts(rep.path_counts())})"
     bad = np.flatnonzero(~np.asarray(rep.ok, dtype=bool))
     if bad.size:
         k = int(bad[0])
@@ -488,7 +494,8 @@ def loop_closures(
     for src, (rel, rep) in _loops(sel.bundle, cfg, sel.used, front, job, reports, notes).items():
         reports[src] = rep
         if src == "camera_loop":
-            notes.append(f"camera loops: {len(rel)} of {rep.n_pairs} kept, by matcher path {rep.path_counts()}")
+            by = _counts(rep.path_counts())
+            notes.append(f"camera loops: {len(rel)} of {rep.n_pairs} kept, by matcher path: {by}")
         if len(rel):
             relative[src] = rel
     return Motions(relative, reports, tuple(notes), motions.none_from)
