@@ -111,3 +111,28 @@ def test_the_eva_log_is_named_after_its_folder(tmp_path: Path) -> None:
     (res,) = _walk([["import", "roscsv", str(dive), "--map", "eva_auv", "--out", str(tmp_path / "b")]])
     assert res["code"] == 0, res["stderr"]
     assert read_meta(tmp_path / "b").mission.name == "dive_2023-04-06"
+
+
+def test_a_scale_free_camera_run_without_a_reference_promises_no_metrics(tmp_path: Path) -> None:
+    """The Skerki pair (camera only, no reference): the run said 'the metrics use a similarity (sim3) alignment',
+    then 'metrics: the bundle has neither a truth nor a reference trajectory'; with a reference it still says it."""
+    import numpy as np
+
+    from auvnav.config import load_config
+    from auvnav.io import read_bundle
+    from auvnav.pipeline.stages import select
+    from auvnav.types import Trajectory
+
+    data = shared_data("skerki_pair")
+    times = tmp_path / "times.txt"
+    times.write_text("0\n1\n")
+    (res,) = _walk([["import", "images", str(data), "--times", str(times), "--out", str(tmp_path / "b")]])
+    assert res["code"] == 0, res["stderr"]
+    bundle = read_bundle(tmp_path / "b")
+    cfg = load_config()
+    (note,) = [n for n in select(bundle, cfg, None, None).notes if n.startswith("camera: no altimeter")]
+    assert note == "camera: no altimeter: the camera motions are scale-free (a unit floor distance)"
+    ref = Trajectory(np.array([0.0, 1.0]), np.zeros((2, 3)), None, name="reference")
+    with_ref = bundle.replace_streams({"reference": ref})
+    (note,) = [n for n in select(with_ref, cfg, None, None).notes if n.startswith("camera: no altimeter")]
+    assert note.endswith("; the metrics use a similarity (sim3) alignment")

@@ -206,9 +206,10 @@ def select(bundle: MissionBundle, cfg: AuvnavConfig, sensors: Sequence[str] | No
     scale_free = False
     if "camera" in used and chosen.altimeter is None and backend == "relative_chain":
         chosen, scale_free = _unit_altimeter(chosen), True
+        has_ref = chosen.truth is not None or chosen.reference is not None
         notes.append(
-            "camera: no altimeter: the camera motions are scale-free (a unit floor distance); the metrics use a "
-            "similarity (sim3) alignment"
+            "camera: no altimeter: the camera motions are scale-free (a unit floor distance)"
+            + ("; the metrics use a similarity (sim3) alignment" if has_ref else "")  # else there are none
         )
         selection["camera_scale"] = "free (unit floor distance)"
     if "camera" in used and chosen.altimeter is None:
