@@ -136,3 +136,15 @@ def test_a_scale_free_camera_run_without_a_reference_promises_no_metrics(tmp_pat
     with_ref = bundle.replace_streams({"reference": ref})
     (note,) = [n for n in select(with_ref, cfg, None, None).notes if n.startswith("camera: no altimeter")]
     assert note.endswith("; the metrics use a similarity (sim3) alignment")
+
+
+def test_eval_says_a_run_s_truth_csv_holds_the_bundle_s_reference(tmp_path: Path) -> None:
+    """St Pere's run folder keeps its GPS reference as truth.csv; ``auvnav eval RUN`` titled the table 'reference
+    RUN/truth.csv', which read as a ground truth."""
+    from auvnav.eval import evaluate_run
+    from test_report_html import make_run
+
+    run, _ = make_run(tmp_path)
+    assert evaluate_run(run).reference == str(run / "truth.csv")  # a simulation's truth: as before
+    (run / "run.json").write_text(json.dumps({"reference": "reference"}))
+    assert evaluate_run(run).reference == f"{run / 'truth.csv'} (the bundle's reference.csv, not a ground truth)"

@@ -421,9 +421,20 @@ def _reference(truth: str | Path | Trajectory | None, est: Path) -> tuple[Trajec
         if tpath is None or not tpath.exists():
             where = f"no {TRUTH_FILE} in the run folder" if est.is_dir() else "a single trajectory file has no truth"
             raise DataError(f"{est}: {where}; give the reference with --ref FILE")
+        if _run_reference_kind(est) == "reference":  # St Pere's GPS: truth.csv holds the bundle's reference
+            return load_trajectory(tpath, name="truth"), f"{tpath} (the bundle's reference.csv, not a ground truth)"
     else:
         tpath = Path(truth)
     return load_trajectory(tpath, name="truth"), str(tpath)
+
+
+def _run_reference_kind(run_dir: Path) -> str | None:
+    """``run.json`` ``reference`` of a run folder (``truth`` or ``reference``: what its truth.csv holds), or None."""
+    try:
+        kind = (read_json_object(run_dir / "run.json") or {}).get("reference")
+    except DataError:
+        return None
+    return kind if isinstance(kind, str) else None
 
 
 def evaluate_run(
