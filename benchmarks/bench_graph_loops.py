@@ -17,17 +17,19 @@ Graph variants (``--variants``; GraphConfig settings from the default): ``defaul
 camera rows with their AHRS term, ``condition_on_attitude=False``, no accelerometer scale variable, no robust kernels
 on the aiding and odometry rows); and single switches ``indep`` (``condition_on_attitude=False``), ``noas``
 (``estimate_accel_scale=False``), ``nokern`` (``aiding_kernel`` and ``odometry_kernel`` ``none``), ``noloopkern``
-(``loop_kernel`` ``none``), ``kf05`` (``keyframe_s=0.5``). Per run: horizontal ATE (m), and for the graph its
-difference from the RTS path at the graph's keyframes: the horizontal RMS (m) and the mean horizontal Mahalanobis^2 in
-the RTS's smoothed covariance less the start prior (2 dof, ``_diff``; "agree" is far below 2), the DVL and relative
-scales.
+(``loop_kernel`` ``none``), ``loopk4`` (``loop_kernel_k=4``), ``kf05`` (``keyframe_s=0.5``). Per run: horizontal
+ATE (m), and for the graph its difference from the RTS path at the graph's keyframes: the horizontal RMS (m) and the
+mean horizontal Mahalanobis^2 in the RTS's smoothed covariance less the start prior (2 dof, ``_diff``; "agree" is far
+below 2), the DVL and relative scales.
 
 ``--plant exact|noisy`` replaces the camera rows by rows made from the truth (``_planted``): ``h(truth) + G (rp -
 q(truth))`` with the rows' own AHRS roll/pitch terms ``G`` (``--plant-g zero``: none), plus nothing (``exact``) or a
 draw from ``cov_given_rp`` (``noisy``); with ``--plant-cov tight`` both estimators take ``cov_given_rp`` as the rows'
 covariance (no roll/pitch terms: the RTS then has the graph's row information). ``--vrw-scale X`` declares the
-accelerometer's velocity random walk X times the mission's to both estimators. ``--loops`` prints, per seed, each
-loop source's rows that the default graph (all rows) down-weighted and their whitened error at the truth (``_loops``).
+accelerometer's velocity random walk X times the mission's to both estimators; ``--dvl-error E`` sets the DVL data's
+scale error to E (``bench_graph_scale._dvl_scaled``; the simulator's is +0.002, its declared sigma). ``--loops``
+prints, per seed, each loop source's rows that the default graph (all rows) down-weighted and their whitened error at
+the truth (``_loops``).
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ VARIANTS = {
     "noas": {"estimate_accel_scale": False},
     "nokern": {"aiding_kernel": "none", "odometry_kernel": "none"},
     "noloopkern": {"loop_kernel": "none"},
+    "loopk4": {"loop_kernel_k": 4.0},
     "kf05": {"keyframe_s": 0.5},
 }
 
@@ -185,6 +188,7 @@ def main() -> None:
     ap.add_argument("--plant-g", choices=("asis", "zero"), default="asis", help="--plant: the rows' G or none")
     ap.add_argument("--plant-cov", choices=("asis", "tight"), default="asis", help="--plant: cov_given_rp to both")
     ap.add_argument("--vrw-scale", type=float, help="declared accelerometer VRW times this, both estimators")
+    ap.add_argument("--dvl-error", help="the DVL data's scale error set to this (bench_graph_scale._dvl_scaled)")
     ap.add_argument("--loops", action="store_true", help="only the loop closures' down-weighting check")
     ap.add_argument("--variants", default="default,eskf-like", help="comma list of " + ",".join(VARIANTS))
     a = ap.parse_args()
@@ -208,6 +212,10 @@ def main() -> None:
             rel = {**rel, "camera": _planted(rel["camera"], tr, a.plant, a.plant_g, a.plant_cov, seed)}
         if a.vrw_scale:
             b = _vrw(b, a.vrw_scale)
+        if a.dvl_error is not None:
+            from bench_graph_scale import _dvl_scaled
+
+            b, _ = _dvl_scaled(b, seed, a.dvl_error)
         for sub in subsets:
             keep = {k: v for k, v in rel.items() if SUBSETS[sub](k)}
             fs = {"dvl", "depth", "heading", "attitude"} | set(keep)
