@@ -130,9 +130,13 @@ def _vrw(b, x: float):
     """The bundle with its declared accelerometer VRW times ``x`` (mission.toml's figure, not the data)."""
     import dataclasses
 
-    isp = b.meta.imu
-    isp = dataclasses.replace(isp, accel_vrw_m_s_sqrt_h=isp.accel_vrw_m_s_sqrt_h * x)
-    return dataclasses.replace(b, meta=dataclasses.replace(b.meta, imu=isp))
+    isp = b.meta.imu.model_copy(update={"accel_vrw_m_s_sqrt_h": b.meta.imu.accel_vrw_m_s_sqrt_h * x})
+    meta = (
+        dataclasses.replace(b.meta, imu=isp)
+        if dataclasses.is_dataclass(b.meta)
+        else b.meta.model_copy(update={"imu": isp})
+    )
+    return dataclasses.replace(b, meta=meta)
 
 
 def _loops(seed: int, b, rel, fcfg) -> None:
