@@ -148,3 +148,20 @@ def test_eval_says_a_run_s_truth_csv_holds_the_bundle_s_reference(tmp_path: Path
     assert evaluate_run(run).reference == str(run / "truth.csv")  # a simulation's truth: as before
     (run / "run.json").write_text(json.dumps({"reference": "reference"}))
     assert evaluate_run(run).reference == f"{run / 'truth.csv'} (the bundle's reference.csv, not a ground truth)"
+
+
+def test_a_misnamed_eva_column_is_shown_beside_its_family(tmp_path: Path) -> None:
+    """EVA's IMU header with 'field.acc1' renamed: the error named only the missing column; it now shows the
+    header's columns of a like name, among which the user finds the renamed one."""
+    import shutil
+
+    data = shared_data("eva_auv")
+    dive = tmp_path / "dive"
+    shutil.copytree(data, dive)
+    imu = dive / "EVA_VMES_IMU.txt"
+    head, rest = imu.read_text().split("\n", 1)
+    imu.write_text(head.replace("field.acc1", "field.accY") + "\n" + rest)
+    (res,) = _walk([["import", "roscsv", str(dive), "--map", "eva_auv", "--out", str(tmp_path / "b")]])
+    assert res["code"] == 2 and res["stderr"].count("\n") == 1
+    assert res["stderr"].startswith(f"auvnav: error: {imu}:1: no column 'field.acc1' in the header; columns with")
+    assert "'field.accY'" in res["stderr"] and not (tmp_path / "b").exists()

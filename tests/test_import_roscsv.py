@@ -152,7 +152,10 @@ def test_cli_roscsv(tmp_path: Path) -> None:
         [*args, "--out", str(out), "-q", "--overwrite"], capture_output=True, text=True, timeout=120, check=False
     )
     assert r.returncode == 2
-    assert r.stderr.strip() == f"auvnav: error: {folder / 'p.csv'}:1: no column 'field.header.stamp' in the header"
+    assert r.stderr.strip() == (
+        f"auvnav: error: {folder / 'p.csv'}:1: no column 'field.header.stamp' in the header "
+        "(the header: time, field.pressure)"
+    )
 
 
 def test_real_eva() -> None:

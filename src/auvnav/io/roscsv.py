@@ -265,8 +265,20 @@ class CsvTopic:
         """Column index of ``name`` (``field.`` prefix optional); DataError naming the file when absent."""
         j = self._find(name)
         if j is None:
-            raise DataError(f"{self.path}:1: no column {name!r} in the header")
+            import difflib
+
+            # the family a misnamed column belongs to (field.acc0, field.acc2, field.accY for field.acc1), not one
+            # guess: the nearest name may be another axis the map reads
+            close = difflib.get_close_matches(name, self.header, n=4, cutoff=0.75)
+            like = ", ".join(repr(c) for c in close)
+            hint = f"; columns with a like name: {like}" if close else f" (the header: {self._listed()})"
+            raise DataError(f"{self.path}:1: no column {name!r} in the header{hint}")
         return j
+
+    def _listed(self, most: int = 8) -> str:
+        """The header's first ``most`` column names, for a message."""
+        more = f", ... (+{len(self.header) - most})" if len(self.header) > most else ""
+        return ", ".join(self.header[:most]) + more
 
     def _cells(self, name: str) -> tuple[list[str], str]:
         """Cells of ``name`` or ``name[i]`` (element ``i`` of a cell holding ``(a, b, ...)`` or ``[a, b, ...]``)."""
