@@ -165,3 +165,17 @@ def test_a_misnamed_eva_column_is_shown_beside_its_family(tmp_path: Path) -> Non
     assert res["code"] == 2 and res["stderr"].count("\n") == 1
     assert res["stderr"].startswith(f"auvnav: error: {imu}:1: no column 'field.acc1' in the header; columns with")
     assert "'field.accY'" in res["stderr"] and not (tmp_path / "b").exists()
+
+
+def test_export_format_names_the_format_a_file_kind_is(tmp_path: Path) -> None:
+    """``--format tiff`` (the GeoTIFF maps) was refused with the list alone."""
+    import pytest
+
+    from auvnav.errors import DataError
+    from auvnav.export import plan_export
+
+    with pytest.raises(
+        DataError,
+        match=r"^--format: tiff, json; expected some of .*, or all \('tiff' is 'geotiff'; 'json' is 'geojson'\)$",
+    ):
+        plan_export(tmp_path, "tiff,json")

@@ -318,7 +318,11 @@ def plan_export(
     bad = [f for f in asked if f not in (*FORMATS, ALL)]
     if bad or not asked:
         expected = f"some of {', '.join(FORMATS)}, or {ALL}"
-        raise DataError(f"--format: {', '.join(bad) or 'none given'}; expected {expected}")
+        # the file kinds users name (tiff, json): the format that writes them
+        alias = {"tif": "geotiff", "tiff": "geotiff", "json": "geojson"}
+        hints = [f"{b!r} is {alias[b]!r}" for b in bad if b in alias]
+        hint = f" ({'; '.join(hints)})" if hints else ""
+        raise DataError(f"--format: {', '.join(bad) or 'none given'}; expected {expected}{hint}")
     if not run_dir.is_dir():
         raise DataError(f"{run_dir}: run folder not found")
     every = ALL in asked
