@@ -175,3 +175,23 @@ def test_climb_3x3_is_the_5x5_climb_wherever_no_window_best_lies_on_its_ring(cir
     tight = _climb(a, b, [3, -2], (3, -2), (3, -2), norm, circ0)  # the peak itself, at the window's bounds
     assert tight is not None and tight[0] == [3, -2]
     assert _climb(a, b, [5, -2], (4, -3), (6, -1), norm, circ0) is None  # climbs out of a window beside the peak
+
+
+def test_compiled_mul_spectrums_is_opencvs_bit_for_bit():
+    """_kernels.mul_spectrums_conj (the correlations' cross-power spectrum) is cv2.mulSpectrums(a, b, 0,
+    conjB=True) on OpenCV's packed CCS spectra, bit for bit: odd and even heights and widths (the first and last
+    columns packed along the rows), the two shapes of a prepared pair's correlations, and in place."""
+    import cv2
+
+    from auvnav.sonar._kernels import mul_spectrums_conj
+
+    rng = np.random.default_rng(3)
+    shapes = [(240, 240), (200, 144), (224, 240), (1, 1), (1, 6), (6, 1), (2, 2), (3, 3)]
+    shapes += [tuple(int(v) for v in rng.integers(1, 50, 2)) for _ in range(200)]
+    for h, w in shapes:
+        a = cv2.dft((rng.standard_normal((h, w)) * 10.0 ** rng.uniform(-3, 3)).astype(np.float32))
+        b = cv2.dft((rng.standard_normal((h, w)) * 10.0 ** rng.uniform(-3, 3)).astype(np.float32))
+        ref = cv2.mulSpectrums(a, b, 0, conjB=True)
+        assert np.array_equal(mul_spectrums_conj(a, b, np.empty_like(a)), ref), (h, w)
+        a2 = a.copy()
+        assert np.array_equal(mul_spectrums_conj(a2, b, a2), ref), (h, w)  # the result over a

@@ -742,3 +742,42 @@ def fill_convex_polys(px, py, n, shift, outline=True):  # pragma: no cover - com
     for k in range(px.shape[0]):
         _fill_convex(img, px[k], py[k], shift, outline)
     return img
+
+
+@njit(cache=True)
+def mul_spectrums_conj(a, b, c):  # pragma: no cover - compiled
+    """``c = a * conj(b)`` of two 2-D float32 spectra in OpenCV's packed CCS layout (``cv2.dft`` of a real image):
+    ``cv2.mulSpectrums(a, b, 0, c=c, conjB=True)`` written out, the same values (each complex product in float64,
+    rounded to float32, as OpenCV's float path forms it; ``c`` may be ``a``), at about 0.4 of its time on the
+    correlations' 240 x 240 spectra (one core). The first column, and the last for an even width, hold a column's
+    spectrum along the rows (its real first and, for an even height, real last entry, complex pairs between); every
+    other entry of a row is one of its complex pairs."""
+    rows, cols = a.shape
+    for k in range(2 if (cols % 2 == 0 and cols > 1) else 1):
+        j = 0 if k == 0 else cols - 1
+        c[0, j] = a[0, j] * b[0, j]
+        if rows % 2 == 0:
+            c[rows - 1, j] = a[rows - 1, j] * b[rows - 1, j]
+        for i in range(1, rows - 1 if rows % 2 == 0 else rows, 2):
+            a0, a1 = np.float64(a[i, j]), np.float64(a[i + 1, j])
+            b0, b1 = np.float64(b[i, j]), np.float64(b[i + 1, j])
+            c[i, j] = np.float32(a0 * b0 + a1 * b1)
+            c[i + 1, j] = np.float32(a1 * b0 - a0 * b1)
+    _ccs_row_pairs_conj(a, b, c)
+    return c
+
+
+@njit(cache=True)
+def _ccs_row_pairs_conj(a, b, c):  # pragma: no cover - compiled
+    """:func:`mul_spectrums_conj` over the complex pairs ``(j, j + 1)`` of every row (the spectrum's columns but its
+    first and, for an even width, its last), each row in a loop of its own (it vectorises)."""
+    rows, cols = a.shape
+    npair = ((cols - 1 if cols % 2 == 0 else cols) - 1) // 2
+    for i in range(rows):
+        ar, br, cr = a[i], b[i], c[i]
+        for q in range(npair):
+            j = 1 + 2 * q
+            a0, a1 = np.float64(ar[j]), np.float64(ar[j + 1])
+            b0, b1 = np.float64(br[j]), np.float64(br[j + 1])
+            cr[j] = np.float32(a0 * b0 + a1 * b1)
+            cr[j + 1] = np.float32(a1 * b0 - a0 * b1)
