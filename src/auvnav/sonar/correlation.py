@@ -114,6 +114,11 @@ def _dft_len(m: int) -> int:
     1.45 at 144 against 1.94 at 135), so the smallest such length is taken when it is at most 8 % longer than
     the smallest candidate: 448 -> 480, 261 -> 288, 132 -> 144 (a longer zero padding leaves the correlation
     over the window unchanged).
+
+    Beside them :data:`_FAST_7`: 224 = 2^5 x 7, which OpenCV transforms faster than 240 (forward and windowed
+    inverse of (224, 240) 236 against 289 us, loaded; since the thirteenth session: the translation's decimated
+    correlation of the 200-bin bench pair needs 224 rows: 217-224 now go to 224, not 240). Not 112 or
+    448, slower there than 128 and 480.
     """
     import cv2
 
@@ -122,8 +127,15 @@ def _dft_len(m: int) -> int:
     while m2 % 16 or int(cv2.getOptimalDFTSize(m2)) != m2:
         m2 = int(cv2.getOptimalDFTSize(m2 + 1))
         if m2 > 1.08 * m1:
-            return m1
+            m2 = m1
+            break
+    for n7 in _FAST_7:
+        if m <= n7 < m2:
+            return n7
     return m2
+
+
+_FAST_7 = (224,)  # lengths with a factor 7 that OpenCV's DFT transforms faster than _dft_len's next candidate
 
 
 def _fft_len(n: int, pad: int, circular: bool) -> int:
