@@ -24,6 +24,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import io  # noqa: E402
+import json  # noqa: E402
 import math  # noqa: E402
 import re  # noqa: E402
 import subprocess  # noqa: E402
@@ -69,9 +70,9 @@ def reference_package(rev: str, cache: Path) -> str:
     return str(root)
 
 
-def bench_pair(pkg: str):
+def bench_pair(pkg: str, update: dict | None = None):
     """The bench pair and its matchers built with package ``pkg``: ``{path name: call}``, and the grids for the
-    peer."""
+    peer. ``update``: configuration fields set on top of the bench's (``--tree-config``)."""
     sonar = importlib.import_module(f"{pkg}.sonar")
     synth = importlib.import_module(f"{pkg}.sonar.synthetic")
     sm = importlib.import_module(f"{pkg}.sonar.scanmatch")
@@ -80,7 +81,7 @@ def bench_pair(pkg: str):
 
     d_s = np.array([0.5, -0.3, math.radians(8.0)])
     pings, _ = synth.circle_pair(d_s, seed=0, n_beams=200, n_bins=200, bin_size=0.05)
-    cfg = sonar.SonarConfig(max_gap_s=5.0)
+    cfg = sonar.SonarConfig(max_gap_s=5.0, **(update or {}))
     f, _ = sonar.filter_pings(pings, cfg)
     a, b = sonar.build_scans(f, cfg)
     q0 = d_s + np.array([0.05, -0.05, math.radians(1.0)])  # the prior: +5 cm, -5 cm, +1 deg off
@@ -142,13 +143,23 @@ def main() -> None:
     ap.add_argument("--ref", default="main", help="git revision to compare the working tree's src/ with")
     ap.add_argument("--rounds", type=int, default=300, help="interleaved rounds (each calls every case once)")
     ap.add_argument("--cache", type=Path, default=Path("/tmp") / f"auvnav_ab_{os.getuid()}", help="reference copies")
+    ap.add_argument(
+        "--tree-config",
+        default="",
+        help="comma list KEY=VALUE of configuration fields for the tree's side only (an opt-in against the "
+        "reference's defaults), e.g. footprint_coarsening=2",
+    )
     args = ap.parse_args()
+    update = {}
+    for item in filter(None, args.tree_config.split(",")):
+        k, v = item.split("=", 1)
+        update[k.strip()] = json.loads(v)
     import cv2
 
     cv2.setNumThreads(1)
     sys.path.insert(0, reference_package(args.ref, args.cache))
     ref_paths, _ = bench_pair(REF)
-    new_paths, (scan_cartesian, a, b, n, cell, d_s) = bench_pair("auvnav")
+    new_paths, (scan_cartesian, a, b, n, cell, d_s) = bench_pair("auvnav", update)
     # the peer: cv2.phaseCorrelate of the two Cartesian grids, b de-rotated by the truth (bench_points' row)
     ga = scan_cartesian(a, n=n, cell=cell, blur_cells=1.0)
     gb = scan_cartesian(b, n=n, cell=cell, blur_cells=1.0)
@@ -159,6 +170,8 @@ def main() -> None:
         return cv2.phaseCorrelate(ga, gb_rot)
 
     print(f"load average at start: {os.getloadavg()[0]:.1f}; reference {args.ref}; {args.rounds} interleaved rounds")
+    if update:
+        print(f"the tree's configuration: {update} (the reference's: the bench's defaults)")
     print("thread CPU ms per call: median (best); tree / ref, and each over cv2.phaseCorrelate in the same rounds")
     print(f"{'path':46s} {'ref':>15s} {'tree':>15s} {'tree/ref':>8s} {'ref/cv2':>7s} {'tree/cv2':>8s}  outputs")
     rng = np.random.default_rng(0)
