@@ -195,3 +195,59 @@ def test_compiled_mul_spectrums_is_opencvs_bit_for_bit():
         assert np.array_equal(mul_spectrums_conj(a, b, np.empty_like(a)), ref), (h, w)
         a2 = a.copy()
         assert np.array_equal(mul_spectrums_conj(a2, b, a2), ref), (h, w)  # the result over a
+
+
+def _bench_pair():
+    """bench_sonar_ab's pair: 200 x 200 full circle, prior +5 cm / -5 cm / +1 deg off the planted motion."""
+    import math
+
+    from scipy.spatial.transform import Rotation
+
+    from auvnav import sonar
+    from auvnav.sonar import synthetic
+    from auvnav.types import Trajectory
+
+    d_s = np.array([0.5, -0.3, math.radians(8.0)])
+    pings, _ = synthetic.circle_pair(d_s, seed=0, n_beams=200, n_bins=200, bin_size=0.05)
+    cfg = sonar.SonarConfig(max_gap_s=5.0)
+    f, _ = sonar.filter_pings(pings, cfg)
+    a, b = sonar.build_scans(f, cfg)
+    q0 = d_s + np.array([0.05, -0.05, math.radians(1.0)])
+    tt = np.array([-1.0, 7.97, 7.99, 30.0])
+    poses = np.array([[0, 0, 0], [0, 0, 0], q0, q0])
+    att = Rotation.from_euler("ZYX", np.column_stack([poses[:, 2], np.zeros(4), np.zeros(4)]))
+    traj = Trajectory(tt, np.column_stack([poses[:, :2], np.zeros(4)]), att=att, name="prior")
+    return sonar.prepare_pair(a, b, cfg, trajectory=traj, float32_returns=True), traj, cfg
+
+
+def test_binomial_blur_is_the_binomial_filter_of_the_gaussians_variance():
+    """blur_grid(kernel="binomial"): for sigma^2 = k / 4, k even, the separable binomial kernel C(k, i) / 2^k with zero
+    borders (scipy.ndimage.correlate1d along both axes, float64, to float32 rounding): variance sigma^2 per axis,
+    unit sum; other sigmas the Gaussian as before. The crop path blurs by it (blur_kernel, default "binomial"), and
+    the bench pair registers within 1 mm / 0.01 deg of the Gaussian's estimate."""
+    from scipy.ndimage import correlate1d
+
+    from auvnav.sonar import scanmatch as sm
+    from auvnav.sonar.scans import _binomial, blur_grid
+
+    rng = np.random.default_rng(4)
+    img = _sparse(rng, (61, 47))
+    for sigma, k in ((1.0, 4), (np.sqrt(0.5), 2), (np.sqrt(1.5), 6)):
+        kb = _binomial(k)
+        i = np.arange(k + 1) - k / 2
+        assert abs(kb.sum() - 1) < 1e-7 and abs((kb * i * i).sum() - sigma**2) < 1e-6
+        want = correlate1d(
+            correlate1d(img.astype(np.float64), kb, axis=0, mode="constant"), kb, axis=1, mode="constant"
+        )
+        np.testing.assert_allclose(blur_grid(img, sigma, kernel="binomial"), want, rtol=1e-5, atol=1e-7)
+    for sigma in (0.7, 0.5):  # 4 sigma^2 not whole, or odd (an even number of taps would shift the image)
+        np.testing.assert_array_equal(blur_grid(img, sigma, kernel="binomial"), blur_grid(img, sigma))
+    assert not np.array_equal(blur_grid(img, 1.0, kernel="binomial"), blur_grid(img, 1.0))
+    pair, _, cfg = _bench_pair()
+    m_b = sm.CorrelationMatcher(cfg).match(pair)
+    pair.forget()
+    m_g = sm.CorrelationMatcher(cfg.model_copy(update={"blur_kernel": "gaussian"})).match(pair)
+    assert cfg.blur_kernel == "binomial" and m_b and m_g
+    assert np.abs(m_b.delta_s[:2] - m_g.delta_s[:2]).max() < 1e-3
+    assert abs(m_b.delta_s[2] - m_g.delta_s[2]) < np.radians(0.01)
+    assert not np.array_equal(m_b.delta_s, m_g.delta_s)

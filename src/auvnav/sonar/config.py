@@ -135,6 +135,12 @@ class SonarConfig(BaseModel):
         "every shift by the energies inside the footprints' overlap ('masked'); or use the whole images ('off')",
     )
     blur_cells: float = Field(1.0, ge=0.0, description="Gaussian blur of Cartesian images before correlation, cells")
+    blur_kernel: Literal["binomial", "gaussian"] = Field(
+        "binomial",
+        description="with a prior (the crop to the common footprint): blur the Cartesian images by the binomial "
+        "kernel of the same variance where 4 blur_cells^2 is an even whole number (5 taps for 1 cell: half the "
+        "9-tap Gaussian's time), or by the sampled Gaussian ('gaussian', as without a prior)",
+    )
     correlation_decimation: int = Field(
         2,
         ge=1,

@@ -469,6 +469,7 @@ class _Correlator:
         # a's image; without ``image`` (the crop to the common footprint rasterises its own) only once needed
         self.img_a = rasterize(*self.pts_a, n=self.n, cell=self.cell, blur_cells=self.blur) if image else None
         self._fp_a: dict[float, NDArray[np.float32]] = {}
+        self.kernel = "gaussian"  # the Cartesian images' blur (blur_grid's kernel): the crop's sets blur_kernel
         self.fine_scores: dict[tuple, float] = {}  # (rotation, spectrum, centre) -> translation peak (_fine_search)
         self.profile: RotationProfile | None = None  # the wide rotation profile, when one was formed (_rotation_wide)
 
@@ -493,8 +494,8 @@ class _Correlator:
         # caller uses it at once)
         buf = _WS.get("image_b", (nn * nn,))
         if self.keep_b is not None and self._pts[1] is None:
-            return _rasterize(*self.pair.pts_b, nn, cc, theta, blur, self.keep_b, buf)
-        return _rasterize(*self.pts_b, nn, cc, theta, blur, None, buf)
+            return _rasterize(*self.pair.pts_b, nn, cc, theta, blur, self.keep_b, buf, self.kernel)
+        return _rasterize(*self.pts_b, nn, cc, theta, blur, None, buf, self.kernel)
 
     def has_content(self) -> bool:
         """``a``'s image is not empty (when it is not formed yet: some return of nonzero intensity lands on the
@@ -602,8 +603,11 @@ class _Correlator:
             self.polar_images = (fa, fb)
             self.polar_pads = (pad_fa, pad_fb) if rp else None
         self._pts = [None, None]  # the kept returns, formed when first asked for (pts_a, pts_b; image_b bins b's)
-        # blurred in place: a's image lives in the scratch array until the next crop in this thread (this match's)
-        self.img_a = blur_grid(img_a, self.blur, dst=img_a) if self.blur > 0 else img_a.copy()
+        # blurred in place: a's image lives in the scratch array until the next crop in this thread (this match's).
+        # With blur_kernel "binomial" (default since the thirteenth session) every Cartesian image of this pair from
+        # here on (a's, b's rotated ones) by the binomial kernel of the Gaussian's variance: half its time for 1 cell
+        self.kernel = self.cfg.blur_kernel
+        self.img_a = blur_grid(img_a, self.blur, dst=img_a, kernel=self.kernel) if self.blur > 0 else img_a.copy()
         return ""
 
 

@@ -18,6 +18,7 @@ Images
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -570,10 +571,11 @@ def _rasterize(
     blur_cells: float,
     keep: NDArray[np.bool_] | None,
     buf: NDArray[np.float32] | None,
+    kernel: str = "gaussian",
 ) -> NDArray[np.float32]:
     """:func:`rasterize`, binning into ``buf`` (a flat float32 scratch array of at least ``n * n``; None: a new one)
     and blurring there in place: with ``buf`` the result is a view of it, valid until its next use (without a blur
-    the grid is copied out of it)."""
+    the grid is copied out of it). ``kernel``: :func:`blur_grid`'s."""
     cont = np.ascontiguousarray
     dt = point_dtype(xs, ys, w)  # float32 points (a prepared pair's) binned as they are, others in float64
     img = grid_bin_kept(
@@ -589,12 +591,12 @@ def _rasterize(
         np.empty(int(n) * int(n), np.float32) if buf is None else buf,
     )  # compiled: one pass, no temporaries
     if buf is not None:
-        return blur_grid(img, blur_cells, dst=img) if blur_cells > 0 else img.copy()
-    return blur_grid(img, blur_cells)
+        return blur_grid(img, blur_cells, dst=img, kernel=kernel) if blur_cells > 0 else img.copy()
+    return blur_grid(img, blur_cells, kernel=kernel)
 
 
 def blur_grid(
-    img: NDArray[np.float32], blur_cells: float, dst: NDArray[np.float32] | None = None
+    img: NDArray[np.float32], blur_cells: float, dst: NDArray[np.float32] | None = None, kernel: str = "gaussian"
 ) -> NDArray[np.float32]:
     """:func:`rasterize`'s Gaussian blur of a grid, ``blur_cells`` one sigma in cells (0: the grid as it is).
 
@@ -602,13 +604,30 @@ def blur_grid(
     "constant")``, in OpenCV's separable filter (several times faster on a 512 x 512 grid). ``dst``: the array to
     write the result into (``img`` itself blurs in place: OpenCV's filter buffers its rows, the same values as into
     a new array; one grid less to bring through the cache).
+
+    ``kernel="binomial"``: where ``4 sigma^2`` is an even whole number ``k``, the binomial kernel of order ``k``
+    (``C(k, i) / 2^k``, ``k + 1`` taps; variance ``k / 4``, the Gaussian's ``sigma^2``) instead: the discrete
+    scale-space kernel (Lindeberg, *Scale-Space Theory in Computer Vision*, 1994, ch. 3; Burt & Adelson's pyramid
+    kernel for ``k = 4``). For the default ``sigma = 1``: 5 taps instead of 9, half the filter's time (77 against
+    154 us on 402 x 402 float32, one core, loaded). Other sigmas: the Gaussian.
     """
     if blur_cells <= 0:
         return img
     import cv2
 
+    if kernel == "binomial":
+        k = 4.0 * blur_cells * blur_cells
+        if abs(k - round(k)) < 1e-9 and round(k) >= 2 and round(k) % 2 == 0:  # odd taps: centred
+            kb = _binomial(int(round(k)))
+            return cv2.sepFilter2D(img, -1, kb, kb, dst=dst, borderType=cv2.BORDER_CONSTANT)
     k = 2 * int(4.0 * blur_cells + 0.5) + 1
     return cv2.GaussianBlur(img, (k, k), blur_cells, dst=dst, borderType=cv2.BORDER_CONSTANT)
+
+
+@functools.lru_cache(maxsize=8)
+def _binomial(k: int) -> NDArray[np.float32]:
+    """The binomial kernel of order ``k``, ``C(k, i) / 2^k`` for ``i = 0 .. k`` (float32; exact for ``k <= 24``)."""
+    return np.array([math.comb(k, i) / 2.0**k for i in range(k + 1)], dtype=np.float32)
 
 
 def _first_range(scan: Scan) -> float:
