@@ -179,3 +179,22 @@ def test_export_format_names_the_format_a_file_kind_is(tmp_path: Path) -> None:
         match=r"^--format: tiff, json; expected some of .*, or all \('tiff' is 'geotiff'; 'json' is 'geojson'\)$",
     ):
         plan_export(tmp_path, "tiff,json")
+
+
+def test_merging_two_sonar_logs_apart_in_time_says_sonar_is_never_joined(tmp_path: Path) -> None:
+    """Two Ping360 logs of one night: 'both bundles have sonar (apart in time); say which wins (--prefer
+    sonar=a)' read as if the logs overlapped, and offered only one side."""
+    data = shared_data("ping360")
+    a, b = tmp_path / "a", tmp_path / "b"
+    cases = [
+        ["import", "ping360", str(data / "20210829-002428306.bin"), "--out", str(a)],
+        ["import", "ping360", str(data / "20210829-002738420-11.bin"), "--out", str(b)],
+        ["merge", str(a), str(b), "--out", str(tmp_path / "m")],
+    ]
+    *imports, merge = _walk(cases)
+    assert [r["code"] for r in imports] == [0, 0]
+    assert merge["code"] == 2 and merge["stderr"] == (
+        "auvnav: error: merge: both bundles have sonar, apart in time, and a sonar stream is not joined (only the "
+        "plain tables are); say which to keep (--prefer sonar=a or sonar=b)\n"
+    )
+    assert not (tmp_path / "m").exists()

@@ -272,7 +272,10 @@ def merge_bundles(
                         f"say which wins (--prefer {s}=a or {s}=b)"
                     )
                 if not schema.joinable:
-                    raise DataError(f"merge: both bundles have {s} (apart in time); say which wins (--prefer {s}=a)")
+                    raise DataError(
+                        f"merge: both bundles have {s}, apart in time, and a {s} stream is not joined (only the "
+                        f"plain tables are); say which to keep (--prefer {s}=a or {s}=b)"
+                    )
                 first, second = (sa, sb) if a0 < b0 else (sb, sa)
                 streams[s] = _join(first, second)
                 specs[s] = a.meta.section(s)
