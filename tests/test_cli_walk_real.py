@@ -198,3 +198,23 @@ def test_merging_two_sonar_logs_apart_in_time_says_sonar_is_never_joined(tmp_pat
         "plain tables are); say which to keep (--prefer sonar=a or sonar=b)\n"
     )
     assert not (tmp_path / "m").exists()
+
+
+def test_a_bundle_given_where_a_run_folder_is_wanted_is_named_so(tmp_path: Path, example_bundle: Path) -> None:
+    """``auvnav export BUNDLE`` (or eval, report) asked 'is it an auvnav run folder?' of a mission bundle: the
+    first slip of a new user, who has not run it yet."""
+    cases = [
+        ["export", str(example_bundle), "--out", str(tmp_path / "e")],
+        ["eval", str(example_bundle)],
+        ["report", str(example_bundle)],
+    ]
+    for res in _walk(cases):
+        assert res["code"] == 2 and res["stderr"].count("\n") == 1, res
+        assert (
+            res["stderr"]
+            .strip()
+            .endswith(
+                f"({example_bundle} is a mission bundle, not a run folder: auvnav run {example_bundle} --out RUN makes one)"
+            )
+        )
+    assert not (tmp_path / "e").exists() and not (example_bundle / "eval").exists()

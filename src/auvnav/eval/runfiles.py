@@ -32,6 +32,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import DataError
 from ..io import Column, atomic_write_text, format_table, read_json_object, read_table
+from ..io._files import run_folder_hint
 from ..types import Trajectory
 from ..types.georef import Georef
 from .config import EvalConfig
@@ -482,7 +483,7 @@ def evaluate_run(
     if run_dir.is_dir():
         files = _estimator_files(run_dir)
         if not files:
-            raise DataError(f"{run_dir}: no {TRAJECTORY_FILE} or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
+            raise DataError(f"{run_dir}: no {TRAJECTORY_FILE} or {ESTIMATORS_DIR}/*.csv ({run_folder_hint(run_dir)})")
     elif run_dir.exists():
         files = [run_dir]
     else:

@@ -28,6 +28,7 @@ from ..atomic import atomic_write_bytes, atomic_write_text
 from ..errors import DataError
 from ..eval import ESTIMATORS_DIR, TRUTH_FILE, load_trajectory
 from ..eval.runfiles import _estimator_files
+from ..io._files import run_folder_hint
 from ..outputs import check_output_dir, output_dir
 from ..types import Trajectory
 from ..types.georef import GEOREF_FILE, Georef
@@ -224,7 +225,7 @@ def run_tracks(run_dir: Path, *, missing_ok: bool = False) -> dict[str, Trajecto
     if not files:
         if missing_ok:
             return {}
-        raise DataError(f"{run_dir}: no trajectory.csv or {ESTIMATORS_DIR}/*.csv (is it an auvnav run folder?)")
+        raise DataError(f"{run_dir}: no trajectory.csv or {ESTIMATORS_DIR}/*.csv ({run_folder_hint(run_dir)})")
     tracks = {f.stem: load_trajectory(f, name=f.stem) for f in files}
     if (run_dir / TRUTH_FILE).exists():
         tracks["truth"] = load_trajectory(run_dir / TRUTH_FILE, name="truth")

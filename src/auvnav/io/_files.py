@@ -368,3 +368,12 @@ def read_json_object(path: str | Path) -> dict[str, Any] | None:
     if not isinstance(data, dict):
         raise DataError(f"{path}: expected a JSON object, got {type(data).__name__}")
     return data
+
+
+def run_folder_hint(path: str | Path) -> str:
+    """What a command that reads a run folder says of ``path`` when it is none: a mission bundle (its
+    ``mission.toml``) is named as such with the command that makes a run of it, anything else is asked about."""
+    p = Path(path)
+    if (p / "mission.toml").is_file():
+        return f"{p} is a mission bundle, not a run folder: auvnav run {p} --out RUN makes one"
+    return "is it an auvnav run folder?"

@@ -19,6 +19,7 @@ from typing import Any
 
 from ..errors import DataError
 from ..io import read_json_object
+from ..io._files import run_folder_hint
 from ..io.atomic import atomic_write_text
 from ..plot.index import FigureIndex
 from .interactive import CSP, CSP_LISTENER, interactive_sections, plots_script
@@ -196,7 +197,7 @@ def build_report_html(run_dir: str | Path) -> str:
     metrics = read_json_object(run_dir / "metrics.json")
     run = read_json_object(run_dir / "run.json")
     if not index.figures and metrics is None and run is None:
-        raise DataError(f"{run_dir}: no figures/figures.json, metrics.json or run.json (is it an auvnav run folder?)")
+        raise DataError(f"{run_dir}: no figures/figures.json, metrics.json or run.json ({run_folder_hint(run_dir)})")
     name = (run or {}).get("mission") or run_dir.name
     desc = (run or {}).get("description", "")
     interactive, plots = interactive_sections(run_dir, run)
