@@ -208,13 +208,20 @@ def test_a_bundle_given_where_a_run_folder_is_wanted_is_named_so(tmp_path: Path,
         ["eval", str(example_bundle)],
         ["report", str(example_bundle)],
     ]
+    hint = f"({example_bundle} is a mission bundle, not a run folder: auvnav run {example_bundle} --out RUN makes one)"
     for res in _walk(cases):
         assert res["code"] == 2 and res["stderr"].count("\n") == 1, res
-        assert (
-            res["stderr"]
-            .strip()
-            .endswith(
-                f"({example_bundle} is a mission bundle, not a run folder: auvnav run {example_bundle} --out RUN makes one)"
-            )
-        )
+        assert res["stderr"].strip().endswith(hint)
     assert not (tmp_path / "e").exists() and not (example_bundle / "eval").exists()
+
+
+def test_a_folder_that_is_no_ros2_bag_is_named_so(tmp_path: Path, example_bundle: Path) -> None:
+    """``auvnav import rosbag`` of EVA's CSV folder (or a bundle) said 'not a readable ROS bag (FileNotFoundError:
+    Expected metadata file 'eva_auv' does not exist.)'."""
+    data = shared_data("eva_auv")
+    cases = [["import", "rosbag", str(p), "--out", str(tmp_path / "b")] for p in (data, example_bundle)]
+    for res, what in zip(_walk(cases), ("a folder", "a mission bundle"), strict=True):
+        assert res["code"] == 2 and res["stderr"].count("\n") == 1, res
+        assert f": {what} without metadata.yaml, not a ROS 2 bag" in res["stderr"]
+        assert "auvnav import roscsv" in res["stderr"] and "FileNotFoundError" not in res["stderr"]
+    assert not (tmp_path / "b").exists()

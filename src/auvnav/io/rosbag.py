@@ -218,6 +218,13 @@ def _open(path: Path) -> tuple[Any, Any]:
 
     if not path.exists():
         raise DataError(f"{path}: bag not found")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        # rosbags says "Expected metadata file 'eva' does not exist" of a folder of CSV files or a bundle
+        what = "a mission bundle" if (path / "mission.toml").is_file() else "a folder"
+        raise DataError(
+            f"{path}: {what} without metadata.yaml, not a ROS 2 bag (a ROS 1 bag is a .bag file, an MCAP an .mcap; "
+            "ROS CSV files: auvnav import roscsv)"
+        )
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
