@@ -27,7 +27,9 @@ q(truth))`` with the rows' own AHRS roll/pitch terms ``G`` (``--plant-g zero``: 
 draw from ``cov_given_rp`` (``noisy``); with ``--plant-cov tight`` both estimators take ``cov_given_rp`` as the rows'
 covariance (no roll/pitch terms: the RTS then has the graph's row information). ``--vrw-scale X`` declares the
 accelerometer's velocity random walk X times the mission's to both estimators; ``--dvl-error E`` sets the DVL data's
-scale error to E (``bench_graph_scale._dvl_scaled``; the simulator's is +0.002, its declared sigma). ``--loops``
+scale error to E (``bench_graph_scale._dvl_scaled``; the simulator's is +0.002, its declared sigma); ``--resim-imu
+F=V`` simulates the seed's bundle again with those IMU figures (data and declaration; the same draws otherwise, camera
+and sonar off, so only with ``--plant``). ``--loops``
 prints, per seed, each loop source's rows that the default graph (all rows) down-weighted and their whitened error at
 the truth (``_loops``).
 """
@@ -193,6 +195,10 @@ def main() -> None:
     ap.add_argument("--plant-cov", choices=("asis", "tight"), default="asis", help="--plant: cov_given_rp to both")
     ap.add_argument("--vrw-scale", type=float, help="declared accelerometer VRW times this, both estimators")
     ap.add_argument("--dvl-error", help="the DVL data's scale error set to this (bench_graph_scale._dvl_scaled)")
+    ap.add_argument(
+        "--resim-imu", metavar="F=V,...", help="with --plant: the bundle simulated again (camera and sonar off; the "
+        "same draws) with these [imu] figures, e.g. accel_vrw_m_s_sqrt_h=0.01 (the data and the declaration)"
+    )  # fmt: skip
     ap.add_argument("--loops", action="store_true", help="only the loop closures' down-weighting check")
     ap.add_argument("--variants", default="default,eskf-like", help="comma list of " + ",".join(VARIANTS))
     a = ap.parse_args()
@@ -212,6 +218,15 @@ def main() -> None:
         if a.loops:
             _loops(seed, b, rel, fcfg)
             continue
+        if a.resim_imu:
+            from auvnav.sim import make_sim_config, simulate
+
+            if not a.plant:
+                raise SystemExit("--resim-imu needs --plant (the front ends' rows are of the original bundle)")
+            imu = {k: float(v) for k, v in (kv.split("=") for kv in a.resim_imu.split(","))}
+            over = {"camera": {"enabled": False}, "sonar": {"enabled": False}, "imu": imu}
+            b = simulate(make_sim_config(over, duration_s=a.duration), seed=seed).bundle
+            tr = b.truth
         if a.plant:
             rel = {**rel, "camera": _planted(rel["camera"], tr, a.plant, a.plant_g, a.plant_cov, seed)}
         if a.vrw_scale:
