@@ -42,13 +42,14 @@ def _aiding_case(rng, kind, kwid):
         "v_tau": rng.uniform(0, 0.8, n), "v_dR": np.stack([_rot(rng) for _ in range(n)]),
         "v_dv": rng.normal(0, 0.3, (n, 3)), "v_Jva": rng.normal(0, 0.3, (n, 3, 3)), "v_w": rng.normal(0, 0.2, (n, 3)),
         "v_z": rng.normal(0, 1, (n, 3)), "v_valid": np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], bool),
-        "v_sig": np.array([0.01, 0.002]), "r_bd": np.array([0.3, -0.1, 0.2]), "R_bd": _rot(rng),
+        "v_sig": None, "r_bd": np.array([0.3, -0.1, 0.2]), "R_bd": _rot(rng),
         "d_tau": rng.uniform(0, 0.8, n), "d_dR": np.stack([_rot(rng) for _ in range(n)]),
         "d_dp": rng.normal(0, 0.3, (n, 3)), "d_Jpa": rng.normal(0, 0.3, (n, 3, 3)), "d_z": rng.normal(0, 3, n),
         "r_dep": np.array([-0.2, 0.1, 0.4]),
         "h_dR": np.stack([_rot(rng) for _ in range(n)]), "h_z": rng.uniform(-3, 3, n),
         "q_dR": np.stack([_rot(rng) for _ in range(n)]), "q_z": rng.normal(0, 0.3, (n, 2)),
     }  # fmt: skip
+    c["v_sig"] = 0.01 + 0.002 * np.linalg.norm(c["v_z"], axis=1)  # each sample's noise (dvl_sample_sigma)
     m = int(c["v_valid"].sum()) + n + n + 2 * n
 
     def ev(s):

@@ -274,8 +274,8 @@ def aiding_eval(
             om[c] = v_w[j, c] - bg[c]
         hd, Hv, Hva, Hbg, Hs, Hmu0 = dvl_model(vt, Rt, om, r_bd, R_bd_est, dvl_cal[0])
         Hmu = Hmu0 @ Jr if cal_mu else Hmu0
-        # noise from the measured speed (a constant of the factor, so the Jacobian is exact)
-        sig = v_sig[0] + v_sig[1] * math.sqrt(v_z[j, 0] ** 2 + v_z[j, 1] ** 2 + v_z[j, 2] ** 2)
+        # the sample's noise, a constant of the factor (so the Jacobian is exact): smoother.dvl_sample_sigma
+        sig = v_sig[j]
         nv = 0
         for a in range(3):
             if not v_valid[j, a]:

@@ -17,7 +17,8 @@ Factors:
   mission's IMU noise densities and the filter's bias model;
 * one *aiding factor* per keyframe that stacks every DVL, depth, compass and AHRS roll/pitch sample of the
   keyframe's interval, each predicted at its own time from the keyframe with the IMU increments from the keyframe
-  to the sample (compiled residuals and analytic Jacobians in :mod:`._models`, per-sample robust kernel);
+  to the sample (compiled residuals and analytic Jacobians in :mod:`._models`, per-sample robust kernel; the DVL's
+  speed-dependent noise at the speed the linearisation point predicts, :func:`dvl_sample_sigma`);
 * one factor per relative-motion row (sonar, camera odometry and loop closures), between the states at its two
   times predicted from their keyframes, with the row's covariance and a GTSAM robust noise model
   (``noiseModel.Robust`` with ``mEstimator.Huber`` / ``Cauchy``); a camera row that carries its roll/pitch terms
@@ -545,7 +546,8 @@ def _imu_params(sg: float, sa: float, q_ba: float, q_bg: float, g_n: F64, om: F6
 
 
 def _initial_guess(bundle, cfg, use, init, tk):
-    """ESKF (aids only) interpolated at the keyframes; free inertial navigation if the filter fails."""
+    """ESKF (aids only) interpolated at the keyframes, and the filter pass itself (the linearisation point that
+    :func:`dvl_sample_sigma` reads at the DVL samples' times)."""
     sens = {s for s in use if s in {"dvl", "depth", "heading", "attitude", "position", "zupt"}}
     res = run_filter(bundle, cfg, sensors=sens, initial=init, name="graph-init")
     tr = res.trajectory
@@ -564,8 +566,57 @@ def _initial_guess(bundle, cfg, use, init, tk):
         cal[1:] = res.options["dvl_misalignment"][-1]
     return (
         p, v, R, ba, bg, (None if dev is None else dev[-1]), (None if db is None else float(db[-1])),
-        (None if gs is None else gs[-1]), cal,
+        (None if gs is None else gs[-1]), cal, res,
     )  # fmt: skip
+
+
+def dvl_sample_sigma(
+    t: F64, sig0: float, sigk: float, lin: Trajectory, lin_bg: F64, gyro_t: F64, gyro_b: F64, r_bd: F64, scale: float
+) -> F64:
+    """One-sigma noise of each DVL sample, ``sig0 + sigk |h|``, at the speed ``|h|`` the linearisation point predicts.
+
+    The DVL's noise grows with its speed (``DvlSpec.sigma_per_speed``). Taken at the *measured* speed ``|z|``, a
+    sample's weight ``1 / sigma(|z|)^2`` falls when its own along-track noise ``n`` is positive and rises when it is
+    negative, so a weighted fit of the velocity is biased low by ``E[w n] / E[w] = -2 sigk sigma`` (first order in
+    ``n``): at the simulated pool's 0.7 m/s (``sig0`` 5 mm/s, ``sigk`` 0.01) a DVL scale 3.4e-4 too small, which the
+    graph's DVL scale variable took and the camera's scale then showed against the DVL. The ESKF takes the noise at
+    its predicted measurement (``fusion._kernel._ev_dvl``); the graph takes it at the linearisation point's (the
+    filter pass ``lin`` with its gyro bias ``lin_bg``): ``h = (1 + s) R_db (R_bn v_n + omega_b x r_bd)`` at the
+    sample's time, ``omega_b`` the calibrated gyro less the pass's bias (``R_db`` does not change the norm). The
+    pass's velocity holds only its Kalman gain's share of the sample's own noise, so the weights are (nearly)
+    uncorrelated with the noise they weigh: variance weights from the fitted mean, not from the response (Carroll
+    and Ruppert, *Transformation and Weighting in Regression*, 1988, ch. 2).
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times, s.
+    sig0, sigk : float
+        ``DvlSpec.sigma_m_s`` and ``sigma_per_speed`` (times ``FusionConfig.dvl_sigma_scale``).
+    lin : Trajectory
+        The linearisation point (its ``vel_n`` and ``att``).
+    lin_bg : ndarray, shape (len(lin), 3)
+        Its gyro bias, rad/s.
+    gyro_t, gyro_b : ndarray
+        IMU times (M,) and body-frame gyro samples (M, 3), rad/s, as the graph preintegrates them.
+    r_bd : ndarray, shape (3,)
+        DVL lever arm in ``b``, m.
+    scale : float
+        The pass's DVL scale-factor error (0 when not estimated).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        One-sigma per sample and axis, m/s.
+    """
+    t = np.asarray(t, np.float64)
+    if t.size == 0:
+        return np.zeros(0)
+    vn = interp_vectors(lin.t, lin.vel_n, t, extrapolate=True)
+    Rn = interp_rotations(lin.t, lin.att, t, extrapolate=True)
+    w = interp_vectors(gyro_t, gyro_b, t, extrapolate=True) - interp_vectors(lin.t, lin_bg, t, extrapolate=True)
+    vb = Rn.inv().apply(vn) + np.cross(w, np.asarray(r_bd, np.float64))
+    return sig0 + sigk * (1.0 + scale) * np.linalg.norm(vb, axis=1)
 
 
 def run_graph(
@@ -648,7 +699,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
 
     init = initial if initial is not None else initial_state(bundle, use_truth=cfg.init_from_truth)
     t0 = _clock()
-    p0, v0, R0, ba0, bg0, dev0, db0, gs, cal0 = _initial_guess(bundle, cfg, use, init, tk)
+    p0, v0, R0, ba0, bg0, dev0, db0, gs, cal0, lin = _initial_guess(bundle, cfg, use, init, tk)
     t_init = _since(t0)
     use_gs = gs is not None and gcfg.estimate_gyro_scale
     if gs is not None:
@@ -681,12 +732,17 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         dspec = meta.dvl or DvlSpec()
         v_z = np.where(dvl.valid[dvl_i], dvl.vel_d[dvl_i], 0.0)
         v_valid = np.ascontiguousarray(dvl.valid[dvl_i])
-        v_sig = np.array([dspec.sigma_m_s, dspec.sigma_per_speed]) * cfg.dvl_sigma_scale
         r_bd = np.asarray(dspec.mount.r_b, np.float64)
         R_bd = np.ascontiguousarray(dspec.mount.R_bs.as_matrix())
         v_t = dvl.t[dvl_i]
+        # each sample's noise at the speed the linearisation point predicts, not the measured one (which would
+        # weight the samples by their own noise: dvl_sample_sigma)
+        v_sig = dvl_sample_sigma(
+            v_t, dspec.sigma_m_s * cfg.dvl_sigma_scale, dspec.sigma_per_speed * cfg.dvl_sigma_scale, lin.trajectory,
+            lin.gyro_bias_b, t_imu, gyro_b, r_bd, float(cal0[0]),
+        )  # fmt: skip
     else:
-        v_z, v_valid, v_sig, v_t = empty3, np.zeros((0, 3), bool), np.array([0.01, 0.0]), np.zeros(0)
+        v_z, v_valid, v_sig, v_t = empty3, np.zeros((0, 3), bool), np.zeros(0), np.zeros(0)
         r_bd, R_bd = np.zeros(3), np.eye(3)
     if dep is not None:
         dep_i = np.flatnonzero(inside(dep.t))
