@@ -225,3 +225,22 @@ def test_a_folder_that_is_no_ros2_bag_is_named_so(tmp_path: Path, example_bundle
         assert f": {what} without metadata.yaml, not a ROS 2 bag" in res["stderr"]
         assert "auvnav import roscsv" in res["stderr"] and "FileNotFoundError" not in res["stderr"]
     assert not (tmp_path / "b").exists()
+
+
+def test_a_log_given_to_the_other_importer_is_pointed_to_the_right_one(tmp_path: Path) -> None:
+    """A Micron bag given to ``import ping360`` got the QString parser's reason alone, a Ping360 log given to
+    ``import rosbag`` rosbags' 'Unrecognized storage format'; each now names the importer its file is for."""
+    bag = sorted(shared_data("micron_bags").glob("*.bag"))[0]
+    log = shared_data("ping360") / "20240814-094253162.bin"
+    cases = [
+        ["import", "ping360", str(bag), "--out", str(tmp_path / "a")],
+        ["import", "rosbag", str(log), "--out", str(tmp_path / "b")],
+        ["import", "rosbag", str(log), "--inspect"],
+    ]
+    ping, *ros = _walk(cases)
+    assert ping["code"] == 2 and ping["stderr"].count("\n") == 1
+    assert ping["stderr"].endswith(f"({bag.name} is named like a ROS bag: auvnav import rosbag)\n")
+    for res in ros:
+        assert res["code"] == 2 and res["stderr"].count("\n") == 1
+        assert res["stderr"].endswith("; a Ping Viewer log? auvnav import ping360\n")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

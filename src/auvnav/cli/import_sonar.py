@@ -37,6 +37,7 @@ def ping360(
 
     import numpy as np
 
+    from ..errors import DataError
     from ..io import BundleWriter, format_table
     from ..io.ping360 import ping360_spec, read_ping360
     from ..types import MissionInfo, MissionMeta
@@ -44,7 +45,12 @@ def ping360(
 
     with progress_bar(quiet=quiet) as bar:
         task = bar.add_task("parsing log", total=None)
-        pings, report = read_ping360(src, sound_speed_m_s=sound_speed)
+        try:
+            pings, report = read_ping360(src, sound_speed_m_s=sound_speed)
+        except DataError as exc:  # the parser's byte-level reason, and what the file likely is
+            if src.suffix.lower() not in (".bag", ".mcap", ".db3"):
+                raise
+            raise DataError(f"{exc} ({src.name} is named like a ROS bag: auvnav import rosbag)") from None
         bar.update(task, total=1, completed=1)
     spec = ping360_spec(pings, report)
     meta = MissionMeta(

@@ -229,7 +229,11 @@ def _open(path: Path) -> tuple[Any, Any]:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except Exception as exc:  # rosbags raises its own error family for corrupt or foreign files
-        raise DataError(f"{path}: not a readable ROS bag ({type(exc).__name__}: {exc})".replace("\n", " ")) from None
+        other = {".bin": "a Ping Viewer log? auvnav import ping360", ".csv": "CSV files: auvnav import roscsv"}
+        hint = f"; {other[path.suffix.lower()]}" if path.suffix.lower() in other else ""
+        raise DataError(
+            f"{path}: not a readable ROS bag ({type(exc).__name__}: {exc}){hint}".replace("\n", " ")
+        ) from None
     try:
         ts = _typestore(reader)
     except Exception as exc:
