@@ -775,6 +775,41 @@ def test_footprint_range_closed_form_on_a_plane_wall():
     assert (st3[far] == 1).mean() > 0.9
 
 
+def test_footprint_spread_and_grazing_variance_closed_form():
+    """Closed form on a plane wall at distance d: a beam of half-width h at incidence a spans the wall from
+    d / cos(a - h) to d / cos(a + h), so with spread s footprint_range adds (s d (1 / cos(a + h) - 1 / cos(a - h)))^2
+    to each moved return's range variance (the steeper, the less its place along the beam is trusted); with
+    grazing='inflate' a return on a line beyond the limit (state -1, not moved) gets the square of the move it
+    was not given, r (1 - cos a / cos(a - h)); the ranges themselves do not change."""
+    from auvnav.sonar.points import footprint_range
+
+    h = math.radians(1.5)
+    phi = np.radians(np.arange(-67.5, 67.5, 1.8))
+    ping = np.arange(phi.size)
+    d, phi_n = 4.0, math.radians(-70.0)
+    a = np.angle(np.exp(1j * (phi - phi_n)))
+    vis = np.abs(a) < math.radians(84.0)
+    av = np.abs(a[vis])
+    r = d / np.cos(np.maximum(av - h, 0.0))
+    out0, var0, st0 = footprint_range(ping[vis], r, phi[vis], h)
+    out1, var1, st1 = footprint_range(ping[vis], r, phi[vis], h, spread=0.5)
+    assert np.array_equal(out0, out1) and np.array_equal(st0, st1)
+    ext = d * (1.0 / np.cos(av + h) - 1.0 / np.cos(np.maximum(av - h, 0.0)))
+    moved = (st0 == 1) & (av > 2 * h) & (av < math.radians(70.0))  # where 1 / cos(a + h) is not steep
+    assert moved.sum() > 20
+    np.testing.assert_allclose(np.sqrt(var1 - var0)[moved], 0.5 * ext[moved], rtol=0.01)
+    assert np.all(var1[st0 != 1] == var0[st0 != 1])
+    out2, var2, st2 = footprint_range(ping[vis], r, phi[vis], h, grazing="inflate")
+    assert np.array_equal(out0, out2)
+    steep = st0 == -1
+    assert steep.any() and np.all(var2[~steep] == var0[~steep])
+    move = r * (1.0 - np.cos(av) / np.cos(av - h))
+    np.testing.assert_allclose(np.sqrt(var2 - var0)[steep], move[steep], rtol=0.2)
+    assert np.all(np.sqrt(var2[steep]) > 1.0)  # metres: a grazing return barely places along its beam
+    with pytest.raises(ValueError):
+        footprint_range(ping[vis], r, phi[vis], h, grazing="bogus")
+
+
 def test_footprint_wall_returns_do_not_depend_on_the_incidence():
     """Planted truth from the simulator's echo model (a wall 3-6 m off, beams 10-70 deg off its normal): on the
     beam's axis the first returns lie in front of the wall by an amount that grows with the incidence (about

@@ -320,6 +320,22 @@ class SonarConfig(BaseModel):
         "the simulated pool, DR, seeds 0-9, the p90 error and the scale improve but the median does not (mean of "
         "the medians 0.043 -> 0.047 m; a lateral bias of the other sign appears; docs/benchmarks.md, 17t)",
     )
+    point_footprint_grazing: Literal["keep", "inflate"] = Field(
+        "keep",
+        description="with point_footprint: the returns on a line steeper than 75 deg (the grazing returns along a "
+        "near wall, whose leading edge the footprint does not move): 'keep' them as they are, 'inflate' their range "
+        "variance by the square of the move they are not given (points.footprint_range). 'keep' by default: "
+        "'inflate' (and dropping them, or moving them up to 85 deg) did not lower the simulated pool's medians "
+        "(docs/benchmarks.md, 17u)",
+    )
+    point_footprint_spread: float = Field(
+        0.0,
+        ge=0.0,
+        le=2.0,
+        description="with point_footprint: this fraction of the range extent of each moved return's beam footprint "
+        "on its line (about 2 r h tan a) added as one sigma to its range uncertainty (points.footprint_range): "
+        "the steeper the incidence, the less the registration trusts the return's place along its beam",
+    )
     point_attitude_bearing: bool = Field(
         False,
         description="with a trajectory: turn each return's bearing by the azimuth change of its tilted beam's axis on "

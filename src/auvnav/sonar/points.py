@@ -268,7 +268,15 @@ def scan_point_cloud(
         phi = phi + nearest_ray_offset(ii, r, phi, 0.5 * bw, origin=T if trajectory is not None else None)
     var_f = None
     if cfg.point_footprint and cfg.point_returns == "first" and not cfg.point_nearest_ray:
-        r, var_f, _ = footprint_range(ii, r, phi, 0.5 * bw, origin=T if trajectory is not None else None)
+        r, var_f, _ = footprint_range(
+            ii,
+            r,
+            phi,
+            0.5 * bw,
+            origin=T if trajectory is not None else None,
+            grazing=cfg.point_footprint_grazing,
+            spread=cfg.point_footprint_spread,
+        )
     ang = T[:, 2] + phi
     c, s = np.cos(ang), np.sin(ang)
     xy = np.column_stack([T[:, 0] + r * c, T[:, 1] + r * s])
@@ -488,6 +496,8 @@ def footprint_range(
     line_ratio: float = 0.05,
     line_spread: float = 0.1,
     iterations: int = 3,
+    grazing: str = "keep",
+    spread: float = 0.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int8]]:
     """Each first return's range moved from its leading edge to where its beam's axis meets its surface, m.
 
@@ -521,6 +531,17 @@ def footprint_range(
         origin.
     neighbours, max_incidence_deg, line_ratio, line_spread, iterations
         The line test and its passes (above).
+    grazing : {'keep', 'inflate'}
+        The returns on a line beyond ``max_incidence_deg`` (``state`` -1): 'keep' their range and variance;
+        'inflate' their variance by the square of the move they are not given, ``(r (1 - cos a / cos(a - h)))^2``
+        at the line's incidence ``a`` (at most 89 deg): a grazing return's place along its beam is ill-determined,
+        so the registration trusts it less along the beam.
+    spread : float
+        Add ``(spread * d (1 / cos(min(a + h, 89 deg)) - 1 / cos(max(a - h, 0))))^2``, ``d = r_axis cos a`` the
+        head's distance to the line, to the variance of each moved return: that fraction of the range extent of
+        the beam's footprint on its line (about ``2 r h tan a``) as one sigma, the part of the leading edge's place
+        the model does not fix (0: none): the steeper the incidence, the less the registration trusts the return
+        along its beam (a grazing return's along-beam position is ill-determined).
 
     Returns
     -------
@@ -528,7 +549,8 @@ def footprint_range(
         The ranges along the axes, m.
     var : ndarray, shape (P,)
         Variance of each correction from its line's direction, ``(r sin h / cos^2 a)^2 var(a)`` with
-        ``var(a) = lam_across / (m lam_along)`` of the line's ``m`` returns, m^2 (0 where none).
+        ``var(a) = lam_across / (m lam_along)`` of the line's ``m`` returns, m^2 (0 where none; with
+        ``grazing='inflate'`` the uncorrected move's square on the lines beyond ``max_incidence_deg``).
     state : ndarray of int8, shape (P,)
         1 where corrected, -1 on a line beyond ``max_incidence_deg``, 0 on none.
     """
@@ -588,12 +610,30 @@ def footprint_range(
         if it == 0:  # the returns on a wall: fixed by the first pass, refitted among themselves after it
             state = np.where(found, np.where(cos_b > cos_max, 1, -1), 0).astype(np.int8)
             on = state == 1
+            a_graze = np.arccos(np.clip(cos_b, 0.0, 1.0))
         fit = on & found
         a = np.where(fit, np.arccos(np.clip(cos_b, 0.0, 1.0)), a)
         lo_hi = np.where(fit, lh_b / np.maximum(m_b, 1.0), lo_hi)
         out = np.where(on, r0 * np.cos(np.maximum(a - half_width, 0.0)) / np.maximum(np.cos(a), cos_max), r0)
     dr_da = np.where(on & (a > half_width), r0 * math.sin(half_width) / np.maximum(np.cos(a), cos_max) ** 2, 0.0)
-    return out, dr_da**2 * lo_hi, state
+    var = dr_da**2 * lo_hi
+    if spread > 0:
+        ext = (
+            out
+            * np.cos(a)
+            * (
+                1.0 / np.cos(np.minimum(a + half_width, math.radians(89.0)))
+                - 1.0 / np.cos(np.maximum(a - half_width, 0.0))
+            )
+        )
+        var = np.where(on, var + (spread * ext) ** 2, var)
+    if grazing == "inflate":
+        g = np.minimum(a_graze, math.radians(89.0))
+        move = r0 * (1.0 - np.cos(g) / np.cos(np.maximum(g - half_width, 0.0)))
+        var = np.where(state == -1, var + move**2, var)
+    elif grazing != "keep":
+        raise ValueError(f"grazing must be 'keep' or 'inflate', not {grazing!r}")
+    return out, var, state
 
 
 def _leading_edge(
