@@ -24,7 +24,10 @@ Two planted-truth parts, each option set against the default placement (the peer
 
 The placements (``OPTIONS``): the axis (default), the nearest ray (``point_nearest_ray``) and the footprint
 (``point_footprint``: the range moved to where the axis meets the wall the neighbouring returns trace), each also
-with the bin-centre edge (``point_edge_interpolate`` off).
+with the bin-centre edge (``point_edge_interpolate`` off); the footprint also with its variance widened by a
+fraction of the beam footprint's range extent (``point_footprint_spread``), with the grazing returns' variance
+inflated (``point_footprint_grazing``), and with the matcher's looser line test (``point_line_neighbours``,
+``point_line_ratio``).
 
 Run: ``python benchmarks/bench_sonar_points.py [--seed 6] [--pairs 30]`` (about a minute of CPU).
 """
@@ -48,6 +51,17 @@ OPTIONS = {
     "nearest ray, bin-centre edge": {"point_nearest_ray": True, "point_edge_interpolate": False},
     "footprint": {"point_footprint": True},
     "footprint, bin-centre edge": {"point_footprint": True, "point_edge_interpolate": False},
+    "footprint, grazing inflated": {"point_footprint": True, "point_footprint_grazing": "inflate"},
+    "footprint, spread 0.2": {"point_footprint": True, "point_footprint_spread": 0.2},
+    "footprint, spread 0.3": {"point_footprint": True, "point_footprint_spread": 0.3},
+    "footprint, spread 0.4": {"point_footprint": True, "point_footprint_spread": 0.4},
+    "footprint, spread 0.3, lines 4 / 0.2": {
+        "point_footprint": True,
+        "point_footprint_spread": 0.3,
+        "point_line_neighbours": 4,
+        "point_line_ratio": 0.2,
+    },
+    "footprint, lines 4 / 0.2": {"point_footprint": True, "point_line_neighbours": 4, "point_line_ratio": 0.2},
 }
 
 
