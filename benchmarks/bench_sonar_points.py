@@ -61,6 +61,12 @@ OPTIONS = {
         "point_line_neighbours": 4,
         "point_line_ratio": 0.2,
     },
+    "footprint, spread 0.3, lines 4 / 0.15": {
+        "point_footprint": True,
+        "point_footprint_spread": 0.3,
+        "point_line_neighbours": 4,
+        "point_line_ratio": 0.15,
+    },
     "footprint, lines 4 / 0.2": {"point_footprint": True, "point_line_neighbours": 4, "point_line_ratio": 0.2},
 }
 

@@ -334,7 +334,10 @@ class SonarConfig(BaseModel):
         le=2.0,
         description="with point_footprint: this fraction of the range extent of each moved return's beam footprint "
         "on its line (about 2 r h tan a) added as one sigma to its range uncertainty (points.footprint_range): "
-        "the steeper the incidence, the less the registration trusts the return's place along its beam",
+        "the steeper the incidence, the less the registration trusts the return's place along its beam. 0 (off) by "
+        "default: with point_footprint and 0.3 the simulated pool's medians fall on seeds 0-9, 10-14 and 15-19 "
+        "(2 of 20 seeds miss the target, today 6), but the second Micron bag loses self-compensated pairs, as with "
+        "point_footprint alone (docs/benchmarks.md, 17u)",
     )
     point_attitude_bearing: bool = Field(
         False,
