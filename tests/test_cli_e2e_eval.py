@@ -160,8 +160,8 @@ def test_eval_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, run_dir,
 def test_each_alignment_has_its_own_default_folder_and_a_users_folder_is_never_replaced(run_dir, capsys):
     """``auvnav eval RUN`` then ``auvnav eval RUN --align se3`` (as evo's ``-a`` against its default): the second
     was refused (RUN/eval exists, pass --overwrite), which would have replaced the first. Now each alignment has
-    its default folder; a second run of one is still refused without --overwrite, and --overwrite never replaces
-    a folder auvnav did not write."""
+    its default folder; a second run of one refreshes it (the user wanted the table again: ux11), and nothing
+    replaces a folder auvnav did not write."""
     from auvnav.cli import main
 
     def alignment(folder: str) -> str:
@@ -172,9 +172,11 @@ def test_each_alignment_has_its_own_default_folder_and_a_users_folder_is_never_r
     assert alignment("eval") == "se2" and alignment("eval-se3") == "se3"
     assert not (run_dir / "eval-se2").exists()  # --align se2 is the run's own alignment: RUN/eval
     capsys.readouterr()
-    for args in ((), ("--align", "se2"), ("--align", "se3")):
-        assert main(["eval", str(run_dir), *args]) == 2
-        assert "already exists (an earlier auvnav eval output); pass --overwrite" in capsys.readouterr().err
+    for args, folder in (((), "eval"), (("--align", "se2"), "eval"), (("--align", "se3"), "eval-se3")):
+        assert main(["eval", str(run_dir), *args]) == 0
+        out = capsys.readouterr().out.strip().splitlines()
+        assert out[-1] == f"wrote {run_dir / folder} (replacing the earlier auvnav eval there)"
+        assert alignment(folder) == ("se3" if folder == "eval-se3" else "se2")
     before = (run_dir / "eval" / "metrics.json").read_bytes()
     assert main(["eval", str(run_dir), "--align", "se3", "--overwrite"]) == 0
     assert alignment("eval-se3") == "se3" and (run_dir / "eval" / "metrics.json").read_bytes() == before

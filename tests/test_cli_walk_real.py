@@ -244,3 +244,89 @@ def test_a_log_given_to_the_other_importer_is_pointed_to_the_right_one(tmp_path:
         assert res["code"] == 2 and res["stderr"].count("\n") == 1
         assert res["stderr"].endswith("; a Ping Viewer log? auvnav import ping360\n")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def _diverged_run(tmp_path: Path) -> Path:
+    """``make_run``'s planted run with its INS-only track 4,000 km away, as St Pere's (1,296,357 m ATE)."""
+    from auvnav.eval import read_trajectory_csv, write_trajectory_csv
+    from auvnav.types import Trajectory
+    from test_report_html import make_run
+
+    run, _ = make_run(tmp_path)
+    ins = read_trajectory_csv(run / "estimators" / "ins_only.csv", name="ins_only")
+    far = ins.pos_n + [4.0e6, 0.0, 0.0] * (ins.t / ins.t[-1])[:, None]
+    write_trajectory_csv(Trajectory(ins.t, far, ins.att, name="ins_only"), run / "estimators" / "ins_only.csv")
+    return run
+
+
+def test_the_metrics_table_marks_a_diverged_baseline(tmp_path: Path) -> None:
+    """St Pere's table printed ``ins_only`` at 1,296,357 m ATE beside the fused 2.9 m with no word that it diverged,
+    which the exports (leaving its track out) say; the table, metrics.json and the report now mark it, by the
+    exports' rule (a baseline that stayed near the mission is not marked)."""
+    from auvnav.report import build_report_html
+    from test_report_html import make_run
+
+    run = _diverged_run(tmp_path)
+    (res,) = _walk([["eval", str(run)]])
+    assert res["code"] == 0, res["stderr"]
+    rows = {line.split()[1]: line for line in res["stdout"].splitlines() if line.startswith("│")}
+    assert "(diverged)" in rows["ins_only"] and "(diverged)" not in rows["fused"]
+    assert "ins_only diverged: it goes 4,000.0 km outside the mission area (bound 1.0 km)" in res["stdout"]
+    est = json.loads((run / "eval" / "metrics.json").read_text())["estimators"]
+    assert est["ins_only"]["diverged"].startswith("goes 4,000.0 km outside") and "diverged" not in est["fused"]
+    (run / "metrics.json").write_text((run / "eval" / "metrics.json").read_text())
+    html = build_report_html(run)
+    assert "<td>ins_only <b>(diverged)</b></td>" in html and "<td>fused</td>" in html
+    assert "ins_only diverged: it goes 4,000.0 km outside the mission area" in html
+
+    # the planted run's own INS-only track (4 m off) is a baseline, not a divergence: unmarked
+    near, _ = make_run(tmp_path / "n")
+    (res,) = _walk([["eval", str(near)]])
+    assert res["code"] == 0 and "diverged" not in res["stdout"]
+
+
+def test_a_run_s_scores_mark_a_diverged_estimator() -> None:
+    """``auvnav run`` prints and writes the scores the pipeline computes: they carry the same mark."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from auvnav.config import load_config
+    from auvnav.pipeline.stages import score
+    from auvnav.types import Trajectory
+
+    t = np.linspace(0.0, 100.0, 101)
+    ref = Trajectory(t, np.column_stack([t, 0 * t, 0 * t]), None, name="reference")
+    fused = Trajectory(t, ref.pos_n + 0.5, None, name="fused")
+    ins = Trajectory(t, ref.pos_n + np.column_stack([50.0 * t, 0 * t, 0 * t]), None, name="ins_only")  # 5 km past
+    sel = SimpleNamespace(scale_free=False)
+    got = score(sel, load_config(), {"fused": fused, "ins_only": ins}, SimpleNamespace(nis={}), ref, "reference")
+    assert got.evaluation is not None
+    assert got.evaluation.diverged == {"ins_only": "goes 5.0 km outside the mission area (bound 1.0 km)"}
+    assert "diverged" in got.evaluation.to_dict()["estimators"]["ins_only"]
+
+
+def test_eval_again_prints_the_table_again(tmp_path: Path) -> None:
+    """A second ``auvnav eval RUN`` (the user wants the table again) was refused: 'RUN/eval already exists (an
+    earlier auvnav eval output); pass --overwrite'. It now refreshes auvnav's own default folder and says so; a
+    folder of the user's there is still never replaced, and a second ``--save DIR`` still needs --overwrite."""
+    from test_report_html import make_run
+
+    run, _ = make_run(tmp_path)
+    save = tmp_path / "mine"
+    cases = [["eval", str(run)], ["eval", str(run)], ["eval", str(run), "--save", str(save)]]
+    cases += [["eval", str(run), "--save", str(save)]]
+    first, again, saved, saved_again = _walk(cases)
+    assert first["code"] == again["code"] == saved["code"] == 0, again["stderr"]
+    assert "ATE m" in again["stdout"] and "fused" in again["stdout"]
+    assert again["stdout"].strip().splitlines()[-1] == f"wrote {run / 'eval'} (replacing the earlier auvnav eval there)"
+    assert saved_again["code"] == 2 and saved_again["stderr"] == (
+        f"auvnav: error: {save}: already exists (an earlier auvnav eval output); pass --overwrite to replace it\n"
+    )
+    users = tmp_path / "u"
+    users_run, _ = make_run(users)
+    (users_run / "eval").mkdir()
+    (users_run / "eval" / "notes.txt").write_text("mine")
+    (res,) = _walk([["eval", str(users_run)]])
+    assert res["code"] == 2 and "is a non-empty folder that auvnav did not write" in res["stderr"]
+    assert [p.name for p in (users_run / "eval").iterdir()] == ["notes.txt"]

@@ -23,11 +23,12 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
         cols += ("RPE m", "RPE deg")
     for col in cols:
         table.add_column(col, justify="left" if col == "estimator" else "right", no_wrap=True)
+    diverged = getattr(evaluation, "diverged", None) or {}
     for m in evaluation.metrics:
         nees = f"{m.nees.mean:.2f}" if m.nees is not None else "-"
         yaw = f"{m.yaw_rmse_deg:.2f}" if m.yaw_rmse_deg is not None else "-"
         row = [
-            m.name,
+            f"{m.name} (diverged)" if m.name in diverged else m.name,
             f"{m.distance_m:.1f}",
             f"{m.ate_m:.3f}",
             f"{m.final_error_m:.3f}",
@@ -45,6 +46,9 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
             ]
         table.add_row(*row)
     table.caption = "ref path m: the reference's 3-D path length over the span evaluated; drift %DT = final err / it"
+    for name, why in diverged.items():
+        if any(m.name == name for m in evaluation.metrics):
+            table.caption += f"\n{name} diverged: it {why}; its errors measure that, not a position error"
     Console(width=max(132, Console().width)).print(table)
 
 
@@ -75,18 +79,22 @@ def eval_cmd(
         help="write metrics.json, error tables and plots into DIR (default for a run folder: RUN/eval with the run's "
         "own alignment, RUN/eval-ALIGN with another --align, e.g. RUN/eval-se3)",
     ),
-    overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav eval folder"),
+    overwrite: bool = typer.Option(
+        False, "--overwrite", help="replace an earlier auvnav eval folder at --save (the default one is refreshed)"
+    ),
     config: Path | None = typer.Option(None, "--config", help="configuration TOML (\\[eval] section)"),
 ) -> None:
     """ATE, RPE, final drift, CEP and NEES like evo_ape/evo_rpe; the inputs are only read.
 
     The results go to a folder of their own: --save DIR, or a new folder inside a run folder, one per alignment
     (``eval`` for the run's own, ``eval-se3`` for --align se3, ...), so alignments can be compared side by side;
-    --overwrite replaces only an earlier auvnav eval folder, never a folder of yours.
+    evaluating a run again refreshes its own default folder, --overwrite replaces an earlier auvnav eval folder at
+    --save DIR; a folder of yours is never replaced.
     """
     from ..config import load_config
     from ..errors import ConfigError
     from ..eval import ALIGNMENTS
+    from ..outputs import MARKER
     from ..report.evaluation import default_eval_dir, eval_to_folder
 
     if align is not None and align not in ALIGNMENTS:
@@ -99,6 +107,8 @@ def eval_cmd(
     if delta is not None and not delta > 0:
         raise ConfigError(f"--delta: expected a path length > 0 m (--delta-unit m), got {delta:g}")
     cfg = load_config(config)
+    default = default_eval_dir(est, config=cfg.eval, align=align) if save is None and est.is_dir() else None
+    refreshed = default is not None and (default / MARKER).is_file()
     evaluation = eval_to_folder(
         est,
         truth=ref,
@@ -112,7 +122,6 @@ def eval_cmd(
         inputs=(config,),
     )
     print_metrics_table(evaluation)
-    if save is None and est.is_dir():
-        save = default_eval_dir(est, config=cfg.eval, align=align)
-    if save is not None:
-        typer.echo(f"wrote {save}")  # as every command that writes says where (the default is inside the run)
+    save = default if default is not None else save
+    if save is not None:  # as every command that writes says where (the default is inside the run)
+        typer.echo(f"wrote {save}" + (" (replacing the earlier auvnav eval there)" if refreshed else ""))

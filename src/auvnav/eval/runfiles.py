@@ -282,6 +282,10 @@ class RunEvaluation:
         the reference on the estimate's clock (:func:`_on_clock`), so that a caller (``auvnav eval --save``) need
         not read the files again; empty when the evaluation was built elsewhere (a run's own scores). Not in
         :meth:`to_dict`.
+    diverged : dict of str to str
+        The estimators that diverged, with where (``{name: reason}``: :func:`auvnav.export.diverged_estimators`,
+        the rule the map exports leave tracks out by; the layers above fill it in): their metrics measure the
+        divergence, not a position error. :meth:`to_dict` gives each such estimator a ``diverged`` entry.
     """
 
     reference: str
@@ -289,12 +293,17 @@ class RunEvaluation:
     metrics: tuple[Metrics, ...]
     nis: dict[str, Consistency] = field(default_factory=dict)
     pairs: tuple[tuple[Trajectory, Trajectory], ...] = field(default=(), repr=False, compare=False)
+    diverged: dict[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, object]:
+        estimators = {m.name: m.to_dict() for m in self.metrics}
+        for name, why in self.diverged.items():
+            if name in estimators:
+                estimators[name]["diverged"] = why
         out: dict[str, object] = {
             "reference": self.reference,
             "alignment": self.alignment,
-            "estimators": {m.name: m.to_dict() for m in self.metrics},
+            "estimators": estimators,
         }
         if self.nis:
             out["nis"] = {k: v.to_dict() for k, v in self.nis.items()}

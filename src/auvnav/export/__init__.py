@@ -24,6 +24,9 @@ Public API
     INS-only baseline, any that leaves the mission area by more than ``max(DIVERGED_MARGIN_M, the area's size)``)
     and the one note line that says so;
     ``include_diverged=True`` (``auvnav export --include-diverged``) keeps them.
+``diverged_estimators(tracks)``
+    The same rule without the INS-only exception: the estimators that left the mission area (or went non-finite),
+    which the metrics tables mark as diverged.
 ``format_geojson``, ``format_kml``, ``read_geojson_tracks``, ``read_kml_tracks``, ``format_tum_absolute``,
 ``format_kitti``, ``write_tracks``
     The track formats (:mod:`auvnav.export.tracks`).
@@ -56,6 +59,7 @@ from .run import (
 from .tracks import (
     DIVERGED_MARGIN_M,
     START_HEADING_NOTE,
+    diverged_estimators,
     diverged_tracks,
     format_geojson,
     format_kitti,
@@ -72,6 +76,7 @@ __all__ = [
     "DIVERGED_MARGIN_M",
     "START_HEADING_NOTE",
     "run_heading_reference",
+    "diverged_estimators",
     "diverged_tracks",
     "left_out_note",
     "FORMATS",

@@ -51,6 +51,7 @@ __all__ = [
     "MCAP_MAP",
     "START_HEADING_NOTE",
     "EVO_DEFAULT_MAX_DIFF_S",
+    "diverged_estimators",
     "diverged_tracks",
     "nearest_stamp_gap_s",
     "tum_pairing_note",
@@ -115,6 +116,19 @@ def diverged_tracks(tracks: Mapping[str, Trajectory]) -> dict[str, str]:
         elif far > margin:
             out[name] = where
     return out
+
+
+def diverged_estimators(tracks: Mapping[str, Trajectory]) -> dict[str, str]:
+    """The estimators that diverged, with where: ``{name: reason}``, the :func:`diverged_tracks` rule without its
+    INS-only exception.
+
+    An estimator here has a sample that is not finite or lies outside the mission area grown by the bound of
+    :func:`diverged_tracks` (the INS-only baseline too, only when it went that far: a short INS-only track that
+    stayed near the mission is a baseline, not a divergence); its metrics measure that divergence, not a position
+    error, which the metrics tables say (``auvnav run``/``eval``, ``metrics.json``'s ``diverged``, the report).
+    """
+    baseline = "the INS-only baseline"
+    return {k: v.removeprefix(baseline).lstrip(", ") for k, v in diverged_tracks(tracks).items() if v != baseline}
 
 
 MAP_TRACKS = "the GeoJSON/KML tracks"

@@ -27,6 +27,7 @@ import numpy as np
 from ..config import AuvnavConfig
 from ..errors import AuvnavError, ConfigError, DataError, EstimationError
 from ..eval import ESTIMATOR_ORDER, SENSORS, Metrics, RunEvaluation, evaluate, nis_summary
+from ..export.tracks import diverged_estimators
 from ..types import MissionBundle, RelativeMotions, Trajectory
 from .frontends import CameraJob, FrontEnds, camera_every, fusion_sensors
 
@@ -712,4 +713,6 @@ def score(
             notes.append(f"{name}: not evaluated ({exc})")
     nis = nis_summary(fres.nis, fres.nis_dof) if getattr(fres, "nis", None) else {}
     verdict = fusion_verdict(ms, fres, kind)
-    return Scores(RunEvaluation(kind, align, tuple(ms), nis) if ms else None, verdict, tuple(notes))
+    diverged = diverged_estimators({**estimates, kind: ref})  # the map exports' rule, in the metrics too
+    evaluation = RunEvaluation(kind, align, tuple(ms), nis, diverged=diverged) if ms else None
+    return Scores(evaluation, verdict, tuple(notes))

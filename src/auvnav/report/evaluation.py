@@ -15,6 +15,7 @@ single file) is an auvnav output of kind ``eval``
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..eval import (
     resolve_alignment,
     write_metrics_json,
 )
+from ..export import diverged_estimators
 from ..io import format_table
 from ..io.atomic import atomic_write_text
 from ..outputs import check_output_dir, output_dir
@@ -46,6 +48,16 @@ def default_eval_dir(run_dir: str | Path, *, config: EvalConfig = EvalConfig(), 
     own = resolve_alignment(run_dir, config=config)
     mode = resolve_alignment(run_dir, config=config, align=align)
     return run_dir / (DEFAULT_EVAL_DIR if mode == own else f"{DEFAULT_EVAL_DIR}-{mode}")
+
+
+def _with_diverged(evaluation: RunEvaluation) -> RunEvaluation:
+    """``evaluation`` with its diverged estimators (:func:`auvnav.export.diverged_estimators`, the map exports'
+    rule) against the mission area its reference spans."""
+    if not evaluation.pairs:
+        return evaluation
+    tracks = {tr.name: tr for tr, _ in evaluation.pairs}
+    tracks["reference"] = evaluation.pairs[0][1]  # the reference, on the first estimate's clock: same positions
+    return dataclasses.replace(evaluation, diverged=diverged_estimators(tracks))
 
 
 def eval_to_folder(
@@ -74,7 +86,9 @@ def eval_to_folder(
         ``est/eval-<align>`` for another alignment than the run's own), none for a file. Never an input, inside one
         or holding one (the default inside the run excepted).
     overwrite : bool
-        Replace an earlier ``eval`` output there.
+        Replace an earlier ``eval`` output at ``save``. The default folder inside a run folder is always refreshed
+        when it holds an earlier ``eval`` output (auvnav's own, derived from the run: evaluating the run again
+        replaces it); like every output, a folder auvnav did not write is never replaced.
     inputs : sequence of path
         Further inputs the folder must keep clear of (e.g. the configuration file).
     config, align, rpe_delta, rpe_unit, rpe_all_pairs
@@ -95,12 +109,15 @@ def eval_to_folder(
     if save is None and est.is_dir():
         save = default_eval_dir(est, config=config, align=align)
         guarded = (truth, *inputs)  # inside the run: allowed for the default only
+        # auvnav's own folder inside auvnav's run: a second `auvnav eval RUN` (the table again) refreshes an earlier
+        # eval there; a folder auvnav did not write, or another kind's output, is still refused
+        overwrite = True
     else:
         guarded = (est, truth, *inputs)
     if save is not None:
         check_output_dir(save, kind="eval", inputs=guarded, overwrite=overwrite)
     kw = {"rpe_delta": rpe_delta, "rpe_unit": rpe_unit, "rpe_all_pairs": rpe_all_pairs}
-    evaluation = evaluate_run(est, truth=truth, config=config, align=align, **kw)
+    evaluation = _with_diverged(evaluate_run(est, truth=truth, config=config, align=align, **kw))
     if save is None:
         return evaluation
     out = Path(save)

@@ -93,7 +93,8 @@ def _metrics_section(metrics: dict[str, Any] | None) -> str:
         cells = []
         for _, key, digits in _COLUMNS:
             if digits is None:
-                cells.append(f"<td>{_e(m.get(key, ''))}</td>")
+                mark = " <b>(diverged)</b>" if m.get("diverged") else ""
+                cells.append(f"<td>{_e(m.get(key, ''))}{mark}</td>")
             else:
                 cells.append(f"<td class='num'>{_num(m.get(key), digits)}</td>")
         nees = m.get("nees")
@@ -109,6 +110,12 @@ def _metrics_section(metrics: dict[str, Any] | None) -> str:
         )
         rows.append("<tr>" + "".join(cells) + "</tr>")
     head = "".join(f"<th>{_e(c[0])}</th>" for c in _COLUMNS) + "<th>position NEES (3 DoF)</th><th>RPE</th>"
+    diverged_html = "".join(
+        f"<p class='warning'>{_e(m.get('name', ''))} diverged: it {_e(m['diverged'])}; its errors measure that, not "
+        "a position error.</p>"
+        for m in metrics["estimators"].values()
+        if m.get("diverged")
+    )
     nis = metrics.get("nis") or {}
     nis_html = ""
     if nis:
@@ -130,7 +137,7 @@ def _metrics_section(metrics: dict[str, Any] | None) -> str:
         "reference's 3-D path length over the span evaluated (not the estimate's own, which a filter's small jumps "
         "at each aiding update lengthen); drift: final horizontal error in % of it; CEP: percentiles of the "
         "horizontal error; NEES uses the unaligned error (3 = consistent).</p>"
-        f"<table><tr>{head}</tr>{''.join(rows)}</table>" + nis_html
+        f"<table><tr>{head}</tr>{''.join(rows)}</table>" + diverged_html + nis_html
     )
 
 
