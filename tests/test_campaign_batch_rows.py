@@ -63,4 +63,4 @@ def test_a_resumed_campaign_rewrites_the_old_duration_rows(tmp_path):
     saved = json.loads((camp / "rows" / "a.json").read_text())
     assert saved["row_version"] == ROW_VERSION and saved["duration_s"] == pytest.approx(2.0)
     with (camp / "campaign.csv").open() as fh:
-        assert [r["duration_s"] for r in csv.DictReader(fh)] == [f"{rows[0].duration_s!r}", ""]
+        assert [r["duration_s"] for r in csv.DictReader(fh)] == [f"{rows[0].duration_s:.3f}", ""]

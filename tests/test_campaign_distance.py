@@ -65,7 +65,8 @@ def test_a_campaign_row_matches_its_missions_metrics(tmp_path):
     assert row.drift_fused_pct == pytest.approx(fused["final_drift_pct"])
     with (tmp_path / "camp" / "campaign.csv").open() as fh:
         line = next(csv.DictReader(fh))
-    assert line["distance_source"] == "truth" and float(line["distance_m"]) == pytest.approx(fused["distance_m"])
+    assert line["distance_source"] == "truth"
+    assert float(line["distance_m"]) == pytest.approx(fused["distance_m"], abs=5e-4)  # written to the millimetre
 
 
 def test_a_resumed_campaign_rewrites_the_old_distance_rows(tmp_path):

@@ -330,3 +330,21 @@ def test_eval_again_prints_the_table_again(tmp_path: Path) -> None:
     (res,) = _walk([["eval", str(users_run)]])
     assert res["code"] == 2 and "is a non-empty folder that auvnav did not write" in res["stderr"]
     assert [p.name for p in (users_run / "eval").iterdir()] == ["notes.txt"]
+
+
+def test_campaign_csv_writes_its_columns_at_the_precision_they_mean() -> None:
+    """``campaign.csv`` read ``wall_s 9.586102022999967``: seconds are written to the millisecond, metres to the
+    millimetre (``campaign.json`` keeps the full values); empty where not finite, as before."""
+    import csv
+    import io
+
+    from auvnav.campaign.batch import MissionRow, _csv_text
+
+    row = MissionRow(
+        "eva", "b", "done", duration_s=72.30000000000001, distance_m=41.12345678, ate_fused_m=0.0782346,
+        drift_fused_pct=1.23456789, accepted=7, wall_s=9.586102022999967, cpu_s=12.0000001,
+    )  # fmt: skip
+    (line,) = csv.DictReader(io.StringIO(_csv_text([row])))
+    assert (line["wall_s"], line["cpu_s"], line["duration_s"]) == ("9.586", "12.000", "72.300")
+    assert (line["distance_m"], line["ate_fused_m"], line["drift_fused_pct"]) == ("41.123", "0.078", "1.235")
+    assert line["ate_smoothed_m"] == "" and line["accepted"] == "7" and line["name"] == "eva"

@@ -270,13 +270,27 @@ def _metrics_distance(run_dir: Path) -> float:
         return math.nan
 
 
+CSV_DECIMALS = 3
+"""Decimals of every float column of ``campaign.csv``: its columns are seconds (``_s``: to the millisecond, as
+``montecarlo.csv``'s ``wall_s``), metres (``_m``: to the millimetre) and percent (``_pct``); ``campaign.json``
+keeps the full values."""
+
+
+def _csv_cell(v: Any) -> Any:
+    if isinstance(v, float):
+        return f"{v:.{CSV_DECIMALS}f}" if math.isfinite(v) else ""
+    return v
+
+
 def _csv_text(rows: Sequence[MissionRow]) -> str:
+    """``campaign.csv``: one row per mission, floats at :data:`CSV_DECIMALS` (a wall time read
+    ``9.586102022999967``), empty where not finite."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     names = [f.name for f in fields(MissionRow)]
     w.writerow(names)
     for r in rows:
-        w.writerow(["" if isinstance(v, float) and not math.isfinite(v) else v for v in (getattr(r, n) for n in names)])
+        w.writerow([_csv_cell(getattr(r, n)) for n in names])
     return buf.getvalue()
 
 
