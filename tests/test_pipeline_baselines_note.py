@@ -38,14 +38,16 @@ def test_a_sonar_only_bundle_names_every_baseline_in_one_note():
     dvl = "needs a DVL stream with at least 2 samples"
     assert base.not_run["constant_velocity"] == base.not_run["dead_reckoning"] == dvl
     assert base.notes == (
-        "baselines not run: ins_only (the bundle has no IMU stream (at least 2 samples are needed)); "
-        f"constant_velocity, dead_reckoning ({dvl})",
+        "baselines not run: ins_only, as the bundle has no IMU stream (at least 2 samples are needed); "
+        f"constant_velocity and dead_reckoning, as each {dvl}",
     )
 
 
 def test_the_note_groups_by_reason_and_is_absent_when_all_ran():
     assert baselines_not_run_note({}) is None
-    assert baselines_not_run_note({"a": "x", "b": "y", "c": "x"}) == "baselines not run: a, c (x); b (y)"
+    assert baselines_not_run_note({"a": "x", "b": "y", "c": "x"}) == "baselines not run: a and c: x; b: y"
+    one = baselines_not_run_note({"dead_reckoning": "needs a DVL stream with at least 2 samples"})
+    assert one == "baselines not run: dead_reckoning, as it needs a DVL stream with at least 2 samples"
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +64,7 @@ def test_a_run_without_imu_says_it_once_in_the_notes_and_run_json(dvl_bundle, tm
     assert set(res.estimates) >= {"fused", "constant_velocity", "dead_reckoning"}
     assert res.baselines_not_run == {"ins_only": "the bundle has no IMU stream (at least 2 samples are needed)"}
     said = [n for n in res.notes if "ins_only" in n]
-    assert said == ["baselines not run: ins_only (the bundle has no IMU stream (at least 2 samples are needed))"]
+    assert said == ["baselines not run: ins_only, as the bundle has no IMU stream (at least 2 samples are needed)"]
     write_outputs(res, tmp_path)
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["baselines_not_run"] == res.baselines_not_run

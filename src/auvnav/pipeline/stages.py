@@ -611,16 +611,29 @@ def _baseline_reason(message: str) -> str:
     return message
 
 
+def _not_run_clause(names: Sequence[str], why: str) -> str:
+    """``ins_only, as the bundle has no IMU stream ...``, ``constant_velocity and dead_reckoning, as each needs a
+    DVL stream ...``; a reason that reads as no clause follows a colon (``a: x``)."""
+    who = names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+    if why.startswith("needs "):
+        return f"{who}, as {'it' if len(names) == 1 else 'each'} {why}"
+    if why.startswith("the "):
+        return f"{who}, as {why}"
+    return f"{who}: {why}"
+
+
 def baselines_not_run_note(not_run: Mapping[str, str]) -> str | None:
-    """One line for the baselines that did not run, grouped by reason in their order:
-    ``baselines not run: ins_only (the bundle has no IMU stream ...); constant_velocity, dead_reckoning (needs a DVL
-    stream with at least 2 samples)``; None when every baseline ran."""
+    """One sentence for the baselines that did not run, grouped by reason in their order:
+    ``baselines not run: ins_only, as the bundle has no IMU stream (at least 2 samples are needed);
+    constant_velocity and dead_reckoning, as each needs a DVL stream with at least 2 samples``; None when every
+    baseline ran. (The reasons are the estimators' own errors without their labels; the note read
+    ``ins_only (the bundle has no IMU stream (at least 2 samples are needed))``, parentheses in parentheses.)"""
     if not not_run:
         return None
     by_reason: dict[str, list[str]] = {}
     for name, reason in not_run.items():
         by_reason.setdefault(reason, []).append(name)
-    return "baselines not run: " + "; ".join(f"{', '.join(names)} ({why})" for why, names in by_reason.items())
+    return "baselines not run: " + "; ".join(_not_run_clause(names, why) for why, names in by_reason.items())
 
 
 def sonar_mapping(
