@@ -48,7 +48,7 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
     table.caption = "ref path m: the reference's 3-D path length over the span evaluated; drift %DT = final err / it"
     for name, why in diverged.items():
         if any(m.name == name for m in evaluation.metrics):
-            table.caption += f"\n{name} diverged: it {why}; its errors measure that, not a position error"
+            table.caption += f"\n{name} diverged: it {why}"  # so its errors are no position error
     Console(width=max(132, Console().width)).print(table)
 
 
