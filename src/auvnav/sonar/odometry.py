@@ -55,7 +55,12 @@ class SonarOdometryReport:
     alternation : list of (int, int, float)
         Without an outside trajectory, on a back-and-forth sector: ``(i, j, chi2)`` for each opposite-pass pair
         whose motion zigzags against its two neighbours beyond their covariance (:func:`alternating_pairs`), the
-        signature of a sweep distortion the constant-twist compensation did not remove. Empty otherwise.
+        signature of a sweep distortion the constant-twist compensation did not remove, or of a motion that
+        changed between sweeps. Empty otherwise.
+    alternation_offset : (ndarray, float, int, float) or None
+        Without an outside trajectory: :func:`alternation_offset` (the one per-direction offset that best
+        explains the zigzag, its residual chi-square and dof, the chi-square without it); the note says how much
+        of the zigzag it explains. None with fewer than two tested pairs.
     """
 
     n_pings: int
@@ -69,6 +74,7 @@ class SonarOdometryReport:
     motion_compensated: bool = False
     elevation_note: str = ""
     alternation: list[tuple[int, int, float]] = field(default_factory=list)
+    alternation_offset: tuple[NDArray[np.float64], float, int, float] | None = field(default=None, repr=False)
 
     def alternation_note(self) -> str:
         """One clause naming the pairs of :attr:`alternation`, empty when there are none."""
@@ -78,7 +84,17 @@ class SonarOdometryReport:
         return (
             f"{len(self.alternation)} opposite-pass pairs zigzag beyond their covariance (a sweep distortion the "
             f"constant twist did not remove, or a motion that changed between sweeps; their motions are suspect): "
-            f"{names}"
+            f"{names}" + self._offset_clause()
+        )
+
+    def _offset_clause(self) -> str:
+        if self.alternation_offset is None:
+            return ""
+        e, chi, dof, total = self.alternation_offset
+        share = 100.0 * max(0.0, 1.0 - chi / total) if total > 0 else 0.0
+        return (
+            f"; one per-direction offset of ({e[0]:+.2f}, {e[1]:+.2f}) m, the signature of a sweep distortion, "
+            f"explains {share:.0f} % of the pairs' chi-square (residual {chi:.0f} on {dof} dof)"
         )
 
     def served_by(self) -> dict[str, int]:
@@ -133,8 +149,24 @@ def alternating_pairs(matches: list[ScanMatch], scans: list[Scan]) -> list[tuple
     list of (int, int, float)
         ``(i, j, chi2)``: the scans' indices and the chi-square, in pair order.
     """
+    d = _second_differences(matches, scans)
+    out = []
+    for k, (dk, _, chi) in d.items():
+        if chi <= _ZIGZAG_CHI2:
+            continue
+        flips = any(j in d and d[j][2] > _ZIGZAG_CHI2 and float(dk @ d[j][0]) < 0.0 for j in (k - 1, k + 1))
+        if flips:
+            out.append((scans[k].index, scans[k + 1].index, chi))
+    return out
+
+
+def _second_differences(
+    matches: list[ScanMatch], scans: list[Scan]
+) -> dict[int, tuple[NDArray[np.float64], NDArray[np.float64], float]]:
+    """Per testable pair ``k``: the translation rates' second difference ``D_k``, its covariance and chi-square
+    (:func:`alternating_pairs`)."""
     n = len(matches)
-    d: dict[int, tuple[NDArray[np.float64], float]] = {}
+    d: dict[int, tuple[NDArray[np.float64], NDArray[np.float64], float]] = {}
     for k in range(1, n - 1):
         ms = matches[k - 1 : k + 2]
         if not all(ms) or scans[k].direction == scans[k + 1].direction or scans[k].direction == 0:
@@ -149,15 +181,53 @@ def alternating_pairs(matches: list[ScanMatch], scans: list[Scan]) -> list[tuple
             chi = float(dk @ np.linalg.solve(sk, dk))
         except np.linalg.LinAlgError:
             continue
-        d[k] = (dk, chi)
-    out = []
-    for k, (dk, chi) in d.items():
-        if chi <= _ZIGZAG_CHI2:
-            continue
-        flips = any(j in d and d[j][1] > _ZIGZAG_CHI2 and float(dk @ d[j][0]) < 0.0 for j in (k - 1, k + 1))
-        if flips:
-            out.append((scans[k].index, scans[k + 1].index, chi))
-    return out
+        d[k] = (dk, sk, chi)
+    return d
+
+
+def alternation_offset(
+    matches: list[ScanMatch], scans: list[Scan]
+) -> tuple[NDArray[np.float64], float, int, float] | None:
+    """Whether one constant per-direction offset explains the zigzag of :func:`alternating_pairs`.
+
+    A distortion tied to the sweep direction (a head lag, a time-stamp convention, a constant motion left
+    uncompensated) shifts every scan swept one way by about the same ``e`` (head frame) and every scan swept the
+    other way by ``-e``. Pair ``k`` (first scan's direction ``s_k``) then measures its motion plus ``-2 s_k e``,
+    and the second difference of :func:`alternating_pairs` is ``D_k = s_k g`` with ``g = -4 e / dt``. ``g`` is
+    the weighted least-squares fit of the tested pairs' ``D_k`` (weights their covariances' inverses; the
+    overlap of neighbouring ``D`` is ignored). The residual's chi-square against the ``D_k``'s own (their sum)
+    tells how much of the zigzag one offset explains; a motion that changed between sweeps does not give one
+    ``g`` (with ``n`` tested pairs, an unrelated zigzag is explained by about ``1 / n`` on average). Planted (the
+    135 deg sector at a constant 0.3 m/s and 2 deg/s, uncompensated): 99 % explained (6 scans; residual 5.4 on
+    2 dof) and 89 % (8 scans). Ping360 `-11`: 48 % uncompensated (residual 145 on 6 dof) and 43 %
+    self-compensated (152 on 8 dof), and its same-direction ``k -> k+2`` registrations, which no per-direction
+    offset shifts, show the same 1-2 m swings of the path (``benchmarks/bench_sonar_zigzag.py``).
+
+    Parameters
+    ----------
+    matches : list of ScanMatch
+    scans : list of Scan
+        As for :func:`alternating_pairs`.
+
+    Returns
+    -------
+    (ndarray, float, int, float) or None
+        The offset ``e`` (m, head frame; ``-g dt / 4`` with the tested pairs' mean time), the residual
+        chi-square, its degrees of freedom ``2 (n - 1)`` for ``n`` tested pairs, and the chi-square without the
+        offset (the sum of the ``D_k``'s); None with fewer than two tested pairs or a singular fit.
+    """
+    d = _second_differences(matches, scans)
+    if len(d) < 2:
+        return None
+    s = {k: float(scans[k].direction) for k in d}
+    try:
+        w = {k: np.linalg.inv(sk) for k, (_, sk, _) in d.items()}
+        g = np.linalg.solve(sum(w.values()), sum(w[k] @ (s[k] * d[k][0]) for k in d))
+    except np.linalg.LinAlgError:
+        return None
+    chi = sum(float((d[k][0] - s[k] * g) @ w[k] @ (d[k][0] - s[k] * g)) for k in d)
+    dt = float(np.mean([matches[k].t1 - matches[k].t0 for k in d]))
+    return -g * dt / 4.0, chi, 2 * (len(d) - 1), sum(c for *_, c in d.values())
 
 
 def constant_rate_trajectory(
@@ -475,6 +545,7 @@ def sonar_relative_motions(
         motion_compensated=trajectory is not None and cfg.motion_compensation,
         elevation_note=_elevation_note(cfg, elev, matches),
         alternation=alternating_pairs(matches, scans) if trajectory is None else [],
+        alternation_offset=alternation_offset(matches, scans) if trajectory is None else None,
     )
     return motions, report
 
