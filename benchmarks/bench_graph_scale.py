@@ -30,7 +30,10 @@ to an error drawn per seed from that prior instead (or to a given fraction), the
 scale over the draws against the sigma the graph declares. ``--rng-base B`` draws from
 ``numpy.random.default_rng(B + j)`` instead; ``--imu-model white`` simulates the IMU with its white noise only (the
 biases and scale factors of the simulator zeroed, the declared ``ImuSpec`` unchanged), to tell the white noise's
-share of the spread from the biases' and the unmodelled accelerometer scale factors'.
+share of the spread from the biases' and the unmodelled accelerometer scale factors'. ``--imu-dvl`` keeps the DVL
+in (its data as simulated, the same in every draw): the camera and DVL scales then share the velocity scale the
+draw leaves, and their spread over the draws against the graph's marginal sigma tests that sigma with the
+conditioned rows and the DVL both in.
 
 ``--ab K=V,...`` (repeatable): the front end's real rows, all sources, as ``bench_graph.py --pool``: per seed the
 ESKF + RTS, the default graph and the graph with each set of ``GraphConfig`` settings, ATE from the truth's start and
@@ -308,7 +311,14 @@ _IMU_ERRORS = ("gyro_bias_instability_deg_h", "gyro_turn_on_bias_deg_h", "gyro_s
 
 
 def _imu_draws(
-    seed: int, n: int, duration: float, fps: float, cache: str | None, model: str = "full", rng_base: int | None = None
+    seed: int,
+    n: int,
+    duration: float,
+    fps: float,
+    cache: str | None,
+    model: str = "full",
+    rng_base: int | None = None,
+    with_dvl: bool = False,
 ) -> None:
     from auvnav.fusion.graph import run_graph
     from auvnav.sim import make_sim_config
@@ -320,8 +330,8 @@ def _imu_draws(
     cfg = make_sim_config({"camera": {"fps": fps}}, duration_s=duration)
     truth = plan_truth(cfg, build_world(cfg, _rng(seed, _WORLD_SEED_SLOT)))
     icfg = cfg.imu if model == "full" else cfg.imu.model_copy(update=dict.fromkeys(_IMU_ERRORS, 0.0))
-    fs = {"depth", "heading", "attitude"} | set(rows)
-    est, sig = [], []
+    fs = {"depth", "heading", "attitude"} | set(rows) | ({"dvl"} if with_dvl else set())
+    est, sig, kz = [], [], []
     for j in range(n):
         rng = _rng(j, 1) if rng_base is None else np.random.default_rng(rng_base + j)
         imu = simulate_imu(truth, icfg, rng)[0]  # the bundle's declared ImuSpec is kept
@@ -330,11 +340,19 @@ def _imu_draws(
         est.append(s)
         sig.append(ss)
         ate = _hate(g.trajectory, b.truth)
-        print(f"IMU draw {j}: camera scale {s:+.5f} +- {ss:.5f} ({s / ss:+.2f}); ATE {ate:.4f} m", flush=True)
+        dvl = ""
+        if with_dvl:
+            k, ks = _scale(g, "dvl_scale")
+            kz.append(k)
+            dvl = f"; DVL scale {k:+.5f} +- {ks:.5f}"
+        print(f"IMU draw {j}: camera scale {s:+.5f} +- {ss:.5f} ({s / ss:+.2f}){dvl}; ATE {ate:.4f} m", flush=True)
     e, s = np.array(est), np.array(sig)
     sd = e.std(ddof=1)
-    print(f"seed {seed}'s trajectory, {n} IMU draws ({model}), no DVL: camera scale mean {e.mean():+.5f}, spread (std) "
-          f"{sd:.5f} against the declared sigma {np.median(s):.5f} (ratio {sd / np.median(s):.2f}); "
+    if with_dvl:
+        print(f"DVL scale over the draws: mean {np.mean(kz):+.5f}, spread (std) {np.std(kz, ddof=1):.5f}")
+    wd = "with" if with_dvl else "no"
+    print(f"seed {seed}'s trajectory, {n} IMU draws ({model}), {wd} DVL: camera scale mean {e.mean():+.5f}, "
+          f"spread (std) {sd:.5f} against the declared sigma {np.median(s):.5f} (ratio {sd / np.median(s):.2f}); "
           f"mean z^2 {np.mean((e / s) ** 2):.2f}")  # fmt: skip
 
 
@@ -396,6 +414,7 @@ def main() -> None:
     )
     ap.add_argument("--rng-base", type=int, help="--imu-draws: draw j from numpy.random.default_rng(BASE + j)")
     ap.add_argument("--row-errors", action="store_true", help="the camera rows' error correlation per seed")
+    ap.add_argument("--imu-dvl", action="store_true", help="--imu-draws: with the DVL in (its data as simulated)")
     ap.add_argument(
         "--ab",
         action="append",
@@ -416,7 +435,7 @@ def main() -> None:
     elif a.row_errors:
         _row_errors(seeds, a.duration, a.camera_fps, a.cache)
     elif a.imu_draws:
-        _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache, a.imu_model, a.rng_base)
+        _imu_draws(seeds[0], a.imu_draws, a.duration, a.camera_fps, a.cache, a.imu_model, a.rng_base, a.imu_dvl)
     else:
         _seeds(seeds, a.duration, a.camera_fps, a.cache, a.dvl_scale)
 
