@@ -3,33 +3,14 @@ says that the option was not used (it said nothing, so a user could not tell tha
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from auvnav.sonar import SonarConfig, sonar_relative_motions
-from auvnav.sonar.synthetic import pool_scene, render_pings, sweep_angles
-from auvnav.types import Mount, SonarSpec, Trajectory
-
-
-def _planted():
-    """Three 135-degree sweeps of a simulated pool with the head moving 0.3 m/s ahead, and its true track."""
-    spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
-    scene = pool_scene(rng=3, size_m=(30.0, 24.0), n_objects=40)
-    n = 76 * 3
-    t = np.arange(n) * 0.1
-    ang = sweep_angles(n, step=math.radians(1.8), sector=math.radians(135), center=0.0)
-    tt = np.linspace(-1.0, t[-1] + 1.0, 200)
-    body = np.column_stack([-4.0 + 0.3 * (tt + 1.0), -1.0 + 0.0 * tt, 0.0 * tt])
-    pings = render_pings(t, ang, (tt, body + np.array([0.5, 0.0, 0.0])), scene, n_bins=200, bin_size=0.1, rng=4)
-    att = Rotation.from_euler("ZYX", np.zeros((tt.size, 3)))
-    truth = Trajectory(tt, np.column_stack([body[:, :2], np.zeros(tt.size)]), att=att, name="truth")
-    return pings, spec, truth
+from test_sonar_points import moving_sector_mission
 
 
 def test_point_elevation_with_the_correlation_matcher_says_it_was_not_used():
-    pings, spec, truth = _planted()
+    pings, spec, truth = moving_sector_mission()
     base = SonarConfig(matcher="correlation", slant_height_m=2.0)
     rm0, rep0 = sonar_relative_motions(pings, spec, base, trajectory=truth)
     on = base.model_copy(update={"point_elevation": "mean"})
@@ -41,7 +22,7 @@ def test_point_elevation_with_the_correlation_matcher_says_it_was_not_used():
 
 
 def test_point_elevation_with_auto_counts_the_pairs_the_point_matcher_served():
-    pings, spec, truth = _planted()
+    pings, spec, truth = moving_sector_mission()
     cfg = SonarConfig(matcher="auto", auto_first="points", slant_height_m=2.0, point_elevation="both")
     rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=truth)
     n = rep.served_by()["points"]

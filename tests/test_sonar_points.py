@@ -436,6 +436,35 @@ def test_leading_edge_is_the_half_level_crossing_in_front_of_the_maximum():
     assert e[1] == 5.0 and e[2] == 0.0
 
 
+def _wall_pings(first_deg: float, stop_deg: float, dists=(3.0, 4.5, 6.0), width_m: float = 40.0, seed: int = 2):
+    """The simulator's echoes of a plane wall (x = 20 m of a 20 m x ``width_m`` pool without objects, seen from
+    its middle) from each of ``dists`` m off it, beams from ``first_deg`` to below ``stop_deg`` off its normal
+    every 1.8 deg, one sweep per distance: ``(pings, spec, beam angles (rad), distances)``."""
+    from scipy.spatial.transform import Rotation
+
+    from auvnav.sim.config import PoolConfig, SonarSimConfig
+    from auvnav.sim.sonar import render_pings as sim_render
+    from auvnav.sim.world import make_pool
+
+    pool = PoolConfig(length_m=20.0, width_m=width_m, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
+    world = make_pool(pool, np.random.default_rng(0))
+    scfg = SonarSimConfig()
+    rng = np.random.default_rng(seed)
+    ang = np.radians(np.arange(first_deg, stop_deg, 1.8))
+    y = 0.5 * width_m
+    bins = np.concatenate(
+        [
+            sim_render(world, np.tile([20.0 - d, y, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng)
+            for d in dists
+        ]
+    )
+    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
+    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])
+    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
+    spec = SonarSpec(file="sonar.npz", beam_width_h_deg=scfg.beam_width_h_deg, max_range_m=scfg.max_range_m)
+    return pings, spec, ang, dists
+
+
 def test_wall_returns_lie_on_the_wall():
     """Planted truth from the simulator's own echo model (auvnav.sim.sonar: a vertical wall across the 40 deg
     vertical beam, surface-bounce multipath, speckle, 8-bit saturation): a head 4-16 m from a pool's wall, beams
@@ -443,30 +472,9 @@ def test_wall_returns_lie_on_the_wall():
     0.15 m of the wall at every distance and none 0.25 m behind it; the strongest three local maxima at their
     peaks (the old default) sat 0.08-0.19 m behind it, closer more, and 27 % of them were the echo's tail or its
     ghost, 0.25 m or more behind the wall."""
-    from scipy.spatial.transform import Rotation
-
-    from auvnav.sim.config import PoolConfig, SonarSimConfig
-    from auvnav.sim.sonar import render_pings as sim_render
-    from auvnav.sim.world import make_pool
     from auvnav.sonar.points import scan_point_cloud
 
-    pool = PoolConfig(length_m=20.0, width_m=12.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
-    world = make_pool(pool, np.random.default_rng(0))
-    scfg = SonarSimConfig()
-    rng = np.random.default_rng(1)
-    ang = np.radians(np.arange(-20.0, 20.1, 1.8))
-    dists = (4.0, 7.0, 10.0, 13.0, 16.0)
-    bins = np.concatenate(
-        [
-            sim_render(
-                world, np.tile([20.0 - d, 6.0, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng
-            )
-            for d in dists
-        ]
-    )
-    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
-    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])  # one scan per distance
-    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
+    pings, _, ang, dists = _wall_pings(-20.0, 20.1, (4.0, 7.0, 10.0, 13.0, 16.0), width_m=12.0, seed=1)
     wall = np.concatenate([d / np.cos(ang) for d in dists])  # range of the wall along each beam
     for kw, ok in (({}, True), ({"point_returns": "maxima", "point_range": "peak"}, False)):
         cfg = SonarConfig(**kw)
@@ -549,31 +557,9 @@ def test_oblique_wall_returns_lie_on_the_wall_with_the_nearest_ray():
     grows with the obliqueness (the leading edge is the nearest ray's, about r h tan(a) short), so the default
     placement measures motions short; on the nearest ray (point_nearest_ray) and at the centre of the bin the echo
     begins in (point_edge_interpolate off) they lie on it, at every incidence."""
-    from scipy.spatial.transform import Rotation
-
-    from auvnav.sim.config import PoolConfig, SonarSimConfig
-    from auvnav.sim.sonar import render_pings as sim_render
-    from auvnav.sim.world import make_pool
     from auvnav.sonar.points import scan_point_cloud
 
-    pool = PoolConfig(length_m=20.0, width_m=40.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
-    world = make_pool(pool, np.random.default_rng(0))
-    scfg = SonarSimConfig()
-    rng = np.random.default_rng(2)
-    ang = np.radians(np.arange(20.0, 60.1, 1.8))
-    dists = (3.0, 4.5, 6.0)
-    bins = np.concatenate(
-        [
-            sim_render(
-                world, np.tile([20.0 - d, 20.0, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng
-            )
-            for d in dists
-        ]
-    )
-    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
-    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])
-    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
-    spec = SonarSpec(file="sonar.npz", beam_width_h_deg=scfg.beam_width_h_deg, max_range_m=scfg.max_range_m)
+    pings, spec, ang, dists = _wall_pings(20.0, 60.1)
     res = {}
     for name, kw in (
         ("axis", {}),
@@ -693,13 +679,11 @@ def test_point_elevation_places_and_weighs_a_planted_return():
             np.testing.assert_array_equal(same.cov, ref.cov)
 
 
-def test_point_elevation_without_a_height_falls_back_and_says_so():
-    """Odometry with point_elevation on and the point matcher: without a head height (no altimeter, no
-    slant_height_m) every pair's motion is that of point_elevation off, bit for bit, and the report says that no
-    pair had the model; with slant_height_m every pair has it and the motions differ."""
+def moving_sector_mission():
+    """Three 135-degree sweeps of a simulated pool with the head (0.5 m ahead of the body) moving 0.3 m/s ahead:
+    ``(pings, spec, the body's true track)``. Also used by ``test_sonar_elevation_note``."""
     from scipy.spatial.transform import Rotation
 
-    from auvnav.sonar import sonar_relative_motions
     from auvnav.types import Mount, Trajectory
 
     spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
@@ -709,10 +693,19 @@ def test_point_elevation_without_a_height_falls_back_and_says_so():
     ang = sweep_angles(n, step=math.radians(1.8), sector=math.radians(135), center=0.0)
     tt = np.linspace(-1.0, t[-1] + 1.0, 200)
     body = np.column_stack([-4.0 + 0.3 * (tt + 1.0), -1.0 + 0.0 * tt, 0.0 * tt])
-    head = body + np.array([0.5, 0.0, 0.0])
-    pings = render_pings(t, ang, (tt, head), scene, n_bins=200, bin_size=0.1, rng=4)
+    pings = render_pings(t, ang, (tt, body + np.array([0.5, 0.0, 0.0])), scene, n_bins=200, bin_size=0.1, rng=4)
     att = Rotation.from_euler("ZYX", np.zeros((tt.size, 3)))
     truth = Trajectory(tt, np.column_stack([body[:, :2], np.zeros(tt.size)]), att=att, name="truth")
+    return pings, spec, truth
+
+
+def test_point_elevation_without_a_height_falls_back_and_says_so():
+    """Odometry with point_elevation on and the point matcher: without a head height (no altimeter, no
+    slant_height_m) every pair's motion is that of point_elevation off, bit for bit, and the report says that no
+    pair had the model; with slant_height_m every pair has it and the motions differ."""
+    from auvnav.sonar import sonar_relative_motions
+
+    pings, spec, truth = moving_sector_mission()
     off = SonarConfig(matcher="points")
     on = off.model_copy(update={"point_elevation": "both"})
     rm0, rep0 = sonar_relative_motions(pings, spec, off, trajectory=truth)
@@ -816,31 +809,9 @@ def test_footprint_wall_returns_do_not_depend_on_the_incidence():
     r h tan a: 0.08 m near the normal to 0.25 m at 55-70 deg), so two viewpoints see one wall differently; with
     point_footprint the medians by incidence band agree to a few centimetres, on the wall with the bin-centre
     edge. The beam width is the spec's."""
-    from scipy.spatial.transform import Rotation
-
-    from auvnav.sim.config import PoolConfig, SonarSimConfig
-    from auvnav.sim.sonar import render_pings as sim_render
-    from auvnav.sim.world import make_pool
     from auvnav.sonar.points import scan_point_cloud
 
-    pool = PoolConfig(length_m=20.0, width_m=40.0, n_boxes=0, n_cylinders=0, pipe=False, texture_res_m=0.2)
-    world = make_pool(pool, np.random.default_rng(0))
-    scfg = SonarSimConfig()
-    rng = np.random.default_rng(2)
-    ang = np.radians(np.arange(10.0, 70.1, 1.8))
-    dists = (3.0, 4.5, 6.0)
-    bins = np.concatenate(
-        [
-            sim_render(
-                world, np.tile([20.0 - d, 20.0, 1.35], (ang.size, 1)), Rotation.identity(ang.size), ang, scfg, rng
-            )
-            for d in dists
-        ]
-    )
-    n, bs = bins.shape[0], scfg.max_range_m / scfg.n_bins
-    t = np.concatenate([100.0 * k + 0.05 * np.arange(ang.size) for k in range(len(dists))])
-    pings = SonarPings(t, np.tile(ang, len(dists)), bins, None, np.full(n, 0.5 * bs), np.full(n, bs))
-    spec = SonarSpec(file="sonar.npz", beam_width_h_deg=scfg.beam_width_h_deg, max_range_m=scfg.max_range_m)
+    pings, spec, ang, dists = _wall_pings(10.0, 70.1)
     bands = {}
     for name, kw in (
         ("axis", {}),
