@@ -163,7 +163,9 @@ def constant_velocity(
             P = F @ P @ F.T + Q
         j = jd[k]
         if j < t_d.size and abs(t_d[j] - t[k]) < 1e-9 and ok[j]:
-            sig = spec.sigma_m_s + spec.sigma_per_speed * float(np.linalg.norm(v_n[j]))
+            # the noise at the predicted speed |v^-|, not the measured one: weights 1 / sigma(|z|)^2 fall with the
+            # sample's own along-track noise and bias the velocity low by -2 sigk sigma (as the ESKF's _ev_dvl)
+            sig = spec.sigma_m_s + spec.sigma_per_speed * float(np.linalg.norm(x[3:6]))
             H = np.zeros((3, 6))
             H[:, 3:6] = np.eye(3)
             x, P = _kf_update(x, P, v_n[j] - x[3:6], H, np.eye(3) * sig * sig)
