@@ -154,6 +154,18 @@ def test_a_time_jump_ahead_is_named_where_it_is(tmp_path: Path) -> None:
         read_stpere(folder)
 
 
+def test_a_first_line_later_than_the_second_is_not_called_later_than_both_sides(tmp_path: Path) -> None:
+    """The second line earlier than the first: the first has no line before it, so the message does not say it is
+    later than the lines on both sides (it did: the line before the first counted as at minus infinity)."""
+    folder = _mini(tmp_path)
+    path = _write(folder, "MTI", [MTI_ROWS[1], MTI_ROWS[0], *MTI_ROWS[2:]])
+    with pytest.raises(DataError) as exc:
+        read_stpere(folder)
+    assert str(exc.value) == (
+        f"{path}:7: decreasing log time 1093455407.042 (line 5: 1093455407.149); times must be strictly increasing"
+    )
+
+
 def test_a_nan_names_its_column(tmp_path: Path) -> None:
     folder = _mini(tmp_path)
     rows = list(DVL_ROWS)

@@ -207,8 +207,9 @@ def read_log_table(path: str | Path, ncols: int, *, strict: bool = True, min_row
             if strict:
                 kind = "duplicate" if values[0] == last_t else "decreasing"
                 # the line before is the odd one out when this one is still after the one before it: a jump
-                # ahead there, which this line (the first not increasing) would not show
-                ahead = kind == "decreasing" and values[0] > before_t
+                # ahead there, which this line (the first not increasing) would not show; the first line has one
+                # side only, so it is not named so (as types._checks.check_time)
+                ahead = kind == "decreasing" and before_t > -math.inf and values[0] > before_t
                 jump = f"; line {last_line} is later than the lines on both sides (a time jump ahead?)"
                 raise DataError(
                     f"{path}:{lineno}: {kind} log time {tokens[0]} (line {last_line}: {last_tok})"
