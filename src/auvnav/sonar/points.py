@@ -549,8 +549,9 @@ def footprint_range(
         The ranges along the axes, m.
     var : ndarray, shape (P,)
         Variance of each correction from its line's direction, ``(r sin h / cos^2 a)^2 var(a)`` with
-        ``var(a) = lam_across / (m lam_along)`` of the line's ``m`` returns, m^2 (0 where none; with
-        ``grazing='inflate'`` the uncorrected move's square on the lines beyond ``max_incidence_deg``).
+        ``var(a) = lam_across / (m lam_along)`` of the line's ``m`` returns, m^2 (0 where none), plus the
+        ``spread`` term on the moved returns; with ``grazing='inflate'`` the uncorrected move's square on the lines
+        beyond ``max_incidence_deg``.
     state : ndarray of int8, shape (P,)
         1 where corrected, -1 on a line beyond ``max_incidence_deg``, 0 on none.
     """
