@@ -801,6 +801,9 @@ def test_footprint_spread_and_grazing_variance_closed_form():
     assert np.all(np.sqrt(var2[steep]) > 1.0)  # metres: a grazing return barely places along its beam
     with pytest.raises(ValueError):
         footprint_range(ping[vis], r, phi[vis], h, grazing="bogus")
+    for few, width in ((3, h), (len(r), 0.0)):  # the early returns (too few returns, no beam width) refuse it too
+        with pytest.raises(ValueError, match="grazing"):
+            footprint_range(ping[vis][:few], r[:few], phi[vis][:few], width, grazing="bogus")
 
 
 def test_footprint_wall_returns_do_not_depend_on_the_incidence():

@@ -555,6 +555,8 @@ def footprint_range(
     state : ndarray of int8, shape (P,)
         1 where corrected, -1 on a line beyond ``max_incidence_deg``, 0 on none.
     """
+    if grazing not in ("keep", "inflate"):  # before the early returns: a misspelt mode is refused on any scan
+        raise ValueError(f"grazing must be 'keep' or 'inflate', not {grazing!r}")
     ping = np.asarray(ping, dtype=np.int64)
     r0 = np.asarray(r, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
@@ -632,8 +634,6 @@ def footprint_range(
         g = np.minimum(a_graze, math.radians(89.0))
         move = r0 * (1.0 - np.cos(g) / np.cos(np.maximum(g - half_width, 0.0)))
         var = np.where(state == -1, var + move**2, var)
-    elif grazing != "keep":
-        raise ValueError(f"grazing must be 'keep' or 'inflate', not {grazing!r}")
     return out, var, state
 
 
