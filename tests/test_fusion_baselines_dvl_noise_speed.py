@@ -14,9 +14,8 @@ import numpy as np
 
 from auvnav.fusion import constant_velocity
 from auvnav.geometry import interp_vectors
-from auvnav.sensors import dvl_velocity
 from auvnav.types import DvlSamples
-from test_fusion_truth import kinematics, make_bundle
+from test_fusion_truth import make_bundle, speed_noise_dvl
 
 SIG0, SIGK, SPEED = 0.005, 0.1, 1.0
 
@@ -24,13 +23,9 @@ SIG0, SIGK, SPEED = 0.005, 0.1, 1.0
 def _mission(seed: int):
     """60 s, a 20 Hz DVL reading the exact velocity plus N(0, sig0 + sigk |v|) per axis, declared as such."""
     b = make_bundle(60.0, seed=seed, dvl_rate=20.0, speed=SPEED)
-    rng = np.random.default_rng(100 + seed)
     td = b.dvl.t
-    _, vd, _, attd, omd = kinematics(td, speed=SPEED, wobble=1.0)
-    mount = b.meta.dvl.mount
-    exact = dvl_velocity(vd, attd, omd, mount.r_b, mount.R_bs)
-    sig = SIG0 + SIGK * np.linalg.norm(exact, axis=1, keepdims=True)
-    z = exact + rng.standard_normal(exact.shape) * sig
+    exact, noise, sig = speed_noise_dvl(b, np.random.default_rng(100 + seed), SIG0, SIGK, speed=SPEED)
+    z = exact + noise
     dspec = b.meta.dvl.model_copy(update={"sigma_m_s": SIG0, "sigma_per_speed": SIGK})
     b = dataclasses.replace(
         b, meta=b.meta.model_copy(update={"dvl": dspec}), dvl=DvlSamples(td, z, np.ones(z.shape, bool))

@@ -17,9 +17,8 @@ from auvnav.fusion import FusionConfig
 from auvnav.fusion.graph import GraphConfig, run_graph
 from auvnav.fusion.graph.smoother import dvl_sample_sigma
 from auvnav.geometry import interp_vectors
-from auvnav.sensors import dvl_velocity
 from auvnav.types import DvlSamples, PositionFixes, PositionSpec
-from test_fusion_truth import kinematics, make_bundle
+from test_fusion_truth import make_bundle, speed_noise_dvl
 
 SIG0, SIGK, SPEED = 0.005, 0.1, 1.0
 
@@ -30,11 +29,8 @@ def _mission(seed: int, scale: float):
     b = make_bundle(60.0, seed=seed, dvl_rate=20.0, speed=SPEED)
     rng = np.random.default_rng(100 + seed)
     td = b.dvl.t
-    _, vd, _, attd, omd = kinematics(td, speed=SPEED, wobble=1.0)
-    mount = b.meta.dvl.mount
-    exact = dvl_velocity(vd, attd, omd, mount.r_b, mount.R_bs)
-    sig = SIG0 + SIGK * np.linalg.norm(exact, axis=1, keepdims=True)
-    z = (1.0 + scale) * exact + rng.standard_normal(exact.shape) * sig
+    exact, noise, sig = speed_noise_dvl(b, rng, SIG0, SIGK, speed=SPEED)
+    z = (1.0 + scale) * exact + noise
     tf = np.arange(1.0, 59.0, 1.0)
     zf = interp_vectors(b.truth.t, b.truth.pos_n, tf) + rng.normal(0, 0.02, (tf.size, 3))
     dspec = b.meta.dvl.model_copy(update={"sigma_m_s": SIG0, "sigma_per_speed": SIGK, "scale_sigma": 0.05})

@@ -134,6 +134,17 @@ def make_bundle(
     return MissionBundle(meta=meta, imu=imu, dvl=dvl, depth=depth, heading=heading, truth=truth)
 
 
+def speed_noise_dvl(b: MissionBundle, rng: np.random.Generator, sig0: float, sigk: float, *, speed: float):
+    """``b``'s DVL times read with a speed-dependent noise: the exact DVL velocity at them (``kinematics`` at
+    ``speed``, wobble 1) and ``N(0, sig0 + sigk |v|)`` per axis drawn from ``rng``; returns ``(exact, noise,
+    sigma)``, ``sigma`` of shape (N, 1) (the DVL noise-at-speed tests of the ESKF side and the graph)."""
+    _, vd, _, attd, omd = kinematics(b.dvl.t, speed=speed, wobble=1.0)
+    mount = b.meta.dvl.mount
+    exact = dvl_velocity(vd, attd, omd, mount.r_b, mount.R_bs)
+    sig = sig0 + sigk * np.linalg.norm(exact, axis=1, keepdims=True)
+    return exact, rng.standard_normal(exact.shape) * sig, sig
+
+
 def test_generator_specific_force_is_consistent():
     """Integrating the generated IMU exactly (fine strapdown) reproduces the closed-form path."""
     from auvnav.ins import strapdown
