@@ -112,7 +112,7 @@ def diverged_tracks(tracks: Mapping[str, Trajectory]) -> dict[str, str]:
         far = float(np.max(np.maximum(lo - p, p - hi).clip(min=0.0), initial=0.0))
         where = f"goes {far / 1000.0:,.1f} km outside the mission area (bound {margin / 1000.0:,.1f} km)"
         if name == INS_ONLY:
-            out[name] = "the INS-only baseline" + (f", {where}" if far > margin else "")
+            out[name] = _INS_BASELINE + (f", {where}" if far > margin else "")
         elif far > margin:
             out[name] = where
     return out
@@ -127,8 +127,17 @@ def diverged_estimators(tracks: Mapping[str, Trajectory]) -> dict[str, str]:
     stayed near the mission is a baseline, not a divergence); its metrics measure that divergence, not a position
     error, which the metrics tables say (``auvnav run``/``eval``, ``metrics.json``'s ``diverged``, the report).
     """
-    baseline = "the INS-only baseline"
-    return {k: v.removeprefix(baseline).lstrip(", ") for k, v in diverged_tracks(tracks).items() if v != baseline}
+    return {k: _past_baseline(v) for k, v in diverged_tracks(tracks).items() if v != _INS_BASELINE}
+
+
+_INS_BASELINE = "the INS-only baseline"
+"""How :func:`diverged_tracks` names the INS-only baseline's reason (alone, or followed by ``, goes ...``)."""
+
+
+def _past_baseline(why: str) -> str:
+    """A :func:`diverged_tracks` reason without its INS-only baseline part: ``goes 3.1 km outside ...`` (empty
+    for the baseline that stayed near the mission; any other reason as it is)."""
+    return why.removeprefix(_INS_BASELINE).lstrip(", ")
 
 
 MAP_TRACKS = "the GeoJSON/KML tracks"
@@ -142,8 +151,8 @@ def left_out_reason(name: str, why: str, *, subject: str | None = None) -> str:
     baseline is left out by default whatever its drift, which the clause says instead of calling it diverged;
     any other estimator diverged. ``subject`` replaces the name (``"it"`` where the sentence named it already)."""
     who = name if subject is None else subject
-    if why.startswith("the INS-only baseline"):
-        far = why.removeprefix("the INS-only baseline").lstrip(", ")
+    if why.startswith(_INS_BASELINE):
+        far = _past_baseline(why)
         return f"{who} is the INS-only baseline (free inertial navigation), left out by default" + (
             f", and it {far}" if far else ""
         )
