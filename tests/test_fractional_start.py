@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 
 from auvnav.eval import epoch_ns, format_tum_times
@@ -31,6 +32,16 @@ def test_decimal_ns_reads_each_time_as_written():
     assert decimal_ns([15.960000000000003]).tolist() == [15960000000]  # no short decimal: the nearest ns
     assert epoch_ns(T, START).tolist() == EXACT
     assert format_tum_times(T[:3:2], START) == ["1601118118.491000000", "1601118121.135000000"]
+
+
+def test_decimal_ns_refuses_what_int64_nanoseconds_cannot_hold():
+    """NaN, inf and times from about 292 years on were cast to arbitrary int64 values (1e10 s gave
+    -8446744073709551616 ns) without a word; they are refused, and the limit itself is not."""
+    assert decimal_ns([-9.1e9, 9.1e9]).tolist() == [-9_100_000_000_000_000_000, 9_100_000_000_000_000_000]
+    assert decimal_ns([]).tolist() == []
+    for bad in (np.nan, np.inf, -np.inf, 1e10, -1e10):
+        with pytest.raises(ValueError, match="not finite or beyond int64"):
+            decimal_ns([0.5, bad])
 
 
 def test_exported_times_of_a_fractional_start_are_exact(tmp_path):

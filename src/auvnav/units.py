@@ -33,6 +33,10 @@ SOUND_SPEED = 1500.0
 """Nominal speed of sound in sea water, m/s."""
 
 
+DECIMAL_NS_LIMIT_S = 9.2e9
+"""The largest ``|t|``, s, whose integer nanoseconds :func:`decimal_ns` gives (an int64 holds 9.22e18 ns)."""
+
+
 def decimal_ns(seconds: ArrayLike) -> NDArray[np.int64]:
     """Integer nanoseconds of float64 times (s), each read as the decimal it was written as.
 
@@ -41,8 +45,14 @@ def decimal_ns(seconds: ArrayLike) -> NDArray[np.int64]:
     as the float rounded to the nearest nanosecond. Unix times near 1.6e9 s have a float64 step of 0.24 us, so
     the sum of a fractional start time and a mission time as floats, or the float itself printed to the
     nanosecond, shows that step (``...118.490999937``); summing these integers instead is exact.
+
+    Raises ValueError for a time that is not finite or whose nanoseconds an int64 does not hold (``|t|`` from
+    ``DECIMAL_NS_LIMIT_S``, about 292 years; the cast wrapped them to arbitrary integers without a word).
     """
     t = np.asarray(seconds, dtype=np.float64)
+    if t.size and not (np.isfinite(t).all() and float(np.abs(t).max()) < DECIMAL_NS_LIMIT_S):
+        bad = t[~(np.isfinite(t) & (np.abs(t) < DECIMAL_NS_LIMIT_S))].ravel()[0]
+        raise ValueError(f"decimal_ns: time {float(bad)!r} s is not finite or beyond int64 nanoseconds")
     whole = np.floor(t)
     frac = t - whole  # exact: t and floor(t) share their binade's step, |t| < 2**52
     ns = np.rint(frac * 1e9)
