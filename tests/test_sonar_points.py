@@ -806,6 +806,38 @@ def test_footprint_spread_and_grazing_variance_closed_form():
             footprint_range(ping[vis][:few], r[:few], phi[vis][:few], width, grazing="bogus")
 
 
+def test_footprint_never_moves_a_return_forward():
+    """Planted walls seen from a head moving up to 10 cm a ping, beams 1.8-10 deg wide, 2 cm of range noise: the
+    footprint lengthens a leading edge's range, never shortens it, and by at most the move of a line at the
+    incidence limit, r (cos(75 deg - h) / cos 75 deg - 1). A line refitted through the moved returns can come out
+    steeper than the first pass's limit; before its incidence was held at the limit in the move's numerator too,
+    such a return was pulled towards the head, to r cos(a - h) / cos 75 deg (by up to 2 m here, and 1 m on the
+    second Micron bag self-compensated)."""
+    from auvnav.sonar.points import footprint_range
+
+    rng = np.random.default_rng(1)
+    phi = np.radians(np.arange(-90.0, 90.0, 1.8))
+    ping = np.arange(phi.size)
+    a_max = math.radians(75.0)
+    moved = 0
+    for _ in range(600):
+        h = math.radians(rng.uniform(0.9, 5.0))
+        d, phi_n = rng.uniform(2.0, 10.0), rng.uniform(-math.pi, math.pi)
+        v = rng.uniform(-0.1, 0.1, 2)
+        T = np.column_stack([v[0] * ping, v[1] * ping, np.zeros(ping.size)])
+        dist = d - T[:, 0] * math.cos(phi_n) - T[:, 1] * math.sin(phi_n)  # the head's distance to the wall
+        a = np.abs(np.angle(np.exp(1j * (phi - phi_n))))
+        vis = (a < math.radians(85.0)) & (dist > 0.5)
+        if vis.sum() < 6:
+            continue
+        r = dist[vis] / np.cos(np.maximum(a[vis] - h, 0.0)) + rng.normal(0.0, 0.02, vis.sum())
+        out, _, state = footprint_range(ping[vis], r, phi[vis], h, origin=T[vis])
+        assert np.all(out >= r - 1e-12)
+        assert np.all(out <= r * math.cos(a_max - h) / math.cos(a_max) + 1e-9)
+        moved += int((state == 1).sum())
+    assert moved > 10000
+
+
 def test_footprint_wall_returns_do_not_depend_on_the_incidence():
     """Planted truth from the simulator's echo model (a wall 3-6 m off, beams 10-70 deg off its normal): on the
     beam's axis the first returns lie in front of the wall by an amount that grows with the incidence (about

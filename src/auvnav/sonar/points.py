@@ -516,7 +516,8 @@ def footprint_range(
     axes, spaced along the wall like the beams. The lines are fitted again through the moved returns
     (``iterations`` passes: a leading edge's trace is curved, not the wall's line). Returns without a line, or on
     one beyond ``max_incidence_deg`` (where ``1 / cos a`` makes the correction too sensitive to the line's
-    direction), keep their range.
+    direction), keep their range; a return whose line comes out steeper than that only when refitted takes the
+    move of a line at ``max_incidence_deg`` (the move never shortens a range).
 
     Parameters
     ----------
@@ -570,6 +571,7 @@ def footprint_range(
     ux, uy = np.cos(ang), np.sin(ang)
     gap = math.hypot(1.0, math.tan(math.radians(max_incidence_deg)))
     cos_max = math.cos(math.radians(max_incidence_deg))
+    a_max = math.radians(max_incidence_deg)
     idx = np.arange(n)
     half = max(1, neighbours // 2)
     windows = []  # per window: the neighbours' indices (P, L), those on it by ping, their bearing steps
@@ -617,7 +619,10 @@ def footprint_range(
         fit = on & found
         a = np.where(fit, np.arccos(np.clip(cos_b, 0.0, 1.0)), a)
         lo_hi = np.where(fit, lh_b / np.maximum(m_b, 1.0), lo_hi)
-        out = np.where(on, r0 * np.cos(np.maximum(a - half_width, 0.0)) / np.maximum(np.cos(a), cos_max), r0)
+        # a refitted line may come out steeper than the first pass's limit: its incidence is held at the limit in
+        # the numerator too (clamping only 1 / cos a would move the return forward, to r0 cos(a - h) / cos_max)
+        a_c = np.minimum(a, a_max)
+        out = np.where(on, r0 * np.cos(np.maximum(a_c - half_width, 0.0)) / np.cos(a_c), r0)
     dr_da = np.where(on & (a > half_width), r0 * math.sin(half_width) / np.maximum(np.cos(a), cos_max) ** 2, 0.0)
     var = dr_da**2 * lo_hi
     if spread > 0:
