@@ -362,10 +362,11 @@ def test_the_diverged_mark_judges_an_estimate_after_its_alignment() -> None:
 
 
 def test_a_sim3_table_says_the_scale_it_took(capsys) -> None:
-    """Judged after its alignment, a metric track squeezed by sim3 loses its diverged mark: St Pere's ins_only
+    """Judged after its alignment, a metric track squeezed by sim3 lost its diverged mark: St Pere's ins_only
     (4,058 km out) read 32.5 m ATE with ``--align sim3``, unmarked, at a scale of 1.5e-05, which nothing printed.
-    The table's caption and the report's metrics now give each estimate's sim3 scale and what one far from 1 means;
-    other alignments print no such line."""
+    The table's caption and the report's metrics now give each estimate's sim3 scale and what one far from 1 means,
+    and the mark of a metric estimate is judged without the scale, so it is marked; other alignments print no
+    scale line."""
     from types import SimpleNamespace
 
     from auvnav.cli.eval_cmd import print_metrics_table
@@ -386,20 +387,64 @@ def test_a_sim3_table_says_the_scale_it_took(capsys) -> None:
     ev = got.evaluation
     assert ev is not None and ev.alignment == "sim3"
     s = {m.name: m.transform.scale for m in ev.metrics}
-    assert abs(s["fused"] - 1.0) < 1e-3 and s["ins_only"] < 1e-3 and ev.diverged == {}  # squeezed in: no mark
+    assert abs(s["fused"] - 1.0) < 1e-3 and s["ins_only"] < 1e-3  # squeezed in
+    ins = {m.name: m for m in ev.metrics}["ins_only"]
+    assert ins.ate_m < 1000.0  # its errors are of the squeezed track, under the bound: the mark must not use them
+    # the 4,000 km ramp about its mean: 2,000 km each way, less the square's 100 m (and sim3's slight rotation)
+    (why,) = ev.diverged.values()
+    assert set(ev.diverged) == {"ins_only"} and re.fullmatch(
+        r"goes 1,99\d\.\d km outside the mission area after its sim3 alignment without its scale of "
+        + re.escape(f"{s['ins_only']:.3g}")
+        + r" \(bound 1\.0 km\)",
+        why,
+    ), why
     print_metrics_table(ev)
     out = " ".join(capsys.readouterr().out.split())
     line = f"sim3 scale, m per estimate unit: fused {s['fused']:.3g}, ins_only {s['ins_only']:.3g}; a metric estimate"
-    assert line in out and "which can hide its divergence (judged after the scale)" in out, out
+    assert line in out and "(its diverged mark is judged without the scale)" in out, out
+    assert f"ins_only diverged: it {why}" in out and "ins_only (diverged)" in out
     from auvnav.report.html import _metrics_section
 
     page = _metrics_section(ev.to_dict())  # the report says it under its metrics too
-    assert f"<p>{line}" in page and "(judged after the scale).</p>" in page
+    assert f"<p>{line}" in page and "(its diverged mark is judged without the scale).</p>" in page
+    assert f"ins_only diverged: it {why}" in page
     got = score(sel, load_config(), estimates, SimpleNamespace(nis={}), ref, "reference")  # se2: no scale line
     print_metrics_table(got.evaluation)
     assert "sim3 scale" not in capsys.readouterr().out and "sim3 scale" not in _metrics_section(
         got.evaluation.to_dict()
     )
+
+
+def test_eval_with_sim3_marks_a_diverged_run_folder_track(tmp_path: Path) -> None:
+    """``auvnav eval RUN --align sim3`` on a metric run folder marks the 4,000 km INS-only track (before, sim3's
+    scale squeezed it in, unmarked); a scale-free run folder (``run.json`` ``length_unit``), a floor-distance CSV
+    and a TUM file with a ``# length unit:`` line are judged with the scale as their unit."""
+    from auvnav.eval import format_trajectory_csv, format_tum, read_trajectory_csv
+    from auvnav.eval.runfiles import FLOOR_UNIT, LENGTH_UNITS
+    from auvnav.report.evaluation import _scale_free
+
+    run = _diverged_run(tmp_path)
+    (res,) = _walk([["eval", str(run), "--align", "sim3"]])
+    assert res["code"] == 0, res["stderr"]
+    rows = {line.split()[1]: line for line in res["stdout"].splitlines() if line.startswith("│")}
+    assert "(diverged)" in rows["ins_only"] and "(diverged)" not in rows["fused"]
+    est = json.loads((run / "eval-sim3" / "metrics.json").read_text())["estimators"]
+    assert est["ins_only"]["transform"]["scale"] < 1e-3 and "diverged" not in est["fused"]
+    assert re.fullmatch(
+        r"goes 1,\d{3}\.\d km outside the mission area after its sim3 alignment without its scale of "
+        r"\d\.\d+e-0\d \(bound 1\.0 km\)",
+        est["ins_only"]["diverged"],
+    ), est["ins_only"]["diverged"]
+
+    assert not _scale_free(run) and not _scale_free(run / "estimators" / "fused.csv")
+    (run / "run.json").write_text(json.dumps({"length_unit": FLOOR_UNIT}))
+    assert _scale_free(run)
+    fused = read_trajectory_csv(run / "estimators" / "fused.csv", name="fused")
+    (tmp_path / "chain.tum").write_text(format_tum(fused, length_unit=LENGTH_UNITS[FLOOR_UNIT]))
+    (tmp_path / "metres.tum").write_text(format_tum(fused))
+    assert _scale_free(tmp_path / "chain.tum") and not _scale_free(tmp_path / "metres.tum")
+    (tmp_path / "chain.csv").write_text(format_trajectory_csv(fused, length_unit=FLOOR_UNIT))
+    assert _scale_free(tmp_path / "chain.csv")
 
 
 def test_eval_again_prints_the_table_again(tmp_path: Path) -> None:

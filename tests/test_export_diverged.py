@@ -61,6 +61,30 @@ def test_a_reason_says_on_which_positions_it_judged():
     assert note is not None and f"gone left out of the GeoJSON/KML tracks: it diverged: {raw['gone']};" in note
 
 
+def test_a_sim3_scale_does_not_squeeze_a_metric_track_out_of_its_mark():
+    """With ``--align sim3`` St Pere's ``ins_only`` (4,058 km out) read 32.5 m ATE at a scale of 1.5e-05 and went
+    unmarked: judged after the alignment, scale included. A metric estimate is now judged after the alignment's
+    rotation and translation without its scale (about its mean position, which goes where sim3 puts it); a
+    scale-free chain, whose scale is its unit, is still judged after the whole alignment."""
+    from auvnav.eval import AlignmentResult
+    from auvnav.export import diverged_estimators
+
+    tracks = _tracks()
+    s, c = 1e-5, tracks["gone"].pos_n.mean(axis=0)
+    squeeze = AlignmentResult("sim3", np.eye(3), -s * c, scale=s)  # 'gone' scaled down onto the square's centre
+    assert np.ptp(squeeze.apply(tracks["gone"].pos_n), axis=0).max() < 50.0  # inside the 200 m square
+    assert diverged_estimators(tracks, aligned={"gone": squeeze}, scale_free=True) == {}  # the scale as its unit
+    # without the scale: the ramp about its mean, 2,000 km each way from the square's centre (less its 100 m)
+    got = diverged_estimators(tracks, aligned={"gone": squeeze})
+    assert got == {
+        "gone": "goes 1,999.9 km outside the mission area after its sim3 alignment without its scale of 1e-05 "
+        "(bound 1.0 km)"
+    }
+    # a metric track that stayed near keeps no mark whatever scale sim3 took ('wanders': 800 m out, in the bound)
+    near = AlignmentResult("sim3", np.eye(3), np.zeros(3), scale=0.5)
+    assert set(diverged_estimators(tracks, aligned={"wanders": near})) == {"gone"}
+
+
 def test_export_leaves_them_off_the_maps_with_a_note_and_keeps_them_on_request(tmp_path):
     """A hand-made run folder exported: GeoJSON/KML without ``ins_only``/``gone`` (and each file names them),
     the TUM files with every estimator; ``include_diverged`` keeps them. The GeoJSON's extent, read back with

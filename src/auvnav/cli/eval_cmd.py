@@ -52,7 +52,7 @@ def print_metrics_table(evaluation: Any, *, title: str | None = None) -> None:
         if any(m.name == name for m in evaluation.metrics):
             table.caption += f"\n{name} diverged: it {why}"  # so its errors are no position error
     note = sim3_scale_note({m.name: m.transform.scale for m in evaluation.metrics if _sim3(m)})
-    if note:  # sim3's scale moves the errors and the diverged mark (judged after it)
+    if note:  # sim3's scale moves the errors (a metric estimate's diverged mark is judged without it)
         table.caption += f"\n{note}"
     Console(width=max(132, Console().width)).print(table)
 

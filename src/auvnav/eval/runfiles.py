@@ -98,10 +98,11 @@ def sim3_scale_note(scales: Mapping[str, float]) -> str:
     """The metrics' line on the scale each estimate's ``sim3`` alignment took (``AlignmentResult.scale``), empty
     for none: ``sim3 scale, m per estimate unit: fused 1.01, ins_only 1.51e-05; ...``.
 
-    The diverged mark and the errors are judged after the alignment, scale included, so sim3 can squeeze a metric
-    track that diverged onto the reference and leave it unmarked (St Pere's ``ins_only``, 4,058 km out, reads
-    32.5 m ATE at 1.51e-05); a scale-free chain's scale is its unit in metres. ``auvnav run`` / ``eval`` print the
-    line under their table, the report under its metrics.
+    The errors are of the track after the alignment, scale included, so sim3 can squeeze a metric track that
+    diverged onto the reference (St Pere's ``ins_only``, 4,058 km out, reads 32.5 m ATE at 1.51e-05); its diverged
+    mark is judged without the scale (:func:`auvnav.export.diverged_estimators`), so it is still marked. A
+    scale-free chain's scale is its unit in metres. ``auvnav run`` / ``eval`` print the line under their table,
+    the report under its metrics.
 
     Parameters
     ----------
@@ -112,7 +113,8 @@ def sim3_scale_note(scales: Mapping[str, float]) -> str:
         return ""
     return (
         f"sim3 scale, m per estimate unit: {', '.join(f'{k} {v:.3g}' for k, v in scales.items())}; a metric "
-        "estimate far from 1 was rescaled onto the reference, which can hide its divergence (judged after the scale)"
+        "estimate far from 1 was rescaled onto the reference, so its errors are of the rescaled track (its "
+        "diverged mark is judged without the scale)"
     )
 
 

@@ -130,7 +130,10 @@ def diverged_tracks(tracks: Mapping[str, Trajectory], *, placed: Mapping[str, st
 
 
 def diverged_estimators(
-    tracks: Mapping[str, Trajectory], *, aligned: Mapping[str, AlignmentResult | None] | None = None
+    tracks: Mapping[str, Trajectory],
+    *,
+    aligned: Mapping[str, AlignmentResult | None] | None = None,
+    scale_free: bool = False,
 ) -> dict[str, str]:
     """The estimators that diverged, with where: ``{name: reason}``, the :func:`diverged_tracks` rule without its
     INS-only exception.
@@ -151,14 +154,39 @@ def diverged_estimators(
         not called diverged for its frame, and the reason says so (``goes 2.5 km outside the mission area after
         its se2 alignment (bound 1.0 km)``). The reference is never moved; an estimate without an entry (or None,
         or ``none``) is judged as it is (``before any alignment``).
+    scale_free : bool
+        The estimates are in units of their own (a scale-free camera chain, ``run.json`` ``length_unit``), so a
+        ``sim3`` alignment's scale is their unit in metres and they are judged after it, scale included. Otherwise
+        (metres) a ``sim3`` scale is no unit but part of the fit, which can squeeze a diverged track onto the
+        reference (St Pere's ``ins_only``, 4,058 km out, read 32.5 m ATE at a scale of 1.5e-05): a metric estimate
+        is judged after its sim3 alignment's rotation and translation without the scale (:func:`_unscaled`), and
+        the reason says so (``after its sim3 alignment without its scale of 1.51e-05``).
     """
     aligned = {k: a for k, a in (aligned or {}).items() if k in tracks and a is not None and a.mode != "none"}
-    moved = {
-        k: Trajectory(tr.t, aligned[k].apply(tr.pos_n), None, name=tr.name) if k in aligned else tr
-        for k, tr in tracks.items()
+    rigid = {k for k, a in aligned.items() if a.mode == "sim3" and not scale_free}
+
+    def place(k: str, tr: Trajectory) -> Trajectory:
+        a = aligned[k]
+        return Trajectory(tr.t, _unscaled(a, tr.pos_n) if k in rigid else a.apply(tr.pos_n), None, name=tr.name)
+
+    moved = {k: place(k, tr) if k in aligned else tr for k, tr in tracks.items()}
+    placed = {
+        k: f"after its sim3 alignment without its scale of {a.scale:.3g}"
+        if k in rigid
+        else f"after its {a.mode} alignment"
+        for k, a in aligned.items()
     }
-    placed = {k: f"after its {a.mode} alignment" for k, a in aligned.items()}
     return {k: _past_baseline(v) for k, v in diverged_tracks(moved, placed=placed).items() if v != _INS_BASELINE}
+
+
+def _unscaled(alignment: AlignmentResult, pos_n: NDArray) -> F64:
+    """``pos_n`` (N, 3) placed by ``alignment``'s rotation and translation without its scale: rotated about the
+    track's mean position (of its finite samples), which goes where the full alignment puts it (``s R c + t``,
+    the reference's centroid for the samples the alignment fitted), so that the track keeps its own extent."""
+    p = np.asarray(pos_n, dtype=np.float64)
+    finite = np.isfinite(p).all(axis=1)
+    c = p[finite].mean(axis=0) if finite.any() else np.zeros(3)
+    return (p - c) @ alignment.R.T + alignment.apply(c)
 
 
 _INS_BASELINE = "the INS-only baseline"

@@ -808,6 +808,8 @@ def score(
                     pass  # the aligned pass said why in its note
     verdict = fusion_verdict(ms, fres, kind, unaligned=unaligned)
     # the map exports' rule, in the metrics too, on each estimate as its alignment puts it (what its metrics measure)
-    diverged = diverged_estimators({**estimates, kind: ref}, aligned={m.name: m.transform for m in ms})
+    diverged = diverged_estimators(
+        {**estimates, kind: ref}, aligned={m.name: m.transform for m in ms}, scale_free=sel.scale_free
+    )
     evaluation = RunEvaluation(kind, align, tuple(ms), nis, diverged=diverged) if ms else None
     return Scores(evaluation, verdict, tuple(notes))

@@ -29,7 +29,8 @@ from ..eval import (
     resolve_alignment,
     write_metrics_json,
 )
-from ..export import diverged_estimators
+from ..eval.runfiles import FLOOR_UNIT, csv_length_unit
+from ..export import diverged_estimators, run_length_unit
 from ..io import format_table
 from ..io.atomic import atomic_write_text
 from ..outputs import check_output_dir, output_dir
@@ -50,15 +51,38 @@ def default_eval_dir(run_dir: str | Path, *, config: EvalConfig = EvalConfig(), 
     return run_dir / (DEFAULT_EVAL_DIR if mode == own else f"{DEFAULT_EVAL_DIR}-{mode}")
 
 
-def _with_diverged(evaluation: RunEvaluation) -> RunEvaluation:
-    """``evaluation`` with its diverged estimators (:func:`auvnav.export.diverged_estimators`, the map exports'
-    rule) against the mission area its reference spans, each estimate where the alignment of its metrics puts it."""
+def _with_diverged(evaluation: RunEvaluation, est: Path) -> RunEvaluation:
+    """``evaluation`` of ``est`` with its diverged estimators (:func:`auvnav.export.diverged_estimators`, the map
+    exports' rule) against the mission area its reference spans, each estimate where the alignment of its metrics
+    puts it (a metric one after sim3 without the scale, :func:`_scale_free`)."""
     if not evaluation.pairs:
         return evaluation
     tracks = {tr.name: tr for tr, _ in evaluation.pairs}
     tracks["reference"] = evaluation.pairs[0][1]  # the reference, on the first estimate's clock: same positions
     aligned = {m.name: m.transform for m in evaluation.metrics}
-    return dataclasses.replace(evaluation, diverged=diverged_estimators(tracks, aligned=aligned))
+    diverged = diverged_estimators(tracks, aligned=aligned, scale_free=_scale_free(est))
+    return dataclasses.replace(evaluation, diverged=diverged)
+
+
+_TUM_UNIT = b"# length unit:"
+"""The comment line a scale-free track's TUM file names its unit in (:func:`auvnav.eval.format_tum`)."""
+
+
+def _scale_free(est: Path) -> bool:
+    """Whether the estimates of ``est`` are in a unit of their own, not metres (a scale-free camera chain): a run
+    folder's ``run.json`` ``length_unit`` (:func:`auvnav.export.run_length_unit`), a trajectory CSV's ``_fd``
+    columns (:func:`auvnav.eval.runfiles.csv_length_unit`), a TUM file's ``# length unit:`` line in its first
+    4 KiB (``m`` or none: metres)."""
+    if est.is_dir():
+        return run_length_unit(est) is not None
+    if not est.is_file():
+        return False
+    if est.suffix.lower() in (".tum", ".txt"):
+        with est.open("rb") as f:
+            head = f.read(4096).splitlines()
+        units = [line[len(_TUM_UNIT) :].strip() for line in head if line.startswith(_TUM_UNIT)]
+        return bool(units) and units[0] not in (b"m", b"")
+    return csv_length_unit(est) == FLOOR_UNIT
 
 
 def eval_to_folder(
@@ -118,7 +142,7 @@ def eval_to_folder(
     if save is not None:
         check_output_dir(save, kind="eval", inputs=guarded, overwrite=overwrite)
     kw = {"rpe_delta": rpe_delta, "rpe_unit": rpe_unit, "rpe_all_pairs": rpe_all_pairs}
-    evaluation = _with_diverged(evaluate_run(est, truth=truth, config=config, align=align, **kw))
+    evaluation = _with_diverged(evaluate_run(est, truth=truth, config=config, align=align, **kw), est)
     if save is None:
         return evaluation
     out = Path(save)
