@@ -10,6 +10,8 @@ for any executor and any number of workers (``tests/test_executor_dask.py``).
   when ``n <= 1`` or the caller's main script has no ``if __name__ == "__main__":`` guard (a spawned process
   imports ``__main__`` again, and such a script would run itself in every worker): the caller then runs the same
   tasks in its own process. Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock.
+  Each worker takes the parent's glibc heap tuning (the ``auvnav`` program's, :mod:`auvnav._malloc`) from the
+  pool's initializer, not from the environment.
 - ``open_pool(scheduler="tcp://HOST:8786")``: a client of a running Dask scheduler (``dask scheduler`` and
   ``dask worker`` processes, started by the user or a cluster manager; Dask is BSD-licensed). Its workers must
   import the same auvnav and see the same paths (a shared filesystem): tasks carry bundles and configurations
@@ -31,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ._malloc import Tuning, apply_tuning, worker_tuning
 from .errors import ConfigError
 
 __all__ = ["WorkerPool", "cpu_workers", "open_pool", "worker_init"]
@@ -53,9 +56,13 @@ def worker_init() -> None:
     cv2.setNumThreads(1)
 
 
-def _local_worker_init() -> None:
+def _local_worker_init(malloc: Tuning = ()) -> None:
+    """A local pool worker's set-up: :func:`worker_init`, the parent's heap tuning (``malloc``:
+    :func:`auvnav._malloc.worker_tuning`, set here by ``mallopt``, so that no environment variable carries it to
+    other programs), SIGINT ignored."""
     import signal
 
+    apply_tuning(malloc)
     worker_init()
     # Ctrl-C reaches the whole process group: the main process handles it (and stops the pool), the workers
     # ignore it, so that no worker prints a KeyboardInterrupt traceback
@@ -131,7 +138,8 @@ def _local(workers: int) -> Iterator[WorkerPool | None]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    ex = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_local_worker_init)
+    ctx = multiprocessing.get_context("spawn")
+    ex = ProcessPoolExecutor(n, mp_context=ctx, initializer=_local_worker_init, initargs=(worker_tuning(),))
     try:
         yield WorkerPool(ex, n, "local")
     except BaseException:

@@ -81,12 +81,12 @@ def main(argv: list[str] | None = None) -> int:
 
     ``--debug`` (anywhere on the command line) or ``AUVNAV_DEBUG=1`` re-raises internal errors with their
     traceback instead. Run as the program (``argv`` None: the ``auvnav`` script, ``python -m auvnav``), it first
-    keeps glibc's heap between calls (:func:`~auvnav.cli._malloc.tune_malloc`; ``AUVNAV_MALLOC_TUNE=0`` or the
-    user's own ``MALLOC_*`` variables leave it alone); called with ``argv`` from a host program's process, it does
-    not touch that process's allocator.
+    keeps glibc's heap between calls, its own and its pool workers' (:func:`auvnav._malloc.tune_malloc`;
+    ``AUVNAV_MALLOC_TUNE=0`` or the user's own ``MALLOC_*`` variables leave it alone); called with ``argv`` from a
+    host program's process, it does not touch that process's allocator.
     """
     if argv is None:
-        from ._malloc import tune_malloc
+        from .._malloc import tune_malloc
 
         tune_malloc()
     args = list(sys.argv[1:] if argv is None else argv)

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from .._malloc import Tuning, apply_tuning, worker_tuning
 from ..errors import ConfigError, OutputError
 from ..geometry import interp_rotations, interp_vectors, rpy_from_rotation
 from ..types import CameraFrames, CameraSpec, Mount, Trajectory
@@ -331,7 +332,8 @@ def _render_block(b0: int, b1: int, job: dict, sink: Callable[[int, NDArray[np.u
         sink(b0 + i, job["renderer"].render(C[i], R_nc[i], rng))
 
 
-def _worker_init(job: dict) -> None:
+def _worker_init(job: dict, malloc: Tuning = ()) -> None:
+    apply_tuning(malloc)  # the parent's glibc heap tuning (auvnav._malloc.worker_tuning), if it has one
     cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
     _JOB.clear()
     _JOB.update(job)
@@ -374,7 +376,9 @@ def _render_in_workers(
     done: set[tuple[int, int]] = set()
     try:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(job,)) as ex:
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_worker_init, initargs=(job, worker_tuning())
+        ) as ex:
             futures = {ex.submit(_worker_block, blk): blk for blk in blocks}
             count = 0
             for f in as_completed(futures):
