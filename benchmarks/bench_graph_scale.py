@@ -44,6 +44,10 @@ the ratio of the median ATEs. With ``--peer-too`` a variant's ``camera_scale_sig
 each variant's ratios are then given against the default RTS and against the RTS with the same prior (like for
 like).
 
+``--honesty``: per seed, the bundle without images and odometry rows planted exact and stiff from the truth (the
+conditioned camera rows' size, no roll/pitch terms; ``_honesty``): the camera scale is then the graph's
+velocity-scale error, and its z over the seeds tests the marginal sigma of the scale every ATE follows.
+
 ``--row-errors``: per seed, the camera odometry rows' errors given the AHRS (front-end row less its planted exact
 value), whitened by ``cov_given_rp``: their lag correlations between rows, the variance of sums of 1-64 consecutive
 rows against the independent rows' prediction, and the correlation that the heights' shared altimeter samples
@@ -96,6 +100,24 @@ def planted_rows(rel: dict, truth, attitude) -> dict:
         z = h + np.einsum("nij,nj->ni", rm.rp_jacobian, rpa - rp_true)
         out[src] = dataclasses.replace(rm, delta=z, rp_assumed=rpa)
     return out
+
+
+def realised_dvl_scale(b) -> float:
+    """The DVL data's own scale error against the truth: weighted least squares of the readings on the truth's DVL
+    velocity ``R_db (R_bn v_n + omega_b x r_bd)`` at the sample times, each weighted by its noise at the true speed
+    (the simulator's +0.002 plus what its noise draw leaves, about 2e-4; 15u's section of docs/benchmarks.md)."""
+    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.sensors import dvl_velocity
+
+    d, tr, m = b.dvl, b.truth, b.meta.dvl
+    ok = d.valid.all(axis=1)
+    t = d.t[ok]
+    R = interp_rotations(tr.t, tr.att, t, extrapolate=True)
+    h = 1e-3  # the body rate from the truth's attitude a millisecond on
+    w = (R.inv() * interp_rotations(tr.t, tr.att, t + h, extrapolate=True)).as_rotvec() / h
+    vt = dvl_velocity(interp_vectors(tr.t, tr.vel_n, t), R, w, np.asarray(m.mount.r_b), m.mount.R_bs)
+    wt = 1.0 / (m.sigma_m_s + m.sigma_per_speed * np.linalg.norm(vt, axis=1, keepdims=True)) ** 2
+    return float(np.sum(wt * d.vel_d[ok] * vt) / np.sum(wt * vt * vt)) - 1.0
 
 
 def _surge(traj, tr) -> tuple[float, float]:
@@ -393,6 +415,56 @@ def _row_errors(seeds: list[int], duration: float, fps: float, cache: str | None
             )
 
 
+def _stiff_rows(b, sigma: tuple[float, float, float], dt: float = 0.5):
+    """Odometry rows planted exact from the truth every ``dt`` from 2 s (``relative_motion_model`` of the truth, no
+    noise, no roll/pitch terms), source ``camera``, covariance ``diag(sigma^2)``."""
+    from auvnav.geometry import interp_rotations, interp_vectors
+    from auvnav.sensors.relative import relative_motion_model
+    from auvnav.types import RelativeMotions
+
+    tr = b.truth
+    t = np.arange(2.0, tr.t[-1] - 1.0, dt)
+    t0, t1 = t[:-1], t[1:]
+    p0, p1 = interp_vectors(tr.t, tr.pos_n, t0), interp_vectors(tr.t, tr.pos_n, t1)
+    R0, R1 = (interp_rotations(tr.t, tr.att, x).as_matrix() for x in (t0, t1))
+    h = np.array([relative_motion_model(p0[j], R0[j], p1[j], R1[j])[0] for j in range(t0.size)])
+    return RelativeMotions(t0, t1, h, np.tile(np.diag(np.square(sigma)), (t0.size, 1, 1)), "camera")
+
+
+def _honesty(seeds: list[int], duration: float) -> None:
+    """The velocity scale's honesty with the path's shape given: per seed the bundle without images (the same
+    world, truth and navigation streams as the pool's), rows planted exact and stiff (the conditioned camera rows'
+    size: 2.1 / 0.4 mm, 0.07 mrad per 0.5 s), the default graph. The rows' scale truth is 0, so the camera scale is
+    the graph's velocity-scale error; with an honest model its error over the seeds is inside its marginal sigma
+    (mean z^2 near 1, below it by the rows' own share, which exact rows remove)."""
+    from auvnav.fusion import FusionConfig
+    from auvnav.fusion.graph import GraphConfig, run_graph
+    from auvnav.sim import make_sim_config, simulate
+
+    fcfg = FusionConfig(estimate_compass_deviation=True, estimate_gyro_scale=True)
+    over = {"camera": {"enabled": False}, "sonar": {"enabled": False}}
+    zc, zk = [], []
+    print("| seed | graph ATE m | camera scale = velocity-scale error (z) | DVL scale (data's realised; z) |")
+    print("|---|---|---|---|")
+    for seed in seeds:
+        b = simulate(make_sim_config(over, duration_s=duration), seed=seed).bundle
+        rows = _stiff_rows(b, (2.1e-3, 0.4e-3, 7e-5))
+        fs = {"dvl", "depth", "heading", "attitude", "camera"}
+        g = run_graph(b, fcfg, sensors=fs, relative=[rows], graph=GraphConfig(odometry_kernel="none"))
+        c, cs = _scale(g, "camera_scale")
+        k, ks = _scale(g, "dvl_scale")
+        kr = realised_dvl_scale(b)
+        zc.append(c / cs)
+        zk.append((k - kr) / ks)
+        print(f"| {seed} | {_hate(g.trajectory, b.truth):.4f} | {c:+.5f} +- {cs:.5f} ({zc[-1]:+.2f}) | "
+              f"{k:+.5f} +- {ks:.5f} ({kr:+.5f}; {zk[-1]:+.2f}) |", flush=True)  # fmt: skip
+    z, w = np.array(zc), np.array(zk)
+    print(
+        f"{z.size} seeds: camera scale z mean {z.mean():+.2f}, mean z^2 {np.mean(z**2):.2f}, |z| > 2 on "
+        f"{int(np.sum(np.abs(z) > 2))}; DVL scale z mean {w.mean():+.2f}, mean z^2 {np.mean(w**2):.2f}"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="5")
@@ -415,6 +487,7 @@ def main() -> None:
     ap.add_argument("--rng-base", type=int, help="--imu-draws: draw j from numpy.random.default_rng(BASE + j)")
     ap.add_argument("--row-errors", action="store_true", help="the camera rows' error correlation per seed")
     ap.add_argument("--imu-dvl", action="store_true", help="--imu-draws: with the DVL in (its data as simulated)")
+    ap.add_argument("--honesty", action="store_true", help="per seed, exact stiff planted rows: the velocity scale's z")
     ap.add_argument(
         "--ab",
         action="append",
@@ -432,6 +505,8 @@ def main() -> None:
     seeds = parse_seeds(a.seeds)
     if a.ab:
         _ab(seeds, a.duration, a.camera_fps, a.cache, a.ab, a.peer_too)
+    elif a.honesty:
+        _honesty(seeds, a.duration)
     elif a.row_errors:
         _row_errors(seeds, a.duration, a.camera_fps, a.cache)
     elif a.imu_draws:

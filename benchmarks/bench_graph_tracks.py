@@ -43,12 +43,24 @@ Variants (``--variants``):
 Per seed: the RTS ATE on the real rows, then per variant the RTS and graph ATE (horizontal RMS against the truth from
 the truth's start), the graph over the RTS on the real rows (the issue's ratio: the RTS cannot use what the variant
 stands for) and over the RTS on the same rows (like for like); the medians over the seeds at the end.
+
+``--loops LDIR``: the graph is given the 2 s camera loops of ``bench_loop_density.py`` (``LDIR/s{seed}_sp2.pkl``,
+its ``--registered-at 2`` set; the graph's default spacing) in place of the front end's 10 s set, which the RTS
+keeps (as ``bench_loop_density.py`` and the pipeline run them). ``--scales``: per variant also the graph's DVL scale
+against the DVL data's realised scale (``bench_graph_scale.realised_dvl_scale``) in its marginal sigma, and its
+camera scale against the camera rows' true scale (least squares of the measured translations on the exact ones; 0
+for ``exact``). At the end, per variant, the RMS over the seeds of the graph's ATE and the seeds on which it is
+above the first variant's, against what an honest estimator would show: if a variant's rows remove a part of the
+error independent of the rest, with ``a^2`` the variant's mean square ATE and ``b^2`` the first variant's less it,
+a seed gets worse (``|a + b| < |a|`` read the other way) with probability ``1/2 - asin(b / sqrt(4 a^2 + b^2)) / pi``
+(the ATE taken as one error's size: a scalar reading of a path's RMS).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import pickle
 import time
@@ -225,11 +237,13 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=2, help="kf, kf-yaw: frames between a longer pair's two images")
     ap.add_argument("--nees", action="store_true", help="also each variant's graph from bench_graph's perturbed start: "
                     "its NEES, per seed (one run) and over the seeds")  # fmt: skip
+    ap.add_argument("--loops", help="the graph's 2 s camera loops (bench_loop_density.py's LDIR, s{seed}_sp2.pkl)")
+    ap.add_argument("--scales", action="store_true", help="also the graph's DVL and camera scales against their truths")
     a = ap.parse_args()
 
     from auvnav.fusion import run_filter
     from auvnav.fusion.graph import run_graph
-    from bench_graph_scale import _front, _hate, planted_rows
+    from bench_graph_scale import _front, _hate, _scale, planted_rows, realised_dvl_scale
 
     variants = a.variants.split(",")
     print("| seed | RTS ATE m, real rows | " + " | ".join(f"{v}: RTS, graph ATE m; graph / RTS real, / RTS same rows"
@@ -242,14 +256,34 @@ def main() -> None:
         b, rel, fcfg = _front(seed, a.duration, a.camera_fps, a.cache)
         tr = b.truth
         ex = planted_rows(rel, tr, b.attitude)["camera"]
+        loops = None
+        if a.loops is not None:
+            from bench_loop_density import subset
+
+            with open(os.path.join(a.loops, f"s{seed}_sp2.pkl"), "rb") as f:
+                loops = subset(pickle.load(f), 2.0)[0]
+        if a.scales:
+            xy = ex.delta[:, :2]
+            s_cam = float(np.sum(rel["camera"].delta[:, :2] * xy) / np.sum(xy * xy)) - 1.0
+            k_real = realised_dvl_scale(b)
+            print(f"  (seed {seed}: the DVL data's scale {k_real:+.5f}, the camera rows' {s_cam:+.5f})")
         res = []
         for v in variants:
             rs = _rows(v, rel, ex, a, seed, b)
             fs = {"dvl", "depth", "heading", "attitude"} | set(rs)
             rl = list(rs.values())
             r = _hate(run_filter(b, fcfg, sensors=fs, relative=rl, smooth=True).smoothed, tr)
-            g = _hate(run_graph(b, fcfg, sensors=fs, relative=rl).trajectory, tr)
+            rg = rl if loops is None else list({**rs, "camera_loop": loops}.values())
+            gr = run_graph(b, fcfg, sensors=fs, relative=rg)
+            g = _hate(gr.trajectory, tr)
             res.append((r, g))
+            if a.scales:
+                k, ks = _scale(gr, "dvl_scale")
+                c, cs = _scale(gr, "camera_scale")
+                c0 = 0.0 if v == "exact" else s_cam
+                zk, zc = (k - k_real) / ks, (c - c0) / cs
+                print(f"  (seed {seed} {v}: graph DVL scale {k:+.5f} +- {ks:.5f} ({zk:+.2f} sigma off the data's), "
+                      f"camera scale {c:+.5f} +- {cs:.5f} ({zc:+.2f} sigma off the rows')")  # fmt: skip
             if a.nees:
                 from auvnav.campaign.montecarlo import perturbed_start
                 from auvnav.eval import state_nees
@@ -281,6 +315,17 @@ def main() -> None:
         r, g = m[:, 1 + 2 * i], m[:, 2 + 2 * i]
         print(f"| {v} | {np.median(g / m[:, 0]):.2f} | {np.median(g) / np.median(m[:, 0]):.2f} | "
               f"{np.median(g / r):.2f} | {np.median(r / m[:, 0]):.2f} | {len(m)} |")  # fmt: skip
+    print()
+    print("| variant | RMS over the seeds of the graph ATE m | of the RTS ATE m (same rows) | seeds where the graph "
+          f"is worse than on {variants[0]} | an honest estimator's expectation |")  # fmt: skip
+    print("|---|---|---|---|---|")
+    g0 = m[:, 2]
+    for i, v in enumerate(variants):
+        r, g = m[:, 1 + 2 * i], m[:, 2 + 2 * i]
+        a2, b2 = float(np.mean(g**2)), max(float(np.mean(g0**2) - np.mean(g**2)), 0.0)
+        p = 0.5 - math.asin(math.sqrt(b2 / (4.0 * a2 + b2))) / math.pi
+        rr = math.sqrt(float(np.mean(r**2)))
+        print(f"| {v} | {math.sqrt(a2):.4f} | {rr:.4f} | {int(np.sum(g > g0))} of {len(g)} | {p * len(g):.1f} |")
     for v in variants:
         if nees[v]:
             from bench_graph import _print_nees
