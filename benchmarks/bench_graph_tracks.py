@@ -291,7 +291,7 @@ def main() -> None:
                 from bench_graph import _print_nees
 
                 init = perturbed_start(b, fcfg, 1000 + seed)  # bench_graph.py --pool's draw
-                gp = run_graph(b, fcfg, sensors=fs, relative=rl, initial=init)
+                gp = run_graph(b, fcfg, sensors=fs, relative=rg, initial=init)
                 tq = np.arange(10.0, tr.t[-1] - 1.0, 2.0)
                 nees[v].append(state_nees(interpolate_trajectory(gp.trajectory, tq), tr))
                 _print_nees(f"seed {seed} graph, {v}", nees[v][-1:])
@@ -325,7 +325,8 @@ def main() -> None:
         a2, b2 = float(np.mean(g**2)), max(float(np.mean(g0**2) - np.mean(g**2)), 0.0)
         p = 0.5 - math.asin(math.sqrt(b2 / (4.0 * a2 + b2))) / math.pi
         rr = math.sqrt(float(np.mean(r**2)))
-        print(f"| {v} | {math.sqrt(a2):.4f} | {rr:.4f} | {int(np.sum(g > g0))} of {len(g)} | {p * len(g):.1f} |")
+        worse, exp = (f"{int(np.sum(g > g0))} of {len(g)}", f"{p * len(g):.1f}") if i else ("-", "-")
+        print(f"| {v} | {math.sqrt(a2):.4f} | {rr:.4f} | {worse} | {exp} |")
     for v in variants:
         if nees[v]:
             from bench_graph import _print_nees
