@@ -92,7 +92,7 @@ def test_recentred_trajectory_has_the_match_relative_pose_and_keeps_each_span():
     assert np.allclose(se2_between(pa2, pb2), se2_compose(se2_compose(T_bs, want), se2_inverse(T_bs)), atol=1e-9)
 
 
-@pytest.mark.parametrize("window", [SonarConfig().pose_fit_window, 5.0])
+@pytest.mark.parametrize("window", [SonarConfig().loop_pose_fit_window, SonarConfig().pose_fit_window, 5.0])
 def test_recentred_places_each_scans_pings_as_the_first_registration_does(window):
     """The loop's refinement registers on the re-centred trajectory: over the pose fit's window (``window`` scan
     lengths, not the scan +-1 s) its samples are the trajectory's own, so each scan's pings are placed as in the
@@ -192,3 +192,54 @@ def test_polar_loop_rotation_follows_a_lateral_prior_error(revisit_scans):
     e0, _, _ = loop_with_prior_error(revisit_scans, (0.0, 0.0, 0.0), **kw)
     e, _, _ = loop_with_prior_error(revisit_scans, (0.0, 0.2, 0.0), **kw)
     assert abs(math.degrees(e[2] - e0[2])) > 0.5
+
+
+def turning_revisit(seed=0, rate_deg=6.0):
+    """The revisit of :func:`revisit` with the body still during each scan but turning in place at ``rate_deg``
+    deg/s for 7 s starting 0.5 s after the first visit's scan (inside the odometry's three-scan fit window, outside
+    the scan); then moving on to the second visit. Dense (10 Hz), noiseless truth: pings, spec, truth."""
+    spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=40)
+    n = 76
+    t = np.concatenate([np.arange(n) * 0.1, 100.0 + np.arange(n) * 0.1])
+    ang = np.concatenate([sweep_angles(n, step=STEP, sector=math.radians(135))] * 2)
+    pa, pb = np.array([-4.0, -1.0, 0.2]), np.array([-3.4, -0.5, 0.2 + math.radians(3.0)])
+    tt = np.arange(-20.0, 130.0, 0.1)
+    turn = math.radians(rate_deg) * np.clip(tt - 8.0, 0.0, 7.0)
+    u = np.clip((tt - 15.0) / (92.0 - 15.0), 0.0, 1.0)[:, None]
+    end_a = pa + np.array([0.0, 0.0, turn.max()])
+    p = np.where((tt < 15.0)[:, None], pa + np.column_stack([0 * tt, 0 * tt, turn]), (1 - u) * end_a + u * pb)
+    att = Rotation.from_euler("ZYX", np.column_stack([p[:, 2], 0 * tt, 0 * tt]))
+    truth = Trajectory(tt, np.column_stack([p[:, :2], np.zeros(tt.size)]), att=att, name="turning")
+    head = se2_compose(planar_poses(truth, t), sensor_pose_b(spec))
+    pings = render_pings(t, ang, (t, head), scene, n_bins=200, bin_size=0.1, rng=seed + 1)
+    return pings, spec, truth
+
+
+def test_loop_places_pings_over_the_scan_not_the_odometry_window_where_the_vehicle_turns():
+    """A loop's trajectory is the aided-INS pass: no per-sample heading noise for a long fit window to average,
+    so the loop places each scan's pings with the fit over the scan itself (``loop_pose_fit_window`` 1), in its
+    first registration and its refinements alike. Planted: the body is still during both visits' scans and turns
+    right after the first one. Over the scan the cubic is exact; over the odometry's three scan lengths it bends
+    the turn into the scan, which the loop row then reports as rotation (the odometry's window as the peer)."""
+    pings, spec, truth = turning_revisit()
+    fp, _ = filter_pings(pings, SonarConfig())
+    a, b = build_scans(fp)
+    assert SonarConfig().loop_pose_fit_window == 1.0
+    # the placement itself: still body, so every ping's head pose equals the mid-time's
+    deg = SonarConfig().pose_fit_degree
+    exact = ping_transforms(a, spec=spec, trajectory=truth, pose_fit_degree=deg, pose_fit_window=1.0)
+    np.testing.assert_allclose(exact, 0.0, atol=1e-9)
+    long = ping_transforms(a, spec=spec, trajectory=truth, pose_fit_degree=deg, pose_fit_window=3.0)
+    assert math.degrees(np.ptp(long[:, 2])) > 0.5
+    pa, pb = planar_poses(truth, np.array([a.t_mid, b.t_mid]))
+    err = {}
+    for w in (1.0, 3.0):
+        cfg = SonarConfig(loop_closure=True, loop_min_gap_s=30.0, loop_max_distance_m=3.0, loop_pose_fit_window=w)
+        m, rep = sonar_loop_closures([a, b], truth, spec, cfg)
+        assert rep.n_accepted == 1, rep.rejections
+        err[w] = m.delta[0] - se2_between(pa, pb)
+    # the scan's own fit: as good as the still revisit (0.1 m / 0.6 deg there, 0.03 m / 0.13 deg here)
+    assert np.hypot(*err[1.0][:2]) < 0.06 and abs(math.degrees(err[1.0][2])) < 0.3, err[1.0]
+    # the odometry's window: the turn outside the scan rotates the row (0.48 deg, 0.15 m measured)
+    assert abs(math.degrees(err[3.0][2])) > 0.4 and abs(err[3.0][2]) > 2.0 * abs(err[1.0][2]), err[3.0]

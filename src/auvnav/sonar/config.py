@@ -453,6 +453,15 @@ class SonarConfig(BaseModel):
         3.0, gt=0.0, le=20.0, description="rotation searched either side of the trajectory's, deg (search)"
     )
     loop_rotation_step_deg: float = Field(0.25, gt=0.0, le=2.0, description="rotation search step, deg (search)")
+    loop_pose_fit_window: float = Field(
+        1.0,
+        ge=1.0,
+        le=9.0,
+        description="the pose fit's window (scan lengths) with which a loop pair's pings are placed, in its first "
+        "registration and its refinements alike: the loop's trajectory is the aided-INS pass, whose heading carries "
+        "no per-sample noise for a longer window to average, so the longer window only adds the cubic's lag where "
+        "the vehicle turns (simulated pool: per-scan placement error 0.41 deg rms over 3 scans, 0.13 over the scan)",
+    )
 
     # --- map ---
     map_cell_m: float = Field(0.2, gt=0.0, description="sonar map cell, m (coarsened if the map would be too big)")

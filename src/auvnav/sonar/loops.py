@@ -26,6 +26,15 @@ footprint, the rotation refined by a parabola through the best three scores; the
 ``loop_iterations`` times with the crop and the search centred on the previous estimate (a fixed-point
 iteration, :func:`_recentred`). ``loop_rotation_method="polar"`` keeps the odometry's rotation step.
 
+Ping placement. Each scan's pings are placed with the pose polynomial fitted over ``loop_pose_fit_window`` scan
+lengths (1: the scan itself), in the first registration and the refinements alike, not over the odometry's
+``pose_fit_window`` (3). The longer window averages a dead-reckoning compass's per-sample noise; a loop's
+trajectory is the aided-INS pass, whose heading is the gyro's integral corrected by the filter, with no such
+noise, so over three scan lengths (about 10 s on the simulated pool) the cubic only bends a turn that starts or
+ends outside the scan into it, and the loop row reports that as rotation: on the pool's lane-end turns (0 to 12
+deg/s) a scan's placement error against the truth is 0.41 deg rms over three scans and 0.13 deg over the scan
+(docs/benchmarks.md, "Sonar loop closure: the loop's own pose fit window").
+
 Covariance. A sector sees best the content some metres ahead and least the rotation about it, which it trades
 for a lateral translation: on the simulated pool the loop errors in lateral translation and rotation correlate
 at -0.93. The translation is the best one *at* the estimated rotation, so its covariance gets the coupling
@@ -52,9 +61,11 @@ from ..types import AltimeterSamples, AltimeterSpec, RelativeMotions, SonarSpec,
 from .config import SonarConfig
 from .odometry import _pair_height
 from .scanmatch import ScanMatch, head_to_body, register_scans
-from .scans import _FIT_WINDOW, Scan, planar_poses, sensor_pose_b
+from .scans import Scan, planar_poses, sensor_pose_b
 
 __all__ = ["LoopClosureReport", "loop_candidates", "sonar_loop_closures"]
+
+_LOOP_FIT_WINDOW = float(SonarConfig.model_fields["loop_pose_fit_window"].default)
 
 SOURCE = "sonar_loop"
 
@@ -205,8 +216,8 @@ def sonar_loop_closures(
                     break
                 # the trajectory's drift between the visits (what is being measured) is in the crop and the
                 # centre of the search: register again at the estimate (a fixed-point iteration)
-                # (about each scan, the trajectory over the window the pose fit uses: the same ping placement)
-                t_re = _recentred(trajectory, a, b, mt, spec, window=cfg.pose_fit_window)
+                # (about each scan, the trajectory over the loop's pose fit window: the same ping placement)
+                t_re = _recentred(trajectory, a, b, mt, spec, window=cfg.loop_pose_fit_window)
                 mt = register_scans(a, b, rcfg, trajectory=t_re, **kw_reg, height=h)
             matches.append(mt)
             if not mt:
@@ -232,7 +243,8 @@ def sonar_loop_closures(
 
 def _registration_config(cfg: SonarConfig) -> SonarConfig:
     """The odometry's registration settings with the loop closure's overrides (``loop_*`` fields)."""
-    update: dict = {"prior_gate_m": cfg.loop_prior_gate_m}
+    # the loop's ping placement (loop_pose_fit_window), the same in the first registration and the refinements
+    update: dict = {"prior_gate_m": cfg.loop_prior_gate_m, "pose_fit_window": cfg.loop_pose_fit_window}
     if cfg.loop_rotation_method == "search":
         # a narrow search about the trajectory's heading: its profile is flat by nature, so no contrast test
         update |= {
@@ -251,16 +263,16 @@ def _recentred(
     mt: ScanMatch,
     spec: SonarSpec | None,
     *,
-    window: float = _FIT_WINDOW,
+    window: float = _LOOP_FIT_WINDOW,
 ) -> Trajectory:
     """The trajectory about scans ``a`` and ``b`` only, with ``b``'s part moved rigidly (in the horizontal plane)
     so that the relative pose between the two mid-times equals the match's.
 
     About each scan the trajectory's own samples are kept over the motion compensation's fit window
-    (``window`` scan lengths centred on the scan, ``pose_fit_window``: :func:`~auvnav.sonar.scans.fitted_poses`)
-    and 1 s beyond, with its poses at the two ends (interpolated), so that each scan's pings are placed exactly as
-    on the trajectory itself: only the pose of ``b``'s part relative to ``a``'s changes (a rigid motion, which the
-    per-scan pose polynomial follows).
+    (``window`` scan lengths centred on the scan, the loop's ``loop_pose_fit_window``:
+    :func:`~auvnav.sonar.scans.fitted_poses`) and 1 s beyond, with its poses at the two ends (interpolated), so
+    that each scan's pings are placed exactly as on the trajectory itself: only the pose of ``b``'s part relative
+    to ``a``'s changes (a rigid motion, which the per-scan pose polynomial follows).
     """
     t_tr = np.asarray(trajectory.t, dtype=np.float64)
 
