@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -103,3 +104,43 @@ def test_montecarlo_csv_writes_its_columns_at_the_precision_they_mean():
         "seed": "1", "wall_s": "3.000", "fused_ate_m": "", "fused_final_drift_pct": "",
         "ins_only_ate_m": "107.350", "ins_only_final_drift_pct": "",
     }  # fmt: skip
+
+
+def test_montecarlo_prints_each_running_seed_s_stages_from_the_local_pool(tmp_path):
+    """``auvnav montecarlo`` on the local pool (two spawned workers) printed one line per seed when it finished and
+    nothing while it ran; each seed's stages now come back through the pool's channel as they start (``seed 1:
+    fusion``), a seed's before its ``done`` line, and no stage line after it."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]))
+    sets = [a for s in FAST for a in ("--set", s)]
+    argv = ["montecarlo", "--out", str(tmp_path / "mc"), "--runs", "2", "--duration", "10", "--workers", "2", *sets]
+    entry = "import sys\nfrom auvnav.cli import main\nsys.exit(main())"  # the program, as the auvnav script runs it
+    r = subprocess.run(
+        [sys.executable, "-c", entry, *argv], env=env, capture_output=True, text=True, timeout=900, check=False
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    executor = json.loads((tmp_path / "mc" / "montecarlo.json").read_text())["executor"]
+    assert executor["kind"] == "local" and executor["workers"] == 2  # the seeds ran in the pool's workers
+    lines = r.stderr.splitlines()
+    for seed in (0, 1):
+        staged = [k for k, line in enumerate(lines) if line.startswith(f"seed {seed}: ")]
+        (done,) = [k for k, line in enumerate(lines) if re.match(rf"\[[12]/2\] seed {seed}: done in ", line)]
+        assert staged and max(staged) < done, r.stderr
+        stages = [lines[k].split(": ", 1)[1] for k in staged]
+        assert stages[0] == "simulate" and "fusion" in stages and len(set(stages)) == len(stages), stages
+
+
+def test_a_stage_line_is_printed_when_a_seed_starts_a_stage_and_never_after_its_done_line():
+    from auvnav.cli.campaign_cmd import SEED_DONE, montecarlo_stage_line
+
+    at: dict[int, str] = {}
+    said = [montecarlo_stage_line(at, 3, s, f) for s, f in [("simulate", 0.0), ("simulate", 0.5), ("fusion", 0.0)]]
+    assert said == ["seed 3: simulate", "", "seed 3: fusion"]
+    at[3] = SEED_DONE
+    assert montecarlo_stage_line(at, 3, "outputs", 1.0) == ""  # a message that came after the seed's done line
+    assert montecarlo_stage_line(at, 4, "simulate", 0.0) == "seed 4: simulate"

@@ -33,7 +33,9 @@ class Cluster:
         tmp.mkdir(parents=True, exist_ok=True)
         self.file = tmp / "scheduler.json"
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(REPO / "src"), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        # the tests folder too: a task defined there (_channel_task) is pickled by reference, imported where it runs
+        path = [str(REPO / "src"), str(REPO / "tests"), env.get("PYTHONPATH", "")]
+        env["PYTHONPATH"] = os.pathsep.join(path).rstrip(os.pathsep)
         env["DASK_DISTRIBUTED__WORKER__DAEMON"] = "False"
         self.env = env
         self.scheduler = subprocess.Popen(
@@ -135,11 +137,56 @@ def test_batch_on_dask_equals_local(cluster, missions, tmp_path):
     assert [r.status for r in again.rows] == ["complete"] * 3
 
 
+@pytest.mark.parametrize("kind", ["in-process", "local", "dask"])
+def test_a_progress_channel_brings_each_message_back_while_the_task_runs(cluster, tmp_path, kind):
+    """The channel back from the tasks, per executor (in this process, the local pool's manager queue, Dask's
+    event topic): each task waits for its first message to reach this process before it goes on, so the
+    messages come as they are sent, not when the task ends; all of them, each task's in order, by the close."""
+    from _channel_task import echo_task
+    from auvnav.executor import progress_channel
+
+    got: dict[int, list] = {}
+    lock = threading.Lock()
+
+    def sink(message) -> None:
+        k, what, x = message
+        with lock:
+            got.setdefault(int(k), []).append((what, x))
+        if what == "start":
+            (tmp_path / f"ack-{int(k)}").touch()
+
+    how = {"in-process": {"workers": 1}, "local": {"workers": 2}, "dask": {"scheduler": cluster.address}}[kind]
+    with open_pool(**how) as pool:
+        assert (pool.kind if pool is not None else "in-process") == kind
+        with progress_channel(pool, sink) as send:
+            if pool is None:
+                ok = [echo_task(k, str(tmp_path), send) for k in range(4)]
+            else:
+                ok = [f.result(timeout=600) for f in [pool.submit(echo_task, k, str(tmp_path), send) for k in range(4)]]
+    assert ok == [True] * 4
+    assert got == {k: [("start", 0.0)] + [("step", float(i)) for i in range(5)] for k in range(4)}
+
+
 def test_montecarlo_on_dask_equals_local(cluster, tmp_path):
+    """... and each seed's stages reach ``stage_progress`` on either executor, the same stages in the same order
+    (simulate, then the pipeline's), each stage from its start to its end."""
     cfg = load_config(overrides=[*FAST, "sim.camera.enabled=false", "sim.sonar.enabled=false"])
     kw = {"scenario": "pool", "duration_s": 12.0, "config": cfg}
-    local = run_montecarlo(4, tmp_path / "local", workers=1, **kw)
-    dask = run_montecarlo(4, tmp_path / "dask", scheduler=cluster.address, **kw)
+    stages: dict[str, dict[int, list]] = {"local": {}, "dask": {}}
+
+    def on(where: str):
+        return lambda seed, stage, f: stages[where].setdefault(seed, []).append((stage, f))
+
+    local = run_montecarlo(4, tmp_path / "local", workers=1, stage_progress=on("local"), **kw)
+    dask = run_montecarlo(4, tmp_path / "dask", scheduler=cluster.address, stage_progress=on("dask"), **kw)
+    assert sorted(stages["local"]) == sorted(stages["dask"]) == [0, 1, 2, 3]
+    for seed, calls in stages["local"].items():
+        names = list(dict.fromkeys(name for name, _ in calls))
+        assert names[0] == "simulate" and "fusion" in names and "outputs" in names, names
+        assert names == list(dict.fromkeys(name for name, _ in stages["dask"][seed]))
+        for name in names:  # each stage told from its start to its end, rising
+            fs = [f for n, f in calls if n == name]
+            assert fs == sorted(fs) and fs[-1] == 1.0, (name, fs)
     assert local.seeds == dask.seeds == (0, 1, 2, 3) and not local.failed
     for est in ("fused", "smoothed"):
         np.testing.assert_array_equal(local.nees[est], dask.nees[est])

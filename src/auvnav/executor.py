@@ -19,6 +19,13 @@ for any executor and any number of workers (``tests/test_executor_dask.py``).
   that dies mid-task has its task rerun on another by the scheduler.
 
 An unreachable scheduler is a :class:`~auvnav.errors.ConfigError` (one line, exit 2 on the command line).
+
+A task's progress comes back through :func:`progress_channel`, one channel per executor: in the caller's process
+the caller's own function; on the local pool a queue of a ``multiprocessing`` manager (a server process of its own,
+whose queue proxies the workers can be handed as task arguments) drained by a thread; on Dask the scheduler's
+event topics (``Worker.log_event`` on the workers, ``Client.subscribe_topic`` here). Either way the messages of
+one task reach the caller in the order they were sent, as they are sent, and all of them before the channel
+closes.
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ from typing import Any
 from ._malloc import Tuning, apply_tuning, worker_tuning
 from .errors import ConfigError
 
-__all__ = ["WorkerPool", "cpu_workers", "open_pool", "worker_init"]
+__all__ = ["WorkerPool", "cpu_workers", "open_pool", "progress_channel", "worker_init"]
 
 
 def cpu_workers(requested: int = 0) -> int:
@@ -112,6 +119,8 @@ class WorkerPool:
         The Dask scheduler's address.
     dashboard : str or None
         The Dask dashboard's address, when the scheduler serves one.
+    client : distributed.Client or None
+        The Dask client (:func:`progress_channel` subscribes through it); None for the local pool.
     """
 
     executor: Any
@@ -119,6 +128,7 @@ class WorkerPool:
     kind: str
     address: str | None = None
     dashboard: str | None = None
+    client: Any = None
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
         """Run ``fn(*args, **kwargs)`` on a worker; a :class:`concurrent.futures.Future` of its result."""
@@ -168,7 +178,7 @@ def _dask(address: str, timeout_s: float) -> Iterator[WorkerPool]:
         except Exception:  # no dashboard (bokeh absent on the scheduler)
             dashboard = None
         # pure=False: every submit is its own task, even with equal arguments (a rerun must run again)
-        yield WorkerPool(client.get_executor(pure=False), max(1, threads), "dask", address, dashboard)
+        yield WorkerPool(client.get_executor(pure=False), max(1, threads), "dask", address, dashboard, client)
     finally:
         client.close()
 
@@ -204,3 +214,114 @@ def open_pool(
     else:
         with _local(workers) as pool:
             yield pool
+
+
+Send = Callable[[Any], None]
+"""What a task calls with each progress message (picklable: it travels to the worker with the task)."""
+
+_END = "auvnav-progress-end"
+"""The message that closes a channel (sent by this process after the tasks, so it arrives after theirs)."""
+
+_DRAIN_TIMEOUT_S = 30.0
+"""How long closing a channel waits for the messages still on their way, at most."""
+
+
+class _QueueSend:
+    """A task's end of a local pool's channel: ``put`` on a manager queue's proxy."""
+
+    def __init__(self, queue: Any) -> None:
+        self.queue = queue
+
+    def __call__(self, message: Any) -> None:
+        self.queue.put(message)
+
+
+class _TopicSend:
+    """A task's end of a Dask channel: an event on the topic, from the worker that runs the task."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+
+    def __call__(self, message: Any) -> None:
+        from distributed import get_worker
+
+        get_worker().log_event(self.topic, message)
+
+
+def _deliver(sink: Send, message: Any) -> None:
+    """``sink(message)``; a failing sink is logged, not raised: the progress never stops the work."""
+    try:
+        sink(message)
+    except Exception:  # the caller's printing must not kill the channel's thread
+        import logging
+
+        logging.getLogger(__name__).exception("progress sink failed on %r", message)
+
+
+@contextmanager
+def progress_channel(pool: WorkerPool | None, sink: Send) -> Iterator[Send]:
+    """A channel from the tasks back to this process (module docstring): yields ``send``, which a task run on
+    ``pool`` calls with each message (plain data: numbers, strings, lists); ``sink(message)`` gets them here, in
+    the order one task sent them, as they arrive, from a thread of this process (the local pool's drain, the Dask
+    client's event loop), or directly without a pool. On leaving the block (after the tasks finished) every
+    message sent has been delivered, or ``_DRAIN_TIMEOUT_S`` passed.
+
+    Parameters
+    ----------
+    pool : WorkerPool or None
+        Where the tasks run (None: in this process).
+    sink : callable
+        Called with each message; an exception it raises is logged and the channel goes on.
+    """
+    if pool is None:
+        yield sink
+        return
+    import threading
+
+    if pool.kind == "dask" and pool.client is not None:
+        import uuid
+
+        client, topic, done = pool.client, f"auvnav-progress-{uuid.uuid4().hex}", threading.Event()
+
+        def on_event(event: Any) -> None:
+            message = event[1]
+            if message == _END:
+                done.set()
+            else:
+                _deliver(sink, message)
+
+        client.subscribe_topic(topic, on_event)
+        try:
+            yield _TopicSend(topic)
+        finally:
+            # after the tasks' own events (each worker sent them before its task's result): arrives last
+            with contextlib.suppress(Exception):
+                client.log_event(topic, _END)
+                done.wait(_DRAIN_TIMEOUT_S)
+            with contextlib.suppress(Exception):
+                client.unsubscribe_topic(topic)
+        return
+    import multiprocessing
+
+    manager = multiprocessing.get_context("spawn").Manager()
+    queue = manager.Queue()
+
+    def drain() -> None:
+        while True:
+            try:
+                message = queue.get()
+            except (EOFError, OSError):  # the manager went away
+                return
+            if message == _END:
+                return
+            _deliver(sink, message)
+
+    thread = threading.Thread(target=drain, name="auvnav-progress", daemon=True)
+    thread.start()
+    try:
+        yield _QueueSend(queue)
+    finally:
+        with contextlib.suppress(Exception):
+            queue.put(_END)
+        thread.join(_DRAIN_TIMEOUT_S)
+        manager.shutdown()

@@ -14,6 +14,7 @@ asks for. The draw has its own random stream per seed, apart from the simulation
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -31,7 +32,7 @@ import numpy as np
 from ..atomic import atomic_write_text
 from ..config import AuvnavConfig
 from ..errors import AuvnavError, ConfigError
-from ..executor import WorkerPool, open_pool
+from ..executor import Send, WorkerPool, open_pool, progress_channel
 from ..outputs import output_dir
 from .batch import csv_cell
 
@@ -50,6 +51,9 @@ STARTS = ("truth", "perturbed")
 _START_STREAM = 0x5747  # second word of the start draw's seed: a stream apart from the simulator's ``seed``
 
 McProgress = Callable[[int, dict[str, Any], int, int], None]
+McStageProgress = Callable[[int, str, float], None]
+"""``stage_progress(seed, stage, fraction)``: a running seed's stage (``simulate``, then the stages of
+:func:`auvnav.pipeline.run_mission`) and the fraction of it done."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,26 +161,65 @@ def perturbed_start(bundle: MissionBundle, config: FusionConfig, seed: int) -> I
     )
 
 
+_STEP = 0.25
+"""The least rise of a stage's fraction that :class:`_StageReport` sends on (its start and end always go)."""
+
+
+class _StageReport:
+    """A seed's ``progress(stage, fraction)`` for simulate and the pipeline, sent as ``[seed, stage, fraction]``
+    through a :func:`auvnav.executor.progress_channel`: a stage's start, its end, and each rise of :data:`_STEP`
+    between, so that a channel carries a few messages per stage, not one per chunk."""
+
+    def __init__(self, seed: int, send: Send) -> None:
+        self.seed, self.send = int(seed), send
+        self.stage, self.sent = "", -1.0
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        f = float(fraction)
+        if stage == self.stage and (f <= self.sent or (f < 1.0 and f < self.sent + _STEP)):
+            return  # a small step, or a repeat (a stage's end said twice)
+        self.stage, self.sent = stage, f
+        self.send([self.seed, stage, f])
+
+
 def _mc_task(
-    seed: int, run_dir: str, config: dict[str, Any], sensors: list[str] | None, step_s: float, start: str = "truth"
+    seed: int,
+    run_dir: str,
+    config: dict[str, Any],
+    sensors: list[str] | None,
+    step_s: float,
+    start: str = "truth",
+    send: Send | None = None,
 ) -> dict:
     """Simulate seed ``seed`` into ``run_dir/bundle``, run it into ``run_dir/run`` (the fused estimate started as
-    ``start`` says); NEES on a common grid."""
+    ``start`` says); NEES on a common grid. ``send`` (a :func:`auvnav.executor.progress_channel`'s) gets the
+    seed's stages as they go (:class:`_StageReport`)."""
     from ..eval import state_nees
     from ..io import BundleWriter, read_bundle
     from ..report import run_to_folder
     from ..sim import simulate
 
     t0 = time.perf_counter()
+    report = _StageReport(seed, send) if send is not None else None
     try:
         cfg = AuvnavConfig.model_validate(config)
         root = Path(run_dir)
         with BundleWriter(root / "bundle") as w:
-            sim = simulate(cfg.sim, seed=int(seed), camera_dir=w.camera_dir)
+            sim_progress = (lambda _stage, f: report("simulate", f)) if report is not None else None
+            sim = simulate(cfg.sim, seed=int(seed), camera_dir=w.camera_dir, progress=sim_progress)
             w.write_all(sim.bundle)
+        if report is not None:
+            report("simulate", 1.0)
         bundle = read_bundle(root / "bundle")
         init = perturbed_start(bundle, cfg.fusion, seed) if start == "perturbed" else None
-        res = run_to_folder(bundle, root / "run", config=cfg, sensors=tuple(sensors) if sensors else None, initial=init)
+        res = run_to_folder(
+            bundle,
+            root / "run",
+            config=cfg,
+            sensors=tuple(sensors) if sensors else None,
+            initial=init,
+            progress=report,
+        )
     except AuvnavError as exc:
         return {"seed": int(seed), "error": str(exc).splitlines()[0]}
     except Exception as exc:  # one broken run must not stop the study: reported with its seed
@@ -267,6 +310,7 @@ def run_montecarlo(
     pool: WorkerPool | None = None,
     overwrite: bool = False,
     start: str = "truth",
+    stage_progress: McStageProgress | None = None,
 ) -> MonteCarlo:
     """Simulate and run ``runs`` missions (one per seed) on an executor; write the study into ``out``.
 
@@ -300,6 +344,11 @@ def run_montecarlo(
         ``"truth"``: each run's filter starts where the configuration says (the truth's state for a simulated
         mission); ``"perturbed"``: from the truth plus a draw of the filter's initial covariance
         (:func:`perturbed_start`; module docstring).
+    stage_progress : callable, optional
+        ``stage_progress(seed, stage, fraction)`` while a seed runs, on any executor, as its stages go (a few
+        calls per stage: its start, its end, each quarter), from a thread of this process when a pool runs the
+        seeds (:func:`auvnav.executor.progress_channel`; so a seed's last stage may be told just after its
+        ``progress``, which comes from this thread).
 
     Returns
     -------
@@ -316,7 +365,20 @@ def run_montecarlo(
     final = Path(out)
     with output_dir(final, kind="montecarlo", command="auvnav montecarlo", overwrite=overwrite) as tmp:
         mc = _study(
-            tmp, runs, seed_list, scenario, cfg, sensors, step_s, progress, pool, workers, scheduler, config, start
+            tmp,
+            runs,
+            seed_list,
+            scenario,
+            cfg,
+            sensors,
+            step_s,
+            progress,
+            pool,
+            workers,
+            scheduler,
+            config,
+            start,
+            stage_progress,
         )
     return dataclasses.replace(mc, out=final)
 
@@ -335,6 +397,7 @@ def _study(
     scheduler: str | None,
     config: AuvnavConfig | None,
     start: str,
+    stage_progress: McStageProgress | None = None,
 ) -> MonteCarlo:
     """The study, written into ``out`` (the guarded temporary folder of :func:`run_montecarlo`)."""
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
@@ -348,14 +411,22 @@ def _study(
         if progress is not None:
             progress(r["seed"], r, len(results), runs)
 
+    def staged(message: list[Any]) -> None:
+        if stage_progress is not None:
+            seed, stage, fraction = message
+            stage_progress(int(seed), str(stage), float(fraction))
+
     def go(p: WorkerPool | None) -> dict[str, Any]:
         dirs = {s: str(out / RUNS_DIR / f"seed-{s:04d}") for s in seed_list}
-        if p is None:
-            for s in seed_list:
-                finish(_mc_task(s, dirs[s], cfg_json, sens, step_s, start))
-            return {"kind": "local", "workers": 1, "address": None, "dashboard": None}
-        for f in as_completed([p.submit(_mc_task, s, dirs[s], cfg_json, sens, step_s, start) for s in seed_list]):
-            finish(f.result())
+        with contextlib.ExitStack() as stack:
+            send = stack.enter_context(progress_channel(p, staged)) if stage_progress is not None else None
+            if p is None:
+                for s in seed_list:
+                    finish(_mc_task(s, dirs[s], cfg_json, sens, step_s, start, send))
+                return {"kind": "local", "workers": 1, "address": None, "dashboard": None}
+            futures = [p.submit(_mc_task, s, dirs[s], cfg_json, sens, step_s, start, send) for s in seed_list]
+            for f in as_completed(futures):
+                finish(f.result())
         return p.describe()
 
     if pool is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import typer
@@ -69,6 +70,21 @@ def montecarlo_progress(r: dict) -> str:
     return f"done in {r['wall_s']:.1f} s wall" + (f", {ate}" if ate else "")
 
 
+SEED_DONE = "\0done"
+"""What :func:`montecarlo_stage_line`'s ``at`` holds for a seed whose ``done`` line was printed."""
+
+
+def montecarlo_stage_line(at: dict[int, str], seed: int, stage: str, fraction: float) -> str:
+    """A running seed's line when it starts a stage (``seed 3: fusion``), empty while it stays in one or once
+    its ``done`` line was printed (``at[seed]`` :data:`SEED_DONE`: a message that came late); ``at`` holds each
+    seed's current stage. Stage ends and steps (:func:`auvnav.campaign.run_montecarlo`'s ``stage_progress``)
+    print nothing: the next stage's line, or the seed's ``done`` line, says it."""
+    if at.get(seed) in (stage, SEED_DONE):
+        return ""
+    at[seed] = stage
+    return f"seed {seed}: {stage}"
+
+
 @app.command("montecarlo", cls=SensorsCommand)
 def montecarlo_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="study folder to create"),
@@ -94,9 +110,19 @@ def montecarlo_cmd(
     seed_list = _parse_seeds(seeds)
     n = runs if runs is not None else (len(seed_list) if seed_list is not None else 10)
 
+    lock, at = threading.Lock(), {}  # the stage lines come from the channel's thread (montecarlo_stage_line)
+
     def progress(seed: int, r: dict, done: int, total: int) -> None:
         what = f"failed: {r['error']}" if "error" in r else montecarlo_progress(r)
-        typer.echo(f"[{done}/{total}] seed {seed}: {what}", err=True)
+        with lock:
+            at[seed] = SEED_DONE
+            typer.echo(f"[{done}/{total}] seed {seed}: {what}", err=True)
+
+    def stage_progress(seed: int, stage: str, fraction: float) -> None:
+        with lock:
+            line = montecarlo_stage_line(at, seed, stage, fraction)
+            if line:
+                typer.echo(line, err=True)
 
     mc = run_montecarlo(
         n,
@@ -111,6 +137,7 @@ def montecarlo_cmd(
         progress=progress,
         overwrite=overwrite,
         start=start,
+        stage_progress=stage_progress,
     )
     for est, states in mc.consistency.items():
         parts = ", ".join(f"{k} {100 * v['inside']:.0f} %" for k, v in states.items())
