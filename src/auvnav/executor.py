@@ -8,8 +8,9 @@ for any executor and any number of workers (``tests/test_executor_dask.py``).
 
 - ``open_pool(workers=n)``: ``n`` spawned processes (:class:`concurrent.futures.ProcessPoolExecutor`), or None
   when ``n <= 1`` or the caller's main script has no ``if __name__ == "__main__":`` guard (a spawned process
-  imports ``__main__`` again, and such a script would run itself in every worker): the caller then runs the same
-  tasks in its own process. Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock.
+  imports ``__main__`` again, and such a script would run itself in every worker; a package's ``__main__.py``,
+  ``python -m auvnav``, is never run again and counts as guarded): the caller then runs the same tasks in its own
+  process. Spawned, not forked: forking a process that runs OpenCV or BLAS threads can deadlock.
   Each worker takes the parent's glibc heap tuning (the ``auvnav`` program's, :mod:`auvnav._malloc`) from the
   pool's initializer, not from the environment.
 - ``open_pool(scheduler="tcp://HOST:8786")``: a client of a running Dask scheduler (``dask scheduler`` and
@@ -92,8 +93,15 @@ def _stop_pool(pool: Any) -> None:
 
 
 def _spawn_is_safe() -> bool:
-    """Whether spawned workers can import the caller's main module without re-running the caller's work."""
+    """Whether spawned workers can import the caller's main module without re-running the caller's work.
+
+    Safe: no main file (interactive, ``python -c``, stdin); a package's ``__main__.py`` (``python -m auvnav``),
+    which a spawned process never runs again (``multiprocessing.spawn`` skips every ``*.__main__`` module); a
+    main file with an ``if __name__ == "__main__":`` guard (its text names ``__main__``)."""
     main = sys.modules.get("__main__")
+    name = getattr(getattr(main, "__spec__", None), "name", None) or ""
+    if name == "__main__" or name.endswith(".__main__"):
+        return True
     path = getattr(main, "__file__", None)
     if path is None:  # interactive, ``python -c``, stdin
         return True

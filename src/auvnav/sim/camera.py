@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import sys
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -31,6 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from .._malloc import Tuning, apply_tuning, worker_tuning
 from ..errors import ConfigError, OutputError
+from ..executor import _spawn_is_safe
 from ..geometry import interp_rotations, interp_vectors, rpy_from_rotation
 from ..types import CameraFrames, CameraSpec, Mount, Trajectory
 from ..units import DEG
@@ -345,18 +345,6 @@ def _worker_block(bounds: tuple[int, int]) -> int:
     root, names, ext, params = job["root"], job["names"], job["ext"], job["params"]
     _render_block(b0, b1, job, lambda k, img: _encode_write(root / names[k], img, ext, params))
     return b1 - b0
-
-
-def _spawn_is_safe() -> bool:
-    """Whether spawned workers can import the main module without re-running the caller's work."""
-    main = sys.modules.get("__main__")
-    path = getattr(main, "__file__", None)
-    if path is None:  # interactive, ``python -c``, stdin: nothing is re-imported
-        return True
-    try:
-        return "__main__" in Path(path).read_text(encoding="utf-8", errors="ignore")
-    except OSError:
-        return False
 
 
 def _render_in_workers(
