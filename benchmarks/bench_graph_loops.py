@@ -123,7 +123,7 @@ def _planted(rm, tr, how: str, g: str, cov: str, seed: int):
     if cov == "tight":
         return dataclasses.replace(
             rm, delta=z, cov=rm.cov_given_rp.copy(), rp_assumed=None, rp_jacobian=None, cov_given_rp=None,
-            height_t=None, height_w=None, height_jacobian=None,
+            height_t=None, height_w=None, height_jacobian=None, height=None,
         )  # fmt: skip
     return dataclasses.replace(rm, delta=z, rp_jacobian=G if has_rp else None)
 

@@ -87,7 +87,7 @@ def _only(rm, keep: tuple[int, ...], source: str | None = None):
 
     return dataclasses.replace(
         rm, cov=f(rm.cov), cov_given_rp=f(rm.cov_given_rp), source=source or rm.source, height_t=None,
-        height_w=None, height_jacobian=None,
+        height_w=None, height_jacobian=None, height=None,
     )  # fmt: skip
 
 
@@ -154,7 +154,9 @@ def _floor_rows(rm, b):
         new = pix + Gh @ S @ Gh.T
         Cf[j] += new - C[j]
         C[j] = new
-    return dataclasses.replace(rm, delta=d, cov_given_rp=C, cov=Cf, height_t=None, height_w=None, height_jacobian=None)
+    return dataclasses.replace(
+        rm, delta=d, cov_given_rp=C, cov=Cf, height_t=None, height_w=None, height_jacobian=None, height=None
+    )
 
 
 def _kf_rows(seed: int, every: int, duration: float, fps: float, kdir: str):

@@ -4,6 +4,8 @@
     PYTHONPATH=src python benchmarks/bench_loop_density.py --seeds 0-9 --cache DIR --loops LDIR
     PYTHONPATH=src python benchmarks/bench_loop_density.py --seeds 10-19 --cache DIR --loops LDIR --spacings 2 --nees
     PYTHONPATH=src python benchmarks/bench_loop_density.py --seeds 0-9 --cache DIR --loops L --spacings 2 --nees-average
+    PYTHONPATH=src python benchmarks/bench_loop_density.py --seeds 0-9 --cache DIR --loops L --spacings 2 \
+        --registered-at 2 --floor 0.01,0 --nees-average
 
 The 10 s spacing exists for the ESKF: each closure keeps a filter clone alive until it is used (O(n^2) in the
 clones), while the graph's cost grows with the factors only. Each seed's front-end rows (sonar, camera odometry and
@@ -26,7 +28,11 @@ inside the one-run 95 % bounds: position / velocity / roll-pitch / yaw) of the g
 ``perturbed_start(1000 + seed)``; with ``--nees-average`` (implies ``--nees``) also, per spacing, the NEES of the
 M-run average over the M seeds against its M-run 95 % bounds (``bench_graph._print_nees``, as ``bench_graph.py
 --pool`` and ``bench_graph_tracks.py --nees`` print it); with ``--rts-dense`` the ESKF + RTS given the same denser
-loops too. Then per spacing the median of the per-seed graph / RTS ratios and the ratio of the median ATEs.
+loops too. With ``--floor S1,S2,...`` also the graph with ``GraphConfig.floor_heights`` at each seabed figure
+``floor_sigma_m_per_sqrt_m`` (0: a flat floor), its camera rows' ``RelativeMotions.height`` recomputed where the
+cached rows lack it (:func:`with_heights`); ``--no-default`` leaves out the default graph (its figures are then
+those of an earlier log). Then per spacing and graph the median of the per-seed graph / RTS ratios and the ratio
+of the median ATEs.
 """
 
 from __future__ import annotations
@@ -76,6 +82,25 @@ def register(seed: int, ldir: str, at: float = 0.0) -> dict:
     dt = time.perf_counter() - t0
     print(f"seed {seed}: {len(pf)} loop pairs at spacing {at:g}, {len(rel)} kept ({dt:.0f} s wall)")
     return d
+
+
+def with_heights(rel: dict, b) -> dict:
+    """The rows with ``RelativeMotions.height`` filled where they carry the heights' terms but not the heights
+    (rows cached before the field): the front end's own heights (``vision.egomotion.camera_heights``, the same
+    inputs: the default ``[vision]``, the bundle's altimeter, AHRS and mounts), exact to the bit on a fresh run."""
+    from auvnav.vision.config import VisionConfig
+    from auvnav.vision.egomotion import camera_heights
+
+    m = b.meta
+    kw = dict(altimeter=b.altimeter, attitude=b.attitude, altimeter_mount=m.altimeter.mount, r_bc=m.camera.mount.r_b,
+              config=VisionConfig(), altitude_sigma_m=m.altimeter.sigma_m)  # fmt: skip
+    out = {}
+    for k, rm in rel.items():
+        if rm.height_t is not None and rm.height is None and len(rm):
+            h = np.column_stack([camera_heights(rm.t0, **kw), camera_heights(rm.t1, **kw)])
+            rm = dataclasses.replace(rm, height=h)
+        out[k] = rm
+    return out
 
 
 def _take(rel, mask):
@@ -129,13 +154,15 @@ def main() -> None:
         help="also the NEES of the M-run average over the seeds, per spacing (implies --nees)",
     )
     ap.add_argument("--rts-dense", action="store_true", help="also the ESKF + RTS given the denser loops")
+    ap.add_argument("--floor", default="", help="also the graph with floor_heights at these floor_sigma_m_per_sqrt_m")
+    ap.add_argument("--no-default", action="store_true", help="leave out the default graph (with --floor)")
     a = ap.parse_args()
     from scipy.stats import chi2
 
     from auvnav.campaign.montecarlo import perturbed_start
     from auvnav.eval import state_nees
     from auvnav.fusion import interpolate_trajectory, run_filter
-    from auvnav.fusion.graph import run_graph
+    from auvnav.fusion.graph import GraphConfig, run_graph
     from bench_graph import _print_nees
     from bench_graph_scale import _front, _hate
 
@@ -143,11 +170,18 @@ def main() -> None:
     seeds = parse_seeds(a.seeds)
     spacings = [float(x) for x in a.spacings.split(",")]
     bounds = [chi2.ppf([0.025, 0.975], k) for k in (3, 3, 2, 1)]
-    ate_r, ate_g = [], {s: [] for s in spacings}
-    nees_runs: dict[float, list] = {s: [] for s in spacings}
+    graphs = [] if a.no_default else [("default", None)]
+    graphs += [(f"floor {float(x):g}", {"floor_heights": True, "floor_sigma_m_per_sqrt_m": float(x)})
+               for x in a.floor.split(",") if x]  # fmt: skip
+    ate_r = []
+    ate_g = {(s, gn): [] for s in spacings for gn, _ in graphs}
+    nees_runs: dict[tuple, list] = {(s, gn): [] for s in spacings for gn, _ in graphs}
     for seed in seeds:
         b, rel, fcfg = _front(seed, 600.0, 2.0, a.cache)
         d = register(seed, a.loops, a.registered_at)
+        if a.floor:
+            rel = with_heights(rel, b)
+            d = {**d, "rel": with_heights({"l": d["rel"]}, b)["l"]}
         tr = b.truth
         fs = {"dvl", "depth", "heading", "attitude"} | set(rel)
         c0 = time.perf_counter()
@@ -165,46 +199,54 @@ def main() -> None:
                 same = len(loops) == len(cl) and bool(np.all(loops.t1 == cl.t1) and np.all(loops.delta == cl.delta))
                 print(f"seed {seed}: the spacing-10 subset equals the pipeline's loop rows: {same}")
             rl = list({**rel, "camera_loop": loops}.values())
-            c0 = time.perf_counter()
-            g = run_graph(b, fcfg, sensors=fs, relative=rl)
-            t_g = time.perf_counter() - c0
-            ate_g[s].append(_hate(g.trajectory, tr))
-            fr = g.report.factors["camera_loop"]
-            kept = ~fr.downweighted(0.5)  # GraphConfig.downweight_below's default
-            chi = float(np.sum(fr.norm[kept] ** 2) / np.sum(fr.dof[kept])) if kept.any() else math.nan
-            z2 = _truth_z2(loops, b) / 3.0
-            line = (
-                f"seed {seed} spacing {s:g}: {npairs} pairs, {len(loops)} loops; graph ATE {ate_g[s][-1]:.4f} m "
-                f"(graph / RTS {ate_g[s][-1] / ate_r[-1]:.3f}); loops down-weighted "
-                f"{g.report.downweighted.get('camera_loop', 0)}, kept loops' chi^2/dof {chi:.2f}; loops' error at "
-                f"the truth chi^2/3 median {np.median(z2):.2f}, kept mean {z2[kept].mean():.2f}, max {z2.max():.3g}; "
-                f"DVL scale {g.options['dvl_scale'][-1]:+.5f}; graph {t_g:.1f} s wall"
-            )
-            if a.nees:
-                gp = run_graph(b, fcfg, sensors=fs, relative=rl, initial=init)
-                n = state_nees(interpolate_trajectory(gp.trajectory, tq), tr)
-                nees_runs[s].append(n)
-                ins = "/".join(
-                    f"{100 * np.mean((n[:, i] > lo) & (n[:, i] < hi)):.0f}" for i, (lo, hi) in enumerate(bounds)
+            for gn, gc in graphs:
+                gcfg = None if gc is None else GraphConfig(**{**fcfg.graph.model_dump(), **gc})
+                c0 = time.perf_counter()
+                g = run_graph(b, fcfg, sensors=fs, relative=rl, graph=gcfg)
+                t_g = time.perf_counter() - c0
+                ate_g[s, gn].append(_hate(g.trajectory, tr))
+                fr = g.report.factors["camera_loop"]
+                kept = ~fr.downweighted(0.5)  # GraphConfig.downweight_below's default
+                chi = float(np.sum(fr.norm[kept] ** 2) / np.sum(fr.dof[kept])) if kept.any() else math.nan
+                z2 = _truth_z2(loops, b) / 3.0
+                line = (
+                    f"seed {seed} spacing {s:g} graph {gn}: {npairs} pairs, {len(loops)} loops; graph ATE "
+                    f"{ate_g[s, gn][-1]:.4f} m (graph / RTS {ate_g[s, gn][-1] / ate_r[-1]:.3f}); loops down-weighted "
+                    f"{g.report.downweighted.get('camera_loop', 0)}, kept loops' chi^2/dof {chi:.2f}; loops' error at "
+                    f"the truth chi^2/3 median {np.median(z2):.2f}, kept mean {z2[kept].mean():.2f}, max "
+                    f"{z2.max():.3g}; DVL scale {g.options['dvl_scale'][-1]:+.5f}; graph {t_g:.1f} s wall"
                 )
-                line += f"; NEES % inside {ins} (means {'/'.join(f'{m:.2f}' for m in n.mean(axis=0))})"
+                if "altimeter" in g.report.factors:
+                    line += f"; altimeter samples down-weighted {g.report.downweighted['altimeter']}"
+                if a.nees:
+                    gp = run_graph(b, fcfg, sensors=fs, relative=rl, initial=init, graph=gcfg)
+                    n = state_nees(interpolate_trajectory(gp.trajectory, tq), tr)
+                    nees_runs[s, gn].append(n)
+                    ins = "/".join(
+                        f"{100 * np.mean((n[:, i] > lo) & (n[:, i] < hi)):.0f}" for i, (lo, hi) in enumerate(bounds)
+                    )
+                    line += f"; NEES % inside {ins} (means {'/'.join(f'{m:.2f}' for m in n.mean(axis=0))})"
+                print(line, flush=True)
             if a.rts_dense and s != 10.0:
                 c0 = time.perf_counter()
                 rd = run_filter(b, fcfg, sensors=fs, relative=rl, smooth=True)
-                line += f"; RTS with these loops {_hate(rd.smoothed, tr):.4f} m ({time.perf_counter() - c0:.1f} s)"
-            print(line, flush=True)
+                print(f"seed {seed} spacing {s:g}: RTS with these loops {_hate(rd.smoothed, tr):.4f} m "
+                      f"({time.perf_counter() - c0:.1f} s)", flush=True)  # fmt: skip
     r = np.array(ate_r)
-    print("| graph's loop spacing (s) | seeds | median of per-seed graph / RTS | median graph / median RTS | better |")
-    print("|---|---|---|---|---|")
+    print("| graph's loop spacing (s) | graph | seeds | median of per-seed graph / RTS | median graph / median RTS | "
+          "better |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
     for s in spacings:
-        g = np.array(ate_g[s])
-        print(
-            f"| {s:g} | {a.seeds} | {np.median(g / r):.2f} | {np.median(g):.4f} / {np.median(r):.4f} = "
-            f"{np.median(g) / np.median(r):.2f} | {int(np.sum(g < r))} of {g.size} |"
-        )
+        for gn, _ in graphs:
+            g = np.array(ate_g[s, gn])
+            print(
+                f"| {s:g} | {gn} | {a.seeds} | {np.median(g / r):.2f} | {np.median(g):.4f} / {np.median(r):.4f} = "
+                f"{np.median(g) / np.median(r):.2f} | {int(np.sum(g < r))} of {g.size} |"
+            )
     if a.nees_average:
         for s in spacings:
-            _print_nees(f"graph at loop spacing {s:g} s, seeds {a.seeds}", nees_runs[s])
+            for gn, _ in graphs:
+                _print_nees(f"graph {gn} at loop spacing {s:g} s, seeds {a.seeds}", nees_runs[s, gn])
 
 
 if __name__ == "__main__":

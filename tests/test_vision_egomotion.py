@@ -443,3 +443,42 @@ def test_sequence_gate_rejects_a_pair_locked_one_tile_off():
     # a jerky platform (velocity scatter 0.1 m/s between pairs): the gate scales with the scatter, nothing goes
     jerky = [np.array([0.5 * (0.3 + rng.normal(0, 0.1)), 0.5 * rng.normal(0, 0.1), 0.0]) for _ in t0]
     assert _continuity_outliers(t0, t1, jerky, cov, cfg) == {}
+
+
+def test_camera_rows_carry_the_heights_they_assumed(tex):
+    """``RelativeMotions.height``: each row's two camera heights are the front end's altimeter fits less the
+    camera's lever arm, which ``camera_heights`` recomputes exactly from the same streams; on this planted floor
+    (exact ranges at the body origin) they are the true camera heights, and a merge of slices keeps them."""
+    from auvnav.vision.egomotion import camera_heights
+
+    spec, frames, alt, ahrs = planted_sequence(tex, n=6)
+    rel, rep = camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=1)
+    assert rep.n_ok == 5 and rel.height.shape == (5, 2)
+    kw = dict(altimeter=alt, attitude=ahrs, altimeter_mount=None, r_bc=spec.mount.r_b)
+    np.testing.assert_array_equal(rel.height[:, 0], camera_heights(rel.t0, **kw))
+    np.testing.assert_array_equal(rel.height[:, 1], camera_heights(rel.t1, **kw))
+    t = frames.t
+    pos = np.column_stack([0.2 * t, 0.05 * t, 7.0 + 0.02 * np.sin(t)])  # planted_sequence's path
+    att = rotation_from_rpy(np.column_stack([0.03 * np.sin(t), 0.02 * np.cos(t), 0.1 + 0.04 * t]))
+    h_true = FLOOR - (pos + att.apply(spec.mount.r_b))[:, 2]
+    np.testing.assert_allclose(rel.height[:, 0], h_true[:-1], atol=0.02)  # the fit through a bending height
+    parts = [camera_relative_motions(frames, spec, altimeter=alt, attitude=ahrs, every=1, pairs=sl)
+             for sl in (slice(0, 2), slice(2, None))]  # fmt: skip
+    merged, _ = merge_camera_motions(parts)
+    np.testing.assert_array_equal(merged.height, rel.height)
+
+
+def test_relative_motions_height_needs_the_heights_terms_and_is_positive():
+    from auvnav.types import RelativeMotions
+    from auvnav.types.streams import pad_height_terms
+
+    z = np.zeros
+    base = dict(t0=np.array([0.0]), t1=np.array([1.0]), delta=z((1, 3)), cov=np.eye(3)[None] * 1e-4,
+                rp_assumed=z((1, 4)), rp_jacobian=z((1, 3, 4)), cov_given_rp=np.eye(3)[None] * 1e-4)  # fmt: skip
+    with pytest.raises(DataError, match="height needs height_jacobian"):
+        RelativeMotions(**base, height=np.array([[2.0, 2.0]]))
+    hj, ht, hw = pad_height_terms([z((3, 2))], [([1.0], [2.0])], [([0.1], [0.3])])
+    with pytest.raises(DataError, match="must be > 0 m"):
+        RelativeMotions(**base, height_jacobian=hj, height_t=ht, height_w=hw, height=np.array([[2.0, -1.0]]))
+    r = RelativeMotions(**base, height_jacobian=hj, height_t=ht, height_w=hw, height=[[2.0, 2.1]])
+    assert r.height.shape == (1, 2)

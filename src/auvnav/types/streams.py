@@ -532,6 +532,11 @@ class RelativeMotions:
         ``sum_k height_w[e, k] n(height_t[e, k])`` with ``n`` unit white noise per sample, and the height part
         of ``cov_given_rp`` is ``height_jacobian S height_jacobian^T`` with ``S`` the heights' covariance
         ``sum over the shared samples of the products of the weights``. All three or none.
+    height : ndarray, shape (M, 2), optional
+        The camera heights above the floor that the registration assumed at ``t0`` and ``t1`` (m; the front end's
+        altimeter fits less the camera's lever arm): with ``height_jacobian`` an estimator that has its own heights
+        ``h`` can move the row to them, ``delta + height_jacobian (h - height)``. Positive; needs
+        ``height_jacobian``.
     """
 
     t0: F64
@@ -545,6 +550,7 @@ class RelativeMotions:
     height_jacobian: F64 | None = None
     height_t: F64 | None = None
     height_w: F64 | None = None
+    height: F64 | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t1).shape[0] if np.ndim(self.t1) == 1 else -1
@@ -584,6 +590,15 @@ class RelativeMotions:
                 a = as_f64(f"{self.source}.{k}", getattr(self, k), shape)
                 check_finite(f"{self.source}.{k}", a)
                 _set(self, k, a)
+        if self.height is not None:
+            if not all(hgiven):
+                raise DataError(f"{self.source}: height needs height_jacobian, height_t and height_w")
+            a = as_f64(f"{self.source}.height", self.height, (n, 2))
+            check_finite(f"{self.source}.height", a)
+            if np.any(a <= 0):
+                i = int(np.flatnonzero((a <= 0).any(axis=1))[0])
+                raise DataError(f"{self.source}.height: camera heights must be > 0 m (row {i})", index=i)
+            _set(self, "height", a)
 
     @classmethod
     def from_rows(
@@ -595,12 +610,14 @@ class RelativeMotions:
         source: str,
         rp_terms: tuple[list[F64], list[F64], list[F64]] | None = None,
         height_terms: tuple[list[F64], list[F64], list[F64]] | None = None,
+        height: list[F64] | None = None,
     ) -> RelativeMotions:
         """Build from per-row lists (as a front end collects them); empty lists give an empty table.
 
         ``rp_terms`` is ``(rp_assumed, rp_jacobian, cov_given_rp)`` as per-row lists, or None; ``height_terms``
         ``(height_jacobian, height_t, height_w)`` with ``height_t[i], height_w[i]`` two sequences (one per end) of
-        any lengths (padded here with weight 0), or None.
+        any lengths (padded here with weight 0), or None; ``height`` the two camera heights per row (with
+        ``height_terms``), or None.
         """
         hj = ht = hw = None
         if height_terms is not None:
@@ -621,6 +638,7 @@ class RelativeMotions:
             height_jacobian=hj,
             height_t=ht,
             height_w=hw,
+            height=None if height is None else np.array(height, dtype=np.float64).reshape(-1, 2),
         )
 
     def __len__(self) -> int:

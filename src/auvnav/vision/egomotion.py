@@ -60,6 +60,8 @@ __all__ = [
     "camera_pair_frames",
     "camera_relative_motions",
     "FloorHeight",
+    "body_heights",
+    "camera_heights",
     "floor_height_cov",
     "floor_points",
     "floor_rectification",
@@ -722,6 +724,97 @@ def robust_floor_height(t: NDArray, h: NDArray, tq: float, *, window_s: float, s
     return robust_floor_fit(t, h, tq, window_s=window_s, sigma_m=sigma_m).height
 
 
+def body_heights(
+    altimeter: AltimeterSamples,
+    attitude: AttitudeSamples | None,
+    altimeter_mount: Mount | None = None,
+    *,
+    mask: NDArray[np.bool_] | None = None,
+) -> tuple[F64, F64]:
+    """The body origin's height above the floor at each valid altimeter sample, as the camera front end takes it.
+
+    ``H = r (R_lb R_ba e_z)_z + (R_lb r_ba)_z``: the range ``r`` times the down component of the beam plus the
+    transducer's lever arm ``r_ba``, turned by the AHRS roll/pitch of the sample (``R_lb``; level without an
+    attitude stream).
+
+    Parameters
+    ----------
+    altimeter : AltimeterSamples
+    attitude : AttitudeSamples or None
+        Roll/pitch, interpolated at the samples' times.
+    altimeter_mount : Mount, optional
+        Beam along its z axis; body origin and straight down when omitted.
+    mask : ndarray of bool, shape (N,), optional
+        The samples to use (default: the valid, finite ones).
+
+    Returns
+    -------
+    t, height : ndarray, shape (M,)
+        The used samples' times (s) and body heights (m).
+    """
+    mount = altimeter_mount or Mount()
+    am = np.asarray(altimeter.valid, dtype=bool) & np.isfinite(altimeter.altitude) if mask is None else mask
+    alt_t = np.asarray(altimeter.t, dtype=np.float64)[am]
+    alt_r = np.asarray(altimeter.altitude, dtype=np.float64)[am]
+    if attitude is None or len(attitude) == 0:
+        rr = np.zeros(alt_t.size)
+        pp = np.zeros(alt_t.size)
+    else:
+        rr = np.interp(alt_t, attitude.t, attitude.rpy[:, 0])
+        pp = np.interp(alt_t, attitude.t, attitude.rpy[:, 1])
+    R_lb_s = _R_lb_batch(rr, pp)  # (M, 3, 3)
+    r_ba_v = np.asarray(mount.r_b, dtype=np.float64)
+    return alt_t, alt_r * (R_lb_s @ mount.R_bs.as_matrix()[:, 2])[:, 2] + (R_lb_s @ r_ba_v)[:, 2]
+
+
+def camera_heights(
+    t: NDArray,
+    *,
+    altimeter: AltimeterSamples,
+    attitude: AttitudeSamples | None,
+    altimeter_mount: Mount | None,
+    r_bc: NDArray,
+    config: VisionConfig | None = None,
+    altitude_sigma_m: float | None = None,
+) -> F64:
+    """The camera heights above the floor that :func:`camera_relative_motions` assumes at times ``t``, m.
+
+    Each is :func:`robust_floor_fit` through :func:`body_heights` at the frame time less the camera's lever arm
+    ``(R_lb r_bc)_z`` at the AHRS roll/pitch there: the front end's own heights (``RelativeMotions.height``), for
+    rows made before that field existed (the samples a fit uses lie within its window, so the same inputs give
+    the same heights). NaN where the altimeter has no sample near ``t``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Frame times, s.
+    altimeter, attitude, altimeter_mount, config, altitude_sigma_m
+        As for :func:`camera_relative_motions`.
+    r_bc : ndarray, shape (3,)
+        Camera lever arm in ``b`` (``CameraSpec.mount.r_b``), m.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    cfg = config or VisionConfig()
+    sig = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
+    alt_t, hb = body_heights(altimeter, attitude, altimeter_mount)
+    r_bc = np.asarray(r_bc, dtype=np.float64)
+    tq_all = np.asarray(t, dtype=np.float64).reshape(-1)
+    out = np.empty(tq_all.size)
+    if attitude is None or len(attitude) == 0:
+        rps = np.zeros((tq_all.size, 2))
+    else:
+        rps = np.column_stack([np.interp(tq_all, attitude.t, attitude.rpy[:, c]) for c in range(2)])
+    for i, tq in enumerate(tq_all):
+        rp = (float(rps[i, 0]), float(rps[i, 1]))
+        fit = robust_floor_fit(alt_t, hb, float(tq), window_s=float(cfg.altitude_window_s), sigma_m=sig,
+                               degree=cfg.altitude_fit_degree)  # fmt: skip
+        out[i] = fit.height - (_R_lb_matrix(*rp) @ r_bc)[2] if math.isfinite(fit.height) else math.nan
+    return out
+
+
 def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
     """Frame indices ``(j, i)`` of every pair :func:`camera_relative_motions` registers, in order: (P, 2).
 
@@ -749,7 +842,7 @@ def _rp_terms(rels: Sequence[RelativeMotions]) -> dict[str, F64 | None]:
     """The roll/pitch and height terms of the concatenated rows (None unless every part has them; the heights'
     samples padded to the longest part)."""
     keys = ("rp_assumed", "rp_jacobian", "cov_given_rp")
-    hkeys = ("height_jacobian", "height_t", "height_w")
+    hkeys = ("height_jacobian", "height_t", "height_w", "height")
     if not rels or any(r.rp_assumed is None for r in rels):
         return dict.fromkeys(keys + hkeys)
     out: dict[str, F64 | None] = {k: np.concatenate([getattr(r, k) for r in rels]) for k in keys}
@@ -757,6 +850,7 @@ def _rp_terms(rels: Sequence[RelativeMotions]) -> dict[str, F64 | None]:
         return out | dict.fromkeys(hkeys)
     kk = max(r.height_t.shape[2] for r in rels)
     out["height_jacobian"] = np.concatenate([r.height_jacobian for r in rels])
+    out["height"] = None if any(r.height is None for r in rels) else np.concatenate([r.height for r in rels])
     for k in ("height_t", "height_w"):
         out[k] = np.concatenate([np.pad(getattr(r, k), ((0, 0), (0, 0), (0, kk - r.height_t.shape[2]))) for r in rels])
     return out
@@ -1001,8 +1095,6 @@ def camera_relative_motions(
     level = attitude is None or len(attitude) == 0
     lvl_sigma = math.radians(cfg.level_sigma_deg) if level else 0.0
     amount = altimeter_mount or Mount()
-    R_ba = amount.R_bs
-    r_ba = amount.r_b
     r_bc = spec.mount.r_b
 
     def image(i: int) -> NDArray:
@@ -1026,18 +1118,8 @@ def camera_relative_motions(
         reach = 0.5 * window + 2.0
         ft = np.asarray(frames.t, dtype=np.float64)[idx]
         am &= (altimeter.t >= ft.min() - reach) & (altimeter.t <= ft.max() + reach)
-    alt_t = np.asarray(altimeter.t, dtype=np.float64)[am]
-    alt_r = np.asarray(altimeter.altitude, dtype=np.float64)[am]
-    if attitude is None or len(attitude) == 0:
-        rr = np.zeros(alt_t.size)
-        pp = np.zeros(alt_t.size)
-    else:
-        rr = np.interp(alt_t, attitude.t, attitude.rpy[:, 0])
-        pp = np.interp(alt_t, attitude.t, attitude.rpy[:, 1])
-    R_lb_s = _R_lb_batch(rr, pp)  # (M, 3, 3)
-    r_ba_v = np.asarray(r_ba, dtype=np.float64)
+    alt_t, hb = body_heights(altimeter, attitude, amount, mask=am)
     r_bc_v = np.asarray(r_bc, dtype=np.float64)
-    hb = alt_r * (R_lb_s @ R_ba.as_matrix()[:, 2])[:, 2] + (R_lb_s @ r_ba_v)[:, 2]
     alt_sigma = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
 
     def height_at(tq: float, rp: tuple[float, float]) -> tuple[float, FloorHeight]:
@@ -1049,6 +1131,7 @@ def camera_relative_motions(
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rows_rp, rows_G, rows_cr = [], [], []  # the roll/pitch terms (RelativeMotions.rp_assumed ...)
     rows_hj, rows_ht, rows_hw = [], [], []  # the heights' terms (RelativeMotions.height_jacobian ...)
+    rows_h: list[tuple[float, float]] = []  # the camera heights assumed (RelativeMotions.height)
     rows_k: list[int] = []  # the pair of each row
     rep_t0, rep_t1, rep_ok, rep_put, rep_inl, rep_rms, rep_H, rep_reason, rep_scale = ([] for _ in range(9))
     rep_path: list[str] = []
@@ -1125,6 +1208,7 @@ def camera_relative_motions(
                     rows_hj.append(mm.height_jacobian)
                     rows_ht.append((alt_t[fit1.index], alt_t[fit2.index]))
                     rows_hw.append((fit1.sigma_m * fit1.weight, fit2.sigma_m * fit2.weight))
+                    rows_h.append((h1, h2))
         prev_H = H if good else None
         rep_t0.append(t0)
         rep_t1.append(t1)
@@ -1143,12 +1227,12 @@ def camera_relative_motions(
             rep_ok[rows_k[r]] = False
             rep_reason[rows_k[r]] = why
         keep = [r for r in range(len(rows_k)) if rep_ok[rows_k[r]]]
-        rows = (rows_t0, rows_t1, rows_d, rows_c, rows_rp, rows_G, rows_cr, rows_hj, rows_ht, rows_hw)
-        rows_t0, rows_t1, rows_d, rows_c, rows_rp, rows_G, rows_cr, rows_hj, rows_ht, rows_hw = (
+        rows = (rows_t0, rows_t1, rows_d, rows_c, rows_rp, rows_G, rows_cr, rows_hj, rows_ht, rows_hw, rows_h)
+        rows_t0, rows_t1, rows_d, rows_c, rows_rp, rows_G, rows_cr, rows_hj, rows_ht, rows_hw, rows_h = (
             [x[r] for r in keep] for x in rows
         )
     rel = RelativeMotions.from_rows(
-        rows_t0, rows_t1, rows_d, rows_c, source, (rows_rp, rows_G, rows_cr), (rows_hj, rows_ht, rows_hw)
+        rows_t0, rows_t1, rows_d, rows_c, source, (rows_rp, rows_G, rows_cr), (rows_hj, rows_ht, rows_hw), rows_h
     )
     report = CameraMotionReport(
         t0=np.array(rep_t0, dtype=np.float64),

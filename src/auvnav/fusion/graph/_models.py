@@ -48,7 +48,9 @@ __all__ = [
     "KERNEL_HUBER",
     "KERNEL_NONE",
     "aiding_eval",
+    "altimeter_eval",
     "kernel_weight",
+    "point_depth_eval",
     "position_eval",
     "relative_eval",
 ]
@@ -460,3 +462,79 @@ def position_eval(Rk, pk, vk, ba, g, tau, dR, dp, Jpa, z, r_lev, m):
     Jb = np.zeros((m, 6))
     Jb[:, 0:3] = J[:m, 9:12]
     return r, np.ascontiguousarray(J[:m, 0:6]), np.ascontiguousarray(J[:m, 6:9]), Jb
+
+
+@njit(cache=True)
+def point_depth_eval(Rk, pk, vk, ba, g, tau, dR, dp, Jpa, r_b):
+    """Depth of the body point ``r_b`` at a time predicted from the keyframe, and its Jacobian; not whitened.
+
+    ``z = (p_t + R_t r_b)_z`` with ``R_t = R_k dR``, ``p_t = p_k + v_k tau + g tau^2 / 2 + R_k (dp + J_pa b_a)``
+    (module docstring). Its gradients on the filter's error state (``p + dp``, ``Exp(phi) R``) are ``e_z`` and
+    ``(a_y, -a_x, 0)`` with ``a = R_t r_b``, chained by :func:`_row`. Returns ``z`` and the Jacobian (12,) on the
+    keyframe pose (6: dtheta, dt), velocity (3) and accelerometer bias (3).
+    """
+    dpp = dp + Jpa @ ba
+    Rt = Rk @ dR
+    pt = pk + vk * tau + 0.5 * g * tau * tau + Rk @ dpp
+    a = Rt @ r_b
+    hp = np.zeros(3)
+    hp[2] = 1.0
+    hphi = np.zeros(3)
+    hphi[0] = a[1]
+    hphi[1] = -a[0]
+    J = np.zeros((1, 15))
+    z3 = np.zeros(3)
+    _row(J, 0, Rk, tau, dpp, z3, Jpa, np.zeros((3, 3)), hp, z3, hphi, 1.0)
+    return pt[2] + a[2], J[0, :12].copy()
+
+
+@njit(cache=True)
+def altimeter_eval(Rk, pk, vk, ba, g, kind, kk, tau, dR, dp, Jpa, wf, z, sig, r_ba, e_b, f0, f1, a0, a1):
+    """Stacked whitened altimeter residuals of one keyframe's samples ``a0:a1`` and their Jacobian (m, 14).
+
+    Each sample's range is predicted from the state at its time (predicted from the keyframe, module docstring)
+    and the floor's depth there, ``f = (1 - wf) f0 + wf f1`` (the floor variables of this keyframe and the next):
+    the beam leaves the transducer at ``q = p_t + R_t r_ba`` along ``u = R_t e_b`` (``e_b`` the beam's unit
+    direction in ``b``), and meets a level floor at depth ``f`` after ``h = (f - q_z) / u_z``. On the error state
+    (``p + dp``, ``Exp(phi) R``) its gradients are ``-e_z / u_z`` on ``p`` and ``-((a_y, -a_x, 0) + h (u_y,
+    -u_x, 0)) / u_z`` on ``phi`` (``a = R_t r_ba``), chained by :func:`_row`; ``(1 - wf) / u_z`` and ``wf / u_z``
+    on the two floors. Residual ``(h - z) / sig``, the robust kernel ``kind`` (width ``kk`` sigmas) per sample.
+
+    Columns: pose (6: dtheta, dt), velocity (3), accelerometer bias (3), floor ``f0``, floor ``f1``. Also returns
+    each sample's whitened norm before the kernel.
+    """
+    m = a1 - a0
+    r = np.zeros(m)
+    J = np.zeros((m, 15))
+    Jf = np.zeros((m, 2))
+    norm = np.zeros(m)
+    z3 = np.zeros(3)
+    Z33 = np.zeros((3, 3))
+    hp = np.zeros(3)
+    hphi = np.zeros(3)
+    for i in range(m):
+        j = a0 + i
+        t = tau[j]
+        dpp = dp[j] + Jpa[j] @ ba
+        Rt = Rk @ dR[j]
+        pt = pk + vk * t + 0.5 * g * t * t + Rk @ dpp
+        a = Rt @ r_ba
+        u = Rt @ e_b
+        uz = max(u[2], 1e-3)
+        f = (1.0 - wf[j]) * f0 + wf[j] * f1
+        h = (f - pt[2] - a[2]) / uz
+        hp[2] = -1.0 / uz
+        hphi[0] = -(a[1] + h * u[1]) / uz
+        hphi[1] = -(-a[0] - h * u[0]) / uz
+        hphi[2] = 0.0
+        _row(J, i, Rk, t, dpp, z3, Jpa[j], Z33, hp, z3, hphi, 1.0 / sig)
+        Jf[i, 0] = (1.0 - wf[j]) / (uz * sig)
+        Jf[i, 1] = wf[j] / (uz * sig)
+        r[i] = (h - z[j]) / sig
+        norm[i] = abs(r[i])
+    out = np.zeros((m, 14))
+    out[:, :12] = J[:, :12]
+    out[:, 12:] = Jf
+    for i in range(m):
+        _robustify(r, out, i, i + 1, kind, kk)
+    return r, out, norm

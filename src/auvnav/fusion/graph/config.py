@@ -68,6 +68,29 @@ class GraphConfig(BaseModel):
         "err together instead of as independent rows (off: on the simulated pool it made ATE and NEES worse on "
         "seeds 0, 3, 8, the heights' unmodelled line bias then driving the stiffer rows; docs/fusion.md)",
     )
+    floor_heights: bool = Field(
+        False,
+        description="seabed depth variables (one per keyframe, a random walk along the track: "
+        "floor_sigma_m_per_sqrt_m) with one factor per valid altimeter sample (its range predicted from the pose, "
+        "the mount's lever arm and beam, and the floor; altimeter_kernel), and the camera rows (camera, "
+        "camera_loop) moved to the graph's own camera heights, floor less the camera's depth, with their "
+        "covariance's heights part removed (rows that carry RelativeMotions.height and the heights' terms; "
+        "correlate_heights is then not used); off: each row keeps the front end's 5 s altimeter fit of its "
+        "frames (docs/fusion.md)",
+    )
+    floor_sigma_m_per_sqrt_m: float = Field(
+        0.01,
+        ge=0,
+        description="floor_heights: the seabed depth's random walk along the track, m per sqrt(m) of horizontal "
+        "distance (the depth change over d metres has variance sigma^2 d: a Brownian profile, the 1-D form of the "
+        "k^-3 power-law seabed roughness spectra). 0.01: 1 cm over a metre of track, 10 cm over 100 m, as sand "
+        "ripples and a gentle slope; 0: a flat floor, one depth variable for the mission (a pool)",
+    )
+    altimeter_kernel: Literal["none", "huber", "cauchy"] = Field(
+        "cauchy",
+        description="floor_heights: robust kernel of the altimeter samples (objects on the floor give short ranges)",
+    )
+    altimeter_kernel_k: float = Field(3.0, gt=0, description="kernel width of the altimeter samples, in sigmas")
     camera_scale_sigma: float | None = Field(
         None,
         gt=0,

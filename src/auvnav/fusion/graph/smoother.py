@@ -104,6 +104,11 @@ def S(i: int) -> int:
     return gtsam.symbol("s", i)
 
 
+def FL(k: int) -> int:
+    """The floor (seabed) depth at keyframe ``k`` (``GraphConfig.floor_heights``; one, ``k = 0``, for a flat floor)."""
+    return gtsam.symbol("f", k)
+
+
 def A(i: int) -> int:
     """The unit noise of altimeter sample ``i`` (the floor heights of camera rows are linear in it)."""
     return gtsam.symbol("a", i)
@@ -254,6 +259,109 @@ def _height_terms(cov: F64, G_h: F64, t: F64, w: F64) -> tuple[F64, tuple[F64, F
     S_h = Wm @ Wm.T
     c = cov - G_h @ S_h @ G_h.T
     return 0.5 * (c + c.T), (times, G_h @ Wm)
+
+
+FLOOR_ANCHOR_SIGMA_M = 100.0  # the floor's weak prior about its first guess: an anchor for iSAM2's first updates
+FLOOR_INIT_WINDOW_S = 5.0  # each keyframe's first floor guess: the median over the altimeter samples this near
+
+
+def _floor_factors(gcfg: GraphConfig, meta, tk: F64, p_k: F64, lin: Trajectory, Ia, al_t: F64, al_z: F64,
+                   values: gtsam.Values, prior_factors: list, g_c: F64):  # fmt: skip
+    """The seabed of ``GraphConfig.floor_heights``: floor depth variables, their random walk, the altimeter factors.
+
+    One floor depth ``f_k`` per keyframe (``FL(k)``, m, positive down as ``p_n``) linked by a random walk along the
+    track, ``f_{k+1} - f_k ~ N(0, q d_k)`` (``q = floor_sigma_m_per_sqrt_m^2``, ``d_k`` the horizontal distance
+    between the keyframes at the linearisation point ``p_k``); a flat floor (``q = 0``) has one variable. The floor
+    at a time between two keyframes is the linear interpolation of theirs. Each valid altimeter sample inside the
+    keyframe span is one whitened row of its keyframe's factor (:func:`._models.altimeter_eval`: the range from the
+    transducer along the beam to the floor, predicted at the sample's time), with the ``altimeter_kernel``. The first
+    guesses are the linearisation point's floor depths at the samples (depth of the transducer plus range times the
+    beam's down component), their median within ``FLOOR_INIT_WINDOW_S / 2`` of each keyframe.
+
+    Returns ``floor_w`` (time -> (indices, weights) of the floor variables), the floor keys, and the factors as
+    ``(k, factor, evaluate)`` with ``evaluate(values) -> (times, whitened norms)`` of the samples.
+    """
+    K = tk.size
+    q = gcfg.floor_sigma_m_per_sqrt_m**2
+    flat = q == 0.0
+    keys = [FL(i) for i in range(1 if flat else K)]
+    mount = meta.altimeter.mount
+    r_ba = np.asarray(mount.r_b, np.float64)
+    e_b = np.ascontiguousarray(mount.R_bs.as_matrix()[:, 2])
+    sig = float(meta.altimeter.sigma_m)
+    Rl = interp_rotations(lin.t, lin.att, al_t, extrapolate=True).as_matrix()
+    zf = interp_vectors(lin.t, lin.pos_n, al_t, extrapolate=True)[:, 2] + (Rl @ r_ba)[:, 2] + al_z * (Rl @ e_b)[:, 2]
+    if flat:
+        f0 = np.array([np.median(zf)])
+    else:
+        a = np.searchsorted(al_t, tk - 0.5 * FLOOR_INIT_WINDOW_S)
+        b = np.searchsorted(al_t, tk + 0.5 * FLOOR_INIT_WINDOW_S, side="right")
+        f0 = np.array([np.median(zf[i:j]) if j > i else np.nan for i, j in zip(a, b, strict=True)])
+        ok = np.isfinite(f0)
+        f0 = np.interp(tk, tk[ok], f0[ok])
+    for key, f in zip(keys, f0, strict=True):
+        values.insert(key, np.array([f]))
+    prior_factors.append(
+        gtsam.PriorFactorVector(keys[0], f0[:1].copy(), gtsam.noiseModel.Isotropic.Sigma(1, FLOOR_ANCHOR_SIGMA_M))
+    )
+    if not flat:
+        d = np.linalg.norm(np.diff(p_k[:, :2], axis=0), axis=1)
+        for k in range(K - 1):
+            sd = max(math.sqrt(q * d[k]), 1e-4)  # a hovering vehicle: the floor under it stays (nearly) put
+            prior_factors.append(
+                gtsam.BetweenFactorVector(keys[k], keys[k + 1], np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sd))
+            )
+
+    def floor_w(t: float) -> tuple[tuple[int, ...], tuple[float, ...]]:
+        if flat:
+            return (0,), (1.0,)
+        k = int(np.clip(np.searchsorted(tk, t, side="right") - 1, 0, K - 2))
+        w = float(np.clip((t - tk[k]) / (tk[k + 1] - tk[k]), 0.0, 1.0))
+        return (k, k + 1), (1.0 - w, w)
+
+    kind = _KERNELS[gcfg.altimeter_kernel]
+    kw = float(gcfg.altimeter_kernel_k)
+    z = np.ascontiguousarray(al_z)
+    wf = np.zeros(al_t.size)
+    if not flat:
+        kn = np.minimum(Ia.k + 1, K - 1)
+        wf = np.where(kn > Ia.k, np.clip(Ia.tau / (tk[kn] - tk[Ia.k] + 1e-300), 0.0, 1.0), 0.0)
+    s0 = np.searchsorted(Ia.k, np.arange(K))
+    s1 = np.searchsorted(Ia.k, np.arange(K), side="right")
+    out = []
+    for k in range(K):
+        a0, a1 = int(s0[k]), int(s1[k])
+        if a1 == a0:
+            continue
+        k0, k1 = (0, 0) if flat else (k, min(k + 1, K - 1))
+        fk = [keys[k0]] if k1 == k0 else [keys[k0], keys[k1]]
+
+        def evaluate(values, k=k, a0=a0, a1=a1, k0=k0, k1=k1):
+            pose = values.atPose3(X(k))
+            return M.altimeter_eval(
+                pose.rotation().matrix(), pose.translation(), values.atVector(V(k)),
+                values.atConstantBias(B(k)).accelerometer(), g_c, kind, kw, Ia.tau, Ia.dR, Ia.dp, Ia.J_pa, wf, z,
+                sig, r_ba, e_b, float(values.atVector(keys[k0])[0]), float(values.atVector(keys[k1])[0]), a0, a1,
+            )  # fmt: skip
+
+        def err(this, values, H, evaluate=evaluate, two=len(fk) == 2):
+            r, J, _ = evaluate(values)
+            if H is not None:
+                H[0] = np.ascontiguousarray(J[:, :6])
+                H[1] = np.ascontiguousarray(J[:, 6:9])
+                H[2] = np.ascontiguousarray(np.column_stack([J[:, 9:12], np.zeros((r.size, 3))]))
+                if two:
+                    H[3], H[4] = J[:, 12:13].copy(), J[:, 13:14].copy()
+                else:
+                    H[3] = (J[:, 12:13] + J[:, 13:14]).copy()
+            return r
+
+        def report(values, evaluate=evaluate, a0=a0, a1=a1):
+            return al_t[a0:a1], evaluate(values)[2]
+
+        fac = gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(a1 - a0), [X(k), V(k), B(k), *fk], err)
+        out.append((k, fac, report))
+    return floor_w, keys, out
 
 
 def _kernel(kind: str, k: float, cov: F64) -> gtsam.noiseModel.Base:
@@ -782,9 +890,23 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         r_fix = np.asarray(meta.position.mount.r_b if meta.position is not None else np.zeros(3), np.float64)
     else:
         f_t, f_z, f_cov, f_m, r_fix = np.zeros(0), empty3, np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(3)
+    # the seabed (floor_heights): the altimeter samples, where camera rows carry the heights they assumed
+    alt = bundle.altimeter
+    use_floor = bool(
+        gcfg.floor_heights
+        and alt is not None
+        and meta.altimeter is not None
+        and any(rm.height is not None and len(rm) and (rm.source in use or "relative" in use) for rm in relative)
+    )
+    if use_floor:
+        ai = np.flatnonzero(inside(alt.t) & np.asarray(alt.valid, bool) & np.isfinite(alt.altitude))
+        al_t, al_z = alt.t[ai], np.asarray(alt.altitude[ai], np.float64)
+        use_floor = al_t.size > 0
+    if not use_floor:
+        al_t, al_z = np.zeros(0), np.zeros(0)
     # the IMU increments to every aiding sample and fix from one preintegration pass over the IMU (one pass per
     # stream cost 0.4 s each on the 1 h survey)
-    Iv, Id, Ih, Iq, If = increments_at(imu, gyro_b, accel_b, tk, (v_t, d_t, h_t, q_t, f_t))
+    Iv, Id, Ih, Iq, If, Ia = increments_at(imu, gyro_b, accel_b, tk, (v_t, d_t, h_t, q_t, f_t, al_t))
 
     # ---------------- graph ----------------
     graph = gtsam.NonlinearFactorGraph()
@@ -980,22 +1102,33 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             aiding.append((k, f[0], f[1]))
             aid_keys.append(k)
 
+    # the seabed: floor depth variables, their random walk and the altimeter factors (_floor_factors)
+    floor_w, floor_keys, alt_factors = None, [], []
+    if use_floor:
+        floor_w, floor_keys, alt_factors = _floor_factors(
+            gcfg, meta, tk, p0, lin.trajectory, Ia, al_t, al_z, values, prior_factors, g_c
+        )
+
     # relative motions
     rel_rows = []
     for rm in relative:
         if len(rm) and (rm.source in use or "relative" in use):
             msk = (rm.t0 >= t_start) & (rm.t1 <= t_end)
             cond = gcfg.condition_on_attitude and rm.rp_assumed is not None
-            hgt = cond and gcfg.correlate_heights and rm.height_t is not None
+            on_floor = use_floor and rm.height is not None
+            hgt = cond and gcfg.correlate_heights and rm.height_t is not None and not on_floor
             for j in np.flatnonzero(msk):
                 cov_j = rm.cov_given_rp[j] if cond else rm.cov[j]
                 rp_j = (rm.rp_assumed[j], rm.rp_jacobian[j]) if cond else (_NO_RP, _NO_G)
-                h_j = None
+                h_j = f_j = None
                 if hgt:
                     cov_j, h_j = _height_terms(cov_j, rm.height_jacobian[j], rm.height_t[j], rm.height_w[j])
+                if on_floor:  # the graph's own heights replace the front end's: their error leaves the row
+                    cov_j, _ = _height_terms(cov_j, rm.height_jacobian[j], rm.height_t[j], rm.height_w[j])
+                    f_j = (np.ascontiguousarray(rm.height_jacobian[j], np.float64), rm.height[j].copy())
                 rel_rows.append(
                     (float(rm.t0[j]), float(rm.t1[j]), np.asarray(rm.delta[j]), np.asarray(cov_j), rm.source, rp_j,
-                     h_j)
+                     h_j, f_j)
                 )  # fmt: skip
     # the altimeter samples the camera rows' heights share: one unit noise variable each (prior N(0, 1))
     a_times = np.unique(np.concatenate([r[6][0] for r in rel_rows if r[6] is not None] or [np.zeros(0)]))
@@ -1018,7 +1151,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if rel_rows:
         I0 = inc(np.array([r[0] for r in rel_rows]))
         I1 = inc(np.array([r[1] for r in rel_rows]))
-        for j, (rt0, rt1, delta, cov, src, rp_j, h_j) in enumerate(rel_rows):
+        r_bc = np.asarray(meta.camera.mount.r_b if meta.camera is not None else np.zeros(3), np.float64)
+        for j, (rt0, rt1, delta, cov, src, rp_j, h_j, f_j) in enumerate(rel_rows):
             ka, kb = int(I0.k[j]), int(I1.k[j])
             loop = src.endswith("_loop")
             kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
@@ -1032,6 +1166,17 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             a_keys = [] if h_j is None else [A(int(i)) for i in np.searchsorted(a_times, h_j[0])]
             Ah = None if h_j is None else np.ascontiguousarray(h_j[1])
             keys.extend(a_keys)
+            o_f = len(keys)  # the floor variables of the row's two heights (floor_heights), then
+            fl = None
+            if f_j is not None:
+                (i0, w0), (i1, w1) = floor_w(rt0), floor_w(rt1)
+                fidx = sorted(set(i0) | set(i1))
+                W = np.zeros((2, len(fidx)))
+                for e, (ii, ww) in enumerate(((i0, w0), (i1, w1))):
+                    for i, w in zip(ii, ww, strict=True):
+                        W[e, fidx.index(i)] += w
+                keys.extend(floor_keys[i] for i in fidx)
+                fl = (f_j[0], f_j[1], W, [floor_keys[i] for i in fidx])
             consts = (
                 float(I0.tau[j]),
                 I0.dR[j].copy(),
@@ -1046,7 +1191,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                 np.ascontiguousarray(rp_j[1], np.float64),
             )
 
-            def rerr(this, values, H, ka=ka, kb=kb, consts=consts, si=si, o_h=o_h, a_keys=a_keys, Ah=Ah):
+            def rerr(
+                this, values, H, ka=ka, kb=kb, consts=consts, si=si, o_h=o_h, a_keys=a_keys, Ah=Ah, o_f=o_f, fl=fl
+            ):
                 pa_ = values.atPose3(X(ka))
                 pb_ = values.atPose3(X(kb))
                 s = float(values.atVector(S(si))[0]) if use_scale else 0.0
@@ -1057,6 +1204,24 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                     values.atConstantBias(B(kb)).accelerometer(),
                     s, g_c, *consts,
                 )  # fmt: skip
+                if fl is not None:  # delta + G_h (h_graph - h_front): r gains G_h (h_front - h_graph)
+                    Gh, hf, Wf, fkeys = fl
+                    ends = []
+                    for k_, p_, c0 in ((ka, pa_, 0), (kb, pb_, 4)):
+                        ends.append(M.point_depth_eval(
+                            p_.rotation().matrix(), p_.translation(), values.atVector(V(k_)),
+                            values.atConstantBias(B(k_)).accelerometer(), g_c, consts[c0], consts[c0 + 1],
+                            consts[c0 + 2], consts[c0 + 3], r_bc,
+                        ))  # fmt: skip
+                    fv = np.array([values.atVector(key)[0] for key in fkeys])
+                    hg = Wf @ fv - np.array([ends[0][0], ends[1][0]])
+                    r = r + Gh @ (hf - hg)
+                    if H is not None:  # d r / d(camera depth) = +G_h[:, e]; d r / d floor = -G_h W
+                        Ja_, Jb_ = np.outer(Gh[:, 0], ends[0][1]), np.outer(Gh[:, 1], ends[1][1])
+                        Jxa, Jva, Jba = Jxa + Ja_[:, :6], Jva + Ja_[:, 6:9], Jba.copy()
+                        Jba[:, :3] += Ja_[:, 9:12]
+                        Jxb, Jvb, Jbb = Jxb + Jb_[:, :6], Jvb + Jb_[:, 6:9], Jbb.copy()
+                        Jbb[:, :3] += Jb_[:, 9:12]
                 if H is not None:
                     if ka == kb:
                         H[0] = Jxa + Jxb
@@ -1068,6 +1233,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                         o = 6
                     if use_scale:
                         H[o] = Js
+                if fl is not None and H is not None:
+                    Jf = -(Gh @ Wf)
+                    for i in range(Jf.shape[1]):
+                        H[o_f + i] = Jf[:, i : i + 1].copy()
                 if a_keys:
                     n = np.array([values.atVector(key)[0] for key in a_keys])
                     r = r + Ah @ n  # the heights' errors, linear in the samples' noise
@@ -1104,7 +1273,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         graph.add(f)
     for _, f, _ in aiding:
         graph.add(f)
-    for row in rel_factors + pos_factors:
+    for row in rel_factors + pos_factors + alt_factors:
         graph.add(row[1])
     t_build = _since(tic) - t_init
 
@@ -1128,12 +1297,13 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             prior_factors,
             imu_factors,
             aiding,
-            rel_factors + pos_factors,
+            rel_factors + pos_factors + alt_factors,
             use_dev,
             use_db,
             len(src_names) if use_scale else 0,
             [key for key, on in ((DSCALE, use_ds), (DMIS, use_dm), (GSCALE, use_gs), (ASCALE, use_as)) if on]
-            + [A(i) for i in range(a_times.size)],
+            + [A(i) for i in range(a_times.size)]
+            + floor_keys,
         )
         err1 = graph.error(result)
     t_solve = _since(t1)
@@ -1219,6 +1389,18 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
         reports[s] = FactorReport(
             np.asarray(a[0]), np.asarray(a[1]), np.asarray(a[2], np.int64), np.asarray(a[3]), np.asarray(a[4])
         )
+    if alt_factors:
+        at_, an_ = [], []
+        for _, _, evaluate in alt_factors:
+            tt, nn = evaluate(result)
+            at_.append(tt)
+            an_.append(nn)
+        an = np.concatenate(an_)
+        akind = _KERNELS[gcfg.altimeter_kernel]
+        reports["altimeter"] = FactorReport(
+            np.concatenate(at_), an, np.ones(an.size, np.int64),
+            np.array([M.kernel_weight(x, akind, gcfg.altimeter_kernel_k) for x in an]),
+        )  # fmt: skip
     if pos_factors:
         fr = [f.unwhitenedError(result) for _, f, _, _, _ in pos_factors]
         fn = np.array(
@@ -1269,6 +1451,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
     if use_scale:
         for i, s in enumerate(src_names):
             options[f"{s}_scale"] = np.full(K, float(result.atVector(S(i))[0]))
+    if use_floor:  # the seabed's depth at the keyframes, m
+        fw = [floor_w(float(t)) for t in tk]
+        fv = np.array([result.atVector(key)[0] for key in floor_keys])
+        options["floor_depth"] = np.array([float(np.dot(fv[list(i)], w)) for i, w in fw])
     nis = {s: rep.norm**2 for s, rep in reports.items()}
     return GraphResult(
         trajectory=traj,
@@ -1320,7 +1506,7 @@ def _isam2_blocks(isam: gtsam.ISAM2):
 
 
 # the dimension of each variable type of the graph, by its key's symbol character (iSAM2's per-type thresholds)
-_KEY_DIMS = {"x": 6, "v": 3, "b": 6, "d": 4, "z": 1, "k": 1, "m": 3, "g": 3, "s": 1, "a": 1}
+_KEY_DIMS = {"x": 6, "v": 3, "b": 6, "d": 4, "z": 1, "k": 1, "m": 3, "g": 3, "s": 1, "a": 1, "f": 1}
 
 
 def _isam2_threshold(threshold: float | dict[str, float]):
