@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvnav.eval import read_tum
 from auvnav.io import read_bundle, write_bundle
 
 CODE = "import sys; from auvnav.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -34,14 +35,20 @@ def bundle_dir(tmp_path_factory) -> Path:
     return write_bundle(sim.bundle, tmp_path_factory.mktemp("bundle") / "pool")
 
 
+def _rows(csv: Path) -> np.ndarray:
+    """A trajectory CSV's numbers (the columns every estimator's file has)."""
+    return np.loadtxt(csv, delimiter=",", skiprows=1)
+
+
 def _leftovers(parent: Path) -> list[str]:
     return sorted(p.name for p in parent.iterdir() if p.name.startswith("."))
 
 
 def test_run_writes_every_output(bundle_dir, tmp_path):
     out = tmp_path / "run"
-    r = auvnav("run", str(bundle_dir), "--out", str(out), "--smooth")
+    r = auvnav("run", str(bundle_dir), "--out", str(out))  # the defaults smooth: trajectory.csv is the smoothed
     assert r.returncode == 0, r.stderr
+    assert "trajectory.csv: smoothed (the smoother's track; the causal filter's is estimators/fused.csv)" in r.stderr
     for f in ("trajectory.csv", "trajectory.tum", "metrics.json", "run.json", "report.html", "truth.csv"):
         assert (out / f).is_file(), f
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
@@ -62,6 +69,11 @@ def test_run_writes_every_output(bundle_dir, tmp_path):
     assert run["config"]["eval"]["align"] == "se2"
     assert run["sensor_selection"]["absent"] == [] and "camera" not in run["sensor_selection"]["used"]
     assert run["estimator"].startswith("eskf")
+    assert run["smooth"] is True and run["primary"] == "smoothed"
+    np.testing.assert_array_equal(_rows(out / "trajectory.csv"), _rows(out / "estimators" / "smoothed.csv"))
+    np.testing.assert_allclose(
+        read_tum(out / "trajectory.tum").pos_n, _rows(out / "estimators" / "smoothed.csv")[:, 1:4]
+    )
     assert run["fusion"]["diagnostics"]["dvl"]["accepted"] == run["fusion"]["accepted"]["dvl"]
     html = (out / "report.html").read_text()
     index = json.loads((out / "figures" / "figures.json").read_text())
@@ -80,10 +92,22 @@ def test_run_writes_every_output(bundle_dir, tmp_path):
 def test_run_sensor_subset_and_missing_bundle(bundle_dir, tmp_path):
     out = tmp_path / "dr"
     r = auvnav(
-        "run", str(bundle_dir), "--out", str(out), "--sensors", "imu,depth,heading", "--set", "run.figures=false"
+        "run",
+        str(bundle_dir),
+        "--out",
+        str(out),
+        "--sensors",
+        "imu,depth,heading",
+        "--set",
+        "run.figures=false",
+        "--no-smooth",
     )
     assert r.returncode == 0, r.stderr
     run = json.loads((out / "run.json").read_text())
+    # --no-smooth: the causal filter alone, and it is trajectory.csv
+    assert run["smooth"] is False and run["primary"] == "fused" and "smoothed" not in run["estimators"]
+    assert "trajectory.csv: fused (no smoother run: --no-smooth or [run] smooth = false)" in r.stderr
+    np.testing.assert_array_equal(_rows(out / "trajectory.csv"), _rows(out / "estimators" / "fused.csv"))
     assert run["sensors"] == ["imu", "depth", "heading"]
     assert "dvl" not in run["fusion"]["accepted"]
     assert "dvl" in run["sensor_selection"]["unused"]

@@ -18,13 +18,16 @@ def test_the_verdict_is_one_warning_and_the_images_are_checked_once(tmp_path, ex
 
     def fake_run_to_folder(bundle, out, **kw):
         seen.update(kw)
-        return SimpleNamespace(notes=(LOSES, "sensor altimeter: present but not used"), evaluation=None, estimator="e")
+        return SimpleNamespace(
+            notes=(LOSES, "sensor altimeter: present but not used"), evaluation=None, estimator="e", primary_note="p"
+        )
 
     monkeypatch.setattr(auvnav.report, "run_to_folder", fake_run_to_folder)
     assert main(["run", str(example_bundle), "--out", str(tmp_path / "run")]) == 0
     err = capsys.readouterr().err
     assert err.count("FUSION LOSES") == 1 and f"warning: {LOSES}\n" in err
     assert "note: sensor altimeter: present but not used\n" in err
+    assert "trajectory.csv: p\n" in err  # which estimate the primary output is, one line
     # the CLI checked the camera images itself (its refusal is the only line): run_to_folder does not again
     assert seen["images_checked"] is True
 

@@ -27,7 +27,7 @@ def bundle():
 @pytest.fixture(scope="module")
 def result(bundle):
     stages = []
-    res = run_mission(bundle, load_config(overrides=["run.smooth=true"]), progress=lambda s, f: stages.append((s, f)))
+    res = run_mission(bundle, progress=lambda s, f: stages.append((s, f)))  # the defaults: smoothed
     return res, stages
 
 
@@ -38,6 +38,11 @@ def test_every_estimator_runs_and_is_evaluated(result):
     assert res.reference_kind == "truth" and res.evaluation.alignment == "se2"
     m = {x.name: x for x in res.evaluation.metrics}
     assert m["fused"].ate_m < m["ins_only"].ate_m
+    # an offline run smooths by default, and the smoothed track is the primary output: on this short mission it
+    # is the better one (the filter's start-up transient is corrected with the later data)
+    assert res.smooth and res.main_name == "smoothed" and res.main is res.estimates["smoothed"]
+    assert m["smoothed"].ate_m < m["fused"].ate_m
+    assert res.primary_note.startswith("smoothed (the smoother's track")
     assert m["fused"].nees is not None and m["ins_only"].nees is None
     # progress: each stage that ran reports 0 then 1, in the documented order
     ran = [s for s, f in stages if f == 1.0]
@@ -56,6 +61,8 @@ def test_sensor_subset_is_what_the_filter_used(bundle):
     assert res.sensors == ("imu", "depth", "heading")
     assert "dvl" not in res.fusion.accepted and res.fusion.accepted.get("depth", 0) > 0
     assert "smoothed" not in res.estimates
+    assert res.main_name == "fused" and res.main is res.estimates["fused"]
+    assert res.primary_note == "fused (no smoother run: --no-smooth or [run] smooth = false)"
     # heading and attitude are separate sensors; each present one left out is one loud note
     assert "attitude" not in res.fusion.accepted
     for s in ("dvl", "attitude"):
@@ -74,6 +81,9 @@ def test_bad_sensor_lists_and_missing_imu(bundle):
     # no IMU: DVL + heading + depth dead reckoning with propagated covariance, said so
     res = run_mission(dataclasses.replace(bundle, imu=None), load_config(overrides=["run.baselines=false"]))
     assert res.estimator.startswith("dead_reckoning: DVL + depth + heading + attitude")
+    # smoothing asked for (the default) but this estimator has none: the primary output says so
+    assert res.smooth and "smoothed" not in res.estimates and res.main_name == "fused"
+    assert res.primary_note == "fused (the dead_reckoning estimator has no smoother)"
     m = {x.name: x for x in res.evaluation.metrics}["fused"]
     assert m.ate_m < 1.0 and m.nees is not None
     assert res.fusion.diagnostics["depth"].accepted > 0
@@ -96,6 +106,7 @@ def test_outputs_read_back(result, tmp_path, monkeypatch):
     assert m["estimators"]["fused"]["ate_m"] == pytest.approx(res.evaluation.metrics[0].ate_m)
     assert m["nis"]["dvl"]["dof"] == 3 and m["nis"]["dvl"]["n"] == len(res.fusion.nis["dvl"])
     run = json.loads((tmp_path / "run.json").read_text())
+    assert run["smooth"] is True and run["primary"] == "smoothed" and run["primary_note"] == res.primary_note
     assert AuvnavConfig.model_validate(run["config"]) == res.config  # the run can be reproduced from run.json
     assert run["bundle"] == "pool" and run["bundle_abs"] == str((tmp_path.parent / "pool").resolve())
     # the mission constants the filter estimated, at the run's end, with their units (ux9: none was surfaced)
@@ -139,7 +150,8 @@ def test_georeferenced_outputs_when_the_origin_is_known(result, tmp_path):
     tracks = read_geojson_tracks(out / "trajectory.geojson")
     # the diverged estimators (the INS-only baseline) are left off the map (tests/test_export_diverged.py)
     assert set(tracks) == (set(res.estimates) - {"ins_only"}) | {res.reference_kind}
-    assert np.abs(tracks["fused"][1] - res.main.pos_n).max() < 1e-3
+    assert np.abs(tracks["smoothed"][1] - res.main.pos_n).max() < 1e-3
+    assert np.abs(tracks["fused"][1] - res.estimates["fused"].pos_n).max() < 1e-3
     assert (out / "trajectory.kml").exists()
     tum = read_tum(out / "tum" / "fused.tum")
     np.testing.assert_allclose(tum.t, res.main.t + 1.7e9, atol=1e-6)

@@ -81,7 +81,13 @@ def run_cmd(
         "--sensors",
         help=SENSORS_HELP,
     ),
-    smooth: bool | None = typer.Option(None, "--smooth/--no-smooth", help="also run the RTS smoother"),
+    smooth: bool | None = typer.Option(
+        None,
+        "--smooth/--no-smooth",
+        help="run the RTS smoother, whose track is then trajectory.csv (default: [run] smooth, on); "
+        "--no-smooth: the causal filter alone",
+        show_default=False,
+    ),
     overrides: list[str] = typer.Option([], "--set", help="config override section.key=value (repeatable)"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an earlier auvnav run folder at --out"),
     allow_outside: bool = typer.Option(
@@ -124,6 +130,7 @@ def run_cmd(
             result.evaluation, title=f"{b.meta.mission.name}: metrics against the {result.reference_kind}"
         )
     typer.echo(f"estimator: {result.estimator}", err=True)
+    typer.echo(f"trajectory.csv: {result.primary_note}", err=True)
     for note in notes:
         typer.echo(f"note: {note}", err=True)
     typer.echo(f"wrote {out}")

@@ -47,7 +47,11 @@ class RunConfig(BaseModel):
         default_factory=lambda: tuple(REGISTRY),
         description="sensors used by the fused estimate (auvnav.sensors.REGISTRY names; default all)",
     )
-    smooth: bool = Field(False, description="also run the smoother and evaluate it")
+    smooth: bool = Field(
+        True,
+        description="run the smoother (the RTS pass over the filter) and evaluate it; trajectory.csv is then the "
+        "smoothed estimate (false: the causal filter alone, as fused)",
+    )
     baselines: bool = Field(True, description="also run INS-only, constant-velocity and dead-reckoning baselines")
     figures: bool = Field(True, description="write the figures and report.html")
     camera_rate_hz: float = Field(

@@ -1,9 +1,9 @@
 """A run folder's files (part of :mod:`auvnav.pipeline`): :func:`write_outputs`, everything but ``report.html``.
 
-The tables (``trajectory.csv`` / ``.tum``, ``estimators/*.csv``, ``truth.csv`` / ``.tum``, ``metrics.json``,
-``relative_<source>.csv``, ``nis/<sensor>.csv``, the georeferenced files of :func:`auvnav.export.write_geo_outputs`)
-are written by this process while the worker pool draws the figures (:mod:`auvnav.plot.run`); ``run.json`` comes
-last, with the timings of every stage and the outputs.
+The tables (``trajectory.csv`` / ``.tum``: the primary estimate, ``RunResult.main``; ``estimators/*.csv``,
+``truth.csv`` / ``.tum``, ``metrics.json``, ``relative_<source>.csv``, ``nis/<sensor>.csv``, the georeferenced
+files of :func:`auvnav.export.write_geo_outputs`) are written by this process while the worker pool draws the
+figures (:mod:`auvnav.plot.run`); ``run.json`` comes last, with the timings of every stage and the outputs.
 """
 
 from __future__ import annotations
@@ -215,6 +215,8 @@ def write_outputs(
         "sensor_selection": dict(result.selection),
         "estimator": result.estimator,
         "smooth": result.smooth,
+        "primary": result.main_name,
+        "primary_note": result.primary_note,
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "timings_s": dict(result.timings),

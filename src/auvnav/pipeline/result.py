@@ -45,8 +45,10 @@ class RunResult:
     sensors : tuple of str
         Sensors that actually fed the fused estimate (requested and present).
     smooth : bool
+        The smoother was asked for (``[run] smooth``, on by default; ``auvnav run --no-smooth`` turns it off).
     estimates : dict of str to Trajectory
-        ``fused`` (always), ``smoothed``, ``ins_only``, ``constant_velocity``, ``dead_reckoning`` (those run).
+        ``fused`` (always: the causal filter, or the estimator's own solution), ``smoothed`` (when smoothed; the
+        primary output then, :attr:`main`), ``ins_only``, ``constant_velocity``, ``dead_reckoning`` (those run).
     reference : Trajectory or None
         The bundle's truth, else its reference (GPS), else None.
     reference_kind : str or None
@@ -123,9 +125,24 @@ class RunResult:
     heading_reference: str = "north"
 
     @property
+    def main_name(self) -> str:
+        """Which estimate is the run's primary output: ``smoothed`` when the run smoothed, else ``fused``."""
+        return "smoothed" if "smoothed" in self.estimates else "fused"
+
+    @property
+    def primary_note(self) -> str:
+        """Which estimate :attr:`main` is and why, in a few words (``auvnav run``'s ``trajectory.csv:`` line, and
+        ``run.json`` ``primary_note``)."""
+        if self.main_name == "smoothed":
+            return "smoothed (the smoother's track; the causal filter's is estimators/fused.csv)"
+        if self.smooth:
+            return f"fused (the {self.estimator.split(':')[0] or 'chosen'} estimator has no smoother)"
+        return "fused (no smoother run: --no-smooth or [run] smooth = false)"
+
+    @property
     def main(self) -> Trajectory:
-        """The main estimate (the fused filter; written as ``trajectory.csv``)."""
-        return self.estimates["fused"]
+        """The primary estimate (:attr:`main_name`; written as ``trajectory.csv`` and ``trajectory.tum``)."""
+        return self.estimates[self.main_name]
 
 
 class Clock:

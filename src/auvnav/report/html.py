@@ -169,9 +169,11 @@ def _run_section(run: dict[str, Any] | None) -> str:
     if not run:
         return "<h2>Run</h2><p class='omitted'>No run.json in the folder.</p>"
     parts = ["<h2>Run</h2><table>"]
-    for k in ("bundle", "bundle_abs", "sensors", "smooth", "seed", "started_utc", "wall_s"):
+    for k in ("bundle", "bundle_abs", "sensors", "smooth", "primary", "seed", "started_utc", "wall_s"):
         if k in run:
             v = run[k]
+            if k == "primary":  # which estimate trajectory.csv / .tum hold, and why
+                k, v = "trajectory.csv", run.get("primary_note") or v
             v = ", ".join(v) if isinstance(v, list) else v
             parts.append(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>")
     parts.append("</table>")
