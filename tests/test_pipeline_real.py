@@ -18,10 +18,11 @@ def test_stpere_run_against_the_dgps_reference():
     res = run_mission(bundle)
     assert res.reference_kind == "reference"  # GPS fixes, no attitude: position-only metrics
     m = {x.name: x for x in res.evaluation.metrics}
-    assert set(m) == {"fused", "ins_only", "constant_velocity", "dead_reckoning"}
+    assert set(m) == {"fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning"}  # smoothed: default
+    assert res.main is res.estimates["smoothed"]
     assert 250 < m["fused"].distance_m < 350  # the reference path of the 25-minute mission, m
     assert m["fused"].yaw_rmse_deg is None
-    for k in ("fused", "constant_velocity", "dead_reckoning"):
+    for k in ("fused", "smoothed", "constant_velocity", "dead_reckoning"):
         assert math.isfinite(m[k].ate_m) and m[k].ate_m < 20.0  # the buoy GPS is good to a few metres
     # free inertial navigation on the 10 Hz MEMS unit is useless; any aiding is orders of magnitude better
     assert m["fused"].ate_m < 1e-3 * m["ins_only"].ate_m

@@ -441,7 +441,9 @@ def run_filter(
         Aiding sensors to use among ``{"dvl", "depth", "heading", "attitude", "zupt", "sonar", "camera",
         "relative"}``; None uses every stream present (ZUPT only when ``config.zupt``).
     smooth : bool
-        Also run the RTS smoother (stores the filter history: about 5 kB per epoch).
+        Also run the RTS smoother. It stores the filter history, three ``(n, n)`` float64 arrays per epoch (``n``
+        the base state's size), and smooths into a fourth: 8 kB per epoch at ``n = 16`` (St Pere), 18 kB at
+        ``n = 24`` (the simulated survey: 0.66 GB per hour at its 10 epochs/s).
     initial : InitialState, optional
         Start state at the first IMU time (default :func:`initial_state`: the truth's first sample, else the
         first heading/attitude/depth/DVL samples); its uncertainty is ``config.init_*``.
