@@ -31,7 +31,8 @@ M-run average over the M seeds against its M-run 95 % bounds (``bench_graph._pri
 loops too. With ``--floor S1,S2,...`` also the graph with ``GraphConfig.floor_heights`` at each seabed figure
 ``floor_sigma_m_per_sqrt_m`` (0: a flat floor), its camera rows' ``RelativeMotions.height`` recomputed where the
 cached rows lack it (:func:`with_heights`); ``--no-default`` leaves out the default graph (its figures are then
-those of an earlier log). Then per spacing and graph the median of the per-seed graph / RTS ratios and the ratio
+those of an earlier log); ``--graph K=V,...`` also the graph with those ``GraphConfig`` settings (e.g.
+``correlate_heights=true``). Then per spacing and graph the median of the per-seed graph / RTS ratios and the ratio
 of the median ATEs.
 """
 
@@ -134,6 +135,16 @@ def _truth_z2(loops, b) -> np.ndarray:
     return np.einsum("ni,ni->n", e, np.linalg.solve(loops.cov_given_rp, e[..., None])[..., 0])
 
 
+def _settings(text: str) -> dict:
+    """``K=V,...`` as a dict (``true``/``false`` as booleans, numbers as floats)."""
+    out: dict = {}
+    for item in filter(None, text.split(",")):
+        k, v = item.split("=", 1)
+        low = v.strip().lower()
+        out[k.strip()] = low == "true" if low in ("true", "false") else float(v)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="0-9")
@@ -156,6 +167,9 @@ def main() -> None:
     ap.add_argument("--rts-dense", action="store_true", help="also the ESKF + RTS given the denser loops")
     ap.add_argument("--floor", default="", help="also the graph with floor_heights at these floor_sigma_m_per_sqrt_m")
     ap.add_argument("--no-default", action="store_true", help="leave out the default graph (with --floor)")
+    ap.add_argument(
+        "--graph", default="", help="also the graph with these GraphConfig settings, K=V,... (true/false, numbers)"
+    )
     a = ap.parse_args()
     from scipy.stats import chi2
 
@@ -173,6 +187,8 @@ def main() -> None:
     graphs = [] if a.no_default else [("default", None)]
     graphs += [(f"floor {float(x):g}", {"floor_heights": True, "floor_sigma_m_per_sqrt_m": float(x)})
                for x in a.floor.split(",") if x]  # fmt: skip
+    if a.graph:
+        graphs.append((a.graph, _settings(a.graph)))
     ate_r = []
     ate_g = {(s, gn): [] for s in spacings for gn, _ in graphs}
     nees_runs: dict[tuple, list] = {(s, gn): [] for s in spacings for gn, _ in graphs}
