@@ -59,8 +59,9 @@ def test_perturbed_start_draws_the_filters_initial_covariance(study):
 
 
 def test_montecarlo_runs_start_from_their_seeds_draw(study):
-    """Each run's estimate starts at its seed's draw (the first horizontal position in trajectory.csv, which the
-    depth update at the start time leaves alone), not at the truth; the study records its start."""
+    """Each run's filter starts at its seed's draw (the first horizontal position in estimators/fused.csv, which
+    the depth update at the start time leaves alone), not at the truth; the study records its start.
+    trajectory.csv is the smoothed track, which the later data move away from the draw."""
     mc, cfg = study
     assert mc.seeds == (0, 1) and not mc.failed and mc.start == "perturbed"
     assert json.loads((mc.out / "montecarlo.json").read_text())["start"] == "perturbed"
@@ -68,10 +69,11 @@ def test_montecarlo_runs_start_from_their_seeds_draw(study):
         run = mc.out / "runs" / f"seed-{s:04d}"
         b = read_bundle(run / "bundle")
         draw = perturbed_start(b, cfg.fusion, s)
-        with (run / "run" / "trajectory.csv").open() as fh:
+        with (run / "run" / "estimators" / "fused.csv").open() as fh:
             first = next(csv.DictReader(fh))
         ne = np.array([float(first["north_m"]), float(first["east_m"])])
         np.testing.assert_allclose(ne, draw.pos_n[:2], rtol=0, atol=1e-9)
+        assert json.loads((run / "run" / "run.json").read_text())["primary"] == "smoothed"
         assert np.linalg.norm(ne - initial_state(b, use_truth=True).pos_n[:2]) > 1e-3
     assert mc.nees["fused"].shape[:2] == (2, len(mc.t)) and set(mc.consistency) == {"fused", "smoothed"}
 
