@@ -145,3 +145,22 @@ def test_run_json_constants_carry_the_graphs_estimate_and_sigma():
     np.testing.assert_array_equal(c["value"], res.options["accel_scale"][-1])
     np.testing.assert_array_equal(c["sigma"], res.report.constants_sigma["accel_scale"])
     assert c["unit"] == "fraction (x, y)" and 0 < max(c["sigma"]) <= 300e-6 * (1 + 1e-9)  # no wider than its prior
+
+
+def test_the_graph_runs_primary_output_is_named_as_the_graphs_solution():
+    """``auvnav run`` with the graph backend: its solution is the primary (smoothed) output, and the
+    ``trajectory.csv:`` line does not call ``estimators/fused.csv`` a causal filter's track (the graph has none:
+    fused and smoothed are both its solution)."""
+    from auvnav.config import load_config
+    from auvnav.pipeline import run_mission
+    from auvnav.sim import make_sim_config, simulate
+
+    over = {"camera": {"enabled": False}, "sonar": {"enabled": False}}
+    b = simulate(make_sim_config(over, duration_s=20.0), seed=4).bundle
+    cfg = load_config(overrides=["fusion.backend=graph", "fusion.graph.keyframe_s=2.0", "run.baselines=false"])
+    res = run_mission(b, cfg, sensors=("imu", "dvl", "depth", "heading"))
+    assert res.smooth and res.main_name == "smoothed"
+    np.testing.assert_array_equal(res.main.pos_n, res.estimates["fused"].pos_n)
+    assert res.primary_note == (
+        "smoothed (the factor graph's solution over the whole mission; estimators/fused.csv is the same)"
+    )

@@ -134,6 +134,8 @@ class RunResult:
         """Which estimate :attr:`main` is and why, in a few words (``auvnav run``'s ``trajectory.csv:`` line, and
         ``run.json`` ``primary_note``)."""
         if self.main_name == "smoothed":
+            if self.estimator.startswith("graph"):  # the graph is a smoother: fused and smoothed are its solution
+                return "smoothed (the factor graph's solution over the whole mission; estimators/fused.csv is the same)"
             return "smoothed (the smoother's track; the causal filter's is estimators/fused.csv)"
         if self.smooth:
             return f"fused (the {self.estimator.split(':')[0] or 'chosen'} estimator has no smoother)"
