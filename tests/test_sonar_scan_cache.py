@@ -96,8 +96,11 @@ def test_float32_returns_with_an_outside_prior_within_tolerance_of_float64():
     """``float32_returns`` with a trajectory prior holds a prepared pair's returns in float32 (half the memory
     through the cache per pass), each within float32 rounding of scan_points' float64; without it, or without a
     prior, scan_points' float64 arrays as they are. The bench pair matched from the float32 returns makes the
-    same decision as the float64 pair (the default), its estimate within 1 mm and 0.01 deg (cells on their edges
-    round either way; arctan2 in float32)."""
+    same decision as the float64 pair (the default), its estimate within a tenth of a cell and 0.1 deg of it and
+    no further from the planted motion than a tenth of a cell more. Cells on their edges round either way (arctan2
+    in float32), and which ones do depends on the machine: 0.12 / 0.35 mm and 0.004 deg on the machine that
+    measured 17l's figures, 2.8 / 1.2 mm and 0.047 deg on an AVX2-only AMD EPYC (the same with the code of
+    96da63b), where the float64 estimate itself is 17 mm off the planted motion."""
     from auvnav.sonar.scanmatch import CorrelationMatcher
     from auvnav.sonar.scans import scan_points
 
@@ -130,8 +133,10 @@ def test_float32_returns_with_an_outside_prior_within_tolerance_of_float64():
     m32, m64 = cm.match(p32), cm.match(p64)
     assert m32 and m64 and m32.reason == m64.reason
     assert m32.rotation_observed == m64.rotation_observed
-    np.testing.assert_allclose(m32.delta_s[:2], m64.delta_s[:2], atol=1e-3)
-    assert abs(m32.delta_s[2] - m64.delta_s[2]) < math.radians(0.01)
+    tenth = 0.1 * p32.cell  # m
+    assert np.hypot(*(m32.delta_s[:2] - m64.delta_s[:2])) < tenth
+    assert abs(m32.delta_s[2] - m64.delta_s[2]) < math.radians(0.1)
+    assert np.hypot(*(m32.delta_s[:2] - d_s[:2])) < np.hypot(*(m64.delta_s[:2] - d_s[:2])) + tenth
     assert np.hypot(*(m32.delta_s[:2] - d_s[:2])) < 0.05
     # the float64 pair is the one a matcher forms by default, to the bit
     _same(make_matcher(cfg).match_scans(a, b, trajectory=traj), m64)
