@@ -809,10 +809,21 @@ def camera_heights(
         rps = np.column_stack([np.interp(tq_all, attitude.t, attitude.rpy[:, c]) for c in range(2)])
     for i, tq in enumerate(tq_all):
         rp = (float(rps[i, 0]), float(rps[i, 1]))
-        fit = robust_floor_fit(alt_t, hb, float(tq), window_s=float(cfg.altitude_window_s), sigma_m=sig,
-                               degree=cfg.altitude_fit_degree)  # fmt: skip
-        out[i] = fit.height - (_R_lb_matrix(*rp) @ r_bc)[2] if math.isfinite(fit.height) else math.nan
+        out[i] = _camera_height(alt_t, hb, float(tq), rp, r_bc, float(cfg.altitude_window_s), sig, cfg)[0]
     return out
+
+
+def _camera_height(
+    alt_t: F64, hb: F64, tq: float, rp: tuple[float, float], r_bc: F64, window: float, sigma: float,
+    cfg: VisionConfig,
+) -> tuple[float, FloorHeight]:  # fmt: skip
+    """The camera's height above the floor at ``tq`` (NaN where no sample is near) and the fit it came from:
+    :func:`robust_floor_fit` through the body heights ``hb`` (:func:`body_heights`) less the camera's lever arm
+    ``(R_lb r_bc)_z`` at the roll/pitch ``rp``; :func:`camera_relative_motions` and :func:`camera_heights` alike."""
+    fit = robust_floor_fit(alt_t, hb, tq, window_s=window, sigma_m=sigma, degree=cfg.altitude_fit_degree)
+    if not math.isfinite(fit.height):
+        return math.nan, fit
+    return float(fit.height - (_R_lb_matrix(*rp) @ r_bc)[2]), fit
 
 
 def camera_pair_frames(n_frames: int, every: int = 5) -> NDArray[np.int64]:
@@ -1123,10 +1134,7 @@ def camera_relative_motions(
     alt_sigma = cfg.altitude_sigma_m if altitude_sigma_m is None else float(altitude_sigma_m)
 
     def height_at(tq: float, rp: tuple[float, float]) -> tuple[float, FloorHeight]:
-        fit = robust_floor_fit(alt_t, hb, tq, window_s=window, sigma_m=alt_sigma, degree=cfg.altitude_fit_degree)
-        if not math.isfinite(fit.height):
-            return math.nan, fit
-        return float(fit.height - (_R_lb_matrix(*rp) @ r_bc_v)[2]), fit
+        return _camera_height(alt_t, hb, tq, rp, r_bc_v, window, alt_sigma, cfg)
 
     rows_t0, rows_t1, rows_d, rows_c = [], [], [], []
     rows_rp, rows_G, rows_cr = [], [], []  # the roll/pitch terms (RelativeMotions.rp_assumed ...)
