@@ -107,7 +107,7 @@ def _floor_rows(rm, b):
     """The camera rows with their heights from the floor landmark and the depth sensor (``floor``, docstring)."""
     from auvnav.fusion.graph.smoother import _height_terms
     from auvnav.vision.config import VisionConfig
-    from auvnav.vision.egomotion import _R_lb_batch, _R_lb_matrix, robust_floor_fit
+    from auvnav.vision.egomotion import _R_lb_batch, _R_lb_matrix, body_heights, robust_floor_fit
 
     m, cfg = b.meta, VisionConfig()
     al, at, dp = b.altimeter, b.attitude, b.depth
@@ -115,13 +115,7 @@ def _floor_rows(rm, b):
     def rp(t):
         return np.interp(t, at.t, at.rpy[:, 0]), np.interp(t, at.t, at.rpy[:, 1])
 
-    ok = np.asarray(al.valid, bool) & np.isfinite(al.altitude)
-    ta = al.t[ok]
-    R = _R_lb_batch(*rp(ta))
-    hb = (
-        al.altitude[ok] * (R @ m.altimeter.mount.R_bs.as_matrix()[:, 2])[:, 2]
-        + (R @ np.asarray(m.altimeter.mount.r_b))[:, 2]
-    )
+    ta, hb = body_heights(al, at, m.altimeter.mount)  # the body origin's height at each valid sample
     zb = dp.depth - (_R_lb_batch(*rp(dp.t)) @ np.asarray(m.depth.mount.r_b))[:, 2]  # the body origin's depth
     zf = np.interp(ta, dp.t, zb) + hb  # the floor's depth at each altimeter sample
     med, keep = float(np.median(zf)), np.ones(zf.size, bool)
