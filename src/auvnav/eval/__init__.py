@@ -25,6 +25,9 @@ Public API
     The relative pose error over pairs chosen as ``evo_rpe`` chooses them, with evo's statistics.
 ``read_trajectory_csv``, ``write_trajectory_csv``, ``format_trajectory_csv``, ``load_trajectory``
     The run-folder trajectory CSV (columns in :mod:`auvnav.eval.runfiles`).
+``primary_estimate(names)``, ``run_primary(run_json, names)``
+    Which estimate is a run's primary one (``smoothed`` when smoothed, else ``fused``): ``trajectory.csv``, the
+    sonar map, the camera mosaic and the MCAP's ``/tf`` follow it; a finished folder's from its ``run.json``.
 ``EvalConfig``, ``RunConfig``
     The ``[eval]`` and ``[run]`` configuration sections.
 """
@@ -51,6 +54,7 @@ from .runfiles import (
     ESTIMATOR_ORDER,
     ESTIMATORS_DIR,
     METRICS_FILE,
+    PRIMARY_ORDER,
     TRAJECTORY_FILE,
     TRUTH_FILE,
     RunEvaluation,
@@ -58,8 +62,10 @@ from .runfiles import (
     format_trajectory_csv,
     load_trajectory,
     nis_summary,
+    primary_estimate,
     read_trajectory_csv,
     resolve_alignment,
+    run_primary,
     sim3_scale_note,
     write_metrics_json,
     write_trajectory_csv,
@@ -71,6 +77,7 @@ __all__ = [
     "ESTIMATORS_DIR",
     "ESTIMATOR_ORDER",
     "METRICS_FILE",
+    "PRIMARY_ORDER",
     "TRAJECTORY_FILE",
     "TRUTH_FILE",
     "RunEvaluation",
@@ -78,8 +85,10 @@ __all__ = [
     "format_trajectory_csv",
     "load_trajectory",
     "nis_summary",
+    "primary_estimate",
     "read_trajectory_csv",
     "resolve_alignment",
+    "run_primary",
     "sim3_scale_note",
     "write_metrics_json",
     "write_trajectory_csv",

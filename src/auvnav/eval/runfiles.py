@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,14 +45,17 @@ __all__ = [
     "ESTIMATORS_DIR",
     "ESTIMATOR_ORDER",
     "METRICS_FILE",
+    "PRIMARY_ORDER",
     "TRAJECTORY_FILE",
     "TRUTH_FILE",
     "RunEvaluation",
     "evaluate_run",
     "format_trajectory_csv",
     "resolve_alignment",
+    "run_primary",
     "load_trajectory",
     "nis_summary",
+    "primary_estimate",
     "read_trajectory_csv",
     "write_metrics_json",
     "write_trajectory_csv",
@@ -359,6 +362,39 @@ def write_metrics_json(evaluation: RunEvaluation, path: str | Path) -> Path:
 
 ESTIMATOR_ORDER = ("fused", "smoothed", "ins_only", "constant_velocity", "dead_reckoning")
 """Reading order of the estimators of a run (others follow alphabetically)."""
+
+PRIMARY_ORDER = ("smoothed", "fused")
+"""The run's primary estimate is the first of these it has (:func:`primary_estimate`)."""
+
+
+def primary_estimate(names: Iterable[str]) -> str | None:
+    """The run's primary estimate among the estimator ``names``: ``smoothed`` when the run smoothed, else ``fused``
+    (None with neither).
+
+    The one rule for which track a run's products follow: ``trajectory.csv`` / ``.tum`` hold it (``run.json``
+    ``primary``), the sonar map and the camera mosaic are placed with it, and the MCAP's ``/tf`` carries its poses
+    (:func:`run_primary` for a finished run folder). With the graph backend both names are the factor graph's
+    solution.
+    """
+    have = set(names)
+    return next((n for n in PRIMARY_ORDER if n in have), None)
+
+
+def run_primary(info: Mapping[str, Any], names: Iterable[str]) -> str | None:
+    """The primary estimate of a finished run folder, among the estimator ``names`` read from it.
+
+    ``info`` is its ``run.json``: the ``primary`` it names, when one of ``names``. A folder written before run.json
+    had ``primary`` held the fused track in ``trajectory.csv`` and placed its sonar map with it: ``fused`` there
+    (then :func:`primary_estimate`). A folder with ``trajectory.csv`` alone (no ``estimators/``, read under the
+    name ``trajectory``) has that. None when none of these is among ``names``.
+    """
+    have = list(names)
+    named = info.get("primary")
+    if isinstance(named, str) and named in have:
+        return named
+    if "primary" not in info and "fused" in have:
+        return "fused"
+    return primary_estimate(have) or ("trajectory" if "trajectory" in have else None)
 
 
 def _estimator_files(run_dir: Path) -> list[Path]:

@@ -18,11 +18,14 @@ navigation frame ``n`` (x north, y east, z down). Channels:
   ``intensities`` the echoes) in frame ``sonar`` at its head angle;
 * ``/camera/image`` (``foxglove.CompressedImage``): the camera files as recorded (PNG/JPEG bytes);
 * ``/map/<name>`` (``foxglove.Grid``): the run's north-up maps (``maps/*.tif``) as float32 grids in ``ned``;
-* ``/tf`` (``foxglove.FrameTransform``): ``ned`` -> ``base_link`` at every pose of the ``fused`` (else
-  ``smoothed``) estimator (translation ``p_n``, rotation ``R_nb``), and, from the bundle's ``mission.toml``, the
-  static ``base_link`` -> ``sonar`` / ``camera`` mountings (lever arm ``r_bs_b``, rotation ``R_bs``) at the first
-  pose's time, so that Foxglove's 3D panel places the pings (a ping's ``start_angle`` turns about the ``sonar``
-  frame's z axis) and the camera in ``ned``.
+* ``/tf`` (``foxglove.FrameTransform``): ``ned`` -> ``base_link`` at every pose of the run's primary estimate
+  (``run.json`` ``primary``: the smoothed track when the run smoothed, else the fused, the track of
+  ``trajectory.csv`` and of the maps; ``fused`` in a folder written before run.json named it,
+  :func:`~auvnav.eval.run_primary`) (translation ``p_n``, rotation ``R_nb``), and, from the bundle's
+  ``mission.toml``, the static ``base_link`` -> ``sonar`` / ``camera`` mountings (lever arm ``r_bs_b``, rotation
+  ``R_bs``) at the first pose's time, so that Foxglove's 3D panel places the pings (a ping's ``start_angle`` turns
+  about the ``sonar`` frame's z axis) and the camera in ``ned``. A metadata record :data:`TF_METADATA` names the
+  estimate.
 
 Log times are Unix nanoseconds when the start time is known, else mission time from 0.
 """
@@ -50,7 +53,8 @@ __all__ = [
     "HEADING_METADATA",
     "LEFT_OUT_METADATA",
     "SCHEMAS",
-    "TF_SOURCES",
+    "TF_METADATA",
+    "tf_source",
     "read_mcap_messages",
     "read_mcap_metadata",
     "write_run_mcap",
@@ -178,8 +182,36 @@ LEFT_OUT_METADATA = "auvnav.left_out"
 HEADING_METADATA = "auvnav.heading"
 """The MCAP metadata record of a run whose ``ned`` north is its start heading (``run.json`` ``heading_reference``
 ``start``: no compass, AHRS yaw or position fix was fused): ``{"heading_reference": "start", "note": ...}``."""
-TF_SOURCES = ("fused", "smoothed")
-"""The estimators whose poses give ``ned`` -> :data:`BODY_FRAME` on ``/tf``, the first one present."""
+TF_METADATA = "auvnav.tf"
+"""The MCAP metadata record naming the estimate whose poses give ``ned`` -> :data:`BODY_FRAME` on ``/tf``:
+``{"source": name, "note": ...}`` (:func:`tf_source`)."""
+
+
+def tf_source(run_dir: str | Path, tracks: dict[str, Trajectory]) -> str | None:
+    """The estimate of ``tracks`` whose poses ``/tf`` carries: the run folder's primary one
+    (:func:`auvnav.eval.run_primary`: ``run.json`` ``primary``, else ``fused`` in an older folder), when it has an
+    attitude; None otherwise (no ``/tf`` is written)."""
+    from ..eval import run_primary
+
+    name = run_primary(run_info(run_dir), (n for n in tracks if n not in ("truth", "reference")))
+    return name if name is not None and tracks[name].att is not None else None
+
+
+def _tf_note(run_dir: Path, name: str) -> str:
+    """Why ``/tf`` carries ``name``'s poses, for the :data:`TF_METADATA` record."""
+    info = run_info(run_dir)
+    if info.get("primary") == name:
+        if "placed_with" not in info and name != "fused" and (run_dir / "maps" / "sonar_map.tif").exists():
+            # written after run.json named the primary and before the sonar map followed it
+            return (
+                f"{name}: the run's primary estimate (run.json primary), the track of trajectory.csv; this run's sonar "
+                "map predates run.json placed_with and was placed with the fused track"
+            )
+        return f"{name}: the run's primary estimate (run.json primary), the track of trajectory.csv and the maps"
+    if "primary" not in info:
+        why = "its trajectory.csv and maps were the fused track's" if name == "fused" else "it has no fused track"
+        return f"{name}: the run folder predates run.json primary, and {why}"
+    return f"{name}: the run's primary estimate ({info['primary']!r}, run.json) is not among the exported tracks"
 
 
 def _transform(stamp: int, parent: str, child: str, p: NDArray, q_xyzw: NDArray) -> dict[str, Any]:
@@ -323,7 +355,10 @@ def write_run_mcap(
                     "position_covariance_type": 3 if tr.pos_cov_n is not None else 0,
                 }
                 out.send(f"/{name}/fix", "foxglove.LocationFix", stamp, fix)
-    body = next((tracks[n] for n in TF_SOURCES if n in tracks and tracks[n].att is not None), None)
+    tf_name = tf_source(run_dir, tracks)
+    body = tracks[tf_name] if tf_name is not None else None
+    if tf_name is not None:
+        w.add_metadata(TF_METADATA, {"source": tf_name, "note": _tf_note(run_dir, tf_name)})
     if body is not None:
         qb = body.att.as_quat()
         for stamp, p, q in zip(epoch_ns(body.t, shift).tolist(), body.pos_n, qb, strict=True):

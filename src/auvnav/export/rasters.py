@@ -87,6 +87,7 @@ def write_geotiff(
     description: str = "",
     length_unit: str | None = None,
     start_heading: bool = False,
+    track: str | None = None,
 ) -> Path:
     """Write ``grid`` as a GeoTIFF (deflate) with its CRS and transform, atomically.
 
@@ -99,7 +100,13 @@ def write_geotiff(
     ``start_heading`` (the run's north is its start heading: no compass, AHRS yaw or position fix was fused) adds
     the tag ``AUVNAV_HEADING_REFERENCE`` ``start`` (``north`` otherwise) and says it in ``AUVNAV_CRS``; such a grid
     is refused with a geodetic ``georef`` too (it would lie on the map rotated by that unknown heading).
+
+    ``track`` names the estimate whose poses placed the map (a run's primary one, ``smoothed`` or ``fused``): the
+    tag ``AUVNAV_TRACK``, and ``placed with the <track> track`` in the description.
     """
+    if track:
+        placed = f"placed with the {track} track"
+        description = f"{description}, {placed}" if description else placed
     if length_unit is not None and georef.geodetic:
         raise OutputError(f"{path}: a grid in {length_unit} cannot be georeferenced; write it without the origin")
     if start_heading and georef.geodetic:
@@ -146,6 +153,7 @@ def write_geotiff(
                     AUVNAV_DESCRIPTION=description,
                     AUVNAV_LENGTH_UNIT=length_unit or "m",
                     AUVNAV_HEADING_REFERENCE="start" if start_heading else "north",
+                    **({"AUVNAV_TRACK": track} if track else {}),
                 )
                 if bands.shape[0] == 3:
                     ds.colorinterp = [rasterio.enums.ColorInterp.red, rasterio.enums.ColorInterp.green,

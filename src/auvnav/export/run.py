@@ -9,6 +9,9 @@
 * ``maps/camera_mosaic.tif`` / ``maps/camera_mosaic.png``: the camera mosaic resampled north-up on a metric
   grid, when it was placed with the navigation poses (a chained-homography mosaic has no metric frame).
 
+Both maps are placed with the run's primary estimate (the track of ``trajectory.csv``,
+:func:`auvnav.eval.primary_estimate`); the GeoTIFF's ``AUVNAV_TRACK`` tag names it.
+
 :func:`export_run` rebuilds any of ``geojson, kml, tum, kitti, geotiff, mcap`` (or ``all`` of those the run can
 give, :func:`plan_export`) from a finished run folder into a folder of its own.
 """
@@ -139,8 +142,12 @@ def write_geo_outputs(
     include_diverged: bool = False,
     length_unit: str | None = None,
     start_heading: bool = False,
+    placed_with: Mapping[str, str] | None = None,
 ) -> list[Path]:
     """Write a run folder's georeferenced files (module docstring) into ``folder``; returns them.
+
+    ``placed_with`` names the estimate that placed each map (``sonar_map``, ``camera_mosaic``: the run's primary
+    one, ``RunResult.placed_with``): said in the GeoTIFF's ``AUVNAV_TRACK`` tag and description.
 
     ``start_heading`` (the estimates' north is their start heading, :data:`~auvnav.export.tracks.START_HEADING_NOTE`):
     nothing is placed on the Earth (``georef`` without its geodetic origin: no KML, the GeoJSON and the maps in the
@@ -179,8 +186,11 @@ def write_geo_outputs(
         _log.warning("camera mosaic GeoTIFF left out: %s", exc)
     for stem, what, g in grids:
         tif = folder / MAPS_DIR / f"{stem}.tif"
+        track = (placed_with or {}).get(stem)
         out.append(
-            write_geotiff(tif, g, georef, description=what, length_unit=length_unit, start_heading=start_heading)
+            write_geotiff(
+                tif, g, georef, description=what, length_unit=length_unit, start_heading=start_heading, track=track
+            )
         )
         out.append(write_png(folder / MAPS_DIR / f"{stem}.png", g))
     return out

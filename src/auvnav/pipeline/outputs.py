@@ -176,6 +176,7 @@ def write_outputs(
                 mosaic_ne_from_canvas=result.mosaic_ne_from_canvas,
                 length_unit=unit,
                 start_heading=relative,
+                placed_with=result.placed_with,
             )
             fres = result.fusion
             for sensor, v in (getattr(fres, "nis", None) or {}).items():
@@ -217,6 +218,7 @@ def write_outputs(
         "smooth": result.smooth,
         "primary": result.main_name,
         "primary_note": result.primary_note,
+        "placed_with": dict(result.placed_with),
         "seed": result.config.general.seed,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "timings_s": dict(result.timings),
@@ -269,6 +271,7 @@ def _figure_inputs(result: RunResult) -> FigureInputs:
         evaluation=result.evaluation,
         vision=result.config.vision,
         max_gap_s=result.config.eval.max_gap_s,
+        placed_with=dict(result.placed_with),
     )
 
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, ParamSpec, TypeAlias, TypeVar
 import numpy as np
 
 from ..config import AuvnavConfig
-from ..eval import RunEvaluation
+from ..eval import RunEvaluation, primary_estimate
 from ..types import MissionBundle, RelativeMotions, Trajectory
 
 if TYPE_CHECKING:
@@ -61,13 +61,13 @@ class RunResult:
         Reports of the relative-motion front ends by source (``camera``, ``camera_loop``: CameraMotionReport;
         ``sonar``: SonarOdometryReport; ``sonar_loop``: LoopClosureReport).
     sonar_map : SonarMap or None
-        The sonar map stitched with the fused trajectory.
+        The sonar map stitched with the primary estimate (:attr:`main`; ``placed_with``).
     sonar_track : Trajectory or None
         The trajectory of sonar odometry alone (paper Fig. 9).
     mosaic : Mosaic or None
         The camera mosaic.
     mosaic_kind : str or None
-        How its frames were placed: ``"pose"`` (each frame on the floor with the smoothed, else fused, pose, the
+        How its frames were placed: ``"pose"`` (each frame on the floor with the primary estimate's pose, the
         altimeter height and the camera mounting) or ``"chain"`` (the odometry's pair homographies chained).
     mosaic_ne_from_canvas : ndarray, shape (3, 3), or None
         For a ``"pose"`` mosaic, the homography from its canvas pixels to floor (north, east) metres (what
@@ -94,6 +94,9 @@ class RunResult:
     baselines_not_run : dict of str to str
         The baselines (``ins_only``, ``constant_velocity``, ``dead_reckoning``) that could not run, each with its
         reason; in run.json (the notes say it in one line).
+    placed_with : dict of str to str
+        Which estimate placed each map (``sonar_map``, ``camera_mosaic`` when its frames were placed with poses):
+        the primary one, :attr:`main_name`; in run.json, the GeoTIFF tags and the figure captions.
     parallel : dict
         How the front ends ran: ``workers`` (1: in this process), ``camera_chunks``, ``camera_chunk_pairs``, and
         ``busy_s``, the seconds of work inside each front end (the sum over its chunks).
@@ -123,11 +126,13 @@ class RunResult:
     estimator: str = ""
     baselines_not_run: dict[str, str] = field(default_factory=dict)
     heading_reference: str = "north"
+    placed_with: dict[str, str] = field(default_factory=dict)
 
     @property
     def main_name(self) -> str:
-        """Which estimate is the run's primary output: ``smoothed`` when the run smoothed, else ``fused``."""
-        return "smoothed" if "smoothed" in self.estimates else "fused"
+        """Which estimate is the run's primary output: ``smoothed`` when the run smoothed, else ``fused``
+        (:func:`auvnav.eval.primary_estimate`, the rule the maps and the MCAP's ``/tf`` follow too)."""
+        return primary_estimate(self.estimates) or "fused"
 
     @property
     def primary_note(self) -> str:

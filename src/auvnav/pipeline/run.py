@@ -8,6 +8,7 @@ from concurrent.futures import Future
 from typing import TYPE_CHECKING
 
 from ..config import AuvnavConfig
+from ..eval import primary_estimate
 from ..executor import WorkerPool
 from ..types import MissionBundle
 from . import stages as st
@@ -63,13 +64,14 @@ def run_mission(
         fused = st.fuse(sel, cfg, motions, initial)
     base = clock.timed("baselines", st.baselines, sel.bundle, cfg) if cfg.run.baselines else st.Estimates()
     estimates = {**fused.estimates, **base.estimates}
+    # the maps are placed with the run's primary estimate, the track trajectory.csv holds (one rule: RunResult.main)
+    primary = estimates[primary_estimate(fused.estimates) or "fused"]
     sonar = st.SonarMapping()
     if sel.bundle.sonar is not None and len(sel.bundle.sonar) > 0:
-        sonar = clock.timed("sonar_map", st.sonar_mapping, sel.bundle, cfg, estimates["fused"], fused.relative)
+        sonar = clock.timed("sonar_map", st.sonar_mapping, sel.bundle, cfg, primary, fused.relative)
     mosaic = st.CameraMosaic()
     if "camera" in motions.reports:
-        placed_on = estimates.get("smoothed", estimates["fused"])
-        mosaic = clock.timed("mosaic", st.camera_mosaic, sel.bundle, cfg, motions.reports["camera"], placed_on)
+        mosaic = clock.timed("mosaic", st.camera_mosaic, sel.bundle, cfg, motions.reports["camera"], primary)
     ref, kind = st.reference(sel.bundle)
     if ref is not None and kind is not None:
         scores = clock.timed(
@@ -87,6 +89,9 @@ def run_mission(
         scores = st.Scores(notes=("metrics: the bundle has neither a truth nor a reference trajectory",))
     notes = [*sel.notes, *motions.notes, *fused.notes, *base.notes, *sonar.notes, *mosaic.notes, *scores.notes]
     placed = mosaic.placed
+    placed_with = {"sonar_map": primary.name} if sonar.sonar_map is not None else {}
+    if placed is not None and placed.kind == "pose":  # a chained mosaic is placed by its homographies alone
+        placed_with["camera_mosaic"] = primary.name
     return RunResult(
         bundle=sel.whole,
         config=cfg,
@@ -112,4 +117,5 @@ def run_mission(
         parallel=front.parallel,
         baselines_not_run=dict(base.not_run),
         heading_reference=fused.heading_reference,
+        placed_with=placed_with,
     )

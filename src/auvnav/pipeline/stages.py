@@ -9,8 +9,10 @@ joins them in stage order. The front ends (prior, sonar, camera) run in :mod:`.f
 - :func:`fuse` -> :class:`Fused`: the fused (and smoothed) estimate; a relative source the filter fails with is
   dropped.
 - :func:`baselines` -> :class:`Estimates`: INS-only, the paper's constant-velocity model, dead reckoning.
-- :func:`sonar_mapping` -> :class:`SonarMapping`: the sonar map on the fused track, the sonar-odometry track.
-- :func:`camera_mosaic` -> :class:`CameraMosaic`: the odometry frames placed on the floor with the navigated poses.
+- :func:`sonar_mapping` -> :class:`SonarMapping`: the sonar map on the run's primary track (the smoothed, else the
+  fused: :func:`auvnav.eval.primary_estimate`), the sonar-odometry track.
+- :func:`camera_mosaic` -> :class:`CameraMosaic`: the odometry frames placed on the floor with the primary track's
+  poses.
 - :func:`score` -> :class:`Scores`: metrics of every estimate against the truth (else the reference).
 """
 
@@ -143,7 +145,7 @@ class Estimates:
 
 @dataclass(frozen=True, eq=False)
 class SonarMapping:
-    """The sonar map stitched with the fused trajectory, and the trajectory of sonar odometry alone (Fig. 9)."""
+    """The sonar map stitched with the run's primary trajectory, and the trajectory of sonar odometry alone (Fig. 9)."""
 
     sonar_map: SonarMap | None = None
     sonar_track: Trajectory | None = None
@@ -701,28 +703,30 @@ def baselines_not_run_note(not_run: Mapping[str, str]) -> str | None:
 
 
 def sonar_mapping(
-    bundle: MissionBundle, cfg: AuvnavConfig, fused: Trajectory, relative: Mapping[str, RelativeMotions]
+    bundle: MissionBundle, cfg: AuvnavConfig, placed_on: Trajectory, relative: Mapping[str, RelativeMotions]
 ) -> SonarMapping:
-    """The sonar map stitched with the fused trajectory; the sonar-odometry track when there are sonar motions."""
+    """The sonar map stitched with ``placed_on`` (the run's primary estimate: the smoothed track when the run
+    smoothed, else the fused, :func:`auvnav.eval.primary_estimate`); the sonar-odometry track, started at its pose,
+    when there are sonar motions."""
     from ..sonar import build_sonar_map, sonar_trajectory
 
     sonar_map = sonar_track = None
     notes: list[str] = []
     assert bundle.sonar is not None
     try:
-        sonar_map = build_sonar_map(bundle.sonar, bundle.meta.sonar, fused, getattr(cfg, "sonar", None))
+        sonar_map = build_sonar_map(bundle.sonar, bundle.meta.sonar, placed_on, getattr(cfg, "sonar", None))
     except DataError as exc:
         notes.append(f"sonar map: not built ({exc})")
     if "sonar" in relative:
-        sonar_track = _sonar_track(relative["sonar"], fused, sonar_trajectory)
+        sonar_track = _sonar_track(relative["sonar"], placed_on, sonar_trajectory)
     return SonarMapping(sonar_map, sonar_track, tuple(notes))
 
 
-def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
-    """Sonar odometry alone, started at the fused pose of its first scan time (paper Fig. 9)."""
+def _sonar_track(rel: RelativeMotions, start_on: Trajectory, sonar_trajectory: Callable[..., Trajectory]) -> Trajectory:
+    """Sonar odometry alone, started at ``start_on``'s pose of its first scan time (paper Fig. 9)."""
     from ..fusion import interpolate_trajectory
 
-    start = interpolate_trajectory(fused, [rel.t0[0]])
+    start = interpolate_trajectory(start_on, [rel.t0[0]])
     yaw0 = float(start.rpy[0, 2]) if start.att is not None else 0.0
     pose = np.array([start.pos_n[0, 0], start.pos_n[0, 1], yaw0])
     return sonar_trajectory(rel, start_pose=pose, depth=float(start.pos_n[0, 2]), name="sonar_odometry")
@@ -731,7 +735,8 @@ def _sonar_track(rel: RelativeMotions, fused: Trajectory, sonar_trajectory: Call
 def camera_mosaic(
     bundle: MissionBundle, cfg: AuvnavConfig, rep: CameraMotionReport, placed_on: Trajectory
 ) -> CameraMosaic:
-    """The camera mosaic (:func:`auvnav.vision.mosaic.odometry_mosaic`), frames placed with ``placed_on``'s poses."""
+    """The camera mosaic (:func:`auvnav.vision.mosaic.odometry_mosaic`), frames placed with ``placed_on``'s poses
+    (the run's primary estimate, as the sonar map's)."""
     from ..fusion import interpolate_trajectory
     from ..vision.mosaic import odometry_mosaic
 

@@ -17,14 +17,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import DataError
-from ..eval import ESTIMATOR_ORDER, RunEvaluation, position_errors
+from ..eval import ESTIMATOR_ORDER, RunEvaluation, position_errors, primary_estimate
 from ..executor import WorkerPool
 from ..types import MissionBundle, Trajectory
 from ._common import MapLayer
@@ -66,6 +66,9 @@ class FigureInputs:
         The camera registration settings (the figure's pair is registered again with them).
     max_gap_s : float
         ``[eval] max_gap_s`` for the error figures.
+    placed_with : mapping of str to str
+        The estimate that placed each map (``sonar_map``, ``camera_mosaic``; ``RunResult.placed_with``), for the
+        captions; unset, the primary estimate of ``estimates`` (:func:`auvnav.eval.primary_estimate`).
     """
 
     bundle: MissionBundle
@@ -83,6 +86,11 @@ class FigureInputs:
     evaluation: RunEvaluation | None
     vision: VisionConfig
     max_gap_s: float
+    placed_with: Mapping[str, str] = field(default_factory=dict)
+
+    def placed(self, stem: str) -> str:
+        """The estimate that placed the map ``stem`` (``sonar_map``, ``camera_mosaic``)."""
+        return self.placed_with.get(stem) or primary_estimate(self.estimates) or "fused"
 
 
 def _map_layer(sonar_map: SonarMap) -> MapLayer:
@@ -225,7 +233,7 @@ def _camera_figures(
                 "Camera mosaic",
                 (
                     f"{len(result.mosaic.frames)} consecutive odometry frames placed top-down on the floor, each with "
-                    f"its own {'smoothed' if 'smoothed' in result.estimates else 'fused'} pose, altimeter height "
+                    f"its own {result.placed('camera_mosaic')} pose, altimeter height "
                     "and the camera mounting (a metric map, forward up at the first frame)"
                     if result.mosaic_kind == "pose"
                     else f"{len(result.mosaic.frames)} frames warped by the chained pair homographies into one image"
@@ -362,8 +370,10 @@ def draw_run_figures(
         add(
             "fig11_sonar_map_fused.png",
             "Sonar map with the fused trajectory",
-            "Map of the environment stitched with the fused INS + DVL + sonar estimate, and that estimate "
-            "(dashed: truth).",
+            f"Map of the environment stitched with the {result.placed('sonar_map')} estimate (the run's primary, "
+            "trajectory.csv), and the fused"
+            + (" and smoothed estimates" if "smoothed" in est else " estimate")
+            + " (dashed: truth).",
             "11",
             plot_trajectories,
             main,
