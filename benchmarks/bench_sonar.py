@@ -879,6 +879,68 @@ def _fusion_check(b, fcfg, odo, loops):
     return fe, ate, nis, int(r2.accepted.get("sonar_loop", 0)), int(r2.rejected.get("sonar_loop", 0))
 
 
+def bench_prior_odometry(seeds: list[int], duration: float, windows: list[float], *, fusion: bool = False) -> None:
+    """The pipeline's sonar odometry on the simulated pool, compensated as the pipeline compensates it: with the prior
+    aided-INS pass (``run_filter`` on the run's aiding sensors, the default ``[fusion]``, as
+    ``pipeline.frontends`` runs it), for each ``[sonar] pose_fit_window`` in ``windows``. Each row's error against
+    the truth (``se2_between`` of the true poses at the scans' mid-times), on all rows and on the turning ones (the
+    true rotation over the pair above 2 deg); the rows' NEES on their covariance; the pairs the odometry rejected;
+    with ``fusion`` the rows the filter's gate rejected and the filter's ATE."""
+    from auvnav.config import AuvnavConfig
+    from auvnav.fusion import run_filter
+    from auvnav.geometry import interp_vectors
+    from auvnav.pipeline.frontends import fusion_sensors
+    from auvnav.pipeline.stages import select
+    from auvnav.sim import make_sim_config, simulate
+
+    print(
+        f"\nSonar odometry, simulated pool ({duration:g} s, camera off), compensated with the prior aided-INS pass "
+        "(the pipeline's); errors against the truth, median; turning = rows whose true rotation exceeds 2 deg; NEES "
+        "mean on 3 dof; rejected = pairs the odometry did not register or gated"
+        + ("; filter = the rows' NIS gate's rejections and the filter's ATE, m" if fusion else "")
+    )
+    hdr = (
+        f"{'seed':>4} {'window':>6} {'rows':>7} {'med t m':>8} {'deg':>6} {'turn t m':>8} {'deg':>6} {'n turn':>6} "
+        f"{'NEES':>6} {'turn':>6} {'rejected':>8}"
+    )
+    print(hdr + (f" {'filter rej':>10} {'ATE m':>6}" if fusion else ""))
+    acfg = AuvnavConfig()
+    for seed in seeds:
+        sim = make_sim_config({"camera": {"enabled": False}}, duration_s=duration)
+        whole = simulate(sim, seed=seed).bundle
+        sel = select(whole, acfg, None, None)
+        b = sel.bundle
+        prior = run_filter(b, acfg.fusion, sensors=fusion_sensors(sel.used, relative=False), name="prior").trajectory
+        kw = {"altitude": b.altimeter, "altimeter": b.meta.altimeter}
+        for w in windows:
+            cfg = acfg.sonar.model_copy(update={"pose_fit_window": w})
+            rm, rep = sonar_relative_motions(b.sonar, b.meta.sonar, cfg, trajectory=prior, **kw)
+            e = errors(rm, b.truth, b.meta.sonar)
+            true_rot = np.array(
+                [
+                    abs(se2_between(*planar_poses(b.truth, np.array([t0, t1]))))[2]
+                    for t0, t1 in zip(rm.t0, rm.t1, strict=True)
+                ]
+            )
+            turn = np.degrees(true_rot) > 2.0
+            line = (
+                f"{seed:>4d} {w:>6g} {rep.n_accepted:>3d}/{rep.n_pairs:<3d} {np.median(e[:, 0]):>8.4f} "
+                f"{np.median(e[:, 2]):>6.3f} {np.median(e[turn, 0]) if turn.any() else np.nan:>8.4f} "
+                f"{np.median(e[turn, 2]) if turn.any() else np.nan:>6.3f} {int(turn.sum()):>6d} "
+                f"{np.mean(e[:, 3]):>6.2f} {np.mean(e[turn, 3]) if turn.any() else np.nan:>6.2f} "
+                f"{rep.n_pairs - rep.n_accepted:>8d}"
+            )
+            if fusion:
+                r = run_filter(
+                    b, acfg.fusion, sensors=fusion_sensors(sel.used, relative=False) | {"sonar"}, relative=[rm]
+                )
+                t, tr = r.trajectory, b.truth
+                p = interp_vectors(tr.t, tr.pos_n, t.t)
+                ate = float(np.sqrt(np.mean(np.sum((t.pos_n[:, :2] - p[:, :2]) ** 2, axis=1))))
+                line += f" {int(r.rejected.get('sonar', 0)):>4d}/{len(rm):<5d} {ate:>6.3f}"
+            print(line, flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=7, help="timing repeats (best of)")
@@ -902,7 +964,25 @@ def main() -> None:
     ap.add_argument("--loop-distance", type=float, default=6.0, help="loop_max_distance_m for --loops")
     ap.add_argument("--no-planted", action="store_true", help="--loops without the planted-prior-error table")
     ap.add_argument("--loop-fusion", action="store_true", help="--loops: also run the fusion filter with the rows")
+    ap.add_argument(
+        "--prior-odometry",
+        action="store_true",
+        help="only the odometry compensated with the prior aided-INS pass, by pose_fit_window",
+    )
+    ap.add_argument("--prior-seeds", default="0,1,2,3", help="comma list of seeds for --prior-odometry")
+    ap.add_argument("--prior-windows", default="3,1", help="comma list of pose_fit_window for --prior-odometry")
+    ap.add_argument("--prior-duration", type=float, default=300.0, help="mission length for --prior-odometry, s")
+    ap.add_argument("--prior-fusion", action="store_true", help="--prior-odometry: also run the filter with the rows")
     args = ap.parse_args()
+    if args.prior_odometry:
+        print(f"load average at start: {os.getloadavg()[0]:.1f}")
+        bench_prior_odometry(
+            [int(v) for v in args.prior_seeds.split(",")],
+            args.prior_duration,
+            [float(v) for v in args.prior_windows.split(",")],
+            fusion=args.prior_fusion,
+        )
+        return
     if args.loops:
         print(f"load average at start: {os.getloadavg()[0]:.1f}")
         seeds = [int(v) for v in args.loop_seeds.split(",")]
