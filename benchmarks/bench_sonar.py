@@ -403,6 +403,11 @@ def bench_points(repeat: int) -> None:
         print(f"{name:58s} {1e3 * t:8.2f} {et:11.3f} {er:11.3f} {ratio:7.2f} {1e3 * cpu[k]:7.2f} {ratio_cpu:10.2f}")
 
 
+# the pose fit's window for a DVL + compass dead reckoning (a noisy compass in every sample, which the three-scan
+# cubic averages: docs/benchmarks.md, 17z); the default (the scan itself) is for the pipeline's aided-INS prior
+DR_FIT = {"pose_fit_window": 3.0}
+
+
 def sim_pool(duration: float, seed: int, speed: float):
     from auvnav.sim import make_sim_config, simulate
 
@@ -467,14 +472,14 @@ def bench_sim(duration: float, seed: int, speed: float) -> None:
     if alt is not None:
         cases.append(("truth + altimeter slant-range fix", SonarConfig(), truth, alt))
     if dr is not None:
-        cases.append(("DVL+compass dead reckoning", SonarConfig(), dr, None))
-        cases.append(("dead reckoning, points (pIC)", SonarConfig(matcher="points"), dr, None))
-        cases.append(("dead reckoning, auto", SonarConfig(matcher="auto"), dr, None))
-        cases.append(("dead reckoning, +-10 deg window", SonarConfig(rotation_range="window"), dr, None))
+        cases.append(("DVL+compass dead reckoning", SonarConfig(**DR_FIT), dr, None))
+        cases.append(("dead reckoning, points (pIC)", SonarConfig(matcher="points", **DR_FIT), dr, None))
+        cases.append(("dead reckoning, auto", SonarConfig(matcher="auto", **DR_FIT), dr, None))
+        cases.append(("dead reckoning, +-10 deg window", SonarConfig(rotation_range="window", **DR_FIT), dr, None))
         cases.append(("dead reckoning, before the fix", before, dr, None))
         if alt is not None:
-            cases.append(("dead reckoning + altimeter", SonarConfig(), dr, alt))
-            cases.append(("dead reckoning + altimeter, points (pIC)", SonarConfig(matcher="points"), dr, alt))
+            cases.append(("dead reckoning + altimeter", SonarConfig(**DR_FIT), dr, alt))
+            cases.append(("dead reckoning + altimeter, points (pIC)", SonarConfig(matcher="points", **DR_FIT), dr, alt))
     for name, cfg, traj, altitude in cases:
         t0 = time.perf_counter()
         rm, rep = sonar_relative_motions(

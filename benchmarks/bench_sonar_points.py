@@ -279,7 +279,7 @@ def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION, placements:
     from auvnav.geometry import se2_between
     from auvnav.sonar import sonar_relative_motions
     from auvnav.sonar.scans import planar_poses
-    from bench_sonar import errors, scale_of, sim_pool
+    from bench_sonar import DR_FIT, errors, scale_of, sim_pool
 
     print(
         "\nSimulated pool, points (pIC) on DVL + compass dead reckoning with the altimeter's height, by point_elevation"
@@ -294,10 +294,11 @@ def bench_pool(seeds: list[int], modes: tuple[str, ...] = ELEVATION, placements:
         pings, spec, truth, dr, alt, alt_spec = sim_pool(120.0, seed, 0.4)
         for mode in ("no altimeter", *modes, *placements):
             if mode in placements:
-                cfg = SonarConfig(matcher="points", **OPTIONS[mode])
+                cfg = SonarConfig(matcher="points", **OPTIONS[mode], **DR_FIT)
                 kw = {"altitude": alt, "altimeter": alt_spec} if cfg.point_elevation != "off" else {}
             else:
-                cfg = SonarConfig(matcher="points", point_elevation="off" if mode == "no altimeter" else mode)
+                elev = "off" if mode == "no altimeter" else mode
+                cfg = SonarConfig(matcher="points", point_elevation=elev, **DR_FIT)
                 kw = {} if mode == "no altimeter" else {"altitude": alt, "altimeter": alt_spec}
             rm, rep = sonar_relative_motions(pings, spec, cfg, trajectory=dr, **kw)
             e = errors(rm, truth, spec)

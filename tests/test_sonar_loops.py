@@ -92,7 +92,7 @@ def test_recentred_trajectory_has_the_match_relative_pose_and_keeps_each_span():
     assert np.allclose(se2_between(pa2, pb2), se2_compose(se2_compose(T_bs, want), se2_inverse(T_bs)), atol=1e-9)
 
 
-@pytest.mark.parametrize("window", [SonarConfig().loop_pose_fit_window, SonarConfig().pose_fit_window, 5.0])
+@pytest.mark.parametrize("window", [SonarConfig().loop_pose_fit_window, 3.0, 5.0])
 def test_recentred_places_each_scans_pings_as_the_first_registration_does(window):
     """The loop's refinement registers on the re-centred trajectory: over the pose fit's window (``window`` scan
     lengths, not the scan +-1 s) its samples are the trajectory's own, so each scan's pings are placed as in the
@@ -220,8 +220,8 @@ def test_loop_places_pings_over_the_scan_not_the_odometry_window_where_the_vehic
     """A loop's trajectory is the aided-INS pass: no per-sample heading noise for a long fit window to average,
     so the loop places each scan's pings with the fit over the scan itself (``loop_pose_fit_window`` 1), in its
     first registration and its refinements alike. Planted: the body is still during both visits' scans and turns
-    right after the first one. Over the scan the cubic is exact; over the odometry's three scan lengths it bends
-    the turn into the scan, which the loop row then reports as rotation (the odometry's window as the peer)."""
+    right after the first one. Over the scan the cubic is exact; over three scan lengths (the dead reckoning's window)
+    it bends the turn into the scan, which the loop row then reports as rotation (that window as the peer)."""
     pings, spec, truth = turning_revisit()
     fp, _ = filter_pings(pings, SonarConfig())
     a, b = build_scans(fp)

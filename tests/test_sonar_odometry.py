@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from auvnav.errors import EstimationError
-from auvnav.geometry import se2_between, se2_compose
+from auvnav.geometry import se2_between, se2_compose, se2_inverse
 from auvnav.sonar import (
     SonarConfig,
     build_sonar_map,
@@ -208,7 +208,9 @@ def test_simulated_pool_covariance_is_consistent_with_dead_reckoning():
         b = sim.simulate(cfg, seed=seed).bundle
         if b.sonar is None:
             pytest.skip("this simulator build writes no sonar stream")
-        rm, rep = sonar_relative_motions(b.sonar, b.meta.sonar, SonarConfig(), trajectory=fusion.dead_reckoning(b))
+        # the dead reckoning's pose fit window (three scans: a noisy compass in every sample)
+        cfg_dr = SonarConfig(pose_fit_window=3.0)
+        rm, rep = sonar_relative_motions(b.sonar, b.meta.sonar, cfg_dr, trajectory=fusion.dead_reckoning(b))
         assert rep.n_accepted >= 0.9 * rep.n_pairs
         for k in range(len(rm)):
             pp = planar_poses(b.truth, np.array([rm.t0[k], rm.t1[k]]))
@@ -314,14 +316,14 @@ def _scan_net_rotation(degree, window, *, sigma_deg, rate_deg=3.0, draws=200, se
 def test_pose_fit_window_stops_the_heading_noise_rotating_the_scan():
     """The compensation's degree-2 fit on the scan alone rotates the scan against its mid-time by a third of its
     curvature, which carries the heading's noise (planted: 0.5 deg at 10 Hz, the simulator's compass): about
-    0.1 deg a scan, in closed form. The default window (three scans, a cubic) takes it below a third of that, and a
-    noiseless constant turn stays exact."""
+    0.1 deg a scan, in closed form. The dead reckoning's window (three scans, a cubic) takes it below a third of
+    that, and a noiseless constant turn stays exact."""
     k_old, closed = _scan_net_rotation(2, 1.0, sigma_deg=0.5)
     rms_old = float(np.sqrt(np.mean(k_old**2)))
     assert rms_old == pytest.approx(closed, rel=0.15)  # the mechanism, in closed form
     assert math.degrees(closed) > 0.07
-    cfg = SonarConfig()  # the defaults: a cubic over three scans
-    degree, window = cfg.pose_fit_degree, cfg.pose_fit_window
+    # the dead reckoning's setting (a noisy compass in every sample): a cubic over three scans
+    degree, window = SonarConfig().pose_fit_degree, 3.0
     k_new, _ = _scan_net_rotation(degree, window, sigma_deg=0.5)
     assert float(np.sqrt(np.mean(k_new**2))) < rms_old / 3.0
     # no noise, constant turn: every window keeps the motion exactly
@@ -376,3 +378,63 @@ def test_the_pose_fit_functions_default_to_the_configs_fit():
         footprint_wedges(scan, trajectory=traj), footprint_wedges(scan, trajectory=traj, **kw), strict=True
     ):
         np.testing.assert_array_equal(got, ref)
+
+
+def _turn_after_scan(*, rate_deg=6.0, seed=0):
+    """A head sweeping a 135 deg sector on a vehicle moving straight at 0.15 m/s for two scans (15.2 s), which turns
+    at ``rate_deg`` deg/s for 7 s starting 0.5 s after the second scan (inside a three-scan fit window, outside the
+    scan); dense (10 Hz), noiseless truth as the compensation's trajectory: pings, spec, truth."""
+    spec = SonarSpec(mount=Mount(lever_arm_m=(0.5, 0.0, 0.0)), max_range_m=20.0, n_bins=200)
+    scene = pool_scene(rng=seed, size_m=(30.0, 24.0), n_objects=40)
+    n = 76 * 2
+    t = np.arange(n) * 0.1
+    ang = sweep_angles(n, step=STEP, sector=math.radians(135), center=0.0)
+    tt = np.arange(-20.0, 40.0, 0.1)
+    yaw = math.radians(rate_deg) * np.clip(tt - (t[-1] + 0.5), 0.0, 7.0)
+    pos = np.column_stack([-4.0 + 0.15 * (tt - tt[0]) - 3.0, -1.0 + 0 * tt])
+    # the turn in place (the position stops with it), so that the truth's position is a straight line throughout
+    att = Rotation.from_euler("ZYX", np.column_stack([yaw, 0 * tt, 0 * tt]))
+    truth = Trajectory(tt, np.column_stack([pos, np.zeros(tt.size)]), att=att, name="turning")
+    head = se2_compose(planar_poses(truth, t), sensor_pose_b(spec))
+    pings = render_pings(t, ang, (t, head), scene, n_bins=200, bin_size=0.1, rng=seed + 1)
+    return pings, spec, truth
+
+
+def test_default_places_the_pings_over_the_scan_not_a_turn_outside_it():
+    """The pipeline compensates the odometry with the aided-INS prior, whose heading has no per-sample noise for a
+    long fit window to average, so the default fit is over the scan itself (``pose_fit_window`` 1): planted a turn
+    0.5 s after the second scan on an exact trajectory, the default places that scan's pings exactly (the body moves
+    straight during it), while the three-scan cubic (the dead reckoning's setting) bends the turn into the scan, and
+    the pair's row reports it as rotation."""
+    from auvnav.sonar import build_scans, filter_pings
+    from auvnav.sonar.scans import ping_transforms
+
+    cfg = SonarConfig()
+    assert cfg.pose_fit_window == 1.0
+    pings, spec, truth = _turn_after_scan()
+    fp, _ = filter_pings(pings, cfg)
+    a, b = build_scans(fp)
+    # the placement: each ping's head pose in the head frame at the scan's mid-time, against the truth's own
+    T_bs = sensor_pose_b(spec)
+    body = planar_poses(truth, np.concatenate([[b.t_mid], b.pings.t]))
+    want = se2_compose(se2_compose(se2_inverse(T_bs), se2_between(body[0], body[1:])), T_bs)
+    err = {}
+    for w in (1.0, 3.0):
+        got = ping_transforms(b, spec=spec, trajectory=truth, pose_fit_degree=cfg.pose_fit_degree, pose_fit_window=w)
+        err[w] = np.max(np.abs(got - want), axis=0)
+    assert np.all(err[1.0] < 1e-9), err[1.0]
+    assert math.degrees(err[3.0][2]) > 0.3, err[3.0]
+    # the row: the default's rotation error is the still pair's; the three-scan fit's follows the bent placement
+    d_true = se2_between(*planar_poses(truth, np.array([a.t_mid, b.t_mid])))
+    rot = {}
+    for w in (1.0, 3.0):
+        rm, rep = sonar_relative_motions(pings, spec, cfg.model_copy(update={"pose_fit_window": w}), trajectory=truth)
+        assert rep.n_accepted == 1
+        rot[w] = math.degrees(abs(rm.delta[0, 2] - d_true[2]))
+    assert rot[1.0] < 0.15 and rot[3.0] > 2.0 * rot[1.0], rot
+    # without a trajectory the pings are placed on the constant-twist trajectory with the self-compensation's window
+    from auvnav.sonar.odometry import _self_compensation_config
+
+    assert _self_compensation_config(cfg).pose_fit_window == cfg.self_compensation_pose_fit_window == 3.0
+    other = cfg.model_copy(update={"self_compensation_pose_fit_window": 1.5, "pose_fit_window": 2.0})
+    assert _self_compensation_config(other).pose_fit_window == 1.5

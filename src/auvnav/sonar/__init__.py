@@ -13,7 +13,7 @@ Scans
     ``build_scans(pings, config=None, *, settings_id=None, bearing_step=None) -> list[Scan]``;
     ``scan_cartesian(scan, *, n, cell, spec=None, trajectory=None, ...) -> (n, n) image`` (motion-compensated
     when a trajectory is given); ``scan_footprint(scan, *, n, cell, ...) -> (n, n) bool`` (the area observed);
-    ``fitted_poses(trajectory, t, t_lo, t_hi, *, degree=3, window=3.0) -> (M, 3)`` (per-scan pose polynomial;
+    ``fitted_poses(trajectory, t, t_lo, t_hi, *, degree=3, window=1.0) -> (M, 3)`` (per-scan pose polynomial;
     the defaults are ``SonarConfig``'s ``pose_fit_degree`` / ``pose_fit_window``).
 Registration (Section III-B, eq. 6), one way: scans -> ``prepare_pair`` (returns and footprints placed with the
 motion-compensated pose of each ping, the prior) -> a matcher chosen once by ``make_matcher(config)`` -> ScanMatch.

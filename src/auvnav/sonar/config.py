@@ -209,18 +209,28 @@ class SonarConfig(BaseModel):
         "the poses); the former default was 2, on the scan alone",
     )
     pose_fit_window: float = Field(
-        3.0,
+        1.0,
         ge=1.0,
         le=9.0,
         description="with a trajectory: that fit's window in scan lengths, centred on the scan (1: the scan "
-        "itself, the former default with pose_fit_degree 2). A degree-2 fit on the scan alone rotates the scan "
-        "against its mid-time by a third of its noisy curvature (about 0.13 deg a pair with a 0.5 deg compass at "
-        "10 Hz, 0.18 at 5 Hz); 3 with pose_fit_degree 3 takes the "
-        "compensation's share of the simulated pool's rotation error from 0.28 to 0.15 deg rms (docs/benchmarks.md, "
-        "17z)",
+        "itself). The pipeline's trajectory is the prior aided-INS pass, whose heading carries no per-sample noise "
+        "for a longer window to average: over 3 scans the cubic only bends a turn outside the scan into it "
+        "(simulated pool, held-out seeds: the rows' rotation median 0.096-0.123 deg against 0.154-0.197, NEES mean "
+        "2.2-3.2 against 7.0-8.9; docs/benchmarks.md). For a trajectory with a noisy compass in every sample (DVL + "
+        "compass dead reckoning) set 3: a degree-2 fit on the scan alone rotates the scan by a third of its noisy "
+        "curvature (about 0.13 deg a pair with a 0.5 deg compass at 10 Hz), which 3 with pose_fit_degree 3 takes "
+        "from 0.28 to 0.15 deg rms (docs/benchmarks.md, 17z)",
     )
     self_compensation_iterations: int = Field(
         2, ge=0, le=10, description="without a trajectory: compensate with the sonar's own constant-twist estimate"
+    )
+    self_compensation_pose_fit_window: float = Field(
+        3.0,
+        ge=1.0,
+        le=9.0,
+        description="without a trajectory: the pose fit's window (scan lengths) with which each pair's pings are "
+        "placed on its constant-twist trajectory (pose_fit_window's is for an outside trajectory; this path kept "
+        "the three scans it was checked with on the real logs)",
     )
     use_prior: bool = Field(True, description="centre the search on the trajectory's motion when one is given")
     prior_gate_m: float | None = Field(

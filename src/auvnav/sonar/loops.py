@@ -27,13 +27,14 @@ footprint, the rotation refined by a parabola through the best three scores; the
 iteration, :func:`_recentred`). ``loop_rotation_method="polar"`` keeps the odometry's rotation step.
 
 Ping placement. Each scan's pings are placed with the pose polynomial fitted over ``loop_pose_fit_window`` scan
-lengths (1: the scan itself), in the first registration and the refinements alike, not over the odometry's
-``pose_fit_window`` (3). The longer window averages a dead-reckoning compass's per-sample noise; a loop's
-trajectory is the aided-INS pass, whose heading is the gyro's integral corrected by the filter, with no such
-noise, so over three scan lengths (about 10 s on the simulated pool) the cubic only bends a turn that starts or
-ends outside the scan into it, and the loop row reports that as rotation: on the pool's lane-end turns (0 to 12
-deg/s) a scan's placement error against the truth is 0.41 deg rms over three scans and 0.13 deg over the scan
-(docs/benchmarks.md, "Sonar loop closure: the loop's own pose fit window").
+lengths (1: the scan itself), in the first registration and the refinements alike, apart from the odometry's
+``pose_fit_window`` (1 too for the pipeline's aided-INS prior; 3 for a dead-reckoning trajectory). The longer
+window averages a dead-reckoning compass's per-sample noise; a loop's trajectory is the aided-INS pass, whose
+heading is the gyro's integral corrected by the filter, with no such noise, so over three scan lengths (about
+10 s on the simulated pool) the cubic only bends a turn that starts or ends outside the scan into it, and the loop
+row reports that as rotation: on the pool's lane-end turns (0 to 12 deg/s) a scan's placement error against the
+truth is 0.41 deg rms over three scans and 0.13 deg over the scan (docs/benchmarks.md, "Sonar loop closure: the
+loop's own pose fit window").
 
 Covariance. A sector sees best the content some metres ahead and least the rotation about it, which it trades
 for a lateral translation: on the simulated pool the loop errors in lateral translation and rotation correlate

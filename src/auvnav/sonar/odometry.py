@@ -272,8 +272,10 @@ def constant_rate_trajectory(
 def _self_compensation_config(cfg: SonarConfig) -> SonarConfig:
     """The registration settings of self-compensation: no outside trajectory to gate on; and the extrapolated
     twist is no INS (its translation may be off by a metre, which the polar rotation step, trusting the prior
-    translation, would turn into a rotation error), so the rotation is searched jointly with the translation."""
-    return cfg.model_copy(update={"prior_gate_m": None, "prior_gate_deg": None, "rotation_method": "search"})
+    translation, would turn into a rotation error), so the rotation is searched jointly with the translation; the
+    pings are placed on the twist's trajectory with ``self_compensation_pose_fit_window``."""
+    update = {"prior_gate_m": None, "prior_gate_deg": None, "rotation_method": "search"}
+    return cfg.model_copy(update=update | {"pose_fit_window": cfg.self_compensation_pose_fit_window})
 
 
 def _self_compensation_matchers(cfg: SonarConfig):

@@ -339,8 +339,8 @@ def fitted_poses(
         (:func:`planar_poses`).
     window : float
         Length of the fit window in units of ``t_hi - t_lo``, centred on the mid-time (default ``SonarConfig``'s
-        ``pose_fit_window``, 3: the scan and a scan's length either side, clipped to the trajectory's samples;
-        1: the scan itself).
+        ``pose_fit_window``, 1: the scan itself; 3: the scan and a scan's length either side, clipped to the
+        trajectory's samples, which averages a dead-reckoning compass's per-sample noise).
 
     Returns
     -------
@@ -471,7 +471,7 @@ def scan_points(
         samples.
     pose_fit_window : float
         That fit's window in scan lengths (:func:`fitted_poses`' ``window``; default ``SonarConfig``'s
-        ``pose_fit_window``, 3; 1: the scan itself).
+        ``pose_fit_window``, 1: the scan itself).
 
     Returns
     -------
