@@ -9,10 +9,12 @@ import gtsam
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 
 from auvnav.fusion import FusionConfig, InitialState, run_filter
 from auvnav.fusion.graph import GraphConfig, run_graph, run_pose_graph
 from auvnav.fusion.graph import _models as M
+from auvnav.fusion.graph.smoother import kernel_width
 from auvnav.geometry import interp_rotations, interp_vectors
 from auvnav.types import RelativeMotions
 from test_fusion_truth import make_bundle
@@ -142,9 +144,11 @@ def test_square_loop_spreads_the_misclosure_as_the_closed_form():
     assert rep.norm[0] == pytest.approx(np.linalg.norm(w) * sl / (N * so**2 + sl**2), rel=1e-3)
 
 
-def test_planted_wrong_loop_is_downweighted():
+@pytest.mark.parametrize("per_dof", [False, True])
+def test_planted_wrong_loop_is_downweighted(per_dof):
     """A loop closure 3 m off in a square loop: the Cauchy kernel gives it a small weight, keeps the path, and the
-    report says so; without the kernel the wrong closure bends the path."""
+    report says so; without the kernel the wrong closure bends the path. The same with the kernel width read per
+    dof (``kernel_width_per_dof``: 2.83 on the 3-dof norm)."""
     b = _bare(make_bundle(10.0, seed=0))
     N, so = 40, 0.02
     t = np.arange(N + 1, dtype=float)
@@ -160,7 +164,12 @@ def test_planted_wrong_loop_is_downweighted():
     init = InitialState(0.0, np.zeros(3), np.zeros(3), Rotation.identity(), "test")
     th = np.concatenate([[0.0], np.cumsum(dyaw)])[:-1]
     truth = np.vstack([[0.0, 0.0], np.cumsum(np.column_stack([np.cos(th), np.sin(th)]), axis=0)])
-    robust = run_pose_graph(b, relative=[odo, loops], initial=init, graph=GraphConfig(pose_graph_motion_sigma_m_s=1e3))
+    robust = run_pose_graph(
+        b,
+        relative=[odo, loops],
+        initial=init,
+        graph=GraphConfig(pose_graph_motion_sigma_m_s=1e3, kernel_width_per_dof=per_dof),
+    )
     plain = run_pose_graph(
         b, relative=[odo, loops], initial=init, graph=GraphConfig(loop_kernel="none", pose_graph_motion_sigma_m_s=1e3)
     )
@@ -172,6 +181,83 @@ def test_planted_wrong_loop_is_downweighted():
     e_r = np.abs(robust.trajectory.pos_n[:, :2] - truth).max()
     e_p = np.abs(plain.trajectory.pos_n[:, :2] - truth).max()
     assert e_r < 0.05 and e_p > 0.5
+
+
+def test_kernel_width_per_dof_keeps_the_one_dof_tail_probability():
+    """The per-dof width is the m-dof norm with the 1-dof tail of k sigmas; off, k itself; 1 dof, k either way."""
+    for k in (1.0, 2.0, 3.0, 5.0):
+        assert kernel_width(k, 1, True) == k and kernel_width(k, 3, False) == k
+        for m in (2, 3, 6):
+            w = kernel_width(k, m, True)
+            assert chi2.sf(w * w, m) == pytest.approx(chi2.sf(k * k, 1), rel=1e-9)
+    assert kernel_width(2.0, 3, True) == pytest.approx(2.8328, abs=1e-4)
+    assert kernel_width(3.0, 3, True) == pytest.approx(3.7625, abs=1e-4)
+    # a correct 3-dof row (whitened N(0, I)) passes a width of 2 on its norm 26 % of the time, 2.83 as often as a
+    # 1-dof residual passes 2 sigmas (4.6 %)
+    z = np.linalg.norm(np.random.default_rng(5).normal(size=(200_000, 3)), axis=1)
+    assert np.mean(z > 2.0) == pytest.approx(0.2615, abs=0.005)
+    assert np.mean(z > kernel_width(2.0, 3, True)) == pytest.approx(0.0455, abs=0.002)
+
+
+@pytest.mark.parametrize("kname", ["cauchy", "huber"])
+def test_correct_loop_at_chi2_1_5_kept_with_per_dof_width(kname):
+    """Exact odometry around a square, two correct loops with planted errors of chi^2/3 = 1.5 (whitened norm
+    2.12, as likely as any correct 3-dof row at the 0.26 tail) and one loop 1 m off. With the width 2 on the
+    norm the correct loops sit past the kernel's bend (Cauchy weight 0.49: counted down-weighted; Huber 0.97); read
+    per dof (2.83 on the 3-dof norm) they keep weight 0.66 (Cauchy) and 1 (Huber), and the wrong loop is still
+    down-weighted to nothing. Each reported weight is the kernel's at the reported norm (closed form)."""
+    b = _bare(make_bundle(10.0, seed=0))
+    N, so, sl = 40, 0.001, 0.05
+    t = np.arange(N + 1, dtype=float)
+    dyaw = np.where(np.arange(N) % 10 == 9, np.pi / 2, 0.0)
+    d = np.column_stack([np.ones(N), np.zeros(N), dyaw])
+    odo = RelativeMotions(t[:-1], t[1:], d, np.tile(np.diag([so**2, so**2, 1e-8]), (N, 1, 1)), "camera")
+    e = 1.5 * sl  # (1.5, 1.5, 0) sigmas: chi^2 4.5, chi^2/3 1.5
+    init = InitialState(0.0, np.zeros(3), np.zeros(3), Rotation.identity(), "test")
+    th = np.concatenate([[0.0], np.cumsum(dyaw)])
+    xy = np.vstack([[0.0, 0.0], np.cumsum(np.column_stack([np.cos(th[:-1]), np.sin(th[:-1])]), axis=0)])
+
+    def rel(i, j, err):
+        c, s_ = np.cos(th[i]), np.sin(th[i])
+        dx, dy = xy[j] - xy[i]
+        true = np.array([c * dx + s_ * dy, -s_ * dx + c * dy, np.angle(np.exp(1j * (th[j] - th[i])))])
+        return true + np.asarray(err)
+
+    # two correct loops (planted errors of 2.12 sigmas) and one 1 m off
+    deltas = np.array([rel(5, 25, [1.0, 0.0, 0.0]), rel(12, 32, [e, -e, 0.0]), rel(0, 40, [e, e, 0.0])])
+    loops = RelativeMotions(
+        np.array([5.0, 12.0, 0.0]),
+        np.array([25.0, 32.0, 40.0]),
+        deltas,
+        np.tile(np.diag([sl**2, sl**2, 0.01**2]), (3, 1, 1)),
+        "camera_loop",
+    )
+    out = {}
+    for per_dof in (False, True):
+        gc = GraphConfig(
+            loop_kernel=kname, odometry_kernel="none", pose_graph_motion_sigma_m_s=1e3, kernel_width_per_dof=per_dof
+        )
+        res = run_pose_graph(b, relative=[odo, loops], initial=init, graph=gc)
+        rep = res.report.factors["camera_loop"]
+        w = kernel_width(2.0, 3, per_dof)
+        kid = M.KERNEL_CAUCHY if kname == "cauchy" else M.KERNEL_HUBER
+        for s_, wt in zip(rep.norm, rep.weight, strict=True):
+            assert wt == pytest.approx(M.kernel_weight(s_, kid, w), rel=1e-9)
+        order = np.argsort(rep.t0)  # t0 0, 5 (the wrong loop), 12
+        out[per_dof] = (rep.norm[order], rep.weight[order], res.report.downweighted["camera_loop"])
+        # the tight odometry holds the path: the correct loops' residuals are about their planted errors
+        np.testing.assert_allclose(rep.norm[order][[0, 2]], np.sqrt(4.5), rtol=0.05)
+        # the wrong loop: 20 sigmas off, weight 0.02 (Cauchy) or 0.14 (Huber) at the wider width
+        assert rep.norm[order][1] == pytest.approx(20.0, rel=0.02)
+        assert rep.weight[order][1] < (0.03 if kname == "cauchy" else 0.15)
+    (_, w0, n0), (_, w1, n1) = out[False], out[True]
+    if kname == "cauchy":
+        assert np.all(w0[[0, 2]] < 0.5) and n0 == 3  # the correct loops counted down-weighted
+        assert np.all(w1[[0, 2]] > 0.6) and n1 == 1  # only the wrong one
+    else:
+        assert np.all(w0[[0, 2]] < 0.99) and n0 == 1  # past the bend at 2
+        np.testing.assert_array_equal(w1[[0, 2]], 1.0)
+        assert n1 == 1
 
 
 @pytest.fixture(scope="module")

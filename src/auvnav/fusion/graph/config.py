@@ -31,19 +31,35 @@ class GraphConfig(BaseModel):
     aiding_kernel: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust kernel of the DVL, depth, heading and roll/pitch residuals (per sample)"
     )
-    aiding_kernel_k: float = Field(3.0, gt=0, description="kernel width of the aiding residuals, in sigmas")
+    aiding_kernel_k: float = Field(
+        3.0, gt=0, description="kernel width of the aiding residuals, in sigmas (see kernel_width_per_dof)"
+    )
     odometry_kernel: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust kernel of the sonar/camera odometry rows (between consecutive frames or scans)"
     )
-    odometry_kernel_k: float = Field(3.0, gt=0, description="kernel width of the odometry rows, in sigmas")
+    odometry_kernel_k: float = Field(
+        3.0, gt=0, description="kernel width of the odometry rows, in sigmas (see kernel_width_per_dof)"
+    )
     loop_kernel: Literal["none", "huber", "cauchy"] = Field(
         "cauchy", description="robust kernel of the loop closures (sources ending in '_loop')"
     )
-    loop_kernel_k: float = Field(2.0, gt=0, description="kernel width of the loop closures, in sigmas")
+    loop_kernel_k: float = Field(
+        2.0, gt=0, description="kernel width of the loop closures, in sigmas (see kernel_width_per_dof)"
+    )
     position_kernel: Literal["none", "huber", "cauchy"] = Field(
         "cauchy", description="robust kernel of the position fixes (USBL, GPS, NavSatFix; one per fix)"
     )
-    position_kernel_k: float = Field(3.0, gt=0, description="kernel width of the position fixes, in sigmas")
+    position_kernel_k: float = Field(
+        3.0, gt=0, description="kernel width of the position fixes, in sigmas (see kernel_width_per_dof)"
+    )
+    kernel_width_per_dof: bool = Field(
+        False,
+        description="read each *_kernel_k as a one-dof sigma and give the kernel of an m-dof residual (a 3-dof "
+        "sonar/camera row, a 2-3 dof fix or DVL sample) the Mahalanobis-norm width of the same chi-square tail "
+        "probability, sqrt(chi2.ppf(chi2.cdf(k^2, 1), m)) (k 2: 2.83 at 3 dof; k 3: 3.76), as the ESKF sizes "
+        "its gate per dimension from one gate_probability; false: k is the width on the whitened norm itself, "
+        "whatever the dof (a correct 3-dof row's norm exceeds 2 with probability 0.26)",
+    )
     downweight_below: float = Field(
         0.5,
         gt=0,

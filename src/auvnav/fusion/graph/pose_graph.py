@@ -49,7 +49,7 @@ from ..filter import ALL_SENSORS, InitialState
 from . import _models as M
 from ._solve import levenberg_marquardt
 from .config import GraphConfig
-from .smoother import FactorReport, GraphReport, GraphResult, _kernel
+from .smoother import FactorReport, GraphReport, GraphResult, _kernel, kernel_width
 
 __all__ = ["conditioned_residual", "run_pose_graph"]
 
@@ -301,7 +301,9 @@ def run_pose_graph(
             continue
         loop = src.endswith("_loop")
         kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
-        kwid = gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k
+        kwid = kernel_width(
+            gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k, np.shape(cov)[0], gcfg.kernel_width_per_dof
+        )
         if rpj is None:
             f = gtsam.BetweenFactorPose2(P(a), P(b), gtsam.Pose2(*map(float, delta)), _kernel(kname, kwid, cov))
         else:
@@ -368,8 +370,10 @@ def run_pose_graph(
             fix_rows.append((P(key_of(float(f_t[j]))), lev[j, :2].copy(), f_z[j].copy(),
                              np.ascontiguousarray(f_cov[j]), float(f_t[j])))  # fmt: skip
 
+    pos_w = kernel_width(gcfg.position_kernel_k, 2, gcfg.kernel_width_per_dof)  # the fixes' 2 horizontal dof
+
     def fix_factors(kname: str) -> list[gtsam.CustomFactor]:
-        return [_fix_factor(k, u, z, _kernel(kname, gcfg.position_kernel_k, c)) for k, u, z, c, _ in fix_rows]
+        return [_fix_factor(k, u, z, _kernel(kname, pos_w, c)) for k, u, z, c, _ in fix_rows]
 
     weak = 0
     for k in np.flatnonzero(~covered):
@@ -467,7 +471,7 @@ def run_pose_graph(
         kid = {"none": 0, "huber": 1, "cauchy": 2}[gcfg.position_kernel]
         racc["position"] = [
             [row[4] for row in fix_rows], fn, [2] * len(fn),
-            [M.kernel_weight(x, kid, gcfg.position_kernel_k) for x in fn], None,
+            [M.kernel_weight(x, kid, pos_w) for x in fn], None,
         ]  # fmt: skip
     reports = {
         s: FactorReport(

@@ -59,6 +59,7 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 
 from ...errors import ConfigError, EstimationError
 from ...geometry import interp_rotations, interp_vectors
@@ -362,6 +363,32 @@ def _floor_factors(gcfg: GraphConfig, meta, tk: F64, p_k: F64, lin: Trajectory, 
         fac = gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(a1 - a0), [X(k), V(k), B(k), *fk], err)
         out.append((k, fac, report))
     return floor_w, keys, out
+
+
+def kernel_width(k: float, dof: int, per_dof: bool) -> float:
+    """The robust kernel's width on the whitened residual norm of a ``dof``-dimensional row.
+
+    Parameters
+    ----------
+    k : float
+        The configured width (``GraphConfig.*_kernel_k``), in sigmas.
+    dof : int
+        The row's dimension ``m``.
+    per_dof : bool
+        ``GraphConfig.kernel_width_per_dof``. False: ``k`` itself, whatever ``m``. True: ``k`` is read as a one-dof
+        sigma and mapped to the Mahalanobis-norm threshold of the same chi-square tail probability,
+        ``sqrt(chi2.isf(chi2.sf(k^2, 1), m))`` (M-estimation on Mahalanobis distances: the kernel's bend sits at
+        the same quantile of a correct row's norm for every dimension, the way the ESKF's NIS gate is
+        ``chi2.ppf(gate_probability, m)`` for an ``m``-dof update; ``m = 1`` gives ``k``).
+
+    Returns
+    -------
+    float
+        The width passed to the Huber / Cauchy kernel.
+    """
+    if not per_dof or dof <= 1:
+        return float(k)
+    return math.sqrt(float(chi2.isf(chi2.sf(k * k, 1), dof)))
 
 
 def _kernel(kind: str, k: float, cov: F64) -> gtsam.noiseModel.Base:
@@ -1020,7 +1047,8 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
 
     # aiding factors
     kind = _KERNELS[gcfg.aiding_kernel]
-    kk = np.full(4, gcfg.aiding_kernel_k)
+    # per block: the DVL (a full sample's 3 dof), depth, heading, roll/pitch
+    kk = np.array([kernel_width(gcfg.aiding_kernel_k, m, gcfg.kernel_width_per_dof) for m in (3, 1, 1, 2)])
 
     def sl(I: Increments):
         return np.searchsorted(I.k, np.arange(K)), np.searchsorted(I.k, np.arange(K), side="right")
@@ -1156,7 +1184,9 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             ka, kb = int(I0.k[j]), int(I1.k[j])
             loop = src.endswith("_loop")
             kname = gcfg.loop_kernel if loop else gcfg.odometry_kernel
-            kwid = gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k
+            kwid = kernel_width(
+                gcfg.loop_kernel_k if loop else gcfg.odometry_kernel_k, cov.shape[0], gcfg.kernel_width_per_dof
+            )
             noise = _kernel(kname, kwid, cov)
             si = src_names.index(src)
             keys = [X(ka), V(ka), B(ka)] if ka == kb else [X(ka), V(ka), B(ka), X(kb), V(kb), B(kb)]
@@ -1266,9 +1296,10 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
                 H[0], H[1], H[2] = Jx, Jv, Jb
             return r
 
-        noise = _kernel(pkind, gcfg.position_kernel_k, cf)
+        pw = kernel_width(gcfg.position_kernel_k, mf, gcfg.kernel_width_per_dof)
+        noise = _kernel(pkind, pw, cf)
         fac = gtsam.CustomFactor(noise, [X(kf), V(kf), B(kf)], ferr)
-        pos_factors.append((kf, fac, float(f_t[j]), np.linalg.inv(cf), mf))
+        pos_factors.append((kf, fac, float(f_t[j]), np.linalg.inv(cf), mf, pw))
     for f in prior_factors + imu_factors:
         graph.add(f)
     for _, f, _ in aiding:
@@ -1368,7 +1399,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             a[0].append(tt[j])
             a[1].append(s)
             a[2].append(dof)
-            a[3].append(M.kernel_weight(s, kind, gcfg.aiding_kernel_k))
+            a[3].append(M.kernel_weight(s, kind, kk[int(ty)]))
     for s, a in acc.items():
         if a[0]:
             o = np.argsort(a[0], kind="stable")
@@ -1402,15 +1433,15 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             np.array([M.kernel_weight(x, akind, gcfg.altimeter_kernel_k) for x in an]),
         )  # fmt: skip
     if pos_factors:
-        fr = [f.unwhitenedError(result) for _, f, _, _, _ in pos_factors]
+        fr = [f.unwhitenedError(result) for _, f, _, _, _, _ in pos_factors]
         fn = np.array(
-            [math.sqrt(max(float(r @ W @ r), 0.0)) for r, (_, _, _, W, _) in zip(fr, pos_factors, strict=True)]
+            [math.sqrt(max(float(r @ W @ r), 0.0)) for r, (_, _, _, W, _, _) in zip(fr, pos_factors, strict=True)]
         )
         reports["position"] = FactorReport(
             np.array([row[2] for row in pos_factors]),
             fn,
             np.array([row[4] for row in pos_factors], np.int64),
-            np.array([M.kernel_weight(s, _KERNELS[pkind], gcfg.position_kernel_k) for s in fn]),
+            np.array([M.kernel_weight(s, _KERNELS[pkind], row[5]) for s, row in zip(fn, pos_factors, strict=True)]),
         )
     down = {s: int(rep.downweighted(gcfg.downweight_below).sum()) for s, rep in reports.items()}
     stages = (t_init, t_build, t_solve, t_marg, _since(t3))
