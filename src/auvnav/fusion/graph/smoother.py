@@ -1278,7 +1278,7 @@ def _run(bundle, cfg, gcfg, relative, use, initial, name, tic) -> GraphResult:
             rel_factors.append(
                 (kb, gtsam.CustomFactor(noise, keys, rerr), src, rt0, rt1, np.linalg.inv(cov), kname, kwid)
             )
-    pos_factors = []  # (k, factor, t, W, dof)
+    pos_factors = []  # (k, factor, t, W, dof, kernel width)
     pkind = gcfg.position_kernel
     for j in range(f_t.size):
         kf, mf = int(If.k[j]), int(f_m[j])
