@@ -172,7 +172,8 @@ def pin_mission():
 
 def pin_run():
     cfg = FusionConfig(estimate_compass_deviation=True, estimate_depth_bias=True)
-    res = run_graph(pin_mission(), cfg, graph=GraphConfig(keyframe_s=1.0))
+    # the kernel widths on the whitened norm as when the pin was made (kernel_width_per_dof is tested on its own)
+    res = run_graph(pin_mission(), cfg, graph=GraphConfig(keyframe_s=1.0, kernel_width_per_dof=False))
     tr = res.trajectory
     out = {
         "pos": tr.pos_n, "att": tr.att.as_rotvec(), "vel": tr.vel_n, "pos_cov": tr.pos_cov_n,
