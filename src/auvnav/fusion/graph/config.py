@@ -53,13 +53,15 @@ class GraphConfig(BaseModel):
         3.0, gt=0, description="kernel width of the position fixes, in sigmas (see kernel_width_per_dof)"
     )
     kernel_width_per_dof: bool = Field(
-        True,
-        description="read each *_kernel_k as a one-dof sigma and give the kernel of an m-dof residual (a 3-dof "
+        False,
+        description="true: read each *_kernel_k as a one-dof sigma and give the kernel of an m-dof residual (a 3-dof "
         "sonar/camera row, a 2-3 dof fix or DVL sample) the Mahalanobis-norm width of the same chi-square tail "
         "probability, sqrt(chi2.ppf(chi2.cdf(k^2, 1), m)) (k 2: 2.83 at 3 dof; k 3: 3.76 at 3 dof, 3.44 at 2), "
         "as the ESKF sizes its gate per dimension from one gate_probability; 1-dof residuals keep k. False: k is "
         "the width on the whitened norm itself, whatever the dof (a correct 3-dof row's norm exceeds 2 with "
-        "probability 0.26, so the loops' Cauchy at 2 down-weights a quarter of the correct loops)",
+        "probability 0.26, so the loops' Cauchy at 2 down-weights a quarter of the correct loops). Off by default: "
+        "on, it moved the simulated pool's ATE by a few mm (better with sparse loops), but the St Pere log's untuned "
+        "half 2.09 -> 2.15 m and the pool's 10-run velocity NEES on seeds 0-9 91 -> 89 % inside (docs/benchmarks.md)",
     )
     downweight_below: float = Field(
         0.5,
