@@ -56,7 +56,7 @@ def make_run(tmp_path: Path) -> tuple[Path, int]:
             str(
                 plot_trajectories(run / "figures" / "map.png", list(est.values()), truth=truth, background=layer)
             ).replace(str(run) + "/", ""),
-            "Sonar map with the fused trajectory",
+            "Sonar map with the estimated trajectories",
             "planted",
             "11",
         ),

@@ -369,7 +369,7 @@ def draw_run_figures(
     if layer is not None:
         add(
             "fig11_sonar_map_fused.png",
-            "Sonar map with the fused trajectory",
+            "Sonar map with the estimated trajectories",
             f"Map of the environment stitched with the {result.placed('sonar_map')} estimate (the run's primary, "
             "trajectory.csv), and the fused"
             + (" and smoothed estimates" if "smoothed" in est else " estimate")
@@ -381,7 +381,7 @@ def draw_run_figures(
             background=layer,
         )
     else:
-        omitted.append(OmittedFigure("Sonar map with the fused trajectory", reason_sonar, "11"))
+        omitted.append(OmittedFigure("Sonar map with the estimated trajectories", reason_sonar, "11"))
         add(
             "trajectories.png",
             "Fused trajectory",
