@@ -32,8 +32,8 @@ loops too. With ``--floor S1,S2,...`` also the graph with ``GraphConfig.floor_he
 ``floor_sigma_m_per_sqrt_m`` (0: a flat floor), its camera rows' ``RelativeMotions.height`` recomputed where the
 cached rows lack it (:func:`with_heights`); ``--no-default`` leaves out the default graph (its figures are then
 those of an earlier log); ``--graph K=V,...`` also the graph with those ``GraphConfig`` settings (e.g.
-``correlate_heights=true``). Then per spacing and graph the median of the per-seed graph / RTS ratios and the ratio
-of the median ATEs.
+``correlate_heights=true``, ``loop_kernel=huber``). Then per spacing and graph the median of the per-seed graph /
+RTS ratios and the ratio of the median ATEs.
 """
 
 from __future__ import annotations
@@ -136,12 +136,19 @@ def _truth_z2(loops, b) -> np.ndarray:
 
 
 def _settings(text: str) -> dict:
-    """``K=V,...`` as a dict (``true``/``false`` as booleans, numbers as floats)."""
+    """``K=V,...`` as a dict (``true``/``false`` as booleans, numbers as floats, anything else as the string, e.g.
+    ``loop_kernel=huber``)."""
     out: dict = {}
     for item in filter(None, text.split(",")):
         k, v = item.split("=", 1)
-        low = v.strip().lower()
-        out[k.strip()] = low == "true" if low in ("true", "false") else float(v)
+        v = v.strip()
+        if v.lower() in ("true", "false"):
+            out[k.strip()] = v.lower() == "true"
+            continue
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            out[k.strip()] = v
     return out
 
 
@@ -168,7 +175,9 @@ def main() -> None:
     ap.add_argument("--floor", default="", help="also the graph with floor_heights at these floor_sigma_m_per_sqrt_m")
     ap.add_argument("--no-default", action="store_true", help="leave out the default graph (with --floor)")
     ap.add_argument(
-        "--graph", default="", help="also the graph with these GraphConfig settings, K=V,... (true/false, numbers)"
+        "--graph",
+        default="",
+        help="also the graph with these GraphConfig settings, K=V,... (true/false, numbers, names)",
     )
     a = ap.parse_args()
     from scipy.stats import chi2
