@@ -49,7 +49,7 @@ from ..filter import ALL_SENSORS, InitialState
 from . import _models as M
 from ._solve import levenberg_marquardt
 from .config import GraphConfig
-from .smoother import FactorReport, GraphReport, GraphResult, _kernel, kernel_width
+from .smoother import _KERNELS, FactorReport, GraphReport, GraphResult, _kernel, kernel_width
 
 __all__ = ["conditioned_residual", "run_pose_graph"]
 
@@ -461,14 +461,14 @@ def run_pose_graph(
         a[0].append(rt1)
         a[1].append(s_)
         a[2].append(3)
-        a[3].append(M.kernel_weight(s_, {"none": 0, "huber": 1, "cauchy": 2}[kname], kwid))
+        a[3].append(M.kernel_weight(s_, _KERNELS[kname], kwid))
         a[4].append(rt0)
     if fix_f:
         fn = []
         for f, (_, _, _, c, _) in zip(fix_f, fix_rows, strict=True):
             r = f.unwhitenedError(res)
             fn.append(math.sqrt(max(float(r @ np.linalg.solve(c, r)), 0.0)))
-        kid = {"none": 0, "huber": 1, "cauchy": 2}[gcfg.position_kernel]
+        kid = _KERNELS[gcfg.position_kernel]
         racc["position"] = [
             [row[4] for row in fix_rows], fn, [2] * len(fn),
             [M.kernel_weight(x, kid, pos_w) for x in fn], None,
