@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -187,19 +188,20 @@ TF_METADATA = "auvnav.tf"
 ``{"source": name, "note": ...}`` (:func:`tf_source`)."""
 
 
-def tf_source(run_dir: str | Path, tracks: dict[str, Trajectory]) -> str | None:
+def tf_source(run_dir: str | Path, tracks: dict[str, Trajectory], info: Mapping[str, Any] | None = None) -> str | None:
     """The estimate of ``tracks`` whose poses ``/tf`` carries: the run folder's primary one
     (:func:`auvnav.eval.run_primary`: ``run.json`` ``primary``, else ``fused`` in an older folder), when it has an
-    attitude; None otherwise (no ``/tf`` is written)."""
+    attitude; None otherwise (no ``/tf`` is written). ``info``: the folder's ``run.json`` when already read
+    (:func:`run_info`)."""
     from ..eval import run_primary
 
-    name = run_primary(run_info(run_dir), (n for n in tracks if n not in ("truth", "reference")))
+    info = run_info(run_dir) if info is None else info
+    name = run_primary(info, (n for n in tracks if n not in ("truth", "reference")))
     return name if name is not None and tracks[name].att is not None else None
 
 
-def _tf_note(run_dir: Path, name: str) -> str:
-    """Why ``/tf`` carries ``name``'s poses, for the :data:`TF_METADATA` record."""
-    info = run_info(run_dir)
+def _tf_note(run_dir: Path, info: Mapping[str, Any], name: str) -> str:
+    """Why ``/tf`` carries ``name``'s poses, for the :data:`TF_METADATA` record (``info``: ``run.json``)."""
     if info.get("primary") == name:
         if "placed_with" not in info and name != "fused" and (run_dir / "maps" / "sonar_map.tif").exists():
             # written after run.json named the primary and before the sonar map followed it
@@ -308,7 +310,8 @@ def write_run_mcap(
     left = {} if include_diverged or not georef.geodetic else diverged_tracks(tracks)
     if left:
         w.add_metadata(LEFT_OUT_METADATA, dict(left))
-    if run_info(run_dir).get("heading_reference") == "start":
+    info = run_info(run_dir)
+    if info.get("heading_reference") == "start":
         from .tracks import START_HEADING_NOTE
 
         w.add_metadata(HEADING_METADATA, {"heading_reference": "start", "note": START_HEADING_NOTE})
@@ -355,10 +358,10 @@ def write_run_mcap(
                     "position_covariance_type": 3 if tr.pos_cov_n is not None else 0,
                 }
                 out.send(f"/{name}/fix", "foxglove.LocationFix", stamp, fix)
-    tf_name = tf_source(run_dir, tracks)
+    tf_name = tf_source(run_dir, tracks, info)
     body = tracks[tf_name] if tf_name is not None else None
     if tf_name is not None:
-        w.add_metadata(TF_METADATA, {"source": tf_name, "note": _tf_note(run_dir, tf_name)})
+        w.add_metadata(TF_METADATA, {"source": tf_name, "note": _tf_note(run_dir, info, tf_name)})
     if body is not None:
         qb = body.att.as_quat()
         for stamp, p, q in zip(epoch_ns(body.t, shift).tolist(), body.pos_n, qb, strict=True):
