@@ -50,6 +50,7 @@ Not modelled in the graph: the compass offset state.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -365,6 +366,7 @@ def _floor_factors(gcfg: GraphConfig, meta, tk: F64, p_k: F64, lin: Trajectory, 
     return floor_w, keys, out
 
 
+@functools.lru_cache(maxsize=64)  # one value per (width, dimension): called once per row
 def kernel_width(k: float, dof: int, per_dof: bool) -> float:
     """The robust kernel's width on the whitened residual norm of a ``dof``-dimensional row.
 
